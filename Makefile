@@ -1,0 +1,46 @@
+# The two commands of the README: `make demo` and `make test`.
+# Both create/update .venv themselves and install the Debian packages that
+# offscreen rendering needs (Mesa's OSMesa and EGL) when missing.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+DEMO_DIR ?= demo-output
+DEB_PACKAGES := libosmesa6 libegl1 libgl1-mesa-dri libglx-mesa0
+
+.PHONY: demo test test-fast system-deps venv clean bench
+
+system-deps:
+	@missing=""; for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing >/dev/null; \
+	fi
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: system-deps venv
+	@mkdir -p $(DEMO_DIR)
+	$(VENV)/bin/engsim solve --example v6-diesel | tee $(DEMO_DIR)/v6-diesel-report.txt
+	$(VENV)/bin/engsim solve --example v6-diesel --json -o $(DEMO_DIR)/v6-diesel.json
+	$(VENV)/bin/engsim convert --example v6-diesel -o $(DEMO_DIR)/v6-diesel.toml
+	@echo "demo output written to $(DEMO_DIR)/"
+
+test: system-deps venv
+	$(PY) -m pytest -q
+
+test-fast: venv
+	$(PY) -m pytest -q -m "not slow"
+
+bench: venv
+	$(PY) benchmarks/bench_linear.py
+
+clean:
+	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

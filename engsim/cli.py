@@ -1,0 +1,160 @@
+"""Command line interface: ``engsim <command> ...``. The only module that prints.
+
+Exit codes: 0 success, 1 a check failed (``verify``), 2 bad input or usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+
+from .errors import EngsimError, InputError
+
+__all__ = ["main"]
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit code 2
+        raise _UsageError(f"{self.prog}: {message}")
+
+
+def _add_input(p):
+    p.add_argument("input", nargs="?", help="input file: ENGSIM legacy (INPUT.2 layout) or engsim TOML (*.toml)")
+    p.add_argument("--example", metavar="NAME", help="use a bundled example instead of a file (v6-diesel)")
+
+
+def _input_path(args) -> Path:
+    from .examples import EXAMPLES, example_path
+    if args.example and args.input:
+        raise _UsageError("give either an input file or --example, not both")
+    if args.example:
+        if args.example not in EXAMPLES:
+            raise _UsageError(f"unknown example {args.example!r}; available: {', '.join(EXAMPLES)}")
+        return example_path(args.example)
+    if not args.input:
+        raise _UsageError("no input: give an input file or --example v6-diesel")
+    return Path(args.input)
+
+
+def _load(args):
+    from .io import read_input
+    return read_input(_input_path(args))
+
+
+def _crank_axis(text: str):
+    named = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+    if text.lower() in named:
+        return named[text.lower()]
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not any(vals):
+        raise _UsageError(f"--crank-axis: expected x, y, z or three numbers 'a,b,c', got {text!r}")
+    return vals
+
+
+def _emit(text: str, output):
+    if output:
+        from .io._atomic import write_text_atomic
+        write_text_atomic(output, text)
+    else:
+        sys.stdout.write(text)
+
+
+def _cmd_solve(args) -> int:
+    from .io.report import format_text, to_dict
+    from .solution import solve
+    if not args.ratio > 0:
+        raise _UsageError(f"--ratio must be positive, got {args.ratio}")
+    sol = solve(_load(args), ratio=args.ratio, crank_axis=_crank_axis(args.crank_axis))
+    if args.json:
+        _emit(json.dumps(to_dict(sol, normalization=args.normalization), indent=1) + "\n", args.output)
+    else:
+        _emit(format_text(sol, normalization=args.normalization), args.output)
+    return 0
+
+
+def _cmd_convert(args) -> int:
+    from .io import input_format, write_input
+    from .io.toml_input import write_toml
+    system = _load(args)
+    fmt = args.to or input_format(args.output)
+    if fmt == "toml":
+        write_toml(system, args.output, units=args.units)
+    else:
+        write_input(system, args.output, "legacy")
+    return 0
+
+
+def _build_parser():
+    from .linear import NORMALIZATIONS
+    from .solution import DEFAULT_STATIC_RATIO
+    top = _Parser(prog="engsim", description="Rigid-body engine-on-mounts dynamics (ENGSIM), cross-validated by MuJoCo.")
+    top.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = top.add_subparsers(dest="command", parser_class=_Parser)
+
+    p = sub.add_parser("solve", help="natural frequencies, modes, axes, static deflection, mount forces")
+    _add_input(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
+    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO,
+                   help=f"dynamic/static stiffness ratio for the static deflection (default {DEFAULT_STATIC_RATIO})")
+    p.add_argument("--normalization", choices=NORMALIZATIONS, default="largest",
+                   help="mode-shape normalization of the text report (default: largest DOF = +1)")
+    p.add_argument("--crank-axis", default="y", help="axis of the torque for the torque roll axis: x, y, z or 'a,b,c'")
+    p.add_argument("-o", "--output", help="write the report to this file instead of stdout")
+    p.set_defaults(func=_cmd_solve)
+
+    p = sub.add_parser("convert", help="convert between ENGSIM legacy input and engsim TOML")
+    _add_input(p)
+    p.add_argument("-o", "--output", required=True, help="output file (*.toml for TOML, anything else legacy)")
+    p.add_argument("--to", choices=("toml", "legacy"), help="output format (default: from the extension)")
+    p.add_argument("--units", choices=("SI", "mm"), default="SI", help="unit system of TOML output")
+    p.set_defaults(func=_cmd_convert)
+
+    return top
+
+
+def main(argv=None) -> int:
+    """Run the CLI; returns the exit code."""
+    caught = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            parser = _build_parser()
+            args = parser.parse_args(argv)
+            if args.version:
+                from . import __version__
+                print(f"engsim {__version__}")
+                return 0
+            if not getattr(args, "func", None):
+                parser.print_help(sys.stderr)
+                return 2
+            code = args.func(args)
+        except _UsageError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except InputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except EngsimError as exc:
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        finally:
+            for w in caught:
+                print(f"warning: {w.message}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

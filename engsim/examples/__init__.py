@@ -1,0 +1,19 @@
+"""Bundled examples (package data)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["example_path", "EXAMPLES"]
+
+_HERE = Path(__file__).parent
+
+#: name -> (input file, geometry file)
+EXAMPLES = {"v6-diesel": ("v6-diesel/INPUT.2", "v6-diesel/GEOENG")}
+
+
+def example_path(name: str = "v6-diesel", what: str = "input") -> Path:
+    """Path of a bundled example's ``"input"`` or ``"geometry"`` file."""
+    if name not in EXAMPLES:
+        raise KeyError(f"unknown example {name!r}; available: {', '.join(EXAMPLES)}")
+    return _HERE / EXAMPLES[name][0 if what == "input" else 1]

@@ -1,0 +1,116 @@
+"""Reports of a :class:`~engsim.solution.Solution`: ENGSIM-style text and JSON."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import DOF_NAMES
+from ..solution import Solution
+
+__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION"]
+
+JSON_SCHEMA_VERSION = 1
+
+
+def _l(a):
+    return np.asarray(a, float).tolist()
+
+
+def to_dict(sol: Solution, *, normalization: str = "largest") -> dict:
+    """A JSON-ready dict of every result (SI: m, rad, Hz, N, kg).
+
+    Mode-indexed lists are "one entry per mode" (the transpose of the
+    thesis's column layout).
+    """
+    s = sol.system
+    dom = sol.dominant_dof
+    return {
+        "schema_version": JSON_SCHEMA_VERSION,
+        "title": s.title,
+        "units": {"length": "m", "angle": "rad", "frequency": "Hz", "force": "N", "mass": "kg",
+                  "inertia": "kg*m^2", "stiffness": "N/m, N/rad, N*m/rad"},
+        "dof_order": list(DOF_NAMES),
+        "mass_kg": s.body.mass,
+        "weight_n": s.weight,
+        "gravity_m_s2": s.gravity,
+        "mount_names": [m.name for m in s.mounts],
+        "mount_offsets_m": _l(s.mount_offsets()),
+        "frequencies_hz": _l(sol.frequencies_hz),
+        "mode_shapes": _l(sol.shapes("largest").T),
+        "normalization": normalization,
+        "mode_shapes_normalized": _l(sol.shapes(normalization).T),
+        "mass_matrix": _l(sol.mass_matrix),
+        "stiffness_matrix": _l(sol.stiffness_matrix),
+        "viscous_damping_matrix": _l(sol.viscous_matrix),
+        "structural_damping_matrix": _l(sol.structural_matrix),
+        "kinetic_energy_percent": _l(sol.kinetic_energy_percent),
+        "dominant_dof": [{"dof": d, "percent": p} for d, p in dom],
+        "static_deflection": {"ratio": sol.static.ratio, "cg": _l(sol.static.cg),
+                              "mounts": _l(sol.static.mounts)},
+        "elastic_center": {"point": _l(sol.elastic.point), "axes": _l(sol.elastic.axes)},
+        "torque_roll_axis": {"direction": _l(sol.torque_axis), "torque_axis": _l(sol.crank_axis),
+                             "through": "C.G."},
+        "mount_forces": _l(sol.mount_forces),
+    }
+
+
+def _row(vals, fmt, width):
+    return "".join(f"{v:>{width}{fmt}}" for v in vals)
+
+
+def format_text(sol: Solution, *, normalization: str = "largest") -> str:
+    """ENGSIM-style text report (tables like thesis Appendix A, with units)."""
+    s, b = sol.system, sol.system.body
+    o = ["ENGSIM-STYLE REPORT  (engsim)", f"TITLE: {s.title}", "",
+         f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", "",
+         " COORDINATES (METERS)           GLOBAL                      LOCAL",
+         f"{'':14}{'X':>9}{'Y':>9}{'Z':>9}   {'X':>9}{'Y':>9}{'Z':>9}",
+         f" {'C.G.':13}" + _row(b.cg, ".4f", 9) + "   " + _row((0, 0, 0), ".4f", 9)]
+    for m, off in zip(s.mounts, s.mount_offsets()):
+        o.append(f" {m.name[:13]:13}" + _row(m.position, ".4f", 9) + "   " + _row(off, ".4f", 9))
+    o += ["", " MOUNT STIFFNESS (NEWTONS/METER)                      ORIENTATION (DEGREES)",
+          f"{'':14}{'COMPRESSION':>12}{'LATERAL':>11}{'FORE/AFT':>11}{'THETAX':>9}{'THETAY':>9}{'THETAZ':>9}"]
+    for m in s.mounts:
+        o.append(f" {m.name[:13]:13}" + _row(m.rates, ".0f", 11).rjust(34) + _row(m.angles_deg, ".1f", 9))
+    o += ["", " MOUNT DAMPING              VISCOUS (N-SEC/M)                  STRUCTURAL (N/M)",
+          f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 2, "", 11)]
+    for m in s.mounts:
+        o.append(f" {m.name[:13]:13}" + _row(m.viscous + m.structural, ".1f", 11))
+    o += ["", " MASS MATRIX EQUALS...  (KG, KG*M^2)"]
+    o += [_row(r, ".2f", 11) for r in sol.mass_matrix]
+    o += ["", " STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)"]
+    o += [_row(r, ".2f", 12) for r in sol.stiffness_matrix]
+    o += ["", " CENTER OF ELASTICITY (METERS) (MEASURED FROM THE C.G.)",
+          f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point, ".6f", 12),
+          "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
+    o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
+    o += ["", f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
+          _row(sol.torque_axis, ".4f", 10), "",
+          f" STATIC DEFLECTIONS ARE ... (METERS, RADIANS)  (DYNAMIC/STATIC STIFFNESS = {sol.static.ratio:g})",
+          f"{'':14}" + _row(DOF_NAMES, "", 10), f" {'C.G.':13}" + _row(sol.static.cg, ".5f", 10)]
+    for m, d in zip(s.mounts, sol.static.mounts):
+        o.append(f" {m.name[:13]:13}" + _row(d, ".5f", 10))
+    shapes = sol.shapes(normalization)
+    label = {"largest": "largest DOF", "mass": "mass matrix", "stiffness": "stiffness matrix"}[normalization]
+    o += ["", f" THE MODE SHAPES ARE ... (normalized to {label}; columns are modes)",
+          f"{'':8}" + _row([f"MODE {i + 1}" for i in range(6)], "", 10)]
+    o += [f" {DOF_NAMES[i]:7}" + _row(r, ".3f", 10) for i, r in enumerate(shapes)]
+    o += ["", " NATURAL FREQUENCIES (CYCLES/SEC)", f"{'':8}" + _row(sol.frequencies_hz, ".2f", 10),
+          "", " KINETIC ENERGY DISTRIBUTION (PERCENT OF EACH MODE'S KINETIC ENERGY)",
+          f"{'MODE':>5}{'HZ':>8}" + _row(DOF_NAMES, "", 9) + "   DOMINANT"]
+    for i, (row, (d, p)) in enumerate(zip(sol.kinetic_energy_percent, sol.dominant_dof)):
+        o.append(f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9) + f"   {d} {p:.1f}%")
+    o += ["", " NORMALIZED MOUNT FORCES ARE ...", f"{'':22}{'FX':>8}{'FY':>8}{'FZ':>8}{'F RESULT':>10}"]
+    for i in range(6):
+        for m, f in zip(s.mounts, sol.mount_forces[i]):
+            o.append(f"   MODE {i + 1}  {m.name[:11]:11}" + _row(f[:3], ".2f", 8) + f"{f[3]:10.2f}")
+    return "\n".join(o) + "\n"
+
+
+def _axis_name(axis):
+    for i, n in enumerate("XYZ"):
+        e = np.zeros(3)
+        e[i] = 1
+        if np.allclose(axis, e):
+            return n
+    return "(" + ", ".join(f"{v:.3f}" for v in axis) + ")"

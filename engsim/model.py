@@ -1,0 +1,252 @@
+"""The engine/mounts model: frozen, validated dataclasses, SI units.
+
+Vocabulary (fixed):
+
+- *reference axes*: parallel to the global (vehicle) axes, origin at the C.G.;
+  Y along the crankshaft toward the front, Z up, X to the rear.
+- DOF order ``x y z rx ry rz`` (ENGSIM's X Y Z THETAX THETAY THETAZ): small
+  translations of the C.G. and small rotations about the reference axes.
+- A mount's local axes are P (compression), Q (lateral), R (fore/aft); its three
+  *rates* and dampings are along those axes.
+
+Values are stored as tuples of floats so that models are immutable, hashable
+and compare exactly; the ``*_array`` properties give numpy views.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .errors import ModelError
+from .orientation import mount_rotation
+
+__all__ = ["RigidBody", "Mount", "CradleMount", "EngineSystem", "DOF_NAMES",
+           "STANDARD_GRAVITY_ENGSIM"]
+
+DOF_NAMES = ("X", "Y", "Z", "THETAX", "THETAY", "THETAZ")
+
+#: ENGSIM computed mass = weight / 9.8; kept as the default so that the
+#: Appendix A numbers reproduce.
+STANDARD_GRAVITY_ENGSIM = 9.8
+
+
+def _vec(value, n, name):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"expected {n} numbers, got {value!r}", field=name) from None
+    if arr.shape != (n,):
+        raise ModelError(f"expected {n} numbers, got shape {arr.shape}", field=name)
+    for i, v in enumerate(arr):
+        if not math.isfinite(v):
+            raise ModelError(f"value {v} is not finite", field=f"{name}[{i}]",
+                             hint="give a finite number")
+    return tuple(float(v) for v in arr)
+
+
+def _nonneg(values, name, what):
+    for i, v in enumerate(values):
+        if v < 0:
+            raise ModelError(f"negative {what} {v:g}", field=f"{name}[{i}]",
+                             hint=f"{what} must be >= 0")
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    """The engine as a rigid body.
+
+    Parameters
+    ----------
+    mass : float, kg
+    inertia : (3, 3) float, kg*m^2
+        Inertia TENSOR about the C.G. in reference axes (off-diagonals are the
+        negatives of the products of inertia).
+    cg : (3,) float, m
+        C.G. position in global coordinates.
+    principal_angles_deg : (3, 3) float, degrees, optional
+        ENGSIM's "direction cosine angles to principal inertia axis": row i
+        holds the angles between principal axis i and X, Y, Z. Informational;
+        checked against ``inertia`` by the readers.
+    """
+
+    mass: float
+    inertia: tuple
+    cg: tuple = (0.0, 0.0, 0.0)
+    principal_angles_deg: Optional[tuple] = None
+
+    def __post_init__(self):
+        if not (isinstance(self.mass, (int, float)) and math.isfinite(self.mass) and self.mass > 0):
+            raise ModelError(f"mass must be a positive finite number, got {self.mass!r}",
+                             field="body.mass", hint="give the engine mass (or weight) > 0")
+        object.__setattr__(self, "mass", float(self.mass))
+        inertia = np.asarray(self.inertia, dtype=float)
+        if inertia.shape != (3, 3):
+            raise ModelError(f"expected a 3x3 matrix, got shape {inertia.shape}", field="body.inertia")
+        if not np.all(np.isfinite(inertia)):
+            raise ModelError("inertia has a non-finite entry", field="body.inertia")
+        if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-12 * np.abs(inertia).max()):
+            raise ModelError("inertia matrix is not symmetric", field="body.inertia",
+                             hint="entry (i, j) must equal entry (j, i)")
+        inertia = 0.5 * (inertia + inertia.T)
+        eig = np.linalg.eigvalsh(inertia)
+        if eig.min() <= 0:
+            raise ModelError(f"inertia matrix is not positive definite (eigenvalues {np.round(eig, 6).tolist()})",
+                             field="body.inertia",
+                             hint="check the signs of the products of inertia and the moments")
+        object.__setattr__(self, "inertia", tuple(tuple(float(v) for v in row) for row in inertia))
+        object.__setattr__(self, "cg", _vec(self.cg, 3, "body.cg"))
+        if self.principal_angles_deg is not None:
+            ang = np.asarray(self.principal_angles_deg, dtype=float)
+            if ang.shape != (3, 3) or not np.all(np.isfinite(ang)):
+                raise ModelError("expected a finite 3x3 matrix of angles",
+                                 field="body.principal_angles_deg")
+            object.__setattr__(self, "principal_angles_deg",
+                               tuple(tuple(float(v) for v in row) for row in ang))
+
+    @property
+    def inertia_array(self) -> np.ndarray:
+        return np.array(self.inertia)
+
+    @property
+    def cg_array(self) -> np.ndarray:
+        return np.array(self.cg)
+
+
+@dataclass(frozen=True)
+class Mount:
+    """One elastic mount between the engine and ground.
+
+    Parameters
+    ----------
+    position : (3,) float, m
+        Global coordinates of the mount's elastic center.
+    rates : (3,) float, N/m
+        Dynamic stiffness along compression P, lateral Q, fore/aft R.
+    angles_deg : (3,) float, degrees
+        Rotations about the fixed X, then Y, then Z that take P, Q, R from
+        X, Y, Z to their installed directions (see :mod:`engsim.orientation`).
+    viscous : (3,) float, N*s/m
+    structural : (3,) float, N/m
+        Structural damping coefficients d (complex stiffness k + i d/pi).
+    name : str
+    """
+
+    position: tuple
+    rates: tuple
+    angles_deg: tuple = (0.0, 0.0, 0.0)
+    viscous: tuple = (0.0, 0.0, 0.0)
+    structural: tuple = (0.0, 0.0, 0.0)
+    name: str = "mount"
+
+    def __post_init__(self):
+        n = self.name
+        object.__setattr__(self, "position", _vec(self.position, 3, f"{n}.position"))
+        object.__setattr__(self, "rates", _vec(self.rates, 3, f"{n}.rates"))
+        object.__setattr__(self, "angles_deg", _vec(self.angles_deg, 3, f"{n}.angles_deg"))
+        object.__setattr__(self, "viscous", _vec(self.viscous, 3, f"{n}.viscous"))
+        object.__setattr__(self, "structural", _vec(self.structural, 3, f"{n}.structural"))
+        _nonneg(self.rates, f"{n}.rates", "stiffness")
+        _nonneg(self.viscous, f"{n}.viscous", "viscous damping")
+        _nonneg(self.structural, f"{n}.structural", "structural damping")
+        if not self.name or not isinstance(self.name, str):
+            raise ModelError("mount name must be a non-empty string", field="mount.name")
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3): columns are the P, Q, R axes in reference coordinates."""
+        return mount_rotation(self.angles_deg)
+
+    def _tensor(self, diag) -> np.ndarray:
+        r = self.rotation
+        return r @ np.diag(diag) @ r.T
+
+    @property
+    def stiffness_tensor(self) -> np.ndarray:
+        """(3, 3) N/m: the mount's translational stiffness in reference axes."""
+        return self._tensor(self.rates)
+
+    @property
+    def viscous_tensor(self) -> np.ndarray:
+        return self._tensor(self.viscous)
+
+    @property
+    def structural_tensor(self) -> np.ndarray:
+        return self._tensor(self.structural)
+
+
+@dataclass(frozen=True)
+class CradleMount:
+    """A cradle mount as ENGSIM's input file holds it (parsed and kept; the
+    cradle model itself is not part of the analysis yet).
+
+    ``stiffness`` holds the six numbers of the "Cradle stiffness" row: X, Y, Z
+    rates in N/m, then three values the sample file gives as 0 (by analogy with
+    the mount stiffness rows, presumably orientation angles in degrees).
+    """
+
+    position: tuple
+    stiffness: tuple
+
+    def __post_init__(self):
+        object.__setattr__(self, "position", _vec(self.position, 3, "cradle.position"))
+        object.__setattr__(self, "stiffness", _vec(self.stiffness, 6, "cradle.stiffness"))
+        _nonneg(self.stiffness[:3], "cradle.stiffness", "stiffness")
+
+
+@dataclass(frozen=True)
+class EngineSystem:
+    """A rigid engine on elastic mounts tied to ground.
+
+    Parameters
+    ----------
+    body : RigidBody
+    mounts : sequence of Mount
+    gravity : float, m/s^2
+        Used for weight <-> mass and for the static deflection (ENGSIM: 9.8).
+    title : str
+    cradle : sequence of CradleMount
+    """
+
+    body: RigidBody
+    mounts: tuple
+    gravity: float = STANDARD_GRAVITY_ENGSIM
+    title: str = ""
+    cradle: tuple = field(default=())
+
+    def __post_init__(self):
+        if not isinstance(self.body, RigidBody):
+            raise ModelError("body must be a RigidBody", field="body")
+        mounts = tuple(self.mounts)
+        if not mounts:
+            raise ModelError("no mounts", field="mounts", hint="give at least one mount")
+        for i, m in enumerate(mounts):
+            if not isinstance(m, Mount):
+                raise ModelError("expected a Mount", field=f"mounts[{i}]")
+        names = [m.name for m in mounts]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ModelError(f"duplicate mount names {sorted(dup)}", field="mounts",
+                             hint="give each mount a unique name")
+        object.__setattr__(self, "mounts", mounts)
+        object.__setattr__(self, "cradle", tuple(self.cradle))
+        g = self.gravity
+        if not (isinstance(g, (int, float)) and math.isfinite(g) and g > 0):
+            raise ModelError(f"gravity must be positive, got {g!r}", field="gravity")
+        object.__setattr__(self, "gravity", float(g))
+
+    @property
+    def n_mounts(self) -> int:
+        return len(self.mounts)
+
+    @property
+    def weight(self) -> float:
+        """N."""
+        return self.body.mass * self.gravity
+
+    def mount_offsets(self) -> np.ndarray:
+        """(n, 3) m: mount positions relative to the C.G. (ENGSIM's LOCAL)."""
+        return np.array([m.position for m in self.mounts]) - self.body.cg_array

@@ -1,0 +1,71 @@
+"""Mount orientation: three rotations about the FIXED reference axes.
+
+ENGSIM (thesis chapter 4) orients a mount by rotating its local axes
+P (compression), Q (lateral), R (fore/aft), initially aligned with X, Y, Z,
+first about X by ``theta_x``, then about the fixed Y by ``theta_y``, then about
+the fixed Z by ``theta_z``, each by the right-hand rule.
+
+In active form this is ``Q = Rz(theta_z) @ Ry(theta_y) @ Rx(theta_x)`` with the
+usual right-handed matrices; the columns of ``Q`` are the P, Q, R axes written
+in reference coordinates and a mount's stiffness in reference axes is
+``Q @ diag(kp, kq, kr) @ Q.T``.  The matrices printed in chapter 4 are the
+transposes (passive forms) of these, so the thesis's Eq. 29 ``[R]=[Rz][Ry][Rx]``
+used literally in Eq. 30 gives a different (wrong) stiffness matrix; the
+printed Appendix A stiffness matrix is reproduced by
+``K = ([Rx][Ry][Rz])^T diag ([Rx][Ry][Rz])`` with the printed matrices, which is
+the same thing as above.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["rot_x", "rot_y", "rot_z", "mount_rotation", "skew"]
+
+
+def rot_x(a):
+    """Active right-hand rotation by ``a`` rad about X, shape (..., 3, 3)."""
+    a = np.asarray(a, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2)
+
+
+def rot_y(a):
+    """Active right-hand rotation by ``a`` rad about Y, shape (..., 3, 3)."""
+    a = np.asarray(a, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+
+
+def rot_z(a):
+    """Active right-hand rotation by ``a`` rad about Z, shape (..., 3, 3)."""
+    a = np.asarray(a, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def mount_rotation(angles_deg):
+    """Rotation whose columns are a mount's P, Q, R axes in reference coordinates.
+
+    Parameters
+    ----------
+    angles_deg : (..., 3) float, degrees
+        ``theta_x, theta_y, theta_z``, applied about the fixed X, then Y, then Z.
+
+    Returns
+    -------
+    (..., 3, 3) float
+    """
+    a = np.radians(np.asarray(angles_deg, dtype=float))
+    return rot_z(a[..., 2]) @ rot_y(a[..., 1]) @ rot_x(a[..., 0])
+
+
+def skew(r):
+    """Cross-product matrix: ``skew(r) @ v == np.cross(r, v)``; shape (..., 3, 3)."""
+    r = np.asarray(r, dtype=float)
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    o = np.zeros_like(x)
+    return np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
