@@ -230,10 +230,19 @@ def batch_stiffness(offsets, rates, angles_deg) -> np.ndarray:
     (N, 6, 6) float
     """
     rot = mount_rotation(angles_deg)
-    tensors = np.einsum("...ip,...p,...jp->...ij", rot, np.asarray(rates, float), rot)
-    t = point_transform(offsets)
-    tensors = np.broadcast_to(tensors, t.shape[:-2] + (3, 3))
-    return np.einsum("...nia,...nij,...njb->...ab", t, tensors, t)
+    rates = np.asarray(rates, float)
+    tensors = (rot * rates[..., None, :]) @ np.swapaxes(rot, -1, -2)  # Q diag(k) Q^T
+    offsets = np.asarray(offsets, float)
+    tensors = np.broadcast_to(tensors, offsets.shape[:-1] + (3, 3))
+    # T = [I, -S(p)]:  T^T k T = [[k, -k S], [S k, -S k S]]  (S^T = -S)
+    s = skew(offsets)
+    ks = tensors @ s
+    out = np.empty(offsets.shape[:-2] + (6, 6))
+    out[..., :3, :3] = tensors.sum(axis=-3)
+    out[..., :3, 3:] = -ks.sum(axis=-3)
+    out[..., 3:, :3] = np.swapaxes(out[..., :3, 3:], -1, -2)
+    out[..., 3:, 3:] = -(s @ ks).sum(axis=-3)
+    return out
 
 
 def batch_modes(m, k):

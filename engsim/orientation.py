@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rot_x", "rot_y", "rot_z", "mount_rotation", "skew"]
+__all__ = ["rot_x", "rot_y", "rot_z", "mount_rotation", "angles_from_rotation", "skew"]
 
 
 def rot_x(a):
@@ -69,3 +69,18 @@ def skew(r):
     x, y, z = r[..., 0], r[..., 1], r[..., 2]
     o = np.zeros_like(x)
     return np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
+
+
+def angles_from_rotation(rotation) -> np.ndarray:
+    """Inverse of :func:`mount_rotation`: angles (deg) about fixed X, Y, Z.
+
+    ``theta_y`` is returned in [-90, 90]; at +-90 (gimbal lock) ``theta_x`` is 0.
+    """
+    r = np.asarray(rotation, float)
+    b = -np.arcsin(np.clip(r[..., 2, 0], -1.0, 1.0))
+    a = np.arctan2(r[..., 2, 1], r[..., 2, 2])
+    c = np.arctan2(r[..., 1, 0], r[..., 0, 0])
+    lock = np.isclose(np.abs(r[..., 2, 0]), 1.0, atol=1e-12)
+    a = np.where(lock, 0.0, a)
+    c = np.where(lock, np.arctan2(-r[..., 0, 1], r[..., 1, 1]), c)
+    return np.degrees(np.stack([a, b, c], -1))
