@@ -120,16 +120,40 @@ class StaticDeflection:
     mounts: np.ndarray
 
 
-def static_deflection(system: EngineSystem, *, ratio: float = 1.4) -> StaticDeflection:
-    """Deflection of the C.G. and mounts under the weight, with static rates = dynamic / ratio."""
+#: Fixed-point iterations of the preload correction; the correction is ~3 %
+#: of the rotation for the bundled example and converges by a factor ~30 per
+#: iteration, so 8 iterations reach round-off.
+_PRELOAD_ITERATIONS = 8
+
+
+def static_deflection(system: EngineSystem, *, ratio: float = 1.4,
+                      preload_stiffness: bool = False) -> StaticDeflection:
+    """Deflection of the C.G. and mounts under the weight, with static rates = dynamic / ratio.
+
+    ENGSIM's (thesis Eq. 36) is the default: ``x = K_static^-1 F``.  With
+    ``preload_stiffness=True`` the geometric stiffness of the mount preload
+    is added: the forces ``F_i`` that the mounts carry act at points that
+    rotate with the engine, so their moment changes by ``S(F_i) S(p_i) theta``
+    (the "pendulum" effect of a weight carried below or above the C.G.).
+    ENGSIM's linear model ignores it; a nonlinear simulation under gravity
+    (MuJoCo) includes it.  Solved by fixed-point iteration on ``F_i(x)``.
+    """
     if not (np.isfinite(ratio) and ratio > 0):
         raise ValueError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}")
     k_static = stiffness_matrix(system, ratio=ratio)
     load = np.zeros(6)
     load[2] = -system.weight
     x = np.linalg.solve(k_static, load)
-    mounts = point_transform(system.mount_offsets()) @ x
-    return StaticDeflection(ratio=float(ratio), cg=x, mounts=mounts)
+    offsets = system.mount_offsets()
+    t = point_transform(offsets)
+    if preload_stiffness:
+        tensors = np.array([m.stiffness_tensor for m in system.mounts]) / ratio
+        for _ in range(_PRELOAD_ITERATIONS):
+            forces = -np.einsum("nij,nj->ni", tensors, t @ x)  # on the engine
+            k_geo = np.zeros((6, 6))
+            k_geo[3:, 3:] = -np.einsum("nij,njk->ik", skew(forces), skew(offsets))
+            x = np.linalg.solve(k_static + k_geo, load)
+    return StaticDeflection(ratio=float(ratio), cg=x, mounts=t @ x)
 
 
 def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:

@@ -1,0 +1,157 @@
+"""Frequency, damping and mode-shape identification from time series (numpy/scipy only).
+
+Time is axis 0 of every series.  Methods:
+
+- :func:`fft_peak` -- Hann-windowed FFT peak with parabolic (log) interpolation
+- :func:`fit_damped_sine` -- least-squares fit of ``e^{-s t}(a cos wt + b sin wt) + c``
+  (variable projection: ``w`` and ``s`` nonlinear, ``a, b, c`` linear); beats
+  the FFT bin resolution by orders of magnitude on clean signals
+- :func:`era` -- Eigensystem Realization Algorithm on a multichannel free
+  response: all frequencies, dampings and shapes at once, no prior shapes
+- :func:`mac`, :func:`pair_modes` -- modal assurance criterion and pairing
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+__all__ = ["fft_peak", "SineFit", "fit_damped_sine", "EraResult", "era", "mac", "pair_modes"]
+
+
+def fft_peak(t, y) -> float:
+    """Frequency (Hz) of the largest spectral peak of ``y(t)`` (uniform ``t``)."""
+    y = np.asarray(y, float) - np.mean(y)
+    dt = t[1] - t[0]
+    n = len(y)
+    spec = np.abs(np.fft.rfft(y * np.hanning(n), n=4 * n))
+    k = int(np.argmax(spec[1:-1])) + 1
+    a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+    shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
+    return (k + shift) / (4 * n * dt)
+
+
+@dataclass(frozen=True)
+class SineFit:
+    """Result of :func:`fit_damped_sine`: ``freq_hz`` (damped), ``decay`` (1/s),
+    ``amplitude``, ``residual`` (RMS of the fit error / RMS of the signal)."""
+
+    freq_hz: float
+    decay: float
+    amplitude: float
+    residual: float
+
+    @property
+    def damping_ratio(self) -> float:
+        w = 2 * np.pi * self.freq_hz
+        return self.decay / np.hypot(self.decay, w)
+
+
+def fit_damped_sine(t, y, *, f0: float | None = None, damped: bool = True) -> SineFit:
+    """Fit ``y = e^{-s t} (a cos 2 pi f t + b sin 2 pi f t) + c``.
+
+    ``f0`` is the starting frequency (default: :func:`fft_peak`); with
+    ``damped=False`` the decay ``s`` is fixed at 0.
+    """
+    t = np.asarray(t, float)
+    t = t - t[0]
+    y = np.asarray(y, float)
+    scale = np.max(np.abs(y)) or 1.0
+    y = y / scale
+    f0 = fft_peak(t, y) if f0 is None else f0
+
+    def basis(p):
+        w = 2 * np.pi * p[0]
+        e = np.exp(-p[1] * t) if damped else 1.0
+        return np.column_stack([e * np.cos(w * t), e * np.sin(w * t), np.ones_like(t)])
+
+    def resid(p):
+        b = basis(p)
+        coef, *_ = np.linalg.lstsq(b, y, rcond=None)
+        return b @ coef - y
+
+    # with damped=False the decay p[1] is never read: only the frequency is fitted
+    p0 = [f0, 0.0] if damped else [f0]
+    scale_x = [max(f0, 1e-3) * 1e-3, 1e-3][:len(p0)]
+    sol = scipy.optimize.least_squares(resid, p0, x_scale=scale_x, xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                                       max_nfev=200)
+    b = basis(sol.x)
+    coef, *_ = np.linalg.lstsq(b, y, rcond=None)
+    rms = np.sqrt(np.mean((b @ coef - y) ** 2)) / (np.sqrt(np.mean((y - y.mean()) ** 2)) or 1.0)
+    return SineFit(freq_hz=float(sol.x[0]), decay=float(sol.x[1]) if damped else 0.0,
+                   amplitude=float(np.hypot(coef[0], coef[1]) * scale), residual=float(rms))
+
+
+@dataclass(frozen=True)
+class EraResult:
+    """Identified modes (ascending frequency): ``freq_hz`` (n,), ``damping_ratio`` (n,),
+    ``shapes`` (channels, n) real, each column's largest entry +1, and the
+    singular values of the Hankel matrix (for order selection)."""
+
+    freq_hz: np.ndarray
+    damping_ratio: np.ndarray
+    shapes: np.ndarray
+    singular_values: np.ndarray
+
+
+def era(y, dt: float, n_modes: int, *, rows: int | None = None, cols: int | None = None) -> EraResult:
+    """Eigensystem Realization Algorithm on a free response.
+
+    Parameters
+    ----------
+    y : (nt, nch) float
+        Free response (time axis 0), e.g. the 6 DOF of a run from a generic
+        initial state; ``y[k] = C A^k x0``.
+    dt : float, s
+    n_modes : int
+        Number of oscillatory modes; the realization order is ``2 n_modes``.
+    """
+    y = np.asarray(y, float)
+    nt, nch = y.shape
+    order = 2 * n_modes
+    rows = rows or max(order, min(nt // 3, 40))
+    cols = cols or (nt - rows - 1)
+    if cols < order or rows * nch < order:
+        raise ValueError(f"time series too short for ERA of order {order} ({nt} samples)")
+    idx = np.arange(rows)[:, None] + np.arange(cols)[None, :]
+    h0 = y[idx].transpose(0, 2, 1).reshape(rows * nch, cols)
+    h1 = y[idx + 1].transpose(0, 2, 1).reshape(rows * nch, cols)
+    u, s, vt = np.linalg.svd(h0, full_matrices=False)
+    u, sn, vt = u[:, :order], s[:order], vt[:order]
+    sq = np.sqrt(sn)
+    a = (u.T @ h1 @ vt.T) / sq[:, None] / sq[None, :]
+    c = (u * sq)[:nch]
+    mu, psi = np.linalg.eig(a)
+    lam = np.log(mu.astype(complex)) / dt
+    keep = np.where(lam.imag > 0)[0]
+    keep = keep[np.argsort(lam.imag[keep])]
+    lam = lam[keep]
+    shapes = c @ psi[:, keep]
+    lead = shapes[np.argmax(np.abs(shapes), axis=0), np.arange(len(keep))]
+    shapes = (shapes / lead).real
+    return EraResult(freq_hz=np.abs(lam) / (2 * np.pi), damping_ratio=-lam.real / np.abs(lam),
+                     shapes=shapes, singular_values=s)
+
+
+def mac(a, b, weight=None) -> np.ndarray:
+    """Modal assurance criterion between the columns of ``a`` and ``b``:
+    ``|a_i^H W b_j|^2 / ((a_i^H W a_i)(b_j^H W b_j))``, ``W`` = identity or
+    ``weight`` (the mass matrix gives the mass-weighted MAC, for which distinct
+    modes of the same system give exactly 0)."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    w = np.eye(a.shape[0]) if weight is None else np.asarray(weight)
+    num = np.abs(a.conj().T @ w @ b) ** 2
+    na = np.einsum("ia,ij,ja->a", a.conj(), w, a).real
+    nb = np.einsum("ia,ij,ja->a", b.conj(), w, b).real
+    return (num / np.outer(na, nb)).real
+
+
+def pair_modes(mac_matrix) -> np.ndarray:
+    """For each row mode, the column mode paired with it (maximum total MAC)."""
+    r, c = scipy.optimize.linear_sum_assignment(-np.asarray(mac_matrix))
+    out = np.empty(len(r), dtype=int)
+    out[r] = c
+    return out
