@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 DEMO_DIR ?= demo-output
 DEB_PACKAGES := libosmesa6 libegl1 libgl1-mesa-dri libglx-mesa0
 
-.PHONY: demo test test-fast system-deps venv clean bench
+.PHONY: demo test test-fast system-deps venv clean bench mjcf-models
 
 system-deps:
 	@missing=""; for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -44,3 +44,7 @@ bench: venv
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache
+
+# regenerate the shipped MuJoCo models of the bundled example (tests fail when they are stale)
+mjcf-models: venv
+	$(PY) -c "from engsim.mjcf import SHIPPED_MODELS, shipped_model_xml; [open('mjcf/' + f, 'w').write(shipped_model_xml(f)) for f in SHIPPED_MODELS]"

@@ -94,6 +94,50 @@ def _cmd_convert(args) -> int:
     return 0
 
 
+def _geometry(args):
+    from .examples import EXAMPLES, example_path
+    from .io import read_geoeng
+    if getattr(args, "geometry", None):
+        return read_geoeng(args.geometry)
+    if args.example and args.example in EXAMPLES:
+        return read_geoeng(example_path(args.example, "geometry"))
+    return None
+
+
+def _cmd_mjcf(args) -> int:
+    from .io._atomic import write_text_atomic
+    from .mjcf import build_spec, to_xml
+    system = _load(args)
+    spec = build_spec(system, mounts=args.mounts, gravity=args.gravity, geometry=_geometry(args),
+                      timestep=args.timestep, integrator=args.integrator)
+    spec.compile()  # fail before writing anything
+    write_text_atomic(args.output, to_xml(spec))
+    return 0
+
+
+def _cmd_verify(args) -> int:
+    from .verify import verify
+    if not args.rtol > 0:
+        raise _UsageError(f"--rtol must be positive, got {args.rtol}")
+    system = _load(args)
+    result = verify(system, mounts=args.mounts, rtol=args.rtol, timestep=args.timestep,
+                    integrator=args.integrator, ratio=args.ratio)
+    if args.json:
+        sys.stdout.write(json.dumps(result.to_dict(), indent=1) + "\n")
+    else:
+        sys.stdout.write(result.format_table())
+    return 0 if result.passed else 1
+
+
+def _add_sim_options(p):
+    from .mjcf import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
+    p.add_argument("--mounts", choices=MOUNT_BACKENDS, default="tendon",
+                   help="mount model: spring-damper tendons (exact to first order) or soft connect constraints")
+    p.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, help=f"s (default {DEFAULT_TIMESTEP})")
+    p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=("RK4", "Euler", "implicit", "implicitfast"),
+                   help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR})")
+
+
 def _build_parser():
     from .linear import NORMALIZATIONS
     from .solution import DEFAULT_STATIC_RATIO
@@ -119,6 +163,23 @@ def _build_parser():
     p.add_argument("--units", choices=("SI", "mm"), default="SI", help="unit system of TOML output")
     p.set_defaults(func=_cmd_convert)
 
+    p = sub.add_parser("mjcf", help="write the MuJoCo model (MJCF) of a system")
+    _add_input(p)
+    p.add_argument("-o", "--output", required=True, help="output MJCF file")
+    _add_sim_options(p)
+    p.add_argument("--gravity", action="store_true",
+                   help="gravity on, mounts pre-stretched so the start pose is the static equilibrium")
+    p.add_argument("--geometry", help="GEOENG wireframe for the visual (default: the example's, else a box)")
+    p.set_defaults(func=_cmd_mjcf)
+
+    p = sub.add_parser("verify", help="cross-validate the analytic model with MuJoCo (exit 0 pass, 1 fail, 2 bad input)")
+    _add_input(p)
+    _add_sim_options(p)
+    p.add_argument("--rtol", type=float, default=1e-3, help="pass threshold on relative frequency error (default 1e-3)")
+    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO,
+                   help=f"dynamic/static stiffness ratio of the statics check (default {DEFAULT_STATIC_RATIO})")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_verify)
     return top
 
 

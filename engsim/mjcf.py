@@ -20,6 +20,11 @@ its frame parallel to the reference axes.  Mount backends:
     equilibrium under gravity (the tension then adds a geometric stiffness of
     ``T / L``, about 1e-5 of the rates for the bundled example).
 
+:func:`to_xml` writes the MJCF: ``MjSpec.to_xml`` rounds numbers to 6
+significant digits (5e-5 m on a 100 m anchor, i.e. a 10 N spurious tendon
+force), so the positions, rest lengths, rates and the inertia it writes are
+rewritten at full precision (the inertia as ``fullinertia``).
+
 ``weld`` (approximate)
     Each mount is a soft ``connect`` equality constraint (3 rows, world axes)
     between the engine and the world at the mount point, with a constant
@@ -51,7 +56,7 @@ from .errors import ModelError
 from .io.geoeng import Geometry, box_geometry
 from .model import EngineSystem
 
-__all__ = ["build_spec", "build_model", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
+__all__ = ["build_spec", "build_model", "to_xml", "SHIPPED_MODELS", "shipped_model_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
            "geometry_or_box"]
 
@@ -248,6 +253,62 @@ def _static_tensions(system, rate_scale):
         # stretched: force = -T d, so T = -(d . f)
         out[i] = -(m.rotation.T @ f)
     return out
+
+
+#: The generated models kept in the repository's mjcf/ folder: file -> options.
+SHIPPED_MODELS = {
+    "v6-diesel-tendon.xml": {"mounts": "tendon"},
+    "v6-diesel-tendon-gravity.xml": {"mounts": "tendon", "gravity": True},
+    "v6-diesel-weld.xml": {"mounts": "weld"},
+}
+
+
+def shipped_model_xml(filename: str) -> str:
+    """MJCF text of one of :data:`SHIPPED_MODELS` (the bundled V-6 example)."""
+    from .examples import example_path
+    from .io import read_geoeng, read_input
+    system = read_input(example_path("v6-diesel"))
+    spec = build_spec(system, geometry=read_geoeng(example_path("v6-diesel", "geometry")),
+                      **SHIPPED_MODELS[filename])
+    return to_xml(spec)
+
+
+def _num(values) -> str:
+    return " ".join(repr(float(v)) for v in np.atleast_1d(values))
+
+
+def to_xml(spec: mujoco.MjSpec) -> str:
+    """MJCF text of ``spec`` with full-precision numbers where engsim set them."""
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(spec.to_xml())
+    sites = {si.name: si for si in spec.sites}
+    bodies = {b.name: b for b in spec.bodies}
+    tendons = {t.name: t for t in spec.tendons}
+    for el in root.iter():
+        name = el.get("name")
+        if el.tag == "site" and name in sites:
+            el.set("pos", _num(sites[name].pos))
+        elif el.tag == "body" and name in bodies:
+            b = bodies[name]
+            el.set("pos", _num(b.pos))
+            inertial = el.find("inertial")
+            if inertial is not None and b.explicitinertial:
+                for key in ("quat", "diaginertia"):
+                    inertial.attrib.pop(key, None)
+                inertial.set("pos", _num(b.ipos))
+                inertial.set("mass", _num(b.mass))
+                inertial.set("fullinertia", _num(b.fullinertia))
+        elif el.tag == "spatial" and name in tendons:
+            t = tendons[name]
+            el.set("springlength", _num(t.springlength))
+            el.set("stiffness", _num(t.stiffness[0]))
+            el.set("damping", _num(t.damping[0]))
+        elif el.tag == "connect" and name:
+            eq = spec.equality(name)
+            el.set("solref", _num(eq.solref))
+            el.set("solimp", _num(eq.solimp))
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def _model_name(title: str) -> str:

@@ -144,13 +144,11 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
 
 
 def _check_finite(model, state, init):
-    _, iq, iv = _layout(model)
     bad = ~np.all(np.isfinite(state), axis=(1, 2))
-    # MuJoCo resets to qpos0 (zero velocity) when accelerations blow up:
-    # detect runs whose velocity becomes exactly zero after having moved
-    vel = np.abs(state[..., iv:iv + 6]).max(axis=-1)
-    moved = np.abs(init[:, iv:iv + 6]).max(axis=-1) > 0
-    reset = np.any((vel[:, 1:] == 0) & (vel[:, :-1] > 0), axis=1) | (moved & np.any(vel[:, 1:] == 0, axis=1))
+    # MuJoCo resets the data (time back to 0) when accelerations blow up:
+    # a run whose time does not keep increasing has been reset
+    time = np.concatenate([init[:, None, 0], state[..., 0]], axis=1)
+    reset = np.any(np.diff(time, axis=1) <= 0, axis=1)
     if np.any(bad | reset):
         h = model.opt.timestep
         raise SimulationError(

@@ -268,10 +268,12 @@ def verify(system: EngineSystem, *, mounts: str = "tendon", rtol: float = 1e-3,
         row["amplitudes"] = amps.tolist()
         lin_modes.append(row)
 
-    # blind: ERA on the generic run, decimated to 5 ms (Nyquist 100 Hz)
+    # blind: ERA on the generic run, decimated to 5 ms (Nyquist 100 Hz); the
+    # equilibrium is x = 0 by construction, so no mean is removed (the mean of
+    # a finite record of sinusoids is not their offset and would bias ERA)
     step = max(1, int(round(5e-3 / timestep)))
     xb = traj.x[-1, ::step]
-    er = identify.era(xb - xb.mean(axis=0), timestep * step, 6)
+    er = identify.era(xb, timestep * step, 6)
     if len(er.freq_hz) != 6:
         raise SimulationError(f"blind identification found {len(er.freq_hz)} modes instead of 6")
     mac_m = identify.mac(er.shapes, largest, weight=ref.mass_matrix)
