@@ -31,6 +31,8 @@ demo: system-deps venv
 	$(VENV)/bin/engsim solve --example v6-diesel | tee $(DEMO_DIR)/v6-diesel-report.txt
 	$(VENV)/bin/engsim solve --example v6-diesel --json -o $(DEMO_DIR)/v6-diesel.json
 	$(VENV)/bin/engsim convert --example v6-diesel -o $(DEMO_DIR)/v6-diesel.toml
+	$(VENV)/bin/engsim mjcf --example v6-diesel -o $(DEMO_DIR)/v6-diesel-tendon.xml
+	$(VENV)/bin/engsim verify --example v6-diesel | tee $(DEMO_DIR)/v6-diesel-verify.txt
 	@echo "demo output written to $(DEMO_DIR)/"
 
 test: system-deps venv
@@ -41,6 +43,7 @@ test-fast: venv
 
 bench: venv
 	$(PY) benchmarks/bench_linear.py
+	$(PY) benchmarks/bench_verify.py
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache
