@@ -33,6 +33,9 @@ demo: system-deps venv
 	$(VENV)/bin/engsim convert --example v6-diesel -o $(DEMO_DIR)/v6-diesel.toml
 	$(VENV)/bin/engsim mjcf --example v6-diesel -o $(DEMO_DIR)/v6-diesel-tendon.xml
 	$(VENV)/bin/engsim verify --example v6-diesel | tee $(DEMO_DIR)/v6-diesel-verify.txt
+	$(VENV)/bin/engsim picture --example v6-diesel --axes -o $(DEMO_DIR)/v6-diesel-axes.png
+	$(VENV)/bin/engsim animate --example v6-diesel --mode all -o $(DEMO_DIR)/modes
+	@echo "six mode MP4s (and all-modes.mp4) written to $(DEMO_DIR)/modes/"
 	@echo "demo output written to $(DEMO_DIR)/"
 
 test: system-deps venv
@@ -44,6 +47,7 @@ test-fast: venv
 bench: venv
 	$(PY) benchmarks/bench_linear.py
 	$(PY) benchmarks/bench_verify.py
+	$(PY) benchmarks/bench_render.py
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

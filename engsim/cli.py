@@ -129,8 +129,94 @@ def _cmd_verify(args) -> int:
     return 0 if result.passed else 1
 
 
+def _render_options(args):
+    from .render import RenderOptions
+    width, height = args.width, args.height
+    if args.resolution:
+        try:
+            width, height = (int(v) for v in args.resolution.lower().split("x"))
+        except ValueError:
+            raise _UsageError(f"--resolution: expected WIDTHxHEIGHT such as 1280x720, got {args.resolution!r}") from None
+    cycles = args.cycles
+    if getattr(args, "duration", None) is not None:
+        if not args.duration > 0:
+            raise _UsageError(f"--duration must be positive, got {args.duration}")
+        cycles = args.duration / args.seconds_per_cycle
+    return RenderOptions(width=width, height=height, fps=args.fps, cycles=cycles,
+                         seconds_per_cycle=args.seconds_per_cycle, view=tuple(args.view),
+                         draw_mounts=not args.no_mounts, title=args.title, exaggeration=args.exaggeration,
+                         simulated=getattr(args, "simulated", False), preset=args.preset)
+
+
+def _prepare_render(args):
+    """Load the input and choose the GL backend BEFORE mujoco is imported."""
+    from .gl import select_gl
+    system = _load(args)
+    geometry = _geometry(args)
+    select_gl(args.gl)
+    options = _render_options(args)
+    return system, geometry, options
+
+
+def _cmd_animate(args) -> int:
+    system, geometry, options = _prepare_render(args)
+    from . import render
+    if args.mode == "all":
+        render.animate_all(system, args.output, geometry=geometry, options=options)
+    else:
+        try:
+            mode = int(args.mode)
+        except ValueError:
+            raise _UsageError(f"--mode: expected 1..6 or all, got {args.mode!r}") from None
+        if not 1 <= mode <= 6:
+            raise _UsageError(f"--mode: expected 1..6 or all, got {mode}")
+        if Path(args.output).is_dir():
+            raise _UsageError(f"-o {args.output} is a folder; give a file name such as mode{mode}.mp4")
+        render.animate_mode(system, mode, args.output, geometry=geometry, options=options)
+    return 0
+
+
+def _cmd_picture(args) -> int:
+    if (args.mode is None) == (not args.axes):
+        raise _UsageError("give either --axes or --mode N")
+    if args.mode is not None and not 1 <= args.mode <= 6:
+        raise _UsageError(f"--mode: expected 1..6, got {args.mode}")
+    system, geometry, options = _prepare_render(args)
+    from . import render
+    if args.axes:
+        render.picture_axes(system, args.output, geometry=geometry, options=options)
+    else:
+        render.picture_mode(system, args.mode, args.output, geometry=geometry, options=options)
+    return 0
+
+
+def _add_render_options(p, *, video):
+    p.add_argument("-o", "--output", required=True,
+                   help="output file (.mp4 / .png); with --mode all, a folder" if video else "output PNG file")
+    p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto",
+                   help="offscreen OpenGL backend (default: auto, the first that works)")
+    p.add_argument("--view", type=float, nargs=3, default=(10.0, 10.0, 3.0), metavar=("X", "Y", "Z"),
+                   help="direction from which the camera looks at the C.G., like ENGSIM's VIEWPOINT (default 10 10 3)")
+    p.add_argument("--no-mounts", action="store_true", help="do not draw the mounts")
+    p.add_argument("--title", help="title line in the banner")
+    p.add_argument("--geometry", help="GEOENG wireframe (default: the example's, else a box)")
+    p.add_argument("--width", type=int, default=1280, help="pixels (default 1280)")
+    p.add_argument("--height", type=int, default=720, help="pixels (default 720)")
+    p.add_argument("--resolution", help="WIDTHxHEIGHT, instead of --width/--height")
+    p.add_argument("--exaggeration", type=float, default=0.05,
+                   help="largest point displacement as a fraction of the engine size (default 0.05)")
+    p.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
+    p.add_argument("--cycles", type=float, default=3.0, help="video length in mode cycles (default 3)")
+    p.add_argument("--seconds-per-cycle", type=float, default=1.0, help="slow motion: video seconds per cycle (default 1)")
+    p.add_argument("--preset", default="ultrafast", help="libx264 preset (default ultrafast)")
+    if video:
+        p.add_argument("--duration", type=float, help="video length in seconds (instead of --cycles)")
+        p.add_argument("--simulated", action="store_true",
+                       help="overlay the MuJoCo free vibration of the same mode as a translucent second engine")
+
+
 def _add_sim_options(p):
-    from .mjcf import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
+    from .simdefaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
     p.add_argument("--mounts", choices=MOUNT_BACKENDS, default="tendon",
                    help="mount model: spring-damper tendons (exact to first order) or soft connect constraints")
     p.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, help=f"s (default {DEFAULT_TIMESTEP})")
@@ -180,6 +266,18 @@ def _build_parser():
                    help=f"dynamic/static stiffness ratio of the statics check (default {DEFAULT_STATIC_RATIO})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_verify)
+    p = sub.add_parser("animate", help="MP4 animation of a mode (or all six), rendered offscreen")
+    _add_input(p)
+    p.add_argument("--mode", default="all", help="1..6 or all (default all: mode1..6.mp4 + all-modes.mp4 in a folder)")
+    _add_render_options(p, video=True)
+    p.set_defaults(func=_cmd_animate)
+
+    p = sub.add_parser("picture", help="PNG still: elastic and torque axes (--axes) or a mode's extreme poses (--mode N)")
+    _add_input(p)
+    p.add_argument("--axes", action="store_true", help="draw the elastic axes and the torque roll axis")
+    p.add_argument("--mode", type=int, help="draw mode N's two extreme poses over the rest pose")
+    _add_render_options(p, video=False)
+    p.set_defaults(func=_cmd_picture)
     return top
 
 
@@ -206,6 +304,9 @@ def main(argv=None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         except EngsimError as exc:
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        except ValueError as exc:  # option values the library rejected (e.g. --timestep 0)
             print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
             return 2
         except OSError as exc:

@@ -6,7 +6,7 @@ without importing engsim (``except ValueError``).
 
 from __future__ import annotations
 
-__all__ = ["EngsimError", "ModelError", "InputError", "InputWarning", "SimulationError"]
+__all__ = ["EngsimError", "ModelError", "InputError", "InputWarning", "SimulationError", "OptionError"]
 
 
 class EngsimError(Exception):
@@ -70,3 +70,7 @@ class InputWarning(UserWarning):
 
 class SimulationError(EngsimError, RuntimeError):
     """A MuJoCo simulation diverged or produced NaN."""
+
+
+class OptionError(EngsimError, ValueError):
+    """A request that cannot be met (bad option value: resolution, frequency range, ...)."""

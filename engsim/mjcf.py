@@ -55,6 +55,7 @@ from . import linear, properties
 from .errors import ModelError
 from .io.geoeng import Geometry, box_geometry
 from .model import EngineSystem
+from .simdefaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 
 __all__ = ["build_spec", "build_model", "to_xml", "SHIPPED_MODELS", "shipped_model_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
@@ -64,7 +65,6 @@ __all__ = ["build_spec", "build_model", "to_xml", "SHIPPED_MODELS", "shipped_mod
 #: nonlinearity is of relative size |u|/L (1e-6 for 0.1 mm of motion) and the
 #: geometric stiffness under gravity preload T/L about 1e-5 of the rates.
 ANCHOR_LENGTH = 100.0
-MOUNT_BACKENDS = ("tendon", "weld")
 AXIS_NAMES = ("compression", "lateral", "foreaft")
 
 #: Constant impedance of the weld backend's constraints: MuJoCo's minimum
@@ -74,11 +74,6 @@ AXIS_NAMES = ("compression", "lateral", "foreaft")
 #: (measured on the bundled example: 7.8e-4 in K, 8.5e-4 in frequency).
 WELD_IMPEDANCE = 1e-4
 
-#: RK4 at 1 ms: its frequency error for the 16.5 Hz top mode of the bundled
-#: example is (omega h)^4/120 ~ 1e-6, far below the 1e-4 target; explicit Euler
-#: at 2 ms shifts it by about 0.2 percent.
-DEFAULT_TIMESTEP = 1e-3
-DEFAULT_INTEGRATOR = "RK4"
 
 # visual groups: 0 engine, 1 mounts drawn as blocks, 3 physics helpers (hidden by default in the viewer)
 _GROUP_ENGINE, _GROUP_MOUNT, _GROUP_HELPER = 0, 1, 3

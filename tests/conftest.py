@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
+# MuJoCo picks its GL backend at import: in-process rendering tests use EGL
+# (Mesa, CPU); both backends are also exercised in subprocesses.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
 import json
 from pathlib import Path
 

@@ -1,0 +1,533 @@
+"""Offscreen pictures and MP4 animations of the modes (MuJoCo Renderer, EGL or OSMesa).
+
+Import this module only after :func:`engsim.gl.select_gl` (or with
+``MUJOCO_GL`` set): MuJoCo picks its OpenGL backend at import time.
+
+What is drawn: the GEOENG wireframe as thin capsules with a faint translucent
+hull, a C.G. marker, a light floor and background; each mount as a short
+rubber block from a fixed base on the ground side of its compression axis to
+its (moving) mount point, so it stretches and squeezes with the motion; a
+banner "Mode 6 - 16.46 Hz - THETAX 39%" (number, frequency, and the DOF with
+the largest share of the mode's kinetic energy). The physics helpers of the
+MuJoCo model (tendons, anchor sites) are hidden.
+
+Motion is the analytic mode shape played kinematically (rigid poses, not
+linearized), exaggerated so the largest point displacement is
+``exaggeration`` times the engine size, in slow motion so that one cycle lasts
+``seconds_per_cycle`` of video whatever the frequency. With ``simulated`` the
+MuJoCo free vibration of the same mode (started at a physical 0.1 mm / 0.1 mrad,
+shown with the same exaggeration) is overlaid as a translucent second engine.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import mujoco
+
+from . import mjcf, simulate
+from .errors import OptionError
+from .io._atomic import atomic_path
+from .io.geoeng import Geometry
+from .model import DOF_NAMES, EngineSystem
+from .solution import Solution, solve
+
+__all__ = ["RenderOptions", "Stage", "animate_mode", "animate_all", "picture_axes", "picture_mode",
+           "mode_banner", "SIMULATED_AMPLITUDE"]
+
+#: Physical amplitude of the simulated overlay (largest DOF, m or rad): small
+#: enough to be linear (see the linearity limit of `engsim verify`).
+SIMULATED_AMPLITUDE = 1e-4
+
+_WIRE_RGBA = (0.12, 0.22, 0.45, 1.0)
+_GHOST_RGBA = (0.95, 0.45, 0.1, 0.45)
+_MODE_GHOST_RGBA = ((0.85, 0.2, 0.15, 0.5), (0.15, 0.45, 0.85, 0.5))
+_MOUNT_RGBA = (0.1, 0.1, 0.1, 1.0)
+_AXIS_RGBA = ((0.85, 0.15, 0.15, 1.0), (0.1, 0.6, 0.2, 1.0), (0.15, 0.3, 0.85, 1.0))
+_TORQUE_RGBA = (0.75, 0.1, 0.75, 1.0)
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Picture and video options (validated).
+
+    width, height : int, pixels (even, for H.264)
+    fps : int
+    cycles : float -- video length in mode cycles
+    seconds_per_cycle : float -- slow motion: one cycle lasts this long in the video
+    view : (3,) float -- direction from which the camera looks at the C.G. (ENGSIM's VIEWPOINT)
+    draw_mounts : bool
+    title : str or None -- extra banner line
+    exaggeration : float -- largest point displacement / engine size
+    simulated : bool -- overlay the MuJoCo free vibration
+    preset, crf : libx264 encoder preset and quality
+    """
+
+    width: int = 1280
+    height: int = 720
+    fps: int = 30
+    cycles: float = 3.0
+    seconds_per_cycle: float = 1.0
+    view: tuple = (10.0, 10.0, 3.0)
+    draw_mounts: bool = True
+    title: str | None = None
+    exaggeration: float = 0.05
+    simulated: bool = False
+    preset: str = "ultrafast"
+    crf: int = 23
+
+    def __post_init__(self):
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 16 or v > 4096 or v % 2:
+                raise OptionError(f"{name} must be an even number of pixels in 16..4096, got {v!r}")
+        if not isinstance(self.fps, int) or not 1 <= self.fps <= 240:
+            raise OptionError(f"fps must be an integer in 1..240, got {self.fps!r}")
+        for name in ("cycles", "seconds_per_cycle", "exaggeration"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise OptionError(f"{name} must be positive, got {v!r}")
+        view = np.asarray(self.view, float)
+        if view.shape != (3,) or not np.all(np.isfinite(view)) or not np.any(view):
+            raise OptionError(f"view must be three numbers, not all zero, got {self.view!r}")
+        if self.preset not in ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow"):
+            raise OptionError(f"unknown encoder preset {self.preset!r}")
+
+    @property
+    def nframes(self) -> int:
+        return max(1, int(round(self.cycles * self.seconds_per_cycle * self.fps)))
+
+
+def mode_banner(sol: Solution, mode: int) -> str:
+    """``"Mode 6 - 16.46 Hz - THETAX 39%"``; ``mode`` is 1-based."""
+    dof, pct = sol.dominant_dof[mode - 1]
+    return f"Mode {mode} - {sol.frequencies_hz[mode - 1]:.2f} Hz - {dof} {pct:.0f}%"
+
+
+def _text_rgba(lines, width, scale):
+    """Rasterize banner lines (dark text, light box) into an RGBA uint8 array, once per video."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    size = max(8.0, 22.0 * scale)
+    h = int(size * 1.9 * len(lines) + 10)
+    fig = Figure(figsize=(width / 100, h / 100), dpi=100)
+    fig.patch.set_alpha(0.0)
+    canvas = FigureCanvasAgg(fig)
+    for i, line in enumerate(lines):
+        fig.text(0.012, 1 - (i + 0.72) / len(lines), line, fontsize=size if i == 0 else size * 0.7,
+                 fontweight="bold" if i == 0 else "normal", color=(0.08, 0.08, 0.12), va="center",
+                 bbox=dict(facecolor=(1, 1, 1, 0.75), edgecolor="none", pad=3) if i == 0 else None)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba()).copy()
+
+
+class Stage:
+    """A render model of one system plus a camera; draws poses as frames.
+
+    Poses are analytic DOF ``x`` (6,), displacements from the rest pose.
+    """
+
+    def __init__(self, system: EngineSystem, geometry: Geometry | None, options: RenderOptions):
+        self.system = system
+        self.options = options
+        self.wire = mjcf.geometry_or_box(system, geometry)
+        self.size = max(self.wire.extent, 0.2)
+        spec = mjcf.build_spec(system, geometry=self.wire)
+        self._dress(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.cg = np.array(system.body.cg)
+        self.offsets = system.mount_offsets()
+        self.axes = mjcf.mount_axes(system)  # rows P, Q, R
+        self.base = np.array([m.position for m in system.mounts]) - 0.07 * self.size * self.axes[:, 0]
+        try:
+            self.renderer = mujoco.Renderer(self.model, options.height, options.width)
+        except Exception as exc:  # no GL context: name the packages
+            from .gl import GLError, INSTALL_HINT
+            raise GLError(f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} ({exc}); "
+                          f"install Mesa: {INSTALL_HINT['egl']} (EGL) or {INSTALL_HINT['osmesa']} (OSMesa)") from None
+        self.camera = self._camera()
+        self.vopt = mujoco.MjvOption()
+        for group in range(6):
+            self.vopt.geomgroup[group] = group in (0, 2)
+            self.vopt.sitegroup[group] = group == 0
+            self.vopt.tendongroup[group] = 0
+        self._banner = None
+
+    # -- model dressing -------------------------------------------------------------
+    def _dress(self, spec):
+        q = spec.visual.quality
+        q.shadowsize = 0  # shadows and multisampling off: ~10x faster on CPU Mesa
+        q.offsamples = 0
+        q.numslices = 12  # thin capsules need few facets: 8 ms less per 720p frame
+        q.numstacks = 6
+        spec.visual.global_.offwidth = max(self.options.width, 64)
+        spec.visual.global_.offheight = max(self.options.height, 64)
+        spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
+        spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+        spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                         builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.98, 0.98, 1.0],
+                         rgb2=[0.78, 0.82, 0.88], width=64, height=64)
+        floor = spec.geom("floor")
+        floor.size = [3 * self.size, 3 * self.size, 0.5 * self.size]  # coarse render grid: 15x faster
+        floor.rgba = [0.78, 0.78, 0.75, 1]
+        spec.add_material(name="floor_mat", emission=0.3, specular=0.0, rgba=[0.78, 0.78, 0.75, 1])
+        floor.material = "floor_mat"
+        for g in spec.geoms:  # mounts are drawn per frame, stretched; hide the rigid blocks
+            if g.name.endswith("_block"):
+                g.group = 4
+        body = spec.body("engine")
+        lo, hi = self.wire.points.min(axis=0), self.wire.points.max(axis=0)
+        body.add_geom(name="hull", type=mujoco.mjtGeom.mjGEOM_BOX, size=((hi - lo) / 2).tolist(),
+                      pos=((hi + lo) / 2).tolist(), rgba=[0.3, 0.45, 0.7, 0.10], group=0)
+
+    def _camera(self):
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        v = np.asarray(self.options.view, float)
+        v = v / np.linalg.norm(v)
+        fwd = -v
+        cam.lookat[:] = self.cg
+        cam.azimuth = float(np.degrees(np.arctan2(fwd[1], fwd[0])))
+        cam.elevation = float(np.degrees(np.arcsin(np.clip(fwd[2], -1, 1))))
+        # fit the wireframe and mounts (with room for the motion) in the vertical field of view
+        pts = np.vstack([self.wire.points, self.offsets])
+        radius = float(np.max(np.linalg.norm(pts, axis=1))) * (1 + 2 * self.options.exaggeration) + 0.05 * self.size
+        fovy = np.radians(self.model.vis.global_.fovy)
+        aspect = self.options.width / self.options.height
+        half = min(np.tan(fovy / 2), np.tan(fovy / 2) * aspect)
+        cam.distance = float(radius / half * 0.92)
+        return cam
+
+    # -- poses ----------------------------------------------------------------------
+    def world(self, x, local):
+        """World coordinates of body-local points under pose ``x``."""
+        r = simulate.quat_to_matrix(simulate.quat_from_rotvec(np.asarray(x[3:], float)))
+        return self.cg + np.asarray(x[:3]) + np.asarray(local) @ r.T
+
+    def _set_pose(self, x):
+        self.data.qpos[:3] = self.cg + x[:3]
+        self.data.qpos[3:7] = simulate.quat_from_rotvec(np.asarray(x[3:], float))
+        self.data.qvel[:] = 0
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def _add(self, kind, a, b, width, rgba, label=""):
+        scn = self.renderer.scene
+        if scn.ngeom >= scn.maxgeom:
+            return
+        g = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.asarray(rgba, np.float32))
+        mujoco.mjv_connector(g, kind, width, np.asarray(a, float), np.asarray(b, float))
+        g.label = label
+        scn.ngeom += 1
+
+    def _add_wire(self, x, rgba):
+        pts = self.world(x, self.wire.points)
+        for a, b in self.wire.segments:
+            self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, pts[a], pts[b], 0.005 * self.size, rgba)
+
+    def _add_mounts(self, x):
+        tips = self.world(x, self.offsets)
+        for base, tip in zip(self.base, tips):
+            self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, base, tip, 0.022 * self.size, _MOUNT_RGBA)
+            foot = base - 0.012 * self.size * (tip - base) / max(np.linalg.norm(tip - base), 1e-12)
+            self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, foot, base, 0.04 * self.size, (0.45, 0.45, 0.45, 1))
+
+    def set_banner(self, lines):
+        self._banner = _Overlay(_text_rgba(lines, self.options.width, self.options.height / 720)) if lines else None
+
+    def frame(self, x, *, ghosts=(), lines=()) -> np.ndarray:
+        """Render pose ``x``; ``ghosts`` = [(pose, rgba)], ``lines`` = [(a, b, rgba, width_factor)]."""
+        self._set_pose(np.asarray(x, float))
+        self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.vopt)
+        if self.options.draw_mounts:
+            self._add_mounts(x)
+        for pose, rgba in ghosts:
+            self._add_wire(pose, rgba)
+        for a, b, rgba, wf in lines:
+            self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, a, b, wf * self.size, rgba)
+        img = self.renderer.render()
+        if self._banner is not None:
+            img = self._banner.apply(img)
+        return img
+
+    def project(self, points) -> np.ndarray:
+        """Pixel coordinates (col, row) of world points in the last rendered frame."""
+        cams = self.renderer.scene.camera
+        pos = 0.5 * (np.array(cams[0].pos) + np.array(cams[1].pos))
+        fwd = np.array(cams[0].forward)
+        up = np.array(cams[0].up)
+        right = np.cross(fwd, up)
+        c = cams[0]
+        half_h = (c.frustum_top - c.frustum_bottom) / 2
+        half_w = half_h * self.options.width / self.options.height
+        v = np.atleast_2d(points) - pos
+        z = v @ fwd
+        xs = (v @ right) / z * c.frustum_near
+        ys = (v @ up) / z * c.frustum_near
+        col = (xs - c.frustum_center) / half_w * 0.5 * self.options.width + 0.5 * self.options.width
+        row = 0.5 * self.options.height - (ys - (c.frustum_top + c.frustum_bottom) / 2) / half_h * 0.5 * self.options.height
+        return np.column_stack([col, row])
+
+    def close(self):
+        self.renderer.close()
+
+
+class _Overlay:
+    """An RGBA image prepared for fast alpha blending onto frames (integer math,
+    only over the columns and rows where it is not transparent)."""
+
+    def __init__(self, rgba):
+        alpha = rgba[..., 3]
+        rows = np.where(alpha.max(axis=1) > 0)[0]
+        cols = np.where(alpha.max(axis=0) > 0)[0]
+        if rows.size == 0:
+            self.box = None
+            return
+        self.box = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1)
+        r0, r1, c0, c1 = self.box
+        a = alpha[r0:r1, c0:c1, None].astype(np.uint16)
+        self.inv = 255 - a
+        self.pre = rgba[r0:r1, c0:c1, :3].astype(np.uint16) * a
+
+    def apply(self, img):
+        if self.box is None:
+            return img
+        r0, r1, c0, c1 = self.box
+        r1 = min(r1, img.shape[0])
+        c1 = min(c1, img.shape[1])
+        region = img[r0:r1, c0:c1].astype(np.uint16)
+        img[r0:r1, c0:c1] = ((region * self.inv[:r1 - r0, :c1 - c0] + self.pre[:r1 - r0, :c1 - c0]) // 255).astype(np.uint8)
+        return img
+
+
+def _scale(stage: Stage, shape) -> float:
+    """Factor that makes the largest point displacement of ``shape`` = exaggeration * size."""
+    pts = np.vstack([stage.wire.points, stage.offsets])
+    disp = shape[:3] + np.cross(shape[3:], pts)
+    umax = float(np.max(np.linalg.norm(disp, axis=1)))
+    return stage.options.exaggeration * stage.size / umax
+
+
+def _mode_motion(system, sol, stage, mode, options):
+    """Per-frame analytic poses and, with ``simulated``, MuJoCo poses (both exaggerated)."""
+    shape = sol.shapes("largest")[:, mode - 1]
+    s = _scale(stage, shape)
+    tau = np.arange(options.nframes) / options.fps  # video time
+    phase = 2 * np.pi * tau / options.seconds_per_cycle
+    analytic = s * np.cos(phase)[:, None] * shape[None, :]
+    simulated = None
+    if options.simulated:
+        f = sol.frequencies_hz[mode - 1]
+        t_phys = tau / options.seconds_per_cycle / f
+        model = mjcf.build_model(system, damping=False)
+        traj = simulate.run(model, system.body.cg, (SIMULATED_AMPLITUDE * shape)[None],
+                            duration=float(t_phys[-1]) + 2 * model.opt.timestep)
+        t = np.concatenate([[0.0], traj.time])
+        xs = np.concatenate([(SIMULATED_AMPLITUDE * shape)[None], traj.x[0]])
+        sampled = np.column_stack([np.interp(t_phys, t, xs[:, i]) for i in range(6)])
+        simulated = sampled * (s / SIMULATED_AMPLITUDE)
+    return analytic, simulated, s
+
+
+class _Writer:
+    """MP4 writer (imageio-ffmpeg, libx264) fed from a background thread, so
+    that piping a frame to ffmpeg overlaps with rendering the next one."""
+
+    def __init__(self, path, options):
+        import queue
+        import threading
+
+        import imageio.v2 as imageio
+        self._w = imageio.get_writer(str(path), format="FFMPEG", fps=options.fps, codec="libx264",
+                                     pixelformat="yuv420p", macro_block_size=2, quality=None,
+                                     ffmpeg_params=["-preset", options.preset, "-crf", str(options.crf)],
+                                     ffmpeg_log_level="error")
+        self._q = queue.Queue(maxsize=4)
+        self._error = None
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while True:
+            img = self._q.get()
+            if img is None:
+                return
+            if self._error is None:
+                try:
+                    self._w.append_data(img)
+                except Exception as exc:  # re-raised in the caller's thread
+                    self._error = exc
+
+    def append_data(self, img):
+        if self._error is not None:
+            raise self._error
+        self._q.put(img)  # frames are fresh arrays (Renderer.render allocates)
+
+    def close(self):
+        self._q.put(None)
+        self._thread.join()
+        self._w.close()
+        if self._error is not None:
+            raise self._error
+
+
+def _writer(path, options):
+    return _Writer(path, options)
+
+
+def _check_mode(mode):
+    if not isinstance(mode, int) or not 1 <= mode <= 6:
+        raise OptionError(f"mode must be 1..6, got {mode!r}")
+
+
+def _banner_lines(sol, mode, options, scale):
+    extra = (f"exaggerated (largest motion {options.exaggeration * 100:g}% of engine size), "
+             f"{scale_note(sol, mode, options)}")
+    if options.simulated:
+        extra += "; orange: MuJoCo"
+    return [mode_banner(sol, mode)] + ([options.title] if options.title else []) + [extra]
+
+
+def scale_note(sol, mode, options):
+    """How much the video slows the mode down, e.g. ``"16.5x slower"``."""
+    return f"{sol.frequencies_hz[mode - 1] * options.seconds_per_cycle:.1f}x slow motion"
+
+
+def _mode_frames(stage, system, sol, mode, options):
+    analytic, simulated, s = _mode_motion(system, sol, stage, mode, options)
+    stage.set_banner(_banner_lines(sol, mode, options, s))
+    for k in range(options.nframes):
+        ghosts = [(simulated[k], _GHOST_RGBA)] if simulated is not None else []
+        yield stage.frame(analytic[k], ghosts=ghosts)
+
+
+def animate_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | None = None,
+                 options: RenderOptions = RenderOptions()) -> Path:
+    """Write one mode's MP4 (atomically). ``mode`` is 1-based."""
+    _check_mode(mode)
+    sol = solve(system)
+    stage = Stage(system, geometry, options)
+    try:
+        with atomic_path(path, suffix=".mp4") as tmp:
+            w = _writer(tmp, options)
+            try:
+                for img in _mode_frames(stage, system, sol, mode, options):
+                    w.append_data(img)
+            finally:
+                w.close()
+    finally:
+        stage.close()
+    return Path(path)
+
+
+def animate_all(system: EngineSystem, outdir, *, geometry: Geometry | None = None,
+                options: RenderOptions = RenderOptions(), combined: bool = True) -> list:
+    """Write ``mode1.mp4`` .. ``mode6.mp4`` and (``combined``) ``all-modes.mp4``,
+    the six one after the other, each labelled. Returns the paths."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    sol = solve(system)
+    stage = Stage(system, geometry, options)
+    paths = []
+    try:
+        all_ctx = atomic_path(outdir / "all-modes.mp4", suffix=".mp4") if combined else None
+        all_tmp = all_ctx.__enter__() if all_ctx else None
+        all_w = _writer(all_tmp, options) if all_ctx else None
+        try:
+            for mode in range(1, 7):
+                with atomic_path(outdir / f"mode{mode}.mp4", suffix=".mp4") as tmp:
+                    w = _writer(tmp, options)
+                    try:
+                        for img in _mode_frames(stage, system, sol, mode, options):
+                            w.append_data(img)
+                            if all_w is not None:
+                                all_w.append_data(img)
+                    finally:
+                        w.close()
+                paths.append(outdir / f"mode{mode}.mp4")
+        except BaseException as exc:
+            if all_w is not None:
+                all_w.close()
+                all_ctx.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        if all_w is not None:
+            all_w.close()
+            all_ctx.__exit__(None, None, None)
+            paths.append(outdir / "all-modes.mp4")
+    finally:
+        stage.close()
+    return paths
+
+
+def _save_png(img, path, labels=()):
+    """PNG with optional text labels [(col, row, text, rgba)] drawn by matplotlib."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    import matplotlib.patheffects as pe
+    h, w = img.shape[:2]
+    fig = Figure(figsize=(w / 100, h / 100), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes([0, 0, 1, 1])
+    ax.imshow(img)
+    ax.set_axis_off()
+    for col, row, text, rgba in labels:
+        ax.text(col, row, text, color=rgba[:3], fontsize=max(7, 13 * h / 720), fontweight="bold",
+                path_effects=[pe.withStroke(linewidth=3, foreground="white")])
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    return Path(path)
+
+
+def picture_axes(system: EngineSystem, path, *, geometry: Geometry | None = None,
+                 options: RenderOptions = RenderOptions(), axes: bool = True) -> Path:
+    """Still of the engine at rest with the elastic axes (at the center of
+    elasticity) and the torque roll axis drawn as labelled lines."""
+    sol = solve(system)
+    stage = Stage(system, geometry, options)
+    try:
+        lines, labels = [], []
+        if axes:
+            center = stage.cg + sol.elastic.point
+            half = 0.55 * stage.size
+            for i, (axis, rgba) in enumerate(zip(sol.elastic.axes, _AXIS_RGBA)):
+                lines.append((center - half * axis, center + half * axis, rgba, 0.006))
+            tra = sol.torque_axis
+            lines.append((stage.cg - 0.8 * stage.size * tra, stage.cg + 0.8 * stage.size * tra, _TORQUE_RGBA, 0.008))
+        banner = [options.title or (system.title or "engine"),
+                  "elastic axes E1 E2 E3 at the center of elasticity, torque roll axis TRA through the C.G."
+                  if axes else "rest pose"]
+        stage.set_banner(banner)
+        img = stage.frame(np.zeros(6), lines=lines)
+        if axes:
+            center = stage.cg + sol.elastic.point
+            ends = [center + 0.58 * stage.size * a for a in sol.elastic.axes] + [stage.cg + 0.84 * stage.size * sol.torque_axis]
+            px = stage.project(np.array(ends + [center]))
+            names = ["E1", "E2", "E3", "TRA", "CE"]
+            colors = list(_AXIS_RGBA) + [_TORQUE_RGBA, (0.1, 0.1, 0.1, 1)]
+            labels = [(c, r, n, rgba) for (c, r), n, rgba in zip(px, names, colors)]
+        return _save_png(img, path, labels)
+    finally:
+        stage.close()
+
+
+def picture_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | None = None,
+                 options: RenderOptions = RenderOptions()) -> Path:
+    """Still of a mode: its two extreme poses (translucent) over the rest pose."""
+    _check_mode(mode)
+    sol = solve(system)
+    stage = Stage(system, geometry, options)
+    try:
+        shape = sol.shapes("largest")[:, mode - 1]
+        s = _scale(stage, shape)
+        stage.set_banner([mode_banner(sol, mode)] + ([options.title] if options.title else [])
+                         + ["rest pose with the two extreme poses (red +, blue -), largest point motion "
+                            f"{options.exaggeration * 100:g}% of the engine size"])
+        img = stage.frame(np.zeros(6), ghosts=[(s * shape, _MODE_GHOST_RGBA[0]), (-s * shape, _MODE_GHOST_RGBA[1])])
+        return _save_png(img, path)
+    finally:
+        stage.close()

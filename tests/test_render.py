@@ -1,0 +1,169 @@
+"""Offscreen pictures and MP4 animations (EGL in-process; EGL and OSMesa in subprocesses)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+import engsim
+from engsim import gl, render
+from engsim.cli import main
+from engsim.errors import OptionError
+from engsim.io import read_geoeng
+
+SMALL = dict(width=320, height=240, fps=20)
+
+
+@pytest.fixture(scope="module")
+def geometry():
+    return read_geoeng(engsim.example_path("v6-diesel", "geometry"))
+
+
+def frame_distance(frames):
+    ref = frames[0].astype(np.float32)
+    return np.array([np.abs(f.astype(np.float32) - ref).mean() for f in frames])
+
+
+def test_mode_video_decodes_with_requested_format_and_is_periodic(v6, geometry, tmp_path):
+    opts = render.RenderOptions(cycles=3, **SMALL)
+    path = render.animate_mode(v6, 6, tmp_path / "mode6.mp4", geometry=geometry, options=opts)
+    frames = iio.imread(path)
+    meta = iio.immeta(path)
+    assert frames.shape == (60, 240, 320, 3)
+    assert meta["fps"] == 20 and meta["codec"] == "h264"
+    assert frames.std() > 20  # not blank
+    d = frame_distance(frames)
+    # one cycle per second of video: frames 20 and 40 repeat frame 0; half-cycles differ most
+    assert d[20] < 0.2 * d.max() and d[40] < 0.2 * d.max()  # (H.264 noise: ~0.1)
+    assert d[10] > 0.5 * d.max() and d[30] > 0.5 * d.max()
+    minima = [k for k in range(1, 59) if d[k] < d[k - 1] and d[k] <= d[k + 1] and d[k] < 0.25 * d.max()]
+    assert len(minima) == 2  # three cycles: back to the start at 20 and 40 (and 60, past the end)
+    assert [p.name for p in tmp_path.iterdir()] == ["mode6.mp4"]  # no temp file left
+
+
+def test_all_modes_and_combined(v6, geometry, tmp_path):
+    opts = render.RenderOptions(cycles=1, width=160, height=120, fps=10)
+    paths = render.animate_all(v6, tmp_path, geometry=geometry, options=opts)
+    assert sorted(p.name for p in paths) == sorted([f"mode{i}.mp4" for i in range(1, 7)] + ["all-modes.mp4"])
+    assert iio.imread(tmp_path / "all-modes.mp4").shape[0] == 60
+    first = iio.imread(tmp_path / "mode1.mp4")
+    assert first.shape == (10, 120, 160, 3)
+
+
+def test_banner_names_dominant_dof(v6_solution):
+    assert render.mode_banner(v6_solution, 6) == "Mode 6 - 16.46 Hz - THETAX 39%"
+    assert render.mode_banner(v6_solution, 3).startswith("Mode 3 - 7.48 Hz - Z 98%")
+
+
+def test_simulated_motion_coincides_with_analytic(v6, geometry):
+    opts = render.RenderOptions(simulated=True, cycles=2, **SMALL)
+    stage = render.Stage(v6, geometry, opts)
+    try:
+        sol = engsim.solve(v6)
+        for mode in (1, 6):
+            analytic, simulated, s = render._mode_motion(v6, sol, stage, mode, opts)
+            amp = np.abs(analytic).max()
+            # the MuJoCo run, linearly interpolated between its 1 ms steps
+            # (error (omega h)^2 / 8), is the analytic motion up to the
+            # nonlinear leakage of a 0.1 mm/mrad run (< 1e-3, see verify)
+            wh = 2 * np.pi * sol.frequencies_hz[mode - 1] * 1e-3
+            tol = amp * (wh ** 2 / 8 + 1e-3)
+            assert np.abs(simulated - analytic).max() < tol
+    finally:
+        stage.close()
+
+
+def test_axes_picture_differs_from_plain_where_axes_are(v6, geometry, tmp_path):
+    opts = render.RenderOptions(**SMALL)
+    a = iio.imread(render.picture_axes(v6, tmp_path / "axes.png", geometry=geometry, options=opts))
+    b = iio.imread(render.picture_axes(v6, tmp_path / "plain.png", geometry=geometry, options=opts, axes=False))
+    assert a.shape[:2] == (240, 320)
+    changed = np.abs(a[..., :3].astype(int) - b[..., :3]).sum(-1) > 60
+    assert changed[60:].mean() > 0.01  # the axes and labels cover part of the picture below the banner
+    # the torque roll axis is magenta: its pixels appear only with --axes
+    magenta = (a[..., 0] > 150) & (a[..., 1] < 80) & (a[..., 2] > 150)
+    magenta_plain = (b[..., 0] > 150) & (b[..., 1] < 80) & (b[..., 2] > 150)
+    assert magenta.sum() > 50 and magenta_plain.sum() == 0
+
+
+def test_mode_picture(v6, geometry, tmp_path):
+    img = iio.imread(render.picture_mode(v6, 2, tmp_path / "m2.png", geometry=geometry,
+                                         options=render.RenderOptions(**SMALL)))
+    red = (img[..., 0] > 150) & (img[..., 1] < 110) & (img[..., 2] < 110)
+    assert red.sum() > 50  # the + extreme pose
+
+
+def test_failed_render_leaves_no_file(v6, geometry, tmp_path, monkeypatch):
+    calls = {"n": 0}
+    original = render.Stage.frame
+
+    def failing(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] > 5:
+            raise RuntimeError("crash in the middle")
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(render.Stage, "frame", failing)
+    with pytest.raises(RuntimeError):
+        render.animate_mode(v6, 1, tmp_path / "m.mp4", geometry=geometry, options=render.RenderOptions(**SMALL))
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kw, pattern", [
+    (dict(width=321), "even number of pixels"), (dict(fps=0), "fps"), (dict(cycles=-1), "cycles"),
+    (dict(view=(0, 0, 0)), "not all zero"), (dict(exaggeration=0), "exaggeration")])
+def test_bad_render_options(kw, pattern):
+    with pytest.raises(OptionError, match=pattern):
+        render.RenderOptions(**kw)
+
+
+def test_cli_usage_errors(capsys, tmp_path):
+    assert main(["picture", "--example", "v6-diesel", "-o", str(tmp_path / "x.png")]) == 2
+    assert "give either --axes or --mode N" in capsys.readouterr().err
+    assert main(["animate", "--example", "v6-diesel", "--mode", "9", "-o", str(tmp_path / "x.mp4")]) == 2
+    assert "--mode: expected 1..6 or all" in capsys.readouterr().err
+    assert main(["animate", "--example", "v6-diesel", "--mode", "1", "--resolution", "big", "-o", "x.mp4"]) == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_select_gl_refuses_a_switch_after_import():
+    import mujoco  # noqa: F401 - already imported with MUJOCO_GL=egl by conftest
+    assert gl.select_gl("auto") == os.environ["MUJOCO_GL"]
+    other = "osmesa" if os.environ["MUJOCO_GL"] == "egl" else "egl"
+    with pytest.raises(gl.GLError, match="imported before the GL backend was chosen"):
+        gl.select_gl(other)
+
+
+def test_no_backend_error_names_packages(monkeypatch):
+    monkeypatch.setattr(gl, "_probe", lambda b: (False, "cannot open display"))
+    monkeypatch.setattr(gl, "_chosen", None)
+    monkeypatch.delitem(sys.modules, "mujoco")
+    try:
+        with pytest.raises(gl.GLError, match="apt-get install libegl1 .* apt-get install libosmesa6"):
+            gl.select_gl("auto")
+    finally:
+        import mujoco
+        sys.modules["mujoco"] = mujoco
+
+
+@pytest.mark.parametrize("backend", gl.GL_BACKENDS)
+def test_cli_backends_in_subprocess(backend, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    out = tmp_path / "m.mp4"
+    cmd = [sys.executable, "-m", "engsim", "animate", "--example", "v6-diesel", "--mode", "1", "-o", str(out),
+           "--gl", backend, "--resolution", "160x120", "--fps", "10", "--cycles", "1"]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    frames = iio.imread(out)
+    assert frames.shape == (10, 120, 160, 3) and frames.std() > 10
+    png = tmp_path / "a.png"
+    res = subprocess.run([sys.executable, "-m", "engsim", "picture", "--example", "v6-diesel", "--axes", "-o", str(png),
+                          "--gl", backend, "--resolution", "320x240"], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert iio.imread(png).shape[:2] == (240, 320)
