@@ -117,8 +117,13 @@ class Trajectory:
     v: np.ndarray
 
 
-def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: int | None = None) -> Trajectory:
-    """Free runs from analytic initial conditions with ``mujoco.rollout``.
+def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: int | None = None,
+        wrench=None) -> Trajectory:
+    """Runs from analytic initial conditions with ``mujoco.rollout``.
+
+    ``wrench`` (nbatch, nstep, 6), optional: force (N) and torque (N*m) in world
+    axes applied at the engine's C.G. during each step (``xfrc_applied``); free
+    runs without it.
 
     Raises
     ------
@@ -130,7 +135,15 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
     nstep = int(round(duration / model.opt.timestep))
     threads = threads or os.cpu_count() or 1
     datas = [mujoco.MjData(model) for _ in range(min(threads, len(init)))]
-    state, _ = _rollout.rollout(model, datas, init, nstep=nstep)
+    if wrench is None:
+        state, _ = _rollout.rollout(model, datas, init, nstep=nstep)
+    else:
+        wrench = np.asarray(wrench, float)
+        control = np.zeros((len(init), nstep, 6 * model.nbody))
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "engine")
+        control[:, :, 6 * body:6 * body + 6] = wrench[:, :nstep]
+        state, _ = _rollout.rollout(model, datas, init, control, control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED,
+                                    nstep=nstep)
     _check_finite(model, state, init)
     t0, iq, iv = _layout(model)
     state = state[:, decimate - 1::decimate]

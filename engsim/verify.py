@@ -24,7 +24,7 @@ import numpy as np
 import mujoco
 
 from . import identify, linear, mjcf, properties, simulate
-from .errors import SimulationError
+from .errors import OptionError, SimulationError
 from .model import EngineSystem, Mount
 from .solution import DEFAULT_STATIC_RATIO, solve
 
@@ -131,6 +131,7 @@ class VerifyResult:
     linearity: dict
     backend_model_error: dict
     passed: bool
+    frf: dict = field(default_factory=dict)
     failures: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -140,6 +141,7 @@ class VerifyResult:
             "modes": [vars(m) for m in self.modes],
             "linearized": self.linear, "blind": self.blind, "static": self.static, "damping": self.damping,
             "linearity_limit": self.linearity, "backend_model_error": self.backend_model_error,
+            **({"frf": self.frf} if self.frf else {}),
         }
 
     def format_table(self) -> str:
@@ -178,6 +180,13 @@ class VerifyResult:
             o += ["", f"backend model error ({self.mounts} vs the real analytic model): frequency shifts "
                       + ", ".join(f"{v * 100:+.2f}%" for v in b["frequency_rel_shift"])
                       + f"; K rel err {b['stiffness_rel_error']:.2e}"]
+        if self.frf:
+            o += ["", f"forced response ({self.frf['excitation']}, viscous damping, around mode {self.frf['resonance_mode']}):",
+                  f"  {'Hz':>8} {'DOF':>7} {'analytic':>11} {'MuJoCo':>11} {'amp err':>9} {'phase err':>10}"]
+            for r in self.frf["points"]:
+                o.append(f"  {r['frequency_hz']:8.3f} {r['dof']:>7} {r['analytic_amplitude']:11.4e} "
+                         f"{r['mujoco_amplitude']:11.4e} {r['amplitude_rel_error']:9.1e} {r['phase_error_deg']:9.3f}d "
+                         f"{'pass' if r['passed'] else 'FAIL'}")
         o += ["", "PASSED" if self.passed else "FAILED: " + "; ".join(self.failures)]
         return "\n".join(o) + "\n"
 
@@ -198,7 +207,8 @@ def _check_timestep(omega_max, timestep, integrator):
 def verify(system: EngineSystem, *, mounts: str = "tendon", rtol: float = 1e-3,
            timestep: float = mjcf.DEFAULT_TIMESTEP, integrator: str = mjcf.DEFAULT_INTEGRATOR,
            amplitude: float = DEFAULT_AMPLITUDE, duration: float = 2.0, ratio: float = DEFAULT_STATIC_RATIO,
-           seed: int = 0, threads: int | None = None, geometry=None) -> VerifyResult:
+           seed: int = 0, threads: int | None = None, geometry=None, frf: bool = False,
+           frf_excitation: str = "torque:y") -> VerifyResult:
     """Run all checks; see the module docstring.
 
     Parameters
@@ -310,6 +320,15 @@ def verify(system: EngineSystem, *, mounts: str = "tendon", rtol: float = 1e-3,
     if not damping["passed"]:
         failures.append("damping")
 
+    frf_result = {}
+    if frf:
+        if mounts != "tendon":
+            raise OptionError("the forced-response check runs on the tendon backend; drop --mounts weld")
+        frf_result = frf_check(system, excitation=frf_excitation, timestep=timestep, integrator=integrator,
+                               threads=threads)
+        if not frf_result["passed"]:
+            failures.append("forced response")
+
     backend = {}
     if mounts != "tendon":
         backend = {"frequency_rel_shift": (freqs / truth.frequencies_hz - 1).tolist(),
@@ -317,7 +336,69 @@ def verify(system: EngineSystem, *, mounts: str = "tendon", rtol: float = 1e-3,
                    "note": "the weld backend makes each mount isotropic (mean rate); checks use that reference"}
     return VerifyResult(mounts=mounts, integrator=integrator, timestep=timestep, rtol=rtol, modes=modes, linear=lin,
                         blind=blind, static=static, damping=damping, linearity={"modes": lin_modes},
-                        backend_model_error=backend, passed=not failures, failures=failures)
+                        backend_model_error=backend, frf=frf_result, passed=not failures, failures=failures)
+
+
+#: Forced-response check: amplitude within 1 percent, phase within 2 degrees.
+FRF_AMPLITUDE_RTOL = 1e-2
+FRF_PHASE_TOL_DEG = 2.0
+
+
+def frf_check(system: EngineSystem, *, excitation: str = "torque:y", timestep: float = mjcf.DEFAULT_TIMESTEP,
+              integrator: str = mjcf.DEFAULT_INTEGRATOR, amplitude: float = DEFAULT_AMPLITUDE,
+              cycles: int = 8, threads: int | None = None) -> dict:
+    """Harmonic forced MuJoCo runs (tendon backend, viscous damping only) vs the analytic FRF.
+
+    At 0.7, 1.0 and 1.4 times the damped frequency of the mode that dominates
+    the response to ``excitation``, the load ``A F cos(w t)`` is applied through
+    ``xfrc_applied`` (sampled at each step's midpoint, which keeps the
+    zero-order hold second-order accurate). Runs start on the analytic steady
+    state; the complex amplitude of every DOF at ``w`` is fitted together with
+    the six damped free modes (any transient), and the dominant DOF's
+    amplitude and phase are compared with the analytic ones.
+    """
+    from . import frf as frf_mod
+    exc = frf_mod.parse_excitation(excitation, system)
+    m, c, k = linear.mass_matrix(system), linear.viscous_damping_matrix(system), linear.stiffness_matrix(system)
+    cm = linear.complex_modes(m, c, k)
+    _check_timestep(float(np.abs(cm.eigenvalues).max()), timestep, integrator)
+    peaks = frf_mod.frequency_response(system, exc, cm.damped_frequencies_hz, damping="viscous").cg
+    mode = int(np.argmax(np.abs(peaks).max(axis=1)))
+    f_r = float(cm.damped_frequencies_hz[mode])
+    freqs = np.array([0.7 * f_r, f_r, 1.4 * f_r])
+    resp = frf_mod.frequency_response(system, exc, freqs, damping="viscous").cg  # (3, 6)
+    scale = amplitude / np.abs(resp).max(axis=1)  # load amplitudes: largest DOF = amplitude
+    model = mjcf.build_model(system, damping=True, timestep=timestep, integrator=integrator)
+    omega = 2 * np.pi * freqs
+    duration = cycles / freqs.min()
+    nstep = int(round(duration / timestep))
+    t_mid = (np.arange(nstep) + 0.5) * timestep
+    wrench = scale[:, None, None] * np.cos(omega[:, None] * t_mid[None, :])[..., None] * exc.vector[None, None, :]
+    x0 = (scale[:, None] * resp).real
+    v0 = (scale[:, None] * 1j * omega[:, None] * resp).real
+    traj = simulate.run(model, system.body.cg, x0, v0, duration=nstep * timestep, threads=threads, wrench=wrench)
+    rows = []
+    for i in range(3):
+        t = traj.time
+        cols = [np.cos(omega[i] * t), np.sin(omega[i] * t)]
+        for lam in cm.eigenvalues:
+            e = np.exp(lam.real * t)
+            cols += [e * np.cos(lam.imag * t), e * np.sin(lam.imag * t)]
+        basis = np.column_stack(cols)
+        coef, *_ = np.linalg.lstsq(basis, traj.x[i], rcond=None)
+        y = coef[0] - 1j * coef[1]  # x = Re(Y e^{iwt})
+        expected = scale[i] * resp[i]
+        j = int(np.argmax(np.abs(expected)))
+        amp_err = float(abs(y[j]) / abs(expected[j]) - 1)
+        ph_err = float(np.degrees(np.angle(y[j] / expected[j])))
+        rows.append({"frequency_hz": float(freqs[i]), "dof": ("X", "Y", "Z", "THETAX", "THETAY", "THETAZ")[j],
+                     "analytic_amplitude": float(abs(expected[j])), "mujoco_amplitude": float(abs(y[j])),
+                     "amplitude_rel_error": amp_err,
+                     "analytic_phase_deg": float(np.degrees(np.angle(expected[j]))),
+                     "mujoco_phase_deg": float(np.degrees(np.angle(y[j]))), "phase_error_deg": ph_err,
+                     "passed": bool(abs(amp_err) <= FRF_AMPLITUDE_RTOL and abs(ph_err) <= FRF_PHASE_TOL_DEG)})
+    return {"excitation": exc.label, "resonance_mode": mode + 1, "points": rows,
+            "passed": all(r["passed"] for r in rows)}
 
 
 def _amp_units(a, shape):
