@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -310,6 +311,54 @@ def _cmd_frf(args) -> int:
     return 0
 
 
+def _cmd_batch(args) -> int:
+    import glob
+    from . import batch
+    from .study import read_study
+    files = []
+    for pattern in args.inputs or []:
+        matches = sorted(glob.glob(pattern, recursive=True))
+        if not matches and not any(c in pattern for c in "*?["):
+            matches = [pattern]  # a plain name that does not exist: recorded as a failed case
+        if not matches:
+            raise _UsageError(f"no file matches {pattern!r}")
+        files += matches
+    studies = [read_study(p) for p in args.study or []]
+    if not files and not studies:
+        raise _UsageError("nothing to run: give input files/globs and/or --study FILE")
+    if args.animate:
+        from .gl import select_gl
+        select_gl(args.gl)
+    executor = batch.make_executor(args.scheduler, args.workers)
+    last = [0.0]
+
+    def progress(done, failed, total, rate):
+        now = time.perf_counter()
+        if now - last[0] > 0.2 or done == total:
+            last[0] = now
+            sys.stderr.write(f"\r[{done}/{total}] failed {failed}  {rate:.1f} cases/s ")
+            sys.stderr.flush()
+
+    try:
+        summary = batch.run_batch(args.output, files=files, studies=studies, verify=args.verify, animate=args.animate,
+                                  mounts=args.mounts, ratio=args.ratio, rtol=args.rtol, executor=executor,
+                                  resume=args.resume, progress=progress)
+    finally:
+        executor.close()
+    sys.stderr.write("\n")
+    o = [f"batch: {summary.total} cases, {summary.done} run, {summary.skipped} already done, {summary.failed} failed, "
+         f"{summary.seconds:.1f} s -> {args.output}/results.jsonl, summary.csv, summary.json", ""]
+    if summary.stats:
+        o.append(f"{'mode':>6} {'min Hz':>9} {'p5':>9} {'median':>9} {'p95':>9} {'max Hz':>9}")
+        for name, st in summary.stats.items():
+            o.append(f"{name[4:-3]:>6} {st['min']:9.3f} {st['p5']:9.3f} {st['median']:9.3f} {st['p95']:9.3f} {st['max']:9.3f}")
+    for name, share in summary.targets.items():
+        val = share["all_modes"] if isinstance(share, dict) else share
+        o.append(f"target {name}: {val * 100:.1f} % of cases")
+    sys.stdout.write("\n".join(o) + "\n")
+    return 1 if summary.failed else 0
+
+
 def _add_sim_options(p):
     from .simdefaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
     p.add_argument("--mounts", choices=MOUNT_BACKENDS, default="tendon",
@@ -385,6 +434,21 @@ def _build_parser():
     p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100)")
     p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
     p.set_defaults(func=_cmd_frf)
+
+    p = sub.add_parser("batch", help="many inputs and design studies, locally or on a Dask cluster (exit 1 if a case failed)")
+    p.add_argument("inputs", nargs="*", help="input files or globs (legacy and TOML mixed)")
+    p.add_argument("--study", action="append", help="design-study TOML file (DOE / Monte Carlo); repeatable")
+    p.add_argument("-o", "--output", required=True, help="results folder")
+    p.add_argument("--verify", action="store_true", help="also run the MuJoCo cross-validation per case")
+    p.add_argument("--animate", action="store_true", help="also write the mode videos per case")
+    p.add_argument("--mounts", choices=("tendon", "weld"), default="tendon")
+    p.add_argument("--rtol", type=float, default=1e-3)
+    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO)
+    p.add_argument("--resume", action="store_true", help="skip the cases already in results.jsonl")
+    p.add_argument("--scheduler", help="tcp://HOST:8786 (a Dask scheduler) or local:N (a local Dask cluster)")
+    p.add_argument("--workers", type=int, help="local process pool size (default: all cores)")
+    p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="GL backend for --animate")
+    p.set_defaults(func=_cmd_batch)
 
     p = sub.add_parser("animate", help="MP4 animation of a mode (or all six), rendered offscreen")
     _add_input(p)

@@ -51,7 +51,7 @@ import numpy as np
 
 import mujoco
 
-from . import linear, properties
+from . import properties
 from .errors import ModelError
 from .io.geoeng import Geometry, box_geometry
 from .model import EngineSystem

@@ -33,7 +33,7 @@ from . import mjcf, simulate
 from .errors import OptionError
 from .io._atomic import atomic_path
 from .io.geoeng import Geometry
-from .model import DOF_NAMES, EngineSystem
+from .model import EngineSystem
 from .solution import Solution, solve
 
 __all__ = ["RenderOptions", "Stage", "animate_mode", "animate_all", "picture_axes", "picture_mode",

@@ -1,0 +1,468 @@
+"""Batch runs: many cases (input files, design studies), on one machine or a Dask cluster.
+
+The batch is written once against :class:`Executor`; :class:`LocalExecutor`
+(a process pool, or in-process with one worker) and :class:`DaskExecutor`
+(``dask.distributed``, optional extra) are its two implementations.
+
+Results stream to ``results.jsonl`` (one whole JSON line per case, appended
+and flushed as each finishes, fsync'ed at the end) keyed by a hash of the
+case's content and options, so ``resume=True`` skips what is done and a
+killed batch loses nothing but the cases in flight.  Analytic-only studies
+skip the executor: their cases are assembled and solved in numpy batches.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import linear
+from .model import DOF_NAMES
+from .properties import kinetic_energy_percent
+from .solution import DEFAULT_STATIC_RATIO
+
+__all__ = ["CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
+           "ResultsFile", "analytic_arrays", "file_tasks", "study_tasks", "run_batch", "summarize",
+           "BatchSummary", "ANALYTIC_CHUNK"]
+
+#: Cases per numpy batch in analytic-only studies (memory ~ 10 kB per case).
+ANALYTIC_CHUNK = 20_000
+
+
+@dataclass(frozen=True)
+class CaseTask:
+    """One case: where it comes from and what to run. ``system`` or ``path``."""
+
+    key: str
+    source: str
+    label: str
+    options: dict
+    system: object = None
+    path: str | None = None
+
+
+def _options_digest(options: dict) -> bytes:
+    return hashlib.sha256(json.dumps(options, sort_keys=True).encode()).digest()
+
+
+def _key(content: bytes, options: dict, digest: bytes | None = None) -> str:
+    h = hashlib.sha256(content)
+    h.update(digest or _options_digest(options))
+    return h.hexdigest()[:24]
+
+
+def _study_keys(study, options) -> list:
+    rows = study.arrays.content()
+    prefix = study.digest.encode()
+    od = _options_digest(options)
+    return [_key(prefix + row.tobytes(), options, od) for row in rows]
+
+
+def _summary_fields(freq, ke, static_cg):
+    dom = np.argmax(ke, axis=-1)
+    return {"frequencies_hz": [float(f) for f in freq],
+            "dominant_dof": [DOF_NAMES[j] for j in dom],
+            "dominant_ke_percent": [float(ke[i, j]) for i, j in enumerate(dom)],
+            "static_cg": [float(v) for v in static_cg]}
+
+
+def run_case(task: CaseTask) -> dict:
+    """Run one case; never raises: failures are returned with their error."""
+    t0 = time.perf_counter()
+    rec = {"key": task.key, "source": task.source, "label": task.label, "options": task.options}
+    try:
+        from .io import read_input
+        from .solution import solve
+        system = task.system if task.system is not None else read_input(task.path)
+        sol = solve(system, ratio=task.options.get("ratio", DEFAULT_STATIC_RATIO))
+        rec.update(_summary_fields(sol.frequencies_hz, sol.kinetic_energy_percent, sol.static.cg))
+        if task.options.get("verify"):
+            from .verify import verify
+            res = verify(system, mounts=task.options.get("mounts", "tendon"), rtol=task.options.get("rtol", 1e-3),
+                         threads=1)
+            rec["verify"] = {"passed": res.passed, "failures": res.failures,
+                             "max_rel_error": max(abs(m.rel_error) for m in res.modes),
+                             "max_blind_rel_error": max(abs(m.blind_rel_error) for m in res.modes),
+                             "min_mac": min(m.mac for m in res.modes),
+                             "static_rel_error": max(res.static["translation_rel_error"], res.static["rotation_rel_error"]),
+                             "damping_rel_error": max(res.damping["rel_error"])}
+        if task.options.get("animate"):
+            from . import render
+            outdir = Path(task.options["outdir"]) / "videos" / task.key
+            render.animate_all(system, outdir, options=render.RenderOptions(width=640, height=360, fps=24, cycles=2),
+                               combined=False)
+            rec["videos"] = str(outdir)
+        rec["status"] = "ok"
+    except Exception as exc:  # a failing case is a result, not the end of the batch
+        rec["status"] = "failed"
+        rec["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    rec["seconds"] = time.perf_counter() - t0
+    return rec
+
+
+class Executor:
+    """Runs ``fn`` over items; yields results as they complete (any order)."""
+
+    workers: int = 1
+
+    def map_unordered(self, fn, items):
+        raise NotImplementedError
+
+    def close(self):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+class LocalExecutor(Executor):
+    """A local process pool with ``workers`` processes (default: all cores); one worker runs in-process."""
+
+    def __init__(self, workers: int | None = None):
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self._pool = None
+        if self.workers > 1:
+            import concurrent.futures
+            import multiprocessing
+            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("fork"))
+
+    def map_unordered(self, fn, items):
+        if self._pool is None:
+            for item in items:
+                yield fn(item)
+            return
+        import concurrent.futures
+        pending = set()
+        it = iter(items)
+        for item in it:  # keep the pool busy without submitting everything at once
+            pending.add(self._pool.submit(fn, item))
+            if len(pending) >= 4 * self.workers:
+                done, pending = concurrent.futures.wait(pending, return_when=concurrent.futures.FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
+        for f in concurrent.futures.as_completed(pending):
+            yield f.result()
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor(Executor):
+    """``dask.distributed``: ``tcp://HOST:PORT`` connects to a scheduler,
+    ``local:N`` starts a LocalCluster of N single-threaded worker processes."""
+
+    def __init__(self, scheduler: str):
+        try:
+            import distributed
+        except ImportError:
+            from .errors import OptionError
+            raise OptionError("--scheduler needs dask.distributed: pip install 'engsim[dask]'") from None
+        self._cluster = None
+        if scheduler.startswith("local:"):
+            n = int(scheduler.split(":", 1)[1])
+            self._cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                     dashboard_address=None, silence_logs=40)
+            self.client = distributed.Client(self._cluster)
+        else:
+            self.client = distributed.Client(scheduler, timeout=30)
+        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        self._distributed = distributed
+
+    def map_unordered(self, fn, items):
+        futures = [self.client.submit(fn, item, pure=False) for item in items]
+        for fut in self._distributed.as_completed(futures):
+            yield fut.result()
+
+    def close(self):
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(scheduler: str | None = None, workers: int | None = None) -> Executor:
+    """``None`` -> local pool; ``tcp://...`` or ``local:N`` -> Dask."""
+    if scheduler:
+        if not (scheduler.startswith("tcp://") or scheduler.startswith("local:")):
+            from .errors import OptionError
+            raise OptionError(f"--scheduler: expected tcp://HOST:PORT or local:N, got {scheduler!r}")
+        return DaskExecutor(scheduler)
+    return LocalExecutor(workers)
+
+
+class ResultsFile:
+    """``results.jsonl``: whole lines appended and flushed; keys of the cases done."""
+
+    def __init__(self, path, *, resume: bool):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.records = {}
+        if resume and self.path.exists():
+            with open(self.path, "rb") as fh:
+                data = fh.read()
+            good = 0
+            for line in data.splitlines(keepends=True):
+                if not line.endswith(b"\n"):
+                    break  # a line cut by a crash: dropped, the case runs again
+                try:
+                    rec = json.loads(line)
+                except ValueError:
+                    break
+                self.records[rec["key"]] = rec
+                good += len(line)
+            if good != len(data):
+                with open(self.path, "r+b") as fh:
+                    fh.truncate(good)
+        elif self.path.exists():
+            self.path.unlink()
+        self._fh = open(self.path, "ab")
+
+    def done(self, key) -> bool:
+        return key in self.records
+
+    def append(self, rec: dict):
+        self.append_line(rec, json.dumps(rec))
+
+    def append_line(self, rec: dict, line: str):
+        """Append the JSON text ``line`` of ``rec`` as one whole line, flushed."""
+        self.append_lines([rec], [line])
+
+    def append_lines(self, recs, lines):
+        """Append whole lines in one write, then flush (a chunk of finished cases)."""
+        self._fh.write(("\n".join(lines) + "\n").encode())
+        self._fh.flush()
+        for rec in recs:
+            self.records[rec["key"]] = rec
+
+    def close(self):
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+
+
+def analytic_arrays(arrays, *, ratio: float = DEFAULT_STATIC_RATIO, gravity: float = 9.8):
+    """Vectorized solve of many variants: frequencies (N, 6), KE percent (N, 6, 6), static C.G. (N, 6)."""
+    n = len(arrays)
+    offsets = arrays.positions - arrays.cg
+    k = linear.batch_stiffness(offsets, arrays.rates, arrays.angles)
+    m = np.zeros((n, 6, 6))
+    m[:, 0, 0] = m[:, 1, 1] = m[:, 2, 2] = arrays.mass
+    m[:, 3:, 3:] = arrays.inertia
+    freq, vec = linear.batch_modes(m, k)
+    ke = kinetic_energy_percent(m, vec)
+    load = np.zeros((n, 6, 1))
+    load[:, 2, 0] = -arrays.mass * gravity
+    static = np.linalg.solve(k / ratio, load)[..., 0]
+    return freq, ke, static
+
+
+def file_tasks(paths, options) -> list:
+    tasks = []
+    for p in paths:
+        p = Path(p)
+        try:
+            content = p.read_bytes()
+        except OSError:
+            content = b""
+        tasks.append(CaseTask(key=_key(p.name.encode() + b"\0" + content, options), source=str(p), label=p.name,
+                              options=options, path=str(p)))
+    return tasks
+
+
+def study_tasks(study, options) -> list:
+    from .study import system_from_arrays
+    out = []
+    for i, key in enumerate(_study_keys(study, options)):
+        out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options,
+                            system=system_from_arrays(study.base, study.arrays, i)))
+    return out
+
+
+@dataclass
+class BatchSummary:
+    total: int
+    done: int
+    failed: int
+    skipped: int
+    seconds: float
+    stats: dict = field(default_factory=dict)
+    targets: dict = field(default_factory=dict)
+
+
+def _analytic_study(study, keys, options, results, progress, t0, counters):
+    arrays = study.arrays
+    todo = np.array([i for i, key in enumerate(keys) if not results.done(key)], dtype=int)
+    counters["skipped"] += len(arrays) - len(todo)
+    ratio = options.get("ratio", DEFAULT_STATIC_RATIO)
+    head_opts = json.dumps(options, sort_keys=True)
+    src = json.dumps(study.path)
+    for start in range(0, len(todo), ANALYTIC_CHUNK):
+        idx = todo[start:start + ANALYTIC_CHUNK]
+        sub = arrays.take(idx)
+        freq, ke, static = analytic_arrays(sub, ratio=ratio, gravity=study.base.gravity)
+        dom = np.argmax(ke, axis=-1)
+        dom_ke = np.take_along_axis(ke, dom[..., None], axis=-1)[..., 0]
+        ok = np.all(np.isfinite(freq), axis=1) & (freq[:, 0] > 0)
+        # records formatted directly (str of a float list is its JSON): ~5x faster than json.dumps
+        recs, lines = [], []
+        freq_l, dke_l, st_l = freq.tolist(), dom_ke.tolist(), static.tolist()
+        dom_l = np.array(DOF_NAMES)[dom].tolist()
+        for j, i in enumerate(idx):
+            head = f'{{"key": "{keys[i]}", "source": {src}, "label": {json.dumps(arrays.labels[i])}, "options": {head_opts}'
+            if ok[j]:
+                f, d, k_, st = freq_l[j], dom_l[j], dke_l[j], st_l[j]
+                names = '["' + '", "'.join(d) + '"]'
+                line = (f'{head}, "frequencies_hz": {f}, "dominant_dof": {names}, '
+                        f'"dominant_ke_percent": {k_}, "static_cg": {st}, "status": "ok"}}')
+                rec = {"key": keys[i], "source": study.path, "label": arrays.labels[i], "status": "ok",
+                       "frequencies_hz": f, "dominant_dof": d, "dominant_ke_percent": k_, "static_cg": st}
+            else:
+                err = "ModelError: singular or indefinite stiffness in this case"
+                line = f'{head}, "status": "failed", "error": "{err}"}}'
+                rec = {"key": keys[i], "source": study.path, "label": arrays.labels[i], "status": "failed", "error": err}
+            recs.append(rec)
+            lines.append(line)
+        results.append_lines(recs, lines)
+        counters["done"] += len(idx)
+        counters["failed"] += int(np.sum(~ok))
+        if progress:
+            progress(counters["done"] + counters["skipped"], counters["failed"], counters["total"],
+                     counters["done"] / max(time.perf_counter() - t0, 1e-9))
+
+
+def run_batch(outdir, *, files=(), studies=(), verify: bool = False, animate: bool = False, mounts: str = "tendon",
+              ratio: float = DEFAULT_STATIC_RATIO, rtol: float = 1e-3, executor: Executor | None = None,
+              resume: bool = False, progress=None) -> BatchSummary:
+    """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
+    with pyarrow) and ``summary.json`` into ``outdir``.
+
+    ``progress(done, failed, total, rate)`` is called as cases finish.
+    """
+    outdir = Path(outdir)
+    options = {"verify": bool(verify), "animate": bool(animate), "ratio": float(ratio)}
+    if verify:
+        options.update(mounts=mounts, rtol=float(rtol))
+    if animate:
+        options["outdir"] = str(outdir)
+    results = ResultsFile(outdir / "results.jsonl", resume=resume)
+    t0 = time.perf_counter()
+    tasks = file_tasks(files, options)
+    vectorized = [s for s in studies if not (verify or animate)]
+    for s in studies:
+        if s not in vectorized:
+            tasks += study_tasks(s, options)
+    total = len(tasks) + sum(len(s) for s in vectorized)
+    counters = {"done": 0, "failed": 0, "skipped": 0, "total": total}
+    own = executor is None
+    study_keys = {id(s): _study_keys(s, options) for s in vectorized}
+    try:
+        for s in vectorized:
+            _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters)
+        todo = [t for t in tasks if not results.done(t.key)]
+        counters["skipped"] += len(tasks) - len(todo)
+        if todo:
+            executor = executor or LocalExecutor()
+            for rec in executor.map_unordered(run_case, todo):
+                results.append(rec)
+                counters["done"] += 1
+                counters["failed"] += rec["status"] != "ok"
+                if progress:
+                    progress(counters["done"] + counters["skipped"], counters["failed"], total,
+                             counters["done"] / max(time.perf_counter() - t0, 1e-9))
+    finally:
+        if own and executor is not None:
+            executor.close()
+        results.close()
+    all_keys = [t.key for t in tasks]
+    for s in vectorized:
+        all_keys += study_keys[id(s)]
+    records = [results.records[k] for k in all_keys if k in results.records]
+    targets = {}
+    for s in studies:
+        targets.update(s.targets)
+    stats, met = summarize(records, targets)
+    _write_summaries(outdir, records, stats, met)
+    failed = sum(r["status"] != "ok" for r in records)
+    return BatchSummary(total=total, done=counters["done"], failed=failed, skipped=counters["skipped"],
+                        seconds=time.perf_counter() - t0, stats=stats, targets=met)
+
+
+def summarize(records, targets) -> tuple:
+    """Per-frequency statistics over the successful cases, and the share meeting ``targets``."""
+    ok = [r for r in records if r["status"] == "ok"]
+    stats = {}
+    if ok:
+        f = np.array([r["frequencies_hz"] for r in ok])
+        for j in range(f.shape[1]):
+            col = f[:, j]
+            stats[f"mode{j + 1}_hz"] = {"min": float(col.min()), "p5": float(np.percentile(col, 5)),
+                                        "median": float(np.median(col)), "p95": float(np.percentile(col, 95)),
+                                        "max": float(col.max())}
+    met = {}
+    if ok and "min_dominant_ke_percent" in targets:
+        lim = targets["min_dominant_ke_percent"]
+        ke = np.array([r["dominant_ke_percent"] for r in ok])
+        met["dominant_ke_ge_%g_percent" % lim] = {"all_modes": float(np.mean(np.all(ke >= lim, axis=1))),
+                                                  "per_mode": np.mean(ke >= lim, axis=0).tolist()}
+    if ok and "frequency_band_hz" in targets:
+        lo, hi = targets["frequency_band_hz"]
+        f = np.array([r["frequencies_hz"] for r in ok])
+        met[f"frequencies_in_{lo:g}_{hi:g}_hz"] = float(np.mean(np.all((f >= lo) & (f <= hi), axis=1)))
+    return stats, met
+
+
+def _csv_field(v) -> str:
+    v = "" if v is None else str(v)
+    return '"' + v.replace('"', '""') + '"' if any(c in v for c in ',"\r\n') else v
+
+
+def _numbers(values) -> str:
+    return str(list(values))[1:-1].replace(" ", "")  # repr of each float, comma-separated (C speed)
+
+
+def _write_summaries(outdir, records, stats, met):
+    from .io._atomic import write_text_atomic
+    cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, 7)]
+            + [f"mode{j}_dominant" for j in range(1, 7)] + [f"mode{j}_dominant_ke_percent" for j in range(1, 7)]
+            + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
+    lines = [",".join(cols)]
+    empty6 = ",,,,,"
+    for r in records:
+        ok = r["status"] == "ok"
+        v = r.get("verify") or {}
+        head = ",".join((r["key"], _csv_field(r["source"]), _csv_field(r["label"]), r["status"]))
+        if ok:
+            body = ",".join((_numbers(r["frequencies_hz"]), ",".join(r["dominant_dof"]),
+                             _numbers(r["dominant_ke_percent"]), _numbers(r["static_cg"])))
+        else:
+            body = ",".join([empty6] * 4)
+        tail = ",".join((_csv_field(v.get("passed", "")), _csv_field(v.get("max_rel_error", "")),
+                         _csv_field(r.get("error", ""))))
+        lines.append(f"{head},{body},{tail}")
+    write_text_atomic(Path(outdir) / "summary.csv", "\n".join(lines) + "\n")
+    write_text_atomic(Path(outdir) / "summary.json", json.dumps(
+        {"cases": len(records), "failed": sum(r["status"] != "ok" for r in records), "frequency_stats": stats,
+         "targets": met}, indent=1) + "\n")
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return
+    import csv as _csv
+    with open(Path(outdir) / "summary.csv", newline="") as fh:
+        rows = list(_csv.reader(fh))[1:]
+    table = pa.table({c: [str(row[i]) if i < 4 or c.endswith("dominant") or c in ("error", "verify_passed") else
+                          (float(row[i]) if row[i] != "" else None) for row in rows] for i, c in enumerate(cols)})
+    from .io._atomic import atomic_path
+    with atomic_path(Path(outdir) / "summary.parquet") as tmp:
+        pq.write_table(table, tmp)

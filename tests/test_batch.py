@@ -1,0 +1,208 @@
+"""Batches and design studies: vectorized analytic runs, executors (local, Dask), failures, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import engsim
+from engsim import batch
+from engsim.cli import main
+from engsim.errors import InputError
+from engsim.io import format_toml
+from engsim.study import read_study
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def write_study(tmp_path, body, name="s.study.toml"):
+    p = tmp_path / name
+    p.write_text(body)
+    return p
+
+
+MC = """example = "v6-diesel"
+[monte_carlo]
+samples = {n}
+seed = 7
+distribution = "{dist}"
+rate_tolerance_percent = 15
+[targets]
+min_dominant_ke_percent = 50
+frequency_band_hz = [4.0, 20.0]
+"""
+
+
+def read_results(outdir):
+    return [json.loads(line) for line in (Path(outdir) / "results.jsonl").read_text().splitlines()]
+
+
+def test_monte_carlo_vectorized_equals_per_case_solve(tmp_path):
+    study = read_study(write_study(tmp_path, MC.format(n=200, dist="uniform")))
+    assert len(study) == 200
+    factors = study.arrays.rates / study.arrays.rates[0:1].mean(axis=0, keepdims=True)
+    base = np.array([m.rates for m in study.base.mounts])
+    ratio = study.arrays.rates / base
+    assert ratio.min() >= 0.85 - 1e-12 and ratio.max() <= 1.15 + 1e-12 and factors.std() > 0.05
+    summary = batch.run_batch(tmp_path / "out", studies=[study])
+    assert summary.total == 200 and summary.failed == 0
+    recs = read_results(tmp_path / "out")
+    assert len(recs) == 200 and len({r["key"] for r in recs}) == 200
+    from engsim.study import system_from_arrays
+    for i in (0, 57, 199):
+        sol = engsim.solve(system_from_arrays(study.base, study.arrays, i))
+        rec = next(r for r in recs if r["label"] == study.arrays.labels[i])
+        np.testing.assert_allclose(rec["frequencies_hz"], sol.frequencies_hz, rtol=1e-10)
+        np.testing.assert_allclose(rec["static_cg"], sol.static.cg, rtol=1e-9, atol=1e-15)
+        assert rec["dominant_dof"] == [d for d, _ in sol.dominant_dof]
+    # summary statistics and targets from the per-case records, independently
+    f = np.array([r["frequencies_hz"] for r in recs])
+    st = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert st["frequency_stats"]["mode1_hz"]["median"] == pytest.approx(np.median(f[:, 0]))
+    ke = np.array([r["dominant_ke_percent"] for r in recs])
+    assert st["targets"]["dominant_ke_ge_50_percent"]["all_modes"] == pytest.approx(np.mean(np.all(ke >= 50, axis=1)))
+    assert (tmp_path / "out" / "summary.csv").read_text().count("\n") == 201
+
+
+def test_normal_distribution_sigma(tmp_path):
+    study = read_study(write_study(tmp_path, MC.format(n=20000, dist="normal")))
+    base = np.array([m.rates for m in study.base.mounts])
+    rel = study.arrays.rates / base - 1
+    assert rel.std() == pytest.approx(0.05, rel=0.03)  # 15 % at 3 sigma
+
+
+def test_full_factorial_and_latin_hypercube(tmp_path):
+    ff = read_study(write_study(tmp_path, """example = "v6-diesel"
+[doe]
+type = "full-factorial"
+[[doe.parameters]]
+name = "mount1.rate.compression"
+values = [150000.0, 223667.0, 300000.0]
+[[doe.parameters]]
+name = "mount3.position.z"
+values = [0.40, 0.432]
+[[doe.parameters]]
+name = "mass"
+scale = [0.9, 1.1]
+""", "ff.toml"))
+    assert len(ff) == 12
+    assert sorted(set(ff.arrays.rates[:, 0, 0])) == [150000.0, 223667.0, 300000.0]
+    assert sorted(set(ff.arrays.positions[:, 2, 2])) == [0.40, 0.432]
+    np.testing.assert_allclose(sorted(set(ff.arrays.mass)), [0.9 * 276.7, 1.1 * 276.7])
+    lhs = read_study(write_study(tmp_path, """example = "v6-diesel"
+[doe]
+type = "latin-hypercube"
+samples = 40
+seed = 3
+[[doe.parameters]]
+name = "mount2.angle.y"
+range = [-45.0, -30.0]
+[[doe.parameters]]
+name = "mount4.rates"
+scale = [0.8, 1.2]
+""", "lhs.toml"))
+    assert len(lhs) == 40
+    a = lhs.arrays.angles[:, 1, 1]
+    # one sample in each of the 40 strata
+    assert sorted(np.floor((a + 45.0) / 15.0 * 40).astype(int)) == list(range(40))
+    r = lhs.arrays.rates[:, 3] / np.array(lhs.base.mounts[3].rates)
+    np.testing.assert_allclose(r[:, 0], r[:, 2])  # all three rates scaled together
+
+
+@pytest.mark.parametrize("body, pattern", [
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount9.rate.lateral"\nvalues = [1.0]\n', "unknown mount 'mount9'"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mass.x"\nvalues = [1.0]\n', "unknown parameter name"),
+    ('example = "v6-diesel"\n[monte_carlo]\nsamples = 0\n', "samples = N"),
+    ('example = "v6-diesel"\nbase = "x.toml"\n', "exactly one of 'base'"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount1.rate.compression"\nvalues = [-1.0]\n', "not physical"),
+])
+def test_bad_study(tmp_path, body, pattern):
+    with pytest.raises(InputError, match=pattern):
+        read_study(write_study(tmp_path, body))
+
+
+def test_file_batch_with_a_failing_case(tmp_path, v6, capsys):
+    good = tmp_path / "a.toml"
+    good.write_text(format_toml(v6))
+    bad = tmp_path / "b.toml"
+    bad.write_text(format_toml(v6).replace("mass = 276.7", "mass = -1.0"))
+    legacy = ROOT / "engsim" / "examples" / "v6-diesel" / "INPUT.2"
+    code = main(["batch", str(tmp_path / "*.toml"), str(legacy), "-o", str(tmp_path / "out"), "--workers", "2"])
+    out, err = capsys.readouterr()
+    assert code == 1 and "1 failed" in out and "[3/3]" in err
+    recs = {Path(r["source"]).name: r for r in read_results(tmp_path / "out")}
+    assert recs["b.toml"]["status"] == "failed" and "mass must be positive" in recs["b.toml"]["error"]
+    assert recs["a.toml"]["status"] == "ok" and recs["INPUT.2"]["status"] == "ok"
+    np.testing.assert_allclose(recs["a.toml"]["frequencies_hz"], recs["INPUT.2"]["frequencies_hz"], rtol=1e-12)
+
+
+def test_dask_local_cluster_equals_local_pool(tmp_path, v6):
+    pytest.importorskip("distributed")
+    study = read_study(write_study(tmp_path, MC.format(n=4, dist="uniform")))
+    local = batch.run_batch(tmp_path / "local", studies=[study], verify=True, executor=batch.LocalExecutor(2))
+    with batch.make_executor("local:2") as ex:
+        assert isinstance(ex, batch.DaskExecutor) and ex.workers == 2
+        dask = batch.run_batch(tmp_path / "dask", studies=[study], verify=True, executor=ex)
+    assert local.failed == dask.failed == 0
+    a = {r["key"]: r for r in read_results(tmp_path / "local")}
+    b = {r["key"]: r for r in read_results(tmp_path / "dask")}
+    assert a.keys() == b.keys() and len(a) == 4
+    for k in a:
+        assert a[k]["frequencies_hz"] == b[k]["frequencies_hz"]
+        va, vb = a[k]["verify"], b[k]["verify"]
+        assert va["passed"] and vb["passed"] and va["failures"] == vb["failures"]
+        for name in ("max_rel_error", "max_blind_rel_error", "min_mac", "static_rel_error", "damping_rel_error"):
+            # same computation in other processes: equal up to BLAS summation order in ERA's SVD
+            assert va[name] == pytest.approx(vb[name], rel=1e-6, abs=1e-12)
+
+
+def test_resume_after_sigkill(tmp_path):
+    study = write_study(tmp_path, MC.format(n=6, dist="uniform"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "engsim", "batch", "--study", str(study), "-o", str(out), "--verify", "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    results = out / "results.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not results.exists() or results.read_text().count("\n") < 2):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = read_results(out)
+    assert 2 <= len(partial) < 6, "the batch should have been killed midway"
+    res = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert f"{len(partial)} already done" in res.stdout
+    final = read_results(out)
+    assert len(final) == 6 and len({r["key"] for r in final}) == 6
+    assert [r["key"] for r in final[:len(partial)]] == [r["key"] for r in partial]  # nothing lost or rewritten
+
+
+def test_resume_drops_a_cut_line(tmp_path):
+    study = read_study(write_study(tmp_path, MC.format(n=10, dist="uniform")))
+    batch.run_batch(tmp_path / "out", studies=[study])
+    path = tmp_path / "out" / "results.jsonl"
+    text = path.read_text()
+    cut = text[: text.index("\n", len(text) // 2) + 40]  # a crash in the middle of a line
+    path.write_text(cut)
+    whole = cut.count("\n")
+    s = batch.run_batch(tmp_path / "out", studies=[study], resume=True)
+    recs = read_results(tmp_path / "out")
+    assert len(recs) == 10 and len({r["key"] for r in recs}) == 10
+    assert s.skipped == whole and s.done == 10 - whole
+
+
+def test_bad_scheduler(capsys, tmp_path):
+    assert main(["batch", "--example-free", "-o", str(tmp_path)]) == 2
+    capsys.readouterr()
+    study = write_study(tmp_path, MC.format(n=2, dist="uniform"))
+    assert main(["batch", "--study", str(study), "-o", str(tmp_path / "o"), "--scheduler", "ftp://x"]) == 2
+    assert "expected tcp://HOST:PORT or local:N" in capsys.readouterr().err
+    assert main(["batch", str(tmp_path / "*.nothing"), "-o", str(tmp_path / "o")]) == 2
