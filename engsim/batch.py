@@ -365,6 +365,9 @@ def run_batch(outdir, *, files=(), studies=(), verify: bool = False, animate: bo
     counters = {"done": 0, "failed": 0, "skipped": 0, "total": total}
     own = executor is None
     study_keys = {id(s): _study_keys(s, options) for s in vectorized}
+    import gc
+    gc_enabled = gc.isenabled()
+    gc.disable()  # 1e5 acyclic result records: the cyclic GC would rescan them again and again
     try:
         for s in vectorized:
             _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters)
@@ -380,6 +383,8 @@ def run_batch(outdir, *, files=(), studies=(), verify: bool = False, animate: bo
                     progress(counters["done"] + counters["skipped"], counters["failed"], total,
                              counters["done"] / max(time.perf_counter() - t0, 1e-9))
     finally:
+        if gc_enabled:
+            gc.enable()
         if own and executor is not None:
             executor.close()
         results.close()
@@ -427,7 +432,7 @@ def _csv_field(v) -> str:
 
 
 def _numbers(values) -> str:
-    return str(list(values))[1:-1].replace(" ", "")  # repr of each float, comma-separated (C speed)
+    return str(values)[1:-1].replace(" ", "")  # a float list: repr of each, comma-separated (C speed)
 
 
 def _write_summaries(outdir, records, stats, met):
@@ -458,11 +463,28 @@ def _write_summaries(outdir, records, stats, met):
         import pyarrow.parquet as pq
     except ImportError:
         return
-    import csv as _csv
-    with open(Path(outdir) / "summary.csv", newline="") as fh:
-        rows = list(_csv.reader(fh))[1:]
-    table = pa.table({c: [str(row[i]) if i < 4 or c.endswith("dominant") or c in ("error", "verify_passed") else
-                          (float(row[i]) if row[i] != "" else None) for row in rows] for i, c in enumerate(cols)})
+    n = len(records)
+    ok = np.array([r["status"] == "ok" for r in records], dtype=bool)
+
+    def numeric(field):
+        out = np.full((n, 6), np.nan)
+        if ok.any():
+            out[ok] = np.array([r[field] for r in records if r["status"] == "ok"], float)
+        return out
+
+    cols_data = {c: [r[c] for r in records] for c in ("key", "source", "label", "status")}
+    for field, prefix in (("frequencies_hz", "f{}_hz"), ("dominant_ke_percent", "mode{}_dominant_ke_percent"),
+                          ("static_cg", None)):
+        arr = numeric(field)
+        for j in range(6):
+            name = prefix.format(j + 1) if prefix else f"static_{DOF_NAMES[j].lower()}"
+            cols_data[name] = arr[:, j]
+    for j in range(6):
+        cols_data[f"mode{j + 1}_dominant"] = [r["dominant_dof"][j] if r["status"] == "ok" else None for r in records]
+    cols_data["verify_passed"] = [(r.get("verify") or {}).get("passed") for r in records]
+    cols_data["verify_max_rel_error"] = [(r.get("verify") or {}).get("max_rel_error") for r in records]
+    cols_data["error"] = [r.get("error") for r in records]
+    table = pa.table({c: cols_data[c] for c in cols})
     from .io._atomic import atomic_path
     with atomic_path(Path(outdir) / "summary.parquet") as tmp:
         pq.write_table(table, tmp)

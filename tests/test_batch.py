@@ -206,3 +206,15 @@ def test_bad_scheduler(capsys, tmp_path):
     assert main(["batch", "--study", str(study), "-o", str(tmp_path / "o"), "--scheduler", "ftp://x"]) == 2
     assert "expected tcp://HOST:PORT or local:N" in capsys.readouterr().err
     assert main(["batch", str(tmp_path / "*.nothing"), "-o", str(tmp_path / "o")]) == 2
+
+
+def test_batch_animate_writes_videos(tmp_path, v6):
+    import imageio.v3 as iio
+    f = tmp_path / "e.toml"
+    f.write_text(format_toml(v6))
+    s = batch.run_batch(tmp_path / "out", files=[f], animate=True, executor=batch.LocalExecutor(1))
+    assert s.failed == 0
+    rec = read_results(tmp_path / "out")[0]
+    videos = sorted(Path(rec["videos"]).iterdir())
+    assert [v.name for v in videos] == [f"mode{i}.mp4" for i in range(1, 7)]
+    assert iio.imread(videos[0]).shape == (48, 360, 640, 3)
