@@ -429,38 +429,31 @@ def animate_all(system: EngineSystem, outdir, *, geometry: Geometry | None = Non
                 options: RenderOptions = RenderOptions(), combined: bool = True) -> list:
     """Write ``mode1.mp4`` .. ``mode6.mp4`` and (``combined``) ``all-modes.mp4``,
     the six one after the other, each labelled. Returns the paths."""
+    from contextlib import ExitStack
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     sol = solve(system)
-    stage = Stage(system, geometry, options)
     paths = []
-    try:
-        all_ctx = atomic_path(outdir / "all-modes.mp4", suffix=".mp4") if combined else None
-        all_tmp = all_ctx.__enter__() if all_ctx else None
-        all_w = _writer(all_tmp, options) if all_ctx else None
-        try:
-            for mode in range(1, 7):
-                with atomic_path(outdir / f"mode{mode}.mp4", suffix=".mp4") as tmp:
-                    w = _writer(tmp, options)
-                    try:
-                        for img in _mode_frames(stage, system, sol, mode, options):
-                            w.append_data(img)
-                            if all_w is not None:
-                                all_w.append_data(img)
-                    finally:
-                        w.close()
-                paths.append(outdir / f"mode{mode}.mp4")
-        except BaseException as exc:
-            if all_w is not None:
-                all_w.close()
-                all_ctx.__exit__(type(exc), exc, exc.__traceback__)
-            raise
-        if all_w is not None:
-            all_w.close()
-            all_ctx.__exit__(None, None, None)
-            paths.append(outdir / "all-modes.mp4")
-    finally:
-        stage.close()
+    with ExitStack() as stack:
+        stage = Stage(system, geometry, options)
+        stack.callback(stage.close)
+        all_w = None
+        if combined:  # renamed into place only when all six modes are written (LIFO exit: close, then rename)
+            all_w = _writer(stack.enter_context(atomic_path(outdir / "all-modes.mp4", suffix=".mp4")), options)
+            stack.callback(all_w.close)
+        for mode in range(1, 7):
+            with atomic_path(outdir / f"mode{mode}.mp4", suffix=".mp4") as tmp:
+                w = _writer(tmp, options)
+                try:
+                    for img in _mode_frames(stage, system, sol, mode, options):
+                        w.append_data(img)
+                        if all_w is not None:
+                            all_w.append_data(img)
+                finally:
+                    w.close()
+            paths.append(outdir / f"mode{mode}.mp4")
+    if combined:
+        paths.append(outdir / "all-modes.mp4")
     return paths
 
 

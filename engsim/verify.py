@@ -226,6 +226,8 @@ def verify(system: EngineSystem, *, mounts: str = "tendon", rtol: float = 1e-3,
     SimulationError
         When the timestep is beyond the integrator's stability limit or a run diverges.
     """
+    if frf and mounts != "tendon":
+        raise OptionError("the forced-response check runs on the tendon backend; drop --mounts weld")
     ref_system = system if mounts == "tendon" else isotropic_equivalent(system)
     ref = solve(ref_system, ratio=ratio)
     truth = solve(system, ratio=ratio) if mounts != "tendon" else ref
@@ -322,8 +324,6 @@ def verify(system: EngineSystem, *, mounts: str = "tendon", rtol: float = 1e-3,
 
     frf_result = {}
     if frf:
-        if mounts != "tendon":
-            raise OptionError("the forced-response check runs on the tendon backend; drop --mounts weld")
         frf_result = frf_check(system, excitation=frf_excitation, timestep=timestep, integrator=integrator,
                                threads=threads)
         if not frf_result["passed"]:

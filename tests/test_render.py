@@ -167,3 +167,20 @@ def test_cli_backends_in_subprocess(backend, tmp_path):
                           "--gl", backend, "--resolution", "320x240"], env=env, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert iio.imread(png).shape[:2] == (240, 320)
+
+
+def test_failed_animate_all_leaves_no_combined_video(v6, geometry, tmp_path, monkeypatch):
+    calls = {"n": 0}
+    original = render.Stage.frame
+
+    def failing(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] > 12:  # inside mode 2
+            raise RuntimeError("crash in the middle")
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(render.Stage, "frame", failing)
+    with pytest.raises(RuntimeError):
+        render.animate_all(v6, tmp_path, geometry=geometry,
+                           options=render.RenderOptions(cycles=1, width=160, height=120, fps=10))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mode1.mp4"]  # finished files only, no temp files
