@@ -177,3 +177,16 @@ def test_batch_modes_equal_per_system(v6):
         np.testing.assert_allclose(freq[i], ref.frequencies_hz, rtol=1e-10)
         np.testing.assert_allclose(np.abs(vec[i]), np.abs(ref.vectors), atol=1e-8)
     np.testing.assert_allclose(kinetic_energy_percent(m, vec).sum(-1), 100, rtol=1e-12)
+
+
+def test_damping_matrices_assembled_like_stiffness(v6, v6_solution):
+    # rotation-invariant traces: the translational block sums the mount coefficients
+    assert np.trace(v6_solution.viscous_matrix[:3, :3]) == pytest.approx(sum(sum(m.viscous) for m in v6.mounts), rel=1e-14)
+    assert np.trace(v6_solution.structural_matrix[:3, :3]) == pytest.approx(
+        sum(sum(m.structural) for m in v6.mounts), rel=1e-14)
+    # with damping coefficients proportional to the rates, C is proportional to K
+    prop = EngineSystem(body=v6.body, mounts=tuple(
+        Mount(position=m.position, rates=m.rates, angles_deg=m.angles_deg, viscous=np.array(m.rates) * 1e-3,
+              structural=np.array(m.rates) * 0.2, name=m.name) for m in v6.mounts))
+    np.testing.assert_allclose(linear.viscous_damping_matrix(prop), 1e-3 * v6_solution.stiffness_matrix, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(linear.structural_damping_matrix(prop), 0.2 * v6_solution.stiffness_matrix, rtol=1e-12, atol=1e-6)

@@ -80,6 +80,10 @@ def format_text(sol: Solution, *, normalization: str = "largest") -> str:
     o += [_row(r, ".2f", 11) for r in sol.mass_matrix]
     o += ["", " STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)"]
     o += [_row(r, ".2f", 12) for r in sol.stiffness_matrix]
+    o += ["", " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)"]
+    o += [_row(r, ".3f", 12) for r in sol.viscous_matrix]
+    o += ["", " STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)"]
+    o += [_row(r, ".2f", 12) for r in sol.structural_matrix]
     o += ["", " CENTER OF ELASTICITY (METERS) (MEASURED FROM THE C.G.)",
           f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point, ".6f", 12),
           "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
