@@ -51,19 +51,6 @@ def _load(args):
     return read_input(_input_path(args))
 
 
-def _crank_axis(text: str):
-    named = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
-    if text.lower() in named:
-        return named[text.lower()]
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 3 or not any(vals):
-        raise _UsageError(f"--crank-axis: expected x, y, z or three numbers 'a,b,c', got {text!r}")
-    return vals
-
-
 def _emit(text: str, output):
     if output:
         from .io._atomic import write_text_atomic
@@ -77,7 +64,8 @@ def _cmd_solve(args) -> int:
     from .solution import solve
     if not args.ratio > 0:
         raise _UsageError(f"--ratio must be positive, got {args.ratio}")
-    sol = solve(_load(args), ratio=args.ratio, crank_axis=_crank_axis(args.crank_axis))
+    from .frf import parse_axis
+    sol = solve(_load(args), ratio=args.ratio, crank_axis=parse_axis(args.crank_axis, "--crank-axis"))
     if args.json:
         _emit(json.dumps(to_dict(sol, normalization=args.normalization), indent=1) + "\n", args.output)
     else:

@@ -34,7 +34,7 @@ from . import linear
 from .errors import OptionError
 from .model import EngineSystem
 
-__all__ = ["Excitation", "parse_excitation", "parse_point", "FrequencyResponse", "frequency_response",
+__all__ = ["Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse", "frequency_response",
            "frequency_grid", "IdleShake", "idle_shake", "firing_frequency_hz", "ISOLATION_RATIO",
            "DAMPING_MODELS"]
 
@@ -44,7 +44,8 @@ DAMPING_MODELS = ("both", "viscous", "structural", "none")
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
-def _vector(text, what):
+def parse_axis(text: str, what: str = "axis") -> np.ndarray:
+    """Unit vector of ``"x"``, ``"y"``, ``"z"`` or ``"a,b,c"``; ``what`` names it in errors."""
     t = text.strip().lower()
     if t in _AXES:
         return np.array(_AXES[t])
@@ -90,7 +91,7 @@ def parse_excitation(text: str, system: EngineSystem) -> Excitation:
         raise OptionError(f"excitation {text!r}: expected torque:AXIS or force:AXIS[@POINT], "
                           "e.g. torque:y or force:z@1.9,-0.2,0.41")
     kind, axis, point = m.groups()
-    d = _vector(axis, f"excitation {text!r}")
+    d = parse_axis(axis, f"excitation {text!r}")
     gen = np.zeros(6)
     if kind == "torque":
         if point:
