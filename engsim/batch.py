@@ -299,7 +299,7 @@ class BatchSummary:
     targets: dict = field(default_factory=dict)
 
 
-def _analytic_study(study, keys, options, results, progress, t0, counters):
+def _analytic_study(study, keys, options, results, progress, t0, counters, csv_rows):
     arrays = study.arrays
     todo = np.array([i for i, key in enumerate(keys) if not results.done(key)], dtype=int)
     counters["skipped"] += len(arrays) - len(todo)
@@ -321,9 +321,13 @@ def _analytic_study(study, keys, options, results, progress, t0, counters):
             head = f'{{"key": "{keys[i]}", "source": {src}, "label": {json.dumps(arrays.labels[i])}, "options": {head_opts}'
             if ok[j]:
                 f, d, k_, st = freq_l[j], dom_l[j], dke_l[j], st_l[j]
+                fs, ks, sts = str(f), str(k_), str(st)  # each float to text once, for the JSON and the CSV
                 names = '["' + '", "'.join(d) + '"]'
-                line = (f'{head}, "frequencies_hz": {f}, "dominant_dof": {names}, '
-                        f'"dominant_ke_percent": {k_}, "static_cg": {st}, "status": "ok"}}')
+                line = (f'{head}, "frequencies_hz": {fs}, "dominant_dof": {names}, '
+                        f'"dominant_ke_percent": {ks}, "static_cg": {sts}, "status": "ok"}}')
+                csv_rows[keys[i]] = ",".join((keys[i], _csv_field(study.path), _csv_field(arrays.labels[i]), "ok",
+                                              fs[1:-1].replace(" ", ""), ",".join(d), ks[1:-1].replace(" ", ""),
+                                              sts[1:-1].replace(" ", ""), "", "", ""))
                 rec = {"key": keys[i], "source": study.path, "label": arrays.labels[i], "status": "ok",
                        "frequencies_hz": f, "dominant_dof": d, "dominant_ke_percent": k_, "static_cg": st}
             else:
@@ -365,12 +369,13 @@ def run_batch(outdir, *, files=(), studies=(), verify: bool = False, animate: bo
     counters = {"done": 0, "failed": 0, "skipped": 0, "total": total}
     own = executor is None
     study_keys = {id(s): _study_keys(s, options) for s in vectorized}
+    csv_rows = {}  # key -> CSV line already formatted by the vectorized path
     import gc
     gc_enabled = gc.isenabled()
     gc.disable()  # 1e5 acyclic result records: the cyclic GC would rescan them again and again
     try:
         for s in vectorized:
-            _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters)
+            _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters, csv_rows)
         todo = [t for t in tasks if not results.done(t.key)]
         counters["skipped"] += len(tasks) - len(todo)
         if todo:
@@ -396,7 +401,7 @@ def run_batch(outdir, *, files=(), studies=(), verify: bool = False, animate: bo
     for s in studies:
         targets.update(s.targets)
     stats, met = summarize(records, targets)
-    _write_summaries(outdir, records, stats, met)
+    _write_summaries(outdir, records, stats, met, csv_rows)
     failed = sum(r["status"] != "ok" for r in records)
     return BatchSummary(total=total, done=counters["done"], failed=failed, skipped=counters["skipped"],
                         seconds=time.perf_counter() - t0, stats=stats, targets=met)
@@ -435,14 +440,19 @@ def _numbers(values) -> str:
     return str(values)[1:-1].replace(" ", "")  # a float list: repr of each, comma-separated (C speed)
 
 
-def _write_summaries(outdir, records, stats, met):
+def _write_summaries(outdir, records, stats, met, csv_rows=None):
     from .io._atomic import write_text_atomic
     cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, 7)]
             + [f"mode{j}_dominant" for j in range(1, 7)] + [f"mode{j}_dominant_ke_percent" for j in range(1, 7)]
             + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
     lines = [",".join(cols)]
     empty6 = ",,,,,"
+    csv_rows = csv_rows or {}
     for r in records:
+        cached = csv_rows.get(r["key"])
+        if cached is not None:
+            lines.append(cached)
+            continue
         ok = r["status"] == "ok"
         v = r.get("verify") or {}
         head = ",".join((r["key"], _csv_field(r["source"]), _csv_field(r["label"]), r["status"]))

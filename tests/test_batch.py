@@ -218,3 +218,19 @@ def test_batch_animate_writes_videos(tmp_path, v6):
     videos = sorted(Path(rec["videos"]).iterdir())
     assert [v.name for v in videos] == [f"mode{i}.mp4" for i in range(1, 7)]
     assert iio.imread(videos[0]).shape == (48, 360, 640, 3)
+
+
+def test_summary_csv_same_after_resume(tmp_path):
+    """The vectorized path formats its CSV rows itself; a resumed run formats them
+    from the stored records: both must give the same file."""
+    study = read_study(write_study(tmp_path, MC.format(n=30, dist="uniform")))
+    batch.run_batch(tmp_path / "out", studies=[study])
+    first = (tmp_path / "out" / "summary.csv").read_text()
+    s = batch.run_batch(tmp_path / "out", studies=[study], resume=True)
+    assert s.skipped == 30 and s.done == 0
+    assert (tmp_path / "out" / "summary.csv").read_text() == first
+    import csv
+    rows = list(csv.DictReader(first.splitlines()))
+    rec = read_results(tmp_path / "out")[3]
+    row = next(r for r in rows if r["key"] == rec["key"])
+    assert float(row["f4_hz"]) == rec["frequencies_hz"][3] and row["mode2_dominant"] == rec["dominant_dof"][1]
