@@ -135,16 +135,22 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
     nstep = int(round(duration / model.opt.timestep))
     threads = threads or os.cpu_count() or 1
     datas = [mujoco.MjData(model) for _ in range(min(threads, len(init)))]
-    if wrench is None:
-        state, _ = _rollout.rollout(model, datas, init, nstep=nstep)
-    else:
-        wrench = np.asarray(wrench, float)
-        control = np.zeros((len(init), nstep, 6 * model.nbody))
-        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "engine")
-        control[:, :, 6 * body:6 * body + 6] = wrench[:, :nstep]
-        state, _ = _rollout.rollout(model, datas, init, control, control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED,
-                                    nstep=nstep)
-    _check_finite(model, state, init)
+    warnings_seen = []  # MuJoCo's own warnings go into the error message, not to stderr
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(warnings_seen.append)
+    try:
+        if wrench is None:
+            state, _ = _rollout.rollout(model, datas, init, nstep=nstep)
+        else:
+            wrench = np.asarray(wrench, float)
+            control = np.zeros((len(init), nstep, 6 * model.nbody))
+            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "engine")
+            control[:, :, 6 * body:6 * body + 6] = wrench[:, :nstep]
+            state, _ = _rollout.rollout(model, datas, init, control,
+                                        control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED, nstep=nstep)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    _check_finite(model, state, init, warnings_seen)
     t0, iq, iv = _layout(model)
     state = state[:, decimate - 1::decimate]
     pos = state[..., iq:iq + 3] - np.asarray(cg)
@@ -156,7 +162,7 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
                       v=np.concatenate([state[..., iv:iv + 3], vel_w], -1))
 
 
-def _check_finite(model, state, init):
+def _check_finite(model, state, init, warnings_seen=()):
     bad = ~np.all(np.isfinite(state), axis=(1, 2))
     # MuJoCo resets the data (time back to 0) when accelerations blow up:
     # a run whose time does not keep increasing has been reset
@@ -166,5 +172,7 @@ def _check_finite(model, state, init):
         h = model.opt.timestep
         raise SimulationError(
             f"the MuJoCo simulation diverged (NaN or automatic reset) in {int(np.sum(bad | reset))} of "
-            f"{len(state)} runs at timestep {h:g} s; use a smaller timestep (try {h / 4:g} s, or the RK4 "
-            "integrator) or check the model for non-physical values")
+            f"{len(state)} runs at timestep {h:g} s"
+            + (f" (MuJoCo: {warnings_seen[0].strip()})" if warnings_seen else "")
+            + f"; use a smaller timestep (try {h / 4:g} s, or the RK4 integrator) or check the model for "
+            "non-physical values")

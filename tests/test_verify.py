@@ -102,10 +102,11 @@ def test_verify_cli_too_large_timestep_is_reported(capsys):
     assert "timestep 0.05 s is too large" in err and "use at most" in err and err.count("\n") == 1
 
 
-def test_divergence_is_caught_with_a_suggestion(v6):
+def test_divergence_is_caught_with_a_suggestion(v6, capfd):
     model = mjcf.build_model(v6, timestep=0.05, integrator="Euler")
-    with pytest.raises(SimulationError, match="diverged .* use a smaller timestep"):
+    with pytest.raises(SimulationError, match=r"diverged .*MuJoCo: Nan, Inf or huge value.* use a smaller timestep"):
         simulate.run(model, v6.body.cg, np.full((1, 6), 1e-3), duration=20.0)
+    assert capfd.readouterr().err == ""  # the library does not print MuJoCo's warning
 
 
 def test_assert_cross_validated(v6):
