@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_DIR ?= demo-output
-DEB_PACKAGES := libosmesa6 libegl1 libgl1-mesa-dri libglx-mesa0
+DEB_PACKAGES := libosmesa6 libegl1 libegl-mesa0 libopengl0 libgbm1 libgl1-mesa-dri libglx-mesa0
 
 .PHONY: demo test test-fast system-deps venv clean bench mjcf-models
 

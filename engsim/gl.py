@@ -17,7 +17,7 @@ __all__ = ["select_gl", "GL_BACKENDS", "GLError", "INSTALL_HINT"]
 
 GL_BACKENDS = ("egl", "osmesa")
 INSTALL_HINT = {
-    "egl": "apt-get install libegl1 libgl1-mesa-dri libglx-mesa0",
+    "egl": "apt-get install libegl1 libegl-mesa0 libopengl0 libgbm1 libgl1-mesa-dri",
     "osmesa": "apt-get install libosmesa6",
 }
 _PROBE = (
