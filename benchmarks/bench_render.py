@@ -21,8 +21,6 @@ import time
 def one(backend):
     os.environ["MUJOCO_GL"] = backend
     os.environ["PYOPENGL_PLATFORM"] = backend
-    import numpy as np
-
     import engsim
     from engsim import render
     from engsim.io import read_geoeng

@@ -476,16 +476,16 @@ def _write_summaries(outdir, records, stats, met, csv_rows=None):
     n = len(records)
     ok = np.array([r["status"] == "ok" for r in records], dtype=bool)
 
-    def numeric(field):
+    def numeric(name):
         out = np.full((n, 6), np.nan)
         if ok.any():
-            out[ok] = np.array([r[field] for r in records if r["status"] == "ok"], float)
+            out[ok] = np.array([r[name] for r in records if r["status"] == "ok"], float)
         return out
 
     cols_data = {c: [r[c] for r in records] for c in ("key", "source", "label", "status")}
-    for field, prefix in (("frequencies_hz", "f{}_hz"), ("dominant_ke_percent", "mode{}_dominant_ke_percent"),
-                          ("static_cg", None)):
-        arr = numeric(field)
+    for quantity, prefix in (("frequencies_hz", "f{}_hz"), ("dominant_ke_percent", "mode{}_dominant_ke_percent"),
+                             ("static_cg", None)):
+        arr = numeric(quantity)
         for j in range(6):
             name = prefix.format(j + 1) if prefix else f"static_{DOF_NAMES[j].lower()}"
             cols_data[name] = arr[:, j]

@@ -20,6 +20,11 @@ __all__ = [
 ]
 
 
+def _best_assignment(score) -> list:
+    """Permutation p of 0..2 maximizing sum(score[i, p[i]])."""
+    return list(max(itertools.permutations(range(3)), key=lambda p: sum(score[i, p[i]] for i in range(3))))
+
+
 def kinetic_energy_percent(m: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """Percent of each mode's kinetic energy in each DOF.
 
@@ -79,10 +84,9 @@ def elastic_axes(k: np.ndarray) -> ElasticAxes:
     b = a_rt + a_rr @ skew(c)
     vals, vecs = np.linalg.eigh(0.5 * (b + b.T))
     rows = vecs.T
-    best = max(itertools.permutations(range(3)),
-               key=lambda p: sum(abs(rows[p[i], i]) for i in range(3)))
-    rows = rows[list(best)]
-    vals = vals[list(best)]
+    best = _best_assignment(np.abs(rows).T)  # reference axis i -> the row closest to it
+    rows = rows[best]
+    vals = vals[best]
     rows = rows * np.sign(np.where(np.diag(rows) == 0, 1.0, np.diag(rows)))[:, None]
     return ElasticAxes(point=c, axes=rows, coupling=vals)
 
@@ -194,5 +198,5 @@ def principal_axes_mismatch_deg(inertia: np.ndarray, angles_deg: np.ndarray) -> 
     given /= np.linalg.norm(given, axis=1, keepdims=True)
     _, axes = principal_axes(inertia)
     cos = np.abs(given @ axes.T)
-    best = max(itertools.permutations(range(3)), key=lambda p: sum(cos[i, p[i]] for i in range(3)))
+    best = _best_assignment(cos)
     return float(max(np.degrees(np.arccos(np.clip(cos[i, best[i]], -1, 1))) for i in range(3)))

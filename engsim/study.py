@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -192,15 +191,12 @@ def read_study(path) -> Study:
     from .examples import EXAMPLES, example_path
     from .io import read_input
     path = Path(path)
+    from .io.toml_input import load_toml_text
     try:
         text = path.read_text(encoding="utf-8")
-        doc = tomllib.loads(text)
     except OSError as exc:
         raise InputError(f"cannot read study file ({exc.strerror})", path=str(path)) from None
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"line (\d+)", str(exc))
-        raise InputError(f"TOML syntax error: {str(exc).split(' (at')[0]}", path=str(path),
-                         line=int(m.group(1)) if m else None) from None
+    doc = load_toml_text(text, str(path))
 
     def err(msg, fld, hint=""):
         line = next((i + 1 for i, ln in enumerate(text.splitlines()) if re.match(rf"\s*{re.escape(fld.split('.')[-1])}\s*=", ln)), None)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from systems import SYSTEMS
 
-import engsim
 from engsim import linear, mjcf, simulate
 from engsim.cli import main
 from engsim.model import EngineSystem, Mount, RigidBody

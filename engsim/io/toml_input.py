@@ -65,6 +65,16 @@ class _Locator:
         return start + 1 if table is not None else None
 
 
+def load_toml_text(text: str, path: str) -> dict:
+    """``tomllib.loads`` with a syntax error turned into a located one-line InputError."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        m = re.search(r"line (\d+)", str(exc))
+        raise InputError(f"TOML syntax error: {str(exc).split(' (at')[0]}", path=str(path),
+                         line=int(m.group(1)) if m else None, hint="fix the TOML syntax") from None
+
+
 def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
     """Parse engsim TOML text into an :class:`EngineSystem`.
 
@@ -75,12 +85,7 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
         key, a value of the wrong shape or a non-physical value.
     """
     loc = _Locator(text)
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"line (\d+)", str(exc))
-        raise InputError(f"TOML syntax error: {str(exc).split(' (at')[0]}", path=path,
-                         line=int(m.group(1)) if m else None, hint="fix the TOML syntax") from None
+    doc = load_toml_text(text, path)
 
     def err(msg, fld, line=None, hint=""):
         return InputError(msg, path=path, line=line, field=fld, hint=hint)
