@@ -9,15 +9,25 @@ Public names (one line each):
 - :mod:`engsim.linear` -- M, K, C, D, undamped and complex modes, batched solves
 - :mod:`engsim.properties` -- elastic axes, torque roll axis, static deflection, mount forces, KE table
 - :mod:`engsim.io` -- file formats and reports
-- :class:`ModelError`, :class:`InputError`, :class:`InputWarning` -- errors (ValueError subclasses)
+- :mod:`engsim.frf` -- damped forced response, transmitted mount forces, idle shake
+- :mod:`engsim.plots` -- FRF, mount-force, KE-heatmap and frequency-map plots
+- :mod:`engsim.study`, :mod:`engsim.batch` -- design studies and batch runs (local pool or Dask)
+- :mod:`engsim.mjcf` -- the MuJoCo model (MjSpec) and MJCF export
+- :mod:`engsim.simulate`, :mod:`engsim.identify` -- rollouts; frequency/shape identification
+- :mod:`engsim.verify`, :mod:`engsim.testing` -- the cross-validation and its pytest helper
+- :mod:`engsim.gl`, :mod:`engsim.render` -- offscreen GL backend choice; stills and MP4s
+- :class:`ModelError`, :class:`InputError`, :class:`OptionError`, :class:`SimulationError` -- errors
+  (ValueError / RuntimeError subclasses); :class:`InputWarning`
 
-MuJoCo is imported only by the cross-validation modules (``engsim.mjcf``,
-``engsim.simulate``, ``engsim.verify``), never by the analytic side.
+MuJoCo is imported only by ``engsim.mjcf``, ``engsim.simulate``,
+``engsim.verify`` and ``engsim.render``, never by the analytic side
+(``model``, ``linear``, ``properties``, ``solution``, ``io``, ``frf``,
+``identify``, ``study``).
 """
 
 from __future__ import annotations
 
-from .errors import EngsimError, InputError, InputWarning, ModelError, SimulationError
+from .errors import EngsimError, InputError, InputWarning, ModelError, OptionError, SimulationError
 from .examples import example_path
 from .io import read_input, write_input
 from .model import DOF_NAMES, CradleMount, EngineSystem, Mount, RigidBody
@@ -27,4 +37,4 @@ __version__ = "0.1.0"
 
 __all__ = ["EngineSystem", "RigidBody", "Mount", "CradleMount", "DOF_NAMES", "solve", "Solution",
            "read_input", "write_input", "example_path", "EngsimError", "InputError", "InputWarning",
-           "ModelError", "SimulationError", "__version__"]
+           "ModelError", "OptionError", "SimulationError", "__version__"]

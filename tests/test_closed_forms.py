@@ -190,3 +190,13 @@ def test_damping_matrices_assembled_like_stiffness(v6, v6_solution):
               structural=np.array(m.rates) * 0.2, name=m.name) for m in v6.mounts))
     np.testing.assert_allclose(linear.viscous_damping_matrix(prop), 1e-3 * v6_solution.stiffness_matrix, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(linear.structural_damping_matrix(prop), 0.2 * v6_solution.stiffness_matrix, rtol=1e-12, atol=1e-6)
+
+
+def test_analytic_side_never_imports_mujoco():
+    import subprocess
+    import sys
+    code = ("import sys, engsim, engsim.linear, engsim.properties, engsim.frf, engsim.identify, engsim.study, "
+            "engsim.io.report; s = engsim.solve(engsim.read_input(engsim.example_path())); "
+            "assert 'mujoco' not in sys.modules, 'mujoco imported'")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
