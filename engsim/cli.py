@@ -214,6 +214,7 @@ def _frf_dict(resp, cm, idle):
            "cg_displacement": magphase(resp.cg), "cg_velocity": magphase(resp.cg_velocity()),
            "cg_acceleration": magphase(resp.cg_acceleration()),
            "points": {lab: {"displacement": magphase(resp.points[:, i]),
+                            "velocity": magphase(resp.point_velocity()[:, i]),
                             "acceleration": magphase(resp.point_acceleration()[:, i])}
                       for i, lab in enumerate(resp.point_labels)},
            "mount_forces": magphase(resp.mount_forces),

@@ -71,10 +71,6 @@ class CaseArrays:
     def __len__(self):
         return len(self.mass)
 
-    def row_bytes(self, i) -> bytes:
-        """Canonical content of case ``i`` (for resume keys)."""
-        return self.content()[i].tobytes()
-
     def content(self) -> np.ndarray:
         """(N, k) little-endian float64: every case's numbers, one row per case."""
         n = len(self.mass)
@@ -146,16 +142,6 @@ class _Param:
                 if comp not in table:
                     raise err(f"{name!r}: component must be one of {', '.join(table)}", "name")
                 self.index = table[comp]
-
-    def base_value(self, arrays):
-        if self.kind == "mass":
-            return arrays.mass[0]
-        if self.kind == "inertia":
-            return arrays.inertia[0][self.index]
-        if self.kind == "rates":
-            return 1.0
-        arr = {"rate": arrays.rates, "position": arrays.positions, "angle": arrays.angles}[self.kind]
-        return arr[0, self.mount, self.index]
 
     def apply(self, arrays, values, relative):
         v = np.asarray(values, float)

@@ -125,6 +125,10 @@ def test_cli_json_and_files(capsys, tmp_path):
     assert np.shape(d["cg_displacement"]["phase_deg"]) == (200, 6)
     assert np.shape(d["mount_forces"]["magnitude"]) == (200, 4, 3)
     assert d["idle_shake"]["firing_hz"] == 37.5 and "mount2" in d["points"]
+    p = d["points"]["mount2"]
+    w = 2 * np.pi * np.array(d["frequencies_hz"])[:, None]
+    np.testing.assert_allclose(p["velocity"]["magnitude"], w * np.array(p["displacement"]["magnitude"]), rtol=1e-12)
+    np.testing.assert_allclose(p["acceleration"]["magnitude"], w ** 2 * np.array(p["displacement"]["magnitude"]), rtol=1e-12)
     csv = (tmp_path / "frf.csv").read_text().splitlines()
     assert len(csv) == 201 and csv[0].startswith("frequency_hz,cg_x_mag")
     for name in ("frf", "mount-forces", "kinetic-energy", "frequency-map"):
