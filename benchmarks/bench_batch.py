@@ -29,8 +29,8 @@ rate_tolerance_percent = 15
 
 
 def main(n_verify=200):
-    from engsim import batch
-    from engsim.study import read_study
+    from engsim.studies import batch
+    from engsim.studies.design import read_study
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         (tmp / "mc.toml").write_text(STUDY.format(n=100_000))

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.linalg
 
 import engsim
-from engsim import linear
+from engsim.analysis import linear
 
 
 def best_of(fn, repeat=5):

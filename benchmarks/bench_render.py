@@ -22,7 +22,7 @@ def one(backend):
     os.environ["MUJOCO_GL"] = backend
     os.environ["PYOPENGL_PLATFORM"] = backend
     import engsim
-    from engsim import render
+    from engsim.render import video
     from engsim.io import read_geoeng
 
     system = engsim.read_input(engsim.example_path("v6-diesel"))

@@ -23,7 +23,9 @@ def main(skip_naive=False):
     import mujoco
 
     import engsim
-    from engsim import mjcf, simulate, verify
+    from engsim.sim import spec as mjcf
+    from engsim.sim import rollout as simulate
+    from engsim.sim import verify
     t_import = time.perf_counter() - t_import
 
     system = engsim.read_input(engsim.example_path("v6-diesel"))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import EngsimError, InputError
+from engsim.errors import EngsimError, InputError
 
 __all__ = ["main"]
 
@@ -34,7 +34,7 @@ def _add_input(p):
 
 
 def _input_path(args) -> Path:
-    from .examples import EXAMPLES, example_path
+    from engsim.examples import EXAMPLES, example_path
     if args.example and args.input:
         raise _UsageError("give either an input file or --example, not both")
     if args.example:
@@ -47,24 +47,24 @@ def _input_path(args) -> Path:
 
 
 def _load(args):
-    from .io import read_input
+    from engsim.io import read_input
     return read_input(_input_path(args))
 
 
 def _emit(text: str, output):
     if output:
-        from .io._atomic import write_text_atomic
+        from engsim.io._atomic import write_text_atomic
         write_text_atomic(output, text)
     else:
         sys.stdout.write(text)
 
 
 def _cmd_solve(args) -> int:
-    from .io.report import format_text, to_dict
-    from .solution import solve
+    from engsim.report.text import format_text, to_dict
+    from engsim.analysis.solution import solve
     if not args.ratio > 0:
         raise _UsageError(f"--ratio must be positive, got {args.ratio}")
-    from .frf import parse_axis
+    from engsim.analysis.frf import parse_axis
     sol = solve(_load(args), ratio=args.ratio, crank_axis=parse_axis(args.crank_axis, "--crank-axis"))
     if args.json:
         _emit(json.dumps(to_dict(sol, normalization=args.normalization), indent=1) + "\n", args.output)
@@ -74,8 +74,8 @@ def _cmd_solve(args) -> int:
 
 
 def _cmd_convert(args) -> int:
-    from .io import input_format, write_input
-    from .io.toml_input import write_toml
+    from engsim.io import input_format, write_input
+    from engsim.io.toml_input import write_toml
     system = _load(args)
     fmt = args.to or input_format(args.output)
     if fmt == "toml":
@@ -86,8 +86,8 @@ def _cmd_convert(args) -> int:
 
 
 def _geometry(args):
-    from .examples import EXAMPLES, example_path
-    from .io import read_geoeng
+    from engsim.examples import EXAMPLES, example_path
+    from engsim.io import read_geoeng
     if getattr(args, "geometry", None):
         return read_geoeng(args.geometry)
     if args.example and args.example in EXAMPLES:
@@ -96,8 +96,8 @@ def _geometry(args):
 
 
 def _cmd_mjcf(args) -> int:
-    from .io._atomic import write_text_atomic
-    from .mjcf import build_spec, to_xml
+    from engsim.io._atomic import write_text_atomic
+    from engsim.sim.spec import build_spec, to_xml
     system = _load(args)
     spec = build_spec(system, mounts=args.mounts, gravity=args.gravity, geometry=_geometry(args),
                       timestep=args.timestep, integrator=args.integrator)
@@ -107,7 +107,7 @@ def _cmd_mjcf(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from .verify import verify
+    from engsim.sim.verify import verify
     if not args.rtol > 0:
         raise _UsageError(f"--rtol must be positive, got {args.rtol}")
     system = _load(args)
@@ -121,7 +121,7 @@ def _cmd_verify(args) -> int:
 
 
 def _render_options(args):
-    from .render import RenderOptions
+    from engsim.render.video import RenderOptions
     width, height = args.width, args.height
     if args.resolution:
         try:
@@ -141,7 +141,7 @@ def _render_options(args):
 
 def _prepare_render(args):
     """Load the input and choose the GL backend BEFORE mujoco is imported."""
-    from .gl import select_gl
+    from engsim.render.gl import select_gl
     system = _load(args)
     geometry = _geometry(args)
     select_gl(args.gl)
@@ -151,7 +151,7 @@ def _prepare_render(args):
 
 def _cmd_animate(args) -> int:
     system, geometry, options = _prepare_render(args)
-    from . import render
+    from engsim.render import video as render
     if args.mode == "all":
         render.animate_all(system, args.output, geometry=geometry, options=options)
     else:
@@ -173,7 +173,7 @@ def _cmd_picture(args) -> int:
     if args.mode is not None and not 1 <= args.mode <= 6:
         raise _UsageError(f"--mode: expected 1..6, got {args.mode}")
     system, geometry, options = _prepare_render(args)
-    from . import render
+    from engsim.render import video as render
     if args.axes:
         render.picture_axes(system, args.output, geometry=geometry, options=options)
     else:
@@ -243,9 +243,11 @@ def _frf_csv(resp, names):
 
 
 def _cmd_frf(args) -> int:
-    from . import frf, linear, plots
-    from .io._atomic import write_text_atomic
-    from .solution import solve
+    from engsim.analysis import frf
+    from engsim.analysis import linear
+    from engsim.report import plots
+    from engsim.io._atomic import write_text_atomic
+    from engsim.analysis.solution import solve
     system = _load(args)
     exc = frf.parse_excitation(args.excite, system)
     points = [frf.parse_point(p, system) for p in (args.point or [])]
@@ -302,8 +304,8 @@ def _cmd_frf(args) -> int:
 
 def _cmd_batch(args) -> int:
     import glob
-    from . import batch
-    from .study import read_study
+    from engsim.studies import batch
+    from engsim.studies.design import read_study
     files = []
     for pattern in args.inputs or []:
         matches = sorted(glob.glob(pattern, recursive=True))
@@ -316,7 +318,7 @@ def _cmd_batch(args) -> int:
     if not files and not studies:
         raise _UsageError("nothing to run: give input files/globs and/or --study FILE")
     if args.animate:
-        from .gl import select_gl
+        from engsim.render.gl import select_gl
         select_gl(args.gl)
     executor = batch.make_executor(args.scheduler, args.workers)
     last = [0.0]
@@ -349,7 +351,7 @@ def _cmd_batch(args) -> int:
 
 
 def _add_sim_options(p):
-    from .simdefaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
+    from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
     p.add_argument("--mounts", choices=MOUNT_BACKENDS, default="tendon",
                    help="mount model: spring-damper tendons (exact to first order) or soft connect constraints")
     p.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, help=f"s (default {DEFAULT_TIMESTEP})")
@@ -358,8 +360,8 @@ def _add_sim_options(p):
 
 
 def _build_parser():
-    from .linear import NORMALIZATIONS
-    from .solution import DEFAULT_STATIC_RATIO
+    from engsim.analysis.linear import NORMALIZATIONS
+    from engsim.analysis.solution import DEFAULT_STATIC_RATIO
     top = _Parser(prog="engsim", description="Rigid-body engine-on-mounts dynamics (ENGSIM), cross-validated by MuJoCo.")
     top.add_argument("--version", action="store_true", help="print the version and exit")
     sub = top.add_subparsers(dest="command", parser_class=_Parser)
@@ -463,7 +465,7 @@ def main(argv=None) -> int:
             parser = _build_parser()
             args = parser.parse_args(argv)
             if args.version:
-                from . import __version__
+                from engsim import __version__
                 print(f"engsim {__version__}")
                 return 0
             if not getattr(args, "func", None):

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .model import EngineSystem
+from engsim.model.system import EngineSystem
 
 __all__ = ["assert_cross_validated"]
 
 
 def assert_cross_validated(model, *, rtol: float = 1e-3, mounts: str = "tendon", **options):
-    """Run :func:`engsim.verify.verify` and fail with its table when a check fails.
+    """Run :func:`engsim.sim.verify` and fail with its table when a check fails.
 
     Parameters
     ----------
@@ -24,15 +24,15 @@ def assert_cross_validated(model, *, rtol: float = 1e-3, mounts: str = "tendon",
     rtol : float
         Pass threshold on the relative frequency error.
     options
-        Passed to :func:`engsim.verify.verify` (timestep, integrator, ...).
+        Passed to :func:`engsim.sim.verify` (timestep, integrator, ...).
 
     Returns
     -------
     VerifyResult
         When every check passed.
     """
-    from .io import read_input
-    from .verify import verify
+    from engsim.io import read_input
+    from engsim.sim.verify import verify
     system = model if isinstance(model, EngineSystem) else read_input(Path(model))
     result = verify(system, mounts=mounts, rtol=rtol, **options)
     if not result.passed:

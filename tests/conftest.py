@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import engsim
-from engsim.model import EngineSystem, Mount, RigidBody
+from engsim.model.system import EngineSystem, Mount, RigidBody
 
 DATA = Path(__file__).parent / "data"
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from engsim.model import EngineSystem, Mount, RigidBody
+from engsim.model.system import EngineSystem, Mount, RigidBody
 
 
 def _inertia(moments, angles_deg):
-    from engsim.orientation import mount_rotation
+    from engsim.model.orientation import mount_rotation
     r = mount_rotation(angles_deg)
     return r @ np.diag(moments) @ r.T
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engsim.linear import normalize
+from engsim.analysis.linear import normalize
 
 #: a value is matched to its printed digit: |computed - printed| <= half a unit
 #: of the last printed place (+ ROUND_GUARD for binary round-off at the tie).
@@ -116,7 +116,7 @@ def test_elastic_axes_rows_up_to_sign(v6_solution, expected, source):
     if source == "computed K":
         ea = v6_solution.elastic
     else:  # the algorithm alone, fed ENGSIM's own (rounded, symmetrized) matrix
-        from engsim.properties import elastic_axes
+        from engsim.analysis.properties import elastic_axes
         k = np.array(expected["stiffness_matrix"])
         ea = elastic_axes(0.5 * (k + k.T))
         np.testing.assert_allclose(ea.point, expected["center_of_elasticity_m"], rtol=0, atol=half_unit(6))

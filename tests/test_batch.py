@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 import engsim
-from engsim import batch
+from engsim.studies import batch
 from engsim.cli import main
 from engsim.errors import InputError
 from engsim.io import format_toml
-from engsim.study import read_study
+from engsim.studies.design import read_study
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,7 +56,7 @@ def test_monte_carlo_vectorized_equals_per_case_solve(tmp_path):
     assert summary.total == 200 and summary.failed == 0
     recs = read_results(tmp_path / "out")
     assert len(recs) == 200 and len({r["key"] for r in recs}) == 200
-    from engsim.study import system_from_arrays
+    from engsim.studies.design import system_from_arrays
     for i in (0, 57, 199):
         sol = engsim.solve(system_from_arrays(study.base, study.arrays, i))
         rec = next(r for r in recs if r["label"] == study.arrays.labels[i])

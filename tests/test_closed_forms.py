@@ -7,11 +7,11 @@ import pytest
 from conftest import symmetric_system
 
 import engsim
-from engsim import linear
+from engsim.analysis import linear
 from engsim.errors import ModelError
-from engsim.model import EngineSystem, Mount, RigidBody
-from engsim.orientation import angles_from_rotation, mount_rotation
-from engsim.properties import kinetic_energy_percent, torque_roll_axis
+from engsim.model.system import EngineSystem, Mount, RigidBody
+from engsim.model.orientation import angles_from_rotation, mount_rotation
+from engsim.analysis.properties import kinetic_energy_percent, torque_roll_axis
 
 #: double-precision eigen-solutions of well-conditioned 6x6 problems agree
 #: with closed forms to ~1e-13 relative; 1e-10 leaves room for conditioning.
@@ -195,8 +195,8 @@ def test_damping_matrices_assembled_like_stiffness(v6, v6_solution):
 def test_analytic_side_never_imports_mujoco():
     import subprocess
     import sys
-    code = ("import sys, engsim, engsim.linear, engsim.properties, engsim.frf, engsim.identify, engsim.study, "
-            "engsim.io.report; s = engsim.solve(engsim.read_input(engsim.example_path())); "
+    code = ("import sys, engsim, engsim.analysis.linear, engsim.analysis.properties, engsim.analysis.frf, engsim.sim.identify, engsim.studies.design, "
+            "engsim.report.text; s = engsim.solve(engsim.read_input(engsim.example_path())); "
             "assert 'mujoco' not in sys.modules, 'mujoco imported'")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr

@@ -9,10 +9,14 @@ import pytest
 from systems import SYSTEMS
 
 import engsim
-from engsim import frf, linear, mjcf, plots, verify
+from engsim.analysis import frf
+from engsim.analysis import linear
+from engsim.sim import spec as mjcf
+from engsim.report import plots
+from engsim.sim import verify
 from engsim.cli import main
 from engsim.errors import OptionError
-from engsim.model import EngineSystem, Mount, RigidBody
+from engsim.model.system import EngineSystem, Mount, RigidBody
 
 #: direct solve vs complex-mode superposition (the issue asks 1e-8; both are
 #: exact in exact arithmetic, the modal sum loses ~1e-12 to conditioning)

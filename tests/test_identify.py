@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engsim.identify import era, fft_peak, fit_damped_sine, mac, pair_modes
+from engsim.sim.identify import era, fft_peak, fit_damped_sine, mac, pair_modes
 
 
 def test_fft_peak_beats_bin_resolution():

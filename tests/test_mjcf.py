@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 from systems import SYSTEMS
 
-from engsim import linear, mjcf, simulate
+from engsim.analysis import linear
+from engsim.sim import spec as mjcf
+from engsim.sim import rollout as simulate
 from engsim.cli import main
-from engsim.model import EngineSystem, Mount, RigidBody
-from engsim.verify import linearize
+from engsim.model.system import EngineSystem, Mount, RigidBody
+from engsim.sim.verify import linearize
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import engsim
-from engsim import gl, render
+from engsim.render import gl
+from engsim.render import video as render
 from engsim.cli import main
 from engsim.errors import OptionError
 from engsim.io import read_geoeng

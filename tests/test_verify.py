@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from systems import SYSTEMS
 
-from engsim import mjcf, simulate
+from engsim.sim import spec as mjcf
+from engsim.sim import rollout as simulate
 from engsim.cli import main
 from engsim.errors import SimulationError
 from engsim.testing import assert_cross_validated
-from engsim.verify import (DAMPING_RTOL, LINEAR_RTOL, MAC_MIN, MAC_OFFDIAG_MAX, STATIC_RTOL, WELD_LINEAR_RTOL,
+from engsim.sim.verify import (DAMPING_RTOL, LINEAR_RTOL, MAC_MIN, MAC_OFFDIAG_MAX, STATIC_RTOL, WELD_LINEAR_RTOL,
                            verify)
 
 #: Targets of the issue for the tendon backend on the bundled example.

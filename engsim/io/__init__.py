@@ -4,16 +4,15 @@
 - :mod:`engsim.io.legacy` -- ENGSIM's INPUT.2 layout (read/write)
 - :mod:`engsim.io.geoeng` -- ENGSIM's GEOENG wireframe
 - :mod:`engsim.io.toml_input` -- the modern TOML input (read/write)
-- :mod:`engsim.io.report` -- ENGSIM-style text report and JSON
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from .geoeng import Geometry, read_geoeng
-from .legacy import format_legacy, parse_legacy, read_legacy, write_legacy
-from .toml_input import format_toml, parse_toml, read_toml, write_toml
+from engsim.io.geoeng import Geometry, read_geoeng
+from engsim.io.legacy import format_legacy, parse_legacy, read_legacy, write_legacy
+from engsim.io.toml_input import format_toml, parse_toml, read_toml, write_toml
 
 __all__ = ["read_input", "write_input", "read_legacy", "parse_legacy", "write_legacy", "format_legacy",
            "read_toml", "parse_toml", "write_toml", "format_toml", "read_geoeng", "Geometry",
@@ -26,7 +25,7 @@ def input_format(path) -> str:
 
 
 def read_input(path):
-    """Read a legacy or TOML input file into an :class:`~engsim.model.EngineSystem`."""
+    """Read a legacy or TOML input file into an :class:`~engsim.model.system.EngineSystem`."""
     return read_toml(path) if input_format(path) == "toml" else read_legacy(path)
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import warnings
 
-from ..errors import InputError, InputWarning, ModelError
-from ..linear import mass_matrix, modes, stiffness_matrix
-from ..properties import principal_axes_mismatch_deg
+from engsim.errors import InputError, InputWarning, ModelError
+from engsim.analysis.linear import mass_matrix, modes, stiffness_matrix
+from engsim.analysis.properties import principal_axes_mismatch_deg
 
 #: The given principal axes are checked against the inertia matrix; half a
 #: degree is above the rounding of angles printed to 0.01 deg and of a matrix

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from engsim.errors import InputError
 
 __all__ = ["Geometry", "read_geoeng", "parse_geoeng", "box_geometry"]
 

@@ -40,10 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ModelError
-from ._atomic import write_text_atomic
-from ._checks import check_principal_axes, check_system
-from ..model import STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
+from engsim.errors import InputError, ModelError
+from engsim.io._atomic import write_text_atomic
+from engsim.io._checks import check_principal_axes, check_system
+from engsim.model.system import STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
 
 __all__ = ["read_legacy", "parse_legacy", "write_legacy", "format_legacy"]
 

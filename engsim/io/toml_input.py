@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ModelError
-from ..model import STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
-from ._atomic import write_text_atomic
-from ._checks import check_principal_axes, check_system
+from engsim.errors import InputError, ModelError
+from engsim.model.system import STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
+from engsim.io._atomic import write_text_atomic
+from engsim.io._checks import check_principal_axes, check_system
 
 __all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "UNIT_SYSTEMS"]
 

@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, ModelError
-from .model import EngineSystem, Mount, RigidBody
+from engsim.errors import InputError, ModelError
+from engsim.model.system import EngineSystem, Mount, RigidBody
 
 __all__ = ["Study", "CaseArrays", "read_study", "base_arrays", "system_from_arrays"]
 
@@ -174,10 +174,10 @@ def read_study(path) -> Study:
     InputError
         With file, field and how to fix it.
     """
-    from .examples import EXAMPLES, example_path
-    from .io import read_input
+    from engsim.examples import EXAMPLES, example_path
+    from engsim.io import read_input
     path = Path(path)
-    from .io.toml_input import load_toml_text
+    from engsim.io.toml_input import load_toml_text
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .linear import mount_stiffness_matrix, point_transform, stiffness_matrix
-from .model import EngineSystem
-from .orientation import skew
+from engsim.analysis.linear import mount_stiffness_matrix, point_transform, stiffness_matrix
+from engsim.model.system import EngineSystem
+from engsim.model.orientation import skew
 
 __all__ = [
     "kinetic_energy_percent", "ElasticAxes", "elastic_axes", "torque_roll_axis",

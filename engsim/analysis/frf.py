@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from . import linear
-from .errors import OptionError
-from .model import EngineSystem
+from engsim.analysis import linear
+from engsim.errors import OptionError
+from engsim.model.system import EngineSystem
 
 __all__ = ["Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse", "frequency_response",
            "frequency_grid", "IdleShake", "idle_shake", "firing_frequency_hz", "ISOLATION_RATIO",

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import linear
-from .model import DOF_NAMES
-from .properties import kinetic_energy_percent
-from .solution import DEFAULT_STATIC_RATIO
+from engsim.analysis import linear
+from engsim.model.system import DOF_NAMES
+from engsim.analysis.properties import kinetic_energy_percent
+from engsim.analysis.solution import DEFAULT_STATIC_RATIO
 
 __all__ = ["CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "ResultsFile", "analytic_arrays", "file_tasks", "study_tasks", "run_batch", "summarize",
@@ -77,13 +77,13 @@ def run_case(task: CaseTask) -> dict:
     t0 = time.perf_counter()
     rec = {"key": task.key, "source": task.source, "label": task.label, "options": task.options}
     try:
-        from .io import read_input
-        from .solution import solve
+        from engsim.io import read_input
+        from engsim.analysis.solution import solve
         system = task.system if task.system is not None else read_input(task.path)
         sol = solve(system, ratio=task.options.get("ratio", DEFAULT_STATIC_RATIO))
         rec.update(_summary_fields(sol.frequencies_hz, sol.kinetic_energy_percent, sol.static.cg))
         if task.options.get("verify"):
-            from .verify import verify
+            from engsim.sim.verify import verify
             res = verify(system, mounts=task.options.get("mounts", "tendon"), rtol=task.options.get("rtol", 1e-3),
                          threads=1)
             rec["verify"] = {"passed": res.passed, "failures": res.failures,
@@ -93,7 +93,7 @@ def run_case(task: CaseTask) -> dict:
                              "static_rel_error": max(res.static["translation_rel_error"], res.static["rotation_rel_error"]),
                              "damping_rel_error": max(res.damping["rel_error"])}
         if task.options.get("animate"):
-            from . import render
+            from engsim.render import video as render
             outdir = Path(task.options["outdir"]) / "videos" / task.key
             render.animate_all(system, outdir, options=render.RenderOptions(width=640, height=360, fps=24, cycles=2),
                                combined=False)
@@ -166,7 +166,7 @@ class DaskExecutor(Executor):
         try:
             import distributed
         except ImportError:
-            from .errors import OptionError
+            from engsim.errors import OptionError
             raise OptionError("--scheduler needs dask.distributed: pip install 'engsim[dask]'") from None
         self._cluster = None
         if scheduler.startswith("local:"):
@@ -194,7 +194,7 @@ def make_executor(scheduler: str | None = None, workers: int | None = None) -> E
     """``None`` -> local pool; ``tcp://...`` or ``local:N`` -> Dask."""
     if scheduler:
         if not (scheduler.startswith("tcp://") or scheduler.startswith("local:")):
-            from .errors import OptionError
+            from engsim.errors import OptionError
             raise OptionError(f"--scheduler: expected tcp://HOST:PORT or local:N, got {scheduler!r}")
         return DaskExecutor(scheduler)
     return LocalExecutor(workers)
@@ -280,7 +280,7 @@ def file_tasks(paths, options) -> list:
 
 
 def study_tasks(study, options) -> list:
-    from .study import system_from_arrays
+    from engsim.studies.design import system_from_arrays
     out = []
     for i, key in enumerate(_study_keys(study, options)):
         out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options,
@@ -441,7 +441,7 @@ def _numbers(values) -> str:
 
 
 def _write_summaries(outdir, records, stats, met, csv_rows=None):
-    from .io._atomic import write_text_atomic
+    from engsim.io._atomic import write_text_atomic
     cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, 7)]
             + [f"mode{j}_dominant" for j in range(1, 7)] + [f"mode{j}_dominant_ke_percent" for j in range(1, 7)]
             + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
@@ -495,6 +495,6 @@ def _write_summaries(outdir, records, stats, met, csv_rows=None):
     cols_data["verify_max_rel_error"] = [(r.get("verify") or {}).get("max_rel_error") for r in records]
     cols_data["error"] = [r.get("error") for r in records]
     table = pa.table({c: cols_data[c] for c in cols})
-    from .io._atomic import atomic_path
+    from engsim.io._atomic import atomic_path
     with atomic_path(Path(outdir) / "summary.parquet") as tmp:
         pq.write_table(table, tmp)

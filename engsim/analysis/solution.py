@@ -6,8 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import linear, properties
-from .model import DOF_NAMES, EngineSystem
+from engsim.analysis import linear
+from engsim.analysis import properties
+from engsim.model.system import DOF_NAMES, EngineSystem
 
 __all__ = ["Solution", "solve", "DEFAULT_STATIC_RATIO"]
 

@@ -1,6 +1,6 @@
 """Linear 6-DOF model: M, K, C, D matrices and their eigen-solutions.
 
-Coordinates are the DOF of :mod:`engsim.model` (``x y z rx ry rz`` at the C.G.,
+Coordinates are the DOF of :mod:`engsim.model.system` (``x y z rx ry rz`` at the C.G.,
 reference axes).  A point at offset ``p`` from the C.G. moves by
 ``u = t + theta x p = T(p) @ x`` with ``T(p) = [I, -skew(p)]``; a mount of
 translational stiffness ``k`` (3x3, reference axes) adds ``T^T k T`` to K
@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .errors import ModelError
-from .model import DOF_NAMES, EngineSystem
-from .orientation import mount_rotation, skew
+from engsim.errors import ModelError
+from engsim.model.system import DOF_NAMES, EngineSystem
+from engsim.model.orientation import mount_rotation, skew
 
 __all__ = [
     "mass_matrix", "stiffness_matrix", "viscous_damping_matrix", "structural_damping_matrix",

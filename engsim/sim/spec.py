@@ -51,11 +51,11 @@ import numpy as np
 
 import mujoco
 
-from . import properties
-from .errors import ModelError
-from .io.geoeng import Geometry, box_geometry
-from .model import EngineSystem
-from .simdefaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
+from engsim.analysis import properties
+from engsim.errors import ModelError
+from engsim.io.geoeng import Geometry, box_geometry
+from engsim.model.system import EngineSystem
+from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 
 __all__ = ["build_spec", "build_model", "to_xml", "SHIPPED_MODELS", "shipped_model_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
@@ -260,8 +260,8 @@ SHIPPED_MODELS = {
 
 def shipped_model_xml(filename: str) -> str:
     """MJCF text of one of :data:`SHIPPED_MODELS` (the bundled V-6 example)."""
-    from .examples import example_path
-    from .io import read_geoeng, read_input
+    from engsim.examples import example_path
+    from engsim.io import read_geoeng, read_input
     system = read_input(example_path("v6-diesel"))
     spec = build_spec(system, geometry=read_geoeng(example_path("v6-diesel", "geometry")),
                       **SHIPPED_MODELS[filename])

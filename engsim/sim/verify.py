@@ -11,7 +11,7 @@
 
 For the ``weld`` backend the reference is the analytic model of what that
 backend represents (each mount isotropic with the mean of its rates, see
-:mod:`engsim.mjcf`), and the distance of that reference from the real
+:mod:`engsim.sim.spec`), and the distance of that reference from the real
 analytic model is reported as ``backend_model_error``.
 """
 
@@ -23,10 +23,14 @@ import numpy as np
 
 import mujoco
 
-from . import identify, linear, mjcf, properties, simulate
-from .errors import OptionError, SimulationError
-from .model import EngineSystem, Mount
-from .solution import DEFAULT_STATIC_RATIO, solve
+from engsim.sim import identify
+from engsim.analysis import linear
+from engsim.sim import spec as mjcf
+from engsim.analysis import properties
+from engsim.sim import rollout as simulate
+from engsim.errors import OptionError, SimulationError
+from engsim.model.system import EngineSystem, Mount
+from engsim.analysis.solution import DEFAULT_STATIC_RATIO, solve
 
 __all__ = ["verify", "VerifyResult", "ModeCheck", "linearize", "isotropic_equivalent",
            "LINEAR_RTOL", "WELD_LINEAR_RTOL", "MAC_MIN", "MAC_OFFDIAG_MAX", "STATIC_RTOL", "DAMPING_RTOL",
@@ -357,7 +361,7 @@ def frf_check(system: EngineSystem, *, excitation: str = "torque:y", timestep: f
     the six damped free modes (any transient), and the dominant DOF's
     amplitude and phase are compared with the analytic ones.
     """
-    from . import frf as frf_mod
+    from engsim.analysis import frf as frf_mod
     exc = frf_mod.parse_excitation(excitation, system)
     m, c, k = linear.mass_matrix(system), linear.viscous_damping_matrix(system), linear.stiffness_matrix(system)
     cm = linear.complex_modes(m, c, k)

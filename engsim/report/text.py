@@ -1,11 +1,11 @@
-"""Reports of a :class:`~engsim.solution.Solution`: ENGSIM-style text and JSON."""
+"""Reports of a :class:`~engsim.analysis.solution.Solution`: ENGSIM-style text and JSON."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..model import DOF_NAMES
-from ..solution import Solution
+from engsim.model.system import DOF_NAMES
+from engsim.analysis.solution import Solution
 
 __all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION"]
 

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .frf import ISOLATION_RATIO, FrequencyResponse
-from .io._atomic import atomic_path
-from .model import DOF_NAMES
-from .solution import Solution
+from engsim.analysis.frf import ISOLATION_RATIO, FrequencyResponse
+from engsim.io._atomic import atomic_path
+from engsim.model.system import DOF_NAMES
+from engsim.analysis.solution import Solution
 
 __all__ = ["plot_frf", "plot_mount_forces", "plot_ke_heatmap", "plot_frequency_map", "save"]
 
@@ -29,7 +29,7 @@ def save(fig, path) -> Path:
     """Save as PNG or SVG (from the extension), atomically."""
     path = Path(path)
     if path.suffix.lower() not in _FORMATS:
-        from .errors import OptionError
+        from engsim.errors import OptionError
         raise OptionError(f"plot file {path.name!r}: use a .png or .svg extension")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=path.suffix[1:].lower(), dpi=100)

@@ -1,6 +1,6 @@
 """Offscreen pictures and MP4 animations of the modes (MuJoCo Renderer, EGL or OSMesa).
 
-Import this module only after :func:`engsim.gl.select_gl` (or with
+Import this module only after :func:`engsim.render.gl.select_gl` (or with
 ``MUJOCO_GL`` set): MuJoCo picks its OpenGL backend at import time.
 
 What is drawn: the GEOENG wireframe as thin capsules with a faint translucent
@@ -29,12 +29,13 @@ import numpy as np
 
 import mujoco
 
-from . import mjcf, simulate
-from .errors import OptionError
-from .io._atomic import atomic_path
-from .io.geoeng import Geometry
-from .model import EngineSystem
-from .solution import Solution, solve
+from engsim.sim import spec as mjcf
+from engsim.sim import rollout as simulate
+from engsim.errors import OptionError
+from engsim.io._atomic import atomic_path
+from engsim.io.geoeng import Geometry
+from engsim.model.system import EngineSystem
+from engsim.analysis.solution import Solution, solve
 
 __all__ = ["RenderOptions", "Stage", "animate_mode", "animate_all", "picture_axes", "picture_mode",
            "mode_banner", "SIMULATED_AMPLITUDE"]
@@ -147,7 +148,7 @@ class Stage:
         try:
             self.renderer = mujoco.Renderer(self.model, options.height, options.width)
         except Exception as exc:  # no GL context: name the packages
-            from .gl import GLError, INSTALL_HINT
+            from engsim.render.gl import GLError, INSTALL_HINT
             raise GLError(f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} ({exc}); "
                           f"install Mesa: {INSTALL_HINT['egl']} (EGL) or {INSTALL_HINT['osmesa']} (OSMesa)") from None
         self.camera = self._camera()

@@ -11,7 +11,7 @@ import os
 import subprocess
 import sys
 
-from .errors import EngsimError
+from engsim.errors import EngsimError
 
 __all__ = ["select_gl", "GL_BACKENDS", "GLError", "INSTALL_HINT"]
 
@@ -79,7 +79,7 @@ def select_gl(backend: str = "auto") -> str:
         if current in GL_BACKENDS and backend in ("auto", current):
             return current
         raise GLError(f"mujoco was imported before the GL backend was chosen (MUJOCO_GL={current!r}); "
-                      f"call engsim.gl.select_gl({backend!r}) or set MUJOCO_GL before importing mujoco")
+                      f"call engsim.render.gl.select_gl({backend!r}) or set MUJOCO_GL before importing mujoco")
     if backend == "auto":
         if _chosen:
             return _chosen

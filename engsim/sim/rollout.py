@@ -19,7 +19,7 @@ import numpy as np
 import mujoco
 from mujoco import rollout as _rollout
 
-from .errors import SimulationError
+from engsim.errors import SimulationError
 
 __all__ = ["quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "Trajectory",
            "run", "dof_jacobian", "STATE_SPEC"]

@@ -1,0 +1,8 @@
+"""The analytic core (numpy/scipy; never mujoco).
+
+- :mod:`engsim.analysis.kernel` -- the batched kernel: N systems of n bodies, assembly, modes, KE, statics, forces
+- :mod:`engsim.analysis.linear` -- M, K, C, D of one system; undamped and complex modes; normalizations
+- :mod:`engsim.analysis.properties` -- elastic axes, torque roll axis, static deflection (with preload), mount forces
+- :mod:`engsim.analysis.solution` -- :func:`solve`: every output for one system (the kernel with N = 1)
+- :mod:`engsim.analysis.frf` -- damped forced response, transmitted mount forces, idle shake
+"""
