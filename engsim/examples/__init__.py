@@ -9,7 +9,12 @@ __all__ = ["example_path", "EXAMPLES"]
 _HERE = Path(__file__).parent
 
 #: name -> (input file, geometry file)
-EXAMPLES = {"v6-diesel": ("v6-diesel/INPUT.2", "v6-diesel/GEOENG")}
+EXAMPLES = {
+    # the thesis sample run (Appendix A): the engine on four mounts on ground
+    "v6-diesel": ("v6-diesel/INPUT.2", "v6-diesel/GEOENG"),
+    # the same engine on its cradle, the cradle on its six mounts; cradle mass properties assumed
+    "v6-diesel-cradle": ("v6-diesel-cradle/v6-diesel-cradle.toml", "v6-diesel-cradle/GEOENG"),
+}
 
 
 def example_path(name: str = "v6-diesel", what: str = "input") -> Path:

@@ -22,7 +22,8 @@ ignored), followed by numbers, free-format, any whitespace, rows may wrap::
     "structural damping"                n rows of 3 (optional, N/m)
     "Number of cradle mounts"           nc (optional)
     "Cradle mount coordinates"          nc rows X Y Z
-    "Cradle stiffness"                  nc rows of 6
+    "Cradle stiffness"                  nc rows of 6: X Y Z rates (N/m), then three
+                                        numbers the thesis does not define
 
 Tolerated: lines of ``*`` (filler), a ``**`` line in place of a count, header
 continuation lines starting with ``*`` or any other text, Fortran numbers
@@ -30,6 +31,24 @@ continuation lines starting with ``*`` or any other text, Fortran numbers
 "Engine mount coordinates" is a single integer; when present it must match
 the rows that follow.  Mount names are not part of this format: mounts read
 from it are named ``mount1``, ``mount2``, ...
+
+One body
+--------
+The format describes one rigid body, the engine, on mounts to ground.  Its
+cradle sections give the cradle mounts' positions and rates but no cradle mass
+or inertia, so a legacy file is analysed as the engine alone and the cradle
+data are kept unmodelled in :attr:`EngineSystem.cradle
+<engsim.model.system.EngineSystem>` (:class:`~engsim.model.system.CradleMount`)
+for the round trip; ``engsim convert`` writes them as TOML ``[[cradle]]``
+entries.  The thesis does not say what the last three numbers of a
+"Cradle stiffness" row mean (the sample gives 0 0 0); by analogy with the
+mount stiffness rows (three rates, then THETAX THETAY THETAZ) they are
+presumably orientation angles in degrees.  They are read, kept and written
+back as they are, never used, and not unit-converted by the TOML ``mm``
+units.  To model the cradle, give it mass properties in a TOML file (README,
+"Several bodies: the engine on its cradle").  :func:`format_legacy` refuses a
+system with more than one body, or a mount that is not between ground and
+the engine, rather than drop them.
 """
 
 from __future__ import annotations
@@ -40,10 +59,10 @@ from pathlib import Path
 
 import numpy as np
 
-from engsim.errors import InputError, ModelError
+from engsim.errors import InputError, ModelError, OptionError
 from engsim.io._atomic import write_text_atomic
 from engsim.io._checks import check_principal_axes, check_system
-from engsim.model.system import STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
+from engsim.model.system import GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
 
 __all__ = ["read_legacy", "parse_legacy", "write_legacy", "format_legacy"]
 
@@ -291,7 +310,14 @@ def format_legacy(system: EngineSystem) -> str:
     in shortest round-trip form, so ``parse_legacy(format_legacy(s))`` gives
     back the same mounts and body exactly.  Mount names, the title and a
     gravity other than 9.8 are not part of this format.
+
+    Raises
+    ------
+    OptionError
+        If ``system`` has more than one body, or a mount that is not between
+        ground and the engine: the format holds one body on ground mounts.
     """
+    _check_one_body(system)
     b = system.body
     products = -np.array(b.inertia)
     np.fill_diagonal(products, np.diag(np.array(b.inertia)))
@@ -321,6 +347,19 @@ def format_legacy(system: EngineSystem) -> str:
     return "\n".join(out) + "\n"
 
 
+def _check_one_body(system: EngineSystem) -> None:
+    what = f"{system.title!r}: " if system.title else ""
+    if system.bodies:
+        raise OptionError(
+            f"{what}the legacy format holds one body (the engine on mounts to ground), this system has "
+            f"{system.n_bodies} ({', '.join(system.body_names)}); write it as TOML instead")
+    for m in system.mounts:
+        if m.between != (GROUND, system.body.name):
+            raise OptionError(
+                f"{what}the legacy format holds one body on mounts to ground, mount {m.name!r} is between "
+                f"{m.base!r} and {m.carried!r}; write it as TOML instead")
+
+
 def write_legacy(system: EngineSystem, path) -> None:
-    """Write ``system`` as an ENGSIM input file, atomically."""
+    """Write ``system`` as an ENGSIM input file, atomically (nothing is written on an error)."""
     write_text_atomic(path, format_legacy(system))
