@@ -165,7 +165,8 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
         try:
             arr = np.array(_si(value, exp), dtype=float)
         except (TypeError, ValueError):
-            raise err(f"expected numbers of shape {shape}, got {_show(value)}", fld, line) from None
+            raise err(f"expected numbers of shape {shape}, got {_show(value)}", fld, line,
+                      f"give {' x '.join(map(str, shape)) or 'one'} number(s)") from None
         if arr.shape != shape:
             raise err(f"expected shape {shape}, got {arr.shape}", fld, line,
                       f"give {' x '.join(map(str, shape))} numbers")
@@ -199,18 +200,19 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
         """A RigidBody from an [engine] or [[bodies]] table (``where`` prefixes the field names)."""
         unknown(d, _BODY, where, table, index)
         if ("mass" in d) == ("weight" in d):
-            raise err("give exactly one of 'mass' (kg) or 'weight' (N)", f"{where}mass", loc.find(table, index))
+            raise err("give exactly one of 'mass' (kg) or 'weight' (N)", f"{where}mass", loc.find(table, index),
+                      "e.g. mass = 35.0, or weight = 343.0 (mass = weight / gravity)")
         if "mass" in d:
             mass = float(get(d, "mass", (), f"{where}mass", table, index))
         else:
             mass = float(get(d, "weight", (), f"{where}weight", table, index)) / gravity
         if mass <= 0:
             raise err(f"mass must be positive, got {mass:g}", f"{where}mass",
-                      loc.find(table, index, "mass" if "mass" in d else "weight"))
+                      loc.find(table, index, "mass" if "mass" in d else "weight"), "give the body's mass (or weight) > 0")
         cg = get(d, "cg", (3,), f"{where}cg", table, index, exp=e["length"])
         if ("inertia" in d) == ("products_of_inertia" in d):
             raise err("give exactly one of 'inertia' (tensor) or 'products_of_inertia' (ENGSIM's form)",
-                      f"{where}inertia", loc.find(table, index))
+                      f"{where}inertia", loc.find(table, index), "3 x 3 numbers about the C.G., reference axes")
         key = "inertia" if "inertia" in d else "products_of_inertia"
         inertia = get(d, key, (3, 3), f"{where}{key}", table, index, exp=e["inertia"])
         if key == "products_of_inertia":
@@ -270,7 +272,8 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
         unknown(md, _MOUNT, where, "mounts", i)
         name = md.get("name", f"mount{i + 1}")
         if not isinstance(name, str) or not name:
-            raise err("name must be a non-empty string", f"{where}name", loc.find("mounts", i, "name"))
+            raise err("name must be a non-empty string", f"{where}name", loc.find("mounts", i, "name"),
+                      'e.g. name = "front_left"')
         between = _DEFAULT_BETWEEN
         bline = loc.find("mounts", i, "between")
         if "between" in md:
@@ -281,8 +284,10 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             between = tuple(b)
         for side in between:
             if side != GROUND and side not in known:
-                raise err(f"unknown body {side!r} in between = {list(between)}", f"{where}between", bline,
-                          f"bodies are {', '.join(known)} (and ground); add a [[bodies]] table named {side!r}"
+                raise err(f"unknown body {side!r} in between = [{_str(between[0])}, {_str(between[1])}]",
+                          f"{where}between", bline,
+                          f"bodies are {', '.join(known)} (and ground): check the spelling or add a [[bodies]] "
+                          f"table named {_str(side)}"
                           if "between" in md else
                           f"without between a mount is [\"ground\", \"engine\"]; bodies are {', '.join(known)}: "
                           "add between = [BASE, BODY]")
@@ -314,8 +319,8 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             fld = body_fields[b]
             line = body_lines[b] if body_lines[b] is not None else loc.find("engine")
             raise err(f"body {b!r} has no mount", fld, line,
-                      f"add a [[mounts]] table with between = [\"ground\", {b!r}] (or another body), "
-                      "or remove the body")
+                      f"add a [[mounts]] table with between = [\"ground\", {_str(b)}] (or another body as base)"
+                      + (", or remove the body" if b != body.name else ""))
     cradle = []
     for i, cd in enumerate(table_list("cradle", "cradle mount")):
         unknown(cd, _CRADLE, f"cradle[{i}].", "cradle", i)
