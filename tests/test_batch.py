@@ -56,9 +56,8 @@ def test_monte_carlo_vectorized_equals_per_case_solve(tmp_path):
     assert summary.total == 200 and summary.failed == 0
     recs = read_results(tmp_path / "out")
     assert len(recs) == 200 and len({r["key"] for r in recs}) == 200
-    from engsim.studies.design import system_from_arrays
     for i in (0, 57, 199):
-        sol = engsim.solve(system_from_arrays(study.base, study.arrays, i))
+        sol = engsim.solve(study.system(i))
         rec = next(r for r in recs if r["label"] == study.arrays.labels[i])
         np.testing.assert_allclose(rec["frequencies_hz"], sol.frequencies_hz, rtol=1e-10)
         np.testing.assert_allclose(rec["static_cg"], sol.static.cg, rtol=1e-9, atol=1e-15)
@@ -84,26 +83,26 @@ def test_full_factorial_and_latin_hypercube(tmp_path):
 [doe]
 type = "full-factorial"
 [[doe.parameters]]
-name = "mount1.rate.compression"
+name = "mount1.rates.compression"
 values = [150000.0, 223667.0, 300000.0]
 [[doe.parameters]]
 name = "mount3.position.z"
 values = [0.40, 0.432]
 [[doe.parameters]]
-name = "mass"
+name = "engine.mass"
 scale = [0.9, 1.1]
 """, "ff.toml"))
     assert len(ff) == 12
     assert sorted(set(ff.arrays.rates[:, 0, 0])) == [150000.0, 223667.0, 300000.0]
     assert sorted(set(ff.arrays.positions[:, 2, 2])) == [0.40, 0.432]
-    np.testing.assert_allclose(sorted(set(ff.arrays.mass)), [0.9 * 276.7, 1.1 * 276.7])
+    np.testing.assert_allclose(sorted(set(ff.arrays.mass[:, 0])), [0.9 * 276.7, 1.1 * 276.7])
     lhs = read_study(write_study(tmp_path, """example = "v6-diesel"
 [doe]
 type = "latin-hypercube"
 samples = 40
 seed = 3
 [[doe.parameters]]
-name = "mount2.angle.y"
+name = "mount2.angles_deg.y"
 range = [-45.0, -30.0]
 [[doe.parameters]]
 name = "mount4.rates"
@@ -118,11 +117,20 @@ scale = [0.8, 1.2]
 
 
 @pytest.mark.parametrize("body, pattern", [
-    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount9.rate.lateral"\nvalues = [1.0]\n', "unknown mount 'mount9'"),
-    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mass.x"\nvalues = [1.0]\n', "unknown parameter name"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount9.rates.lateral"\nvalues = [1.0]\n',
+     "'mount9' is neither a body nor a mount"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "engine.mass.x"\nvalues = [1.0]\n', "mass is a scalar"),
+    # names of the former study vocabulary are refused, naming the new one
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mass"\nvalues = [1.0]\n', "use engine.mass"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount1.rate.compression"\nvalues = [1.0]\n',
+     "use mount1.rates.compression"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount2.angle.y"\nvalues = [1.0]\n',
+     "use mount2.angles_deg.y"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "inertia.xy"\nvalues = [1.0]\n',
+     "use engine.inertia.xy"),
     ('example = "v6-diesel"\n[monte_carlo]\nsamples = 0\n', "samples = N"),
     ('example = "v6-diesel"\nbase = "x.toml"\n', "exactly one of 'base'"),
-    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount1.rate.compression"\nvalues = [-1.0]\n', "not physical"),
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount1.rates.compression"\nvalues = [-1.0]\n', "not physical"),
 ])
 def test_bad_study(tmp_path, body, pattern):
     with pytest.raises(InputError, match=pattern):

@@ -7,7 +7,7 @@ import pytest
 from conftest import symmetric_system
 
 import engsim
-from engsim.analysis import linear
+from engsim.analysis import kernel, linear
 from engsim.errors import ModelError
 from engsim.model.system import EngineSystem, Mount, RigidBody
 from engsim.model.orientation import angles_from_rotation, mount_rotation
@@ -39,7 +39,9 @@ def test_single_mount_at_cg_translational_frequencies():
     m = 150.0
     s = EngineSystem(body=RigidBody(mass=m, inertia=np.diag([5.0, 6.0, 7.0])),
                      mounts=(Mount(position=(0, 0, 0), rates=k, angles_deg=(10, -30, 50)),))
-    freq, _ = linear.batch_modes(linear.mass_matrix(s)[None], linear.stiffness_matrix(s)[None])
+    batch = kernel.solve_batch(kernel.SystemArrays.from_system(s))
+    freq = batch.frequencies_hz
+    assert not batch.ok[0] and "singular" in batch.error[0]
     # three rotations are free (zero frequency); the translations give sqrt(k/m)/2pi
     np.testing.assert_allclose(freq[0, :3], 0, atol=1e-6)
     np.testing.assert_allclose(freq[0, 3:], np.sort(np.sqrt(k / m) / (2 * np.pi)), rtol=EIG_RTOL)
@@ -162,12 +164,12 @@ def test_complex_modes_undamped_and_proportional():
 def test_batch_modes_equal_per_system(v6):
     rng = np.random.default_rng(7)
     n = 50
-    offs = np.broadcast_to(v6.mount_offsets(), (n, 4, 3))
-    rates = np.array([m.rates for m in v6.mounts]) * rng.uniform(0.85, 1.15, (n, 4, 3))
-    ang = np.array([m.angles_deg for m in v6.mounts])
-    kb = linear.batch_stiffness(offs, rates, ang)
+    arrays = kernel.SystemArrays.from_system(v6, n)
+    arrays.rates = arrays.rates * rng.uniform(0.85, 1.15, (n, 4, 3))
+    rates = arrays.rates
+    batch = kernel.solve_batch(arrays, keep_matrices=True)
+    kb, freq, vec = batch.stiffness, batch.frequencies_hz, batch.vectors
     m = linear.mass_matrix(v6)
-    freq, vec = linear.batch_modes(m, kb)
     for i in range(0, n, 7):
         s = EngineSystem(body=v6.body, mounts=tuple(
             Mount(position=mm.position, rates=rates[i, j], angles_deg=mm.angles_deg, name=mm.name)

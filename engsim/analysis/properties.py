@@ -9,7 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engsim.analysis.linear import mount_stiffness_matrix, point_transform, stiffness_matrix
+from engsim.analysis import kernel
+from engsim.analysis.linear import stiffness_matrix
+from engsim.errors import ModelError
 from engsim.model.system import EngineSystem
 from engsim.model.orientation import skew
 
@@ -34,7 +36,7 @@ def kinetic_energy_percent(m: np.ndarray, vectors: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    (..., 6 modes, 6 DOF) float, percent
+    (..., 6n modes, 6n DOF) float, percent
     """
     v = np.asarray(vectors, float)
     mv = np.asarray(m, float) @ v
@@ -101,7 +103,7 @@ def torque_roll_axis(inertia: np.ndarray, axis=(0.0, 1.0, 0.0)) -> np.ndarray:
     """
     axis = np.asarray(axis, float)
     if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) == 0:
-        raise ValueError(f"torque axis must be a non-zero 3-vector, got {axis!r}")
+        raise ModelError(f"torque axis must be a non-zero 3-vector, got {axis!r}", field="crank_axis")
     d = np.linalg.solve(np.asarray(inertia, float), axis / np.linalg.norm(axis))
     d /= np.linalg.norm(d)
     return d if d @ axis >= 0 else -d
@@ -109,19 +111,31 @@ def torque_roll_axis(inertia: np.ndarray, axis=(0.0, 1.0, 0.0)) -> np.ndarray:
 
 @dataclass(frozen=True)
 class StaticDeflection:
-    """Static deflection under the engine weight (thesis Eq. 36).
+    """Static deflection under the weight of every body (thesis Eq. 36).
 
     Attributes
     ----------
     ratio : float
         Dynamic / static stiffness ratio used.
-    cg : (6,) float, m and rad
-    mounts : (n, 3) float, m, reference axes
+    x : (6n,) float, m and rad
+        Every body's C.G. deflection, body after body.
+    mounts : (m, 3) float, m, reference axes
+        Each mount's relative deflection (carried side minus base side).
     """
 
     ratio: float
-    cg: np.ndarray
+    x: np.ndarray
     mounts: np.ndarray
+
+    @property
+    def cg(self) -> np.ndarray:
+        """(6,) m and rad: the engine's C.G. deflection."""
+        return self.x[:6]
+
+    @property
+    def bodies(self) -> np.ndarray:
+        """(n, 6) m and rad: each body's C.G. deflection."""
+        return self.x.reshape(-1, 6)
 
 
 #: Fixed-point iterations of the preload correction; the correction is ~3 %
@@ -130,53 +144,108 @@ class StaticDeflection:
 _PRELOAD_ITERATIONS = 8
 
 
+def preload_stiffness_matrix(system: EngineSystem, x: np.ndarray, *, ratio: float = 1.0) -> np.ndarray:
+    """(6n, 6n): geometric stiffness of the mount forces in the deflected state ``x``.
+
+    Each mount's force ``F = -k u`` on its carried body (``u`` its relative
+    deflection at ``x``; ``-F`` on the base) acts along a line through the
+    carried-side attachment point and rotates with the base's axes (how
+    MuJoCo's tendon mounts act).  To first order in the motion:
+
+    - the carried body's lever arm ``p_c`` rotates: moment ``S(F) S(p_c) theta_c``;
+    - the base's lever arm to that point moves: moment ``S(F) (t_c - t_b - S(p_c) theta_c)``;
+    - the force turns with the base: ``dF = -(S(F) + k S(u)) theta_b`` on the
+      carried body at ``p_c`` and its negative on the base at ``p_b``.
+
+    For a body on ground only the first term is left (ENGSIM's engine):
+    the "pendulum" effect of a weight carried below or above the C.G.
+    """
+    arr = kernel.SystemArrays.from_system(system)
+    lay = arr.layout
+    nd = lay.n_dof
+    u = kernel.relative_deflection(arr, np.asarray(x, float)[None, :, None])[0, :, :, 0]  # (m, 3)
+    kg = np.zeros((nd, nd))
+    for j, mount in enumerate(system.mounts):
+        k = mount.stiffness_tensor / ratio
+        f = -k @ u[j]
+        sf = skew(f)
+        b, c = lay.base[j], lay.carried[j]
+        pos = np.array(mount.position)
+        sp_c = skew(pos - np.array(system.all_bodies[c].cg))
+        ct, cr = slice(6 * c, 6 * c + 3), slice(6 * c + 3, 6 * c + 6)
+        kg[cr, cr] -= sf @ sp_c
+        if b < 0:
+            continue
+        sp_b = skew(pos - np.array(system.all_bodies[b].cg))
+        bt, br = slice(6 * b, 6 * b + 3), slice(6 * b + 3, 6 * b + 6)
+        # base moment arm to the carried-side point: dM_b = S(F)(t_c - t_b) - S(F) S(p_c) theta_c
+        kg[br, ct] -= sf
+        kg[br, bt] += sf
+        kg[br, cr] += sf @ sp_c
+        # the force turns with the base: dF = A theta_b
+        a = -(sf + k @ skew(u[j]))
+        kg[ct, br] -= a
+        kg[cr, br] -= sp_c @ a
+        kg[bt, br] += a
+        kg[br, br] += sp_b @ a
+    return kg
+
+
+def gravity_load(system: EngineSystem) -> np.ndarray:
+    """(6n,) N: every body's weight at its C.G. (-Z)."""
+    load = np.zeros(system.n_dof)
+    load[2::6] = [-b.mass * system.gravity for b in system.all_bodies]
+    return load
+
+
 def static_deflection(system: EngineSystem, *, ratio: float = 1.4,
                       preload_stiffness: bool = False) -> StaticDeflection:
-    """Deflection of the C.G. and mounts under the weight, with static rates = dynamic / ratio.
+    """Deflection of every body and mount under gravity, with static rates = dynamic / ratio.
 
-    ENGSIM's (thesis Eq. 36) is the default: ``x = K_static^-1 F``.  With
-    ``preload_stiffness=True`` the geometric stiffness of the mount preload
-    is added: the forces ``F_i`` that the mounts carry act at points that
-    rotate with the engine, so their moment changes by ``S(F_i) S(p_i) theta``
-    (the "pendulum" effect of a weight carried below or above the C.G.).
-    ENGSIM's linear model ignores it; a nonlinear simulation under gravity
-    (MuJoCo) includes it.  Solved by fixed-point iteration on ``F_i(x)``.
+    ENGSIM's (thesis Eq. 36) is the default: ``x = K_static^-1 F`` (the batched
+    kernel's, N = 1).  With ``preload_stiffness=True`` the geometric stiffness
+    of the mount forces is added (:func:`preload_stiffness_matrix`): the
+    forces act at points that rotate with the bodies, which ENGSIM's linear
+    model ignores and a nonlinear simulation under gravity (MuJoCo) includes.
+    Solved by fixed-point iteration on the forces.
     """
     if not (np.isfinite(ratio) and ratio > 0):
-        raise ValueError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}")
-    k_static = stiffness_matrix(system, ratio=ratio)
-    load = np.zeros(6)
-    load[2] = -system.weight
-    x = np.linalg.solve(k_static, load)
-    offsets = system.mount_offsets()
-    t = point_transform(offsets)
+        raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
+    arr = kernel.SystemArrays.from_system(system)
+    sol = kernel.solve_batch(arr, ratio=ratio)
+    if not sol.ok[0]:
+        from engsim.analysis.linear import SINGULAR_HINT
+        raise ModelError(sol.error[0], field="mounts", hint=SINGULAR_HINT)
+    x = sol.static[0]
     if preload_stiffness:
-        tensors = np.array([m.stiffness_tensor for m in system.mounts]) / ratio
+        k_static = stiffness_matrix(system, ratio=ratio)
+        load = gravity_load(system)
         for _ in range(_PRELOAD_ITERATIONS):
-            forces = -np.einsum("nij,nj->ni", tensors, t @ x)  # on the engine
-            k_geo = np.zeros((6, 6))
-            k_geo[3:, 3:] = -np.einsum("nij,njk->ik", skew(forces), skew(offsets))
-            x = np.linalg.solve(k_static + k_geo, load)
-    return StaticDeflection(ratio=float(ratio), cg=x, mounts=t @ x)
+            x = np.linalg.solve(k_static + preload_stiffness_matrix(system, x, ratio=ratio), load)
+    u = kernel.relative_deflection(arr, x[None, :, None])[0, :, :, 0]
+    return StaticDeflection(ratio=float(ratio), x=x, mounts=u)
 
 
 def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     """Normalized forces that each mode's motion sends through each mount.
 
-    For mode shape ``x`` the force on mount i is ``K_i x`` (thesis Eq. 37,
-    translational part).  For each mode all components and resultants are
-    divided by the largest resultant, keeping signs: use largest-DOF
-    normalized shapes to get ENGSIM's signs.
+    For mode shape ``x`` the force through mount i is ``k_i u_i(x)``, its
+    stiffness times its relative deflection (thesis Eq. 37, translational
+    part).  For each mode all components and resultants are divided by the
+    largest resultant, keeping signs: use largest-DOF normalized shapes to
+    get ENGSIM's signs.
 
     Returns
     -------
-    (6 modes, n mounts, 4) float: FX, FY, FZ, resultant
+    (6n modes, m mounts, 4) float: FX, FY, FZ, resultant
     """
-    out = np.empty((vectors.shape[1], system.n_mounts, 4))
-    for i in range(system.n_mounts):
-        f = (mount_stiffness_matrix(system, i) @ vectors)[:3].T  # (mode, 3)
-        out[:, i, :3] = f
-        out[:, i, 3] = np.linalg.norm(f, axis=1)
+    arr = kernel.SystemArrays.from_system(system)
+    v = np.asarray(vectors, float)
+    tens = kernel._tensors(arr.rates, arr.angles)[0]  # (m, 3, 3)
+    f = tens @ kernel.relative_deflection(arr, v[None])[0]  # (m, 3, modes)
+    out = np.empty((v.shape[1], system.n_mounts, 4))
+    out[..., :3] = np.transpose(f, (2, 0, 1))
+    out[..., 3] = np.linalg.norm(out[..., :3], axis=-1)
     out /= out[:, :, 3].max(axis=1)[:, None, None]
     return out
 

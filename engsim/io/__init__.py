@@ -16,12 +16,25 @@ from engsim.io.toml_input import format_toml, parse_toml, read_toml, write_toml
 
 __all__ = ["read_input", "write_input", "read_legacy", "parse_legacy", "write_legacy", "format_legacy",
            "read_toml", "parse_toml", "write_toml", "format_toml", "read_geoeng", "Geometry",
-           "input_format"]
+           "input_format", "input_units"]
 
 
 def input_format(path) -> str:
     """``"toml"`` for ``*.toml`` files, otherwise ``"legacy"``."""
     return "toml" if Path(path).suffix.lower() == ".toml" else "legacy"
+
+
+def input_units(path) -> str:
+    """The unit system of an input file's numbers: a TOML file's ``units`` (default ``"SI"``); legacy files are SI."""
+    if input_format(path) != "toml":
+        return "SI"
+    from engsim.io.toml_input import load_toml_text
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return "SI"
+    units = load_toml_text(text, str(path)).get("units", "SI")
+    return units if isinstance(units, str) else "SI"
 
 
 def read_input(path):

@@ -17,7 +17,7 @@ PRINCIPAL_AXES_TOLERANCE_DEG = 0.5
 def check_system(system, *, path, line, field):
     """Raise InputError when the mounts leave a rigid-body mode free."""
     try:
-        modes(mass_matrix(system), stiffness_matrix(system))
+        modes(mass_matrix(system), stiffness_matrix(system), dof_names=system.dof_names)
     except ModelError as exc:
         raise InputError(exc.message, path=path, line=line, field=field, hint=exc.hint) from None
 

@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from engsim.analysis import linear
-from engsim.model.system import DOF_NAMES
-from engsim.analysis.properties import kinetic_energy_percent
+from engsim.analysis import kernel
+from engsim.analysis.linear import SINGULAR_HINT
 from engsim.analysis.solution import DEFAULT_STATIC_RATIO
+from engsim.model.system import DOF_NAMES
 
 __all__ = ["CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
-           "ResultsFile", "analytic_arrays", "file_tasks", "study_tasks", "run_batch", "summarize",
+           "ResultsFile", "file_tasks", "study_tasks", "run_batch", "summarize",
            "BatchSummary", "ANALYTIC_CHUNK"]
 
 #: Cases per numpy batch in analytic-only studies (memory ~ 10 kB per case).
@@ -64,12 +64,21 @@ def _study_keys(study, options) -> list:
     return [_key(prefix + row.tobytes(), options, od) for row in rows]
 
 
-def _summary_fields(freq, ke, static_cg):
+def _dof_labels(layout) -> tuple:
+    """DOF names of records: ``X ... THETAZ`` for one body, ``engine.X ...`` for several."""
+    return DOF_NAMES if layout.n_bodies == 1 else layout.dof_names
+
+
+def _summary_fields(freq, ke, static, layout):
     dom = np.argmax(ke, axis=-1)
-    return {"frequencies_hz": [float(f) for f in freq],
-            "dominant_dof": [DOF_NAMES[j] for j in dom],
-            "dominant_ke_percent": [float(ke[i, j]) for i, j in enumerate(dom)],
-            "static_cg": [float(v) for v in static_cg]}
+    names = _dof_labels(layout)
+    rec = {"frequencies_hz": [float(f) for f in freq],
+           "dominant_dof": [names[j] for j in dom],
+           "dominant_ke_percent": [float(ke[i, j]) for i, j in enumerate(dom)],
+           "static_cg": [float(v) for v in static[:6]]}
+    if layout.n_bodies > 1:
+        rec["static"] = [float(v) for v in static]
+    return rec
 
 
 def run_case(task: CaseTask) -> dict:
@@ -81,7 +90,8 @@ def run_case(task: CaseTask) -> dict:
         from engsim.analysis.solution import solve
         system = task.system if task.system is not None else read_input(task.path)
         sol = solve(system, ratio=task.options.get("ratio", DEFAULT_STATIC_RATIO))
-        rec.update(_summary_fields(sol.frequencies_hz, sol.kinetic_energy_percent, sol.static.cg))
+        rec.update(_summary_fields(sol.frequencies_hz, sol.kinetic_energy_percent, sol.static.x,
+                                   kernel.Layout.of(system)))
         if task.options.get("verify"):
             from engsim.sim.verify import verify
             res = verify(system, mounts=task.options.get("mounts", "tendon"), rtol=task.options.get("rtol", 1e-3),
@@ -250,22 +260,6 @@ class ResultsFile:
         self._fh.close()
 
 
-def analytic_arrays(arrays, *, ratio: float = DEFAULT_STATIC_RATIO, gravity: float = 9.8):
-    """Vectorized solve of many variants: frequencies (N, 6), KE percent (N, 6, 6), static C.G. (N, 6)."""
-    n = len(arrays)
-    offsets = arrays.positions - arrays.cg
-    k = linear.batch_stiffness(offsets, arrays.rates, arrays.angles)
-    m = np.zeros((n, 6, 6))
-    m[:, 0, 0] = m[:, 1, 1] = m[:, 2, 2] = arrays.mass
-    m[:, 3:, 3:] = arrays.inertia
-    freq, vec = linear.batch_modes(m, k)
-    ke = kinetic_energy_percent(m, vec)
-    load = np.zeros((n, 6, 1))
-    load[:, 2, 0] = -arrays.mass * gravity
-    static = np.linalg.solve(k / ratio, load)[..., 0]
-    return freq, ke, static
-
-
 def file_tasks(paths, options) -> list:
     tasks = []
     for p in paths:
@@ -280,11 +274,10 @@ def file_tasks(paths, options) -> list:
 
 
 def study_tasks(study, options) -> list:
-    from engsim.studies.design import system_from_arrays
     out = []
     for i, key in enumerate(_study_keys(study, options)):
         out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options,
-                            system=system_from_arrays(study.base, study.arrays, i)))
+                            system=study.system(i)))
     return out
 
 
@@ -309,30 +302,36 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, csv_r
     for start in range(0, len(todo), ANALYTIC_CHUNK):
         idx = todo[start:start + ANALYTIC_CHUNK]
         sub = arrays.take(idx)
-        freq, ke, static = analytic_arrays(sub, ratio=ratio, gravity=study.base.gravity)
+        sol = kernel.solve_batch(sub, ratio=ratio)  # the one kernel: solve() is this with N = 1
+        freq, ke, static, ok = sol.frequencies_hz, sol.kinetic_energy_percent, sol.static, sol.ok
         dom = np.argmax(ke, axis=-1)
         dom_ke = np.take_along_axis(ke, dom[..., None], axis=-1)[..., 0]
-        ok = np.all(np.isfinite(freq), axis=1) & (freq[:, 0] > 0)
+        multi = arrays.layout.n_bodies > 1
         # records formatted directly (str of a float list is its JSON): ~5x faster than json.dumps
         recs, lines = [], []
-        freq_l, dke_l, st_l = freq.tolist(), dom_ke.tolist(), static.tolist()
-        dom_l = np.array(DOF_NAMES)[dom].tolist()
+        freq_l, dke_l, st_l = freq.tolist(), dom_ke.tolist(), static[:, :6].tolist()
+        full_l = static.tolist() if multi else None
+        dom_l = np.array(_dof_labels(arrays.layout))[dom].tolist()
         for j, i in enumerate(idx):
             head = f'{{"key": "{keys[i]}", "source": {src}, "label": {json.dumps(arrays.labels[i])}, "options": {head_opts}'
             if ok[j]:
                 f, d, k_, st = freq_l[j], dom_l[j], dke_l[j], st_l[j]
                 fs, ks, sts = str(f), str(k_), str(st)  # each float to text once, for the JSON and the CSV
                 names = '["' + '", "'.join(d) + '"]'
+                extra = f', "static": {full_l[j]}' if multi else ""
                 line = (f'{head}, "frequencies_hz": {fs}, "dominant_dof": {names}, '
-                        f'"dominant_ke_percent": {ks}, "static_cg": {sts}, "status": "ok"}}')
-                csv_rows[keys[i]] = ",".join((keys[i], _csv_field(study.path), _csv_field(arrays.labels[i]), "ok",
-                                              fs[1:-1].replace(" ", ""), ",".join(d), ks[1:-1].replace(" ", ""),
-                                              sts[1:-1].replace(" ", ""), "", "", ""))
+                        f'"dominant_ke_percent": {ks}, "static_cg": {sts}{extra}, "status": "ok"}}')
+                csv_rows[keys[i]] = (len(f), ",".join((keys[i], _csv_field(study.path), _csv_field(arrays.labels[i]),
+                                                       "ok")), fs[1:-1].replace(" ", ""), ",".join(d),
+                                     ks[1:-1].replace(" ", ""), sts[1:-1].replace(" ", ""))
                 rec = {"key": keys[i], "source": study.path, "label": arrays.labels[i], "status": "ok",
                        "frequencies_hz": f, "dominant_dof": d, "dominant_ke_percent": k_, "static_cg": st}
+                if multi:
+                    rec["static"] = full_l[j]
             else:
-                err = "ModelError: singular or indefinite stiffness in this case"
-                line = f'{head}, "status": "failed", "error": "{err}"}}'
+                # the same text as solve()'s ModelError, so both paths reject alike
+                err = f"ModelError: mounts: {sol.error[j]}; {SINGULAR_HINT}"
+                line = f'{head}, "status": "failed", "error": {json.dumps(err)}}}'
                 rec = {"key": keys[i], "source": study.path, "label": arrays.labels[i], "status": "failed", "error": err}
             recs.append(rec)
             lines.append(line)
@@ -407,27 +406,43 @@ def run_batch(outdir, *, files=(), studies=(), verify: bool = False, animate: bo
                         seconds=time.perf_counter() - t0, stats=stats, targets=met)
 
 
+def _padded(records, name) -> np.ndarray:
+    """(cases, widest) float: a list field of every record, NaN-padded (systems of several sizes)."""
+    width = max(len(r[name]) for r in records)
+    out = np.full((len(records), width), np.nan)
+    for i, r in enumerate(records):
+        out[i, :len(r[name])] = r[name]
+    return out
+
+
 def summarize(records, targets) -> tuple:
-    """Per-frequency statistics over the successful cases, and the share meeting ``targets``."""
+    """Per-frequency statistics over the successful cases, and the share meeting ``targets``.
+
+    With systems of several sizes in one batch, mode j's statistics are over
+    the cases that have a mode j; a target counts every mode of each case.
+    """
     ok = [r for r in records if r["status"] == "ok"]
     stats = {}
     if ok:
-        f = np.array([r["frequencies_hz"] for r in ok])
+        f = _padded(ok, "frequencies_hz")
         for j in range(f.shape[1]):
-            col = f[:, j]
+            col = f[:, j][np.isfinite(f[:, j])]
             stats[f"mode{j + 1}_hz"] = {"min": float(col.min()), "p5": float(np.percentile(col, 5)),
                                         "median": float(np.median(col)), "p95": float(np.percentile(col, 95)),
                                         "max": float(col.max())}
     met = {}
     if ok and "min_dominant_ke_percent" in targets:
         lim = targets["min_dominant_ke_percent"]
-        ke = np.array([r["dominant_ke_percent"] for r in ok])
-        met["dominant_ke_ge_%g_percent" % lim] = {"all_modes": float(np.mean(np.all(ke >= lim, axis=1))),
-                                                  "per_mode": np.mean(ke >= lim, axis=0).tolist()}
+        ke = _padded(ok, "dominant_ke_percent")
+        hit = (ke >= lim) | np.isnan(ke)
+        met["dominant_ke_ge_%g_percent" % lim] = {"all_modes": float(np.mean(np.all(hit, axis=1))),
+                                                  "per_mode": [float(np.mean(ke[np.isfinite(ke[:, j]), j] >= lim))
+                                                               for j in range(ke.shape[1])]}
     if ok and "frequency_band_hz" in targets:
         lo, hi = targets["frequency_band_hz"]
-        f = np.array([r["frequencies_hz"] for r in ok])
-        met[f"frequencies_in_{lo:g}_{hi:g}_hz"] = float(np.mean(np.all((f >= lo) & (f <= hi), axis=1)))
+        f = _padded(ok, "frequencies_hz")
+        inside = ((f >= lo) & (f <= hi)) | np.isnan(f)
+        met[f"frequencies_in_{lo:g}_{hi:g}_hz"] = float(np.mean(np.all(inside, axis=1)))
     return stats, met
 
 
@@ -442,25 +457,30 @@ def _numbers(values) -> str:
 
 def _write_summaries(outdir, records, stats, met, csv_rows=None):
     from engsim.io._atomic import write_text_atomic
-    cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, 7)]
-            + [f"mode{j}_dominant" for j in range(1, 7)] + [f"mode{j}_dominant_ke_percent" for j in range(1, 7)]
+    csv_rows = csv_rows or {}
+    # as many mode columns as the largest system has DOF (6 per body); shorter rows are padded
+    nm = max([len(r["frequencies_hz"]) for r in records if r["status"] == "ok"] + [6])
+    cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, nm + 1)]
+            + [f"mode{j}_dominant" for j in range(1, nm + 1)]
+            + [f"mode{j}_dominant_ke_percent" for j in range(1, nm + 1)]
             + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
     lines = [",".join(cols)]
-    empty6 = ",,,,,"
-    csv_rows = csv_rows or {}
     for r in records:
+        ok = r["status"] == "ok"
         cached = csv_rows.get(r["key"])
         if cached is not None:
-            lines.append(cached)
+            n, head, fs, d, ks, sts = cached
+            pad = "," * (nm - n)
+            lines.append(f"{head},{fs}{pad},{d}{pad},{ks}{pad},{sts},,,")
             continue
-        ok = r["status"] == "ok"
         v = r.get("verify") or {}
         head = ",".join((r["key"], _csv_field(r["source"]), _csv_field(r["label"]), r["status"]))
         if ok:
-            body = ",".join((_numbers(r["frequencies_hz"]), ",".join(r["dominant_dof"]),
-                             _numbers(r["dominant_ke_percent"]), _numbers(r["static_cg"])))
+            pad = "," * (nm - len(r["frequencies_hz"]))
+            body = ",".join((_numbers(r["frequencies_hz"]) + pad, ",".join(r["dominant_dof"]) + pad,
+                             _numbers(r["dominant_ke_percent"]) + pad, _numbers(r["static_cg"])))
         else:
-            body = ",".join([empty6] * 4)
+            body = "," * (3 * nm + 5)
         tail = ",".join((_csv_field(v.get("passed", "")), _csv_field(v.get("max_rel_error", "")),
                          _csv_field(r.get("error", ""))))
         lines.append(f"{head},{body},{tail}")
@@ -477,20 +497,23 @@ def _write_summaries(outdir, records, stats, met, csv_rows=None):
     ok = np.array([r["status"] == "ok" for r in records], dtype=bool)
 
     def numeric(name):
-        out = np.full((n, 6), np.nan)
-        if ok.any():
-            out[ok] = np.array([r[name] for r in records if r["status"] == "ok"], float)
+        width = nm if name != "static_cg" else 6
+        out = np.full((n, width), np.nan)
+        for i, r in enumerate(records):
+            if r["status"] == "ok":
+                out[i, :len(r[name])] = r[name]
         return out
 
     cols_data = {c: [r[c] for r in records] for c in ("key", "source", "label", "status")}
     for quantity, prefix in (("frequencies_hz", "f{}_hz"), ("dominant_ke_percent", "mode{}_dominant_ke_percent"),
                              ("static_cg", None)):
         arr = numeric(quantity)
-        for j in range(6):
+        for j in range(arr.shape[1]):
             name = prefix.format(j + 1) if prefix else f"static_{DOF_NAMES[j].lower()}"
             cols_data[name] = arr[:, j]
-    for j in range(6):
-        cols_data[f"mode{j + 1}_dominant"] = [r["dominant_dof"][j] if r["status"] == "ok" else None for r in records]
+    for j in range(nm):
+        cols_data[f"mode{j + 1}_dominant"] = [r["dominant_dof"][j] if r["status"] == "ok" and j < len(r["dominant_dof"])
+                                              else None for r in records]
     cols_data["verify_passed"] = [(r.get("verify") or {}).get("passed") for r in records]
     cols_data["verify_max_rel_error"] = [(r.get("verify") or {}).get("max_rel_error") for r in records]
     cols_data["error"] = [r.get("error") for r in records]

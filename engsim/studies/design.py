@@ -1,5 +1,5 @@
 """Design studies: a base system plus a DOE (full factorial or Latin hypercube)
-over named parameters and/or a Monte Carlo tolerance study of the rates.
+over named parameters and/or a Monte Carlo tolerance study.
 
 Study file (TOML)::
 
@@ -9,154 +9,76 @@ Study file (TOML)::
     [doe]                         # optional
     type = "full-factorial"       # or "latin-hypercube" (then: samples = 50, seed = 1)
     [[doe.parameters]]
-    name = "mount1.rate.compression"
-    values = [180000.0, 223667.0, 260000.0]      # full factorial levels (absolute)
+    name = "mount1.rates.compression"
+    values = [180000.0, 223667.0, 260000.0]      # levels, absolute, in the base file's units
     [[doe.parameters]]
     name = "mount3.position.z"
     range = [0.40, 0.46]                          # latin hypercube: uniform in the range
-    # or scale = [0.9, 1.1] (relative to the base value; levels or range)
+    # or scale = [0.9, 1.1] (factors on the base value; levels or range)
 
     [monte_carlo]                 # optional; applied on top of every DOE point
     samples = 1000
     seed = 42
     distribution = "normal"       # or "uniform"
-    rate_tolerance_percent = 15   # uniform: +-15 %; normal: 15 % = 3 sigma (sigma_level)
+    rate_tolerance_percent = 15   # every mount rate; uniform: +-15 %; normal: 15 % = 3 sigma
     sigma_level = 3
+    [[monte_carlo.parameters]]    # optional: tolerances of named parameters instead
+    name = "engine.mass"
+    tolerance_percent = 5
 
     [targets]                     # optional: share of cases meeting them is reported
     min_dominant_ke_percent = 80
     frequency_band_hz = [4.0, 20.0]
 
-Parameter names: ``mass``; ``inertia.xx|yy|zz|xy|xz|yz`` (tensor entries);
-``<mount>.rate.compression|lateral|foreaft`` or ``<mount>.rates`` (all three,
-with ``scale`` only); ``<mount>.position.x|y|z`` (global, m);
-``<mount>.angle.x|y|z`` (degrees).  ``<mount>`` is a mount name.
+Parameter names are those of :mod:`engsim.parameters` (``engine.mass``,
+``engine.inertia.xy``, ``mount1.rates.compression``, ``mount1.rates``,
+``mount3.position.z``, ``mount2.angles_deg.y``, ``cradle.cg.z``, ...),
+values in the units of the base file.  A vector name sets all its entries
+(one value for all, or one list per level).  A study written with a name of
+the former vocabulary (``mass``, ``mount1.rate.compression``, ``angle.y``)
+is rejected with a message naming the new one.
 """
 
 from __future__ import annotations
 
 import hashlib
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from engsim.analysis.kernel import SystemArrays, check_physical
 from engsim.errors import InputError, ModelError
-from engsim.model.system import EngineSystem, Mount, RigidBody
+from engsim.model.system import EngineSystem
+from engsim.parameters import ParameterSet, resolve, scalar_names
 
-__all__ = ["Study", "CaseArrays", "read_study", "base_arrays", "system_from_arrays"]
-
-_AXIS = {"x": 0, "y": 1, "z": 2}
-_RATE = {"compression": 0, "lateral": 1, "foreaft": 2, "fore/aft": 2}
-_INERTIA = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
-
-
-@dataclass
-class CaseArrays:
-    """Many variants of one base system as arrays (the vectorized form).
-
-    mass (N,), inertia (N, 3, 3), cg (3,), positions (N, n, 3) global,
-    rates (N, n, 3), angles (N, n, 3) degrees; ``labels`` (N,) text per case.
-    """
-
-    mass: np.ndarray
-    inertia: np.ndarray
-    cg: np.ndarray
-    positions: np.ndarray
-    rates: np.ndarray
-    angles: np.ndarray
-    labels: list = field(default_factory=list)
-
-    def __len__(self):
-        return len(self.mass)
-
-    def content(self) -> np.ndarray:
-        """(N, k) little-endian float64: every case's numbers, one row per case."""
-        n = len(self.mass)
-        return np.ascontiguousarray(np.concatenate(
-            [self.mass.reshape(n, -1), self.inertia.reshape(n, -1), self.positions.reshape(n, -1),
-             self.rates.reshape(n, -1), self.angles.reshape(n, -1)], axis=1), dtype="<f8")
-
-    def take(self, idx):
-        idx = np.asarray(idx)
-        return CaseArrays(mass=self.mass[idx], inertia=self.inertia[idx], cg=self.cg, positions=self.positions[idx],
-                          rates=self.rates[idx], angles=self.angles[idx], labels=[self.labels[i] for i in idx])
-
-
-def base_arrays(system: EngineSystem, n: int = 1) -> CaseArrays:
-    """``n`` copies of ``system`` as :class:`CaseArrays`."""
-    rep = lambda a: np.repeat(np.asarray(a, float)[None], n, axis=0)  # noqa: E731
-    return CaseArrays(mass=np.full(n, system.body.mass), inertia=rep(system.body.inertia), cg=np.array(system.body.cg),
-                      positions=rep([m.position for m in system.mounts]), rates=rep([m.rates for m in system.mounts]),
-                      angles=rep([m.angles_deg for m in system.mounts]), labels=["base"] * n)
-
-
-def system_from_arrays(base: EngineSystem, arrays: CaseArrays, i: int) -> EngineSystem:
-    """Case ``i`` as a full :class:`EngineSystem` (damping and names from ``base``)."""
-    body = RigidBody(mass=float(arrays.mass[i]), inertia=arrays.inertia[i], cg=base.body.cg,
-                     principal_angles_deg=None)
-    mounts = tuple(Mount(position=arrays.positions[i, j], rates=arrays.rates[i, j], angles_deg=arrays.angles[i, j],
-                         viscous=m.viscous, structural=m.structural, name=m.name) for j, m in enumerate(base.mounts))
-    return EngineSystem(body=body, mounts=mounts, gravity=base.gravity, title=f"{base.title} [{arrays.labels[i]}]")
+__all__ = ["Study", "read_study"]
 
 
 @dataclass
 class Study:
-    """A parsed study: its base system, the generated cases and the targets."""
+    """A parsed study: its base system, the generated cases and the targets.
+
+    ``parameters`` is the :class:`~engsim.parameters.ParameterSet` of every
+    name the study varies; ``arrays`` holds the cases (the kernel's form).
+    """
 
     name: str
     base: EngineSystem
-    arrays: CaseArrays
+    arrays: SystemArrays
     targets: dict
     path: str
     digest: str  # of the study file and base, part of every case key
+    parameters: ParameterSet | None = None
+    units: str = "SI"
 
     def __len__(self):
         return len(self.arrays)
 
-
-class _Param:
-    def __init__(self, name, system, err):
-        self.name = name
-        mounts = {m.name: i for i, m in enumerate(system.mounts)}
-        m = re.fullmatch(r"(mass)|inertia\.(xx|yy|zz|xy|xz|yz)|([^.]+)\.(rates|rate|position|angle)(?:\.([a-z/]+))?", name)
-        if not m:
-            raise err(f"unknown parameter name {name!r}", "name",
-                      "use mass, inertia.xx, <mount>.rate.compression, <mount>.rates, <mount>.position.z or <mount>.angle.y")
-        self.kind = "mass" if m.group(1) else ("inertia" if m.group(2) else m.group(4))
-        if self.kind == "inertia":
-            self.index = _INERTIA[m.group(2)]
-        elif self.kind in ("rates", "rate", "position", "angle"):
-            if m.group(3) not in mounts:
-                raise err(f"unknown mount {m.group(3)!r} in {name!r}", "name",
-                          f"mounts are {', '.join(mounts)}")
-            self.mount = mounts[m.group(3)]
-            comp = m.group(5)
-            if self.kind == "rates":
-                if comp:
-                    raise err(f"{name!r}: 'rates' scales all three rates; use rate.compression etc. for one", "name")
-                self.index = None
-            else:
-                table = _RATE if self.kind == "rate" else _AXIS
-                if comp not in table:
-                    raise err(f"{name!r}: component must be one of {', '.join(table)}", "name")
-                self.index = table[comp]
-
-    def apply(self, arrays, values, relative):
-        v = np.asarray(values, float)
-        if self.kind == "mass":
-            arrays.mass[:] = arrays.mass * v if relative else v
-        elif self.kind == "inertia":
-            i, j = self.index
-            new = arrays.inertia[:, i, j] * v if relative else v
-            arrays.inertia[:, i, j] = new
-            arrays.inertia[:, j, i] = new
-        elif self.kind == "rates":
-            arrays.rates[:, self.mount, :] *= v[:, None]
-        else:
-            arr = {"rate": arrays.rates, "position": arrays.positions, "angle": arrays.angles}[self.kind]
-            arr[:, self.mount, self.index] = arr[:, self.mount, self.index] * v if relative else v
+    def system(self, i: int) -> EngineSystem:
+        """Case ``i`` as an :class:`EngineSystem`."""
+        return self.arrays.system(i, self.base)
 
 
 def _latin_hypercube(n, d, rng):
@@ -172,21 +94,26 @@ def read_study(path) -> Study:
     Raises
     ------
     InputError
-        With file, field and how to fix it.
+        With file, line, field and how to fix it.
     """
     from engsim.examples import EXAMPLES, example_path
-    from engsim.io import read_input
-    path = Path(path)
+    from engsim.io import input_units, read_input
     from engsim.io.toml_input import load_toml_text
+    path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read study file ({exc.strerror})", path=str(path)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read study file ({getattr(exc, 'strerror', None) or exc})", path=str(path)) from None
     doc = load_toml_text(text, str(path))
+    lines = text.splitlines()
 
-    def err(msg, fld, hint=""):
-        line = next((i + 1 for i, ln in enumerate(text.splitlines()) if re.match(rf"\s*{re.escape(fld.split('.')[-1])}\s*=", ln)), None)
-        return InputError(msg, path=str(path), line=line, field=fld, hint=hint)
+    def line_of(key, after=0):
+        pat = re.compile(rf"\s*{re.escape(key)}\s*=")
+        return next((i + 1 for i in range(after, len(lines)) if pat.match(lines[i])), None)
+
+    def err(msg, fld, hint="", line=None):
+        return InputError(msg, path=str(path), line=line or line_of(fld.split(".")[-1].split("[")[0]), field=fld,
+                          hint=hint)
 
     unknown = set(doc) - {"base", "example", "name", "doe", "monte_carlo", "targets"}
     if unknown:
@@ -195,89 +122,242 @@ def read_study(path) -> Study:
     if ("base" in doc) == ("example" in doc):
         raise err("give exactly one of 'base' (an input file) or 'example'", "base")
     if "base" in doc:
+        if not isinstance(doc["base"], str):
+            raise err("base must be a file name (a string)", "base")
         base_path = (path.parent / doc["base"]).resolve()
-        base = read_input(base_path)
-        base_text = base_path.read_bytes()
     else:
         if doc["example"] not in EXAMPLES:
             raise err(f"unknown example {doc['example']!r}", "example", f"available: {', '.join(EXAMPLES)}")
-        base = read_input(example_path(doc["example"]))
-        base_text = example_path(doc["example"]).read_bytes()
+        base_path = example_path(doc["example"])
+    base = read_input(base_path)
+    base_text = base_path.read_bytes()
+    units = input_units(base_path)
+    arrays = SystemArrays.from_system(base)
+    layout = arrays.layout
 
-    arrays = base_arrays(base, 1)
+    # parameter tables are located by their [[...parameters]] header, in order
+    def table_line(section, index):
+        pat = re.compile(rf"^\s*\[\[\s*{re.escape(section)}\.parameters\s*\]\]")
+        hits = [i for i, ln in enumerate(lines) if pat.match(ln)]
+        return hits[index] if index < len(hits) else 0
+
+    def named(entry, section, index):
+        start = table_line(section, index)
+        where = f"{section}.parameters[{index}]"
+        if not isinstance(entry, dict):
+            raise err("expected a table", where, line=start + 1)
+        name = entry.get("name")
+        try:
+            slots = resolve(name, layout)
+        except ModelError as exc:
+            raise err(exc.message, f"{where}.name", exc.hint, line=line_of("name", start)) from None
+        return name, slots, start, where
+
     rng_seed = None
+    all_names = []
     doe = doc.get("doe")
     if doe is not None:
+        if not isinstance(doe, dict):
+            raise err("[doe] must be a table", "doe")
+        bad = set(doe) - {"type", "parameters", "samples", "seed"}
+        if bad:
+            raise err(f"unknown key(s) {sorted(bad)} in [doe]", f"doe.{sorted(bad)[0]}",
+                      "allowed: type, samples, seed, [[doe.parameters]]")
         kind = doe.get("type", "full-factorial")
+        if kind not in ("full-factorial", "latin-hypercube"):
+            raise err(f"unknown DOE type {kind!r}", "doe.type", "use full-factorial or latin-hypercube")
         params = doe.get("parameters", [])
-        if not params:
+        if not isinstance(params, list) or not params:
             raise err("[doe] has no [[doe.parameters]]", "doe.parameters", "add at least one parameter table")
         parsed = []
-        for p in params:
-            pr = _Param(p.get("name", ""), base, lambda msg, f, hint="": err(msg, f"doe.parameters.{f}", hint))
+        for i, p in enumerate(params):
+            name, slots, start, where = named(p, "doe", i)
+            bad = set(p) - {"name", "values", "range", "scale"}
+            if bad:
+                raise err(f"unknown key(s) {sorted(bad)}", f"{where}.{sorted(bad)[0]}",
+                          "allowed: name and one of values, range, scale", line=start + 1)
             keys = [k for k in ("values", "range", "scale") if k in p]
             if len(keys) != 1:
-                raise err(f"parameter {pr.name!r}: give exactly one of values, range or scale", "doe.parameters.values")
-            vals = np.asarray(p[keys[0]], float)
-            if vals.ndim != 1 or vals.size < 1 or not np.all(np.isfinite(vals)):
-                raise err(f"parameter {pr.name!r}: {keys[0]} must be a list of numbers", "doe.parameters." + keys[0])
-            if kind == "latin-hypercube" and vals.size != 2:
-                raise err(f"parameter {pr.name!r}: a latin hypercube needs range = [lo, hi] or scale = [lo, hi]",
-                          "doe.parameters.range")
-            if pr.kind == "rates" and keys[0] != "scale":
-                raise err(f"parameter {pr.name!r}: scales all three rates, so give scale = [...]", "doe.parameters.scale")
-            parsed.append((pr, vals, keys[0] == "scale"))
+                raise err(f"parameter {name!r}: give exactly one of values, range or scale", f"{where}.values",
+                          line=start + 1)
+            key = keys[0]
+            kline = line_of(key, start)
+            try:
+                vals = np.asarray(p[key], float)
+            except (TypeError, ValueError):
+                raise err(f"parameter {name!r}: {key} must be a list of numbers", f"{where}.{key}",
+                          line=kline) from None
+            ok_shape = vals.ndim == 1 or (vals.ndim == 2 and key == "values" and vals.shape[1] == len(slots))
+            if not ok_shape or vals.shape[0] < 1 or not np.all(np.isfinite(vals)):
+                hint = (f"one number per level, or a list of {len(slots)} per level" if len(slots) > 1
+                        else "a list of finite numbers")
+                raise err(f"parameter {name!r}: {key} must be a list of numbers", f"{where}.{key}", hint, line=kline)
+            if kind == "latin-hypercube" and (vals.ndim != 1 or vals.size != 2):
+                raise err(f"parameter {name!r}: a latin hypercube needs range = [lo, hi] or scale = [lo, hi]",
+                          f"{where}.range", line=kline)
+            if kind == "latin-hypercube" and vals[0] > vals[1]:
+                raise err(f"parameter {name!r}: {key} = [lo, hi] with lo > hi", f"{where}.{key}",
+                          "swap the two numbers", line=kline)
+            parsed.append((name, slots, vals, key == "scale"))
+            all_names.append(name)
         if kind == "full-factorial":
-            grids = np.meshgrid(*[v for _, v, _ in parsed], indexing="ij")
-            points = np.column_stack([g.ravel() for g in grids])
-        elif kind == "latin-hypercube":
-            n = doe.get("samples")
-            if not isinstance(n, int) or n < 1:
-                raise err("latin-hypercube needs samples = N (a positive integer)", "doe.samples")
-            u = _latin_hypercube(n, len(parsed), np.random.default_rng(doe.get("seed", 0)))
-            points = np.column_stack([v[0] + u[:, j] * (v[1] - v[0]) for j, (_, v, _) in enumerate(parsed)])
+            if "samples" in doe:
+                raise err("samples is for latin-hypercube; a full factorial runs every combination", "doe.samples")
+            grids = np.meshgrid(*[np.arange(len(v)) for _, _, v, _ in parsed], indexing="ij")
+            level = np.column_stack([g.ravel() for g in grids])  # (K, d) level indices
+            points = [v[level[:, j]] for j, (_, _, v, _) in enumerate(parsed)]
         else:
-            raise err(f"unknown DOE type {kind!r}", "doe.type", "use full-factorial or latin-hypercube")
-        arrays = base_arrays(base, len(points))
-        for j, (pr, _, rel) in enumerate(parsed):
-            pr.apply(arrays, points[:, j], rel)
-        arrays.labels = ["doe " + ", ".join(f"{pr.name}={'x' if rel else ''}{v:.6g}" for (pr, _, rel), v in zip(parsed, row))
-                         for row in points]
+            n = doe.get("samples")
+            if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+                raise err("latin-hypercube needs samples = N (a positive integer)", "doe.samples")
+            seed = doe.get("seed", 0)
+            if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+                raise err(f"seed must be a non-negative integer, got {seed!r}", "doe.seed")
+            u = _latin_hypercube(n, len(parsed), np.random.default_rng(seed))
+            points = [v[0] + u[:, j] * (v[1] - v[0]) for j, (_, _, v, _) in enumerate(parsed)]
+        ps = ParameterSet(base, [n for n, _, _, _ in parsed], units=units) if _distinct(parsed) else None
+        if ps is None:
+            dup = _first_duplicate(parsed)
+            raise err(f"entry {dup} is set by two DOE parameters", "doe.parameters.name",
+                      "name each entry once (a vector name covers all its entries)")
+        k = len(points[0])
+        base_v = ps.as_vector()
+        vec = np.repeat(base_v[None], k, axis=0)
+        col = 0
+        for (name, slots, vals, rel), pts in zip(parsed, points):
+            cols = slice(col, col + len(slots))
+            pts = pts if pts.ndim == 2 else pts[:, None]
+            vec[:, cols] = base_v[cols] * pts if rel else np.broadcast_to(pts, (k, len(slots)))
+            col += len(slots)
+        labels = []
+        for r in range(k):
+            labels.append("doe " + ", ".join(
+                f"{name}={'x' if rel else ''}{_fmt_level(pts[r])}"
+                for (name, _, _, rel), pts in zip(parsed, points)))
+        arrays = ps.to_arrays(vec, labels=labels)
 
     mc = doc.get("monte_carlo")
     if mc is not None:
+        if not isinstance(mc, dict):
+            raise err("[monte_carlo] must be a table", "monte_carlo")
+        bad = set(mc) - {"samples", "seed", "distribution", "rate_tolerance_percent", "sigma_level", "parameters"}
+        if bad:
+            raise err(f"unknown key(s) {sorted(bad)} in [monte_carlo]", f"monte_carlo.{sorted(bad)[0]}",
+                      "allowed: samples, seed, distribution, rate_tolerance_percent, sigma_level, "
+                      "[[monte_carlo.parameters]]")
         n = mc.get("samples")
-        if not isinstance(n, int) or n < 1:
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
             raise err("monte_carlo needs samples = N (a positive integer)", "monte_carlo.samples")
-        tol = mc.get("rate_tolerance_percent", 15.0)
         dist = mc.get("distribution", "normal")
         level = mc.get("sigma_level", 3.0)
-        if not (isinstance(tol, (int, float)) and 0 <= tol < 100):
-            raise err(f"rate_tolerance_percent must be in [0, 100), got {tol!r}", "monte_carlo.rate_tolerance_percent")
         if dist not in ("normal", "uniform"):
             raise err(f"unknown distribution {dist!r}", "monte_carlo.distribution", "use normal or uniform")
-        rng = np.random.default_rng(mc.get("seed", 0))
-        rng_seed = mc.get("seed", 0)
+        if not (_number(level) and level > 0):
+            raise err(f"sigma_level must be a positive number, got {level!r}", "monte_carlo.sigma_level")
+        seed = mc.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise err(f"seed must be a non-negative integer, got {seed!r}", "monte_carlo.seed")
+        rng = np.random.default_rng(seed)
+        rng_seed = seed
         k = len(arrays)
         rep = arrays.take(np.repeat(np.arange(k), n))
-        shape = rep.rates.shape
-        if dist == "uniform":
-            factor = 1 + rng.uniform(-tol / 100, tol / 100, shape)
+
+        def factors(shape, tol):
+            if dist == "uniform":
+                f = 1 + rng.uniform(-tol / 100, tol / 100, shape)
+            else:
+                f = 1 + rng.normal(0.0, tol / 100 / level, shape)
+            return np.clip(f, 1e-6, None)  # a normal tail never flips a sign
+
+        def tolerance(value, fld, line=None):
+            if not (_number(value) and 0 <= value < 100):
+                raise err(f"tolerance must be a percentage in [0, 100), got {value!r}", fld, line=line)
+            return float(value)
+
+        mparams = mc.get("parameters")
+        if mparams is not None:
+            if "rate_tolerance_percent" in mc:
+                raise err("give rate_tolerance_percent or [[monte_carlo.parameters]], not both",
+                          "monte_carlo.rate_tolerance_percent")
+            if not isinstance(mparams, list) or not mparams:
+                raise err("[[monte_carlo.parameters]] is empty", "monte_carlo.parameters")
+            names, tols = [], []
+            for i, p in enumerate(mparams):
+                name, slots, start, where = named(p, "monte_carlo", i)
+                bad = set(p) - {"name", "tolerance_percent"}
+                if bad or "tolerance_percent" not in p:
+                    raise err(f"parameter {name!r}: give name and tolerance_percent", f"{where}.tolerance_percent",
+                              line=start + 1)
+                tols += [tolerance(p["tolerance_percent"], f"{where}.tolerance_percent",
+                                   line_of("tolerance_percent", start))] * len(slots)
+                names.append(name)
+            try:
+                mps = ParameterSet(base, names, units=units)
+            except ModelError as exc:
+                raise err(exc.message, "monte_carlo.parameters.name", exc.hint) from None
+            vec = mps.from_arrays(rep)
+            vec = vec * factors(vec.shape, np.array(tols))
+            rep = mps.to_arrays(vec, base=rep, labels=rep.labels)
+            all_names += names
         else:
-            factor = 1 + rng.normal(0.0, tol / 100 / level, shape)
-        rep.rates = rep.rates * np.clip(factor, 1e-6, None)
+            tol = tolerance(mc.get("rate_tolerance_percent", 15.0), "monte_carlo.rate_tolerance_percent")
+            rep.rates = rep.rates * factors(rep.rates.shape, tol)
+            all_names += [f"{m}.rates" for m in layout.mount_names]
         rep.labels = [f"{lab}; mc {i % n}" for i, lab in enumerate(rep.labels)]
         arrays = rep
-    for i in range(0, len(arrays), max(1, len(arrays) // 50)):  # validate a sample of the cases cheaply
-        try:
-            system_from_arrays(base, arrays, i)
-        except ModelError as exc:
-            raise InputError(f"case {i} ({arrays.labels[i]}) is not physical: {exc.message}", path=str(path),
-                             field="doe", hint="check the parameter values") from None
+    ok, reasons = check_physical(arrays)
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        raise err(f"case {i} ({arrays.labels[i]}) is not physical: {reasons[i]} "
+                  f"({int(np.sum(~ok))} of {len(arrays)} cases)", "doe", "check the parameter values and ranges")
     targets = doc.get("targets", {})
+    if not isinstance(targets, dict):
+        raise err("[targets] must be a table", "targets")
     bad = set(targets) - {"min_dominant_ke_percent", "frequency_band_hz"}
     if bad:
         raise err(f"unknown target(s) {sorted(bad)}", "targets", "use min_dominant_ke_percent, frequency_band_hz")
+    if "min_dominant_ke_percent" in targets and not (_number(targets["min_dominant_ke_percent"])
+                                                    and 0 <= targets["min_dominant_ke_percent"] <= 100):
+        raise err("min_dominant_ke_percent must be a number in [0, 100]", "min_dominant_ke_percent")
+    if "frequency_band_hz" in targets:
+        band = targets["frequency_band_hz"]
+        if not (isinstance(band, list) and len(band) == 2 and all(_number(b) for b in band) and band[0] <= band[1]):
+            raise err("frequency_band_hz must be [lo, hi] with lo <= hi", "frequency_band_hz")
     digest = hashlib.sha256(text.encode() + base_text + repr(rng_seed).encode()).hexdigest()
-    return Study(name=doc.get("name", path.stem), base=base, arrays=arrays, targets=targets, path=str(path),
-                 digest=digest)
+    scalars = _unique([s for n in all_names for s in scalar_names(n, layout)])
+    params = ParameterSet(base, scalars, units=units) if scalars else None
+    name = doc.get("name", path.stem)
+    return Study(name=str(name), base=base, arrays=arrays, targets=targets, path=str(path), digest=digest,
+                 parameters=params, units=units)
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _fmt_level(v) -> str:
+    v = np.atleast_1d(v)
+    return f"{v[0]:.6g}" if v.size == 1 else "[" + ",".join(f"{x:.6g}" for x in v) + "]"
+
+
+def _unique(names):
+    seen, out = set(), []
+    for n in names:
+        if n not in seen:
+            seen.add(n)
+            out.append(n)
+    return out
+
+
+def _first_duplicate(parsed):
+    seen = set()
+    for _, slots, _, _ in parsed:
+        for s in slots:
+            if s.name in seen:
+                return s.name
+            seen.add(s.name)
+    return None
+
+
+def _distinct(parsed) -> bool:
+    return _first_duplicate(parsed) is None

@@ -1,0 +1,534 @@
+"""The batched analytic kernel: N systems of n rigid bodies joined by m mounts.
+
+Every analytic output that a batch needs (mass and stiffness assembly, the
+undamped modes, the singular-stiffness test, the kinetic-energy table, the
+static deflection and the normalized mount forces) is computed here, on
+arrays with a leading batch axis.  :func:`engsim.solve` is this kernel with
+N = 1; design studies call it with N in the tens of thousands.  There is no
+second implementation.
+
+Coordinates: body after body, the six DOF ``x y z rx ry rz`` of each body
+at its C.G. in reference axes (:data:`engsim.model.DOF_NAMES`), so a system
+has 6n DOF.  A mount at ``p`` between base ``b`` and carried body ``c`` has
+the relative deflection ``u = T(p - cg_c) x_c - T(p - cg_b) x_b`` (the motion
+of the carried-side attachment point relative to the base side; ground does
+not move), with ``T(r) = [I, -skew(r)]``, and adds ``G^T k G`` to K.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from engsim.errors import ModelError
+from engsim.model.orientation import mount_rotation, skew
+from engsim.model.system import DOF_NAMES, EngineSystem, Mount, RigidBody
+
+__all__ = ["Layout", "SystemArrays", "BatchSolution", "assemble_mass", "assemble", "mount_transform",
+           "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE"]
+
+#: A mode whose omega^2 is below this fraction of the largest one is treated
+#: as a zero-frequency rigid-body mode (K singular).  1e-10 is far below any
+#: physical mount layout (the bundled example's ratio is 0.07) and far above
+#: double-precision round-off of K (~1e-16 relative).
+RIGID_BODY_MODE_RTOL = 1e-10
+
+#: The text of the singular-stiffness rejection (single and batched paths).
+SINGULAR_MESSAGE = "stiffness matrix is singular: the mounts leave a zero-frequency rigid-body mode free"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """What a batch of systems shares: body and mount names and who joins whom.
+
+    ``base[j]`` and ``carried[j]`` are body indices of mount j (-1: ground).
+    """
+
+    body_names: tuple
+    mount_names: tuple
+    base: tuple
+    carried: tuple
+
+    @property
+    def n_bodies(self) -> int:
+        return len(self.body_names)
+
+    @property
+    def n_mounts(self) -> int:
+        return len(self.mount_names)
+
+    @property
+    def n_dof(self) -> int:
+        return 6 * len(self.body_names)
+
+    @property
+    def dof_names(self) -> tuple:
+        return tuple(f"{b}.{d}" for b in self.body_names for d in DOF_NAMES)
+
+    @classmethod
+    def of(cls, system: EngineSystem) -> "Layout":
+        top = system.topology
+        return cls(body_names=system.body_names, mount_names=tuple(m.name for m in system.mounts),
+                   base=tuple(b for b, _ in top), carried=tuple(c for _, c in top))
+
+
+@dataclass
+class SystemArrays:
+    """N variants of one layout as arrays (SI; angles in degrees).
+
+    mass (N, n), inertia (N, n, 3, 3), cg (N, n, 3), positions (N, m, 3)
+    global, rates, angles, viscous, structural (N, m, 3); ``labels`` (N,)
+    text per case.  ``base`` supplies what arrays do not hold (names,
+    principal angles, title, legacy cradle data) when a case becomes an
+    :class:`EngineSystem` again.
+    """
+
+    layout: Layout
+    mass: np.ndarray
+    inertia: np.ndarray
+    cg: np.ndarray
+    positions: np.ndarray
+    rates: np.ndarray
+    angles: np.ndarray
+    viscous: np.ndarray
+    structural: np.ndarray
+    gravity: float = 9.8
+    labels: list = field(default_factory=list)
+
+    def __len__(self):
+        return self.mass.shape[0]
+
+    _FIELDS = ("mass", "inertia", "cg", "positions", "rates", "angles", "viscous", "structural")
+
+    @classmethod
+    def from_system(cls, system: EngineSystem, n: int = 1) -> "SystemArrays":
+        """``n`` copies of ``system``."""
+        bodies, mounts = system.all_bodies, system.mounts
+
+        def rep(a):
+            return np.repeat(np.asarray(a, float)[None], n, axis=0)
+
+        return cls(layout=Layout.of(system), mass=rep([b.mass for b in bodies]),
+                   inertia=rep([b.inertia for b in bodies]), cg=rep([b.cg for b in bodies]),
+                   positions=rep([m.position for m in mounts]), rates=rep([m.rates for m in mounts]),
+                   angles=rep([m.angles_deg for m in mounts]), viscous=rep([m.viscous for m in mounts]),
+                   structural=rep([m.structural for m in mounts]), gravity=system.gravity, labels=["base"] * n)
+
+    @classmethod
+    def stack(cls, systems) -> "SystemArrays":
+        """Systems of one layout (same bodies, mounts and topology) as one batch."""
+        systems = list(systems)
+        parts = [cls.from_system(s) for s in systems]
+        lay = parts[0].layout
+        for i, p in enumerate(parts):
+            if p.layout != lay:
+                raise ModelError(f"system {i} has another layout (bodies, mounts or between) than system 0",
+                                 field="systems", hint="batch systems of one layout together")
+        out = cls(layout=lay, gravity=systems[0].gravity, labels=[s.title for s in systems],
+                  **{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls._FIELDS})
+        if any(s.gravity != systems[0].gravity for s in systems):
+            raise ModelError("systems of one batch must share the gravity", field="gravity")
+        return out
+
+    def take(self, idx) -> "SystemArrays":
+        idx = np.asarray(idx)
+        return SystemArrays(layout=self.layout, gravity=self.gravity, labels=[self.labels[i] for i in idx],
+                            **{f: getattr(self, f)[idx] for f in self._FIELDS})
+
+    def copy(self) -> "SystemArrays":
+        return SystemArrays(layout=self.layout, gravity=self.gravity, labels=list(self.labels),
+                            **{f: getattr(self, f).copy() for f in self._FIELDS})
+
+    def content(self) -> np.ndarray:
+        """(N, k) little-endian float64: every case's numbers, one row per case."""
+        n = len(self)
+        return np.ascontiguousarray(np.concatenate([getattr(self, f).reshape(n, -1) for f in self._FIELDS],
+                                                   axis=1), dtype="<f8")
+
+    def system(self, i: int, base: EngineSystem, *, title: str | None = None) -> EngineSystem:
+        """Case ``i`` as an :class:`EngineSystem` (names, principal angles and cradle data from ``base``).
+
+        Raises ModelError when the case is not physical (negative rate, indefinite inertia, ...).
+        """
+        if Layout.of(base) != self.layout:
+            raise ModelError("base system has another layout than the arrays", field="base")
+        bodies = []
+        for j, b in enumerate(base.all_bodies):
+            same = (self.mass[i, j] == b.mass and np.array_equal(self.inertia[i, j], b.inertia_array))
+            bodies.append(RigidBody(mass=float(self.mass[i, j]), inertia=self.inertia[i, j], cg=self.cg[i, j],
+                                    principal_angles_deg=b.principal_angles_deg if same else None, name=b.name))
+        mounts = tuple(Mount(position=self.positions[i, j], rates=self.rates[i, j], angles_deg=self.angles[i, j],
+                             viscous=self.viscous[i, j], structural=self.structural[i, j], name=m.name,
+                             between=m.between) for j, m in enumerate(base.mounts))
+        label = self.labels[i] if i < len(self.labels) else ""
+        return EngineSystem(body=bodies[0], bodies=tuple(bodies[1:]), mounts=mounts, gravity=self.gravity,
+                            title=title if title is not None else (f"{base.title} [{label}]" if label else base.title),
+                            cradle=base.cradle)
+
+
+def _tensors(rates, angles):
+    """(N, m, 3, 3): Q diag(rates) Q^T in reference axes."""
+    rot = mount_rotation(angles)
+    return (rot * np.asarray(rates, float)[..., None, :]) @ np.swapaxes(rot, -1, -2)
+
+
+def _offsets(arrays: SystemArrays, side) -> np.ndarray:
+    """(N, m, 3): mount positions relative to the C.G. of each mount's ``side`` body (0 for ground)."""
+    idx = np.asarray(side)
+    cg = arrays.cg[:, np.maximum(idx, 0), :]
+    return np.where((idx >= 0)[None, :, None], arrays.positions - cg, 0.0)
+
+
+def assemble_mass(arrays: SystemArrays) -> np.ndarray:
+    """(N, 6n, 6n) float: block diagonal, diag(m, m, m) and the inertia tensor of each body."""
+    n_sys, nb = arrays.mass.shape
+    m = np.zeros((n_sys, 6 * nb, 6 * nb))
+    for b in range(nb):
+        o = 6 * b
+        for i in range(3):
+            m[:, o + i, o + i] = arrays.mass[:, b]
+        m[:, o + 3:o + 6, o + 3:o + 6] = arrays.inertia[:, b]
+    return m
+
+
+def _block(k, s1, s2):
+    """(..., 6, 6): T(s1)^T k T(s2) with T = [I, -S], written out (S^T = -S)."""
+    ks2 = k @ s2
+    out = np.empty(k.shape[:-2] + (6, 6))
+    out[..., :3, :3] = k
+    out[..., :3, 3:] = -ks2
+    out[..., 3:, :3] = s1 @ k
+    out[..., 3:, 3:] = -(s1 @ ks2)
+    return out
+
+
+def assemble(arrays: SystemArrays, what: str = "rates", *, scale: float = 1.0) -> np.ndarray:
+    """(N, 6n, 6n) float: the stiffness (``what="rates"``) or a damping matrix
+    (``"viscous"``, ``"structural"``) of every system, each entry times ``scale``.
+    """
+    lay = arrays.layout
+    values = getattr(arrays, what)
+    if len(arrays) > 1 and _fixed_geometry(arrays):
+        # K is linear in the values for fixed positions, angles and C.G.s:
+        # one (N x 3m) by (3m x (6n)^2) product (no small-matrix loops)
+        basis = _unit_basis(arrays)
+        nd = lay.n_dof
+        return (values.reshape(len(arrays), -1) @ basis).reshape(-1, nd, nd) * scale
+    return _assemble_general(arrays, values, scale)
+
+
+def _assemble_general(arrays, values, scale=1.0):
+    lay = arrays.layout
+    tens = _tensors(values, arrays.angles)
+    if scale != 1.0:
+        tens = tens * scale
+    n_sys, nb = arrays.mass.shape
+    base = np.asarray(lay.base)
+    carried = np.asarray(lay.carried)
+    s_c = skew(_offsets(arrays, carried))
+    s_b = skew(_offsets(arrays, base))
+    out = np.zeros((n_sys, 6 * nb, 6 * nb))
+    for b in range(nb):
+        o = slice(6 * b, 6 * b + 6)
+        on_c = np.flatnonzero(carried == b)
+        on_b = np.flatnonzero(base == b)
+        if on_c.size:
+            out[:, o, o] += _block_sum(tens[:, on_c], s_c[:, on_c], s_c[:, on_c])
+        if on_b.size:
+            out[:, o, o] += _block_sum(tens[:, on_b], s_b[:, on_b], s_b[:, on_b])
+    for j, (b, c) in enumerate(zip(lay.base, lay.carried)):
+        if b < 0:
+            continue
+        blk = -_block(tens[:, j], s_c[:, j], s_b[:, j])  # (c, b): -T_c^T k T_b
+        out[:, 6 * c:6 * c + 6, 6 * b:6 * b + 6] += blk
+        out[:, 6 * b:6 * b + 6, 6 * c:6 * c + 6] += np.swapaxes(blk, -1, -2)
+    return out
+
+
+def _fixed_geometry(arrays: SystemArrays) -> bool:
+    """True when positions, angles and C.G.s are the same in every case of the batch."""
+    return all(bool(np.all(a == a[:1])) for a in (arrays.positions, arrays.angles, arrays.cg))
+
+
+def _unit_basis(arrays: SystemArrays) -> np.ndarray:
+    """(3m, (6n)^2): the matrix of each (mount, axis) with unit value, geometry of case 0."""
+    m = arrays.layout.n_mounts
+    one = arrays.take([0] * (3 * m))
+    one.rates = np.zeros_like(one.rates)
+    one.rates.reshape(3 * m, -1)[np.arange(3 * m), np.arange(3 * m)] = 1.0
+    return _assemble_general(one, one.rates).reshape(3 * m, -1)
+
+
+def _block_sum(k, s1, s2):
+    """Sum over the mount axis (axis 1) of T(s1)^T k T(s2): (N, m, 3, 3) -> (N, 6, 6)."""
+    ks2 = k @ s2
+    out = np.empty(k.shape[:1] + (6, 6))
+    out[:, :3, :3] = k.sum(axis=1)
+    out[:, :3, 3:] = -ks2.sum(axis=1)
+    out[:, 3:, :3] = (s1 @ k).sum(axis=1)
+    out[:, 3:, 3:] = -(s1 @ ks2).sum(axis=1)
+    return out
+
+
+def mount_transform(arrays: SystemArrays) -> np.ndarray:
+    """(N, m, 3, 6n): maps the DOF to each mount's relative deflection (reference axes)."""
+    lay = arrays.layout
+    n_sys, nb = arrays.mass.shape
+    g = np.zeros((n_sys, lay.n_mounts, 3, 6 * nb))
+    eye = np.eye(3)
+    for side, sign in ((lay.carried, 1.0), (lay.base, -1.0)):
+        s = skew(_offsets(arrays, side))
+        for j, b in enumerate(side):
+            if b < 0:
+                continue
+            g[:, j, :, 6 * b:6 * b + 3] += sign * eye
+            g[:, j, :, 6 * b + 3:6 * b + 6] += -sign * s[:, j]
+    return g
+
+
+def _sign_largest_positive(vectors):
+    idx = np.argmax(np.abs(vectors), axis=-2)
+    lead = np.take_along_axis(vectors, idx[..., None, :], axis=-2)
+    return vectors * np.where(lead < 0, -1.0, 1.0)
+
+
+def _chol_inverse(arrays: SystemArrays) -> np.ndarray:
+    """(N, 6n, 6n): L^-1 of the block-diagonal mass matrix M = L L^T, blockwise."""
+    n_sys, nb = arrays.mass.shape
+    out = np.zeros((n_sys, 6 * nb, 6 * nb))
+    l_rot = np.linalg.inv(np.linalg.cholesky(arrays.inertia))  # (N, n, 3, 3)
+    inv_sqrt_m = 1.0 / np.sqrt(arrays.mass)
+    for b in range(nb):
+        o = 6 * b
+        for i in range(3):
+            out[:, o + i, o + i] = inv_sqrt_m[:, b]
+        out[:, o + 3:o + 6, o + 3:o + 6] = l_rot[:, b]
+    return out
+
+
+@dataclass(frozen=True)
+class BatchSolution:
+    """The kernel's outputs for N systems of one layout (SI, DOF body after body).
+
+    Attributes
+    ----------
+    layout : Layout
+    ok : (N,) bool
+        False where the system is rejected (singular or indefinite K; see ``error``).
+    error : list of str
+        Per system: ``""`` or why it was rejected.
+    omega2 : (N, 6n) float, rad^2/s^2, ascending
+    vectors : (N, 6n, 6n) float
+        Mode shapes (columns), mass-normalized, largest DOF positive.
+    kinetic_energy_percent : (N, 6n modes, 6n DOF) float
+    static : (N, 6n) float, m and rad
+        Static deflection of every body under gravity, static rates = rates / ratio.
+    static_mounts : (N, m, 3) float, m
+        Each mount's relative deflection in the static state (reference axes).
+    mount_forces : (N, 6n modes, m, 4) float
+        Per mode, each mount's force (FX, FY, FZ, resultant), divided by the
+        mode's largest resultant (thesis Eq. 37).  Only with ``forces=True``.
+    """
+
+    layout: Layout
+    ok: np.ndarray
+    error: list
+    omega2: np.ndarray
+    vectors: np.ndarray
+    kinetic_energy_percent: np.ndarray
+    static: np.ndarray
+    static_mounts: np.ndarray
+    mount_forces: np.ndarray | None = None
+    mass: np.ndarray | None = None
+    stiffness: np.ndarray | None = None
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        return np.sqrt(np.clip(self.omega2, 0, None)) / (2 * np.pi)
+
+
+def _rejections(omega2, vectors, dof_names):
+    top = np.max(np.abs(omega2), axis=-1)
+    low = omega2[..., 0]
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.isfinite(top) & (top > 0) & (low > RIGID_BODY_MODE_RTOL * top)) | ~np.all(np.isfinite(vectors),
+                                                                                             axis=(-1, -2))
+    errors = [""] * len(top)
+    for i in np.flatnonzero(bad):
+        v = vectors[i, :, 0]
+        dof = dof_names[int(np.argmax(np.abs(v)))] if np.all(np.isfinite(v)) else "?"
+        if len(dof_names) == 6:
+            dof = dof.split(".", 1)[1]
+        errors[i] = f"{SINGULAR_MESSAGE} (mostly {dof})"
+    return ~bad, errors
+
+
+#: Systems per chunk of a large batch; chunks run on a thread pool (numpy's
+#: LAPACK and matmul loops release the GIL: 1.8x on 2 cores).
+CHUNK = 8192
+
+
+def point_motion(arrays: SystemArrays, x: np.ndarray, side) -> np.ndarray:
+    """(N, m, 3, K): translation of each mount point as a point of its ``side`` body
+    (``layout.base`` or ``layout.carried``; zero for ground) for motions ``x`` (N, 6n, K)."""
+    idx = np.asarray(side)
+    n_sys = x.shape[0]
+    xb = x.reshape(n_sys, -1, 6, x.shape[-1])[:, np.maximum(idx, 0)]  # (N, m, 6, K)
+    off = _offsets(arrays, idx)[..., None]  # (N, m, 3, 1)
+    u = xb[:, :, :3] + np.cross(xb[:, :, 3:], off, axisa=-2, axisb=-2, axisc=-2)
+    return np.where((idx >= 0)[None, :, None, None], u, 0.0)
+
+
+def relative_deflection(arrays: SystemArrays, x: np.ndarray) -> np.ndarray:
+    """(N, m, 3, K): each mount's carried-side motion relative to its base side, for ``x`` (N, 6n, K)."""
+    lay = arrays.layout
+    return point_motion(arrays, x, lay.carried) - point_motion(arrays, x, lay.base)
+
+
+def solve_batch(arrays: SystemArrays, *, ratio: float = 1.4, forces: bool = False,
+                keep_matrices: bool = False, threads: int | None = None) -> BatchSolution:
+    """Modes, KE table, static deflection (and mount forces) of N systems with one vectorized solve.
+
+    Parameters
+    ----------
+    arrays : SystemArrays
+    ratio : float
+        Dynamic / static stiffness ratio for the static deflection.
+    forces : bool
+        Also compute the normalized mount forces of every mode.
+    keep_matrices : bool
+        Keep M and K (N, 6n, 6n) in the result.
+    threads : int, optional
+        Threads for batches over :data:`CHUNK` systems (default: all cores).
+
+    Rejected systems (``ok`` False) have their numbers computed anyway (they
+    may be NaN or meaningless); the single-system path raises instead.
+    """
+    if not (np.isfinite(ratio) and ratio > 0):
+        raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
+    n = len(arrays)
+    workers = threads or os.cpu_count() or 1
+    if n <= CHUNK or workers == 1:
+        return _solve_chunk(arrays, ratio, forces, keep_matrices, _shared(arrays) if n > 1 else None)
+    from concurrent.futures import ThreadPoolExecutor
+    shared = _shared(arrays)
+    chunks = [np.arange(s, min(s + CHUNK, n)) for s in range(0, n, CHUNK)]
+    with ThreadPoolExecutor(workers) as pool:
+        parts = list(pool.map(lambda idx: _solve_chunk(arrays.take(idx), ratio, forces, keep_matrices, shared),
+                              chunks))
+    cat = lambda name: (None if getattr(parts[0], name) is None  # noqa: E731
+                        else np.concatenate([getattr(p, name) for p in parts]))
+    return BatchSolution(layout=arrays.layout, ok=cat("ok"), error=[e for p in parts for e in p.error],
+                         omega2=cat("omega2"), vectors=cat("vectors"),
+                         kinetic_energy_percent=cat("kinetic_energy_percent"), static=cat("static"),
+                         static_mounts=cat("static_mounts"), mount_forces=cat("mount_forces"), mass=cat("mass"),
+                         stiffness=cat("stiffness"))
+
+
+@dataclass(frozen=True)
+class _Shared:
+    """What every case of a batch shares, computed once: the unit-rate basis of K
+    (fixed geometry), L^-1 of M (fixed masses), and L^-1 K_j L^-T of each basis matrix (both)."""
+
+    basis: np.ndarray | None
+    l_inv: np.ndarray | None
+    a_basis: np.ndarray | None
+
+
+def _shared(arrays: SystemArrays) -> _Shared:
+    basis = _unit_basis(arrays) if _fixed_geometry(arrays) else None
+    fixed_mass = bool(np.all(arrays.mass == arrays.mass[:1])) and bool(np.all(arrays.inertia == arrays.inertia[:1]))
+    l_inv = _chol_inverse(arrays.take([0]))[0] if fixed_mass else None
+    a_basis = None
+    if basis is not None and l_inv is not None:
+        nd = arrays.layout.n_dof
+        b = basis.reshape(-1, nd, nd)
+        a_basis = (l_inv @ b @ l_inv.T).reshape(b.shape[0], -1)
+    return _Shared(basis=basis, l_inv=l_inv, a_basis=a_basis)
+
+
+def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolution:
+    lay = arrays.layout
+    n_sys, nb = arrays.mass.shape
+    nd = 6 * nb
+    rates = arrays.rates.reshape(n_sys, -1)
+    k = None
+    if shared is not None and shared.a_basis is not None:
+        a = (rates @ shared.a_basis).reshape(-1, nd, nd)  # L^-1 K L^-T directly, one GEMM
+        l_inv = shared.l_inv
+    else:
+        k = (rates @ shared.basis).reshape(-1, nd, nd) if shared is not None and shared.basis is not None \
+            else assemble(arrays)
+        l_inv = shared.l_inv if shared is not None and shared.l_inv is not None else _chol_inverse(arrays)
+        a = l_inv @ k @ np.swapaxes(l_inv, -1, -2)
+    a = 0.5 * (a + np.swapaxes(a, -1, -2))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        w, y = np.linalg.eigh(a)
+    v = _sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
+    ok, errors = _rejections(w, v, lay.dof_names)
+    # KE: M is block diagonal; (M v) per body without forming M
+    vb = v.reshape(n_sys, nb, 6, nd)
+    mv = np.empty_like(vb)
+    mv[:, :, :3] = arrays.mass[:, :, None, None] * vb[:, :, :3]
+    mv[:, :, 3:] = arrays.inertia @ vb[:, :, 3:]
+    num = (vb * mv).reshape(n_sys, nd, nd)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ke = 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
+    # static: K_static^-1 F = ratio * V diag(1/omega^2) V^T F (V mass-normalized)
+    load = np.zeros((n_sys, nd))
+    load[:, 2::6] = -arrays.mass * arrays.gravity
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = np.einsum("sia,si->sa", v, load) / w
+        static = ratio * np.einsum("sia,sa->si", v, q)
+    static[~ok] = np.nan
+    static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
+    mf = None
+    if forces:
+        tens = _tensors(arrays.rates, arrays.angles)
+        f = tens @ relative_deflection(arrays, v)  # (N, m, 3, modes)
+        res = np.linalg.norm(f, axis=-2)  # (N, m, modes)
+        mf = np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1)  # (N, m, modes, 4)
+        mf = np.swapaxes(mf, 1, 2)  # (N, modes, m, 4)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+    return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
+                         static=static, static_mounts=static_mounts, mount_forces=mf,
+                         mass=assemble_mass(arrays) if keep_matrices else None,
+                         stiffness=(k if k is not None else assemble(arrays)) if keep_matrices else None)
+
+
+def check_physical(arrays: SystemArrays) -> tuple:
+    """Which cases are physical models, vectorized: (ok (N,) bool, reason per case).
+
+    The checks of the model's dataclasses (finite values; mass > 0; inertia
+    symmetric positive definite; rates and damping >= 0) on every case, so a
+    batch never holds a model that :class:`EngineSystem` would refuse.
+    """
+    n = len(arrays)
+    reasons = [""] * n
+    ok = np.ones(n, dtype=bool)
+    lay = arrays.layout
+
+    def flag(mask, text):
+        for i in np.flatnonzero(mask & ok):
+            reasons[i] = text(i)
+        ok[mask] = False
+
+    finite = np.ones(n, dtype=bool)
+    for f in SystemArrays._FIELDS:
+        finite &= np.all(np.isfinite(getattr(arrays, f).reshape(n, -1)), axis=1)
+    flag(~finite, lambda i: "a value is not finite")
+    bad_mass = np.any(~(arrays.mass > 0), axis=1)
+    flag(bad_mass, lambda i: f"{lay.body_names[int(np.argmin(arrays.mass[i]))]}.mass must be > 0")
+    with np.errstate(invalid="ignore"):
+        eig = np.linalg.eigvalsh(np.where(np.isfinite(arrays.inertia), arrays.inertia, 0.0))
+    flag(np.any(eig[..., 0] <= 0, axis=1),
+         lambda i: f"{lay.body_names[int(np.argmin(eig[i, :, 0]))]}.inertia is not positive definite")
+    for f, what in (("rates", "rates"), ("viscous", "viscous"), ("structural", "structural")):
+        vals = getattr(arrays, f)
+        flag(np.any(vals < 0, axis=(1, 2)),
+             lambda i, vals=vals, what=what: f"{lay.mount_names[int(np.argmin(vals[i].min(axis=1)))]}.{what} "
+                                             "has a negative entry")
+    return ok, reasons
