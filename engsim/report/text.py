@@ -7,9 +7,27 @@ import numpy as np
 from engsim.model.system import DOF_NAMES
 from engsim.analysis.solution import Solution
 
-__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION"]
+__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes"]
 
 JSON_SCHEMA_VERSION = 1
+
+#: The report's line for a legacy file's cradle data.
+CRADLE_NOT_MODELLED = "cradle mounts present, not modelled: no cradle mass in this format"
+
+#: What the elastic center and the torque roll axis describe when there are several bodies.
+ENGINE_ONLY = ("elastic center and axes and the torque roll axis are the engine's: from its own mounts "
+               "with their other ends held fixed (the other bodies clamped)")
+
+
+def notes(sol: Solution) -> list:
+    """One-line remarks that belong with a report of ``sol``."""
+    s = sol.system
+    out = []
+    if s.cradle and s.n_bodies == 1:
+        out.append(f"{len(s.cradle)} {CRADLE_NOT_MODELLED}")
+    if s.n_bodies > 1:
+        out.append(ENGINE_ONLY)
+    return out
 
 
 def _l(a):
@@ -51,6 +69,12 @@ def to_dict(sol: Solution, *, normalization: str = "largest") -> dict:
         "torque_roll_axis": {"direction": _l(sol.torque_axis), "torque_axis": _l(sol.crank_axis),
                              "through": "C.G."},
         "mount_forces": _l(sol.mount_forces),
+        "dof_names": list(s.dof_names),
+        "bodies": [{"name": b.name, "mass_kg": b.mass, "cg_m": _l(b.cg), "static_deflection": _l(x)}
+                   for b, x in zip(s.all_bodies, sol.static.bodies)],
+        "mount_between": [list(m.between) for m in s.mounts],
+        "body_kinetic_energy_percent": _l(sol.body_kinetic_energy_percent),
+        "notes": notes(sol),
     }
 
 
@@ -61,9 +85,24 @@ def _row(vals, fmt, width):
 def format_text(sol: Solution, *, normalization: str = "largest") -> str:
     """ENGSIM-style text report (tables like thesis Appendix A, with units)."""
     s, b = sol.system, sol.system.body
-    o = ["ENGSIM-STYLE REPORT  (engsim)", f"TITLE: {s.title}", "",
-         f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", "",
-         " COORDINATES (METERS)           GLOBAL                      LOCAL",
+    multi = s.n_bodies > 1
+    nd = s.n_dof
+    dofs = s.dof_names if multi else DOF_NAMES
+    short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
+    o = ["ENGSIM-STYLE REPORT  (engsim)", f"TITLE: {s.title}", ""]
+    o += [f" NOTE: {n.upper()}" for n in notes(sol)] + ([""] if notes(sol) else [])
+    o += [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", ""]
+    if multi:
+        o += [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X (M)      Y         Z     INERTIA XX, YY, ZZ (KG*M^2)"]
+        for bb in s.all_bodies:
+            o.append(f" {bb.name[:13]:13}{bb.mass:11.2f}" + _row(bb.cg, ".4f", 10) + "  "
+                     + _row(np.diag(bb.inertia_array), ".3f", 9))
+        o += ["", " MOUNTS BETWEEN  (BASE -> CARRIED; DEFLECTION = CARRIED SIDE RELATIVE TO BASE SIDE)"]
+        for m in s.mounts:
+            o.append(f" {m.name[:13]:13}  {m.base} -> {m.carried}")
+        o.append("")
+    o += [
+         " COORDINATES (METERS)           GLOBAL                      LOCAL" + (" (FROM THE ENGINE C.G.)" if multi else ""),
          f"{'':14}{'X':>9}{'Y':>9}{'Z':>9}   {'X':>9}{'Y':>9}{'Z':>9}",
          f" {'C.G.':13}" + _row(b.cg, ".4f", 9) + "   " + _row((0, 0, 0), ".4f", 9)]
     for m, off in zip(s.mounts, s.mount_offsets()):
@@ -84,28 +123,40 @@ def format_text(sol: Solution, *, normalization: str = "largest") -> str:
     o += [_row(r, ".3f", 12) for r in sol.viscous_matrix]
     o += ["", " STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)"]
     o += [_row(r, ".2f", 12) for r in sol.structural_matrix]
-    o += ["", " CENTER OF ELASTICITY (METERS) (MEASURED FROM THE C.G.)",
+    o += ["", " CENTER OF ELASTICITY (METERS) (MEASURED FROM THE C.G.)" + ("  - OF THE ENGINE, OTHER BODIES CLAMPED"
+                                                                          if multi else ""),
           f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point, ".6f", 12),
           "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
     o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
     o += ["", f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
           _row(sol.torque_axis, ".4f", 10), "",
           f" STATIC DEFLECTIONS ARE ... (METERS, RADIANS)  (DYNAMIC/STATIC STIFFNESS = {sol.static.ratio:g})",
-          f"{'':14}" + _row(DOF_NAMES, "", 10), f" {'C.G.':13}" + _row(sol.static.cg, ".5f", 10)]
+          f"{'':14}" + _row(DOF_NAMES, "", 10)]
+    if multi:
+        o += [f" {bb.name[:8] + ' C.G.':13}" + _row(x, ".5f", 10) for bb, x in zip(s.all_bodies, sol.static.bodies)]
+    else:
+        o.append(f" {'C.G.':13}" + _row(sol.static.cg, ".5f", 10))
     for m, d in zip(s.mounts, sol.static.mounts):
         o.append(f" {m.name[:13]:13}" + _row(d, ".5f", 10))
     shapes = sol.shapes(normalization)
     label = {"largest": "largest DOF", "mass": "mass matrix", "stiffness": "stiffness matrix"}[normalization]
     o += ["", f" THE MODE SHAPES ARE ... (normalized to {label}; columns are modes)",
-          f"{'':8}" + _row([f"MODE {i + 1}" for i in range(6)], "", 10)]
-    o += [f" {DOF_NAMES[i]:7}" + _row(r, ".3f", 10) for i, r in enumerate(shapes)]
+          f"{'':{11 if multi else 8}}" + _row([f"MODE {i + 1}" for i in range(nd)], "", 10)]
+    o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10) for i, r in enumerate(shapes)]
     o += ["", " NATURAL FREQUENCIES (CYCLES/SEC)", f"{'':8}" + _row(sol.frequencies_hz, ".2f", 10),
           "", " KINETIC ENERGY DISTRIBUTION (PERCENT OF EACH MODE'S KINETIC ENERGY)",
-          f"{'MODE':>5}{'HZ':>8}" + _row(DOF_NAMES, "", 9) + "   DOMINANT"]
+          f"{'MODE':>5}{'HZ':>8}" + _row(short, "", 9 if not multi else 11) + ("   DOMINANT" if not multi else f"   {'DOMINANT':22}")
+          + ("".join(f"{bb.name[:8].upper():>9}" for bb in s.all_bodies) if multi else "")]
     for i, (row, (d, p)) in enumerate(zip(sol.kinetic_energy_percent, sol.dominant_dof)):
-        o.append(f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9) + f"   {d} {p:.1f}%")
-    o += ["", " NORMALIZED MOUNT FORCES ARE ...", f"{'':22}{'FX':>8}{'FY':>8}{'FZ':>8}{'F RESULT':>10}"]
-    for i in range(6):
+        dom = f"{d} {p:.1f}%"
+        line = (f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9 if not multi else 11)
+                + (f"   {dom}" if not multi else f"   {dom:22}"))
+        if multi:
+            line += _row(sol.body_kinetic_energy_percent[i], ".1f", 9)
+        o.append(line)
+    o += ["", " NORMALIZED MOUNT FORCES ARE ..." + ("  (FROM EACH MOUNT'S RELATIVE DEFLECTION)" if multi else ""),
+          f"{'':22}{'FX':>8}{'FY':>8}{'FZ':>8}{'F RESULT':>10}"]
+    for i in range(nd):
         for m, f in zip(s.mounts, sol.mount_forces[i]):
             o.append(f"   MODE {i + 1}  {m.name[:11]:11}" + _row(f[:3], ".2f", 8) + f"{f[3]:10.2f}")
     return "\n".join(o) + "\n"
