@@ -29,6 +29,7 @@ rate_tolerance_percent = 15
 
 
 def main(n_verify=200):
+    from engsim.analysis import kernel
     from engsim.studies import batch
     from engsim.studies.design import read_study
     with tempfile.TemporaryDirectory() as tmp:
@@ -38,7 +39,7 @@ def main(n_verify=200):
         study = read_study(tmp / "mc.toml")
         t_gen = time.perf_counter() - t0
         t0 = time.perf_counter()
-        freq, ke, static = batch.analytic_arrays(study.arrays)
+        kernel.solve_batch(study.arrays)
         t_solve = time.perf_counter() - t0
         t0 = time.perf_counter()
         summary = batch.run_batch(tmp / "mc", studies=[study])

@@ -242,3 +242,67 @@ def test_summary_csv_same_after_resume(tmp_path):
     rec = read_results(tmp_path / "out")[3]
     row = next(r for r in rows if r["key"] == rec["key"])
     assert float(row["f4_hz"]) == rec["frequencies_hz"][3] and row["mode2_dominant"] == rec["dominant_dof"][1]
+
+
+def test_nearly_free_case_is_rejected_by_the_vectorized_path_and_by_solve(tmp_path, capsys):
+    # the issue's case: mounts 2-4 scaled by 1e-13 leave one mount: a rigid-body mode is free
+    body = 'example = "v6-diesel"\n[doe]\n' + "".join(
+        f'[[doe.parameters]]\nname = "mount{i}.rates"\nscale = [1.0, 1e-13]\n' for i in (2, 3, 4))
+    study = read_study(write_study(tmp_path, body))
+    assert len(study) == 8
+    s = batch.run_batch(tmp_path / "vec", studies=[study])
+    vec = {r["label"]: r for r in read_results(tmp_path / "vec")}
+    # the per-case path (what --verify and --animate cases run first): engsim.solve on each system
+    one = {r["label"]: r for r in map(batch.run_case, batch.study_tasks(study, {"verify": False, "ratio": 1.4}))}
+    # one mount left, or two (free to turn about the line through them): singular; three or four: fine
+    bad = [lab for lab in vec if lab.count("x1e-13") >= 2]
+    assert len(bad) == 4 and s.failed == 4
+    for lab in vec:
+        assert vec[lab]["status"] == one[lab]["status"]
+        assert vec[lab].get("error") == one[lab].get("error")
+    assert all("singular" in vec[lab]["error"] for lab in bad)
+    with pytest.raises(engsim.ModelError, match="singular"):
+        engsim.solve(study.system(study.arrays.labels.index(bad[0])))
+    from engsim.cli import main
+    assert main(["batch", "--study", str(tmp_path / "s.study.toml"), "-o", str(tmp_path / "cli")]) == 1
+    assert "4 failed" in capsys.readouterr().out
+
+
+def test_cradle_study_vectorized_equals_per_case_solve(tmp_path):
+    study = read_study(write_study(tmp_path, """example = "v6-diesel-cradle"
+[doe]
+type = "latin-hypercube"
+samples = 12
+seed = 5
+[[doe.parameters]]
+name = "cradle.mass"
+range = [25.0, 60.0]
+[[doe.parameters]]
+name = "cradle3.rates"
+scale = [0.5, 2.0]
+[[doe.parameters]]
+name = "mount2.position.z"
+range = [0.38, 0.44]
+[monte_carlo]
+samples = 3
+seed = 1
+[[monte_carlo.parameters]]
+name = "engine.mass"
+tolerance_percent = 5
+"""))
+    assert len(study) == 36 and study.arrays.layout.n_bodies == 2
+    assert study.parameters.names[:2] == ("cradle.mass", "cradle3.rates.compression")
+    s = batch.run_batch(tmp_path / "out", studies=[study])
+    assert s.failed == 0
+    recs = {r["label"]: r for r in read_results(tmp_path / "out")}
+    for i in (0, 17, 35):
+        sol = engsim.solve(study.system(i))
+        rec = recs[study.arrays.labels[i]]
+        assert len(rec["frequencies_hz"]) == 12 and len(rec["static"]) == 12
+        np.testing.assert_allclose(rec["frequencies_hz"], sol.frequencies_hz, rtol=1e-10)
+        np.testing.assert_allclose(rec["static"], sol.static.x, rtol=1e-9, atol=1e-15)
+        assert rec["dominant_dof"] == [d for d, _ in sol.dominant_dof]
+    masses = study.arrays.mass[:, 0] / study.base.body.mass
+    assert 0.8 < masses.min() and masses.max() < 1.2 and masses.std() > 0.005
+    header = (tmp_path / "out" / "summary.csv").read_text().splitlines()[0].split(",")
+    assert "f12_hz" in header and "mode12_dominant" in header

@@ -435,6 +435,7 @@ class _Shared:
     basis: np.ndarray | None
     l_inv: np.ndarray | None
     a_basis: np.ndarray | None
+    g: np.ndarray | None = None  # (3m, 6n) mount transform (fixed geometry)
 
 
 def _shared(arrays: SystemArrays) -> _Shared:
@@ -446,7 +447,8 @@ def _shared(arrays: SystemArrays) -> _Shared:
         nd = arrays.layout.n_dof
         b = basis.reshape(-1, nd, nd)
         a_basis = (l_inv @ b @ l_inv.T).reshape(b.shape[0], -1)
-    return _Shared(basis=basis, l_inv=l_inv, a_basis=a_basis)
+    g = mount_transform(arrays.take([0]))[0].reshape(-1, arrays.layout.n_dof) if basis is not None else None
+    return _Shared(basis=basis, l_inv=l_inv, a_basis=a_basis, g=g)
 
 
 def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolution:
@@ -483,7 +485,10 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
         q = np.einsum("sia,si->sa", v, load) / w
         static = ratio * np.einsum("sia,sa->si", v, q)
     static[~ok] = np.nan
-    static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
+    if shared is not None and shared.g is not None:
+        static_mounts = (static @ shared.g.T).reshape(n_sys, -1, 3)
+    else:
+        static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
     mf = None
     if forces:
         tens = _tensors(arrays.rates, arrays.angles)
