@@ -197,8 +197,10 @@ def test_damping_matrices_assembled_like_stiffness(v6, v6_solution):
 def test_analytic_side_never_imports_mujoco():
     import subprocess
     import sys
-    code = ("import sys, engsim, engsim.analysis.linear, engsim.analysis.properties, engsim.analysis.frf, engsim.sim.identify, engsim.studies.design, "
-            "engsim.report.text; s = engsim.solve(engsim.read_input(engsim.example_path())); "
+    code = ("import sys, engsim, engsim.analysis.linear, engsim.analysis.properties, engsim.analysis.frf, "
+            "engsim.analysis.kernel, engsim.parameters, engsim.sim.identify, engsim.studies.design, "
+            "engsim.studies.batch, engsim.report.text, engsim.report, engsim.render, engsim.render.gl, engsim.sim; "
+            "s = engsim.solve(engsim.read_input(engsim.example_path('v6-diesel-cradle'))); "
             "assert 'mujoco' not in sys.modules, 'mujoco imported'")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr

@@ -18,7 +18,11 @@ EXAMPLES = {
 
 
 def example_path(name: str = "v6-diesel", what: str = "input") -> Path:
-    """Path of a bundled example's ``"input"`` or ``"geometry"`` file."""
+    """Path of a bundled example's ``"input"`` or ``"geometry"`` file.
+
+    Raises OptionError (a ValueError) for an unknown name.
+    """
     if name not in EXAMPLES:
-        raise KeyError(f"unknown example {name!r}; available: {', '.join(EXAMPLES)}")
+        from engsim.errors import OptionError
+        raise OptionError(f"unknown example {name!r}; available: {', '.join(EXAMPLES)}")
     return _HERE / EXAMPLES[name][0 if what == "input" else 1]

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engsim.errors import InputError, ModelError
+from engsim.errors import InputError, ModelError, OptionError
 from engsim.model.system import (ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount,
                                  RigidBody)
 from engsim.io._atomic import write_text_atomic
@@ -405,7 +405,7 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
     engine), so a one-body system gives the same text as before they existed.
     """
     if units not in UNIT_SYSTEMS:
-        raise ValueError(f"unknown unit system {units!r}; use one of {', '.join(UNIT_SYSTEMS)}")
+        raise OptionError(f"unknown unit system {units!r}; use one of {', '.join(UNIT_SYSTEMS)}")
     e, u = _EXPONENTS[units], _UNIT_NAMES[units]
     b = system.body
     out = ["# engsim input file (layout: README, section \"TOML input\")",
