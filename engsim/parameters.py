@@ -38,7 +38,7 @@ from engsim.analysis.kernel import SystemArrays
 from engsim.errors import ModelError
 from engsim.model.system import EngineSystem
 
-__all__ = ["Parameter", "Link", "ParameterSet", "UNIT_FACTORS", "scalar_names", "resolve",
+__all__ = ["Parameter", "Link", "ParameterSet", "Slot", "UNIT_FACTORS", "scalar_names", "resolve",
            "old_name_hint"]
 
 #: Factor that converts a value in each unit system to SI, per kind of quantity.
@@ -60,8 +60,14 @@ _MOUNT_QTY = {"position": ("positions", _AXES, "length"), "rates": ("rates", _RA
 
 
 @dataclass(frozen=True)
-class _Slot:
-    """One scalar of the model: ``field[case, owner, index...]`` of :class:`SystemArrays`."""
+class Slot:
+    """One scalar of the model: ``field[case, owner, index...]`` of :class:`SystemArrays`.
+
+    ``field`` is one of mass, cg, inertia (owner: a body index) or positions,
+    rates, angles, viscous, structural (owner: a mount index); ``kind`` the
+    unit kind (mass, length, stiffness, viscous, inertia, angle).  An
+    off-diagonal inertia entry sets both (i, j) and (j, i).
+    """
 
     name: str
     field: str
@@ -103,7 +109,7 @@ def resolve(name: str, layout) -> list:
         if len(rest) > 1:
             raise ModelError(f"unknown parameter {name!r}: {rest[0]} is a scalar", field="name",
                              hint=f"use {owner}.{rest[0]}")
-        return [_Slot(name, field, idx, (), kind)]
+        return [Slot(name, field, idx, (), kind)]
     if len(rest) == 2 and rest[1] not in entries:
         raise ModelError(f"unknown parameter {name!r}: entries of {rest[0]} are {', '.join(entries)}",
                          field="name", hint=hint or f"e.g. {owner}.{rest[0]}.{entries[0]}")
@@ -111,7 +117,7 @@ def resolve(name: str, layout) -> list:
     out = []
     for e in chosen:
         index = _INERTIA[e] if field == "inertia" else (entries.index(e),)
-        out.append(_Slot(f"{owner}.{rest[0]}.{e}", field, idx, index, kind))
+        out.append(Slot(f"{owner}.{rest[0]}.{e}", field, idx, index, kind))
     return out
 
 
@@ -266,6 +272,20 @@ class ParameterSet:
     def names(self) -> tuple:
         """(p,) the scalar name of every vector entry."""
         return tuple(s.name for s in self._slots)
+
+    @property
+    def slots(self) -> tuple:
+        """(p,) the :class:`Slot` each vector entry addresses."""
+        return tuple(self._slots)
+
+    def unit_factor(self, i: int) -> float:
+        """SI value of one unit of entry ``i`` (1e-3 for a length in a mm file)."""
+        return self._factor(self._slots[i])
+
+    @property
+    def link_pairs(self) -> tuple:
+        """((Link, leader slots, follower slots), ...): how followers derive from leaders."""
+        return tuple(self._links)
 
     def __len__(self):
         return len(self._slots)
