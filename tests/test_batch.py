@@ -253,7 +253,7 @@ def test_nearly_free_case_is_rejected_by_the_vectorized_path_and_by_solve(tmp_pa
     s = batch.run_batch(tmp_path / "vec", studies=[study])
     vec = {r["label"]: r for r in read_results(tmp_path / "vec")}
     # the per-case path (what --verify and --animate cases run first): engsim.solve on each system
-    one = {r["label"]: r for r in map(batch.run_case, batch.study_tasks(study, {"verify": False, "ratio": 1.4}))}
+    one = {r["label"]: r for r in map(batch.run_case, batch.study_tasks(study, batch.BatchOptions()))}
     # one mount left, or two (free to turn about the line through them): singular; three or four: fine
     bad = [lab for lab in vec if lab.count("x1e-13") >= 2]
     assert len(bad) == 4 and s.failed == 4

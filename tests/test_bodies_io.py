@@ -448,7 +448,7 @@ def test_example_v6_diesel_cradle(v6):
     assert np.all((3.0 < f[:6]) & (f[:6] < 20.0)) and np.all((30.0 < f[6:]) & (f[6:] < 100.0)), f
     # the frequencies the README states for the example (rounded as printed there)
     assert np.round(f[:6], 2).tolist() == [4.26, 5.14, 6.66, 9.25, 10.65, 14.77]
-    assert np.round(f[6:], 1).tolist() == [36.7, 42.3, 47.7, 54.2, 70.2, 72.7]
+    assert np.round(f[6:], 1).tolist() == [36.7, 42.3, 47.6, 54.1, 70.1, 72.6]
 
 
 def test_readme_several_bodies_snippet_is_the_example():

@@ -27,7 +27,7 @@ from engsim.analysis.linear import SINGULAR_HINT
 from engsim.analysis.solution import DEFAULT_STATIC_RATIO
 from engsim.model.system import DOF_NAMES
 
-__all__ = ["CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
+__all__ = ["BatchOptions", "CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "ResultsFile", "file_tasks", "study_tasks", "run_batch", "summarize",
            "BatchSummary", "ANALYTIC_CHUNK"]
 
@@ -36,8 +36,53 @@ ANALYTIC_CHUNK = 20_000
 
 
 @dataclass(frozen=True)
+class BatchOptions:
+    """What every case of a batch runs.
+
+    Attributes
+    ----------
+    ratio : float
+        Dynamic / static stiffness ratio of the static deflection.
+    verify : engsim.sim.verify.VerifyOptions or None
+        Run the MuJoCo cross-validation per case with these options (every
+        option of ``engsim verify``: backend, tolerance, timestep, integrator, ...);
+        ``None``: the analytic solve only.
+    animate : bool
+        Also write the mode videos of each case under ``<outdir>/videos/<key>/``.
+    outdir : str
+        The results folder (where ``animate`` writes).
+    """
+
+    ratio: float = DEFAULT_STATIC_RATIO
+    verify: object = None
+    animate: bool = False
+    outdir: str = ""
+
+    def __post_init__(self):
+        if not (isinstance(self.ratio, (int, float)) and np.isfinite(self.ratio) and self.ratio > 0):
+            from engsim.errors import OptionError
+            raise OptionError(f"ratio must be a positive number, got {self.ratio!r}")
+        object.__setattr__(self, "ratio", float(self.ratio))
+
+    def record(self) -> dict:
+        """The options as JSON (part of every case key and record)."""
+        out = {"verify": self.verify is not None, "animate": bool(self.animate), "ratio": self.ratio}
+        if self.verify is not None:
+            import dataclasses
+            for f in dataclasses.fields(self.verify):
+                if f.name not in ("geometry", "threads"):  # visuals and threads do not change a result
+                    out[f.name if f.name not in ("ratio",) else "verify_ratio"] = getattr(self.verify, f.name)
+        if self.animate:
+            out["outdir"] = self.outdir
+        return out
+
+
+@dataclass(frozen=True)
 class CaseTask:
-    """One case: where it comes from and what to run. ``system`` or ``path``."""
+    """One case: where it comes from and what to run. ``system`` or ``path``.
+
+    ``options`` is the JSON record of ``run`` (:meth:`BatchOptions.record`).
+    """
 
     key: str
     source: str
@@ -45,6 +90,7 @@ class CaseTask:
     options: dict
     system: object = None
     path: str | None = None
+    run: BatchOptions = BatchOptions()
 
 
 def _options_digest(options: dict) -> bytes:
@@ -89,22 +135,25 @@ def run_case(task: CaseTask) -> dict:
         from engsim.io import read_input
         from engsim.analysis.solution import solve
         system = task.system if task.system is not None else read_input(task.path)
-        sol = solve(system, ratio=task.options.get("ratio", DEFAULT_STATIC_RATIO))
+        sol = solve(system, ratio=task.run.ratio)
         rec.update(_summary_fields(sol.frequencies_hz, sol.kinetic_energy_percent, sol.static.x,
                                    kernel.Layout.of(system)))
-        if task.options.get("verify"):
+        if task.run.verify is not None:
+            import dataclasses
             from engsim.sim.verify import verify
-            res = verify(system, mounts=task.options.get("mounts", "tendon"), rtol=task.options.get("rtol", 1e-3),
-                         threads=1)
+            # within a batch the cases run in parallel: one rollout thread each
+            res = verify(system, dataclasses.replace(task.run.verify, threads=1))
+            d = res.to_dict()
             rec["verify"] = {"passed": res.passed, "failures": res.failures,
-                             "max_rel_error": max(abs(m.rel_error) for m in res.modes),
-                             "max_blind_rel_error": max(abs(m.blind_rel_error) for m in res.modes),
-                             "min_mac": min(m.mac for m in res.modes),
-                             "static_rel_error": max(res.static["translation_rel_error"], res.static["rotation_rel_error"]),
-                             "damping_rel_error": max(res.damping["rel_error"])}
-        if task.options.get("animate"):
+                             "max_rel_error": max(abs(m["rel_error"]) for m in d["modes"]),
+                             "max_blind_rel_error": max(abs(m["blind_rel_error"]) for m in d["modes"]),
+                             "min_mac": min(m["mac"] for m in d["modes"]),
+                             "static_rel_error": max(d["static"]["translation_rel_error"],
+                                                     d["static"]["rotation_rel_error"]),
+                             "damping_rel_error": max(d["damping"]["rel_error"])}
+        if task.run.animate:
             from engsim.render import video as render
-            outdir = Path(task.options["outdir"]) / "videos" / task.key
+            outdir = Path(task.run.outdir) / "videos" / task.key
             render.animate_all(system, outdir, options=render.RenderOptions(width=640, height=360, fps=24, cycles=2),
                                combined=False)
             rec["videos"] = str(outdir)
@@ -260,7 +309,8 @@ class ResultsFile:
         self._fh.close()
 
 
-def file_tasks(paths, options) -> list:
+def file_tasks(paths, run: BatchOptions) -> list:
+    options = run.record()
     tasks = []
     for p in paths:
         p = Path(p)
@@ -269,15 +319,16 @@ def file_tasks(paths, options) -> list:
         except OSError:
             content = b""
         tasks.append(CaseTask(key=_key(p.name.encode() + b"\0" + content, options), source=str(p), label=p.name,
-                              options=options, path=str(p)))
+                              options=options, path=str(p), run=run))
     return tasks
 
 
-def study_tasks(study, options) -> list:
+def study_tasks(study, run: BatchOptions) -> list:
+    options = run.record()
     out = []
     for i, key in enumerate(_study_keys(study, options)):
         out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options,
-                            system=study.system(i)))
+                            system=study.system(i), run=run))
     return out
 
 
@@ -296,7 +347,7 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, csv_r
     arrays = study.arrays
     todo = np.array([i for i, key in enumerate(keys) if not results.done(key)], dtype=int)
     counters["skipped"] += len(arrays) - len(todo)
-    ratio = options.get("ratio", DEFAULT_STATIC_RATIO)
+    ratio = options["ratio"]
     head_opts = json.dumps(options, sort_keys=True)
     src = json.dumps(study.path)
     for start in range(0, len(todo), ANALYTIC_CHUNK):
@@ -343,27 +394,36 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, csv_r
                      counters["done"] / max(time.perf_counter() - t0, 1e-9))
 
 
-def run_batch(outdir, *, files=(), studies=(), verify: bool = False, animate: bool = False, mounts: str = "tendon",
-              ratio: float = DEFAULT_STATIC_RATIO, rtol: float = 1e-3, executor: Executor | None = None,
-              resume: bool = False, progress=None) -> BatchSummary:
+def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
+              animate: bool = False, mounts: str = "tendon", ratio: float = DEFAULT_STATIC_RATIO, rtol: float = 1e-3,
+              executor: Executor | None = None, resume: bool = False, progress=None) -> BatchSummary:
     """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
     with pyarrow) and ``summary.json`` into ``outdir``.
 
+    ``options`` says what each case runs; without it, ``verify``/``mounts``/``rtol``
+    (the MuJoCo check with those options), ``animate`` and ``ratio`` build one.
     ``progress(done, failed, total, rate)`` is called as cases finish.
     """
+    import dataclasses
     outdir = Path(outdir)
-    options = {"verify": bool(verify), "animate": bool(animate), "ratio": float(ratio)}
-    if verify:
-        options.update(mounts=mounts, rtol=float(rtol))
-    if animate:
-        options["outdir"] = str(outdir)
+    if options is None:
+        vopts = None
+        if verify:
+            from engsim.sim.verify import VerifyOptions
+            vopts = VerifyOptions(mounts=mounts, rtol=float(rtol), ratio=float(ratio))
+        options = BatchOptions(ratio=ratio, verify=vopts, animate=animate)
+    if options.animate:
+        options = dataclasses.replace(options, outdir=str(outdir))
+    run = options
+    verify, animate = run.verify is not None, run.animate
+    options = run.record()
     results = ResultsFile(outdir / "results.jsonl", resume=resume)
     t0 = time.perf_counter()
-    tasks = file_tasks(files, options)
+    tasks = file_tasks(files, run)
     vectorized = [s for s in studies if not (verify or animate)]
     for s in studies:
         if s not in vectorized:
-            tasks += study_tasks(s, options)
+            tasks += study_tasks(s, run)
     total = len(tasks) + sum(len(s) for s in vectorized)
     counters = {"done": 0, "failed": 0, "skipped": 0, "total": total}
     own = executor is None
