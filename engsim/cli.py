@@ -206,99 +206,52 @@ def _add_render_options(p, *, video):
                        help="overlay the MuJoCo free vibration of the same mode as a translucent second engine")
 
 
-def _frf_dict(resp, cm, idle):
-    def magphase(a):
-        return {"magnitude": np.abs(a).tolist(), "phase_deg": np.degrees(np.angle(a)).tolist()}
-    out = {"excitation": resp.excitation.label, "method": resp.method,
-           "frequencies_hz": resp.frequencies_hz.tolist(),
-           "cg_displacement": magphase(resp.cg), "cg_velocity": magphase(resp.cg_velocity()),
-           "cg_acceleration": magphase(resp.cg_acceleration()),
-           "points": {lab: {"displacement": magphase(resp.points[:, i]),
-                            "velocity": magphase(resp.point_velocity()[:, i]),
-                            "acceleration": magphase(resp.point_acceleration()[:, i])}
-                      for i, lab in enumerate(resp.point_labels)},
-           "mount_forces": magphase(resp.mount_forces),
-           "complex_modes": {"damped_hz": cm.damped_frequencies_hz.tolist(),
-                             "natural_hz": cm.natural_frequencies_hz.tolist(),
-                             "damping_ratio": cm.damping_ratios.tolist()}}
-    if idle is not None:
-        out["idle_shake"] = {"firing_hz": idle.firing_hz, "harmonics_hz": idle.harmonics_hz.tolist(),
-                             "torque_amplitude_nm": idle.amplitudes.tolist(),
-                             "cg_motion": magphase(idle.cg), "mount_forces": magphase(idle.mount_forces),
-                             "frequency_ratio": idle.ratio.tolist(), "isolated": idle.isolated.tolist(),
-                             "isolation_margin": idle.margin}
-    return out
-
-
-def _frf_csv(resp, names):
-    cols = ["frequency_hz"] + [f"cg_{d}_{q}" for d in ("x", "y", "z", "rx", "ry", "rz") for q in ("mag", "phase_deg")]
-    cols += [f"{n}_f{a}_{q}" for n in names for a in "xyz" for q in ("mag", "phase_deg")]
-    rows = [",".join(cols)]
-    for k, f in enumerate(resp.frequencies_hz):
-        vals = [f]
-        for z in list(resp.cg[k]) + list(resp.mount_forces[k].ravel()):
-            vals += [abs(z), float(np.degrees(np.angle(z)))]
-        rows.append(",".join(repr(float(v)) for v in vals))
-    return "\n".join(rows) + "\n"
-
-
 def _cmd_frf(args) -> int:
     from engsim.analysis import frf
-    from engsim.analysis import linear
-    from engsim.report import plots
-    from engsim.io._atomic import write_text_atomic
     from engsim.analysis.solution import solve
+    from engsim.errors import OptionError
+    from engsim.io._atomic import write_text_atomic
+    from engsim.report import frf as frf_report
+    from engsim.report import plots
     system = _load(args)
     exc = frf.parse_excitation(args.excite, system)
     points = [frf.parse_point(p, system) for p in (args.point or [])]
     freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n)
+    body = args.body or system.body.name
+    if body not in system.body_names:
+        raise OptionError(f"--body {body!r}: bodies are {', '.join(system.body_names)}")
     resp = frf.frequency_response(system, exc, freqs, points=points, method=args.method, damping=args.damping)
-    m, c, k = linear.mass_matrix(system), linear.viscous_damping_matrix(system), linear.stiffness_matrix(system)
-    d = linear.structural_damping_matrix(system)
-    cm = linear.complex_modes(m, c if args.damping in ("both", "viscous") else 0 * c, k,
-                              d if args.damping in ("both", "structural") else None)
+    cm = frf.damped_modes(system, args.damping)
     idle = None
     if args.idle_rpm is not None:
-        amps = [float(v) for v in args.torque_amplitude.split(",")]
+        try:
+            amps = [float(v) for v in args.torque_amplitude.split(",")]
+        except ValueError:
+            raise OptionError(f"--torque-amplitude: expected N*m values 'A' or 'A1,A2,...', "
+                              f"got {args.torque_amplitude!r}") from None
         idle = frf.idle_shake(system, rpm=args.idle_rpm, cylinders=args.cylinders,
                               amplitude=amps[0] if len(amps) == 1 else amps, harmonics=args.harmonics,
                               damping=args.damping)
     sol = solve(system)
-    names = [mt.name for mt in system.mounts]
     if args.output:
-        plots.plot_frf(resp, sol.frequencies_hz, args.output)
+        plots.plot_frf(resp, sol.frequencies_hz, args.output, body=body)
     if args.plots:
         out = Path(args.plots)
         for ext in (".png", ".svg"):
-            plots.plot_frf(resp, sol.frequencies_hz, out / f"frf{ext}")
-            plots.plot_mount_forces(resp, names, sol.frequencies_hz, out / f"mount-forces{ext}")
+            for b in system.body_names:
+                plots.plot_frf(resp, sol.frequencies_hz, out / (f"frf{ext}" if b == system.body.name else f"frf-{b}{ext}"),
+                               body=b)
+            plots.plot_mount_forces(resp, None, sol.frequencies_hz, out / f"mount-forces{ext}")
             plots.plot_ke_heatmap(sol, out / f"kinetic-energy{ext}")
+            if system.n_bodies > 1:
+                plots.plot_ke_heatmap(sol, out / f"kinetic-energy-bodies{ext}", by_body=True)
             plots.plot_frequency_map(sol, out / f"frequency-map{ext}", firing_hz=idle.firing_hz if idle else None)
     if args.csv:
-        write_text_atomic(args.csv, _frf_csv(resp, names))
+        write_text_atomic(args.csv, frf_report.to_csv(resp))
     if args.json:
-        sys.stdout.write(json.dumps(_frf_dict(resp, cm, idle), indent=1) + "\n")
+        sys.stdout.write(json.dumps(frf_report.to_dict(resp, cm, idle), indent=1) + "\n")
         return 0
-    o = [f"FREQUENCY RESPONSE: {exc.label} ({resp.method}, damping: {args.damping})", "",
-         " DAMPED MODES      natural Hz   damped Hz   damping ratio"]
-    for i in range(6):
-        o.append(f"   mode {i + 1}      {cm.natural_frequencies_hz[i]:10.3f}  {cm.damped_frequencies_hz[i]:10.3f}"
-                 f"   {cm.damping_ratios[i]:12.4f}")
-    peak = np.argmax(np.abs(resp.cg), axis=0)
-    o += ["", " PEAK C.G. RESPONSE PER UNIT EXCITATION", f"   {'DOF':8}{'peak':>12}{'at Hz':>10}"]
-    for j, name in enumerate(("X", "Y", "Z", "THETAX", "THETAY", "THETAZ")):
-        o.append(f"   {name:8}{abs(resp.cg[peak[j], j]):12.4e}{freqs[peak[j]]:10.3f}")
-    if idle is not None:
-        o += ["", f" IDLE SHAKE: {args.cylinders} cylinders at {args.idle_rpm:g} rpm, firing {idle.firing_hz:.2f} Hz",
-              f"   isolation (firing / natural > sqrt(2)): margin {idle.margin:.2f} "
-              f"({'all modes isolated' if idle.isolated.all() else 'NOT all isolated'})"]
-        for i in range(6):
-            o.append(f"   mode {i + 1} {idle.natural_hz[i]:7.2f} Hz  ratio {idle.ratio[i]:5.2f}  "
-                     f"{'isolated' if idle.isolated[i] else 'NOT isolated'}")
-        for h, hz in enumerate(idle.harmonics_hz):
-            o.append(f"   harmonic {h + 1} ({hz:.2f} Hz, {idle.amplitudes[h]:g} N*m): mount force resultants "
-                     + ", ".join(f"{n} {np.linalg.norm(np.abs(fv)):.1f} N" for n, fv in zip(names, idle.mount_forces[h])))
-    sys.stdout.write("\n".join(o) + "\n")
+    sys.stdout.write(frf_report.format_text(resp, cm, idle))
     return 0
 
 
@@ -407,8 +360,12 @@ def _build_parser():
     p = sub.add_parser("frf", help="damped frequency response, transmitted mount forces, idle shake, plots")
     _add_input(p)
     p.add_argument("--excite", default="torque:y",
-                   help="torque:AXIS or force:AXIS[@X,Y,Z|@mountname] (unit load; default torque:y)")
-    p.add_argument("--point", action="append", help="also report the response of this point (X,Y,Z or a mount name); repeatable")
+                   help="unit load: torque:AXIS[@BODY] or force:AXIS[@POINT], POINT = X,Y,Z (on the engine), "
+                        "a mount name, a body name (its C.G.) or BODY:X,Y,Z (default torque:y)")
+    p.add_argument("--point", action="append",
+                   help="also report the response of this point (X,Y,Z, a mount name, BODY, BODY:X,Y,Z or "
+                        "BODY:MOUNT); repeatable")
+    p.add_argument("--body", help="body whose C.G. response the -o plot shows (default: the engine)")
     p.add_argument("--fmin", type=float, default=1.0, help="Hz (default 1)")
     p.add_argument("--fmax", type=float, default=50.0, help="Hz (default 50)")
     p.add_argument("--df", type=float, help="frequency resolution, Hz (default: 500 points)")

@@ -18,9 +18,11 @@ from engsim.cli import main
 from engsim.errors import OptionError
 from engsim.model.system import EngineSystem, Mount, RigidBody
 
-#: direct solve vs complex-mode superposition (the issue asks 1e-8; both are
-#: exact in exact arithmetic, the modal sum loses ~1e-12 to conditioning)
-METHODS_RTOL = 1e-8
+#: direct solve vs complex-mode superposition: both exact in exact arithmetic;
+#: the modal eigen-solve in mass-normalized, time-scaled coordinates with one
+#: inverse-iteration step per mode leaves <= 2.4e-13 of the largest response
+#: on these systems (the first version, in raw coordinates, lost ~1e-11)
+METHODS_RTOL = 1e-12
 
 
 def sdof(k=2.0e5, m=150.0, c=0.0, d=0.0):

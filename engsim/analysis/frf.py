@@ -1,5 +1,7 @@
 """Damped forced response (thesis chapter 3, Eq. 13-21): complex modes, FRF,
-transmitted mount forces, idle-shake excitation.  numpy/scipy only.
+transmitted mount forces, force into the ground, idle-shake excitation.
+numpy/scipy only.  Any number of bodies: the DOF are those of
+:mod:`engsim.analysis.linear`, body after body (6n).
 
 Damping model: viscous ``[C]`` and structural ``[D]``; the harmonic response
 to ``F e^{i w t}`` solves ``(K + i D/pi + i w C - w^2 M) X = F`` (Eq. 5 with
@@ -9,39 +11,57 @@ mount direction in the ``k (1 + i eta)`` convention is ``eta = d / (pi k)``).
 
 Two methods, which agree to round-off:
 
-- ``"direct"``: a complex 6x6 solve per frequency;
-- ``"modal"``: superposition of the 12 complex modes of the first-order
+- ``"direct"``: a complex 6n x 6n solve per frequency;
+- ``"modal"``: superposition of the 12n complex modes of the first-order
   problem ``Mz dz/dt + Kz z = Fz`` (Eq. 13-14), ``Mz = [[0, M], [M, C]]``,
   ``Kz = [[-M, 0], [0, K + i D/pi]]``, both complex symmetric, so the modes are
   orthogonal under the plain transpose: ``P_i = B_i^T Fz / (m_i (i w - lambda_i))``
   (Eq. 21) with ``m_i = B_i^T Mz B_i``.
 
-Excitations are written ``torque:y`` (unit torque about Y at the C.G.),
-``torque:1,0,0``, ``force:z`` (unit force along Z at the C.G.),
-``force:z@1.9,-0.2,0.41`` (at a point, global coordinates) or
-``force:x@mount3`` (at a named point: a mount name or ``cg``).
+Each mount transmits ``(k + i d/pi + i w c) u_rel`` to its base side, where
+``u_rel`` is the motion of its carried-side attachment point relative to the
+base side (:func:`engsim.analysis.linear.mount_transform`); the force into
+the ground is the sum over the mounts whose base is ground.
+
+Points (``--point``, and where a force acts), global coordinates in m:
+
+- ``cg``: the engine's C.G.; ``X,Y,Z``: a point on the engine;
+- ``MOUNT`` (a mount name): the mount's position, on the body it carries;
+- ``BODY`` (a body name): that body's C.G.;
+- ``BODY:X,Y,Z``: a point on BODY; ``BODY:MOUNT``: a mount's position on
+  BODY (either of the mount's two sides, e.g. ``cradle:mount1``); ``BODY:cg``.
+
+Excitations (unit loads):
+
+- ``torque:AXIS`` about the engine's C.G.; ``torque:AXIS@BODY`` about BODY's;
+- ``force:AXIS`` at the engine's C.G.; ``force:AXIS@POINT`` at a point as above,
+  e.g. ``force:z@1.9,-0.2,0.41``, ``force:x@mount3``, ``force:z@cradle:1.7,0,0.4``.
+
+AXIS is ``x``, ``y``, ``z`` or ``a,b,c`` (normalized).
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
 
 from engsim.analysis import linear
-from engsim.errors import OptionError
-from engsim.model.system import EngineSystem
+from engsim.errors import ModelError, OptionError
+from engsim.model.system import GROUND, EngineSystem
 
-__all__ = ["Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse", "frequency_response",
-           "frequency_grid", "IdleShake", "idle_shake", "firing_frequency_hz", "ISOLATION_RATIO",
-           "DAMPING_MODELS"]
+__all__ = ["Point", "Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse",
+           "frequency_response", "frequency_grid", "damped_modes", "IdleShake", "idle_shake",
+           "firing_frequency_hz", "ISOLATION_RATIO", "DAMPING_MODELS"]
 
 #: Classic isolation rule: transmissibility < 1 only above sqrt(2) times a natural frequency.
 ISOLATION_RATIO = float(np.sqrt(2.0))
 DAMPING_MODELS = ("both", "viscous", "structural", "none")
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+_CG = ("cg", "c.g.")
 
 
 def parse_axis(text: str, what: str = "axis") -> np.ndarray:
@@ -58,51 +78,143 @@ def parse_axis(text: str, what: str = "axis") -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def parse_point(text: str, system: EngineSystem) -> tuple:
-    """``(label, global position (3,))`` of ``"cg"``, a mount name, or ``"X,Y,Z"`` (m, global)."""
-    t = text.strip()
-    if t.lower() in ("cg", "c.g."):
-        return "cg", np.array(system.body.cg)
-    for m in system.mounts:
-        if m.name == t:
-            return m.name, np.array(m.position)
+class Point(NamedTuple):
+    """A point on one body: ``label``, global ``position`` (3,) in m, and the ``body`` (name) it moves with."""
+
+    label: str
+    position: np.ndarray
+    body: str
+
+
+def _xyz(text):
     try:
-        p = np.array([float(s) for s in t.split(",")])
+        p = np.array([float(s) for s in text.split(",")])
     except ValueError:
-        p = np.zeros(0)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
-        names = ", ".join(["cg"] + [m.name for m in system.mounts])
-        raise OptionError(f"unknown point {text!r}: give X,Y,Z in meters (global) or one of {names}")
-    return t, p
+        return None
+    return p if p.shape == (3,) and np.all(np.isfinite(p)) else None
+
+
+def _point_names(system):
+    names = ["cg"] + [m.name for m in system.mounts]
+    if system.n_bodies > 1:
+        names += list(system.body_names)
+    return ", ".join(names)
+
+
+def _unknown_point(text, system, why=""):
+    forms = "X,Y,Z in meters (global, a point on the engine)"
+    if system.n_bodies > 1:
+        forms += ", BODY:X,Y,Z, BODY:MOUNT"
+    raise OptionError(f"unknown point {text!r}{why}: give {forms} or one of {_point_names(system)}")
+
+
+def _on_body(text, body, rest, system):
+    """``BODY:REST``: REST is ``cg``, X,Y,Z or a mount attached to BODY."""
+    b = system.get_body(body)
+    if rest.lower() in _CG:
+        return Point(text, np.array(b.cg), body)
+    for m in system.mounts:
+        if m.name == rest:
+            if body not in m.between:
+                raise OptionError(f"point {text!r}: mount {m.name} joins {m.base} and {m.carried}, not {body}")
+            return Point(text, np.array(m.position), body)
+    p = _xyz(rest)
+    if p is None:
+        _unknown_point(text, system, f" (after '{body}:')")
+    return Point(text, p, body)
+
+
+def parse_point(text: str, system: EngineSystem) -> Point:
+    """:class:`Point` ``(label, global position (3,), body)`` of a point written as in the module docstring."""
+    t = (text or "").strip()
+    engine = system.body.name
+    if t.lower() in _CG:
+        return Point("cg", np.array(system.body.cg), engine)
+    mount = next((m for m in system.mounts if m.name == t), None)
+    if t in system.body_names:
+        if mount is not None:
+            raise OptionError(f"point {t!r} names both a body and a mount: write {t}:cg for the body's C.G. "
+                              f"or {mount.carried}:{t} for the mount")
+        return Point(t, np.array(system.get_body(t).cg), t)
+    if mount is not None:
+        return Point(mount.name, np.array(mount.position), mount.carried)
+    if ":" in t:
+        body, rest = (s.strip() for s in t.split(":", 1))
+        if body not in system.body_names:
+            _unknown_point(t, system, f" (no body {body!r}; bodies are {', '.join(system.body_names)})")
+        return _on_body(t, body, rest, system)
+    p = _xyz(t)
+    if p is None:
+        _unknown_point(t, system)
+    return Point(t, p, engine)
 
 
 @dataclass(frozen=True)
 class Excitation:
-    """A unit harmonic load: generalized force ``vector`` (6,) at the C.G. and a label."""
+    """A unit harmonic load.
+
+    Attributes
+    ----------
+    vector : (6n,) float
+        Generalized force on the system's DOF (forces and moments about each
+        body's C.G., body after body).  A (6,) vector given for a system of
+        several bodies is a load on the engine.
+    label : str
+    body : str
+        The body the load acts on.
+    """
 
     vector: np.ndarray
     label: str
+    body: str = "engine"
+
+    def on(self, system: EngineSystem) -> np.ndarray:
+        """(6n,) the generalized force for ``system`` (a (6,) vector pads to a load on the engine)."""
+        try:
+            v = np.asarray(self.vector, float)
+        except (TypeError, ValueError):
+            v = np.zeros(0)
+        if not np.all(np.isfinite(v)):
+            raise OptionError(f"excitation {self.label!r}: the load has a non-finite entry")
+        if v.shape == (system.n_dof,):
+            return v
+        if v.shape == (6,):
+            return np.concatenate([v, np.zeros(system.n_dof - 6)])
+        raise OptionError(f"excitation {self.label!r}: expected {system.n_dof} generalized forces "
+                          f"(6 per body) or 6 (a load on the engine), got shape {v.shape}")
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """(6,) force and moment (about the C.G.) on the loaded body, the first body with a load."""
+        v = np.asarray(self.vector, float).reshape(-1, 6)
+        loaded = np.flatnonzero(np.any(v != 0, axis=1))
+        return v[loaded[0] if loaded.size else 0].copy()
 
 
 def parse_excitation(text: str, system: EngineSystem) -> Excitation:
-    """Parse ``torque:AXIS`` or ``force:AXIS[@POINT]`` (see the module docstring)."""
+    """Parse ``torque:AXIS[@BODY]`` or ``force:AXIS[@POINT]`` (see the module docstring)."""
     m = re.fullmatch(r"\s*(torque|force)\s*:\s*([^@]+?)\s*(?:@\s*(.+?))?\s*", text or "")
     if not m:
-        raise OptionError(f"excitation {text!r}: expected torque:AXIS or force:AXIS[@POINT], "
-                          "e.g. torque:y or force:z@1.9,-0.2,0.41")
+        raise OptionError(f"excitation {text!r}: expected torque:AXIS or force:AXIS (torque:AXIS@BODY, "
+                          "force:AXIS@POINT), e.g. torque:y or force:z@1.9,-0.2,0.41")
     kind, axis, point = m.groups()
     d = parse_axis(axis, f"excitation {text!r}")
-    gen = np.zeros(6)
+    several = system.n_bodies > 1
+    gen = np.zeros(system.n_dof)
     if kind == "torque":
-        if point:
-            raise OptionError(f"excitation {text!r}: a torque acts on the rigid body as a whole; drop '@{point}'")
-        gen[3:] = d
-        return Excitation(gen, f"unit torque about {axis}")
-    label, p = parse_point(point, system) if point else ("cg", np.array(system.body.cg))
-    r = p - np.array(system.body.cg)
-    gen[:3] = d
-    gen[3:] = np.cross(r, d)
-    return Excitation(gen, f"unit force along {axis} at {label}")
+        body = point or system.body.name
+        if body not in system.body_names:
+            raise OptionError(f"excitation {text!r}: a torque acts on the rigid body as a whole; after '@' "
+                              f"name a body ({', '.join(system.body_names)}), not a point, or drop '@{point}'")
+        i = system.body_index(body)
+        gen[6 * i + 3:6 * i + 6] = d
+        return Excitation(gen, f"unit torque about {axis}" + (f" on {body}" if several else ""), body)
+    p = parse_point(point, system) if point else Point("cg", np.array(system.body.cg), system.body.name)
+    i = system.body_index(p.body)
+    r = p.position - np.array(system.all_bodies[i].cg)
+    gen[6 * i:6 * i + 3] = d
+    gen[6 * i + 3:6 * i + 6] = np.cross(r, d)
+    return Excitation(gen, f"unit force along {axis} at {p.label}" + (f" on {p.body}" if several else ""), p.body)
 
 
 def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | None = None) -> np.ndarray:
@@ -130,13 +242,20 @@ def _matrices(system, damping):
         raise OptionError(f"damping must be one of {DAMPING_MODELS}, got {damping!r}")
     m = linear.mass_matrix(system)
     k = linear.stiffness_matrix(system)
-    c = linear.viscous_damping_matrix(system) if damping in ("both", "viscous") else np.zeros((6, 6))
-    d = linear.structural_damping_matrix(system) if damping in ("both", "structural") else np.zeros((6, 6))
+    zero = np.zeros_like(k)
+    c = linear.viscous_damping_matrix(system) if damping in ("both", "viscous") else zero
+    d = linear.structural_damping_matrix(system) if damping in ("both", "structural") else zero
     return m, c, k, d
 
 
+def damped_modes(system: EngineSystem, damping: str = "both") -> linear.ComplexModes:
+    """The 6n complex modes with the damping of ``damping`` (one of :data:`DAMPING_MODELS`)."""
+    m, c, k, d = _matrices(system, damping)
+    return linear.complex_modes(m, c, k, d)
+
+
 def _mount_dynamic_stiffness(system, omega, damping):
-    """(nf, n, 3, 3) complex: k + i d/pi + i w c per mount, reference axes."""
+    """(nf, m, 3, 3) complex: k + i d/pi + i w c per mount, reference axes."""
     k = np.array([m.stiffness_tensor for m in system.mounts]).astype(complex)
     if damping in ("both", "structural"):
         k = k + 1j * np.array([m.structural_tensor for m in system.mounts]) / np.pi
@@ -154,12 +273,20 @@ class FrequencyResponse:
     Attributes
     ----------
     frequencies_hz : (nf,) float
-    cg : (nf, 6) complex -- C.G. displacement (m, rad)
+    cg : (nf, 6n) complex -- C.G. displacement (m, rad) of every body, body
+        after body (the engine's six first); see :meth:`body_displacement`
     points : (nf, np, 3) complex -- displacement of the requested points (m)
     point_labels : list of str
-    mount_forces : (nf, n, 3) complex -- force transmitted by each mount to the ground (N)
+    mount_forces : (nf, m, 3) complex -- force each mount transmits to its base
+        side (the ground, or the base body), reference axes (N)
     excitation : Excitation
     method : str
+    ground_force : (nf, 3) complex -- sum of the forces of the mounts on ground (N):
+        what the vehicle feels
+    body_names, dof_names, mount_names : tuples of str
+    mount_bases, mount_carried : tuples of str -- each mount's two sides (``between``)
+    point_bodies : tuple of str -- the body of each point
+    damping : str
     """
 
     frequencies_hz: np.ndarray
@@ -169,10 +296,34 @@ class FrequencyResponse:
     mount_forces: np.ndarray
     excitation: Excitation
     method: str
+    ground_force: np.ndarray = None
+    body_names: tuple = ("engine",)
+    dof_names: tuple = ()
+    mount_names: tuple = ()
+    mount_bases: tuple = ()
+    mount_carried: tuple = ()
+    point_bodies: tuple = ()
+    damping: str = "both"
 
     @property
     def omega(self):
         return 2 * np.pi * self.frequencies_hz
+
+    @property
+    def n_bodies(self) -> int:
+        return len(self.body_names)
+
+    def _body(self, body) -> int:
+        if isinstance(body, (int, np.integer)) and 0 <= body < self.n_bodies:
+            return int(body)
+        if body in self.body_names:
+            return self.body_names.index(body)
+        raise OptionError(f"unknown body {body!r}; bodies are {', '.join(self.body_names)}")
+
+    def body_displacement(self, body=0) -> np.ndarray:
+        """(nf, 6) complex: C.G. displacement of one body (name or index)."""
+        i = self._body(body)
+        return self.cg[:, 6 * i:6 * i + 6]
 
     def cg_velocity(self):
         return 1j * self.omega[:, None] * self.cg
@@ -188,20 +339,88 @@ class FrequencyResponse:
 
 
 def _direct(m, c, k, d, f, omega):
+    n = len(f)
     z = (k + 1j * d / np.pi)[None] + 1j * omega[:, None, None] * c[None] - (omega ** 2)[:, None, None] * m[None]
-    return np.linalg.solve(z, np.broadcast_to(f.astype(complex), (len(omega), 6))[..., None])[..., 0]
+    try:
+        return np.linalg.solve(z, np.broadcast_to(f.astype(complex), (len(omega), n))[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        raise ModelError("the dynamic stiffness K + i D/pi + i w C - w^2 M is singular at a requested frequency "
+                         "(an undamped resonance, or a DOF the mounts leave free)", field="mounts",
+                         hint="add damping, move the frequency, or " + linear.SINGULAR_HINT) from None
 
 
 def _modal(m, c, k, d, f, omega):
-    z6 = np.zeros((6, 6))
-    mz = np.block([[z6, m], [m, c]]).astype(complex)
-    kz = np.block([[-m, z6], [z6, k + 1j * d / np.pi]]).astype(complex)
+    """Eq. 21 in mass-normalized, time-scaled coordinates (the same modes, better conditioned).
+
+    With ``M = L L^T``, ``x = L^-T y`` and the time scale ``1 / w0``
+    (``w0^2`` the mean of the diagonal of ``L^-1 K L^-T``) the pencil reads
+    ``Mz = [[0, I], [I, C~/w0]]``, ``Kz = [[-I, 0], [0, K~/w0^2]]``, with eigenvalues
+    ``lambda / w0`` of order one; translations and rotations then enter the
+    eigen-solve with comparable weights.  Each eigenpair gets one step of
+    inverse iteration with its (transpose) Rayleigh quotient, which takes the
+    superposition from ~1e-12 to ~1e-14 of the direct solve.
+    """
+    n = len(f)
+    low = np.linalg.cholesky(m)
+    li = scipy.linalg.solve_triangular(low, np.eye(n), lower=True)
+    kt = li @ (k + 1j * d / np.pi) @ li.T
+    w0 = float(np.sqrt(np.mean(np.diag(kt).real)))
+    eye, zn = np.eye(n), np.zeros((n, n))
+    mz = np.block([[zn, eye], [eye, li @ c @ li.T / w0]]).astype(complex)
+    kz = np.block([[-eye, zn], [zn, kt / w0 ** 2]]).astype(complex)
     lam, b = scipy.linalg.eig(-kz, mz)  # Kz B = -lambda Mz B (thesis Eq. 16)
+    if not np.all(np.isfinite(lam)):
+        raise ModelError("the complex modes are degenerate (an infinite eigenvalue)", field="mounts",
+                         hint="use method 'direct', or " + linear.SINGULAR_HINT)
+    for i in range(2 * n):  # one inverse-iteration step per mode
+        try:
+            v = np.linalg.solve(-kz - lam[i] * mz, mz @ b[:, i])
+        except np.linalg.LinAlgError:  # already exact to round-off
+            continue
+        v /= np.linalg.norm(v)
+        lam[i], b[:, i] = (v @ -kz @ v) / (v @ mz @ v), v
     mi = np.einsum("ai,ab,bi->i", b, mz, b)  # plain transpose: complex symmetric pencil
-    fz = np.concatenate([np.zeros(6), f]).astype(complex)
-    proj = (b.T @ fz) / mi  # (12,)
-    p = proj[None, :] / (1j * omega[:, None] - lam[None, :])  # Eq. 21
-    return (p @ b.T)[:, 6:]
+    if np.any(np.abs(mi) == 0):
+        raise ModelError("the complex modes are degenerate (a zero modal mass)", field="mounts",
+                         hint="use method 'direct', or " + linear.SINGULAR_HINT)
+    fz = np.concatenate([np.zeros(n), li @ f / w0 ** 2]).astype(complex)
+    proj = (b.T @ fz) / mi  # (2n,)
+    p = proj[None, :] / (1j * omega[:, None] / w0 - lam[None, :])  # Eq. 21
+    y = (p @ b.T)[:, n:]
+    return scipy.linalg.solve_triangular(low.T, y.T, lower=False).T
+
+
+def _points(system, points):
+    """(offsets from their body's C.G. (np, 3), body indices (np,), labels, body names)."""
+    labels, offs, idx = [], [], []
+    for p in points:
+        if not isinstance(p, (tuple, list)):
+            raise OptionError(f"a point is (label, position) or (label, position, body), got {p!r}")
+        if len(p) == 2:
+            label, pos, body = p[0], p[1], system.body.name
+        elif len(p) == 3:
+            label, pos, body = p
+        else:
+            raise OptionError(f"a point is (label, position) or (label, position, body), got {p!r}")
+        if isinstance(body, (int, np.integer)):
+            if not 0 <= body < system.n_bodies:
+                raise OptionError(f"point {label!r}: body index {body} out of range 0..{system.n_bodies - 1}")
+            i = int(body)
+        elif body in system.body_names:
+            i = system.body_names.index(body)
+        else:
+            raise OptionError(f"point {label!r}: unknown body {body!r}; bodies are {', '.join(system.body_names)}")
+        raw = pos
+        try:
+            pos = np.asarray(pos, float)
+        except (TypeError, ValueError):
+            pos = np.zeros(0)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise OptionError(f"point {label!r}: expected a finite global position (3 numbers), got {raw!r}")
+        labels.append(str(label))
+        offs.append(pos - np.array(system.all_bodies[i].cg))
+        idx.append(i)
+    return np.array(offs).reshape(-1, 3), np.array(idx, int), labels, tuple(system.body_names[i] for i in idx)
 
 
 def frequency_response(system: EngineSystem, excitation: Excitation, frequencies_hz, *, points=(),
@@ -210,34 +429,51 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
 
     Parameters
     ----------
-    points : sequence of (label, global position (3,)), see :func:`parse_point`
+    points : sequence of :class:`Point` (see :func:`parse_point`), or of
+        ``(label, global position (3,))`` for points on the engine
     method : {"direct", "modal"}
     damping : {"both", "viscous", "structural", "none"}
+
+    Raises
+    ------
+    OptionError
+        For a bad request (frequencies, method, damping, points).
+    ModelError
+        When the system cannot respond (a singular dynamic stiffness).
     """
-    freqs = np.asarray(frequencies_hz, float)
+    try:
+        freqs = np.asarray(frequencies_hz, float)
+    except (TypeError, ValueError):
+        freqs = np.zeros(0)
     if freqs.ndim != 1 or freqs.size == 0 or not np.all(np.isfinite(freqs)) or np.any(freqs < 0):
         raise OptionError("frequencies must be a non-empty list of finite values >= 0 Hz")
-    m, c, k, d = _matrices(system, damping)
-    omega = 2 * np.pi * freqs
-    if method == "direct":
-        x = _direct(m, c, k, d, excitation.vector, omega)
-    elif method == "modal":
-        x = _modal(m, c, k, d, excitation.vector, omega)
-    else:
+    if method not in ("direct", "modal"):
         raise OptionError(f"method must be 'direct' or 'modal', got {method!r}")
-    cg = np.array(system.body.cg)
-    labels = [p[0] for p in points]
-    offs = np.array([np.asarray(p[1], float) - cg for p in points]).reshape(-1, 3)
-    pts = np.einsum("pia,fa->fpi", linear.point_transform(offs), x) if len(offs) else np.zeros((len(freqs), 0, 3), complex)
-    u_mounts = np.einsum("nia,fa->fni", linear.point_transform(system.mount_offsets()), x)
-    forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_mounts)
+    m, c, k, d = _matrices(system, damping)
+    load = excitation.on(system)
+    offs, idx, labels, pbodies = _points(system, points)
+    omega = 2 * np.pi * freqs
+    x = (_direct if method == "direct" else _modal)(m, c, k, d, load, omega)
+    if len(offs):
+        per_body = x.reshape(len(freqs), system.n_bodies, 6)[:, idx]  # (nf, np, 6)
+        pts = np.einsum("pia,fpa->fpi", linear.point_transform(offs), per_body)
+    else:
+        pts = np.zeros((len(freqs), 0, 3), complex)
+    u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x)
+    forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_rel)
+    on_ground = np.array([mt.base == GROUND for mt in system.mounts])
     return FrequencyResponse(frequencies_hz=freqs, cg=x, points=pts, point_labels=labels, mount_forces=forces,
-                             excitation=excitation, method=method)
+                             excitation=excitation, method=method, ground_force=forces[:, on_ground].sum(axis=1),
+                             body_names=tuple(system.body_names), dof_names=tuple(system.dof_names),
+                             mount_names=tuple(mt.name for mt in system.mounts),
+                             mount_bases=tuple(mt.base for mt in system.mounts),
+                             mount_carried=tuple(mt.carried for mt in system.mounts), point_bodies=pbodies,
+                             damping=damping)
 
 
 def firing_frequency_hz(rpm: float, cylinders: int) -> float:
     """Four-stroke firing frequency: ``rpm / 60 * cylinders / 2``."""
-    if not (np.isfinite(rpm) and rpm > 0):
+    if not (isinstance(rpm, (int, float, np.integer, np.floating)) and np.isfinite(rpm) and rpm > 0):
         raise OptionError(f"rpm must be positive, got {rpm!r}")
     if not (isinstance(cylinders, (int, np.integer)) and cylinders >= 1):
         raise OptionError(f"cylinders must be a positive integer, got {cylinders!r}")
@@ -246,18 +482,21 @@ def firing_frequency_hz(rpm: float, cylinders: int) -> float:
 
 @dataclass(frozen=True)
 class IdleShake:
-    """Response to the idle torque pulsation (per harmonic of the firing frequency).
+    """Response to the idle torque pulsation on the engine (per harmonic of the firing frequency).
 
     Attributes
     ----------
     firing_hz : float
     harmonics_hz : (nh,) float
     amplitudes : (nh,) float, N*m
-    cg : (nh, 6) complex -- C.G. motion (m, rad)
-    mount_forces : (nh, n, 3) complex -- N
-    natural_hz : (6,) float
-    ratio : (6,) float -- firing frequency / natural frequency
-    isolated : (6,) bool -- ratio > sqrt(2)
+    cg : (nh, 6n) complex -- C.G. motion of every body (m, rad), the engine's six first
+    mount_forces : (nh, m, 3) complex -- N, each mount's force on its base side
+    natural_hz : (6n,) float -- every undamped natural frequency
+    ratio : (6n,) float -- firing frequency / natural frequency
+    isolated : (6n,) bool -- ratio > sqrt(2)
+    ground_force : (nh, 3) complex -- N, total force into the ground
+    rpm, cylinders, damping : the request
+    body_names, mount_names : tuples of str
     """
 
     firing_hz: float
@@ -268,6 +507,12 @@ class IdleShake:
     natural_hz: np.ndarray
     ratio: np.ndarray
     isolated: np.ndarray
+    ground_force: np.ndarray = None
+    rpm: float = float("nan")
+    cylinders: int = 0
+    damping: str = "both"
+    body_names: tuple = ("engine",)
+    mount_names: tuple = field(default=())
 
     @property
     def margin(self) -> float:
@@ -277,21 +522,30 @@ class IdleShake:
 
 def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, harmonics: int = 3,
                axis: str = "y", damping: str = "both") -> IdleShake:
-    """Idle-shake torque pulsation of a four-stroke engine about the crank ``axis``.
+    """Idle-shake torque pulsation of a four-stroke engine about the crank ``axis``, on the engine.
 
     ``amplitude`` (N*m) is one value for every harmonic or one per harmonic.
+    The isolation margin compares the firing frequency with all 6n natural frequencies.
     """
     f1 = firing_frequency_hz(rpm, cylinders)
     if not (isinstance(harmonics, (int, np.integer)) and harmonics >= 1):
         raise OptionError(f"harmonics must be a positive integer, got {harmonics!r}")
-    amps = np.broadcast_to(np.asarray(amplitude, float), (harmonics,)) if np.ndim(amplitude) == 0 else np.asarray(amplitude, float)
+    try:
+        amps = np.asarray(amplitude, float)
+    except (TypeError, ValueError):
+        amps = np.full(0, np.nan)
+    if amps.ndim == 0:
+        amps = np.full(harmonics, float(amps))
     if amps.shape != (harmonics,) or not np.all(np.isfinite(amps)) or np.any(amps < 0):
         raise OptionError(f"amplitude must be one value >= 0 or {harmonics} values, got {amplitude!r}")
     exc = parse_excitation(f"torque:{axis}", system)
     hz = f1 * np.arange(1, harmonics + 1)
     resp = frequency_response(system, exc, hz, damping=damping)
-    nat = linear.modes(linear.mass_matrix(system), linear.stiffness_matrix(system)).frequencies_hz
+    nat = linear.modes(linear.mass_matrix(system), linear.stiffness_matrix(system),
+                       dof_names=system.dof_names).frequencies_hz
     ratio = f1 / nat
     return IdleShake(firing_hz=f1, harmonics_hz=hz, amplitudes=np.array(amps),
                      cg=resp.cg * amps[:, None], mount_forces=resp.mount_forces * amps[:, None, None],
-                     natural_hz=nat, ratio=ratio, isolated=ratio > ISOLATION_RATIO)
+                     natural_hz=nat, ratio=ratio, isolated=ratio > ISOLATION_RATIO,
+                     ground_force=resp.ground_force * amps[:, None], rpm=float(rpm), cylinders=int(cylinders),
+                     damping=damping, body_names=resp.body_names, mount_names=resp.mount_names)

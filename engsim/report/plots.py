@@ -1,4 +1,8 @@
-"""Plots (matplotlib, headless Agg; PNG or SVG by the file extension), written atomically."""
+"""Plots (matplotlib, headless Agg; PNG or SVG by the file extension), written atomically.
+
+Any number of bodies: the FRF of a chosen body, the forces of every mount and
+their sum into the ground, the kinetic-energy table over all 6n DOF (or per
+body) and all 6n natural frequencies."""
 
 from __future__ import annotations
 
@@ -43,17 +47,27 @@ def _mark_modes(ax, natural_hz, fmax):
             ax.text(f, 1.0, f" {i + 1}", transform=ax.get_xaxis_transform(), va="top", fontsize=8, color="0.4")
 
 
-def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "") -> Path:
-    """Magnitude (log) and phase of the C.G. response, natural frequencies marked."""
-    is_torque = not np.any(resp.excitation.vector[:3])
+def _dof_units(is_torque):
+    return [u.replace("/N", "/(N*m)") if is_torque else u for u in _UNITS]
+
+
+def _is_torque(resp):
+    return not np.any(resp.excitation.wrench[:3])
+
+
+def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "", body=0) -> Path:
+    """Magnitude (log) and phase of one body's C.G. response (``body``: name or index, default
+    the engine), natural frequencies marked."""
+    x = resp.body_displacement(body)
+    name = body if isinstance(body, str) else resp.body_names[int(body)]
     fig = _figure()
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     f = resp.frequencies_hz
-    for i, name in enumerate(DOF_NAMES):
-        unit = _UNITS[i].replace("/N", "/(N*m)") if is_torque else _UNITS[i]
-        ax1.semilogy(f, np.abs(resp.cg[:, i]), label=f"{name} ({unit})")
-        ax2.plot(f, np.degrees(np.angle(resp.cg[:, i])), lw=1)
-    ax1.set_ylabel("C.G. displacement per unit excitation")
+    for i, (dof, unit) in enumerate(zip(DOF_NAMES, _dof_units(_is_torque(resp)))):
+        ax1.semilogy(f, np.abs(x[:, i]), label=f"{dof} ({unit})")
+        ax2.plot(f, np.degrees(np.angle(x[:, i])), lw=1)
+    ax1.set_ylabel("C.G. displacement per unit excitation" if resp.n_bodies == 1
+                   else f"{name} C.G. displacement per unit excitation")
     ax2.set_ylabel("phase (deg)")
     ax2.set_xlabel("frequency (Hz)")
     ax2.set_ylim(-180, 180)
@@ -62,56 +76,75 @@ def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "") -> P
         _mark_modes(ax, natural_hz, f[-1])
         ax.grid(True, which="both", alpha=0.3)
     ax1.legend(fontsize=8, ncol=3)
-    ax1.set_title(title or f"Frequency response: {resp.excitation.label}")
+    what = "" if resp.n_bodies == 1 else f" ({name})"
+    ax1.set_title(title or f"Frequency response{what}: {resp.excitation.label}")
     return save(fig, path)
 
 
 def plot_mount_forces(resp: FrequencyResponse, mount_names, natural_hz, path, *, title: str = "") -> Path:
-    """Magnitude of the force each mount transmits to the ground (X, Y, Z and resultant)."""
-    n = len(mount_names)
-    fig = _figure(10, 2.2 * n + 1)
+    """Magnitude of the force each mount transmits to its base side (X, Y, Z and resultant),
+    every mount, and in a last panel the sum into the ground.  ``mount_names``: None for the
+    names in ``resp``."""
+    names = list(mount_names if mount_names is not None else resp.mount_names)
+    bases = list(resp.mount_bases) or ["ground"] * len(names)
+    n = len(names) + 1
+    fig = _figure(10, (2.2 if n <= 7 else 1.5) * n + 1)
     axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
     f = resp.frequencies_hz
-    unit = "N/(N*m)" if not np.any(resp.excitation.vector[:3]) else "N/N"
-    for ax, name, forces in zip(axes, mount_names, np.moveaxis(resp.mount_forces, 1, 0)):
+    unit = "N/(N*m)" if _is_torque(resp) else "N/N"
+    series = list(np.moveaxis(resp.mount_forces, 1, 0)) + [resp.ground_force]
+    labels = [nm if resp.n_bodies == 1 else f"{nm} on {b}" for nm, b in zip(names, bases)] + ["into ground"]
+    for ax, name, forces in zip(axes, labels, series):
         for j, comp in enumerate("XYZ"):
             ax.semilogy(f, np.abs(forces[:, j]), lw=1, label=f"F{comp}")
         ax.semilogy(f, np.linalg.norm(np.abs(forces), axis=1), "k", lw=1.5, label="resultant")
-        ax.set_ylabel(f"{name}\n({unit})")
+        ax.set_ylabel(f"{name}\n({unit})", fontsize=9 if n <= 7 else 7)
         _mark_modes(ax, natural_hz, f[-1])
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8, ncol=4)
-    axes[0].set_title(title or f"Force transmitted to the ground: {resp.excitation.label}")
+    what = "the ground" if resp.n_bodies == 1 else "each mount's base (last: the sum into the ground)"
+    axes[0].set_title(title or f"Force transmitted to {what}: {resp.excitation.label}")
     axes[-1].set_xlabel("frequency (Hz)")
     return save(fig, path)
 
 
-def plot_ke_heatmap(sol: Solution, path, *, title: str = "") -> Path:
-    """Kinetic-energy distribution (modes x DOF, percent), dominant DOF outlined."""
+def plot_ke_heatmap(sol: Solution, path, *, title: str = "", by_body: bool = False) -> Path:
+    """Kinetic-energy distribution (modes x DOF, percent; 6n x 6n for n bodies), dominant
+    DOF outlined; ``by_body``: modes x bodies (each body's share of each mode)."""
     from matplotlib.patches import Rectangle
-    ke = sol.kinetic_energy_percent
-    fig = _figure(8, 5)
+    system = sol.system
+    ke = sol.body_kinetic_energy_percent if by_body else sol.kinetic_energy_percent
+    nm, nc = ke.shape
+    cols = list(system.body_names) if by_body else (list(DOF_NAMES) if system.n_bodies == 1 else list(system.dof_names))
+    fig = _figure(max(8.0, 0.75 * nc + 3) if not by_body else 4 + 1.2 * nc, max(5.0, 0.45 * nm + 1.5))
     ax = fig.subplots()
-    im = ax.imshow(ke, cmap="Blues", vmin=0, vmax=100)
-    for i in range(6):
+    im = ax.imshow(ke, cmap="Blues", vmin=0, vmax=100, aspect="auto")
+    size = 9 if nc <= 6 else 7
+    for i in range(nm):
         j = int(np.argmax(ke[i]))
         ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="crimson", lw=2))
-        for jj in range(6):
-            ax.text(jj, i, f"{ke[i, jj]:.0f}", ha="center", va="center", fontsize=9,
+        for jj in range(nc):
+            ax.text(jj, i, f"{ke[i, jj]:.0f}", ha="center", va="center", fontsize=size,
                     color="white" if ke[i, jj] > 60 else "black")
-    ax.set_xticks(range(6), DOF_NAMES)
-    ax.set_yticks(range(6), [f"mode {i + 1}\n{f:.2f} Hz" for i, f in enumerate(sol.frequencies_hz)])
-    ax.set_title(title or "Kinetic energy distribution (% of each mode's kinetic energy)")
+    if not by_body:
+        for b in range(1, system.n_bodies):
+            ax.axvline(6 * b - 0.5, color="0.2", lw=1.5)
+    ax.set_xticks(range(nc), cols, rotation=0 if nc <= 6 else 60, ha="center" if nc <= 6 else "right", fontsize=size)
+    ax.set_yticks(range(nm), [f"mode {i + 1}\n{f:.2f} Hz" for i, f in enumerate(sol.frequencies_hz)],
+                  fontsize=size)
+    what = "each body's share" if by_body else "% of each mode's kinetic energy"
+    ax.set_title(title or f"Kinetic energy distribution ({what})")
     fig.colorbar(im, ax=ax, label="percent")
     return save(fig, path)
 
 
 def plot_frequency_map(sol: Solution, path, *, firing_hz: float | None = None, band=None, title: str = "") -> Path:
-    """The six natural frequencies (labelled with their dominant DOF) against the
+    """Every natural frequency (6n; labelled with its dominant DOF) against the
     excitation band: firing frequency and its sqrt(2) isolation limit."""
-    fig = _figure(10, 3.8)
-    ax = fig.subplots()
     f = sol.frequencies_hz
+    levels = 2 if len(f) <= 6 else 4
+    fig = _figure(10 if len(f) <= 6 else 14, 3.8 if levels == 2 else 5.0)
+    ax = fig.subplots()
     top = max(f.max(), firing_hz or 0, (band or (0, 0))[1]) * 1.15
     if firing_hz:
         limit = firing_hz / ISOLATION_RATIO
@@ -123,10 +156,10 @@ def plot_frequency_map(sol: Solution, path, *, firing_hz: float | None = None, b
         ax.axvspan(band[0], band[1], color="tab:orange", alpha=0.15, label=f"band {band[0]:g}-{band[1]:g} Hz")
     for i, (fi, (dof, pct)) in enumerate(zip(f, sol.dominant_dof)):
         ax.plot([fi, fi], [0, 1], color="tab:blue", lw=2)
-        ax.text(fi, 1.02 + 0.12 * (i % 2), f"{i + 1}: {fi:.2f} Hz\n{dof} {pct:.0f}%", ha="center", va="bottom",
-                fontsize=8)
+        ax.text(fi, 1.02 + 0.12 * (i % levels), f"{i + 1}: {fi:.2f} Hz\n{dof} {pct:.0f}%", ha="center",
+                va="bottom", fontsize=8 if levels == 2 else 7)
     ax.set_xlim(0, top)
-    ax.set_ylim(0, 1.6)
+    ax.set_ylim(0, 1.6 if levels == 2 else 1.9)
     ax.set_yticks([])
     ax.set_xlabel("frequency (Hz)")
     if firing_hz or band:
