@@ -5,7 +5,8 @@ import): the total wall time of `animate_all` (six MP4s, no combined video),
 the rendering rate alone (frames/s, no encoding) and the encoding rate alone
 (frames/s of libx264 `ultrafast` through imageio-ffmpeg, frames given).
 Quality settings: shadows off, multisampling off, 12x6 capsule facets,
-coarse floor grid (see engsim/render.py). Not a test:
+coarse floor grid (see engsim/render/video.py); then the twelve MP4s of the
+engine on its cradle. Not a test:
 `python benchmarks/bench_render.py [egl|osmesa]`.
 """
 
@@ -22,7 +23,7 @@ def one(backend):
     os.environ["MUJOCO_GL"] = backend
     os.environ["PYOPENGL_PLATFORM"] = backend
     import engsim
-    from engsim.render import video
+    from engsim.render import video as render
     from engsim.io import read_geoeng
 
     system = engsim.read_input(engsim.example_path("v6-diesel"))
@@ -59,6 +60,12 @@ def one(backend):
         t_enc = time.perf_counter() - t0
     print(f"{backend}: six MP4s 1280x720 30 fps 3 s ({n} frames, {sizes / 1e6:.1f} MB): {total:.1f} s wall; "
           f"rendering alone {n / t_render:.0f} frames/s; encoding alone {n / t_enc:.0f} frames/s")
+    cradle = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        render.animate_all(cradle, tmp, geometry=geometry, options=opts, combined=False)
+        total = time.perf_counter() - t0
+    print(f"{backend}: the cradle example's {cradle.n_dof} MP4s at the same settings: {total:.1f} s wall")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Speed of `engsim verify` on the bundled example vs a naive alternative.
+"""Speed of `engsim verify` on the bundled examples (the engine alone, 6 DOF;
+the engine on its cradle, 12 DOF) vs a naive alternative.
 
 The naive alternative reaches the same 1e-4 frequency resolution with a plain
 FFT: one Python `mj_step` loop from a generic initial state, long enough that
@@ -45,6 +46,15 @@ def main(skip_naive=False):
     err = max(abs(m.rel_error) for m in result.modes)
     print(f"  worst per-mode frequency error {err:.1e}, worst blind error "
           f"{max(abs(m.blind_rel_error) for m in result.modes):.1e}")
+    cradle = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        res2 = verify.verify(cradle)
+        times.append(time.perf_counter() - t0)
+    print(f"engsim verify of the engine on its cradle ({cradle.n_dof} DOF), best of 3: {min(times):.2f} s; "
+          f"passed={res2.passed}; worst per-mode error {max(abs(m.rel_error) for m in res2.modes):.1e}, "
+          f"statics {res2.static.max_rel_error:.1e}")
     if skip_naive:
         return
     sol = engsim.solve(system)

@@ -103,20 +103,75 @@ def _cmd_mjcf(args) -> int:
                       timestep=args.timestep, integrator=args.integrator)
     spec.compile()  # fail before writing anything
     write_text_atomic(args.output, to_xml(spec))
+    _wrote([args.output])
     return 0
 
 
+class _Progress:
+    """Progress of a long command on stderr: nothing for the first ~2 s (quick
+    commands stay quiet), then a bar redrawn in place on a terminal, or one
+    line per new stage otherwise.  Called as ``progress(done, total, stage)``."""
+
+    DELAY_S = 2.0
+
+    def __init__(self, what: str, stream=None):
+        self.what = what
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+        self.last_draw = 0.0
+        self.last_stage = None
+        self.shown = False
+
+    def __call__(self, done: int, total: int, stage: str = ""):
+        now = time.perf_counter()
+        if now - self.t0 < self.DELAY_S:
+            return
+        if self.tty:
+            if done < total and now - self.last_draw < 0.1:
+                return
+            width = 30
+            fill = int(round(width * done / max(total, 1)))
+            self.stream.write(f"\r{self.what} [{'#' * fill}{'.' * (width - fill)}] {done}/{total} {stage:<24}")
+        elif stage != self.last_stage:
+            self.stream.write(f"{self.what}: {done}/{total} {stage} ({now - self.t0:.0f} s)\n")
+        self.stream.flush()
+        self.last_draw, self.last_stage, self.shown = now, stage, True
+
+    def close(self):
+        if self.shown and self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _wrote(paths):
+    """Name the files a command wrote (stderr, so stdout stays for data)."""
+    paths = [Path(p) for p in paths]
+    if len(paths) == 1:
+        sys.stderr.write(f"wrote {paths[0]}\n")
+        return
+    folders = {p.parent for p in paths}
+    where = f" in {folders.pop()}/" if len(folders) == 1 else ""
+    sys.stderr.write(f"wrote {len(paths)} files{where}: {', '.join(p.name if where else str(p) for p in paths)}\n")
+
+
 def _cmd_verify(args) -> int:
-    from engsim.sim.verify import verify
+    from engsim.report.verify import format_table
+    from engsim.sim.verify import VerifyOptions, verify
     if not args.rtol > 0:
         raise _UsageError(f"--rtol must be positive, got {args.rtol}")
     system = _load(args)
-    result = verify(system, mounts=args.mounts, rtol=args.rtol, timestep=args.timestep,
-                    integrator=args.integrator, ratio=args.ratio, frf=args.frf, frf_excitation=args.excite)
+    options = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
+                            ratio=args.ratio, frf=args.frf, frf_excitation=args.excite)
+    progress = _Progress("verify")
+    try:
+        result = verify(system, options, progress=progress)
+    finally:
+        progress.close()
     if args.json:
         sys.stdout.write(json.dumps(result.to_dict(), indent=1) + "\n")
     else:
-        sys.stdout.write(result.format_table())
+        sys.stdout.write(format_table(result))
     return 0 if result.passed else 1
 
 
@@ -139,45 +194,72 @@ def _render_options(args):
                          simulated=getattr(args, "simulated", False), preset=args.preset)
 
 
-def _prepare_render(args):
-    """Load the input and choose the GL backend BEFORE mujoco is imported."""
+def _prepare_render(args, check=None):
+    """Load the input (``check(system)`` validates options against it) and
+    choose the GL backend BEFORE mujoco is imported."""
     from engsim.render.gl import select_gl
     system = _load(args)
+    if check is not None:
+        check(system)
     geometry = _geometry(args)
     select_gl(args.gl)
     options = _render_options(args)
     return system, geometry, options
 
 
+def _mode_number(text, system, *, allow_all):
+    """1-based mode number of ``--mode`` (1..6n), or "all"."""
+    n = system.n_dof
+    expected = f"1..{n}" + (" or all" if allow_all else "")
+    if allow_all and str(text) == "all":
+        return "all"
+    try:
+        mode = int(text)
+    except ValueError:
+        raise _UsageError(f"--mode: expected {expected}, got {text!r}") from None
+    if not 1 <= mode <= n:
+        raise _UsageError(f"--mode: expected {expected}, got {mode}")
+    return mode
+
+
 def _cmd_animate(args) -> int:
-    system, geometry, options = _prepare_render(args)
-    from engsim.render import video as render
-    if args.mode == "all":
-        render.animate_all(system, args.output, geometry=geometry, options=options)
-    else:
-        try:
-            mode = int(args.mode)
-        except ValueError:
-            raise _UsageError(f"--mode: expected 1..6 or all, got {args.mode!r}") from None
-        if not 1 <= mode <= 6:
-            raise _UsageError(f"--mode: expected 1..6 or all, got {mode}")
-        if Path(args.output).is_dir():
+    picked = {}
+
+    def check(system):
+        picked["mode"] = mode = _mode_number(args.mode, system, allow_all=True)
+        if mode != "all" and Path(args.output).is_dir():
             raise _UsageError(f"-o {args.output} is a folder; give a file name such as mode{mode}.mp4")
-        render.animate_mode(system, mode, args.output, geometry=geometry, options=options)
+
+    system, geometry, options = _prepare_render(args, check)
+    from engsim.render import video as render
+    progress = _Progress("animate")
+    try:
+        if picked["mode"] == "all":
+            paths = render.animate_all(system, args.output, geometry=geometry, options=options, progress=progress)
+        else:
+            paths = [render.animate_mode(system, picked["mode"], args.output, geometry=geometry, options=options,
+                                         progress=progress)]
+    finally:
+        progress.close()
+    _wrote(paths)
     return 0
 
 
 def _cmd_picture(args) -> int:
     if (args.mode is None) == (not args.axes):
         raise _UsageError("give either --axes or --mode N")
-    if args.mode is not None and not 1 <= args.mode <= 6:
-        raise _UsageError(f"--mode: expected 1..6, got {args.mode}")
-    system, geometry, options = _prepare_render(args)
+
+    def check(system):
+        if args.mode is not None:
+            _mode_number(args.mode, system, allow_all=False)
+
+    system, geometry, options = _prepare_render(args, check)
     from engsim.render import video as render
     if args.axes:
-        render.picture_axes(system, args.output, geometry=geometry, options=options)
+        path = render.picture_axes(system, args.output, geometry=geometry, options=options)
     else:
-        render.picture_mode(system, args.mode, args.output, geometry=geometry, options=options)
+        path = render.picture_mode(system, args.mode, args.output, geometry=geometry, options=options)
+    _wrote([path])
     return 0
 
 
@@ -398,9 +480,10 @@ def _build_parser():
     p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="GL backend for --animate")
     p.set_defaults(func=_cmd_batch)
 
-    p = sub.add_parser("animate", help="MP4 animation of a mode (or all six), rendered offscreen")
+    p = sub.add_parser("animate", help="MP4 animation of a mode (or all 6n), rendered offscreen")
     _add_input(p)
-    p.add_argument("--mode", default="all", help="1..6 or all (default all: mode1..6.mp4 + all-modes.mp4 in a folder)")
+    p.add_argument("--mode", default="all",
+                   help="1..6n for n bodies, or all (default all: mode1.mp4 ... + all-modes.mp4 in a folder)")
     _add_render_options(p, video=True)
     p.set_defaults(func=_cmd_animate)
 

@@ -15,16 +15,16 @@ __all__ = ["assert_cross_validated"]
 
 
 def assert_cross_validated(model, *, rtol: float = 1e-3, mounts: str = "tendon", **options):
-    """Run :func:`engsim.sim.verify` and fail with its table when a check fails.
+    """Run :func:`engsim.sim.verify.verify` and fail with its table when a check fails.
 
     Parameters
     ----------
     model : EngineSystem or path
-        A system, or a legacy/TOML input file.
+        A system of any number of bodies, or a legacy/TOML input file.
     rtol : float
         Pass threshold on the relative frequency error.
     options
-        Passed to :func:`engsim.sim.verify` (timestep, integrator, ...).
+        Fields of :class:`engsim.sim.verify.VerifyOptions` (timestep, integrator, ...).
 
     Returns
     -------
@@ -32,9 +32,10 @@ def assert_cross_validated(model, *, rtol: float = 1e-3, mounts: str = "tendon",
         When every check passed.
     """
     from engsim.io import read_input
+    from engsim.report.verify import format_table
     from engsim.sim.verify import verify
     system = model if isinstance(model, EngineSystem) else read_input(Path(model))
     result = verify(system, mounts=mounts, rtol=rtol, **options)
     if not result.passed:
-        raise AssertionError("engsim cross-validation failed\n" + result.format_table())
+        raise AssertionError("engsim cross-validation failed\n" + format_table(result))
     return result

@@ -144,3 +144,32 @@ def test_free_joint_angular_velocity_is_converted_from_body_axes(v6):
     np.testing.assert_allclose(r @ qvel_body, w_world[0, 3:], atol=1e-15)
     assert not np.allclose(qvel_body, w_world[0, 3:])
     np.testing.assert_allclose(simulate.dof_jacobian(state[4:8])[3:, 3:] @ qvel_body, w_world[0, 3:], atol=1e-15)
+
+
+def test_shipped_cradle_model_is_the_analytic_two_body_system():
+    import engsim
+    system = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+    model = mujoco.MjModel.from_xml_path(str(ROOT / "mjcf" / "v6-diesel-cradle-tendon.xml"))
+    assert model.nbody == 3 and model.njnt == 2 and model.ntendon == 3 * system.n_mounts
+    m, k = linearize(model, mjcf.reference_positions(system))
+    np.testing.assert_allclose(m, linear.mass_matrix(system), rtol=0, atol=1e-12)
+    k0 = linear.stiffness_matrix(system)
+    assert np.linalg.norm(k - k0) / np.linalg.norm(k0) < 1e-8  # the full-precision export keeps K
+
+
+def test_cli_mjcf_of_two_bodies_names_the_file(tmp_path, capsys):
+    out = tmp_path / "cradle-weld.xml"
+    assert main(["mjcf", "--example", "v6-diesel-cradle", "--mounts", "weld", "-o", str(out)]) == 0
+    assert capsys.readouterr().err == f"wrote {out}\n"
+    model = mujoco.MjModel.from_xml_path(str(out))
+    assert model.neq == 10
+    _step_without_warnings(model)
+
+
+def test_impossible_inertia_is_a_model_error_naming_the_body():
+    """MuJoCo refuses principal moments with A + B < C; engsim says which body and why."""
+    from engsim.errors import ModelError
+    s = EngineSystem(body=RigidBody(mass=10.0, inertia=np.diag([1.0, 1.0, 2.5]), name="engine"),
+                     mounts=(Mount(position=(0, 0, 0), rates=(1e5, 1e5, 1e5)),))
+    with pytest.raises(ModelError, match=r"engine.inertia: principal moments .* break A \+ B >= C"):
+        mjcf.build_spec(s)

@@ -184,3 +184,115 @@ def test_failed_animate_all_leaves_no_combined_video(v6, geometry, tmp_path, mon
         render.animate_all(v6, tmp_path, geometry=geometry,
                            options=render.RenderOptions(cycles=1, width=160, height=120, fps=10))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mode1.mp4"]  # finished files only, no temp files
+
+
+# ---- several bodies -----------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def cradle():
+    return engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+
+
+def _cradle_mode(sol):
+    """The mode with the largest share of kinetic energy in the cradle."""
+    return int(np.argmax(sol.body_kinetic_energy_percent[:, 1])) + 1
+
+
+def test_banner_of_a_cradle_mode(cradle):
+    sol = engsim.solve(cradle)
+    mode = _cradle_mode(sol)
+    dof, pct = sol.dominant_dof[mode - 1]
+    assert dof.startswith("cradle.")
+    assert render.mode_banner(sol, mode) == f"Mode {mode} - {sol.frequencies_hz[mode - 1]:.2f} Hz - {dof} {pct:.0f}%"
+
+
+def test_the_cradle_moves_with_its_own_dof(cradle, geometry):
+    """With the engine made invisible, a pose that moves only the engine renders
+    exactly as the rest pose, and the cradle's part of a cradle mode moves pixels."""
+    import mujoco
+    sol = engsim.solve(cradle)
+    stage = render.Stage(cradle, geometry, render.RenderOptions(draw_mounts=False, **SMALL))
+    try:
+        m = stage.model
+        engine = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "engine")
+        m.geom_rgba[m.geom_bodyid == engine, 3] = 0
+        m.site_rgba[m.site_bodyid == engine, 3] = 0
+        shape = sol.shapes("largest")[:, _cradle_mode(sol) - 1]
+        x = render._scale(stage, shape) * shape
+        engine_only, cradle_only = x.copy(), x.copy()
+        engine_only[6:] = 0
+        cradle_only[:6] = 0
+        rest = stage.frame(np.zeros(12)).astype(int)
+        moved_engine = stage.frame(engine_only).astype(int)
+        plus, minus = stage.frame(cradle_only).astype(int), stage.frame(-cradle_only).astype(int)
+    finally:
+        stage.close()
+    assert np.abs(moved_engine - rest).max() == 0  # nothing of the engine is drawn, the cradle stays put
+
+    def green(img):  # the cradle's colour (olive box and edges), not the grey floor or the sky
+        return (img[..., 1] > img[..., 0] + 8) & (img[..., 1] > img[..., 2] + 25)
+
+    assert green(rest).sum() > 1000
+    changed = np.abs(plus - minus).sum(-1) > 30
+    assert changed.mean() > 0.01  # the cradle's pixels move between the two extremes
+    assert (green(plus) ^ green(minus)).sum() > 200
+
+
+def test_mounts_between_bodies_are_drawn_between_their_attachment_points():
+    from test_sim_bodies import two_body_system
+    s = two_body_system()
+    stage = render.Stage(s, None, render.RenderOptions(**SMALL))
+    try:
+        t = np.array([0.01, -0.02, 0.005])
+        x = np.zeros(12)
+        x[6:9] = t  # translate the cradle only
+        rest, moved = stage.mount_ends(np.zeros(12)), stage.mount_ends(x)
+    finally:
+        stage.close()
+    for j, m in enumerate(s.mounts):
+        np.testing.assert_allclose(rest[j, 1], m.position, atol=1e-15)  # the tip is the mount point
+        if m.base == "ground":  # base end fixed, tip on the cradle moves with it
+            np.testing.assert_allclose(moved[j], rest[j] + [np.zeros(3), t], atol=1e-15)
+        else:  # engine on cradle: the base end rides on the cradle, the tip on the (resting) engine
+            np.testing.assert_allclose(moved[j], rest[j] + [t, np.zeros(3)], atol=1e-15)
+
+
+def test_simulated_motion_of_two_bodies_coincides_with_analytic(cradle, geometry):
+    opts = render.RenderOptions(simulated=True, cycles=1, **SMALL)
+    stage = render.Stage(cradle, geometry, opts)
+    try:
+        sol = engsim.solve(cradle)
+        mode = _cradle_mode(sol)
+        analytic, simulated, s = render._mode_motion(cradle, sol, stage, mode, opts)
+        assert analytic.shape == simulated.shape == (opts.nframes, 12)
+        wh = 2 * np.pi * sol.frequencies_hz[mode - 1] * 1e-3
+        # as for one body (see above), plus RK4's phase error (omega h)^4/120 per radian over one cycle
+        tol = np.abs(analytic).max() * (wh ** 2 / 8 + 1e-3 + 2 * np.pi * wh ** 4 / 120)
+        assert np.abs(simulated - analytic).max() < tol
+    finally:
+        stage.close()
+
+
+def test_all_modes_of_two_bodies_with_progress(cradle, geometry, tmp_path):
+    opts = render.RenderOptions(cycles=1, width=64, height=48, fps=4)
+    calls = []
+    paths = render.animate_all(cradle, tmp_path, geometry=geometry, options=opts,
+                               progress=lambda done, total, stage: calls.append((done, total, stage)))
+    assert [p.name for p in paths] == [f"mode{i}.mp4" for i in range(1, 13)] + ["all-modes.mp4"]
+    assert iio.imread(tmp_path / "all-modes.mp4").shape[0] == 48
+    assert calls[-1] == (48, 48, "mode 12") and [c[0] for c in calls] == list(range(1, 49))
+    with pytest.raises(OptionError, match="mode must be 1..12"):
+        render.animate_mode(cradle, 13, tmp_path / "x.mp4", options=opts)
+
+
+def test_cli_animate_names_modes_of_n_bodies_and_the_files_written(capsys, tmp_path):
+    assert main(["animate", "--example", "v6-diesel-cradle", "--mode", "13", "-o", str(tmp_path / "x.mp4")]) == 2
+    assert "--mode: expected 1..12 or all, got 13" in capsys.readouterr().err
+    out = tmp_path / "m7.mp4"
+    assert main(["animate", "--example", "v6-diesel-cradle", "--mode", "7", "-o", str(out), "--resolution", "64x48",
+                 "--fps", "4", "--cycles", "1"]) == 0
+    assert capsys.readouterr().err.strip().endswith(f"wrote {out}")
+    assert iio.imread(out).shape == (4, 48, 64, 3)
+    assert main(["picture", "--example", "v6-diesel-cradle", "--mode", "12", "-o", str(tmp_path / "p.png"),
+                 "--resolution", "64x48"]) == 0
+    assert "wrote" in capsys.readouterr().err

@@ -3,20 +3,27 @@
 Import this module only after :func:`engsim.render.gl.select_gl` (or with
 ``MUJOCO_GL`` set): MuJoCo picks its OpenGL backend at import time.
 
-What is drawn: the GEOENG wireframe as thin capsules with a faint translucent
-hull, a C.G. marker, a light floor and background; each mount as a short
-rubber block from a fixed base on the ground side of its compression axis to
-its (moving) mount point, so it stretches and squeezes with the motion; a
-banner "Mode 6 - 16.46 Hz - THETAX 39%" (number, frequency, and the DOF with
-the largest share of the mode's kinetic energy). The physics helpers of the
+What is drawn: the engine's GEOENG wireframe as thin capsules with a faint
+translucent hull, every further body (a cradle, ...) as a box spanning its
+mounts in another colour, C.G. markers, a light floor and background; each
+mount as a short rubber block from its base end on the base side of its
+compression axis (fixed for a mount on ground, moving with the base body for
+a mount between bodies) to its mount point on the carried body, so it
+stretches and squeezes with the motion; a banner "Mode 6 - 16.46 Hz - THETAX 39%"
+(number, frequency, and the DOF with the largest share of the mode's kinetic
+energy; ``cradle.Z`` style names for n bodies). The physics helpers of the
 MuJoCo model (tendons, anchor sites) are hidden.
 
-Motion is the analytic mode shape played kinematically (rigid poses, not
-linearized), exaggerated so the largest point displacement is
-``exaggeration`` times the engine size, in slow motion so that one cycle lasts
-``seconds_per_cycle`` of video whatever the frequency. With ``simulated`` the
-MuJoCo free vibration of the same mode (started at a physical 0.1 mm / 0.1 mrad,
-shown with the same exaggeration) is overlaid as a translucent second engine.
+Motion is the analytic mode shape (6n DOF) played kinematically, every body
+with its own rigid poses (not linearized), exaggerated so the largest point
+displacement is ``exaggeration`` times the engine size, in slow motion so
+that one cycle lasts ``seconds_per_cycle`` of video whatever the frequency.
+With ``simulated`` the MuJoCo free vibration of the same mode (started at a
+physical 0.1 mm / 0.1 mrad, shown with the same exaggeration) is overlaid as
+translucent copies of the bodies.
+
+Long runs report to an optional ``progress(done, total, stage)`` callback
+(frames done of all frames).
 """
 
 from __future__ import annotations
@@ -129,22 +136,32 @@ def _text_rgba(lines, width, scale):
 class Stage:
     """A render model of one system plus a camera; draws poses as frames.
 
-    Poses are analytic DOF ``x`` (6,), displacements from the rest pose.
+    Poses are analytic DOF ``x`` (6n,), displacements from the rest pose,
+    body after body.
     """
 
     def __init__(self, system: EngineSystem, geometry: Geometry | None, options: RenderOptions):
         self.system = system
         self.options = options
-        self.wire = mjcf.geometry_or_box(system, geometry)
+        self.wires = mjcf.body_geometries(system, geometry)  # one per body, in its frame
+        self.wire = self.wires[0]
         self.size = max(self.wire.extent, 0.2)
         spec = mjcf.build_spec(system, geometry=self.wire)
         self._dress(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
-        self.cg = np.array(system.body.cg)
-        self.offsets = system.mount_offsets()
+        self.cgs = mjcf.reference_positions(system)  # (n, 3)
+        self.cg = self.cgs[0]
+        self.n_dof = system.n_dof
+        top = system.topology
+        self.carried = np.array([c for _, c in top])
+        self.based = np.array([b for b, _ in top])  # -1: ground
+        pos = np.array([m.position for m in system.mounts])
+        self.offsets = pos - self.cgs[self.carried]  # mount points in their carried body's frame
         self.axes = mjcf.mount_axes(system)  # rows P, Q, R
-        self.base = np.array([m.position for m in system.mounts]) - 0.07 * self.size * self.axes[:, 0]
+        # base ends of the drawn mounts: fixed points for mounts on ground, else in the base body's frame
+        self.base = pos - 0.07 * self.size * self.axes[:, 0]
+        self.base_local = self.base - np.where(self.based[:, None] >= 0, self.cgs[np.maximum(self.based, 0)], 0.0)
         try:
             self.renderer = mujoco.Renderer(self.model, options.height, options.width)
         except Exception as exc:  # no GL context: name the packages
@@ -195,8 +212,9 @@ class Stage:
         cam.lookat[:] = self.cg
         cam.azimuth = float(np.degrees(np.arctan2(fwd[1], fwd[0])))
         cam.elevation = float(np.degrees(np.arcsin(np.clip(fwd[2], -1, 1))))
-        # fit the wireframe and mounts (with room for the motion) in the vertical field of view
-        pts = np.vstack([self.wire.points, self.offsets])
+        # fit the bodies and mounts (with room for the motion) in the vertical field of view
+        pts = np.vstack([self.wire.points] + [w.points + c - self.cg for w, c in zip(self.wires[1:], self.cgs[1:])]
+                        + [self.offsets + self.cgs[self.carried] - self.cg])
         radius = float(np.max(np.linalg.norm(pts, axis=1))) * (1 + 2 * self.options.exaggeration) + 0.05 * self.size
         fovy = np.radians(self.model.vis.global_.fovy)
         aspect = self.options.width / self.options.height
@@ -205,14 +223,19 @@ class Stage:
         return cam
 
     # -- poses ----------------------------------------------------------------------
-    def world(self, x, local):
-        """World coordinates of body-local points under pose ``x``."""
-        r = simulate.quat_to_matrix(simulate.quat_from_rotvec(np.asarray(x[3:], float)))
-        return self.cg + np.asarray(x[:3]) + np.asarray(local) @ r.T
+    def world(self, x, local, body: int = 0):
+        """World coordinates of points ``local`` in body ``body``'s frame under pose ``x`` (6n,)."""
+        xb = np.asarray(x, float)[6 * body:6 * body + 6]
+        r = simulate.quat_to_matrix(simulate.quat_from_rotvec(xb[3:]))
+        return self.cgs[body] + xb[:3] + np.asarray(local) @ r.T
 
     def _set_pose(self, x):
-        self.data.qpos[:3] = self.cg + x[:3]
-        self.data.qpos[3:7] = simulate.quat_from_rotvec(np.asarray(x[3:], float))
+        x = np.asarray(x, float)
+        if x.shape != (self.n_dof,):
+            raise OptionError(f"a pose has {self.n_dof} DOF (6 per body), got shape {x.shape}")
+        for b, cg in enumerate(self.cgs):
+            self.data.qpos[7 * b:7 * b + 3] = cg + x[6 * b:6 * b + 3]
+            self.data.qpos[7 * b + 3:7 * b + 7] = simulate.quat_from_rotvec(x[6 * b + 3:6 * b + 6])
         self.data.qvel[:] = 0
         mujoco.mj_kinematics(self.model, self.data)
 
@@ -227,13 +250,22 @@ class Stage:
         scn.ngeom += 1
 
     def _add_wire(self, x, rgba):
-        pts = self.world(x, self.wire.points)
-        for a, b in self.wire.segments:
-            self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, pts[a], pts[b], 0.005 * self.size, rgba)
+        """Every body's wireframe at pose ``x`` (a ghost)."""
+        for body, wire in enumerate(self.wires):
+            pts = self.world(x, wire.points, body)
+            for a, b in wire.segments:
+                self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, pts[a], pts[b], 0.005 * self.size, rgba)
+
+    def mount_ends(self, x):
+        """(m, 2, 3): each drawn mount's base end and tip (its mount point on the carried body) at pose ``x``."""
+        out = np.empty((len(self.offsets), 2, 3))
+        for j, (c, b) in enumerate(zip(self.carried, self.based)):
+            out[j, 0] = self.base[j] if b < 0 else self.world(x, self.base_local[j], b)
+            out[j, 1] = self.world(x, self.offsets[j], c)
+        return out
 
     def _add_mounts(self, x):
-        tips = self.world(x, self.offsets)
-        for base, tip in zip(self.base, tips):
+        for base, tip in self.mount_ends(x):
             self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, base, tip, 0.022 * self.size, _MOUNT_RGBA)
             foot = base - 0.012 * self.size * (tip - base) / max(np.linalg.norm(tip - base), 1e-12)
             self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, foot, base, 0.04 * self.size, (0.45, 0.45, 0.45, 1))
@@ -242,7 +274,7 @@ class Stage:
         self._banner = _Overlay(_text_rgba(lines, self.options.width, self.options.height / 720)) if lines else None
 
     def frame(self, x, *, ghosts=(), lines=()) -> np.ndarray:
-        """Render pose ``x``; ``ghosts`` = [(pose, rgba)], ``lines`` = [(a, b, rgba, width_factor)]."""
+        """Render pose ``x`` (6n,); ``ghosts`` = [(pose, rgba)], ``lines`` = [(a, b, rgba, width_factor)]."""
         self._set_pose(np.asarray(x, float))
         self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.vopt)
         if self.options.draw_mounts:
@@ -307,10 +339,14 @@ class _Overlay:
 
 
 def _scale(stage: Stage, shape) -> float:
-    """Factor that makes the largest point displacement of ``shape`` = exaggeration * size."""
-    pts = np.vstack([stage.wire.points, stage.offsets])
-    disp = shape[:3] + np.cross(shape[3:], pts)
-    umax = float(np.max(np.linalg.norm(disp, axis=1)))
+    """Factor that makes the largest point displacement of ``shape`` (6n,), over
+    every body's drawn points and mount points, = exaggeration * size."""
+    umax = 0.0
+    for b, wire in enumerate(stage.wires):
+        pts = np.vstack([wire.points, stage.offsets[stage.carried == b], stage.base_local[stage.based == b]])
+        sb = shape[6 * b:6 * b + 6]
+        disp = sb[:3] + np.cross(sb[3:], pts)
+        umax = max(umax, float(np.max(np.linalg.norm(disp, axis=1))))
     return stage.options.exaggeration * stage.size / umax
 
 
@@ -326,11 +362,11 @@ def _mode_motion(system, sol, stage, mode, options):
         f = sol.frequencies_hz[mode - 1]
         t_phys = tau / options.seconds_per_cycle / f
         model = mjcf.build_model(system, damping=False)
-        traj = simulate.run(model, system.body.cg, (SIMULATED_AMPLITUDE * shape)[None],
+        traj = simulate.run(model, mjcf.reference_positions(system), (SIMULATED_AMPLITUDE * shape)[None],
                             duration=float(t_phys[-1]) + 2 * model.opt.timestep)
         t = np.concatenate([[0.0], traj.time])
         xs = np.concatenate([(SIMULATED_AMPLITUDE * shape)[None], traj.x[0]])
-        sampled = np.column_stack([np.interp(t_phys, t, xs[:, i]) for i in range(6)])
+        sampled = np.column_stack([np.interp(t_phys, t, xs[:, i]) for i in range(len(shape))])
         simulated = sampled * (s / SIMULATED_AMPLITUDE)
     return analytic, simulated, s
 
@@ -381,9 +417,10 @@ def _writer(path, options):
     return _Writer(path, options)
 
 
-def _check_mode(mode):
-    if not isinstance(mode, int) or not 1 <= mode <= 6:
-        raise OptionError(f"mode must be 1..6, got {mode!r}")
+def _check_mode(mode, system):
+    n = system.n_dof
+    if not isinstance(mode, (int, np.integer)) or isinstance(mode, bool) or not 1 <= mode <= n:
+        raise OptionError(f"mode must be 1..{n}, got {mode!r}")
 
 
 def _banner_lines(sol, mode, options, scale):
@@ -408,17 +445,22 @@ def _mode_frames(stage, system, sol, mode, options):
 
 
 def animate_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | None = None,
-                 options: RenderOptions = RenderOptions()) -> Path:
-    """Write one mode's MP4 (atomically). ``mode`` is 1-based."""
-    _check_mode(mode)
+                 options: RenderOptions = RenderOptions(), progress=None) -> Path:
+    """Write one mode's MP4 (atomically). ``mode`` is 1-based (1..6n).
+
+    ``progress(done, total, stage)``, optional, is called after every frame.
+    """
+    _check_mode(mode, system)
     sol = solve(system)
     stage = Stage(system, geometry, options)
     try:
         with atomic_path(path, suffix=".mp4") as tmp:
             w = _writer(tmp, options)
             try:
-                for img in _mode_frames(stage, system, sol, mode, options):
+                for k, img in enumerate(_mode_frames(stage, system, sol, mode, options)):
                     w.append_data(img)
+                    if progress is not None:
+                        progress(k + 1, options.nframes, f"mode {mode}")
             finally:
                 w.close()
     finally:
@@ -427,22 +469,29 @@ def animate_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | 
 
 
 def animate_all(system: EngineSystem, outdir, *, geometry: Geometry | None = None,
-                options: RenderOptions = RenderOptions(), combined: bool = True) -> list:
-    """Write ``mode1.mp4`` .. ``mode6.mp4`` and (``combined``) ``all-modes.mp4``,
-    the six one after the other, each labelled. Returns the paths."""
+                options: RenderOptions = RenderOptions(), combined: bool = True, progress=None) -> list:
+    """Write ``mode1.mp4`` .. ``mode<6n>.mp4`` and (``combined``) ``all-modes.mp4``,
+    all modes one after the other, each labelled. Returns the paths.
+
+    ``progress(done, total, stage)``, optional, is called after every frame
+    (``done`` of ``total`` frames over all modes, ``stage`` = ``"mode 3"``).
+    """
     from contextlib import ExitStack
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     sol = solve(system)
+    n_modes = system.n_dof
+    total = n_modes * options.nframes
+    done = 0
     paths = []
     with ExitStack() as stack:
         stage = Stage(system, geometry, options)
         stack.callback(stage.close)
         all_w = None
-        if combined:  # renamed into place only when all six modes are written (LIFO exit: close, then rename)
+        if combined:  # renamed into place only when all modes are written (LIFO exit: close, then rename)
             all_w = _writer(stack.enter_context(atomic_path(outdir / "all-modes.mp4", suffix=".mp4")), options)
             stack.callback(all_w.close)
-        for mode in range(1, 7):
+        for mode in range(1, n_modes + 1):
             with atomic_path(outdir / f"mode{mode}.mp4", suffix=".mp4") as tmp:
                 w = _writer(tmp, options)
                 try:
@@ -450,6 +499,9 @@ def animate_all(system: EngineSystem, outdir, *, geometry: Geometry | None = Non
                         w.append_data(img)
                         if all_w is not None:
                             all_w.append_data(img)
+                        done += 1
+                        if progress is not None:
+                            progress(done, total, f"mode {mode}")
                 finally:
                     w.close()
             paths.append(outdir / f"mode{mode}.mp4")
@@ -496,7 +548,7 @@ def picture_axes(system: EngineSystem, path, *, geometry: Geometry | None = None
                   "elastic axes E1 E2 E3 at the center of elasticity, torque roll axis TRA through the C.G."
                   if axes else "rest pose"]
         stage.set_banner(banner)
-        img = stage.frame(np.zeros(6), lines=lines)
+        img = stage.frame(np.zeros(system.n_dof), lines=lines)
         if axes:
             center = stage.cg + sol.elastic.point
             ends = [center + 0.58 * stage.size * a for a in sol.elastic.axes] + [stage.cg + 0.84 * stage.size * sol.torque_axis]
@@ -511,8 +563,8 @@ def picture_axes(system: EngineSystem, path, *, geometry: Geometry | None = None
 
 def picture_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | None = None,
                  options: RenderOptions = RenderOptions()) -> Path:
-    """Still of a mode: its two extreme poses (translucent) over the rest pose."""
-    _check_mode(mode)
+    """Still of a mode (1..6n): its two extreme poses (translucent) over the rest pose."""
+    _check_mode(mode, system)
     sol = solve(system)
     stage = Stage(system, geometry, options)
     try:
@@ -521,7 +573,8 @@ def picture_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | 
         stage.set_banner([mode_banner(sol, mode)] + ([options.title] if options.title else [])
                          + ["rest pose with the two extreme poses (red +, blue -), largest point motion "
                             f"{options.exaggeration * 100:g}% of the engine size"])
-        img = stage.frame(np.zeros(6), ghosts=[(s * shape, _MODE_GHOST_RGBA[0]), (-s * shape, _MODE_GHOST_RGBA[1])])
+        img = stage.frame(np.zeros(system.n_dof),
+                          ghosts=[(s * shape, _MODE_GHOST_RGBA[0]), (-s * shape, _MODE_GHOST_RGBA[1])])
         return _save_png(img, path)
     finally:
         stage.close()

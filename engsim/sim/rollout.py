@@ -1,12 +1,14 @@
-"""MuJoCo rollouts of the engine model, in the analytic DOF coordinates.
+"""MuJoCo rollouts of a system of free bodies, in the analytic DOF coordinates.
 
-The free joint's state is ``qpos = (position of the C.G., quaternion w x y z)``
+Each body's free joint has ``qpos = (position of its C.G., quaternion w x y z)``
 and ``qvel = (linear velocity in world axes, angular velocity in BODY axes)``.
-The analytic DOF ``x = (t, theta)`` are the C.G. translation and the rotation
-vector of the body's orientation (axis * angle, the same in world and body
+The analytic DOF of a body ``x = (t, theta)`` are its C.G. translation and the
+rotation vector of its orientation (axis * angle, the same in world and body
 axes), and the analytic velocities are ``(v, omega_world)``; the conversions
-below are explicit.  Runs are batched with :func:`mujoco.rollout.rollout`
-(threads = cores), with no Python loop per step.
+below are explicit, body by body.  A system of n bodies has 6n DOF, body after
+body in the order of the model's free joints (:func:`engsim.sim.spec.build_spec`
+adds them in the order of ``system.all_bodies``).  Runs are batched with
+:func:`mujoco.rollout.rollout` (threads = cores), with no Python loop per step.
 """
 
 from __future__ import annotations
@@ -19,10 +21,10 @@ import numpy as np
 import mujoco
 from mujoco import rollout as _rollout
 
-from engsim.errors import SimulationError
+from engsim.errors import OptionError, SimulationError
 
-__all__ = ["quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "Trajectory",
-           "run", "dof_jacobian", "STATE_SPEC"]
+__all__ = ["quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
+           "Trajectory", "run", "dof_jacobian", "n_bodies", "STATE_SPEC"]
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -61,13 +63,18 @@ def quat_to_matrix(q) -> np.ndarray:
 
 
 def dof_jacobian(quat) -> np.ndarray:
-    """(6, 6) ``E`` with ``xdot = E qvel`` at orientation ``quat`` (body origin at the C.G.).
+    """``E`` with ``xdot = E qvel`` at orientation(s) ``quat`` (body origins at the C.G.s).
 
-    ``E = blockdiag(I, R)``: linear velocity is already in world axes, the
-    angular velocity is rotated from body to world axes.
+    ``quat`` (4,) gives the (6, 6) of one body, (n, 4) the (6n, 6n) block
+    diagonal of n bodies: ``E = blockdiag(I, R_1, I, R_2, ...)`` (linear
+    velocity is already in world axes, the angular velocity is rotated from
+    body to world axes).
     """
-    e = np.eye(6)
-    e[3:, 3:] = quat_to_matrix(quat)
+    q = np.asarray(quat, float)
+    quats = q.reshape(-1, 4)
+    e = np.eye(6 * len(quats))
+    for i, r in enumerate(quat_to_matrix(quats)):
+        e[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = r
     return e
 
 
@@ -77,28 +84,80 @@ def _layout(model):
     return 0, t_size, t_size + model.nq
 
 
+def n_bodies(model) -> int:
+    """Number of free bodies of an engsim model (its joints are all free joints)."""
+    nj = int(model.njnt)
+    free = mujoco.mjtJoint.mjJNT_FREE
+    if nj == 0 or model.nq != 7 * nj or model.nv != 6 * nj or any(int(t) != free for t in model.jnt_type):
+        raise OptionError(f"expected a model of free bodies only (7 qpos, 6 qvel per joint), got nq={model.nq}, "
+                          f"nv={model.nv}, {nj} joints; build it with engsim.sim.spec.build_model")
+    return nj
+
+
+def _positions(model, cg) -> np.ndarray:
+    """(n, 3): the reference positions of the bodies' C.G.s (``cg`` (3,) for one body, (n, 3))."""
+    n = n_bodies(model)
+    if cg is None:
+        return model.qpos0.reshape(n, 7)[:, :3].copy()
+    pos = np.asarray(cg, float).reshape(-1, 3)
+    if pos.shape != (n, 3):
+        raise OptionError(f"expected the reference C.G. of each of the model's {n} bodies ({n} x 3 numbers), "
+                          f"got shape {np.shape(cg)}")
+    return pos
+
+
+def _set(data, pos, x, v):
+    """Write analytic DOF ``x`` and velocities ``v`` (6n,) into ``data.qpos/qvel``."""
+    for i, p in enumerate(pos):
+        xi, vi = x[6 * i:6 * i + 6], v[6 * i:6 * i + 6]
+        q = quat_from_rotvec(xi[3:])
+        data.qpos[7 * i:7 * i + 3] = p + xi[:3]
+        data.qpos[7 * i + 3:7 * i + 7] = q
+        data.qvel[6 * i:6 * i + 3] = vi[:3]
+        data.qvel[6 * i + 3:6 * i + 6] = quat_to_matrix(q).T @ vi[3:]  # world -> body axes
+
+
 def initial_states(model, cg, x0, v0=None) -> np.ndarray:
     """Full-physics initial states (nbatch, nstate) from analytic DOF.
 
     Parameters
     ----------
-    x0 : (nbatch, 6) float, m and rad -- displacement from the equilibrium
-    v0 : (nbatch, 6) float, m/s and rad/s (world axes), optional
+    model : MjModel of n free bodies
+    cg : (3,) or (n, 3) float, m, or None
+        Reference positions of the bodies' C.G.s (None: the model's ``qpos0``).
+    x0 : (nbatch, 6n) float, m and rad -- displacement from the reference pose
+    v0 : (nbatch, 6n) float, m/s and rad/s (world axes), optional
     """
+    pos = _positions(model, cg)
+    nd = 6 * len(pos)
     x0 = np.atleast_2d(np.asarray(x0, float))
     v0 = np.zeros_like(x0) if v0 is None else np.atleast_2d(np.asarray(v0, float))
+    if x0.shape[-1] != nd or v0.shape != x0.shape:
+        raise OptionError(f"initial states need {nd} DOF each (6 per body), got x0 {x0.shape} and v0 {v0.shape}")
     data = mujoco.MjData(model)
     size = mujoco.mj_stateSize(model, STATE_SPEC)
     out = np.empty((len(x0), size))
     for i, (x, v) in enumerate(zip(x0, v0)):
         mujoco.mj_resetData(model, data)
-        q = quat_from_rotvec(x[3:])
-        data.qpos[:3] = np.asarray(cg) + x[:3]
-        data.qpos[3:7] = q
-        data.qvel[:3] = v[:3]
-        data.qvel[3:6] = quat_to_matrix(q).T @ v[3:]  # world -> body axes
+        _set(data, pos, x, v)
         mujoco.mj_getState(model, data, out[i], STATE_SPEC)
     return out
+
+
+def analytic_state(model, cg, qpos, qvel):
+    """Analytic ``(x, v)`` (..., 6n) of ``qpos`` (..., 7n) and ``qvel`` (..., 6n)."""
+    pos = _positions(model, cg)
+    n = len(pos)
+    qpos = np.asarray(qpos, float)
+    qvel = np.asarray(qvel, float)
+    qp = qpos.reshape(qpos.shape[:-1] + (n, 7))
+    qv = qvel.reshape(qvel.shape[:-1] + (n, 6))
+    quat = qp[..., 3:7]
+    rot = rotvec_from_quat(quat)
+    vel_w = np.einsum("...ij,...j->...i", quat_to_matrix(quat), qv[..., 3:6])
+    x = np.concatenate([qp[..., :3] - pos, rot], -1)
+    v = np.concatenate([qv[..., :3], vel_w], -1)
+    return x.reshape(qpos.shape[:-1] + (6 * n,)), v.reshape(qvel.shape[:-1] + (6 * n,))
 
 
 @dataclass(frozen=True)
@@ -108,8 +167,8 @@ class Trajectory:
     Attributes
     ----------
     time : (nstep,) float, s
-    x : (nbatch, nstep, 6) float -- displacement from the reference pose (m, rad)
-    v : (nbatch, nstep, 6) float -- velocities (m/s, rad/s, world axes)
+    x : (nbatch, nstep, 6n) float -- displacement from the reference pose (m, rad), body after body
+    v : (nbatch, nstep, 6n) float -- velocities (m/s, rad/s, world axes)
     """
 
     time: np.ndarray
@@ -121,8 +180,10 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
         wrench=None) -> Trajectory:
     """Runs from analytic initial conditions with ``mujoco.rollout``.
 
-    ``wrench`` (nbatch, nstep, 6), optional: force (N) and torque (N*m) in world
-    axes applied at the engine's C.G. during each step (``xfrc_applied``); free
+    ``cg``: (3,) or (n, 3) reference C.G. positions (None: the model's).
+    ``wrench`` (nbatch, nstep, 6) or (nbatch, nstep, 6n), optional: force (N)
+    and torque (N*m) in world axes applied at the C.G. of the first body
+    (the engine), or of every body, during each step (``xfrc_applied``); free
     runs without it.
 
     Raises
@@ -131,7 +192,8 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
         On NaN/inf states or on MuJoCo's automatic reset after a divergence,
         with a suggested timestep.
     """
-    init = initial_states(model, cg, x0, v0)
+    pos = _positions(model, cg)
+    init = initial_states(model, pos, x0, v0)
     nstep = int(round(duration / model.opt.timestep))
     threads = threads or os.cpu_count() or 1
     datas = [mujoco.MjData(model) for _ in range(min(threads, len(init)))]
@@ -143,9 +205,14 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
             state, _ = _rollout.rollout(model, datas, init, nstep=nstep)
         else:
             wrench = np.asarray(wrench, float)
+            nw = wrench.shape[-1] // 6
+            if wrench.shape[-1] % 6 or nw not in (1, len(pos)):
+                raise OptionError(f"wrench must have 6 (engine) or {6 * len(pos)} (every body) columns, "
+                                  f"got {wrench.shape[-1]}")
             control = np.zeros((len(init), nstep, 6 * model.nbody))
-            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "engine")
-            control[:, :, 6 * body:6 * body + 6] = wrench[:, :nstep]
+            for i in range(nw):
+                body = int(model.jnt_bodyid[i])
+                control[:, :, 6 * body:6 * body + 6] = wrench[:, :nstep, 6 * i:6 * i + 6]
             state, _ = _rollout.rollout(model, datas, init, control,
                                         control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED, nstep=nstep)
     finally:
@@ -153,13 +220,9 @@ def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: 
     _check_finite(model, state, init, warnings_seen)
     t0, iq, iv = _layout(model)
     state = state[:, decimate - 1::decimate]
-    pos = state[..., iq:iq + 3] - np.asarray(cg)
-    quat = state[..., iq + 3:iq + 7]
-    rot = rotvec_from_quat(quat)
-    vel_w = np.einsum("...ij,...j->...i", quat_to_matrix(quat), state[..., iv + 3:iv + 6])
+    x, v = analytic_state(model, pos, state[..., iq:iq + model.nq], state[..., iv:iv + model.nv])
     time = state[0, :, 0] - init[0, 0]
-    return Trajectory(time=time, x=np.concatenate([pos, rot], -1),
-                      v=np.concatenate([state[..., iv:iv + 3], vel_w], -1))
+    return Trajectory(time=time, x=x, v=v)
 
 
 def _check_finite(model, state, init, warnings_seen=()):

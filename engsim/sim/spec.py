@@ -1,24 +1,36 @@
-"""Generated MuJoCo model (MjSpec) of an engine system.
+"""Generated MuJoCo model (MjSpec) of a system of rigid bodies on mounts.
 
-One free body ``engine`` with the measured mass and the full inertia tensor
-about the C.G. (``fullinertia``, products included, ``ipos`` set to zero so the
-body frame origin IS the C.G.), placed at the C.G.'s global coordinates with
-its frame parallel to the reference axes.  Mount backends:
+One free body per rigid body, named after it (``engine``, ``cradle``, ...,
+free joints ``<body>_free``), with the measured mass and the full inertia
+tensor about its C.G. (``fullinertia``, products included, ``ipos`` set to
+zero so the body frame origin IS the C.G.), placed at the C.G.'s global
+coordinates with its frame parallel to the reference axes.  The GEOENG
+wireframe (or a box spanning the engine's mounts) is drawn on the engine;
+every other body gets a box spanning its mounts, in another colour.  Every
+mount has a site ``<mount>_site`` on the body it carries, at the mount point.
+Mount backends:
 
 ``tendon`` (default, exact to first order)
     Each mount is three spatial tendons, ``<mount>_compression``,
-    ``<mount>_lateral``, ``<mount>_foreaft``, from a site on the engine at the
-    mount point to a ground anchor :data:`ANCHOR_LENGTH` away along the
-    mount's P, Q or R axis.  Tendon stiffness = the mount rate, damping = the
-    mount's viscous coefficient, rest length = the anchor length, so that the
-    start pose is the equilibrium with gravity off.  A tendon's length changes
-    by ``d . u + |u_perp|^2 / (2 L)``: its linearization is exactly
-    ``k d d^T`` (no tension at equilibrium, hence no geometric stiffness) and
-    the only nonlinearity besides the rigid-body kinematics is of relative
-    size ``|u| / L``.  With ``gravity=True`` the rest lengths are pre-stretched
-    by the analytic static mount forces so that the start pose is the static
-    equilibrium under gravity (the tension then adds a geometric stiffness of
-    ``T / L``, about 1e-5 of the rates for the bundled example).
+    ``<mount>_lateral``, ``<mount>_foreaft``, from the mount's site to an
+    anchor ``<mount>_<axis>_anchor`` :data:`ANCHOR_LENGTH` away along the
+    mount's P, Q or R axis, on the mount's BASE: the world for a mount on
+    ground, else the base body (so that the axes turn with the base, as the
+    analytic model has them).  Tendon stiffness = the mount rate, damping =
+    the mount's viscous coefficient, rest length = the anchor length, so that
+    the start pose is the equilibrium with gravity off.  A tendon's length
+    changes by ``d . u + |u_perp|^2 / (2 L)`` (``u`` the carried point's
+    motion relative to the base's copy of it; the anchor's own motion
+    ``L theta_b x d`` is perpendicular to ``d``): its linearization is exactly
+    ``k d d^T`` in the relative deflection (no tension at equilibrium, hence
+    no geometric stiffness), and the only nonlinearity besides the rigid-body
+    kinematics is of relative size ``|u| / L``.  The force on the base acts
+    along the same line as the force on the carried body, so its moment is
+    that of the force at the mount point.  With ``gravity=True`` the rest
+    lengths are pre-stretched by the analytic static mount forces so that the
+    start pose is the static equilibrium under gravity (the tension then adds
+    a geometric stiffness of ``T / L``, about 1e-5 of the rates for the
+    bundled example).
 
 :func:`to_xml` writes the MJCF: ``MjSpec.to_xml`` rounds numbers to 6
 significant digits (5e-5 m on a 100 m anchor, i.e. a 10 N spurious tendon
@@ -26,9 +38,10 @@ force), so the positions, rest lengths, rates and the inertia it writes are
 rewritten at full precision (the inertia as ``fullinertia``).
 
 ``weld`` (approximate)
-    Each mount is a soft ``connect`` equality constraint (3 rows, world axes)
-    between the engine and the world at the mount point, with a constant
-    impedance ``d`` (:data:`WELD_IMPEDANCE`) and MuJoCo's direct form
+    Each mount is a soft ``connect`` equality constraint ``<mount>_connect``
+    (3 rows, world axes) between its site and a site on the base at the same
+    point (``<mount>_ground`` on the world, ``<mount>_base`` on a base body),
+    with a constant impedance ``d`` (:data:`WELD_IMPEDANCE`) and MuJoCo's direct form
     ``solref = (-k_acc, -b_acc)``.  MuJoCo computes ``K = k_acc / d^2``,
     ``B = b_acc / d``, ``aref = -B v - K d r``, the regularizer
     ``R = (1 - d) / d * A_hat`` (``A_hat`` = ``efc_diagA``, its diagonal
@@ -52,14 +65,15 @@ import numpy as np
 import mujoco
 
 from engsim.analysis import properties
-from engsim.errors import ModelError
+from engsim.errors import ModelError, OptionError
 from engsim.io.geoeng import Geometry, box_geometry
-from engsim.model.system import EngineSystem
+from engsim.model.system import GROUND, EngineSystem
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 
 __all__ = ["build_spec", "build_model", "to_xml", "SHIPPED_MODELS", "shipped_model_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
-           "geometry_or_box"]
+           "geometry_or_box", "body_box", "body_geometries", "reference_positions", "ENGINE_RGBA", "BODY_RGBA",
+           "BODY_FACE_RGBA"]
 
 #: Distance from a mount point to its tendons' ground anchors, m. The tendon
 #: nonlinearity is of relative size |u|/L (1e-6 for 0.1 mm of motion) and the
@@ -80,23 +94,88 @@ _GROUP_ENGINE, _GROUP_MOUNT, _GROUP_HELPER = 0, 1, 3
 
 
 def mount_axes(system: EngineSystem) -> np.ndarray:
-    """(n, 3, 3): per mount, rows are the P, Q, R directions in reference axes."""
+    """(m, 3, 3): per mount, rows are the P, Q, R directions in reference axes."""
     return np.array([m.rotation.T for m in system.mounts])
 
 
 def geometry_or_box(system: EngineSystem, geometry: Geometry | None) -> Geometry:
-    """The given wireframe, or a box spanning the mount points."""
+    """The engine's wireframe: the given one, or a box spanning the engine's mount points."""
     if geometry is not None:
         return geometry
-    offs = system.mount_offsets()
+    engine = system.body.name
+    offs = np.array([m.position for m in system.mounts if engine in m.between]) - system.body.cg_array
     half = np.maximum(np.abs(offs).max(axis=0), 0.05)
     return box_geometry(half)
+
+
+#: Smallest half-size of a body's box, as a fraction of the engine's size
+#: (a body whose mounts lie in a plane still gets a visible slab).
+_MIN_BOX_FRACTION = 0.04
+
+
+def body_box(system: EngineSystem, index: int, size: float) -> tuple:
+    """``(center, half)`` (3,), (3,) m in body ``index``'s frame: the box spanning the
+    points of the mounts that touch it (its visual when it has no wireframe)."""
+    b = system.all_bodies[index]
+    pts = np.array([m.position for m in system.mounts if b.name in m.between]) - b.cg_array
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    half = np.maximum((hi - lo) / 2, _MIN_BOX_FRACTION * size)
+    return (hi + lo) / 2, half
+
+
+def body_geometries(system: EngineSystem, geometry: Geometry | None) -> tuple:
+    """One wireframe per body (its frame, from its C.G.): the engine's
+    :func:`geometry_or_box`, then each further body's :func:`body_box` edges."""
+    wire = geometry_or_box(system, geometry)
+    size = max(wire.extent, 0.2)
+    out = [wire]
+    for i in range(1, system.n_bodies):
+        center, half = body_box(system, i, size)
+        box = box_geometry(half)
+        out.append(Geometry(points=box.points + center, segments=box.segments))
+    return tuple(out)
+
+
+def reference_positions(system: EngineSystem) -> np.ndarray:
+    """(n, 3) m: every body's C.G., the origin of its MuJoCo body frame in the reference pose."""
+    return np.array([b.cg for b in system.all_bodies])
+
+
+#: Colours: the engine's wireframe, and the further bodies' boxes (edges, faces).
+ENGINE_RGBA = (0.15, 0.25, 0.45, 1.0)
+BODY_RGBA = (0.30, 0.42, 0.12, 1.0)
+BODY_FACE_RGBA = (0.45, 0.58, 0.22, 0.30)
 
 
 def _quat_from_matrix(r):
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).ravel())
     return q
+
+
+def _check_triangle(body):
+    """MuJoCo refuses principal moments that break ``A + B >= C`` (no real body
+    does: for a thin plate ``A + B = C``, anything thicker has more)."""
+    a, b, c = np.linalg.eigvalsh(body.inertia_array)
+    if a + b < c:
+        raise ModelError(f"principal moments of inertia {a:.6g}, {b:.6g}, {c:.6g} kg*m^2 break A + B >= C "
+                         f"(by {c - a - b:.3g} kg*m^2), which no rigid body can have and MuJoCo refuses",
+                         field=f"{body.name}.inertia",
+                         hint="check the moments and products of inertia; a flat frame's thickness adds to A + B")
+
+
+def _add_body(spec, body, name):
+    """A free body at the C.G. with the measured inertia (``ipos`` explicit: see the GUIDE's pitfalls)."""
+    _check_triangle(body)
+    mb = spec.worldbody.add_body(name=name, pos=list(body.cg))
+    mb.add_freejoint(name=f"{name}_free")
+    i = body.inertia_array
+    mb.explicitinertial = True
+    mb.mass = body.mass
+    mb.ipos = [0.0, 0.0, 0.0]
+    mb.iquat = [1.0, 0.0, 0.0, 0.0]
+    mb.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
+    return mb
 
 
 def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = False,
@@ -120,24 +199,31 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
         Tendon backend: pre-stretch the rest lengths by the analytic static
         mount forces so the start pose is the static equilibrium under
         gravity. Default: ``gravity``. ``False`` with gravity on starts the
-        engine undeflected, so that it sags to its static deflection.
+        bodies undeflected, so that they sag to their static deflection.
     geometry : Geometry, optional
-        Wireframe for the visual (GEOENG); a box hull when omitted.
+        The engine's wireframe for the visual (GEOENG); a box hull when omitted.
     timestep : float, s
     integrator : str
         MuJoCo integrator name ("RK4", "Euler", "implicit", "implicitfast").
+
+    Raises
+    ------
+    OptionError
+        For an unknown backend or integrator, or a non-positive timestep.
     """
     if mounts not in MOUNT_BACKENDS:
-        raise ValueError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
-    if not (timestep > 0 and np.isfinite(timestep)):
-        raise ValueError(f"timestep must be positive, got {timestep!r}")
+        raise OptionError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
+    if not (isinstance(timestep, (int, float)) and timestep > 0 and np.isfinite(timestep)):
+        raise OptionError(f"timestep must be positive, got {timestep!r}")
+    if not (isinstance(rate_scale, (int, float)) and rate_scale > 0 and np.isfinite(rate_scale)):
+        raise OptionError(f"rate_scale must be positive, got {rate_scale!r}")
     spec = mujoco.MjSpec()
     spec.modelname = _model_name(system.title)
     spec.option.timestep = float(timestep)
     try:
-        spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+        spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{str(integrator).upper()}")
     except AttributeError:
-        raise ValueError(f"unknown integrator {integrator!r}") from None
+        raise OptionError(f"unknown integrator {integrator!r}; choose RK4, Euler, implicit or implicitfast") from None
     spec.option.gravity = [0.0, 0.0, -system.gravity if gravity else 0.0]
     spec.compiler.degree = False
     cg = np.array(system.body.cg)
@@ -151,7 +237,8 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     main.site.size = [0.005, 0.005, 0.005]
     main.tendon.group = _GROUP_HELPER
 
-    wire = geometry_or_box(system, geometry)
+    wires = body_geometries(system, geometry)
+    wire = wires[0]
     size = max(wire.extent, 0.2)
     spec.stat.center = cg.tolist()
     spec.stat.extent = float(2 * size)
@@ -164,29 +251,43 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
                             pos=[cg[0], cg[1], float(min(np.array([m.position for m in system.mounts])[:, 2]) - 0.05 * size)],
                             rgba=[0.92, 0.92, 0.9, 1], group=2)
 
-    body = spec.worldbody.add_body(name="engine", pos=cg.tolist())
-    body.add_freejoint(name="engine_free")
-    i = system.body.inertia_array
-    body.explicitinertial = True
-    body.mass = system.body.mass
-    body.ipos = [0.0, 0.0, 0.0]
-    body.iquat = [1.0, 0.0, 0.0, 0.0]
-    body.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
-
     radius = 0.004 * size
-    for k, (a, b) in enumerate(wire.segments):
-        body.add_geom(name=f"wire{k}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, 0, 0],
-                      fromto=np.concatenate([wire.points[a], wire.points[b]]).tolist(),
-                      rgba=[0.15, 0.25, 0.45, 1], group=_GROUP_ENGINE)
-    body.add_site(name="cg", pos=[0, 0, 0], size=[0.02 * size] * 3, rgba=[0.9, 0.1, 0.1, 1],
-                  group=_GROUP_ENGINE, type=mujoco.mjtGeom.mjGEOM_SPHERE)
+    mbodies = {}
+    for bi, rb in enumerate(system.all_bodies):
+        mb = _add_body(spec, rb, rb.name)
+        mbodies[rb.name] = mb
+        if bi == 0:  # the engine: its wireframe (the element names of one-body models are kept)
+            for k, (a, b) in enumerate(wire.segments):
+                mb.add_geom(name=f"wire{k}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, 0, 0],
+                            fromto=np.concatenate([wire.points[a], wire.points[b]]).tolist(),
+                            rgba=list(ENGINE_RGBA), group=_GROUP_ENGINE)
+            mb.add_site(name="cg", pos=[0, 0, 0], size=[0.02 * size] * 3, rgba=[0.9, 0.1, 0.1, 1],
+                        group=_GROUP_ENGINE, type=mujoco.mjtGeom.mjGEOM_SPHERE)
+            continue
+        center, half = body_box(system, bi, size)
+        mb.add_geom(name=f"{rb.name}_box", type=mujoco.mjtGeom.mjGEOM_BOX, size=half.tolist(), pos=center.tolist(),
+                    rgba=list(BODY_FACE_RGBA), group=_GROUP_ENGINE)
+        w = wires[bi]
+        for k, (a, b) in enumerate(w.segments):
+            mb.add_geom(name=f"{rb.name}_wire{k}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[1.5 * radius, 0, 0],
+                        fromto=np.concatenate([w.points[a], w.points[b]]).tolist(),
+                        rgba=list(BODY_RGBA), group=_GROUP_ENGINE)
+        mb.add_site(name=f"{rb.name}_cg", pos=[0, 0, 0], size=[0.015 * size] * 3, rgba=[0.9, 0.1, 0.1, 1],
+                    group=_GROUP_ENGINE, type=mujoco.mjtGeom.mjGEOM_SPHERE)
 
     axes = mount_axes(system)
-    offsets = system.mount_offsets()
     preload = gravity if preload is None else preload
     tension = _static_tensions(system, rate_scale) if (preload and mounts == "tendon") else None
-    for mi, (mount, off, ax) in enumerate(zip(system.mounts, offsets, axes)):
+    for mi, (mount, ax) in enumerate(zip(system.mounts, axes)):
         name = mount.name
+        pos = np.array(mount.position)
+        carried = system.get_body(mount.carried)
+        body = mbodies[mount.carried]
+        off = pos - carried.cg_array
+        if mount.base == GROUND:
+            base, base_origin = spec.worldbody, np.zeros(3)
+        else:
+            base, base_origin = mbodies[mount.base], system.get_body(mount.base).cg_array
         body.add_site(name=f"{name}_site", pos=off.tolist())
         # visual mount block at the mount point, along its compression axis
         body.add_geom(name=f"{name}_block", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03 * size, 0.02 * size, 0.02 * size],
@@ -194,8 +295,8 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
                       group=_GROUP_MOUNT)
         if mounts == "tendon":
             for j, axis_name in enumerate(AXIS_NAMES):
-                anchor = np.array(mount.position) - ANCHOR_LENGTH * ax[j]
-                spec.worldbody.add_site(name=f"{name}_{axis_name}_anchor", pos=anchor.tolist())
+                anchor = pos - ANCHOR_LENGTH * ax[j] - base_origin
+                base.add_site(name=f"{name}_{axis_name}_anchor", pos=anchor.tolist())
                 k = mount.rates[j] * rate_scale
                 rest = ANCHOR_LENGTH
                 if tension is not None and k > 0:
@@ -206,9 +307,10 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
                 t.wrap_site(f"{name}_{axis_name}_anchor")
                 t.wrap_site(f"{name}_site")
         else:
-            spec.worldbody.add_site(name=f"{name}_ground", pos=list(mount.position))
+            other = f"{name}_ground" if mount.base == GROUND else f"{name}_base"
+            base.add_site(name=other, pos=(pos - base_origin).tolist())
             eq = spec.add_equality(name=f"{name}_connect", type=mujoco.mjtEq.mjEQ_CONNECT,
-                                   objtype=mujoco.mjtObj.mjOBJ_SITE, name1=f"{name}_site", name2=f"{name}_ground")
+                                   objtype=mujoco.mjtObj.mjOBJ_SITE, name1=f"{name}_site", name2=other)
             eq.solimp = [WELD_IMPEDANCE, WELD_IMPEDANCE, 0.001, 0.5, 2]
             eq.solref = [-1.0, -0.0]  # set by _map_weld once A_hat is known
     if mounts == "weld":
@@ -236,35 +338,37 @@ def _map_weld(spec, system, rate_scale, damping):
 
 
 def _static_tensions(system, rate_scale):
-    """(n, 3) N: the P, Q, R force components each mount carries in static
+    """(m, 3) N: the P, Q, R force components each mount carries in static
     equilibrium under gravity (model rates), as tendon tensions."""
     ratio = 1.0 / rate_scale
     st = properties.static_deflection(system, ratio=ratio)
     out = np.empty((system.n_mounts, 3))
     for i, m in enumerate(system.mounts):
         k3 = m.stiffness_tensor * rate_scale
-        f = -k3 @ st.mounts[i]  # force on the engine
-        # the tendon from the anchor (at -L d) pulls the engine toward -d when
+        f = -k3 @ st.mounts[i]  # force on the carried body
+        # the tendon from the anchor (at -L d) pulls the carried body toward -d when
         # stretched: force = -T d, so T = -(d . f)
         out[i] = -(m.rotation.T @ f)
     return out
 
 
-#: The generated models kept in the repository's mjcf/ folder: file -> options.
+#: The generated models kept in the repository's mjcf/ folder: file -> bundled example and options.
 SHIPPED_MODELS = {
     "v6-diesel-tendon.xml": {"mounts": "tendon"},
     "v6-diesel-tendon-gravity.xml": {"mounts": "tendon", "gravity": True},
     "v6-diesel-weld.xml": {"mounts": "weld"},
+    "v6-diesel-cradle-tendon.xml": {"example": "v6-diesel-cradle", "mounts": "tendon"},
 }
 
 
 def shipped_model_xml(filename: str) -> str:
-    """MJCF text of one of :data:`SHIPPED_MODELS` (the bundled V-6 example)."""
+    """MJCF text of one of :data:`SHIPPED_MODELS` (a bundled example with its wireframe)."""
     from engsim.examples import example_path
     from engsim.io import read_geoeng, read_input
-    system = read_input(example_path("v6-diesel"))
-    spec = build_spec(system, geometry=read_geoeng(example_path("v6-diesel", "geometry")),
-                      **SHIPPED_MODELS[filename])
+    options = dict(SHIPPED_MODELS[filename])
+    example = options.pop("example", "v6-diesel")
+    system = read_input(example_path(example))
+    spec = build_spec(system, geometry=read_geoeng(example_path(example, "geometry")), **options)
     return to_xml(spec)
 
 
@@ -307,16 +411,17 @@ def to_xml(spec: mujoco.MjSpec) -> str:
 
 
 def _model_name(title: str) -> str:
+    import re
     keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in (title or "engine"))
-    return f"engsim_{keep}"
+    return "engsim_" + re.sub("__+", "_", keep).strip("_")
 
 
 def build_model(system: EngineSystem, *, extra_damping=None, **kwargs) -> mujoco.MjModel:
     """Compile :func:`build_spec`; a compile error names the mount element.
 
-    ``extra_damping`` (6,), N*s/m and N*m*s/rad, is set as the free joint's
-    per-DOF damping (linear in world axes, angular in body axes); it settles
-    static runs quickly without changing the equilibrium.
+    ``extra_damping`` (6n,), N*s/m and N*m*s/rad, body after body, is set as
+    the free joints' per-DOF damping (linear in world axes, angular in body
+    axes); it settles static runs quickly without changing the equilibrium.
     """
     spec = build_spec(system, **kwargs)
     try:
@@ -324,5 +429,8 @@ def build_model(system: EngineSystem, *, extra_damping=None, **kwargs) -> mujoco
     except Exception as exc:  # mujoco raises ValueError with the element name
         raise ModelError(f"MuJoCo could not compile the model: {exc}", field="mjcf") from None
     if extra_damping is not None:
-        model.dof_damping[:6] = np.asarray(extra_damping, float)
+        extra = np.asarray(extra_damping, float).ravel()
+        if extra.shape != (model.nv,):
+            raise OptionError(f"extra_damping must have {model.nv} values (6 per body), got {extra.size}")
+        model.dof_damping[:] = extra
     return model

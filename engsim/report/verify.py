@@ -1,0 +1,76 @@
+"""Text table of a MuJoCo cross-validation (:class:`engsim.sim.verify.VerifyResult`).
+
+Imports nothing from the MuJoCo side: it reads the result's attributes only.
+"""
+
+from __future__ import annotations
+
+__all__ = ["format_table"]
+
+
+def _verdict(ok) -> str:
+    return "pass" if ok else "FAIL"
+
+
+def format_table(result) -> str:
+    """The table ``engsim verify`` prints: linearized check, one row per mode
+    (all 6n), blind identification, statics (every body), damping, linearity
+    limit, backend error, forced response and the verdict."""
+    r = result
+    many = r.n_bodies > 1
+    lin = r.linear
+    o = [f"engsim verify  (mounts={r.mounts}, {r.integrator} dt={r.timestep:g} s, rtol={r.rtol:g})"]
+    if many:
+        o.append(f"{r.n_bodies} bodies ({', '.join(r.body_names)}), {len(r.dof_names)} DOF")
+    o += ["",
+          f"linearized MuJoCo vs analytic: M rel err {lin.mass_rel_error:.2e}, "
+          f"K rel err {lin.stiffness_rel_error:.2e} (tol {lin.tolerance:.0e})  {_verdict(lin.passed)}", "",
+          f"{'mode':>4} {'analytic Hz':>12} {'MuJoCo Hz':>12} {'rel error':>10} {'leakage':>9} "
+          f"{'blind Hz':>10} {'MAC(M)':>8} {'pass':>5}" + (f"  {'largest KE share':<18}" if many else "")]
+    for m in r.modes:
+        o.append(f"{m.mode:4d} {m.analytic_hz:12.6f} {m.mujoco_hz:12.6f} {m.rel_error:10.2e} {m.leakage:9.1e} "
+                 f"{m.blind_hz:10.5f} {m.mac:8.5f} {_verdict(m.passed):>5}"
+                 + (f"  {m.dominant_dof} {m.dominant_ke_percent:.0f}%" if many else ""))
+    o.append(f"blind identification (ERA): max off-diagonal MAC(M) {r.blind.max_offdiag_mac:.2e}  "
+             f"{_verdict(r.blind.passed)}")
+    s = r.static
+    o += ["", f"statics (ratio {s.ratio:g}, gravity on, settled): translation error {s.translation_rel_error:.2e}, "
+              f"rotation error {s.rotation_rel_error:.2e} (tol {s.tolerance:g})  {_verdict(s.passed)}"
+              + (f"  [{s.engine.name}]" if many else "")]
+    if many:
+        for b in s.bodies[1:]:
+            o.append(f"{'':48}translation error {b.translation_rel_error:.2e}, rotation error "
+                     f"{b.rotation_rel_error:.2e}  [{b.name}]")
+    o.append(f"  (vs ENGSIM's linear deflection, which leaves out the preload's geometric stiffness: "
+             f"{s.linear_translation_rel_error:.2e} / {s.linear_rotation_rel_error:.2e}"
+             + (", engine" if many else "") + ")")
+    d = r.damping
+    o += ["", f"damping (viscous):  mode  analytic zeta  MuJoCo zeta  rel error  {r.integrator + ' zeta':>11}  rel error"]
+    for i, (za, zm, e, zi, ei) in enumerate(zip(d.analytic_zeta, d.mujoco_zeta, d.rel_error, d.integrator_zeta,
+                                                d.integrator_rel_error)):
+        o.append(f"{'':20}{i + 1:4d}  {za:12.5f}  {zm:11.5f}  {e:9.2e}  {zi:11.5f}  {ei:9.2e}")
+    o.append(f"{'':20}(tol {d.tolerance:g} against the {r.integrator}-integrated analytic modes)  {_verdict(d.passed)}")
+    o += ["", "linearity limit (amplitude where the frequency departs by 0.1 % / 1 %):"]
+    for i, row in enumerate(r.linearity.modes):
+        cells = []
+        for label, lim in (("0.1%", row.limit_0p1), ("1%", row.limit_1)):
+            cells.append(f"{label}: " + (f"{lim.translation_mm:.3g} mm / {lim.rotation_mrad:.3g} mrad" if lim else
+                                         f"not reached up to {row.max_tested.translation_mm:.3g} mm / "
+                                         f"{row.max_tested.rotation_mrad:.3g} mrad"))
+        o.append(f"  mode {i + 1}: " + "; ".join(cells))
+    if r.backend_model_error is not None:
+        b = r.backend_model_error
+        o += ["", f"backend model error ({r.mounts} vs the real analytic model): frequency shifts "
+                  + ", ".join(f"{v * 100:+.2f}%" for v in b.frequency_rel_shift)
+                  + f"; K rel err {b.stiffness_rel_error:.2e}"]
+    if r.frf is not None:
+        f = r.frf
+        width = max([7] + [len(p.dof) for p in f.points])
+        o += ["", f"forced response ({f.excitation}, viscous damping, around mode {f.resonance_mode}):",
+              f"  {'Hz':>8} {'DOF':>{width}} {'analytic':>11} {'MuJoCo':>11} {'amp err':>9} {'phase err':>10}"]
+        for p in f.points:
+            o.append(f"  {p.frequency_hz:8.3f} {p.dof:>{width}} {p.analytic_amplitude:11.4e} "
+                     f"{p.mujoco_amplitude:11.4e} {p.amplitude_rel_error:9.1e} {p.phase_error_deg:9.3f}d "
+                     f"{_verdict(p.passed)}")
+    o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
+    return "\n".join(o) + "\n"
