@@ -385,6 +385,64 @@ def _cmd_batch(args) -> int:
     return 1 if summary.failed else 0
 
 
+def _cmd_optimize(args) -> int:
+    from engsim.io import input_units
+    from engsim.io.toml_input import write_toml
+    from engsim.report import optimize as report
+    from engsim.studies.optimize import optimize, read_design
+    if args.seed < 0:
+        raise _UsageError(f"--seed must be an integer >= 0, got {args.seed}")
+    if Path(args.output).suffix.lower() != ".toml":
+        raise _UsageError(f"-o {args.output}: the optimized design is an engsim TOML input; name it *.toml")
+    if args.plot and Path(args.plot).suffix.lower() not in report.PLOT_FORMATS:
+        raise _UsageError(f"--plot {args.plot}: use a .png or .svg extension")
+    tolerance = _rate_tolerance(args.tolerance) if args.tolerance else None
+    path = _input_path(args)
+    system = _load(args)
+    units = input_units(path)
+    spec = read_design(args.design, system, units=units)  # every check before any work
+    progress = _Progress("optimize")
+    try:
+        result = optimize(system, spec, method=args.method, seed=args.seed, progress=progress)
+    finally:
+        progress.close()
+    write_toml(result.system, args.output, units=units)  # also when infeasible: the best design found
+    written = [args.output]
+    if args.plot:
+        written.append(report.plot_convergence(result, args.plot))
+    robust = None
+    if tolerance is not None:
+        from engsim.studies.optimize import robustness
+        robust = robustness(system, spec, result.system, tolerance, seed=args.seed)
+    verified, failures = None, ()
+    if args.verify:
+        from engsim.sim.verify import verify
+        vprogress = _Progress("verify")
+        try:
+            check = verify(result.system, progress=vprogress)
+        finally:
+            vprogress.close()
+        verified, failures = bool(check.passed), tuple(check.to_dict().get("failures", ()))
+    if args.json:
+        sys.stdout.write(json.dumps(report.to_dict(result, verified=verified, robustness=robust), indent=1) + "\n")
+    else:
+        sys.stdout.write(report.format_text(result, verified=verified, verify_failures=failures, robustness=robust))
+    _wrote(written)
+    return 0 if result.feasible and verified is not False else 1
+
+
+def _rate_tolerance(text: str) -> float:
+    """``--tolerance rates=10%`` -> 10.0."""
+    key, _, value = text.partition("=")
+    try:
+        pct = float(value.strip().rstrip("%"))
+    except ValueError:
+        pct = float("nan")
+    if key.strip() != "rates" or not 0 < pct < 100:
+        raise _UsageError(f"--tolerance: expected rates=PERCENT% such as rates=10%, got {text!r}")
+    return pct
+
+
 def _add_sim_options(p):
     from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
     p.add_argument("--mounts", choices=MOUNT_BACKENDS, default="tendon",
@@ -479,6 +537,25 @@ def _build_parser():
     p.add_argument("--workers", type=int, help="local process pool size (default: all cores)")
     p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="GL backend for --animate")
     p.set_defaults(func=_cmd_batch)
+
+    p = sub.add_parser("optimize", help="find the best mount layout of a design file (exit 0 feasible, "
+                                        "1 none found or --verify failed, 2 bad input)")
+    _add_input(p)
+    p.add_argument("--design", required=True, help="design file (TOML): [[variables]], [[constraints]], [objective]")
+    p.add_argument("-o", "--output", required=True,
+                   help="optimized design, an ordinary engsim TOML input in the input's units (*.toml)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the before/after report")
+    p.add_argument("--seed", type=int, default=0, help="seed of the global phase (default 0; reproducible)")
+    p.add_argument("--method", choices=("auto", "local", "global"), default="auto",
+                   help="auto: differential evolution then SLSQP polish (default); global: the first only; "
+                        "local: the polish from the input design only")
+    p.add_argument("--verify", action="store_true",
+                   help="run the optimized design through engsim verify (MuJoCo); exit 1 if it fails")
+    p.add_argument("--plot", metavar="FILE", help="convergence plot (.png or .svg)")
+    p.add_argument("--tolerance", metavar="rates=P%",
+                   help="evaluate the optimum with every mount rate +-P %%: all corners (2^n up to 12 rates, else "
+                        "a seeded sample) and a Monte Carlo sample; report the share meeting every constraint")
+    p.set_defaults(func=_cmd_optimize)
 
     p = sub.add_parser("animate", help="MP4 animation of a mode (or all 6n), rendered offscreen")
     _add_input(p)

@@ -20,7 +20,8 @@ PLOT_FORMATS = (".png", ".svg")
 _UNIT = {"frequency_hz": "Hz", "dominant_kinetic_energy_percent": "%", "frequency_gap_hz": "Hz",
          "idle_isolation_margin": ""}
 _OBJECTIVE_UNIT = {"min_dominant_kinetic_energy_percent": "%", "sum_squared_kinetic_energy_deficit": "%^2",
-                   "torque_roll_axis_misalignment_deg": "deg", "idle_mount_force": "N"}
+                   "torque_roll_axis_misalignment_deg": "deg", "idle_mount_force": "N",
+                   "robust_min_dominant_kinetic_energy_percent": "%"}
 
 
 def _unit(quantity, label) -> str:
@@ -39,9 +40,10 @@ def _listed(v):
     return [float(x) for x in v] if isinstance(v, (list, tuple)) else float(v)
 
 
-def to_dict(result: OptimizationResult, *, verified: bool | None = None) -> dict:
+def to_dict(result: OptimizationResult, *, verified: bool | None = None, robustness=None) -> dict:
     """The JSON of ``engsim optimize --json``: exactly :data:`JSON_KEYS` (and ``verified``
-    when given). SI quantities; variables in the input file's units; no NaN (``null``)."""
+    with ``--verify``, ``robustness`` with ``--tolerance``). SI quantities; variables in the
+    input file's units; no NaN (``null``)."""
     def clean(x):
         return None if isinstance(x, float) and not math.isfinite(x) else x
 
@@ -60,10 +62,13 @@ def to_dict(result: OptimizationResult, *, verified: bool | None = None) -> dict
         c["values"] = [clean(v) for v in c["values"]]
     if verified is not None:
         out["verified"] = bool(verified)
+    if robustness is not None:
+        out["robustness"] = {k: clean(v) if isinstance(v, float) else v for k, v in robustness.to_dict().items()}
     return out
 
 
-def format_text(result: OptimizationResult, *, verified: bool | None = None, verify_failures=()) -> str:
+def format_text(result: OptimizationResult, *, verified: bool | None = None, verify_failures=(),
+                robustness=None) -> str:
     """The before/after report: objective, result, misses, variables, constraints, modes, effort."""
     spec = result.spec
     ob = spec.objective
@@ -91,6 +96,12 @@ def format_text(result: OptimizationResult, *, verified: bool | None = None, ver
         else:
             o.append("MuJoCo verification of the optimum (engsim verify): FAILED"
                      + (f": {'; '.join(verify_failures)}" if verify_failures else ""))
+    if robustness is not None:
+        rb = robustness
+        o.append(f"Rate tolerance +-{rb.tolerance_percent:g} %: {rb.corners_meeting} of {rb.corners} corners "
+                 f"({'all' if rb.all_corners else 'a seeded sample'}; {100 * rb.corner_share:.1f} %) and "
+                 f"{rb.monte_carlo_meeting} of {rb.monte_carlo} Monte Carlo samples "
+                 f"({100 * rb.monte_carlo_share:.1f} %) meet every constraint")
     o.append("")
     o.append(f"Variables (the input file's units, {spec.units})")
     o.append(f"  {'name':<32} {'start':>14} {'optimum':>14} {'min':>12} {'max':>12}")

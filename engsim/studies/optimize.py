@@ -95,7 +95,8 @@ from engsim.parameters import UNIT_FACTORS, Link, Parameter, ParameterSet, resol
 __all__ = ["DesignSpec", "VariableSpec", "ConstraintSpec", "ObjectiveSpec", "OptimizerSettings",
            "ConstraintResult", "DesignEvaluation", "HistoryPoint", "OptimizationResult",
            "read_design", "evaluate", "optimize", "QUANTITIES", "OBJECTIVES", "METHODS",
-           "FEASIBILITY_RTOL", "FD_STEP", "REFERENCE_RATIO"]
+           "Robustness", "robustness", "rate_corners", "FEASIBILITY_RTOL", "FD_STEP", "REFERENCE_RATIO",
+           "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES", "TOLERANCE_CORNER_SAMPLE", "TOLERANCE_MONTE_CARLO"]
 
 #: Constraint quantities and the keys each takes besides ``quantity``.
 QUANTITIES = {
@@ -111,6 +112,7 @@ OBJECTIVES = {
     "sum_squared_kinetic_energy_deficit": ("minimize", ()),
     "torque_roll_axis_misalignment_deg": ("minimize", ("crank_axis",)),
     "idle_mount_force": ("minimize", ("idle_rpm", "cylinders", "torque_amplitude", "harmonics", "damping")),
+    "robust_min_dominant_kinetic_energy_percent": ("maximize", ("rate_tolerance_percent", "corners")),
 }
 METHODS = ("auto", "local", "global")
 _PLANES = {"xz": "y", "xy": "z", "yz": "x"}
@@ -132,6 +134,13 @@ REFERENCE_RATIO = 1.4
 #: a miss is measured when the bound is zero or tiny).
 _SCALE_FLOOR = {"frequency_hz": 0.1, "dominant_kinetic_energy_percent": 1.0, "static_deflection": 1e-4,
                 "frequency_gap_hz": 0.01, "idle_isolation_margin": 0.01}
+#: Rate corners of the robust objective: a seeded sample of this many (plus the nominal design)
+#: unless the design file says ``corners = "all"`` (2^n, for n <= MAX_ALL_CORNERS_RATES rates).
+DEFAULT_CORNERS = 64
+MAX_ALL_CORNERS_RATES = 12
+#: Rate corners drawn by ``--tolerance`` beyond MAX_ALL_CORNERS_RATES rates, and its Monte Carlo sample.
+TOLERANCE_CORNER_SAMPLE = 4096
+TOLERANCE_MONTE_CARLO = 1000
 #: Scaled violation given to every constraint entry of a design the kernel
 #: rejects (singular stiffness, indefinite inertia): infeasible beyond any real design.
 _REJECTED_VIOLATION = 1e3
@@ -186,6 +195,8 @@ class ObjectiveSpec:
     harmonics: int = 3
     damping: str = "both"
     crank_axis: tuple = (0.0, 1.0, 0.0)
+    rate_tolerance_percent: float = 0.0
+    corners: int | str = 64
 
 
 @dataclass(frozen=True)
@@ -276,8 +287,7 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
     def key_line(key, start=0, end=None):
         pat = re.compile(rf"^\s*{re.escape(key)}\s*=")
         end = len(lines) if end is None else end
-        hit = next((i + 1 for i in range(start, end) if pat.match(lines[i])), None)
-        return hit if hit is not None else (start + 1 if start or end != len(lines) else None)
+        return next((i + 1 for i in range(start, end) if pat.match(lines[i])), None)
 
     def err(msg, fld, hint="", line=None):
         return InputError(msg, path=str(path), line=line, field=fld, hint=hint)
@@ -353,7 +363,7 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
                     raise err(f"only positions and C.G.s can be mirrored, not {name}", f"{where}.mirror_of",
                               "use same_as for other quantities", kl("mirror_of"))
                 plane = e.get("plane")
-                if plane not in _PLANES:
+                if not isinstance(plane, str) or plane not in _PLANES:
                     raise err(f"mirror plane must be \"xz\", \"xy\" or \"yz\", got {plane!r}", f"{where}.plane",
                               "xz mirrors y through the engine's C.G. (y -> 2 cg.y - y)", kl("plane") or kl("mirror_of"))
             elif "plane" in e:
@@ -415,7 +425,7 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
         if not isinstance(c, dict):
             raise err("expected a table", where, line=at)
         q = c.get("quantity")
-        if q not in QUANTITIES:
+        if not isinstance(q, str) or q not in QUANTITIES:
             raise err(f"unknown quantity {q!r}" if q is not None else "missing quantity", f"{where}.quantity",
                       f"quantities: {', '.join(QUANTITIES)}", kl("quantity") or at)
         bad = sorted(set(c) - {"quantity", *QUANTITIES[q]})
@@ -490,7 +500,7 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
         raise err("give exactly one of maximize or minimize", "objective", line=oat)
     sense = senses[0]
     oname = obj[sense]
-    if oname not in OBJECTIVES:
+    if not isinstance(oname, str) or oname not in OBJECTIVES:
         raise err(f"unknown objective {oname!r}", f"objective.{sense}", f"objectives: {', '.join(OBJECTIVES)}",
                   okl(sense))
     want, keys = OBJECTIVES[oname]
@@ -536,6 +546,23 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
             raise err(f"crank_axis must be text such as \"y\", got {text_axis!r}", "objective.crank_axis",
                       line=okl("crank_axis"))
         okw["crank_axis"] = tuple(float(a) for a in axis)
+    if oname == "robust_min_dominant_kinetic_energy_percent":
+        tol = obj.get("rate_tolerance_percent")
+        if not (_number(tol) and 0 < tol < 100):
+            raise err(f"rate_tolerance_percent must be a percentage in (0, 100), got {tol!r}",
+                      "objective.rate_tolerance_percent", "e.g. rate_tolerance_percent = 10 (every rate +-10 %)",
+                      okl("rate_tolerance_percent") or oat)
+        corners = obj.get("corners", DEFAULT_CORNERS)
+        n_rates = 3 * len(system.mounts)
+        if corners == "all":
+            if n_rates > MAX_ALL_CORNERS_RATES:
+                raise err(f"corners = \"all\" is 2^{n_rates} designs for {n_rates} rates", "objective.corners",
+                          f"all corners up to {MAX_ALL_CORNERS_RATES} rates; give a sample size, e.g. corners = 64",
+                          okl("corners"))
+        elif not (isinstance(corners, int) and not isinstance(corners, bool) and corners >= 1):
+            raise err(f"corners must be \"all\" or a positive integer, got {corners!r}", "objective.corners",
+                      line=okl("corners"))
+        okw.update(rate_tolerance_percent=float(tol), corners=corners)
     objective = ObjectiveSpec(name=oname, sense=sense, **okw)
 
     # ------------------------------------------------------------ optimizer settings
@@ -680,6 +707,8 @@ class _Problem:
         self.row_scale = np.array([r.scale for r in rows])
         ob = spec.objective
         self._crank = np.array(ob.crank_axis)
+        self._corners = rate_corners(len(system.mounts), ob.rate_tolerance_percent, ob.corners) \
+            if ob.name == "robust_min_dominant_kinetic_energy_percent" else np.ones((0, len(system.mounts), 3))
 
     # -- conversions
     def to_v(self, U):
@@ -696,20 +725,26 @@ class _Problem:
         return self.ps.with_vector(self.to_v(u))
 
     # -- evaluation
-    def evaluate(self, U, *, keep_arrays=False) -> _Batch:
+    def evaluate(self, U) -> _Batch:
+        """Every quantity of N scaled designs (rows of U), one batched solve."""
         U = np.atleast_2d(np.asarray(U, float))
-        n, nd = U.shape[0], self.nd
-        self.evaluations += n
-        arr = self.ps.to_arrays(self.to_v(U))
+        self.evaluations += U.shape[0]
+        return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U)), U)
+
+    def evaluate_arrays(self, arr: SystemArrays, U=None, *, extras: bool = True) -> _Batch:
+        """Every quantity of the N systems of ``arr`` (``U``: their scaled variables, for the record);
+        ``extras=False`` skips what only the objective needs (its value is then NaN)."""
+        n, nd = len(arr), self.nd
+        U = np.full((n, self.p), np.nan) if U is None else U
         ok, _ = check_physical(arr)
         freq = np.full((n, nd), np.nan)
         ke = np.full((n, nd, nd), np.nan)
         static = np.full((n, nd), np.nan)
         pairing = np.tile(np.arange(nd), (n, 1))
-        objective_name = self.spec.objective.name
-        k_extra = {"torque_roll_axis_misalignment_deg": 1, "idle_mount_force": None}.get(objective_name, 0)
-        if k_extra is None:
-            k_extra = self.spec.objective.harmonics * len(self.system.mounts)
+        objective_name = self.spec.objective.name if extras else ""
+        k_extra = {"torque_roll_axis_misalignment_deg": 1,
+                   "idle_mount_force": self.spec.objective.harmonics * len(self.system.mounts),
+                   "robust_min_dominant_kinetic_energy_percent": len(self._corners) * nd}.get(objective_name, 0)
         extra = np.full((n, k_extra), np.nan)
         idx = np.flatnonzero(ok)
         if idx.size:
@@ -719,10 +754,7 @@ class _Problem:
             good = bs.ok
             freq[idx] = bs.frequencies_hz
             static[idx] = bs.static
-            if self.spec.ke_mass == "diagonal":
-                ke[idx] = _diagonal_ke(sub, bs.vectors)
-            else:
-                ke[idx] = bs.kinetic_energy_percent
+            ke[idx] = self._ke_of(sub, bs)
             ok[idx] = good
             if need_k:
                 from engsim.analysis.properties import elastic_axes, torque_roll_axis
@@ -747,16 +779,38 @@ class _Problem:
                     r = idle_shake(sys_i, rpm=ob.idle_rpm, cylinders=ob.cylinders, amplitude=list(ob.torque_amplitude),
                                    harmonics=ob.harmonics, damping=ob.damping)
                     extra[i] = np.sqrt(np.sum(np.abs(r.mount_forces) ** 2, axis=-1)).ravel()
+            elif objective_name == "robust_min_dominant_kinetic_energy_percent":
+                live = idx[good]
+                if live.size:
+                    extra[live] = self._corner_dominant(sub.take(np.flatnonzero(good)))
         from scipy.optimize import linear_sum_assignment
         for i in np.flatnonzero(ok):
             if not np.all(np.isfinite(ke[i])):
                 ok[i] = False
                 continue
             pairing[i] = linear_sum_assignment(ke[i], maximize=True)[1]
+        ok &= np.all(np.isfinite(extra), axis=1)
         batch = _Batch(U=U, ok=ok, freq=freq, ke=ke, static=static, pairing=pairing, extra=extra,
-                       objective=np.full(n, np.nan), arrays=arr if keep_arrays else None)
-        batch.objective = self.objective(batch)
+                       objective=np.full(n, np.nan))
+        batch.objective = self.objective(batch) if extras else np.full(n, np.nan)
         return batch
+
+    def _ke_of(self, arrays, bs):
+        return _diagonal_ke(arrays, bs.vectors) if self.spec.ke_mass == "diagonal" else bs.kinetic_energy_percent
+
+    def _corner_dominant(self, sub: SystemArrays) -> np.ndarray:
+        """(N, K * nd): the dominant KE of every mode at every rate corner of each system (best pairing each)."""
+        from scipy.optimize import linear_sum_assignment
+        k, nd = len(self._corners), self.nd
+        corners = sub.take(np.repeat(np.arange(len(sub)), k))
+        corners.rates = corners.rates * np.tile(self._corners, (len(sub), 1, 1))
+        bs = kernel.solve_batch(corners, ratio=REFERENCE_RATIO)
+        ke = self._ke_of(corners, bs)
+        out = np.full((len(corners), nd), np.nan)
+        for i in np.flatnonzero(bs.ok):
+            if np.all(np.isfinite(ke[i])):
+                out[i] = ke[i, np.arange(nd), linear_sum_assignment(ke[i], maximize=True)[1]]
+        return out.reshape(len(sub), k * nd)
 
     @staticmethod
     def dominant_ke(b: _Batch) -> np.ndarray:
@@ -771,6 +825,8 @@ class _Problem:
             out = np.sum((100.0 - self.dominant_ke(b)) ** 2, axis=1)
         elif name == "torque_roll_axis_misalignment_deg":
             out = np.degrees(np.arcsin(np.sqrt(np.clip(b.extra[:, 0], 0.0, 1.0))))
+        elif name == "robust_min_dominant_kinetic_energy_percent":
+            out = b.extra.min(axis=1)
         else:
             out = b.extra.max(axis=1)
         return np.where(b.ok, out, np.nan)
@@ -907,7 +963,20 @@ class _Problem:
             return "smooth", float(np.sum((100.0 - dom) ** 2)), d
         if name == "torque_roll_axis_misalignment_deg":
             return "smooth", float(b0.extra[0, 0]), None if jac is None else jac["extra"][0]
-        return "epigraph", b0.extra[0], None if jac is None else jac["extra"]
+        return "epigraph", b0.extra[0], None if jac is None else jac["extra"]  # idle force, robust KE
+
+
+def rate_corners(n_mounts: int, tolerance_percent: float, corners, *, seed: int = 0) -> np.ndarray:
+    """(K, m, 3) factors on every mount rate: the nominal design (all 1) and the corners
+    ``1 +- tolerance`` (all 2^(3m) for ``corners="all"``, else a seeded sample of ``corners``)."""
+    n = 3 * n_mounts
+    tol = tolerance_percent / 100.0
+    if corners == "all":
+        signs = 1 - 2 * ((np.arange(2 ** n)[:, None] >> np.arange(n)[None]) & 1)
+    else:
+        signs = np.random.default_rng(seed).choice([-1.0, 1.0], size=(int(corners), n))
+    f = np.vstack([np.ones((1, n)), 1 + tol * signs])
+    return f.reshape(-1, n_mounts, 3)
 
 
 def _diagonal_ke(arrays: SystemArrays, vectors) -> np.ndarray:
@@ -1094,7 +1163,8 @@ class _Tracker:
                                          objective=float(b.objective[0]), feasible=feas, violation=worst))
         if self.progress is not None:
             state = "feasible" if feas else f"infeasible, worst miss {worst:.3g} of its bound"
-            self.progress(step, total, f"{phase} {step}: objective {b.objective[0]:.6g} ({state})")
+            what = {"start": "start", "global": f"generation {step}", "polish": f"polish iteration {step}"}[phase]
+            self.progress(step, total, f"{what}: objective {b.objective[0]:.6g} ({state})")
         return feas
 
 
@@ -1149,9 +1219,10 @@ def _global(problem: _Problem, u0, seed, tracker: _Tracker):
                                      popsize=settings.population, tol=1e-8, rng=np.random.default_rng(seed),
                                      polish=False, init="latinhypercube", updating="deferred", vectorized=True,
                                      constraints=constraints, x0=u0, callback=callback)
-    b = problem.evaluate(np.asarray(res.x, float)[None])
-    problem.evaluations -= 1
-    tracker.offer(b, "global", generation[0] + 1, settings.generations)
+    if generation[0] == 0:  # no generation ran: record the initial population's best
+        b = problem.evaluate(np.asarray(res.x, float)[None])
+        problem.evaluations -= 1
+        tracker.offer(b, "global", 0, settings.generations)
     return np.asarray(res.x, float)
 
 
@@ -1273,11 +1344,13 @@ def _polish(problem: _Problem, u0, tracker: _Tracker, analytic):
     z0 = np.concatenate([u0, [float(np.min(vals0) if sense == "maximize" else np.max(vals0))]]) if epi else u0.copy()
     bounds = [(0.0, 1.0)] * p + ([(None, None)] if epi else [])
     step = [0]
+    last = [None]
     total = settings.polish_iterations
 
     def callback(zk, *args):
         step[0] += 1
         u, _ = split(zk)
+        last[0] = np.clip(u, 0.0, 1.0)
         tracker.offer(at(u)[0]["b"], "polish", step[0], total)
 
     import warnings
@@ -1286,7 +1359,8 @@ def _polish(problem: _Problem, u0, tracker: _Tracker, analytic):
         res = minimize(fun, z0, jac=True, method="SLSQP", bounds=bounds, constraints=cons, callback=callback,
                        options={"maxiter": max(total, 1), "ftol": 1e-10})
     u, _ = split(res.x)
-    tracker.offer(at(u)[0]["b"], "polish", step[0] + 1, total)
+    if step[0] == 0 or not np.array_equal(u, last[0]):  # the result is not the last iterate recorded
+        tracker.offer(at(u)[0]["b"], "polish", step[0] + 1, total)
     return u
 
 
@@ -1342,6 +1416,62 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
                               history=tuple(tracker.history), pairing_changed=changed, system=optimized, spec=spec,
                               method=method, seed=int(seed), optimum=best, projected=projected,
                               gradients="analytic" if analytic else "finite differences")
+
+
+@dataclass(frozen=True)
+class Robustness:
+    """Share of the rate-tolerance corners and of a Monte Carlo sample that meet every constraint."""
+
+    tolerance_percent: float
+    corners: int
+    all_corners: bool
+    corners_meeting: int
+    monte_carlo: int
+    monte_carlo_meeting: int
+
+    @property
+    def corner_share(self) -> float:
+        return self.corners_meeting / self.corners if self.corners else float("nan")
+
+    @property
+    def monte_carlo_share(self) -> float:
+        return self.monte_carlo_meeting / self.monte_carlo if self.monte_carlo else float("nan")
+
+    def to_dict(self) -> dict:
+        return {"tolerance_percent": self.tolerance_percent, "corners": self.corners,
+                "all_corners": self.all_corners, "corners_meeting_constraints": self.corners_meeting,
+                "corner_share": self.corner_share, "monte_carlo": self.monte_carlo,
+                "monte_carlo_meeting_constraints": self.monte_carlo_meeting,
+                "monte_carlo_share": self.monte_carlo_share}
+
+
+def robustness(system: EngineSystem, spec: DesignSpec, design: EngineSystem, tolerance_percent: float, *,
+               seed: int = 0, samples: int = TOLERANCE_MONTE_CARLO) -> Robustness:
+    """Evaluate ``design`` with every mount rate off by +-``tolerance_percent``: over the corners
+    (all 2^n for n <= MAX_ALL_CORNERS_RATES rates, else a seeded sample of TOLERANCE_CORNER_SAMPLE)
+    and a seeded uniform Monte Carlo sample of ``samples``; the share meeting every constraint."""
+    if not (_number(tolerance_percent) and 0 < tolerance_percent < 100):
+        raise OptionError(f"rate tolerance must be a percentage in (0, 100), got {tolerance_percent!r}")
+    if not (isinstance(samples, int) and not isinstance(samples, bool) and samples >= 0):
+        raise OptionError(f"samples must be an integer >= 0, got {samples!r}")
+    problem = _Problem(system, spec)
+    m = len(design.mounts)
+    every = 3 * m <= MAX_ALL_CORNERS_RATES
+    corners = rate_corners(m, tolerance_percent, "all" if every else TOLERANCE_CORNER_SAMPLE, seed=seed)[1:]
+    rng = np.random.default_rng(seed)
+    mc = 1 + tolerance_percent / 100.0 * rng.uniform(-1.0, 1.0, size=(samples, m, 3))
+    base = SystemArrays.from_system(design)
+    counts = []
+    for factors in (corners, mc):
+        if not len(factors):
+            counts.append(0)
+            continue
+        arr = base.take(np.zeros(len(factors), dtype=int))
+        arr.rates = arr.rates * factors
+        b = problem.evaluate_arrays(arr, extras=False)
+        counts.append(int(np.sum(b.ok & problem.feasible(problem.row_values(b)))))
+    return Robustness(tolerance_percent=float(tolerance_percent), corners=len(corners), all_corners=every,
+                      corners_meeting=counts[0], monte_carlo=len(mc), monte_carlo_meeting=counts[1])
 
 
 def _optimized_title(title: str) -> str:
