@@ -53,14 +53,15 @@ def two_body_system():
 
 def three_body_system():
     """The two-body system plus a bracket carried by the ENGINE (a base body that
-    comes before its carried body) on two mounts, one of them rotated."""
+    comes before its carried body) on three mounts, two of them rotated."""
     s = two_body_system()
     bracket = RigidBody(mass=6.0, inertia=_inertia([0.05, 0.08, 0.1], [30.0, 10.0, 0.0]), cg=(0.5, 0.1, 0.75),
                         name="bracket")
     extra = (Mount(position=(0.45, 0.05, 0.7), rates=(6e4, 3e4, 4e4), angles_deg=(0, 30, 45), name="b1",
                    between=("engine", "bracket")),
              Mount(position=(0.55, 0.15, 0.78), rates=(5e4, 5e4, 2e4), angles_deg=(20, 0, -30), name="b2",
-                   between=("engine", "bracket")))
+                   between=("engine", "bracket")),
+             Mount(position=(0.5, 0.2, 0.68), rates=(4e4, 4e4, 4e4), name="b3", between=("engine", "bracket")))
     return dataclasses.replace(s, bodies=s.bodies + (bracket,), mounts=s.mounts + extra, title="three bodies")
 
 
@@ -89,6 +90,18 @@ def test_compiled_mass_matrix_is_the_analytic_12x12(two):
         expected[6 * i + 3:6 * i + 6, 6 * i + 3:6 * i + 6] = b.inertia_array
     np.testing.assert_allclose(mq, expected, rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(linear.mass_matrix(two), expected, rtol=1e-13, atol=1e-12)
+
+
+@pytest.mark.parametrize("make", [two_body_system, three_body_system], ids=["two", "three"])
+@pytest.mark.parametrize("mounts", mjcf.MOUNT_BACKENDS)
+@pytest.mark.parametrize("gravity", [False, True])
+def test_models_of_several_bodies_step_without_warnings(make, mounts, gravity):
+    model = mjcf.build_model(make(), mounts=mounts, gravity=gravity)
+    data = mujoco.MjData(model)
+    for _ in range(200):
+        mujoco.mj_step(model, data)
+    assert not any(int(w.number) for w in data.warning)
+    assert np.all(np.isfinite(data.qpos))
 
 
 def test_sites_and_anchors_sit_on_the_right_bodies(two):
@@ -363,3 +376,13 @@ def test_cradle_example_verifies():
     for m in r.modes:
         assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= RK4_MATCH, m
     assert max(b.translation_rel_error for b in r.static.bodies) <= STATIC_RTOL
+
+
+@pytest.mark.slow
+def test_verify_passes_for_three_bodies():
+    """18 DOF, and a mount whose base (the engine) comes before the body it carries (the bracket)."""
+    r = verify(three_body_system())
+    assert r.passed, r.failures
+    assert len(r.modes) == 18 and [b.name for b in r.static.bodies] == ["engine", "cradle", "bracket"]
+    for m in r.modes:
+        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= RK4_MATCH, m

@@ -155,3 +155,30 @@ def test_assert_cross_validated(v6):
     assert assert_cross_validated(v6, rtol=1e-3).passed
     with pytest.raises(AssertionError, match="analytic Hz"):
         assert_cross_validated(v6, rtol=1e-12)
+
+
+def test_cli_progress_is_a_bar_on_a_terminal_and_lines_otherwise(monkeypatch):
+    import io
+
+    from engsim import cli
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(cli._Progress, "DELAY_S", 0.0)
+    tty, pipe = Tty(), io.StringIO()
+    for stream in (tty, pipe):
+        p = cli._Progress("verify", stream)
+        for i, stage in enumerate(["linearized model", "free vibration runs", "statics", "statics", "done"]):
+            p(i, 4, stage)
+        p.close()
+    assert tty.getvalue().count("\r") >= 2 and "[" in tty.getvalue() and tty.getvalue().endswith("\n")
+    lines = pipe.getvalue().splitlines()
+    assert len(lines) == 4 and lines[0].startswith("verify: 0/4 linearized model") and "\r" not in pipe.getvalue()
+    quiet = io.StringIO()
+    monkeypatch.setattr(cli._Progress, "DELAY_S", 60.0)
+    p = cli._Progress("verify", quiet)
+    p(0, 4, "linearized model")
+    p.close()
+    assert quiet.getvalue() == ""  # a quick command stays quiet
