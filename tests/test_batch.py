@@ -306,3 +306,117 @@ tolerance_percent = 5
     assert 0.8 < masses.min() and masses.max() < 1.2 and masses.std() > 0.005
     header = (tmp_path / "out" / "summary.csv").read_text().splitlines()[0].split(",")
     assert "f12_hz" in header and "mode12_dominant" in header
+
+
+# ---- a batch never loses or duplicates a result ---------------------------------------------------------------
+
+
+def test_second_run_on_a_busy_folder_is_refused(tmp_path, capsys, v6):
+    from engsim.cli import main
+    f = tmp_path / "e.toml"
+    f.write_text(format_toml(v6))
+    holder = batch.ResultsFile(tmp_path / "out" / "results.jsonl", resume=False)  # a run in progress
+    holder.append({"key": "k1", "status": "ok"})
+    try:
+        code = main(["batch", str(f), "-o", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2 and f"in use by another engsim batch (pid {os.getpid()})" in err
+        assert err.count("\n") == 1 and "Traceback" not in err
+        with pytest.raises(engsim.OptionError):
+            batch.ResultsFile(tmp_path / "out" / "results.jsonl", resume=True)  # an exclusive run: no sharing
+    finally:
+        holder.close()
+    assert (tmp_path / "out" / "results.jsonl").read_text() == '{"key": "k1", "status": "ok"}\n'  # not deleted
+
+
+def _claim_in_child(path, keys, ready, release):
+    rf = batch.ResultsFile(path, resume=True)
+    rf.claim(keys)
+    ready.set()
+    release.wait(30)
+    os._exit(0)  # dies without appending: its claims are void
+
+
+def test_resume_runs_share_the_work_and_dead_claims_are_void(tmp_path):
+    import multiprocessing
+    ctx = multiprocessing.get_context("fork")
+    path = tmp_path / "out" / "results.jsonl"
+    keys = [f"k{i}" for i in range(10)]
+    ready, release = ctx.Event(), ctx.Event()
+    child = ctx.Process(target=_claim_in_child, args=(path, keys[:4], ready, release))
+    child.start()
+    assert ready.wait(30)
+    mine = batch.ResultsFile(path, resume=True)  # shared with the child: both --resume
+    assert mine.claim(keys) == keys[4:]  # the child's four are taken while it lives
+    mine.append_lines([{"key": k} for k in keys[4:]], [json.dumps({"key": k}) for k in keys[4:]])
+    release.set()
+    child.join(30)
+    assert mine.claim(keys) == keys[:4]  # the child died without results: its claims are void
+    mine.close()
+
+
+def test_two_resume_batches_at_once_give_every_case_once(tmp_path):
+    import subprocess
+    import sys
+    study = write_study(tmp_path, MC.format(n=300, dist="uniform"))
+    cmd = [sys.executable, "-m", "engsim", "batch", "--study", str(study), "-o", str(tmp_path / "out"), "--resume"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(2)]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    keys = [r["key"] for r in read_results(tmp_path / "out")]
+    assert len(keys) == len(set(keys)) == 300
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["cases"] == 300
+    data = (tmp_path / "out" / "results.jsonl").read_bytes()
+    import hashlib
+    assert summary["summarizes"]["results.jsonl"] == {"lines": 300, "sha256": hashlib.sha256(data).hexdigest()}
+    csv = (tmp_path / "out" / "summary.csv").read_bytes()
+    assert summary["summarizes"]["files"]["summary.csv"] == hashlib.sha256(csv).hexdigest()
+
+
+def test_resume_keeps_every_intact_line_around_a_corrupt_one(tmp_path):
+    study = read_study(write_study(tmp_path, MC.format(n=20, dist="uniform")))
+    batch.run_batch(tmp_path / "out", studies=[study])
+    path = tmp_path / "out" / "results.jsonl"
+    lines = path.read_bytes().splitlines(keepends=True)
+    lines[5] = b'{"key": "garbage, cut\n'
+    path.write_bytes(b"".join(lines) + b'{"key": "cut by a cra')
+    s = batch.run_batch(tmp_path / "out", studies=[study], resume=True)
+    assert s.skipped == 19 and s.done == 1  # only the corrupt line's case runs again
+    keys = [json.loads(ln)["key"] for ln in path.read_bytes().splitlines() if ln != lines[5].rstrip()]
+    assert len(keys) == len(set(keys)) == 20
+
+
+def test_workers_die_with_the_batch_process(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time as _time
+    study = write_study(tmp_path, MC.format(n=40, dist="uniform"))
+    proc = subprocess.Popen([sys.executable, "-m", "engsim", "batch", "--study", str(study), "-o",
+                             str(tmp_path / "out"), "--verify", "--workers", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def children():
+        out = []
+        for d in Path("/proc").iterdir():
+            if d.name.isdigit():
+                try:
+                    if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == proc.pid:
+                        out.append(int(d.name))
+                except (OSError, IndexError, ValueError):
+                    pass
+        return out
+
+    deadline = _time.time() + 60
+    kids = []
+    while len(kids) < 2 and _time.time() < deadline:
+        _time.sleep(0.2)
+        kids = children()
+    assert len(kids) >= 2, "the pool did not start"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    _time.sleep(1.0)
+    alive = [k for k in kids if Path(f"/proc/{k}").exists() and "Z" not in
+             (Path(f"/proc/{k}/stat").read_text().rsplit(")", 1)[1].split()[0] if Path(f"/proc/{k}/stat").exists() else "Z")]
+    assert alive == []

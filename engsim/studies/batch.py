@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -193,7 +194,8 @@ class LocalExecutor(Executor):
         if self.workers > 1:
             import concurrent.futures
             import multiprocessing
-            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("fork"))
+            self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("fork"),
+                                                                initializer=_die_with_parent)
 
     def map_unordered(self, fn, items):
         if self._pool is None:
@@ -260,34 +262,149 @@ def make_executor(scheduler: str | None = None, workers: int | None = None) -> E
 
 
 class ResultsFile:
-    """``results.jsonl``: whole lines appended and flushed; keys of the cases done."""
+    """``results.jsonl`` in a results folder that one batch owns, or several ``--resume`` runs share.
+
+    - The folder is locked (``.batch.lock``): a run without ``resume`` holds
+      it exclusively, so a second run on the same folder is refused
+      (:class:`~engsim.errors.OptionError`, naming the process that holds it)
+      instead of deleting the first one's results; runs with ``resume`` hold
+      it shared and split the remaining work between them: each case (or
+      chunk of cases) is claimed in ``.claims`` before it runs, under a lock
+      on ``results.jsonl``, and skipped by the others (a claim of a process
+      that died is void), so no case runs twice.
+    - Lines are appended whole under that lock and flushed; on resume every
+      intact line is kept wherever a corrupt one sits (corrupt lines are
+      skipped), and a line cut by a crash at the end is removed before the
+      first append.
+    - A write error (disk full) is an ``OSError`` naming the file.
+    """
+
+    LOCK = ".batch.lock"
+    CLAIMS = ".claims"
 
     def __init__(self, path, *, resume: bool):
+        import fcntl
         self.path = Path(path)
+        self.resume = resume
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fcntl = fcntl
+        self._lock_fh = open(self.path.parent / self.LOCK, "a+")
+        try:
+            fcntl.flock(self._lock_fh, (fcntl.LOCK_SH if resume else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock_fh.seek(0)
+            holder = self._lock_fh.read().strip() or "?"
+            self._lock_fh.close()
+            from engsim.errors import OptionError
+            raise OptionError(f"results folder {self.path.parent} is in use by another engsim batch (pid {holder}); "
+                              "wait for it, use another -o folder, or run both with --resume to share the work") from None
+        if not resume:
+            self._lock_fh.seek(0)
+            self._lock_fh.truncate()
+        self._lock_fh.write(f"{os.getpid()}\n")
+        self._lock_fh.flush()
         self.records = {}
-        if resume and self.path.exists():
+        self._offset = 0
+        self._claims = self.path.parent / self.CLAIMS
+        if not resume:
+            for p in (self.path, self._claims):
+                if p.exists():
+                    p.unlink()
+        self._fh = self._open(self.path, "ab")
+        with self._locked():
+            self._tidy_tail()
+            self._refresh()
+
+    def _open(self, path, mode):
+        try:
+            return open(path, mode)
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
+
+    def _locked(self):
+        """Context: the exclusive lock on results.jsonl (appends, claims, refreshes)."""
+        import contextlib
+        fcntl, fh = self._fcntl, self._fh
+
+        @contextlib.contextmanager
+        def cm():
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+        return cm()
+
+    def _tidy_tail(self):
+        """Remove a last line cut by a crash (no newline): the next append would glue onto it."""
+        size = self.path.stat().st_size
+        if not size:
+            return
+        with open(self.path, "rb") as fh:
+            fh.seek(max(0, size - 65536))
+            tail = fh.read()
+        if tail.endswith(b"\n"):
+            return
+        cut = tail.rfind(b"\n")
+        keep = size - len(tail) + cut + 1 if cut >= 0 else (0 if size <= 65536 else None)
+        if keep is None:  # a cut line longer than the window: find its start from the beginning
             with open(self.path, "rb") as fh:
                 data = fh.read()
-            good = 0
-            for line in data.splitlines(keepends=True):
-                if not line.endswith(b"\n"):
-                    break  # a line cut by a crash: dropped, the case runs again
-                try:
-                    rec = json.loads(line)
-                except ValueError:
-                    break
-                self.records[rec["key"]] = rec
-                good += len(line)
-            if good != len(data):
-                with open(self.path, "r+b") as fh:
-                    fh.truncate(good)
-        elif self.path.exists():
-            self.path.unlink()
-        self._fh = open(self.path, "ab")
+            keep = data.rfind(b"\n") + 1
+        os.truncate(self.path, keep)
+
+    def _refresh(self):
+        """Read the lines appended since the last read (by this run or another): intact lines only."""
+        with open(self.path, "rb") as fh:
+            fh.seek(self._offset)
+            data = fh.read()
+        end = data.rfind(b"\n") + 1
+        for line in data[:end].splitlines():
+            try:
+                rec = json.loads(line)
+                key = rec["key"]
+            except (ValueError, KeyError, TypeError):
+                continue  # a corrupt line: skipped, the lines after it are kept
+            self.records[key] = rec
+        self._offset += end
 
     def done(self, key) -> bool:
         return key in self.records
+
+    def pending(self, keys) -> int:
+        """How many of ``keys`` are not done but claimed by another live run (still being computed)."""
+        if not self.resume:
+            return 0
+        with self._locked():
+            self._refresh()
+            taken = self._taken()
+        return sum(1 for k in keys if k not in self.records and k in taken)
+
+    def _taken(self) -> set:
+        taken = set()
+        if self._claims.exists():
+            for line in self._claims.read_text().splitlines():
+                key, _, pid = line.partition(" ")
+                if pid.isdigit() and int(pid) != os.getpid() and _alive(int(pid)):
+                    taken.add(key)
+        return taken
+
+    def claim(self, keys) -> list:
+        """The keys of ``keys`` this run may compute: not done and not claimed by another live run."""
+        keys = list(keys)
+        if not self.resume:
+            return [k for k in keys if k not in self.records]
+        with self._locked():
+            self._refresh()
+            taken = self._taken()
+            mine = [k for k in keys if k not in self.records and k not in taken]
+            if mine:
+                try:
+                    with open(self._claims, "a") as fh:
+                        fh.write("".join(f"{k} {os.getpid()}\n" for k in mine))
+                except OSError as exc:
+                    raise OSError(exc.errno, exc.strerror, str(self._claims)) from None
+        return mine
 
     def append(self, rec: dict):
         self.append_line(rec, json.dumps(rec))
@@ -298,15 +415,68 @@ class ResultsFile:
 
     def append_lines(self, recs, lines):
         """Append whole lines in one write, then flush (a chunk of finished cases)."""
-        self._fh.write(("\n".join(lines) + "\n").encode())
-        self._fh.flush()
+        with self._locked():
+            try:
+                self._fh.write(("\n".join(lines) + "\n").encode())
+                self._fh.flush()
+            except OSError as exc:
+                raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+            self._offset = self._fh.tell()
         for rec in recs:
             self.records[rec["key"]] = rec
 
+    def refresh(self):
+        """Read what other runs on the folder have appended."""
+        with self._locked():
+            self._refresh()
+
+    def digest(self) -> tuple:
+        """(lines, sha256) of results.jsonl as it is now: what a summary summarizes."""
+        h = hashlib.sha256()
+        lines = 0
+        with open(self.path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+                lines += block.count(b"\n")
+        return lines, h.hexdigest()
+
     def close(self):
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-        self._fh.close()
+        try:
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+        finally:
+            self._fh.close()
+            self._lock_fh.close()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _die_with_parent():
+    """Worker initializer: the worker is killed when the batch process dies (even by SIGKILL)."""
+    import signal
+    try:
+        import ctypes
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: poll the parent instead
+        import threading
+        parent = os.getppid()
+
+        def watch():
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+        threading.Thread(target=watch, daemon=True).start()
 
 
 def file_tasks(paths, run: BatchOptions) -> list:
@@ -343,15 +513,25 @@ class BatchSummary:
     targets: dict = field(default_factory=dict)
 
 
-def _analytic_study(study, keys, options, results, progress, t0, counters, csv_rows):
+def _analytic_study(study, keys, options, results, progress, t0, counters, csv_rows, *, count_skipped=True):
     arrays = study.arrays
     todo = np.array([i for i, key in enumerate(keys) if not results.done(key)], dtype=int)
-    counters["skipped"] += len(arrays) - len(todo)
+    if count_skipped:
+        counters["skipped"] += len(arrays) - len(todo)
+    elif not len(todo):
+        return
     ratio = options["ratio"]
     head_opts = json.dumps(options, sort_keys=True)
     src = json.dumps(study.path)
     for start in range(0, len(todo), ANALYTIC_CHUNK):
         idx = todo[start:start + ANALYTIC_CHUNK]
+        mine = set(results.claim(keys[i] for i in idx))  # another --resume run on the folder may have them
+        if len(mine) != len(idx):
+            if count_skipped:
+                counters["skipped"] += len(idx) - len(mine)
+            idx = np.array([i for i in idx if keys[i] in mine], dtype=int)
+            if not len(idx):
+                continue
         sub = arrays.take(idx)
         sol = kernel.solve_batch(sub, ratio=ratio)  # the one kernel: solve() is this with N = 1
         freq, ke, static, ok = sol.frequencies_hz, sol.kinetic_energy_percent, sol.static, sol.ok
@@ -388,6 +568,8 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, csv_r
             lines.append(line)
         results.append_lines(recs, lines)
         counters["done"] += len(idx)
+        if not count_skipped:
+            counters["skipped"] -= len(idx)  # counted as skipped (claimed elsewhere) in the first pass
         counters["failed"] += int(np.sum(~ok))
         if progress:
             progress(counters["done"] + counters["skipped"], counters["failed"], counters["total"],
@@ -432,35 +614,60 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     import gc
     gc_enabled = gc.isenabled()
     gc.disable()  # 1e5 acyclic result records: the cyclic GC would rescan them again and again
+    state = {"first": True}
+
+    def claimed(items):  # claimed one by one as the executor draws them (shared --resume runs)
+        for t in items:
+            if results.claim([t.key]):
+                yield t
+            elif state["first"]:
+                counters["skipped"] += 1  # computed by another run (a later pass takes it if that run dies)
+
+    all_keys = [t.key for t in tasks]
+    for s in vectorized:
+        all_keys += study_keys[id(s)]
     try:
-        for s in vectorized:
-            _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters, csv_rows)
-        todo = [t for t in tasks if not results.done(t.key)]
-        counters["skipped"] += len(tasks) - len(todo)
-        if todo:
-            executor = executor or LocalExecutor()
-            for rec in executor.map_unordered(run_case, todo):
-                results.append(rec)
-                counters["done"] += 1
-                counters["failed"] += rec["status"] != "ok"
-                if progress:
-                    progress(counters["done"] + counters["skipped"], counters["failed"], total,
-                             counters["done"] / max(time.perf_counter() - t0, 1e-9))
+        first = state["first"]
+        while True:  # passes: another --resume run may hold claims; wait for them, redo those of runs that died
+            for s in vectorized:
+                _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters, csv_rows,
+                                count_skipped=first)
+            todo = [t for t in tasks if not results.done(t.key)]
+            if first:
+                counters["skipped"] += len(tasks) - len(todo)
+            if todo:
+                executor = executor or LocalExecutor()
+                for rec in executor.map_unordered(run_case, claimed(todo)):
+                    results.append(rec)
+                    counters["done"] += 1
+                    counters["skipped"] -= 0 if first else 1
+                    counters["failed"] += rec["status"] != "ok"
+                    if progress:
+                        progress(counters["done"] + counters["skipped"], counters["failed"], total,
+                                 counters["done"] / max(time.perf_counter() - t0, 1e-9))
+            first = state["first"] = False
+            if not results.resume or all(results.done(k) for k in all_keys):
+                break
+            if results.pending(all_keys):
+                time.sleep(0.2)
+    except BaseException:
+        results.close()
+        raise
     finally:
         if gc_enabled:
             gc.enable()
         if own and executor is not None:
             executor.close()
-        results.close()
-    all_keys = [t.key for t in tasks]
-    for s in vectorized:
-        all_keys += study_keys[id(s)]
+    results.refresh()  # what other --resume runs on the folder appended
     records = [results.records[k] for k in all_keys if k in results.records]
     targets = {}
     for s in studies:
         targets.update(s.targets)
     stats, met = summarize(records, targets)
-    _write_summaries(outdir, records, stats, met, csv_rows)
+    try:
+        _write_summaries(outdir, records, stats, met, csv_rows, results=results.digest())
+    finally:
+        results.close()
     failed = sum(r["status"] != "ok" for r in records)
     return BatchSummary(total=total, done=counters["done"], failed=failed, skipped=counters["skipped"],
                         seconds=time.perf_counter() - t0, stats=stats, targets=met)
@@ -515,8 +722,19 @@ def _numbers(values) -> str:
     return str(values)[1:-1].replace(" ", "")  # a float list: repr of each, comma-separated (C speed)
 
 
-def _write_summaries(outdir, records, stats, met, csv_rows=None):
+#: The summary files, written after the results they summarize; summary.json last, with the
+#: digest of results.jsonl and of each summary file it vouches for.
+SUMMARY_FILES = ("summary.csv", "summary.parquet", "summary.json")
+
+
+def _write_summaries(outdir, records, stats, met, csv_rows=None, results=None):
     from engsim.io._atomic import write_text_atomic
+    outdir = Path(outdir)
+    for name in SUMMARY_FILES:  # never leave a previous run's summary beside these results
+        try:
+            (outdir / name).unlink()
+        except FileNotFoundError:
+            pass
     csv_rows = csv_rows or {}
     # as many mode columns as the largest system has DOF (6 per body); shorter rows are padded
     nm = max([len(r["frequencies_hz"]) for r in records if r["status"] == "ok"] + [6])
@@ -544,10 +762,21 @@ def _write_summaries(outdir, records, stats, met, csv_rows=None):
         tail = ",".join((_csv_field(v.get("passed", "")), _csv_field(v.get("max_rel_error", "")),
                          _csv_field(r.get("error", ""))))
         lines.append(f"{head},{body},{tail}")
-    write_text_atomic(Path(outdir) / "summary.csv", "\n".join(lines) + "\n")
-    write_text_atomic(Path(outdir) / "summary.json", json.dumps(
-        {"cases": len(records), "failed": sum(r["status"] != "ok" for r in records), "frequency_stats": stats,
-         "targets": met}, indent=1) + "\n")
+    csv_text = "\n".join(lines) + "\n"
+    write_text_atomic(outdir / "summary.csv", csv_text)
+    summary = {"cases": len(records), "failed": sum(r["status"] != "ok" for r in records), "frequency_stats": stats,
+               "targets": met}
+    digests = {"summary.csv": hashlib.sha256(csv_text.encode()).hexdigest()}
+    nm_parquet = _write_parquet(outdir, records, nm, cols)
+    if nm_parquet:
+        digests["summary.parquet"] = nm_parquet
+    if results is not None:
+        summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]}, "files": digests}
+    write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=1) + "\n")
+
+
+def _write_parquet(outdir, records, nm, cols):
+    """summary.parquet when pyarrow is installed; returns its sha256 (or None)."""
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -581,3 +810,4 @@ def _write_summaries(outdir, records, stats, met, csv_rows=None):
     from engsim.io._atomic import atomic_path
     with atomic_path(Path(outdir) / "summary.parquet") as tmp:
         pq.write_table(table, tmp)
+    return hashlib.sha256((Path(outdir) / "summary.parquet").read_bytes()).hexdigest()
