@@ -312,17 +312,17 @@ def test_pinned_example_on_the_thesis_case(tmp_path, capsys):
                 assert f"frequency_hz [{dof}]: {f:.6g} Hz, below min {lo:g} by {lo - f:.6g} Hz" in text2
 
 
-def test_feasible_optimum_recomputed_and_verified(tmp_path, capsys):
+def test_feasible_optimum_recomputed_from_the_written_file(tmp_path, capsys):
     design = tmp_path / "design.toml"
     design.write_text(v6_rates_design(generations=25))
     out = tmp_path / "optimized.toml"
     plot = tmp_path / "conv.png"
     code, text, err = run(capsys, "optimize", "--example", "v6-diesel", "--design", design, "-o", out, "--json",
-                          "--verify", "--plot", plot)
+                          "--plot", plot)
     assert code == 0, err
     d = json.loads(text)
-    assert list(d) == list(opt_report().JSON_KEYS) + ["verified"]
-    assert d["verified"] is True and d["feasible"] is True
+    assert list(d) == list(opt_report().JSON_KEYS)
+    assert d["feasible"] is True
     assert set(d["start"]) == {"objective", "feasible"}
     assert all(set(c) == {"quantity", "values", "min", "max", "satisfied"} for c in d["constraints"])
     assert np.shape(d["frequencies_hz"]) == (6,) and np.shape(d["kinetic_energy_percent"]) == (6, 6)
@@ -348,6 +348,19 @@ def test_feasible_optimum_recomputed_and_verified(tmp_path, capsys):
         assert np.all(np.array(m.rates) >= np.array(m0.rates) * 0.7 * (1 - 1e-12))
         assert np.all(np.array(m.rates) <= np.array(m0.rates) * 1.3 * (1 + 1e-12))
         assert np.all(np.abs(np.array(m.angles_deg) - m0.angles_deg) <= 15 + 1e-9)
+
+
+@pytest.mark.slow  # engsim verify of the bundled example: 2-20 s on the shared 2-core machine
+def test_verify_on_the_optimum_passes(tmp_path, capsys):
+    design = tmp_path / "design.toml"
+    design.write_text(v6_rates_design(generations=10))
+    out = tmp_path / "optimized.toml"
+    code, text, err = run(capsys, "optimize", "--example", "v6-diesel", "--design", design, "-o", out, "--json",
+                          "--verify")
+    assert code == 0, err
+    d = json.loads(text)
+    assert list(d) == list(opt_report().JSON_KEYS) + ["verified"]
+    assert d["verified"] is True and d["feasible"] is True
 
 
 def opt_report():
@@ -644,3 +657,109 @@ def test_analytic_side_never_imports_mujoco(tmp_path):
             "assert 'mujoco' not in sys.modules, 'mujoco imported'")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+
+
+# ----------------------------------------------------------------------------- robustness
+def three_mounts():
+    import systems  # tests/systems.py
+    return systems.three_mount_skewed()
+
+
+def test_rate_corners_are_every_sign_combination():
+    f = opt.rate_corners(3, 10.0, "all")
+    assert f.shape == (1 + 2 ** 9, 3, 3)
+    assert np.all(f[0] == 1.0)
+    rows = {tuple(np.round(x.ravel(), 12)) for x in f[1:]}
+    assert len(rows) == 2 ** 9 and all(set(r) <= {0.9, 1.1} for r in rows)
+    s = opt.rate_corners(3, 10.0, 16, seed=5)
+    assert s.shape == (17, 3, 3) and np.array_equal(s, opt.rate_corners(3, 10.0, 16, seed=5))
+
+
+def test_tolerance_share_counted_independently(tmp_path, capsys):
+    system = three_mounts()
+    f0 = engsim.solve(system).frequencies_hz
+    design = tmp_path / "d.toml"
+    # a band that the nominal design meets and some +-10 % corners leave
+    design.write_text(f"""
+[[variables]]
+name = "right.rates.compression"
+min = 1e5
+max = 4e5
+
+[[constraints]]
+quantity = "frequency_hz"
+by = "mode"
+max = [{f0[0] * 1.02}, inf, inf, inf, inf, {f0[5] * 1.03}]
+
+[objective]
+maximize = "min_dominant_kinetic_energy_percent"
+""")
+    spec = opt.read_design(design, system)
+    rb = opt.robustness(system, spec, system, 10.0, samples=50)
+    assert rb.all_corners and rb.corners == 2 ** 9 and rb.monte_carlo == 50
+    meets = 0
+    for f in opt.rate_corners(3, 10.0, "all")[1:]:
+        mounts = tuple(dataclasses.replace(m, rates=tuple(np.array(m.rates) * k)) for m, k in zip(system.mounts, f))
+        fr = engsim.solve(dataclasses.replace(system, mounts=mounts)).frequencies_hz
+        slack = 1 + opt.FEASIBILITY_RTOL  # an entry within this fraction of its bound counts as met
+        meets += bool(fr[0] <= f0[0] * 1.02 * slack and fr[5] <= f0[5] * 1.03 * slack)
+    assert rb.corners_meeting == meets and 0 < meets < 2 ** 9
+    inp = tmp_path / "three.toml"
+    write_toml(system, inp)
+    code, text, err = run(capsys, "optimize", inp, "--design", design, "-o", tmp_path / "o.toml", "--json",
+                          "--method", "local", "--tolerance", "rates=10%")
+    d = json.loads(text)
+    assert list(d) == list(opt_report().JSON_KEYS) + ["robustness"]
+    assert d["robustness"]["corners"] == 512 and d["robustness"]["tolerance_percent"] == 10.0
+    assert 0 <= d["robustness"]["corner_share"] <= 1 and d["robustness"]["monte_carlo"] == opt.TOLERANCE_MONTE_CARLO
+
+
+def test_robust_objective_is_the_worst_corner(tmp_path):
+    system = three_mounts()
+    design = tmp_path / "d.toml"
+    design.write_text("""
+[[variables]]
+name = "left.rates"
+min = 5e4
+max = 3e5
+
+[objective]
+maximize = "robust_min_dominant_kinetic_energy_percent"
+rate_tolerance_percent = 15
+corners = "all"
+
+[optimizer]
+generations = 2
+polish_iterations = 2
+""")
+    spec = opt.read_design(design, system)
+    ev = opt.evaluate(system, spec)
+    worst = math.inf
+    for f in opt.rate_corners(3, 15.0, "all"):
+        mounts = tuple(dataclasses.replace(m, rates=tuple(np.array(m.rates) * k)) for m, k in zip(system.mounts, f))
+        ke = engsim.solve(dataclasses.replace(system, mounts=mounts)).kinetic_energy_percent
+        p = best_pairing(ke)
+        worst = min(worst, min(ke[i, p[i]] for i in range(6)))
+    assert ev.objective == pytest.approx(worst, rel=1e-10)
+    nominal = engsim.solve(system).kinetic_energy_percent
+    p = best_pairing(nominal)
+    assert ev.objective < min(nominal[i, p[i]] for i in range(6))  # the corners are worse than nominal
+
+
+def test_failed_verification_exits_1(tmp_path, capsys, monkeypatch):
+    import engsim.sim.verify as verify_module
+
+    class Failed:
+        passed = False
+
+        def to_dict(self):
+            return {"passed": False, "failures": ["mode 1: frequency off by 2e-3"]}
+
+    monkeypatch.setattr(verify_module, "verify", lambda system, **kw: Failed())
+    design = tmp_path / "design.toml"
+    design.write_text(GOOD + "[optimizer]\ngenerations = 2\npolish_iterations = 2\n")
+    args = ["optimize", "--example", "v6-diesel", "--design", design, "-o", tmp_path / "o.toml", "--verify"]
+    code, text, err = run(capsys, *args)
+    assert code == 1 and "FAILED: mode 1: frequency off by 2e-3" in text
+    code, text, err = run(capsys, *args, "--json")
+    assert code == 1 and json.loads(text)["verified"] is False and json.loads(text)["feasible"] is True
