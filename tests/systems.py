@@ -49,3 +49,15 @@ def six_mount_mixed():
 
 SYSTEMS = {"three_mount_skewed": three_mount_skewed, "five_mount_inclined": five_mount_inclined,
            "six_mount_mixed": six_mount_mixed}
+
+
+def random_inertia(rng, scale=1.0):
+    """A physical inertia tensor (kg*m^2) in random axes: the principal moments of a random box.
+
+    Random symmetric positive definite matrices are not enough: a rigid body's
+    principal moments also meet A + B >= C, which a box always does.
+    """
+    d2 = rng.uniform(0.3, 1.5, 3) ** 2
+    moments = scale * np.array([d2[1] + d2[2], d2[0] + d2[2], d2[0] + d2[1]])
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q @ np.diag(moments) @ q.T

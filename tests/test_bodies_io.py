@@ -11,6 +11,7 @@ import pytest
 import scipy.linalg
 
 import engsim
+from systems import random_inertia
 from engsim.cli import main
 from engsim.errors import InputError, InputWarning, OptionError
 from engsim.io import format_legacy, format_toml, parse_legacy, parse_toml, read_input, write_input
@@ -246,8 +247,7 @@ def test_round_trip_exact(units, v6):
 def _random_system(rng) -> EngineSystem:
     """Values with 17 significant digits, where a decimal shift by multiplying with 1e-3 is not exact."""
     def spd(scale):
-        a = rng.normal(size=(3, 3))
-        return scale * (a @ a.T + 3 * np.eye(3))
+        return random_inertia(rng, 3 * scale)
 
     def mount(i, between, z):
         return Mount(position=rng.uniform(-0.6, 0.6, 3) * (1, 1, 0) + (0, 0, z), rates=rng.uniform(1e4, 1e6, 3),

@@ -7,6 +7,7 @@ import pytest
 from conftest import symmetric_system
 
 import engsim
+from systems import random_inertia
 from engsim.analysis import kernel, linear
 from engsim.errors import ModelError
 from engsim.model.system import EngineSystem, Mount, RigidBody
@@ -25,8 +26,7 @@ def random_rotation(rng):
 
 
 def random_system(rng, n=5):
-    a = rng.normal(size=(3, 3))
-    inertia = a @ a.T + 5 * np.eye(3)
+    inertia = random_inertia(rng, 5.0)
     mounts = [Mount(position=rng.uniform(-0.4, 0.4, 3) + (1.0, 0.0, 0.5), rates=rng.uniform(5e4, 4e5, 3),
                     angles_deg=rng.uniform(-180, 180, 3), viscous=rng.uniform(0, 200, 3),
                     structural=rng.uniform(0, 3e4, 3), name=f"m{i}") for i in range(n)]

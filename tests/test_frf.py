@@ -166,12 +166,13 @@ def test_plots_are_written_atomically_and_by_extension(v6_solution, tmp_path):
 
 
 def test_mujoco_forced_response_matches(v6):
-    r = verify.frf_check(v6)
-    assert r["passed"], r
-    for row in r["points"]:
-        assert abs(row["amplitude_rel_error"]) <= verify.FRF_AMPLITUDE_RTOL
-        assert abs(row["phase_error_deg"]) <= verify.FRF_PHASE_TOL_DEG
-    assert r["points"][0]["frequency_hz"] < r["points"][1]["frequency_hz"] < r["points"][2]["frequency_hz"]
+    r = verify.frf_check(v6)  # a typed FrfCheck
+    assert r.passed, r
+    for row in r.points:
+        assert abs(row.amplitude_rel_error) <= verify.FRF_AMPLITUDE_RTOL
+        assert abs(row.phase_error_deg) <= verify.FRF_PHASE_TOL_DEG
+    assert r.points[0].frequency_hz < r.points[1].frequency_hz < r.points[2].frequency_hz
+    assert r.to_dict()["points"][0]["frequency_hz"] == r.points[0].frequency_hz  # the JSON keys stay
 
 
 def test_mujoco_forced_response_check_can_fail(v6, monkeypatch):
@@ -183,4 +184,4 @@ def test_mujoco_forced_response_check_can_fail(v6, monkeypatch):
         return original(system, **kw)
 
     monkeypatch.setattr(mjcf, "build_model", stiffer)
-    assert not verify.frf_check(v6)["passed"]
+    assert not verify.frf_check(v6).passed

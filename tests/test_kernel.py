@@ -17,6 +17,7 @@ import engsim
 from engsim import EngineSystem, ModelError, Mount, RigidBody
 from engsim.analysis import kernel
 from engsim.model.orientation import mount_rotation, skew
+from systems import random_inertia
 
 #: Single and batched paths: the same algorithm with other BLAS blockings and
 #: the fixed-geometry GEMM; measured differences are ~1e-15 relative.
@@ -30,8 +31,7 @@ LIMIT_RTOL = 1e-4
 
 
 def _inertia(rng, scale=10.0):
-    a = rng.normal(size=(3, 3))
-    return scale * (np.eye(3) + 0.2 * (a @ a.T))
+    return random_inertia(rng, scale / 2)
 
 
 def random_system(rng, n_mounts=4, *, bodies=1, between_mounts=3):
@@ -244,3 +244,14 @@ def test_check_physical_names_the_offending_case():
     ok, why = kernel.check_physical(arr)
     assert ok.tolist() == [True, False, False, False]
     assert "cradle1.rates" in why[1] and "cradle.mass" in why[2] and "engine.inertia" in why[3]
+
+
+def test_impossible_inertia_is_refused_by_the_model_and_the_batch_check():
+    # principal moments 1, 1, 2.5: positive definite but no rigid body has them (A + B < C)
+    with pytest.raises(ModelError, match=r"A \+ B >= C"):
+        RigidBody(mass=10.0, inertia=np.diag([1.0, 1.0, 2.5]))
+    RigidBody(mass=10.0, inertia=np.diag([1.0, 1.5, 2.5]))  # a flat plate: A + B = C exactly, allowed
+    arr = kernel.SystemArrays.from_system(_v6(), 2)
+    arr.inertia[1, 0] = np.diag([1.0, 1.0, 2.5])
+    ok, why = kernel.check_physical(arr)
+    assert ok.tolist() == [True, False] and "A + B >= C" in why[1]

@@ -508,7 +508,8 @@ def check_physical(arrays: SystemArrays) -> tuple:
     """Which cases are physical models, vectorized: (ok (N,) bool, reason per case).
 
     The checks of the model's dataclasses (finite values; mass > 0; inertia
-    symmetric positive definite; rates and damping >= 0) on every case, so a
+    positive definite with principal moments meeting A + B >= C; rates and
+    damping >= 0) on every case, so a
     batch never holds a model that :class:`EngineSystem` would refuse.
     """
     n = len(arrays)
@@ -531,6 +532,10 @@ def check_physical(arrays: SystemArrays) -> tuple:
         eig = np.linalg.eigvalsh(np.where(np.isfinite(arrays.inertia), arrays.inertia, 0.0))
     flag(np.any(eig[..., 0] <= 0, axis=1),
          lambda i: f"{lay.body_names[int(np.argmin(eig[i, :, 0]))]}.inertia is not positive definite")
+    from engsim.model.system import TRIANGLE_RTOL
+    gap = eig[..., 2] - eig[..., 0] - eig[..., 1] - TRIANGLE_RTOL * eig[..., 2]
+    flag(np.any(gap > 0, axis=1),
+         lambda i: f"{lay.body_names[int(np.argmax(gap[i]))]}.inertia: principal moments break A + B >= C")
     for f, what in (("rates", "rates"), ("viscous", "viscous"), ("structural", "structural")):
         vals = getattr(arrays, f)
         flag(np.any(vals < 0, axis=(1, 2)),

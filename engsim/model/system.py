@@ -35,6 +35,11 @@ DOF_NAMES = ("X", "Y", "Z", "THETAX", "THETAY", "THETAZ")
 #: The name of the (fixed) ground in a mount's ``between``.
 GROUND = "ground"
 
+#: Principal moments must meet A + B >= C (for every rigid body: A + B - C = 2 * integral of the squared
+#: distance along the C axis); a flat plate meets it with equality, so round-off of the eigenvalues
+#: (~1e-15 relative) must pass: 1e-12 relative.
+TRIANGLE_RTOL = 1e-12
+
 #: The default name of the first body.
 ENGINE = "engine"
 
@@ -116,6 +121,13 @@ class RigidBody:
             raise ModelError(f"inertia matrix is not positive definite (eigenvalues {np.round(eig, 6).tolist()})",
                              field=f"{b}.inertia",
                              hint="check the signs of the products of inertia and the moments")
+        a, b_, c = eig
+        if c - a - b_ > TRIANGLE_RTOL * c:
+            raise ModelError(f"principal moments of inertia {a:.6g}, {b_:.6g}, {c:.6g} kg*m^2 break A + B >= C "
+                             f"(by {c - a - b_:.3g} kg*m^2), which no rigid body can have",
+                             field=f"{b}.inertia",
+                             hint="check the moments and products of inertia; a flat plate has A + B = C, "
+                                  "anything thicker more")
         object.__setattr__(self, "inertia", tuple(tuple(float(v) for v in row) for row in inertia))
         object.__setattr__(self, "cg", _vec(self.cg, 3, f"{b}.cg"))
         if self.principal_angles_deg is not None:
