@@ -443,6 +443,29 @@ def _rate_tolerance(text: str) -> float:
     return pct
 
 
+def _cmd_sensitivity(args) -> int:
+    from engsim.analysis.sensitivity import select_parameters, sensitivities
+    from engsim.io import input_units
+    from engsim.parameters import ParameterSet
+    from engsim.report import sensitivity as report
+    if not args.ratio > 0:
+        raise _UsageError(f"--ratio must be positive, got {args.ratio}")
+    if args.plot:
+        report.check_plot_path(args.plot)  # before any work
+    path = _input_path(args)
+    system = _load(args)
+    ps = ParameterSet(system, select_parameters(system, args.parameters), units=input_units(path))
+    sens = sensitivities(system, ps, ratio=args.ratio, damped=args.damped)
+    written = [report.plot_sensitivities(sens, ps, args.plot, title=system.title)] if args.plot else []
+    if args.json:
+        sys.stdout.write(json.dumps(report.to_dict(sens, ps), indent=1) + "\n")
+    else:
+        sys.stdout.write(report.format_text(sens, ps, title=system.title))
+    for p in written:  # stdout after the text report; stderr with --json, whose stdout is one JSON object
+        (sys.stderr if args.json else sys.stdout).write(f"wrote {p}\n")
+    return 0
+
+
 def _add_sim_options(p):
     from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
     p.add_argument("--mounts", choices=MOUNT_BACKENDS, default="tendon",
@@ -537,6 +560,19 @@ def _build_parser():
     p.add_argument("--workers", type=int, help="local process pool size (default: all cores)")
     p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="GL backend for --animate")
     p.set_defaults(func=_cmd_batch)
+
+    p = sub.add_parser("sensitivity", help="analytic derivatives of the frequencies and KE shares by each parameter")
+    _add_input(p)
+    p.add_argument("--parameters", nargs="+", action="extend", metavar="PATTERN",
+                   help="fnmatch globs over scalar parameter names, e.g. 'mount1.*' '*.rates.*' engine.mass "
+                        "(default: every mount rate, position and angle, every body's mass and inertia)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    p.add_argument("--plot", metavar="FILE", help="heat map of the normalized sensitivities (.png or .svg)")
+    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO,
+                   help=f"dynamic/static stiffness ratio of the static deflection (default {DEFAULT_STATIC_RATIO})")
+    p.add_argument("--damped", action="store_true",
+                   help="also the damped frequencies and damping ratios (viscous and structural damping)")
+    p.set_defaults(func=_cmd_sensitivity)
 
     p = sub.add_parser("optimize", help="find the best mount layout of a design file (exit 0 feasible, "
                                         "1 none found or --verify failed, 2 bad input)")

@@ -5,4 +5,5 @@
 - :mod:`engsim.analysis.properties` -- elastic axes, torque roll axis, static deflection (with preload), mount forces
 - :mod:`engsim.analysis.solution` -- :func:`solve`: every output for one system (the kernel with N = 1)
 - :mod:`engsim.analysis.frf` -- damped forced response, transmitted mount forces, idle shake
+- :mod:`engsim.analysis.sensitivity` -- analytic derivatives of modes, KE shares, statics, damped modes by any parameter
 """
