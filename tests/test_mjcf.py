@@ -167,9 +167,10 @@ def test_cli_mjcf_of_two_bodies_names_the_file(tmp_path, capsys):
 
 
 def test_impossible_inertia_is_a_model_error_naming_the_body():
-    """MuJoCo refuses principal moments with A + B < C; engsim says which body and why."""
+    """MuJoCo refuses principal moments with A + B < C; engsim refuses them already in the model,
+    saying which body and why (so no such model reaches build_spec)."""
     from engsim.errors import ModelError
-    s = EngineSystem(body=RigidBody(mass=10.0, inertia=np.diag([1.0, 1.0, 2.5]), name="engine"),
-                     mounts=(Mount(position=(0, 0, 0), rates=(1e5, 1e5, 1e5)),))
-    with pytest.raises(ModelError, match=r"engine.inertia: principal moments .* break A \+ B >= C"):
-        mjcf.build_spec(s)
+    with pytest.raises(ModelError, match=r"body.inertia: principal moments .* break A \+ B >= C"):
+        RigidBody(mass=10.0, inertia=np.diag([1.0, 1.0, 2.5]), name="engine")
+    with pytest.raises(ModelError, match=r"cradle.inertia: principal moments .* break A \+ B >= C"):
+        RigidBody(mass=10.0, inertia=np.diag([1.0, 1.0, 2.5]), name="cradle")
