@@ -141,6 +141,10 @@ MAX_ALL_CORNERS_RATES = 12
 #: Rate corners drawn by ``--tolerance`` beyond MAX_ALL_CORNERS_RATES rates, and its Monte Carlo sample.
 TOLERANCE_CORNER_SAMPLE = 4096
 TOLERANCE_MONTE_CARLO = 1000
+#: Further polish starts (``polish_starts``) are DE members at least this far (max-norm of the
+#: variables scaled to [0, 1]) from every start already taken: a tenth of every range, so that
+#: they lie in other basins rather than beside the best.
+POLISH_START_DISTANCE = 0.1
 #: Scaled violation given to every constraint entry of a design the kernel
 #: rejects (singular stiffness, indefinite inertia): infeasible beyond any real design.
 _REJECTED_VIOLATION = 1e3
@@ -204,6 +208,7 @@ class OptimizerSettings:
     generations: int = 100
     population: int = 15
     polish_iterations: int = 200
+    polish_starts: int = 3
 
 
 @dataclass(frozen=True)
@@ -571,12 +576,12 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
     ps_, pt_ = span(pstart, 0) if pstart else (0, len(lines))
     if not isinstance(opt, dict):
         raise err("[optimizer] must be a table", "optimizer", line=key_line("optimizer"))
-    bad = sorted(set(opt) - {"generations", "population", "polish_iterations"})
+    bad = sorted(set(opt) - {"generations", "population", "polish_iterations", "polish_starts"})
     if bad:
         raise err(f"unknown key {bad[0]!r}", f"optimizer.{bad[0]}", "allowed: generations, population, "
-                  "polish_iterations", key_line(bad[0], ps_, pt_) if pstart else None)
+                  "polish_iterations, polish_starts", key_line(bad[0], ps_, pt_) if pstart else None)
     kw = {}
-    for key, least in (("generations", 1), ("population", 5), ("polish_iterations", 0)):
+    for key, least in (("generations", 1), ("population", 5), ("polish_iterations", 0), ("polish_starts", 1)):
         if key in opt:
             v = opt[key]
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= least):
@@ -1223,7 +1228,25 @@ def _global(problem: _Problem, u0, seed, tracker: _Tracker):
         b = problem.evaluate(np.asarray(res.x, float)[None])
         problem.evaluations -= 1
         tracker.offer(b, "global", 0, settings.generations)
-    return np.asarray(res.x, float)
+    pop = np.asarray(getattr(res, "population", np.zeros((0, problem.p))), float)
+    energies, misses = look(pop.T) if len(pop) else (np.zeros(0), np.zeros(0))
+    return _distinct_starts(np.asarray(res.x, float), pop, energies, misses, settings.polish_starts)
+
+
+def _distinct_starts(best, pop, energies, misses, k):
+    """The DE's best and up to k - 1 further members, best first by the feasibility rules
+    (feasible by objective, then infeasible by total miss), each at least
+    POLISH_START_DISTANCE (max-norm, scaled variables) from the starts already taken."""
+    starts = [best]
+    order = np.lexsort((np.where(misses > 0, 0.0, energies), np.where(misses > 0, misses, -np.inf)))
+    for i in order:
+        if len(starts) >= k:
+            break
+        if not np.isfinite(energies[i]) and misses[i] == 0:
+            continue
+        if all(np.max(np.abs(pop[i] - s)) >= POLISH_START_DISTANCE for s in starts):
+            starts.append(pop[i])
+    return starts
 
 
 def _polish(problem: _Problem, u0, tracker: _Tracker, analytic):
@@ -1401,9 +1424,10 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
     analytic = _sensitivity_function() is not None
     u = u0
     if method in ("auto", "global"):
-        u = _global(problem, u0, int(seed), tracker)
+        starts = _global(problem, u0, int(seed), tracker)
     if method in ("auto", "local") and spec.settings.polish_iterations > 0:
-        _polish(problem, tracker.best[1] if method == "auto" else u0, tracker, None)
+        for start_u in (starts if method == "auto" else [u0]):
+            _polish(problem, start_u, tracker, None)
     best_b = tracker.best[2]
     best = _describe(problem, best_b)
     optimized = problem.ps.with_vector(best.vector)
