@@ -534,21 +534,37 @@ def test_row_jacobian_matches_a_richardson_difference(tmp_path):
     np.testing.assert_allclose(got / scale, richardson / scale, atol=JACOBIAN_RTOL)
 
 
-@pytest.mark.skipif(not opt._ANALYTIC_READY, reason="engsim.analysis.sensitivity has not landed")
-def test_analytic_gradient_matches_finite_differences(tmp_path):
+@pytest.mark.parametrize("design_text, system_of", [
+    (v6_rates_design(), v6),      # rates and angles, every mount
+    (PINNED, v6),                 # positions and angles, same_as and mirror links (chain rule of the links)
+])
+def test_analytic_gradient_of_objective_and_constraints_matches_a_finite_difference(tmp_path, design_text,
+                                                                                     system_of):
+    """The polish's gradient (analytic sensitivities through the rows' chain rule) against an
+    independent Richardson central difference of the rows and objective pieces themselves."""
     design = tmp_path / "d.toml"
-    design.write_text(v6_rates_design())
-    system = v6()
+    design.write_text(design_text)
+    system = system_of()
     problem = opt._Problem(system, opt.read_design(design, system))
     u = problem.to_u(problem.ps.as_vector()) * 0.9 + 0.05
     b0 = problem.evaluate(u[None])
-    fd = problem.base_jacobian(u, b0, analytic=False)
     an = problem.base_jacobian(u, b0, analytic=True)
+    _, _, dke = problem.objective_parts(b0, an)
+    got = np.vstack([problem.row_jacobian(b0, an), dke])
+
+    def central(h):
+        plus = u + h * np.eye(len(u))
+        minus = u - h * np.eye(len(u))
+        return ((_rows_and_objective(problem, plus) - _rows_and_objective(problem, minus)) / (2 * h)).T
+
+    d1, d2 = central(1e-4), central(5e-5)
+    richardson = (4 * d2 - d1) / 3
+    scale = np.max(np.abs(richardson), axis=1, keepdims=True)
+    np.testing.assert_allclose(got / scale, richardson / scale, atol=JACOBIAN_RTOL)
+    fd = problem.base_jacobian(u, b0, analytic=False)  # and the optimizer's own finite differences agree
     for key in ("freq", "static", "ke"):
-        scale = np.max(np.abs(fd[key]))
-        np.testing.assert_allclose(an[key] / scale, fd[key] / scale, atol=JACOBIAN_RTOL)
-    np.testing.assert_allclose(problem.row_jacobian(b0, an), problem.row_jacobian(b0, fd),
-                               atol=JACOBIAN_RTOL * np.max(np.abs(problem.row_jacobian(b0, fd))))
+        s = np.max(np.abs(fd[key]))
+        np.testing.assert_allclose(an[key] / s, fd[key] / s, atol=JACOBIAN_RTOL)
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -68,11 +68,10 @@ population solved by one call of the batched kernel, constraints by the
 feasibility rules, not penalties) and a gradient polish (SLSQP on the
 variables scaled to [0, 1], the constraints as constraints, the max-min
 objective as an epigraph ``max t s.t. KE_i >= t``).  Gradients of the
-frequencies, kinetic-energy shares and static deflection come from
-:func:`engsim.analysis.sensitivity.sensitivities` when that module is
-present, else from central differences over one batched solve; the other
-quantities (torque roll axis, idle mount force, the diagonal-mass KE
-convention) always from central differences.
+frequencies, full-mass kinetic-energy shares and static deflection come from
+:func:`engsim.analysis.sensitivity.sensitivities` (analytic); the other
+quantities (torque roll axis, idle mount force, robust corners, the
+diagonal-mass KE convention) from central differences over one batched solve.
 """
 
 from __future__ import annotations
@@ -892,18 +891,18 @@ class _Problem:
         d[width == 0] = 0.0
         return np.moveaxis(d, 0, -1), b
 
-    def base_jacobian(self, u, b0: _Batch, *, analytic=None) -> dict:
+    def base_jacobian(self, u, b0: _Batch, *, analytic: bool = True) -> dict:
         """Derivatives per unit of u of freq (nd, p), ke (nd, nd, p), static (nd, p), extra (k, p).
 
-        ``analytic``: True uses :mod:`engsim.analysis.sensitivity` (error if missing),
-        False central differences; None: analytic when available.
+        ``analytic``: the frequencies, full-mass KE shares and static deflection from
+        :func:`engsim.analysis.sensitivity.sensitivities`; the rest (and everything with
+        ``analytic=False``) by central differences over one batch of 2p designs.
         """
-        sens = _sensitivity_function() if analytic is not False else None
-        if analytic and sens is None:
-            raise OptionError("analytic derivatives need engsim.analysis.sensitivity, which is not installed")
         out = {}
-        if sens is not None:
-            s = sens(self.system_at(u), self.ps, ratio=REFERENCE_RATIO)
+        if analytic:
+            from engsim.analysis.sensitivity import sensitivities
+            s = sensitivities(self.system_at(u), self.ps, ratio=REFERENCE_RATIO,
+                              eigenvectors=self.spec.ke_mass == "full")
             span = self.span[None, :]
             out["freq"] = np.asarray(s.dfrequency) * span
             out["static"] = np.asarray(s.dstatic) * span
@@ -996,17 +995,15 @@ def _diagonal_ke(arrays: SystemArrays, vectors) -> np.ndarray:
         return 100.0 * np.swapaxes(num / num.sum(axis=1, keepdims=True), 1, 2)
 
 
-_ANALYTIC_READY = False  # until engsim.analysis.sensitivity lands
-
-
-def _sensitivity_function():
-    if not _ANALYTIC_READY:
-        return None
-    try:
-        from engsim.analysis.sensitivity import sensitivities
-    except ImportError:
-        return None
-    return sensitivities
+def _gradient_note(spec: DesignSpec) -> str:
+    """Which derivatives the polish takes from where (for the report)."""
+    fd = []
+    if spec.ke_mass == "diagonal":
+        fd.append("the diagonal-mass KE shares")
+    if spec.objective.name in ("torque_roll_axis_misalignment_deg", "idle_mount_force",
+                               "robust_min_dominant_kinetic_energy_percent"):
+        fd.append(spec.objective.name)
+    return "analytic" + (f"; central differences for {' and '.join(fd)}" if fd else "")
 
 
 # --------------------------------------------------------------------------- results
@@ -1421,13 +1418,12 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
     b_start = problem.evaluate(u0[None])
     tracker.offer(b_start, "start", 0, 0)
     start = _describe(problem, b_start)
-    analytic = _sensitivity_function() is not None
     u = u0
     if method in ("auto", "global"):
         starts = _global(problem, u0, int(seed), tracker)
     if method in ("auto", "local") and spec.settings.polish_iterations > 0:
         for start_u in (starts if method == "auto" else [u0]):
-            _polish(problem, start_u, tracker, None)
+            _polish(problem, start_u, tracker, True)
     best_b = tracker.best[2]
     best = _describe(problem, best_b)
     optimized = problem.ps.with_vector(best.vector)
@@ -1439,7 +1435,7 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
                               evaluations=problem.evaluations, seconds=time.perf_counter() - t0,
                               history=tuple(tracker.history), pairing_changed=changed, system=optimized, spec=spec,
                               method=method, seed=int(seed), optimum=best, projected=projected,
-                              gradients="analytic" if analytic else "finite differences")
+                              gradients=_gradient_note(spec))
 
 
 @dataclass(frozen=True)
