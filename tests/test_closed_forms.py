@@ -204,3 +204,49 @@ def test_analytic_side_never_imports_mujoco():
             "assert 'mujoco' not in sys.modules, 'mujoco imported'")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+
+
+def test_elastic_torque_roll_axis_of_a_symmetric_layout():
+    # four equal mounts at (+-a, +-b, -h) from the C.G., rates along X, Y, Z: K is decoupled at (0, 0, -h),
+    # so a torque about Y turns the engine about the Y axis through that point
+    a, b, h = 0.3, 0.2, 0.15
+    mounts = tuple(Mount(position=(sx * a, sy * b, -h), rates=(2e5, 1e5, 3e5), name=f"m{i}")
+                   for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)]))
+    s = EngineSystem(body=RigidBody(mass=150.0, inertia=np.diag([5.0, 7.0, 9.0])), mounts=mounts)
+    sol = engsim.solve(s)
+    np.testing.assert_allclose(sol.etra.direction, [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(sol.etra.point, [0, 0, -h], atol=1e-12)
+    assert sol.etra.cg_distance == pytest.approx(h, rel=1e-12)
+    assert sol.tra_etra_angle_deg == pytest.approx(0.0, abs=1e-9)  # diagonal inertia: the TRA is Y too
+
+
+def test_elastic_torque_roll_axis_is_the_static_rotation_axis(v6, v6_solution):
+    # independent: the static motion under a unit Y torque moves the axis points only along the axis
+    k = np.asarray(v6_solution.stiffness_matrix)
+    x = np.linalg.solve(k, [0, 0, 0, 0, 1, 0])
+    t, theta = x[:3], x[3:]
+    e = v6_solution.etra
+    np.testing.assert_allclose(np.cross(theta / np.linalg.norm(theta), e.direction), 0, atol=1e-12)
+    motion = t + np.cross(theta, e.point)  # of the axis point
+    np.testing.assert_allclose(np.cross(motion, e.direction), 0, atol=1e-12 * np.linalg.norm(t))
+    for q in (e.point + 0.1 * np.array([1.0, 0.0, 0.0]),):  # a point off the axis moves across it
+        assert np.linalg.norm(np.cross(t + np.cross(theta, q), e.direction)) > 1e-3 * np.linalg.norm(theta)
+    assert e.point @ e.direction == pytest.approx(0.0, abs=1e-12)  # nearest to the C.G.
+    frame = v6_solution.torque_axis_frame
+    np.testing.assert_allclose(frame @ frame.T, np.eye(3), atol=1e-12)
+    assert frame[1, 2] > 0 and abs(np.linalg.det(np.array([frame[0], frame[1], [0, 0, 1]]))) < 1e-12
+    tra, etra = v6_solution.torque_axis, e.direction
+    angle = np.degrees(np.arccos(abs(tra @ etra)))
+    assert v6_solution.tra_etra_angle_deg == pytest.approx(angle, rel=1e-12)
+
+
+def test_kinetic_energy_diagonal_convention(v6, v6_solution):
+    ke = v6_solution.kinetic_energy("diagonal")
+    np.testing.assert_allclose(ke.sum(axis=1), 100, rtol=1e-12)
+    assert ke.min() >= 0
+    v = v6_solution.modes.vectors
+    md = np.diag(v6_solution.mass_matrix)
+    expected = 100 * (md[:, None] * v ** 2 / (md[:, None] * v ** 2).sum(axis=0)).T
+    np.testing.assert_allclose(ke, expected, rtol=1e-12, atol=1e-12)
+    with pytest.raises(engsim.ModelError, match="convention"):
+        v6_solution.kinetic_energy("lumped")

@@ -16,7 +16,8 @@ from engsim.model.system import EngineSystem
 from engsim.model.orientation import skew
 
 __all__ = [
-    "kinetic_energy_percent", "ElasticAxes", "elastic_axes", "torque_roll_axis",
+    "kinetic_energy_percent", "KE_CONVENTIONS", "ElasticTorqueRollAxis", "elastic_torque_roll_axis",
+    "axis_angle_deg", "projected_angles_deg", "axis_frame", "ElasticAxes", "elastic_axes", "torque_roll_axis",
     "StaticDeflection", "static_deflection", "mount_forces", "principal_axes",
     "principal_axes_mismatch_deg",
 ]
@@ -27,19 +28,32 @@ def _best_assignment(score) -> list:
     return list(max(itertools.permutations(range(3)), key=lambda p: sum(score[i, p[i]] for i in range(3))))
 
 
-def kinetic_energy_percent(m: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+#: The two kinetic-energy conventions: the full mass matrix (ENGSIM's successors' default;
+#: with products of inertia a share can be slightly negative) or its diagonal only
+#: (shares never negative; what some tools report).
+KE_CONVENTIONS = ("full", "diagonal")
+
+
+def kinetic_energy_percent(m: np.ndarray, vectors: np.ndarray, *, mass: str = "full") -> np.ndarray:
     """Percent of each mode's kinetic energy in each DOF.
 
     Term ``(i, j)`` of the result is ``100 * a_j (M a)_j / (a^T M a)`` for mode
     ``a = vectors[:, i]``: the full mass matrix is used, so with products of
-    inertia a term can be slightly negative; each row sums to 100.
+    inertia a term can be slightly negative; each row sums to 100.  With
+    ``mass="diagonal"`` only the diagonal of M is used: ``m_jj a_j^2 / sum``.
 
     Returns
     -------
     (..., 6n modes, 6n DOF) float, percent
     """
+    if mass not in KE_CONVENTIONS:
+        raise ModelError(f"unknown kinetic-energy convention {mass!r}", field="ke_mass",
+                         hint=f"use {' or '.join(KE_CONVENTIONS)}")
     v = np.asarray(vectors, float)
-    mv = np.asarray(m, float) @ v
+    m = np.asarray(m, float)
+    if mass == "diagonal":
+        m = np.diagonal(m, axis1=-2, axis2=-1)[..., None] * np.eye(m.shape[-1])
+    mv = m @ v
     num = v * mv  # (..., dof, mode)
     return 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
 
@@ -107,6 +121,75 @@ def torque_roll_axis(inertia: np.ndarray, axis=(0.0, 1.0, 0.0)) -> np.ndarray:
     d = np.linalg.solve(np.asarray(inertia, float), axis / np.linalg.norm(axis))
     d /= np.linalg.norm(d)
     return d if d @ axis >= 0 else -d
+
+
+@dataclass(frozen=True)
+class ElasticTorqueRollAxis:
+    """The axis about which the engine turns statically under a torque about the crank axis (eTRA).
+
+    Attributes
+    ----------
+    direction : (3,) float, unit
+        Of the rotation ``K^-1 T`` for a unit torque ``T`` about the crank axis,
+        signed along the crank axis.
+    point : (3,) float, m
+        The point of the axis nearest the C.G., measured from the C.G.
+    cg_distance : float, m
+        Distance of the C.G. from the axis (``|point|``).
+    """
+
+    direction: np.ndarray
+    point: np.ndarray
+    cg_distance: float
+
+
+def elastic_torque_roll_axis(k: np.ndarray, crank_axis=(0.0, 1.0, 0.0)) -> ElasticTorqueRollAxis:
+    """eTRA from the (6, 6) stiffness ``k`` at the C.G.
+
+    The static motion under a unit torque about ``crank_axis`` is
+    ``x = k^-1 [0, T]``: rotation ``theta``, translation ``t``.  Points
+    ``p`` (from the C.G.) with ``t + theta x p`` along ``theta`` lie on the
+    axis; the nearest to the C.G. is ``p = theta x t / |theta|^2``.
+    """
+    axis = np.asarray(crank_axis, float)
+    axis = axis / np.linalg.norm(axis)
+    x = np.linalg.solve(np.asarray(k, float), np.concatenate([np.zeros(3), axis]))
+    t, theta = x[:3], x[3:]
+    n2 = theta @ theta
+    p = np.cross(theta, t) / n2
+    d = theta / np.sqrt(n2)
+    return ElasticTorqueRollAxis(direction=d if d @ axis >= 0 else -d, point=p, cg_distance=float(np.linalg.norm(p)))
+
+
+def axis_angle_deg(a, b) -> float:
+    """Angle (degrees, 0..90) between two axis directions (sign-free)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    c = abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def projected_angles_deg(a, b) -> dict:
+    """Angles between the projections of two axes on the XY, YZ and ZX planes (degrees, 0..90)."""
+    out = {}
+    for name, (i, j) in (("xy", (0, 1)), ("yz", (1, 2)), ("zx", (2, 0))):
+        pa, pb = np.array([a[i], a[j]]), np.array([b[i], b[j]])
+        if np.linalg.norm(pa) < 1e-12 or np.linalg.norm(pb) < 1e-12:
+            out[name] = None  # an axis normal to the plane has no projected direction
+        else:
+            out[name] = axis_angle_deg(pa, pb)
+    return out
+
+
+def axis_frame(direction) -> np.ndarray:
+    """(3, 3) rows: the axis; the unit normal to it in the plane of the axis and Z, pointing up; their cross product."""
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    z = np.array([0.0, 0.0, 1.0])
+    n = z - (z @ d) * d
+    if np.linalg.norm(n) < 1e-12:  # the axis is vertical: the plane is undefined; use X
+        n = np.array([1.0, 0.0, 0.0]) - d[0] * d
+    n = n / np.linalg.norm(n)
+    return np.array([d, n, np.cross(d, n)])
 
 
 @dataclass(frozen=True)

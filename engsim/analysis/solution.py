@@ -37,6 +37,8 @@ class Solution:
     crank_axis : (3,) float, unit
     static : properties.StaticDeflection
     mount_forces : (6n modes, m mounts, 4) float
+    etra : properties.ElasticTorqueRollAxis
+        The engine's elastic torque roll axis (same clamping as ``elastic``).
     """
 
     system: EngineSystem
@@ -51,6 +53,23 @@ class Solution:
     crank_axis: np.ndarray
     static: properties.StaticDeflection
     mount_forces: np.ndarray
+    etra: properties.ElasticTorqueRollAxis
+
+    @property
+    def tra_etra_angle_deg(self) -> float:
+        """Angle between the torque roll axis and the elastic torque roll axis (decoupling target: <= 1 degree)."""
+        return properties.axis_angle_deg(self.torque_axis, self.etra.direction)
+
+    @property
+    def torque_axis_frame(self) -> np.ndarray:
+        """(3, 3) rows: the TRA, its upward normal in the plane of the TRA and Z, their cross product."""
+        return properties.axis_frame(self.torque_axis)
+
+    def kinetic_energy(self, convention: str = "full") -> np.ndarray:
+        """(6n modes, 6n DOF) percent: ``"full"`` (the default table) or ``"diagonal"`` (diagonal of M only)."""
+        if convention == "full":
+            return self.kinetic_energy_percent
+        return properties.kinetic_energy_percent(self.mass_matrix, self.modes.vectors, mass=convention)
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -124,4 +143,5 @@ def solve(system: EngineSystem, *, ratio: float = DEFAULT_STATIC_RATIO,
         crank_axis=crank,
         static=properties.StaticDeflection(ratio=float(ratio), x=bs.static[0], mounts=bs.static_mounts[0]),
         mount_forces=bs.mount_forces[0],
+        etra=properties.elastic_torque_roll_axis(k[:6, :6], crank),
     )

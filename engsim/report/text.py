@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from engsim.model.system import DOF_NAMES
+from engsim.analysis import properties
 from engsim.analysis.solution import Solution
 
 __all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes"]
@@ -34,7 +35,7 @@ def _l(a):
     return np.asarray(a, float).tolist()
 
 
-def to_dict(sol: Solution, *, normalization: str = "largest") -> dict:
+def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full") -> dict:
     """A JSON-ready dict of every result (SI: m, rad, Hz, N, kg).
 
     Mode-indexed lists are "one entry per mode" (the transpose of the
@@ -62,12 +63,18 @@ def to_dict(sol: Solution, *, normalization: str = "largest") -> dict:
         "viscous_damping_matrix": _l(sol.viscous_matrix),
         "structural_damping_matrix": _l(sol.structural_matrix),
         "kinetic_energy_percent": _l(sol.kinetic_energy_percent),
+        "kinetic_energy_percent_diagonal": _l(sol.kinetic_energy("diagonal")),
+        "ke_mass": ke_mass,
         "dominant_dof": [{"dof": d, "percent": p} for d, p in dom],
         "static_deflection": {"ratio": sol.static.ratio, "cg": _l(sol.static.cg),
                               "mounts": _l(sol.static.mounts)},
         "elastic_center": {"point": _l(sol.elastic.point), "axes": _l(sol.elastic.axes)},
         "torque_roll_axis": {"direction": _l(sol.torque_axis), "torque_axis": _l(sol.crank_axis),
-                             "through": "C.G."},
+                             "through": "C.G.", "frame": _l(sol.torque_axis_frame)},
+        "elastic_torque_roll_axis": {"direction": _l(sol.etra.direction), "point": _l(s.body.cg_array + sol.etra.point),
+                                     "point_from_cg": _l(sol.etra.point), "cg_distance_m": sol.etra.cg_distance},
+        "tra_etra_angle_deg": sol.tra_etra_angle_deg,
+        "tra_etra_projected_angles_deg": properties.projected_angles_deg(sol.torque_axis, sol.etra.direction),
         "mount_forces": _l(sol.mount_forces),
         "dof_names": list(s.dof_names),
         "bodies": [{"name": b.name, "mass_kg": b.mass, "cg_m": _l(b.cg), "static_deflection": _l(x)}
@@ -82,7 +89,7 @@ def _row(vals, fmt, width):
     return "".join(f"{v:>{width}{fmt}}" for v in vals)
 
 
-def format_text(sol: Solution, *, normalization: str = "largest") -> str:
+def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full") -> str:
     """ENGSIM-style text report (tables like thesis Appendix A, with units)."""
     s, b = sol.system, sol.system.body
     multi = s.n_bodies > 1
@@ -130,6 +137,12 @@ def format_text(sol: Solution, *, normalization: str = "largest") -> str:
     o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
     o += ["", f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
           _row(sol.torque_axis, ".4f", 10), "",
+          f" ELASTIC TORQUE ROLL AXIS (STATIC ROTATION UNDER THE TORQUE; POINT NEAREST THE C.G., FROM THE C.G.)",
+          "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + "   POINT (M)" + _row(sol.etra.point, ".4f", 10),
+          f"   ANGLE TO THE TORQUE ROLL AXIS {sol.tra_etra_angle_deg:.2f} DEG   "
+          + "   ".join(f"{k.upper()} {'-' if v is None else f'{v:.2f}'}"
+                       for k, v in properties.projected_angles_deg(sol.torque_axis, sol.etra.direction).items())
+          + f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance:.4f} M", "",
           f" STATIC DEFLECTIONS ARE ... (METERS, RADIANS)  (DYNAMIC/STATIC STIFFNESS = {sol.static.ratio:g})",
           f"{'':14}" + _row(DOF_NAMES, "", 10)]
     if multi:
@@ -144,10 +157,14 @@ def format_text(sol: Solution, *, normalization: str = "largest") -> str:
           f"{'':{11 if multi else 8}}" + _row([f"MODE {i + 1}" for i in range(nd)], "", 10)]
     o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10) for i, r in enumerate(shapes)]
     o += ["", " NATURAL FREQUENCIES (CYCLES/SEC)", f"{'':8}" + _row(sol.frequencies_hz, ".2f", 10),
-          "", " KINETIC ENERGY DISTRIBUTION (PERCENT OF EACH MODE'S KINETIC ENERGY)",
+          "", " KINETIC ENERGY DISTRIBUTION (PERCENT OF EACH MODE'S KINETIC ENERGY"
+          + ("; DIAGONAL OF THE MASS MATRIX ONLY)" if ke_mass == "diagonal" else ")"),
           f"{'MODE':>5}{'HZ':>8}" + _row(short, "", 9 if not multi else 11) + ("   DOMINANT" if not multi else f"   {'DOMINANT':22}")
           + ("".join(f"{bb.name[:8].upper():>9}" for bb in s.all_bodies) if multi else "")]
-    for i, (row, (d, p)) in enumerate(zip(sol.kinetic_energy_percent, sol.dominant_dof)):
+    ke = sol.kinetic_energy(ke_mass)
+    names = DOF_NAMES if not multi else s.dof_names
+    doms = [(names[int(np.argmax(r))], float(np.max(r))) for r in ke]
+    for i, (row, (d, p)) in enumerate(zip(ke, doms)):
         dom = f"{d} {p:.1f}%"
         line = (f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9 if not multi else 11)
                 + (f"   {dom}" if not multi else f"   {dom:22}"))
