@@ -105,10 +105,11 @@ def _key(content: bytes, options: dict, digest: bytes | None = None) -> str:
 
 
 def _study_keys(study, options) -> list:
-    rows = study.arrays.content()
-    prefix = study.digest.encode()
-    od = _options_digest(options)
-    return [_key(prefix + row.tobytes(), options, od) for row in rows]
+    """Case i of a study: the study's digest (its file, base file and seed, which fix every case) and
+    the options, then i; 24 hex digits like a file case's key (no per-case hashing of 1e5 rows)."""
+    from engsim import __version__
+    h = hashlib.sha256(study.digest.encode() + _options_digest(options) + __version__.encode()).hexdigest()[:16]
+    return [f"{h}{i:08x}" for i in range(len(study))]
 
 
 def _dof_labels(layout) -> tuple:
@@ -413,8 +414,12 @@ class ResultsFile:
         """Append the JSON text ``line`` of ``rec`` as one whole line, flushed."""
         self.append_lines([rec], [line])
 
-    def append_lines(self, recs, lines):
-        """Append whole lines in one write, then flush (a chunk of finished cases)."""
+    def append_lines(self, recs, lines, *, keys=None):
+        """Append whole lines in one write, then flush (a chunk of finished cases).
+
+        ``recs`` are kept as the records of their keys; or give ``keys`` alone
+        (the vectorized path keeps its results in columns: the keys are marked done).
+        """
         with self._locked():
             try:
                 self._fh.write(("\n".join(lines) + "\n").encode())
@@ -422,8 +427,11 @@ class ResultsFile:
             except OSError as exc:
                 raise OSError(exc.errno, exc.strerror, str(self.path)) from None
             self._offset = self._fh.tell()
-        for rec in recs:
-            self.records[rec["key"]] = rec
+        if recs is not None:
+            for rec in recs:
+                self.records[rec["key"]] = rec
+        for key in keys or ():
+            self.records[key] = _DONE
 
     def refresh(self):
         """Read what other runs on the folder have appended."""
@@ -449,6 +457,10 @@ class ResultsFile:
         finally:
             self._fh.close()
             self._lock_fh.close()
+
+
+#: The record of a case whose results live in the vectorized columns of this run.
+_DONE = "done"
 
 
 def _alive(pid: int) -> bool:
@@ -513,7 +525,8 @@ class BatchSummary:
     targets: dict = field(default_factory=dict)
 
 
-def _analytic_study(study, keys, options, results, progress, t0, counters, csv_rows, *, count_skipped=True):
+def _analytic_study(study, keys, options, results, progress, t0, counters, chunks, *, count_skipped=True):
+    """Solve a study's cases with the batched kernel, chunk by chunk; append their lines; keep their columns."""
     arrays = study.arrays
     todo = np.array([i for i, key in enumerate(keys) if not results.done(key)], dtype=int)
     if count_skipped:
@@ -523,6 +536,8 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, csv_r
     ratio = options["ratio"]
     head_opts = json.dumps(options, sort_keys=True)
     src = json.dumps(study.path)
+    names = np.array(_dof_labels(arrays.layout))
+    multi = arrays.layout.n_bodies > 1
     for start in range(0, len(todo), ANALYTIC_CHUNK):
         idx = todo[start:start + ANALYTIC_CHUNK]
         mine = set(results.claim(keys[i] for i in idx))  # another --resume run on the folder may have them
@@ -537,36 +552,37 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, csv_r
         freq, ke, static, ok = sol.frequencies_hz, sol.kinetic_energy_percent, sol.static, sol.ok
         dom = np.argmax(ke, axis=-1)
         dom_ke = np.take_along_axis(ke, dom[..., None], axis=-1)[..., 0]
-        multi = arrays.layout.n_bodies > 1
-        # records formatted directly (str of a float list is its JSON): ~5x faster than json.dumps
-        recs, lines = [], []
+        # lines formatted directly (str of a float list is its JSON): ~5x faster than json.dumps;
+        # each float becomes text once, for the JSON line and the CSV row
+        ckeys = [keys[i] for i in idx]
+        labels = [arrays.labels[i] for i in idx]
         freq_l, dke_l, st_l = freq.tolist(), dom_ke.tolist(), static[:, :6].tolist()
         full_l = static.tolist() if multi else None
-        dom_l = np.array(_dof_labels(arrays.layout))[dom].tolist()
-        for j, i in enumerate(idx):
-            head = f'{{"key": "{keys[i]}", "source": {src}, "label": {json.dumps(arrays.labels[i])}, "options": {head_opts}'
+        dom_l = names[dom].tolist()
+        nf = freq.shape[1]
+        lines, csv, errors = [], [], []
+        for j, (key, lab) in enumerate(zip(ckeys, labels)):
+            head = f'{{"key": "{key}", "source": {src}, "label": {json.dumps(lab)}, "options": {head_opts}'
             if ok[j]:
-                f, d, k_, st = freq_l[j], dom_l[j], dke_l[j], st_l[j]
-                fs, ks, sts = str(f), str(k_), str(st)  # each float to text once, for the JSON and the CSV
-                names = '["' + '", "'.join(d) + '"]'
+                fs, ks, sts = str(freq_l[j]), str(dke_l[j]), str(st_l[j])
+                d = dom_l[j]
                 extra = f', "static": {full_l[j]}' if multi else ""
-                line = (f'{head}, "frequencies_hz": {fs}, "dominant_dof": {names}, '
-                        f'"dominant_ke_percent": {ks}, "static_cg": {sts}{extra}, "status": "ok"}}')
-                csv_rows[keys[i]] = (len(f), ",".join((keys[i], _csv_field(study.path), _csv_field(arrays.labels[i]),
-                                                       "ok")), fs[1:-1].replace(" ", ""), ",".join(d),
-                                     ks[1:-1].replace(" ", ""), sts[1:-1].replace(" ", ""))
-                rec = {"key": keys[i], "source": study.path, "label": arrays.labels[i], "status": "ok",
-                       "frequencies_hz": f, "dominant_dof": d, "dominant_ke_percent": k_, "static_cg": st}
-                if multi:
-                    rec["static"] = full_l[j]
+                lines.append(f'{head}, "frequencies_hz": {fs}, "dominant_dof": ["' + '", "'.join(d) + '"], '
+                             f'"dominant_ke_percent": {ks}, "static_cg": {sts}{extra}, "status": "ok"}}')
+                csv.append((nf, fs[1:-1].replace(" ", ""), ",".join(d), ks[1:-1].replace(" ", ""),
+                            sts[1:-1].replace(" ", "")))
+                errors.append(None)
             else:
                 # the same text as solve()'s ModelError, so both paths reject alike
                 err = f"ModelError: mounts: {sol.error[j]}; {SINGULAR_HINT}"
-                line = f'{head}, "status": "failed", "error": {json.dumps(err)}}}'
-                rec = {"key": keys[i], "source": study.path, "label": arrays.labels[i], "status": "failed", "error": err}
-            recs.append(rec)
-            lines.append(line)
-        results.append_lines(recs, lines)
+                lines.append(f'{head}, "status": "failed", "error": {json.dumps(err)}}}')
+                csv.append(None)
+                errors.append(err)
+        results.append_lines(None, lines, keys=ckeys)
+        chunks.append({"keys": ckeys, "source": study.path, "labels": labels, "ok": ok.copy(),
+                       "freq": np.where(ok[:, None], freq, np.nan), "dom_ke": np.where(ok[:, None], dom_ke, np.nan),
+                       "static_cg": static[:, :6], "dom": [d if o else [] for d, o in zip(dom_l, ok.tolist())],
+                       "errors": errors, "csv": [c if c is None else c for c in csv]})
         counters["done"] += len(idx)
         if not count_skipped:
             counters["skipped"] -= len(idx)  # counted as skipped (claimed elsewhere) in the first pass
@@ -610,7 +626,7 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     counters = {"done": 0, "failed": 0, "skipped": 0, "total": total}
     own = executor is None
     study_keys = {id(s): _study_keys(s, options) for s in vectorized}
-    csv_rows = {}  # key -> CSV line already formatted by the vectorized path
+    chunks = []  # the vectorized studies' results, in columns
     import gc
     gc_enabled = gc.isenabled()
     gc.disable()  # 1e5 acyclic result records: the cyclic GC would rescan them again and again
@@ -630,7 +646,7 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
         first = state["first"]
         while True:  # passes: another --resume run may hold claims; wait for them, redo those of runs that died
             for s in vectorized:
-                _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters, csv_rows,
+                _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters, chunks,
                                 count_skipped=first)
             todo = [t for t in tasks if not results.done(t.key)]
             if first:
@@ -659,55 +675,117 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
         if own and executor is not None:
             executor.close()
     results.refresh()  # what other --resume runs on the folder appended
-    records = [results.records[k] for k in all_keys if k in results.records]
+    table = _Table.build(all_keys, results.records, chunks)
     targets = {}
     for s in studies:
         targets.update(s.targets)
-    stats, met = summarize(records, targets)
+    stats, met = summarize(table, targets)
     try:
-        _write_summaries(outdir, records, stats, met, csv_rows, results=results.digest())
+        _write_summaries(outdir, table, stats, met, results=results.digest())
     finally:
         results.close()
-    failed = sum(r["status"] != "ok" for r in records)
+    failed = int(len(table) - table.ok.sum())
     return BatchSummary(total=total, done=counters["done"], failed=failed, skipped=counters["skipped"],
                         seconds=time.perf_counter() - t0, stats=stats, targets=met)
 
 
-def _padded(records, name) -> np.ndarray:
-    """(cases, widest) float: a list field of every record, NaN-padded (systems of several sizes)."""
-    width = max(len(r[name]) for r in records)
-    out = np.full((len(records), width), np.nan)
-    for i, r in enumerate(records):
-        out[i, :len(r[name])] = r[name]
-    return out
+@dataclass
+class _Table:
+    """Results in columns, for the summaries: dict records (files, --verify cases, resumed lines)
+    and the vectorized studies' arrays side by side, in key order."""
+
+    keys: list
+    sources: list
+    labels: list
+    ok: np.ndarray          # (N,) bool
+    freq: np.ndarray        # (N, widest) float, NaN-padded
+    dom: list               # (N,) lists of DOF names (empty when failed)
+    dom_ke: np.ndarray      # (N, widest) float, NaN-padded
+    static_cg: np.ndarray   # (N, 6) float
+    verify: list            # (N,) dict or None
+    errors: list            # (N,) str or None
+    csv: list               # (N,) preformatted CSV body or None
+
+    @classmethod
+    def build(cls, keys, records, chunks):
+        """``records`` key -> dict; ``chunks``: the vectorized studies' column blocks."""
+        where = {}
+        for c in chunks:
+            for j, k in enumerate(c["keys"]):
+                where[k] = (c, j)
+        rows = [k for k in keys if k in where or isinstance(records.get(k), dict)]
+        n = len(rows)
+        widths = [len(records[k]["frequencies_hz"]) for k in rows if k not in where and records[k]["status"] == "ok"]
+        widths += [c["freq"].shape[1] for c in chunks]
+        width = max(widths + [6])
+        t = cls(keys=rows, sources=[None] * n, labels=[None] * n, ok=np.zeros(n, bool),
+                freq=np.full((n, width), np.nan), dom=[[]] * n, dom_ke=np.full((n, width), np.nan),
+                static_cg=np.full((n, 6), np.nan), verify=[None] * n, errors=[None] * n, csv=[None] * n)
+        vec_pos, vec_src = {}, {}
+        for i, k in enumerate(rows):
+            if k in where:
+                c, j = where[k]
+                vec_pos.setdefault(id(c), ([], []))
+                vec_pos[id(c)][0].append(i)
+                vec_pos[id(c)][1].append(j)
+                vec_src[id(c)] = c
+                continue
+            r = records[k]
+            t.sources[i], t.labels[i], t.ok[i] = r["source"], r["label"], r["status"] == "ok"
+            t.verify[i], t.errors[i] = r.get("verify"), r.get("error")
+            if t.ok[i]:
+                nf = len(r["frequencies_hz"])
+                t.freq[i, :nf] = r["frequencies_hz"]
+                t.dom_ke[i, :nf] = r["dominant_ke_percent"]
+                t.static_cg[i] = r["static_cg"]
+                t.dom[i] = r["dominant_dof"]
+        for cid, (pos, idx) in vec_pos.items():
+            c = vec_src[cid]
+            pos, idx = np.array(pos), np.array(idx)
+            nf = c["freq"].shape[1]
+            t.ok[pos] = c["ok"][idx]
+            t.freq[pos, :nf] = c["freq"][idx]
+            t.dom_ke[pos, :nf] = c["dom_ke"][idx]
+            t.static_cg[pos] = c["static_cg"][idx]
+            for p, j in zip(pos.tolist(), idx.tolist()):
+                t.sources[p] = c["source"]
+                t.labels[p] = c["labels"][j]
+                t.dom[p] = c["dom"][j]
+                t.errors[p] = c["errors"][j]
+                t.csv[p] = c["csv"][j]
+        return t
+
+    def __len__(self):
+        return len(self.keys)
 
 
-def summarize(records, targets) -> tuple:
+def summarize(table: _Table, targets) -> tuple:
     """Per-frequency statistics over the successful cases, and the share meeting ``targets``.
 
     With systems of several sizes in one batch, mode j's statistics are over
     the cases that have a mode j; a target counts every mode of each case.
     """
-    ok = [r for r in records if r["status"] == "ok"]
-    stats = {}
-    if ok:
-        f = _padded(ok, "frequencies_hz")
-        for j in range(f.shape[1]):
-            col = f[:, j][np.isfinite(f[:, j])]
-            stats[f"mode{j + 1}_hz"] = {"min": float(col.min()), "p5": float(np.percentile(col, 5)),
-                                        "median": float(np.median(col)), "p95": float(np.percentile(col, 95)),
-                                        "max": float(col.max())}
-    met = {}
-    if ok and "min_dominant_ke_percent" in targets:
+    stats, met = {}, {}
+    if not table.ok.any():
+        return stats, met
+    f = table.freq[table.ok]
+    for j in range(f.shape[1]):
+        col = f[:, j][np.isfinite(f[:, j])]
+        if not col.size:
+            continue
+        stats[f"mode{j + 1}_hz"] = {"min": float(col.min()), "p5": float(np.percentile(col, 5)),
+                                    "median": float(np.median(col)), "p95": float(np.percentile(col, 95)),
+                                    "max": float(col.max())}
+    if "min_dominant_ke_percent" in targets:
         lim = targets["min_dominant_ke_percent"]
-        ke = _padded(ok, "dominant_ke_percent")
+        ke = table.dom_ke[table.ok]
         hit = (ke >= lim) | np.isnan(ke)
         met["dominant_ke_ge_%g_percent" % lim] = {"all_modes": float(np.mean(np.all(hit, axis=1))),
                                                   "per_mode": [float(np.mean(ke[np.isfinite(ke[:, j]), j] >= lim))
-                                                               for j in range(ke.shape[1])]}
-    if ok and "frequency_band_hz" in targets:
+                                                               for j in range(ke.shape[1])
+                                                               if np.isfinite(ke[:, j]).any()]}
+    if "frequency_band_hz" in targets:
         lo, hi = targets["frequency_band_hz"]
-        f = _padded(ok, "frequencies_hz")
         inside = ((f >= lo) & (f <= hi)) | np.isnan(f)
         met[f"frequencies_in_{lo:g}_{hi:g}_hz"] = float(np.mean(np.all(inside, axis=1)))
     return stats, met
@@ -727,7 +805,7 @@ def _numbers(values) -> str:
 SUMMARY_FILES = ("summary.csv", "summary.parquet", "summary.json")
 
 
-def _write_summaries(outdir, records, stats, met, csv_rows=None, results=None):
+def _write_summaries(outdir, table: _Table, stats, met, results=None):
     from engsim.io._atomic import write_text_atomic
     outdir = Path(outdir)
     for name in SUMMARY_FILES:  # never leave a previous run's summary beside these results
@@ -735,79 +813,75 @@ def _write_summaries(outdir, records, stats, met, csv_rows=None, results=None):
             (outdir / name).unlink()
         except FileNotFoundError:
             pass
-    csv_rows = csv_rows or {}
-    # as many mode columns as the largest system has DOF (6 per body); shorter rows are padded
-    nm = max([len(r["frequencies_hz"]) for r in records if r["status"] == "ok"] + [6])
+    nm = table.freq.shape[1]  # as many mode columns as the largest system has DOF; shorter rows padded
     cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, nm + 1)]
             + [f"mode{j}_dominant" for j in range(1, nm + 1)]
             + [f"mode{j}_dominant_ke_percent" for j in range(1, nm + 1)]
             + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
     lines = [",".join(cols)]
-    for r in records:
-        ok = r["status"] == "ok"
-        cached = csv_rows.get(r["key"])
-        if cached is not None:
-            n, head, fs, d, ks, sts = cached
+    failed_body = "," * (3 * nm + 5)
+    src_cache = {}
+    for i, key in enumerate(table.keys):
+        src = table.sources[i]
+        if src not in src_cache:
+            src_cache[src] = _csv_field(src)
+        lab = table.labels[i]
+        lab = _csv_field(lab) if ('"' in lab or "," in lab or "\n" in lab or "\r" in lab) else lab
+        status = "ok" if table.ok[i] else "failed"
+        pre = table.csv[i]
+        if pre is not None:
+            n, fs, d, ks, sts = pre
             pad = "," * (nm - n)
-            lines.append(f"{head},{fs}{pad},{d}{pad},{ks}{pad},{sts},,,")
+            lines.append(f"{key},{src_cache[src]},{lab},{status},{fs}{pad},{d}{pad},{ks}{pad},{sts},,,")
             continue
-        v = r.get("verify") or {}
-        head = ",".join((r["key"], _csv_field(r["source"]), _csv_field(r["label"]), r["status"]))
-        if ok:
-            pad = "," * (nm - len(r["frequencies_hz"]))
-            body = ",".join((_numbers(r["frequencies_hz"]) + pad, ",".join(r["dominant_dof"]) + pad,
-                             _numbers(r["dominant_ke_percent"]) + pad, _numbers(r["static_cg"])))
+        v = table.verify[i] or {}
+        if table.ok[i]:
+            n = int(np.isfinite(table.freq[i]).sum())
+            pad = "," * (nm - n)
+            body = ",".join((_numbers(table.freq[i, :n].tolist()) + pad, ",".join(table.dom[i]) + pad,
+                             _numbers(table.dom_ke[i, :n].tolist()) + pad, _numbers(table.static_cg[i].tolist())))
         else:
-            body = "," * (3 * nm + 5)
+            body = failed_body
         tail = ",".join((_csv_field(v.get("passed", "")), _csv_field(v.get("max_rel_error", "")),
-                         _csv_field(r.get("error", ""))))
-        lines.append(f"{head},{body},{tail}")
+                         _csv_field(table.errors[i] or "")))
+        lines.append(f"{key},{src_cache[src]},{lab},{status},{body},{tail}")
     csv_text = "\n".join(lines) + "\n"
     write_text_atomic(outdir / "summary.csv", csv_text)
-    summary = {"cases": len(records), "failed": sum(r["status"] != "ok" for r in records), "frequency_stats": stats,
+    summary = {"cases": len(table), "failed": int(len(table) - table.ok.sum()), "frequency_stats": stats,
                "targets": met}
     digests = {"summary.csv": hashlib.sha256(csv_text.encode()).hexdigest()}
-    nm_parquet = _write_parquet(outdir, records, nm, cols)
-    if nm_parquet:
-        digests["summary.parquet"] = nm_parquet
+    pq_digest = _write_parquet(outdir, table, cols)
+    if pq_digest:
+        digests["summary.parquet"] = pq_digest
     if results is not None:
         summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]}, "files": digests}
     write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=1) + "\n")
 
 
-def _write_parquet(outdir, records, nm, cols):
-    """summary.parquet when pyarrow is installed; returns its sha256 (or None)."""
+def _write_parquet(outdir, table: _Table, cols):
+    """summary.parquet (the CSV's columns, typed) when pyarrow is installed; returns its sha256 (or None)."""
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
-        return
-    n = len(records)
-    ok = np.array([r["status"] == "ok" for r in records], dtype=bool)
-
-    def numeric(name):
-        width = nm if name != "static_cg" else 6
-        out = np.full((n, width), np.nan)
-        for i, r in enumerate(records):
-            if r["status"] == "ok":
-                out[i, :len(r[name])] = r[name]
-        return out
-
-    cols_data = {c: [r[c] for r in records] for c in ("key", "source", "label", "status")}
-    for quantity, prefix in (("frequencies_hz", "f{}_hz"), ("dominant_ke_percent", "mode{}_dominant_ke_percent"),
-                             ("static_cg", None)):
-        arr = numeric(quantity)
-        for j in range(arr.shape[1]):
-            name = prefix.format(j + 1) if prefix else f"static_{DOF_NAMES[j].lower()}"
-            cols_data[name] = arr[:, j]
+        return None
+    nm = table.freq.shape[1]
+    data = {"key": table.keys, "source": table.sources, "label": table.labels,
+            "status": ["ok" if o else "failed" for o in table.ok.tolist()]}
     for j in range(nm):
-        cols_data[f"mode{j + 1}_dominant"] = [r["dominant_dof"][j] if r["status"] == "ok" and j < len(r["dominant_dof"])
-                                              else None for r in records]
-    cols_data["verify_passed"] = [(r.get("verify") or {}).get("passed") for r in records]
-    cols_data["verify_max_rel_error"] = [(r.get("verify") or {}).get("max_rel_error") for r in records]
-    cols_data["error"] = [r.get("error") for r in records]
-    table = pa.table({c: cols_data[c] for c in cols})
+        data[f"f{j + 1}_hz"] = table.freq[:, j]
+    for j in range(nm):
+        data[f"mode{j + 1}_dominant"] = [d[j] if j < len(d) else None for d in table.dom]
+    for j in range(nm):
+        data[f"mode{j + 1}_dominant_ke_percent"] = table.dom_ke[:, j]
+    for j, d in enumerate(DOF_NAMES):
+        data[f"static_{d.lower()}"] = table.static_cg[:, j]
+    data["verify_passed"] = [(v or {}).get("passed") for v in table.verify]
+    data["verify_max_rel_error"] = [(v or {}).get("max_rel_error") for v in table.verify]
+    data["error"] = table.errors
+    tbl = pa.table({c: data[c] for c in cols})
     from engsim.io._atomic import atomic_path
     with atomic_path(Path(outdir) / "summary.parquet") as tmp:
-        pq.write_table(table, tmp)
+        pq.write_table(tbl, tmp)
     return hashlib.sha256((Path(outdir) / "summary.parquet").read_bytes()).hexdigest()
+
