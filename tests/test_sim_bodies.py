@@ -292,7 +292,9 @@ RK4_MATCH = 2e-6
 
 @pytest.fixture(scope="module")
 def two_verified(two):
-    return verify(two)
+    # fixed 2 s runs (the runs are otherwise sized for the 1e-3 tolerance, their fits bounded at 1e-4): the
+    # fits then resolve RK4's own frequency error to RK4_MATCH
+    return verify(two, duration=2.0)
 
 
 def test_verify_passes_for_two_bodies(two, two_verified):
@@ -365,24 +367,25 @@ def test_verify_reports_progress(monkeypatch):
     s = engsim.read_input(engsim.example_path("v6-diesel"))
     r = verify(s, progress=lambda done, total, stage: calls.append((done, total, stage)))
     assert r.passed
-    assert [c[0] for c in calls] == list(range(5)) and calls[-1] == (4, 4, "done")
-    assert calls[0][2] == "linearized model"
+    # linearized model, the runs of each of the 6 modes, the blind run and statics, the fits, done
+    assert [c[0] for c in calls] == list(range(10)) and calls[-1] == (9, 9, "done")
+    assert calls[0][2] == "linearized model" and calls[1][2] == "mode 1 of 6: free vibration, sweep and damping runs"
+    assert calls[7][2] == "blind run and statics" and calls[8][2] == "fits"
 
 
 def test_cradle_example_verifies():
     from engsim.testing import assert_cross_validated
     r = assert_cross_validated(engsim.example_path("v6-diesel-cradle"))  # a path, as users call it
     assert len(r.modes) == 12 and r.static.bodies[1].name == "cradle"
-    for m in r.modes:
-        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= RK4_MATCH, m
+    for m in r.modes:  # the runs are sized so that the fits' error is within MEASUREMENT_SHARE of rtol
+        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= verify_mod.MEASUREMENT_SHARE * 1e-3, m
     assert max(b.translation_rel_error for b in r.static.bodies) <= STATIC_RTOL
 
 
-@pytest.mark.slow
 def test_verify_passes_for_three_bodies():
     """18 DOF, and a mount whose base (the engine) comes before the body it carries (the bracket)."""
     r = verify(three_body_system())
     assert r.passed, r.failures
     assert len(r.modes) == 18 and [b.name for b in r.static.bodies] == ["engine", "cradle", "bracket"]
-    for m in r.modes:
-        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= RK4_MATCH, m
+    for m in r.modes:  # RK4's own error, within what the runs are sized to resolve at rtol = 1e-3
+        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= verify_mod.MEASUREMENT_SHARE * 1e-3, m

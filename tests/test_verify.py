@@ -128,14 +128,18 @@ def test_verify_cli_pass_fail_and_json(capsys):
     assert {"static", "damping"} <= set(d)
 
 
-def test_verify_cli_cradle_example_json_and_progress(capsys):
-    """The two-body example passes on the tendon backend; a run over 2 s reports its stages on stderr."""
+def test_verify_cli_cradle_example_json_and_progress(capsys, monkeypatch):
+    """The two-body example passes on the tendon backend; a long run reports its stages on stderr."""
+    from engsim import cli
+    monkeypatch.setattr(cli._Progress, "DELAY_S", 0.0)  # it now takes less than the 2 s a run stays quiet for
     assert main(["verify", "--example", "v6-diesel-cradle", "--json"]) == 0
     out, err = capsys.readouterr()
     d = json.loads(out)
     assert d["passed"] and len(d["modes"]) == 12 and d["body_names"] == ["engine", "cradle"]
     assert d["dof_names"][:2] == ["engine.X", "engine.Y"] and set(d["static"]["bodies"]) == {"engine", "cradle"}
-    assert "verify: " in err and "damping" in err  # one line per stage (stderr is not a terminal here)
+    lines = err.splitlines()  # one line per stage (stderr is not a terminal here)
+    assert lines[0].startswith("verify: 0/15 linearized model") and lines[-1].startswith("verify: 15/15 done")
+    assert "verify: 12/15 mode 12 of 12: free vibration, sweep and damping runs" in err and "blind run and statics" in err
 
 
 def test_verify_cli_too_large_timestep_is_reported(capsys):

@@ -55,11 +55,32 @@ from engsim.model.system import GROUND, EngineSystem
 
 __all__ = ["Point", "Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse",
            "frequency_response", "frequency_grid", "damped_modes", "IdleShake", "idle_shake",
-           "firing_frequency_hz", "ISOLATION_RATIO", "DAMPING_MODELS"]
+           "firing_frequency_hz", "DampedModes", "response_bytes", "check_response_size", "ISOLATION_RATIO",
+           "DAMPING_MODELS", "MAX_FREQUENCY_HZ", "MAX_RESPONSE_BYTES", "AXIS_LENGTH_RANGE", "MAX_RPM",
+           "MAX_CYLINDERS", "MAX_HARMONICS", "MAX_TORQUE_AMPLITUDE"]
 
 #: Classic isolation rule: transmissibility < 1 only above sqrt(2) times a natural frequency.
 ISOLATION_RATIO = float(np.sqrt(2.0))
 DAMPING_MODELS = ("both", "viscous", "structural", "none")
+#: Highest frequency a response may be asked at, Hz: three orders of magnitude
+#: above the rigid-body modes of any body on rubber mounts (they lie below
+#: about 1 kHz), and far below where omega^2 M would leave double precision.
+MAX_FREQUENCY_HZ = 1e6
+#: Largest forced response one request may allocate, bytes (the complex
+#: dynamic stiffness, responses and mount forces of every frequency):
+#: 2 GiB, a quarter of the smallest machine engsim runs on.
+MAX_RESPONSE_BYTES = 2 * 1024 ** 3
+#: Length of an ``a,b,c`` direction before it is normalized: below 1e-100 or
+#: above 1e100 its squared length under- or overflows double precision
+#: (1e-200 squared is 0), so such a direction is refused, not guessed.
+AXIS_LENGTH_RANGE = (1e-100, 1e100)
+#: Idle-shake request ranges: engine speed (rpm; no piston engine turns
+#: 100,000 rpm), cylinders, harmonics of the firing frequency, and the torque
+#: amplitude (N*m; 1e9 N*m is a thousand times a ship's diesel).
+MAX_RPM = 1e5
+MAX_CYLINDERS = 64
+MAX_HARMONICS = 100
+MAX_TORQUE_AMPLITUDE = 1e9
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 _CG = ("cg", "c.g.")
 
@@ -75,7 +96,13 @@ def parse_axis(text: str, what: str = "axis") -> np.ndarray:
         v = np.zeros(0)
     if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.any(v):
         raise OptionError(f"{what}: expected x, y, z or three numbers 'a,b,c' (not all zero), got {text!r}")
-    return v / np.linalg.norm(v)
+    big = float(np.abs(v).max())
+    length = big * float(np.linalg.norm(v / big))  # scaled: no under- or overflow on the way
+    lo, hi = AXIS_LENGTH_RANGE
+    if not lo <= length <= hi:
+        raise OptionError(f"{what}: the direction 'a,b,c' must have a length in {lo:g}..{hi:g} (it is normalized), "
+                          f"got {length:.3g}; give e.g. 1,0,0")
+    return v / big / np.linalg.norm(v / big)
 
 
 class Point(NamedTuple):
@@ -217,23 +244,41 @@ def parse_excitation(text: str, system: EngineSystem) -> Excitation:
     return Excitation(gen, f"unit force along {axis} at {p.label}" + (f" on {p.body}" if several else ""), p.body)
 
 
-def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | None = None) -> np.ndarray:
-    """Evaluation frequencies (Hz): ``fmin..fmax`` with step ``df`` or ``n`` points."""
+def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | None = None,
+                   system: EngineSystem | None = None, n_points: int = 0) -> np.ndarray:
+    """Evaluation frequencies (Hz): ``fmin..fmax`` with step ``df`` or ``n`` points.
+
+    With ``system`` (and the number of response points), the count is limited
+    so that the response fits in :data:`MAX_RESPONSE_BYTES`
+    (:func:`response_bytes`); without it, to 10 million frequencies.
+    Errors name the CLI options (``--fmin``, ``--fmax``, ``--df``, ``--n``).
+    """
+    if system is not None:
+        per = response_bytes(system, 1, n_points)
+        max_count = max(2, MAX_RESPONSE_BYTES // per)
+        limit_why = (f"{per} bytes each for this model: {MAX_RESPONSE_BYTES / 1024 ** 3:g} GiB of response "
+                     "at most, MAX_RESPONSE_BYTES")
+    else:
+        max_count, limit_why = 10_000_000, "the frequency grid's own limit"
     for name, v in (("fmin", fmin), ("fmax", fmax)):
-        if not (np.isfinite(v) and v >= 0):
-            raise OptionError(f"{name} must be a finite frequency >= 0 Hz, got {v!r}")
+        if not (np.isfinite(v) and 0 <= v <= MAX_FREQUENCY_HZ):
+            raise OptionError(f"--{name} must be a frequency in 0..{MAX_FREQUENCY_HZ:g} Hz, got {v!r}")
     if fmin >= fmax:
         raise OptionError(f"fmin ({fmin:g} Hz) must be below fmax ({fmax:g} Hz)")
     if df is not None:
         if not (np.isfinite(df) and df > 0):
-            raise OptionError(f"frequency resolution must be positive, got {df!r}")
-        count = int(np.floor((fmax - fmin) / df + 1e-9)) + 1
-        if count > 10_000_000:
-            raise OptionError(f"{count} frequencies requested; use a coarser resolution")
-        return fmin + df * np.arange(count)
+            raise OptionError(f"--df: the frequency resolution must be positive, got {df!r}")
+        count = np.floor((fmax - fmin) / df + 1e-9) + 1
+        if count > max_count:
+            raise OptionError(f"--df {df:g}: {count:.4g} frequencies from {fmin:g} to {fmax:g} Hz, more than the "
+                              f"limit of {max_count} ({limit_why}); use --df {(fmax - fmin) / (max_count - 1):.3g} "
+                              "or coarser")
+        return fmin + df * np.arange(int(count))
     n = 500 if n is None else n
     if not (isinstance(n, (int, np.integer)) and n >= 2):
-        raise OptionError(f"number of frequencies must be an integer >= 2, got {n!r}")
+        raise OptionError(f"--n: the number of frequencies must be an integer >= 2, got {n!r}")
+    if n > max_count:
+        raise OptionError(f"--n {n}: more than the limit of {max_count} frequencies ({limit_why})")
     return np.linspace(fmin, fmax, int(n))
 
 
@@ -248,10 +293,52 @@ def _matrices(system, damping):
     return m, c, k, d
 
 
-def damped_modes(system: EngineSystem, damping: str = "both") -> linear.ComplexModes:
-    """The 6n complex modes with the damping of ``damping`` (one of :data:`DAMPING_MODELS`)."""
+@dataclass(frozen=True)
+class DampedModes(linear.ComplexModes):
+    """The damped modes of :func:`damped_modes`: the oscillatory ones
+    (``eigenvalues`` (n_osc,) with positive imaginary part, ascending by it,
+    ``vectors`` (6n, n_osc), as :class:`~engsim.analysis.linear.ComplexModes`)
+    and the overdamped ones, which do not oscillate: their real eigenvalues'
+    decay rates ``overdamped_rates`` (2 per overdamped mode, 1/s, ascending).
+    """
+
+    overdamped_rates: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def n_overdamped(self) -> int:
+        return len(self.overdamped_rates) // 2
+
+
+def damped_modes(system: EngineSystem, damping: str = "both") -> DampedModes:
+    """The 6n damped modes with the damping of ``damping`` (one of :data:`DAMPING_MODELS`).
+
+    A mode is overdamped when the viscous problem (M, C, K) gives it two real
+    eigenvalues instead of a complex pair (structural damping, a
+    frequency-domain loss, has no decay of its own in time).  Overdamped modes
+    are a valid model (very soft, heavily damped mounts): they are returned
+    apart, as decay rates, and ``engsim verify`` names them when it cannot fit
+    an oscillation's decay to them.
+    """
     m, c, k, d = _matrices(system, damping)
-    return linear.complex_modes(m, c, k, d)
+    n = len(m)
+    lam_v = scipy.linalg.eigvals(np.block([[np.zeros((n, n)), np.eye(n)],
+                                           [-np.linalg.solve(m, k), -np.linalg.solve(m, c)]]))
+    n_osc = int(np.sum(lam_v.imag > 0))
+    if n_osc == n:
+        cm = linear.complex_modes(m, c, k, d)
+        return DampedModes(eigenvalues=cm.eigenvalues, vectors=cm.vectors)
+    rates = np.sort(-lam_v[lam_v.imag == 0].real)
+    kc = k.astype(complex) + 1j * d / np.pi
+    zn = np.zeros((n, n))
+    lam, vec = scipy.linalg.eig(-np.block([[-m, zn], [zn, kc]]), np.block([[zn, m], [m, c]]))
+    up = np.where(lam.imag > 0)[0]
+    # the n_osc most oscillatory roots (largest imag / |lambda|); the overdamped
+    # modes' real roots only pick up small imaginary parts from structural damping
+    keep = up[np.argsort(-lam.imag[up] / np.abs(lam[up]))][:n_osc]
+    keep = keep[np.argsort(lam.imag[keep])]
+    x = vec[n:, keep]
+    lead = x[np.argmax(np.abs(x), axis=0), np.arange(len(keep))] if len(keep) else np.ones(0)
+    return DampedModes(eigenvalues=lam[keep], vectors=x / lead, overdamped_rates=rates)
 
 
 def _mount_dynamic_stiffness(system, omega, damping):
@@ -423,6 +510,26 @@ def _points(system, points):
     return np.array(offs).reshape(-1, 3), np.array(idx, int), labels, tuple(system.body_names[i] for i in idx)
 
 
+def response_bytes(system: EngineSystem, n_frequencies: int, n_points: int = 0) -> int:
+    """Bytes a :func:`frequency_response` of ``n_frequencies`` allocates at its peak (complex128):
+    the dynamic stiffness matrices (6n x 6n) and the right-hand sides of the
+    solve, the responses of the C.G.s and points, and the mounts' dynamic
+    stiffness (3 x 3), relative motion and forces."""
+    nd, nm = system.n_dof, system.n_mounts
+    per = nd * nd + 3 * nd + 3 * n_points + nm * (9 + 3 + 3) + 3
+    return int(16 * per * max(int(n_frequencies), 0))
+
+
+def check_response_size(system: EngineSystem, n_frequencies: int, n_points: int = 0, what: str = "frequencies"):
+    """OptionError when a response would allocate more than :data:`MAX_RESPONSE_BYTES`."""
+    need = response_bytes(system, n_frequencies, n_points)
+    if need > MAX_RESPONSE_BYTES:
+        per = response_bytes(system, 1, n_points)
+        raise OptionError(f"{what}: the response at {n_frequencies} frequencies would need {need / 1024 ** 3:.3g} GiB, "
+                          f"more than the limit of {MAX_RESPONSE_BYTES / 1024 ** 3:g} GiB (MAX_RESPONSE_BYTES): at "
+                          f"most {MAX_RESPONSE_BYTES // per} frequencies for this model")
+
+
 def frequency_response(system: EngineSystem, excitation: Excitation, frequencies_hz, *, points=(),
                        method: str = "direct", damping: str = "both") -> FrequencyResponse:
     """Harmonic response to a unit ``excitation`` at ``frequencies_hz``.
@@ -445,13 +552,15 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
         freqs = np.asarray(frequencies_hz, float)
     except (TypeError, ValueError):
         freqs = np.zeros(0)
-    if freqs.ndim != 1 or freqs.size == 0 or not np.all(np.isfinite(freqs)) or np.any(freqs < 0):
-        raise OptionError("frequencies must be a non-empty list of finite values >= 0 Hz")
+    if (freqs.ndim != 1 or freqs.size == 0 or not np.all(np.isfinite(freqs)) or np.any(freqs < 0)
+            or np.any(freqs > MAX_FREQUENCY_HZ)):
+        raise OptionError(f"frequencies must be a non-empty list of values in 0..{MAX_FREQUENCY_HZ:g} Hz")
     if method not in ("direct", "modal"):
         raise OptionError(f"method must be 'direct' or 'modal', got {method!r}")
     m, c, k, d = _matrices(system, damping)
     load = excitation.on(system)
     offs, idx, labels, pbodies = _points(system, points)
+    check_response_size(system, freqs.size, len(offs))
     omega = 2 * np.pi * freqs
     x = (_direct if method == "direct" else _modal)(m, c, k, d, load, omega)
     if len(offs):
@@ -462,6 +571,10 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
     u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x)
     forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_rel)
     on_ground = np.array([mt.base == GROUND for mt in system.mounts])
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces)) and np.all(np.isfinite(pts))):
+        raise ModelError("the forced response overflowed double precision (a non-finite value) for this model and "
+                         "these frequencies", field="mounts",
+                         hint="check the model's magnitudes (rates, masses) and the frequency range")
     return FrequencyResponse(frequencies_hz=freqs, cg=x, points=pts, point_labels=labels, mount_forces=forces,
                              excitation=excitation, method=method, ground_force=forces[:, on_ground].sum(axis=1),
                              body_names=tuple(system.body_names), dof_names=tuple(system.dof_names),
@@ -473,10 +586,11 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
 
 def firing_frequency_hz(rpm: float, cylinders: int) -> float:
     """Four-stroke firing frequency: ``rpm / 60 * cylinders / 2``."""
-    if not (isinstance(rpm, (int, float, np.integer, np.floating)) and np.isfinite(rpm) and rpm > 0):
-        raise OptionError(f"rpm must be positive, got {rpm!r}")
-    if not (isinstance(cylinders, (int, np.integer)) and cylinders >= 1):
-        raise OptionError(f"cylinders must be a positive integer, got {cylinders!r}")
+    if not (isinstance(rpm, (int, float, np.integer, np.floating)) and np.isfinite(rpm) and 0 < rpm <= MAX_RPM):
+        raise OptionError(f"--idle-rpm must be in (0, {MAX_RPM:g}] rpm, got {rpm!r}")
+    if not (isinstance(cylinders, (int, np.integer)) and not isinstance(cylinders, bool)
+            and 1 <= cylinders <= MAX_CYLINDERS):
+        raise OptionError(f"--cylinders must be an integer in 1..{MAX_CYLINDERS}, got {cylinders!r}")
     return rpm / 60.0 * cylinders / 2.0
 
 
@@ -528,18 +642,24 @@ def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, h
     The isolation margin compares the firing frequency with all 6n natural frequencies.
     """
     f1 = firing_frequency_hz(rpm, cylinders)
-    if not (isinstance(harmonics, (int, np.integer)) and harmonics >= 1):
-        raise OptionError(f"harmonics must be a positive integer, got {harmonics!r}")
+    if not (isinstance(harmonics, (int, np.integer)) and not isinstance(harmonics, bool)
+            and 1 <= harmonics <= MAX_HARMONICS):
+        raise OptionError(f"--harmonics must be an integer in 1..{MAX_HARMONICS}, got {harmonics!r}")
     try:
         amps = np.asarray(amplitude, float)
     except (TypeError, ValueError):
         amps = np.full(0, np.nan)
     if amps.ndim == 0:
         amps = np.full(harmonics, float(amps))
-    if amps.shape != (harmonics,) or not np.all(np.isfinite(amps)) or np.any(amps < 0):
-        raise OptionError(f"amplitude must be one value >= 0 or {harmonics} values, got {amplitude!r}")
+    if (amps.shape != (harmonics,) or not np.all(np.isfinite(amps)) or np.any(amps < 0)
+            or np.any(amps > MAX_TORQUE_AMPLITUDE)):
+        raise OptionError(f"--torque-amplitude must be one value or {harmonics} values (one per harmonic) in "
+                          f"0..{MAX_TORQUE_AMPLITUDE:g} N*m, got {amplitude!r}")
     exc = parse_excitation(f"torque:{axis}", system)
     hz = f1 * np.arange(1, harmonics + 1)
+    if hz[-1] > MAX_FREQUENCY_HZ:
+        raise OptionError(f"--idle-rpm {rpm:g} with {cylinders} cylinders and {harmonics} harmonics reaches "
+                          f"{hz[-1]:.4g} Hz, above the limit of {MAX_FREQUENCY_HZ:g} Hz (MAX_FREQUENCY_HZ)")
     resp = frequency_response(system, exc, hz, damping=damping)
     nat = linear.modes(linear.mass_matrix(system), linear.stiffness_matrix(system),
                        dof_names=system.dof_names).frequencies_hz

@@ -33,8 +33,16 @@ def _split(cg, n_bodies):
 
 
 def _modes_dict(cm: ComplexModes) -> dict:
-    return {"damped_hz": cm.damped_frequencies_hz.tolist(), "natural_hz": cm.natural_frequencies_hz.tolist(),
-            "damping_ratio": cm.damping_ratios.tolist()}
+    """The oscillatory modes' lists; with overdamped modes (see
+    :class:`engsim.analysis.frf.DampedModes`) also ``overdamped`` (their
+    number) and ``overdamped_decay_rates`` (1/s, two real roots each)."""
+    out = {"damped_hz": cm.damped_frequencies_hz.tolist(), "natural_hz": cm.natural_frequencies_hz.tolist(),
+           "damping_ratio": cm.damping_ratios.tolist()}
+    rates = getattr(cm, "overdamped_rates", ())
+    if len(rates):
+        out["overdamped"] = len(rates) // 2
+        out["overdamped_decay_rates"] = [float(r) for r in rates]
+    return out
 
 
 def idle_to_dict(idle: IdleShake) -> dict:
@@ -128,6 +136,11 @@ def format_text(resp: FrequencyResponse, modes: ComplexModes | None = None, idle
         for i in range(nm):
             o.append(f"   mode {i + 1:<{w}}      {modes.natural_frequencies_hz[i]:10.3f}"
                      f"  {modes.damped_frequencies_hz[i]:10.3f}   {modes.damping_ratios[i]:12.4f}")
+        rates = getattr(modes, "overdamped_rates", ())
+        if len(rates):
+            o.append(f"   {'and ' if nm else ''}{len(rates) // 2} overdamped mode{'s' if len(rates) > 2 else ''} "
+                     "(no oscillation; the viscous damping gives real roots), decay rates "
+                     + ", ".join(f"{r:.4g}" for r in rates) + " 1/s")
     freqs = resp.frequencies_hz
     names = _dof_labels(resp)
     w = max(8, max(len(n) for n in names) + 2)

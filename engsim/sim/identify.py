@@ -36,31 +36,132 @@ def fft_peak(t, y) -> float:
 @dataclass(frozen=True)
 class SineFit:
     """Result of :func:`fit_damped_sine`: ``freq_hz`` (damped), ``decay`` (1/s),
-    ``amplitude``, ``residual`` (RMS of the fit error / RMS of the signal)."""
+    ``amplitude``, ``residual`` (RMS of the fit error / RMS of the signal),
+    ``cycles`` (the record's length in periods of ``freq_hz``) and the error
+    bounds ``freq_error_hz`` and ``decay_error`` (1/s).
+
+    The bounds are those of the linearized least-squares estimate: a
+    contamination ``e`` of the signal moves the parameters by
+    ``(J^T J)^-1 J^T e``, so parameter ``k`` moves by at most
+    ``|e| sqrt((J^T J)^-1_kk)`` (Cauchy-Schwarz), with ``J`` the Jacobian at
+    the solution and ``|e|`` taken as the norm of the fit residual.  For a
+    record of ``n`` cycles this is about ``sqrt(12) residual / (2 pi n)`` in
+    relative frequency.  (The part of a contamination that the model itself
+    can represent is invisible in the residual; for other modes' sinusoids
+    over a few cycles it is a small share.)
+    """
 
     freq_hz: float
     decay: float
     amplitude: float
     residual: float
+    cycles: float = float("nan")
+    freq_error_hz: float = float("nan")
+    decay_error: float = float("nan")
 
     @property
     def damping_ratio(self) -> float:
         w = 2 * np.pi * self.freq_hz
         return self.decay / np.hypot(self.decay, w)
 
+    @property
+    def freq_rel_error(self) -> float:
+        """Bound of the relative frequency error, ``freq_error_hz / freq_hz``."""
+        return self.freq_error_hz / self.freq_hz if self.freq_hz else float("inf")
 
-def fit_damped_sine(t, y, *, f0: float | None = None, damped: bool = True) -> SineFit:
+    @property
+    def damping_ratio_error(self) -> float:
+        """Bound of the damping-ratio error (the decay's bound over the natural angular frequency)."""
+        return self.decay_error / (float(np.hypot(self.decay, 2 * np.pi * self.freq_hz)) or 1.0)
+
+
+#: Gauss-Newton iterations of :func:`fit_damped_sine` before it falls back to
+#: scipy's trust-region solver (from a start within a few percent of the
+#: frequency it converges to round-off in 3 to 6).
+_GN_ITERATIONS = 25
+
+
+def _model(t, p, damped, harmonics=1):
+    """The fitted signal and its Jacobian; parameters ``(a, b, c, w[, s][, a2, b2, ...])``."""
+    a, b, c, w = p[:4]
+    s = p[4] if damped else 0.0
+    e = np.exp(-s * t) if damped else np.ones_like(t)
+    cw, sw = np.cos(w * t), np.sin(w * t)
+    fit = e * (a * cw + b * sw) + c
+    dw = e * t * (b * cw - a * sw)
+    cols = [e * cw, e * sw, np.ones_like(t), dw]
+    if damped:
+        cols.append(-t * e * (a * cw + b * sw))
+    hp = p[5 if damped else 4:]
+    for k in range(2, harmonics + 1):
+        ak, bk = hp[2 * (k - 2):2 * (k - 1)]
+        ck, sk = np.cos(k * w * t), np.sin(k * w * t)
+        fit = fit + ak * ck + bk * sk
+        dw += k * t * (bk * ck - ak * sk)
+        cols += [ck, sk]
+    cols[3] = dw
+    return fit, np.column_stack(cols)
+
+
+def _gauss_newton(t, y, w0, damped, harmonics=1):
+    """Gauss-Newton on all parameters; None when it does not converge."""
+    e = np.ones_like(t)
+    lin = np.column_stack([np.cos(w0 * t), np.sin(w0 * t), e])
+    coef, *_ = np.linalg.lstsq(lin, y, rcond=None)
+    p = np.concatenate([coef, [w0, 0.0] if damped else [w0], np.zeros(2 * (harmonics - 1))])
+    for _ in range(_GN_ITERATIONS):
+        fit, jac = _model(t, p, damped, harmonics)
+        step, *_ = np.linalg.lstsq(jac, y - fit, rcond=None)
+        if not np.all(np.isfinite(step)):
+            return None
+        p = p + step
+        if abs(step[3]) <= 1e-13 * abs(p[3]) and (not damped or abs(step[4]) <= 1e-13 * abs(p[3])):
+            return p
+    return None
+
+
+def fit_damped_sine(t, y, *, f0: float | None = None, damped: bool = True, harmonics: int = 1) -> SineFit:
     """Fit ``y = e^{-s t} (a cos 2 pi f t + b sin 2 pi f t) + c``.
 
     ``f0`` is the starting frequency (default: :func:`fft_peak`); with
-    ``damped=False`` the decay ``s`` is fixed at 0.
+    ``damped=False`` the decay ``s`` is fixed at 0.  ``harmonics`` > 1 (only
+    with ``damped=False``) adds ``a_k cos 2 pi k f t + b_k sin 2 pi k f t``
+    for k = 2 .. harmonics: the periodic motion of a nonlinear oscillator,
+    whose harmonics would otherwise bias a short record's frequency.
+    Gauss-Newton on all parameters (analytic Jacobian), with scipy's
+    trust-region least squares as the fallback; the result carries its
+    error bounds (:class:`SineFit`).
     """
+    if not (isinstance(harmonics, (int, np.integer)) and harmonics >= 1) or (damped and harmonics > 1):
+        raise ValueError(f"harmonics must be an integer >= 1 (> 1 only with damped=False), got {harmonics!r}")
     t = np.asarray(t, float)
     t = t - t[0]
     y = np.asarray(y, float)
     scale = np.max(np.abs(y)) or 1.0
     y = y / scale
     f0 = fft_peak(t, y) if f0 is None else f0
+    p = _gauss_newton(t, y, 2 * np.pi * f0, damped, harmonics)
+    if p is None or p[3] <= 0:
+        p = _trust_region(t, y, f0, damped)
+        harmonics = 1
+    fit, jac = _model(t, p, damped, harmonics)
+    res = y - fit
+    rms = np.sqrt(np.mean(res ** 2)) / (np.sqrt(np.mean((y - y.mean()) ** 2)) or 1.0)
+    try:
+        cov = np.linalg.inv(jac.T @ jac)
+        bounds = np.linalg.norm(res) * np.sqrt(np.abs(np.diag(cov)))
+    except np.linalg.LinAlgError:
+        bounds = np.full(jac.shape[1], np.inf)
+    freq = float(p[3] / (2 * np.pi))
+    return SineFit(freq_hz=freq, decay=float(p[4]) if damped else 0.0,
+                   amplitude=float(np.hypot(p[0], p[1]) * scale), residual=float(rms),
+                   cycles=float(freq * (t[-1] + (t[1] - t[0] if len(t) > 1 else 0.0))),
+                   freq_error_hz=float(bounds[3] / (2 * np.pi)),
+                   decay_error=float(bounds[4]) if damped else 0.0)
+
+
+def _trust_region(t, y, f0, damped):
+    """The fallback: variable projection (``w``, ``s`` nonlinear) with scipy's least squares."""
 
     def basis(p):
         w = 2 * np.pi * p[0]
@@ -77,11 +178,9 @@ def fit_damped_sine(t, y, *, f0: float | None = None, damped: bool = True) -> Si
     scale_x = [max(f0, 1e-3) * 1e-3, 1e-3][:len(p0)]
     sol = scipy.optimize.least_squares(resid, p0, x_scale=scale_x, xtol=1e-15, ftol=1e-15, gtol=1e-15,
                                        max_nfev=200)
-    b = basis(sol.x)
-    coef, *_ = np.linalg.lstsq(b, y, rcond=None)
-    rms = np.sqrt(np.mean((b @ coef - y) ** 2)) / (np.sqrt(np.mean((y - y.mean()) ** 2)) or 1.0)
-    return SineFit(freq_hz=float(sol.x[0]), decay=float(sol.x[1]) if damped else 0.0,
-                   amplitude=float(np.hypot(coef[0], coef[1]) * scale), residual=float(rms))
+    coef, *_ = np.linalg.lstsq(basis(sol.x), y, rcond=None)
+    w = 2 * np.pi * sol.x[0]
+    return np.concatenate([coef, [w, sol.x[1]] if damped else [w]])
 
 
 @dataclass(frozen=True)

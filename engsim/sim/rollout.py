@@ -24,7 +24,8 @@ from mujoco import rollout as _rollout
 from engsim.errors import OptionError, SimulationError
 
 __all__ = ["quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
-           "Trajectory", "run", "dof_jacobian", "n_bodies", "STATE_SPEC"]
+           "Trajectory", "run", "pool", "trajectory_bytes", "dof_jacobian", "n_bodies", "STATE_SPEC",
+           "CHUNK_STEPS", "MAX_TRAJECTORY_BYTES"]
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -106,17 +107,6 @@ def _positions(model, cg) -> np.ndarray:
     return pos
 
 
-def _set(data, pos, x, v):
-    """Write analytic DOF ``x`` and velocities ``v`` (6n,) into ``data.qpos/qvel``."""
-    for i, p in enumerate(pos):
-        xi, vi = x[6 * i:6 * i + 6], v[6 * i:6 * i + 6]
-        q = quat_from_rotvec(xi[3:])
-        data.qpos[7 * i:7 * i + 3] = p + xi[:3]
-        data.qpos[7 * i + 3:7 * i + 7] = q
-        data.qvel[6 * i:6 * i + 3] = vi[:3]
-        data.qvel[6 * i + 3:6 * i + 6] = quat_to_matrix(q).T @ vi[3:]  # world -> body axes
-
-
 def initial_states(model, cg, x0, v0=None) -> np.ndarray:
     """Full-physics initial states (nbatch, nstate) from analytic DOF.
 
@@ -135,12 +125,19 @@ def initial_states(model, cg, x0, v0=None) -> np.ndarray:
     if x0.shape[-1] != nd or v0.shape != x0.shape:
         raise OptionError(f"initial states need {nd} DOF each (6 per body), got x0 {x0.shape} and v0 {v0.shape}")
     data = mujoco.MjData(model)
-    size = mujoco.mj_stateSize(model, STATE_SPEC)
-    out = np.empty((len(x0), size))
-    for i, (x, v) in enumerate(zip(x0, v0)):
-        mujoco.mj_resetData(model, data)
-        _set(data, pos, x, v)
-        mujoco.mj_getState(model, data, out[i], STATE_SPEC)
+    mujoco.mj_resetData(model, data)
+    template = np.empty(mujoco.mj_stateSize(model, STATE_SPEC))
+    mujoco.mj_getState(model, data, template, STATE_SPEC)
+    n = len(pos)
+    xb, vb = x0.reshape(len(x0), n, 6), v0.reshape(len(v0), n, 6)
+    quat = quat_from_rotvec(xb[..., 3:])
+    qpos = np.concatenate([pos[None] + xb[..., :3], quat], axis=-1).reshape(len(x0), 7 * n)
+    w_body = np.einsum("bnji,bnj->bni", quat_to_matrix(quat), vb[..., 3:])  # world -> body axes
+    qvel = np.concatenate([vb[..., :3], w_body], axis=-1).reshape(len(x0), 6 * n)
+    _, iq, iv = _layout(model)
+    out = np.repeat(template[None], len(x0), axis=0)
+    out[:, iq:iq + model.nq] = qpos
+    out[:, iv:iv + model.nv] = qvel
     return out
 
 
@@ -176,66 +173,139 @@ class Trajectory:
     v: np.ndarray
 
 
-def run(model, cg, x0, v0=None, *, duration: float, decimate: int = 1, threads: int | None = None,
-        wrench=None) -> Trajectory:
+#: Steps per rollout call of a long run: a run longer than this is cut into
+#: pieces that continue exactly from the previous piece's final full-physics
+#: state (RK4 and Euler keep no history), so that long runs report progress,
+#: stop at the first diverging piece and hold at most this many full states
+#: per run in memory (20,000 x ~40 doubles = 6 MB per run).
+CHUNK_STEPS = 20_000
+#: Largest trajectory a run may keep (the decimated analytic x and v of every
+#: run), bytes: 2 GiB, a quarter of the smallest machine this runs on; larger
+#: requests are refused before anything is allocated.
+MAX_TRAJECTORY_BYTES = 2 * 1024 ** 3
+
+
+def trajectory_bytes(nbatch: int, nstep: int, n_dof: int, decimate: int = 1) -> int:
+    """Bytes of the trajectory :func:`run` returns (x and v, float64) plus one piece of raw states."""
+    kept = nstep // max(int(decimate), 1)
+    raw = min(nstep, CHUNK_STEPS) * (2 + 14 * (n_dof // 6) + 6 * (n_dof // 6))
+    return int(8 * nbatch * (2 * kept * n_dof + raw))
+
+
+def pool(threads: int | None = None):
+    """A rollout thread pool to share between calls of :func:`run` (a context manager).
+
+    ``with pool() as p: run(..., pool=p); run(..., pool=p)`` saves the pool's
+    start per call (about 7 ms on 2 cores).
+    """
+    return _rollout.Rollout(nthread=threads or os.cpu_count() or 1)
+
+
+def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | None = None, decimate: int = 1,
+        threads: int | None = None, wrench=None, pool=None, progress=None) -> Trajectory:
     """Runs from analytic initial conditions with ``mujoco.rollout``.
 
+    ``model``: one MjModel, or a sequence of one per initial state (all of the
+    same sizes, e.g. the same system with and without damping: one batched
+    call runs them together).
     ``cg``: (3,) or (n, 3) reference C.G. positions (None: the model's).
+    The length is ``nstep`` steps, or ``duration`` (s) rounded to steps; the
+    trajectory keeps every ``decimate``-th state (steps ``decimate``,
+    ``2 decimate``, ...; ``time`` is the time after those steps).
     ``wrench`` (nbatch, nstep, 6) or (nbatch, nstep, 6n), optional: force (N)
     and torque (N*m) in world axes applied at the C.G. of the first body
     (the engine), or of every body, during each step (``xfrc_applied``); free
-    runs without it.
+    runs without it.  ``pool``: a :func:`pool` to run on (default: a new one
+    per call).  ``progress(done, total)``, optional: steps done of all steps,
+    after each piece of :data:`CHUNK_STEPS`.
 
     Raises
     ------
+    OptionError
+        For bad shapes, or a trajectory larger than :data:`MAX_TRAJECTORY_BYTES`.
     SimulationError
         On NaN/inf states or on MuJoCo's automatic reset after a divergence,
         with a suggested timestep.
     """
-    pos = _positions(model, cg)
-    init = initial_states(model, pos, x0, v0)
-    nstep = int(round(duration / model.opt.timestep))
-    threads = threads or os.cpu_count() or 1
-    datas = [mujoco.MjData(model) for _ in range(min(threads, len(init)))]
+    models = list(model) if isinstance(model, (list, tuple)) else None
+    first = models[0] if models else model
+    pos = _positions(first, cg)
+    init = initial_states(first, pos, x0, v0)
+    nbatch = len(init)
+    if models is not None and len(models) != nbatch:
+        raise OptionError(f"got {len(models)} models for {nbatch} initial states; give one model or one per state")
+    if nstep is None:
+        if duration is None or not np.isfinite(duration) or duration < 0:
+            raise OptionError(f"a run needs a finite duration >= 0 s or a number of steps, got {duration!r}")
+        nstep = int(round(duration / first.opt.timestep))
+    nstep = int(nstep)
+    decimate = int(decimate)
+    if nstep < 1 or decimate < 1:
+        raise OptionError(f"a run needs at least one step and decimate >= 1, got {nstep} steps, decimate {decimate}")
+    need = trajectory_bytes(nbatch, nstep, 6 * len(pos), decimate)
+    if need > MAX_TRAJECTORY_BYTES:
+        raise OptionError(f"{nbatch} runs of {nstep} steps would keep {need / 1024 ** 3:.3g} GiB of trajectory, more "
+                          f"than the limit of {MAX_TRAJECTORY_BYTES / 1024 ** 3:g} GiB; shorten the runs, use a "
+                          "larger timestep or fewer runs")
+    control = None
+    if wrench is not None:
+        wrench = np.asarray(wrench, float)
+        nw = wrench.shape[-1] // 6
+        if wrench.ndim != 3 or wrench.shape[-1] % 6 or nw not in (1, len(pos)) or wrench.shape[1] < nstep:
+            raise OptionError(f"wrench must be (nbatch, nstep >= {nstep}, 6 or {6 * len(pos)}), got {wrench.shape}")
+    t0, iq, iv = _layout(first)
+    own = pool is None
+    runner = _rollout.Rollout(nthread=min(threads or os.cpu_count() or 1, nbatch)) if own else pool
+    datas = [mujoco.MjData(first) for _ in range(max(1, runner.nthread))]
     warnings_seen = []  # MuJoCo's own warnings go into the error message, not to stderr
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(warnings_seen.append)
+    kept = []
+    state0 = init
     try:
-        if wrench is None:
-            state, _ = _rollout.rollout(model, datas, init, nstep=nstep)
-        else:
-            wrench = np.asarray(wrench, float)
-            nw = wrench.shape[-1] // 6
-            if wrench.shape[-1] % 6 or nw not in (1, len(pos)):
-                raise OptionError(f"wrench must have 6 (engine) or {6 * len(pos)} (every body) columns, "
-                                  f"got {wrench.shape[-1]}")
-            control = np.zeros((len(init), nstep, 6 * model.nbody))
-            for i in range(nw):
-                body = int(model.jnt_bodyid[i])
-                control[:, :, 6 * body:6 * body + 6] = wrench[:, :nstep, 6 * i:6 * i + 6]
-            state, _ = _rollout.rollout(model, datas, init, control,
-                                        control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED, nstep=nstep)
+        done = 0
+        while done < nstep:
+            n = min(CHUNK_STEPS, nstep - done)
+            if wrench is not None:
+                control = np.zeros((nbatch, n, 6 * first.nbody))
+                for i in range(wrench.shape[-1] // 6):
+                    body = int(first.jnt_bodyid[i])
+                    control[:, :, 6 * body:6 * body + 6] = wrench[:, done:done + n, 6 * i:6 * i + 6]
+                state, _ = runner.rollout(models or first, datas, state0, control,
+                                          control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED, nstep=n)
+            else:
+                state, _ = runner.rollout(models or first, datas, state0, nstep=n)
+            _check_finite(first, state, state0, warnings_seen, models)
+            # keep global steps decimate, 2 decimate, ... (1-based), i.e. indices decimate - 1 + k decimate
+            offset = (decimate - 1 - done) % decimate
+            kept.append(state[:, offset::decimate, :iv + first.nv].copy())
+            state0 = state[:, -1]
+            done += n
+            if progress is not None:
+                progress(done, nstep)
     finally:
         mujoco.set_mju_user_warning(previous)
-    _check_finite(model, state, init, warnings_seen)
-    t0, iq, iv = _layout(model)
-    state = state[:, decimate - 1::decimate]
-    x, v = analytic_state(model, pos, state[..., iq:iq + model.nq], state[..., iv:iv + model.nv])
+        if own:
+            runner.close()
+    state = np.concatenate(kept, axis=1)
+    x, v = analytic_state(first, pos, state[..., iq:iq + first.nq], state[..., iv:iv + first.nv])
     time = state[0, :, 0] - init[0, 0]
     return Trajectory(time=time, x=x, v=v)
 
 
-def _check_finite(model, state, init, warnings_seen=()):
+def _check_finite(model, state, init, warnings_seen=(), models=None):
     bad = ~np.all(np.isfinite(state), axis=(1, 2))
     # MuJoCo resets the data (time back to 0) when accelerations blow up:
     # a run whose time does not keep increasing has been reset
     time = np.concatenate([init[:, None, 0], state[..., 0]], axis=1)
     reset = np.any(np.diff(time, axis=1) <= 0, axis=1)
     if np.any(bad | reset):
-        h = model.opt.timestep
+        which = models[int(np.flatnonzero(bad | reset)[0])] if models else model
+        h = which.opt.timestep
+        rk4 = which.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+        hint = f"try {h / 4:g} s" + ("" if rk4 else ", or the RK4 integrator")
         raise SimulationError(
             f"the MuJoCo simulation diverged (NaN or automatic reset) in {int(np.sum(bad | reset))} of "
             f"{len(state)} runs at timestep {h:g} s"
             + (f" (MuJoCo: {warnings_seen[0].strip()})" if warnings_seen else "")
-            + f"; use a smaller timestep (try {h / 4:g} s, or the RK4 integrator) or check the model for "
-            "non-physical values")
+            + f"; use a smaller timestep ({hint}) or check the model for non-physical values")

@@ -47,8 +47,10 @@ __all__ = ["verify", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCh
            "StaticCheck", "DampingCheck", "AmplitudeLimit", "LinearityMode", "LinearityCheck", "FrfPoint", "FrfCheck",
            "BackendCheck", "frf_check", "linearize", "isotropic_equivalent", "integrator_eigenvalues",
            "LINEAR_RTOL", "WELD_LINEAR_RTOL", "MAC_MIN", "MAC_OFFDIAG_MAX", "STATIC_RTOL", "STATIC_SETTLED",
-           "STATIC_FLOOR", "DAMPING_RTOL", "LEAKAGE_MAX", "STABILITY_LIMIT", "FRF_AMPLITUDE_RTOL", "FRF_PHASE_TOL_DEG",
-           "INTEGRATORS"]
+           "STATIC_FLOOR", "DAMPING_RTOL", "ZETA_FLOOR", "LEAKAGE_MAX", "STABILITY_LIMIT", "FRF_AMPLITUDE_RTOL",
+           "FRF_PHASE_TOL_DEG", "INTEGRATORS", "MODE_CYCLES", "DAMPING_CYCLES", "MEASUREMENT_SHARE", "MAX_CYCLES",
+           "SAMPLES_PER_CYCLE", "BLIND_CYCLES", "BLIND_BEATS", "BLIND_RETRIES", "STATIC_MAX_S", "MAX_VERIFY_STEPS",
+           "SWEEP_FACTORS"]
 
 #: Tendon backend: MuJoCo's linearized M and K equal the analytic ones to
 #: 1e-6 relative (Frobenius); central differences with eps = 1e-6 leave ~1e-9.
@@ -72,6 +74,15 @@ STATIC_FLOOR = 1e-2
 STATIC_SETTLED = 1e-6
 #: Damping ratio of each mode within 2 percent of the analytic one.
 DAMPING_RTOL = 2e-2
+#: ... of the analytic one, or of this damping ratio when the analytic one is
+#: smaller (zero damping is a valid model: a relative error against zeta = 0
+#: means nothing).  Below zeta = 1e-3 a mode loses less than 0.63 percent of
+#: its amplitude per cycle, far less than any rubber mount (zeta 0.02 to
+#: 0.1); the check then asks |zeta_MuJoCo - zeta_integrator| <= 2e-5, still
+#: ten times the fitted runs' decay resolution (their bound, about
+#: sqrt(12) r / (2 pi n), is 1e-6 for r = 1e-5 over n = 3 cycles) and above
+#: the 1e-16 round-off of an undamped run.
+ZETA_FLOOR = 1e-3
 #: Per-mode runs: the other modal coordinates stay below this fraction.
 LEAKAGE_MAX = 1e-3
 #: omega_max * timestep limits beyond which the integrators diverge
@@ -82,14 +93,69 @@ INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 
 #: Initial amplitude of the free-vibration runs: largest DOF = 0.1 mm or 0.1 mrad.
 DEFAULT_AMPLITUDE = 1e-4
-#: Sweep amplitudes, multiples of DEFAULT_AMPLITUDE (0.1 mm/mrad .. 0.3 m/rad).
-SWEEP_FACTORS = np.logspace(0, np.log10(3000), 8)
+#: Sweep amplitudes, multiples of DEFAULT_AMPLITUDE (0.1 mm/mrad .. 0.3 m/rad),
+#: a decade apart: the frequency shift of a weakly nonlinear mode grows as
+#: the square of its amplitude (measured: 100x per decade on the bundled
+#: example up to 10 mm), so the log-log interpolation of the 0.1 % and 1 %
+#: crossings is exact where that law holds; the former eight amplitudes
+#: (half a decade apart) moved the reported limits by at most 3 percent.
+SWEEP_FACTORS = np.array([1.0, 10.0, 100.0, 1000.0, 3000.0])
+#: The sweep's frequencies are fitted with the first three harmonics of the
+#: mode (the nonlinear motion is periodic, not sinusoidal), every amplitude
+#: over the same MODE_CYCLES periods: on the bundled example this reads the
+#: deviations within 10 percent of 30-period fits wherever the motion stays
+#: near its mode (up to about 10 mm / 0.1 rad); at the sweep's top, 0.3 rad,
+#: some modes trade energy with others and a "frequency" then depends on the
+#: record's length (the former fixed 2 s runs read 9 to 33 periods).
+SWEEP_HARMONICS = 3
 FD_EPS = 1e-6
 #: Blind run: ERA samples every 5 ms (Nyquist 100 Hz) ...
 ERA_SAMPLE_S = 5e-3
 #: ... or faster, so that the highest mode has at least 2.5 samples per cycle
 #: (0.8 of the Nyquist frequency, where ERA still separates modes cleanly).
 ERA_SAMPLES_PER_CYCLE = 2.5
+
+#: How long the free-vibration runs are, from the tolerances.  A run of a mode
+#: (with its linearity sweep and its damping run, batched together) lasts
+#: MODE_CYCLES periods of that mode (DAMPING_CYCLES of its damped period);
+#: the sine fit bounds its own error from its residual r over n cycles
+#: (:class:`engsim.sim.identify.SineFit`, about sqrt(12) r / (2 pi n)), and a
+#: run whose bound exceeds MEASUREMENT_SHARE of its check's tolerance (rtol
+#: for frequencies, DAMPING_RTOL * max(zeta, ZETA_FLOOR) for damping) is
+#: continued to the length that brings the bound there, up to MAX_CYCLES.
+#: On the bundled example r is about 1e-5, so three cycles bound the error
+#: at 2e-6, 50 times inside rtol = 1e-3 (the fits of 2 s runs agreed with
+#: those of 0.3 s ones to 3e-7).
+MODE_CYCLES = 3.0
+DAMPING_CYCLES = 3.0
+#: Share of a check's tolerance that its measurement error may take.
+MEASUREMENT_SHARE = 0.1
+#: Longest a free-vibration run is continued to, in periods of its mode.
+MAX_CYCLES = 100.0
+#: Samples kept per period of the highest mode (decimation of the runs): the
+#: sine fits need far fewer, and the leakage (the other modal coordinates'
+#: largest excursion) is read within 1 - cos(pi / 10) = 5 percent of its peak.
+SAMPLES_PER_CYCLE = 10
+#: Blind run: at least BLIND_CYCLES periods of the lowest mode and BLIND_BEATS
+#: beat periods 1 / (f_j+1 - f_j) of the two closest modes (ERA separates
+#: modes once the record holds about one beat: on the bundled example 1 s
+#: gives 3e-5, 2 s 2e-6 against rtol = 1e-3); when ERA does not find every
+#: mode, or the blind check fails, the run is continued to twice its length,
+#: up to BLIND_RETRIES times, before the result stands.
+BLIND_CYCLES = 3.0
+BLIND_BEATS = 1.5
+BLIND_RETRIES = 2
+#: Statics: the run lasts until every velocity is below STATIC_SETTLED; its
+#: length is predicted from the slowest decay rate of the linear damped
+#: static model and the run is continued, a quarter of that at a time, up to
+#: STATIC_MAX_S of simulated time (the former fixed length was 4 s).
+STATIC_MAX_S = 8.0
+#: Most integration steps (over every run) one verification may take: about
+#: two minutes on the 2-core development machine (RK4 steps of the bundled
+#: example cost about 25 us each per core), a thousand times what the bundled
+#: example needs at the default timestep.  Larger requests are refused before
+#: any run, naming the timestep that fits.
+MAX_VERIFY_STEPS = 5_000_000
 
 #: Forced-response check: amplitude within 1 percent, phase within 2 degrees.
 FRF_AMPLITUDE_RTOL = 1e-2
@@ -115,7 +181,9 @@ class VerifyOptions:
     rtol : float -- pass threshold on |f_mujoco / f_analytic - 1| (per-mode and blind)
     timestep : float, s; integrator : str -- MuJoCo options (RK4 at 1 ms by default)
     amplitude : float, m or rad -- largest DOF of the per-mode initial states
-    duration : float, s -- length of the free-vibration runs
+    duration : float, s, or None -- length of every free-vibration run (per
+        mode, sweep, blind, damping); None (default): sized from the
+        tolerances (:data:`MODE_CYCLES`, :data:`BLIND_BEATS`, ...)
     ratio : float -- dynamic / static stiffness ratio of the statics check
     seed : int -- of the blind run's random initial state
     threads : int or None -- rollout threads (None: all cores)
@@ -129,7 +197,7 @@ class VerifyOptions:
     timestep: float = DEFAULT_TIMESTEP
     integrator: str = DEFAULT_INTEGRATOR
     amplitude: float = DEFAULT_AMPLITUDE
-    duration: float = 2.0
+    duration: Optional[float] = None
     ratio: float = DEFAULT_STATIC_RATIO
     seed: int = 0
     threads: Optional[int] = None
@@ -142,8 +210,10 @@ class VerifyOptions:
             raise OptionError(f"unknown mount backend {self.mounts!r}; choose one of {', '.join(MOUNT_BACKENDS)}")
         if self.integrator not in INTEGRATORS:
             raise OptionError(f"unknown integrator {self.integrator!r}; choose one of {', '.join(INTEGRATORS)}")
-        for name in ("rtol", "timestep", "amplitude", "duration", "ratio"):
+        for name in ("rtol", "timestep", "amplitude", "ratio"):
             _positive(name, getattr(self, name))
+        if self.duration is not None:
+            _positive("duration", self.duration)
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
             raise OptionError(f"verify option seed must be an integer >= 0, got {self.seed!r}")
         if self.threads is not None:
@@ -542,16 +612,83 @@ def _rel(a, b):
 
 
 def _check_timestep(omega_max, timestep, integrator):
+    """A timestep beyond the integrator's stability limit is a bad option (OptionError, exit 2)."""
     limit = STABILITY_LIMIT.get(integrator)
     if limit is not None and omega_max * timestep > 0.9 * limit:
-        raise SimulationError(
-            f"timestep {timestep:g} s is too large for the highest natural frequency "
+        raise OptionError(
+            f"--timestep: timestep {timestep:g} s is too large for the highest natural frequency "
             f"({omega_max / (2 * np.pi):.3g} Hz) with the {integrator} integrator (omega*h = {omega_max * timestep:.2f}, "
             f"stability limit {limit}); use at most {0.2 / omega_max:.2g} s")
 
 
-#: The stages :func:`verify` reports to its ``progress`` callback.
-_STAGES = ("linearized model", "free vibration runs", "statics", "damping")
+def _viscous_modes(system, what: str):
+    """The viscous damped modes (M, C, K); overdamped modes make ``what`` impossible to complete."""
+    from engsim.analysis import frf as frf_mod
+    cm = frf_mod.damped_modes(system, "viscous")
+    if cm.n_overdamped:
+        rates = ", ".join(f"{r:.4g}" for r in cm.overdamped_rates)
+        raise SimulationError(
+            f"the {what} could not be completed: {cm.n_overdamped} of the {system.n_dof} modes are overdamped "
+            f"(the viscous damping gives them real eigenvalues, decay rates {rates} 1/s), so they do not oscillate "
+            "and there is no decay of an oscillation to fit; engsim frf lists the same modes. The model is valid: "
+            "reduce the viscous damping to cross-validate it")
+    return cm
+
+
+def _steps_for(seconds, timestep, decimate=1) -> int:
+    """Steps covering ``seconds``, rounded up to a multiple of ``decimate`` (at least one sample)."""
+    n = max(int(np.ceil(seconds / timestep - 1e-9)), 1)
+    return int(-(-n // decimate) * decimate)
+
+
+class _Plan:
+    """Lengths (steps) and sampling of every run of one verification, sized from the tolerances."""
+
+    def __init__(self, ref, cm, opt, static_seconds, undamped):
+        h = opt.timestep
+        f = ref.frequencies_hz
+        nd = len(f)
+        fd = cm.damped_frequencies_hz
+        self.decimate = max(1, int(np.floor(1.0 / (SAMPLES_PER_CYCLE * float(f[-1]) * h))))
+        d = self.decimate
+        if opt.duration is not None:  # fixed length, as asked
+            self.mode = [_steps_for(opt.duration, h, d)] * nd
+            self.blind = _steps_for(opt.duration, h, d)
+        else:
+            self.mode = [_steps_for(max(MODE_CYCLES / f[j], DAMPING_CYCLES / fd[j]), h, d) for j in range(nd)]
+            gaps = np.diff(f)
+            beat = BLIND_BEATS / float(gaps.min()) if nd > 1 and gaps.min() > 0 else np.inf
+            self.blind = _steps_for(max(BLIND_CYCLES / float(f[0]), min(beat, STATIC_MAX_S)), h, d)
+        self.static = _steps_for(static_seconds, h, d)
+        self.runs_per_mode = len(SWEEP_FACTORS) + (0 if undamped else 1)
+
+    def steps(self) -> int:
+        """Integration steps of the planned runs (without continuations)."""
+        return int(sum(self.runs_per_mode * n for n in self.mode) + self.blind + max(self.blind, self.static))
+
+
+def _check_cost(steps, opt, what="the checks"):
+    if steps > MAX_VERIFY_STEPS:
+        fit = opt.timestep * steps / MAX_VERIFY_STEPS
+        raise OptionError(f"--timestep {opt.timestep:g}: {what} would take {steps:,} integration steps, more than "
+                          f"the limit of {MAX_VERIFY_STEPS:,} (MAX_VERIFY_STEPS, about two minutes); use "
+                          f"--timestep {fit:.2g} or larger")
+
+
+def _modal(vec, mass, x):
+    """Mass-normalized modal coordinates (nbatch, nt, 6n) of displacements ``x``."""
+    return np.asarray(x) @ (mass @ vec)
+
+
+def _join(a: simulate.Trajectory, b: simulate.Trajectory, rows=None) -> simulate.Trajectory:
+    """``a`` (its ``rows``) followed by the continuation ``b`` (time restarting at 0)."""
+    ax, av = (a.x, a.v) if rows is None else (a.x[rows], a.v[rows])
+    return simulate.Trajectory(time=np.concatenate([a.time, a.time[-1] + b.time]),
+                               x=np.concatenate([ax, b.x], axis=1), v=np.concatenate([av, b.v], axis=1))
+
+
+#: The stages :func:`verify` reports to its ``progress`` callback (one per mode in between).
+_STAGES = ("linearized model", "blind run and statics", "fits")
 
 
 def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
@@ -565,31 +702,51 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
     options : VerifyOptions, optional
         Keyword arguments (``mounts="weld"``, ``rtol=2e-3``, ...) replace fields of it.
     progress : callable, optional
-        ``progress(done, total, stage)`` before each stage and once at the end
-        (``done == total``); for a progress bar.
+        ``progress(done, total, stage)`` before each stage (the linearized
+        model, the runs of each mode, the blind run and statics, the fits, the
+        forced response), within long runs as they go (the stage then ends in
+        a percentage), and once at the end (``done == total``, ``"done"``).
 
     Raises
     ------
     OptionError
-        For an unknown or invalid option.
+        For an unknown or invalid option, a timestep beyond the integrator's
+        stability limit, or runs that would exceed :data:`MAX_VERIFY_STEPS`.
     SimulationError
-        When the timestep is beyond the integrator's stability limit or a run diverges.
+        When a check cannot be completed: a run diverges, the blind
+        identification does not find every mode, overdamped modes (nothing to
+        fit a decay to).
     """
     opt = VerifyOptions.of(options, **kwargs)
-    stages = _STAGES + (("forced response",) if opt.frf else ())
+    nd = system.n_dof
+    stages = (_STAGES[0],) + tuple(f"mode {j + 1} of {nd}: free vibration, sweep and damping runs"
+                                   for j in range(nd)) + _STAGES[1:] + (
+        ("forced response",) if opt.frf else ())
 
-    def report(i):
+    def report(i, sub=None):
         if progress is not None:
-            progress(i, len(stages), stages[i] if i < len(stages) else "done")
+            stage = stages[i] if i < len(stages) else "done"
+            progress(i, len(stages), stage if sub is None else f"{stage} {sub}")
+
+    def steps_progress(i):
+        return lambda done, total: report(i, f"{100 * done // total}%") if total > simulate.CHUNK_STEPS else None
 
     mounts, timestep, integrator, amplitude, threads = opt.mounts, opt.timestep, opt.integrator, opt.amplitude, opt.threads
     ref_system = system if mounts == "tendon" else isotropic_equivalent(system)
     ref = solve(ref_system, ratio=opt.ratio)
     truth = solve(system, ratio=opt.ratio) if mounts != "tendon" else ref
     cg = mjcf.reference_positions(system)
-    nd = system.n_dof
     _check_timestep(float(ref.modes.omega[-1]), timestep, integrator)
-    common = dict(mounts=mounts, timestep=timestep, integrator=integrator, geometry=opt.geometry)
+    cm = _viscous_modes(ref_system, "damping check")
+    undamped = not np.any(ref.viscous_matrix)  # the damping runs would be the per-mode runs: reuse them
+    common = dict(mounts=mounts, timestep=timestep, integrator=integrator, geometry=opt.geometry, visual=False)
+    static_system = system if mounts == "tendon" else ref_system
+    static_model, static_seconds, static_expected = _static_setup(static_system, ref, opt.ratio, common)
+    plan = _Plan(ref, cm, opt, static_seconds, undamped)
+    frf_setup = None
+    if opt.frf:
+        frf_setup = _frf_setup(system, opt.frf_excitation, timestep, integrator, DEFAULT_AMPLITUDE, 8)
+    _check_cost(plan.steps() + (frf_setup.steps if frf_setup else 0), opt)
     failures = []
 
     # 1. linearized
@@ -602,95 +759,152 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
                           passed=bool(m_err <= tol_lin and k_err <= tol_lin))
     if not lin.passed:
         failures.append("linearized M/K differ from the analytic model")
+    damped_model = model if undamped else mjcf.build_model(system, damping=True, **common)
 
     vec = ref.modes.vectors  # mass-normalized
     largest = ref.shapes("largest")
     freqs = ref.frequencies_hz
-
-    # 2a. per-mode runs + sweep in one batch, 2b. blind run
-    report(1)
-    rng = np.random.default_rng(opt.seed)
-    generic = rng.normal(size=nd) * amplitude
-    x0 = [amplitude * largest[:, j] for j in range(nd)]
-    sweep = [f * amplitude * largest[:, j] for j in range(nd) for f in SWEEP_FACTORS[1:]]
-    traj = simulate.run(model, cg, np.array(x0 + sweep + [generic]), duration=opt.duration, threads=threads)
-    q = np.einsum("dm,de,bte->btm", vec, ref.mass_matrix, traj.x)  # modal coordinates
-    t = traj.time
-    mode_hz, leak = np.empty(nd), np.empty(nd)
-    for j in range(nd):
-        fit = identify.fit_damped_sine(t, q[j, :, j], f0=freqs[j], damped=False)
-        mode_hz[j] = fit.freq_hz
-        others = np.delete(np.abs(q[j]).max(axis=0), j)
-        leak[j] = float(others.max() / np.abs(q[j, :, j]).max())
-
-    # linearity sweep
+    mass = ref.mass_matrix
+    lam_int = integrator_eigenvalues(cm.eigenvalues, timestep, integrator)
+    zeta_int = -lam_int.real / np.abs(lam_int)
     nsw = len(SWEEP_FACTORS) - 1
+    mode_hz, leak = np.empty(nd), np.empty(nd)
+    zeta_mj = np.empty(nd)
     lin_modes = []
-    for j in range(nd):
-        fs = [mode_hz[j]] + [identify.fit_damped_sine(t, q[nd + j * nsw + i, :, j], f0=freqs[j], damped=False).freq_hz
-                             for i in range(nsw)]
-        dev = np.abs(np.array(fs) / mode_hz[j] - 1)
-        amps = SWEEP_FACTORS * amplitude
-        lin_modes.append(LinearityMode(max_tested=_amp_units(amps[-1], largest[:, j]),
-                                       limit_0p1=_crossing(amps, dev, 1e-3, largest[:, j]),
-                                       limit_1=_crossing(amps, dev, 1e-2, largest[:, j]),
-                                       deviation=tuple(_floats(dev)), amplitudes=tuple(_floats(amps))))
+    with simulate.pool(threads) as runner:
+        # 2a. per mode: its run, its sweep and its damping run, in one batched call
+        for j in range(nd):
+            report(1 + j)
+            x0 = [f * amplitude * largest[:, j] for f in SWEEP_FACTORS]  # the mode's run, then its sweep
+            v0 = [np.zeros(nd)] * len(x0)
+            models = [model] * len(x0)
+            if not undamped:
+                x0.append((amplitude * cm.vectors[:, j]).real)
+                v0.append((amplitude * cm.vectors[:, j] * cm.eigenvalues[j]).real)
+                models.append(damped_model)
+            traj = simulate.run(models, cg, np.array(x0), np.array(v0), nstep=plan.mode[j], decimate=plan.decimate,
+                                threads=threads, pool=runner, progress=steps_progress(1 + j))
+            q_all = _modal(vec, mass, traj.x)
+            t = traj.time
+            sweep_hz = [identify.fit_damped_sine(t, q_all[i, :, j], f0=freqs[j], damped=False,
+                                                 harmonics=SWEEP_HARMONICS).freq_hz for i in range(nsw + 1)]
+            rows = [0] if undamped else [0, len(x0) - 1]  # the mode's run and its damping run
+            q = q_all[rows]
+            last_x, last_v = traj.x[rows, -1], traj.v[rows, -1]
+            for attempt in range(2):  # fit; once more after a continuation when the fits' bounds ask for it
+                fit = identify.fit_damped_sine(t, q[0, :, j], f0=freqs[j], damped=False)
+                dfit = identify.fit_damped_sine(t, q[-1, :, j], f0=float(cm.damped_frequencies_hz[j]))
+                need = (MEASUREMENT_SHARE * opt.rtol,
+                        MEASUREMENT_SHARE * DAMPING_RTOL * max(abs(float(zeta_int[j])), ZETA_FLOOR))
+                grow = max(fit.freq_rel_error / need[0], dfit.damping_ratio_error / need[1])
+                if attempt or opt.duration is not None or not grow > 1 or not np.isfinite(grow):
+                    break
+                cycles = 1.2 * grow * fit.cycles
+                if cycles > MAX_CYCLES:  # no run length reaches the share: the verdict stands on this record
+                    break
+                extra = _steps_for(cycles / freqs[j], timestep, plan.decimate) - len(t) * plan.decimate
+                if extra <= 0:
+                    break
+                _check_cost(plan.steps() + extra * len(rows), opt, f"the runs of mode {j + 1} (continued)")
+                more = simulate.run([models[r] for r in rows], cg, last_x, last_v, nstep=extra,
+                                    decimate=plan.decimate, threads=threads, pool=runner,
+                                    progress=steps_progress(1 + j))
+                t = np.concatenate([t, t[-1] + more.time])
+                q = np.concatenate([q, _modal(vec, mass, more.x)], axis=1)
+                last_x, last_v = more.x[:, -1], more.v[:, -1]
+            mode_hz[j] = fit.freq_hz
+            zeta_mj[j] = dfit.damping_ratio
+            others = np.delete(np.abs(q[0]).max(axis=0), j)
+            leak[j] = float(others.max() / np.abs(q[0, :, j]).max())
+            # the linearity sweep: frequency shift of the larger amplitudes over the same length of run
+            dev = np.abs(np.array(sweep_hz) / sweep_hz[0] - 1)
+            amps = SWEEP_FACTORS * amplitude
+            lin_modes.append(LinearityMode(max_tested=_amp_units(amps[-1], largest[:, j]),
+                                           limit_0p1=_crossing(amps, dev, 1e-3, largest[:, j]),
+                                           limit_1=_crossing(amps, dev, 1e-2, largest[:, j]),
+                                           deviation=tuple(_floats(dev)), amplitudes=tuple(_floats(amps))))
 
-    # blind: ERA on the generic run, decimated to 5 ms (Nyquist 100 Hz) or finer
-    # for stiff systems; the equilibrium is x = 0 by construction, so no mean is
-    # removed (the mean of a finite record of sinusoids is not their offset and
-    # would bias ERA)
-    sample = min(ERA_SAMPLE_S, 1.0 / (ERA_SAMPLES_PER_CYCLE * float(freqs[-1])))
-    step = max(1, int(round(sample / timestep)))
-    xb = traj.x[-1, ::step]
-    er = identify.era(xb, timestep * step, nd)
-    if len(er.freq_hz) != nd:
-        raise SimulationError(f"blind identification found {len(er.freq_hz)} modes instead of {nd}")
-    mac_m = identify.mac(er.shapes, largest, weight=ref.mass_matrix)
-    mac_u = identify.mac(er.shapes, largest)
-    pair = identify.pair_modes(mac_m)  # identified i -> analytic pair[i]
-    inv = np.argsort(pair)  # analytic j -> identified inv[j]
-    off = mac_m.copy()
-    off[np.arange(nd), pair] = 0
-    blind = BlindCheck(frequencies_hz=tuple(_floats(er.freq_hz[inv])), mac=tuple(_floats(mac_m[inv, np.arange(nd)])),
-                       max_offdiag_mac=float(off.max()), damping_ratio=tuple(_floats(er.damping_ratio[inv])),
-                       passed=bool(off.max() <= MAC_OFFDIAG_MAX))
-    if not blind.passed:
-        failures.append("blind identification: off-diagonal MAC too large")
+        # 2b. the blind run, and 3. the statics, in one batched call
+        report(1 + nd)
+        rng = np.random.default_rng(opt.seed)
+        generic = rng.normal(size=nd) * amplitude
+        n_both = max(plan.blind, plan.static)
+        traj = simulate.run([model, static_model], cg, np.array([generic, np.zeros(nd)]), nstep=n_both,
+                            decimate=plan.decimate, threads=threads, pool=runner, progress=steps_progress(1 + nd))
+        blind_x = traj.x[0, :plan.blind // plan.decimate]
+        static_x, static_v, static_t = traj.x[1, -1], traj.v[1, -1], n_both * timestep
+        chunk = _steps_for(max(0.25 * static_seconds, 0.1), timestep, plan.decimate)
+        while float(np.abs(static_v).max()) >= STATIC_SETTLED and static_t < STATIC_MAX_S:
+            n_more = min(chunk, _steps_for(STATIC_MAX_S - static_t, timestep, plan.decimate))
+            more = simulate.run(static_model, cg, static_x[None], static_v[None], nstep=n_more,
+                                decimate=n_more, threads=threads, pool=runner)
+            static_x, static_v, static_t = more.x[0, -1], more.v[0, -1], static_t + n_more * timestep
+        static = _static_result(static_system, ref, opt.ratio, static_x, static_v, static_expected)
+        if not static.passed:
+            failures.append("statics")
 
-    modes = []
-    dominant = ref.dominant_dof
-    for j in range(nd):
-        i = inv[j]
-        rel = float(mode_hz[j] / freqs[j] - 1)
-        brel = float(er.freq_hz[i] / freqs[j] - 1)
-        ok = (abs(rel) <= opt.rtol and abs(brel) <= opt.rtol and mac_m[i, j] >= MAC_MIN and leak[j] <= LEAKAGE_MAX)
-        modes.append(ModeCheck(mode=j + 1, analytic_hz=float(freqs[j]), mujoco_hz=float(mode_hz[j]), rel_error=rel,
-                               leakage=float(leak[j]), blind_hz=float(er.freq_hz[i]), blind_rel_error=brel,
-                               mac=float(mac_m[i, j]), mac_unweighted=float(mac_u[i, j]), passed=bool(ok),
-                               dominant_dof=dominant[j][0], dominant_ke_percent=float(dominant[j][1])))
-        if not ok:
-            failures.append(f"mode {j + 1}")
+        # blind: ERA on the generic run, decimated to 5 ms (Nyquist 100 Hz) or finer for stiff systems; the
+        # equilibrium is x = 0 by construction, so no mean is removed (the mean of a finite record of
+        # sinusoids is not their offset and would bias ERA)
+        sample = min(ERA_SAMPLE_S, 1.0 / (ERA_SAMPLES_PER_CYCLE * float(freqs[-1])))
+        stride = max(1, int(round(sample / (timestep * plan.decimate))))
+        blind_v = traj.v[0, plan.blind // plan.decimate - 1]
+        blind_x_last = blind_x[-1]
+        for attempt in range(BLIND_RETRIES + 1):
+            era_x = blind_x[stride - 1::stride]
+            er = identify.era(era_x, timestep * plan.decimate * stride, nd)
+            blind = _blind_result(er, ref, largest, opt.rtol) if len(er.freq_hz) == nd else None
+            # a longer record helps ERA, not a model that is off: retry when ERA missed modes, mixed them,
+            # or misses a mode whose own run meets the tolerance
+            own_ok = np.abs(mode_hz / freqs - 1) <= opt.rtol
+            if blind is not None and blind[0].passed and not np.any(own_ok & ~blind[-1]):
+                break
+            if opt.duration is not None or attempt == BLIND_RETRIES:
+                break
+            n_more = len(blind_x) * plan.decimate  # double the record
+            _check_cost(plan.steps() + n_more, opt, "the blind run (continued)")
+            more = simulate.run(model, cg, blind_x_last[None], blind_v[None], nstep=n_more, decimate=plan.decimate,
+                                threads=threads, pool=runner, progress=steps_progress(1 + nd))
+            blind_x = np.concatenate([blind_x, more.x[0]])
+            blind_x_last, blind_v = more.x[0, -1], more.v[0, -1]
+        if blind is None:
+            gap = float(np.diff(freqs).min()) if nd > 1 else float("nan")
+            raise SimulationError(
+                f"the blind identification could not be completed: ERA found {len(er.freq_hz)} modes instead of "
+                f"{nd} in {len(blind_x) * plan.decimate * timestep:.3g} s of the run from a random state (the two "
+                f"closest analytic modes are {gap:.3g} Hz apart); the per-mode runs are not affected. Try another "
+                "--timestep, or check that the model has no repeated or nearly repeated modes")
 
-    # 3. statics
-    report(2)
-    static = _static_check(system if mounts == "tendon" else ref_system, ref, opt.ratio, common, threads)
-    if not static.passed:
-        failures.append("statics")
+        report(2 + nd)
+        blind, inv, mac_m, mac_u, _ = blind
+        if not blind.passed:
+            failures.append("blind identification: off-diagonal MAC too large")
 
-    # 4. damping
-    report(3)
-    damping = _damping_check(ref_system, ref, cg, common, amplitude, threads)
-    if not damping.passed:
-        failures.append("damping")
+        modes = []
+        dominant = ref.dominant_dof
+        for j in range(nd):
+            i = inv[j]
+            rel = float(mode_hz[j] / freqs[j] - 1)
+            brel = float(er.freq_hz[i] / freqs[j] - 1)
+            ok = (abs(rel) <= opt.rtol and abs(brel) <= opt.rtol and mac_m[i, j] >= MAC_MIN and leak[j] <= LEAKAGE_MAX)
+            modes.append(ModeCheck(mode=j + 1, analytic_hz=float(freqs[j]), mujoco_hz=float(mode_hz[j]), rel_error=rel,
+                                   leakage=float(leak[j]), blind_hz=float(er.freq_hz[i]), blind_rel_error=brel,
+                                   mac=float(mac_m[i, j]), mac_unweighted=float(mac_u[i, j]), passed=bool(ok),
+                                   dominant_dof=dominant[j][0], dominant_ke_percent=float(dominant[j][1])))
+            if not ok:
+                failures.append(f"mode {j + 1}")
 
-    frf_result = None
-    if opt.frf:
-        report(4)
-        frf_result = frf_check(system, excitation=opt.frf_excitation, timestep=timestep, integrator=integrator,
-                               threads=threads)
-        if not frf_result.passed:
-            failures.append("forced response")
+        # 4. damping: the fitted decay against what the integrator makes of the analytic modes
+        damping = _damping_result(cm, zeta_mj, zeta_int)
+        if not damping.passed:
+            failures.append("damping")
+
+        frf_result = None
+        if opt.frf:
+            report(3 + nd)
+            frf_result = _frf_run(frf_setup, threads=threads, pool=runner, progress=steps_progress(3 + nd))
+            if not frf_result.passed:
+                failures.append("forced response")
 
     backend = None
     if mounts != "tendon":
@@ -702,6 +916,35 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
                         linearity=LinearityCheck(modes=tuple(lin_modes)), backend_model_error=backend, frf=frf_result,
                         failures=tuple(failures), dof_names=system.dof_names, body_names=system.body_names,
                         passed=not failures)
+
+
+def _blind_result(er, ref, largest, rtol):
+    """(BlindCheck, analytic j -> identified index, mass-weighted MAC, plain MAC, per analytic mode:
+    blind frequency within ``rtol`` and MAC at least MAC_MIN)."""
+    nd = len(ref.frequencies_hz)
+    mac_m = identify.mac(er.shapes, largest, weight=ref.mass_matrix)
+    mac_u = identify.mac(er.shapes, largest)
+    pair = identify.pair_modes(mac_m)  # identified i -> analytic pair[i]
+    inv = np.argsort(pair)  # analytic j -> identified inv[j]
+    off = mac_m.copy()
+    off[np.arange(nd), pair] = 0
+    blind = BlindCheck(frequencies_hz=tuple(_floats(er.freq_hz[inv])), mac=tuple(_floats(mac_m[inv, np.arange(nd)])),
+                       max_offdiag_mac=float(off.max()), damping_ratio=tuple(_floats(er.damping_ratio[inv])),
+                       passed=bool(off.max() <= MAC_OFFDIAG_MAX))
+    rel = er.freq_hz[inv] / ref.frequencies_hz - 1
+    ok = (np.abs(rel) <= rtol) & (mac_m[inv, np.arange(nd)] >= MAC_MIN)
+    return blind, inv, mac_m, mac_u, ok
+
+
+def _damping_result(cm, zeta_mj, zeta_int) -> DampingCheck:
+    """Fitted damping ratios vs the analytic ones and the integrator's (relative, floored at ZETA_FLOOR)."""
+    zeta = cm.damping_ratios
+    rel = np.abs(zeta_mj - zeta) / np.maximum(np.abs(zeta), ZETA_FLOOR)
+    rel_int = np.abs(zeta_mj - zeta_int) / np.maximum(np.abs(zeta_int), ZETA_FLOOR)
+    return DampingCheck(analytic_zeta=tuple(_floats(zeta)), mujoco_zeta=tuple(_floats(zeta_mj)),
+                        rel_error=tuple(_floats(rel)), analytic_damped_hz=tuple(_floats(cm.damped_frequencies_hz)),
+                        integrator_zeta=tuple(_floats(zeta_int)), integrator_rel_error=tuple(_floats(rel_int)),
+                        tolerance=DAMPING_RTOL, passed=bool(np.all(rel_int <= DAMPING_RTOL)))
 
 
 def _full_vector(vector, n_dof):
@@ -716,6 +959,39 @@ def _full_vector(vector, n_dof):
     return out
 
 
+class _FrfSetup:
+    """Everything the forced-response runs need, computed (and their cost checked) before any run."""
+
+
+def _frf_setup(system, excitation, timestep, integrator, amplitude, cycles) -> _FrfSetup:
+    from engsim.analysis import frf as frf_mod
+    exc = frf_mod.parse_excitation(excitation, system)
+    nd = system.n_dof
+    load = _full_vector(exc.vector, nd)
+    cm = _viscous_modes(system, "forced-response check")
+    _check_timestep(float(np.abs(cm.eigenvalues).max()), timestep, integrator)
+    peaks = frf_mod.frequency_response(system, exc, cm.damped_frequencies_hz, damping="viscous").cg
+    mode = int(np.argmax(np.abs(peaks).max(axis=1)))
+    f_r = float(cm.damped_frequencies_hz[mode])
+    freqs = np.array([0.7 * f_r, f_r, 1.4 * f_r])
+    nstep = int(np.ceil(cycles / freqs.min() / timestep))
+    need = simulate.trajectory_bytes(3, nstep, nd) + 8 * 3 * nstep * nd  # + the wrench of every step
+    if need > simulate.MAX_TRAJECTORY_BYTES or 3 * nstep > MAX_VERIFY_STEPS:
+        raise OptionError(
+            f"--frf: the forced-response runs would take 3 x {nstep:,} steps ({cycles} cycles at "
+            f"{freqs.min():.3g} Hz, 0.7 times the damped frequency of mode {mode + 1}, which the load excites most) "
+            f"and {need / 1024 ** 3:.3g} GiB, more than the limits of {MAX_VERIFY_STEPS:,} steps (MAX_VERIFY_STEPS) "
+            f"and {simulate.MAX_TRAJECTORY_BYTES / 1024 ** 3:g} GiB (MAX_TRAJECTORY_BYTES); the mode is heavily "
+            f"damped (zeta {float(cm.damping_ratios[mode]):.3g}): drop --frf or use a larger --timestep")
+    resp = frf_mod.frequency_response(system, exc, freqs, damping="viscous").cg  # (3, 6n): every body
+    if resp.shape != (3, nd):
+        raise SimulationError(f"the analytic forced response has {resp.shape[1]} DOF, the system {nd}")
+    out = _FrfSetup()
+    out.__dict__.update(system=system, exc=exc, load=load, cm=cm, mode=mode, freqs=freqs, nstep=nstep, resp=resp,
+                        amplitude=amplitude, timestep=timestep, integrator=integrator, steps=3 * nstep)
+    return out
+
+
 def frf_check(system: EngineSystem, *, excitation: str = "torque:y", timestep: float = DEFAULT_TIMESTEP,
               integrator: str = DEFAULT_INTEGRATOR, amplitude: float = DEFAULT_AMPLITUDE,
               cycles: int = 8, threads: int | None = None) -> FrfCheck:
@@ -725,44 +1001,46 @@ def frf_check(system: EngineSystem, *, excitation: str = "torque:y", timestep: f
     the response to ``excitation`` (the engine is excited unless the text names
     another body), the load
     ``A F cos(w t)`` is applied through ``xfrc_applied`` (sampled at each
-    step's midpoint, which keeps the zero-order hold second-order accurate).
+    step's midpoint, which keeps the zero-order hold second-order accurate),
+    for ``cycles`` periods of the lowest of the three.
     Runs start on the analytic steady state
     (:func:`engsim.analysis.frf.frequency_response`, every body); the complex
     amplitude of every DOF at ``w`` is fitted together with the 6n damped free
     modes (any transient), and the dominant DOF's amplitude and phase are
     compared with the analytic ones.
+
+    Raises
+    ------
+    OptionError
+        A timestep beyond the stability limit, or runs beyond
+        :data:`MAX_VERIFY_STEPS` / :data:`engsim.sim.rollout.MAX_TRAJECTORY_BYTES`
+        (a heavily damped resonance: its damped frequency, and so the load's,
+        tends to zero).
+    SimulationError
+        Overdamped modes (no damped frequency), or a run that diverges.
     """
-    from engsim.analysis import frf as frf_mod
-    exc = frf_mod.parse_excitation(excitation, system)
-    nd = system.n_dof
-    load = _full_vector(exc.vector, nd)
-    m, c, k = linear.mass_matrix(system), linear.viscous_damping_matrix(system), linear.stiffness_matrix(system)
-    cm = linear.complex_modes(m, c, k)
-    _check_timestep(float(np.abs(cm.eigenvalues).max()), timestep, integrator)
-    peaks = frf_mod.frequency_response(system, exc, cm.damped_frequencies_hz, damping="viscous").cg
-    mode = int(np.argmax(np.abs(peaks).max(axis=1)))
-    f_r = float(cm.damped_frequencies_hz[mode])
-    freqs = np.array([0.7 * f_r, f_r, 1.4 * f_r])
-    resp = frf_mod.frequency_response(system, exc, freqs, damping="viscous").cg  # (3, 6n): every body
-    if resp.shape != (3, nd):
-        raise SimulationError(f"the analytic forced response has {resp.shape[1]} DOF, the system {nd}")
+    setup = _frf_setup(system, excitation, timestep, integrator, amplitude, cycles)
+    return _frf_run(setup, threads=threads)
+
+
+def _frf_run(setup, *, threads=None, pool=None, progress=None) -> FrfCheck:
+    system, nd, timestep = setup.system, setup.system.n_dof, setup.timestep
+    freqs, resp, nstep = setup.freqs, setup.resp, setup.nstep
     omega = 2 * np.pi * freqs
-    scale = amplitude / np.abs(resp).max(axis=1)  # load amplitudes: largest DOF = amplitude
-    model = mjcf.build_model(system, damping=True, timestep=timestep, integrator=integrator)
-    duration = cycles / freqs.min()
-    nstep = int(round(duration / timestep))
+    scale = setup.amplitude / np.abs(resp).max(axis=1)  # load amplitudes: largest DOF = amplitude
+    model = mjcf.build_model(system, damping=True, timestep=timestep, integrator=setup.integrator, visual=False)
     t_mid = (np.arange(nstep) + 0.5) * timestep
-    wrench = scale[:, None, None] * np.cos(omega[:, None] * t_mid[None, :])[..., None] * load[None, None, :]
+    wrench = scale[:, None, None] * np.cos(omega[:, None] * t_mid[None, :])[..., None] * setup.load[None, None, :]
     x0 = (scale[:, None] * resp).real
     v0 = (scale[:, None] * 1j * omega[:, None] * resp).real
-    traj = simulate.run(model, mjcf.reference_positions(system), x0, v0, duration=nstep * timestep, threads=threads,
-                        wrench=wrench)
+    traj = simulate.run(model, mjcf.reference_positions(system), x0, v0, nstep=nstep, threads=threads,
+                        wrench=wrench, pool=pool, progress=progress)
     names = DOF_NAMES if system.n_bodies == 1 else system.dof_names
     rows = []
     for i in range(3):
         t = traj.time
         cols = [np.cos(omega[i] * t), np.sin(omega[i] * t)]
-        for lam in cm.eigenvalues:
+        for lam in setup.cm.eigenvalues:
             e = np.exp(lam.real * t)
             cols += [e * np.cos(lam.imag * t), e * np.sin(lam.imag * t)]
         basis = np.column_stack(cols)
@@ -777,7 +1055,7 @@ def frf_check(system: EngineSystem, *, excitation: str = "torque:y", timestep: f
                              amplitude_rel_error=amp_err, analytic_phase_deg=float(np.degrees(np.angle(expected[j]))),
                              mujoco_phase_deg=float(np.degrees(np.angle(y[j]))), phase_error_deg=ph_err,
                              passed=bool(abs(amp_err) <= FRF_AMPLITUDE_RTOL and abs(ph_err) <= FRF_PHASE_TOL_DEG)))
-    return FrfCheck(excitation=exc.label, resonance_mode=mode + 1, points=tuple(rows),
+    return FrfCheck(excitation=setup.exc.label, resonance_mode=setup.mode + 1, points=tuple(rows),
                     passed=all(r.passed for r in rows))
 
 
@@ -801,23 +1079,38 @@ def _crossing(amps, dev, level, shape):
     return _amp_units(a, shape)
 
 
-def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
-    """Gravity on, static rates, damped run from the undeflected pose."""
-    w1 = float(ref.modes.omega[0])
-    # critical-ish damping of the slowest mode on every body: settles in ~1 s, equilibrium unchanged
+def _static_setup(system, ref, ratio, common):
+    """The statics model (gravity on, static rates, extra joint damping, undeflected start) and the
+    predicted time (s) its velocities need to fall below STATIC_SETTLED."""
+    m = linear.mass_matrix(system)
+    k_s = linear.stiffness_matrix(system) / ratio
+    w1 = float(np.sqrt(max(linear.modes(m, k_s).omega[0] ** 2, 0.0))) or float(ref.modes.omega[0])
+    # about critical damping of the slowest static mode on every body: the slowest decay is then
+    # close to its frequency (the largest a damping of this form can give it); equilibrium unchanged
     extra = []
     for b in system.all_bodies:
         imax = float(np.linalg.eigvalsh(b.inertia_array).max())
         extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
     model = mjcf.build_model(system, gravity=True, preload=False, rate_scale=1.0 / ratio, damping=False,
                              extra_damping=extra, **common)
-    traj = simulate.run(model, mjcf.reference_positions(system), np.zeros((1, system.n_dof)), duration=4.0,
-                        threads=threads)
-    final = traj.x[0, -1].reshape(-1, 6)
+    # the linear damped static model: its slowest decay and the speed scale of the sag it starts with
+    n = len(m)
+    a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(m, k_s), -np.linalg.solve(m, np.diag(extra))]])
+    lam = np.linalg.eigvals(a)
+    sigma = float(np.min(-lam.real))
+    expected = properties.static_deflection(system, ratio=ratio, preload_stiffness=True)
+    speed = float(np.abs(expected.x).max() * np.abs(lam).max())
+    seconds = np.log(max(speed / STATIC_SETTLED, np.e)) / sigma if sigma > 0 else STATIC_MAX_S
+    return model, float(min(seconds, STATIC_MAX_S)), expected
+
+
+def _static_result(system, ref, ratio, final, final_v, expected) -> StaticCheck:
+    """The settled state (6n,) vs the preload-corrected analytic deflection of every body (``expected``)."""
+    final = np.asarray(final).reshape(-1, 6)
     # the nonlinear run includes the preload's geometric stiffness, which the
     # linear (ENGSIM) deflection leaves out: compare with the corrected one,
     # and report the distance from the linear one too
-    expected = properties.static_deflection(system, ratio=ratio, preload_stiffness=True).bodies
+    expected = expected.bodies
     linear_x = ref.static.bodies
 
     def scales(target):
@@ -825,7 +1118,7 @@ def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
         r = np.array([np.linalg.norm(row[3:]) for row in target])
         return np.maximum(t, STATIC_FLOOR * t.max()), np.maximum(r, STATIC_FLOOR * r.max())
 
-    settled = float(np.abs(traj.v[0, -1]).max())
+    settled = float(np.abs(final_v).max())
     bodies = []
     for (st, sr), (lt, lr), name, f, e, lin in zip(zip(*scales(expected)), zip(*scales(linear_x)), system.body_names,
                                                    final, expected, linear_x):
@@ -841,6 +1134,24 @@ def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
                        passed=bool(all(b.passed for b in bodies) and settled < STATIC_SETTLED))
 
 
+def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
+    """The statics check alone: gravity on, static rates, damped run from the undeflected pose until
+    settled (:func:`verify` runs it batched with the blind run)."""
+    common = dict(common, visual=False)
+    model, seconds, expected = _static_setup(system, ref, ratio, common)
+    h = model.opt.timestep
+    n = _steps_for(seconds, h)
+    traj = simulate.run(model, mjcf.reference_positions(system), np.zeros((1, system.n_dof)), nstep=n, decimate=n,
+                        threads=threads)
+    x, v, t = traj.x[0, -1], traj.v[0, -1], n * h
+    while float(np.abs(v).max()) >= STATIC_SETTLED and t < STATIC_MAX_S:
+        n = _steps_for(min(max(0.25 * seconds, 0.1), STATIC_MAX_S - t), h)
+        more = simulate.run(model, mjcf.reference_positions(system), x[None], v[None], nstep=n, decimate=n,
+                            threads=threads)
+        x, v, t = more.x[0, -1], more.v[0, -1], t + n * h
+    return _static_result(system, ref, ratio, x, v, expected)
+
+
 def integrator_eigenvalues(eigenvalues, timestep: float, integrator: str) -> np.ndarray:
     """Continuous-time eigenvalues that ``integrator`` at ``timestep`` makes of ``eigenvalues``.
 
@@ -853,29 +1164,3 @@ def integrator_eigenvalues(eigenvalues, timestep: float, integrator: str) -> np.
         return lam
     q = lam * timestep
     return np.log(1 + q + q ** 2 / 2 + q ** 3 / 6 + q ** 4 / 24) / timestep
-
-
-def _damping_check(system, ref, cg, common, amplitude, threads) -> DampingCheck:
-    """Start on each (viscous) complex mode and fit the decay of its modal coordinate."""
-    cm = linear.complex_modes(ref.mass_matrix, ref.viscous_matrix, ref.stiffness_matrix)
-    model = mjcf.build_model(system, damping=True, **common)
-    psi = cm.vectors
-    x0 = (amplitude * psi).real.T
-    v0 = (amplitude * psi * cm.eigenvalues[None, :]).real.T
-    duration = 4.0
-    traj = simulate.run(model, cg, x0, v0, duration=duration, threads=threads)
-    vec = ref.modes.vectors
-    q = np.einsum("dm,de,bte->btm", vec, ref.mass_matrix, traj.x)
-    zeta_mj = []
-    for j in range(system.n_dof):
-        fit = identify.fit_damped_sine(traj.time, q[j, :, j], f0=float(cm.damped_frequencies_hz[j]))
-        zeta_mj.append(fit.damping_ratio)
-    zeta_mj = np.array(zeta_mj)
-    rel = np.abs(zeta_mj / cm.damping_ratios - 1)
-    lam = integrator_eigenvalues(cm.eigenvalues, common["timestep"], common["integrator"])
-    zeta_int = -lam.real / np.abs(lam)
-    rel_int = np.abs(zeta_mj / zeta_int - 1)
-    return DampingCheck(analytic_zeta=tuple(_floats(cm.damping_ratios)), mujoco_zeta=tuple(_floats(zeta_mj)),
-                        rel_error=tuple(_floats(rel)), analytic_damped_hz=tuple(_floats(cm.damped_frequencies_hz)),
-                        integrator_zeta=tuple(_floats(zeta_int)), integrator_rel_error=tuple(_floats(rel_int)),
-                        tolerance=DAMPING_RTOL, passed=bool(np.all(rel_int <= DAMPING_RTOL)))
