@@ -209,11 +209,11 @@ def test_bad_legacy_input(case, tmp_path):
 
 
 BAD_TOML = {
-    "syntax": (lambda t: t.replace("mass = ", "mass == "), r":\d+: TOML syntax error"),
+    "syntax": (lambda t: t.replace("mass = ", "mass == "), r":7: syntax: TOML syntax error at column 7: Invalid value"),
     "unknown key": (lambda t: t.replace("rates = ", "ratez = ", 1), r":\d+: mounts\[0\]\.ratez: unknown key"),
     "wrong shape": (lambda t: t.replace("cg = [", "cg = [0.0, ", 1), r":\d+: engine\.cg: expected shape \(3,\)"),
     "negative": (lambda t: re.sub(r"viscous = \[45\.0", "viscous = [-45.0", t, count=1),
-                 r":\d+: mounts\[0\]\.viscous\[0\]: negative value"),
+                 r":\d+: mounts\[0\]\.viscous\[0\]: negative viscous damping -45\.0"),
     "units": (lambda t: t.replace('units = "SI"', 'units = "furlongs"'), r":3: units: unknown unit system"),
 }
 

@@ -4,6 +4,11 @@
 - :mod:`engsim.io.legacy` -- ENGSIM's INPUT.2 layout (read/write)
 - :mod:`engsim.io.geoeng` -- ENGSIM's GEOENG wireframe
 - :mod:`engsim.io.toml_input` -- the modern TOML input (read/write)
+- :mod:`engsim.io.limits` -- what an input may hold and cost (sizes, counts, value ranges)
+
+Every reader goes through one validation layer (``engsim.io._validate``):
+regular files within a size limit, exact line numbers, real finite numbers in
+range, and one-line located :class:`~engsim.errors.InputError` messages.
 """
 
 from __future__ import annotations
@@ -25,15 +30,18 @@ def input_format(path) -> str:
 
 
 def input_units(path) -> str:
-    """The unit system of an input file's numbers: a TOML file's ``units`` (default ``"SI"``); legacy files are SI."""
+    """The unit system of an input file's numbers: a TOML file's ``units`` (default ``"SI"``); legacy files are SI.
+
+    Raises
+    ------
+    InputError
+        When the TOML file cannot be read (the checks of :func:`read_input`).
+    """
     if input_format(path) != "toml":
         return "SI"
+    from engsim.io._validate import read_input_text
     from engsim.io.toml_input import load_toml_text
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        return "SI"
-    units = load_toml_text(text, str(path)).get("units", "SI")
+    units = load_toml_text(read_input_text(path, utf8=True), str(path)).get("units", "SI")
     return units if isinstance(units, str) else "SI"
 
 

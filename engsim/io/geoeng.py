@@ -10,16 +10,23 @@ Layout (free format, numbers separated by any whitespace, rows may wrap)::
                           there without drawing
 
 A positive entry while the pen has no position yet only places the pen.
+
+The file goes through the checks of every input (:mod:`engsim.io._validate`):
+a regular file within the size limit, ending with a line break, lines split
+on ``\n`` only; numbers are Fortran's (``.21``, ``1.5D3``), finite and within
+:data:`~engsim.io.limits.LENGTH_MAX`; counts are whole numbers up to
+:data:`~engsim.io.limits.MAX_GEOMETRY_ITEMS`.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from engsim.errors import InputError
+from engsim.io._validate import Where, check_values, clip, parse_count, read_input_text, split_lines
 
 __all__ = ["Geometry", "read_geoeng", "parse_geoeng", "box_geometry"]
 
@@ -38,8 +45,12 @@ class Geometry:
         return float(np.max(np.linalg.norm(p[:, None] - p[None], axis=-1))) if len(p) else 0.0
 
 
+_NUMBER = re.compile(r"^[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?$")
+_INTEGER = re.compile(r"^[+-]?\d+\.?$")
+
+
 def parse_geoeng(text: str, *, path: str = "<geometry>") -> Geometry:
-    toks = [(t, no) for no, line in enumerate(text.splitlines(), 1) for t in line.split()]
+    toks = [(t, no) for no, line in enumerate(split_lines(text), 1) for t in line.split()]
     pos = 0
 
     def take(what, integer=False):
@@ -50,18 +61,23 @@ def parse_geoeng(text: str, *, path: str = "<geometry>") -> Geometry:
                              hint="check the point and pen-move counts")
         text_, line = toks[pos]
         pos += 1
-        try:
-            val = float(text_.replace("D", "E").replace("d", "e"))
-        except ValueError:
-            raise InputError(f"{text_!r} is not a number", path=path, line=line, field=what) from None
-        if not np.isfinite(val) or (integer and val != int(val)):
-            raise InputError(f"{text_!r} is not {'an integer' if integer else 'finite'}",
-                             path=path, line=line, field=what)
-        return (int(val) if integer else val), line
+        if not (_INTEGER if integer else _NUMBER).match(text_):
+            raise InputError(f"{clip(text_)} is not {'an integer' if integer else 'a number'}", path=path, line=line,
+                             field=what, hint="write a number such as .2934 or an integer point number")
+        if integer:
+            return int(text_.rstrip(".")) if len(text_) < 12 else 10 ** 12, line
+        val = float(text_.replace("D", "E").replace("d", "e"))
+        check_values([val], "length", lambda k: (Where(path, line, what), text_))
+        return val, line
 
-    n, _ = take("number of points", integer=True)
+    def count(what):
+        text_, line = toks[pos] if pos < len(toks) else ("", None)
+        take(what, integer=True)
+        return parse_count(text_, what, "MAX_GEOMETRY_ITEMS", Where(path, line, what))
+
+    n = count("number of points")
     pts = np.array([[take(f"point {i + 1} {'XYZ'[j]}")[0] for j in range(3)] for i in range(n)]).reshape(n, 3)
-    m, _ = take("number of pen moves", integer=True)
+    m = count("number of pen moves")
     segs, pen = [], None
     for k in range(m):
         p, line = take(f"pen move {k + 1}", integer=True)
@@ -79,12 +95,7 @@ def parse_geoeng(text: str, *, path: str = "<geometry>") -> Geometry:
 
 
 def read_geoeng(path) -> Geometry:
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror})", path=str(path)) from None
-    return parse_geoeng(text, path=str(path))
+    return parse_geoeng(read_input_text(path, utf8=False, what="geometry file"), path=str(path))
 
 
 def box_geometry(half_extents) -> Geometry:

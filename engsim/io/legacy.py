@@ -2,8 +2,9 @@
 
 Layout
 ------
-A sequence of sections, each found by words in its header line (case is
-ignored), followed by numbers, free-format, any whitespace, rows may wrap::
+Sections in this order, each found by words in its header line (case is
+ignored), followed by its numbers: free format, separated by any whitespace,
+rows may wrap or share a line::
 
     header words                        numbers that follow
     --------------------------------    ---------------------------------------------
@@ -18,19 +19,45 @@ ignored), followed by numbers, free-format, any whitespace, rows may wrap::
                                         the tensor has their negatives
     "Direction cosine angles"           3 rows of 3 (optional): angles (deg) from each
                                         principal axis to X, Y, Z
-    "viscous damping"                   n rows of 3 (optional, N s/m)
-    "structural damping"                n rows of 3 (optional, N/m)
-    "Number of cradle mounts"           nc (optional)
-    "Cradle mount coordinates"          nc rows X Y Z
+    "viscous damping"                   n rows of 3 (N s/m)
+    "structural damping"                n rows of 3 (N/m)
+    "Number of cradle mounts"           nc (0 for no cradle)
+    "Cradle mount coordinates"          nc rows X Y Z (when nc > 0)
     "Cradle stiffness"                  nc rows of 6: X Y Z rates (N/m), then three
                                         numbers the thesis does not define
 
-Tolerated: lines of ``*`` (filler), a ``**`` line in place of a count, header
-continuation lines starting with ``*`` or any other text, Fortran numbers
-(``.21``, ``223667.``, ``1.5E3``, ``1.5D3``).  The optional count line after
-"Engine mount coordinates" is a single integer; when present it must match
-the rows that follow.  Mount names are not part of this format: mounts read
-from it are named ``mount1``, ``mount2``, ...
+What is accepted, strictly
+--------------------------
+The thesis sample (``engsim/examples/v6-diesel/INPUT.2``) has every section,
+so every section is required except the direction-cosine angles (information
+only: they are checked against the inertia matrix, never used) and the two
+cradle sections when the count is 0.  A file cut short therefore lacks a
+section or a row and is an error, never a smaller model; a file must end with
+a line break (:func:`read_legacy`), so a cut inside the last number is an
+error too.  Each section appears once, in the order above.
+
+- Lines are split on ``\\n`` only (``\\r\\n`` also ends a line; form feed, vertical
+  tab, U+0085, U+2028/9 inside a line are whitespace and never shift a line number).
+- A line is blank, a comment (first character ``*``: filler lines, the ``**``
+  continuation of a header; or ``(``, a stray header continuation such as
+  ``(N/M)``, which must hold no number), a section header, or a row of numbers
+  (first character a digit, sign or point, or a NaN/Inf word, refused later).
+  Any other line (text in the first column of a data row, an unknown header)
+  is an error at that line.
+- Numbers are Fortran's: ``.21``, ``223667.``, ``1.5E3``, ``1.5D3``; NaN, infinity,
+  values that overflow double precision (``1e309``, ``1D999``) and values
+  outside the ranges of :mod:`engsim.io.limits` are errors naming their line and field.
+- Counts: the count after "Engine mount coordinates" is optional (``**`` in its
+  place, as in the scanned listing): when given it is a whole number alone on
+  the section's first line and must match the rows that follow; the cradle
+  count may be ``**`` only when the cradle rows follow (it is then their
+  number).  A count of 0 with cradle rows, or rows missing, is an error.
+- Every section must hold exactly its rows: too few numbers name the missing
+  field, too many the first extra; a token that is not a number is named
+  by its own line and field.
+
+Mount names are not part of this format: mounts read from it are named
+``mount1``, ``mount2``, ...
 
 One body
 --------
@@ -54,125 +81,198 @@ the engine, rather than drop them.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from bisect import bisect_right
+from itertools import accumulate
 from pathlib import Path
 
 import numpy as np
 
-from engsim.errors import InputError, ModelError, OptionError
+from engsim.errors import ModelError, OptionError
 from engsim.io._atomic import write_text_atomic
-from engsim.io._checks import check_principal_axes, check_system
+from engsim.io._validate import (Where, check_body, check_count, check_principal_axes, check_system, check_values,
+                                 clip, parse_count, read_input_text, split_lines)
 from engsim.model.system import GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
 
 __all__ = ["read_legacy", "parse_legacy", "write_legacy", "format_legacy"]
 
 
-_NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eEdD][+-]?\d+)?$")
+_NUM = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?"
+_NUMBER = re.compile(rf"^{_NUM}$")
+_NOT_NUMBER_CHAR = re.compile(r"[^0-9eE+\-. ]")
 _NONFINITE = re.compile(r"^[+-]?(nan|inf|infinity)$", re.IGNORECASE)
+_NUMSTART = frozenset("+-.0123456789")
+_COUNT = re.compile(r"^\d+\.?$")
 
-# (key, words that identify the header); order matters: more specific first.
-_HEADERS = [
-    ("cradle_count", ("number of cradle",)),
-    ("cradle_coords", ("cradle mount coordinates",)),
-    ("cradle_stiffness", ("cradle stiffness",)),
-    ("weight", ("engine weight",)),
-    ("cg", ("c.g. coordinates",)),
-    ("mount_coords", ("mount coordinates",)),
-    ("mount_stiffness", ("mount stiffness",)),
-    ("inertia", ("moment of inertia",)),
-    ("principal", ("direction cosine",)),
-    ("viscous", ("viscous damping",)),
-    ("structural", ("structural damping",)),
-]
-_REQUIRED = {"weight": "Engine weight. (Newtons)",
-             "cg": "Engine C.G. coordinates. (Meters) (X Y Z)",
-             "mount_coords": "Engine mount coordinates. (Meters) (X Y Z mount 1, X Y Z mount 2 etc.)",
-             "mount_stiffness": "Mount Stiffness.",
-             "inertia": "Engine mass moment of inertia matrix. (N-M-SEC2)"}
+# key, words that identify the header, the header as the thesis sample writes it, short name, need
+_SECTIONS = (
+    ("weight", ("engine weight",), "Engine weight. (Newtons)", "weight", "required"),
+    ("cg", ("c.g. coordinates",), "Engine C.G. coordinates. (Meters) (X Y Z)", "C.G. coordinates", "required"),
+    ("mount_coords", ("mount coordinates",),
+     "Engine mount coordinates. (Meters) (X Y Z mount 1, X Y Z mount 2 etc.)", "mount coordinates", "required"),
+    ("mount_stiffness", ("mount stiffness",), "Mount Stiffness.", "mount stiffness", "required"),
+    ("inertia", ("moment of inertia",), "Engine mass moment of inertia matrix. (N-M-SEC2)", "inertia matrix",
+     "required"),
+    ("principal", ("direction cosine",), "Direction Cosine Angles to Principal Inertia Axis (Degrees)",
+     "principal axis angles", "optional"),
+    ("viscous", ("viscous damping",), "Mount viscous damping. Compression Lateral Fore/Aft (N-sec/M)",
+     "viscous damping", "required"),
+    ("structural", ("structural damping",), "Mount structural damping. Compression Lateral Fore/Aft (N/M)",
+     "structural damping", "required"),
+    ("cradle_count", ("number of cradle",), "Number of cradle mounts. (enter 0 for no cradle)",
+     "number of cradle mounts", "required"),
+    ("cradle_coords", ("cradle mount coordinates",),
+     "Cradle mount coordinates. (Meters) (X Y Z mount 1, X Y Z mount 2 etc.)", "cradle mount coordinates", "cradle"),
+    ("cradle_stiffness", ("cradle stiffness",), "Cradle stiffness (N/M) (X Y Z mount 1,X Y Z mount 2 etc.)",
+     "cradle stiffness", "cradle"),
+)
+_ORDER = {s[0]: i for i, s in enumerate(_SECTIONS)}
+_HEADER = {s[0]: s[2] for s in _SECTIONS}
+_SHORT = {s[0]: s[3] for s in _SECTIONS}
+# header matching: the more specific words first (a cradle header also says "mount coordinates")
+_MATCH = sorted(((s[0], s[1]) for s in _SECTIONS), key=lambda s: not s[0].startswith("cradle"))
+_ORDER_TEXT = ("weight, C.G. coordinates, mount coordinates, mount stiffness, inertia matrix, [direction cosine "
+               "angles], viscous damping, structural damping, number of cradle mounts, [cradle mount coordinates, "
+               "cradle stiffness]")
 
 _XYZ = ("X", "Y", "Z")
 _PQR = ("compression", "lateral", "fore/aft")
 _ANG = ("THETAX", "THETAY", "THETAZ")
 
 
-@dataclass
 class _Section:
-    key: str
-    line: int
-    tokens: list = field(default_factory=list)  # (text, line)
+    __slots__ = ("key", "line", "rows", "_starts", "_tokens")
+
+    def __init__(self, key, line):
+        self.key, self.line, self.rows = key, line, []  # rows: (line number, [tokens])
+        self._starts = self._tokens = None
+
+    @property
+    def tokens(self) -> list:
+        if self._tokens is None:
+            self._tokens = [t for _, ts in self.rows for t in ts]
+        return self._tokens
+
+    def line_of(self, k: int) -> int:
+        """Line of the section's k-th number (its header's line when it has none)."""
+        if not self.rows:
+            return self.line
+        if self._starts is None:
+            self._starts = list(accumulate(len(ts) for _, ts in self.rows))
+        return self.rows[min(bisect_right(self._starts, k), len(self.rows) - 1)][0]
 
 
 class _Reader:
     def __init__(self, text: str, path: str):
         self.path = path
         self.sections: dict[str, _Section] = {}
-        self._split(text)
+        self.order: list[_Section] = []
+        self.n_lines = 0
+        self._scan(text)
+
+    def where(self, line=None, fld=""):
+        return Where(self.path, line, fld)
 
     def err(self, msg, line=None, fld="", hint=""):
-        return InputError(msg, path=self.path, line=line, field=fld, hint=hint)
+        return self.where(line, fld).error(msg, hint)
 
-    def _split(self, text):
+    def _scan(self, text):
         current = None
-        for no, raw in enumerate(text.splitlines(), start=1):
+        lines = split_lines(text)
+        self.n_lines = len(lines) - 1 if lines and lines[-1] == "" else len(lines)
+        for no, raw in enumerate(lines, start=1):
             line = raw.strip()
-            if not line or set(line) <= {"*"}:
-                continue
+            if not line or line[0] == "*":
+                continue  # blank, filler or comment (also '**' in place of a count)
             tokens = line.split()
             first = tokens[0]
-            if first[0] in "+-.0123456789" or _NONFINITE.match(first):
+            if first[0] in _NUMSTART or _NONFINITE.match(first):
                 if current is None:
-                    raise self.err("numbers before any section header", no,
-                                   hint="start the file with a header such as 'Engine weight. (Newtons)'")
-                current.tokens.extend((t, no) for t in tokens)
+                    raise self.err("numbers before any section header", no, "section header",
+                                   "start the file with a header such as 'Engine weight. (Newtons)'")
+                current.rows.append((no, tokens))
                 continue
-            low = line.lower()
-            key = next((k for k, words in _HEADERS if any(w in low for w in words)), None)
+            if line[0] == "(":
+                if any(_NUMBER.match(t.strip("(),")) for t in tokens):
+                    raise self.err(f"a line in brackets holds numbers ({clip(line)})", no,
+                                   _SHORT[current.key] if current else "section header",
+                                   "write data rows as plain numbers; start a comment line with *")
+                continue  # a stray header continuation such as '(N/M)'
+            low = " ".join(tokens).lower()  # header words are separated by any whitespace
+            key = next((k for k, words in _MATCH if any(w in low for w in words)), None)
             if key is None:
-                continue  # header continuation or free text
+                raise self.err(f"{clip(first)} is not a number, and the line is not a section header "
+                               f"({clip(line)})", no, _SHORT[current.key] if current else "section header",
+                               "a data row holds numbers only; start a comment line with *; section headers are "
+                               "found by their words, e.g. 'Mount Stiffness.'")
             if key in self.sections:
                 raise self.err(f"section appears twice (first on line {self.sections[key].line})", no,
-                               fld=key, hint="remove one of the two")
+                               _SHORT[key], "remove one of the two")
             current = self.sections[key] = _Section(key, no)
+            self.order.append(current)
 
-    def number(self, tok, fld):
-        text, line = tok
-        if _NONFINITE.match(text):
-            raise self.err(f"{text!r} is not a finite number", line, fld, "give a finite value")
-        if not _NUMBER.match(text):
-            raise self.err(f"{text!r} is not a number", line, fld,
-                           "write a number such as 44733. or .21 or 1.5E3")
-        return float(text.replace("d", "e").replace("D", "e"))
+    def check_layout(self):
+        """Every required section present, in the order of the thesis sample."""
+        for a, b in zip(self.order, self.order[1:]):
+            if _ORDER[b.key] < _ORDER[a.key]:
+                raise self.err(f"section {_HEADER[b.key]!r} comes after {_HEADER[a.key]!r} (line {a.line})", b.line,
+                               _SHORT[b.key], f"keep the sections in the order of the thesis sample: {_ORDER_TEXT}")
+        for key, need in ((s[0], s[4]) for s in _SECTIONS):
+            if need != "required" or key in self.sections:
+                continue
+            later = [s for s in self.order if _ORDER[s.key] > _ORDER[key]]
+            if later:
+                raise self.err(f"missing section {_HEADER[key]!r} (expected before {_HEADER[later[0].key]!r})",
+                               later[0].line, _SHORT[key], f"add a line '{_HEADER[key]}' followed by its numbers")
+            raise self.err(f"missing section {_HEADER[key]!r}: the file ends at line {self.n_lines}, so it may be "
+                           "cut short", self.n_lines, _SHORT[key],
+                           f"add a line '{_HEADER[key]}' followed by its numbers, or restore the end of the file")
 
-    def section(self, key, required=True):
-        sec = self.sections.get(key)
-        if sec is None and required:
-            raise self.err(f"missing section {_REQUIRED[key]!r}", None, key,
-                           f"add a line '{_REQUIRED[key]}' followed by its numbers")
-        return sec
+    def floats(self, sec, toks, offset, names, width):
+        """The numbers ``toks`` (the section's tokens from ``offset``) as floats; a token that is not one is an error."""
+        joined = " ".join(toks).replace("d", "e").replace("D", "e")
+        if not _NOT_NUMBER_CHAR.search(joined):
+            try:  # with only these characters, float() accepts exactly the Fortran numbers of _NUMBER
+                return np.array(joined.split(), dtype=float)
+            except ValueError:
+                pass
+        for k, t in enumerate(toks):
+            if not (_NUMBER.match(t) or _NONFINITE.match(t)):
+                raise self.err(f"{clip(t)} is not a number", sec.line_of(offset + k), names(k // width, k % width),
+                               "write a number such as 44733. or .21 or 1.5E3")
+        return np.array([float(t) for t in joined.split()], dtype=float)  # NaN/Inf words: refused by the range check
 
-    def rows(self, sec, nrows, width, names):
-        """Numbers of a section as ``nrows`` rows of ``width``; ``names(i, j)`` names a field."""
-        toks = sec.tokens
+    def rows(self, sec, nrows, width, names, offset=0):
+        """``nrows`` rows of ``width`` numbers from the section's tokens after ``offset``; ``names(i, j)`` names a field."""
+        toks = sec.tokens[offset:] if offset else sec.tokens
         want = nrows * width
         if len(toks) < want:
-            last = toks[-1][1] if toks else sec.line
+            last = sec.line_of(offset + len(toks) - 1) if toks else sec.line
             raise self.err(f"expected {nrows} row(s) of {width} numbers ({want}), found {len(toks)}",
                            last, names(len(toks) // width, len(toks) % width),
                            "complete the missing values or fix the count")
         if len(toks) > want:
             raise self.err(f"more numbers than expected ({len(toks)} for {nrows} row(s) of {width})",
-                           toks[want][1], sec.key, "remove the extra values or fix the count")
-        out = np.empty((nrows, width))
-        for idx, tok in enumerate(toks):
-            out[idx // width, idx % width] = self.number(tok, names(idx // width, idx % width))
-        return out, [[toks[i * width + j][1] for j in range(width)] for i in range(nrows)]
+                           sec.line_of(offset + want), _SHORT[sec.key], "remove the extra values or fix the count")
+        vals = self.floats(sec, toks, offset, names, width).reshape(nrows, width)
+        return vals
 
-    def count(self, sec, what):
-        text, line = sec.tokens[0]
-        if not re.match(r"^\d+\.?$", text):
-            raise self.err(f"{text!r} is not a whole number", line, f"number of {what}",
-                           "give the count as an integer")
-        return int(float(text)), line
+    def check(self, sec, vals, cols, kind, names, offset=0):
+        """The columns ``cols`` of ``vals`` (rows of the section) are values of ``kind``."""
+        width = vals.shape[1]
+        sub = vals[:, list(cols)]
+
+        def item(k):
+            i, j = divmod(k, len(cols))
+            tok = offset + i * width + cols[j]
+            return self.where(sec.line_of(tok), names(i, cols[j])), sec.tokens[tok]
+        check_values(sub, kind, item)
+
+    def count_at_start(self, sec, what, limit_name):
+        """``(n, offset)``: the count alone on the section's first line, when there is one."""
+        first_line = sec.rows[0][1] if sec.rows else []
+        if len(first_line) == 1 and (_COUNT.match(first_line[0]) or len(sec.tokens) % 3 == 1):
+            return parse_count(first_line[0], what, limit_name, self.where(sec.rows[0][0], f"number of {what}")), 1
+        return None, 0
 
 
 def parse_legacy(text: str, *, path: str = "<input>") -> EngineSystem:
@@ -181,95 +281,131 @@ def parse_legacy(text: str, *, path: str = "<input>") -> EngineSystem:
     Raises
     ------
     InputError
-        With file, line and field, for every malformed or non-physical input.
+        With file, line and field, for every malformed or non-physical input
+        (the rules: module docstring, "What is accepted, strictly").
     """
     r = _Reader(text, path)
+    r.check_layout()
+    sec = r.sections
 
-    wsec = r.section("weight")
-    wval, wlines = r.rows(wsec, 1, 1, lambda i, j: "weight")
-    weight = float(wval[0, 0])
-    if weight <= 0:
-        raise r.err(f"weight must be positive, got {weight:g}", wlines[0][0], "weight",
-                    "give the engine weight in newtons")
-    cg, _ = r.rows(r.section("cg"), 1, 3, lambda i, j: f"C.G. {_XYZ[j]} coordinate")
+    wsec = sec["weight"]
+    w = r.rows(wsec, 1, 1, lambda i, j: "weight")
+    r.check(wsec, w, (0,), "weight", lambda i, j: "weight")
+    weight = float(w[0, 0])
+    mass = weight / STANDARD_GRAVITY_ENGSIM
+    check_values([mass], "mass", lambda k: (r.where(wsec.line_of(0), "weight"), f"{mass:g} (weight / 9.8)"))
 
-    msec = r.section("mount_coords")
-    toks = msec.tokens
-    if not toks:
-        raise r.err("no mount coordinates", msec.line, "mount coordinates",
-                    "give one row X Y Z per mount")
-    n = None
-    if len(toks) % 3 == 1:
-        n, nline = r.count(_Section(msec.key, msec.line, toks[:1]), "mounts")
-        msec = _Section(msec.key, msec.line, toks[1:])
-        if len(msec.tokens) != 3 * n:
-            raise r.err(f"the count line says {n} mounts but {len(msec.tokens) / 3:g} rows of X Y Z follow",
-                        nline, "number of mounts", "fix the count or the rows")
-    elif len(toks) % 3:
-        raise r.err(f"{len(toks)} numbers is not a whole number of X Y Z rows", toks[-1][1],
+    csec = sec["cg"]
+    cg = r.rows(csec, 1, 3, lambda i, j: f"C.G. {_XYZ[j]} coordinate")
+    r.check(csec, cg, (0, 1, 2), "length", lambda i, j: f"C.G. {_XYZ[j]} coordinate")
+
+    msec = sec["mount_coords"]
+    if not msec.tokens:
+        raise r.err("no mount coordinates", msec.line, "mount coordinates", "give one row X Y Z per mount")
+    n, off = r.count_at_start(msec, "mounts", "MAX_MOUNTS")
+    rest = len(msec.tokens) - off
+    if n is not None:
+        if rest != 3 * n:
+            raise r.err(f"the count line says {n} mounts but {rest / 3:g} rows of X Y Z follow", msec.rows[0][0],
+                        "number of mounts", "fix the count or the rows")
+    elif rest % 3:
+        raise r.err(f"{rest} numbers is not a whole number of X Y Z rows", msec.line_of(rest - 1),
                     "mount coordinates", "give three coordinates per mount")
-    n = len(msec.tokens) // 3
-    pos, _ = r.rows(msec, n, 3, lambda i, j: f"mount {i + 1} {_XYZ[j]} coordinate")
+    else:
+        n = rest // 3
+        check_count(n, "mounts", "MAX_MOUNTS", r.where(msec.line, "mount coordinates"))
+    if n == 0:
+        raise r.err("the count says 0 mounts", msec.rows[0][0], "number of mounts", "give at least one mount")
+    pos_names = lambda i, j: f"mount {i + 1} {_XYZ[j]} coordinate"  # noqa: E731
+    pos = r.rows(msec, n, 3, pos_names, off)
+    r.check(msec, pos, (0, 1, 2), "length", pos_names, off)
 
-    stiff, slines = r.rows(r.section("mount_stiffness"), n, 6,
-                           lambda i, j: f"mount {i + 1} {(_PQR[j] + ' rate') if j < 3 else _ANG[j - 3] + ' angle'}")
+    ssec = sec["mount_stiffness"]
+    st_names = lambda i, j: f"mount {i + 1} {(_PQR[j] + ' rate') if j < 3 else _ANG[j - 3] + ' angle'}"  # noqa: E731
+    stiff = r.rows(ssec, n, 6, st_names)
+    r.check(ssec, stiff, (0, 1, 2), "rate", st_names)
+    r.check(ssec, stiff, (3, 4, 5), "angle", st_names)
 
-    def damping(key, what):
-        sec = r.section(key, required=False)
-        if sec is None:
-            return np.zeros((n, 3)), None
-        return r.rows(sec, n, 3, lambda i, j: f"mount {i + 1} {_PQR[j]} {what} damping")
-
-    visc, vlines = damping("viscous", "viscous")
-    struc, dlines = damping("structural", "structural")
-
-    isec = r.section("inertia")
-    inertia_in, _ = r.rows(isec, 3, 3, lambda i, j: f"inertia row {i + 1} column {j + 1}")
+    isec = sec["inertia"]
+    in_names = lambda i, j: f"inertia row {i + 1} column {j + 1}"  # noqa: E731
+    inertia_in = r.rows(isec, 3, 3, in_names)
+    r.check(isec, inertia_in, (0, 1, 2), "inertia", in_names)
     principal = None
-    psec = r.section("principal", required=False)
+    psec = sec.get("principal")
     if psec is not None:
-        principal, _ = r.rows(psec, 3, 3, lambda i, j: f"principal axis {i + 1} angle to {_XYZ[j]}")
+        pr_names = lambda i, j: f"principal axis {i + 1} angle to {_XYZ[j]}"  # noqa: E731
+        principal = r.rows(psec, 3, 3, pr_names)
+        r.check(psec, principal, (0, 1, 2), "angle", pr_names)
 
-    cradle = []
-    csec = r.section("cradle_count", required=False)
-    if csec is not None and csec.tokens:
-        nc, cline = r.count(csec, "cradle mounts")
-        if len(csec.tokens) > 1:
-            raise r.err("the cradle count line holds more than one number", cline, "number of cradle mounts")
-        if nc:
-            ccoords = r.section("cradle_coords", required=False)
-            cstiff = r.section("cradle_stiffness", required=False)
-            if ccoords is None or cstiff is None:
-                raise r.err(f"{nc} cradle mounts announced but their coordinates or stiffness section is missing",
-                            cline, "cradle", "add the 'Cradle mount coordinates' and 'Cradle stiffness' sections or give 0")
-            cpos, _ = r.rows(ccoords, nc, 3, lambda i, j: f"cradle mount {i + 1} {_XYZ[j]} coordinate")
-            ck, ckl = r.rows(cstiff, nc, 6, lambda i, j: f"cradle mount {i + 1} stiffness value {j + 1}")
-            for i in range(nc):
-                cradle.append(_model(r, lambda i=i: CradleMount(position=cpos[i], stiffness=ck[i]),
-                                     ckl[i][0], f"cradle mount {i + 1}"))
+    damping = {}
+    for key, what in (("viscous", "viscous"), ("structural", "structural")):
+        d_names = lambda i, j, what=what: f"mount {i + 1} {_PQR[j]} {what} damping"  # noqa: E731
+        damping[key] = r.rows(sec[key], n, 3, d_names)
+        r.check(sec[key], damping[key], (0, 1, 2), key, d_names)
+
+    cradle = _cradle(r)
 
     mounts = []
     for i in range(n):
-        for j in range(3):
-            for arr, lines, what in ((stiff, slines, "rate"), (visc, vlines, "viscous damping"),
-                                     (struc, dlines, "structural damping")):
-                if arr[i, j] < 0:
-                    raise r.err(f"negative {what} {arr[i, j]:g}", lines[i][j], f"mount {i + 1} {_PQR[j]} {what}",
-                                f"{what} must be >= 0")
-        mounts.append(Mount(position=pos[i], rates=stiff[i, :3], angles_deg=stiff[i, 3:],
-                            viscous=visc[i], structural=struc[i], name=f"mount{i + 1}"))
+        mounts.append(_model(r, lambda i=i: Mount(position=pos[i], rates=stiff[i, :3], angles_deg=stiff[i, 3:],
+                                                   viscous=damping["viscous"][i],
+                                                   structural=damping["structural"][i], name=f"mount{i + 1}"),
+                             ssec.line_of(6 * i), f"mount {i + 1}"))
 
     tensor = -inertia_in.copy()
     np.fill_diagonal(tensor, np.diag(inertia_in))
-    body = _model(r, lambda: RigidBody(mass=weight / STANDARD_GRAVITY_ENGSIM, inertia=tensor, cg=cg[0],
-                                       principal_angles_deg=principal),
+    body = _model(r, lambda: RigidBody(mass=mass, inertia=tensor, cg=cg[0], principal_angles_deg=principal),
                   isec.line, "inertia matrix")
-    system = EngineSystem(body=body, mounts=tuple(mounts), gravity=STANDARD_GRAVITY_ENGSIM,
-                          title=Path(path).name, cradle=tuple(cradle))
-    check_system(system, path=path, line=r.sections["mount_coords"].line, field="mounts")
+    check_body(body, r.where(isec.line, "inertia matrix"))
+    system = _model(r, lambda: EngineSystem(body=body, mounts=tuple(mounts), gravity=STANDARD_GRAVITY_ENGSIM,
+                                            title=Path(path).name, cradle=tuple(cradle)),
+                    msec.line, "mounts")
+    check_system(system, r.where(msec.line, "mounts"))
     if principal is not None:
         check_principal_axes(system.body, path=path, line=psec.line)
     return system
+
+
+def _cradle(r) -> list:
+    """The cradle mounts: count, then coordinates and stiffness rows (none when the count is 0)."""
+    csec = r.sections["cradle_count"]
+    ccoords, cstiff = r.sections.get("cradle_coords"), r.sections.get("cradle_stiffness")
+    toks = csec.tokens
+    if len(toks) > 1:
+        raise r.err("the cradle count line holds more than one number", csec.line_of(1), "number of cradle mounts",
+                    "give the count alone on its line, the coordinates under 'Cradle mount coordinates'")
+    if toks:
+        nc = parse_count(toks[0], "cradle mounts", "MAX_MOUNTS", r.where(csec.line_of(0), "number of cradle mounts"))
+    else:  # '**' in place of the count: the rows that follow give it
+        if ccoords is None or not ccoords.tokens:
+            raise r.err("no number of cradle mounts", csec.line, "number of cradle mounts",
+                        "give 0 for no cradle, or the number of cradle mounts")
+        if len(ccoords.tokens) % 3:
+            raise r.err(f"{len(ccoords.tokens)} numbers is not a whole number of X Y Z rows",
+                        ccoords.line_of(len(ccoords.tokens) - 1), "cradle mount coordinates",
+                        "give three coordinates per cradle mount")
+        nc = len(ccoords.tokens) // 3
+        check_count(nc, "cradle mounts", "MAX_MOUNTS", r.where(ccoords.line, "cradle mount coordinates"))
+    if nc == 0:
+        for s in (ccoords, cstiff):
+            if s is not None and s.tokens:
+                raise r.err(f"the count says 0 cradle mounts but {len(s.tokens)} numbers follow in "
+                            f"{_HEADER[s.key]!r}", s.line_of(0), "number of cradle mounts",
+                            "give the number of cradle mounts, or remove the rows")
+        return []
+    if ccoords is None or cstiff is None:
+        raise r.err(f"{nc} cradle mounts announced but their coordinates or stiffness section is missing",
+                    csec.line_of(0), "cradle",
+                    "add the 'Cradle mount coordinates' and 'Cradle stiffness' sections or give 0")
+    cp_names = lambda i, j: f"cradle mount {i + 1} {_XYZ[j]} coordinate"  # noqa: E731
+    ck_names = lambda i, j: f"cradle mount {i + 1} stiffness value {j + 1}"  # noqa: E731
+    cpos = r.rows(ccoords, nc, 3, cp_names)
+    r.check(ccoords, cpos, (0, 1, 2), "length", cp_names)
+    ck = r.rows(cstiff, nc, 6, ck_names)
+    r.check(cstiff, ck, (0, 1, 2), "rate", ck_names)
+    r.check(cstiff, ck, (3, 4, 5), "value", ck_names)
+    return [_model(r, lambda i=i: CradleMount(position=cpos[i], stiffness=ck[i]), cstiff.line_of(6 * i),
+                   f"cradle mount {i + 1}") for i in range(nc)]
 
 
 def _model(r, build, line, fld):
@@ -280,14 +416,8 @@ def _model(r, build, line, fld):
 
 
 def read_legacy(path) -> EngineSystem:
-    """Read an ENGSIM input file. See :func:`parse_legacy`."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror})", path=str(path),
-                         hint="check the file name") from None
-    return parse_legacy(text, path=str(path))
+    """Read an ENGSIM input file (see :func:`parse_legacy`; the file checks: :func:`engsim.io._validate.read_input_text`)."""
+    return parse_legacy(read_input_text(path, utf8=False), path=str(path))
 
 
 def _num(v: float) -> str:

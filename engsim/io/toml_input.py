@@ -18,12 +18,19 @@ decimal shift of the number as written (``1312.0`` mm is exactly the double
 nearest 1.312 m), and the writer writes the decimal shift of each double's
 shortest representation, so ``parse_toml(format_toml(s, units=u)) == s``
 exactly in both unit systems.  See the README for a complete example.
+
+Every value goes through :mod:`engsim.io._validate`: numbers must be TOML
+integers or floats (a boolean or a string is an error, not 1 or a number),
+finite, inside double precision and the ranges of :mod:`engsim.io.limits`;
+keys and tables must have their types (``units = ["mm"]``, ``cradle = 5``,
+``mounts = [1]`` are located errors).  A file is read only when it is a
+regular file within the size limit, UTF-8 (a byte-order mark is accepted),
+ending with a line break, nested at most :data:`~engsim.io.limits.MAX_NESTING`
+deep.
 """
 
 from __future__ import annotations
 
-import decimal
-import math
 import re
 import tomllib
 from decimal import Decimal
@@ -32,12 +39,14 @@ from pathlib import Path
 import numpy as np
 
 from engsim.errors import InputError, ModelError, OptionError
+from engsim.io import limits
+from engsim.io._atomic import write_text_atomic
+from engsim.io._validate import (DECIMAL_CONTEXT, Where, check_body, check_count, check_principal_axes,
+                                 check_system, check_values, read_input_text, show_toml, split_lines, toml_array)
 from engsim.model.system import (ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount,
                                  RigidBody)
-from engsim.io._atomic import write_text_atomic
-from engsim.io._checks import check_principal_axes, check_system
 
-__all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "UNIT_SYSTEMS"]
+__all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "load_toml_text", "UNIT_SYSTEMS"]
 
 #: factors that convert each unit system's numbers to SI
 UNIT_SYSTEMS = {
@@ -45,7 +54,8 @@ UNIT_SYSTEMS = {
     "mm": {"length": 1e-3, "stiffness": 1e3, "viscous": 1e3, "inertia": 1e-6},
 }
 #: the same factors as powers of ten (SI value = number * 10**exponent), applied as decimal shifts
-_EXPONENTS = {u: {q: round(math.log10(v)) for q, v in fs.items()} for u, fs in UNIT_SYSTEMS.items()}
+_EXPONENTS = {"SI": {"length": 0, "stiffness": 0, "viscous": 0, "inertia": 0},
+              "mm": {"length": -3, "stiffness": 3, "viscous": 3, "inertia": -6}}
 _UNIT_NAMES = {
     "SI": {"length": "m", "stiffness": "N/m", "viscous": "N*s/m", "inertia": "kg*m^2"},
     "mm": {"length": "mm", "stiffness": "N/mm", "viscous": "N*s/mm", "inertia": "kg*mm^2"},
@@ -57,78 +67,142 @@ _CRADLE = {"position", "stiffness"}
 _DEFAULT_BETWEEN = (GROUND, ENGINE)
 
 # exact decimal shifts: far more digits than any TOML float carries
-_CTX = decimal.Context(prec=200, Emax=decimal.MAX_EMAX, Emin=decimal.MIN_EMIN)
+_CTX = DECIMAL_CONTEXT
+
+# strings and comments, whose brackets and '=' are not TOML structure
+_STRING_OR_COMMENT = re.compile(r'"""[\s\S]*?"""(?!")|\'\'\'[\s\S]*?\'\'\'(?!\')|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*')
+_NOT_NEWLINE = re.compile(r"[^\n]")
+_TABLE_HEADER = re.compile(r"^[ \t]*\[\[?[ \t]*([A-Za-z0-9_.\- \t]*?)[ \t]*\]\]?")
+_KEY = re.compile(r"^[ \t]*([A-Za-z0-9_-]+)[ \t]*[=.]")
+_LONG_INT = re.compile(r"\d{%d,}" % 4300)
+
+
+def _blank(m) -> str:
+    return _NOT_NEWLINE.sub(" ", m.group())
 
 
 class _Locator:
-    """Finds the line of a key in the TOML text, for error messages."""
+    """Finds the line of a key in the TOML text, for error messages.
+
+    The index is built on the first question, once (linear in the file), so a
+    file that reads cleanly never pays for it.
+    """
 
     def __init__(self, text):
-        self.lines = text.splitlines()
+        self.text = text
+        self._top = self._tables = None
+
+    def _build(self):
+        cleaned = _STRING_OR_COMMENT.sub(_blank, self.text)
+        top, tables, current, depth = {}, {}, None, 0
+        for no, line in enumerate(split_lines(cleaned), start=1):
+            if depth == 0:
+                m = _TABLE_HEADER.match(line) if line.lstrip(" \t").startswith("[") else None
+                if m:
+                    current = {}
+                    tables.setdefault(m.group(1).strip(), []).append((no, current))
+                else:
+                    k = _KEY.match(line)
+                    if k:
+                        (top if current is None else current).setdefault(k.group(1), no)
+            depth = max(0, depth + line.count("[") + line.count("{") - line.count("]") - line.count("}"))
+        self._top, self._tables = top, tables
 
     def find(self, table=None, index=None, key=None):
-        start, seen = 0, -1
-        if table is not None:
-            pat = re.compile(rf"^\s*\[\[?\s*{re.escape(table)}\s*\]\]?")
-            for no, line in enumerate(self.lines):
-                if pat.match(line):
-                    seen += 1
-                    if index is None or seen == index:
-                        start = no
-                        break
-            else:
-                return None
-        if key is None:
-            return start + 1 if table is not None else None
-        kpat = re.compile(rf"^\s*{re.escape(key)}\s*=")
-        for no in range(start, len(self.lines)):
-            if no > start and table is not None and self.lines[no].lstrip().startswith("["):
-                break
-            if kpat.match(self.lines[no]):
-                return no + 1
-        return start + 1 if table is not None else None
+        """Line of ``key`` in the ``index``-th ``[table]`` / ``[[table]]`` (the table's header line when the key
+        is not there; the top-level ``table = ...`` line for an inline table), or of a top-level ``key``."""
+        if self._top is None:
+            self._build()
+        if table is None:
+            return self._top.get(key) if key is not None else None
+        occ = self._tables.get(table, [])
+        i = 0 if index is None else index
+        if i < len(occ):
+            line, keys = occ[i]
+            return keys.get(key, line) if key is not None else line
+        return self._top.get(table)
+
+
+_BRACKET_STEP = np.zeros(256, dtype=np.int8)
+_BRACKET_STEP[[ord("["), ord("{")]] = 1
+_BRACKET_STEP[[ord("]"), ord("}")]] = -1
+
+
+def _depth(text: str) -> np.ndarray:
+    """Running depth of [ { minus ] } over the UTF-8 bytes of ``text``."""
+    return np.cumsum(_BRACKET_STEP[np.frombuffer(text.encode("utf-8", "surrogatepass"), dtype=np.uint8)],
+                     dtype=np.int32)
+
+
+def _nesting_line(text: str) -> int | None:
+    """Line where arrays and inline tables nest deeper than MAX_NESTING (outside strings and comments), or None.
+
+    The brackets are first counted over the raw text (strings and comments
+    included: fast, and only ever too many); only a file that looks too deep
+    is scanned again without its strings and comments.  Brackets hidden in
+    strings can still make a deep file look shallow: tomllib's RecursionError
+    is then caught by :func:`load_toml_text`.
+    """
+    if text.count("[") + text.count("{") <= limits.MAX_NESTING:
+        return None
+    if _depth(text).max(initial=0) <= limits.MAX_NESTING:
+        return None
+    blanked = _STRING_OR_COMMENT.sub(_blank, text)  # positions kept
+    depth = _depth(blanked)
+    if depth.max(initial=0) <= limits.MAX_NESTING:
+        return None
+    pos = int(np.argmax(depth > limits.MAX_NESTING))
+    return blanked.encode("utf-8", "surrogatepass").count(b"\n", 0, pos) + 1
+
+
+_SYNTAX_HINTS = (
+    ("Cannot overwrite", "a key or table appears twice: remove one"),
+    ("Cannot declare", "a table appears twice: remove one, or use [[...]] for a list of tables"),
+    ("invalid character", "remove the character: TOML allows spaces and tabs between values, and control "
+                          "characters nowhere outside strings"),
+    ("Invalid value", "write a number such as 1.0 or 1e5, a string in quotes, [an, array] or a table"),
+    ("Expected newline", "put one key = value per line (a comment starts with #)"),
+    ("Unclosed", "close the bracket or the quote"),
+)
+
+
+def _syntax_hint(what: str) -> str:
+    return next((hint for key, hint in _SYNTAX_HINTS if key.lower() in what.lower()),
+                "fix the TOML syntax (README, 'TOML input', has a complete example)")
 
 
 def load_toml_text(text: str, path: str, *, parse_float=float) -> dict:
-    """``tomllib.loads`` with a syntax error turned into a located one-line InputError."""
+    """``tomllib.loads`` with every failure a located one-line InputError.
+
+    Syntax errors keep tomllib's line; nesting deeper than
+    :data:`~engsim.io.limits.MAX_NESTING` is refused before parsing (tomllib
+    would recurse out of the stack); an integer of more digits than Python
+    converts (4300) is named by its line.
+    """
+    path = str(path)
+    if text.startswith("\ufeff"):
+        text = text[1:]  # a byte-order mark
+    line = _nesting_line(text)
+    if line is not None:
+        raise InputError(f"arrays or inline tables nest more than {limits.MAX_NESTING} deep", path=path, line=line,
+                         field="nesting", hint="engsim's keys need 2 levels (engsim.io.limits.MAX_NESTING)")
     try:
         return tomllib.loads(text, parse_float=parse_float)
     except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"line (\d+)", str(exc))
-        raise InputError(f"TOML syntax error: {str(exc).split(' (at')[0]}", path=str(path),
-                         line=int(m.group(1)) if m else None, hint="fix the TOML syntax") from None
-
-
-def _show(v) -> str:
-    """A value as the file wrote it (numbers are read as Decimal)."""
-    if isinstance(v, list):
-        return "[" + ", ".join(_show(x) for x in v) + "]"
-    if isinstance(v, Decimal):
-        return str(v)
-    return repr(v)
-
-
-def _si(v, exp):
-    """A TOML number (Decimal or int) times 10**exp, correctly rounded to float; lists element-wise.
-
-    ``exp`` may be a tuple: one exponent per element of a list.  Anything else
-    is returned unchanged for the shape/type checks to reject.
-    """
-    if isinstance(v, list):
-        if isinstance(exp, tuple):
-            return [_si(x, e) for x, e in zip(v, exp)] if len(exp) == len(v) else [_si(x, 0) for x in v]
-        return [_si(x, exp) for x in v]
-    if isinstance(exp, tuple):
-        exp = 0
-    if isinstance(v, bool) or not isinstance(v, (int, Decimal)):
-        return v
-    d = Decimal(v)
-    if d.is_nan():
-        return math.nan
-    try:
-        return float(d.scaleb(exp, _CTX) if exp and d.is_finite() else d)
-    except OverflowError:  # pragma: no cover - float(Decimal) saturates to inf
-        return math.copysign(math.inf, d)
+        what = str(exc).split(" (at")[0]
+        m = re.search(r"line (\d+), column (\d+)", str(exc))
+        col = f" at column {m.group(2)}" if m else ""
+        raise InputError(f"TOML syntax error{col}: {what}", path=path, line=int(m.group(1)) if m else None,
+                         field="syntax", hint=_syntax_hint(what)) from None
+    except RecursionError:  # brackets hidden in strings made a deep file look shallow to _nesting_line
+        raise InputError(f"arrays or inline tables nest deeper than the parser can follow (the limit is "
+                         f"{limits.MAX_NESTING})", path=path, field="nesting",
+                         hint="engsim's keys need 2 levels (engsim.io.limits.MAX_NESTING)") from None
+    except ValueError as exc:  # int() of more than sys.get_int_max_str_digits() digits
+        m = _LONG_INT.search(text)
+        raise InputError(f"a number of more than 4300 digits ({exc})".split(": value")[0] + ")", path=path,
+                         line=text.count("\n", 0, m.start()) + 1 if m else None, field="number",
+                         hint="write the number with an exponent, such as 1e5") from None
 
 
 def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
@@ -138,220 +212,229 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
     ------
     InputError
         With file, line and field for a syntax error, an unknown or missing
-        key, a value of the wrong shape or a non-physical value, and for
-        bodies and ``between`` that do not fit together (an unknown body, a
-        duplicate body name, a body called ``ground``, a body without mounts).
+        key, a value of the wrong type or shape (a boolean or a string where a
+        number belongs), a non-finite or out-of-range value
+        (:mod:`engsim.io.limits`), a non-physical body, and for bodies and
+        ``between`` that do not fit together (an unknown body, a duplicate body
+        name, a body called ``ground``, a body without mounts).
     """
-    loc = _Locator(text)
+    path = str(path)
     doc = load_toml_text(text, path, parse_float=Decimal)
+    loc = _Locator(text)
+
+    def where(fld, table=None, index=None, key=None):
+        return Where(path, lambda: loc.find(table, index, key), fld)
 
     def err(msg, fld, line=None, hint=""):
-        return InputError(msg, path=path, line=line, field=fld, hint=hint)
+        return Where(path, line, fld).error(msg, hint)
 
-    def unknown(d, allowed, where, table=None, index=None):
+    def unknown(d, allowed, prefix, table=None, index=None):
         for k in d:
             if k not in allowed:
-                raise err(f"unknown key {k!r}", f"{where}{k}", loc.find(table, index, k),
-                          f"allowed keys: {', '.join(sorted(allowed))}")
+                raise where(f"{prefix}{k}", table, index, k).error(
+                    f"unknown key {k!r}", f"allowed keys: {', '.join(sorted(allowed))}")
 
     unknown(doc, _TOP, "")
     units = doc.get("units", "SI")
     if not isinstance(units, str) or units not in UNIT_SYSTEMS:
-        raise err(f"unknown unit system {_show(units)}", "units", loc.find(None, None, "units"),
-                  f"use one of {', '.join(UNIT_SYSTEMS)}")
+        raise where("units", key="units").error(f"unknown unit system {show_toml(units)}",
+                                                f"use one of {', '.join(UNIT_SYSTEMS)} (a string)")
     e = _EXPONENTS[units]
 
-    def number_array(value, shape, fld, line, exp=0):
-        try:
-            arr = np.array(_si(value, exp), dtype=float)
-        except (TypeError, ValueError):
-            raise err(f"expected numbers of shape {shape}, got {_show(value)}", fld, line,
-                      f"give {' x '.join(map(str, shape)) or 'one'} number(s)") from None
-        if arr.shape != shape:
-            raise err(f"expected shape {shape}, got {arr.shape}", fld, line,
-                      f"give {' x '.join(map(str, shape))} numbers")
-        if not np.all(np.isfinite(arr)):
-            raise err("value is not finite (NaN or inf)", fld, line, "give finite numbers")
-        return arr
+    def suffix(k, shape):
+        return "".join(f"[{i}]" for i in np.unravel_index(k, shape)) if shape else ""
 
-    def get(d, key, shape, fld, table=None, index=None, default=None, exp=0):
-        line = loc.find(table, index, key)
+    def get(d, key, shape, fld, table=None, index=None, default=None, exp=0, kinds=()):
+        """The value of ``key`` as an array of ``shape``; ``kinds``: (kind, first, stop) of the flat elements."""
+        w = where(fld, table, index, key)
         if key not in d:
             if default is not None:
                 return np.array(default, float)
-            raise err(f"missing key {key!r}", fld, line, f"add '{key} = ...'")
-        return number_array(d[key], shape, fld, line, exp)
+            raise w.error(f"missing key {key!r}", f"add '{key} = ...'")
+        arr, raw = toml_array(d[key], shape, exp, w)
+        flat = arr.ravel()
+        for kind, lo, hi in kinds:
+            check_values(flat[lo:hi], kind,
+                         lambda k, lo=lo: (w.at(fld + suffix(lo + k, shape)), show_toml(raw[lo + k])))
+        return arr
 
-    def table_list(key, what):
+    def every(kind, n):
+        return ((kind, 0, n),)
+
+    def table_list(key, what, limit_name):
         raw = doc.get(key, [])
         if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
-            raise err(f"{key} must be an array of tables [[{key}]]", key, loc.find(key),
-                      f"write one [[{key}]] table per {what}")
+            raise where(key, key).error(f"{key} must be an array of tables [[{key}]]",
+                                        f"write one [[{key}]] table per {what}")
+        check_count(len(raw), f"[[{key}]] tables", limit_name, where(key, key))
         return raw
 
-    gravity = doc.get("gravity", STANDARD_GRAVITY_ENGSIM)
-    if (not isinstance(gravity, (int, float, Decimal)) or isinstance(gravity, bool)
-            or not math.isfinite(float(gravity)) or not gravity > 0):
-        raise err(f"gravity must be a positive number (m/s^2), got {_show(gravity)}", "gravity",
-                  loc.find(None, None, "gravity"))
-    gravity = float(gravity)
+    title = doc.get("title", Path(path).name)
+    if not isinstance(title, str):
+        raise where("title", key="title").error(f"title must be a string, got {show_toml(title)}",
+                                                'e.g. title = "V-6 diesel"')
+    gravity = STANDARD_GRAVITY_ENGSIM
+    if "gravity" in doc:
+        gravity = float(get(doc, "gravity", (), "gravity", kinds=every("gravity", 1)))
 
-    def parse_body(d, where, table, index, name):
-        """A RigidBody from an [engine] or [[bodies]] table (``where`` prefixes the field names)."""
-        unknown(d, _BODY, where, table, index)
+    def parse_body(d, prefix, table, index, name):
+        """A RigidBody from an [engine] or [[bodies]] table (``prefix`` starts the field names)."""
+        unknown(d, _BODY, prefix, table, index)
         if ("mass" in d) == ("weight" in d):
-            raise err("give exactly one of 'mass' (kg) or 'weight' (N)", f"{where}mass", loc.find(table, index),
-                      "e.g. mass = 35.0, or weight = 343.0 (mass = weight / gravity)")
+            raise where(f"{prefix}mass", table, index).error(
+                "give exactly one of 'mass' (kg) or 'weight' (N)",
+                "e.g. mass = 35.0, or weight = 343.0 (mass = weight / gravity)")
         if "mass" in d:
-            mass = float(get(d, "mass", (), f"{where}mass", table, index))
+            mass = float(get(d, "mass", (), f"{prefix}mass", table, index, kinds=every("mass", 1)))
         else:
-            mass = float(get(d, "weight", (), f"{where}weight", table, index)) / gravity
-        if mass <= 0:
-            raise err(f"mass must be positive, got {mass:g}", f"{where}mass",
-                      loc.find(table, index, "mass" if "mass" in d else "weight"), "give the body's mass (or weight) > 0")
-        cg = get(d, "cg", (3,), f"{where}cg", table, index, exp=e["length"])
+            weight = float(get(d, "weight", (), f"{prefix}weight", table, index, kinds=every("weight", 1)))
+            mass = weight / gravity
+            w = where(f"{prefix}weight", table, index, "weight")
+            check_values([mass], "mass", lambda k: (w, f"{mass:g} (weight / gravity)"))
+        cg = get(d, "cg", (3,), f"{prefix}cg", table, index, exp=e["length"], kinds=every("length", 3))
         if ("inertia" in d) == ("products_of_inertia" in d):
-            raise err("give exactly one of 'inertia' (tensor) or 'products_of_inertia' (ENGSIM's form)",
-                      f"{where}inertia", loc.find(table, index), "3 x 3 numbers about the C.G., reference axes")
+            raise where(f"{prefix}inertia", table, index).error(
+                "give exactly one of 'inertia' (tensor) or 'products_of_inertia' (ENGSIM's form)",
+                "3 x 3 numbers about the C.G., reference axes")
         key = "inertia" if "inertia" in d else "products_of_inertia"
-        inertia = get(d, key, (3, 3), f"{where}{key}", table, index, exp=e["inertia"])
+        inertia = get(d, key, (3, 3), f"{prefix}{key}", table, index, exp=e["inertia"], kinds=every("inertia", 9))
         if key == "products_of_inertia":
             diag = np.diag(inertia).copy()
             inertia = -inertia
             np.fill_diagonal(inertia, diag)
         principal = None
         if "principal_axes_angles_deg" in d:
-            principal = get(d, "principal_axes_angles_deg", (3, 3), f"{where}principal_axes_angles_deg",
-                            table, index)
+            principal = get(d, "principal_axes_angles_deg", (3, 3), f"{prefix}principal_axes_angles_deg",
+                            table, index, kinds=every("angle", 9))
         try:
-            return RigidBody(mass=mass, inertia=inertia, cg=cg, principal_angles_deg=principal, name=name)
+            body = RigidBody(mass=mass, inertia=inertia, cg=cg, principal_angles_deg=principal, name=name)
         except ModelError as exc:
             k = "name" if exc.field.endswith(".name") else key
-            raise err(exc.message, f"{where}{k}", loc.find(table, index, k), exc.hint) from None
+            raise where(f"{prefix}{k}", table, index, k).error(exc.message, exc.hint) from None
+        check_body(body, where(f"{prefix}{key}", table, index, key))
+        return body
 
     engine = doc.get("engine")
     if not isinstance(engine, dict):
-        raise err("missing table [engine]", "engine", None, "add an [engine] table with mass, cg and inertia")
+        raise where("engine", "engine").error(
+            "missing table [engine]" if engine is None else f"engine must be a table [engine], got {show_toml(engine)}",
+            "add an [engine] table with mass, cg and inertia")
     ename = engine.get("name", ENGINE)
     if not isinstance(ename, str) or not ename:
-        raise err(f"name must be a non-empty string, got {_show(ename)}", "engine.name",
-                  loc.find("engine", None, "name"), 'e.g. name = "engine"')
+        raise where("engine.name", "engine", None, "name").error(
+            f"name must be a non-empty string, got {show_toml(ename)}", 'e.g. name = "engine"')
     body = parse_body(engine, "engine.", "engine", None, ename)
 
     bodies = []
-    body_lines = {body.name: loc.find("engine", None, "name" if "name" in engine else None)}
-    body_fields = {body.name: "engine.name" if "name" in engine else "engine"}
-    for i, bd in enumerate(table_list("bodies", "body")):
-        where = f"bodies[{i}]."
-        nline = loc.find("bodies", i, "name")
+    body_where = {body.name: where("engine.name" if "name" in engine else "engine", "engine", None,
+                                   "name" if "name" in engine else None)}
+    raw_bodies = table_list("bodies", "body", "MAX_BODIES")
+    check_count(1 + len(raw_bodies), "bodies", "MAX_BODIES", where("bodies", "bodies"))
+    for i, bd in enumerate(raw_bodies):
+        prefix = f"bodies[{i}]."
+        nw = where(f"{prefix}name", "bodies", i, "name")
         if "name" not in bd:
-            raise err("missing key 'name'", f"{where}name", nline, 'name each body: name = "cradle"')
+            raise nw.error("missing key 'name'", 'name each body: name = "cradle"')
         name = bd["name"]
         if not isinstance(name, str) or not name:
-            raise err(f"name must be a non-empty string, got {_show(name)}", f"{where}name", nline,
-                      'e.g. name = "cradle"')
+            raise nw.error(f"name must be a non-empty string, got {show_toml(name)}", 'e.g. name = "cradle"')
         if name == GROUND:
-            raise err("a body cannot be called 'ground' (the fixed base of mounts)", f"{where}name", nline,
-                      "name it e.g. cradle or subframe")
-        if name in body_lines:
-            first = body_lines[name]
-            raise err(f"duplicate body name {name!r}" + (f" (first on line {first})" if first else ""),
-                      f"{where}name", nline, "give each body a unique name")
-        bodies.append(parse_body(bd, where, "bodies", i, name))
-        body_lines[name] = nline
-        body_fields[name] = f"{where}name"
+            raise nw.error("a body cannot be called 'ground' (the fixed base of mounts)",
+                           "name it e.g. cradle or subframe")
+        if name in body_where:
+            first = body_where[name].line
+            raise nw.error(f"duplicate body name {name!r}" + (f" (first on line {first})" if first else ""),
+                           "give each body a unique name")
+        bodies.append(parse_body(bd, prefix, "bodies", i, name))
+        body_where[name] = nw
     known = [b.name for b in [body] + bodies]
+    known_set = set(known)
 
     raw_mounts = doc.get("mounts")
     if not isinstance(raw_mounts, list) or not raw_mounts:
-        raise err("no [[mounts]] tables", "mounts", None, "add one [[mounts]] table per mount")
-    raw_mounts = table_list("mounts", "mount")
-    mounts = []
+        raise where("mounts", "mounts").error("no [[mounts]] tables", "add one [[mounts]] table per mount")
+    raw_mounts = table_list("mounts", "mount", "MAX_MOUNTS")
+    mounts, first_of = [], {}
     for i, md in enumerate(raw_mounts):
-        where = f"mounts[{i}]."
-        unknown(md, _MOUNT, where, "mounts", i)
+        prefix = f"mounts[{i}]."
+        unknown(md, _MOUNT, prefix, "mounts", i)
         name = md.get("name", f"mount{i + 1}")
+        nw = where(f"{prefix}name", "mounts", i, "name")
         if not isinstance(name, str) or not name:
-            raise err("name must be a non-empty string", f"{where}name", loc.find("mounts", i, "name"),
-                      'e.g. name = "front_left"')
+            raise nw.error(f"name must be a non-empty string, got {show_toml(name)}", 'e.g. name = "front_left"')
+        if name in first_of:
+            raise nw.error(f"duplicate mount name {name!r}", "give each mount a unique name")
+        first_of[name] = i
         between = _DEFAULT_BETWEEN
-        bline = loc.find("mounts", i, "between")
+        bw = where(f"{prefix}between", "mounts", i, "between")
         if "between" in md:
             b = md["between"]
             if not (isinstance(b, list) and len(b) == 2 and all(isinstance(s, str) and s for s in b)):
-                raise err(f"between must be two names [BASE, BODY], got {_show(b)}", f"{where}between", bline,
-                          'e.g. between = ["ground", "engine"] or ["cradle", "engine"]')
+                raise bw.error(f"between must be two names [BASE, BODY], got {show_toml(b)}",
+                               'e.g. between = ["ground", "engine"] or ["cradle", "engine"]')
             between = tuple(b)
         for side in between:
-            if side != GROUND and side not in known:
-                raise err(f"unknown body {side!r} in between = [{_str(between[0])}, {_str(between[1])}]",
-                          f"{where}between", bline,
-                          f"bodies are {', '.join(known)} (and ground): check the spelling or add a [[bodies]] "
-                          f"table named {_str(side)}"
-                          if "between" in md else
-                          f"without between a mount is [\"ground\", \"engine\"]; bodies are {', '.join(known)}: "
-                          "add between = [BASE, BODY]")
+            if side != GROUND and side not in known_set:
+                raise bw.error(f"unknown body {side!r} in between = [{_str(between[0])}, {_str(between[1])}]",
+                               f"bodies are {', '.join(known)} (and ground): check the spelling or add a [[bodies]] "
+                               f"table named {_str(side)}"
+                               if "between" in md else
+                               f"without between a mount is [\"ground\", \"engine\"]; bodies are {', '.join(known)}: "
+                               "add between = [BASE, BODY]")
         vals = {
-            "position": get(md, "position", (3,), f"{where}position", "mounts", i, exp=e["length"]),
-            "rates": get(md, "rates", (3,), f"{where}rates", "mounts", i, exp=e["stiffness"]),
-            "angles_deg": get(md, "angles_deg", (3,), f"{where}angles_deg", "mounts", i, (0, 0, 0)),
-            "viscous": get(md, "viscous", (3,), f"{where}viscous", "mounts", i, (0, 0, 0), e["viscous"]),
-            "structural": get(md, "structural", (3,), f"{where}structural", "mounts", i, (0, 0, 0), e["stiffness"]),
+            "position": get(md, "position", (3,), f"{prefix}position", "mounts", i, exp=e["length"],
+                            kinds=every("length", 3)),
+            "rates": get(md, "rates", (3,), f"{prefix}rates", "mounts", i, exp=e["stiffness"],
+                         kinds=every("rate", 3)),
+            "angles_deg": get(md, "angles_deg", (3,), f"{prefix}angles_deg", "mounts", i, (0, 0, 0),
+                              kinds=every("angle", 3)),
+            "viscous": get(md, "viscous", (3,), f"{prefix}viscous", "mounts", i, (0, 0, 0), e["viscous"],
+                           kinds=every("viscous", 3)),
+            "structural": get(md, "structural", (3,), f"{prefix}structural", "mounts", i, (0, 0, 0),
+                              e["stiffness"], kinds=every("structural", 3)),
         }
-        for k in ("rates", "viscous", "structural"):
-            bad = np.where(vals[k] < 0)[0]
-            if bad.size:
-                raise err(f"negative value {_show(md[k][bad[0]])}", f"{where}{k}[{bad[0]}]",
-                          loc.find("mounts", i, k), "stiffness and damping must be >= 0")
         try:
             mounts.append(Mount(name=name, between=between, **vals))
         except ModelError as exc:
             k = exc.field.split(".")[-1].split("[")[0] if "." in exc.field else "name"
-            raise err(exc.message, f"{where}{k}", loc.find("mounts", i, k), exc.hint) from None
-    names = [m.name for m in mounts]
-    for i, n in enumerate(names):
-        if names.index(n) != i:
-            raise err(f"duplicate mount name {n!r}", f"mounts[{i}].name", loc.find("mounts", i, "name"),
-                      "give each mount a unique name")
+            raise where(f"{prefix}{k}", "mounts", i, k).error(exc.message, exc.hint) from None
     used = {s for m in mounts for s in m.between}
     for b in known:
         if b not in used:
-            fld = body_fields[b]
-            line = body_lines[b] if body_lines[b] is not None else loc.find("engine")
-            raise err(f"body {b!r} has no mount", fld, line,
-                      f"add a [[mounts]] table with between = [\"ground\", {_str(b)}] (or another body as base)"
-                      + (", or remove the body" if b != body.name else ""))
+            bw = body_where[b]
+            if bw.line is None:
+                bw = where(bw.field, "engine")
+            raise bw.error(f"body {b!r} has no mount",
+                           f"add a [[mounts]] table with between = [\"ground\", {_str(b)}] (or another body as base)"
+                           + (", or remove the body" if b != body.name else ""))
     cradle = []
-    for i, cd in enumerate(table_list("cradle", "cradle mount")):
+    for i, cd in enumerate(table_list("cradle", "cradle mount", "MAX_MOUNTS")):
         unknown(cd, _CRADLE, f"cradle[{i}].", "cradle", i)
-        pos = get(cd, "position", (3,), f"cradle[{i}].position", "cradle", i, exp=e["length"])
+        pos = get(cd, "position", (3,), f"cradle[{i}].position", "cradle", i, exp=e["length"],
+                  kinds=every("length", 3))
         # X Y Z rates, then three values taken as they are (presumably angles, see legacy.py)
-        stiff = get(cd, "stiffness", (6,), f"cradle[{i}].stiffness", "cradle", i, exp=(e["stiffness"],) * 3 + (0,) * 3)
+        stiff = get(cd, "stiffness", (6,), f"cradle[{i}].stiffness", "cradle", i,
+                    exp=(e["stiffness"],) * 3 + (0,) * 3, kinds=(("rate", 0, 3), ("value", 3, 6)))
         try:
             cradle.append(CradleMount(position=pos, stiffness=stiff))
-        except ModelError as exc:
-            raise err(exc.message, f"cradle[{i}].stiffness", loc.find("cradle", i, "stiffness"), exc.hint) from None
-    title = doc.get("title", Path(path).name)
+        except ModelError as exc:  # pragma: no cover - every value is checked above
+            raise where(f"cradle[{i}].stiffness", "cradle", i, "stiffness").error(exc.message, exc.hint) from None
     try:
-        system = EngineSystem(body=body, mounts=tuple(mounts), gravity=gravity, title=str(title),
+        system = EngineSystem(body=body, mounts=tuple(mounts), gravity=gravity, title=title,
                               cradle=tuple(cradle), bodies=tuple(bodies))
     except ModelError as exc:  # pragma: no cover - every case is caught above with its own line
-        raise err(exc.message, exc.field, loc.find("mounts", 0), exc.hint) from None
-    check_system(system, path=path, line=loc.find("mounts", 0), field="mounts")
+        raise where(exc.field, "mounts", 0).error(exc.message, exc.hint) from None
+    check_system(system, where("mounts", "mounts", 0))
     for b, (table, index) in zip(system.all_bodies, [("engine", None)] + [("bodies", i) for i in range(len(bodies))]):
         if b.principal_angles_deg is not None:
-            check_principal_axes(b, path=path, line=loc.find(table, index, "principal_axes_angles_deg"))
+            check_principal_axes(b, path=path, line=lambda t=table, i=index: loc.find(t, i, "principal_axes_angles_deg"))
     return system
 
 
 def read_toml(path) -> EngineSystem:
-    """Read an engsim TOML input file. See :func:`parse_toml`."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read file ({getattr(exc, 'strerror', None) or exc})", path=str(path)) from None
-    return parse_toml(text, path=str(path))
+    """Read an engsim TOML input file (see :func:`parse_toml`; the file checks:
+    :func:`engsim.io._validate.read_input_text`)."""
+    return parse_toml(read_input_text(path, utf8=True), path=str(path))
 
 
 def _fmt(v) -> str:
