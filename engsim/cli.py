@@ -62,10 +62,28 @@ def _emit(text: str, output):
 def _cmd_solve(args) -> int:
     from engsim.report.text import format_text, to_dict
     from engsim.analysis.solution import solve
-    if not args.ratio > 0:
-        raise _UsageError(f"--ratio must be positive, got {args.ratio}")
+    from engsim.errors import OptionError
+    from engsim.io.limits import RATIO_MAX, RATIO_MIN
+    if not RATIO_MIN <= args.ratio <= RATIO_MAX:
+        raise _UsageError(f"--ratio must be positive, between {RATIO_MIN:g} and {RATIO_MAX:g} (the dynamic/static "
+                          f"stiffness ratio, 1 to 3 for real mounts; engsim.io.limits.RATIO_MIN/MAX), got {args.ratio}")
     from engsim.analysis.frf import parse_axis
     sol = solve(_load(args), ratio=args.ratio, crank_axis=parse_axis(args.crank_axis, "--crank-axis"))
+
+    def nonfinite(value, key=""):
+        """The key of the first NaN/Infinity in a report dict (None when all is finite)."""
+        if isinstance(value, dict):
+            return next((k for k in (nonfinite(v, f"{key}.{n}" if key else str(n)) for n, v in value.items())
+                         if k is not None), None)
+        if isinstance(value, (list, tuple)):
+            return next((k for k in (nonfinite(v, f"{key}[{i}]") for i, v in enumerate(value)) if k is not None),
+                        None)
+        return key if isinstance(value, float) and not np.isfinite(value) else None
+
+    bad = nonfinite(to_dict(sol))  # exit 0 never prints NaN or Infinity
+    if bad is not None:
+        raise OptionError(f"the result {bad} is not a finite number: the model is beyond what double precision "
+                          f"resolves (ranges: engsim.io.limits); check the input's magnitudes and --ratio")
     if args.json:
         _emit(json.dumps(to_dict(sol, normalization=args.normalization), indent=1) + "\n", args.output)
     else:
