@@ -350,6 +350,112 @@ def test_feasible_optimum_recomputed_from_the_written_file(tmp_path, capsys):
         assert np.all(np.abs(np.array(m.angles_deg) - m0.angles_deg) <= 15 + 1e-9)
 
 
+def test_bundled_v6_design_file_optimizes_to_a_feasible_design(tmp_path, capsys):
+    """engsim/examples/v6-diesel/design.toml: what it promises about its variables, and an optimum whose
+    every constraint holds when recomputed from the written optimized.toml with engsim.solve."""
+    import tomllib
+    path = engsim.example_path("v6-diesel", "design")
+    doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    thesis = v6()
+    # four mounts, rates +-30 % and angles +-15 degrees of INPUT.2's, nothing else free (positions fixed)
+    bounds = {v["name"]: (np.array(v["min"], float), np.array(v["max"], float)) for v in doc["variables"]}
+    assert set(bounds) == {f"mount{i}.{q}" for i in range(1, 5) for q in ("rates", "angles_deg")}
+    for m in thesis.mounts:
+        lo, hi = bounds[f"{m.name}.rates"]
+        np.testing.assert_allclose(lo, 0.7 * np.array(m.rates), rtol=1e-12)
+        np.testing.assert_allclose(hi, 1.3 * np.array(m.rates), rtol=1e-12)
+        lo, hi = bounds[f"{m.name}.angles_deg"]
+        np.testing.assert_array_equal(lo, np.array(m.angles_deg) - 15)
+        np.testing.assert_array_equal(hi, np.array(m.angles_deg) + 15)
+    cons = {c["quantity"]: c for c in doc["constraints"]}
+    out = tmp_path / "optimized.toml"
+    code, text, err = run(capsys, "optimize", "--example", "v6-diesel", "--design", path, "-o", out, "--json")
+    assert code == 0, err
+    d = json.loads(text)
+    assert d["feasible"] is True and d["start"]["feasible"] is False  # INPUT.2 misses the KE floor
+    system = engsim.read_input(out)
+    for m0, m in zip(thesis.mounts, system.mounts):
+        assert tuple(m.position) == tuple(m0.position)
+        lo, hi = bounds[f"{m.name}.rates"]
+        assert np.all(np.array(m.rates) >= lo * (1 - 1e-12)) and np.all(np.array(m.rates) <= hi * (1 + 1e-12))
+        lo, hi = bounds[f"{m.name}.angles_deg"]
+        assert np.all(np.array(m.angles_deg) >= lo - 1e-9) and np.all(np.array(m.angles_deg) <= hi + 1e-9)
+    # every constraint of the file, recomputed (SI; pairing by brute force)
+    tol = 1e-6
+    sol = engsim.solve(system)
+    f, ke = sol.frequencies_hz, sol.kinetic_energy_percent
+    pair = best_pairing(ke)
+    mode_of = {dof: i for i, dof in enumerate(pair)}
+    c = cons["frequency_hz"]
+    assert c["by"] == "dominant_dof"
+    f_dof = np.array([f[mode_of[j]] for j in range(6)])
+    assert np.all(f_dof >= np.array(c["min"]) * (1 - tol)) and np.all(f_dof <= np.array(c["max"]) * (1 + tol))
+    dominant = np.array([ke[i, pair[i]] for i in range(6)])
+    assert np.all(dominant >= cons["dominant_kinetic_energy_percent"]["min"] * (1 - tol))
+    c = cons["static_deflection"]
+    static = np.abs(engsim.solve(dataclasses.replace(system, gravity=c["gravity"]), ratio=c["ratio"]).static.x)
+    assert np.all(static <= np.array(c["max"]) * (1 + tol))
+    assert np.all(np.diff(f) >= cons["frequency_gap_hz"]["min"] * (1 - tol))
+    c = cons["idle_isolation_margin"]
+    firing = c["idle_rpm"] / 60.0 * c["cylinders"] / 2.0  # four-stroke: cylinders / 2 firings per turn
+    assert firing / (math.sqrt(2.0) * f[-1]) >= c["min"] * (1 - tol)
+    # the objective, recomputed, and a real improvement over INPUT.2
+    assert doc["objective"] == {"maximize": "min_dominant_kinetic_energy_percent"}
+    assert d["objective"] == pytest.approx(dominant.min(), rel=RECOMPUTED_RTOL)
+    start = engsim.solve(thesis).kinetic_energy_percent
+    sp = best_pairing(start)
+    start_dominant = min(start[i, sp[i]] for i in range(6))
+    assert start_dominant < cons["dominant_kinetic_energy_percent"]["min"]
+    assert d["start"]["objective"] == pytest.approx(start_dominant, rel=1e-12)
+    assert d["objective"] > start_dominant + 20  # 39 % -> 69 %
+
+
+def test_blas_threads_limited_while_optimizing_and_restored(tmp_path, monkeypatch):
+    """Every OpenBLAS loaded (numpy's and scipy's wheels ship one each on Linux) runs one thread inside
+    optimize and gets its own count back afterwards, also when the block raises."""
+    import scipy.optimize  # noqa: F401  (loads scipy's OpenBLAS)
+    controls = opt._openblas_controls()
+    maps = open("/proc/self/maps").read() if sys.platform.startswith("linux") else ""
+    if "openblas" not in maps.lower():
+        pytest.skip("no OpenBLAS loaded in this process")
+    assert controls, "an OpenBLAS is loaded but its thread control was not found"
+    before = [get() for get, _ in controls]
+    for _, set_ in controls:
+        set_(2)
+    try:
+        if [get() for get, _ in controls] != [2] * len(controls):
+            pytest.skip("OpenBLAS refuses 2 threads here (one core)")
+        seen = []
+        real = opt._Problem.evaluate
+
+        def spy(self, U):
+            seen.append([get() for get, _ in controls])
+            return real(self, U)
+
+        monkeypatch.setattr(opt._Problem, "evaluate", spy)
+        design = tmp_path / "design.toml"
+        design.write_text(v6_rates_design(generations=2))
+        opt.optimize(v6(), opt.read_design(design, v6()), seed=1)
+        assert seen and all(s == [1] * len(controls) for s in seen)
+        assert [get() for get, _ in controls] == [2] * len(controls)
+        with pytest.raises(RuntimeError):
+            with opt.limited_blas_threads(1):
+                assert [get() for get, _ in controls] == [1] * len(controls)
+                raise RuntimeError
+        assert [get() for get, _ in controls] == [2] * len(controls)
+    finally:
+        for (_, set_), k in zip(controls, before):
+            set_(k)
+
+
+def test_example_path_of_the_design_file():
+    assert engsim.example_path("v6-diesel", "design").name == "design.toml"
+    with pytest.raises(OptionError, match="no design file"):
+        engsim.example_path("v6-diesel-cradle", "design")
+    with pytest.raises(OptionError, match="unknown example file"):
+        engsim.example_path("v6-diesel", "drawing")
+
+
 @pytest.mark.slow  # engsim verify of the bundled example: 2-20 s on the shared 2-core machine
 def test_verify_on_the_optimum_passes(tmp_path, capsys):
     design = tmp_path / "design.toml"

@@ -526,6 +526,42 @@ def test_errors(v6, cradle):
         select_parameters(v6, ["mount9.*"])
 
 
+def test_kernel_arrays_of_one_case_are_the_same_point(v6, cradle):
+    """What the optimizer passes: ps.to_arrays(vector) gives exactly what ps.with_vector(vector) gives."""
+    for system in (v6, cradle):
+        names = [n for n in select_parameters(system, ["*.rates.*", "*.angles_deg.*", "*.position.*"])
+                 if system is not v6 or not n.startswith("mount3.position")]
+        ps = ParameterSet(system, names, links=[Link.mirror("mount1.position", "mount3.position", offset=0.0693)]
+                          if system is v6 else ())
+        v = ps.as_vector() * (1 + 0.05 * np.sin(np.arange(len(ps))))
+        a = sensitivities(ps.to_arrays(v[None]), ps, ratio=1.5)
+        b = sensitivities(ps.with_vector(v), ps, ratio=1.5)
+        for name in ("frequencies_hz", "kinetic_energy_percent", "static", "dfrequency", "dkinetic_energy",
+                     "dstatic", "dvectors"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    ps = ParameterSet(v6, ["mount1.rates"])
+    with pytest.raises(ModelError, match="one system"):
+        sensitivities(ps.to_arrays(np.tile(ps.as_vector(), (2, 1))), ps)
+    bad = ps.to_arrays(ps.as_vector()[None])
+    bad.rates[0, 0, 0] = -1.0
+    with pytest.raises(ModelError, match="negative"):
+        sensitivities(bad, ps)
+    with pytest.raises(ModelError, match="EngineSystem"):
+        sensitivities("INPUT.2", ps)
+
+
+def test_rotation_tangents_match_the_factor_by_factor_product():
+    """dQ/dtheta_a from Q (Q S_x, skew(Rz e_y) Q, S_z Q) equals differentiating Rz Ry Rx factor by factor."""
+    from engsim.analysis.sensitivity import _rotation_tangents
+    from engsim.model.orientation import rot_x, rot_y, rot_z, skew
+    angles = np.random.default_rng(3).uniform(-180, 180, (20, 3))
+    a = np.radians(angles)
+    rx, ry, rz = rot_x(a[:, 0]), rot_y(a[:, 1]), rot_z(a[:, 2])
+    s = skew(np.eye(3))
+    direct = np.stack([rz @ ry @ rx @ s[0], rz @ ry @ s[1] @ rx, s[2] @ rz @ ry @ rx], axis=1) * np.pi / 180
+    np.testing.assert_allclose(_rotation_tangents(angles), direct, rtol=0, atol=1e-15)
+
+
 def test_default_selection(v6, cradle):
     names = select_parameters(v6)
     assert len(names) == 43  # 4 mounts x (3 rates + 3 coordinates + 3 angles) + mass + 6 inertia entries

@@ -76,7 +76,7 @@ import numpy as np
 from engsim.analysis import kernel
 from engsim.analysis.linear import SINGULAR_HINT
 from engsim.errors import ModelError, OptionError
-from engsim.model.orientation import mount_rotation, rot_x, rot_y, rot_z, skew
+from engsim.model.orientation import mount_rotation, skew
 from engsim.model.system import EngineSystem
 
 __all__ = ["Sensitivities", "MatrixDerivatives", "sensitivities", "matrix_derivatives", "vocabulary",
@@ -264,9 +264,18 @@ def _evaluation_arrays(system: EngineSystem, parameters) -> kernel.SystemArrays:
     from engsim.parameters import ParameterSet
     if not isinstance(parameters, ParameterSet):
         raise OptionError("sensitivities need an engsim.parameters.ParameterSet")
-    if not isinstance(system, EngineSystem):
-        raise ModelError("sensitivities need an EngineSystem", field="system")
-    arrays = kernel.SystemArrays.from_system(system)
+    if isinstance(system, kernel.SystemArrays):
+        if len(system) != 1:
+            raise ModelError(f"sensitivities take one system: the arrays hold {len(system)}", field="system",
+                             hint="pass arrays.take([i]) for case i")
+        ok, why = kernel.check_physical(system)
+        if not ok[0]:
+            raise ModelError(f"not a physical model: {why[0]}", field="system")
+        arrays = system.copy()
+    elif isinstance(system, EngineSystem):
+        arrays = kernel.SystemArrays.from_system(system)
+    else:
+        raise ModelError("sensitivities need an EngineSystem (or kernel arrays of one system)", field="system")
     if arrays.layout != parameters.layout:
         raise ModelError("system has another layout (bodies, mounts or between) than the parameter set's",
                          field="system", hint="build the ParameterSet on a system of this layout")
@@ -302,15 +311,27 @@ def _tangents(parameters, arrays) -> dict:
     return t
 
 
-def _rotation_tangents(angles_deg) -> np.ndarray:
-    """(m, 3, 3, 3): dQ / d theta_a (per degree) for a = x, y, z, Q = Rz Ry Rx."""
-    a = np.radians(np.asarray(angles_deg, float))
-    rx, ry, rz = rot_x(a[..., 0]), rot_y(a[..., 1]), rot_z(a[..., 2])
-    s = skew(np.eye(3))  # S_x, S_y, S_z
-    dqx = rz @ ry @ rx @ s[0]
-    dqy = rz @ ry @ s[1] @ rx
-    dqz = s[2] @ rz @ ry @ rx
-    return np.stack([dqx, dqy, dqz], axis=1) * _DEG
+_S = skew(np.eye(3))  # S_x, S_y, S_z
+
+
+def _rotation_tangents(angles_deg, q=None) -> np.ndarray:
+    """(m, 3, 3, 3): dQ / d theta_a (per degree) for a = x, y, z, Q = Rz Ry Rx.
+
+    ``dQ/dtheta_x = Q S_x``, ``dQ/dtheta_z = S_z Q`` and, since Ry commutes with S_y,
+    ``dQ/dtheta_y = Rz S_y Ry Rx = skew(Rz e_y) Q`` with ``Rz e_y = (-sin z, cos z, 0)``:
+    three products of Q (``q``, default ``mount_rotation(angles_deg)``).
+    """
+    a = np.asarray(angles_deg, float)
+    if q is None:
+        q = mount_rotation(a)
+    z = np.radians(a[..., 2])
+    axis_y = np.zeros(a.shape)
+    axis_y[..., 0], axis_y[..., 1] = -np.sin(z), np.cos(z)
+    out = np.empty(q.shape[:-2] + (3, 3, 3))
+    out[..., 0, :, :] = q @ _S[0]
+    out[..., 1, :, :] = skew(axis_y) @ q
+    out[..., 2, :, :] = _S[2] @ q
+    return out * _DEG
 
 
 def _mount_transform_tangent(arrays, t) -> np.ndarray:
@@ -342,7 +363,7 @@ def _derivatives_from_tangents(arrays, t, fields=("rates", "viscous", "structura
     w = (g[:, :, None, :, None] * g[:, None, :, None, :]).reshape(9 * nm, nd * nd)
     q = mount_rotation(arrays.angles[0])  # (m, 3, 3)
     qt = np.swapaxes(q, -1, -2)
-    dq = _rotation_tangents(arrays.angles[0])  # (m, 3 angles, 3, 3)
+    dq = _rotation_tangents(arrays.angles[0], q)  # (m, 3 angles, 3, 3)
     rank1 = q.transpose(0, 2, 1)[..., :, None] * q.transpose(0, 2, 1)[..., None, :]  # (m, 3 axes, 3, 3): q_a q_a^T
     tang = np.swapaxes(t["angles"], 0, 1)  # (m, p, 3)
     out = {}
@@ -451,9 +472,13 @@ def sensitivities(system: EngineSystem, parameters, *, ratio: float = 1.4, dampe
 
     Parameters
     ----------
-    system : EngineSystem
+    system : EngineSystem or kernel.SystemArrays
         The evaluation point; the parameter set's links are applied to it
         (the model ``parameters.with_vector(parameters.as_vector(system))``).
+        Kernel arrays of one case (``parameters.to_arrays(vector)``) are the
+        same point without building the model's objects (what the optimizer
+        passes); they are checked like a model (finite, positive mass, a
+        physical inertia, rates >= 0).
     parameters : engsim.parameters.ParameterSet
         What to differentiate by (its names, units and links); any system of
         the same layout can be evaluated with one set.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["example_path", "EXAMPLES"]
+__all__ = ["example_path", "EXAMPLES", "DESIGNS"]
 
 _HERE = Path(__file__).parent
 
@@ -16,13 +16,30 @@ EXAMPLES = {
     "v6-diesel-cradle": ("v6-diesel-cradle/v6-diesel-cradle.toml", "v6-diesel-cradle/GEOENG"),
 }
 
+#: name -> design file of ``engsim optimize`` (the examples that have one)
+DESIGNS = {
+    # rates +-30 % and angles +-15 degrees of INPUT.2's, positions fixed; frequency windows by dominant
+    # DOF, dominant KE >= 60 %, static deflection, mode gaps, idle isolation; maximize the worst KE share
+    "v6-diesel": "v6-diesel/design.toml",
+}
+
+_WHAT = ("input", "geometry", "design")
+
 
 def example_path(name: str = "v6-diesel", what: str = "input") -> Path:
-    """Path of a bundled example's ``"input"`` or ``"geometry"`` file.
+    """Path of a bundled example's ``"input"``, ``"geometry"`` or ``"design"`` file
+    (the design file of ``engsim optimize``: :data:`DESIGNS`).
 
-    Raises OptionError (a ValueError) for an unknown name.
+    Raises OptionError (a ValueError) for an unknown name or ``what``, or an
+    example without a design file.
     """
+    from engsim.errors import OptionError
     if name not in EXAMPLES:
-        from engsim.errors import OptionError
         raise OptionError(f"unknown example {name!r}; available: {', '.join(EXAMPLES)}")
+    if what not in _WHAT:
+        raise OptionError(f"unknown example file {what!r}; use {', '.join(_WHAT)}")
+    if what == "design":
+        if name not in DESIGNS:
+            raise OptionError(f"example {name!r} has no design file; examples with one: {', '.join(DESIGNS)}")
+        return _HERE / DESIGNS[name]
     return _HERE / EXAMPLES[name][0 if what == "input" else 1]

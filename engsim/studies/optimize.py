@@ -76,6 +76,7 @@ diagonal-mass KE convention) from central differences over one batched solve.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import re
@@ -95,7 +96,8 @@ __all__ = ["DesignSpec", "VariableSpec", "ConstraintSpec", "ObjectiveSpec", "Opt
            "ConstraintResult", "DesignEvaluation", "HistoryPoint", "OptimizationResult",
            "read_design", "evaluate", "optimize", "QUANTITIES", "OBJECTIVES", "METHODS",
            "Robustness", "robustness", "rate_corners", "FEASIBILITY_RTOL", "FD_STEP", "REFERENCE_RATIO",
-           "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES", "TOLERANCE_CORNER_SAMPLE", "TOLERANCE_MONTE_CARLO"]
+           "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES", "TOLERANCE_CORNER_SAMPLE", "TOLERANCE_MONTE_CARLO",
+           "limited_blas_threads"]
 
 #: Constraint quantities and the keys each takes besides ``quantity``.
 QUANTITIES = {
@@ -901,8 +903,8 @@ class _Problem:
         out = {}
         if analytic:
             from engsim.analysis.sensitivity import sensitivities
-            s = sensitivities(self.system_at(u), self.ps, ratio=REFERENCE_RATIO,
-                              eigenvectors=self.spec.ke_mass == "full")
+            s = sensitivities(self.ps.to_arrays(self.to_v(np.asarray(u, float))[None]), self.ps,
+                              ratio=REFERENCE_RATIO, eigenvectors=self.spec.ke_mass == "full")
             span = self.span[None, :]
             out["freq"] = np.asarray(s.dfrequency) * span
             out["static"] = np.asarray(s.dstatic) * span
@@ -1132,6 +1134,67 @@ def evaluate(system: EngineSystem, spec: DesignSpec, design: EngineSystem | None
     problem = _Problem(system, spec)
     u = problem.to_u(problem.ps.as_vector(design))
     return _describe(problem, problem.evaluate(u[None]))
+
+
+# --------------------------------------------------------------------------- BLAS threads
+#: (get, set) symbol names of the thread count in the OpenBLAS builds numpy and scipy ship
+#: (scipy-openblas: ``scipy_openblas_*`` with 32-bit integers, ``*64_`` with 64-bit) and of a plain OpenBLAS.
+_OPENBLAS_SYMBOLS = tuple((f"{pre}openblas_get_num_threads{suf}", f"{pre}openblas_set_num_threads{suf}")
+                          for pre in ("scipy_", "") for suf in ("", "64_"))
+_openblas_cache: dict = {}
+
+
+def _openblas_controls() -> list:
+    """(get, set) ctypes functions of every OpenBLAS loaded in this process (Linux; else none)."""
+    import ctypes
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
+            paths = sorted({ln.split(None, 5)[5].strip() for ln in f
+                            if len(ln.split(None, 5)) == 6 and "openblas" in ln.rsplit("/", 1)[-1].lower()})
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        if path not in _openblas_cache:
+            found = []
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                lib = None
+            for get, set_ in _OPENBLAS_SYMBOLS if lib is not None else ():
+                if hasattr(lib, get) and hasattr(lib, set_):
+                    g, s = getattr(lib, get), getattr(lib, set_)
+                    g.restype, g.argtypes = ctypes.c_int, []
+                    s.restype, s.argtypes = None, [ctypes.c_int]
+                    found.append((g, s))
+                    break
+            _openblas_cache[path] = found
+        out += _openblas_cache[path]
+    return out
+
+
+@contextlib.contextmanager
+def limited_blas_threads(n: int = 1):
+    """Run the block with at most ``n`` threads in every loaded OpenBLAS, then restore each count.
+
+    The optimizer's linear algebra is small (6n x 6n modes, SLSQP's QP of a few
+    dozen variables): OpenBLAS threads only add synchronization there, and on a
+    busy machine a threaded call waits for a core (SLSQP's iteration measured
+    7 to 20 times slower with 2 threads than with 1 on this project's 2-core
+    machine under load).  Process-wide while the block runs; a no-op where the
+    libraries cannot be found (not Linux, another BLAS).
+    """
+    changed = []
+    try:
+        for get, set_ in _openblas_controls():
+            k = int(get())
+            if k > n:
+                set_(int(n))
+                changed.append((set_, k))
+        yield
+    finally:
+        for set_, k in reversed(changed):
+            set_(k)
 
 
 # --------------------------------------------------------------------------- the optimizer
@@ -1409,6 +1472,12 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
     if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
         raise OptionError(f"seed must be an integer >= 0, got {seed!r}")
     t0 = time.perf_counter()
+    import scipy.optimize  # noqa: F401  (scipy's OpenBLAS is loaded before its threads are limited)
+    with limited_blas_threads(1):
+        return _optimize(system, spec, method, int(seed), progress, t0)
+
+
+def _optimize(system, spec, method, seed, progress, t0) -> OptimizationResult:
     problem = _Problem(system, spec)
     v_in = problem.ps.as_vector()
     v0 = np.clip(v_in, problem.lo, problem.hi)
