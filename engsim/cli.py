@@ -85,9 +85,10 @@ def _cmd_solve(args) -> int:
         raise OptionError(f"the result {bad} is not a finite number: the model is beyond what double precision "
                           f"resolves (ranges: engsim.io.limits); check the input's magnitudes and --ratio")
     if args.json:
-        _emit(json.dumps(to_dict(sol, normalization=args.normalization), indent=1) + "\n", args.output)
+        _emit(json.dumps(to_dict(sol, normalization=args.normalization, ke_mass=args.ke_mass), indent=1) + "\n",
+              args.output)
     else:
-        _emit(format_text(sol, normalization=args.normalization), args.output)
+        _emit(format_text(sol, normalization=args.normalization, ke_mass=args.ke_mass), args.output)
     return 0
 
 
@@ -508,6 +509,9 @@ def _build_parser():
     p.add_argument("--normalization", choices=NORMALIZATIONS, default="largest",
                    help="mode-shape normalization of the text report (default: largest DOF = +1)")
     p.add_argument("--crank-axis", default="y", help="axis of the torque for the torque roll axis: x, y, z or 'a,b,c'")
+    p.add_argument("--ke-mass", choices=("full", "diagonal"), default="full",
+                   help="kinetic-energy table of the text report: full mass matrix (default) or its diagonal only "
+                        "(the JSON has both)")
     p.add_argument("-o", "--output", help="write the report to this file instead of stdout")
     p.set_defaults(func=_cmd_solve)
 
