@@ -240,3 +240,29 @@ def test_toml_error_line_points_at_the_key(v6, tmp_path):
         read_input(path)
     line = int(re.match(r".*?:(\d+):", str(info.value)).group(1))
     assert text.splitlines()[line - 1].startswith("rates = [-170167.0")
+
+
+# ---- atomic writes ---------------------------------------------------------------------------------------
+
+def test_atomic_write_to_a_folder_leaves_nothing(tmp_path, v6):
+    from engsim.io import write_input
+    folder = tmp_path / "out.toml"
+    folder.mkdir()
+    with pytest.raises(IsADirectoryError, match="is a folder"):
+        write_input(v6, folder)
+    assert list(tmp_path.iterdir()) == [folder] and list(folder.iterdir()) == []
+
+
+def test_atomic_write_names_the_file_on_a_full_disk(tmp_path, monkeypatch):
+    import errno
+    import os
+    from engsim.io._atomic import write_text_atomic
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(os, "fsync", full)
+    target = tmp_path / "report.txt"
+    with pytest.raises(OSError) as info:
+        write_text_atomic(target, "x" * 1000)
+    assert info.value.filename == str(target) and info.value.errno == errno.ENOSPC
+    assert list(tmp_path.iterdir()) == []  # no temporary file left beside it

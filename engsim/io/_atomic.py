@@ -1,12 +1,27 @@
-"""Atomic file writes: a crash or an error never leaves a half-written file."""
+"""Atomic file writes: a crash or an error never leaves a half-written file.
+
+Nothing is left behind on an error either: the temporary file beside the
+target is removed whatever fails, the final rename included (``-o`` naming an
+existing folder is refused before anything is written), and an ``OSError``
+without a file name (a full disk: ``No space left on device``) is raised
+again naming the target.
+"""
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
 
 __all__ = ["write_text_atomic", "write_bytes_atomic", "atomic_path"]
+
+
+def _named(exc: OSError, path: Path) -> OSError:
+    """``exc`` naming ``path`` (the target, not the temporary file) when it names no file."""
+    if exc.filename is not None and Path(exc.filename) != path and not Path(exc.filename).name.startswith("."):
+        return exc
+    return type(exc)(exc.errno, exc.strerror or str(exc), str(path))
 
 
 class atomic_path:
@@ -20,9 +35,14 @@ class atomic_path:
         self.suffix = self.path.suffix if suffix is None else suffix
 
     def __enter__(self) -> Path:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=f".tmp{self.suffix}",
-                                   dir=self.path.parent)
+        if self.path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "is a folder; give a file name", str(self.path))
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=f".tmp{self.suffix}",
+                                       dir=self.path.parent)
+        except OSError as exc:
+            raise _named(exc, self.path) from None
         os.close(fd)
         umask = os.umask(0)
         os.umask(umask)
@@ -32,9 +52,17 @@ class atomic_path:
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is None:
-            os.replace(self.tmp, self.path)
-        else:
-            self.tmp.unlink(missing_ok=True)
+            try:
+                os.replace(self.tmp, self.path)
+                return False
+            except OSError as err:
+                self.tmp.unlink(missing_ok=True)
+                raise _named(err, self.path) from None
+        self.tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            named = _named(exc, self.path)
+            if named is not exc:
+                raise named from None
         return False
 
 
