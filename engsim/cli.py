@@ -1,6 +1,9 @@
 """Command line interface: ``engsim <command> ...``. The only module that prints.
 
-Exit codes: 0 success, 1 a check failed (``verify``), 2 bad input or usage.
+Exit codes: 0 success; 1 a check failed or could not be completed (``verify``: a
+failed check, or a run that diverged, a blind identification short of modes,
+overdamped modes; the message says which and why); 2 bad input or usage only
+(including a request beyond a cost limit, which names the option and the limit).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engsim.errors import EngsimError, InputError
+from engsim.errors import EngsimError, InputError, SimulationError
 
 __all__ = ["main"]
 
@@ -174,12 +177,25 @@ def _wrote(paths):
     sys.stderr.write(f"wrote {len(paths)} files{where}: {', '.join(p.name if where else str(p) for p in paths)}\n")
 
 
+def _option(name, parse):
+    """``parse()``, its OptionError naming the command-line option ``name``."""
+    from engsim.errors import OptionError
+    try:
+        return parse()
+    except OptionError as exc:
+        text = str(exc)
+        raise OptionError(text if text.startswith(name) else f"{name}: {text}") from None
+
+
 def _cmd_verify(args) -> int:
     from engsim.report.verify import format_table
     from engsim.sim.verify import VerifyOptions, verify
     if not args.rtol > 0:
         raise _UsageError(f"--rtol must be positive, got {args.rtol}")
     system = _load(args)
+    if args.frf:
+        from engsim.analysis.frf import parse_excitation
+        _option("--excite", lambda: parse_excitation(args.excite, system))  # before any run
     options = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
                             ratio=args.ratio, frf=args.frf, frf_excitation=args.excite)
     progress = _Progress("verify")
@@ -207,10 +223,11 @@ def _render_options(args):
         if not args.duration > 0:
             raise _UsageError(f"--duration must be positive, got {args.duration}")
         cycles = args.duration / args.seconds_per_cycle
+    extra = {"timestep": args.timestep} if getattr(args, "timestep", None) is not None else {}
     return RenderOptions(width=width, height=height, fps=args.fps, cycles=cycles,
                          seconds_per_cycle=args.seconds_per_cycle, view=tuple(args.view),
                          draw_mounts=not args.no_mounts, title=args.title, exaggeration=args.exaggeration,
-                         simulated=getattr(args, "simulated", False), preset=args.preset)
+                         simulated=getattr(args, "simulated", False), preset=args.preset, **extra)
 
 
 def _prepare_render(args, check=None):
@@ -241,13 +258,21 @@ def _mode_number(text, system, *, allow_all):
     return mode
 
 
+#: File extensions that name a picture or a video, not the folder ``animate --mode all`` needs.
+_MEDIA_SUFFIXES = (".mp4", ".mov", ".mkv", ".avi", ".webm", ".gif", ".png", ".jpg", ".jpeg")
+
+
 def _cmd_animate(args) -> int:
     picked = {}
 
     def check(system):
         picked["mode"] = mode = _mode_number(args.mode, system, allow_all=True)
-        if mode != "all" and Path(args.output).is_dir():
+        out = Path(args.output)
+        if mode != "all" and out.is_dir():
             raise _UsageError(f"-o {args.output} is a folder; give a file name such as mode{mode}.mp4")
+        if mode == "all" and ((out.exists() and not out.is_dir()) or out.suffix.lower() in _MEDIA_SUFFIXES):
+            raise _UsageError(f"-o {args.output}: --mode all writes one video per mode and all-modes.mp4, so it needs "
+                              f"a folder (e.g. -o {out.with_suffix('')}/); for one mode give --mode N")
 
     system, geometry, options = _prepare_render(args, check)
     from engsim.render import video as render
@@ -305,6 +330,9 @@ def _add_render_options(p, *, video):
         p.add_argument("--duration", type=float, help="video length in seconds (instead of --cycles)")
         p.add_argument("--simulated", action="store_true",
                        help="overlay the MuJoCo free vibration of the same mode as a translucent second engine")
+        from engsim.sim.defaults import DEFAULT_TIMESTEP
+        p.add_argument("--timestep", type=float,
+                       help=f"MuJoCo timestep of the --simulated run, s (default {DEFAULT_TIMESTEP}, RK4)")
 
 
 def _cmd_frf(args) -> int:
@@ -315,9 +343,9 @@ def _cmd_frf(args) -> int:
     from engsim.report import frf as frf_report
     from engsim.report import plots
     system = _load(args)
-    exc = frf.parse_excitation(args.excite, system)
-    points = [frf.parse_point(p, system) for p in (args.point or [])]
-    freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n)
+    exc = _option("--excite", lambda: frf.parse_excitation(args.excite, system))
+    points = [_option("--point", lambda p=p: frf.parse_point(p, system)) for p in (args.point or [])]
+    freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n, system=system, n_points=len(points))
     body = args.body or system.body.name
     if body not in system.body_names:
         raise OptionError(f"--body {body!r}: bodies are {', '.join(system.body_names)}")
@@ -531,7 +559,8 @@ def _build_parser():
     p.add_argument("--geometry", help="GEOENG wireframe for the visual (default: the example's, else a box)")
     p.set_defaults(func=_cmd_mjcf)
 
-    p = sub.add_parser("verify", help="cross-validate the analytic model with MuJoCo (exit 0 pass, 1 fail, 2 bad input)")
+    p = sub.add_parser("verify", help="cross-validate the analytic model with MuJoCo (exit 0 pass, 1 a check failed "
+                                      "or could not be completed, 2 bad input)")
     _add_input(p)
     _add_sim_options(p)
     p.add_argument("--rtol", type=float, default=1e-3, help="pass threshold on relative frequency error (default 1e-3)")
@@ -659,6 +688,12 @@ def main(argv=None) -> int:
         except ValueError as exc:  # option values the library rejected (e.g. --timestep 0)
             print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
             return 2
+        except SimulationError as exc:  # a check (a simulation) that could not be completed: not bad input
+            text = " ".join(str(exc).split())
+            if "could not be completed" not in text:
+                text = f"{getattr(args, 'command', 'engsim')} could not be completed: {text}"
+            print(f"error: {text}", file=sys.stderr)
+            return 1
         except OSError as exc:
             print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
             return 2

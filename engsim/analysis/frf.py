@@ -256,10 +256,10 @@ def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | N
     if system is not None:
         per = response_bytes(system, 1, n_points)
         max_count = max(2, MAX_RESPONSE_BYTES // per)
-        limit_why = (f"{per} bytes each for this model: {MAX_RESPONSE_BYTES / 1024 ** 3:g} GiB of response "
-                     "at most, MAX_RESPONSE_BYTES")
+        limit_why = (f"{per} bytes each for this model, at most {MAX_RESPONSE_BYTES / 1024 ** 3:g} GiB of response: "
+                     "MAX_RESPONSE_BYTES")
     else:
-        max_count, limit_why = 10_000_000, "the frequency grid's own limit"
+        per, max_count, limit_why = 0, 10_000_000, "the frequency grid's own limit"
     for name, v in (("fmin", fmin), ("fmax", fmax)):
         if not (np.isfinite(v) and 0 <= v <= MAX_FREQUENCY_HZ):
             raise OptionError(f"--{name} must be a frequency in 0..{MAX_FREQUENCY_HZ:g} Hz, got {v!r}")
@@ -270,7 +270,8 @@ def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | N
             raise OptionError(f"--df: the frequency resolution must be positive, got {df!r}")
         count = np.floor((fmax - fmin) / df + 1e-9) + 1
         if count > max_count:
-            raise OptionError(f"--df {df:g}: {count:.4g} frequencies from {fmin:g} to {fmax:g} Hz, more than the "
+            need = f" ({count * per / 1024 ** 3:.3g} GiB)" if per else ""
+            raise OptionError(f"--df {df:g}: {count:.4g} frequencies{need} from {fmin:g} to {fmax:g} Hz, more than the "
                               f"limit of {max_count} ({limit_why}); use --df {(fmax - fmin) / (max_count - 1):.3g} "
                               "or coarser")
         return fmin + df * np.arange(int(count))
@@ -278,7 +279,8 @@ def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | N
     if not (isinstance(n, (int, np.integer)) and n >= 2):
         raise OptionError(f"--n: the number of frequencies must be an integer >= 2, got {n!r}")
     if n > max_count:
-        raise OptionError(f"--n {n}: more than the limit of {max_count} frequencies ({limit_why})")
+        need = f" would need {n * per / 1024 ** 3:.3g} GiB:" if per else ""
+        raise OptionError(f"--n {n}:{need} more than the limit of {max_count} frequencies ({limit_why})")
     return np.linspace(fmin, fmax, int(n))
 
 

@@ -22,6 +22,15 @@ With ``simulated`` the MuJoCo free vibration of the same mode (started at a
 physical 0.1 mm / 0.1 mrad, shown with the same exaggeration) is overlaid as
 translucent copies of the bodies.
 
+The played motion is periodic: when a whole number of cycles spans a whole
+number of frames (30 fps at one cycle per second: every 30 frames), only
+that period is rendered and encoded, and the video repeats it by stream copy
+(no re-encoding, so the frames of later cycles decode bit for bit like the
+first cycle's); ``all-modes.mp4`` is the mode videos joined the same way.
+The frame rate and the period are never changed to make this possible: any
+other timing (and the ``simulated`` overlay, which is not periodic) renders
+every frame.
+
 Long runs report to an optional ``progress(done, total, stage)`` callback
 (frames done of all frames).
 """
@@ -29,6 +38,7 @@ Long runs report to an optional ``progress(done, total, stage)`` callback
 from __future__ import annotations
 
 import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,11 +55,24 @@ from engsim.model.system import EngineSystem
 from engsim.analysis.solution import Solution, solve
 
 __all__ = ["RenderOptions", "Stage", "animate_mode", "animate_all", "picture_axes", "picture_mode",
-           "mode_banner", "SIMULATED_AMPLITUDE"]
+           "mode_banner", "period_frames", "SIMULATED_AMPLITUDE", "MAX_FRAMES", "MAX_SIMULATED_STEPS"]
 
 #: Physical amplitude of the simulated overlay (largest DOF, m or rad): small
 #: enough to be linear (see the linearity limit of `engsim verify`).
 SIMULATED_AMPLITUDE = 1e-4
+#: Most frames one video may have: 100,000 frames (55 minutes at 30 fps, some
+#: 30 minutes of rendering at 720p on the 2-core machine).
+MAX_FRAMES = 100_000
+#: Most MuJoCo steps of the ``simulated`` overlay's run (about two minutes;
+#: the same limit as ``engsim verify``'s MAX_VERIFY_STEPS).
+MAX_SIMULATED_STEPS = 5_000_000
+#: A motion repeats after ``k`` cycles when ``k * fps * seconds_per_cycle`` is
+#: a whole number of frames to this relative precision (float round-off of
+#: the options, e.g. 30 * 1.1 = 33.000000000000004).
+_WHOLE_FRAMES = 1e-9
+#: Largest number of cycles searched for a whole-frame period (24 fps at 1.1 s
+#: per cycle repeats after 5 cycles, 132 frames).
+_MAX_PERIOD_CYCLES = 100
 
 _WIRE_RGBA = (0.12, 0.22, 0.45, 1.0)
 _GHOST_RGBA = (0.95, 0.45, 0.1, 0.45)
@@ -57,6 +80,8 @@ _MODE_GHOST_RGBA = ((0.85, 0.2, 0.15, 0.5), (0.15, 0.45, 0.85, 0.5))
 _MOUNT_RGBA = (0.1, 0.1, 0.1, 1.0)
 _AXIS_RGBA = ((0.85, 0.15, 0.15, 1.0), (0.1, 0.6, 0.2, 1.0), (0.15, 0.3, 0.85, 1.0))
 _TORQUE_RGBA = (0.75, 0.1, 0.75, 1.0)
+#: Colour of the sky behind the scene (the light end of the former gradient skybox, as it showed).
+_SKY_RGB = (0.89, 0.91, 0.945)
 
 
 @dataclass(frozen=True)
@@ -72,6 +97,7 @@ class RenderOptions:
     title : str or None -- extra banner line
     exaggeration : float -- largest point displacement / engine size
     simulated : bool -- overlay the MuJoCo free vibration
+    timestep : float, s -- MuJoCo timestep of the ``simulated`` run (RK4)
     preset, crf : libx264 encoder preset and quality
     """
 
@@ -87,6 +113,7 @@ class RenderOptions:
     simulated: bool = False
     preset: str = "ultrafast"
     crf: int = 23
+    timestep: float = mjcf.DEFAULT_TIMESTEP
 
     def __post_init__(self):
         for name in ("width", "height"):
@@ -104,6 +131,13 @@ class RenderOptions:
             raise OptionError(f"view must be three numbers, not all zero, got {self.view!r}")
         if self.preset not in ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow"):
             raise OptionError(f"unknown encoder preset {self.preset!r}")
+        if not (isinstance(self.timestep, (int, float)) and np.isfinite(self.timestep) and self.timestep > 0):
+            raise OptionError(f"--timestep must be a positive number of seconds, got {self.timestep!r}")
+        frames = self.cycles * self.seconds_per_cycle * self.fps
+        if not frames <= MAX_FRAMES:
+            raise OptionError(f"--cycles/--duration: {frames:.4g} frames ({self.cycles:g} cycles of "
+                              f"{self.seconds_per_cycle:g} s at {self.fps} fps), more than the limit of {MAX_FRAMES} "
+                              "(MAX_FRAMES, 55 minutes at 30 fps)")
 
     @property
     def nframes(self) -> int:
@@ -175,6 +209,7 @@ class Stage:
             self.vopt.sitegroup[group] = group == 0
             self.vopt.tendongroup[group] = 0
         self._banner = None
+        self._sky = self._backdrop_geom()
 
     # -- model dressing -------------------------------------------------------------
     def _dress(self, spec):
@@ -187,9 +222,8 @@ class Stage:
         spec.visual.global_.offheight = max(self.options.height, 64)
         spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
         spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
-        spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                         builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.98, 0.98, 1.0],
-                         rgb2=[0.78, 0.82, 0.88], width=64, height=64)
+        # no skybox (its textured sphere cost 12-17 ms of a 720p frame on CPU Mesa): a flat backdrop
+        # behind the scene, added per frame (see _backdrop), gives the sky its colour
         floor = spec.geom("floor")
         floor.size = [3 * self.size, 3 * self.size, 0.5 * self.size]  # coarse render grid: 15x faster
         floor.rgba = [0.78, 0.78, 0.75, 1]
@@ -239,6 +273,44 @@ class Stage:
         self.data.qvel[:] = 0
         mujoco.mj_kinematics(self.model, self.data)
 
+    def _backdrop_geom(self):
+        """(size, pos, mat, rgba) of the backdrop: a thin box square to the view, behind the floor's
+        far edge, covering the field of view; its colour is calibrated once on an empty scene so
+        that, lit by the headlight and the key light, it shows _SKY_RGB."""
+        v = np.asarray(self.options.view, float)
+        v = v / np.linalg.norm(v)
+        depth = self.camera.distance + 8 * self.size  # the floor spans 3 sizes around the C.G.
+        fovy = np.radians(self.model.vis.global_.fovy)
+        half_h = 1.3 * depth * np.tan(fovy / 2)
+        half_w = half_h * self.options.width / self.options.height
+        z = -v  # the box's normal towards the camera is +v
+        x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        mat = np.column_stack([x, y, z])
+        size = np.array([half_w, half_h, 0.01 * self.size])
+        pos = np.asarray(self.cg, float) - v * 8 * self.size
+        probe = np.array([0.5, 0.5, 0.5, 1.0], np.float32)
+        self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.vopt)
+        scn = self.renderer.scene
+        scn.ngeom = 0
+        self._put_backdrop(size, pos, mat, probe)
+        lit = self.renderer.render()[self.options.height // 2, self.options.width // 2, :3] / 255.0
+        gain = np.maximum(lit / probe[:3], 1e-3)
+        rgba = np.concatenate([np.clip(np.asarray(_SKY_RGB) / gain, 0.0, 1.0), [1.0]]).astype(np.float32)
+        return size, pos, mat, rgba
+
+    def _put_backdrop(self, size, pos, mat, rgba):
+        scn = self.renderer.scene
+        if scn.ngeom >= scn.maxgeom:
+            return
+        g = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_BOX, np.asarray(size, float), np.asarray(pos, float),
+                            np.asarray(mat, float).ravel(), np.asarray(rgba, np.float32))
+        g.specular = 0.0
+        g.shininess = 0.0
+        scn.ngeom += 1
+
     def _add(self, kind, a, b, width, rgba, label=""):
         scn = self.renderer.scene
         if scn.ngeom >= scn.maxgeom:
@@ -277,6 +349,7 @@ class Stage:
         """Render pose ``x`` (6n,); ``ghosts`` = [(pose, rgba)], ``lines`` = [(a, b, rgba, width_factor)]."""
         self._set_pose(np.asarray(x, float))
         self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.vopt)
+        self._put_backdrop(*self._sky)
         if self.options.draw_mounts:
             self._add_mounts(x)
         for pose, rgba in ghosts:
@@ -359,11 +432,19 @@ def _mode_motion(system, sol, stage, mode, options):
     analytic = s * np.cos(phase)[:, None] * shape[None, :]
     simulated = None
     if options.simulated:
+        from engsim.sim.verify import check_timestep
         f = sol.frequencies_hz[mode - 1]
         t_phys = tau / options.seconds_per_cycle / f
-        model = mjcf.build_model(system, damping=False)
+        h = options.timestep
+        check_timestep(float(2 * np.pi * sol.frequencies_hz[-1]), h, "RK4")
+        steps = int(np.ceil(float(t_phys[-1]) / h)) + 2
+        if steps > MAX_SIMULATED_STEPS:
+            raise OptionError(f"--simulated: {float(t_phys[-1]):.4g} s of mode {mode} at --timestep {h:g} would take "
+                              f"{steps:,} MuJoCo steps, more than the limit of {MAX_SIMULATED_STEPS:,} "
+                              "(MAX_SIMULATED_STEPS); use fewer --cycles or a larger --timestep")
+        model = mjcf.build_model(system, damping=False, timestep=h, visual=False)
         traj = simulate.run(model, mjcf.reference_positions(system), (SIMULATED_AMPLITUDE * shape)[None],
-                            duration=float(t_phys[-1]) + 2 * model.opt.timestep)
+                            nstep=steps)
         t = np.concatenate([[0.0], traj.time])
         xs = np.concatenate([(SIMULATED_AMPLITUDE * shape)[None], traj.x[0]])
         sampled = np.column_stack([np.interp(t_phys, t, xs[:, i]) for i in range(len(shape))])
@@ -436,12 +517,90 @@ def scale_note(sol, mode, options):
     return f"{sol.frequencies_hz[mode - 1] * options.seconds_per_cycle:.1f}x slow motion"
 
 
-def _mode_frames(stage, system, sol, mode, options):
+def period_frames(options: RenderOptions) -> int:
+    """Frames after which the played (analytic) motion repeats exactly: the
+    fewest whole cycles that span a whole number of frames, or 0 when that is
+    not shorter than the video (or with the ``simulated`` overlay, which is
+    not periodic).  30 fps at one cycle per second: 30."""
+    if options.simulated:
+        return 0
+    per_cycle = options.fps * options.seconds_per_cycle
+    for k in range(1, _MAX_PERIOD_CYCLES + 1):
+        n = k * per_cycle
+        whole = round(n)
+        if whole >= options.nframes:
+            return 0
+        if whole >= 1 and abs(n - whole) <= _WHOLE_FRAMES * n:
+            return int(whole)
+    return 0
+
+
+def _mode_frames(stage, system, sol, mode, options, count=None):
+    """The first ``count`` (default: all) frames of a mode's video."""
     analytic, simulated, s = _mode_motion(system, sol, stage, mode, options)
     stage.set_banner(_banner_lines(sol, mode, options, s))
-    for k in range(options.nframes):
+    for k in range(options.nframes if count is None else count):
         ghosts = [(simulated[k], _GHOST_RGBA)] if simulated is not None else []
         yield stage.frame(analytic[k], ghosts=ghosts)
+
+
+def _ffmpeg_concat(parts, out, fps):
+    """Join MP4 files by stream copy (no re-encoding) into ``out``: ``parts`` = [(path, frames)],
+    ``frames`` None for the whole file, else its first ``frames`` frames (cut between packets:
+    libx264's ``ultrafast`` has no B-frames, so the kept frames decode as in the whole file)."""
+    import subprocess
+
+    import imageio_ffmpeg
+    with tempfile.NamedTemporaryFile("w", suffix=".txt", dir=Path(out).parent, prefix=".concat.", delete=False) as fh:
+        for path, frames in parts:
+            quoted = str(Path(path).resolve()).replace("'", "'\\''")
+            fh.write(f"file '{quoted}'\n")
+            if frames is not None:
+                fh.write(f"outpoint {(frames - 0.5) / fps!r}\n")  # before frame `frames`, after the last kept one
+        listing = fh.name
+    try:
+        res = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-f", "concat", "-safe", "0",
+                              "-i", listing, "-c", "copy", "-f", "mp4", str(out)], capture_output=True, text=True)
+    finally:
+        os.unlink(listing)
+    if res.returncode != 0:
+        from engsim.errors import SimulationError
+        raise SimulationError(f"the video {Path(out).name} could not be completed: ffmpeg could not join its parts "
+                              f"({' '.join(res.stderr.split())[:300]})")
+
+
+def _write_mode(stage, system, sol, mode, options, tmp, progress=None, done=0, total=None):
+    """Write one mode's MP4 to ``tmp``: one period rendered and repeated by stream copy when the
+    motion repeats within the video, else every frame.  Returns the frames done."""
+    n = options.nframes
+    total = n if total is None else total
+    period = period_frames(options)
+    target = tmp
+    if period:
+        fd, cycle = tempfile.mkstemp(prefix=f".{Path(tmp).name}.cycle.", suffix=".mp4", dir=Path(tmp).parent)
+        os.close(fd)
+        target = Path(cycle)
+    try:
+        w = _writer(target, options)
+        try:
+            for img in _mode_frames(stage, system, sol, mode, options, count=period or n):
+                w.append_data(img)
+                done += 1
+                if progress is not None:
+                    progress(done, total, f"mode {mode}")
+        finally:
+            w.close()
+        if period:
+            whole, rest = divmod(n, period)
+            _ffmpeg_concat([(target, None)] * whole + ([(target, rest)] if rest else []), tmp, options.fps)
+            for _ in range(n - period):  # the repeated frames
+                done += 1
+                if progress is not None:
+                    progress(done, total, f"mode {mode}")
+    finally:
+        if period:
+            target.unlink(missing_ok=True)
+    return done
 
 
 def animate_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | None = None,
@@ -455,14 +614,7 @@ def animate_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | 
     stage = Stage(system, geometry, options)
     try:
         with atomic_path(path, suffix=".mp4") as tmp:
-            w = _writer(tmp, options)
-            try:
-                for k, img in enumerate(_mode_frames(stage, system, sol, mode, options)):
-                    w.append_data(img)
-                    if progress is not None:
-                        progress(k + 1, options.nframes, f"mode {mode}")
-            finally:
-                w.close()
+            _write_mode(stage, system, sol, mode, options, tmp, progress)
     finally:
         stage.close()
     return Path(path)
@@ -471,41 +623,37 @@ def animate_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | 
 def animate_all(system: EngineSystem, outdir, *, geometry: Geometry | None = None,
                 options: RenderOptions = RenderOptions(), combined: bool = True, progress=None) -> list:
     """Write ``mode1.mp4`` .. ``mode<6n>.mp4`` and (``combined``) ``all-modes.mp4``,
-    all modes one after the other, each labelled. Returns the paths.
+    all modes one after the other, each labelled (the mode videos joined by
+    stream copy, not encoded again). Returns the paths.
 
     ``progress(done, total, stage)``, optional, is called after every frame
     (``done`` of ``total`` frames over all modes, ``stage`` = ``"mode 3"``).
+
+    Raises
+    ------
+    OptionError
+        When ``outdir`` exists and is not a folder.
     """
-    from contextlib import ExitStack
     outdir = Path(outdir)
+    if outdir.exists() and not outdir.is_dir():
+        raise OptionError(f"{outdir} exists and is not a folder; the videos of every mode need a folder")
     outdir.mkdir(parents=True, exist_ok=True)
     sol = solve(system)
     n_modes = system.n_dof
     total = n_modes * options.nframes
     done = 0
     paths = []
-    with ExitStack() as stack:
-        stage = Stage(system, geometry, options)
-        stack.callback(stage.close)
-        all_w = None
-        if combined:  # renamed into place only when all modes are written (LIFO exit: close, then rename)
-            all_w = _writer(stack.enter_context(atomic_path(outdir / "all-modes.mp4", suffix=".mp4")), options)
-            stack.callback(all_w.close)
+    stage = Stage(system, geometry, options)
+    try:
         for mode in range(1, n_modes + 1):
             with atomic_path(outdir / f"mode{mode}.mp4", suffix=".mp4") as tmp:
-                w = _writer(tmp, options)
-                try:
-                    for img in _mode_frames(stage, system, sol, mode, options):
-                        w.append_data(img)
-                        if all_w is not None:
-                            all_w.append_data(img)
-                        done += 1
-                        if progress is not None:
-                            progress(done, total, f"mode {mode}")
-                finally:
-                    w.close()
+                done = _write_mode(stage, system, sol, mode, options, tmp, progress, done, total)
             paths.append(outdir / f"mode{mode}.mp4")
-    if combined:
+    finally:
+        stage.close()
+    if combined:  # written only when every mode is
+        with atomic_path(outdir / "all-modes.mp4", suffix=".mp4") as tmp:
+            _ffmpeg_concat([(p, None) for p in paths], tmp, options.fps)
         paths.append(outdir / "all-modes.mp4")
     return paths
 

@@ -45,7 +45,7 @@ from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACK
 
 __all__ = ["verify", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
            "StaticCheck", "DampingCheck", "AmplitudeLimit", "LinearityMode", "LinearityCheck", "FrfPoint", "FrfCheck",
-           "BackendCheck", "frf_check", "linearize", "isotropic_equivalent", "integrator_eigenvalues",
+           "BackendCheck", "frf_check", "check_timestep", "linearize", "isotropic_equivalent", "integrator_eigenvalues",
            "LINEAR_RTOL", "WELD_LINEAR_RTOL", "MAC_MIN", "MAC_OFFDIAG_MAX", "STATIC_RTOL", "STATIC_SETTLED",
            "STATIC_FLOOR", "DAMPING_RTOL", "ZETA_FLOOR", "LEAKAGE_MAX", "STABILITY_LIMIT", "FRF_AMPLITUDE_RTOL",
            "FRF_PHASE_TOL_DEG", "INTEGRATORS", "MODE_CYCLES", "DAMPING_CYCLES", "MEASUREMENT_SHARE", "MAX_CYCLES",
@@ -611,14 +611,18 @@ def _rel(a, b):
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
-def _check_timestep(omega_max, timestep, integrator):
-    """A timestep beyond the integrator's stability limit is a bad option (OptionError, exit 2)."""
+def check_timestep(omega_max: float, timestep: float, integrator: str) -> None:
+    """OptionError (a bad option, exit 2) for a timestep beyond ``integrator``'s stability limit
+    (with margin 0.9) at the highest angular frequency ``omega_max`` (rad/s); the message suggests one."""
     limit = STABILITY_LIMIT.get(integrator)
     if limit is not None and omega_max * timestep > 0.9 * limit:
         raise OptionError(
             f"--timestep: timestep {timestep:g} s is too large for the highest natural frequency "
             f"({omega_max / (2 * np.pi):.3g} Hz) with the {integrator} integrator (omega*h = {omega_max * timestep:.2f}, "
             f"stability limit {limit}); use at most {0.2 / omega_max:.2g} s")
+
+
+_check_timestep = check_timestep
 
 
 def _viscous_modes(system, what: str):
