@@ -510,6 +510,14 @@ def sensitivities(system: EngineSystem, parameters, *, ratio: float = 1.4, dampe
     sol = kernel.solve_batch(arrays, ratio=ratio, keep_matrices=True)
     if not sol.ok[0]:
         raise ModelError(sol.error[0], field="mounts", hint=SINGULAR_HINT)
+    return _from_solution(arrays, parameters, sol, ratio=ratio, damped=damped, eigenvectors=eigenvectors)
+
+
+def _from_solution(arrays, parameters, sol, *, ratio: float, damped: bool = False,
+                   eigenvectors: bool = True) -> Sensitivities:
+    """:func:`sensitivities` of one case of kernel arrays (links applied, physical) whose kernel
+    solution ``sol`` (``solve_batch(arrays, ratio=ratio, keep_matrices=True)``, ``ok``) is at hand:
+    what the optimizer calls at a design it has just solved, so the solve is not repeated."""
     lam, phi = sol.omega2[0], sol.vectors[0]
     m, k = sol.mass[0], sol.stiffness[0]
     t = _tangents(parameters, arrays)

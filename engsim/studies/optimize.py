@@ -647,7 +647,8 @@ class _Batch:
     pairing: np.ndarray    # (N, nd) int: DOF of each mode
     extra: np.ndarray      # (N, k): sin^2 of the TRA misalignment, or idle force amplitudes
     objective: np.ndarray  # (N,) natural units (nan where not ok)
-    arrays: SystemArrays | None = None
+    arrays: SystemArrays | None = None        # one design (N = 1): its kernel arrays and solution (M, K kept),
+    solution: kernel.BatchSolution | None = None  # which the analytic gradient reuses instead of solving again
 
     def take(self, i) -> "_Batch":
         return _Batch(U=self.U[i:i + 1], ok=self.ok[i:i + 1], freq=self.freq[i:i + 1], ke=self.ke[i:i + 1],
@@ -756,7 +757,7 @@ class _Problem:
         if idx.size:
             sub = arr.take(idx)
             need_k = objective_name == "torque_roll_axis_misalignment_deg"
-            bs = kernel.solve_batch(sub, ratio=REFERENCE_RATIO, keep_matrices=need_k)
+            bs = kernel.solve_batch(sub, ratio=REFERENCE_RATIO, keep_matrices=need_k or n == 1)
             good = bs.ok
             freq[idx] = bs.frequencies_hz
             static[idx] = bs.static
@@ -798,6 +799,8 @@ class _Problem:
         ok &= np.all(np.isfinite(extra), axis=1)
         batch = _Batch(U=U, ok=ok, freq=freq, ke=ke, static=static, pairing=pairing, extra=extra,
                        objective=np.full(n, np.nan))
+        if n == 1 and ok[0]:
+            batch.arrays, batch.solution = sub, bs
         batch.objective = self.objective(batch) if extras else np.full(n, np.nan)
         return batch
 
@@ -902,9 +905,13 @@ class _Problem:
         """
         out = {}
         if analytic:
-            from engsim.analysis.sensitivity import sensitivities
-            s = sensitivities(self.ps.to_arrays(self.to_v(np.asarray(u, float))[None]), self.ps,
-                              ratio=REFERENCE_RATIO, eigenvectors=self.spec.ke_mass == "full")
+            from engsim.analysis.sensitivity import _from_solution, sensitivities
+            full = self.spec.ke_mass == "full"
+            if b0.solution is not None:  # the design just solved (its arrays are u's, links applied)
+                s = _from_solution(b0.arrays, self.ps, b0.solution, ratio=REFERENCE_RATIO, eigenvectors=full)
+            else:
+                s = sensitivities(self.ps.to_arrays(self.to_v(np.asarray(u, float))[None]), self.ps,
+                                  ratio=REFERENCE_RATIO, eigenvectors=full)
             span = self.span[None, :]
             out["freq"] = np.asarray(s.dfrequency) * span
             out["static"] = np.asarray(s.dstatic) * span
