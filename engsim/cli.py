@@ -83,14 +83,25 @@ def _cmd_solve(args) -> int:
                         None)
         return key if isinstance(value, float) and not np.isfinite(value) else None
 
-    bad = nonfinite(to_dict(sol))  # exit 0 never prints NaN or Infinity
-    if bad is not None:
-        raise OptionError(f"the result {bad} is not a finite number: the model is beyond what double precision "
-                          f"resolves (ranges: engsim.io.limits); check the input's magnitudes and --ratio")
+    def refuse(report):
+        raise OptionError(f"the result {nonfinite(report)} is not a finite number: the model is beyond what double "
+                          f"precision resolves (ranges: engsim.io.limits); check the input's magnitudes and --ratio")
+
+    # exit 0 never prints NaN or Infinity: json refuses them in C; the walk only names the key
     if args.json:
-        _emit(json.dumps(to_dict(sol, normalization=args.normalization, ke_mass=args.ke_mass), indent=1) + "\n",
-              args.output)
+        report = to_dict(sol, normalization=args.normalization, ke_mass=args.ke_mass)
+        try:
+            text = json.dumps(report, indent=1, allow_nan=False) + "\n"
+        except ValueError:
+            refuse(report)
+        _emit(text, args.output)
     else:
+        arrays = [sol.mass_matrix, sol.stiffness_matrix, sol.viscous_matrix, sol.structural_matrix,
+                  sol.modes.omega2, sol.modes.vectors, sol.kinetic_energy_percent, sol.elastic.point,
+                  sol.elastic.axes, sol.torque_axis, sol.static.x, sol.static.mounts, sol.mount_forces,
+                  sol.etra.direction, sol.etra.point, sol.shapes(args.normalization)]
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            refuse(to_dict(sol))
         _emit(format_text(sol, normalization=args.normalization, ke_mass=args.ke_mass), args.output)
     return 0
 

@@ -309,7 +309,7 @@ class Case:
     op: str
     data: bytes
     expect: str = ""  # "same", "invalid" or "other" (the oracle's verdict)
-    line: int | None = None  # the line the error must name (a bad value put on this line)
+    line: tuple | None = None  # (first, last): the lines the error may name (a bad value put there)
 
 
 def pick(rng, seq):
@@ -410,14 +410,27 @@ def _code_part(line: str) -> str:
     return "".join(out).ljust(len(line), " ")
 
 
+def _statement_end(lines, key_line):
+    """Index of the line that closes the brackets opened on ``key_line`` (a multi-line array)."""
+    depth = 0
+    for i in range(key_line, len(lines)):
+        code = _code_part(lines[i])
+        depth += code.count("[") + code.count("{") - code.count("]") - code.count("}")
+        if depth <= 0:
+            return i
+    return len(lines) - 1
+
+
 def _toml_numbers(text):
-    """(line index, start, end, key line index) of every number literal in a value position."""
+    """(line index, start, end, (key line index, statement's last line index)) of every number literal in a
+    value position (a bad value there is reported on the key's line, or, when it breaks the TOML syntax of a
+    multi-line array, where the parser stops inside that statement)."""
     lines = text.split("\n")
     out, key_line = [], None
     for i, line in enumerate(lines):
         code = _code_part(line)
         if _TOML_KEY_LINE.match(code):
-            key_line = i
+            key_line = (i, _statement_end(lines, i))
             start = code.index("=") + 1
         elif code.lstrip().startswith("["):
             if re.match(r"^\s*\[\[?\s*[A-Za-z]", code):
@@ -458,7 +471,7 @@ def mutate(rng, base: Base) -> Case:
             toks = lines[i].split()
             if op == "bad-number":
                 toks[j] = pick(rng, _BAD_LEGACY)
-                line = i + 1
+                line = (i + 1, i + 1)
             elif op == "same-number":
                 toks[j] = (tok + "." if not tok.endswith(".") else tok[:-1]) if is_count else _respell_fortran(rng, tok)
             else:
@@ -470,7 +483,7 @@ def mutate(rng, base: Base) -> Case:
             tok = lines[i][a:b]
             if op == "bad-number":
                 new = pick(rng, _BAD_TOML)
-                line = key_line + 1
+                line = (key_line[0] + 1, key_line[1] + 1)
             elif op == "same-number":
                 new = _respell_toml(rng, tok)
             else:
@@ -741,8 +754,8 @@ class Runner:
             if ("\n" in msg or not msg.startswith(str(path)) or not err.field or not err.hint
                     or (err.line is not None and not 1 <= err.line <= n_lines)):
                 report.fail("unlocated message", case, msg)
-            elif case.line is not None and err.line != case.line:
-                report.fail("wrong line", case, f"expected line {case.line}: {msg}")
+            elif case.line is not None and not (err.line is not None and case.line[0] <= err.line <= case.line[1]):
+                report.fail("wrong line", case, f"expected line {'-'.join(map(str, sorted(set(case.line))))}: {msg}")
             if case.expect == "same":
                 report.fail("same input, other result", case, msg)
             return "exit 2", msg
@@ -998,8 +1011,6 @@ def _many_mounts_legacy(n: int) -> str:
     return "\n".join(out)
 
 
-@pytest.mark.xfail(strict=True, reason="engsim/model/system.py: EngineSystem finds duplicate mount names with "
-                   "list.count per name (quadratic: 20,000 mounts take ~17 s of ~18); remove this mark with the fix")
 def test_twenty_thousand_mounts_read_in_linear_time(tmp_path):
     """The reader's cost is linear in the mounts (the issue: 20,000 mounts took 94 s)."""
     times = {}

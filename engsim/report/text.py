@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from engsim.model.system import DOF_NAMES
@@ -85,8 +87,16 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
     }
 
 
+@functools.lru_cache(maxsize=256)
+def _row_format(fmt, width, n):
+    """A printf format of ``n`` right-aligned fields (one format for a whole row: ~5x faster per number)."""
+    spec = f"%{width}{fmt}" if fmt else f"%{width}s"
+    return spec * n
+
+
 def _row(vals, fmt, width):
-    return "".join(f"{v:>{width}{fmt}}" for v in vals)
+    vals = tuple(vals.tolist() if isinstance(vals, np.ndarray) else vals)
+    return _row_format(fmt, width, len(vals)) % vals
 
 
 def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full") -> str:
