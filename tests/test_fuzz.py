@@ -2,7 +2,9 @@
 
 A seeded generator (numpy's ``default_rng``) mutates the bundled inputs
 (``v6-diesel/INPUT.2``, ``v6-diesel-cradle.toml``, and ``engsim.io.format_*``
-of both in SI and mm): numbers replaced by NaN, infinity, 1e309, 400-digit
+of both in SI and mm, and two variants whose last line ends in a number of
+several digits, where only the final-line-break rule tells a cut inside it):
+numbers replaced by NaN, infinity, 1e309, 400-digit
 integers, text, booleans, strings, arrays, dates, or spelled differently;
 lines deleted, duplicated, swapped, joined by odd separators, wrapped, indented;
 tables reordered; files truncated at random bytes, spliced with random bytes;
@@ -85,8 +87,19 @@ def bases() -> list[Base]:
     cradle_toml = engsim.example_path("v6-diesel-cradle").read_bytes()
     v6 = engsim.read_input(engsim.example_path("v6-diesel"))
     cradle = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+    # two files whose last line ends in a number of several digits: a cut inside it keeps the layout
+    # intact and is caught only by the rule that a file ends with a line break
+    lines = legacy.decode().split("\n")
+    lines[-2] = lines[-2][:-1] + "12.75"  # the last cradle row's last value (kept, never used)
+    tail_toml = format_toml(v6).split("\n")
+    engine = tail_toml.index("[engine]")
+    block = tail_toml[engine:engine + 5]
+    block = [block[0]] + block[2:] + [block[1]]  # mass last
+    tail_toml = tail_toml[:engine] + tail_toml[engine + 5:-1] + [""] + block + [""]
     return [
         Base("INPUT.2", "legacy", legacy),
+        Base("LAST-DIGITS.2", "legacy", "\n".join(lines).encode()),
+        Base("engine-last.toml", "toml", "\n".join(tail_toml).encode()),
         Base("WRITTEN.2", "legacy", format_legacy(v6).encode()),
         Base("cradle.toml", "toml", cradle_toml),
         Base("si.toml", "toml", format_toml(v6).encode()),
@@ -544,6 +557,17 @@ def mutate(rng, base: Base) -> Case:
         k = int(rng.integers(1, len(toks)))
         lines[i:i + 1] = [" ".join(toks[:k]), "   " + " ".join(toks[k:])]
         data = _join(lines).encode()
+    elif op == "swap-headers" and legacy:  # two sections change places (or names)
+        heads = [i for i, ln in enumerate(lines) if ln.strip() and ln.strip()[0].isalpha()]
+        i, j = (int(x) for x in rng.choice(heads, 2, replace=False))
+        if rng.random() < 0.5:  # sections of the same size: the layout stays whole, only the order tells
+            low = [" ".join(ln.split()).lower() for ln in lines]
+            pair = pick(rng, [("viscous damping", "structural damping"), ("moment of inertia", "direction cosine")])
+            found = [next((k for k, ln in enumerate(low) if w in ln), None) for w in pair]
+            if None not in found:
+                i, j = found
+        lines[i], lines[j] = lines[j], lines[i]
+        data = _join(lines).encode()
     elif op == "count-stars" and legacy:
         counts = [(i, t) for i, _, t, c in _data_tokens(text) if c]
         i, _ = counts[int(rng.integers(len(counts)))]
@@ -583,7 +607,8 @@ def mutate(rng, base: Base) -> Case:
 OPS_LEGACY = ("bad-number", "bad-number", "bad-number", "same-number", "same-number", "other-number",
               "delete-token", "delete-line", "delete-line", "duplicate-line", "swap-lines", "swap-lines",
               "insert-comment", "whitespace", "whitespace", "odd-separator", "odd-separator", "crlf", "bom", "case",
-              "wrap", "count-stars", "truncate", "truncate", "random-bytes", "random-file", "deep-nesting")
+              "wrap", "count-stars", "swap-headers", "truncate", "truncate", "random-bytes", "random-file",
+              "deep-nesting")
 OPS_TOML = ("bad-number", "bad-number", "bad-number", "same-number", "same-number", "other-number",
             "delete-line", "delete-line", "duplicate-line", "swap-lines", "swap-lines", "insert-comment",
             "whitespace", "odd-separator", "odd-separator", "crlf", "bom", "truncate", "truncate", "random-bytes",

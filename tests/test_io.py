@@ -185,6 +185,29 @@ BAD_LEGACY = {
     "inertia not positive definite": (lambda t: t.replace("15.80 -0.80  .90", "15.80 -0.80  18.90").replace(
         "  .90 -3.2 15.69", "  18.90 -3.2 15.69"), r":20: inertia matrix: inertia matrix is not positive definite"),
     "zero weight": (lambda t: t.replace("2711.66", "0."), r":3: weight: weight must be positive"),
+    "sections swapped": (lambda t: t.replace("Mount viscous", "XX").replace("Mount structural", "Mount viscous")
+                         .replace("XX", "Mount structural"),
+                         r":34: viscous damping: section 'Mount viscous damping\. .*' comes after 'Mount structural"),
+    "cut after the inertia": (lambda t: t[:t.index("Direction Cosine")],
+                              r":23: viscous damping: missing section 'Mount viscous damping.*cut short"),
+    "cradle count 0 with rows": (lambda t: t.replace("no cradle)\n6\n", "no cradle)\n0\n"),
+                                 r":42: number of cradle mounts: the count says 0 cradle mounts but 18 numbers"),
+    "cradle count text": (lambda t: t.replace("no cradle)\n6\n", "no cradle)\nsix\n"),
+                          r":40: number of cradle mounts: 'six' is not a number, and the line is not a section"),
+    "text in the first column": (lambda t: t.replace("170167. 126050.", "x 170167. 126050."),
+                                 r":16: mount stiffness: 'x' is not a number"),
+    "deleted coordinate": (lambda t: t.replace("1.898 -.213  .41", "1.898 .41"),
+                           r":8: number of mounts: the count line says 4 mounts but 3\.66667 rows"),
+    "overflow": (lambda t: t.replace("1.5366 0.0693", "1e309 0.0693"),
+                 r":5: C\.G\. X coordinate: '1e309' is beyond the range of double precision"),
+    "D overflow": (lambda t: t.replace("45. 100. 150.", "45. 1D999 150.", 1),
+                   r":30: mount 1 lateral viscous damping: '1D999' is beyond the range of double precision"),
+    "rate out of range": (lambda t: t.replace("223667.", "1e300"),
+                          r":15: mount 1 compression rate: rate 1e300 is outside the range .* 1e-20 to 1e\+20 N/m"),
+    "impossible inertia": (lambda t: t.replace("  .90 -3.2 15.69", "  .90 -3.2 45.69"),
+                           r":20: inertia matrix: principal moments of inertia .* break A \+ B >= C"),
+    "misspelt header": (lambda t: t.replace("Mount structural damping", "Mount structual damping"),
+                        r":34: viscous damping: 'Mount' is not a number, and the line is not a section header"),
     "singular K": (lambda t: re.sub(r"etc\.\)\n4\n(.*\n){4}", "etc.)\n1\n1.312 -.24   .462\n", t)
                    .replace("170167. 126050. 48619. 0. -39. 180.\n217167. 434334. 108583. 0. -75. 0.\n"
                             "232167. 464334. 116083. 0. -45. 180.\n", "").replace("45. 100. 150.\n" * 4, "45. 100. 150.\n")

@@ -147,7 +147,8 @@ def decode_input(data: bytes, *, path, utf8: bool, what: str = "input file") -> 
     if data.startswith(codecs.BOM_UTF8):
         data = data[len(codecs.BOM_UTF8):]
     if not data.strip():
-        raise where.error(f"the {what} is empty", f"give an {what} (README: 'TOML input', 'The legacy format')")
+        raise where.at("file").error(f"the {what} is empty",
+                                     f"give an {what} (README: 'TOML input', 'The legacy format')")
     if utf8:
         try:
             text = data.decode("utf-8")
