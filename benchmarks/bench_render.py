@@ -1,12 +1,23 @@
-"""Render speed: the six mode MP4s of the bundled example at 1280x720, 30 fps, 3 s each.
+"""Render speed: `engsim animate --example v6-diesel --mode all` (six 1280x720,
+30 fps, 3 s mode MP4s plus all-modes.mp4), against a baseline timed in the same run.
 
-Prints, per GL backend (each in its own process, MuJoCo picks the backend at
-import): the total wall time of `animate_all` (six MP4s, no combined video),
-the rendering rate alone (frames/s, no encoding) and the encoding rate alone
-(frames/s of libx264 `ultrafast` through imageio-ffmpeg, frames given).
-Quality settings: shadows off, multisampling off, 12x6 capsule facets,
-coarse floor grid (see engsim/render/video.py); then the twelve MP4s of the
-engine on its cradle. Not a test:
+1. The whole command as a process (best of 3), per GL backend (MuJoCo picks
+   it at import), and the baseline: the same command as of commit 422fd42
+   (every frame rendered and encoded, all-modes.mp4 encoded a second time,
+   a gradient skybox), exported from git into a temporary folder; the ratio
+   is printed.  Skipped when git or that commit is not available.
+2. In-process: frames/s of rendering alone (one period of each mode), of
+   encoding alone (libx264 `ultrafast` through imageio-ffmpeg), and the
+   seconds the stream-copy joins take; then the twelve MP4s of the engine on
+   its cradle.
+
+What makes it fast (engsim/render/video.py): one cycle is rendered and
+encoded, and repeated by stream copy when a whole number of cycles spans a
+whole number of frames (30 fps at one cycle per second: 30 of the 90
+frames); all-modes.mp4 joins the six files the same way; a flat calibrated
+backdrop instead of MuJoCo's skybox; shadows and multisampling off, 12x6
+capsule facets, a coarse floor grid.  Timings are best of 3; the load of the
+shared 2-core machine is printed.  Not a test:
 `python benchmarks/bench_render.py [egl|osmesa]`.
 """
 
@@ -17,62 +28,100 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE_COMMIT = "422fd42"
 
 
-def one(backend):
+def _animate(env, gl, repeat=3) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "engsim", "animate", "--example", "v6-diesel", "--mode", "all",
+                            "-o", out, "--gl", gl], env=env, check=True, cwd="/", stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
+            best = min(best, time.perf_counter() - t0)
+            assert len(os.listdir(out)) == 7
+    return best
+
+
+def _export(commit, dest) -> bool:
+    try:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "engsim"], capture_output=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return False
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    return True
+
+
+def whole(backend):
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "PYTHONPATH")}
+    new = _animate(env, backend)
+    line = f"{backend}: engsim animate --mode all (six 1280x720 3 s MP4s + all-modes.mp4): {new:.1f} s (target 8 s)"
+    with tempfile.TemporaryDirectory() as tmp:
+        if _export(BASELINE_COMMIT, tmp):
+            old = _animate(dict(env, PYTHONPATH=tmp), backend)
+            line += f"; baseline {BASELINE_COMMIT} {old:.1f} s; speed-up {old / new:.1f}x"
+        else:
+            line += f"; baseline {BASELINE_COMMIT} not available (no git history)"
+    print(line, flush=True)
+
+
+def parts(backend):
     os.environ["MUJOCO_GL"] = backend
     os.environ["PYOPENGL_PLATFORM"] = backend
+    import imageio.v2 as imageio
+
     import engsim
-    from engsim.render import video as render
     from engsim.io import read_geoeng
+    from engsim.render import video as render
 
     system = engsim.read_input(engsim.example_path("v6-diesel"))
     geometry = read_geoeng(engsim.example_path("v6-diesel", "geometry"))
     opts = render.RenderOptions(width=1280, height=720, fps=30, cycles=3)
+    period = render.period_frames(opts)
+    sol = engsim.solve(system)
+    stage = render.Stage(system, geometry, opts)
+    frames = []
+    t0 = time.perf_counter()
+    for mode in range(1, 7):
+        for img in render._mode_frames(stage, system, sol, mode, opts, count=period):
+            frames.append(img)
+    t_render = time.perf_counter() - t0
+    stage.close()
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        render.animate_all(system, tmp, geometry=geometry, options=opts, combined=False)
-        total = time.perf_counter() - t0
-        sizes = sum(os.path.getsize(os.path.join(tmp, f)) for f in os.listdir(tmp))
-
-        sol = engsim.solve(system)
-        stage = render.Stage(system, geometry, opts)
-        frames = []
-        t0 = time.perf_counter()
-        n = 0
-        for mode in range(1, 7):
-            for img in render._mode_frames(stage, system, sol, mode, opts):
-                n += 1
-                if mode == 1:
-                    frames.append(img)
-        t_render = time.perf_counter() - t0
-        stage.close()
-
-        import imageio.v2 as imageio
         t0 = time.perf_counter()
         w = imageio.get_writer(os.path.join(tmp, "enc.mp4"), format="FFMPEG", fps=30, codec="libx264",
                                pixelformat="yuv420p", macro_block_size=2, quality=None,
                                ffmpeg_params=["-preset", opts.preset, "-crf", str(opts.crf)], ffmpeg_log_level="error")
-        for _ in range(6):
-            for img in frames:
-                w.append_data(img)
+        for img in frames:
+            w.append_data(img)
         w.close()
         t_enc = time.perf_counter() - t0
-    print(f"{backend}: six MP4s 1280x720 30 fps 3 s ({n} frames, {sizes / 1e6:.1f} MB): {total:.1f} s wall; "
-          f"rendering alone {n / t_render:.0f} frames/s; encoding alone {n / t_enc:.0f} frames/s")
+        t0 = time.perf_counter()
+        for _ in range(6):
+            render._ffmpeg_concat([(os.path.join(tmp, "enc.mp4"), None)] * 3, os.path.join(tmp, "joined.mp4"), 30)
+        t_join = time.perf_counter() - t0
+    print(f"{backend}: {len(frames)} frames rendered ({period} per mode of {opts.nframes}): rendering alone "
+          f"{len(frames) / t_render:.0f} frames/s; encoding alone {len(frames) / t_enc:.0f} frames/s; six stream-copy "
+          f"joins {t_join:.2f} s", flush=True)
     cradle = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        render.animate_all(cradle, tmp, geometry=geometry, options=opts, combined=False)
+        render.animate_all(cradle, tmp, geometry=geometry, options=opts)
         total = time.perf_counter() - t0
-    print(f"{backend}: the cradle example's {cradle.n_dof} MP4s at the same settings: {total:.1f} s wall")
+    print(f"{backend}: the cradle example's {cradle.n_dof} MP4s + all-modes.mp4 at the same settings, in-process: "
+          f"{total:.1f} s", flush=True)
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 1:
-        one(sys.argv[1])
+    if len(sys.argv) > 2 and sys.argv[2] == "parts":
+        parts(sys.argv[1])
     else:
-        print(f"{os.cpu_count()} cores; target: six MP4s in under 15 s")
-        for b in ("egl", "osmesa"):
+        print(f"{os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f} (1 min)", flush=True)
+        for b in (sys.argv[1:] or ["egl", "osmesa"]):
+            whole(b)
             env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
-            subprocess.run([sys.executable, __file__, b], env=env, check=False)
+            subprocess.run([sys.executable, __file__, b, "parts"], env=env, check=False)

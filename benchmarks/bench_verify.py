@@ -1,34 +1,72 @@
 """Speed of `engsim verify` on the bundled examples (the engine alone, 6 DOF;
-the engine on its cradle, 12 DOF) vs a naive alternative.
+the engine on its cradle, 12 DOF), against baselines timed in the same run.
 
-The naive alternative reaches the same 1e-4 frequency resolution with a plain
-FFT: one Python `mj_step` loop from a generic initial state, long enough that
-the FFT bin (1/T) is 1e-4 of the lowest frequency (T = 1 / (1e-4 * 4.47 Hz),
-about 2240 s of simulated time, 2.2 million RK4 steps at 1 ms), then peak
-picking on the six DOF spectra. Both run in this process; the ratio is printed.
-Not a test: `python benchmarks/bench_verify.py [--skip-naive]`.
+1. `engsim verify --example v6-diesel` as a whole process, minus a process
+   that only imports what it imports (the target: at most 0.5 s beyond the
+   imports), and `verify()` in-process (best of 3 after a first call).
+2. Baseline: the verification as of commit 422fd42 (every free-vibration
+   run 2 s, statics and damping 4 s, an 8-amplitude sweep, runs sized for
+   1e-6 accuracy whatever the tolerance), exported from git into a temporary
+   folder and timed the same way in the same run; the ratio is printed.
+   Skipped when git or that commit is not available.
+3. The naive alternative (`--naive`): the same 1e-4 frequency resolution with
+   a plain FFT, one Python `mj_step` loop long enough that the FFT bin (1/T) is
+   1e-4 of the lowest frequency (about 2240 s of simulated time).
+
+Timings are best of 3; the machine's load is printed (the 2-core development
+machine is shared).  Not a test: `python benchmarks/bench_verify.py [--naive]`.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE_COMMIT = "422fd42"
+IMPORTS = "import engsim, engsim.cli, engsim.sim.verify, engsim.report.verify, engsim.io"
 
-def main(skip_naive=False):
-    t_import = time.perf_counter()
+
+def _wall(argv, env=None, repeat=3) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd="/")
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _export(commit, dest) -> bool:
+    try:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "engsim"], capture_output=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return False
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    return True
+
+
+def _process_times(env=None):
+    """(whole `engsim verify` process, imports-only process) wall times, best of 3 each."""
+    cli = [sys.executable, "-c", "import sys; from engsim.cli import main; sys.exit(main(sys.argv[1:]))",
+           "verify", "--example", "v6-diesel"]
+    return _wall(cli, env), _wall([sys.executable, "-c", IMPORTS], env)
+
+
+def main(naive=False):
     import mujoco
 
     import engsim
-    from engsim.sim import spec as mjcf
-    from engsim.sim import rollout as simulate
     from engsim.sim import verify
-    t_import = time.perf_counter() - t_import
 
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"mujoco {mujoco.__version__}; load average {os.getloadavg()[0]:.1f} (1 min)")
     system = engsim.read_input(engsim.example_path("v6-diesel"))
     t0 = time.perf_counter()
     result = verify.verify(system)
@@ -38,28 +76,37 @@ def main(skip_naive=False):
         t0 = time.perf_counter()
         verify.verify(system)
         times.append(time.perf_counter() - t0)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"mujoco {mujoco.__version__}")
-    print(f"imports: {t_import:.2f} s")
-    print(f"engsim verify (all checks), first call: {t_first:.2f} s; best of 3 more: {min(times):.2f} s; "
-          f"passed={result.passed}")
-    err = max(abs(m.rel_error) for m in result.modes)
-    print(f"  worst per-mode frequency error {err:.1e}, worst blind error "
+    best = min(times)
+    print(f"verify() in-process, first call: {t_first:.2f} s; best of 3 more: {best:.2f} s; passed={result.passed}")
+    print(f"  worst per-mode frequency error {max(abs(m.rel_error) for m in result.modes):.1e}, worst blind error "
           f"{max(abs(m.blind_rel_error) for m in result.modes):.1e}")
+    whole, imports = _process_times()
+    print(f"engsim verify --example v6-diesel: {whole:.2f} s, imports alone {imports:.2f} s: "
+          f"{whole - imports:.2f} s beyond the imports (target 0.5 s)")
+    with tempfile.TemporaryDirectory() as tmp:
+        if _export(BASELINE_COMMIT, tmp):
+            env = dict(os.environ, PYTHONPATH=tmp)
+            old_whole, old_imports = _process_times(env)
+            print(f"baseline {BASELINE_COMMIT} (runs sized for 1e-6): {old_whole:.2f} s, imports {old_imports:.2f} s: "
+                  f"{old_whole - old_imports:.2f} s beyond the imports; speed-up "
+                  f"{(old_whole - old_imports) / (whole - imports):.1f}x")
+        else:
+            print(f"baseline {BASELINE_COMMIT} not available (no git history): skipped")
     cradle = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
     times = []
     for _ in range(3):
         t0 = time.perf_counter()
         res2 = verify.verify(cradle)
         times.append(time.perf_counter() - t0)
-    print(f"engsim verify of the engine on its cradle ({cradle.n_dof} DOF), best of 3: {min(times):.2f} s; "
+    print(f"verify() of the engine on its cradle ({cradle.n_dof} DOF), best of 3: {min(times):.2f} s; "
           f"passed={res2.passed}; worst per-mode error {max(abs(m.rel_error) for m in res2.modes):.1e}, "
           f"statics {res2.static.max_rel_error:.1e}")
-    if skip_naive:
+    if not naive:
         return
+    from engsim.sim import rollout as simulate
+    from engsim.sim import spec as mjcf
     sol = engsim.solve(system)
-    f_min = sol.frequencies_hz[0]
-    duration = 1.0 / (1e-4 * f_min)
+    duration = 1.0 / (1e-4 * sol.frequencies_hz[0])
     model = mjcf.build_model(system, damping=False)
     data = mujoco.MjData(model)
     x0 = np.random.default_rng(0).normal(size=(1, 6)) * 1e-4
@@ -76,11 +123,10 @@ def main(skip_naive=False):
     peaks = [i for i in range(1, len(spec) - 1) if spec[i] > spec[i - 1] and spec[i] > spec[i + 1]]
     top = sorted(sorted(peaks, key=lambda i: spec[i])[-6:])
     t_naive = time.perf_counter() - t0
-    naive_err = np.max(np.abs(freqs[top] / sol.frequencies_hz - 1))
     print(f"naive Python mj_step loop + FFT: {nstep} steps ({duration:.0f} s simulated) in {t_naive:.1f} s; "
-          f"worst frequency error {naive_err:.1e}")
-    print(f"speed-up of engsim verify (all checks) over the naive frequency check alone: {t_naive / min(times):.1f} x")
+          f"worst frequency error {np.max(np.abs(freqs[top] / sol.frequencies_hz - 1)):.1e}; "
+          f"engsim verify (all checks) is {t_naive / best:.0f}x faster than this frequency check alone")
 
 
 if __name__ == "__main__":
-    main(skip_naive="--skip-naive" in sys.argv)
+    main(naive="--naive" in sys.argv)

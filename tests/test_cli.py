@@ -112,3 +112,20 @@ def test_console_script_subprocess(tmp_path):
     assert len(json.loads(res.stdout)["frequencies_hz"]) == 6
     res = subprocess.run(cmd + ["solve", str(tmp_path / "missing")], capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 2 and res.stderr.count("\n") == 1
+
+
+def test_a_check_that_could_not_be_completed_exits_1_and_bad_usage_2(capsys, monkeypatch):
+    """Exit codes mean one thing: 1 for a check that failed or could not be completed (a SimulationError:
+    a diverged run, ...), 2 for bad input or usage only."""
+    from engsim.errors import SimulationError
+    from engsim.sim import verify as verify_mod
+
+    def diverging(*args, **kwargs):
+        raise SimulationError("the MuJoCo simulation diverged (NaN or automatic reset) in 1 of 7 runs")
+
+    monkeypatch.setattr(verify_mod, "verify", diverging)
+    code, out, err = run(capsys, "verify", "--example", "v6-diesel")
+    assert code == 1 and out == "" and err.count("\n") == 1
+    assert err.startswith("error: verify could not be completed: the MuJoCo simulation diverged")
+    code, out, err = run(capsys, "verify", "--example", "v6-diesel", "--rtol", "0")
+    assert code == 2 and "--rtol must be positive" in err

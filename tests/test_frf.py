@@ -185,3 +185,92 @@ def test_mujoco_forced_response_check_can_fail(v6, monkeypatch):
 
     monkeypatch.setattr(mjcf, "build_model", stiffer)
     assert not verify.frf_check(v6).passed
+
+
+# ---- extreme requests, limits, overdamped modes (issue 14) -----------------------------------------
+
+@pytest.mark.parametrize("argv, option, range_text", [
+    (["--fmax", "1e308"], "--fmax", "0..1e+06 Hz"),
+    (["--fmin", "-1"], "--fmin", "0..1e+06 Hz"),
+    (["--excite", "torque:1e-200,0,0"], "--excite", "length in 1e-100..1e+100"),
+    (["--excite", "force:1e200,1e200,0"], "--excite", "length in 1e-100..1e+100"),
+    (["--idle-rpm", "1e308"], "--idle-rpm", "(0, 100000] rpm"),
+    (["--idle-rpm", "750", "--cylinders", "1000"], "--cylinders", "1..64"),
+    (["--idle-rpm", "750", "--harmonics", "0"], "--harmonics", "1..100"),
+    (["--idle-rpm", "750", "--torque-amplitude", "1e300"], "--torque-amplitude", "0..1e+09 N*m"),
+    (["--idle-rpm", "99000", "--cylinders", "64", "--harmonics", "100"], "--idle-rpm", "above the limit"),
+])
+def test_extreme_values_are_refused_naming_the_option_and_the_range(capsys, argv, option, range_text):
+    """Values that would print NaN or Infinity with exit 0 are refused: one line, the option and its range."""
+    assert main(["frf", "--example", "v6-diesel", "--json"] + argv) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and option in err and range_text in err, err
+
+
+def test_a_huge_frequency_count_is_refused_before_allocating(capsys):
+    """--n 100000000 would need tens of GiB: refused at once, naming the option, the memory and the limit."""
+    import time
+    import tracemalloc
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    assert main(["frf", "--example", "v6-diesel", "--n", "100000000"]) == 2
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--n 100000000" in err and "GiB" in err and "MAX_RESPONSE_BYTES" in err
+    assert time.perf_counter() - t0 < 5 and peak < 500e6  # nothing near the 53 GiB it would take
+    limit = frf.MAX_RESPONSE_BYTES // frf.response_bytes(engsim.read_input(engsim.example_path("v6-diesel")), 1)
+    assert f"limit of {limit} frequencies" in err
+    with pytest.raises(OptionError, match="MAX_RESPONSE_BYTES"):  # the library checks it too
+        frf.check_response_size(engsim.read_input(engsim.example_path("v6-diesel")), 10 ** 8)
+
+
+def test_extreme_but_accepted_requests_give_finite_output(capsys):
+    for argv in (["--fmax", "1e6", "--n", "50"], ["--excite", "torque:1e-99,0,0"], ["--idle-rpm", "1e5"]):
+        assert main(["frf", "--example", "v6-diesel", "--json"] + argv) == 0
+        text = capsys.readouterr().out
+        assert "NaN" not in text and "Infinity" not in text
+        json.loads(text)
+
+
+def _viscous_scaled(system, factor):
+    import dataclasses
+    return dataclasses.replace(system, mounts=tuple(dataclasses.replace(m, viscous=tuple(factor * v for v in m.viscous))
+                                                    for m in system.mounts))
+
+
+@pytest.mark.parametrize("factor", [1.0, 20.0, 100.0, 1000.0])
+def test_overdamped_modes_are_counted_like_the_eigenvalues_of_the_viscous_problem(v6, factor):
+    """damped_modes: an overdamped mode has two real roots of M s^2 + C s + K (counted here from the
+    companion matrix, independently); the oscillatory ones keep their complex roots."""
+    s = _viscous_scaled(v6, factor)
+    m, c, k = linear.mass_matrix(s), linear.viscous_damping_matrix(s), linear.stiffness_matrix(s)
+    n = len(m)
+    companion = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(m, k), -np.linalg.solve(m, c)]])
+    roots = np.linalg.eigvals(companion)
+    real = np.sort(-roots[np.abs(roots.imag) < 1e-9 * np.abs(roots)].real)
+    for damping in ("viscous", "both"):
+        cm = frf.damped_modes(s, damping)
+        assert cm.n_overdamped == len(real) // 2 and len(cm.eigenvalues) == n - cm.n_overdamped
+        np.testing.assert_allclose(cm.overdamped_rates, real, rtol=1e-8)
+        assert np.all(cm.eigenvalues.imag > 0) and np.all(np.isfinite(cm.damping_ratios))
+    if factor == 1.0:
+        assert frf.damped_modes(s).n_overdamped == 0
+
+
+def test_overdamped_frf_is_finite_and_consistent_with_verify(v6, tmp_path, capsys):
+    """frf of an overdamped model exits 0 and names its overdamped modes (text and JSON, all finite);
+    verify of the same file exits 1 naming the same number of overdamped modes."""
+    from engsim.io.toml_input import write_toml
+    path = tmp_path / "over.toml"
+    write_toml(_viscous_scaled(v6, 1000.0), path)
+    assert main(["frf", str(path), "--damping", "viscous", "--n", "30"]) == 0
+    text = capsys.readouterr().out
+    assert "6 overdamped modes (no oscillation" in text
+    assert main(["frf", str(path), "--json", "--n", "30"]) == 0
+    raw = capsys.readouterr().out
+    assert "NaN" not in raw and "Infinity" not in raw
+    d = json.loads(raw)["complex_modes"]
+    assert d["overdamped"] == 6 and d["damped_hz"] == [] and len(d["overdamped_decay_rates"]) == 12
+    assert main(["verify", str(path)]) == 1
+    assert "6 of the 6 modes are overdamped" in capsys.readouterr().err

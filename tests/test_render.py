@@ -296,3 +296,122 @@ def test_cli_animate_names_modes_of_n_bodies_and_the_files_written(capsys, tmp_p
     assert main(["picture", "--example", "v6-diesel-cradle", "--mode", "12", "-o", str(tmp_path / "p.png"),
                  "--resolution", "64x48"]) == 0
     assert "wrote" in capsys.readouterr().err
+
+
+# ---- one period rendered and repeated, all-modes joined, CLI (issue 14) ----------------------------
+
+@pytest.mark.parametrize("fps, spc, cycles, expected", [
+    (30, 1.0, 3, 30), (20, 1.0, 3, 20), (24, 1.1, 3, 0),  # 26.4 frames a cycle: repeats only after 5 cycles
+    (24, 1.1, 6, 132), (30, 1.0, 1, 0), (25, 0.5, 4, 25),  # 12.5 frames a cycle: two cycles are 25 frames
+])
+def test_period_frames(fps, spc, cycles, expected):
+    assert render.period_frames(render.RenderOptions(fps=fps, seconds_per_cycle=spc, cycles=cycles)) == expected
+    assert render.period_frames(render.RenderOptions(fps=fps, seconds_per_cycle=spc, cycles=cycles,
+                                                     simulated=True)) == 0  # MuJoCo's motion is not periodic
+
+
+def _count_frames(monkeypatch):
+    calls = {"n": 0}
+    original = render.Stage.frame
+
+    def counting(self, *a, **k):
+        calls["n"] += 1
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(render.Stage, "frame", counting)
+    return calls
+
+
+def test_one_period_is_rendered_and_later_cycles_decode_identically(v6, geometry, tmp_path, monkeypatch):
+    """2.5 cycles at 20 fps: 20 frames rendered, 50 in the video; every later frame decodes bit for bit
+    like the frame one period before (stream copy), and the last half cycle is the first one's start."""
+    calls = _count_frames(monkeypatch)
+    opts = render.RenderOptions(cycles=2.5, **SMALL)
+    path = render.animate_mode(v6, 4, tmp_path / "m4.mp4", geometry=geometry, options=opts)
+    assert calls["n"] == 20
+    frames = iio.imread(path)
+    assert frames.shape == (50, 240, 320, 3) and iio.immeta(path)["fps"] == 20
+    for k in range(20, 50):
+        assert np.array_equal(frames[k], frames[k - 20]), k
+    d = frame_distance(frames[:20])
+    assert d[10] > 3 * d[1] > 0  # it moves within the period, most at half a cycle
+    assert [p.name for p in tmp_path.iterdir()] == ["m4.mp4"]  # no cycle or list file left
+
+
+def test_a_timing_without_a_whole_frame_period_renders_every_frame(v6, geometry, tmp_path, monkeypatch):
+    calls = _count_frames(monkeypatch)
+    opts = render.RenderOptions(width=160, height=120, fps=24, seconds_per_cycle=1.1, cycles=2)
+    path = render.animate_mode(v6, 1, tmp_path / "m1.mp4", geometry=geometry, options=opts)
+    assert calls["n"] == opts.nframes == 53 and iio.imread(path).shape[0] == 53
+
+
+def test_all_modes_video_is_the_mode_videos_joined(v6, geometry, tmp_path, monkeypatch):
+    calls = _count_frames(monkeypatch)
+    opts = render.RenderOptions(cycles=2, width=160, height=120, fps=10)
+    render.animate_all(v6, tmp_path, geometry=geometry, options=opts)
+    assert calls["n"] == 6 * 10  # one period of each mode, nothing rendered again for all-modes.mp4
+    joined = iio.imread(tmp_path / "all-modes.mp4")
+    parts = np.concatenate([iio.imread(tmp_path / f"mode{i}.mp4") for i in range(1, 7)])
+    assert joined.shape == parts.shape == (120, 120, 160, 3) and np.array_equal(joined, parts)
+
+
+def test_the_backdrop_shows_the_sky_colour(v6, geometry):
+    stage = render.Stage(v6, geometry, render.RenderOptions(**SMALL))
+    try:
+        img = stage.frame(np.zeros(6))
+    finally:
+        stage.close()
+    np.testing.assert_allclose(img[2, 2] / 255.0, render._SKY_RGB, atol=3 / 255)
+
+
+def test_cli_mode_all_needs_a_folder_not_a_file_name(capsys, tmp_path):
+    out = tmp_path / "x.mp4"
+    assert main(["animate", "--example", "v6-diesel", "--mode", "all", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "needs a folder" in err and not out.exists()
+    existing = tmp_path / "file"
+    existing.write_text("")
+    assert main(["animate", "--example", "v6-diesel", "--mode", "all", "-o", str(existing)]) == 2
+    assert "needs a folder" in capsys.readouterr().err and existing.is_file()
+    with pytest.raises(OptionError, match="not a folder"):  # the library refuses too
+        render.animate_all(engsim.read_input(engsim.example_path("v6-diesel")), existing)
+
+
+def test_cli_animate_timestep_for_the_simulated_overlay(capsys, tmp_path):
+    out = tmp_path / "m2.mp4"
+    assert main(["animate", "--example", "v6-diesel", "--mode", "2", "--simulated", "--timestep", "0.05",
+                 "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--timestep" in err and "too large" in err and not out.exists()
+    assert main(["animate", "--example", "v6-diesel", "--mode", "2", "--simulated", "--timestep", "5e-4",
+                 "--resolution", "64x48", "--fps", "8", "--cycles", "1", "-o", str(out)]) == 0
+    assert iio.imread(out).shape == (8, 48, 64, 3)
+
+
+def test_simulated_overlay_uses_the_timestep(v6, geometry):
+    sol = engsim.solve(v6)
+    for h in (1e-3, 2.5e-4):
+        opts = render.RenderOptions(simulated=True, cycles=1, timestep=h, **SMALL)
+        stage = render.Stage(v6, geometry, opts)
+        try:
+            analytic, simulated, s = render._mode_motion(v6, sol, stage, 6, opts)
+        finally:
+            stage.close()
+        wh = 2 * np.pi * sol.frequencies_hz[5] * h
+        assert np.abs(simulated - analytic).max() < np.abs(analytic).max() * (wh ** 2 / 8 + 1e-3)
+
+
+def test_video_length_and_simulated_steps_are_limited():
+    with pytest.raises(OptionError, match=r"--cycles/--duration: .* \(MAX_FRAMES"):
+        render.RenderOptions(cycles=1e9)
+    with pytest.raises(OptionError, match="--timestep must be a positive"):
+        render.RenderOptions(timestep=0.0)
+    v6 = engsim.read_input(engsim.example_path("v6-diesel"))
+    opts = render.RenderOptions(simulated=True, cycles=3000, seconds_per_cycle=1.0, fps=30, timestep=1e-5,
+                                width=64, height=48)
+    stage = render.Stage(v6, None, opts)
+    try:
+        with pytest.raises(OptionError, match="MAX_SIMULATED_STEPS"):
+            render._mode_motion(v6, engsim.solve(v6), stage, 1, opts)
+    finally:
+        stage.close()

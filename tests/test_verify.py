@@ -186,3 +186,157 @@ def test_cli_progress_is_a_bar_on_a_terminal_and_lines_otherwise(monkeypatch):
     p(0, 4, "linearized model")
     p.close()
     assert quiet.getvalue() == ""  # a quick command stays quiet
+
+
+# ---- runs sized from the tolerance, exit codes, limits (issue 14) ----------------------------------
+
+def _scaled_damping(system, factor):
+    import dataclasses
+    return dataclasses.replace(system, mounts=tuple(
+        dataclasses.replace(m, viscous=tuple(factor * v for v in m.viscous),
+                            structural=tuple(factor * v for v in m.structural)) for m in system.mounts))
+
+
+def test_sized_runs_agree_with_the_former_fixed_2_s_runs(v6):
+    """The runs sized from rtol = 1e-3 measure what the 2 s runs measured, within the share of the
+    tolerance they are sized for (MEASUREMENT_SHARE), mode by mode and for the damping ratios."""
+    from engsim.sim.verify import MEASUREMENT_SHARE
+    short, long = verify(v6), verify(v6, duration=2.0)
+    assert short.passed and long.passed
+    for a, b in zip(short.modes, long.modes):
+        assert abs(a.mujoco_hz / b.mujoco_hz - 1) <= MEASUREMENT_SHARE * 1e-3
+        assert abs(a.blind_hz / b.blind_hz - 1) <= 1e-3 and a.mac >= MAC_MIN
+    za, zb = np.array(short.damping.mujoco_zeta), np.array(long.damping.mujoco_zeta)
+    assert np.all(np.abs(za / zb - 1) <= MEASUREMENT_SHARE * DAMPING_RTOL)
+    np.testing.assert_allclose(short.static.mujoco_cg, long.static.mujoco_cg, rtol=1e-4, atol=1e-9)
+    # the linearity limits at 0.1 %, where the frequency shift still grows as the square of the amplitude
+    for a, b in zip(short.linearity.modes, long.linearity.modes):
+        if a.limit_0p1 and b.limit_0p1:
+            assert a.limit_0p1.rotation_mrad == pytest.approx(b.limit_0p1.rotation_mrad, rel=0.15)
+
+
+def test_sine_fit_bounds_its_own_error():
+    """The bound the runs are sized with: a sinusoid contaminated by other modes' sinusoids."""
+    from engsim.sim.identify import fit_damped_sine
+    t = np.arange(0, 3 / 4.47, 6e-3)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        eps = 10 ** rng.uniform(-5, -2)
+        f_other = rng.uniform(5, 17, 3)
+        y = np.cos(2 * np.pi * 4.47 * t + 0.3) + eps * sum(np.cos(2 * np.pi * f * t + rng.uniform(0, 6)) for f in f_other)
+        fit = fit_damped_sine(t, y, f0=4.47, damped=False)
+        assert abs(fit.freq_hz / 4.47 - 1) <= fit.freq_rel_error, (eps, fit)
+        assert fit.freq_rel_error < 2 * eps  # and it is not vacuous: of the size of the contamination
+
+
+def test_zero_damping_is_a_valid_model_and_passes(v6):
+    """Zero damping: the damping ratios are compared absolutely below ZETA_FLOOR (not relative to 0)."""
+    from engsim.sim.verify import ZETA_FLOOR
+    r = verify(_scaled_damping(v6, 0.0))
+    assert r.passed, r.failures
+    assert max(abs(z) for z in r.damping.analytic_zeta) < 1e-12
+    assert max(abs(z) for z in r.damping.mujoco_zeta) <= DAMPING_RTOL * ZETA_FLOOR
+
+
+def test_overdamped_model_cannot_be_cross_validated_exit_1(v6, tmp_path, capsys):
+    """An overdamped model is valid (frf exits 0 and names the overdamped modes); verify cannot fit a decay
+    to them: exit 1 with the reason, the same modes named."""
+    from engsim.io.toml_input import write_toml
+    path = tmp_path / "heavy.toml"
+    write_toml(_scaled_damping(v6, 100.0), path)
+    assert main(["frf", str(path), "--json", "--n", "20"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    n_over = out["complex_modes"]["overdamped"]
+    assert n_over >= 1 and len(out["complex_modes"]["damped_hz"]) == 6 - n_over
+    assert main(["verify", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "could not be completed" in err and f"{n_over} of the 6 modes are overdamped" in err
+
+
+def test_blind_identification_short_of_modes_exits_1(monkeypatch, capsys):
+    """ERA finding 5 modes instead of 6 is a check that could not be completed (exit 1), after the blind
+    run has been continued BLIND_RETRIES times."""
+    from engsim.sim import identify
+    from engsim.sim import verify as verify_mod
+    calls = []
+    era = identify.era
+
+    def short(y, dt, n_modes, **kw):
+        calls.append(len(y))
+        r = era(y, dt, n_modes, **kw)
+        return dataclasses_replace(r, freq_hz=r.freq_hz[1:], damping_ratio=r.damping_ratio[1:], shapes=r.shapes[:, 1:])
+
+    monkeypatch.setattr(identify, "era", short)
+    assert main(["verify", "--example", "v6-diesel"]) == 1
+    err = capsys.readouterr().err
+    assert "blind identification could not be completed: ERA found 5 modes instead of 6" in err and err.count("\n") == 1
+    assert len(calls) == verify_mod.BLIND_RETRIES + 1 and calls[1] == 2 * calls[0]  # the record doubled
+
+
+def dataclasses_replace(obj, **kw):
+    import dataclasses
+    return dataclasses.replace(obj, **kw)
+
+
+def test_divergence_near_the_stability_limit_exits_1_without_suggesting_rk4_again(monkeypatch, capsys):
+    """A run that diverges is a check that could not be completed (exit 1); with RK4 in use the message
+    suggests a smaller timestep only.  (The timestep pre-check is lifted so that the run itself diverges.)"""
+    from engsim.sim import verify as verify_mod
+    monkeypatch.setitem(verify_mod.STABILITY_LIMIT, "RK4", 100.0)
+    assert main(["verify", "--example", "v6-diesel", "--timestep", "0.04"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "could not be completed" in err and "diverged" in err
+    assert "try 0.01 s" in err and "RK4 integrator" not in err
+
+
+def test_timestep_beyond_the_step_limit_is_refused_before_any_run(capsys):
+    """verify --timestep 3e-6: refused (exit 2) with the limit on integration steps and a timestep that fits."""
+    import time
+    from engsim.sim.verify import MAX_VERIFY_STEPS
+    t0 = time.perf_counter()
+    assert main(["verify", "--example", "v6-diesel", "--timestep", "3e-6"]) == 2
+    assert time.perf_counter() - t0 < 10
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--timestep 3e-06" in err and f"{MAX_VERIFY_STEPS:,}" in err
+    assert "use --timestep" in err
+
+
+def test_forced_response_runs_beyond_the_limits_are_refused_before_allocating(v6):
+    from engsim.errors import OptionError
+    from engsim.sim import verify as verify_mod
+    with pytest.raises(OptionError, match=r"--frf: .* steps .* GiB.*MAX_VERIFY_STEPS"):
+        verify_mod.frf_check(v6, timestep=1e-6)  # 8 cycles at 3.1 Hz: 7.7 million steps
+
+
+def test_forced_response_check_of_an_undamped_model_could_not_be_completed(v6):
+    from engsim.sim import verify as verify_mod
+    with pytest.raises(SimulationError, match="forced-response check could not be completed: it needs viscous damping"):
+        verify_mod.frf_check(_scaled_damping(v6, 0.0))
+
+
+def test_long_runs_continue_exactly_across_pieces(v6, monkeypatch):
+    """A run cut into pieces of CHUNK_STEPS continues from the exact full-physics state: the same
+    trajectory, decimation included, with progress after each piece."""
+    model = mjcf.build_model(v6, visual=False)
+    x0 = np.full((3, 6), 1e-4)
+    whole = simulate.run(model, None, x0, nstep=999, decimate=3)
+    monkeypatch.setattr(simulate, "CHUNK_STEPS", 100)
+    seen = []
+    pieces = simulate.run(model, None, x0, nstep=999, decimate=3, progress=lambda d, t: seen.append((d, t)))
+    np.testing.assert_array_equal(whole.x, pieces.x)
+    np.testing.assert_array_equal(whole.time, pieces.time)
+    assert whole.x.shape == (3, 333, 6) and seen[0] == (100, 999) and seen[-1] == (999, 999)
+
+
+def test_physics_only_model_steps_like_the_drawn_one(v6):
+    x0 = np.random.default_rng(0).normal(size=(2, 6)) * 1e-3
+    a = simulate.run(mjcf.build_model(v6), None, x0, nstep=300)
+    b = simulate.run(mjcf.build_model(v6, visual=False), None, x0, nstep=300)
+    np.testing.assert_array_equal(a.x, b.x)
+
+
+def test_trajectory_memory_is_checked_before_allocating(v6):
+    from engsim.errors import OptionError
+    model = mjcf.build_model(v6, visual=False)
+    with pytest.raises(OptionError, match="GiB of trajectory, more than the limit"):
+        simulate.run(model, None, np.zeros((50, 6)), nstep=10 ** 9)

@@ -36,7 +36,7 @@ import mujoco
 
 from engsim.analysis import linear, properties
 from engsim.analysis.solution import DEFAULT_STATIC_RATIO, solve
-from engsim.errors import OptionError, SimulationError
+from engsim.errors import ModelError, OptionError, SimulationError
 from engsim.model.system import DOF_NAMES, EngineSystem, Mount
 from engsim.sim import identify
 from engsim.sim import rollout as simulate
@@ -974,8 +974,18 @@ def _frf_setup(system, excitation, timestep, integrator, amplitude, cycles) -> _
     load = _full_vector(exc.vector, nd)
     cm = _viscous_modes(system, "forced-response check")
     _check_timestep(float(np.abs(cm.eigenvalues).max()), timestep, integrator)
-    peaks = frf_mod.frequency_response(system, exc, cm.damped_frequencies_hz, damping="viscous").cg
+    try:
+        peaks = frf_mod.frequency_response(system, exc, cm.damped_frequencies_hz, damping="viscous").cg
+    except ModelError as err:  # an undamped mode: its resonant response is unbounded
+        raise SimulationError("the forced-response check could not be completed: it needs viscous damping in every "
+                              f"mode, and the response at a damped frequency is unbounded ({err.message})") from None
     mode = int(np.argmax(np.abs(peaks).max(axis=1)))
+    if not cm.damping_ratios[mode] >= ZETA_FLOOR:
+        raise SimulationError(
+            f"the forced-response check could not be completed: it needs viscous damping in the mode the load "
+            f"excites most (mode {mode + 1}, damping ratio {float(cm.damping_ratios[mode]):.2g}, below ZETA_FLOOR = "
+            f"{ZETA_FLOOR:g}): at its resonance the response is unbounded and its free vibration, at the same "
+            "frequency, cannot be told from the forced one")
     f_r = float(cm.damped_frequencies_hz[mode])
     freqs = np.array([0.7 * f_r, f_r, 1.4 * f_r])
     nstep = int(np.ceil(cycles / freqs.min() / timestep))
