@@ -50,6 +50,7 @@ bench: venv
 	$(PY) benchmarks/bench_linear.py
 	$(PY) benchmarks/bench_verify.py
 	$(PY) benchmarks/bench_render.py
+	$(PY) benchmarks/bench_optimize.py
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

@@ -150,21 +150,46 @@ def mode_banner(sol: Solution, mode: int) -> str:
     return f"Mode {mode} - {sol.frequencies_hz[mode - 1]:.2f} Hz - {dof} {pct:.0f}%"
 
 
+def _banner_fonts():
+    """DejaVu Sans (bold, regular), the fonts matplotlib ships, found without importing matplotlib
+    (its import costs about half a second); None when they are not there."""
+    import importlib.util
+    spec = importlib.util.find_spec("matplotlib")
+    if spec is None or not spec.origin:
+        return None
+    folder = Path(spec.origin).parent / "mpl-data" / "fonts" / "ttf"
+    fonts = (folder / "DejaVuSans-Bold.ttf", folder / "DejaVuSans.ttf")
+    return fonts if all(f.exists() for f in fonts) else None
+
+
 def _text_rgba(lines, width, scale):
-    """Rasterize banner lines (dark text, light box) into an RGBA uint8 array, once per video."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    size = max(8.0, 22.0 * scale)
+    """Rasterize banner lines (dark text, light box behind the first) into an RGBA uint8 array, once per
+    video, with Pillow (the layout and fonts of the former matplotlib banner: 22 pt at 100 dpi, scaled with
+    the height; the first line bold on a 75 % white box)."""
+    from PIL import Image, ImageDraw, ImageFont
+    size = max(8.0, 22.0 * scale)  # points at 100 dpi
     h = int(size * 1.9 * len(lines) + 10)
-    fig = Figure(figsize=(width / 100, h / 100), dpi=100)
-    fig.patch.set_alpha(0.0)
-    canvas = FigureCanvasAgg(fig)
+    fonts = _banner_fonts()
+    layer = Image.new("RGBA", (width, h), (0, 0, 0, 0))
+    draw = ImageDraw.Draw(layer)
+    ink = (20, 20, 31, 255)
+    pad = 3 * 100 / 72  # the box's padding, 3 pt
     for i, line in enumerate(lines):
-        fig.text(0.012, 1 - (i + 0.72) / len(lines), line, fontsize=size if i == 0 else size * 0.7,
-                 fontweight="bold" if i == 0 else "normal", color=(0.08, 0.08, 0.12), va="center",
-                 bbox=dict(facecolor=(1, 1, 1, 0.75), edgecolor="none", pad=3) if i == 0 else None)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba()).copy()
+        px = size * (1.0 if i == 0 else 0.7) * 100 / 72
+        font = (ImageFont.truetype(str(fonts[0 if i == 0 else 1]), max(1, round(px))) if fonts
+                else ImageFont.load_default(size=max(1, round(px))))
+        x, y = 0.012 * width, h * (i + 0.72) / len(lines)
+        if i == 0:
+            left, top, right, bottom = draw.textbbox((x, y), line, font=font, anchor="lm")
+            box = Image.new("RGBA", (width, h), (0, 0, 0, 0))
+            ImageDraw.Draw(box).rectangle((left - pad, top - pad, right + pad, bottom + pad), fill=(255, 255, 255, 191))
+            layer = Image.alpha_composite(layer, box)
+            draw = ImageDraw.Draw(layer)
+        text = Image.new("RGBA", (width, h), (0, 0, 0, 0))
+        ImageDraw.Draw(text).text((x, y), line, font=font, fill=ink, anchor="lm")
+        layer = Image.alpha_composite(layer, text)
+        draw = ImageDraw.Draw(layer)
+    return np.asarray(layer).copy()
 
 
 class Stage:

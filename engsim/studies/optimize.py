@@ -1187,7 +1187,7 @@ def limited_blas_threads(n: int = 1):
     The optimizer's linear algebra is small (6n x 6n modes, SLSQP's QP of a few
     dozen variables): OpenBLAS threads only add synchronization there, and on a
     busy machine a threaded call waits for a core (SLSQP's iteration measured
-    7 to 20 times slower with 2 threads than with 1 on this project's 2-core
+    7 to 37 times slower with 2 threads than with 1 on this project's 2-core
     machine under load).  Process-wide while the block runs; a no-op where the
     libraries cannot be found (not Linux, another BLAS).
     """
