@@ -260,6 +260,9 @@ def toml_array(value, shape: tuple, exp, where: Where):
     if not isinstance(value, list):
         raise where.error(f"expected shape {shape} ({want} numbers), got {_describe(value)} {show_toml(value)}",
                           f"give {want} numbers in brackets")
+    if len(shape) == 1 and len(value) == shape[0] and not isinstance(exp, tuple) and not exp \
+            and all(type(v) is Decimal for v in value):
+        return np.array([float(v) for v in value]), value  # the common case (float() of a huge Decimal is inf)
     if len(shape) == 1 and len(value) == shape[0] and not any(isinstance(v, list) for v in value):
         flat = value
     else:
@@ -322,15 +325,6 @@ def _same_number(shown: str, x: float) -> bool:
 _SMALL = 16
 
 
-def _ok(x: float, k: _Kind) -> bool:
-    """Whether ``x`` is a value of kind ``k`` (NaN fails every comparison)."""
-    if k.sign == "any":
-        return -k.hi <= x <= k.hi
-    if k.sign == "nonneg":
-        return x == 0 or k.lo <= x <= k.hi
-    return k.lo <= x <= k.hi
-
-
 def check_values(values, kind: str, item) -> None:
     """Raise the InputError of the first value (flat order) that ``kind`` does not allow.
 
@@ -338,9 +332,16 @@ def check_values(values, kind: str, item) -> None:
     is called only for the element that is wrong.
     """
     k = KINDS[kind]
-    v = np.asarray(values, dtype=float).ravel()
-    if v.size <= _SMALL:
-        i = next((i for i, x in enumerate(v.tolist()) if not _ok(x, k)), None)
+    small = type(values) is list and len(values) <= _SMALL
+    v = values if small else np.asarray(values, dtype=float).ravel()
+    if small or v.size <= _SMALL:
+        vals, lo, hi = (values if small else v.tolist()), k.lo, k.hi
+        if k.sign == "any":
+            i = next((i for i, x in enumerate(vals) if not -hi <= x <= hi), None)
+        elif k.sign == "nonneg":
+            i = next((i for i, x in enumerate(vals) if not (x == 0 or lo <= x <= hi)), None)
+        else:
+            i = next((i for i, x in enumerate(vals) if not lo <= x <= hi), None)
         if i is None:
             return
     else:
@@ -355,7 +356,7 @@ def check_values(values, kind: str, item) -> None:
         if not bad.any():
             return
         i = int(np.argmax(bad))
-    x = float(v[i])
+    x = float(vals[i] if small else v[i])
     where, shown = item(i)
     limit = f"{_LIMITS_MODULE}.{k.limit}"
     if not math.isfinite(x):

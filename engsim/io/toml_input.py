@@ -252,7 +252,7 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 return np.array(default, float)
             raise w.error(f"missing key {key!r}", f"add '{key} = ...'")
         arr, raw = toml_array(d[key], shape, exp, w)
-        flat = arr.ravel()
+        flat = arr.ravel().tolist()
         for kind, lo, hi in kinds:
             check_values(flat[lo:hi], kind,
                          lambda k, lo=lo: (w.at(fld + suffix(lo + k, shape)), show_toml(raw[lo + k])))
