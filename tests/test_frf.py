@@ -120,6 +120,7 @@ def test_bad_requests(v6, call, pattern):
         call(v6)
 
 
+@pytest.mark.slow  # about 12 s on the 2-core machine (PNG and SVG of every plot)
 def test_cli_json_and_files(capsys, tmp_path):
     args = ["frf", "--example", "v6-diesel", "--excite", "torque:y", "--fmin", "1", "--fmax", "50", "--n", "200",
             "--json", "--csv", str(tmp_path / "frf.csv"), "-o", str(tmp_path / "frf.png"), "--plots", str(tmp_path / "p"),

@@ -417,6 +417,7 @@ def test_plots_two_bodies(cradle, tmp_path):
     assert not (tmp_path / "x.png").exists()
 
 
+@pytest.mark.slow  # about 20 s on the 2-core machine (PNG and SVG of every plot of two bodies)
 def test_cli_two_bodies(capsys, tmp_path, cradle):
     args = ["frf", "--example", "v6-diesel-cradle", "--excite", "torque:y", "--n", "120", "--json",
             "--point", "cradle:mount1", "--idle-rpm", "750", "--csv", str(tmp_path / "frf.csv"),

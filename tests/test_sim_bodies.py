@@ -297,6 +297,7 @@ def two_verified(two):
     return verify(two, duration=2.0)
 
 
+@pytest.mark.slow  # the fixture's fixed 2 s runs: about 12 s on the 2-core machine
 def test_verify_passes_for_two_bodies(two, two_verified):
     r = two_verified
     assert r.passed, r.failures
@@ -313,6 +314,7 @@ def test_verify_passes_for_two_bodies(two, two_verified):
     assert max(r.damping.integrator_rel_error) <= 1e-4
 
 
+@pytest.mark.slow  # shares the slow fixture above
 def test_table_of_two_bodies(two_verified):
     from engsim.report.verify import format_table
     text = format_table(two_verified)

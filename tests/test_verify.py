@@ -340,3 +340,11 @@ def test_trajectory_memory_is_checked_before_allocating(v6):
     model = mjcf.build_model(v6, visual=False)
     with pytest.raises(OptionError, match="GiB of trajectory, more than the limit"):
         simulate.run(model, None, np.zeros((50, 6)), nstep=10 ** 9)
+
+
+def test_verify_runs_its_linear_algebra_on_one_blas_thread_and_restores_the_count():
+    from engsim.sim._blas import _controls, one_blas_thread
+    before = [get() for get, _ in _controls()]
+    with one_blas_thread():
+        assert all(get() == 1 for get, _ in _controls())
+    assert [get() for get, _ in _controls()] == before

@@ -39,6 +39,7 @@ from engsim.analysis.solution import DEFAULT_STATIC_RATIO, solve
 from engsim.errors import ModelError, OptionError, SimulationError
 from engsim.model.system import DOF_NAMES, EngineSystem, Mount
 from engsim.sim import identify
+from engsim.sim._blas import one_blas_thread
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
@@ -722,6 +723,11 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
         fit a decay to).
     """
     opt = VerifyOptions.of(options, **kwargs)
+    with one_blas_thread():  # small matrices: one BLAS thread is the fastest, and never waits for a busy core
+        return _verify(system, opt, progress)
+
+
+def _verify(system, opt, progress):
     nd = system.n_dof
     stages = (_STAGES[0],) + tuple(f"mode {j + 1} of {nd}: free vibration, sweep and damping runs"
                                    for j in range(nd)) + _STAGES[1:] + (
@@ -1033,8 +1039,9 @@ def frf_check(system: EngineSystem, *, excitation: str = "torque:y", timestep: f
     SimulationError
         Overdamped modes (no damped frequency), or a run that diverges.
     """
-    setup = _frf_setup(system, excitation, timestep, integrator, amplitude, cycles)
-    return _frf_run(setup, threads=threads)
+    with one_blas_thread():
+        setup = _frf_setup(system, excitation, timestep, integrator, amplitude, cycles)
+        return _frf_run(setup, threads=threads)
 
 
 def _frf_run(setup, *, threads=None, pool=None, progress=None) -> FrfCheck:
