@@ -423,9 +423,14 @@ def _cmd_batch(args) -> int:
             sys.stderr.write(f"\r[{done}/{total}] failed {failed}  {rate:.1f} cases/s ")
             sys.stderr.flush()
 
+    vopts = None
+    if args.verify:
+        from engsim.sim.verify import VerifyOptions
+        vopts = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
+                              ratio=args.ratio, frf=args.frf)
+    options = batch.BatchOptions(ratio=args.ratio, verify=vopts, animate=args.animate)
     try:
-        summary = batch.run_batch(args.output, files=files, studies=studies, verify=args.verify, animate=args.animate,
-                                  mounts=args.mounts, ratio=args.ratio, rtol=args.rtol, executor=executor,
+        summary = batch.run_batch(args.output, files=files, studies=studies, options=options, executor=executor,
                                   resume=args.resume, progress=progress)
     finally:
         executor.close()
@@ -441,6 +446,29 @@ def _cmd_batch(args) -> int:
         o.append(f"target {name}: {val * 100:.1f} % of cases")
     sys.stdout.write("\n".join(o) + "\n")
     return 1 if summary.failed else 0
+
+
+def _cmd_sensitivity(args) -> int:
+    from engsim.analysis.sensitivity import select_parameters, sensitivities
+    from engsim.io import input_units
+    from engsim.parameters import ParameterSet
+    from engsim.report import sensitivity as report
+    if not args.ratio > 0:
+        raise _UsageError(f"--ratio must be positive, got {args.ratio}")
+    if args.plot:
+        report.check_plot_path(args.plot)  # before any work
+    path = _input_path(args)
+    system = _load(args)
+    ps = ParameterSet(system, select_parameters(system, args.parameters), units=input_units(path))
+    sens = sensitivities(system, ps, ratio=args.ratio, damped=args.damped)
+    written = [report.plot_sensitivities(sens, ps, args.plot, title=system.title)] if args.plot else []
+    if args.json:
+        sys.stdout.write(json.dumps(report.to_dict(sens, ps), indent=1) + "\n")
+    else:
+        sys.stdout.write(report.format_text(sens, ps, title=system.title))
+    for p in written:  # stdout after the text report; stderr with --json, whose stdout is one JSON object
+        (sys.stderr if args.json else sys.stdout).write(f"wrote {p}\n")
+    return 0
 
 
 def _cmd_optimize(args) -> int:
@@ -499,29 +527,6 @@ def _rate_tolerance(text: str) -> float:
     if key.strip() != "rates" or not 0 < pct < 100:
         raise _UsageError(f"--tolerance: expected rates=PERCENT% such as rates=10%, got {text!r}")
     return pct
-
-
-def _cmd_sensitivity(args) -> int:
-    from engsim.analysis.sensitivity import select_parameters, sensitivities
-    from engsim.io import input_units
-    from engsim.parameters import ParameterSet
-    from engsim.report import sensitivity as report
-    if not args.ratio > 0:
-        raise _UsageError(f"--ratio must be positive, got {args.ratio}")
-    if args.plot:
-        report.check_plot_path(args.plot)  # before any work
-    path = _input_path(args)
-    system = _load(args)
-    ps = ParameterSet(system, select_parameters(system, args.parameters), units=input_units(path))
-    sens = sensitivities(system, ps, ratio=args.ratio, damped=args.damped)
-    written = [report.plot_sensitivities(sens, ps, args.plot, title=system.title)] if args.plot else []
-    if args.json:
-        sys.stdout.write(json.dumps(report.to_dict(sens, ps), indent=1) + "\n")
-    else:
-        sys.stdout.write(report.format_text(sens, ps, title=system.title))
-    for p in written:  # stdout after the text report; stderr with --json, whose stdout is one JSON object
-        (sys.stderr if args.json else sys.stdout).write(f"wrote {p}\n")
-    return 0
 
 
 def _add_sim_options(p):
@@ -613,9 +618,10 @@ def _build_parser():
     p.add_argument("--study", action="append", help="design-study TOML file (DOE / Monte Carlo); repeatable")
     p.add_argument("-o", "--output", required=True, help="results folder")
     p.add_argument("--verify", action="store_true", help="also run the MuJoCo cross-validation per case")
+    p.add_argument("--frf", action="store_true", help="with --verify: also the forced-response check per case")
     p.add_argument("--animate", action="store_true", help="also write the mode videos per case")
-    p.add_argument("--mounts", choices=("tendon", "weld"), default="tendon")
-    p.add_argument("--rtol", type=float, default=1e-3)
+    _add_sim_options(p)
+    p.add_argument("--rtol", type=float, default=1e-3, help="with --verify: pass threshold (default 1e-3)")
     p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO)
     p.add_argument("--resume", action="store_true", help="skip the cases already in results.jsonl")
     p.add_argument("--scheduler", help="tcp://HOST:8786 (a Dask scheduler) or local:N (a local Dask cluster)")
@@ -693,18 +699,15 @@ def main(argv=None) -> int:
         except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        except EngsimError as exc:
-            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-            return 2
-        except ValueError as exc:  # option values the library rejected (e.g. --timestep 0)
-            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-            return 2
         except SimulationError as exc:  # a check (a simulation) that could not be completed: not bad input
             text = " ".join(str(exc).split())
             if "could not be completed" not in text:
                 text = f"{getattr(args, 'command', 'engsim')} could not be completed: {text}"
             print(f"error: {text}", file=sys.stderr)
             return 1
+        except EngsimError as exc:
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
         except OSError as exc:
             print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
             return 2
