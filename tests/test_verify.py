@@ -223,7 +223,8 @@ def test_sine_fit_bounds_its_own_error():
     for _ in range(20):
         eps = 10 ** rng.uniform(-5, -2)
         f_other = rng.uniform(5, 17, 3)
-        y = np.cos(2 * np.pi * 4.47 * t + 0.3) + eps * sum(np.cos(2 * np.pi * f * t + rng.uniform(0, 6)) for f in f_other)
+        y = np.cos(2 * np.pi * 4.47 * t + 0.3) + eps * sum(np.cos(2 * np.pi * f * t + rng.uniform(0, 6))
+                                                         for f in f_other)
         fit = fit_damped_sine(t, y, f0=4.47, damped=False)
         assert abs(fit.freq_hz / 4.47 - 1) <= fit.freq_rel_error, (eps, fit)
         assert fit.freq_rel_error < 2 * eps  # and it is not vacuous: of the size of the contamination

@@ -862,8 +862,11 @@ def _verify(system, opt, progress):
         blind_x_last = blind_x[-1]
         for attempt in range(BLIND_RETRIES + 1):
             era_x = blind_x[stride - 1::stride]
-            er = identify.era(era_x, timestep * plan.decimate * stride, nd)
-            blind = _blind_result(er, ref, largest, opt.rtol) if len(er.freq_hz) == nd else None
+            try:
+                er = identify.era(era_x, timestep * plan.decimate * stride, nd)
+            except ValueError:  # a record too short for ERA's order: continued below, like missing modes
+                er = None
+            blind = _blind_result(er, ref, largest, opt.rtol) if er is not None and len(er.freq_hz) == nd else None
             # a longer record helps ERA, not a model that is off: retry when ERA missed modes, mixed them,
             # or misses a mode whose own run meets the tolerance
             own_ok = np.abs(mode_hz / freqs - 1) <= opt.rtol
@@ -880,8 +883,8 @@ def _verify(system, opt, progress):
         if blind is None:
             gap = float(np.diff(freqs).min()) if nd > 1 else float("nan")
             raise SimulationError(
-                f"the blind identification could not be completed: ERA found {len(er.freq_hz)} modes instead of "
-                f"{nd} in {len(blind_x) * plan.decimate * timestep:.3g} s of the run from a random state (the two "
+                f"the blind identification could not be completed: ERA found {len(er.freq_hz) if er else 0} modes "
+                f"instead of {nd} in {len(blind_x) * plan.decimate * timestep:.3g} s of the run from a random state (the two "
                 f"closest analytic modes are {gap:.3g} Hz apart); the per-mode runs are not affected. Try another "
                 "--timestep, or check that the model has no repeated or nearly repeated modes")
 
