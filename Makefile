@@ -37,6 +37,9 @@ demo: system-deps venv
 	$(VENV)/bin/engsim frf --example v6-diesel --excite torque:y --fmin 1 --fmax 50 --idle-rpm 750 --cylinders 6 \
 	    --plots $(DEMO_DIR)/plots --csv $(DEMO_DIR)/v6-diesel-frf.csv | tee $(DEMO_DIR)/v6-diesel-frf.txt
 	$(VENV)/bin/engsim animate --example v6-diesel --mode all -o $(DEMO_DIR)/modes
+	$(VENV)/bin/engsim solve --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-report.txt
+	$(VENV)/bin/engsim verify --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-verify.txt
+	$(VENV)/bin/engsim picture --example v6-diesel-cradle --mode 7 -o $(DEMO_DIR)/v6-diesel-cradle-mode7.png
 	@echo "six mode MP4s (and all-modes.mp4) written to $(DEMO_DIR)/modes/"
 	@echo "demo output written to $(DEMO_DIR)/"
 
