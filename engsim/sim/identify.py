@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
+from engsim.errors import OptionError
+
 __all__ = ["fft_peak", "SineFit", "fit_damped_sine", "EraResult", "era", "mac", "pair_modes"]
 
 
@@ -133,7 +135,7 @@ def fit_damped_sine(t, y, *, f0: float | None = None, damped: bool = True, harmo
     error bounds (:class:`SineFit`).
     """
     if not (isinstance(harmonics, (int, np.integer)) and harmonics >= 1) or (damped and harmonics > 1):
-        raise ValueError(f"harmonics must be an integer >= 1 (> 1 only with damped=False), got {harmonics!r}")
+        raise OptionError(f"harmonics must be an integer >= 1 (> 1 only with damped=False), got {harmonics!r}")
     t = np.asarray(t, float)
     t = t - t[0]
     y = np.asarray(y, float)
@@ -213,7 +215,7 @@ def era(y, dt: float, n_modes: int, *, rows: int | None = None, cols: int | None
     rows = rows or max(order, min(nt // 3, 40))
     cols = cols or (nt - rows - 1)
     if cols < order or rows * nch < order:
-        raise ValueError(f"time series too short for ERA of order {order} ({nt} samples)")
+        raise OptionError(f"time series too short for ERA of order {order} ({nt} samples)")
     idx = np.arange(rows)[:, None] + np.arange(cols)[None, :]
     h0 = y[idx].transpose(0, 2, 1).reshape(rows * nch, cols)
     h1 = y[idx + 1].transpose(0, 2, 1).reshape(rows * nch, cols)

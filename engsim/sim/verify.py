@@ -864,7 +864,7 @@ def _verify(system, opt, progress):
             era_x = blind_x[stride - 1::stride]
             try:
                 er = identify.era(era_x, timestep * plan.decimate * stride, nd)
-            except ValueError:  # a record too short for ERA's order: continued below, like missing modes
+            except OptionError:  # a record too short for ERA's order: continued below, like missing modes
                 er = None
             blind = _blind_result(er, ref, largest, opt.rtol) if er is not None and len(er.freq_hz) == nd else None
             # a longer record helps ERA, not a model that is off: retry when ERA missed modes, mixed them,
