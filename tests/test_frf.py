@@ -275,3 +275,25 @@ def test_overdamped_frf_is_finite_and_consistent_with_verify(v6, tmp_path, capsy
     assert d["overdamped"] == 6 and d["damped_hz"] == [] and len(d["overdamped_decay_rates"]) == 12
     assert main(["verify", str(path)]) == 1
     assert "6 of the 6 modes are overdamped" in capsys.readouterr().err
+
+
+def test_verify_frf_of_a_heavily_damped_resonance_is_refused_before_allocating(capsys, tmp_path):
+    """A resonance damped to within 1e-9 of critical has a damped frequency of 3e-4 Hz, so eight cycles of
+    the forced runs would take some 10^8 steps and tens of GiB: refused at once, naming --frf and the limits."""
+    import time
+    from engsim.io.toml_input import write_toml
+    k, m = 2.0e5, 200.0  # four mounts in the C.G.'s plane, symmetric: the x translation is a mode of its own
+    c = 2 * (1 - 1e-9) * np.sqrt(4 * k * m) / 4  # each mount's share of just under critical damping in x
+    s = EngineSystem(body=RigidBody(mass=m, inertia=np.diag([10.0, 8.0, 12.0])), mounts=tuple(
+        Mount(position=(sx * 0.3, sy * 0.2, 0.0), rates=(k, 5e4, 5e4), viscous=(c, 30.0, 30.0), name=f"m{i}")
+        for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)])))
+    cm = frf.damped_modes(s, "viscous")
+    assert cm.n_overdamped == 0 and cm.damped_frequencies_hz.min() < 1e-3
+    path = tmp_path / "critical.toml"
+    write_toml(s, path)
+    t0 = time.perf_counter()
+    assert main(["verify", str(path), "--frf", "--excite", "force:x"]) == 2
+    err = capsys.readouterr().err
+    assert time.perf_counter() - t0 < 10 and err.count("\n") == 1
+    assert err.startswith("error: --frf: the forced-response runs would take") and "GiB" in err
+    assert "MAX_VERIFY_STEPS" in err and "MAX_TRAJECTORY_BYTES" in err and "heavily damped" in err
