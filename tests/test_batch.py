@@ -152,6 +152,7 @@ def test_file_batch_with_a_failing_case(tmp_path, v6, capsys):
     np.testing.assert_allclose(recs["a.toml"]["frequencies_hz"], recs["INPUT.2"]["frequencies_hz"], rtol=1e-12)
 
 
+@pytest.mark.slow  # over ~10 s on the 2-core machine; runs in make test
 def test_dask_local_cluster_equals_local_pool(tmp_path, v6):
     pytest.importorskip("distributed")
     study = read_study(write_study(tmp_path, MC.format(n=4, dist="uniform")))

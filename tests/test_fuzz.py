@@ -847,6 +847,7 @@ def run_fuzz(n: int, folder, seed: int = SEED, *, cli_every: int = CLI_EVERY) ->
 
 # ---- the tests ------------------------------------------------------------------------------------------
 
+@pytest.mark.slow  # over ~10 s on the 2-core machine; runs in make test
 def test_fuzz_hostile_inputs(tmp_path):
     report = run_fuzz(N_SUITE, tmp_path)
     assert report.n == N_SUITE

@@ -341,6 +341,7 @@ def test_v6_every_parameter_against_differences(v6):
     assert np.all(np.abs(sens.ddamping_ratio[:, damping]).max(axis=0) > 0)
 
 
+@pytest.mark.slow  # over ~10 s on the 2-core machine; runs in make test
 def test_cradle_example_against_differences(cradle):
     """The two-body example (12 modes; mounts between engine and cradle move both bodies' blocks)."""
     ps = ParameterSet(cradle, _all(cradle))

@@ -147,7 +147,7 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
     o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
     o += ["", f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
           _row(sol.torque_axis, ".4f", 10), "",
-          f" ELASTIC TORQUE ROLL AXIS (STATIC ROTATION UNDER THE TORQUE; POINT NEAREST THE C.G., FROM THE C.G.)",
+          " ELASTIC TORQUE ROLL AXIS (STATIC ROTATION UNDER THE TORQUE; POINT NEAREST THE C.G., FROM THE C.G.)",
           "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + "   POINT (M)" + _row(sol.etra.point, ".4f", 10),
           f"   ANGLE TO THE TORQUE ROLL AXIS {sol.tra_etra_angle_deg:.2f} DEG   "
           + "   ".join(f"{k.upper()} {'-' if v is None else f'{v:.2f}'}"

@@ -76,7 +76,6 @@ diagonal-mass KE convention) from central differences over one batched solve.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import re
@@ -88,6 +87,7 @@ import numpy as np
 
 from engsim.analysis import kernel
 from engsim.analysis.kernel import Layout, SystemArrays, check_physical
+from engsim._blas import limited_blas_threads, openblas_controls
 from engsim.errors import InputError, ModelError, OptionError
 from engsim.model.system import DOF_NAMES, EngineSystem
 from engsim.parameters import UNIT_FACTORS, Link, Parameter, ParameterSet, resolve
@@ -336,7 +336,6 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
             slots = resolve(name, layout)
         except ModelError as exc:
             raise err(exc.message, f"{where}.name", exc.hint, kl("name")) from None
-        label = f"{where} ({name})"
         bad = sorted(set(e) - {"name", "min", "max", "same_as", "mirror_of", "plane"})
         if bad:
             raise err(f"unknown key {bad[0]!r}", f"{where}.{bad[0]}",
@@ -1143,65 +1142,8 @@ def evaluate(system: EngineSystem, spec: DesignSpec, design: EngineSystem | None
     return _describe(problem, problem.evaluate(u[None]))
 
 
-# --------------------------------------------------------------------------- BLAS threads
-#: (get, set) symbol names of the thread count in the OpenBLAS builds numpy and scipy ship
-#: (scipy-openblas: ``scipy_openblas_*`` with 32-bit integers, ``*64_`` with 64-bit) and of a plain OpenBLAS.
-_OPENBLAS_SYMBOLS = tuple((f"{pre}openblas_get_num_threads{suf}", f"{pre}openblas_set_num_threads{suf}")
-                          for pre in ("scipy_", "") for suf in ("", "64_"))
-_openblas_cache: dict = {}
-
-
-def _openblas_controls() -> list:
-    """(get, set) ctypes functions of every OpenBLAS loaded in this process (Linux; else none)."""
-    import ctypes
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
-            paths = sorted({ln.split(None, 5)[5].strip() for ln in f
-                            if len(ln.split(None, 5)) == 6 and "openblas" in ln.rsplit("/", 1)[-1].lower()})
-    except OSError:
-        return []
-    out = []
-    for path in paths:
-        if path not in _openblas_cache:
-            found = []
-            try:
-                lib = ctypes.CDLL(path)
-            except OSError:
-                lib = None
-            for get, set_ in _OPENBLAS_SYMBOLS if lib is not None else ():
-                if hasattr(lib, get) and hasattr(lib, set_):
-                    g, s = getattr(lib, get), getattr(lib, set_)
-                    g.restype, g.argtypes = ctypes.c_int, []
-                    s.restype, s.argtypes = None, [ctypes.c_int]
-                    found.append((g, s))
-                    break
-            _openblas_cache[path] = found
-        out += _openblas_cache[path]
-    return out
-
-
-@contextlib.contextmanager
-def limited_blas_threads(n: int = 1):
-    """Run the block with at most ``n`` threads in every loaded OpenBLAS, then restore each count.
-
-    The optimizer's linear algebra is small (6n x 6n modes, SLSQP's QP of a few
-    dozen variables): OpenBLAS threads only add synchronization there, and on a
-    busy machine a threaded call waits for a core (SLSQP's iteration measured
-    7 to 37 times slower with 2 threads than with 1 on this project's 2-core
-    machine under load).  Process-wide while the block runs; a no-op where the
-    libraries cannot be found (not Linux, another BLAS).
-    """
-    changed = []
-    try:
-        for get, set_ in _openblas_controls():
-            k = int(get())
-            if k > n:
-                set_(int(n))
-                changed.append((set_, k))
-        yield
-    finally:
-        for set_, k in reversed(changed):
-            set_(k)
+# BLAS threads: engsim._blas (shared with the MuJoCo side's verify)
+_openblas_controls = openblas_controls
 
 
 # --------------------------------------------------------------------------- the optimizer

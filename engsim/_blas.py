@@ -1,29 +1,29 @@
-"""One BLAS thread for the MuJoCo side's small linear algebra (private).
+"""OpenBLAS thread count for small linear algebra (private; shared by verify and optimize).
 
-``engsim verify``'s fits, ERA and modal projections work on matrices of a few
-hundred rows: OpenBLAS threads only add synchronization there, and when the
-machine's other core is busy a threaded call waits for it (the ERA's 240 x 126
-SVD measured 0.01 s with one thread and up to 1 s with two on the 2-core
-development machine under load).  The same mechanism as
-:func:`engsim.studies.optimize.limited_blas_threads` (OpenBLAS's own
-``openblas_set_num_threads``, found in the loaded libraries), kept here so that
-the MuJoCo side does not import the studies; the two could share one module.
+``engsim verify``'s fits and ERA and ``engsim optimize``'s SLSQP work on
+matrices of a few dozen to a few hundred rows: OpenBLAS threads only add
+synchronization there, and when the machine's other core is busy a threaded
+call waits for it (measured on the 2-core development machine under load: the
+ERA's 240 x 126 SVD 0.01 s with one thread and up to 1 s with two; SLSQP's
+iteration 7 to 37 times slower with two).  The count is set through
+OpenBLAS's own ``openblas_set_num_threads``, found in the loaded libraries;
+a no-op where they cannot be found (not Linux, another BLAS).
 """
 
 from __future__ import annotations
 
 import contextlib
 
-__all__ = ["one_blas_thread"]
+__all__ = ["openblas_controls", "limited_blas_threads", "one_blas_thread"]
 
 #: (get, set) symbol names of the thread count in the OpenBLAS builds numpy and scipy ship
-#: (scipy-openblas: ``scipy_openblas_*``, ``*64_`` with 64-bit integers) and of a plain OpenBLAS.
+#: (scipy-openblas: ``scipy_openblas_*`` with 32-bit integers, ``*64_`` with 64-bit) and of a plain OpenBLAS.
 _SYMBOLS = tuple((f"{pre}openblas_get_num_threads{suf}", f"{pre}openblas_set_num_threads{suf}")
                  for pre in ("scipy_", "") for suf in ("", "64_"))
 _cache: dict = {}
 
 
-def _controls() -> list:
+def openblas_controls() -> list:
     """(get, set) ctypes functions of every OpenBLAS loaded in this process (Linux; else none)."""
     import ctypes
     try:
@@ -53,17 +53,22 @@ def _controls() -> list:
 
 
 @contextlib.contextmanager
-def one_blas_thread():
-    """Run the block with one thread in every loaded OpenBLAS, then restore each count
-    (process-wide while it runs; a no-op where the libraries cannot be found)."""
+def limited_blas_threads(n: int = 1):
+    """Run the block with at most ``n`` threads in every loaded OpenBLAS, then restore each count
+    (process-wide while the block runs)."""
     changed = []
     try:
-        for get, set_ in _controls():
+        for get, set_ in openblas_controls():
             k = int(get())
-            if k > 1:
-                set_(1)
+            if k > n:
+                set_(int(n))
                 changed.append((set_, k))
         yield
     finally:
         for set_, k in reversed(changed):
             set_(k)
+
+
+def one_blas_thread():
+    """``limited_blas_threads(1)``."""
+    return limited_blas_threads(1)
