@@ -28,10 +28,9 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-BASELINE_COMMIT = "422fd42"
+from _baseline import BASELINE_COMMIT  # benchmarks/ is the script folder
+from _baseline import export as _export
 
 
 def _animate(env, gl, repeat=3) -> float:
@@ -45,15 +44,6 @@ def _animate(env, gl, repeat=3) -> float:
             best = min(best, time.perf_counter() - t0)
             assert len(os.listdir(out)) == 7
     return best
-
-
-def _export(commit, dest) -> bool:
-    try:
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "engsim"], capture_output=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return False
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
-    return True
 
 
 def whole(backend):

@@ -25,12 +25,11 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-BASELINE_COMMIT = "422fd42"
+from _baseline import BASELINE_COMMIT  # benchmarks/ is the script folder
+from _baseline import export as _export
 IMPORTS = "import engsim, engsim.cli, engsim.sim.verify, engsim.report.verify, engsim.io"
 
 
@@ -41,15 +40,6 @@ def _wall(argv, env=None, repeat=3) -> float:
         subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd="/")
         best = min(best, time.perf_counter() - t0)
     return best
-
-
-def _export(commit, dest) -> bool:
-    try:
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "engsim"], capture_output=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return False
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
-    return True
 
 
 def _process_times(env=None):
