@@ -215,11 +215,10 @@ def read_study(path) -> Study:
                 raise err(f"seed must be a non-negative integer, got {seed!r}", "doe.seed")
             u = _latin_hypercube(n, len(parsed), np.random.default_rng(seed))
             points = [v[0] + u[:, j] * (v[1] - v[0]) for j, (_, _, v, _) in enumerate(parsed)]
-        ps = ParameterSet(base, [n for n, _, _, _ in parsed], units=units) if _distinct(parsed) else None
-        if ps is None:
-            dup = _first_duplicate(parsed)
-            raise err(f"entry {dup} is set by two DOE parameters", "doe.parameters.name",
-                      "name each entry once (a vector name covers all its entries)")
+        try:  # the parameter layer refuses an entry named twice (a vector name covers all its entries)
+            ps = ParameterSet(base, [n for n, _, _, _ in parsed], units=units)
+        except ModelError as exc:
+            raise err(f"DOE {exc.message}", "doe.parameters.name", exc.hint) from None
         k = len(points[0])
         base_v = ps.as_vector()
         vec = np.repeat(base_v[None], k, axis=0)
@@ -347,17 +346,3 @@ def _unique(names):
             seen.add(n)
             out.append(n)
     return out
-
-
-def _first_duplicate(parsed):
-    seen = set()
-    for _, slots, _, _ in parsed:
-        for s in slots:
-            if s.name in seen:
-                return s.name
-            seen.add(s.name)
-    return None
-
-
-def _distinct(parsed) -> bool:
-    return _first_duplicate(parsed) is None
