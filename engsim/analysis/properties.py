@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from engsim.analysis import kernel
-from engsim.analysis.linear import stiffness_matrix
 from engsim.errors import ModelError
 from engsim.model.system import EngineSystem
 from engsim.model.orientation import skew
@@ -295,13 +294,13 @@ def static_deflection(system: EngineSystem, *, ratio: float = 1.4,
     if not (np.isfinite(ratio) and ratio > 0):
         raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
     arr = kernel.SystemArrays.from_system(system)
-    sol = kernel.solve_batch(arr, ratio=ratio)
+    sol = kernel.solve_batch(arr, ratio=ratio, keep_matrices=preload_stiffness)
     if not sol.ok[0]:
         from engsim.analysis.linear import SINGULAR_HINT
         raise ModelError(sol.error[0], field="mounts", hint=SINGULAR_HINT)
     x = sol.static[0]
     if preload_stiffness:
-        k_static = stiffness_matrix(system, ratio=ratio)
+        k_static = sol.stiffness[0] / ratio  # the K the kernel assembled, not a second assembly
         load = gravity_load(system)
         for _ in range(_PRELOAD_ITERATIONS):
             x = np.linalg.solve(k_static + preload_stiffness_matrix(system, x, ratio=ratio), load)
