@@ -107,7 +107,8 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
     dofs = s.dof_names if multi else DOF_NAMES
     short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
     o = ["ENGSIM-STYLE REPORT  (engsim)", f"TITLE: {s.title}", ""]
-    o += [f" NOTE: {n.upper()}" for n in notes(sol)] + ([""] if notes(sol) else [])
+    remarks = notes(sol)
+    o += [f" NOTE: {n.upper()}" for n in remarks] + ([""] if remarks else [])
     o += [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", ""]
     if multi:
         o += [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X (M)      Y         Z     INERTIA XX, YY, ZZ (KG*M^2)"]

@@ -581,7 +581,7 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, chunk
         chunks.append({"keys": ckeys, "source": study.path, "labels": labels, "ok": ok.copy(),
                        "freq": np.where(ok[:, None], freq, np.nan), "dom_ke": np.where(ok[:, None], dom_ke, np.nan),
                        "static_cg": static[:, :6], "dom": [d if o else [] for d, o in zip(dom_l, ok.tolist())],
-                       "errors": errors, "csv": [c if c is None else c for c in csv]})
+                       "errors": errors, "csv": csv})
         counters["done"] += len(idx)
         if not count_skipped:
             counters["skipped"] -= len(idx)  # counted as skipped (claimed elsewhere) in the first pass
