@@ -620,3 +620,38 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
     return EngineSystem(body=bodies[0], mounts=tuple(mounts), gravity=system.gravity,
                         title=f"{system.title} at {op.case.name}", cradle=system.cradle, bodies=tuple(bodies[1:]),
                         static_ratio=system.static_ratio, **extra)
+
+
+def case_system(system: EngineSystem, case: str, *, ratio: float | None = None) -> EngineSystem:
+    """The tangent system (:func:`tangent_system`) of the load case named ``case``: what ``frf``, ``batch`` and
+    ``optimize --case`` work on.  ModelError for an unknown case (naming the known ones) or one that does not
+    converge."""
+    return tangent_system(equilibrium(system, system.load_case(case), ratio=ratio))
+
+
+def solve_at(system: EngineSystem, case: str, *, ratio: float | None = None, crank_axis=None):
+    """``solve`` at the operating point of ``case``: returns ``(Solution, OperatingPoint)``.
+
+    The Solution is that of the tangent system (deflected geometry, dynamic tangent rates) with its stiffness
+    matrix replaced by the whole dynamic tangent (material + the preload's geometric stiffness; the general
+    eigenproblem, so its frequencies are those of ``engsim static``), its modes and kinetic energies from that,
+    and the elastic axes and the eTRA from its symmetric part.  The static deflection and the per-mode mount
+    forces are those of the tangent system's mounts (material part).
+    """
+    import dataclasses
+
+    from engsim.analysis.solution import solve
+    op = equilibrium(system, system.load_case(case), ratio=ratio)
+    ts = tangent_system(op)
+    sol = solve(ts, crank_axis=crank_axis)
+    k = op.dynamic_stiffness
+    md = op.modes
+    vec = md.vectors / np.sqrt(np.einsum("ia,ij,ja->a", md.vectors, op.mass_matrix, md.vectors))[None, :]
+    ksym = 0.5 * (k + k.T)
+    sol = dataclasses.replace(
+        sol, stiffness_matrix=k, modes=linear.Modes(omega2=md.omega2, vectors=vec),
+        kinetic_energy_percent=properties.kinetic_energy_percent(op.mass_matrix, vec),
+        elastic=properties.elastic_axes(ksym[:6, :6]),
+        etra=properties.elastic_torque_roll_axis(ksym[:6, :6], sol.crank_axis),
+        mount_forces=properties.mount_forces(ts, md.vectors))
+    return sol, op
