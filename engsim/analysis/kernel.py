@@ -528,8 +528,12 @@ def check_physical(arrays: SystemArrays) -> tuple:
     flag(~finite, lambda i: "a value is not finite")
     bad_mass = np.any(~(arrays.mass > 0), axis=1)
     flag(bad_mass, lambda i: f"{lay.body_names[int(np.argmin(arrays.mass[i]))]}.mass must be > 0")
+    inertia = np.where(np.isfinite(arrays.inertia), arrays.inertia, 0.0)
     with np.errstate(invalid="ignore"):
-        eig = np.linalg.eigvalsh(np.where(np.isfinite(arrays.inertia), arrays.inertia, 0.0))
+        if n > 1 and np.array_equal(inertia, np.broadcast_to(inertia[:1], inertia.shape)):
+            eig = np.broadcast_to(np.linalg.eigvalsh(inertia[:1]), inertia.shape[:-1])  # one inertia (a rate study)
+        else:
+            eig = np.linalg.eigvalsh(inertia)
     flag(np.any(eig[..., 0] <= 0, axis=1),
          lambda i: f"{lay.body_names[int(np.argmin(eig[i, :, 0]))]}.inertia is not positive definite")
     from engsim.model.system import TRIANGLE_RTOL

@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,13 +27,15 @@ from engsim.analysis import kernel
 from engsim.analysis.linear import SINGULAR_HINT
 from engsim.analysis.solution import DEFAULT_STATIC_RATIO
 from engsim.model.system import DOF_NAMES
+from engsim.studies._numtext import float_rows, float_text
 
 __all__ = ["BatchOptions", "CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "ResultsFile", "file_tasks", "study_tasks", "run_batch", "summarize",
            "BatchSummary", "ANALYTIC_CHUNK"]
 
-#: Cases per numpy batch in analytic-only studies (memory ~ 10 kB per case).
-ANALYTIC_CHUNK = 20_000
+#: Cases per numpy batch in analytic-only studies (memory ~ 10 kB per case); two of the kernel's
+#: thread chunks (kernel.CHUNK), so that each call splits evenly over two cores.
+ANALYTIC_CHUNK = 16_384
 
 
 @dataclass(frozen=True)
@@ -413,6 +416,18 @@ class ResultsFile:
         """Append the JSON text ``line`` of ``rec`` as one whole line, flushed."""
         self.append_lines([rec], [line])
 
+    def append_text(self, text: str, *, keys):
+        """Append ``text`` (whole lines, each ending in a newline) of the vectorized cases ``keys``."""
+        with self._locked():
+            try:
+                self._fh.write(text.encode())
+                self._fh.flush()
+            except OSError as exc:
+                raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+            self._offset = self._fh.tell()
+        for key in keys:
+            self.records[key] = _DONE
+
     def append_lines(self, recs, lines, *, keys=None):
         """Append whole lines in one write, then flush (a chunk of finished cases).
 
@@ -524,6 +539,12 @@ class BatchSummary:
     targets: dict = field(default_factory=dict)
 
 
+#: Text that JSON writes as it is between quotes (json.dumps escapes ", \\, control and non-ASCII characters).
+_PLAIN_JSON = re.compile(r'[ !#-\[\]-~]*')
+#: Text that a CSV field holds without quotes (no comma, quote or line break).
+_PLAIN_CSV = re.compile(r'[^,"\r\n]*')
+
+
 def _analytic_study(study, keys, options, results, progress, t0, counters, chunks, *, count_skipped=True):
     """Solve a study's cases with the batched kernel, chunk by chunk; append their lines; keep their columns."""
     arrays = study.arrays
@@ -537,58 +558,115 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, chunk
     src = json.dumps(study.path)
     names = np.array(_dof_labels(arrays.layout))
     multi = arrays.layout.n_bodies > 1
-    for start in range(0, len(todo), ANALYTIC_CHUNK):
-        idx = todo[start:start + ANALYTIC_CHUNK]
-        mine = set(results.claim(keys[i] for i in idx))  # another --resume run on the folder may have them
-        if len(mine) != len(idx):
-            if count_skipped:
-                counters["skipped"] += len(idx) - len(mine)
-            idx = np.array([i for i in idx if keys[i] in mine], dtype=int)
-            if not len(idx):
-                continue
-        sub = arrays.take(idx)
-        sol = kernel.solve_batch(sub, ratio=ratio)  # the one kernel: solve() is this with N = 1
-        freq, ke, static, ok = sol.frequencies_hz, sol.kinetic_energy_percent, sol.static, sol.ok
-        dom = np.argmax(ke, axis=-1)
-        dom_ke = np.take_along_axis(ke, dom[..., None], axis=-1)[..., 0]
-        # lines formatted directly (str of a float list is its JSON): ~5x faster than json.dumps;
-        # each float becomes text once, for the JSON line and the CSV row
-        ckeys = [keys[i] for i in idx]
-        labels = [arrays.labels[i] for i in idx]
-        freq_l, dke_l, st_l = freq.tolist(), dom_ke.tolist(), static[:, :6].tolist()
-        full_l = static.tolist() if multi else None
-        dom_l = names[dom].tolist()
-        nf = freq.shape[1]
-        lines, csv, errors = [], [], []
-        for j, (key, lab) in enumerate(zip(ckeys, labels)):
-            head = f'{{"key": "{key}", "source": {src}, "label": {json.dumps(lab)}, "options": {head_opts}'
-            if ok[j]:
-                fs, ks, sts = str(freq_l[j]), str(dke_l[j]), str(st_l[j])
-                d = dom_l[j]
-                extra = f', "static": {full_l[j]}' if multi else ""
-                lines.append(f'{head}, "frequencies_hz": {fs}, "dominant_dof": ["' + '", "'.join(d) + '"], '
-                             f'"dominant_ke_percent": {ks}, "static_cg": {sts}{extra}, "status": "ok"}}')
-                csv.append((nf, fs[1:-1].replace(" ", ""), ",".join(d), ks[1:-1].replace(" ", ""),
-                            sts[1:-1].replace(" ", "")))
-                errors.append(None)
+
+    def claimed():  # the chunks of cases this run computes (another --resume run on the folder may have some)
+        for start in range(0, len(todo), ANALYTIC_CHUNK):
+            idx = todo[start:start + ANALYTIC_CHUNK]
+            mine = set(results.claim(keys[i] for i in idx))
+            if len(mine) != len(idx):
+                if count_skipped:
+                    counters["skipped"] += len(idx) - len(mine)
+                idx = np.array([i for i in idx if keys[i] in mine], dtype=int)
+                if not len(idx):
+                    continue
+            yield idx
+
+    def solve(idx):  # the one kernel: solve() is this with N = 1
+        return kernel.solve_batch(arrays.take(idx), ratio=ratio)
+
+    # the kernel of the next chunk runs (mostly in LAPACK, without the GIL) while this one is formatted
+    from concurrent.futures import ThreadPoolExecutor
+    chunk_iter = claimed()  # claimed one chunk ahead, not all at once: shared --resume runs split the work
+    with ThreadPoolExecutor(1) as ahead:
+        pending = None
+        while True:
+            nxt = next(chunk_iter, None)
+            if nxt is not None:
+                nxt_fut = ahead.submit(solve, nxt)
+            elif pending is None:
+                break
+            if pending is not None:
+                idx, fut = pending
+                _format_chunk(study, keys, idx, fut.result(), names, multi, head_opts, src, results, chunks)
+                counters["done"] += len(idx)
+                if not count_skipped:
+                    counters["skipped"] -= len(idx)  # counted as skipped (claimed elsewhere) in the first pass
+                counters["failed"] += int(np.sum(~chunks[-1]["ok"]))
+                if progress:
+                    progress(counters["done"] + counters["skipped"], counters["failed"], counters["total"],
+                             counters["done"] / max(time.perf_counter() - t0, 1e-9))
+            pending = (nxt, nxt_fut) if nxt is not None else None
+
+
+def _dom_strings(dom, names, sep) -> list:
+    """Each row of DOF indices ``dom`` (n, k) as its names joined by ``sep`` (rows share few patterns)."""
+    if not dom.size:
+        return [""] * dom.shape[0]
+    pattern, inverse = np.unique(dom, axis=0, return_inverse=True)
+    text = np.array([sep.join(names[row]) for row in pattern], dtype=object)
+    return text[inverse.reshape(-1)].tolist()
+
+
+def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, chunks):
+    """Append a solved chunk's lines to results.jsonl; keep its columns (and CSV text) for the summaries.
+
+    Each float becomes text once (one call per column block, see _numtext), for the JSON
+    line and the CSV row.  When every case of the chunk succeeded, the lines are one
+    ``str.join`` over the interleaved columns (no Python-level work per case).
+    """
+    from itertools import chain, repeat
+    arrays = study.arrays
+    freq, ke, static, ok = sol.frequencies_hz, sol.kinetic_energy_percent, sol.static, sol.ok
+    dom = np.argmax(ke, axis=-1)
+    dom_ke = np.take_along_axis(ke, dom[..., None], axis=-1)[..., 0]
+    ckeys = [keys[i] for i in idx]
+    labels = [arrays.labels[i] for i in idx]
+    fs_l, ks_l, st_l = float_rows(freq), float_rows(dom_ke), float_rows(static[:, :6])
+    full_l = float_rows(static) if multi else None
+    nf, n = freq.shape[1], len(ckeys)
+    json_plain = _PLAIN_JSON.fullmatch("".join(labels)) is not None  # then a label is its own JSON text
+    lab_json = labels if json_plain else [json.dumps(lab)[1:-1] for lab in labels]
+    src_csv = _csv_field(study.path)
+    lab_csv = labels if _PLAIN_CSV.fullmatch("".join(labels)) is not None else [_csv_field(lab) for lab in labels]
+    dom_json, dom_csv = _dom_strings(dom, names, '", "'), _dom_strings(dom, names, ",")
+    csv_text, csv, errors = None, None, [None] * n
+    if ok.all():
+        pre = '{"key": "'
+        mid = [f'", "source": {src}, "label": "', f'", "options": {head_opts}, "frequencies_hz": [',
+               '], "dominant_dof": ["', '"], "dominant_ke_percent": [', '], "static_cg": [']
+        cols = [ckeys, lab_json, fs_l, dom_json, ks_l, st_l]
+        if multi:
+            mid.append('], "static": [')
+            cols.append(full_l)
+        # interleaved: pre, key, mid0, label, mid1, frequencies, ..., the line's end
+        seq = [repeat(pre, n)]
+        for c, m in zip(cols, mid + ['], "status": "ok"}\n']):
+            seq += [c, repeat(m, n)]
+        text = "".join(chain.from_iterable(zip(*seq)))
+        seq = [ckeys, repeat(f",{src_csv},", n), lab_csv, repeat(",ok,", n), fs_l, repeat(",", n), dom_csv,
+               repeat(",", n), ks_l, repeat(",", n), st_l, repeat(",,,\n", n)]
+        csv_text = "".join(chain.from_iterable(zip(*seq)))
+    else:
+        lines, csv = [], []
+        for j, (key, lab, o) in enumerate(zip(ckeys, lab_json, ok.tolist())):
+            head = f'{{"key": "{key}", "source": {src}, "label": "{lab}", "options": {head_opts}'
+            if o:
+                extra = f', "static": [{full_l[j]}]' if multi else ""
+                lines.append(f'{head}, "frequencies_hz": [{fs_l[j]}], "dominant_dof": ["{dom_json[j]}"], '
+                             f'"dominant_ke_percent": [{ks_l[j]}], "static_cg": [{st_l[j]}]{extra}, "status": "ok"}}')
+                csv.append((nf, fs_l[j], dom_csv[j], ks_l[j], st_l[j]))
             else:
                 # the same text as solve()'s ModelError, so both paths reject alike
                 err = f"ModelError: mounts: {sol.error[j]}; {SINGULAR_HINT}"
                 lines.append(f'{head}, "status": "failed", "error": {json.dumps(err)}}}')
                 csv.append(None)
-                errors.append(err)
-        results.append_lines(None, lines, keys=ckeys)
-        chunks.append({"keys": ckeys, "source": study.path, "labels": labels, "ok": ok.copy(),
-                       "freq": np.where(ok[:, None], freq, np.nan), "dom_ke": np.where(ok[:, None], dom_ke, np.nan),
-                       "static_cg": static[:, :6], "dom": [d if o else [] for d, o in zip(dom_l, ok.tolist())],
-                       "errors": errors, "csv": csv})
-        counters["done"] += len(idx)
-        if not count_skipped:
-            counters["skipped"] -= len(idx)  # counted as skipped (claimed elsewhere) in the first pass
-        counters["failed"] += int(np.sum(~ok))
-        if progress:
-            progress(counters["done"] + counters["skipped"], counters["failed"], counters["total"],
-                     counters["done"] / max(time.perf_counter() - t0, 1e-9))
+                errors[j] = err
+        text = "\n".join(lines) + "\n"
+    results.append_text(text, keys=ckeys)
+    chunks.append({"keys": ckeys, "source": study.path, "labels": labels, "ok": ok.copy(),
+                   "freq": np.where(ok[:, None], freq, np.nan), "dom_ke": np.where(ok[:, None], dom_ke, np.nan),
+                   "static_cg": static[:, :6], "dom_idx": np.where(ok[:, None], dom, -1), "dom_names": names,
+                   "errors": errors, "csv": csv, "csv_text": csv_text})
 
 
 def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
@@ -698,16 +776,29 @@ class _Table:
     labels: list
     ok: np.ndarray          # (N,) bool
     freq: np.ndarray        # (N, widest) float, NaN-padded
-    dom: list               # (N,) lists of DOF names (empty when failed)
+    dom: list | None        # (N,) lists of DOF names (empty when failed); None: see dom_idx
     dom_ke: np.ndarray      # (N, widest) float, NaN-padded
     static_cg: np.ndarray   # (N, 6) float
     verify: list            # (N,) dict or None
     errors: list            # (N,) str or None
     csv: list               # (N,) preformatted CSV body or None
+    dom_idx: np.ndarray | None = None   # (N, widest) indices into dom_names (-1: none), when all rows are columns
+    dom_names: np.ndarray | None = None
+    csv_texts: list | None = None       # the CSV body, chunk by chunk, when every chunk preformatted it
+
+    def dom_of(self, i) -> list:
+        """The dominant DOF names of row ``i``."""
+        if self.dom is not None:
+            return self.dom[i]
+        return [str(self.dom_names[k]) for k in self.dom_idx[i] if k >= 0]
 
     @classmethod
     def build(cls, keys, records, chunks):
         """``records`` key -> dict; ``chunks``: the vectorized studies' column blocks."""
+        if chunks and all(c["freq"].shape[1] == chunks[0]["freq"].shape[1] for c in chunks):
+            order = [k for c in chunks for k in c["keys"]]
+            if order == keys:  # a study alone (the usual Monte Carlo): its columns, concatenated
+                return cls._from_chunks(order, chunks)
         where = {}
         for c in chunks:
             for j, k in enumerate(c["keys"]):
@@ -749,10 +840,24 @@ class _Table:
             for p, j in zip(pos.tolist(), idx.tolist()):
                 t.sources[p] = c["source"]
                 t.labels[p] = c["labels"][j]
-                t.dom[p] = c["dom"][j]
+                t.dom[p] = [str(c["dom_names"][k]) for k in c["dom_idx"][j] if k >= 0]
                 t.errors[p] = c["errors"][j]
-                t.csv[p] = c["csv"][j]
+                t.csv[p] = c["csv"][j] if c["csv"] is not None else None  # None: written from the columns
         return t
+
+    @classmethod
+    def _from_chunks(cls, rows, chunks):
+        n = len(rows)
+        cat = lambda name: [x for c in chunks for x in c[name]]  # noqa: E731
+        return cls(keys=rows, sources=[c["source"] for c in chunks for _ in c["keys"]], labels=cat("labels"),
+                   ok=np.concatenate([c["ok"] for c in chunks]), freq=np.concatenate([c["freq"] for c in chunks]),
+                   dom=None, dom_ke=np.concatenate([c["dom_ke"] for c in chunks]),
+                   static_cg=np.concatenate([c["static_cg"] for c in chunks]), verify=[None] * n,
+                   errors=cat("errors"), csv=[x for c in chunks for x in (c["csv"] or [None] * len(c["keys"]))],
+                   csv_texts=[c["csv_text"] for c in chunks] if all(c["csv_text"] is not None for c in chunks)
+                   else None, dom_idx=np.concatenate([c["dom_idx"] for c in chunks]),
+                   dom_names=chunks[0]["dom_names"] if all(np.array_equal(c["dom_names"], chunks[0]["dom_names"])
+                                                           for c in chunks) else None)
 
     def __len__(self):
         return len(self.keys)
@@ -796,7 +901,7 @@ def _csv_field(v) -> str:
 
 
 def _numbers(values) -> str:
-    return str(values)[1:-1].replace(" ", "")  # a float list: repr of each, comma-separated (C speed)
+    return float_text(values)  # the same text as the vectorized rows (so a resumed run's CSV is identical)
 
 
 #: The summary files, written after the results they summarize; summary.json last, with the
@@ -817,44 +922,70 @@ def _write_summaries(outdir, table: _Table, stats, met, results=None):
             + [f"mode{j}_dominant" for j in range(1, nm + 1)]
             + [f"mode{j}_dominant_ke_percent" for j in range(1, nm + 1)]
             + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
+    import threading
+    pq_result = {}
+    # summary.parquet is written by pyarrow (mostly without the GIL) while the CSV text is built here
+    def parquet():
+        try:
+            pq_result["digest"] = _write_parquet(outdir, table, cols)
+        except BaseException as exc:  # raised below, in this thread
+            pq_result["error"] = exc
+
+    pq_thread = threading.Thread(target=parquet)
+    pq_thread.start()
+    try:
+        csv_text = _csv_text(table, cols, nm)
+        write_text_atomic(outdir / "summary.csv", csv_text)
+    finally:
+        pq_thread.join()
+    summary = {"cases": len(table), "failed": int(len(table) - table.ok.sum()), "frequency_stats": stats,
+               "targets": met}
+    digests = {"summary.csv": hashlib.sha256(csv_text.encode()).hexdigest()}
+    if "error" in pq_result:
+        raise pq_result["error"]
+    if pq_result.get("digest"):
+        digests["summary.parquet"] = pq_result["digest"]
+    if results is not None:
+        summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]}, "files": digests}
+    write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=1) + "\n")
+
+
+def _csv_text(table: _Table, cols, nm) -> str:
+    if table.csv_texts is not None:  # one study's columns, preformatted chunk by chunk
+        return ",".join(cols) + "\n" + "".join(table.csv_texts)
     lines = [",".join(cols)]
     failed_body = "," * (3 * nm + 5)
     src_cache = {}
+    plain = _PLAIN_CSV.fullmatch("".join(table.labels)) is not None  # no label needs quoting
     for i, key in enumerate(table.keys):
         src = table.sources[i]
         if src not in src_cache:
             src_cache[src] = _csv_field(src)
         lab = table.labels[i]
-        lab = _csv_field(lab) if ('"' in lab or "," in lab or "\n" in lab or "\r" in lab) else lab
-        status = "ok" if table.ok[i] else "failed"
+        if not plain:
+            lab = _csv_field(lab) if ('"' in lab or "," in lab or "\n" in lab or "\r" in lab) else lab
         pre = table.csv[i]
         if pre is not None:
             n, fs, d, ks, sts = pre
-            pad = "," * (nm - n)
-            lines.append(f"{key},{src_cache[src]},{lab},{status},{fs}{pad},{d}{pad},{ks}{pad},{sts},,,")
+            if n == nm:
+                lines.append(f"{key},{src_cache[src]},{lab},ok,{fs},{d},{ks},{sts},,,")
+            else:
+                pad = "," * (nm - n)
+                lines.append(f"{key},{src_cache[src]},{lab},ok,{fs}{pad},{d}{pad},{ks}{pad},{sts},,,")
             continue
+        status = "ok" if table.ok[i] else "failed"
         v = table.verify[i] or {}
         if table.ok[i]:
             n = int(np.isfinite(table.freq[i]).sum())
             pad = "," * (nm - n)
-            body = ",".join((_numbers(table.freq[i, :n].tolist()) + pad, ",".join(table.dom[i]) + pad,
+            body = ",".join((_numbers(table.freq[i, :n].tolist()) + pad, ",".join(table.dom_of(i)) + pad,
                              _numbers(table.dom_ke[i, :n].tolist()) + pad, _numbers(table.static_cg[i].tolist())))
         else:
             body = failed_body
         tail = ",".join((_csv_field(v.get("passed", "")), _csv_field(v.get("max_rel_error", "")),
                          _csv_field(table.errors[i] or "")))
         lines.append(f"{key},{src_cache[src]},{lab},{status},{body},{tail}")
-    csv_text = "\n".join(lines) + "\n"
-    write_text_atomic(outdir / "summary.csv", csv_text)
-    summary = {"cases": len(table), "failed": int(len(table) - table.ok.sum()), "frequency_stats": stats,
-               "targets": met}
-    digests = {"summary.csv": hashlib.sha256(csv_text.encode()).hexdigest()}
-    pq_digest = _write_parquet(outdir, table, cols)
-    if pq_digest:
-        digests["summary.parquet"] = pq_digest
-    if results is not None:
-        summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]}, "files": digests}
-    write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def _write_parquet(outdir, table: _Table, cols):
@@ -869,8 +1000,15 @@ def _write_parquet(outdir, table: _Table, cols):
             "status": ["ok" if o else "failed" for o in table.ok.tolist()]}
     for j in range(nm):
         data[f"f{j + 1}_hz"] = table.freq[:, j]
-    for j in range(nm):
-        data[f"mode{j + 1}_dominant"] = [d[j] if j < len(d) else None for d in table.dom]
+    if table.dom_idx is not None and table.dom_names is not None:  # decoded from indices in C
+        names = pa.array([str(x) for x in table.dom_names])
+        for j in range(nm):
+            idx = table.dom_idx[:, j]
+            data[f"mode{j + 1}_dominant"] = pa.DictionaryArray.from_arrays(
+                pa.array(np.maximum(idx, 0), mask=idx < 0), names).cast(pa.string())
+    else:
+        for j in range(nm):
+            data[f"mode{j + 1}_dominant"] = [d[j] if j < len(d) else None for d in table.dom]  # dom set: not from chunks
     for j in range(nm):
         data[f"mode{j + 1}_dominant_ke_percent"] = table.dom_ke[:, j]
     for j, d in enumerate(DOF_NAMES):
