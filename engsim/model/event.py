@@ -1,0 +1,227 @@
+"""A transient event (``engsim transient --event``): frozen, validated dataclasses, SI units.
+
+An event is a drive torque on the engine as a function of time (a couple in
+the global axes, piecewise linear in time), optionally a ground displacement
+(road input, piecewise linear in time), a duration, an optional timestep and
+an optional start load case.  A named torque shape is turned into its table
+here (:func:`shape_table`), so every event is tables:
+
+``step``
+    0 before ``start_time``, ``peak`` from it on (a jump; no ``rise_time``).
+``tip-in``
+    0 before ``start_time``, a linear ramp to ``peak`` over ``rise_time``, then ``peak``.
+``tip-out``
+    ``peak`` before ``start_time``, a linear ramp to 0 over ``rise_time``, then 0
+    (the run starts at the equilibrium under ``peak``).
+``start``
+    engine start: one triangular pulse, 0 before ``start_time``, ``peak`` at
+    ``start_time + rise_time``, 0 again at ``start_time + 2 rise_time``.
+``shift``
+    a gear shift's torque interruption: ``peak`` before ``start_time``, a ramp
+    to 0 over ``rise_time``, 0 held for ``hold_time`` (default ``rise_time``),
+    a ramp back to ``peak`` over ``rise_time`` (the run starts at the equilibrium
+    under ``peak``).
+
+A table holds its first value before its first time and its last value after
+its last time; two equal consecutive times make a jump (the later value holds
+from that time on).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from engsim.errors import ModelError
+
+__all__ = ["TimeTable", "TorqueShape", "Event", "SHAPES", "shape_table"]
+
+#: The named torque shapes (see the module docstring for each formula).
+SHAPES = ("tip-in", "tip-out", "step", "start", "shift")
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
+
+
+@dataclass(frozen=True)
+class TimeTable:
+    """A 3-vector piecewise linear in time.
+
+    time : (k,) float, s -- non-decreasing, ``k >= 1``; at most two equal in a row (a jump)
+    value : (k, 3) float -- the value at each time (N*m, or m for a displacement)
+    """
+
+    time: tuple
+    value: tuple
+
+    def __post_init__(self):
+        t = np.asarray(self.time, float)
+        v = np.asarray(self.value, float)
+        if t.ndim != 1 or t.size < 1:
+            raise ModelError(f"expected one or more times, got shape {t.shape}", field="time")
+        if v.shape != (t.size, 3):
+            raise ModelError(f"expected {t.size} values of 3 numbers (one per time), got shape {v.shape}",
+                             field="value")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+            raise ModelError("a time or a value is not finite", field="time")
+        dt = np.diff(t)
+        if np.any(dt < 0):
+            i = int(np.argmax(dt < 0)) + 1
+            raise ModelError(f"times decrease ({t[i - 1]:g} then {t[i]:g} s)", field=f"time[{i}]",
+                             hint="list the times in increasing order (two equal times make a jump)")
+        if np.any((dt[1:] == 0) & (dt[:-1] == 0)):
+            i = int(np.argmax((dt[1:] == 0) & (dt[:-1] == 0))) + 2
+            raise ModelError(f"three equal times in a row ({t[i]:g} s)", field=f"time[{i}]",
+                             hint="a jump needs two equal times, no more")
+        object.__setattr__(self, "time", tuple(t.tolist()))
+        object.__setattr__(self, "value", tuple(tuple(row) for row in v.tolist()))
+
+    @property
+    def time_array(self) -> np.ndarray:
+        return np.array(self.time)
+
+    @property
+    def value_array(self) -> np.ndarray:
+        return np.array(self.value).reshape(-1, 3)
+
+    @property
+    def first(self) -> np.ndarray:
+        """(3,): the value before the first change (the run's start equilibrium holds it)."""
+        return self.value_array[0]
+
+    def at(self, t) -> np.ndarray:
+        """(..., 3): the value at times ``t`` (right-continuous at a jump)."""
+        t = np.asarray(t, float)
+        ts, vs = self.time_array, self.value_array
+        # right-continuous: at a jump time the later value; np.interp takes the last equal time's value
+        # only when searching from the right, so interpolate on the index of the last time <= t
+        idx = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, ts.size - 1)
+        nxt = np.minimum(idx + 1, ts.size - 1)
+        span = ts[nxt] - ts[idx]
+        w = np.where(span > 0, (t - ts[idx]) / np.where(span > 0, span, 1.0), 0.0)
+        w = np.clip(w, 0.0, 1.0)[..., None]
+        return vs[idx] * (1 - w) + vs[nxt] * w
+
+    def integral(self, t) -> np.ndarray:
+        """(..., 3): the integral of the value from time 0 to ``t`` (exact for the piecewise-linear table)."""
+        return self._primitive(t) - self._primitive(0.0)
+
+    def _primitive(self, t) -> np.ndarray:
+        """(..., 3): the integral from the first time to ``t`` (negative before it)."""
+        t = np.asarray(t, float)
+        ts, vs = self.time_array, self.value_array
+        g = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (vs[:-1] + vs[1:]) * np.diff(ts)[:, None], axis=0)])
+        j = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, ts.size - 1)  # a jump: the later entry
+        before = t < ts[0]
+        f = self.at(t)
+        inside = g[j] + 0.5 * (vs[j] + f) * (t - ts[j])[..., None]
+        return np.where(before[..., None], (t - ts[0])[..., None] * vs[0], inside)
+
+    def step_means(self, nstep: int, timestep: float) -> np.ndarray:
+        """(nstep, 3): the mean value over each step ``[n h, (n + 1) h]`` (exact for the table: a jump
+        inside a step counts with its share of the step)."""
+        edges = np.arange(nstep + 1) * float(timestep)
+        cum = self.integral(edges)
+        return np.diff(cum, axis=0) / float(timestep)
+
+    def slope_at(self, t) -> np.ndarray:
+        """(..., 3): the right-hand derivative at times ``t`` (0 outside the table and on holds)."""
+        t = np.asarray(t, float)
+        ts, vs = self.time_array, self.value_array
+        idx = np.searchsorted(ts, t, side="right") - 1
+        ok = (idx >= 0) & (idx < ts.size - 1)
+        i = np.clip(idx, 0, max(ts.size - 2, 0))
+        if ts.size < 2:
+            return np.zeros(t.shape + (3,))
+        span = ts[i + 1] - ts[i]
+        slope = (vs[i + 1] - vs[i]) / np.where(span > 0, span, 1.0)[..., None]
+        return np.where((ok & (span > 0))[..., None], slope, 0.0)
+
+
+@dataclass(frozen=True)
+class TorqueShape:
+    """A named torque shape as the event file gave it (kept for the report; the table is what runs)."""
+
+    shape: str
+    peak: tuple
+    rise_time: float = 0.0
+    start_time: float = 0.0
+    hold_time: Optional[float] = None
+
+
+def _positive(value, fld, *, zero=False):
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < 0 or (value == 0 and not zero):
+        raise ModelError(f"expected a {'non-negative' if zero else 'positive'} number of seconds, got {value!r}",
+                         field=fld)
+    return float(value)
+
+
+def shape_table(shape: TorqueShape, duration: float) -> TimeTable:
+    """The :class:`TimeTable` of a named shape (formulas in the module docstring)."""
+    if shape.shape not in SHAPES:
+        raise ModelError(f"unknown torque shape {shape.shape!r}", field="event.torque.shape",
+                         hint=f"choose one of {', '.join(SHAPES)}")
+    p = np.asarray(shape.peak, float)
+    z = np.zeros(3)
+    t0, r = float(shape.start_time), float(shape.rise_time)
+    hold = r if shape.hold_time is None else float(shape.hold_time)
+    if shape.shape == "step":
+        pts = [(0.0, z), (t0, z), (t0, p)]
+    elif shape.shape == "tip-in":
+        pts = [(0.0, z), (t0, z), (t0 + r, p)]
+    elif shape.shape == "tip-out":
+        pts = [(0.0, p), (t0, p), (t0 + r, z)]
+    elif shape.shape == "start":
+        pts = [(0.0, z), (t0, z), (t0 + r, p), (t0 + 2 * r, z)]
+    else:  # shift
+        pts = [(0.0, p), (t0, p), (t0 + r, z), (t0 + r + hold, z), (t0 + 2 * r + hold, p)]
+    # drop a repeated leading point (start_time 0): two equal times with equal values say nothing
+    out = [pts[0]]
+    for t, v in pts[1:]:
+        if t == out[-1][0] and np.array_equal(v, out[-1][1]):
+            continue
+        out.append((t, v))
+    return TimeTable(time=tuple(t for t, _ in out), value=tuple(tuple(v) for _, v in out))
+
+
+@dataclass(frozen=True)
+class Event:
+    """One transient event.
+
+    name : str
+    duration : float, s -- simulated time
+    torque : TimeTable -- couple on the engine, N*m, global axes (added to the start case's torque)
+    timestep : float or None, s -- None: the command's (1 ms, RK4)
+    base : TimeTable or None -- ground displacement, m, global axes
+    start_case : str or None -- the input's load case whose constant loads hold throughout
+    shape : TorqueShape or None -- the named shape the torque table came from
+    """
+
+    name: str
+    duration: float
+    torque: TimeTable
+    timestep: Optional[float] = None
+    base: Optional[TimeTable] = None
+    start_case: Optional[str] = None
+    shape: Optional[TorqueShape] = None
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
+            raise ModelError(f"event name must be a word (letters, digits, _ or -), got {self.name!r}",
+                             field="event.name", hint='e.g. name = "tip-in"')
+        object.__setattr__(self, "duration", _positive(self.duration, "event.duration"))
+        if self.timestep is not None:
+            object.__setattr__(self, "timestep", _positive(self.timestep, "event.timestep"))
+            if self.timestep > self.duration:
+                raise ModelError(f"timestep {self.timestep:g} s is longer than the duration {self.duration:g} s",
+                                 field="event.timestep", hint="use a timestep such as 0.001 s")
+        if not isinstance(self.torque, TimeTable):
+            raise ModelError("expected a TimeTable", field="event.torque")
+        if self.base is not None and not isinstance(self.base, TimeTable):
+            raise ModelError("expected a TimeTable or None", field="event.base")
+        if self.start_case is not None and (not isinstance(self.start_case, str) or not self.start_case):
+            raise ModelError(f"start_case must be a load case name, got {self.start_case!r}", field="event.start_case")

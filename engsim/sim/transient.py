@@ -1,0 +1,406 @@
+"""Transient events in MuJoCo: tip-in, tip-out, step, engine start, gear shift, road input.
+
+The model: the system's bodies on their STATIC force-deflection curves, built
+exactly in MuJoCo (:mod:`engsim.sim.curves`; an axis without a curve is the
+straight line of its static rate, rate / ratio), with the mounts' VISCOUS
+damping.  Structural (hysteretic) damping has no time-domain form -- its force
+is proportional to the displacement and in phase with the velocity only for a
+harmonic motion -- so it is left out, and the run says so.  The dynamic
+stiffening of rubber (the static ratio) is not in the time domain either: the
+run uses the static curves (the slower, larger response; the dynamic tangent
+modes of ``engsim static`` are the small-amplitude view).
+
+Loads (pinned): the couple on the engine is the start case's torque plus the
+event's torque ``T(t)`` (global axes, piecewise linear in time), with the start
+case's force on the engine and inertial loads ``-m a`` on every body, and the
+weight (gravity on unless the start case turns it off).  The run starts at
+rest at MuJoCo's own static equilibrium under the loads at t = 0 (the
+analytic Newton solution, :func:`engsim.analysis.operating_point.equilibrium`,
+polished by Newton on MuJoCo's forces: :func:`engsim.sim.operating.solve_equilibrium`).
+
+No Python in the step loop: the loads of every step are computed first (the
+mean of ``T(t)`` over each step, exact for the piecewise-linear table, so that
+a jump inside a step counts with its share) and the whole run is one
+``mujoco.rollout`` call per :data:`engsim.sim.rollout.CHUNK_STEPS` steps, with
+``xfrc_applied`` as its per-step control (C code, one thread).
+
+Ground motion (``[event.base]``) is run in the frame that moves with the
+ground: a translation ``g(t)`` of the ground is exactly the inertial load
+``-m g''(t)`` on every body in that frame (no rotation, so no Coriolis term),
+and the mounts see the relative motion in both their springs and their
+dampers (a mocap ground would leave the ground's velocity out of the tendon
+dampers).  A piecewise-linear ``g`` has velocity jumps: each is applied as the
+step's mean acceleration over the step that contains it, which moves the
+simulated ground by at most ``|dv| h / 2`` from the table.  Reported motion
+adds ``g(t)`` back (absolute C.G. motion); deflections and forces are relative
+by nature.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+import mujoco
+
+from engsim.errors import OptionError, SimulationError
+from engsim.model.event import Event
+from engsim.model.system import AXIS_NAMES, EngineSystem, LoadCase
+from engsim.sim import curves as _curves
+from engsim.sim import operating
+from engsim.sim import rollout as simulate
+from engsim.sim import spec as mjcf
+from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP
+
+__all__ = ["TransientOptions", "TransientResult", "Peak", "WorstLimit", "run_event", "prepare_event",
+           "MAX_TRANSIENT_STEPS", "NOTES"]
+
+#: Most integration steps of one event: about two minutes on the 2-core development machine (the limit of
+#: engsim verify, MAX_VERIFY_STEPS); larger requests are refused before any run, naming the timestep that fits.
+MAX_TRANSIENT_STEPS = 5_000_000
+#: omega_max * h stability limits of the explicit integrators (RK4 2.83 on the imaginary axis, Euler 2).
+_STABILITY = {"RK4": 2.8, "Euler": 2.0}
+
+#: What every run states about its physics.
+NOTES = (
+    "viscous damping only: structural (hysteretic) damping has no time-domain form and is left out",
+    "static force-deflection curves (axes without a curve: rate / static ratio); the dynamic stiffening of the "
+    "rubber is not represented in the time domain",
+)
+
+
+@dataclass(frozen=True)
+class TransientOptions:
+    """Options of :func:`run_event` (validated).
+
+    timestep : float or None, s -- None: the event's, else 1 ms
+    integrator : str -- MuJoCo integrator (RK4 by default)
+    ratio : float or None -- static ratio of the mounts without their own (``--ratio``)
+    """
+
+    timestep: Optional[float] = None
+    integrator: str = DEFAULT_INTEGRATOR
+    ratio: Optional[float] = None
+
+    def __post_init__(self):
+        if self.timestep is not None and not (isinstance(self.timestep, (int, float)) and np.isfinite(self.timestep)
+                                              and self.timestep > 0):
+            raise OptionError(f"--timestep must be a positive number of seconds, got {self.timestep!r}")
+        if self.integrator not in ("RK4", "Euler", "implicit", "implicitfast"):
+            raise OptionError(f"unknown integrator {self.integrator!r}; choose RK4, Euler, implicit or implicitfast")
+        if self.ratio is not None and not (isinstance(self.ratio, (int, float)) and np.isfinite(self.ratio)
+                                           and self.ratio > 0):
+            raise OptionError(f"--ratio must be positive, got {self.ratio!r}")
+
+
+@dataclass(frozen=True)
+class Peak:
+    """The largest magnitude of one time history: its signed value (SI) and when it occurs."""
+
+    name: str
+    quantity: str
+    value: float
+    time_s: float
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "quantity": self.quantity, "value": self.value, "time_s": self.time_s}
+
+
+@dataclass(frozen=True)
+class WorstLimit:
+    """The largest share of a ``[mounts.limits]`` limit used during the run."""
+
+    mount: str
+    axis: str
+    used: float
+    deflection: float
+    limit: float
+    time_s: float
+
+    def to_dict(self) -> dict:
+        return {"mount": self.mount, "axis": self.axis, "used": self.used, "deflection": self.deflection,
+                "limit": self.limit, "time_s": self.time_s}
+
+
+@dataclass(frozen=True)
+class TransientResult:
+    """A transient run, sampled at every step (time 0 first).
+
+    time : (nt,) s
+    displacement : (nt, 6n) -- each body's C.G. translation from its design position (absolute: the
+        ground's motion included) and rotation vector (rad), global axes
+    ground : (nt, 3) m or None -- the ground displacement of ``[event.base]``
+    torque : (nt, 3) N*m -- the couple on the engine (start case + event)
+    deflection, deflection_rate : (nt, m, 3) -- local P, Q, R (m, m/s), relative to the base side
+    elastic_force : (nt, m, 3) N -- the static curves' restoring force at the deflection
+    force : (nt, m, 3) N -- elastic + viscous (what the mount transmits)
+    peaks : tuple of Peak
+    time_on_stops_s : (m, 3) s -- beyond the curve's outermost breakpoints (0 for an axis without a curve)
+    time_beyond_limits_s : (m, 3) s or NaN where there is no limit
+    limit_used_max : (m, 3) -- the largest share of the nearer limit (NaN where there is no limit)
+    worst : WorstLimit or None
+    start_displacement : (6n,) -- the start equilibrium (same convention as ``displacement``)
+    start_iterations : int; start_residual : float -- MuJoCo's Newton polish of it
+    steps, wall_s, steps_per_second -- the MuJoCo run (the rollout calls alone)
+    """
+
+    system: EngineSystem = field(repr=False)
+    event: Event
+    case: Optional[LoadCase]
+    timestep: float
+    integrator: str
+    time: np.ndarray = field(repr=False)
+    displacement: np.ndarray = field(repr=False)
+    ground: Optional[np.ndarray] = field(repr=False)
+    torque: np.ndarray = field(repr=False)
+    deflection: np.ndarray = field(repr=False)
+    deflection_rate: np.ndarray = field(repr=False)
+    elastic_force: np.ndarray = field(repr=False)
+    force: np.ndarray = field(repr=False)
+    peaks: tuple
+    time_on_stops_s: np.ndarray
+    time_beyond_limits_s: np.ndarray
+    limit_used_max: np.ndarray
+    worst: Optional[WorstLimit]
+    start_displacement: np.ndarray
+    start_iterations: int
+    start_residual: float
+    steps: int
+    wall_s: float
+    steps_per_second: float
+    notes: tuple = NOTES
+
+    @property
+    def mount_names(self) -> tuple:
+        return tuple(m.name for m in self.system.mounts)
+
+    def to_dict(self) -> dict:
+        """The JSON of ``engsim transient --json``: the pinned ``peaks``, ``time_on_stops_s`` and
+        ``limit_used_max`` ({mount: 3 values, null where an axis has no limit}), and the run's context."""
+        def row(values):
+            return [None if not np.isfinite(v) else float(v) for v in values]
+
+        out = {
+            "event": self.event.name,
+            "start_case": self.case.name if self.case is not None else None,
+            "duration_s": float(self.time[-1]),
+            "timestep_s": self.timestep,
+            "integrator": self.integrator,
+            "axes": list(AXIS_NAMES),
+            "peaks": [p.to_dict() for p in self.peaks],
+            "time_on_stops_s": {n: row(v) for n, v in zip(self.mount_names, self.time_on_stops_s)},
+            "limit_used_max": {n: row(v) for n, v in zip(self.mount_names, self.limit_used_max)},
+            "time_beyond_limits_s": {n: row(v) for n, v in zip(self.mount_names, self.time_beyond_limits_s)},
+            "worst_limit": self.worst.to_dict() if self.worst is not None else None,
+            "start_displacement": [float(v) for v in self.start_displacement],
+            "steps": self.steps,
+            "steps_per_second": self.steps_per_second,
+            "notes": list(self.notes),
+        }
+        return out
+
+
+class _Prepared:
+    """Everything a run needs, computed (and its cost checked) before any step."""
+
+
+def _check_stability(system, curves_, timestep, integrator):
+    """OptionError when the stiffest segments of the curves make ``timestep`` unstable for ``integrator``."""
+    limit = _STABILITY.get(integrator)
+    if limit is None:
+        return
+    import dataclasses
+
+    from engsim.analysis import linear
+    from engsim.model.system import Mount
+    mounts = []
+    for m, row in zip(system.mounts, curves_):
+        rates = [float(np.max(c.slopes)) if c is not None else 0.0 for c in row]
+        mounts.append(dataclasses.replace(m, rates=tuple(rates), curves=(None, None, None), limits=(None, None, None),
+                                          static_ratio=None))
+    stiff = dataclasses.replace(system, mounts=tuple(mounts), load_cases=())
+    k = linear.stiffness_matrix(stiff)
+    mm = linear.mass_matrix(stiff)
+    w2 = np.linalg.eigvals(np.linalg.solve(mm, k)).real
+    omega = float(np.sqrt(max(w2.max(), 0.0)))
+    if omega * timestep > 0.9 * limit:
+        raise OptionError(
+            f"--timestep: timestep {timestep:g} s is too large for the stiffest segments of the curves (up to "
+            f"{omega / (2 * np.pi):.3g} Hz on the stops) with the {integrator} integrator (omega*h = "
+            f"{omega * timestep:.2f}, stability limit {limit}); use at most {0.2 / omega:.2g} s")
+
+
+def prepare_event(system: EngineSystem, event: Event, options: TransientOptions | None = None) -> _Prepared:
+    """The model, the start equilibrium and the per-step loads of ``event`` (no run yet).
+
+    Raises
+    ------
+    ModelError
+        An unknown start case.
+    OptionError
+        A timestep beyond the stability limit of the stiffest curve segments, or more than
+        :data:`MAX_TRANSIENT_STEPS` steps.
+    SimulationError
+        When no static equilibrium is found at t = 0.
+    """
+    opt = options or TransientOptions()
+    case = system.load_case(event.start_case) if event.start_case else None
+    h = float(opt.timestep or event.timestep or DEFAULT_TIMESTEP)
+    nstep = int(np.ceil(event.duration / h - 1e-9))
+    if nstep > MAX_TRANSIENT_STEPS:
+        raise OptionError(f"--timestep {h:g}: the event of {event.duration:g} s would take {nstep:,} steps, more than "
+                          f"the limit of {MAX_TRANSIENT_STEPS:,} (engsim.sim.transient.MAX_TRANSIENT_STEPS); use a "
+                          f"timestep of at least {event.duration / MAX_TRANSIENT_STEPS:.2g} s")
+    curves_ = _curves.axis_curves(system, opt.ratio)
+    _check_stability(system, curves_, h, opt.integrator)
+    gravity = True if case is None else case.gravity
+    model = operating.case_model(system, gravity=gravity, damping=True, ratio=opt.ratio, timestep=h,
+                                 integrator=opt.integrator)
+    nb = system.n_bodies
+    # the loads at t = 0 and their start equilibrium (analytic Newton, then Newton on MuJoCo's own forces)
+    t0_torque = event.torque.first
+    base_case = case or LoadCase(name="rest", gravity=gravity)
+    start_case = LoadCase(name="event-start", gravity=gravity, torque=tuple(base_case.torque_array + t0_torque),
+                          force=base_case.force, acceleration_g=base_case.acceleration_g)
+    wrench0 = operating.case_wrench(system, start_case)
+    guess = None
+    try:
+        from engsim.analysis.operating_point import equilibrium
+        op = equilibrium(system, start_case, ratio=opt.ratio, modes=False)
+        if op.converged:
+            guess = np.concatenate([np.concatenate([b.cg_array + t, q]) for b, t, q in
+                                    zip(system.all_bodies, op.translations, op.quaternions)])
+    except Exception:  # the MuJoCo Newton below starts from rest and steps the load itself
+        guess = None
+    qpos0, iters, res = operating.solve_equilibrium(model, system, wrench0, guess)
+    # per-step loads (n_step, 6n): the case's constant wrench, the event torque's step means, the ground's
+    wrench = np.repeat(operating.case_wrench(system, case)[None], nstep, axis=0)
+    wrench[:, 0, 3:] += event.torque.step_means(nstep, h)
+    v0 = np.zeros(6 * nb)
+    if event.base is not None:
+        edges = np.arange(nstep + 1) * h
+        vel = event.base.slope_at(edges)  # right-continuous ground velocity at every step boundary
+        acc = np.diff(vel, axis=0) / h  # the step's mean acceleration (a jump counts in the step ending at it)
+        for i, b in enumerate(system.all_bodies):
+            wrench[:, i, :3] -= b.mass * acc
+            v0[6 * i:6 * i + 3] = -vel[0]
+    out = _Prepared()
+    out.__dict__.update(system=system, event=event, case=case, options=opt, timestep=h, nstep=nstep, model=model,
+                        qpos0=qpos0, start_iterations=iters, start_residual=res, wrench=wrench.reshape(nstep, 6 * nb),
+                        v0=v0, curves=curves_)
+    return out
+
+
+def run_event(system: EngineSystem, event: Event, options: TransientOptions | None = None, *,
+              progress: Callable[[int, int, str], None] | None = None) -> TransientResult:
+    """Run ``event`` on ``system`` in MuJoCo (see the module docstring); ``progress(done, total, stage)``
+    after every piece of :data:`~engsim.sim.rollout.CHUNK_STEPS` steps."""
+    prep = prepare_event(system, event, options)
+    return _run(prep, progress)
+
+
+def _run(prep, progress=None) -> TransientResult:
+    system, model, h, nstep = prep.system, prep.model, prep.timestep, prep.nstep
+    nb = system.n_bodies
+    cg = mjcf.reference_positions(system)
+    x0, _ = simulate.analytic_state(model, cg, prep.qpos0, np.zeros(6 * nb))
+    if progress is not None:
+        progress(0, nstep, "MuJoCo run")
+    t_start = _time.perf_counter()
+    traj = simulate.run(model, cg, x0[None], prep.v0[None], nstep=nstep, threads=1, wrench=prep.wrench[None],
+                        progress=(lambda d, n: progress(d, n, "MuJoCo run")) if progress is not None else None)
+    wall = _time.perf_counter() - t_start
+    x = np.concatenate([x0[None], traj.x[0]])  # (nt, 6n), relative to the ground
+    v = np.concatenate([prep.v0[None], traj.v[0]])
+    t = np.arange(nstep + 1) * h  # the step grid (MuJoCo's time sums h step by step)
+    # MuJoCo states again (quaternions; body-axes angular velocity) for the mount kinematics
+    xb = x.reshape(len(t), nb, 6)
+    quat = simulate.quat_from_rotvec(xb[..., 3:])
+    qpos = np.concatenate([cg[None] + xb[..., :3], quat], axis=-1).reshape(len(t), 7 * nb)
+    vb = v.reshape(len(t), nb, 6)
+    w_body = np.einsum("tnji,tnj->tni", simulate.quat_to_matrix(quat), vb[..., 3:])
+    qvel = np.concatenate([vb[..., :3], w_body], axis=-1).reshape(len(t), 6 * nb)
+    motion = operating.mount_kinematics(system, qpos, qvel)
+    d, dd = motion.deflection, motion.rate
+    elastic = np.zeros_like(d)
+    for i, row in enumerate(prep.curves):
+        for j, c in enumerate(row):
+            if c is not None:
+                elastic[:, i, j] = c.force_at(d[:, i, j])
+    viscous = np.array([m.viscous for m in system.mounts])
+    force = elastic + viscous[None] * dd
+    ground = None
+    disp = x.copy()
+    if prep.event.base is not None:
+        ground = prep.event.base.at(t)
+        for i in range(nb):
+            disp[:, 6 * i:6 * i + 3] += ground
+    case = prep.case
+    torque = prep.event.torque.at(t) + (case.torque_array if case is not None else 0.0)
+    if not (np.all(np.isfinite(disp)) and np.all(np.isfinite(force))):
+        raise SimulationError("the transient run produced a non-finite state; use a smaller --timestep")
+    peaks = _peaks(system, t, disp, d, force)
+    stops, beyond, used, worst = _limits(system, prep.curves, t, d, h)
+    start = disp[0]
+    return TransientResult(system=system, event=prep.event, case=case, timestep=h,
+                           integrator=prep.options.integrator, time=t, displacement=disp, ground=ground,
+                           torque=torque, deflection=d, deflection_rate=dd, elastic_force=elastic, force=force,
+                           peaks=peaks, time_on_stops_s=stops, time_beyond_limits_s=beyond, limit_used_max=used,
+                           worst=worst, start_displacement=start, start_iterations=prep.start_iterations,
+                           start_residual=prep.start_residual, steps=nstep, wall_s=wall,
+                           steps_per_second=float(nstep / wall) if wall > 0 else float("inf"))
+
+
+_DOF_QUANTITIES = ("displacement.x", "displacement.y", "displacement.z", "rotation.x", "rotation.y", "rotation.z")
+
+
+def _peak(name, quantity, t, series):
+    k = int(np.argmax(np.abs(series)))
+    return Peak(name=name, quantity=quantity, value=float(series[k]), time_s=float(t[k]))
+
+
+def _peaks(system, t, disp, d, force) -> tuple:
+    out = []
+    for i, b in enumerate(system.all_bodies):
+        for j, q in enumerate(_DOF_QUANTITIES):
+            out.append(_peak(b.name, q, t, disp[:, 6 * i + j]))
+    for i, m in enumerate(system.mounts):
+        for j, ax in enumerate(AXIS_NAMES):
+            out.append(_peak(m.name, f"deflection.{ax}", t, d[:, i, j]))
+        for j, ax in enumerate(AXIS_NAMES):
+            out.append(_peak(m.name, f"force.{ax}", t, force[:, i, j]))
+    return tuple(out)
+
+
+def _limits(system, curves_, t, d, h):
+    """Time on the stops, beyond the limits, the largest share of each limit used, and the worst of them.
+
+    Each sample after time 0 stands for the step that ends at it (h of time)."""
+    nm = system.n_mounts
+    stops = np.zeros((nm, 3))
+    beyond = np.full((nm, 3), np.nan)
+    used = np.full((nm, 3), np.nan)
+    worst = None
+    dd = d[1:]
+    for i, m in enumerate(system.mounts):
+        for j in range(3):
+            x = dd[:, i, j]
+            c = m.curves[j]
+            if c is not None:
+                stops[i, j] = h * float(np.count_nonzero((x > c.deflection[-1]) | (x < c.deflection[0])))
+            lim = m.limits[j]
+            if lim is None:
+                continue
+            lo, hi = lim
+            share = np.where(d[:, i, j] >= 0, d[:, i, j] / hi, d[:, i, j] / lo)
+            k = int(np.argmax(share))
+            used[i, j] = float(share[k])
+            beyond[i, j] = h * float(np.count_nonzero((x > hi) | (x < lo)))
+            if worst is None or share[k] > worst.used:
+                worst = WorstLimit(mount=m.name, axis=AXIS_NAMES[j], used=float(share[k]),
+                                   deflection=float(d[k, i, j]), limit=float(hi if d[k, i, j] >= 0 else lo),
+                                   time_s=float(t[k]))
+    return stops, beyond, used, worst
