@@ -182,6 +182,7 @@ def _inline_svg(svg_text: str, prefix: str) -> str:
     s = re.sub(r"^\s*<\?xml[^>]*\?>\s*", "", svg_text)
     s = re.sub(r"<!DOCTYPE[^>]*>\s*", "", s)
     s = re.sub(r"<!--.*?-->\s*", "", s, flags=re.S)
+    s = re.sub(r"<metadata>.*?</metadata>\s*", "", s, flags=re.S)  # RDF with namespace URLs; nothing to show
     ids = set(re.findall(r'\bid="([^"]+)"', s))
     if ids:
         s = re.sub(r'\bid="([^"]+)"', lambda m: f'id="{prefix}-{m.group(1)}"', s)
@@ -374,7 +375,7 @@ def _matrix_table(mat, names, unit_note, tid, spec=".6g"):
 def _ke_heat_table(ke, row_labels, col_names, tid, *, caption):
     """The kinetic-energy distribution as a table whose cells are shaded by their share (a heat
     map that pastes into a spreadsheet as numbers); the dominant cell outlined."""
-    o = [f"<div class=scroll><table id={tid} class=heat><caption>{_e(caption)}</caption><thead><tr><th>mode</th>"
+    o = [f"<div class=scroll><table id=\"{tid}\" class=\"heat\"><caption>{_e(caption)}</caption><thead><tr><th>mode</th>"
          + "".join(f"<th>{_e(c)} (%)</th>" for c in col_names) + "</tr></thead><tbody>"]
     for i, row in enumerate(ke):
         dom = int(np.argmax(row))
@@ -475,7 +476,7 @@ def _axes_section(system, sol, picture_png):
                  "unit"])
     rows.append(["elastic torque roll axis", *map(float, sol.etra.direction), "unit"])
     rows.append(["eTRA point nearest the C.G. (from the C.G.)", *map(float, sol.etra.point), "m"])
-    o.append(_table(["", "X", "Y", "Z", "unit"], rows, formats=[None, ".5f", ".5f", ".5f", None], tid="axes",
+    o.append(_table(["", "X", "Y", "Z", "unit"], rows, formats=[None, ".5f", ".5f", ".5f", None], tid="axes-table",
                     caption="Center of elasticity, elastic axes, torque roll axis (TRA) and elastic TRA"
                             + (" (the engine's, other bodies clamped)" if system.n_bodies > 1 else "")))
     proj = properties.projected_angles_deg(sol.torque_axis, sol.etra.direction)
@@ -1158,7 +1159,7 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
             body, video_bytes = _videos_section(system, options, step)
             add("videos", "Mode videos", body)
         for k, inc in enumerate(includes, start=1):
-            add(f"include-{k}", f"Included: {inc.name}", _include_html(inc, k, plots))
+            add(f"included-{k}", f"Included: {inc.name}", _include_html(inc, k, plots))
         step("page")
     finally:
         plots.close()
@@ -1288,7 +1289,7 @@ def build_batch_index(outdir, *, sort: str = DEFAULT_SORT, worst: str = "low", c
         body.append("<tr>" + "".join(cells) + "</tr>")
     units = {h: (" (Hz)" if h.endswith("_hz") else " (%)" if "ke_percent" in h else
                  " (m or rad)" if h.startswith("static_") else "") for h in out_head}
-    tbl = (f"<div class=scroll><table id=cases class=sortable><caption>{_e(note)}; click a header to sort"
+    tbl = (f"<div class=scroll><table id=\"cases\" class=\"sortable\"><caption>{_e(note)}; click a header to sort"
            "</caption><thead><tr>" + "".join(f"<th>{_e(h + units.get(h, ''))}</th>" for h in out_head)
            + "</tr></thead><tbody>\n" + "\n".join(body) + "\n</tbody></table></div>")
     stats = summary.get("frequency_stats") or {}
