@@ -1,0 +1,552 @@
+"""Measured modal data for ``engsim calibrate``: the measured-data file (TOML) and universal files (UFF).
+
+The file (pinned, scripts rely on it)::
+
+    [[modes]]
+    frequency_hz = 4.17
+    sigma_hz = 0.05                  # optional (default: 1 % of the frequency, DEFAULT_SIGMA_FRACTION)
+    damping_ratio = 0.012            # optional (reported, not fitted: the undamped modes are calibrated)
+    shape = { points = "accelerometers", values = [[ux, uy, uz], ...] }   # optional, 3 translations per point
+    shape_sigma = 0.01               # optional: sigma of each entry of the unit-norm shape (DEFAULT_SHAPE_SIGMA)
+
+    [points]                         # optional: named point sets, global coordinates in the INPUT file's units
+    accelerometers = [[x, y, z], ...]
+
+    [point_bodies]                   # optional: the body a point set is on (default: the engine)
+    accelerometers = "engine"
+
+    pairing = "assignment"           # optional: how modes without a shape are paired ("assignment" or "order")
+    uff = "test.unv"                 # optional: modes and points from a universal file instead of [[modes]]
+
+    [[calibration.parameters]]       # the syntax of design.toml's [[variables]] (engsim optimize)
+    name = "mount1.rates.lateral"    # a parameter name, a vector or one entry
+    min = 20000                      # absolute bounds, in the input file's units
+    max = 200000
+    prior_sigma = "30%"              # optional: a prior toward the start value, percent of it or absolute
+
+    [[calibration.parameters]]
+    name = "mount2.rates.lateral"
+    same_as = "mount1.rates.lateral" # linked (not free), as in design files
+
+A measured shape's values are the measured translations of its points (any
+common scale and sign; the calibration compares shapes after the best scale).
+A universal file brings dataset 55 (modes: real normal modes, analysis type 2,
+or complex ones, types 3 and 7) and dataset 15 or 2411 (node coordinates, in
+the input file's units like ``[points]``); its nodes form the point set
+``"uff"`` and its shapes keep their complex values.  It is read with the
+optional ``pyuff`` package (``pip install engsim[uff]``).
+
+Every value goes through :mod:`engsim.io._validate`; a bad file is one
+located :class:`~engsim.errors.InputError` (file, line, field, hint).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from decimal import Decimal
+from pathlib import Path
+
+import numpy as np
+
+from engsim.errors import InputError
+from engsim.io._validate import Where, check_values, read_input_text, show_toml, split_lines, \
+    toml_array, toml_float
+
+__all__ = ["MeasuredMode", "MeasuredShape", "PointSet", "MeasuredData", "read_measured", "read_uff",
+           "DEFAULT_SIGMA_FRACTION", "DEFAULT_SHAPE_SIGMA", "PAIRING_RULES", "UFF_POINT_SET", "MAX_POINTS"]
+
+#: Default frequency uncertainty: 1 % of the measured frequency (the issue's default; a
+#: modal test of a mounted powertrain resolves its rigid-body modes to about that).
+DEFAULT_SIGMA_FRACTION = 0.01
+#: Default uncertainty of each entry of a measured shape scaled to unit norm: 0.01,
+#: i.e. the noise of each accelerometer channel is 1 % of the whole shape's amplitude.
+DEFAULT_SHAPE_SIGMA = 0.01
+#: How modes without a measured shape are paired with the model's modes:
+#: "assignment" (the one-to-one pairing minimizing the sum of squared frequency
+#: residuals, scipy's linear_sum_assignment) or "order" (ascending frequency order).
+PAIRING_RULES = ("assignment", "order")
+#: The point set of a universal file's nodes.
+UFF_POINT_SET = "uff"
+#: Most points in one measured file (every mode's shape has 3 values per point; a
+#: modal test of a powertrain has tens).  Bounds the cost of the shape residuals.
+MAX_POINTS = 10_000
+
+_TOP = {"modes", "points", "point_bodies", "pairing", "uff", "calibration"}
+_MODE = {"frequency_hz", "sigma_hz", "damping_ratio", "shape", "shape_sigma"}
+_EXP = {"SI": 0, "mm": -3}
+
+
+@dataclass(frozen=True, eq=False)
+class MeasuredShape:
+    """A measured mode shape: ``values`` (k, 3) float or complex translations of the k points of ``points``."""
+
+    points: str
+    values: np.ndarray
+    line: int | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class MeasuredMode:
+    """One measured mode (SI: Hz).  ``shape`` None: the frequency only."""
+
+    frequency_hz: float
+    sigma_hz: float
+    damping_ratio: float | None = None
+    shape: MeasuredShape | None = None
+    shape_sigma: float = DEFAULT_SHAPE_SIGMA
+    line: int | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class PointSet:
+    """Named measurement points: ``coordinates`` (k, 3) global, SI (m), on body ``body``."""
+
+    name: str
+    coordinates: np.ndarray
+    body: str
+
+
+@dataclass(frozen=True, eq=False)
+class MeasuredData:
+    """A parsed measured-data file (:func:`read_measured`), valid for systems of one layout.
+
+    Attributes
+    ----------
+    modes : tuple of MeasuredMode
+    points : dict name -> PointSet
+    variables : tuple of engsim.studies.optimize.VariableSpec
+        The ``[[calibration.parameters]]`` (free with bounds, or linked), in the file's units.
+    priors : dict scalar name -> float
+        Prior standard deviation of each free entry that has one (file units).
+    pairing : str
+        The rule for modes without a shape (:data:`PAIRING_RULES`).
+    units : str
+        The input file's unit system (that of the variables, priors and points).
+    path : str
+    uff : str
+        The universal file the modes came from ("" for [[modes]]).
+    """
+
+    modes: tuple
+    points: dict
+    variables: tuple
+    priors: dict
+    pairing: str = "assignment"
+    units: str = "SI"
+    path: str = ""
+    uff: str = ""
+    lines: dict = field(default_factory=dict)
+
+    @property
+    def free(self) -> tuple:
+        return tuple(v for v in self.variables if not v.linked)
+
+    def parameter_set(self, system):
+        """The free parameters (with bounds) and links on ``system`` (an engsim.parameters.ParameterSet)."""
+        from engsim.studies.optimize import variables_parameter_set
+        return variables_parameter_set(self.variables, system, units=self.units)
+
+
+def _to_float(x):
+    """The calibration section with Decimals as floats (the design-file parser's types)."""
+    if isinstance(x, Decimal):
+        return float(x)
+    if isinstance(x, list):
+        return [_to_float(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _to_float(v) for k, v in x.items()}
+    return x
+
+
+class _Lines:
+    """Lines of keys and tables in the text (the design reader's way: header regexes and spans)."""
+
+    _HEADER = re.compile(r"^\s*\[")
+
+    def __init__(self, text):
+        self.lines = split_lines(text)
+
+    def tables(self, name, array):
+        n = re.escape(name)
+        pat = re.compile(rf"^\s*\[\[\s*{n}\s*\]\]" if array else rf"^\s*\[\s*{n}\s*\]")
+        return [i for i, ln in enumerate(self.lines) if pat.match(ln)]
+
+    def span(self, starts, index):
+        if index < len(starts):
+            s = starts[index]
+            e = next((j for j in range(s + 1, len(self.lines)) if self._HEADER.match(self.lines[j])), len(self.lines))
+            return s, e
+        return 0, len(self.lines)
+
+    def key_line(self, key, start=0, end=None):
+        pat = re.compile(rf"^\s*{re.escape(key)}\s*=")
+        end = len(self.lines) if end is None else end
+        return next((i + 1 for i in range(start, end) if pat.match(self.lines[i])), None)
+
+    @property
+    def top_end(self):
+        return next((j for j, ln in enumerate(self.lines) if self._HEADER.match(ln)), len(self.lines))
+
+
+def read_measured(path, system, *, units: str = "SI") -> MeasuredData:
+    """Parse and check a measured-data file against ``system`` (whose input file has ``units``).
+
+    Raises
+    ------
+    InputError
+        One line naming the file, line and entry: a mode without a frequency,
+        a frequency that is not positive, a shape of the wrong length or on an
+        unknown point set, an unknown parameter name, an inverted bound, a
+        start value outside its bounds, a bad prior, ...
+    """
+    from engsim.io.toml_input import load_toml_text
+    path = Path(path)
+    text = read_input_text(path, utf8=True, what="measured-data file")
+    doc = load_toml_text(text, str(path), parse_float=Decimal)
+    loc = _Lines(text)
+    name = str(path)
+
+    def err(msg, fld, hint="", line=None):
+        return InputError(msg, path=name, line=line, field=fld, hint=hint)
+
+    unknown = sorted(set(doc) - _TOP)
+    if unknown:
+        heads = loc.tables(unknown[0], True) + loc.tables(unknown[0], False)
+        raise err(f"unknown key {unknown[0]!r}", unknown[0],
+                  "allowed: [[modes]], [points], [point_bodies], pairing, uff, [[calibration.parameters]]",
+                  loc.key_line(unknown[0]) or (heads[0] + 1 if heads else None))
+    top_end = loc.top_end
+    pairing = doc.get("pairing", "assignment")
+    if pairing not in PAIRING_RULES:
+        raise err(f"pairing must be \"assignment\" or \"order\", got {show_toml(pairing)}", "pairing",
+                  "assignment: the pairing of least squared frequency residual; order: ascending frequencies",
+                  loc.key_line("pairing", 0, top_end))
+    if units not in _EXP:
+        raise err(f"unknown unit system {units!r}", "units")
+    layout_bodies = tuple(system.body_names)
+
+    # ------------------------------------------------------------ points
+    points = {}
+    ptab = doc.get("points", {})
+    pstart = loc.tables("points", False)
+    ps, pe = loc.span(pstart, 0) if pstart else (0, 0)
+    if not isinstance(ptab, dict):
+        raise err("points must be a table of named point sets", "points",
+                  "[points] with lines such as accelerometers = [[x, y, z], ...]", loc.key_line("points"))
+    bodies_tab = doc.get("point_bodies", {})
+    bstart = loc.tables("point_bodies", False)
+    bs, be = loc.span(bstart, 0) if bstart else (0, 0)
+    if not isinstance(bodies_tab, dict):
+        raise err("point_bodies must be a table: point set = body name", "point_bodies",
+                  line=loc.key_line("point_bodies"))
+    for set_name, body in bodies_tab.items():
+        line = loc.key_line(set_name, bs, be)
+        if set_name not in ptab and not (set_name == UFF_POINT_SET and "uff" in doc):
+            raise err(f"point_bodies names the point set {set_name!r}, which [points] does not define",
+                      f"point_bodies.{set_name}", f"point sets: {', '.join(ptab) or 'none'}", line)
+        if not isinstance(body, str) or body not in layout_bodies:
+            raise err(f"unknown body {show_toml(body)}", f"point_bodies.{set_name}",
+                      f"bodies: {', '.join(layout_bodies)}", line)
+    total = 0
+    for set_name, value in ptab.items():
+        line = loc.key_line(set_name, ps, pe)
+        where = Where(name, line, f"points.{set_name}")
+        if set_name == UFF_POINT_SET and "uff" in doc:
+            raise where.error(f"the point set {UFF_POINT_SET!r} is the universal file's nodes",
+                              "give this point set another name")
+        if not isinstance(value, list) or not value:
+            raise where.error(f"expected an array of [x, y, z] coordinates, got {show_toml(value)}",
+                              f"{set_name} = [[x, y, z], ...] in the input file's units")
+        k = len(value)
+        total += k
+        if total > MAX_POINTS:
+            raise where.error(f"{total} measurement points is more than the limit of {MAX_POINTS} "
+                              f"(engsim.io.measured.MAX_POINTS)", "check the point sets")
+        coords, raw = toml_array(value, (k, 3), _EXP[units], where)
+        check_values(coords.ravel().tolist(), "length",
+                     lambda i: (where.at(f"points.{set_name}[{i // 3}][{i % 3}]"), show_toml(raw[i])))
+        points[set_name] = PointSet(set_name, coords, bodies_tab.get(set_name, layout_bodies[0]))
+
+    # ------------------------------------------------------------ modes
+    modes = []
+    uff_file = ""
+    if "uff" in doc:
+        line = loc.key_line("uff", 0, top_end)
+        where = Where(name, line, "uff")
+        if "modes" in doc:
+            raise where.error("give the modes either as [[modes]] or in a universal file (uff), not both",
+                              "drop [[modes]], or drop uff")
+        if not isinstance(doc["uff"], str) or not doc["uff"]:
+            raise where.error(f"uff must be a file name, got {show_toml(doc['uff'])}", "uff = \"test.unv\"")
+        uff_path = Path(doc["uff"])
+        if not uff_path.is_absolute():
+            uff_path = path.parent / uff_path
+        uff_file = str(uff_path)
+        umodes, upoints = read_uff(uff_path, units=units, body=bodies_tab.get(UFF_POINT_SET, layout_bodies[0]))
+        modes = list(umodes)
+        points[UFF_POINT_SET] = upoints
+    else:
+        entries = doc.get("modes")
+        mstarts = loc.tables("modes", True)
+        if not isinstance(entries, list) or not entries:
+            raise err("no [[modes]]: nothing was measured", "modes",
+                      "add [[modes]] tables, each with frequency_hz (and optionally sigma_hz, damping_ratio, shape)",
+                      loc.key_line("modes"))
+        for i, e in enumerate(entries):
+            s, t = loc.span(mstarts, i)
+            at = s + 1 if i < len(mstarts) else None
+            fld = f"modes[{i}]"
+
+            def kl(key, s=s, t=t, i=i):
+                return (loc.key_line(key, s, t) or at) if i < len(mstarts) else None
+
+            if not isinstance(e, dict):
+                raise err("expected a table", fld, line=at)
+            bad = sorted(set(e) - _MODE)
+            if bad:
+                raise err(f"unknown key {bad[0]!r}", f"{fld}.{bad[0]}",
+                          f"a mode has {', '.join(sorted(_MODE))}", kl(bad[0]))
+            if "frequency_hz" not in e:
+                raise err("a mode without a frequency", f"{fld}.frequency_hz",
+                          "give frequency_hz = the measured natural frequency in Hz", at)
+            freq = _positive(e["frequency_hz"], Where(name, kl("frequency_hz"), f"{fld}.frequency_hz"), "frequency",
+                             "Hz")
+            if "sigma_hz" in e:
+                sigma = _positive(e["sigma_hz"], Where(name, kl("sigma_hz"), f"{fld}.sigma_hz"),
+                                  "frequency uncertainty", "Hz")
+            else:
+                sigma = DEFAULT_SIGMA_FRACTION * freq
+            damping = None
+            if "damping_ratio" in e:
+                w = Where(name, kl("damping_ratio"), f"{fld}.damping_ratio")
+                damping = toml_float(e["damping_ratio"], 0, w)
+                if not (math.isfinite(damping) and 0 <= damping < 1):
+                    raise w.error(f"damping ratio must be >= 0 and < 1, got {show_toml(e['damping_ratio'])}",
+                                  "give the fraction of critical damping, e.g. 0.012 for 1.2 %")
+            shape_sigma = DEFAULT_SHAPE_SIGMA
+            if "shape_sigma" in e:
+                shape_sigma = _positive(e["shape_sigma"], Where(name, kl("shape_sigma"), f"{fld}.shape_sigma"),
+                                        "shape uncertainty", "(of the unit-norm shape)")
+            shape = None
+            if "shape" in e:
+                shape = _shape(e["shape"], points, Where(name, kl("shape"), f"{fld}.shape"))
+            elif "shape_sigma" in e:
+                raise err("shape_sigma without a shape", f"{fld}.shape_sigma", "drop it, or give shape", kl("shape_sigma"))
+            modes.append(MeasuredMode(freq, sigma, damping, shape, shape_sigma, at))
+    if len(modes) > system.n_dof:
+        raise err(f"{len(modes)} measured modes, but the model has only {system.n_dof}", "modes",
+                  f"a model of {system.n_bodies} bod{'y' if system.n_bodies == 1 else 'ies'} has 6 modes per body")
+
+    # ------------------------------------------------------------ calibration parameters
+    variables, priors, lines = _calibration(doc, loc, system, units, err)
+    return MeasuredData(modes=tuple(modes), points=points, variables=tuple(variables), priors=priors,
+                        pairing=pairing, units=units, path=name, uff=uff_file, lines=lines)
+
+
+def _positive(value, where: Where, what: str, unit: str) -> float:
+    x = toml_float(value, 0, where)
+    if not math.isfinite(x):
+        raise where.error(f"{show_toml(value)} is not a finite number", f"give the {what} in {unit}")
+    if x <= 0:
+        raise where.error(f"{what} must be positive, got {show_toml(value)}", f"give the {what} in {unit} (> 0)")
+    return x
+
+
+def _shape(value, points: dict, where: Where) -> MeasuredShape:
+    hint = "shape = { points = \"accelerometers\", values = [[ux, uy, uz], ...] } (3 translations per point)"
+    if not isinstance(value, dict):
+        raise where.error(f"expected an inline table, got {show_toml(value)}", hint)
+    bad = sorted(set(value) - {"points", "values"})
+    if bad:
+        raise where.at(f"{where.field}.{bad[0]}").error(f"unknown key {bad[0]!r}", hint)
+    for key in ("points", "values"):
+        if key not in value:
+            raise where.at(f"{where.field}.{key}").error(f"missing {key}", hint)
+    set_name = value["points"]
+    if not isinstance(set_name, str) or set_name not in points:
+        known = ", ".join(points) or "none (add a [points] table)"
+        raise where.at(f"{where.field}.points").error(f"unknown point set {show_toml(set_name)}",
+                                                      f"point sets of this file: {known}")
+    k = len(points[set_name].coordinates)
+    vals = value["values"]
+    vw = where.at(f"{where.field}.values")
+    if not isinstance(vals, list) or len(vals) != k or not all(isinstance(r, list) and len(r) == 3 for r in vals):
+        got = (f"{len(vals)} row{'s' if len(vals) != 1 else ''}" if isinstance(vals, list) else show_toml(vals))
+        if isinstance(vals, list) and len(vals) == k:
+            got = "rows that are not 3 numbers each"
+        raise vw.error(f"the point set {set_name!r} has {k} points, so the shape needs {k} rows of 3 translations; "
+                       f"got {got}", f"give {k} rows [ux, uy, uz], one per point of {set_name!r}")
+    arr, raw = toml_array(vals, (k, 3), 0, vw)
+    check_values(arr.ravel().tolist(), "value",
+                 lambda i: (vw.at(f"{vw.field}[{i // 3}][{i % 3}]"), show_toml(raw[i])))
+    if not np.any(arr):
+        raise vw.error("every value of the shape is zero", "give the measured translations at the points")
+    return MeasuredShape(set_name, arr, where.line)
+
+
+def _calibration(doc, loc: _Lines, system, units, err):
+    """The [[calibration.parameters]]: the design file's [[variables]] reader, plus prior_sigma."""
+    from engsim.analysis.kernel import Layout
+    from engsim.studies.optimize import read_variables, variables_parameter_set
+    cal = doc.get("calibration")
+    cstart = loc.tables("calibration", False)
+    if cal is None:
+        raise err("no [[calibration.parameters]]: nothing may change", "calibration.parameters",
+                  "add [[calibration.parameters]] tables with name, min and max (optionally prior_sigma)")
+    if not isinstance(cal, dict):
+        raise err("calibration must be a table", "calibration", "use [[calibration.parameters]] tables",
+                  loc.key_line("calibration"))
+    bad = sorted(set(cal) - {"parameters"})
+    if bad:
+        s, t = loc.span(cstart, 0) if cstart else (0, len(loc.lines))
+        raise err(f"unknown key {bad[0]!r}", f"calibration.{bad[0]}", "calibration has [[calibration.parameters]]",
+                  loc.key_line(bad[0], s, t))
+    entries = _to_float(cal.get("parameters"))
+    starts = loc.tables("calibration.parameters", True)
+    if not isinstance(entries, list) or not entries:
+        raise err("no [[calibration.parameters]]: nothing may change", "calibration.parameters",
+                  "add [[calibration.parameters]] tables with name, min and max",
+                  starts[0] + 1 if starts else None)
+    layout = Layout.of(system)
+    variables = read_variables(entries, starts, layout=layout, err=err, key_line=loc.key_line, span=loc.span,
+                               section="calibration.parameters", extra_keys=("prior_sigma",))
+    ps = variables_parameter_set(variables, system, units=units)
+    start = dict(zip(ps.names, ps.as_vector()))
+    priors, lines = {}, {}
+    for i, (e, v) in enumerate(zip(entries, variables)):
+        s, t = loc.span(starts, i)
+
+        def kl(key, s=s, t=t, i=i):
+            return loc.key_line(key, s, t) if i < len(starts) else None
+
+        fld = f"calibration.parameters[{i}]"
+        for n in v.entries:
+            lines[n] = kl("name")
+        if v.linked:
+            if "prior_sigma" in e:
+                raise err(f"{v.name} is linked ({'same_as' if v.same_as else 'mirror_of'}): it has no prior",
+                          f"{fld}.prior_sigma", f"put the prior on {v.leader}", kl("prior_sigma"))
+            continue
+        for n, lo, hi in zip(v.entries, v.lower, v.upper):
+            x = start[n]
+            if not lo <= x <= hi:
+                raise err(f"the start value of {n}, {x:.6g} (the input file's), is outside [{lo:g}, {hi:g}]",
+                          f"{fld}.min", "widen min/max to include the model's value", kl("min"))
+        if "prior_sigma" not in e:
+            continue
+        p = e["prior_sigma"]
+        line = kl("prior_sigma")
+        if isinstance(p, str):
+            m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*%\s*", p)
+            frac = float(m.group(1)) / 100 if m else float("nan")
+            if not (m and math.isfinite(frac) and frac > 0):
+                raise err(f"prior_sigma must be a positive percentage such as \"30%\" or a number, got {show_toml(p)}",
+                          f"{fld}.prior_sigma", "\"30%\": 30 % of the start value; 5000: absolute, the file's units",
+                          line)
+            for n in v.entries:
+                if start[n] == 0:
+                    raise err(f"prior_sigma {p!r} of {n}: a percentage of its start value 0 is 0",
+                              f"{fld}.prior_sigma", "give an absolute prior_sigma (the file's units)", line)
+                priors[n] = frac * abs(start[n])
+        elif isinstance(p, (int, float)) and not isinstance(p, bool) and math.isfinite(p) and p > 0:
+            for n in v.entries:
+                priors[n] = float(p)
+        else:
+            raise err(f"prior_sigma must be a positive percentage such as \"30%\" or a positive number, got "
+                      f"{show_toml(p)}", f"{fld}.prior_sigma",
+                      "\"30%\": 30 % of the start value; 5000: absolute, in the input file's units", line)
+    return variables, priors, lines
+
+
+def _uff_error(path, msg, hint="", fld="uff"):
+    return InputError(msg, path=str(path), field=fld, hint=hint)
+
+
+def read_uff(path, *, units: str = "SI", body: str = "engine") -> tuple:
+    """Modes (dataset 55) and node coordinates (dataset 15 or 2411) of a universal file.
+
+    Returns ``(modes, PointSet)``: the modes in the file's order with the default
+    sigma (:data:`DEFAULT_SIGMA_FRACTION`), their shapes at the nodes of the
+    coordinate dataset (set :data:`UFF_POINT_SET`; coordinates in the input
+    file's ``units``).  Real normal modes (analysis type 2) give real shapes and
+    the viscous damping ratio; complex modes (3, 7) give complex shapes, the
+    frequency ``|lambda| / 2 pi`` and the damping ratio ``-Re lambda / |lambda|``.
+
+    Raises InputError for a file pyuff cannot read, no dataset 55 or no
+    coordinates, a shape without translations or at a node without coordinates,
+    and OptionError when pyuff is not installed.
+    """
+    from engsim.errors import OptionError
+    try:
+        import pyuff
+    except ImportError:
+        raise OptionError("reading universal files needs the pyuff package: pip install engsim[uff]") from None
+    path = Path(path)
+    read_input_text(path, utf8=False, what="universal file")  # the file checks of every input (size, kind)
+    try:
+        sets = pyuff.UFF(str(path)).read_sets()
+    except Exception as exc:  # pyuff raises bare Exceptions of many kinds on a malformed file
+        raise _uff_error(path, f"cannot read the universal file ({' '.join(str(exc).split())[:120]})",
+                         "export dataset 55 (mode shapes) and dataset 15 or 2411 (node coordinates)") from None
+    if isinstance(sets, dict):
+        sets = [sets]
+    coords = [s for s in sets if s.get("type") in (15, 2411)]
+    shapes = [s for s in sets if s.get("type") == 55]
+    if not coords:
+        raise _uff_error(path, "no node coordinates (dataset 15 or 2411)", "export the geometry with the modes")
+    if not shapes:
+        raise _uff_error(path, "no mode shapes (dataset 55)", "export the modes as dataset 55")
+    nodes, xyz = [], []
+    for c in coords:
+        nodes += [int(n) for n in np.atleast_1d(c["node_nums"])]
+        xyz.append(np.column_stack([np.atleast_1d(c[a]) for a in ("x", "y", "z")]).astype(float))
+    xyz = np.concatenate(xyz) * 10.0 ** _EXP[units]
+    if len(set(nodes)) != len(nodes):
+        raise _uff_error(path, "a node has two coordinate records", "export each node once", "uff.nodes")
+    if len(nodes) > MAX_POINTS:
+        raise _uff_error(path, f"{len(nodes)} nodes is more than the limit of {MAX_POINTS} "
+                               f"(engsim.io.measured.MAX_POINTS)", "export the measured nodes only")
+    check_values(xyz.ravel().tolist(), "length",
+                 lambda i: (Where(path, None, f"uff.node {nodes[i // 3]}.{'xyz'[i % 3]}"), repr(xyz.ravel()[i])))
+    index = {n: i for i, n in enumerate(nodes)}
+    modes = []
+    for j, s in enumerate(shapes):
+        fld = f"uff.dataset55[{j}]"
+        kind = int(s.get("analysis_type", 0))
+        if kind == 2:
+            freq = float(s.get("freq", np.nan))
+            damping = float(s.get("modal_damp_vis", 0.0) or 0.0)
+        elif kind in (3, 7):
+            eig = complex(s.get("eig", np.nan))
+            freq = abs(eig) / (2 * np.pi)
+            damping = -eig.real / abs(eig) if abs(eig) > 0 else np.nan
+        else:
+            raise _uff_error(path, f"dataset 55 of analysis type {kind} is not a mode", "export normal (2) or "
+                             "complex (3, 7) modes", fld)
+        if not (math.isfinite(freq) and freq > 0):
+            raise _uff_error(path, f"mode frequency {freq!r} is not a positive number", "check the export", fld)
+        if not (math.isfinite(damping) and 0 <= damping < 1):
+            damping = None
+        if not all(f"r{a}" in s for a in (1, 2, 3)):
+            raise _uff_error(path, "the shape has no three translations (r1, r2, r3)",
+                             "export 3 (or 6) DOF per node", fld)
+        nn = [int(n) for n in np.atleast_1d(s["node_nums"])]
+        missing = [n for n in nn if n not in index]
+        if missing:
+            raise _uff_error(path, f"the shape has node {missing[0]}, which has no coordinates",
+                             "export the coordinates of every node of the shapes", fld)
+        r = np.column_stack([np.atleast_1d(s[f"r{a}"]) for a in (1, 2, 3)])
+        vals = np.zeros((len(nodes), 3), dtype=complex if np.iscomplexobj(r) else float)
+        if len(set(nn)) != len(nodes):
+            raise _uff_error(path, f"the shape has values at {len(set(nn))} of the {len(nodes)} nodes",
+                             "export the shapes at every node of the geometry", fld)
+        vals[[index[n] for n in nn]] = r
+        if not np.all(np.isfinite(vals)) or not np.any(vals):
+            raise _uff_error(path, "the shape is not finite or is zero", "check the export", fld)
+        if np.iscomplexobj(vals) and not np.any(vals.imag):
+            vals = vals.real
+        modes.append(MeasuredMode(freq, DEFAULT_SIGMA_FRACTION * freq, damping,
+                                  MeasuredShape(UFF_POINT_SET, vals), DEFAULT_SHAPE_SIGMA))
+    return tuple(modes), PointSet(UFF_POINT_SET, xyz, body)
