@@ -357,3 +357,19 @@ def test_solve_case_gives_the_operating_point_modes(capsys, loaded):
     out = json.loads(capsys.readouterr().out)
     op = opm.equilibrium(loaded, "wot-reverse")
     np.testing.assert_allclose(out["frequencies_hz"], op.frequencies_hz, rtol=1e-10)
+
+
+def test_vectorized_curve_evaluation_matches_the_curve(loaded):
+    """The solver's vectorized curve evaluation against MountCurve.force_at / slope_at (the model's own,
+    element by element), on random deflections and on every breakpoint: identical arithmetic, so 0 ulp."""
+    geo = opm._geometry(loaded, loaded.static_ratios())
+    rng = np.random.default_rng(3)
+    samples = [rng.uniform(-0.02, 0.02, (len(loaded.mounts), 3)), np.zeros((len(loaded.mounts), 3))]
+    k = len(loaded.mounts[0].curves[0].deflection)
+    samples += [np.array([[m.curves[a].deflection[i] for a in range(3)] for m in loaded.mounts]) for i in range(k)]
+    for d in samples:
+        f, s, seg = opm._curve_eval(geo, d)
+        for j, m in enumerate(loaded.mounts):
+            for a, c in enumerate(m.curves):
+                assert f[j, a] == c.force_at(d[j, a]) and s[j, a] == c.slope_at(d[j, a])
+                assert seg[j, a] == c.segment(d[j, a])

@@ -138,6 +138,10 @@ class _Geometry:
     linear_rates: np.ndarray  # (m, 3) static rate where an axis has no curve (else 0)
     has_curve: np.ndarray  # (m, 3) bool
     length: float          # m: RMS mount distance from its bodies' C.G.s (moment scale)
+    xs: np.ndarray         # (m, 3, k) the curves' breakpoints, padded with +inf (no curve: all +inf)
+    fs: np.ndarray         # (m, 3, k) their forces, padded with the last
+    npts: np.ndarray       # (m, 3) points per curve (0: none)
+    mid: np.ndarray        # (m, 3) the slope at zero (mean of the two adjacent, MountCurve.slope_at)
 
 
 def _geometry(system: EngineSystem, ratios) -> _Geometry:
@@ -153,12 +157,24 @@ def _geometry(system: EngineSystem, ratios) -> _Geometry:
     has = np.array([[c is not None for c in m.curves] for m in system.mounts], dtype=bool)
     lin = np.where(has, 0.0, rates / np.asarray(ratios, float)[:, None])
     length = float(np.sqrt(np.mean(np.sum(rho_c ** 2, axis=1)))) or 1.0
+    k = max([len(c.deflection) for m in system.mounts for c in m.curves if c is not None], default=2)
+    xs = np.full((len(base), 3, k), np.inf)
+    fs = np.zeros((len(base), 3, k))
+    npts = np.zeros((len(base), 3), dtype=int)
+    mid = np.zeros((len(base), 3))
+    for j, m in enumerate(system.mounts):
+        for a, c in enumerate(m.curves):
+            if c is not None:
+                n = len(c.deflection)
+                xs[j, a, :n], fs[j, a, :n], fs[j, a, n:], npts[j, a] = c.deflection, c.force, c.force[-1], n
+                mid[j, a] = c.slope_at_zero
     return _Geometry(
         n=system.n_bodies, base=base, carried=carried, rho_c=rho_c, rho_b=rho_b,
         a0=np.array([m.rotation for m in system.mounts]), cg=cg,
         mass=np.array([b.mass for b in system.all_bodies]),
         inertia=np.array([b.inertia for b in system.all_bodies]),
-        curves=tuple(tuple(m.curves) for m in system.mounts), linear_rates=lin, has_curve=has, length=length)
+        curves=tuple(tuple(m.curves) for m in system.mounts), linear_rates=lin, has_curve=has, length=length,
+        xs=xs, fs=fs, npts=npts, mid=mid)
 
 
 def _curve_eval(geo: _Geometry, d):
@@ -166,12 +182,21 @@ def _curve_eval(geo: _Geometry, d):
     f = geo.linear_rates * d
     s = geo.linear_rates.copy()
     seg = np.full(d.shape, -1, dtype=int)
-    for j, row in enumerate(geo.curves):
-        for a, c in enumerate(row):
-            if c is not None:
-                f[j, a] = float(c.force_at(d[j, a]))
-                s[j, a] = float(c.slope_at(d[j, a]))
-                seg[j, a] = int(c.segment(d[j, a]))
+    has = geo.has_curve
+    if has.any():
+        # MountCurve.segment / force_at / slope_at, vectorized over every curve (same rules, same arithmetic)
+        x = d[has]
+        xs, fs, n = geo.xs[has], geo.fs[has], geo.npts[has]
+        right = np.sum(xs <= x[:, None], axis=1) - 1
+        left = np.sum(xs < x[:, None], axis=1) - 1
+        sg = np.clip(np.where(x >= 0, right, left), 0, n - 2)
+        rows = np.arange(x.size)
+        x0, x1, f0, f1 = xs[rows, sg], xs[rows, sg + 1], fs[rows, sg], fs[rows, sg + 1]
+        slope = (f1 - f0) / (x1 - x0)
+        anchor_x, anchor_f = np.where(x >= 0, x0, x1), np.where(x >= 0, f0, f1)
+        f[has] = anchor_f + (x - anchor_x) * slope
+        s[has] = np.where(x == 0.0, geo.mid[has], slope)
+        seg[has] = sg
     return f, s, seg
 
 
