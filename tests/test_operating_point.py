@@ -89,7 +89,7 @@ def test_toml_round_trip_of_curves_limits_and_cases(loaded):
     for units in ("SI", "mm"):
         assert parse_toml(format_toml(loaded, units=units)) == loaded
     assert loaded.load_case_names == ("wot-first-gear", "wot-reverse")
-    assert loaded.mounts[0].limits[0] == (-0.012, 0.012)
+    assert loaded.mounts[0].limits[0] == (-0.015, 0.015)
 
 
 _BASE = """title = "t"
