@@ -32,7 +32,10 @@ deep.
 from __future__ import annotations
 
 import re
-import tomllib
+try:  # the compiled parser of the [speed] extra: the same TOML 1.0 grammar (tomllib is its copy), ~2x faster
+    import tomli as tomllib
+except ImportError:  # pragma: no cover - the standard library's
+    import tomllib
 from decimal import Decimal
 from pathlib import Path
 

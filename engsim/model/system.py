@@ -49,10 +49,18 @@ ENGINE = "engine"
 STANDARD_GRAVITY_ENGSIM = 9.8
 
 
+#: Integers that a float holds exactly.
+_EXACT_INT = 2 ** 53
+
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
 
 
 def _vec(value, n, name):
+    if type(value) in (tuple, list) and len(value) == n and all(
+            type(v) is float or (type(v) is int and -_EXACT_INT <= v <= _EXACT_INT) for v in value):
+        values = tuple(float(v) for v in value)  # the readers' numbers: numpy's conversion is 10x slower
+        if all(math.isfinite(v) for v in values):
+            return values
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
