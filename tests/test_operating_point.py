@@ -200,9 +200,9 @@ def _cradle_with_curves():
     mounts = []
     for m in s.mounts:
         k0 = np.asarray(m.rates) / RATIO
+        far = 0.003 + 3 * 0.005  # slope k to 3 mm, then 3 k to 8 mm
         curves = tuple(MountCurve(deflection=(-0.008, -0.003, 0.0, 0.003, 0.008),
-                                  force=(-k * 0.003 - 3 * k * 0.005, -k * 0.003, 0.0, k * 0.003, k * 0.003 + 3 * k * 0.005))
-                       for k in k0)
+                                  force=(-k * far, -k * 0.003, 0.0, k * 0.003, k * far)) for k in k0)
         mounts.append(dataclasses.replace(m, curves=curves))
     case = LoadCase("launch", torque=(0.0, 900.0, 0.0), acceleration_g=(-0.3, 0.0, 0.0), force=(50.0, 0.0, 0.0))
     return dataclasses.replace(s, mounts=tuple(mounts), load_cases=(case,)), case
