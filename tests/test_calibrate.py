@@ -673,3 +673,45 @@ def test_json_has_no_nan_and_pinned_types(v6_run):
         assert set(p) >= {"start", "value", "sigma"} and all(isinstance(p[k], float) for k in ("start", "value"))
     assert isinstance(d["converged"], bool) and all(len(pr) == 2 for pr in d["pairing"])
     assert all(math.isfinite(x) for x in d["frequencies_hz"] + d["residual_percent"] + d["singular_values"])
+
+
+def test_two_bodies_points_on_the_cradle(tmp_path):
+    """The engine on its cradle: shapes measured at points of the cradle ([point_bodies]) and of
+    the engine pin the engine's mass and a cradle mount's rates; the truth is recovered."""
+    import dataclasses
+    start = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+    cradle = [m for m in start.mounts if m.between[0] == "ground"][0]
+    k = [m.name for m in start.mounts].index(cradle.name)
+    mounts = list(start.mounts)
+    mounts[k] = dataclasses.replace(cradle, rates=tuple(np.asarray(cradle.rates) * [1.15, 0.9, 1.1]))
+    body = dataclasses.replace(start.body, mass=start.body.mass * 1.05, principal_angles_deg=None)
+    truth = dataclasses.replace(start, body=body, mounts=tuple(mounts))
+    sol = engsim.solve(truth)
+    rng = np.random.default_rng(3)
+    cg_c = truth.bodies[0].cg
+    pts_c = cg_c + rng.uniform(-0.4, 0.4, (4, 3))
+    pts_e = truth.body.cg + rng.uniform(-0.3, 0.3, (4, 3))
+    n = sol.frequencies_hz.size
+    v = sol.modes.vectors
+    lines = []
+    for i in range(n):
+        xe, xc = v[:6, i], v[6:12, i]
+        ue = xe[:3] + np.cross(xe[3:], pts_e - truth.body.cg)
+        uc = xc[:3] + np.cross(xc[3:], pts_c - cg_c)
+        lines += ["[[modes]]", f"frequency_hz = {_fmt(sol.frequencies_hz[i])}",
+                  f'shape = {{ points = "{"engine_acc" if i % 2 else "cradle_acc"}", '
+                  f'values = {_rows(ue if i % 2 else uc)} }}', ""]
+    lines += ["[points]", f"engine_acc = {_rows(pts_e)}",
+              f"cradle_acc = {_rows(pts_c)}", "", "[point_bodies]", f'cradle_acc = "{truth.bodies[0].name}"', ""]
+    r = np.asarray(cradle.rates)
+    lines += ["[[calibration.parameters]]", f'name = "{cradle.name}.rates"',
+              f"min = [{', '.join(_fmt(x) for x in 0.5 * r)}]", f"max = [{', '.join(_fmt(x) for x in 2 * r)}]", "",
+              "[[calibration.parameters]]", 'name = "engine.mass"', f"min = {_fmt(0.5 * start.body.mass)}",
+              f"max = {_fmt(2 * start.body.mass)}", ""]
+    assert engsim.io.input_units(engsim.example_path("v6-diesel-cradle")) == "SI"  # points and rates in SI
+    md = read_measured(write(tmp_path, "m.toml", "\n".join(lines)), start)
+    assert md.points["cradle_acc"].body == truth.bodies[0].name and md.points["engine_acc"].body == "engine"
+    res = cal.calibrate(start, md)
+    assert res.converged and not res.underdetermined
+    np.testing.assert_allclose(res.values, np.r_[mounts[k].rates, truth.body.mass],
+                               rtol=PARAMETER_RTOL)
