@@ -390,7 +390,7 @@ def test_includes_rendered_from_their_pinned_keys(report):
     # static: the case's C.G. translation in mm and rotation in mrad; the mount's limit share in %
     case = _table_rows(text, "include-1-cases")[0]
     assert case[0] == "wot-first-gear" and case[1] == "pass" and case[2] == "7"
-    assert [float(x) for x in case[3:]] == [1.2, -0.4, -7.1, 21.3, -10.5, 2.1]
+    assert [float(x) for x in case[4:]] == [1.2, -0.4, -7.1, 21.3, -10.5, 2.1]
     mount = _table_rows(text, "include-1-mounts-1")[0]
     assert mount[0] == "mount1" and float(mount[1]) == -6.1 and float(mount[10]) == 41.0 and mount[11] == "\u2013"
     modes = _table_rows(text, "include-1-modes-1")
@@ -499,3 +499,19 @@ def test_verify_design_and_optimize_sections(work, report, capsys):
     assert len(constraints) > 0 and {r[5] for r in constraints} <= {"pass", "FAIL"}
     # the start design misses the KE targets (engsim optimize says so: start infeasible)
     assert ("FAIL" in {r[5] for r in constraints}) == (not optimum["start"]["feasible"])
+
+
+def test_report_at_an_operating_point(work):
+    """--case NAME: the page is solve --case's operating point (its frequency table equals solve
+    --case --json to the printed precision) and shows the equilibrium (engsim static's numbers)."""
+    out, sj, st = work / "case.html", work / "case-solve.json", work / "case-static.json"
+    args = ["--example", "v6-diesel-loaded", "--case", "wot-first-gear"]
+    assert _run(["report", *args, "-o", out, "--no-picture"]) == 0
+    assert _run(["solve", *args, "--json", "-o", sj]) == 0
+    text = out.read_text(encoding="utf-8")
+    f = json.loads(sj.read_text())["frequencies_hz"]
+    assert [r[1] for r in _table_rows(text, "frequencies")] == [f"{x:.{FREQ_DECIMALS}f}" for x in f]
+    assert "Operating point: wot-first-gear" in text
+    rows = _table_rows(text, "operating-point-mounts-1")
+    assert [r[0] for r in rows] == ["mount1", "mount2", "mount3", "mount4"]
+    assert _run(["report", "--example", "v6-diesel-loaded", "--case", "no-such-case", "-o", out]) == 2

@@ -235,6 +235,8 @@ class ReportOptions:
     video_width, video_height, video_fps, video_cycles -- the embedded videos
     geometry : engsim.render.video.Geometry or None -- wireframe of the picture and videos
     design : engsim.studies.optimize.DesignSpec or None -- the design file's targets evaluated here
+    case : str or None -- a load case: the page describes that operating point (``solve --case``'s
+        tangent model; the FRF, idle shake, picture and videos on its tangent system)
     """
 
     ratio: float | None = None
@@ -257,6 +259,7 @@ class ReportOptions:
     video_cycles: float = 2.0
     geometry: object = None
     design: object = None
+    case: str | None = None
 
     def __post_init__(self):
         if self.ratio is not None and not (_finite(self.ratio) and self.ratio > 0):
@@ -334,7 +337,7 @@ def include_kind(data) -> str:
         return "calibrate"
     if len({"peaks", "time_on_stops_s", "limit_used_max"} & keys) >= 2:
         return "transient"
-    if {"linearized", "blind", "modes", "passed"} <= keys:
+    if {"linearized", "blind", "modes", "passed"} <= keys or {"case", "equilibrium", "linearized", "passed"} <= keys:
         return "verify"
     return "generic"
 
@@ -620,11 +623,15 @@ def _idle_section(system, sol, options, plots):
 def _verify_html(d: dict) -> str:
     """The MuJoCo cross-validation table from ``engsim verify --json``'s dict (also ``--include verify.json``)."""
     ok = bool(d.get("passed"))
+    how = ", ".join(t for t in (f"mounts={d['mounts']}" if "mounts" in d else "",
+                                f"{d.get('integrator', '')} dt={d['timestep']:g} s" if _finite(d.get("timestep"))
+                                else "", f"rtol={d['rtol']:g}" if _finite(d.get("rtol")) else "") if t)
     o = [f"<p><span class=\"verdict {'pass' if ok else 'fail'}\">{'PASSED' if ok else 'FAILED'}</span> "
-         f"<span class=muted>mounts={_e(d.get('mounts', '?'))}, {_e(d.get('integrator', '?'))} "
-         f"dt={_e(d.get('timestep', '?'))} s, rtol={_e(d.get('rtol', '?'))}</span></p>"]
+         f"<span class=muted>{_e(how)}</span></p>"]
     if d.get("failures"):
         o.append("<ul>" + "".join(f"<li class=fail>{_e(f)}</li>" for f in d["failures"]) + "</ul>")
+    if "equilibrium" in d:
+        return "\n".join(o) + _verify_case_html(d)
     lin = d.get("linearized") or {}
     checks = []
     if lin:
@@ -673,6 +680,31 @@ def _verify_html(d: dict) -> str:
         o.append(_table(["Hz", "DOF", "analytic", "MuJoCo", "amplitude error", "phase error (deg)", "result"], rows,
                         formats=[".3f", None, ".4e", ".4e", ".1e", ".3f", None], tid="verify-frf",
                         caption="Forced response: harmonic MuJoCo runs vs the analytic FRF"))
+    return "\n".join(o)
+
+
+def _verify_case_html(d: dict) -> str:
+    """``engsim verify --case``'s checks: MuJoCo settled vs the Newton equilibrium, MuJoCo linearized
+    there vs the static tangent, free vibration about the loaded state."""
+    eq, lin = d.get("equilibrium") or {}, d.get("linearized") or {}
+    o = [_p(f"load case {d.get('case', '?')}: MuJoCo with the static curves, settled under the load")]
+    checks = [["settled MuJoCo vs Newton equilibrium (largest mount force error / largest force)",
+               _fmt(eq.get("rel_error"), ".2e"), _fmt(eq.get("tolerance"), ".0e"), _verdict(eq.get("passed"))],
+              ["MuJoCo linearized vs analytic static tangent (M, K)",
+               f"M {_fmt(lin.get('mass_rel_error'), '.2e')}, K {_fmt(lin.get('stiffness_rel_error'), '.2e')}",
+               _fmt(lin.get("tolerance"), ".0e"), _verdict(lin.get("passed"))],
+              ["static-tangent frequencies (linearized)", _fmt(lin.get("freq_rel_error"), ".2e"),
+               _fmt(lin.get("freq_tolerance"), ".0e"), ""]]
+    o.append(_table(["check", "error", "tolerance", "result"], checks, tid="verify-checks",
+                    caption="MuJoCo cross-validation at the operating point"))
+    rows = [[m.get("mode"), m.get("analytic_hz"), m.get("mujoco_hz"), m.get("rel_error"), m.get("fit_bound"),
+             _verdict(m.get("passed"))] for m in d.get("modes") or []]
+    if rows:
+        o.append(_table(["mode", "static tangent (Hz)", "MuJoCo free vibration (Hz)", "rel. error", "fit bound",
+                         "result"], rows, formats=[".0f", ".6f", ".6f", ".2e", ".1e", None], tid="verify-modes",
+                        caption="Free vibration about the loaded state (small amplitude)"))
+    if d.get("notes"):
+        o.append("".join(_p(n) for n in d["notes"]))
     return "\n".join(o)
 
 
@@ -851,10 +883,14 @@ def _include_static(d, tid, plots):
     rows = []
     for c in cases:
         x = _vec(c.get("cg_displacement"), 6)
-        rows.append([c.get("name", ""), _verdict(c.get("converged")), c.get("iterations")]
+        load = _get(c, "load") or {}
+        torque = _vec(_get(load, "torque"), 3) if isinstance(load, dict) and "torque" in load else [None] * 3
+        rows.append([c.get("name", ""), _verdict(c.get("converged")), c.get("iterations"),
+                     _Raw("<span class=mono>" + _e(", ".join(_fmt(t, ".6g") for t in torque)) + "</span>")
+                     if any(t is not None for t in torque) else None]
                     + [None if v is None else 1000 * v for v in x])
-    o.append(_table(["load case", "converged", "iterations", "X (mm)", "Y (mm)", "Z (mm)", "\u03b8x (mrad)",
-                     "\u03b8y (mrad)", "\u03b8z (mrad)"], rows, formats=[None, None, ".0f"] + [".3f"] * 6,
+    o.append(_table(["load case", "converged", "iterations", "torque (N m)", "X (mm)", "Y (mm)", "Z (mm)", "\u03b8x (mrad)",
+                     "\u03b8y (mrad)", "\u03b8z (mrad)"], rows, formats=[None, None, ".0f", None] + [".3f"] * 6,
                     tid=f"{tid}-cases", caption="Static equilibrium of each load case: engine C.G. translation and "
                                                 "rotation vector (global axes)"))
     for k, c in enumerate(cases):
@@ -883,7 +919,10 @@ def _include_static(d, tid, plots):
         ke = c.get("kinetic_energy_percent") or []
         if f:
             if ke and all(isinstance(r, list) for r in ke) and len(ke) == len(f):
-                names = _std_dof(len(ke[0]))
+                dn = d.get("dof_names")
+                names = list(dn) if isinstance(dn, list) and len(dn) == len(ke[0]) else _std_dof(len(ke[0]))
+                if len(names) == 6:
+                    names = [n.split(".")[-1] for n in names]
                 rows = []
                 for i, fi in enumerate(f):
                     r = [x if _finite(x) else -1 for x in ke[i]]
@@ -920,7 +959,13 @@ def _plot_case_frequencies(cases, path):
 
 
 def _include_calibrate(d, tid, plots):
-    o = [_p(f"converged: {'yes' if d.get('converged') else 'NO'}")]
+    flags = [f"converged: {'yes' if d.get('converged') else 'NO'}"]
+    if "underdetermined" in d:
+        flags.append("UNDERDETERMINED (more parameters than the data and priors fix; the result is not unique)"
+                     if d.get("underdetermined") else "determined by the data")
+    if d.get("pairing_rule"):
+        flags.append(f"pairing: {d['pairing_rule']}")
+    o = [_p("; ".join(flags), "fail" if d.get("underdetermined") or not d.get("converged") else "note")]
     meas, model, res = _vec(d.get("measured_hz")), _vec(d.get("frequencies_hz")), _vec(d.get("residual_percent"))
     pairing = d.get("pairing") or []
     n = max(len(meas), len(model))
@@ -990,6 +1035,7 @@ def _include_transient(d, tid, plots):
                         tid=f"{tid}-peaks", sortable=True, caption="Peak values and when they occur"))
     for key, caption, scale, unit in (("time_on_stops_s", "Time beyond each curve's outermost breakpoints (on the "
                                        "stops)", 1.0, "s"),
+                                      ("time_beyond_limits_s", "Time beyond each deflection limit", 1.0, "s"),
                                       ("limit_used_max", "Largest share of each deflection limit used", 100.0, "%")):
         table = d.get(key) or {}
         if table:
@@ -997,6 +1043,11 @@ def _include_transient(d, tid, plots):
             o.append(_table(["mount", f"P ({unit})", f"Q ({unit})", f"R ({unit})"], rows,
                             formats=[None] + [".4f" if unit == "s" else ".1f"] * 3, tid=f"{tid}-{key}",
                             caption=caption))
+    if d.get("event") is not None:
+        o.insert(0, _p(f"event {d.get('event')}" + (f" from load case {d['start_case']}" if d.get("start_case") else "")
+                       + (f"; {_fmt(d.get('duration_s'), '.3g')} s at {_fmt(d.get('timestep_s'), '.3g')} s steps"
+                          if "duration_s" in d else "")
+                       + (f" ({d.get('integrator')})" if d.get("integrator") else "")))
     worst = [(name, max(x for x in _vec(vals, 3) if x is not None)) for name, vals in
              (d.get("limit_used_max") or {}).items() if any(x is not None for x in _vec(vals, 3))]
     if worst:
@@ -1025,10 +1076,11 @@ def _include_html(inc: Include, k: int, plots) -> str:
         o.append(_generic_table(d, tid))
     pinned = {"optimize": {"feasible", "objective", "start", "variables", "constraints", "frequencies_hz",
                            "kinetic_energy_percent", "evaluations", "seconds", "verified", "robustness"},
-              "static": {"cases"},
+              "static": {"cases", "dof_names"},
               "calibrate": {"frequencies_hz", "measured_hz", "residual_percent", "parameters", "singular_values",
-                            "unidentified", "pairing", "converged"},
-              "transient": {"peaks", "time_on_stops_s", "limit_used_max"}}.get(inc.kind)
+                            "unidentified", "pairing", "converged", "underdetermined", "pairing_rule"},
+              "transient": {"peaks", "time_on_stops_s", "limit_used_max", "time_beyond_limits_s", "event",
+                            "start_case", "duration_s", "timestep_s", "integrator"}}.get(inc.kind)
     if pinned is not None and isinstance(d, dict):
         rest = {key: v for key, v in d.items() if key not in pinned}
         if rest:
@@ -1081,7 +1133,13 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
         if progress is not None:
             progress(state["done"], stages, stage)
 
-    sol = solve(system) if options.ratio is None else solve(system, ratio=options.ratio)
+    op, given = None, system
+    if options.case:  # the operating point: solve --case's model, and its tangent system for the rest
+        from engsim.analysis.operating_point import solve_at, tangent_system
+        sol, op = solve_at(system, options.case, ratio=options.ratio)
+        system = tangent_system(op)
+    else:
+        sol = solve(system) if options.ratio is None else solve(system, ratio=options.ratio)
     cm = frf.damped_modes(system, options.damping)
     step("solve")
     plots = _Plots()
@@ -1104,7 +1162,7 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
         verify_body = None
         if options.verify is not None:
             from engsim.sim.verify import verify
-            res = verify(system, options.verify)
+            res = verify(given, options.verify)  # with options.verify.case: MuJoCo at the operating point
             verified = bool(res.passed)
             verify_body = _verify_html(res.to_dict())
             glance.append(("MuJoCo verification", "PASSED" if verified else "FAILED"))
@@ -1113,7 +1171,16 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
         intro = "".join(_p(n) for n in remarks)
         intro += ("<div class=glance>" + "".join(f"<div>{_e(k)}<b>{_e(v)}</b></div>" for k, v in glance)
                   + "</div>")
-        add("input", "Input", intro + _input_section(system, sol))
+        add("input", "Input", intro + _input_section(given, sol))
+        if op is not None:
+            from engsim.report.static import to_dict as static_dict
+            add("operating-point", f"Operating point: {op.case.name}",
+                _p("Every table and plot below is at this operating point: mass and stiffness matrices, modes and "
+                   "axes of the dynamic tangent (curve slopes times the static ratio, plus the preload's geometric "
+                   "stiffness, as engsim solve --case); the damped modes, forced response, idle shake, picture "
+                   "and videos of the tangent system (the deflected geometry with the tangent rates, without the "
+                   "geometric stiffness, as engsim frf --case).")
+                + _include_static(static_dict([op]), "operating-point", plots))
         add("matrices", "Mass and stiffness matrices",
             _matrix_table(sol.mass_matrix, _dof_names(system), "kg, kg m, kg m^2 (rows and columns in DOF order)",
                           "mass-matrix", ".4f")
