@@ -347,3 +347,40 @@ def test_mujoco_gravity_follows_up():
     s = read_input(example_path("v6-diesel-sae"))
     m = build_spec(s, gravity=True).compile()
     np.testing.assert_allclose(m.opt.gravity, [0.0, 0.0, 9.8], atol=1e-15)  # up = -Z: gravity along +Z
+
+
+def test_mujoco_preloaded_start_is_at_rest_under_gravity_along_minus_up():
+    """The tendon mounts are pre-stretched by the analytic static forces (gravity along -up); MuJoCo's
+    gravity (along -up too) must then leave the engine at rest: a mismatch of direction would start a
+    motion of the static deflection's size (~6 mm) within a few steps."""
+    mujoco = pytest.importorskip("mujoco")
+    from engsim.sim.spec import build_spec
+    s = read_input(example_path("v6-diesel-sae"))
+    m = build_spec(s, gravity=True).compile()
+    d = mujoco.MjData(m)
+    for _ in range(500):
+        mujoco.mj_step(m, d)
+    # 1 ms steps, 0.5 s: a 6 mm static deflection released would move the C.G. by millimetres
+    assert np.abs(d.qpos[:3] - s.body.cg_array).max() < 1e-9
+    assert np.abs(d.qvel).max() < 1e-9
+
+
+def test_legacy_output_refuses_a_turned_frame(tmp_path):
+    out = tmp_path / "x.legacy"
+    r = subprocess.run([sys.executable, "-m", "engsim", "convert", "--example", "v6-diesel-sae", "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "up = [0.0, 0.0, -1.0]" in r.stderr and not out.exists()
+
+
+def test_frf_csv_in_mm_is_the_si_csv_scaled():
+    from engsim.analysis import frf
+    from engsim.report.frf import to_csv
+    s = read_input(example_path("v6-diesel"))
+    resp = frf.frequency_response(s, frf.parse_excitation("torque:y", s), np.linspace(2, 20, 7))
+    si = [ln.split(",") for ln in to_csv(resp).splitlines()]
+    mm = [ln.split(",") for ln in to_csv(resp, units="mm").splitlines()]
+    assert mm[0][1] == "cg_x_mag_mm" and mm[0][7] == "cg_rx_mag" and si[0][1] == "cg_x_mag"
+    a, b = np.array(si[1:], float), np.array(mm[1:], float)
+    scale = np.ones(a.shape[1])
+    scale[[1, 3, 5]] = 1e3  # the three translation magnitudes; phases, rotations and forces unchanged
+    np.testing.assert_allclose(b, a * scale, rtol=1e-15, atol=0)
