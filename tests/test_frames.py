@@ -384,3 +384,24 @@ def test_frf_csv_in_mm_is_the_si_csv_scaled():
     scale = np.ones(a.shape[1])
     scale[[1, 3, 5]] = 1e3  # the three translation magnitudes; phases, rotations and forces unchanged
     np.testing.assert_allclose(b, a * scale, rtol=1e-15, atol=0)
+
+
+@pytest.mark.slow
+def test_picture_of_the_sae_file_is_the_picture_of_the_engsim_file(tmp_path):
+    """The same physical scene from the same physical viewpoint: ENGSIM's view (10, 10, 3) is SAE's
+    (-10, 10, -3); with the camera's up following ``up`` the two stills agree.  Measured on this
+    machine: 6 % of the pixels differ by more than 30/255 (floor grid and backdrop shading), against
+    19 % for the ENGSIM file seen from another side (10, -10, 3) and 86 % for the still upside down;
+    12 % separates them."""
+    pytest.importorskip("mujoco")
+    imageio = pytest.importorskip("imageio.v2")
+    from engsim.io import read_geoeng
+    from engsim.render.video import RenderOptions, picture_mode
+    shots = []
+    for name, view in (("v6-diesel", (10.0, 10.0, 3.0)), ("v6-diesel-sae", (-10.0, 10.0, -3.0))):
+        path = tmp_path / f"{name}.png"
+        picture_mode(read_input(example_path(name)), 3, path, geometry=read_geoeng(example_path(name, "geometry")),
+                     options=RenderOptions(view=view, width=320, height=240))
+        shots.append(imageio.imread(path).astype(float))
+    differing = (np.abs(shots[0] - shots[1]).max(axis=2) > 30).mean()
+    assert differing < 0.12, differing
