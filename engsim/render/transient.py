@@ -1,5 +1,6 @@
 """MP4 of a transient event (``engsim transient --video``): the bodies' simulated motion in slow motion,
-with the engine C.G.'s path drawn as a trail.
+with the engine C.G.'s path drawn as a trail
+(magnified on its own, the factor in the banner).
 
 Import only after :func:`engsim.render.gl.select_gl` (MuJoCo picks its OpenGL backend at import).
 The scene is :class:`engsim.render.video.Stage`'s (wireframes, mounts stretching with the motion, the
@@ -19,11 +20,13 @@ from engsim.errors import OptionError
 from engsim.io._atomic import atomic_path
 from engsim.render import video
 
-__all__ = ["animate_transient", "MAX_TRAIL_SEGMENTS"]
+__all__ = ["animate_transient", "MAX_TRAIL_SEGMENTS", "PATH_EXTENT"]
 
 #: Most capsules of the drawn path (the scene's geometry buffer is shared with the wireframes).
 MAX_TRAIL_SEGMENTS = 400
-_TRAIL_RGBA = (0.85, 0.15, 0.1, 1.0)
+_TRAIL_RGBA = (0.1, 0.7, 0.2, 1.0)
+#: The drawn path of the C.G. spans about this fraction of the engine's size (it is magnified to it).
+PATH_EXTENT = 0.3
 _BAR_RGB = (200, 60, 40)
 
 
@@ -53,11 +56,18 @@ def animate_transient(result, path, *, geometry=None, options: video.RenderOptio
     t_phys = np.minimum(t_phys, duration)
     poses = np.column_stack([np.interp(t_phys, result.time, rel[:, j]) for j in range(rel.shape[1])]) * exaggeration
     cg = stage.cg
-    trail = cg + poses[:, :3]
+    # the C.G.'s path, magnified on its own (a 1 cm path would be a few pixels) so that it spans about
+    # PATH_EXTENT of the engine's size, from the C.G.'s start position; never less than the motion's scale
+    moved = poses[:, :3] - poses[:1, :3]
+    extent = float(np.abs(moved).max())
+    magnify = max(exaggeration, PATH_EXTENT * size / extent) if extent > 0 else exaggeration
+    magnify = float(f"{magnify:.2g}")
+    trail = cg + poses[:1, :3] + moved * (magnify / exaggeration)
     stride = max(1, int(np.ceil(nframes / MAX_TRAIL_SEGMENTS)))
     scale = "true scale" if exaggeration == 1 else f"motion x{exaggeration:g}"
     lines = [f"{result.event.name} - {duration:g} s event, {slow_motion:g}x slow motion, {scale}",
-             "red: path of the engine C.G." + (" (relative to the moving ground)" if result.ground is not None else "")]
+             f"green: path of the engine C.G., magnified x{magnify:g}"
+             + (" (relative to the moving ground)" if result.ground is not None else "")]
     stage.set_banner(lines)
     try:
         with atomic_path(path, suffix=".mp4") as tmp:
@@ -66,7 +76,7 @@ def animate_transient(result, path, *, geometry=None, options: video.RenderOptio
                 for k in range(nframes):
                     keep = np.append(np.arange(0, k + 1, stride), k)
                     pts = trail[keep]
-                    segs = [(pts[i], pts[i + 1], _TRAIL_RGBA, 0.004) for i in range(len(pts) - 1)
+                    segs = [(pts[i], pts[i + 1], _TRAIL_RGBA, 0.006) for i in range(len(pts) - 1)
                             if np.linalg.norm(pts[i + 1] - pts[i]) > 0]
                     img = stage.frame(poses[k], lines=segs)
                     _time_bar(img, t_phys[k] / duration if duration > 0 else 1.0)
