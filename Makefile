@@ -7,11 +7,13 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_DIR ?= demo-output
 DEB_PACKAGES := libosmesa6 libegl1 libegl-mesa0 libopengl0 libgbm1 libgl1-mesa-dri libglx-mesa0
+# the headless browser of tests/test_html_report.py (driven by playwright, pointed at /usr/bin/chromium)
+BROWSER_PACKAGES := chromium
 
 .PHONY: demo test test-fast system-deps venv clean bench mjcf-models
 
 system-deps:
-	@missing=""; for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	@missing=""; for p in $(DEB_PACKAGES) $(BROWSER_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages:$$missing"; \
 	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
@@ -37,10 +39,13 @@ demo: system-deps venv
 	$(VENV)/bin/engsim frf --example v6-diesel --excite torque:y --fmin 1 --fmax 50 --idle-rpm 750 --cylinders 6 \
 	    --plots $(DEMO_DIR)/plots --csv $(DEMO_DIR)/v6-diesel-frf.csv | tee $(DEMO_DIR)/v6-diesel-frf.txt
 	$(VENV)/bin/engsim animate --example v6-diesel --mode all -o $(DEMO_DIR)/modes
+	$(VENV)/bin/engsim report --example v6-diesel -o $(DEMO_DIR)/report.html --idle-rpm 750 --cylinders 6 \
+	    --verify --videos --webm --design engsim/examples/v6-diesel/design.toml
 	$(VENV)/bin/engsim solve --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-report.txt
 	$(VENV)/bin/engsim verify --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-verify.txt
 	$(VENV)/bin/engsim picture --example v6-diesel-cradle --mode 7 -o $(DEMO_DIR)/v6-diesel-cradle-mode7.png
 	@echo "six mode MP4s (and all-modes.mp4) written to $(DEMO_DIR)/modes/"
+	@echo "the design report (one self-contained HTML page): $(DEMO_DIR)/report.html"
 	@echo "demo output written to $(DEMO_DIR)/"
 
 test: system-deps venv

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 import warnings
@@ -29,6 +30,12 @@ class _UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit code 2
         raise _UsageError(f"{self.prog}: {message}")
+
+
+def _add_case(p):
+    p.add_argument("--case", metavar="NAME", default=None,
+                   help="work at the operating point of this load case ([[load_cases]]; engsim static): the "
+                        "tangent model there")
 
 
 def _add_input(p):
@@ -67,11 +74,16 @@ def _cmd_solve(args) -> int:
     from engsim.analysis.solution import solve
     from engsim.errors import OptionError
     from engsim.io.limits import RATIO_MAX, RATIO_MIN
-    if not RATIO_MIN <= args.ratio <= RATIO_MAX:
+    if args.ratio is not None and not RATIO_MIN <= args.ratio <= RATIO_MAX:
         raise _UsageError(f"--ratio must be positive, between {RATIO_MIN:g} and {RATIO_MAX:g} (the dynamic/static "
                           f"stiffness ratio, 1 to 3 for real mounts; engsim.io.limits.RATIO_MIN/MAX), got {args.ratio}")
     from engsim.analysis.frf import parse_axis
-    sol = solve(_load(args), ratio=args.ratio, crank_axis=parse_axis(args.crank_axis, "--crank-axis"))
+    crank = None if args.crank_axis is None else parse_axis(args.crank_axis, "--crank-axis")
+    if args.case:  # the operating point's tangent model (issue 11)
+        from engsim.analysis.operating_point import solve_at
+        sol, _ = solve_at(_load(args), args.case, ratio=args.ratio, crank_axis=crank)
+    else:
+        sol = solve(_load(args), ratio=args.ratio, crank_axis=crank)
 
     def nonfinite(value, key=""):
         """The key of the first NaN/Infinity in a report dict (None when all is finite)."""
@@ -102,19 +114,95 @@ def _cmd_solve(args) -> int:
                   sol.etra.direction, sol.etra.point, sol.shapes(args.normalization)]
         if not all(np.all(np.isfinite(a)) for a in arrays):
             refuse(to_dict(sol))
-        _emit(format_text(sol, normalization=args.normalization, ke_mass=args.ke_mass), args.output)
+        _emit(format_text(sol, normalization=args.normalization, ke_mass=args.ke_mass, units=args.units), args.output)
+    return 0
+
+
+def _at_case(args, system):
+    """``--case NAME`` of frf, optimize: the tangent system at that load case's operating point (issue 11)."""
+    if not getattr(args, "case", None):
+        return system
+    from engsim.analysis.operating_point import case_system
+    return case_system(system, args.case, ratio=getattr(args, "ratio", None))
+
+
+def _cmd_static(args) -> int:
+    from engsim.analysis.operating_point import equilibrium
+    from engsim.report import static as report
+    from engsim.io.limits import RATIO_MAX, RATIO_MIN
+    if args.ratio is not None and not RATIO_MIN <= args.ratio <= RATIO_MAX:
+        raise _UsageError(f"--ratio must be between {RATIO_MIN:g} and {RATIO_MAX:g} (the dynamic/static stiffness "
+                          f"ratio), got {args.ratio}")
+    system = _load(args)
+    if args.case:
+        cases = [system.load_case(args.case)]
+    else:
+        cases = list(system.load_cases)
+        if not cases:
+            raise _UsageError(f"{_input_path(args)}: no [[load_cases]] in the input; add one (README: "
+                              "'Operating points') or give --case")
+    progress = _Progress("static") if len(cases) > 1 else None
+    ops = []
+    try:
+        for i, c in enumerate(cases):
+            if progress:
+                progress(i, len(cases), c.name)
+            ops.append(equilibrium(system, c, ratio=args.ratio))
+        if progress:
+            progress(len(cases), len(cases), "done")
+    finally:
+        if progress:
+            progress.close()
+    if args.json:
+        try:
+            text = json.dumps(report.to_dict(ops), indent=1, allow_nan=False) + "\n"
+        except ValueError:  # exit 0 never prints NaN or Infinity
+            from engsim.errors import OptionError
+            raise OptionError("static: a result is not a finite number: the model is beyond what double precision "
+                              "resolves (ranges: engsim.io.limits); check the input's magnitudes") from None
+    else:
+        text = report.format_text(ops)
+    _emit(text, args.output)
+    if args.output:
+        _wrote([args.output])
+    bad = [op.case.name for op in ops if not op.converged]
+    if bad:
+        print(f"error: static: load case(s) {', '.join(bad)} did not converge (see iterations, load_reached)",
+              file=sys.stderr)
+        return 1
     return 0
 
 
 def _cmd_convert(args) -> int:
     from engsim.io import input_format, write_input
+    from engsim.io.spreadsheet import TABLE_SUFFIXES, system_from_table
     from engsim.io.toml_input import write_toml
-    system = _load(args)
+    table = args.input and not args.example and Path(args.input).suffix.lower() in TABLE_SUFFIXES
+    if table:  # a mount table (CSV, XLSX) + the engine file -> engsim TOML
+        if not args.engine:
+            raise _UsageError(f"convert {args.input}: a mount table needs --engine ENGINE.toml (the [engine] "
+                              "table and top-level keys, without [[mounts]])")
+        system, units = system_from_table(args.input, args.engine, units=args.units, sheet=args.sheet)
+    else:
+        if args.engine or args.sheet:
+            raise _UsageError("--engine and --sheet go with a mount table (.csv or .xlsx) input")
+        system, units = _load(args), args.units or "SI"
     fmt = args.to or input_format(args.output)
+    if fmt != "toml":  # the legacy format is ENGSIM's frame and one ratio asked at run time: refuse a silent loss
+        lost = [what for what, bad in (
+            (f"up = {list(system.up)}", system.up != (0.0, 0.0, 1.0)),
+            (f"crank_axis = {list(system.crank_axis)}", system.crank_axis != (0.0, 1.0, 0.0)),
+            ("static_ratio", system.static_ratio not in (None, 1.4)
+             or any(m.static_ratio not in (None, 1.4) for m in system.mounts))) if bad]
+        if lost:
+            raise _UsageError(f"convert -o {args.output}: the legacy format holds ENGSIM's frame (Z up, crank along "
+                              f"Y) and no static ratios; this system has {', '.join(lost)}: write it as TOML instead")
     if fmt == "toml":
-        write_toml(system, args.output, units=args.units)
+        write_toml(system, args.output, units=units)
     else:
         write_input(system, args.output, "legacy")
+    if table:
+        _wrote([args.output])
     return 0
 
 
@@ -133,7 +221,8 @@ def _cmd_mjcf(args) -> int:
     from engsim.sim.spec import build_spec, to_xml
     system = _load(args)
     spec = build_spec(system, mounts=args.mounts, gravity=args.gravity, geometry=_geometry(args),
-                      timestep=args.timestep, integrator=args.integrator)
+                      timestep=args.timestep, integrator=args.integrator,
+                      curves=system.has_curves and args.mounts == "tendon")  # the curves as tendon stacks
     spec.compile()  # fail before writing anything
     write_text_atomic(args.output, to_xml(spec))
     _wrote([args.output])
@@ -207,8 +296,13 @@ def _cmd_verify(args) -> int:
     if args.frf:
         from engsim.analysis.frf import parse_excitation
         _option("--excite", lambda: parse_excitation(args.excite, system))  # before any run
+    from engsim.analysis.solution import DEFAULT_STATIC_RATIO
+    ratio = args.ratio if args.ratio is not None else (
+        system.static_ratio if args.case and system.static_ratio is not None else DEFAULT_STATIC_RATIO)
+    if args.case:
+        system.load_case(args.case)  # an unknown case is bad input (exit 2) before any run
     options = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
-                            ratio=args.ratio, frf=args.frf, frf_excitation=args.excite)
+                            ratio=ratio, frf=args.frf, frf_excitation=args.excite, case=args.case)
     progress = _Progress("verify")
     try:
         result = verify(system, options, progress=progress)
@@ -300,6 +394,49 @@ def _cmd_animate(args) -> int:
     return 0
 
 
+def _cmd_transient(args) -> int:
+    from engsim.io.event import read_event
+    system = _load(args)
+    event = read_event(args.event, case_names=system.load_case_names)
+    out = Path(args.output)
+    if (out.exists() and not out.is_dir()) or out.suffix.lower() in _MEDIA_SUFFIXES + (".csv", ".json"):
+        raise _UsageError(f"-o {args.output}: transient writes a CSV, a JSON summary, plots (and --video an MP4), so it "
+                          f"needs a folder (e.g. -o {out.with_suffix('')}/)")
+    for name, value in (("--slow-motion", args.slow_motion), ("--exaggeration", args.exaggeration)):
+        if not (np.isfinite(value) and value > 0):
+            raise _UsageError(f"{name} must be positive, got {value}")
+    render_options = None
+    if args.video:  # the GL backend is chosen before mujoco is imported
+        from engsim.render.gl import select_gl
+        select_gl(args.gl)
+        from engsim.render.video import RenderOptions
+        width, height = args.width, args.height
+        if args.resolution:
+            try:
+                width, height = (int(v) for v in args.resolution.lower().split("x"))
+            except ValueError:
+                raise _UsageError(f"--resolution: expected WIDTHxHEIGHT such as 1280x720, got {args.resolution!r}") from None
+        render_options = RenderOptions(width=width, height=height, fps=args.fps, view=tuple(args.view))
+    from engsim.report import transient as report
+    from engsim.sim.transient import TransientOptions, prepare_event, _run
+    options = TransientOptions(timestep=args.timestep, integrator=args.integrator, ratio=args.ratio)
+    prep = prepare_event(system, event, options)  # every option and cost check before the run
+    progress = _Progress("transient")
+    try:
+        result = _run(prep, progress)
+        written = report.write_outputs(result, out)
+        if args.video:
+            from engsim.render.transient import animate_transient
+            written.append(animate_transient(result, out / f"{event.name}.mp4", geometry=_geometry(args),
+                                             options=render_options, slow_motion=args.slow_motion,
+                                             exaggeration=args.exaggeration, progress=progress))
+    finally:
+        progress.close()
+    sys.stdout.write(report.to_json(result) if args.json else report.format_text(result))
+    _wrote(written)
+    return 0
+
+
 def _cmd_picture(args) -> int:
     if (args.mode is None) == (not args.axes):
         raise _UsageError("give either --axes or --mode N")
@@ -316,6 +453,27 @@ def _cmd_picture(args) -> int:
         path = render.picture_mode(system, args.mode, args.output, geometry=geometry, options=options)
     _wrote([path])
     return 0
+
+
+def _cmd_interactive(args) -> int:
+    """ENGSIM's dialogue (engsim.interactive): exit 0 after QU or the end of input, 130 after Ctrl-C."""
+    from engsim import interactive
+    path = None
+    if args.input or args.example:
+        path = _input_path(args)
+        with warnings.catch_warnings():  # read once to fail at once (exit 2); the dialogue shows the warnings
+            warnings.simplefilter("ignore")
+            _load(args)
+    if args.transcript and Path(args.transcript).is_dir():
+        raise _UsageError(f"--transcript {args.transcript} is a folder; give a file name")
+    geometry = args.geometry
+    if geometry is None and args.example:
+        from engsim.examples import example_path
+        geometry = example_path(args.example, "geometry")
+    if geometry is not None:
+        from engsim.io import read_geoeng
+        read_geoeng(geometry)  # a bad wireframe is bad input: exit 2 before the dialogue starts
+    return interactive.run(path, transcript=args.transcript, geometry=geometry)
 
 
 def _add_render_options(p, *, video):
@@ -353,7 +511,7 @@ def _cmd_frf(args) -> int:
     from engsim.io._atomic import write_text_atomic
     from engsim.report import frf as frf_report
     from engsim.report import plots
-    system = _load(args)
+    system = _at_case(args, _load(args))
     exc = _option("--excite", lambda: frf.parse_excitation(args.excite, system))
     points = [_option("--point", lambda p=p: frf.parse_point(p, system)) for p in (args.point or [])]
     freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n, system=system, n_points=len(points))
@@ -374,24 +532,24 @@ def _cmd_frf(args) -> int:
                               damping=args.damping)
     sol = solve(system)
     if args.output:
-        plots.plot_frf(resp, sol.frequencies_hz, args.output, body=body)
+        plots.plot_frf(resp, sol.frequencies_hz, args.output, body=body, units=args.units)
     if args.plots:
         out = Path(args.plots)
         for ext in (".png", ".svg"):
             for b in system.body_names:
                 plots.plot_frf(resp, sol.frequencies_hz, out / (f"frf{ext}" if b == system.body.name else f"frf-{b}{ext}"),
-                               body=b)
+                               body=b, units=args.units)
             plots.plot_mount_forces(resp, None, sol.frequencies_hz, out / f"mount-forces{ext}")
             plots.plot_ke_heatmap(sol, out / f"kinetic-energy{ext}")
             if system.n_bodies > 1:
                 plots.plot_ke_heatmap(sol, out / f"kinetic-energy-bodies{ext}", by_body=True)
             plots.plot_frequency_map(sol, out / f"frequency-map{ext}", firing_hz=idle.firing_hz if idle else None)
     if args.csv:
-        write_text_atomic(args.csv, frf_report.to_csv(resp))
+        write_text_atomic(args.csv, frf_report.to_csv(resp, units=args.units))
     if args.json:
         sys.stdout.write(json.dumps(frf_report.to_dict(resp, cm, idle), indent=1) + "\n")
         return 0
-    sys.stdout.write(frf_report.format_text(resp, cm, idle))
+    sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units))
     return 0
 
 
@@ -410,6 +568,7 @@ def _cmd_batch(args) -> int:
     studies = [read_study(p) for p in args.study or []]
     if not files and not studies:
         raise _UsageError("nothing to run: give input files/globs and/or --study FILE")
+    _check_batch_report(args)
     if args.animate:
         from engsim.render.gl import select_gl
         select_gl(args.gl)
@@ -428,7 +587,11 @@ def _cmd_batch(args) -> int:
         from engsim.sim.verify import VerifyOptions
         vopts = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
                               ratio=args.ratio, frf=args.frf)
-    options = batch.BatchOptions(ratio=args.ratio, verify=vopts, animate=args.animate)
+    options = batch.BatchOptions(ratio=args.ratio, verify=vopts, animate=args.animate, case=args.case)
+    if args.case:  # an unknown case is bad usage: checked on the studies' systems and the first file
+        from engsim.io import read_input
+        for system in [st.system(0) for st in studies] + ([read_input(files[0])] if files and Path(files[0]).is_file() else []):
+            system.load_case(args.case)
     try:
         summary = batch.run_batch(args.output, files=files, studies=studies, options=options, executor=executor,
                                   resume=args.resume, progress=progress)
@@ -445,7 +608,73 @@ def _cmd_batch(args) -> int:
         val = share["all_modes"] if isinstance(share, dict) else share
         o.append(f"target {name}: {val * 100:.1f} % of cases")
     sys.stdout.write("\n".join(o) + "\n")
+    if args.report:
+        _batch_report(args, files, studies, options)
     return 1 if summary.failed else 0
+
+
+#: Summary columns ``--report-sort`` can rank by (f1_hz, mode3_dominant_ke_percent, static_z, ...).
+_REPORT_SORT = re.compile(r"min_dominant_ke_percent|f\d+_hz|mode\d+_dominant_ke_percent|"
+                          r"static_(x|y|z|thetax|thetay|thetaz)|verify_max_rel_error")
+
+
+def _check_batch_report(args):
+    """``--report``'s options, checked before the batch runs."""
+    if not args.report and (args.report_cases or args.report_sort or args.report_worst):
+        raise _UsageError("--report-cases, --report-sort and --report-worst need --report")
+    if args.report_sort and not _REPORT_SORT.fullmatch(args.report_sort):
+        raise _UsageError(f"--report-sort {args.report_sort!r}: expected a numeric summary column: "
+                          "min_dominant_ke_percent (default), f<N>_hz, mode<N>_dominant_ke_percent, "
+                          "static_x .. static_thetaz or verify_max_rel_error")
+    if args.report_cases is not None and args.report_cases < 0:
+        raise _UsageError(f"--report-cases must be >= 0, got {args.report_cases}")
+    if args.report_cases:
+        _select_report_gl(args)  # the case reports' axes picture
+
+
+def _batch_report(args, files, studies, options):
+    """``engsim batch --report``: index.html over the batch, and the N worst cases' design reports."""
+    import hashlib
+    from engsim.report import html
+    from engsim.studies import batch
+    out = Path(args.output)
+    sort = args.report_sort or html.DEFAULT_SORT
+    worst = args.report_worst or ("high" if sort.startswith(("verify_", "static_")) else "low")
+    written, links = [], []
+    n = args.report_cases or 0
+    if n:
+        keys = html.ranked_keys(out, sort=sort, worst=worst)[:n]
+        cases = batch.case_systems(out, files=files, studies=studies, options=options)
+        ropts = html.ReportOptions(ratio=args.ratio, verify=options.verify)
+        progress = _Progress("report")
+        try:
+            for i, key in enumerate(keys):
+                load, source, label = cases[key]
+                progress(i, len(keys), label)
+                src = Path(source)
+                digest = hashlib.sha256(src.read_bytes()).hexdigest() if src.is_file() else ""
+                name = src.name if label == src.name else f"{src.name}, case {label}"
+                prov = html.Provenance(version=_version(), input_name=name, input_sha256=digest,
+                                       date=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+                                       command=_command_line(args))
+                path = out / "reports" / f"{key}.html"
+                html.write_report(load(), path, options=ropts, prov=prov)
+                written.append(path)
+                links.append((key, f"reports/{key}.html"))
+            progress(len(keys), len(keys), "done")
+        finally:
+            progress.close()
+    index = html.write_batch_index(out, sort=sort, worst=worst, case_reports=links, command=_command_line(args),
+                                   title=f"engsim batch: {out.name}")
+    written.append(index.path)
+    sys.stderr.write(f"batch report: {index.rows} of {index.cases} cases in the index, ranked by {sort} "
+                     f"({'highest' if worst == 'high' else 'lowest'} worst); {len(links)} case reports\n")
+    _wrote(written)
+
+
+def _version() -> str:
+    from engsim import __version__
+    return __version__
 
 
 def _cmd_sensitivity(args) -> int:
@@ -484,7 +713,11 @@ def _cmd_optimize(args) -> int:
         raise _UsageError(f"--plot {args.plot}: use a .png or .svg extension")
     tolerance = _rate_tolerance(args.tolerance) if args.tolerance else None
     path = _input_path(args)
-    system = _load(args)
+    system = _at_case(args, _load(args))
+    if args.case:
+        sys.stderr.write(f"optimize --case {args.case}: optimizing the tangent model at that operating point "
+                         "(deflected geometry, rates = dynamic tangent rates); the operating point is not re-solved "
+                         "as the rates change, and the file written is that tangent model\n")
     units = input_units(path)
     spec = read_design(args.design, system, units=units)  # every check before any work
     progress = _Progress("optimize")
@@ -515,6 +748,131 @@ def _cmd_optimize(args) -> int:
         sys.stdout.write(report.format_text(result, verified=verified, verify_failures=failures, robustness=robust))
     _wrote(written)
     return 0 if result.feasible and verified is not False else 1
+
+
+def _command_line(args) -> str:
+    """The exact command line, for a report's header (``engsim`` and the arguments, shell-quoted)."""
+    import shlex
+    return "engsim " + shlex.join(getattr(args, "argv", None) or [])
+
+
+def _report_options(args, system, path):
+    """ReportOptions from ``engsim report``'s flags (every check before any work)."""
+    from engsim.analysis import frf
+    from engsim.report.html import ReportOptions
+    if args.ratio is not None and not args.ratio > 0:
+        raise _UsageError(f"--ratio must be positive, got {args.ratio}")
+    excitations = tuple(args.frf or ("torque:y",))
+    for e in excitations:
+        _option("--frf", lambda e=e: frf.parse_excitation(e, system))
+    _option("--fmin/--fmax", lambda: frf.frequency_grid(args.fmin, args.fmax, n=args.n, system=system))
+    try:
+        amps = tuple(float(v) for v in args.torque_amplitude.split(","))
+    except ValueError:
+        raise _UsageError(f"--torque-amplitude: expected N*m values 'A' or 'A1,A2,...', "
+                          f"got {args.torque_amplitude!r}") from None
+    if args.idle_rpm is not None:
+        _option("--idle-rpm", lambda: frf.idle_shake(system, rpm=args.idle_rpm, cylinders=args.cylinders,
+                                                      amplitude=amps[0] if len(amps) == 1 else list(amps),
+                                                      harmonics=args.harmonics, damping=args.damping))
+    design = None
+    if args.design:
+        from engsim.io import input_units
+        from engsim.studies.optimize import read_design
+        design = read_design(args.design, system, units=input_units(path))
+    vopts = None
+    if args.verify:
+        from engsim.sim.verify import VerifyOptions
+        if not args.rtol > 0:
+            raise _UsageError(f"--rtol must be positive, got {args.rtol}")
+        from engsim.analysis.solution import DEFAULT_STATIC_RATIO
+        ratio = args.ratio if args.ratio is not None else (  # as engsim verify chooses it
+            system.static_ratio if args.case and system.static_ratio is not None else DEFAULT_STATIC_RATIO)
+        vopts = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
+                              ratio=ratio, case=args.case)
+    return ReportOptions(ratio=args.ratio, excitations=excitations, fmin=args.fmin, fmax=args.fmax,
+                         n_frequencies=args.n, damping=args.damping, idle_rpm=args.idle_rpm,
+                         cylinders=args.cylinders, harmonics=args.harmonics, torque_amplitude=amps,
+                         picture=not args.no_picture, verify=vopts, videos=args.videos, webm=args.webm,
+                         geometry=_geometry(args), design=design, case=args.case)
+
+
+def _select_report_gl(args):
+    from engsim.render.gl import GLError, select_gl
+    try:
+        select_gl(args.gl)
+    except GLError as exc:
+        raise GLError(f"{exc} (or give engsim report --no-picture and leave out --videos: a page without the "
+                      "axes picture and the videos needs no OpenGL)") from None
+
+
+def _cmd_report(args) -> int:
+    from engsim.report import html
+    if Path(args.output).suffix.lower() not in (".html", ".htm"):
+        raise _UsageError(f"-o {args.output}: the report is one HTML page; name it *.html")
+    path = _input_path(args)
+    system = _load(args)
+    if args.case:
+        system.load_case(args.case)  # an unknown case is bad input (exit 2) before any work
+    if not args.no_picture or args.videos:
+        _select_report_gl(args)  # before anything imports mujoco (--verify's options do)
+    options = _report_options(args, system, path)
+    includes = [html.read_include(p) for p in args.include or []]
+    prov = html.provenance(path, _command_line(args))
+    progress = _Progress("report")
+    try:
+        result = html.write_report(system, args.output, options=options, prov=prov, includes=includes,
+                                   progress=progress)
+    finally:
+        progress.close()
+    size = f"{result.bytes / 2**20:.2f} MiB" if result.bytes >= 2**20 else f"{result.bytes / 1024:.0f} KiB"
+    videos = f", {result.video_bytes / 2**20:.2f} MiB of it videos" if result.video_bytes else ""
+    sys.stderr.write(f"report: {len(result.sections)} sections, {size}{videos}"
+                     + ("" if result.verified is None else
+                        f"; MuJoCo verification {'passed' if result.verified else 'FAILED'}") + "\n")
+    _wrote([args.output])
+    return 1 if result.verified is False else 0
+
+
+def _cmd_calibrate(args) -> int:
+    from engsim.io import input_units
+    from engsim.io.measured import read_measured
+    from engsim.io.toml_input import write_toml
+    from engsim.report import calibrate as report
+    from engsim.studies.calibrate import calibrate
+    if Path(args.output).suffix.lower() != ".toml":
+        raise _UsageError(f"-o {args.output}: the calibrated model is an engsim TOML input; name it *.toml")
+    if args.plot and Path(args.plot).suffix.lower() not in report.PLOT_FORMATS:
+        raise _UsageError(f"--plot {args.plot}: use a .png or .svg extension")
+    path = _input_path(args)
+    system = _load(args)
+    units = input_units(path)
+    measured = read_measured(args.measured, system, units=units)  # every check before any work
+    progress = _Progress("calibrate")
+    try:
+        result = calibrate(system, measured, progress=progress)
+    finally:
+        progress.close()
+    write_toml(result.system, args.output, units=units)  # also when not converged or not unique: it says so
+    written = [args.output]
+    if args.plot:
+        written.append(report.plot_calibration(result, args.plot))
+    verified, failures = None, ()
+    if args.verify:
+        from engsim.sim.verify import verify
+        vprogress = _Progress("verify")
+        try:
+            check = verify(result.system, progress=vprogress)
+        finally:
+            vprogress.close()
+        verified, failures = bool(check.passed), tuple(check.to_dict().get("failures", ()))
+    if args.json:
+        sys.stdout.write(json.dumps(report.to_dict(result, verified=verified), indent=1, allow_nan=False) + "\n")
+    else:
+        sys.stdout.write(report.format_text(result, verified=verified, verify_failures=failures))
+    _wrote(written)
+    return 0 if (result.converged and result.consistent and not result.underdetermined
+                 and verified is not False) else 1
 
 
 def _rate_tolerance(text: str) -> float:
@@ -548,22 +906,47 @@ def _build_parser():
     p = sub.add_parser("solve", help="natural frequencies, modes, axes, static deflection, mount forces")
     _add_input(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
-    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO,
-                   help=f"dynamic/static stiffness ratio for the static deflection (default {DEFAULT_STATIC_RATIO})")
+    p.add_argument("--ratio", type=float, default=None,
+                   help="dynamic/static stiffness ratio for the static deflection: replaces the file's static_ratio, "
+                        f"not a mount's own (default: the file's, else {DEFAULT_STATIC_RATIO})")
     p.add_argument("--normalization", choices=NORMALIZATIONS, default="largest",
                    help="mode-shape normalization of the text report (default: largest DOF = +1)")
-    p.add_argument("--crank-axis", default="y", help="axis of the torque for the torque roll axis: x, y, z or 'a,b,c'")
+    p.add_argument("--crank-axis", default=None,
+                   help="axis of the torque for the torque roll axis and eTRA: x, y, z or 'a,b,c' in the file's "
+                        "coordinates (default: the file's crank_axis, else y)")
+    p.add_argument("--units", choices=("SI", "mm"), default="SI",
+                   help="units of the text report: SI (m, N/m, kg*m^2) or mm (mm, N/mm, N*mm/rad, kg*mm^2); "
+                        "--json is always SI")
     p.add_argument("--ke-mass", choices=("full", "diagonal"), default="full",
                    help="kinetic-energy table of the text report: full mass matrix (default) or its diagonal only "
                         "(the JSON has both)")
     p.add_argument("-o", "--output", help="write the report to this file instead of stdout")
+    _add_case(p)
     p.set_defaults(func=_cmd_solve)
 
-    p = sub.add_parser("convert", help="convert between ENGSIM legacy input and engsim TOML")
+    p = sub.add_parser("static", help="static equilibrium of each load case with the mount curves (finite "
+                                      "rotations), deflections, limits used, and the tangent modes there")
+    _add_input(p)
+    p.add_argument("--case", metavar="NAME", help="only this load case (default: every [[load_cases]] table)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the text report")
+    p.add_argument("--ratio", type=float, default=None,
+                   help="dynamic/static stiffness ratio where neither the mount nor the file gives one: the linear "
+                        f"static rate of an axis without a curve and the dynamic tangent (default {DEFAULT_STATIC_RATIO})")
+    p.add_argument("-o", "--output", help="write the report to this file instead of stdout")
+    p.set_defaults(func=_cmd_static)
+
+    p = sub.add_parser("convert", help="convert between ENGSIM legacy input and engsim TOML; a mount table "
+                                       "(.csv, .xlsx) with --engine to engsim TOML")
     _add_input(p)
     p.add_argument("-o", "--output", required=True, help="output file (*.toml for TOML, anything else legacy)")
     p.add_argument("--to", choices=("toml", "legacy"), help="output format (default: from the extension)")
-    p.add_argument("--units", choices=("SI", "mm"), default="SI", help="unit system of TOML output")
+    p.add_argument("--units", choices=("SI", "mm"), default=None,
+                   help="unit system of TOML output (default SI); for a mount table also the table's units when "
+                        "it has no units row (default: the units row's, else SI)")
+    p.add_argument("--engine", metavar="ENGINE.toml",
+                   help="with a mount table (.csv, .xlsx): the engine file ([engine], up, crank_axis, ...; "
+                        "no [[mounts]])")
+    p.add_argument("--sheet", help="with an .xlsx mount table: the sheet (default: the first)")
     p.set_defaults(func=_cmd_convert)
 
     p = sub.add_parser("mjcf", help="write the MuJoCo model (MJCF) of a system")
@@ -580,12 +963,17 @@ def _build_parser():
     _add_input(p)
     _add_sim_options(p)
     p.add_argument("--rtol", type=float, default=1e-3, help="pass threshold on relative frequency error (default 1e-3)")
-    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO,
+    p.add_argument("--ratio", type=float, default=None,
                    help=f"dynamic/static stiffness ratio of the statics check (default {DEFAULT_STATIC_RATIO})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--frf", action="store_true",
                    help="also check the forced response (harmonic MuJoCo runs vs the analytic FRF, viscous damping)")
     p.add_argument("--excite", default="torque:y", help="load of the --frf check (default torque:y)")
+    p.add_argument("--case", metavar="NAME", default=None,
+                   help="verify at the operating point of this load case instead: MuJoCo settles under it on the "
+                        "static curves (vs the Newton equilibrium, 0.1%% of the largest mount force), its "
+                        "linearization there (vs the static-tangent M, K to 1e-6, frequencies to 1e-4) and its "
+                        "free vibration about the loaded state")
     p.set_defaults(func=_cmd_verify)
     p = sub.add_parser("frf", help="damped frequency response, transmitted mount forces, idle shake, plots")
     _add_input(p)
@@ -606,11 +994,14 @@ def _build_parser():
     p.add_argument("-o", "--output", help="FRF plot (.png or .svg)")
     p.add_argument("--plots", help="folder for all plots (FRF, mount forces, KE heatmap, frequency map; PNG and SVG)")
     p.add_argument("--csv", help="write the FRF table as CSV")
+    p.add_argument("--units", choices=("SI", "mm"), default="SI",
+                   help="translations of the text report, CSV and plots in m (SI) or mm; --json is always SI")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake analysis")
     p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6)")
     p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100)")
     p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
+    _add_case(p)
     p.set_defaults(func=_cmd_frf)
 
     p = sub.add_parser("batch", help="many inputs and design studies, locally or on a Dask cluster (exit 1 if a case failed)")
@@ -627,6 +1018,17 @@ def _build_parser():
     p.add_argument("--scheduler", help="tcp://HOST:8786 (a Dask scheduler) or local:N (a local Dask cluster)")
     p.add_argument("--workers", type=int, help="local process pool size (default: all cores)")
     p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="GL backend for --animate")
+    p.add_argument("--report", action="store_true",
+                   help="also write index.html over the batch (summary statistics, a sortable table of the cases)")
+    p.add_argument("--report-cases", type=int, metavar="N",
+                   help="with --report: a design report (reports/KEY.html) for each of the N worst cases")
+    p.add_argument("--report-sort", metavar="COLUMN",
+                   help="with --report: the summary column that ranks the cases (default min_dominant_ke_percent, "
+                        "the worst-decoupled mode; or f1_hz, mode3_dominant_ke_percent, static_z, ...)")
+    p.add_argument("--report-worst", choices=("low", "high"),
+                   help="with --report: which end of --report-sort is worse (default: low; high for static_* and "
+                        "verify_max_rel_error)")
+    _add_case(p)
     p.set_defaults(func=_cmd_batch)
 
     p = sub.add_parser("sensitivity", help="analytic derivatives of the frequencies and KE shares by each parameter")
@@ -659,7 +1061,57 @@ def _build_parser():
     p.add_argument("--tolerance", metavar="rates=P%",
                    help="evaluate the optimum with every mount rate +-P %%: all corners (2^n up to 12 rates, else "
                         "a seeded sample) and a Monte Carlo sample; report the share meeting every constraint")
+    _add_case(p)
     p.set_defaults(func=_cmd_optimize)
+
+    p = sub.add_parser("calibrate", help="fit mount rates, inertia, ... to measured modes (exit 0 converged, unique "
+                                         "and explaining the data; 1 not converged, underdetermined, chi^2 test "
+                                         "failed or --verify failed; 2 bad input)")
+    _add_input(p)
+    p.add_argument("--measured", required=True,
+                   help="measured-data file (TOML): [[modes]], [points], [[calibration.parameters]]")
+    p.add_argument("-o", "--output", required=True,
+                   help="calibrated model, an ordinary engsim TOML input in the input's units (*.toml)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
+    p.add_argument("--plot", metavar="FILE", help="measured/start/calibrated frequencies and singular values (.png or .svg)")
+    p.add_argument("--verify", action="store_true",
+                   help="run the calibrated model through engsim verify (MuJoCo); exit 1 if it fails")
+    p.set_defaults(func=_cmd_calibrate)
+
+    p = sub.add_parser("report", help="one self-contained HTML page of a design (tables, plots, picture; "
+                                      "optionally the MuJoCo verification and mode videos)")
+    _add_input(p)
+    p.add_argument("-o", "--output", required=True, help="the HTML file to write (*.html)")
+    p.add_argument("--verify", action="store_true",
+                   help="run the MuJoCo cross-validation (engsim verify) and add its table; exit 1 if it fails")
+    p.add_argument("--frf", action="append", metavar="EXCITE",
+                   help="unit load of a forced-response section, engsim frf --excite syntax (torque:y, force:z@mount1, "
+                        "...); repeatable (default torque:y)")
+    p.add_argument("--fmin", type=float, default=1.0, help="FRF range, Hz (default 1)")
+    p.add_argument("--fmax", type=float, default=50.0, help="FRF range, Hz (default 50)")
+    p.add_argument("--n", type=int, help="FRF frequencies (default: engsim frf's grid)")
+    p.add_argument("--damping", choices=("both", "viscous", "structural", "none"), default="both")
+    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake table (none without it)")
+    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6)")
+    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100)")
+    p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
+    p.add_argument("--videos", action="store_true",
+                   help="embed one MP4 (H.264) per mode, 640x360, 2 cycles (about 0.1-0.3 MiB each)")
+    p.add_argument("--webm", action="store_true",
+                   help="with --videos: also embed each video as WebM/VP9, for browsers that cannot play H.264")
+    p.add_argument("--include", action="append", metavar="FILE",
+                   help="JSON written by engsim optimize/static/calibrate/transient/verify --json: add its tables "
+                        "and plots (not re-run); repeatable")
+    p.add_argument("--design", help="design file of engsim optimize: its objective and constraints at this design")
+    _add_case(p)
+    p.add_argument("--ratio", type=float, default=None,
+                   help=f"dynamic/static stiffness ratio (default: the file's, else {DEFAULT_STATIC_RATIO})")
+    p.add_argument("--no-picture", action="store_true", help="leave out the axes picture (needs no OpenGL)")
+    p.add_argument("--geometry", help="GEOENG wireframe of the picture and videos (default: the example's, else a box)")
+    p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="offscreen OpenGL backend")
+    _add_sim_options(p)
+    p.add_argument("--rtol", type=float, default=1e-3, help="with --verify: pass threshold (default 1e-3)")
+    p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("animate", help="MP4 animation of a mode (or all 6n), rendered offscreen")
     _add_input(p)
@@ -668,12 +1120,44 @@ def _build_parser():
     _add_render_options(p, video=True)
     p.set_defaults(func=_cmd_animate)
 
+    p = sub.add_parser("transient", help="time-domain event in MuJoCo (tip-in, tip-out, step, start, shift, road "
+                                         "input) on the nonlinear mount curves: histories, peaks, stops, limits")
+    _add_input(p)
+    p.add_argument("--event", required=True, help="event file (TOML: [event], [event.torque], optional [event.base])")
+    p.add_argument("-o", "--output", required=True, help="output folder (CSV history, JSON summary, plots, MP4)")
+    p.add_argument("--json", action="store_true", help="print the JSON summary instead of the text report")
+    p.add_argument("--video", action="store_true", help="also write EVENT.mp4: the motion in slow motion, the "
+                                                         "engine C.G.'s path drawn")
+    p.add_argument("--timestep", type=float, help="s (default: the event file's, else 0.001)")
+    p.add_argument("--integrator", default="RK4", choices=("RK4", "Euler", "implicit", "implicitfast"),
+                   help="MuJoCo integrator (default RK4)")
+    p.add_argument("--ratio", type=float, help="static ratio of the mounts without their own (default: the "
+                                               "file's, else 1.4): axes without a curve run at rate / ratio")
+    p.add_argument("--slow-motion", type=float, default=10.0, help="video: times slower than real time (default 10)")
+    p.add_argument("--exaggeration", type=float, default=1.0, help="video: motion multiplied by (default 1, true scale)")
+    p.add_argument("--fps", type=int, default=30, help="video frames per second (default 30)")
+    p.add_argument("--width", type=int, default=1280, help="video pixels (default 1280)")
+    p.add_argument("--height", type=int, default=720, help="video pixels (default 720)")
+    p.add_argument("--resolution", help="WIDTHxHEIGHT, instead of --width/--height")
+    p.add_argument("--view", type=float, nargs=3, default=(10.0, 10.0, 3.0), metavar=("X", "Y", "Z"),
+                   help="direction from which the camera looks at the C.G. (default 10 10 3)")
+    p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="offscreen OpenGL backend")
+    p.add_argument("--geometry", help="GEOENG wireframe for the video (default: the example's, else a box)")
+    p.set_defaults(func=_cmd_transient)
+
     p = sub.add_parser("picture", help="PNG still: elastic and torque axes (--axes) or a mode's extreme poses (--mode N)")
     _add_input(p)
     p.add_argument("--axes", action="store_true", help="draw the elastic axes and the torque roll axis")
     p.add_argument("--mode", type=int, help="draw mode N's two extreme poses over the rest pose")
     _add_render_options(p, video=False)
     p.set_defaults(func=_cmd_picture)
+
+    p = sub.add_parser("interactive", help="ENGSIM's guided run in the terminal: the input tables, changing values, "
+                                           "the level of output and the two-letter menu (thesis Appendix A)")
+    _add_input(p)
+    p.add_argument("--transcript", metavar="FILE", help="write the whole dialogue (prompts, answers, output) to FILE")
+    p.add_argument("--geometry", help="GEOENG wireframe of the pictures (default: a GEOENG beside the input, else a box)")
+    p.set_defaults(func=_cmd_interactive)
     return top
 
 
@@ -685,6 +1169,7 @@ def main(argv=None) -> int:
         try:
             parser = _build_parser()
             args = parser.parse_args(argv)
+            args.argv = list(sys.argv[1:] if argv is None else argv)  # the exact command line (report headers)
             if args.version:
                 from engsim import __version__
                 print(f"engsim {__version__}")

@@ -17,6 +17,7 @@ not move), with ``T(r) = [I, -skew(r)]``, and adds ``G^T k G`` to K.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass, field
 
@@ -96,6 +97,7 @@ class SystemArrays:
     structural: np.ndarray
     gravity: float = 9.8
     labels: list = field(default_factory=list)
+    up: tuple = (0.0, 0.0, 1.0)  # unit; gravity acts along -up (shared by the batch, like gravity)
 
     def __len__(self):
         return self.mass.shape[0]
@@ -114,7 +116,8 @@ class SystemArrays:
                    inertia=rep([b.inertia for b in bodies]), cg=rep([b.cg for b in bodies]),
                    positions=rep([m.position for m in mounts]), rates=rep([m.rates for m in mounts]),
                    angles=rep([m.angles_deg for m in mounts]), viscous=rep([m.viscous for m in mounts]),
-                   structural=rep([m.structural for m in mounts]), gravity=system.gravity, labels=["base"] * n)
+                   structural=rep([m.structural for m in mounts]), gravity=system.gravity, labels=["base"] * n,
+                   up=tuple(system.up))
 
     @classmethod
     def stack(cls, systems) -> "SystemArrays":
@@ -126,19 +129,21 @@ class SystemArrays:
             if p.layout != lay:
                 raise ModelError(f"system {i} has another layout (bodies, mounts or between) than system 0",
                                  field="systems", hint="batch systems of one layout together")
-        out = cls(layout=lay, gravity=systems[0].gravity, labels=[s.title for s in systems],
+        out = cls(layout=lay, gravity=systems[0].gravity, labels=[s.title for s in systems], up=systems[0].up,
                   **{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls._FIELDS})
         if any(s.gravity != systems[0].gravity for s in systems):
             raise ModelError("systems of one batch must share the gravity", field="gravity")
+        if any(s.up != systems[0].up for s in systems):
+            raise ModelError("systems of one batch must share the up direction", field="up")
         return out
 
     def take(self, idx) -> "SystemArrays":
         idx = np.asarray(idx)
         return SystemArrays(layout=self.layout, gravity=self.gravity, labels=[self.labels[i] for i in idx],
-                            **{f: getattr(self, f)[idx] for f in self._FIELDS})
+                            up=self.up, **{f: getattr(self, f)[idx] for f in self._FIELDS})
 
     def copy(self) -> "SystemArrays":
-        return SystemArrays(layout=self.layout, gravity=self.gravity, labels=list(self.labels),
+        return SystemArrays(layout=self.layout, gravity=self.gravity, labels=list(self.labels), up=self.up,
                             **{f: getattr(self, f).copy() for f in self._FIELDS})
 
     def content(self) -> np.ndarray:
@@ -159,13 +164,17 @@ class SystemArrays:
             same = (self.mass[i, j] == b.mass and np.array_equal(self.inertia[i, j], b.inertia_array))
             bodies.append(RigidBody(mass=float(self.mass[i, j]), inertia=self.inertia[i, j], cg=self.cg[i, j],
                                     principal_angles_deg=b.principal_angles_deg if same else None, name=b.name))
-        mounts = tuple(Mount(position=self.positions[i, j], rates=self.rates[i, j], angles_deg=self.angles[i, j],
-                             viscous=self.viscous[i, j], structural=self.structural[i, j], name=m.name,
-                             between=m.between) for j, m in enumerate(base.mounts))
+        # everything the arrays do not hold (static ratios, curves, ...) from ``base``; a mount's axis
+        # vectors are kept while its angles are the base's (they are its exact rotation), else dropped
+        mounts = tuple(dataclasses.replace(
+            m, position=self.positions[i, j], rates=self.rates[i, j], angles_deg=self.angles[i, j],
+            viscous=self.viscous[i, j], structural=self.structural[i, j],
+            axes=m.axes if np.array_equal(self.angles[i, j], m.angles_deg) else None)
+            for j, m in enumerate(base.mounts))
         label = self.labels[i] if i < len(self.labels) else ""
-        return EngineSystem(body=bodies[0], bodies=tuple(bodies[1:]), mounts=mounts, gravity=self.gravity,
-                            title=title if title is not None else (f"{base.title} [{label}]" if label else base.title),
-                            cradle=base.cradle)
+        return dataclasses.replace(
+            base, body=bodies[0], bodies=tuple(bodies[1:]), mounts=mounts, gravity=self.gravity, up=self.up,
+            title=title if title is not None else (f"{base.title} [{label}]" if label else base.title))
 
 
 def _tensors(rates, angles):
@@ -394,8 +403,10 @@ def solve_batch(arrays: SystemArrays, *, ratio: float = 1.4, forces: bool = Fals
     Parameters
     ----------
     arrays : SystemArrays
-    ratio : float
-        Dynamic / static stiffness ratio for the static deflection.
+    ratio : float or (m,) float
+        Dynamic / static stiffness ratio for the static deflection: one for
+        every mount, or one per mount (:meth:`EngineSystem.static_ratios`;
+        static rates = rates / ratio).  Gravity acts along ``-arrays.up``.
     forces : bool
         Also compute the normalized mount forces of every mode.
     keep_matrices : bool
@@ -406,8 +417,7 @@ def solve_batch(arrays: SystemArrays, *, ratio: float = 1.4, forces: bool = Fals
     Rejected systems (``ok`` False) have their numbers computed anyway (they
     may be NaN or meaningless); the single-system path raises instead.
     """
-    if not (np.isfinite(ratio) and ratio > 0):
-        raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
+    ratio = _check_ratio(ratio, arrays.layout.n_mounts)
     n = len(arrays)
     workers = threads or os.cpu_count() or 1
     if n <= CHUNK or workers == 1:
@@ -425,6 +435,31 @@ def solve_batch(arrays: SystemArrays, *, ratio: float = 1.4, forces: bool = Fals
                          kinetic_energy_percent=cat("kinetic_energy_percent"), static=cat("static"),
                          static_mounts=cat("static_mounts"), mount_forces=cat("mount_forces"), mass=cat("mass"),
                          stiffness=cat("stiffness"))
+
+
+def _check_ratio(ratio, n_mounts):
+    """A positive finite scalar, or a (m,) float array of them; one value for all mounts -> that scalar."""
+    r = np.asarray(ratio, dtype=float)
+    if r.ndim == 1 and r.shape == (n_mounts,):
+        if np.all(r == r[0]):
+            r = r[0]
+    elif r.ndim != 0:
+        raise ModelError(f"expected one dynamic/static stiffness ratio or one per mount ({n_mounts}), "
+                         f"got shape {r.shape}", field="ratio")
+    if not (np.all(np.isfinite(r)) and np.all(r > 0)):
+        raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
+    return float(r) if r.ndim == 0 else r
+
+
+def gravity_load(arrays: SystemArrays) -> np.ndarray:
+    """(N, 6n) N: every body's weight at its C.G., along ``-up``."""
+    n_sys, nb = arrays.mass.shape
+    load = np.zeros((n_sys, 6 * nb))
+    up = np.asarray(arrays.up, float)
+    for a in range(3):
+        if up[a] != 0.0:
+            load[:, a::6] = -arrays.mass * arrays.gravity * up[a]
+    return load
 
 
 @dataclass(frozen=True)
@@ -478,12 +513,21 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
     num = (vb * mv).reshape(n_sys, nd, nd)
     with np.errstate(invalid="ignore", divide="ignore"):
         ke = 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
-    # static: K_static^-1 F = ratio * V diag(1/omega^2) V^T F (V mass-normalized)
-    load = np.zeros((n_sys, nd))
-    load[:, 2::6] = -arrays.mass * arrays.gravity
-    with np.errstate(invalid="ignore", divide="ignore"):
-        q = np.einsum("sia,si->sa", v, load) / w
-        static = ratio * np.einsum("sia,sa->si", v, q)
+    # static: K_static^-1 F = ratio * V diag(1/omega^2) V^T F (V mass-normalized), gravity along -up
+    load = gravity_load(arrays)
+    if np.ndim(ratio) == 0:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            q = np.einsum("sia,si->sa", v, load) / w
+            static = ratio * np.einsum("sia,sa->si", v, q)
+    else:  # per-mount ratios: K_static = sum of (rates / ratio) terms, solved directly
+        soft = arrays.copy()
+        soft.rates = arrays.rates / ratio[None, :, None]
+        k_static = (soft.rates.reshape(n_sys, -1) @ shared.basis).reshape(-1, nd, nd) \
+            if shared is not None and shared.basis is not None else assemble(soft)
+        static = np.full((n_sys, nd), np.nan)
+        good = ok & np.all(np.isfinite(k_static), axis=(-1, -2))
+        if np.any(good):
+            static[good] = np.linalg.solve(k_static[good], load[good][..., None])[..., 0]
     static[~ok] = np.nan
     if shared is not None and shared.g is not None:
         static_mounts = (static @ shared.g.T).reshape(n_sys, -1, 3)

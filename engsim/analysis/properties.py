@@ -11,7 +11,7 @@ import numpy as np
 
 from engsim.analysis import kernel
 from engsim.errors import ModelError
-from engsim.model.system import EngineSystem
+from engsim.model.system import DEFAULT_STATIC_RATIO, EngineSystem
 from engsim.model.orientation import skew
 
 __all__ = [
@@ -179,14 +179,17 @@ def projected_angles_deg(a, b) -> dict:
     return out
 
 
-def axis_frame(direction) -> np.ndarray:
-    """(3, 3) rows: the axis; the unit normal to it in the plane of the axis and Z, pointing up; their cross product."""
+def axis_frame(direction, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(3, 3) rows: the axis; the unit normal to it in the plane of the axis and ``up``, pointing up; their
+    cross product.  ``up``: the file's upward direction (default Z, ENGSIM's)."""
     d = np.asarray(direction, float)
     d = d / np.linalg.norm(d)
-    z = np.array([0.0, 0.0, 1.0])
+    z = np.asarray(up, float)
+    z = z / np.linalg.norm(z)
     n = z - (z @ d) * d
-    if np.linalg.norm(n) < 1e-12:  # the axis is vertical: the plane is undefined; use X
-        n = np.array([1.0, 0.0, 0.0]) - d[0] * d
+    if np.linalg.norm(n) < 1e-12:  # the axis is vertical: the plane is undefined; use the reference axis
+        e = np.eye(3)[int(np.argmin(np.abs(d)))]  # least along it (X for a Z axis, as ENGSIM's frame had)
+        n = e - (e @ d) * d
     n = n / np.linalg.norm(n)
     return np.array([d, n, np.cross(d, n)])
 
@@ -198,16 +201,24 @@ class StaticDeflection:
     Attributes
     ----------
     ratio : float
-        Dynamic / static stiffness ratio used.
+        Dynamic / static stiffness ratio used (of every mount without its own).
     x : (6n,) float, m and rad
-        Every body's C.G. deflection, body after body.
+        Every body's C.G. deflection, body after body, under gravity along ``-up``.
     mounts : (m, 3) float, m, reference axes
         Each mount's relative deflection (carried side minus base side).
+    mount_ratios : (m,) float, optional
+        Each mount's ratio (:meth:`EngineSystem.static_ratios`); empty: ``ratio`` for all.
     """
 
     ratio: float
     x: np.ndarray
     mounts: np.ndarray
+    mount_ratios: tuple = ()
+
+    @property
+    def uniform(self) -> bool:
+        """True when every mount has the ratio ``ratio``."""
+        return all(r == self.ratio for r in self.mount_ratios)
 
     @property
     def cg(self) -> np.ndarray:
@@ -226,7 +237,7 @@ class StaticDeflection:
 _PRELOAD_ITERATIONS = 8
 
 
-def preload_stiffness_matrix(system: EngineSystem, x: np.ndarray, *, ratio: float = 1.0) -> np.ndarray:
+def preload_stiffness_matrix(system: EngineSystem, x: np.ndarray, *, ratio=1.0) -> np.ndarray:
     """(6n, 6n): geometric stiffness of the mount forces in the deflected state ``x``.
 
     Each mount's force ``F = -k u`` on its carried body (``u`` its relative
@@ -241,14 +252,16 @@ def preload_stiffness_matrix(system: EngineSystem, x: np.ndarray, *, ratio: floa
 
     For a body on ground only the first term is left (ENGSIM's engine):
     the "pendulum" effect of a weight carried below or above the C.G.
+    ``ratio``: one for every mount or (m,) one per mount (static rates = rates / ratio).
     """
+    ratios = np.broadcast_to(np.asarray(ratio, float), (system.n_mounts,))
     arr = kernel.SystemArrays.from_system(system)
     lay = arr.layout
     nd = lay.n_dof
     u = kernel.relative_deflection(arr, np.asarray(x, float)[None, :, None])[0, :, :, 0]  # (m, 3)
     kg = np.zeros((nd, nd))
     for j, mount in enumerate(system.mounts):
-        k = mount.stiffness_tensor / ratio
+        k = mount.stiffness_tensor / ratios[j]
         f = -k @ u[j]
         sf = skew(f)
         b, c = lay.base[j], lay.carried[j]
@@ -274,15 +287,15 @@ def preload_stiffness_matrix(system: EngineSystem, x: np.ndarray, *, ratio: floa
 
 
 def gravity_load(system: EngineSystem) -> np.ndarray:
-    """(6n,) N: every body's weight at its C.G. (-Z)."""
-    load = np.zeros(system.n_dof)
-    load[2::6] = [-b.mass * system.gravity for b in system.all_bodies]
-    return load
+    """(6n,) N: every body's weight at its C.G., along ``-system.up`` (ENGSIM: -Z)."""
+    return kernel.gravity_load(kernel.SystemArrays.from_system(system))[0]
 
 
-def static_deflection(system: EngineSystem, *, ratio: float = 1.4,
+def static_deflection(system: EngineSystem, *, ratio: float | None = None,
                       preload_stiffness: bool = False) -> StaticDeflection:
-    """Deflection of every body and mount under gravity, with static rates = dynamic / ratio.
+    """Deflection of every body and mount under gravity (along ``-system.up``), with static rates =
+    dynamic / ratio, each mount's ratio from :meth:`EngineSystem.static_ratios` (``ratio``, a command's
+    ``--ratio``, overrides the file's default but not a mount's own; None: the file's, else 1.4).
 
     ENGSIM's (thesis Eq. 36) is the default: ``x = K_static^-1 F`` (the batched
     kernel's, N = 1).  With ``preload_stiffness=True`` the geometric stiffness
@@ -291,21 +304,29 @@ def static_deflection(system: EngineSystem, *, ratio: float = 1.4,
     model ignores and a nonlinear simulation under gravity (MuJoCo) includes.
     Solved by fixed-point iteration on the forces.
     """
-    if not (np.isfinite(ratio) and ratio > 0):
+    if ratio is not None and not (np.isfinite(ratio) and ratio > 0):
         raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
+    ratios = system.static_ratios(override=ratio)
+    common = float(ratio) if ratio is not None else (
+        system.static_ratio if system.static_ratio is not None else DEFAULT_STATIC_RATIO)
     arr = kernel.SystemArrays.from_system(system)
-    sol = kernel.solve_batch(arr, ratio=ratio, keep_matrices=preload_stiffness)
+    sol = kernel.solve_batch(arr, ratio=ratios, keep_matrices=preload_stiffness)
     if not sol.ok[0]:
         from engsim.analysis.linear import SINGULAR_HINT
         raise ModelError(sol.error[0], field="mounts", hint=SINGULAR_HINT)
     x = sol.static[0]
     if preload_stiffness:
-        k_static = sol.stiffness[0] / ratio  # the K the kernel assembled, not a second assembly
+        if np.all(ratios == ratios[0]):
+            k_static = sol.stiffness[0] / ratios[0]  # the K the kernel assembled, not a second assembly
+        else:
+            soft = arr.copy()
+            soft.rates = arr.rates / ratios[None, :, None]
+            k_static = kernel.assemble(soft)[0]
         load = gravity_load(system)
         for _ in range(_PRELOAD_ITERATIONS):
-            x = np.linalg.solve(k_static + preload_stiffness_matrix(system, x, ratio=ratio), load)
+            x = np.linalg.solve(k_static + preload_stiffness_matrix(system, x, ratio=ratios), load)
     u = kernel.relative_deflection(arr, x[None, :, None])[0, :, :, 0]
-    return StaticDeflection(ratio=float(ratio), x=x, mounts=u)
+    return StaticDeflection(ratio=common, x=x, mounts=u, mount_ratios=tuple(float(r) for r in ratios))
 
 
 def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:

@@ -62,8 +62,8 @@ class Solution:
 
     @property
     def torque_axis_frame(self) -> np.ndarray:
-        """(3, 3) rows: the TRA, its upward normal in the plane of the TRA and Z, their cross product."""
-        return properties.axis_frame(self.torque_axis)
+        """(3, 3) rows: the TRA, its upward normal in the plane of the TRA and ``up``, their cross product."""
+        return properties.axis_frame(self.torque_axis, self.system.up)
 
     def kinetic_energy(self, convention: str = "full") -> np.ndarray:
         """(6n modes, 6n DOF) percent: ``"full"`` (the default table) or ``"diagonal"`` (diagonal of M only)."""
@@ -103,29 +103,38 @@ class Solution:
         return [(names[j], float(self.kinetic_energy_percent[i, j])) for i, j in enumerate(idx)]
 
 
-def solve(system: EngineSystem, *, ratio: float = DEFAULT_STATIC_RATIO,
-          crank_axis=(0.0, 1.0, 0.0)) -> Solution:
-    """Run the whole linear analysis.
+def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) -> Solution:
+    """Run the whole linear analysis, in the system's own coordinates (every result is in them).
 
     Parameters
     ----------
     system : EngineSystem
-    ratio : float
-        Dynamic / static stiffness ratio for the static deflection.
-    crank_axis : (3,) float
-        Axis of the torque that defines the torque roll axis (Y by default).
+    ratio : float, optional
+        Dynamic / static stiffness ratio for the static deflection (a command's
+        ``--ratio``): replaces the file's ``static_ratio`` but not a mount's
+        own (:meth:`EngineSystem.static_ratios`); None: the file's, else 1.4.
+    crank_axis : (3,) float, optional
+        Axis of the torque that defines the torque roll axis and the eTRA
+        (a command's ``--crank-axis``); None: ``system.crank_axis`` (Y by default).
 
     Raises
     ------
     ModelError
         When K is singular (mounts leave a rigid-body mode free), or an option is invalid.
     """
+    if crank_axis is None:
+        crank_axis = system.crank_axis
     crank = np.asarray(crank_axis, float)
     if crank.shape != (3,) or not np.all(np.isfinite(crank)) or np.linalg.norm(crank) == 0:
         raise ModelError(f"crank axis must be a non-zero 3-vector, got {crank_axis!r}", field="crank_axis")
     crank = crank / np.linalg.norm(crank)
     arrays = kernel.SystemArrays.from_system(system)
-    bs = kernel.solve_batch(arrays, ratio=ratio, forces=True, keep_matrices=True)
+    if ratio is not None and not (np.isfinite(ratio) and ratio > 0):
+        raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
+    ratios = system.static_ratios(override=ratio)
+    common = float(ratio) if ratio is not None else (
+        system.static_ratio if system.static_ratio is not None else DEFAULT_STATIC_RATIO)
+    bs = kernel.solve_batch(arrays, ratio=ratios, forces=True, keep_matrices=True)
     if not bs.ok[0]:
         raise ModelError(bs.error[0], field="mounts", hint=linear.SINGULAR_HINT)
     m, k = bs.mass[0], bs.stiffness[0]
@@ -141,7 +150,8 @@ def solve(system: EngineSystem, *, ratio: float = DEFAULT_STATIC_RATIO,
         elastic=properties.elastic_axes(k[:6, :6]),
         torque_axis=properties.torque_roll_axis(system.body.inertia_array, crank),
         crank_axis=crank,
-        static=properties.StaticDeflection(ratio=float(ratio), x=bs.static[0], mounts=bs.static_mounts[0]),
+        static=properties.StaticDeflection(ratio=common, x=bs.static[0], mounts=bs.static_mounts[0],
+                                           mount_ratios=tuple(float(r) for r in ratios)),
         mount_forces=bs.mount_forces[0],
         etra=properties.elastic_torque_roll_axis(k[:6, :6], crank),
     )

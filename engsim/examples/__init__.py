@@ -14,6 +14,10 @@ EXAMPLES = {
     "v6-diesel": ("v6-diesel/INPUT.2", "v6-diesel/GEOENG"),
     # the same engine on its cradle, the cradle on its six mounts; cradle mass properties assumed
     "v6-diesel-cradle": ("v6-diesel-cradle/v6-diesel-cradle.toml", "v6-diesel-cradle/GEOENG"),
+    # the V-6 with illustrative progressive mount curves with stops and two WOT load cases (issue 11)
+    "v6-diesel-loaded": ("v6-diesel-loaded/v6-diesel-loaded.toml", "v6-diesel-loaded/GEOENG"),
+    # INPUT.2 in SAE J670 axes (X forward, Y right, Z down; up = [0, 0, -1]), mount axes as vectors, mm
+    "v6-diesel-sae": ("v6-diesel-sae/v6-diesel-sae.toml", "v6-diesel-sae/GEOENG"),
 }
 
 #: name -> design file of ``engsim optimize`` (the examples that have one)

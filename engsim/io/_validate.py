@@ -304,6 +304,12 @@ KINDS = {
     "gravity": _Kind("gravity", "m/s^2", "positive", limits.MAGNITUDE_MIN, limits.MAGNITUDE_MAX, _M),
     "inertia": _Kind("inertia entry", "kg*m^2", "any", 0.0, limits.MAGNITUDE_MAX, "MAGNITUDE_MAX"),
     "value": _Kind("value", "", "any", 0.0, limits.MAGNITUDE_MAX, "MAGNITUDE_MAX"),
+    "force": _Kind("force", "N", "any", 0.0, limits.MAGNITUDE_MAX, "MAGNITUDE_MAX"),
+    "torque": _Kind("torque", "N*m", "any", 0.0, limits.MAGNITUDE_MAX, "MAGNITUDE_MAX"),
+    "acceleration": _Kind("acceleration", "g", "any", 0.0, limits.MAGNITUDE_MAX, "MAGNITUDE_MAX"),
+    "ratio": _Kind("dynamic/static stiffness ratio", "", "positive", limits.RATIO_MIN, limits.RATIO_MAX,
+                   "RATIO_MIN/MAX"),
+    "component": _Kind("direction component", "", "any", 0.0, 2.0, "a unit vector's"),
 }
 
 
@@ -419,6 +425,49 @@ def check_body(body, where: Where) -> None:
         raise where.error(f"principal moments of inertia {lo:.3g} and {hi:.3g} {k.unit}: the smallest is below "
                           f"{limits.INERTIA_RATIO_MIN:g} of the largest, lost in round-off",
                           f"check the inertia ({_LIMITS_MODULE}.INERTIA_RATIO_MIN)")
+
+
+#: A vector this close to unit length (or two this close to orthogonal) is taken as it is: a few ulps of
+#: round-off in a written file, so normalizing is idempotent and a file reads back bit for bit.
+EXACT_UNIT_TOL = 1e-15
+
+
+def check_unit_vector(v, where: Where, what: str) -> tuple:
+    """``v`` (3,) as a unit vector: normalized when within ``UNIT_TOL`` (1e-6) of unit length (left exactly
+    as it is when its length is exactly 1, so a written file reads back bit for bit), else InputError."""
+    from engsim.model.system import UNIT_TOL
+    v = np.asarray(v, float)
+    norm = float(np.sqrt(v @ v))
+    if abs(norm - 1.0) > UNIT_TOL:
+        raise where.error(f"{what} [{', '.join(f'{x:g}' for x in v)}] has length {norm:.9g}, not 1 "
+                          f"(within {UNIT_TOL:g})",
+                          "give a unit vector, to 7 or more significant digits (e.g. 0.7071068, not 0.7071)")
+    return tuple(float(x) for x in (v if abs(norm - 1.0) <= EXACT_UNIT_TOL else v / norm))
+
+
+def check_mount_axes(p, q, where: Where, mount: str, r=None) -> tuple:
+    """A mount's compression ``p`` and lateral ``q`` axis vectors (unit within 1e-6, checked by the caller with
+    :func:`check_unit_vector`): orthogonal within ``UNIT_TOL`` or InputError naming the mount and the angle
+    between them; ``q`` made exactly orthogonal when it is not.  Returns (P, Q, R) with R = P x Q (a given
+    ``r`` must agree with it within 1e-6).
+    """
+    from engsim.model.system import UNIT_TOL
+    p, q = np.asarray(p, float), np.asarray(q, float)
+    dot = float(p @ q)
+    if abs(dot) > UNIT_TOL:
+        angle = float(np.degrees(np.arccos(np.clip(dot, -1.0, 1.0))))
+        raise where.error(f"mount {mount!r}: compression and lateral axes are {angle:.6g} degrees apart, not "
+                          f"perpendicular (|cos| {abs(dot):.3g} > {UNIT_TOL:g})",
+                          "give perpendicular compression and lateral unit vectors (fore_aft = compression x "
+                          "lateral)")
+    if abs(dot) > EXACT_UNIT_TOL:
+        q = q - dot * p
+        q = q / np.sqrt(q @ q)
+    rr = np.cross(p, q)
+    if r is not None and float(np.linalg.norm(np.asarray(r, float) - rr)) > UNIT_TOL:
+        raise where.error(f"mount {mount!r}: fore_aft is not compression x lateral (right-handed)",
+                          "leave fore_aft out (it is compression x lateral) or give compression x lateral")
+    return tuple(float(x) for x in p), tuple(float(x) for x in q), tuple(float(x) for x in rr)
 
 
 def check_system(system, where: Where) -> None:

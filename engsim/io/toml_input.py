@@ -44,10 +44,12 @@ import numpy as np
 from engsim.errors import InputError, ModelError, OptionError
 from engsim.io import limits
 from engsim.io._atomic import write_text_atomic
-from engsim.io._validate import (DECIMAL_CONTEXT, Where, check_body, check_count, check_principal_axes,
-                                 check_system, check_values, read_input_text, show_toml, split_lines, toml_array)
-from engsim.model.system import (ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount,
-                                 RigidBody)
+from engsim.io._validate import (DECIMAL_CONTEXT, Where, check_body, check_count, check_mount_axes,
+                                 check_principal_axes, check_system, check_unit_vector, check_values,
+                                 read_input_text, show_toml, split_lines, toml_array)
+from engsim.model.system import (AXIS_NAMES, DEFAULT_STATIC_RATIO, ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM,
+                                 CradleMount, EngineSystem,
+                                 LoadCase, Mount, MountCurve, RigidBody)
 
 __all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "load_toml_text", "UNIT_SYSTEMS"]
 
@@ -63,9 +65,16 @@ _UNIT_NAMES = {
     "SI": {"length": "m", "stiffness": "N/m", "viscous": "N*s/m", "inertia": "kg*m^2"},
     "mm": {"length": "mm", "stiffness": "N/mm", "viscous": "N*s/mm", "inertia": "kg*mm^2"},
 }
-_TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "format"}
+_TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "format", "load_cases",
+        "up", "crank_axis", "static_ratio"}
 _BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "principal_axes_angles_deg"}
-_MOUNT = {"name", "between", "position", "rates", "angles_deg", "viscous", "structural"}
+_MOUNT = {"name", "between", "position", "rates", "angles_deg", "viscous", "structural", "curves", "limits",
+          "axes", "static_rates", "static_ratio"}
+_AXES = {"compression", "lateral", "fore_aft"}
+_DEFAULT_UP = (0.0, 0.0, 1.0)
+_DEFAULT_CRANK = (0.0, 1.0, 0.0)
+_CURVE = {"deflection", "force"}
+_LOAD_CASE = {"name", "gravity", "torque", "force", "acceleration_g"}
 _CRADLE = {"position", "stiffness"}
 _DEFAULT_BETWEEN = (GROUND, ENGINE)
 
@@ -124,6 +133,20 @@ class _Locator:
             line, keys = occ[i]
             return keys.get(key, line) if key is not None else line
         return self._top.get(table)
+
+    def find_sub(self, parent, index, sub, key=None):
+        """Line of ``key`` in the ``[parent.sub]`` table of the ``index``-th ``[[parent]]`` (its header when the key is
+        not there), else of ``sub = ...`` in that ``[[parent]]`` (an inline table)."""
+        if self._top is None:
+            self._build()
+        occ = self._tables.get(parent, [])
+        if index < len(occ):
+            start = occ[index][0]
+            stop = occ[index + 1][0] if index + 1 < len(occ) else float("inf")
+            for line, keys in self._tables.get(f"{parent}.{sub}", []):
+                if start < line < stop:
+                    return keys.get(key, line) if key is not None else line
+        return self.find(parent, index, sub)
 
 
 _BRACKET_STEP = np.zeros(256, dtype=np.int8)
@@ -280,6 +303,44 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
     if "gravity" in doc:
         gravity = float(get(doc, "gravity", (), "gravity", kinds=every("gravity", 1)))
 
+    def unit(d, key, fld, table=None, index=None, default=None, what=None):
+        """A unit 3-vector (normalized within 1e-6 of unit length, refused beyond it)."""
+        if key not in d and default is not None:
+            return default
+        v = get(d, key, (3,), fld, table, index, kinds=every("component", 3))
+        return check_unit_vector(v, where(fld, table, index, key), what or key)
+
+    frame = {"up": unit(doc, "up", "up", default=_DEFAULT_UP, what="up"),
+             "crank_axis": unit(doc, "crank_axis", "crank_axis", default=_DEFAULT_CRANK, what="crank_axis")}
+    file_ratio = None
+    if "static_ratio" in doc:
+        file_ratio = float(get(doc, "static_ratio", (), "static_ratio", kinds=every("ratio", 1)))
+
+    def parse_axes(md, i, prefix, name):
+        """``axes = { compression = [...], lateral = [...] }``: (P, Q, R) unit vectors, R = P x Q."""
+        raw = md["axes"]
+        w = sub_where(i, "axes", f"{prefix}axes")
+        hint = "write axes = { compression = [0, 0, 1], lateral = [0, 1, 0] } (unit vectors, file coordinates)"
+        if not isinstance(raw, dict):
+            raise w.error(f"axes must be a table of axis vectors, got {show_toml(raw)}", hint)
+        for k in raw:
+            if k not in _AXES:
+                raise sub_where(i, "axes", f"{prefix}axes.{k}", k).error(
+                    f"unknown axis {k!r}", "the axes are compression and lateral (fore_aft = compression x lateral, "
+                                           "optional)")
+        vec = {}
+        for k in ("compression", "lateral", "fore_aft"):
+            if k not in raw:
+                if k != "fore_aft":
+                    raise w.error(f"missing axis {k!r}", hint)
+                continue
+            kw = sub_where(i, "axes", f"{prefix}axes.{k}", k)
+            arr, flat = toml_array(raw[k], (3,), 0, kw)
+            check_values(arr.tolist(), "component", lambda j, kw=kw, flat=flat: (kw.at(f"{kw.field}[{j}]"),
+                                                                                 show_toml(flat[j])))
+            vec[k] = check_unit_vector(arr, kw, f"mount {name!r}: {k} axis")
+        return check_mount_axes(vec["compression"], vec["lateral"], w, name, vec.get("fore_aft"))
+
     def parse_body(d, prefix, table, index, name):
         """A RigidBody from an [engine] or [[bodies]] table (``prefix`` starts the field names)."""
         unknown(d, _BODY, prefix, table, index)
@@ -316,6 +377,116 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             raise where(f"{prefix}{k}", table, index, k).error(exc.message, exc.hint) from None
         check_body(body, where(f"{prefix}{key}", table, index, key))
         return body
+
+    def sub_where(i, sub, fld, key=None):
+        return Where(path, lambda: loc.find_sub("mounts", i, sub, key), fld)
+
+    def axis_table(md, i, prefix, sub, what):
+        """The ``[mounts.<sub>]`` table of mount ``i`` checked to hold only axis names, or None."""
+        raw = md.get(sub)
+        if raw is None:
+            return None
+        if not isinstance(raw, dict):
+            raise sub_where(i, sub, f"{prefix}{sub}").error(
+                f"{sub} must be a table [mounts.{sub}], got {show_toml(raw)}",
+                f"write [mounts.{sub}] with {what} per axis: {', '.join(AXIS_NAMES)}")
+        for k in raw:
+            if k not in AXIS_NAMES:
+                raise sub_where(i, sub, f"{prefix}{sub}.{k}", k).error(
+                    f"unknown axis {k!r}", f"the axes are {', '.join(AXIS_NAMES)} (local P, Q, R)")
+        return raw
+
+    def parse_curves(md, i, prefix):
+        """``[mounts.curves]``: per axis ``{ deflection = [...] (file's length unit), force = [...] (N) }``."""
+        raw = axis_table(md, i, prefix, "curves", "{ deflection = [...], force = [...] }")
+        if raw is None:
+            return (None, None, None)
+        out = []
+        for ax in AXIS_NAMES:
+            if ax not in raw:
+                out.append(None)
+                continue
+            fld = f"{prefix}curves.{ax}"
+            w = sub_where(i, "curves", fld, ax)
+            c = raw[ax]
+            hint = (f"write {ax} = {{ deflection = [-0.01, 0.0, 0.01], force = [-800, 0, 800] }} "
+                    f"(deflection in {_UNIT_NAMES[units]['length']}, force in N, through (0, 0))")
+            if not isinstance(c, dict):
+                raise w.error(f"a curve must be a table of deflection and force, got {show_toml(c)}", hint)
+            for k in c:
+                if k not in _CURVE:
+                    raise w.at(f"{fld}.{k}").error(f"unknown key {k!r}", "a curve has the keys deflection and force")
+            arrays = {}
+            for key, exp, kind in (("deflection", e["length"], "length"), ("force", 0, "force")):
+                kw = w.at(f"{fld}.{key}")
+                if key not in c:
+                    raise kw.error(f"missing key {key!r}", hint)
+                v = c[key]
+                n = len(v) if isinstance(v, list) else 2
+                arr, flat = toml_array(v, (n,), exp, kw)
+                check_values(arr.tolist(), kind, lambda k, kw=kw, flat=flat: (kw.at(f"{kw.field}[{k}]"),
+                                                                              show_toml(flat[k])))
+                arrays[key] = arr
+            if arrays["deflection"].size != arrays["force"].size:
+                raise w.at(f"{fld}.force").error(
+                    f"{arrays['deflection'].size} deflections but {arrays['force'].size} forces",
+                    "give one force per deflection")
+            try:
+                out.append(MountCurve(deflection=arrays["deflection"], force=arrays["force"]))
+            except ModelError as exc:
+                sub = exc.field[len("curve"):] if exc.field.startswith("curve") else ""
+                raise w.at(fld + sub).error(exc.message, exc.hint) from None
+        return tuple(out)
+
+    def parse_limits(md, i, prefix):
+        """``[mounts.limits]``: per axis ``[min, max]`` in the file's length unit (min < 0 < max)."""
+        raw = axis_table(md, i, prefix, "limits", "[min, max]")
+        if raw is None:
+            return (None, None, None)
+        out = []
+        for ax in AXIS_NAMES:
+            if ax not in raw:
+                out.append(None)
+                continue
+            fld = f"{prefix}limits.{ax}"
+            w = sub_where(i, "limits", fld, ax)
+            arr, flat = toml_array(raw[ax], (2,), e["length"], w)
+            check_values(arr.tolist(), "length", lambda k: (w.at(f"{fld}[{k}]"), show_toml(flat[k])))
+            lo, hi = arr.tolist()
+            if not lo < 0 < hi:
+                raise w.error(f"limits [{show_toml(flat[0])}, {show_toml(flat[1])}] must be [min, max] with "
+                              "min < 0 < max", "give the deflection allowed on each side of the rest position, "
+                                               f"in {_UNIT_NAMES[units]['length']}")
+            out.append((lo, hi))
+        return tuple(out)
+
+    def parse_load_cases():
+        """``[[load_cases]]``: name, gravity (bool), torque (N*m), force (N), acceleration_g (g); global axes."""
+        cases, seen = [], {}
+        for i, cd in enumerate(table_list("load_cases", "load case", "MAX_MOUNTS")):
+            prefix = f"load_cases[{i}]."
+            unknown(cd, _LOAD_CASE, prefix, "load_cases", i)
+            nw = where(f"{prefix}name", "load_cases", i, "name")
+            if "name" not in cd:
+                raise nw.error("missing key 'name'", 'name each load case: name = "wot-first-gear"')
+            name = cd["name"]
+            if not isinstance(name, str) or not name:
+                raise nw.error(f"name must be a non-empty string, got {show_toml(name)}", 'e.g. name = "wot-first-gear"')
+            if name in seen:
+                raise nw.error(f"duplicate load case name {name!r} (first in load_cases[{seen[name]}])",
+                               "give each load case a unique name")
+            seen[name] = i
+            grav = cd.get("gravity", True)
+            if not isinstance(grav, bool):
+                raise where(f"{prefix}gravity", "load_cases", i, "gravity").error(
+                    f"gravity must be true or false, got {show_toml(grav)}", "gravity = true adds the weight")
+            vals = {key: get(cd, key, (3,), f"{prefix}{key}", "load_cases", i, (0, 0, 0), kinds=every(kind, 3))
+                    for key, kind in (("torque", "torque"), ("force", "force"), ("acceleration_g", "acceleration"))}
+            try:
+                cases.append(LoadCase(name=name, gravity=grav, **vals))
+            except ModelError as exc:
+                raise nw.error(exc.message, exc.hint) from None
+        return tuple(cases)
 
     engine = doc.get("engine")
     if not isinstance(engine, dict):
@@ -384,11 +555,36 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                                if "between" in md else
                                f"without between a mount is [\"ground\", \"engine\"]; bodies are {', '.join(known)}: "
                                "add between = [BASE, BODY]")
+        for one, other, hint in (("angles_deg", "axes", "orient the mount once: angles_deg (three rotations) or "
+                                                        "axes (compression and lateral vectors)"),
+                                 ("rates", "static_rates", "give the dynamic rates, or the static rates with "
+                                                           "static_ratio (rates = static_rates * static_ratio)")):
+            if one in md and other in md:
+                raise where(f"{prefix}{other}", "mounts", i, other).error(
+                    f"mount {name!r} has both {one!r} and {other!r}", hint)
+        if "rates" not in md and "static_rates" not in md:
+            raise where(f"{prefix}rates", "mounts", i).error(
+                "missing key 'rates'", "add 'rates = [...]' (dynamic) or 'static_rates = [...]' (static, times "
+                                       "static_ratio)")
+        ratio = file_ratio
+        if "static_ratio" in md:
+            ratio = float(get(md, "static_ratio", (), f"{prefix}static_ratio", "mounts", i, kinds=every("ratio", 1)))
+        rate_key = "rates" if "rates" in md else "static_rates"
+        rates = get(md, rate_key, (3,), f"{prefix}{rate_key}", "mounts", i, exp=e["stiffness"],
+                    kinds=every("rate", 3))
+        if rate_key == "static_rates":
+            # the static rates are the data: pin this mount's ratio (a command's --ratio does not change it)
+            ratio = DEFAULT_STATIC_RATIO if ratio is None else ratio
+            rates = rates * ratio
+            rw = where(f"{prefix}static_rates", "mounts", i, "static_rates")
+            check_values(rates.tolist(), "rate", lambda k: (rw.at(f"{rw.field}[{k}]"),
+                                                            f"{rates[k]:g} (static rate * static_ratio)"))
         vals = {
             "position": get(md, "position", (3,), f"{prefix}position", "mounts", i, exp=e["length"],
                             kinds=every("length", 3)),
-            "rates": get(md, "rates", (3,), f"{prefix}rates", "mounts", i, exp=e["stiffness"],
-                         kinds=every("rate", 3)),
+            "rates": rates,
+            "static_ratio": ratio if ("static_ratio" in md or rate_key == "static_rates") else None,
+            "axes": parse_axes(md, i, prefix, name) if "axes" in md else None,
             "angles_deg": get(md, "angles_deg", (3,), f"{prefix}angles_deg", "mounts", i, (0, 0, 0),
                               kinds=every("angle", 3)),
             "viscous": get(md, "viscous", (3,), f"{prefix}viscous", "mounts", i, (0, 0, 0), e["viscous"],
@@ -396,6 +592,7 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             "structural": get(md, "structural", (3,), f"{prefix}structural", "mounts", i, (0, 0, 0),
                               e["stiffness"], kinds=every("structural", 3)),
         }
+        vals["curves"], vals["limits"] = parse_curves(md, i, prefix), parse_limits(md, i, prefix)
         try:
             mounts.append(Mount(name=name, between=between, **vals))
         except ModelError as exc:
@@ -422,9 +619,11 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             cradle.append(CradleMount(position=pos, stiffness=stiff))
         except ModelError as exc:  # pragma: no cover - every value is checked above
             raise where(f"cradle[{i}].stiffness", "cradle", i, "stiffness").error(exc.message, exc.hint) from None
+    load_cases = parse_load_cases()
     try:
         system = EngineSystem(body=body, mounts=tuple(mounts), gravity=gravity, title=title,
-                              cradle=tuple(cradle), bodies=tuple(bodies))
+                              cradle=tuple(cradle), bodies=tuple(bodies), load_cases=load_cases,
+                              static_ratio=file_ratio, **frame)
     except ModelError as exc:  # pragma: no cover - every case is caught above with its own line
         raise where(exc.field, "mounts", 0).error(exc.message, exc.hint) from None
     check_system(system, where("mounts", "mounts", 0))
@@ -497,8 +696,16 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
     out = ["# engsim input file (layout: README, section \"TOML input\")",
            f"title = {_str(system.title)}",
            f"units = {_str(units)}",
-           f"gravity = {_fmt(system.gravity)}  # m/s^2", "",
-           "[engine]"]
+           f"gravity = {_fmt(system.gravity)}  # m/s^2"]
+    # the frame and the file's static ratio only where they differ from the defaults (same text as before)
+    if system.up != _DEFAULT_UP:
+        out.append(f"up = {_fmt(system.up)}  # upward direction in this file's coordinates; gravity along -up")
+    if system.crank_axis != _DEFAULT_CRANK:
+        out.append(f"crank_axis = {_fmt(system.crank_axis)}  # crankshaft direction (torque roll axis, eTRA)")
+    if system.static_ratio is not None:
+        out.append(f"static_ratio = {_fmt(system.static_ratio)}  # dynamic/static stiffness ratio of every mount "
+                   "without its own")
+    out += ["", "[engine]"]
     if b.name != ENGINE:
         out.append(f"name = {_str(b.name)}")
     out += _body_lines(b, e, u)
@@ -509,14 +716,44 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
         if m.between != _DEFAULT_BETWEEN:
             out.append(f"between = [{_str(m.base)}, {_str(m.carried)}]  # BASE (P, Q, R axes fixed to it), BODY")
         out += [f"position = {_fmt_in(m.position, e['length'])}  # {u['length']}, global",
-                f"rates = {_fmt_in(m.rates, e['stiffness'])}  # {u['stiffness']}: compression, lateral, fore/aft",
+                f"rates = {_fmt_in(m.rates, e['stiffness'])}  # {u['stiffness']}: compression, lateral, fore/aft"]
+        if m.static_ratio is not None:  # the dynamic rates are written (exact); the static ones in the comment
+            scale = 10.0 ** -e["stiffness"]
+            static = ", ".join(f"{r / m.static_ratio * scale:.7g}" for r in m.rates)
+            out.append(f"static_ratio = {_fmt(m.static_ratio)}  # this mount's dynamic/static ratio: static rates "
+                       f"[{static}] {u['stiffness']}")
+        out += [(f"axes = {{ compression = {_fmt(m.axes[0])}, lateral = {_fmt(m.axes[1])} }}  # unit vectors; "
+                 "fore_aft = compression x lateral") if m.axes is not None else
                 f"angles_deg = {_fmt(m.angles_deg)}  # about fixed X, then Y, then Z",
                 f"viscous = {_fmt_in(m.viscous, e['viscous'])}  # {u['viscous']}",
                 f"structural = {_fmt_in(m.structural, e['stiffness'])}  # {u['stiffness']}"]
+        out += _curve_lines(m, e, u)
     for c in system.cradle:
         out += ["", "[[cradle]]", f"position = {_fmt_in(c.position, e['length'])}",
                 f"stiffness = {_fmt_in(c.stiffness, (e['stiffness'],) * 3 + (0,) * 3)}"]
+    for lc in system.load_cases:
+        out += ["", "[[load_cases]]", f"name = {_str(lc.name)}",
+                f"gravity = {'true' if lc.gravity else 'false'}",
+                f"torque = {_fmt(lc.torque)}  # N*m on the engine, global axes",
+                f"force = {_fmt(lc.force)}  # N at the engine's C.G., global axes",
+                f"acceleration_g = {_fmt(lc.acceleration_g)}  # vehicle acceleration in g: load -m*a"]
     return "\n".join(out) + "\n"
+
+
+def _curve_lines(m: Mount, e, u) -> list:
+    """``[mounts.curves]`` and ``[mounts.limits]`` of one mount (nothing where it has none)."""
+    out = []
+    if any(c is not None for c in m.curves):
+        out += ["[mounts.curves]  # static force-deflection: deflection in " + u["length"] + ", force in N"]
+        for ax, c in zip(AXIS_NAMES, m.curves):
+            if c is not None:
+                out.append(f"{ax} = {{ deflection = {_fmt_in(c.deflection, e['length'])}, force = {_fmt(c.force)} }}")
+    if any(lim is not None for lim in m.limits):
+        out += [f"[mounts.limits]  # [min, max] deflection, {u['length']}"]
+        for ax, lim in zip(AXIS_NAMES, m.limits):
+            if lim is not None:
+                out.append(f"{ax} = {_fmt_in(lim, e['length'])}")
+    return out
 
 
 def write_toml(system: EngineSystem, path, *, units: str = "SI") -> None:

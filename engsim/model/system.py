@@ -24,10 +24,13 @@ from typing import Optional
 import numpy as np
 
 from engsim.errors import ModelError
-from engsim.model.orientation import mount_rotation
+from engsim.model.orientation import angles_from_rotation, mount_rotation
 
-__all__ = ["RigidBody", "Mount", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
-           "STANDARD_GRAVITY_ENGSIM"]
+__all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
+           "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES"]
+
+#: A mount's local axes, in the order of its rates, curves and limits (P, Q, R).
+AXIS_NAMES = ("compression", "lateral", "fore_aft")
 
 #: The six DOF of one body, in order (ENGSIM's names).  A system of n bodies
 #: has 6n DOF, body after body: ``engine.X ... engine.THETAZ, cradle.X ...``.
@@ -73,6 +76,72 @@ def _vec(value, n, name):
             raise ModelError(f"value {v} is not finite", field=f"{name}[{i}]",
                              hint="give a finite number")
     return tuple(values)
+
+
+#: Default dynamic/static stiffness ratio (ENGSIM asked for it; the Appendix A run answered 1.4);
+#: the same value as engsim.analysis.solution.DEFAULT_STATIC_RATIO.
+DEFAULT_STATIC_RATIO = 1.4
+
+
+def _ratio(value, name):
+    """A dynamic/static stiffness ratio: positive and finite (None passes through)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ModelError(f"dynamic/static stiffness ratio must be a positive finite number, got {value!r}",
+                         field=name, hint="give e.g. 1.4 (1 to 3 for real mounts)")
+    return float(value)
+
+
+#: Unit vectors (up, crank_axis, mount axes) may be off unit length, and mount axes off
+#: orthogonal, by this much (a CAD export's 4-6 printed digits are ~1e-5 off, so those are
+#: refused and must be given to more digits or exactly; 1e-6 admits 7+ digits).  Within it
+#: the vector is normalized (and the axes orthonormalized, fore_aft = compression x lateral).
+UNIT_TOL = 1e-6
+
+#: A vector this close to unit length (two this close to orthogonal) is kept as it is (round-off), so
+#: normalizing is idempotent and models read back bit for bit.
+EXACT_UNIT_TOL = 1e-15
+
+#: Agreement of angles_deg with axes when a model is given both (round-off of the conversion).
+ORTHONORMAL_TOL = 1e-9
+
+
+def unit_vector(value, name, tol=UNIT_TOL) -> tuple:
+    """``value`` as a unit 3-vector: normalized when within ``tol`` of unit length, else ModelError."""
+    v = np.array(_vec(value, 3, name))
+    norm = float(np.linalg.norm(v))
+    if abs(norm - 1.0) > tol:
+        raise ModelError(f"length {norm:.9g} is not 1 (within {tol:g})", field=name,
+                         hint="give a unit vector (to 7 or more digits), e.g. [0, 0, 1]")
+    return tuple(float(x) for x in (v if abs(norm - 1.0) <= EXACT_UNIT_TOL else v / norm))
+
+
+def _axes(value, name) -> np.ndarray:
+    """(3, 3) rotation with columns P, Q, R from (P, Q[, R]) unit vectors."""
+    try:
+        rows = list(value)
+    except TypeError:
+        raise ModelError(f"expected the compression and lateral axes, got {value!r}", field=name) from None
+    if len(rows) not in (2, 3):
+        raise ModelError(f"expected 2 or 3 axis vectors, got {len(rows)}", field=name)
+    p = np.array(unit_vector(rows[0], f"{name}.compression"))
+    q = np.array(unit_vector(rows[1], f"{name}.lateral"))
+    dot = float(p @ q)
+    if abs(dot) > UNIT_TOL:
+        ang = math.degrees(math.acos(max(-1.0, min(1.0, dot))))
+        raise ModelError(f"compression and lateral are {ang:.6f} degrees apart, not 90 (within {UNIT_TOL:g})",
+                         field=f"{name}", hint="give perpendicular compression and lateral axes")
+    if abs(dot) > EXACT_UNIT_TOL:
+        q = q - dot * p
+        q = q / np.linalg.norm(q)
+    r = np.cross(p, q)
+    if len(rows) == 3:
+        r_given = np.array(unit_vector(rows[2], f"{name}.fore_aft"))
+        if np.linalg.norm(r_given - r) > UNIT_TOL:
+            raise ModelError("fore_aft is not compression x lateral", field=f"{name}.fore_aft",
+                             hint="give a right-handed set (fore_aft = compression x lateral) or leave fore_aft out")
+    return np.stack([p, q, r], axis=1)
 
 
 def _nonneg(values, name, what):
@@ -158,6 +227,206 @@ class RigidBody:
 
 
 @dataclass(frozen=True)
+class MountCurve:
+    """A mount's STATIC force-deflection curve along one local axis: piecewise linear.
+
+    Parameters
+    ----------
+    deflection : (k,) float, m
+        Breakpoints, strictly increasing, one of them exactly 0 (the curve
+        passes through (0, 0)); ``k >= 2``.  Deflection is the carried side's
+        motion along the local axis (+P, +Q, +R as the angles define them).
+    force : (k,) float, N
+        The mount's restoring force at each breakpoint (positive for positive
+        deflection), 0 at deflection 0; every segment's slope is positive and finite.
+
+    Beyond both ends the end segment's slope continues (a stop is the last,
+    steep segment).  Slope convention at a breakpoint (where the curve has a
+    kink): the slope of the segment on the side away from zero (the segment
+    a growing deflection enters: the loading side); at 0 itself, the mean of
+    the two adjacent slopes (a curve smooth at zero has them equal).
+    """
+
+    deflection: tuple
+    force: tuple
+
+    def __post_init__(self):
+        for fld in ("deflection", "force"):
+            v = getattr(self, fld)
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+                raise ModelError(f"expected a sequence of numbers, got {v!r}", field=f"curve.{fld}")
+            try:
+                arr = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                raise ModelError(f"expected numbers, got {v!r}", field=f"curve.{fld}") from None
+            if arr.ndim != 1:
+                raise ModelError(f"expected a flat list of numbers, got shape {arr.shape}", field=f"curve.{fld}")
+            if not np.all(np.isfinite(arr)):
+                i = int(np.argmax(~np.isfinite(arr)))
+                raise ModelError(f"value {arr[i]} is not finite", field=f"curve.{fld}[{i}]",
+                                 hint="give finite numbers")
+            object.__setattr__(self, fld, tuple(arr.tolist()))
+        x, f = np.array(self.deflection), np.array(self.force)
+        if x.size != f.size:
+            raise ModelError(f"{x.size} deflections but {f.size} forces", field="curve",
+                             hint="give one force per deflection")
+        if x.size < 2:
+            raise ModelError(f"a curve needs at least 2 points, got {x.size}", field="curve.deflection",
+                             hint="give e.g. deflection = [-0.01, 0.0, 0.01]")
+        dx = np.diff(x)
+        if np.any(dx <= 0):
+            i = int(np.argmax(dx <= 0)) + 1
+            raise ModelError(f"deflections are not strictly increasing ({x[i - 1]:g} then {x[i]:g})",
+                             field=f"curve.deflection[{i}]", hint="list the deflections from the most negative up")
+        zero = np.flatnonzero(x == 0.0)
+        if zero.size != 1 or f[zero[0]] != 0.0:
+            raise ModelError("the curve does not pass through (0, 0)" + (
+                f" (force {f[zero[0]]:g} N at deflection 0)" if zero.size else " (no deflection is 0)"),
+                field="curve", hint="include the point deflection = 0, force = 0")
+        slopes = np.diff(f) / dx
+        if not np.all(np.isfinite(slopes)) or np.any(slopes <= 0):
+            i = int(np.argmax(~(np.isfinite(slopes) & (slopes > 0))))
+            raise ModelError(f"segment {i} ({x[i]:g} to {x[i + 1]:g}) has slope {slopes[i]:g} N/m; slopes must be "
+                             "positive and finite", field=f"curve.force[{i + 1}]",
+                             hint="the force must grow with the deflection on every segment")
+
+    @property
+    def deflection_array(self) -> np.ndarray:
+        return np.array(self.deflection)
+
+    @property
+    def force_array(self) -> np.ndarray:
+        return np.array(self.force)
+
+    @property
+    def slopes(self) -> np.ndarray:
+        """(k - 1,) N/m: each segment's slope."""
+        x, f = self.deflection_array, self.force_array
+        return np.diff(f) / np.diff(x)
+
+    @classmethod
+    def linear(cls, rate: float, reach: float = 1.0) -> "MountCurve":
+        """The straight line of slope ``rate`` (N/m) through (-reach, 0, reach)."""
+        return cls(deflection=(-reach, 0.0, reach), force=(-rate * reach, 0.0, rate * reach))
+
+    def segment(self, x) -> np.ndarray:
+        """Index of the segment (0 .. k-2) whose slope :meth:`slope_at` gives at ``x`` (vectorized)."""
+        xs = self.deflection_array
+        x = np.asarray(x, dtype=float)
+        n = xs.size - 1
+        # x > 0: a breakpoint belongs to the segment beyond it (away from zero); x < 0: to the one before it
+        right = np.searchsorted(xs, x, side="right") - 1
+        left = np.searchsorted(xs, x, side="left") - 1
+        seg = np.where(x >= 0, right, left)
+        return np.clip(seg, 0, n - 1)
+
+    def force_at(self, x) -> np.ndarray:
+        """N: the restoring force at deflection ``x`` (m; any shape), end slopes continued."""
+        x = np.asarray(x, dtype=float)
+        xs, fs = self.deflection_array, self.force_array
+        seg = self.segment(x)
+        # anchored at the segment's end nearer zero, so that small deflections keep their relative precision
+        anchor = np.where(x >= 0, seg, seg + 1)
+        return fs[anchor] + (x - xs[anchor]) * self.slopes[seg]
+
+    def slope_at(self, x) -> np.ndarray:
+        """N/m: the tangent slope at ``x`` (any shape; at a breakpoint the outward segment's, at 0 the mean of
+        the two adjacent slopes)."""
+        x = np.asarray(x, dtype=float)
+        s = self.slopes
+        out = s[self.segment(x)]
+        k0 = int(np.flatnonzero(self.deflection_array == 0.0)[0])
+        if 0 < k0 < s.size:
+            out = np.where(x == 0.0, 0.5 * (s[k0 - 1] + s[k0]), out)
+        return out
+
+    @property
+    def slope_at_zero(self) -> float:
+        return float(self.slope_at(0.0))
+
+
+def _curves(value, n):
+    if value is None:
+        value = (None, None, None)
+    if not isinstance(value, (tuple, list)) or len(value) != 3:
+        raise ModelError(f"curves must be 3 entries (compression, lateral, fore_aft), got {value!r}",
+                         field=f"{n}.curves")
+    for i, c in enumerate(value):
+        if c is not None and not isinstance(c, MountCurve):
+            raise ModelError(f"expected a MountCurve or None, got {type(c).__name__}",
+                             field=f"{n}.curves.{AXIS_NAMES[i]}")
+    return tuple(value)
+
+
+def _limits(value, n):
+    if value is None:
+        value = (None, None, None)
+    if not isinstance(value, (tuple, list)) or len(value) != 3:
+        raise ModelError(f"limits must be 3 entries (compression, lateral, fore_aft), got {value!r}",
+                         field=f"{n}.limits")
+    out = []
+    for i, lim in enumerate(value):
+        if lim is None:
+            out.append(None)
+            continue
+        fld = f"{n}.limits.{AXIS_NAMES[i]}"
+        lo, hi = _vec(lim, 2, fld)
+        if not lo < 0 < hi:
+            raise ModelError(f"limits [{lo:g}, {hi:g}] must be [min < 0, max > 0] (m)", field=fld,
+                             hint="give the deflection limit on each side of the rest position")
+        out.append((lo, hi))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class LoadCase:
+    """One static load case (an operating point).
+
+    Parameters
+    ----------
+    name : str
+    gravity : bool
+        Weight of every body at its C.G. (along -Z, the system's gravity).
+    torque : (3,) float, N*m
+        Couple applied to the engine, reference (global) axes; its direction
+        stays fixed in global axes as the engine turns.
+    force : (3,) float, N
+        Force at the engine's C.G., global axes.
+    acceleration_g : (3,) float, in g (the system's gravity)
+        Vehicle acceleration: every body carries the inertial load -m*a at its C.G.
+    """
+
+    name: str
+    gravity: bool = True
+    torque: tuple = (0.0, 0.0, 0.0)
+    force: tuple = (0.0, 0.0, 0.0)
+    acceleration_g: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
+            raise ModelError(f"load case name must be a word (letters, digits, _ or -), got {self.name!r}",
+                             field="load_case.name", hint='e.g. name = "wot-first-gear"')
+        if not isinstance(self.gravity, (bool, np.bool_)):
+            raise ModelError(f"gravity must be true or false, got {self.gravity!r}",
+                             field=f"{self.name}.gravity")
+        object.__setattr__(self, "gravity", bool(self.gravity))
+        for fld in ("torque", "force", "acceleration_g"):
+            object.__setattr__(self, fld, _vec(getattr(self, fld), 3, f"{self.name}.{fld}"))
+
+    @property
+    def torque_array(self) -> np.ndarray:
+        return np.array(self.torque)
+
+    @property
+    def force_array(self) -> np.ndarray:
+        return np.array(self.force)
+
+    @property
+    def acceleration_array(self) -> np.ndarray:
+        return np.array(self.acceleration_g)
+
+
+@dataclass(frozen=True)
 class Mount:
     """One elastic mount between two bodies, or between a body and ground.
 
@@ -179,6 +448,21 @@ class Mount:
         mount's P, Q, R axes are fixed to it) and the body it carries.  The
         deflection is the motion of the BODY-side attachment point relative
         to the base side, in those axes.  Default: ground to engine.
+    static_ratio : float, optional
+        This mount's dynamic/static stiffness ratio (a supplier's figure for this
+        mount); None: the system's (:meth:`EngineSystem.static_ratios`).  Static
+        rates are ``rates / ratio``.
+    axes : ((3,), (3,), (3,)) float, optional
+        The P (compression), Q (lateral), R (fore/aft) axes as unit vectors in
+        the file's coordinates, orthonormal and right-handed (R = P x Q): the
+        mount's rotation, exactly (its columns).  When given, ``angles_deg`` is
+        derived from it (:func:`~engsim.model.orientation.angles_from_rotation`,
+        within ~1e-15 of it) and must be left at its default or agree with it.
+    curves : (MountCurve or None, x3)
+        STATIC force-deflection curves along P, Q, R (order of ``rates``); None:
+        the linear static rate ``rates[i] / static ratio`` (issue 11).
+    limits : ((min, max) or None, x3), m
+        Deflection limits along P, Q, R (min < 0 < max), for the share used.
     """
 
     position: tuple
@@ -188,6 +472,10 @@ class Mount:
     structural: tuple = (0.0, 0.0, 0.0)
     name: str = "mount"
     between: tuple = (GROUND, ENGINE)
+    static_ratio: Optional[float] = None
+    axes: Optional[tuple] = None
+    curves: tuple = (None, None, None)
+    limits: tuple = (None, None, None)
 
     def __post_init__(self):
         n = self.name
@@ -210,8 +498,21 @@ class Mount:
         _nonneg(self.rates, f"{n}.rates", "stiffness")
         _nonneg(self.viscous, f"{n}.viscous", "viscous damping")
         _nonneg(self.structural, f"{n}.structural", "structural damping")
+        object.__setattr__(self, "curves", _curves(self.curves, n))
+        object.__setattr__(self, "limits", _limits(self.limits, n))
         if not isinstance(self.name, str) or not self.name:
             raise ModelError("mount name must be a non-empty string", field="mount.name")
+        if self.static_ratio is not None:
+            object.__setattr__(self, "static_ratio", _ratio(self.static_ratio, f"{n}.static_ratio"))
+        if self.axes is not None:
+            q = _axes(self.axes, f"{n}.axes")
+            object.__setattr__(self, "axes", tuple(tuple(float(v) for v in q[:, j]) for j in range(3)))
+            derived = tuple(float(v) for v in angles_from_rotation(q))
+            if self.angles_deg != (0.0, 0.0, 0.0) and not np.allclose(mount_rotation(self.angles_deg), q,
+                                                                        rtol=0, atol=ORTHONORMAL_TOL):
+                raise ModelError("angles_deg and axes disagree", field=f"{n}.axes",
+                                 hint="give the orientation once: angles_deg or axes")
+            object.__setattr__(self, "angles_deg", derived)
 
     @property
     def base(self) -> str:
@@ -225,7 +526,9 @@ class Mount:
 
     @property
     def rotation(self) -> np.ndarray:
-        """(3, 3): columns are the P, Q, R axes in reference coordinates."""
+        """(3, 3): columns are the P, Q, R axes in reference coordinates (``axes`` when given)."""
+        if self.axes is not None:
+            return np.array(self.axes).T
         return mount_rotation(self.angles_deg)
 
     def _tensor(self, diag) -> np.ndarray:
@@ -284,6 +587,21 @@ class EngineSystem:
     bodies : sequence of RigidBody
         Further bodies, after the engine.  The system's DOF are the six of
         each body in the order of :attr:`all_bodies`.
+    load_cases : sequence of LoadCase
+        Named operating points (``[[load_cases]]``), unique names; :meth:`load_case`.
+    static_ratio : float, optional
+        The file's dynamic/static stiffness ratio (top-level ``static_ratio``);
+        None: a command's ``--ratio`` (default 1.4). See :meth:`static_ratios`.
+    up : (3,) float, unit
+        The upward direction in the file's coordinates (default Z, ENGSIM's
+        frame); gravity acts along ``-up`` (static deflection, MuJoCo, pictures).
+    crank_axis : (3,) float, unit
+        The crankshaft direction in the file's coordinates (default Y, ENGSIM's
+        frame): the torque of the torque roll axis and the eTRA is about it.
+        Both are normalized when within :data:`UNIT_TOL` of unit length.
+
+    The analysis runs in the file's own coordinates, whatever frame they are
+    (ENGSIM's, ISO 8855, SAE J670, a powertrain frame): every result is in them.
     """
 
     body: RigidBody
@@ -292,6 +610,10 @@ class EngineSystem:
     title: str = ""
     cradle: tuple = field(default=())
     bodies: tuple = field(default=())
+    load_cases: tuple = field(default=())
+    static_ratio: Optional[float] = None
+    up: tuple = (0.0, 0.0, 1.0)
+    crank_axis: tuple = (0.0, 1.0, 0.0)
 
     def __post_init__(self):
         if not isinstance(self.body, RigidBody):
@@ -334,6 +656,29 @@ class EngineSystem:
         if not (isinstance(g, (int, float)) and math.isfinite(g) and g > 0):
             raise ModelError(f"gravity must be positive, got {g!r}", field="gravity")
         object.__setattr__(self, "gravity", float(g))
+        cases = tuple(self.load_cases)
+        for i, c in enumerate(cases):
+            if not isinstance(c, LoadCase):
+                raise ModelError("expected a LoadCase", field=f"load_cases[{i}]")
+        dupc = sorted(n for n, c in Counter(c.name for c in cases).items() if c > 1)
+        if dupc:
+            raise ModelError(f"duplicate load case names {dupc}", field="load_cases",
+                             hint="give each load case a unique name")
+        object.__setattr__(self, "load_cases", cases)
+        if self.static_ratio is not None:
+            object.__setattr__(self, "static_ratio", _ratio(self.static_ratio, "static_ratio"))
+        object.__setattr__(self, "up", unit_vector(self.up, "up"))
+        object.__setattr__(self, "crank_axis", unit_vector(self.crank_axis, "crank_axis"))
+
+    @property
+    def up_array(self) -> np.ndarray:
+        """(3,) the unit upward direction (gravity acts along its negative)."""
+        return np.array(self.up)
+
+    @property
+    def crank_axis_array(self) -> np.ndarray:
+        """(3,) the unit crankshaft direction."""
+        return np.array(self.crank_axis)
 
     @property
     def all_bodies(self) -> tuple:
@@ -393,6 +738,38 @@ class EngineSystem:
     def total_mass(self) -> float:
         """kg: all bodies."""
         return sum(b.mass for b in self.all_bodies)
+
+    @property
+    def load_case_names(self) -> tuple:
+        return tuple(c.name for c in self.load_cases)
+
+    def load_case(self, name: str) -> LoadCase:
+        """The load case called ``name``; ModelError naming the known cases otherwise."""
+        for c in self.load_cases:
+            if c.name == name:
+                return c
+        known = ", ".join(self.load_case_names) or "none (add [[load_cases]] tables to the input)"
+        raise ModelError(f"unknown load case {name!r}", field="--case", hint=f"known load cases: {known}")
+
+    def static_ratios(self, default: float = DEFAULT_STATIC_RATIO, *,
+                      override: Optional[float] = None) -> np.ndarray:
+        """(n_mounts,) the dynamic/static stiffness ratio of each mount.
+
+        Precedence: the mount's own ``static_ratio`` (a supplier's figure for
+        that mount is never overridden), else ``override`` (a command's
+        explicit ``--ratio``, which replaces the file's default), else the
+        system's (the file's top-level ``static_ratio``), else ``default``
+        (ENGSIM's 1.4).  A mount given by ``static_rates`` has its ratio
+        pinned by the reader, so its static rates stay what the file says.
+        """
+        r = default if self.static_ratio is None else self.static_ratio
+        if override is not None:
+            r = _ratio(override, "--ratio")
+        return np.array([r if m.static_ratio is None else m.static_ratio for m in self.mounts], dtype=float)
+
+    @property
+    def has_curves(self) -> bool:
+        return any(c is not None for m in self.mounts for c in m.curves)
 
     def mount_offsets(self) -> np.ndarray:
         """(n, 3) m: mount positions relative to the engine C.G. (ENGSIM's LOCAL)."""

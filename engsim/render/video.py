@@ -238,6 +238,8 @@ class Stage:
 
     # -- model dressing -------------------------------------------------------------
     def _dress(self, spec):
+        if self.system.up != (0.0, 0.0, 1.0):  # a free camera is Z-up: a fixed one, placed in _camera, follows up
+            spec.worldbody.add_camera(name="engsim_view", pos=[0.0, 0.0, 0.0])
         q = spec.visual.quality
         q.shadowsize = 0  # shadows and multisampling off: ~10x faster on CPU Mesa
         q.offsamples = 0
@@ -262,10 +264,17 @@ class Stage:
         body.add_geom(name="hull", type=mujoco.mjtGeom.mjGEOM_BOX, size=((hi - lo) / 2).tolist(),
                       pos=((hi + lo) / 2).tolist(), rgba=[0.3, 0.45, 0.7, 0.10], group=0)
 
+    def _view_dir(self) -> np.ndarray:
+        """The direction the camera looks from: ``options.view``; the default view turned with the file's up."""
+        v = np.asarray(self.options.view, float)
+        if self.system.up != (0.0, 0.0, 1.0) and tuple(self.options.view) == RenderOptions.view:
+            v = mjcf.up_rotation(self.system.up) @ v
+        return v
+
     def _camera(self):
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        v = np.asarray(self.options.view, float)
+        v = self._view_dir()
         v = v / np.linalg.norm(v)
         fwd = -v
         cam.lookat[:] = self.cg
@@ -279,6 +288,20 @@ class Stage:
         aspect = self.options.width / self.options.height
         half = min(np.tan(fovy / 2), np.tan(fovy / 2) * aspect)
         cam.distance = float(radius / half * 0.92)
+        if self.system.up != (0.0, 0.0, 1.0):
+            # the same view with the file's up as the picture's up: the camera looks along -z (its frame's),
+            # x to the right, y up (up projected off the view direction)
+            up = np.asarray(self.system.up, float)
+            y = up - (up @ fwd) * fwd
+            if np.linalg.norm(y) < 1e-9:  # looking straight along up: any up in the picture
+                y = np.eye(3)[int(np.argmin(np.abs(fwd)))] - fwd * fwd[int(np.argmin(np.abs(fwd)))]
+            y /= np.linalg.norm(y)
+            x = np.cross(fwd, y)
+            i = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "engsim_view")
+            self.model.cam_pos[i] = np.asarray(self.cg, float) - fwd * cam.distance
+            self.model.cam_quat[i] = mjcf._matrix_quat(np.column_stack([x, y, -fwd]))
+            cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            cam.fixedcamid = i
         return cam
 
     # -- poses ----------------------------------------------------------------------
@@ -297,19 +320,26 @@ class Stage:
             self.data.qpos[7 * b + 3:7 * b + 7] = simulate.quat_from_rotvec(x[6 * b + 3:6 * b + 6])
         self.data.qvel[:] = 0
         mujoco.mj_kinematics(self.model, self.data)
+        if self.system.up != (0.0, 0.0, 1.0):  # the fixed camera of a turned frame (on the world body) placed;
+            i = self.camera.fixedcamid           # the lights left as the Z-up pictures have them
+            self.data.cam_xpos[i] = self.model.cam_pos[i]
+            mat = np.zeros(9)
+            mujoco.mju_quat2Mat(mat, self.model.cam_quat[i])
+            self.data.cam_xmat[i] = mat
 
     def _backdrop_geom(self):
         """(size, pos, mat, rgba) of the backdrop: a thin box square to the view, behind the floor's
         far edge, covering the field of view; its colour is calibrated once on an empty scene so
         that, lit by the headlight and the key light, it shows _SKY_RGB."""
-        v = np.asarray(self.options.view, float)
+        v = self._view_dir()
         v = v / np.linalg.norm(v)
         depth = self.camera.distance + 8 * self.size  # the floor spans 3 sizes around the C.G.
         fovy = np.radians(self.model.vis.global_.fovy)
         half_h = 1.3 * depth * np.tan(fovy / 2)
         half_w = half_h * self.options.width / self.options.height
         z = -v  # the box's normal towards the camera is +v
-        x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
+        up = np.asarray(self.system.up, float)
+        x = np.cross(up, z) if abs(z @ up) < 0.99 else np.array([1.0, 0.0, 0.0])
         x /= np.linalg.norm(x)
         y = np.cross(z, x)
         mat = np.column_stack([x, y, z])

@@ -84,16 +84,27 @@ def to_dict(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: Id
     return out
 
 
-def to_csv(resp: FrequencyResponse) -> str:
+def to_csv(resp: FrequencyResponse, *, units: str = "SI") -> str:
     """One row per frequency: the engine's C.G. and every mount force (as for the engine alone), then
-    the further bodies' C.G. and the force into the ground; magnitude and phase (deg) of each."""
-    cols = ["frequency_hz"] + [f"cg_{d}_{q}" for d in _CSV_DOF for q in ("mag", "phase_deg")]
+    the further bodies' C.G. and the force into the ground; magnitude and phase (deg) of each.
+
+    ``units="mm"``: C.G. translations in mm per unit excitation, their magnitude columns named
+    ``..._mag_mm`` (forces in N and rotations in rad either way)."""
+    from engsim.report import units as un
+    mm = un.check_units(units) != "SI"
+
+    def mag(d):
+        return "mag_mm" if mm and d in ("x", "y", "z") else "mag"
+
+    cols = ["frequency_hz"] + [f"cg_{d}_{q if q != 'mag' else mag(d)}" for d in _CSV_DOF
+                               for q in ("mag", "phase_deg")]
     cols += [f"{n}_f{a}_{q}" for n in resp.mount_names for a in "xyz" for q in ("mag", "phase_deg")]
-    cols += [f"{b}_{d}_{q}" for b in resp.body_names[1:] for d in _CSV_DOF for q in ("mag", "phase_deg")]
+    cols += [f"{b}_{d}_{q if q != 'mag' else mag(d)}" for b in resp.body_names[1:] for d in _CSV_DOF
+             for q in ("mag", "phase_deg")]
     cols += [f"ground_f{a}_{q}" for a in "xyz" for q in ("mag", "phase_deg")]
     nf = len(resp.frequencies_hz)
-    z = np.concatenate([resp.cg[:, :6], resp.mount_forces.reshape(nf, -1), resp.cg[:, 6:], resp.ground_force],
-                       axis=1)
+    cg = un.scale_dof_vector(resp.cg.real, units) + 1j * un.scale_dof_vector(resp.cg.imag, units)
+    z = np.concatenate([cg[:, :6], resp.mount_forces.reshape(nf, -1), cg[:, 6:], resp.ground_force], axis=1)
     table = np.empty((nf, 1 + 2 * z.shape[1]))
     table[:, 0] = resp.frequencies_hz
     table[:, 1::2] = np.abs(z)
@@ -126,8 +137,14 @@ def format_idle(idle: IdleShake) -> list:
     return o
 
 
-def format_text(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: IdleShake | None = None) -> str:
-    """The ``engsim frf`` text report: damped modes, peak responses, force into the ground, idle shake."""
+def format_text(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: IdleShake | None = None, *,
+                units: str = "SI") -> str:
+    """The ``engsim frf`` text report: damped modes, peak responses, force into the ground, idle shake.
+
+    ``units="mm"``: translations (C.G. and points) in mm per unit excitation; forces in N either way."""
+    from engsim.report import units as un
+    length = un.factor(units, "length")
+    is_trans = np.array([(j % 6) < 3 for j in range(resp.cg.shape[1])])
     o = [f"FREQUENCY RESPONSE: {resp.excitation.label} ({resp.method}, damping: {resp.damping})"]
     if modes is not None:
         nm = len(modes.eigenvalues)
@@ -145,12 +162,15 @@ def format_text(resp: FrequencyResponse, modes: ComplexModes | None = None, idle
     names = _dof_labels(resp)
     w = max(8, max(len(n) for n in names) + 2)
     peak = np.argmax(np.abs(resp.cg), axis=0)
-    o += ["", " PEAK C.G. RESPONSE PER UNIT EXCITATION", f"   {'DOF':{w}}{'peak':>12}{'at Hz':>10}"]
+    o += ["", " PEAK C.G. RESPONSE PER UNIT EXCITATION" + ("  (TRANSLATIONS IN MM)" if length != 1.0 else ""),
+          f"   {'DOF':{w}}{'peak':>12}{'at Hz':>10}"]
     for j, name in enumerate(names):
-        o.append(f"   {name:{w}}{abs(resp.cg[peak[j], j]):12.4e}{freqs[peak[j]]:10.3f}")
+        o.append(f"   {name:{w}}{abs(resp.cg[peak[j], j]) * (length if is_trans[j] else 1.0):12.4e}"
+                 f"{freqs[peak[j]]:10.3f}")
     if len(resp.point_labels):
-        o += ["", " PEAK POINT RESPONSE PER UNIT EXCITATION (resultant)", f"   {'point':24}{'peak':>12}{'at Hz':>10}"]
-        mag = np.linalg.norm(np.abs(resp.points), axis=2)
+        o += ["", " PEAK POINT RESPONSE PER UNIT EXCITATION (resultant" + ("; MM)" if length != 1.0 else ")"),
+              f"   {'point':24}{'peak':>12}{'at Hz':>10}"]
+        mag = np.linalg.norm(np.abs(resp.points), axis=2) * length
         for i, lab in enumerate(resp.point_labels):
             j = int(np.argmax(mag[:, i]))
             where = lab if resp.n_bodies == 1 or lab.startswith(resp.point_bodies[i]) else f"{lab} ({resp.point_bodies[i]})"

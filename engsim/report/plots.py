@@ -47,23 +47,27 @@ def _mark_modes(ax, natural_hz, fmax):
             ax.text(f, 1.0, f" {i + 1}", transform=ax.get_xaxis_transform(), va="top", fontsize=8, color="0.4")
 
 
-def _dof_units(is_torque):
-    return [u.replace("/N", "/(N*m)") if is_torque else u for u in _UNITS]
+def _dof_units(is_torque, units="SI"):
+    return [(u.replace("m/", "mm/", 1) if units == "mm" and u.startswith("m/") else u).replace("/N", "/(N*m)")
+            if is_torque else (u.replace("m/", "mm/", 1) if units == "mm" and u.startswith("m/") else u)
+            for u in _UNITS]
 
 
 def _is_torque(resp):
     return not np.any(resp.excitation.wrench[:3])
 
 
-def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "", body=0) -> Path:
+def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "", body=0, units: str = "SI") -> Path:
     """Magnitude (log) and phase of one body's C.G. response (``body``: name or index, default
-    the engine), natural frequencies marked."""
+    the engine), natural frequencies marked; ``units="mm"``: translations in mm."""
+    from engsim.report import units as un
     x = resp.body_displacement(body)
+    x = un.scale_dof_vector(x.real, units) + 1j * un.scale_dof_vector(x.imag, units)
     name = body if isinstance(body, str) else resp.body_names[int(body)]
     fig = _figure()
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     f = resp.frequencies_hz
-    for i, (dof, unit) in enumerate(zip(DOF_NAMES, _dof_units(_is_torque(resp)))):
+    for i, (dof, unit) in enumerate(zip(DOF_NAMES, _dof_units(_is_torque(resp), units))):
         ax1.semilogy(f, np.abs(x[:, i]), label=f"{dof} ({unit})")
         ax2.plot(f, np.degrees(np.angle(x[:, i])), lw=1)
     ax1.set_ylabel("C.G. displacement per unit excitation" if resp.n_bodies == 1

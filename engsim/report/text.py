@@ -10,7 +10,9 @@ from engsim.model.system import DOF_NAMES
 from engsim.analysis import properties
 from engsim.analysis.solution import Solution
 
-__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes"]
+__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes",
+           "format_input_tables", "format_inertia", "format_section", "format_static_loads", "static_mount_loads",
+           "format_complex_modes", "INPUT_SECTIONS", "RESULT_SECTIONS"]
 
 JSON_SCHEMA_VERSION = 1
 
@@ -54,6 +56,8 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
         "mass_kg": s.body.mass,
         "weight_n": s.weight,
         "gravity_m_s2": s.gravity,
+        "up": list(s.up),
+        "crank_axis": list(s.crank_axis),
         "mount_names": [m.name for m in s.mounts],
         "mount_offsets_m": _l(s.mount_offsets()),
         "frequencies_hz": _l(sol.frequencies_hz),
@@ -69,7 +73,8 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
         "ke_mass": ke_mass,
         "dominant_dof": [{"dof": d, "percent": p} for d, p in dom],
         "static_deflection": {"ratio": sol.static.ratio, "cg": _l(sol.static.cg),
-                              "mounts": _l(sol.static.mounts)},
+                              "mounts": _l(sol.static.mounts), "mount_ratios": list(sol.static.mount_ratios),
+                              "gravity_direction": [-u + 0.0 for u in s.up]},
         "elastic_center": {"point": _l(sol.elastic.point), "axes": _l(sol.elastic.axes)},
         "torque_roll_axis": {"direction": _l(sol.torque_axis), "torque_axis": _l(sol.crank_axis),
                              "through": "C.G.", "frame": _l(sol.torque_axis_frame)},
@@ -99,9 +104,20 @@ def _row(vals, fmt, width):
     return _row_format(fmt, width, len(vals)) % vals
 
 
-def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full") -> str:
-    """ENGSIM-style text report (tables like thesis Appendix A, with units)."""
+def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full", units: str = "SI") -> str:
+    """ENGSIM-style text report (tables like thesis Appendix A, with units).
+
+    ``units="mm"``: lengths in mm, rates and structural damping in N/mm, viscous in N*s/mm, the
+    matrices' rotational blocks in N*mm/rad and kg*mm^2 (:mod:`engsim.report.units`); the
+    numbers are the same physics, shown scaled (JSON is always SI).
+    """
+    from engsim.report import units as un
     s, b = sol.system, sol.system.body
+    L, LN = un.factor(units, "length"), un.name(units, "length").upper()
+    KF, KN = un.factor(units, "stiffness"), un.name(units, "stiffness").upper()
+    CF = un.factor(units, "viscous")
+    mm = units != "SI"
+    dig = 1 if mm else 4  # coordinates: 0.1 mm either way
     multi = s.n_bodies > 1
     nd = s.n_dof
     dofs = s.dof_names if multi else DOF_NAMES
@@ -111,58 +127,89 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
     o += [f" NOTE: {n.upper()}" for n in remarks] + ([""] if remarks else [])
     o += [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", ""]
     if multi:
-        o += [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X (M)      Y         Z     INERTIA XX, YY, ZZ (KG*M^2)"]
+        o += [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X ({'M' if not mm else LN})      Y         Z     "
+              f"INERTIA XX, YY, ZZ ({un.name(units, 'inertia').upper()})"]
         for bb in s.all_bodies:
-            o.append(f" {bb.name[:13]:13}{bb.mass:11.2f}" + _row(bb.cg, ".4f", 10) + "  "
-                     + _row(np.diag(bb.inertia_array), ".3f", 9))
+            o.append(f" {bb.name[:13]:13}{bb.mass:11.2f}" + _row(np.array(bb.cg) * L, f".{dig}f", 10) + "  "
+                     + _row(np.diag(bb.inertia_array) * un.factor(units, "inertia"), ".0f" if mm else ".3f", 9))
         o += ["", " MOUNTS BETWEEN  (BASE -> CARRIED; DEFLECTION = CARRIED SIDE RELATIVE TO BASE SIDE)"]
         for m in s.mounts:
             o.append(f" {m.name[:13]:13}  {m.base} -> {m.carried}")
         o.append("")
     o += [
-         " COORDINATES (METERS)           GLOBAL                      LOCAL" + (" (FROM THE ENGINE C.G.)" if multi else ""),
+         f" COORDINATES ({'METERS' if not mm else LN})           GLOBAL                      LOCAL"
+         + (" (FROM THE ENGINE C.G.)" if multi else ""),
          f"{'':14}{'X':>9}{'Y':>9}{'Z':>9}   {'X':>9}{'Y':>9}{'Z':>9}",
-         f" {'C.G.':13}" + _row(b.cg, ".4f", 9) + "   " + _row((0, 0, 0), ".4f", 9)]
+         f" {'C.G.':13}" + _row(np.array(b.cg) * L, f".{dig}f", 9) + "   " + _row((0, 0, 0), f".{dig}f", 9)]
     for m, off in zip(s.mounts, s.mount_offsets()):
-        o.append(f" {m.name[:13]:13}" + _row(m.position, ".4f", 9) + "   " + _row(off, ".4f", 9))
-    o += ["", " MOUNT STIFFNESS (NEWTONS/METER)                      ORIENTATION (DEGREES)",
+        o.append(f" {m.name[:13]:13}" + _row(np.array(m.position) * L, f".{dig}f", 9) + "   "
+                 + _row(off * L, f".{dig}f", 9))
+    axes_given = any(m.axes is not None for m in s.mounts)
+    o += ["", f" MOUNT STIFFNESS ({'NEWTONS/METER' if not mm else KN})                      ORIENTATION (DEGREES)"
+          + ("  (FROM AXIS VECTORS WHERE GIVEN)" if axes_given else ""),
           f"{'':14}{'COMPRESSION':>12}{'LATERAL':>11}{'FORE/AFT':>11}{'THETAX':>9}{'THETAY':>9}{'THETAZ':>9}"]
     for m in s.mounts:
-        o.append(f" {m.name[:13]:13}" + _row(m.rates, ".0f", 11).rjust(34) + _row(m.angles_deg, ".1f", 9))
-    o += ["", " MOUNT DAMPING              VISCOUS (N-SEC/M)                  STRUCTURAL (N/M)",
+        o.append(f" {m.name[:13]:13}" + _row(np.array(m.rates) * KF, ".1f" if mm else ".0f", 11).rjust(34)
+                 + _row(m.angles_deg, ".1f", 9))
+    if axes_given:
+        o += ["", " MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)",
+              f"{'':14}{'COMPRESSION':>24}{'LATERAL':>27}{'FORE/AFT':>27}"]
+        for m in s.mounts:
+            o.append(f" {m.name[:13]:13}" + "   ".join(_row(col, ".4f", 8) for col in m.rotation.T))
+    if not sol.static.uniform:
+        o += ["", " DYNAMIC/STATIC STIFFNESS RATIO PER MOUNT"]
+        o += [f" {m.name[:13]:13}{r:9.3g}" for m, r in zip(s.mounts, sol.static.mount_ratios)]
+    vn = "N-SEC/M" if not mm else "N-SEC/MM"
+    o += ["", f" MOUNT DAMPING              VISCOUS ({vn})                  STRUCTURAL ({'N/M' if not mm else 'N/MM'})",
           f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 2, "", 11)]
     for m in s.mounts:
-        o.append(f" {m.name[:13]:13}" + _row(m.viscous + m.structural, ".1f", 11))
-    o += ["", " MASS MATRIX EQUALS...  (KG, KG*M^2)"]
-    o += [_row(r, ".2f", 11) for r in sol.mass_matrix]
-    o += ["", " STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)"]
-    o += [_row(r, ".2f", 12) for r in sol.stiffness_matrix]
-    o += ["", " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)"]
-    o += [_row(r, ".3f", 12) for r in sol.viscous_matrix]
-    o += ["", " STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)"]
-    o += [_row(r, ".2f", 12) for r in sol.structural_matrix]
-    o += ["", " CENTER OF ELASTICITY (METERS) (MEASURED FROM THE C.G.)" + ("  - OF THE ENGINE, OTHER BODIES CLAMPED"
-                                                                          if multi else ""),
-          f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point, ".6f", 12),
+        o.append(f" {m.name[:13]:13}" + _row(tuple(v * CF for v in m.viscous) + tuple(v * KF for v in m.structural),
+                                              ".3f" if mm else ".1f", 11))
+    o += ["", " MASS MATRIX EQUALS...  (KG, KG*M^2)" if not mm else " MASS MATRIX EQUALS...  (KG, KG*MM^2)"]
+    o += [_row(r, ".2f", 11 if not mm else 13) for r in un.scale_dof_matrix(sol.mass_matrix, units, "mass")]
+    o += ["", " STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)" if not mm else
+          " STIFFNESS MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD)"]
+    o += [_row(r, ".2f", 12 if not mm else 14) for r in un.scale_dof_matrix(sol.stiffness_matrix, units, "stiffness")]
+    o += ["", " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)" if not mm else
+          " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/MM, N-SEC/RAD, N*MM-SEC/RAD)"]
+    o += [_row(r, ".3f", 12 if not mm else 14) for r in un.scale_dof_matrix(sol.viscous_matrix, units, "viscous")]
+    o += ["", " STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)" if not mm
+          else " STRUCTURAL DAMPING MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD; COMPLEX STIFFNESS K + i D/PI)"]
+    o += [_row(r, ".2f", 12 if not mm else 14)
+          for r in un.scale_dof_matrix(sol.structural_matrix, units, "stiffness")]
+    o += ["", f" CENTER OF ELASTICITY ({'METERS' if not mm else LN}) (MEASURED FROM THE C.G.)"
+          + ("  - OF THE ENGINE, OTHER BODIES CLAMPED" if multi else ""),
+          f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point * L, ".3f" if mm else ".6f", 12),
           "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
     o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
     o += ["", f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
           _row(sol.torque_axis, ".4f", 10), "",
           " ELASTIC TORQUE ROLL AXIS (STATIC ROTATION UNDER THE TORQUE; POINT NEAREST THE C.G., FROM THE C.G.)",
-          "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + "   POINT (M)" + _row(sol.etra.point, ".4f", 10),
+          "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + f"   POINT ({LN if mm else 'M'})"
+          + _row(sol.etra.point * L, ".1f" if mm else ".4f", 10),
           f"   ANGLE TO THE TORQUE ROLL AXIS {sol.tra_etra_angle_deg:.2f} DEG   "
           + "   ".join(f"{k.upper()} {'-' if v is None else f'{v:.2f}'}"
                        for k, v in properties.projected_angles_deg(sol.torque_axis, sol.etra.direction).items())
-          + f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance:.4f} M", "",
-          f" STATIC DEFLECTIONS ARE ... (METERS, RADIANS)  (DYNAMIC/STATIC STIFFNESS = {sol.static.ratio:g})",
+          + (f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance:.4f} M" if not mm else
+             f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance * L:.1f} MM"), "",
+          f" STATIC DEFLECTIONS ARE ... ({'METERS' if not mm else 'MM'}, RADIANS)  (DYNAMIC/STATIC STIFFNESS = "
+          + (f"{sol.static.ratio:g})" if sol.static.uniform else "PER MOUNT, ABOVE)")
+          + ("" if tuple(s.up) == (0.0, 0.0, 1.0) else "  (GRAVITY ALONG -UP, UP = ["
+             + ", ".join(f"{v:.4g}" for v in s.up) + "])"),
           f"{'':14}" + _row(DOF_NAMES, "", 10)]
     if multi:
-        o += [f" {bb.name[:8] + ' C.G.':13}" + _row(x, ".5f", 10) for bb, x in zip(s.all_bodies, sol.static.bodies)]
+        o += [f" {bb.name[:8] + ' C.G.':13}" + _row(un.scale_dof_vector(x, units), ".5f" if not mm else ".3f", 10)
+              for bb, x in zip(s.all_bodies, sol.static.bodies)]
     else:
-        o.append(f" {'C.G.':13}" + _row(sol.static.cg, ".5f", 10))
+        o.append(f" {'C.G.':13}" + _row(un.scale_dof_vector(sol.static.cg, units), ".5f" if not mm else ".3f", 10))
     for m, d in zip(s.mounts, sol.static.mounts):
-        o.append(f" {m.name[:13]:13}" + _row(d, ".5f", 10))
+        o.append(f" {m.name[:13]:13}" + _row(np.asarray(d) * L, ".5f" if not mm else ".3f", 10))
     shapes = sol.shapes(normalization)
+    if mm:  # translations in mm (per unit of the normalization); largest-DOF shapes renormalized in mm
+        shapes = un.scale_dof_vector(shapes.T, units).T
+        if normalization == "largest":
+            idx = np.argmax(np.abs(shapes), axis=0)
+            shapes = shapes / shapes[idx, np.arange(shapes.shape[1])]
     label = {"largest": "largest DOF", "mass": "mass matrix", "stiffness": "stiffness matrix"}[normalization]
     o += ["", f" THE MODE SHAPES ARE ... (normalized to {label}; columns are modes)",
           f"{'':{11 if multi else 8}}" + _row([f"MODE {i + 1}" for i in range(nd)], "", 10)]
@@ -197,3 +244,197 @@ def _axis_name(axis):
         if np.allclose(axis, e):
             return n
     return "(" + ", ".join(f"{v:.3f}" for v in axis) + ")"
+
+
+# ---- sections of the report, one at a time (the interactive dialogue prints them in ENGSIM's order) -------------
+#
+# Each section helper gives exactly the lines that :func:`format_text` prints for that section (a test checks
+# that every section is a verbatim part of the full report), so the dialogue and ``engsim solve`` cannot drift.
+
+#: The input tables of :func:`format_input_tables`, in ENGSIM's order.
+INPUT_SECTIONS = ("notes", "weight", "bodies", "coordinates", "stiffness", "damping")
+
+#: The result sections of :func:`format_section`.
+RESULT_SECTIONS = ("mass", "stiffness", "viscous", "structural", "elastic", "torque", "etra", "static", "shapes",
+                   "frequencies", "kinetic_energy", "mount_forces")
+
+
+def _input_lines(system, notes_=()) -> dict:
+    s, b = system, system.body
+    multi = s.n_bodies > 1
+    out = {"notes": [f" NOTE: {n.upper()}" for n in notes_] + ([""] if notes_ else []),
+           "weight": [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", ""], "bodies": []}
+    if multi:
+        o = [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X (M)      Y         Z     INERTIA XX, YY, ZZ (KG*M^2)"]
+        for bb in s.all_bodies:
+            o.append(f" {bb.name[:13]:13}{bb.mass:11.2f}" + _row(bb.cg, ".4f", 10) + "  "
+                     + _row(np.diag(bb.inertia_array), ".3f", 9))
+        o += ["", " MOUNTS BETWEEN  (BASE -> CARRIED; DEFLECTION = CARRIED SIDE RELATIVE TO BASE SIDE)"]
+        o += [f" {m.name[:13]:13}  {m.base} -> {m.carried}" for m in s.mounts]
+        out["bodies"] = o + [""]
+    o = [" COORDINATES (METERS)           GLOBAL                      LOCAL" + (" (FROM THE ENGINE C.G.)" if multi else ""),
+         f"{'':14}{'X':>9}{'Y':>9}{'Z':>9}   {'X':>9}{'Y':>9}{'Z':>9}",
+         f" {'C.G.':13}" + _row(b.cg, ".4f", 9) + "   " + _row((0, 0, 0), ".4f", 9)]
+    o += [f" {m.name[:13]:13}" + _row(m.position, ".4f", 9) + "   " + _row(off, ".4f", 9)
+          for m, off in zip(s.mounts, s.mount_offsets())]
+    out["coordinates"] = o + [""]
+    o = [" MOUNT STIFFNESS (NEWTONS/METER)                      ORIENTATION (DEGREES)",
+         f"{'':14}{'COMPRESSION':>12}{'LATERAL':>11}{'FORE/AFT':>11}{'THETAX':>9}{'THETAY':>9}{'THETAZ':>9}"]
+    o += [f" {m.name[:13]:13}" + _row(m.rates, ".0f", 11).rjust(34) + _row(m.angles_deg, ".1f", 9) for m in s.mounts]
+    out["stiffness"] = o + [""]
+    o = [" MOUNT DAMPING              VISCOUS (N-SEC/M)                  STRUCTURAL (N/M)",
+         f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 2, "", 11)]
+    o += [f" {m.name[:13]:13}" + _row(m.viscous + m.structural, ".1f", 11) for m in s.mounts]
+    out["damping"] = o + [""]
+    return out
+
+
+def format_input_tables(system, sections=INPUT_SECTIONS) -> str:
+    """The input echo of ENGSIM's Appendix A (weight and mass, global and local coordinates, stiffness and
+    orientation, damping; with several bodies the bodies table), as :func:`format_text` prints it.
+
+    ``sections``: a subset of :data:`INPUT_SECTIONS`, printed in that order.  ``"notes"`` are the remarks
+    that need no solution (a legacy file's cradle data).
+    """
+    unknown = [n for n in sections if n not in INPUT_SECTIONS]
+    if unknown:
+        raise ValueError(f"unknown input sections {unknown}; choose from {INPUT_SECTIONS}")
+    remarks = [f"{len(system.cradle)} {CRADLE_NOT_MODELLED}"] if system.cradle and system.n_bodies == 1 else []
+    if system.n_bodies > 1:
+        remarks.append(ENGINE_ONLY)
+    lines = _input_lines(system, remarks)
+    return "\n".join(line for n in INPUT_SECTIONS if n in sections for line in lines[n]) + "\n"
+
+
+def format_inertia(body) -> str:
+    """A body's inertia tensor about its C.G. (the rotational block of the MASS MATRIX)."""
+    o = [f" INERTIA TENSOR OF {body.name.upper()} ABOUT ITS C.G. (KG*M^2; PRODUCTS OF INERTIA ARE THE NEGATIVES "
+         "OF THE OFF-DIAGONAL ENTRIES)", f"{'':8}" + _row(("X", "Y", "Z"), "", 11)]
+    o += [f" {n:7}" + _row(r, ".4f", 11) for n, r in zip(("X", "Y", "Z"), body.inertia_array)]
+    return "\n".join(o) + "\n"
+
+
+def format_section(sol: Solution, name: str, *, normalization: str = "largest", ke_mass: str = "full") -> str:
+    """One result section of :func:`format_text` (a name of :data:`RESULT_SECTIONS`), the same lines."""
+    s = sol.system
+    multi = s.n_bodies > 1
+    nd = s.n_dof
+    dofs = s.dof_names if multi else DOF_NAMES
+    short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
+    if name == "mass":
+        o = [" MASS MATRIX EQUALS...  (KG, KG*M^2)"] + [_row(r, ".2f", 11) for r in sol.mass_matrix]
+    elif name == "stiffness":
+        o = [" STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)"] + [_row(r, ".2f", 12) for r in sol.stiffness_matrix]
+    elif name == "viscous":
+        o = [" VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)"]
+        o += [_row(r, ".3f", 12) for r in sol.viscous_matrix]
+    elif name == "structural":
+        o = [" STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)"]
+        o += [_row(r, ".2f", 12) for r in sol.structural_matrix]
+    elif name == "elastic":
+        o = [" CENTER OF ELASTICITY (METERS) (MEASURED FROM THE C.G.)" + ("  - OF THE ENGINE, OTHER BODIES CLAMPED"
+                                                                          if multi else ""),
+             f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point, ".6f", 12),
+             "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
+        o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
+    elif name == "torque":
+        o = [f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
+             _row(sol.torque_axis, ".4f", 10)]
+    elif name == "etra":
+        o = [" ELASTIC TORQUE ROLL AXIS (STATIC ROTATION UNDER THE TORQUE; POINT NEAREST THE C.G., FROM THE C.G.)",
+             "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + "   POINT (M)" + _row(sol.etra.point, ".4f", 10),
+             f"   ANGLE TO THE TORQUE ROLL AXIS {sol.tra_etra_angle_deg:.2f} DEG   "
+             + "   ".join(f"{k.upper()} {'-' if v is None else f'{v:.2f}'}"
+                          for k, v in properties.projected_angles_deg(sol.torque_axis, sol.etra.direction).items())
+             + f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance:.4f} M"]
+    elif name == "static":
+        o = [f" STATIC DEFLECTIONS ARE ... (METERS, RADIANS)  (DYNAMIC/STATIC STIFFNESS = {sol.static.ratio:g})",
+             f"{'':14}" + _row(DOF_NAMES, "", 10)]
+        if multi:
+            o += [f" {bb.name[:8] + ' C.G.':13}" + _row(x, ".5f", 10) for bb, x in zip(s.all_bodies, sol.static.bodies)]
+        else:
+            o.append(f" {'C.G.':13}" + _row(sol.static.cg, ".5f", 10))
+        o += [f" {m.name[:13]:13}" + _row(d, ".5f", 10) for m, d in zip(s.mounts, sol.static.mounts)]
+    elif name == "shapes":
+        label = {"largest": "largest DOF", "mass": "mass matrix", "stiffness": "stiffness matrix"}[normalization]
+        o = [f" THE MODE SHAPES ARE ... (normalized to {label}; columns are modes)",
+             f"{'':{11 if multi else 8}}" + _row([f"MODE {i + 1}" for i in range(nd)], "", 10)]
+        o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10) for i, r in enumerate(sol.shapes(normalization))]
+    elif name == "frequencies":
+        o = [" NATURAL FREQUENCIES (CYCLES/SEC)", f"{'':8}" + _row(sol.frequencies_hz, ".2f", 10)]
+    elif name == "kinetic_energy":
+        o = [" KINETIC ENERGY DISTRIBUTION (PERCENT OF EACH MODE'S KINETIC ENERGY"
+             + ("; DIAGONAL OF THE MASS MATRIX ONLY)" if ke_mass == "diagonal" else ")"),
+             f"{'MODE':>5}{'HZ':>8}" + _row(short, "", 9 if not multi else 11)
+             + ("   DOMINANT" if not multi else f"   {'DOMINANT':22}")
+             + ("".join(f"{bb.name[:8].upper():>9}" for bb in s.all_bodies) if multi else "")]
+        ke = sol.kinetic_energy(ke_mass)
+        names = DOF_NAMES if not multi else s.dof_names
+        for i, row in enumerate(ke):
+            dom = f"{names[int(np.argmax(row))]} {float(np.max(row)):.1f}%"
+            line = (f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9 if not multi else 11)
+                    + (f"   {dom}" if not multi else f"   {dom:22}"))
+            if multi:
+                line += _row(sol.body_kinetic_energy_percent[i], ".1f", 9)
+            o.append(line)
+    elif name == "mount_forces":
+        o = [" NORMALIZED MOUNT FORCES ARE ..." + ("  (FROM EACH MOUNT'S RELATIVE DEFLECTION)" if multi else ""),
+             f"{'':22}{'FX':>8}{'FY':>8}{'FZ':>8}{'F RESULT':>10}"]
+        for i in range(nd):
+            for m, f in zip(s.mounts, sol.mount_forces[i]):
+                o.append(f"   MODE {i + 1}  {m.name[:11]:11}" + _row(f[:3], ".2f", 8) + f"{f[3]:10.2f}")
+    else:
+        raise ValueError(f"unknown report section {name!r}; choose from {RESULT_SECTIONS}")
+    return "\n".join(o) + "\n"
+
+
+def static_mount_loads(sol: Solution):
+    """Each mount's static deflection in its own P Q R axes (m) and the static force it puts on its carried
+    body, in X Y Z and in P Q R (N): ``F = -(k / ratio) u``, ``u`` the relative deflection of
+    :attr:`Solution.static`.  For the engine alone on ground the forces' Z components add up to its weight.
+
+    Returns ``(u_pqr (m, 3), force_xyz (m, 3), force_pqr (m, 3))``.
+    """
+    s, st = sol.system, sol.static
+    rot = np.array([m.rotation for m in s.mounts])  # columns P, Q, R in reference axes
+    u_pqr = np.einsum("mji,mj->mi", rot, st.mounts)
+    rates = np.array([m.rates for m in s.mounts]) / st.ratio
+    f_pqr = -rates * u_pqr
+    f_xyz = np.einsum("mij,mj->mi", rot, f_pqr)
+    return u_pqr, f_xyz, f_pqr
+
+
+def format_static_loads(sol: Solution) -> str:
+    """The table of :func:`static_mount_loads`."""
+    u_pqr, f_xyz, f_pqr = static_mount_loads(sol)
+    o = [f" STATIC MOUNT LOADS  (STATIC RATES = DYNAMIC / {sol.static.ratio:g}; FORCE ON THE CARRIED BODY)",
+         f"{'':14}{'DEFLECTION IN P Q R (M)':>30}{'FORCE X Y Z (N)':>30}{'FORCE P Q R (N)':>30}",
+         f"{'':14}" + _row(("P", "Q", "R", "FX", "FY", "FZ", "FP", "FQ", "FR"), "", 10)]
+    for m, u, fx, fp in zip(sol.system.mounts, u_pqr, f_xyz, f_pqr):
+        o.append(f" {m.name[:13]:13}" + _row(u, ".5f", 10) + _row(fx, ".1f", 10) + _row(fp, ".1f", 10))
+    o.append(f" {'SUM':13}{'':30}" + _row(f_xyz.sum(axis=0), ".1f", 10))
+    return "\n".join(o) + "\n"
+
+
+def format_complex_modes(cm) -> str:
+    """Damped (complex) modes: natural and damped frequencies, damping ratios, and the complex mode shapes
+    as magnitude and phase (degrees) of each DOF, each mode scaled so its largest DOF is real and +1
+    (:class:`~engsim.analysis.linear.ComplexModes`)."""
+    n = len(cm.eigenvalues)
+    o = [" COMPLEX (DAMPED) MODES   NATURAL HZ   DAMPED HZ   DAMPING RATIO   EIGENVALUE (1/S)"]
+    for i in range(n):
+        lam = cm.eigenvalues[i]
+        o.append(f"   MODE {i + 1:<3}{'':11}{cm.natural_frequencies_hz[i]:10.3f}{cm.damped_frequencies_hz[i]:12.3f}"
+                 f"{cm.damping_ratios[i]:16.4f}   {lam.real:.4g} {'+' if lam.imag >= 0 else '-'} {abs(lam.imag):.4g}i")
+    rates = getattr(cm, "overdamped_rates", ())
+    if len(rates):
+        o.append(f"   AND {len(rates) // 2} OVERDAMPED MODE(S), DECAY RATES " + ", ".join(f"{r:.4g}" for r in rates)
+                 + " 1/S")
+    nd = cm.vectors.shape[0]
+    names = list(DOF_NAMES) if nd == 6 else [f"DOF {j + 1}" for j in range(nd)]
+    o += ["", " COMPLEX MODE SHAPES  (MAGNITUDE / PHASE IN DEGREES; COLUMNS ARE MODES)",
+          f"{'':8}" + _row([f"MODE {i + 1}" for i in range(n)], "", 14)]
+    for j in range(nd):
+        z = cm.vectors[j]
+        o.append(f" {names[j]:7}" + "".join(f"{abs(v):7.3f}/{np.degrees(np.angle(v)):6.1f}" for v in z))
+    return "\n".join(o) + "\n"

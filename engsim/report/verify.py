@@ -5,7 +5,7 @@ Imports nothing from the MuJoCo side: it reads the result's attributes only.
 
 from __future__ import annotations
 
-__all__ = ["format_table"]
+__all__ = ["format_table", "format_case_table"]
 
 
 def _verdict(ok) -> str:
@@ -16,6 +16,8 @@ def format_table(result) -> str:
     """The table ``engsim verify`` prints: linearized check, one row per mode
     (all 6n), blind identification, statics (every body), damping, linearity
     limit, backend error, forced response and the verdict."""
+    if hasattr(result, "equilibrium"):  # verify --case: a CaseVerifyResult
+        return format_case_table(result)
     r = result
     many = r.n_bodies > 1
     lin = r.linear
@@ -72,5 +74,31 @@ def format_table(result) -> str:
             o.append(f"  {p.frequency_hz:8.3f} {p.dof:>{width}} {p.analytic_amplitude:11.4e} "
                      f"{p.mujoco_amplitude:11.4e} {p.amplitude_rel_error:9.1e} {p.phase_error_deg:9.3f}d "
                      f"{_verdict(p.passed)}")
+    o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
+    return "\n".join(o) + "\n"
+
+
+def format_case_table(result) -> str:
+    """The table of ``engsim verify --case NAME`` (:class:`engsim.sim.case_check.CaseVerifyResult`):
+    equilibrium, linearized tangent, free vibration per static-tangent mode, dynamic-tangent frequencies."""
+    r = result
+    e, lin = r.equilibrium, r.linear
+    o = [f"engsim verify --case {r.case}  (static curves, {r.integrator} dt={r.timestep:g} s)", "",
+         f"equilibrium: settled MuJoCo ({e.settle_time_s:g} s, final speed {e.final_speed:.1e}) vs Newton: largest "
+         f"mount-force error {e.max_force_error:.3g} N = {e.rel_error:.2e} of the largest mount force "
+         f"{e.largest_force:.1f} N (tol {e.tolerance:g})  {_verdict(e.passed)}",
+         f"linearized at MuJoCo's equilibrium ({lin.newton_distance:.1e} from Newton's) vs the analytic static "
+         f"tangent: M rel err {lin.mass_rel_error:.2e}, K rel err {lin.stiffness_rel_error:.2e} (tol "
+         f"{lin.tolerance:.0e}; K asymmetry {lin.stiffness_asymmetry:.1e}), frequencies {lin.freq_rel_error:.2e} "
+         f"(tol {lin.freq_tolerance:.0e})  {_verdict(lin.passed)}", "",
+         f"{'mode':>4} {'static-tangent Hz':>18} {'MuJoCo Hz':>12} {'rel error':>10} {'amplitude':>10} "
+         f"{'pass':>5} {'dynamic-tangent Hz':>19}"]
+    for m, fd in zip(r.modes, r.dynamic_hz):
+        o.append(f"{m.mode:4d} {m.analytic_hz:18.6f} {m.mujoco_hz:12.6f} {m.rel_error:10.2e} {m.amplitude:10.1e} "
+                 f"{_verdict(m.passed):>5} {fd:19.4f}")
+    o.append("  (free vibration about the loaded state; the dynamic-tangent modes, slopes x ratio + preload, "
+             "are analytic)")
+    for note in r.notes[1:]:
+        o.append(f"note: {note}")
     o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
     return "\n".join(o) + "\n"

@@ -67,7 +67,8 @@ import mujoco
 from engsim.analysis import properties
 from engsim.errors import ModelError, OptionError
 from engsim.io.geoeng import Geometry, box_geometry
-from engsim.model.system import GROUND, EngineSystem
+from engsim.model.system import GROUND, EngineSystem, MountCurve
+from engsim.sim import curves as _curves
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 
 __all__ = ["build_spec", "build_model", "to_xml", "SHIPPED_MODELS", "shipped_model_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
@@ -178,10 +179,34 @@ def _add_body(spec, body, name):
     return mb
 
 
+def up_rotation(up) -> np.ndarray:
+    """(3, 3) the smallest rotation that turns +Z into ``up`` (a half turn about X for -Z)."""
+    u = np.asarray(up, float)
+    u = u / np.linalg.norm(u)
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ u)
+    if c > 1 - 1e-15:
+        return np.eye(3)
+    if c < -1 + 1e-15:
+        return np.diag([1.0, -1.0, -1.0])
+    k = np.cross(z, u)
+    s = float(np.linalg.norm(k))
+    k = k / s
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * kx + (1 - c) * kx @ kx
+
+
+def _matrix_quat(r) -> np.ndarray:
+    """MuJoCo ``w x y z`` quaternion of a rotation matrix."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, float).ravel())
+    return q
+
+
 def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = False,
                rate_scale: float = 1.0, damping: bool = True, preload: bool | None = None, geometry: Geometry | None = None,
                timestep: float = DEFAULT_TIMESTEP, integrator: str = DEFAULT_INTEGRATOR,
-               visual: bool = True) -> mujoco.MjSpec:
+               visual: bool = True, curves: bool = False, ratio: float | None = None) -> mujoco.MjSpec:
     """Build the MjSpec of ``system``.
 
     Parameters
@@ -212,6 +237,17 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
         contacts disabled (no geom collides anyway): the same dynamics (every
         geom is massless, the inertia explicit) in about 60 percent of the
         step time, for runs that are never drawn.
+    curves : bool
+        Tendon backend: build every mount axis from its STATIC force-deflection
+        curve, exactly, as a pair of tendon stacks (:mod:`engsim.sim.curves`):
+        the mount's curve where it has one, else the straight line of its
+        static rate (rate / static ratio); ``rate_scale`` then multiplies the
+        curves' forces and ``preload`` does not apply (the curves start
+        undeflected).  The system's load cases are applied by the caller
+        (``xfrc_applied``, :mod:`engsim.sim.transient`).
+    ratio : float, optional
+        With ``curves``: the static ratio of the mounts without their own
+        (default: the system's, else 1.4).
 
     Raises
     ------
@@ -220,6 +256,8 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     """
     if mounts not in MOUNT_BACKENDS:
         raise OptionError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
+    if curves and mounts != "tendon":
+        raise OptionError("mount curves are built with the tendon backend; drop --mounts weld")
     if not (isinstance(timestep, (int, float)) and timestep > 0 and np.isfinite(timestep)):
         raise OptionError(f"timestep must be positive, got {timestep!r}")
     if not (isinstance(rate_scale, (int, float)) and rate_scale > 0 and np.isfinite(rate_scale)):
@@ -231,7 +269,10 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
         spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{str(integrator).upper()}")
     except AttributeError:
         raise OptionError(f"unknown integrator {integrator!r}; choose RK4, Euler, implicit or implicitfast") from None
-    spec.option.gravity = [0.0, 0.0, -system.gravity if gravity else 0.0]
+    up = np.array(system.up)
+    # gravity along -up (the file's frame); [0, 0, -g] exactly for ENGSIM's Z-up
+    spec.option.gravity = ([0.0, 0.0, -system.gravity if gravity else 0.0] if system.up == (0.0, 0.0, 1.0)
+                           else (-system.gravity * up if gravity else np.zeros(3)).tolist())
     spec.compiler.degree = False
     cg = np.array(system.body.cg)
 
@@ -255,12 +296,22 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     if not visual:
         spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     if visual:
-        spec.worldbody.add_light(name="key", pos=(cg + [2 * size, -2 * size, 4 * size]).tolist(),
-                                 dir=[-0.4, 0.4, -0.8], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3 * size, 3 * size, 0.01],
-                                pos=[cg[0], cg[1],
-                                     float(min(np.array([m.position for m in system.mounts])[:, 2]) - 0.05 * size)],
-                                rgba=[0.92, 0.92, 0.9, 1], group=2)
+        if system.up == (0.0, 0.0, 1.0):
+            spec.worldbody.add_light(name="key", pos=(cg + [2 * size, -2 * size, 4 * size]).tolist(),
+                                     dir=[-0.4, 0.4, -0.8], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+            spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3 * size, 3 * size, 0.01],
+                                    pos=[cg[0], cg[1],
+                                         float(min(np.array([m.position for m in system.mounts])[:, 2]) - 0.05 * size)],
+                                    rgba=[0.92, 0.92, 0.9, 1], group=2)
+        else:  # the same scene turned so that ENGSIM's Z is the file's up: light above, floor below the mounts
+            turn = up_rotation(system.up)
+            low = float(min(np.array([m.position for m in system.mounts]) @ up) - 0.05 * size)
+            spec.worldbody.add_light(name="key", pos=(cg + turn @ [2 * size, -2 * size, 4 * size]).tolist(),
+                                     dir=(turn @ [-0.4, 0.4, -0.8]).tolist(),
+                                     type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+            spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3 * size, 3 * size, 0.01],
+                                    pos=(cg - (cg @ up - low) * up).tolist(), quat=_matrix_quat(turn).tolist(),
+                                    rgba=[0.92, 0.92, 0.9, 1], group=2)
 
     radius = 0.004 * size
     mbodies = {}
@@ -290,7 +341,8 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
 
     axes = mount_axes(system)
     preload = gravity if preload is None else preload
-    tension = _static_tensions(system, rate_scale) if (preload and mounts == "tendon") else None
+    tension = _static_tensions(system, rate_scale) if (preload and mounts == "tendon" and not curves) else None
+    static_curves = _curves.axis_curves(system, ratio) if curves else None
     for mi, (mount, ax) in enumerate(zip(system.mounts, axes)):
         name = mount.name
         pos = np.array(mount.position)
@@ -307,7 +359,15 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
             body.add_geom(name=f"{name}_block", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03 * size, 0.02 * size, 0.02 * size],
                           pos=off.tolist(), quat=_quat_from_matrix(ax.T).tolist(), rgba=[0.2, 0.2, 0.2, 1],
                           group=_GROUP_MOUNT)
-        if mounts == "tendon":
+        if mounts == "tendon" and curves:
+            for j, axis_name in enumerate(AXIS_NAMES):
+                curve = static_curves[mi][j]
+                if curve is not None:
+                    if rate_scale != 1.0:
+                        curve = MountCurve(deflection=curve.deflection, force=tuple(np.multiply(curve.force, rate_scale)))
+                    _curves.add_axis_pair(spec, base, f"{name}_site", pos - base_origin, ax[j], f"{name}_{axis_name}",
+                                          curve, mount.viscous[j] if damping else 0.0, width=0.002 * size)
+        elif mounts == "tendon":
             for j, axis_name in enumerate(AXIS_NAMES):
                 anchor = pos - ANCHOR_LENGTH * ax[j] - base_origin
                 base.add_site(name=f"{name}_{axis_name}_anchor", pos=anchor.tolist())
@@ -355,6 +415,10 @@ def _static_tensions(system, rate_scale):
     """(m, 3) N: the P, Q, R force components each mount carries in static
     equilibrium under gravity (model rates), as tendon tensions."""
     ratio = 1.0 / rate_scale
+    if any(m.static_ratio is not None for m in system.mounts):  # the model's rates are rates * rate_scale, all
+        import dataclasses
+        system = dataclasses.replace(system, mounts=tuple(dataclasses.replace(m, static_ratio=None)
+                                                          for m in system.mounts))
     st = properties.static_deflection(system, ratio=ratio)
     out = np.empty((system.n_mounts, 3))
     for i, m in enumerate(system.mounts):

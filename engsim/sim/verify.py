@@ -191,6 +191,9 @@ class VerifyOptions:
     geometry : Geometry or None -- the engine's wireframe (visual only; not compared)
     frf : bool -- also run the forced-response check (tendon backend only)
     frf_excitation : str -- its load, ``torque:AXIS`` or ``force:AXIS[@POINT]`` on the engine
+    case : str or None -- a load case name: verify MuJoCo at that operating point instead
+        (:func:`engsim.sim.case_check.verify_case`: equilibrium, linearization and free vibration
+        about the loaded state, on the static curves; the result is a ``CaseVerifyResult``)
     """
 
     mounts: str = "tendon"
@@ -205,6 +208,7 @@ class VerifyOptions:
     geometry: object = field(default=None, compare=False, repr=False)
     frf: bool = False
     frf_excitation: str = "torque:y"
+    case: Optional[str] = None
 
     def __post_init__(self):
         if self.mounts not in MOUNT_BACKENDS:
@@ -225,6 +229,11 @@ class VerifyOptions:
             raise OptionError(f"verify option frf_excitation must be text such as 'torque:y', got {self.frf_excitation!r}")
         if self.frf and self.mounts != "tendon":
             raise OptionError("the forced-response check runs on the tendon backend; drop --mounts weld")
+        if self.case is not None and (not isinstance(self.case, str) or not self.case):
+            raise OptionError(f"verify option case must be a load case name, got {self.case!r}")
+        if self.case is not None and (self.mounts != "tendon" or self.frf):
+            raise OptionError("--case verifies the operating point on the tendon curve model; drop --mounts weld "
+                              "and --frf")
 
     @classmethod
     def of(cls, options: "VerifyOptions | None" = None, **kwargs) -> "VerifyOptions":
@@ -724,6 +733,18 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
     """
     opt = VerifyOptions.of(options, **kwargs)
     with one_blas_thread():  # small matrices: one BLAS thread is the fastest, and never waits for a busy core
+        if opt.case is not None:  # the operating point of a load case (issue 11)
+            from engsim.sim.case_check import verify_case
+            stages = {"analytic operating point": 0, "linearized model": 2, "free vibration about the loaded state": 3}
+
+            def step(stage):
+                if progress is not None:
+                    progress(stages.get(stage, 1), 4, stage)
+
+            result = verify_case(system, opt.case, opt, progress=step)
+            if progress is not None:
+                progress(4, 4, "done")
+            return result
         return _verify(system, opt, progress)
 
 

@@ -31,7 +31,7 @@ from engsim.studies._numtext import float_rows, float_text
 
 __all__ = ["BatchOptions", "CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "ResultsFile", "file_tasks", "study_tasks", "run_batch", "summarize",
-           "BatchSummary", "ANALYTIC_CHUNK"]
+           "BatchSummary", "ANALYTIC_CHUNK", "case_systems"]
 
 #: Cases per numpy batch in analytic-only studies (memory ~ 10 kB per case); two of the kernel's
 #: thread chunks (kernel.CHUNK), so that each call splits evenly over two cores.
@@ -54,12 +54,17 @@ class BatchOptions:
         Also write the mode videos of each case under ``<outdir>/videos/<key>/``.
     outdir : str
         The results folder (where ``animate`` writes).
+    case : str or None
+        Run every case at the operating point of this load case (``engsim batch --case``, issue 11): the
+        frequencies and KE of the whole dynamic tangent there (:func:`engsim.analysis.operating_point.solve_at`);
+        verify and animate work on the tangent system.  Studies then run case by case (not vectorized).
     """
 
     ratio: float = DEFAULT_STATIC_RATIO
     verify: object = None
     animate: bool = False
     outdir: str = ""
+    case: "str | None" = None
 
     def __post_init__(self):
         if not (isinstance(self.ratio, (int, float)) and np.isfinite(self.ratio) and self.ratio > 0):
@@ -77,6 +82,8 @@ class BatchOptions:
                     out[f.name if f.name not in ("ratio",) else "verify_ratio"] = getattr(self.verify, f.name)
         if self.animate:
             out["outdir"] = self.outdir
+        if self.case is not None:
+            out["case"] = self.case
         return out
 
 
@@ -139,7 +146,12 @@ def run_case(task: CaseTask) -> dict:
         from engsim.io import read_input
         from engsim.analysis.solution import solve
         system = task.system if task.system is not None else read_input(task.path)
-        sol = solve(system, ratio=task.run.ratio)
+        if task.run.case is not None:
+            from engsim.analysis.operating_point import solve_at
+            sol, _ = solve_at(system, task.run.case, ratio=task.run.ratio)
+            system = sol.system  # the tangent system, for verify and animate
+        else:
+            sol = solve(system, ratio=task.run.ratio)
         rec.update(_summary_fields(sol.frequencies_hz, sol.kinetic_energy_percent, sol.static.x,
                                    kernel.Layout.of(system)))
         if task.run.verify is not None:
@@ -695,7 +707,7 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     results = ResultsFile(outdir / "results.jsonl", resume=resume)
     t0 = time.perf_counter()
     tasks = file_tasks(files, run)
-    vectorized = [s for s in studies if not (verify or animate)]
+    vectorized = [s for s in studies if not (verify or animate or run.case is not None)]
     for s in studies:
         if s not in vectorized:
             tasks += study_tasks(s, run)
@@ -1022,3 +1034,25 @@ def _write_parquet(outdir, table: _Table, cols):
         pq.write_table(tbl, tmp)
     return hashlib.sha256((Path(outdir) / "summary.parquet").read_bytes()).hexdigest()
 
+
+def case_systems(outdir, *, files=(), studies=(), options: BatchOptions | None = None) -> dict:
+    """The cases of a batch by key (the keys :func:`run_batch` gives them for the same
+    ``outdir``, files, studies and options): key -> ``(load, source, label)``, where
+    ``load()`` returns the case's :class:`~engsim.model.system.EngineSystem` (read or built
+    only when called; for ``engsim batch --report``'s per-case reports)."""
+    import dataclasses
+    options = options or BatchOptions()
+    if options.animate:
+        options = dataclasses.replace(options, outdir=str(outdir))
+    out = {}
+    for t in file_tasks(files, options):
+        def load(path=t.path):
+            from engsim.io import read_input
+            return read_input(path)
+        out[t.key] = (load, t.source, t.label)
+    record = options.record()
+    for s in studies:
+        labels = s.arrays.labels
+        for i, key in enumerate(_study_keys(s, record)):
+            out[key] = (lambda s=s, i=i: s.system(i), s.path, labels[i])
+    return out

@@ -94,7 +94,7 @@ from engsim.parameters import UNIT_FACTORS, Link, Parameter, ParameterSet, resol
 
 __all__ = ["DesignSpec", "VariableSpec", "ConstraintSpec", "ObjectiveSpec", "OptimizerSettings",
            "ConstraintResult", "DesignEvaluation", "HistoryPoint", "OptimizationResult",
-           "read_design", "evaluate", "optimize", "QUANTITIES", "OBJECTIVES", "METHODS",
+           "read_design", "read_variables", "variables_parameter_set", "evaluate", "optimize", "QUANTITIES", "OBJECTIVES", "METHODS",
            "Robustness", "robustness", "rate_corners", "FEASIBILITY_RTOL", "FD_STEP", "REFERENCE_RATIO",
            "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES", "TOLERANCE_CORNER_SAMPLE", "TOLERANCE_MONTE_CARLO",
            "limited_blas_threads"]
@@ -240,15 +240,21 @@ class DesignSpec:
 
     def parameter_set(self, system: EngineSystem) -> ParameterSet:
         """The free variables (with bounds) and links on ``system``."""
-        params = [Parameter(n, lo, hi) for v in self.free for n, lo, hi in zip(v.entries, v.lower, v.upper)]
-        links = []
-        for v in self.links:
-            if v.same_as:
-                links.append(Link.equal(v.same_as, v.name))
-            else:
-                links.append(Link.mirror(v.mirror_of, v.name, axis=_PLANES[v.plane],
-                                         offset=self.mirror_offset(system, v.plane)))
-        return ParameterSet(system, params, links=links, units=self.units)
+        return variables_parameter_set(self.variables, system, units=self.units)
+
+
+def variables_parameter_set(variables, system: EngineSystem, *, units: str = "SI") -> ParameterSet:
+    """The free :class:`VariableSpec` entries (with bounds) and the linked ones as links, on ``system``
+    (a mirror plane passes through the engine's C.G.)."""
+    params = [Parameter(n, lo, hi) for v in variables if not v.linked for n, lo, hi in zip(v.entries, v.lower, v.upper)]
+    links = []
+    for v in variables:
+        if v.same_as:
+            links.append(Link.equal(v.same_as, v.name))
+        elif v.mirror_of:
+            offset = float(system.body.cg[_AXES.index(_PLANES[v.plane])]) / UNIT_FACTORS[units]["length"]
+            links.append(Link.mirror(v.mirror_of, v.name, axis=_PLANES[v.plane], offset=offset))
+    return ParameterSet(system, params, links=links, units=units)
 
 
 def _labels(system) -> tuple:
@@ -318,100 +324,7 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
     if not isinstance(entries, list) or not entries:
         raise err("no [[variables]]: nothing may change", "variables",
                   "add [[variables]] tables with name, min and max", key_line("variables"))
-    variables, owner = [], {}  # owner: scalar name -> index of the entry that sets it
-    for i, e in enumerate(entries):
-        s, t = span(vstarts, i)
-        where = f"variables[{i}]"
-        at = s + 1 if i < len(vstarts) else None
-        if not isinstance(e, dict):
-            raise err("expected a table", where, line=at)
-
-        def kl(key, s=s, t=t):
-            return key_line(key, s, t) if i < len(vstarts) else None
-
-        name = e.get("name")
-        if name is None:
-            raise err("missing name", f"{where}.name", "name = \"mount1.rates\" (a parameter name)", at)
-        try:
-            slots = resolve(name, layout)
-        except ModelError as exc:
-            raise err(exc.message, f"{where}.name", exc.hint, kl("name")) from None
-        bad = sorted(set(e) - {"name", "min", "max", "same_as", "mirror_of", "plane"})
-        if bad:
-            raise err(f"unknown key {bad[0]!r}", f"{where}.{bad[0]}",
-                      "a variable has name and min/max, or same_as, or mirror_of with plane", kl(bad[0]))
-        link_keys = [k for k in ("same_as", "mirror_of") if k in e]
-        names = tuple(sl.name for sl in slots)
-        if len(link_keys) > 1:
-            raise err("give same_as or mirror_of, not both", f"{where}.mirror_of", line=kl("mirror_of"))
-        if link_keys:
-            key = link_keys[0]
-            for side in ("min", "max"):
-                if side in e:
-                    raise err(f"{name} is linked ({key}) and takes its value from {e[key]!r}: it has no {side}",
-                              f"{where}.{side}", f"drop {side}, or drop {key} to make it free", kl(side))
-            leader = e[key]
-            if not isinstance(leader, str) or not leader:
-                raise err(f"{key} must be a parameter name", f"{where}.{key}", line=kl(key))
-            try:
-                lead = resolve(leader, layout)
-            except ModelError as exc:
-                raise err(f"{key} names a missing entry: {exc.message}", f"{where}.{key}", exc.hint, kl(key)) from None
-            if len(lead) != len(slots) or any((a.field, a.index) != (b.field, b.index) for a, b in zip(lead, slots)):
-                raise err(f"{name} and {leader} address different quantities", f"{where}.{key}",
-                          "link like with like, e.g. mount3.rates to mount2.rates", kl(key))
-            if any(a.name == b.name for a, b in zip(lead, slots)):
-                raise err(f"{name} is linked to itself", f"{where}.{key}", line=kl(key))
-            plane = ""
-            if key == "mirror_of":
-                if slots[0].field not in ("positions", "cg"):
-                    raise err(f"only positions and C.G.s can be mirrored, not {name}", f"{where}.mirror_of",
-                              "use same_as for other quantities", kl("mirror_of"))
-                plane = e.get("plane")
-                if not isinstance(plane, str) or plane not in _PLANES:
-                    raise err(f"mirror plane must be \"xz\", \"xy\" or \"yz\", got {plane!r}", f"{where}.plane",
-                              "xz mirrors y through the engine's C.G. (y -> 2 cg.y - y)", kl("plane") or kl("mirror_of"))
-            elif "plane" in e:
-                raise err("plane belongs to mirror_of", f"{where}.plane", "drop it, or use mirror_of", kl("plane"))
-            spec = VariableSpec(name=name, entries=names, same_as=leader if key == "same_as" else "",
-                                mirror_of=leader if key == "mirror_of" else "", plane=plane, line=at)
-        else:
-            if "plane" in e:
-                raise err("plane belongs to mirror_of", f"{where}.plane", "drop it, or use mirror_of", kl("plane"))
-            bounds = {}
-            for side in ("min", "max"):
-                if side not in e:
-                    raise err(f"{name}: missing {side}", f"{where}.{side}",
-                              "a free variable needs min and max (absolute, in the input file's units), "
-                              "or same_as / mirror_of to link it", at)
-                bounds[side] = _vector(e[side], len(names), finite=True, what=f"{name}: {side}",
-                                       entries=names, fld=f"{where}.{side}", err=err, line=kl(side))
-            for n, lo, hi in zip(names, bounds["min"], bounds["max"]):
-                if lo > hi:
-                    raise err(f"inverted bound for {n}: min {lo:g} > max {hi:g}", f"{where}.min",
-                              "swap min and max", kl("min"))
-            spec = VariableSpec(name=name, entries=names, lower=tuple(bounds["min"]), upper=tuple(bounds["max"]),
-                                line=at)
-        for n in names:
-            if n in owner:
-                raise err(f"{n} is already set by variables[{owner[n]}] ({variables[owner[n]].name})",
-                          f"{where}.name", "name each entry once (a vector name covers all its entries)", kl("name"))
-            owner[n] = i
-        variables.append(spec)
-    followers = {n: i for i, v in enumerate(variables) if v.linked for n in v.entries}
-    for i, v in enumerate(variables):
-        if v.linked:
-            s, t = span(vstarts, i)
-            key = "same_as" if v.same_as else "mirror_of"
-            chained = [n for n in (sl.name for sl in resolve(v.leader, layout)) if n in followers]
-            if chained:
-                j = followers[chained[0]]
-                raise err(f"{key} names {v.leader}, which is itself linked (variables[{j}], {variables[j].name})",
-                          f"variables[{i}].{key}", f"link to {variables[j].leader} instead",
-                          key_line(key, s, t) if i < len(vstarts) else None)
-    if not any(not v.linked for v in variables):
-        raise err("every variable is linked: nothing is free to change", "variables",
-                  "give at least one variable min and max", vstarts[0] + 1 if vstarts else None)
+    variables = read_variables(entries, vstarts, layout=layout, err=err, key_line=key_line, span=span)
 
     # ------------------------------------------------------------ constraints
     cons_doc = doc.get("constraints", [])
@@ -596,6 +509,115 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
     except ModelError as exc:  # anything the parameter layer refuses that the checks above let through
         raise err(exc.message, exc.field or "variables", exc.hint, vstarts[0] + 1 if vstarts else None) from None
     return spec
+
+
+def read_variables(entries, starts, *, layout, err, key_line, span, section: str = "variables",
+                   extra_keys=()) -> list:
+    """The ``[[variables]]`` entries of a design file (or a file with the same syntax: the
+    ``[[calibration.parameters]]`` of a measured-data file), checked against ``layout``.
+
+    ``entries``: the parsed list of tables; ``starts``: 0-based lines of their headers;
+    ``err(msg, field, hint, line)`` makes the InputError; ``key_line(key, start, end)`` and
+    ``span(starts, i)`` locate keys (those of :func:`read_design`); ``section`` names the
+    entries in messages; ``extra_keys`` are further keys the caller reads itself.
+    Returns the :class:`VariableSpec` list.
+    """
+    vstarts = starts
+    variables, owner = [], {}  # owner: scalar name -> index of the entry that sets it
+    for i, e in enumerate(entries):
+        s, t = span(vstarts, i)
+        where = f"{section}[{i}]"
+        at = s + 1 if i < len(vstarts) else None
+        if not isinstance(e, dict):
+            raise err("expected a table", where, line=at)
+
+        def kl(key, s=s, t=t):
+            return key_line(key, s, t) if i < len(vstarts) else None
+
+        name = e.get("name")
+        if name is None:
+            raise err("missing name", f"{where}.name", "name = \"mount1.rates\" (a parameter name)", at)
+        try:
+            slots = resolve(name, layout)
+        except ModelError as exc:
+            raise err(exc.message, f"{where}.name", exc.hint, kl("name")) from None
+        bad = sorted(set(e) - {"name", "min", "max", "same_as", "mirror_of", "plane", *extra_keys})
+        if bad:
+            raise err(f"unknown key {bad[0]!r}", f"{where}.{bad[0]}",
+                      "a variable has name and min/max, or same_as, or mirror_of with plane", kl(bad[0]))
+        link_keys = [k for k in ("same_as", "mirror_of") if k in e]
+        names = tuple(sl.name for sl in slots)
+        if len(link_keys) > 1:
+            raise err("give same_as or mirror_of, not both", f"{where}.mirror_of", line=kl("mirror_of"))
+        if link_keys:
+            key = link_keys[0]
+            for side in ("min", "max"):
+                if side in e:
+                    raise err(f"{name} is linked ({key}) and takes its value from {e[key]!r}: it has no {side}",
+                              f"{where}.{side}", f"drop {side}, or drop {key} to make it free", kl(side))
+            leader = e[key]
+            if not isinstance(leader, str) or not leader:
+                raise err(f"{key} must be a parameter name", f"{where}.{key}", line=kl(key))
+            try:
+                lead = resolve(leader, layout)
+            except ModelError as exc:
+                raise err(f"{key} names a missing entry: {exc.message}", f"{where}.{key}", exc.hint, kl(key)) from None
+            if len(lead) != len(slots) or any((a.field, a.index) != (b.field, b.index) for a, b in zip(lead, slots)):
+                raise err(f"{name} and {leader} address different quantities", f"{where}.{key}",
+                          "link like with like, e.g. mount3.rates to mount2.rates", kl(key))
+            if any(a.name == b.name for a, b in zip(lead, slots)):
+                raise err(f"{name} is linked to itself", f"{where}.{key}", line=kl(key))
+            plane = ""
+            if key == "mirror_of":
+                if slots[0].field not in ("positions", "cg"):
+                    raise err(f"only positions and C.G.s can be mirrored, not {name}", f"{where}.mirror_of",
+                              "use same_as for other quantities", kl("mirror_of"))
+                plane = e.get("plane")
+                if not isinstance(plane, str) or plane not in _PLANES:
+                    raise err(f"mirror plane must be \"xz\", \"xy\" or \"yz\", got {plane!r}", f"{where}.plane",
+                              "xz mirrors y through the engine's C.G. (y -> 2 cg.y - y)", kl("plane") or kl("mirror_of"))
+            elif "plane" in e:
+                raise err("plane belongs to mirror_of", f"{where}.plane", "drop it, or use mirror_of", kl("plane"))
+            spec = VariableSpec(name=name, entries=names, same_as=leader if key == "same_as" else "",
+                                mirror_of=leader if key == "mirror_of" else "", plane=plane, line=at)
+        else:
+            if "plane" in e:
+                raise err("plane belongs to mirror_of", f"{where}.plane", "drop it, or use mirror_of", kl("plane"))
+            bounds = {}
+            for side in ("min", "max"):
+                if side not in e:
+                    raise err(f"{name}: missing {side}", f"{where}.{side}",
+                              "a free variable needs min and max (absolute, in the input file's units), "
+                              "or same_as / mirror_of to link it", at)
+                bounds[side] = _vector(e[side], len(names), finite=True, what=f"{name}: {side}",
+                                       entries=names, fld=f"{where}.{side}", err=err, line=kl(side))
+            for n, lo, hi in zip(names, bounds["min"], bounds["max"]):
+                if lo > hi:
+                    raise err(f"inverted bound for {n}: min {lo:g} > max {hi:g}", f"{where}.min",
+                              "swap min and max", kl("min"))
+            spec = VariableSpec(name=name, entries=names, lower=tuple(bounds["min"]), upper=tuple(bounds["max"]),
+                                line=at)
+        for n in names:
+            if n in owner:
+                raise err(f"{n} is already set by {section}[{owner[n]}] ({variables[owner[n]].name})",
+                          f"{where}.name", "name each entry once (a vector name covers all its entries)", kl("name"))
+            owner[n] = i
+        variables.append(spec)
+    followers = {n: i for i, v in enumerate(variables) if v.linked for n in v.entries}
+    for i, v in enumerate(variables):
+        if v.linked:
+            s, t = span(vstarts, i)
+            key = "same_as" if v.same_as else "mirror_of"
+            chained = [n for n in (sl.name for sl in resolve(v.leader, layout)) if n in followers]
+            if chained:
+                j = followers[chained[0]]
+                raise err(f"{key} names {v.leader}, which is itself linked ({section}[{j}], {variables[j].name})",
+                          f"{section}[{i}].{key}", f"link to {variables[j].leader} instead",
+                          key_line(key, s, t) if i < len(vstarts) else None)
+    if not any(not v.linked for v in variables):
+        raise err("every variable is linked: nothing is free to change", section,
+                  "give at least one variable min and max", vstarts[0] + 1 if vstarts else None)
+    return variables
 
 
 def _first_line(lines, key):
