@@ -405,3 +405,16 @@ def test_picture_of_the_sae_file_is_the_picture_of_the_engsim_file(tmp_path):
         shots.append(imageio.imread(path).astype(float))
     differing = (np.abs(shots[0] - shots[1]).max(axis=2) > 30).mean()
     assert differing < 0.12, differing
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ratio_line", ["", "static_ratio = 2.0\n"])
+def test_verify_passes_in_the_sae_frame(tmp_path, ratio_line):
+    """MuJoCo against the analysis with the file's own frame (gravity along +Z for SAE), also with a
+    mount that has its own static ratio (the statics check then uses its --ratio for every mount)."""
+    pytest.importorskip("mujoco")
+    text = example_path("v6-diesel-sae").read_text().replace('name = "mount1"\n', 'name = "mount1"\n' + ratio_line)
+    path = tmp_path / "sae.toml"
+    path.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "engsim", "verify", str(path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
