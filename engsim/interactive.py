@@ -440,6 +440,12 @@ class Dialogue:
         except KeyboardInterrupt:
             self.c.lines("\n INTERRUPTED (CTRL-C): LEAVING ENGSIM")
             return EXIT_INTERRUPTED
+        except BrokenPipeError:  # the reader of the output went away (``| head``): nothing more to say
+            if self.c.stdout is sys.stdout:  # and no second error when Python flushes stdout at exit
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+                os.close(devnull)
+            return EXIT_OK
         self.c.lines(" ENGSIM ENDS" + (f"; FILES WRITTEN: {', '.join(str(p) for p in self.written)}"
                                        if self.written else ""))
         return EXIT_OK

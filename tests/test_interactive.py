@@ -413,6 +413,26 @@ def test_end_of_input_at_every_prompt_leaves_with_0(workdir):
     assert not (workdir / "x.png").exists()
 
 
+def test_overwrite_and_title_prompts(workdir):
+    (workdir / "x.png").write_bytes(b"keep")
+    answers = ["N", "1", "1.4", "LD", "MS", "6", "", "x.png", "maybe", "N",  # not overwritten
+               "Y", "5", "", "y.png", "\x07 bell", "x" * (interactive.MAX_TEXT + 1)]  # then the end of input
+    code, out = dialogue(answers, "INPUT.2", geometry="GEOENG")
+    assert code == 0 and (workdir / "x.png").read_bytes() == b"keep" and not (workdir / "y.png").exists()
+    assert "x.png EXISTS. OVERWRITE IT YES OR NO ?" in out and "is not an answer to a yes-or-no question" in out
+    assert "the title holds control characters" in out and f"longer than {interactive.MAX_TEXT}" in out
+    assert "ENTER THE PLOT TITLE [MODE 5 12.26 HZ]" in out  # the default title names the mode and its frequency
+
+
+def test_a_closed_output_pipe_ends_quietly(workdir):
+    proc = subprocess.Popen([sys.executable, "-m", "engsim", "interactive", "INPUT.2"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=workdir)
+    proc.stdout.read(100)
+    proc.stdout.close()  # like '| head -c 100'
+    _, err = proc.communicate(b"N\n1\n1.4\nLD\n" + b"HE\n" * 2000, timeout=120)  # ~4 MB of help: EPIPE
+    assert proc.returncode == 0 and b"Traceback" not in err, err
+
+
 def test_ctrl_c_exits_130_and_the_transcript_is_complete(workdir):
     class Interrupting(io.StringIO):
         def readline(self, *a):
