@@ -226,3 +226,35 @@ def test_verify_case_on_the_bundled_example(capsys):
     assert len(out["dynamic_tangent_hz"]) == 6
     assert main(["verify", "--example", "v6-diesel-loaded", "--case", "wot-reverse"]) == 0
     assert "PASSED" in capsys.readouterr().out
+
+
+def test_mounts_between_bodies_read_the_same_in_mujoco_and_in_the_kinematics():
+    """The cradle example (mounts engine-on-cradle and cradle-on-ground) at its weight's equilibrium: the
+    forces read from MuJoCo's tendons equal the curves at the pinned deflections (axes turned with the base)."""
+    system = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+    model = operating.case_model(system, gravity=True)
+    q, _, res = operating.solve_equilibrium(model, system, np.zeros((2, 6)))
+    assert res <= operating.EQUILIBRIUM_RTOL
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_forward(model, data)
+    got = curves.mount_local_forces(model, data, system)
+    defl = operating.mount_kinematics(system, q).deflection
+    want = np.array([[c.force_at(defl[i, j]) if c is not None else 0.0 for j, c in enumerate(row)]
+                     for i, row in enumerate(curves.axis_curves(system))])
+    # the tendon pairs' relative error |u|^2 / L^2 (1e-8 for 10 mm) of forces up to ~1 kN
+    assert np.abs(got - want).max() <= 1e-8 * np.abs(want).max() + 1e-6
+
+
+@pytest.mark.slow
+def test_verify_case_two_bodies():
+    """12 DOF: the engine on its cradle under a drive torque and a vehicle acceleration."""
+    system = engsim.read_input(engsim.example_path("v6-diesel-cradle"))
+    system = dataclasses.replace(system, load_cases=(LoadCase(name="t", torque=(0.0, 900.0, 0.0),
+                                                              acceleration_g=(0.3, 0.0, 0.0)),))
+    r = verify(system, VerifyOptions(case="t"))
+    assert r.passed, r.failures
+    assert len(r.modes) == 12
+    # RK4 at 1 ms shortens the 61 Hz period by (omega h)^4 / 120 = 1.8e-4: reported, and the pass test is
+    # against the RK4-integrated mode (within 1e-7 here)
+    assert r.modes[-1].rel_error < -1e-4 and abs(r.modes[-1].integrator_rel_error) <= 1e-6

@@ -17,7 +17,9 @@ weight through MuJoCo's gravity):
 3. **free vibration**: one undamped run per static-tangent mode about the loaded state, at an amplitude
    that keeps every mount on its segment (half the distance to the nearest kink, at most 0.1 mm /
    0.1 mrad), its modal coordinate fitted with a sine: each must ring at its analytic static-tangent
-   frequency to :data:`CASE_FREQ_RTOL`.
+   frequency to :data:`CASE_FREQ_RTOL`, as the integrator makes it (RK4 shortens a period by
+   ``(omega h)^4 / 120``: :func:`engsim.sim.verify.integrator_eigenvalues`; the error against the
+   continuous-time frequency is reported beside it).
 
 The dynamic-tangent modes (slopes x ratio plus the preload's geometric stiffness) are reported from
 the analytic side: the time domain has the static curves only.
@@ -118,14 +120,17 @@ class CaseModeCheck:
     analytic_hz: float
     mujoco_hz: float
     rel_error: float
+    integrator_hz: float
+    integrator_rel_error: float
     fit_bound: float
     amplitude: float
     passed: bool
 
     def to_dict(self) -> dict:
         return {"mode": self.mode, "analytic_hz": self.analytic_hz, "mujoco_hz": self.mujoco_hz,
-                "rel_error": self.rel_error, "fit_bound": self.fit_bound, "amplitude": self.amplitude,
-                "passed": self.passed}
+                "rel_error": self.rel_error, "integrator_hz": self.integrator_hz,
+                "integrator_rel_error": self.integrator_rel_error, "fit_bound": self.fit_bound,
+                "amplitude": self.amplitude, "passed": self.passed}
 
 
 @dataclass(frozen=True)
@@ -226,7 +231,7 @@ def verify_case(system: EngineSystem, case_name: str, opt, progress=None) -> Cas
         raise SimulationError(f"verify --case {case.name} could not be completed: the analytic Newton equilibrium "
                               f"did not converge ({op.iterations} iterations, {op.load_reached:.0%} of the load); "
                               "see engsim static")
-    from engsim.sim.verify import check_timestep
+    from engsim.sim.verify import check_timestep, integrator_eigenvalues
     check_timestep(float(np.sqrt(max(op.static_modes.omega2[-1], 0.0))), opt.timestep, opt.integrator)
     wrench = operating.case_wrench(system, case)
     failures = []
@@ -316,10 +321,15 @@ def verify_case(system: EngineSystem, case_name: str, opt, progress=None) -> Cas
         q = dx @ vinv[j]
         fit = identify.fit_damped_sine(traj.time, q, f0=float(f_a[j]), damped=False)
         relj = float(fit.freq_hz / f_a[j] - 1)
+        # what the integrator makes of the analytic mode: RK4 shortens a period by (omega h)^4 / 120, 1.8e-4
+        # at 61 Hz and 1 ms (the cradle's top modes), so the pass test is against it, as for the damping check
+        f_int = float(integrator_eigenvalues(np.array([2j * np.pi * f_a[j]]), h, opt.integrator)[0].imag / (2 * np.pi))
+        rel_int = float(fit.freq_hz / f_int - 1)
         bound = float(fit.freq_error_hz / f_a[j]) if np.isfinite(fit.freq_error_hz) else float("nan")
-        ok = abs(relj) <= CASE_FREQ_RTOL
+        ok = abs(rel_int) <= CASE_FREQ_RTOL
         modes.append(CaseModeCheck(mode=j + 1, analytic_hz=float(f_a[j]), mujoco_hz=float(fit.freq_hz),
-                                   rel_error=relj, fit_bound=bound, amplitude=float(amps[j]), passed=bool(ok)))
+                                   rel_error=relj, integrator_hz=f_int, integrator_rel_error=rel_int,
+                                   fit_bound=bound, amplitude=float(amps[j]), passed=bool(ok)))
         if not ok:
             failures.append(f"mode {j + 1} (free vibration)")
     notes = ["static curves in MuJoCo (the time domain has no dynamic stiffening); the dynamic-tangent "

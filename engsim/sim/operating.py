@@ -31,8 +31,10 @@ __all__ = ["case_wrench", "case_model", "residual", "linearize_at", "solve_equil
            "mount_kinematics", "MountMotion", "spatial_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
 
 #: Newton on MuJoCo's forces stops when the residual is below this fraction of the load scale (the largest
-#: applied force or couple / lever, or the weight): 1e-12 is a few hundred ulps of the forces involved.
-EQUILIBRIUM_RTOL = 1e-12
+#: applied force or couple / lever, or the weight).  MuJoCo's forces have a round-off floor: the ulp of a
+#: 100 m tendon length (1.4e-14 m) times rates up to 1e6 N/m over some hundred tendons, ~1e-7 N, i.e.
+#: ~3e-11 of a 3.5 kN load; 1e-10 is above that floor and 1e-7 of the 0.1 % that verify --case asks.
+EQUILIBRIUM_RTOL = 1e-10
 #: Central-difference step of the linearization (m and rad): truncation ~eps^2 (1e-12 relative) against the
 #: round-off of 100 m tendon lengths (1e-14 m / 1e-6 = 1e-8 relative); the measured K error is ~1e-9.
 FD_EPS = 1e-6
@@ -211,12 +213,14 @@ def _newton(model, data, qpos, wrench, scale, rtol, nb):
         except np.linalg.LinAlgError:
             return q, it, False
         step, norm0 = 1.0, float(np.linalg.norm(r))
-        while step > 1e-4:
+        while True:
             trial = perturb(q, step * dx, nb)
             rt = residual(model, data, trial, wrench)
             if np.linalg.norm(rt) < norm0 or np.abs(rt).max() <= rtol * scale:
                 break
             step *= 0.5
+            if step < 1e-4:  # no decrease along the Newton direction: at the round-off floor, or stuck
+                return q, it, bool(np.abs(r).max() <= rtol * scale)
         q, r = trial, rt
     return q, _MAX_NEWTON, bool(np.abs(r).max() <= rtol * scale)
 
