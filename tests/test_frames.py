@@ -418,3 +418,20 @@ def test_verify_passes_in_the_sae_frame(tmp_path, ratio_line):
     path.write_text(text)
     r = subprocess.run([sys.executable, "-m", "engsim", "verify", str(path)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+
+
+def test_static_deflection_sensitivity_follows_up():
+    """d(static deflection)/d(mass) is the static deflection per kg (linear in the weight): in the SAE
+    file it is ENGSIM's turned by x -> -x, z -> -z, and it equals static / mass in both."""
+    from engsim.analysis.sensitivity import sensitivities
+    from engsim.parameters import ParameterSet
+    r = np.diag([-1.0, 1.0, -1.0])
+    out = []
+    for name in ("v6-diesel", "v6-diesel-sae"):
+        s = read_input(example_path(name))
+        sens = sensitivities(s, ParameterSet(s, ["engine.mass"]))
+        d = np.asarray(sens.dstatic)[:, 0]
+        np.testing.assert_allclose(d, np.asarray(sens.static) / s.body.mass, rtol=1e-9, atol=1e-15)
+        out.append(d)
+    np.testing.assert_allclose(out[1][:3], r @ out[0][:3], atol=1e-15)
+    np.testing.assert_allclose(out[1][3:], r @ out[0][3:], atol=1e-15)
