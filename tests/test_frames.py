@@ -435,3 +435,29 @@ def test_static_deflection_sensitivity_follows_up():
         out.append(d)
     np.testing.assert_allclose(out[1][:3], r @ out[0][:3], atol=1e-15)
     np.testing.assert_allclose(out[1][3:], r @ out[0][3:], atol=1e-15)
+
+
+def test_semicolon_csv_with_decimal_commas(tmp_path):
+    from engsim.io.spreadsheet import read_mount_table
+    p = _table(tmp_path, "name;x;y;z;compression;lateral;fore_aft\nunits;mm;mm;mm;N/mm;N/mm;N/mm\n"
+                         "a;1312;-240;462,5;223,667;44,733;44,733\n")
+    (row, m), = read_mount_table(p)
+    assert row == 3 and [float(v) for v in m["position"]] == [1.312, -0.24, 0.4625]
+    assert [float(v) for v in m["rates"]] == [223667.0, 44733.0, 44733.0]
+
+
+def test_xlsx_without_openpyxl_names_the_extra(tmp_path, monkeypatch):
+    from engsim.io.spreadsheet import read_mount_table
+    monkeypatch.setitem(sys.modules, "openpyxl", None)  # import openpyxl -> ImportError
+    with pytest.raises(InputError, match=r"engsim\[xlsx\]"):
+        read_mount_table(TABLES / "v6-diesel-mounts.xlsx")
+
+
+@pytest.mark.parametrize("name", ["v6-diesel-cradle", "v6-diesel-sae"])
+def test_units_mm_report_of_other_examples(name):
+    from engsim.report.text import format_text
+    sol = solve(read_input(example_path(name)))
+    text = format_text(sol, units="mm", normalization="mass")
+    assert "nan" not in text.lower() and " COORDINATES (MM)" in text
+    if name == "v6-diesel-sae":
+        assert "MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)" in text and "UP = [0, 0, -1]" in text

@@ -6,6 +6,9 @@ A mount table has one header row, then (optionally) one units row, then one row 
     units,  mm,   mm,   mm,  N/mm,        N/mm,    N/mm,     deg,     deg,     deg
     mount1, 1312, -240, 462, 223.667,     44.733,  44.733,   0,       -45,     0
 
+CSV cells are separated by ``,``, or by ``;`` or tabs when the header row has more of those (then a
+decimal comma, ``223,667``, is read as a decimal point).
+
 Columns (header names are case-insensitive; spaces, ``-`` and ``/`` read as ``_``):
 
 - required: ``name, x, y, z`` (the mount's position, file coordinates) and the rates
@@ -111,9 +114,21 @@ def _cell_text(v) -> str:
     return str(v).strip()
 
 
+def _delimiter(text: str) -> str:
+    """``,`` unless the first non-blank line has more ``;`` (a European spreadsheet's CSV) or tabs."""
+    first = next((ln for ln in text.split("\n") if ln.strip()), "")
+    counts = {d: first.count(d) for d in (",", ";", "\t")}
+    best = max(counts, key=counts.get)
+    return best if counts[best] > counts[","] else ","
+
+
 def _rows_csv(path: Path):
     text = read_input_text(path, utf8=True, what="mount table")
-    return [row for row in csv.reader(io.StringIO(text))], None
+    delim = _delimiter(text)
+    rows = [row for row in csv.reader(io.StringIO(text), delimiter=delim)]
+    if delim != ",":  # a decimal comma (1,5) where the comma does not separate cells
+        rows = [[re.sub(r"^([-+]?\d*),(\d+)$", r"\1.\2", c.strip()) for c in row] for row in rows]
+    return rows, None
 
 
 def _rows_xlsx(path: Path, sheet):
@@ -266,7 +281,9 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
             if text == "":
                 if optional:
                     continue
-                raise w.error("empty cell", "give a number")
+                raise w.error("empty cell", "give a number" + (" (a formula without a saved value reads as empty: "
+                                                              "save the workbook in a spreadsheet program)"
+                                                              if sheet else ""))
             try:
                 d = Decimal(text.replace(",", "") if re.fullmatch(r"[-+]?\d{1,3}(,\d{3})+(\.\d*)?", text) else text)
             except InvalidOperation:
