@@ -458,6 +458,7 @@ def test_units_mm_report_of_other_examples(name):
     from engsim.report.text import format_text
     sol = solve(read_input(example_path(name)))
     text = format_text(sol, units="mm", normalization="mass")
-    assert "nan" not in text.lower() and " COORDINATES (MM)" in text
+    import re
+    assert not re.search(r"\b(nan|inf)\b", text.lower()) and " COORDINATES (MM)" in text
     if name == "v6-diesel-sae":
         assert "MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)" in text and "UP = [0, 0, -1]" in text
