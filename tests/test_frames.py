@@ -462,3 +462,17 @@ def test_units_mm_report_of_other_examples(name):
     assert not re.search(r"\b(nan|inf)\b", text.lower()) and " COORDINATES (MM)" in text
     if name == "v6-diesel-sae":
         assert "MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)" in text and "UP = [0, 0, -1]" in text
+
+
+def test_unknown_sheet_and_json_stays_si(tmp_path, capsys):
+    pytest.importorskip("openpyxl")
+    from engsim.cli import main
+    out = tmp_path / "o.toml"
+    assert main(["convert", str(TABLES / "v6-diesel-mounts.xlsx"), "--engine", str(TABLES / "v6-diesel-engine.toml"),
+                 "--sheet", "Nope", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "no sheet 'Nope'" in err and "Mounts, Notes" in err and not out.exists()
+    assert main(["solve", "--example", "v6-diesel", "--json"]) == 0
+    si = capsys.readouterr().out
+    assert main(["solve", "--example", "v6-diesel", "--json", "--units", "mm"]) == 0
+    assert capsys.readouterr().out == si
