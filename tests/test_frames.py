@@ -8,7 +8,6 @@ from the physics of a rigid rotation of the whole problem, or from closed forms 
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -24,7 +23,7 @@ from engsim.io import read_input
 from engsim.io.toml_input import format_toml, parse_toml
 from engsim.model.system import EngineSystem, Mount, RigidBody
 
-from systems import SYSTEMS, random_inertia
+from systems import random_inertia
 
 DATA = Path(__file__).parent / "data"
 TABLES = DATA / "mount-tables"
