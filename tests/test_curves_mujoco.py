@@ -167,6 +167,11 @@ def test_generated_mjcf_carries_the_curves(tmp_path):
     model = mujoco.MjModel.from_xml_path(str(path))
     data = mujoco.MjData(model)
     assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "mount1_compression_a0") >= 0
+    # the file keeps engsim's numbers at full precision: the same tendons as the model built in memory
+    direct = mjcf.build_model(system, curves=True, visual=False)
+    assert np.array_equal(model.tendon_lengthspring, direct.tendon_lengthspring)
+    assert np.array_equal(model.tendon_stiffness, direct.tendon_stiffness)
+    assert np.array_equal(model.tendon_damping, direct.tendon_damping)
     rng = np.random.default_rng(3)
     cg = mjcf.reference_positions(system)
     for _ in range(5):

@@ -230,7 +230,8 @@ def _check_stability(system, curves_, timestep, integrator):
         raise OptionError(
             f"--timestep: timestep {timestep:g} s is too large for the stiffest segments of the curves (up to "
             f"{omega / (2 * np.pi):.3g} Hz on the stops) with the {integrator} integrator (omega*h = "
-            f"{omega * timestep:.2f}, stability limit {limit}); use at most {0.2 / omega:.2g} s")
+            f"{omega * timestep:.2f}, stability limit {limit}); use at most {0.9 * limit / omega:.2g} s (stable), or "
+            f"{0.2 / omega:.2g} s for RK4's period error (omega h)^4 / 120 below 1e-5 on the stops")
 
 
 def prepare_event(system: EngineSystem, event: Event, options: TransientOptions | None = None) -> _Prepared:
