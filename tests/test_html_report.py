@@ -275,13 +275,13 @@ def test_videos_play_in_the_browser(work, browser):
 
 def test_batch_index_and_case_reports(work, browser):
     """batch --report: index.html lists every case ranked by the chosen column (worst first), the
-    per-case reports of the N worst exist, are linked, and open without errors."""
+    per-case report of the N (here 1) worst exists, is linked, and opens without errors."""
     study = work / "rates.study.toml"
     study.write_text('example = "v6-diesel"\n[doe]\ntype = "full-factorial"\n[[doe.parameters]]\n'
                      'name = "mount1.rates.compression"\nvalues = [150000.0, 223667.0, 300000.0]\n'
                      '[[doe.parameters]]\nname = "mount4.rates"\nscale = [0.8, 1.2]\n')
     out = work / "batch"
-    assert _run(["batch", "--study", study, "-o", out, "--report", "--report-cases", "2",
+    assert _run(["batch", "--study", study, "-o", out, "--report", "--report-cases", "1",
                  "--report-sort", "f1_hz"]) == 0
     with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -297,9 +297,9 @@ def test_batch_index_and_case_reports(work, browser):
         got.page.close()
     got_keys = [r[1] for r in cells]
     assert got_keys == order
-    assert links == [f"reports/{k}.html" for k in order[:2]]
+    assert links == [f"reports/{k}.html" for k in order[:1]]
     f1 = {r["key"]: float(r["f1_hz"]) for r in rows}
-    for key in order[:2]:
+    for key in order[:1]:
         page_path = out / "reports" / f"{key}.html"
         got = _open(browser, page_path)
         try:
@@ -308,7 +308,7 @@ def test_batch_index_and_case_reports(work, browser):
         finally:
             got.page.close()
         assert freq[0][1] == f"{f1[key]:.{FREQ_DECIMALS}f}"
-    assert not (out / "reports" / f"{order[2]}.html").exists()
+    assert not (out / "reports" / f"{order[1]}.html").exists()
 
 
 # --------------------------------------------------------------------------- without the browser

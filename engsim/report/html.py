@@ -99,12 +99,12 @@ details{margin:6px 0 12px}summary{cursor:pointer;color:var(--accent)}
 SORT_JS = """
 document.querySelectorAll("table.sortable").forEach(function(t){
  t.querySelectorAll("thead th").forEach(function(th,i){th.addEventListener("click",function(){
-  var b=t.tBodies[0],asc=!th.classList.contains("asc"),r=Array.prototype.slice.call(b.rows);
-  var k=function(c){var s=c.getAttribute("data-v");if(s===null)s=c.textContent;var x=parseFloat(s);
-   return isNaN(x)||!/^\\s*[-+]?(\\d|\\.\\d)/.test(s)?[1,s.toLowerCase()]:[0,x]};
-  r.sort(function(p,q){var a=k(p.cells[i]),c=k(q.cells[i]);if(a[0]!==c[0])return a[0]-c[0];
-   return (a[1]<c[1]?-1:a[1]>c[1]?1:0)*(asc?1:-1)});
-  r.forEach(function(x){b.appendChild(x)});
+  var b=t.tBodies[0],asc=!th.classList.contains("asc"),s=asc?1:-1;
+  var r=Array.prototype.map.call(b.rows,function(x){var c=x.cells[i],v=c?c.getAttribute("data-v"):"";
+   if(v===null)v=c.textContent;var n=parseFloat(v);
+   return /^\\s*[-+]?(\\d|\\.\\d)/.test(v)&&!isNaN(n)?[0,n,x]:[1,v.toLowerCase(),x]});
+  r.sort(function(p,q){return p[0]-q[0]||(p[1]<q[1]?-s:p[1]>q[1]?s:0)});
+  var f=document.createDocumentFragment();r.forEach(function(x){f.appendChild(x[2])});b.appendChild(f);
   t.querySelectorAll("thead th").forEach(function(h){h.classList.remove("asc","desc")});
   th.classList.add(asc?"asc":"desc")})})});
 """
@@ -1337,7 +1337,7 @@ def build_batch_index(outdir, *, sort: str = DEFAULT_SORT, worst: str = "low", c
                 and not h.endswith("_dominant")}
     rank = {id(r): i + 1 for i, r in enumerate(ranked)}
     for r in shown:
-        cells = [_cell(rank.get(id(r)), ".0f") if id(r) in rank else "<td class=t>\u2013</td>"]
+        cells = [f"<td class=n>{rank[id(r)]}</td>" if id(r) in rank else "<td class=t>\u2013</td>"]
         for i, h in enumerate(header):
             if i == err_col:
                 continue
@@ -1347,7 +1347,7 @@ def build_batch_index(outdir, *, sort: str = DEFAULT_SORT, worst: str = "low", c
             elif i in num_cols and _as_float(v) is not None:
                 x = _as_float(v)
                 spec = f".{FREQUENCY_DECIMALS}f" if h.endswith("_hz") else (".1f" if "ke_percent" in h else ".4g")
-                cells.append(_cell(x, spec))
+                cells.append(f"<td class=n>{_fmt(x, spec)}</td>")  # no data-v: 10,000 rows stay light
             elif h == "status":
                 cells.append("<td class=t>" + ("ok" if v == "ok" else "<span class=fail>failed</span>") + "</td>")
             else:
