@@ -119,7 +119,8 @@ def _cmd_solve(args) -> int:
 
 
 def _at_case(args, system):
-    """``--case NAME`` of frf, optimize: the tangent system at that load case's operating point (issue 11)."""
+    """``--case NAME`` of frf, optimize: the linear model at that load case's operating point (issue 11): the
+    tangent system with the preload's stiffness (its K is the whole dynamic tangent, as solve --case's)."""
     if not getattr(args, "case", None):
         return system
     from engsim.analysis.operating_point import case_system
@@ -645,7 +646,7 @@ def _batch_report(args, files, studies, options):
     if n:
         keys = html.ranked_keys(out, sort=sort, worst=worst)[:n]
         cases = batch.case_systems(out, files=files, studies=studies, options=options)
-        ropts = html.ReportOptions(ratio=args.ratio, verify=options.verify)
+        ropts = html.ReportOptions(ratio=args.ratio, verify=options.verify, case=getattr(options, "case", None))
         progress = _Progress("report")
         try:
             for i, key in enumerate(keys):
@@ -715,9 +716,12 @@ def _cmd_optimize(args) -> int:
     path = _input_path(args)
     system = _at_case(args, _load(args))
     if args.case:
-        sys.stderr.write(f"optimize --case {args.case}: optimizing the tangent model at that operating point "
-                         "(deflected geometry, rates = dynamic tangent rates); the operating point is not re-solved "
-                         "as the rates change, and the file written is that tangent model\n")
+        sys.stderr.write(f"optimize --case {args.case}: optimizing the linear model at that operating point "
+                         "(deflected geometry, rates = dynamic tangent rates, plus the preload's geometric stiffness, "
+                         "so the start has engsim static's frequencies); held fixed as the variables change: the "
+                         "equilibrium (not re-solved) and the preload stiffness, so the gradients are exact for that "
+                         "model, without the equilibrium's own shift; the file written holds the tangent model's "
+                         "mounts only (a TOML file cannot carry the preload stiffness)\n")
     units = input_units(path)
     spec = read_design(args.design, system, units=units)  # every check before any work
     progress = _Progress("optimize")
@@ -736,9 +740,15 @@ def _cmd_optimize(args) -> int:
     verified, failures = None, ()
     if args.verify:
         from engsim.sim.verify import verify
+        checked = result.system
+        if checked.preload_stiffness is not None:  # --case: MuJoCo checks the file written (the mounts)
+            import dataclasses
+            checked = dataclasses.replace(checked, preload_stiffness=None)
+            sys.stderr.write("optimize --case --verify: MuJoCo checks the design as written (its mounts, without "
+                             "the preload stiffness); engsim verify --case checks an operating point\n")
         vprogress = _Progress("verify")
         try:
-            check = verify(result.system, progress=vprogress)
+            check = verify(checked, progress=vprogress)
         finally:
             vprogress.close()
         verified, failures = bool(check.passed), tuple(check.to_dict().get("failures", ()))

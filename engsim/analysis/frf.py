@@ -8,6 +8,9 @@ to ``F e^{i w t}`` solves ``(K + i D/pi + i w C - w^2 M) X = F`` (Eq. 5 with
 ``x = X e^{i w t}``: the structural term ``D/(pi w) dx/dt`` becomes the
 frequency-independent complex stiffness ``i D / pi``; the loss factor of a
 mount direction in the ``k (1 + i eta)`` convention is ``eta = d / (pi k)``).
+K includes a model's ``preload_stiffness`` where it has one (a model at an
+operating point, ``--case``: the preload's geometric stiffness, non-symmetric
+in general; the modal method then takes the left eigenvectors too).
 
 Two methods, which agree to round-off:
 
@@ -449,6 +452,8 @@ def _modal(m, c, k, d, f, omega):
     inverse iteration with its (transpose) Rayleigh quotient, which takes the
     superposition from ~1e-12 to ~1e-14 of the direct solve.
     """
+    if not linear.is_symmetric(k):
+        return _modal_general(m, c, k, d, f, omega)
     n = len(f)
     low = np.linalg.cholesky(m)
     li = scipy.linalg.solve_triangular(low, np.eye(n), lower=True)
@@ -475,6 +480,46 @@ def _modal(m, c, k, d, f, omega):
     fz = np.concatenate([np.zeros(n), li @ f / w0 ** 2]).astype(complex)
     proj = (b.T @ fz) / mi  # (2n,)
     p = proj[None, :] / (1j * omega[:, None] / w0 - lam[None, :])  # Eq. 21
+    y = (p @ b.T)[:, n:]
+    return scipy.linalg.solve_triangular(low.T, y.T, lower=False).T
+
+
+def _modal_general(m, c, k, d, f, omega):
+    """:func:`_modal` for a non-symmetric K (a model at an operating point, with its preload's geometric
+    stiffness): the pencil is no longer symmetric, so the superposition takes the LEFT eigenvectors ``A_i``
+    (``A_i^T Kz = -lambda_i A_i^T Mz``; the two sets are bi-orthogonal under ``Mz``):
+    ``P_i = A_i^T Fz / (A_i^T Mz B_i (i w - lambda_i))``.  Same scaling; one step of two-sided inverse
+    iteration per mode, with the two-sided Rayleigh quotient."""
+    n = len(f)
+    low = np.linalg.cholesky(m)
+    li = scipy.linalg.solve_triangular(low, np.eye(n), lower=True)
+    kt = li @ (k + 1j * d / np.pi) @ li.T
+    w0 = float(np.sqrt(np.mean(np.diag(kt).real)))
+    eye, zn = np.eye(n), np.zeros((n, n))
+    mz = np.block([[zn, eye], [eye, li @ c @ li.T / w0]]).astype(complex)
+    kz = np.block([[-eye, zn], [zn, kt / w0 ** 2]]).astype(complex)
+    lam, a, b = scipy.linalg.eig(-kz, mz, left=True, right=True)  # a^H (-Kz) = lambda a^H Mz
+    a = a.conj()
+    if not np.all(np.isfinite(lam)):
+        raise ModelError("the complex modes are degenerate (an infinite eigenvalue)", field="mounts",
+                         hint="use method 'direct', or " + linear.SINGULAR_HINT)
+    for i in range(2 * n):  # one two-sided inverse-iteration step per mode
+        shifted = -kz - lam[i] * mz
+        try:
+            v = np.linalg.solve(shifted, mz @ b[:, i])
+            u = np.linalg.solve(shifted.T, mz.T @ a[:, i])
+        except np.linalg.LinAlgError:  # already exact to round-off
+            continue
+        v /= np.linalg.norm(v)
+        u /= np.linalg.norm(u)
+        lam[i], a[:, i], b[:, i] = (u @ -kz @ v) / (u @ mz @ v), u, v
+    mi = np.einsum("ai,ab,bi->i", a, mz, b)
+    if np.any(np.abs(mi) == 0):
+        raise ModelError("the complex modes are degenerate (a zero modal mass)", field="mounts",
+                         hint="use method 'direct', or " + linear.SINGULAR_HINT)
+    fz = np.concatenate([np.zeros(n), li @ f / w0 ** 2]).astype(complex)
+    proj = (a.T @ fz) / mi
+    p = proj[None, :] / (1j * omega[:, None] / w0 - lam[None, :])
     y = (p @ b.T)[:, n:]
     return scipy.linalg.solve_triangular(low.T, y.T, lower=False).T
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from engsim.errors import ModelError
 from engsim.model.orientation import mount_rotation, skew
-from engsim.model.system import DOF_NAMES, EngineSystem, Mount, RigidBody
+from engsim.model.system import DOF_NAMES, EngineSystem, RigidBody
 
 __all__ = ["Layout", "SystemArrays", "BatchSolution", "assemble_mass", "assemble", "mount_transform",
            "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE"]
@@ -98,6 +98,9 @@ class SystemArrays:
     gravity: float = 9.8
     labels: list = field(default_factory=list)
     up: tuple = (0.0, 0.0, 1.0)  # unit; gravity acts along -up (shared by the batch, like gravity)
+    #: (6n, 6n) or None: a stiffness added to every case's assembled K, shared by the batch and held fixed
+    #: as the cases' values change (the operating point's preload, EngineSystem.preload_stiffness)
+    preload: np.ndarray | None = None
 
     def __len__(self):
         return self.mass.shape[0]
@@ -117,7 +120,7 @@ class SystemArrays:
                    positions=rep([m.position for m in mounts]), rates=rep([m.rates for m in mounts]),
                    angles=rep([m.angles_deg for m in mounts]), viscous=rep([m.viscous for m in mounts]),
                    structural=rep([m.structural for m in mounts]), gravity=system.gravity, labels=["base"] * n,
-                   up=tuple(system.up))
+                   up=tuple(system.up), preload=system.preload_stiffness_array)
 
     @classmethod
     def stack(cls, systems) -> "SystemArrays":
@@ -130,7 +133,9 @@ class SystemArrays:
                 raise ModelError(f"system {i} has another layout (bodies, mounts or between) than system 0",
                                  field="systems", hint="batch systems of one layout together")
         out = cls(layout=lay, gravity=systems[0].gravity, labels=[s.title for s in systems], up=systems[0].up,
-                  **{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls._FIELDS})
+                  preload=parts[0].preload, **{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls._FIELDS})
+        if any(s.preload_stiffness != systems[0].preload_stiffness for s in systems):
+            raise ModelError("systems of one batch must share the preload stiffness", field="preload_stiffness")
         if any(s.gravity != systems[0].gravity for s in systems):
             raise ModelError("systems of one batch must share the gravity", field="gravity")
         if any(s.up != systems[0].up for s in systems):
@@ -140,10 +145,11 @@ class SystemArrays:
     def take(self, idx) -> "SystemArrays":
         idx = np.asarray(idx)
         return SystemArrays(layout=self.layout, gravity=self.gravity, labels=[self.labels[i] for i in idx],
-                            up=self.up, **{f: getattr(self, f)[idx] for f in self._FIELDS})
+                            up=self.up, preload=self.preload, **{f: getattr(self, f)[idx] for f in self._FIELDS})
 
     def copy(self) -> "SystemArrays":
         return SystemArrays(layout=self.layout, gravity=self.gravity, labels=list(self.labels), up=self.up,
+                            preload=None if self.preload is None else self.preload.copy(),
                             **{f: getattr(self, f).copy() for f in self._FIELDS})
 
     def content(self) -> np.ndarray:
@@ -216,7 +222,13 @@ def _block(k, s1, s2):
 def assemble(arrays: SystemArrays, what: str = "rates", *, scale: float = 1.0) -> np.ndarray:
     """(N, 6n, 6n) float: the stiffness (``what="rates"``) or a damping matrix
     (``"viscous"``, ``"structural"``) of every system, each entry times ``scale``.
+
+    The stiffness includes ``arrays.preload`` where there is one (not times ``scale``: the preload's
+    geometric stiffness is the same static and dynamic).
     """
+    if what == "rates" and arrays.preload is not None:
+        plain = dataclasses.replace(arrays, preload=None)
+        return assemble(plain, what, scale=scale) + arrays.preload[None]
     lay = arrays.layout
     values = getattr(arrays, what)
     if len(arrays) > 1 and _fixed_geometry(arrays):
@@ -487,6 +499,8 @@ def _shared(arrays: SystemArrays) -> _Shared:
 
 
 def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolution:
+    if arrays.preload is not None:
+        return _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices)
     lay = arrays.layout
     n_sys, nb = arrays.mass.shape
     nd = 6 * nb
@@ -546,6 +560,74 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
                          static=static, static_mounts=static_mounts, mount_forces=mf,
                          mass=assemble_mass(arrays) if keep_matrices else None,
                          stiffness=(k if k is not None else assemble(arrays)) if keep_matrices else None)
+
+
+def _general_modes(m, k):
+    """Modes of ``K v = lambda M v`` with a possibly non-symmetric K, batched: (omega2 (N, 6n), vectors (N, 6n, 6n)).
+
+    The general eigenproblem of ``L^-1 K L^-T`` (``M = L L^T``), eigenvalues ascending by their real part
+    (their real parts returned); each vector turned so that its largest entry is real, its real part kept,
+    mass-normalized (``v^T M v = 1``) and signed so that its largest DOF is positive (as
+    :func:`engsim.analysis.operating_point.tangent_modes`).  For a real eigenvalue the eigenvector is real
+    up to that phase, so nothing is lost; a complex pair (an eigenvalue's imaginary part is of the order of
+    K's antisymmetric part, far below its real part for a mount system under drive torque) keeps its real
+    parts.
+    """
+    low = np.linalg.cholesky(m)
+    l_inv = np.linalg.inv(low)
+    a = l_inv @ k @ np.swapaxes(l_inv, -1, -2)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        lam, y = np.linalg.eig(a)
+    order = np.argsort(lam.real, axis=-1)
+    lam = np.take_along_axis(lam, order, axis=-1)
+    y = np.take_along_axis(y, order[..., None, :], axis=-1)
+    vec = np.swapaxes(l_inv, -1, -2) @ y
+    lead = np.take_along_axis(vec, np.argmax(np.abs(vec), axis=-2)[..., None, :], axis=-2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = (vec * (np.abs(lead) / lead)).real
+        v = v / np.sqrt(np.einsum("...ia,...ij,...ja->...a", v, m, v))[..., None, :]
+    return lam.real, _sign_largest_positive(v)
+
+
+def _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices) -> BatchSolution:
+    """:func:`_solve_chunk` with ``arrays.preload``: K = the mounts' K + the preload (non-symmetric in general).
+
+    Modes from the general eigenproblem (:func:`_general_modes`); the static deflection is that of the
+    static tangent, ``(K_mounts / ratio + K_preload)^-1 F`` (the preload's geometric stiffness is the same
+    static and dynamic), solved directly; mount forces as without a preload (the mounts' rates only).
+    """
+    lay = arrays.layout
+    n_sys, nb = arrays.mass.shape
+    nd = 6 * nb
+    mass = assemble_mass(arrays)
+    k = assemble(arrays)
+    w, v = _general_modes(mass, k)
+    ok, errors = _rejections(w, v, lay.dof_names)
+    vb = v.reshape(n_sys, nb, 6, nd)
+    mv = np.empty_like(vb)
+    mv[:, :, :3] = arrays.mass[:, :, None, None] * vb[:, :, :3]
+    mv[:, :, 3:] = arrays.inertia @ vb[:, :, 3:]
+    num = (vb * mv).reshape(n_sys, nd, nd)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ke = 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
+    soft = arrays.copy()
+    soft.rates = arrays.rates / (np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio)
+    k_static = assemble(soft)
+    static = np.full((n_sys, nd), np.nan)
+    good = ok & np.all(np.isfinite(k_static), axis=(-1, -2))
+    if np.any(good):
+        static[good] = np.linalg.solve(k_static[good], gravity_load(arrays)[good][..., None])[..., 0]
+    static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
+    mf = None
+    if forces:
+        f = _tensors(arrays.rates, arrays.angles) @ relative_deflection(arrays, v)
+        res = np.linalg.norm(f, axis=-2)
+        mf = np.swapaxes(np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1), 1, 2)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+    return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
+                         static=static, static_mounts=static_mounts, mount_forces=mf,
+                         mass=mass if keep_matrices else None, stiffness=k if keep_matrices else None)
 
 
 def check_physical(arrays: SystemArrays) -> tuple:

@@ -27,7 +27,8 @@ from engsim.model.system import DOF_NAMES, EngineSystem
 __all__ = [
     "mass_matrix", "stiffness_matrix", "viscous_damping_matrix", "structural_damping_matrix",
     "point_transform", "mount_transform", "mount_stiffness_matrix", "Modes", "modes", "normalize",
-    "NORMALIZATIONS", "ComplexModes", "complex_modes", "RIGID_BODY_MODE_RTOL", "SINGULAR_HINT",
+    "NORMALIZATIONS", "ComplexModes", "complex_modes", "RIGID_BODY_MODE_RTOL", "SINGULAR_HINT", "SYMMETRIC_RTOL",
+    "is_symmetric",
 ]
 
 NORMALIZATIONS = ("largest", "mass", "stiffness")
@@ -60,7 +61,9 @@ def mount_transform(system: EngineSystem) -> np.ndarray:
 def stiffness_matrix(system: EngineSystem, *, ratio: float = 1.0) -> np.ndarray:
     """(6n, 6n) float, N/m, N/rad, N*m/rad: the mounts' stiffness.
 
-    ``ratio`` divides every rate (ENGSIM's dynamic/static stiffness ratio).
+    ``ratio`` divides every rate (ENGSIM's dynamic/static stiffness ratio).  A system with a
+    ``preload_stiffness`` (a model at an operating point) has it added, not divided by ``ratio``
+    (the preload's geometric stiffness is the same static and dynamic); K is then non-symmetric in general.
     """
     return kernel.assemble(_arrays(system), scale=1.0 / ratio)[0]
 
@@ -127,14 +130,36 @@ def _check_rigid_modes(omega2, vectors, dof_names=None):
         raise ModelError(errors[0], field="mounts", hint=SINGULAR_HINT)
 
 
+#: A stiffness matrix counts as symmetric (solved with ``eigh``) when its antisymmetric part is below this
+#: fraction of its largest entry: the assembly's round-off only (as
+#: :data:`engsim.analysis.operating_point.SYMMETRIC_RTOL`).
+SYMMETRIC_RTOL = 1e-14
+
+
+def is_symmetric(k) -> bool:
+    """True when ``k`` is symmetric to :data:`SYMMETRIC_RTOL` of its largest entry."""
+    k = np.asarray(k)
+    return bool(np.abs(k - k.T).max() <= SYMMETRIC_RTOL * np.abs(k).max())
+
+
 def modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> Modes:
     """Undamped natural frequencies and mass-normalized mode shapes (any size).
+
+    A K that is not symmetric (beyond :data:`SYMMETRIC_RTOL` of its largest entry: a model at an operating
+    point with its preload's geometric stiffness, :attr:`EngineSystem.preload_stiffness`) is solved as the
+    general eigenproblem (:func:`engsim.analysis.kernel._general_modes`: real parts, ascending, each column
+    with ``v^T M v = 1``; the columns are then M-orthogonal only to the order of K's antisymmetric part).
 
     Raises
     ------
     ModelError
         If K is singular or indefinite (a zero-frequency rigid-body mode).
     """
+    k = np.asarray(k, float)
+    if np.all(np.isfinite(k)) and not is_symmetric(k):
+        omega2, vectors = (a[0] for a in kernel._general_modes(np.asarray(m, float)[None], k[None]))
+        _check_rigid_modes(omega2, vectors, dof_names)
+        return Modes(omega2=omega2, vectors=vectors)
     omega2, vectors = scipy.linalg.eigh(k, m)
     _check_rigid_modes(omega2, vectors, dof_names)
     return Modes(omega2=omega2, vectors=_sign_largest_positive(vectors))

@@ -38,6 +38,7 @@ on the residual; a case that does not converge says so (``converged``,
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -611,10 +612,15 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
 
     Bodies at their displaced C.G.s with inertia ``R I R^T``; mounts at their carried attachment points, with
     the axes turned with their base side, rates = the dynamic tangent rates (static slopes x ratio) and the
-    mount's ratio, so that its static rates are the curve slopes.  Its stiffness matrix is the MATERIAL part of
-    the dynamic tangent; the preload's geometric stiffness (``op.geometric_stiffness``) is not a mount rate and
-    is left out (``engsim solve --case`` adds it back; ``frf``, ``batch``, ``optimize --case`` work on this
-    system as it is).  Damping is kept as it is.
+    mount's ratio, so that its static rates are the curve slopes.  The mounts' assembled stiffness is the
+    material part of the dynamic tangent; what no mount rate can carry is the system's ``preload_stiffness``:
+    ``op.dynamic_stiffness`` minus that assembly, so that the system's whole K
+    (:func:`engsim.analysis.linear.stiffness_matrix`) is the dynamic tangent to round-off.  For mounts on
+    ground it is the preload's geometric stiffness ``op.geometric_stiffness`` (to round-off); a mount between
+    two bodies adds the turn of its base side's axes under its deflection (slope x deflection terms).  Every
+    analysis of the system (``solve``, ``frf``, ``optimize``, sensitivities) includes it and holds it fixed
+    as mount or body values change.  Damping is kept as it is; the load cases are not carried (the operating
+    point is already in the model).
     """
     if not op.converged:
         raise ModelError(f"load case {op.case.name!r} did not converge: no tangent model", field="--case",
@@ -642,14 +648,15 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
             from engsim.model.orientation import angles_from_rotation
             mounts.append(Mount(angles_deg=angles_from_rotation(a), **kw))
     extra = {k: getattr(system, k) for k in ("up", "crank_axis") if hasattr(system, k)}
-    return EngineSystem(body=bodies[0], mounts=tuple(mounts), gravity=system.gravity,
-                        title=f"{system.title} at {op.case.name}", cradle=system.cradle, bodies=tuple(bodies[1:]),
-                        static_ratio=system.static_ratio, **extra)
+    plain = EngineSystem(body=bodies[0], mounts=tuple(mounts), gravity=system.gravity,
+                         title=f"{system.title} at {op.case.name}", cradle=system.cradle, bodies=tuple(bodies[1:]),
+                         static_ratio=system.static_ratio, **extra)
+    return dataclasses.replace(plain, preload_stiffness=op.dynamic_stiffness - linear.stiffness_matrix(plain))
 
 
 def case_system(system: EngineSystem, case: str, *, ratio: float | None = None) -> EngineSystem:
-    """The tangent system (:func:`tangent_system`) of the load case named ``case``: what ``frf``, ``batch`` and
-    ``optimize --case`` work on.  ModelError for an unknown case (naming the known ones) or one that does not
+    """The tangent system (:func:`tangent_system`, with its ``preload_stiffness``) of the load case named
+    ``case``: what ``frf --case`` and ``optimize --case`` work on.  ModelError for an unknown case (naming the known ones) or one that does not
     converge."""
     return tangent_system(equilibrium(system, system.load_case(case), ratio=ratio))
 

@@ -377,7 +377,10 @@ def _derivatives_from_tangents(arrays, t, fields=("rates", "viscous", "structura
         geo = np.swapaxes(dg_flat, -1, -2) @ (k @ g).reshape(-1, nd)  # dG^T k G
         out[what] = geo + np.swapaxes(geo, -1, -2) + (dk.reshape(p, -1) @ w).reshape(p, nd, nd)
     load = np.zeros((p, nd))
-    load[:, 2::6] = -t["mass"] * arrays.gravity
+    up = np.asarray(arrays.up, float)  # the weight acts along -up (issue 17); ENGSIM's -Z when up = Z
+    for a in range(3):
+        if up[a] != 0.0:
+            load[:, a::6] = -t["mass"] * arrays.gravity * up[a]
     return MatrixDerivatives(mass=dm, stiffness=out["rates"], viscous=out.get("viscous"),
                              structural=out.get("structural"), load=load)
 
@@ -443,24 +446,27 @@ def _damped(m, c, k, d, dm, dc, dk, dd):
     shared out equally among the cluster's modes; used for repeated clusters (gap below
     :data:`REPEATED_RTOL`), where the single formula depends on the solver's basis.
     """
-    from engsim.analysis.linear import complex_modes
+    from engsim.analysis.linear import complex_modes, is_symmetric
     cm = complex_modes(m, c, k, d)
     lam, x = cm.eigenvalues, cm.vectors  # (n,), (n, n) columns
     dkc = dk + 1j * dd / np.pi
+    # the left eigenvectors: x itself for a symmetric K; with a preload's non-symmetric K those of K^T
+    # (the same eigenvalues, in the same order: both ascending by their imaginary part)
+    y = x if is_symmetric(k) else complex_modes(m, c, k.T, d).vectors
 
-    def quad(a):  # (p, modes): x_i^T a x_i for each mode i (transpose, not conjugate)
-        return np.sum(x * (a @ x), axis=-2)
+    def quad(a):  # (p, modes): y_i^T a x_i for each mode i (transpose, not conjugate)
+        return np.sum(y * (a @ x), axis=-2)
 
     num = lam ** 2 * quad(dm) + lam * quad(dc) + quad(dkc)
-    den = np.sum(x * ((2 * m) @ x), axis=0) * lam + np.sum(x * (c @ x), axis=0)
+    den = np.sum(y * ((2 * m) @ x), axis=0) * lam + np.sum(y * (c @ x), axis=0)
     deig = -(num / den).T
     pairs = _close_pairs(lam.imag)
     for cluster in _clusters(_close_pairs(lam.imag, REPEATED_RTOL)):  # a loop over repeated clusters only
         sel = list(cluster)
-        xs, ls = x[:, sel], lam[sel]
+        xs, ys, ls = x[:, sel], y[:, sel], lam[sel]
         lsum, lprod = ls[:, None] + ls[None, :], ls[:, None] * ls[None, :]
-        g = lsum * (xs.T @ m @ xs) + xs.T @ c @ xs
-        b = lprod * (xs.T @ dm @ xs) + 0.5 * lsum * (xs.T @ dc @ xs) + xs.T @ dkc @ xs  # (p, s, s)
+        g = lsum * (ys.T @ m @ xs) + ys.T @ c @ xs
+        b = lprod * (ys.T @ dm @ xs) + 0.5 * lsum * (ys.T @ dc @ xs) + ys.T @ dkc @ xs  # (p, s, s)
         total = -np.trace(np.linalg.solve(g, b), axis1=-2, axis2=-1)  # (p,)
         deig[sel] = total / len(sel)
     return lam, deig, pairs
@@ -523,9 +529,12 @@ def _from_solution(arrays, parameters, sol, *, ratio: float, damped: bool = Fals
     t = _tangents(parameters, arrays)
     der = _derivatives_from_tangents(arrays, t, ("rates", "viscous", "structural") if damped else ("rates",))
     n = lam.size
-    # modal projections of dK and dM: (p, modes, modes)
-    a_k = phi.T @ der.stiffness @ phi
-    a_m = phi.T @ der.mass @ phi
+    # modal projections of dK and dM: (p, modes, modes); with a preload (K non-symmetric) onto the left
+    # eigenvectors psi^T = phi^-1 M^-1 (psi^T M phi = I: the bi-orthogonal set; psi = phi when K is symmetric)
+    preloaded = arrays.preload is not None
+    psi_t = np.linalg.solve(phi, np.linalg.inv(m)) if preloaded else phi.T
+    a_k = psi_t @ der.stiffness @ phi
+    a_m = psi_t @ der.mass @ phi
     diag = np.arange(n)
     domega2 = (a_k[:, diag, diag] - lam[None] * a_m[:, diag, diag]).T  # (modes, p)
     freqs = np.sqrt(lam) / (2 * np.pi)
@@ -544,8 +553,13 @@ def _from_solution(arrays, parameters, sol, *, ratio: float, damped: bool = Fals
     normalized[:, meaningless] = np.nan
     # static: x = K_s^-1 F, K_s = K / ratio: dx = K_s^-1 (dF - dK_s x) = K^-1 (ratio dF - dK x)
     x = sol.static[0]
-    rhs = ratio * der.load.T - (der.stiffness @ x).T
-    dstatic = np.linalg.solve(k, rhs) if rhs.size else np.zeros((n, 0))
+    if preloaded:  # K_s = K_mounts / ratio + K_preload (the preload is the same static and dynamic)
+        rhs = der.load.T - (der.stiffness @ x).T / ratio
+        dstatic = np.linalg.solve(kernel.assemble(arrays, scale=1.0 / ratio)[0], rhs) if rhs.size \
+            else np.zeros((n, 0))
+    else:
+        rhs = ratio * der.load.T - (der.stiffness @ x).T
+        dstatic = np.linalg.solve(k, rhs) if rhs.size else np.zeros((n, 0))
     dvec = dke = None
     if eigenvectors:
         # c[p, k, i]: coefficient of phi_k in d phi_i
@@ -554,6 +568,11 @@ def _from_solution(arrays, parameters, sol, *, ratio: float, damped: bool = Fals
         intra = _cluster_mask(n, repeated)
         coef = np.where(intra[None], -0.5 * a_m, coef)
         coef[:, diag, diag] = -0.5 * a_m[:, diag, diag]
+        if preloaded:  # phi_i^T M phi_i = 1 holds; the columns are M-orthogonal only nearly (G = phi^T M phi)
+            gram = phi.T @ m @ phi
+            coef[:, diag, diag] = 0.0
+            coef[:, diag, diag] = -(0.5 * np.einsum("ji,pjk,ki->pi", phi, der.mass, phi)
+                                    + np.einsum("ik,pki->pi", gram, coef))
         dvec = np.moveaxis(phi @ coef, 0, -1)  # (DOF, modes, p)
         mphi = m @ phi  # (DOF, modes)
         dmphi = np.moveaxis(der.mass @ phi, 0, -1) + np.tensordot(m, dvec, axes=(1, 0))

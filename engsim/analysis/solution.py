@@ -117,6 +117,10 @@ def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) 
         Axis of the torque that defines the torque roll axis and the eTRA
         (a command's ``--crank-axis``); None: ``system.crank_axis`` (Y by default).
 
+    A system with a ``preload_stiffness`` (a model at an operating point) has it in K: modes of the general
+    eigenproblem, the static deflection of the static tangent ``(K_mounts / ratio + K_preload)^-1 F``, the
+    elastic axes and the eTRA from K's symmetric part, mount forces from the mounts' rates.
+
     Raises
     ------
     ModelError
@@ -139,6 +143,8 @@ def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) 
         raise ModelError(bs.error[0], field="mounts", hint=linear.SINGULAR_HINT)
     m, k = bs.mass[0], bs.stiffness[0]
     md = linear.Modes(omega2=bs.omega2[0], vectors=bs.vectors[0])
+    # at an operating point (a preload stiffness, K non-symmetric) the axes come from K's symmetric part
+    k_axes = k if system.preload_stiffness is None else 0.5 * (k + k.T)
     return Solution(
         system=system,
         mass_matrix=m,
@@ -147,11 +153,11 @@ def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) 
         structural_matrix=kernel.assemble(arrays, "structural")[0],
         modes=md,
         kinetic_energy_percent=bs.kinetic_energy_percent[0],
-        elastic=properties.elastic_axes(k[:6, :6]),
+        elastic=properties.elastic_axes(k_axes[:6, :6]),
         torque_axis=properties.torque_roll_axis(system.body.inertia_array, crank),
         crank_axis=crank,
         static=properties.StaticDeflection(ratio=common, x=bs.static[0], mounts=bs.static_mounts[0],
                                            mount_ratios=tuple(float(r) for r in ratios)),
         mount_forces=bs.mount_forces[0],
-        etra=properties.elastic_torque_roll_axis(k[:6, :6], crank),
+        etra=properties.elastic_torque_roll_axis(k_axes[:6, :6], crank),
     )

@@ -3,7 +3,10 @@
 Vocabulary (fixed):
 
 - *reference axes*: parallel to the global (vehicle) axes, origin at the C.G.;
-  Y along the crankshaft toward the front, Z up, X to the rear.
+  by default ENGSIM's: Y along the crankshaft toward the front, Z up, X to the
+  rear.  Any right-handed frame works: :attr:`EngineSystem.up` and
+  :attr:`EngineSystem.crank_axis` say which way is up and where the crank
+  points, and every result is in the system's own coordinates.
 - DOF order ``x y z rx ry rz`` (ENGSIM's X Y Z THETAX THETAY THETAZ): small
   translations of the C.G. and small rotations about the reference axes.
 - A mount's local axes are P (compression), Q (lateral), R (fore/aft); its three
@@ -599,6 +602,12 @@ class EngineSystem:
         The crankshaft direction in the file's coordinates (default Y, ENGSIM's
         frame): the torque of the torque roll axis and the eTRA is about it.
         Both are normalized when within :data:`UNIT_TOL` of unit length.
+    preload_stiffness : (6n, 6n) float, optional
+        A stiffness added to the mounts' assembled K (N/m, N/rad, N*m/rad; may be
+        non-symmetric): the preload's geometric stiffness of a linear model taken
+        at an operating point (:func:`engsim.analysis.operating_point.tangent_system`).
+        Not a mount property: it stays as it is when mounts or bodies change, and
+        input files do not carry it (None: none, the linear model of today).
 
     The analysis runs in the file's own coordinates, whatever frame they are
     (ENGSIM's, ISO 8855, SAE J670, a powertrain frame): every result is in them.
@@ -614,6 +623,7 @@ class EngineSystem:
     static_ratio: Optional[float] = None
     up: tuple = (0.0, 0.0, 1.0)
     crank_axis: tuple = (0.0, 1.0, 0.0)
+    preload_stiffness: Optional[tuple] = field(default=None, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.body, RigidBody):
@@ -669,6 +679,18 @@ class EngineSystem:
             object.__setattr__(self, "static_ratio", _ratio(self.static_ratio, "static_ratio"))
         object.__setattr__(self, "up", unit_vector(self.up, "up"))
         object.__setattr__(self, "crank_axis", unit_vector(self.crank_axis, "crank_axis"))
+        if self.preload_stiffness is not None:
+            kp = np.asarray(self.preload_stiffness, dtype=float)
+            nd = 6 * (1 + len(bodies))
+            if kp.shape != (nd, nd) or not np.all(np.isfinite(kp)):
+                raise ModelError(f"preload_stiffness must be a finite {nd} x {nd} matrix (6 DOF per body), "
+                                 f"got shape {kp.shape}", field="preload_stiffness")
+            object.__setattr__(self, "preload_stiffness", tuple(tuple(float(v) for v in row) for row in kp))
+
+    @property
+    def preload_stiffness_array(self) -> Optional[np.ndarray]:
+        """(6n, 6n) the :attr:`preload_stiffness`, or None."""
+        return None if self.preload_stiffness is None else np.array(self.preload_stiffness)
 
     @property
     def up_array(self) -> np.ndarray:

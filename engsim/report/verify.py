@@ -91,13 +91,13 @@ def format_case_table(result) -> str:
          f"tangent: M rel err {lin.mass_rel_error:.2e}, K rel err {lin.stiffness_rel_error:.2e} (tol "
          f"{lin.tolerance:.0e}; K asymmetry {lin.stiffness_asymmetry:.1e}), frequencies {lin.freq_rel_error:.2e} "
          f"(tol {lin.freq_tolerance:.0e})  {_verdict(lin.passed)}", "",
-         f"{'mode':>4} {'static-tangent Hz':>18} {'MuJoCo Hz':>12} {'rel error':>10} {'amplitude':>10} "
-         f"{'pass':>5} {'dynamic-tangent Hz':>19}"]
+         f"{'mode':>4} {'static-tangent Hz':>18} {'MuJoCo Hz':>12} {'rel error':>10} {r.integrator + ' Hz':>12} "
+         f"{'rel error':>10} {'amplitude':>10} {'pass':>5} {'dynamic-tangent Hz':>19}"]
     for m, fd in zip(r.modes, r.dynamic_hz):
-        o.append(f"{m.mode:4d} {m.analytic_hz:18.6f} {m.mujoco_hz:12.6f} {m.rel_error:10.2e} {m.amplitude:10.1e} "
-                 f"{_verdict(m.passed):>5} {fd:19.4f}")
-    o.append("  (free vibration about the loaded state; the dynamic-tangent modes, slopes x ratio + preload, "
-             "are analytic)")
+        o.append(f"{m.mode:4d} {m.analytic_hz:18.6f} {m.mujoco_hz:12.6f} {m.rel_error:10.2e} {m.integrator_hz:12.6f} "
+                 f"{m.integrator_rel_error:10.2e} {m.amplitude:10.1e} {_verdict(m.passed):>5} {fd:19.4f}")
+    o.append(f"  (free vibration about the loaded state, passed against the {r.integrator}-integrated analytic mode; "
+             "the dynamic-tangent modes, slopes x ratio + preload, are analytic)")
     for note in r.notes[1:]:
         o.append(f"note: {note}")
     o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]

@@ -1143,7 +1143,11 @@ def _static_setup(system, ref, ratio, common):
     a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(m, k_s), -np.linalg.solve(m, np.diag(extra))]])
     lam = np.linalg.eigvals(a)
     sigma = float(np.min(-lam.real))
-    expected = properties.static_deflection(system, ratio=ratio, preload_stiffness=True)
+    # the MuJoCo model has every rate / ratio (one ratio, the check's): so has the expectation (the mounts'
+    # own static_ratio, issue 17, would otherwise win over ``ratio``)
+    import dataclasses
+    one = dataclasses.replace(system, mounts=tuple(dataclasses.replace(m, static_ratio=None) for m in system.mounts))
+    expected = properties.static_deflection(one, ratio=ratio, preload_stiffness=True)
     speed = float(np.abs(expected.x).max() * np.abs(lam).max())
     seconds = np.log(max(speed / STATIC_SETTLED, np.e)) / sigma if sigma > 0 else STATIC_MAX_S
     return model, float(min(seconds, STATIC_MAX_S)), expected

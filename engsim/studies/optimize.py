@@ -72,6 +72,16 @@ frequencies, full-mass kinetic-energy shares and static deflection come from
 :func:`engsim.analysis.sensitivity.sensitivities` (analytic); the other
 quantities (torque roll axis, idle mount force, robust corners, the
 diagonal-mass KE convention) from central differences over one batched solve.
+
+At an operating point (``engsim optimize --case``: the tangent model of
+:func:`engsim.analysis.operating_point.case_system`, which carries the
+preload's stiffness ``K_p`` as ``preload_stiffness``) every quantity is of
+``K = K_mounts + K_p`` (non-symmetric: modes of the general eigenproblem,
+sensitivities with the left eigenvectors); ``K_p`` and the operating point are
+held fixed as the variables change (the equilibrium is not re-solved), so the
+gradients are exact for that fixed-preload model, without the implicit term
+``d x_eq / d p``.  The static deflection is then that of the static tangent
+``(K_mounts / ratio + K_p)^-1 F``, solved at the constraints' ratio.
 """
 
 from __future__ import annotations
@@ -709,6 +719,19 @@ class _Problem:
         self.nd = system.n_dof
         self.evaluations = 0
         self._isolation = ISOLATION_RATIO
+        # the ratio of the kernel's static deflection: REFERENCE_RATIO, scaled linearly per constraint; at an
+        # operating point (a preload stiffness, the same static and dynamic) x is not linear in the ratio, so
+        # the kernel runs at the static constraints' own ratio (one for all of them)
+        self.static_ratio = REFERENCE_RATIO
+        if system.preload_stiffness is not None:
+            statics = [c for c in spec.constraints if c.quantity == "static_deflection"]
+            if len({c.ratio for c in statics}) > 1:
+                lines = ", ".join(str(c.line) for c in statics if c.line is not None)
+                raise OptionError(f"static_deflection constraints{' (lines ' + lines + ')' if lines else ''}: at an "
+                                  "operating point (--case) they must share one ratio: the preload's stiffness is "
+                                  "not divided by it, so the deflection is not proportional to it")
+            if statics:
+                self.static_ratio = statics[0].ratio
         rows = []
         for ci, c in enumerate(spec.constraints):
             for k, (lo, hi) in enumerate(zip(c.lower, c.upper)):
@@ -720,7 +743,7 @@ class _Problem:
                     kind = ("freq_" if q == "frequency_hz" else "ke_") + ("dof" if c.by == "dominant_dof" else "mode")
                     rows.append(_Row(ci, k, kind, k, lo, hi, sc))
                 elif q == "static_deflection":
-                    f = c.ratio / REFERENCE_RATIO * c.gravity / system.gravity
+                    f = c.ratio / self.static_ratio * c.gravity / system.gravity
                     if lo > 0:
                         rows.append(_Row(ci, k, "static_abs", k, lo, hi, sc, f))
                     elif hi < math.inf:  # |x| <= hi as the two smooth rows -hi <= x <= hi
@@ -778,7 +801,7 @@ class _Problem:
         if idx.size:
             sub = arr.take(idx)
             need_k = objective_name == "torque_roll_axis_misalignment_deg"
-            bs = kernel.solve_batch(sub, ratio=REFERENCE_RATIO, keep_matrices=need_k or n == 1)
+            bs = kernel.solve_batch(sub, ratio=self.static_ratio, keep_matrices=need_k or n == 1)
             good = bs.ok
             freq[idx] = bs.frequencies_hz
             static[idx] = bs.static
@@ -789,8 +812,9 @@ class _Problem:
                 for j, i in enumerate(idx):
                     if not good[j]:
                         continue
+                    k_j = bs.stiffness[j] if sub.preload is None else 0.5 * (bs.stiffness[j] + bs.stiffness[j].T)
                     try:
-                        axes = elastic_axes(bs.stiffness[j][:6, :6]).axes
+                        axes = elastic_axes(k_j[:6, :6]).axes
                     except np.linalg.LinAlgError:
                         ok[i] = False
                         continue
@@ -834,7 +858,7 @@ class _Problem:
         k, nd = len(self._corners), self.nd
         corners = sub.take(np.repeat(np.arange(len(sub)), k))
         corners.rates = corners.rates * np.tile(self._corners, (len(sub), 1, 1))
-        bs = kernel.solve_batch(corners, ratio=REFERENCE_RATIO)
+        bs = kernel.solve_batch(corners, ratio=self.static_ratio)
         ke = self._ke_of(corners, bs)
         out = np.full((len(corners), nd), np.nan)
         for i in np.flatnonzero(bs.ok):
@@ -929,10 +953,10 @@ class _Problem:
             from engsim.analysis.sensitivity import _from_solution, sensitivities
             full = self.spec.ke_mass == "full"
             if b0.solution is not None:  # the design just solved (its arrays are u's, links applied)
-                s = _from_solution(b0.arrays, self.ps, b0.solution, ratio=REFERENCE_RATIO, eigenvectors=full)
+                s = _from_solution(b0.arrays, self.ps, b0.solution, ratio=self.static_ratio, eigenvectors=full)
             else:
                 s = sensitivities(self.ps.to_arrays(self.to_v(np.asarray(u, float))[None]), self.ps,
-                                  ratio=REFERENCE_RATIO, eigenvectors=full)
+                                  ratio=self.static_ratio, eigenvectors=full)
             span = self.span[None, :]
             out["freq"] = np.asarray(s.dfrequency) * span
             out["static"] = np.asarray(s.dstatic) * span
@@ -1123,7 +1147,7 @@ def _describe(problem: _Problem, b: _Batch) -> DesignEvaluation:
         elif q == "dominant_kinetic_energy_percent":
             v = b.ke[0, inv, k] if c.by == "dominant_dof" else dom
         elif q == "static_deflection":
-            v = np.abs(b.static[0]) * (c.ratio / REFERENCE_RATIO * c.gravity / problem.system.gravity)
+            v = np.abs(b.static[0]) * (c.ratio / problem.static_ratio * c.gravity / problem.system.gravity)
         elif q == "frequency_gap_hz":
             v = np.diff(b.freq[0])
         else:
