@@ -77,7 +77,7 @@ def _by_hand_viscous(op):
     carried point p_C = c + t + R (p0 - c), G = [I, -skew(p_C - (c + t))], C = sum G^T A0 diag(c) A0^T G."""
     system = op.system
     assert all(m.base == "ground" for m in system.mounts)
-    rot, t, c0 = op.rotations[0], op.translations[0], system.body.cg_array
+    rot, c0 = op.rotations[0], system.body.cg_array
     out = np.zeros((6, 6))
     for m in system.mounts:
         r = rot @ (np.array(m.position) - c0)
