@@ -55,17 +55,26 @@ ENGINE = "engine"
 STANDARD_GRAVITY_ENGSIM = 9.8
 
 
-#: Integers that a float holds exactly.
-_EXACT_INT = 2 ** 53
+#: The element types of a number vector that :func:`_vec` converts directly (bool is not int here).
+_NUMBER_TYPES = {float, int}
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
 
 
 def _vec(value, n, name):
-    if type(value) in (tuple, list) and len(value) == n and all(
-            type(v) is float or (type(v) is int and -_EXACT_INT <= v <= _EXACT_INT) for v in value):
-        values = tuple(float(v) for v in value)  # the readers' numbers: numpy's conversion is 10x slower
-        if all(math.isfinite(v) for v in values):
+    # the readers' numbers (float arrays or tuples): checked without numpy's conversion (10x slower per mount);
+    # a finite sum means finite values (anything else takes the full path below, with its messages)
+    t = type(value)
+    if t is np.ndarray:
+        if value.shape == (n,) and value.dtype.kind == "f":
+            values = tuple(value.tolist())
+            total = sum(values)
+            if total - total == 0.0:
+                return values
+    elif (t is tuple or t is list) and len(value) == n and set(map(type, value)) <= _NUMBER_TYPES:
+        values = tuple(map(float, value))
+        total = sum(values)
+        if total - total == 0.0:
             return values
     try:
         arr = np.asarray(value, dtype=float)

@@ -104,6 +104,25 @@ def _row(vals, fmt, width):
     return _row_format(fmt, width, len(vals)) % vals
 
 
+def _table(lead, labels, *parts) -> list:
+    """The lines of a table, formatted by one printf for all rows (20,000 mounts: ~10x faster than a row each).
+
+    Each line is ``lead % label`` followed by ``parts``: literal text, or ``(values, fmt, width)`` with
+    ``values`` an (n, k) array of that column block, as :func:`_row` formats one row.
+    """
+    from itertools import chain
+    n = len(labels)
+    if not n:
+        return []
+    line = lead + "".join(p.replace("%", "%%") if isinstance(p, str) else _row_format(p[1], p[2], np.shape(p[0])[1])
+                          for p in parts)
+    cols = [list(labels)]
+    for p in parts:
+        if not isinstance(p, str):
+            cols += np.asarray(p[0], dtype=float).reshape(n, -1).T.tolist()
+    return ("\n".join([line] * n) % tuple(chain.from_iterable(zip(*cols)))).split("\n")
+
+
 def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full", units: str = "SI") -> str:
     """ENGSIM-style text report (tables like thesis Appendix A, with units).
 
@@ -141,16 +160,16 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
          + (" (FROM THE ENGINE C.G.)" if multi else ""),
          f"{'':14}{'X':>9}{'Y':>9}{'Z':>9}   {'X':>9}{'Y':>9}{'Z':>9}",
          f" {'C.G.':13}" + _row(np.array(b.cg) * L, f".{dig}f", 9) + "   " + _row((0, 0, 0), f".{dig}f", 9)]
-    for m, off in zip(s.mounts, s.mount_offsets()):
-        o.append(f" {m.name[:13]:13}" + _row(np.array(m.position) * L, f".{dig}f", 9) + "   "
-                 + _row(off * L, f".{dig}f", 9))
+    mount_names = [m.name for m in s.mounts]
+    o += _table(" %-13.13s", mount_names, (np.array([m.position for m in s.mounts]) * L, f".{dig}f", 9), "   ",
+                (np.asarray(s.mount_offsets()).reshape(-1, 3) * L, f".{dig}f", 9))
     axes_given = any(m.axes is not None for m in s.mounts)
     o += ["", f" MOUNT STIFFNESS ({'NEWTONS/METER' if not mm else KN})                      ORIENTATION (DEGREES)"
           + ("  (FROM AXIS VECTORS WHERE GIVEN)" if axes_given else ""),
           f"{'':14}{'COMPRESSION':>12}{'LATERAL':>11}{'FORE/AFT':>11}{'THETAX':>9}{'THETAY':>9}{'THETAZ':>9}"]
-    for m in s.mounts:
-        o.append(f" {m.name[:13]:13}" + _row(np.array(m.rates) * KF, ".1f" if mm else ".0f", 11).rjust(34)
-                 + _row(m.angles_deg, ".1f", 9))
+    rates = _table("%s", [""] * len(mount_names), (np.array([m.rates for m in s.mounts]) * KF, ".1f" if mm else ".0f", 11))
+    angles = _table("%s", [""] * len(mount_names), (np.array([m.angles_deg for m in s.mounts]), ".1f", 9))
+    o += [f" {nm[:13]:13}" + r.rjust(34) + a for nm, r, a in zip(mount_names, rates, angles)]
     if axes_given:
         o += ["", " MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)",
               f"{'':14}{'COMPRESSION':>24}{'LATERAL':>27}{'FORE/AFT':>27}"]
@@ -162,9 +181,8 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
     vn = "N-SEC/M" if not mm else "N-SEC/MM"
     o += ["", f" MOUNT DAMPING              VISCOUS ({vn})                  STRUCTURAL ({'N/M' if not mm else 'N/MM'})",
           f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 2, "", 11)]
-    for m in s.mounts:
-        o.append(f" {m.name[:13]:13}" + _row(tuple(v * CF for v in m.viscous) + tuple(v * KF for v in m.structural),
-                                              ".3f" if mm else ".1f", 11))
+    o += _table(" %-13.13s", mount_names, (np.array([tuple(v * CF for v in m.viscous) + tuple(v * KF for v in m.structural)
+                                                for m in s.mounts]).reshape(-1, 6), ".3f" if mm else ".1f", 11))
     o += ["", " MASS MATRIX EQUALS...  (KG, KG*M^2)" if not mm else " MASS MATRIX EQUALS...  (KG, KG*MM^2)"]
     o += [_row(r, ".2f", 11 if not mm else 13) for r in un.scale_dof_matrix(sol.mass_matrix, units, "mass")]
     o += ["", " STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)" if not mm else
@@ -202,8 +220,7 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
               for bb, x in zip(s.all_bodies, sol.static.bodies)]
     else:
         o.append(f" {'C.G.':13}" + _row(un.scale_dof_vector(sol.static.cg, units), ".5f" if not mm else ".3f", 10))
-    for m, d in zip(s.mounts, sol.static.mounts):
-        o.append(f" {m.name[:13]:13}" + _row(np.asarray(d) * L, ".5f" if not mm else ".3f", 10))
+    o += _table(" %-13.13s", mount_names, (np.asarray(sol.static.mounts).reshape(-1, 3) * L, ".5f" if not mm else ".3f", 10))
     shapes = sol.shapes(normalization)
     if mm:  # translations in mm (per unit of the normalization); largest-DOF shapes renormalized in mm
         shapes = un.scale_dof_vector(shapes.T, units).T
@@ -232,8 +249,8 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
     o += ["", " NORMALIZED MOUNT FORCES ARE ..." + ("  (FROM EACH MOUNT'S RELATIVE DEFLECTION)" if multi else ""),
           f"{'':22}{'FX':>8}{'FY':>8}{'FZ':>8}{'F RESULT':>10}"]
     for i in range(nd):
-        for m, f in zip(s.mounts, sol.mount_forces[i]):
-            o.append(f"   MODE {i + 1}  {m.name[:11]:11}" + _row(f[:3], ".2f", 8) + f"{f[3]:10.2f}")
+        f = np.asarray(sol.mount_forces[i]).reshape(-1, 4)
+        o += _table(f"   MODE {i + 1}  %-11.11s", mount_names, (f[:, :3], ".2f", 8), (f[:, 3:], ".2f", 10))
     return "\n".join(o) + "\n"
 
 
