@@ -59,6 +59,8 @@ bench: venv
 	$(PY) benchmarks/bench_verify.py
 	$(PY) benchmarks/bench_render.py
 	$(PY) benchmarks/bench_optimize.py
+	$(PY) benchmarks/bench_static.py
+	$(PY) benchmarks/bench_transient.py
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache

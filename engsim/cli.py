@@ -189,15 +189,13 @@ def _cmd_convert(args) -> int:
             raise _UsageError("--engine and --sheet go with a mount table (.csv or .xlsx) input")
         system, units = _load(args), args.units or "SI"
     fmt = args.to or input_format(args.output)
-    if fmt != "toml":  # the legacy format is ENGSIM's frame and one ratio asked at run time: refuse a silent loss
-        lost = [what for what, bad in (
-            (f"up = {list(system.up)}", system.up != (0.0, 0.0, 1.0)),
-            (f"crank_axis = {list(system.crank_axis)}", system.crank_axis != (0.0, 1.0, 0.0)),
-            ("static_ratio", system.static_ratio not in (None, 1.4)
-             or any(m.static_ratio not in (None, 1.4) for m in system.mounts))) if bad]
-        if lost:
-            raise _UsageError(f"convert -o {args.output}: the legacy format holds ENGSIM's frame (Z up, crank along "
-                              f"Y) and no static ratios; this system has {', '.join(lost)}: write it as TOML instead")
+    if fmt != "toml":  # what the legacy format cannot hold is refused (exit 2), never dropped
+        from engsim.errors import ModelError, OptionError
+        from engsim.io.legacy import check_legacy
+        try:
+            check_legacy(system)
+        except (ModelError, OptionError) as exc:
+            raise _UsageError(f"convert -o {args.output}: {' '.join(str(exc).split())}") from None
     if fmt == "toml":
         write_toml(system, args.output, units=units)
     else:
@@ -513,6 +511,10 @@ def _cmd_frf(args) -> int:
     from engsim.report import frf as frf_report
     from engsim.report import plots
     system = _at_case(args, _load(args))
+    if args.crank_axis is not None:  # as solve --crank-axis: replaces the file's crank_axis
+        import dataclasses
+        crank = _option("--crank-axis", lambda: frf.parse_axis(args.crank_axis, "--crank-axis"))
+        system = dataclasses.replace(system, crank_axis=tuple(float(v) for v in crank))
     exc = _option("--excite", lambda: frf.parse_excitation(args.excite, system))
     points = [_option("--point", lambda p=p: frf.parse_point(p, system)) for p in (args.point or [])]
     freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n, system=system, n_points=len(points))
@@ -586,8 +588,10 @@ def _cmd_batch(args) -> int:
     vopts = None
     if args.verify:
         from engsim.sim.verify import VerifyOptions
+        from engsim.analysis.solution import DEFAULT_STATIC_RATIO
         vopts = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
-                              ratio=args.ratio, frf=args.frf)
+                              ratio=args.ratio if args.ratio is not None else DEFAULT_STATIC_RATIO,  # as verify's
+                              frf=args.frf)
     options = batch.BatchOptions(ratio=args.ratio, verify=vopts, animate=args.animate, case=args.case)
     if args.case:  # an unknown case is bad usage: checked on the studies' systems and the first file
         from engsim.io import read_input
@@ -683,7 +687,7 @@ def _cmd_sensitivity(args) -> int:
     from engsim.io import input_units
     from engsim.parameters import ParameterSet
     from engsim.report import sensitivity as report
-    if not args.ratio > 0:
+    if args.ratio is not None and not args.ratio > 0:
         raise _UsageError(f"--ratio must be positive, got {args.ratio}")
     if args.plot:
         report.check_plot_path(args.plot)  # before any work
@@ -772,7 +776,7 @@ def _report_options(args, system, path):
     from engsim.report.html import ReportOptions
     if args.ratio is not None and not args.ratio > 0:
         raise _UsageError(f"--ratio must be positive, got {args.ratio}")
-    excitations = tuple(args.frf or ("torque:y",))
+    excitations = tuple(args.frf or ("torque:crank",))  # about the file's crank_axis
     for e in excitations:
         _option("--frf", lambda e=e: frf.parse_excitation(e, system))
     _option("--fmin/--fmax", lambda: frf.frequency_grid(args.fmin, args.fmax, n=args.n, system=system))
@@ -978,7 +982,8 @@ def _build_parser():
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--frf", action="store_true",
                    help="also check the forced response (harmonic MuJoCo runs vs the analytic FRF, viscous damping)")
-    p.add_argument("--excite", default="torque:y", help="load of the --frf check (default torque:y)")
+    p.add_argument("--excite", default="torque:crank",
+                   help="load of the --frf check (default torque:crank: about the file's crank_axis)")
     p.add_argument("--case", metavar="NAME", default=None,
                    help="verify at the operating point of this load case instead: MuJoCo settles under it on the "
                         "static curves (vs the Newton equilibrium, 0.1%% of the largest mount force), its "
@@ -987,9 +992,13 @@ def _build_parser():
     p.set_defaults(func=_cmd_verify)
     p = sub.add_parser("frf", help="damped frequency response, transmitted mount forces, idle shake, plots")
     _add_input(p)
-    p.add_argument("--excite", default="torque:y",
-                   help="unit load: torque:AXIS[@BODY] or force:AXIS[@POINT], POINT = X,Y,Z (on the engine), "
-                        "a mount name, a body name (its C.G.) or BODY:X,Y,Z (default torque:y)")
+    p.add_argument("--excite", default="torque:crank",
+                   help="unit load: torque:AXIS[@BODY] or force:AXIS[@POINT], AXIS = x, y, z, a,b,c or crank (the "
+                        "crank axis); POINT = X,Y,Z (on the engine), a mount name, a body name (its C.G.) or "
+                        "BODY:X,Y,Z (default torque:crank: about the file's crank_axis, else y)")
+    p.add_argument("--crank-axis", default=None,
+                   help="the crankshaft direction of torque:crank and the idle shake: x, y, z or 'a,b,c' in the "
+                        "file's coordinates (default: the file's crank_axis, else y)")
     p.add_argument("--point", action="append",
                    help="also report the response of this point (X,Y,Z, a mount name, BODY, BODY:X,Y,Z or "
                         "BODY:MOUNT); repeatable")
@@ -1023,7 +1032,9 @@ def _build_parser():
     p.add_argument("--animate", action="store_true", help="also write the mode videos per case")
     _add_sim_options(p)
     p.add_argument("--rtol", type=float, default=1e-3, help="with --verify: pass threshold (default 1e-3)")
-    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO)
+    p.add_argument("--ratio", type=float, default=None,
+                   help="dynamic/static stiffness ratio of the static deflection: replaces each file's static_ratio, "
+                        f"not a mount's own (default: the file's, else {DEFAULT_STATIC_RATIO}), as engsim solve")
     p.add_argument("--resume", action="store_true", help="skip the cases already in results.jsonl")
     p.add_argument("--scheduler", help="tcp://HOST:8786 (a Dask scheduler) or local:N (a local Dask cluster)")
     p.add_argument("--workers", type=int, help="local process pool size (default: all cores)")
@@ -1048,8 +1059,9 @@ def _build_parser():
                         "(default: every mount rate, position and angle, every body's mass and inertia)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
     p.add_argument("--plot", metavar="FILE", help="heat map of the normalized sensitivities (.png or .svg)")
-    p.add_argument("--ratio", type=float, default=DEFAULT_STATIC_RATIO,
-                   help=f"dynamic/static stiffness ratio of the static deflection (default {DEFAULT_STATIC_RATIO})")
+    p.add_argument("--ratio", type=float, default=None,
+                   help="dynamic/static stiffness ratio of the static deflection: replaces the file's static_ratio, "
+                        f"not a mount's own (default: the file's, else {DEFAULT_STATIC_RATIO}), as engsim solve")
     p.add_argument("--damped", action="store_true",
                    help="also the damped frequencies and damping ratios (viscous and structural damping)")
     p.set_defaults(func=_cmd_sensitivity)
@@ -1096,7 +1108,7 @@ def _build_parser():
                    help="run the MuJoCo cross-validation (engsim verify) and add its table; exit 1 if it fails")
     p.add_argument("--frf", action="append", metavar="EXCITE",
                    help="unit load of a forced-response section, engsim frf --excite syntax (torque:y, force:z@mount1, "
-                        "...); repeatable (default torque:y)")
+                        "...); repeatable (default torque:crank: about the file's crank_axis)")
     p.add_argument("--fmin", type=float, default=1.0, help="FRF range, Hz (default 1)")
     p.add_argument("--fmax", type=float, default=50.0, help="FRF range, Hz (default 50)")
     p.add_argument("--n", type=int, help="FRF frequencies (default: engsim frf's grid)")

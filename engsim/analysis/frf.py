@@ -40,7 +40,9 @@ Excitations (unit loads):
 - ``force:AXIS`` at the engine's C.G.; ``force:AXIS@POINT`` at a point as above,
   e.g. ``force:z@1.9,-0.2,0.41``, ``force:x@mount3``, ``force:z@cradle:1.7,0,0.4``.
 
-AXIS is ``x``, ``y``, ``z`` or ``a,b,c`` (normalized).
+AXIS is ``x``, ``y``, ``z``, ``a,b,c`` (normalized) or ``crank``: the system's
+``crank_axis`` (ENGSIM's Y unless the input says otherwise; ``torque:crank``
+is the default excitation of ``engsim frf``).
 """
 
 from __future__ import annotations
@@ -228,7 +230,12 @@ def parse_excitation(text: str, system: EngineSystem) -> Excitation:
         raise OptionError(f"excitation {text!r}: expected torque:AXIS or force:AXIS (torque:AXIS@BODY, "
                           "force:AXIS@POINT), e.g. torque:y or force:z@1.9,-0.2,0.41")
     kind, axis, point = m.groups()
-    d = parse_axis(axis, f"excitation {text!r}")
+    if axis.strip().lower() == "crank":  # the file's crankshaft direction (issue 17)
+        d = system.crank_axis_array
+        named = [f"{'-' if d[i] < 0 else ''}{n}" for i, n in enumerate("xyz") if abs(d[i]) == 1.0]
+        axis = named[0] if named else ",".join(f"{v:.6g}" for v in d)  # as torque:y reads for ENGSIM's Y
+    else:
+        d = parse_axis(axis, f"excitation {text!r}")
     several = system.n_bodies > 1
     gen = np.zeros(system.n_dof)
     if kind == "torque":
@@ -682,8 +689,10 @@ class IdleShake:
 
 
 def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, harmonics: int = 3,
-               axis: str = "y", damping: str = "both") -> IdleShake:
+               axis: str = "crank", damping: str = "both") -> IdleShake:
     """Idle-shake torque pulsation of a four-stroke engine about the crank ``axis``, on the engine.
+
+    ``axis``: ``"crank"`` (the system's ``crank_axis``, default), ``x``, ``y``, ``z`` or ``a,b,c``.
 
     ``amplitude`` (N*m) is one value for every harmonic or one per harmonic.
     The isolation margin compares the firing frequency with all 6n natural frequencies.

@@ -25,7 +25,7 @@ import numpy as np
 
 from engsim.errors import ModelError
 from engsim.model.orientation import mount_rotation, skew
-from engsim.model.system import DOF_NAMES, EngineSystem, RigidBody
+from engsim.model.system import DEFAULT_STATIC_RATIO, DOF_NAMES, EngineSystem, RigidBody
 
 __all__ = ["Layout", "SystemArrays", "BatchSolution", "assemble_mass", "assemble", "mount_transform",
            "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE"]
@@ -101,6 +101,11 @@ class SystemArrays:
     #: (6n, 6n) or None: a stiffness added to every case's assembled K, shared by the batch and held fixed
     #: as the cases' values change (the operating point's preload, EngineSystem.preload_stiffness)
     preload: np.ndarray | None = None
+    #: the file's dynamic/static ratio (EngineSystem.static_ratio; None: a command's --ratio, else 1.4) and
+    #: (m,) each mount's own (NaN: none; None: no mount has one), shared by the batch: static_ratios() resolves
+    #: them with the precedence of EngineSystem.static_ratios (issue 17)
+    static_ratio: float | None = None
+    mount_ratios: np.ndarray | None = None
 
     def __len__(self):
         return self.mass.shape[0]
@@ -120,7 +125,7 @@ class SystemArrays:
                    positions=rep([m.position for m in mounts]), rates=rep([m.rates for m in mounts]),
                    angles=rep([m.angles_deg for m in mounts]), viscous=rep([m.viscous for m in mounts]),
                    structural=rep([m.structural for m in mounts]), gravity=system.gravity, labels=["base"] * n,
-                   up=tuple(system.up), preload=system.preload_stiffness_array)
+                   up=tuple(system.up), preload=system.preload_stiffness_array, **_ratio_fields(system))
 
     @classmethod
     def stack(cls, systems) -> "SystemArrays":
@@ -133,7 +138,12 @@ class SystemArrays:
                 raise ModelError(f"system {i} has another layout (bodies, mounts or between) than system 0",
                                  field="systems", hint="batch systems of one layout together")
         out = cls(layout=lay, gravity=systems[0].gravity, labels=[s.title for s in systems], up=systems[0].up,
-                  preload=parts[0].preload, **{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls._FIELDS})
+                  preload=parts[0].preload, static_ratio=parts[0].static_ratio, mount_ratios=parts[0].mount_ratios,
+                  **{f: np.concatenate([getattr(p, f) for p in parts]) for f in cls._FIELDS})
+        if any((s.static_ratio, tuple(m.static_ratio for m in s.mounts))
+               != (systems[0].static_ratio, tuple(m.static_ratio for m in systems[0].mounts)) for s in systems):
+            raise ModelError("systems of one batch must share the static ratios (the file's and each mount's)",
+                             field="static_ratio")
         if any(s.preload_stiffness != systems[0].preload_stiffness for s in systems):
             raise ModelError("systems of one batch must share the preload stiffness", field="preload_stiffness")
         if any(s.gravity != systems[0].gravity for s in systems):
@@ -145,12 +155,27 @@ class SystemArrays:
     def take(self, idx) -> "SystemArrays":
         idx = np.asarray(idx)
         return SystemArrays(layout=self.layout, gravity=self.gravity, labels=[self.labels[i] for i in idx],
-                            up=self.up, preload=self.preload, **{f: getattr(self, f)[idx] for f in self._FIELDS})
+                            up=self.up, preload=self.preload, static_ratio=self.static_ratio,
+                            mount_ratios=self.mount_ratios, **{f: getattr(self, f)[idx] for f in self._FIELDS})
 
     def copy(self) -> "SystemArrays":
         return SystemArrays(layout=self.layout, gravity=self.gravity, labels=list(self.labels), up=self.up,
                             preload=None if self.preload is None else self.preload.copy(),
+                            static_ratio=self.static_ratio,
+                            mount_ratios=None if self.mount_ratios is None else self.mount_ratios.copy(),
                             **{f: getattr(self, f).copy() for f in self._FIELDS})
+
+    def static_ratios(self, default: float = DEFAULT_STATIC_RATIO, *, override: float | None = None) -> np.ndarray:
+        """(m,) each mount's dynamic/static ratio, as :meth:`EngineSystem.static_ratios` gives it: the mount's
+        own, else ``override`` (a command's ``--ratio``), else the file's, else ``default``."""
+        r = float(default if self.static_ratio is None else self.static_ratio)
+        if override is not None:
+            r = float(_check_ratio(override, self.layout.n_mounts))
+        out = np.full(self.layout.n_mounts, r)
+        if self.mount_ratios is not None:
+            own = np.isfinite(self.mount_ratios)
+            out[own] = self.mount_ratios[own]
+        return out
 
     def content(self) -> np.ndarray:
         """(N, k) little-endian float64: every case's numbers, one row per case."""
@@ -181,6 +206,14 @@ class SystemArrays:
         return dataclasses.replace(
             base, body=bodies[0], bodies=tuple(bodies[1:]), mounts=mounts, gravity=self.gravity, up=self.up,
             title=title if title is not None else (f"{base.title} [{label}]" if label else base.title))
+
+
+def _ratio_fields(system: EngineSystem) -> dict:
+    """SystemArrays' ``static_ratio`` and ``mount_ratios`` of ``system`` (None where it has none)."""
+    own = [m.static_ratio for m in system.mounts]
+    return {"static_ratio": system.static_ratio,
+            "mount_ratios": None if all(r is None for r in own)
+            else np.array([np.nan if r is None else r for r in own], dtype=float)}
 
 
 def _tensors(rates, angles):
@@ -408,17 +441,22 @@ def relative_deflection(arrays: SystemArrays, x: np.ndarray) -> np.ndarray:
     return point_motion(arrays, x, lay.carried) - point_motion(arrays, x, lay.base)
 
 
-def solve_batch(arrays: SystemArrays, *, ratio: float = 1.4, forces: bool = False,
+def solve_batch(arrays: SystemArrays, *, ratio=None, forces: bool = False,
                 keep_matrices: bool = False, threads: int | None = None) -> BatchSolution:
     """Modes, KE table, static deflection (and mount forces) of N systems with one vectorized solve.
 
     Parameters
     ----------
     arrays : SystemArrays
-    ratio : float or (m,) float
-        Dynamic / static stiffness ratio for the static deflection: one for
-        every mount, or one per mount (:meth:`EngineSystem.static_ratios`;
-        static rates = rates / ratio).  Gravity acts along ``-arrays.up``.
+    ratio : None, float or (m,) float
+        Dynamic / static stiffness ratio for the static deflection (static
+        rates = rates / ratio).  None: the arrays' own
+        (:meth:`SystemArrays.static_ratios`: each mount's, else the file's,
+        else 1.4); a float: a command's ``--ratio``, which replaces the file's
+        but not a mount's own (the precedence of
+        :meth:`EngineSystem.static_ratios`, so ``solve_batch`` and ``solve``
+        agree); (m,): exactly these, one per mount.  Gravity acts along
+        ``-arrays.up``.
     forces : bool
         Also compute the normalized mount forces of every mode.
     keep_matrices : bool
@@ -429,6 +467,8 @@ def solve_batch(arrays: SystemArrays, *, ratio: float = 1.4, forces: bool = Fals
     Rejected systems (``ok`` False) have their numbers computed anyway (they
     may be NaN or meaningless); the single-system path raises instead.
     """
+    if ratio is None or np.ndim(ratio) == 0:
+        ratio = arrays.static_ratios(override=ratio)
     ratio = _check_ratio(ratio, arrays.layout.n_mounts)
     n = len(arrays)
     workers = threads or os.cpu_count() or 1

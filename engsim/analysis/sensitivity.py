@@ -24,7 +24,11 @@ none over modes):
   C and D like K with the viscous and structural values; the gravity load
   ``F_z = -m g`` of each body moves with its mass;
 - eigenvalues: ``d lambda_i = phi_i^T (dK - lambda_i dM) phi_i`` (mass-normalized phi),
-  ``d f_i = d lambda_i / (8 pi^2 f_i)``;
+  ``d f_i = d lambda_i / (8 pi^2 f_i)``; a model at an operating point (a
+  ``preload_stiffness``: K non-symmetric, the preload held fixed) projects onto
+  the left eigenvectors ``psi^T = phi^-1 M^-1`` instead (``psi^T M phi = I``),
+  in the eigenvalue, eigenvector and damped-mode derivatives alike, and its
+  static deflection is the static tangent's ``(K_mounts / ratio + K_p)^-1 F``;
 - eigenvectors: the expansion over all 6n modes, which for the complete
   modal basis is exact (it is Nelson's result written in the modal basis):
   ``d phi_i = sum_k c_ki phi_k``, ``c_ki = phi_k^T (dK - lambda_i dM) phi_i / (lambda_i - lambda_k)``,
@@ -146,7 +150,8 @@ class Sensitivities:
         ``"SI"`` or ``"mm"``.
     dof_names : (6n,) str
     ratio : float
-        Dynamic / static stiffness ratio of the static deflection.
+        Dynamic / static stiffness ratio of the static deflection (of the
+        mounts without their own, :meth:`EngineSystem.static_ratios`).
     frequencies_hz, omega2 : (6n,) float, ascending
     vectors : (6n, 6n) float
         Mass-normalized mode shapes (columns, largest DOF positive), as the kernel.
@@ -177,6 +182,8 @@ class Sensitivities:
     repeated_pairs : tuple of (int, int)
         The close pairs that are repeated (gap below :data:`REPEATED_RTOL`): each of
         their modes has the mean derivative of its cluster.
+    mount_ratios : (m,) float
+        Each mount's dynamic/static ratio of ``static`` and ``dstatic``.
     """
 
     names: tuple
@@ -202,6 +209,7 @@ class Sensitivities:
     ddamping_ratio: np.ndarray | None = None
     damped_close_pairs: tuple = ()
     repeated_pairs: tuple = ()
+    mount_ratios: tuple = ()
 
     @property
     def clusters(self) -> tuple:
@@ -472,7 +480,7 @@ def _damped(m, c, k, d, dm, dc, dk, dd):
     return lam, deig, pairs
 
 
-def sensitivities(system: EngineSystem, parameters, *, ratio: float = 1.4, damped: bool = False,
+def sensitivities(system: EngineSystem, parameters, *, ratio: float | None = None, damped: bool = False,
                   eigenvectors: bool = True, gravity: float | None = None) -> Sensitivities:
     """Frequencies, mode shapes, KE shares, static deflection (and damped modes) and their derivatives.
 
@@ -488,8 +496,11 @@ def sensitivities(system: EngineSystem, parameters, *, ratio: float = 1.4, dampe
     parameters : engsim.parameters.ParameterSet
         What to differentiate by (its names, units and links); any system of
         the same layout can be evaluated with one set.
-    ratio : float
-        Dynamic / static stiffness ratio of the static deflection.
+    ratio : float or (m,) float, optional
+        Dynamic / static stiffness ratio of the static deflection (a command's
+        ``--ratio``): replaces the file's ``static_ratio`` but not a mount's own,
+        as :func:`engsim.solve`; None: the file's, else 1.4; (m,): exactly
+        these, one per mount.
     damped : bool
         Also the complex modes (viscous and structural damping) and their derivatives.
     eigenvectors : bool
@@ -503,27 +514,44 @@ def sensitivities(system: EngineSystem, parameters, *, ratio: float = 1.4, dampe
         A singular stiffness (a rigid-body mode), an overdamped system
         (``damped=True``), or a system of another layout than the set's.
     """
-    try:
-        good = bool(np.isfinite(float(ratio)) and float(ratio) > 0)
-    except (TypeError, ValueError):
-        good = False
-    if not good:
-        raise OptionError(f"dynamic/static stiffness ratio must be a positive number, got {ratio!r}")
-    ratio = float(ratio)
+    exact = ratio is not None and np.ndim(ratio) == 1  # (m,): exactly these ratios (what the optimizer passes)
+    if ratio is not None:
+        try:
+            r = np.asarray(ratio, dtype=float)
+            good = bool(r.ndim <= 1 and r.size and np.all(np.isfinite(r)) and np.all(r > 0))
+        except (TypeError, ValueError):
+            good = False
+        if not good:
+            raise OptionError(f"dynamic/static stiffness ratio must be a positive number, got {ratio!r}")
+        ratio = r if exact else float(r)
     arrays = _evaluation_arrays(system, parameters)
     if gravity is not None:
         arrays.gravity = _gravity(gravity)
-    sol = kernel.solve_batch(arrays, ratio=ratio, keep_matrices=True)
+    if exact and ratio.shape != (arrays.layout.n_mounts,):
+        raise OptionError(f"expected one dynamic/static stiffness ratio or one per mount "
+                          f"({arrays.layout.n_mounts}), got {ratio.size}")
+    # each mount's ratio as engsim solve takes it: its own, else ratio (--ratio), else the file's, else 1.4
+    ratios = ratio if exact else arrays.static_ratios(override=ratio)
+    common = None if exact else ratio if ratio is not None else (
+        arrays.static_ratio if arrays.static_ratio is not None else kernel.DEFAULT_STATIC_RATIO)
+    sol = kernel.solve_batch(arrays, ratio=ratios, keep_matrices=True)
     if not sol.ok[0]:
         raise ModelError(sol.error[0], field="mounts", hint=SINGULAR_HINT)
-    return _from_solution(arrays, parameters, sol, ratio=ratio, damped=damped, eigenvectors=eigenvectors)
+    return _from_solution(arrays, parameters, sol, ratio=ratios, damped=damped, eigenvectors=eigenvectors,
+                          common=common)
 
 
-def _from_solution(arrays, parameters, sol, *, ratio: float, damped: bool = False,
-                   eigenvectors: bool = True) -> Sensitivities:
+def _from_solution(arrays, parameters, sol, *, ratio, damped: bool = False,
+                   eigenvectors: bool = True, common: float | None = None) -> Sensitivities:
     """:func:`sensitivities` of one case of kernel arrays (links applied, physical) whose kernel
     solution ``sol`` (``solve_batch(arrays, ratio=ratio, keep_matrices=True)``, ``ok``) is at hand:
-    what the optimizer calls at a design it has just solved, so the solve is not repeated."""
+    what the optimizer calls at a design it has just solved, so the solve is not repeated.
+
+    ``ratio``: the static ratio of every mount (float) or of each (m,), as the kernel used it;
+    ``common``: the one reported as ``Sensitivities.ratio`` (default: ``ratio``'s first)."""
+    ratios = np.broadcast_to(np.asarray(ratio, float), (arrays.layout.n_mounts,))
+    per_mount = not bool(np.all(ratios == ratios[0]))
+    ratio = float(ratios[0])  # every mount's when not per_mount
     lam, phi = sol.omega2[0], sol.vectors[0]
     m, k = sol.mass[0], sol.stiffness[0]
     t = _tangents(parameters, arrays)
@@ -553,7 +581,14 @@ def _from_solution(arrays, parameters, sol, *, ratio: float, damped: bool = Fals
     normalized[:, meaningless] = np.nan
     # static: x = K_s^-1 F, K_s = K / ratio: dx = K_s^-1 (dF - dK_s x) = K^-1 (ratio dF - dK x)
     x = sol.static[0]
-    if preloaded:  # K_s = K_mounts / ratio + K_preload (the preload is the same static and dynamic)
+    if per_mount:  # K_s = sum of the mounts' K at rates / ratio_j (+ K_preload): dx = K_s^-1 (dF - dK_s x)
+        soft = arrays.copy()
+        soft.rates = arrays.rates / ratios[None, :, None]
+        t_soft = dict(t, rates=t["rates"] / ratios[None, :, None])
+        dk_s = _derivatives_from_tangents(soft, t_soft, ("rates",)).stiffness
+        rhs = der.load.T - (dk_s @ x).T
+        dstatic = np.linalg.solve(kernel.assemble(soft)[0], rhs) if rhs.size else np.zeros((n, 0))
+    elif preloaded:  # K_s = K_mounts / ratio + K_preload (the preload is the same static and dynamic)
         rhs = der.load.T - (der.stiffness @ x).T / ratio
         dstatic = np.linalg.solve(kernel.assemble(arrays, scale=1.0 / ratio)[0], rhs) if rhs.size \
             else np.zeros((n, 0))
@@ -583,7 +618,8 @@ def _from_solution(arrays, parameters, sol, *, ratio: float, damped: bool = Fals
         dke_dm = 100.0 * (dnum / den[None, :, None] - num[..., None] * dden[None] / den[None, :, None] ** 2)
         dke = np.swapaxes(dke_dm, 0, 1)  # (modes, DOF, p)
     out = dict(names=tuple(parameters.names), values=values, units=parameters.units,
-               dof_names=tuple(arrays.layout.dof_names), ratio=float(ratio), frequencies_hz=freqs, omega2=lam,
+               dof_names=tuple(arrays.layout.dof_names), ratio=float(ratio if common is None else common),
+               mount_ratios=tuple(float(r) for r in ratios), frequencies_hz=freqs, omega2=lam,
                vectors=phi, kinetic_energy_percent=sol.kinetic_energy_percent[0], static=x, domega2=domega2,
                dfrequency=dfreq, normalized=normalized, dvectors=dvec, dkinetic_energy=dke, dstatic=dstatic,
                close_pairs=pairs, repeated_pairs=repeated)

@@ -91,9 +91,11 @@ from engsim.errors import ModelError, OptionError
 from engsim.io._atomic import write_text_atomic
 from engsim.io._validate import (Where, check_body, check_count, check_principal_axes, check_system, check_values,
                                  clip, parse_count, read_input_text, split_lines)
-from engsim.model.system import GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount, RigidBody
+from engsim.model.orientation import mount_rotation
+from engsim.model.system import (DEFAULT_STATIC_RATIO, GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem,
+                                 Mount, RigidBody)
 
-__all__ = ["read_legacy", "parse_legacy", "write_legacy", "format_legacy"]
+__all__ = ["read_legacy", "parse_legacy", "write_legacy", "format_legacy", "check_legacy", "LEGACY_AXES_TOL"]
 
 
 _NUM = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?"
@@ -133,6 +135,12 @@ _MATCH = sorted(((s[0], s[1]) for s in _SECTIONS), key=lambda s: not s[0].starts
 _ORDER_TEXT = ("weight, C.G. coordinates, mount coordinates, mount stiffness, inertia matrix, [direction cosine "
                "angles], viscous damping, structural damping, number of cradle mounts, [cradle mount coordinates, "
                "cradle stiffness]")
+
+#: A mount given by axis vectors is written as its angles (repr: they read back exactly); the rotation
+#: rebuilt from them differs from the axes by round-off, ~1e-16, for well-conditioned angles.  Beyond 1e-12
+#: (near THETAY = +-90 degrees, where the split into three angles is ill-conditioned) the legacy file would
+#: hold another orientation than the axes, so it is refused.
+LEGACY_AXES_TOL = 1e-12
 
 _XYZ = ("X", "Y", "Z")
 _PQR = ("compression", "lateral", "fore/aft")
@@ -446,8 +454,11 @@ def format_legacy(system: EngineSystem) -> str:
     OptionError
         If ``system`` has more than one body, or a mount that is not between
         ground and the engine: the format holds one body on ground mounts.
+    ModelError
+        If ``system`` holds what the format cannot (:func:`check_legacy`):
+        it is refused, never dropped.
     """
-    _check_one_body(system)
+    check_legacy(system)
     b = system.body
     products = -np.array(b.inertia)
     np.fill_diagonal(products, np.diag(np.array(b.inertia)))
@@ -475,6 +486,54 @@ def format_legacy(system: EngineSystem) -> str:
         out += ["Cradle stiffness (N/M) (X Y Z mount 1,X Y Z mount 2 etc.)"]
         out += [" ".join(map(_num, c.stiffness)) for c in system.cradle]
     return "\n".join(out) + "\n"
+
+
+def check_legacy(system: EngineSystem) -> None:
+    """Refuse (OptionError, ModelError: one line and a hint) a system that an ENGSIM input file cannot hold.
+
+    The format is ENGSIM's frame (Z up, the crank along +Y), one body on ground mounts given by three
+    angles, no static ratio (ENGSIM asks for one at run time, 1.4 by default), a gravity of 9.8 (mass =
+    weight / 9.8), and no force-deflection curves, deflection limits, load cases or preload stiffness.
+    Names and the title are not numbers of the model and are not kept.
+    """
+    _check_one_body(system)
+    what = f"{system.title!r}: " if system.title else ""
+    hint = "write it as TOML instead (engsim convert IN -o OUT.toml)"
+
+    def refuse(text, fld):
+        raise ModelError(f"{what}the legacy format {text}", field=fld, hint=hint)
+
+    if system.up != (0.0, 0.0, 1.0):
+        refuse(f"is ENGSIM's frame with Z up; this system has up = {list(system.up)}", "up")
+    if system.crank_axis != (0.0, 1.0, 0.0):
+        refuse(f"is ENGSIM's frame with the crank along +Y; this system has crank_axis = {list(system.crank_axis)}",
+               "crank_axis")
+    if system.gravity != STANDARD_GRAVITY_ENGSIM:
+        refuse(f"has gravity {STANDARD_GRAVITY_ENGSIM:g} m/s^2 (mass = weight / {STANDARD_GRAVITY_ENGSIM:g}); "
+               f"this system has gravity = {system.gravity:g}", "gravity")
+    if system.static_ratio not in (None, DEFAULT_STATIC_RATIO):
+        refuse(f"has no static ratio (ENGSIM's {DEFAULT_STATIC_RATIO:g} at run time); this system has "
+               f"static_ratio = {system.static_ratio:g}", "static_ratio")
+    for m in system.mounts:
+        if m.static_ratio is not None:  # even 1.4: a mount's own (or static_rates') ratio is kept under --ratio
+            refuse(f"has no per-mount static ratio; mount {m.name!r} has its own (static_ratio = "
+                   f"{m.static_ratio:g}, or static_rates), which a command's --ratio would then replace",
+                   f"{m.name}.static_ratio")
+        if any(c is not None for c in m.curves):
+            refuse(f"has no force-deflection curves; mount {m.name!r} has curves", f"{m.name}.curves")
+        if any(lim is not None for lim in m.limits):
+            refuse(f"has no deflection limits; mount {m.name!r} has limits", f"{m.name}.limits")
+        if m.axes is not None:
+            gap = float(np.abs(mount_rotation(m.angles_deg) - m.rotation).max())
+            if gap > LEGACY_AXES_TOL:
+                refuse(f"gives a mount's orientation as three angles, which hold mount {m.name!r}'s axes only to "
+                       f"{gap:.1e} (more than {LEGACY_AXES_TOL:g}: angles near THETAY = +-90 degrees)",
+                       f"{m.name}.axes")
+    if system.load_cases:
+        refuse(f"has no load cases; this system has {len(system.load_cases)} "
+               f"({', '.join(system.load_case_names)})", "load_cases")
+    if getattr(system, "preload_stiffness", None) is not None:
+        refuse("has no preload stiffness (an operating point's linear model)", "preload_stiffness")
 
 
 def _check_one_body(system: EngineSystem) -> None:

@@ -398,7 +398,8 @@ class LoadCase:
     ----------
     name : str
     gravity : bool
-        Weight of every body at its C.G. (along -Z, the system's gravity).
+        Weight of every body at its C.G., along ``-up`` (:attr:`EngineSystem.up`;
+        ENGSIM's -Z by default), of the system's gravity.
     torque : (3,) float, N*m
         Couple applied to the engine, reference (global) axes; its direction
         stays fixed in global axes as the engine turns.

@@ -44,8 +44,11 @@ class BatchOptions:
 
     Attributes
     ----------
-    ratio : float
-        Dynamic / static stiffness ratio of the static deflection.
+    ratio : float or None
+        Dynamic / static stiffness ratio of the static deflection: a command's
+        ``--ratio``, which replaces the file's ``static_ratio`` but not a mount's
+        own (:meth:`EngineSystem.static_ratios`, as ``engsim solve``); None: each
+        file's, else 1.4.
     verify : engsim.sim.verify.VerifyOptions or None
         Run the MuJoCo cross-validation per case with these options (every
         option of ``engsim verify``: backend, tolerance, timestep, integrator, ...);
@@ -60,13 +63,15 @@ class BatchOptions:
         verify and animate work on the tangent system.  Studies then run case by case (not vectorized).
     """
 
-    ratio: float = DEFAULT_STATIC_RATIO
+    ratio: "float | None" = None
     verify: object = None
     animate: bool = False
     outdir: str = ""
     case: "str | None" = None
 
     def __post_init__(self):
+        if self.ratio is None:
+            return
         if not (isinstance(self.ratio, (int, float)) and np.isfinite(self.ratio) and self.ratio > 0):
             from engsim.errors import OptionError
             raise OptionError(f"ratio must be a positive number, got {self.ratio!r}")
@@ -583,7 +588,7 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, chunk
                     continue
             yield idx
 
-    def solve(idx):  # the one kernel: solve() is this with N = 1
+    def solve(idx):  # the one kernel: solve() is this with N = 1 (ratio None: the study file's and mounts' own)
         return kernel.solve_batch(arrays.take(idx), ratio=ratio)
 
     # the kernel of the next chunk runs (mostly in LAPACK, without the GIL) while this one is formatted
@@ -682,7 +687,7 @@ def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, 
 
 
 def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
-              animate: bool = False, mounts: str = "tendon", ratio: float = DEFAULT_STATIC_RATIO, rtol: float = 1e-3,
+              animate: bool = False, mounts: str = "tendon", ratio: "float | None" = None, rtol: float = 1e-3,
               executor: Executor | None = None, resume: bool = False, progress=None) -> BatchSummary:
     """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
     with pyarrow) and ``summary.json`` into ``outdir``.
@@ -697,7 +702,8 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
         vopts = None
         if verify:
             from engsim.sim.verify import VerifyOptions
-            vopts = VerifyOptions(mounts=mounts, rtol=float(rtol), ratio=float(ratio))
+            vopts = VerifyOptions(mounts=mounts, rtol=float(rtol),
+                                  ratio=float(DEFAULT_STATIC_RATIO if ratio is None else ratio))
         options = BatchOptions(ratio=ratio, verify=vopts, animate=animate)
     if options.animate:
         options = dataclasses.replace(options, outdir=str(outdir))

@@ -28,7 +28,7 @@ Design file (TOML; pinned, scripts rely on it)::
 
     [[constraints]]
     quantity = "static_deflection"  # |C.G. displacement| per DOF, rates divided by `ratio`
-    ratio = 1.5
+    ratio = 1.5                     # (default: the input's static_ratio, else 1.4; a mount's own always wins)
     gravity = 9.81
     max = [0.025, 0.010, 0.015, 0.02618, 0.06981, 0.02618]
 
@@ -45,7 +45,8 @@ Design file (TOML; pinned, scripts rely on it)::
     [objective]
     maximize = "min_dominant_kinetic_energy_percent"
     # or minimize = "sum_squared_kinetic_energy_deficit" | "torque_roll_axis_misalignment_deg"
-    #    (crank_axis = "y") | "idle_mount_force" (idle_rpm, cylinders, torque_amplitude, harmonics, damping)
+    #    (crank_axis = "y"; default: the input's crank_axis) | "idle_mount_force" (idle_rpm, cylinders,
+    #    torque_amplitude, harmonics, damping; the torque about the input's crank_axis)
 
     ke_mass = "full"                # or "diagonal" (the KE convention of every KE quantity)
 
@@ -193,7 +194,7 @@ class ConstraintSpec:
     upper: tuple
     labels: tuple
     by: str = ""
-    ratio: float = REFERENCE_RATIO
+    ratio: float | None = None  # static_deflection: as a command's --ratio (None: the input file's, else 1.4)
     gravity: float | None = None
     idle_rpm: float = float("nan")
     cylinders: int = 0
@@ -397,14 +398,14 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
                       line=kl("max") or kl("min"))
         extra = {}
         if q == "static_deflection":
-            ratio = c.get("ratio", REFERENCE_RATIO)
-            if not (_number(ratio) and math.isfinite(ratio) and ratio > 0):
+            ratio = c.get("ratio")  # None: the input file's static_ratio, else 1.4 (as engsim solve)
+            if ratio is not None and not (_number(ratio) and math.isfinite(ratio) and ratio > 0):
                 raise err(f"ratio must be a positive number, got {ratio!r}", f"{where}.ratio", line=kl("ratio"))
             grav = c.get("gravity", system.gravity)
             if not (_number(grav) and math.isfinite(grav) and grav > 0):
                 raise err(f"gravity must be a positive number (m/s^2), got {grav!r}", f"{where}.gravity",
                           line=kl("gravity"))
-            extra = dict(ratio=float(ratio), gravity=float(grav))
+            extra = dict(ratio=None if ratio is None else float(ratio), gravity=float(grav))
         if q == "idle_isolation_margin":
             extra = _idle_keys(c, where, kl, at, err)
         constraints.append(ConstraintSpec(quantity=q, lower=lower, upper=upper, labels=labels, by=by, line=at,
@@ -465,9 +466,10 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
                    harmonics=harm, damping=damping)
     if oname == "torque_roll_axis_misalignment_deg":
         from engsim.analysis.frf import parse_axis
-        text_axis = obj.get("crank_axis", "y")
+        text_axis = obj.get("crank_axis")  # default: the input file's crank_axis (issue 17), as engsim solve
         try:
-            axis = parse_axis(text_axis, "crank_axis") if isinstance(text_axis, str) else None
+            axis = system.crank_axis_array if text_axis is None else \
+                parse_axis(text_axis, "crank_axis") if isinstance(text_axis, str) else None
         except (OptionError, ModelError) as exc:
             raise err(str(exc), "objective.crank_axis", "x, y, z or 'a,b,c'", okl("crank_axis")) from None
         if axis is None:
@@ -701,6 +703,43 @@ class _Row:
     factor: float = 1.0  # static: (ratio / REFERENCE_RATIO) * (gravity / system gravity); margin: firing Hz
 
 
+def _static_ratios(system: EngineSystem, spec: DesignSpec) -> tuple:
+    """((m,) the per-mount ratios of the kernel's static deflection, {constraint index: scale}).
+
+    Each static constraint's ratio of each mount is the one engsim solve takes (issue 17): the mount's own,
+    else the constraint's ``ratio`` (as ``--ratio``), else the input file's, else 1.4.  The deflection is
+    ``K_s^-1 F`` with ``K_s`` linear in 1 / ratios, so ``x(s r) = s x(r)``: the kernel solves once, at
+    REFERENCE_RATIO times the first constraint's ratios' shape (exactly REFERENCE_RATIO for every mount when
+    they are uniform, the arithmetic of before), and each constraint scales by its ``s``.  Constraints whose
+    ratios are not one vector times a number (a mount's own ratio with different constraint ratios) and, at an
+    operating point (a preload stiffness, not divided by the ratio: x is not proportional), constraints of
+    different ratios are refused.
+    """
+    arrays = SystemArrays.from_system(system)
+    statics = [(ci, c) for ci, c in enumerate(spec.constraints) if c.quantity == "static_deflection"]
+    vectors = {ci: arrays.static_ratios(override=c.ratio) for ci, c in statics}
+    ref = vectors[statics[0][0]] if statics else arrays.static_ratios()
+    lines = ", ".join(str(c.line) for _, c in statics if c.line is not None)
+    where = f"static_deflection constraints{' (lines ' + lines + ')' if lines else ''}"
+    if system.preload_stiffness is not None:
+        if any(not np.array_equal(v, ref) for v in vectors.values()):
+            raise OptionError(f"{where}: at an operating point (--case) they must share one ratio: the preload's "
+                              "stiffness is not divided by it, so the deflection is not proportional to it")
+        return ref, {ci: 1.0 for ci in vectors}
+    shape = ref / ref[0]
+    kernel_ratios = REFERENCE_RATIO * shape
+    scale = {}
+    for ci, v in vectors.items():
+        s = float(v[0] / kernel_ratios[0])  # c.ratio / REFERENCE_RATIO without per-mount ratios, as before
+        if not np.allclose(v, s * kernel_ratios, rtol=1e-12, atol=0.0):
+            raise OptionError(f"{where}: with the mounts' own static ratios, the constraints' ratios give per-mount "
+                              f"ratios ({', '.join(f'{r:g}' for r in ref)} and {', '.join(f'{r:g}' for r in v)}) that "
+                              "differ by more than one factor; give every static_deflection constraint the same ratio "
+                              "(or none: the input file's)")
+        scale[ci] = s
+    return kernel_ratios, scale
+
+
 def _entry_scale(quantity, lo, hi) -> float:
     finite = [abs(v) for v in (lo, hi) if math.isfinite(v) and v != 0]
     return max(min(finite) if finite else 0.0, _SCALE_FLOOR[quantity])
@@ -719,19 +758,7 @@ class _Problem:
         self.nd = system.n_dof
         self.evaluations = 0
         self._isolation = ISOLATION_RATIO
-        # the ratio of the kernel's static deflection: REFERENCE_RATIO, scaled linearly per constraint; at an
-        # operating point (a preload stiffness, the same static and dynamic) x is not linear in the ratio, so
-        # the kernel runs at the static constraints' own ratio (one for all of them)
-        self.static_ratio = REFERENCE_RATIO
-        if system.preload_stiffness is not None:
-            statics = [c for c in spec.constraints if c.quantity == "static_deflection"]
-            if len({c.ratio for c in statics}) > 1:
-                lines = ", ".join(str(c.line) for c in statics if c.line is not None)
-                raise OptionError(f"static_deflection constraints{' (lines ' + lines + ')' if lines else ''}: at an "
-                                  "operating point (--case) they must share one ratio: the preload's stiffness is "
-                                  "not divided by it, so the deflection is not proportional to it")
-            if statics:
-                self.static_ratio = statics[0].ratio
+        self.static_ratio, self._static_scale = _static_ratios(system, spec)
         rows = []
         for ci, c in enumerate(spec.constraints):
             for k, (lo, hi) in enumerate(zip(c.lower, c.upper)):
@@ -743,7 +770,7 @@ class _Problem:
                     kind = ("freq_" if q == "frequency_hz" else "ke_") + ("dof" if c.by == "dominant_dof" else "mode")
                     rows.append(_Row(ci, k, kind, k, lo, hi, sc))
                 elif q == "static_deflection":
-                    f = c.ratio / self.static_ratio * c.gravity / system.gravity
+                    f = self._static_scale[ci] * c.gravity / system.gravity
                     if lo > 0:
                         rows.append(_Row(ci, k, "static_abs", k, lo, hi, sc, f))
                     elif hi < math.inf:  # |x| <= hi as the two smooth rows -hi <= x <= hi
@@ -1147,7 +1174,7 @@ def _describe(problem: _Problem, b: _Batch) -> DesignEvaluation:
         elif q == "dominant_kinetic_energy_percent":
             v = b.ke[0, inv, k] if c.by == "dominant_dof" else dom
         elif q == "static_deflection":
-            v = np.abs(b.static[0]) * (c.ratio / problem.static_ratio * c.gravity / problem.system.gravity)
+            v = np.abs(b.static[0]) * (problem._static_scale[ci] * c.gravity / problem.system.gravity)
         elif q == "frequency_gap_hz":
             v = np.diff(b.freq[0])
         else:
