@@ -128,129 +128,16 @@ def format_text(sol: Solution, *, normalization: str = "largest", ke_mass: str =
 
     ``units="mm"``: lengths in mm, rates and structural damping in N/mm, viscous in N*s/mm, the
     matrices' rotational blocks in N*mm/rad and kg*mm^2 (:mod:`engsim.report.units`); the
-    numbers are the same physics, shown scaled (JSON is always SI).
+    numbers are the same physics, shown scaled (JSON is always SI).  The report is its input
+    sections (:func:`format_input_tables`) and its result sections (:func:`format_section`), in
+    ENGSIM's order: the interactive dialogue prints the same sections one at a time.
     """
-    from engsim.report import units as un
-    s, b = sol.system, sol.system.body
-    L, LN = un.factor(units, "length"), un.name(units, "length").upper()
-    KF, KN = un.factor(units, "stiffness"), un.name(units, "stiffness").upper()
-    CF = un.factor(units, "viscous")
-    mm = units != "SI"
-    dig = 1 if mm else 4  # coordinates: 0.1 mm either way
-    multi = s.n_bodies > 1
-    nd = s.n_dof
-    dofs = s.dof_names if multi else DOF_NAMES
-    short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
-    o = ["ENGSIM-STYLE REPORT  (engsim)", f"TITLE: {s.title}", ""]
-    remarks = notes(sol)
-    o += [f" NOTE: {n.upper()}" for n in remarks] + ([""] if remarks else [])
-    o += [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", ""]
-    if multi:
-        o += [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X ({'M' if not mm else LN})      Y         Z     "
-              f"INERTIA XX, YY, ZZ ({un.name(units, 'inertia').upper()})"]
-        for bb in s.all_bodies:
-            o.append(f" {bb.name[:13]:13}{bb.mass:11.2f}" + _row(np.array(bb.cg) * L, f".{dig}f", 10) + "  "
-                     + _row(np.diag(bb.inertia_array) * un.factor(units, "inertia"), ".0f" if mm else ".3f", 9))
-        o += ["", " MOUNTS BETWEEN  (BASE -> CARRIED; DEFLECTION = CARRIED SIDE RELATIVE TO BASE SIDE)"]
-        for m in s.mounts:
-            o.append(f" {m.name[:13]:13}  {m.base} -> {m.carried}")
-        o.append("")
-    o += [
-         f" COORDINATES ({'METERS' if not mm else LN})           GLOBAL                      LOCAL"
-         + (" (FROM THE ENGINE C.G.)" if multi else ""),
-         f"{'':14}{'X':>9}{'Y':>9}{'Z':>9}   {'X':>9}{'Y':>9}{'Z':>9}",
-         f" {'C.G.':13}" + _row(np.array(b.cg) * L, f".{dig}f", 9) + "   " + _row((0, 0, 0), f".{dig}f", 9)]
-    mount_names = [m.name for m in s.mounts]
-    o += _table(" %-13.13s", mount_names, (np.array([m.position for m in s.mounts]) * L, f".{dig}f", 9), "   ",
-                (np.asarray(s.mount_offsets()).reshape(-1, 3) * L, f".{dig}f", 9))
-    axes_given = any(m.axes is not None for m in s.mounts)
-    o += ["", f" MOUNT STIFFNESS ({'NEWTONS/METER' if not mm else KN})                      ORIENTATION (DEGREES)"
-          + ("  (FROM AXIS VECTORS WHERE GIVEN)" if axes_given else ""),
-          f"{'':14}{'COMPRESSION':>12}{'LATERAL':>11}{'FORE/AFT':>11}{'THETAX':>9}{'THETAY':>9}{'THETAZ':>9}"]
-    rates = _table("%s", [""] * len(mount_names), (np.array([m.rates for m in s.mounts]) * KF, ".1f" if mm else ".0f", 11))
-    angles = _table("%s", [""] * len(mount_names), (np.array([m.angles_deg for m in s.mounts]), ".1f", 9))
-    o += [f" {nm[:13]:13}" + r.rjust(34) + a for nm, r, a in zip(mount_names, rates, angles)]
-    if axes_given:
-        o += ["", " MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)",
-              f"{'':14}{'COMPRESSION':>24}{'LATERAL':>27}{'FORE/AFT':>27}"]
-        for m in s.mounts:
-            o.append(f" {m.name[:13]:13}" + "   ".join(_row(col, ".4f", 8) for col in m.rotation.T))
-    if not sol.static.uniform:
-        o += ["", " DYNAMIC/STATIC STIFFNESS RATIO PER MOUNT"]
-        o += [f" {m.name[:13]:13}{r:9.3g}" for m, r in zip(s.mounts, sol.static.mount_ratios)]
-    vn = "N-SEC/M" if not mm else "N-SEC/MM"
-    o += ["", f" MOUNT DAMPING              VISCOUS ({vn})                  STRUCTURAL ({'N/M' if not mm else 'N/MM'})",
-          f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 2, "", 11)]
-    o += _table(" %-13.13s", mount_names, (np.array([tuple(v * CF for v in m.viscous) + tuple(v * KF for v in m.structural)
-                                                for m in s.mounts]).reshape(-1, 6), ".3f" if mm else ".1f", 11))
-    o += ["", " MASS MATRIX EQUALS...  (KG, KG*M^2)" if not mm else " MASS MATRIX EQUALS...  (KG, KG*MM^2)"]
-    o += [_row(r, ".2f", 11 if not mm else 13) for r in un.scale_dof_matrix(sol.mass_matrix, units, "mass")]
-    o += ["", " STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)" if not mm else
-          " STIFFNESS MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD)"]
-    o += [_row(r, ".2f", 12 if not mm else 14) for r in un.scale_dof_matrix(sol.stiffness_matrix, units, "stiffness")]
-    o += ["", " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)" if not mm else
-          " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/MM, N-SEC/RAD, N*MM-SEC/RAD)"]
-    o += [_row(r, ".3f", 12 if not mm else 14) for r in un.scale_dof_matrix(sol.viscous_matrix, units, "viscous")]
-    o += ["", " STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)" if not mm
-          else " STRUCTURAL DAMPING MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD; COMPLEX STIFFNESS K + i D/PI)"]
-    o += [_row(r, ".2f", 12 if not mm else 14)
-          for r in un.scale_dof_matrix(sol.structural_matrix, units, "stiffness")]
-    o += ["", f" CENTER OF ELASTICITY ({'METERS' if not mm else LN}) (MEASURED FROM THE C.G.)"
-          + ("  - OF THE ENGINE, OTHER BODIES CLAMPED" if multi else ""),
-          f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point * L, ".3f" if mm else ".6f", 12),
-          "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
-    o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
-    o += ["", f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
-          _row(sol.torque_axis, ".4f", 10), "",
-          " ELASTIC TORQUE ROLL AXIS (STATIC ROTATION UNDER THE TORQUE; POINT NEAREST THE C.G., FROM THE C.G.)",
-          "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + f"   POINT ({LN if mm else 'M'})"
-          + _row(sol.etra.point * L, ".1f" if mm else ".4f", 10),
-          f"   ANGLE TO THE TORQUE ROLL AXIS {sol.tra_etra_angle_deg:.2f} DEG   "
-          + "   ".join(f"{k.upper()} {'-' if v is None else f'{v:.2f}'}"
-                       for k, v in properties.projected_angles_deg(sol.torque_axis, sol.etra.direction).items())
-          + (f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance:.4f} M" if not mm else
-             f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance * L:.1f} MM"), "",
-          f" STATIC DEFLECTIONS ARE ... ({'METERS' if not mm else 'MM'}, RADIANS)  (DYNAMIC/STATIC STIFFNESS = "
-          + (f"{sol.static.ratio:g})" if sol.static.uniform else "PER MOUNT, ABOVE)")
-          + ("" if tuple(s.up) == (0.0, 0.0, 1.0) else "  (GRAVITY ALONG -UP, UP = ["
-             + ", ".join(f"{v:.4g}" for v in s.up) + "])"),
-          f"{'':14}" + _row(DOF_NAMES, "", 10)]
-    if multi:
-        o += [f" {bb.name[:8] + ' C.G.':13}" + _row(un.scale_dof_vector(x, units), ".5f" if not mm else ".3f", 10)
-              for bb, x in zip(s.all_bodies, sol.static.bodies)]
-    else:
-        o.append(f" {'C.G.':13}" + _row(un.scale_dof_vector(sol.static.cg, units), ".5f" if not mm else ".3f", 10))
-    o += _table(" %-13.13s", mount_names, (np.asarray(sol.static.mounts).reshape(-1, 3) * L, ".5f" if not mm else ".3f", 10))
-    shapes = sol.shapes(normalization)
-    if mm:  # translations in mm (per unit of the normalization); largest-DOF shapes renormalized in mm
-        shapes = un.scale_dof_vector(shapes.T, units).T
-        if normalization == "largest":
-            idx = np.argmax(np.abs(shapes), axis=0)
-            shapes = shapes / shapes[idx, np.arange(shapes.shape[1])]
-    label = {"largest": "largest DOF", "mass": "mass matrix", "stiffness": "stiffness matrix"}[normalization]
-    o += ["", f" THE MODE SHAPES ARE ... (normalized to {label}; columns are modes)",
-          f"{'':{11 if multi else 8}}" + _row([f"MODE {i + 1}" for i in range(nd)], "", 10)]
-    o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10) for i, r in enumerate(shapes)]
-    o += ["", " NATURAL FREQUENCIES (CYCLES/SEC)", f"{'':8}" + _row(sol.frequencies_hz, ".2f", 10),
-          "", " KINETIC ENERGY DISTRIBUTION (PERCENT OF EACH MODE'S KINETIC ENERGY"
-          + ("; DIAGONAL OF THE MASS MATRIX ONLY)" if ke_mass == "diagonal" else ")"),
-          f"{'MODE':>5}{'HZ':>8}" + _row(short, "", 9 if not multi else 11) + ("   DOMINANT" if not multi else f"   {'DOMINANT':22}")
-          + ("".join(f"{bb.name[:8].upper():>9}" for bb in s.all_bodies) if multi else "")]
-    ke = sol.kinetic_energy(ke_mass)
-    names = DOF_NAMES if not multi else s.dof_names
-    doms = [(names[int(np.argmax(r))], float(np.max(r))) for r in ke]
-    for i, (row, (d, p)) in enumerate(zip(ke, doms)):
-        dom = f"{d} {p:.1f}%"
-        line = (f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9 if not multi else 11)
-                + (f"   {dom}" if not multi else f"   {dom:22}"))
-        if multi:
-            line += _row(sol.body_kinetic_energy_percent[i], ".1f", 9)
-        o.append(line)
-    o += ["", " NORMALIZED MOUNT FORCES ARE ..." + ("  (FROM EACH MOUNT'S RELATIVE DEFLECTION)" if multi else ""),
-          f"{'':22}{'FX':>8}{'FY':>8}{'FZ':>8}{'F RESULT':>10}"]
-    for i in range(nd):
-        f = np.asarray(sol.mount_forces[i]).reshape(-1, 4)
-        o += _table(f"   MODE {i + 1}  %-11.11s", mount_names, (f[:, :3], ".2f", 8), (f[:, 3:], ".2f", 10))
+    o = ["ENGSIM-STYLE REPORT  (engsim)", f"TITLE: {sol.system.title}", ""]
+    lines = _input_lines(sol.system, notes(sol), units=units, static=sol.static)
+    for name in INPUT_SECTIONS:
+        o += lines[name]
+    for i, name in enumerate(RESULT_SECTIONS):
+        o += ([""] if i else []) + _section_lines(sol, name, normalization=normalization, ke_mass=ke_mass, units=units)
     return "\n".join(o) + "\n"
 
 
@@ -276,37 +163,61 @@ RESULT_SECTIONS = ("mass", "stiffness", "viscous", "structural", "elastic", "tor
                    "frequencies", "kinetic_energy", "mount_forces")
 
 
-def _input_lines(system, notes_=()) -> dict:
+def _input_lines(system, notes_=(), *, units="SI", static=None) -> dict:
+    """The input sections' lines by name (each ends with a blank line); ``static`` (a solution's static
+    deflection) adds the per-mount ratio table when the ratios differ."""
+    from engsim.report import units as un
     s, b = system, system.body
+    L, LN = un.factor(units, "length"), un.name(units, "length").upper()
+    KF, KN = un.factor(units, "stiffness"), un.name(units, "stiffness").upper()
+    CF = un.factor(units, "viscous")
+    mm = units != "SI"
+    dig = 1 if mm else 4  # coordinates: 0.1 mm either way
     multi = s.n_bodies > 1
     out = {"notes": [f" NOTE: {n.upper()}" for n in notes_] + ([""] if notes_ else []),
            "weight": [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", ""], "bodies": []}
     if multi:
-        o = [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X (M)      Y         Z     INERTIA XX, YY, ZZ (KG*M^2)"]
+        o = [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X ({'M' if not mm else LN})      Y         Z     "
+             f"INERTIA XX, YY, ZZ ({un.name(units, 'inertia').upper()})"]
         for bb in s.all_bodies:
-            o.append(f" {bb.name[:13]:13}{bb.mass:11.2f}" + _row(bb.cg, ".4f", 10) + "  "
-                     + _row(np.diag(bb.inertia_array), ".3f", 9))
+            o.append(f" {bb.name[:13]:13}{bb.mass:11.2f}" + _row(np.array(bb.cg) * L, f".{dig}f", 10) + "  "
+                     + _row(np.diag(bb.inertia_array) * un.factor(units, "inertia"), ".0f" if mm else ".3f", 9))
         o += ["", " MOUNTS BETWEEN  (BASE -> CARRIED; DEFLECTION = CARRIED SIDE RELATIVE TO BASE SIDE)"]
         o += [f" {m.name[:13]:13}  {m.base} -> {m.carried}" for m in s.mounts]
         out["bodies"] = o + [""]
-    o = [" COORDINATES (METERS)           GLOBAL                      LOCAL" + (" (FROM THE ENGINE C.G.)" if multi else ""),
+    names = [m.name for m in s.mounts]
+    o = [f" COORDINATES ({'METERS' if not mm else LN})           GLOBAL                      LOCAL"
+         + (" (FROM THE ENGINE C.G.)" if multi else ""),
          f"{'':14}{'X':>9}{'Y':>9}{'Z':>9}   {'X':>9}{'Y':>9}{'Z':>9}",
-         f" {'C.G.':13}" + _row(b.cg, ".4f", 9) + "   " + _row((0, 0, 0), ".4f", 9)]
-    o += [f" {m.name[:13]:13}" + _row(m.position, ".4f", 9) + "   " + _row(off, ".4f", 9)
-          for m, off in zip(s.mounts, s.mount_offsets())]
+         f" {'C.G.':13}" + _row(np.array(b.cg) * L, f".{dig}f", 9) + "   " + _row((0, 0, 0), f".{dig}f", 9)]
+    o += _table(" %-13.13s", names, (np.array([m.position for m in s.mounts]) * L, f".{dig}f", 9), "   ",
+                (np.asarray(s.mount_offsets()).reshape(-1, 3) * L, f".{dig}f", 9))
     out["coordinates"] = o + [""]
-    o = [" MOUNT STIFFNESS (NEWTONS/METER)                      ORIENTATION (DEGREES)",
+    axes_given = any(m.axes is not None for m in s.mounts)
+    o = [f" MOUNT STIFFNESS ({'NEWTONS/METER' if not mm else KN})                      ORIENTATION (DEGREES)"
+         + ("  (FROM AXIS VECTORS WHERE GIVEN)" if axes_given else ""),
          f"{'':14}{'COMPRESSION':>12}{'LATERAL':>11}{'FORE/AFT':>11}{'THETAX':>9}{'THETAY':>9}{'THETAZ':>9}"]
-    o += [f" {m.name[:13]:13}" + _row(m.rates, ".0f", 11).rjust(34) + _row(m.angles_deg, ".1f", 9) for m in s.mounts]
+    rates = _table("%s", [""] * len(names), (np.array([m.rates for m in s.mounts]) * KF, ".1f" if mm else ".0f", 11))
+    angles = _table("%s", [""] * len(names), (np.array([m.angles_deg for m in s.mounts]), ".1f", 9))
+    o += [f" {nm[:13]:13}" + r.rjust(34) + a for nm, r, a in zip(names, rates, angles)]
+    if axes_given:
+        o += ["", " MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)",
+              f"{'':14}{'COMPRESSION':>24}{'LATERAL':>27}{'FORE/AFT':>27}"]
+        o += [f" {m.name[:13]:13}" + "   ".join(_row(col, ".4f", 8) for col in m.rotation.T) for m in s.mounts]
+    if static is not None and not static.uniform:
+        o += ["", " DYNAMIC/STATIC STIFFNESS RATIO PER MOUNT"]
+        o += [f" {m.name[:13]:13}{r:9.3g}" for m, r in zip(s.mounts, static.mount_ratios)]
     out["stiffness"] = o + [""]
-    o = [" MOUNT DAMPING              VISCOUS (N-SEC/M)                  STRUCTURAL (N/M)",
+    vn = "N-SEC/M" if not mm else "N-SEC/MM"
+    o = [f" MOUNT DAMPING              VISCOUS ({vn})                  STRUCTURAL ({'N/M' if not mm else 'N/MM'})",
          f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 2, "", 11)]
-    o += [f" {m.name[:13]:13}" + _row(m.viscous + m.structural, ".1f", 11) for m in s.mounts]
+    o += _table(" %-13.13s", names, (np.array([tuple(v * CF for v in m.viscous) + tuple(v * KF for v in m.structural)
+                                               for m in s.mounts]).reshape(-1, 6), ".3f" if mm else ".1f", 11))
     out["damping"] = o + [""]
     return out
 
 
-def format_input_tables(system, sections=INPUT_SECTIONS) -> str:
+def format_input_tables(system, sections=INPUT_SECTIONS, *, units: str = "SI", static=None) -> str:
     """The input echo of ENGSIM's Appendix A (weight and mass, global and local coordinates, stiffness and
     orientation, damping; with several bodies the bodies table), as :func:`format_text` prints it.
 
@@ -319,7 +230,7 @@ def format_input_tables(system, sections=INPUT_SECTIONS) -> str:
     remarks = [f"{len(system.cradle)} {CRADLE_NOT_MODELLED}"] if system.cradle and system.n_bodies == 1 else []
     if system.n_bodies > 1:
         remarks.append(ENGINE_ONLY)
-    lines = _input_lines(system, remarks)
+    lines = _input_lines(system, remarks, units=units, static=static)
     return "\n".join(line for n in INPUT_SECTIONS if n in sections for line in lines[n]) + "\n"
 
 
@@ -331,27 +242,42 @@ def format_inertia(body) -> str:
     return "\n".join(o) + "\n"
 
 
-def format_section(sol: Solution, name: str, *, normalization: str = "largest", ke_mass: str = "full") -> str:
+def format_section(sol: Solution, name: str, *, normalization: str = "largest", ke_mass: str = "full",
+                   units: str = "SI") -> str:
     """One result section of :func:`format_text` (a name of :data:`RESULT_SECTIONS`), the same lines."""
+    return "\n".join(_section_lines(sol, name, normalization=normalization, ke_mass=ke_mass, units=units)) + "\n"
+
+
+def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str, units: str) -> list:
+    from engsim.report import units as un
     s = sol.system
+    L, LN = un.factor(units, "length"), un.name(units, "length").upper()
+    mm = units != "SI"
     multi = s.n_bodies > 1
     nd = s.n_dof
     dofs = s.dof_names if multi else DOF_NAMES
     short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
     if name == "mass":
-        o = [" MASS MATRIX EQUALS...  (KG, KG*M^2)"] + [_row(r, ".2f", 11) for r in sol.mass_matrix]
+        o = [" MASS MATRIX EQUALS...  (KG, KG*M^2)" if not mm else " MASS MATRIX EQUALS...  (KG, KG*MM^2)"]
+        o += [_row(r, ".2f", 11 if not mm else 13) for r in un.scale_dof_matrix(sol.mass_matrix, units, "mass")]
     elif name == "stiffness":
-        o = [" STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)"] + [_row(r, ".2f", 12) for r in sol.stiffness_matrix]
+        o = [" STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)" if not mm else
+             " STIFFNESS MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD)"]
+        o += [_row(r, ".2f", 12 if not mm else 14)
+              for r in un.scale_dof_matrix(sol.stiffness_matrix, units, "stiffness")]
     elif name == "viscous":
-        o = [" VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)"]
-        o += [_row(r, ".3f", 12) for r in sol.viscous_matrix]
+        o = [" VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)" if not mm else
+             " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/MM, N-SEC/RAD, N*MM-SEC/RAD)"]
+        o += [_row(r, ".3f", 12 if not mm else 14) for r in un.scale_dof_matrix(sol.viscous_matrix, units, "viscous")]
     elif name == "structural":
-        o = [" STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)"]
-        o += [_row(r, ".2f", 12) for r in sol.structural_matrix]
+        o = [" STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)" if not mm
+             else " STRUCTURAL DAMPING MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD; COMPLEX STIFFNESS K + i D/PI)"]
+        o += [_row(r, ".2f", 12 if not mm else 14)
+              for r in un.scale_dof_matrix(sol.structural_matrix, units, "stiffness")]
     elif name == "elastic":
-        o = [" CENTER OF ELASTICITY (METERS) (MEASURED FROM THE C.G.)" + ("  - OF THE ENGINE, OTHER BODIES CLAMPED"
-                                                                          if multi else ""),
-             f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point, ".6f", 12),
+        o = [f" CENTER OF ELASTICITY ({'METERS' if not mm else LN}) (MEASURED FROM THE C.G.)"
+             + ("  - OF THE ENGINE, OTHER BODIES CLAMPED" if multi else ""),
+             f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point * L, ".3f" if mm else ".6f", 12),
              "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
         o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
     elif name == "torque":
@@ -359,24 +285,37 @@ def format_section(sol: Solution, name: str, *, normalization: str = "largest", 
              _row(sol.torque_axis, ".4f", 10)]
     elif name == "etra":
         o = [" ELASTIC TORQUE ROLL AXIS (STATIC ROTATION UNDER THE TORQUE; POINT NEAREST THE C.G., FROM THE C.G.)",
-             "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + "   POINT (M)" + _row(sol.etra.point, ".4f", 10),
+             "   DIRECTION" + _row(sol.etra.direction, ".4f", 10) + f"   POINT ({LN if mm else 'M'})"
+             + _row(sol.etra.point * L, ".1f" if mm else ".4f", 10),
              f"   ANGLE TO THE TORQUE ROLL AXIS {sol.tra_etra_angle_deg:.2f} DEG   "
              + "   ".join(f"{k.upper()} {'-' if v is None else f'{v:.2f}'}"
                           for k, v in properties.projected_angles_deg(sol.torque_axis, sol.etra.direction).items())
-             + f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance:.4f} M"]
+             + (f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance:.4f} M" if not mm else
+                f" (PROJECTED)   C.G. DISTANCE {sol.etra.cg_distance * L:.1f} MM")]
     elif name == "static":
-        o = [f" STATIC DEFLECTIONS ARE ... (METERS, RADIANS)  (DYNAMIC/STATIC STIFFNESS = {sol.static.ratio:g})",
+        o = [f" STATIC DEFLECTIONS ARE ... ({'METERS' if not mm else 'MM'}, RADIANS)  (DYNAMIC/STATIC STIFFNESS = "
+             + (f"{sol.static.ratio:g})" if sol.static.uniform else "PER MOUNT, ABOVE)")
+             + ("" if tuple(s.up) == (0.0, 0.0, 1.0) else "  (GRAVITY ALONG -UP, UP = ["
+                + ", ".join(f"{v:.4g}" for v in s.up) + "])"),
              f"{'':14}" + _row(DOF_NAMES, "", 10)]
+        fmt = ".5f" if not mm else ".3f"
         if multi:
-            o += [f" {bb.name[:8] + ' C.G.':13}" + _row(x, ".5f", 10) for bb, x in zip(s.all_bodies, sol.static.bodies)]
+            o += [f" {bb.name[:8] + ' C.G.':13}" + _row(un.scale_dof_vector(x, units), fmt, 10)
+                  for bb, x in zip(s.all_bodies, sol.static.bodies)]
         else:
-            o.append(f" {'C.G.':13}" + _row(sol.static.cg, ".5f", 10))
-        o += [f" {m.name[:13]:13}" + _row(d, ".5f", 10) for m, d in zip(s.mounts, sol.static.mounts)]
+            o.append(f" {'C.G.':13}" + _row(un.scale_dof_vector(sol.static.cg, units), fmt, 10))
+        o += _table(" %-13.13s", [m.name for m in s.mounts], (np.asarray(sol.static.mounts).reshape(-1, 3) * L, fmt, 10))
     elif name == "shapes":
+        shapes = sol.shapes(normalization)
+        if mm:  # translations in mm (per unit of the normalization); largest-DOF shapes renormalized in mm
+            shapes = un.scale_dof_vector(shapes.T, units).T
+            if normalization == "largest":
+                idx = np.argmax(np.abs(shapes), axis=0)
+                shapes = shapes / shapes[idx, np.arange(shapes.shape[1])]
         label = {"largest": "largest DOF", "mass": "mass matrix", "stiffness": "stiffness matrix"}[normalization]
         o = [f" THE MODE SHAPES ARE ... (normalized to {label}; columns are modes)",
              f"{'':{11 if multi else 8}}" + _row([f"MODE {i + 1}" for i in range(nd)], "", 10)]
-        o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10) for i, r in enumerate(sol.shapes(normalization))]
+        o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10) for i, r in enumerate(shapes)]
     elif name == "frequencies":
         o = [" NATURAL FREQUENCIES (CYCLES/SEC)", f"{'':8}" + _row(sol.frequencies_hz, ".2f", 10)]
     elif name == "kinetic_energy":
@@ -397,12 +336,13 @@ def format_section(sol: Solution, name: str, *, normalization: str = "largest", 
     elif name == "mount_forces":
         o = [" NORMALIZED MOUNT FORCES ARE ..." + ("  (FROM EACH MOUNT'S RELATIVE DEFLECTION)" if multi else ""),
              f"{'':22}{'FX':>8}{'FY':>8}{'FZ':>8}{'F RESULT':>10}"]
+        names = [m.name for m in s.mounts]
         for i in range(nd):
-            for m, f in zip(s.mounts, sol.mount_forces[i]):
-                o.append(f"   MODE {i + 1}  {m.name[:11]:11}" + _row(f[:3], ".2f", 8) + f"{f[3]:10.2f}")
+            f = np.asarray(sol.mount_forces[i]).reshape(-1, 4)
+            o += _table(f"   MODE {i + 1}  %-11.11s", names, (f[:, :3], ".2f", 8), (f[:, 3:], ".2f", 10))
     else:
         raise ValueError(f"unknown report section {name!r}; choose from {RESULT_SECTIONS}")
-    return "\n".join(o) + "\n"
+    return o
 
 
 def static_mount_loads(sol: Solution):
