@@ -353,3 +353,13 @@ def test_convert_to_legacy_names_the_output_and_exits_2(ratioed_file, tmp_path, 
     assert main(["convert", str(ratioed_file), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(out) in err and "static_ratio" in err and not out.exists()
+
+
+def test_static_mount_loads_use_each_mounts_ratio_and_carry_the_weight(ratioed_file):
+    from engsim.report.text import format_static_loads, static_mount_loads
+    s = read_input(ratioed_file)
+    sol = solve(s)
+    _, f_xyz, _ = static_mount_loads(sol)
+    # the engine alone on ground mounts: the static mount forces on it balance its weight (along -up)
+    _close(f_xyz.sum(axis=0), s.body.mass * s.gravity * s.up_array, PATH_TOL)
+    assert "EACH MOUNT'S RATIO" in format_static_loads(sol)
