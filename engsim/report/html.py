@@ -236,7 +236,7 @@ class ReportOptions:
     geometry : engsim.render.video.Geometry or None -- wireframe of the picture and videos
     design : engsim.studies.optimize.DesignSpec or None -- the design file's targets evaluated here
     case : str or None -- a load case: the page describes that operating point (``solve --case``'s
-        tangent model; the FRF, idle shake, picture and videos on its tangent system)
+        tangent model; the FRF, idle shake, picture and videos on the same tangent, as ``frf --case``)
     """
 
     ratio: float | None = None
@@ -1177,9 +1177,9 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
             add("operating-point", f"Operating point: {op.case.name}",
                 _p("Every table and plot below is at this operating point: mass and stiffness matrices, modes and "
                    "axes of the dynamic tangent (curve slopes times the static ratio, plus the preload's geometric "
-                   "stiffness, as engsim solve --case); the damped modes, forced response, idle shake, picture "
-                   "and videos of the tangent system (the deflected geometry with the tangent rates, without the "
-                   "geometric stiffness, as engsim frf --case).")
+                   "stiffness, as engsim solve --case); the damped modes, forced response and idle shake of the "
+                   "same tangent (the deflected geometry with the tangent rates and the preload's stiffness, as "
+                   "engsim frf --case), whose modes the picture and videos show.")
                 + _include_static(static_dict([op]), "operating-point", plots))
         add("matrices", "Mass and stiffness matrices",
             _matrix_table(sol.mass_matrix, _dof_names(system), "kg, kg m, kg m^2 (rows and columns in DOF order)",
