@@ -591,7 +591,7 @@ def _cmd_batch(args) -> int:
         from engsim.analysis.solution import DEFAULT_STATIC_RATIO
         vopts = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
                               ratio=args.ratio if args.ratio is not None else DEFAULT_STATIC_RATIO,  # as verify's
-                              frf=args.frf)
+                              frf=args.frf, frf_excitation="torque:crank")  # about each file's crank_axis
     options = batch.BatchOptions(ratio=args.ratio, verify=vopts, animate=args.animate, case=args.case)
     if args.case:  # an unknown case is bad usage: checked on the studies' systems and the first file
         from engsim.io import read_input
@@ -650,7 +650,8 @@ def _batch_report(args, files, studies, options):
     if n:
         keys = html.ranked_keys(out, sort=sort, worst=worst)[:n]
         cases = batch.case_systems(out, files=files, studies=studies, options=options)
-        ropts = html.ReportOptions(ratio=args.ratio, verify=options.verify, case=getattr(options, "case", None))
+        ropts = html.ReportOptions(ratio=args.ratio, verify=options.verify, case=getattr(options, "case", None),
+                                   excitations=("torque:crank",))  # about each file's crank_axis
         progress = _Progress("report")
         try:
             for i, key in enumerate(keys):

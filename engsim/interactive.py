@@ -817,8 +817,8 @@ class Dialogue:
         from engsim.report import plots
         s = self.system
         excitation = self.c.ask(" ENTER THE EXCITATION: torque:AXIS[@BODY] or force:AXIS[@POINT] "
-                                "(e.g. torque:y, force:z@mount1) [torque:y]",
-                                lambda a: frf.parse_excitation(a, s), default="torque:y")
+                                "(e.g. torque:crank, torque:y, force:z@mount1) [torque:crank]",
+                                lambda a: frf.parse_excitation(a, s), default="torque:crank")
 
         def grid(answer):
             lo, hi = _numbers(2, "enter the lowest and highest frequency in Hz, e.g. 1 50")(answer)

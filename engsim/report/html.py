@@ -240,7 +240,7 @@ class ReportOptions:
     """
 
     ratio: float | None = None
-    excitations: tuple = ("torque:y",)
+    excitations: tuple = ("torque:crank",)
     fmin: float = 1.0
     fmax: float = 50.0
     n_frequencies: int | None = None

@@ -355,7 +355,8 @@ def static_mount_loads(sol: Solution):
     s, st = sol.system, sol.static
     rot = np.array([m.rotation for m in s.mounts])  # columns P, Q, R in reference axes
     u_pqr = np.einsum("mji,mj->mi", rot, st.mounts)
-    rates = np.array([m.rates for m in s.mounts]) / st.ratio
+    ratios = np.array(st.mount_ratios, float) if st.mount_ratios else np.full(len(s.mounts), st.ratio)
+    rates = np.array([m.rates for m in s.mounts]) / ratios[:, None]  # each mount's own ratio (issue 17)
     f_pqr = -rates * u_pqr
     f_xyz = np.einsum("mij,mj->mi", rot, f_pqr)
     return u_pqr, f_xyz, f_pqr
@@ -364,7 +365,8 @@ def static_mount_loads(sol: Solution):
 def format_static_loads(sol: Solution) -> str:
     """The table of :func:`static_mount_loads`."""
     u_pqr, f_xyz, f_pqr = static_mount_loads(sol)
-    o = [f" STATIC MOUNT LOADS  (STATIC RATES = DYNAMIC / {sol.static.ratio:g}; FORCE ON THE CARRIED BODY)",
+    per = f"{sol.static.ratio:g}" if sol.static.uniform else "EACH MOUNT'S RATIO"
+    o = [f" STATIC MOUNT LOADS  (STATIC RATES = DYNAMIC / {per}; FORCE ON THE CARRIED BODY)",
          f"{'':14}{'DEFLECTION IN P Q R (M)':>30}{'FORCE X Y Z (N)':>30}{'FORCE P Q R (N)':>30}",
          f"{'':14}" + _row(("P", "Q", "R", "FX", "FY", "FZ", "FP", "FQ", "FR"), "", 10)]
     for m, u, fx, fp in zip(sol.system.mounts, u_pqr, f_xyz, f_pqr):

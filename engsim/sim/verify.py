@@ -207,7 +207,7 @@ class VerifyOptions:
     threads: Optional[int] = None
     geometry: object = field(default=None, compare=False, repr=False)
     frf: bool = False
-    frf_excitation: str = "torque:y"
+    frf_excitation: str = "torque:crank"
     case: Optional[str] = None
 
     def __post_init__(self):
@@ -1036,7 +1036,7 @@ def _frf_setup(system, excitation, timestep, integrator, amplitude, cycles) -> _
     return out
 
 
-def frf_check(system: EngineSystem, *, excitation: str = "torque:y", timestep: float = DEFAULT_TIMESTEP,
+def frf_check(system: EngineSystem, *, excitation: str = "torque:crank", timestep: float = DEFAULT_TIMESTEP,
               integrator: str = DEFAULT_INTEGRATOR, amplitude: float = DEFAULT_AMPLITUDE,
               cycles: int = 8, threads: int | None = None) -> FrfCheck:
     """Harmonic forced MuJoCo runs (tendon backend, viscous damping only) vs the analytic FRF.

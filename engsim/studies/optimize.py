@@ -722,7 +722,8 @@ def _static_ratios(system: EngineSystem, spec: DesignSpec) -> tuple:
     lines = ", ".join(str(c.line) for _, c in statics if c.line is not None)
     where = f"static_deflection constraints{' (lines ' + lines + ')' if lines else ''}"
     if system.preload_stiffness is not None:
-        if any(not np.array_equal(v, ref) for v in vectors.values()):
+        given = {c.ratio if c.ratio is not None else system.static_ratio or REFERENCE_RATIO for _, c in statics}
+        if len(given) > 1 or any(not np.array_equal(v, ref) for v in vectors.values()):
             raise OptionError(f"{where}: at an operating point (--case) they must share one ratio: the preload's "
                               "stiffness is not divided by it, so the deflection is not proportional to it")
         return ref, {ci: 1.0 for ci in vectors}
