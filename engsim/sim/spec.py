@@ -214,7 +214,7 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     system : EngineSystem
     mounts : {"tendon", "weld"}
     gravity : bool
-        Gravity on (``-system.gravity`` along Z). With the tendon backend the
+        Gravity on (``system.gravity`` along ``-system.up``). With the tendon backend the
         rest lengths are pre-stretched so that the start pose is the static
         equilibrium.
     rate_scale : float
@@ -436,6 +436,8 @@ SHIPPED_MODELS = {
     "v6-diesel-tendon-gravity.xml": {"mounts": "tendon", "gravity": True},
     "v6-diesel-weld.xml": {"mounts": "weld"},
     "v6-diesel-cradle-tendon.xml": {"example": "v6-diesel-cradle", "mounts": "tendon"},
+    "v6-diesel-loaded-curves.xml": {"example": "v6-diesel-loaded", "mounts": "tendon", "curves": True,
+                                    "gravity": True},
 }
 
 
