@@ -437,7 +437,7 @@ SHIPPED_MODELS = {
     "v6-diesel-weld.xml": {"mounts": "weld"},
     "v6-diesel-cradle-tendon.xml": {"example": "v6-diesel-cradle", "mounts": "tendon"},
     "v6-diesel-loaded-curves.xml": {"example": "v6-diesel-loaded", "mounts": "tendon", "curves": True,
-                                    "gravity": True},
+                                    "gravity": True, "settled": True},
 }
 
 
@@ -447,8 +447,15 @@ def shipped_model_xml(filename: str) -> str:
     from engsim.io import read_geoeng, read_input
     options = dict(SHIPPED_MODELS[filename])
     example = options.pop("example", "v6-diesel")
+    settled = options.pop("settled", False)
     system = read_input(example_path(example))
     spec = build_spec(system, geometry=read_geoeng(example_path(example, "geometry")), **options)
+    if settled:  # start at MuJoCo's own static equilibrium on the curves (the tendons' spring lengths are explicit)
+        from engsim.sim.operating import solve_equilibrium
+        qpos = solve_equilibrium(spec.compile(), system, None)[0]
+        for i, b in enumerate(system.all_bodies):
+            body = spec.body(b.name)
+            body.pos, body.quat = qpos[7 * i:7 * i + 3], qpos[7 * i + 3:7 * i + 7]
     return to_xml(spec)
 
 
@@ -470,6 +477,8 @@ def to_xml(spec: mujoco.MjSpec) -> str:
         elif el.tag == "body" and name in bodies:
             b = bodies[name]
             el.set("pos", _num(b.pos))
+            if "quat" in el.attrib:  # a start pose turned by engine (a settled model)
+                el.set("quat", _num(b.quat))
             inertial = el.find("inertial")
             if inertial is not None and b.explicitinertial:
                 for key in ("quat", "diaginertia"):
