@@ -44,8 +44,19 @@ demo: system-deps venv
 	$(VENV)/bin/engsim solve --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-report.txt
 	$(VENV)/bin/engsim verify --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-verify.txt
 	$(VENV)/bin/engsim picture --example v6-diesel-cradle --mode 7 -o $(DEMO_DIR)/v6-diesel-cradle-mode7.png
+	$(VENV)/bin/engsim static --example v6-diesel-loaded | tee $(DEMO_DIR)/v6-diesel-loaded-static.txt
+	$(VENV)/bin/engsim static --example v6-diesel-loaded --json -o $(DEMO_DIR)/v6-diesel-loaded-static.json
+	$(VENV)/bin/engsim verify --example v6-diesel-loaded --case wot-first-gear | tee $(DEMO_DIR)/v6-diesel-loaded-verify-wot.txt
+	$(VENV)/bin/engsim transient --example v6-diesel-loaded --event engsim/examples/v6-diesel-loaded/tip-in.toml \
+	    -o $(DEMO_DIR)/tip-in --video
+	$(VENV)/bin/engsim report --example v6-diesel-loaded --case wot-first-gear -o $(DEMO_DIR)/report-wot.html \
+	    --include $(DEMO_DIR)/v6-diesel-loaded-static.json --include $(DEMO_DIR)/tip-in/tip-in-summary.json
+	$(VENV)/bin/engsim calibrate --example v6-diesel --measured engsim/examples/v6-diesel/measured.toml \
+	    -o $(DEMO_DIR)/v6-diesel-calibrated.toml | tee $(DEMO_DIR)/v6-diesel-calibration.txt
+	$(VENV)/bin/engsim solve --example v6-diesel-sae --units mm | tee $(DEMO_DIR)/v6-diesel-sae-report-mm.txt
 	@echo "six mode MP4s (and all-modes.mp4) written to $(DEMO_DIR)/modes/"
-	@echo "the design report (one self-contained HTML page): $(DEMO_DIR)/report.html"
+	@echo "the design report (one self-contained HTML page): $(DEMO_DIR)/report.html; at wide-open throttle: $(DEMO_DIR)/report-wot.html"
+	@echo "the tip-in transient (histories, plots, MP4): $(DEMO_DIR)/tip-in/"
 	@echo "demo output written to $(DEMO_DIR)/"
 
 test: system-deps venv
