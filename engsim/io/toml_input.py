@@ -272,17 +272,23 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
 
     def get(d, key, shape, fld, table=None, index=None, default=None, exp=0, kinds=()):
         """The value of ``key`` as an array of ``shape``; ``kinds``: (kind, first, stop) of the flat elements."""
-        w = where(fld, table, index, key)
         if key not in d:
             if default is not None:
                 return np.array(default, float)
-            raise w.error(f"missing key {key!r}", f"add '{key} = ...'")
-        arr, raw = toml_array(d[key], shape, exp, w)
-        flat = arr.ravel().tolist()
+            raise where(fld, table, index, key).error(f"missing key {key!r}", f"add '{key} = ...'")
+        raw = d[key]
+        if (len(shape) == 1 and not exp and type(raw) is list and len(raw) == shape[0]
+                and all(type(v) is Decimal for v in raw)):
+            # the common case (a vector of numbers in SI), as toml_array's own fast path, with no locator object
+            # built unless a value is out of range (20,000 mounts: a third of the reading time)
+            flat, arr = [float(v) for v in raw], None
+        else:
+            arr, raw = toml_array(raw, shape, exp, where(fld, table, index, key))
+            flat = arr.ravel().tolist()
         for kind, lo, hi in kinds:
-            check_values(flat[lo:hi], kind,
-                         lambda k, lo=lo: (w.at(fld + suffix(lo + k, shape)), show_toml(raw[lo + k])))
-        return arr
+            check_values(flat[lo:hi], kind, lambda k, lo=lo: (where(fld, table, index, key).at(fld + suffix(lo + k, shape)),
+                                                               show_toml(raw[lo + k])))
+        return np.array(flat) if arr is None else arr
 
     def every(kind, n):
         return ((kind, 0, n),)
