@@ -70,6 +70,8 @@ bench: venv
 	$(PY) benchmarks/bench_verify.py
 	$(PY) benchmarks/bench_render.py
 	$(PY) benchmarks/bench_optimize.py
+	$(PY) benchmarks/bench_mounts.py
+	$(PY) benchmarks/bench_batch.py
 	$(PY) benchmarks/bench_static.py
 	$(PY) benchmarks/bench_transient.py
 
