@@ -1,0 +1,167 @@
+"""Reports of frequency-dependent mounts (issue 12): ``engsim dynamic-stiffness`` (text, JSON, CSV, the
+two-panel data-sheet plot), ``engsim fit-mount`` (text, JSON) and the effective natural frequencies
+(also a section of ``engsim frf``'s output for such models)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from engsim.analysis.dynamic_stiffness import EffectiveFrequencies, MountFit, StiffnessCurve
+from engsim.model.system import HydraulicMount, StiffnessTable
+
+__all__ = ["curve_to_dict", "curve_to_csv", "format_curve", "plot_curve", "effective_to_dict", "format_effective",
+           "fit_to_dict", "format_fit", "model_to_dict", "enlarged_modes_to_dict", "format_enlarged_modes"]
+
+_UNITS = {"k_r": "N/m", "c_r": "N*s/m", "m_f": "kg", "c_f": "N*s/m", "k_f": "N/m", "k0": "N/m", "k1": "N/m",
+          "c1": "N*s/m"}
+
+
+def _finite(x):
+    """A float for JSON (None where it is not finite: exit-0 output never holds NaN or Infinity)."""
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def model_to_dict(model) -> dict:
+    """``{"kind": ..., parameters (SI)}``; a table: its rows and its source."""
+    if isinstance(model, StiffnessTable):
+        return {"kind": "table", "source": model.source, "frequency_hz": list(model.frequency_hz),
+                "stiffness_n_per_m": list(model.stiffness_n_per_m), "loss_angle_deg": list(model.loss_angle_deg)}
+    out = {"kind": model.kind}
+    out.update({p: getattr(model, p) for p in model.PARAMS})
+    if isinstance(model, HydraulicMount):
+        out["track_frequency_hz"] = model.track_frequency_hz
+    return out
+
+
+def _model_line(model) -> str:
+    if isinstance(model, StiffnessTable):
+        return f"table of {model.n_rows} rows" + (f" ({model.source})" if model.source else "")
+    return f"{model.kind}: " + ", ".join(f"{p} = {getattr(model, p):.6g} {_UNITS[p]}" for p in model.PARAMS)
+
+
+def curve_to_dict(curve: StiffnessCurve, effective: EffectiveFrequencies | None = None) -> dict:
+    out = {"mount_axis": curve.label, "model": model_to_dict(curve.model), "reference_rate_n_per_m": curve.reference_rate,
+           "frequencies_hz": curve.frequencies_hz.tolist(), "magnitude_n_per_m": curve.magnitude.tolist(),
+           "loss_angle_deg": curve.loss_angle_deg.tolist(), "storage_n_per_m": curve.storage.tolist(),
+           "loss_n_per_m": curve.loss.tolist(),
+           "transmitted": {"magnitude_n_per_m": np.abs(curve.base_stiffness).tolist(),
+                           "phase_deg": np.degrees(np.angle(curve.base_stiffness)).tolist()},
+           "loss_peak_hz": curve.peak_hz}
+    if effective is not None:
+        out["effective_natural_frequencies"] = effective_to_dict(effective)
+    return out
+
+
+def curve_to_csv(curve: StiffnessCurve) -> str:
+    rows = ["frequency_hz,stiffness_n_per_m,loss_angle_deg,storage_n_per_m,loss_n_per_m,transmitted_n_per_m,"
+            "transmitted_phase_deg"]
+    for f, k, kb in zip(curve.frequencies_hz, curve.stiffness, curve.base_stiffness):
+        rows.append(",".join(f"{v:.10g}" for v in (f, abs(k), np.degrees(np.angle(k)), k.real, k.imag, abs(kb),
+                                                     np.degrees(np.angle(kb)))))
+    return "\n".join(rows) + "\n"
+
+
+def format_curve(curve: StiffnessCurve, effective: EffectiveFrequencies | None = None, *, rows: int = 12) -> str:
+    f = curve.frequencies_hz
+    o = [f"DYNAMIC STIFFNESS: {curve.label} ({_model_line(curve.model)})",
+         f"  reference rate (modes, statics, MuJoCo free vibration): {curve.reference_rate:.6g} N/m",
+         f"  k*(f) = k'(f) (1 + i tan delta); {len(f)} frequencies {f[0]:g} to {f[-1]:g} Hz"]
+    if curve.peak_hz is not None:
+        d = float(np.degrees(np.angle(curve.model.complex_stiffness(curve.peak_hz))))
+        o.append(f"  loss-angle peak: {d:.3f} deg at {curve.peak_hz:.4f} Hz")
+    else:
+        j = int(np.argmax(curve.loss_angle_deg))
+        o.append(f"  largest loss angle in the band: {curve.loss_angle_deg[j]:.3f} deg at {f[j]:.4f} Hz")
+    o += ["", f"  {'Hz':>10}{'|k*| N/m':>14}{'delta deg':>11}{'k` N/m':>14}{'transmitted':>14}"]
+    idx = np.unique(np.linspace(0, len(f) - 1, min(rows, len(f))).round().astype(int))
+    for i in idx:
+        o.append(f"  {f[i]:10.3f}{curve.magnitude[i]:14.6g}{curve.loss_angle_deg[i]:11.3f}{curve.storage[i]:14.6g}"
+                 f"{abs(curve.base_stiffness[i]):14.6g}")
+    if effective is not None:
+        o += [""] + format_effective(effective)
+    return "\n".join(o).replace("k`", "k'") + "\n"
+
+
+def effective_to_dict(eff: EffectiveFrequencies) -> dict:
+    return {"reference_hz": eff.reference_hz.tolist(), "effective_hz": [_finite(v) for v in eff.effective_hz],
+            "iterations": eff.iterations.tolist(), "converged": eff.converged.tolist(),
+            "storage_n_per_m": {lab: [_finite(v) for v in eff.storage[:, i]] for i, lab in enumerate(eff.axis_labels)}}
+
+
+def format_effective(eff: EffectiveFrequencies) -> list:
+    o = [" EFFECTIVE NATURAL FREQUENCIES (each modelled axis at k'(f) of the mode's own frequency, a fixed point per "
+         "mode)", f"   {'mode':6}{'reference Hz':>14}{'effective Hz':>14}   " + "  ".join(
+             f"k' {lab} N/m" for lab in eff.axis_labels)]
+    for j in range(len(eff.reference_hz)):
+        flag = "" if eff.converged[j] else "  (not converged)"
+        o.append(f"   {j + 1:<6}{eff.reference_hz[j]:14.4f}{eff.effective_hz[j]:14.4f}   "
+                 + "  ".join(f"{v:>{len(lab) + 7}.6g}" for lab, v in zip(eff.axis_labels, eff.storage[j])) + flag)
+    return o
+
+
+def enlarged_modes_to_dict(em) -> dict:
+    return {"natural_hz": em.natural_frequencies_hz.tolist(), "damped_hz": em.damped_frequencies_hz.tolist(),
+            "damping_ratio": em.damping_ratios.tolist(), "relaxation_rates": em.relaxation_rates.tolist(),
+            "dof_names": list(em.labels)}
+
+
+def format_enlarged_modes(em) -> list:
+    o = [f" ENLARGED-SYSTEM COMPLEX MODES (bodies + {len(em.labels) - em.n_body_dof} internal DOF of the lumped "
+         "mounts)", "   mode   natural Hz   damped Hz   damping ratio   dominant DOF"]
+    for i in range(len(em.eigenvalues)):
+        dom = em.labels[int(np.argmax(np.abs(em.vectors[:, i])))]
+        o.append(f"   {i + 1:<4}{em.natural_frequencies_hz[i]:12.3f}{em.damped_frequencies_hz[i]:12.3f}"
+                 f"{em.damping_ratios[i]:16.4f}   {dom}")
+    if len(em.relaxation_rates):
+        o.append("   first-order (real) roots, relaxation rates 1/s: " + ", ".join(f"{r:.6g}" for r in em.relaxation_rates))
+    return o
+
+
+def plot_curve(curve: StiffnessCurve, path, *, title: str = ""):
+    """The data-sheet plot: |k*| (top) and loss angle (bottom) against frequency; a table's rows as points;
+    the reference rate as a dashed line; the loss-angle peak marked."""
+    from engsim.report.plots import _figure, save
+    fig = _figure(8, 6.5)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    f = curve.frequencies_hz
+    ax1.plot(f, curve.magnitude / 1e3, lw=1.6, label="|k*| (carried side)")
+    if isinstance(curve.model, HydraulicMount):
+        ax1.plot(f, np.abs(curve.base_stiffness) / 1e3, lw=1.0, ls=":", label="transmitted (base side)")
+    ax1.axhline(curve.reference_rate / 1e3, color="0.5", lw=0.8, ls="--", label="reference rate")
+    ax2.plot(f, curve.loss_angle_deg, lw=1.6, label="loss angle")
+    if curve.table is not None:
+        t = curve.table
+        ax1.plot(t.frequency_hz, np.array(t.stiffness_n_per_m) / 1e3, "o", ms=4, color="C3", label="table points")
+        ax2.plot(t.frequency_hz, t.loss_angle_deg, "o", ms=4, color="C3", label="table points")
+    if curve.peak_hz is not None:
+        ax2.axvline(curve.peak_hz, color="C2", lw=0.8, ls="--", label=f"peak {curve.peak_hz:.2f} Hz")
+    ax1.set_ylabel("dynamic stiffness |k*| (kN/m)")
+    ax2.set_ylabel("loss angle (deg)")
+    ax2.set_xlabel("frequency (Hz)")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    ax1.set_title(title or f"{curve.label}\n{_model_line(curve.model)}", fontsize=9)
+    return save(fig, path)
+
+
+def fit_to_dict(fit: MountFit) -> dict:
+    return {"model": model_to_dict(fit.model), "residual_rms": fit.residual_rms, "residual_max": fit.residual_max,
+            "residuals": fit.residuals.tolist(), "cost": fit.cost, "nfev": fit.nfev, "success": fit.success,
+            "starts": fit.starts, "table": fit.table.source if fit.table is not None else "",
+            "rows": fit.table.n_rows if fit.table is not None else None}
+
+
+def format_fit(fit: MountFit, *, axis: str = "compression") -> str:
+    m = fit.model
+    o = [f"FIT: {m.kind} model to {fit.table.source or 'the table'} ({fit.table.n_rows} rows), least squares in the "
+         "complex plane", f"  residual |k_model - k_table| / |k_table|: RMS {fit.residual_rms:.3e}, "
+         f"largest {fit.residual_max:.3e} ({fit.nfev} evaluations, {fit.starts} starts)", ""]
+    o += [f"  {p:5} = {getattr(m, p):.10g} {_UNITS[p]}" for p in m.PARAMS]
+    if isinstance(m, HydraulicMount):
+        o.append(f"  track frequency sqrt(k_f/m_f)/(2 pi) = {m.track_frequency_hz:.4f} Hz")
+    o += ["", "  as TOML (SI file):", f"  [mounts.dynamic.{axis}]", f"  model = \"{m.kind}\""]
+    o += [f"  {p} = {getattr(m, p)!r}" for p in m.PARAMS]
+    return "\n".join(o) + "\n"
+
