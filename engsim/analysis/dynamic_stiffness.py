@@ -535,7 +535,12 @@ def _mode_at(system_k0, gcb, models, m, f, ref_shape):
     k = system_k0.copy()
     for g, mod in zip(gcb, models):
         k += float(np.real(mod.complex_stiffness(f))) * np.outer(g, g)
-    om2, v = scipy.linalg.eigh(k, m)
+    if linear.is_symmetric(k):
+        om2, v = scipy.linalg.eigh(k, m)
+    else:  # a model at an operating point (preload stiffness): the general problem, real parts
+        om2, v = scipy.linalg.eig(k, m)
+        om2, v = om2.real, v.real
+        v = v / np.sqrt(np.abs(np.einsum("ij,ik,kj->j", v, m, v)))[None, :]
     mac = (v.T @ m @ ref_shape) ** 2
     j = int(np.argmax(mac))
     return float(np.sqrt(max(om2[j], 0.0)) / (2 * np.pi)), v[:, j]
@@ -548,7 +553,6 @@ def effective_frequencies(system: EngineSystem, *, rtol: float = EFFECTIVE_RTOL)
     m = linear.mass_matrix(system)
     ref = linear.modes(m, linear.stiffness_matrix(system), dof_names=system.dof_names)
     k0 = linear.stiffness_matrix(_zeroed(system))
-    k0 = 0.5 * (k0 + k0.T)
     gc, gb = _axis_vectors(system, axes)
     gcb = gc - gb
     models = [a.model for a in axes]
@@ -720,7 +724,7 @@ def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
     f = np.asarray(table.frequency_hz, float)
     k = np.asarray(table.complex_stiffness(f), complex)
     if len(f) < len(cls.PARAMS):
-        raise OptionError(f"the table has {len(f)} rows; a {model} model has {len(cls.PARAMS)} parameters: give at "
+        raise OptionError(f"{table.source or 'the table'}: {len(f)} rows; a {model} model has {len(cls.PARAMS)} parameters: give at "
                           f"least {len(cls.PARAMS)} rows")
     scale = np.maximum(np.abs(k), 1e-12 * float(np.abs(k).max() or 1.0))
 
