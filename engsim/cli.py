@@ -219,9 +219,19 @@ def _cmd_mjcf(args) -> int:
     from engsim.io._atomic import write_text_atomic
     from engsim.sim.spec import build_spec, to_xml
     system = _load(args)
+    curves = system.has_curves and args.mounts == "tendon"  # the curves as tendon stacks
+    # issue 12: hydraulic / Maxwell axes as their lumped models (fluid mass on a slide joint, ...), exactly
+    dynamic = system.has_dynamic and args.mounts == "tendon" and not (curves or args.gravity)
+    if system.has_dynamic:
+        from engsim.sim.hydro import lumped_axes, table_axes
+        for m, a in table_axes(system):
+            sys.stderr.write(f"mjcf: {m}.{a} has a measured table, which is not a time-domain model: written at its "
+                             "reference rate (engsim fit-mount fits a lumped model to it)\n")
+        if lumped_axes(system) and not dynamic:
+            sys.stderr.write("mjcf: the hydraulic/Maxwell axes are written at their reference rates (their lumped "
+                             "models are built on the tendon backend without curves or --gravity)\n")
     spec = build_spec(system, mounts=args.mounts, gravity=args.gravity, geometry=_geometry(args),
-                      timestep=args.timestep, integrator=args.integrator,
-                      curves=system.has_curves and args.mounts == "tendon")  # the curves as tendon stacks
+                      timestep=args.timestep, integrator=args.integrator, curves=curves, dynamic=dynamic)
     spec.compile()  # fail before writing anything
     write_text_atomic(args.output, to_xml(spec))
     _wrote([args.output])
@@ -300,8 +310,12 @@ def _cmd_verify(args) -> int:
         system.static_ratio if args.case and system.static_ratio is not None else DEFAULT_STATIC_RATIO)
     if args.case:
         system.load_case(args.case)  # an unknown case is bad input (exit 2) before any run
+    if args.fit_tables and not args.frf:
+        raise _UsageError("--fit-tables: only with --frf (it replaces each measured table by a fitted lumped model "
+                          "for the MuJoCo sine dwell)")
     options = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
-                            ratio=ratio, frf=args.frf, frf_excitation=args.excite, case=args.case)
+                            ratio=ratio, frf=args.frf, frf_excitation=args.excite, case=args.case,
+                            fit_tables=args.fit_tables)
     progress = _Progress("verify")
     try:
         result = verify(system, options, progress=progress)
@@ -522,7 +536,8 @@ def _cmd_frf(args) -> int:
     if body not in system.body_names:
         raise OptionError(f"--body {body!r}: bodies are {', '.join(system.body_names)}")
     resp = frf.frequency_response(system, exc, freqs, points=points, method=args.method, damping=args.damping)
-    cm = frf.damped_modes(system, args.damping)
+    dyn = _frf_dynamic(system, args.damping) if system.has_dynamic else None  # issue 12
+    cm = frf.damped_modes(system, args.damping) if dyn is None else None
     idle = None
     if args.idle_rpm is not None:
         try:
@@ -550,9 +565,83 @@ def _cmd_frf(args) -> int:
     if args.csv:
         write_text_atomic(args.csv, frf_report.to_csv(resp, units=args.units))
     if args.json:
-        sys.stdout.write(json.dumps(frf_report.to_dict(resp, cm, idle), indent=1) + "\n")
+        out = frf_report.to_dict(resp, cm, idle)
+        if dyn is not None:
+            out["dynamic_mounts"] = dyn[0]
+        sys.stdout.write(json.dumps(out, indent=1) + "\n")
         return 0
     sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units))
+    if dyn is not None:
+        sys.stdout.write("\n" + dyn[1])
+    return 0
+
+
+def _frf_dynamic(system, damping):
+    """(JSON dict, text) of frf's section on frequency-dependent mounts: the modelled axes, the enlarged
+    system's complex modes (lumped models only; none with a table) and the effective natural frequencies."""
+    from engsim.analysis import dynamic_stiffness as ds
+    from engsim.model.system import StiffnessTable
+    from engsim.report import dynamic_stiffness as rep
+    axes = ds.dynamic_axes(system)
+    eff = ds.effective_frequencies(system)
+    out = {"axes": {a.label: rep.model_to_dict(a.model) for a in axes},
+           "effective_natural_frequencies": rep.effective_to_dict(eff),
+           "note": "K*(w) assembled at every frequency from each model (direct solve); a modelled axis's mount "
+                   "force is the force on the base"}
+    text = [" FREQUENCY-DEPENDENT MOUNTS (K*(w) at every frequency; mount forces are the forces on the base)"]
+    text += [f"   {a.label}: {rep._model_line(a.model)}" for a in axes]
+    if any(isinstance(a.model, StiffnessTable) for a in axes):
+        text.append("   complex modes: none (a measured table is not a time-domain model; engsim fit-mount fits one)")
+    else:
+        em = ds.enlarged_modes(system, damping)
+        out["enlarged_modes"] = rep.enlarged_modes_to_dict(em)
+        text += [""] + rep.format_enlarged_modes(em)
+    text += [""] + rep.format_effective(eff)
+    return out, "\n".join(text) + "\n"
+
+
+def _cmd_dynamic_stiffness(args) -> int:
+    from engsim.analysis import dynamic_stiffness as ds
+    from engsim.analysis import frf
+    from engsim.errors import OptionError
+    from engsim.io._atomic import write_text_atomic
+    from engsim.report import dynamic_stiffness as rep
+    system = _load(args)
+    if not system.has_dynamic:
+        raise OptionError("this input has no frequency-dependent mount: add [mounts.dynamic.AXIS] with table = "
+                          "\"FILE.csv\" or model = \"hydraulic\"|\"maxwell\" (README: 'Frequency-dependent and "
+                          "hydraulic mounts')")
+    if args.mount is None:
+        raise OptionError("--mount: name the mount (modelled axes: "
+                          + ", ".join(a.label for a in ds.dynamic_axes(system)) + ")")
+    freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n)
+    curve = ds.stiffness_curve(system, args.mount, args.axis, freqs)
+    eff = ds.effective_frequencies(system)
+    wrote = []
+    if args.output:
+        wrote.append(rep.plot_curve(curve, args.output))
+    if args.csv:
+        write_text_atomic(args.csv, rep.curve_to_csv(curve))
+        wrote.append(args.csv)
+    if args.json:
+        sys.stdout.write(json.dumps(rep.curve_to_dict(curve, eff), indent=1) + "\n")
+    else:
+        sys.stdout.write(rep.format_curve(curve, eff))
+    if wrote:
+        _wrote(wrote)
+    return 0
+
+
+def _cmd_fit_mount(args) -> int:
+    from engsim.analysis import dynamic_stiffness as ds
+    from engsim.io.stiffness_table import read_stiffness_table
+    from engsim.report import dynamic_stiffness as rep
+    table = read_stiffness_table(args.table)
+    fit = ds.fit_mount(table, args.model)
+    if args.json:
+        sys.stdout.write(json.dumps(rep.fit_to_dict(fit), indent=1) + "\n")
+    else:
+        sys.stdout.write(rep.format_fit(fit))
     return 0
 
 
@@ -985,6 +1074,9 @@ def _build_parser():
                    help="also check the forced response (harmonic MuJoCo runs vs the analytic FRF, viscous damping)")
     p.add_argument("--excite", default="torque:crank",
                    help="load of the --frf check (default torque:crank: about the file's crank_axis)")
+    p.add_argument("--fit-tables", choices=("maxwell", "hydraulic"), default=None,
+                   help="with --frf on measured dynamic-stiffness tables (not time-domain models): check the nearest "
+                        "fitted lumped model instead (engsim fit-mount's least-squares fit)")
     p.add_argument("--case", metavar="NAME", default=None,
                    help="verify at the operating point of this load case instead: MuJoCo settles under it on the "
                         "static curves (vs the Newton equilibrium, 0.1%% of the largest mount force), its "
@@ -1023,6 +1115,28 @@ def _build_parser():
     p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
     _add_case(p)
     p.set_defaults(func=_cmd_frf)
+
+    p = sub.add_parser("dynamic-stiffness", help="a frequency-dependent mount axis's |k*| and loss angle against "
+                                                 "frequency (data-sheet plot), and the effective natural frequencies")
+    _add_input(p)
+    p.add_argument("--mount", help="the mount (its name)")
+    p.add_argument("--axis", choices=("compression", "lateral", "fore_aft"), default=None,
+                   help="the local axis (default: the mount's first modelled axis)")
+    p.add_argument("--fmin", type=float, default=0.5, help="Hz (default 0.5)")
+    p.add_argument("--fmax", type=float, default=50.0, help="Hz (default 50)")
+    p.add_argument("--df", type=float, help="frequency resolution, Hz (default: 500 points)")
+    p.add_argument("--n", type=int, help="number of frequencies (instead of --df)")
+    p.add_argument("-o", "--output", help="two-panel plot (.png or .svg)")
+    p.add_argument("--csv", help="write the curve as CSV")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_dynamic_stiffness)
+
+    p = sub.add_parser("fit-mount", help="fit a lumped mount model (maxwell, hydraulic) to a dynamic stiffness table "
+                                         "by least squares in the complex plane")
+    p.add_argument("table", help="CSV table: frequency_hz,stiffness_n_per_m,loss_angle_deg")
+    p.add_argument("--model", choices=("maxwell", "hydraulic"), required=True)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_fit_mount)
 
     p = sub.add_parser("batch", help="many inputs and design studies, locally or on a Dask cluster (exit 1 if a case failed)")
     p.add_argument("inputs", nargs="*", help="input files or globs (legacy and TOML mixed)")

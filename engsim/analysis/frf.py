@@ -26,6 +26,12 @@ Each mount transmits ``(k + i d/pi + i w c) u_rel`` to its base side, where
 base side (:func:`engsim.analysis.linear.mount_transform`); the force into
 the ground is the sum over the mounts whose base is ground.
 
+Frequency-dependent mounts (``Mount.dynamic``: tables, hydraulic and Maxwell models, issue 12):
+``K*(w)`` is assembled at every frequency from each model's ``k*(f)`` and solved directly
+(:func:`engsim.analysis.dynamic_stiffness.direct_response`; a modelled axis's force is the force on
+the BASE, which differs from the carried side's by a fluid mass's inertia).  ``method="modal"`` is
+refused for them: the complex-mode path needs frequency-independent matrices.
+
 Points (``--point``, and where a force acts), global coordinates in m:
 
 - ``cg``: the engine's C.G.; ``X,Y,Z``: a point on the engine;
@@ -616,14 +622,21 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
     offs, idx, labels, pbodies = _points(system, points)
     check_response_size(system, freqs.size, len(offs))
     omega = 2 * np.pi * freqs
-    x = (_direct if method == "direct" else _modal)(m, c, k, d, load, omega)
+    if system.has_dynamic:  # issue 12: K*(w) assembled at every frequency (the modal path needs constant K, C)
+        from engsim.analysis import dynamic_stiffness
+        if method != "direct":
+            raise OptionError(dynamic_stiffness.modal_refusal(system))
+        x, forces = dynamic_stiffness.direct_response(system, load, freqs, damping)
+    else:
+        x = (_direct if method == "direct" else _modal)(m, c, k, d, load, omega)
     if len(offs):
         per_body = x.reshape(len(freqs), system.n_bodies, 6)[:, idx]  # (nf, np, 6)
         pts = np.einsum("pia,fpa->fpi", linear.point_transform(offs), per_body)
     else:
         pts = np.zeros((len(freqs), 0, 3), complex)
-    u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x)
-    forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_rel)
+    if not system.has_dynamic:
+        u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x)
+        forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_rel)
     on_ground = np.array([mt.base == GROUND for mt in system.mounts])
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces)) and np.all(np.isfinite(pts))):
         raise ModelError("the forced response overflowed double precision (a non-finite value) for this model and "

@@ -523,6 +523,8 @@ def check_legacy(system: EngineSystem) -> None:
             refuse(f"has no force-deflection curves; mount {m.name!r} has curves", f"{m.name}.curves")
         if any(lim is not None for lim in m.limits):
             refuse(f"has no deflection limits; mount {m.name!r} has limits", f"{m.name}.limits")
+        if getattr(m, "has_dynamic", False):  # issue 12
+            refuse(f"has no frequency-dependent mounts; mount {m.name!r} has [mounts.dynamic]", f"{m.name}.dynamic")
         if m.axes is not None:
             gap = float(np.abs(mount_rotation(m.angles_deg) - m.rotation).max())
             if gap > LEGACY_AXES_TOL:

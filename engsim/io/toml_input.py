@@ -46,10 +46,11 @@ from engsim.io import limits
 from engsim.io._atomic import write_text_atomic
 from engsim.io._validate import (DECIMAL_CONTEXT, Where, check_body, check_count, check_mount_axes,
                                  check_principal_axes, check_system, check_unit_vector, check_values,
-                                 read_input_text, show_toml, split_lines, toml_array)
+                                 read_input_text, show_toml, split_lines, toml_array, toml_float)
 from engsim.model.system import (AXIS_NAMES, DEFAULT_STATIC_RATIO, ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM,
                                  CradleMount, EngineSystem,
-                                 LoadCase, Mount, MountCurve, RigidBody)
+                                 HydraulicMount, LoadCase, MaxwellMount, Mount, MountCurve, RigidBody,
+                                 StiffnessTable)
 
 __all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "load_toml_text", "UNIT_SYSTEMS"]
 
@@ -69,11 +70,14 @@ _TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "fo
         "up", "crank_axis", "static_ratio"}
 _BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "principal_axes_angles_deg"}
 _MOUNT = {"name", "between", "position", "rates", "angles_deg", "viscous", "structural", "curves", "limits",
-          "axes", "static_rates", "static_ratio"}
+          "axes", "static_rates", "static_ratio", "dynamic"}
 _AXES = {"compression", "lateral", "fore_aft"}
 _DEFAULT_UP = (0.0, 0.0, 1.0)
 _DEFAULT_CRANK = (0.0, 1.0, 0.0)
 _CURVE = {"deflection", "force"}
+# [mounts.dynamic.<axis>] (issue 12): a table file, an inline table or a lumped model
+_DYN_TABLE = ("frequency_hz", "stiffness_n_per_m", "loss_angle_deg")
+_DYN_MODELS = {"hydraulic": HydraulicMount, "maxwell": MaxwellMount}
 _LOAD_CASE = {"name", "gravity", "torque", "force", "acceleration_g"}
 _CRADLE = {"position", "stiffness"}
 _DEFAULT_BETWEEN = (GROUND, ENGINE)
@@ -466,6 +470,105 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             out.append((lo, hi))
         return tuple(out)
 
+    def dyn_where(i, ax, fld, key=None):
+        """Line of ``key`` in the ``[mounts.dynamic.<ax>]`` table of mount ``i`` (else of the dynamic table)."""
+        def line():
+            if loc._top is None:
+                loc._build()
+            occ = loc._tables.get("mounts", [])
+            if i < len(occ):
+                start = occ[i][0]
+                stop = occ[i + 1][0] if i + 1 < len(occ) else float("inf")
+                for ln, keys in loc._tables.get(f"mounts.dynamic.{ax}", []):
+                    if start < ln < stop:
+                        return keys.get(key, ln) if key is not None else ln
+            return loc.find_sub("mounts", i, "dynamic", ax)
+        return Where(path, line, fld)
+
+    def unknown_dyn(d, allowed, i, ax, fld):
+        for k in d:
+            if k not in allowed:
+                raise dyn_where(i, ax, f"{fld}.{k}", k).error(f"unknown key {k!r}",
+                                                               f"allowed keys here: {', '.join(sorted(allowed))}")
+
+    def parse_dynamic(md, i, prefix):
+        """``[mounts.dynamic.<axis>]``: ``table = "FILE.csv"`` (relative to this file), the three table columns
+        inline (SI), or ``model = "hydraulic"|"maxwell"`` with its parameters in the file's units."""
+        raw = axis_table(md, i, prefix, "dynamic", "table = \"FILE.csv\" or model = \"hydraulic\"|\"maxwell\"")
+        if raw is None:
+            return (None, None, None)
+        out = []
+        unit_exp = {"stiffness": e["stiffness"], "viscous": e["viscous"], "mass": 0}
+        unit_kind = {"stiffness": "rate", "viscous": "viscous", "mass": "mass"}
+        for ax in AXIS_NAMES:
+            if ax not in raw:
+                out.append(None)
+                continue
+            fld = f"{prefix}dynamic.{ax}"
+            w = dyn_where(i, ax, fld)
+            d = raw[ax]
+            hint = ('write table = "mount1-compression.csv" (columns frequency_hz, stiffness_n_per_m, '
+                    'loss_angle_deg; path relative to this file) or model = "hydraulic" / "maxwell" with its '
+                    'parameters')
+            if not isinstance(d, dict):
+                raise w.error(f"dynamic.{ax} must be a table, got {show_toml(d)}", hint)
+            given = [k for k in ("table", "model") if k in d] + (["inline table"] if any(k in d for k in _DYN_TABLE)
+                                                                  else [])
+            if len(given) != 1:
+                raise w.error(f"give exactly one of table, model or the inline columns (got "
+                              f"{', '.join(given) or 'none'})", hint)
+            if "table" in d:
+                unknown_dyn(d, {"table"}, i, ax, fld)
+                t = d["table"]
+                tw = dyn_where(i, ax, f"{fld}.table", "table")
+                if not isinstance(t, str) or not t:
+                    raise tw.error(f"table must be a file name (a string), got {show_toml(t)}", hint)
+                from engsim.io.stiffness_table import read_stiffness_table
+                tp = Path(t)
+                out.append(read_stiffness_table(tp if tp.is_absolute() else Path(path).parent / tp))
+                continue
+            if "model" not in d:
+                unknown_dyn(d, set(_DYN_TABLE), i, ax, fld)
+                cols = {}
+                for key in _DYN_TABLE:
+                    kw = dyn_where(i, ax, f"{fld}.{key}", key)
+                    if key not in d:
+                        raise kw.error(f"missing key {key!r}", "an inline table gives frequency_hz, "
+                                                               "stiffness_n_per_m and loss_angle_deg (SI)")
+                    v = d[key]
+                    arr, flat = toml_array(v, (len(v) if isinstance(v, list) else 2,), 0, kw)
+                    check_values(arr.tolist(), "value", lambda k, kw=kw, flat=flat: (kw.at(f"{kw.field}[{k}]"),
+                                                                                     show_toml(flat[k])))
+                    cols[key] = arr
+                try:
+                    out.append(StiffnessTable(*(cols[k] for k in _DYN_TABLE), source=""))
+                except ModelError as exc:
+                    sub = exc.field[len("table"):] if exc.field.startswith("table") else ""
+                    raise w.at(fld + sub).error(exc.message, exc.hint) from None
+                continue
+            model = d["model"]
+            mw = dyn_where(i, ax, f"{fld}.model", "model")
+            if not isinstance(model, str) or model not in _DYN_MODELS:
+                raise mw.error(f"unknown model {show_toml(model)}", "use model = \"hydraulic\" or \"maxwell\"")
+            cls = _DYN_MODELS[model]
+            unknown_dyn(d, {"model", *cls.PARAMS}, i, ax, fld)
+            vals = []
+            for p_, kind in zip(cls.PARAMS, cls.UNITS):
+                pw = dyn_where(i, ax, f"{fld}.{p_}", p_)
+                if p_ not in d:
+                    raise pw.error(f"missing key {p_!r}", f"a {model} model has {', '.join(cls.PARAMS)} "
+                                                          f"({_UNIT_NAMES[units]['stiffness']}, "
+                                                          f"{_UNIT_NAMES[units]['viscous']}, kg)")
+                x = float(toml_float(d[p_], unit_exp[kind], pw))
+                check_values([x], unit_kind[kind], lambda k, pw=pw, raw_=d[p_]: (pw, show_toml(raw_)))
+                vals.append(x)
+            try:
+                out.append(cls(*vals))
+            except ModelError as exc:
+                p_ = exc.field.split(".")[-1]
+                raise dyn_where(i, ax, f"{fld}.{p_}", p_).error(exc.message, exc.hint) from None
+        return tuple(out)
+
     def parse_load_cases():
         """``[[load_cases]]``: name, gravity (bool), torque (N*m), force (N), acceleration_g (g); global axes."""
         cases, seen = [], {}
@@ -599,6 +702,7 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                               e["stiffness"], kinds=every("structural", 3)),
         }
         vals["curves"], vals["limits"] = parse_curves(md, i, prefix), parse_limits(md, i, prefix)
+        vals["dynamic"] = parse_dynamic(md, i, prefix)
         try:
             mounts.append(Mount(name=name, between=between, **vals))
         except ModelError as exc:
@@ -734,6 +838,7 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
                 f"viscous = {_fmt_in(m.viscous, e['viscous'])}  # {u['viscous']}",
                 f"structural = {_fmt_in(m.structural, e['stiffness'])}  # {u['stiffness']}"]
         out += _curve_lines(m, e, u)
+        out += _dynamic_lines(m, e, u)
     for c in system.cradle:
         out += ["", "[[cradle]]", f"position = {_fmt_in(c.position, e['length'])}",
                 f"stiffness = {_fmt_in(c.stiffness, (e['stiffness'],) * 3 + (0,) * 3)}"]
@@ -759,6 +864,26 @@ def _curve_lines(m: Mount, e, u) -> list:
         for ax, lim in zip(AXIS_NAMES, m.limits):
             if lim is not None:
                 out.append(f"{ax} = {_fmt_in(lim, e['length'])}")
+    return out
+
+
+def _dynamic_lines(m: Mount, e, u) -> list:
+    """``[mounts.dynamic.<axis>]`` of one mount: a lumped model's parameters in the file's units, a table INLINE
+    (its three columns, SI, exact), so that the text alone reads back to the same model."""
+    out = []
+    exps = {"stiffness": e["stiffness"], "viscous": e["viscous"], "mass": 0}
+    names = {"stiffness": u["stiffness"], "viscous": u["viscous"], "mass": "kg"}
+    for ax, d in zip(AXIS_NAMES, m.dynamic):
+        if d is None:
+            continue
+        out.append(f"[mounts.dynamic.{ax}]")
+        if isinstance(d, StiffnessTable):
+            if d.source:
+                out[-1] += f"  # read from {d.source}"
+            out += [f"{key} = {_fmt(getattr(d, key))}" for key in _DYN_TABLE]
+        else:
+            out.append(f"model = {_str(d.kind)}")
+            out += [f"{p} = {_fmt_in(getattr(d, p), exps[kind])}  # {names[kind]}" for p, kind in zip(d.PARAMS, d.UNITS)]
     return out
 
 

@@ -30,7 +30,8 @@ from engsim.errors import ModelError
 from engsim.model.orientation import angles_from_rotation, mount_rotation
 
 __all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
-           "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES"]
+           "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES", "StiffnessTable", "HydraulicMount", "MaxwellMount",
+           "DYNAMIC_TYPES"]
 
 #: A mount's local axes, in the order of its rates, curves and limits (P, Q, R).
 AXIS_NAMES = ("compression", "lateral", "fore_aft")
@@ -390,6 +391,240 @@ def _limits(value, n):
     return tuple(out)
 
 
+# ---- frequency-dependent dynamic stiffness (issue 12) ---------------------------------------------------
+
+def _positive_param(value, name, *, zero_ok=False):
+    ok = (not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+          and math.isfinite(value) and (value >= 0 if zero_ok else value > 0))
+    if not ok:
+        raise ModelError(f"must be a {'non-negative' if zero_ok else 'positive'} finite number, got {value!r}",
+                         field=name, hint="give the parameter in SI units (N/m, N*s/m, kg)")
+    return float(value)
+
+
+def _omega(f_hz):
+    return 2.0 * np.pi * np.asarray(f_hz, dtype=float)
+
+
+@dataclass(frozen=True)
+class StiffnessTable:
+    """Measured complex dynamic stiffness of one mount axis against frequency (a supplier's data sheet).
+
+    Parameters
+    ----------
+    frequency_hz : (k,) float, Hz
+        Strictly increasing, >= 0, ``k >= 2``.
+    stiffness_n_per_m : (k,) float, N/m
+        The dynamic stiffness MAGNITUDE ``|k*(f)|`` (what data sheets plot), >= 0.
+    loss_angle_deg : (k,) float, degrees
+        The loss angle ``delta(f)``, 0..90 (the phase of the force after the deflection).
+    source : str
+        The file the table was read from ("" for one built in code); informational, not compared.
+
+    ``k*(f) = |k*| (cos delta + i sin delta) = k'(f) (1 + i tan delta(f))``.
+    Interpolation (pinned): ``|k*|`` and ``delta`` linear in frequency between the rows; constant
+    (the end row's values) below the first and above the last frequency.
+    """
+
+    frequency_hz: tuple
+    stiffness_n_per_m: tuple
+    loss_angle_deg: tuple
+    source: str = field(default="", compare=False)
+
+    kind = "table"
+
+    def __post_init__(self):
+        cols = {}
+        for fld in ("frequency_hz", "stiffness_n_per_m", "loss_angle_deg"):
+            v = getattr(self, fld)
+            try:
+                arr = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                raise ModelError(f"expected numbers, got {v!r}", field=f"table.{fld}") from None
+            if arr.ndim != 1:
+                raise ModelError(f"expected a flat list of numbers, got shape {arr.shape}", field=f"table.{fld}")
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise ModelError(f"value {arr[i]} is not finite", field=f"table.{fld}[{i}]",
+                                 hint="give finite numbers")
+            cols[fld] = arr
+        f, k, d = cols["frequency_hz"], cols["stiffness_n_per_m"], cols["loss_angle_deg"]
+        if not (f.size == k.size == d.size):
+            raise ModelError(f"columns of different lengths ({f.size}, {k.size}, {d.size})", field="table",
+                             hint="give one stiffness and one loss angle per frequency")
+        if f.size < 2:
+            raise ModelError(f"a table needs at least 2 rows, got {f.size}", field="table.frequency_hz",
+                             hint="give the stiffness at two or more frequencies")
+        if f[0] < 0:
+            raise ModelError(f"negative frequency {f[0]:g} Hz", field="table.frequency_hz[0]",
+                             hint="frequencies are >= 0 Hz")
+        df = np.diff(f)
+        if np.any(df <= 0):
+            i = int(np.argmax(df <= 0)) + 1
+            raise ModelError(f"frequencies are not strictly increasing ({f[i - 1]:g} then {f[i]:g} Hz)",
+                             field=f"table.frequency_hz[{i}]", hint="list the rows from the lowest frequency up")
+        if np.any(k < 0):
+            i = int(np.argmax(k < 0))
+            raise ModelError(f"negative stiffness {k[i]:g} N/m", field=f"table.stiffness_n_per_m[{i}]",
+                             hint="the dynamic stiffness magnitude is >= 0")
+        if np.any((d < 0) | (d > 90)):
+            i = int(np.argmax((d < 0) | (d > 90)))
+            raise ModelError(f"loss angle {d[i]:g} degrees is outside 0..90", field=f"table.loss_angle_deg[{i}]",
+                             hint="a passive mount's loss angle lies between 0 and 90 degrees")
+        for fld, arr in cols.items():
+            object.__setattr__(self, fld, tuple(arr.tolist()))
+        object.__setattr__(self, "source", str(self.source))
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.frequency_hz)
+
+    def magnitude(self, f_hz) -> np.ndarray:
+        """N/m: ``|k*(f)|``, linear in frequency, constant beyond the ends (any shape)."""
+        return np.interp(np.asarray(f_hz, dtype=float), self.frequency_hz, self.stiffness_n_per_m)
+
+    def loss_angle(self, f_hz) -> np.ndarray:
+        """degrees: ``delta(f)``, linear in frequency, constant beyond the ends (any shape)."""
+        return np.interp(np.asarray(f_hz, dtype=float), self.frequency_hz, self.loss_angle_deg)
+
+    def complex_stiffness(self, f_hz) -> np.ndarray:
+        """Complex N/m: ``|k*(f)| exp(i delta(f))`` (any shape of ``f_hz``, Hz)."""
+        return self.magnitude(f_hz) * np.exp(1j * np.radians(self.loss_angle(f_hz)))
+
+    def base_stiffness(self, f_hz) -> np.ndarray:
+        """The stiffness of the force on the base side: the same (a table has no internal mass)."""
+        return self.complex_stiffness(f_hz)
+
+    def static_stiffness(self) -> float:
+        """N/m: the storage stiffness k' at the table's lowest frequency."""
+        return float(self.complex_stiffness(self.frequency_hz[0]).real)
+
+
+@dataclass(frozen=True)
+class HydraulicMount:
+    """Lumped hydraulic mount (hydromount) along one axis.
+
+    Topology (pinned): the main rubber ``k_r`` in parallel with ``c_r`` between the base and the
+    carried side; in parallel with that, the carried side -> ``k_f`` (bulge stiffness) -> the
+    effective fluid mass ``m_f`` -> ``c_f`` (inertia-track damping) -> the base.
+
+    With ``u`` the deflection (carried minus base) and ``y`` the fluid mass's motion (relative to a
+    base at rest), ``m_f y'' = k_f (u - y) - c_f y'``; harmonically ``Y = k_f U / D(w)`` with
+    ``D(w) = k_f - m_f w^2 + i w c_f``, and the force on the carried side is::
+
+        k*(w) = k_r + i w c_r + k_f (i w c_f - m_f w^2) / (k_f - m_f w^2 + i w c_f)
+
+    The force on the BASE differs by the fluid mass's inertia (``m_f y''``)::
+
+        k_base*(w) = k_r + i w c_r + i w c_f k_f / (k_f - m_f w^2 + i w c_f)
+
+    which is the transmitted force.  Limits: ``k*(0) = k_r`` (static); ``c_f -> inf``
+    (locked track): ``k_r + k_f + i w c_r``; ``c_f = 0``: a pole at ``sqrt(k_f / m_f)``
+    with the notch (anti-resonance of k') below it.
+
+    Parameters (SI): k_r N/m > 0, c_r N*s/m >= 0, m_f kg > 0, c_f N*s/m >= 0, k_f N/m > 0.
+    """
+
+    k_r: float
+    c_r: float
+    m_f: float
+    c_f: float
+    k_f: float
+
+    kind = "hydraulic"
+    #: parameter names in order (the TOML keys, and the order of :meth:`params`)
+    PARAMS = ("k_r", "c_r", "m_f", "c_f", "k_f")
+    #: the unit kind of each parameter (TOML unit conversion): stiffness, viscous or mass
+    UNITS = ("stiffness", "viscous", "mass", "viscous", "stiffness")
+
+    def __post_init__(self):
+        for p in self.PARAMS:
+            object.__setattr__(self, p, _positive_param(getattr(self, p), f"hydraulic.{p}",
+                                                        zero_ok=p in ("c_r", "c_f")))
+
+    @property
+    def params(self) -> tuple:
+        return tuple(getattr(self, p) for p in self.PARAMS)
+
+    def complex_stiffness(self, f_hz) -> np.ndarray:
+        """Complex N/m: the carried-side ``k*(w)`` of the class docstring (any shape, Hz)."""
+        w = _omega(f_hz)
+        d = self.k_f - self.m_f * w ** 2 + 1j * w * self.c_f
+        return self.k_r + 1j * w * self.c_r + self.k_f * (1j * w * self.c_f - self.m_f * w ** 2) / d
+
+    def base_stiffness(self, f_hz) -> np.ndarray:
+        """Complex N/m: the force on the base (the transmitted force) per unit deflection, base at rest."""
+        w = _omega(f_hz)
+        d = self.k_f - self.m_f * w ** 2 + 1j * w * self.c_f
+        return self.k_r + 1j * w * self.c_r + 1j * w * self.c_f * self.k_f / d
+
+    def static_stiffness(self) -> float:
+        return self.k_r
+
+    @property
+    def track_frequency_hz(self) -> float:
+        """Hz: ``sqrt(k_f / m_f) / (2 pi)``, the undamped fluid resonance with the carried side held."""
+        return math.sqrt(self.k_f / self.m_f) / (2 * math.pi)
+
+
+@dataclass(frozen=True)
+class MaxwellMount:
+    """Rubber as a standard linear solid: ``k0`` in parallel with (``k1`` in series with ``c1``)::
+
+        k*(w) = k0 + k1 i w c1 / (k1 + i w c1)
+
+    Limits: ``k*(0) = k0``, ``k*(inf) = k0 + k1``; the loss angle peaks at
+    ``w = (k1 / c1) / sqrt(1 + k1 / k0)`` (``tan delta = k1 x / (k0 + (k0 + k1) x^2)``, ``x = w c1 / k1``).  The series node between ``k1`` and ``c1`` is massless (a
+    first-order internal state).  Parameters (SI): k0 N/m > 0, k1 N/m > 0, c1 N*s/m > 0.
+    """
+
+    k0: float
+    k1: float
+    c1: float
+
+    kind = "maxwell"
+    PARAMS = ("k0", "k1", "c1")
+    UNITS = ("stiffness", "stiffness", "viscous")
+
+    def __post_init__(self):
+        for p in self.PARAMS:
+            object.__setattr__(self, p, _positive_param(getattr(self, p), f"maxwell.{p}"))
+
+    @property
+    def params(self) -> tuple:
+        return tuple(getattr(self, p) for p in self.PARAMS)
+
+    def complex_stiffness(self, f_hz) -> np.ndarray:
+        """Complex N/m: ``k0 + k1 i w c1 / (k1 + i w c1)`` (any shape, Hz)."""
+        w = _omega(f_hz)
+        return self.k0 + self.k1 * 1j * w * self.c1 / (self.k1 + 1j * w * self.c1)
+
+    def base_stiffness(self, f_hz) -> np.ndarray:
+        """The same as :meth:`complex_stiffness` (the series node is massless)."""
+        return self.complex_stiffness(f_hz)
+
+    def static_stiffness(self) -> float:
+        return self.k0
+
+
+#: The dynamic-stiffness types of :attr:`Mount.dynamic`.
+DYNAMIC_TYPES = (StiffnessTable, HydraulicMount, MaxwellMount)
+
+
+def _dynamic(value, n):
+    if value is None:
+        value = (None, None, None)
+    if not isinstance(value, (tuple, list)) or len(value) != 3:
+        raise ModelError(f"dynamic must be 3 entries (compression, lateral, fore_aft), got {value!r}",
+                         field=f"{n}.dynamic")
+    for i, c in enumerate(value):
+        if c is not None and not isinstance(c, DYNAMIC_TYPES):
+            raise ModelError(f"expected a StiffnessTable, HydraulicMount, MaxwellMount or None, got "
+                             f"{type(c).__name__}", field=f"{n}.dynamic.{AXIS_NAMES[i]}")
+    return tuple(value)
+
+
 @dataclass(frozen=True)
 class LoadCase:
     """One static load case (an operating point).
@@ -476,6 +711,11 @@ class Mount:
         the linear static rate ``rates[i] / static ratio`` (issue 11).
     limits : ((min, max) or None, x3), m
         Deflection limits along P, Q, R (min < 0 < max), for the share used.
+    dynamic : (StiffnessTable or HydraulicMount or MaxwellMount or None, x3)
+        Frequency-dependent complex dynamic stiffness along P, Q, R (issue 12): the axis takes its
+        whole complex stiffness in the forced response from it (so ``viscous`` and ``structural``
+        must be 0 on that axis); ``rates`` stays the reference rate of modes, statics and MuJoCo's
+        free vibration.  None: ``rates + i w viscous + i structural / pi`` as before.
     """
 
     position: tuple
@@ -489,6 +729,7 @@ class Mount:
     axes: Optional[tuple] = None
     curves: tuple = (None, None, None)
     limits: tuple = (None, None, None)
+    dynamic: tuple = (None, None, None)
 
     def __post_init__(self):
         n = self.name
@@ -513,6 +754,14 @@ class Mount:
         _nonneg(self.structural, f"{n}.structural", "structural damping")
         object.__setattr__(self, "curves", _curves(self.curves, n))
         object.__setattr__(self, "limits", _limits(self.limits, n))
+        object.__setattr__(self, "dynamic", _dynamic(self.dynamic, n))
+        for i, dyn in enumerate(self.dynamic):
+            if dyn is not None:
+                for fld in ("viscous", "structural"):
+                    if getattr(self, fld)[i] != 0:
+                        raise ModelError(f"the {AXIS_NAMES[i]} axis has a {dyn.kind} dynamic stiffness and a "
+                                         f"{fld} damping {getattr(self, fld)[i]:g}", field=f"{n}.{fld}[{i}]",
+                                         hint=f"give 0 (the {dyn.kind} holds the axis's whole complex stiffness)")
         if not isinstance(self.name, str) or not self.name:
             raise ModelError("mount name must be a non-empty string", field="mount.name")
         if self.static_ratio is not None:
@@ -526,6 +775,11 @@ class Mount:
                 raise ModelError("angles_deg and axes disagree", field=f"{n}.axes",
                                  hint="give the orientation once: angles_deg or axes")
             object.__setattr__(self, "angles_deg", derived)
+
+    @property
+    def has_dynamic(self) -> bool:
+        """True when an axis has a frequency-dependent dynamic stiffness (:attr:`dynamic`)."""
+        return any(d is not None for d in self.dynamic)
 
     @property
     def base(self) -> str:
@@ -802,6 +1056,11 @@ class EngineSystem:
     @property
     def has_curves(self) -> bool:
         return any(c is not None for m in self.mounts for c in m.curves)
+
+    @property
+    def has_dynamic(self) -> bool:
+        """True when a mount axis has a frequency-dependent dynamic stiffness (issue 12)."""
+        return any(m.has_dynamic for m in self.mounts)
 
     def mount_offsets(self) -> np.ndarray:
         """(n, 3) m: mount positions relative to the engine C.G. (ENGSIM's LOCAL)."""

@@ -65,7 +65,9 @@ def format_table(result) -> str:
         o += ["", f"backend model error ({r.mounts} vs the real analytic model): frequency shifts "
                   + ", ".join(f"{v * 100:+.2f}%" for v in b.frequency_rel_shift)
                   + f"; K rel err {b.stiffness_rel_error:.2e}"]
-    if r.frf is not None:
+    if r.frf is not None and getattr(r.frf, "kind", None) == "dwell":
+        o += [""] + format_dwell(r.frf)
+    elif r.frf is not None:
         f = r.frf
         width = max([7] + [len(p.dof) for p in f.points])
         o += ["", f"forced response ({f.excitation}, viscous damping, around mode {f.resonance_mode}):",
@@ -76,6 +78,35 @@ def format_table(result) -> str:
                      f"{_verdict(p.passed)}")
     o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
     return "\n".join(o) + "\n"
+
+
+def format_dwell(d) -> list:
+    """Lines of the sine-dwell check of lumped mount models (:class:`engsim.sim.hydro.DwellCheck`)."""
+    from engsim.sim.hydro import DWELL_AMPLITUDE_RTOL, DWELL_PHASE_TOL_DEG, FORCE_FLOOR, PEAK_RTOL
+    o = [f"forced response: MuJoCo sine dwell of the lumped mount models ({d.excitation}; {len(d.frequencies_hz)} "
+         f"frequencies {d.frequencies_hz[0]:.3f} .. {d.frequencies_hz[-1]:.3f} Hz, {d.run_seconds:.3g} s each, "
+         f"{d.integrator} dt={d.timestep:g} s)"]
+    for a, kind, res in d.fitted:
+        o.append(f"  {a}: its table is not a time-domain model; checked as the fitted {kind} model "
+                 f"(RMS residual {res:.2e})")
+    o.append(f"  transmitted force (force on the base, every mount, each local component >= {FORCE_FLOOR:g} of the "
+             f"largest) vs the analytic k*(f) response:")
+    o.append(f"  {'Hz':>8} {'worst amp err':>14} {'worst phase err':>16}  (tol {DWELL_AMPLITUDE_RTOL:g}, "
+             f"{DWELL_PHASE_TOL_DEG:g} deg)")
+    for f in d.frequencies_hz:
+        pts = [p for p in d.points if p.frequency_hz == f and p.judged]
+        amp = max(abs(p.amplitude_rel_error) for p in pts)
+        ph = max(abs(p.phase_error_deg) for p in pts)
+        o.append(f"  {f:8.3f} {amp:14.2e} {ph:15.4f}d {_verdict(all(p.passed for p in pts))}")
+    o.append(f"  worst: amplitude {d.worst_amplitude_rel_error:.2e}, phase {d.worst_phase_error_deg:.4f} deg")
+    o.append(f"  loss-angle peak from a rational fit through the dwell points' MuJoCo k*(f) (tol {PEAK_RTOL:g}):")
+    for p in d.peaks:
+        o.append(f"  {p.mount}.{p.axis} ({p.model}): analytic {p.analytic_peak_hz:.4f} Hz "
+                 f"({p.analytic_peak_loss_angle_deg:.2f} deg), MuJoCo fit {p.mujoco_peak_hz:.4f} Hz, rel err "
+                 f"{p.rel_error:+.2e} {_verdict(p.passed)}")
+    for note in d.notes:
+        o.append(f"  note: {note}")
+    return o
 
 
 def format_case_table(result) -> str:

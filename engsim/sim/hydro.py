@@ -9,13 +9,17 @@ A mount axis ``d`` (its P, Q or R direction, fixed to the mount's base) with a l
     * the main rubber ``k_r``, ``c_r``: the axis's usual spring-damper tendon ``<mount>_<axis>`` (rest length
       :data:`~engsim.sim.spec.ANCHOR_LENGTH`, from an anchor on the base ``L`` behind the mount point to the
       carried body's site), with ``k_r`` and ``c_r`` instead of the reference rate and ``viscous``;
-    * the effective fluid mass ``m_f``: a body ``<mount>_<axis>_fluid`` at the mount point, a child of the base
-      (the world for a mount on ground), on ONE slide joint ``<mount>_<axis>_fluid_slide`` along ``d``: it moves
-      only along the axis, relative to the base.  It carries no weight (``gravcomp = 1``: the area-ratio
-      amplified mass is not a mass that sits on the base);
-    * the inertia-track damping ``c_f`` between the fluid mass and the base: the slide joint's own damping,
-      which acts on the joint velocity, i.e. exactly on the fluid's velocity relative to the base along ``d``,
-      its reaction on the base;
+    * the effective fluid mass ``m_f``: a body ``<mount>_<axis>_fluid`` at the mount point on ONE slide joint
+      ``<mount>_<axis>_fluid_slide`` along ``d``: it moves only along the axis.  Its coordinate is the fluid
+      mass's ABSOLUTE motion along the axis, as the analytic enlarged system has it
+      (:func:`engsim.analysis.dynamic_stiffness.enlarged_system`: ``m_f q'' = k_f (s_C - q) - c_f (q' - s_B')``),
+      so the body is a child of the world, at rest with the base at the reference pose (for a mount on ground
+      the joint is fixed to the base).  It carries no weight (``gravcomp = 1``: the area-ratio amplified mass
+      is not a mass that sits on the base);
+    * the inertia-track damping ``c_f`` between the fluid mass and the base: on ground the slide joint's own
+      damping, which acts on the joint velocity, i.e. exactly on the fluid's velocity relative to the base,
+      its reaction on the base; on a moving base a damper tendon ``<mount>_<axis>_track`` from an anchor on the
+      base ``L`` behind the mount point to the fluid body (length rate ``q' - s_B'`` to first order);
     * the bulge stiffness ``k_f`` between the carried attachment point and the fluid mass: a tendon
       ``<mount>_<axis>_bulge`` from an anchor on the fluid body ``L`` behind it along ``d`` to the carried site,
       rest length ``L``: its length is ``L + d . u - y`` to first order (``u`` the carried point's motion
@@ -27,9 +31,11 @@ A mount axis ``d`` (its P, Q or R direction, fixed to the mount's base) with a l
     ``<mount>_<axis>_node`` on a slide joint (``c1`` the joint damping, ``k1`` the tendon
     ``<mount>_<axis>_spring``).  The analytic node is massless; MuJoCo needs a mass, so the node gets the
     largest mass whose effect on ``k*(f)`` (carried and base side) stays below :data:`MAXWELL_NODE_EFFECT`
-    over the band (:func:`maxwell_node_mass`, closed form): its own dynamics (the pole near ``-c1 / m``) then
-    lie far above the band.  That pole also bounds the explicit integrators' timestep
-    (:func:`lumped_eigenvalues`), so a Maxwell dwell needs a small timestep.
+    over the band (:func:`maxwell_node_mass`, closed form): its own dynamics (the pole near ``-c1 / m``, its
+    resonance with ``k1`` at ``sqrt(k1 / m)``) then lie far above the band.  That pole is beyond the explicit
+    integrators' stability limit at any practical step (about 1e6 1/s for the bundled example's fitted rubber),
+    so the dwell of a model with a Maxwell node runs on MuJoCo's ``implicitfast`` integrator (damping implicit)
+    at a step sized from its first-order phase lag (:data:`IMPLICIT_PHASE_SHARE`).
 
 The harmonic laws the elements realize (the analytic model's, :mod:`engsim.model.system`)::
 
@@ -59,7 +65,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np

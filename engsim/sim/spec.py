@@ -206,7 +206,8 @@ def _matrix_quat(r) -> np.ndarray:
 def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = False,
                rate_scale: float = 1.0, damping: bool = True, preload: bool | None = None, geometry: Geometry | None = None,
                timestep: float = DEFAULT_TIMESTEP, integrator: str = DEFAULT_INTEGRATOR,
-               visual: bool = True, curves: bool = False, ratio: float | None = None) -> mujoco.MjSpec:
+               visual: bool = True, curves: bool = False, ratio: float | None = None, dynamic: bool = False,
+               internal_mass_scale: float = 1.0, band_hz: float | None = None) -> mujoco.MjSpec:
     """Build the MjSpec of ``system``.
 
     Parameters
@@ -248,6 +249,19 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     ratio : float, optional
         With ``curves``: the static ratio of the mounts without their own
         (default: the system's, else 1.4).
+    dynamic : bool
+        Tendon backend: build every axis with a hydraulic or Maxwell model as
+        that lumped model, exactly (:mod:`engsim.sim.hydro`: its main tendon,
+        an internal body on a slide joint, the series tendon and the joint's
+        damping) instead of its reference rate; the other axes as usual (a
+        tabled axis too, at its reference rate: a table is not a time-domain
+        model; :func:`engsim.sim.hydro.table_axes` names them).
+    internal_mass_scale : float
+        With ``dynamic``: multiplies every fluid mass (not a Maxwell node's), a
+        deliberate MuJoCo-side error for tests of the checks.
+    band_hz : float, optional
+        With ``dynamic``: the band in which a Maxwell node's mass must not
+        change k*(f) (default :data:`engsim.sim.hydro.BAND_HZ`).
 
     Raises
     ------
@@ -258,6 +272,12 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
         raise OptionError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
     if curves and mounts != "tendon":
         raise OptionError("mount curves are built with the tendon backend; drop --mounts weld")
+    if dynamic and (mounts != "tendon" or curves or (gravity if preload is None else preload)):
+        raise OptionError("the lumped dynamic-stiffness models are built with the tendon backend about the unloaded "
+                          "design position; drop --mounts weld, the curves and the gravity preload")
+    if dynamic:
+        from engsim.sim import hydro as _hydro
+        lumped = {(a.mount, a.axis): a for a in _hydro.lumped_axes(system)}
     if not (isinstance(timestep, (int, float)) and timestep > 0 and np.isfinite(timestep)):
         raise OptionError(f"timestep must be positive, got {timestep!r}")
     if not (isinstance(rate_scale, (int, float)) and rate_scale > 0 and np.isfinite(rate_scale)):
@@ -369,6 +389,11 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
                                           curve, mount.viscous[j] if damping else 0.0, width=0.002 * size)
         elif mounts == "tendon":
             for j, axis_name in enumerate(AXIS_NAMES):
+                if dynamic and (mi, j) in lumped:
+                    _hydro.add_lumped_axis(spec, base, lumped[mi, j], pos - base_origin, ax[j], f"{name}_site",
+                                           global_point=pos, length=ANCHOR_LENGTH, damping=damping, mass_scale=internal_mass_scale,
+                                           band_hz=band_hz or _hydro.BAND_HZ, visual=visual, width=0.002 * size)
+                    continue
                 anchor = pos - ANCHOR_LENGTH * ax[j] - base_origin
                 base.add_site(name=f"{name}_{axis_name}_anchor", pos=anchor.tolist())
                 k = mount.rates[j] * rate_scale
@@ -491,6 +516,10 @@ def to_xml(spec: mujoco.MjSpec) -> str:
             el.set("springlength", _num(t.springlength))
             el.set("stiffness", _num(t.stiffness[0]))
             el.set("damping", _num(t.damping[0]))
+        elif el.tag == "joint" and name and el.get("type") == "slide":  # a lumped mount's internal slide
+            j = spec.joint(name)
+            el.set("axis", _num(j.axis))
+            el.set("damping", _num(np.atleast_1d(j.damping)[0]))
         elif el.tag == "connect" and name:
             eq = spec.equality(name)
             el.set("solref", _num(eq.solref))

@@ -191,6 +191,9 @@ class VerifyOptions:
     geometry : Geometry or None -- the engine's wireframe (visual only; not compared)
     frf : bool -- also run the forced-response check (tendon backend only)
     frf_excitation : str -- its load, ``torque:AXIS`` or ``force:AXIS[@POINT]`` on the engine
+    fit_tables : {"maxwell", "hydraulic"} or None -- with ``frf`` on a model whose mounts have measured
+        dynamic-stiffness tables: check the nearest fitted lumped model instead (tables are not
+        time-domain models; without it the forced-response check is not completed)
     case : str or None -- a load case name: verify MuJoCo at that operating point instead
         (:func:`engsim.sim.case_check.verify_case`: equilibrium, linearization and free vibration
         about the loaded state, on the static curves; the result is a ``CaseVerifyResult``)
@@ -209,6 +212,7 @@ class VerifyOptions:
     frf: bool = False
     frf_excitation: str = "torque:crank"
     case: Optional[str] = None
+    fit_tables: Optional[str] = None
 
     def __post_init__(self):
         if self.mounts not in MOUNT_BACKENDS:
@@ -231,6 +235,8 @@ class VerifyOptions:
             raise OptionError("the forced-response check runs on the tendon backend; drop --mounts weld")
         if self.case is not None and (not isinstance(self.case, str) or not self.case):
             raise OptionError(f"verify option case must be a load case name, got {self.case!r}")
+        if self.fit_tables is not None and self.fit_tables not in ("maxwell", "hydraulic"):
+            raise OptionError(f"--fit-tables must be maxwell or hydraulic, got {self.fit_tables!r}")
         if self.case is not None and (self.mounts != "tendon" or self.frf):
             raise OptionError("--case verifies the operating point on the tendon curve model; drop --mounts weld "
                               "and --frf")
@@ -775,7 +781,11 @@ def _verify(system, opt, progress):
     static_model, static_seconds, static_expected = _static_setup(static_system, ref, opt.ratio, common)
     plan = _Plan(ref, cm, opt, static_seconds, undamped)
     frf_setup = None
-    if opt.frf:
+    dwell = opt.frf and system.has_dynamic  # issue 12: the sine dwell of the lumped mount models
+    if dwell:
+        from engsim.sim import hydro
+        hydro.check_dwell_possible(system, opt.fit_tables)  # tables without --fit-tables: before any run
+    elif opt.frf:
         frf_setup = _frf_setup(system, opt.frf_excitation, timestep, integrator, DEFAULT_AMPLITUDE, 8)
     _check_cost(plan.steps() + (frf_setup.steps if frf_setup else 0), opt)
     failures = []
@@ -936,7 +946,12 @@ def _verify(system, opt, progress):
         frf_result = None
         if opt.frf:
             report(3 + nd)
-            frf_result = _frf_run(frf_setup, threads=threads, pool=runner, progress=steps_progress(3 + nd))
+            if dwell:
+                frf_result = hydro.dwell_check(system, excitation=opt.frf_excitation, timestep=timestep,
+                                               integrator=integrator, threads=threads, fit_tables=opt.fit_tables,
+                                               progress=steps_progress(3 + nd))
+            else:
+                frf_result = _frf_run(frf_setup, threads=threads, pool=runner, progress=steps_progress(3 + nd))
             if not frf_result.passed:
                 failures.append("forced response")
 
