@@ -565,6 +565,18 @@ class Dialogue:
     def _complex_modes(self):
         from engsim.analysis.frf import damped_modes
         from engsim.report.text import format_complex_modes
+        if self.system.has_dynamic:  # issue 12: complex modes need frequency-independent mounts
+            from engsim.analysis import dynamic_stiffness as ds
+            eff = ds.effective_frequencies(self.system)
+            labels = ", ".join(f"{a.label} ({a.model.kind})" for a in ds.dynamic_axes(self.system))
+            self.c.lines("\n".join([
+                f" NO COMPLEX MODES: THE MOUNT AXES {labels.upper()} HAVE A FREQUENCY-DEPENDENT STIFFNESS",
+                " (THE FORCED RESPONSE, FR, USES K*(F) AT EVERY FREQUENCY). EFFECTIVE NATURAL FREQUENCIES",
+                " (EACH SUCH AXIS AT K'(F) AT THE MODE'S OWN FREQUENCY):",
+                "   MODE   REFERENCE HZ   EFFECTIVE HZ",
+                *[f"   {j + 1:4d}   {r:12.3f}   {e:12.3f}"
+                  for j, (r, e) in enumerate(zip(eff.reference_hz, eff.effective_hz))]]))
+            return
         try:
             cm = damped_modes(self.system, "both")
         except EngsimError as exc:
@@ -829,7 +841,7 @@ class Dialogue:
         damping = damping.lower()
         path = self._output(" ENTER THE PLOT FILE NAME (.png or .svg)", "frf.png", (".png", ".svg"), "plot")
         resp = frf.frequency_response(s, excitation, freqs, damping=damping)
-        cm = frf.damped_modes(s, damping)
+        cm = None if s.has_dynamic else frf.damped_modes(s, damping)  # k*(f) mounts: no complex modes (issue 12)
         sol = self._solution(self.ratio)
         if path is not None:
             self._wrote(plots.plot_frf(resp, sol.frequencies_hz, path))

@@ -42,7 +42,7 @@ def v6():
 
 @pytest.fixture(scope="module")
 def hydro():
-    return read_input(example_path("v6-diesel-hydro"))
+    return read_input(example_path("v6-diesel-hydro-table"))
 
 
 def _lumped(system):
@@ -258,7 +258,7 @@ def test_tables_have_no_time_domain_form_and_modal_is_refused(hydro):
 
 
 def test_modal_refusal_on_the_cli_is_one_line_exit_2(capsys):
-    assert main(["frf", "--example", "v6-diesel-hydro", "--method", "modal"]) == 2
+    assert main(["frf", "--example", "v6-diesel-hydro-table", "--method", "modal"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "frequency-independent" in err and "direct" in err
 
@@ -313,7 +313,7 @@ def test_fit_recovers_the_generating_model(tmp_path, model, capsys):
 
 
 def test_fit_of_the_example_table_reports_its_residual(capsys):
-    p = example_path("v6-diesel-hydro").parent / "mount2-compression.csv"
+    p = example_path("v6-diesel-hydro-table").parent / "mount2-compression.csv"
     assert main(["fit-mount", str(p), "--model", "maxwell"]) == 0
     text = capsys.readouterr().out
     assert "residual" in text and "[mounts.dynamic.compression]" in text
@@ -335,7 +335,7 @@ def test_example_reads_and_round_trips(hydro):
 
 def test_dynamic_stiffness_command(tmp_path, capsys):
     png, csv = tmp_path / "k.png", tmp_path / "k.csv"
-    assert main(["dynamic-stiffness", "--example", "v6-diesel-hydro", "--mount", "mount1", "-o", str(png),
+    assert main(["dynamic-stiffness", "--example", "v6-diesel-hydro-table", "--mount", "mount1", "-o", str(png),
                  "--csv", str(csv), "--json"]) == 0
     out = capsys.readouterr().out
     d = json.loads(out)
@@ -344,14 +344,14 @@ def test_dynamic_stiffness_command(tmp_path, capsys):
     assert d["loss_peak_hz"] == pytest.approx(7.4989, abs=1e-3)
     assert len(d["effective_natural_frequencies"]["effective_hz"]) == 6
     assert png.stat().st_size > 1000 and csv.read_text().startswith("frequency_hz,")
-    assert main(["dynamic-stiffness", "--example", "v6-diesel-hydro", "--mount", "mount2", "--axis", "compression"]) == 0
+    assert main(["dynamic-stiffness", "--example", "v6-diesel-hydro-table", "--mount", "mount2", "--axis", "compression"]) == 0
     assert "table of 8 rows" in capsys.readouterr().out
-    assert main(["dynamic-stiffness", "--example", "v6-diesel-hydro", "--mount", "mount4"]) == 2
+    assert main(["dynamic-stiffness", "--example", "v6-diesel-hydro-table", "--mount", "mount4"]) == 2
     assert "no axis of this mount" in capsys.readouterr().err
 
 
 def test_frf_and_idle_shake_on_the_example(hydro, capsys):
-    assert main(["frf", "--example", "v6-diesel-hydro", "--json", "--idle-rpm", "700"]) == 0
+    assert main(["frf", "--example", "v6-diesel-hydro-table", "--json", "--idle-rpm", "700"]) == 0
     out = capsys.readouterr().out
     d = json.loads(out)
     assert "NaN" not in out and set(d["dynamic_mounts"]["axes"]) == {"mount1.compression", "mount2.compression",
@@ -381,7 +381,7 @@ def test_bad_tables_exit_2_one_line_naming_file_row_column(tmp_path, capsys, tex
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "t.csv:" in err and where in err and "Traceback" not in err
     # the same table through a TOML file names the CSV too
-    toml = format_toml(read_input(example_path("v6-diesel-hydro")))
+    toml = format_toml(read_input(example_path("v6-diesel-hydro-table")))
     toml = toml.replace("[mounts.dynamic.compression]  # read from", '[mounts.dynamic.compression]\ntable = "t.csv"\n#')
     start = toml.index('table = "t.csv"')
     stop = toml.index("\n\n", start)
@@ -434,7 +434,7 @@ def test_bad_dynamic_input_exit_2_one_line(tmp_path, capsys, block, kw, needle):
 
 def test_model_parameters_are_in_the_files_units():
     # an mm file gives k in N/mm and c in N*s/mm, m_f in kg: the writer's mm text reads back to SI
-    hydro = read_input(example_path("v6-diesel-hydro"))
+    hydro = read_input(example_path("v6-diesel-hydro-table"))
     mm = format_toml(hydro, units="mm")
     assert "k_r = 180.0  # N/mm" in mm and "c_f = 3.0  # N*s/mm" in mm and "m_f = 60.0  # kg" in mm
     assert parse_toml(mm).mounts[0].dynamic[0] == HydraulicMount(180e3, 100.0, 60.0, 3000.0, 250e3)

@@ -33,7 +33,7 @@ NODE_EFFECT_MAX = 1e-4
 
 
 def _hydro_example():
-    return read_input(example_path("v6-diesel-hydro"))
+    return read_input(example_path("v6-diesel-hydro-table"))
 
 
 def _hydraulic_only():
@@ -73,7 +73,7 @@ def _cradle_hydro():
 def test_mjcf_carries_fluid_body_joint_and_tendons(tmp_path):
     s = _hydro_example()
     out = tmp_path / "hydro.xml"
-    r = subprocess.run([sys.executable, "-m", "engsim", "mjcf", "--example", "v6-diesel-hydro", "-o", str(out)],
+    r = subprocess.run([sys.executable, "-m", "engsim", "mjcf", "--example", "v6-diesel-hydro-table", "-o", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "mount2.compression has a measured table" in r.stderr  # the table: said, written at its reference rate
@@ -222,14 +222,14 @@ def test_dwell_passes_and_fails_for_5_percent_wrong_fluid_mass():
 def test_verify_frf_on_the_bundled_example_with_fitted_table():
     """engsim verify --frf on the bundled v6-diesel-hydro: without --fit-tables the table is named and the check
     is not completed (exit 1); with --fit-tables maxwell it passes, JSON without NaN."""
-    r = subprocess.run([sys.executable, "-m", "engsim", "verify", "--example", "v6-diesel-hydro", "--frf"],
+    r = subprocess.run([sys.executable, "-m", "engsim", "verify", "--example", "v6-diesel-hydro-table", "--frf"],
                        capture_output=True, text=True)
     assert r.returncode == 1
     assert "tables are not time-domain models" in r.stderr and r.stderr.count("\n") >= 1
-    r = subprocess.run([sys.executable, "-m", "engsim", "verify", "--example", "v6-diesel-hydro", "--fit-tables",
+    r = subprocess.run([sys.executable, "-m", "engsim", "verify", "--example", "v6-diesel-hydro-table", "--fit-tables",
                         "maxwell"], capture_output=True, text=True)
     assert r.returncode == 2 and "--fit-tables" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "engsim", "verify", "--example", "v6-diesel-hydro", "--frf",
+    r = subprocess.run([sys.executable, "-m", "engsim", "verify", "--example", "v6-diesel-hydro-table", "--frf",
                         "--fit-tables", "maxwell", "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "NaN" not in r.stdout and "Infinity" not in r.stdout
@@ -258,3 +258,20 @@ def test_dwell_on_maxwell_and_hydraulic_axes():
     assert ok.integrator == "implicitfast" and ok.timestep < 1e-3
     assert any("implicitfast" in n for n in ok.notes)
     assert not hydro.dwell_check(s, mass_scale=1.05).passed
+
+
+def test_verify_frf_passes_on_the_bundled_hydraulic_example():
+    """The issue's done-when: `engsim verify --frf` on the bundled V-6 with hydraulic front mounts (lumped models
+    only, so MuJoCo runs them as they are) dwells through both loss-angle peaks and passes, exit 0."""
+    r = subprocess.run([sys.executable, "-m", "engsim", "verify", "--example", "v6-diesel-hydro", "--frf", "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    d = json.loads(r.stdout)["frf"]
+    assert d["kind"] == "dwell" and d["passed"] and len(d["frequencies_hz"]) >= 10
+    assert not d.get("fitted_tables")
+    assert {(p["mount"], p["axis"], p["model"]) for p in d["peaks"]} == {
+        ("mount1", "compression", "hydraulic"), ("mount3", "compression", "hydraulic")}
+    # the dwell spans each peak (the issue: at least 10 frequencies spanning the loss-angle peak)
+    for p in d["peaks"]:
+        assert min(d["frequencies_hz"]) < p["analytic_peak_hz"] < max(d["frequencies_hz"]), p
+        assert abs(p["rel_error"]) <= 1e-2

@@ -19,8 +19,9 @@ EXAMPLES = {
     # INPUT.2 in SAE J670 axes (X forward, Y right, Z down; up = [0, 0, -1]), mount axes as vectors, mm
     "v6-diesel-sae": ("v6-diesel-sae/v6-diesel-sae.toml", "v6-diesel-sae/GEOENG"),
     # INPUT.2 with illustrative hydraulic compression in the two front mounts (loss-angle peak on the bounce
-    # mode) and a measured-style table for mount2's compression (issue 12)
+    # mode; issue 12), and the same with a measured-style table for mount2's compression
     "v6-diesel-hydro": ("v6-diesel-hydro/v6-diesel-hydro.toml", "v6-diesel-hydro/GEOENG"),
+    "v6-diesel-hydro-table": ("v6-diesel-hydro/v6-diesel-hydro-table.toml", "v6-diesel-hydro/GEOENG"),
 }
 
 #: name -> design file of ``engsim optimize`` (the examples that have one)

@@ -423,6 +423,39 @@ def _input_section(system, sol):
     return "\n".join(o)
 
 
+def _dynamic_section(system) -> str:
+    """The mount axes with a frequency-dependent stiffness (tables, hydraulic and Maxwell models: issue 12),
+    their loss-angle peaks, and the effective natural frequencies beside the reference-rate ones."""
+    from engsim.analysis import dynamic_stiffness as ds
+    rows = []
+    for ax in ds.dynamic_axes(system):
+        mdl = ax.model
+        if mdl.kind == "table":
+            what = (f"table of {len(mdl.frequency_hz)} rows, {mdl.frequency_hz[0]:g} to {mdl.frequency_hz[-1]:g} Hz"
+                    + (f" ({Path(mdl.source).name})" if mdl.source else ""))
+            peak = None
+        else:
+            fields = [f for f in mdl.__dataclass_fields__ if f != "source"]
+            what = ", ".join(f"{f} = {getattr(mdl, f):.6g}" for f in fields) + " (SI)"
+            peak = ds.loss_peak_hz(mdl, 0.1, 200.0)
+        peak_deg = None if peak is None else float(np.degrees(np.angle(mdl.complex_stiffness(peak))))
+        rows.append([ax.label, mdl.kind, what, peak, peak_deg])
+    o = [_table(["mount axis", "model", "parameters", "loss-angle peak (Hz)", "peak loss angle (deg)"], rows,
+                formats=[None, None, None, ".3f", ".2f"], tid="dynamic-axes",
+                caption="Mount axes with a frequency-dependent complex stiffness k*(f) = k'(f) (1 + i tan delta(f)); "
+                        "the forced response on this page uses k*(f) at every frequency")]
+    eff = ds.effective_frequencies(system)
+    rows = [[j + 1, float(r), float(e), bool(c)] for j, (r, e, c) in
+            enumerate(zip(eff.reference_hz, eff.effective_hz, eff.converged))]
+    o.append(_table(["mode", "reference rates (Hz)", "effective (Hz)", "converged"], rows,
+                    formats=[".0f", f".{FREQUENCY_DECIMALS}f", f".{FREQUENCY_DECIMALS}f", None], tid="effective",
+                    caption="Effective natural frequencies: each modelled axis at its storage stiffness k'(f) at the "
+                            "mode's own frequency (a fixed point per mode), beside the reference-rate ones"))
+    o.append(_p("Damped (complex) modes need frequency-independent mounts, so the frequency table above has no "
+                "damped columns for this design; engsim dynamic-stiffness plots each axis's |k*| and loss angle."))
+    return "\n".join(o)
+
+
 def _modes_section(system, sol, cm):
     names = _dof_names(system)
     dom = sol.dominant_dof
@@ -1140,7 +1173,9 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
         system = tangent_system(op)
     else:
         sol = solve(system) if options.ratio is None else solve(system, ratio=options.ratio)
-    cm = frf.damped_modes(system, options.damping)
+    # complex (damped) modes need frequency-independent mounts (issue 12): with k*(f) axes the page shows the
+    # effective natural frequencies instead, and the forced response below uses k*(f) at every frequency
+    cm = None if system.has_dynamic else frf.damped_modes(system, options.damping)
     step("solve")
     plots = _Plots()
     sections, toc = [], []
@@ -1191,6 +1226,8 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
             + _matrix_table(sol.structural_matrix, _dof_names(system), "structural: N/m (complex stiffness K + i D/pi)",
                             "structural-matrix", ".6g") + "</details>")
         add("modes", "Natural frequencies and modes", _modes_section(system, sol, cm))
+        if system.has_dynamic:
+            add("dynamic-mounts", "Frequency-dependent mounts", _dynamic_section(system))
         ke_names = _dof_names(system)
         body = _ke_heat_table(sol.kinetic_energy_percent, [f"{i + 1}: {f:.2f} Hz" for i, f in
                                                            enumerate(sol.frequencies_hz)], ke_names, "ke",
