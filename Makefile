@@ -54,6 +54,13 @@ demo: system-deps venv
 	$(VENV)/bin/engsim calibrate --example v6-diesel --measured engsim/examples/v6-diesel/measured.toml \
 	    -o $(DEMO_DIR)/v6-diesel-calibrated.toml | tee $(DEMO_DIR)/v6-diesel-calibration.txt
 	$(VENV)/bin/engsim solve --example v6-diesel-sae --units mm | tee $(DEMO_DIR)/v6-diesel-sae-report-mm.txt
+	$(VENV)/bin/engsim dynamic-stiffness --example v6-diesel-hydro --mount mount1 -o $(DEMO_DIR)/v6-diesel-hydro-mount1-k.png \
+	    | tee $(DEMO_DIR)/v6-diesel-hydro-mount1-k.txt
+	$(VENV)/bin/engsim frf --example v6-diesel-hydro --fmin 1 --fmax 50 --plots $(DEMO_DIR)/plots-hydro \
+	    | tee $(DEMO_DIR)/v6-diesel-hydro-frf.txt
+	$(VENV)/bin/engsim verify --example v6-diesel-hydro --frf | tee $(DEMO_DIR)/v6-diesel-hydro-verify-frf.txt
+	$(VENV)/bin/engsim fit-mount engsim/examples/v6-diesel-hydro/mount2-compression.csv --model hydraulic \
+	    | tee $(DEMO_DIR)/mount2-compression-fit.txt
 	@echo "six mode MP4s (and all-modes.mp4) written to $(DEMO_DIR)/modes/"
 	@echo "the design report (one self-contained HTML page): $(DEMO_DIR)/report.html; at wide-open throttle: $(DEMO_DIR)/report-wot.html"
 	@echo "the tip-in transient (histories, plots, MP4): $(DEMO_DIR)/tip-in/"
