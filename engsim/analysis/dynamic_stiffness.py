@@ -356,7 +356,7 @@ def state_space(es: EnlargedSystem):
 
 
 @dataclass(frozen=True)
-class EnlargedModes:
+class EnlargedModes(linear.EigenvalueFrequencies):
     """Complex modes of the enlarged system (:func:`enlarged_modes`).
 
     ``eigenvalues`` (n_osc,) the oscillatory roots with positive imaginary part, ascending by it;
@@ -370,18 +370,6 @@ class EnlargedModes:
     relaxation_rates: np.ndarray
     labels: tuple
     n_body_dof: int
-
-    @property
-    def damped_frequencies_hz(self) -> np.ndarray:
-        return self.eigenvalues.imag / (2 * np.pi)
-
-    @property
-    def natural_frequencies_hz(self) -> np.ndarray:
-        return np.abs(self.eigenvalues) / (2 * np.pi)
-
-    @property
-    def damping_ratios(self) -> np.ndarray:
-        return -self.eigenvalues.real / np.abs(self.eigenvalues)
 
     @property
     def overdamped_rates(self) -> np.ndarray:

@@ -454,6 +454,19 @@ def _direct(m, c, k, d, f, omega):
                          hint="add damping, move the frequency, or " + linear.SINGULAR_HINT) from None
 
 
+def _scaled_pencil(m, c, k, d):
+    """``(L, L^-1, w0, Mz, Kz)`` of :func:`_modal`'s mass-normalized, time-scaled first-order pencil (``M = L L^T``)."""
+    n = len(m)
+    low = np.linalg.cholesky(m)
+    li = scipy.linalg.solve_triangular(low, np.eye(n), lower=True)
+    kt = li @ (k + 1j * d / np.pi) @ li.T
+    w0 = float(np.sqrt(np.mean(np.diag(kt).real)))
+    eye, zn = np.eye(n), np.zeros((n, n))
+    mz = np.block([[zn, eye], [eye, li @ c @ li.T / w0]]).astype(complex)
+    kz = np.block([[-eye, zn], [zn, kt / w0 ** 2]]).astype(complex)
+    return low, li, w0, mz, kz
+
+
 def _modal(m, c, k, d, f, omega):
     """Eq. 21 in mass-normalized, time-scaled coordinates (the same modes, better conditioned).
 
@@ -468,13 +481,7 @@ def _modal(m, c, k, d, f, omega):
     if not linear.is_symmetric(k):
         return _modal_general(m, c, k, d, f, omega)
     n = len(f)
-    low = np.linalg.cholesky(m)
-    li = scipy.linalg.solve_triangular(low, np.eye(n), lower=True)
-    kt = li @ (k + 1j * d / np.pi) @ li.T
-    w0 = float(np.sqrt(np.mean(np.diag(kt).real)))
-    eye, zn = np.eye(n), np.zeros((n, n))
-    mz = np.block([[zn, eye], [eye, li @ c @ li.T / w0]]).astype(complex)
-    kz = np.block([[-eye, zn], [zn, kt / w0 ** 2]]).astype(complex)
+    low, li, w0, mz, kz = _scaled_pencil(m, c, k, d)
     lam, b = scipy.linalg.eig(-kz, mz)  # Kz B = -lambda Mz B (thesis Eq. 16)
     if not np.all(np.isfinite(lam)):
         raise ModelError("the complex modes are degenerate (an infinite eigenvalue)", field="mounts",
@@ -504,13 +511,7 @@ def _modal_general(m, c, k, d, f, omega):
     ``P_i = A_i^T Fz / (A_i^T Mz B_i (i w - lambda_i))``.  Same scaling; one step of two-sided inverse
     iteration per mode, with the two-sided Rayleigh quotient."""
     n = len(f)
-    low = np.linalg.cholesky(m)
-    li = scipy.linalg.solve_triangular(low, np.eye(n), lower=True)
-    kt = li @ (k + 1j * d / np.pi) @ li.T
-    w0 = float(np.sqrt(np.mean(np.diag(kt).real)))
-    eye, zn = np.eye(n), np.zeros((n, n))
-    mz = np.block([[zn, eye], [eye, li @ c @ li.T / w0]]).astype(complex)
-    kz = np.block([[-eye, zn], [zn, kt / w0 ** 2]]).astype(complex)
+    low, li, w0, mz, kz = _scaled_pencil(m, c, k, d)
     lam, a, b = scipy.linalg.eig(-kz, mz, left=True, right=True)  # a^H (-Kz) = lambda a^H Mz
     a = a.conj()
     if not np.all(np.isfinite(lam)):

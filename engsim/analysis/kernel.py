@@ -538,6 +538,20 @@ def _shared(arrays: SystemArrays) -> _Shared:
     return _Shared(basis=basis, l_inv=l_inv, a_basis=a_basis, g=g)
 
 
+def _ke_percent(arrays, v) -> np.ndarray:
+    """(N, modes, 6n) each mode's kinetic energy by DOF, percent: M is block diagonal, so (M v) per body
+    without forming M."""
+    n_sys, nb = arrays.mass.shape
+    nd = 6 * nb
+    vb = v.reshape(n_sys, nb, 6, -1)
+    mv = np.empty_like(vb)
+    mv[:, :, :3] = arrays.mass[:, :, None, None] * vb[:, :, :3]
+    mv[:, :, 3:] = arrays.inertia @ vb[:, :, 3:]
+    num = (vb * mv).reshape(n_sys, nd, -1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
+
+
 def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolution:
     if arrays.preload is not None:
         return _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices)
@@ -559,14 +573,7 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
         w, y = np.linalg.eigh(a)
     v = _sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
     ok, errors = _rejections(w, v, lay.dof_names)
-    # KE: M is block diagonal; (M v) per body without forming M
-    vb = v.reshape(n_sys, nb, 6, nd)
-    mv = np.empty_like(vb)
-    mv[:, :, :3] = arrays.mass[:, :, None, None] * vb[:, :, :3]
-    mv[:, :, 3:] = arrays.inertia @ vb[:, :, 3:]
-    num = (vb * mv).reshape(n_sys, nd, nd)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ke = 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
+    ke = _ke_percent(arrays, v)
     # static: K_static^-1 F = ratio * V diag(1/omega^2) V^T F (V mass-normalized), gravity along -up
     load = gravity_load(arrays)
     if np.ndim(ratio) == 0:
@@ -643,13 +650,7 @@ def _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices) -> BatchSolutio
     k = assemble(arrays)
     w, v = _general_modes(mass, k)
     ok, errors = _rejections(w, v, lay.dof_names)
-    vb = v.reshape(n_sys, nb, 6, nd)
-    mv = np.empty_like(vb)
-    mv[:, :, :3] = arrays.mass[:, :, None, None] * vb[:, :, :3]
-    mv[:, :, 3:] = arrays.inertia @ vb[:, :, 3:]
-    num = (vb * mv).reshape(n_sys, nd, nd)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ke = 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
+    ke = _ke_percent(arrays, v)
     soft = arrays.copy()
     soft.rates = arrays.rates / (np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio)
     k_static = assemble(soft)

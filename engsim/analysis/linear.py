@@ -186,8 +186,25 @@ def normalize(vectors: np.ndarray, method: str, *, m=None, k=None) -> np.ndarray
     raise OptionError(f"unknown normalization {method!r}; choose one of {NORMALIZATIONS}")
 
 
+class EigenvalueFrequencies:
+    """The frequencies and damping ratios of ``self.eigenvalues`` (complex roots ``-zeta w +- i w sqrt(1-zeta^2)``),
+    for the complex-mode results (:class:`ComplexModes`, the enlarged system's modes of issue 12)."""
+
+    @property
+    def damped_frequencies_hz(self) -> np.ndarray:
+        return self.eigenvalues.imag / (2 * np.pi)
+
+    @property
+    def natural_frequencies_hz(self) -> np.ndarray:
+        return np.abs(self.eigenvalues) / (2 * np.pi)
+
+    @property
+    def damping_ratios(self) -> np.ndarray:
+        return -self.eigenvalues.real / np.abs(self.eigenvalues)
+
+
 @dataclass(frozen=True)
-class ComplexModes:
+class ComplexModes(EigenvalueFrequencies):
     """Damped (complex) modes of the first-order 12x12 problem (thesis Eq. 13-16).
 
     Attributes
@@ -201,18 +218,6 @@ class ComplexModes:
 
     eigenvalues: np.ndarray
     vectors: np.ndarray
-
-    @property
-    def damped_frequencies_hz(self) -> np.ndarray:
-        return self.eigenvalues.imag / (2 * np.pi)
-
-    @property
-    def natural_frequencies_hz(self) -> np.ndarray:
-        return np.abs(self.eigenvalues) / (2 * np.pi)
-
-    @property
-    def damping_ratios(self) -> np.ndarray:
-        return -self.eigenvalues.real / np.abs(self.eigenvalues)
 
 
 def complex_modes(m, c, k, d=None) -> ComplexModes:
