@@ -240,10 +240,13 @@ def _cmd_mjcf(args) -> int:
 
 class _Progress:
     """Progress of a long command on stderr: nothing for the first ~2 s (quick
-    commands stay quiet), then a bar redrawn in place on a terminal, or one
-    line per new stage otherwise.  Called as ``progress(done, total, stage)``."""
+    commands stay quiet), then a bar redrawn in place on a terminal, or
+    otherwise one line per new stage and, within a long stage, one every
+    :attr:`LINE_EVERY_S` (a CI log is never silent for long).  Called as
+    ``progress(done, total, stage)``."""
 
     DELAY_S = 2.0
+    LINE_EVERY_S = 5.0
 
     def __init__(self, what: str, stream=None):
         self.what = what
@@ -264,8 +267,10 @@ class _Progress:
             width = 30
             fill = int(round(width * done / max(total, 1)))
             self.stream.write(f"\r{self.what} [{'#' * fill}{'.' * (width - fill)}] {done}/{total} {stage:<24}")
-        elif stage != self.last_stage:
+        elif stage != self.last_stage or now - self.last_draw >= self.LINE_EVERY_S:
             self.stream.write(f"{self.what}: {done}/{total} {stage} ({now - self.t0:.0f} s)\n")
+        else:
+            return
         self.stream.flush()
         self.last_draw, self.last_stage, self.shown = now, stage, True
 

@@ -188,6 +188,24 @@ def test_cli_progress_is_a_bar_on_a_terminal_and_lines_otherwise(monkeypatch):
     assert quiet.getvalue() == ""  # a quick command stays quiet
 
 
+def test_cli_progress_lines_keep_coming_within_a_long_stage(monkeypatch):
+    """Off a terminal a long stage (an event's video: 600 frames) repeats its line every LINE_EVERY_S."""
+    import io
+
+    from engsim import cli
+    monkeypatch.setattr(cli._Progress, "DELAY_S", 0.0)
+    pipe = io.StringIO()
+    p = cli._Progress("transient", pipe)
+    for i in range(3):
+        p(i, 600, "video")  # instant calls: one line for the stage
+    assert pipe.getvalue().count("\n") == 1
+    monkeypatch.setattr(cli._Progress, "LINE_EVERY_S", 0.0)
+    for i in range(3, 6):
+        p(i, 600, "video")  # the interval elapsed at every call: a line each
+    lines = pipe.getvalue().splitlines()
+    assert len(lines) == 4 and lines[-1].startswith("transient: 5/600 video")
+
+
 # ---- runs sized from the tolerance, exit codes, limits (issue 14) ----------------------------------
 
 def _scaled_damping(system, factor):
