@@ -409,6 +409,9 @@ BAD = {
     "bad prior": ("[[modes]]\nfrequency_hz = 4.2\n\n[[calibration.parameters]]\n"
                   'name = "mount1.rates.lateral"\nmin = 1\nmax = 1e7\nprior_sigma = "thirty"\n',
                   "calibration.parameters[0].prior_sigma", 8),
+    "400-digit prior": ("[[modes]]\nfrequency_hz = 4.2\n\n[[calibration.parameters]]\n"
+                        'name = "mount1.rates.lateral"\nmin = 1\nmax = 1e7\nprior_sigma = 1' + "0" * 400 + "\n",
+                        "calibration.parameters[0].prior_sigma", 8),
     "prior on a linked parameter": ("[[modes]]\nfrequency_hz = 4.2\n\n[[calibration.parameters]]\n"
                                     'name = "mount1.rates"\nmin = 1\nmax = 1e7\n\n[[calibration.parameters]]\n'
                                     'name = "mount2.rates"\nsame_as = "mount1.rates"\nprior_sigma = "30%"\n',

@@ -450,14 +450,22 @@ def _calibration(doc, loc: _Lines, system, units, err):
                     raise err(f"prior_sigma {p!r} of {n}: a percentage of its start value 0 is 0",
                               f"{fld}.prior_sigma", "give an absolute prior_sigma (the file's units)", line)
                 priors[n] = frac * abs(start[n])
-        elif isinstance(p, (int, float)) and not isinstance(p, bool) and math.isfinite(p) and p > 0:
+        elif isinstance(p, (int, float, Decimal)) and not isinstance(p, bool) and 0 < _as_float(p) < math.inf:
             for n in v.entries:
-                priors[n] = float(p)
+                priors[n] = _as_float(p)
         else:
             raise err(f"prior_sigma must be a positive percentage such as \"30%\" or a positive number, got "
                       f"{show_toml(p)}", f"{fld}.prior_sigma",
                       "\"30%\": 30 % of the start value; 5000: absolute, in the input file's units", line)
     return variables, priors, lines
+
+
+def _as_float(x) -> float:
+    """A TOML number as a float; an integer beyond float range (400 digits) is infinite, not an OverflowError."""
+    try:
+        return float(x)
+    except OverflowError:
+        return math.inf if x > 0 else -math.inf
 
 
 def _uff_error(path, msg, hint="", fld="uff"):
