@@ -80,3 +80,31 @@ def test_frequency_independent_designs_keep_their_damped_modes(tmp_path, example
     page = out.read_text()
     assert any("damped" in h for h in _cells(page, "frequencies")[0])
     assert 'id="dynamic-axes"' not in page and "id=dynamic-axes" not in page
+
+
+def test_fits_stay_inside_what_a_model_file_may_hold(tmp_path):
+    """A hydraulic fit of plain rubber data (nearly flat loss angle) has no inertia-track resonance to find: the
+    fluid mass runs toward zero.  The fit is bounded to the range an input file may hold (so it can be written
+    and read back), the output stays finite, and a parameter that ends at a bound is named as not determined."""
+    from engsim.io import limits
+    from engsim.model.system import StiffnessTable
+    assert ds.FIT_RANGE == (limits.MAGNITUDE_MIN, limits.MAGNITUDE_MAX)
+    f = np.array([1, 2, 5, 10, 15, 20, 30, 50], float)
+    rubber = StiffnessTable(frequency_hz=f, stiffness_n_per_m=150000 * (1 + 0.05 * np.log(f)), loss_angle_deg=[6.0] * 8)
+    for start in (None, (1.5e5, 100.0, 1e-300, 1e3, 3e4)):  # the second starts the fluid mass below the range
+        fit = ds.fit_mount(rubber, "hydraulic", x0=start)
+        values = [getattr(fit.model, p) for p in fit.model.PARAMS]
+        assert all(limits.MAGNITUDE_MIN <= v <= limits.MAGNITUDE_MAX for v in values), values
+        assert np.isfinite(fit.model.track_frequency_hz)
+    fit = ds.fit_mount(rubber, "hydraulic", x0=(1.5e5, 100.0, 1e-300, 1e3, 3e4))
+    from engsim.report.dynamic_stiffness import fit_to_dict, format_fit
+    text, d = format_fit(fit), fit_to_dict(fit)
+    assert d["at_bound"] == list(fit.at_bound) and " inf " not in text
+    if fit.at_bound:
+        assert "NOT DETERMINED" in text and "track frequency" not in text
+    table = tmp_path / "rubber.csv"
+    table.write_text("frequency_hz,stiffness_n_per_m,loss_angle_deg\n"
+                     + "".join(f"{a},{b},{c}\n" for a, b, c in zip(f, rubber.stiffness_n_per_m, rubber.loss_angle_deg)))
+    r = subprocess.run([sys.executable, "-m", "engsim", "fit-mount", str(table), "--model", "hydraulic", "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "Infinity" not in r.stdout and "NaN" not in r.stdout, r.stderr

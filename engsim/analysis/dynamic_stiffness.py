@@ -657,7 +657,10 @@ class MountFit:
     ``model`` (HydraulicMount or MaxwellMount); ``residual_rms``: the RMS over the rows of
     ``|k_model(f) - k_table(f)| / |k_table(f)|`` (relative, complex plane); ``residual_max`` its largest;
     ``residuals`` (rows,) the relative complex residual of each row; ``cost`` least_squares' cost;
-    ``nfev``; ``success``; ``message``; ``starts`` how many starting points were tried.
+    ``nfev``; ``success``; ``message``; ``starts`` how many starting points were tried; ``at_bound``: the
+    parameters that ended at a bound of the range an input file may hold (:data:`FIT_RANGE`): the table does
+    not determine them, and the model does not describe the table there (a hydraulic fit of plain rubber
+    data drives the fluid mass to zero).
     """
 
     model: object
@@ -670,6 +673,7 @@ class MountFit:
     message: str
     starts: int
     table: StiffnessTable = field(repr=False, default=None)
+    at_bound: tuple = ()
 
 
 def _starts(kind, f, k):
@@ -695,6 +699,11 @@ def _starts(kind, f, k):
             mf = kf * s1 / w_pk ** 2
             out.append((kr0, cr, mf, 2 * zeta * math.sqrt(kf * s1 * mf), kf * s1))
     return out
+
+
+#: The range of a fitted parameter (SI): what an input file may hold (engsim.io.limits' MAGNITUDE_MIN/MAX), so that a
+#: fit can be written into a model file and read back.
+FIT_RANGE = (1e-20, 1e20)
 
 
 def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
@@ -723,13 +732,16 @@ def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
         return np.where(np.isfinite(r), r, 1e10)
 
     starts = [tuple(x0)] if x0 is not None else _starts(model, f, k)
+    lo, hi = np.log(FIT_RANGE[0]), np.log(FIT_RANGE[1])
     best = None
     for s in starts:
-        th = np.log(np.maximum(np.asarray(s, float), 1e-300))
-        res = least_squares(resid, th, method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=4000)
+        th = np.clip(np.log(np.maximum(np.asarray(s, float), 1e-300)), lo * (1 - 1e-9), hi * (1 - 1e-9))
+        res = least_squares(resid, th, method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=4000,
+                            bounds=(lo, hi))
         if best is None or res.cost < best.cost:
             best = res
     p = np.exp(best.x)
+    at_bound = tuple(name for name, t in zip(cls.PARAMS, best.x) if min(t - lo, hi - t) < 1e-6 * (hi - lo))
     try:
         fitted = cls(*p.tolist())
     except ModelError as exc:  # pragma: no cover - exp() is positive and finite here
@@ -737,7 +749,7 @@ def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
     rel = np.abs(fitted.complex_stiffness(f) - k) / scale
     return MountFit(model=fitted, residual_rms=float(np.sqrt(np.mean(rel ** 2))), residual_max=float(rel.max()),
                     residuals=rel, cost=float(best.cost), nfev=int(best.nfev), success=bool(best.success),
-                    message=str(best.message), starts=len(starts), table=table)
+                    message=str(best.message), starts=len(starts), table=table, at_bound=at_bound)
 
 
 def fit_tables(system: EngineSystem, model: str = "maxwell"):

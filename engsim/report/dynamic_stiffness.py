@@ -150,7 +150,7 @@ def fit_to_dict(fit: MountFit) -> dict:
     return {"model": model_to_dict(fit.model), "residual_rms": fit.residual_rms, "residual_max": fit.residual_max,
             "residuals": fit.residuals.tolist(), "cost": fit.cost, "nfev": fit.nfev, "success": fit.success,
             "starts": fit.starts, "table": fit.table.source if fit.table is not None else "",
-            "rows": fit.table.n_rows if fit.table is not None else None}
+            "rows": fit.table.n_rows if fit.table is not None else None, "at_bound": list(fit.at_bound)}
 
 
 def format_fit(fit: MountFit, *, axis: str = "compression") -> str:
@@ -159,8 +159,12 @@ def format_fit(fit: MountFit, *, axis: str = "compression") -> str:
          "complex plane", f"  residual |k_model - k_table| / |k_table|: RMS {fit.residual_rms:.3e}, "
          f"largest {fit.residual_max:.3e} ({fit.nfev} evaluations, {fit.starts} starts)", ""]
     o += [f"  {p:5} = {getattr(m, p):.10g} {_UNITS[p]}" for p in m.PARAMS]
-    if isinstance(m, HydraulicMount):
+    if isinstance(m, HydraulicMount) and "m_f" not in fit.at_bound and "k_f" not in fit.at_bound:
         o.append(f"  track frequency sqrt(k_f/m_f)/(2 pi) = {m.track_frequency_hz:.4f} Hz")
+    if fit.at_bound:
+        o += ["", f"  NOT DETERMINED: {', '.join(fit.at_bound)} ended at the bound of what a model file may hold "
+                  f"(1e-20 to 1e20, SI): the table does not determine them, and a {m.kind} model does not describe "
+                  "this table there; try the other model"]
     o += ["", "  as TOML (SI file):", f"  [mounts.dynamic.{axis}]", f"  model = \"{m.kind}\""]
     o += [f"  {p} = {getattr(m, p)!r}" for p in m.PARAMS]
     return "\n".join(o) + "\n"
