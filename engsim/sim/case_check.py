@@ -27,6 +27,7 @@ the analytic side: the time domain has the static curves only.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,12 +82,7 @@ class CaseEquilibriumCheck:
     passed: bool
 
     def to_dict(self) -> dict:
-        return {"mujoco_forces": [list(r) for r in self.mujoco_forces],
-                "analytic_forces": [list(r) for r in self.analytic_forces],
-                "max_force_error": self.max_force_error, "largest_force": self.largest_force,
-                "rel_error": self.rel_error, "mujoco_displacement": list(self.mujoco_displacement),
-                "analytic_displacement": list(self.analytic_displacement), "final_speed": self.final_speed,
-                "settle_time_s": self.settle_time_s, "tolerance": self.tolerance, "passed": self.passed}
+        return _record(self)
 
 
 @dataclass(frozen=True)
@@ -105,11 +101,7 @@ class CaseLinearizedCheck:
     passed: bool
 
     def to_dict(self) -> dict:
-        return {"mass_rel_error": self.mass_rel_error, "stiffness_rel_error": self.stiffness_rel_error,
-                "stiffness_asymmetry": self.stiffness_asymmetry, "analytic_hz": list(self.analytic_hz),
-                "mujoco_hz": list(self.mujoco_hz), "freq_rel_error": self.freq_rel_error,
-                "newton_distance": self.newton_distance, "tolerance": self.tolerance,
-                "freq_tolerance": self.freq_tolerance, "passed": self.passed}
+        return _record(self)
 
 
 @dataclass(frozen=True)
@@ -127,10 +119,7 @@ class CaseModeCheck:
     passed: bool
 
     def to_dict(self) -> dict:
-        return {"mode": self.mode, "analytic_hz": self.analytic_hz, "mujoco_hz": self.mujoco_hz,
-                "rel_error": self.rel_error, "integrator_hz": self.integrator_hz,
-                "integrator_rel_error": self.integrator_rel_error, "fit_bound": self.fit_bound,
-                "amplitude": self.amplitude, "passed": self.passed}
+        return _record(self)
 
 
 @dataclass(frozen=True)
@@ -158,6 +147,15 @@ class CaseVerifyResult:
                 "modes": [m.to_dict() for m in self.modes], "dynamic_tangent_hz": list(self.dynamic_hz),
                 "complex_eigenvalues": self.complex_eigenvalues, "max_imag_ratio": self.max_imag_ratio,
                 "dof_names": list(self.dof_names), "notes": list(self.notes)}
+
+
+def _plain(v):
+    return [_plain(x) for x in v] if isinstance(v, (tuple, list)) else v
+
+
+def _record(check) -> dict:
+    """A check's fields in order, tuples as lists (its ``--json`` form)."""
+    return {f.name: _plain(getattr(check, f.name)) for f in dataclasses.fields(check)}
 
 
 def _floats(a):
