@@ -166,16 +166,8 @@ def _zeroed(system: EngineSystem) -> EngineSystem:
 def _independent(system: EngineSystem, damping: str):
     """(M, C, K, D) of the frequency-independent axes (modelled axes' rates removed; their viscous and
     structural dampings are 0 by the model's rule)."""
-    from engsim.analysis.frf import DAMPING_MODELS
-    if damping not in DAMPING_MODELS:
-        raise OptionError(f"damping must be one of {DAMPING_MODELS}, got {damping!r}")
-    z = _zeroed(system)
-    m = linear.mass_matrix(system)
-    k = linear.stiffness_matrix(z)
-    zero = np.zeros_like(k)
-    c = linear.viscous_damping_matrix(system) if damping in ("both", "viscous") else zero
-    d = linear.structural_damping_matrix(system) if damping in ("both", "structural") else zero
-    return m, c, k, d
+    from engsim.analysis.frf import _matrices
+    return _matrices(system, damping, stiffness_of=_zeroed(system))
 
 
 def dynamic_stiffness_matrices(system: EngineSystem, f_hz, damping: str = "both") -> np.ndarray:

@@ -300,11 +300,13 @@ def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | N
     return np.linspace(fmin, fmax, int(n))
 
 
-def _matrices(system, damping):
+def _matrices(system, damping, *, stiffness_of=None):
+    """(M, C, K, D) of ``system`` with the dampings of ``damping``; K of ``stiffness_of`` when given (the
+    frequency-independent part of a system with dynamic mounts)."""
     if damping not in DAMPING_MODELS:
         raise OptionError(f"damping must be one of {DAMPING_MODELS}, got {damping!r}")
     m = linear.mass_matrix(system)
-    k = linear.stiffness_matrix(system)
+    k = linear.stiffness_matrix(system if stiffness_of is None else stiffness_of)
     zero = np.zeros_like(k)
     c = linear.viscous_damping_matrix(system) if damping in ("both", "viscous") else zero
     d = linear.structural_damping_matrix(system) if damping in ("both", "structural") else zero
