@@ -787,15 +787,23 @@ class Dialogue:
         path = self._output(" ENTER THE PLOT FILE NAME", "axes.png", (".png",), "picture (PNG)")
         if path is None:
             return "menu"
-        title = self.c.ask(" ENTER THE PLOT TITLE [ELASTIC and TORQUE AXIS]", _text, default="ELASTIC and TORQUE AXIS")
+        picture = self._picture_prompts(view, "ELASTIC and TORQUE AXIS")
+        if picture is None:
+            return "menu"
+        render, geometry, options = picture
+        self._wrote(render.picture_axes(self.system, path, geometry=geometry, options=options))
+        return "menu"
+
+    def _picture_prompts(self, view, default_title):
+        """The title, mounts and geometry prompts of a picture: ``(render module, geometry, RenderOptions)``,
+        or None when rendering is not available."""
+        title = self.c.ask(f" ENTER THE PLOT TITLE [{default_title}]", _text, default=default_title)
         mounts = self.c.ask(" DO YOU WANT TO DRAW IN THE MOUNTS YES OR NO ? [Y]", _yes_no, default="Y")
         geometry = self._geometry()
         render = self._render()
         if render is None:
-            return "menu"
-        options = render.RenderOptions(view=view, title=title, draw_mounts=mounts)
-        self._wrote(render.picture_axes(self.system, path, geometry=geometry, options=options))
-        return "menu"
+            return None
+        return render, geometry, render.RenderOptions(view=view, title=title, draw_mounts=mounts)
 
     def _option_ms(self):
         sol = self._solution(self.ratio)
@@ -805,14 +813,10 @@ class Dialogue:
             view = self._viewpoint()
             path = self._output(" ENTER THE PLOT FILE NAME", f"mode{mode}.png", (".png",), "picture (PNG)")
             if path is not None:
-                default = f"MODE {mode} {sol.frequencies_hz[mode - 1]:.2f} HZ"
-                title = self.c.ask(f" ENTER THE PLOT TITLE [{default}]", _text, default=default)
-                mounts = self.c.ask(" DO YOU WANT TO DRAW IN THE MOUNTS YES OR NO ? [Y]", _yes_no, default="Y")
-                geometry = self._geometry()
-                render = self._render()
-                if render is None:
+                picture = self._picture_prompts(view, f"MODE {mode} {sol.frequencies_hz[mode - 1]:.2f} HZ")
+                if picture is None:
                     return "menu"
-                options = render.RenderOptions(view=view, title=title, draw_mounts=mounts)
+                render, geometry, options = picture
                 self._wrote(render.picture_mode(self.system, mode, path, geometry=geometry, options=options))
                 if self.c.ask(" ALSO WRITE THE ANIMATION (MP4) YES OR NO ? [N]", _yes_no, default="N"):
                     video = self._output(" ENTER THE VIDEO FILE NAME", f"mode{mode}.mp4", (".mp4",), "video (MP4)")
