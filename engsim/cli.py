@@ -838,25 +838,31 @@ def _cmd_optimize(args) -> int:
         robust = robustness(system, spec, result.system, tolerance, seed=args.seed)
     verified, failures = None, ()
     if args.verify:
-        from engsim.sim.verify import verify
         checked = result.system
         if checked.preload_stiffness is not None:  # --case: MuJoCo checks the file written (the mounts)
             import dataclasses
             checked = dataclasses.replace(checked, preload_stiffness=None)
             sys.stderr.write("optimize --case --verify: MuJoCo checks the design as written (its mounts, without "
                              "the preload stiffness); engsim verify --case checks an operating point\n")
-        vprogress = _Progress("verify")
-        try:
-            check = verify(checked, progress=vprogress)
-        finally:
-            vprogress.close()
-        verified, failures = bool(check.passed), tuple(check.to_dict().get("failures", ()))
+        verified, failures = _verify_written(checked)
     if args.json:
         sys.stdout.write(json.dumps(report.to_dict(result, verified=verified, robustness=robust), indent=1) + "\n")
     else:
         sys.stdout.write(report.format_text(result, verified=verified, verify_failures=failures, robustness=robust))
     _wrote(written)
     return 0 if result.feasible and verified is not False else 1
+
+
+def _verify_written(system) -> tuple:
+    """``engsim verify`` of a model a command wrote (optimize, calibrate --verify), with progress:
+    ``(passed, failures)``."""
+    from engsim.sim.verify import verify
+    progress = _Progress("verify")
+    try:
+        check = verify(system, progress=progress)
+    finally:
+        progress.close()
+    return bool(check.passed), tuple(check.to_dict().get("failures", ()))
 
 
 def _command_line(args) -> str:
@@ -968,13 +974,7 @@ def _cmd_calibrate(args) -> int:
         written.append(report.plot_calibration(result, args.plot))
     verified, failures = None, ()
     if args.verify:
-        from engsim.sim.verify import verify
-        vprogress = _Progress("verify")
-        try:
-            check = verify(result.system, progress=vprogress)
-        finally:
-            vprogress.close()
-        verified, failures = bool(check.passed), tuple(check.to_dict().get("failures", ()))
+        verified, failures = _verify_written(result.system)
     if args.json:
         sys.stdout.write(json.dumps(report.to_dict(result, verified=verified), indent=1, allow_nan=False) + "\n")
     else:
