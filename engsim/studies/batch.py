@@ -649,17 +649,18 @@ def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, 
     lab_csv = labels if _PLAIN_CSV.fullmatch("".join(labels)) is not None else [_csv_field(lab) for lab in labels]
     dom_json, dom_csv = _dom_strings(dom, names, '", "'), _dom_strings(dom, names, ",")
     csv_text, csv, errors = None, None, [None] * n
+    # one template for a successful case's line: pre, key, mid0, label, mid1, frequencies, ..., the line's end
+    pre = '{"key": "'
+    mid = [f'", "source": {src}, "label": "', f'", "options": {head_opts}, "frequencies_hz": [',
+           '], "dominant_dof": ["', '"], "dominant_ke_percent": [', '], "static_cg": [']
+    cols = [ckeys, lab_json, fs_l, dom_json, ks_l, st_l]
+    if multi:
+        mid.append('], "static": [')
+        cols.append(full_l)
+    ends = mid + ['], "status": "ok"}\n']
     if ok.all():
-        pre = '{"key": "'
-        mid = [f'", "source": {src}, "label": "', f'", "options": {head_opts}, "frequencies_hz": [',
-               '], "dominant_dof": ["', '"], "dominant_ke_percent": [', '], "static_cg": [']
-        cols = [ckeys, lab_json, fs_l, dom_json, ks_l, st_l]
-        if multi:
-            mid.append('], "static": [')
-            cols.append(full_l)
-        # interleaved: pre, key, mid0, label, mid1, frequencies, ..., the line's end
         seq = [repeat(pre, n)]
-        for c, m in zip(cols, mid + ['], "status": "ok"}\n']):
+        for c, m in zip(cols, ends):
             seq += [c, repeat(m, n)]
         text = "".join(chain.from_iterable(zip(*seq)))
         seq = [ckeys, repeat(f",{src_csv},", n), lab_csv, repeat(",ok,", n), fs_l, repeat(",", n), dom_csv,
@@ -668,19 +669,17 @@ def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, 
     else:
         lines, csv = [], []
         for j, (key, lab, o) in enumerate(zip(ckeys, lab_json, ok.tolist())):
-            head = f'{{"key": "{key}", "source": {src}, "label": "{lab}", "options": {head_opts}'
             if o:
-                extra = f', "static": [{full_l[j]}]' if multi else ""
-                lines.append(f'{head}, "frequencies_hz": [{fs_l[j]}], "dominant_dof": ["{dom_json[j]}"], '
-                             f'"dominant_ke_percent": [{ks_l[j]}], "static_cg": [{st_l[j]}]{extra}, "status": "ok"}}')
+                lines.append(pre + "".join(c[j] + m for c, m in zip(cols, ends)))
                 csv.append((nf, fs_l[j], dom_csv[j], ks_l[j], st_l[j]))
             else:
                 # the same text as solve()'s ModelError, so both paths reject alike
                 err = f"ModelError: mounts: {sol.error[j]}; {SINGULAR_HINT}"
-                lines.append(f'{head}, "status": "failed", "error": {json.dumps(err)}}}')
+                lines.append(f'{{"key": "{key}", "source": {src}, "label": "{lab}", "options": {head_opts}, '
+                             f'"status": "failed", "error": {json.dumps(err)}}}\n')
                 csv.append(None)
                 errors[j] = err
-        text = "\n".join(lines) + "\n"
+        text = "".join(lines)
     results.append_text(text, keys=ckeys)
     chunks.append({"keys": ckeys, "source": study.path, "labels": labels, "ok": ok.copy(),
                    "freq": np.where(ok[:, None], freq, np.nan), "dom_ke": np.where(ok[:, None], dom_ke, np.nan),
