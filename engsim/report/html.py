@@ -435,8 +435,7 @@ def _dynamic_section(system) -> str:
                     + (f" ({Path(mdl.source).name})" if mdl.source else ""))
             peak = None
         else:
-            fields = [f for f in mdl.__dataclass_fields__ if f != "source"]
-            what = ", ".join(f"{f} = {getattr(mdl, f):.6g}" for f in fields) + " (SI)"
+            what = ", ".join(f"{f} = {getattr(mdl, f):.6g}" for f in mdl.PARAMS) + " (SI)"
             peak = ds.loss_peak_hz(mdl, 0.1, 200.0)
         peak_deg = None if peak is None else float(np.degrees(np.angle(mdl.complex_stiffness(peak))))
         rows.append([ax.label, mdl.kind, what, peak, peak_deg])
