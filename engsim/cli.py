@@ -257,18 +257,20 @@ class _Progress:
         self.last_stage = None
         self.shown = False
 
-    def __call__(self, done: int, total: int, stage: str = ""):
+    def __call__(self, done: int, total: int, stage: str = "", note: str = ""):
+        """``note``: shown with the count (failures, a rate) without making a new stage."""
         now = time.perf_counter()
         if now - self.t0 < self.DELAY_S:
             return
+        text = f"{stage} {note}".strip()
         if self.tty:
             if done < total and now - self.last_draw < 0.1:
                 return
             width = 30
             fill = int(round(width * done / max(total, 1)))
-            self.stream.write(f"\r{self.what} [{'#' * fill}{'.' * (width - fill)}] {done}/{total} {stage:<24}")
-        elif stage != self.last_stage or now - self.last_draw >= self.LINE_EVERY_S:
-            self.stream.write(f"{self.what}: {done}/{total} {stage} ({now - self.t0:.0f} s)\n")
+            self.stream.write(f"\r{self.what} [{'#' * fill}{'.' * (width - fill)}] {done}/{total} {text:<24}")
+        elif stage != self.last_stage or now - self.last_draw >= self.LINE_EVERY_S or (done == total and self.shown):
+            self.stream.write(f"{self.what}: {done}/{total} {text} ({now - self.t0:.0f} s)\n")
         else:
             return
         self.stream.flush()
@@ -670,14 +672,10 @@ def _cmd_batch(args) -> int:
         from engsim.render.gl import select_gl
         select_gl(args.gl)
     executor = batch.make_executor(args.scheduler, args.workers)
-    last = [0.0]
+    bar = _Progress("batch")
 
     def progress(done, failed, total, rate):
-        now = time.perf_counter()
-        if now - last[0] > 0.2 or done == total:
-            last[0] = now
-            sys.stderr.write(f"\r[{done}/{total}] failed {failed}  {rate:.1f} cases/s ")
-            sys.stderr.flush()
+        bar(done, total, "cases", f"({failed} failed, {rate:.3g} cases/s)")
 
     vopts = None
     if args.verify:
@@ -696,9 +694,10 @@ def _cmd_batch(args) -> int:
                                   resume=args.resume, progress=progress)
     finally:
         executor.close()
-    sys.stderr.write("\n")
+        bar.close()
     o = [f"batch: {summary.total} cases, {summary.done} run, {summary.skipped} already done, {summary.failed} failed, "
-         f"{summary.seconds:.1f} s -> {args.output}/results.jsonl, summary.csv, summary.json", ""]
+         f"{summary.seconds:.1f} s -> {args.output}/results.jsonl, summary.csv, "
+         + ("summary.parquet, " if (Path(args.output) / "summary.parquet").is_file() else "") + "summary.json", ""]
     if summary.stats:
         o.append(f"{'mode':>6} {'min Hz':>9} {'p5':>9} {'median':>9} {'p95':>9} {'max Hz':>9}")
         for name, st in summary.stats.items():

@@ -145,7 +145,7 @@ def test_file_batch_with_a_failing_case(tmp_path, v6, capsys):
     legacy = ROOT / "engsim" / "examples" / "v6-diesel" / "INPUT.2"
     code = main(["batch", str(tmp_path / "*.toml"), str(legacy), "-o", str(tmp_path / "out"), "--workers", "2"])
     out, err = capsys.readouterr()
-    assert code == 1 and "1 failed" in out and "[3/3]" in err
+    assert code == 1 and "1 failed" in out and err == ""  # a batch this quick shows no progress
     recs = {Path(r["source"]).name: r for r in read_results(tmp_path / "out")}
     assert recs["b.toml"]["status"] == "failed" and "mass must be positive" in recs["b.toml"]["error"]
     assert recs["a.toml"]["status"] == "ok" and recs["INPUT.2"]["status"] == "ok"
@@ -421,3 +421,116 @@ def test_workers_die_with_the_batch_process(tmp_path):
     alive = [k for k in kids if Path(f"/proc/{k}").exists() and "Z" not in
              (Path(f"/proc/{k}/stat").read_text().rsplit(")", 1)[1].split()[0] if Path(f"/proc/{k}/stat").exists() else "Z")]
     assert alive == []
+
+
+FREE_DOE = 'example = "v6-diesel"\n[doe]\n' + "".join(
+    f'[[doe.parameters]]\nname = "mount{i}.rates"\nscale = [1.0, 1e-13]\n' for i in (2, 3, 4))
+
+
+def _csv_rows(path):
+    import csv
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _assert_parquet_is_the_csv(outdir):
+    """summary.parquet holds summary.csv's rows: text the same (empty = null), numbers the same doubles
+    (the CSV's shortest round-trip text reads back exactly), verify columns typed."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    table = pq.read_table(outdir / "summary.parquet")
+    rows = _csv_rows(outdir / "summary.csv")
+    assert table.column_names == list(rows[0])
+    assert table.num_rows == len(rows)
+    cols = table.to_pydict()
+    for name, values in cols.items():
+        typ = table.schema.field(name).type
+        for row, v in zip(rows, values):
+            text = row[name]
+            if typ == pa.float64():
+                assert (v is None and text == "") or float(text) == v, (name, text, v)
+            elif typ == pa.bool_():
+                assert v is None and text == ""  # no case ran a verification
+            else:
+                assert typ == pa.string() and (v or "") == text, (name, text, v)
+    return table
+
+
+def test_summaries_written_as_the_run_goes_equal_those_written_from_the_table(tmp_path, monkeypatch):
+    """A fresh one-study run writes summary.csv and summary.parquet chunk by chunk (the streamed path);
+    a resumed run writes them from the stored records: the same CSV bytes, the same Parquet table,
+    each holding the CSV's values, failed cases included; summary.json vouches for the files as written."""
+    import hashlib
+    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 3)  # chunks of three: failed and good cases mixed
+    study = read_study(write_study(tmp_path, FREE_DOE))
+    out = tmp_path / "out"
+    s = batch.run_batch(out, studies=[study])
+    assert s.failed == 4 and s.done == 8
+    first_csv = (out / "summary.csv").read_bytes()
+    streamed = _assert_parquet_is_the_csv(out)
+    assert sorted(p.name for p in out.iterdir()) == [".batch.lock", "results.jsonl", "summary.csv", "summary.json",
+                                                   "summary.parquet"]  # no temporary file left
+    import pyarrow.parquet as pq
+    assert pq.ParquetFile(out / "summary.parquet").num_row_groups == 3  # one per chunk: it was streamed
+    summary = json.loads((out / "summary.json").read_text())
+    data = (out / "results.jsonl").read_bytes()
+    assert summary["summarizes"]["results.jsonl"] == {"lines": 8, "sha256": hashlib.sha256(data).hexdigest()}
+    assert summary["summarizes"]["files"] == {
+        name: hashlib.sha256((out / name).read_bytes()).hexdigest() for name in ("summary.csv", "summary.parquet")}
+    failed = [r for r in _csv_rows(out / "summary.csv") if r["status"] == "failed"]
+    assert len(failed) == 4 and all("singular" in r["error"] and r["f1_hz"] == "" for r in failed)
+
+    s = batch.run_batch(out, studies=[study], resume=True)  # every case done: summaries from the records
+    assert s.skipped == 8 and s.done == 0
+    assert (out / "summary.csv").read_bytes() == first_csv
+    resumed = _assert_parquet_is_the_csv(out)
+    assert pq.ParquetFile(out / "summary.parquet").num_row_groups == 1
+    assert resumed.schema == streamed.schema and resumed.equals(streamed)
+
+
+def test_a_full_disk_while_streaming_summaries_names_the_file_and_leaves_no_summary(tmp_path, monkeypatch):
+    import errno
+    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 3)
+    study = read_study(write_study(tmp_path, MC.format(n=12, dist="uniform")))
+    out = tmp_path / "out"
+    batch.run_batch(out, studies=[study])  # a previous run's summaries in the folder
+    (out / ".summary.csv.stale.tmp.csv").write_text("left by a run killed while writing")
+    calls = []
+    real = batch._SummaryStream._csv_write
+
+    class FullDisk:  # the file object once the disk is full
+        def __init__(self, fh):
+            self.fh = fh
+
+        def write(self, data):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def __getattr__(self, name):
+            return getattr(self.fh, name)
+
+    def full(self, data):
+        calls.append(len(data))
+        if len(calls) == 3:  # the header, the first chunk, then the disk is full
+            self._csv_fh = FullDisk(self._csv_fh)
+        real(self, data)
+
+    monkeypatch.setattr(batch._SummaryStream, "_csv_write", full)
+    with pytest.raises(OSError) as info:
+        batch.run_batch(out, studies=[study])
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(out / "summary.csv")
+    # the new run's results stay; no summary of the previous run beside them, no temporary file
+    assert sorted(p.name for p in out.iterdir()) == [".batch.lock", "results.jsonl"]
+
+
+def test_batch_progress_off_a_terminal_is_lines_and_the_end_names_every_file(tmp_path, monkeypatch, capsys):
+    from engsim import cli
+    monkeypatch.setattr(cli._Progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 8)
+    study = write_study(tmp_path, MC.format(n=40, dist="uniform"))
+    assert main(["batch", "--study", str(study), "-o", str(tmp_path / "out")]) == 0
+    io = capsys.readouterr()
+    assert "\r" not in io.err
+    lines = io.err.splitlines()
+    assert lines[0].startswith("batch: 8/40 cases (0 failed,") and lines[-1].startswith("batch: 40/40 cases")
+    assert len(lines) == 2  # one line for the stage, one at its end (the calls came faster than LINE_EVERY_S)
+    assert ("results.jsonl, summary.csv, summary.parquet, summary.json" in io.out.splitlines()[0])

@@ -475,9 +475,12 @@ def solve_batch(arrays: SystemArrays, *, ratio=None, forces: bool = False,
     if n <= CHUNK or workers == 1:
         return _solve_chunk(arrays, ratio, forces, keep_matrices, _shared(arrays) if n > 1 else None)
     from concurrent.futures import ThreadPoolExecutor
+    from engsim._blas import one_blas_thread
     shared = _shared(arrays)
     chunks = [np.arange(s, min(s + CHUNK, n)) for s in range(0, n, CHUNK)]
-    with ThreadPoolExecutor(workers) as pool:
+    # the chunks' products are small (8192 x 3m by 3m x 36): OpenBLAS threads of their own only contend
+    # with the pool's (2 cores: 0.50 s -> 0.32 s for 100,000 systems)
+    with one_blas_thread(), ThreadPoolExecutor(workers) as pool:
         parts = list(pool.map(lambda idx: _solve_chunk(arrays.take(idx), ratio, forces, keep_matrices, shared),
                               chunks))
     cat = lambda name: (None if getattr(parts[0], name) is None  # noqa: E731

@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from engsim.analysis import kernel
 from engsim.analysis.kernel import RIGID_BODY_MODE_RTOL
@@ -28,7 +27,7 @@ __all__ = [
     "mass_matrix", "stiffness_matrix", "viscous_damping_matrix", "structural_damping_matrix",
     "point_transform", "mount_transform", "mount_stiffness_matrix", "Modes", "modes", "normalize",
     "NORMALIZATIONS", "ComplexModes", "complex_modes", "RIGID_BODY_MODE_RTOL", "SINGULAR_HINT", "SYMMETRIC_RTOL",
-    "is_symmetric",
+    "is_symmetric", "check_modes",
 ]
 
 NORMALIZATIONS = ("largest", "mass", "stiffness")
@@ -160,9 +159,28 @@ def modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> Modes:
         omega2, vectors = (a[0] for a in kernel._general_modes(np.asarray(m, float)[None], k[None]))
         _check_rigid_modes(omega2, vectors, dof_names)
         return Modes(omega2=omega2, vectors=vectors)
+    import scipy.linalg  # on first use: its import (0.15 s) is most of `import engsim`
     omega2, vectors = scipy.linalg.eigh(k, m)
     _check_rigid_modes(omega2, vectors, dof_names)
     return Modes(omega2=omega2, vectors=_sign_largest_positive(vectors))
+
+
+def check_modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> None:
+    """Raise ModelError where :func:`modes` would (a rigid-body mode left free), numpy only.
+
+    The readers check every model this way; numpy's ``eigh`` of ``L^-1 K L^-T`` (the batched
+    kernel's test, :func:`engsim.analysis.kernel._rejections`) spares a command that never needs
+    scipy its import (0.15 s, most of ``import engsim``).
+    """
+    m, k = np.asarray(m, float), np.asarray(k, float)
+    if not (np.all(np.isfinite(k)) and is_symmetric(k)):
+        modes(m, k, dof_names=dof_names)
+        return
+    l_inv = np.linalg.inv(np.linalg.cholesky(m))
+    a = l_inv @ k @ l_inv.T
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        omega2, y = np.linalg.eigh(0.5 * (a + a.T))
+    _check_rigid_modes(omega2, l_inv.T @ y, dof_names)
 
 
 def normalize(vectors: np.ndarray, method: str, *, m=None, k=None) -> np.ndarray:
@@ -234,6 +252,7 @@ def complex_modes(m, c, k, d=None) -> ComplexModes:
     z = np.zeros((n, n))
     bmat = np.block([[z, m], [m, np.asarray(c, float)]])
     amat = -np.block([[-m, z], [z, kc]])
+    import scipy.linalg
     lam, vec = scipy.linalg.eig(amat, bmat)
     keep = np.where(lam.imag > 0)[0]
     if keep.size != n:

@@ -472,9 +472,9 @@ def check_mount_axes(p, q, where: Where, mount: str, r=None) -> tuple:
 
 def check_system(system, where: Where) -> None:
     """Raise InputError when the mounts leave a rigid-body mode free (singular stiffness)."""
-    from engsim.analysis.linear import mass_matrix, modes, stiffness_matrix
+    from engsim.analysis.linear import check_modes, mass_matrix, stiffness_matrix
     try:
-        modes(mass_matrix(system), stiffness_matrix(system), dof_names=system.dof_names)
+        check_modes(mass_matrix(system), stiffness_matrix(system), dof_names=system.dof_names)
     except ModelError as exc:
         raise where.error(exc.message, exc.hint) from None
 

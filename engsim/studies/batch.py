@@ -334,6 +334,13 @@ class ResultsFile:
         with self._locked():
             self._tidy_tail()
             self._refresh()
+        # a run of its own (the folder locked exclusively, results.jsonl started empty): every line of the
+        # file passes through this object, so the digest is kept as the lines are written, and the writes
+        # (with their hashing) run on a background thread beside the formatting
+        self._bg = self._digest = None
+        if not resume:
+            self._digest = [0, hashlib.sha256()]
+            self._bg = _Background()
 
     def _open(self, path, mode):
         try:
@@ -433,15 +440,34 @@ class ResultsFile:
         """Append the JSON text ``line`` of ``rec`` as one whole line, flushed."""
         self.append_lines([rec], [line])
 
-    def append_text(self, text: str, *, keys):
-        """Append ``text`` (whole lines, each ending in a newline) of the vectorized cases ``keys``."""
+    def _write(self, data: bytes):
+        """Append ``data`` (whole lines) under the lock, flushed; on the background thread when there is one."""
+        if self._bg is not None:
+            self._bg.submit(lambda: self._write_now(data))
+        else:
+            self._write_now(data)
+
+    def _write_now(self, data: bytes):
         with self._locked():
             try:
-                self._fh.write(text.encode())
+                self._fh.write(data)
                 self._fh.flush()
             except OSError as exc:
                 raise OSError(exc.errno, exc.strerror, str(self.path)) from None
             self._offset = self._fh.tell()
+        if self._digest is not None:
+            self._digest[0] += data.count(b"\n")
+            self._digest[1].update(data)
+
+    def _wait(self):
+        """Every queued write done (its error raised here)."""
+        if self._bg is not None:
+            bg, self._bg = self._bg, None
+            bg.join()
+
+    def append_text(self, text: str, *, keys):
+        """Append ``text`` (whole lines, each ending in a newline) of the vectorized cases ``keys``."""
+        self._write(text.encode())
         for key in keys:
             self.records[key] = _DONE
 
@@ -451,13 +477,7 @@ class ResultsFile:
         ``recs`` are kept as the records of their keys; or give ``keys`` alone
         (the vectorized path keeps its results in columns: the keys are marked done).
         """
-        with self._locked():
-            try:
-                self._fh.write(("\n".join(lines) + "\n").encode())
-                self._fh.flush()
-            except OSError as exc:
-                raise OSError(exc.errno, exc.strerror, str(self.path)) from None
-            self._offset = self._fh.tell()
+        self._write(("\n".join(lines) + "\n").encode())
         if recs is not None:
             for rec in recs:
                 self.records[rec["key"]] = rec
@@ -466,11 +486,15 @@ class ResultsFile:
 
     def refresh(self):
         """Read what other runs on the folder have appended."""
+        self._wait()
         with self._locked():
             self._refresh()
 
     def digest(self) -> tuple:
         """(lines, sha256) of results.jsonl as it is now: what a summary summarizes."""
+        self._wait()
+        if self._digest is not None:
+            return self._digest[0], self._digest[1].hexdigest()
         h = hashlib.sha256()
         lines = 0
         with open(self.path, "rb") as fh:
@@ -481,6 +505,7 @@ class ResultsFile:
 
     def close(self):
         try:
+            self._wait()
             self._fh.flush()
             os.fsync(self._fh.fileno())
         except OSError as exc:
@@ -562,10 +587,12 @@ _PLAIN_JSON = re.compile(r'[ !#-\[\]-~]*')
 _PLAIN_CSV = re.compile(r'[^,"\r\n]*')
 
 
-def _analytic_study(study, keys, options, results, progress, t0, counters, chunks, *, count_skipped=True):
+def _analytic_study(study, keys, options, results, progress, t0, counters, chunks, *, count_skipped=True,
+                    stream=None):
     """Solve a study's cases with the batched kernel, chunk by chunk; append their lines; keep their columns."""
     arrays = study.arrays
-    todo = np.array([i for i, key in enumerate(keys) if not results.done(key)], dtype=int)
+    todo = (np.arange(len(keys)) if not results.records  # a fresh folder: every case
+            else np.array([i for i, key in enumerate(keys) if not results.done(key)], dtype=int))
     if count_skipped:
         counters["skipped"] += len(arrays) - len(todo)
     elif not len(todo):
@@ -579,6 +606,9 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, chunk
     def claimed():  # the chunks of cases this run computes (another --resume run on the folder may have some)
         for start in range(0, len(todo), ANALYTIC_CHUNK):
             idx = todo[start:start + ANALYTIC_CHUNK]
+            if not results.resume:  # the folder is this run's alone: todo is what it computes
+                yield idx
+                continue
             mine = set(results.claim(keys[i] for i in idx))
             if len(mine) != len(idx):
                 if count_skipped:
@@ -605,6 +635,8 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, chunk
             if pending is not None:
                 idx, fut = pending
                 _format_chunk(study, keys, idx, fut.result(), names, multi, head_opts, src, results, chunks)
+                if stream is not None:
+                    stream.add(chunks[-1])
                 counters["done"] += len(idx)
                 if not count_skipped:
                     counters["skipped"] -= len(idx)  # counted as skipped (claimed elsewhere) in the first pass
@@ -712,6 +744,8 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     verify, animate = run.verify is not None, run.animate
     options = run.record()
     results = ResultsFile(outdir / "results.jsonl", resume=resume)
+    if not resume:  # a new run (the folder locked for it alone): no summary of the previous run stays
+        _remove_summaries(outdir, stale=True)
     t0 = time.perf_counter()
     tasks = file_tasks(files, run)
     vectorized = [s for s in studies if not (verify or animate or run.case is not None)]
@@ -738,12 +772,16 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     all_keys = [t.key for t in tasks]
     for s in vectorized:
         all_keys += study_keys[id(s)]
+    stream = None
+    if not results.resume and not tasks and len(vectorized) == 1 and len(studies) == 1 and len(vectorized[0]):
+        # a fresh run of one study (the folder is this run's alone): its summaries are written as it goes
+        stream = _SummaryStream(outdir, vectorized[0].arrays.layout.n_dof)
     try:
         first = state["first"]
         while True:  # passes: another --resume run may hold claims; wait for them, redo those of runs that died
             for s in vectorized:
                 _analytic_study(s, study_keys[id(s)], options, results, progress, t0, counters, chunks,
-                                count_skipped=first)
+                                count_skipped=first, stream=stream)
             todo = [t for t in tasks if not results.done(t.key)]
             if first:
                 counters["skipped"] += len(tasks) - len(todo)
@@ -763,6 +801,8 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
             if results.pending(all_keys):
                 time.sleep(0.2)
     except BaseException:
+        if stream is not None:
+            stream.abort()
         results.close()
         raise
     finally:
@@ -770,14 +810,21 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
             gc.enable()
         if own and executor is not None:
             executor.close()
-    results.refresh()  # what other --resume runs on the folder appended
-    table = _Table.build(all_keys, results.records, chunks)
-    targets = {}
-    for s in studies:
-        targets.update(s.targets)
-    stats, met = summarize(table, targets)
     try:
-        _write_summaries(outdir, table, stats, met, results=results.digest())
+        results.refresh()  # what other --resume runs on the folder appended
+        table = _Table.build(all_keys, results.records, chunks)
+        if stream is not None and table.keys != [k for c in chunks for k in c["keys"]]:
+            stream.abort()  # not this run's chunks in order after all: written from the table instead
+            stream = None
+        targets = {}
+        for s in studies:
+            targets.update(s.targets)
+        stats, met = summarize(table, targets)
+        _write_summaries(outdir, table, stats, met, results=results.digest(), stream=stream)
+    except BaseException:
+        if stream is not None:
+            stream.abort()
+        raise
     finally:
         results.close()
     failed = int(len(table) - table.ok.sum())
@@ -928,51 +975,78 @@ def _numbers(values) -> str:
 SUMMARY_FILES = ("summary.csv", "summary.parquet", "summary.json")
 
 
-def _write_summaries(outdir, table: _Table, stats, met, results=None):
-    from engsim.io._atomic import write_text_atomic
+def _remove_summaries(outdir, *, stale: bool = False):
+    """Delete the summary files; ``stale``: also the temporary files of a run killed while writing them
+    (only a run that holds the folder alone may: a ``--resume`` run beside it may be writing its own)."""
     outdir = Path(outdir)
-    for name in SUMMARY_FILES:  # never leave a previous run's summary beside these results
+    for name in SUMMARY_FILES:
         try:
             (outdir / name).unlink()
         except FileNotFoundError:
             pass
-    nm = table.freq.shape[1]  # as many mode columns as the largest system has DOF; shorter rows padded
-    cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, nm + 1)]
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(outdir / name)) from None
+        if stale:
+            for tmp in outdir.glob(f".{name}.*.tmp*"):
+                tmp.unlink(missing_ok=True)
+
+
+def _summary_cols(nm: int) -> list:
+    """The summary table's columns for systems of up to ``nm`` DOF (shorter rows padded)."""
+    return (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, nm + 1)]
             + [f"mode{j}_dominant" for j in range(1, nm + 1)]
             + [f"mode{j}_dominant_ke_percent" for j in range(1, nm + 1)]
             + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
-    import threading
-    pq_result = {}
-    # summary.parquet is written by pyarrow (mostly without the GIL) while the CSV text is built here
-    def parquet():
-        try:
-            pq_result["digest"] = _write_parquet(outdir, table, cols)
-        except BaseException as exc:  # raised below, in this thread
-            pq_result["error"] = exc
 
-    pq_thread = threading.Thread(target=parquet)
-    pq_thread.start()
-    try:
-        csv_text = _csv_text(table, cols, nm)
-        write_text_atomic(outdir / "summary.csv", csv_text)
-    finally:
-        pq_thread.join()
+
+def _write_summaries(outdir, table: _Table, stats, met, results=None, stream=None):
+    """summary.csv, summary.parquet (with pyarrow), then summary.json.
+
+    ``stream``: a :class:`_SummaryStream` that already wrote the CSV and Parquet files of this table
+    chunk by chunk; they are published instead of written again.
+    """
+    from engsim.io._atomic import write_text_atomic
+    outdir = Path(outdir)
+    _remove_summaries(outdir)  # never leave a previous run's summary beside these results
+    nm = table.freq.shape[1]  # as many mode columns as the largest system has DOF; shorter rows padded
+    cols = _summary_cols(nm)
+    if stream is not None:
+        digests = stream.publish()
+    else:
+        import threading
+        pq_result = {}
+
+        # summary.parquet is written by pyarrow (mostly without the GIL) while the CSV text is built here
+        def parquet():
+            try:
+                pq_result["digest"] = _write_parquet(outdir, table, cols)
+            except BaseException as exc:  # raised below, in this thread
+                pq_result["error"] = exc
+
+        pq_thread = threading.Thread(target=parquet)
+        pq_thread.start()
+        try:
+            csv_text = ",".join(cols) + "\n" + _csv_body(table, nm)
+            write_text_atomic(outdir / "summary.csv", csv_text)
+        finally:
+            pq_thread.join()
+        digests = {"summary.csv": hashlib.sha256(csv_text.encode()).hexdigest()}
+        if "error" in pq_result:
+            raise pq_result["error"]
+        if pq_result.get("digest"):
+            digests["summary.parquet"] = pq_result["digest"]
     summary = {"cases": len(table), "failed": int(len(table) - table.ok.sum()), "frequency_stats": stats,
                "targets": met}
-    digests = {"summary.csv": hashlib.sha256(csv_text.encode()).hexdigest()}
-    if "error" in pq_result:
-        raise pq_result["error"]
-    if pq_result.get("digest"):
-        digests["summary.parquet"] = pq_result["digest"]
     if results is not None:
         summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]}, "files": digests}
     write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=1) + "\n")
 
 
-def _csv_text(table: _Table, cols, nm) -> str:
+def _csv_body(table: _Table, nm) -> str:
+    """The rows of summary.csv (after its header line), each ending in a line break."""
     if table.csv_texts is not None:  # one study's columns, preformatted chunk by chunk
-        return ",".join(cols) + "\n" + "".join(table.csv_texts)
-    lines = [",".join(cols)]
+        return "".join(table.csv_texts)
+    lines = []
     failed_body = "," * (3 * nm + 5)
     src_cache = {}
     plain = _PLAIN_CSV.fullmatch("".join(table.labels)) is not None  # no label needs quoting
@@ -1004,21 +1078,29 @@ def _csv_text(table: _Table, cols, nm) -> str:
         tail = ",".join((_csv_field(v.get("passed", "")), _csv_field(v.get("max_rel_error", "")),
                          _csv_field(table.errors[i] or "")))
         lines.append(f"{key},{src_cache[src]},{lab},{status},{body},{tail}")
-    return "\n".join(lines) + "\n"
+    return "".join(line + "\n" for line in lines)
 
 
-def _write_parquet(outdir, table: _Table, cols):
-    """summary.parquet (the CSV's columns, typed) when pyarrow is installed; returns its sha256 (or None)."""
+def _pyarrow():
+    """(pyarrow, pyarrow.parquet), or None without pyarrow (no summary.parquet then)."""
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
         return None
+    return pa, pq
+
+
+def _arrow_table(pa, table: _Table, cols):
+    """The CSV's columns as a typed arrow table: text columns ``string``, numbers ``double``,
+    ``verify_passed`` ``bool``, whatever rows hold; null where the CSV's field is empty (a failed case's
+    numbers, the modes a smaller system lacks, the verification of a case that ran none)."""
     nm = table.freq.shape[1]
+    num = lambda a: pa.array(a, from_pandas=True)  # noqa: E731 - NaN (no value: a failed case, a shorter row) -> null
     data = {"key": table.keys, "source": table.sources, "label": table.labels,
             "status": ["ok" if o else "failed" for o in table.ok.tolist()]}
     for j in range(nm):
-        data[f"f{j + 1}_hz"] = table.freq[:, j]
+        data[f"f{j + 1}_hz"] = num(table.freq[:, j])
     if table.dom_idx is not None and table.dom_names is not None:  # decoded from indices in C
         names = pa.array([str(x) for x in table.dom_names])
         for j in range(nm):
@@ -1029,17 +1111,185 @@ def _write_parquet(outdir, table: _Table, cols):
         for j in range(nm):
             data[f"mode{j + 1}_dominant"] = [d[j] if j < len(d) else None for d in table.dom]  # dom set: not from chunks
     for j in range(nm):
-        data[f"mode{j + 1}_dominant_ke_percent"] = table.dom_ke[:, j]
+        data[f"mode{j + 1}_dominant_ke_percent"] = num(table.dom_ke[:, j])
+    static = np.where(table.ok[:, None], table.static_cg, np.nan)  # a failed case has none (as in the CSV)
     for j, d in enumerate(DOF_NAMES):
-        data[f"static_{d.lower()}"] = table.static_cg[:, j]
-    data["verify_passed"] = [(v or {}).get("passed") for v in table.verify]
-    data["verify_max_rel_error"] = [(v or {}).get("max_rel_error") for v in table.verify]
+        data[f"static_{d.lower()}"] = num(static[:, j])
+    n = len(table)
+    if any(v is not None for v in table.verify):
+        data["verify_passed"] = [(v or {}).get("passed") for v in table.verify]
+        data["verify_max_rel_error"] = [(v or {}).get("max_rel_error") for v in table.verify]
+    else:  # no case ran a verification (the usual study): null columns without a Python list
+        data["verify_passed"] = pa.nulls(n, pa.bool_())
+        data["verify_max_rel_error"] = pa.nulls(n, pa.float64())
     data["error"] = table.errors
-    tbl = pa.table({c: data[c] for c in cols})
+    text = {"key", "source", "label", "status", "error"}
+    schema = pa.schema([(c, pa.string() if c in text or c.endswith("_dominant") else
+                         pa.bool_() if c == "verify_passed" else pa.float64()) for c in cols])
+    return pa.table({c: data[c] for c in cols}, schema=schema)
+
+
+def _parquet_dictionary(cols) -> list:
+    """The Parquet columns worth dictionary encoding: those of few distinct values (keys and labels are
+    unique: trying a dictionary on them cost 0.08 s of 0.13 s for 100,000 rows, and 4 MB)."""
+    return [c for c in cols if c in ("source", "status", "verify_passed") or c.endswith("_dominant")]
+
+
+def _write_parquet(outdir, table: _Table, cols):
+    """summary.parquet (the CSV's columns, typed) when pyarrow is installed; returns its sha256 (or None)."""
+    arrow = _pyarrow()
+    if arrow is None:
+        return None
+    pa, pq = arrow
+    tbl = _arrow_table(pa, table, cols)
     from engsim.io._atomic import atomic_path
     with atomic_path(Path(outdir) / "summary.parquet") as tmp:
-        pq.write_table(tbl, tmp)
+        pq.write_table(tbl, tmp, use_dictionary=_parquet_dictionary(cols))
     return hashlib.sha256((Path(outdir) / "summary.parquet").read_bytes()).hexdigest()
+
+
+class _Background:
+    """One thread running submitted jobs in order (file writes, hashing, Parquet encoding: mostly
+    without the GIL, beside the main thread's formatting); the first error is raised by the next
+    :meth:`submit` or by :meth:`join`, and the jobs after it are dropped."""
+
+    def __init__(self, depth: int = 4):
+        import queue
+        import threading
+        self._queue = queue.Queue(depth)  # bounded: the formatting waits rather than piling up text
+        self.error = None
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            if self.error is None:
+                try:
+                    job()
+                except BaseException as exc:  # raised in the submitting thread
+                    self.error = exc
+
+    def _raise(self):
+        if self.error is not None:
+            exc, self.error = self.error, None
+            raise exc
+
+    def submit(self, job):
+        self._raise()
+        self._queue.put(job)
+
+    def join(self):
+        """Wait for every job; raise the first error."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._raise()
+
+
+class _SummaryStream:
+    """summary.csv and summary.parquet of a fresh run of one vectorized study (the usual Monte Carlo),
+    written chunk by chunk on a background thread while the next chunks are solved and formatted.
+
+    Both go to temporary files beside their targets (:class:`engsim.io._atomic.atomic_path`), renamed
+    into place by :meth:`publish` after the whole run: the same CSV bytes and the same Parquet table
+    as :func:`_write_summaries` writes from the finished table (one Parquet row group per chunk).
+    """
+
+    def __init__(self, outdir, nm: int):
+        from engsim.io._atomic import atomic_path
+        self.outdir, self.nm, self.cols = Path(outdir), nm, _summary_cols(nm)
+        self._files = {}
+        self._bg = _Background()
+        try:
+            self._open("summary.csv", atomic_path(self.outdir / "summary.csv"))
+            self._csv_fh = open(self._files["summary.csv"][1], "wb")
+            self._csv_hash = hashlib.sha256()
+            self._csv_write(",".join(self.cols).encode() + b"\n")
+            self._pq = None  # (pyarrow, writer); opened with the first chunk, on the thread (its import: 0.1 s)
+        except BaseException:
+            self.abort()
+            raise
+
+    def _open(self, name, ctx):
+        self._files[name] = (ctx, ctx.__enter__())
+
+    def _csv_write(self, data: bytes):
+        try:
+            self._csv_fh.write(data)
+        except OSError as exc:
+            from engsim.io._atomic import _named
+            raise _named(exc, self.outdir / "summary.csv") from None
+        self._csv_hash.update(data)
+
+    def add(self, chunk: dict):
+        """Queue a finished chunk (a dict of :func:`_format_chunk`)."""
+        self._bg.submit(lambda: self._write(chunk))
+
+    def _write(self, chunk):
+        table = _Table._from_chunks(chunk["keys"], [chunk])
+        text = chunk["csv_text"] if chunk["csv_text"] is not None else _csv_body(table, self.nm)
+        self._csv_write(text.encode())
+        if self._pq is None:
+            arrow = _pyarrow()
+            self._pq = False
+            if arrow is not None:
+                from engsim.io._atomic import atomic_path
+                pa, pq = arrow
+                self._open("summary.parquet", atomic_path(self.outdir / "summary.parquet"))
+                tbl = _arrow_table(pa, table, self.cols)
+                self._pq = (pa, pq.ParquetWriter(self._files["summary.parquet"][1], tbl.schema,
+                                                 use_dictionary=_parquet_dictionary(self.cols)))
+                self._pq[1].write_table(tbl)
+                return
+        if self._pq:
+            pa, writer = self._pq
+            writer.write_table(_arrow_table(pa, table, self.cols))
+
+    def publish(self) -> dict:
+        """Finish both files and rename them into place; their sha256 by name."""
+        from engsim.io._atomic import _named
+        try:
+            self._bg.join()
+            try:
+                self._csv_fh.flush()
+                os.fsync(self._csv_fh.fileno())
+            except OSError as exc:
+                raise _named(exc, self.outdir / "summary.csv") from None
+            self._csv_fh.close()
+            digests = {"summary.csv": self._csv_hash.hexdigest()}
+            if self._pq:
+                self._pq[1].close()
+                digests["summary.parquet"] = hashlib.sha256(
+                    self._files["summary.parquet"][1].read_bytes()).hexdigest()
+        except BaseException:
+            self.abort()
+            raise
+        for name in ("summary.csv", "summary.parquet"):
+            if name in self._files:
+                ctx, _ = self._files.pop(name)
+                ctx.__exit__(None, None, None)
+        return digests
+
+    def abort(self):
+        """Remove the temporary files (an error, or the run turned out not to be streamable)."""
+        try:
+            self._bg.join()
+        except BaseException:
+            pass
+        fh = getattr(self, "_csv_fh", None)
+        if fh is not None:
+            fh.close()
+        if self._pq:
+            try:
+                self._pq[1].close()
+            except Exception:
+                pass
+        for ctx, tmp in self._files.values():
+            Path(tmp).unlink(missing_ok=True)
+        self._files.clear()
 
 
 def case_systems(outdir, *, files=(), studies=(), options: BatchOptions | None = None) -> dict:
