@@ -10,7 +10,7 @@
 2. A 200-case Monte Carlo batch with `--verify` (the MuJoCo cross-validation
    per case): local process pool on all cores vs one process, cases per
    second, and the parallel efficiency (speed-up / cores).
-Not a test: `python benchmarks/bench_batch.py [N_VERIFY]`.
+Not a test: `python benchmarks/bench_batch.py [N_VERIFY]` (0: the Monte Carlo only).
 """
 
 from __future__ import annotations
@@ -92,6 +92,8 @@ def main(n_verify=200):
         print(f"whole `engsim batch --study` process (best of 3): {min(t_cli):.2f} s = "
               f"{min(t_cli) / t_base:.1f} x the baseline (target <= 3)")
 
+        if not n_verify:  # `bench_batch.py 0`: the Monte Carlo only
+            return
         (tmp / "v.toml").write_text(STUDY.format(n=n_verify))
         study = read_study(tmp / "v.toml")
         times = {}

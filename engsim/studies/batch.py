@@ -647,15 +647,17 @@ def _analytic_study(study, keys, options, results, progress, t0, counters, chunk
             pending = (nxt, nxt_fut) if nxt is not None else None
 
 
-def _dom_strings(dom, names, sep) -> list:
-    """Each row of DOF indices ``dom`` (n, k) as its names joined by ``sep`` (rows share few patterns)."""
+def _dom_strings(dom, names, *seps) -> list:
+    """Each row of DOF indices ``dom`` (n, k) as its names joined by each of ``seps``: one list per
+    separator (rows share few patterns: each pattern is joined once)."""
     if not dom.size:
-        return [""] * dom.shape[0]
+        return [[""] * dom.shape[0] for _ in seps]
     k = dom.shape[1]
     rows = np.ascontiguousarray(dom, dtype=np.int16).view(np.dtype((np.void, 2 * k))).ravel()  # a row as one key
     pattern, inverse = np.unique(rows, return_inverse=True)  # 1-D: ~50x faster than np.unique(axis=0)
-    text = np.array([sep.join(names[row]) for row in pattern.view(np.int16).reshape(-1, k)], dtype=object)
-    return text[inverse.reshape(-1)].tolist()
+    pattern = [names[row] for row in pattern.view(np.int16).reshape(-1, k)]
+    inverse = inverse.reshape(-1)
+    return [np.array([sep.join(p) for p in pattern], dtype=object)[inverse].tolist() for sep in seps]
 
 
 def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, chunks):
@@ -670,8 +672,10 @@ def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, 
     freq, ke, static, ok = sol.frequencies_hz, sol.kinetic_energy_percent, sol.static, sol.ok
     dom = np.argmax(ke, axis=-1)
     dom_ke = np.take_along_axis(ke, dom[..., None], axis=-1)[..., 0]
-    ckeys = [keys[i] for i in idx]
-    labels = [arrays.labels[i] for i in idx]
+    if len(idx) and idx[-1] - idx[0] == len(idx) - 1:  # consecutive cases (a fresh run): slices
+        ckeys, labels = keys[idx[0]:idx[-1] + 1], arrays.labels[idx[0]:idx[-1] + 1]
+    else:
+        ckeys, labels = [keys[i] for i in idx], [arrays.labels[i] for i in idx]
     fs_l, ks_l, st_l = float_rows(freq), float_rows(dom_ke), float_rows(static[:, :6])
     full_l = float_rows(static) if multi else None
     nf, n = freq.shape[1], len(ckeys)
@@ -679,7 +683,7 @@ def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, 
     lab_json = labels if json_plain else [json.dumps(lab)[1:-1] for lab in labels]
     src_csv = _csv_field(study.path)
     lab_csv = labels if _PLAIN_CSV.fullmatch("".join(labels)) is not None else [_csv_field(lab) for lab in labels]
-    dom_json, dom_csv = _dom_strings(dom, names, '", "'), _dom_strings(dom, names, ",")
+    dom_json, dom_csv = _dom_strings(dom, names, '", "', ",")
     csv_text, csv, errors = None, None, [None] * n
     # one template for a successful case's line: pre, key, mid0, label, mid1, frequencies, ..., the line's end
     pre = '{"key": "'
@@ -1097,8 +1101,12 @@ def _arrow_table(pa, table: _Table, cols):
     numbers, the modes a smaller system lacks, the verification of a case that ran none)."""
     nm = table.freq.shape[1]
     num = lambda a: pa.array(a, from_pandas=True)  # noqa: E731 - NaN (no value: a failed case, a shorter row) -> null
-    data = {"key": table.keys, "source": table.sources, "label": table.labels,
-            "status": ["ok" if o else "failed" for o in table.ok.tolist()]}
+    n = len(table)
+    one_source = n and table.sources.count(table.sources[0]) == n  # a study: one source (no list to convert)
+    data = {"key": table.keys, "source": pa.repeat(pa.scalar(table.sources[0], pa.string()), n) if one_source
+            else table.sources, "label": table.labels,
+            "status": pa.DictionaryArray.from_arrays(pa.array((~table.ok).astype(np.int8)),
+                                                     pa.array(["ok", "failed"])).cast(pa.string())}
     for j in range(nm):
         data[f"f{j + 1}_hz"] = num(table.freq[:, j])
     if table.dom_idx is not None and table.dom_names is not None:  # decoded from indices in C
@@ -1115,7 +1123,6 @@ def _arrow_table(pa, table: _Table, cols):
     static = np.where(table.ok[:, None], table.static_cg, np.nan)  # a failed case has none (as in the CSV)
     for j, d in enumerate(DOF_NAMES):
         data[f"static_{d.lower()}"] = num(static[:, j])
-    n = len(table)
     if any(v is not None for v in table.verify):
         data["verify_passed"] = [(v or {}).get("passed") for v in table.verify]
         data["verify_max_rel_error"] = [(v or {}).get("max_rel_error") for v in table.verify]
