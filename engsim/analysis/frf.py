@@ -58,7 +58,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from engsim.analysis import linear
 from engsim.errors import ModelError, OptionError
@@ -339,6 +338,7 @@ def damped_modes(system: EngineSystem, damping: str = "both") -> DampedModes:
     apart, as decay rates, and ``engsim verify`` names them when it cannot fit
     an oscillation's decay to them.
     """
+    import scipy.linalg  # on first use: `engsim solve` never needs scipy (0.15 s import)
     m, c, k, d = _matrices(system, damping)
     n = len(m)
     lam_v = scipy.linalg.eigvals(np.block([[np.zeros((n, n)), np.eye(n)],
@@ -458,6 +458,7 @@ def _direct(m, c, k, d, f, omega):
 
 def _scaled_pencil(m, c, k, d):
     """``(L, L^-1, w0, Mz, Kz)`` of :func:`_modal`'s mass-normalized, time-scaled first-order pencil (``M = L L^T``)."""
+    import scipy.linalg  # on first use: `engsim solve` never needs scipy (0.15 s import)
     n = len(m)
     low = np.linalg.cholesky(m)
     li = scipy.linalg.solve_triangular(low, np.eye(n), lower=True)
@@ -480,6 +481,7 @@ def _modal(m, c, k, d, f, omega):
     inverse iteration with its (transpose) Rayleigh quotient, which takes the
     superposition from ~1e-12 to ~1e-14 of the direct solve.
     """
+    import scipy.linalg  # on first use: `engsim solve` never needs scipy (0.15 s import)
     if not linear.is_symmetric(k):
         return _modal_general(m, c, k, d, f, omega)
     n = len(f)
@@ -512,6 +514,7 @@ def _modal_general(m, c, k, d, f, omega):
     (``A_i^T Kz = -lambda_i A_i^T Mz``; the two sets are bi-orthogonal under ``Mz``):
     ``P_i = A_i^T Fz / (A_i^T Mz B_i (i w - lambda_i))``.  Same scaling; one step of two-sided inverse
     iteration per mode, with the two-sided Rayleigh quotient."""
+    import scipy.linalg  # on first use: `engsim solve` never needs scipy (0.15 s import)
     n = len(f)
     low, li, w0, mz, kz = _scaled_pencil(m, c, k, d)
     lam, a, b = scipy.linalg.eig(-kz, mz, left=True, right=True)  # a^H (-Kz) = lambda a^H Mz

@@ -331,6 +331,20 @@ def _same_number(shown: str, x: float) -> bool:
 _SMALL = 16
 
 
+def out_of_range(values: np.ndarray, kind: str) -> np.ndarray:
+    """Mask of the float array ``values`` that ``kind`` does not allow (NaN and infinity included): the
+    rule of :func:`check_values`, for whole arrays (a reader's bulk path checks all mounts at once)."""
+    k = KINDS[kind]
+    v = np.asarray(values, dtype=float)
+    with np.errstate(invalid="ignore"):
+        a = np.abs(v)
+        if k.sign == "any":
+            return ~(a <= k.hi)
+        if k.sign == "nonneg":
+            return ~((v == 0) | ((v >= k.lo) & (v <= k.hi)))  # a negative value too (as element by element)
+        return ~((v >= k.lo) & (v <= k.hi))
+
+
 def check_values(values, kind: str, item) -> None:
     """Raise the InputError of the first value (flat order) that ``kind`` does not allow.
 
@@ -351,14 +365,7 @@ def check_values(values, kind: str, item) -> None:
         if i is None:
             return
     else:
-        with np.errstate(invalid="ignore"):
-            a = np.abs(v)
-            if k.sign == "any":
-                bad = ~(a <= k.hi)
-            elif k.sign == "nonneg":
-                bad = ~((v == 0) | ((a >= k.lo) & (a <= k.hi)))
-            else:
-                bad = ~((v >= k.lo) & (v <= k.hi))
+        bad = out_of_range(v, kind)
         if not bad.any():
             return
         i = int(np.argmax(bad))

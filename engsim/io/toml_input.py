@@ -31,6 +31,7 @@ deep.
 
 from __future__ import annotations
 
+import functools
 import re
 try:  # the compiled parser of the [speed] extra: the same TOML 1.0 grammar (tomllib is its copy), ~2x faster
     import tomli as tomllib
@@ -44,9 +45,9 @@ import numpy as np
 from engsim.errors import InputError, ModelError, OptionError
 from engsim.io import limits
 from engsim.io._atomic import write_text_atomic
-from engsim.io._validate import (DECIMAL_CONTEXT, Where, check_body, check_count, check_mount_axes,
+from engsim.io._validate import (DECIMAL_CONTEXT, Where, _leaf, check_body, check_count, check_mount_axes,
                                  check_principal_axes, check_system, check_unit_vector, check_values,
-                                 read_input_text, show_toml, split_lines, toml_array, toml_float)
+                                 out_of_range, read_input_text, show_toml, split_lines, toml_array, toml_float)
 from engsim.model.system import (AXIS_NAMES, DEFAULT_STATIC_RATIO, ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM,
                                  CradleMount, EngineSystem,
                                  HydraulicMount, LoadCase, MaxwellMount, Mount, MountCurve, RigidBody,
@@ -201,6 +202,84 @@ def _syntax_hint(what: str) -> str:
                 "fix the TOML syntax (README, 'TOML input', has a complete example)")
 
 
+#: The subset of TOML that :func:`_scan_mount_tables` reads itself: within ``[[mounts]]`` tables, lines of
+#: one bare key and a basic string without escapes, a number, or a one-line array of numbers (decimal,
+#: no underscores, no inf or nan), blank lines and comments.  Each is valid TOML meaning what it reads.
+_NUM = r"[+-]?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
+_SPACE = r"[ \t]*"
+_COMMENT = r"(?:#[^\x00-\x08\x0a-\x1f\x7f]*)?"
+_MOUNTS_HEADER = re.compile(rf"\[\[mounts\]\]{_SPACE}{_COMMENT}")
+_SIMPLE_LINE = re.compile(
+    rf"{_SPACE}(?:([A-Za-z_][A-Za-z0-9_]*){_SPACE}={_SPACE}(?:\"([^\"\\\x00-\x1f\x7f]*)\"|"
+    rf"\[{_SPACE}({_NUM}(?:{_SPACE},{_SPACE}{_NUM})*){_SPACE},?{_SPACE}\]|({_NUM})){_SPACE})?{_COMMENT}")
+_INT = re.compile(r"[+-]?(?:0|[1-9][0-9]*)")
+#: Files with at least this many [[mounts]] tables are read by :func:`_scan_mount_tables` (fewer: tomllib alone).
+_SCAN_MIN_MOUNTS = 256
+
+
+def _scan_mount_tables(text: str, parse_float, loads):
+    """``loads(text)`` for a file with many plain ``[[mounts]]`` tables in one run, about three times faster;
+    None when the file is not of that shape (then ``loads`` reads it whole, and reports its errors).
+
+    The run of ``[[mounts]]`` tables (from the first one to the next other table header) is read line by
+    line in the subset :data:`_SIMPLE_LINE` (anything else: None); the rest of the file, which must parse
+    on its own before the run (so the run starts outside any string or array) and with what follows the
+    run, without a ``mounts`` key of its own, is left to ``loads``.  The result equals ``loads(text)``:
+    the same values (numbers through ``parse_float``, integers ``int``) and the same key order.
+    """
+    if "\r" in text or text.count("[[mounts]]") < _SCAN_MIN_MOUNTS:
+        return None
+    lines = text.split("\n")
+    start = next((i for i, ln in enumerate(lines) if ln.startswith("[[mounts]]") and _MOUNTS_HEADER.fullmatch(ln)),
+                 None)
+    if start is None:
+        return None
+    tables, cur = [], None
+    match, int_form = _SIMPLE_LINE.fullmatch, _INT.fullmatch
+    end = len(lines)
+    for i in range(start, len(lines)):
+        ln = lines[i]
+        if ln.startswith("[[mounts]]") and _MOUNTS_HEADER.fullmatch(ln):
+            cur = {}
+            tables.append(cur)
+            continue
+        m = match(ln)
+        if m is None:
+            if ln.lstrip(" \t").startswith("["):
+                end = i  # the next table header: the run ends
+                break
+            return None
+        key, st, arr, num = m.groups()
+        if key is None:
+            continue  # blank, or a comment
+        if key in cur:
+            return None  # a key twice: loads names the error
+        try:
+            if st is not None:
+                cur[key] = st
+            elif num is not None:
+                cur[key] = int(num) if int_form(num) else parse_float(num)
+            elif "." in arr or "e" in arr or "E" in arr:  # floats (an integer among them: its own type)
+                cur[key] = [parse_float(x) if ("." in x or "e" in x or "E" in x) else int(x)
+                            for x in map(str.strip, arr.split(","))]
+            else:
+                cur[key] = [int(x) for x in arr.split(",")]  # int() ignores the spaces around
+        except ValueError:  # an integer of more than 4300 digits: loads reports it
+            return None
+    head = "\n".join(lines[:start])
+    try:
+        first = loads(head)
+        rest = loads(head + "\n" + "\n".join(lines[end:]))
+    except (tomllib.TOMLDecodeError, RecursionError, ValueError):
+        return None
+    if "mounts" in rest:
+        return None  # mounts defined elsewhere too: loads decides what that means
+    doc = {k: rest[k] for k in first}
+    doc["mounts"] = tables
+    doc.update((k, v) for k, v in rest.items() if k not in first)
+    return doc
+
+
 def load_toml_text(text: str, path: str, *, parse_float=float) -> dict:
     """``tomllib.loads`` with every failure a located one-line InputError.
 
@@ -217,7 +296,9 @@ def load_toml_text(text: str, path: str, *, parse_float=float) -> dict:
         raise InputError(f"arrays or inline tables nest more than {limits.MAX_NESTING} deep", path=path, line=line,
                          field="nesting", hint="engsim's keys need 2 levels (engsim.io.limits.MAX_NESTING)")
     try:
-        return tomllib.loads(text, parse_float=parse_float)
+        loads = functools.partial(tomllib.loads, parse_float=parse_float)
+        doc = _scan_mount_tables(text, parse_float, loads)
+        return doc if doc is not None else loads(text)
     except tomllib.TOMLDecodeError as exc:
         what = str(exc).split(" (at")[0]
         m = re.search(r"line (\d+), column (\d+)", str(exc))
@@ -233,6 +314,51 @@ def load_toml_text(text: str, path: str, *, parse_float=float) -> dict:
         raise InputError(f"a number of more than 4300 digits ({exc})".split(": value")[0] + ")", path=path,
                          line=text.count("\n", 0, m.start()) + 1 if m else None, field="number",
                          hint="write the number with an exponent, such as 1e5") from None
+
+
+#: The keys of a plain mount (ground to the engine, three numbers per key), which the bulk path reads.
+_PLAIN_MOUNT = frozenset({"name", "position", "rates", "angles_deg", "viscous", "structural"})
+#: (key, kind of value, unit of the file's unit system or None) of a plain mount's vectors.
+_PLAIN_VECTORS = (("position", "length", "length"), ("rates", "rate", "stiffness"), ("angles_deg", "angle", None),
+                  ("viscous", "viscous", "viscous"), ("structural", "structural", "stiffness"))
+_ZERO3 = [0, 0, 0]
+
+
+def _plain_mounts(raw_mounts, exps):
+    """All the mounts at once when every ``[[mounts]]`` table is plain (only :data:`_PLAIN_MOUNT`'s keys, with
+    position and rates) and every value valid; None otherwise, and the general loop reads them one by one
+    and names the first problem.  The values are those of that loop (``float`` of each number times the
+    unit's power of ten, exactly: :func:`engsim.io._validate._leaf`) under the same rules (the kinds'
+    ranges of :func:`check_values`, :meth:`Mount.plain_many`'s checks): 20,000 mounts in about 0.1 s
+    instead of 1 s."""
+    n = len(raw_mounts)
+    if not all(md.keys() <= _PLAIN_MOUNT and "position" in md and "rates" in md for md in raw_mounts):
+        return None
+    names = [md.get("name", f"mount{i + 1}") for i, md in enumerate(raw_mounts)]
+    if not all(type(s) is str and s for s in names) or len(set(names)) != n:
+        return None
+    cols = {}
+    for key, kind, unit in _PLAIN_VECTORS:
+        vals = [md.get(key, _ZERO3) for md in raw_mounts]
+        if not all(type(v) is list and len(v) == 3 for v in vals):
+            return None
+        flat = [x for v in vals for x in v]
+        types = set(map(type, flat))
+        if not types <= {Decimal, int}:
+            return None
+        exp = exps[unit] if unit else 0
+        try:
+            arr = np.array(flat, dtype=float) if types == {Decimal} and not exp else \
+                np.array([_leaf(x, exp) for x in flat], dtype=float)
+        except (OverflowError, ValueError):
+            return None
+        if out_of_range(arr, kind).any():
+            return None
+        cols[key] = arr.reshape(n, 3)
+    try:
+        return Mount.plain_many(names, **cols)
+    except ModelError:  # a rule the ranges above do not hold: the general loop names it
+        return None
 
 
 def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
@@ -637,8 +763,10 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
     if not isinstance(raw_mounts, list) or not raw_mounts:
         raise where("mounts", "mounts").error("no [[mounts]] tables", "add one [[mounts]] table per mount")
     raw_mounts = table_list("mounts", "mount", "MAX_MOUNTS")
-    mounts, first_of = [], {}
-    for i, md in enumerate(raw_mounts):
+    mounts, first_of = _plain_mounts(raw_mounts, e) if ENGINE in known_set else None, {}
+    bulk = mounts is not None  # every mount plain and valid: read all at once
+    mounts = mounts or []
+    for i, md in enumerate(() if bulk else raw_mounts):
         prefix = f"mounts[{i}]."
         unknown(md, _MOUNT, prefix, "mounts", i)
         name = md.get("name", f"mount{i + 1}")
