@@ -440,14 +440,15 @@ class ResultsFile:
         """Append the JSON text ``line`` of ``rec`` as one whole line, flushed."""
         self.append_lines([rec], [line])
 
-    def _write(self, data: bytes):
-        """Append ``data`` (whole lines) under the lock, flushed; on the background thread when there is one."""
+    def _write(self, data: bytes, lines: int):
+        """Append ``data`` (``lines`` whole lines) under the lock, flushed; on the background thread when there
+        is one."""
         if self._bg is not None:
-            self._bg.submit(lambda: self._write_now(data))
+            self._bg.submit(lambda: self._write_now(data, lines))
         else:
-            self._write_now(data)
+            self._write_now(data, lines)
 
-    def _write_now(self, data: bytes):
+    def _write_now(self, data: bytes, lines: int):
         with self._locked():
             try:
                 self._fh.write(data)
@@ -456,7 +457,7 @@ class ResultsFile:
                 raise OSError(exc.errno, exc.strerror, str(self.path)) from None
             self._offset = self._fh.tell()
         if self._digest is not None:
-            self._digest[0] += data.count(b"\n")
+            self._digest[0] += lines
             self._digest[1].update(data)
 
     def _wait(self):
@@ -467,7 +468,7 @@ class ResultsFile:
 
     def append_text(self, text: str, *, keys):
         """Append ``text`` (whole lines, each ending in a newline) of the vectorized cases ``keys``."""
-        self._write(text.encode())
+        self._write(text.encode(), len(keys))
         for key in keys:
             self.records[key] = _DONE
 
@@ -477,7 +478,7 @@ class ResultsFile:
         ``recs`` are kept as the records of their keys; or give ``keys`` alone
         (the vectorized path keeps its results in columns: the keys are marked done).
         """
-        self._write(("\n".join(lines) + "\n").encode())
+        self._write(("\n".join(lines) + "\n").encode(), len(lines))
         if recs is not None:
             for rec in recs:
                 self.records[rec["key"]] = rec
