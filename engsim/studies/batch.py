@@ -1163,11 +1163,9 @@ class _Background:
 
     def __init__(self, depth: int = 4):
         import queue
-        import threading
         self._queue = queue.Queue(depth)  # bounded: the formatting waits rather than piling up text
         self.error = None
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+        self._thread = None  # started by the first job
 
     def _run(self):
         while True:
@@ -1187,11 +1185,15 @@ class _Background:
 
     def submit(self, job):
         self._raise()
+        if self._thread is None:
+            import threading
+            self._thread = threading.Thread(target=self._run, daemon=True)
+            self._thread.start()
         self._queue.put(job)
 
     def join(self):
         """Wait for every job; raise the first error."""
-        if self._thread.is_alive():
+        if self._thread is not None and self._thread.is_alive():
             self._queue.put(None)
             self._thread.join()
         self._raise()
