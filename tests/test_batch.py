@@ -534,3 +534,16 @@ def test_batch_progress_off_a_terminal_is_lines_and_the_end_names_every_file(tmp
     assert lines[0].startswith("batch: 8/40 cases (0 failed,") and lines[-1].startswith("batch: 40/40 cases")
     assert len(lines) == 2  # one line for the stage, one at its end (the calls came faster than LINE_EVERY_S)
     assert ("results.jsonl, summary.csv, summary.parquet, summary.json" in io.out.splitlines()[0])
+
+
+def test_without_pyarrow_the_summaries_are_the_csv_and_json(tmp_path, monkeypatch):
+    monkeypatch.setattr(batch, "_pyarrow", lambda: None)
+    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 4)
+    study = read_study(write_study(tmp_path, MC.format(n=10, dist="uniform")))
+    out = tmp_path / "out"
+    for resume in (False, True):  # streamed, then from the records
+        batch.run_batch(out, studies=[study], resume=resume)
+        assert sorted(p.name for p in out.iterdir()) == [".batch.lock", "results.jsonl", "summary.csv", "summary.json"]
+        summary = json.loads((out / "summary.json").read_text())
+        assert list(summary["summarizes"]["files"]) == ["summary.csv"]
+        assert len(_csv_rows(out / "summary.csv")) == 10

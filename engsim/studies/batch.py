@@ -8,7 +8,9 @@ Results stream to ``results.jsonl`` (one whole JSON line per case, appended
 and flushed as each finishes, fsync'ed at the end) keyed by a hash of the
 case's content and options, so ``resume=True`` skips what is done and a
 killed batch loses nothing but the cases in flight.  Analytic-only studies
-skip the executor: their cases are assembled and solved in numpy batches.
+skip the executor: their cases are assembled and solved in numpy batches,
+formatted in whole columns, and (in a run that holds its folder alone)
+written, hashed and summarized chunk by chunk on background threads.
 """
 
 from __future__ import annotations
