@@ -373,3 +373,37 @@ def test_vectorized_curve_evaluation_matches_the_curve(loaded):
             for a, c in enumerate(m.curves):
                 assert f[j, a] == c.force_at(d[j, a]) and s[j, a] == c.slope_at(d[j, a])
                 assert seg[j, a] == c.segment(d[j, a])
+
+
+def test_mount_forces_at_an_operating_point_are_the_derivative_of_the_transmitted_force():
+    """solve --case's per-mode mount forces against central differences of each mount's exact global force
+    A(q) f(d(q)) along each mode, on the loaded two-body cradle example (the engine's mounts sit on the
+    cradle: a mode that turns the cradle turns their preload too).  Ratio 1, so that the table's dynamic
+    rates are the curves' slopes; eps = 1e-7 stays on one curve segment: differences good to ~1e-8."""
+    system, case = _cradle_with_curves()
+    sol, op = opm.solve_at(system, case.name, ratio=1.0)
+    assert np.allclose(op.ratios, 1.0)
+    geo = opm._geometry(system, op.ratios)
+
+    def forces(t, q):
+        kin = opm._kinematics(geo, t, q)
+        f, _, _ = opm._curve_eval(geo, kin.d)
+        return np.einsum("mij,mj->mi", kin.a, f)  # (m, 3) global
+
+    eps, n = 1e-7, system.n_bodies
+    got = sol.mount_forces  # (modes, m, 4), normalized per mode
+    between = [j for j, m in enumerate(system.mounts) if m.base != "ground"]
+    assert between
+    turned = 0.0
+    for a in range(op.modes.vectors.shape[1]):
+        v = op.modes.vectors[:, a].reshape(n, 6)
+        plus = forces(op.translations + eps * v[:, :3], opm._quat_mul(opm._quat_from_rotvec(eps * v[:, 3:]),
+                                                                       op.quaternions))
+        minus = forces(op.translations - eps * v[:, :3], opm._quat_mul(opm._quat_from_rotvec(-eps * v[:, 3:]),
+                                                                        op.quaternions))
+        df = (plus - minus) / (2 * eps)
+        res = np.linalg.norm(df, axis=1)
+        np.testing.assert_allclose(got[a, :, :3], df / res.max(), atol=1e-6)
+        np.testing.assert_allclose(got[a, :, 3], res / res.max(), atol=1e-6)
+        turned = max(turned, np.abs(opm.preload_turn(op, op.modes.vectors[:, [a]])[between]).max() / res.max())
+    assert turned > 1e-3  # the preload's turn is a visible part of the table here (the test can fail without it)

@@ -329,14 +329,17 @@ def static_deflection(system: EngineSystem, *, ratio: float | None = None,
     return StaticDeflection(ratio=common, x=x, mounts=u, mount_ratios=tuple(float(r) for r in ratios))
 
 
-def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
+def mount_forces(system: EngineSystem, vectors: np.ndarray, *, extra: np.ndarray | None = None) -> np.ndarray:
     """Normalized forces that each mode's motion sends through each mount.
 
     For mode shape ``x`` the force through mount i is ``k_i u_i(x)``, its
     stiffness times its relative deflection (thesis Eq. 37, translational
     part).  For each mode all components and resultants are divided by the
     largest resultant, keeping signs: use largest-DOF normalized shapes to
-    get ENGSIM's signs.
+    get ENGSIM's signs.  ``extra`` (m mounts, 3, modes), N per unit of the
+    shapes: force increments added to ``k_i u_i`` before normalizing (at an
+    operating point, the preload turned with a mount's base body:
+    :func:`engsim.analysis.operating_point.solve_at`).
 
     Returns
     -------
@@ -346,6 +349,8 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     v = np.asarray(vectors, float)
     tens = kernel._tensors(arr.rates, arr.angles)[0]  # (m, 3, 3)
     f = tens @ kernel.relative_deflection(arr, v[None])[0]  # (m, 3, modes)
+    if extra is not None:
+        f = f + extra
     out = np.empty((v.shape[1], system.n_mounts, 4))
     out[..., :3] = np.transpose(f, (2, 0, 1))
     out[..., 3] = np.linalg.norm(out[..., :3], axis=-1)
