@@ -475,3 +475,53 @@ def test_unknown_sheet_and_json_stays_si(tmp_path, capsys):
     si = capsys.readouterr().out
     assert main(["solve", "--example", "v6-diesel", "--json", "--units", "mm"]) == 0
     assert capsys.readouterr().out == si
+
+
+def _cradle_parts(tmp_path, *, between=True):
+    """The cradle example split into an engine file (its bodies, no mounts) and a CSV of its ten mounts."""
+    import re
+    s = read_input(example_path("v6-diesel-cradle"))
+    text = example_path("v6-diesel-cradle").read_text()
+    engine = re.split(r"\n\[\[mounts\]\]", text, maxsplit=1)[0] + "\n"
+    (tmp_path / "engine.toml").write_text(engine)
+    head = "name,x,y,z,compression,lateral,fore_aft,theta_x,theta_y,theta_z," \
+           "viscous_compression,viscous_lateral,viscous_fore_aft," \
+           "structural_compression,structural_lateral,structural_fore_aft" + (",base,body" if between else "")
+    rows = [head]
+    for m in s.mounts:
+        cells = [m.name, *map(repr, m.position), *map(repr, m.rates), *map(repr, m.angles_deg),
+                 *map(repr, m.viscous), *map(repr, m.structural)]
+        if between:  # the default pair left empty, as a user may
+            cells += ["" if m.base == "ground" else m.base, "" if m.carried == "engine" else m.carried]
+        rows.append(",".join(cells))
+    (tmp_path / "mounts.csv").write_text("\n".join(rows) + "\n")
+    return s
+
+
+def test_a_mount_table_with_base_and_body_columns_makes_the_cradle_example(tmp_path):
+    from engsim.cli import main
+    s = _cradle_parts(tmp_path)
+    out = tmp_path / "cradle.toml"
+    assert main(["convert", str(tmp_path / "mounts.csv"), "--engine", str(tmp_path / "engine.toml"),
+                 "-o", str(out)]) == 0
+    t = read_input(out)
+    assert [m.between for m in t.mounts] == [m.between for m in s.mounts]
+    assert t.mounts == s.mounts and t.bodies == s.bodies
+    np.testing.assert_allclose(solve(t).frequencies_hz, solve(s).frequencies_hz, rtol=1e-12)
+
+
+def test_a_mount_table_for_bodies_needs_base_and_body_and_known_names(tmp_path, capsys):
+    from engsim.cli import main
+    _cradle_parts(tmp_path, between=False)
+    args = ["convert", str(tmp_path / "mounts.csv"), "--engine", str(tmp_path / "engine.toml"),
+            "-o", str(tmp_path / "x.toml")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "engine.toml" in err[0] and "base and body columns" in err[0]
+    _cradle_parts(tmp_path)
+    csv = (tmp_path / "mounts.csv").read_text().replace(",cradle,", ",cradel,", 1)
+    (tmp_path / "mounts.csv").write_text(csv)
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "mounts.csv:2" in err[0] and "unknown body 'cradel'" in err[0]
+    assert not (tmp_path / "x.toml").exists()

@@ -18,8 +18,10 @@ Columns (header names are case-insensitive; spaces, ``-`` and ``/`` read as ``_`
   vectors ``compression_x, compression_y, compression_z, lateral_x, lateral_y, lateral_z`` (unit
   vectors, fore_aft = compression x lateral), not both; neither: the mount's axes are X, Y, Z;
 - optional: ``viscous_compression, viscous_lateral, viscous_fore_aft``,
-  ``structural_compression, structural_lateral, structural_fore_aft`` (damping, 0 when absent) and
-  ``static_ratio`` (the mount's dynamic/static ratio).
+  ``structural_compression, structural_lateral, structural_fore_aft`` (damping, 0 when absent),
+  ``static_ratio`` (the mount's dynamic/static ratio) and ``base``, ``body`` (text: the TOML's
+  ``between = [BASE, BODY]``, the body names of the engine file or ``ground``; an empty cell or no
+  column: ``ground`` and ``engine``, the TOML's default).
 
 The units row is the row after the header whose ``name`` cell is ``units`` (or empty); each cell
 names its column's unit: ``m``/``mm``, ``N/m``/``N/mm``, ``N*s/m``/``N*s/mm`` (also ``Ns/mm``,
@@ -30,11 +32,12 @@ Numbers are converted by a decimal shift of the cell as written (like the TOML r
 in mm and its TOML in mm read to the same doubles.  Every bad cell is an
 :class:`~engsim.errors.InputError` naming the file, the sheet (XLSX), the row and the column.
 
-The engine file (``--engine``) is an engsim TOML without ``[[mounts]]``: ``[engine]`` and anything
-top-level (``title``, ``units``, ``gravity``, ``up``, ``crank_axis``, ``static_ratio``).  The table's
-mounts are appended to it (in its units) and the whole is read by :func:`engsim.io.toml_input.parse_toml`,
-so every rule of the TOML input applies.  ``[[bodies]]`` are not supported (a table has no
-``between`` column): mounts join ground to the engine.
+The engine file (``--engine``) is an engsim TOML without ``[[mounts]]``: ``[engine]``, its
+``[[bodies]]`` (a cradle, ...) and anything top-level (``title``, ``units``, ``gravity``, ``up``,
+``crank_axis``, ``static_ratio``).  The table's mounts are appended to it (in its units) and the whole
+is read by :func:`engsim.io.toml_input.parse_toml`, so every rule of the TOML input applies (an unknown
+body in ``base``/``body`` is named with its row).  An engine file with ``[[bodies]]`` needs the
+``base``/``body`` columns.
 """
 
 from __future__ import annotations
@@ -66,7 +69,10 @@ _KIND = {  # column -> (quantity, TOML key, index)
     **{f"viscous_{a}": ("viscous", "viscous", i) for i, a in enumerate(_AX)},
     **{f"structural_{a}": ("structural", "structural", i) for i, a in enumerate(_AX)},
     "static_ratio": ("ratio", "static_ratio", None),
+    "base": ("text", "between", 0), "body": ("text", "between", 1),
 }
+#: Text columns (no unit, no number): the two sides of ``between``, their defaults.
+_TEXT = {"base": "ground", "body": "engine"}
 _GROUPS = {  # TOML key -> its columns (all or none)
     "position": ("x", "y", "z"), "rates": _AX, "static_rates": tuple(f"static_{a}" for a in _AX),
     "angles_deg": ("theta_x", "theta_y", "theta_z"),
@@ -84,7 +90,7 @@ _UNITS = {
     "": ("none", 0), "-": ("none", 0), "1": ("none", 0),
 }
 _FAMILY = {"length": "length", "rate": "stiffness", "structural": "stiffness", "viscous": "viscous",
-           "angle": "angle", "component": "none", "ratio": "none"}
+           "angle": "angle", "component": "none", "ratio": "none", "text": "none"}
 _SYSTEM_EXP = {"SI": {"length": 0, "stiffness": 0, "viscous": 0, "angle": 0, "none": 0},
                "mm": {"length": -3, "stiffness": 3, "viscous": 3, "angle": 0, "none": 0}}
 _UNIT_HINT = {"length": "m or mm", "stiffness": "N/m or N/mm", "viscous": "N*s/m or N*s/mm", "angle": "deg",
@@ -200,7 +206,7 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
             raise where(hr, j, rows[start][j] or "empty").error(
                 f"unknown column {rows[start][j]!r}" if h else "a column without a header",
                 "columns: name, x, y, z, compression, lateral, fore_aft (or static_...), theta_x/y/z or "
-                "compression_x/y/z + lateral_x/y/z, viscous_..., structural_..., static_ratio")
+                "compression_x/y/z + lateral_x/y/z, viscous_..., structural_..., static_ratio, base, body")
         if h in cols:
             raise where(hr, j, h).error(f"column {h!r} appears twice (first in column {_col_letter(cols[h])})",
                                         "give each column once")
@@ -271,8 +277,11 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
                 raise where(r, j, "").error(f"a value {row[j]!r} beyond the last named column",
                                             "name the column in the header or clear the cell")
         m = {"name": name}
+        if "base" in cols or "body" in cols:
+            m["between"] = [(row[cols[h]] if h in cols and cols[h] < len(row) else "") or _TEXT[h]
+                            for h in ("base", "body")]
         for h, j in cols.items():
-            if h == "name":
+            if h == "name" or h in _TEXT:
                 continue
             kind, key, k = _KIND[h]
             text = row[j] if j < len(row) else ""
@@ -315,6 +324,12 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
     return mounts
 
 
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string (JSON's escapes are TOML's: quotes, backslashes, control characters)."""
+    import json
+    return json.dumps(text, ensure_ascii=False)
+
+
 def _literal(d: Decimal) -> str:
     from engsim.io.toml_input import _decimal_literal
     return _decimal_literal(d)
@@ -339,9 +354,10 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
         raise InputError("the engine file has [[mounts]]; the mount table gives them", path=str(engine_path),
                          line=_Locator(text).find("mounts"), field="mounts",
                          hint="remove the [[mounts]] tables from the engine file (or convert without a table)")
-    if doc is not None and doc.get("bodies"):
-        raise InputError("an engine file with [[bodies]] cannot take a mount table (it has no between column)",
-                         path=str(engine_path), field="bodies", hint="write the mounts in the TOML file itself")
+    if doc is not None and doc.get("bodies") and not any("between" in m for _, m in mounts):
+        raise InputError("an engine file with [[bodies]] needs the table's base and body columns (which body "
+                         "each mount joins to which)", path=str(engine_path), field="bodies",
+                         hint="add columns base and body to the table (ground, engine or a body's name)")
     file_units = doc.get("units", "SI") if isinstance(doc, dict) else "SI"
     e = _EXPONENTS.get(file_units, _EXPONENTS["SI"])
     shift = {"position": e["length"], "rates": e["stiffness"], "static_rates": e["stiffness"],
@@ -351,7 +367,7 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
     for r, m in mounts:
         lines += ["", "[[mounts]]"]
         start_of.append((len(lines), r))
-        lines.append('name = "' + m["name"].replace("\\", "\\\\").replace('"', '\\"') + '"')
+        lines.append("name = " + _toml_string(m["name"]))
         for key in ("position", "rates", "static_rates", "angles_deg", "viscous", "structural", "static_ratio"):
             if key not in m:
                 continue
@@ -365,6 +381,8 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
             p, q = m["axes"]
             lines.append(f"axes = {{ compression = [{', '.join(repr(x) for x in p)}], "
                          f"lateral = [{', '.join(repr(x) for x in q)}] }}")
+        if "between" in m:
+            lines.append("between = [" + ", ".join(_toml_string(x) for x in m["between"]) + "]")
     combined = "\n".join(lines) + "\n"
     n_engine = text.count("\n")
     try:
