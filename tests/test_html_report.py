@@ -311,6 +311,62 @@ def test_batch_index_and_case_reports(work, browser):
     assert not (out / "reports" / f"{order[1]}.html").exists()
 
 
+def _synthetic_summary(d, n, seed=3, failed=()):
+    """A results folder's summary.csv / summary.json of n cases (f1 uniform in 3..6 Hz)."""
+    rng = np.random.default_rng(seed)
+    f1 = rng.uniform(3.0, 6.0, n)
+    cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, 7)]
+            + [f"mode{j}_dominant" for j in range(1, 7)] + [f"mode{j}_dominant_ke_percent" for j in range(1, 7)]
+            + [f"static_{x.lower()}" for x in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
+    lines = [",".join(cols)]
+    for i in range(n):
+        if i in failed:
+            lines.append(f"k{i:05d},s.toml,case {i},failed," + "," * (3 * 6 + 5) + "ModelError: singular")
+            continue
+        fs = [float(f1[i]) + j for j in range(6)]
+        lines.append(",".join([f"k{i:05d}", "s.toml", f"case {i}", "ok"] + [repr(v) for v in fs] + ["X"] * 6
+                              + ["80.0"] * 6 + ["0.0"] * 6 + ["", "", ""]))
+    d.mkdir(exist_ok=True)
+    (d / "summary.csv").write_text("\n".join(lines) + "\n")
+    (d / "summary.json").write_text(json.dumps({"cases": n, "failed": len(failed), "frequency_stats": {},
+                                                "targets": {}}))
+    return f1
+
+
+def test_a_long_index_shows_its_first_rows_sorts_all_and_shows_all_on_request(work, browser):
+    """Over VISIBLE_INDEX_ROWS rows the index lays out only the first ones (10,000 rows: 12 s to load and
+    9 to 13 s per sort in Chromium here; so, about 1 s and 0.5 s): a sort ranks every row and shows the
+    first of the new order; the button shows them all."""
+    from engsim.report.html import VISIBLE_INDEX_ROWS, build_batch_index
+    n = VISIBLE_INDEX_ROWS + 700
+    d = work / "long"
+    f1 = _synthetic_summary(d, n)
+    text, res = build_batch_index(d, sort="f1_hz", worst="high")
+    assert res.rows == n
+    (d / "index.html").write_text(text)
+    got = _open(browser, d / "index.html")
+    try:
+        page = got.page
+        visible = "Array.from(document.querySelectorAll('#cases tbody tr')).filter(r => !r.hidden).map(r => r.cells[1].textContent)"
+        first = page.evaluate(visible)
+        col = page.evaluate("Array.from(document.querySelectorAll('#cases thead th')).findIndex(h => h.textContent.startsWith('f1_hz'))")
+        page.evaluate(f"document.querySelectorAll('#cases thead th')[{col}].click()")  # ascending f1
+        after = page.evaluate(visible)
+        page.evaluate("document.querySelector(\"button[data-all='cases']\").click()")
+        every = page.evaluate(visible)
+        button = page.evaluate("document.querySelectorAll(\"button[data-all]\").length")
+        assert got.errors == [] and got.failed == []
+    finally:
+        got.page.close()
+    desc = [f"k{i:05d}" for i in np.argsort(f1)[::-1]]
+    assert first == desc[:VISIBLE_INDEX_ROWS]  # worst (highest) first, as written
+    # the script sorts by the printed value (FREQ_DECIMALS), stably: ties keep the order they had
+    shown = {k: float(f"{f1[int(k[1:])]:.{FREQ_DECIMALS}f}") for k in desc}
+    asc = sorted(desc, key=shown.get)
+    assert after == asc[:VISIBLE_INDEX_ROWS]  # the lowest of all the rows, not of the shown ones
+    assert every == asc and button == 0
+
+
 # --------------------------------------------------------------------------- without the browser
 class _Refs(html.parser.HTMLParser):
     def __init__(self):
@@ -367,7 +423,7 @@ def test_header_names_version_input_hash_and_command(report):
 
 def _table_rows(text, table_id):
     block = re.search(rf'<table id=["\']{table_id}["\'].*?</table>', text, flags=re.S).group(0)
-    rows = re.findall(r"<tr>(.*?)</tr>", block.split("<tbody>")[1], flags=re.S)
+    rows = re.findall(r"<tr(?: hidden)?>(.*?)</tr>", block.split("<tbody>")[1], flags=re.S)
     return [[html.unescape(re.sub(r"<[^>]+>", "", c)).strip() for c in re.findall(r"<td[^>]*>(.*?)</td>", r)]
             for r in rows]
 
@@ -446,23 +502,8 @@ def test_batch_index_over_10000_cases_keeps_best_and_worst_1000(work):
     worst first; the synthetic summary's own sort is the expectation."""
     from engsim.report.html import build_batch_index
     d = work / "big"
-    d.mkdir()
-    rng = np.random.default_rng(3)
     n = 10_050
-    f1 = rng.uniform(3.0, 6.0, n)
-    cols = (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, 7)]
-            + [f"mode{j}_dominant" for j in range(1, 7)] + [f"mode{j}_dominant_ke_percent" for j in range(1, 7)]
-            + [f"static_{x.lower()}" for x in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
-    lines = [",".join(cols)]
-    for i in range(n):
-        if i == 17:
-            lines.append(f"k{i:05d},s.toml,case {i},failed," + "," * (3 * 6 + 5) + "ModelError: singular")
-            continue
-        fs = [float(f1[i]) + j for j in range(6)]
-        lines.append(",".join([f"k{i:05d}", "s.toml", f"case {i}", "ok"] + [repr(v) for v in fs] + ["X"] * 6
-                              + ["80.0"] * 6 + ["0.0"] * 6 + ["", "", ""]))
-    (d / "summary.csv").write_text("\n".join(lines) + "\n")
-    (d / "summary.json").write_text(json.dumps({"cases": n, "failed": 1, "frequency_stats": {}, "targets": {}}))
+    f1 = _synthetic_summary(d, n, failed={17})
     t0 = time.perf_counter()
     text, res = build_batch_index(d, sort="f1_hz", worst="high")
     assert time.perf_counter() - t0 < 20  # generous: ~1 s here; only guards against something quadratic

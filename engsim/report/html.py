@@ -54,6 +54,9 @@ FREQUENCY_DECIMALS = 3
 MAX_INDEX_ROWS = 10_000
 #: ... otherwise the best and the worst this many by the chosen column.
 INDEX_TAIL_ROWS = 1_000
+#: Rows of the index shown (laid out) at first and after each sort; the rest are in the page, hidden until
+#: "show all" (10,000 rows of 33 cells took Chromium 12 s to lay out and 9 to 13 s per sort; 500, under 1 s).
+VISIBLE_INDEX_ROWS = 500
 
 #: Kinds of ``--include`` JSON recognised by their keys (anything else: a key/value table).
 INCLUDE_KINDS = ("optimize", "static", "calibrate", "transient", "verify", "generic")
@@ -98,15 +101,20 @@ details{margin:6px 0 12px}summary{cursor:pointer;color:var(--accent)}
 #: (numbers by value, text alphabetically; a second click reverses).
 SORT_JS = """
 document.querySelectorAll("table.sortable").forEach(function(t){
+ var lim=+t.getAttribute("data-rows")||0;
  t.querySelectorAll("thead th").forEach(function(th,i){th.addEventListener("click",function(){
   var b=t.tBodies[0],asc=!th.classList.contains("asc"),s=asc?1:-1;
   var r=Array.prototype.map.call(b.rows,function(x){var c=x.cells[i],v=c?c.getAttribute("data-v"):"";
    if(v===null)v=c.textContent;var n=parseFloat(v);
    return /^\\s*[-+]?(\\d|\\.\\d)/.test(v)&&!isNaN(n)?[0,n,x]:[1,v.toLowerCase(),x]});
   r.sort(function(p,q){return p[0]-q[0]||(p[1]<q[1]?-s:p[1]>q[1]?s:0)});
-  var f=document.createDocumentFragment();r.forEach(function(x){f.appendChild(x[2])});b.appendChild(f);
+  var f=document.createDocumentFragment();r.forEach(function(x,k){x[2].hidden=lim>0&&k>=lim;f.appendChild(x[2])});
+  b.appendChild(f);
   t.querySelectorAll("thead th").forEach(function(h){h.classList.remove("asc","desc")});
-  th.classList.add(asc?"asc":"desc")})})});
+  th.classList.add(asc?"asc":"desc")})});
+ var all=document.querySelector("button[data-all='"+t.id+"']");
+ if(all)all.addEventListener("click",function(){lim=0;t.removeAttribute("data-rows");
+  Array.prototype.forEach.call(t.tBodies[0].rows,function(x){x.hidden=false});all.remove()})});
 """
 
 
@@ -1389,11 +1397,16 @@ def build_batch_index(outdir, *, sort: str = DEFAULT_SORT, worst: str = "low", c
             else:
                 cells.append(f"<td class=t>{_e(v)}</td>")
         cells.append(f"<td class=t>{_e(r[err_col] if err_col < len(r) else '')}</td>")
-        body.append("<tr>" + "".join(cells) + "</tr>")
+        # beyond the first VISIBLE_INDEX_ROWS the rows are in the page but hidden (not laid out)
+        body.append(("<tr>" if len(body) < VISIBLE_INDEX_ROWS else "<tr hidden>") + "".join(cells) + "</tr>")
     units = {h: (" (Hz)" if h.endswith("_hz") else " (%)" if "ke_percent" in h else
                  " (m or rad)" if h.startswith("static_") else "") for h in out_head}
-    tbl = (f"<div class=scroll><table id=\"cases\" class=\"sortable\"><caption>{_e(note)}; click a header to sort"
-           "</caption><thead><tr>" + "".join(f"<th>{_e(h + units.get(h, ''))}</th>" for h in out_head)
+    more = len(body) > VISIBLE_INDEX_ROWS
+    show = (f"; the first {VISIBLE_INDEX_ROWS} of {len(body)} rows are shown (a sort ranks all of them) "
+            f"<button type=button data-all=cases>show all {len(body)} rows</button>" if more else "")
+    tbl = (f"<div class=scroll><table id=\"cases\" class=\"sortable\""
+           + (f" data-rows={VISIBLE_INDEX_ROWS}" if more else "") + f"><caption>{_e(note)}; click a header to sort"
+           + show + "</caption><thead><tr>" + "".join(f"<th>{_e(h + units.get(h, ''))}</th>" for h in out_head)
            + "</tr></thead><tbody>\n" + "\n".join(body) + "\n</tbody></table></div>")
     stats = summary.get("frequency_stats") or {}
     srows = [[name.replace("_hz", ""), st.get("min"), st.get("p5"), st.get("median"), st.get("p95"), st.get("max")]
