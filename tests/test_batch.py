@@ -145,7 +145,8 @@ def test_file_batch_with_a_failing_case(tmp_path, v6, capsys):
     legacy = ROOT / "engsim" / "examples" / "v6-diesel" / "INPUT.2"
     code = main(["batch", str(tmp_path / "*.toml"), str(legacy), "-o", str(tmp_path / "out"), "--workers", "2"])
     out, err = capsys.readouterr()
-    assert code == 1 and "1 failed" in out and err == ""  # a batch this quick shows no progress
+    assert code == 1 and "1 failed" in out and "\r" not in err  # off a terminal: lines, never \r
+    assert all(line.startswith("batch: ") for line in err.splitlines())  # (none when it ends within 2 s)
     recs = {Path(r["source"]).name: r for r in read_results(tmp_path / "out")}
     assert recs["b.toml"]["status"] == "failed" and "mass must be positive" in recs["b.toml"]["error"]
     assert recs["a.toml"]["status"] == "ok" and recs["INPUT.2"]["status"] == "ok"
@@ -547,3 +548,71 @@ def test_without_pyarrow_the_summaries_are_the_csv_and_json(tmp_path, monkeypatc
         summary = json.loads((out / "summary.json").read_text())
         assert list(summary["summarizes"]["files"]) == ["summary.csv"]
         assert len(_csv_rows(out / "summary.csv")) == 10
+
+
+def test_after_a_write_error_results_jsonl_holds_a_prefix_of_the_run(tmp_path, monkeypatch):
+    """A write error on the background writer (the second chunk's, while later chunks queue behind a slow
+    first one) stops every write after it: the file holds the first chunk only, never later chunks
+    after a gap; the run raises the error naming the file."""
+    import errno
+    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 4)
+    study = read_study(write_study(tmp_path, MC.format(n=40, dist="uniform")))
+    real, calls = batch.ResultsFile._write_now, []
+
+    def flaky(self, data, lines):
+        calls.append(lines)
+        if len(calls) == 2:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        time.sleep(0.3 if len(calls) == 1 else 0)  # the next chunks queue up meanwhile
+        real(self, data, lines)
+
+    monkeypatch.setattr(batch.ResultsFile, "_write_now", flaky)
+    with pytest.raises(OSError) as info:
+        batch.run_batch(tmp_path / "out", studies=[study])
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "out" / "results.jsonl")
+    labels = [r["label"] for r in read_results(tmp_path / "out")]
+    assert labels == [f"{study.arrays.labels[i]}" for i in range(4)]  # the first chunk, nothing after the gap
+    assert len(calls) == 2  # no write ran after the failed one
+    assert not (tmp_path / "out" / "summary.csv").exists()
+
+
+def test_a_summary_stream_that_cannot_start_names_the_error_and_cleans_up(tmp_path, monkeypatch):
+    """The streamed summaries' temporary file cannot be made (a full disk): the run raises that error
+    (naming summary.csv), closes results.jsonl (the folder can be used again at once) and leaves the
+    garbage collector on."""
+    import errno
+    import gc
+    from engsim.io import _atomic
+    study = read_study(write_study(tmp_path, MC.format(n=10, dist="uniform")))
+
+    def full(self):
+        raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+
+    monkeypatch.setattr(_atomic.atomic_path, "__enter__", full)
+    with pytest.raises(OSError) as info:
+        batch.run_batch(tmp_path / "out", studies=[study])
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "out" / "summary.csv")
+    assert gc.isenabled()
+    monkeypatch.undo()
+    s = batch.run_batch(tmp_path / "out", studies=[study])  # the lock was given back
+    assert s.done == 10 and s.failed == 0
+
+
+def test_the_background_writer_keeps_its_first_error_and_runs_nothing_after_it():
+    """_Background's contract, deterministically (the integration test above depends on thread timing):
+    once a job failed, every later submit and join raises that error and no job runs again."""
+    bg = batch._Background()
+    ran = []
+    bg.submit(lambda: ran.append(1))
+    bg.submit(lambda: 1 / 0)
+    deadline = time.monotonic() + 10
+    while bg.error is None and time.monotonic() < deadline:
+        time.sleep(0.001)
+    for _ in range(2):
+        with pytest.raises(ZeroDivisionError):
+            bg.submit(lambda: ran.append(2))
+    with pytest.raises(ZeroDivisionError):
+        bg.join()
+    with pytest.raises(ZeroDivisionError):
+        bg.join()
+    assert ran == [1]

@@ -325,9 +325,10 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
 
 
 def _toml_string(text: str) -> str:
-    """``text`` as a TOML basic string (JSON's escapes are TOML's: quotes, backslashes, control characters)."""
+    """``text`` as a TOML basic string (JSON's escapes are TOML's: quotes, backslashes, control characters;
+    JSON leaves DEL as it is, TOML does not)."""
     import json
-    return json.dumps(text, ensure_ascii=False)
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
 
 
 def _literal(d: Decimal) -> str:

@@ -298,13 +298,19 @@ class ResultsFile:
       intact line is kept wherever a corrupt one sits (corrupt lines are
       skipped), and a line cut by a crash at the end is removed before the
       first append.
+    - With ``background`` (and without ``resume``) the appends are written by
+      a thread: they reach the file a few chunks after the call returns (a
+      killed run loses those, as it loses the cases in flight; ``--resume``
+      computes them again), and :meth:`refresh`, :meth:`digest` and
+      :meth:`close` wait for them.  After a write error nothing more is
+      written and every later call raises it.
     - A write error (disk full) is an ``OSError`` naming the file.
     """
 
     LOCK = ".batch.lock"
     CLAIMS = ".claims"
 
-    def __init__(self, path, *, resume: bool):
+    def __init__(self, path, *, resume: bool, background: bool = False):
         import fcntl
         self.path = Path(path)
         self.resume = resume
@@ -337,12 +343,13 @@ class ResultsFile:
             self._tidy_tail()
             self._refresh()
         # a run of its own (the folder locked exclusively, results.jsonl started empty): every line of the
-        # file passes through this object, so the digest is kept as the lines are written, and the writes
-        # (with their hashing) run on a background thread beside the formatting
+        # file passes through this object, so the digest is kept as the lines are written; with
+        # ``background`` the writes (and their hashing) run on a thread beside the formatting
         self._bg = self._digest = None
         if not resume:
             self._digest = [0, hashlib.sha256()]
-            self._bg = _Background()
+            if background:
+                self._bg = _Background()
 
     def _open(self, path, mode):
         try:
@@ -750,9 +757,16 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     run = options
     verify, animate = run.verify is not None, run.animate
     options = run.record()
-    results = ResultsFile(outdir / "results.jsonl", resume=resume)
+    # a run of analytic studies alone writes its lines from a background thread (they trail the formatting
+    # by a few chunks); a run with cases of files, --verify or --animate writes each line as its case ends
+    vector_only = bool(studies) and not files and not (verify or animate or run.case is not None)
+    results = ResultsFile(outdir / "results.jsonl", resume=resume, background=vector_only)
     if not resume:  # a new run (the folder locked for it alone): no summary of the previous run stays
-        _remove_summaries(outdir, stale=True)
+        try:
+            _remove_summaries(outdir, stale=True)
+        except BaseException:
+            results.close()
+            raise
     t0 = time.perf_counter()
     tasks = file_tasks(files, run)
     vectorized = [s for s in studies if not (verify or animate or run.case is not None)]
@@ -780,10 +794,10 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     for s in vectorized:
         all_keys += study_keys[id(s)]
     stream = None
-    if not results.resume and not tasks and len(vectorized) == 1 and len(studies) == 1 and len(vectorized[0]):
-        # a fresh run of one study (the folder is this run's alone): its summaries are written as it goes
-        stream = _SummaryStream(outdir, vectorized[0].arrays.layout.n_dof)
     try:
+        if not results.resume and not tasks and len(vectorized) == 1 and len(studies) == 1 and len(vectorized[0]):
+            # a fresh run of one study (the folder is this run's alone): its summaries are written as it goes
+            stream = _SummaryStream(outdir, vectorized[0].arrays.layout.n_dof)
         first = state["first"]
         while True:  # passes: another --resume run may hold claims; wait for them, redo those of runs that died
             for s in vectorized:
@@ -1160,13 +1174,14 @@ def _write_parquet(outdir, table: _Table, cols):
 
 class _Background:
     """One thread running submitted jobs in order (file writes, hashing, Parquet encoding: mostly
-    without the GIL, beside the main thread's formatting); the first error is raised by the next
-    :meth:`submit` or by :meth:`join`, and the jobs after it are dropped."""
+    without the GIL, beside the main thread's formatting).  The first error is raised by every later
+    :meth:`submit` and by :meth:`join`, and every job after it is dropped: a file written by these jobs
+    holds a prefix of what was submitted (then, after a write error, possibly a cut last line)."""
 
     def __init__(self, depth: int = 4):
         import queue
         self._queue = queue.Queue(depth)  # bounded: the formatting waits rather than piling up text
-        self.error = None
+        self.error = None  # the first error, kept: nothing runs after it
         self._thread = None  # started by the first job
 
     def _run(self):
@@ -1182,8 +1197,7 @@ class _Background:
 
     def _raise(self):
         if self.error is not None:
-            exc, self.error = self.error, None
-            raise exc
+            raise self.error
 
     def submit(self, job):
         self._raise()
@@ -1215,12 +1229,13 @@ class _SummaryStream:
         self.outdir, self.nm, self.cols = Path(outdir), nm, _summary_cols(nm)
         self._files = {}
         self._bg = _Background()
+        self._csv_fh = None
+        self._pq = None  # (pyarrow, writer); opened with the first chunk, on the thread (its import: 0.1 s)
         try:
             self._open("summary.csv", atomic_path(self.outdir / "summary.csv"))
             self._csv_fh = open(self._files["summary.csv"][1], "wb")
             self._csv_hash = hashlib.sha256()
             self._csv_write(",".join(self.cols).encode() + b"\n")
-            self._pq = None  # (pyarrow, writer); opened with the first chunk, on the thread (its import: 0.1 s)
         except BaseException:
             self.abort()
             raise
