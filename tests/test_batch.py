@@ -599,9 +599,10 @@ def test_a_summary_stream_that_cannot_start_names_the_error_and_cleans_up(tmp_pa
 
 
 def test_the_background_writer_keeps_its_first_error_and_runs_nothing_after_it():
-    """_Background's contract, deterministically (the integration test above depends on thread timing):
+    """Background's contract, deterministically (the integration test above depends on thread timing):
     once a job failed, every later submit and join raises that error and no job runs again."""
-    bg = batch._Background()
+    from engsim._background import Background
+    bg = Background()
     ran = []
     bg.submit(lambda: ran.append(1))
     bg.submit(lambda: 1 / 0)

@@ -512,41 +512,23 @@ class _Writer:
     that piping a frame to ffmpeg overlaps with rendering the next one."""
 
     def __init__(self, path, options):
-        import queue
-        import threading
-
         import imageio.v2 as imageio
+
+        from engsim._background import Background
         self._w = imageio.get_writer(str(path), format="FFMPEG", fps=options.fps, codec="libx264",
                                      pixelformat="yuv420p", macro_block_size=2, quality=None,
                                      ffmpeg_params=["-preset", options.preset, "-crf", str(options.crf)],
                                      ffmpeg_log_level="error")
-        self._q = queue.Queue(maxsize=4)
-        self._error = None
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self):
-        while True:
-            img = self._q.get()
-            if img is None:
-                return
-            if self._error is None:
-                try:
-                    self._w.append_data(img)
-                except Exception as exc:  # re-raised in the caller's thread
-                    self._error = exc
+        self._bg = Background(depth=4)
 
     def append_data(self, img):
-        if self._error is not None:
-            raise self._error
-        self._q.put(img)  # frames are fresh arrays (Renderer.render allocates)
+        self._bg.submit(lambda: self._w.append_data(img))  # frames are fresh arrays (Renderer.render allocates)
 
     def close(self):
-        self._q.put(None)
-        self._thread.join()
-        self._w.close()
-        if self._error is not None:
-            raise self._error
+        try:
+            self._bg.join()
+        finally:
+            self._w.close()
 
 
 def _writer(path, options):

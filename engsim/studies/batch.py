@@ -29,6 +29,7 @@ from engsim.analysis import kernel
 from engsim.analysis.linear import SINGULAR_HINT
 from engsim.analysis.solution import DEFAULT_STATIC_RATIO
 from engsim.model.system import DOF_NAMES
+from engsim._background import Background
 from engsim.studies._numtext import float_rows, float_text
 
 __all__ = ["BatchOptions", "CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
@@ -349,7 +350,7 @@ class ResultsFile:
         if not resume:
             self._digest = [0, hashlib.sha256()]
             if background:
-                self._bg = _Background()
+                self._bg = Background()
 
     def _open(self, path, mode):
         try:
@@ -1172,49 +1173,6 @@ def _write_parquet(outdir, table: _Table, cols):
     return hashlib.sha256((Path(outdir) / "summary.parquet").read_bytes()).hexdigest()
 
 
-class _Background:
-    """One thread running submitted jobs in order (file writes, hashing, Parquet encoding: mostly
-    without the GIL, beside the main thread's formatting).  The first error is raised by every later
-    :meth:`submit` and by :meth:`join`, and every job after it is dropped: a file written by these jobs
-    holds a prefix of what was submitted (then, after a write error, possibly a cut last line)."""
-
-    def __init__(self, depth: int = 4):
-        import queue
-        self._queue = queue.Queue(depth)  # bounded: the formatting waits rather than piling up text
-        self.error = None  # the first error, kept: nothing runs after it
-        self._thread = None  # started by the first job
-
-    def _run(self):
-        while True:
-            job = self._queue.get()
-            if job is None:
-                return
-            if self.error is None:
-                try:
-                    job()
-                except BaseException as exc:  # raised in the submitting thread
-                    self.error = exc
-
-    def _raise(self):
-        if self.error is not None:
-            raise self.error
-
-    def submit(self, job):
-        self._raise()
-        if self._thread is None:
-            import threading
-            self._thread = threading.Thread(target=self._run, daemon=True)
-            self._thread.start()
-        self._queue.put(job)
-
-    def join(self):
-        """Wait for every job; raise the first error."""
-        if self._thread is not None and self._thread.is_alive():
-            self._queue.put(None)
-            self._thread.join()
-        self._raise()
-
-
 class _SummaryStream:
     """summary.csv and summary.parquet of a fresh run of one vectorized study (the usual Monte Carlo),
     written chunk by chunk on a background thread while the next chunks are solved and formatted.
@@ -1228,7 +1186,7 @@ class _SummaryStream:
         from engsim.io._atomic import atomic_path
         self.outdir, self.nm, self.cols = Path(outdir), nm, _summary_cols(nm)
         self._files = {}
-        self._bg = _Background()
+        self._bg = Background()
         self._csv_fh = None
         self._pq = None  # (pyarrow, writer); opened with the first chunk, on the thread (its import: 0.1 s)
         try:
