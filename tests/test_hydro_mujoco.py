@@ -275,3 +275,22 @@ def test_verify_frf_passes_on_the_bundled_hydraulic_example():
     for p in d["peaks"]:
         assert min(d["frequencies_hz"]) < p["analytic_peak_hz"] < max(d["frequencies_hz"]), p
         assert abs(p["rel_error"]) <= 1e-2
+
+
+@pytest.mark.slow  # two dwells of the 12-DOF model: about 20 s on the 2-core machine
+def test_dwell_on_a_hydraulic_mount_on_the_cradle_judges_its_forces():
+    """The cradle with a hydraulic engine-to-cradle axis (a moving base) and a Maxwell cradle-to-ground axis:
+    the dwell runs (before: not completed), every transmitted force agrees with the analytic two-port
+    response, the moving-base axis's peak is reported but not judged (F/x there is not k*(f)), and a 5
+    percent fluid-mass error fails through the forces alone."""
+    s = _cradle_hydro()
+    ok = hydro.dwell_check(s)
+    assert ok.passed, [p for p in ok.points if not p.passed][:3]
+    moving = [p for p in ok.peaks if p.mount == s.mounts[0].name]
+    assert len(moving) == 1 and not moving[0].judged and moving[0].passed
+    assert any("moving base" in n for n in ok.notes)
+    assert all(p.judged for p in ok.peaks if p.mount != s.mounts[0].name)
+    # the moving-base mount's own compression force is among the judged points
+    assert any(p.judged and p.mount == s.mounts[0].name and p.axis == "compression" for p in ok.points)
+    bad = hydro.dwell_check(s, mass_scale=1.05)  # mount1's fluid mass is the model's only one
+    assert not bad.passed and bad.worst_amplitude_rel_error > hydro.DWELL_AMPLITUDE_RTOL

@@ -101,6 +101,9 @@ def format_dwell(d) -> list:
     o.append(f"  worst: amplitude {d.worst_amplitude_rel_error:.2e}, phase {d.worst_phase_error_deg:.4f} deg")
     o.append(f"  loss-angle peak from a rational fit through the dwell points' MuJoCo k*(f) (tol {PEAK_RTOL:g}):")
     for p in d.peaks:
+        if not p.judged:
+            o.append(f"  {p.mount}.{p.axis} ({p.model}): on a moving base, not judged (its forces are)")
+            continue
         o.append(f"  {p.mount}.{p.axis} ({p.model}): analytic {p.analytic_peak_hz:.4f} Hz "
                  f"({p.analytic_peak_loss_angle_deg:.2f} deg), MuJoCo fit {p.mujoco_peak_hz:.4f} Hz, rel err "
                  f"{p.rel_error:+.2e} {_verdict(p.passed)}")

@@ -58,7 +58,10 @@ component) and of each lumped axis's deflection and carried-side force is fitted
 free mode of the enlarged system (any transient).  Each mount's transmitted force must match the analytic
 ``k*(f)`` response within :data:`DWELL_AMPLITUDE_RTOL` and :data:`DWELL_PHASE_TOL_DEG`; each lumped axis's
 loss-angle peak frequency, from a rational fit (of the model's order) through the dwell points' measured
-``k*``, within :data:`PEAK_RTOL` of the analytic one.
+``k*``, within :data:`PEAK_RTOL` of the analytic one.  An axis on a mount whose base is a body is built and
+run alike; its internal mass follows the absolute motion, so its force over its deflection is not ``k*(f)``:
+its peak is reported unjudged, and its transmitted forces are judged like every mount's (the analytic side's
+two-port handles the moving base exactly).
 """
 
 from __future__ import annotations
@@ -579,6 +582,7 @@ class PeakFit:
     mujoco_stiffness_n_per_m: tuple  # |k*| at each dwell frequency
     analytic_stiffness_n_per_m: tuple
     passed: bool
+    judged: bool = True  # False: a mount on a moving base, where F/x is not k*(f) (reported only)
 
     def to_dict(self) -> dict:
         out = {}
@@ -635,16 +639,6 @@ def lumped_eigenvalues(system: EngineSystem, *, mass_scale: float = 1.0, band_hz
     return np.linalg.eigvals(a)
 
 
-def _check_bases(system):
-    for ax in lumped_axes(system):
-        from engsim.model.system import GROUND
-        if system.mounts[ax.mount].base != GROUND:
-            raise SimulationError(
-                f"the forced-response check could not be completed: {ax.label} ({ax.kind}) sits on the moving base "
-                f"{system.mounts[ax.mount].base!r}; the MuJoCo model builds it (engsim mjcf), but the sine dwell "
-                "measures k*(f) on mounts on ground only")
-
-
 def _fit_tables(system, kind):
     """The system with every tabled axis replaced by its fitted ``kind`` model, and (axis, kind, residual)."""
     import dataclasses
@@ -665,8 +659,8 @@ def _fit_tables(system, kind):
 
 
 def check_dwell_possible(system: EngineSystem, fit_tables: Optional[str] = None) -> None:
-    """SimulationError (a check that cannot be completed) for a tabled axis without ``fit_tables``, OptionError
-    for a lumped axis on a moving base (before any run)."""
+    """SimulationError (a check that cannot be completed) for a tabled axis without ``fit_tables``; OptionError
+    for an unknown ``fit_tables`` (before any run)."""
     tables = table_axes(system)
     if tables and fit_tables is None:
         names = ", ".join(f"{m}.{a}" for m, a in tables)
@@ -677,8 +671,6 @@ def check_dwell_possible(system: EngineSystem, fit_tables: Optional[str] = None)
             "(engsim fit-mount shows the fit and its residual)")
     if fit_tables is not None and fit_tables not in ("maxwell", "hydraulic"):
         raise OptionError(f"--fit-tables must be maxwell or hydraulic, got {fit_tables!r}")
-    if not tables:
-        _check_bases(system)
 
 
 def dwell_check(system: EngineSystem, *, excitation: str = "torque:crank", timestep: float = 1e-3,
@@ -712,7 +704,6 @@ def dwell_check(system: EngineSystem, *, excitation: str = "torque:crank", times
     axes = lumped_axes(system)
     if not axes:
         raise OptionError("the dwell check needs a hydraulic or Maxwell mount axis")
-    _check_bases(system)
     exc = frf_mod.parse_excitation(excitation, system)
     nd = system.n_dof
     load = np.zeros(nd)
@@ -909,15 +900,23 @@ def _fit_dwell(model, system, lay, states, freqs, basis_lam, dt, iq, iv, scale, 
     peak_fits = []
     worst_peak = 0.0
     notes = []
+    from engsim.model.system import GROUND
     for q, ax in enumerate(axes):
         order = 2 if isinstance(ax.model, HydraulicMount) else 1
         fit = fit_rational(freqs, k_mj[:, q], order)
         f_mj = rational_peak(fit, float(freqs.min()), float(freqs.max()))
         edge = f_mj <= freqs.min() * (1 + 1e-9) or f_mj >= freqs.max() * (1 - 1e-9)
         rel = float(f_mj / peaks[q] - 1)
-        if edge:
+        base = system.mounts[ax.mount].base
+        judged = base == GROUND
+        if not judged:
+            notes.append(f"{ax.label} sits on the moving base {base!r}: its internal mass follows the absolute "
+                         "motion, so the force over the deflection there is not k*(f) and its loss-angle peak is "
+                         "not judged; its transmitted forces are (against the analytic two-port)")
+        elif edge:
             notes.append(f"{ax.label}: the fitted loss angle peaks at an end of the dwell range")
-        worst_peak = max(worst_peak, abs(rel))
+        if judged:
+            worst_peak = max(worst_peak, abs(rel))
         k_an = ax.model.complex_stiffness(freqs)
         peak_fits.append(PeakFit(
             mount=ax.mount_name, axis=MODEL_AXIS_NAMES[ax.axis], model=ax.kind, analytic_peak_hz=float(peaks[q]),
@@ -927,7 +926,7 @@ def _fit_dwell(model, system, lay, states, freqs, basis_lam, dt, iq, iv, scale, 
             analytic_loss_angle_deg=tuple(float(v) for v in np.degrees(np.angle(k_an))),
             mujoco_stiffness_n_per_m=tuple(float(v) for v in np.abs(k_mj[:, q])),
             analytic_stiffness_n_per_m=tuple(float(v) for v in np.abs(k_an)),
-            passed=bool(abs(rel) <= PEAK_RTOL and not edge)))
+            passed=bool(not judged or (abs(rel) <= PEAK_RTOL and not edge)), judged=judged))
     passed = all(p.passed for p in points) and all(p.passed for p in peak_fits)
     check = DwellCheck(excitation=label, frequencies_hz=tuple(float(f) for f in freqs), points=tuple(points),
                        peaks=tuple(peak_fits), worst_amplitude_rel_error=worst_amp, worst_phase_error_deg=worst_ph,
