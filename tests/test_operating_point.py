@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 
-from engsim.analysis import linear
+from engsim.analysis import linear, properties
 from engsim.analysis import operating_point as opm
 from engsim.analysis.solution import solve
 from engsim.cli import main
@@ -405,5 +405,38 @@ def test_mount_forces_at_an_operating_point_are_the_derivative_of_the_transmitte
         res = np.linalg.norm(df, axis=1)
         np.testing.assert_allclose(got[a, :, :3], df / res.max(), atol=1e-6)
         np.testing.assert_allclose(got[a, :, 3], res / res.max(), atol=1e-6)
-        turned = max(turned, np.abs(opm.preload_turn(op, op.modes.vectors[:, [a]])[between]).max() / res.max())
+        turned = max(turned, np.abs(properties.preload_turn(sol.system, op.modes.vectors[:, [a]])[between]).max() / res.max())
     assert turned > 1e-3  # the preload's turn is a visible part of the table here (the test can fail without it)
+
+
+def test_forced_response_mount_forces_at_an_operating_point_include_the_preload_turn():
+    """frf at an operating point (the tangent system, damping none, ratio 1): each mount's transmitted force is
+    the exact force's Jacobian (central differences of A(q) f(d(q)), eps = 1e-7) times the response, for the
+    engine's mounts on the cradle too (whose preload turns with the cradle)."""
+    from engsim.analysis import frf
+    system, case = _cradle_with_curves()
+    op = opm.equilibrium(system, case, ratio=1.0)
+    ts = opm.tangent_system(op)
+    geo = opm._geometry(system, op.ratios)
+
+    def forces(t, q):
+        kin = opm._kinematics(geo, t, q)
+        f, _, _ = opm._curve_eval(geo, kin.d)
+        return np.einsum("mij,mj->mi", kin.a, f).ravel()
+
+    eps, n = 1e-7, system.n_bodies
+    jac = np.empty((3 * system.n_mounts, 6 * n))
+    for k in range(6 * n):
+        e = np.zeros((n, 6))
+        e.flat[k] = eps
+        plus = forces(op.translations + e[:, :3], opm._quat_mul(opm._quat_from_rotvec(e[:, 3:]), op.quaternions))
+        minus = forces(op.translations - e[:, :3], opm._quat_mul(opm._quat_from_rotvec(-e[:, 3:]), op.quaternions))
+        jac[:, k] = (plus - minus) / (2 * eps)
+    resp = frf.frequency_response(ts, frf.parse_excitation("torque:crank", ts), [3.0, 11.0], damping="none")
+    for i in range(2):
+        want = (jac @ resp.cg[i]).reshape(-1, 3)
+        scale = np.abs(want).max()
+        np.testing.assert_allclose(resp.mount_forces[i], want, rtol=0, atol=1e-6 * scale)
+    # without the turn the engine mounts' forces would be off by more than that (the test can fail)
+    turn = properties.preload_turn(ts, resp.cg.T)
+    assert np.abs(turn).max() > 1e-4 * np.abs(resp.mount_forces).max()

@@ -59,7 +59,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from engsim.analysis import linear
+from engsim.analysis import linear, properties
 from engsim.errors import ModelError, OptionError
 from engsim.model.system import GROUND, EngineSystem
 
@@ -643,6 +643,9 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
     if not system.has_dynamic:
         u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x)
         forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_rel)
+    turn = properties.preload_turn(system, x.T)  # at an operating point: the preload turned with the base
+    if turn is not None:
+        forces = forces + np.transpose(turn, (2, 0, 1))
     on_ground = np.array([mt.base == GROUND for mt in system.mounts])
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces)) and np.all(np.isfinite(pts))):
         raise ModelError("the forced response overflowed double precision (a non-finite value) for this model and "

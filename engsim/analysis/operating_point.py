@@ -49,7 +49,7 @@ from engsim.errors import ModelError
 from engsim.model.system import GROUND, EngineSystem, LoadCase, Mount, RigidBody
 
 __all__ = ["MountState", "TangentModes", "OperatingPoint", "equilibrium", "operating_points", "residual",
-           "jacobian", "tangent_system", "rest_case", "preload_turn", "RESIDUAL_RTOL", "COMPLEX_RTOL"]
+           "jacobian", "tangent_system", "rest_case", "RESIDUAL_RTOL", "COMPLEX_RTOL"]
 
 #: Newton stops when the residual (forces in N, moments / L in N, L the mounts' RMS distance from their C.G.s)
 #: is below this fraction of the load scale (the largest of the applied loads and the mount forces).  Each force
@@ -651,7 +651,10 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
     plain = EngineSystem(body=bodies[0], mounts=tuple(mounts), gravity=system.gravity,
                          title=f"{system.title} at {op.case.name}", cradle=system.cradle, bodies=tuple(bodies[1:]),
                          static_ratio=system.static_ratio, **extra)
-    return dataclasses.replace(plain, preload_stiffness=op.dynamic_stiffness - linear.stiffness_matrix(plain))
+    # each mount's static force in global axes (A f): a motion that turns the base side turns it
+    preload = np.einsum("mij,mj->mi", kin.a, np.array([ms.force for ms in op.mounts], float))
+    return dataclasses.replace(plain, preload_stiffness=op.dynamic_stiffness - linear.stiffness_matrix(plain),
+                               preload_forces=preload)
 
 
 def case_system(system: EngineSystem, case: str, *, ratio: float | None = None) -> EngineSystem:
@@ -685,26 +688,5 @@ def solve_at(system: EngineSystem, case: str, *, ratio: float | None = None, cra
         kinetic_energy_percent=properties.kinetic_energy_percent(op.mass_matrix, vec),
         elastic=properties.elastic_axes(ksym[:6, :6]),
         etra=properties.elastic_torque_roll_axis(ksym[:6, :6], sol.crank_axis),
-        mount_forces=properties.mount_forces(ts, md.vectors, extra=preload_turn(op, md.vectors)))
+        mount_forces=properties.mount_forces(ts, md.vectors))
     return sol, op
-
-
-def preload_turn(op: OperatingPoint, vectors) -> np.ndarray:
-    """(m, 3, modes) N: how each mode turns each mount's preload with its base body, global axes.
-
-    A mount's global force is ``A f`` with its axes ``A`` fixed to its base side; a motion turning the base
-    by ``dphi_B`` turns the preload ``A f0`` by ``dphi_B x (A f0)`` on top of the elastic increment
-    ``A K A^T du`` (which the tangent system's mounts, placed at the carried point, give exactly).  Zero
-    for mounts on ground and without load.  ``vectors``: (6n, modes) mode shapes.
-    """
-    geo = _geometry(op.system, op.ratios)
-    kin = _kinematics(geo, op.translations, op.quaternions)
-    v = np.asarray(vectors, float)
-    out = np.zeros((len(op.mounts), 3, v.shape[1]))
-    for j, state in enumerate(op.mounts):
-        b = int(geo.base[j])
-        if b < 0:
-            continue
-        f0 = kin.a[j] @ np.asarray(state.force, float)  # the preload, global axes
-        out[j] = np.cross(v[6 * b + 3:6 * b + 6].T, f0).T
-    return out

@@ -329,17 +329,31 @@ def static_deflection(system: EngineSystem, *, ratio: float | None = None,
     return StaticDeflection(ratio=common, x=x, mounts=u, mount_ratios=tuple(float(r) for r in ratios))
 
 
-def mount_forces(system: EngineSystem, vectors: np.ndarray, *, extra: np.ndarray | None = None) -> np.ndarray:
+def preload_turn(system: EngineSystem, motion: np.ndarray) -> np.ndarray | None:
+    """(m, 3, k) N: how the motions ``motion`` (6n, k) of the system's DOF turn each mount's preload with its
+    base body (:attr:`EngineSystem.preload_forces`, global axes): ``dphi_base x F0``, zero for mounts on
+    ground; None when the system carries no preload forces.  Real or complex (a forced response)."""
+    if system.preload_forces is None:
+        return None
+    f0 = np.asarray(system.preload_forces, float)
+    x = np.asarray(motion)
+    out = np.zeros((system.n_mounts, 3, x.shape[1]), dtype=np.result_type(x, float))
+    for j, (b, _) in enumerate(system.topology):
+        if b >= 0:
+            out[j] = np.cross(x[6 * b + 3:6 * b + 6].T, f0[j]).T
+    return out
+
+
+def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     """Normalized forces that each mode's motion sends through each mount.
 
     For mode shape ``x`` the force through mount i is ``k_i u_i(x)``, its
     stiffness times its relative deflection (thesis Eq. 37, translational
-    part).  For each mode all components and resultants are divided by the
-    largest resultant, keeping signs: use largest-DOF normalized shapes to
-    get ENGSIM's signs.  ``extra`` (m mounts, 3, modes), N per unit of the
-    shapes: force increments added to ``k_i u_i`` before normalizing (at an
-    operating point, the preload turned with a mount's base body:
-    :func:`engsim.analysis.operating_point.solve_at`).
+    part); at an operating point (a tangent system with ``preload_forces``)
+    plus the preload turned with a mount's base body (:func:`preload_turn`),
+    which makes it the derivative of the mount's global force.  For each mode
+    all components and resultants are divided by the largest resultant,
+    keeping signs: use largest-DOF normalized shapes to get ENGSIM's signs.
 
     Returns
     -------
@@ -349,8 +363,9 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray, *, extra: np.ndarray
     v = np.asarray(vectors, float)
     tens = kernel._tensors(arr.rates, arr.angles)[0]  # (m, 3, 3)
     f = tens @ kernel.relative_deflection(arr, v[None])[0]  # (m, 3, modes)
-    if extra is not None:
-        f = f + extra
+    turn = preload_turn(system, v)
+    if turn is not None:
+        f = f + turn
     out = np.empty((v.shape[1], system.n_mounts, 4))
     out[..., :3] = np.transpose(f, (2, 0, 1))
     out[..., 3] = np.linalg.norm(out[..., :3], axis=-1)

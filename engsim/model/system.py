@@ -902,6 +902,11 @@ class EngineSystem:
         at an operating point (:func:`engsim.analysis.operating_point.tangent_system`).
         Not a mount property: it stays as it is when mounts or bodies change, and
         input files do not carry it (None: none, the linear model of today).
+    preload_forces : (m, 3) float, N, optional
+        Each mount's static force at that operating point (global axes, the sign of
+        ``rates x deflection``), held with ``preload_stiffness``: a motion that turns a
+        mount's base body turns this force with it, which the mount forces of modes and
+        of the forced response include (``dphi_base x F0``; zero for mounts on ground).
 
     The analysis runs in the file's own coordinates, whatever frame they are
     (ENGSIM's, ISO 8855, SAE J670, a powertrain frame): every result is in them.
@@ -918,6 +923,7 @@ class EngineSystem:
     up: tuple = (0.0, 0.0, 1.0)
     crank_axis: tuple = (0.0, 1.0, 0.0)
     preload_stiffness: Optional[tuple] = field(default=None, repr=False)
+    preload_forces: Optional[tuple] = field(default=None, repr=False)
 
     def __post_init__(self):
         if not isinstance(self.body, RigidBody):
@@ -980,6 +986,12 @@ class EngineSystem:
                 raise ModelError(f"preload_stiffness must be a finite {nd} x {nd} matrix (6 DOF per body), "
                                  f"got shape {kp.shape}", field="preload_stiffness")
             object.__setattr__(self, "preload_stiffness", tuple(tuple(float(v) for v in row) for row in kp))
+        if self.preload_forces is not None:
+            fp = np.asarray(self.preload_forces, dtype=float)
+            if fp.shape != (len(mounts), 3) or not np.all(np.isfinite(fp)):
+                raise ModelError(f"preload_forces must be finite, 3 per mount ({len(mounts)} x 3), got shape "
+                                 f"{fp.shape}", field="preload_forces")
+            object.__setattr__(self, "preload_forces", tuple(tuple(float(v) for v in row) for row in fp))
 
     @property
     def preload_stiffness_array(self) -> Optional[np.ndarray]:
