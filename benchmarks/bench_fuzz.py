@@ -5,7 +5,7 @@ accepted, NaN/Infinity in successful output, plus messages that do not name
 file, line, field and fix, errors on the wrong line, meaning-preserving edits
 that changed the result, and CLI runs that disagree with the in-process ones.
 A case is a hang when it runs longer than ``--hang`` seconds (it is stopped
-by an alarm).  Not a test: ``python benchmarks/bench_fuzz.py [N] [--seed S]``.
+by an alarm).  Not a test: ``python benchmarks/bench_fuzz.py [N] [--seed S] [--bulk-from 1]``.
 """
 
 from __future__ import annotations
@@ -38,7 +38,13 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=fuzz.SEED + 1, help="generator seed (default: not the suite's)")
     p.add_argument("--hang", type=float, default=fuzz.HANG_S, help="seconds after which a case is a hang")
     p.add_argument("--cli-every", type=int, default=fuzz.CLI_EVERY, help="every k-th case also through the CLI")
+    p.add_argument("--bulk-from", type=int, default=None,
+                   help="[[mounts]] count from which the TOML reader's bulk paths read a file (default: the "
+                        "reader's, 256; 1: every fuzz file, whose few mounts otherwise take the general reader)")
     args = p.parse_args(argv)
+    if args.bulk_from is not None:
+        from engsim.io import toml_input
+        toml_input._SCAN_MIN_MOUNTS = args.bulk_from
 
     signal.signal(signal.SIGALRM, _alarm)
     t0 = time.perf_counter()

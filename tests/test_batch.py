@@ -617,3 +617,19 @@ def test_the_background_writer_keeps_its_first_error_and_runs_nothing_after_it()
     with pytest.raises(ZeroDivisionError):
         bg.join()
     assert ran == [1]
+
+
+def test_a_resumed_run_removes_what_a_killed_runs_summary_stream_left(tmp_path):
+    """Temporary files of a summary stream are named by their process: --resume (which may run beside other
+    live --resume runs) removes those of a dead process only."""
+    study = read_study(write_study(tmp_path, MC.format(n=10, dist="uniform")))
+    out = tmp_path / "out"
+    batch.run_batch(out, studies=[study])
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()  # a pid that is gone
+    dead = out / f".summary.csv.stream-{child.pid}.x1y2.tmp.csv"
+    live = out / f".summary.parquet.stream-{os.getppid()}.z3.tmp.parquet"  # a live process (pytest's parent)
+    dead.write_text("partial")
+    live.write_text("partial")
+    batch.run_batch(out, studies=[study], resume=True)
+    assert not dead.exists() and live.exists()

@@ -28,19 +28,22 @@ class atomic_path:
     """Context manager yielding a temporary path beside ``path``; on success the
     temporary file is renamed over ``path``, on error it is removed.
 
-    ``suffix`` keeps the extension (some writers pick the format from it)."""
+    ``suffix`` keeps the extension (some writers pick the format from it); ``tag`` goes into the temporary
+    file's name (``.NAME.TAG.XXXX.tmp.EXT``: a writer that may leave one behind when killed names it for
+    whoever cleans up)."""
 
-    def __init__(self, path, suffix: str | None = None):
+    def __init__(self, path, suffix: str | None = None, tag: str = ""):
         self.path = Path(path)
         self.suffix = self.path.suffix if suffix is None else suffix
+        self.tag = tag
 
     def __enter__(self) -> Path:
         if self.path.is_dir():
             raise IsADirectoryError(errno.EISDIR, "is a folder; give a file name", str(self.path))
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=f".tmp{self.suffix}",
-                                       dir=self.path.parent)
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.{self.tag + '.' if self.tag else ''}",
+                                       suffix=f".tmp{self.suffix}", dir=self.path.parent)
         except OSError as exc:
             raise _named(exc, self.path) from None
         os.close(fd)

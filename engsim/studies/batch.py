@@ -762,12 +762,14 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     # by a few chunks); a run with cases of files, --verify or --animate writes each line as its case ends
     vector_only = bool(studies) and not files and not (verify or animate or run.case is not None)
     results = ResultsFile(outdir / "results.jsonl", resume=resume, background=vector_only)
-    if not resume:  # a new run (the folder locked for it alone): no summary of the previous run stays
-        try:
+    try:
+        if not resume:  # a new run (the folder locked for it alone): no summary of the previous run stays
             _remove_summaries(outdir, stale=True)
-        except BaseException:
-            results.close()
-            raise
+        else:  # beside other --resume runs: only what a killed run's summary stream left
+            _remove_dead_streams(outdir)
+    except BaseException:
+        results.close()
+        raise
     t0 = time.perf_counter()
     tasks = file_tasks(files, run)
     vectorized = [s for s in studies if not (verify or animate or run.case is not None)]
@@ -997,6 +999,23 @@ def _numbers(values) -> str:
 SUMMARY_FILES = ("summary.csv", "summary.parquet", "summary.json")
 
 
+def _stream_tag() -> str:
+    """The tag of a summary stream's temporary files: ``stream-PID`` (a later run removes those of a dead one)."""
+    return f"stream-{os.getpid()}"
+
+
+_STREAM_TEMP = re.compile(r"\.summary\.(?:csv|parquet)\.stream-(\d+)\..*\.tmp\.(?:csv|parquet)")
+
+
+def _remove_dead_streams(outdir):
+    """Delete the temporary files of summary streams whose process is gone (a run killed while streaming):
+    safe beside live ``--resume`` runs, whose files carry their own live pid."""
+    for tmp in Path(outdir).glob(".summary.*.stream-*.tmp*"):
+        m = _STREAM_TEMP.fullmatch(tmp.name)
+        if m and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))):
+            tmp.unlink(missing_ok=True)
+
+
 def _remove_summaries(outdir, *, stale: bool = False):
     """Delete the summary files; ``stale``: also the temporary files of a run killed while writing them
     (only a run that holds the folder alone may: a ``--resume`` run beside it may be writing its own)."""
@@ -1190,7 +1209,7 @@ class _SummaryStream:
         self._csv_fh = None
         self._pq = None  # (pyarrow, writer); opened with the first chunk, on the thread (its import: 0.1 s)
         try:
-            self._open("summary.csv", atomic_path(self.outdir / "summary.csv"))
+            self._open("summary.csv", atomic_path(self.outdir / "summary.csv", tag=_stream_tag()))
             self._csv_fh = open(self._files["summary.csv"][1], "wb")
             self._csv_hash = hashlib.sha256()
             self._csv_write(",".join(self.cols).encode() + b"\n")
@@ -1223,7 +1242,7 @@ class _SummaryStream:
             if arrow is not None:
                 from engsim.io._atomic import atomic_path
                 pa, pq = arrow
-                self._open("summary.parquet", atomic_path(self.outdir / "summary.parquet"))
+                self._open("summary.parquet", atomic_path(self.outdir / "summary.parquet", tag=_stream_tag()))
                 tbl = _arrow_table(pa, table, self.cols)
                 self._pq = (pa, pq.ParquetWriter(self._files["summary.parquet"][1], tbl.schema,
                                                  use_dictionary=_parquet_dictionary(self.cols)))
