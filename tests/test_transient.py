@@ -75,6 +75,20 @@ def test_reader_reads_the_pinned_layout():
     assert shaped.shape.shape == "tip-in" and shaped.shape.peak == (0.0, 1807.0, 0.0)
 
 
+def test_ground_displacement_in_mm_reads_to_the_same_metres():
+    """units = "mm": the ground displacement is in mm, the same doubles as the SI file's (a decimal shift, as
+    the input's mm files); torques and times keep their units."""
+    body = ('[event]\nname = "bump"\nduration = 0.2\n{units}[event.torque]\nshape = "step"\npeak = [0, 10, 0]\n'
+            '[event.base]\ntime = [0.0, 0.05, 0.10]\ndisplacement = [[0, 0, 0], [0, 0, {z}], [0, 0, 0]]\n')
+    si = _event(body.format(units="", z="0.0123"))
+    mm = _event(body.format(units='units = "mm"\n', z="12.3"))
+    assert np.array_equal(mm.base.value_array, si.base.value_array) and mm.base.value_array[1, 2] == 0.0123
+    assert np.array_equal(mm.torque.value_array, si.torque.value_array)
+    with pytest.raises(InputError) as err:
+        _event(body.format(units='units = "inch"\n', z="1"))
+    assert err.value.line == 4 and err.value.field == "event.units"
+
+
 @pytest.mark.parametrize("body, line, field", [
     ('[event]\nname = "x"\nduration = 1.0\n[event.torque]\ntime = [0.0, 0.2, 0.1]\nvalue = [[0,0,0],[0,0,0],[0,1,0]]\n',
      5, "event.torque.time[2]"),

@@ -1,9 +1,11 @@
-"""Reader of the event file of ``engsim transient --event`` (TOML, SI units).
+"""Reader of the event file of ``engsim transient --event`` (TOML; SI, or the ground motion in mm).
 
-Layout (pinned by issue 11)::
+Layout (pinned by issue 11; ``units`` an extension)::
 
     [event]
     name = "tip-in"
+    units = "SI"                       # optional: "SI" (default) or "mm", the unit of the ground displacement
+                                       # (torques are N*m, times s, in both, as the input's load cases)
     duration = 2.0                     # s of simulated time
     timestep = 0.001                   # optional (default: the command's, 1 ms)
     start_case = "wot-first-gear"      # optional: a [[load_cases]] name of the input
@@ -13,7 +15,7 @@ Layout (pinned by issue 11)::
     # or a named shape (formulas: engsim.model.event):
     # shape = "tip-in" | "tip-out" | "step" | "start" | "shift", peak = [0, 1800, 0],
     # rise_time = 0.2, start_time = 0.1 (default 0), hold_time = ... (shift only, default rise_time)
-    [event.base]                       # optional ground displacement, m, global axes
+    [event.base]                       # optional ground displacement, m (mm with units = "mm"), global axes
     time = [0.0, 0.05, 0.10]
     displacement = [[0, 0, 0], [0, 0, 0.01], [0, 0, 0]]
 
@@ -45,7 +47,9 @@ MAX_TABLE_POINTS = 100_000
 MAX_EVENT_TIME_S = 3600.0
 
 _TOP = {"event"}
-_EVENT = {"name", "duration", "timestep", "start_case", "torque", "base"}
+_EVENT = {"name", "units", "duration", "timestep", "start_case", "torque", "base"}
+#: ``units`` -> the power of ten of the ground displacement's unit
+_LENGTH_EXP = {"SI": 0, "mm": -3}
 _TABLE_KEYS = {"time", "value"}
 _SHAPE_KEYS = {"shape", "peak", "rise_time", "start_time", "hold_time"}
 _BASE_KEYS = {"time", "displacement"}
@@ -90,6 +94,10 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
                           f"got {show_toml(raw[0])}", f"give {key} in seconds")
         return x
 
+    units = ev.get("units", "SI")
+    if not isinstance(units, str) or units not in _LENGTH_EXP:
+        raise where("event.units", "event", "units").error(
+            f"unknown units {show_toml(units)}", 'use units = "SI" or "mm" (the unit of the ground displacement)')
     name = ev.get("name")
     nw = where("event.name", "event", "name")
     if name is None:
@@ -108,7 +116,7 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
             known = ", ".join(case_names) or "none (the input has no [[load_cases]])"
             raise sw.error(f"unknown load case {start_case!r}", f"the input's load cases: {known}")
 
-    def table(d, tname, vkey, kind, fld):
+    def table(d, tname, vkey, kind, fld, exp=0):
         """A TimeTable from ``time`` and ``vkey`` = [[x, y, z], ...] of ``[event.<tname>]``."""
         tbl = f"event.{tname}"
         tw = where(f"{fld}.time", tbl, "time")
@@ -133,7 +141,7 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
         raw_v = d[vkey]
         if isinstance(raw_v, list) and len(raw_v) != n:
             raise vw.error(f"{len(raw_v)} rows for {n} times", f"give one [x, y, z] per time")
-        v, flat_v = toml_array(raw_v, (n, 3), 0, vw)
+        v, flat_v = toml_array(raw_v, (n, 3), exp, vw)
         check_values(v.ravel().tolist(), kind,
                      lambda k: (vw.at(f"{fld}.{vkey}[{k // 3}][{k % 3}]"), show_toml(flat_v[k])))
         try:
@@ -198,10 +206,11 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
         for k in bd:
             if k not in _BASE_KEYS:
                 raise where(f"event.base.{k}", "event.base", k).error(
-                    f"unknown key {k!r}", "the ground motion has the keys time and displacement (m)")
-        base = table(bd, "base", "displacement", "length", "event.base")
+                    f"unknown key {k!r}", "the ground motion has the keys time and displacement "
+                                          f"({'mm' if units == 'mm' else 'm'})")
+        base = table(bd, "base", "displacement", "length", "event.base", exp=_LENGTH_EXP[units])
         if float(np.abs(base.value_array).max()) > limits.LENGTH_MAX:
-            raise bw.error("ground displacement out of range", "give the displacement in m")
+            raise bw.error("ground displacement out of range", f"give the displacement in {'mm' if units == 'mm' else 'm'}")
     try:
         return Event(name=name, duration=duration, torque=torque, timestep=timestep, base=base,
                      start_case=start_case, shape=shape)
