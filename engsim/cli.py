@@ -79,11 +79,15 @@ def _cmd_solve(args) -> int:
                           f"stiffness ratio, 1 to 3 for real mounts; engsim.io.limits.RATIO_MIN/MAX), got {args.ratio}")
     from engsim.analysis.frf import parse_axis
     crank = None if args.crank_axis is None else parse_axis(args.crank_axis, "--crank-axis")
+    progress = _Progress("solve")  # quiet unless a stage starts after 2 s (a file of many thousand mounts)
+    system = _load(args)
+    progress(1, 3, "solving")
     if args.case:  # the operating point's tangent model (issue 11)
         from engsim.analysis.operating_point import solve_at
-        sol, _ = solve_at(_load(args), args.case, ratio=args.ratio, crank_axis=crank)
+        sol, _ = solve_at(system, args.case, ratio=args.ratio, crank_axis=crank)
     else:
-        sol = solve(_load(args), ratio=args.ratio, crank_axis=crank)
+        sol = solve(system, ratio=args.ratio, crank_axis=crank)
+    progress(2, 3, "the report")
 
     def nonfinite(value, key=""):
         """The key of the first NaN/Infinity in a report dict (None when all is finite)."""
@@ -115,6 +119,10 @@ def _cmd_solve(args) -> int:
         if not all(np.all(np.isfinite(a)) for a in arrays):
             refuse(to_dict(sol))
         _emit(format_text(sol, normalization=args.normalization, ke_mass=args.ke_mass, units=args.units), args.output)
+    progress(3, 3, "done")
+    progress.close()
+    if args.output:
+        _wrote([args.output])
     return 0
 
 

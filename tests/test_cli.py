@@ -129,3 +129,17 @@ def test_a_check_that_could_not_be_completed_exits_1_and_bad_usage_2(capsys, mon
     assert err.startswith("error: verify could not be completed: the MuJoCo simulation diverged")
     code, out, err = run(capsys, "verify", "--example", "v6-diesel", "--rtol", "0")
     assert code == 2 and "--rtol must be positive" in err
+
+
+def test_solve_names_its_output_file_and_shows_its_stages_when_slow(capsys, tmp_path, monkeypatch):
+    from engsim import cli
+    out = tmp_path / "report.txt"
+    code, stdout, err = run(capsys, "solve", str(REF), "-o", str(out))
+    assert code == 0 and stdout == "" and err.strip() == f"wrote {out}"  # quick: no progress, the file named
+    assert "NATURAL FREQUENCIES" in out.read_text().upper()
+    monkeypatch.setattr(cli._Progress, "DELAY_S", 0.0)  # as a file of many thousand mounts would be
+    code, _, err = run(capsys, "solve", str(REF), "--json", "-o", str(tmp_path / "r.json"))
+    lines = err.strip().splitlines()
+    assert code == 0 and [ln.split(" (")[0] for ln in lines[:-1]] == ["solve: 1/3 solving", "solve: 2/3 the report",
+                                                                      "solve: 3/3 done"]
+    assert lines[-1] == f"wrote {tmp_path / 'r.json'}" and "\r" not in err
