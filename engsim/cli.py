@@ -28,6 +28,11 @@ class _UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        # no abbreviated options: `frf --plot f.png` is an unknown option, not --plots (a folder named f.png)
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, exit code 2
         raise _UsageError(f"{self.prog}: {message}")
 
@@ -564,30 +569,39 @@ def _cmd_frf(args) -> int:
                               amplitude=amps[0] if len(amps) == 1 else amps, harmonics=args.harmonics,
                               damping=args.damping)
     sol = solve(system)
+    written = []
     if args.output:
         plots.plot_frf(resp, sol.frequencies_hz, args.output, body=body, units=args.units)
+        written.append(args.output)
     if args.plots:
         out = Path(args.plots)
         for ext in (".png", ".svg"):
             for b in system.body_names:
-                plots.plot_frf(resp, sol.frequencies_hz, out / (f"frf{ext}" if b == system.body.name else f"frf-{b}{ext}"),
-                               body=b, units=args.units)
+                path = out / (f"frf{ext}" if b == system.body.name else f"frf-{b}{ext}")
+                plots.plot_frf(resp, sol.frequencies_hz, path, body=b, units=args.units)
+                written.append(path)
             plots.plot_mount_forces(resp, None, sol.frequencies_hz, out / f"mount-forces{ext}")
             plots.plot_ke_heatmap(sol, out / f"kinetic-energy{ext}")
+            written += [out / f"mount-forces{ext}", out / f"kinetic-energy{ext}"]
             if system.n_bodies > 1:
                 plots.plot_ke_heatmap(sol, out / f"kinetic-energy-bodies{ext}", by_body=True)
+                written.append(out / f"kinetic-energy-bodies{ext}")
             plots.plot_frequency_map(sol, out / f"frequency-map{ext}", firing_hz=idle.firing_hz if idle else None)
+            written.append(out / f"frequency-map{ext}")
     if args.csv:
         write_text_atomic(args.csv, frf_report.to_csv(resp, units=args.units))
+        written.append(args.csv)
     if args.json:
         out = frf_report.to_dict(resp, cm, idle)
         if dyn is not None:
             out["dynamic_mounts"] = dyn[0]
         sys.stdout.write(json.dumps(out, indent=1) + "\n")
-        return 0
-    sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units))
-    if dyn is not None:
-        sys.stdout.write("\n" + dyn[1])
+    else:
+        sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units))
+        if dyn is not None:
+            sys.stdout.write("\n" + dyn[1])
+    if written:
+        _wrote(written)
     return 0
 
 

@@ -143,3 +143,13 @@ def test_solve_names_its_output_file_and_shows_its_stages_when_slow(capsys, tmp_
     assert code == 0 and [ln.split(" (")[0] for ln in lines[:-1]] == ["solve: 1/3 solving", "solve: 2/3 the report",
                                                                       "solve: 3/3 done"]
     assert lines[-1] == f"wrote {tmp_path / 'r.json'}" and "\r" not in err
+
+
+def test_frf_names_every_file_and_options_are_not_abbreviated(capsys, tmp_path):
+    """frf's plot, plot folder and CSV are named on stderr; an abbreviated option (--plot for --plots, which
+    once made a folder called f.png) is an unknown option: exit 2, one line, nothing written."""
+    code, _, err = run(capsys, "frf", str(REF), "-o", str(tmp_path / "f.png"), "--csv", str(tmp_path / "f.csv"))
+    assert code == 0 and err.strip().splitlines()[-1] == f"wrote 2 files in {tmp_path}/: f.png, f.csv"
+    code, _, err = run(capsys, "frf", str(REF), "--plot", str(tmp_path / "g.png"))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--plot" in err
+    assert not (tmp_path / "g.png").exists()
