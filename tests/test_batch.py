@@ -633,3 +633,38 @@ def test_a_resumed_run_removes_what_a_killed_runs_summary_stream_left(tmp_path):
     live.write_text("partial")
     batch.run_batch(out, studies=[study], resume=True)
     assert not dead.exists() and live.exists()
+
+
+@pytest.mark.parametrize("body, field, line", [
+    ('example = "v6-diesel"\n[monte_carlo]\nsamples = 1000000000\n', "monte_carlo.samples", 3),
+    ('example = "v6-diesel"\n[doe]\ntype = "latin-hypercube"\nsamples = 2000001\n[[doe.parameters]]\n'
+     'name = "mount1.rates"\nscale = [0.9, 1.1]\n', "doe.samples", 4),
+    ('example = "v6-diesel"\n[doe]\n' + "".join(f'[[doe.parameters]]\nname = "mount{i}.rates"\nscale = [{", ".join(["1.0"] * 40)}]\n'
+                                                for i in (1, 2, 3, 4)), "doe.parameters", 3),  # 40^4 = 2.56e6
+    ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount1.rates"\nscale = [0.9, 1.0, 1.1]\n'
+     '[monte_carlo]\nsamples = 700000\n', "monte_carlo.samples", 7),  # 3 DOE cases x 700,000
+])
+def test_a_study_of_too_many_cases_is_refused_before_any_is_made(tmp_path, capsys, body, field, line):
+    """MAX_STUDY_CASES (engsim.io.limits), checked from the counts before anything is allocated (a
+    billion-sample study used to run out of memory): one located line, exit 2, no output folder."""
+    study = write_study(tmp_path, body)
+    t0 = time.perf_counter()
+    with pytest.raises(InputError) as info:
+        read_study(study)
+    assert time.perf_counter() - t0 < 5  # refused from the counts, not after building them
+    assert info.value.field == field and info.value.line == line and "MAX_STUDY_CASES" in str(info.value)
+    assert main(["batch", "--study", str(study), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "more than the limit of 2,000,000" in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_per_case_study_tasks_make_their_systems_when_drawn(tmp_path):
+    """A study run case by case (--verify, --animate, --case) holds keys until the executor draws a case:
+    the lazy tasks carry no system; each one drawn is the study's own system of that case."""
+    study = read_study(write_study(tmp_path, MC.format(n=5, dist="uniform")))
+    makers = {}
+    lazy = batch._lazy_study_tasks(study, batch.BatchOptions(), makers)
+    eager = batch.study_tasks(study, batch.BatchOptions())
+    assert [t.key for t in lazy] == [t.key for t in eager] and all(t.system is None for t in lazy)
+    assert [makers[t.key][0].system(makers[t.key][1]) for t in lazy] == [t.system for t in eager]

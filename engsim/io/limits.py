@@ -8,7 +8,7 @@ in SI (the TOML ``mm`` units are converted first).
 
 from __future__ import annotations
 
-__all__ = ["MAX_INPUT_BYTES", "MAX_MOUNTS", "MAX_BODIES", "MAX_NESTING", "MAX_GEOMETRY_ITEMS",
+__all__ = ["MAX_INPUT_BYTES", "MAX_MOUNTS", "MAX_BODIES", "MAX_NESTING", "MAX_GEOMETRY_ITEMS", "MAX_STUDY_CASES",
            "MAGNITUDE_MIN", "MAGNITUDE_MAX", "LENGTH_MAX", "ANGLE_MAX_DEG", "INERTIA_RATIO_MIN",
            "RATIO_MIN", "RATIO_MAX"]
 
@@ -33,6 +33,12 @@ MAX_BODIES = 200
 #: 2 (the inertia matrix); tomllib recurses once per level and would hit
 #: Python's recursion limit near 300 levels, so deeper input is refused first.
 MAX_NESTING = 32
+
+#: Most cases in one design study (DOE levels x Monte Carlo samples), checked before any is made.  A
+#: vectorized (analytic) study holds about 2 KB per case while it runs and writes about 1.1 KB of
+#: results per case: 2,000,000 cases take about 4 GB and half a minute on the 2-core development
+#: machine; split a larger study into several files (seeds) and batches.
+MAX_STUDY_CASES = 2_000_000
 
 #: Most points and pen moves in a GEOENG wireframe (the bundled one has 29
 #: and 46); the renderer draws each segment, so this bounds its cost.

@@ -573,11 +573,24 @@ def file_tasks(paths, run: BatchOptions) -> list:
 
 
 def study_tasks(study, run: BatchOptions) -> list:
+    """A CaseTask per case of ``study``, each with its system made (see :func:`run_batch` for the lazy form)."""
     options = run.record()
     out = []
     for i, key in enumerate(_study_keys(study, options)):
         out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options,
                             system=study.system(i), run=run))
+    return out
+
+
+def _lazy_study_tasks(study, run: BatchOptions, makers: dict) -> list:
+    """:func:`study_tasks` without the systems: each is made when its case is handed to the executor
+    (``makers``: key -> (study, index)); a study of many cases run one by one (``--verify``) holds keys,
+    not 6 KB models, and starts at once."""
+    options = run.record()
+    out = []
+    for i, key in enumerate(_study_keys(study, options)):
+        out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options, run=run))
+        makers[key] = (study, i)
     return out
 
 
@@ -773,9 +786,10 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     t0 = time.perf_counter()
     tasks = file_tasks(files, run)
     vectorized = [s for s in studies if not (verify or animate or run.case is not None)]
+    makers = {}  # the per-case study tasks' systems, made as the executor draws them
     for s in studies:
         if s not in vectorized:
-            tasks += study_tasks(s, run)
+            tasks += _lazy_study_tasks(s, run, makers)
     total = len(tasks) + sum(len(s) for s in vectorized)
     counters = {"done": 0, "failed": 0, "skipped": 0, "total": total}
     own = executor is None
@@ -789,6 +803,9 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     def claimed(items):  # claimed one by one as the executor draws them (shared --resume runs)
         for t in items:
             if results.claim([t.key]):
+                if t.system is None and t.path is None:  # a study's case: its system made now
+                    study, i = makers[t.key]
+                    t = dataclasses.replace(t, system=study.system(i))
                 yield t
             elif state["first"]:
                 counters["skipped"] += 1  # computed by another run (a later pass takes it if that run dies)

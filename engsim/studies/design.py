@@ -115,6 +115,15 @@ def read_study(path) -> Study:
         return InputError(msg, path=str(path), line=line or line_of(fld.split(".")[-1].split("[")[0]), field=fld,
                           hint=hint)
 
+    def too_many(count, fld, what, line=None):
+        """Refuse a study of more cases than MAX_STUDY_CASES before any is made."""
+        from engsim.io.limits import MAX_STUDY_CASES
+        if count > MAX_STUDY_CASES:
+            raise err(f"{what} makes {count:,} cases, more than the limit of {MAX_STUDY_CASES:,} "
+                      "(engsim.io.limits.MAX_STUDY_CASES: about 2 KB of memory per case while it runs)", fld,
+                      "split the study into several files (other seeds or parameter ranges) and run them as "
+                      "separate batches", line=line)
+
     unknown = set(doc) - {"base", "example", "name", "doe", "monte_carlo", "targets"}
     if unknown:
         raise err(f"unknown key(s) {sorted(unknown)}", sorted(unknown)[0],
@@ -203,6 +212,10 @@ def read_study(path) -> Study:
         if kind == "full-factorial":
             if "samples" in doe:
                 raise err("samples is for latin-hypercube; a full factorial runs every combination", "doe.samples")
+            count = 1
+            for _, _, v, _ in parsed:
+                count *= len(v)  # Python integers: no overflow before the check
+            too_many(count, "doe.parameters", "a full factorial of these levels", line=table_line("doe", 0) + 1)
             grids = np.meshgrid(*[np.arange(len(v)) for _, _, v, _ in parsed], indexing="ij")
             level = np.column_stack([g.ravel() for g in grids])  # (K, d) level indices
             points = [v[level[:, j]] for j, (_, _, v, _) in enumerate(parsed)]
@@ -210,6 +223,7 @@ def read_study(path) -> Study:
             n = doe.get("samples")
             if not isinstance(n, int) or isinstance(n, bool) or n < 1:
                 raise err("latin-hypercube needs samples = N (a positive integer)", "doe.samples")
+            too_many(n, "doe.samples", "the latin hypercube")
             seed = doe.get("seed", 0)
             if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
                 raise err(f"seed must be a non-negative integer, got {seed!r}", "doe.seed")
@@ -247,6 +261,9 @@ def read_study(path) -> Study:
         n = mc.get("samples")
         if not isinstance(n, int) or isinstance(n, bool) or n < 1:
             raise err("monte_carlo needs samples = N (a positive integer)", "monte_carlo.samples")
+        too_many(len(arrays) * n, "monte_carlo.samples",
+                 "the Monte Carlo" + (f" ({n} samples of each of the {len(arrays)} DOE cases)" if len(arrays) > 1
+                                      else ""))
         dist = mc.get("distribution", "normal")
         level = mc.get("sigma_level", 3.0)
         if dist not in ("normal", "uniform"):
