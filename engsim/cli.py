@@ -1346,6 +1346,7 @@ def _build_parser():
 def main(argv=None) -> int:
     """Run the CLI; returns the exit code."""
     caught = []
+    args = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -1378,6 +1379,14 @@ def main(argv=None) -> int:
         except OSError as exc:
             print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
             return 2
+        except MemoryError:  # a request the limits let through but this machine cannot hold: no traceback
+            print(f"error: {getattr(args, 'command', 'engsim')} could not be completed: it ran out of memory; ask "
+                  "for less (a smaller study, frequency count, population or run), or use a larger machine",
+                  file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:  # Ctrl-C: outputs are written atomically, so nothing is left half-written
+            print(f"error: {getattr(args, 'command', 'engsim')} interrupted", file=sys.stderr)
+            return 130
         finally:
             for w in caught:
                 print(f"warning: {w.message}", file=sys.stderr)

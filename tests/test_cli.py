@@ -153,3 +153,32 @@ def test_frf_names_every_file_and_options_are_not_abbreviated(capsys, tmp_path):
     code, _, err = run(capsys, "frf", str(REF), "--plot", str(tmp_path / "g.png"))
     assert code == 2 and len(err.strip().splitlines()) == 1 and "--plot" in err
     assert not (tmp_path / "g.png").exists()
+
+
+@pytest.mark.parametrize("exc, code, text", [(MemoryError, 1, "solve could not be completed: it ran out of memory"),
+                                             (KeyboardInterrupt, 130, "solve interrupted")])
+def test_out_of_memory_and_ctrl_c_are_one_line_not_a_traceback(capsys, monkeypatch, exc, code, text):
+    from engsim import cli
+
+    def boom(args):
+        raise exc()
+
+    monkeypatch.setattr(cli, "_cmd_solve", boom)
+    monkeypatch.setattr(cli, "_build_parser", _parser_with(cli, "solve", boom))
+    got, _, err = run(capsys, "solve", str(REF))
+    assert got == code and err.strip() == f"error: {text}" + (
+        "; ask for less (a smaller study, frequency count, population or run), or use a larger machine"
+        if exc is MemoryError else "")
+
+
+def _parser_with(cli, command, func):
+    """The CLI's parser with ``command`` bound to ``func`` (the parser binds the function when built)."""
+    build = cli._build_parser
+
+    def patched():
+        parser = build()
+        for action in parser._actions:
+            if hasattr(action, "choices") and isinstance(action.choices, dict) and command in action.choices:
+                action.choices[command].set_defaults(func=func)
+        return parser
+    return patched

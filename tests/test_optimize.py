@@ -885,3 +885,25 @@ def test_failed_verification_exits_1(tmp_path, capsys, monkeypatch):
     assert code == 1 and "FAILED: mode 1: frequency off by 2e-3" in text
     code, text, err = run(capsys, *args, "--json")
     assert code == 1 and json.loads(text)["verified"] is False and json.loads(text)["feasible"] is True
+
+
+@pytest.mark.parametrize("key, value", [("population", 10 ** 9), ("generations", 10 ** 8),
+                                        ("polish_iterations", 10 ** 7), ("polish_starts", 1000)])
+def test_optimizer_settings_beyond_their_limits_are_located_errors(tmp_path, key, value):
+    """A population of 1e9 used to reach numpy's allocation (4 TiB) and a MemoryError traceback: every
+    [optimizer] setting has an upper limit (OPTIMIZER_LIMITS), refused with the file's line."""
+    def with_setting(v):  # the design's [optimizer] holds generations = 30 already
+        base = v6_rates_design()
+        return base.replace("generations = 30\n", f"generations = {v}\n") if key == "generations" else \
+            base.replace("[optimizer]\n", f"[optimizer]\n{key} = {v}\n")
+
+    text = with_setting(value)
+    design = tmp_path / "d.toml"
+    design.write_text(text)
+    with pytest.raises(engsim.InputError) as info:
+        opt.read_design(design, v6())
+    line = text.split("\n").index(f"{key} = {value}") + 1
+    assert info.value.field == f"optimizer.{key}" and info.value.line == line
+    assert f"{opt.OPTIMIZER_LIMITS[key]:,}" in str(info.value) and "OPTIMIZER_LIMITS" in str(info.value)
+    design.write_text(with_setting(opt.OPTIMIZER_LIMITS[key]))
+    assert opt.read_design(design, v6()).settings.__dict__[key] == opt.OPTIMIZER_LIMITS[key]  # the limit itself is allowed

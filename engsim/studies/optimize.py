@@ -153,6 +153,12 @@ MAX_ALL_CORNERS_RATES = 12
 #: Rate corners drawn by ``--tolerance`` beyond MAX_ALL_CORNERS_RATES rates, and its Monte Carlo sample.
 TOLERANCE_CORNER_SAMPLE = 4096
 TOLERANCE_MONTE_CARLO = 1000
+#: Largest values of the ``[optimizer]`` settings.  The population (members per free variable; scipy's
+#: default 15) is allocated at once, population x variables x variables doubles: 1,000 members per
+#: variable of 27 variables is 27,000 designs (one kernel call per generation, about 0.1 s); the others
+#: bound the run (progress shows every generation).
+OPTIMIZER_LIMITS = {"generations": 100_000, "population": 1_000, "polish_iterations": 100_000, "polish_starts": 100}
+
 #: Further polish starts (``polish_starts``) are DE members at least this far (max-norm of the
 #: variables scaled to [0, 1]) from every start already taken: a tenth of every range, so that
 #: they lie in other basins rather than beside the best.
@@ -509,8 +515,12 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
     for key, least in (("generations", 1), ("population", 5), ("polish_iterations", 0), ("polish_starts", 1)):
         if key in opt:
             v = opt[key]
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= least):
-                raise err(f"{key} must be an integer >= {least}, got {v!r}", f"optimizer.{key}",
+            most = OPTIMIZER_LIMITS[key]
+            if not (isinstance(v, int) and not isinstance(v, bool) and least <= v <= most):
+                raise err(f"{key} must be an integer from {least} to {most:,} (engsim.studies.optimize."
+                          f"OPTIMIZER_LIMITS), got {v!r}", f"optimizer.{key}",
+                          "give a smaller value" + (" (the population, members per free variable, is allocated "
+                                                    "at once; scipy's default is 15)" if key == "population" else ""),
                           line=key_line(key, ps_, pt_) if pstart else None)
             kw[key] = v
     spec = DesignSpec(variables=tuple(variables), constraints=tuple(constraints), objective=objective,
