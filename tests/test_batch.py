@@ -668,3 +668,13 @@ def test_per_case_study_tasks_make_their_systems_when_drawn(tmp_path):
     eager = batch.study_tasks(study, batch.BatchOptions())
     assert [t.key for t in lazy] == [t.key for t in eager] and all(t.system is None for t in lazy)
     assert [makers[t.key][0].system(makers[t.key][1]) for t in lazy] == [t.system for t in eager]
+
+
+@pytest.mark.parametrize("workers", ["0", "-3", "100000"])
+def test_a_pool_size_out_of_range_is_refused(tmp_path, capsys, workers):
+    """--workers 100000 forked until the machine stalled: the pool size is 1..MAX_LOCAL_WORKERS."""
+    code = main(["batch", str(ROOT / "engsim" / "examples" / "v6-diesel" / "INPUT.2"), "-o", str(tmp_path / "out"),
+                 "--workers", workers])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and f"1..{batch.MAX_LOCAL_WORKERS}" in err[0]
+    assert not (tmp_path / "out").exists()

@@ -208,10 +208,20 @@ class Executor:
         return False
 
 
+#: Most processes of a local pool: beyond a few per core they only compete (and each holds its own engsim
+#: and MuJoCo, ~150 MB); a request for 100,000 forked until the machine stalled.
+MAX_LOCAL_WORKERS = 256
+
+
 class LocalExecutor(Executor):
     """A local process pool with ``workers`` processes (default: all cores); one worker runs in-process."""
 
     def __init__(self, workers: int | None = None):
+        if workers is not None and not (isinstance(workers, int) and not isinstance(workers, bool)
+                                        and 1 <= workers <= MAX_LOCAL_WORKERS):
+            from engsim.errors import OptionError
+            raise OptionError(f"--workers must be an integer in 1..{MAX_LOCAL_WORKERS} "
+                              f"(engsim.studies.batch.MAX_LOCAL_WORKERS), got {workers!r}")
         self.workers = max(1, workers or os.cpu_count() or 1)
         self._pool = None
         if self.workers > 1:
