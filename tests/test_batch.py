@@ -216,6 +216,13 @@ def test_bad_scheduler(capsys, tmp_path):
     assert main(["batch", "--study", str(study), "-o", str(tmp_path / "o"), "--scheduler", "ftp://x"]) == 2
     assert "expected tcp://HOST:PORT or local:N" in capsys.readouterr().err
     assert main(["batch", str(tmp_path / "*.nothing"), "-o", str(tmp_path / "o")]) == 2
+    capsys.readouterr()
+    # a worker count that is no number (a ValueError traceback before) or that would start 100,000 processes
+    for bad in ("local:abc", "local:0", "local:100000", "tcp://", "tcp://host"):
+        assert main(["batch", "--study", str(study), "-o", str(tmp_path / "o"), "--scheduler", bad]) == 2, bad
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--scheduler" in err[0], (bad, err)
+    assert not (tmp_path / "o").exists()
 
 
 def test_batch_animate_writes_videos(tmp_path, v6):

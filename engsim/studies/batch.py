@@ -257,19 +257,33 @@ class DaskExecutor(Executor):
     ``local:N`` starts a LocalCluster of N single-threaded worker processes."""
 
     def __init__(self, scheduler: str):
+        from engsim.errors import OptionError
+        n = None
+        if scheduler.startswith("local:"):  # checked before dask is imported or anything started
+            text = scheduler.split(":", 1)[1]
+            if not (text.isdigit() and 1 <= int(text) <= MAX_LOCAL_WORKERS):
+                raise OptionError(f"--scheduler local:N needs N workers in 1..{MAX_LOCAL_WORKERS} "
+                                  f"(engsim.studies.batch.MAX_LOCAL_WORKERS), got {scheduler!r}")
+            n = int(text)
+        elif not re.fullmatch(r"tcp://[^\s:/]+:\d{1,5}", scheduler):
+            raise OptionError(f"--scheduler: expected tcp://HOST:PORT (a running dask scheduler) or local:N, got "
+                              f"{scheduler!r}")
         try:
             import distributed
         except ImportError:
-            from engsim.errors import OptionError
             raise OptionError("--scheduler needs dask.distributed: pip install 'engsim[dask]'") from None
         self._cluster = None
-        if scheduler.startswith("local:"):
-            n = int(scheduler.split(":", 1)[1])
+        if n is not None:
             self._cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                      dashboard_address=None, silence_logs=40)
             self.client = distributed.Client(self._cluster)
         else:
-            self.client = distributed.Client(scheduler, timeout=30)
+            try:
+                self.client = distributed.Client(scheduler, timeout=30)
+            except (OSError, TimeoutError, ValueError) as exc:
+                from engsim.errors import SimulationError
+                raise SimulationError(f"the batch could not be completed: no dask scheduler at {scheduler} "
+                                      f"({' '.join(str(exc).split())[:200]})") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         self._distributed = distributed
 
