@@ -27,14 +27,7 @@ import scipy.linalg
 import engsim
 from engsim.analysis import kernel, linear
 
-
-def best_of(fn, repeat=5):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+from _timing import best_of  # benchmarks/ is the script folder
 
 
 def chain(n_bodies):

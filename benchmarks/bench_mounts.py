@@ -19,16 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from _timing import best_of  # benchmarks/ is the script folder
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-
-def best_of(fn, n=3):
-    out = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
 
 
 def stages(path):
@@ -75,7 +68,7 @@ def main():
                   f"(10 = linear cost)")
             whole = best_of(lambda: subprocess.run([sys.executable, "-m", "engsim", "solve",
                                                     str(files[(fmt, 20_000)])], check=True,
-                                                   capture_output=True))
+                                                   capture_output=True), 3)
             print(f"{fmt:6} whole `engsim solve` process, 20,000 mounts (best of 3): {whole:.2f} s (target < 2 s)")
 
 

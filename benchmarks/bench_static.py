@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import platform
-import time
 
 import numpy as np
 
@@ -24,14 +23,7 @@ import engsim
 from engsim.analysis import operating_point as opm
 from engsim.model.system import LoadCase, MountCurve
 
-
-def best_of(fn, repeat):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+from _timing import best_of  # benchmarks/ is the script folder
 
 
 def cradle_with_curves():

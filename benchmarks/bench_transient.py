@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import platform
-import time
 
 import numpy as np
 
@@ -31,14 +30,7 @@ from engsim.sim import operating
 from engsim.sim import rollout as simulate
 from engsim.sim.transient import prepare_event, run_event
 
-
-def best_of(fn, repeat=5):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+from _timing import best_of_with_result as best_of  # benchmarks/ is the script folder
 
 
 def main():
