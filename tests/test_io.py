@@ -289,3 +289,19 @@ def test_atomic_write_names_the_file_on_a_full_disk(tmp_path, monkeypatch):
         write_text_atomic(target, "x" * 1000)
     assert info.value.filename == str(target) and info.value.errno == errno.ENOSPC
     assert list(tmp_path.iterdir()) == []  # no temporary file left beside it
+
+
+def test_toml_writer_escapes_every_string_the_reader_accepts():
+    """Titles and names may hold what a TOML basic string escapes (a newline, a tab, quotes, backslashes,
+    DEL, other control characters): the writer escapes them all, so the file reads back to the same model
+    (a raw newline in the title once made the written file unreadable)."""
+    import dataclasses
+
+    import engsim
+    from engsim.io.toml_input import format_toml, parse_toml
+    s = engsim.read_input(engsim.example_path("v6-diesel"))
+    odd = 'two\nlines\t"q" \\ \x7f \x01 ünï'
+    mounts = (dataclasses.replace(s.mounts[0], name=odd),) + s.mounts[1:]
+    s2 = dataclasses.replace(s, title=odd, mounts=mounts)
+    back = parse_toml(format_toml(s2))
+    assert back.title == odd and back.mounts[0].name == odd and back == parse_toml(format_toml(back))

@@ -324,13 +324,6 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
     return mounts
 
 
-def _toml_string(text: str) -> str:
-    """``text`` as a TOML basic string (JSON's escapes are TOML's: quotes, backslashes, control characters;
-    JSON leaves DEL as it is, TOML does not)."""
-    import json
-    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
-
-
 def _literal(d: Decimal) -> str:
     from engsim.io.toml_input import _decimal_literal
     return _decimal_literal(d)
@@ -342,7 +335,7 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
     The table unit system is ``units`` when given, else ``"mm"`` when every unit of the units row is a
     mm one (or has no length), else ``"SI"``: the unit system the written TOML should use.
     """
-    from engsim.io.toml_input import _EXPONENTS, parse_toml
+    from engsim.io.toml_input import _EXPONENTS, _str, parse_toml
     mounts = read_mount_table(table_path, units=units, sheet=sheet)
     engine_path = Path(engine_path)
     text = read_input_text(engine_path, utf8=True, what="engine file")
@@ -368,7 +361,7 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
     for r, m in mounts:
         lines += ["", "[[mounts]]"]
         start_of.append((len(lines), r))
-        lines.append("name = " + _toml_string(m["name"]))
+        lines.append("name = " + _str(m["name"]))
         for key in ("position", "rates", "static_rates", "angles_deg", "viscous", "structural", "static_ratio"):
             if key not in m:
                 continue
@@ -383,7 +376,7 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
             lines.append(f"axes = {{ compression = [{', '.join(repr(x) for x in p)}], "
                          f"lateral = [{', '.join(repr(x) for x in q)}] }}")
         if "between" in m:
-            lines.append("between = [" + ", ".join(_toml_string(x) for x in m["between"]) + "]")
+            lines.append("between = [" + ", ".join(_str(x) for x in m["between"]) + "]")
     combined = "\n".join(lines) + "\n"
     n_engine = text.count("\n")
     try:

@@ -910,7 +910,10 @@ def _fmt_in(v, exp) -> str:
 
 
 def _str(s: str) -> str:
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """``s`` as a TOML basic string: JSON's escapes are TOML's (quotes, backslashes, control characters);
+    JSON leaves DEL as it is, TOML does not."""
+    import json
+    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
 
 
 def _body_lines(b: RigidBody, e, u) -> list:
