@@ -1208,10 +1208,14 @@ def _arrow_table(pa, table: _Table, cols):
         data["verify_passed"] = pa.nulls(n, pa.bool_())
         data["verify_max_rel_error"] = pa.nulls(n, pa.float64())
     data["error"] = table.errors
+    return pa.table({c: data[c] for c in cols}, schema=_arrow_schema(pa, cols))
+
+
+def _arrow_schema(pa, cols):
+    """The summary columns' arrow types: text ``string``, ``verify_passed`` ``bool``, numbers ``double``."""
     text = {"key", "source", "label", "status", "error"}
-    schema = pa.schema([(c, pa.string() if c in text or c.endswith("_dominant") else
-                         pa.bool_() if c == "verify_passed" else pa.float64()) for c in cols])
-    return pa.table({c: data[c] for c in cols}, schema=schema)
+    return pa.schema([(c, pa.string() if c in text or c.endswith("_dominant") else
+                       pa.bool_() if c == "verify_passed" else pa.float64()) for c in cols])
 
 
 def _parquet_dictionary(cols) -> list:
@@ -1277,18 +1281,15 @@ class _SummaryStream:
         table = _Table._from_chunks(chunk["keys"], [chunk])
         text = chunk["csv_text"] if chunk["csv_text"] is not None else _csv_body(table, self.nm)
         self._csv_write(text.encode())
-        if self._pq is None:
+        if self._pq is None:  # the first chunk: open the writer (False: no pyarrow, no Parquet file)
             arrow = _pyarrow()
             self._pq = False
             if arrow is not None:
                 from engsim.io._atomic import atomic_path
                 pa, pq = arrow
                 self._open("summary.parquet", atomic_path(self.outdir / "summary.parquet", tag=_stream_tag()))
-                tbl = _arrow_table(pa, table, self.cols)
-                self._pq = (pa, pq.ParquetWriter(self._files["summary.parquet"][1], tbl.schema,
+                self._pq = (pa, pq.ParquetWriter(self._files["summary.parquet"][1], _arrow_schema(pa, self.cols),
                                                  use_dictionary=_parquet_dictionary(self.cols)))
-                self._pq[1].write_table(tbl)
-                return
         if self._pq:
             pa, writer = self._pq
             writer.write_table(_arrow_table(pa, table, self.cols))
@@ -1324,9 +1325,8 @@ class _SummaryStream:
             self._bg.join()
         except BaseException:
             pass
-        fh = getattr(self, "_csv_fh", None)
-        if fh is not None:
-            fh.close()
+        if self._csv_fh is not None:
+            self._csv_fh.close()
         if self._pq:
             try:
                 self._pq[1].close()
