@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -23,6 +24,7 @@ from engsim.sim.rollout import quat_from_rotvec
 from engsim.sim.verify import VerifyOptions, linearize, verify
 
 L = curves.ANCHOR_LENGTH
+DATA = Path(__file__).parent / "data"
 
 
 def table_force(x, d, f):
@@ -113,6 +115,43 @@ def test_mujoco_force_equals_the_table_along_each_axis(axis):
         assert np.linalg.norm(got - (got @ ax[axis]) * ax[axis]) <= tol
         read = curves.mount_local_forces(model, data, system)[0]
         assert abs(read[axis] - want) <= tol
+
+
+def test_no_band_end_is_zero_and_each_tendon_obeys_the_dead_band_law():
+    """The band end standing for minus infinity is a positive length (MuJoCo 4.1 and later give a tendon of
+    negative stiffness whose band starts at 0 no force at all: the softening terms vanished), and MuJoCo's
+    tension of every curve tendon, at lengths below, inside and above its band, is k * dead(len; lo, hi)."""
+    system = one_mount_system((SOFT, CURVE, SOFT))
+    model = mjcf.build_model(system, curves=True, visual=False, damping=False)
+    bands = np.asarray(model.tendon_lengthspring)
+    assert bands.min() > 0 and np.all(bands[:, 1] >= bands[:, 0])
+    assert np.any(model.tendon_stiffness < 0)  # the softening kinks are there
+    # one tendon at a time on a bare slide: MuJoCo's own force at lengths below, in and above each band
+    xml = """<mujoco><option gravity="0 0 0"/><worldbody><site name="a"/>
+      <body name="b" pos="{x} 0 0"><joint type="slide" axis="1 0 0"/><geom size=".1" mass="1"/><site name="s"/></body>
+      </worldbody><tendon><spatial stiffness="{k!r}" springlength="{lo!r} {hi!r}"><site site="a"/><site site="s"/>
+      </spatial></tendon></mujoco>"""
+    for k, (lo, hi) in zip(model.tendon_stiffness, bands):
+        for x in (lo - 0.004, (lo + hi) / 2, hi + 0.004):
+            m = mujoco.MjModel.from_xml_string(xml.format(x=x, k=float(k), lo=float(lo), hi=float(hi)))
+            d = mujoco.MjData(m)
+            mujoco.mj_forward(m, d)
+            want = -k * (max(x - hi, 0.0) + min(x - lo, 0.0))  # the force on the slide: minus the tension
+            assert abs(d.qfrc_passive[0] - want) <= 1e-9 * abs(k) * max(1.0, abs(x)), (k, lo, hi, x)
+
+
+def test_softening_front_mounts_verify_at_the_lifted_case(capsys):
+    """Four mounts, the two front ones softening past 4 mm, a 3600 N lift that takes them into the softening
+    segment: Newton's equilibrium, MuJoCo's settled one and the tangent frequencies agree (verify --case)."""
+    path = DATA / "curves" / "softening-front.toml"
+    assert main(["verify", str(path), "--case", "lift", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["passed"] is True
+    forces = np.asarray(doc["equilibrium"]["mujoco_forces"])  # (mount, P Q R) N, MuJoCo's own tendons
+    # the compression axes are vertical: together they carry the lift less the weight, 3600 - 100 * 9.8 N
+    assert abs(forces[:, 0].sum() - (3600.0 - 100.0 * 9.8)) <= 1e-6 * 2620.0
+    # the front mounts sit on the softening segment of their table (800 N at 4 mm to 1000 N at 10 mm)
+    assert np.all((forces[:2, 0] > 800.0) & (forces[:2, 0] < 1000.0))
 
 
 def test_the_pair_follows_the_pinned_model_off_axis():

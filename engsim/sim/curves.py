@@ -7,8 +7,8 @@ A MuJoCo tendon with stiffness ``k`` and a two-valued ``springlength``
 
     T(len) = k * (max(len - hi, 0) + min(len - lo, 0))
 
-(no force inside the band, the tendon's stiffness outside it; checked in
-mujoco 4.0.1, see the GUIDE).  Write ``dead(x; lo, hi)`` for the bracket.  A
+(no force inside the band, the tendon's stiffness outside it; checked on
+every supported MuJoCo, 3.x to 4.2).  Write ``dead(x; lo, hi)`` for the bracket.  A
 continuous piecewise-linear function ``h`` through ``(0, 0)`` with breakpoints
 ``x_0 < ... < x_n`` and segment slopes ``s_0 .. s_{n-1}`` (the end slopes
 continued) is exactly
@@ -23,8 +23,16 @@ breakpoint, so both sides agree segment by segment (a softening kink has a
 negative slope change, i.e. a tendon of negative stiffness, which MuJoCo
 integrates like any other).  :func:`hinge_terms` returns these terms and
 :func:`stack_force` evaluates them (the Python mirror of MuJoCo's passive law,
-for the tests); infinite band ends become the lengths 0 and
-:data:`FAR_LENGTH`, which no tendon of an engine mount can reach.
+for the tests); infinite band ends become the lengths :data:`NEAR_LENGTH`
+and :data:`FAR_LENGTH`, which no tendon of an engine mount can reach.
+
+Why the lower end is not 0: since MuJoCo 4.1 a tendon of NEGATIVE stiffness
+whose band starts at exactly 0 gives no force at all, also above the band's
+upper end (4.0.1 and 3.x gave ``k * (len - hi)`` there; measured on 3.3.0,
+3.8.0, 3.17.0, 4.0.1, 4.1.0 and 4.2.0: stiffness -100, band [0, 1.1],
+length 1.2 gives 10 N up to 4.0.1 and 0 from 4.1.0 on, while the band
+[1e-9, 1.1] gives 10 N on all of them).  A softening kink is such a tendon,
+so 0 standing for minus infinity silently dropped every softening term.
 
 The mount model this realizes (pinned by the issue): the deflection is the
 carried point's motion ``u`` relative to the base side, in the mount's axes
@@ -63,13 +71,16 @@ from engsim.errors import ModelError
 from engsim.model.system import EngineSystem, Mount, MountCurve
 
 __all__ = ["Hinge", "hinge_terms", "stack_force", "dead_band", "axis_curves", "pair_terms", "add_axis_pair",
-           "mount_local_forces", "ANCHOR_LENGTH", "FAR_LENGTH", "AXIS_TAGS"]
+           "mount_local_forces", "ANCHOR_LENGTH", "FAR_LENGTH", "NEAR_LENGTH", "AXIS_TAGS"]
 
 #: Distance from the mount point to each anchor of a pair, m (the same as the
 #: single-tendon backend's; the pair's errors are of relative size |u|^2 / L^2).
 ANCHOR_LENGTH = 100.0
 #: Band end standing for +infinity (a tendon length no mount of an engine reaches).
 FAR_LENGTH = 4.0 * ANCHOR_LENGTH
+#: Band end standing for -infinity: a positive length no mount's tendon reaches (an extension of -3/4 of
+#: :data:`ANCHOR_LENGTH`); never 0, which MuJoCo 4.1 and later treat as "no spring" for negative stiffness.
+NEAR_LENGTH = 0.25 * ANCHOR_LENGTH
 #: Element-name tags of the three local axes (the single-tendon backend's names).
 AXIS_TAGS = ("compression", "lateral", "foreaft")
 
@@ -152,7 +163,8 @@ def axis_curves(system: EngineSystem, ratio: float | None = None) -> tuple:
 
 
 def _band(lo, hi, length):
-    return [0.0 if lo == -np.inf else length + lo, FAR_LENGTH if hi == np.inf else length + hi]
+    return [NEAR_LENGTH * length / ANCHOR_LENGTH if lo == -np.inf else length + lo,
+            FAR_LENGTH * length / ANCHOR_LENGTH if hi == np.inf else length + hi]
 
 
 def add_axis_pair(spec, base, site_name: str, point, direction, name: str, curve: MountCurve, viscous: float, *,
