@@ -87,4 +87,4 @@ clean:
 
 # regenerate the shipped MuJoCo models of the bundled example (tests fail when they are stale)
 mjcf-models: venv
-	$(PY) -c "from engsim.sim.spec import SHIPPED_MODELS, shipped_model_xml; [open('mjcf/' + f, 'w').write(shipped_model_xml(f)) for f in SHIPPED_MODELS]"
+	$(PY) mjcf/generate.py

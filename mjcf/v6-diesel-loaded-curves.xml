@@ -6,7 +6,7 @@
     <global offwidth="1920" offheight="1080" />
   </visual>
   <default>
-    <geom contype="0" conaffinity="0" />
+    <geom contype="0" conaffinity="0" mass="0" density="0" />
     <site group="3" />
     <tendon group="3" />
   </default>
@@ -91,11 +91,11 @@
       <site site="mount1_compression_anchor_a" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_compression_a1" width="0.00187988" stiffness="119769.4047619048" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount1_compression_a1" width="0.00187988" stiffness="119769.4047619048" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount1_compression_anchor_a" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_compression_a2" width="0.00187988" stiffness="599349.5238095238" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount1_compression_a2" width="0.00187988" stiffness="599349.5238095238" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount1_compression_anchor_a" />
       <site site="mount1_site" />
     </spatial>
@@ -111,11 +111,11 @@
       <site site="mount1_compression_anchor_b" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_compression_b1" width="0.00187988" stiffness="119769.4047619048" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount1_compression_b1" width="0.00187988" stiffness="119769.4047619048" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount1_compression_anchor_b" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_compression_b2" width="0.00187988" stiffness="599349.5238095238" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount1_compression_b2" width="0.00187988" stiffness="599349.5238095238" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount1_compression_anchor_b" />
       <site site="mount1_site" />
     </spatial>
@@ -131,11 +131,11 @@
       <site site="mount1_lateral_anchor_a" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_lateral_a1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount1_lateral_a1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount1_lateral_anchor_a" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_lateral_a2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount1_lateral_a2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount1_lateral_anchor_a" />
       <site site="mount1_site" />
     </spatial>
@@ -151,11 +151,11 @@
       <site site="mount1_lateral_anchor_b" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_lateral_b1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount1_lateral_b1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount1_lateral_anchor_b" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_lateral_b2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount1_lateral_b2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount1_lateral_anchor_b" />
       <site site="mount1_site" />
     </spatial>
@@ -171,11 +171,11 @@
       <site site="mount1_foreaft_anchor_a" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_foreaft_a1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount1_foreaft_a1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount1_foreaft_anchor_a" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_foreaft_a2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount1_foreaft_a2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount1_foreaft_anchor_a" />
       <site site="mount1_site" />
     </spatial>
@@ -191,11 +191,11 @@
       <site site="mount1_foreaft_anchor_b" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_foreaft_b1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount1_foreaft_b1" width="0.00187988" stiffness="23921.071428571435" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount1_foreaft_anchor_b" />
       <site site="mount1_site" />
     </spatial>
-    <spatial name="mount1_foreaft_b2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount1_foreaft_b2" width="0.00187988" stiffness="119852.85714285713" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount1_foreaft_anchor_b" />
       <site site="mount1_site" />
     </spatial>
@@ -211,11 +211,11 @@
       <site site="mount2_compression_anchor_a" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_compression_a1" width="0.00187988" stiffness="91162.26190476192" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount2_compression_a1" width="0.00187988" stiffness="91162.26190476192" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount2_compression_anchor_a" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_compression_a2" width="0.00187988" stiffness="455813.80952380947" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount2_compression_a2" width="0.00187988" stiffness="455813.80952380947" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount2_compression_anchor_a" />
       <site site="mount2_site" />
     </spatial>
@@ -231,11 +231,11 @@
       <site site="mount2_compression_anchor_b" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_compression_b1" width="0.00187988" stiffness="91162.26190476192" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount2_compression_b1" width="0.00187988" stiffness="91162.26190476192" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount2_compression_anchor_b" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_compression_b2" width="0.00187988" stiffness="455813.80952380947" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount2_compression_b2" width="0.00187988" stiffness="455813.80952380947" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount2_compression_anchor_b" />
       <site site="mount2_site" />
     </spatial>
@@ -251,11 +251,11 @@
       <site site="mount2_lateral_anchor_a" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_lateral_a1" width="0.00187988" stiffness="67601.1904761905" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount2_lateral_a1" width="0.00187988" stiffness="67601.1904761905" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount2_lateral_anchor_a" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_lateral_a2" width="0.00187988" stiffness="337380.95238095237" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount2_lateral_a2" width="0.00187988" stiffness="337380.95238095237" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount2_lateral_anchor_a" />
       <site site="mount2_site" />
     </spatial>
@@ -271,11 +271,11 @@
       <site site="mount2_lateral_anchor_b" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_lateral_b1" width="0.00187988" stiffness="67601.1904761905" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount2_lateral_b1" width="0.00187988" stiffness="67601.1904761905" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount2_lateral_anchor_b" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_lateral_b2" width="0.00187988" stiffness="337380.95238095237" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount2_lateral_b2" width="0.00187988" stiffness="337380.95238095237" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount2_lateral_anchor_b" />
       <site site="mount2_site" />
     </spatial>
@@ -291,11 +291,11 @@
       <site site="mount2_foreaft_anchor_a" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_foreaft_a1" width="0.00187988" stiffness="25998.92857142858" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount2_foreaft_a1" width="0.00187988" stiffness="25998.92857142858" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount2_foreaft_anchor_a" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_foreaft_a2" width="0.00187988" stiffness="130387.14285714284" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount2_foreaft_a2" width="0.00187988" stiffness="130387.14285714284" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount2_foreaft_anchor_a" />
       <site site="mount2_site" />
     </spatial>
@@ -311,11 +311,11 @@
       <site site="mount2_foreaft_anchor_b" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_foreaft_b1" width="0.00187988" stiffness="25998.92857142858" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount2_foreaft_b1" width="0.00187988" stiffness="25998.92857142858" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount2_foreaft_anchor_b" />
       <site site="mount2_site" />
     </spatial>
-    <spatial name="mount2_foreaft_b2" width="0.00187988" stiffness="130387.14285714284" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount2_foreaft_b2" width="0.00187988" stiffness="130387.14285714284" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount2_foreaft_anchor_b" />
       <site site="mount2_site" />
     </spatial>
@@ -331,11 +331,11 @@
       <site site="mount3_compression_anchor_a" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_compression_a1" width="0.00187988" stiffness="116281.30952380957" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount3_compression_a1" width="0.00187988" stiffness="116281.30952380957" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount3_compression_anchor_a" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_compression_a2" width="0.00187988" stiffness="581909.0476190476" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount3_compression_a2" width="0.00187988" stiffness="581909.0476190476" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount3_compression_anchor_a" />
       <site site="mount3_site" />
     </spatial>
@@ -351,11 +351,11 @@
       <site site="mount3_compression_anchor_b" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_compression_b1" width="0.00187988" stiffness="116281.30952380957" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount3_compression_b1" width="0.00187988" stiffness="116281.30952380957" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount3_compression_anchor_b" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_compression_b2" width="0.00187988" stiffness="581909.0476190476" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount3_compression_b2" width="0.00187988" stiffness="581909.0476190476" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount3_compression_anchor_b" />
       <site site="mount3_site" />
     </spatial>
@@ -371,11 +371,11 @@
       <site site="mount3_lateral_anchor_a" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_lateral_a1" width="0.00187988" stiffness="232729.28571428583" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount3_lateral_a1" width="0.00187988" stiffness="232729.28571428583" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount3_lateral_anchor_a" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_lateral_a2" width="0.00187988" stiffness="1163151.4285714284" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount3_lateral_a2" width="0.00187988" stiffness="1163151.4285714284" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount3_lateral_anchor_a" />
       <site site="mount3_site" />
     </spatial>
@@ -391,11 +391,11 @@
       <site site="mount3_lateral_anchor_b" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_lateral_b1" width="0.00187988" stiffness="232729.28571428583" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount3_lateral_b1" width="0.00187988" stiffness="232729.28571428583" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount3_lateral_anchor_b" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_lateral_b2" width="0.00187988" stiffness="1163151.4285714284" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount3_lateral_b2" width="0.00187988" stiffness="1163151.4285714284" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount3_lateral_anchor_b" />
       <site site="mount3_site" />
     </spatial>
@@ -411,11 +411,11 @@
       <site site="mount3_foreaft_anchor_a" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_foreaft_a1" width="0.00187988" stiffness="58141.309523809534" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount3_foreaft_a1" width="0.00187988" stiffness="58141.309523809534" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount3_foreaft_anchor_a" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_foreaft_a2" width="0.00187988" stiffness="290829.0476190476" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount3_foreaft_a2" width="0.00187988" stiffness="290829.0476190476" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount3_foreaft_anchor_a" />
       <site site="mount3_site" />
     </spatial>
@@ -431,11 +431,11 @@
       <site site="mount3_foreaft_anchor_b" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_foreaft_b1" width="0.00187988" stiffness="58141.309523809534" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount3_foreaft_b1" width="0.00187988" stiffness="58141.309523809534" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount3_foreaft_anchor_b" />
       <site site="mount3_site" />
     </spatial>
-    <spatial name="mount3_foreaft_b2" width="0.00187988" stiffness="290829.0476190476" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount3_foreaft_b2" width="0.00187988" stiffness="290829.0476190476" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount3_foreaft_anchor_b" />
       <site site="mount3_site" />
     </spatial>
@@ -451,11 +451,11 @@
       <site site="mount4_compression_anchor_a" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_compression_a1" width="0.00187988" stiffness="124305.11904761907" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount4_compression_a1" width="0.00187988" stiffness="124305.11904761907" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount4_compression_anchor_a" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_compression_a2" width="0.00187988" stiffness="622028.0952380951" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount4_compression_a2" width="0.00187988" stiffness="622028.0952380951" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount4_compression_anchor_a" />
       <site site="mount4_site" />
     </spatial>
@@ -471,11 +471,11 @@
       <site site="mount4_compression_anchor_b" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_compression_b1" width="0.00187988" stiffness="124305.11904761907" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount4_compression_b1" width="0.00187988" stiffness="124305.11904761907" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount4_compression_anchor_b" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_compression_b2" width="0.00187988" stiffness="622028.0952380951" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount4_compression_b2" width="0.00187988" stiffness="622028.0952380951" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount4_compression_anchor_b" />
       <site site="mount4_site" />
     </spatial>
@@ -491,11 +491,11 @@
       <site site="mount4_lateral_anchor_a" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_lateral_a1" width="0.00187988" stiffness="248776.90476190482" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount4_lateral_a1" width="0.00187988" stiffness="248776.90476190482" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount4_lateral_anchor_a" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_lateral_a2" width="0.00187988" stiffness="1243639.5238095238" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount4_lateral_a2" width="0.00187988" stiffness="1243639.5238095238" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount4_lateral_anchor_a" />
       <site site="mount4_site" />
     </spatial>
@@ -511,11 +511,11 @@
       <site site="mount4_lateral_anchor_b" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_lateral_b1" width="0.00187988" stiffness="248776.90476190482" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount4_lateral_b1" width="0.00187988" stiffness="248776.90476190482" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount4_lateral_anchor_b" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_lateral_b2" width="0.00187988" stiffness="1243639.5238095238" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount4_lateral_b2" width="0.00187988" stiffness="1243639.5238095238" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount4_lateral_anchor_b" />
       <site site="mount4_site" />
     </spatial>
@@ -531,11 +531,11 @@
       <site site="mount4_foreaft_anchor_a" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_foreaft_a1" width="0.00187988" stiffness="62153.21428571429" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount4_foreaft_a1" width="0.00187988" stiffness="62153.21428571429" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount4_foreaft_anchor_a" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_foreaft_a2" width="0.00187988" stiffness="311138.5714285714" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount4_foreaft_a2" width="0.00187988" stiffness="311138.5714285714" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount4_foreaft_anchor_a" />
       <site site="mount4_site" />
     </spatial>
@@ -551,11 +551,11 @@
       <site site="mount4_foreaft_anchor_b" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_foreaft_b1" width="0.00187988" stiffness="62153.21428571429" rgba="0.8 0.5 0.1 1" springlength="0.0 100.008" damping="0.0">
+    <spatial name="mount4_foreaft_b1" width="0.00187988" stiffness="62153.21428571429" rgba="0.8 0.5 0.1 1" springlength="25.0 100.008" damping="0.0">
       <site site="mount4_foreaft_anchor_b" />
       <site site="mount4_site" />
     </spatial>
-    <spatial name="mount4_foreaft_b2" width="0.00187988" stiffness="311138.5714285714" rgba="0.8 0.5 0.1 1" springlength="0.0 100.011" damping="0.0">
+    <spatial name="mount4_foreaft_b2" width="0.00187988" stiffness="311138.5714285714" rgba="0.8 0.5 0.1 1" springlength="25.0 100.011" damping="0.0">
       <site site="mount4_foreaft_anchor_b" />
       <site site="mount4_site" />
     </spatial>

@@ -6,7 +6,7 @@
     <global offwidth="1920" offheight="1080" />
   </visual>
   <default>
-    <geom contype="0" conaffinity="0" />
+    <geom contype="0" conaffinity="0" mass="0" density="0" />
     <site group="3" />
     <tendon group="3" />
   </default>

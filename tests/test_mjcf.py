@@ -29,14 +29,107 @@ def _step_without_warnings(model, nstep=200):
     return data
 
 
-@pytest.mark.parametrize("filename", sorted(mjcf.SHIPPED_MODELS))
-def test_shipped_models_up_to_date_and_clean(filename):
+def _shipped():
+    """The repository's generator script mjcf/generate.py, imported from its path (it is not a package)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("mjcf_generate", ROOT / "mjcf" / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+SHIPPED = _shipped()
+
+#: Relative agreement of a shipped file with the model built from its example.  The file holds every number
+#: engsim sets as repr (round-trip exact), so the two compile to the same doubles; 1e-12 leaves room only for
+#: the last digits of the settled pose, which a MuJoCo release's solver may move by an ulp or two.
+SHIPPED_RTOL = 1e-12
+
+#: What a model means for engsim's checks: per object type the compiled arrays compared, by element name.
+MODEL_FIELDS = {
+    mujoco.mjtObj.mjOBJ_BODY: ("body_parentid", "body_mass", "body_inertia", "body_pos", "body_quat", "body_ipos",
+                               "body_iquat"),
+    mujoco.mjtObj.mjOBJ_JOINT: ("jnt_type", "jnt_bodyid", "jnt_pos", "jnt_axis", "jnt_stiffness"),
+    mujoco.mjtObj.mjOBJ_SITE: ("site_bodyid", "site_pos", "site_quat"),
+    mujoco.mjtObj.mjOBJ_TENDON: ("tendon_stiffness", "tendon_lengthspring", "tendon_damping", "tendon_num"),
+    mujoco.mjtObj.mjOBJ_EQUALITY: ("eq_type", "eq_obj1id", "eq_obj2id", "eq_data", "eq_solref", "eq_solimp",
+                                   "eq_active0"),
+}
+MODEL_OPTIONS = ("timestep", "gravity", "integrator", "density", "viscosity", "wind", "magnetic")
+
+
+def _names(model, obj, n):
+    return [mujoco.mj_id2name(model, obj, i) for i in range(n)]
+
+
+def assert_same_model(got, want, rtol=SHIPPED_RTOL):
+    """``got`` means the same model as ``want``: the same named bodies, joints, sites, tendons and equalities
+    with the same compiled numbers (relative to each array's largest entry), the same DOF damping, the same
+    tendon paths and the same physics options."""
+    counts = {mujoco.mjtObj.mjOBJ_BODY: "nbody", mujoco.mjtObj.mjOBJ_JOINT: "njnt", mujoco.mjtObj.mjOBJ_SITE: "nsite",
+              mujoco.mjtObj.mjOBJ_TENDON: "ntendon", mujoco.mjtObj.mjOBJ_EQUALITY: "neq"}
+
+    def close(name, a, b):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        assert a.shape == b.shape, (name, a.shape, b.shape)
+        scale = max(float(np.abs(b).max(initial=0.0)), 1e-300)
+        err = float(np.abs(a - b).max(initial=0.0)) / scale
+        assert err <= rtol, f"{name}: relative difference {err:.3e} > {rtol:g}"
+
+    for obj, fields in MODEL_FIELDS.items():
+        n = getattr(want, counts[obj])
+        assert getattr(got, counts[obj]) == n, (counts[obj], getattr(got, counts[obj]), n)
+        assert _names(got, obj, n) == _names(want, obj, n), obj
+        for field in fields:
+            close(field, getattr(got, field), getattr(want, field))
+    close("dof_damping", got.dof_damping, want.dof_damping)
+    close("qpos0", got.qpos0, want.qpos0)
+    assert list(got.wrap_type) == list(want.wrap_type) and list(got.wrap_objid) == list(want.wrap_objid)
+    for option in MODEL_OPTIONS:
+        close(f"opt.{option}", getattr(got.opt, option), getattr(want.opt, option))
+    assert got.opt.disableflags == want.opt.disableflags and got.opt.enableflags == want.opt.enableflags
+    assert (got.nu, got.ngeom) == (want.nu, want.ngeom)
+
+
+@pytest.mark.parametrize("filename", sorted(SHIPPED.SHIPPED_MODELS))
+def test_shipped_models_are_their_examples_and_clean(filename):
+    """Each file of mjcf/, compiled by the installed MuJoCo, is the model engsim builds from its example (by
+    meaning: no comparison of XML text, which each MuJoCo release writes a little differently)."""
     path = ROOT / "mjcf" / filename
-    assert path.read_text() == mjcf.shipped_model_xml(filename), "stale: run `make mjcf-models`"
     model = mujoco.MjModel.from_xml_path(str(path))
+    assert_same_model(model, SHIPPED.shipped_model_spec(filename).compile())  # stale: run `make mjcf-models`
     data = _step_without_warnings(model)
     # the start pose is an equilibrium (gravity off, or pre-stretched with gravity)
     assert np.abs(data.qvel).max() < 1e-9
+
+
+def test_the_model_comparison_sees_each_kind_of_edit():
+    """assert_same_model is not blind: a stiffness, a mass, a site, an inertia product, a damping, the timestep,
+    each changed a little in a copy of a shipped model, is reported."""
+    base = SHIPPED.shipped_model_spec("v6-diesel-tendon.xml").compile()
+    edits = {
+        "tendon_stiffness": lambda m: m.tendon_stiffness.__setitem__(0, m.tendon_stiffness[0] * (1 + 1e-9)),
+        "body_mass": lambda m: m.body_mass.__setitem__(1, m.body_mass[1] * 1.01),
+        "site_pos": lambda m: m.site_pos.__setitem__((1, 0), m.site_pos[1, 0] + 0.005),
+        "body_iquat": lambda m: m.body_iquat.__setitem__((1, 1), -m.body_iquat[1, 1]),
+        "tendon_damping": lambda m: m.tendon_damping.__setitem__(2, m.tendon_damping[2] * 1.1),
+        "opt.timestep": lambda m: setattr(m.opt, "timestep", m.opt.timestep * 2),
+    }
+    for field, edit in edits.items():
+        edited = SHIPPED.shipped_model_spec("v6-diesel-tendon.xml").compile()
+        edit(edited)
+        with pytest.raises(AssertionError, match=field.replace(".", r"\.")):
+            assert_same_model(edited, base)
+    assert_same_model(SHIPPED.shipped_model_spec("v6-diesel-tendon.xml").compile(), base)
+
+
+def test_generator_script_writes_what_it_names(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(SHIPPED, "HERE", tmp_path)
+    assert SHIPPED.main(["v6-diesel-weld.xml"]) == 0
+    assert capsys.readouterr().out == "wrote mjcf/v6-diesel-weld.xml\n"
+    assert_same_model(mujoco.MjModel.from_xml_path(str(tmp_path / "v6-diesel-weld.xml")),
+                      SHIPPED.shipped_model_spec("v6-diesel-weld.xml").compile())
+    assert SHIPPED.main(["nope.xml"]) == 2 and "unknown model 'nope.xml'" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name", sorted(SYSTEMS))

@@ -71,7 +71,7 @@ from engsim.model.system import GROUND, EngineSystem, MountCurve
 from engsim.sim import curves as _curves
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 
-__all__ = ["build_spec", "build_model", "to_xml", "SHIPPED_MODELS", "shipped_model_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
+__all__ = ["build_spec", "build_model", "to_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
            "geometry_or_box", "body_box", "body_geometries", "reference_positions", "ENGINE_RGBA", "BODY_RGBA",
            "BODY_FACE_RGBA"]
@@ -453,35 +453,6 @@ def _static_tensions(system, rate_scale):
         # stretched: force = -T d, so T = -(d . f)
         out[i] = -(m.rotation.T @ f)
     return out
-
-
-#: The generated models kept in the repository's mjcf/ folder: file -> bundled example and options.
-SHIPPED_MODELS = {
-    "v6-diesel-tendon.xml": {"mounts": "tendon"},
-    "v6-diesel-tendon-gravity.xml": {"mounts": "tendon", "gravity": True},
-    "v6-diesel-weld.xml": {"mounts": "weld"},
-    "v6-diesel-cradle-tendon.xml": {"example": "v6-diesel-cradle", "mounts": "tendon"},
-    "v6-diesel-loaded-curves.xml": {"example": "v6-diesel-loaded", "mounts": "tendon", "curves": True,
-                                    "gravity": True, "settled": True},
-}
-
-
-def shipped_model_xml(filename: str) -> str:
-    """MJCF text of one of :data:`SHIPPED_MODELS` (a bundled example with its wireframe)."""
-    from engsim.examples import example_path
-    from engsim.io import read_geoeng, read_input
-    options = dict(SHIPPED_MODELS[filename])
-    example = options.pop("example", "v6-diesel")
-    settled = options.pop("settled", False)
-    system = read_input(example_path(example))
-    spec = build_spec(system, geometry=read_geoeng(example_path(example, "geometry")), **options)
-    if settled:  # start at MuJoCo's own static equilibrium on the curves (the tendons' spring lengths are explicit)
-        from engsim.sim.operating import solve_equilibrium
-        qpos = solve_equilibrium(spec.compile(), system, None)[0]
-        for i, b in enumerate(system.all_bodies):
-            body = spec.body(b.name)
-            body.pos, body.quat = qpos[7 * i:7 * i + 3], qpos[7 * i + 3:7 * i + 7]
-    return to_xml(spec)
 
 
 def _num(values) -> str:
