@@ -1,16 +1,29 @@
 # The two commands of the README: `make demo` and `make test`.
-# Both create/update .venv themselves and install the Debian packages that
-# offscreen rendering needs (Mesa's OSMesa and EGL) when missing.
+# Both create .venv themselves from the lock file (requirements/lock.txt: the exact versions that were
+# tested; the virtualenv is rebuilt whenever the lock changes) and install the Debian packages that
+# offscreen rendering needs (Mesa's OSMesa and EGL) and the headless browser, when missing.
+# `make test-compat` runs the MuJoCo and CLI tests on the lowest supported versions (requirements/lowest.txt)
+# and on the newest ones published today; `make lock` refreshes both locks on purpose.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+LOCK   := requirements/lock.txt
+LOWEST := requirements/lowest.txt
+# the lock tool (uv's `pip compile`), itself pinned; it lives in a virtualenv of its own
+UV_VERSION := 0.13.15
+TOOLS  := .venv-tools
+# the compatibility virtualenvs
+VENV_LOWEST := .venv-lowest
+VENV_NEWEST := .venv-newest
+EXTRAS := dask,speed,xlsx,uff,test
 DEMO_DIR ?= demo-output
 DEB_PACKAGES := libosmesa6 libegl1 libegl-mesa0 libopengl0 libgbm1 libgl1-mesa-dri libglx-mesa0
 # the headless browser of tests/test_html_report.py (driven by playwright, pointed at /usr/bin/chromium)
 BROWSER_PACKAGES := chromium
 
-.PHONY: demo test test-fast system-deps venv clean bench mjcf-models
+.PHONY: demo test test-fast test-compat test-compat-lowest test-compat-newest lock system-deps venv clean bench \
+	mjcf-models
 
 system-deps:
 	@missing=""; for p in $(DEB_PACKAGES) $(BROWSER_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -20,10 +33,11 @@ system-deps:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing >/dev/null; \
 	fi
 
-$(STAMP): pyproject.toml
+$(STAMP): $(LOCK) pyproject.toml
+	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -r $(LOCK)
+	$(PY) -m pip install -q --no-deps -e .
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -72,6 +86,43 @@ test: system-deps venv
 test-fast: venv
 	$(PY) -m pytest -q -m "not slow"
 
+# Compatibility: every test marked `compat` (tests/conftest.py: those that build, step or render a MuJoCo
+# model, and the CLI smoke tests) on the lowest supported versions, then on the newest published today.
+test-compat: test-compat-lowest test-compat-newest
+
+$(VENV_LOWEST)/.installed: $(LOWEST) pyproject.toml
+	rm -rf $(VENV_LOWEST)
+	$(PYTHON) -m venv $(VENV_LOWEST)
+	$(VENV_LOWEST)/bin/python -m pip install -q -r $(LOWEST)
+	$(VENV_LOWEST)/bin/python -m pip install -q --no-deps -e .
+	touch $@
+
+test-compat-lowest: system-deps $(VENV_LOWEST)/.installed
+	$(VENV_LOWEST)/bin/python -m engsim.versions
+	$(VENV_LOWEST)/bin/python -m pytest -q -m compat
+
+# always a fresh virtualenv: the newest release of everything, as `pip install engsim` gives a user today
+test-compat-newest: system-deps
+	rm -rf $(VENV_NEWEST)
+	$(PYTHON) -m venv $(VENV_NEWEST)
+	$(VENV_NEWEST)/bin/python -m pip install -q --upgrade -e ".[$(EXTRAS)]"
+	$(VENV_NEWEST)/bin/python -m engsim.versions
+	$(VENV_NEWEST)/bin/python -m pytest -q -m compat
+
+# Refresh the locks on purpose: the newest versions of today into requirements/lock.txt, the lowest that
+# pyproject.toml allows (its floors; their dependencies newest) into requirements/lowest.txt.  Then run
+# `make test test-compat`: a refreshed lock lands only with the whole suite green on it.
+$(TOOLS)/bin/uv:
+	$(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/python -m pip install -q "uv==$(UV_VERSION)"
+
+lock: $(TOOLS)/bin/uv
+	$(TOOLS)/bin/uv pip compile pyproject.toml --all-extras \
+	    --python-version 3.11 --custom-compile-command "make lock" -q -o $(LOCK)
+	$(TOOLS)/bin/uv pip compile pyproject.toml --all-extras \
+	    --python-version 3.11 --resolution lowest-direct --custom-compile-command "make lock" -q -o $(LOWEST)
+	@echo "wrote $(LOCK) and $(LOWEST)"
+
 bench: venv
 	$(PY) benchmarks/bench_linear.py
 	$(PY) benchmarks/bench_verify.py
@@ -83,7 +134,7 @@ bench: venv
 	$(PY) benchmarks/bench_transient.py
 
 clean:
-	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache
+	rm -rf $(VENV) $(VENV_LOWEST) $(VENV_NEWEST) $(TOOLS) $(DEMO_DIR) .pytest_cache
 
 # regenerate the shipped MuJoCo models of the bundled example (tests fail when they are stale)
 mjcf-models: venv

@@ -342,7 +342,10 @@ def _cmd_verify(args) -> int:
     finally:
         progress.close()
     if args.json:
-        sys.stdout.write(json.dumps(result.to_dict(), indent=1) + "\n")
+        doc = result.to_dict()
+        for warning in doc["versions"]["warnings"]:  # the text report carries them; JSON readers see them here
+            print(f"warning: {warning}", file=sys.stderr)
+        sys.stdout.write(json.dumps(doc, indent=1) + "\n")
     else:
         sys.stdout.write(format_table(result))
     return 0 if result.passed else 1

@@ -44,3 +44,23 @@ def symmetric_system(k=(2.0e5, 5.0e4, 5.0e4), half=(0.3, 0.2), z=-0.2, mass=200.
     mounts = [Mount(position=(sx * hx, sy * hy, z), rates=k, angles_deg=angles, name=f"m{i}")
               for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)])]
     return EngineSystem(body=RigidBody(mass=mass, inertia=np.diag(inertia)), mounts=tuple(mounts))
+
+
+#: What makes a test module part of `make test-compat` (the lowest and the newest supported versions): it
+#: builds, compiles, steps or renders a MuJoCo model (directly, or through the commands that do), or it is
+#: the CLI smoke test.  Read from the module's source, so that a new test file is included without a list.
+COMPAT_SOURCES = ("import mujoco", "engsim.sim", "engsim.render", "from engsim import sim", '"verify"',
+                  '"animate"', '"mjcf"', '"picture"', '"transient"', '"--verify"', '"--videos"', '"--mjcf"')
+COMPAT_MODULES = {"test_cli.py"}
+
+
+def _is_compat(path: Path, cache={}) -> bool:
+    if path not in cache:
+        cache[path] = path.name in COMPAT_MODULES or any(s in path.read_text() for s in COMPAT_SOURCES)
+    return cache[path]
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if _is_compat(Path(str(item.fspath))):
+            item.add_marker(pytest.mark.compat)

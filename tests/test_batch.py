@@ -166,7 +166,10 @@ def test_dask_local_cluster_equals_local_pool(tmp_path, v6):
     b = {r["key"]: r for r in read_results(tmp_path / "dask")}
     assert a.keys() == b.keys() and len(a) == 4
     for k in a:
-        assert a[k]["frequencies_hz"] == b[k]["frequencies_hz"]
+        # the same eigensolver in other processes: equal to a few ulps.  Bit for bit on the locked versions; on
+        # the lowest (numpy 1.24's OpenBLAS, distributed 2023.1, whose nanny gives its workers one BLAS thread)
+        # the summation order differs: 9e-16 relative measured
+        np.testing.assert_allclose(a[k]["frequencies_hz"], b[k]["frequencies_hz"], rtol=1e-14, atol=0)
         va, vb = a[k]["verify"], b[k]["verify"]
         assert va["passed"] and vb["passed"] and va["failures"] == vb["failures"]
         for name in ("max_rel_error", "max_blind_rel_error", "min_mac", "static_rel_error", "damping_rel_error"):

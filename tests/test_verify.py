@@ -58,7 +58,7 @@ def test_json_keeps_the_documented_keys(v6_tendon):
     """One body: exactly the keys of README "Cross-validation with MuJoCo" (no n-body keys)."""
     d = v6_tendon.to_dict()
     assert list(d) == ["passed", "failures", "mounts", "integrator", "timestep", "rtol", "modes", "linearized",
-                       "blind", "static", "damping", "linearity_limit", "backend_model_error"]
+                       "blind", "static", "damping", "linearity_limit", "backend_model_error", "versions"]
     assert list(d["modes"][0]) == ["mode", "analytic_hz", "mujoco_hz", "rel_error", "leakage", "blind_hz",
                                    "blind_rel_error", "mac", "mac_unweighted", "passed"]
     assert list(d["static"]) == ["ratio", "analytic_cg", "linear_cg", "mujoco_cg", "translation_rel_error",

@@ -5,6 +5,8 @@ Imports nothing from the MuJoCo side: it reads the result's attributes only.
 
 from __future__ import annotations
 
+from engsim.versions import format_environment
+
 __all__ = ["format_table", "format_case_table"]
 
 
@@ -24,6 +26,7 @@ def format_table(result) -> str:
     o = [f"engsim verify  (mounts={r.mounts}, {r.integrator} dt={r.timestep:g} s, rtol={r.rtol:g})"]
     if many:
         o.append(f"{r.n_bodies} bodies ({', '.join(r.body_names)}), {len(r.dof_names)} DOF")
+    o += format_environment()
     o += ["",
           f"linearized MuJoCo vs analytic: M rel err {lin.mass_rel_error:.2e}, "
           f"K rel err {lin.stiffness_rel_error:.2e} (tol {lin.tolerance:.0e})  {_verdict(lin.passed)}", "",
@@ -117,7 +120,8 @@ def format_case_table(result) -> str:
     equilibrium, linearized tangent, free vibration per static-tangent mode, dynamic-tangent frequencies."""
     r = result
     e, lin = r.equilibrium, r.linear
-    o = [f"engsim verify --case {r.case}  (static curves, {r.integrator} dt={r.timestep:g} s)", "",
+    o = [f"engsim verify --case {r.case}  (static curves, {r.integrator} dt={r.timestep:g} s)",
+         *format_environment(), "",
          f"equilibrium: settled MuJoCo ({e.settle_time_s:g} s, final speed {e.final_speed:.1e}) vs Newton: largest "
          f"mount-force error {e.max_force_error:.3g} N = {e.rel_error:.2e} of the largest mount force "
          f"{e.largest_force:.1f} N (tol {e.tolerance:g})  {_verdict(e.passed)}",

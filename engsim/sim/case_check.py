@@ -40,6 +40,7 @@ from engsim.sim import curves as _curves
 from engsim.sim import identify, operating
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
+from engsim.versions import environment
 
 __all__ = ["CaseEquilibriumCheck", "CaseLinearizedCheck", "CaseModeCheck", "CaseVerifyResult", "verify_case",
            "CASE_FORCE_RTOL", "CASE_LINEAR_RTOL", "CASE_FREQ_RTOL", "CASE_SETTLED", "CASE_SETTLE_MAX_S",
@@ -146,7 +147,7 @@ class CaseVerifyResult:
                 "equilibrium": self.equilibrium.to_dict(), "linearized": self.linear.to_dict(),
                 "modes": [m.to_dict() for m in self.modes], "dynamic_tangent_hz": list(self.dynamic_hz),
                 "complex_eigenvalues": self.complex_eigenvalues, "max_imag_ratio": self.max_imag_ratio,
-                "dof_names": list(self.dof_names), "notes": list(self.notes)}
+                "dof_names": list(self.dof_names), "notes": list(self.notes), "versions": environment()}
 
 
 def _plain(v):

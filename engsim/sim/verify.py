@@ -43,6 +43,7 @@ from engsim._blas import one_blas_thread
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
+from engsim.versions import environment
 
 __all__ = ["verify", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
            "StaticCheck", "DampingCheck", "AmplitudeLimit", "LinearityMode", "LinearityCheck", "FrfPoint", "FrfCheck",
@@ -565,6 +566,7 @@ class VerifyResult:
             "linearized": self.linear.to_dict(), "blind": self.blind.to_dict(), "static": self.static.to_dict(),
             "damping": self.damping.to_dict(), "linearity_limit": self.linearity.to_dict(),
             "backend_model_error": self.backend_model_error.to_dict() if self.backend_model_error else {},
+            "versions": environment(),
         }
         if self.frf is not None:
             out["frf"] = self.frf.to_dict()
