@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from engsim.errors import EngsimError, InputError, SimulationError
+from engsim.report.jsonout import to_json
 
 __all__ = ["main"]
 
@@ -325,9 +326,7 @@ def _cmd_verify(args) -> int:
     if args.frf:
         from engsim.analysis.frf import parse_excitation
         _option("--excite", lambda: parse_excitation(args.excite, system))  # before any run
-    from engsim.analysis.solution import DEFAULT_STATIC_RATIO
-    ratio = args.ratio if args.ratio is not None else (
-        system.static_ratio if args.case and system.static_ratio is not None else DEFAULT_STATIC_RATIO)
+    ratio = args.ratio  # None: the model's own (a mount's, else the file's, else 1.4), as every command
     if args.case:
         system.load_case(args.case)  # an unknown case is bad input (exit 2) before any run
     if args.fit_tables and not args.frf:
@@ -345,7 +344,7 @@ def _cmd_verify(args) -> int:
         doc = result.to_dict()
         for warning in doc["versions"]["warnings"]:  # the text report carries them; JSON readers see them here
             print(f"warning: {warning}", file=sys.stderr)
-        sys.stdout.write(json.dumps(doc, indent=1) + "\n")
+        sys.stdout.write(to_json(doc))
     else:
         sys.stdout.write(format_table(result))
     return 0 if result.passed else 1
@@ -598,7 +597,7 @@ def _cmd_frf(args) -> int:
         out = frf_report.to_dict(resp, cm, idle)
         if dyn is not None:
             out["dynamic_mounts"] = dyn[0]
-        sys.stdout.write(json.dumps(out, indent=1) + "\n")
+        sys.stdout.write(to_json(out))
     else:
         sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units))
         if dyn is not None:
@@ -656,7 +655,7 @@ def _cmd_dynamic_stiffness(args) -> int:
         write_text_atomic(args.csv, rep.curve_to_csv(curve))
         wrote.append(args.csv)
     if args.json:
-        sys.stdout.write(json.dumps(rep.curve_to_dict(curve, eff), indent=1) + "\n")
+        sys.stdout.write(to_json(rep.curve_to_dict(curve, eff)))
     else:
         sys.stdout.write(rep.format_curve(curve, eff))
     if wrote:
@@ -671,7 +670,7 @@ def _cmd_fit_mount(args) -> int:
     table = read_stiffness_table(args.table)
     fit = ds.fit_mount(table, args.model)
     if args.json:
-        sys.stdout.write(json.dumps(rep.fit_to_dict(fit), indent=1) + "\n")
+        sys.stdout.write(to_json(rep.fit_to_dict(fit)))
     else:
         sys.stdout.write(rep.format_fit(fit))
     return 0
@@ -724,9 +723,8 @@ def _cmd_batch(args) -> int:
     vopts = None
     if args.verify:
         from engsim.sim.verify import VerifyOptions
-        from engsim.analysis.solution import DEFAULT_STATIC_RATIO
         vopts = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
-                              ratio=args.ratio if args.ratio is not None else DEFAULT_STATIC_RATIO,  # as verify's
+                              ratio=args.ratio,  # as verify's: None is each file's own
                               frf=args.frf, frf_excitation="torque:crank")  # about each file's crank_axis
     options = batch.BatchOptions(ratio=args.ratio, verify=vopts, animate=args.animate, case=args.case)
     if args.case:  # an unknown case is bad usage: checked on the studies' systems and the first file
@@ -835,7 +833,7 @@ def _cmd_sensitivity(args) -> int:
     sens = sensitivities(system, ps, ratio=args.ratio, damped=args.damped)
     written = [report.plot_sensitivities(sens, ps, args.plot, title=system.title)] if args.plot else []
     if args.json:
-        sys.stdout.write(json.dumps(report.to_dict(sens, ps), indent=1) + "\n")
+        sys.stdout.write(to_json(report.to_dict(sens, ps)))
     else:
         sys.stdout.write(report.format_text(sens, ps, title=system.title))
     for p in written:  # stdout after the text report; stderr with --json, whose stdout is one JSON object
@@ -889,7 +887,7 @@ def _cmd_optimize(args) -> int:
                              "the preload stiffness); engsim verify --case checks an operating point\n")
         verified, failures = _verify_written(checked)
     if args.json:
-        sys.stdout.write(json.dumps(report.to_dict(result, verified=verified, robustness=robust), indent=1) + "\n")
+        sys.stdout.write(to_json(report.to_dict(result, verified=verified, robustness=robust)))
     else:
         sys.stdout.write(report.format_text(result, verified=verified, verify_failures=failures, robustness=robust))
     _wrote(written)
@@ -943,9 +941,7 @@ def _report_options(args, system, path):
         from engsim.sim.verify import VerifyOptions
         if not args.rtol > 0:
             raise _UsageError(f"--rtol must be positive, got {args.rtol}")
-        from engsim.analysis.solution import DEFAULT_STATIC_RATIO
-        ratio = args.ratio if args.ratio is not None else (  # as engsim verify chooses it
-            system.static_ratio if args.case and system.static_ratio is not None else DEFAULT_STATIC_RATIO)
+        ratio = args.ratio  # as engsim verify chooses it: None is the model's own
         vopts = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
                               ratio=ratio, case=args.case)
     return ReportOptions(ratio=args.ratio, excitations=excitations, fmin=args.fmin, fmax=args.fmax,
@@ -1019,7 +1015,7 @@ def _cmd_calibrate(args) -> int:
     if args.verify:
         verified, failures = _verify_written(result.system)
     if args.json:
-        sys.stdout.write(json.dumps(report.to_dict(result, verified=verified), indent=1, allow_nan=False) + "\n")
+        sys.stdout.write(to_json(report.to_dict(result, verified=verified)))
     else:
         sys.stdout.write(report.format_text(result, verified=verified, verify_failures=failures))
     _wrote(written)
@@ -1116,7 +1112,8 @@ def _build_parser():
     _add_sim_options(p)
     p.add_argument("--rtol", type=float, default=1e-3, help="pass threshold on relative frequency error (default 1e-3)")
     p.add_argument("--ratio", type=float, default=None,
-                   help=f"dynamic/static stiffness ratio of the statics check (default {DEFAULT_STATIC_RATIO})")
+                   help="dynamic/static stiffness ratio of the statics check: replaces the file's, not a mount's own "
+                        f"(default: the file's, else {DEFAULT_STATIC_RATIO}), as engsim solve")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--frf", action="store_true",
                    help="also check the forced response (harmonic MuJoCo runs vs the analytic FRF, viscous damping)")

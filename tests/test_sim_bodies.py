@@ -248,10 +248,9 @@ def _exact_static(system, ratio):
     return x
 
 
-#: MuJoCo's settled statics vs the exact nonlinear equilibrium of the analytic
-#: mount model: only the tendons' own nonlinearity is left, |u|/L and T/L of
-#: the 100 m anchors (measured 1.1e-4 / 2.4e-4 on this system).
-EXACT_STATIC_RTOL = 1e-3
+#: The statics check's analytic reference (engsim static's Newton solver) against the exact equilibrium
+#: written here independently: both solve the same equations to round-off (measured 2e-14).
+NEWTON_MATCH = 1e-12
 
 
 def _errors(a, b):
@@ -265,16 +264,17 @@ def test_statics_of_both_bodies_against_an_exact_nonlinear_solution(two):
     res = verify_mod._static_check(two, engsim.solve(two, ratio=ratio), ratio,
                                    dict(mounts="tendon", timestep=1e-3, integrator="RK4", geometry=None), None)
     assert res.passed and [b.name for b in res.bodies] == ["engine", "cradle"]
-    mujoco_x = np.concatenate([b.mujoco for b in res.bodies])
     exact = _exact_static(two, ratio)
-    assert _errors(mujoco_x, exact).max() <= EXACT_STATIC_RTOL
-    # the preload-corrected deflection (the reference of the check) is much closer
-    # to the exact one than ENGSIM's linear deflection, for both bodies
-    pre = properties.static_deflection(two, ratio=ratio, preload_stiffness=True).x
+    # the check's reference is the exact finite-rotation equilibrium, for both bodies
+    assert _errors(np.concatenate([b.analytic for b in res.bodies]), exact).max() <= NEWTON_MATCH
+    # MuJoCo's polished equilibrium is within the check's tolerance of it (measured 8e-9)
+    assert _errors(np.concatenate([b.mujoco for b in res.bodies]), exact).max() <= STATIC_RTOL
+    assert max(max(b.translation_rel_error, b.rotation_rel_error) for b in res.bodies) <= STATIC_RTOL
+    # ENGSIM's linear deflection (reported, not judged) is far from it: the preload's geometric stiffness and
+    # the finite rotation it leaves out
     lin = properties.static_deflection(two, ratio=ratio).x
-    e_pre, e_lin = _errors(pre, exact), _errors(lin, exact)
-    assert e_pre.max() <= STATIC_RTOL
-    assert np.all(e_pre[:, 1] < 0.2 * e_lin[:, 1])  # rotations: the geometric stiffness matters most there
+    assert _errors(lin, exact).max() > 1e3 * STATIC_RTOL
+    assert np.allclose(np.concatenate([b.linear for b in res.bodies]), lin, rtol=0, atol=1e-15)
 
 
 def _rk4_frequency_error(f_hz, h):

@@ -58,16 +58,18 @@ def test_json_keeps_the_documented_keys(v6_tendon):
     """One body: exactly the keys of README "Cross-validation with MuJoCo" (no n-body keys)."""
     d = v6_tendon.to_dict()
     assert list(d) == ["passed", "failures", "mounts", "integrator", "timestep", "rtol", "modes", "linearized",
-                       "blind", "static", "damping", "linearity_limit", "backend_model_error", "versions"]
+                       "blind", "static", "damping", "linearity_limit", "backend_model_error", "versions",
+                       "clusters", "cluster_rtol"]
     assert list(d["modes"][0]) == ["mode", "analytic_hz", "mujoco_hz", "rel_error", "leakage", "blind_hz",
-                                   "blind_rel_error", "mac", "mac_unweighted", "passed"]
+                                   "blind_rel_error", "mac", "mac_unweighted", "passed", "cluster"]
     assert list(d["static"]) == ["ratio", "analytic_cg", "linear_cg", "mujoco_cg", "translation_rel_error",
                                  "rotation_rel_error", "linear_translation_rel_error", "linear_rotation_rel_error",
-                                 "final_speed", "reference", "passed"]
+                                 "final_speed", "reference", "passed", "mount_ratios", "tolerance",
+                                 "settle_rel_error", "settle_tolerance"]
     assert list(d["damping"]) == ["analytic_zeta", "mujoco_zeta", "rel_error", "analytic_damped_hz",
                                   "integrator_zeta", "integrator_rel_error", "passed"]
     assert list(d["linearized"]) == ["mass_rel_error", "stiffness_rel_error", "tolerance", "passed"]
-    assert list(d["blind"]) == ["frequencies_hz", "mac", "max_offdiag_mac", "damping_ratio", "passed"]
+    assert list(d["blind"]) == ["frequencies_hz", "mac", "max_offdiag_mac", "damping_ratio", "passed", "runs"]
     assert list(d["linearity_limit"]["modes"][0]) == ["max_tested", "0.1%", "1%", "deviation", "amplitudes"]
     assert d["backend_model_error"] == {}
     json.dumps(d)  # plain types only
@@ -281,7 +283,7 @@ def test_blind_identification_short_of_modes_exits_1(monkeypatch, capsys):
     era = identify.era
 
     def short(y, dt, n_modes, **kw):
-        calls.append(len(y))
+        calls.append(np.shape(y)[-2])  # samples per run
         r = era(y, dt, n_modes, **kw)
         return dataclasses_replace(r, freq_hz=r.freq_hz[1:], damping_ratio=r.damping_ratio[1:], shapes=r.shapes[:, 1:])
 

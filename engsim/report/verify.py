@@ -36,19 +36,28 @@ def format_table(result) -> str:
         o.append(f"{m.mode:4d} {m.analytic_hz:12.6f} {m.mujoco_hz:12.6f} {m.rel_error:10.2e} {m.leakage:9.1e} "
                  f"{m.blind_hz:10.5f} {m.mac:8.5f} {_verdict(m.passed):>5}"
                  + (f"  {m.dominant_dof} {m.dominant_ke_percent:.0f}%" if many else ""))
-    o.append(f"blind identification (ERA): max off-diagonal MAC(M) {r.blind.max_offdiag_mac:.2e}  "
-             f"{_verdict(r.blind.passed)}")
+    runs = getattr(r.blind, "runs", 1)
+    o.append(f"blind identification (ERA{f', {runs} runs' if runs > 1 else ''}): max off-diagonal MAC(M) "
+             f"{r.blind.max_offdiag_mac:.2e}  {_verdict(r.blind.passed)}")
+    clusters = getattr(r, "clusters", ())
+    if clusters:
+        o.append(f"clusters of close modes (within rtol {r.rtol:g} of each other; judged as subspaces, MAC(M) the "
+                 "subspace's, and as sets of frequencies): "
+                 + ", ".join("modes " + "-".join(str(j + 1) for j in c)
+                             + f" ({r.modes[c[0]].analytic_hz:.4g} Hz)" for c in clusters))
     s = r.static
-    o += ["", f"statics (ratio {s.ratio:g}, gravity on, settled): translation error {s.translation_rel_error:.2e}, "
-              f"rotation error {s.rotation_rel_error:.2e} (tol {s.tolerance:g})  {_verdict(s.passed)}"
-              + (f"  [{s.engine.name}]" if many else "")]
+    ratios = sorted(set(getattr(s, "mount_ratios", ()) or (s.ratio,)))
+    ratio_text = f"ratio {s.ratio:g}" if ratios == [s.ratio] else "ratios " + ", ".join(f"{x:g}" for x in ratios)
+    o += ["", f"statics ({ratio_text}, gravity on, settled and polished) vs the finite-rotation equilibrium: "
+              f"translation error {s.translation_rel_error:.2e}, rotation error {s.rotation_rel_error:.2e} "
+              f"(tol {s.tolerance:g})  {_verdict(s.passed)}" + (f"  [{s.engine.name}]" if many else "")]
     if many:
         for b in s.bodies[1:]:
             o.append(f"{'':48}translation error {b.translation_rel_error:.2e}, rotation error "
                      f"{b.rotation_rel_error:.2e}  [{b.name}]")
-    o.append(f"  (vs ENGSIM's linear deflection, which leaves out the preload's geometric stiffness: "
+    o.append(f"  (ENGSIM's linear deflection, not judged, differs from it by "
              f"{s.linear_translation_rel_error:.2e} / {s.linear_rotation_rel_error:.2e}"
-             + (", engine" if many else "") + ")")
+             + (", engine" if many else "") + "; errors relative to each body's deflection)")
     d = r.damping
     o += ["", f"damping (viscous):  mode  analytic zeta  MuJoCo zeta  rel error  {r.integrator + ' zeta':>11}  rel error"]
     for i, (za, zm, e, zi, ei) in enumerate(zip(d.analytic_zeta, d.mujoco_zeta, d.rel_error, d.integrator_zeta,

@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from engsim.errors import OptionError
 
@@ -178,6 +177,7 @@ def _trust_region(t, y, f0, damped):
     # with damped=False the decay p[1] is never read: only the frequency is fitted
     p0 = [f0, 0.0] if damped else [f0]
     scale_x = [max(f0, 1e-3) * 1e-3, 1e-3][:len(p0)]
+    import scipy.optimize  # the fallback only: its import costs 0.4 s
     sol = scipy.optimize.least_squares(resid, p0, x_scale=scale_x, xtol=1e-15, ftol=1e-15, gtol=1e-15,
                                        max_nfev=200)
     coef, *_ = np.linalg.lstsq(basis(sol.x), y, rcond=None)
@@ -198,27 +198,30 @@ class EraResult:
 
 
 def era(y, dt: float, n_modes: int, *, rows: int | None = None, cols: int | None = None) -> EraResult:
-    """Eigensystem Realization Algorithm on a free response.
+    """Eigensystem Realization Algorithm on one free response or several.
 
     Parameters
     ----------
-    y : (nt, nch) float
-        Free response (time axis 0), e.g. the 6 DOF of a run from a generic
-        initial state; ``y[k] = C A^k x0``.
+    y : (nt, nch) or (nrun, nt, nch) float
+        Free responses (time axis 0 of each), e.g. the 6n DOF of runs from generic initial states;
+        ``y[r, k] = C A^k x0_r``.  One run excites one direction of each eigenspace only, so a mode of
+        multiplicity m (a symmetric layout's repeated pair) needs at least m runs: their Hankel blocks
+        stand side by side and span the whole eigenspace.
     dt : float, s
     n_modes : int
         Number of oscillatory modes; the realization order is ``2 n_modes``.
     """
     y = np.asarray(y, float)
-    nt, nch = y.shape
+    runs = y[None] if y.ndim == 2 else y
+    _, nt, nch = runs.shape
     order = 2 * n_modes
     rows = rows or max(order, min(nt // 3, 40))
     cols = cols or (nt - rows - 1)
-    if cols < order or rows * nch < order:
+    if cols < 1 or cols * len(runs) < order or rows * nch < order:
         raise OptionError(f"time series too short for ERA of order {order} ({nt} samples)")
     idx = np.arange(rows)[:, None] + np.arange(cols)[None, :]
-    h0 = y[idx].transpose(0, 2, 1).reshape(rows * nch, cols)
-    h1 = y[idx + 1].transpose(0, 2, 1).reshape(rows * nch, cols)
+    h0 = np.hstack([r[idx].transpose(0, 2, 1).reshape(rows * nch, cols) for r in runs])
+    h1 = np.hstack([r[idx + 1].transpose(0, 2, 1).reshape(rows * nch, cols) for r in runs])
     u, s, vt = np.linalg.svd(h0, full_matrices=False)
     u, sn, vt = u[:, :order], s[:order], vt[:order]
     sq = np.sqrt(sn)
@@ -252,6 +255,7 @@ def mac(a, b, weight=None) -> np.ndarray:
 
 def pair_modes(mac_matrix) -> np.ndarray:
     """For each row mode, the column mode paired with it (maximum total MAC)."""
+    import scipy.optimize  # here, not at module level: 0.4 s of import on the verify path otherwise
     r, c = scipy.optimize.linear_sum_assignment(-np.asarray(mac_matrix))
     out = np.empty(len(r), dtype=int)
     out[r] = c

@@ -37,8 +37,8 @@ import mujoco
 from engsim.analysis import linear, properties
 from engsim.analysis.solution import DEFAULT_STATIC_RATIO, solve
 from engsim.errors import ModelError, OptionError, SimulationError
-from engsim.model.system import DOF_NAMES, EngineSystem, Mount
-from engsim.sim import identify
+from engsim.model.system import DOF_NAMES, EngineSystem, LoadCase, Mount
+from engsim.sim import identify, operating
 from engsim._blas import one_blas_thread
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
@@ -49,7 +49,7 @@ __all__ = ["verify", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCh
            "StaticCheck", "DampingCheck", "AmplitudeLimit", "LinearityMode", "LinearityCheck", "FrfPoint", "FrfCheck",
            "BackendCheck", "frf_check", "check_timestep", "linearize", "isotropic_equivalent", "integrator_eigenvalues",
            "LINEAR_RTOL", "WELD_LINEAR_RTOL", "MAC_MIN", "MAC_OFFDIAG_MAX", "STATIC_RTOL", "STATIC_SETTLED",
-           "STATIC_FLOOR", "DAMPING_RTOL", "ZETA_FLOOR", "LEAKAGE_MAX", "STABILITY_LIMIT", "FRF_AMPLITUDE_RTOL",
+           "STATIC_FLOOR", "STATIC_SETTLE_RTOL", "DAMPING_RTOL", "ZETA_FLOOR", "LEAKAGE_MAX", "STABILITY_LIMIT", "FRF_AMPLITUDE_RTOL",
            "FRF_PHASE_TOL_DEG", "INTEGRATORS", "MODE_CYCLES", "DAMPING_CYCLES", "MEASUREMENT_SHARE", "MAX_CYCLES",
            "SAMPLES_PER_CYCLE", "BLIND_CYCLES", "BLIND_BEATS", "BLIND_RETRIES", "STATIC_MAX_S", "MAX_VERIFY_STEPS",
            "SWEEP_FACTORS"]
@@ -66,12 +66,20 @@ MAC_MIN = 0.999
 #: of the bundled example's analytic modes against each other already reaches
 #: 0.55, m and rad being mixed, so only the mass-weighted one can separate.)
 MAC_OFFDIAG_MAX = 0.05
-#: Statics: each body's C.G. translation and rotation within 0.5 percent of the deflection.
-STATIC_RTOL = 5e-3
-#: ... of a body's own deflection, or of this fraction of the largest body's
-#: when its own is smaller (a body that hardly moves is judged on the scale
-#: of the system's deflection, not on a vanishing denominator).  1 percent.
+#: Statics: MuJoCo's equilibrium under gravity (its settled run, polished by Newton on MuJoCo's own forces)
+#: against the analytic finite-rotation equilibrium (the Newton solver of ``engsim static``: n bodies,
+#: curves, preloads), each body's translation and rotation within this fraction of its deflection.  Both
+#: sides solve the same mount law to Newton's round-off (1e-10 of the load); what is left is the tendon
+#: pairs' own third-order term, |u|^3 / L^2 with L = 100 m (1e-10 at 1 cm), so 1e-6 leaves four decades.
+STATIC_RTOL = 1e-6
+#: ... the deflection of a body being sqrt(|t|^2 + (R |r|)^2), its C.G.'s translation t and rotation r, R the
+#: largest distance from its C.G. to one of its mounts (a rotation is judged by how far it moves the mount
+#: points), and never less than this fraction of the largest body's (a body that hardly moves is judged on
+#: the scale of the system's deflection, not on a vanishing denominator).  1 percent.
 STATIC_FLOOR = 1e-2
+#: ... and the settled run itself within this fraction of the polished equilibrium: the dynamics under
+#: gravity reach the equilibrium (the run stops at velocities below STATIC_SETTLED, about 1e-6 of the sag).
+STATIC_SETTLE_RTOL = 1e-3
 #: Statics: the run counts as settled when every velocity is below this (m/s, rad/s).
 STATIC_SETTLED = 1e-6
 #: Damping ratio of each mode within 2 percent of the analytic one.
@@ -186,7 +194,9 @@ class VerifyOptions:
     duration : float, s, or None -- length of every free-vibration run (per
         mode, sweep, blind, damping); None (default): sized from the
         tolerances (:data:`MODE_CYCLES`, :data:`BLIND_BEATS`, ...)
-    ratio : float -- dynamic / static stiffness ratio of the statics check
+    ratio : float or None -- dynamic / static stiffness ratio of the statics check, as a command's
+        ``--ratio``: it replaces the file's ``static_ratio`` but not a mount's own; None (default): the
+        model's own (a mount's, else the file's, else ENGSIM's 1.4; :meth:`EngineSystem.static_ratios`)
     seed : int -- of the blind run's random initial state
     threads : int or None -- rollout threads (None: all cores)
     geometry : Geometry or None -- the engine's wireframe (visual only; not compared)
@@ -206,7 +216,7 @@ class VerifyOptions:
     integrator: str = DEFAULT_INTEGRATOR
     amplitude: float = DEFAULT_AMPLITUDE
     duration: Optional[float] = None
-    ratio: float = DEFAULT_STATIC_RATIO
+    ratio: Optional[float] = None
     seed: int = 0
     threads: Optional[int] = None
     geometry: object = field(default=None, compare=False, repr=False)
@@ -220,8 +230,10 @@ class VerifyOptions:
             raise OptionError(f"unknown mount backend {self.mounts!r}; choose one of {', '.join(MOUNT_BACKENDS)}")
         if self.integrator not in INTEGRATORS:
             raise OptionError(f"unknown integrator {self.integrator!r}; choose one of {', '.join(INTEGRATORS)}")
-        for name in ("rtol", "timestep", "amplitude", "ratio"):
+        for name in ("rtol", "timestep", "amplitude"):
             _positive(name, getattr(self, name))
+        if self.ratio is not None:
+            _positive("ratio", self.ratio)
         if self.duration is not None:
             _positive("duration", self.duration)
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
@@ -295,13 +307,16 @@ class ModeCheck:
     passed: bool
     dominant_dof: str = ""
     dominant_ke_percent: float = float("nan")
+    cluster: Optional[int] = None
 
     def to_dict(self, bodies: bool = False) -> dict:
-        """The JSON keys; ``bodies`` adds the dominant DOF (n-body systems)."""
+        """The JSON keys; ``bodies`` adds the dominant DOF (n-body systems).  ``cluster``: the index in the
+        result's ``clusters`` of the cluster this mode belongs to, or None; in a cluster ``blind_hz`` is the
+        identified frequency of the same rank within the cluster and ``mac`` the subspace MAC."""
         out = {"mode": self.mode, "analytic_hz": self.analytic_hz, "mujoco_hz": self.mujoco_hz,
                "rel_error": self.rel_error, "leakage": self.leakage, "blind_hz": self.blind_hz,
                "blind_rel_error": self.blind_rel_error, "mac": self.mac, "mac_unweighted": self.mac_unweighted,
-               "passed": self.passed}
+               "passed": self.passed, "cluster": self.cluster}
         if bodies:
             out.update(dominant_dof=self.dominant_dof, dominant_ke_percent=self.dominant_ke_percent)
         return out
@@ -309,23 +324,29 @@ class ModeCheck:
 
 @dataclass(frozen=True)
 class BlindCheck:
-    """ERA on one run from a random state, paired to the analytic modes (tuples in analytic mode order)."""
+    """ERA on runs from random states (one, or as many as the largest cluster has modes), paired to the
+    analytic modes (tuples in analytic mode order); a cluster's modes are paired as a subspace, their
+    frequencies as a set (in rank order), and ``mac`` holds the subspace MAC for each of them."""
 
     frequencies_hz: tuple
     mac: tuple
     max_offdiag_mac: float
     damping_ratio: tuple
     passed: bool
+    runs: int = 1
 
     def to_dict(self) -> dict:
         return {"frequencies_hz": list(self.frequencies_hz), "mac": list(self.mac),
                 "max_offdiag_mac": self.max_offdiag_mac, "damping_ratio": list(self.damping_ratio),
-                "passed": self.passed}
+                "passed": self.passed, "runs": self.runs}
 
 
 @dataclass(frozen=True)
 class BodyStatic:
-    """One body's settled static deflection (6,) vs the analytic ones (m and rad)."""
+    """One body's static deflection (6,: C.G. translation m, rotation vector rad, global axes): MuJoCo's
+    equilibrium (``mujoco``; ``settled``: where its damped run stopped) against the analytic finite-rotation
+    equilibrium (``analytic``); ENGSIM's linear deflection (``linear``) beside it, not judged.  Errors are
+    relative to the body's deflection (:data:`STATIC_FLOOR`)."""
 
     name: str
     analytic: tuple
@@ -336,12 +357,15 @@ class BodyStatic:
     linear_translation_rel_error: float
     linear_rotation_rel_error: float
     passed: bool
+    settled: tuple = ()
+    settle_rel_error: float = 0.0
 
     def to_dict(self) -> dict:
         return {"analytic": list(self.analytic), "linear": list(self.linear), "mujoco": list(self.mujoco),
                 "translation_rel_error": self.translation_rel_error, "rotation_rel_error": self.rotation_rel_error,
                 "linear_translation_rel_error": self.linear_translation_rel_error,
-                "linear_rotation_rel_error": self.linear_rotation_rel_error, "passed": self.passed}
+                "linear_rotation_rel_error": self.linear_rotation_rel_error, "passed": self.passed,
+                "mujoco_settled": list(self.settled), "settle_rel_error": self.settle_rel_error}
 
 
 @dataclass(frozen=True)
@@ -356,6 +380,8 @@ class StaticCheck:
     tolerance: float
     reference: str
     passed: bool
+    mount_ratios: tuple = ()
+    settle_tolerance: float = STATIC_SETTLE_RTOL
 
     @property
     def engine(self) -> BodyStatic:
@@ -401,7 +427,9 @@ class StaticCheck:
                "rotation_rel_error": e.rotation_rel_error,
                "linear_translation_rel_error": e.linear_translation_rel_error,
                "linear_rotation_rel_error": e.linear_rotation_rel_error, "final_speed": self.final_speed,
-               "reference": self.reference, "passed": self.passed}
+               "reference": self.reference, "passed": self.passed, "mount_ratios": list(self.mount_ratios),
+               "tolerance": self.tolerance, "settle_rel_error": max(b.settle_rel_error for b in self.bodies),
+               "settle_tolerance": self.settle_tolerance}
         if len(self.bodies) > 1:
             out["bodies"] = {b.name: b.to_dict() for b in self.bodies}
         return out
@@ -533,6 +561,7 @@ class VerifyResult:
     dof_names: tuple
     body_names: tuple
     passed: bool
+    clusters: tuple = ()
 
     @property
     def mounts(self) -> str:
@@ -567,6 +596,8 @@ class VerifyResult:
             "damping": self.damping.to_dict(), "linearity_limit": self.linearity.to_dict(),
             "backend_model_error": self.backend_model_error.to_dict() if self.backend_model_error else {},
             "versions": environment(),
+            "clusters": [[j + 1 for j in c] for c in self.clusters],
+            "cluster_rtol": self.options.rtol,
         }
         if self.frf is not None:
             out["frf"] = self.frf.to_dict()
@@ -666,7 +697,7 @@ def _steps_for(seconds, timestep, decimate=1) -> int:
 class _Plan:
     """Lengths (steps) and sampling of every run of one verification, sized from the tolerances."""
 
-    def __init__(self, ref, cm, opt, static_seconds, undamped):
+    def __init__(self, ref, cm, opt, static_seconds, undamped, clusters=(), blind_runs=1):
         h = opt.timestep
         f = ref.frequencies_hz
         nd = len(f)
@@ -678,15 +709,19 @@ class _Plan:
             self.blind = _steps_for(opt.duration, h, d)
         else:
             self.mode = [_steps_for(max(MODE_CYCLES / f[j], DAMPING_CYCLES / fd[j]), h, d) for j in range(nd)]
-            gaps = np.diff(f)
-            beat = BLIND_BEATS / float(gaps.min()) if nd > 1 and gaps.min() > 0 else np.inf
+            # the record resolves the closest pair of modes that are not in one cluster (a cluster is judged as a
+            # subspace: its own beats need not be resolved)
+            of = _cluster_of(nd, clusters)
+            gaps = np.array([f[j + 1] - f[j] for j in range(nd - 1) if of[j] < 0 or of[j] != of[j + 1]])
+            beat = BLIND_BEATS / float(gaps.min()) if gaps.size and gaps.min() > 0 else np.inf
             self.blind = _steps_for(max(BLIND_CYCLES / float(f[0]), min(beat, STATIC_MAX_S)), h, d)
         self.static = _steps_for(static_seconds, h, d)
         self.runs_per_mode = len(SWEEP_FACTORS) + (0 if undamped else 1)
+        self.blind_runs = int(blind_runs)
 
     def steps(self) -> int:
         """Integration steps of the planned runs (without continuations)."""
-        return int(sum(self.runs_per_mode * n for n in self.mode) + self.blind + max(self.blind, self.static))
+        return int(sum(self.runs_per_mode * n for n in self.mode) + self.blind_runs * self.blind + self.static)
 
 
 def _check_cost(steps, opt, what="the checks"):
@@ -779,9 +814,13 @@ def _verify(system, opt, progress):
     cm = _viscous_modes(ref_system, "damping check")
     undamped = not np.any(ref.viscous_matrix)  # the damping runs would be the per-mode runs: reuse them
     common = dict(mounts=mounts, timestep=timestep, integrator=integrator, geometry=opt.geometry, visual=False)
-    static_system = system if mounts == "tendon" else ref_system
-    static_model, static_seconds, static_expected = _static_setup(static_system, ref, opt.ratio, common)
-    plan = _Plan(ref, cm, opt, static_seconds, undamped)
+    static_setup = _static_setup(system, opt.ratio, common)  # the statics of the model itself, whatever the backend
+    static_model, static_seconds = static_setup.settle_model, static_setup.seconds
+    clusters = mode_clusters(ref.frequencies_hz, opt.rtol)
+    cluster_of = _cluster_of(nd, clusters)
+    # one run from a random state excites one direction of each eigenspace: a cluster of m modes needs m runs
+    blind_runs = max([len(c) for c in clusters] + [1])
+    plan = _Plan(ref, cm, opt, static_seconds, undamped, clusters, blind_runs)
     frf_setup = None
     dwell = opt.frf and system.has_dynamic  # issue 12: the sine dwell of the lumped mount models
     if dwell:
@@ -857,8 +896,10 @@ def _verify(system, opt, progress):
                 last_x, last_v = more.x[:, -1], more.v[:, -1]
             mode_hz[j] = fit.freq_hz
             zeta_mj[j] = dfit.damping_ratio
-            others = np.delete(np.abs(q[0]).max(axis=0), j)
-            leak[j] = float(others.max() / np.abs(q[0, :, j]).max())
+            # leakage into the modes outside this mode's cluster (within it, any basis is the mode)
+            same = list(clusters[cluster_of[j]]) if cluster_of[j] >= 0 else [j]
+            others = np.delete(np.abs(q[0]).max(axis=0), same)
+            leak[j] = float(others.max() / np.abs(q[0, :, j]).max()) if others.size else 0.0
             # the linearity sweep: frequency shift of the larger amplitudes over the same length of run
             dev = np.abs(np.array(sweep_hz) / sweep_hz[0] - 1)
             amps = SWEEP_FACTORS * amplitude
@@ -867,39 +908,42 @@ def _verify(system, opt, progress):
                                            limit_1=_crossing(amps, dev, 1e-2, largest[:, j]),
                                            deviation=tuple(_floats(dev)), amplitudes=tuple(_floats(amps))))
 
-        # 2b. the blind run, and 3. the statics, in one batched call
+        # 2b. the blind runs (one from a random state, or one per mode of the largest cluster)
         report(1 + nd)
         rng = np.random.default_rng(opt.seed)
-        generic = rng.normal(size=nd) * amplitude
-        n_both = max(plan.blind, plan.static)
-        traj = simulate.run([model, static_model], cg, np.array([generic, np.zeros(nd)]), nstep=n_both,
+        generic = rng.normal(size=(blind_runs, nd)) * amplitude
+        traj = simulate.run([model] * blind_runs, cg, generic, np.zeros_like(generic), nstep=plan.blind,
                             decimate=plan.decimate, threads=threads, pool=runner, progress=steps_progress(1 + nd))
-        blind_x = traj.x[0, :plan.blind // plan.decimate]
-        static_x, static_v, static_t = traj.x[1, -1], traj.v[1, -1], n_both * timestep
+        blind_x, blind_v = traj.x, traj.v[:, -1]  # (runs, samples, 6n); the velocities where the record ends
+
+        # 3. the statics: the curve model under gravity, damped, from the undeflected pose until settled
+        traj = simulate.run(static_model, cg, np.zeros((1, nd)), nstep=plan.static, decimate=plan.static,
+                            threads=threads, pool=runner)
+        static_x, static_v, static_t = traj.x[0, -1], traj.v[0, -1], plan.static * timestep
         chunk = _steps_for(max(0.25 * static_seconds, 0.1), timestep, plan.decimate)
         while float(np.abs(static_v).max()) >= STATIC_SETTLED and static_t < STATIC_MAX_S:
             n_more = min(chunk, _steps_for(STATIC_MAX_S - static_t, timestep, plan.decimate))
             more = simulate.run(static_model, cg, static_x[None], static_v[None], nstep=n_more,
                                 decimate=n_more, threads=threads, pool=runner)
             static_x, static_v, static_t = more.x[0, -1], more.v[0, -1], static_t + n_more * timestep
-        static = _static_result(static_system, ref, opt.ratio, static_x, static_v, static_expected)
+        static = _static_result(system, truth, opt.ratio, static_x, static_v, static_setup)
         if not static.passed:
             failures.append("statics")
 
-        # blind: ERA on the generic run, decimated to 5 ms (Nyquist 100 Hz) or finer for stiff systems; the
+        # blind: ERA on the generic runs, decimated to 5 ms (Nyquist 100 Hz) or finer for stiff systems; the
         # equilibrium is x = 0 by construction, so no mean is removed (the mean of a finite record of
         # sinusoids is not their offset and would bias ERA)
         sample = min(ERA_SAMPLE_S, 1.0 / (ERA_SAMPLES_PER_CYCLE * float(freqs[-1])))
         stride = max(1, int(round(sample / (timestep * plan.decimate))))
-        blind_v = traj.v[0, plan.blind // plan.decimate - 1]
-        blind_x_last = blind_x[-1]
+        blind_last = blind_x[:, -1]
         for attempt in range(BLIND_RETRIES + 1):
-            era_x = blind_x[stride - 1::stride]
+            era_x = blind_x[:, stride - 1::stride]
             try:
                 er = identify.era(era_x, timestep * plan.decimate * stride, nd)
             except OptionError:  # a record too short for ERA's order: continued below, like missing modes
                 er = None
-            blind = _blind_result(er, ref, largest, opt.rtol) if er is not None and len(er.freq_hz) == nd else None
+            blind = (_blind_result(er, ref, largest, opt.rtol, clusters, blind_runs)
+                     if er is not None and len(er.freq_hz) == nd else None)
             # a longer record helps ERA, not a model that is off: retry when ERA missed modes, mixed them,
             # or misses a mode whose own run meets the tolerance
             own_ok = np.abs(mode_hz / freqs - 1) <= opt.rtol
@@ -907,22 +951,24 @@ def _verify(system, opt, progress):
                 break
             if opt.duration is not None or attempt == BLIND_RETRIES:
                 break
-            n_more = len(blind_x) * plan.decimate  # double the record
-            _check_cost(plan.steps() + n_more, opt, "the blind run (continued)")
-            more = simulate.run(model, cg, blind_x_last[None], blind_v[None], nstep=n_more, decimate=plan.decimate,
+            n_more = blind_x.shape[1] * plan.decimate  # double the record
+            _check_cost(plan.steps() + n_more * blind_runs, opt, "the blind run (continued)")
+            more = simulate.run([model] * blind_runs, cg, blind_last, blind_v, nstep=n_more, decimate=plan.decimate,
                                 threads=threads, pool=runner, progress=steps_progress(1 + nd))
-            blind_x = np.concatenate([blind_x, more.x[0]])
-            blind_x_last, blind_v = more.x[0, -1], more.v[0, -1]
+            blind_x = np.concatenate([blind_x, more.x], axis=1)
+            blind_last, blind_v = more.x[:, -1], more.v[:, -1]
         if blind is None:
-            gap = float(np.diff(freqs).min()) if nd > 1 else float("nan")
+            of = cluster_of
+            gaps = [freqs[j + 1] - freqs[j] for j in range(nd - 1) if of[j] < 0 or of[j] != of[j + 1]]
+            gap = float(min(gaps)) if gaps else float("nan")
             raise SimulationError(
                 f"the blind identification could not be completed: ERA found {len(er.freq_hz) if er else 0} modes "
-                f"instead of {nd} in {len(blind_x) * plan.decimate * timestep:.3g} s of the run from a random state (the two "
-                f"closest analytic modes are {gap:.3g} Hz apart); the per-mode runs are not affected. Try another "
-                "--timestep, or check that the model has no repeated or nearly repeated modes")
+                f"instead of {nd} in {blind_x.shape[1] * plan.decimate * timestep:.3g} s of {blind_runs} run(s) from "
+                f"random states (the two closest analytic modes outside a cluster are {gap:.3g} Hz apart); the "
+                "per-mode runs are not affected. Try another --timestep")
 
         report(2 + nd)
-        blind, inv, mac_m, mac_u, _ = blind
+        blind, inv, paired_mac, mac_u, _ = blind
         if not blind.passed:
             failures.append("blind identification: off-diagonal MAC too large")
 
@@ -932,11 +978,13 @@ def _verify(system, opt, progress):
             i = inv[j]
             rel = float(mode_hz[j] / freqs[j] - 1)
             brel = float(er.freq_hz[i] / freqs[j] - 1)
-            ok = (abs(rel) <= opt.rtol and abs(brel) <= opt.rtol and mac_m[i, j] >= MAC_MIN and leak[j] <= LEAKAGE_MAX)
+            ok = (abs(rel) <= opt.rtol and abs(brel) <= opt.rtol and paired_mac[j] >= MAC_MIN
+                  and leak[j] <= LEAKAGE_MAX)
             modes.append(ModeCheck(mode=j + 1, analytic_hz=float(freqs[j]), mujoco_hz=float(mode_hz[j]), rel_error=rel,
                                    leakage=float(leak[j]), blind_hz=float(er.freq_hz[i]), blind_rel_error=brel,
-                                   mac=float(mac_m[i, j]), mac_unweighted=float(mac_u[i, j]), passed=bool(ok),
-                                   dominant_dof=dominant[j][0], dominant_ke_percent=float(dominant[j][1])))
+                                   mac=float(paired_mac[j]), mac_unweighted=float(mac_u[i, j]), passed=bool(ok),
+                                   dominant_dof=dominant[j][0], dominant_ke_percent=float(dominant[j][1]),
+                                   cluster=int(cluster_of[j]) if cluster_of[j] >= 0 else None))
             if not ok:
                 failures.append(f"mode {j + 1}")
 
@@ -966,25 +1014,94 @@ def _verify(system, opt, progress):
     return VerifyResult(options=opt, modes=tuple(modes), linear=lin, blind=blind, static=static, damping=damping,
                         linearity=LinearityCheck(modes=tuple(lin_modes)), backend_model_error=backend, frf=frf_result,
                         failures=tuple(failures), dof_names=system.dof_names, body_names=system.body_names,
-                        passed=not failures)
+                        passed=not failures, clusters=clusters)
 
 
-def _blind_result(er, ref, largest, rtol):
+def mode_clusters(freqs_hz, rtol: float) -> tuple:
+    """Clusters of close modes: runs of consecutive (sorted) frequencies each within ``rtol`` (relative) of the
+    next; tuples of 0-based mode indices, only those with two modes or more.
+
+    Why the verifier's frequency tolerance: the frequency check judges each mode to ``rtol``, so it cannot tell
+    apart two modes closer than that; and their individual shapes are ill-conditioned: a model difference that
+    moves the frequencies by a fraction d turns the shapes within the pair by about d / gap, so at a gap of
+    ``rtol`` or less a difference the frequency check accepts may turn them anywhere in their common plane
+    (an exactly repeated pair, any symmetric layout, has no unique shapes at all).  Such modes are judged as a
+    subspace (principal angles) and as a set of frequencies.
+    """
+    f = np.asarray(freqs_hz, float)
+    out, run = [], [0]
+    for j in range(1, len(f)):
+        if f[j] - f[j - 1] <= rtol * max(f[j - 1], 1e-300):
+            run.append(j)
+        else:
+            if len(run) > 1:
+                out.append(tuple(run))
+            run = [j]
+    if len(run) > 1:
+        out.append(tuple(run))
+    return tuple(out)
+
+
+def _cluster_of(nd, clusters) -> np.ndarray:
+    """(nd,) int: each mode's cluster index, -1 for a mode alone."""
+    of = np.full(nd, -1)
+    for c, members in enumerate(clusters):
+        of[list(members)] = c
+    return of
+
+
+def subspace_mac(a, b, weight) -> float:
+    """cos^2 of the largest principal angle between the column spaces of ``a`` and ``b`` (same column count)
+    in the ``weight`` inner product: 1 for the same subspace, 0 when a direction of one is orthogonal to the
+    other.  For single columns it is the MAC."""
+    w = np.asarray(weight, float)
+
+    def basis(x):
+        x = np.asarray(x, float).reshape(len(w), -1)
+        g = x.T @ w @ x
+        vals, vecs = np.linalg.eigh(0.5 * (g + g.T))
+        return x @ vecs / np.sqrt(np.maximum(vals, 1e-300))  # weight-orthonormal columns
+    qa, qb = basis(a), basis(b)
+    cos = np.linalg.svd(qa.T @ w @ qb, compute_uv=False)
+    return float(np.clip(cos.min(), 0.0, 1.0) ** 2)
+
+
+def _blind_result(er, ref, largest, rtol, clusters=(), runs=1):
     """(BlindCheck, analytic j -> identified index, mass-weighted MAC, plain MAC, per analytic mode:
-    blind frequency within ``rtol`` and MAC at least MAC_MIN)."""
+    blind frequency within ``rtol`` and MAC at least MAC_MIN).
+
+    A cluster's identified modes are paired with it as a whole (by the share of each identified shape in
+    the cluster's analytic subspace), then with its analytic modes in frequency order; their ``mac`` is the
+    subspace MAC of the identified shapes against the analytic ones, and the off-diagonal MAC leaves out the
+    pairs within a cluster."""
     nd = len(ref.frequencies_hz)
     mac_m = identify.mac(er.shapes, largest, weight=ref.mass_matrix)
     mac_u = identify.mac(er.shapes, largest)
-    pair = identify.pair_modes(mac_m)  # identified i -> analytic pair[i]
+    of = _cluster_of(nd, clusters)
+    # score of identified i against analytic j: its MAC, or for j in a cluster the sum over the cluster (the
+    # cos^2 of i's angle to the cluster's subspace: the analytic modes are mass-orthogonal)
+    score = mac_m.copy()
+    for members in clusters:
+        score[:, list(members)] = mac_m[:, list(members)].sum(axis=1, keepdims=True)
+    pair = identify.pair_modes(score)  # identified i -> analytic pair[i]
     inv = np.argsort(pair)  # analytic j -> identified inv[j]
+    sub = {}
+    for c, members in enumerate(clusters):  # within a cluster: identified by frequency, analytic in order
+        ids = sorted((inv[j] for j in members), key=lambda i: er.freq_hz[i])
+        for j, i in zip(members, ids):
+            inv[j] = i
+        sub[c] = subspace_mac(er.shapes[:, ids], ref.modes.vectors[:, list(members)], ref.mass_matrix)
+    paired = np.array([sub[of[j]] if of[j] >= 0 else mac_m[inv[j], j] for j in range(nd)])
     off = mac_m.copy()
-    off[np.arange(nd), pair] = 0
-    blind = BlindCheck(frequencies_hz=tuple(_floats(er.freq_hz[inv])), mac=tuple(_floats(mac_m[inv, np.arange(nd)])),
+    for j in range(nd):
+        same = list(clusters[of[j]]) if of[j] >= 0 else [j]
+        off[inv[j], same] = 0
+    blind = BlindCheck(frequencies_hz=tuple(_floats(er.freq_hz[inv])), mac=tuple(_floats(paired)),
                        max_offdiag_mac=float(off.max()), damping_ratio=tuple(_floats(er.damping_ratio[inv])),
-                       passed=bool(off.max() <= MAC_OFFDIAG_MAX))
+                       passed=bool(off.max() <= MAC_OFFDIAG_MAX), runs=int(runs))
     rel = er.freq_hz[inv] / ref.frequencies_hz - 1
-    ok = (np.abs(rel) <= rtol) & (mac_m[inv, np.arange(nd)] >= MAC_MIN)
-    return blind, inv, mac_m, mac_u, ok
+    ok = (np.abs(rel) <= rtol) & (paired >= MAC_MIN)
+    return blind, inv, paired, mac_u, ok
 
 
 def _damping_result(cm, zeta_mj, zeta_int) -> DampingCheck:
@@ -1141,81 +1258,124 @@ def _crossing(amps, dev, level, shape):
     return _amp_units(a, shape)
 
 
-def _static_setup(system, ref, ratio, common):
-    """The statics model (gravity on, static rates, extra joint damping, undeflected start) and the
-    predicted time (s) its velocities need to fall below STATIC_SETTLED."""
-    m = linear.mass_matrix(system)
-    k_s = linear.stiffness_matrix(system) / ratio
-    w1 = float(np.sqrt(max(linear.modes(m, k_s).omega[0] ** 2, 0.0))) or float(ref.modes.omega[0])
-    # about critical damping of the slowest static mode on every body: the slowest decay is then
-    # close to its frequency (the largest a damping of this form can give it); equilibrium unchanged
+#: The load case of the statics check: the weight of every body, nothing else.
+GRAVITY_CASE = LoadCase(name="gravity", gravity=True)
+
+
+@dataclass(frozen=True)
+class _StaticSetup:
+    """The statics check's analytic equilibrium, its MuJoCo models and the settle run's predicted length."""
+
+    op: object  # engsim.analysis.operating_point.OperatingPoint
+    settle_model: object  # the curve model with gravity and extra joint damping (the run)
+    model: object  # the same without the extra damping (MuJoCo's own equilibrium, Newton's polish)
+    seconds: float
+
+
+def _static_setup(system, ratio, common) -> _StaticSetup:
+    """The analytic finite-rotation equilibrium under gravity (the Newton solver of ``engsim static``), the
+    MuJoCo curve model that carries the preload exactly (tendon pairs, :mod:`engsim.sim.curves`; the mounts'
+    static curves, else rate / static ratio), and the predicted time (s) a damped run from the undeflected
+    pose needs for its velocities to fall below STATIC_SETTLED."""
+    from engsim.analysis.operating_point import equilibrium
+    op = equilibrium(system, GRAVITY_CASE, ratio=ratio)
+    if not op.converged:
+        raise SimulationError(f"the statics check could not be completed: the analytic equilibrium under gravity "
+                              f"did not converge ({op.iterations} Newton iterations, {op.load_reached:.0%} of the "
+                              "weight); see engsim static")
+    m, k_s = op.mass_matrix, op.static_stiffness
+    w1 = float(np.sqrt(max(op.static_modes.omega2[0], 0.0)))
+    # about critical damping of the slowest static mode on every body: the slowest decay is then close to its
+    # frequency (the largest a damping of this form can give it); the equilibrium is unchanged
     extra = []
     for b in system.all_bodies:
         imax = float(np.linalg.eigvalsh(b.inertia_array).max())
         extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
-    model = mjcf.build_model(system, gravity=True, preload=False, rate_scale=1.0 / ratio, damping=False,
-                             extra_damping=extra, **common)
+    kw = dict(timestep=common["timestep"], integrator=common["integrator"])
+    settle_model = operating.case_model(system, gravity=True, ratio=ratio, extra_damping=extra, **kw)
+    model = operating.case_model(system, gravity=True, ratio=ratio, **kw)
     # the linear damped static model: its slowest decay and the speed scale of the sag it starts with
     n = len(m)
     a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(m, k_s), -np.linalg.solve(m, np.diag(extra))]])
     lam = np.linalg.eigvals(a)
     sigma = float(np.min(-lam.real))
-    # the MuJoCo model has every rate / ratio (one ratio, the check's): so has the expectation (the mounts'
-    # own static_ratio, issue 17, would otherwise win over ``ratio``)
-    import dataclasses
-    one = dataclasses.replace(system, mounts=tuple(dataclasses.replace(m, static_ratio=None) for m in system.mounts))
-    expected = properties.static_deflection(one, ratio=ratio, preload_stiffness=True)
-    speed = float(np.abs(expected.x).max() * np.abs(lam).max())
+    speed = float(np.abs(op.displacement).max() * np.abs(lam).max())
     seconds = np.log(max(speed / STATIC_SETTLED, np.e)) / sigma if sigma > 0 else STATIC_MAX_S
-    return model, float(min(seconds, STATIC_MAX_S)), expected
+    return _StaticSetup(op=op, settle_model=settle_model, model=model, seconds=float(min(seconds, STATIC_MAX_S)))
 
 
-def _static_result(system, ref, ratio, final, final_v, expected) -> StaticCheck:
-    """The settled state (6n,) vs the preload-corrected analytic deflection of every body (``expected``)."""
-    final = np.asarray(final).reshape(-1, 6)
-    # the nonlinear run includes the preload's geometric stiffness, which the
-    # linear (ENGSIM) deflection leaves out: compare with the corrected one,
-    # and report the distance from the linear one too
-    expected = expected.bodies
-    linear_x = ref.static.bodies
+def _mount_radii(system) -> np.ndarray:
+    """(n_bodies,) m: per body, the largest distance from its C.G. to a mount it carries or bases (the lever
+    arm that turns its rotation into a motion of the mount points); 1 m for a body without mounts."""
+    out = []
+    for b in system.all_bodies:
+        d = [float(np.linalg.norm(np.asarray(m.position, float) - b.cg_array)) for m in system.mounts
+             if b.name in m.between]
+        out.append(max(d) if d and max(d) > 0 else 1.0)
+    return np.array(out)
 
-    def scales(target):
-        t = np.array([np.linalg.norm(row[:3]) for row in target])
-        r = np.array([np.linalg.norm(row[3:]) for row in target])
-        return np.maximum(t, STATIC_FLOOR * t.max()), np.maximum(r, STATIC_FLOOR * r.max())
 
-    settled = float(np.abs(final_v).max())
+def _body_errors(x, ref, radii, scale):
+    """(translation, rotation) errors of each body's 6-vector in ``x`` against ``ref``, relative to ``scale``."""
+    x, ref = np.reshape(x, (-1, 6)), np.reshape(ref, (-1, 6))
+    return [(float(np.linalg.norm(a[:3] - b[:3]) / s), float(r * np.linalg.norm(a[3:] - b[3:]) / s))
+            for a, b, r, s in zip(x, ref, radii, scale)]
+
+
+def _static_result(system, ref, ratio, settled_x, final_v, setup: _StaticSetup) -> StaticCheck:
+    """The settled state (6n,) and MuJoCo's polished equilibrium vs the analytic one, every body."""
+    nb = system.n_bodies
+    cg = np.reshape(mjcf.reference_positions(system), (nb, 3))
+    xb = np.reshape(settled_x, (nb, 6))
+    q_settled = np.concatenate([np.concatenate([c + xi[:3], simulate.quat_from_rotvec(xi[3:])])
+                                for c, xi in zip(cg, xb)])
+    q_star = operating.solve_equilibrium(setup.model, system, None, q_settled)[0]
+    q0 = setup.model.qpos0
+    mj = operating.spatial_difference(q_star, q0, nb)
+    settled = operating.spatial_difference(q_settled, q0, nb)
+    exact = np.asarray(setup.op.displacement, float)
+    linear_x = np.asarray(ref.static.x, float)
+    radii = _mount_radii(system)
+    e = exact.reshape(nb, 6)
+    size = np.sqrt(np.sum(e[:, :3] ** 2, axis=1) + (radii * np.linalg.norm(e[:, 3:], axis=1)) ** 2)
+    scale = np.maximum(size, STATIC_FLOOR * size.max()) if size.max() > 0 else np.ones(nb)
+    errs = _body_errors(mj, exact, radii, scale)
+    lin_errs = _body_errors(linear_x, exact, radii, scale)
+    settle = [max(t, r) for t, r in _body_errors(settled, mj, radii, scale)]
+    speed = float(np.abs(final_v).max())
     bodies = []
-    for (st, sr), (lt, lr), name, f, e, lin in zip(zip(*scales(expected)), zip(*scales(linear_x)), system.body_names,
-                                                   final, expected, linear_x):
-        tr = float(np.linalg.norm(f[:3] - e[:3]) / st)
-        rot = float(np.linalg.norm(f[3:] - e[3:]) / sr)
-        bodies.append(BodyStatic(name=name, analytic=tuple(_floats(e)), linear=tuple(_floats(lin)),
-                                 mujoco=tuple(_floats(f)), translation_rel_error=tr, rotation_rel_error=rot,
-                                 linear_translation_rel_error=float(np.linalg.norm(f[:3] - lin[:3]) / lt),
-                                 linear_rotation_rel_error=float(np.linalg.norm(f[3:] - lin[3:]) / lr),
-                                 passed=bool(tr <= STATIC_RTOL and rot <= STATIC_RTOL)))
-    return StaticCheck(ratio=ratio, bodies=tuple(bodies), final_speed=settled, tolerance=STATIC_RTOL,
-                       reference="analytic static deflection with the preload geometric stiffness",
-                       passed=bool(all(b.passed for b in bodies) and settled < STATIC_SETTLED))
+    for i, name in enumerate(system.body_names):
+        sl = slice(6 * i, 6 * i + 6)
+        (tr, rot), (ltr, lrot) = errs[i], lin_errs[i]
+        bodies.append(BodyStatic(name=name, analytic=tuple(_floats(exact[sl])), linear=tuple(_floats(linear_x[sl])),
+                                 mujoco=tuple(_floats(mj[sl])), translation_rel_error=tr, rotation_rel_error=rot,
+                                 linear_translation_rel_error=ltr, linear_rotation_rel_error=lrot,
+                                 passed=bool(tr <= STATIC_RTOL and rot <= STATIC_RTOL and settle[i] <= STATIC_SETTLE_RTOL),
+                                 settled=tuple(_floats(settled[sl])), settle_rel_error=float(settle[i])))
+    ratios = system.static_ratios(override=ratio)
+    common = float(ratio) if ratio is not None else (
+        system.static_ratio if system.static_ratio is not None else DEFAULT_STATIC_RATIO)
+    return StaticCheck(ratio=common, bodies=tuple(bodies), final_speed=speed, tolerance=STATIC_RTOL,
+                       reference="finite-rotation equilibrium under gravity (engsim static's Newton solver)",
+                       passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED),
+                       mount_ratios=tuple(_floats(ratios)))
 
 
 def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
-    """The statics check alone: gravity on, static rates, damped run from the undeflected pose until
-    settled (:func:`verify` runs it batched with the blind run)."""
-    common = dict(common, visual=False)
-    model, seconds, expected = _static_setup(system, ref, ratio, common)
+    """The statics check alone: gravity on, static curves, damped run from the undeflected pose until
+    settled, polished by Newton on MuJoCo's forces (:func:`verify` runs it batched with the blind run)."""
+    setup = _static_setup(system, ratio, common)
+    model = setup.settle_model
     h = model.opt.timestep
-    n = _steps_for(seconds, h)
-    traj = simulate.run(model, mjcf.reference_positions(system), np.zeros((1, system.n_dof)), nstep=n, decimate=n,
-                        threads=threads)
+    cg = mjcf.reference_positions(system)
+    n = _steps_for(setup.seconds, h)
+    traj = simulate.run(model, cg, np.zeros((1, system.n_dof)), nstep=n, decimate=n, threads=threads)
     x, v, t = traj.x[0, -1], traj.v[0, -1], n * h
     while float(np.abs(v).max()) >= STATIC_SETTLED and t < STATIC_MAX_S:
-        n = _steps_for(min(max(0.25 * seconds, 0.1), STATIC_MAX_S - t), h)
-        more = simulate.run(model, mjcf.reference_positions(system), x[None], v[None], nstep=n, decimate=n,
-                            threads=threads)
+        n = _steps_for(min(max(0.25 * setup.seconds, 0.1), STATIC_MAX_S - t), h)
+        more = simulate.run(model, cg, x[None], v[None], nstep=n, decimate=n, threads=threads)
         x, v, t = more.x[0, -1], more.v[0, -1], t + n * h
-    return _static_result(system, ref, ratio, x, v, expected)
+    return _static_result(system, ref, ratio, x, v, setup)
 
 
 def integrator_eigenvalues(eigenvalues, timestep: float, integrator: str) -> np.ndarray:

@@ -27,7 +27,6 @@ import numpy as np
 
 from engsim.analysis import kernel
 from engsim.analysis.linear import SINGULAR_HINT
-from engsim.analysis.solution import DEFAULT_STATIC_RATIO
 from engsim.model.system import DOF_NAMES
 from engsim._background import Background
 from engsim.studies._numtext import float_rows, float_text
@@ -787,8 +786,7 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
         vopts = None
         if verify:
             from engsim.sim.verify import VerifyOptions
-            vopts = VerifyOptions(mounts=mounts, rtol=float(rtol),
-                                  ratio=float(DEFAULT_STATIC_RATIO if ratio is None else ratio))
+            vopts = VerifyOptions(mounts=mounts, rtol=float(rtol), ratio=None if ratio is None else float(ratio))
         options = BatchOptions(ratio=ratio, verify=vopts, animate=animate)
     if options.animate:
         options = dataclasses.replace(options, outdir=str(outdir))
