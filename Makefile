@@ -118,9 +118,9 @@ $(TOOLS)/bin/uv:
 
 lock: $(TOOLS)/bin/uv
 	$(TOOLS)/bin/uv pip compile pyproject.toml --all-extras \
-	    --python-version 3.11 --custom-compile-command "make lock" -q -o $(LOCK)
+	    --python-version 3.11 --upgrade --custom-compile-command "make lock" -q -o $(LOCK)
 	$(TOOLS)/bin/uv pip compile pyproject.toml --all-extras \
-	    --python-version 3.11 --resolution lowest-direct --custom-compile-command "make lock" -q -o $(LOWEST)
+	    --python-version 3.11 --resolution lowest-direct --upgrade --custom-compile-command "make lock" -q -o $(LOWEST)
 	@echo "wrote $(LOCK) and $(LOWEST)"
 
 bench: venv

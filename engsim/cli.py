@@ -1035,11 +1035,15 @@ def _rate_tolerance(text: str) -> float:
     return pct
 
 
-def _add_sim_options(p):
+def _add_sim_options(p, *, verifying=False):
     from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
     p.add_argument("--mounts", choices=MOUNT_BACKENDS, default="tendon",
                    help="mount model: spring-damper tendons (exact to first order) or soft connect constraints")
-    p.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, help=f"s (default {DEFAULT_TIMESTEP})")
+    if verifying:  # the verifier's own choice: 1 ms, or finer for a model whose highest mode needs it
+        p.add_argument("--timestep", type=float, default=None,
+                       help=f"s (default {DEFAULT_TIMESTEP}, or finer so that the highest mode has 10 steps a cycle)")
+    else:
+        p.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, help=f"s (default {DEFAULT_TIMESTEP})")
     p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=("RK4", "Euler", "implicit", "implicitfast"),
                    help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR})")
 
@@ -1109,7 +1113,7 @@ def _build_parser():
     p = sub.add_parser("verify", help="cross-validate the analytic model with MuJoCo (exit 0 pass, 1 a check failed "
                                       "or could not be completed, 2 bad input)")
     _add_input(p)
-    _add_sim_options(p)
+    _add_sim_options(p, verifying=True)
     p.add_argument("--rtol", type=float, default=1e-3, help="pass threshold on relative frequency error (default 1e-3)")
     p.add_argument("--ratio", type=float, default=None,
                    help="dynamic/static stiffness ratio of the statics check: replaces the file's, not a mount's own "
@@ -1190,7 +1194,7 @@ def _build_parser():
     p.add_argument("--verify", action="store_true", help="also run the MuJoCo cross-validation per case")
     p.add_argument("--frf", action="store_true", help="with --verify: also the forced-response check per case")
     p.add_argument("--animate", action="store_true", help="also write the mode videos per case")
-    _add_sim_options(p)
+    _add_sim_options(p, verifying=True)
     p.add_argument("--rtol", type=float, default=1e-3, help="with --verify: pass threshold (default 1e-3)")
     p.add_argument("--ratio", type=float, default=None,
                    help="dynamic/static stiffness ratio of the static deflection: replaces each file's static_ratio, "
@@ -1291,7 +1295,7 @@ def _build_parser():
     p.add_argument("--no-picture", action="store_true", help="leave out the axes picture (needs no OpenGL)")
     p.add_argument("--geometry", help="GEOENG wireframe of the picture and videos (default: the example's, else a box)")
     p.add_argument("--gl", choices=("auto", "egl", "osmesa"), default="auto", help="offscreen OpenGL backend")
-    _add_sim_options(p)
+    _add_sim_options(p, verifying=True)
     p.add_argument("--rtol", type=float, default=1e-3, help="with --verify: pass threshold (default 1e-3)")
     p.set_defaults(func=_cmd_report)
 
@@ -1349,6 +1353,10 @@ def main(argv=None) -> int:
     args = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        # warnings for developers (an old matplotlib's use of a newer pyparsing, ...) are not the user's business,
+        # as in Python's own default filters: the user sees what engsim and the numerics have to say
+        for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+            warnings.simplefilter("ignore", category)
         try:
             parser = _build_parser()
             args = parser.parse_args(argv)

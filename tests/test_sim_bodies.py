@@ -305,7 +305,10 @@ def test_verify_passes_for_two_bodies(two, two_verified):
     assert r.linear.stiffness_rel_error <= LINEAR_RTOL
     for m in r.modes:
         # the simulated frequency is the analytic one up to RK4's own error (closed form), for all 12 modes
-        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= RK4_MATCH, m
+        # against the continuous-time frequency the error is RK4's own (closed form here); the judged error, against
+        # the analytic mode as RK4 makes it, is what is left
+        assert abs(m.continuous_rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= RK4_MATCH, m
+        assert abs(m.rel_error) <= RK4_MATCH, m
         assert abs(m.blind_rel_error) <= 1e-4 and m.mac >= 0.999
     assert {m.dominant_dof.split(".")[0] for m in r.modes} == {"engine", "cradle"}
     d = r.to_dict()
@@ -380,7 +383,9 @@ def test_cradle_example_verifies():
     r = assert_cross_validated(engsim.example_path("v6-diesel-cradle"))  # a path, as users call it
     assert len(r.modes) == 12 and r.static.bodies[1].name == "cradle"
     for m in r.modes:  # the runs are sized so that the fits' error is within MEASUREMENT_SHARE of rtol
-        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= verify_mod.MEASUREMENT_SHARE * 1e-3, m
+        assert abs(m.continuous_rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= \
+            verify_mod.MEASUREMENT_SHARE * 1e-3, m
+        assert abs(m.integrator_hz / m.analytic_hz - 1 - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= 1e-12, m
     assert max(b.translation_rel_error for b in r.static.bodies) <= STATIC_RTOL
 
 
@@ -390,4 +395,6 @@ def test_verify_passes_for_three_bodies():
     assert r.passed, r.failures
     assert len(r.modes) == 18 and [b.name for b in r.static.bodies] == ["engine", "cradle", "bracket"]
     for m in r.modes:  # RK4's own error, within what the runs are sized to resolve at rtol = 1e-3
-        assert abs(m.rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= verify_mod.MEASUREMENT_SHARE * 1e-3, m
+        assert abs(m.continuous_rel_error - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= \
+            verify_mod.MEASUREMENT_SHARE * 1e-3, m
+        assert abs(m.integrator_hz / m.analytic_hz - 1 - _rk4_frequency_error(m.analytic_hz, 1e-3)) <= 1e-12, m

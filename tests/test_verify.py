@@ -61,7 +61,8 @@ def test_json_keeps_the_documented_keys(v6_tendon):
                        "blind", "static", "damping", "linearity_limit", "backend_model_error", "versions",
                        "clusters", "cluster_rtol"]
     assert list(d["modes"][0]) == ["mode", "analytic_hz", "mujoco_hz", "rel_error", "leakage", "blind_hz",
-                                   "blind_rel_error", "mac", "mac_unweighted", "passed", "cluster"]
+                                   "blind_rel_error", "mac", "mac_unweighted", "passed", "cluster", "integrator_hz",
+                                   "continuous_rel_error"]
     assert list(d["static"]) == ["ratio", "analytic_cg", "linear_cg", "mujoco_cg", "translation_rel_error",
                                  "rotation_rel_error", "linear_translation_rel_error", "linear_rotation_rel_error",
                                  "final_speed", "reference", "passed", "mount_ratios", "tolerance",
@@ -69,7 +70,8 @@ def test_json_keeps_the_documented_keys(v6_tendon):
     assert list(d["damping"]) == ["analytic_zeta", "mujoco_zeta", "rel_error", "analytic_damped_hz",
                                   "integrator_zeta", "integrator_rel_error", "passed"]
     assert list(d["linearized"]) == ["mass_rel_error", "stiffness_rel_error", "tolerance", "passed"]
-    assert list(d["blind"]) == ["frequencies_hz", "mac", "max_offdiag_mac", "damping_ratio", "passed", "runs"]
+    assert list(d["blind"]) == ["frequencies_hz", "mac", "max_offdiag_mac", "damping_ratio", "passed", "runs",
+                                "clusters"]
     assert list(d["linearity_limit"]["modes"][0]) == ["max_tested", "0.1%", "1%", "deviation", "amplitudes"]
     assert d["backend_model_error"] == {}
     json.dumps(d)  # plain types only

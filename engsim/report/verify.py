@@ -37,9 +37,12 @@ def format_table(result) -> str:
                  f"{m.blind_hz:10.5f} {m.mac:8.5f} {_verdict(m.passed):>5}"
                  + (f"  {m.dominant_dof} {m.dominant_ke_percent:.0f}%" if many else ""))
     runs = getattr(r.blind, "runs", 1)
-    o.append(f"blind identification (ERA{f', {runs} runs' if runs > 1 else ''}): max off-diagonal MAC(M) "
-             f"{r.blind.max_offdiag_mac:.2e}  {_verdict(r.blind.passed)}")
     clusters = getattr(r, "clusters", ())
+    extra = [c for c in getattr(r.blind, "clusters", ()) if c not in clusters]
+    together = ("; " + ", ".join("modes " + "-".join(str(j + 1) for j in c) for c in extra)
+                + " judged together: the record is shorter than their beat") if extra else ""
+    o.append(f"blind identification (ERA{f', {runs} runs' if runs > 1 else ''}{together}): max off-diagonal "
+             f"MAC(M) {r.blind.max_offdiag_mac:.2e}  {_verdict(r.blind.passed)}")
     if clusters:
         o.append(f"clusters of close modes (within rtol {r.rtol:g} of each other; judged as subspaces, MAC(M) the "
                  "subspace's, and as sets of frequencies): "

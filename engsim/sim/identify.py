@@ -197,7 +197,8 @@ class EraResult:
     singular_values: np.ndarray
 
 
-def era(y, dt: float, n_modes: int, *, rows: int | None = None, cols: int | None = None) -> EraResult:
+def era(y, dt: float, n_modes: int, *, rows: int | None = None, cols: int | None = None, row_step: int = 1,
+        col_step: int = 1) -> EraResult:
     """Eigensystem Realization Algorithm on one free response or several.
 
     Parameters
@@ -210,16 +211,25 @@ def era(y, dt: float, n_modes: int, *, rows: int | None = None, cols: int | None
     dt : float, s
     n_modes : int
         Number of oscillatory modes; the realization order is ``2 n_modes``.
+    rows, cols : int, optional
+        Block rows (time lags) and columns (time shifts) of the Hankel matrices.
+    row_step, col_step : int
+        Spacing, in samples, of the rows' lags and of the columns' shifts.  The realization needs only that
+        the second matrix is the first shifted by ONE sample (``H1 = O A X``), so the lags may be spread
+        (``O = [C; C A^s; C A^2s; ...]``) to span the slowest mode's period while the sampling keeps the
+        fastest: a 1 Hz and a 300 Hz mode in one record.  Frequencies come from the one-sample ``A``.
     """
     y = np.asarray(y, float)
     runs = y[None] if y.ndim == 2 else y
     _, nt, nch = runs.shape
     order = 2 * n_modes
-    rows = rows or max(order, min(nt // 3, 40))
-    cols = cols or (nt - rows - 1)
-    if cols < 1 or cols * len(runs) < order or rows * nch < order:
+    row_step, col_step = max(1, int(row_step)), max(1, int(col_step))
+    rows = rows or max(order, min(nt // (3 * row_step), 40))
+    span = (rows - 1) * row_step + 2  # samples one column needs: its lags and the one-sample shift
+    cols = cols or max((nt - span) // col_step + 1, 0)
+    if cols < 1 or cols * len(runs) < order or rows * nch < order or nt < span:
         raise OptionError(f"time series too short for ERA of order {order} ({nt} samples)")
-    idx = np.arange(rows)[:, None] + np.arange(cols)[None, :]
+    idx = (np.arange(rows) * row_step)[:, None] + (np.arange(cols) * col_step)[None, :]
     h0 = np.hstack([r[idx].transpose(0, 2, 1).reshape(rows * nch, cols) for r in runs])
     h1 = np.hstack([r[idx + 1].transpose(0, 2, 1).reshape(rows * nch, cols) for r in runs])
     u, s, vt = np.linalg.svd(h0, full_matrices=False)

@@ -45,7 +45,7 @@ from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 from engsim.versions import environment
 
-__all__ = ["verify", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
+__all__ = ["verify", "auto_timestep", "mode_clusters", "subspace_mac", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
            "StaticCheck", "DampingCheck", "AmplitudeLimit", "LinearityMode", "LinearityCheck", "FrfPoint", "FrfCheck",
            "BackendCheck", "frf_check", "check_timestep", "linearize", "isotropic_equivalent", "integrator_eigenvalues",
            "LINEAR_RTOL", "WELD_LINEAR_RTOL", "MAC_MIN", "MAC_OFFDIAG_MAX", "STATIC_RTOL", "STATIC_SETTLED",
@@ -124,6 +124,11 @@ ERA_SAMPLE_S = 5e-3
 #: ... or faster, so that the highest mode has at least 2.5 samples per cycle
 #: (0.8 of the Nyquist frequency, where ERA still separates modes cleanly).
 ERA_SAMPLES_PER_CYCLE = 2.5
+#: ERA's Hankel block rows (time lags), their span in cycles of the slowest mode (the lags are spread when 40
+#: consecutive samples would span less: a 1 Hz mode beside a 300 Hz one), and its most columns per run.
+ERA_ROWS = 40
+ERA_LAG_CYCLES = 0.5
+ERA_MAX_COLS = 1500
 
 #: How long the free-vibration runs are, from the tolerances.  A run of a mode
 #: (with its linearity sweep and its damping run, batched together) lasts
@@ -189,7 +194,10 @@ class VerifyOptions:
     ----------
     mounts : {"tendon", "weld"} -- MuJoCo mount backend
     rtol : float -- pass threshold on |f_mujoco / f_analytic - 1| (per-mode and blind)
-    timestep : float, s; integrator : str -- MuJoCo options (RK4 at 1 ms by default)
+    timestep : float or None, s; integrator : str -- MuJoCo options (RK4).  None (default): 1 ms, or finer
+        when the highest mode would have fewer than :data:`SAMPLES_PER_CYCLE` steps a cycle (a run is sampled
+        at the step at best: a 300 Hz mode gets 0.33 ms); each mode is judged against its frequency as the
+        integrator makes it (:func:`integrator_eigenvalues`), so the step sets the sampling, not the verdict
     amplitude : float, m or rad -- largest DOF of the per-mode initial states
     duration : float, s, or None -- length of every free-vibration run (per
         mode, sweep, blind, damping); None (default): sized from the
@@ -212,7 +220,7 @@ class VerifyOptions:
 
     mounts: str = "tendon"
     rtol: float = 1e-3
-    timestep: float = DEFAULT_TIMESTEP
+    timestep: Optional[float] = None
     integrator: str = DEFAULT_INTEGRATOR
     amplitude: float = DEFAULT_AMPLITUDE
     duration: Optional[float] = None
@@ -230,8 +238,10 @@ class VerifyOptions:
             raise OptionError(f"unknown mount backend {self.mounts!r}; choose one of {', '.join(MOUNT_BACKENDS)}")
         if self.integrator not in INTEGRATORS:
             raise OptionError(f"unknown integrator {self.integrator!r}; choose one of {', '.join(INTEGRATORS)}")
-        for name in ("rtol", "timestep", "amplitude"):
+        for name in ("rtol", "amplitude"):
             _positive(name, getattr(self, name))
+        if self.timestep is not None:
+            _positive("timestep", self.timestep)
         if self.ratio is not None:
             _positive("ratio", self.ratio)
         if self.duration is not None:
@@ -308,15 +318,21 @@ class ModeCheck:
     dominant_dof: str = ""
     dominant_ke_percent: float = float("nan")
     cluster: Optional[int] = None
+    integrator_hz: float = float("nan")
+    continuous_rel_error: float = float("nan")
 
     def to_dict(self, bodies: bool = False) -> dict:
         """The JSON keys; ``bodies`` adds the dominant DOF (n-body systems).  ``cluster``: the index in the
         result's ``clusters`` of the cluster this mode belongs to, or None; in a cluster ``blind_hz`` is the
-        identified frequency of the same rank within the cluster and ``mac`` the subspace MAC."""
+        identified frequency of the same rank within the cluster and ``mac`` the subspace MAC.  ``rel_error``
+        and ``blind_rel_error`` are judged against the analytic mode as the integrator makes it
+        (``integrator_hz``: RK4 shortens a period by about (omega h)^4 / 120, 10 % at 300 Hz and 1 ms);
+        ``continuous_rel_error`` is the per-mode run's error against the continuous-time frequency."""
         out = {"mode": self.mode, "analytic_hz": self.analytic_hz, "mujoco_hz": self.mujoco_hz,
                "rel_error": self.rel_error, "leakage": self.leakage, "blind_hz": self.blind_hz,
                "blind_rel_error": self.blind_rel_error, "mac": self.mac, "mac_unweighted": self.mac_unweighted,
-               "passed": self.passed, "cluster": self.cluster}
+               "passed": self.passed, "cluster": self.cluster, "integrator_hz": self.integrator_hz,
+               "continuous_rel_error": self.continuous_rel_error}
         if bodies:
             out.update(dominant_dof=self.dominant_dof, dominant_ke_percent=self.dominant_ke_percent)
         return out
@@ -334,11 +350,12 @@ class BlindCheck:
     damping_ratio: tuple
     passed: bool
     runs: int = 1
+    clusters: tuple = ()
 
     def to_dict(self) -> dict:
         return {"frequencies_hz": list(self.frequencies_hz), "mac": list(self.mac),
                 "max_offdiag_mac": self.max_offdiag_mac, "damping_ratio": list(self.damping_ratio),
-                "passed": self.passed, "runs": self.runs}
+                "passed": self.passed, "runs": self.runs, "clusters": [[j + 1 for j in c] for c in self.clusters]}
 
 
 @dataclass(frozen=True)
@@ -660,6 +677,17 @@ def _rel(a, b):
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
 
+def auto_timestep(system: EngineSystem, ratio=None) -> float:
+    """The default step of :func:`verify`: :data:`DEFAULT_TIMESTEP` (1 ms), or finer so that the highest
+    analytic mode has :data:`SAMPLES_PER_CYCLE` steps a cycle, rounded down to 3 significant digits."""
+    f_max = float(solve(system, ratio=ratio).frequencies_hz[-1])
+    h = min(DEFAULT_TIMESTEP, 1.0 / (SAMPLES_PER_CYCLE * f_max))
+    if h < DEFAULT_TIMESTEP:
+        digits = 10.0 ** (np.floor(np.log10(h)) - 2)
+        h = float(np.floor(h / digits) * digits)
+    return float(h)
+
+
 def check_timestep(omega_max: float, timestep: float, integrator: str) -> None:
     """OptionError (a bad option, exit 2) for a timestep beyond ``integrator``'s stability limit
     (with margin 0.9) at the highest angular frequency ``omega_max`` (rad/s); the message suggests one."""
@@ -775,6 +803,8 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
         fit a decay to).
     """
     opt = VerifyOptions.of(options, **kwargs)
+    if opt.timestep is None:
+        opt = dataclasses.replace(opt, timestep=auto_timestep(system, opt.ratio))
     with one_blas_thread():  # small matrices: one BLAS thread is the fastest, and never waits for a busy core
         if opt.case is not None:  # the operating point of a load case (issue 11)
             from engsim.sim.case_check import verify_case
@@ -846,6 +876,10 @@ def _verify(system, opt, progress):
     vec = ref.modes.vectors  # mass-normalized
     largest = ref.shapes("largest")
     freqs = ref.frequencies_hz
+    # each mode as the integrator makes it: the frequency a per-mode run rings at (Im) and the one ERA
+    # identifies (|lambda|); the judged references, whatever the step (the error is exactly RK4's own)
+    lam_undamped = integrator_eigenvalues(1j * ref.modes.omega, timestep, integrator)
+    run_hz, blind_ref_hz = lam_undamped.imag / (2 * np.pi), np.abs(lam_undamped) / (2 * np.pi)
     mass = ref.mass_matrix
     lam_int = integrator_eigenvalues(cm.eigenvalues, timestep, integrator)
     zeta_int = -lam_int.real / np.abs(lam_int)
@@ -875,7 +909,13 @@ def _verify(system, opt, progress):
             last_x, last_v = traj.x[rows, -1], traj.v[rows, -1]
             for attempt in range(2):  # fit; once more after a continuation when the fits' bounds ask for it
                 fit = identify.fit_damped_sine(t, q[0, :, j], f0=freqs[j], damped=False)
-                dfit = identify.fit_damped_sine(t, q[-1, :, j], f0=float(cm.damped_frequencies_hz[j]))
+                # the damping run starts on complex mode j; in a cluster it may lie along any of the cluster's
+                # undamped coordinates (any basis of the eigenspace), so the dominant one is fitted
+                jd = j
+                if cluster_of[j] >= 0:
+                    members = list(clusters[cluster_of[j]])
+                    jd = members[int(np.argmax(np.abs(q[-1][:, members]).max(axis=0)))]
+                dfit = identify.fit_damped_sine(t, q[-1, :, jd], f0=float(cm.damped_frequencies_hz[j]))
                 need = (MEASUREMENT_SHARE * opt.rtol,
                         MEASUREMENT_SHARE * DAMPING_RTOL * max(abs(float(zeta_int[j])), ZETA_FLOOR))
                 grow = max(fit.freq_rel_error / need[0], dfit.damping_ratio_error / need[1])
@@ -896,10 +936,18 @@ def _verify(system, opt, progress):
                 last_x, last_v = more.x[:, -1], more.v[:, -1]
             mode_hz[j] = fit.freq_hz
             zeta_mj[j] = dfit.damping_ratio
-            # leakage into the modes outside this mode's cluster (within it, any basis is the mode)
+            # leakage into the modes outside this mode's cluster (within it, any basis is the mode), extrapolated
+            # to zero amplitude from the runs at 1x and 10x: a model difference leaks the same share at every
+            # amplitude, the mounts' geometric nonlinearity a share that grows with it (a quadratic force's
+            # mean pushes a soft mode aside: 1e-3 at 0.1 mm in a 90 Hz mode beside a 1 Hz one)
             same = list(clusters[cluster_of[j]]) if cluster_of[j] >= 0 else [j]
-            others = np.delete(np.abs(q[0]).max(axis=0), same)
-            leak[j] = float(others.max() / np.abs(q[0, :, j]).max()) if others.size else 0.0
+
+            def share(qq):
+                others = np.delete(np.abs(qq).max(axis=0), same)
+                return float(others.max() / np.abs(qq[:, j]).max()) if others.size else 0.0
+            l1, l10 = share(q_all[0]), share(q_all[1])
+            ratio10 = SWEEP_FACTORS[1] / SWEEP_FACTORS[0]
+            leak[j] = max(0.0, l1 - (l10 - l1) / (ratio10 - 1.0))
             # the linearity sweep: frequency shift of the larger amplitudes over the same length of run
             dev = np.abs(np.array(sweep_hz) / sweep_hz[0] - 1)
             amps = SWEEP_FACTORS * amplitude
@@ -910,8 +958,12 @@ def _verify(system, opt, progress):
 
         # 2b. the blind runs (one from a random state, or one per mode of the largest cluster)
         report(1 + nd)
+        # random states that excite every mode: each run a random combination of the analytic modes with random
+        # signs and sizes of 0.5 to 1 times the amplitude (a plain random state can leave a mode so weak that
+        # the mounts' nonlinearity at the others' amplitude drowns it); ERA is told nothing of the shapes
         rng = np.random.default_rng(opt.seed)
-        generic = rng.normal(size=(blind_runs, nd)) * amplitude
+        weights = rng.choice([-1.0, 1.0], size=(blind_runs, nd)) * rng.uniform(0.5, 1.0, size=(blind_runs, nd))
+        generic = amplitude * weights @ largest.T
         traj = simulate.run([model] * blind_runs, cg, generic, np.zeros_like(generic), nstep=plan.blind,
                             decimate=plan.decimate, threads=threads, pool=runner, progress=steps_progress(1 + nd))
         blind_x, blind_v = traj.x, traj.v[:, -1]  # (runs, samples, 6n); the velocities where the record ends
@@ -935,18 +987,24 @@ def _verify(system, opt, progress):
         # sinusoids is not their offset and would bias ERA)
         sample = min(ERA_SAMPLE_S, 1.0 / (ERA_SAMPLES_PER_CYCLE * float(freqs[-1])))
         stride = max(1, int(round(sample / (timestep * plan.decimate))))
+        dt_s = timestep * plan.decimate * stride
+        # the Hankel lags span ERA_LAG_CYCLES of the slowest mode, whatever the sampling the fastest needs
+        row_step = max(1, int(np.ceil(ERA_LAG_CYCLES / (float(freqs[0]) * ERA_ROWS * dt_s))))
         blind_last = blind_x[:, -1]
         for attempt in range(BLIND_RETRIES + 1):
             era_x = blind_x[:, stride - 1::stride]
             try:
-                er = identify.era(era_x, timestep * plan.decimate * stride, nd)
+                er = identify.era(era_x, dt_s, nd, row_step=row_step, col_step=_era_col_step(era_x.shape[1]))
             except OptionError:  # a record too short for ERA's order: continued below, like missing modes
                 er = None
-            blind = (_blind_result(er, ref, largest, opt.rtol, clusters, blind_runs)
+            # pairs the record is too short to resolve (fewer than BLIND_BEATS beats) are judged together too
+            record_s = blind_x.shape[1] * plan.decimate * timestep
+            unresolved = blind_clusters(freqs, clusters, BLIND_BEATS / record_s)
+            blind = (_blind_result(er, ref, largest, opt.rtol, unresolved, blind_runs, blind_ref_hz)
                      if er is not None and len(er.freq_hz) == nd else None)
             # a longer record helps ERA, not a model that is off: retry when ERA missed modes, mixed them,
             # or misses a mode whose own run meets the tolerance
-            own_ok = np.abs(mode_hz / freqs - 1) <= opt.rtol
+            own_ok = np.abs(mode_hz / run_hz - 1) <= opt.rtol
             if blind is not None and blind[0].passed and not np.any(own_ok & ~blind[-1]):
                 break
             if opt.duration is not None or attempt == BLIND_RETRIES:
@@ -976,15 +1034,17 @@ def _verify(system, opt, progress):
         dominant = ref.dominant_dof
         for j in range(nd):
             i = inv[j]
-            rel = float(mode_hz[j] / freqs[j] - 1)
-            brel = float(er.freq_hz[i] / freqs[j] - 1)
+            rel = float(mode_hz[j] / run_hz[j] - 1)
+            brel = float(er.freq_hz[i] / blind_ref_hz[j] - 1)
             ok = (abs(rel) <= opt.rtol and abs(brel) <= opt.rtol and paired_mac[j] >= MAC_MIN
                   and leak[j] <= LEAKAGE_MAX)
             modes.append(ModeCheck(mode=j + 1, analytic_hz=float(freqs[j]), mujoco_hz=float(mode_hz[j]), rel_error=rel,
                                    leakage=float(leak[j]), blind_hz=float(er.freq_hz[i]), blind_rel_error=brel,
                                    mac=float(paired_mac[j]), mac_unweighted=float(mac_u[i, j]), passed=bool(ok),
                                    dominant_dof=dominant[j][0], dominant_ke_percent=float(dominant[j][1]),
-                                   cluster=int(cluster_of[j]) if cluster_of[j] >= 0 else None))
+                                   cluster=int(cluster_of[j]) if cluster_of[j] >= 0 else None,
+                                   integrator_hz=float(run_hz[j]),
+                                   continuous_rel_error=float(mode_hz[j] / freqs[j] - 1)))
             if not ok:
                 failures.append(f"mode {j + 1}")
 
@@ -1042,6 +1102,32 @@ def mode_clusters(freqs_hz, rtol: float) -> tuple:
     return tuple(out)
 
 
+def blind_clusters(freqs_hz, clusters, resolution_hz: float) -> tuple:
+    """``clusters`` merged with the runs of consecutive modes closer than ``resolution_hz`` (the blind record's
+    resolution: BLIND_BEATS beats over its length): ERA cannot separate such a pair's shapes from a record that
+    does not cover its beat, so the blind check judges it as a subspace (the per-mode runs still judge each)."""
+    f = np.asarray(freqs_hz, float)
+    nd = len(f)
+    of = _cluster_of(nd, clusters)
+    out, run = [], [0]
+    for j in range(1, nd):
+        if f[j] - f[j - 1] < resolution_hz or (of[j] >= 0 and of[j] == of[j - 1]):
+            run.append(j)
+        else:
+            if len(run) > 1:
+                out.append(tuple(run))
+            run = [j]
+    if len(run) > 1:
+        out.append(tuple(run))
+    return tuple(out)
+
+
+def _era_col_step(samples: int) -> int:
+    """Spacing of the Hankel columns: at most ERA_MAX_COLS columns a run (the columns are only more starting
+    states of the same record; spacing them keeps the SVD small for long records)."""
+    return max(1, int(np.ceil(samples / ERA_MAX_COLS)))
+
+
 def _cluster_of(nd, clusters) -> np.ndarray:
     """(nd,) int: each mode's cluster index, -1 for a mode alone."""
     of = np.full(nd, -1)
@@ -1066,7 +1152,7 @@ def subspace_mac(a, b, weight) -> float:
     return float(np.clip(cos.min(), 0.0, 1.0) ** 2)
 
 
-def _blind_result(er, ref, largest, rtol, clusters=(), runs=1):
+def _blind_result(er, ref, largest, rtol, clusters=(), runs=1, reference_hz=None):
     """(BlindCheck, analytic j -> identified index, mass-weighted MAC, plain MAC, per analytic mode:
     blind frequency within ``rtol`` and MAC at least MAC_MIN).
 
@@ -1098,8 +1184,8 @@ def _blind_result(er, ref, largest, rtol, clusters=(), runs=1):
         off[inv[j], same] = 0
     blind = BlindCheck(frequencies_hz=tuple(_floats(er.freq_hz[inv])), mac=tuple(_floats(paired)),
                        max_offdiag_mac=float(off.max()), damping_ratio=tuple(_floats(er.damping_ratio[inv])),
-                       passed=bool(off.max() <= MAC_OFFDIAG_MAX), runs=int(runs))
-    rel = er.freq_hz[inv] / ref.frequencies_hz - 1
+                       passed=bool(off.max() <= MAC_OFFDIAG_MAX), runs=int(runs), clusters=tuple(clusters))
+    rel = er.freq_hz[inv] / (ref.frequencies_hz if reference_hz is None else reference_hz) - 1
     ok = (np.abs(rel) <= rtol) & (paired >= MAC_MIN)
     return blind, inv, paired, mac_u, ok
 
