@@ -334,7 +334,7 @@ def _cmd_verify(args) -> int:
                           "for the MuJoCo sine dwell)")
     options = VerifyOptions(mounts=args.mounts, rtol=args.rtol, timestep=args.timestep, integrator=args.integrator,
                             ratio=ratio, frf=args.frf, frf_excitation=args.excite, case=args.case,
-                            fit_tables=args.fit_tables)
+                            fit_tables=args.fit_tables, mjcf=args.mjcf)
     progress = _Progress("verify")
     try:
         result = verify(system, options, progress=progress)
@@ -1041,11 +1041,14 @@ def _add_sim_options(p, *, verifying=False):
                    help="mount model: spring-damper tendons (exact to first order) or soft connect constraints")
     if verifying:  # the verifier's own choice: 1 ms, or finer for a model whose highest mode needs it
         p.add_argument("--timestep", type=float, default=None,
-                       help=f"s (default {DEFAULT_TIMESTEP}, or finer so that the highest mode has 10 steps a cycle)")
+                       help=f"s (default {DEFAULT_TIMESTEP}, or finer so that the highest mode has 10 steps a cycle; "
+                            "with --mjcf the file's)")
+        p.add_argument("--integrator", default=None, choices=("RK4", "Euler", "implicit", "implicitfast"),
+                       help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR}; with --mjcf the file's)")
     else:
         p.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, help=f"s (default {DEFAULT_TIMESTEP})")
-    p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=("RK4", "Euler", "implicit", "implicitfast"),
-                   help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR})")
+        p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=("RK4", "Euler", "implicit", "implicitfast"),
+                       help=f"MuJoCo integrator (default {DEFAULT_INTEGRATOR})")
 
 
 def _build_parser():
@@ -1126,6 +1129,9 @@ def _build_parser():
     p.add_argument("--fit-tables", choices=("maxwell", "hydraulic"), default=None,
                    help="with --frf on measured dynamic-stiffness tables (not time-domain models): check the nearest "
                         "fitted lumped model instead (engsim fit-mount's least-squares fit)")
+    p.add_argument("--mjcf", metavar="FILE", default=None,
+                   help="check this MuJoCo file as it is instead of generating one (the bodies, sites and tendons "
+                        "engsim mjcf writes, under its names; anything else in it takes part)")
     p.add_argument("--case", metavar="NAME", default=None,
                    help="verify at the operating point of this load case instead: MuJoCo settles under it on the "
                         "static curves (vs the Newton equilibrium, 0.1%% of the largest mount force), its "

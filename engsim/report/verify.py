@@ -24,6 +24,10 @@ def format_table(result) -> str:
     many = r.n_bodies > 1
     lin = r.linear
     o = [f"engsim verify  (mounts={r.mounts}, {r.integrator} dt={r.timestep:g} s, rtol={r.rtol:g})"]
+    if r.options.mjcf is not None:
+        scene = getattr(r, "scene", ())
+        o.append(f"checking the MJCF file {r.options.mjcf} as it is"
+                 + (f"; the scene adds {len(scene)}: " + ", ".join(scene) if scene else "; nothing beside the model"))
     if many:
         o.append(f"{r.n_bodies} bodies ({', '.join(r.body_names)}), {len(r.dof_names)} DOF")
     o += format_environment()
@@ -49,18 +53,26 @@ def format_table(result) -> str:
                  + ", ".join("modes " + "-".join(str(j + 1) for j in c)
                              + f" ({r.modes[c[0]].analytic_hz:.4g} Hz)" for c in clusters))
     s = r.static
+    if not getattr(s, "verified", True):
+        o += ["", f"statics: {s.reference}"]
     ratios = sorted(set(getattr(s, "mount_ratios", ()) or (s.ratio,)))
     ratio_text = f"ratio {s.ratio:g}" if ratios == [s.ratio] else "ratios " + ", ".join(f"{x:g}" for x in ratios)
-    o += ["", f"statics ({ratio_text}, gravity on, settled and polished) vs the finite-rotation equilibrium: "
-              f"translation error {s.translation_rel_error:.2e}, rotation error {s.rotation_rel_error:.2e} "
-              f"(tol {s.tolerance:g})  {_verdict(s.passed)}" + (f"  [{s.engine.name}]" if many else "")]
-    if many:
+    if getattr(s, "verified", True) and r.options.mjcf is not None:
+        o += ["", f"statics (the file under its gravity, settled and polished) vs {s.reference}: translation error "
+                  f"{s.translation_rel_error:.2e}, rotation error {s.rotation_rel_error:.2e} (tol {s.tolerance:g})  "
+                  f"{_verdict(s.passed)}" + (f"  [{s.engine.name}]" if many else "")]
+    elif getattr(s, "verified", True):
+        o += ["", f"statics ({ratio_text}, gravity on, settled and polished) vs the finite-rotation equilibrium: "
+                  f"translation error {s.translation_rel_error:.2e}, rotation error {s.rotation_rel_error:.2e} "
+                  f"(tol {s.tolerance:g})  {_verdict(s.passed)}" + (f"  [{s.engine.name}]" if many else "")]
+    if many and getattr(s, "verified", True):
         for b in s.bodies[1:]:
             o.append(f"{'':48}translation error {b.translation_rel_error:.2e}, rotation error "
                      f"{b.rotation_rel_error:.2e}  [{b.name}]")
-    o.append(f"  (ENGSIM's linear deflection, not judged, differs from it by "
-             f"{s.linear_translation_rel_error:.2e} / {s.linear_rotation_rel_error:.2e}"
-             + (", engine" if many else "") + "; errors relative to each body's deflection)")
+    if getattr(s, "verified", True) and r.options.mjcf is None:
+        o.append(f"  (ENGSIM's linear deflection, not judged, differs from it by "
+                 f"{s.linear_translation_rel_error:.2e} / {s.linear_rotation_rel_error:.2e}"
+                 + (", engine" if many else "") + "; errors relative to each body's deflection)")
     d = r.damping
     o += ["", f"damping (viscous):  mode  analytic zeta  MuJoCo zeta  rel error  {r.integrator + ' zeta':>11}  rel error"]
     for i, (za, zm, e, zi, ei) in enumerate(zip(d.analytic_zeta, d.mujoco_zeta, d.rel_error, d.integrator_zeta,

@@ -27,6 +27,7 @@ analytic model is reported as ``backend_model_error``.
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -194,7 +195,8 @@ class VerifyOptions:
     ----------
     mounts : {"tendon", "weld"} -- MuJoCo mount backend
     rtol : float -- pass threshold on |f_mujoco / f_analytic - 1| (per-mode and blind)
-    timestep : float or None, s; integrator : str -- MuJoCo options (RK4).  None (default): 1 ms, or finer
+    timestep : float or None, s; integrator : str or None -- MuJoCo options (None: RK4, or an ``mjcf``
+        file's own).  None (default): 1 ms, or finer
         when the highest mode would have fewer than :data:`SAMPLES_PER_CYCLE` steps a cycle (a run is sampled
         at the step at best: a 300 Hz mode gets 0.33 ms); each mode is judged against its frequency as the
         integrator makes it (:func:`integrator_eigenvalues`), so the step sets the sampling, not the verdict
@@ -213,6 +215,8 @@ class VerifyOptions:
     fit_tables : {"maxwell", "hydraulic"} or None -- with ``frf`` on a model whose mounts have measured
         dynamic-stiffness tables: check the nearest fitted lumped model instead (tables are not
         time-domain models; without it the forced-response check is not completed)
+    mjcf : str or path or None -- an existing MJCF file to check as it is instead of generating one
+        (:mod:`engsim.sim.mjcf_file`; its timestep and integrator unless given)
     case : str or None -- a load case name: verify MuJoCo at that operating point instead
         (:func:`engsim.sim.case_check.verify_case`: equilibrium, linearization and free vibration
         about the loaded state, on the static curves; the result is a ``CaseVerifyResult``)
@@ -221,7 +225,7 @@ class VerifyOptions:
     mounts: str = "tendon"
     rtol: float = 1e-3
     timestep: Optional[float] = None
-    integrator: str = DEFAULT_INTEGRATOR
+    integrator: Optional[str] = None
     amplitude: float = DEFAULT_AMPLITUDE
     duration: Optional[float] = None
     ratio: Optional[float] = None
@@ -232,11 +236,20 @@ class VerifyOptions:
     frf_excitation: str = "torque:crank"
     case: Optional[str] = None
     fit_tables: Optional[str] = None
+    mjcf: Optional[str] = None
 
     def __post_init__(self):
         if self.mounts not in MOUNT_BACKENDS:
             raise OptionError(f"unknown mount backend {self.mounts!r}; choose one of {', '.join(MOUNT_BACKENDS)}")
-        if self.integrator not in INTEGRATORS:
+        if self.mjcf is not None:
+            if not isinstance(self.mjcf, (str, os.PathLike)):
+                raise OptionError(f"verify option mjcf must be the path of an MJCF file, got {self.mjcf!r}")
+            object.__setattr__(self, "mjcf", os.fspath(self.mjcf))
+            if self.mounts != "tendon" or self.frf or self.case is not None:
+                raise OptionError("an MJCF file is checked as engsim mjcf writes it (the tendon backend), by its free "
+                                  "vibration, statics and damping: the mjcf option goes with neither the weld "
+                                  "backend, nor the forced-response check, nor a load case")
+        if self.integrator is not None and self.integrator not in INTEGRATORS:
             raise OptionError(f"unknown integrator {self.integrator!r}; choose one of {', '.join(INTEGRATORS)}")
         for name in ("rtol", "amplitude"):
             _positive(name, getattr(self, name))
@@ -399,6 +412,7 @@ class StaticCheck:
     passed: bool
     mount_ratios: tuple = ()
     settle_tolerance: float = STATIC_SETTLE_RTOL
+    verified: bool = True
 
     @property
     def engine(self) -> BodyStatic:
@@ -446,7 +460,7 @@ class StaticCheck:
                "linear_rotation_rel_error": e.linear_rotation_rel_error, "final_speed": self.final_speed,
                "reference": self.reference, "passed": self.passed, "mount_ratios": list(self.mount_ratios),
                "tolerance": self.tolerance, "settle_rel_error": max(b.settle_rel_error for b in self.bodies),
-               "settle_tolerance": self.settle_tolerance}
+               "settle_tolerance": self.settle_tolerance, "verified": self.verified}
         if len(self.bodies) > 1:
             out["bodies"] = {b.name: b.to_dict() for b in self.bodies}
         return out
@@ -579,6 +593,7 @@ class VerifyResult:
     body_names: tuple
     passed: bool
     clusters: tuple = ()
+    scene: tuple = ()
 
     @property
     def mounts(self) -> str:
@@ -616,6 +631,9 @@ class VerifyResult:
             "clusters": [[j + 1 for j in c] for c in self.clusters],
             "cluster_rtol": self.options.rtol,
         }
+        if self.options.mjcf is not None:
+            out["mjcf"] = self.options.mjcf
+            out["scene"] = list(self.scene)
         if self.frf is not None:
             out["frf"] = self.frf.to_dict()
         if many:
@@ -803,6 +821,13 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
         fit a decay to).
     """
     opt = VerifyOptions.of(options, **kwargs)
+    file_model = None
+    if opt.mjcf is not None:  # the file's step and integrator unless given
+        from engsim.sim.mjcf_file import load_file_model
+        file_model = load_file_model(system, opt.mjcf, timestep=opt.timestep, integrator=opt.integrator)
+        opt = dataclasses.replace(opt, timestep=file_model.timestep, integrator=file_model.integrator)
+    if opt.integrator is None:
+        opt = dataclasses.replace(opt, integrator=DEFAULT_INTEGRATOR)
     if opt.timestep is None:
         opt = dataclasses.replace(opt, timestep=auto_timestep(system, opt.ratio))
     with one_blas_thread():  # small matrices: one BLAS thread is the fastest, and never waits for a busy core
@@ -818,10 +843,10 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
             if progress is not None:
                 progress(4, 4, "done")
             return result
-        return _verify(system, opt, progress)
+        return _verify(system, opt, progress, file_model)
 
 
-def _verify(system, opt, progress):
+def _verify(system, opt, progress, file_model=None):
     nd = system.n_dof
     stages = (_STAGES[0],) + tuple(f"mode {j + 1} of {nd}: free vibration, sweep and damping runs"
                                    for j in range(nd)) + _STAGES[1:] + (
@@ -844,7 +869,10 @@ def _verify(system, opt, progress):
     cm = _viscous_modes(ref_system, "damping check")
     undamped = not np.any(ref.viscous_matrix)  # the damping runs would be the per-mode runs: reuse them
     common = dict(mounts=mounts, timestep=timestep, integrator=integrator, geometry=opt.geometry, visual=False)
-    static_setup = _static_setup(system, opt.ratio, common)  # the statics of the model itself, whatever the backend
+    if file_model is None:  # the statics of the model itself, whatever the backend
+        static_setup = _static_setup(system, opt.ratio, common)
+    else:  # the file's own, when it has gravity
+        static_setup = _file_static_setup(system, ref, file_model)
     static_model, static_seconds = static_setup.settle_model, static_setup.seconds
     clusters = mode_clusters(ref.frequencies_hz, opt.rtol)
     cluster_of = _cluster_of(nd, clusters)
@@ -863,7 +891,7 @@ def _verify(system, opt, progress):
 
     # 1. linearized
     report(0)
-    model = mjcf.build_model(system, damping=False, **common)
+    model = mjcf.build_model(system, damping=False, **common) if file_model is None else file_model.undamped
     m_mj, k_mj = linearize(model, cg)
     tol_lin = LINEAR_RTOL if mounts == "tendon" else WELD_LINEAR_RTOL
     m_err, k_err = _rel(m_mj, ref.mass_matrix), _rel(k_mj, ref.stiffness_matrix)
@@ -871,7 +899,10 @@ def _verify(system, opt, progress):
                           passed=bool(m_err <= tol_lin and k_err <= tol_lin))
     if not lin.passed:
         failures.append("linearized M/K differ from the analytic model")
-    damped_model = model if undamped else mjcf.build_model(system, damping=True, **common)
+    if file_model is not None:
+        damped_model = model if undamped else file_model.dynamic
+    else:
+        damped_model = model if undamped else mjcf.build_model(system, damping=True, **common)
 
     vec = ref.modes.vectors  # mass-normalized
     largest = ref.shapes("largest")
@@ -968,17 +999,23 @@ def _verify(system, opt, progress):
                             decimate=plan.decimate, threads=threads, pool=runner, progress=steps_progress(1 + nd))
         blind_x, blind_v = traj.x, traj.v[:, -1]  # (runs, samples, 6n); the velocities where the record ends
 
-        # 3. the statics: the curve model under gravity, damped, from the undeflected pose until settled
-        traj = simulate.run(static_model, cg, np.zeros((1, nd)), nstep=plan.static, decimate=plan.static,
-                            threads=threads, pool=runner)
-        static_x, static_v, static_t = traj.x[0, -1], traj.v[0, -1], plan.static * timestep
-        chunk = _steps_for(max(0.25 * static_seconds, 0.1), timestep, plan.decimate)
-        while float(np.abs(static_v).max()) >= STATIC_SETTLED and static_t < STATIC_MAX_S:
-            n_more = min(chunk, _steps_for(STATIC_MAX_S - static_t, timestep, plan.decimate))
-            more = simulate.run(static_model, cg, static_x[None], static_v[None], nstep=n_more,
-                                decimate=n_more, threads=threads, pool=runner)
-            static_x, static_v, static_t = more.x[0, -1], more.v[0, -1], static_t + n_more * timestep
-        static = _static_result(system, truth, opt.ratio, static_x, static_v, static_setup)
+        # 3. the statics: the curve model under gravity (or the file as it is), damped, from the undeflected
+        # pose until settled; a file without gravity has none to check
+        static_x = static_v = None
+        if static_model is not None:
+            traj = simulate.run(static_model, cg, np.zeros((1, nd)), nstep=plan.static, decimate=plan.static,
+                                threads=threads, pool=runner)
+            static_x, static_v, static_t = traj.x[0, -1], traj.v[0, -1], plan.static * timestep
+            chunk = _steps_for(max(0.25 * static_seconds, 0.1), timestep, plan.decimate)
+            while float(np.abs(static_v).max()) >= STATIC_SETTLED and static_t < STATIC_MAX_S:
+                n_more = min(chunk, _steps_for(STATIC_MAX_S - static_t, timestep, plan.decimate))
+                more = simulate.run(static_model, cg, static_x[None], static_v[None], nstep=n_more,
+                                    decimate=n_more, threads=threads, pool=runner)
+                static_x, static_v, static_t = more.x[0, -1], more.v[0, -1], static_t + n_more * timestep
+        if file_model is None:
+            static = _static_result(system, truth, opt.ratio, static_x, static_v, static_setup)
+        else:
+            static = _file_static_result(system, truth, static_x, static_v, static_setup, file_model)
         if not static.passed:
             failures.append("statics")
 
@@ -1074,7 +1111,8 @@ def _verify(system, opt, progress):
     return VerifyResult(options=opt, modes=tuple(modes), linear=lin, blind=blind, static=static, damping=damping,
                         linearity=LinearityCheck(modes=tuple(lin_modes)), backend_model_error=backend, frf=frf_result,
                         failures=tuple(failures), dof_names=system.dof_names, body_names=system.body_names,
-                        passed=not failures, clusters=clusters)
+                        passed=not failures, clusters=clusters,
+                        scene=file_model.extras if file_model is not None else ())
 
 
 def mode_clusters(freqs_hz, rtol: float) -> tuple:
@@ -1445,6 +1483,68 @@ def _static_result(system, ref, ratio, settled_x, final_v, setup: _StaticSetup) 
                        reference="finite-rotation equilibrium under gravity (engsim static's Newton solver)",
                        passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED),
                        mount_ratios=tuple(_floats(ratios)))
+
+
+def _file_static_setup(system, ref, file_model) -> _StaticSetup:
+    """The statics of an MJCF file checked as it is: its own model with gravity, extra joint damping for the
+    settle run (about critical for the slowest mode; no equilibrium moves), or nothing when it has no gravity."""
+    if file_model.statics is None:
+        return _StaticSetup(op=None, settle_model=None, model=None, seconds=0.0)
+    w1 = float(ref.modes.omega[0])
+    extra = []
+    for b in system.all_bodies:
+        imax = float(np.linalg.eigvalsh(b.inertia_array).max())
+        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+    from engsim.sim.mjcf_file import load_file_model
+    settle = load_file_model(system, file_model.path, timestep=file_model.timestep,
+                             integrator=file_model.integrator).statics
+    settle.dof_damping[:] = np.asarray(settle.dof_damping) + np.asarray(extra)
+    seconds = min(np.log(1e6) / max(w1, 1e-6) * 2.0, STATIC_MAX_S)
+    return _StaticSetup(op=None, settle_model=settle, model=file_model.statics, seconds=float(seconds))
+
+
+def _file_static_result(system, ref, settled_x, final_v, setup: _StaticSetup, file_model) -> StaticCheck:
+    """The file's equilibrium under its gravity against the reference pose (its mounts are pre-stretched by the
+    static mount forces, so the weight is carried there); errors relative to ENGSIM's static deflection."""
+    nb = system.n_bodies
+    linear_x = np.asarray(ref.static.x, float)
+    zeros = np.zeros(6 * nb)
+    if setup.model is None:
+        bodies = tuple(BodyStatic(name=name, analytic=tuple(zeros[:6]), linear=tuple(_floats(linear_x[6 * i:6 * i + 6])),
+                                  mujoco=tuple(zeros[:6]), translation_rel_error=0.0, rotation_rel_error=0.0,
+                                  linear_translation_rel_error=0.0, linear_rotation_rel_error=0.0, passed=True)
+                       for i, name in enumerate(system.body_names))
+        return StaticCheck(ratio=1.0, bodies=bodies, final_speed=0.0, tolerance=STATIC_RTOL,
+                           reference="not verified: the file has no gravity (write it with engsim mjcf --gravity to "
+                                     "check its statics)", passed=True, verified=False)
+    cg = np.reshape(mjcf.reference_positions(system), (nb, 3))
+    q_ref = np.concatenate([np.concatenate([c, [1.0, 0.0, 0.0, 0.0]]) for c in cg])
+    xb = np.reshape(settled_x, (nb, 6))
+    q_settled = np.concatenate([np.concatenate([c + xi[:3], simulate.quat_from_rotvec(xi[3:])])
+                                for c, xi in zip(cg, xb)])
+    q_star = operating.solve_equilibrium(setup.model, system, None, q_settled)[0]
+    mj = operating.spatial_difference(q_star, q_ref, nb)
+    settled = operating.spatial_difference(q_settled, q_ref, nb)
+    radii = _mount_radii(system)
+    e = linear_x.reshape(nb, 6)
+    size = np.sqrt(np.sum(e[:, :3] ** 2, axis=1) + (radii * np.linalg.norm(e[:, 3:], axis=1)) ** 2)
+    scale = np.maximum(size, STATIC_FLOOR * size.max()) if size.max() > 0 else np.ones(nb)
+    errs = _body_errors(mj, zeros, radii, scale)
+    settle = [max(t, r) for t, r in _body_errors(settled, mj, radii, scale)]
+    speed = float(np.abs(final_v).max())
+    bodies = []
+    for i, name in enumerate(system.body_names):
+        sl = slice(6 * i, 6 * i + 6)
+        tr, rot = errs[i]
+        bodies.append(BodyStatic(name=name, analytic=tuple(zeros[sl]), linear=tuple(_floats(linear_x[sl])),
+                                 mujoco=tuple(_floats(mj[sl])), translation_rel_error=tr, rotation_rel_error=rot,
+                                 linear_translation_rel_error=0.0, linear_rotation_rel_error=0.0,
+                                 passed=bool(tr <= STATIC_RTOL and rot <= STATIC_RTOL and settle[i] <= STATIC_SETTLE_RTOL),
+                                 settled=tuple(_floats(settled[sl])), settle_rel_error=float(settle[i])))
+    return StaticCheck(ratio=1.0, bodies=tuple(bodies), final_speed=speed, tolerance=STATIC_RTOL,
+                       reference="the reference pose: the file's mounts pre-stretched by the static mount forces "
+                                 "carry the weight there (errors relative to ENGSIM's static deflection)",
+                       passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED))
 
 
 def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
