@@ -63,3 +63,26 @@ def test_mac_properties():
 def test_pair_modes_is_a_permutation():
     mm = np.eye(4)[[2, 0, 3, 1]] * 0.99 + 0.005
     assert list(pair_modes(mm)) == [2, 0, 3, 1]
+
+
+def test_assignment_is_the_least_total_cost_of_all_permutations():
+    """The pairing's Hungarian method against brute force over every permutation (n <= 6), ties included."""
+    import itertools
+    from engsim.sim.identify import assignment
+    rng = np.random.default_rng(11)
+    for trial in range(120):
+        n = 1 + trial % 6
+        c = rng.normal(size=(n, n)) if trial % 2 else rng.integers(0, 3, size=(n, n)).astype(float)
+        col = assignment(c)
+        assert sorted(col) == list(range(n))
+        best = min(sum(c[i, p[i]] for i in range(n)) for p in itertools.permutations(range(n)))
+        assert abs(c[np.arange(n), col].sum() - best) <= 1e-12 * max(1.0, abs(best))
+
+
+def test_verifying_imports_no_scipy_optimize():
+    import subprocess
+    import sys
+    code = ("import sys; from engsim.cli import main; main(['verify', '--example', 'v6-diesel']); "
+            "print('scipy.optimize' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "False"

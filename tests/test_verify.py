@@ -59,14 +59,14 @@ def test_json_keeps_the_documented_keys(v6_tendon):
     d = v6_tendon.to_dict()
     assert list(d) == ["passed", "failures", "mounts", "integrator", "timestep", "rtol", "modes", "linearized",
                        "blind", "static", "damping", "linearity_limit", "backend_model_error", "versions",
-                       "clusters", "cluster_rtol"]
+                       "clusters", "cluster_rtol", "not_verified"]
     assert list(d["modes"][0]) == ["mode", "analytic_hz", "mujoco_hz", "rel_error", "leakage", "blind_hz",
                                    "blind_rel_error", "mac", "mac_unweighted", "passed", "cluster", "integrator_hz",
                                    "continuous_rel_error"]
     assert list(d["static"]) == ["ratio", "analytic_cg", "linear_cg", "mujoco_cg", "translation_rel_error",
                                  "rotation_rel_error", "linear_translation_rel_error", "linear_rotation_rel_error",
                                  "final_speed", "reference", "passed", "mount_ratios", "tolerance",
-                                 "settle_rel_error", "settle_tolerance"]
+                                 "settle_rel_error", "settle_tolerance", "verified"]
     assert list(d["damping"]) == ["analytic_zeta", "mujoco_zeta", "rel_error", "analytic_damped_hz",
                                   "integrator_zeta", "integrator_rel_error", "passed"]
     assert list(d["linearized"]) == ["mass_rel_error", "stiffness_rel_error", "tolerance", "passed"]

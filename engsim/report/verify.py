@@ -103,6 +103,9 @@ def format_table(result) -> str:
             o.append(f"  {p.frequency_hz:8.3f} {p.dof:>{width}} {p.analytic_amplitude:11.4e} "
                      f"{p.mujoco_amplitude:11.4e} {p.amplitude_rel_error:9.1e} {p.phase_error_deg:9.3f}d "
                      f"{_verdict(p.passed)}")
+    unverified = getattr(r, "unverified", ())
+    if unverified:
+        o += ["", "not verified by this run:"] + [f"  - {line}" for line in unverified]
     o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
     return "\n".join(o) + "\n"
 
@@ -162,5 +165,8 @@ def format_case_table(result) -> str:
              "the dynamic-tangent modes, slopes x ratio + preload, are analytic)")
     for note in r.notes[1:]:
         o.append(f"note: {note}")
+    unverified = getattr(r, "unverified", ())
+    if unverified:
+        o += ["", "not verified by this run:"] + [f"  - {line}" for line in unverified]
     o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
     return "\n".join(o) + "\n"

@@ -140,6 +140,7 @@ class CaseVerifyResult:
     dof_names: tuple
     passed: bool
     notes: tuple = ()
+    unverified: tuple = ()
 
     def to_dict(self) -> dict:
         return {"case": self.case, "passed": self.passed, "failures": list(self.failures),
@@ -147,7 +148,17 @@ class CaseVerifyResult:
                 "equilibrium": self.equilibrium.to_dict(), "linearized": self.linear.to_dict(),
                 "modes": [m.to_dict() for m in self.modes], "dynamic_tangent_hz": list(self.dynamic_hz),
                 "complex_eigenvalues": self.complex_eigenvalues, "max_imag_ratio": self.max_imag_ratio,
-                "dof_names": list(self.dof_names), "notes": list(self.notes), "versions": environment()}
+                "dof_names": list(self.dof_names), "notes": list(self.notes), "versions": environment(),
+                "not_verified": list(self.unverified)}
+
+
+def _not_verified_at_case(system, opt) -> tuple:
+    """What verify --case does not cover: the verifier's list for the system, less what the case checks."""
+    from engsim.sim.verify import not_verified
+    out = [line for line in not_verified(system, opt) if not line.startswith(("the mount curves away", "the load cases"))]
+    out.append("the dynamic-tangent modes (slopes x ratio + preload): analytic only; the time domain has the "
+               "static curves")
+    return tuple(out)
 
 
 def _plain(v):
@@ -342,4 +353,4 @@ def verify_case(system: EngineSystem, case_name: str, opt, progress=None) -> Cas
                             complex_eigenvalues=bool(op.modes.complex or op.static_modes.complex),
                             max_imag_ratio=float(max(op.modes.max_imag_ratio, op.static_modes.max_imag_ratio)),
                             failures=tuple(failures), dof_names=tuple(system.dof_names), passed=not failures,
-                            notes=tuple(notes))
+                            notes=tuple(notes), unverified=_not_verified_at_case(system, opt))

@@ -263,10 +263,51 @@ def mac(a, b, weight=None) -> np.ndarray:
     return (num / np.outer(na, nb)).real
 
 
+def assignment(cost) -> np.ndarray:
+    """The assignment of least total cost of a square cost matrix: ``col[i]`` for each row ``i`` (the
+    Hungarian method with potentials, O(n^3); numpy only, so that the verifier does not import
+    ``scipy.optimize``, 0.2-0.4 s here, for a 6 x 6 to 30 x 30 pairing)."""
+    c = np.asarray(cost, float)
+    n = c.shape[0]
+    if c.shape != (n, n):
+        raise ValueError(f"assignment needs a square cost matrix, got {c.shape}")
+    inf = np.inf
+    u, v = np.zeros(n + 1), np.zeros(n + 1)
+    p = np.zeros(n + 1, dtype=int)  # p[j]: the row (1-based) assigned to column j; column 0 is the free one
+    way = np.zeros(n + 1, dtype=int)
+    for i in range(1, n + 1):
+        p[0] = i
+        j0 = 0
+        minv = np.full(n + 1, inf)
+        used = np.zeros(n + 1, dtype=bool)
+        while True:
+            used[j0] = True
+            i0 = p[j0]
+            cur = c[i0 - 1] - u[i0] - v[1:]  # reduced costs of row i0 against every column
+            free = ~used[1:]
+            better = free & (cur < minv[1:])
+            minv[1:][better] = cur[better]
+            way[1:][better] = j0
+            cand = np.where(free, minv[1:], inf)
+            j1 = int(np.argmin(cand)) + 1
+            delta = cand[j1 - 1]
+            u[p[used]] += delta
+            v[used] -= delta
+            minv[1:][free] -= delta
+            j0 = j1
+            if p[j0] == 0:
+                break
+        while True:  # augment along the path
+            j1 = way[j0]
+            p[j0] = p[j1]
+            j0 = j1
+            if j0 == 0:
+                break
+    col = np.empty(n, dtype=int)
+    col[p[1:] - 1] = np.arange(n)
+    return col
+
+
 def pair_modes(mac_matrix) -> np.ndarray:
     """For each row mode, the column mode paired with it (maximum total MAC)."""
-    import scipy.optimize  # here, not at module level: 0.4 s of import on the verify path otherwise
-    r, c = scipy.optimize.linear_sum_assignment(-np.asarray(mac_matrix))
-    out = np.empty(len(r), dtype=int)
-    out[r] = c
-    return out
+    return assignment(-np.asarray(mac_matrix, float))

@@ -35,6 +35,18 @@ __all__ = ["case_wrench", "case_model", "residual", "linearize_at", "solve_equil
 #: 100 m tendon length (1.4e-14 m) times rates up to 1e6 N/m over some hundred tendons, ~1e-7 N, i.e.
 #: ~3e-11 of a 3.5 kN load; 1e-10 is above that floor and 1e-7 of the 0.1 % that verify --case asks.
 EQUILIBRIUM_RTOL = 1e-10
+#: ... or, for very stiff mounts, this many times that floor computed for the model: the ulp of the longest
+#: tendon times the sum of the tendons' stiffnesses (a 2e7 N/m cradle mount puts it at 1.7e-9 of the weight).
+ROUND_OFF_FACTOR = 4.0
+
+
+def _round_off_rtol(model, scale) -> float:
+    """The residual's round-off floor relative to ``scale`` (see ROUND_OFF_FACTOR)."""
+    if model.ntendon == 0:
+        return 0.0
+    lengths = np.asarray(model.tendon_lengthspring, float)
+    ulp = float(np.spacing(max(float(np.abs(lengths).max()), 1.0)))
+    return ROUND_OFF_FACTOR * ulp * float(np.abs(model.tendon_stiffness).sum()) / scale
 #: Central-difference step of the linearization (m and rad): truncation ~eps^2 (1e-12 relative) against the
 #: round-off of 100 m tendon lengths (1e-14 m / 1e-6 = 1e-8 relative); the measured K error is ~1e-9.
 FD_EPS = 1e-6
@@ -181,6 +193,7 @@ def solve_equilibrium(model, system: EngineSystem, wrench, qpos0=None, *, rtol: 
     g0 = np.array(model.opt.gravity)
     wrench = np.zeros((nb, 6)) if wrench is None else np.asarray(wrench, float).reshape(nb, 6)
     scale = _load_scale(system, model, wrench)
+    rtol = max(rtol, _round_off_rtol(model, scale))
     total = 0
     try:
         qpos_full, its, ok = _newton(model, data, qpos, wrench, scale, rtol, nb)

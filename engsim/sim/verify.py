@@ -46,7 +46,7 @@ from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 from engsim.versions import environment
 
-__all__ = ["verify", "auto_timestep", "mode_clusters", "subspace_mac", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
+__all__ = ["verify", "not_verified", "auto_timestep", "mode_clusters", "subspace_mac", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
            "StaticCheck", "DampingCheck", "AmplitudeLimit", "LinearityMode", "LinearityCheck", "FrfPoint", "FrfCheck",
            "BackendCheck", "frf_check", "check_timestep", "linearize", "isotropic_equivalent", "integrator_eigenvalues",
            "LINEAR_RTOL", "WELD_LINEAR_RTOL", "MAC_MIN", "MAC_OFFDIAG_MAX", "STATIC_RTOL", "STATIC_SETTLED",
@@ -594,6 +594,7 @@ class VerifyResult:
     passed: bool
     clusters: tuple = ()
     scene: tuple = ()
+    unverified: tuple = ()
 
     @property
     def mounts(self) -> str:
@@ -630,6 +631,7 @@ class VerifyResult:
             "versions": environment(),
             "clusters": [[j + 1 for j in c] for c in self.clusters],
             "cluster_rtol": self.options.rtol,
+            "not_verified": list(self.unverified),
         }
         if self.options.mjcf is not None:
             out["mjcf"] = self.options.mjcf
@@ -640,6 +642,36 @@ class VerifyResult:
             out["body_names"] = list(self.body_names)
             out["dof_names"] = list(self.dof_names)
         return out
+
+
+def not_verified(system: EngineSystem, opt: "VerifyOptions") -> tuple:
+    """What the time-domain checks of this run do not cover for ``system``, one sentence each, so that a CI gate
+    is not trusted beyond what it checks."""
+    out = []
+    structural = [m.name for m in system.mounts if any(v > 0 for v in m.structural)]
+    if structural:
+        out.append(f"structural (hysteretic) damping of {', '.join(structural)}: a frequency-domain model with no "
+                   "time-domain counterpart; the damping check covers the viscous damping only")
+    dynamic = [m.name for m in system.mounts if any(d is not None for d in m.dynamic)]
+    if dynamic and not opt.frf:
+        out.append(f"the frequency-dependent dynamic stiffness of {', '.join(dynamic)}: checked only by the "
+                   "forced-response check (a sine dwell of the lumped models)")
+    elif not opt.frf:
+        out.append("the forced response (the forced-response check was not asked for)")
+    out.append("the dynamic/static stiffness ratios: inputs, not properties MuJoCo can check (the statics run on "
+               "rates / ratio, the modes on the dynamic rates)")
+    if system.has_curves and opt.case is None:
+        out.append("the mount curves away from the undeflected state (the modes are checked at 0.1 mm about it; "
+                   "an operating point is checked with the case option)")
+    if system.load_cases and opt.case is None:
+        out.append(f"the load cases ({', '.join(c.name for c in system.load_cases)}): checked one at a time with "
+                   "the case option")
+    limited = [m.name for m in system.mounts if any(lim is not None for lim in m.limits)]
+    if limited:
+        out.append(f"the deflection limits of {', '.join(limited)}: reported by engsim static, not simulated")
+    out.append("the quantities derived from M and K alone (torque roll axis, elastic axes, kinetic-energy "
+               "shares): not simulated; the linearized check compares the M and K they come from")
+    return tuple(out)
 
 
 def isotropic_equivalent(system: EngineSystem) -> EngineSystem:
@@ -1112,7 +1144,9 @@ def _verify(system, opt, progress, file_model=None):
                         linearity=LinearityCheck(modes=tuple(lin_modes)), backend_model_error=backend, frf=frf_result,
                         failures=tuple(failures), dof_names=system.dof_names, body_names=system.body_names,
                         passed=not failures, clusters=clusters,
-                        scene=file_model.extras if file_model is not None else ())
+                        scene=file_model.extras if file_model is not None else (),
+                        unverified=not_verified(system, opt) + (
+                            ("the statics: the file has no gravity",) if not static.verified else ()))
 
 
 def mode_clusters(freqs_hz, rtol: float) -> tuple:
