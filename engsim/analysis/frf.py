@@ -338,15 +338,15 @@ def damped_modes(system: EngineSystem, damping: str = "both") -> DampedModes:
     apart, as decay rates, and ``engsim verify`` names them when it cannot fit
     an oscillation's decay to them.
     """
-    import scipy.linalg  # on first use: `engsim solve` never needs scipy (0.15 s import)
     m, c, k, d = _matrices(system, damping)
     n = len(m)
-    lam_v = scipy.linalg.eigvals(np.block([[np.zeros((n, n)), np.eye(n)],
-                                           [-np.linalg.solve(m, k), -np.linalg.solve(m, c)]]))
+    lam_v = np.linalg.eigvals(np.block([[np.zeros((n, n)), np.eye(n)],
+                                        [-np.linalg.solve(m, k), -np.linalg.solve(m, c)]]))
     n_osc = int(np.sum(lam_v.imag > 0))
     if n_osc == n:
         cm = linear.complex_modes(m, c, k, d)
         return DampedModes(eigenvalues=cm.eigenvalues, vectors=cm.vectors)
+    import scipy.linalg  # the overdamped case only: its import costs 0.2 s
     rates = np.sort(-lam_v[lam_v.imag == 0].real)
     kc = k.astype(complex) + 1j * d / np.pi
     zn = np.zeros((n, n))

@@ -159,8 +159,11 @@ def modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> Modes:
         omega2, vectors = (a[0] for a in kernel._general_modes(np.asarray(m, float)[None], k[None]))
         _check_rigid_modes(omega2, vectors, dof_names)
         return Modes(omega2=omega2, vectors=vectors)
-    import scipy.linalg  # on first use: its import (0.15 s) is most of `import engsim`
-    omega2, vectors = scipy.linalg.eigh(k, m)
+    # M = L L^T: the symmetric standard problem L^-1 K L^-T, as the batched kernel solves it (numpy only)
+    l_inv = np.linalg.inv(np.linalg.cholesky(np.asarray(m, float)))
+    a = l_inv @ k @ l_inv.T
+    omega2, y = np.linalg.eigh(0.5 * (a + a.T))
+    vectors = l_inv.T @ y
     _check_rigid_modes(omega2, vectors, dof_names)
     return Modes(omega2=omega2, vectors=_sign_largest_positive(vectors))
 
@@ -252,8 +255,8 @@ def complex_modes(m, c, k, d=None) -> ComplexModes:
     z = np.zeros((n, n))
     bmat = np.block([[z, m], [m, np.asarray(c, float)]])
     amat = -np.block([[-m, z], [z, kc]])
-    import scipy.linalg
-    lam, vec = scipy.linalg.eig(amat, bmat)
+    # B is invertible (M positive definite): the standard problem B^-1 A, numpy's LAPACK, no scipy import
+    lam, vec = np.linalg.eig(np.linalg.solve(bmat.astype(complex), amat))
     keep = np.where(lam.imag > 0)[0]
     if keep.size != n:
         raise ModelError(f"expected {n} oscillatory damped modes, found {keep.size} (overdamped system?)",

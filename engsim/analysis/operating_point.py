@@ -28,7 +28,7 @@ with linear curves built as rate/ratio and no load it is today's K exactly.
 The couple fixed in global axes is not conservative in three dimensions, so
 the tangent K is slightly non-symmetric (its antisymmetric part is of the order
 of the applied couple): the modes come from the general eigenproblem
-``K v = lambda M v`` (``scipy.linalg.eig``), and a complex eigenvalue is reported.
+``K v = lambda M v`` (as ``M^-1 K``, numpy's ``eig``), and a complex eigenvalue is reported.
 
 Loads are applied in steps (load stepping, halving the step where Newton does
 not converge within :data:`NEWTON_ITERATIONS`), with a backtracking line search
@@ -42,7 +42,6 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from engsim.analysis import linear, properties
 from engsim.errors import ModelError
@@ -375,7 +374,7 @@ def tangent_modes(m: np.ndarray, k: np.ndarray, dof_names=None) -> TangentModes:
         md = linear.modes(m, 0.5 * (k + k.T), dof_names=dof_names)
         return TangentModes(omega2=md.omega2, vectors=linear.normalize(md.vectors, "largest"), complex=False,
                             max_imag_ratio=0.0, symmetric=True)
-    lam, vec = scipy.linalg.eig(k, m)
+    lam, vec = np.linalg.eig(np.linalg.solve(m, k))  # M positive definite: the standard problem, numpy only
     ratio = np.abs(lam.imag) / np.maximum(np.abs(lam), np.finfo(float).tiny)
     order = np.argsort(lam.real)
     lam, vec, ratio = lam[order], vec[:, order], ratio[order]

@@ -1161,9 +1161,14 @@ def mode_clusters(freqs_hz, rtol: float) -> tuple:
     subspace (principal angles) and as a set of frequencies.
     """
     f = np.asarray(freqs_hz, float)
+    return _runs(len(f), lambda j: f[j] - f[j - 1] <= rtol * max(f[j - 1], 1e-300))
+
+
+def _runs(n, joined) -> tuple:
+    """Runs of consecutive indices 0..n-1 in which ``joined(j)`` holds between j - 1 and j; those of two or more."""
     out, run = [], [0]
-    for j in range(1, len(f)):
-        if f[j] - f[j - 1] <= rtol * max(f[j - 1], 1e-300):
+    for j in range(1, n):
+        if joined(j):
             run.append(j)
         else:
             if len(run) > 1:
@@ -1179,19 +1184,8 @@ def blind_clusters(freqs_hz, clusters, resolution_hz: float) -> tuple:
     resolution: BLIND_BEATS beats over its length): ERA cannot separate such a pair's shapes from a record that
     does not cover its beat, so the blind check judges it as a subspace (the per-mode runs still judge each)."""
     f = np.asarray(freqs_hz, float)
-    nd = len(f)
-    of = _cluster_of(nd, clusters)
-    out, run = [], [0]
-    for j in range(1, nd):
-        if f[j] - f[j - 1] < resolution_hz or (of[j] >= 0 and of[j] == of[j - 1]):
-            run.append(j)
-        else:
-            if len(run) > 1:
-                out.append(tuple(run))
-            run = [j]
-    if len(run) > 1:
-        out.append(tuple(run))
-    return tuple(out)
+    of = _cluster_of(len(f), clusters)
+    return _runs(len(f), lambda j: f[j] - f[j - 1] < resolution_hz or (of[j] >= 0 and of[j] == of[j - 1]))
 
 
 def _era_col_step(samples: int) -> int:
@@ -1430,6 +1424,23 @@ class _StaticSetup:
     seconds: float
 
 
+def _settle_damping(system, w1) -> list:
+    """(6n,) joint damping of about critical for a mode at ``w1`` rad/s on every body: the slowest decay is then
+    close to that frequency (the largest a damping of this form can give it); no equilibrium moves."""
+    extra = []
+    for b in system.all_bodies:
+        imax = float(np.linalg.eigvalsh(b.inertia_array).max())
+        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+    return extra
+
+
+def _settled_qpos(system, settled_x) -> np.ndarray:
+    """(7n,) qpos of the analytic state ``settled_x`` (6n,: translations and rotation vectors of the C.G.s)."""
+    cg = np.reshape(mjcf.reference_positions(system), (system.n_bodies, 3))
+    xb = np.reshape(settled_x, (system.n_bodies, 6))
+    return np.concatenate([np.concatenate([c + xi[:3], simulate.quat_from_rotvec(xi[3:])]) for c, xi in zip(cg, xb)])
+
+
 def _static_setup(system, ratio, common) -> _StaticSetup:
     """The analytic finite-rotation equilibrium under gravity (the Newton solver of ``engsim static``), the
     MuJoCo curve model that carries the preload exactly (tendon pairs, :mod:`engsim.sim.curves`; the mounts'
@@ -1443,12 +1454,7 @@ def _static_setup(system, ratio, common) -> _StaticSetup:
                               "weight); see engsim static")
     m, k_s = op.mass_matrix, op.static_stiffness
     w1 = float(np.sqrt(max(op.static_modes.omega2[0], 0.0)))
-    # about critical damping of the slowest static mode on every body: the slowest decay is then close to its
-    # frequency (the largest a damping of this form can give it); the equilibrium is unchanged
-    extra = []
-    for b in system.all_bodies:
-        imax = float(np.linalg.eigvalsh(b.inertia_array).max())
-        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+    extra = _settle_damping(system, w1)
     kw = dict(timestep=common["timestep"], integrator=common["integrator"])
     settle_model = operating.case_model(system, gravity=True, ratio=ratio, extra_damping=extra, **kw)
     model = operating.case_model(system, gravity=True, ratio=ratio, **kw)
@@ -1473,6 +1479,16 @@ def _mount_radii(system) -> np.ndarray:
     return np.array(out)
 
 
+def _deflection_scales(system, deflection):
+    """(mount radii, per-body scale): each body's deflection sqrt(|t|^2 + (R |r|)^2) of ``deflection`` (6n,),
+    never below STATIC_FLOOR of the largest body's (1 for all when nothing moves)."""
+    radii = _mount_radii(system)
+    e = np.reshape(deflection, (-1, 6))
+    size = np.sqrt(np.sum(e[:, :3] ** 2, axis=1) + (radii * np.linalg.norm(e[:, 3:], axis=1)) ** 2)
+    scale = np.maximum(size, STATIC_FLOOR * size.max()) if size.max() > 0 else np.ones(len(e))
+    return radii, scale
+
+
 def _body_errors(x, ref, radii, scale):
     """(translation, rotation) errors of each body's 6-vector in ``x`` against ``ref``, relative to ``scale``."""
     x, ref = np.reshape(x, (-1, 6)), np.reshape(ref, (-1, 6))
@@ -1480,40 +1496,43 @@ def _body_errors(x, ref, radii, scale):
             for a, b, r, s in zip(x, ref, radii, scale)]
 
 
+def _static_bodies(system, reference, mj, settled, linear_x, scale_of, *, judge_linear=True) -> tuple:
+    """Each body's BodyStatic: MuJoCo's equilibrium ``mj`` and its settled run against ``reference`` (6n each),
+    ENGSIM's linear deflection beside them (its errors against ``reference`` when ``judge_linear``, else 0),
+    relative to each body's deflection in ``scale_of`` (:func:`_deflection_scales`)."""
+    radii, scale = _deflection_scales(system, scale_of)
+    errs = _body_errors(mj, reference, radii, scale)
+    lin_errs = _body_errors(linear_x, reference, radii, scale) if judge_linear else [(0.0, 0.0)] * len(scale)
+    settle = [max(t, r) for t, r in _body_errors(settled, mj, radii, scale)]
+    bodies = []
+    for i, name in enumerate(system.body_names):
+        sl = slice(6 * i, 6 * i + 6)
+        (tr, rot), (ltr, lrot) = errs[i], lin_errs[i]
+        bodies.append(BodyStatic(name=name, analytic=tuple(_floats(reference[sl])),
+                                 linear=tuple(_floats(linear_x[sl])), mujoco=tuple(_floats(mj[sl])),
+                                 translation_rel_error=tr, rotation_rel_error=rot, linear_translation_rel_error=ltr,
+                                 linear_rotation_rel_error=lrot,
+                                 passed=bool(tr <= STATIC_RTOL and rot <= STATIC_RTOL and settle[i] <= STATIC_SETTLE_RTOL),
+                                 settled=tuple(_floats(settled[sl])), settle_rel_error=float(settle[i])))
+    return tuple(bodies)
+
+
 def _static_result(system, ref, ratio, settled_x, final_v, setup: _StaticSetup) -> StaticCheck:
     """The settled state (6n,) and MuJoCo's polished equilibrium vs the analytic one, every body."""
     nb = system.n_bodies
-    cg = np.reshape(mjcf.reference_positions(system), (nb, 3))
-    xb = np.reshape(settled_x, (nb, 6))
-    q_settled = np.concatenate([np.concatenate([c + xi[:3], simulate.quat_from_rotvec(xi[3:])])
-                                for c, xi in zip(cg, xb)])
+    q_settled = _settled_qpos(system, settled_x)
     q_star = operating.solve_equilibrium(setup.model, system, None, q_settled)[0]
     q0 = setup.model.qpos0
     mj = operating.spatial_difference(q_star, q0, nb)
     settled = operating.spatial_difference(q_settled, q0, nb)
     exact = np.asarray(setup.op.displacement, float)
     linear_x = np.asarray(ref.static.x, float)
-    radii = _mount_radii(system)
-    e = exact.reshape(nb, 6)
-    size = np.sqrt(np.sum(e[:, :3] ** 2, axis=1) + (radii * np.linalg.norm(e[:, 3:], axis=1)) ** 2)
-    scale = np.maximum(size, STATIC_FLOOR * size.max()) if size.max() > 0 else np.ones(nb)
-    errs = _body_errors(mj, exact, radii, scale)
-    lin_errs = _body_errors(linear_x, exact, radii, scale)
-    settle = [max(t, r) for t, r in _body_errors(settled, mj, radii, scale)]
+    bodies = _static_bodies(system, exact, mj, settled, linear_x, exact)
     speed = float(np.abs(final_v).max())
-    bodies = []
-    for i, name in enumerate(system.body_names):
-        sl = slice(6 * i, 6 * i + 6)
-        (tr, rot), (ltr, lrot) = errs[i], lin_errs[i]
-        bodies.append(BodyStatic(name=name, analytic=tuple(_floats(exact[sl])), linear=tuple(_floats(linear_x[sl])),
-                                 mujoco=tuple(_floats(mj[sl])), translation_rel_error=tr, rotation_rel_error=rot,
-                                 linear_translation_rel_error=ltr, linear_rotation_rel_error=lrot,
-                                 passed=bool(tr <= STATIC_RTOL and rot <= STATIC_RTOL and settle[i] <= STATIC_SETTLE_RTOL),
-                                 settled=tuple(_floats(settled[sl])), settle_rel_error=float(settle[i])))
     ratios = system.static_ratios(override=ratio)
     common = float(ratio) if ratio is not None else (
         system.static_ratio if system.static_ratio is not None else DEFAULT_STATIC_RATIO)
-    return StaticCheck(ratio=common, bodies=tuple(bodies), final_speed=speed, tolerance=STATIC_RTOL,
+    return StaticCheck(ratio=common, bodies=bodies, final_speed=speed, tolerance=STATIC_RTOL,
                        reference="finite-rotation equilibrium under gravity (engsim static's Newton solver)",
                        passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED),
                        mount_ratios=tuple(_floats(ratios)))
@@ -1525,10 +1544,7 @@ def _file_static_setup(system, ref, file_model) -> _StaticSetup:
     if file_model.statics is None:
         return _StaticSetup(op=None, settle_model=None, model=None, seconds=0.0)
     w1 = float(ref.modes.omega[0])
-    extra = []
-    for b in system.all_bodies:
-        imax = float(np.linalg.eigvalsh(b.inertia_array).max())
-        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+    extra = _settle_damping(system, w1)
     from engsim.sim.mjcf_file import load_file_model
     settle = load_file_model(system, file_model.path, timestep=file_model.timestep,
                              integrator=file_model.integrator).statics
@@ -1551,31 +1567,14 @@ def _file_static_result(system, ref, settled_x, final_v, setup: _StaticSetup, fi
         return StaticCheck(ratio=1.0, bodies=bodies, final_speed=0.0, tolerance=STATIC_RTOL,
                            reference="not verified: the file has no gravity (write it with engsim mjcf --gravity to "
                                      "check its statics)", passed=True, verified=False)
-    cg = np.reshape(mjcf.reference_positions(system), (nb, 3))
-    q_ref = np.concatenate([np.concatenate([c, [1.0, 0.0, 0.0, 0.0]]) for c in cg])
-    xb = np.reshape(settled_x, (nb, 6))
-    q_settled = np.concatenate([np.concatenate([c + xi[:3], simulate.quat_from_rotvec(xi[3:])])
-                                for c, xi in zip(cg, xb)])
+    q_ref = _settled_qpos(system, zeros)
+    q_settled = _settled_qpos(system, settled_x)
     q_star = operating.solve_equilibrium(setup.model, system, None, q_settled)[0]
     mj = operating.spatial_difference(q_star, q_ref, nb)
     settled = operating.spatial_difference(q_settled, q_ref, nb)
-    radii = _mount_radii(system)
-    e = linear_x.reshape(nb, 6)
-    size = np.sqrt(np.sum(e[:, :3] ** 2, axis=1) + (radii * np.linalg.norm(e[:, 3:], axis=1)) ** 2)
-    scale = np.maximum(size, STATIC_FLOOR * size.max()) if size.max() > 0 else np.ones(nb)
-    errs = _body_errors(mj, zeros, radii, scale)
-    settle = [max(t, r) for t, r in _body_errors(settled, mj, radii, scale)]
+    bodies = _static_bodies(system, zeros, mj, settled, linear_x, linear_x, judge_linear=False)
     speed = float(np.abs(final_v).max())
-    bodies = []
-    for i, name in enumerate(system.body_names):
-        sl = slice(6 * i, 6 * i + 6)
-        tr, rot = errs[i]
-        bodies.append(BodyStatic(name=name, analytic=tuple(zeros[sl]), linear=tuple(_floats(linear_x[sl])),
-                                 mujoco=tuple(_floats(mj[sl])), translation_rel_error=tr, rotation_rel_error=rot,
-                                 linear_translation_rel_error=0.0, linear_rotation_rel_error=0.0,
-                                 passed=bool(tr <= STATIC_RTOL and rot <= STATIC_RTOL and settle[i] <= STATIC_SETTLE_RTOL),
-                                 settled=tuple(_floats(settled[sl])), settle_rel_error=float(settle[i])))
-    return StaticCheck(ratio=1.0, bodies=tuple(bodies), final_speed=speed, tolerance=STATIC_RTOL,
+    return StaticCheck(ratio=1.0, bodies=bodies, final_speed=speed, tolerance=STATIC_RTOL,
                        reference="the reference pose: the file's mounts pre-stretched by the static mount forces "
                                  "carry the weight there (errors relative to ENGSIM's static deflection)",
                        passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED))

@@ -1,0 +1,46 @@
+"""Whole-process speed of `engsim verify` on the bundled examples, against the same process's imports.
+
+Prints the median of N runs (default 9) of: `engsim verify --example v6-diesel`, the same for
+`v6-diesel-cradle`, and a process that only imports what the command imports; the difference is what the
+checks themselves cost.  Targets: v6-diesel at most 0.7 s, the cradle at most 1.5 s (median, whole
+process).  Not a test: `python benchmarks/bench_verify_speed.py [N]`.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+IMPORTS = "import engsim.cli, engsim.sim.verify, engsim.report.verify, engsim.analysis.operating_point, mujoco"
+
+
+def _median(argv, n):
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd="/")
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), min(times), max(times)
+
+
+def main(argv):
+    import mujoco
+    import numpy
+    import scipy
+    n = int(argv[0]) if argv else 9
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"mujoco {mujoco.__version__}, numpy {numpy.__version__}, scipy {scipy.__version__}")
+    cli = [sys.executable, "-m", "engsim", "verify", "--example"]
+    imports = _median([sys.executable, "-c", IMPORTS], n)
+    for example, target in (("v6-diesel", 0.7), ("v6-diesel-cradle", 1.5)):
+        whole = _median(cli + [example], n)
+        print(f"engsim verify --example {example}: median {whole[0]:.2f} s (min {whole[1]:.2f}, max {whole[2]:.2f}; "
+              f"target {target} s); imports alone median {imports[0]:.2f} s; the checks {whole[0] - imports[0]:.2f} s")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
