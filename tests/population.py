@@ -7,7 +7,7 @@ inertias with A + B >= C, positive rates, no free direction) of one kind the ver
 - ``symmetric``: one body on four identical mounts on a square, Ixx = Iyy: exactly repeated pairs;
 - ``cradle``: an engine (120-300 kg) on 3-4 inclined mounts on a cradle (25-60 kg) on 4-6 inclined ground mounts;
 - ``chain3``: an engine on a cradle on a subframe on ground (18 DOF);
-- ``wide_band``: an engine on soft shear mounts on a stiff cradle: modes from about 0.7 Hz to 300 Hz;
+- ``wide_band``: an engine on soft shear mounts on a stiff cradle: modes from 0.6-0.8 Hz to 300-450 Hz;
 - ``low_first``: a two-body system with its first mode near 2 Hz;
 - ``any_up``: one body with ``up`` along a random axis (gravity along -up) and per-mount static ratios.
 
@@ -79,12 +79,13 @@ def chain3(rng) -> EngineSystem:
 
 
 def wide_band(rng) -> EngineSystem:
-    """Soft shear mounts under a heavy engine (first mode about 0.7 Hz) on a light, very stiffly mounted cradle
-    (its modes up to about 300 Hz)."""
+    """Soft shear mounts under a heavy engine (first mode 0.6 to 0.8 Hz) on a light, very stiffly mounted cradle (its
+    modes up to 300-450 Hz); the engine's C.G. near its mounts' height, or the weight would tip it over on so
+    soft a shear (a negative static tangent)."""
     me, mc = rng.uniform(150, 250), rng.uniform(25, 35)
     engine = RigidBody(mass=me, inertia=_inertia(rng, me, (0.3, 0.25, 0.25)), cg=(0.0, 0.0, 0.32))
     crad = RigidBody(mass=mc, inertia=_inertia(rng, mc, (0.4, 0.3, 0.05)), cg=(0.0, 0.0, 0.15), name="cradle")
-    top = _mounts(rng, 4, (0, 0, 0), (0.3, 0.25), 0.3, (1.5e5, 3.5e3, 3.5e3), ("cradle", "engine"), "e",
+    top = _mounts(rng, 4, (0, 0, 0), (0.3, 0.25), 0.3, (1.5e5, 1.0e3, 1.0e3), ("cradle", "engine"), "e",
                   incline=3.0)
     low = _mounts(rng, 4, (0, 0, 0), (0.4, 0.3), 0.1, (2.0e7, 1.0e7, 1.0e7), ("ground", "cradle"), "c",
                   incline=5.0)

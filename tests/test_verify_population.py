@@ -1,8 +1,8 @@
 """The verifier's own population test: generated CORRECT models (tests/population.py) must all pass.
 
 A verifier that gates CI must give no false FAIL: symmetric layouts with exactly repeated modes, engines on
-cradles and three-body chains under gravity, a first mode near 1 Hz, modes up to about 400 Hz, ``up`` along
-any axis with per-mount static ratios.  The expected verdict is known without engsim (each model is correct
+cradles and three-body chains under gravity, a first mode near 1 Hz, modes from 0.7 Hz to 300-450 Hz,
+``up`` along any axis with per-mount static ratios.  The expected verdict is known without engsim (each model is correct
 by construction: MuJoCo is built from the same system), and the numbers judged are engsim's against MuJoCo's.
 The wider run (300 models, the pass rate and the slowest case) is benchmarks/bench_verify_population.py.
 """
@@ -25,7 +25,11 @@ N_MODELS = 42
 def test_every_correct_model_passes(kind, index, system):
     r = verify(system)
     assert r.passed, (kind, index, r.failures)
-    assert r.static.max_rel_error <= STATIC_RTOL
+    assert r.static.max_rel_error <= r.static.tolerance
+    # the tolerance is the check's 1e-6 unless the tendon pairs' own error is larger: only across the soft
+    # shear of the wide-band and low-first models (1 to 3 kN/m beside a 150 to 300 kN/m compression)
+    assert r.static.tolerance == STATIC_RTOL or kind in ("wide_band", "low_first")
+    assert r.static.tolerance <= 1e-4
     if kind == "symmetric":  # the square layout's exactly repeated pairs are found and judged as clusters
         assert len(r.clusters) == 2 and all(len(c) == 2 for c in r.clusters)
         assert r.blind.runs == 2
@@ -37,7 +41,7 @@ def test_the_population_covers_every_kind():
     bands = [s for k, _, s in population(N_MODELS, seed=2026) if k == "wide_band"]
     import engsim
     f = np.array([engsim.solve(s).frequencies_hz[[0, -1]] for s in bands])
-    assert f[:, 0].max() < 1.5 and f[:, 1].min() > 250  # about 1 Hz to 300-400 Hz
+    assert f[:, 0].max() < 0.8 and f[:, 1].min() > 300  # 0.6-0.8 Hz to 300-450 Hz
 
 
 def test_clusters_chain_within_the_tolerance():

@@ -217,9 +217,24 @@ def solve_equilibrium(model, system: EngineSystem, wrench, qpos0=None, *, rtol: 
 def _newton(model, data, qpos, wrench, scale, rtol, nb):
     q = np.array(qpos, float)
     r = residual(model, data, q, wrench)
+    polished = False
     for it in range(1, _MAX_NEWTON + 1):
         if np.abs(r).max() <= rtol * scale:
-            return q, it - 1, True
+            # one more full step once within the tolerance (a polish, as the analytic Newton does): the
+            # tolerance is set by the stiffest mounts' round-off, and a soft DOF's residual below it can still
+            # be a displacement error far above round-off; the step is kept while it stays within tolerance
+            if polished:
+                return q, it - 1, True
+            polished = True
+            try:
+                dx = np.linalg.solve(linearize_at(model, q, wrench)[1], r)
+            except np.linalg.LinAlgError:
+                return q, it - 1, True
+            trial = perturb(q, dx, nb)
+            rt = residual(model, data, trial, wrench)
+            if np.abs(rt).max() <= rtol * scale:
+                q, r = trial, rt
+            continue
         _, k = linearize_at(model, q, wrench)
         try:
             dx = np.linalg.solve(k, r)

@@ -78,6 +78,11 @@ STATIC_RTOL = 1e-6
 #: points), and never less than this fraction of the largest body's (a body that hardly moves is judged on
 #: the scale of the system's deflection, not on a vanishing denominator).  1 percent.
 STATIC_FLOOR = 1e-2
+#: ... or, where the tendon pairs' own error is larger, this many times it: a pair's transverse force is of
+#: third order, k_stiff |u|^3 / (2 L^2), which against a soft axis's k_soft |u| is (k_stiff / k_soft)
+#: |u|^2 / (2 L^2) (1.3e-6 for 13 mm across a 1 kN/m shear beside a 150 kN/m compression; 1e-9 and below for
+#: the bundled examples).  The tolerance used is in the result.
+STATIC_PAIR_MARGIN = 10.0
 #: ... and the settled run itself within this fraction of the polished equilibrium: the dynamics under
 #: gravity reach the equilibrium (the run stops at velocities below STATIC_SETTLED, about 1e-6 of the sag).
 STATIC_SETTLE_RTOL = 1e-3
@@ -1496,7 +1501,22 @@ def _body_errors(x, ref, radii, scale):
             for a, b, r, s in zip(x, ref, radii, scale)]
 
 
-def _static_bodies(system, reference, mj, settled, linear_x, scale_of, *, judge_linear=True) -> tuple:
+def _pair_error_bound(op) -> float:
+    """The tendon pairs' own relative error at the operating point ``op``: the largest over the mounts of
+    (stiffest / softest tangent rate) |u|^2 / (2 L^2) (STATIC_PAIR_MARGIN)."""
+    from engsim.sim.curves import ANCHOR_LENGTH
+    out = 0.0
+    for m in op.mounts:
+        k = np.abs(np.asarray(m.tangent_rates, float))
+        k = k[k > 0]
+        if k.size:
+            u = float(np.linalg.norm(m.deflection))
+            out = max(out, float(k.max() / k.min()) * u ** 2 / (2 * ANCHOR_LENGTH ** 2))
+    return out
+
+
+def _static_bodies(system, reference, mj, settled, linear_x, scale_of, *, judge_linear=True,
+                   tolerance=STATIC_RTOL) -> tuple:
     """Each body's BodyStatic: MuJoCo's equilibrium ``mj`` and its settled run against ``reference`` (6n each),
     ENGSIM's linear deflection beside them (its errors against ``reference`` when ``judge_linear``, else 0),
     relative to each body's deflection in ``scale_of`` (:func:`_deflection_scales`)."""
@@ -1512,7 +1532,7 @@ def _static_bodies(system, reference, mj, settled, linear_x, scale_of, *, judge_
                                  linear=tuple(_floats(linear_x[sl])), mujoco=tuple(_floats(mj[sl])),
                                  translation_rel_error=tr, rotation_rel_error=rot, linear_translation_rel_error=ltr,
                                  linear_rotation_rel_error=lrot,
-                                 passed=bool(tr <= STATIC_RTOL and rot <= STATIC_RTOL and settle[i] <= STATIC_SETTLE_RTOL),
+                                 passed=bool(tr <= tolerance and rot <= tolerance and settle[i] <= STATIC_SETTLE_RTOL),
                                  settled=tuple(_floats(settled[sl])), settle_rel_error=float(settle[i])))
     return tuple(bodies)
 
@@ -1527,12 +1547,13 @@ def _static_result(system, ref, ratio, settled_x, final_v, setup: _StaticSetup) 
     settled = operating.spatial_difference(q_settled, q0, nb)
     exact = np.asarray(setup.op.displacement, float)
     linear_x = np.asarray(ref.static.x, float)
-    bodies = _static_bodies(system, exact, mj, settled, linear_x, exact)
+    tolerance = max(STATIC_RTOL, STATIC_PAIR_MARGIN * _pair_error_bound(setup.op))
+    bodies = _static_bodies(system, exact, mj, settled, linear_x, exact, tolerance=tolerance)
     speed = float(np.abs(final_v).max())
     ratios = system.static_ratios(override=ratio)
     common = float(ratio) if ratio is not None else (
         system.static_ratio if system.static_ratio is not None else DEFAULT_STATIC_RATIO)
-    return StaticCheck(ratio=common, bodies=bodies, final_speed=speed, tolerance=STATIC_RTOL,
+    return StaticCheck(ratio=common, bodies=bodies, final_speed=speed, tolerance=tolerance,
                        reference="finite-rotation equilibrium under gravity (engsim static's Newton solver)",
                        passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED),
                        mount_ratios=tuple(_floats(ratios)))
