@@ -61,7 +61,7 @@ def test_the_symmetric_block_that_wrote_infinity_is_strict_now(capsys, tmp_path)
         'title = "symmetric block"', 'units = "SI"', "gravity = 9.81", "static_ratio = 1.0",
         "[engine]", "mass = 100.0", "cg = [0.0, 0.0, 0.0]",
         "inertia = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]"]
-        + sum(([f"[[mounts]]", f'name = "m{i}"', f"position = [{x}, {y}, 0.0]", "rates = [1e5, 1e4, 1e4]",
+        + sum((["[[mounts]]", f'name = "m{i}"', f"position = [{x}, {y}, 0.0]", "rates = [1e5, 1e4, 1e4]",
                 "axes = { compression = [0, 0, 1], lateral = [0, 1, 0] }"]
                for i, (x, y) in enumerate([(0.2, 0.2), (-0.2, 0.2), (0.2, -0.2), (-0.2, -0.2)], 1)), []))
     path = tmp_path / "block.toml"

@@ -35,7 +35,6 @@ import numpy as np
 
 import mujoco
 
-from engsim.analysis import linear, properties
 from engsim.analysis.solution import DEFAULT_STATIC_RATIO, solve
 from engsim.errors import ModelError, OptionError, SimulationError
 from engsim.model.system import DOF_NAMES, EngineSystem, LoadCase, Mount
