@@ -6,6 +6,11 @@ Prints the median of N runs (default 9) of: `engsim verify --example v6-diesel`,
 checks themselves cost), and both commands at the baseline commit with their ratio.  Targets: v6-diesel at
 most 0.7 s, the cradle at most 1.5 s (median, whole process).  Not a test:
 `python benchmarks/bench_verify_speed.py [N]`.
+
+The processes run as an installed engsim does: with its bytecode cached (pip compiles it at install).  A
+PYTHONDONTWRITEBYTECODE in the environment (set on some development machines) is removed for them, and one
+warm-up run of each command, not counted, writes the cache: without it every run compiles engsim's ~30
+modules from source, 0.1 s here.
 """
 
 from __future__ import annotations
@@ -26,7 +31,15 @@ BASELINE = "e9ccc5a"
 IMPORTS = "import engsim.cli, engsim.sim.verify, engsim.report.verify, engsim.analysis.operating_point, mujoco"
 
 
+def _env(extra=None):
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(extra or {})
+    return env
+
+
 def _median(argv, n, env=None):
+    env = _env() if env is None else env
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd="/", env=env)  # warm-up
     times = []
     for _ in range(n):
         t0 = time.perf_counter()
@@ -46,7 +59,7 @@ def main(argv):
     imports = _median([sys.executable, "-c", IMPORTS], n)
     with tempfile.TemporaryDirectory() as old:
         have_old = export(BASELINE, old)
-        env_old = dict(os.environ, PYTHONPATH=old)
+        env_old = _env({"PYTHONPATH": old})
         for example, target in (("v6-diesel", 0.7), ("v6-diesel-cradle", 1.5)):
             whole = _median(cli + [example], n)
             print(f"engsim verify --example {example}: median {whole[0]:.2f} s (min {whole[1]:.2f}, max {whole[2]:.2f};"
