@@ -9,7 +9,11 @@ inertias with A + B >= C, positive rates, no free direction) of one kind the ver
 - ``chain3``: an engine on a cradle on a subframe on ground (18 DOF);
 - ``wide_band``: an engine on soft shear mounts on a stiff cradle: modes from 0.6-0.8 Hz to 300-450 Hz;
 - ``low_first``: a two-body system with its first mode near 2 Hz;
-- ``any_up``: one body with ``up`` along a random axis (gravity along -up) and per-mount static ratios.
+- ``any_up``: one body with ``up`` along a random axis (gravity along -up) and per-mount static ratios;
+- ``curves_case``: one body on mounts with progressive static curves and a load case that takes them past
+  their first kink (verified at that operating point: :data:`KIND_OPTIONS`);
+- ``hydraulic``: one body on four mounts, two of them hydromounts in compression (verified with the
+  forced-response check, the sine dwell of the lumped models).
 
 Nothing here is computed by engsim: the systems are data, and the verifier is judged on them.
 """
@@ -19,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from engsim.model.orientation import mount_rotation
-from engsim.model.system import EngineSystem, Mount, RigidBody
+from engsim.model.system import EngineSystem, HydraulicMount, LoadCase, Mount, MountCurve, RigidBody
 
 
 def _inertia(rng, mass, size):
@@ -125,8 +129,56 @@ def any_up(rng) -> EngineSystem:
                         mounts=tuple(mounts), up=tuple(up), title=f"up {up.tolist()}")
 
 
+def _vertical_four(rng, mass, rates, **extra):
+    """Four mounts around the C.G. 0.2 m below it, compression vertical (angles (0, -90, 0))."""
+    out = []
+    for i, phi in enumerate(np.linspace(0, 2 * np.pi, 4, endpoint=False) + rng.uniform(0, 0.5)):
+        k = np.asarray(rates, float) * rng.uniform(0.8, 1.2, 3)
+        out.append(dict(position=(0.3 * np.cos(phi), 0.25 * np.sin(phi), -0.2), rates=tuple(k),
+                        angles_deg=(0.0, -90.0, 0.0), viscous=tuple(k * 4e-4), name=f"m{i + 1}", **extra))
+    return out
+
+
+def curves_case(rng) -> EngineSystem:
+    """Progressive curves on every axis (slope rate/1.4 to 8 mm, 2.5 times that to 11 mm, 10 times beyond,
+    symmetric) and a drive couple about Y that takes the mounts past 8 mm."""
+    mass = rng.uniform(150, 250)
+    mounts = []
+    for m in _vertical_four(rng, mass, (2e5, 8e4, 8e4)):
+        curves = []
+        for k in m["rates"]:
+            k0 = k / 1.4
+            d = np.array([-0.013, -0.011, -0.008, 0.0, 0.008, 0.011, 0.013])
+            f8, f11 = k0 * 0.008, k0 * 0.008 + 2.5 * k0 * 0.003
+            f13 = f11 + 10 * k0 * 0.002
+            curves.append(MountCurve(deflection=tuple(d), force=(-f13, -f11, -f8, 0.0, f8, f11, f13)))
+        mounts.append(Mount(**m, curves=tuple(curves)))
+    torque = float(rng.uniform(1500, 2500)) * float(rng.choice([-1.0, 1.0]))
+    return EngineSystem(body=RigidBody(mass=mass, inertia=_inertia(rng, mass, (0.3, 0.25, 0.25))),
+                        mounts=tuple(mounts), load_cases=(LoadCase(name="drive", torque=(0.0, torque, 0.0)),),
+                        title="curves at an operating point")
+
+
+def hydraulic(rng) -> EngineSystem:
+    mass = rng.uniform(150, 250)
+    mounts = []
+    for i, m in enumerate(_vertical_four(rng, mass, (2e5, 8e4, 8e4))):
+        if i < 2:  # a hydromount in compression: main rubber at the axis's rate, fluid mass tuned near 10 Hz
+            k_r = m["rates"][0]
+            m_f = float(rng.uniform(30, 80))
+            hm = HydraulicMount(k_r=k_r, c_r=100.0, m_f=m_f, c_f=float(rng.uniform(2000, 4000)),
+                                k_f=float(m_f * (2 * np.pi * rng.uniform(8, 14)) ** 2))
+            m = dict(m, viscous=(0.0,) + m["viscous"][1:], dynamic=(hm, None, None))
+        mounts.append(Mount(**m))
+    return EngineSystem(body=RigidBody(mass=mass, inertia=_inertia(rng, mass, (0.3, 0.25, 0.25))),
+                        mounts=tuple(mounts), title="hydraulic mounts")
+
+
 KINDS = {"symmetric": symmetric, "cradle": cradle, "chain3": chain3, "wide_band": wide_band,
-         "low_first": low_first, "any_up": any_up}
+         "low_first": low_first, "any_up": any_up, "curves_case": curves_case, "hydraulic": hydraulic}
+
+#: The verify options each kind is checked with (the operating point of a load case; the sine dwell).
+KIND_OPTIONS = {"curves_case": {"case": "drive"}, "hydraulic": {"frf": True}}
 
 
 def population(n: int, seed: int = 0) -> list:

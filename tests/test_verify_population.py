@@ -2,7 +2,8 @@
 
 A verifier that gates CI must give no false FAIL: symmetric layouts with exactly repeated modes, engines on
 cradles and three-body chains under gravity, a first mode near 1 Hz, modes from 0.7 Hz to 300-450 Hz,
-``up`` along any axis with per-mount static ratios.  The expected verdict is known without engsim (each model is correct
+``up`` along any axis with per-mount static ratios, curves at an operating point (verify --case),
+hydraulic mounts (verify --frf).  The expected verdict is known without engsim (each model is correct
 by construction: MuJoCo is built from the same system), and the numbers judged are engsim's against MuJoCo's.
 The wider run (300 models, the pass rate and the slowest case) is benchmarks/bench_verify_population.py.
 """
@@ -11,20 +12,25 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from population import KINDS, population
+from population import KIND_OPTIONS, KINDS, population
 
 from engsim.sim.verify import STATIC_RTOL, mode_clusters, subspace_mac, verify
 
-#: 42 models, 7 of each kind: about 45 s on the 2-core machine.
-N_MODELS = 42
+#: 48 models, 6 of each kind: about 55 s on the 2-core machine.
+N_MODELS = 48
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind, index, system", population(N_MODELS, seed=2026),
                          ids=[f"{k}-{i}" for k, i, _ in population(N_MODELS, seed=2026)])
 def test_every_correct_model_passes(kind, index, system):
-    r = verify(system)
+    r = verify(system, **KIND_OPTIONS.get(kind, {}))
     assert r.passed, (kind, index, r.failures)
+    if kind == "curves_case":  # verified at the load case's operating point
+        assert r.case == "drive" and r.equilibrium.rel_error <= 1e-3
+        return
+    if kind == "hydraulic":  # the sine dwell of the hydromounts ran and passed
+        assert r.frf is not None and r.frf.passed
     assert r.static.max_rel_error <= r.static.tolerance
     # the tolerance is the check's 1e-6 unless the tendon pairs' own error is larger: only across the soft
     # shear of the wide-band and low-first models (1 to 3 kN/m beside a 150 to 300 kN/m compression)
