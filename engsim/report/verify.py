@@ -14,6 +14,11 @@ def _verdict(ok) -> str:
     return "pass" if ok else "FAIL"
 
 
+def _unverified_lines(r) -> list:
+    """The report's list of what the run does not verify (none: no lines)."""
+    return ["", "not verified by this run:"] + [f"  - {line}" for line in r.unverified] if r.unverified else []
+
+
 def format_table(result) -> str:
     """The table ``engsim verify`` prints: linearized check, one row per mode
     (all 6n), blind identification, statics (every body), damping, linearity
@@ -25,9 +30,9 @@ def format_table(result) -> str:
     lin = r.linear
     o = [f"engsim verify  (mounts={r.mounts}, {r.integrator} dt={r.timestep:g} s, rtol={r.rtol:g})"]
     if r.options.mjcf is not None:
-        scene = getattr(r, "scene", ())
         o.append(f"checking the MJCF file {r.options.mjcf} as it is"
-                 + (f"; the scene adds {len(scene)}: " + ", ".join(scene) if scene else "; nothing beside the model"))
+                 + (f"; the scene adds {len(r.scene)}: " + ", ".join(r.scene) if r.scene else
+                    "; nothing beside the model"))
     if many:
         o.append(f"{r.n_bodies} bodies ({', '.join(r.body_names)}), {len(r.dof_names)} DOF")
     o += format_environment()
@@ -40,9 +45,8 @@ def format_table(result) -> str:
         o.append(f"{m.mode:4d} {m.analytic_hz:12.6f} {m.mujoco_hz:12.6f} {m.rel_error:10.2e} {m.leakage:9.1e} "
                  f"{m.blind_hz:10.5f} {m.mac:8.5f} {_verdict(m.passed):>5}"
                  + (f"  {m.dominant_dof} {m.dominant_ke_percent:.0f}%" if many else ""))
-    runs = getattr(r.blind, "runs", 1)
-    clusters = getattr(r, "clusters", ())
-    extra = [c for c in getattr(r.blind, "clusters", ()) if c not in clusters]
+    runs, clusters = r.blind.runs, r.clusters
+    extra = [c for c in r.blind.clusters if c not in clusters]
     together = ("; " + ", ".join("modes " + "-".join(str(j + 1) for j in c) for c in extra)
                 + " judged together: the record is shorter than their beat") if extra else ""
     o.append(f"blind identification (ERA{f', {runs} runs' if runs > 1 else ''}{together}): max off-diagonal "
@@ -53,23 +57,23 @@ def format_table(result) -> str:
                  + ", ".join("modes " + "-".join(str(j + 1) for j in c)
                              + f" ({r.modes[c[0]].analytic_hz:.4g} Hz)" for c in clusters))
     s = r.static
-    if not getattr(s, "verified", True):
+    if not s.verified:
         o += ["", f"statics: {s.reference}"]
-    ratios = sorted(set(getattr(s, "mount_ratios", ()) or (s.ratio,)))
+    ratios = sorted(set(s.mount_ratios or (s.ratio,)))
     ratio_text = f"ratio {s.ratio:g}" if ratios == [s.ratio] else "ratios " + ", ".join(f"{x:g}" for x in ratios)
-    if getattr(s, "verified", True) and r.options.mjcf is not None:
+    if s.verified and r.options.mjcf is not None:
         o += ["", f"statics (the file under its gravity, settled and polished) vs {s.reference}: translation error "
                   f"{s.translation_rel_error:.2e}, rotation error {s.rotation_rel_error:.2e} (tol {s.tolerance:g})  "
                   f"{_verdict(s.passed)}" + (f"  [{s.engine.name}]" if many else "")]
-    elif getattr(s, "verified", True):
+    elif s.verified:
         o += ["", f"statics ({ratio_text}, gravity on, settled and polished) vs the finite-rotation equilibrium: "
                   f"translation error {s.translation_rel_error:.2e}, rotation error {s.rotation_rel_error:.2e} "
                   f"(tol {s.tolerance:g})  {_verdict(s.passed)}" + (f"  [{s.engine.name}]" if many else "")]
-    if many and getattr(s, "verified", True):
+    if many and s.verified:
         for b in s.bodies[1:]:
             o.append(f"{'':48}translation error {b.translation_rel_error:.2e}, rotation error "
                      f"{b.rotation_rel_error:.2e}  [{b.name}]")
-    if getattr(s, "verified", True) and r.options.mjcf is None:
+    if s.verified and r.options.mjcf is None:
         o.append(f"  (ENGSIM's linear deflection, not judged, differs from it by "
                  f"{s.linear_translation_rel_error:.2e} / {s.linear_rotation_rel_error:.2e}"
                  + (", engine" if many else "") + "; errors relative to each body's deflection)")
@@ -103,10 +107,7 @@ def format_table(result) -> str:
             o.append(f"  {p.frequency_hz:8.3f} {p.dof:>{width}} {p.analytic_amplitude:11.4e} "
                      f"{p.mujoco_amplitude:11.4e} {p.amplitude_rel_error:9.1e} {p.phase_error_deg:9.3f}d "
                      f"{_verdict(p.passed)}")
-    unverified = getattr(r, "unverified", ())
-    if unverified:
-        o += ["", "not verified by this run:"] + [f"  - {line}" for line in unverified]
-    o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
+    o += _unverified_lines(r) + ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
     return "\n".join(o) + "\n"
 
 
@@ -165,8 +166,5 @@ def format_case_table(result) -> str:
              "the dynamic-tangent modes, slopes x ratio + preload, are analytic)")
     for note in r.notes[1:]:
         o.append(f"note: {note}")
-    unverified = getattr(r, "unverified", ())
-    if unverified:
-        o += ["", "not verified by this run:"] + [f"  - {line}" for line in unverified]
-    o += ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
+    o += _unverified_lines(r) + ["", "PASSED" if r.passed else "FAILED: " + "; ".join(r.failures)]
     return "\n".join(o) + "\n"

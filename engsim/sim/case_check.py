@@ -154,11 +154,9 @@ class CaseVerifyResult:
 
 def _not_verified_at_case(system, opt) -> tuple:
     """What verify --case does not cover: the verifier's list for the system, less what the case checks."""
-    from engsim.sim.verify import not_verified
-    out = [line for line in not_verified(system, opt) if not line.startswith(("the mount curves away", "the load cases"))]
-    out.append("the dynamic-tangent modes (slopes x ratio + preload): analytic only; the time domain has the "
-               "static curves")
-    return tuple(out)
+    from engsim.sim.verify import not_verified  # with opt.case set, it leaves out the curves and the load cases
+    return not_verified(system, opt) + ("the dynamic-tangent modes (slopes x ratio + preload): analytic only; the "
+                                        "time domain has the static curves",)
 
 
 def _plain(v):
@@ -193,10 +191,7 @@ def _kinks(curve):
 def _settle(system, case, op, opt, wrench, progress):
     """Run from rest with extra joint damping until settled; returns (qpos, speed, seconds)."""
     w1 = float(np.sqrt(max(op.static_modes.omega2[0], 1e-12)))
-    extra = []
-    for b in system.all_bodies:
-        imax = float(np.linalg.eigvalsh(b.inertia_array).max())
-        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+    extra = operating.settle_damping(system, w1)
     model = operating.case_model(system, gravity=case.gravity, damping=False, ratio=opt.ratio,
                                  timestep=opt.timestep, integrator=opt.integrator, extra_damping=extra)
     cg = mjcf.reference_positions(system)

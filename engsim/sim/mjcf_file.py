@@ -25,6 +25,7 @@ How the checks use the file (:class:`FileModel`):
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -170,7 +171,7 @@ def load_file_model(system: EngineSystem, path, *, timestep: float | None = None
     gravity = tuple(float(g) for g in model.opt.gravity)
 
     def variant(*, dynamics: bool, damping: bool):
-        m = _compile(path)
+        m = copy.deepcopy(model)
         m.opt.timestep = h
         m.opt.integrator = _INTEGRATOR_ENUMS[name]
         if dynamics:

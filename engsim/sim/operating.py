@@ -27,7 +27,8 @@ from engsim.model.system import EngineSystem, LoadCase
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
 
-__all__ = ["case_wrench", "case_model", "residual", "linearize_at", "solve_equilibrium", "perturb",
+__all__ = ["case_wrench", "case_model", "settle_damping", "residual", "linearize_at", "solve_equilibrium",
+           "perturb",
            "mount_kinematics", "MountMotion", "spatial_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
 
 #: Newton on MuJoCo's forces stops when the residual is below this fraction of the load scale (the largest
@@ -38,6 +39,17 @@ EQUILIBRIUM_RTOL = 1e-10
 #: ... or, for very stiff mounts, this many times that floor computed for the model: the ulp of the longest
 #: tendon times the sum of the tendons' stiffnesses (a 2e7 N/m cradle mount puts it at 1.7e-9 of the weight).
 ROUND_OFF_FACTOR = 4.0
+
+
+def settle_damping(system: EngineSystem, w1: float) -> list:
+    """(6n,) joint damping of about critical for a mode at ``w1`` rad/s on every body, for runs that settle to
+    an equilibrium: the slowest decay is then close to that frequency (the largest a damping of this form can
+    give it); no equilibrium moves."""
+    extra = []
+    for b in system.all_bodies:
+        imax = float(np.linalg.eigvalsh(b.inertia_array).max())
+        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+    return extra
 
 
 def _round_off_rtol(model, scale) -> float:

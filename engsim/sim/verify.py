@@ -26,6 +26,7 @@ analytic model is reported as ``backend_model_error``.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 from dataclasses import dataclass, field
@@ -45,11 +46,13 @@ from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 from engsim.versions import environment
 
-__all__ = ["verify", "not_verified", "auto_timestep", "mode_clusters", "subspace_mac", "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
+__all__ = ["verify", "not_verified", "auto_timestep", "mode_clusters", "blind_clusters", "subspace_mac",
+           "VerifyOptions", "VerifyResult", "ModeCheck", "LinearizedCheck", "BlindCheck", "BodyStatic",
            "StaticCheck", "DampingCheck", "AmplitudeLimit", "LinearityMode", "LinearityCheck", "FrfPoint", "FrfCheck",
            "BackendCheck", "frf_check", "check_timestep", "linearize", "isotropic_equivalent", "integrator_eigenvalues",
            "LINEAR_RTOL", "WELD_LINEAR_RTOL", "MAC_MIN", "MAC_OFFDIAG_MAX", "STATIC_RTOL", "STATIC_SETTLED",
-           "STATIC_FLOOR", "STATIC_SETTLE_RTOL", "DAMPING_RTOL", "ZETA_FLOOR", "LEAKAGE_MAX", "STABILITY_LIMIT", "FRF_AMPLITUDE_RTOL",
+           "STATIC_FLOOR", "STATIC_PAIR_MARGIN", "STATIC_SETTLE_RTOL", "DAMPING_RTOL", "ZETA_FLOOR", "LEAKAGE_MAX",
+           "STABILITY_LIMIT", "FRF_AMPLITUDE_RTOL",
            "FRF_PHASE_TOL_DEG", "INTEGRATORS", "MODE_CYCLES", "DAMPING_CYCLES", "MEASUREMENT_SHARE", "MAX_CYCLES",
            "SAMPLES_PER_CYCLE", "BLIND_CYCLES", "BLIND_BEATS", "BLIND_RETRIES", "STATIC_MAX_S", "MAX_VERIFY_STEPS",
            "SWEEP_FACTORS"]
@@ -70,7 +73,7 @@ MAC_OFFDIAG_MAX = 0.05
 #: against the analytic finite-rotation equilibrium (the Newton solver of ``engsim static``: n bodies,
 #: curves, preloads), each body's translation and rotation within this fraction of its deflection.  Both
 #: sides solve the same mount law to Newton's round-off (1e-10 of the load); what is left is the tendon
-#: pairs' own third-order term, |u|^3 / L^2 with L = 100 m (1e-10 at 1 cm), so 1e-6 leaves four decades.
+#: pairs' own error (STATIC_PAIR_MARGIN: below 1e-8 for ordinary mounts), so 1e-6 leaves two decades.
 STATIC_RTOL = 1e-6
 #: ... the deflection of a body being sqrt(|t|^2 + (R |r|)^2), its C.G.'s translation t and rotation r, R the
 #: largest distance from its C.G. to one of its mounts (a rotation is judged by how far it moves the mount
@@ -793,8 +796,7 @@ class _Plan:
             self.mode = [_steps_for(max(MODE_CYCLES / f[j], DAMPING_CYCLES / fd[j]), h, d) for j in range(nd)]
             # the record resolves the closest pair of modes that are not in one cluster (a cluster is judged as a
             # subspace: its own beats need not be resolved)
-            of = _cluster_of(nd, clusters)
-            gaps = np.array([f[j + 1] - f[j] for j in range(nd - 1) if of[j] < 0 or of[j] != of[j + 1]])
+            gaps = _gaps_outside_clusters(f, clusters)
             beat = BLIND_BEATS / float(gaps.min()) if gaps.size and gaps.min() > 0 else np.inf
             self.blind = _steps_for(max(BLIND_CYCLES / float(f[0]), min(beat, STATIC_MAX_S)), h, d)
         self.static = _steps_for(static_seconds, h, d)
@@ -1089,9 +1091,8 @@ def _verify(system, opt, progress, file_model=None):
             blind_x = np.concatenate([blind_x, more.x], axis=1)
             blind_last, blind_v = more.x[:, -1], more.v[:, -1]
         if blind is None:
-            of = cluster_of
-            gaps = [freqs[j + 1] - freqs[j] for j in range(nd - 1) if of[j] < 0 or of[j] != of[j + 1]]
-            gap = float(min(gaps)) if gaps else float("nan")
+            gaps = _gaps_outside_clusters(freqs, clusters)
+            gap = float(gaps.min()) if gaps.size else float("nan")
             raise SimulationError(
                 f"the blind identification could not be completed: ERA found {len(er.freq_hz) if er else 0} modes "
                 f"instead of {nd} in {blind_x.shape[1] * plan.decimate * timestep:.3g} s of {blind_runs} run(s) from "
@@ -1196,6 +1197,13 @@ def _era_col_step(samples: int) -> int:
     """Spacing of the Hankel columns: at most ERA_MAX_COLS columns a run (the columns are only more starting
     states of the same record; spacing them keeps the SVD small for long records)."""
     return max(1, int(np.ceil(samples / ERA_MAX_COLS)))
+
+
+def _gaps_outside_clusters(freqs_hz, clusters) -> np.ndarray:
+    """Hz: the gaps between consecutive modes that are not in one cluster."""
+    f = np.asarray(freqs_hz, float)
+    of = _cluster_of(len(f), clusters)
+    return np.array([f[j + 1] - f[j] for j in range(len(f) - 1) if of[j] < 0 or of[j] != of[j + 1]])
 
 
 def _cluster_of(nd, clusters) -> np.ndarray:
@@ -1428,16 +1436,6 @@ class _StaticSetup:
     seconds: float
 
 
-def _settle_damping(system, w1) -> list:
-    """(6n,) joint damping of about critical for a mode at ``w1`` rad/s on every body: the slowest decay is then
-    close to that frequency (the largest a damping of this form can give it); no equilibrium moves."""
-    extra = []
-    for b in system.all_bodies:
-        imax = float(np.linalg.eigvalsh(b.inertia_array).max())
-        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
-    return extra
-
-
 def _settled_qpos(system, settled_x) -> np.ndarray:
     """(7n,) qpos of the analytic state ``settled_x`` (6n,: translations and rotation vectors of the C.G.s)."""
     cg = np.reshape(mjcf.reference_positions(system), (system.n_bodies, 3))
@@ -1458,10 +1456,11 @@ def _static_setup(system, ratio, common) -> _StaticSetup:
                               "weight); see engsim static")
     m, k_s = op.mass_matrix, op.static_stiffness
     w1 = float(np.sqrt(max(op.static_modes.omega2[0], 0.0)))
-    extra = _settle_damping(system, w1)
-    kw = dict(timestep=common["timestep"], integrator=common["integrator"])
-    settle_model = operating.case_model(system, gravity=True, ratio=ratio, extra_damping=extra, **kw)
-    model = operating.case_model(system, gravity=True, ratio=ratio, **kw)
+    extra = operating.settle_damping(system, w1)
+    model = operating.case_model(system, gravity=True, ratio=ratio, timestep=common["timestep"],
+                                 integrator=common["integrator"])
+    settle_model = copy.deepcopy(model)
+    settle_model.dof_damping[:] = extra
     # the linear damped static model: its slowest decay and the speed scale of the sag it starts with
     n = len(m)
     a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(m, k_s), -np.linalg.solve(m, np.diag(extra))]])
@@ -1564,10 +1563,8 @@ def _file_static_setup(system, ref, file_model) -> _StaticSetup:
     if file_model.statics is None:
         return _StaticSetup(op=None, settle_model=None, model=None, seconds=0.0)
     w1 = float(ref.modes.omega[0])
-    extra = _settle_damping(system, w1)
-    from engsim.sim.mjcf_file import load_file_model
-    settle = load_file_model(system, file_model.path, timestep=file_model.timestep,
-                             integrator=file_model.integrator).statics
+    extra = operating.settle_damping(system, w1)
+    settle = copy.deepcopy(file_model.statics)
     settle.dof_damping[:] = np.asarray(settle.dof_damping) + np.asarray(extra)
     seconds = min(np.log(1e6) / max(w1, 1e-6) * 2.0, STATIC_MAX_S)
     return _StaticSetup(op=None, settle_model=settle, model=file_model.statics, seconds=float(seconds))
@@ -1602,7 +1599,7 @@ def _file_static_result(system, ref, settled_x, final_v, setup: _StaticSetup, fi
 
 def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
     """The statics check alone: gravity on, static curves, damped run from the undeflected pose until
-    settled, polished by Newton on MuJoCo's forces (:func:`verify` runs it batched with the blind run)."""
+    settled, polished by Newton on MuJoCo's forces (as :func:`verify` runs it after the blind runs)."""
     setup = _static_setup(system, ratio, common)
     model = setup.settle_model
     h = model.opt.timestep
