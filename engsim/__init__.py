@@ -30,7 +30,7 @@ from engsim.io import read_input, write_input
 from engsim.model.system import DOF_NAMES, CradleMount, EngineSystem, Mount, RigidBody
 from engsim.analysis.solution import Solution, solve
 
-__version__ = "0.1.0"
+from engsim.util.version import ENGSIM_VERSION as __version__
 
 __all__ = ["EngineSystem", "RigidBody", "Mount", "CradleMount", "DOF_NAMES", "solve", "Solution",
            "read_input", "write_input", "example_path", "EngsimError", "InputError", "InputWarning",

@@ -69,7 +69,7 @@ def _load(args):
 
 def _emit(text: str, output):
     if output:
-        from engsim.io._atomic import write_text_atomic
+        from engsim.io.atomic import write_text_atomic
         write_text_atomic(output, text)
     else:
         sys.stdout.write(text)
@@ -230,7 +230,7 @@ def _geometry(args):
 
 
 def _cmd_mjcf(args) -> int:
-    from engsim.io._atomic import write_text_atomic
+    from engsim.io.atomic import write_text_atomic
     from engsim.sim.spec import build_spec, to_xml
     system = _load(args)
     curves = system.has_curves and args.mounts == "tendon"  # the curves as tendon stacks
@@ -543,7 +543,7 @@ def _cmd_frf(args) -> int:
     from engsim.analysis import frf
     from engsim.analysis.solution import solve
     from engsim.errors import OptionError
-    from engsim.io._atomic import write_text_atomic
+    from engsim.io.atomic import write_text_atomic
     from engsim.report import frf as frf_report
     from engsim.report import plots
     system = _at_case(args, _load(args))
@@ -635,7 +635,7 @@ def _cmd_dynamic_stiffness(args) -> int:
     from engsim.analysis import dynamic_stiffness as ds
     from engsim.analysis import frf
     from engsim.errors import OptionError
-    from engsim.io._atomic import write_text_atomic
+    from engsim.io.atomic import write_text_atomic
     from engsim.report import dynamic_stiffness as rep
     system = _load(args)
     if not system.has_dynamic:
@@ -814,7 +814,7 @@ def _batch_report(args, files, studies, options):
 
 
 def _version() -> str:
-    from engsim import __version__
+    from engsim.util.version import ENGSIM_VERSION as __version__
     return __version__
 
 
@@ -1368,7 +1368,7 @@ def main(argv=None) -> int:
             args = parser.parse_args(argv)
             args.argv = list(sys.argv[1:] if argv is None else argv)  # the exact command line (report headers)
             if args.version:
-                from engsim import __version__
+                from engsim.util.version import ENGSIM_VERSION as __version__
                 print(f"engsim {__version__}")
                 return 0
             if not getattr(args, "func", None):

@@ -8,7 +8,7 @@ The dialogue of the sample run, with today's outputs:
    mass, the C.G. and the inertia (two-letter codes, or a name of the pinned
    parameter vocabulary such as ``mount1.rates.compression``); every new value
    goes through the file readers' own rules and messages
-   (:mod:`engsim.io._validate`, the model's :class:`~engsim.errors.ModelError`),
+   (:mod:`engsim.io.validate`, the model's :class:`~engsim.errors.ModelError`),
    and the input file is never touched;
 3. ``ENTER COMPREHENSIVE LEVEL OF OUTPUT`` (:data:`LEVELS`), the ratio and
    normalization prompts and the results in Appendix A's order;
@@ -99,7 +99,7 @@ _EDIT_LINES = (
 
 _RATE = ("compression", "lateral", "fore_aft")
 _XYZ = ("x", "y", "z")
-# quantity -> (entry names, shown entry names, unit, kind of engsim.io._validate.KINDS, input table to show)
+# quantity -> (entry names, shown entry names, unit, kind of engsim.io.validate.KINDS, input table to show)
 _QUANTITIES = {
     "position": (_XYZ, ("X", "Y", "Z"), "M, GLOBAL", "length", "coordinates"),
     "rates": (_RATE, ("COMPRESSION", "LATERAL", "FORE/AFT"), "N/M", "rate", "stiffness"),
@@ -428,7 +428,7 @@ class Dialogue:
 
     # -- the state machine
     def run(self) -> int:
-        from engsim import __version__
+        from engsim.util.version import ENGSIM_VERSION as __version__
         try:
             self.c.write(_BANNER.format(version=__version__).lstrip("\n") + "\n")
             state = "load" if self.path is not None else "file"
@@ -690,7 +690,7 @@ class Dialogue:
 
     def _changed(self, kind, owner, quantity, values, label):
         """The system with the new values, through the readers' checks; raises with their message."""
-        from engsim.io._validate import Where, check_body, check_system, check_values
+        from engsim.io.validate import Where, check_body, check_system, check_values
         s = self.system
         if values == self._current(kind, owner, quantity):
             return s
@@ -933,5 +933,5 @@ def run(path=None, *, stdin=None, stdout=None, transcript=None, geometry=None, t
         return Dialogue(console, path=path, geometry=geometry).run()
     finally:
         if transcript is not None:
-            from engsim.io._atomic import write_text_atomic
+            from engsim.io.atomic import write_text_atomic
             write_text_atomic(transcript, "".join(console.record))

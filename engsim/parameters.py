@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from engsim.analysis.kernel import SystemArrays
+from engsim.model.units import UNIT_SYSTEMS, to_si
 from engsim.errors import ModelError
 from engsim.model.system import EngineSystem
 
@@ -42,10 +43,8 @@ __all__ = ["Parameter", "Link", "ParameterSet", "Slot", "UNIT_FACTORS", "scalar_
            "old_name_hint"]
 
 #: Factor that converts a value in each unit system to SI, per kind of quantity.
-UNIT_FACTORS = {
-    "SI": {"mass": 1.0, "length": 1.0, "stiffness": 1.0, "viscous": 1.0, "inertia": 1.0, "angle": 1.0},
-    "mm": {"mass": 1.0, "length": 1e-3, "stiffness": 1e3, "viscous": 1e3, "inertia": 1e-6, "angle": 1.0},
-}
+UNIT_FACTORS = {u: {q: to_si(u, q) for q in ("mass", "length", "stiffness", "viscous", "inertia", "angle")}
+                for u in UNIT_SYSTEMS}
 
 _AXES = ("x", "y", "z")
 _RATE_AXES = ("compression", "lateral", "fore_aft")

@@ -592,13 +592,13 @@ def test_a_summary_stream_that_cannot_start_names_the_error_and_cleans_up(tmp_pa
     garbage collector on."""
     import errno
     import gc
-    from engsim.io import _atomic
+    from engsim.io import atomic
     study = read_study(write_study(tmp_path, MC.format(n=10, dist="uniform")))
 
     def full(self):
         raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
 
-    monkeypatch.setattr(_atomic.atomic_path, "__enter__", full)
+    monkeypatch.setattr(atomic.atomic_path, "__enter__", full)
     with pytest.raises(OSError) as info:
         batch.run_batch(tmp_path / "out", studies=[study])
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "out" / "summary.csv")
@@ -611,7 +611,7 @@ def test_a_summary_stream_that_cannot_start_names_the_error_and_cleans_up(tmp_pa
 def test_the_background_writer_keeps_its_first_error_and_runs_nothing_after_it():
     """Background's contract, deterministically (the integration test above depends on thread timing):
     once a job failed, every later submit and join raises that error and no job runs again."""
-    from engsim._background import Background
+    from engsim.util.background import Background
     bg = Background()
     ran = []
     bg.submit(lambda: ran.append(1))

@@ -279,7 +279,7 @@ def test_atomic_write_to_a_folder_leaves_nothing(tmp_path, v6):
 def test_atomic_write_names_the_file_on_a_full_disk(tmp_path, monkeypatch):
     import errno
     import os
-    from engsim.io._atomic import write_text_atomic
+    from engsim.io.atomic import write_text_atomic
 
     def full(fd):
         raise OSError(errno.ENOSPC, "No space left on device")

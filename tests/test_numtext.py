@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from engsim.studies import _numtext
+from engsim.studies import numtext
 
 
 def _hostile_values(rng, n=2000):
@@ -20,14 +20,14 @@ def _hostile_values(rng, n=2000):
 
 @pytest.mark.parametrize("accelerated", [True, False])
 def test_rows_read_back_exactly(monkeypatch, accelerated):
-    if accelerated and _numtext._orjson is None:
+    if accelerated and numtext._orjson is None:
         pytest.fail("orjson is not installed: pip install -e '.[test]' (the [speed] extra)")
     if not accelerated:
-        monkeypatch.setattr(_numtext, "_orjson", None)
+        monkeypatch.setattr(numtext, "_orjson", None)
     rng = np.random.default_rng(7)
     x = _hostile_values(rng)
     x = x[: len(x) // 6 * 6].reshape(-1, 6)
-    rows = _numtext.float_rows(x)
+    rows = numtext.float_rows(x)
     assert len(rows) == len(x)
     back = np.array([json.loads(f"[{r}]") for r in rows])
     # exact: the same bits (round-trip digits), -0.0 included
@@ -39,19 +39,19 @@ def test_rows_read_back_exactly(monkeypatch, accelerated):
 def test_both_paths_give_the_same_numbers(monkeypatch):
     rng = np.random.default_rng(3)
     x = rng.normal(size=(50, 7)) * 10.0 ** rng.integers(-12, 12, size=(50, 7))
-    fast = _numtext.float_rows(x)
-    monkeypatch.setattr(_numtext, "_orjson", None)
-    slow = _numtext.float_rows(x)
+    fast = numtext.float_rows(x)
+    monkeypatch.setattr(numtext, "_orjson", None)
+    slow = numtext.float_rows(x)
     for a, b in zip(fast, slow):
         assert json.loads(f"[{a}]") == json.loads(f"[{b}]")
 
 
 def test_shapes():
-    assert _numtext.float_rows(np.zeros((0, 6))) == []
-    assert _numtext.float_rows(np.zeros((3, 0))) == ["", "", ""]
-    assert _numtext.float_text([1.5, -2.0]) == "1.5,-2.0"
+    assert numtext.float_rows(np.zeros((0, 6))) == []
+    assert numtext.float_rows(np.zeros((3, 0))) == ["", "", ""]
+    assert numtext.float_text([1.5, -2.0]) == "1.5,-2.0"
     with pytest.raises(ValueError):
-        _numtext.float_rows(np.zeros(3))
+        numtext.float_rows(np.zeros(3))
 
 
 def test_batch_lines_equal_the_kernel(tmp_path):

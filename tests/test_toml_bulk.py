@@ -186,7 +186,7 @@ def test_a_bad_mount_deep_in_a_many_mount_file_gives_the_general_loops_error(pat
 def test_the_whole_array_range_rule_is_the_element_rule():
     """out_of_range (the bulk path's check, and check_values' for more than 16 values) flags exactly the
     values that check_values refuses one at a time, for every kind (a negative rate among 17 once passed)."""
-    from engsim.io import _validate as v
+    from engsim.io import validate as v
     rng = np.random.default_rng(5)
     special = [0.0, -0.0, 1e-300, -1e-300, 1e300, -1e300, np.nan, np.inf, -np.inf, 1e-13, -1e-13, 5.0, -5.0]
     for kind, k in v.KINDS.items():

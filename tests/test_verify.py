@@ -366,8 +366,8 @@ def test_trajectory_memory_is_checked_before_allocating(v6):
 
 
 def test_verify_runs_its_linear_algebra_on_one_blas_thread_and_restores_the_count():
-    from engsim._blas import one_blas_thread
-    from engsim._blas import openblas_controls as _controls
+    from engsim.util.blas import one_blas_thread
+    from engsim.util.blas import openblas_controls as _controls
     before = [get() for get, _ in _controls()]
     with one_blas_thread():
         assert all(get() == 1 for get, _ in _controls())

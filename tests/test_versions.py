@@ -82,3 +82,12 @@ def test_module_prints_the_versions():
     import sys
     out = subprocess.run([sys.executable, "-m", "engsim.versions"], capture_output=True, text=True, check=True)
     assert out.stdout.startswith(f"versions: mujoco {versions.installed()['mujoco']}, ") and out.stderr == ""
+
+
+def test_the_package_version_is_pyproject_s():
+    import tomllib
+    from pathlib import Path
+
+    import engsim
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
+    assert engsim.__version__ == project["version"]

@@ -475,7 +475,7 @@ def solve_batch(arrays: SystemArrays, *, ratio=None, forces: bool = False,
     if n <= CHUNK or workers == 1:
         return _solve_chunk(arrays, ratio, forces, keep_matrices, _shared(arrays) if n > 1 else None)
     from concurrent.futures import ThreadPoolExecutor
-    from engsim._blas import one_blas_thread
+    from engsim.util.blas import one_blas_thread
     shared = _shared(arrays)
     chunks = [np.arange(s, min(s + CHUNK, n)) for s in range(0, n, CHUNK)]
     # the chunks' products are small (8192 x 3m by 3m x 36): OpenBLAS threads of their own only contend

@@ -6,7 +6,7 @@
 - :mod:`engsim.io.toml_input` -- the modern TOML input (read/write)
 - :mod:`engsim.io.limits` -- what an input may hold and cost (sizes, counts, value ranges)
 
-Every reader goes through one validation layer (``engsim.io._validate``):
+Every reader goes through one validation layer (``engsim.io.validate``):
 regular files within a size limit, exact line numbers, real finite numbers in
 range, and one-line located :class:`~engsim.errors.InputError` messages.
 """
@@ -39,7 +39,7 @@ def input_units(path) -> str:
     """
     if input_format(path) != "toml":
         return "SI"
-    from engsim.io._validate import read_input_text
+    from engsim.io.validate import read_input_text
     from engsim.io.toml_input import load_toml_text
     units = load_toml_text(read_input_text(path, utf8=True), str(path)).get("units", "SI")
     return units if isinstance(units, str) else "SI"

@@ -19,7 +19,7 @@ Layout (pinned by issue 11; ``units`` an extension)::
     time = [0.0, 0.05, 0.10]
     displacement = [[0, 0, 0], [0, 0, 0.01], [0, 0, 0]]
 
-Every value goes through :mod:`engsim.io._validate` (file checks, real
+Every value goes through :mod:`engsim.io.validate` (file checks, real
 finite numbers in range, located one-line :class:`~engsim.errors.InputError`
 messages naming the file, line, field and the fix).  Times must lie in
 ``[0, MAX_EVENT_TIME_S]`` and be non-decreasing (two equal times make a
@@ -34,8 +34,10 @@ import numpy as np
 
 from engsim.errors import ModelError
 from engsim.io import limits
-from engsim.io._validate import Where, check_values, read_input_text, show_toml, toml_array
-from engsim.io.toml_input import _Locator, load_toml_text
+from engsim.io.validate import Where, check_values, read_input_text, show_toml, toml_array
+from engsim.model.units import EXPONENTS, UNIT_SYSTEMS
+from engsim.io.locate import TomlLocator
+from engsim.io.toml_input import load_toml_text
 from engsim.model.event import SHAPES, Event, TimeTable, TorqueShape, shape_table
 
 __all__ = ["read_event", "parse_event", "MAX_TABLE_POINTS", "MAX_EVENT_TIME_S"]
@@ -49,7 +51,7 @@ MAX_EVENT_TIME_S = 3600.0
 _TOP = {"event"}
 _EVENT = {"name", "units", "duration", "timestep", "start_case", "torque", "base"}
 #: ``units`` -> the power of ten of the ground displacement's unit
-_LENGTH_EXP = {"SI": 0, "mm": -3}
+_LENGTH_EXP = {u: EXPONENTS[u]["length"] for u in UNIT_SYSTEMS}
 _TABLE_KEYS = {"time", "value"}
 _SHAPE_KEYS = {"shape", "peak", "rise_time", "start_time", "hold_time"}
 _BASE_KEYS = {"time", "displacement"}
@@ -64,7 +66,7 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
     """Parse event TOML text (see the module docstring)."""
     path = str(path)
     doc = load_toml_text(text, path, parse_float=Decimal)
-    loc = _Locator(text)
+    loc = TomlLocator(text)
 
     def where(fld, table=None, key=None):
         return Where(path, lambda: loc.find(table, None, key), fld)

@@ -11,7 +11,7 @@ Layout (free format, numbers separated by any whitespace, rows may wrap)::
 
 A positive entry while the pen has no position yet only places the pen.
 
-The file goes through the checks of every input (:mod:`engsim.io._validate`):
+The file goes through the checks of every input (:mod:`engsim.io.validate`):
 a regular file within the size limit, ending with a line break, lines split
 on ``\n`` only; numbers are Fortran's (``.21``, ``1.5D3``), finite and within
 :data:`~engsim.io.limits.LENGTH_MAX`; counts are whole numbers up to
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from engsim.errors import InputError
-from engsim.io._validate import Where, check_values, clip, parse_count, read_input_text, split_lines
+from engsim.io.validate import Where, check_values, clip, parse_count, read_input_text, split_lines
 
 __all__ = ["Geometry", "read_geoeng", "parse_geoeng", "box_geometry"]
 

@@ -88,8 +88,8 @@ from pathlib import Path
 import numpy as np
 
 from engsim.errors import ModelError, OptionError
-from engsim.io._atomic import write_text_atomic
-from engsim.io._validate import (Where, check_body, check_count, check_principal_axes, check_system, check_values,
+from engsim.io.atomic import write_text_atomic
+from engsim.io.validate import (Where, check_body, check_count, check_principal_axes, check_system, check_values,
                                  clip, parse_count, read_input_text, split_lines)
 from engsim.model.orientation import mount_rotation
 from engsim.model.system import (DEFAULT_STATIC_RATIO, GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem,
@@ -424,7 +424,7 @@ def _model(r, build, line, fld):
 
 
 def read_legacy(path) -> EngineSystem:
-    """Read an ENGSIM input file (see :func:`parse_legacy`; the file checks: :func:`engsim.io._validate.read_input_text`)."""
+    """Read an ENGSIM input file (see :func:`parse_legacy`; the file checks: :func:`engsim.io.validate.read_input_text`)."""
     return parse_legacy(read_input_text(path, utf8=False), path=str(path))
 
 

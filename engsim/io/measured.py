@@ -36,7 +36,7 @@ the input file's units like ``[points]``); its nodes form the point set
 ``"uff"`` and its shapes keep their complex values.  It is read with the
 optional ``pyuff`` package (``pip install engsim[uff]``).
 
-Every value goes through :mod:`engsim.io._validate`; a bad file is one
+Every value goes through :mod:`engsim.io.validate`; a bad file is one
 located :class:`~engsim.errors.InputError` (file, line, field, hint).
 """
 
@@ -51,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from engsim.errors import InputError
-from engsim.io._validate import Where, check_values, read_input_text, show_toml, split_lines, \
+from engsim.io.validate import Where, check_values, read_input_text, show_toml, split_lines, \
     toml_array, toml_float
 
 __all__ = ["MeasuredMode", "MeasuredShape", "PointSet", "MeasuredData", "read_measured", "read_uff",

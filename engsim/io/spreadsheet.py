@@ -50,7 +50,7 @@ from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 from engsim.errors import InputError
-from engsim.io._validate import (DECIMAL_CONTEXT, Where, check_mount_axes, check_unit_vector, check_values,
+from engsim.io.validate import (DECIMAL_CONTEXT, Where, check_mount_axes, check_unit_vector, check_values,
                                  read_input_text)
 
 __all__ = ["read_mount_table", "parse_mount_table", "system_from_table", "TABLE_SUFFIXES"]
@@ -325,8 +325,8 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
 
 
 def _literal(d: Decimal) -> str:
-    from engsim.io.toml_input import _decimal_literal
-    return _decimal_literal(d)
+    from engsim.io.toml_input import decimal_literal
+    return decimal_literal(d)
 
 
 def system_from_table(table_path, engine_path, *, units: str | None = None, sheet: str | None = None):
@@ -335,7 +335,8 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
     The table unit system is ``units`` when given, else ``"mm"`` when every unit of the units row is a
     mm one (or has no length), else ``"SI"``: the unit system the written TOML should use.
     """
-    from engsim.io.toml_input import _EXPONENTS, _str, parse_toml
+    from engsim.io.toml_input import toml_string, parse_toml
+    from engsim.model.units import EXPONENTS
     mounts = read_mount_table(table_path, units=units, sheet=sheet)
     engine_path = Path(engine_path)
     text = read_input_text(engine_path, utf8=True, what="engine file")
@@ -344,16 +345,16 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
     except tomllib.TOMLDecodeError:
         doc = None  # parse_toml below reports the syntax error with its line
     if doc is not None and "mounts" in doc:
-        from engsim.io.toml_input import _Locator
+        from engsim.io.locate import TomlLocator
         raise InputError("the engine file has [[mounts]]; the mount table gives them", path=str(engine_path),
-                         line=_Locator(text).find("mounts"), field="mounts",
+                         line=TomlLocator(text).find("mounts"), field="mounts",
                          hint="remove the [[mounts]] tables from the engine file (or convert without a table)")
     if doc is not None and doc.get("bodies") and not any("between" in m for _, m in mounts):
         raise InputError("an engine file with [[bodies]] needs the table's base and body columns (which body "
                          "each mount joins to which)", path=str(engine_path), field="bodies",
                          hint="add columns base and body to the table (ground, engine or a body's name)")
     file_units = doc.get("units", "SI") if isinstance(doc, dict) else "SI"
-    e = _EXPONENTS.get(file_units, _EXPONENTS["SI"])
+    e = EXPONENTS.get(file_units, EXPONENTS["SI"])
     shift = {"position": e["length"], "rates": e["stiffness"], "static_rates": e["stiffness"],
              "viscous": e["viscous"], "structural": e["stiffness"], "angles_deg": 0, "static_ratio": 0}
     lines = text.rstrip("\n").split("\n")
@@ -361,7 +362,7 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
     for r, m in mounts:
         lines += ["", "[[mounts]]"]
         start_of.append((len(lines), r))
-        lines.append("name = " + _str(m["name"]))
+        lines.append("name = " + toml_string(m["name"]))
         for key in ("position", "rates", "static_rates", "angles_deg", "viscous", "structural", "static_ratio"):
             if key not in m:
                 continue
@@ -376,7 +377,7 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
             lines.append(f"axes = {{ compression = [{', '.join(repr(x) for x in p)}], "
                          f"lateral = [{', '.join(repr(x) for x in q)}] }}")
         if "between" in m:
-            lines.append("between = [" + ", ".join(_str(x) for x in m["between"]) + "]")
+            lines.append("between = [" + ", ".join(toml_string(x) for x in m["between"]) + "]")
     combined = "\n".join(lines) + "\n"
     n_engine = text.count("\n")
     try:

@@ -18,7 +18,7 @@ Interpolation (pinned, :class:`~engsim.model.system.StiffnessTable`): linear in 
 stiffness and the loss angle, constant beyond the ends.  A bad table is one
 :class:`~engsim.errors.InputError` naming the file, its line, the row (1 = the first data row)
 and the column.  The file checks (regular file, size, UTF-8, final line break) are those of
-:func:`engsim.io._validate.read_input_text`.
+:func:`engsim.io.validate.read_input_text`.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ import math
 import numpy as np
 
 from engsim.errors import InputError, ModelError
-from engsim.io._atomic import write_text_atomic
-from engsim.io._validate import Where, check_values, clip, read_input_text, split_lines
+from engsim.io.atomic import write_text_atomic
+from engsim.io.validate import Where, check_values, clip, read_input_text, split_lines
 from engsim.model.system import StiffnessTable
 
 __all__ = ["read_stiffness_table", "parse_stiffness_table", "format_stiffness_table", "write_stiffness_table",

@@ -19,7 +19,7 @@ nearest 1.312 m), and the writer writes the decimal shift of each double's
 shortest representation, so ``parse_toml(format_toml(s, units=u)) == s``
 exactly in both unit systems.  See the README for a complete example.
 
-Every value goes through :mod:`engsim.io._validate`: numbers must be TOML
+Every value goes through :mod:`engsim.io.validate`: numbers must be TOML
 integers or floats (a boolean or a string is an error, not 1 or a number),
 finite, inside double precision and the ranges of :mod:`engsim.io.limits`;
 keys and tables must have their types (``units = ["mm"]``, ``cradle = 5``,
@@ -44,29 +44,26 @@ import numpy as np
 
 from engsim.errors import InputError, ModelError, OptionError
 from engsim.io import limits
-from engsim.io._atomic import write_text_atomic
-from engsim.io._validate import (DECIMAL_CONTEXT, Where, _leaf, check_body, check_count, check_mount_axes,
+from engsim.io.atomic import write_text_atomic
+from engsim.io.locate import TomlLocator, blank_strings_and_comments
+from engsim.io.validate import (DECIMAL_CONTEXT, Where, toml_leaf, check_body, check_count, check_mount_axes,
                                  check_principal_axes, check_system, check_unit_vector, check_values,
                                  out_of_range, read_input_text, show_toml, split_lines, toml_array, toml_float)
+from engsim.model import units as units_table
 from engsim.model.system import (AXIS_NAMES, DEFAULT_STATIC_RATIO, ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM,
                                  CradleMount, EngineSystem,
                                  HydraulicMount, LoadCase, MaxwellMount, Mount, MountCurve, RigidBody,
                                  StiffnessTable)
 
-__all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "load_toml_text", "UNIT_SYSTEMS"]
+__all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "load_toml_text", "UNIT_SYSTEMS", "decimal_literal",
+           "toml_string"]
 
-#: factors that convert each unit system's numbers to SI
-UNIT_SYSTEMS = {
-    "SI": {"length": 1.0, "stiffness": 1.0, "viscous": 1.0, "inertia": 1.0},
-    "mm": {"length": 1e-3, "stiffness": 1e3, "viscous": 1e3, "inertia": 1e-6},
-}
+#: factors that convert each unit system's numbers to SI (the one table: :mod:`engsim.model.units`)
+UNIT_SYSTEMS = {u: {q: units_table.to_si(u, q) for q in ("length", "stiffness", "viscous", "inertia")}
+                for u in units_table.UNIT_SYSTEMS}
 #: the same factors as powers of ten (SI value = number * 10**exponent), applied as decimal shifts
-_EXPONENTS = {"SI": {"length": 0, "stiffness": 0, "viscous": 0, "inertia": 0},
-              "mm": {"length": -3, "stiffness": 3, "viscous": 3, "inertia": -6}}
-_UNIT_NAMES = {
-    "SI": {"length": "m", "stiffness": "N/m", "viscous": "N*s/m", "inertia": "kg*m^2"},
-    "mm": {"length": "mm", "stiffness": "N/mm", "viscous": "N*s/mm", "inertia": "kg*mm^2"},
-}
+_EXPONENTS = units_table.EXPONENTS
+_UNIT_NAMES = units_table.NAMES
 _TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "format", "load_cases",
         "up", "crank_axis", "static_ratio"}
 _BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "principal_axes_angles_deg"}
@@ -86,72 +83,7 @@ _DEFAULT_BETWEEN = (GROUND, ENGINE)
 # exact decimal shifts: far more digits than any TOML float carries
 _CTX = DECIMAL_CONTEXT
 
-# strings and comments, whose brackets and '=' are not TOML structure
-_STRING_OR_COMMENT = re.compile(r'"""[\s\S]*?"""(?!")|\'\'\'[\s\S]*?\'\'\'(?!\')|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*')
-_NOT_NEWLINE = re.compile(r"[^\n]")
-_TABLE_HEADER = re.compile(r"^[ \t]*\[\[?[ \t]*([A-Za-z0-9_.\- \t]*?)[ \t]*\]\]?")
-_KEY = re.compile(r"^[ \t]*([A-Za-z0-9_-]+)[ \t]*[=.]")
 _LONG_INT = re.compile(r"\d{%d,}" % 4300)
-
-
-def _blank(m) -> str:
-    return _NOT_NEWLINE.sub(" ", m.group())
-
-
-class _Locator:
-    """Finds the line of a key in the TOML text, for error messages.
-
-    The index is built on the first question, once (linear in the file), so a
-    file that reads cleanly never pays for it.
-    """
-
-    def __init__(self, text):
-        self.text = text
-        self._top = self._tables = None
-
-    def _build(self):
-        cleaned = _STRING_OR_COMMENT.sub(_blank, self.text)
-        top, tables, current, depth = {}, {}, None, 0
-        for no, line in enumerate(split_lines(cleaned), start=1):
-            if depth == 0:
-                m = _TABLE_HEADER.match(line) if line.lstrip(" \t").startswith("[") else None
-                if m:
-                    current = {}
-                    tables.setdefault(m.group(1).strip(), []).append((no, current))
-                else:
-                    k = _KEY.match(line)
-                    if k:
-                        (top if current is None else current).setdefault(k.group(1), no)
-            depth = max(0, depth + line.count("[") + line.count("{") - line.count("]") - line.count("}"))
-        self._top, self._tables = top, tables
-
-    def find(self, table=None, index=None, key=None):
-        """Line of ``key`` in the ``index``-th ``[table]`` / ``[[table]]`` (the table's header line when the key
-        is not there; the top-level ``table = ...`` line for an inline table), or of a top-level ``key``."""
-        if self._top is None:
-            self._build()
-        if table is None:
-            return self._top.get(key) if key is not None else None
-        occ = self._tables.get(table, [])
-        i = 0 if index is None else index
-        if i < len(occ):
-            line, keys = occ[i]
-            return keys.get(key, line) if key is not None else line
-        return self._top.get(table)
-
-    def find_sub(self, parent, index, sub, key=None):
-        """Line of ``key`` in the ``[parent.sub]`` table of the ``index``-th ``[[parent]]`` (its header when the key is
-        not there), else of ``sub = ...`` in that ``[[parent]]`` (an inline table)."""
-        if self._top is None:
-            self._build()
-        occ = self._tables.get(parent, [])
-        if index < len(occ):
-            start = occ[index][0]
-            stop = occ[index + 1][0] if index + 1 < len(occ) else float("inf")
-            for line, keys in self._tables.get(f"{parent}.{sub}", []):
-                if start < line < stop:
-                    return keys.get(key, line) if key is not None else line
-        return self.find(parent, index, sub)
 
 
 _BRACKET_STEP = np.zeros(256, dtype=np.int8)
@@ -178,7 +110,7 @@ def _nesting_line(text: str) -> int | None:
         return None
     if _depth(text).max(initial=0) <= limits.MAX_NESTING:
         return None
-    blanked = _STRING_OR_COMMENT.sub(_blank, text)  # positions kept
+    blanked = blank_strings_and_comments(text)  # positions kept
     depth = _depth(blanked)
     if depth.max(initial=0) <= limits.MAX_NESTING:
         return None
@@ -328,7 +260,7 @@ def _plain_mounts(raw_mounts, exps):
     """All the mounts at once when every ``[[mounts]]`` table is plain (only :data:`_PLAIN_MOUNT`'s keys, with
     position and rates) and every value valid; None otherwise, and the general loop reads them one by one
     and names the first problem.  The values are those of that loop (``float`` of each number times the
-    unit's power of ten, exactly: :func:`engsim.io._validate._leaf`) under the same rules (the kinds'
+    unit's power of ten, exactly: :func:`engsim.io.validate.toml_leaf`) under the same rules (the kinds'
     ranges of :func:`check_values`, :meth:`Mount.plain_many`'s checks): 20,000 mounts in about 0.1 s
     instead of 1 s."""
     n = len(raw_mounts)
@@ -349,7 +281,7 @@ def _plain_mounts(raw_mounts, exps):
         exp = exps[unit] if unit else 0
         try:
             arr = np.array(flat, dtype=float) if types == {Decimal} and not exp else \
-                np.array([_leaf(x, exp) for x in flat], dtype=float)
+                np.array([toml_leaf(x, exp) for x in flat], dtype=float)
         except (OverflowError, ValueError):
             return None
         if out_of_range(arr, kind).any():
@@ -376,7 +308,7 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
     """
     path = str(path)
     doc = load_toml_text(text, path, parse_float=Decimal)
-    loc = _Locator(text)
+    loc = TomlLocator(text)
 
     def where(fld, table=None, index=None, key=None):
         return Where(path, lambda: loc.find(table, index, key), fld)
@@ -786,9 +718,9 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             between = tuple(b)
         for side in between:
             if side != GROUND and side not in known_set:
-                raise bw.error(f"unknown body {side!r} in between = [{_str(between[0])}, {_str(between[1])}]",
+                raise bw.error(f"unknown body {side!r} in between = [{toml_string(between[0])}, {toml_string(between[1])}]",
                                f"bodies are {', '.join(known)} (and ground): check the spelling or add a [[bodies]] "
-                               f"table named {_str(side)}"
+                               f"table named {toml_string(side)}"
                                if "between" in md else
                                f"without between a mount is [\"ground\", \"engine\"]; bodies are {', '.join(known)}: "
                                "add between = [BASE, BODY]")
@@ -843,7 +775,7 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             if bw.line is None:
                 bw = where(bw.field, "engine")
             raise bw.error(f"body {b!r} has no mount",
-                           f"add a [[mounts]] table with between = [\"ground\", {_str(b)}] (or another body as base)"
+                           f"add a [[mounts]] table with between = [\"ground\", {toml_string(b)}] (or another body as base)"
                            + (", or remove the body" if b != body.name else ""))
     cradle = []
     for i, cd in enumerate(table_list("cradle", "cradle mount", "MAX_MOUNTS")):
@@ -873,7 +805,7 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
 
 def read_toml(path) -> EngineSystem:
     """Read an engsim TOML input file (see :func:`parse_toml`; the file checks:
-    :func:`engsim.io._validate.read_input_text`)."""
+    :func:`engsim.io.validate.read_input_text`)."""
     return parse_toml(read_input_text(path, utf8=True), path=str(path))
 
 
@@ -884,7 +816,7 @@ def _fmt(v) -> str:
     return "[" + ", ".join(_fmt(x) for x in arr) + "]"
 
 
-def _decimal_literal(d: Decimal) -> str:
+def decimal_literal(d: Decimal) -> str:
     """A TOML float literal for ``d``, in the style of ``repr(float)``."""
     d = d.normalize(_CTX)
     sign, digits, exp = d.as_tuple()
@@ -906,10 +838,10 @@ def _fmt_in(v, exp) -> str:
         return "[" + ", ".join(_fmt_in(x, exp) for x in arr) + "]"
     if not exp:
         return repr(float(arr))
-    return _decimal_literal(Decimal(repr(float(arr))).scaleb(-exp, _CTX))
+    return decimal_literal(Decimal(repr(float(arr))).scaleb(-exp, _CTX))
 
 
-def _str(s: str) -> str:
+def toml_string(s: str) -> str:
     """``s`` as a TOML basic string: JSON's escapes are TOML's (quotes, backslashes, control characters);
     JSON leaves DEL as it is, TOML does not."""
     import json
@@ -935,8 +867,8 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
     e, u = _EXPONENTS[units], _UNIT_NAMES[units]
     b = system.body
     out = ["# engsim input file (layout: README, section \"TOML input\")",
-           f"title = {_str(system.title)}",
-           f"units = {_str(units)}",
+           f"title = {toml_string(system.title)}",
+           f"units = {toml_string(units)}",
            f"gravity = {_fmt(system.gravity)}  # m/s^2"]
     # the frame and the file's static ratio only where they differ from the defaults (same text as before)
     if system.up != _DEFAULT_UP:
@@ -948,14 +880,14 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
                    "without its own")
     out += ["", "[engine]"]
     if b.name != ENGINE:
-        out.append(f"name = {_str(b.name)}")
+        out.append(f"name = {toml_string(b.name)}")
     out += _body_lines(b, e, u)
     for ob in system.bodies:
-        out += ["", "[[bodies]]", f"name = {_str(ob.name)}"] + _body_lines(ob, e, u)
+        out += ["", "[[bodies]]", f"name = {toml_string(ob.name)}"] + _body_lines(ob, e, u)
     for m in system.mounts:
-        out += ["", "[[mounts]]", f"name = {_str(m.name)}"]
+        out += ["", "[[mounts]]", f"name = {toml_string(m.name)}"]
         if m.between != _DEFAULT_BETWEEN:
-            out.append(f"between = [{_str(m.base)}, {_str(m.carried)}]  # BASE (P, Q, R axes fixed to it), BODY")
+            out.append(f"between = [{toml_string(m.base)}, {toml_string(m.carried)}]  # BASE (P, Q, R axes fixed to it), BODY")
         out += [f"position = {_fmt_in(m.position, e['length'])}  # {u['length']}, global",
                 f"rates = {_fmt_in(m.rates, e['stiffness'])}  # {u['stiffness']}: compression, lateral, fore/aft"]
         if m.static_ratio is not None:  # the dynamic rates are written (exact); the static ones in the comment
@@ -974,7 +906,7 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
         out += ["", "[[cradle]]", f"position = {_fmt_in(c.position, e['length'])}",
                 f"stiffness = {_fmt_in(c.stiffness, (e['stiffness'],) * 3 + (0,) * 3)}"]
     for lc in system.load_cases:
-        out += ["", "[[load_cases]]", f"name = {_str(lc.name)}",
+        out += ["", "[[load_cases]]", f"name = {toml_string(lc.name)}",
                 f"gravity = {'true' if lc.gravity else 'false'}",
                 f"torque = {_fmt(lc.torque)}  # N*m on the engine, global axes",
                 f"force = {_fmt(lc.force)}  # N at the engine's C.G., global axes",
@@ -1013,7 +945,7 @@ def _dynamic_lines(m: Mount, e, u) -> list:
                 out[-1] += f"  # read from {d.source}"
             out += [f"{key} = {_fmt(getattr(d, key))}" for key in _DYN_TABLE]
         else:
-            out.append(f"model = {_str(d.kind)}")
+            out.append(f"model = {toml_string(d.kind)}")
             out += [f"{p} = {_fmt_in(getattr(d, p), exps[kind])}  # {names[kind]}" for p, kind in zip(d.PARAMS, d.UNITS)]
     return out
 

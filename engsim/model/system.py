@@ -31,7 +31,7 @@ from engsim.model.orientation import angles_from_rotation, mount_rotation
 
 __all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
            "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES", "StiffnessTable", "HydraulicMount", "MaxwellMount",
-           "DYNAMIC_TYPES"]
+           "DYNAMIC_TYPES", "dof_names"]
 
 #: A mount's local axes, in the order of its rates, curves and limits (P, Q, R).
 AXIS_NAMES = ("compression", "lateral", "fore_aft")
@@ -39,6 +39,19 @@ AXIS_NAMES = ("compression", "lateral", "fore_aft")
 #: The six DOF of one body, in order (ENGSIM's names).  A system of n bodies
 #: has 6n DOF, body after body: ``engine.X ... engine.THETAZ, cradle.X ...``.
 DOF_NAMES = ("X", "Y", "Z", "THETAX", "THETAY", "THETAZ")
+
+
+def dof_names(body_names, *, bare_single_body: bool = False) -> tuple:
+    """The 6n DOF names of the bodies ``body_names`` (in order): ``engine.X ... cradle.THETAZ``.
+
+    The one spelling of DOF names.  ``bare_single_body``: a single body's are :data:`DOF_NAMES` alone
+    (``X ... THETAZ``), the labels of reports and batch records.
+    """
+    names = tuple(body_names)
+    if bare_single_body and len(names) == 1:
+        return DOF_NAMES
+    return tuple(f"{b}.{d}" for b in names for d in DOF_NAMES)
+
 
 #: The name of the (fixed) ground in a mount's ``between``.
 GROUND = "ground"
@@ -1044,7 +1057,7 @@ class EngineSystem:
     @property
     def dof_names(self) -> tuple:
         """(6n,) ``engine.X ... cradle.THETAZ``."""
-        return tuple(f"{b}.{d}" for b in self.body_names for d in DOF_NAMES)
+        return dof_names(self.body_names)
 
     @property
     def topology(self) -> tuple:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from engsim.errors import OptionError
-from engsim.io._atomic import atomic_path
+from engsim.io.atomic import atomic_path
 from engsim.render import video
 
 __all__ = ["animate_transient", "MAX_TRAIL_SEGMENTS", "PATH_EXTENT"]

@@ -49,7 +49,7 @@ import mujoco
 from engsim.sim import spec as mjcf
 from engsim.sim import rollout as simulate
 from engsim.errors import OptionError
-from engsim.io._atomic import atomic_path
+from engsim.io.atomic import atomic_path
 from engsim.io.geoeng import Geometry
 from engsim.model.system import EngineSystem
 from engsim.analysis.solution import Solution, solve
@@ -514,7 +514,7 @@ class _Writer:
     def __init__(self, path, options):
         import imageio.v2 as imageio
 
-        from engsim._background import Background
+        from engsim.util.background import Background
         self._w = imageio.get_writer(str(path), format="FFMPEG", fps=options.fps, codec="libx264",
                                      pixelformat="yuv420p", macro_block_size=2, quality=None,
                                      ffmpeg_params=["-preset", options.preset, "-crf", str(options.crf)],

@@ -217,7 +217,7 @@ def plot_calibration(result: CalibrationResult, path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from engsim.io._atomic import atomic_path
+    from engsim.io.atomic import atomic_path
     fig = Figure(figsize=(10, 5), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     ax, ax2 = fig.subplots(1, 2, width_ratios=(3, 2))

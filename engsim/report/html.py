@@ -296,7 +296,7 @@ class Provenance:
 
 def provenance(input_path, command: str, *, date: str | None = None) -> Provenance:
     """The :class:`Provenance` of a report of ``input_path`` made by ``command`` (now, UTC)."""
-    from engsim import __version__
+    from engsim.util.version import ENGSIM_VERSION as __version__
     p = Path(input_path)
     digest = hashlib.sha256(p.read_bytes()).hexdigest()
     when = date or _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
@@ -358,7 +358,7 @@ def read_include(path) -> Include:
     InputError
         Naming the file and line when it is not JSON.
     """
-    from engsim.io._validate import read_input_text
+    from engsim.io.validate import read_input_text
     text = read_input_text(path, utf8=True, what="JSON file written by engsim optimize/static/calibrate/transient")
     try:
         data = json.loads(text)
@@ -1287,7 +1287,7 @@ def write_report(system, path, **kwargs) -> ReportResult:
     """:func:`build_report`, written atomically to ``path``."""
     import dataclasses
 
-    from engsim.io._atomic import write_text_atomic
+    from engsim.io.atomic import write_text_atomic
     text, result = build_report(system, **kwargs)
     write_text_atomic(path, text)
     return dataclasses.replace(result, path=Path(path))
@@ -1437,7 +1437,7 @@ def build_batch_index(outdir, *, sort: str = DEFAULT_SORT, worst: str = "low", c
     sections.append(_section("cases", "Cases", tbl))
     toc = [("summary", "Summary statistics")] + ([("reports", "Case reports")] if case_reports else []) + \
         [("cases", "Cases")]
-    from engsim import __version__
+    from engsim.util.version import ENGSIM_VERSION as __version__
     prov_html = (f"<dl class=meta><dt>engsim</dt><dd>{_e(__version__)}</dd><dt>results</dt><dd><code>"
                  f"{_e(str(outdir))}</code></dd><dt>date</dt><dd>"
                  f"{_e(_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M:%S UTC'))}</dd>"
@@ -1459,7 +1459,7 @@ def write_batch_index(outdir, path=None, **kwargs) -> BatchIndexResult:
     """:func:`build_batch_index`, written atomically to ``path`` (default ``outdir/index.html``)."""
     import dataclasses
 
-    from engsim.io._atomic import write_text_atomic
+    from engsim.io.atomic import write_text_atomic
     path = Path(path) if path is not None else Path(outdir) / "index.html"
     text, result = build_batch_index(outdir, **kwargs)
     write_text_atomic(path, text)

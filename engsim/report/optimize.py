@@ -178,7 +178,7 @@ def plot_convergence(result: OptimizationResult, path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from engsim.io._atomic import atomic_path
+    from engsim.io.atomic import atomic_path
     fig = Figure(figsize=(9, 6), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from engsim.analysis.frf import ISOLATION_RATIO, FrequencyResponse
-from engsim.io._atomic import atomic_path
+from engsim.io.atomic import atomic_path
 from engsim.model.system import DOF_NAMES
 from engsim.analysis.solution import Solution
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from engsim.model.units import NAMES
 from engsim.analysis.sensitivity import NO_NORMALIZED_FIELDS, Sensitivities
 from engsim.errors import OptionError
 
@@ -22,16 +23,11 @@ __all__ = ["to_dict", "format_text", "plot_sensitivities", "check_plot_path", "p
 
 PLOT_FORMATS = (".png", ".svg")
 
-_UNITS = {
-    "SI": {"mass": "kg", "length": "m", "stiffness": "N/m", "viscous": "N*s/m", "inertia": "kg*m^2", "angle": "deg"},
-    "mm": {"mass": "kg", "length": "mm", "stiffness": "N/mm", "viscous": "N*s/mm", "inertia": "kg*mm^2",
-           "angle": "deg"},
-}
 
 
 def parameter_units(parameters) -> list:
     """The unit of each entry of a ParameterSet (``"N/m"``, ``"mm"``, ``"deg"``, ...)."""
-    table = _UNITS[parameters.units]
+    table = NAMES[parameters.units]
     return [table[s.kind] for s in parameters.slots]
 
 
@@ -167,7 +163,7 @@ def plot_sensitivities(sens: Sensitivities, parameters, path, *, title: str = ""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from engsim.io._atomic import atomic_path
+    from engsim.io.atomic import atomic_path
     path = check_plot_path(path)
     units = parameter_units(parameters)
     fields = [s.field for s in parameters.slots]

@@ -1,7 +1,7 @@
 """Report of a transient event (:class:`engsim.sim.transient.TransientResult`): text, JSON, CSV, plots.
 
 Imports nothing from the MuJoCo side: it reads the result's attributes only.
-Files are written atomically (:mod:`engsim.io._atomic`); plots are matplotlib
+Files are written atomically (:mod:`engsim.io.atomic`); plots are matplotlib
 (Agg), PNG.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engsim.io._atomic import write_text_atomic
+from engsim.io.atomic import write_text_atomic
 from engsim.model.system import AXIS_NAMES
 from engsim.report.plots import _figure, save
 

@@ -1,18 +1,7 @@
 """Report units: SI (the library's, and JSON's always) or the mm system engineers read.
 
 ``--units mm`` scales what a text report, a CSV or a plot shows; nothing is
-computed in mm.  Factors turn an SI number into the shown one:
-
-========== ============== ================ ========
-quantity   SI             mm               factor
-========== ============== ================ ========
-length     m              mm               1e3
-stiffness  N/m            N/mm             1e-3
-rot_stiff  N*m/rad        N*mm/rad         1e3
-viscous    N*s/m          N*s/mm           1e-3
-rot_visc   N*m*s/rad      N*mm*s/rad       1e3
-inertia    kg*m^2         kg*mm^2          1e6
-========== ============== ================ ========
+computed in mm.  The factors and names are :mod:`engsim.model.units`' (one table).
 
 Force (N), moment per length (N*m/m = N) and force per radian (N/rad), mass,
 angles, frequencies and percentages are the same in both.
@@ -22,40 +11,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from engsim.errors import OptionError
+from engsim.model.units import UNIT_SYSTEMS, check_unit_system, from_si, unit_name
 
 __all__ = ["UNITS", "factor", "name", "scale_dof_matrix", "scale_dof_vector", "check_units"]
 
-#: The unit systems a report can show.
-UNITS = ("SI", "mm")
-
-_FACTORS = {
-    "SI": {"length": 1.0, "stiffness": 1.0, "rot_stiffness": 1.0, "viscous": 1.0, "rot_viscous": 1.0,
-           "inertia": 1.0},
-    "mm": {"length": 1e3, "stiffness": 1e-3, "rot_stiffness": 1e3, "viscous": 1e-3, "rot_viscous": 1e3,
-           "inertia": 1e6},
-}
-_NAMES = {
-    "SI": {"length": "m", "stiffness": "N/m", "rot_stiffness": "N*m/rad", "viscous": "N*s/m",
-           "rot_viscous": "N*m*s/rad", "inertia": "kg*m^2", "force_per_length": "N/m", "moment": "N*m"},
-    "mm": {"length": "mm", "stiffness": "N/mm", "rot_stiffness": "N*mm/rad", "viscous": "N*s/mm",
-           "rot_viscous": "N*mm*s/rad", "inertia": "kg*mm^2", "force_per_length": "N/mm", "moment": "N*mm"},
-}
+#: The unit systems a report can show (the one table: :mod:`engsim.model.units`).
+UNITS = UNIT_SYSTEMS
 
 
 def check_units(units: str) -> str:
-    if units not in UNITS:
-        raise OptionError(f"unknown units {units!r}; use one of {', '.join(UNITS)}")
-    return units
+    return check_unit_system(units)
 
 
 def factor(units: str, quantity: str) -> float:
     """SI number times this = the number shown in ``units``."""
-    return _FACTORS[check_units(units)][quantity]
+    return from_si(units, quantity)
 
 
 def name(units: str, quantity: str) -> str:
-    return _NAMES[check_units(units)][quantity]
+    return unit_name(units, quantity)
 
 
 def scale_dof_vector(x, units: str) -> np.ndarray:

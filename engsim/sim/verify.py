@@ -40,7 +40,7 @@ from engsim.analysis.solution import DEFAULT_STATIC_RATIO, solve
 from engsim.errors import ModelError, OptionError, SimulationError
 from engsim.model.system import DOF_NAMES, EngineSystem, LoadCase, Mount
 from engsim.sim import identify, operating
-from engsim._blas import one_blas_thread
+from engsim.util.blas import one_blas_thread
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS

@@ -28,8 +28,8 @@ import numpy as np
 from engsim.analysis import kernel
 from engsim.analysis.linear import SINGULAR_HINT
 from engsim.model.system import DOF_NAMES
-from engsim._background import Background
-from engsim.studies._numtext import float_rows, float_text
+from engsim.util.background import Background
+from engsim.studies.numtext import float_rows, float_text
 
 __all__ = ["BatchOptions", "CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "ResultsFile", "file_tasks", "study_tasks", "run_batch", "summarize",
@@ -123,7 +123,7 @@ def _key(content: bytes, options: dict, digest: bytes | None = None) -> str:
 def _study_keys(study, options) -> list:
     """Case i of a study: the study's digest (its file, base file and seed, which fix every case) and
     the options, then i; 24 hex digits like a file case's key (no per-case hashing of 1e5 rows)."""
-    from engsim import __version__
+    from engsim.util.version import ENGSIM_VERSION as __version__
     h = hashlib.sha256(study.digest.encode() + _options_digest(options) + __version__.encode()).hexdigest()[:16]
     return [f"{h}{i:08x}" for i in range(len(study))]
 
@@ -710,7 +710,7 @@ def _dom_strings(dom, names, *seps) -> list:
 def _format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, chunks):
     """Append a solved chunk's lines to results.jsonl; keep its columns (and CSV text) for the summaries.
 
-    Each float becomes text once (one call per column block, see _numtext), for the JSON
+    Each float becomes text once (one call per column block, see numtext), for the JSON
     line and the CSV row.  When every case of the chunk succeeded, the lines are one
     ``str.join`` over the interleaved columns (no Python-level work per case).
     """
@@ -1085,7 +1085,7 @@ def _write_summaries(outdir, table: _Table, stats, met, results=None, stream=Non
     ``stream``: a :class:`_SummaryStream` that already wrote the CSV and Parquet files of this table
     chunk by chunk; they are published instead of written again.
     """
-    from engsim.io._atomic import write_text_atomic
+    from engsim.io.atomic import write_text_atomic
     outdir = Path(outdir)
     _remove_summaries(outdir)  # never leave a previous run's summary beside these results
     nm = table.freq.shape[1]  # as many mode columns as the largest system has DOF; shorter rows padded
@@ -1229,7 +1229,7 @@ def _write_parquet(outdir, table: _Table, cols):
         return None
     pa, pq = arrow
     tbl = _arrow_table(pa, table, cols)
-    from engsim.io._atomic import atomic_path
+    from engsim.io.atomic import atomic_path
     with atomic_path(Path(outdir) / "summary.parquet") as tmp:
         pq.write_table(tbl, tmp, use_dictionary=_parquet_dictionary(cols))
     return hashlib.sha256((Path(outdir) / "summary.parquet").read_bytes()).hexdigest()
@@ -1239,13 +1239,13 @@ class _SummaryStream:
     """summary.csv and summary.parquet of a fresh run of one vectorized study (the usual Monte Carlo),
     written chunk by chunk on a background thread while the next chunks are solved and formatted.
 
-    Both go to temporary files beside their targets (:class:`engsim.io._atomic.atomic_path`), renamed
+    Both go to temporary files beside their targets (:class:`engsim.io.atomic.atomic_path`), renamed
     into place by :meth:`publish` after the whole run: the same CSV bytes and the same Parquet table
     as :func:`_write_summaries` writes from the finished table (one Parquet row group per chunk).
     """
 
     def __init__(self, outdir, nm: int):
-        from engsim.io._atomic import atomic_path
+        from engsim.io.atomic import atomic_path
         self.outdir, self.nm, self.cols = Path(outdir), nm, _summary_cols(nm)
         self._files = {}
         self._bg = Background()
@@ -1267,8 +1267,8 @@ class _SummaryStream:
         try:
             self._csv_fh.write(data)
         except OSError as exc:
-            from engsim.io._atomic import _named
-            raise _named(exc, self.outdir / "summary.csv") from None
+            from engsim.io.atomic import named_os_error
+            raise named_os_error(exc, self.outdir / "summary.csv") from None
         self._csv_hash.update(data)
 
     def add(self, chunk: dict):
@@ -1283,7 +1283,7 @@ class _SummaryStream:
             arrow = _pyarrow()
             self._pq = False
             if arrow is not None:
-                from engsim.io._atomic import atomic_path
+                from engsim.io.atomic import atomic_path
                 pa, pq = arrow
                 self._open("summary.parquet", atomic_path(self.outdir / "summary.parquet", tag=_stream_tag()))
                 self._pq = (pa, pq.ParquetWriter(self._files["summary.parquet"][1], _arrow_schema(pa, self.cols),
@@ -1294,14 +1294,14 @@ class _SummaryStream:
 
     def publish(self) -> dict:
         """Finish both files and rename them into place; their sha256 by name."""
-        from engsim.io._atomic import _named
+        from engsim.io.atomic import named_os_error
         try:
             self._bg.join()
             try:
                 self._csv_fh.flush()
                 os.fsync(self._csv_fh.fileno())
             except OSError as exc:
-                raise _named(exc, self.outdir / "summary.csv") from None
+                raise named_os_error(exc, self.outdir / "summary.csv") from None
             self._csv_fh.close()
             digests = {"summary.csv": self._csv_hash.hexdigest()}
             if self._pq:

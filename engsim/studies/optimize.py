@@ -98,7 +98,7 @@ import numpy as np
 
 from engsim.analysis import kernel
 from engsim.analysis.kernel import Layout, SystemArrays, check_physical
-from engsim._blas import limited_blas_threads, openblas_controls
+from engsim.util.blas import limited_blas_threads, openblas_controls
 from engsim.errors import InputError, ModelError, OptionError
 from engsim.model.system import DOF_NAMES, EngineSystem
 from engsim.parameters import UNIT_FACTORS, Link, Parameter, ParameterSet, resolve
@@ -1226,7 +1226,7 @@ def evaluate(system: EngineSystem, spec: DesignSpec, design: EngineSystem | None
     return _describe(problem, problem.evaluate(u[None]))
 
 
-# BLAS threads: engsim._blas (shared with the MuJoCo side's verify)
+# BLAS threads: engsim.util.blas (shared with the MuJoCo side's verify)
 _openblas_controls = openblas_controls
 
 

@@ -14,10 +14,10 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["write_text_atomic", "write_bytes_atomic", "atomic_path"]
+__all__ = ["write_text_atomic", "write_bytes_atomic", "atomic_path", "named_os_error"]
 
 
-def _named(exc: OSError, path: Path) -> OSError:
+def named_os_error(exc: OSError, path: Path) -> OSError:
     """``exc`` naming ``path`` (the target, not the temporary file) when it names no file."""
     if exc.filename is not None and Path(exc.filename) != path and not Path(exc.filename).name.startswith("."):
         return exc
@@ -45,7 +45,7 @@ class atomic_path:
             fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.{self.tag + '.' if self.tag else ''}",
                                        suffix=f".tmp{self.suffix}", dir=self.path.parent)
         except OSError as exc:
-            raise _named(exc, self.path) from None
+            raise named_os_error(exc, self.path) from None
         os.close(fd)
         umask = os.umask(0)
         os.umask(umask)
@@ -60,10 +60,10 @@ class atomic_path:
                 return False
             except OSError as err:
                 self.tmp.unlink(missing_ok=True)
-                raise _named(err, self.path) from None
+                raise named_os_error(err, self.path) from None
         self.tmp.unlink(missing_ok=True)
         if isinstance(exc, OSError):
-            named = _named(exc, self.path)
+            named = named_os_error(exc, self.path)
             if named is not exc:
                 raise named from None
         return False

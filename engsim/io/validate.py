@@ -202,7 +202,7 @@ class _NotANumber(Exception):
     """A TOML value that is not a number: (message, hint), located by the caller."""
 
 
-def _leaf(value, exp) -> float:
+def toml_leaf(value, exp) -> float:
     """A TOML number (int, or the Decimal of a float) times ``10**exp``; NaN/inf/overflow come back as NaN/inf."""
     t = type(value)
     if t is Decimal:
@@ -221,7 +221,7 @@ def _leaf(value, exp) -> float:
     if isinstance(value, str):
         raise _NotANumber(f"{clip(value)} is a string, not a number", "write the number without quotes")
     if isinstance(value, (int, Decimal)):  # subclasses
-        return _leaf(Decimal(value), exp)
+        return toml_leaf(Decimal(value), exp)
     raise _NotANumber(f"expected a number, got {_describe(value)} {show_toml(value)}", "write one number here")
 
 
@@ -232,7 +232,7 @@ def toml_float(value, exp, where: Where) -> float:
     to report (it knows the field's range).
     """
     try:
-        return _leaf(value, exp)
+        return toml_leaf(value, exp)
     except _NotANumber as exc:
         raise where.error(*exc.args) from None
 
@@ -276,7 +276,7 @@ def toml_array(value, shape: tuple, exp, where: Where):
     out = []
     for k, v in enumerate(flat):
         try:
-            out.append(_leaf(v, exps[k] if exps else exp))
+            out.append(toml_leaf(v, exps[k] if exps else exp))
         except _NotANumber as exc:
             idx = np.unravel_index(k, shape)
             raise where.at(where.field + "".join(f"[{i}]" for i in idx)).error(*exc.args) from None
