@@ -26,7 +26,8 @@ from __future__ import annotations
 
 from engsim.errors import EngsimError, InputError, InputWarning, ModelError, OptionError, SimulationError
 from engsim.examples import example_path
-from engsim.io import read_input, write_input
+from engsim.io import write_input
+from engsim.workflows.inputs import read_input
 from engsim.model.system import DOF_NAMES, CradleMount, EngineSystem, Mount, RigidBody
 from engsim.analysis.solution import Solution, solve
 

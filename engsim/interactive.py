@@ -464,10 +464,11 @@ class Dialogue:
         return "tables"
 
     def _load(self, path):
+        from engsim.analysis.linear import check_system
         from engsim.io import read_input
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            system = read_input(path)
+            system = read_input(path, check=check_system)
         for w in caught:
             self.c.warn(f" WARNING: {' '.join(str(w.message).split())}")
         self.system = system
@@ -690,6 +691,7 @@ class Dialogue:
 
     def _changed(self, kind, owner, quantity, values, label):
         """The system with the new values, through the readers' checks; raises with their message."""
+        from engsim.analysis.linear import check_system as singular_stiffness_check
         from engsim.io.validate import Where, check_body, check_system, check_values
         s = self.system
         if values == self._current(kind, owner, quantity):
@@ -723,7 +725,7 @@ class Dialogue:
                                                            for i, x in enumerate(s.bodies))))
         except ModelError as exc:
             raise _Again(_message(exc)) from None
-        check_system(new, where.at("mounts"))
+        check_system(new, where.at("mounts"), singular_stiffness_check)
         return new
 
     def _show_table(self, table, kind, owner):

@@ -178,6 +178,35 @@ def test_no_private_name_across_modules():
     assert not bad, "\n".join(bad)
 
 
+def _module_aliases(name: str, tree) -> dict:
+    """Local names bound to engsim modules in the module (``from engsim.analysis import kernel``,
+    ``import engsim.sim.verify as v``): name -> module."""
+    out = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("engsim") and a.asname:
+                    out[a.asname] = a.name
+        elif isinstance(node, ast.ImportFrom):
+            for line, mod, attr in _imports(name, ast.Module(body=[node], type_ignores=[])):
+                if attr is None and mod.startswith("engsim"):
+                    out[[a.asname or a.name for a in node.names if mod.endswith("." + a.name)][0]] = mod
+    return out
+
+
+def test_no_private_attribute_of_another_module():
+    bad = []
+    for name, (path, tree) in MODULES.items():
+        aliases = _module_aliases(name, tree)
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases
+                    and node.attr.startswith("_") and not node.attr.startswith("__")
+                    and aliases[node.value.id] != name):
+                bad.append(f"{path.relative_to(ROOT.parent)}:{node.lineno}: {name} uses "
+                           f"{aliases[node.value.id]}.{node.attr}")
+    assert not bad, "\n".join(bad)
+
+
 def test_no_function_over_the_limit():
     bad = []
     for name, (path, tree) in MODULES.items():

@@ -14,7 +14,8 @@ import engsim
 from systems import random_inertia
 from engsim.cli import main
 from engsim.errors import InputError, InputWarning, OptionError
-from engsim.io import format_legacy, format_toml, parse_legacy, parse_toml, read_input, write_input
+from engsim.io import format_legacy, format_toml, parse_legacy, parse_toml, write_input
+from engsim import read_input
 from engsim.model.orientation import mount_rotation
 from engsim.model.system import EngineSystem, Mount, RigidBody
 

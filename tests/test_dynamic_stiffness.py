@@ -178,7 +178,7 @@ def test_frf_of_a_frequency_independent_model_unchanged_bit_for_bit(v6):
     f = np.linspace(1, 50, 60)
     exc = frf.parse_excitation("torque:crank", v6)
     r = frf.frequency_response(v6, exc, f)
-    m, c, k, d = frf._matrices(v6, "both")
+    m, c, k, d = linear.damped_matrices(v6, "both")
     x = frf._direct(m, c, k, d, exc.on(v6), 2 * np.pi * f)
     u = np.einsum("nia,fa->fni", linear.mount_transform(v6), x)
     forces = np.einsum("fnij,fnj->fni", frf._mount_dynamic_stiffness(v6, 2 * np.pi * f, "both"), u)

@@ -11,7 +11,8 @@ import pytest
 
 import engsim
 from engsim.errors import InputError, InputWarning
-from engsim.io import format_legacy, format_toml, parse_legacy, parse_toml, read_geoeng, read_input
+from engsim.io import format_legacy, format_toml, parse_legacy, parse_toml, read_geoeng
+from engsim import read_input
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -305,3 +306,21 @@ def test_toml_writer_escapes_every_string_the_reader_accepts():
     s2 = dataclasses.replace(s, title=odd, mounts=mounts)
     back = parse_toml(format_toml(s2))
     assert back.title == odd and back.mounts[0].name == odd and back == parse_toml(format_toml(back))
+
+
+def test_the_readers_leave_the_analysis_check_to_the_caller(tmp_path):
+    """engsim.io parses and validates without the analysis; the singular-stiffness test is handed in
+    (engsim.read_input hands it): the same file is a located error only with the check."""
+    import engsim.io
+    from engsim.analysis.linear import check_system
+    text = _ref_text()
+    edit, _ = BAD_LEGACY["singular K"]
+    path = tmp_path / "SINGULAR.2"
+    path.write_text(edit(text))
+    system = engsim.io.read_input(path)  # parsed, every value valid: the model is built
+    with pytest.raises(engsim.ModelError, match="singular"):
+        check_system(system)
+    with pytest.raises(InputError, match=r"singular"):
+        engsim.io.read_input(path, check=check_system)
+    with pytest.raises(InputError, match=r"singular"):
+        engsim.read_input(path)

@@ -166,8 +166,7 @@ def _zeroed(system: EngineSystem) -> EngineSystem:
 def _independent(system: EngineSystem, damping: str):
     """(M, C, K, D) of the frequency-independent axes (modelled axes' rates removed; their viscous and
     structural dampings are 0 by the model's rule)."""
-    from engsim.analysis.frf import _matrices
-    return _matrices(system, damping, stiffness_of=_zeroed(system))
+    return linear.damped_matrices(system, damping, stiffness_of=_zeroed(system))
 
 
 def dynamic_stiffness_matrices(system: EngineSystem, f_hz, damping: str = "both") -> np.ndarray:

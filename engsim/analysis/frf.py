@@ -71,7 +71,7 @@ __all__ = ["Point", "Excitation", "parse_excitation", "parse_point", "parse_axis
 
 #: Classic isolation rule: transmissibility < 1 only above sqrt(2) times a natural frequency.
 ISOLATION_RATIO = float(np.sqrt(2.0))
-DAMPING_MODELS = ("both", "viscous", "structural", "none")
+DAMPING_MODELS = linear.DAMPING_MODELS
 #: Highest frequency a response may be asked at, Hz: three orders of magnitude
 #: above the rigid-body modes of any body on rubber mounts (they lie below
 #: about 1 kHz), and far below where omega^2 M would leave double precision.
@@ -299,19 +299,6 @@ def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | N
     return np.linspace(fmin, fmax, int(n))
 
 
-def _matrices(system, damping, *, stiffness_of=None):
-    """(M, C, K, D) of ``system`` with the dampings of ``damping``; K of ``stiffness_of`` when given (the
-    frequency-independent part of a system with dynamic mounts)."""
-    if damping not in DAMPING_MODELS:
-        raise OptionError(f"damping must be one of {DAMPING_MODELS}, got {damping!r}")
-    m = linear.mass_matrix(system)
-    k = linear.stiffness_matrix(system if stiffness_of is None else stiffness_of)
-    zero = np.zeros_like(k)
-    c = linear.viscous_damping_matrix(system) if damping in ("both", "viscous") else zero
-    d = linear.structural_damping_matrix(system) if damping in ("both", "structural") else zero
-    return m, c, k, d
-
-
 @dataclass(frozen=True)
 class DampedModes(linear.ComplexModes):
     """The damped modes of :func:`damped_modes`: the oscillatory ones
@@ -338,7 +325,7 @@ def damped_modes(system: EngineSystem, damping: str = "both") -> DampedModes:
     apart, as decay rates, and ``engsim verify`` names them when it cannot fit
     an oscillation's decay to them.
     """
-    m, c, k, d = _matrices(system, damping)
+    m, c, k, d = linear.damped_matrices(system, damping)
     n = len(m)
     lam_v = np.linalg.eigvals(np.block([[np.zeros((n, n)), np.eye(n)],
                                         [-np.linalg.solve(m, k), -np.linalg.solve(m, c)]]))
@@ -623,7 +610,7 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
         raise OptionError(f"frequencies must be a non-empty list of values in 0..{MAX_FREQUENCY_HZ:g} Hz")
     if method not in ("direct", "modal"):
         raise OptionError(f"method must be 'direct' or 'modal', got {method!r}")
-    m, c, k, d = _matrices(system, damping)
+    m, c, k, d = linear.damped_matrices(system, damping)
     load = excitation.on(system)
     offs, idx, labels, pbodies = _points(system, points)
     check_response_size(system, freqs.size, len(offs))

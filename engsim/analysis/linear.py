@@ -27,7 +27,7 @@ __all__ = [
     "mass_matrix", "stiffness_matrix", "viscous_damping_matrix", "structural_damping_matrix",
     "point_transform", "mount_transform", "mount_stiffness_matrix", "Modes", "modes", "normalize",
     "NORMALIZATIONS", "ComplexModes", "complex_modes", "RIGID_BODY_MODE_RTOL", "SINGULAR_HINT", "SYMMETRIC_RTOL",
-    "is_symmetric", "check_modes",
+    "is_symmetric", "check_modes", "check_system", "damped_matrices", "DAMPING_MODELS",
 ]
 
 NORMALIZATIONS = ("largest", "mass", "stiffness")
@@ -184,6 +184,35 @@ def check_modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> None:
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         omega2, y = np.linalg.eigh(0.5 * (a + a.T))
     _check_rigid_modes(omega2, l_inv.T @ y, dof_names)
+
+
+#: The damping a damped computation includes: viscous and structural (``"both"``), one of them, or none.
+DAMPING_MODELS = ("both", "viscous", "structural", "none")
+
+
+def damped_matrices(system: EngineSystem, damping: str = "both", *, stiffness_of=None) -> tuple:
+    """``(M, C, K, D)`` of ``system``: mass, viscous damping, stiffness and structural damping (D: the
+    loss stiffness, ``K* = K + iD``), the dampings not in ``damping`` (one of :data:`DAMPING_MODELS`) zero.
+    K is that of ``stiffness_of`` when given (the frequency-independent part of a system with dynamic
+    mounts)."""
+    if damping not in DAMPING_MODELS:
+        raise OptionError(f"damping must be one of {DAMPING_MODELS}, got {damping!r}")
+    m = mass_matrix(system)
+    k = stiffness_matrix(system if stiffness_of is None else stiffness_of)
+    zero = np.zeros_like(k)
+    c = viscous_damping_matrix(system) if damping in ("both", "viscous") else zero
+    d = structural_damping_matrix(system) if damping in ("both", "structural") else zero
+    return m, c, k, d
+
+
+def check_system(system: EngineSystem) -> None:
+    """Raise :class:`~engsim.errors.ModelError` when ``system``'s mounts leave a rigid-body mode free
+    (singular stiffness), numpy only (:func:`check_modes` of its matrices).
+
+    The check every command runs after reading an input file: the readers of :mod:`engsim.io` take it as
+    their ``check`` (``engsim.read_input`` passes it) and locate its message at the file's mounts.
+    """
+    check_modes(mass_matrix(system), stiffness_matrix(system), dof_names=system.dof_names)
 
 
 def normalize(vectors: np.ndarray, method: str, *, m=None, k=None) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 from engsim.analysis import kernel
 from engsim.errors import ModelError
 from engsim.model.system import DEFAULT_STATIC_RATIO, EngineSystem
-from engsim.model.orientation import skew
+from engsim.model.orientation import best_axis_assignment, principal_axes, principal_axes_mismatch_deg, skew
 
 __all__ = [
     "kinetic_energy_percent", "KE_CONVENTIONS", "ElasticTorqueRollAxis", "elastic_torque_roll_axis",
@@ -20,11 +20,6 @@ __all__ = [
     "StaticDeflection", "static_deflection", "mount_forces", "principal_axes",
     "principal_axes_mismatch_deg",
 ]
-
-
-def _best_assignment(score) -> list:
-    """Permutation p of 0..2 maximizing sum(score[i, p[i]])."""
-    return list(max(itertools.permutations(range(3)), key=lambda p: sum(score[i, p[i]] for i in range(3))))
 
 
 #: The two kinetic-energy conventions: the full mass matrix (ENGSIM's successors' default;
@@ -99,7 +94,7 @@ def elastic_axes(k: np.ndarray) -> ElasticAxes:
     b = a_rt + a_rr @ skew(c)
     vals, vecs = np.linalg.eigh(0.5 * (b + b.T))
     rows = vecs.T
-    best = _best_assignment(np.abs(rows).T)  # reference axis i -> the row closest to it
+    best = best_axis_assignment(np.abs(rows).T)  # reference axis i -> the row closest to it
     rows = rows[best]
     vals = vals[best]
     rows = rows * np.sign(np.where(np.diag(rows) == 0, 1.0, np.diag(rows)))[:, None]
@@ -373,22 +368,3 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     return out
 
 
-def principal_axes(inertia: np.ndarray):
-    """Principal moments (ascending) and axes (rows, unit) of an inertia tensor."""
-    vals, vecs = np.linalg.eigh(np.asarray(inertia, float))
-    return vals, vecs.T
-
-
-def principal_axes_mismatch_deg(inertia: np.ndarray, angles_deg: np.ndarray) -> float:
-    """Largest angle (degrees) between ENGSIM's given principal axes and those of ``inertia``.
-
-    ``angles_deg`` row i holds the angles from principal axis i to X, Y, Z; its
-    cosines are the axis' direction cosines.  Each given axis is paired with
-    the computed axis closest to it (sign-free).
-    """
-    given = np.cos(np.radians(np.asarray(angles_deg, float)))
-    given /= np.linalg.norm(given, axis=1, keepdims=True)
-    _, axes = principal_axes(inertia)
-    cos = np.abs(given @ axes.T)
-    best = _best_assignment(cos)
-    return float(max(np.degrees(np.arccos(np.clip(cos[i, best[i]], -1, 1))) for i in range(3)))

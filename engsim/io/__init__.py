@@ -45,9 +45,15 @@ def input_units(path) -> str:
     return units if isinstance(units, str) else "SI"
 
 
-def read_input(path):
-    """Read a legacy or TOML input file into an :class:`~engsim.model.system.EngineSystem`."""
-    return read_toml(path) if input_format(path) == "toml" else read_legacy(path)
+def read_input(path, *, check=None):
+    """Read a legacy or TOML input file into an :class:`~engsim.model.system.EngineSystem`.
+
+    ``check(system)``: a model check that needs the analysis, run after reading and located at the file's
+    mounts (``engsim.read_input`` hands :func:`engsim.analysis.linear.check_system`, the singular stiffness
+    test; the readers themselves never import the analysis).  None: the file is parsed and the model
+    built and validated (every value, every body), without that check.
+    """
+    return (read_toml if input_format(path) == "toml" else read_legacy)(path, check=check)
 
 
 def write_input(system, path, fmt: str | None = None) -> None:

@@ -283,7 +283,7 @@ class _Reader:
         return None, 0
 
 
-def parse_legacy(text: str, *, path: str = "<input>") -> EngineSystem:
+def parse_legacy(text: str, *, path: str = "<input>", check=None) -> EngineSystem:
     """Parse the text of an ENGSIM input file into an :class:`EngineSystem`.
 
     Raises
@@ -368,7 +368,7 @@ def parse_legacy(text: str, *, path: str = "<input>") -> EngineSystem:
     system = _model(r, lambda: EngineSystem(body=body, mounts=tuple(mounts), gravity=STANDARD_GRAVITY_ENGSIM,
                                             title=Path(path).name, cradle=tuple(cradle)),
                     msec.line, "mounts")
-    check_system(system, r.where(msec.line, "mounts"))
+    check_system(system, r.where(msec.line, "mounts"), check)
     if principal is not None:
         check_principal_axes(system.body, path=path, line=psec.line)
     return system
@@ -423,9 +423,10 @@ def _model(r, build, line, fld):
         raise r.err(exc.message, line, fld, exc.hint) from None
 
 
-def read_legacy(path) -> EngineSystem:
-    """Read an ENGSIM input file (see :func:`parse_legacy`; the file checks: :func:`engsim.io.validate.read_input_text`)."""
-    return parse_legacy(read_input_text(path, utf8=False), path=str(path))
+def read_legacy(path, *, check=None) -> EngineSystem:
+    """Read an ENGSIM input file (see :func:`parse_legacy`; the file checks: :func:`engsim.io.validate.read_input_text`;
+    ``check``: :func:`engsim.io.validate.check_system`)."""
+    return parse_legacy(read_input_text(path, utf8=False), path=str(path), check=check)
 
 
 def _num(v: float) -> str:

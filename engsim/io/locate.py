@@ -71,19 +71,25 @@ class TomlLocator:
             return keys.get(key, line) if key is not None else line
         return self._top.get(table)
 
-    def find_sub(self, parent, index, sub, key=None):
-        """Line of ``key`` in the ``[parent.sub]`` table of the ``index``-th ``[[parent]]`` (its header when the key is
-        not there), else of ``sub = ...`` in that ``[[parent]]`` (an inline table)."""
+    def find_in(self, parent, index, table, key=None):
+        """Line of ``key`` in the ``[table]`` that lies inside the ``index``-th ``[[parent]]`` (its header when
+        the key is not there), or None when there is no such table."""
         if self._top is None:
             self._build()
         occ = self._tables.get(parent, [])
         if index < len(occ):
             start = occ[index][0]
             stop = occ[index + 1][0] if index + 1 < len(occ) else float("inf")
-            for line, keys in self._tables.get(f"{parent}.{sub}", []):
+            for line, keys in self._tables.get(table, []):
                 if start < line < stop:
                     return keys.get(key, line) if key is not None else line
-        return self.find(parent, index, sub)
+        return None
+
+    def find_sub(self, parent, index, sub, key=None):
+        """Line of ``key`` in the ``[parent.sub]`` table of the ``index``-th ``[[parent]]`` (its header when the key is
+        not there), else of ``sub = ...`` in that ``[[parent]]`` (an inline table)."""
+        line = self.find_in(parent, index, f"{parent}.{sub}", key)
+        return self.find(parent, index, sub) if line is None else line
 
     def headers(self, table) -> list:
         """Lines of the ``[table]`` / ``[[table]]`` headers, in order (empty when the file has none)."""

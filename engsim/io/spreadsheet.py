@@ -329,7 +329,7 @@ def _literal(d: Decimal) -> str:
     return decimal_literal(d)
 
 
-def system_from_table(table_path, engine_path, *, units: str | None = None, sheet: str | None = None):
+def system_from_table(table_path, engine_path, *, units: str | None = None, sheet: str | None = None, check=None):
     """The engsim system of a mount table and an engine file: ``(system, table unit system)``.
 
     The table unit system is ``units`` when given, else ``"mm"`` when every unit of the units row is a
@@ -381,7 +381,7 @@ def system_from_table(table_path, engine_path, *, units: str | None = None, shee
     combined = "\n".join(lines) + "\n"
     n_engine = text.count("\n")
     try:
-        system = parse_toml(combined, path=str(engine_path))
+        system = parse_toml(combined, path=str(engine_path), check=check)
     except InputError as exc:
         if exc.line is None or exc.line <= n_engine:
             raise

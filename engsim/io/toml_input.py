@@ -293,107 +293,125 @@ def _plain_mounts(raw_mounts, exps):
         return None
 
 
-def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
-    """Parse engsim TOML text into an :class:`EngineSystem`.
+def _suffix(k, shape):
+    return "".join(f"[{i}]" for i in np.unravel_index(k, shape)) if shape else ""
 
-    Raises
-    ------
-    InputError
-        With file, line and field for a syntax error, an unknown or missing
-        key, a value of the wrong type or shape (a boolean or a string where a
-        number belongs), a non-finite or out-of-range value
-        (:mod:`engsim.io.limits`), a non-physical body, and for bodies and
-        ``between`` that do not fit together (an unknown body, a duplicate body
-        name, a body called ``ground``, a body without mounts).
-    """
-    path = str(path)
-    doc = load_toml_text(text, path, parse_float=Decimal)
-    loc = TomlLocator(text)
 
-    def where(fld, table=None, index=None, key=None):
-        return Where(path, lambda: loc.find(table, index, key), fld)
+def _every(kind, n):
+    return ((kind, 0, n),)
 
-    def err(msg, fld, line=None, hint=""):
-        return Where(path, line, fld).error(msg, hint)
 
-    def unknown(d, allowed, prefix, table=None, index=None):
+class _TomlReader:
+    """One TOML input text read into an :class:`EngineSystem`: a method per table kind, each value checked
+    and every error located (file, line, field) through the one :class:`~engsim.io.locate.TomlLocator`."""
+
+    def __init__(self, text: str, path: str):
+        self.path = path
+        self.doc = load_toml_text(text, path, parse_float=Decimal)
+        self.loc = TomlLocator(text)
+
+    def read(self, check=None) -> EngineSystem:
+        self.read_header()
+        body, bodies, body_where = self.parse_bodies()
+        known = [b.name for b in [body] + bodies]
+        mounts = self.parse_mounts(known)
+        self.check_every_body_mounted(known, mounts, body_where, body.name)
+        cradle = self.parse_cradle()
+        load_cases = self.parse_load_cases()
+        try:
+            system = EngineSystem(body=body, mounts=tuple(mounts), gravity=self.gravity, title=self.title,
+                                  cradle=tuple(cradle), bodies=tuple(bodies), load_cases=load_cases,
+                                  static_ratio=self.file_ratio, **self.frame)
+        except ModelError as exc:  # pragma: no cover - every case is caught above with its own line
+            raise self.where(exc.field, "mounts", 0).error(exc.message, exc.hint) from None
+        check_system(system, self.where("mounts", "mounts", 0), check)
+        for b, (table, index) in zip(system.all_bodies,
+                                     [("engine", None)] + [("bodies", i) for i in range(len(bodies))]):
+            if b.principal_angles_deg is not None:
+                check_principal_axes(b, path=self.path,
+                                     line=lambda t=table, i=index: self.loc.find(t, i, "principal_axes_angles_deg"))
+        return system
+
+    def read_header(self) -> None:
+        """The top-level keys: units, title, gravity, the frame (up, crank_axis), the file's static ratio."""
+        self.unknown(self.doc, _TOP, "")
+        units = self.doc.get("units", "SI")
+        if not isinstance(units, str) or units not in UNIT_SYSTEMS:
+            raise self.where("units", key="units").error(f"unknown unit system {show_toml(units)}",
+                                                         f"use one of {', '.join(UNIT_SYSTEMS)} (a string)")
+        self.units, self.e = units, _EXPONENTS[units]
+        title = self.doc.get("title", Path(self.path).name)
+        if not isinstance(title, str):
+            raise self.where("title", key="title").error(f"title must be a string, got {show_toml(title)}",
+                                                         'e.g. title = "V-6 diesel"')
+        self.title = title
+        self.gravity = STANDARD_GRAVITY_ENGSIM
+        if "gravity" in self.doc:
+            self.gravity = float(self.get(self.doc, "gravity", (), "gravity", kinds=_every("gravity", 1)))
+        self.frame = {"up": self.unit(self.doc, "up", "up", default=_DEFAULT_UP, what="up"),
+                      "crank_axis": self.unit(self.doc, "crank_axis", "crank_axis", default=_DEFAULT_CRANK,
+                                              what="crank_axis")}
+        self.file_ratio = None
+        if "static_ratio" in self.doc:
+            self.file_ratio = float(self.get(self.doc, "static_ratio", (), "static_ratio", kinds=_every("ratio", 1)))
+
+    def where(self, fld, table=None, index=None, key=None):
+        return Where(self.path, lambda: self.loc.find(table, index, key), fld)
+
+    def err(self, msg, fld, line=None, hint=""):
+        return Where(self.path, line, fld).error(msg, hint)
+
+    def unknown(self, d, allowed, prefix, table=None, index=None):
         for k in d:
             if k not in allowed:
-                raise where(f"{prefix}{k}", table, index, k).error(
+                raise self.where(f"{prefix}{k}", table, index, k).error(
                     f"unknown key {k!r}", f"allowed keys: {', '.join(sorted(allowed))}")
 
-    unknown(doc, _TOP, "")
-    units = doc.get("units", "SI")
-    if not isinstance(units, str) or units not in UNIT_SYSTEMS:
-        raise where("units", key="units").error(f"unknown unit system {show_toml(units)}",
-                                                f"use one of {', '.join(UNIT_SYSTEMS)} (a string)")
-    e = _EXPONENTS[units]
-
-    def suffix(k, shape):
-        return "".join(f"[{i}]" for i in np.unravel_index(k, shape)) if shape else ""
-
-    def get(d, key, shape, fld, table=None, index=None, default=None, exp=0, kinds=()):
+    def get(self, d, key, shape, fld, table=None, index=None, default=None, exp=0, kinds=()):
         """The value of ``key`` as an array of ``shape``; ``kinds``: (kind, first, stop) of the flat elements."""
         if key not in d:
             if default is not None:
                 return np.array(default, float)
-            raise where(fld, table, index, key).error(f"missing key {key!r}", f"add '{key} = ...'")
+            raise self.where(fld, table, index, key).error(f"missing key {key!r}", f"add '{key} = ...'")
         raw = d[key]
         if (len(shape) == 1 and not exp and type(raw) is list and len(raw) == shape[0]
                 and all(type(v) is Decimal for v in raw)):
-            # the common case (a vector of numbers in SI), as toml_array's own fast path, with no locator object
+            # the common case (a vector of numbers in SI), as toml_array's own fast self.path, with no locator object
             # built unless a value is out of range (20,000 mounts: a third of the reading time)
             flat, arr = [float(v) for v in raw], None
         else:
-            arr, raw = toml_array(raw, shape, exp, where(fld, table, index, key))
+            arr, raw = toml_array(raw, shape, exp, self.where(fld, table, index, key))
             flat = arr.ravel().tolist()
         for kind, lo, hi in kinds:
-            check_values(flat[lo:hi], kind, lambda k, lo=lo: (where(fld, table, index, key).at(fld + suffix(lo + k, shape)),
+            check_values(flat[lo:hi], kind, lambda k, lo=lo: (self.where(fld, table, index, key).at(fld + _suffix(lo + k, shape)),
                                                                show_toml(raw[lo + k])))
         return np.array(flat) if arr is None else arr
 
-    def every(kind, n):
-        return ((kind, 0, n),)
-
-    def table_list(key, what, limit_name):
-        raw = doc.get(key, [])
+    def table_list(self, key, what, limit_name):
+        raw = self.doc.get(key, [])
         if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
-            raise where(key, key).error(f"{key} must be an array of tables [[{key}]]",
+            raise self.where(key, key).error(f"{key} must be an array of tables [[{key}]]",
                                         f"write one [[{key}]] table per {what}")
-        check_count(len(raw), f"[[{key}]] tables", limit_name, where(key, key))
+        check_count(len(raw), f"[[{key}]] tables", limit_name, self.where(key, key))
         return raw
 
-    title = doc.get("title", Path(path).name)
-    if not isinstance(title, str):
-        raise where("title", key="title").error(f"title must be a string, got {show_toml(title)}",
-                                                'e.g. title = "V-6 diesel"')
-    gravity = STANDARD_GRAVITY_ENGSIM
-    if "gravity" in doc:
-        gravity = float(get(doc, "gravity", (), "gravity", kinds=every("gravity", 1)))
-
-    def unit(d, key, fld, table=None, index=None, default=None, what=None):
+    def unit(self, d, key, fld, table=None, index=None, default=None, what=None):
         """A unit 3-vector (normalized within 1e-6 of unit length, refused beyond it)."""
         if key not in d and default is not None:
             return default
-        v = get(d, key, (3,), fld, table, index, kinds=every("component", 3))
-        return check_unit_vector(v, where(fld, table, index, key), what or key)
+        v = self.get(d, key, (3,), fld, table, index, kinds=_every("component", 3))
+        return check_unit_vector(v, self.where(fld, table, index, key), what or key)
 
-    frame = {"up": unit(doc, "up", "up", default=_DEFAULT_UP, what="up"),
-             "crank_axis": unit(doc, "crank_axis", "crank_axis", default=_DEFAULT_CRANK, what="crank_axis")}
-    file_ratio = None
-    if "static_ratio" in doc:
-        file_ratio = float(get(doc, "static_ratio", (), "static_ratio", kinds=every("ratio", 1)))
-
-    def parse_axes(md, i, prefix, name):
+    def parse_axes(self, md, i, prefix, name):
         """``axes = { compression = [...], lateral = [...] }``: (P, Q, R) unit vectors, R = P x Q."""
         raw = md["axes"]
-        w = sub_where(i, "axes", f"{prefix}axes")
+        w = self.sub_where(i, "axes", f"{prefix}axes")
         hint = "write axes = { compression = [0, 0, 1], lateral = [0, 1, 0] } (unit vectors, file coordinates)"
         if not isinstance(raw, dict):
             raise w.error(f"axes must be a table of axis vectors, got {show_toml(raw)}", hint)
         for k in raw:
             if k not in _AXES:
-                raise sub_where(i, "axes", f"{prefix}axes.{k}", k).error(
+                raise self.sub_where(i, "axes", f"{prefix}axes.{k}", k).error(
                     f"unknown axis {k!r}", "the axes are compression and lateral (fore_aft = compression x lateral, "
                                            "optional)")
         vec = {}
@@ -402,71 +420,71 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 if k != "fore_aft":
                     raise w.error(f"missing axis {k!r}", hint)
                 continue
-            kw = sub_where(i, "axes", f"{prefix}axes.{k}", k)
+            kw = self.sub_where(i, "axes", f"{prefix}axes.{k}", k)
             arr, flat = toml_array(raw[k], (3,), 0, kw)
             check_values(arr.tolist(), "component", lambda j, kw=kw, flat=flat: (kw.at(f"{kw.field}[{j}]"),
                                                                                  show_toml(flat[j])))
             vec[k] = check_unit_vector(arr, kw, f"mount {name!r}: {k} axis")
         return check_mount_axes(vec["compression"], vec["lateral"], w, name, vec.get("fore_aft"))
 
-    def parse_body(d, prefix, table, index, name):
+    def parse_body(self, d, prefix, table, index, name):
         """A RigidBody from an [engine] or [[bodies]] table (``prefix`` starts the field names)."""
-        unknown(d, _BODY, prefix, table, index)
+        self.unknown(d, _BODY, prefix, table, index)
         if ("mass" in d) == ("weight" in d):
-            raise where(f"{prefix}mass", table, index).error(
+            raise self.where(f"{prefix}mass", table, index).error(
                 "give exactly one of 'mass' (kg) or 'weight' (N)",
                 "e.g. mass = 35.0, or weight = 343.0 (mass = weight / gravity)")
         if "mass" in d:
-            mass = float(get(d, "mass", (), f"{prefix}mass", table, index, kinds=every("mass", 1)))
+            mass = float(self.get(d, "mass", (), f"{prefix}mass", table, index, kinds=_every("mass", 1)))
         else:
-            weight = float(get(d, "weight", (), f"{prefix}weight", table, index, kinds=every("weight", 1)))
-            mass = weight / gravity
-            w = where(f"{prefix}weight", table, index, "weight")
+            weight = float(self.get(d, "weight", (), f"{prefix}weight", table, index, kinds=_every("weight", 1)))
+            mass = weight / self.gravity
+            w = self.where(f"{prefix}weight", table, index, "weight")
             check_values([mass], "mass", lambda k: (w, f"{mass:g} (weight / gravity)"))
-        cg = get(d, "cg", (3,), f"{prefix}cg", table, index, exp=e["length"], kinds=every("length", 3))
+        cg = self.get(d, "cg", (3,), f"{prefix}cg", table, index, exp=self.e["length"], kinds=_every("length", 3))
         if ("inertia" in d) == ("products_of_inertia" in d):
-            raise where(f"{prefix}inertia", table, index).error(
+            raise self.where(f"{prefix}inertia", table, index).error(
                 "give exactly one of 'inertia' (tensor) or 'products_of_inertia' (ENGSIM's form)",
                 "3 x 3 numbers about the C.G., reference axes")
         key = "inertia" if "inertia" in d else "products_of_inertia"
-        inertia = get(d, key, (3, 3), f"{prefix}{key}", table, index, exp=e["inertia"], kinds=every("inertia", 9))
+        inertia = self.get(d, key, (3, 3), f"{prefix}{key}", table, index, exp=self.e["inertia"], kinds=_every("inertia", 9))
         if key == "products_of_inertia":
             diag = np.diag(inertia).copy()
             inertia = -inertia
             np.fill_diagonal(inertia, diag)
         principal = None
         if "principal_axes_angles_deg" in d:
-            principal = get(d, "principal_axes_angles_deg", (3, 3), f"{prefix}principal_axes_angles_deg",
-                            table, index, kinds=every("angle", 9))
+            principal = self.get(d, "principal_axes_angles_deg", (3, 3), f"{prefix}principal_axes_angles_deg",
+                            table, index, kinds=_every("angle", 9))
         try:
             body = RigidBody(mass=mass, inertia=inertia, cg=cg, principal_angles_deg=principal, name=name)
         except ModelError as exc:
             k = "name" if exc.field.endswith(".name") else key
-            raise where(f"{prefix}{k}", table, index, k).error(exc.message, exc.hint) from None
-        check_body(body, where(f"{prefix}{key}", table, index, key))
+            raise self.where(f"{prefix}{k}", table, index, k).error(exc.message, exc.hint) from None
+        check_body(body, self.where(f"{prefix}{key}", table, index, key))
         return body
 
-    def sub_where(i, sub, fld, key=None):
-        return Where(path, lambda: loc.find_sub("mounts", i, sub, key), fld)
+    def sub_where(self, i, sub, fld, key=None):
+        return Where(self.path, lambda: self.loc.find_sub("mounts", i, sub, key), fld)
 
-    def axis_table(md, i, prefix, sub, what):
+    def axis_table(self, md, i, prefix, sub, what):
         """The ``[mounts.<sub>]`` table of mount ``i`` checked to hold only axis names, or None."""
         raw = md.get(sub)
         if raw is None:
             return None
         if not isinstance(raw, dict):
-            raise sub_where(i, sub, f"{prefix}{sub}").error(
+            raise self.sub_where(i, sub, f"{prefix}{sub}").error(
                 f"{sub} must be a table [mounts.{sub}], got {show_toml(raw)}",
                 f"write [mounts.{sub}] with {what} per axis: {', '.join(AXIS_NAMES)}")
         for k in raw:
             if k not in AXIS_NAMES:
-                raise sub_where(i, sub, f"{prefix}{sub}.{k}", k).error(
+                raise self.sub_where(i, sub, f"{prefix}{sub}.{k}", k).error(
                     f"unknown axis {k!r}", f"the axes are {', '.join(AXIS_NAMES)} (local P, Q, R)")
         return raw
 
-    def parse_curves(md, i, prefix):
+    def parse_curves(self, md, i, prefix):
         """``[mounts.curves]``: per axis ``{ deflection = [...] (file's length unit), force = [...] (N) }``."""
-        raw = axis_table(md, i, prefix, "curves", "{ deflection = [...], force = [...] }")
+        raw = self.axis_table(md, i, prefix, "curves", "{ deflection = [...], force = [...] }")
         if raw is None:
             return (None, None, None)
         out = []
@@ -475,17 +493,17 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 out.append(None)
                 continue
             fld = f"{prefix}curves.{ax}"
-            w = sub_where(i, "curves", fld, ax)
+            w = self.sub_where(i, "curves", fld, ax)
             c = raw[ax]
             hint = (f"write {ax} = {{ deflection = [-0.01, 0.0, 0.01], force = [-800, 0, 800] }} "
-                    f"(deflection in {_UNIT_NAMES[units]['length']}, force in N, through (0, 0))")
+                    f"(deflection in {_UNIT_NAMES[self.units]['length']}, force in N, through (0, 0))")
             if not isinstance(c, dict):
                 raise w.error(f"a curve must be a table of deflection and force, got {show_toml(c)}", hint)
             for k in c:
                 if k not in _CURVE:
                     raise w.at(f"{fld}.{k}").error(f"unknown key {k!r}", "a curve has the keys deflection and force")
             arrays = {}
-            for key, exp, kind in (("deflection", e["length"], "length"), ("force", 0, "force")):
+            for key, exp, kind in (("deflection", self.e["length"], "length"), ("force", 0, "force")):
                 kw = w.at(f"{fld}.{key}")
                 if key not in c:
                     raise kw.error(f"missing key {key!r}", hint)
@@ -506,9 +524,9 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 raise w.at(fld + sub).error(exc.message, exc.hint) from None
         return tuple(out)
 
-    def parse_limits(md, i, prefix):
+    def parse_limits(self, md, i, prefix):
         """``[mounts.limits]``: per axis ``[min, max]`` in the file's length unit (min < 0 < max)."""
-        raw = axis_table(md, i, prefix, "limits", "[min, max]")
+        raw = self.axis_table(md, i, prefix, "limits", "[min, max]")
         if raw is None:
             return (None, None, None)
         out = []
@@ -517,56 +535,48 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 out.append(None)
                 continue
             fld = f"{prefix}limits.{ax}"
-            w = sub_where(i, "limits", fld, ax)
-            arr, flat = toml_array(raw[ax], (2,), e["length"], w)
+            w = self.sub_where(i, "limits", fld, ax)
+            arr, flat = toml_array(raw[ax], (2,), self.e["length"], w)
             check_values(arr.tolist(), "length", lambda k: (w.at(f"{fld}[{k}]"), show_toml(flat[k])))
             lo, hi = arr.tolist()
             if not lo < 0 < hi:
                 raise w.error(f"limits [{show_toml(flat[0])}, {show_toml(flat[1])}] must be [min, max] with "
                               "min < 0 < max", "give the deflection allowed on each side of the rest position, "
-                                               f"in {_UNIT_NAMES[units]['length']}")
+                                               f"in {_UNIT_NAMES[self.units]['length']}")
             out.append((lo, hi))
         return tuple(out)
 
-    def dyn_where(i, ax, fld, key=None):
+    def dyn_where(self, i, ax, fld, key=None):
         """Line of ``key`` in the ``[mounts.dynamic.<ax>]`` table of mount ``i`` (else of the dynamic table)."""
         def line():
-            if loc._top is None:
-                loc._build()
-            occ = loc._tables.get("mounts", [])
-            if i < len(occ):
-                start = occ[i][0]
-                stop = occ[i + 1][0] if i + 1 < len(occ) else float("inf")
-                for ln, keys in loc._tables.get(f"mounts.dynamic.{ax}", []):
-                    if start < ln < stop:
-                        return keys.get(key, ln) if key is not None else ln
-            return loc.find_sub("mounts", i, "dynamic", ax)
-        return Where(path, line, fld)
+            found = self.loc.find_in("mounts", i, f"mounts.dynamic.{ax}", key)
+            return self.loc.find_sub("mounts", i, "dynamic", ax) if found is None else found
+        return Where(self.path, line, fld)
 
-    def unknown_dyn(d, allowed, i, ax, fld):
+    def unknown_dyn(self, d, allowed, i, ax, fld):
         for k in d:
             if k not in allowed:
-                raise dyn_where(i, ax, f"{fld}.{k}", k).error(f"unknown key {k!r}",
+                raise self.dyn_where(i, ax, f"{fld}.{k}", k).error(f"unknown key {k!r}",
                                                                f"allowed keys here: {', '.join(sorted(allowed))}")
 
-    def parse_dynamic(md, i, prefix):
+    def parse_dynamic(self, md, i, prefix):
         """``[mounts.dynamic.<axis>]``: ``table = "FILE.csv"`` (relative to this file), the three table columns
         inline (SI), or ``model = "hydraulic"|"maxwell"`` with its parameters in the file's units."""
-        raw = axis_table(md, i, prefix, "dynamic", "table = \"FILE.csv\" or model = \"hydraulic\"|\"maxwell\"")
+        raw = self.axis_table(md, i, prefix, "dynamic", "table = \"FILE.csv\" or model = \"hydraulic\"|\"maxwell\"")
         if raw is None:
             return (None, None, None)
         out = []
-        unit_exp = {"stiffness": e["stiffness"], "viscous": e["viscous"], "mass": 0}
+        unit_exp = {"stiffness": self.e["stiffness"], "viscous": self.e["viscous"], "mass": 0}
         unit_kind = {"stiffness": "rate", "viscous": "viscous", "mass": "mass"}
         for ax in AXIS_NAMES:
             if ax not in raw:
                 out.append(None)
                 continue
             fld = f"{prefix}dynamic.{ax}"
-            w = dyn_where(i, ax, fld)
+            w = self.dyn_where(i, ax, fld)
             d = raw[ax]
             hint = ('write table = "mount1-compression.csv" (columns frequency_hz, stiffness_n_per_m, '
-                    'loss_angle_deg; path relative to this file) or model = "hydraulic" / "maxwell" with its '
+                    'loss_angle_deg; self.path relative to this file) or model = "hydraulic" / "maxwell" with its '
                     'parameters')
             if not isinstance(d, dict):
                 raise w.error(f"dynamic.{ax} must be a table, got {show_toml(d)}", hint)
@@ -576,20 +586,20 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 raise w.error(f"give exactly one of table, model or the inline columns (got "
                               f"{', '.join(given) or 'none'})", hint)
             if "table" in d:
-                unknown_dyn(d, {"table"}, i, ax, fld)
+                self.unknown_dyn(d, {"table"}, i, ax, fld)
                 t = d["table"]
-                tw = dyn_where(i, ax, f"{fld}.table", "table")
+                tw = self.dyn_where(i, ax, f"{fld}.table", "table")
                 if not isinstance(t, str) or not t:
                     raise tw.error(f"table must be a file name (a string), got {show_toml(t)}", hint)
                 from engsim.io.stiffness_table import read_stiffness_table
                 tp = Path(t)
-                out.append(read_stiffness_table(tp if tp.is_absolute() else Path(path).parent / tp))
+                out.append(read_stiffness_table(tp if tp.is_absolute() else Path(self.path).parent / tp))
                 continue
             if "model" not in d:
-                unknown_dyn(d, set(_DYN_TABLE), i, ax, fld)
+                self.unknown_dyn(d, set(_DYN_TABLE), i, ax, fld)
                 cols = {}
                 for key in _DYN_TABLE:
-                    kw = dyn_where(i, ax, f"{fld}.{key}", key)
+                    kw = self.dyn_where(i, ax, f"{fld}.{key}", key)
                     if key not in d:
                         raise kw.error(f"missing key {key!r}", "an inline table gives frequency_hz, "
                                                                "stiffness_n_per_m and loss_angle_deg (SI)")
@@ -605,18 +615,18 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                     raise w.at(fld + sub).error(exc.message, exc.hint) from None
                 continue
             model = d["model"]
-            mw = dyn_where(i, ax, f"{fld}.model", "model")
+            mw = self.dyn_where(i, ax, f"{fld}.model", "model")
             if not isinstance(model, str) or model not in _DYN_MODELS:
                 raise mw.error(f"unknown model {show_toml(model)}", "use model = \"hydraulic\" or \"maxwell\"")
             cls = _DYN_MODELS[model]
-            unknown_dyn(d, {"model", *cls.PARAMS}, i, ax, fld)
+            self.unknown_dyn(d, {"model", *cls.PARAMS}, i, ax, fld)
             vals = []
             for p_, kind in zip(cls.PARAMS, cls.UNITS):
-                pw = dyn_where(i, ax, f"{fld}.{p_}", p_)
+                pw = self.dyn_where(i, ax, f"{fld}.{p_}", p_)
                 if p_ not in d:
                     raise pw.error(f"missing key {p_!r}", f"a {model} model has {', '.join(cls.PARAMS)} "
-                                                          f"({_UNIT_NAMES[units]['stiffness']}, "
-                                                          f"{_UNIT_NAMES[units]['viscous']}, kg)")
+                                                          f"({_UNIT_NAMES[self.units]['stiffness']}, "
+                                                          f"{_UNIT_NAMES[self.units]['viscous']}, kg)")
                 x = float(toml_float(d[p_], unit_exp[kind], pw))
                 check_values([x], unit_kind[kind], lambda k, pw=pw, raw_=d[p_]: (pw, show_toml(raw_)))
                 vals.append(x)
@@ -624,16 +634,16 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 out.append(cls(*vals))
             except ModelError as exc:
                 p_ = exc.field.split(".")[-1]
-                raise dyn_where(i, ax, f"{fld}.{p_}", p_).error(exc.message, exc.hint) from None
+                raise self.dyn_where(i, ax, f"{fld}.{p_}", p_).error(exc.message, exc.hint) from None
         return tuple(out)
 
-    def parse_load_cases():
+    def parse_load_cases(self):
         """``[[load_cases]]``: name, gravity (bool), torque (N*m), force (N), acceleration_g (g); global axes."""
         cases, seen = [], {}
-        for i, cd in enumerate(table_list("load_cases", "load case", "MAX_MOUNTS")):
+        for i, cd in enumerate(self.table_list("load_cases", "load case", "MAX_MOUNTS")):
             prefix = f"load_cases[{i}]."
-            unknown(cd, _LOAD_CASE, prefix, "load_cases", i)
-            nw = where(f"{prefix}name", "load_cases", i, "name")
+            self.unknown(cd, _LOAD_CASE, prefix, "load_cases", i)
+            nw = self.where(f"{prefix}name", "load_cases", i, "name")
             if "name" not in cd:
                 raise nw.error("missing key 'name'", 'name each load case: name = "wot-first-gear"')
             name = cd["name"]
@@ -645,9 +655,9 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
             seen[name] = i
             grav = cd.get("gravity", True)
             if not isinstance(grav, bool):
-                raise where(f"{prefix}gravity", "load_cases", i, "gravity").error(
+                raise self.where(f"{prefix}gravity", "load_cases", i, "gravity").error(
                     f"gravity must be true or false, got {show_toml(grav)}", "gravity = true adds the weight")
-            vals = {key: get(cd, key, (3,), f"{prefix}{key}", "load_cases", i, (0, 0, 0), kinds=every(kind, 3))
+            vals = {key: self.get(cd, key, (3,), f"{prefix}{key}", "load_cases", i, (0, 0, 0), kinds=_every(kind, 3))
                     for key, kind in (("torque", "torque"), ("force", "force"), ("acceleration_g", "acceleration"))}
             try:
                 cases.append(LoadCase(name=name, gravity=grav, **vals))
@@ -655,61 +665,69 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                 raise nw.error(exc.message, exc.hint) from None
         return tuple(cases)
 
-    engine = doc.get("engine")
-    if not isinstance(engine, dict):
-        raise where("engine", "engine").error(
-            "missing table [engine]" if engine is None else f"engine must be a table [engine], got {show_toml(engine)}",
-            "add an [engine] table with mass, cg and inertia")
-    ename = engine.get("name", ENGINE)
-    if not isinstance(ename, str) or not ename:
-        raise where("engine.name", "engine", None, "name").error(
-            f"name must be a non-empty string, got {show_toml(ename)}", 'e.g. name = "engine"')
-    body = parse_body(engine, "engine.", "engine", None, ename)
+    def parse_bodies(self) -> tuple:
+        """The [engine] and the [[bodies]]: (engine body, further bodies, where each body's name is)."""
+        engine = self.doc.get("engine")
+        if not isinstance(engine, dict):
+            raise self.where("engine", "engine").error(
+                "missing table [engine]" if engine is None else f"engine must be a table [engine], got {show_toml(engine)}",
+                "add an [engine] table with mass, cg and inertia")
+        ename = engine.get("name", ENGINE)
+        if not isinstance(ename, str) or not ename:
+            raise self.where("engine.name", "engine", None, "name").error(
+                f"name must be a non-empty string, got {show_toml(ename)}", 'e.g. name = "engine"')
+        body = self.parse_body(engine, "engine.", "engine", None, ename)
+        bodies = []
+        body_where = {body.name: self.where("engine.name" if "name" in engine else "engine", "engine", None,
+                                       "name" if "name" in engine else None)}
+        raw_bodies = self.table_list("bodies", "body", "MAX_BODIES")
+        check_count(1 + len(raw_bodies), "bodies", "MAX_BODIES", self.where("bodies", "bodies"))
+        for i, bd in enumerate(raw_bodies):
+            prefix = f"bodies[{i}]."
+            nw = self.where(f"{prefix}name", "bodies", i, "name")
+            if "name" not in bd:
+                raise nw.error("missing key 'name'", 'name each body: name = "cradle"')
+            name = bd["name"]
+            if not isinstance(name, str) or not name:
+                raise nw.error(f"name must be a non-empty string, got {show_toml(name)}", 'e.g. name = "cradle"')
+            if name == GROUND:
+                raise nw.error("a body cannot be called 'ground' (the fixed base of mounts)",
+                               "name it e.g. cradle or subframe")
+            if name in body_where:
+                first = body_where[name].line
+                raise nw.error(f"duplicate body name {name!r}" + (f" (first on line {first})" if first else ""),
+                               "give each body a unique name")
+            bodies.append(self.parse_body(bd, prefix, "bodies", i, name))
+            body_where[name] = nw
+        return body, bodies, body_where
 
-    bodies = []
-    body_where = {body.name: where("engine.name" if "name" in engine else "engine", "engine", None,
-                                   "name" if "name" in engine else None)}
-    raw_bodies = table_list("bodies", "body", "MAX_BODIES")
-    check_count(1 + len(raw_bodies), "bodies", "MAX_BODIES", where("bodies", "bodies"))
-    for i, bd in enumerate(raw_bodies):
-        prefix = f"bodies[{i}]."
-        nw = where(f"{prefix}name", "bodies", i, "name")
-        if "name" not in bd:
-            raise nw.error("missing key 'name'", 'name each body: name = "cradle"')
-        name = bd["name"]
-        if not isinstance(name, str) or not name:
-            raise nw.error(f"name must be a non-empty string, got {show_toml(name)}", 'e.g. name = "cradle"')
-        if name == GROUND:
-            raise nw.error("a body cannot be called 'ground' (the fixed base of mounts)",
-                           "name it e.g. cradle or subframe")
-        if name in body_where:
-            first = body_where[name].line
-            raise nw.error(f"duplicate body name {name!r}" + (f" (first on line {first})" if first else ""),
-                           "give each body a unique name")
-        bodies.append(parse_body(bd, prefix, "bodies", i, name))
-        body_where[name] = nw
-    known = [b.name for b in [body] + bodies]
-    known_set = set(known)
+    def parse_mounts(self, known) -> list:
+        """The [[mounts]]: all at once when every one is plain (the bulk path), else one by one."""
+        raw_mounts = self.doc.get("mounts")
+        if not isinstance(raw_mounts, list) or not raw_mounts:
+            raise self.where("mounts", "mounts").error("no [[mounts]] tables", "add one [[mounts]] table per mount")
+        raw_mounts = self.table_list("mounts", "mount", "MAX_MOUNTS")
+        mounts, first_of = _plain_mounts(raw_mounts, self.e) if ENGINE in set(known) else None, {}
+        bulk = mounts is not None  # every mount plain and valid: read all at once
+        mounts = mounts or []
+        if not bulk:
+            known_set = set(known)
+            mounts = [self.parse_mount(i, md, known, known_set, first_of) for i, md in enumerate(raw_mounts)]
+        return mounts
 
-    raw_mounts = doc.get("mounts")
-    if not isinstance(raw_mounts, list) or not raw_mounts:
-        raise where("mounts", "mounts").error("no [[mounts]] tables", "add one [[mounts]] table per mount")
-    raw_mounts = table_list("mounts", "mount", "MAX_MOUNTS")
-    mounts, first_of = _plain_mounts(raw_mounts, e) if ENGINE in known_set else None, {}
-    bulk = mounts is not None  # every mount plain and valid: read all at once
-    mounts = mounts or []
-    for i, md in enumerate(() if bulk else raw_mounts):
+    def parse_mount(self, i, md, known, known_set, first_of) -> Mount:
+        """The ``i``-th [[mounts]] table (``first_of``: mount name -> index of the tables read so far)."""
         prefix = f"mounts[{i}]."
-        unknown(md, _MOUNT, prefix, "mounts", i)
+        self.unknown(md, _MOUNT, prefix, "mounts", i)
         name = md.get("name", f"mount{i + 1}")
-        nw = where(f"{prefix}name", "mounts", i, "name")
+        nw = self.where(f"{prefix}name", "mounts", i, "name")
         if not isinstance(name, str) or not name:
             raise nw.error(f"name must be a non-empty string, got {show_toml(name)}", 'e.g. name = "front_left"')
         if name in first_of:
             raise nw.error(f"duplicate mount name {name!r}", "give each mount a unique name")
         first_of[name] = i
         between = _DEFAULT_BETWEEN
-        bw = where(f"{prefix}between", "mounts", i, "between")
+        bw = self.where(f"{prefix}between", "mounts", i, "between")
         if "between" in md:
             b = md["between"]
             if not (isinstance(b, list) and len(b) == 2 and all(isinstance(s, str) and s for s in b)):
@@ -729,84 +747,95 @@ def parse_toml(text: str, *, path: str = "<input.toml>") -> EngineSystem:
                                  ("rates", "static_rates", "give the dynamic rates, or the static rates with "
                                                            "static_ratio (rates = static_rates * static_ratio)")):
             if one in md and other in md:
-                raise where(f"{prefix}{other}", "mounts", i, other).error(
+                raise self.where(f"{prefix}{other}", "mounts", i, other).error(
                     f"mount {name!r} has both {one!r} and {other!r}", hint)
         if "rates" not in md and "static_rates" not in md:
-            raise where(f"{prefix}rates", "mounts", i).error(
+            raise self.where(f"{prefix}rates", "mounts", i).error(
                 "missing key 'rates'", "add 'rates = [...]' (dynamic) or 'static_rates = [...]' (static, times "
                                        "static_ratio)")
-        ratio = file_ratio
+        ratio = self.file_ratio
         if "static_ratio" in md:
-            ratio = float(get(md, "static_ratio", (), f"{prefix}static_ratio", "mounts", i, kinds=every("ratio", 1)))
+            ratio = float(self.get(md, "static_ratio", (), f"{prefix}static_ratio", "mounts", i, kinds=_every("ratio", 1)))
         rate_key = "rates" if "rates" in md else "static_rates"
-        rates = get(md, rate_key, (3,), f"{prefix}{rate_key}", "mounts", i, exp=e["stiffness"],
-                    kinds=every("rate", 3))
+        rates = self.get(md, rate_key, (3,), f"{prefix}{rate_key}", "mounts", i, exp=self.e["stiffness"],
+                    kinds=_every("rate", 3))
         if rate_key == "static_rates":
             # the static rates are the data: pin this mount's ratio (a command's --ratio does not change it)
             ratio = DEFAULT_STATIC_RATIO if ratio is None else ratio
             rates = rates * ratio
-            rw = where(f"{prefix}static_rates", "mounts", i, "static_rates")
+            rw = self.where(f"{prefix}static_rates", "mounts", i, "static_rates")
             check_values(rates.tolist(), "rate", lambda k: (rw.at(f"{rw.field}[{k}]"),
                                                             f"{rates[k]:g} (static rate * static_ratio)"))
         vals = {
-            "position": get(md, "position", (3,), f"{prefix}position", "mounts", i, exp=e["length"],
-                            kinds=every("length", 3)),
+            "position": self.get(md, "position", (3,), f"{prefix}position", "mounts", i, exp=self.e["length"],
+                            kinds=_every("length", 3)),
             "rates": rates,
             "static_ratio": ratio if ("static_ratio" in md or rate_key == "static_rates") else None,
-            "axes": parse_axes(md, i, prefix, name) if "axes" in md else None,
-            "angles_deg": get(md, "angles_deg", (3,), f"{prefix}angles_deg", "mounts", i, (0, 0, 0),
-                              kinds=every("angle", 3)),
-            "viscous": get(md, "viscous", (3,), f"{prefix}viscous", "mounts", i, (0, 0, 0), e["viscous"],
-                           kinds=every("viscous", 3)),
-            "structural": get(md, "structural", (3,), f"{prefix}structural", "mounts", i, (0, 0, 0),
-                              e["stiffness"], kinds=every("structural", 3)),
+            "axes": self.parse_axes(md, i, prefix, name) if "axes" in md else None,
+            "angles_deg": self.get(md, "angles_deg", (3,), f"{prefix}angles_deg", "mounts", i, (0, 0, 0),
+                              kinds=_every("angle", 3)),
+            "viscous": self.get(md, "viscous", (3,), f"{prefix}viscous", "mounts", i, (0, 0, 0), self.e["viscous"],
+                           kinds=_every("viscous", 3)),
+            "structural": self.get(md, "structural", (3,), f"{prefix}structural", "mounts", i, (0, 0, 0),
+                              self.e["stiffness"], kinds=_every("structural", 3)),
         }
-        vals["curves"], vals["limits"] = parse_curves(md, i, prefix), parse_limits(md, i, prefix)
-        vals["dynamic"] = parse_dynamic(md, i, prefix)
+        vals["curves"], vals["limits"] = self.parse_curves(md, i, prefix), self.parse_limits(md, i, prefix)
+        vals["dynamic"] = self.parse_dynamic(md, i, prefix)
         try:
-            mounts.append(Mount(name=name, between=between, **vals))
+            return Mount(name=name, between=between, **vals)
         except ModelError as exc:
             k = exc.field.split(".")[-1].split("[")[0] if "." in exc.field else "name"
-            raise where(f"{prefix}{k}", "mounts", i, k).error(exc.message, exc.hint) from None
-    used = {s for m in mounts for s in m.between}
-    for b in known:
-        if b not in used:
-            bw = body_where[b]
-            if bw.line is None:
-                bw = where(bw.field, "engine")
-            raise bw.error(f"body {b!r} has no mount",
-                           f"add a [[mounts]] table with between = [\"ground\", {toml_string(b)}] (or another body as base)"
-                           + (", or remove the body" if b != body.name else ""))
-    cradle = []
-    for i, cd in enumerate(table_list("cradle", "cradle mount", "MAX_MOUNTS")):
-        unknown(cd, _CRADLE, f"cradle[{i}].", "cradle", i)
-        pos = get(cd, "position", (3,), f"cradle[{i}].position", "cradle", i, exp=e["length"],
-                  kinds=every("length", 3))
-        # X Y Z rates, then three values taken as they are (presumably angles, see legacy.py)
-        stiff = get(cd, "stiffness", (6,), f"cradle[{i}].stiffness", "cradle", i,
-                    exp=(e["stiffness"],) * 3 + (0,) * 3, kinds=(("rate", 0, 3), ("value", 3, 6)))
-        try:
-            cradle.append(CradleMount(position=pos, stiffness=stiff))
-        except ModelError as exc:  # pragma: no cover - every value is checked above
-            raise where(f"cradle[{i}].stiffness", "cradle", i, "stiffness").error(exc.message, exc.hint) from None
-    load_cases = parse_load_cases()
-    try:
-        system = EngineSystem(body=body, mounts=tuple(mounts), gravity=gravity, title=title,
-                              cradle=tuple(cradle), bodies=tuple(bodies), load_cases=load_cases,
-                              static_ratio=file_ratio, **frame)
-    except ModelError as exc:  # pragma: no cover - every case is caught above with its own line
-        raise where(exc.field, "mounts", 0).error(exc.message, exc.hint) from None
-    check_system(system, where("mounts", "mounts", 0))
-    for b, (table, index) in zip(system.all_bodies, [("engine", None)] + [("bodies", i) for i in range(len(bodies))]):
-        if b.principal_angles_deg is not None:
-            check_principal_axes(b, path=path, line=lambda t=table, i=index: loc.find(t, i, "principal_axes_angles_deg"))
-    return system
+            raise self.where(f"{prefix}{k}", "mounts", i, k).error(exc.message, exc.hint) from None
+
+    def check_every_body_mounted(self, known, mounts, body_where, engine_name) -> None:
+        """Refuse a body that no mount carries or bases (it would be free)."""
+        used = {s for m in mounts for s in m.between}
+        for b in known:
+            if b not in used:
+                bw = body_where[b]
+                if bw.line is None:
+                    bw = self.where(bw.field, "engine")
+                raise bw.error(f"body {b!r} has no mount",
+                               f"add a [[mounts]] table with between = [\"ground\", {toml_string(b)}] (or another body as base)"
+                               + (", or remove the body" if b != engine_name else ""))
+
+    def parse_cradle(self) -> list:
+        """The [[cradle]] mounts (ENGSIM's cradle: X Y Z rates and three further values)."""
+        cradle = []
+        for i, cd in enumerate(self.table_list("cradle", "cradle mount", "MAX_MOUNTS")):
+            self.unknown(cd, _CRADLE, f"cradle[{i}].", "cradle", i)
+            pos = self.get(cd, "position", (3,), f"cradle[{i}].position", "cradle", i, exp=self.e["length"],
+                      kinds=_every("length", 3))
+            # X Y Z rates, then three values taken as they are (presumably angles, see legacy.py)
+            stiff = self.get(cd, "stiffness", (6,), f"cradle[{i}].stiffness", "cradle", i,
+                        exp=(self.e["stiffness"],) * 3 + (0,) * 3, kinds=(("rate", 0, 3), ("value", 3, 6)))
+            try:
+                cradle.append(CradleMount(position=pos, stiffness=stiff))
+            except ModelError as exc:  # pragma: no cover - every value is checked above
+                raise self.where(f"cradle[{i}].stiffness", "cradle", i, "stiffness").error(exc.message, exc.hint) from None
+        return cradle
 
 
-def read_toml(path) -> EngineSystem:
+def parse_toml(text: str, *, path: str = "<input.toml>", check=None) -> EngineSystem:
+    """Parse engsim TOML text into an :class:`EngineSystem`.
+
+    Raises
+    ------
+    InputError
+        With file, line and field for a syntax error, an unknown or missing
+        key, a value of the wrong type or shape (a boolean or a string where a
+        number belongs), a non-finite or out-of-range value
+        (:mod:`engsim.io.limits`), a non-physical body, and for bodies and
+        ``between`` that do not fit together (an unknown body, a duplicate body
+        name, a body called ``ground``, a body without mounts).
+    """
+    return _TomlReader(text, str(path)).read(check)
+
+
+def read_toml(path, *, check=None) -> EngineSystem:
     """Read an engsim TOML input file (see :func:`parse_toml`; the file checks:
-    :func:`engsim.io.validate.read_input_text`)."""
-    return parse_toml(read_input_text(path, utf8=True), path=str(path))
+    :func:`engsim.io.validate.read_input_text`; ``check``: :func:`engsim.io.validate.check_system`)."""
+    return parse_toml(read_input_text(path, utf8=True), path=str(path), check=check)
 
 
 def _fmt(v) -> str:

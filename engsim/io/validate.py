@@ -477,18 +477,22 @@ def check_mount_axes(p, q, where: Where, mount: str, r=None) -> tuple:
     return tuple(float(x) for x in p), tuple(float(x) for x in q), tuple(float(x) for x in rr)
 
 
-def check_system(system, where: Where) -> None:
-    """Raise InputError when the mounts leave a rigid-body mode free (singular stiffness)."""
-    from engsim.analysis.linear import check_modes, mass_matrix, stiffness_matrix
+def check_system(system, where: Where, check=None) -> None:
+    """Run ``check(system)`` (a model check that needs the analysis, handed in by the caller: the readers
+    do not import it; ``engsim.read_input`` hands :func:`engsim.analysis.linear.check_system`, the singular
+    stiffness test) and raise its :class:`~engsim.errors.ModelError` as an InputError located at ``where``.
+    ``check`` None: nothing to check."""
+    if check is None:
+        return
     try:
-        check_modes(mass_matrix(system), stiffness_matrix(system), dof_names=system.dof_names)
+        check(system)
     except ModelError as exc:
         raise where.error(exc.message, exc.hint) from None
 
 
 def check_principal_axes(body, *, path, line):
     """Warn when the given principal-axis angles disagree with the inertia matrix (``line`` may be a callable)."""
-    from engsim.analysis.properties import principal_axes_mismatch_deg
+    from engsim.model.orientation import principal_axes_mismatch_deg
     err = principal_axes_mismatch_deg(body.inertia_array, body.principal_angles_deg)
     if err > PRINCIPAL_AXES_TOLERANCE_DEG:
         line = line() if callable(line) else line

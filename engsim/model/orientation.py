@@ -18,9 +18,12 @@ the same thing as above.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
-__all__ = ["rot_x", "rot_y", "rot_z", "mount_rotation", "angles_from_rotation", "skew"]
+__all__ = ["rot_x", "rot_y", "rot_z", "mount_rotation", "angles_from_rotation", "skew", "principal_axes",
+           "principal_axes_mismatch_deg", "best_axis_assignment"]
 
 
 def rot_x(a):
@@ -84,3 +87,29 @@ def angles_from_rotation(rotation) -> np.ndarray:
     a = np.where(lock, 0.0, a)
     c = np.where(lock, np.arctan2(-r[..., 0, 1], r[..., 1, 1]), c)
     return np.degrees(np.stack([a, b, c], -1))
+
+
+def best_axis_assignment(score) -> list:
+    """Permutation p of 0..2 maximizing sum(score[i, p[i]])."""
+    return list(max(itertools.permutations(range(3)), key=lambda p: sum(score[i, p[i]] for i in range(3))))
+
+
+def principal_axes(inertia: np.ndarray):
+    """Principal moments (ascending) and axes (rows, unit) of an inertia tensor."""
+    vals, vecs = np.linalg.eigh(np.asarray(inertia, float))
+    return vals, vecs.T
+
+
+def principal_axes_mismatch_deg(inertia: np.ndarray, angles_deg: np.ndarray) -> float:
+    """Largest angle (degrees) between ENGSIM's given principal axes and those of ``inertia``.
+
+    ``angles_deg`` row i holds the angles from principal axis i to X, Y, Z; its
+    cosines are the axis' direction cosines.  Each given axis is paired with
+    the computed axis closest to it (sign-free).
+    """
+    given = np.cos(np.radians(np.asarray(angles_deg, float)))
+    given /= np.linalg.norm(given, axis=1, keepdims=True)
+    _, axes = principal_axes(inertia)
+    cos = np.abs(given @ axes.T)
+    best = best_axis_assignment(cos)
+    return float(max(np.degrees(np.arccos(np.clip(cos[i, best[i]], -1, 1))) for i in range(3)))
