@@ -113,7 +113,7 @@ def test_idle_shake(v6):
     (lambda s: frf.parse_excitation("shake:y", s), "expected torque:AXIS or force:AXIS"),
     (lambda s: frf.parse_excitation("torque:y@mount1", s), "acts on the rigid body as a whole"),
     (lambda s: frf.parse_excitation("force:0,0,0", s), "not all zero"),
-    (lambda s: frf.idle_shake(s, rpm=-5, cylinders=6, amplitude=1), r"--idle-rpm must be in \(0, 100000\] rpm"),
+    (lambda s: frf.idle_shake(s, rpm=-5, cylinders=6, amplitude=1), r"idle_rpm=-5: must be in \(0, 100000\] rpm"),
 ])
 def test_bad_requests(v6, call, pattern):
     with pytest.raises(OptionError, match=pattern):

@@ -6,4 +6,6 @@
 - :mod:`engsim.analysis.solution` -- :func:`solve`: every output for one system (the kernel with N = 1)
 - :mod:`engsim.analysis.frf` -- damped forced response, transmitted mount forces, idle shake
 - :mod:`engsim.analysis.sensitivity` -- analytic derivatives of modes, KE shares, statics, damped modes by any parameter
+- :mod:`engsim.analysis.dynamic_stiffness` -- frequency-dependent mounts: K*(f), two-ports, fitted lumped models
+- :mod:`engsim.analysis.operating_point` -- nonlinear curves: the equilibrium under a load case and its tangent model
 """

@@ -92,21 +92,21 @@ def find_axis(system: EngineSystem, mount: str, axis: str | None = None) -> Dyna
     or compression when it has several); OptionError naming what exists otherwise."""
     names = [m.name for m in system.mounts]
     if mount not in names:
-        raise OptionError(f"--mount {mount!r}: unknown mount; mounts are {', '.join(names)}")
+        raise OptionError(f"mount={mount!r}: unknown mount; mounts are {', '.join(names)}")
     j = names.index(mount)
     have = [i for i, d in enumerate(system.mounts[j].dynamic) if d is not None]
     if not have:
         dyn = [a.label for a in dynamic_axes(system)]
-        raise OptionError(f"--mount {mount}: no axis of this mount has a dynamic stiffness ([mounts.dynamic.AXIS]); "
+        raise OptionError(f"mount={mount!r}: no axis of this mount has a dynamic stiffness ([mounts.dynamic.AXIS]); "
                           + (f"modelled axes: {', '.join(dyn)}" if dyn else "this input has none"))
     if axis is None:
         i = have[0]
     else:
         if axis not in AXIS_NAMES:
-            raise OptionError(f"--axis {axis!r}: the axes are {', '.join(AXIS_NAMES)}")
+            raise OptionError(f"axis={axis!r}: the axes are {', '.join(AXIS_NAMES)}")
         i = AXIS_NAMES.index(axis)
         if i not in have:
-            raise OptionError(f"--axis {axis}: mount {mount} has no dynamic stiffness on this axis; its modelled "
+            raise OptionError(f"axis={axis!r}: mount {mount} has no dynamic stiffness on this axis; its modelled "
                               f"axes: {', '.join(AXIS_NAMES[k] for k in have)}")
     return DynamicAxis(j, i, system.mounts[j].dynamic[i], f"{mount}.{AXIS_NAMES[i]}")
 
@@ -272,7 +272,7 @@ def enlarged_system(system: EngineSystem, damping: str = "both") -> EnlargedSyst
     if tables:
         raise ModelError(f"{', '.join(tables)}: a measured table is not a time-domain model (no internal states)",
                          field="mounts.dynamic",
-                         hint="fit a lumped model to it (engsim fit-mount TABLE --model maxwell|hydraulic) and use "
+                         hint="fit a lumped model to it (engsim.analysis.dynamic_stiffness.fit_mount with model='maxwell' or 'hydraulic') and use "
                               "that model")
     m, c, k, d = _independent(system, damping)
     nb, ni = system.n_dof, len(axes)
@@ -707,7 +707,7 @@ def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
     """
     from scipy.optimize import least_squares
     if model not in FIT_MODELS:
-        raise OptionError(f"--model must be one of {', '.join(FIT_MODELS)}, got {model!r}")
+        raise OptionError(f"model={model!r}: must be one of {', '.join(FIT_MODELS)}")
     cls = FIT_MODELS[model]
     f = np.asarray(table.frequency_hz, float)
     k = np.asarray(table.complex_stiffness(f), complex)

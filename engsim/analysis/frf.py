@@ -266,7 +266,7 @@ def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | N
     With ``system`` (and the number of response points), the count is limited
     so that the response fits in :data:`MAX_RESPONSE_BYTES`
     (:func:`response_bytes`); without it, to 10 million frequencies.
-    Errors name the CLI options (``--fmin``, ``--fmax``, ``--df``, ``--n``).
+    Errors name the parameters (``fmin``, ``fmax``, ``df``, ``n``).
     """
     if system is not None:
         per = response_bytes(system, 1, n_points)
@@ -277,25 +277,25 @@ def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | N
         per, max_count, limit_why = 0, 10_000_000, "the frequency grid's own limit"
     for name, v in (("fmin", fmin), ("fmax", fmax)):
         if not (np.isfinite(v) and 0 <= v <= MAX_FREQUENCY_HZ):
-            raise OptionError(f"--{name} must be a frequency in 0..{MAX_FREQUENCY_HZ:g} Hz, got {v!r}")
+            raise OptionError(f"{name}={v!r}: must be a frequency in 0..{MAX_FREQUENCY_HZ:g} Hz")
     if fmin >= fmax:
         raise OptionError(f"fmin ({fmin:g} Hz) must be below fmax ({fmax:g} Hz)")
     if df is not None:
         if not (np.isfinite(df) and df > 0):
-            raise OptionError(f"--df: the frequency resolution must be positive, got {df!r}")
+            raise OptionError(f"df={df!r}: the frequency resolution must be positive")
         count = np.floor((fmax - fmin) / df + 1e-9) + 1
         if count > max_count:
             need = f" ({count * per / 1024 ** 3:.3g} GiB)" if per else ""
-            raise OptionError(f"--df {df:g}: {count:.4g} frequencies{need} from {fmin:g} to {fmax:g} Hz, more than the "
-                              f"limit of {max_count} ({limit_why}); use --df {(fmax - fmin) / (max_count - 1):.3g} "
+            raise OptionError(f"df={df:g}: {count:.4g} frequencies{need} from {fmin:g} to {fmax:g} Hz, more than the "
+                              f"limit of {max_count} ({limit_why}); use df={(fmax - fmin) / (max_count - 1):.3g} "
                               "or coarser")
         return fmin + df * np.arange(int(count))
     n = 500 if n is None else n
     if not (isinstance(n, (int, np.integer)) and n >= 2):
-        raise OptionError(f"--n: the number of frequencies must be an integer >= 2, got {n!r}")
+        raise OptionError(f"n={n!r}: the number of frequencies must be an integer >= 2")
     if n > max_count:
         need = f" would need {n * per / 1024 ** 3:.3g} GiB:" if per else ""
-        raise OptionError(f"--n {n}:{need} more than the limit of {max_count} frequencies ({limit_why})")
+        raise OptionError(f"n={n}:{need} more than the limit of {max_count} frequencies ({limit_why})")
     return np.linspace(fmin, fmax, int(n))
 
 
@@ -650,10 +650,10 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
 def firing_frequency_hz(rpm: float, cylinders: int) -> float:
     """Four-stroke firing frequency: ``rpm / 60 * cylinders / 2``."""
     if not (isinstance(rpm, (int, float, np.integer, np.floating)) and np.isfinite(rpm) and 0 < rpm <= MAX_RPM):
-        raise OptionError(f"--idle-rpm must be in (0, {MAX_RPM:g}] rpm, got {rpm!r}")
+        raise OptionError(f"idle_rpm={rpm!r}: must be in (0, {MAX_RPM:g}] rpm")
     if not (isinstance(cylinders, (int, np.integer)) and not isinstance(cylinders, bool)
             and 1 <= cylinders <= MAX_CYLINDERS):
-        raise OptionError(f"--cylinders must be an integer in 1..{MAX_CYLINDERS}, got {cylinders!r}")
+        raise OptionError(f"cylinders={cylinders!r}: must be an integer in 1..{MAX_CYLINDERS}")
     return rpm / 60.0 * cylinders / 2.0
 
 
@@ -709,7 +709,7 @@ def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, h
     f1 = firing_frequency_hz(rpm, cylinders)
     if not (isinstance(harmonics, (int, np.integer)) and not isinstance(harmonics, bool)
             and 1 <= harmonics <= MAX_HARMONICS):
-        raise OptionError(f"--harmonics must be an integer in 1..{MAX_HARMONICS}, got {harmonics!r}")
+        raise OptionError(f"harmonics={harmonics!r}: must be an integer in 1..{MAX_HARMONICS}")
     try:
         amps = np.asarray(amplitude, float)
     except (TypeError, ValueError):
@@ -718,12 +718,12 @@ def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, h
         amps = np.full(harmonics, float(amps))
     if (amps.shape != (harmonics,) or not np.all(np.isfinite(amps)) or np.any(amps < 0)
             or np.any(amps > MAX_TORQUE_AMPLITUDE)):
-        raise OptionError(f"--torque-amplitude must be one value or {harmonics} values (one per harmonic) in "
-                          f"0..{MAX_TORQUE_AMPLITUDE:g} N*m, got {amplitude!r}")
+        raise OptionError(f"torque_amplitude={amplitude!r}: must be one value or {harmonics} values (one per harmonic) "
+                          f"in 0..{MAX_TORQUE_AMPLITUDE:g} N*m")
     exc = parse_excitation(f"torque:{axis}", system)
     hz = f1 * np.arange(1, harmonics + 1)
     if hz[-1] > MAX_FREQUENCY_HZ:
-        raise OptionError(f"--idle-rpm {rpm:g} with {cylinders} cylinders and {harmonics} harmonics reaches "
+        raise OptionError(f"idle_rpm={rpm:g} with {cylinders} cylinders and {harmonics} harmonics reaches "
                           f"{hz[-1]:.4g} Hz, above the limit of {MAX_FREQUENCY_HZ:g} Hz (MAX_FREQUENCY_HZ)")
     resp = frequency_response(system, exc, hz, damping=damping)
     nat = linear.modes(linear.mass_matrix(system), linear.stiffness_matrix(system),

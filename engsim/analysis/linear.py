@@ -21,7 +21,7 @@ from engsim.analysis import kernel
 from engsim.analysis.kernel import RIGID_BODY_MODE_RTOL
 from engsim.errors import ModelError, OptionError
 from engsim.model.orientation import skew
-from engsim.model.system import DOF_NAMES, EngineSystem
+from engsim.model.system import ENGINE, EngineSystem, dof_names
 
 __all__ = [
     "mass_matrix", "stiffness_matrix", "viscous_damping_matrix", "structural_damping_matrix",
@@ -118,9 +118,8 @@ def _sign_largest_positive(vectors):
 
 
 def _dof_names(n):
-    if n == 6:
-        return tuple(f"engine.{d}" for d in DOF_NAMES)
-    return tuple(f"body{i // 6 + 1}.{DOF_NAMES[i % 6]}" for i in range(n))
+    """Names of the n DOF of matrices that came without them: one body is the engine, several are body1 ..."""
+    return dof_names((ENGINE,) if n == 6 else tuple(f"body{b + 1}" for b in range(n // 6)))
 
 
 def _check_rigid_modes(omega2, vectors, dof_names=None):

@@ -47,7 +47,7 @@ from engsim.analysis import linear, properties
 from engsim.errors import ModelError
 from engsim.model.system import GROUND, EngineSystem, LoadCase, Mount, RigidBody
 
-__all__ = ["MountState", "TangentModes", "OperatingPoint", "equilibrium", "operating_points", "residual",
+__all__ = ["MountState", "TangentModes", "OperatingPoint", "equilibrium", "static", "operating_points", "residual",
            "jacobian", "tangent_system", "rest_case", "RESIDUAL_RTOL", "COMPLEX_RTOL"]
 
 #: Newton stops when the residual (forces in N, moments / L in N, L the mounts' RMS distance from their C.G.s)
@@ -600,6 +600,17 @@ def _mass_matrix(geo: _Geometry, q) -> np.ndarray:
     return m
 
 
+def static(system: EngineSystem, case: LoadCase | str | None = None, *, ratio: float | None = None,
+           modes: bool = True) -> OperatingPoint:
+    """The static equilibrium of ``system`` under gravity alone (``case`` None: the weight, nothing else) or
+    under ``case`` (a :class:`LoadCase` or the name of one of ``system.load_cases``): mount curves followed
+    exactly (Newton on the nonlinear model), mount forces, deflections and the tangent modes there.
+    ``engsim.static``; the command ``engsim static``.  See :func:`equilibrium`."""
+    if case is None:
+        case = LoadCase(name="gravity", gravity=True)
+    return equilibrium(system, case, ratio=ratio, modes=modes)
+
+
 def operating_points(system: EngineSystem, cases=None, *, ratio: float | None = None) -> tuple:
     """:func:`equilibrium` of every named case (None: all of ``system.load_cases``)."""
     names = system.load_case_names if cases is None else tuple(cases)
@@ -622,7 +633,7 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
     point is already in the model).
     """
     if not op.converged:
-        raise ModelError(f"load case {op.case.name!r} did not converge: no tangent model", field="--case",
+        raise ModelError(f"load case {op.case.name!r} did not converge: no tangent model", field="case",
                          hint="see engsim static for the iterations")
     system = op.system
     rot = op.rotations

@@ -5,8 +5,15 @@
 - :mod:`engsim.io.geoeng` -- ENGSIM's GEOENG wireframe
 - :mod:`engsim.io.toml_input` -- the modern TOML input (read/write)
 - :mod:`engsim.io.limits` -- what an input may hold and cost (sizes, counts, value ranges)
+- :mod:`engsim.io.event` -- transient event files (``engsim transient``)
+- :mod:`engsim.io.measured` -- measured modal data (TOML, universal files) for calibration
+- :mod:`engsim.io.spreadsheet` -- mount tables from CSV or XLSX, with an engine file
+- :mod:`engsim.io.stiffness_table` -- measured dynamic stiffness tables (frequency, stiffness, loss angle)
+- :mod:`engsim.io.validate` -- the one validation layer of every reader (numbers, ranges, located errors)
+- :mod:`engsim.io.locate` -- the line of a key in a TOML text, for every TOML reader's messages
+- :mod:`engsim.io.atomic` -- atomic file writes (a failed write leaves no half-written file)
 
-Every reader goes through one validation layer (``engsim.io.validate``):
+Every reader goes through one validation layer (:mod:`engsim.io.validate`):
 regular files within a size limit, exact line numbers, real finite numbers in
 range, and one-line located :class:`~engsim.errors.InputError` messages.
 """

@@ -62,96 +62,59 @@ def read_event(path, *, case_names=None) -> Event:
     return parse_event(read_input_text(path, utf8=True, what="event file"), path=str(path), case_names=case_names)
 
 
-def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Event:
-    """Parse event TOML text (see the module docstring)."""
-    path = str(path)
-    doc = load_toml_text(text, path, parse_float=Decimal)
-    loc = TomlLocator(text)
+def _number(where, d, key, table, fld, *, required=True, zero=False):
+    """A time in seconds from ``d[key]`` (positive, or >= 0 with ``zero``); None when absent and not required."""
+    w = where(fld, table, key)
+    if key not in d:
+        if required:
+            raise w.error(f"missing key {key!r}", f"add '{key} = ...' (seconds)")
+        return None
+    arr, raw = toml_array(d[key], (), 0, w)
+    x = float(arr)
+    check_values([x], "value", lambda k: (w, show_toml(raw[0])))
+    if not (x > 0 or (zero and x == 0)) or x > MAX_EVENT_TIME_S:
+        raise w.error(f"{key} must be {'>= 0' if zero else 'positive'} and at most {MAX_EVENT_TIME_S:g} s, "
+                      f"got {show_toml(raw[0])}", f"give {key} in seconds")
+    return x
 
-    def where(fld, table=None, key=None):
-        return Where(path, lambda: loc.find(table, None, key), fld)
 
-    for k in doc:
-        if k not in _TOP:
-            raise where(k, key=k).error(f"unknown key {k!r}", "an event file holds one [event] table")
-    ev = doc.get("event")
-    if not isinstance(ev, dict):
-        raise where("event").error("missing [event] table" if ev is None else "event must be a table [event]",
-                                   'start the file with [event], name = "tip-in", duration = 2.0')
-    for k in ev:
-        if k not in _EVENT:
-            raise where(f"event.{k}", "event", k).error(f"unknown key {k!r}", f"allowed keys: {', '.join(sorted(_EVENT))}")
+def _time_table(where, d, tname, vkey, kind, fld, exp=0):
+    """A TimeTable from ``time`` and ``vkey`` = [[x, y, z], ...] of ``[event.<tname>]``."""
+    tbl = f"event.{tname}"
+    tw = where(f"{fld}.time", tbl, "time")
+    if "time" not in d:
+        raise tw.error("missing key 'time'", f"add time = [...] (s) and {vkey} = [[x, y, z], ...]")
+    if vkey not in d:
+        raise where(f"{fld}.{vkey}", tbl).error(f"missing key {vkey!r}", f"add {vkey} = [[x, y, z], ...], one per time")
+    raw_t = d["time"]
+    n = len(raw_t) if isinstance(raw_t, list) else 1
+    if n > MAX_TABLE_POINTS:
+        raise tw.error(f"{n} times, more than the limit of {MAX_TABLE_POINTS} (engsim.io.event.MAX_TABLE_POINTS)",
+                       "resample the table")
+    if n < 1:
+        raise tw.error("no times", "give at least one time")
+    t, flat_t = toml_array(raw_t, (n,), 0, tw)
+    check_values(t.tolist(), "value", lambda k: (tw.at(f"{fld}.time[{k}]"), show_toml(flat_t[k])))
+    for k, x in enumerate(t.tolist()):
+        if not 0 <= x <= MAX_EVENT_TIME_S:
+            raise tw.at(f"{fld}.time[{k}]").error(f"time {show_toml(flat_t[k])} s is outside 0 to "
+                                                  f"{MAX_EVENT_TIME_S:g} s", "times start at 0 (the run's start)")
+    vw = where(f"{fld}.{vkey}", tbl, vkey)
+    raw_v = d[vkey]
+    if isinstance(raw_v, list) and len(raw_v) != n:
+        raise vw.error(f"{len(raw_v)} rows for {n} times", f"give one [x, y, z] per time")
+    v, flat_v = toml_array(raw_v, (n, 3), exp, vw)
+    check_values(v.ravel().tolist(), kind,
+                 lambda k: (vw.at(f"{fld}.{vkey}[{k // 3}][{k % 3}]"), show_toml(flat_v[k])))
+    try:
+        return TimeTable(time=t, value=v)
+    except ModelError as exc:
+        sub = exc.field if exc.field.startswith("time") else "time"
+        raise where(f"{fld}.{sub}", tbl, "time").error(exc.message, exc.hint) from None
 
-    def number(d, key, table, fld, *, required=True, zero=False):
-        w = where(fld, table, key)
-        if key not in d:
-            if required:
-                raise w.error(f"missing key {key!r}", f"add '{key} = ...' (seconds)")
-            return None
-        arr, raw = toml_array(d[key], (), 0, w)
-        x = float(arr)
-        check_values([x], "value", lambda k: (w, show_toml(raw[0])))
-        if not (x > 0 or (zero and x == 0)) or x > MAX_EVENT_TIME_S:
-            raise w.error(f"{key} must be {'>= 0' if zero else 'positive'} and at most {MAX_EVENT_TIME_S:g} s, "
-                          f"got {show_toml(raw[0])}", f"give {key} in seconds")
-        return x
 
-    units = ev.get("units", "SI")
-    if not isinstance(units, str) or units not in _LENGTH_EXP:
-        raise where("event.units", "event", "units").error(
-            f"unknown units {show_toml(units)}", 'use units = "SI" or "mm" (the unit of the ground displacement)')
-    name = ev.get("name")
-    nw = where("event.name", "event", "name")
-    if name is None:
-        raise nw.error("missing key 'name'", 'name the event: name = "tip-in"')
-    if not isinstance(name, str):
-        raise nw.error(f"name must be a string, got {show_toml(name)}", 'e.g. name = "tip-in"')
-    duration = number(ev, "duration", "event", "event.duration")
-    timestep = number(ev, "timestep", "event", "event.timestep", required=False)
-    start_case = ev.get("start_case")
-    sw = where("event.start_case", "event", "start_case")
-    if start_case is not None:
-        if not isinstance(start_case, str) or not start_case:
-            raise sw.error(f"start_case must be the name of a load case, got {show_toml(start_case)}",
-                           'e.g. start_case = "wot-first-gear"')
-        if case_names is not None and start_case not in case_names:
-            known = ", ".join(case_names) or "none (the input has no [[load_cases]])"
-            raise sw.error(f"unknown load case {start_case!r}", f"the input's load cases: {known}")
-
-    def table(d, tname, vkey, kind, fld, exp=0):
-        """A TimeTable from ``time`` and ``vkey`` = [[x, y, z], ...] of ``[event.<tname>]``."""
-        tbl = f"event.{tname}"
-        tw = where(f"{fld}.time", tbl, "time")
-        if "time" not in d:
-            raise tw.error("missing key 'time'", f"add time = [...] (s) and {vkey} = [[x, y, z], ...]")
-        if vkey not in d:
-            raise where(f"{fld}.{vkey}", tbl).error(f"missing key {vkey!r}", f"add {vkey} = [[x, y, z], ...], one per time")
-        raw_t = d["time"]
-        n = len(raw_t) if isinstance(raw_t, list) else 1
-        if n > MAX_TABLE_POINTS:
-            raise tw.error(f"{n} times, more than the limit of {MAX_TABLE_POINTS} (engsim.io.event.MAX_TABLE_POINTS)",
-                           "resample the table")
-        if n < 1:
-            raise tw.error("no times", "give at least one time")
-        t, flat_t = toml_array(raw_t, (n,), 0, tw)
-        check_values(t.tolist(), "value", lambda k: (tw.at(f"{fld}.time[{k}]"), show_toml(flat_t[k])))
-        for k, x in enumerate(t.tolist()):
-            if not 0 <= x <= MAX_EVENT_TIME_S:
-                raise tw.at(f"{fld}.time[{k}]").error(f"time {show_toml(flat_t[k])} s is outside 0 to "
-                                                      f"{MAX_EVENT_TIME_S:g} s", "times start at 0 (the run's start)")
-        vw = where(f"{fld}.{vkey}", tbl, vkey)
-        raw_v = d[vkey]
-        if isinstance(raw_v, list) and len(raw_v) != n:
-            raise vw.error(f"{len(raw_v)} rows for {n} times", f"give one [x, y, z] per time")
-        v, flat_v = toml_array(raw_v, (n, 3), exp, vw)
-        check_values(v.ravel().tolist(), kind,
-                     lambda k: (vw.at(f"{fld}.{vkey}[{k // 3}][{k % 3}]"), show_toml(flat_v[k])))
-        try:
-            return TimeTable(time=t, value=v)
-        except ModelError as exc:
-            sub = exc.field if exc.field.startswith("time") else "time"
-            raise where(f"{fld}.{sub}", tbl, "time").error(exc.message, exc.hint) from None
-
+def _torque(where, ev, duration) -> tuple:
+    """The ``[event.torque]`` table: (its TimeTable, the named TorqueShape or None)."""
     tq = ev.get("torque")
     tqw = where("event.torque", "event.torque")
     if tq is None:
@@ -175,7 +138,7 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
             raise pw.error("missing key 'peak'", "give the peak couple, N*m, global axes: peak = [0, 1800, 0]")
         peak, flat_p = toml_array(tq["peak"], (3,), 0, pw)
         check_values(peak.tolist(), "torque", lambda k: (pw.at(f"event.torque.peak[{k}]"), show_toml(flat_p[k])))
-        start = number(tq, "start_time", "event.torque", "event.torque.start_time", required=False, zero=True) or 0.0
+        start = _number(where, tq, "start_time", "event.torque", "event.torque.start_time", required=False, zero=True) or 0.0
         if s == "step":
             if "rise_time" in tq or "hold_time" in tq:
                 k = "rise_time" if "rise_time" in tq else "hold_time"
@@ -183,13 +146,13 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
                     f"a step has no {k}", 'remove it, or use shape = "tip-in" for a ramp')
             rise = 0.0
         else:
-            rise = number(tq, "rise_time", "event.torque", "event.torque.rise_time")
+            rise = _number(where, tq, "rise_time", "event.torque", "event.torque.rise_time")
         hold = None
         if "hold_time" in tq:
             if s != "shift":
                 raise where("event.torque.hold_time", "event.torque", "hold_time").error(
                     f"hold_time belongs to the shift shape, not {s}", "remove it")
-            hold = number(tq, "hold_time", "event.torque", "event.torque.hold_time", zero=True)
+            hold = _number(where, tq, "hold_time", "event.torque", "event.torque.hold_time", zero=True)
         shape = TorqueShape(shape=s, peak=tuple(peak.tolist()), rise_time=rise, start_time=start, hold_time=hold)
         torque = shape_table(shape, duration)
     else:
@@ -197,8 +160,12 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
             if k not in _TABLE_KEYS:
                 raise where(f"event.torque.{k}", "event.torque", k).error(
                     f"unknown key {k!r}", "give time = [...] and value = [[...]], or a named shape with shape = ...")
-        torque = table(tq, "torque", "value", "torque", "event.torque")
+        torque = _time_table(where, tq, "torque", "value", "torque", "event.torque")
+    return torque, shape
 
+
+def _base(where, ev, units):
+    """The optional ``[event.base]`` ground displacement (a TimeTable) or None."""
     base = None
     if "base" in ev:
         bd = ev["base"]
@@ -210,9 +177,56 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
                 raise where(f"event.base.{k}", "event.base", k).error(
                     f"unknown key {k!r}", "the ground motion has the keys time and displacement "
                                           f"({'mm' if units == 'mm' else 'm'})")
-        base = table(bd, "base", "displacement", "length", "event.base", exp=_LENGTH_EXP[units])
+        base = _time_table(where, bd, "base", "displacement", "length", "event.base", exp=_LENGTH_EXP[units])
         if float(np.abs(base.value_array).max()) > limits.LENGTH_MAX:
             raise bw.error("ground displacement out of range", f"give the displacement in {'mm' if units == 'mm' else 'm'}")
+    return base
+
+
+def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Event:
+    """Parse event TOML text (see the module docstring)."""
+    path = str(path)
+    doc = load_toml_text(text, path, parse_float=Decimal)
+    loc = TomlLocator(text)
+
+    def where(fld, table=None, key=None):
+        return Where(path, lambda: loc.find(table, None, key), fld)
+
+    for k in doc:
+        if k not in _TOP:
+            raise where(k, key=k).error(f"unknown key {k!r}", "an event file holds one [event] table")
+    ev = doc.get("event")
+    if not isinstance(ev, dict):
+        raise where("event").error("missing [event] table" if ev is None else "event must be a table [event]",
+                                   'start the file with [event], name = "tip-in", duration = 2.0')
+    for k in ev:
+        if k not in _EVENT:
+            raise where(f"event.{k}", "event", k).error(f"unknown key {k!r}", f"allowed keys: {', '.join(sorted(_EVENT))}")
+
+    units = ev.get("units", "SI")
+    if not isinstance(units, str) or units not in _LENGTH_EXP:
+        raise where("event.units", "event", "units").error(
+            f"unknown units {show_toml(units)}", 'use units = "SI" or "mm" (the unit of the ground displacement)')
+    name = ev.get("name")
+    nw = where("event.name", "event", "name")
+    if name is None:
+        raise nw.error("missing key 'name'", 'name the event: name = "tip-in"')
+    if not isinstance(name, str):
+        raise nw.error(f"name must be a string, got {show_toml(name)}", 'e.g. name = "tip-in"')
+    duration = _number(where, ev, "duration", "event", "event.duration")
+    timestep = _number(where, ev, "timestep", "event", "event.timestep", required=False)
+    start_case = ev.get("start_case")
+    sw = where("event.start_case", "event", "start_case")
+    if start_case is not None:
+        if not isinstance(start_case, str) or not start_case:
+            raise sw.error(f"start_case must be the name of a load case, got {show_toml(start_case)}",
+                           'e.g. start_case = "wot-first-gear"')
+        if case_names is not None and start_case not in case_names:
+            known = ", ".join(case_names) or "none (the input has no [[load_cases]])"
+            raise sw.error(f"unknown load case {start_case!r}", f"the input's load cases: {known}")
+
+    torque, shape = _torque(where, ev, duration)
+    base = _base(where, ev, units)
     try:
         return Event(name=name, duration=duration, torque=torque, timestep=timestep, base=base,
                      start_case=start_case, shape=shape)

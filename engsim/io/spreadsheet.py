@@ -157,7 +157,7 @@ def _rows_xlsx(path: Path, sheet):
         elif sheet in wb.sheetnames:
             ws = wb[sheet]
         else:
-            raise InputError(f"no sheet {sheet!r}", path=str(path), field="--sheet",
+            raise InputError(f"no sheet {sheet!r}", path=str(path), field="sheet",
                              hint=f"sheets: {', '.join(wb.sheetnames)}")
         rows = [list(r) for r in ws.iter_rows(values_only=True)]
         return rows, ws.title
@@ -172,7 +172,7 @@ def read_mount_table(path, *, units: str | None = None, sheet: str | None = None
     if suffix == ".csv":
         rows, title = _rows_csv(path)
         if sheet is not None:
-            raise InputError("a CSV file has no sheets", path=str(path), field="--sheet", hint="leave --sheet out")
+            raise InputError("a CSV file has no sheets", path=str(path), field="sheet", hint="give no sheet")
     elif suffix == ".xlsx":
         rows, title = _rows_xlsx(path, sheet)
     else:
@@ -256,7 +256,7 @@ def parse_mount_table(rows, *, path: str = "<table>", sheet: str | None = None, 
     else:
         system = units or "SI"
         if system not in _SYSTEM_EXP:
-            raise InputError(f"unknown units {system!r}", path=path, field="--units", hint="use SI or mm")
+            raise InputError(f"unknown units {system!r}", path=path, field="units", hint="use SI or mm")
         exps = {h: _SYSTEM_EXP[system][_FAMILY[_KIND[h][0]]] for h in cols if h != "name"}
 
     mounts, seen = [], {}

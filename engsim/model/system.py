@@ -1090,7 +1090,7 @@ class EngineSystem:
             if c.name == name:
                 return c
         known = ", ".join(self.load_case_names) or "none (add [[load_cases]] tables to the input)"
-        raise ModelError(f"unknown load case {name!r}", field="--case", hint=f"known load cases: {known}")
+        raise ModelError(f"unknown load case {name!r}", field="case", hint=f"known load cases: {known}")
 
     def static_ratios(self, default: float = DEFAULT_STATIC_RATIO, *,
                       override: Optional[float] = None) -> np.ndarray:
@@ -1105,7 +1105,7 @@ class EngineSystem:
         """
         r = default if self.static_ratio is None else self.static_ratio
         if override is not None:
-            r = _ratio(override, "--ratio")
+            r = _ratio(override, "ratio")
         return np.array([r if m.static_ratio is None else m.static_ratio for m in self.mounts], dtype=float)
 
     @property
