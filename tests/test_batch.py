@@ -15,6 +15,8 @@ import pytest
 
 import engsim
 from engsim.studies import batch
+from engsim.studies.batch import summaries, tasks, vectorized
+from engsim.workflows import batch as workflow
 from engsim.cli import main
 from engsim.errors import InputError
 from engsim.io import format_toml
@@ -157,10 +159,10 @@ def test_file_batch_with_a_failing_case(tmp_path, v6, capsys):
 def test_dask_local_cluster_equals_local_pool(tmp_path, v6):
     pytest.importorskip("distributed")
     study = read_study(write_study(tmp_path, MC.format(n=4, dist="uniform")))
-    local = batch.run_batch(tmp_path / "local", studies=[study], verify=True, executor=batch.LocalExecutor(2))
+    local = workflow.run_batch(tmp_path / "local", studies=[study], verify=True, executor=batch.LocalExecutor(2))
     with batch.make_executor("local:2") as ex:
         assert isinstance(ex, batch.DaskExecutor) and ex.workers == 2
-        dask = batch.run_batch(tmp_path / "dask", studies=[study], verify=True, executor=ex)
+        dask = workflow.run_batch(tmp_path / "dask", studies=[study], verify=True, executor=ex)
     assert local.failed == dask.failed == 0
     a = {r["key"]: r for r in read_results(tmp_path / "local")}
     b = {r["key"]: r for r in read_results(tmp_path / "dask")}
@@ -232,7 +234,7 @@ def test_batch_animate_writes_videos(tmp_path, v6):
     import imageio.v3 as iio
     f = tmp_path / "e.toml"
     f.write_text(format_toml(v6))
-    s = batch.run_batch(tmp_path / "out", files=[f], animate=True, executor=batch.LocalExecutor(1))
+    s = workflow.run_batch(tmp_path / "out", files=[f], animate=True, executor=batch.LocalExecutor(1))
     assert s.failed == 0
     rec = read_results(tmp_path / "out")[0]
     videos = sorted(Path(rec["videos"]).iterdir())
@@ -472,7 +474,7 @@ def test_summaries_written_as_the_run_goes_equal_those_written_from_the_table(tm
     a resumed run writes them from the stored records: the same CSV bytes, the same Parquet table,
     each holding the CSV's values, failed cases included; summary.json vouches for the files as written."""
     import hashlib
-    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 3)  # chunks of three: failed and good cases mixed
+    monkeypatch.setattr(vectorized, "ANALYTIC_CHUNK", 3)  # chunks of three: failed and good cases mixed
     study = read_study(write_study(tmp_path, FREE_DOE))
     out = tmp_path / "out"
     s = batch.run_batch(out, studies=[study])
@@ -501,13 +503,13 @@ def test_summaries_written_as_the_run_goes_equal_those_written_from_the_table(tm
 
 def test_a_full_disk_while_streaming_summaries_names_the_file_and_leaves_no_summary(tmp_path, monkeypatch):
     import errno
-    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 3)
+    monkeypatch.setattr(vectorized, "ANALYTIC_CHUNK", 3)
     study = read_study(write_study(tmp_path, MC.format(n=12, dist="uniform")))
     out = tmp_path / "out"
     batch.run_batch(out, studies=[study])  # a previous run's summaries in the folder
     (out / ".summary.csv.stale.tmp.csv").write_text("left by a run killed while writing")
     calls = []
-    real = batch._SummaryStream._csv_write
+    real = summaries.SummaryStream._csv_write
 
     class FullDisk:  # the file object once the disk is full
         def __init__(self, fh):
@@ -525,7 +527,7 @@ def test_a_full_disk_while_streaming_summaries_names_the_file_and_leaves_no_summ
             self._csv_fh = FullDisk(self._csv_fh)
         real(self, data)
 
-    monkeypatch.setattr(batch._SummaryStream, "_csv_write", full)
+    monkeypatch.setattr(summaries.SummaryStream, "_csv_write", full)
     with pytest.raises(OSError) as info:
         batch.run_batch(out, studies=[study])
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(out / "summary.csv")
@@ -536,7 +538,7 @@ def test_a_full_disk_while_streaming_summaries_names_the_file_and_leaves_no_summ
 def test_batch_progress_off_a_terminal_is_lines_and_the_end_names_every_file(tmp_path, monkeypatch, capsys):
     from engsim import cli
     monkeypatch.setattr(cli._Progress, "DELAY_S", 0.0)
-    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 8)
+    monkeypatch.setattr(vectorized, "ANALYTIC_CHUNK", 8)
     study = write_study(tmp_path, MC.format(n=40, dist="uniform"))
     assert main(["batch", "--study", str(study), "-o", str(tmp_path / "out")]) == 0
     io = capsys.readouterr()
@@ -548,8 +550,8 @@ def test_batch_progress_off_a_terminal_is_lines_and_the_end_names_every_file(tmp
 
 
 def test_without_pyarrow_the_summaries_are_the_csv_and_json(tmp_path, monkeypatch):
-    monkeypatch.setattr(batch, "_pyarrow", lambda: None)
-    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 4)
+    monkeypatch.setattr(summaries, "pyarrow_modules", lambda: None)
+    monkeypatch.setattr(vectorized, "ANALYTIC_CHUNK", 4)
     study = read_study(write_study(tmp_path, MC.format(n=10, dist="uniform")))
     out = tmp_path / "out"
     for resume in (False, True):  # streamed, then from the records
@@ -565,7 +567,7 @@ def test_after_a_write_error_results_jsonl_holds_a_prefix_of_the_run(tmp_path, m
     first one) stops every write after it: the file holds the first chunk only, never later chunks
     after a gap; the run raises the error naming the file."""
     import errno
-    monkeypatch.setattr(batch, "ANALYTIC_CHUNK", 4)
+    monkeypatch.setattr(vectorized, "ANALYTIC_CHUNK", 4)
     study = read_study(write_study(tmp_path, MC.format(n=40, dist="uniform")))
     real, calls = batch.ResultsFile._write_now, []
 
@@ -674,7 +676,7 @@ def test_per_case_study_tasks_make_their_systems_when_drawn(tmp_path):
     the lazy tasks carry no system; each one drawn is the study's own system of that case."""
     study = read_study(write_study(tmp_path, MC.format(n=5, dist="uniform")))
     makers = {}
-    lazy = batch._lazy_study_tasks(study, batch.BatchOptions(), makers)
+    lazy = tasks.lazy_study_tasks(study, batch.BatchOptions(), makers)
     eager = batch.study_tasks(study, batch.BatchOptions())
     assert [t.key for t in lazy] == [t.key for t in eager] and all(t.system is None for t in lazy)
     assert [makers[t.key][0].system(makers[t.key][1]) for t in lazy] == [t.system for t in eager]

@@ -44,18 +44,21 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
 
-from engsim.errors import InputError
-from engsim.io.validate import Where, check_values, read_input_text, show_toml, split_lines, \
-    toml_array, toml_float
+from engsim.errors import InputError, ModelError
+from engsim.io.locate import TomlLocator
+from engsim.io.validate import Where, check_values, read_input_text, show_toml, toml_array, toml_float
+from engsim.parameters import Variable, bind_variables, variables_parameter_set
+from engsim.parameters.variables import VARIABLE_KEYS, field_line
 
-__all__ = ["MeasuredMode", "MeasuredShape", "PointSet", "MeasuredData", "read_measured", "read_uff",
-           "DEFAULT_SIGMA_FRACTION", "DEFAULT_SHAPE_SIGMA", "PAIRING_RULES", "UFF_POINT_SET", "MAX_POINTS"]
+__all__ = ["MeasuredMode", "MeasuredShape", "PointSet", "MeasuredData", "CalibrationParameter", "measured_data",
+           "read_measured", "read_uff", "DEFAULT_SIGMA_FRACTION", "DEFAULT_SHAPE_SIGMA", "PAIRING_RULES",
+           "UFF_POINT_SET", "MAX_POINTS"]
 
 #: Default frequency uncertainty: 1 % of the measured frequency (the issue's default; a
 #: modal test of a mounted powertrain resolves its rigid-body modes to about that).
@@ -87,16 +90,76 @@ class MeasuredShape:
     line: int | None = None
 
 
+def _shown(value) -> str:
+    """A value as a message shows it: as the file wrote it (a TOML number), else its repr."""
+    return show_toml(value) if isinstance(value, (bool, int, Decimal, str, list)) else repr(value)
+
+
+def _positive(value, fld: str, what: str, unit: str) -> float:
+    """``value`` (a real number) as a positive finite float; ModelError (field ``fld``) otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, Decimal, np.floating, np.integer)):
+        raise ModelError(f"expected a number, got {_shown(value)}", field=fld, hint=f"give the {what} in {unit}")
+    x = _as_float(value)
+    if not math.isfinite(x):
+        raise ModelError(f"{_shown(value)} is not a finite number", field=fld, hint=f"give the {what} in {unit}")
+    if x <= 0:
+        raise ModelError(f"{what} must be positive, got {_shown(value)}", field=fld,
+                         hint=f"give the {what} in {unit} (> 0)")
+    return x
+
+
 @dataclass(frozen=True, eq=False)
 class MeasuredMode:
-    """One measured mode (SI: Hz).  ``shape`` None: the frequency only."""
+    """One measured mode (SI: Hz), checked as the measured-data file's ``[[modes]]`` table is.
+
+    Parameters
+    ----------
+    frequency_hz : float
+        The measured natural frequency (positive, finite).
+    sigma_hz : float, optional
+        Its standard uncertainty (positive); default :data:`DEFAULT_SIGMA_FRACTION` of the frequency.
+    damping_ratio : float, optional
+        The fraction of critical damping, in [0, 1) (reported, not fitted).
+    shape : MeasuredShape, optional
+        The measured shape; None: the frequency only.
+    shape_sigma : float, optional
+        The uncertainty of each entry of the unit-norm shape (positive; only with a shape); default
+        :data:`DEFAULT_SHAPE_SIGMA`.
+
+    Raises ModelError (field ``frequency_hz``, ``sigma_hz``, ``damping_ratio``, ``shape_sigma``, ``shape``).
+    """
 
     frequency_hz: float
-    sigma_hz: float
+    sigma_hz: float | None = None
     damping_ratio: float | None = None
     shape: MeasuredShape | None = None
-    shape_sigma: float = DEFAULT_SHAPE_SIGMA
+    shape_sigma: float | None = None
     line: int | None = None
+
+    def __post_init__(self):
+        freq = _positive(self.frequency_hz, "frequency_hz", "frequency", "Hz")
+        object.__setattr__(self, "frequency_hz", freq)
+        sigma = (DEFAULT_SIGMA_FRACTION * freq if self.sigma_hz is None
+                 else _positive(self.sigma_hz, "sigma_hz", "frequency uncertainty", "Hz"))
+        object.__setattr__(self, "sigma_hz", sigma)
+        if self.damping_ratio is not None:
+            d = self.damping_ratio
+            x = _as_float(d) if isinstance(d, (int, float, Decimal, np.floating, np.integer)) \
+                and not isinstance(d, bool) else math.nan
+            if not (math.isfinite(x) and 0 <= x < 1):
+                raise ModelError(f"damping ratio must be >= 0 and < 1, got {_shown(d)}", field="damping_ratio",
+                                 hint="give the fraction of critical damping, e.g. 0.012 for 1.2 %")
+            object.__setattr__(self, "damping_ratio", x)
+        if self.shape_sigma is None:
+            object.__setattr__(self, "shape_sigma", DEFAULT_SHAPE_SIGMA)
+        else:
+            object.__setattr__(self, "shape_sigma", _positive(self.shape_sigma, "shape_sigma", "shape uncertainty",
+                                                              "(of the unit-norm shape)"))
+            if self.shape is None:
+                raise ModelError("shape_sigma without a shape", field="shape_sigma", hint="drop it, or give shape")
+        if self.shape is not None and not isinstance(self.shape, MeasuredShape):
+            raise ModelError(f"expected a MeasuredShape, got {type(self.shape).__name__}", field="shape",
+                             hint="MeasuredShape(points=\"accelerometers\", values=[[ux, uy, uz], ...])")
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,7 +179,7 @@ class MeasuredData:
     ----------
     modes : tuple of MeasuredMode
     points : dict name -> PointSet
-    variables : tuple of engsim.studies.optimize.VariableSpec
+    variables : tuple of engsim.parameters.VariableSpec
         The ``[[calibration.parameters]]`` (free with bounds, or linked), in the file's units.
     priors : dict scalar name -> float
         Prior standard deviation of each free entry that has one (file units).
@@ -145,7 +208,6 @@ class MeasuredData:
 
     def parameter_set(self, system):
         """The free parameters (with bounds) and links on ``system`` (an engsim.parameters.ParameterSet)."""
-        from engsim.studies.optimize import variables_parameter_set
         return variables_parameter_set(self.variables, system, units=self.units)
 
 
@@ -160,38 +222,11 @@ def _to_float(x):
     return x
 
 
-class _Lines:
-    """Lines of keys and tables in the text (the design reader's way: header regexes and spans)."""
-
-    _HEADER = re.compile(r"^\s*\[")
-
-    def __init__(self, text):
-        self.lines = split_lines(text)
-
-    def tables(self, name, array):
-        n = re.escape(name)
-        pat = re.compile(rf"^\s*\[\[\s*{n}\s*\]\]" if array else rf"^\s*\[\s*{n}\s*\]")
-        return [i for i, ln in enumerate(self.lines) if pat.match(ln)]
-
-    def span(self, starts, index):
-        if index < len(starts):
-            s = starts[index]
-            e = next((j for j in range(s + 1, len(self.lines)) if self._HEADER.match(self.lines[j])), len(self.lines))
-            return s, e
-        return 0, len(self.lines)
-
-    def key_line(self, key, start=0, end=None):
-        pat = re.compile(rf"^\s*{re.escape(key)}\s*=")
-        end = len(self.lines) if end is None else end
-        return next((i + 1 for i in range(start, end) if pat.match(self.lines[i])), None)
-
-    @property
-    def top_end(self):
-        return next((j for j, ln in enumerate(self.lines) if self._HEADER.match(ln)), len(self.lines))
-
-
 def read_measured(path, system, *, units: str = "SI") -> MeasuredData:
     """Parse and check a measured-data file against ``system`` (whose input file has ``units``).
+
+    The TOML parsed, its tables built as objects (:class:`MeasuredMode`, :class:`PointSet`,
+    :class:`CalibrationParameter`), then put together by :func:`measured_data`.
 
     Raises
     ------
@@ -205,7 +240,7 @@ def read_measured(path, system, *, units: str = "SI") -> MeasuredData:
     path = Path(path)
     text = read_input_text(path, utf8=True, what="measured-data file")
     doc = load_toml_text(text, str(path), parse_float=Decimal)
-    loc = _Lines(text)
+    loc = TomlLocator(text)
     name = str(path)
 
     def err(msg, fld, hint="", line=None):
@@ -213,36 +248,62 @@ def read_measured(path, system, *, units: str = "SI") -> MeasuredData:
 
     unknown = sorted(set(doc) - _TOP)
     if unknown:
-        heads = loc.tables(unknown[0], True) + loc.tables(unknown[0], False)
+        heads = loc.headers(unknown[0])
         raise err(f"unknown key {unknown[0]!r}", unknown[0],
                   "allowed: [[modes]], [points], [point_bodies], pairing, uff, [[calibration.parameters]]",
-                  loc.key_line(unknown[0]) or (heads[0] + 1 if heads else None))
-    top_end = loc.top_end
+                  loc.find(None, None, unknown[0]) or (heads[0] if heads else None))
     pairing = doc.get("pairing", "assignment")
     if pairing not in PAIRING_RULES:
         raise err(f"pairing must be \"assignment\" or \"order\", got {show_toml(pairing)}", "pairing",
                   "assignment: the pairing of least squared frequency residual; order: ascending frequencies",
-                  loc.key_line("pairing", 0, top_end))
+                  loc.find(None, None, "pairing"))
     if units not in _EXP:
         raise err(f"unknown unit system {units!r}", "units")
-    layout_bodies = tuple(system.body_names)
+    bodies_tab, points = _read_points(doc, loc, name, tuple(system.body_names), units, err)
+    uff_file = ""
+    if "uff" in doc:
+        where = Where(name, loc.find(None, None, "uff"), "uff")
+        if "modes" in doc:
+            raise where.error("give the modes either as [[modes]] or in a universal file (uff), not both",
+                              "drop [[modes]], or drop uff")
+        if not isinstance(doc["uff"], str) or not doc["uff"]:
+            raise where.error(f"uff must be a file name, got {show_toml(doc['uff'])}", "uff = \"test.unv\"")
+        uff_path = Path(doc["uff"])
+        if not uff_path.is_absolute():
+            uff_path = path.parent / uff_path
+        uff_file = str(uff_path)
+        modes, points[UFF_POINT_SET] = read_uff(uff_path, units=units,
+                                                body=bodies_tab.get(UFF_POINT_SET, system.body_names[0]))
+    else:
+        modes = _read_modes(doc, loc, name, points, err)
+    parameters, entries = _read_parameters(doc, loc, err)
+    starts = loc.headers("calibration.parameters")
 
-    # ------------------------------------------------------------ points
+    def line_of(i, key):
+        return None if i >= len(starts) else loc.find("calibration.parameters", i, key)
+
+    try:
+        return measured_data(system, modes=modes, parameters=parameters, points=points, pairing=pairing,
+                             units=units, path=name, uff=uff_file)
+    except ModelError as exc:
+        line = (field_line(exc.field, entries, line_of, section="calibration.parameters",
+                           fallback={"plane": "mirror_of"}) if exc.field.startswith("calibration") else None)
+        raise err(exc.message, exc.field, exc.hint, line) from None
+
+
+def _read_points(doc, loc, name, layout_bodies, units, err) -> tuple:
+    """``[point_bodies]`` (point set -> body) and the ``[points]`` sets (name -> PointSet)."""
     points = {}
     ptab = doc.get("points", {})
-    pstart = loc.tables("points", False)
-    ps, pe = loc.span(pstart, 0) if pstart else (0, 0)
     if not isinstance(ptab, dict):
         raise err("points must be a table of named point sets", "points",
-                  "[points] with lines such as accelerometers = [[x, y, z], ...]", loc.key_line("points"))
+                  "[points] with lines such as accelerometers = [[x, y, z], ...]", loc.find(None, None, "points"))
     bodies_tab = doc.get("point_bodies", {})
-    bstart = loc.tables("point_bodies", False)
-    bs, be = loc.span(bstart, 0) if bstart else (0, 0)
     if not isinstance(bodies_tab, dict):
         raise err("point_bodies must be a table: point set = body name", "point_bodies",
-                  line=loc.key_line("point_bodies"))
+                  line=loc.find(None, None, "point_bodies"))
     for set_name, body in bodies_tab.items():
-        line = loc.key_line(set_name, bs, be)
+        line = loc.find("point_bodies", 0, set_name)
         if set_name not in ptab and not (set_name == UFF_POINT_SET and "uff" in doc):
             raise err(f"point_bodies names the point set {set_name!r}, which [points] does not define",
                       f"point_bodies.{set_name}", f"point sets: {', '.join(ptab) or 'none'}", line)
@@ -251,8 +312,7 @@ def read_measured(path, system, *, units: str = "SI") -> MeasuredData:
                       f"bodies: {', '.join(layout_bodies)}", line)
     total = 0
     for set_name, value in ptab.items():
-        line = loc.key_line(set_name, ps, pe)
-        where = Where(name, line, f"points.{set_name}")
+        where = Where(name, loc.find("points", 0, set_name), f"points.{set_name}")
         if set_name == UFF_POINT_SET and "uff" in doc:
             raise where.error(f"the point set {UFF_POINT_SET!r} is the universal file's nodes",
                               "give this point set another name")
@@ -268,90 +328,87 @@ def read_measured(path, system, *, units: str = "SI") -> MeasuredData:
         check_values(coords.ravel().tolist(), "length",
                      lambda i: (where.at(f"points.{set_name}[{i // 3}][{i % 3}]"), show_toml(raw[i])))
         points[set_name] = PointSet(set_name, coords, bodies_tab.get(set_name, layout_bodies[0]))
+    return bodies_tab, points
 
-    # ------------------------------------------------------------ modes
+
+def _read_modes(doc, loc, name, points, err) -> list:
+    """The ``[[modes]]`` tables as :class:`MeasuredMode` objects (their shapes on ``points``)."""
+    entries = doc.get("modes")
+    mstarts = loc.headers("modes")
+    if not isinstance(entries, list) or not entries:
+        raise err("no [[modes]]: nothing was measured", "modes",
+                  "add [[modes]] tables, each with frequency_hz (and optionally sigma_hz, damping_ratio, shape)",
+                  loc.find(None, None, "modes"))
     modes = []
-    uff_file = ""
-    if "uff" in doc:
-        line = loc.key_line("uff", 0, top_end)
-        where = Where(name, line, "uff")
-        if "modes" in doc:
-            raise where.error("give the modes either as [[modes]] or in a universal file (uff), not both",
-                              "drop [[modes]], or drop uff")
-        if not isinstance(doc["uff"], str) or not doc["uff"]:
-            raise where.error(f"uff must be a file name, got {show_toml(doc['uff'])}", "uff = \"test.unv\"")
-        uff_path = Path(doc["uff"])
-        if not uff_path.is_absolute():
-            uff_path = path.parent / uff_path
-        uff_file = str(uff_path)
-        umodes, upoints = read_uff(uff_path, units=units, body=bodies_tab.get(UFF_POINT_SET, layout_bodies[0]))
-        modes = list(umodes)
-        points[UFF_POINT_SET] = upoints
-    else:
-        entries = doc.get("modes")
-        mstarts = loc.tables("modes", True)
-        if not isinstance(entries, list) or not entries:
-            raise err("no [[modes]]: nothing was measured", "modes",
-                      "add [[modes]] tables, each with frequency_hz (and optionally sigma_hz, damping_ratio, shape)",
-                      loc.key_line("modes"))
-        for i, e in enumerate(entries):
-            s, t = loc.span(mstarts, i)
-            at = s + 1 if i < len(mstarts) else None
-            fld = f"modes[{i}]"
+    for i, e in enumerate(entries):
+        at = mstarts[i] if i < len(mstarts) else None
+        fld = f"modes[{i}]"
 
-            def kl(key, s=s, t=t, i=i):
-                return (loc.key_line(key, s, t) or at) if i < len(mstarts) else None
+        def kl(key, i=i):
+            return loc.find("modes", i, key) if i < len(mstarts) else None
 
-            if not isinstance(e, dict):
-                raise err("expected a table", fld, line=at)
-            bad = sorted(set(e) - _MODE)
-            if bad:
-                raise err(f"unknown key {bad[0]!r}", f"{fld}.{bad[0]}",
-                          f"a mode has {', '.join(sorted(_MODE))}", kl(bad[0]))
-            if "frequency_hz" not in e:
-                raise err("a mode without a frequency", f"{fld}.frequency_hz",
-                          "give frequency_hz = the measured natural frequency in Hz", at)
-            freq = _positive(e["frequency_hz"], Where(name, kl("frequency_hz"), f"{fld}.frequency_hz"), "frequency",
-                             "Hz")
-            if "sigma_hz" in e:
-                sigma = _positive(e["sigma_hz"], Where(name, kl("sigma_hz"), f"{fld}.sigma_hz"),
-                                  "frequency uncertainty", "Hz")
-            else:
-                sigma = DEFAULT_SIGMA_FRACTION * freq
-            damping = None
-            if "damping_ratio" in e:
-                w = Where(name, kl("damping_ratio"), f"{fld}.damping_ratio")
-                damping = toml_float(e["damping_ratio"], 0, w)
-                if not (math.isfinite(damping) and 0 <= damping < 1):
-                    raise w.error(f"damping ratio must be >= 0 and < 1, got {show_toml(e['damping_ratio'])}",
-                                  "give the fraction of critical damping, e.g. 0.012 for 1.2 %")
-            shape_sigma = DEFAULT_SHAPE_SIGMA
-            if "shape_sigma" in e:
-                shape_sigma = _positive(e["shape_sigma"], Where(name, kl("shape_sigma"), f"{fld}.shape_sigma"),
-                                        "shape uncertainty", "(of the unit-norm shape)")
-            shape = None
-            if "shape" in e:
-                shape = _shape(e["shape"], points, Where(name, kl("shape"), f"{fld}.shape"))
-            elif "shape_sigma" in e:
-                raise err("shape_sigma without a shape", f"{fld}.shape_sigma", "drop it, or give shape", kl("shape_sigma"))
-            modes.append(MeasuredMode(freq, sigma, damping, shape, shape_sigma, at))
-    if len(modes) > system.n_dof:
-        raise err(f"{len(modes)} measured modes, but the model has only {system.n_dof}", "modes",
-                  f"a model of {system.n_bodies} bod{'y' if system.n_bodies == 1 else 'ies'} has 6 modes per body")
-
-    # ------------------------------------------------------------ calibration parameters
-    variables, priors, lines = _calibration(doc, loc, system, units, err)
-    return MeasuredData(modes=tuple(modes), points=points, variables=tuple(variables), priors=priors,
-                        pairing=pairing, units=units, path=name, uff=uff_file, lines=lines)
+        if not isinstance(e, dict):
+            raise err("expected a table", fld, line=at)
+        bad = sorted(set(e) - _MODE)
+        if bad:
+            raise err(f"unknown key {bad[0]!r}", f"{fld}.{bad[0]}", f"a mode has {', '.join(sorted(_MODE))}",
+                      kl(bad[0]))
+        if "frequency_hz" not in e:
+            raise err("a mode without a frequency", f"{fld}.frequency_hz",
+                      "give frequency_hz = the measured natural frequency in Hz", at)
+        for key in ("frequency_hz", "sigma_hz", "damping_ratio", "shape_sigma"):  # numbers, as TOML has them
+            if key in e:
+                toml_float(e[key], 0, Where(name, kl(key), f"{fld}.{key}"))
+        shape = _shape(e["shape"], points, Where(name, kl("shape"), f"{fld}.shape")) if "shape" in e else None
+        try:
+            modes.append(MeasuredMode(e["frequency_hz"], e.get("sigma_hz"), e.get("damping_ratio"), shape,
+                                      e.get("shape_sigma"), at))
+        except ModelError as exc:
+            raise err(exc.message, f"{fld}.{exc.field}", exc.hint, kl(exc.field)) from None
+    return modes
 
 
-def _positive(value, where: Where, what: str, unit: str) -> float:
-    x = toml_float(value, 0, where)
-    if not math.isfinite(x):
-        raise where.error(f"{show_toml(value)} is not a finite number", f"give the {what} in {unit}")
-    if x <= 0:
-        raise where.error(f"{what} must be positive, got {show_toml(value)}", f"give the {what} in {unit} (> 0)")
-    return x
+def _read_parameters(doc, loc, err) -> tuple:
+    """The ``[[calibration.parameters]]`` tables as :class:`CalibrationParameter` objects (and the tables)."""
+    cal = doc.get("calibration")
+    if cal is None:
+        raise err("no [[calibration.parameters]]: nothing may change", "calibration.parameters",
+                  "add [[calibration.parameters]] tables with name, min and max (optionally prior_sigma)")
+    if not isinstance(cal, dict):
+        raise err("calibration must be a table", "calibration", "use [[calibration.parameters]] tables",
+                  loc.find(None, None, "calibration"))
+    bad = sorted(set(cal) - {"parameters"})
+    if bad:
+        raise err(f"unknown key {bad[0]!r}", f"calibration.{bad[0]}", "calibration has [[calibration.parameters]]",
+                  loc.find("calibration", 0, bad[0]))
+    entries = _to_float(cal.get("parameters"))
+    starts = loc.headers("calibration.parameters")
+    if not isinstance(entries, list) or not entries:
+        raise err("no [[calibration.parameters]]: nothing may change", "calibration.parameters",
+                  "add [[calibration.parameters]] tables with name, min and max", starts[0] if starts else None)
+
+    def line_of(i, key):
+        return None if i >= len(starts) else loc.find("calibration.parameters", i, key)
+
+    out = []
+    for i, e in enumerate(entries):
+        where = f"calibration.parameters[{i}]"
+        if not isinstance(e, dict):
+            raise err("expected a table", where, "", line_of(i, None))
+        if e.get("name") is None:
+            raise err("missing name", f"{where}.name", "name = \"mount1.rates\" (a parameter name)", line_of(i, None))
+        bad = sorted(set(e) - {*VARIABLE_KEYS, "prior_sigma"})
+        if bad:
+            raise err(f"unknown key {bad[0]!r}", f"{where}.{bad[0]}",
+                      "a variable has name and min/max, or same_as, or mirror_of with plane", line_of(i, bad[0]))
+        try:
+            out.append(CalibrationParameter(e["name"], **{k: e[k] for k in (*VARIABLE_KEYS[1:], "prior_sigma")
+                                                          if k in e}, line=line_of(i, "name")))
+        except ModelError as exc:
+            fld = f"{where}.{exc.field}" if exc.field else where
+            raise err(exc.message, fld, exc.hint, field_line(fld, entries, line_of, section="calibration.parameters",
+                                                             fallback={"plane": "mirror_of"})) from None
+    return out, entries
 
 
 def _shape(value, points: dict, where: Where) -> MeasuredShape:
@@ -386,78 +443,170 @@ def _shape(value, points: dict, where: Where) -> MeasuredShape:
     return MeasuredShape(set_name, arr, where.line)
 
 
-def _calibration(doc, loc: _Lines, system, units, err):
-    """The [[calibration.parameters]]: the design file's [[variables]] reader, plus prior_sigma."""
-    from engsim.analysis.kernel import Layout
-    from engsim.studies.optimize import read_variables, variables_parameter_set
-    cal = doc.get("calibration")
-    cstart = loc.tables("calibration", False)
-    if cal is None:
-        raise err("no [[calibration.parameters]]: nothing may change", "calibration.parameters",
-                  "add [[calibration.parameters]] tables with name, min and max (optionally prior_sigma)")
-    if not isinstance(cal, dict):
-        raise err("calibration must be a table", "calibration", "use [[calibration.parameters]] tables",
-                  loc.key_line("calibration"))
-    bad = sorted(set(cal) - {"parameters"})
-    if bad:
-        s, t = loc.span(cstart, 0) if cstart else (0, len(loc.lines))
-        raise err(f"unknown key {bad[0]!r}", f"calibration.{bad[0]}", "calibration has [[calibration.parameters]]",
-                  loc.key_line(bad[0], s, t))
-    entries = _to_float(cal.get("parameters"))
-    starts = loc.tables("calibration.parameters", True)
-    if not isinstance(entries, list) or not entries:
-        raise err("no [[calibration.parameters]]: nothing may change", "calibration.parameters",
-                  "add [[calibration.parameters]] tables with name, min and max",
-                  starts[0] + 1 if starts else None)
-    layout = Layout.of(system)
-    variables = read_variables(entries, starts, layout=layout, err=err, key_line=loc.key_line, span=loc.span,
-                               section="calibration.parameters", extra_keys=("prior_sigma",))
-    ps = variables_parameter_set(variables, system, units=units)
+_PERCENT = re.compile(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*%\s*")
+
+
+@dataclass(frozen=True)
+class CalibrationParameter:
+    """What a calibration may change: one ``[[calibration.parameters]]`` table as an object.
+
+    Parameters
+    ----------
+    name : str
+        A parameter name of :mod:`engsim.parameters` (``"mount1.rates.lateral"``; a vector name stands for
+        all its entries).
+    min, max : float or list of float, optional
+        Absolute bounds of a free parameter, in the input's units (one number, or one per entry).
+    same_as, mirror_of, plane : str, optional
+        Linked instead of free, as a design's variables (:class:`engsim.parameters.Variable`).
+    prior_sigma : float or str, optional
+        A prior toward the start value: absolute (the input's units), or ``"N%"`` of the start value.
+
+    Raises ModelError (field ``name``, ``min``, ``max``, ``same_as``, ``mirror_of``, ``plane`` or
+    ``prior_sigma``) for what is wrong without a model; :func:`measured_data` checks the rest.
+    """
+
+    name: str
+    _: KW_ONLY
+    min: float | tuple | None = None
+    max: float | tuple | None = None
+    same_as: str = ""
+    mirror_of: str = ""
+    plane: str = ""
+    prior_sigma: float | str | None = None
+    #: the line of its name in a file (for messages; not part of the value)
+    line: int | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        variable = self.variable  # the checks of a design's variable
+        for side in ("min", "max"):
+            object.__setattr__(self, side, getattr(variable, side))
+        p = self.prior_sigma
+        if p is None:
+            return
+        if variable.linked:
+            raise ModelError(f"{self.name} is linked ({'same_as' if self.same_as else 'mirror_of'}): it has no prior",
+                             field="prior_sigma", hint=f"put the prior on {variable.leader}")
+        if isinstance(p, str):
+            m = _PERCENT.fullmatch(p)
+            frac = float(m.group(1)) / 100 if m else float("nan")
+            if not (m and math.isfinite(frac) and frac > 0):
+                raise ModelError(f"prior_sigma must be a positive percentage such as \"30%\" or a number, got "
+                                 f"{show_toml(p)}", field="prior_sigma",
+                                 hint="\"30%\": 30 % of the start value; 5000: absolute, the file's units")
+        elif not (isinstance(p, (int, float, Decimal)) and not isinstance(p, bool) and 0 < _as_float(p) < math.inf):
+            raise ModelError(f"prior_sigma must be a positive percentage such as \"30%\" or a positive number, got "
+                             f"{show_toml(p)}", field="prior_sigma",
+                             hint="\"30%\": 30 % of the start value; 5000: absolute, in the input file's units")
+
+    @property
+    def variable(self) -> Variable:
+        """The parameter as a design's :class:`~engsim.parameters.Variable` (its bounds and links)."""
+        return Variable(self.name, min=self.min, max=self.max, same_as=self.same_as or None,
+                        mirror_of=self.mirror_of or None, plane=self.plane or None, line=self.line)
+
+    def prior(self, start: float) -> float | None:
+        """The prior's standard deviation about ``start`` (None without a prior)."""
+        p = self.prior_sigma
+        if p is None:
+            return None
+        if isinstance(p, str):
+            return float(_PERCENT.fullmatch(p).group(1)) / 100 * abs(start)
+        return _as_float(p)
+
+
+def measured_data(system, *, modes, parameters, points=None, pairing: str = "assignment", units: str = "SI",
+                  path: str = "", uff: str = "") -> MeasuredData:
+    """The measured modes and the calibration's parameters on ``system``, checked together.
+
+    Parameters
+    ----------
+    system : EngineSystem
+    modes : sequence of MeasuredMode
+        At most as many as the model has (6 per body).
+    parameters : sequence of CalibrationParameter
+        At least one free; their start values (``system``'s) inside their bounds.
+    points : dict name -> PointSet, optional
+        The point sets the modes' shapes are on.
+    pairing : ``"assignment"`` or ``"order"``
+        How modes without a shape pair with the model's (:data:`PAIRING_RULES`).
+    units : str
+        The unit system of the parameters' bounds and priors (and of the system's input file).
+
+    Raises
+    ------
+    ModelError
+        With the field (``modes``, ``modes[2].shape.values``, ``calibration.parameters[1].min``, ...).
+    """
+    from engsim.model.arrays import Layout
+    points = dict(points or {})
+    if pairing not in PAIRING_RULES:
+        raise ModelError(f"pairing must be \"assignment\" or \"order\", got {pairing!r}", field="pairing",
+                         hint="assignment: the pairing of least squared frequency residual; order: ascending "
+                              "frequencies")
+    if units not in _EXP:
+        raise ModelError(f"unknown unit system {units!r}", field="units")
+    modes = tuple(modes or ())
+    for i, m in enumerate(modes):
+        if not isinstance(m, MeasuredMode):
+            raise ModelError(f"expected a MeasuredMode, got {type(m).__name__}", field=f"modes[{i}]",
+                             hint="MeasuredMode(frequency_hz=4.17, sigma_hz=0.05)")
+        if m.shape is not None:
+            _check_shape(m.shape, points, f"modes[{i}].shape")
+    if not modes:
+        raise ModelError("no [[modes]]: nothing was measured", field="modes", hint="give at least one MeasuredMode")
+    if len(modes) > system.n_dof:
+        raise ModelError(f"{len(modes)} measured modes, but the model has only {system.n_dof}", field="modes",
+                         hint=f"a model of {system.n_bodies} bod{'y' if system.n_bodies == 1 else 'ies'} has 6 "
+                              "modes per body")
+    section = "calibration.parameters"
+    parameters = tuple(parameters or ())
+    if not parameters:
+        raise ModelError("no [[calibration.parameters]]: nothing may change", field=section,
+                         hint="add [[calibration.parameters]] tables with name, min and max (optionally prior_sigma)")
+    for i, p in enumerate(parameters):
+        if not isinstance(p, CalibrationParameter):
+            raise ModelError(f"expected a CalibrationParameter, got {type(p).__name__}", field=f"{section}[{i}]",
+                             hint="CalibrationParameter(\"mount1.rates.lateral\", min=..., max=...)")
+    variables = bind_variables([p.variable for p in parameters], Layout.of(system), section=section)
+    priors = _priors(parameters, variables, variables_parameter_set(variables, system, units=units), section)
+    lines = {n: p.line for p, v in zip(parameters, variables) for n in v.entries}
+    return MeasuredData(modes=modes, points=points, variables=tuple(variables), priors=priors, pairing=pairing,
+                        units=units, path=path, uff=uff, lines=lines)
+
+
+def _check_shape(shape, points, fld):
+    """A measured shape on one of ``points``: one row of 3 translations per point."""
+    if shape.points not in points:
+        raise ModelError(f"unknown point set {shape.points!r}", field=f"{fld}.points",
+                         hint=f"point sets: {', '.join(points) or 'none (give points=)'}")
+    k = len(points[shape.points].coordinates)
+    if np.shape(shape.values) != (k, 3):
+        raise ModelError(f"the point set {shape.points!r} has {k} points, so the shape needs {k} rows of 3 "
+                         f"translations; got shape {np.shape(shape.values)}", field=f"{fld}.values")
+
+
+def _priors(parameters, variables, ps, section) -> dict:
+    """The prior sigma of each free entry that has one; the start values inside the bounds."""
     start = dict(zip(ps.names, ps.as_vector()))
-    priors, lines = {}, {}
-    for i, (e, v) in enumerate(zip(entries, variables)):
-        s, t = loc.span(starts, i)
-
-        def kl(key, s=s, t=t, i=i):
-            return loc.key_line(key, s, t) if i < len(starts) else None
-
-        fld = f"calibration.parameters[{i}]"
-        for n in v.entries:
-            lines[n] = kl("name")
+    priors = {}
+    for i, (p, v) in enumerate(zip(parameters, variables)):
         if v.linked:
-            if "prior_sigma" in e:
-                raise err(f"{v.name} is linked ({'same_as' if v.same_as else 'mirror_of'}): it has no prior",
-                          f"{fld}.prior_sigma", f"put the prior on {v.leader}", kl("prior_sigma"))
             continue
+        fld = f"{section}[{i}]"
         for n, lo, hi in zip(v.entries, v.lower, v.upper):
             x = start[n]
             if not lo <= x <= hi:
-                raise err(f"the start value of {n}, {x:.6g} (the input file's), is outside [{lo:g}, {hi:g}]",
-                          f"{fld}.min", "widen min/max to include the model's value", kl("min"))
-        if "prior_sigma" not in e:
+                raise ModelError(f"the start value of {n}, {x:.6g} (the input file's), is outside [{lo:g}, {hi:g}]",
+                                 field=f"{fld}.min", hint="widen min/max to include the model's value")
+        if p.prior_sigma is None:
             continue
-        p = e["prior_sigma"]
-        line = kl("prior_sigma")
-        if isinstance(p, str):
-            m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*%\s*", p)
-            frac = float(m.group(1)) / 100 if m else float("nan")
-            if not (m and math.isfinite(frac) and frac > 0):
-                raise err(f"prior_sigma must be a positive percentage such as \"30%\" or a number, got {show_toml(p)}",
-                          f"{fld}.prior_sigma", "\"30%\": 30 % of the start value; 5000: absolute, the file's units",
-                          line)
-            for n in v.entries:
-                if start[n] == 0:
-                    raise err(f"prior_sigma {p!r} of {n}: a percentage of its start value 0 is 0",
-                              f"{fld}.prior_sigma", "give an absolute prior_sigma (the file's units)", line)
-                priors[n] = frac * abs(start[n])
-        elif isinstance(p, (int, float, Decimal)) and not isinstance(p, bool) and 0 < _as_float(p) < math.inf:
-            for n in v.entries:
-                priors[n] = _as_float(p)
-        else:
-            raise err(f"prior_sigma must be a positive percentage such as \"30%\" or a positive number, got "
-                      f"{show_toml(p)}", f"{fld}.prior_sigma",
-                      "\"30%\": 30 % of the start value; 5000: absolute, in the input file's units", line)
-    return variables, priors, lines
+        for n in v.entries:
+            if isinstance(p.prior_sigma, str) and start[n] == 0:
+                raise ModelError(f"prior_sigma {p.prior_sigma!r} of {n}: a percentage of its start value 0 is 0",
+                                 field=f"{fld}.prior_sigma", hint="give an absolute prior_sigma (the file's units)")
+            priors[n] = p.prior(start[n])
+    return priors
 
 
 def _as_float(x) -> float:

@@ -447,18 +447,57 @@ def residuals_and_jacobian(system: EngineSystem, measured, theta=None, pairing=N
 
 
 # --------------------------------------------------------------------------- the fit
-def calibrate(system: EngineSystem, measured, *, options: CalibrationOptions | None = None,
+def calibrate(system: EngineSystem, measured=None, *, modes=None, parameters=None, points=None,
+              pairing: str = "assignment", units: str = "SI", options: CalibrationOptions | None = None,
               progress=None) -> CalibrationResult:
-    """Fit the free parameters of ``measured`` (an engsim.io.measured.MeasuredData) to its modes.
+    """Fit the free parameters to the measured modes: those of ``measured`` (a
+    :class:`~engsim.io.measured.MeasuredData`, read by :func:`engsim.io.measured.read_measured`), or
+    ``modes`` and ``parameters`` given in code.
 
-    ``progress(done, total, stage)`` is called during the fit (evaluations of the model).
+    Parameters
+    ----------
+    system : EngineSystem
+        The start model.
+    measured : MeasuredData, optional
+        A measured-data file's content; or give ``modes`` and ``parameters`` (not both).
+    modes : sequence of engsim.io.measured.MeasuredMode, optional
+    parameters : sequence of engsim.io.measured.CalibrationParameter, optional
+    points : dict name -> engsim.io.measured.PointSet, optional
+        The point sets of the modes' shapes.
+    pairing : ``"assignment"`` or ``"order"``
+        How modes without a shape pair with the model's.
+    units : str
+        The unit system of the parameters' bounds and priors.
+    options : CalibrationOptions, optional
+    progress : callable, optional
+        ``progress(done, total, stage)``, called during the fit (evaluations of the model).
 
     Raises
     ------
+    OptionError
+        Both ``measured`` and ``modes``/``parameters``, or neither.
     ModelError
-        The start model, or a model inside the bounds, is not physical (e.g. singular).
+        A mode, parameter or point set that is wrong (with its field); the start model, or a model
+        inside the bounds, is not physical (e.g. singular).
     """
-    options = options or CalibrationOptions()
+    from engsim.io.measured import MeasuredData, measured_data
+    given = modes is not None or parameters is not None or points is not None
+    if measured is not None and given:
+        raise OptionError("give measured= (a MeasuredData) or modes= and parameters=, not both")
+    if measured is None:
+        if modes is None or parameters is None:
+            raise OptionError("calibrate needs measured= (a MeasuredData, engsim.io.measured.read_measured) or "
+                              "modes= and parameters=")
+        measured = measured_data(system, modes=modes, parameters=parameters, points=points, pairing=pairing,
+                                 units=units)
+    elif not isinstance(measured, MeasuredData):
+        raise OptionError(f"measured must be a MeasuredData (engsim.io.measured.read_measured), got "
+                          f"{type(measured).__name__}")
+    return _fit_measured(system, measured, options or CalibrationOptions(), progress)
+
+
+def _fit_measured(system: EngineSystem, measured, options: CalibrationOptions, progress) -> CalibrationResult:
+    """:func:`calibrate` of the checked measured data."""
     t0 = time.perf_counter()
     prob = _Problem(system, measured, options)
     p = len(prob.names)

@@ -37,6 +37,17 @@ values in the units of the base file.  A vector name sets all its entries
 (one value for all, or one list per level).  A study written with a name of
 the former vocabulary (``mass``, ``mount1.rate.compression``, ``angle.y``)
 is rejected with a message naming the new one.
+
+The file's tables are objects that a script builds without a file:
+:class:`LevelParameter` and :class:`DesignOfExperiments` (``[doe]``),
+:class:`ToleranceParameter` and :class:`MonteCarlo` (``[monte_carlo]``),
+:class:`Targets` (``[targets]``); :func:`build_study` makes the cases on a base
+system.  Each object checks itself on construction (the rules and messages of
+the file, a :class:`~engsim.errors.ModelError` naming the field: ``samples``,
+``parameters[1].values``); :func:`build_study` checks what needs the base (the
+names, the width of per-level vectors, physical cases, the case count).
+:func:`read_study` parses the file, builds these objects and re-raises their
+errors as an :class:`~engsim.errors.InputError` located at the line of the key.
 """
 
 from __future__ import annotations
@@ -53,15 +64,24 @@ from engsim.errors import InputError, ModelError
 from engsim.model.system import EngineSystem
 from engsim.parameters import ParameterSet, resolve, scalar_names
 
-__all__ = ["Study", "read_study"]
+__all__ = ["Study", "read_study", "build_study", "LevelParameter", "DesignOfExperiments", "ToleranceParameter",
+           "MonteCarlo", "Targets", "DOE_TYPES", "DISTRIBUTIONS"]
+
+#: The DOE types of ``[doe]``'s ``type``.
+DOE_TYPES = ("full-factorial", "latin-hypercube")
+#: The Monte Carlo distributions (uniform: +-tolerance; normal: tolerance = ``sigma_level`` sigma).
+DISTRIBUTIONS = ("normal", "uniform")
+#: The level keys of a ``[[doe.parameters]]`` table (exactly one of them).
+LEVEL_KEYS = ("values", "range", "scale")
 
 
 @dataclass
 class Study:
-    """A parsed study: its base system, the generated cases and the targets.
+    """A study's cases: its base system, the generated cases and the targets.
 
     ``parameters`` is the :class:`~engsim.parameters.ParameterSet` of every
     name the study varies; ``arrays`` holds the cases (the kernel's form).
+    Made by :func:`build_study` (or :func:`read_study` from a file).
     """
 
     name: str
@@ -69,7 +89,7 @@ class Study:
     arrays: SystemArrays
     targets: dict
     path: str
-    digest: str  # of the study file and base, part of every case key
+    digest: str  # of the study file and base (or of the tables and base), part of every case key
     parameters: ParameterSet | None = None
     units: str = "SI"
 
@@ -81,6 +101,250 @@ class Study:
         return self.arrays.system(i, self.base)
 
 
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _count(v) -> bool:
+    """A positive integer (not a bool)."""
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def _seed(value):
+    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+        raise ModelError(f"seed must be a non-negative integer, got {value!r}", field="seed")
+
+
+def _tolerance(value, fld) -> None:
+    if not (_number(value) and 0 <= value < 100):
+        raise ModelError(f"tolerance must be a percentage in [0, 100), got {value!r}", field=fld)
+
+
+def _prefixed(exc: ModelError, where: str) -> ModelError:
+    """``exc`` with its field under ``where`` (``values`` -> ``parameters[1].values``)."""
+    return ModelError(exc.message, field=f"{where}.{exc.field}" if exc.field else where, hint=exc.hint)
+
+
+def _frozen(vals: np.ndarray):
+    """Levels kept as (nested) tuples: the objects are frozen and compare by value."""
+    return tuple(tuple(r) for r in vals.tolist()) if vals.ndim == 2 else tuple(vals.tolist())
+
+
+@dataclass(frozen=True)
+class LevelParameter:
+    """A varied parameter of a DOE: one ``[[doe.parameters]]`` table.
+
+    Parameters
+    ----------
+    name : str
+        A parameter name of :mod:`engsim.parameters` (``"mount1.rates.compression"``, ``"mount1.rates"``).
+    values : list of float, optional
+        The levels, absolute, in the base's units (a vector name: one number for all its entries, or a
+        list of one per entry, per level).
+    range : [lo, hi], optional
+        A latin hypercube's range, absolute.
+    scale : list of float, optional
+        Factors on the base value: the levels (full factorial) or ``[lo, hi]`` (latin hypercube).
+
+    Exactly one of ``values``, ``range``, ``scale``.  Raises ModelError (field ``values``, ``range`` or
+    ``scale``); the name is checked against the base by :func:`build_study`.
+    """
+
+    name: str
+    values: tuple | None = None
+    range: tuple | None = None
+    scale: tuple | None = None
+
+    def __post_init__(self):
+        keys = [k for k in LEVEL_KEYS if getattr(self, k) is not None]
+        if len(keys) != 1:
+            raise ModelError(f"parameter {self.name!r}: give exactly one of values, range or scale", field="values")
+        key = keys[0]
+        try:
+            vals = np.asarray(getattr(self, key), float)
+        except (TypeError, ValueError):
+            raise ModelError(f"parameter {self.name!r}: {key} must be a list of numbers", field=key) from None
+        if not (vals.ndim == 1 or (vals.ndim == 2 and key == "values")) or vals.shape[0] < 1 \
+                or not np.all(np.isfinite(vals)):
+            hint = ("a list of finite numbers (a vector name: one number per level, or a list of one per entry "
+                    "per level)" if key == "values" else "a list of finite numbers")
+            raise ModelError(f"parameter {self.name!r}: {key} must be a list of numbers", field=key, hint=hint)
+        object.__setattr__(self, key, _frozen(vals))
+
+    @property
+    def key(self) -> str:
+        """Which of ``values``, ``range``, ``scale`` this parameter gives."""
+        return next(k for k in LEVEL_KEYS if getattr(self, k) is not None)
+
+    @property
+    def levels(self) -> np.ndarray:
+        """The levels (or ``[lo, hi]``) as floats: (k,) or (k, entries)."""
+        return np.asarray(getattr(self, self.key), float)
+
+    @property
+    def relative(self) -> bool:
+        """True for ``scale`` (factors on the base value)."""
+        return self.scale is not None
+
+
+@dataclass(frozen=True)
+class DesignOfExperiments:
+    """The ``[doe]`` table: a full factorial of the parameters' levels, or a latin hypercube of their ranges.
+
+    Parameters
+    ----------
+    parameters : sequence of LevelParameter
+        At least one.
+    type : ``"full-factorial"`` or ``"latin-hypercube"``
+    samples : int, optional
+        A latin hypercube's sample count (a full factorial runs every combination: no samples).
+    seed : int
+        A latin hypercube's random seed (>= 0).
+
+    Raises ModelError (field ``type``, ``parameters``, ``parameters[i].range``, ``samples``, ``seed``).
+    """
+
+    parameters: tuple
+    type: str = "full-factorial"
+    samples: int | None = None
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.type not in DOE_TYPES:
+            raise ModelError(f"unknown DOE type {self.type!r}", field="type",
+                             hint="use full-factorial or latin-hypercube")
+        params = self.parameters
+        if not isinstance(params, (list, tuple)) or not params:
+            raise ModelError("[doe] has no [[doe.parameters]]", field="parameters",
+                             hint="add at least one parameter table")
+        object.__setattr__(self, "parameters", tuple(params))
+        lhs = self.type == "latin-hypercube"
+        for i, p in enumerate(self.parameters):
+            if not isinstance(p, LevelParameter):
+                raise ModelError(f"expected a LevelParameter, got {type(p).__name__}", field=f"parameters[{i}]",
+                                 hint="LevelParameter(\"mount1.rates\", scale=[0.9, 1.1])")
+            vals = p.levels
+            if lhs and (vals.ndim != 1 or vals.size != 2):
+                raise ModelError(f"parameter {p.name!r}: a latin hypercube needs range = [lo, hi] or "
+                                 "scale = [lo, hi]", field=f"parameters[{i}].range")
+            if lhs and vals[0] > vals[1]:
+                raise ModelError(f"parameter {p.name!r}: {p.key} = [lo, hi] with lo > hi",
+                                 field=f"parameters[{i}].{p.key}", hint="swap the two numbers")
+        if not lhs:
+            if self.samples is not None:
+                raise ModelError("samples is for latin-hypercube; a full factorial runs every combination",
+                                 field="samples")
+            return
+        if not _count(self.samples):
+            raise ModelError("latin-hypercube needs samples = N (a positive integer)", field="samples")
+        _seed(self.seed)
+
+
+@dataclass(frozen=True)
+class ToleranceParameter:
+    """A toleranced parameter of a Monte Carlo study: one ``[[monte_carlo.parameters]]`` table.
+
+    ``tolerance_percent`` in [0, 100): uniform: +- that much; normal: that much is ``sigma_level`` sigma.
+    Raises ModelError (field ``tolerance_percent``); the name is checked by :func:`build_study`.
+    """
+
+    name: str
+    tolerance_percent: float
+
+    def __post_init__(self):
+        _tolerance(self.tolerance_percent, "tolerance_percent")
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """The ``[monte_carlo]`` table: random factors on every DOE point (or on the base).
+
+    Parameters
+    ----------
+    samples : int
+        Samples of each DOE case (of the base without a DOE).
+    seed : int
+    distribution : ``"normal"`` or ``"uniform"``
+    rate_tolerance_percent : float, optional
+        The tolerance of every mount rate (default 15); or give ``parameters``, not both.
+    sigma_level : float
+        How many sigma a normal distribution's tolerance is (default 3).
+    parameters : sequence of ToleranceParameter, optional
+        Tolerances of named parameters instead of the mount rates.
+
+    Raises ModelError (field ``samples``, ``distribution``, ``sigma_level``, ``seed``,
+    ``rate_tolerance_percent``, ``parameters``, ``parameters[i]``).
+    """
+
+    samples: int
+    seed: int = 0
+    distribution: str = "normal"
+    rate_tolerance_percent: float | None = None
+    sigma_level: float = 3.0
+    parameters: tuple | None = None
+
+    def __post_init__(self):
+        if not _count(self.samples):
+            raise ModelError("monte_carlo needs samples = N (a positive integer)", field="samples")
+        if self.distribution not in DISTRIBUTIONS:
+            raise ModelError(f"unknown distribution {self.distribution!r}", field="distribution",
+                             hint="use normal or uniform")
+        if not (_number(self.sigma_level) and self.sigma_level > 0):
+            raise ModelError(f"sigma_level must be a positive number, got {self.sigma_level!r}", field="sigma_level")
+        _seed(self.seed)
+        if self.parameters is None:
+            _tolerance(self.rate_tolerance, "rate_tolerance_percent")
+            return
+        if self.rate_tolerance_percent is not None:
+            raise ModelError("give rate_tolerance_percent or [[monte_carlo.parameters]], not both",
+                             field="rate_tolerance_percent")
+        if not isinstance(self.parameters, (list, tuple)) or not self.parameters:
+            raise ModelError("[[monte_carlo.parameters]] is empty", field="parameters")
+        object.__setattr__(self, "parameters", tuple(self.parameters))
+        for i, p in enumerate(self.parameters):
+            if not isinstance(p, ToleranceParameter):
+                raise ModelError(f"expected a ToleranceParameter, got {type(p).__name__}", field=f"parameters[{i}]",
+                                 hint="ToleranceParameter(\"engine.mass\", tolerance_percent=5)")
+
+    @property
+    def rate_tolerance(self) -> float:
+        """The mount rates' tolerance, percent (15 when not given)."""
+        return 15.0 if self.rate_tolerance_percent is None else self.rate_tolerance_percent
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The ``[targets]`` table: what the batch summary reports the share of cases meeting.
+
+    ``min_dominant_ke_percent`` in [0, 100]: every mode's dominant DOF holds at least this share of its
+    kinetic energy; ``frequency_band_hz`` ``[lo, hi]`` (lo <= hi): every frequency inside.
+    Raises ModelError (field ``min_dominant_ke_percent`` or ``frequency_band_hz``).
+    """
+
+    min_dominant_ke_percent: float | None = None
+    frequency_band_hz: tuple | None = None
+
+    def __post_init__(self):
+        ke = self.min_dominant_ke_percent
+        if ke is not None and not (_number(ke) and 0 <= ke <= 100):
+            raise ModelError("min_dominant_ke_percent must be a number in [0, 100]", field="min_dominant_ke_percent")
+        band = self.frequency_band_hz
+        if band is not None:
+            if not (isinstance(band, (list, tuple)) and len(band) == 2 and all(_number(b) for b in band)
+                    and band[0] <= band[1]):
+                raise ModelError("frequency_band_hz must be [lo, hi] with lo <= hi", field="frequency_band_hz")
+            object.__setattr__(self, "frequency_band_hz", tuple(band))
+
+    def as_dict(self) -> dict:
+        """The targets given, as the batch summary takes them (``frequency_band_hz`` a list)."""
+        out = {}
+        if self.min_dominant_ke_percent is not None:
+            out["min_dominant_ke_percent"] = self.min_dominant_ke_percent
+        if self.frequency_band_hz is not None:
+            out["frequency_band_hz"] = list(self.frequency_band_hz)
+        return out
+
+
 def _latin_hypercube(n, d, rng):
     u = (rng.random((n, d)) + np.arange(n)[:, None]) / n
     for j in range(d):
@@ -88,8 +352,285 @@ def _latin_hypercube(n, d, rng):
     return u
 
 
+def _too_many(count, fld, what):
+    """Refuse a study of more cases than MAX_STUDY_CASES before any is made."""
+    from engsim.io.limits import MAX_STUDY_CASES
+    if count > MAX_STUDY_CASES:
+        raise ModelError(f"{what} makes {count:,} cases, more than the limit of {MAX_STUDY_CASES:,} "
+                         "(engsim.io.limits.MAX_STUDY_CASES: about 2 KB of memory per case while it runs)", field=fld,
+                         hint="split the study into several files (other seeds or parameter ranges) and run them as "
+                              "separate batches")
+
+
+def _slots(name, layout, where):
+    try:
+        return resolve(name, layout)
+    except ModelError as exc:
+        raise ModelError(exc.message, field=f"{where}.name", hint=exc.hint) from None
+
+
+def _doe_cases(base, layout, doe: DesignOfExperiments, units) -> tuple:
+    """The DOE's cases (SystemArrays, labelled) and the names it varies."""
+    parsed = []
+    for i, p in enumerate(doe.parameters):
+        slots = _slots(p.name, layout, f"doe.parameters[{i}]")
+        vals = p.levels
+        if vals.ndim == 2 and vals.shape[1] != len(slots):
+            hint = (f"one number per level, or a list of {len(slots)} per level" if len(slots) > 1
+                    else "a list of finite numbers")
+            raise ModelError(f"parameter {p.name!r}: values must be a list of numbers",
+                             field=f"doe.parameters[{i}].values", hint=hint)
+        parsed.append((p.name, slots, vals, p.relative))
+    if doe.type == "full-factorial":
+        count = 1
+        for _, _, v, _ in parsed:
+            count *= len(v)  # Python integers: no overflow before the check
+        _too_many(count, "doe.parameters", "a full factorial of these levels")
+        grids = np.meshgrid(*[np.arange(len(v)) for _, _, v, _ in parsed], indexing="ij")
+        level = np.column_stack([g.ravel() for g in grids])  # (K, d) level indices
+        points = [v[level[:, j]] for j, (_, _, v, _) in enumerate(parsed)]
+    else:
+        _too_many(doe.samples, "doe.samples", "the latin hypercube")
+        u = _latin_hypercube(doe.samples, len(parsed), np.random.default_rng(doe.seed))
+        points = [v[0] + u[:, j] * (v[1] - v[0]) for j, (_, _, v, _) in enumerate(parsed)]
+    try:  # the parameter layer refuses an entry named twice (a vector name covers all its entries)
+        ps = ParameterSet(base, [n for n, _, _, _ in parsed], units=units)
+    except ModelError as exc:
+        raise ModelError(f"DOE {exc.message}", field="doe.parameters.name", hint=exc.hint) from None
+    k = len(points[0])
+    base_v = ps.as_vector()
+    vec = np.repeat(base_v[None], k, axis=0)
+    col = 0
+    for (name, slots, vals, rel), pts in zip(parsed, points):
+        cols = slice(col, col + len(slots))
+        pts = pts if pts.ndim == 2 else pts[:, None]
+        vec[:, cols] = base_v[cols] * pts if rel else np.broadcast_to(pts, (k, len(slots)))
+        col += len(slots)
+    labels = []
+    for r in range(k):
+        labels.append("doe " + ", ".join(
+            f"{name}={'x' if rel else ''}{_fmt_level(pts[r])}"
+            for (name, _, _, rel), pts in zip(parsed, points)))
+    return ps.to_arrays(vec, labels=labels), [n for n, _, _, _ in parsed]
+
+
+def _monte_carlo_cases(base, layout, arrays, mc: MonteCarlo, units) -> tuple:
+    """``mc.samples`` random copies of each case of ``arrays`` and the names it varies."""
+    n = mc.samples
+    _too_many(len(arrays) * n, "monte_carlo.samples",
+              "the Monte Carlo" + (f" ({n} samples of each of the {len(arrays)} DOE cases)" if len(arrays) > 1
+                                   else ""))
+    for i, p in enumerate(mc.parameters or ()):
+        _slots(p.name, layout, f"monte_carlo.parameters[{i}]")
+    rng = np.random.default_rng(mc.seed)
+    rep = arrays.take(np.repeat(np.arange(len(arrays)), n))
+
+    def factors(shape, tol):
+        if mc.distribution == "uniform":
+            f = 1 + rng.uniform(-tol / 100, tol / 100, shape)
+        else:
+            f = 1 + rng.normal(0.0, tol / 100 / mc.sigma_level, shape)
+        return np.clip(f, 1e-6, None)  # a normal tail never flips a sign
+
+    if mc.parameters is not None:
+        names = [p.name for p in mc.parameters]
+        try:
+            mps = ParameterSet(base, names, units=units)
+        except ModelError as exc:
+            raise ModelError(exc.message, field="monte_carlo.parameters.name", hint=exc.hint) from None
+        tols = [float(p.tolerance_percent) for p in mc.parameters
+                for _ in range(len(resolve(p.name, layout)))]
+        vec = mps.from_arrays(rep)
+        vec = vec * factors(vec.shape, np.array(tols))
+        rep = mps.to_arrays(vec, base=rep, labels=rep.labels)
+    else:
+        names = [f"{m}.rates" for m in layout.mount_names]
+        rep.rates = rep.rates * factors(rep.rates.shape, float(mc.rate_tolerance))
+    rep.labels = [f"{lab}; mc {i % n}" for i, lab in enumerate(rep.labels)]
+    return rep, names
+
+
+def _design_digest(base, doe, monte_carlo, targets, units) -> str:
+    """The digest of a study built in code: its base (as TOML) and tables, which fix every case."""
+    from engsim.io import format_toml
+    text = "\n".join([format_toml(base), repr(doe), repr(monte_carlo), repr(targets), units])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, monte_carlo: MonteCarlo | None = None,
+                targets: Targets | None = None, name: str = "study", units: str = "SI", path: str = "",
+                digest: str | None = None) -> Study:
+    """A study's cases on ``base``: the DOE's points (or the base alone), then the Monte Carlo's samples of each.
+
+    Parameters
+    ----------
+    base : EngineSystem
+    doe, monte_carlo, targets : optional
+        The study's tables as objects (:class:`DesignOfExperiments`, :class:`MonteCarlo`, :class:`Targets`).
+    name : str
+    units : str
+        The unit system of the parameters' values (``"SI"`` or ``"mm"``; a file's: its base file's).
+    path : str
+        The study's source in batch records (a file's path; ``""`` for a study built in code).
+    digest : str, optional
+        What fixes every case, part of every case key (a file's: of its text, base file and seed); default:
+        the digest of ``base`` and the tables.
+
+    Raises
+    ------
+    ModelError
+        With the field (``doe.parameters[1].name``, ``monte_carlo.samples``, ``doe``): a name outside the
+        vocabulary or named twice, a per-level vector of the wrong width, more cases than
+        :data:`engsim.io.limits.MAX_STUDY_CASES`, a case that is not physical.
+    """
+    for value, cls, fld in ((base, EngineSystem, "base"), (doe, DesignOfExperiments, "doe"),
+                            (monte_carlo, MonteCarlo, "monte_carlo"), (targets, Targets, "targets")):
+        if value is not None and not isinstance(value, cls):
+            raise ModelError(f"expected a {cls.__name__}, got {type(value).__name__}", field=fld)
+    if base is None:
+        raise ModelError("a study needs a base system", field="base")
+    arrays = SystemArrays.from_system(base)
+    layout = arrays.layout
+    all_names = []
+    if doe is not None:
+        arrays, names = _doe_cases(base, layout, doe, units)
+        all_names += names
+    if monte_carlo is not None:
+        arrays, names = _monte_carlo_cases(base, layout, arrays, monte_carlo, units)
+        all_names += names
+    ok, reasons = check_physical(arrays)
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        raise ModelError(f"case {i} ({arrays.labels[i]}) is not physical: {reasons[i]} "
+                         f"({int(np.sum(~ok))} of {len(arrays)} cases)", field="doe",
+                         hint="check the parameter values and ranges")
+    targets = targets or Targets()
+    scalars = _unique([s for n in all_names for s in scalar_names(n, layout)])
+    params = ParameterSet(base, scalars, units=units) if scalars else None
+    return Study(name=str(name), base=base, arrays=arrays, targets=targets.as_dict(), path=str(path),
+                 digest=digest or _design_digest(base, doe, monte_carlo, targets, units), parameters=params,
+                 units=units)
+
+
+_TOP_KEYS = {"base", "example", "name", "doe", "monte_carlo", "targets"}
+_DOE_KEYS = {"type", "parameters", "samples", "seed"}
+_MC_KEYS = {"samples", "seed", "distribution", "rate_tolerance_percent", "sigma_level", "parameters"}
+_TARGET_KEYS = {"min_dominant_ke_percent", "frequency_band_hz"}
+
+
+def _field_line(loc, fld: str):
+    """The line of the key a study's field names (``doe.parameters[1].range``, ``monte_carlo.samples``)."""
+    m = re.fullmatch(r"(doe|monte_carlo)\.parameters\[(\d+)\](?:\.(\w+))?", fld)
+    if m:
+        table, i, key = f"{m[1]}.parameters", int(m[2]), m[3]
+        line = loc.find(table, i, key)
+        if key == "range" and line == loc.find(table, i):  # no range: a latin hypercube's scale = [lo, hi]
+            line = loc.find(table, i, "scale")
+        return line
+    m = re.fullmatch(r"(doe|monte_carlo)\.parameters(\.name)?", fld)
+    if m:
+        heads = loc.headers(f"{m[1]}.parameters")
+        if not heads:
+            return loc.find(m[1], 0, "parameters")
+        return loc.find(f"{m[1]}.parameters", 0, "name") if m[2] else heads[0]
+    m = re.fullmatch(r"(doe|monte_carlo|targets)(?:\.(\w+))?", fld)
+    if m:
+        return loc.find(m[1], 0, m[2])
+    if fld in _TARGET_KEYS:
+        return loc.find("targets", 0, fld)
+    return loc.find(None, None, fld.split(".")[0])
+
+
+def _tables(doc, section, err, loc, keys, unknown, build):
+    """The ``[[section.parameters]]`` tables of ``doc[section]`` as objects (``build(table)``), or the value
+    itself when it is no list (the section's object refuses it).  ``unknown(name, bad)``: the message, the
+    key the field names and the hint for a table with keys outside ``keys``."""
+    entries = doc[section].get("parameters")
+    if not isinstance(entries, list):
+        return entries
+    heads = loc.headers(f"{section}.parameters")
+    out = []
+    for i, p in enumerate(entries):
+        where = f"{section}.parameters[{i}]"
+        line = heads[i] if i < len(heads) else None
+        if not isinstance(p, dict):
+            raise err("expected a table", where, line=line)
+        bad = set(p) - keys
+        if bad:
+            msg, key, hint = unknown(p.get("name"), sorted(bad))
+            raise err(msg, f"{where}.{key}", hint, line=line)
+        try:
+            out.append(build(p))
+        except ModelError as exc:
+            raise _prefixed(exc, where) from None
+    return out
+
+
+def _read_doe(doc, err, loc):
+    doe = doc.get("doe")
+    if doe is None:
+        return None
+    if not isinstance(doe, dict):
+        raise err("[doe] must be a table", "doe")
+    bad = set(doe) - _DOE_KEYS
+    if bad:
+        raise err(f"unknown key(s) {sorted(bad)} in [doe]", f"doe.{sorted(bad)[0]}",
+                  "allowed: type, samples, seed, [[doe.parameters]]")
+    params = _tables(doc, "doe", err, loc, {"name", *LEVEL_KEYS},
+                     lambda name, bad: (f"unknown key(s) {bad}", bad[0],
+                                        "allowed: name and one of values, range, scale"),
+                     lambda p: LevelParameter(p.get("name"), **{k: p[k] for k in LEVEL_KEYS if k in p}))
+    try:
+        return DesignOfExperiments(params if params is not None else [], type=doe.get("type", "full-factorial"),
+                                   samples=doe.get("samples"), seed=doe.get("seed", 0))
+    except ModelError as exc:
+        raise _prefixed(exc, "doe") from None
+
+
+def _read_monte_carlo(doc, err, loc):
+    mc = doc.get("monte_carlo")
+    if mc is None:
+        return None
+    if not isinstance(mc, dict):
+        raise err("[monte_carlo] must be a table", "monte_carlo")
+    bad = set(mc) - _MC_KEYS
+    if bad:
+        raise err(f"unknown key(s) {sorted(bad)} in [monte_carlo]", f"monte_carlo.{sorted(bad)[0]}",
+                  "allowed: samples, seed, distribution, rate_tolerance_percent, sigma_level, "
+                  "[[monte_carlo.parameters]]")
+    params = None
+    if mc.get("parameters") is not None:
+        params = _tables(doc, "monte_carlo", err, loc, {"name", "tolerance_percent"},
+                         lambda name, bad: (f"parameter {name!r}: give name and tolerance_percent",
+                                            "tolerance_percent", ""),
+                         _tolerance_parameter)
+    try:
+        return MonteCarlo(mc.get("samples"), seed=mc.get("seed", 0), distribution=mc.get("distribution", "normal"),
+                          rate_tolerance_percent=mc.get("rate_tolerance_percent"),
+                          sigma_level=mc.get("sigma_level", 3.0), parameters=params)
+    except ModelError as exc:
+        raise _prefixed(exc, "monte_carlo") from None
+
+
+def _tolerance_parameter(p) -> ToleranceParameter:
+    if "tolerance_percent" not in p:
+        raise ModelError(f"parameter {p.get('name')!r}: give name and tolerance_percent", field="tolerance_percent")
+    return ToleranceParameter(p.get("name"), p["tolerance_percent"])
+
+
+def _read_targets(doc, err) -> Targets:
+    targets = doc.get("targets", {})
+    if not isinstance(targets, dict):
+        raise err("[targets] must be a table", "targets")
+    bad = set(targets) - _TARGET_KEYS
+    if bad:
+        raise err(f"unknown target(s) {sorted(bad)}", "targets", "use min_dominant_ke_percent, frequency_band_hz")
+    return Targets(**targets)
+
+
 def read_study(path) -> Study:
-    """Parse a study file and generate its cases.
+    """Parse a study file and generate its cases: the TOML parsed, its tables built as objects
+    (:class:`DesignOfExperiments`, :class:`MonteCarlo`, :class:`Targets`), then :func:`build_study`.
 
     Raises
     ------
@@ -98,6 +639,7 @@ def read_study(path) -> Study:
     """
     from engsim.examples import EXAMPLES, example_path
     from engsim.io import input_units, read_input
+    from engsim.io.locate import TomlLocator
     from engsim.io.toml_input import load_toml_text
     path = Path(path)
     try:
@@ -105,26 +647,13 @@ def read_study(path) -> Study:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read study file ({getattr(exc, 'strerror', None) or exc})", path=str(path)) from None
     doc = load_toml_text(text, str(path))
-    lines = text.splitlines()
-
-    def line_of(key, after=0):
-        pat = re.compile(rf"\s*{re.escape(key)}\s*=")
-        return next((i + 1 for i in range(after, len(lines)) if pat.match(lines[i])), None)
+    loc = TomlLocator(text)
 
     def err(msg, fld, hint="", line=None):
-        return InputError(msg, path=str(path), line=line or line_of(fld.split(".")[-1].split("[")[0]), field=fld,
+        return InputError(msg, path=str(path), line=line if line is not None else _field_line(loc, fld), field=fld,
                           hint=hint)
 
-    def too_many(count, fld, what, line=None):
-        """Refuse a study of more cases than MAX_STUDY_CASES before any is made."""
-        from engsim.io.limits import MAX_STUDY_CASES
-        if count > MAX_STUDY_CASES:
-            raise err(f"{what} makes {count:,} cases, more than the limit of {MAX_STUDY_CASES:,} "
-                      "(engsim.io.limits.MAX_STUDY_CASES: about 2 KB of memory per case while it runs)", fld,
-                      "split the study into several files (other seeds or parameter ranges) and run them as "
-                      "separate batches", line=line)
-
-    unknown = set(doc) - {"base", "example", "name", "doe", "monte_carlo", "targets"}
+    unknown = set(doc) - _TOP_KEYS
     if unknown:
         raise err(f"unknown key(s) {sorted(unknown)}", sorted(unknown)[0],
                   "allowed: base, example, name, [doe], [monte_carlo], [targets]")
@@ -141,214 +670,16 @@ def read_study(path) -> Study:
     base = read_input(base_path)
     base_text = base_path.read_bytes()
     units = input_units(base_path)
-    arrays = SystemArrays.from_system(base)
-    layout = arrays.layout
-
-    # parameter tables are located by their [[...parameters]] header, in order
-    def table_line(section, index):
-        pat = re.compile(rf"^\s*\[\[\s*{re.escape(section)}\.parameters\s*\]\]")
-        hits = [i for i, ln in enumerate(lines) if pat.match(ln)]
-        return hits[index] if index < len(hits) else 0
-
-    def named(entry, section, index):
-        start = table_line(section, index)
-        where = f"{section}.parameters[{index}]"
-        if not isinstance(entry, dict):
-            raise err("expected a table", where, line=start + 1)
-        name = entry.get("name")
-        try:
-            slots = resolve(name, layout)
-        except ModelError as exc:
-            raise err(exc.message, f"{where}.name", exc.hint, line=line_of("name", start)) from None
-        return name, slots, start, where
-
-    rng_seed = None
-    all_names = []
-    doe = doc.get("doe")
-    if doe is not None:
-        if not isinstance(doe, dict):
-            raise err("[doe] must be a table", "doe")
-        bad = set(doe) - {"type", "parameters", "samples", "seed"}
-        if bad:
-            raise err(f"unknown key(s) {sorted(bad)} in [doe]", f"doe.{sorted(bad)[0]}",
-                      "allowed: type, samples, seed, [[doe.parameters]]")
-        kind = doe.get("type", "full-factorial")
-        if kind not in ("full-factorial", "latin-hypercube"):
-            raise err(f"unknown DOE type {kind!r}", "doe.type", "use full-factorial or latin-hypercube")
-        params = doe.get("parameters", [])
-        if not isinstance(params, list) or not params:
-            raise err("[doe] has no [[doe.parameters]]", "doe.parameters", "add at least one parameter table")
-        parsed = []
-        for i, p in enumerate(params):
-            name, slots, start, where = named(p, "doe", i)
-            bad = set(p) - {"name", "values", "range", "scale"}
-            if bad:
-                raise err(f"unknown key(s) {sorted(bad)}", f"{where}.{sorted(bad)[0]}",
-                          "allowed: name and one of values, range, scale", line=start + 1)
-            keys = [k for k in ("values", "range", "scale") if k in p]
-            if len(keys) != 1:
-                raise err(f"parameter {name!r}: give exactly one of values, range or scale", f"{where}.values",
-                          line=start + 1)
-            key = keys[0]
-            kline = line_of(key, start)
-            try:
-                vals = np.asarray(p[key], float)
-            except (TypeError, ValueError):
-                raise err(f"parameter {name!r}: {key} must be a list of numbers", f"{where}.{key}",
-                          line=kline) from None
-            ok_shape = vals.ndim == 1 or (vals.ndim == 2 and key == "values" and vals.shape[1] == len(slots))
-            if not ok_shape or vals.shape[0] < 1 or not np.all(np.isfinite(vals)):
-                hint = (f"one number per level, or a list of {len(slots)} per level" if len(slots) > 1
-                        else "a list of finite numbers")
-                raise err(f"parameter {name!r}: {key} must be a list of numbers", f"{where}.{key}", hint, line=kline)
-            if kind == "latin-hypercube" and (vals.ndim != 1 or vals.size != 2):
-                raise err(f"parameter {name!r}: a latin hypercube needs range = [lo, hi] or scale = [lo, hi]",
-                          f"{where}.range", line=kline)
-            if kind == "latin-hypercube" and vals[0] > vals[1]:
-                raise err(f"parameter {name!r}: {key} = [lo, hi] with lo > hi", f"{where}.{key}",
-                          "swap the two numbers", line=kline)
-            parsed.append((name, slots, vals, key == "scale"))
-            all_names.append(name)
-        if kind == "full-factorial":
-            if "samples" in doe:
-                raise err("samples is for latin-hypercube; a full factorial runs every combination", "doe.samples")
-            count = 1
-            for _, _, v, _ in parsed:
-                count *= len(v)  # Python integers: no overflow before the check
-            too_many(count, "doe.parameters", "a full factorial of these levels", line=table_line("doe", 0) + 1)
-            grids = np.meshgrid(*[np.arange(len(v)) for _, _, v, _ in parsed], indexing="ij")
-            level = np.column_stack([g.ravel() for g in grids])  # (K, d) level indices
-            points = [v[level[:, j]] for j, (_, _, v, _) in enumerate(parsed)]
-        else:
-            n = doe.get("samples")
-            if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-                raise err("latin-hypercube needs samples = N (a positive integer)", "doe.samples")
-            too_many(n, "doe.samples", "the latin hypercube")
-            seed = doe.get("seed", 0)
-            if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-                raise err(f"seed must be a non-negative integer, got {seed!r}", "doe.seed")
-            u = _latin_hypercube(n, len(parsed), np.random.default_rng(seed))
-            points = [v[0] + u[:, j] * (v[1] - v[0]) for j, (_, _, v, _) in enumerate(parsed)]
-        try:  # the parameter layer refuses an entry named twice (a vector name covers all its entries)
-            ps = ParameterSet(base, [n for n, _, _, _ in parsed], units=units)
-        except ModelError as exc:
-            raise err(f"DOE {exc.message}", "doe.parameters.name", exc.hint) from None
-        k = len(points[0])
-        base_v = ps.as_vector()
-        vec = np.repeat(base_v[None], k, axis=0)
-        col = 0
-        for (name, slots, vals, rel), pts in zip(parsed, points):
-            cols = slice(col, col + len(slots))
-            pts = pts if pts.ndim == 2 else pts[:, None]
-            vec[:, cols] = base_v[cols] * pts if rel else np.broadcast_to(pts, (k, len(slots)))
-            col += len(slots)
-        labels = []
-        for r in range(k):
-            labels.append("doe " + ", ".join(
-                f"{name}={'x' if rel else ''}{_fmt_level(pts[r])}"
-                for (name, _, _, rel), pts in zip(parsed, points)))
-        arrays = ps.to_arrays(vec, labels=labels)
-
-    mc = doc.get("monte_carlo")
-    if mc is not None:
-        if not isinstance(mc, dict):
-            raise err("[monte_carlo] must be a table", "monte_carlo")
-        bad = set(mc) - {"samples", "seed", "distribution", "rate_tolerance_percent", "sigma_level", "parameters"}
-        if bad:
-            raise err(f"unknown key(s) {sorted(bad)} in [monte_carlo]", f"monte_carlo.{sorted(bad)[0]}",
-                      "allowed: samples, seed, distribution, rate_tolerance_percent, sigma_level, "
-                      "[[monte_carlo.parameters]]")
-        n = mc.get("samples")
-        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-            raise err("monte_carlo needs samples = N (a positive integer)", "monte_carlo.samples")
-        too_many(len(arrays) * n, "monte_carlo.samples",
-                 "the Monte Carlo" + (f" ({n} samples of each of the {len(arrays)} DOE cases)" if len(arrays) > 1
-                                      else ""))
-        dist = mc.get("distribution", "normal")
-        level = mc.get("sigma_level", 3.0)
-        if dist not in ("normal", "uniform"):
-            raise err(f"unknown distribution {dist!r}", "monte_carlo.distribution", "use normal or uniform")
-        if not (_number(level) and level > 0):
-            raise err(f"sigma_level must be a positive number, got {level!r}", "monte_carlo.sigma_level")
-        seed = mc.get("seed", 0)
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise err(f"seed must be a non-negative integer, got {seed!r}", "monte_carlo.seed")
-        rng = np.random.default_rng(seed)
-        rng_seed = seed
-        k = len(arrays)
-        rep = arrays.take(np.repeat(np.arange(k), n))
-
-        def factors(shape, tol):
-            if dist == "uniform":
-                f = 1 + rng.uniform(-tol / 100, tol / 100, shape)
-            else:
-                f = 1 + rng.normal(0.0, tol / 100 / level, shape)
-            return np.clip(f, 1e-6, None)  # a normal tail never flips a sign
-
-        def tolerance(value, fld, line=None):
-            if not (_number(value) and 0 <= value < 100):
-                raise err(f"tolerance must be a percentage in [0, 100), got {value!r}", fld, line=line)
-            return float(value)
-
-        mparams = mc.get("parameters")
-        if mparams is not None:
-            if "rate_tolerance_percent" in mc:
-                raise err("give rate_tolerance_percent or [[monte_carlo.parameters]], not both",
-                          "monte_carlo.rate_tolerance_percent")
-            if not isinstance(mparams, list) or not mparams:
-                raise err("[[monte_carlo.parameters]] is empty", "monte_carlo.parameters")
-            names, tols = [], []
-            for i, p in enumerate(mparams):
-                name, slots, start, where = named(p, "monte_carlo", i)
-                bad = set(p) - {"name", "tolerance_percent"}
-                if bad or "tolerance_percent" not in p:
-                    raise err(f"parameter {name!r}: give name and tolerance_percent", f"{where}.tolerance_percent",
-                              line=start + 1)
-                tols += [tolerance(p["tolerance_percent"], f"{where}.tolerance_percent",
-                                   line_of("tolerance_percent", start))] * len(slots)
-                names.append(name)
-            try:
-                mps = ParameterSet(base, names, units=units)
-            except ModelError as exc:
-                raise err(exc.message, "monte_carlo.parameters.name", exc.hint) from None
-            vec = mps.from_arrays(rep)
-            vec = vec * factors(vec.shape, np.array(tols))
-            rep = mps.to_arrays(vec, base=rep, labels=rep.labels)
-            all_names += names
-        else:
-            tol = tolerance(mc.get("rate_tolerance_percent", 15.0), "monte_carlo.rate_tolerance_percent")
-            rep.rates = rep.rates * factors(rep.rates.shape, tol)
-            all_names += [f"{m}.rates" for m in layout.mount_names]
-        rep.labels = [f"{lab}; mc {i % n}" for i, lab in enumerate(rep.labels)]
-        arrays = rep
-    ok, reasons = check_physical(arrays)
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        raise err(f"case {i} ({arrays.labels[i]}) is not physical: {reasons[i]} "
-                  f"({int(np.sum(~ok))} of {len(arrays)} cases)", "doe", "check the parameter values and ranges")
-    targets = doc.get("targets", {})
-    if not isinstance(targets, dict):
-        raise err("[targets] must be a table", "targets")
-    bad = set(targets) - {"min_dominant_ke_percent", "frequency_band_hz"}
-    if bad:
-        raise err(f"unknown target(s) {sorted(bad)}", "targets", "use min_dominant_ke_percent, frequency_band_hz")
-    if "min_dominant_ke_percent" in targets and not (_number(targets["min_dominant_ke_percent"])
-                                                    and 0 <= targets["min_dominant_ke_percent"] <= 100):
-        raise err("min_dominant_ke_percent must be a number in [0, 100]", "min_dominant_ke_percent")
-    if "frequency_band_hz" in targets:
-        band = targets["frequency_band_hz"]
-        if not (isinstance(band, list) and len(band) == 2 and all(_number(b) for b in band) and band[0] <= band[1]):
-            raise err("frequency_band_hz must be [lo, hi] with lo <= hi", "frequency_band_hz")
-    digest = hashlib.sha256(text.encode() + base_text + repr(rng_seed).encode()).hexdigest()
-    scalars = _unique([s for n in all_names for s in scalar_names(n, layout)])
-    params = ParameterSet(base, scalars, units=units) if scalars else None
-    name = doc.get("name", path.stem)
-    return Study(name=str(name), base=base, arrays=arrays, targets=targets, path=str(path), digest=digest,
-                 parameters=params, units=units)
-
-
-def _number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+    try:
+        doe = _read_doe(doc, err, loc)
+        mc = _read_monte_carlo(doc, err, loc)
+        targets = _read_targets(doc, err)
+        seed = mc.seed if mc is not None else None
+        digest = hashlib.sha256(text.encode() + base_text + repr(seed).encode()).hexdigest()
+        return build_study(base, doe=doe, monte_carlo=mc, targets=targets, name=str(doc.get("name", path.stem)),
+                           units=units, path=str(path), digest=digest)
+    except ModelError as exc:
+        raise err(exc.message, exc.field, exc.hint) from None
 
 
 def _fmt_level(v) -> str:

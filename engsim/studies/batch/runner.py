@@ -1,0 +1,222 @@
+"""A batch run: its cases through the vectorized path or an executor, into the results store, then summarized.
+
+:func:`run_batch` runs files and studies alike: analytic-only studies through the vectorized path
+(:mod:`engsim.studies.batch.vectorized`), every other case (files; studies verified, animated or at a
+load case) one by one on an :class:`~engsim.studies.batch.executors.Executor`; each line goes to
+``results.jsonl`` (:class:`~engsim.studies.batch.results.ResultsFile`), then the summaries are written
+(:mod:`engsim.studies.batch.summaries`).  A verification or videos need their callables handed in
+(``verifier=``, ``renderer=``): :func:`engsim.workflows.batch.run_batch` hands in MuJoCo's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from engsim.studies.batch.executors import Executor, LocalExecutor
+from engsim.studies.batch.results import ResultsFile
+from engsim.studies.batch.summaries import SummaryStream, remove_dead_streams, remove_summaries, write_summaries
+from engsim.studies.batch.table import ResultTable, summarize
+from engsim.studies.batch.tasks import (BatchOptions, check_callables, file_tasks, lazy_study_tasks, run_case,
+                                        study_keys)
+from engsim.studies.batch.vectorized import analytic_study
+
+__all__ = ["BatchSummary", "run_batch", "case_systems"]
+
+
+@dataclass
+class BatchSummary:
+    """What a batch did: cases in all, run, failed, skipped (done before, or by another resumed run), the
+    seconds it took, and the summary's frequency statistics and target shares (:func:`summarize`)."""
+
+    total: int
+    done: int
+    failed: int
+    skipped: int
+    seconds: float
+    stats: dict = field(default_factory=dict)
+    targets: dict = field(default_factory=dict)
+
+
+def _run_options(outdir, options, verify, animate, ratio, verifier, renderer) -> BatchOptions:
+    """The options of every case: ``options``, else those of ``verify``/``animate``/``ratio``; the callables
+    handed in; refused when a verification or videos lack theirs (before anything is written)."""
+    from engsim.errors import OptionError
+    if options is None:
+        if verify:
+            raise OptionError("verify=True: a batch's verification is MuJoCo's; use engsim.workflows.batch.run_batch, "
+                              "or pass options=BatchOptions(verify=...) with verifier=")
+        options = BatchOptions(ratio=ratio, animate=animate)
+    if verifier is not None or renderer is not None:
+        options = dataclasses.replace(options, verifier=verifier if verifier is not None else options.verifier,
+                                      renderer=renderer if renderer is not None else options.renderer)
+    check_callables(options)
+    if options.animate:
+        options = dataclasses.replace(options, outdir=str(outdir))
+    return options
+
+
+def _open_results(outdir, resume, background) -> ResultsFile:
+    """results.jsonl locked for this run, and the summaries a new run must not leave beside it removed."""
+    results = ResultsFile(outdir / "results.jsonl", resume=resume, background=background)
+    try:
+        if not resume:  # a new run (the folder locked for it alone): no summary of the previous run stays
+            remove_summaries(outdir, stale=True)
+        else:  # beside other resumed runs: only what a killed run's summary stream left
+            remove_dead_streams(outdir)
+    except BaseException:
+        results.close()
+        raise
+    return results
+
+
+def _summarize_run(outdir, studies, all_keys, results, chunks, stream) -> tuple:
+    """The summary files of the finished run (what other resumed runs appended included); closes ``results``.
+    Returns ``(table, stats, met)``."""
+    try:
+        results.refresh()  # what other resumed runs on the folder appended
+        table = ResultTable.build(all_keys, results.records, chunks)
+        if stream is not None and table.keys != [k for c in chunks for k in c["keys"]]:
+            stream.abort()  # not this run's chunks in order after all: written from the table instead
+            stream = None
+        targets = {}
+        for s in studies:
+            targets.update(s.targets)
+        stats, met = summarize(table, targets)
+        write_summaries(outdir, table, stats, met, results=results.digest(), stream=stream)
+    except BaseException:
+        if stream is not None:
+            stream.abort()
+        raise
+    finally:
+        results.close()
+    return table, stats, met
+
+
+def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
+              animate: bool = False, mounts: str = "tendon", ratio: "float | None" = None, rtol: float = 1e-3,
+              executor: Executor | None = None, resume: bool = False, progress=None, verifier=None,
+              renderer=None) -> BatchSummary:
+    """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
+    with pyarrow) and ``summary.json`` into ``outdir``.
+
+    Parameters
+    ----------
+    options : BatchOptions, optional
+        What each case runs; without it, ``animate`` and ``ratio`` build one (``verify=True`` needs
+        the verification's options: :func:`engsim.workflows.batch.run_batch` builds MuJoCo's from
+        ``verify``/``mounts``/``rtol``).
+    verifier, renderer : callable, optional
+        The per-case verification and videos (see :class:`BatchOptions`); they replace those of ``options``.
+    progress : callable, optional
+        ``progress(done, failed, total, rate)``, called as cases finish.
+
+    Raises
+    ------
+    OptionError
+        A verification without a verifier, videos without a renderer, the folder in use by another run.
+    """
+    outdir = Path(outdir)
+    run = _run_options(outdir, options, verify, animate, ratio, verifier, renderer)
+    verify, animate = run.verify is not None, run.animate
+    options = run.record()
+    # a run of analytic studies alone writes its lines from a background thread (they trail the formatting
+    # by a few chunks); a run with cases of files, verified or animated writes each line as its case ends
+    vector_only = bool(studies) and not files and not (verify or animate or run.case is not None)
+    results = _open_results(outdir, resume, vector_only)
+    t0 = time.perf_counter()
+    tasks = file_tasks(files, run)
+    vectorized = [s for s in studies if not (verify or animate or run.case is not None)]
+    makers = {}  # the per-case study tasks' systems, made as the executor draws them
+    for s in studies:
+        if s not in vectorized:
+            tasks += lazy_study_tasks(s, run, makers)
+    total = len(tasks) + sum(len(s) for s in vectorized)
+    counters = {"done": 0, "failed": 0, "skipped": 0, "total": total}
+    own = executor is None
+    keys_of = {id(s): study_keys(s, options) for s in vectorized}
+    chunks = []  # the vectorized studies' results, in columns
+    gc_enabled = gc.isenabled()
+    gc.disable()  # 1e5 acyclic result records: the cyclic GC would rescan them again and again
+    state = {"first": True}
+
+    def claimed(items):  # claimed one by one as the executor draws them (shared resumed runs)
+        for t in items:
+            if results.claim([t.key]):
+                if t.system is None and t.path is None:  # a study's case: its system made now
+                    study, i = makers[t.key]
+                    t = dataclasses.replace(t, system=study.system(i))
+                yield t
+            elif state["first"]:
+                counters["skipped"] += 1  # computed by another run (a later pass takes it if that run dies)
+
+    all_keys = [t.key for t in tasks]
+    for s in vectorized:
+        all_keys += keys_of[id(s)]
+    stream = None
+    try:
+        if not results.resume and not tasks and len(vectorized) == 1 and len(studies) == 1 and len(vectorized[0]):
+            # a fresh run of one study (the folder is this run's alone): its summaries are written as it goes
+            stream = SummaryStream(outdir, vectorized[0].arrays.layout.n_dof)
+        first = state["first"]
+        while True:  # passes: another resumed run may hold claims; wait for them, redo those of runs that died
+            for s in vectorized:
+                analytic_study(s, keys_of[id(s)], options, results, progress, t0, counters, chunks,
+                               count_skipped=first, stream=stream)
+            todo = [t for t in tasks if not results.done(t.key)]
+            if first:
+                counters["skipped"] += len(tasks) - len(todo)
+            if todo:
+                executor = executor or LocalExecutor()
+                for rec in executor.map_unordered(run_case, claimed(todo)):
+                    results.append(rec)
+                    counters["done"] += 1
+                    counters["skipped"] -= 0 if first else 1
+                    counters["failed"] += rec["status"] != "ok"
+                    if progress:
+                        progress(counters["done"] + counters["skipped"], counters["failed"], total,
+                                 counters["done"] / max(time.perf_counter() - t0, 1e-9))
+            first = state["first"] = False
+            if not results.resume or all(results.done(k) for k in all_keys):
+                break
+            if results.pending(all_keys):
+                time.sleep(0.2)
+    except BaseException:
+        if stream is not None:
+            stream.abort()
+        results.close()
+        raise
+    finally:
+        if gc_enabled:
+            gc.enable()
+        if own and executor is not None:
+            executor.close()
+    table, stats, met = _summarize_run(outdir, studies, all_keys, results, chunks, stream)
+    failed = int(len(table) - table.ok.sum())
+    return BatchSummary(total=total, done=counters["done"], failed=failed, skipped=counters["skipped"],
+                        seconds=time.perf_counter() - t0, stats=stats, targets=met)
+
+
+def case_systems(outdir, *, files=(), studies=(), options: BatchOptions | None = None) -> dict:
+    """The cases of a batch by key (the keys :func:`run_batch` gives them for the same
+    ``outdir``, files, studies and options): key -> ``(load, source, label)``, where
+    ``load()`` returns the case's :class:`~engsim.model.system.EngineSystem` (read or built
+    only when called; for a batch report's per-case reports)."""
+    options = options or BatchOptions()
+    if options.animate:
+        options = dataclasses.replace(options, outdir=str(outdir))
+    out = {}
+    for t in file_tasks(files, options):
+        def load(path=t.path):
+            from engsim.io import read_input
+            return read_input(path)
+        out[t.key] = (load, t.source, t.label)
+    record = options.record()
+    for s in studies:
+        labels = s.arrays.labels
+        for i, key in enumerate(study_keys(s, record)):
+            out[key] = (lambda s=s, i=i: s.system(i), s.path, labels[i])
+    return out
