@@ -132,12 +132,12 @@ def test_a_check_that_could_not_be_completed_exits_1_and_bad_usage_2(capsys, mon
 
 
 def test_solve_names_its_output_file_and_shows_its_stages_when_slow(capsys, tmp_path, monkeypatch):
-    from engsim import cli
+    from engsim.cli.progress import Progress
     out = tmp_path / "report.txt"
     code, stdout, err = run(capsys, "solve", str(REF), "-o", str(out))
     assert code == 0 and stdout == "" and err.strip() == f"wrote {out}"  # quick: no progress, the file named
     assert "NATURAL FREQUENCIES" in out.read_text().upper()
-    monkeypatch.setattr(cli._Progress, "DELAY_S", 0.0)  # as a file of many thousand mounts would be
+    monkeypatch.setattr(Progress, "DELAY_S", 0.0)  # as a file of many thousand mounts would be
     code, _, err = run(capsys, "solve", str(REF), "--json", "-o", str(tmp_path / "r.json"))
     lines = err.strip().splitlines()
     assert code == 0 and [ln.split(" (")[0] for ln in lines[:-1]] == ["solve: 1/3 solving", "solve: 2/3 the report",
@@ -158,27 +158,13 @@ def test_frf_names_every_file_and_options_are_not_abbreviated(capsys, tmp_path):
 @pytest.mark.parametrize("exc, code, text", [(MemoryError, 1, "solve could not be completed: it ran out of memory"),
                                              (KeyboardInterrupt, 130, "solve interrupted")])
 def test_out_of_memory_and_ctrl_c_are_one_line_not_a_traceback(capsys, monkeypatch, exc, code, text):
-    from engsim import cli
+    from engsim.cli import solve
 
     def boom(args):
         raise exc()
 
-    monkeypatch.setattr(cli, "_cmd_solve", boom)
-    monkeypatch.setattr(cli, "_build_parser", _parser_with(cli, "solve", boom))
+    monkeypatch.setattr(solve, "run", boom)  # the parser is built at each call and binds the module's run
     got, _, err = run(capsys, "solve", str(REF))
     assert got == code and err.strip() == f"error: {text}" + (
         "; ask for less (a smaller study, frequency count, population or run), or use a larger machine"
         if exc is MemoryError else "")
-
-
-def _parser_with(cli, command, func):
-    """The CLI's parser with ``command`` bound to ``func`` (the parser binds the function when built)."""
-    build = cli._build_parser
-
-    def patched():
-        parser = build()
-        for action in parser._actions:
-            if hasattr(action, "choices") and isinstance(action.choices, dict) and command in action.choices:
-                action.choices[command].set_defaults(func=func)
-        return parser
-    return patched

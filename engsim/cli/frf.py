@@ -1,0 +1,160 @@
+"""``engsim frf``: the damped frequency response, transmitted mount forces, idle shake and plots."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from engsim.cli.common import add_case, add_input, add_json, add_output, add_units, at_case, load, option, wrote
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers):
+    """Add ``frf`` and its options to the top parser's ``subparsers``."""
+    p = subparsers.add_parser("frf", help="damped frequency response, transmitted mount forces, idle shake, plots")
+    add_input(p)
+    p.add_argument("--excite", default="torque:crank",
+                   help="unit load: torque:AXIS[@BODY] or force:AXIS[@POINT], AXIS = x, y, z, a,b,c or crank (the "
+                        "crank axis); POINT = X,Y,Z (on the engine), a mount name, a body name (its C.G.) or "
+                        "BODY:X,Y,Z (default torque:crank: about the file's crank_axis, else y)")
+    p.add_argument("--crank-axis", default=None,
+                   help="the crankshaft direction of torque:crank and the idle shake: x, y, z or 'a,b,c' in the "
+                        "file's coordinates (default: the file's crank_axis, else y)")
+    p.add_argument("--point", action="append",
+                   help="also report the response of this point (X,Y,Z, a mount name, BODY, BODY:X,Y,Z or "
+                        "BODY:MOUNT); repeatable")
+    p.add_argument("--body", help="body whose C.G. response the -o plot shows (default: the engine)")
+    p.add_argument("--fmin", type=float, default=1.0, help="Hz (default 1)")
+    p.add_argument("--fmax", type=float, default=50.0, help="Hz (default 50)")
+    p.add_argument("--df", type=float, help="frequency resolution, Hz (default: 500 points)")
+    p.add_argument("--n", type=int, help="number of frequencies (instead of --df)")
+    p.add_argument("--damping", choices=("both", "viscous", "structural", "none"), default="both")
+    p.add_argument("--method", choices=("direct", "modal"), default="direct",
+                   help="direct complex solve, or complex-mode superposition (thesis chapter 3)")
+    add_output(p, "FRF plot (.png or .svg)")
+    p.add_argument("--plots", help="folder for all plots (FRF, mount forces, KE heatmap, frequency map; PNG and SVG)")
+    p.add_argument("--csv", help="write the FRF table as CSV")
+    add_units(p, default="SI", help="translations of the text report, CSV and plots in m (SI) or mm; --json is "
+                                    "always SI")
+    add_json(p)
+    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake analysis")
+    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6)")
+    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100)")
+    p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
+    add_case(p)
+    p.set_defaults(func=run)
+
+
+def _system(args):
+    """The input at ``--case``'s operating point, with ``--crank-axis`` replacing the file's crank_axis."""
+    from engsim.analysis import frf
+    system = at_case(args, load(args))
+    if args.crank_axis is not None:  # as solve --crank-axis: replaces the file's crank_axis
+        import dataclasses
+        crank = option("--crank-axis", lambda: frf.parse_axis(args.crank_axis, "--crank-axis"))
+        system = dataclasses.replace(system, crank_axis=tuple(float(v) for v in crank))
+    return system
+
+
+def _idle(args, system):
+    """The idle shake of ``--idle-rpm`` (None without it)."""
+    from engsim.analysis import frf
+    from engsim.errors import OptionError
+    if args.idle_rpm is None:
+        return None
+    try:
+        amps = [float(v) for v in args.torque_amplitude.split(",")]
+    except ValueError:
+        raise OptionError(f"--torque-amplitude: expected N*m values 'A' or 'A1,A2,...', "
+                          f"got {args.torque_amplitude!r}") from None
+    return frf.idle_shake(system, rpm=args.idle_rpm, cylinders=args.cylinders,
+                          amplitude=amps[0] if len(amps) == 1 else amps, harmonics=args.harmonics,
+                          damping=args.damping)
+
+
+def _plots(args, system, resp, sol, idle, body) -> list:
+    """The ``-o`` plot and the ``--plots`` folder's plots: the paths written."""
+    from engsim.report import plots
+    written = []
+    if args.output:
+        plots.plot_frf(resp, sol.frequencies_hz, args.output, body=body, units=args.units)
+        written.append(args.output)
+    if args.plots:
+        out = Path(args.plots)
+        for ext in (".png", ".svg"):
+            for b in system.body_names:
+                path = out / (f"frf{ext}" if b == system.body.name else f"frf-{b}{ext}")
+                plots.plot_frf(resp, sol.frequencies_hz, path, body=b, units=args.units)
+                written.append(path)
+            plots.plot_mount_forces(resp, None, sol.frequencies_hz, out / f"mount-forces{ext}")
+            plots.plot_ke_heatmap(sol, out / f"kinetic-energy{ext}")
+            written += [out / f"mount-forces{ext}", out / f"kinetic-energy{ext}"]
+            if system.n_bodies > 1:
+                plots.plot_ke_heatmap(sol, out / f"kinetic-energy-bodies{ext}", by_body=True)
+                written.append(out / f"kinetic-energy-bodies{ext}")
+            plots.plot_frequency_map(sol, out / f"frequency-map{ext}", firing_hz=idle.firing_hz if idle else None)
+            written.append(out / f"frequency-map{ext}")
+    return written
+
+
+def _dynamic(system, damping):
+    """(JSON dict, text) of frf's section on frequency-dependent mounts: the modelled axes, the enlarged
+    system's complex modes (lumped models only; none with a table) and the effective natural frequencies."""
+    from engsim.analysis import dynamic_stiffness as ds
+    from engsim.model.system import StiffnessTable
+    from engsim.report import dynamic_stiffness as rep
+    axes = ds.dynamic_axes(system)
+    eff = ds.effective_frequencies(system)
+    out = {"axes": {a.label: rep.model_to_dict(a.model) for a in axes},
+           "effective_natural_frequencies": rep.effective_to_dict(eff),
+           "note": "K*(w) assembled at every frequency from each model (direct solve); a modelled axis's mount "
+                   "force is the force on the base"}
+    text = [" FREQUENCY-DEPENDENT MOUNTS (K*(w) at every frequency; mount forces are the forces on the base)"]
+    text += [f"   {a.label}: {rep.model_line(a.model)}" for a in axes]
+    if any(isinstance(a.model, StiffnessTable) for a in axes):
+        text.append("   complex modes: none (a measured table is not a time-domain model; engsim fit-mount fits one)")
+    else:
+        em = ds.enlarged_modes(system, damping)
+        out["enlarged_modes"] = rep.enlarged_modes_to_dict(em)
+        text += [""] + rep.format_enlarged_modes(em)
+    text += [""] + rep.format_effective(eff)
+    return out, "\n".join(text) + "\n"
+
+
+def run(args) -> int:
+    """The response to ``--excite`` over the frequency grid; the report, plots and CSV asked for."""
+    from engsim.analysis import frf
+    from engsim.analysis.solution import solve
+    from engsim.errors import OptionError
+    from engsim.io.atomic import write_text_atomic
+    from engsim.report import frf as frf_report
+    from engsim.report.jsonout import to_json
+    system = _system(args)
+    exc = option("--excite", lambda: frf.parse_excitation(args.excite, system))
+    points = [option("--point", lambda p=p: frf.parse_point(p, system)) for p in (args.point or [])]
+    freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n, system=system, n_points=len(points))
+    body = args.body or system.body.name
+    if body not in system.body_names:
+        raise OptionError(f"--body {body!r}: bodies are {', '.join(system.body_names)}")
+    resp = frf.frequency_response(system, exc, freqs, points=points, method=args.method, damping=args.damping)
+    dyn = _dynamic(system, args.damping) if system.has_dynamic else None  # issue 12
+    cm = frf.damped_modes(system, args.damping) if dyn is None else None
+    idle = _idle(args, system)
+    sol = solve(system)
+    written = _plots(args, system, resp, sol, idle, body)
+    if args.csv:
+        write_text_atomic(args.csv, frf_report.to_csv(resp, units=args.units))
+        written.append(args.csv)
+    if args.json:
+        out = frf_report.to_dict(resp, cm, idle)
+        if dyn is not None:
+            out["dynamic_mounts"] = dyn[0]
+        sys.stdout.write(to_json(out))
+    else:
+        sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units))
+        if dyn is not None:
+            sys.stdout.write("\n" + dyn[1])
+    if written:
+        wrote(written)
+    return 0
