@@ -91,7 +91,7 @@ def _options(args, files, studies):
                               frf=args.frf, frf_excitation="torque:crank")  # about each file's crank_axis
     options = batch.BatchOptions(ratio=args.ratio, verify=vopts, animate=args.animate, case=args.case)
     if args.case:  # checked on the studies' systems and the first file
-        from engsim.io import read_input
+        from engsim.workflows.inputs import read_input
         systems = [st.system(0) for st in studies]
         systems += [read_input(files[0])] if files and Path(files[0]).is_file() else []
         for system in systems:

@@ -122,7 +122,7 @@ def input_path(args) -> Path:
 
 def load(args):
     """The :class:`~engsim.model.system.EngineSystem` of the input (:func:`input_path`)."""
-    from engsim.io import read_input
+    from engsim.workflows.inputs import read_input
     return read_input(input_path(args))
 
 

@@ -29,6 +29,7 @@ def register(subparsers):
 def run(args) -> int:
     """Read the input (or the mount table and its engine file) and write it in the other format."""
     from engsim.io import input_format, write_input
+    from engsim.analysis.linear import check_system
     from engsim.io.spreadsheet import TABLE_SUFFIXES, system_from_table
     from engsim.io.toml_input import write_toml
     table = args.input and not args.example and Path(args.input).suffix.lower() in TABLE_SUFFIXES
@@ -36,7 +37,8 @@ def run(args) -> int:
         if not args.engine:
             raise UsageError(f"convert {args.input}: a mount table needs --engine ENGINE.toml (the [engine] "
                              "table and top-level keys, without [[mounts]])")
-        system, units = system_from_table(args.input, args.engine, units=args.units, sheet=args.sheet)
+        system, units = system_from_table(args.input, args.engine, units=args.units, sheet=args.sheet,
+                                          check=check_system)
     else:
         if args.engine or args.sheet:
             raise UsageError("--engine and --sheet go with a mount table (.csv or .xlsx) input")

@@ -638,6 +638,7 @@ def read_study(path) -> Study:
         With file, line, field and how to fix it.
     """
     from engsim.examples import EXAMPLES, example_path
+    from engsim.analysis.linear import check_system
     from engsim.io import input_units, read_input
     from engsim.io.locate import TomlLocator
     from engsim.io.toml_input import load_toml_text
@@ -667,7 +668,7 @@ def read_study(path) -> Study:
         if doc["example"] not in EXAMPLES:
             raise err(f"unknown example {doc['example']!r}", "example", f"available: {', '.join(EXAMPLES)}")
         base_path = example_path(doc["example"])
-    base = read_input(base_path)
+    base = read_input(base_path, check=check_system)
     base_text = base_path.read_bytes()
     units = input_units(base_path)
     try:

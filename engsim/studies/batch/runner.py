@@ -211,8 +211,9 @@ def case_systems(outdir, *, files=(), studies=(), options: BatchOptions | None =
     out = {}
     for t in file_tasks(files, options):
         def load(path=t.path):
+            from engsim.analysis.linear import check_system
             from engsim.io import read_input
-            return read_input(path)
+            return read_input(path, check=check_system)
         out[t.key] = (load, t.source, t.label)
     record = options.record()
     for s in studies:

@@ -144,10 +144,11 @@ def run_case(task: CaseTask) -> dict:
     t0 = time.perf_counter()
     rec = {"key": task.key, "source": task.source, "label": task.label, "options": task.options}
     try:
+        from engsim.analysis.linear import check_system
         from engsim.io import read_input
         from engsim.analysis.solution import solve
         check_callables(task.run)
-        system = task.system if task.system is not None else read_input(task.path)
+        system = task.system if task.system is not None else read_input(task.path, check=check_system)
         if task.run.case is not None:
             from engsim.analysis.operating_point import solve_at
             sol, _ = solve_at(system, task.run.case, ratio=task.run.ratio)
