@@ -185,7 +185,7 @@ def test_rational_fit_through_dwell_points_recovers_the_peak(model):
 
 def test_dwell_refuses_a_table_without_fit_tables():
     with pytest.raises(SimulationError, match="mount2.compression has a measured dynamic-stiffness table.*"
-                                              "--fit-tables"):
+                                              r'fit_tables="hydraulic"'):
         hydro.dwell_check(_hydro_example())
 
 

@@ -402,9 +402,9 @@ def test_simulated_overlay_uses_the_timestep(v6, geometry):
 
 
 def test_video_length_and_simulated_steps_are_limited():
-    with pytest.raises(OptionError, match=r"--cycles/--duration: .* \(MAX_FRAMES"):
+    with pytest.raises(OptionError, match=r"cycles=1e\+09: .* \(MAX_FRAMES"):
         render.RenderOptions(cycles=1e9)
-    with pytest.raises(OptionError, match="--timestep must be a positive"):
+    with pytest.raises(OptionError, match="timestep must be a positive"):
         render.RenderOptions(timestep=0.0)
     v6 = engsim.read_input(engsim.example_path("v6-diesel"))
     opts = render.RenderOptions(simulated=True, cycles=3000, seconds_per_cycle=1.0, fps=30, timestep=1e-5,

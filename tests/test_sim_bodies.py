@@ -15,6 +15,7 @@ from engsim.model.orientation import mount_rotation
 from engsim.model.system import EngineSystem, Mount, RigidBody
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
+from engsim.sim import statics
 from engsim.sim import verify as verify_mod
 from engsim.sim.verify import LINEAR_RTOL, STATIC_RTOL, WELD_LINEAR_RTOL, VerifyOptions, linearize, verify
 
@@ -261,8 +262,8 @@ def _errors(a, b):
 
 def test_statics_of_both_bodies_against_an_exact_nonlinear_solution(two):
     ratio = 1.4
-    res = verify_mod._static_check(two, engsim.solve(two, ratio=ratio), ratio,
-                                   dict(mounts="tendon", timestep=1e-3, integrator="RK4", geometry=None), None)
+    res = statics.static_check(two, engsim.solve(two, ratio=ratio), ratio,
+                               dict(mounts="tendon", timestep=1e-3, integrator="RK4", geometry=None), None)
     assert res.passed and [b.name for b in res.bodies] == ["engine", "cradle"]
     exact = _exact_static(two, ratio)
     # the check's reference is the exact finite-rotation equilibrium, for both bodies

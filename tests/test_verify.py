@@ -327,7 +327,7 @@ def test_timestep_beyond_the_step_limit_is_refused_before_any_run(capsys):
 def test_forced_response_runs_beyond_the_limits_are_refused_before_allocating(v6):
     from engsim.errors import OptionError
     from engsim.sim import verify as verify_mod
-    with pytest.raises(OptionError, match=r"--frf: .* steps .* GiB.*MAX_VERIFY_STEPS"):
+    with pytest.raises(OptionError, match=r"frf=True: .* steps .* GiB.*MAX_VERIFY_STEPS"):
         verify_mod.frf_check(v6, timestep=1e-6)  # 8 cycles at 3.1 Hz: 7.7 million steps
 
 

@@ -34,14 +34,14 @@ def animate_transient(result, path, *, geometry=None, options: video.RenderOptio
                       slow_motion: float = 10.0, exaggeration: float = 1.0, progress=None) -> Path:
     """Write the event's MP4 (atomically); ``progress(done, total, stage)`` after every frame."""
     if not (isinstance(slow_motion, (int, float)) and np.isfinite(slow_motion) and slow_motion > 0):
-        raise OptionError(f"--slow-motion must be positive, got {slow_motion!r}")
+        raise OptionError(f"slow_motion must be positive, got {slow_motion!r}")
     if not (isinstance(exaggeration, (int, float)) and np.isfinite(exaggeration) and exaggeration > 0):
-        raise OptionError(f"--exaggeration must be positive, got {exaggeration!r}")
+        raise OptionError(f"exaggeration must be positive, got {exaggeration!r}")
     options = options or video.RenderOptions()
     duration = float(result.time[-1])
     nframes = max(2, int(round(duration * slow_motion * options.fps)) + 1)
     if nframes > video.MAX_FRAMES:
-        raise OptionError(f"--slow-motion {slow_motion:g}: {nframes:,} frames, more than the limit of "
+        raise OptionError(f"slow_motion={slow_motion:g}: {nframes:,} frames, more than the limit of "
                           f"{video.MAX_FRAMES:,} (MAX_FRAMES); use less slow motion")
     system = result.system
     rel = result.displacement.copy()
@@ -71,7 +71,7 @@ def animate_transient(result, path, *, geometry=None, options: video.RenderOptio
     stage.set_banner(lines)
     try:
         with atomic_path(path, suffix=".mp4") as tmp:
-            w = video._writer(tmp, options)
+            w = video.open_writer(tmp, options)
             try:
                 for k in range(nframes):
                     keep = np.append(np.arange(0, k + 1, stride), k)

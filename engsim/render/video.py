@@ -48,6 +48,7 @@ import mujoco
 
 from engsim.sim import spec as mjcf
 from engsim.sim import rollout as simulate
+from engsim.sim.integrator import MAX_STEPS, check_step_size, check_timestep
 from engsim.errors import OptionError
 from engsim.io.atomic import atomic_path
 from engsim.io.geoeng import Geometry
@@ -63,9 +64,9 @@ SIMULATED_AMPLITUDE = 1e-4
 #: Most frames one video may have: 100,000 frames (55 minutes at 30 fps, some
 #: 30 minutes of rendering at 720p on the 2-core machine).
 MAX_FRAMES = 100_000
-#: Most MuJoCo steps of the ``simulated`` overlay's run (about two minutes;
-#: the same limit as ``engsim verify``'s MAX_VERIFY_STEPS).
-MAX_SIMULATED_STEPS = 5_000_000
+#: Most MuJoCo steps of the ``simulated`` overlay's run: the one limit of every
+#: MuJoCo run (:data:`engsim.sim.integrator.MAX_STEPS`, about two minutes).
+MAX_SIMULATED_STEPS = MAX_STEPS
 #: A motion repeats after ``k`` cycles when ``k * fps * seconds_per_cycle`` is
 #: a whole number of frames to this relative precision (float round-off of
 #: the options, e.g. 30 * 1.1 = 33.000000000000004).
@@ -131,11 +132,10 @@ class RenderOptions:
             raise OptionError(f"view must be three numbers, not all zero, got {self.view!r}")
         if self.preset not in ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow"):
             raise OptionError(f"unknown encoder preset {self.preset!r}")
-        if not (isinstance(self.timestep, (int, float)) and np.isfinite(self.timestep) and self.timestep > 0):
-            raise OptionError(f"--timestep must be a positive number of seconds, got {self.timestep!r}")
+        check_step_size(self.timestep)
         frames = self.cycles * self.seconds_per_cycle * self.fps
         if not frames <= MAX_FRAMES:
-            raise OptionError(f"--cycles/--duration: {frames:.4g} frames ({self.cycles:g} cycles of "
+            raise OptionError(f"cycles={self.cycles:g}: {frames:.4g} frames ({self.cycles:g} cycles of "
                               f"{self.seconds_per_cycle:g} s at {self.fps} fps), more than the limit of {MAX_FRAMES} "
                               "(MAX_FRAMES, 55 minutes at 30 fps)")
 
@@ -299,7 +299,7 @@ class Stage:
             x = np.cross(fwd, y)
             i = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "engsim_view")
             self.model.cam_pos[i] = np.asarray(self.cg, float) - fwd * cam.distance
-            self.model.cam_quat[i] = mjcf._matrix_quat(np.column_stack([x, y, -fwd]))
+            self.model.cam_quat[i] = mjcf.matrix_quat(np.column_stack([x, y, -fwd]))
             cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
             cam.fixedcamid = i
         return cam
@@ -487,16 +487,15 @@ def _mode_motion(system, sol, stage, mode, options):
     analytic = s * np.cos(phase)[:, None] * shape[None, :]
     simulated = None
     if options.simulated:
-        from engsim.sim.verify import check_timestep
         f = sol.frequencies_hz[mode - 1]
         t_phys = tau / options.seconds_per_cycle / f
         h = options.timestep
         check_timestep(float(2 * np.pi * sol.frequencies_hz[-1]), h, "RK4")
         steps = int(np.ceil(float(t_phys[-1]) / h)) + 2
         if steps > MAX_SIMULATED_STEPS:
-            raise OptionError(f"--simulated: {float(t_phys[-1]):.4g} s of mode {mode} at --timestep {h:g} would take "
+            raise OptionError(f"simulated=True: {float(t_phys[-1]):.4g} s of mode {mode} at timestep={h:g} would take "
                               f"{steps:,} MuJoCo steps, more than the limit of {MAX_SIMULATED_STEPS:,} "
-                              "(MAX_SIMULATED_STEPS); use fewer --cycles or a larger --timestep")
+                              "(MAX_SIMULATED_STEPS); use fewer cycles or a larger timestep")
         model = mjcf.build_model(system, damping=False, timestep=h, visual=False)
         traj = simulate.run(model, mjcf.reference_positions(system), (SIMULATED_AMPLITUDE * shape)[None],
                             nstep=steps)
@@ -531,7 +530,9 @@ class _Writer:
             self._w.close()
 
 
-def _writer(path, options):
+def open_writer(path, options):
+    """An MP4 writer of ``options``' frame rate and encoder settings at ``path`` (frames piped to ffmpeg from a
+    background thread); ``append_data(frame)`` each frame, ``close()`` at the end."""
     return _Writer(path, options)
 
 
@@ -618,7 +619,7 @@ def _write_mode(stage, system, sol, mode, options, tmp, progress=None, done=0, t
         os.close(fd)
         target = Path(cycle)
     try:
-        w = _writer(target, options)
+        w = open_writer(target, options)
         try:
             for img in _mode_frames(stage, system, sol, mode, options, count=period or n):
                 w.append_data(img)

@@ -18,7 +18,7 @@ weight through MuJoCo's gravity):
    that keeps every mount on its segment (half the distance to the nearest kink, at most 0.1 mm /
    0.1 mrad), its modal coordinate fitted with a sine: each must ring at its analytic static-tangent
    frequency to :data:`CASE_FREQ_RTOL`, as the integrator makes it (RK4 shortens a period by
-   ``(omega h)^4 / 120``: :func:`engsim.sim.verify.integrator_eigenvalues`; the error against the
+   ``(omega h)^4 / 120``: :func:`engsim.sim.integrator.integrator_eigenvalues`; the error against the
    continuous-time frequency is reported beside it).
 
 The dynamic-tangent modes (slopes x ratio plus the preload's geometric stiffness) are reported from
@@ -40,6 +40,8 @@ from engsim.sim import curves as _curves
 from engsim.sim import identify, operating
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
+from engsim.sim.integrator import check_timestep, integrator_eigenvalues
+from engsim.sim.verify_options import not_verified
 from engsim.versions import environment
 
 __all__ = ["CaseEquilibriumCheck", "CaseLinearizedCheck", "CaseModeCheck", "CaseVerifyResult", "verify_case",
@@ -154,7 +156,7 @@ class CaseVerifyResult:
 
 def _not_verified_at_case(system, opt) -> tuple:
     """What verify --case does not cover: the verifier's list for the system, less what the case checks."""
-    from engsim.sim.verify import not_verified  # with opt.case set, it leaves out the curves and the load cases
+    # with opt.case set, the verifier's list leaves out the curves and the load cases
     return not_verified(system, opt) + ("the dynamic-tangent modes (slopes x ratio + preload): analytic only; the "
                                         "time domain has the static curves",)
 
@@ -233,10 +235,10 @@ def verify_case(system: EngineSystem, case_name: str, opt, progress=None) -> Cas
         progress("analytic operating point")
     op = equilibrium(system, case, ratio=opt.ratio)
     if not op.converged:
-        raise SimulationError(f"verify --case {case.name} could not be completed: the analytic Newton equilibrium "
+        raise SimulationError(f"the verification at case={case.name!r} could not be completed: the analytic Newton "
+                              "equilibrium "
                               f"did not converge ({op.iterations} iterations, {op.load_reached:.0%} of the load); "
                               "see engsim static")
-    from engsim.sim.verify import check_timestep, integrator_eigenvalues
     check_timestep(float(np.sqrt(max(op.static_modes.omega2[-1], 0.0))), opt.timestep, opt.integrator)
     wrench = operating.case_wrench(system, case)
     failures = []

@@ -69,20 +69,16 @@ import numpy as np
 
 from engsim.errors import ModelError
 from engsim.model.system import EngineSystem, Mount, MountCurve
+from engsim.sim.elements import ANCHOR_LENGTH, AXIS_TAGS  # re-exported: the pairs' anchor length, the axis tags
 
 __all__ = ["Hinge", "hinge_terms", "stack_force", "dead_band", "axis_curves", "pair_terms", "add_axis_pair",
            "mount_local_forces", "ANCHOR_LENGTH", "FAR_LENGTH", "NEAR_LENGTH", "AXIS_TAGS"]
 
-#: Distance from the mount point to each anchor of a pair, m (the same as the
-#: single-tendon backend's; the pair's errors are of relative size |u|^2 / L^2).
-ANCHOR_LENGTH = 100.0
 #: Band end standing for +infinity (a tendon length no mount of an engine reaches).
 FAR_LENGTH = 4.0 * ANCHOR_LENGTH
 #: Band end standing for -infinity: a positive length no mount's tendon reaches (an extension of -3/4 of
 #: :data:`ANCHOR_LENGTH`); never 0, which MuJoCo 4.1 and later treat as "no spring" for negative stiffness.
 NEAR_LENGTH = 0.25 * ANCHOR_LENGTH
-#: Element-name tags of the three local axes (the single-tendon backend's names).
-AXIS_TAGS = ("compression", "lateral", "foreaft")
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ How the checks use the file (:class:`FileModel`):
   reference pose (every body at its C.G.) is the static equilibrium, and MuJoCo's own equilibrium
   (settled, polished by Newton) must lie there.  A file without gravity has no statics to check: the
   check is listed as not verified, not failed;
-- the file's timestep and integrator are used unless given (``--timestep``, ``--integrator``).
+- the file's timestep and integrator are used unless given (``timestep``, ``integrator``).
 """
 
 from __future__ import annotations
@@ -34,7 +34,8 @@ import numpy as np
 
 from engsim.errors import ModelError, OptionError
 from engsim.model.system import EngineSystem
-from engsim.sim.curves import AXIS_TAGS
+from engsim.sim.elements import AXIS_TAGS
+from engsim.sim.spec import build_spec
 
 __all__ = ["FileModel", "load_file_model", "INTEGRATOR_NAMES"]
 
@@ -111,7 +112,6 @@ def load_file_model(system: EngineSystem, path, *, timestep: float | None = None
         The file is missing, does not compile, lacks an element engsim's checks rely on (naming it), or adds
         degrees of freedom of its own.
     """
-    from engsim.sim.spec import build_spec
     path = Path(path)
     if not path.is_file():
         raise ModelError(f"{path}: no such MJCF file", field="mjcf", hint="give the path of the file to check")
@@ -125,7 +125,8 @@ def load_file_model(system: EngineSystem, path, *, timestep: float | None = None
                                                        for t in AXIS_TAGS)]
     if curve_pairs:
         raise ModelError(f"{path}: tendon {sorted(curve_pairs)[0]!r} is part of a curve model (tendon pairs); "
-                         "--mjcf checks the spring-damper tendons engsim mjcf writes without curves", field="mjcf")
+                         "an MJCF file is checked against the spring-damper tendons engsim mjcf writes without curves",
+                         field="mjcf")
     for b in system.all_bodies:
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{b.name}_free")
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b.name)
@@ -167,7 +168,7 @@ def load_file_model(system: EngineSystem, path, *, timestep: float | None = None
     name = INTEGRATOR_NAMES.get(int(model.opt.integrator), None) if integrator is None else integrator
     if name is None:
         raise ModelError(f"{path}: its integrator ({int(model.opt.integrator)}) is not one engsim runs; give "
-                         f"--integrator ({', '.join(_INTEGRATOR_ENUMS)})", field="mjcf")
+                         f"integrator=\"RK4\" (or one of {', '.join(list(_INTEGRATOR_ENUMS)[1:])})", field="mjcf")
     gravity = tuple(float(g) for g in model.opt.gravity)
 
     def variant(*, dynamics: bool, damping: bool):

@@ -70,17 +70,17 @@ from engsim.io.geoeng import Geometry, box_geometry
 from engsim.model.system import GROUND, EngineSystem, MountCurve
 from engsim.sim import curves as _curves
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
+from engsim.sim.elements import ANCHOR_LENGTH, AXIS_TAGS
+from engsim.sim.lumped import BAND_HZ, add_lumped_axis, lumped_axes
 
 __all__ = ["build_spec", "build_model", "to_xml", "mount_axes", "ANCHOR_LENGTH", "MOUNT_BACKENDS",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
-           "geometry_or_box", "body_box", "body_geometries", "reference_positions", "ENGINE_RGBA", "BODY_RGBA",
+           "geometry_or_box", "body_box", "body_geometries", "reference_positions", "matrix_quat", "up_rotation",
+           "ENGINE_RGBA", "BODY_RGBA",
            "BODY_FACE_RGBA"]
 
-#: Distance from a mount point to its tendons' ground anchors, m. The tendon
-#: nonlinearity is of relative size |u|/L (1e-6 for 0.1 mm of motion) and the
-#: geometric stiffness under gravity preload T/L about 1e-5 of the rates.
-ANCHOR_LENGTH = 100.0
-AXIS_NAMES = ("compression", "lateral", "foreaft")
+#: The element-name tags of the local axes (``<mount>_foreaft``: :data:`engsim.sim.elements.MJCF_AXIS_TAG`).
+AXIS_NAMES = AXIS_TAGS
 
 #: Constant impedance of the weld backend's constraints: MuJoCo's minimum
 #: (mjMINIMP, it clamps smaller values). Small d makes the regularizer R
@@ -148,12 +148,6 @@ BODY_RGBA = (0.30, 0.42, 0.12, 1.0)
 BODY_FACE_RGBA = (0.45, 0.58, 0.22, 0.30)
 
 
-def _quat_from_matrix(r):
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=float).ravel())
-    return q
-
-
 def _check_triangle(body):
     """MuJoCo refuses principal moments that break ``A + B >= C`` (no real body
     does: for a thin plate ``A + B = C``, anything thicker has more)."""
@@ -196,8 +190,8 @@ def up_rotation(up) -> np.ndarray:
     return np.eye(3) + s * kx + (1 - c) * kx @ kx
 
 
-def _matrix_quat(r) -> np.ndarray:
-    """MuJoCo ``w x y z`` quaternion of a rotation matrix."""
+def matrix_quat(r) -> np.ndarray:
+    """MuJoCo ``w x y z`` quaternion of a rotation matrix (the mount blocks, the turned floor, the cameras)."""
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, float).ravel())
     return q
@@ -251,37 +245,97 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
         (default: the system's, else 1.4).
     dynamic : bool
         Tendon backend: build every axis with a hydraulic or Maxwell model as
-        that lumped model, exactly (:mod:`engsim.sim.hydro`: its main tendon,
+        that lumped model, exactly (:mod:`engsim.sim.lumped`: its main tendon,
         an internal body on a slide joint, the series tendon and the joint's
         damping) instead of its reference rate; the other axes as usual (a
         tabled axis too, at its reference rate: a table is not a time-domain
-        model; :func:`engsim.sim.hydro.table_axes` names them).
+        model; :func:`engsim.sim.lumped.table_axes` names them).
     internal_mass_scale : float
         With ``dynamic``: multiplies every fluid mass (not a Maxwell node's), a
         deliberate MuJoCo-side error for tests of the checks.
     band_hz : float, optional
         With ``dynamic``: the band in which a Maxwell node's mass must not
-        change k*(f) (default :data:`engsim.sim.hydro.BAND_HZ`).
+        change k*(f) (default :data:`engsim.sim.lumped.BAND_HZ`).
 
     Raises
     ------
     OptionError
         For an unknown backend or integrator, or a non-positive timestep.
     """
+    _check_build_options(system, mounts, gravity, rate_scale, preload, timestep, curves, dynamic)
+    spec = _new_spec(system, timestep, integrator, gravity)
+    wires = body_geometries(system, geometry)
+    size = max(wires[0].extent, 0.2)
+    spec.stat.center = np.array(system.body.cg).tolist()
+    spec.stat.extent = float(2 * size)
+    spec.visual.global_.offwidth = 1920
+    spec.visual.global_.offheight = 1080
+    if not visual:
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    else:
+        _add_scene(spec, system, size)
+    mbodies = _add_bodies(spec, system, wires, size, visual)
+    preload = gravity if preload is None else preload
+    tension = _static_tensions(system, rate_scale) if (preload and mounts == "tendon" and not curves) else None
+    static_curves = _curves.axis_curves(system, ratio) if curves else None
+    lumped = {(a.mount, a.axis): a for a in lumped_axes(system)} if dynamic else {}
+    for mi, (mount, ax) in enumerate(zip(system.mounts, mount_axes(system))):
+        name = mount.name
+        pos = np.array(mount.position)
+        body = mbodies[mount.carried]
+        off = pos - system.get_body(mount.carried).cg_array
+        if mount.base == GROUND:
+            base, base_origin = spec.worldbody, np.zeros(3)
+        else:
+            base, base_origin = mbodies[mount.base], system.get_body(mount.base).cg_array
+        body.add_site(name=f"{name}_site", pos=off.tolist())
+        # visual mount block at the mount point, along its compression axis
+        if visual:
+            body.add_geom(name=f"{name}_block", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03 * size, 0.02 * size, 0.02 * size],
+                          pos=off.tolist(), quat=matrix_quat(ax.T).tolist(), rgba=[0.2, 0.2, 0.2, 1],
+                          group=_GROUP_MOUNT)
+        if mounts == "tendon" and curves:
+            _add_curve_axes(spec, base, mount, pos - base_origin, ax, static_curves[mi], rate_scale, damping, size)
+        elif mounts == "tendon":
+            for j in range(3):
+                if (mi, j) in lumped:
+                    add_lumped_axis(spec, base, lumped[mi, j], pos - base_origin, ax[j], f"{name}_site",
+                                    global_point=pos, length=ANCHOR_LENGTH, damping=damping,
+                                    mass_scale=internal_mass_scale, band_hz=band_hz or BAND_HZ, visual=visual,
+                                    width=0.002 * size)
+                else:
+                    _add_axis_tendon(spec, base, mount, j, pos, base_origin, ax[j], rate_scale, damping,
+                                     None if tension is None else tension[mi, j], size)
+        else:
+            other = f"{name}_ground" if mount.base == GROUND else f"{name}_base"
+            base.add_site(name=other, pos=(pos - base_origin).tolist())
+            eq = spec.add_equality(name=f"{name}_connect", type=mujoco.mjtEq.mjEQ_CONNECT,
+                                   objtype=mujoco.mjtObj.mjOBJ_SITE, name1=f"{name}_site", name2=other)
+            eq.solimp = [WELD_IMPEDANCE, WELD_IMPEDANCE, 0.001, 0.5, 2]
+            eq.solref = [-1.0, -0.0]  # set by _map_weld once A_hat is known
+    if mounts == "weld":
+        _map_weld(spec, system, rate_scale, damping)
+    return spec
+
+
+def _check_build_options(system, mounts, gravity, rate_scale, preload, timestep, curves, dynamic):
+    """OptionError for a combination :func:`build_spec` cannot build, before anything is built."""
     if mounts not in MOUNT_BACKENDS:
         raise OptionError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
     if curves and mounts != "tendon":
-        raise OptionError("mount curves are built with the tendon backend; drop --mounts weld")
+        raise OptionError('mount curves are built with the tendon backend; drop mounts="weld"')
     if dynamic and (mounts != "tendon" or curves or (gravity if preload is None else preload)):
         raise OptionError("the lumped dynamic-stiffness models are built with the tendon backend about the unloaded "
-                          "design position; drop --mounts weld, the curves and the gravity preload")
-    if dynamic:
-        from engsim.sim import hydro as _hydro
-        lumped = {(a.mount, a.axis): a for a in _hydro.lumped_axes(system)}
+                          'design position; drop mounts="weld", the curves and the gravity preload')
     if not (isinstance(timestep, (int, float)) and timestep > 0 and np.isfinite(timestep)):
         raise OptionError(f"timestep must be positive, got {timestep!r}")
     if not (isinstance(rate_scale, (int, float)) and rate_scale > 0 and np.isfinite(rate_scale)):
         raise OptionError(f"rate_scale must be positive, got {rate_scale!r}")
+
+
+def _new_spec(system, timestep, integrator, gravity) -> mujoco.MjSpec:
+    """An empty MjSpec with the run's options (step, integrator, gravity along ``-up``) and the defaults every
+    element shares (massless geoms that collide with nothing, helper sites and tendons in a hidden group)."""
     spec = mujoco.MjSpec()
     spec.modelname = _model_name(system.title)
     spec.option.timestep = float(timestep)
@@ -294,8 +348,6 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     spec.option.gravity = ([0.0, 0.0, -system.gravity if gravity else 0.0] if system.up == (0.0, 0.0, 1.0)
                            else (-system.gravity * up if gravity else np.zeros(3)).tolist())
     spec.compiler.degree = False
-    cg = np.array(system.body.cg)
-
     main = spec.default
     main.geom.contype = 0
     main.geom.conaffinity = 0
@@ -304,35 +356,35 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     main.site.group = _GROUP_HELPER
     main.site.size = [0.005, 0.005, 0.005]
     main.tendon.group = _GROUP_HELPER
+    return spec
 
-    wires = body_geometries(system, geometry)
+
+def _add_scene(spec, system, size):
+    """The light and the floor below the mounts (turned with ``up`` so that ENGSIM's Z is the file's up)."""
+    cg = np.array(system.body.cg)
+    up = np.array(system.up)
+    if system.up == (0.0, 0.0, 1.0):
+        spec.worldbody.add_light(name="key", pos=(cg + [2 * size, -2 * size, 4 * size]).tolist(),
+                                 dir=[-0.4, 0.4, -0.8], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3 * size, 3 * size, 0.01],
+                                pos=[cg[0], cg[1],
+                                     float(min(np.array([m.position for m in system.mounts])[:, 2]) - 0.05 * size)],
+                                rgba=[0.92, 0.92, 0.9, 1], group=2)
+    else:  # the same scene turned so that ENGSIM's Z is the file's up: light above, floor below the mounts
+        turn = up_rotation(system.up)
+        low = float(min(np.array([m.position for m in system.mounts]) @ up) - 0.05 * size)
+        spec.worldbody.add_light(name="key", pos=(cg + turn @ [2 * size, -2 * size, 4 * size]).tolist(),
+                                 dir=(turn @ [-0.4, 0.4, -0.8]).tolist(),
+                                 type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3 * size, 3 * size, 0.01],
+                                pos=(cg - (cg @ up - low) * up).tolist(), quat=matrix_quat(turn).tolist(),
+                                rgba=[0.92, 0.92, 0.9, 1], group=2)
+
+
+def _add_bodies(spec, system, wires, size, visual) -> dict:
+    """One free body per rigid body (name -> spec body), with its visual when ``visual``: the engine's
+    wireframe and C.G. marker, every other body's box and edges."""
     wire = wires[0]
-    size = max(wire.extent, 0.2)
-    spec.stat.center = cg.tolist()
-    spec.stat.extent = float(2 * size)
-    spec.visual.global_.offwidth = 1920
-    spec.visual.global_.offheight = 1080
-
-    if not visual:
-        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    if visual:
-        if system.up == (0.0, 0.0, 1.0):
-            spec.worldbody.add_light(name="key", pos=(cg + [2 * size, -2 * size, 4 * size]).tolist(),
-                                     dir=[-0.4, 0.4, -0.8], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-            spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3 * size, 3 * size, 0.01],
-                                    pos=[cg[0], cg[1],
-                                         float(min(np.array([m.position for m in system.mounts])[:, 2]) - 0.05 * size)],
-                                    rgba=[0.92, 0.92, 0.9, 1], group=2)
-        else:  # the same scene turned so that ENGSIM's Z is the file's up: light above, floor below the mounts
-            turn = up_rotation(system.up)
-            low = float(min(np.array([m.position for m in system.mounts]) @ up) - 0.05 * size)
-            spec.worldbody.add_light(name="key", pos=(cg + turn @ [2 * size, -2 * size, 4 * size]).tolist(),
-                                     dir=(turn @ [-0.4, 0.4, -0.8]).tolist(),
-                                     type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-            spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3 * size, 3 * size, 0.01],
-                                    pos=(cg - (cg @ up - low) * up).tolist(), quat=_matrix_quat(turn).tolist(),
-                                    rgba=[0.92, 0.92, 0.9, 1], group=2)
-
     radius = 0.004 * size
     mbodies = {}
     for bi, rb in enumerate(system.all_bodies):
@@ -358,63 +410,38 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
                         rgba=list(BODY_RGBA), group=_GROUP_ENGINE)
         mb.add_site(name=f"{rb.name}_cg", pos=[0, 0, 0], size=[0.015 * size] * 3, rgba=[0.9, 0.1, 0.1, 1],
                     group=_GROUP_ENGINE, type=mujoco.mjtGeom.mjGEOM_SPHERE)
+    return mbodies
 
-    axes = mount_axes(system)
-    preload = gravity if preload is None else preload
-    tension = _static_tensions(system, rate_scale) if (preload and mounts == "tendon" and not curves) else None
-    static_curves = _curves.axis_curves(system, ratio) if curves else None
-    for mi, (mount, ax) in enumerate(zip(system.mounts, axes)):
-        name = mount.name
-        pos = np.array(mount.position)
-        carried = system.get_body(mount.carried)
-        body = mbodies[mount.carried]
-        off = pos - carried.cg_array
-        if mount.base == GROUND:
-            base, base_origin = spec.worldbody, np.zeros(3)
-        else:
-            base, base_origin = mbodies[mount.base], system.get_body(mount.base).cg_array
-        body.add_site(name=f"{name}_site", pos=off.tolist())
-        # visual mount block at the mount point, along its compression axis
-        if visual:
-            body.add_geom(name=f"{name}_block", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03 * size, 0.02 * size, 0.02 * size],
-                          pos=off.tolist(), quat=_quat_from_matrix(ax.T).tolist(), rgba=[0.2, 0.2, 0.2, 1],
-                          group=_GROUP_MOUNT)
-        if mounts == "tendon" and curves:
-            for j, axis_name in enumerate(AXIS_NAMES):
-                curve = static_curves[mi][j]
-                if curve is not None:
-                    if rate_scale != 1.0:
-                        curve = MountCurve(deflection=curve.deflection, force=tuple(np.multiply(curve.force, rate_scale)))
-                    _curves.add_axis_pair(spec, base, f"{name}_site", pos - base_origin, ax[j], f"{name}_{axis_name}",
-                                          curve, mount.viscous[j] if damping else 0.0, width=0.002 * size)
-        elif mounts == "tendon":
-            for j, axis_name in enumerate(AXIS_NAMES):
-                if dynamic and (mi, j) in lumped:
-                    _hydro.add_lumped_axis(spec, base, lumped[mi, j], pos - base_origin, ax[j], f"{name}_site",
-                                           global_point=pos, length=ANCHOR_LENGTH, damping=damping, mass_scale=internal_mass_scale,
-                                           band_hz=band_hz or _hydro.BAND_HZ, visual=visual, width=0.002 * size)
-                    continue
-                anchor = pos - ANCHOR_LENGTH * ax[j] - base_origin
-                base.add_site(name=f"{name}_{axis_name}_anchor", pos=anchor.tolist())
-                k = mount.rates[j] * rate_scale
-                rest = ANCHOR_LENGTH
-                if tension is not None and k > 0:
-                    rest = ANCHOR_LENGTH - tension[mi, j] / k
-                t = spec.add_tendon(name=f"{name}_{axis_name}", stiffness=[k, 0, 0],
-                                    damping=[mount.viscous[j] if damping else 0.0, 0, 0],
-                                    springlength=[rest, rest], width=0.002 * size, rgba=[0.8, 0.5, 0.1, 1])
-                t.wrap_site(f"{name}_{axis_name}_anchor")
-                t.wrap_site(f"{name}_site")
-        else:
-            other = f"{name}_ground" if mount.base == GROUND else f"{name}_base"
-            base.add_site(name=other, pos=(pos - base_origin).tolist())
-            eq = spec.add_equality(name=f"{name}_connect", type=mujoco.mjtEq.mjEQ_CONNECT,
-                                   objtype=mujoco.mjtObj.mjOBJ_SITE, name1=f"{name}_site", name2=other)
-            eq.solimp = [WELD_IMPEDANCE, WELD_IMPEDANCE, 0.001, 0.5, 2]
-            eq.solref = [-1.0, -0.0]  # set by _map_weld once A_hat is known
-    if mounts == "weld":
-        _map_weld(spec, system, rate_scale, damping)
-    return spec
+
+def _add_curve_axes(spec, base, mount, point, axes, curves, rate_scale, damping, size):
+    """A mount's three axes as tendon pairs of their static curves (:func:`engsim.sim.curves.add_axis_pair`)."""
+    for j, tag in enumerate(AXIS_TAGS):
+        curve = curves[j]
+        if curve is not None:
+            if rate_scale != 1.0:
+                curve = MountCurve(deflection=curve.deflection, force=tuple(np.multiply(curve.force, rate_scale)))
+            _curves.add_axis_pair(spec, base, f"{mount.name}_site", point, axes[j], f"{mount.name}_{tag}",
+                                  curve, mount.viscous[j] if damping else 0.0, width=0.002 * size)
+
+
+def _add_axis_tendon(spec, base, mount, j, pos, base_origin, direction, rate_scale, damping, tension, size):
+    """Axis ``j`` of ``mount`` as one spring-damper tendon ``<mount>_<axis>`` from its anchor on ``base``
+    (:data:`ANCHOR_LENGTH` behind the mount point ``pos`` along ``direction``; ``base_origin`` the base's frame
+    origin, global) to the mount's site, its rest length shortened by the static ``tension`` (N) when the
+    model is preloaded."""
+    tag = AXIS_TAGS[j]
+    name = mount.name
+    anchor = pos - ANCHOR_LENGTH * direction - base_origin
+    base.add_site(name=f"{name}_{tag}_anchor", pos=anchor.tolist())
+    k = mount.rates[j] * rate_scale
+    rest = ANCHOR_LENGTH
+    if tension is not None and k > 0:
+        rest = ANCHOR_LENGTH - tension / k
+    t = spec.add_tendon(name=f"{name}_{tag}", stiffness=[k, 0, 0],
+                        damping=[mount.viscous[j] if damping else 0.0, 0, 0],
+                        springlength=[rest, rest], width=0.002 * size, rgba=[0.8, 0.5, 0.1, 1])
+    t.wrap_site(f"{name}_{tag}_anchor")
+    t.wrap_site(f"{name}_site")
 
 
 def _map_weld(spec, system, rate_scale, damping):

@@ -44,8 +44,6 @@ from typing import Callable, Optional
 
 import numpy as np
 
-import mujoco
-
 from engsim.errors import OptionError, SimulationError
 from engsim.model.event import Event
 from engsim.model.system import AXIS_NAMES, EngineSystem, LoadCase
@@ -54,15 +52,16 @@ from engsim.sim import operating
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP
+from engsim.sim.integrator import INTEGRATORS, MAX_STEPS, STABILITY_LIMIT, beyond_stability, check_step_size
+from engsim.sim.integrator import stability_limit
 
 __all__ = ["TransientOptions", "TransientResult", "Peak", "WorstLimit", "run_event", "prepare_event",
-           "MAX_TRANSIENT_STEPS", "NOTES"]
+           "PreparedEvent", "run_prepared", "MAX_TRANSIENT_STEPS", "NOTES"]
 
-#: Most integration steps of one event: about two minutes on the 2-core development machine (the limit of
-#: engsim verify, MAX_VERIFY_STEPS); larger requests are refused before any run, naming the timestep that fits.
-MAX_TRANSIENT_STEPS = 5_000_000
-#: omega_max * h stability limits of the explicit integrators (RK4 2.83 on the imaginary axis, Euler 2).
-_STABILITY = {"RK4": 2.8, "Euler": 2.0}
+#: Most integration steps of one event: the one limit of every MuJoCo run (:data:`engsim.sim.integrator.MAX_STEPS`,
+#: about two minutes on the 2-core development machine); larger requests are refused before any run, naming
+#: the timestep that fits.
+MAX_TRANSIENT_STEPS = MAX_STEPS
 
 #: What every run states about its physics.
 NOTES = (
@@ -78,7 +77,7 @@ class TransientOptions:
 
     timestep : float or None, s -- None: the event's, else 1 ms
     integrator : str -- MuJoCo integrator (RK4 by default)
-    ratio : float or None -- static ratio of the mounts without their own (``--ratio``)
+    ratio : float or None -- static ratio of the mounts without their own
     """
 
     timestep: Optional[float] = None
@@ -86,14 +85,13 @@ class TransientOptions:
     ratio: Optional[float] = None
 
     def __post_init__(self):
-        if self.timestep is not None and not (isinstance(self.timestep, (int, float)) and np.isfinite(self.timestep)
-                                              and self.timestep > 0):
-            raise OptionError(f"--timestep must be a positive number of seconds, got {self.timestep!r}")
-        if self.integrator not in ("RK4", "Euler", "implicit", "implicitfast"):
+        if self.timestep is not None:
+            check_step_size(self.timestep)
+        if self.integrator not in INTEGRATORS:
             raise OptionError(f"unknown integrator {self.integrator!r}; choose RK4, Euler, implicit or implicitfast")
         if self.ratio is not None and not (isinstance(self.ratio, (int, float)) and np.isfinite(self.ratio)
                                            and self.ratio > 0):
-            raise OptionError(f"--ratio must be positive, got {self.ratio!r}")
+            raise OptionError(f"ratio must be positive, got {self.ratio!r}")
 
 
 @dataclass(frozen=True)
@@ -203,19 +201,37 @@ class TransientResult:
         return out
 
 
-class _Prepared:
-    """Everything a run needs, computed (and its cost checked) before any step."""
+@dataclass(frozen=True)
+class PreparedEvent:
+    """Everything a run needs, computed (and its cost checked) before any step.
+
+    Made by :func:`prepare_event` and run by :func:`run_prepared`: the two halves of :func:`run_event`, kept
+    apart so that a caller can check every option and the run's cost before it commits to the run.
+    """
+
+    system: EngineSystem = field(repr=False)
+    event: Event
+    case: Optional[LoadCase]
+    options: TransientOptions
+    timestep: float
+    nstep: int
+    model: object = field(repr=False)  # the MuJoCo curve model
+    qpos0: np.ndarray = field(repr=False)  # the start equilibrium
+    start_iterations: int
+    start_residual: float
+    wrench: np.ndarray = field(repr=False)  # (nstep, 6n) the per-step loads
+    v0: np.ndarray = field(repr=False)  # (6n,) the start velocities (the ground's, in its frame)
+    curves: tuple = field(repr=False)  # per mount, the three static curves
 
 
 def _check_stability(system, curves_, timestep, integrator):
     """OptionError when the stiffest segments of the curves make ``timestep`` unstable for ``integrator``."""
-    limit = _STABILITY.get(integrator)
-    if limit is None:
+    allowed = stability_limit(integrator)
+    if allowed is None:
         return
     import dataclasses
 
     from engsim.analysis import linear
-    from engsim.model.system import Mount
     mounts = []
     for m, row in zip(system.mounts, curves_):
         rates = [float(np.max(c.slopes)) if c is not None else 0.0 for c in row]
@@ -226,15 +242,16 @@ def _check_stability(system, curves_, timestep, integrator):
     mm = linear.mass_matrix(stiff)
     w2 = np.linalg.eigvals(np.linalg.solve(mm, k)).real
     omega = float(np.sqrt(max(w2.max(), 0.0)))
-    if omega * timestep > 0.9 * limit:
+    if beyond_stability(omega, timestep, integrator):
         raise OptionError(
-            f"--timestep: timestep {timestep:g} s is too large for the stiffest segments of the curves (up to "
-            f"{omega / (2 * np.pi):.3g} Hz on the stops) with the {integrator} integrator (omega*h = "
-            f"{omega * timestep:.2f}, stability limit {limit}); use at most {0.9 * limit / omega:.2g} s (stable), or "
+            f"timestep={timestep:g}: timestep {timestep:g} s is too large for the stiffest segments of the curves (up "
+            f"to {omega / (2 * np.pi):.3g} Hz on the stops) with the {integrator} integrator (omega*h = "
+            f"{omega * timestep:.2f}, stability limit {STABILITY_LIMIT[integrator]:.3g}); use at most "
+            f"{allowed / omega:.2g} s (stable), or "
             f"{0.2 / omega:.2g} s for RK4's period error (omega h)^4 / 120 below 1e-5 on the stops")
 
 
-def prepare_event(system: EngineSystem, event: Event, options: TransientOptions | None = None) -> _Prepared:
+def prepare_event(system: EngineSystem, event: Event, options: TransientOptions | None = None) -> PreparedEvent:
     """The model, the start equilibrium and the per-step loads of ``event`` (no run yet).
 
     Raises
@@ -252,7 +269,7 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
     h = float(opt.timestep or event.timestep or DEFAULT_TIMESTEP)
     nstep = int(np.ceil(event.duration / h - 1e-9))
     if nstep > MAX_TRANSIENT_STEPS:
-        raise OptionError(f"--timestep {h:g}: the event of {event.duration:g} s would take {nstep:,} steps, more than "
+        raise OptionError(f"timestep={h:g}: the event of {event.duration:g} s would take {nstep:,} steps, more than "
                           f"the limit of {MAX_TRANSIENT_STEPS:,} (engsim.sim.transient.MAX_TRANSIENT_STEPS); use a "
                           f"timestep of at least {event.duration / MAX_TRANSIENT_STEPS:.2g} s")
     curves_ = _curves.axis_curves(system, opt.ratio)
@@ -288,11 +305,9 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
         for i, b in enumerate(system.all_bodies):
             wrench[:, i, :3] -= b.mass * acc
             v0[6 * i:6 * i + 3] = -vel[0]
-    out = _Prepared()
-    out.__dict__.update(system=system, event=event, case=case, options=opt, timestep=h, nstep=nstep, model=model,
-                        qpos0=qpos0, start_iterations=iters, start_residual=res, wrench=wrench.reshape(nstep, 6 * nb),
-                        v0=v0, curves=curves_)
-    return out
+    return PreparedEvent(system=system, event=event, case=case, options=opt, timestep=h, nstep=nstep, model=model,
+                         qpos0=qpos0, start_iterations=iters, start_residual=res,
+                         wrench=wrench.reshape(nstep, 6 * nb), v0=v0, curves=curves_)
 
 
 def run_event(system: EngineSystem, event: Event, options: TransientOptions | None = None, *,
@@ -300,10 +315,17 @@ def run_event(system: EngineSystem, event: Event, options: TransientOptions | No
     """Run ``event`` on ``system`` in MuJoCo (see the module docstring); ``progress(done, total, stage)``
     after every piece of :data:`~engsim.sim.rollout.CHUNK_STEPS` steps."""
     prep = prepare_event(system, event, options)
-    return _run(prep, progress)
+    return run_prepared(prep, progress)
 
 
-def _run(prep, progress=None) -> TransientResult:
+def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] | None = None) -> TransientResult:
+    """Run an event prepared by :func:`prepare_event` in MuJoCo; ``progress`` as in :func:`run_event`.
+
+    Raises
+    ------
+    SimulationError
+        When the run produces a non-finite state.
+    """
     system, model, h, nstep = prep.system, prep.model, prep.timestep, prep.nstep
     nb = system.n_bodies
     cg = mjcf.reference_positions(system)
@@ -342,7 +364,7 @@ def _run(prep, progress=None) -> TransientResult:
     case = prep.case
     torque = prep.event.torque.at(t) + (case.torque_array if case is not None else 0.0)
     if not (np.all(np.isfinite(disp)) and np.all(np.isfinite(force))):
-        raise SimulationError("the transient run produced a non-finite state; use a smaller --timestep")
+        raise SimulationError("the transient run produced a non-finite state; use a smaller timestep")
     peaks = _peaks(system, t, disp, d, force)
     stops, beyond, used, worst = _limits(system, prep.curves, t, d, h)
     start = disp[0]

@@ -11,12 +11,16 @@
 4. viscous damping: decay of each complex mode vs the analytic damping ratio;
 5. linearity limit: amplitude sweep per mode.
 
-Options travel as a frozen :class:`VerifyOptions`; every check returns a typed
+Options travel as a frozen :class:`VerifyOptions` (:mod:`engsim.sim.verify_options`, with the tolerances and
+run lengths); every check returns a typed
 frozen result (:class:`LinearizedCheck`, :class:`ModeCheck`,
 :class:`BlindCheck`, :class:`StaticCheck`, :class:`DampingCheck`,
 :class:`LinearityCheck`, :class:`FrfCheck`, :class:`BackendCheck`), gathered
 in :class:`VerifyResult`, whose :meth:`~VerifyResult.to_dict` is the JSON of
-``engsim verify --json``.  The text table is :func:`engsim.report.verify.format_table`.
+``engsim verify --json``.  The text table is :func:`engsim.report.verify.format_table`.  The statics check
+is :mod:`engsim.sim.statics`, the forced-response check :mod:`engsim.sim.forced`, the operating point of a
+load case :mod:`engsim.sim.case_check`, the sine dwell of lumped mounts :mod:`engsim.sim.hydro`; their
+names used here are re-exported.
 
 For the ``weld`` backend the reference is the analytic model of what that
 backend represents (each mount isotropic with the mean of its rates, see
@@ -26,24 +30,33 @@ analytic model is reported as ``backend_model_error``.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
 
 import mujoco
 
-from engsim.analysis.solution import DEFAULT_STATIC_RATIO, solve
-from engsim.errors import ModelError, OptionError, SimulationError
-from engsim.model.system import DOF_NAMES, EngineSystem, LoadCase, Mount
-from engsim.sim import identify, operating
-from engsim.util.blas import one_blas_thread
+from engsim.analysis.solution import solve
+from engsim.errors import OptionError, SimulationError
+from engsim.model.system import EngineSystem, Mount
+from engsim.sim import case_check, hydro, identify, mjcf_file, statics
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
-from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
+from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP
+from engsim.sim.forced import (FRF_AMPLITUDE_RTOL, FRF_PHASE_TOL_DEG, FrfCheck, FrfPoint, frf_check, frf_run,
+                               frf_setup, viscous_modes)
+from engsim.sim.integrator import STABILITY_LIMIT, check_timestep, integrator_eigenvalues, steps_for
+from engsim.sim.statics import (GRAVITY_CASE, STATIC_FLOOR, STATIC_MAX_S, STATIC_PAIR_MARGIN, STATIC_RTOL,
+                                STATIC_SETTLE_RTOL, STATIC_SETTLED, BodyStatic, StaticCheck)
+from engsim.sim.verify_options import (BLIND_BEATS, BLIND_CYCLES, BLIND_RETRIES, DAMPING_CYCLES, DAMPING_RTOL,
+                                       DEFAULT_AMPLITUDE, ERA_LAG_CYCLES, ERA_MAX_COLS, ERA_ROWS, ERA_SAMPLE_S,
+                                       ERA_SAMPLES_PER_CYCLE, FD_EPS, INTEGRATORS, LEAKAGE_MAX, LINEAR_RTOL, MAC_MIN,
+                                       MAC_OFFDIAG_MAX, MAX_CYCLES, MAX_VERIFY_STEPS, MEASUREMENT_SHARE, MODE_CYCLES,
+                                       SAMPLES_PER_CYCLE, SWEEP_FACTORS, SWEEP_HARMONICS, WELD_LINEAR_RTOL,
+                                       ZETA_FLOOR, VerifyOptions, not_verified)
+from engsim.util.blas import one_blas_thread
 from engsim.versions import environment
 
 __all__ = ["verify", "not_verified", "auto_timestep", "mode_clusters", "blind_clusters", "subspace_mac",
@@ -56,247 +69,8 @@ __all__ = ["verify", "not_verified", "auto_timestep", "mode_clusters", "blind_cl
            "FRF_PHASE_TOL_DEG", "INTEGRATORS", "MODE_CYCLES", "DAMPING_CYCLES", "MEASUREMENT_SHARE", "MAX_CYCLES",
            "SAMPLES_PER_CYCLE", "BLIND_CYCLES", "BLIND_BEATS", "BLIND_RETRIES", "STATIC_MAX_S", "MAX_VERIFY_STEPS",
            "SWEEP_FACTORS"]
-
-#: Tendon backend: MuJoCo's linearized M and K equal the analytic ones to
-#: 1e-6 relative (Frobenius); central differences with eps = 1e-6 leave ~1e-9.
-LINEAR_RTOL = 1e-6
-#: Weld backend vs its isotropic reference: the neglected row coupling is
-#: about d * A/A_hat = 1e-4 * (5..10) (see mjcf.WELD_IMPEDANCE); 2e-3 bounds it.
-WELD_LINEAR_RTOL = 2e-3
-#: Blind identification: paired mass-weighted MAC at least this.
-MAC_MIN = 0.999
-#: ... and every unpaired mass-weighted MAC at most this. (The unweighted MAC
-#: of the bundled example's analytic modes against each other already reaches
-#: 0.55, m and rad being mixed, so only the mass-weighted one can separate.)
-MAC_OFFDIAG_MAX = 0.05
-#: Statics: MuJoCo's equilibrium under gravity (its settled run, polished by Newton on MuJoCo's own forces)
-#: against the analytic finite-rotation equilibrium (the Newton solver of ``engsim static``: n bodies,
-#: curves, preloads), each body's translation and rotation within this fraction of its deflection.  Both
-#: sides solve the same mount law to Newton's round-off (1e-10 of the load); what is left is the tendon
-#: pairs' own error (STATIC_PAIR_MARGIN: below 1e-8 for ordinary mounts), so 1e-6 leaves two decades.
-STATIC_RTOL = 1e-6
-#: ... the deflection of a body being sqrt(|t|^2 + (R |r|)^2), its C.G.'s translation t and rotation r, R the
-#: largest distance from its C.G. to one of its mounts (a rotation is judged by how far it moves the mount
-#: points), and never less than this fraction of the largest body's (a body that hardly moves is judged on
-#: the scale of the system's deflection, not on a vanishing denominator).  1 percent.
-STATIC_FLOOR = 1e-2
-#: ... or, where the tendon pairs' own error is larger, this many times it: a pair's transverse force is of
-#: third order, k_stiff |u|^3 / (2 L^2), which against a soft axis's k_soft |u| is (k_stiff / k_soft)
-#: |u|^2 / (2 L^2) (1.3e-6 for 13 mm across a 1 kN/m shear beside a 150 kN/m compression; 1e-9 and below for
-#: the bundled examples).  The tolerance used is in the result.
-STATIC_PAIR_MARGIN = 10.0
-#: ... and the settled run itself within this fraction of the polished equilibrium: the dynamics under
-#: gravity reach the equilibrium (the run stops at velocities below STATIC_SETTLED, about 1e-6 of the sag).
-STATIC_SETTLE_RTOL = 1e-3
-#: Statics: the run counts as settled when every velocity is below this (m/s, rad/s).
-STATIC_SETTLED = 1e-6
-#: Damping ratio of each mode within 2 percent of the analytic one.
-DAMPING_RTOL = 2e-2
-#: ... of the analytic one, or of this damping ratio when the analytic one is
-#: smaller (zero damping is a valid model: a relative error against zeta = 0
-#: means nothing).  Below zeta = 1e-3 a mode loses less than 0.63 percent of
-#: its amplitude per cycle, far less than any rubber mount (zeta 0.02 to
-#: 0.1); the check then asks |zeta_MuJoCo - zeta_integrator| <= 2e-5, still
-#: ten times the fitted runs' decay resolution (their bound, about
-#: sqrt(12) r / (2 pi n), is 1e-6 for r = 1e-5 over n = 3 cycles) and above
-#: the 1e-16 round-off of an undamped run.
-ZETA_FLOOR = 1e-3
-#: Per-mode runs: the other modal coordinates stay below this fraction.
-LEAKAGE_MAX = 1e-3
-#: omega_max * timestep limits beyond which the integrators diverge
-#: (RK4: 2.83 on the imaginary axis; semi-implicit Euler: 2).
-STABILITY_LIMIT = {"RK4": 2.8, "Euler": 2.0}
-#: MuJoCo integrators a run may use.
-INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
-
-#: Initial amplitude of the free-vibration runs: largest DOF = 0.1 mm or 0.1 mrad.
-DEFAULT_AMPLITUDE = 1e-4
-#: Sweep amplitudes, multiples of DEFAULT_AMPLITUDE (0.1 mm/mrad .. 0.3 m/rad),
-#: a decade apart: the frequency shift of a weakly nonlinear mode grows as
-#: the square of its amplitude (measured: 100x per decade on the bundled
-#: example up to 10 mm), so the log-log interpolation of the 0.1 % and 1 %
-#: crossings is exact where that law holds; the former eight amplitudes
-#: (half a decade apart) moved the reported limits by at most 3 percent.
-SWEEP_FACTORS = np.array([1.0, 10.0, 100.0, 1000.0, 3000.0])
-#: The sweep's frequencies are fitted with the first three harmonics of the
-#: mode (the nonlinear motion is periodic, not sinusoidal), every amplitude
-#: over the same MODE_CYCLES periods: on the bundled example this reads the
-#: deviations within 10 percent of 30-period fits wherever the motion stays
-#: near its mode (up to about 10 mm / 0.1 rad); at the sweep's top, 0.3 rad,
-#: some modes trade energy with others and a "frequency" then depends on the
-#: record's length (the former fixed 2 s runs read 9 to 33 periods).
-SWEEP_HARMONICS = 3
-FD_EPS = 1e-6
-#: Blind run: ERA samples every 5 ms (Nyquist 100 Hz) ...
-ERA_SAMPLE_S = 5e-3
-#: ... or faster, so that the highest mode has at least 2.5 samples per cycle
-#: (0.8 of the Nyquist frequency, where ERA still separates modes cleanly).
-ERA_SAMPLES_PER_CYCLE = 2.5
-#: ERA's Hankel block rows (time lags), their span in cycles of the slowest mode (the lags are spread when 40
-#: consecutive samples would span less: a 1 Hz mode beside a 300 Hz one), and its most columns per run.
-ERA_ROWS = 40
-ERA_LAG_CYCLES = 0.5
-ERA_MAX_COLS = 1500
-
-#: How long the free-vibration runs are, from the tolerances.  A run of a mode
-#: (with its linearity sweep and its damping run, batched together) lasts
-#: MODE_CYCLES periods of that mode (DAMPING_CYCLES of its damped period);
-#: the sine fit bounds its own error from its residual r over n cycles
-#: (:class:`engsim.sim.identify.SineFit`, about sqrt(12) r / (2 pi n)), and a
-#: run whose bound exceeds MEASUREMENT_SHARE of its check's tolerance (rtol
-#: for frequencies, DAMPING_RTOL * max(zeta, ZETA_FLOOR) for damping) is
-#: continued to the length that brings the bound there, up to MAX_CYCLES.
-#: On the bundled example r is about 1e-5, so three cycles bound the error
-#: at 2e-6, 50 times inside rtol = 1e-3 (the fits of 2 s runs agreed with
-#: those of 0.3 s ones to 3e-7).
-MODE_CYCLES = 3.0
-DAMPING_CYCLES = 3.0
-#: Share of a check's tolerance that its measurement error may take.
-MEASUREMENT_SHARE = 0.1
-#: Longest a free-vibration run is continued to, in periods of its mode.
-MAX_CYCLES = 100.0
-#: Samples kept per period of the highest mode (decimation of the runs): the
-#: sine fits need far fewer, and the leakage (the other modal coordinates'
-#: largest excursion) is read within 1 - cos(pi / 10) = 5 percent of its peak.
-SAMPLES_PER_CYCLE = 10
-#: Blind run: at least BLIND_CYCLES periods of the lowest mode and BLIND_BEATS
-#: beat periods 1 / (f_j+1 - f_j) of the two closest modes (ERA separates
-#: modes once the record holds about one beat: on the bundled example 1 s
-#: gives 3e-5, 2 s 2e-6 against rtol = 1e-3); when ERA does not find every
-#: mode, or the blind check fails, the run is continued to twice its length,
-#: up to BLIND_RETRIES times, before the result stands.
-BLIND_CYCLES = 3.0
-BLIND_BEATS = 1.5
-BLIND_RETRIES = 2
-#: Statics: the run lasts until every velocity is below STATIC_SETTLED; its
-#: length is predicted from the slowest decay rate of the linear damped
-#: static model and the run is continued, a quarter of that at a time, up to
-#: STATIC_MAX_S of simulated time (the former fixed length was 4 s).
-STATIC_MAX_S = 8.0
-#: Most integration steps (over every run) one verification may take: about
-#: two minutes on the 2-core development machine (RK4 steps of the bundled
-#: example cost about 25 us each per core), a thousand times what the bundled
-#: example needs at the default timestep.  Larger requests are refused before
-#: any run, naming the timestep that fits.
-MAX_VERIFY_STEPS = 5_000_000
-
-#: Forced-response check: amplitude within 1 percent, phase within 2 degrees.
-FRF_AMPLITUDE_RTOL = 1e-2
-FRF_PHASE_TOL_DEG = 2.0
-
-
-def _positive(name, value, *, integer=False):
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if ok and integer:
-        ok = float(value) == int(value)
-    if not (ok and np.isfinite(value) and value > 0):
-        raise OptionError(f"verify option {name} must be a positive {'integer' if integer else 'number'}, "
-                          f"got {value!r}")
-
-
-@dataclass(frozen=True)
-class VerifyOptions:
-    """Every option of :func:`verify` (validated at construction).
-
-    Attributes
-    ----------
-    mounts : {"tendon", "weld"} -- MuJoCo mount backend
-    rtol : float -- pass threshold on |f_mujoco / f_analytic - 1| (per-mode and blind)
-    timestep : float or None, s; integrator : str or None -- MuJoCo options (None: RK4, or an ``mjcf``
-        file's own).  None (default): 1 ms, or finer
-        when the highest mode would have fewer than :data:`SAMPLES_PER_CYCLE` steps a cycle (a run is sampled
-        at the step at best: a 300 Hz mode gets 0.33 ms); each mode is judged against its frequency as the
-        integrator makes it (:func:`integrator_eigenvalues`), so the step sets the sampling, not the verdict
-    amplitude : float, m or rad -- largest DOF of the per-mode initial states
-    duration : float, s, or None -- length of every free-vibration run (per
-        mode, sweep, blind, damping); None (default): sized from the
-        tolerances (:data:`MODE_CYCLES`, :data:`BLIND_BEATS`, ...)
-    ratio : float or None -- dynamic / static stiffness ratio of the statics check, as a command's
-        ``--ratio``: it replaces the file's ``static_ratio`` but not a mount's own; None (default): the
-        model's own (a mount's, else the file's, else ENGSIM's 1.4; :meth:`EngineSystem.static_ratios`)
-    seed : int -- of the blind run's random initial state
-    threads : int or None -- rollout threads (None: all cores)
-    geometry : Geometry or None -- the engine's wireframe (visual only; not compared)
-    frf : bool -- also run the forced-response check (tendon backend only)
-    frf_excitation : str -- its load, ``torque:AXIS`` or ``force:AXIS[@POINT]`` on the engine
-    fit_tables : {"maxwell", "hydraulic"} or None -- with ``frf`` on a model whose mounts have measured
-        dynamic-stiffness tables: check the nearest fitted lumped model instead (tables are not
-        time-domain models; without it the forced-response check is not completed)
-    mjcf : str or path or None -- an existing MJCF file to check as it is instead of generating one
-        (:mod:`engsim.sim.mjcf_file`; its timestep and integrator unless given)
-    case : str or None -- a load case name: verify MuJoCo at that operating point instead
-        (:func:`engsim.sim.case_check.verify_case`: equilibrium, linearization and free vibration
-        about the loaded state, on the static curves; the result is a ``CaseVerifyResult``)
-    """
-
-    mounts: str = "tendon"
-    rtol: float = 1e-3
-    timestep: Optional[float] = None
-    integrator: Optional[str] = None
-    amplitude: float = DEFAULT_AMPLITUDE
-    duration: Optional[float] = None
-    ratio: Optional[float] = None
-    seed: int = 0
-    threads: Optional[int] = None
-    geometry: object = field(default=None, compare=False, repr=False)
-    frf: bool = False
-    frf_excitation: str = "torque:crank"
-    case: Optional[str] = None
-    fit_tables: Optional[str] = None
-    mjcf: Optional[str] = None
-
-    def __post_init__(self):
-        if self.mounts not in MOUNT_BACKENDS:
-            raise OptionError(f"unknown mount backend {self.mounts!r}; choose one of {', '.join(MOUNT_BACKENDS)}")
-        if self.mjcf is not None:
-            if not isinstance(self.mjcf, (str, os.PathLike)):
-                raise OptionError(f"verify option mjcf must be the path of an MJCF file, got {self.mjcf!r}")
-            object.__setattr__(self, "mjcf", os.fspath(self.mjcf))
-            if self.mounts != "tendon" or self.frf or self.case is not None:
-                raise OptionError("an MJCF file is checked as engsim mjcf writes it (the tendon backend), by its free "
-                                  "vibration, statics and damping: the mjcf option goes with neither the weld "
-                                  "backend, nor the forced-response check, nor a load case")
-        if self.integrator is not None and self.integrator not in INTEGRATORS:
-            raise OptionError(f"unknown integrator {self.integrator!r}; choose one of {', '.join(INTEGRATORS)}")
-        for name in ("rtol", "amplitude"):
-            _positive(name, getattr(self, name))
-        if self.timestep is not None:
-            _positive("timestep", self.timestep)
-        if self.ratio is not None:
-            _positive("ratio", self.ratio)
-        if self.duration is not None:
-            _positive("duration", self.duration)
-        if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
-            raise OptionError(f"verify option seed must be an integer >= 0, got {self.seed!r}")
-        if self.threads is not None:
-            _positive("threads", self.threads, integer=True)
-        if not isinstance(self.frf, bool):
-            raise OptionError(f"verify option frf must be True or False, got {self.frf!r}")
-        if not isinstance(self.frf_excitation, str):
-            raise OptionError(f"verify option frf_excitation must be text such as 'torque:y', got {self.frf_excitation!r}")
-        if self.frf and self.mounts != "tendon":
-            raise OptionError("the forced-response check runs on the tendon backend; drop --mounts weld")
-        if self.case is not None and (not isinstance(self.case, str) or not self.case):
-            raise OptionError(f"verify option case must be a load case name, got {self.case!r}")
-        if self.fit_tables is not None and self.fit_tables not in ("maxwell", "hydraulic"):
-            raise OptionError(f"--fit-tables must be maxwell or hydraulic, got {self.fit_tables!r}")
-        if self.case is not None and (self.mounts != "tendon" or self.frf):
-            raise OptionError("--case verifies the operating point on the tendon curve model; drop --mounts weld "
-                              "and --frf")
-
-    @classmethod
-    def of(cls, options: "VerifyOptions | None" = None, **kwargs) -> "VerifyOptions":
-        """``options`` (default: the defaults) with ``kwargs`` replaced; unknown names are an OptionError."""
-        names = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(kwargs) - set(names))
-        if unknown:
-            raise OptionError(f"unknown verify option{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
-                              f"options are {', '.join(names)}")
-        if options is None:
-            return cls(**kwargs)
-        if not isinstance(options, cls):
-            raise OptionError(f"options must be a VerifyOptions, got {type(options).__name__}")
-        return dataclasses.replace(options, **kwargs) if kwargs else options
+__all__ += ["GRAVITY_CASE", "DEFAULT_AMPLITUDE", "SWEEP_HARMONICS", "FD_EPS", "ERA_SAMPLE_S", "ERA_SAMPLES_PER_CYCLE",
+            "ERA_ROWS", "ERA_LAG_CYCLES", "ERA_MAX_COLS", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR"]
 
 
 def _floats(values) -> list:
@@ -378,99 +152,6 @@ class BlindCheck:
                 "passed": self.passed, "runs": self.runs, "clusters": [[j + 1 for j in c] for c in self.clusters]}
 
 
-@dataclass(frozen=True)
-class BodyStatic:
-    """One body's static deflection (6,: C.G. translation m, rotation vector rad, global axes): MuJoCo's
-    equilibrium (``mujoco``; ``settled``: where its damped run stopped) against the analytic finite-rotation
-    equilibrium (``analytic``); ENGSIM's linear deflection (``linear``) beside it, not judged.  Errors are
-    relative to the body's deflection (:data:`STATIC_FLOOR`)."""
-
-    name: str
-    analytic: tuple
-    linear: tuple
-    mujoco: tuple
-    translation_rel_error: float
-    rotation_rel_error: float
-    linear_translation_rel_error: float
-    linear_rotation_rel_error: float
-    passed: bool
-    settled: tuple = ()
-    settle_rel_error: float = 0.0
-
-    def to_dict(self) -> dict:
-        return {"analytic": list(self.analytic), "linear": list(self.linear), "mujoco": list(self.mujoco),
-                "translation_rel_error": self.translation_rel_error, "rotation_rel_error": self.rotation_rel_error,
-                "linear_translation_rel_error": self.linear_translation_rel_error,
-                "linear_rotation_rel_error": self.linear_rotation_rel_error, "passed": self.passed,
-                "mujoco_settled": list(self.settled), "settle_rel_error": self.settle_rel_error}
-
-
-@dataclass(frozen=True)
-class StaticCheck:
-    """Gravity on, static rates, settled MuJoCo run vs the preload-corrected
-    analytic deflection of every body (``bodies``, engine first); the ``*_cg``
-    and top-level errors are the engine's."""
-
-    ratio: float
-    bodies: tuple
-    final_speed: float
-    tolerance: float
-    reference: str
-    passed: bool
-    mount_ratios: tuple = ()
-    settle_tolerance: float = STATIC_SETTLE_RTOL
-    verified: bool = True
-
-    @property
-    def engine(self) -> BodyStatic:
-        return self.bodies[0]
-
-    @property
-    def analytic_cg(self):
-        return self.engine.analytic
-
-    @property
-    def linear_cg(self):
-        return self.engine.linear
-
-    @property
-    def mujoco_cg(self):
-        return self.engine.mujoco
-
-    @property
-    def translation_rel_error(self) -> float:
-        return self.engine.translation_rel_error
-
-    @property
-    def rotation_rel_error(self) -> float:
-        return self.engine.rotation_rel_error
-
-    @property
-    def linear_translation_rel_error(self) -> float:
-        return self.engine.linear_translation_rel_error
-
-    @property
-    def linear_rotation_rel_error(self) -> float:
-        return self.engine.linear_rotation_rel_error
-
-    @property
-    def max_rel_error(self) -> float:
-        """The worst translation or rotation error over every body."""
-        return max(max(b.translation_rel_error, b.rotation_rel_error) for b in self.bodies)
-
-    def to_dict(self) -> dict:
-        e = self.engine
-        out = {"ratio": self.ratio, "analytic_cg": list(e.analytic), "linear_cg": list(e.linear),
-               "mujoco_cg": list(e.mujoco), "translation_rel_error": e.translation_rel_error,
-               "rotation_rel_error": e.rotation_rel_error,
-               "linear_translation_rel_error": e.linear_translation_rel_error,
-               "linear_rotation_rel_error": e.linear_rotation_rel_error, "final_speed": self.final_speed,
-               "reference": self.reference, "passed": self.passed, "mount_ratios": list(self.mount_ratios),
-               "tolerance": self.tolerance, "settle_rel_error": max(b.settle_rel_error for b in self.bodies),
-               "settle_tolerance": self.settle_tolerance, "verified": self.verified}
-        if len(self.bodies) > 1:
-            out["bodies"] = {b.name: b.to_dict() for b in self.bodies}
-        return out
 
 
 @dataclass(frozen=True)
@@ -536,34 +217,6 @@ class LinearityCheck:
         return {"modes": [m.to_dict() for m in self.modes]}
 
 
-@dataclass(frozen=True)
-class FrfPoint:
-    """One harmonic forced run: the dominant DOF's amplitude and phase."""
-
-    frequency_hz: float
-    dof: str
-    analytic_amplitude: float
-    mujoco_amplitude: float
-    amplitude_rel_error: float
-    analytic_phase_deg: float
-    mujoco_phase_deg: float
-    phase_error_deg: float
-    passed: bool
-
-    def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-
-@dataclass(frozen=True)
-class FrfCheck:
-    excitation: str
-    resonance_mode: int
-    points: tuple
-    passed: bool
-
-    def to_dict(self) -> dict:
-        return {"excitation": self.excitation, "resonance_mode": self.resonance_mode,
-                "points": [p.to_dict() for p in self.points], "passed": self.passed}
 
 
 @dataclass(frozen=True)
@@ -651,35 +304,6 @@ class VerifyResult:
         return out
 
 
-def not_verified(system: EngineSystem, opt: "VerifyOptions") -> tuple:
-    """What the time-domain checks of this run do not cover for ``system``, one sentence each, so that a CI gate
-    is not trusted beyond what it checks."""
-    out = []
-    structural = [m.name for m in system.mounts if any(v > 0 for v in m.structural)]
-    if structural:
-        out.append(f"structural (hysteretic) damping of {', '.join(structural)}: a frequency-domain model with no "
-                   "time-domain counterpart; the damping check covers the viscous damping only")
-    dynamic = [m.name for m in system.mounts if any(d is not None for d in m.dynamic)]
-    if dynamic and not opt.frf:
-        out.append(f"the frequency-dependent dynamic stiffness of {', '.join(dynamic)}: checked only by the "
-                   "forced-response check (a sine dwell of the lumped models)")
-    elif not opt.frf:
-        out.append("the forced response (the forced-response check was not asked for)")
-    out.append("the dynamic/static stiffness ratios: inputs, not properties MuJoCo can check (the statics run on "
-               "rates / ratio, the modes on the dynamic rates)")
-    if system.has_curves and opt.case is None:
-        out.append("the mount curves away from the undeflected state (the modes are checked at 0.1 mm about it; "
-                   "an operating point is checked with the case option)")
-    if system.load_cases and opt.case is None:
-        out.append(f"the load cases ({', '.join(c.name for c in system.load_cases)}): checked one at a time with "
-                   "the case option")
-    limited = [m.name for m in system.mounts if any(lim is not None for lim in m.limits)]
-    if limited:
-        out.append(f"the deflection limits of {', '.join(limited)}: reported by engsim static, not simulated")
-    out.append("the quantities derived from M and K alone (torque roll axis, elastic axes, kinetic-energy "
-               "shares): not simulated; the linearized check compares the M and K they come from")
-    return tuple(out)
-
 
 def isotropic_equivalent(system: EngineSystem) -> EngineSystem:
     """The system the weld backend represents: each mount isotropic with the
@@ -745,39 +369,6 @@ def auto_timestep(system: EngineSystem, ratio=None) -> float:
     return float(h)
 
 
-def check_timestep(omega_max: float, timestep: float, integrator: str) -> None:
-    """OptionError (a bad option, exit 2) for a timestep beyond ``integrator``'s stability limit
-    (with margin 0.9) at the highest angular frequency ``omega_max`` (rad/s); the message suggests one."""
-    limit = STABILITY_LIMIT.get(integrator)
-    if limit is not None and omega_max * timestep > 0.9 * limit:
-        raise OptionError(
-            f"--timestep: timestep {timestep:g} s is too large for the highest natural frequency "
-            f"({omega_max / (2 * np.pi):.3g} Hz) with the {integrator} integrator (omega*h = {omega_max * timestep:.2f}, "
-            f"stability limit {limit}); use at most {0.2 / omega_max:.2g} s")
-
-
-_check_timestep = check_timestep
-
-
-def _viscous_modes(system, what: str):
-    """The viscous damped modes (M, C, K); overdamped modes make ``what`` impossible to complete."""
-    from engsim.analysis import frf as frf_mod
-    cm = frf_mod.damped_modes(system, "viscous")
-    if cm.n_overdamped:
-        rates = ", ".join(f"{r:.4g}" for r in cm.overdamped_rates)
-        raise SimulationError(
-            f"the {what} could not be completed: {cm.n_overdamped} of the {system.n_dof} modes are overdamped "
-            f"(the viscous damping gives them real eigenvalues, decay rates {rates} 1/s), so they do not oscillate "
-            "and there is no decay of an oscillation to fit; engsim frf lists the same modes. The model is valid: "
-            "reduce the viscous damping to cross-validate it")
-    return cm
-
-
-def _steps_for(seconds, timestep, decimate=1) -> int:
-    """Steps covering ``seconds``, rounded up to a multiple of ``decimate`` (at least one sample)."""
-    n = max(int(np.ceil(seconds / timestep - 1e-9)), 1)
-    return int(-(-n // decimate) * decimate)
-
 
 class _Plan:
     """Lengths (steps) and sampling of every run of one verification, sized from the tolerances."""
@@ -790,16 +381,16 @@ class _Plan:
         self.decimate = max(1, int(np.floor(1.0 / (SAMPLES_PER_CYCLE * float(f[-1]) * h))))
         d = self.decimate
         if opt.duration is not None:  # fixed length, as asked
-            self.mode = [_steps_for(opt.duration, h, d)] * nd
-            self.blind = _steps_for(opt.duration, h, d)
+            self.mode = [steps_for(opt.duration, h, d)] * nd
+            self.blind = steps_for(opt.duration, h, d)
         else:
-            self.mode = [_steps_for(max(MODE_CYCLES / f[j], DAMPING_CYCLES / fd[j]), h, d) for j in range(nd)]
+            self.mode = [steps_for(max(MODE_CYCLES / f[j], DAMPING_CYCLES / fd[j]), h, d) for j in range(nd)]
             # the record resolves the closest pair of modes that are not in one cluster (a cluster is judged as a
             # subspace: its own beats need not be resolved)
             gaps = _gaps_outside_clusters(f, clusters)
             beat = BLIND_BEATS / float(gaps.min()) if gaps.size and gaps.min() > 0 else np.inf
-            self.blind = _steps_for(max(BLIND_CYCLES / float(f[0]), min(beat, STATIC_MAX_S)), h, d)
-        self.static = _steps_for(static_seconds, h, d)
+            self.blind = steps_for(max(BLIND_CYCLES / float(f[0]), min(beat, STATIC_MAX_S)), h, d)
+        self.static = steps_for(static_seconds, h, d)
         self.runs_per_mode = len(SWEEP_FACTORS) + (0 if undamped else 1)
         self.blind_runs = int(blind_runs)
 
@@ -811,9 +402,9 @@ class _Plan:
 def _check_cost(steps, opt, what="the checks"):
     if steps > MAX_VERIFY_STEPS:
         fit = opt.timestep * steps / MAX_VERIFY_STEPS
-        raise OptionError(f"--timestep {opt.timestep:g}: {what} would take {steps:,} integration steps, more than "
+        raise OptionError(f"timestep={opt.timestep:g}: {what} would take {steps:,} integration steps, more than "
                           f"the limit of {MAX_VERIFY_STEPS:,} (MAX_VERIFY_STEPS, about two minutes); use "
-                          f"--timestep {fit:.2g} or larger")
+                          f"timestep={fit:.2g} or larger")
 
 
 def _modal(vec, mass, x):
@@ -830,6 +421,8 @@ def _join(a: simulate.Trajectory, b: simulate.Trajectory, rows=None) -> simulate
 
 #: The stages :func:`verify` reports to its ``progress`` callback (one per mode in between).
 _STAGES = ("linearized model", "blind run and statics", "fits")
+
+
 
 
 def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
@@ -861,8 +454,7 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
     opt = VerifyOptions.of(options, **kwargs)
     file_model = None
     if opt.mjcf is not None:  # the file's step and integrator unless given
-        from engsim.sim.mjcf_file import load_file_model
-        file_model = load_file_model(system, opt.mjcf, timestep=opt.timestep, integrator=opt.integrator)
+        file_model = mjcf_file.load_file_model(system, opt.mjcf, timestep=opt.timestep, integrator=opt.integrator)
         opt = dataclasses.replace(opt, timestep=file_model.timestep, integrator=file_model.integrator)
     if opt.integrator is None:
         opt = dataclasses.replace(opt, integrator=DEFAULT_INTEGRATOR)
@@ -870,288 +462,350 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
         opt = dataclasses.replace(opt, timestep=auto_timestep(system, opt.ratio))
     with one_blas_thread():  # small matrices: one BLAS thread is the fastest, and never waits for a busy core
         if opt.case is not None:  # the operating point of a load case (issue 11)
-            from engsim.sim.case_check import verify_case
             stages = {"analytic operating point": 0, "linearized model": 2, "free vibration about the loaded state": 3}
 
             def step(stage):
                 if progress is not None:
                     progress(stages.get(stage, 1), 4, stage)
 
-            result = verify_case(system, opt.case, opt, progress=step)
+            result = case_check.verify_case(system, opt.case, opt, progress=step)
             if progress is not None:
                 progress(4, 4, "done")
             return result
         return _verify(system, opt, progress, file_model)
 
 
-def _verify(system, opt, progress, file_model=None):
-    nd = system.n_dof
-    stages = (_STAGES[0],) + tuple(f"mode {j + 1} of {nd}: free vibration, sweep and damping runs"
-                                   for j in range(nd)) + _STAGES[1:] + (
-        ("forced response",) if opt.frf else ())
 
-    def report(i, sub=None):
-        if progress is not None:
-            stage = stages[i] if i < len(stages) else "done"
-            progress(i, len(stages), stage if sub is None else f"{stage} {sub}")
 
-    def steps_progress(i):
-        return lambda done, total: report(i, f"{100 * done // total}%") if total > simulate.CHUNK_STEPS else None
+class _Reporter:
+    """The stages of one verification and its ``progress`` callback: ``stage(i)`` before stage ``i``,
+    ``steps(i)`` a callback for a long run within it (the stage then ends in a percentage)."""
 
-    mounts, timestep, integrator, amplitude, threads = opt.mounts, opt.timestep, opt.integrator, opt.amplitude, opt.threads
+    def __init__(self, nd, frf, progress):
+        self.stages = (_STAGES[0],) + tuple(f"mode {j + 1} of {nd}: free vibration, sweep and damping runs"
+                                            for j in range(nd)) + _STAGES[1:] + (("forced response",) if frf else ())
+        self.progress = progress
+
+    def stage(self, i, sub=None):
+        if self.progress is not None:
+            stage = self.stages[i] if i < len(self.stages) else "done"
+            self.progress(i, len(self.stages), stage if sub is None else f"{stage} {sub}")
+
+    def steps(self, i):
+        return lambda done, total: self.stage(i, f"{100 * done // total}%") if total > simulate.CHUNK_STEPS else None
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What every run of one verification shares, computed (and its cost checked) before any run."""
+
+    opt: VerifyOptions
+    ref: object  # the analytic solution of the reference (the system, or the weld backend's isotropic one)
+    truth: object  # the analytic solution of the system itself
+    ref_system: EngineSystem
+    cg: np.ndarray
+    cm: object  # the reference's viscous damped modes
+    undamped: bool  # no viscous damping: the damping runs would be the per-mode runs
+    common: dict  # the generated models' options
+    static_setup: object
+    clusters: tuple
+    cluster_of: np.ndarray
+    blind_runs: int
+    plan: object
+    dwell: bool  # the forced-response check is the sine dwell of lumped mount models
+    frf_setup: object
+
+
+def _setup(system, opt, file_model) -> _Setup:
+    """The analytic references, the models' options, the statics' setup, the clusters and the plan of every
+    run; OptionError for a timestep beyond the stability limit or runs beyond :data:`MAX_VERIFY_STEPS`."""
+    mounts, timestep, integrator = opt.mounts, opt.timestep, opt.integrator
     ref_system = system if mounts == "tendon" else isotropic_equivalent(system)
     ref = solve(ref_system, ratio=opt.ratio)
     truth = solve(system, ratio=opt.ratio) if mounts != "tendon" else ref
-    cg = mjcf.reference_positions(system)
-    _check_timestep(float(ref.modes.omega[-1]), timestep, integrator)
-    cm = _viscous_modes(ref_system, "damping check")
-    undamped = not np.any(ref.viscous_matrix)  # the damping runs would be the per-mode runs: reuse them
+    check_timestep(float(ref.modes.omega[-1]), timestep, integrator)
+    cm = viscous_modes(ref_system, "damping check")
+    undamped = not np.any(ref.viscous_matrix)
     common = dict(mounts=mounts, timestep=timestep, integrator=integrator, geometry=opt.geometry, visual=False)
     if file_model is None:  # the statics of the model itself, whatever the backend
-        static_setup = _static_setup(system, opt.ratio, common)
+        static_setup = statics.static_setup(system, opt.ratio, common)
     else:  # the file's own, when it has gravity
-        static_setup = _file_static_setup(system, ref, file_model)
-    static_model, static_seconds = static_setup.settle_model, static_setup.seconds
+        static_setup = statics.file_static_setup(system, ref, file_model)
     clusters = mode_clusters(ref.frequencies_hz, opt.rtol)
-    cluster_of = _cluster_of(nd, clusters)
     # one run from a random state excites one direction of each eigenspace: a cluster of m modes needs m runs
     blind_runs = max([len(c) for c in clusters] + [1])
-    plan = _Plan(ref, cm, opt, static_seconds, undamped, clusters, blind_runs)
-    frf_setup = None
+    plan = _Plan(ref, cm, opt, static_setup.seconds, undamped, clusters, blind_runs)
+    frf_setup_ = None
     dwell = opt.frf and system.has_dynamic  # issue 12: the sine dwell of the lumped mount models
     if dwell:
-        from engsim.sim import hydro
-        hydro.check_dwell_possible(system, opt.fit_tables)  # tables without --fit-tables: before any run
+        hydro.check_dwell_possible(system, opt.fit_tables)  # tables without fit_tables: before any run
     elif opt.frf:
-        frf_setup = _frf_setup(system, opt.frf_excitation, timestep, integrator, DEFAULT_AMPLITUDE, 8)
-    _check_cost(plan.steps() + (frf_setup.steps if frf_setup else 0), opt)
+        frf_setup_ = frf_setup(system, opt.frf_excitation, timestep, integrator, DEFAULT_AMPLITUDE, 8)
+    _check_cost(plan.steps() + (frf_setup_.steps if frf_setup_ else 0), opt)
+    return _Setup(opt=opt, ref=ref, truth=truth, ref_system=ref_system, cg=mjcf.reference_positions(system), cm=cm,
+                  undamped=undamped, common=common, static_setup=static_setup, clusters=clusters,
+                  cluster_of=_cluster_of(system.n_dof, clusters), blind_runs=blind_runs, plan=plan, dwell=dwell,
+                  frf_setup=frf_setup_)
+
+
+def _verify(system, opt, progress, file_model=None):
+    nd = system.n_dof
+    rep = _Reporter(nd, opt.frf, progress)
+    s = _setup(system, opt, file_model)
+    ref, truth = s.ref, s.truth
     failures = []
 
     # 1. linearized
-    report(0)
-    model = mjcf.build_model(system, damping=False, **common) if file_model is None else file_model.undamped
-    m_mj, k_mj = linearize(model, cg)
-    tol_lin = LINEAR_RTOL if mounts == "tendon" else WELD_LINEAR_RTOL
+    rep.stage(0)
+    model = mjcf.build_model(system, damping=False, **s.common) if file_model is None else file_model.undamped
+    m_mj, k_mj = linearize(model, s.cg)
+    tol_lin = LINEAR_RTOL if opt.mounts == "tendon" else WELD_LINEAR_RTOL
     m_err, k_err = _rel(m_mj, ref.mass_matrix), _rel(k_mj, ref.stiffness_matrix)
     lin = LinearizedCheck(mass_rel_error=m_err, stiffness_rel_error=k_err, tolerance=tol_lin,
                           passed=bool(m_err <= tol_lin and k_err <= tol_lin))
     if not lin.passed:
         failures.append("linearized M/K differ from the analytic model")
-    if file_model is not None:
-        damped_model = model if undamped else file_model.dynamic
+    if s.undamped:
+        damped_model = model
     else:
-        damped_model = model if undamped else mjcf.build_model(system, damping=True, **common)
-
-    vec = ref.modes.vectors  # mass-normalized
-    largest = ref.shapes("largest")
-    freqs = ref.frequencies_hz
+        damped_model = file_model.dynamic if file_model is not None else mjcf.build_model(system, damping=True,
+                                                                                          **s.common)
     # each mode as the integrator makes it: the frequency a per-mode run rings at (Im) and the one ERA
     # identifies (|lambda|); the judged references, whatever the step (the error is exactly RK4's own)
-    lam_undamped = integrator_eigenvalues(1j * ref.modes.omega, timestep, integrator)
+    lam_undamped = integrator_eigenvalues(1j * ref.modes.omega, opt.timestep, opt.integrator)
     run_hz, blind_ref_hz = lam_undamped.imag / (2 * np.pi), np.abs(lam_undamped) / (2 * np.pi)
-    mass = ref.mass_matrix
-    lam_int = integrator_eigenvalues(cm.eigenvalues, timestep, integrator)
+    lam_int = integrator_eigenvalues(s.cm.eigenvalues, opt.timestep, opt.integrator)
     zeta_int = -lam_int.real / np.abs(lam_int)
-    nsw = len(SWEEP_FACTORS) - 1
-    mode_hz, leak = np.empty(nd), np.empty(nd)
-    zeta_mj = np.empty(nd)
-    lin_modes = []
-    with simulate.pool(threads) as runner:
+    with simulate.pool(opt.threads) as runner:
         # 2a. per mode: its run, its sweep and its damping run, in one batched call
+        mode_hz, leak, zeta_mj = np.empty(nd), np.empty(nd), np.empty(nd)
+        lin_modes = []
         for j in range(nd):
-            report(1 + j)
-            x0 = [f * amplitude * largest[:, j] for f in SWEEP_FACTORS]  # the mode's run, then its sweep
-            v0 = [np.zeros(nd)] * len(x0)
-            models = [model] * len(x0)
-            if not undamped:
-                x0.append((amplitude * cm.vectors[:, j]).real)
-                v0.append((amplitude * cm.vectors[:, j] * cm.eigenvalues[j]).real)
-                models.append(damped_model)
-            traj = simulate.run(models, cg, np.array(x0), np.array(v0), nstep=plan.mode[j], decimate=plan.decimate,
-                                threads=threads, pool=runner, progress=steps_progress(1 + j))
-            q_all = _modal(vec, mass, traj.x)
-            t = traj.time
-            sweep_hz = [identify.fit_damped_sine(t, q_all[i, :, j], f0=freqs[j], damped=False,
-                                                 harmonics=SWEEP_HARMONICS).freq_hz for i in range(nsw + 1)]
-            rows = [0] if undamped else [0, len(x0) - 1]  # the mode's run and its damping run
-            q = q_all[rows]
-            last_x, last_v = traj.x[rows, -1], traj.v[rows, -1]
-            for attempt in range(2):  # fit; once more after a continuation when the fits' bounds ask for it
-                fit = identify.fit_damped_sine(t, q[0, :, j], f0=freqs[j], damped=False)
-                # the damping run starts on complex mode j; in a cluster it may lie along any of the cluster's
-                # undamped coordinates (any basis of the eigenspace), so the dominant one is fitted
-                jd = j
-                if cluster_of[j] >= 0:
-                    members = list(clusters[cluster_of[j]])
-                    jd = members[int(np.argmax(np.abs(q[-1][:, members]).max(axis=0)))]
-                dfit = identify.fit_damped_sine(t, q[-1, :, jd], f0=float(cm.damped_frequencies_hz[j]))
-                need = (MEASUREMENT_SHARE * opt.rtol,
-                        MEASUREMENT_SHARE * DAMPING_RTOL * max(abs(float(zeta_int[j])), ZETA_FLOOR))
-                grow = max(fit.freq_rel_error / need[0], dfit.damping_ratio_error / need[1])
-                if attempt or opt.duration is not None or not grow > 1 or not np.isfinite(grow):
-                    break
-                cycles = 1.2 * grow * fit.cycles
-                if cycles > MAX_CYCLES:  # no run length reaches the share: the verdict stands on this record
-                    break
-                extra = _steps_for(cycles / freqs[j], timestep, plan.decimate) - len(t) * plan.decimate
-                if extra <= 0:
-                    break
-                _check_cost(plan.steps() + extra * len(rows), opt, f"the runs of mode {j + 1} (continued)")
-                more = simulate.run([models[r] for r in rows], cg, last_x, last_v, nstep=extra,
-                                    decimate=plan.decimate, threads=threads, pool=runner,
-                                    progress=steps_progress(1 + j))
-                t = np.concatenate([t, t[-1] + more.time])
-                q = np.concatenate([q, _modal(vec, mass, more.x)], axis=1)
-                last_x, last_v = more.x[:, -1], more.v[:, -1]
-            mode_hz[j] = fit.freq_hz
-            zeta_mj[j] = dfit.damping_ratio
-            # leakage into the modes outside this mode's cluster (within it, any basis is the mode), extrapolated
-            # to zero amplitude from the runs at 1x and 10x: a model difference leaks the same share at every
-            # amplitude, the mounts' geometric nonlinearity a share that grows with it (a quadratic force's
-            # mean pushes a soft mode aside: 1e-3 at 0.1 mm in a 90 Hz mode beside a 1 Hz one)
-            same = list(clusters[cluster_of[j]]) if cluster_of[j] >= 0 else [j]
-
-            def share(qq):
-                others = np.delete(np.abs(qq).max(axis=0), same)
-                return float(others.max() / np.abs(qq[:, j]).max()) if others.size else 0.0
-            l1, l10 = share(q_all[0]), share(q_all[1])
-            ratio10 = SWEEP_FACTORS[1] / SWEEP_FACTORS[0]
-            leak[j] = max(0.0, l1 - (l10 - l1) / (ratio10 - 1.0))
-            # the linearity sweep: frequency shift of the larger amplitudes over the same length of run
-            dev = np.abs(np.array(sweep_hz) / sweep_hz[0] - 1)
-            amps = SWEEP_FACTORS * amplitude
-            lin_modes.append(LinearityMode(max_tested=_amp_units(amps[-1], largest[:, j]),
-                                           limit_0p1=_crossing(amps, dev, 1e-3, largest[:, j]),
-                                           limit_1=_crossing(amps, dev, 1e-2, largest[:, j]),
-                                           deviation=tuple(_floats(dev)), amplitudes=tuple(_floats(amps))))
-
+            rep.stage(1 + j)
+            mode_hz[j], zeta_mj[j], leak[j], sweep = _mode_runs(s, j, model, damped_model, zeta_int, runner,
+                                                                rep.steps(1 + j))
+            lin_modes.append(sweep)
         # 2b. the blind runs (one from a random state, or one per mode of the largest cluster)
-        report(1 + nd)
-        # random states that excite every mode: each run a random combination of the analytic modes with random
-        # signs and sizes of 0.5 to 1 times the amplitude (a plain random state can leave a mode so weak that
-        # the mounts' nonlinearity at the others' amplitude drowns it); ERA is told nothing of the shapes
-        rng = np.random.default_rng(opt.seed)
-        weights = rng.choice([-1.0, 1.0], size=(blind_runs, nd)) * rng.uniform(0.5, 1.0, size=(blind_runs, nd))
-        generic = amplitude * weights @ largest.T
-        traj = simulate.run([model] * blind_runs, cg, generic, np.zeros_like(generic), nstep=plan.blind,
-                            decimate=plan.decimate, threads=threads, pool=runner, progress=steps_progress(1 + nd))
-        blind_x, blind_v = traj.x, traj.v[:, -1]  # (runs, samples, 6n); the velocities where the record ends
-
+        rep.stage(1 + nd)
+        blind_x, blind_v = _blind_start(s, model, runner, rep.steps(1 + nd))
         # 3. the statics: the curve model under gravity (or the file as it is), damped, from the undeflected
         # pose until settled; a file without gravity has none to check
-        static_x = static_v = None
-        if static_model is not None:
-            traj = simulate.run(static_model, cg, np.zeros((1, nd)), nstep=plan.static, decimate=plan.static,
-                                threads=threads, pool=runner)
-            static_x, static_v, static_t = traj.x[0, -1], traj.v[0, -1], plan.static * timestep
-            chunk = _steps_for(max(0.25 * static_seconds, 0.1), timestep, plan.decimate)
-            while float(np.abs(static_v).max()) >= STATIC_SETTLED and static_t < STATIC_MAX_S:
-                n_more = min(chunk, _steps_for(STATIC_MAX_S - static_t, timestep, plan.decimate))
-                more = simulate.run(static_model, cg, static_x[None], static_v[None], nstep=n_more,
-                                    decimate=n_more, threads=threads, pool=runner)
-                static_x, static_v, static_t = more.x[0, -1], more.v[0, -1], static_t + n_more * timestep
-        if file_model is None:
-            static = _static_result(system, truth, opt.ratio, static_x, static_v, static_setup)
-        else:
-            static = _file_static_result(system, truth, static_x, static_v, static_setup, file_model)
+        static = _statics(system, s, file_model, runner)
         if not static.passed:
             failures.append("statics")
-
-        # blind: ERA on the generic runs, decimated to 5 ms (Nyquist 100 Hz) or finer for stiff systems; the
-        # equilibrium is x = 0 by construction, so no mean is removed (the mean of a finite record of
-        # sinusoids is not their offset and would bias ERA)
-        sample = min(ERA_SAMPLE_S, 1.0 / (ERA_SAMPLES_PER_CYCLE * float(freqs[-1])))
-        stride = max(1, int(round(sample / (timestep * plan.decimate))))
-        dt_s = timestep * plan.decimate * stride
-        # the Hankel lags span ERA_LAG_CYCLES of the slowest mode, whatever the sampling the fastest needs
-        row_step = max(1, int(np.ceil(ERA_LAG_CYCLES / (float(freqs[0]) * ERA_ROWS * dt_s))))
-        blind_last = blind_x[:, -1]
-        for attempt in range(BLIND_RETRIES + 1):
-            era_x = blind_x[:, stride - 1::stride]
-            try:
-                er = identify.era(era_x, dt_s, nd, row_step=row_step, col_step=_era_col_step(era_x.shape[1]))
-            except OptionError:  # a record too short for ERA's order: continued below, like missing modes
-                er = None
-            # pairs the record is too short to resolve (fewer than BLIND_BEATS beats) are judged together too
-            record_s = blind_x.shape[1] * plan.decimate * timestep
-            unresolved = blind_clusters(freqs, clusters, BLIND_BEATS / record_s)
-            blind = (_blind_result(er, ref, largest, opt.rtol, unresolved, blind_runs, blind_ref_hz)
-                     if er is not None and len(er.freq_hz) == nd else None)
-            # a longer record helps ERA, not a model that is off: retry when ERA missed modes, mixed them,
-            # or misses a mode whose own run meets the tolerance
-            own_ok = np.abs(mode_hz / run_hz - 1) <= opt.rtol
-            if blind is not None and blind[0].passed and not np.any(own_ok & ~blind[-1]):
-                break
-            if opt.duration is not None or attempt == BLIND_RETRIES:
-                break
-            n_more = blind_x.shape[1] * plan.decimate  # double the record
-            _check_cost(plan.steps() + n_more * blind_runs, opt, "the blind run (continued)")
-            more = simulate.run([model] * blind_runs, cg, blind_last, blind_v, nstep=n_more, decimate=plan.decimate,
-                                threads=threads, pool=runner, progress=steps_progress(1 + nd))
-            blind_x = np.concatenate([blind_x, more.x], axis=1)
-            blind_last, blind_v = more.x[:, -1], more.v[:, -1]
-        if blind is None:
-            gaps = _gaps_outside_clusters(freqs, clusters)
-            gap = float(gaps.min()) if gaps.size else float("nan")
-            raise SimulationError(
-                f"the blind identification could not be completed: ERA found {len(er.freq_hz) if er else 0} modes "
-                f"instead of {nd} in {blind_x.shape[1] * plan.decimate * timestep:.3g} s of {blind_runs} run(s) from "
-                f"random states (the two closest analytic modes outside a cluster are {gap:.3g} Hz apart); the "
-                "per-mode runs are not affected. Try another --timestep")
-
-        report(2 + nd)
+        blind, er = _blind_identification(s, model, blind_x, blind_v, mode_hz / run_hz - 1, blind_ref_hz, runner,
+                                          rep.steps(1 + nd))
+        rep.stage(2 + nd)
         blind, inv, paired_mac, mac_u, _ = blind
         if not blind.passed:
             failures.append("blind identification: off-diagonal MAC too large")
-
-        modes = []
-        dominant = ref.dominant_dof
-        for j in range(nd):
-            i = inv[j]
-            rel = float(mode_hz[j] / run_hz[j] - 1)
-            brel = float(er.freq_hz[i] / blind_ref_hz[j] - 1)
-            ok = (abs(rel) <= opt.rtol and abs(brel) <= opt.rtol and paired_mac[j] >= MAC_MIN
-                  and leak[j] <= LEAKAGE_MAX)
-            modes.append(ModeCheck(mode=j + 1, analytic_hz=float(freqs[j]), mujoco_hz=float(mode_hz[j]), rel_error=rel,
-                                   leakage=float(leak[j]), blind_hz=float(er.freq_hz[i]), blind_rel_error=brel,
-                                   mac=float(paired_mac[j]), mac_unweighted=float(mac_u[i, j]), passed=bool(ok),
-                                   dominant_dof=dominant[j][0], dominant_ke_percent=float(dominant[j][1]),
-                                   cluster=int(cluster_of[j]) if cluster_of[j] >= 0 else None,
-                                   integrator_hz=float(run_hz[j]),
-                                   continuous_rel_error=float(mode_hz[j] / freqs[j] - 1)))
-            if not ok:
-                failures.append(f"mode {j + 1}")
+        modes = _mode_checks(system, s, mode_hz, run_hz, leak, er, blind_ref_hz, inv, paired_mac, mac_u)
+        failures += [f"mode {m.mode}" for m in modes if not m.passed]
 
         # 4. damping: the fitted decay against what the integrator makes of the analytic modes
-        damping = _damping_result(cm, zeta_mj, zeta_int)
+        damping = _damping_result(s.cm, zeta_mj, zeta_int)
         if not damping.passed:
             failures.append("damping")
 
         frf_result = None
         if opt.frf:
-            report(3 + nd)
-            if dwell:
-                frf_result = hydro.dwell_check(system, excitation=opt.frf_excitation, timestep=timestep,
-                                               integrator=integrator, threads=threads, fit_tables=opt.fit_tables,
-                                               progress=steps_progress(3 + nd))
+            rep.stage(3 + nd)
+            if s.dwell:
+                frf_result = hydro.dwell_check(system, excitation=opt.frf_excitation, timestep=opt.timestep,
+                                               integrator=opt.integrator, threads=opt.threads,
+                                               fit_tables=opt.fit_tables, progress=rep.steps(3 + nd))
             else:
-                frf_result = _frf_run(frf_setup, threads=threads, pool=runner, progress=steps_progress(3 + nd))
+                frf_result = frf_run(s.frf_setup, threads=opt.threads, pool=runner, progress=rep.steps(3 + nd))
             if not frf_result.passed:
                 failures.append("forced response")
 
     backend = None
-    if mounts != "tendon":
-        backend = BackendCheck(frequency_rel_shift=tuple(_floats(freqs / truth.frequencies_hz - 1)),
+    if opt.mounts != "tendon":
+        backend = BackendCheck(frequency_rel_shift=tuple(_floats(ref.frequencies_hz / truth.frequencies_hz - 1)),
                                stiffness_rel_error=_rel(k_mj, truth.stiffness_matrix),
                                note="the weld backend makes each mount isotropic (mean rate); checks use that reference")
-    report(len(stages))
+    rep.stage(len(rep.stages))
     return VerifyResult(options=opt, modes=tuple(modes), linear=lin, blind=blind, static=static, damping=damping,
                         linearity=LinearityCheck(modes=tuple(lin_modes)), backend_model_error=backend, frf=frf_result,
                         failures=tuple(failures), dof_names=system.dof_names, body_names=system.body_names,
-                        passed=not failures, clusters=clusters,
+                        passed=not failures, clusters=s.clusters,
                         scene=file_model.extras if file_model is not None else (),
                         unverified=not_verified(system, opt) + (
                             ("the statics: the file has no gravity",) if not static.verified else ()))
+
+
+def _mode_runs(s: _Setup, j, model, damped_model, zeta_int, runner, progress):
+    """Mode ``j``'s run, its linearity sweep and its damping run, batched, continued once when the fits'
+    bounds ask for it; returns (fitted Hz, fitted damping ratio, leakage, LinearityMode)."""
+    opt, ref, cm, plan = s.opt, s.ref, s.cm, s.plan
+    nd = len(ref.frequencies_hz)
+    vec, mass, freqs = ref.modes.vectors, ref.mass_matrix, ref.frequencies_hz  # mass-normalized
+    largest = ref.shapes("largest")
+    x0 = [f * opt.amplitude * largest[:, j] for f in SWEEP_FACTORS]  # the mode's run, then its sweep
+    v0 = [np.zeros(nd)] * len(x0)
+    models = [model] * len(x0)
+    if not s.undamped:
+        x0.append((opt.amplitude * cm.vectors[:, j]).real)
+        v0.append((opt.amplitude * cm.vectors[:, j] * cm.eigenvalues[j]).real)
+        models.append(damped_model)
+    traj = simulate.run(models, s.cg, np.array(x0), np.array(v0), nstep=plan.mode[j], decimate=plan.decimate,
+                        threads=opt.threads, pool=runner, progress=progress)
+    q_all = _modal(vec, mass, traj.x)
+    t = traj.time
+    sweep_hz = [identify.fit_damped_sine(t, q_all[i, :, j], f0=freqs[j], damped=False,
+                                         harmonics=SWEEP_HARMONICS).freq_hz for i in range(len(SWEEP_FACTORS))]
+    rows = [0] if s.undamped else [0, len(x0) - 1]  # the mode's run and its damping run
+    q = q_all[rows]
+    last_x, last_v = traj.x[rows, -1], traj.v[rows, -1]
+    cluster = s.cluster_of[j]
+    for attempt in range(2):  # fit; once more after a continuation when the fits' bounds ask for it
+        fit = identify.fit_damped_sine(t, q[0, :, j], f0=freqs[j], damped=False)
+        # the damping run starts on complex mode j; in a cluster it may lie along any of the cluster's
+        # undamped coordinates (any basis of the eigenspace), so the dominant one is fitted
+        jd = j
+        if cluster >= 0:
+            members = list(s.clusters[cluster])
+            jd = members[int(np.argmax(np.abs(q[-1][:, members]).max(axis=0)))]
+        dfit = identify.fit_damped_sine(t, q[-1, :, jd], f0=float(cm.damped_frequencies_hz[j]))
+        need = (MEASUREMENT_SHARE * opt.rtol,
+                MEASUREMENT_SHARE * DAMPING_RTOL * max(abs(float(zeta_int[j])), ZETA_FLOOR))
+        grow = max(fit.freq_rel_error / need[0], dfit.damping_ratio_error / need[1])
+        if attempt or opt.duration is not None or not grow > 1 or not np.isfinite(grow):
+            break
+        cycles = 1.2 * grow * fit.cycles
+        if cycles > MAX_CYCLES:  # no run length reaches the share: the verdict stands on this record
+            break
+        extra = steps_for(cycles / freqs[j], opt.timestep, plan.decimate) - len(t) * plan.decimate
+        if extra <= 0:
+            break
+        _check_cost(plan.steps() + extra * len(rows), opt, f"the runs of mode {j + 1} (continued)")
+        more = simulate.run([models[r] for r in rows], s.cg, last_x, last_v, nstep=extra, decimate=plan.decimate,
+                            threads=opt.threads, pool=runner, progress=progress)
+        t = np.concatenate([t, t[-1] + more.time])
+        q = np.concatenate([q, _modal(vec, mass, more.x)], axis=1)
+        last_x, last_v = more.x[:, -1], more.v[:, -1]
+    # leakage into the modes outside this mode's cluster (within it, any basis is the mode), extrapolated
+    # to zero amplitude from the runs at 1x and 10x: a model difference leaks the same share at every
+    # amplitude, the mounts' geometric nonlinearity a share that grows with it (a quadratic force's
+    # mean pushes a soft mode aside: 1e-3 at 0.1 mm in a 90 Hz mode beside a 1 Hz one)
+    same = list(s.clusters[cluster]) if cluster >= 0 else [j]
+
+    def share(qq):
+        others = np.delete(np.abs(qq).max(axis=0), same)
+        return float(others.max() / np.abs(qq[:, j]).max()) if others.size else 0.0
+    l1, l10 = share(q_all[0]), share(q_all[1])
+    ratio10 = SWEEP_FACTORS[1] / SWEEP_FACTORS[0]
+    leak = max(0.0, l1 - (l10 - l1) / (ratio10 - 1.0))
+    # the linearity sweep: frequency shift of the larger amplitudes over the same length of run
+    dev = np.abs(np.array(sweep_hz) / sweep_hz[0] - 1)
+    amps = SWEEP_FACTORS * opt.amplitude
+    sweep = LinearityMode(max_tested=_amp_units(amps[-1], largest[:, j]),
+                          limit_0p1=_crossing(amps, dev, 1e-3, largest[:, j]),
+                          limit_1=_crossing(amps, dev, 1e-2, largest[:, j]),
+                          deviation=tuple(_floats(dev)), amplitudes=tuple(_floats(amps)))
+    return fit.freq_hz, dfit.damping_ratio, leak, sweep
+
+
+def _blind_start(s: _Setup, model, runner, progress):
+    """The blind runs' first record: (samples (runs, n, 6n), last velocities (runs, 6n)).
+
+    Random states that excite every mode: each run a random combination of the analytic modes with random
+    signs and sizes of 0.5 to 1 times the amplitude (a plain random state can leave a mode so weak that the
+    mounts' nonlinearity at the others' amplitude drowns it); ERA is told nothing of the shapes."""
+    opt, nd = s.opt, len(s.ref.frequencies_hz)
+    rng = np.random.default_rng(opt.seed)
+    weights = rng.choice([-1.0, 1.0], size=(s.blind_runs, nd)) * rng.uniform(0.5, 1.0, size=(s.blind_runs, nd))
+    generic = opt.amplitude * weights @ s.ref.shapes("largest").T
+    traj = simulate.run([model] * s.blind_runs, s.cg, generic, np.zeros_like(generic), nstep=s.plan.blind,
+                        decimate=s.plan.decimate, threads=opt.threads, pool=runner, progress=progress)
+    return traj.x, traj.v[:, -1]
+
+
+def _statics(system, s: _Setup, file_model, runner):
+    """The statics run (when there is a model with gravity to settle) and its StaticCheck."""
+    setup = s.static_setup
+    static_x = static_v = None
+    if setup.settle_model is not None:
+        static_x, static_v = statics.settle(setup.settle_model, system, setup.seconds, s.opt.timestep,
+                                            decimate=s.plan.decimate, threads=s.opt.threads, pool=runner)
+    if file_model is None:
+        return statics.static_result(system, s.truth, s.opt.ratio, static_x, static_v, setup)
+    return statics.file_static_result(system, s.truth, static_x, static_v, setup, file_model)
+
+
+def _blind_identification(s: _Setup, model, blind_x, blind_v, own_rel, blind_ref_hz, runner, progress):
+    """ERA on the blind runs, continued (the record doubled) up to BLIND_RETRIES times while ERA misses or mixes
+    modes; returns (:func:`_blind_result`'s tuple, the ERA result), or SimulationError when ERA never finds
+    every mode.  ``own_rel``: each per-mode run's frequency error (a mode whose own run meets the tolerance
+    must be found blind too)."""
+    opt, ref, plan, timestep = s.opt, s.ref, s.plan, s.opt.timestep
+    freqs, nd = ref.frequencies_hz, len(ref.frequencies_hz)
+    largest = ref.shapes("largest")
+    # ERA on the generic runs, decimated to 5 ms (Nyquist 100 Hz) or finer for stiff systems; the equilibrium
+    # is x = 0 by construction, so no mean is removed (the mean of a finite record of sinusoids is not their
+    # offset and would bias ERA)
+    sample = min(ERA_SAMPLE_S, 1.0 / (ERA_SAMPLES_PER_CYCLE * float(freqs[-1])))
+    stride = max(1, int(round(sample / (timestep * plan.decimate))))
+    dt_s = timestep * plan.decimate * stride
+    # the Hankel lags span ERA_LAG_CYCLES of the slowest mode, whatever the sampling the fastest needs
+    row_step = max(1, int(np.ceil(ERA_LAG_CYCLES / (float(freqs[0]) * ERA_ROWS * dt_s))))
+    blind_last = blind_x[:, -1]
+    for attempt in range(BLIND_RETRIES + 1):
+        era_x = blind_x[:, stride - 1::stride]
+        try:
+            er = identify.era(era_x, dt_s, nd, row_step=row_step, col_step=_era_col_step(era_x.shape[1]))
+        except OptionError:  # a record too short for ERA's order: continued below, like missing modes
+            er = None
+        # pairs the record is too short to resolve (fewer than BLIND_BEATS beats) are judged together too
+        record_s = blind_x.shape[1] * plan.decimate * timestep
+        unresolved = blind_clusters(freqs, s.clusters, BLIND_BEATS / record_s)
+        blind = (_blind_result(er, ref, largest, opt.rtol, unresolved, s.blind_runs, blind_ref_hz)
+                 if er is not None and len(er.freq_hz) == nd else None)
+        # a longer record helps ERA, not a model that is off: retry when ERA missed modes, mixed them,
+        # or misses a mode whose own run meets the tolerance
+        own_ok = np.abs(own_rel) <= opt.rtol
+        if blind is not None and blind[0].passed and not np.any(own_ok & ~blind[-1]):
+            break
+        if opt.duration is not None or attempt == BLIND_RETRIES:
+            break
+        n_more = blind_x.shape[1] * plan.decimate  # double the record
+        _check_cost(plan.steps() + n_more * s.blind_runs, opt, "the blind run (continued)")
+        more = simulate.run([model] * s.blind_runs, s.cg, blind_last, blind_v, nstep=n_more,
+                            decimate=plan.decimate, threads=opt.threads, pool=runner, progress=progress)
+        blind_x = np.concatenate([blind_x, more.x], axis=1)
+        blind_last, blind_v = more.x[:, -1], more.v[:, -1]
+    if blind is None:
+        gaps = _gaps_outside_clusters(freqs, s.clusters)
+        gap = float(gaps.min()) if gaps.size else float("nan")
+        raise SimulationError(
+            f"the blind identification could not be completed: ERA found {len(er.freq_hz) if er else 0} modes "
+            f"instead of {nd} in {blind_x.shape[1] * plan.decimate * timestep:.3g} s of {s.blind_runs} run(s) from "
+            f"random states (the two closest analytic modes outside a cluster are {gap:.3g} Hz apart); the "
+            "per-mode runs are not affected. Try another timestep")
+    return blind, er
+
+
+def _mode_checks(system, s: _Setup, mode_hz, run_hz, leak, er, blind_ref_hz, inv, paired_mac, mac_u) -> tuple:
+    """Each mode's ModeCheck: its own run and its blind counterpart against the mode as the integrator makes
+    it, the paired MAC and the leakage."""
+    opt, ref = s.opt, s.ref
+    freqs = ref.frequencies_hz
+    dominant = ref.dominant_dof
+    modes = []
+    for j in range(system.n_dof):
+        i = inv[j]
+        rel = float(mode_hz[j] / run_hz[j] - 1)
+        brel = float(er.freq_hz[i] / blind_ref_hz[j] - 1)
+        ok = (abs(rel) <= opt.rtol and abs(brel) <= opt.rtol and paired_mac[j] >= MAC_MIN
+              and leak[j] <= LEAKAGE_MAX)
+        modes.append(ModeCheck(mode=j + 1, analytic_hz=float(freqs[j]), mujoco_hz=float(mode_hz[j]), rel_error=rel,
+                               leakage=float(leak[j]), blind_hz=float(er.freq_hz[i]), blind_rel_error=brel,
+                               mac=float(paired_mac[j]), mac_unweighted=float(mac_u[i, j]), passed=bool(ok),
+                               dominant_dof=dominant[j][0], dominant_ke_percent=float(dominant[j][1]),
+                               cluster=int(s.cluster_of[j]) if s.cluster_of[j] >= 0 else None,
+                               integrator_hz=float(run_hz[j]),
+                               continuous_rel_error=float(mode_hz[j] / freqs[j] - 1)))
+    return tuple(modes)
 
 
 def mode_clusters(freqs_hz, rtol: float) -> tuple:
@@ -1279,127 +933,6 @@ def _damping_result(cm, zeta_mj, zeta_int) -> DampingCheck:
                         tolerance=DAMPING_RTOL, passed=bool(np.all(rel_int <= DAMPING_RTOL)))
 
 
-def _full_vector(vector, n_dof):
-    """A generalized load (6,) on the engine, or already (6n,), as (6n,)."""
-    v = np.asarray(vector, float)
-    if v.shape == (n_dof,):
-        return v
-    if v.shape != (6,):
-        raise OptionError(f"excitation vector has {v.size} entries; expected 6 (engine) or {n_dof}")
-    out = np.zeros(n_dof)
-    out[:6] = v
-    return out
-
-
-class _FrfSetup:
-    """Everything the forced-response runs need, computed (and their cost checked) before any run."""
-
-
-def _frf_setup(system, excitation, timestep, integrator, amplitude, cycles) -> _FrfSetup:
-    from engsim.analysis import frf as frf_mod
-    exc = frf_mod.parse_excitation(excitation, system)
-    nd = system.n_dof
-    load = _full_vector(exc.vector, nd)
-    cm = _viscous_modes(system, "forced-response check")
-    _check_timestep(float(np.abs(cm.eigenvalues).max()), timestep, integrator)
-    try:
-        peaks = frf_mod.frequency_response(system, exc, cm.damped_frequencies_hz, damping="viscous").cg
-    except ModelError as err:  # an undamped mode: its resonant response is unbounded
-        raise SimulationError("the forced-response check could not be completed: it needs viscous damping in every "
-                              f"mode, and the response at a damped frequency is unbounded ({err.message})") from None
-    mode = int(np.argmax(np.abs(peaks).max(axis=1)))
-    if not cm.damping_ratios[mode] >= ZETA_FLOOR:
-        raise SimulationError(
-            f"the forced-response check could not be completed: it needs viscous damping in the mode the load "
-            f"excites most (mode {mode + 1}, damping ratio {float(cm.damping_ratios[mode]):.2g}, below ZETA_FLOOR = "
-            f"{ZETA_FLOOR:g}): at its resonance the response is unbounded and its free vibration, at the same "
-            "frequency, cannot be told from the forced one")
-    f_r = float(cm.damped_frequencies_hz[mode])
-    freqs = np.array([0.7 * f_r, f_r, 1.4 * f_r])
-    nstep = int(np.ceil(cycles / freqs.min() / timestep))
-    need = simulate.trajectory_bytes(3, nstep, nd) + 8 * 3 * nstep * nd  # + the wrench of every step
-    if need > simulate.MAX_TRAJECTORY_BYTES or 3 * nstep > MAX_VERIFY_STEPS:
-        raise OptionError(
-            f"--frf: the forced-response runs would take 3 x {nstep:,} steps ({cycles} cycles at "
-            f"{freqs.min():.3g} Hz, 0.7 times the damped frequency of mode {mode + 1}, which the load excites most) "
-            f"and {need / 1024 ** 3:.3g} GiB, more than the limits of {MAX_VERIFY_STEPS:,} steps (MAX_VERIFY_STEPS) "
-            f"and {simulate.MAX_TRAJECTORY_BYTES / 1024 ** 3:g} GiB (MAX_TRAJECTORY_BYTES); the mode is heavily "
-            f"damped (zeta {float(cm.damping_ratios[mode]):.3g}): drop --frf or use a larger --timestep")
-    resp = frf_mod.frequency_response(system, exc, freqs, damping="viscous").cg  # (3, 6n): every body
-    if resp.shape != (3, nd):
-        raise SimulationError(f"the analytic forced response has {resp.shape[1]} DOF, the system {nd}")
-    out = _FrfSetup()
-    out.__dict__.update(system=system, exc=exc, load=load, cm=cm, mode=mode, freqs=freqs, nstep=nstep, resp=resp,
-                        amplitude=amplitude, timestep=timestep, integrator=integrator, steps=3 * nstep)
-    return out
-
-
-def frf_check(system: EngineSystem, *, excitation: str = "torque:crank", timestep: float = DEFAULT_TIMESTEP,
-              integrator: str = DEFAULT_INTEGRATOR, amplitude: float = DEFAULT_AMPLITUDE,
-              cycles: int = 8, threads: int | None = None) -> FrfCheck:
-    """Harmonic forced MuJoCo runs (tendon backend, viscous damping only) vs the analytic FRF.
-
-    At 0.7, 1.0 and 1.4 times the damped frequency of the mode that dominates
-    the response to ``excitation`` (the engine is excited unless the text names
-    another body), the load
-    ``A F cos(w t)`` is applied through ``xfrc_applied`` (sampled at each
-    step's midpoint, which keeps the zero-order hold second-order accurate),
-    for ``cycles`` periods of the lowest of the three.
-    Runs start on the analytic steady state
-    (:func:`engsim.analysis.frf.frequency_response`, every body); the complex
-    amplitude of every DOF at ``w`` is fitted together with the 6n damped free
-    modes (any transient), and the dominant DOF's amplitude and phase are
-    compared with the analytic ones.
-
-    Raises
-    ------
-    OptionError
-        A timestep beyond the stability limit, or runs beyond
-        :data:`MAX_VERIFY_STEPS` / :data:`engsim.sim.rollout.MAX_TRAJECTORY_BYTES`
-        (a heavily damped resonance: its damped frequency, and so the load's,
-        tends to zero).
-    SimulationError
-        Overdamped modes (no damped frequency), or a run that diverges.
-    """
-    with one_blas_thread():
-        setup = _frf_setup(system, excitation, timestep, integrator, amplitude, cycles)
-        return _frf_run(setup, threads=threads)
-
-
-def _frf_run(setup, *, threads=None, pool=None, progress=None) -> FrfCheck:
-    system, nd, timestep = setup.system, setup.system.n_dof, setup.timestep
-    freqs, resp, nstep = setup.freqs, setup.resp, setup.nstep
-    omega = 2 * np.pi * freqs
-    scale = setup.amplitude / np.abs(resp).max(axis=1)  # load amplitudes: largest DOF = amplitude
-    model = mjcf.build_model(system, damping=True, timestep=timestep, integrator=setup.integrator, visual=False)
-    t_mid = (np.arange(nstep) + 0.5) * timestep
-    wrench = scale[:, None, None] * np.cos(omega[:, None] * t_mid[None, :])[..., None] * setup.load[None, None, :]
-    x0 = (scale[:, None] * resp).real
-    v0 = (scale[:, None] * 1j * omega[:, None] * resp).real
-    traj = simulate.run(model, mjcf.reference_positions(system), x0, v0, nstep=nstep, threads=threads,
-                        wrench=wrench, pool=pool, progress=progress)
-    names = DOF_NAMES if system.n_bodies == 1 else system.dof_names
-    rows = []
-    for i in range(3):
-        t = traj.time
-        cols = [np.cos(omega[i] * t), np.sin(omega[i] * t)]
-        for lam in setup.cm.eigenvalues:
-            e = np.exp(lam.real * t)
-            cols += [e * np.cos(lam.imag * t), e * np.sin(lam.imag * t)]
-        basis = np.column_stack(cols)
-        coef, *_ = np.linalg.lstsq(basis, traj.x[i], rcond=None)
-        y = coef[0] - 1j * coef[1]  # x = Re(Y e^{iwt})
-        expected = scale[i] * resp[i]
-        j = int(np.argmax(np.abs(expected)))
-        amp_err = float(abs(y[j]) / abs(expected[j]) - 1)
-        ph_err = float(np.degrees(np.angle(y[j] / expected[j])))
-        rows.append(FrfPoint(frequency_hz=float(freqs[i]), dof=names[j],
-                             analytic_amplitude=float(abs(expected[j])), mujoco_amplitude=float(abs(y[j])),
-                             amplitude_rel_error=amp_err, analytic_phase_deg=float(np.degrees(np.angle(expected[j]))),
-                             mujoco_phase_deg=float(np.degrees(np.angle(y[j]))), phase_error_deg=ph_err,
-                             passed=bool(abs(amp_err) <= FRF_AMPLITUDE_RTOL and abs(ph_err) <= FRF_PHASE_TOL_DEG)))
-    return FrfCheck(excitation=setup.exc.label, resonance_mode=setup.mode + 1, points=tuple(rows),
-                    passed=all(r.passed for r in rows))
 
 
 def _amp_units(a, shape) -> AmplitudeLimit:
@@ -1422,207 +955,3 @@ def _crossing(amps, dev, level, shape):
     return _amp_units(a, shape)
 
 
-#: The load case of the statics check: the weight of every body, nothing else.
-GRAVITY_CASE = LoadCase(name="gravity", gravity=True)
-
-
-@dataclass(frozen=True)
-class _StaticSetup:
-    """The statics check's analytic equilibrium, its MuJoCo models and the settle run's predicted length."""
-
-    op: object  # engsim.analysis.operating_point.OperatingPoint
-    settle_model: object  # the curve model with gravity and extra joint damping (the run)
-    model: object  # the same without the extra damping (MuJoCo's own equilibrium, Newton's polish)
-    seconds: float
-
-
-def _settled_qpos(system, settled_x) -> np.ndarray:
-    """(7n,) qpos of the analytic state ``settled_x`` (6n,: translations and rotation vectors of the C.G.s)."""
-    cg = np.reshape(mjcf.reference_positions(system), (system.n_bodies, 3))
-    xb = np.reshape(settled_x, (system.n_bodies, 6))
-    return np.concatenate([np.concatenate([c + xi[:3], simulate.quat_from_rotvec(xi[3:])]) for c, xi in zip(cg, xb)])
-
-
-def _static_setup(system, ratio, common) -> _StaticSetup:
-    """The analytic finite-rotation equilibrium under gravity (the Newton solver of ``engsim static``), the
-    MuJoCo curve model that carries the preload exactly (tendon pairs, :mod:`engsim.sim.curves`; the mounts'
-    static curves, else rate / static ratio), and the predicted time (s) a damped run from the undeflected
-    pose needs for its velocities to fall below STATIC_SETTLED."""
-    from engsim.analysis.operating_point import equilibrium
-    op = equilibrium(system, GRAVITY_CASE, ratio=ratio)
-    if not op.converged:
-        raise SimulationError(f"the statics check could not be completed: the analytic equilibrium under gravity "
-                              f"did not converge ({op.iterations} Newton iterations, {op.load_reached:.0%} of the "
-                              "weight); see engsim static")
-    m, k_s = op.mass_matrix, op.static_stiffness
-    w1 = float(np.sqrt(max(op.static_modes.omega2[0], 0.0)))
-    extra = operating.settle_damping(system, w1)
-    model = operating.case_model(system, gravity=True, ratio=ratio, timestep=common["timestep"],
-                                 integrator=common["integrator"])
-    settle_model = copy.deepcopy(model)
-    settle_model.dof_damping[:] = extra
-    # the linear damped static model: its slowest decay and the speed scale of the sag it starts with
-    n = len(m)
-    a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(m, k_s), -np.linalg.solve(m, np.diag(extra))]])
-    lam = np.linalg.eigvals(a)
-    sigma = float(np.min(-lam.real))
-    speed = float(np.abs(op.displacement).max() * np.abs(lam).max())
-    seconds = np.log(max(speed / STATIC_SETTLED, np.e)) / sigma if sigma > 0 else STATIC_MAX_S
-    return _StaticSetup(op=op, settle_model=settle_model, model=model, seconds=float(min(seconds, STATIC_MAX_S)))
-
-
-def _mount_radii(system) -> np.ndarray:
-    """(n_bodies,) m: per body, the largest distance from its C.G. to a mount it carries or bases (the lever
-    arm that turns its rotation into a motion of the mount points); 1 m for a body without mounts."""
-    out = []
-    for b in system.all_bodies:
-        d = [float(np.linalg.norm(np.asarray(m.position, float) - b.cg_array)) for m in system.mounts
-             if b.name in m.between]
-        out.append(max(d) if d and max(d) > 0 else 1.0)
-    return np.array(out)
-
-
-def _deflection_scales(system, deflection):
-    """(mount radii, per-body scale): each body's deflection sqrt(|t|^2 + (R |r|)^2) of ``deflection`` (6n,),
-    never below STATIC_FLOOR of the largest body's (1 for all when nothing moves)."""
-    radii = _mount_radii(system)
-    e = np.reshape(deflection, (-1, 6))
-    size = np.sqrt(np.sum(e[:, :3] ** 2, axis=1) + (radii * np.linalg.norm(e[:, 3:], axis=1)) ** 2)
-    scale = np.maximum(size, STATIC_FLOOR * size.max()) if size.max() > 0 else np.ones(len(e))
-    return radii, scale
-
-
-def _body_errors(x, ref, radii, scale):
-    """(translation, rotation) errors of each body's 6-vector in ``x`` against ``ref``, relative to ``scale``."""
-    x, ref = np.reshape(x, (-1, 6)), np.reshape(ref, (-1, 6))
-    return [(float(np.linalg.norm(a[:3] - b[:3]) / s), float(r * np.linalg.norm(a[3:] - b[3:]) / s))
-            for a, b, r, s in zip(x, ref, radii, scale)]
-
-
-def _pair_error_bound(op) -> float:
-    """The tendon pairs' own relative error at the operating point ``op``: the largest over the mounts of
-    (stiffest / softest tangent rate) |u|^2 / (2 L^2) (STATIC_PAIR_MARGIN)."""
-    from engsim.sim.curves import ANCHOR_LENGTH
-    out = 0.0
-    for m in op.mounts:
-        k = np.abs(np.asarray(m.tangent_rates, float))
-        k = k[k > 0]
-        if k.size:
-            u = float(np.linalg.norm(m.deflection))
-            out = max(out, float(k.max() / k.min()) * u ** 2 / (2 * ANCHOR_LENGTH ** 2))
-    return out
-
-
-def _static_bodies(system, reference, mj, settled, linear_x, scale_of, *, judge_linear=True,
-                   tolerance=STATIC_RTOL) -> tuple:
-    """Each body's BodyStatic: MuJoCo's equilibrium ``mj`` and its settled run against ``reference`` (6n each),
-    ENGSIM's linear deflection beside them (its errors against ``reference`` when ``judge_linear``, else 0),
-    relative to each body's deflection in ``scale_of`` (:func:`_deflection_scales`)."""
-    radii, scale = _deflection_scales(system, scale_of)
-    errs = _body_errors(mj, reference, radii, scale)
-    lin_errs = _body_errors(linear_x, reference, radii, scale) if judge_linear else [(0.0, 0.0)] * len(scale)
-    settle = [max(t, r) for t, r in _body_errors(settled, mj, radii, scale)]
-    bodies = []
-    for i, name in enumerate(system.body_names):
-        sl = slice(6 * i, 6 * i + 6)
-        (tr, rot), (ltr, lrot) = errs[i], lin_errs[i]
-        bodies.append(BodyStatic(name=name, analytic=tuple(_floats(reference[sl])),
-                                 linear=tuple(_floats(linear_x[sl])), mujoco=tuple(_floats(mj[sl])),
-                                 translation_rel_error=tr, rotation_rel_error=rot, linear_translation_rel_error=ltr,
-                                 linear_rotation_rel_error=lrot,
-                                 passed=bool(tr <= tolerance and rot <= tolerance and settle[i] <= STATIC_SETTLE_RTOL),
-                                 settled=tuple(_floats(settled[sl])), settle_rel_error=float(settle[i])))
-    return tuple(bodies)
-
-
-def _static_result(system, ref, ratio, settled_x, final_v, setup: _StaticSetup) -> StaticCheck:
-    """The settled state (6n,) and MuJoCo's polished equilibrium vs the analytic one, every body."""
-    nb = system.n_bodies
-    q_settled = _settled_qpos(system, settled_x)
-    q_star = operating.solve_equilibrium(setup.model, system, None, q_settled)[0]
-    q0 = setup.model.qpos0
-    mj = operating.spatial_difference(q_star, q0, nb)
-    settled = operating.spatial_difference(q_settled, q0, nb)
-    exact = np.asarray(setup.op.displacement, float)
-    linear_x = np.asarray(ref.static.x, float)
-    tolerance = max(STATIC_RTOL, STATIC_PAIR_MARGIN * _pair_error_bound(setup.op))
-    bodies = _static_bodies(system, exact, mj, settled, linear_x, exact, tolerance=tolerance)
-    speed = float(np.abs(final_v).max())
-    ratios = system.static_ratios(override=ratio)
-    common = float(ratio) if ratio is not None else (
-        system.static_ratio if system.static_ratio is not None else DEFAULT_STATIC_RATIO)
-    return StaticCheck(ratio=common, bodies=bodies, final_speed=speed, tolerance=tolerance,
-                       reference="finite-rotation equilibrium under gravity (engsim static's Newton solver)",
-                       passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED),
-                       mount_ratios=tuple(_floats(ratios)))
-
-
-def _file_static_setup(system, ref, file_model) -> _StaticSetup:
-    """The statics of an MJCF file checked as it is: its own model with gravity, extra joint damping for the
-    settle run (about critical for the slowest mode; no equilibrium moves), or nothing when it has no gravity."""
-    if file_model.statics is None:
-        return _StaticSetup(op=None, settle_model=None, model=None, seconds=0.0)
-    w1 = float(ref.modes.omega[0])
-    extra = operating.settle_damping(system, w1)
-    settle = copy.deepcopy(file_model.statics)
-    settle.dof_damping[:] = np.asarray(settle.dof_damping) + np.asarray(extra)
-    seconds = min(np.log(1e6) / max(w1, 1e-6) * 2.0, STATIC_MAX_S)
-    return _StaticSetup(op=None, settle_model=settle, model=file_model.statics, seconds=float(seconds))
-
-
-def _file_static_result(system, ref, settled_x, final_v, setup: _StaticSetup, file_model) -> StaticCheck:
-    """The file's equilibrium under its gravity against the reference pose (its mounts are pre-stretched by the
-    static mount forces, so the weight is carried there); errors relative to ENGSIM's static deflection."""
-    nb = system.n_bodies
-    linear_x = np.asarray(ref.static.x, float)
-    zeros = np.zeros(6 * nb)
-    if setup.model is None:
-        bodies = tuple(BodyStatic(name=name, analytic=tuple(zeros[:6]), linear=tuple(_floats(linear_x[6 * i:6 * i + 6])),
-                                  mujoco=tuple(zeros[:6]), translation_rel_error=0.0, rotation_rel_error=0.0,
-                                  linear_translation_rel_error=0.0, linear_rotation_rel_error=0.0, passed=True)
-                       for i, name in enumerate(system.body_names))
-        return StaticCheck(ratio=1.0, bodies=bodies, final_speed=0.0, tolerance=STATIC_RTOL,
-                           reference="not verified: the file has no gravity (write it with engsim mjcf --gravity to "
-                                     "check its statics)", passed=True, verified=False)
-    q_ref = _settled_qpos(system, zeros)
-    q_settled = _settled_qpos(system, settled_x)
-    q_star = operating.solve_equilibrium(setup.model, system, None, q_settled)[0]
-    mj = operating.spatial_difference(q_star, q_ref, nb)
-    settled = operating.spatial_difference(q_settled, q_ref, nb)
-    bodies = _static_bodies(system, zeros, mj, settled, linear_x, linear_x, judge_linear=False)
-    speed = float(np.abs(final_v).max())
-    return StaticCheck(ratio=1.0, bodies=bodies, final_speed=speed, tolerance=STATIC_RTOL,
-                       reference="the reference pose: the file's mounts pre-stretched by the static mount forces "
-                                 "carry the weight there (errors relative to ENGSIM's static deflection)",
-                       passed=bool(all(b.passed for b in bodies) and speed < STATIC_SETTLED))
-
-
-def _static_check(system, ref, ratio, common, threads) -> StaticCheck:
-    """The statics check alone: gravity on, static curves, damped run from the undeflected pose until
-    settled, polished by Newton on MuJoCo's forces (as :func:`verify` runs it after the blind runs)."""
-    setup = _static_setup(system, ratio, common)
-    model = setup.settle_model
-    h = model.opt.timestep
-    cg = mjcf.reference_positions(system)
-    n = _steps_for(setup.seconds, h)
-    traj = simulate.run(model, cg, np.zeros((1, system.n_dof)), nstep=n, decimate=n, threads=threads)
-    x, v, t = traj.x[0, -1], traj.v[0, -1], n * h
-    while float(np.abs(v).max()) >= STATIC_SETTLED and t < STATIC_MAX_S:
-        n = _steps_for(min(max(0.25 * setup.seconds, 0.1), STATIC_MAX_S - t), h)
-        more = simulate.run(model, cg, x[None], v[None], nstep=n, decimate=n, threads=threads)
-        x, v, t = more.x[0, -1], more.v[0, -1], t + n * h
-    return _static_result(system, ref, ratio, x, v, setup)
-
-
-def integrator_eigenvalues(eigenvalues, timestep: float, integrator: str) -> np.ndarray:
-    """Continuous-time eigenvalues that ``integrator`` at ``timestep`` makes of ``eigenvalues``.
-
-    RK4 advances ``z' = lambda z`` by ``R(lambda h) = 1 + q + q^2/2 + q^3/6 + q^4/24``
-    (``q = lambda h``) per step, so a simulated mode decays and turns as
-    ``log(R(lambda h)) / h``.  Other integrators: returned unchanged.
-    """
-    lam = np.asarray(eigenvalues, complex)
-    if integrator != "RK4":
-        return lam
-    q = lam * timestep
-    return np.log(1 + q + q ** 2 / 2 + q ** 3 / 6 + q ** 4 / 24) / timestep
