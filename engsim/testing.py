@@ -31,7 +31,7 @@ def assert_cross_validated(model, *, rtol: float = 1e-3, mounts: str = "tendon",
     VerifyResult
         When every check passed.
     """
-    from engsim.io import read_input
+    from engsim.workflows.inputs import read_input
     from engsim.report.verify import format_table
     from engsim.sim.verify import verify
     system = model if isinstance(model, EngineSystem) else read_input(Path(model))
