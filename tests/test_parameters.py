@@ -120,3 +120,41 @@ def test_former_study_names_point_to_the_new_ones(v6):
     with pytest.raises(ModelError) as exc:
         resolve("mount1.rate.compression", lay)
     assert exc.value.hint == "renamed: use mount1.rates.compression"
+
+
+# --------------------------------------------------------------------------- the layer below the analysis
+def test_the_parameter_layer_needs_no_analysis():
+    """engsim.parameters imports only engsim.model and engsim.errors (function-level imports included): it builds
+    kernel arrays from engsim.model.arrays, which engsim.analysis.kernel re-exports."""
+    import ast
+    from pathlib import Path
+    import engsim.parameters as p
+    used = set()
+    for path in Path(p.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("engsim"):
+                used.add(".".join(node.module.split(".")[:2]))
+            elif isinstance(node, ast.Import):
+                used.update(".".join(a.name.split(".")[:2]) for a in node.names if a.name.startswith("engsim"))
+    assert used <= {"engsim.model", "engsim.errors", "engsim.parameters"}, used
+    from engsim.analysis import kernel
+    from engsim.model import arrays
+    assert kernel.SystemArrays is arrays.SystemArrays and kernel.Layout is arrays.Layout
+    assert arrays.Layout.of(engsim.read_input(engsim.example_path("v6-diesel-cradle"))).dof_names[6] == "cradle.X"
+
+
+def test_the_variable_reader_lives_in_the_parameter_layer():
+    import engsim.parameters as p
+    from engsim.studies import optimize
+    assert optimize.read_variables is p.read_variables and optimize.VariableSpec is p.VariableSpec
+    assert optimize.variables_parameter_set is p.variables_parameter_set and optimize.Variable is p.Variable
+
+
+def test_entry_names_need_no_layout():
+    from engsim.parameters import entry_names, scalar_names
+    from engsim.model.arrays import Layout
+    layout = Layout.of(engsim.read_input(engsim.example_path("v6-diesel")))
+    for name in ("mount1.rates", "mount2.position.z", "engine.inertia", "engine.mass", "mount3.angles_deg"):
+        assert list(entry_names(name)) == scalar_names(name, layout)
+    for name in ("mount1.rate", "engine.mass.x", "mount1.rates.up", "mount1", 3):
+        assert entry_names(name) is None

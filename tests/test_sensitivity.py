@@ -682,3 +682,16 @@ def test_never_imports_mujoco():
             "assert 'mujoco' not in sys.modules, 'mujoco imported'")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+
+
+def test_sensitivities_from_a_kernel_solution_at_hand(cradle):
+    """What the optimizer calls at a design it has just solved: the same derivatives without a second solve."""
+    from engsim.analysis.sensitivity import sensitivities, sensitivities_from_solution
+    ps = ParameterSet(cradle, ["mount1.rates", "cradle1.position", "engine.mass"])
+    arrays = ps.to_arrays(ps.as_vector()[None])
+    ratios = arrays.static_ratios()
+    sol = kernel.solve_batch(arrays, ratio=ratios, keep_matrices=True)
+    a = sensitivities_from_solution(arrays, ps, sol, ratio=ratios)
+    b = sensitivities(cradle, ps)
+    for name in ("dfrequency", "dstatic", "dkinetic_energy"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))

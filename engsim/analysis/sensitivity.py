@@ -83,8 +83,8 @@ from engsim.errors import ModelError, OptionError
 from engsim.model.orientation import mount_rotation, skew
 from engsim.model.system import EngineSystem
 
-__all__ = ["Sensitivities", "MatrixDerivatives", "sensitivities", "matrix_derivatives", "vocabulary",
-           "select_parameters", "DEFAULT_PATTERNS", "CLOSE_RTOL", "REPEATED_RTOL", "NO_NORMALIZED_FIELDS"]
+__all__ = ["Sensitivities", "MatrixDerivatives", "sensitivities", "sensitivities_from_solution", "matrix_derivatives",
+           "vocabulary", "select_parameters", "DEFAULT_PATTERNS", "CLOSE_RTOL", "REPEATED_RTOL", "NO_NORMALIZED_FIELDS"]
 
 #: Neighbouring modes whose frequencies differ by less than this fraction of
 #: the lower one are a close pair (the issue's threshold): their single
@@ -537,12 +537,12 @@ def sensitivities(system: EngineSystem, parameters, *, ratio: float | None = Non
     sol = kernel.solve_batch(arrays, ratio=ratios, keep_matrices=True)
     if not sol.ok[0]:
         raise ModelError(sol.error[0], field="mounts", hint=SINGULAR_HINT)
-    return _from_solution(arrays, parameters, sol, ratio=ratios, damped=damped, eigenvectors=eigenvectors,
-                          common=common)
+    return sensitivities_from_solution(arrays, parameters, sol, ratio=ratios, damped=damped,
+                                       eigenvectors=eigenvectors, common=common)
 
 
-def _from_solution(arrays, parameters, sol, *, ratio, damped: bool = False,
-                   eigenvectors: bool = True, common: float | None = None) -> Sensitivities:
+def sensitivities_from_solution(arrays, parameters, sol, *, ratio, damped: bool = False,
+                                eigenvectors: bool = True, common: float | None = None) -> Sensitivities:
     """:func:`sensitivities` of one case of kernel arrays (links applied, physical) whose kernel
     solution ``sol`` (``solve_batch(arrays, ratio=ratio, keep_matrices=True)``, ``ok``) is at hand:
     what the optimizer calls at a design it has just solved, so the solve is not repeated.

@@ -1,154 +1,25 @@
-"""Named parameters of a model: values as vectors, bounds, links.
+"""Parameters of one model as a vector: :class:`Parameter`, :class:`Link` and :class:`ParameterSet`.
 
-A parameter is a name that addresses a value of the model, in the pinned
-vocabulary that study, design and calibration files use:
-
-- bodies by name (``engine``, ``cradle``, ...): ``<body>.mass`` (kg),
-  ``<body>.cg`` and ``<body>.cg.x|y|z``, ``<body>.inertia`` and
-  ``<body>.inertia.xx|yy|zz|xy|xz|yz`` (entries of the inertia TENSOR: the
-  products of inertia are their negatives off the diagonal);
-- mounts by name: ``<mount>.position`` and ``.position.x|y|z`` (global),
-  ``<mount>.rates`` and ``.rates.compression|lateral|fore_aft``,
-  ``<mount>.angles_deg`` and ``.angles_deg.x|y|z`` (rotations about the
-  fixed X, Y, Z, degrees), ``<mount>.viscous`` and ``<mount>.structural``
-  with the three axis names of the rates.
-
-Values are absolute and in the units of the input file (``units="mm"``:
-mm, N/mm, N*s/mm, kg*mm^2; mass always kg, angles always degrees).  A
-vector name (``mount1.rates``) stands for all its entries.
-
-:class:`ParameterSet` turns a model into a vector and back (``as_vector``,
-``with_vector``, ``bounds``), and a matrix of N vectors into the kernel's
-:class:`~engsim.analysis.kernel.SystemArrays` in one step (``to_arrays``),
-which is how DOE, Monte Carlo, optimization and calibration drive the
-analysis.  :class:`Link` ties entries to others: ``Link.equal`` (two
-entries share a value) and ``Link.mirror`` (a position mirrored in a plane).
-Nothing is mutated in place: every call returns a new model or new arrays.
+:class:`ParameterSet` turns a model into a vector of named values (the input
+file's units) and back, and N vectors into the batched arrays of
+:class:`~engsim.model.arrays.SystemArrays` in one step: how DOE, Monte Carlo,
+optimization and calibration drive the analysis.  Followers of a
+:class:`Link` are set from their leaders on every call.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 
 import numpy as np
 
-from engsim.analysis.kernel import SystemArrays
-from engsim.model.units import UNIT_SYSTEMS, to_si
 from engsim.errors import ModelError
+from engsim.model.arrays import SystemArrays
 from engsim.model.system import EngineSystem
+from engsim.parameters.vocabulary import AXES as _AXES, UNIT_FACTORS, resolve
 
-__all__ = ["Parameter", "Link", "ParameterSet", "Slot", "UNIT_FACTORS", "scalar_names", "resolve",
-           "old_name_hint"]
-
-#: Factor that converts a value in each unit system to SI, per kind of quantity.
-UNIT_FACTORS = {u: {q: to_si(u, q) for q in ("mass", "length", "stiffness", "viscous", "inertia", "angle")}
-                for u in UNIT_SYSTEMS}
-
-_AXES = ("x", "y", "z")
-_RATE_AXES = ("compression", "lateral", "fore_aft")
-_INERTIA = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
-
-# quantity -> (SystemArrays field, entry names, unit kind)
-_BODY_QTY = {"mass": ("mass", None, "mass"), "cg": ("cg", _AXES, "length"),
-             "inertia": ("inertia", tuple(_INERTIA), "inertia")}
-_MOUNT_QTY = {"position": ("positions", _AXES, "length"), "rates": ("rates", _RATE_AXES, "stiffness"),
-              "angles_deg": ("angles", _AXES, "angle"), "viscous": ("viscous", _RATE_AXES, "viscous"),
-              "structural": ("structural", _RATE_AXES, "stiffness")}
-
-
-@dataclass(frozen=True)
-class Slot:
-    """One scalar of the model: ``field[case, owner, index...]`` of :class:`SystemArrays`.
-
-    ``field`` is one of mass, cg, inertia (owner: a body index) or positions,
-    rates, angles, viscous, structural (owner: a mount index); ``kind`` the
-    unit kind (mass, length, stiffness, viscous, inertia, angle).  An
-    off-diagonal inertia entry sets both (i, j) and (j, i).
-    """
-
-    name: str
-    field: str
-    owner: int
-    index: tuple
-    kind: str
-
-
-def _vocabulary_hint(layout) -> str:
-    b = layout.body_names[0]
-    m = layout.mount_names[0] if layout.mount_names else "mount1"
-    return (f"use {b}.mass, {b}.cg.z, {b}.inertia.xy, {m}.rates.compression, {m}.position.z, "
-            f"{m}.angles_deg.y, {m}.viscous.lateral, ...")
-
-
-def resolve(name: str, layout) -> list:
-    """The scalar slots a parameter name addresses (one for a scalar name, 3 or 6 for a vector).
-
-    Raises ModelError (field ``name``) for a name outside the vocabulary.
-    """
-    if not isinstance(name, str) or not name:
-        raise ModelError(f"a parameter name must be a non-empty string, got {name!r}", field="name",
-                         hint=_vocabulary_hint(layout))
-    parts = name.split(".")
-    owner, rest = parts[0], parts[1:]
-    hint = old_name_hint(name, layout)
-    if owner in layout.body_names:
-        table, idx, what = _BODY_QTY, layout.body_names.index(owner), "body"
-    elif owner in layout.mount_names:
-        table, idx, what = _MOUNT_QTY, layout.mount_names.index(owner), "mount"
-    else:
-        raise ModelError(f"unknown parameter {name!r}: {owner!r} is neither a body nor a mount", field="name",
-                         hint=hint or f"bodies: {', '.join(layout.body_names)}; mounts: {', '.join(layout.mount_names)}")
-    if not rest or rest[0] not in table or len(rest) > 2:
-        raise ModelError(f"unknown parameter {name!r}: a {what} has {', '.join(table)}", field="name",
-                         hint=hint or _vocabulary_hint(layout))
-    field, entries, kind = table[rest[0]]
-    if entries is None:
-        if len(rest) > 1:
-            raise ModelError(f"unknown parameter {name!r}: {rest[0]} is a scalar", field="name",
-                             hint=f"use {owner}.{rest[0]}")
-        return [Slot(name, field, idx, (), kind)]
-    if len(rest) == 2 and rest[1] not in entries:
-        raise ModelError(f"unknown parameter {name!r}: entries of {rest[0]} are {', '.join(entries)}",
-                         field="name", hint=hint or f"e.g. {owner}.{rest[0]}.{entries[0]}")
-    chosen = entries if len(rest) == 1 else (rest[1],)
-    out = []
-    for e in chosen:
-        index = _INERTIA[e] if field == "inertia" else (entries.index(e),)
-        out.append(Slot(f"{owner}.{rest[0]}.{e}", field, idx, index, kind))
-    return out
-
-
-def scalar_names(name: str, layout) -> list:
-    """The scalar names a (possibly vector) parameter name stands for."""
-    return [s.name for s in resolve(name, layout)]
-
-
-_OLD = [  # the study file's names before the pinned vocabulary, for the rejection message only
-    (re.compile(r"^mass$"), "{body}.mass"),
-    (re.compile(r"^inertia\.(xx|yy|zz|xy|xz|yz)$"), "{body}.inertia.\\1"),
-    (re.compile(r"^cg\.([xyz])$"), "{body}.cg.\\1"),
-    (re.compile(r"^([^.]+)\.rate\.compression$"), "\\1.rates.compression"),
-    (re.compile(r"^([^.]+)\.rate\.lateral$"), "\\1.rates.lateral"),
-    (re.compile(r"^([^.]+)\.rate\.(foreaft|fore/aft|fore_aft)$"), "\\1.rates.fore_aft"),
-    (re.compile(r"^([^.]+)\.rates\.(foreaft|fore/aft)$"), "\\1.rates.fore_aft"),
-    (re.compile(r"^([^.]+)\.angle\.([xyz])$"), "\\1.angles_deg.\\2"),
-    (re.compile(r"^([^.]+)\.angles\.([xyz])$"), "\\1.angles_deg.\\2"),
-    (re.compile(r"^([^.]+)\.(rate|angle|angles)$"), None),
-]
-
-
-def old_name_hint(name: str, layout) -> str:
-    """For a name in the study file's former vocabulary: ``"renamed: use NEW"``; else ``""``."""
-    for pat, new in _OLD:
-        m = pat.match(name)
-        if m:
-            if new is None:
-                q = {"rate": "rates", "angle": "angles_deg", "angles": "angles_deg"}[m.group(2)]
-                return f"renamed: use {m.group(1)}.{q}"
-            return "renamed: use " + m.expand(new.replace("{body}", layout.body_names[0]))
-    return ""
+__all__ = ["Parameter", "Link", "ParameterSet"]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,345 @@
+"""The optimizer: a seeded differential evolution, then SLSQP polishes, best by the feasibility rules.
+
+:func:`optimize` runs the global phase (scipy's differential evolution, the
+whole population solved by one kernel call, constraints by the feasibility
+rules, not penalties) and the gradient polish (SLSQP on the scaled
+variables, the constraints as constraints, a max-min objective as an
+epigraph ``max t s.t. KE_i >= t``) from the DE's best and further distinct
+members; a tracker keeps the best design seen, the history and the progress.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from engsim.errors import OptionError
+from engsim.model.system import EngineSystem
+from engsim.studies.optimize.problem import FEASIBILITY_RTOL, Batch, DesignProblem, gradient_note
+from engsim.studies.optimize.results import HistoryPoint, OptimizationResult, describe
+from engsim.studies.optimize.spec import METHODS, DesignSpec
+from engsim.util.blas import limited_blas_threads
+
+__all__ = ["optimize", "POLISH_START_DISTANCE"]
+
+#: Further polish starts (``polish_starts``) are DE members at least this far (max-norm of the
+#: variables scaled to [0, 1]) from every start already taken: a tenth of every range, so that
+#: they lie in other basins rather than beside the best.
+POLISH_START_DISTANCE = 0.1
+
+
+class _Tracker:
+    """Keeps the best design by the feasibility rules, the history, and the progress callback."""
+
+    def __init__(self, problem, progress):
+        self.problem = problem
+        self.progress = progress
+        self.history = []
+        self.best = None  # (key, u, batch)
+        self.pairings = []  # the running best's pairing at every history point
+        self.sign = 1.0 if problem.spec.objective.sense == "minimize" else -1.0
+
+    def key(self, b: Batch, vals):
+        viol = self.problem.scaled_violation(vals)
+        feas = bool(b.ok[0]) and bool(np.all(viol <= FEASIBILITY_RTOL))
+        total = float(np.sum(viol)) if viol.size else 0.0
+        obj = float(b.objective[0])
+        return (0, self.sign * obj, 0.0) if feas and np.isfinite(obj) else (1, total, self.sign * obj), feas, \
+            float(viol.max()) if viol.size else 0.0
+
+    def offer(self, b: Batch, phase, step, total):
+        vals = self.problem.row_values(b)
+        key, feas, worst = self.key(b, vals)
+        if self.best is None or key < self.best[0]:
+            self.best = (key, b.U[0].copy(), b)
+        if self.best[2].ok[0]:
+            self.pairings.append(tuple(int(j) for j in self.best[2].pairing[0]))
+        self.history.append(HistoryPoint(phase=phase, step=step, evaluations=self.problem.evaluations,
+                                         objective=float(b.objective[0]), feasible=feas, violation=worst))
+        if self.progress is not None:
+            state = "feasible" if feas else f"infeasible, worst miss {worst:.3g} of its bound"
+            what = {"start": "start", "global": f"generation {step}", "polish": f"polish iteration {step}"}[phase]
+            self.progress(step, total, f"{what}: objective {b.objective[0]:.6g} ({state})")
+        return feas
+
+
+def _global(problem: DesignProblem, u0, seed, tracker: _Tracker):
+    from scipy.optimize import NonlinearConstraint, differential_evolution
+    settings = problem.spec.settings
+    cache = {}
+    sign = tracker.sign
+
+    def look(Ut):
+        Ut = np.asarray(Ut, float)
+        U = np.ascontiguousarray(Ut.T if Ut.ndim == 2 else Ut[None])
+        keys = [u.tobytes() for u in U]
+        todo = [i for i, k in enumerate(keys) if k not in cache]
+        if todo:
+            if len(cache) > 50000:
+                cache.clear()
+            b = problem.evaluate(U[todo])
+            # one aggregate: the sum of every row's scaled excess beyond the tolerance (0 iff
+            # feasible), so that two infeasible designs compare by how much they miss in all
+            # (with one constraint per row scipy accepts an infeasible trial only when it is
+            # no worse in every row, and the search stalls)
+            excess = np.maximum(problem.scaled_violation(problem.row_values(b)) - FEASIBILITY_RTOL, 0.0)
+            total = excess.sum(axis=1)
+            obj = np.where(b.ok & np.isfinite(b.objective), sign * b.objective, np.inf)
+            for j, i in enumerate(todo):
+                cache[keys[i]] = (obj[j], total[j])
+        got = [cache[k] for k in keys]
+        return np.array([g[0] for g in got], float), np.array([g[1] for g in got], float)
+
+    def energy(Ut):
+        e = look(Ut)[0]
+        return e if np.ndim(Ut) == 2 else e[0]
+
+    def cons(Ut):
+        c = look(Ut)[1]
+        return c[None, :] if np.ndim(Ut) == 2 else c[:1]
+
+    constraints = (NonlinearConstraint(cons, -np.inf, 0.0),) if problem.rows else ()
+    generation = [0]
+
+    def callback(intermediate_result):
+        generation[0] += 1
+        b = problem.evaluate(np.asarray(intermediate_result.x, float)[None])
+        problem.evaluations -= 1  # a re-evaluation of a member, not a new design
+        tracker.offer(b, "global", generation[0], settings.generations)
+
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # scipy's notes on constraint handling; the result says it all
+        res = differential_evolution(energy, [(0.0, 1.0)] * problem.p, maxiter=settings.generations,
+                                     popsize=settings.population, tol=1e-8, rng=np.random.default_rng(seed),
+                                     polish=False, init="latinhypercube", updating="deferred", vectorized=True,
+                                     constraints=constraints, x0=u0, callback=callback)
+    if generation[0] == 0:  # no generation ran: record the initial population's best
+        b = problem.evaluate(np.asarray(res.x, float)[None])
+        problem.evaluations -= 1
+        tracker.offer(b, "global", 0, settings.generations)
+    pop = np.asarray(getattr(res, "population", np.zeros((0, problem.p))), float)
+    energies, misses = look(pop.T) if len(pop) else (np.zeros(0), np.zeros(0))
+    return _distinct_starts(np.asarray(res.x, float), pop, energies, misses, settings.polish_starts)
+
+
+def _distinct_starts(best, pop, energies, misses, k):
+    """The DE's best and up to k - 1 further members, best first by the feasibility rules
+    (feasible by objective, then infeasible by total miss), each at least
+    POLISH_START_DISTANCE (max-norm, scaled variables) from the starts already taken."""
+    starts = [best]
+    order = np.lexsort((np.where(misses > 0, 0.0, energies), np.where(misses > 0, misses, -np.inf)))
+    for i in order:
+        if len(starts) >= k:
+            break
+        if not np.isfinite(energies[i]) and misses[i] == 0:
+            continue
+        if all(np.max(np.abs(pop[i] - s)) >= POLISH_START_DISTANCE for s in starts):
+            starts.append(pop[i])
+    return starts
+
+
+def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic):
+    """SLSQP from u0 on (u, [t]): constraints as constraints, the max/min objective as an epigraph."""
+    from scipy.optimize import minimize
+    settings = problem.spec.settings
+    p = problem.p
+    cache = {}
+
+    def at(u):
+        u = np.clip(np.asarray(u, float), 0.0, 1.0)
+        key = u.tobytes()
+        if key not in cache:
+            if len(cache) > 64:
+                cache.clear()
+            cache[key] = {"b": problem.evaluate(u[None])}
+        return cache[key], u
+
+    def jac_at(u):
+        c, u = at(u)
+        if "jac" not in c:
+            b = c["b"]
+            if not b.ok[0]:
+                c["jac"] = None
+            else:
+                j = problem.base_jacobian(u, b, analytic=analytic)
+                c["jac"] = (problem.row_jacobian(b, j), problem.objective_parts(b, j))
+        return c
+
+    b0 = at(u0)[0]["b"]
+    if not b0.ok[0]:
+        return None
+    kind, vals0, _ = problem.objective_parts(b0, None)
+    sense = problem.spec.objective.sense
+    epi = kind == "epigraph"
+    # scale of the objective: its size at the start (floored), so SLSQP's ftol is relative
+    obj_scale = max(abs(float(np.min(vals0) if sense == "maximize" else np.max(vals0))) if epi else abs(vals0), 1e-12)
+    if not epi and problem.spec.objective.name == "torque_roll_axis_misalignment_deg":
+        obj_scale = max(obj_scale, 1e-8)
+    nz = p + (1 if epi else 0)
+
+    def split(z):
+        return np.asarray(z[:p], float), (float(z[p]) if epi else 0.0)
+
+    def fun(z):
+        u, t = split(z)
+        g = np.zeros(nz)
+        if epi:
+            g[p] = (-1.0 if sense == "maximize" else 1.0) / obj_scale
+            return (-t if sense == "maximize" else t) / obj_scale, g
+        c = jac_at(u)
+        if c["jac"] is None:
+            return 1e3, g
+        _, v, d = c["jac"][1]
+        g[:p] = d / obj_scale
+        return v / obj_scale, g
+
+    rows_lo, rows_hi, sc = problem.row_lo, problem.row_hi, problem.row_scale
+    eq = np.isfinite(rows_lo) & (rows_lo == rows_hi)
+    has_lo = np.isfinite(rows_lo) & ~eq
+    has_hi = np.isfinite(rows_hi) & ~eq
+
+    def ineq(z):
+        u, t = split(z)
+        c = at(u)[0]
+        b = c["b"]
+        if not b.ok[0]:
+            return -np.ones(_n_ineq())
+        vals = problem.row_values(b)[0]
+        parts = [((vals - rows_lo) / sc)[has_lo], ((rows_hi - vals) / sc)[has_hi]]
+        if epi:
+            _, ov, _ = problem.objective_parts(b, None)
+            parts.append(((ov - t) if sense == "maximize" else (t - ov)) / obj_scale)
+        return np.concatenate(parts)
+
+    def ineq_jac(z):
+        u, t = split(z)
+        c = jac_at(u)
+        if c["jac"] is None:
+            return np.zeros((_n_ineq(), nz))
+        rj, (_, _, od) = c["jac"]
+        blocks = []
+        for mask, sgn in ((has_lo, 1.0), (has_hi, -1.0)):
+            blk = np.zeros((int(mask.sum()), nz))
+            blk[:, :p] = sgn * rj[mask] / sc[mask, None]
+            blocks.append(blk)
+        if epi:
+            blk = np.zeros((len(od), nz))
+            s = 1.0 if sense == "maximize" else -1.0
+            blk[:, :p] = s * od / obj_scale
+            blk[:, p] = -s / obj_scale
+            blocks.append(blk)
+        return np.vstack(blocks)
+
+    def _n_ineq():
+        return int(has_lo.sum() + has_hi.sum()) + (len(vals0) if epi else 0)
+
+    def eqf(z):
+        u, _ = split(z)
+        b = at(u)[0]["b"]
+        if not b.ok[0]:
+            return np.ones(int(eq.sum()))
+        return ((problem.row_values(b)[0] - rows_lo) / sc)[eq]
+
+    def eq_jac(z):
+        u, _ = split(z)
+        c = jac_at(u)
+        out = np.zeros((int(eq.sum()), nz))
+        if c["jac"] is not None:
+            out[:, :p] = c["jac"][0][eq] / sc[eq, None]
+        return out
+
+    cons = []
+    if _n_ineq():
+        cons.append({"type": "ineq", "fun": ineq, "jac": ineq_jac})
+    if eq.any():
+        cons.append({"type": "eq", "fun": eqf, "jac": eq_jac})
+    z0 = np.concatenate([u0, [float(np.min(vals0) if sense == "maximize" else np.max(vals0))]]) if epi else u0.copy()
+    bounds = [(0.0, 1.0)] * p + ([(None, None)] if epi else [])
+    step = [0]
+    last = [None]
+    total = settings.polish_iterations
+
+    def callback(zk, *args):
+        step[0] += 1
+        u, _ = split(zk)
+        last[0] = np.clip(u, 0.0, 1.0)
+        tracker.offer(at(u)[0]["b"], "polish", step[0], total)
+
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # SLSQP notes on bounds; the tracker judges every iterate
+        res = minimize(fun, z0, jac=True, method="SLSQP", bounds=bounds, constraints=cons, callback=callback,
+                       options={"maxiter": max(total, 1), "ftol": 1e-10})
+    u, _ = split(res.x)
+    if step[0] == 0 or not np.array_equal(u, last[0]):  # the result is not the last iterate recorded
+        tracker.offer(at(u)[0]["b"], "polish", step[0] + 1, total)
+    return u
+
+
+def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", seed: int = 0,
+             progress=None) -> OptimizationResult:
+    """Find the best design of ``spec`` starting from ``system``.
+
+    Parameters
+    ----------
+    system : EngineSystem
+        The starting design (its free values are projected into their bounds).
+    spec : DesignSpec
+        From :func:`read_design`.
+    method : ``"auto"`` (global phase, then gradient polish), ``"global"``
+        (differential evolution only) or ``"local"`` (polish from the start only)
+    seed : int
+        Of the global phase; a run is reproducible for a given seed.
+    progress : callable, optional
+        ``progress(step, total, text)`` once per generation / iteration.
+
+    Raises OptionError for an unknown method or a bad seed; ModelError when
+    ``system`` does not have the layout the spec was read for.
+    """
+    if method not in METHODS:
+        raise OptionError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
+        raise OptionError(f"seed must be an integer >= 0, got {seed!r}")
+    t0 = time.perf_counter()
+    import scipy.optimize  # noqa: F401  (scipy's OpenBLAS is loaded before its threads are limited)
+    with limited_blas_threads(1):
+        return _optimize(system, spec, method, int(seed), progress, t0)
+
+
+def _optimize(system, spec, method, seed, progress, t0) -> OptimizationResult:
+    problem = DesignProblem(system, spec)
+    v_in = problem.ps.as_vector()
+    v0 = np.clip(v_in, problem.lo, problem.hi)
+    u0 = problem.to_u(v0)
+    projected = tuple((n, float(a), float(b)) for n, a, b in zip(problem.ps.names, v_in, v0) if a != b)
+    tracker = _Tracker(problem, progress)
+    b_start = problem.evaluate(u0[None])
+    tracker.offer(b_start, "start", 0, 0)
+    start = describe(problem, b_start)
+    u = u0
+    if method in ("auto", "global"):
+        starts = _global(problem, u0, int(seed), tracker)
+    if method in ("auto", "local") and spec.settings.polish_iterations > 0:
+        for start_u in (starts if method == "auto" else [u0]):
+            _polish(problem, start_u, tracker, True)
+    best_b = tracker.best[2]
+    best = describe(problem, best_b)
+    optimized = problem.ps.with_vector(best.vector)
+    optimized = dataclasses.replace(optimized, title=_optimized_title(system.title))
+    changed = len(set(tracker.pairings)) > 1
+    return OptimizationResult(feasible=best.feasible, objective=best.objective, start=start,
+                              variables=best.variables, constraints=best.constraints,
+                              frequencies_hz=best.frequencies_hz, kinetic_energy_percent=best.kinetic_energy_percent,
+                              evaluations=problem.evaluations, seconds=time.perf_counter() - t0,
+                              history=tuple(tracker.history), pairing_changed=changed, system=optimized,
+                              spec=problem.spec,
+                              method=method, seed=int(seed), optimum=best, projected=projected,
+                              gradients=gradient_note(problem.spec))
+
+
+def _optimized_title(title: str) -> str:
+    suffix = " (optimized by engsim optimize)"
+    return title if title.endswith(suffix) else f"{title}{suffix}"
