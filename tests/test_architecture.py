@@ -52,7 +52,9 @@ NO_MUJOCO = ("engsim.model", "engsim.parameters", "engsim.analysis", "engsim.io"
 #: the longest function allowed (a function longer than this holds several steps: split it on them)
 MAX_FUNCTION_LINES = 150
 #: kept exceptions to the layers: (importer, imported) -> why
-EXCEPTIONS: dict = {}
+EXCEPTIONS: dict = {
+    ("engsim.report.html", "engsim.workflows.report"): "deprecated alias of build_report for one release",
+}
 
 
 def _modules() -> dict:

@@ -314,7 +314,7 @@ def test_without_a_preload_the_symmetric_fast_paths_run(tmp_path, monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("a general (non-symmetric) path ran without a preload")
 
-    monkeypatch.setattr(kernel, "_general_modes", refuse)
+    monkeypatch.setattr(kernel, "general_modes", refuse)
     monkeypatch.setattr(kernel, "_solve_chunk_preloaded", refuse)
     monkeypatch.setattr(frf, "_modal_general", refuse)
     for name in ("v6-diesel", "v6-diesel-cradle"):

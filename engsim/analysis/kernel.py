@@ -29,7 +29,9 @@ from engsim.model.system import DEFAULT_STATIC_RATIO  # noqa: F401  (the ratio s
 
 #: Layout and SystemArrays (the batched model, no solving) live in engsim.model.arrays and are re-exported here.
 __all__ = ["Layout", "SystemArrays", "BatchSolution", "assemble_mass", "assemble", "mount_transform",
-           "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE"]
+           "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE",
+           "general_modes", "rigid_mode_rejections", "mount_stiffness_tensors", "sign_largest_positive",
+           "largest_entry_index"]
 
 #: A mode whose omega^2 is below this fraction of the largest one is treated
 #: as a zero-frequency rigid-body mode (K singular).  1e-10 is far below any
@@ -41,7 +43,7 @@ RIGID_BODY_MODE_RTOL = 1e-10
 SINGULAR_MESSAGE = "stiffness matrix is singular: the mounts leave a zero-frequency rigid-body mode free"
 
 
-def _tensors(rates, angles):
+def mount_stiffness_tensors(rates, angles):
     """(N, m, 3, 3): Q diag(rates) Q^T in reference axes."""
     rot = mount_rotation(angles)
     return (rot * np.asarray(rates, float)[..., None, :]) @ np.swapaxes(rot, -1, -2)
@@ -100,7 +102,7 @@ def assemble(arrays: SystemArrays, what: str = "rates", *, scale: float = 1.0) -
 
 def _assemble_general(arrays, values, scale=1.0):
     lay = arrays.layout
-    tens = _tensors(values, arrays.angles)
+    tens = mount_stiffness_tensors(values, arrays.angles)
     if scale != 1.0:
         tens = tens * scale
     n_sys, nb = arrays.mass.shape
@@ -167,8 +169,14 @@ def mount_transform(arrays: SystemArrays) -> np.ndarray:
     return g
 
 
-def _sign_largest_positive(vectors):
-    idx = np.argmax(np.abs(vectors), axis=-2)
+def largest_entry_index(vectors):
+    """Row of each column's largest-magnitude entry (``(..., n, k)`` -> ``(..., k)``)."""
+    return np.argmax(np.abs(vectors), axis=-2)
+
+
+def sign_largest_positive(vectors):
+    """The columns of ``vectors`` signed so that each one's largest-magnitude entry is positive."""
+    idx = largest_entry_index(vectors)
     lead = np.take_along_axis(vectors, idx[..., None, :], axis=-2)
     return vectors * np.where(lead < 0, -1.0, 1.0)
 
@@ -228,7 +236,7 @@ class BatchSolution:
         return np.sqrt(np.clip(self.omega2, 0, None)) / (2 * np.pi)
 
 
-def _rejections(omega2, vectors, dof_names):
+def rigid_mode_rejections(omega2, vectors, dof_names):
     top = np.max(np.abs(omega2), axis=-1)
     low = omega2[..., 0]
     with np.errstate(invalid="ignore"):
@@ -385,8 +393,8 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
     a = 0.5 * (a + np.swapaxes(a, -1, -2))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         w, y = np.linalg.eigh(a)
-    v = _sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
-    ok, errors = _rejections(w, v, lay.dof_names)
+    v = sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
+    ok, errors = rigid_mode_rejections(w, v, lay.dof_names)
     ke = _ke_percent(arrays, v)
     # static: K_static^-1 F = ratio * V diag(1/omega^2) V^T F (V mass-normalized), gravity along -up
     load = gravity_load(arrays)
@@ -410,7 +418,7 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
         static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
     mf = None
     if forces:
-        tens = _tensors(arrays.rates, arrays.angles)
+        tens = mount_stiffness_tensors(arrays.rates, arrays.angles)
         f = tens @ relative_deflection(arrays, v)  # (N, m, 3, modes)
         res = np.linalg.norm(f, axis=-2)  # (N, m, modes)
         mf = np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1)  # (N, m, modes, 4)
@@ -423,7 +431,7 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
                          stiffness=(k if k is not None else assemble(arrays)) if keep_matrices else None)
 
 
-def _general_modes(m, k):
+def general_modes(m, k):
     """Modes of ``K v = lambda M v`` with a possibly non-symmetric K, batched: (omega2 (N, 6n), vectors (N, 6n, 6n)).
 
     The general eigenproblem of ``L^-1 K L^-T`` (``M = L L^T``), eigenvalues ascending by their real part
@@ -447,13 +455,13 @@ def _general_modes(m, k):
     with np.errstate(invalid="ignore", divide="ignore"):
         v = (vec * (np.abs(lead) / lead)).real
         v = v / np.sqrt(np.einsum("...ia,...ij,...ja->...a", v, m, v))[..., None, :]
-    return lam.real, _sign_largest_positive(v)
+    return lam.real, sign_largest_positive(v)
 
 
 def _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices) -> BatchSolution:
     """:func:`_solve_chunk` with ``arrays.preload``: K = the mounts' K + the preload (non-symmetric in general).
 
-    Modes from the general eigenproblem (:func:`_general_modes`); the static deflection is that of the
+    Modes from the general eigenproblem (:func:`general_modes`); the static deflection is that of the
     static tangent, ``(K_mounts / ratio + K_preload)^-1 F`` (the preload's geometric stiffness is the same
     static and dynamic), solved directly; mount forces as without a preload (the mounts' rates only).
     """
@@ -462,8 +470,8 @@ def _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices) -> BatchSolutio
     nd = 6 * nb
     mass = assemble_mass(arrays)
     k = assemble(arrays)
-    w, v = _general_modes(mass, k)
-    ok, errors = _rejections(w, v, lay.dof_names)
+    w, v = general_modes(mass, k)
+    ok, errors = rigid_mode_rejections(w, v, lay.dof_names)
     ke = _ke_percent(arrays, v)
     soft = arrays.copy()
     soft.rates = arrays.rates / (np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio)
@@ -475,7 +483,7 @@ def _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices) -> BatchSolutio
     static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
     mf = None
     if forces:
-        f = _tensors(arrays.rates, arrays.angles) @ relative_deflection(arrays, v)
+        f = mount_stiffness_tensors(arrays.rates, arrays.angles) @ relative_deflection(arrays, v)
         res = np.linalg.norm(f, axis=-2)
         mf = np.swapaxes(np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1), 1, 2)
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -107,23 +107,13 @@ class Modes:
         return np.sqrt(self.omega2) / (2 * np.pi)
 
 
-def _largest_index(vectors):
-    return np.argmax(np.abs(vectors), axis=-2)
-
-
-def _sign_largest_positive(vectors):
-    idx = _largest_index(vectors)
-    lead = np.take_along_axis(vectors, idx[..., None, :], axis=-2)
-    return vectors * np.where(lead < 0, -1.0, 1.0)
-
-
 def _dof_names(n):
     """Names of the n DOF of matrices that came without them: one body is the engine, several are body1 ..."""
     return dof_names((ENGINE,) if n == 6 else tuple(f"body{b + 1}" for b in range(n // 6)))
 
 
 def _check_rigid_modes(omega2, vectors, dof_names=None):
-    ok, errors = kernel._rejections(omega2[None], vectors[None], dof_names or _dof_names(len(omega2)))
+    ok, errors = kernel.rigid_mode_rejections(omega2[None], vectors[None], dof_names or _dof_names(len(omega2)))
     if not ok[0]:
         raise ModelError(errors[0], field="mounts", hint=SINGULAR_HINT)
 
@@ -145,7 +135,7 @@ def modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> Modes:
 
     A K that is not symmetric (beyond :data:`SYMMETRIC_RTOL` of its largest entry: a model at an operating
     point with its preload's geometric stiffness, :attr:`EngineSystem.preload_stiffness`) is solved as the
-    general eigenproblem (:func:`engsim.analysis.kernel._general_modes`: real parts, ascending, each column
+    general eigenproblem (:func:`engsim.analysis.kernel.general_modes`: real parts, ascending, each column
     with ``v^T M v = 1``; the columns are then M-orthogonal only to the order of K's antisymmetric part).
 
     Raises
@@ -155,7 +145,7 @@ def modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> Modes:
     """
     k = np.asarray(k, float)
     if np.all(np.isfinite(k)) and not is_symmetric(k):
-        omega2, vectors = (a[0] for a in kernel._general_modes(np.asarray(m, float)[None], k[None]))
+        omega2, vectors = (a[0] for a in kernel.general_modes(np.asarray(m, float)[None], k[None]))
         _check_rigid_modes(omega2, vectors, dof_names)
         return Modes(omega2=omega2, vectors=vectors)
     # M = L L^T: the symmetric standard problem L^-1 K L^-T, as the batched kernel solves it (numpy only)
@@ -164,14 +154,14 @@ def modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> Modes:
     omega2, y = np.linalg.eigh(0.5 * (a + a.T))
     vectors = l_inv.T @ y
     _check_rigid_modes(omega2, vectors, dof_names)
-    return Modes(omega2=omega2, vectors=_sign_largest_positive(vectors))
+    return Modes(omega2=omega2, vectors=kernel.sign_largest_positive(vectors))
 
 
 def check_modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> None:
     """Raise ModelError where :func:`modes` would (a rigid-body mode left free), numpy only.
 
     The readers check every model this way; numpy's ``eigh`` of ``L^-1 K L^-T`` (the batched
-    kernel's test, :func:`engsim.analysis.kernel._rejections`) spares a command that never needs
+    kernel's test, :func:`engsim.analysis.kernel.rigid_mode_rejections`) spares a command that never needs
     scipy its import (0.15 s, most of ``import engsim``).
     """
     m, k = np.asarray(m, float), np.asarray(k, float)
@@ -222,9 +212,9 @@ def normalize(vectors: np.ndarray, method: str, *, m=None, k=None) -> np.ndarray
     ``"stiffness"``: ``V.T K V = I``.  Signs keep the largest DOF positive.
     Works on a batch ``(..., 6n, 6n)`` too.
     """
-    v = _sign_largest_positive(np.asarray(vectors, dtype=float))
+    v = kernel.sign_largest_positive(np.asarray(vectors, dtype=float))
     if method == "largest":
-        lead = np.take_along_axis(v, _largest_index(v)[..., None, :], axis=-2)
+        lead = np.take_along_axis(v, kernel.largest_entry_index(v)[..., None, :], axis=-2)
         return v / lead
     if method in ("mass", "stiffness"):
         mat = m if method == "mass" else k

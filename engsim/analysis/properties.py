@@ -356,7 +356,7 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     """
     arr = kernel.SystemArrays.from_system(system)
     v = np.asarray(vectors, float)
-    tens = kernel._tensors(arr.rates, arr.angles)[0]  # (m, 3, 3)
+    tens = kernel.mount_stiffness_tensors(arr.rates, arr.angles)[0]  # (m, 3, 3)
     f = tens @ kernel.relative_deflection(arr, v[None])[0]  # (m, 3, modes)
     turn = preload_turn(system, v)
     if turn is not None:

@@ -10,7 +10,8 @@ from engsim.analysis.dynamic_stiffness import EffectiveFrequencies, MountFit, St
 from engsim.model.system import HydraulicMount, StiffnessTable
 
 __all__ = ["curve_to_dict", "curve_to_csv", "format_curve", "plot_curve", "effective_to_dict", "format_effective",
-           "fit_to_dict", "format_fit", "model_to_dict", "enlarged_modes_to_dict", "format_enlarged_modes"]
+           "fit_to_dict", "format_fit", "model_to_dict", "model_line", "enlarged_modes_to_dict",
+           "format_enlarged_modes"]
 
 _UNITS = {"k_r": "N/m", "c_r": "N*s/m", "m_f": "kg", "c_f": "N*s/m", "k_f": "N/m", "k0": "N/m", "k1": "N/m",
           "c1": "N*s/m"}
@@ -34,7 +35,9 @@ def model_to_dict(model) -> dict:
     return out
 
 
-def _model_line(model) -> str:
+def model_line(model) -> str:
+    """One line of a mount axis's dynamic model: a table's size and file, or a model's kind and parameters
+    with their units."""
     if isinstance(model, StiffnessTable):
         return f"table of {model.n_rows} rows" + (f" ({model.source})" if model.source else "")
     return f"{model.kind}: " + ", ".join(f"{p} = {getattr(model, p):.6g} {_UNITS[p]}" for p in model.PARAMS)
@@ -64,7 +67,7 @@ def curve_to_csv(curve: StiffnessCurve) -> str:
 
 def format_curve(curve: StiffnessCurve, effective: EffectiveFrequencies | None = None, *, rows: int = 12) -> str:
     f = curve.frequencies_hz
-    o = [f"DYNAMIC STIFFNESS: {curve.label} ({_model_line(curve.model)})",
+    o = [f"DYNAMIC STIFFNESS: {curve.label} ({model_line(curve.model)})",
          f"  reference rate (modes, statics, MuJoCo free vibration): {curve.reference_rate:.6g} N/m",
          f"  k*(f) = k'(f) (1 + i tan delta); {len(f)} frequencies {f[0]:g} to {f[-1]:g} Hz"]
     if curve.peak_hz is not None:
@@ -121,8 +124,8 @@ def format_enlarged_modes(em) -> list:
 def plot_curve(curve: StiffnessCurve, path, *, title: str = ""):
     """The data-sheet plot: |k*| (top) and loss angle (bottom) against frequency; a table's rows as points;
     the reference rate as a dashed line; the loss-angle peak marked."""
-    from engsim.report.plots import _figure, save
-    fig = _figure(8, 6.5)
+    from engsim.report.plots import figure, save
+    fig = figure(8, 6.5)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     f = curve.frequencies_hz
     ax1.plot(f, curve.magnitude / 1e3, lw=1.6, label="|k*| (carried side)")
@@ -142,7 +145,7 @@ def plot_curve(curve: StiffnessCurve, path, *, title: str = ""):
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    ax1.set_title(title or f"{curve.label}\n{_model_line(curve.model)}", fontsize=9)
+    ax1.set_title(title or f"{curve.label}\n{model_line(curve.model)}", fontsize=9)
     return save(fig, path)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from engsim.analysis.frf import FrequencyResponse, IdleShake
 from engsim.analysis.linear import ComplexModes
-from engsim.model.system import DOF_NAMES, GROUND
+from engsim.model.system import GROUND, dof_names
 
 __all__ = ["to_dict", "idle_to_dict", "format_text", "format_idle", "to_csv"]
 
@@ -114,7 +114,7 @@ def to_csv(resp: FrequencyResponse, *, units: str = "SI") -> str:
 
 
 def _dof_labels(resp):
-    return list(DOF_NAMES) if resp.n_bodies == 1 else list(resp.dof_names)
+    return list(dof_names(resp.body_names, bare_single_body=True))
 
 
 def format_idle(idle: IdleShake) -> list:

@@ -12,16 +12,18 @@ import numpy as np
 
 from engsim.analysis.frf import ISOLATION_RATIO, FrequencyResponse
 from engsim.io.atomic import atomic_path
-from engsim.model.system import DOF_NAMES
+from engsim.model.system import DOF_NAMES, dof_names
 from engsim.analysis.solution import Solution
 
-__all__ = ["plot_frf", "plot_mount_forces", "plot_ke_heatmap", "plot_frequency_map", "save"]
+__all__ = ["plot_frf", "plot_mount_forces", "plot_ke_heatmap", "plot_frequency_map", "figure", "save"]
 
 _FORMATS = (".png", ".svg")
 _UNITS = ["m/N", "m/N", "m/N", "rad/N", "rad/N", "rad/N"]
 
 
-def _figure(w=10, h=6):
+def figure(w=10, h=6):
+    """A headless matplotlib figure of ``w`` x ``h`` inches (Agg canvas, 100 dpi, constrained layout): the
+    one figure of every engsim plot, so that each is drawn and saved the same way."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     fig = Figure(figsize=(w, h), dpi=100, layout="constrained")
@@ -64,7 +66,7 @@ def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "", body
     x = resp.body_displacement(body)
     x = un.scale_dof_vector(x.real, units) + 1j * un.scale_dof_vector(x.imag, units)
     name = body if isinstance(body, str) else resp.body_names[int(body)]
-    fig = _figure()
+    fig = figure()
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     f = resp.frequencies_hz
     for i, (dof, unit) in enumerate(zip(DOF_NAMES, _dof_units(_is_torque(resp), units))):
@@ -92,7 +94,7 @@ def plot_mount_forces(resp: FrequencyResponse, mount_names, natural_hz, path, *,
     names = list(mount_names if mount_names is not None else resp.mount_names)
     bases = list(resp.mount_bases) or ["ground"] * len(names)
     n = len(names) + 1
-    fig = _figure(10, (2.2 if n <= 7 else 1.5) * n + 1)
+    fig = figure(10, (2.2 if n <= 7 else 1.5) * n + 1)
     axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
     f = resp.frequencies_hz
     unit = "N/(N*m)" if _is_torque(resp) else "N/N"
@@ -119,8 +121,8 @@ def plot_ke_heatmap(sol: Solution, path, *, title: str = "", by_body: bool = Fal
     system = sol.system
     ke = sol.body_kinetic_energy_percent if by_body else sol.kinetic_energy_percent
     nm, nc = ke.shape
-    cols = list(system.body_names) if by_body else (list(DOF_NAMES) if system.n_bodies == 1 else list(system.dof_names))
-    fig = _figure(max(8.0, 0.75 * nc + 3) if not by_body else 4 + 1.2 * nc, max(5.0, 0.45 * nm + 1.5))
+    cols = list(system.body_names if by_body else dof_names(system.body_names, bare_single_body=True))
+    fig = figure(max(8.0, 0.75 * nc + 3) if not by_body else 4 + 1.2 * nc, max(5.0, 0.45 * nm + 1.5))
     ax = fig.subplots()
     im = ax.imshow(ke, cmap="Blues", vmin=0, vmax=100, aspect="auto")
     size = 9 if nc <= 6 else 7
@@ -147,7 +149,7 @@ def plot_frequency_map(sol: Solution, path, *, firing_hz: float | None = None, b
     excitation band: firing frequency and its sqrt(2) isolation limit."""
     f = sol.frequencies_hz
     levels = 2 if len(f) <= 6 else 4
-    fig = _figure(10 if len(f) <= 6 else 14, 3.8 if levels == 2 else 5.0)
+    fig = figure(10 if len(f) <= 6 else 14, 3.8 if levels == 2 else 5.0)
     ax = fig.subplots()
     top = max(f.max(), firing_hz or 0, (band or (0, 0))[1]) * 1.15
     if firing_hz:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engsim.model.system import AXIS_NAMES, DOF_NAMES
+from engsim.model.system import AXIS_NAMES, dof_names
 
 __all__ = ["to_dict", "format_text"]
 
@@ -89,7 +89,7 @@ def format_text(ops) -> str:
                 o.append(f"   {m.name if a == 0 else '':<10} {ax:<11} {1e3 * ms.deflection[a]:9.3f} "
                          f"{ms.force[a]:10.1f} {1e-3 * ms.tangent_rates[a]:13.2f}  {seg:>7}  {lim:>10}")
         if op.modes is not None:
-            names = DOF_NAMES if sysm.n_bodies == 1 else sysm.dof_names
+            names = dof_names(sysm.body_names, bare_single_body=True)
             idx = np.argmax(op.kinetic_energy_percent, axis=1)
             o += ["", "   mode  dynamic tangent Hz  static tangent Hz  dominant DOF (KE %)"]
             for i, (f, fs) in enumerate(zip(op.modes.frequencies_hz, op.static_modes.frequencies_hz)):

@@ -6,7 +6,7 @@ import functools
 
 import numpy as np
 
-from engsim.model.system import DOF_NAMES
+from engsim.model.system import DOF_NAMES, dof_names
 from engsim.analysis import properties
 from engsim.analysis.solution import Solution
 
@@ -255,7 +255,7 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
     mm = units != "SI"
     multi = s.n_bodies > 1
     nd = s.n_dof
-    dofs = s.dof_names if multi else DOF_NAMES
+    dofs = dof_names(s.body_names, bare_single_body=True)
     short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
     if name == "mass":
         o = [" MASS MATRIX EQUALS...  (KG, KG*M^2)" if not mm else " MASS MATRIX EQUALS...  (KG, KG*MM^2)"]
@@ -325,7 +325,7 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
              + ("   DOMINANT" if not multi else f"   {'DOMINANT':22}")
              + ("".join(f"{bb.name[:8].upper():>9}" for bb in s.all_bodies) if multi else "")]
         ke = sol.kinetic_energy(ke_mass)
-        names = DOF_NAMES if not multi else s.dof_names
+        names = dof_names(s.body_names, bare_single_body=True)
         for i, row in enumerate(ke):
             dom = f"{names[int(np.argmax(row))]} {float(np.max(row)):.1f}%"
             line = (f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9 if not multi else 11)

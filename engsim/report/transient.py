@@ -15,7 +15,7 @@ import numpy as np
 
 from engsim.io.atomic import write_text_atomic
 from engsim.model.system import AXIS_NAMES
-from engsim.report.plots import _figure, save
+from engsim.report.plots import figure, save
 
 __all__ = ["format_text", "to_json", "history_csv", "write_outputs", "plot_cg", "plot_mounts", "plot_path"]
 
@@ -93,7 +93,7 @@ def history_csv(result) -> str:
 def plot_cg(result, path) -> Path:
     """The engine's C.G. translation (mm) and rotation (mrad) against time, with the couple."""
     r = result
-    fig = _figure(10, 7)
+    fig = figure(10, 7)
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
     for j, d in enumerate(_DOF[:3]):
         ax1.plot(r.time, r.displacement[:, j] * 1e3, label=d)
@@ -118,7 +118,7 @@ def plot_mounts(result, path, what: str = "deflection") -> Path:
     """Every mount's deflection (mm; curve ends and limits dashed) or force (N) per local axis against time."""
     r = result
     nm = len(r.mount_names)
-    fig = _figure(11, 2.2 * nm + 1)
+    fig = figure(11, 2.2 * nm + 1)
     axes = np.atleast_1d(fig.subplots(nm, 1, sharex=True))
     for i, (ax, name) in enumerate(zip(axes, r.mount_names)):
         m = r.system.mounts[i]
@@ -147,7 +147,7 @@ def plot_mounts(result, path, what: str = "deflection") -> Path:
 def plot_path(result, path) -> Path:
     """The engine C.G.'s path (mm) in the three planes of the global axes, start and end marked."""
     r = result
-    fig = _figure(12, 4)
+    fig = figure(12, 4)
     axes = fig.subplots(1, 3)
     p = r.displacement[:, :3] * 1e3
     for ax, (a, b) in zip(axes, ((0, 2), (1, 2), (0, 1))):

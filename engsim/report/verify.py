@@ -113,24 +113,26 @@ def format_table(result) -> str:
 
 def format_dwell(d) -> list:
     """Lines of the sine-dwell check of lumped mount models (:class:`engsim.sim.hydro.DwellCheck`)."""
-    from engsim.sim.hydro import DWELL_AMPLITUDE_RTOL, DWELL_PHASE_TOL_DEG, FORCE_FLOOR, PEAK_RTOL
+    tol = d.to_dict()["tolerances"]  # the check's own tolerances, as its JSON states them
+    amp_tol, phase_tol, peak_tol, floor = (tol["amplitude_rel"], tol["phase_deg"], tol["peak_rel"],
+                                           tol["force_floor"])
     o = [f"forced response: MuJoCo sine dwell of the lumped mount models ({d.excitation}; {len(d.frequencies_hz)} "
          f"frequencies {d.frequencies_hz[0]:.3f} .. {d.frequencies_hz[-1]:.3f} Hz, {d.run_seconds:.3g} s each, "
          f"{d.integrator} dt={d.timestep:g} s)"]
     for a, kind, res in d.fitted:
         o.append(f"  {a}: its table is not a time-domain model; checked as the fitted {kind} model "
                  f"(RMS residual {res:.2e})")
-    o.append(f"  transmitted force (force on the base, every mount, each local component >= {FORCE_FLOOR:g} of the "
+    o.append(f"  transmitted force (force on the base, every mount, each local component >= {floor:g} of the "
              f"largest) vs the analytic k*(f) response:")
-    o.append(f"  {'Hz':>8} {'worst amp err':>14} {'worst phase err':>16}  (tol {DWELL_AMPLITUDE_RTOL:g}, "
-             f"{DWELL_PHASE_TOL_DEG:g} deg)")
+    o.append(f"  {'Hz':>8} {'worst amp err':>14} {'worst phase err':>16}  (tol {amp_tol:g}, "
+             f"{phase_tol:g} deg)")
     for f in d.frequencies_hz:
         pts = [p for p in d.points if p.frequency_hz == f and p.judged]
         amp = max(abs(p.amplitude_rel_error) for p in pts)
         ph = max(abs(p.phase_error_deg) for p in pts)
         o.append(f"  {f:8.3f} {amp:14.2e} {ph:15.4f}d {_verdict(all(p.passed for p in pts))}")
     o.append(f"  worst: amplitude {d.worst_amplitude_rel_error:.2e}, phase {d.worst_phase_error_deg:.4f} deg")
-    o.append(f"  loss-angle peak from a rational fit through the dwell points' MuJoCo k*(f) (tol {PEAK_RTOL:g}):")
+    o.append(f"  loss-angle peak from a rational fit through the dwell points' MuJoCo k*(f) (tol {peak_tol:g}):")
     for p in d.peaks:
         if not p.judged:
             o.append(f"  {p.mount}.{p.axis} ({p.model}): on a moving base, not judged (its forces are)")
