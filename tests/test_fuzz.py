@@ -55,7 +55,8 @@ import pytest
 import engsim
 from engsim.cli import main
 from engsim.errors import EngsimError, InputError
-from engsim.io import format_legacy, format_toml, limits, read_input
+from engsim import read_input  # the checked reader every command uses
+from engsim.io import format_legacy, format_toml, limits
 
 #: Cases in the suite: about 30 s on the 2-core CI machine (bench_fuzz.py runs 20,000).
 N_SUITE = 2000
