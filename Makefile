@@ -22,7 +22,7 @@ DEB_PACKAGES := libosmesa6 libegl1 libegl-mesa0 libopengl0 libgbm1 libgl1-mesa-d
 # the headless browser of tests/test_html_report.py (driven by playwright, pointed at /usr/bin/chromium)
 BROWSER_PACKAGES := chromium
 
-.PHONY: demo test test-fast test-compat test-compat-lowest test-compat-newest lock system-deps venv clean bench \
+.PHONY: demo test test-fast docs test-compat test-compat-lowest test-compat-newest lock system-deps venv clean bench \
 	mjcf-models
 
 system-deps:
@@ -83,6 +83,12 @@ demo: system-deps venv
 test: system-deps venv
 	$(PY) -m pytest -q
 
+# the documentation site (MkDocs, mkdocs.yml): offline, warnings as errors, into site/; its examples are run
+# by tests/test_docs.py (make test)
+docs: venv
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --quiet
+	@echo "wrote site/index.html"
+
 test-fast: venv
 	$(PY) -m pytest -q -m "not slow"
 
@@ -134,7 +140,7 @@ bench: venv
 	$(PY) benchmarks/bench_transient.py
 
 clean:
-	rm -rf $(VENV) $(VENV_LOWEST) $(VENV_NEWEST) $(TOOLS) $(DEMO_DIR) .pytest_cache
+	rm -rf $(VENV) $(VENV_LOWEST) $(VENV_NEWEST) $(TOOLS) $(DEMO_DIR) .pytest_cache site
 
 # regenerate the shipped MuJoCo models of the bundled example (tests fail when they are stale)
 mjcf-models: venv

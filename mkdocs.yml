@@ -51,6 +51,9 @@ markdown_extensions:
   - attr_list
   - tables
   - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
   - pymdownx.highlight
   - toc:
       permalink: true

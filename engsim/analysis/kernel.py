@@ -297,6 +297,8 @@ def solve_batch(arrays: SystemArrays, *, ratio=None, forces: bool = False,
     threads : int, optional
         Threads for batches over :data:`CHUNK` systems (default: all cores).
 
+    Notes
+    -----
     Rejected systems (``ok`` False) have their numbers computed anyway (they
     may be NaN or meaningless); the single-system path raises instead.
     """

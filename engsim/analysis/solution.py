@@ -117,6 +117,8 @@ def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) 
         Axis of the torque that defines the torque roll axis and the eTRA
         (a command's ``--crank-axis``); None: ``system.crank_axis`` (Y by default).
 
+    Notes
+    -----
     A system with a ``preload_stiffness`` (a model at an operating point) has it in K: modes of the general
     eigenproblem, the static deflection of the static tangent ``(K_mounts / ratio + K_preload)^-1 F``, the
     elastic axes and the eTRA from K's symmetric part, mount forces from the mounts' rates.

@@ -126,7 +126,10 @@ class MeasuredMode:
         The uncertainty of each entry of the unit-norm shape (positive; only with a shape); default
         :data:`DEFAULT_SHAPE_SIGMA`.
 
-    Raises ModelError (field ``frequency_hz``, ``sigma_hz``, ``damping_ratio``, ``shape_sigma``, ``shape``).
+    Raises
+    ------
+    ModelError
+        With the field ``frequency_hz``, ``sigma_hz``, ``damping_ratio``, ``shape_sigma`` or ``shape``.
     """
 
     frequency_hz: float
@@ -462,8 +465,11 @@ class CalibrationParameter:
     prior_sigma : float or str, optional
         A prior toward the start value: absolute (the input's units), or ``"N%"`` of the start value.
 
-    Raises ModelError (field ``name``, ``min``, ``max``, ``same_as``, ``mirror_of``, ``plane`` or
-    ``prior_sigma``) for what is wrong without a model; :func:`measured_data` checks the rest.
+    Raises
+    ------
+    ModelError
+        With the field ``name``, ``min``, ``max``, ``same_as``, ``mirror_of``, ``plane`` or ``prior_sigma``,
+        for what is wrong without a model; :func:`measured_data` checks the rest.
     """
 
     name: str
