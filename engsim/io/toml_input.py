@@ -65,7 +65,7 @@ UNIT_SYSTEMS = {u: {q: units_table.to_si(u, q) for q in ("length", "stiffness", 
 _EXPONENTS = units_table.EXPONENTS
 _UNIT_NAMES = units_table.NAMES
 _TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "format", "load_cases",
-        "up", "crank_axis", "static_ratio"}
+        "up", "crank_axis", "static_ratio", "crank_train"}  # crank_train: read by engsim.io.crank_train
 _BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "principal_axes_angles_deg"}
 _MOUNT = {"name", "between", "position", "rates", "angles_deg", "viscous", "structural", "curves", "limits",
           "axes", "static_rates", "static_ratio", "dynamic"}
