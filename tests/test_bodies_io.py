@@ -455,8 +455,8 @@ def test_example_v6_diesel_cradle(v6):
 def test_readme_several_bodies_snippet_is_the_example():
     import tomllib
     from pathlib import Path
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme.split("### Several bodies: the engine on its cradle", 1)[1]
+    page = (Path(__file__).resolve().parents[1] / "docs" / "input.md").read_text()
+    section = page.split("### Several bodies: `[[bodies]]` and `between`", 1)[1]
     snippet = tomllib.loads(re.search(r"```toml\n(.*?)```", section, re.S).group(1))
     s = read_input(engsim.example_path("v6-diesel-cradle"))
     body = snippet["bodies"][0]

@@ -121,9 +121,10 @@ def test_toml_round_trip_mm(v6):
 
 
 def test_readme_toml_example_is_valid_and_matches_legacy(v6, tmp_path):
-    readme = (ROOT / "README.md").read_text()
-    block = re.search(r"```toml\n(.*?)```", readme, re.S).group(1)
-    s = parse_toml(block, path="README.md")
+    # the thesis engine in mm as docs/input.md gives it (the block written to engine-mm.toml there)
+    page = (ROOT / "docs" / "input.md").read_text()
+    block = re.search(r'```toml title="engine-mm.toml"\n(.*?)```', page, re.S).group(1)
+    s = parse_toml(block, path="docs/input.md")
     assert [m.name for m in s.mounts] == ["front_left", "rear_left", "front_right", "rear_right"]
     np.testing.assert_allclose(engsim.solve(s).frequencies_hz, engsim.solve(v6).frequencies_hz, rtol=1e-12)
 
