@@ -8,6 +8,7 @@ mount orientation.  Frozen, validated dataclasses in SI units; numpy only.
 - :mod:`engsim.model.orientation` -- mount rotation convention (fixed X, Y, Z), ``skew``, principal axes
 - :mod:`engsim.model.arrays` -- the batched form: N variants of one layout as arrays (``Layout``, ``SystemArrays``)
 - :mod:`engsim.model.units` -- the unit systems (SI, mm): the one table of factors and unit names
+- :mod:`engsim.model.crank_train` -- the crank train: cylinders, counterweights, balance shafts, gas pressure
 """
 
 from engsim.model.system import (DOF_NAMES, GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem, Mount,
