@@ -1,0 +1,384 @@
+"""The steady response by engine order over rpm: mount forces, C.G. motion, the gyroscopic coupling of the
+spinning crank train, natural frequencies per rpm and the Campbell diagram's crossings.  numpy only.
+
+At engine speed ``rpm`` (crank speed ``Omega = 2 pi rpm / 60``) an order ``k`` excites at
+``f = k rpm / 60`` with the load ``F_k`` (generalized, 6 per body, ``F(t) = Re(F_k exp(i w t))``,
+``w = 2 pi f``).  The steady response ``x = X exp(i w t)`` solves
+
+    ``(K*(f) + i w C - w^2 M + i w G(Omega)) X = F_k``
+
+with ``K*(f)`` every mount's complex dynamic stiffness exactly as the frequency response assembles it
+(:func:`engsim.analysis.dynamic_stiffness.dynamic_stiffness_matrices`: rates, structural damping ``i D / pi``,
+frequency-dependent tables, hydraulic and Maxwell mounts) and ``G`` the gyroscopic matrix of the parts that
+spin with the crank (:func:`gyroscopic_matrix`).  All (rpm, order) points are solved as one stack.  The
+mount forces are recovered by the frequency response's own recovery
+(:func:`engsim.analysis.dynamic_stiffness.direct_response`: the force on the base, the base-side force
+along a hydraulic axis; plus the preload turned with a base body at an operating point,
+:func:`engsim.analysis.properties.preload_turn`).
+
+Natural frequencies per rpm: the undamped gyroscopic problem ``(K + s G(Omega) + s^2 M) x = 0``
+(K the stiffness of :func:`engsim.analysis.solution.solve`, so with no spinning inertia they are its
+frequencies), ``f_j = Im(s_j) / 2 pi`` of the 6n roots with positive imaginary part, ascending.  The
+Campbell diagram's crossings are where an order line ``k rpm / 60`` meets a natural-frequency curve
+(the ``j``-th lowest at each rpm), interpolated linearly within the rpm grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from engsim.analysis import dynamic_stiffness, frf, linear, properties
+from engsim.errors import ModelError, OptionError
+from engsim.model.orientation import skew
+from engsim.model.system import EngineSystem
+
+__all__ = ["OrderResponse", "Crossing", "order_response_from_loads", "order_response", "gyroscopic_matrix",
+           "natural_frequencies", "campbell_crossings", "rpm_range", "MAX_ORDER", "MAX_RPM", "MAX_POINTS"]
+
+#: Highest engine order a request may name (a 20-cylinder four-stroke fires at order 10; 100 is far above
+#: anything a crank train excites measurably).
+MAX_ORDER = 100.0
+#: Highest engine speed, rpm (as the idle shake's: no piston engine turns 100,000 rpm).
+MAX_RPM = frf.MAX_RPM
+#: Most rpm values of one sweep (a 1 rpm step over 0..100,000 rpm).
+MAX_POINTS = 100_001
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """Where an order line meets a natural frequency on the Campbell diagram.
+
+    Attributes
+    ----------
+    mode : int
+        1-based: the ``mode``-th lowest natural frequency at that rpm.
+    order : float
+    rpm : float
+    frequency_hz : float
+        ``order * rpm / 60``.
+    """
+
+    mode: int
+    order: float
+    rpm: float
+    frequency_hz: float
+
+
+@dataclass(frozen=True)
+class OrderResponse:
+    """The steady response per rpm and order (SI: m, rad, N; complex amplitudes, ``Re(X exp(i w t))``).
+
+    Attributes
+    ----------
+    rpm : (nr,) float
+    orders : (no,) float
+    frequencies_hz : (nr, no) float
+        ``order * rpm / 60``.
+    loads : (nr, no, 6n) complex
+        The generalized load of each point.
+    cg : (nr, no, 6n) complex
+        Every body's C.G. displacement, body after body (m, rad).
+    mount_forces_global : (nr, no, m, 3) complex
+        Each mount's force on its base side, reference axes (N), as the frequency response reports it.
+    mount_forces : (nr, no, m, 3) complex
+        The same in each mount's local axes (P, Q, R).
+    natural_frequencies_hz : (nr, 6n) float
+        The undamped gyroscopic natural frequencies at each rpm, ascending.
+    crossings : tuple of Crossing
+    rotating_inertia : float
+        kg*m^2 of the spinning parts.
+    spin_axis : (3,) float
+        Unit, global; the parts spin positively about it.
+    spin_body : str
+    damping : str
+    body_names, dof_names, mount_names : tuples of str
+    """
+
+    rpm: np.ndarray
+    orders: np.ndarray
+    frequencies_hz: np.ndarray
+    loads: np.ndarray
+    cg: np.ndarray
+    mount_forces_global: np.ndarray
+    mount_forces: np.ndarray
+    natural_frequencies_hz: np.ndarray
+    crossings: tuple
+    rotating_inertia: float
+    spin_axis: np.ndarray
+    spin_body: str
+    damping: str
+    body_names: tuple
+    dof_names: tuple
+    mount_names: tuple
+
+    @property
+    def gyroscopic(self) -> bool:
+        """True when spinning inertia couples the rotations (natural frequencies depend on rpm)."""
+        return self.rotating_inertia > 0
+
+    def body_displacement(self, body=0) -> np.ndarray:
+        """(nr, no, 6) complex: one body's C.G. displacement (name or index)."""
+        i = self.body_names.index(body) if isinstance(body, str) else int(body)
+        return self.cg[..., 6 * i:6 * i + 6]
+
+
+def rpm_range(start: float, stop: float, step: float) -> np.ndarray:
+    """Engine speeds ``start, start + step, ...`` up to ``stop`` (included when on the grid), rpm.
+
+    Raises
+    ------
+    OptionError
+        For a speed outside (0, MAX_RPM], ``stop < start``, a step that is not positive, or more than
+        :data:`MAX_POINTS` speeds.
+    """
+    for name, v in (("rpm_start", start), ("rpm_stop", stop)):
+        if not (np.isfinite(v) and 0 < v <= MAX_RPM):
+            raise OptionError(f"{name}={v!r}: an engine speed in (0, {MAX_RPM:g}] rpm")
+    if stop < start:
+        raise OptionError(f"rpm_stop={stop!r} is below rpm_start={start!r}: give the lower speed first")
+    if not (np.isfinite(step) and step > 0):
+        raise OptionError(f"rpm_step={step!r}: the rpm step must be positive")
+    count = np.floor((stop - start) / step + 1e-9) + 1
+    if count > MAX_POINTS:
+        raise OptionError(f"rpm_step={step!r}: {count:.4g} speeds from {start:g} to {stop:g} rpm, more than "
+                          f"{MAX_POINTS} (MAX_POINTS); use a step of {(stop - start) / (MAX_POINTS - 1):.3g} or more")
+    return start + step * np.arange(int(count))
+
+
+def _vector(values, name, lo, hi) -> np.ndarray:
+    try:
+        v = np.asarray(values, float)
+    except (TypeError, ValueError):
+        v = np.zeros(0)
+    if v.ndim == 0:
+        v = v.reshape(1)
+    if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)) or np.any(v <= lo) or np.any(v > hi):
+        raise OptionError(f"{name}: expected a non-empty list of values in ({lo:g}, {hi:g}], got {values!r}")
+    return v
+
+
+def _spin(system, rotating_inertia, spin_axis, spin_body):
+    """(J, unit axis (3,), body name), checked."""
+    if not (isinstance(rotating_inertia, (int, float, np.integer, np.floating)) and np.isfinite(rotating_inertia)
+            and rotating_inertia >= 0):
+        raise OptionError(f"rotating_inertia={rotating_inertia!r}: kg*m^2, finite and >= 0")
+    a = system.crank_axis_array if spin_axis is None else np.asarray(spin_axis, float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.any(a):
+        raise OptionError(f"spin_axis={spin_axis!r}: a non-zero direction of 3 numbers")
+    body = system.body.name if spin_body is None else spin_body
+    if body not in system.body_names:
+        raise OptionError(f"spin_body={spin_body!r}: bodies are {', '.join(system.body_names)}")
+    return float(rotating_inertia), a / np.linalg.norm(a), body
+
+
+def gyroscopic_matrix(system: EngineSystem, rotating_inertia: float, rpm: float = 1.0, *, spin_axis=None,
+                      spin_body=None) -> np.ndarray:
+    """(6n, 6n) float: the gyroscopic matrix ``G`` of parts spinning with the crank, in
+    ``M x'' + (C + G) x' + K x = F``.
+
+    Parameters
+    ----------
+    system : EngineSystem
+    rotating_inertia : float
+        ``J``, kg*m^2 about the spin axis of all that turns at crank speed.
+    rpm : float
+        Crank speed; ``G`` is proportional to it.
+    spin_axis : (3,) float, optional
+        Global direction the parts spin positively about (right-hand rule); default the system's crank axis.
+    spin_body : str, optional
+        The body carrying the spinning parts; default the engine.
+
+    Returns
+    -------
+    numpy.ndarray
+        Zero except the spin body's rotational block ``J Omega [a]x^T = -J Omega [a]x``, skew-symmetric.
+
+    Notes
+    -----
+    The spinning parts' angular momentum relative to the body is ``H = J Omega a`` with ``a`` fixed in the
+    body.  Under the body's small rotations ``theta`` (angular velocity ``theta'``) ``a`` turns with it,
+    ``a' = theta' x a``, so ``dH/dt = J Omega theta' x a`` (the rotor's own transverse inertia is part of
+    the body's).  The body supplies this rate to the rotor; the rotor's reaction torque on the body is
+    ``-dH/dt = J Omega a x theta' = J Omega [a]x theta'``.  On the left of the equation of motion the term is
+    ``G theta'`` with ``G = -J Omega [a]x``.  Check: an axisymmetric body (transverse inertia ``I``) spinning
+    about ``z`` on an isotropic tilt stiffness ``k``: with ``u = theta_x + i theta_y``,
+    ``I u'' - i J Omega u' + k u = 0``; ``u = exp(i w t)`` (a whirl in the spin's sense, ``w > 0``) gives
+    ``w^2 - (J Omega / I) w - k / I = 0`` and ``u = exp(-i w t)`` (against it)
+    ``w^2 + (J Omega / I) w - k / I = 0``: the forward whirl stiffens with speed, the backward softens, as
+    rotor dynamics has it.
+    """
+    j, a, body = _spin(system, rotating_inertia, spin_axis, spin_body)
+    g = np.zeros((system.n_dof, system.n_dof))
+    b = system.body_index(body)
+    g[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] = -j * (2 * np.pi * rpm / 60.0) * skew(a)
+    return g
+
+
+def natural_frequencies(system: EngineSystem, rpms, g_per_rpm: np.ndarray | None = None) -> np.ndarray:
+    """(nr, 6n) float, Hz: the undamped natural frequencies at each rpm with the gyroscopic matrix
+    ``rpm * g_per_rpm`` (:func:`gyroscopic_matrix` at 1 rpm; None: no spinning parts), ascending.
+
+    The roots ``s`` of ``(K + s G + s^2 M) x = 0`` as the eigenvalues of ``[[0, I], [-M^-1 K, -M^-1 G]]``,
+    one stack over rpm; ``Im(s) / 2 pi`` of the 6n with positive imaginary part."""
+    r = np.atleast_1d(np.asarray(rpms, float))
+    m, k = linear.mass_matrix(system), linear.stiffness_matrix(system)
+    n = len(m)
+    minv_k = np.linalg.solve(m, k)
+    a = np.zeros((len(r), 2 * n, 2 * n))
+    a[:, :n, n:] = np.eye(n)
+    a[:, n:, :n] = -minv_k
+    if g_per_rpm is not None:
+        a[:, n:, n:] = -r[:, None, None] * np.linalg.solve(m, g_per_rpm)[None]
+    s = np.linalg.eigvals(a)
+    im = np.sort(s.imag, axis=1)[:, n:]  # the n largest imaginary parts: the roots in the upper half plane
+    if np.any(im <= 0) or not np.all(np.isfinite(im)):
+        raise ModelError("the natural frequencies at some rpm are not all oscillatory (an unstable or free mode)",
+                         field="mounts", hint=linear.SINGULAR_HINT)
+    return im / (2 * np.pi)
+
+
+def campbell_crossings(rpms, orders, natural_hz) -> tuple:
+    """The :class:`Crossing` s of every order line ``order * rpm / 60`` with every natural-frequency curve
+    ``natural_hz`` (nr, n_modes), interpolated linearly between the rpm grid's points; a crossing on a grid
+    point counts once.  Ordered by order, then mode, then rpm."""
+    r = np.asarray(rpms, float)
+    nat = np.asarray(natural_hz, float)
+    out = []
+    for order in np.asarray(orders, float):
+        d = order * r[:, None] / 60.0 - nat  # (nr, n_modes): order line above the mode where positive
+        for j in range(nat.shape[1]):
+            dj = d[:, j]
+            for i in range(len(r)):
+                if dj[i] == 0:
+                    rpm = r[i]
+                elif i + 1 < len(r) and dj[i] * dj[i + 1] < 0:
+                    t = dj[i] / (dj[i] - dj[i + 1])
+                    rpm = r[i] + t * (r[i + 1] - r[i])
+                else:
+                    continue
+                out.append(Crossing(mode=j + 1, order=float(order), rpm=float(rpm),
+                                    frequency_hz=float(order * rpm / 60.0)))
+    return tuple(out)
+
+
+def _check_loads(loads, shape):
+    try:
+        f = np.asarray(loads, complex)
+    except (TypeError, ValueError):
+        f = np.zeros(0, complex)
+    if f.shape != shape or not np.all(np.isfinite(f)):
+        raise OptionError(f"loads: expected finite complex generalized loads of shape {shape} "
+                          "(rpm, orders, 6 per body)")
+    return f
+
+
+def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rotating_inertia: float = 0.0,
+                              spin_axis=None, spin_body=None, damping: str = "both") -> OrderResponse:
+    """The steady response to generalized loads given per rpm and order (module docstring).
+
+    Parameters
+    ----------
+    system : EngineSystem
+        The linear model (at an operating point where one was taken).
+    rpms : (nr,) float
+        Engine speeds, rpm.
+    orders : (no,) float
+        Engine orders (multiples of crank speed; half orders for four strokes).
+    loads : (nr, no, 6n) complex
+        The generalized load of each point: forces and moments about each body's C.G., reference axes,
+        ``F(t) = Re(F exp(i w t))``.
+    rotating_inertia : float
+        kg*m^2 of the parts spinning at crank speed (0: no gyroscopic coupling).
+    spin_axis : (3,) float, optional
+        Their spin direction (default the system's crank axis).
+    spin_body : str, optional
+        The body carrying them (default the engine).
+    damping : {"both", "viscous", "structural", "none"}
+        Of the frequency-independent mount axes, as the frequency response's.
+
+    Returns
+    -------
+    OrderResponse
+
+    Raises
+    ------
+    OptionError
+        For a bad request (speeds, orders, loads' shape, spin).
+    ModelError
+        When the dynamic stiffness is singular at a point, or the model cannot respond.
+    """
+    r = _vector(rpms, "rpms", 0.0, MAX_RPM)
+    k = _vector(orders, "orders", 0.0, MAX_ORDER)
+    f = _check_loads(loads, (len(r), len(k), system.n_dof))
+    j, a, body = _spin(system, rotating_inertia, spin_axis, spin_body)
+    freqs = k[None, :] * r[:, None] / 60.0
+    if freqs.max() > frf.MAX_FREQUENCY_HZ:
+        raise OptionError(f"orders: order {k.max():g} at {r.max():g} rpm excites {freqs.max():.4g} Hz, above "
+                          f"{frf.MAX_FREQUENCY_HZ:g} Hz (MAX_FREQUENCY_HZ)")
+    n_points = freqs.size
+    frf.check_response_size(system, n_points, what="rpms x orders")
+    fl, load = freqs.reshape(-1), f.reshape(n_points, -1)
+    g1 = gyroscopic_matrix(system, j, 1.0, spin_axis=a, spin_body=body) if j > 0 else None
+    if g1 is None:
+        x, forces = dynamic_stiffness.direct_response(system, load, fl, damping)
+    else:
+        w = 2 * np.pi * fl
+        z = (dynamic_stiffness.dynamic_stiffness_matrices(system, fl, damping)
+             - (w ** 2)[:, None, None] * linear.mass_matrix(system)[None])
+        gyro = (1j * w * np.repeat(r, len(k)))[:, None, None] * g1[None]
+        try:
+            x = np.linalg.solve(z + gyro, load[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            raise ModelError("the dynamic stiffness K*(w) - w^2 M + i w G is singular at a requested rpm and order",
+                             field="mounts", hint="add damping, or " + linear.SINGULAR_HINT) from None
+        # the frequency response's recovery of the mount forces, handed the load that the non-gyroscopic
+        # dynamic stiffness turns into the same motion: (K*(w) - w^2 M) x = F - i w G x
+        # (its re-solve returns x to round-off: cond(K*(w) - w^2 M) times machine precision)
+        _, forces = dynamic_stiffness.direct_response(system, load - np.einsum("fab,fb->fa", gyro, x), fl, damping)
+    turn = properties.preload_turn(system, x.T)
+    if turn is not None:
+        forces = forces + np.transpose(turn, (2, 0, 1))
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces))):
+        raise ModelError("the order response overflowed double precision (a non-finite value)", field="mounts",
+                         hint="check the model's magnitudes (rates, masses) and the loads")
+    rot = np.array([m.rotation for m in system.mounts])  # (m, 3, 3), columns P Q R
+    local = np.einsum("nji,fnj->fni", rot, forces)
+    nm = system.n_mounts
+    nat = natural_frequencies(system, r, None if g1 is None else g1)
+    return OrderResponse(rpm=r, orders=k, frequencies_hz=freqs, loads=f, cg=x.reshape(len(r), len(k), -1),
+                         mount_forces_global=forces.reshape(len(r), len(k), nm, 3),
+                         mount_forces=local.reshape(len(r), len(k), nm, 3), natural_frequencies_hz=nat,
+                         crossings=campbell_crossings(r, k, nat), rotating_inertia=j, spin_axis=a, spin_body=body,
+                         damping=damping, body_names=tuple(system.body_names), dof_names=tuple(system.dof_names),
+                         mount_names=tuple(m.name for m in system.mounts))
+
+
+def order_response(system: EngineSystem, crank_train, rpms, orders=None, *, damping: str = "both") -> OrderResponse:
+    """The steady response to the crank train's excitation by order over rpm.
+
+    Parameters
+    ----------
+    system : EngineSystem
+    crank_train : engsim.model.crank_train.CrankTrain
+        Its loads come from :func:`engsim.analysis.excitation.order_loads`; its ``rotating_inertia``,
+        ``crank_axis`` and ``body`` give the gyroscopic coupling.
+    rpms : (nr,) float
+    orders : (no,) float, optional
+        Default :func:`engsim.analysis.excitation.default_orders`.
+    damping : str
+        As :func:`order_response_from_loads`.
+
+    Returns
+    -------
+    OrderResponse
+    """
+    from engsim.analysis import excitation
+    if orders is None:
+        orders = excitation.default_orders(crank_train)
+    r = _vector(rpms, "rpms", 0.0, MAX_RPM)
+    k = _vector(orders, "orders", 0.0, MAX_ORDER)
+    loads = excitation.order_loads(system, crank_train, r, k)
+    return order_response_from_loads(system, r, k, loads, rotating_inertia=crank_train.rotating_inertia,
+                                     spin_axis=crank_train.crank_axis, spin_body=crank_train.body, damping=damping)
