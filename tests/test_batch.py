@@ -529,7 +529,7 @@ def test_a_full_disk_while_streaming_summaries_names_the_file_and_leaves_no_summ
 
     monkeypatch.setattr(summaries.SummaryStream, "_csv_write", full)
     with pytest.raises(OSError) as info:
-        batch.run_batch(out, studies=[study])
+        batch.run_batch(out, studies=[study], overwrite=True)  # the previous run's results replaced
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(out / "summary.csv")
     # the new run's results stay; no summary of the previous run beside them, no temporary file
     assert sorted(p.name for p in out.iterdir()) == [".batch.lock", "results.jsonl"]

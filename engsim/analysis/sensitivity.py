@@ -84,7 +84,8 @@ from engsim.model.orientation import mount_rotation, skew
 from engsim.model.system import EngineSystem
 
 __all__ = ["Sensitivities", "MatrixDerivatives", "sensitivities", "sensitivities_from_solution", "matrix_derivatives",
-           "vocabulary", "select_parameters", "DEFAULT_PATTERNS", "CLOSE_RTOL", "REPEATED_RTOL", "NO_NORMALIZED_FIELDS"]
+           "vocabulary", "select_parameters", "parallel_angles", "warn_parallel_angles", "DEFAULT_PATTERNS", "CLOSE_RTOL",
+           "REPEATED_RTOL", "NO_NORMALIZED_FIELDS", "PARALLEL_ANGLES_RTOL"]
 
 #: Neighbouring modes whose frequencies differ by less than this fraction of
 #: the lower one are a close pair (the issue's threshold): their single
@@ -105,6 +106,13 @@ NO_NORMALIZED_FIELDS = ("positions", "angles", "cg")
 #: The default selection of :func:`select_parameters`: every mount rate,
 #: position and angle, and every body's mass and inertia.
 DEFAULT_PATTERNS = ("*.rates.*", "*.position.*", "*.angles_deg.*", "{body}.mass", "{body}.inertia.*")
+
+#: Two angle parameters turn the mounts about one axis (a gimbal lock) when the sine of the angle
+#: between their derivatives of the mounts' rotations is below this.  At an exact lock (90 degrees
+#: about y, through the radians' round-off) the sine is ~1e-16, and ~1e-8 where the angles were derived
+#: from axes vectors (the arcsine near 1 loses half the digits: sqrt(eps)); an angle typed 1e-4 degree
+#: off the lock is 1.7e-6 off parallel, ill-conditioned but not degenerate.
+PARALLEL_ANGLES_RTOL = 1e-6
 
 _FIELDS = ("mass", "inertia", "cg", "positions", "rates", "angles", "viscous", "structural")
 _AXES = ("x", "y", "z")
@@ -356,6 +364,57 @@ def _mount_transform_tangent(arrays, t) -> np.ndarray:
     return dg
 
 
+def parallel_angles(system, parameters, *, rtol: float = PARALLEL_ANGLES_RTOL) -> tuple:
+    """The pairs of angle parameters that turn the mounts about one axis at ``system`` (a gimbal lock:
+    ``angles_deg = [0, -90, 0]`` makes ``.angles_deg.x`` and ``.angles_deg.z`` one rotation), so that the
+    sensitivities of the two are identical and optimizing both is degenerate.
+
+    Found from the derivative of every mount's rotation ``Q`` by each parameter (links chain-ruled):
+    its angular velocity ``w`` (``dQ Q^T = skew(w)``), over all the mounts, is parallel for the two
+    (the sine of the angle between them below ``rtol``).
+
+    Returns ``((mount, name_a, name_b), ...)``: the (first) mount both turn and the parameter names.
+    """
+    arrays = _evaluation_arrays(system, parameters)
+    angles = [j for j, s in enumerate(parameters.slots) if s.field == "angles"]
+    if len(angles) < 2:
+        return ()
+    t = _tangents(parameters, arrays)["angles"][angles]  # (a, m, 3): degrees per unit of each parameter
+    q = mount_rotation(arrays.angles[0])  # (m, 3, 3)
+    dq = np.einsum("jmk,mkrc->jmrc", t, _rotation_tangents(arrays.angles[0], q))  # (a, m, 3, 3)
+    w_skew = dq @ np.swapaxes(q, -1, -2)[None]
+    w = np.stack([w_skew[..., 2, 1], w_skew[..., 0, 2], w_skew[..., 1, 0]], axis=-1)  # (a, m, 3)
+    flat = w.reshape(len(angles), -1)
+    norm = np.linalg.norm(flat, axis=1)
+    names, mounts = parameters.names, arrays.layout.mount_names
+    out = []
+    for i in range(len(angles)):
+        for k in range(i + 1, len(angles)):
+            if not (norm[i] > 0 and norm[k] > 0):
+                continue
+            a, b = flat[i] / norm[i], flat[k] / norm[k]
+            if np.linalg.norm(a - (a @ b) * b) < rtol:  # the sine of the angle between them
+                both = np.flatnonzero((np.abs(w[i]).sum(axis=1) > 0) & (np.abs(w[k]).sum(axis=1) > 0))
+                out.append((mounts[both[0]] if both.size else mounts[0], names[angles[i]], names[angles[k]]))
+    return tuple(out)
+
+
+def warn_parallel_angles(system, parameters, *, stacklevel: int = 3) -> tuple:
+    """An :class:`~engsim.errors.InputWarning` for each pair of :func:`parallel_angles`; returns the pairs."""
+    import warnings
+
+    from engsim.errors import InputWarning
+    pairs = parallel_angles(system, parameters)
+    for mount, a, b in pairs:
+        warnings.warn(f"{mount}: {a} and {b} turn the mount about the same axis here (a gimbal lock of its "
+                      "angles_deg: their derivatives of the mount's rotation are parallel), so their sensitivities "
+                      "are identical and optimizing both is degenerate; vary only one of them, and give such a "
+                      "mount's orientation by its axes vectors rather than angles (axes = { compression = [...], "
+                      "lateral = [...] } in the input, Mount(axes=...) in Python)",
+                      InputWarning, stacklevel=stacklevel)
+    return pairs
+
+
 def _derivatives_from_tangents(arrays, t, fields=("rates", "viscous", "structural")) -> MatrixDerivatives:
     lay = arrays.layout
     nd, nm = lay.n_dof, lay.n_mounts
@@ -400,6 +459,8 @@ def matrix_derivatives(system: EngineSystem, parameters, *, gravity: float | Non
     overrides the system's (m/s^2).
     """
     arrays = _evaluation_arrays(system, parameters)
+    if isinstance(system, EngineSystem):  # a user's model (kernel arrays: the optimizer's and calibration's calls)
+        warn_parallel_angles(arrays, parameters)
     if gravity is not None:
         arrays.gravity = _gravity(gravity)
     return _derivatives_from_tangents(arrays, _tangents(parameters, arrays))
@@ -513,6 +574,12 @@ def sensitivities(system: EngineSystem, parameters, *, ratio: float | None = Non
     ModelError
         A singular stiffness (a rigid-body mode), an overdamped system
         (``damped=True``), or a system of another layout than the set's.
+
+    Warns
+    -----
+    InputWarning
+        Given an :class:`EngineSystem`: two angle parameters of a mount that turn it about one axis
+        there (a gimbal lock, :func:`parallel_angles`), whose sensitivities are therefore identical.
     """
     exact = ratio is not None and np.ndim(ratio) == 1  # (m,): exactly these ratios (what the optimizer passes)
     if ratio is not None:
@@ -525,6 +592,8 @@ def sensitivities(system: EngineSystem, parameters, *, ratio: float | None = Non
             raise OptionError(f"dynamic/static stiffness ratio must be a positive number, got {ratio!r}")
         ratio = r if exact else float(r)
     arrays = _evaluation_arrays(system, parameters)
+    if isinstance(system, EngineSystem):  # a user's model (kernel arrays: the optimizer's and calibration's calls)
+        warn_parallel_angles(arrays, parameters)
     if gravity is not None:
         arrays.gravity = _gravity(gravity)
     if exact and ratio.shape != (arrays.layout.n_mounts,):

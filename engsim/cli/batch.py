@@ -8,7 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from engsim.cli.common import UsageError, add_case, add_gl, add_sim_options, command_line, wrote
+from engsim.cli.common import Parser, UsageError, add_case, add_gl, add_sim_options, command_line, wrote
+from engsim.cli.flags import translate
 
 __all__ = ["register", "run"]
 
@@ -34,6 +35,9 @@ def register(subparsers):
                    help="dynamic/static stiffness ratio of the static deflection: replaces each file's static_ratio, "
                         f"not a mount's own (default: the file's, else {DEFAULT_STATIC_RATIO}), as engsim solve")
     p.add_argument("--resume", action="store_true", help="skip the cases already in results.jsonl")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results already in the folder (without --resume or --overwrite, a folder "
+                        "that holds results is refused)")
     p.add_argument("--scheduler", help="tcp://HOST:8786 (a Dask scheduler) or local:N (a local Dask cluster)")
     p.add_argument("--workers", type=int, help="local process pool size (default: all cores)")
     add_gl(p, help="GL backend for --animate")
@@ -49,6 +53,13 @@ def register(subparsers):
                         "verify_max_rel_error)")
     add_case(p)
     p.set_defaults(func=run)
+
+
+def _flags() -> dict:
+    """The batch command's flags by ``dest`` (to say the library's ``resume=True`` as ``--resume``)."""
+    sub = Parser(prog="engsim").add_subparsers(parser_class=Parser)
+    register(sub)
+    return sub.choices["batch"].flags
 
 
 def _files(args) -> list:
@@ -121,6 +132,9 @@ def run(args) -> int:
     from engsim.studies import batch
     keep_freed_memory()  # the command's process: a library call leaves malloc as it is
     from engsim.studies.design import read_study
+    if args.resume and args.overwrite:
+        raise UsageError("--resume and --overwrite exclude each other: --resume adds to the results in the folder, "
+                         "--overwrite replaces them")
     files = _files(args)
     studies = [read_study(p) for p in args.study or []]
     if not files and not studies:
@@ -139,7 +153,11 @@ def run(args) -> int:
     from engsim.workflows.batch import run_batch  # after select_gl: it may bring MuJoCo in
     try:
         summary = run_batch(args.output, files=files, studies=studies, options=options, executor=executor,
-                            resume=args.resume, progress=progress)
+                            resume=args.resume, overwrite=args.overwrite, progress=progress)
+    except batch.BatchWriteError as exc:  # could not be completed (exit 1), not bad input
+        bar.close()
+        sys.stderr.write(f"error: batch could not be completed: {translate(str(exc), _flags())}\n")
+        return 1
     finally:
         executor.close()
         bar.close()

@@ -47,6 +47,26 @@ def rate_tolerance(text: str) -> float:
     return pct
 
 
+#: The stage of each of the optimizer's progress texts (``"generation 3: objective ..."``): the display
+#: writes a line per stage and, within one, at most one every :attr:`Progress.LINE_EVERY_S`.
+_STAGES = {"start": "start", "generation": "global search", "polish iteration": "polish"}
+
+
+def _stages(progress):
+    """The optimizer's ``progress(step, total, text)`` as ``progress(step, total, stage, note)``: the stage is
+    the phase (``start``, ``global search``, ``polish``), the rest of the text its note."""
+    import re
+    pattern = re.compile(r"(?P<phase>[a-z ]+?)(?: \d+)?: (?P<note>.*)", re.S)
+
+    def report(step, total, text):
+        m = pattern.fullmatch(text)
+        if m is None or m.group("phase") not in _STAGES:
+            progress(step, total, text)
+        else:
+            progress(step, total, _STAGES[m.group("phase")], f"- {m.group('note')}")
+    return report
+
+
 def _check(args):
     """The flags that need no input, checked first."""
     from engsim.report import optimize as report
@@ -92,7 +112,7 @@ def run(args) -> int:
     spec = read_design(args.design, system, units=units)  # every check before any work
     progress = Progress("optimize")
     try:
-        result = optimize(system, spec, method=args.method, seed=args.seed, progress=progress)
+        result = optimize(system, spec, method=args.method, seed=args.seed, progress=_stages(progress))
     finally:
         progress.close()
     write_toml(result.system, args.output, units=units)  # also when infeasible: the best design found

@@ -47,6 +47,8 @@ class Progress:
         self.last_draw, self.last_stage, self.shown = now, stage, True
 
     def close(self):
+        """End the bar's line on a terminal (once: a second call writes nothing)."""
         if self.shown and self.tty:
             self.stream.write("\n")
             self.stream.flush()
+        self.shown = False

@@ -94,8 +94,11 @@ class ParameterSet:
     units : ``"SI"`` or ``"mm"``
         The unit system of the values (that of the input file).
 
-    Raises ModelError (with the offending name) for unknown names, an entry
-    named twice, or a link whose leader/follower do not fit.
+    Raises
+    ------
+    ModelError
+        An unknown name, an entry named twice, or a link whose leader/follower do not fit (the message
+        names the offending name).
     """
 
     def __init__(self, system: EngineSystem, parameters=(), *, links=(), units: str = "SI"):

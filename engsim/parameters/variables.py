@@ -92,8 +92,15 @@ class Variable:
     plane : ``"xz"``, ``"xy"`` or ``"yz"``
         The mirror plane of ``mirror_of`` (``"xz"``: ``y -> 2 cg.y - y``).
 
-    Raises ModelError (field ``name``, ``min``, ``max``, ``same_as``, ``mirror_of`` or ``plane``) for what
-    is wrong without a model: the names and the layout are checked by :func:`bind_variables`.
+    Raises
+    ------
+    ModelError
+        What is wrong without a model (field ``name``, ``min``, ``max``, ``same_as``, ``mirror_of`` or
+        ``plane``).
+
+    Notes
+    -----
+    The names and the layout are checked by :func:`bind_variables`.
     """
 
     name: str

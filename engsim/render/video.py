@@ -56,6 +56,7 @@ from engsim.model.system import EngineSystem
 from engsim.analysis.solution import Solution, solve
 
 __all__ = ["RenderOptions", "Stage", "animate_mode", "animate_all", "picture_axes", "picture_mode",
+           "axes_lines", "axes_labels", "AxisLine", "AxisLabel", "AXIS_HALF_LENGTH", "TORQUE_AXIS_HALF_LENGTH",
            "mode_banner", "period_frames", "SIMULATED_AMPLITUDE", "MAX_FRAMES", "MAX_SIMULATED_STEPS"]
 
 #: Physical amplitude of the simulated overlay (largest DOF, m or rad): small
@@ -697,7 +698,8 @@ def animate_all(system: EngineSystem, outdir, *, geometry: Geometry | None = Non
 
 
 def _save_png(img, path, labels=()):
-    """PNG with optional text labels [(col, row, text, rgba)] drawn by matplotlib."""
+    """PNG with optional text labels drawn by matplotlib: :class:`AxisLabel` items (anchored by their
+    corner), or ``(col, row, text, rgba)`` tuples (their lower left corner there)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     import matplotlib.patheffects as pe
@@ -707,42 +709,100 @@ def _save_png(img, path, labels=()):
     ax = fig.add_axes([0, 0, 1, 1])
     ax.imshow(img)
     ax.set_axis_off()
-    for col, row, text, rgba in labels:
-        ax.text(col, row, text, color=rgba[:3], fontsize=max(7, 13 * h / 720), fontweight="bold",
+    for item in labels:
+        label = item if isinstance(item, AxisLabel) else AxisLabel(item[2], item[0], item[1], item[3], "left", "baseline")
+        ax.text(label.col, label.row, label.text, color=label.rgba[:3], fontsize=max(7, 13 * h / 720),
+                fontweight="bold", ha=label.ha, va=label.va,
                 path_effects=[pe.withStroke(linewidth=3, foreground="white")])
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, format="png", dpi=100)
     return Path(path)
 
 
+#: Half the length of each elastic axis drawn, and of the torque roll axis, in engine sizes.
+AXIS_HALF_LENGTH = 0.55
+TORQUE_AXIS_HALF_LENGTH = 0.8
+
+
+@dataclass(frozen=True)
+class AxisLine:
+    """A line of the axes picture: ``name`` (``E1``, ``E2``, ``E3``, ``TRA``) from ``start`` to ``end``
+    (world points, m) through ``middle`` (the center of elasticity, the C.G.), drawn ``width`` engine sizes
+    thick in ``rgba``."""
+
+    name: str
+    start: np.ndarray
+    end: np.ndarray
+    middle: np.ndarray
+    rgba: tuple
+    width: float
+
+
+@dataclass(frozen=True)
+class AxisLabel:
+    """A text label of a picture: its anchor ``(col, row)`` in pixels and which corner of the text sits
+    there (matplotlib's ``ha``: ``left``/``center``/``right``, ``va``: ``bottom``/``center``/``top``/``baseline``)."""
+
+    text: str
+    col: float
+    row: float
+    rgba: tuple
+    ha: str
+    va: str
+
+
+def axes_lines(stage: "Stage", solution: Solution) -> tuple:
+    """The :class:`AxisLine` items of the axes picture: the elastic axes E1, E2, E3 through the center of
+    elasticity and the torque roll axis TRA through the engine's C.G."""
+    center = stage.cg + solution.elastic.point
+    half = AXIS_HALF_LENGTH * stage.size
+    out = [AxisLine(f"E{i + 1}", center - half * axis, center + half * axis, center, rgba, 0.006)
+           for i, (axis, rgba) in enumerate(zip(solution.elastic.axes, _AXIS_RGBA))]
+    tra = TORQUE_AXIS_HALF_LENGTH * stage.size * np.asarray(solution.torque_axis)
+    out.append(AxisLine("TRA", stage.cg - tra, stage.cg + tra, stage.cg, _TORQUE_RGBA, 0.008))
+    return tuple(out)
+
+
+def axes_labels(stage: "Stage", lines) -> tuple:
+    """A label for each of ``lines`` (:func:`axes_lines`) at its end in the last rendered frame: its ``end``
+    (the positive direction), or its ``start`` where the end lies outside the picture; the text's corner on
+    that end's projected point and the text beyond it, away from the line; and ``CE`` at the center of
+    elasticity."""
+    width, height = stage.options.width, stage.options.height
+
+    def inside(p):
+        return 0 <= p[0] < width and 0 <= p[1] < height
+
+    out = []
+    for line in lines:
+        (a, b) = stage.project(np.array([line.start, line.end]))
+        tip, other = (a, b) if inside(a) and not inside(b) else (b, a)
+        dx, dy = tip - other  # a line near upright on the picture: the text centred over its end, and so on
+        ha = "center" if abs(dx) < 0.3 * abs(dy) else "left" if dx >= 0 else "right"
+        va = "center" if abs(dy) < 0.3 * abs(dx) else "bottom" if dy <= 0 else "top"
+        out.append(AxisLabel(line.name, float(tip[0]), float(tip[1]), line.rgba, ha, va))
+    elastic = [line for line in lines if line.name.startswith("E")]
+    if elastic:
+        (c,) = stage.project(np.array([elastic[0].middle]))
+        out.append(AxisLabel("CE", float(c[0]), float(c[1]), (0.1, 0.1, 0.1, 1), "left", "top"))
+    return tuple(out)
+
+
 def picture_axes(system: EngineSystem, path, *, geometry: Geometry | None = None,
                  options: RenderOptions = RenderOptions(), axes: bool = True) -> Path:
     """Still of the engine at rest with the elastic axes (at the center of
-    elasticity) and the torque roll axis drawn as labelled lines."""
+    elasticity) and the torque roll axis drawn as lines, each labelled at its end
+    (:func:`axes_lines`, :func:`axes_labels`)."""
     sol = solve(system)
     stage = Stage(system, geometry, options)
     try:
-        lines, labels = [], []
-        if axes:
-            center = stage.cg + sol.elastic.point
-            half = 0.55 * stage.size
-            for i, (axis, rgba) in enumerate(zip(sol.elastic.axes, _AXIS_RGBA)):
-                lines.append((center - half * axis, center + half * axis, rgba, 0.006))
-            tra = sol.torque_axis
-            lines.append((stage.cg - 0.8 * stage.size * tra, stage.cg + 0.8 * stage.size * tra, _TORQUE_RGBA, 0.008))
+        lines = axes_lines(stage, sol) if axes else ()
         banner = [options.title or (system.title or "engine"),
                   "elastic axes E1 E2 E3 at the center of elasticity, torque roll axis TRA through the C.G."
                   if axes else "rest pose"]
         stage.set_banner(banner)
-        img = stage.frame(np.zeros(system.n_dof), lines=lines)
-        if axes:
-            center = stage.cg + sol.elastic.point
-            ends = [center + 0.58 * stage.size * a for a in sol.elastic.axes] + [stage.cg + 0.84 * stage.size * sol.torque_axis]
-            px = stage.project(np.array(ends + [center]))
-            names = ["E1", "E2", "E3", "TRA", "CE"]
-            colors = list(_AXIS_RGBA) + [_TORQUE_RGBA, (0.1, 0.1, 0.1, 1)]
-            labels = [(c, r, n, rgba) for (c, r), n, rgba in zip(px, names, colors)]
-        return _save_png(img, path, labels)
+        img = stage.frame(np.zeros(system.n_dof), lines=[(ln.start, ln.end, ln.rgba, ln.width) for ln in lines])
+        return _save_png(img, path, axes_labels(stage, lines) if axes else ())
     finally:
         stage.close()
 

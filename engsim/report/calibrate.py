@@ -10,7 +10,8 @@ import numpy as np
 from engsim.errors import OptionError
 from engsim.studies.calibrate import UNIDENTIFIED_RELATIVE_SIGMA, CalibrationResult
 
-__all__ = ["format_text", "to_dict", "plot_calibration", "JSON_KEYS", "PLOT_FORMATS"]
+__all__ = ["format_text", "to_dict", "plot_calibration", "determination", "determination_text", "JSON_KEYS",
+           "PLOT_FORMATS"]
 
 #: The pinned keys of ``engsim calibrate --json`` (more follow them: see :func:`to_dict`).
 JSON_KEYS = ("frequencies_hz", "measured_hz", "residual_percent", "parameters", "singular_values", "unidentified",
@@ -44,7 +45,10 @@ def to_dict(result: CalibrationResult, *, verified: bool | None = None) -> dict:
     ``paired_by``, ``underdetermined``, ``unique``, ``rank``, ``n_data``, ``chi2``,
     ``start_chi2``, ``data_chi2``, ``correlation`` {name: {name: r}}, the model's
     ``model_frequencies_hz`` (all 6n), ``units``, ``evaluations``, ``seconds``, ``notes``, ``consistent``,
-    ``dof``, ``pvalue`` (the chi^2 test of the fit), ``tried`` (every start pairing fitted)
+    ``dof``, ``pvalue`` (the chi^2 test of the fit), ``determined_by_data`` (how many of the parameters'
+    combinations the data determine to better than 10 %: the parameters less ``unidentified``),
+    ``set_by_priors`` (how many of the others the priors set: all of them with priors, else 0),
+    ``tried`` (every start pairing fitted)
     (and ``verified`` with ``--verify``).  Indices are 0-based; the parameters are in the
     input file's units; a sigma that the data and priors leave undetermined is null.
     """
@@ -88,12 +92,38 @@ def to_dict(result: CalibrationResult, *, verified: bool | None = None) -> dict:
         "consistent": bool(result.consistent),
         "dof": int(result.dof),
         "pvalue": None if result.pvalue is None else _clean(result.pvalue),
+        "determined_by_data": determination(result)[1],
+        "set_by_priors": determination(result)[2],
         "tried": [{"start_pairing": [list(q) for q in t[0]], "pairing": [list(q) for q in t[1]], "chi2": float(t[2])}
                   for t in result.tried],
     }
     if verified is not None:
         out["verified"] = bool(verified)
     return out
+
+
+def determination(result: CalibrationResult) -> tuple:
+    """``(combinations, by the data, set by the priors)``: of the parameters' combinations (one per
+    parameter), how many the data determine to better than :data:`UNIDENTIFIED_RELATIVE_SIGMA` and how
+    many of the others the priors set (all of them when there are priors, else none)."""
+    n = len(result.parameters)
+    left = len(result.unidentified)
+    priors = any(p.prior_sigma is not None for p in result.parameters)
+    return n, n - left, left if priors else 0
+
+
+def determination_text(result: CalibrationResult) -> str:
+    """The headline's account of what the data determine and what only the priors do, e.g. "the data
+    determine 3 of 8 parameter combinations, the priors alone the other 5"."""
+    n, by_data, by_priors = determination(result)
+    if by_data == n:
+        return (f"the data determine all {n} parameter combinations, each to better than "
+                f"{100 * UNIDENTIFIED_RELATIVE_SIGMA:g} %")
+    left = n - by_data
+    text = f"the data determine {by_data} of {n} parameter combinations"
+    if by_priors:
+        return text + f", the priors alone the other {left}"
+    return text + f", the other {left} only to worse than {100 * UNIDENTIFIED_RELATIVE_SIGMA:g} % (no prior)"
 
 
 def _direction_text(d, limit=_SHOWN_WEIGHT) -> str:
@@ -115,8 +145,8 @@ def format_text(result: CalibrationResult, *, verified: bool | None = None, veri
                  f"only {result.rank} combinations. The calibrated values are ONE of infinitely many that fit "
                  "equally well: NOT a unique result. Add measured modes or shapes, priors, or fewer parameters.")
     elif result.converged and result.consistent:
-        o.append("RESULT: converged; the data and priors determine every parameter (unique at this solution: "
-                 "a local answer, other minima are not excluded)")
+        o.append(f"RESULT: converged; {determination_text(result)} (unique at this solution: a local answer, other "
+                 "minima are not excluded)")
     elif result.converged:
         o.append("RESULT: converged, but the calibrated model does NOT explain the data within their sigmas")
     else:

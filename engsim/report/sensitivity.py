@@ -22,6 +22,8 @@ from engsim.errors import OptionError
 __all__ = ["to_dict", "format_text", "plot_sensitivities", "check_plot_path", "parameter_units", "PLOT_FORMATS"]
 
 PLOT_FORMATS = (".png", ".svg")
+#: The narrowest column of the text tables (a value such as ``-1.234e+00``).
+_CELL = 10
 
 
 
@@ -76,16 +78,22 @@ def to_dict(sens: Sensitivities, parameters=None) -> dict:
 
 
 def _table(title, names, units, values, header, fmt):
-    """Rows: parameters; columns: modes."""
+    """Rows: parameters; columns: modes.  Each column is as wide as its widest header or value (at least
+    :data:`_CELL` characters), a space before it, everything right-aligned: the headers stand over their values
+    whatever their width."""
     wn = max([len("parameter")] + [len(n) for n in names])
     wu = max([len("unit")] + [len(u) for u in units])
-    cols = [f"{h:>11}" for h in header[0]]
-    sub = [f"{h:>11}" for h in header[1]]
-    lines = [title, f"{'parameter':<{wn}}  {'unit':<{wu}} " + "".join(cols),
-             f"{'':<{wn}}  {'':<{wu}} " + "".join(sub)]
-    for n, u, row in zip(names, units, values):
-        cells = "".join(f"{'-':>11}" if not np.isfinite(v) else f"{fmt(v):>11}" for v in row)
-        lines.append(f"{n:<{wn}}  {u:<{wu}} {cells}")
+    cells = [["-" if not np.isfinite(v) else fmt(v) for v in row] for row in values]
+    widths = [max([_CELL, len(h0), len(h1)] + [len(row[j]) for row in cells])
+              for j, (h0, h1) in enumerate(zip(header[0], header[1]))]
+
+    def columns(items):
+        return "".join(f" {c:>{w}}" for c, w in zip(items, widths))
+
+    lines = [title, f"{'parameter':<{wn}}  {'unit':<{wu}}" + columns(header[0]),
+             f"{'':<{wn}}  {'':<{wu}}" + columns(header[1])]
+    for n, u, row in zip(names, units, cells):
+        lines.append(f"{n:<{wn}}  {u:<{wu}}" + columns(row))
     return lines
 
 

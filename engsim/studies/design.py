@@ -146,8 +146,16 @@ class LevelParameter:
     scale : list of float, optional
         Factors on the base value: the levels (full factorial) or ``[lo, hi]`` (latin hypercube).
 
-    Exactly one of ``values``, ``range``, ``scale``.  Raises ModelError (field ``values``, ``range`` or
-    ``scale``); the name is checked against the base by :func:`build_study`.
+    Raises
+    ------
+    ModelError
+        Not exactly one of ``values``, ``range``, ``scale``, or a bad one (field ``values``, ``range`` or
+        ``scale``).
+
+    Notes
+    -----
+    Give exactly one of ``values``, ``range``, ``scale``.  The name is checked against the base by
+    :func:`build_study`.
     """
 
     name: str
@@ -201,7 +209,10 @@ class DesignOfExperiments:
     seed : int
         A latin hypercube's random seed (>= 0).
 
-    Raises ModelError (field ``type``, ``parameters``, ``parameters[i].range``, ``samples``, ``seed``).
+    Raises
+    ------
+    ModelError
+        A bad value (field ``type``, ``parameters``, ``parameters[i].range``, ``samples``, ``seed``).
     """
 
     parameters: tuple
@@ -272,8 +283,11 @@ class MonteCarlo:
     parameters : sequence of ToleranceParameter, optional
         Tolerances of named parameters instead of the mount rates.
 
-    Raises ModelError (field ``samples``, ``distribution``, ``sigma_level``, ``seed``,
-    ``rate_tolerance_percent``, ``parameters``, ``parameters[i]``).
+    Raises
+    ------
+    ModelError
+        A bad value (field ``samples``, ``distribution``, ``sigma_level``, ``seed``,
+        ``rate_tolerance_percent``, ``parameters``, ``parameters[i]``).
     """
 
     samples: int

@@ -41,14 +41,29 @@ def render_case(system, folder) -> None:
 
 def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
               animate: bool = False, mounts: str = "tendon", ratio: "float | None" = None, rtol: float = 1e-3,
-              executor: Executor | None = None, resume: bool = False, progress=None) -> BatchSummary:
+              executor: Executor | None = None, resume: bool = False, overwrite: bool = False,
+              progress=None) -> BatchSummary:
     """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
     with pyarrow) and ``summary.json`` into ``outdir``, verifying and animating with MuJoCo.
 
     ``options`` says what each case runs; without it, ``verify``/``mounts``/``rtol``
     (the MuJoCo check with those options), ``animate`` and ``ratio`` build one.
+    ``resume=True`` keeps the results already in ``outdir`` and runs the rest; ``overwrite=True``
+    replaces them; without either, a folder that holds results is refused.
     ``progress(done, failed, total, rate)`` is called as cases finish.  The verifier and renderer
     of ``options``, when it has them, are kept; else :func:`verify_case` and :func:`render_case`.
+
+    Raises
+    ------
+    InputError
+        The folder already holds results and neither ``resume`` nor ``overwrite`` was given (it names
+        the folder and how many results it holds).
+    OptionError
+        Both ``resume`` and ``overwrite``; the folder in use by another batch.
+    BatchWriteError
+        A file could not be written while the batch ran (a full disk): an ``OSError`` naming the file
+        (:class:`engsim.studies.batch.BatchWriteError`); what finished is kept, and ``resume=True``
+        continues where it stopped.
     """
     if options is None:
         vopts = None
@@ -59,4 +74,4 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     options = dataclasses.replace(options, verifier=options.verifier or verify_case,
                                   renderer=options.renderer or render_case)
     return batch.run_batch(outdir, files=files, studies=studies, options=options, executor=executor, resume=resume,
-                           progress=progress)
+                           overwrite=overwrite, progress=progress)

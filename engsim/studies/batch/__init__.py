@@ -23,7 +23,7 @@ This layer runs no simulation: a case's verification and videos are callables ha
 
 from engsim.studies.batch.executors import MAX_LOCAL_WORKERS, DaskExecutor, Executor, LocalExecutor, make_executor
 from engsim.studies.batch.results import ResultsFile
-from engsim.studies.batch.runner import BatchSummary, case_systems, run_batch
+from engsim.studies.batch.runner import BatchSummary, BatchWriteError, case_systems, run_batch
 from engsim.studies.batch.summaries import SUMMARY_FILES
 from engsim.studies.batch.table import summarize
 from engsim.studies.batch.tasks import BatchOptions, CaseTask, file_tasks, run_case, study_tasks
@@ -31,4 +31,4 @@ from engsim.studies.batch.vectorized import ANALYTIC_CHUNK
 
 __all__ = ["BatchOptions", "CaseTask", "run_case", "Executor", "LocalExecutor", "DaskExecutor", "make_executor",
            "ResultsFile", "file_tasks", "study_tasks", "run_batch", "summarize",
-           "BatchSummary", "ANALYTIC_CHUNK", "case_systems", "MAX_LOCAL_WORKERS", "SUMMARY_FILES"]
+           "BatchSummary", "BatchWriteError", "ANALYTIC_CHUNK", "case_systems", "MAX_LOCAL_WORKERS", "SUMMARY_FILES"]

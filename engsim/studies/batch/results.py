@@ -24,7 +24,13 @@ class ResultsFile:
     - The folder is locked (``.batch.lock``): a run without ``resume`` holds
       it exclusively, so a second run on the same folder is refused
       (:class:`~engsim.errors.OptionError`, naming the process that holds it)
-      instead of deleting the first one's results; runs with ``resume`` hold
+      instead of deleting the first one's results; once it holds the lock, a
+      run without ``resume`` or ``overwrite`` is refused as well when
+      ``results.jsonl`` already holds results (an earlier batch's, also one
+      that finished just before this run took the lock):
+      :class:`~engsim.errors.InputError` naming the folder and how many it
+      holds; ``overwrite`` replaces them, ``resume`` adds to them (the two
+      together are an :class:`~engsim.errors.OptionError`); runs with ``resume`` hold
       it shared and split the remaining work between them: each case (or
       chunk of cases) is claimed in ``.claims`` before it runs, under a lock
       on ``results.jsonl``, and skipped by the others (a claim of a process
@@ -45,8 +51,12 @@ class ResultsFile:
     LOCK = ".batch.lock"
     CLAIMS = ".claims"
 
-    def __init__(self, path, *, resume: bool, background: bool = False):
+    def __init__(self, path, *, resume: bool, background: bool = False, overwrite: bool = False):
         import fcntl
+        from engsim.errors import OptionError
+        if resume and overwrite:
+            raise OptionError("resume=True and overwrite=True exclude each other: resume=True adds to the results "
+                              "in the folder, overwrite=True replaces them")
         self.path = Path(path)
         self.resume = resume
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -58,10 +68,24 @@ class ResultsFile:
             self._lock_fh.seek(0)
             holder = self._lock_fh.read().strip() or "?"
             self._lock_fh.close()
-            from engsim.errors import OptionError
             raise OptionError(f"results folder {self.path.parent} is in use by another engsim batch (pid {holder}); "
                               "wait for it, use another results folder, or run both with resume=True to share the "
                               "work") from None
+        if not resume and not overwrite:  # under the lock: a run that finished just before this one took it counts
+            try:
+                held = self._held()
+            except BaseException:
+                self._lock_fh.close()
+                raise
+            if held:
+                self._lock_fh.close()
+                from engsim.errors import InputError
+                them = "them" if held != 1 else "it"
+                raise InputError(f"the results folder already holds {held} result{'s' if held != 1 else ''} of an "
+                                 f"earlier batch (in {self.path.name}), which this run would replace",
+                                 path=str(self.path.parent),
+                                 hint=f"run with resume=True to add to {them} (the cases already there are skipped), "
+                                      f"or with overwrite=True to replace {them}")
         if not resume:
             self._lock_fh.seek(0)
             self._lock_fh.truncate()
@@ -86,6 +110,24 @@ class ResultsFile:
             self._digest = [0, hashlib.sha256()]
             if background:
                 self._bg = Background()
+
+    def _held(self) -> int:
+        """How many results (intact lines) ``results.jsonl`` holds now; 0 without the file."""
+        try:
+            fh = open(self.path, "rb")
+        except FileNotFoundError:
+            return 0
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+        held = 0
+        with fh:
+            for line in fh:
+                if line.endswith(b"\n"):
+                    try:
+                        held += "key" in json.loads(line)
+                    except (ValueError, TypeError):
+                        continue  # a corrupt line is no result
+        return held
 
     def _open(self, path, mode):
         try:

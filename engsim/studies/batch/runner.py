@@ -24,7 +24,7 @@ from engsim.studies.batch.tasks import (BatchOptions, check_callables, file_task
                                         study_keys)
 from engsim.studies.batch.vectorized import analytic_study
 
-__all__ = ["BatchSummary", "run_batch", "case_systems"]
+__all__ = ["BatchSummary", "BatchWriteError", "run_batch", "case_systems"]
 
 
 @dataclass
@@ -59,9 +59,37 @@ def _run_options(outdir, options, verify, animate, ratio, verifier, renderer) ->
     return options
 
 
-def _open_results(outdir, resume, background) -> ResultsFile:
+class BatchWriteError(OSError):
+    """A batch stopped by a file it could not write (a full disk): ``errno``, ``strerror`` and ``filename`` are
+    the write's (``filename``: the file, or the results folder where the error named none); the results
+    finished before it are kept in ``outdir``'s ``results.jsonl``, and a run with ``resume=True`` continues
+    where it stopped (:attr:`hint` says so)."""
+
+    def __init__(self, code, strerror, filename, outdir):
+        super().__init__(code, strerror, filename)
+        import errno
+        self.outdir = Path(outdir)
+        first = "free space on its disk, then " if code == errno.ENOSPC else ""
+        self.hint = (f"the batch stopped; the results it finished are kept in {self.outdir / 'results.jsonl'}: "
+                     f"{first}run it again with resume=True to continue where it stopped")
+
+    def __str__(self):
+        return f"{self.filename}: {self.strerror}; {self.hint}"
+
+    def __reduce__(self):  # pickles (through a Dask client, a process pool) with the arguments of __init__
+        return type(self), (self.errno, self.strerror, self.filename, self.outdir)
+
+
+def _stopped(exc: OSError, outdir) -> BatchWriteError:
+    """``exc``, raised while the batch ran, as the :class:`BatchWriteError` that says how to go on."""
+    if isinstance(exc, BatchWriteError):
+        return exc
+    return BatchWriteError(exc.errno, exc.strerror or str(exc), exc.filename or str(outdir), outdir)
+
+
+def _open_results(outdir, resume, background, overwrite=False) -> ResultsFile:
     """results.jsonl locked for this run, and the summaries a new run must not leave beside it removed."""
-    results = ResultsFile(outdir / "results.jsonl", resume=resume, background=background)
+    results = ResultsFile(outdir / "results.jsonl", resume=resume, background=background, overwrite=overwrite)
     try:
         if not resume:  # a new run (the folder locked for it alone): no summary of the previous run stays
             remove_summaries(outdir, stale=True)
@@ -98,8 +126,8 @@ def _summarize_run(outdir, studies, all_keys, results, chunks, stream) -> tuple:
 
 def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
               animate: bool = False, mounts: str = "tendon", ratio: "float | None" = None, rtol: float = 1e-3,
-              executor: Executor | None = None, resume: bool = False, progress=None, verifier=None,
-              renderer=None) -> BatchSummary:
+              executor: Executor | None = None, resume: bool = False, overwrite: bool = False, progress=None,
+              verifier=None, renderer=None) -> BatchSummary:
     """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
     with pyarrow) and ``summary.json`` into ``outdir``.
 
@@ -111,13 +139,26 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
         ``verify``/``mounts``/``rtol``).
     verifier, renderer : callable, optional
         The per-case verification and videos (see :class:`BatchOptions`); they replace those of ``options``.
+    resume : bool
+        Keep the results already in ``outdir`` and run only the cases not among them (beside other
+        resumed runs on the folder, sharing the work).
+    overwrite : bool
+        Replace the results already in ``outdir``.  Without ``resume`` or ``overwrite``, a folder that
+        holds results is refused (checked once this run holds the folder's lock).
     progress : callable, optional
         ``progress(done, failed, total, rate)``, called as cases finish.
 
     Raises
     ------
     OptionError
-        A verification without a verifier, videos without a renderer, the folder in use by another run.
+        A verification without a verifier, videos without a renderer, the folder in use by another run,
+        both ``resume`` and ``overwrite``.
+    InputError
+        The folder already holds results and neither ``resume`` nor ``overwrite`` was given (it names the
+        folder and how many results it holds).
+    BatchWriteError
+        A file could not be written while the batch ran (a full disk): an ``OSError`` naming the file;
+        what finished is kept, and ``resume=True`` continues.
     """
     outdir = Path(outdir)
     run = _run_options(outdir, options, verify, animate, ratio, verifier, renderer)
@@ -126,7 +167,17 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     # a run of analytic studies alone writes its lines from a background thread (they trail the formatting
     # by a few chunks); a run with cases of files, verified or animated writes each line as its case ends
     vector_only = bool(studies) and not files and not (verify or animate or run.case is not None)
-    results = _open_results(outdir, resume, vector_only)
+    results = _open_results(outdir, resume, vector_only, overwrite)
+    try:
+        return _run(outdir, files, studies, run, options, executor, results, progress, verify, animate)
+    except BatchWriteError:
+        raise
+    except OSError as exc:
+        raise _stopped(exc, outdir) from None
+
+
+def _run(outdir, files, studies, run, options, executor, results, progress, verify, animate) -> BatchSummary:
+    """The batch of :func:`run_batch` on its open ``results`` (closed at the end, whatever happens)."""
     t0 = time.perf_counter()
     tasks = file_tasks(files, run)
     vectorized = [s for s in studies if not (verify or animate or run.case is not None)]

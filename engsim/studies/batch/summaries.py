@@ -285,18 +285,22 @@ class SummaryStream:
         table = ResultTable.from_chunks(chunk["keys"], [chunk])
         text = chunk["csv_text"] if chunk["csv_text"] is not None else csv_body(table, self.nm)
         self._csv_write(text.encode())
-        if self._pq is None:  # the first chunk: open the writer (False: no pyarrow, no Parquet file)
-            arrow = pyarrow_modules()
-            self._pq = False
-            if arrow is not None:
-                from engsim.io.atomic import atomic_path
-                pa, pq = arrow
-                self._open("summary.parquet", atomic_path(self.outdir / "summary.parquet", tag=_stream_tag()))
-                self._pq = (pa, pq.ParquetWriter(self._files["summary.parquet"][1], _arrow_schema(pa, self.cols),
-                                                 use_dictionary=_parquet_dictionary(self.cols)))
-        if self._pq:
-            pa, writer = self._pq
-            writer.write_table(_arrow_table(pa, table, self.cols))
+        from engsim.io.atomic import named_os_error
+        try:
+            if self._pq is None:  # the first chunk: open the writer (False: no pyarrow, no Parquet file)
+                arrow = pyarrow_modules()
+                self._pq = False
+                if arrow is not None:
+                    from engsim.io.atomic import atomic_path
+                    pa, pq = arrow
+                    self._open("summary.parquet", atomic_path(self.outdir / "summary.parquet", tag=_stream_tag()))
+                    self._pq = (pa, pq.ParquetWriter(self._files["summary.parquet"][1], _arrow_schema(pa, self.cols),
+                                                     use_dictionary=_parquet_dictionary(self.cols)))
+            if self._pq:
+                pa, writer = self._pq
+                writer.write_table(_arrow_table(pa, table, self.cols))
+        except OSError as exc:  # pyarrow's names no file (a full disk)
+            raise named_os_error(exc, self.outdir / "summary.parquet") from None
 
     def publish(self) -> dict:
         """Finish both files and rename them into place; their sha256 by name."""
@@ -311,7 +315,10 @@ class SummaryStream:
             self._csv_fh.close()
             digests = {"summary.csv": self._csv_hash.hexdigest()}
             if self._pq:
-                self._pq[1].close()
+                try:
+                    self._pq[1].close()
+                except OSError as exc:
+                    raise named_os_error(exc, self.outdir / "summary.parquet") from None
                 digests["summary.parquet"] = hashlib.sha256(
                     self._files["summary.parquet"][1].read_bytes()).hexdigest()
         except BaseException:

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from engsim.analysis.sensitivity import warn_parallel_angles
 from engsim.errors import OptionError
 from engsim.model.system import EngineSystem
 from engsim.studies.optimize.problem import FEASIBILITY_RTOL, Batch, DesignProblem, gradient_note
@@ -296,8 +297,24 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
     progress : callable, optional
         ``progress(step, total, text)`` once per generation / iteration.
 
-    Raises OptionError for an unknown method or a bad seed; ModelError when
-    ``system`` does not have the layout the spec was read for.
+    Returns
+    -------
+    OptimizationResult
+        The best design found, its history and its report's numbers.
+
+    Raises
+    ------
+    OptionError
+        An unknown method or a bad seed.
+    ModelError
+        ``system`` does not have the layout the spec was read for.
+
+    Warns
+    -----
+    InputWarning
+        Two angle variables of a mount turn it about one axis at the start point (a gimbal lock:
+        :func:`engsim.analysis.sensitivity.parallel_angles`): their sensitivities are identical and
+        optimizing both is degenerate.
     """
     if method not in METHODS:
         raise OptionError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -315,6 +332,7 @@ def _optimize(system, spec, method, seed, progress, t0) -> OptimizationResult:
     v0 = np.clip(v_in, problem.lo, problem.hi)
     u0 = problem.to_u(v0)
     projected = tuple((n, float(a), float(b)) for n, a, b in zip(problem.ps.names, v_in, v0) if a != b)
+    warn_parallel_angles(problem.ps.to_arrays(v0[None]), problem.ps, stacklevel=4)  # at the start point
     tracker = _Tracker(problem, progress)
     b_start = problem.evaluate(u0[None])
     tracker.offer(b_start, "start", 0, 0)

@@ -148,7 +148,10 @@ class Constraint:
     idle_rpm, cylinders : float, int
         Of ``idle_isolation_margin``: the idle speed (1/min) and cylinders of the four-stroke engine.
 
-    Raises ModelError (the key as field) for what is wrong without a model.
+    Raises
+    ------
+    ModelError
+        What is wrong without a model (the key as field).
     """
 
     quantity: str
@@ -249,7 +252,10 @@ class Objective:
         Of ``robust_min_dominant_kinetic_energy_percent``: every rate +- this percentage, over ``corners``
         corners (a seeded sample size, default 64, or ``"all"``).
 
-    Raises ModelError (the key as field; none for a missing or doubled sense) for what is wrong without a model.
+    Raises
+    ------
+    ModelError
+        What is wrong without a model (the key as field; none for a missing or doubled sense).
     """
 
     _: KW_ONLY
@@ -397,6 +403,8 @@ class DesignSpec:
     path : str
         The design file it was read from (``""``: built in Python; not part of the value).
 
+    Notes
+    -----
     Valid for systems of one layout: :func:`engsim.studies.optimize.binding.resolve_design` checks it
     against a system.
     """
