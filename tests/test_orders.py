@@ -225,3 +225,68 @@ def test_bad_requests_are_refused():
         orders.rpm_range(600, 6000, 0)
     np.testing.assert_allclose(orders.rpm_range(600, 6000, 25)[[0, -1]], [600, 6000])
     assert len(orders.rpm_range(600, 6000, 25)) == 217
+
+
+# ---- the report: JSON (the schema, strict), text, CSV, plots ---------------------------------------------------
+
+def _cradle_response(j=0.25):
+    system = read_input(example_path("v6-diesel-cradle"))
+    rpms = orders.rpm_range(600, 3000, 100)
+    ords = np.array([0.5, 1.0, 3.0])
+    rng = np.random.default_rng(2)
+    loads = np.zeros((len(rpms), 3, 12), complex)
+    loads[..., :6] = rng.normal(size=(len(rpms), 3, 6)) * 50
+    return system, orders.order_response_from_loads(system, rpms, ords, loads, rotating_inertia=j)
+
+
+def _schema_validator():
+    from pathlib import Path
+
+    from jsonschema import Draft202012Validator
+    schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "schemas" / "orders.schema.json").read_text())
+    Draft202012Validator.check_schema(schema)
+    return Draft202012Validator(schema)
+
+
+def test_json_follows_the_schema_and_the_response():
+    from engsim.report import orders as report
+    from engsim.report.jsonout import to_json
+    system, resp = _cradle_response()
+    data = json.loads(to_json(report.to_dict(resp, case=None)), parse_constant=lambda c: pytest.fail(c))
+    _schema_validator().validate(data)
+    assert data["rpm"] == resp.rpm.tolist() and data["orders"] == [0.5, 1.0, 3.0]
+    assert len(data["mount_forces"]) == system.n_mounts * 3
+    entry = next(e for e in data["mount_forces_global"] if e["mount"] == system.mounts[1].name and e["order"] == 1.0)
+    np.testing.assert_allclose(entry["magnitude"], np.abs(resp.mount_forces_global[:, 1, 1]), rtol=1e-15)
+    assert np.asarray(data["natural_frequencies_hz"]).shape == (len(resp.rpm), 12)
+    assert len(data["bodies"]) == 2 and np.asarray(data["cg_displacement"][0]["magnitude"]).shape == (len(resp.rpm), 6)
+
+
+def test_peak_force_over_a_cycle_is_the_ellipse_semi_major_axis():
+    _, resp = _cradle_response()
+    f = resp.mount_forces_global[3, 1, 2]  # one mount, one point
+    t = np.linspace(0, 2 * np.pi, 200001)
+    sampled = np.linalg.norm((f[:, None] * np.exp(1j * t)[None]).real, axis=0).max()
+    # the sampled maximum misses the true one by at most (dt / 2)^2 / 2 relative (a cosine's top): 1.3e-10
+    assert resp.peak_mount_force()[3, 1, 2] == pytest.approx(sampled, rel=1e-9)
+
+
+def test_text_csv_and_plots(tmp_path):
+    from engsim.report import orders as report
+    system, resp = _cradle_response()
+    text = report.format_text(resp)
+    assert "PEAK MOUNT FORCE PER ORDER" in text and "CROSSINGS" in text
+    for m in system.mounts:
+        assert f"   {m.name} " in text
+    assert f"CROSSINGS (an order line meets a natural frequency): {len(resp.crossings)}" in text
+    rows = report.to_csv(resp).splitlines()
+    assert len(rows) == 1 + len(resp.rpm) * 3
+    head, first = rows[0].split(","), [float(v) for v in rows[1].split(",")]
+    assert len(first) == len(head)
+    assert first[:3] == [resp.rpm[0], 0.5, 0.5 * resp.rpm[0] / 60]
+    small = orders.order_response_from_loads(three_mount_skewed(), [800.0, 1600.0, 2400.0], [1.0, 2.0],
+                                             np.ones((3, 2, 6), complex), rotating_inertia=0.3)
+    paths = report.write_plots(small, tmp_path / "plots")
+    assert [p.name for p in paths] == ["order-mount-forces.png", "campbell.png", "waterfall.png"]
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

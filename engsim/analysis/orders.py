@@ -118,6 +118,13 @@ class OrderResponse:
         """True when spinning inertia couples the rotations (natural frequencies depend on rpm)."""
         return self.rotating_inertia > 0
 
+    def peak_mount_force(self) -> np.ndarray:
+        """(nr, no, m) float, N: the largest force each mount passes over a cycle of each order,
+        ``max_t |Re(F exp(i w t))|``, the force ellipse's semi-major axis
+        ``sqrt((|F|^2 + |F . F|) / 2)`` (axes do not matter: the plain dot product is invariant)."""
+        f = self.mount_forces_global
+        return np.sqrt(0.5 * (np.sum(np.abs(f) ** 2, axis=-1) + np.abs(np.sum(f * f, axis=-1))))
+
     def body_displacement(self, body=0) -> np.ndarray:
         """(nr, no, 6) complex: one body's C.G. displacement (name or index)."""
         i = self.body_names.index(body) if isinstance(body, str) else int(body)

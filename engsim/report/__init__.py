@@ -6,6 +6,7 @@ analysis, the studies and the simulation computed (the HTML design report's resu
 
 - :mod:`engsim.report.text` -- text and JSON of a solution (``engsim solve``)
 - :mod:`engsim.report.frf` -- text, JSON and CSV of a forced response and an idle shake (``engsim frf``)
+- :mod:`engsim.report.orders` -- text, JSON, CSV, plots of the order response and Campbell diagram (``engsim orders``)
 - :mod:`engsim.report.static` -- text and JSON of the load cases' operating points (``engsim static``)
 - :mod:`engsim.report.dynamic_stiffness` -- a mount axis's k*(f) curve, fits, effective frequencies, enlarged
   modes (``engsim dynamic-stiffness``)
