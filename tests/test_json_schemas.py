@@ -54,12 +54,35 @@ RUNS = [
 ]
 
 #: The commands of the crank-train excitation, when they are registered: their runs join RUNS then, on the bundled
-#: example with a crank train.
+#: example with a crank train, or (while there is none) on the cradle example with the crank train below.
 CRANK_TRAIN_EXAMPLE = "i4-lanchester"
 OPTIONAL_RUNS = {
-    "excitation": ("excitation", ["excitation", "{example:" + CRANK_TRAIN_EXAMPLE + "}", "--rpm", "3000", "--json"], 0),
-    "orders": ("orders", ["orders", "{example:" + CRANK_TRAIN_EXAMPLE + "}", "--rpm", "1000:6000:500", "--json"], 0),
+    "excitation": ("excitation", ["excitation", "{crank-train}", "--rpm", "3000", "--json"], 0),
+    "orders": ("orders", ["orders", "{crank-train}", "--rpm", "1000:6000:500", "--json"], 0),
 }
+
+#: An inline two-cylinder crank train in the explicit form (SI, as the cradle example; its crank axis is Y, up Z):
+#: the schema runs need a [crank_train], not these numbers.
+CRANK_TRAIN = """
+[crank_train]
+strokes = 4
+stroke = 0.086
+con_rod = 0.152
+bore = 0.0955
+reciprocating_mass = 0.95
+rotating_inertia = 0.25
+crank_centre = [1.54, -0.05, 0.55]
+
+[[crank_train.cylinders]]
+offset = 0.0
+axis = [0, 0, 1]
+tdc_deg = 0.0
+
+[[crank_train.cylinders]]
+offset = 0.1
+axis = [0, 0, 1]
+tdc_deg = 360.0
+"""
 
 
 def _registered() -> set:
@@ -110,13 +133,19 @@ def assert_valid(name: str, doc, what: str = ""):
         f"{'/'.join(map(str, e.absolute_path)) or '(top)'}: {e.message[:300]}" for e in errors[:10])
 
 
+def _crank_train_input(tmp_path) -> str:
+    """The bundled example with a crank train, else the cradle example with :data:`CRANK_TRAIN` added."""
+    from engsim.examples import EXAMPLES
+    if CRANK_TRAIN_EXAMPLE in EXAMPLES:
+        return str(example_path(CRANK_TRAIN_EXAMPLE))
+    path = tmp_path / "crank-train.toml"
+    path.write_text(example_path("v6-diesel-cradle").read_text(encoding="utf-8") + CRANK_TRAIN, encoding="utf-8")
+    return str(path)
+
+
 def _argument(a: str, tmp_path) -> str:
-    if a.startswith("{example:"):
-        name = a[len("{example:"):-1]
-        try:
-            return str(example_path(name))
-        except Exception as e:  # noqa: BLE001 -- the message says what to add
-            pytest.fail(f"the JSON schema run needs the bundled example {name!r} (engsim/examples/): {e}")
+    if a == "{crank-train}":
+        return _crank_train_input(tmp_path)
     return a.replace("{tmp}", str(tmp_path))
 
 
