@@ -252,7 +252,9 @@ def test_json_follows_the_schema_and_the_response():
     from engsim.report import orders as report
     from engsim.report.jsonout import to_json
     system, resp = _cradle_response()
-    data = json.loads(to_json(report.to_dict(resp, case=None)), parse_constant=lambda c: pytest.fail(c))
+    mp = orders.modal_participation(system, resp)
+    data = json.loads(to_json(report.to_dict(resp, case=None, participation=mp)),
+                      parse_constant=lambda c: pytest.fail(c))
     _schema_validator().validate(data)
     assert data["rpm"] == resp.rpm.tolist() and data["orders"] == [0.5, 1.0, 3.0]
     assert len(data["mount_forces"]) == system.n_mounts * 3
@@ -274,8 +276,8 @@ def test_peak_force_over_a_cycle_is_the_ellipse_semi_major_axis():
 def test_text_csv_and_plots(tmp_path):
     from engsim.report import orders as report
     system, resp = _cradle_response()
-    text = report.format_text(resp)
-    assert "PEAK MOUNT FORCE PER ORDER" in text and "CROSSINGS" in text
+    text = report.format_text(resp, participation=orders.modal_participation(system, resp))
+    assert "PEAK MOUNT FORCE PER ORDER" in text and "CROSSINGS" in text and "MODAL PARTICIPATION" in text
     for m in system.mounts:
         assert f"   {m.name} " in text
     assert f"CROSSINGS (an order line meets a natural frequency): {len(resp.crossings)}" in text
@@ -290,3 +292,24 @@ def test_text_csv_and_plots(tmp_path):
     assert [p.name for p in paths] == ["order-mount-forces.png", "campbell.png", "waterfall.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_modal_participation_sums_to_the_response_and_matches_the_modal_closed_form():
+    k, c = 2.0e5, 300.0
+    system = _square(k, c, a=0.35, inertia=(4.0, 5.0, 6.0))  # every mount c / k: proportional damping C = (c/k) K
+    rng = np.random.default_rng(8)
+    rpms, ords = np.array([700.0, 1900.0, 4400.0]), np.array([0.5, 1.0, 2.0])
+    loads = rng.normal(size=(3, 3, 6)) + 1j * rng.normal(size=(3, 3, 6))
+    resp = orders.order_response_from_loads(system, rpms, ords, loads)
+    mp = orders.modal_participation(system, resp)
+    sol = solve(system)
+    v = sol.modes.vectors
+    np.testing.assert_allclose(np.einsum("aj,roj->roa", v, mp.modal_response), resp.cg, rtol=SOLVE_RTOL,
+                               atol=SOLVE_RTOL * np.abs(resp.cg).max())
+    w = 2 * np.pi * ords[None, :, None] * rpms[:, None, None] / 60
+    w2 = sol.modes.omega2[None, None]
+    expect = np.einsum("aj,roa->roj", v, loads) / (w2 - w ** 2 + 1j * w * (c / k) * w2)
+    np.testing.assert_allclose(mp.modal_response, expect, rtol=SOLVE_RTOL, atol=SOLVE_RTOL * np.abs(expect).max())
+    np.testing.assert_allclose(mp.share_percent.sum(axis=-1), 100.0, rtol=1e-12)
+    mass_square = np.einsum("roa,ab,rob->ro", resp.cg.conj(), sol.mass_matrix, resp.cg).real
+    np.testing.assert_allclose(mp.share_percent, 100 * np.abs(expect) ** 2 / mass_square[..., None], rtol=1e-8)

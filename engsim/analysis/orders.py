@@ -34,7 +34,8 @@ from engsim.errors import ModelError, OptionError
 from engsim.model.orientation import skew
 from engsim.model.system import EngineSystem
 
-__all__ = ["OrderResponse", "Crossing", "order_response_from_loads", "order_response", "gyroscopic_matrix",
+__all__ = ["OrderResponse", "Crossing", "ModalParticipation", "modal_participation", "order_response_from_loads",
+           "order_response", "gyroscopic_matrix",
            "natural_frequencies", "campbell_crossings", "rpm_range", "MAX_ORDER", "MAX_RPM", "MAX_POINTS"]
 
 #: Highest engine order a request may name (a 20-cylinder four-stroke fires at order 10; 100 is far above
@@ -389,3 +390,61 @@ def order_response(system: EngineSystem, crank_train, rpms, orders=None, *, damp
     loads = excitation.order_loads(system, crank_train, r, k)
     return order_response_from_loads(system, r, k, loads, rotating_inertia=crank_train.rotating_inertia,
                                      spin_axis=crank_train.crank_axis, spin_body=crank_train.body, damping=damping)
+
+
+@dataclass(frozen=True)
+class ModalParticipation:
+    """Each undamped mode's part in an order response.
+
+    Attributes
+    ----------
+    natural_frequencies_hz : (6n,) float
+        The undamped modes of :func:`engsim.analysis.solution.solve` (no gyroscopic coupling), ascending.
+    vectors : (6n, 6n) float
+        Their mass-normalized shapes (columns, ``V^T M V = I``).
+    modal_force : (nr, no, 6n) complex
+        ``phi_j^T F`` of each point's load (N/sqrt(kg) and N*m/sqrt(kg*m^2) summed: the shapes are
+        mass-normalized).
+    modal_response : (nr, no, 6n) complex
+        ``eta_j``: the response in the modes' coordinates, ``x = sum_j phi_j eta_j`` exactly.
+    share_percent : (nr, no, 6n) float
+        ``100 |eta_j|^2 / sum_k |eta_k|^2``: each mode's share of the response's mass-weighted square
+        ``x^H M x`` (exact for a symmetric K, where the shapes are M-orthonormal).
+    """
+
+    natural_frequencies_hz: np.ndarray
+    vectors: np.ndarray
+    modal_force: np.ndarray
+    modal_response: np.ndarray
+    share_percent: np.ndarray
+
+
+def modal_participation(system: EngineSystem, response: OrderResponse) -> ModalParticipation:
+    """The modal force of each undamped mode and its share of the response, at every rpm and order.
+
+    Parameters
+    ----------
+    system : EngineSystem
+        The model ``response`` was computed for.
+    response : OrderResponse
+
+    Returns
+    -------
+    ModalParticipation
+
+    Notes
+    -----
+    The modal coordinates solve ``V eta = x`` (the shapes are a basis), so the modal sum reproduces the
+    response whatever the damping, the frequency-dependent mounts or the gyroscopic coupling, which couple
+    the modes; with proportional damping and no spin each is ``eta_j = phi_j^T F / (w_j^2 - w^2 + i w c_j)``.
+    """
+    m = linear.mass_matrix(system)
+    modes = linear.modes(m, linear.stiffness_matrix(system), dof_names=system.dof_names)
+    v = modes.vectors
+    force = np.einsum("aj,roa->roj", v, response.loads)
+    eta = np.linalg.solve(v, response.cg.reshape(-1, v.shape[0]).T).T.reshape(response.cg.shape)
+    power = np.abs(eta) ** 2
+    total = power.sum(axis=-1, keepdims=True)
+    share = np.divide(100 * power, total, out=np.zeros_like(power), where=total > 0)
+    return ModalParticipation(natural_frequencies_hz=modes.frequencies_hz, vectors=v, modal_force=force,
+                              modal_response=eta, share_percent=share)

@@ -81,7 +81,7 @@ def _crank_train(args, system):
 
 def run(args) -> int:
     """The order response over ``--rpm`` and ``--orders``; the report, CSV and plots asked for."""
-    from engsim.analysis.orders import order_response
+    from engsim.analysis.orders import modal_participation, order_response
     from engsim.cli.common import at_case
     from engsim.cli.progress import Progress
     from engsim.io.atomic import write_text_atomic
@@ -97,8 +97,9 @@ def run(args) -> int:
     try:
         progress(0, 2, "response")
         resp = _named(lambda: order_response(system, ct, rpms, ords, damping=args.damping))
-        text = None if args.json else report.format_text(resp, case=args.case)
-        payload = to_json(report.to_dict(resp, case=args.case)) if args.json else None
+        mp = modal_participation(system, resp)
+        text = None if args.json else report.format_text(resp, case=args.case, participation=mp)
+        payload = to_json(report.to_dict(resp, case=args.case, participation=mp)) if args.json else None
         csv = report.to_csv(resp) if args.csv else None
         if args.plots:
             progress(1, 2, "plots")

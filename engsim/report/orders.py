@@ -7,18 +7,20 @@ P, Q, R, per order: ``magnitude`` and ``phase_deg`` [n_rpm][3]), ``mount_forces_
 reference axes, as ``engsim frf`` reports mount forces), ``cg_displacement`` (the engine's C.G., per order,
 [n_rpm][6]; every body's under ``bodies``), ``natural_frequencies_hz`` ([n_rpm][6n], ascending: they vary
 with rpm when spinning inertia couples the rotations, ``gyroscopic``), ``crossings`` (the Campbell diagram's
-``mode``, ``order``, ``rpm``, ``frequency_hz``), and ``peak_mount_force`` (each mount's largest force over a
-cycle, per order: its maximum over the sweep and where).
+``mode``, ``order``, ``rpm``, ``frequency_hz``), ``peak_mount_force`` (each mount's largest force over a
+cycle, per order: its maximum over the sweep and where), and ``modal_participation`` (each undamped mode's
+modal force and share of the response, per order, [n_rpm][6n]).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from engsim.analysis.orders import OrderResponse
+from engsim.analysis.orders import ModalParticipation, OrderResponse
 from engsim.model.system import AXIS_NAMES
 
-__all__ = ["to_dict", "format_text", "to_csv", "plot_mount_forces", "plot_campbell", "plot_waterfall",
+__all__ = ["to_dict", "participation_to_dict", "format_text", "to_csv", "plot_mount_forces", "plot_campbell",
+           "plot_waterfall",
            "write_plots"]
 
 _CSV_DOF = ("x", "y", "z", "rx", "ry", "rz")
@@ -46,8 +48,17 @@ def _peaks(resp: OrderResponse) -> list:
     return out
 
 
-def to_dict(resp: OrderResponse, *, case: str | None = None) -> dict:
-    """JSON-ready dict of an order response (the module docstring's keys)."""
+def participation_to_dict(mp: ModalParticipation, orders) -> dict:
+    """JSON-ready dict of a :class:`~engsim.analysis.orders.ModalParticipation`."""
+    return {"natural_frequencies_hz": mp.natural_frequencies_hz.tolist(),
+            "modal_force": [{"order": float(k), **_magphase(mp.modal_force[:, j])} for j, k in enumerate(orders)],
+            "share_percent": [{"order": float(k), "values": mp.share_percent[:, j].tolist()}
+                              for j, k in enumerate(orders)]}
+
+
+def to_dict(resp: OrderResponse, *, case: str | None = None, participation: ModalParticipation | None = None) -> dict:
+    """JSON-ready dict of an order response (the module docstring's keys; ``modal_participation`` with
+    ``participation``)."""
     bodies = []
     for b, name in enumerate(resp.body_names):
         x = resp.cg[..., 6 * b:6 * b + 6]
@@ -64,16 +75,31 @@ def to_dict(resp: OrderResponse, *, case: str | None = None) -> dict:
             "natural_frequencies_hz": resp.natural_frequencies_hz.tolist(),
             "crossings": [{"mode": c.mode, "order": c.order, "rpm": c.rpm, "frequency_hz": c.frequency_hz}
                           for c in resp.crossings],
-            "peak_mount_force": _peaks(resp)}
+            "peak_mount_force": _peaks(resp),
+            **({} if participation is None else
+               {"modal_participation": participation_to_dict(participation, resp.orders)})}
 
 
 def _order_label(k: float) -> str:
     return f"{k:g}"
 
 
-def format_text(resp: OrderResponse, *, case: str | None = None) -> str:
+def _format_participation(resp: OrderResponse, mp: ModalParticipation) -> list:
+    """Per order, at the rpm of its largest response (mass-weighted), the modes with the largest shares."""
+    o = ["", " MODAL PARTICIPATION (at each order's largest response: the modes' shares of it, percent)"]
+    weight = np.einsum("roj->ro", np.abs(mp.modal_response) ** 2)
+    for j, k in enumerate(resp.orders):
+        i = int(np.argmax(weight[:, j]))
+        top = np.argsort(-mp.share_percent[i, j])[:3]
+        cells = ", ".join(f"mode {m + 1} {mp.share_percent[i, j, m]:.1f}" for m in top)
+        o.append(f"   order {_order_label(k):<5} at {resp.rpm[i]:7.0f} rpm: {cells}")
+    return o
+
+
+def format_text(resp: OrderResponse, *, case: str | None = None, participation: ModalParticipation | None = None
+                ) -> str:
     """The ``engsim orders`` text report: each mount's peak force per order and where, the natural
-    frequencies, the crossings."""
+    frequencies, the crossings (and the modal participation with ``participation``)."""
     r0, r1 = resp.rpm[0], resp.rpm[-1]
     o = [f"ORDER RESPONSE: {len(resp.rpm)} speeds {r0:g}..{r1:g} rpm, orders "
          + ", ".join(_order_label(k) for k in resp.orders) + f" (damping: {resp.damping})"]
@@ -101,6 +127,8 @@ def format_text(resp: OrderResponse, *, case: str | None = None) -> str:
         o.append(f"   {'mode':>6}{'order':>8}{'rpm':>10}{'Hz':>10}")
         for c in sorted(resp.crossings, key=lambda c: (c.rpm, c.mode)):
             o.append(f"   {c.mode:6d}{_order_label(c.order):>8}{c.rpm:10.1f}{c.frequency_hz:10.3f}")
+    if participation is not None:
+        o += _format_participation(resp, participation)
     return "\n".join(o) + "\n"
 
 
