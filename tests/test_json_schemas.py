@@ -172,6 +172,31 @@ def test_every_schema_is_a_valid_draft_2020_12_schema(name):
     Draft202012Validator.check_schema(schema)
 
 
+def _objects(schema, path=""):
+    """Every (path, subschema) of ``schema`` that lists properties (the ``if`` of a condition excluded)."""
+    if isinstance(schema, dict):
+        if "properties" in schema:
+            yield path, schema
+        for k, v in schema.items():
+            if k != "if":
+                yield from _objects(v, f"{path}/{k}")
+    elif isinstance(schema, list):
+        for i, v in enumerate(schema):
+            yield from _objects(v, f"{path}/{i}")
+
+
+@pytest.mark.parametrize("name", sorted(_schema_names()))
+def test_every_key_is_described_and_every_object_says_whether_it_is_closed(name):
+    """A key's meaning and unit are in its "description"; an object's keys are closed or open on purpose."""
+    schema = json.loads((SCHEMAS / f"{name}.schema.json").read_text(encoding="utf-8"))
+    undescribed = [f"{path}/{key}" for path, obj in _objects(schema) for key, sub in obj["properties"].items()
+                   if isinstance(sub, dict) and not sub.get("description")]
+    assert not undescribed, f"docs/schemas/{name}.schema.json: keys without a description (meaning, unit): " \
+                            f"{undescribed[:8]}"
+    unstated = [path or "(top)" for path, obj in _objects(schema) if "additionalProperties" not in obj]
+    assert not unstated, f"docs/schemas/{name}.schema.json: objects without additionalProperties: {unstated[:8]}"
+
+
 def _json_commands() -> set:
     parser = build_parser()
     return {name for name, sub in parser.commands.items()
