@@ -154,6 +154,7 @@ def run_page(path: Path, workdir: Path) -> list:
                 runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
                 report = []
                 runner.run(test, out=report.append, clear_globs=False)
+                namespace.update(test.globs)  # get_doctest works on a copy: the next blocks see these names
                 if runner.failures:
                     failures.append(f"{where}: doctest failed\n" + "".join(report))
             elif b.lang == "python":
