@@ -152,13 +152,13 @@ def _order_grid(ct: CrankTrain, orders):
     except (TypeError, ValueError):
         raise OptionError(f"orders must be numbers, got {orders!r}") from None
     if arr.ndim != 1 or arr.size == 0:
-        raise OptionError("orders must be a non-empty list of numbers, e.g. orders=(0.5, 1, 2)")
+        raise OptionError("orders must be a non-empty list of numbers, such as 0.5, 1, 2")
     idx = arr / base
     bad = ~np.isfinite(arr) | (arr <= 0) | (np.abs(idx - np.round(idx)) > 1e-9) | (arr > MAX_ORDER)
     if bad.any():
         k = arr[int(np.argmax(bad))]
         raise OptionError(f"order {k:g} is not a positive multiple of {base:g} up to {MAX_ORDER} (a "
-                          f"{ct.strokes}-stroke's orders), e.g. orders=(0.5, 1, 2)")
+                          f"{ct.strokes}-stroke's orders); give orders such as {base:g}, {2 * base:g}, {4 * base:g}")
     return arr
 
 

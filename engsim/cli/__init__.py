@@ -18,6 +18,7 @@ The commands, one module each:
 - :mod:`engsim.cli.mjcf` -- the MuJoCo model of a system
 - :mod:`engsim.cli.verify` -- the MuJoCo cross-validation
 - :mod:`engsim.cli.frf` -- the damped frequency response, mount forces, idle shake, plots
+- :mod:`engsim.cli.excitation` -- the crank train's free forces, moments and torque by engine order
 - :mod:`engsim.cli.orders` -- mount forces by engine order over rpm, the Campbell diagram
 - :mod:`engsim.cli.dynamic_stiffness` -- a frequency-dependent mount's curve (``dynamic-stiffness``)
 - :mod:`engsim.cli.fit_mount` -- a lumped mount model fitted to a table (``fit-mount``)
@@ -48,8 +49,8 @@ from __future__ import annotations
 import sys
 import warnings
 
-from engsim.cli import (animate, batch, calibrate, convert, dynamic_stiffness, fit_mount, frf, interactive, mjcf,
-                        optimize, orders, picture, report, sensitivity, solve, static, transient, verify)
+from engsim.cli import (animate, batch, calibrate, convert, dynamic_stiffness, excitation, fit_mount, frf, interactive,
+                        mjcf, optimize, orders, picture, report, sensitivity, solve, static, transient, verify)
 from engsim.cli.common import Parser, UsageError
 from engsim.cli.flags import translate
 from engsim.cli.progress import Progress
@@ -58,8 +59,8 @@ from engsim.errors import EngsimError, InputError, SimulationError
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The command modules in the order ``engsim --help`` lists them.
-COMMANDS = (solve, static, convert, mjcf, verify, frf, orders, dynamic_stiffness, fit_mount, batch, sensitivity,
-            optimize, calibrate, report, animate, transient, picture, interactive)
+COMMANDS = (solve, static, convert, mjcf, verify, frf, excitation, orders, dynamic_stiffness, fit_mount, batch,
+            sensitivity, optimize, calibrate, report, animate, transient, picture, interactive)
 
 #: The display of tests/test_verify.py and tests/test_batch.py, which patch ``engsim.cli._Progress``;
 #: the class is :class:`engsim.cli.progress.Progress` (the same object).

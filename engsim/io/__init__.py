@@ -9,6 +9,7 @@
 - :mod:`engsim.io.measured` -- measured modal data (TOML, universal files) for calibration
 - :mod:`engsim.io.spreadsheet` -- mount tables from CSV or XLSX, with an engine file
 - :mod:`engsim.io.stiffness_table` -- measured dynamic stiffness tables (frequency, stiffness, loss angle)
+- :mod:`engsim.io.crank_train` -- the input's ``[crank_train]`` (explicit and short forms, pressure tables)
 - :mod:`engsim.io.validate` -- the one validation layer of every reader (numbers, ranges, located errors)
 - :mod:`engsim.io.locate` -- the line of a key in a TOML text, for every TOML reader's messages
 - :mod:`engsim.io.atomic` -- atomic file writes (a failed write leaves no half-written file)
