@@ -313,3 +313,111 @@ def test_modal_participation_sums_to_the_response_and_matches_the_modal_closed_f
     np.testing.assert_allclose(mp.share_percent.sum(axis=-1), 100.0, rtol=1e-12)
     mass_square = np.einsum("roa,ab,rob->ro", resp.cg.conj(), sol.mass_matrix, resp.cg).real
     np.testing.assert_allclose(mp.share_percent, 100 * np.abs(expect) ** 2 / mass_square[..., None], rtol=1e-8)
+
+
+# ---- the command ---------------------------------------------------------------------------------------------
+
+#: A V6's crank train in the short form, added to an example's input (the crank train's own conventions and
+#: closed forms are the excitation's tests; here it is the load the command reads).
+_CRANK_TRAIN = """
+[crank_train]
+strokes = 4
+stroke = 0.086
+con_rod = 0.152
+bore = 0.0955
+reciprocating_mass = 0.95
+rotating_inertia = 0.25
+crank_centre = [1.40, 0.0, 0.55]
+layout = "V"
+cylinders = 6
+bank_angle_deg = 90.0
+cylinder_pitch = 0.1
+rotating_mass = 0.5
+"""
+
+
+def _input(tmp_path, example="v6-diesel-cradle", crank_train=True):
+    text = example_path(example).read_text()
+    path = tmp_path / f"{example}-ct.toml"
+    path.write_text(text + (_CRANK_TRAIN if crank_train else ""))
+    return path
+
+
+def _cli(capsys, *argv):
+    from engsim.cli import main
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_json_is_the_library_response_and_follows_the_schema(tmp_path, capsys):
+    from engsim.analysis.excitation import order_loads
+    from engsim.io.crank_train import read_crank_train
+    path = _input(tmp_path)
+    code, out, err = _cli(capsys, "orders", str(path), "--rpm", "600:3000:200", "--orders", "1,2,3", "--json")
+    assert code == 0, err
+    data = json.loads(out, parse_constant=lambda c: pytest.fail(f"{c} in the JSON"))
+    _schema_validator().validate(data)
+    system = read_input(path)
+    ct = read_crank_train(path, system)
+    rpms = np.arange(600.0, 3001.0, 200.0)
+    assert data["rpm"] == rpms.tolist() and data["orders"] == [1.0, 2.0, 3.0]
+    assert data["rotating_inertia"] == 0.25 and data["gyroscopic"] is True
+    # the command's response is the library's on the crank train's loads, mount forces and C.G. alike
+    ref = orders.order_response_from_loads(system, rpms, [1.0, 2.0, 3.0], order_loads(system, ct, rpms, [1, 2, 3]),
+                                           rotating_inertia=0.25)
+    entry = next(e for e in data["mount_forces"] if e["mount"] == "mount2" and e["order"] == 2.0)
+    np.testing.assert_allclose(entry["magnitude"], np.abs(ref.mount_forces[:, 1, 1]), rtol=1e-12)
+    np.testing.assert_allclose(data["cg_displacement"][0]["magnitude"], np.abs(ref.cg[:, 0, :6]), rtol=1e-12)
+    assert len(data["crossings"]) == len(ref.crossings)
+
+
+def test_cli_csv_plots_and_text(tmp_path, capsys):
+    path = _input(tmp_path, "v6-diesel-loaded")
+    csv, plots = tmp_path / "o.csv", tmp_path / "plots"
+    code, out, err = _cli(capsys, "orders", str(path), "--rpm", "800,1600,2400", "--orders", "1,2", "--csv",
+                          str(csv), "--plots", str(plots))
+    assert code == 0, err
+    assert "PEAK MOUNT FORCE PER ORDER" in out and "CROSSINGS" in out
+    assert len(csv.read_text().splitlines()) == 1 + 3 * 2
+    for name in ("order-mount-forces.png", "campbell.png", "waterfall.png"):
+        assert (plots / name).stat().st_size > 0 and name in err
+    assert "o.csv" in err
+
+
+def test_cli_case_is_the_operating_points_model(tmp_path, capsys):
+    from engsim.analysis.operating_point import case_system
+    path = _input(tmp_path, "v6-diesel-loaded")
+    code, out, err = _cli(capsys, "orders", str(path), "--rpm", "1000,2000", "--orders", "1", "--case",
+                          "wot-first-gear", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["case"] == "wot-first-gear"
+    tangent = case_system(read_input(path), "wot-first-gear")
+    modes = solve(tangent).frequencies_hz
+    _, plain, _ = _cli(capsys, "orders", str(path), "--rpm", "1000,2000", "--orders", "1", "--json")
+    # linearized at the operating point: its tangent model's frequencies (to the gyroscopic shift of a
+    # 0.25 kg*m^2 crank at 1000 rpm, well under 1 %), not the input's
+    np.testing.assert_allclose(data["natural_frequencies_hz"][0], modes, rtol=1e-2)
+    assert not np.allclose(json.loads(plain)["natural_frequencies_hz"][0], modes, rtol=1e-3)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--rpm", "600:100:25"], ["--rpm", "rpm_stop"]),
+    (["--rpm", "fast"], ["--rpm"]),
+    (["--orders", "1,-2"], ["--orders"]),
+])
+def test_cli_bad_options_are_one_line_exit_2(tmp_path, capsys, argv, words):
+    path = _input(tmp_path, "v6-diesel-loaded")
+    code, out, err = _cli(capsys, "orders", str(path), *argv)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    for w in words:
+        assert w in err
+
+
+def test_cli_without_a_crank_train_is_bad_input(tmp_path, capsys):
+    path = _input(tmp_path, "v6-diesel-loaded", crank_train=False)
+    code, out, err = _cli(capsys, "orders", str(path), "--json")
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and str(path) in err and "crank_train" in err

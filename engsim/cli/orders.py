@@ -50,7 +50,11 @@ def _rpms(text):
         except ValueError:
             raise OptionError(f"--rpm: expected START:STOP:STEP in rpm, e.g. 600:6000:25, got {text!r}") from None
         return option("--rpm", lambda: rpm_range(start, stop, step))
-    return _numbers(text, "--rpm")
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise OptionError(f"--rpm: expected START:STOP:STEP (e.g. 600:6000:25) or speeds R1,R2,... in rpm, "
+                          f"got {text!r}") from None
 
 
 def _named(call):

@@ -25,6 +25,8 @@ __all__ = ["to_dict", "participation_to_dict", "format_text", "to_csv", "plot_mo
 
 _CSV_DOF = ("x", "y", "z", "rx", "ry", "rz")
 _LOCAL = ("p", "q", "r")
+#: Orders side by side in the text report's table (then a further table): 6 keep it within ~120 columns.
+_ORDERS_PER_TABLE = 6
 
 
 def _magphase(a) -> dict:
@@ -87,9 +89,12 @@ def _order_label(k: float) -> str:
 def _format_participation(resp: OrderResponse, mp: ModalParticipation) -> list:
     """Per order, at the rpm of its largest response (mass-weighted), the modes with the largest shares."""
     o = ["", " MODAL PARTICIPATION (at each order's largest response: the modes' shares of it, percent)"]
-    weight = np.einsum("roj->ro", np.abs(mp.modal_response) ** 2)
+    size = np.sqrt(np.einsum("roj->ro", np.abs(mp.modal_response) ** 2))
     for j, k in enumerate(resp.orders):
-        i = int(np.argmax(weight[:, j]))
+        i = int(np.argmax(size[:, j]))
+        if size[i, j] <= 1e-9 * float(size.max()):  # round-off of an order the crank train does not excite
+            o.append(f"   order {_order_label(k):<5} not excited")
+            continue
         top = np.argsort(-mp.share_percent[i, j])[:3]
         cells = ", ".join(f"mode {m + 1} {mp.share_percent[i, j, m]:.1f}" for m in top)
         o.append(f"   order {_order_label(k):<5} at {resp.rpm[i]:7.0f} rpm: {cells}")
@@ -109,15 +114,20 @@ def format_text(resp: OrderResponse, *, case: str | None = None, participation: 
         o.append(f" GYROSCOPIC: {resp.rotating_inertia:g} kg*m^2 spinning with the crank about "
                  f"({', '.join(f'{v:.4g}' for v in resp.spin_axis)}) in {resp.spin_body}")
     peak = resp.peak_mount_force()
+    noise = 1e-9 * float(peak.max())  # below this, round-off of an order the crank train does not excite
     w = max(8, max(len(n) for n in resp.mount_names) + 2)
-    o += ["", " PEAK MOUNT FORCE PER ORDER (N, largest over a cycle; at rpm)",
-          f"   {'mount':{w}}" + "".join(f"{'order ' + _order_label(k):>20}" for k in resp.orders)]
-    for n, name in enumerate(resp.mount_names):
-        cells = []
-        for j in range(len(resp.orders)):
-            i = int(np.argmax(peak[:, j, n]))
-            cells.append(f"{peak[i, j, n]:11.4g} @{resp.rpm[i]:7.0f}")
-        o.append(f"   {name:{w}}" + "".join(f"{c:>20}" for c in cells))
+    o += ["", " PEAK MOUNT FORCE PER ORDER (N, the largest over a cycle, at rpm; 0: the order is not excited)"]
+    for start in range(0, len(resp.orders), _ORDERS_PER_TABLE):
+        block = range(start, min(start + _ORDERS_PER_TABLE, len(resp.orders)))
+        o.append(f"   {'mount':{w}}" + "".join(f"{'order ' + _order_label(resp.orders[j]):>17}" for j in block))
+        for n, name in enumerate(resp.mount_names):
+            cells = []
+            for j in block:
+                i = int(np.argmax(peak[:, j, n]))
+                cells.append(f"{peak[i, j, n]:9.4g} @{resp.rpm[i]:6.0f}" if peak[i, j, n] > noise else "0")
+            o.append(f"   {name:{w}}" + "".join(f"{c:>17}" for c in cells))
+        if start + _ORDERS_PER_TABLE < len(resp.orders):
+            o.append("")
     nat = resp.natural_frequencies_hz
     o += ["", " NATURAL FREQUENCIES (Hz)" + (f" at {r0:g} and {r1:g} rpm" if resp.gyroscopic else "")]
     for m in range(nat.shape[1]):
@@ -152,6 +162,19 @@ def to_csv(resp: OrderResponse) -> str:
     return "\n".join(rows) + "\n"
 
 
+def _colors(n: int) -> list:
+    """A colour per order: tab10's, then turbo's (without its darkest and palest ends) for more than 10."""
+    from matplotlib import colormaps
+    if n <= 10:
+        return [colormaps["tab10"](i) for i in range(n)]
+    return [colormaps["turbo"](0.05 + 0.85 * i / (n - 1)) for i in range(n)]
+
+
+def _excited(peak) -> np.ndarray:
+    """(no,) bool: the orders whose force rises above round-off somewhere (1e-9 of the largest)."""
+    return peak.max(axis=(0, 2)) > 1e-9 * float(peak.max())
+
+
 def plot_mount_forces(resp: OrderResponse, path, *, title: str = ""):
     """Each mount's peak force per order against rpm, a panel per mount (log scale)."""
     from engsim.report.plots import figure, save
@@ -159,14 +182,19 @@ def plot_mount_forces(resp: OrderResponse, path, *, title: str = ""):
     n = len(resp.mount_names)
     fig = figure(10, (2.2 if n <= 7 else 1.5) * n + 1)
     axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
-    floor = max(float(peak.max()) * 1e-9, 1e-300)
+    floor = max(float(peak.max()) * 1e-6, 1e-300)  # six decades below the largest force
+    colors, excited = _colors(len(resp.orders)), _excited(peak)
     for ax, name, p in zip(axes, resp.mount_names, np.moveaxis(peak, 2, 0)):
-        for j, k in enumerate(resp.orders):
-            ax.semilogy(resp.rpm, np.maximum(p[:, j], floor), lw=1.2, label=f"order {_order_label(k)}")
+        for j in np.flatnonzero(excited):
+            ax.semilogy(resp.rpm, np.maximum(p[:, j], floor), lw=1.2, color=colors[j],
+                        label=f"order {_order_label(resp.orders[j])}")
+        ax.set_ylim(bottom=floor)
         ax.set_ylabel(f"{name}\n(N)", fontsize=9 if n <= 7 else 7)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8, ncol=min(len(resp.orders), 6))
-    axes[0].set_title(title or "Peak force each mount passes to its base, per engine order")
+    quiet = [_order_label(k) for k, e in zip(resp.orders, excited) if not e]
+    axes[0].set_title(title or "Peak force each mount passes to its base, per engine order"
+                      + (f" (not excited: {', '.join(quiet)})" if quiet else ""))
     axes[-1].set_xlabel("engine speed (rpm)")
     return save(fig, path)
 
@@ -180,13 +208,11 @@ def plot_campbell(resp: OrderResponse, path, *, title: str = ""):
     for m in range(nat.shape[1]):
         ax.plot(resp.rpm, nat[:, m], "k", lw=1.3, label="natural frequencies" if m == 0 else None)
     top = 1.15 * float(nat.max())
-    for k in resp.orders:
-        line = k * resp.rpm / 60
-        ax.plot(resp.rpm, line, "--", lw=1.0)
-        inside = np.flatnonzero(line <= top)
-        if inside.size:
-            i = inside[-1]
-            ax.annotate(_order_label(k), (resp.rpm[i], line[i]), fontsize=8, xytext=(2, 2),
+    for k, color in zip(resp.orders, _colors(len(resp.orders))):
+        ax.plot(resp.rpm, k * resp.rpm / 60, "--", lw=1.0, color=color)
+        rpm = min(60 * 0.97 * top / k, resp.rpm[-1])  # the label where the line leaves the plot
+        if rpm >= resp.rpm[0]:
+            ax.annotate(_order_label(k), (rpm, k * rpm / 60), fontsize=8, color=color, xytext=(2, -10),
                         textcoords="offset points")
     if resp.crossings:
         ax.plot([c.rpm for c in resp.crossings], [c.frequency_hz for c in resp.crossings], "o", mfc="none",
@@ -196,7 +222,7 @@ def plot_campbell(resp: OrderResponse, path, *, title: str = ""):
     ax.set_xlabel("engine speed (rpm)")
     ax.set_ylabel("frequency (Hz)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right", framealpha=0.9)
     ax.set_title(title or "Campbell diagram: natural frequencies and engine orders (dashed, labelled by order)")
     return save(fig, path)
 
@@ -213,9 +239,12 @@ def plot_waterfall(resp: OrderResponse, path, *, title: str = ""):
     for i in range(0, len(resp.rpm), step):
         f, p = resp.frequencies_hz[i], peak[i, :, n]
         for fk, pk in zip(f, p):
-            ax.plot([fk, fk], [resp.rpm[i]] * 2, [0, pk], color="tab:blue", lw=0.8)
-    for j, k in enumerate(resp.orders):
-        ax.plot(resp.frequencies_hz[:, j], resp.rpm, peak[:, j, n], lw=1.2, label=f"order {_order_label(k)}")
+            ax.plot([fk, fk], [resp.rpm[i]] * 2, [0, pk], color="0.6", lw=0.6)
+    colors = _colors(len(resp.orders))
+    for j in np.flatnonzero(_excited(peak)):
+        k, color = resp.orders[j], colors[j]
+        ax.plot(resp.frequencies_hz[:, j], resp.rpm, peak[:, j, n], lw=1.2, color=color,
+                label=f"order {_order_label(k)}")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("engine speed (rpm)")
     ax.set_zlabel("peak force (N)")
