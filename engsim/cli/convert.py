@@ -55,6 +55,5 @@ def run(args) -> int:
         write_toml(system, args.output, units=units)
     else:
         write_input(system, args.output, "legacy")
-    if table:
-        wrote([args.output])
+    wrote([args.output])  # like every command that writes a file, it names what it wrote
     return 0

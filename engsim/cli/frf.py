@@ -147,12 +147,12 @@ def run(args) -> int:
         write_text_atomic(args.csv, frf_report.to_csv(resp, units=args.units))
         written.append(args.csv)
     if args.json:
-        out = frf_report.to_dict(resp, cm, idle)
+        out = frf_report.to_dict(resp, cm, idle, gravity=system.gravity)
         if dyn is not None:
             out["dynamic_mounts"] = dyn[0]
         sys.stdout.write(to_json(out))
     else:
-        sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units))
+        sys.stdout.write(frf_report.format_text(resp, cm, idle, units=args.units, gravity=system.gravity))
         if dyn is not None:
             sys.stdout.write("\n" + dyn[1])
     if written:

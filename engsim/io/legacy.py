@@ -283,6 +283,11 @@ class _Reader:
         return None, 0
 
 
+#: How this format's units are, for the scale diagnosis (:func:`engsim.io.validate.scale_findings`).
+_UNITS_ADVICE = ("check the units: a legacy (INPUT.2) file is in SI (metres, N/m, kg*m^2); give every length in "
+                 "metres (a file in mm can be a TOML file with units = \"mm\")")
+
+
 def parse_legacy(text: str, *, path: str = "<input>", check=None) -> EngineSystem:
     """Parse the text of an ENGSIM input file into an :class:`EngineSystem`.
 
@@ -368,7 +373,16 @@ def parse_legacy(text: str, *, path: str = "<input>", check=None) -> EngineSyste
     system = _model(r, lambda: EngineSystem(body=body, mounts=tuple(mounts), gravity=STANDARD_GRAVITY_ENGSIM,
                                             title=Path(path).name, cradle=tuple(cradle)),
                     msec.line, "mounts")
-    check_system(system, r.where(msec.line, "mounts"), check)
+    places = {"cg": (csec.line_of(0), "C.G."), "mass": (wsec.line_of(0), "weight"),
+              "inertia": (isec.line, "inertia matrix")}
+
+    def place(what, index, key):
+        """Where a value of the scale diagnosis is (:func:`engsim.io.validate.scale_findings`)."""
+        if what == "mount":
+            return r.where(msec.line_of(off + 3 * index), f"mount {index + 1} coordinates")
+        return r.where(*places[key])
+
+    check_system(system, r.where(msec.line, "mounts"), check, place=place, units_advice=_UNITS_ADVICE)
     if principal is not None:
         check_principal_axes(system.body, path=path, line=psec.line)
     return system

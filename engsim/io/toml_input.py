@@ -8,8 +8,9 @@ and further rigid bodies joined by mounts:
   ``name`` and the same keys and rules as ``[engine]``;
 - ``[[mounts]]``: one table per mount; ``between = [BASE, BODY]`` names the
   base side (``"ground"`` or a body; the mount's P, Q, R axes are fixed to it)
-  and the carried body.  Without it a mount is ``["ground", "engine"]``, so a
-  file without ``[[bodies]]`` and ``between`` means what it always meant.
+  and the carried body.  Without it a mount is ``["ground", ENGINE]``, ENGINE the
+  engine's name (``name`` under ``[engine]``, default ``"engine"``), so a file
+  without ``[[bodies]]`` and ``between`` means what it always meant.
 
 SI by default; ``units = "mm"`` selects the units the industry uses
 (mm, N/mm, N*s/mm, kg*mm^2; mass in kg, weight in N, angles always in
@@ -31,6 +32,7 @@ deep.
 
 from __future__ import annotations
 
+import difflib
 import functools
 import re
 try:  # the compiled parser of the [speed] extra: the same TOML 1.0 grammar (tomllib is its copy), ~2x faster
@@ -66,7 +68,25 @@ _EXPONENTS = units_table.EXPONENTS
 _UNIT_NAMES = units_table.NAMES
 _TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "format", "load_cases",
         "up", "crank_axis", "static_ratio", "crank_train"}  # crank_train: read by engsim.io.crank_train
-_BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "principal_axes_angles_deg"}
+_BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "moments_of_inertia",
+         "principal_axes_angles_deg"}
+#: The accepted forms of a body's inertia (about its C.G., reference axes, in the file's unit system: kg*m^2
+#: or kg*mm^2), for the messages.
+_INERTIA_FORMS = ("inertia = [[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]] (the tensor); "
+                  "inertia = [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] (its six components, the same signs); "
+                  "moments_of_inertia = [Ixx, Iyy, Izz] with products_of_inertia = [Pxy, Pxz, Pyz] (ENGSIM's "
+                  "products: the tensor's off-diagonals are -P; without products_of_inertia they are 0); "
+                  "products_of_inertia = [[Ixx, Pxy, Pxz], [Pxy, Iyy, Pyz], [Pxz, Pyz, Izz]] (ENGSIM's form)")
+
+
+def _raw_shape(value):
+    """The shape of a TOML value as nested lists: ``()`` for a scalar, ``(n,)``, ``(n, m)``; None when ragged."""
+    if not isinstance(value, list):
+        return ()
+    if value and all(isinstance(r, list) for r in value):
+        lengths = {len(r) for r in value}
+        return (len(value), lengths.pop()) if len(lengths) == 1 else None
+    return (len(value),)
 _MOUNT = {"name", "between", "position", "rates", "angles_deg", "viscous", "structural", "curves", "limits",
           "axes", "static_rates", "static_ratio", "dynamic"}
 _AXES = {"compression", "lateral", "fore_aft"}
@@ -78,7 +98,6 @@ _DYN_TABLE = ("frequency_hz", "stiffness_n_per_m", "loss_angle_deg")
 _DYN_MODELS = {"hydraulic": HydraulicMount, "maxwell": MaxwellMount}
 _LOAD_CASE = {"name", "gravity", "torque", "force", "acceleration_g"}
 _CRADLE = {"position", "stiffness"}
-_DEFAULT_BETWEEN = (GROUND, ENGINE)
 
 # exact decimal shifts: far more digits than any TOML float carries
 _CTX = DECIMAL_CONTEXT
@@ -256,13 +275,14 @@ _PLAIN_VECTORS = (("position", "length", "length"), ("rates", "rate", "stiffness
 _ZERO3 = [0, 0, 0]
 
 
-def _plain_mounts(raw_mounts, exps):
+def _plain_mounts(raw_mounts, exps, engine=ENGINE):
     """All the mounts at once when every ``[[mounts]]`` table is plain (only :data:`_PLAIN_MOUNT`'s keys, with
     position and rates) and every value valid; None otherwise, and the general loop reads them one by one
     and names the first problem.  The values are those of that loop (``float`` of each number times the
     unit's power of ten, exactly: :func:`engsim.io.validate.toml_leaf`) under the same rules (the kinds'
     ranges of :func:`check_values`, :meth:`Mount.plain_many`'s checks): 20,000 mounts in about 0.1 s
-    instead of 1 s."""
+    instead of 1 s.  ``engine``: the engine's name, the carried side of every plain mount (``between`` is
+    ``["ground", engine]`` by default)."""
     n = len(raw_mounts)
     if not all(md.keys() <= _PLAIN_MOUNT and "position" in md and "rates" in md for md in raw_mounts):
         return None
@@ -288,9 +308,26 @@ def _plain_mounts(raw_mounts, exps):
             return None
         cols[key] = arr.reshape(n, 3)
     try:
-        return Mount.plain_many(names, **cols)
+        return Mount.plain_many(names, **cols, between=(GROUND, engine))
     except ModelError:  # a rule the ranges above do not hold: the general loop names it
         return None
+
+
+#: How a TOML file selects its units, for the scale diagnosis (:func:`engsim.io.validate.scale_findings`).
+_UNITS_ADVICE = {
+    "SI": 'check the units: this file is in SI (metres, kg*m^2; no units key); a length in mm? write it in metres, '
+          'or set units = "mm" and give every length in mm',
+    "mm": 'check the units: this file is in mm (units = "mm": mm, kg*mm^2); a length in metres? write it in mm, or '
+          'remove units = "mm" and give every length in metres',
+}
+
+
+def _header_line(text: str, key: str):
+    """Line of the first table header ``[key]``, ``[[key]]`` or ``[key.sub...]`` (a bare key; strings and
+    comments blanked first), or None."""
+    head = re.compile(rf"^[ \t]*\[\[?[ \t]*{re.escape(key)}[ \t]*[.\]]", re.M)
+    m = head.search(blank_strings_and_comments(text))
+    return None if m is None else text.count("\n", 0, m.start()) + 1
 
 
 def _suffix(k, shape):
@@ -308,6 +345,7 @@ class _TomlReader:
     def __init__(self, text: str, path: str):
         self.path = path
         self.doc = load_toml_text(text, path, parse_float=Decimal)
+        self.text = text
         self.loc = TomlLocator(text)
 
     def read(self, check=None) -> EngineSystem:
@@ -324,7 +362,8 @@ class _TomlReader:
                                   static_ratio=self.file_ratio, **self.frame)
         except ModelError as exc:  # pragma: no cover - every case is caught above with its own line
             raise self.where(exc.field, "mounts", 0).error(exc.message, exc.hint) from None
-        check_system(system, self.where("mounts", "mounts", 0), check)
+        check_system(system, self.where("mounts", "mounts", 0), check, place=self.place,
+                     units_advice=_UNITS_ADVICE[self.units])
         for b, (table, index) in zip(system.all_bodies,
                                      [("engine", None)] + [("bodies", i) for i in range(len(bodies))]):
             if b.principal_angles_deg is not None:
@@ -355,6 +394,17 @@ class _TomlReader:
         if "static_ratio" in self.doc:
             self.file_ratio = float(self.get(self.doc, "static_ratio", (), "static_ratio", kinds=_every("ratio", 1)))
 
+    def place(self, what, index, key):
+        """The Where of a body's (``index`` in all_bodies) or a mount's value ``key`` (for the scale diagnosis:
+        :func:`engsim.io.validate.check_system`); ``key`` "mass" or "inertia" names the key the file used."""
+        if what == "mount":
+            return self.where(f"mounts[{index}].{key}", "mounts", index, key)
+        table, i, prefix = ("engine", None, "engine.") if index == 0 else ("bodies", index - 1, f"bodies[{index - 1}].")
+        d = self.doc["engine"] if index == 0 else self.doc["bodies"][index - 1]
+        keys = {"mass": ("mass", "weight"), "inertia": ("inertia", "moments_of_inertia", "products_of_inertia")}
+        key = next((k for k in keys.get(key, (key,)) if k in d), key)
+        return self.where(f"{prefix}{key}", table, i, key)
+
     def where(self, fld, table=None, index=None, key=None):
         return Where(self.path, lambda: self.loc.find(table, index, key), fld)
 
@@ -362,10 +412,35 @@ class _TomlReader:
         return Where(self.path, line, fld).error(msg, hint)
 
     def unknown(self, d, allowed, prefix, table=None, index=None):
+        """Refuse a key of ``d`` not in ``allowed``, at its line: a ``key = ...`` line, or the header of a
+        table of that name (``[engin]``, ``[[mount]]`` at the top level; ``[mounts.foo]`` inside a table)."""
         for k in d:
             if k not in allowed:
-                raise self.where(f"{prefix}{k}", table, index, k).error(
-                    f"unknown key {k!r}", f"allowed keys: {', '.join(sorted(allowed))}")
+                close = difflib.get_close_matches(k, sorted(allowed), n=1)
+                raise Where(self.path, lambda k=k: self.key_line(table, index, k), f"{prefix}{k}").error(
+                    f"unknown key {k!r}" + (f" ({self.header_text(k)})" if table is None and self.header_text(k)
+                                            else ""),
+                    (f"did you mean {close[0]!r}? " if close else "") + f"allowed keys: {', '.join(sorted(allowed))}")
+
+    def header_text(self, key):
+        """``[key]`` or ``[[key]]`` as the file writes the top-level table ``key`` (None: not a table)."""
+        value = self.doc.get(key)
+        if isinstance(value, dict):
+            return f"[{key}]"
+        if isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
+            return f"[[{key}]]"
+        return None
+
+    def key_line(self, table, index, key):
+        """Line of ``key`` in ``table`` (top level: None): its ``key = ...`` line, else the first header of a
+        table named by it (``[key]``, ``[[key]]``, ``[key.sub]``; ``[table.key]`` inside ``table``)."""
+        if table is None:
+            line = self.loc.find(None, None, key)
+            return line if line is not None else _header_line(self.text, key)
+        sub = self.loc.find_in(table, index or 0, f"{table}.{key}")
+        if sub is None and index is None:  # [engine.key] written before [engine]
+            sub = next(iter(self.loc.headers(f"{table}.{key}")), None)
+        return sub if sub is not None else self.loc.find(table, index, key)
 
     def get(self, d, key, shape, fld, table=None, index=None, default=None, exp=0, kinds=()):
         """The value of ``key`` as an array of ``shape``; ``kinds``: (kind, first, stop) of the flat elements."""
@@ -396,7 +471,8 @@ class _TomlReader:
         return raw
 
     def unit(self, d, key, fld, table=None, index=None, default=None, what=None):
-        """A unit 3-vector (normalized within 1e-6 of unit length, refused beyond it)."""
+        """A unit 3-vector (normalized within 1e-3 of unit length, with a warning beyond 1e-6; refused beyond
+        1e-3: :func:`engsim.io.validate.check_unit_vector`)."""
         if key not in d and default is not None:
             return default
         v = self.get(d, key, (3,), fld, table, index, kinds=_every("component", 3))
@@ -414,7 +490,7 @@ class _TomlReader:
                 raise self.sub_where(i, "axes", f"{prefix}axes.{k}", k).error(
                     f"unknown axis {k!r}", "the axes are compression and lateral (fore_aft = compression x lateral, "
                                            "optional)")
-        vec = {}
+        vec, given = {}, {}
         for k in ("compression", "lateral", "fore_aft"):
             if k not in raw:
                 if k != "fore_aft":
@@ -424,8 +500,11 @@ class _TomlReader:
             arr, flat = toml_array(raw[k], (3,), 0, kw)
             check_values(arr.tolist(), "component", lambda j, kw=kw, flat=flat: (kw.at(f"{kw.field}[{j}]"),
                                                                                  show_toml(flat[j])))
-            vec[k] = check_unit_vector(arr, kw, f"mount {name!r}: {k} axis")
-        return check_mount_axes(vec["compression"], vec["lateral"], w, name, vec.get("fore_aft"))
+            vec[k] = check_unit_vector(arr, kw, f"mount {name!r}: {k} axis", warn=False)
+            given[k] = arr
+        # one warning per mount for what the corrections did (lengths, perpendicularity, fore_aft)
+        return check_mount_axes(vec["compression"], vec["lateral"], w, name, vec.get("fore_aft"),
+                                given=tuple(given.values()))
 
     def parse_body(self, d, prefix, table, index, name):
         """A RigidBody from an [engine] or [[bodies]] table (``prefix`` starts the field names)."""
@@ -442,16 +521,7 @@ class _TomlReader:
             w = self.where(f"{prefix}weight", table, index, "weight")
             check_values([mass], "mass", lambda k: (w, f"{mass:g} (weight / gravity)"))
         cg = self.get(d, "cg", (3,), f"{prefix}cg", table, index, exp=self.e["length"], kinds=_every("length", 3))
-        if ("inertia" in d) == ("products_of_inertia" in d):
-            raise self.where(f"{prefix}inertia", table, index).error(
-                "give exactly one of 'inertia' (tensor) or 'products_of_inertia' (ENGSIM's form)",
-                "3 x 3 numbers about the C.G., reference axes")
-        key = "inertia" if "inertia" in d else "products_of_inertia"
-        inertia = self.get(d, key, (3, 3), f"{prefix}{key}", table, index, exp=self.e["inertia"], kinds=_every("inertia", 9))
-        if key == "products_of_inertia":
-            diag = np.diag(inertia).copy()
-            inertia = -inertia
-            np.fill_diagonal(inertia, diag)
+        key, inertia = self.parse_inertia(d, prefix, table, index)
         principal = None
         if "principal_axes_angles_deg" in d:
             principal = self.get(d, "principal_axes_angles_deg", (3, 3), f"{prefix}principal_axes_angles_deg",
@@ -463,6 +533,59 @@ class _TomlReader:
             raise self.where(f"{prefix}{k}", table, index, k).error(exc.message, exc.hint) from None
         check_body(body, self.where(f"{prefix}{key}", table, index, key))
         return body
+
+    def parse_inertia(self, d, prefix, table, index):
+        """A body's inertia tensor (SI) in any of the forms of :data:`_INERTIA_FORMS`, and the key that gave it
+        (for the messages).  Products of inertia P are ENGSIM's sign (the tensor's off-diagonals are -P)."""
+        given = [k for k in ("inertia", "moments_of_inertia") if k in d]
+        products = d.get("products_of_inertia")
+        p_shape = _raw_shape(products) if "products_of_inertia" in d else None
+        if "products_of_inertia" in d and (p_shape is None or len(p_shape) != 1):
+            given.append("products_of_inertia")  # the 3 x 3 form (or a wrong shape), a form of its own
+        if not given and "products_of_inertia" in d:
+            raise self.where(f"{prefix}products_of_inertia", table, index, "products_of_inertia").error(
+                "products_of_inertia = [Pxy, Pxz, Pyz] needs moments_of_inertia = [Ixx, Iyy, Izz]",
+                f"add moments_of_inertia; the accepted forms: {_INERTIA_FORMS}")
+        if len(given) != 1:
+            raise self.where(f"{prefix}inertia", table, index, given[1] if len(given) > 1 else None).error(
+                f"give the inertia once, got {' and '.join(given)}" if given else "missing the inertia",
+                f"the accepted forms: {_INERTIA_FORMS}")
+        key = given[0]
+        if "products_of_inertia" in d and key == "inertia":
+            raise self.where(f"{prefix}products_of_inertia", table, index, "products_of_inertia").error(
+                "give products_of_inertia = [Pxy, Pxz, Pyz] with moments_of_inertia, not with inertia",
+                f"the accepted forms: {_INERTIA_FORMS}")
+        shape = _raw_shape(d[key])
+        wanted = {"inertia": ((3, 3), (6,)), "moments_of_inertia": ((3,),), "products_of_inertia": ((3, 3),)}[key]
+        if shape not in wanted:
+            got = "rows of different lengths" if shape is None else \
+                "one number" if shape == () else f"shape {shape}"
+            raise self.where(f"{prefix}{key}", table, index, key).error(
+                f"expected shape {' or '.join(map(str, wanted))}, got {got}",
+                f"the accepted forms: {_INERTIA_FORMS}")
+        exp = self.e["inertia"]
+        n = int(np.prod(shape))
+        value = self.get(d, key, shape, f"{prefix}{key}", table, index, exp=exp, kinds=_every("inertia", n))
+        if key == "moments_of_inertia":
+            pxy = pxz = pyz = 0.0
+            if "products_of_inertia" in d:
+                if p_shape != (3,):
+                    raise self.where(f"{prefix}products_of_inertia", table, index, "products_of_inertia").error(
+                        f"expected shape (3,) ([Pxy, Pxz, Pyz]) with moments_of_inertia, got shape {p_shape}",
+                        f"the accepted forms: {_INERTIA_FORMS}")
+                pxy, pxz, pyz = self.get(d, "products_of_inertia", (3,), f"{prefix}products_of_inertia", table,
+                                         index, exp=exp, kinds=_every("inertia", 3)).tolist()
+            ixx, iyy, izz = value.tolist()
+            nxy, nxz, nyz = 0.0 - pxy, 0.0 - pxz, 0.0 - pyz  # the off-diagonals -P (0.0, not -0.0, for P = 0)
+            return key, np.array([[ixx, nxy, nxz], [nxy, iyy, nyz], [nxz, nyz, izz]])
+        if shape == (6,):
+            ixx, iyy, izz, ixy, ixz, iyz = value.tolist()
+            return key, np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if key == "products_of_inertia":  # ENGSIM's 3 x 3 form: the moments on the diagonal, P off it
+            diag = np.diag(value).copy()
+            value = -value
+            np.fill_diagonal(value, diag)
+        return key, value
 
     def sub_where(self, i, sub, fld, key=None):
         return Where(self.path, lambda: self.loc.find_sub("mounts", i, sub, key), fld)
@@ -707,7 +830,7 @@ class _TomlReader:
         if not isinstance(raw_mounts, list) or not raw_mounts:
             raise self.where("mounts", "mounts").error("no [[mounts]] tables", "add one [[mounts]] table per mount")
         raw_mounts = self.table_list("mounts", "mount", "MAX_MOUNTS")
-        mounts, first_of = _plain_mounts(raw_mounts, self.e) if ENGINE in set(known) else None, {}
+        mounts, first_of = _plain_mounts(raw_mounts, self.e, known[0]), {}  # known[0]: the engine's name
         bulk = mounts is not None  # every mount plain and valid: read all at once
         mounts = mounts or []
         if not bulk:
@@ -726,7 +849,7 @@ class _TomlReader:
         if name in first_of:
             raise nw.error(f"duplicate mount name {name!r}", "give each mount a unique name")
         first_of[name] = i
-        between = _DEFAULT_BETWEEN
+        between = (GROUND, known[0])  # the default follows the engine's name
         bw = self.where(f"{prefix}between", "mounts", i, "between")
         if "between" in md:
             b = md["between"]
@@ -740,8 +863,8 @@ class _TomlReader:
                                f"bodies are {', '.join(known)} (and ground): check the spelling or add a [[bodies]] "
                                f"table named {toml_string(side)}"
                                if "between" in md else
-                               f"without between a mount is [\"ground\", \"engine\"]; bodies are {', '.join(known)}: "
-                               "add between = [BASE, BODY]")
+                               f"without between a mount is [\"ground\", {toml_string(known[0])}]; bodies are "
+                               f"{', '.join(known)}: add between = [BASE, BODY]")
         for one, other, hint in (("angles_deg", "axes", "orient the mount once: angles_deg (three rotations) or "
                                                         "axes (compression and lateral vectors)"),
                                  ("rates", "static_rates", "give the dynamic rates, or the static rates with "
@@ -889,7 +1012,7 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
 
     ``[[bodies]]`` and a mount's ``between`` are written only where they
     differ from the default (the engine alone, mounts from ground to the
-    engine), so a one-body system gives the same text as before they existed.
+    engine, whatever its name), so a one-body system gives the same text as before they existed.
     """
     if units not in UNIT_SYSTEMS:
         raise OptionError(f"unknown unit system {units!r}; use one of {', '.join(UNIT_SYSTEMS)}")
@@ -915,7 +1038,7 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
         out += ["", "[[bodies]]", f"name = {toml_string(ob.name)}"] + _body_lines(ob, e, u)
     for m in system.mounts:
         out += ["", "[[mounts]]", f"name = {toml_string(m.name)}"]
-        if m.between != _DEFAULT_BETWEEN:
+        if m.between != (GROUND, b.name):  # the default follows the engine's name
             out.append(f"between = [{toml_string(m.base)}, {toml_string(m.carried)}]  # BASE (P, Q, R axes fixed to it), BODY")
         out += [f"position = {_fmt_in(m.position, e['length'])}  # {u['length']}, global",
                 f"rates = {_fmt_in(m.rates, e['stiffness'])}  # {u['stiffness']}: compression, lateral, fore/aft"]

@@ -39,7 +39,7 @@ from engsim.io import limits
 
 __all__ = ["Where", "read_input_text", "split_lines", "clip", "toml_float", "toml_array", "show_toml",
            "check_values", "check_body", "check_system", "check_principal_axes", "check_count", "parse_count",
-           "KINDS"]
+           "KINDS", "scale_findings", "SCALE_RULE", "check_unit_vector", "check_mount_axes"]
 
 #: The given principal axes are checked against the inertia matrix; half a
 #: degree is above the rounding of angles printed to 0.01 deg and of a matrix
@@ -439,55 +439,206 @@ def check_body(body, where: Where) -> None:
 EXACT_UNIT_TOL = 1e-15
 
 
-def check_unit_vector(v, where: Where, what: str) -> tuple:
-    """``v`` (3,) as a unit vector: normalized when within ``UNIT_TOL`` (1e-6) of unit length (left exactly
-    as it is when its length is exactly 1, so a written file reads back bit for bit), else InputError."""
-    from engsim.model.system import UNIT_TOL
+def _warn_at(where: Where, text: str) -> None:
+    """An :class:`~engsim.errors.InputWarning` ``FILE:LINE: FIELD: text`` (the reader's caller sees where)."""
+    line = where.line
+    warnings.warn(InputWarning(f"{where.path}{'' if line is None else f':{line}'}: {where.field}: {text}"),
+                  stacklevel=4)
+
+
+def _shown(v) -> str:
+    return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+
+
+def _turn_deg(a, b) -> float:
+    """The angle between the 3-vectors ``a`` and ``b``, degrees (atan2: accurate for tiny angles)."""
+    return float(np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b)), float(np.dot(a, b)))))
+
+
+def check_unit_vector(v, where: Where, what: str, *, warn: bool = True) -> tuple:
+    """``v`` (3,) as a unit vector: normalized when within ``AXIS_TOL`` (1e-3: a CAD export's 4 printed digits,
+    ``[0.5, 0, 0.866]`` has length 0.99998) of unit length, else InputError.  Left exactly as it is when its
+    length is within ``EXACT_UNIT_TOL`` of 1 (a written file reads back bit for bit); normalized silently
+    within ``UNIT_TOL`` (1e-6, round-off of 7 digits), beyond it with an :class:`~engsim.errors.InputWarning`
+    (``warn``) naming ``what``, the place and the correction (a length; the direction is kept: 0 degrees)."""
+    from engsim.model.system import AXIS_TOL, UNIT_TOL
     v = np.asarray(v, float)
     norm = float(np.sqrt(v @ v))
-    if abs(norm - 1.0) > UNIT_TOL:
-        raise where.error(f"{what} [{', '.join(f'{x:g}' for x in v)}] has length {norm:.9g}, not 1 "
-                          f"(within {UNIT_TOL:g})",
-                          "give a unit vector, to 7 or more significant digits (e.g. 0.7071068, not 0.7071)")
+    if not abs(norm - 1.0) <= AXIS_TOL:
+        raise where.error(f"{what} {_shown(v)} has length {norm:.9g}, not 1 (within {AXIS_TOL:g})",
+                          "give a unit vector, to 4 or more significant digits (e.g. [0.7071, 0, 0.7071])")
+    if warn and abs(norm - 1.0) > UNIT_TOL:
+        _warn_at(where, f"{what} {_shown(v)} has length {norm:.6g}: normalized to unit length (its direction "
+                        "kept, a correction of 0 degrees)")
     return tuple(float(x) for x in (v if abs(norm - 1.0) <= EXACT_UNIT_TOL else v / norm))
 
 
-def check_mount_axes(p, q, where: Where, mount: str, r=None) -> tuple:
-    """A mount's compression ``p`` and lateral ``q`` axis vectors (unit within 1e-6, checked by the caller with
-    :func:`check_unit_vector`): orthogonal within ``UNIT_TOL`` or InputError naming the mount and the angle
-    between them; ``q`` made exactly orthogonal when it is not.  Returns (P, Q, R) with R = P x Q (a given
-    ``r`` must agree with it within 1e-6).
+def check_mount_axes(p, q, where: Where, mount: str, r=None, *, given=None) -> tuple:
+    """A mount's compression ``p`` and lateral ``q`` axis vectors made an orthonormal, right-handed set.
+
+    ``p`` and ``q`` are unit vectors (within ``AXIS_TOL`` of unit length, checked and normalized by the
+    caller with :func:`check_unit_vector`); they must be perpendicular within ``AXIS_TOL`` (|cos| <= 1e-3,
+    0.057 degrees: four-digit CAD data), else InputError naming the mount, the angle between them and the
+    tolerance.  ``p`` is kept, ``q`` made exactly perpendicular to it (Gram-Schmidt), R = P x Q; a given
+    ``r`` (normalized) must lie within ``AXIS_TOL`` of it and is replaced by it.  Returns (P, Q, R).
+
+    A correction beyond ``UNIT_TOL`` (1e-6: round-off of 7 printed digits) is reported by one
+    :class:`~engsim.errors.InputWarning` at ``where``, naming the mount, each vector's correction and the
+    largest angle an axis turned (degrees).  ``given``: the vectors as written, (compression, lateral) or
+    (compression, lateral, fore_aft), whose lengths and directions the warning measures (the caller then
+    checks them with ``warn=False``); without it the warning measures ``p``, ``q``, ``r``.
     """
-    from engsim.model.system import UNIT_TOL
+    from engsim.model.system import AXIS_TOL, UNIT_TOL
     p, q = np.asarray(p, float), np.asarray(q, float)
     dot = float(p @ q)
-    if abs(dot) > UNIT_TOL:
+    if abs(dot) > AXIS_TOL:
         angle = float(np.degrees(np.arccos(np.clip(dot, -1.0, 1.0))))
         raise where.error(f"mount {mount!r}: compression and lateral axes are {angle:.6g} degrees apart, not "
-                          f"perpendicular (|cos| {abs(dot):.3g} > {UNIT_TOL:g})",
+                          f"perpendicular (|cos| {abs(dot):.3g}; the tolerance is {AXIS_TOL:g})",
                           "give perpendicular compression and lateral unit vectors (fore_aft = compression x "
                           "lateral)")
+    q_unit = q
     if abs(dot) > EXACT_UNIT_TOL:
         q = q - dot * p
         q = q / np.sqrt(q @ q)
     rr = np.cross(p, q)
-    if r is not None and float(np.linalg.norm(np.asarray(r, float) - rr)) > UNIT_TOL:
-        raise where.error(f"mount {mount!r}: fore_aft is not compression x lateral (right-handed)",
+    if r is not None and not float(np.linalg.norm(np.asarray(r, float) - rr)) <= AXIS_TOL:
+        raise where.error(f"mount {mount!r}: fore_aft is {_turn_deg(np.asarray(r, float), rr):.6g} degrees from "
+                          f"compression x lateral (the tolerance is {AXIS_TOL:g})",
                           "leave fore_aft out (it is compression x lateral) or give compression x lateral")
+    written = [np.asarray(v, float) for v in (given if given is not None else (p, q_unit))]
+    if len(written) == 2 and r is not None:
+        written.append(np.asarray(r, float))
+    final = (p, q, rr)
+    names = ("compression", "lateral", "fore_aft")
+    parts, turns = [], []
+    for k, (w, f) in enumerate(zip(written, final)):
+        n = float(np.sqrt(w @ w))
+        turn = _turn_deg(w, f)
+        if abs(n - 1.0) <= UNIT_TOL and abs(np.radians(turn)) <= UNIT_TOL:
+            continue
+        turns.append(turn)
+        what = names[k] + (f" (length {n:.6g}) normalized" if abs(n - 1.0) > UNIT_TOL else "")
+        if k == 0:
+            parts.append(f"{what}, its direction kept")
+        elif abs(np.radians(turn)) > UNIT_TOL:
+            parts.append(f"{what}{',' if abs(n - 1.0) > UNIT_TOL else ''} turned {turn:.3g} degrees "
+                         + ("to be perpendicular to compression" if k == 1 else "to compression x lateral"))
+        else:
+            parts.append(f"{what}, its direction kept")
+    if parts:
+        _warn_at(where, f"mount {mount!r}: axes within {AXIS_TOL:g} of orthonormal, made orthonormal: "
+                        + "; ".join(parts) + f" (the largest turn: {max(turns):.3g} degrees)")
     return tuple(float(x) for x in p), tuple(float(x) for x in q), tuple(float(x) for x in rr)
 
 
-def check_system(system, where: Where, check=None) -> None:
+def check_system(system, where: Where, check=None, *, place=None, units_advice=None) -> None:
     """Run ``check(system)`` (a model check that needs the analysis, handed in by the caller: the readers
     do not import it; ``engsim.read_input`` hands :func:`engsim.analysis.linear.check_system`, the singular
     stiffness test) and raise its :class:`~engsim.errors.ModelError` as an InputError located at ``where``.
-    ``check`` None: nothing to check."""
-    if check is None:
-        return
+    ``check`` None: nothing to check.
+
+    ``place(what, index, key)``: the :class:`Where` of a body's (``what`` "body", ``key`` "cg", "mass",
+    "inertia") or a mount's (``what`` "mount", ``key`` "position") value: with it the model's scale is
+    diagnosed (:func:`scale_findings`): a failed check is then located at the first implausible value (its
+    file, line and field) and says to check the units, naming the other findings too; a model that passes
+    gets an :class:`~engsim.errors.InputWarning` per finding.
+    ``units_advice``: how this format selects its units (default: the TOML's ``units = "mm"``).
+    """
+    findings = scale_findings(system) if place is not None else []
+    advice = units_advice or 'check the units: units = "mm" reads mm, N/mm, kg*mm^2; SI (the default) is metres'
     try:
-        check(system)
+        if check is not None:
+            check(system)
     except ModelError as exc:
-        raise where.error(exc.message, exc.hint) from None
+        if not findings:
+            raise where.error(exc.message, exc.hint) from None
+        # the scale explains the failure: the error sits at the first implausible value's line
+        (what, index, key, text), rest = findings[0], findings[1:]
+        also = []
+        for f_what, f_index, f_key, f_text in rest:
+            w = place(f_what, f_index, f_key)
+            also.append(f"{w.field}{'' if w.line is None else f' (line {w.line})'}: {f_text}")
+        advice = _MASS_ADVICE if all(f[2] == "mass" for f in findings) else advice
+        raise place(what, index, key).error(
+            f"{text}: the scale looks wrong ({exc.message})",
+            f"{advice}" + (f"; also {'; '.join(also)}" if also else "") + f"; if the units are right: {exc.hint}"
+        ) from None
+    for what, index, key, text in findings:
+        _warn_at(place(what, index, key), f"{text}; {_MASS_ADVICE if key == 'mass' else advice}")
+
+
+_MASS_ADVICE = "give the mass in kg (or the weight in N: weight = ...)"
+
+#: The scale rule of :func:`scale_findings` (SI): bounds of a powertrain on its mounts.  A C.G. is "far"
+#: from its mounts beyond CG_SPREAD_RATIO times their spread and CG_FAR_M; the mounts' spread is plausible
+#: from SPREAD_MIN_M to SPREAD_MAX_M; a mount is an outlier beyond OUTLIER_RATIO times the median distance
+#: of the mounts from their median point and OUTLIER_M; masses from MASS_MIN_KG to MASS_MAX_KG; radii of
+#: gyration from GYRATION_MIN_M to GYRATION_MAX_M.
+SCALE_RULE = {"CG_SPREAD_RATIO": 10.0, "CG_FAR_M": 2.0, "SPREAD_MIN_M": 2e-3, "SPREAD_MAX_M": 20.0,
+              "OUTLIER_RATIO": 20.0, "OUTLIER_M": 2.0, "MASS_MIN_KG": 1.0, "MASS_MAX_KG": 50_000.0,
+              "GYRATION_MIN_M": 2e-3, "GYRATION_MAX_M": 10.0}
+
+
+def scale_findings(system) -> list:
+    """What in ``system`` (SI) is implausible for a powertrain, as a length typed in the other unit system
+    (mm in a file in metres, metres in a file in mm) or a mass in grams makes it: ``[(what, index, key,
+    text)]``, ``what`` "body" or "mount", ``index`` its place in ``system.all_bodies`` / ``system.mounts``,
+    ``key`` the value's key (cg, mass, inertia, position); empty when the scale is plausible.
+
+    The rule (the bounds are :data:`SCALE_RULE`'s), designed to be robust rather than tight:
+
+    - a body's C.G. is farther from the centroid ``c`` of its mounts (those carrying it or based on it) than
+      10 times their spread ``S`` (the largest distance of one of them from ``c``) and than 2 m.  A real C.G.
+      lies within about ``S`` of ``c`` (pendulum and rear-mounted layouts under 3 ``S``); a C.G. in mm in a
+      file in metres is hundreds of "metres" away (``cg = [50, 0, 300]``: d / S ~ 1000).
+    - a mount is farther from the median point of all the mounts (coordinate by coordinate, which one stray
+      mount does not move) than 20 times the mounts' median distance from it and than 2 m: one position in
+      the other unit system.
+    - otherwise, the mounts spread over more than 20 m (every position in mm in a file in metres) or, two
+      or more of them, less than 2 mm (positions in metres in a file in mm).
+    - a mass outside 1 to 50,000 kg (kg in both unit systems: 180,000 is a mass in grams, or a weight).
+    - a radius of gyration ``sqrt(largest principal moment / mass)`` outside 2 mm to 10 m (a powertrain's is
+      0.1 to 1 m; an inertia in kg*mm^2 in a file in kg*m^2 makes it 1000 times larger, the reverse 1000
+      times smaller).
+    """
+    R = SCALE_RULE
+    out = []
+    mounts = system.mounts
+    pos = np.array([m.position for m in mounts], dtype=float).reshape(-1, 3)
+    outlier = False
+    if len(mounts) >= 3:
+        r = np.linalg.norm(pos - np.median(pos, axis=0), axis=1)
+        med = float(np.median(r))
+        i = int(np.argmax(r))
+        if r[i] > R["OUTLIER_RATIO"] * med and r[i] > R["OUTLIER_M"]:
+            outlier = True
+            out.append(("mount", i, "position", f"mount {mounts[i].name!r} is {r[i]:.4g} m from the others "
+                                                f"(they lie about {med:.3g} m from their median point)"))
+    if not outlier and len(mounts) >= 2:
+        spread = float(np.linalg.norm(pos - pos.mean(axis=0), axis=1).max())
+        if spread > R["SPREAD_MAX_M"] or spread < R["SPREAD_MIN_M"]:
+            out.append(("mount", 0, "position", f"the mounts lie up to {spread:.4g} m from their centroid (a "
+                                                "powertrain's: centimetres to metres)"))
+    for b_i, b in enumerate(system.all_bodies):
+        own = [k for k, m in enumerate(mounts) if b.name in m.between]
+        if own and not outlier:
+            p = pos[own]
+            c = p.mean(axis=0)
+            spread = float(np.linalg.norm(p - c, axis=1).max())
+            d = float(np.linalg.norm(np.asarray(b.cg, float) - c))
+            if d > R["CG_SPREAD_RATIO"] * spread and d > R["CG_FAR_M"]:
+                out.append(("body", b_i, "cg", f"the C.G. of {b.name!r} is {d:.4g} m from the centroid of its "
+                                               "mounts" + (f", {d / spread:.3g} times their spread ({spread:.3g} "
+                                                           "m)" if spread > 0 else "")))
+        if not R["MASS_MIN_KG"] <= b.mass <= R["MASS_MAX_KG"]:
+            out.append(("body", b_i, "mass", f"the mass of {b.name!r}, {b.mass:.6g} kg, is outside {R['MASS_MIN_KG']:g} to "
+                                             f"{R['MASS_MAX_KG']:,.0f} kg (a mass is in kg in both unit systems)"))
+        rho = float(np.sqrt(max(np.linalg.eigvalsh(b.inertia_array)[-1], 0.0) / b.mass))
+        if not R["GYRATION_MIN_M"] <= rho <= R["GYRATION_MAX_M"]:
+            out.append(("body", b_i, "inertia", f"the inertia of {b.name!r} gives a radius of gyration of {rho:.3g} m (a powertrain's: 0.1 "
+                                                "to 1 m; kg*mm^2 read as kg*m^2 makes it 1000 times larger)"))
+    return out
 
 
 def check_principal_axes(body, *, path, line):

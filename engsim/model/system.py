@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import numpy as np
 
-from engsim.errors import ModelError
+from engsim.errors import InputWarning, ModelError
 from engsim.model.orientation import angles_from_rotation, mount_rotation
 
 __all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
@@ -119,11 +120,15 @@ def _ratio(value, name):
     return float(value)
 
 
-#: Unit vectors (up, crank_axis, mount axes) may be off unit length, and mount axes off
-#: orthogonal, by this much (a CAD export's 4-6 printed digits are ~1e-5 off, so those are
-#: refused and must be given to more digits or exactly; 1e-6 admits 7+ digits).  Within it
-#: the vector is normalized (and the axes orthonormalized, fore_aft = compression x lateral).
+#: Unit vectors (up, crank_axis, mount axes) off unit length, and mount axes off orthogonal (|cos|), by
+#: up to this much are corrected silently (round-off of 7 or more printed digits): normalized, and the axes
+#: orthonormalized (compression kept, lateral made perpendicular to it, fore_aft = compression x lateral).
 UNIT_TOL = 1e-6
+
+#: ... and by up to this much with an :class:`~engsim.errors.InputWarning` that names the correction in
+#: degrees (a CAD export's 4 printed digits: ``[0.5, 0, 0.866]`` has length 0.99998; 1e-3 is 0.057 degrees of
+#: perpendicularity, far below any mount's real tolerance); beyond it they are refused.
+AXIS_TOL = 1e-3
 
 #: A vector this close to unit length (two this close to orthogonal) is kept as it is (round-off), so
 #: normalizing is idempotent and models read back bit for bit.
@@ -133,13 +138,17 @@ EXACT_UNIT_TOL = 1e-15
 ORTHONORMAL_TOL = 1e-9
 
 
-def unit_vector(value, name, tol=UNIT_TOL) -> tuple:
-    """``value`` as a unit 3-vector: normalized when within ``tol`` of unit length, else ModelError."""
+def unit_vector(value, name, tol=AXIS_TOL) -> tuple:
+    """``value`` as a unit 3-vector: normalized when within ``tol`` of unit length (with an InputWarning
+    beyond :data:`UNIT_TOL`), else ModelError; exactly as given when its length is 1 (within round-off)."""
     v = np.array(_vec(value, 3, name))
     norm = float(np.linalg.norm(v))
-    if abs(norm - 1.0) > tol:
+    if not abs(norm - 1.0) <= tol:
         raise ModelError(f"length {norm:.9g} is not 1 (within {tol:g})", field=name,
-                         hint="give a unit vector (to 7 or more digits), e.g. [0, 0, 1]")
+                         hint="give a unit vector (to 4 or more digits), e.g. [0, 0, 1]")
+    if abs(norm - 1.0) > UNIT_TOL:
+        warnings.warn(InputWarning(f"{name}: length {norm:.6g} normalized to unit length (its direction kept, a "
+                                   "correction of 0 degrees)"), stacklevel=3)
     return tuple(float(x) for x in (v if abs(norm - 1.0) <= EXACT_UNIT_TOL else v / norm))
 
 
@@ -154,19 +163,28 @@ def _axes(value, name) -> np.ndarray:
     p = np.array(unit_vector(rows[0], f"{name}.compression"))
     q = np.array(unit_vector(rows[1], f"{name}.lateral"))
     dot = float(p @ q)
-    if abs(dot) > UNIT_TOL:
+    if abs(dot) > AXIS_TOL:
         ang = math.degrees(math.acos(max(-1.0, min(1.0, dot))))
-        raise ModelError(f"compression and lateral are {ang:.6f} degrees apart, not 90 (within {UNIT_TOL:g})",
+        raise ModelError(f"compression and lateral are {ang:.6f} degrees apart, not 90 (within {AXIS_TOL:g})",
                          field=f"{name}", hint="give perpendicular compression and lateral axes")
     if abs(dot) > EXACT_UNIT_TOL:
+        q0 = q
         q = q - dot * p
         q = q / np.linalg.norm(q)
+        if abs(dot) > UNIT_TOL:
+            turn = math.degrees(math.atan2(float(np.linalg.norm(np.cross(q0, q))), float(q0 @ q)))
+            warnings.warn(InputWarning(f"{name}: compression and lateral |cos| {abs(dot):.3g}: made perpendicular "
+                                       f"(compression kept, lateral turned {turn:.3g} degrees)"), stacklevel=4)
     r = np.cross(p, q)
     if len(rows) == 3:
         r_given = np.array(unit_vector(rows[2], f"{name}.fore_aft"))
-        if np.linalg.norm(r_given - r) > UNIT_TOL:
+        if np.linalg.norm(r_given - r) > AXIS_TOL:
             raise ModelError("fore_aft is not compression x lateral", field=f"{name}.fore_aft",
                              hint="give a right-handed set (fore_aft = compression x lateral) or leave fore_aft out")
+        if np.linalg.norm(r_given - r) > UNIT_TOL:
+            turn = math.degrees(math.atan2(float(np.linalg.norm(np.cross(r_given, r))), float(r_given @ r)))
+            warnings.warn(InputWarning(f"{name}: fore_aft turned {turn:.3g} degrees to compression x lateral"),
+                          stacklevel=4)
     return np.stack([p, q, r], axis=1)
 
 
@@ -266,6 +284,8 @@ class MountCurve:
         The mount's restoring force at each breakpoint (positive for positive
         deflection), 0 at deflection 0; every segment's slope is positive and finite.
 
+    Notes
+    -----
     Beyond both ends the end segment's slope continues (a stop is the last,
     steep segment).  Slope convention at a breakpoint (where the curve has a
     kink): the slope of the segment on the side away from zero (the segment
@@ -434,6 +454,8 @@ class StiffnessTable:
     source : str
         The file the table was read from ("" for one built in code); informational, not compared.
 
+    Notes
+    -----
     ``k*(f) = |k*| (cos delta + i sin delta) = k'(f) (1 + i tan delta(f))``.
     Interpolation (pinned): ``|k*|`` and ``delta`` linear in frequency between the rows; constant
     (the end row's values) below the first and above the last frequency.
@@ -790,8 +812,10 @@ class Mount:
             object.__setattr__(self, "angles_deg", derived)
 
     @classmethod
-    def plain_many(cls, names, position, rates, angles_deg, viscous, structural) -> list:
-        """Mounts from ground to the engine with only the six basic fields, from (n, 3) float arrays.
+    def plain_many(cls, names, position, rates, angles_deg, viscous, structural, *,
+                   between=(GROUND, ENGINE)) -> list:
+        """Mounts from ground to the engine with only the six basic fields, from (n, 3) float arrays
+        (``between``: every mount's, ``("ground", <the engine's name>)``).
 
         Each comes out equal to ``Mount(name=..., position=..., ...)``, whose checks (finite values,
         rates and damping >= 0, a non-empty name) run here on the whole arrays at once: 20,000 mounts
@@ -807,8 +831,9 @@ class Mount:
                     bool((c >= 0).all()) for c in (cols[1], cols[3], cols[4]))  # rates, viscous, structural
         keys = ("position", "rates", "angles_deg", "viscous", "structural")
         if not ok:
-            return [cls(name=nm, **{k: c[i] for k, c in zip(keys, cols)}) for i, nm in enumerate(names)]
-        template = cls(position=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0)).__dict__
+            return [cls(name=nm, between=between, **{k: c[i] for k, c in zip(keys, cols)})
+                    for i, nm in enumerate(names)]
+        template = cls(position=(0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0), between=between).__dict__
         new = object.__new__
         out = []
         for nm, p, r, a, v, s in zip(names, *(map(tuple, c.tolist()) for c in cols)):
@@ -888,6 +913,8 @@ class EngineSystem:
     body : RigidBody
         The engine (the first body; its name is usually ``"engine"``).
     mounts : sequence of Mount
+        A mount's default ``between``, ``("ground", "engine")``, follows the engine's name: with no
+        body called ``"engine"`` it is ``("ground", body.name)``.
     gravity : float, m/s^2
         Used for weight <-> mass and for the static deflection (ENGSIM: 9.8).
     title : str
@@ -908,7 +935,8 @@ class EngineSystem:
     crank_axis : (3,) float, unit
         The crankshaft direction in the file's coordinates (default Y, ENGSIM's
         frame): the torque of the torque roll axis and the eTRA is about it.
-        Both are normalized when within :data:`UNIT_TOL` of unit length.
+        Both are normalized when within :data:`AXIS_TOL` of unit length (with an InputWarning beyond
+        :data:`UNIT_TOL`).
     preload_stiffness : (6n, 6n) float, optional
         A stiffness added to the mounts' assembled K (N/m, N/rad, N*m/rad; may be
         non-symmetric): the preload's geometric stiffness of a linear model taken
@@ -921,6 +949,8 @@ class EngineSystem:
         mount's base body turns this force with it, which the mount forces of modes and
         of the forced response include (``dphi_base x F0``; zero for mounts on ground).
 
+    Notes
+    -----
     The analysis runs in the file's own coordinates, whatever frame they are
     (ENGSIM's, ISO 8855, SAE J670, a powertrain frame): every result is in them.
     """
@@ -962,6 +992,10 @@ class EngineSystem:
             raise ModelError(f"duplicate mount names {sorted(dup)}", field="mounts",
                              hint="give each mount a unique name")
         known = set(bnames)
+        if ENGINE not in known and any(m.between == (GROUND, ENGINE) for m in mounts):
+            # Mount's default between is ("ground", "engine"): with the engine renamed it means the engine
+            mounts = tuple(replace(m, between=(GROUND, self.body.name)) if m.between == (GROUND, ENGINE) else m
+                           for m in mounts)
         for m in mounts:
             for side in m.between:
                 if side != GROUND and side not in known:

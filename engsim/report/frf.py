@@ -57,8 +57,10 @@ def idle_to_dict(idle: IdleShake) -> dict:
             "isolated": idle.isolated.tolist(), "isolation_margin": idle.margin}
 
 
-def to_dict(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: IdleShake | None = None) -> dict:
-    """JSON-ready dict of a forced response (and optionally its complex modes and an idle-shake analysis)."""
+def to_dict(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: IdleShake | None = None, *,
+            gravity: float | None = None) -> dict:
+    """JSON-ready dict of a forced response (and optionally its complex modes and an idle-shake analysis);
+    ``gravity``: the system's (m/s^2), ``gravity_m_s2`` in the dict when given."""
     n = resp.n_bodies
     disp, vel, acc = (_split(a, n) for a in (resp.cg, resp.cg_velocity(), resp.cg_acceleration()))
     pv, pa = resp.point_velocity(), resp.point_acceleration()
@@ -81,6 +83,8 @@ def to_dict(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: Id
         out["complex_modes"] = _modes_dict(modes)
     if idle is not None:
         out["idle_shake"] = idle_to_dict(idle)
+    if gravity is not None:
+        out["gravity_m_s2"] = float(gravity)
     return out
 
 
@@ -138,14 +142,17 @@ def format_idle(idle: IdleShake) -> list:
 
 
 def format_text(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: IdleShake | None = None, *,
-                units: str = "SI") -> str:
+                units: str = "SI", gravity: float | None = None) -> str:
     """The ``engsim frf`` text report: damped modes, peak responses, force into the ground, idle shake.
 
-    ``units="mm"``: translations (C.G. and points) in mm per unit excitation; forces in N either way."""
+    ``units="mm"``: translations (C.G. and points) in mm per unit excitation; forces in N either way.
+    ``gravity``: the system's (m/s^2), stated under the report's first line when given."""
     from engsim.report import units as un
     length = un.factor(units, "length")
     is_trans = np.array([(j % 6) < 3 for j in range(resp.cg.shape[1])])
     o = [f"FREQUENCY RESPONSE: {resp.excitation.label} ({resp.method}, damping: {resp.damping})"]
+    if gravity is not None:
+        o.append(f" GRAVITY (M/S^2)  {gravity:g}")
     if modes is not None:
         nm = len(modes.eigenvalues)
         w = len(str(nm))

@@ -57,10 +57,12 @@ def _case_dict(op) -> dict:
 
 
 def to_dict(ops) -> dict:
-    """``{"dof_names": [...], "cases": [...]}`` of a sequence of OperatingPoint."""
+    """``{"dof_names": [...], "gravity_m_s2": g, "cases": [...]}`` of a sequence of OperatingPoint (``g``: the
+    system's gravity, m/s^2; null without cases)."""
     ops = tuple(ops)
     names = list(ops[0].system.dof_names) if ops else []
-    return {"dof_names": names, "cases": [_case_dict(op) for op in ops]}
+    return {"dof_names": names, "gravity_m_s2": float(ops[0].system.gravity) if ops else None,
+            "cases": [_case_dict(op) for op in ops]}
 
 
 def _fmt_limit(v):
@@ -68,8 +70,10 @@ def _fmt_limit(v):
 
 
 def format_text(ops) -> str:
-    """A plain-text report: per case the load, the C.G. motion, every mount, and the tangent modes."""
-    o = []
+    """A plain-text report: the gravity used, then per case the load, the C.G. motion, every mount, and the
+    tangent modes."""
+    ops = tuple(ops)
+    o = [f" GRAVITY (M/S^2)  {ops[0].system.gravity:g}  (THE WEIGHT OF A CASE WITH WEIGHT ON)", ""] if ops else []
     for op in ops:
         sysm, c = op.system, op.case
         o += [f" LOAD CASE {c.name}: torque {list(c.torque)} N*m, force {list(c.force)} N, "

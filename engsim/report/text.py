@@ -10,7 +10,7 @@ from engsim.model.system import DOF_NAMES, dof_names
 from engsim.analysis import properties
 from engsim.analysis.solution import Solution
 
-__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes",
+__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes", "shown_matrix", "ROUNDOFF_REL",
            "format_input_tables", "format_inertia", "format_section", "format_static_loads", "static_mount_loads",
            "format_complex_modes", "INPUT_SECTIONS", "RESULT_SECTIONS"]
 
@@ -37,6 +37,23 @@ def notes(sol: Solution) -> list:
 
 def _l(a):
     return np.asarray(a, float).tolist()
+
+
+#: A matrix entry below this fraction of the matrix's largest |entry| is round-off of the assembly (a sum of
+#: terms of the largest entry's size cancelling to ~1e-16 of it), shown as 0 in the text and HTML reports;
+#: the JSON keeps the exact numbers.
+ROUNDOFF_REL = 1e-12
+
+
+def shown_matrix(a) -> np.ndarray:
+    """A copy of the matrix ``a`` for display: entries with ``|entry| < ROUNDOFF_REL * max |entry|`` (and
+    negative zeros) set to 0.0, the others unchanged."""
+    a = np.array(a, dtype=float)
+    if a.size:
+        big = float(np.max(np.abs(a)))
+        a[np.abs(a) < ROUNDOFF_REL * big] = 0.0
+        a[a == 0.0] = 0.0  # -0.0 -> 0.0 (a "-0.00" is round-off too)
+    return a
 
 
 def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full") -> dict:
@@ -175,7 +192,8 @@ def _input_lines(system, notes_=(), *, units="SI", static=None) -> dict:
     dig = 1 if mm else 4  # coordinates: 0.1 mm either way
     multi = s.n_bodies > 1
     out = {"notes": [f" NOTE: {n.upper()}" for n in notes_] + ([""] if notes_ else []),
-           "weight": [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}", ""], "bodies": []}
+           "weight": [f" WEIGHT (NEWTONS) {s.weight:9.2f}   MASS (KILOGRAMS) {b.mass:8.2f}",
+                      f" GRAVITY (M/S^2)  {s.gravity:g}  (WEIGHT = MASS * GRAVITY, ALONG -UP)", ""], "bodies": []}
     if multi:
         o = [f" BODIES ({s.n_bodies})      MASS (KG)   C.G. X ({'M' if not mm else LN})      Y         Z     "
              f"INERTIA XX, YY, ZZ ({un.name(units, 'inertia').upper()})"]
@@ -259,21 +277,21 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
     short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
     if name == "mass":
         o = [" MASS MATRIX EQUALS...  (KG, KG*M^2)" if not mm else " MASS MATRIX EQUALS...  (KG, KG*MM^2)"]
-        o += [_row(r, ".2f", 11 if not mm else 13) for r in un.scale_dof_matrix(sol.mass_matrix, units, "mass")]
+        o += [_row(r, ".2f", 11 if not mm else 13) for r in un.scale_dof_matrix(shown_matrix(sol.mass_matrix), units, "mass")]
     elif name == "stiffness":
         o = [" STIFFNESS MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD)" if not mm else
              " STIFFNESS MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD)"]
         o += [_row(r, ".2f", 12 if not mm else 14)
-              for r in un.scale_dof_matrix(sol.stiffness_matrix, units, "stiffness")]
+              for r in un.scale_dof_matrix(shown_matrix(sol.stiffness_matrix), units, "stiffness")]
     elif name == "viscous":
         o = [" VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/M, N-SEC/RAD, N*M-SEC/RAD)" if not mm else
              " VISCOUS DAMPING MATRIX EQUALS...  (N-SEC/MM, N-SEC/RAD, N*MM-SEC/RAD)"]
-        o += [_row(r, ".3f", 12 if not mm else 14) for r in un.scale_dof_matrix(sol.viscous_matrix, units, "viscous")]
+        o += [_row(r, ".3f", 12 if not mm else 14) for r in un.scale_dof_matrix(shown_matrix(sol.viscous_matrix), units, "viscous")]
     elif name == "structural":
         o = [" STRUCTURAL DAMPING MATRIX EQUALS...  (N/M, N/RAD, N*M/RAD; COMPLEX STIFFNESS K + i D/PI)" if not mm
              else " STRUCTURAL DAMPING MATRIX EQUALS...  (N/MM, N/RAD, N*MM/RAD; COMPLEX STIFFNESS K + i D/PI)"]
         o += [_row(r, ".2f", 12 if not mm else 14)
-              for r in un.scale_dof_matrix(sol.structural_matrix, units, "stiffness")]
+              for r in un.scale_dof_matrix(shown_matrix(sol.structural_matrix), units, "stiffness")]
     elif name == "elastic":
         o = [f" CENTER OF ELASTICITY ({'METERS' if not mm else LN}) (MEASURED FROM THE C.G.)"
              + ("  - OF THE ENGINE, OTHER BODIES CLAMPED" if multi else ""),

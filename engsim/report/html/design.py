@@ -110,7 +110,8 @@ def render_report(results, *, prov: Provenance | None = None, includes=(), progr
     toc = [(sid, title) for sid, title, _ in parts]
     title = system.title or "engsim design report"
     sub = (f"engsim design report: {system.n_bodies} bod{'y' if system.n_bodies == 1 else 'ies'}, "
-           f"{system.n_mounts} mounts, {system.n_dof} DOF; SI units unless a column says otherwise")
+           f"{system.n_mounts} mounts, {system.n_dof} DOF; gravity {system.gravity:g} m/s^2; SI units unless a "
+           "column says otherwise")
     text = page(title, _header(title, prov, sub), toc, "\n".join(section(s, t, b) for s, t, b in parts))
     result = ReportResult(sections=tuple(s for s, _ in toc), verified=results.verified, video_bytes=video_bytes,
                           bytes=len(text.encode("utf-8")), includes=tuple(i.kind for i in includes))

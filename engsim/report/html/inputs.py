@@ -7,13 +7,15 @@ import numpy as np
 
 from engsim.model.system import AXIS_NAMES, dof_names
 from engsim.report.html.page import paragraph, table
+from engsim.report.text import shown_matrix
 
 __all__ = ["bodies_and_mounts_html", "matrices_html"]
 
 
 def _matrix_table(mat, names, unit_note, tid, spec=".6g"):
-    """One matrix as a table, rows and columns named by the DOF, its units noted above."""
-    rows = [[n] + list(map(float, r)) for n, r in zip(names, mat)]
+    """One matrix as a table, rows and columns named by the DOF, its units noted above; entries of pure
+    round-off (below :data:`engsim.report.text.ROUNDOFF_REL` of the largest) shown as 0."""
+    rows = [[n] + list(map(float, r)) for n, r in zip(names, shown_matrix(mat))]
     return paragraph(unit_note) + table([""] + list(names), rows, formats=[None] + [spec] * len(names), tid=tid)
 
 
