@@ -320,12 +320,13 @@ def test_a_closed_object_refuses_an_unknown_key_and_a_missing_one(solve_doc):
 
 
 def test_gravity_is_a_positive_number_in_m_s2_where_published(solve_doc):
-    assert "gravity_m_s2" in validator("solve").schema["required"]
     assert not validator("solve").is_valid({**solve_doc, "gravity_m_s2": "9.8"})
     assert not validator("solve").is_valid({**solve_doc, "gravity_m_s2": 0.0})
-    for name in ("static", "frf"):
-        published = validator(name).schema["properties"]["gravity_m_s2"]
-        assert published["type"] == "number" and published["exclusiveMinimum"] == 0
+    for name in ("solve", "static", "frf"):
+        published = validator(name).schema
+        assert "gravity_m_s2" in published["required"]
+        assert published["properties"]["gravity_m_s2"]["type"] == "number"
+        assert published["properties"]["gravity_m_s2"]["exclusiveMinimum"] == 0
 
 
 def _first_run(name: str) -> tuple:
