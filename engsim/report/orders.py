@@ -200,7 +200,8 @@ def plot_mount_forces(resp: OrderResponse, path, *, title: str = ""):
 
 
 def plot_campbell(resp: OrderResponse, path, *, title: str = ""):
-    """The Campbell diagram: natural frequencies against rpm, the order lines, the crossings marked."""
+    """The Campbell diagram: natural frequencies against rpm, the order lines, the crossings marked (filled
+    where the order excites a mount force above round-off)."""
     from engsim.report.plots import figure, save
     fig = figure(9, 6)
     ax = fig.subplots()
@@ -214,9 +215,12 @@ def plot_campbell(resp: OrderResponse, path, *, title: str = ""):
         if rpm >= resp.rpm[0]:
             ax.annotate(_order_label(k), (rpm, k * rpm / 60), fontsize=8, color=color, xytext=(2, -10),
                         textcoords="offset points")
-    if resp.crossings:
-        ax.plot([c.rpm for c in resp.crossings], [c.frequency_hz for c in resp.crossings], "o", mfc="none",
-                mec="tab:red", ms=6, label="crossings")
+    excited = dict(zip(resp.orders.tolist(), _excited(resp.peak_mount_force()).tolist()))
+    for on, style in ((True, dict(mfc="tab:red", mec="tab:red", label="crossings of an excited order")),
+                      (False, dict(mfc="none", mec="0.5", label="crossings of an order not excited"))):
+        marks = [c for c in resp.crossings if excited[c.order] == on]
+        if marks:
+            ax.plot([c.rpm for c in marks], [c.frequency_hz for c in marks], "o", ms=6, **style)
     ax.set_xlim(resp.rpm[0], resp.rpm[-1])
     ax.set_ylim(0, top)
     ax.set_xlabel("engine speed (rpm)")
