@@ -141,13 +141,12 @@ class _Reader:
                               f"write one [[crank_train.{key}]] table per item")
         return v
 
-    def model(self, where, make):
-        """``make()``, its ModelError located at ``where`` (the model's field appended)."""
+    def model(self, where_of, make):
+        """``make()``, its ModelError located by ``where_of(key)`` at the key the model names."""
         try:
             return make()
         except ModelError as err:
-            raise where.at(where.field if not err.field else f"{where.field}.{err.field}").error(
-                err.message, err.hint) from None
+            raise where_of(err.field.split(".")[0].split("[")[0]).error(err.message, err.hint) from None
 
 
 def _orientation(system):
@@ -326,10 +325,9 @@ def _read_cylinders(rd: _Reader, ct: dict):
         rd.unknown(t, _CYLINDER, w, "[[crank_train.cylinders]]")
         offset = rd.number(t, "offset", w("offset"), quantity="length", kind="length")
         axis = rd.vector(t, "axis", w("axis"))
-        tdc = rd.number(t, "tdc_deg", w("tdc_deg"), kind="angle", default=0.0)
+        tdc = rd.number(t, "tdc_deg", w("tdc_deg"), default=0.0)  # the model checks 0 <= tdc < cycle
         mass = rd.number(t, "rotating_mass", w("rotating_mass"), default=0.0)
-        out.append(rd.model(rd.where(f"cylinders[{i}]", "crank_train.cylinders", i),
-                            lambda: Cylinder(offset=offset, axis=axis, tdc_deg=tdc, rotating_mass=mass)))
+        out.append(rd.model(w, lambda: Cylinder(offset=offset, axis=axis, tdc_deg=tdc, rotating_mass=mass)))
     return tuple(out)
 
 
@@ -342,8 +340,7 @@ def _read_counterweights(rd: _Reader, ct: dict):
         offset = rd.number(t, "offset", w("offset"), quantity="length", kind="length")
         mr = rd.number(t, "mass_radius", w("mass_radius"), quantity="length")
         angle = rd.number(t, "angle_deg", w("angle_deg"), kind="angle", default=0.0)
-        out.append(rd.model(rd.where(f"counterweights[{i}]", "crank_train.counterweights", i),
-                            lambda: Counterweight(offset=offset, mass_radius=mr, angle_deg=angle)))
+        out.append(rd.model(w, lambda: Counterweight(offset=offset, mass_radius=mr, angle_deg=angle)))
     return tuple(out)
 
 
@@ -359,8 +356,7 @@ def _read_shafts(rd: _Reader, ct: dict):
         phase = rd.number(t, "phase_deg", w("phase_deg"), kind="angle", default=0.0)
         position = rd.vector(t, "position", w("position"), quantity="length")
         direction = rd.vector(t, "direction", w("direction")) if "direction" in t else None
-        out.append(rd.model(rd.where(f"balance_shafts[{i}]", "crank_train.balance_shafts", i),
-                            lambda: BalanceShaft(order=order, sense=sense, mass_radius=mr, phase_deg=phase,
+        out.append(rd.model(w, lambda: BalanceShaft(order=order, sense=sense, mass_radius=mr, phase_deg=phase,
                                                  position=position, direction=direction)))
     return tuple(out)
 

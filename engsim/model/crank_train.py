@@ -399,7 +399,7 @@ class CrankTrain:
                                  f"|cos| {PERPENDICULAR_TOL:g})", field=f"cylinders[{i}].axis",
                                  hint="give a cylinder axis perpendicular to the crank axis")
             if not 0.0 <= c.tdc_deg < self.cycle_deg:
-                raise ModelError(f"tdc_deg {c.tdc_deg:g} is outside 0 .. {self.cycle_deg:g}",
+                raise ModelError(f"tdc_deg {c.tdc_deg:g} is outside [0, {self.cycle_deg:g}) (the cycle)",
                                  field=f"cylinders[{i}].tdc_deg",
                                  hint=f"give 0 <= tdc_deg < {self.cycle_deg:g}")
             out.append(replace(c, axis=tuple(perpendicular_unit(c.axis_array, a).tolist())) if cos else c)
