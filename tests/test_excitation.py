@@ -443,3 +443,44 @@ def test_default_orders_and_bad_requests():
         excitation(system(), two, -5.0)
     with pytest.raises(ModelError, match="not a body"):
         excitation(system(), inline([0.0], body="gearbox"), RPM)
+
+
+# ---------------------------------------------------------------------------------------------- the command
+def test_command_json_keys_and_the_examples_balancer(capsys):
+    import json
+
+    from engsim.cli import main
+    assert main(["excitation", "--example", "i4-lanchester", "--rpm", "3000", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == {"rpm", "body", "cg", "units", "orders", "parts"}
+    assert doc["rpm"] == 3000.0 and doc["body"] == "engine" and doc["cg"] == [0.02, 0.26, 0.36]
+    assert set(doc["parts"]) == {"gas", "reciprocating", "rotating", "counterweight", "balance_shaft"}
+    assert [o["order"] for o in doc["orders"]] == [0.5 * j for j in range(1, 9)]
+    for o in doc["orders"] + [o for part in doc["parts"].values() for o in part]:
+        assert set(o) == {"order", "force", "moment"}
+        for key in ("force", "moment"):
+            assert set(o[key]) == {"magnitude", "phase_deg"} and len(o[key]["magnitude"]) == 3
+    # the example's numbers (its file): m_rec 0.55 kg, r 0.043 m, l 0.1435 m, two shafts of 0.00363 kg*m at
+    # phase 180: the vertical second-order force is 4 m r w^2 |A2| - 2 * 0.00363 * (2 w)^2
+    w = 2 * math.pi * 3000 / 60
+    a2 = abs(acc_coefficient(2, 0.043 / 0.1435))
+    second = doc["orders"][3]
+    rec = 4 * 0.55 * 0.043 * w ** 2 * a2
+    assert second["force"]["magnitude"][2] == pytest.approx(abs(rec - 2 * 0.00363 * 4 * w ** 2), abs=RTOL * rec)
+    assert doc["parts"]["reciprocating"][3]["force"]["magnitude"][2] == pytest.approx(rec, rel=RTOL)
+    assert doc["parts"]["reciprocating"][3]["force"]["phase_deg"][2] == pytest.approx(0.0, abs=1e-9)  # up at phi=0
+    assert main(["excitation", "--example", "i4-lanchester", "--rpm", "800"]) == 0
+    assert "Part: balance_shaft" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["--example", "i4-lanchester", "--rpm", "3000", "--orders", "0.3"], "--orders"),
+    (["--example", "i4-lanchester", "--rpm", "-10"], "--rpm"),
+    (["--example", "i4-lanchester", "--rpm", "fast"], "--rpm"),
+    (["--example", "v6-diesel", "--rpm", "800"], "crank_train"),
+])
+def test_command_bad_requests_exit_2_with_one_line(capsys, argv, flag):
+    from engsim.cli import main
+    assert main(["excitation"] + argv) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and out.err.strip().count("\n") == 0 and flag in out.err
