@@ -175,8 +175,9 @@ def test_calibrate_headline_when_the_priors_alone_set_some_combinations(tmp_path
                          tmp_path / "c.toml")
     headline = [ln for ln in out.splitlines() if ln.startswith("RESULT:")]
     assert code == 0 and len(headline) == 1
+    left = n_params - by_data
     assert headline[0].startswith(f"RESULT: converged; the data determine {by_data} of {n_params} parameter "
-                                  f"combinations, the priors alone the other {n_params - by_data}")
+                                  f"combinations; {left} are set by the priors (the data's 1-sigma there above 10 %")
     assert "every parameter" not in headline[0] and "NOT determined by the data" in out
 
 
@@ -212,8 +213,8 @@ def test_calibrate_headline_when_the_data_determine_every_combination(v6, tmp_pa
     assert d["determined_by_data"] == 2 and d["set_by_priors"] == 0 and d["unidentified"] == []
     code, out, _ = run(capsys, "calibrate", "--example", "v6-diesel", "--measured", measured, "-o", out_file)
     headline = [ln for ln in out.splitlines() if ln.startswith("RESULT:")]
-    assert headline == ["RESULT: converged; the data determine all 2 parameter combinations, each to better than "
-                        "10 % (unique at this solution: a local answer, other minima are not excluded)"]
+    assert headline == ["RESULT: converged; the data determine every parameter (all 2 combinations to better than "
+                        "10 %) (unique at this solution: a local answer, other minima are not excluded)"]
     assert "NOT determined" not in out
 
 

@@ -369,11 +369,25 @@ def parallel_angles(system, parameters, *, rtol: float = PARALLEL_ANGLES_RTOL) -
     ``angles_deg = [0, -90, 0]`` makes ``.angles_deg.x`` and ``.angles_deg.z`` one rotation), so that the
     sensitivities of the two are identical and optimizing both is degenerate.
 
+    Parameters
+    ----------
+    system : EngineSystem or kernel.SystemArrays
+        The evaluation point (as :func:`sensitivities`).
+    parameters : engsim.parameters.ParameterSet
+        The parameters; only their angles count.
+    rtol : float
+        The largest sine of the angle between two parameters' rotations that counts as parallel.
+
+    Returns
+    -------
+    tuple
+        ``((mount, name_a, name_b), ...)``: the (first) mount both turn and the two parameter names.
+
+    Notes
+    -----
     Found from the derivative of every mount's rotation ``Q`` by each parameter (links chain-ruled):
     its angular velocity ``w`` (``dQ Q^T = skew(w)``), over all the mounts, is parallel for the two
     (the sine of the angle between them below ``rtol``).
-
-    Returns ``((mount, name_a, name_b), ...)``: the (first) mount both turn and the parameter names.
     """
     arrays = _evaluation_arrays(system, parameters)
     angles = [j for j, s in enumerate(parameters.slots) if s.field == "angles"]

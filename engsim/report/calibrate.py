@@ -113,17 +113,19 @@ def determination(result: CalibrationResult) -> tuple:
 
 
 def determination_text(result: CalibrationResult) -> str:
-    """The headline's account of what the data determine and what only the priors do, e.g. "the data
-    determine 3 of 8 parameter combinations, the priors alone the other 5"."""
+    """The headline's account of what the data determine and what only the priors do (e.g. "the data
+    determine 3 of 8 parameter combinations; 5 are set by the priors ...")."""
     n, by_data, by_priors = determination(result)
     if by_data == n:
-        return (f"the data determine all {n} parameter combinations, each to better than "
-                f"{100 * UNIDENTIFIED_RELATIVE_SIGMA:g} %")
+        return (f"the data determine every parameter (all {n} combinations to better than "
+                f"{100 * UNIDENTIFIED_RELATIVE_SIGMA:g} %)")
     left = n - by_data
     text = f"the data determine {by_data} of {n} parameter combinations"
     if by_priors:
-        return text + f", the priors alone the other {left}"
-    return text + f", the other {left} only to worse than {100 * UNIDENTIFIED_RELATIVE_SIGMA:g} % (no prior)"
+        return (text + f"; {left} {'is' if left == 1 else 'are'} set by the priors (the data's 1-sigma there "
+                f"above {100 * UNIDENTIFIED_RELATIVE_SIGMA:g} %: see Identifiability)")
+    return (text + f"; {left} only poorly (the data's 1-sigma there above {100 * UNIDENTIFIED_RELATIVE_SIGMA:g} %, "
+            "and no prior: see Identifiability)")
 
 
 def _direction_text(d, limit=_SHOWN_WEIGHT) -> str:
