@@ -200,13 +200,18 @@ def test_flat_plane_v8_and_a_firing_order_that_contradicts_the_crank(tmp_path):
         read(path)
 
 
-def test_v6_60_degrees_short_form_is_its_listing(tmp_path):
-    short = read(write(tmp_path, 'layout = "V"\ncylinders = 6\nbank_angle_deg = 60.0\ncylinder_pitch = 0.1\n'
+@pytest.mark.parametrize("bank, split", [(60.0, 60.0), (90.0, 30.0)])
+def test_v6_short_form_is_its_listing_on_split_pins(tmp_path, bank, split):
+    short = read(write(tmp_path, f'layout = "V"\ncylinders = 6\nbank_angle_deg = {bank}\ncylinder_pitch = 0.1\n'
                                  'bank_stagger = 0.02\n', name="short.toml"))
-    tdc = tdc_by_cylinder([1, 2, 3, 4, 5, 6], 120.0)
-    rows = [(0.1 * ((j - 1) // 2) + (0.0 if j % 2 else 0.02), about_y(30.0 if j % 2 else -30.0), tdc[j - 1], 0.0)
+    tdc = tdc_by_cylinder([1, 6, 5, 4, 3, 2], 120.0)  # the default firing order
+    half = bank / 2
+    rows = [(0.1 * ((j - 1) // 2) + (0.0 if j % 2 else 0.02), about_y(half if j % 2 else -half), tdc[j - 1], 0.0)
             for j in range(1, 7)]
     same_cylinders(short, read(write(tmp_path, cylinders_toml(rows), name="long.toml")))
+    # each pair's pins (alpha - tdc) are `split` degrees apart: the classic even-firing V6 cranks
+    throws = [((half if j % 2 else -half) - tdc[j - 1]) % 360 for j in range(1, 7)]
+    assert all(abs((throws[2 * k + 1] - throws[2 * k] + 180) % 360 - 180) == split for k in range(3))
 
 
 def test_boxer_four_short_form_is_its_listing(tmp_path):

@@ -11,8 +11,8 @@ from engsim.cli.common import add_input, add_json, input_path, load, option
 
 __all__ = ["register", "run", "to_dict", "format_text"]
 
-#: A magnitude below this share of the largest (of the forces, or of the moments) is round-off of a
-#: cancelled order: its phase is written as 0 (its magnitude as computed in the JSON; 0 in the text).
+#: A magnitude below this share of the largest (of all the forces, or of all the moments, total and parts) is
+#: round-off of a cancelled order: its phase is written as 0 (its magnitude as computed in the JSON; 0 in the text).
 PHASE_FLOOR = 1e-9
 
 
@@ -53,17 +53,22 @@ def _scales(loads):
     return force, moment
 
 
-def _orders(loads):
-    fs, ms = _scales(loads)
+def _all_loads(ex):
+    return list(ex.orders) + [o for loads in ex.parts.values() for o in loads]
+
+
+def _orders(loads, scales):
+    fs, ms = scales
     return [{"order": o.order, "force": _polar(o.force, fs), "moment": _polar(o.moment, ms)} for o in loads]
 
 
 def to_dict(ex) -> dict:
     """The JSON object of an :class:`~engsim.analysis.excitation.Excitation` (keys: docs/schemas)."""
+    scales = _scales(_all_loads(ex))
     return {"rpm": ex.rpm, "body": ex.body, "cg": list(ex.cg),
             "units": {"force": "N", "moment": "N*m", "phase": "deg", "cg": "m"},
-            "orders": _orders(ex.orders),
-            "parts": {name: _orders(loads) for name, loads in ex.parts.items()}}
+            "orders": _orders(ex.orders, scales),
+            "parts": {name: _orders(loads, scales) for name, loads in ex.parts.items()}}
 
 
 def format_text(ex, path) -> str:
@@ -72,9 +77,10 @@ def format_text(ex, path) -> str:
     head = (f"{'order':>6}  " + "  ".join(f"{'F' + a + ' N':>10}" for a in axes) + "  "
             + "  ".join(f"{'M' + a + ' N*m':>10}" for a in axes))
 
+    fs, ms = _scales(_all_loads(ex))
+
     def table(loads):
         rows = [head]
-        fs, ms = _scales(loads)
         for o in loads:
             mags = [abs(complex(v)) for v in list(o.force) + list(o.moment)]
             mags = [0.0 if m <= PHASE_FLOOR * (fs if i < 3 else ms) else m for i, m in enumerate(mags)]
@@ -82,13 +88,14 @@ def format_text(ex, path) -> str:
             rows.append(f"{o.order:6g}  " + "  ".join(cells[:3]) + "  " + "  ".join(cells[3:]))
         return rows
 
-    out = [f"Crank-train excitation of {path} at {ex.rpm:g} rpm: the load on body {ex.body!r} at its C.G. "
-           f"({', '.join(f'{c:g}' for c in ex.cg)} m), global axes, amplitudes of F(t) = Re(F_k exp(i k w t))",
+    out = [f"CRANK-TRAIN EXCITATION: {path} at {ex.rpm:g} rpm",
+           f"  the load on body {ex.body!r} at its C.G. ({', '.join(f'{c:g}' for c in ex.cg)}) m, global axes;",
+           "  amplitudes |F_k| of F(t) = Re(F_k exp(i k w t)), w the crank speed; 0: cancelled (round-off)",
            "", "Total"] + table(ex.orders)
     for name, loads in ex.parts.items():
         if any(abs(complex(v)) > 0 for o in loads for v in o.load):
             out += ["", f"Part: {name}"] + table(loads)
-    out += ["", "Phases: --json (degrees, relative to crank angle 0 at t = 0)."]
+    out += ["", "Phases: in the JSON (degrees, relative to crank angle 0 at t = 0)."]
     return "\n".join(out) + "\n"
 
 

@@ -19,14 +19,14 @@ The short form (``layout = "inline" | "V" | "boxer"``) generates the cylinder ta
   ``(n - 1) * 720 / cylinders`` (360 for a two-stroke).  That fixes each throw's angle (a cylinder at axis
   angle ``alpha`` is at TDC when its throw points along it: ``throw = alpha - tdc``), so the firing order
   implies the crank: inline four 1-3-4-2 the flat crank (throws 0, 180, 180, 0), inline six 1-5-3-6-2-4
-  throws 0, 120, 240, 240, 120, 0 (as 1-2-3 then mirrored); a V's pair shares one crank pin when its two
-  TDCs are ``bank_angle_deg`` apart (mod 360) as the banks are, else each has its own (split pins: a 60 or
-  90 degree V6 firing evenly); a V8 with shared pins is flat-plane (throws at 0 and 180) or cross-plane
+  throws 0, 240, 120, 120, 240, 0; a V's pair shares one crank pin when its two TDCs are ``bank_angle_deg``
+  apart (mod 360) as the banks are, else each has its own (split pins: a V6 firing 1-6-5-4-3-2 evenly has
+  its pair's pins 60 degrees apart at a 60-degree bank angle, 30 at 90); a V8 with shared pins is flat-plane (throws at 0 and 180) or cross-plane
   (0, 90, 270, 180), and ``crank = "flat" | "cross"`` checks which (and picks the firing order
   when none is given: cross 1-8-4-3-6-5-7-2, flat 1-4-3-2-7-6-5-8).
 - ``rotating_mass`` is per throw (kg at crank radius): a V's two cylinders get half each.
 
-Default firing orders: inline 2: 1-2, 3: 1-3-2, 4: 1-3-4-2, 5: 1-2-4-5-3, 6: 1-5-3-6-2-4; V6: 1-2-3-4-5-6;
+Default firing orders: inline 2: 1-2, 3: 1-3-2, 4: 1-3-4-2, 5: 1-2-4-5-3, 6: 1-5-3-6-2-4; V6: 1-6-5-4-3-2;
 V8: by ``crank``; boxer 2: 1-2, 4: 1-3-2-4, 6: 1-6-3-2-5-4 (others: give ``firing_order``).
 
 A pressure table is a CSV file (path relative to the input file): a header line ``crank_angle_deg,
@@ -71,7 +71,7 @@ _CURVE = {"rpm", "pressure"}
 DEFAULT_FIRING_ORDERS = {
     ("inline", 1): (1,), ("inline", 2): (1, 2), ("inline", 3): (1, 3, 2), ("inline", 4): (1, 3, 4, 2),
     ("inline", 5): (1, 2, 4, 5, 3), ("inline", 6): (1, 5, 3, 6, 2, 4),
-    ("V", 6): (1, 2, 3, 4, 5, 6), ("boxer", 2): (1, 2), ("boxer", 4): (1, 3, 2, 4), ("boxer", 6): (1, 6, 3, 2, 5, 4),
+    ("V", 6): (1, 6, 5, 4, 3, 2), ("boxer", 2): (1, 2), ("boxer", 4): (1, 3, 2, 4), ("boxer", 6): (1, 6, 3, 2, 5, 4),
 }
 _V8 = {"cross": (1, 8, 4, 3, 6, 5, 7, 2), "flat": (1, 4, 3, 2, 7, 6, 5, 8)}
 
