@@ -421,3 +421,18 @@ def test_cli_without_a_crank_train_is_bad_input(tmp_path, capsys):
     code, out, err = _cli(capsys, "orders", str(path), "--json")
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and str(path) in err and "crank_train" in err
+
+
+def test_chunked_stacks_give_the_same_response(monkeypatch):
+    system = read_input(example_path("v6-diesel-cradle"))
+    rng = np.random.default_rng(4)
+    rpms, ords = orders.rpm_range(600, 2000, 100), np.array([0.5, 1.0, 2.0])
+    loads = rng.normal(size=(len(rpms), 3, 12)) + 0j
+    whole = orders.order_response_from_loads(system, rpms, ords, loads, rotating_inertia=0.3)
+    monkeypatch.setattr(orders, "CHUNK", 7)  # 45 points: six full chunks and a partial one
+    parts = orders.order_response_from_loads(system, rpms, ords, loads, rotating_inertia=0.3)
+    # the same stacked LAPACK solves, point by point: equal to round-off
+    np.testing.assert_allclose(parts.cg, whole.cg, rtol=1e-12, atol=1e-12 * np.abs(whole.cg).max())
+    np.testing.assert_allclose(parts.mount_forces, whole.mount_forces, rtol=1e-12,
+                               atol=1e-12 * np.abs(whole.mount_forces).max())
+    np.testing.assert_allclose(parts.natural_frequencies_hz, whole.natural_frequencies_hz, rtol=1e-12)

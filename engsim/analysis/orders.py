@@ -36,7 +36,7 @@ from engsim.model.system import EngineSystem
 
 __all__ = ["OrderResponse", "Crossing", "ModalParticipation", "modal_participation", "order_response_from_loads",
            "order_response", "gyroscopic_matrix",
-           "natural_frequencies", "campbell_crossings", "rpm_range", "MAX_ORDER", "MAX_RPM", "MAX_POINTS"]
+           "natural_frequencies", "campbell_crossings", "rpm_range", "MAX_ORDER", "MAX_RPM", "MAX_POINTS", "CHUNK"]
 
 #: Highest engine order a request may name (a 20-cylinder four-stroke fires at order 10; 100 is far above
 #: anything a crank train excites measurably).
@@ -45,6 +45,9 @@ MAX_ORDER = 100.0
 MAX_RPM = frf.MAX_RPM
 #: Most rpm values of one sweep (a 1 rpm step over 0..100,000 rpm).
 MAX_POINTS = 100_001
+#: (rpm, order) points, or speeds of the natural frequencies, solved as one stack: 2048 dense 6n x 6n complex
+#: matrices are 5 MB a body pair, and the stacked solve is as fast per point as a larger one.
+CHUNK = 2048
 
 
 @dataclass(frozen=True)
@@ -234,13 +237,17 @@ def natural_frequencies(system: EngineSystem, rpms, g_per_rpm: np.ndarray | None
     m, k = linear.mass_matrix(system), linear.stiffness_matrix(system)
     n = len(m)
     minv_k = np.linalg.solve(m, k)
-    a = np.zeros((len(r), 2 * n, 2 * n))
-    a[:, :n, n:] = np.eye(n)
-    a[:, n:, :n] = -minv_k
-    if g_per_rpm is not None:
-        a[:, n:, n:] = -r[:, None, None] * np.linalg.solve(m, g_per_rpm)[None]
-    s = np.linalg.eigvals(a)
-    im = np.sort(s.imag, axis=1)[:, n:]  # the n largest imaginary parts: the roots in the upper half plane
+    minv_g = None if g_per_rpm is None else np.linalg.solve(m, g_per_rpm)
+    im = np.empty((len(r), n))
+    for lo in range(0, len(r), CHUNK):
+        rc = r[lo:lo + CHUNK]
+        a = np.zeros((len(rc), 2 * n, 2 * n))
+        a[:, :n, n:] = np.eye(n)
+        a[:, n:, :n] = -minv_k
+        if minv_g is not None:
+            a[:, n:, n:] = -rc[:, None, None] * minv_g[None]
+        s = np.linalg.eigvals(a)
+        im[lo:lo + CHUNK] = np.sort(s.imag, axis=1)[:, n:]  # the n largest imaginary parts: the upper half plane
     if np.any(im <= 0) or not np.all(np.isfinite(im)):
         raise ModelError("the natural frequencies at some rpm are not all oscillatory (an unstable or free mode)",
                          field="mounts", hint=linear.SINGULAR_HINT)
@@ -329,22 +336,12 @@ def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rota
     frf.check_response_size(system, n_points, what="rpms x orders")
     fl, load = freqs.reshape(-1), f.reshape(n_points, -1)
     g1 = gyroscopic_matrix(system, j, 1.0, spin_axis=a, spin_body=body) if j > 0 else None
-    if g1 is None:
-        x, forces = dynamic_stiffness.direct_response(system, load, fl, damping)
-    else:
-        w = 2 * np.pi * fl
-        z = (dynamic_stiffness.dynamic_stiffness_matrices(system, fl, damping)
-             - (w ** 2)[:, None, None] * linear.mass_matrix(system)[None])
-        gyro = (1j * w * np.repeat(r, len(k)))[:, None, None] * g1[None]
-        try:
-            x = np.linalg.solve(z + gyro, load[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            raise ModelError("the dynamic stiffness K*(w) - w^2 M + i w G is singular at a requested rpm and order",
-                             field="mounts", hint="add damping, or " + linear.SINGULAR_HINT) from None
-        # the frequency response's recovery of the mount forces, handed the load that the non-gyroscopic
-        # dynamic stiffness turns into the same motion: (K*(w) - w^2 M) x = F - i w G x
-        # (its re-solve returns x to round-off: cond(K*(w) - w^2 M) times machine precision)
-        _, forces = dynamic_stiffness.direct_response(system, load - np.einsum("fab,fb->fa", gyro, x), fl, damping)
+    spin = np.repeat(r, len(k))
+    x = np.empty((n_points, system.n_dof), complex)
+    forces = np.empty((n_points, system.n_mounts, 3), complex)
+    for lo in range(0, n_points, CHUNK):  # the dense (6n x 6n) stacks a chunk at a time
+        part = slice(lo, lo + CHUNK)
+        x[part], forces[part] = _solve(system, fl[part], spin[part], load[part], g1, damping)
     turn = properties.preload_turn(system, x.T)
     if turn is not None:
         forces = forces + np.transpose(turn, (2, 0, 1))
@@ -361,6 +358,27 @@ def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rota
                          crossings=campbell_crossings(r, k, nat), rotating_inertia=j, spin_axis=a, spin_body=body,
                          damping=damping, body_names=tuple(system.body_names), dof_names=tuple(system.dof_names),
                          mount_names=tuple(m.name for m in system.mounts))
+
+
+def _solve(system, fl, spin, load, g1, damping):
+    """``(x, forces)`` of the points at ``fl`` (Hz) and crank speeds ``spin`` (rpm), ``g1`` the gyroscopic
+    matrix at 1 rpm (None: no spinning inertia)."""
+    if g1 is None:
+        return dynamic_stiffness.direct_response(system, load, fl, damping)
+    w = 2 * np.pi * fl
+    z = (dynamic_stiffness.dynamic_stiffness_matrices(system, fl, damping)
+         - (w ** 2)[:, None, None] * linear.mass_matrix(system)[None])
+    gyro = (1j * w * spin)[:, None, None] * g1[None]
+    try:
+        x = np.linalg.solve(z + gyro, load[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        raise ModelError("the dynamic stiffness K*(w) - w^2 M + i w G is singular at a requested rpm and order",
+                         field="mounts", hint="add damping, or " + linear.SINGULAR_HINT) from None
+    # the frequency response's recovery of the mount forces, handed the load that the non-gyroscopic
+    # dynamic stiffness turns into the same motion: (K*(w) - w^2 M) x = F - i w G x
+    # (its re-solve returns x to round-off: cond(K*(w) - w^2 M) times machine precision)
+    _, forces = dynamic_stiffness.direct_response(system, load - np.einsum("fab,fb->fa", gyro, x), fl, damping)
+    return x, forces
 
 
 def order_response(system: EngineSystem, crank_train, rpms, orders=None, *, damping: str = "both") -> OrderResponse:
