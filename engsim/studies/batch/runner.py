@@ -70,7 +70,7 @@ class BatchWriteError(OSError):
         import errno
         self.outdir = Path(outdir)
         first = "free space on its disk, then " if code == errno.ENOSPC else ""
-        self.hint = (f"the batch stopped; the results it finished are kept in {self.outdir / 'results.jsonl'}: "
+        self.hint = (f"the results it finished are kept in {self.outdir / 'results.jsonl'}: "
                      f"{first}run it again with resume=True to continue where it stopped")
 
     def __str__(self):
@@ -173,7 +173,19 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     except BatchWriteError:
         raise
     except OSError as exc:
+        if not _written_by_the_batch(exc, outdir):  # not one of its outputs (an input file): as it is
+            raise
         raise _stopped(exc, outdir) from None
+
+
+def _written_by_the_batch(exc: OSError, outdir) -> bool:
+    """Whether ``exc`` is about a file the batch writes: one in ``outdir`` (or a write that named none)."""
+    if isinstance(exc, BatchWriteError) or exc.filename is None:
+        return True
+    try:
+        return Path(exc.filename).resolve().is_relative_to(Path(outdir).resolve())
+    except (OSError, ValueError, TypeError):
+        return False
 
 
 def _run(outdir, files, studies, run, options, executor, results, progress, verify, animate) -> BatchSummary:
