@@ -243,11 +243,18 @@ pressure = "curves/p2.csv"
     assert many.gas.rpm == (800.0, 3000.0) and many.gas.curves[1].pressure == (1e5, 2e5, 1e5)
 
 
-def test_the_bundled_example_reads(tmp_path):
+def test_the_bundled_examples_read():
     path = example_path("i4-lanchester")
     ct = read_crank_train(path, read_input(path))
     assert len(ct.cylinders) == 4 and len(ct.balance_shafts) == 2 and len(ct.gas.curves) == 2
     assert [c.tdc_deg for c in ct.cylinders] == tdc_by_cylinder([1, 3, 4, 2], 180.0)
+    path = example_path("v6-diesel-crank")  # in mm: the reader gives SI
+    ct = read_crank_train(path, read_input(path))
+    assert ct.stroke == 0.08598 and ct.bore == 0.10305 and ct.rotating_inertia == 0.35
+    assert ct.crank_centre == (1.5366, -0.0482, 0.56) and ct.gas.rpm == (750.0, 3000.0)
+    assert [c.offset for c in ct.cylinders] == pytest.approx([0, 0, 0.1175, 0.1175, 0.235, 0.235], abs=OFFSET_ATOL)
+    throws = [((45.0 if j % 2 else -45.0) - c.tdc_deg) % 360 for j, c in enumerate(ct.cylinders, start=1)]
+    assert all(abs((throws[2 * k + 1] - throws[2 * k] + 180) % 360 - 180) == 30.0 for k in range(3))
 
 
 BAD = [

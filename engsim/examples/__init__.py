@@ -25,6 +25,9 @@ EXAMPLES = {
     # a transverse inline four with a Lanchester balancer and synthetic pressure curves at idle and full load
     # ([crank_train], the short form; every value assumed); its GEOENG is a box around the powertrain
     "i4-lanchester": ("i4-lanchester/i4-lanchester.toml", "i4-lanchester/GEOENG"),
+    # the thesis V-6 (INPUT.2, mm) with a crank train: a 90-degree V-6 diesel, even firing on split pins, pressure
+    # curves at idle and full load (the thesis gives no crank-train data: every crank-train value assumed)
+    "v6-diesel-crank": ("v6-diesel-crank/v6-diesel-crank.toml", "v6-diesel/GEOENG"),
 }
 
 #: name -> design file of ``engsim optimize`` (the examples that have one)
