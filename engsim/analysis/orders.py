@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engsim.analysis import dynamic_stiffness, frf, linear, properties
+from engsim.analysis import dynamic_stiffness, excitation, frf, linear, properties
 from engsim.errors import ModelError, OptionError
 from engsim.model.orientation import skew
 from engsim.model.system import EngineSystem
@@ -400,7 +400,6 @@ def order_response(system: EngineSystem, crank_train, rpms, orders=None, *, damp
     -------
     OrderResponse
     """
-    from engsim.analysis import excitation
     if orders is None:
         orders = excitation.default_orders(crank_train)
     r = _vector(rpms, "rpms", 0.0, MAX_RPM)
