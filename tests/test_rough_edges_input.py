@@ -94,6 +94,18 @@ def test_cg_in_mm_in_an_si_file_is_a_units_error_at_the_cg_line(tmp_path, capsys
     assert f"{d:.4g} m" in err
 
 
+def test_cg_in_mm_in_a_legacy_file_is_a_units_error_at_the_cg_line(tmp_path, capsys):
+    from engsim import example_path
+    legacy = example_path("v6-diesel").read_text()
+    cg_si = "1.5366 0.0693 0.6610"  # the thesis engine's C.G., metres
+    assert legacy.count(cg_si) == 1
+    text = legacy.replace(cg_si, "1536.6 69.3 661.0")
+    p = write(tmp_path, text, "INPUT.2")
+    code, out, err = run_cli(["solve", p], capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith(f"error: {p}:{line_of(text, '1536.6')}: C.G.: ") and "check the units" in err
+
+
 def test_mass_of_180000_kg_warns_at_the_mass_line():
     text = BASE.replace("mass = 180.0", "mass = 180000.0")
     with pytest.warns(InputWarning) as rec:
@@ -167,6 +179,24 @@ def test_unknown_key_names_its_line(edit, start, field, close, tmp_path, capsys)
         assert f"did you mean {close!r}?" in err
     else:
         assert "did you mean" not in err
+
+
+@pytest.mark.parametrize("edit, start, field, close", [
+    (("rates = [2.0e5, 1.0e5, 1.0e5]\n", "rates = [2.0e5, 1.0e5, 1.0e5]\n"
+      "axes = { compresion = [0, 0, 1], lateral = [0, 1, 0] }\n"), "axes =", "mounts[0].axes.compresion",
+     "compression"),
+    (("name = \"rear\"\nposition = [-0.4, 0.0, 0.1]\nrates = [2.0e5, 1.0e5, 1.0e5]\n",
+      "name = \"rear\"\nposition = [-0.4, 0.0, 0.1]\nrates = [2.0e5, 1.0e5, 1.0e5]\n[mounts.limits]\n"
+      "compresion = [-0.01, 0.01]\n"), "compresion", "mounts[2].limits.compresion", "compression"),
+])
+def test_unknown_axis_names_its_line_and_the_close_match(edit, start, field, close, tmp_path, capsys):
+    assert BASE.count(edit[0]) >= 1
+    text = BASE.replace(edit[0], edit[1], 1)
+    p = write(tmp_path, text)
+    code, _, err = run_cli(["solve", p], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith(f"error: {p}:{line_of(text, start)}: {field}: unknown axis ")
+    assert f"did you mean {close!r}?" in err
 
 
 # ---- 4. the inertia's forms ---------------------------------------------------------------------------------

@@ -382,7 +382,8 @@ def parse_legacy(text: str, *, path: str = "<input>", check=None) -> EngineSyste
             return r.where(msec.line_of(off + 3 * index), f"mount {index + 1} coordinates")
         return r.where(*places[key])
 
-    check_system(system, r.where(msec.line, "mounts"), check, place=place, units_advice=_UNITS_ADVICE)
+    check_system(system, r.where(msec.line, "mounts"), check, place=place, units_advice=_UNITS_ADVICE,
+                 mass_advice="give the weight in N (the mass is weight / 9.8 kg)")
     if principal is not None:
         check_principal_axes(system.body, path=path, line=psec.line)
     return system

@@ -322,6 +322,12 @@ _UNITS_ADVICE = {
 }
 
 
+def _did_you_mean(key, allowed) -> str:
+    """``"did you mean 'x'? "`` for the closest of ``allowed`` to a misspelt ``key`` ("" when none is close)."""
+    close = difflib.get_close_matches(str(key), sorted(allowed), n=1)
+    return f"did you mean {close[0]!r}? " if close else ""
+
+
 def _header_line(text: str, key: str):
     """Line of the first table header ``[key]``, ``[[key]]`` or ``[key.sub...]`` (a bare key; strings and
     comments blanked first), or None."""
@@ -416,14 +422,16 @@ class _TomlReader:
         table of that name (``[engin]``, ``[[mount]]`` at the top level; ``[mounts.foo]`` inside a table)."""
         for k in d:
             if k not in allowed:
-                close = difflib.get_close_matches(k, sorted(allowed), n=1)
+                header = self.header_text(k) if table is None else None
                 raise Where(self.path, lambda k=k: self.key_line(table, index, k), f"{prefix}{k}").error(
-                    f"unknown key {k!r}" + (f" ({self.header_text(k)})" if table is None and self.header_text(k)
-                                            else ""),
-                    (f"did you mean {close[0]!r}? " if close else "") + f"allowed keys: {', '.join(sorted(allowed))}")
+                    f"unknown key {k!r}" + (f" ({header})" if header else ""),
+                    _did_you_mean(k, allowed) + f"allowed keys: {', '.join(sorted(allowed))}")
 
     def header_text(self, key):
-        """``[key]`` or ``[[key]]`` as the file writes the top-level table ``key`` (None: not a table)."""
+        """``[key]`` or ``[[key]]`` as the file writes the top-level table ``key`` (None: not a table, or a
+        table of dotted keys ``key.x = ...`` without a header)."""
+        if self.loc.find(None, None, key) is not None or _header_line(self.text, key) is None:
+            return None
         value = self.doc.get(key)
         if isinstance(value, dict):
             return f"[{key}]"
@@ -488,8 +496,8 @@ class _TomlReader:
         for k in raw:
             if k not in _AXES:
                 raise self.sub_where(i, "axes", f"{prefix}axes.{k}", k).error(
-                    f"unknown axis {k!r}", "the axes are compression and lateral (fore_aft = compression x lateral, "
-                                           "optional)")
+                    f"unknown axis {k!r}", _did_you_mean(k, _AXES) + "the axes are compression and lateral "
+                                           "(fore_aft = compression x lateral, optional)")
         vec, given = {}, {}
         for k in ("compression", "lateral", "fore_aft"):
             if k not in raw:
@@ -602,7 +610,8 @@ class _TomlReader:
         for k in raw:
             if k not in AXIS_NAMES:
                 raise self.sub_where(i, sub, f"{prefix}{sub}.{k}", k).error(
-                    f"unknown axis {k!r}", f"the axes are {', '.join(AXIS_NAMES)} (local P, Q, R)")
+                    f"unknown axis {k!r}", _did_you_mean(k, AXIS_NAMES) + f"the axes are {', '.join(AXIS_NAMES)} "
+                                           "(local P, Q, R)")
         return raw
 
     def parse_curves(self, md, i, prefix):
@@ -624,7 +633,8 @@ class _TomlReader:
                 raise w.error(f"a curve must be a table of deflection and force, got {show_toml(c)}", hint)
             for k in c:
                 if k not in _CURVE:
-                    raise w.at(f"{fld}.{k}").error(f"unknown key {k!r}", "a curve has the keys deflection and force")
+                    raise w.at(f"{fld}.{k}").error(f"unknown key {k!r}", _did_you_mean(k, _CURVE)
+                                                   + "a curve has the keys deflection and force")
             arrays = {}
             for key, exp, kind in (("deflection", self.e["length"], "length"), ("force", 0, "force")):
                 kw = w.at(f"{fld}.{key}")
@@ -679,8 +689,9 @@ class _TomlReader:
     def unknown_dyn(self, d, allowed, i, ax, fld):
         for k in d:
             if k not in allowed:
-                raise self.dyn_where(i, ax, f"{fld}.{k}", k).error(f"unknown key {k!r}",
-                                                               f"allowed keys here: {', '.join(sorted(allowed))}")
+                raise self.dyn_where(i, ax, f"{fld}.{k}", k).error(
+                    f"unknown key {k!r}",
+                    _did_you_mean(k, allowed) + f"allowed keys here: {', '.join(sorted(allowed))}")
 
     def parse_dynamic(self, md, i, prefix):
         """``[mounts.dynamic.<axis>]``: ``table = "FILE.csv"`` (relative to this file), the three table columns

@@ -532,7 +532,7 @@ def check_mount_axes(p, q, where: Where, mount: str, r=None, *, given=None) -> t
     return tuple(float(x) for x in p), tuple(float(x) for x in q), tuple(float(x) for x in rr)
 
 
-def check_system(system, where: Where, check=None, *, place=None, units_advice=None) -> None:
+def check_system(system, where: Where, check=None, *, place=None, units_advice=None, mass_advice=None) -> None:
     """Run ``check(system)`` (a model check that needs the analysis, handed in by the caller: the readers
     do not import it; ``engsim.read_input`` hands :func:`engsim.analysis.linear.check_system`, the singular
     stiffness test) and raise its :class:`~engsim.errors.ModelError` as an InputError located at ``where``.
@@ -543,9 +543,11 @@ def check_system(system, where: Where, check=None, *, place=None, units_advice=N
     diagnosed (:func:`scale_findings`): a failed check is then located at the first implausible value (its
     file, line and field) and says to check the units, naming the other findings too; a model that passes
     gets an :class:`~engsim.errors.InputWarning` per finding.
-    ``units_advice``: how this format selects its units (default: the TOML's ``units = "mm"``).
+    ``units_advice``: how this format selects its units (default: the TOML's ``units = "mm"``);
+    ``mass_advice``: how it gives the mass (default: the TOML's ``mass`` in kg or ``weight`` in N).
     """
     findings = scale_findings(system) if place is not None else []
+    mass_advice = mass_advice or _MASS_ADVICE
     advice = units_advice or 'check the units: units = "mm" reads mm, N/mm, kg*mm^2; SI (the default) is metres'
     try:
         if check is not None:
@@ -559,13 +561,13 @@ def check_system(system, where: Where, check=None, *, place=None, units_advice=N
         for f_what, f_index, f_key, f_text in rest:
             w = place(f_what, f_index, f_key)
             also.append(f"{w.field}{'' if w.line is None else f' (line {w.line})'}: {f_text}")
-        advice = _MASS_ADVICE if all(f[2] == "mass" for f in findings) else advice
+        advice = mass_advice if all(f[2] == "mass" for f in findings) else advice
         raise place(what, index, key).error(
             f"{text}: the scale looks wrong ({exc.message})",
             f"{advice}" + (f"; also {'; '.join(also)}" if also else "") + f"; if the units are right: {exc.hint}"
         ) from None
     for what, index, key, text in findings:
-        _warn_at(place(what, index, key), f"{text}; {_MASS_ADVICE if key == 'mass' else advice}")
+        _warn_at(place(what, index, key), f"{text}; {mass_advice if key == 'mass' else advice}")
 
 
 _MASS_ADVICE = "give the mass in kg (or the weight in N: weight = ...)"
@@ -632,12 +634,14 @@ def scale_findings(system) -> list:
                                                "mounts" + (f", {d / spread:.3g} times their spread ({spread:.3g} "
                                                            "m)" if spread > 0 else "")))
         if not R["MASS_MIN_KG"] <= b.mass <= R["MASS_MAX_KG"]:
-            out.append(("body", b_i, "mass", f"the mass of {b.name!r}, {b.mass:.6g} kg, is outside {R['MASS_MIN_KG']:g} to "
-                                             f"{R['MASS_MAX_KG']:,.0f} kg (a mass is in kg in both unit systems)"))
+            out.append(("body", b_i, "mass", f"the mass of {b.name!r}, {b.mass:.6g} kg, is outside "
+                                             f"{R['MASS_MIN_KG']:g} to {R['MASS_MAX_KG']:,.0f} kg (a mass is in kg "
+                                             "in both unit systems)"))
         rho = float(np.sqrt(max(np.linalg.eigvalsh(b.inertia_array)[-1], 0.0) / b.mass))
         if not R["GYRATION_MIN_M"] <= rho <= R["GYRATION_MAX_M"]:
-            out.append(("body", b_i, "inertia", f"the inertia of {b.name!r} gives a radius of gyration of {rho:.3g} m (a powertrain's: 0.1 "
-                                                "to 1 m; kg*mm^2 read as kg*m^2 makes it 1000 times larger)"))
+            out.append(("body", b_i, "inertia", f"the inertia of {b.name!r} gives a radius of gyration of {rho:.3g} "
+                                                "m (a powertrain's: 0.1 to 1 m; kg*mm^2 read as kg*m^2 makes it "
+                                                "1000 times larger, the reverse 1000 times smaller)"))
     return out
 
 
