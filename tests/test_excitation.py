@@ -373,6 +373,27 @@ def test_rotating_mass_is_a_centrifugal_force_along_the_throw():
     assert np.allclose(history, 1.2 * R * W ** 2 * throw, rtol=0, atol=RTOL * 1.2 * R * W ** 2)
 
 
+def test_counterweight_and_balance_shaft_directions_over_a_turn():
+    # a counterweight at angle 120 points along R_y(phi + 120) Z; a shaft about +Y with sense -1, order 2 and
+    # phase 30 along cos(psi) Z + sin(psi) (Y x Z = X), psi = -2 phi + 30 degrees
+    cw = Counterweight(offset=0.0, mass_radius=0.02, angle_deg=120.0)
+    shaft = BalanceShaft(order=2, sense=-1, mass_radius=0.004, phase_deg=30.0, position=(0.0, 0.0, -0.1))
+    ct = inline([0.0], reciprocating_mass=0.0, counterweights=(cw,), balance_shafts=(shaft,))
+    ex = excitation(system(), ct, RPM, orders=[1, 2])
+    phi = np.radians(np.arange(0, 360, 10))
+    f_cw = ex.parts["counterweight"][0].force
+    expected = np.array([rot_y(math.degrees(p) + 120.0) for p in phi]) * 0.02 * W ** 2
+    assert np.allclose(np.real(np.outer(np.exp(1j * phi), f_cw)), expected, rtol=0, atol=RTOL * 0.02 * W ** 2)
+    f_bs = ex.parts["balance_shaft"][1].force
+    psi = -2 * phi + math.radians(30.0)
+    expected = 0.004 * (2 * W) ** 2 * np.stack([np.sin(psi), 0 * psi, np.cos(psi)], axis=1)
+    got = np.real(np.outer(np.exp(2j * phi), f_bs))
+    assert np.allclose(got, expected, rtol=0, atol=RTOL * 0.004 * (2 * W) ** 2)
+    # the shaft's force at its point: the moment about the C.G. (origin) is position x force
+    m_bs = ex.parts["balance_shaft"][1].moment
+    assert np.allclose(m_bs, np.cross([0.0, 0.0, -0.1], f_bs), rtol=0, atol=RTOL * abs(f_bs).max())
+
+
 def rotation(seed=3):
     q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
     return q * np.sign(np.linalg.det(q))
