@@ -1,11 +1,12 @@
 """Speed of the order response: 217 rpm (600..6000 step 25) x 8 orders on the cradle example (2 bodies).
 
 ``engsim.analysis.orders.order_response_from_loads`` solves every (rpm, order) point as one stack; the
-baseline, run in the same process, calls it once per point (the same physics, a plain loop).  With the
-crank train of the example (``[crank_train]``, read as ``engsim orders`` reads it) the loads come from
-``engsim.analysis.excitation.order_loads`` and the whole ``order_response`` is timed; without one, synthetic
-loads on the engine and a rotating inertia of 0.25 kg*m^2 stand in.  Without plots, as the command's
-target (under 2 s) is stated.
+baseline, run in the same process, calls it once per point (the same physics, a plain loop).  The crank
+train is the cradle example's ``[crank_train]`` when it has one, else the V-6's of ``v6-diesel-crank`` (the
+same engine) read onto the cradle model; its loads come from ``engsim.analysis.excitation.order_loads`` and
+the whole ``order_response`` (excitation included) is timed.  Without any crank train, synthetic loads on
+the engine and a rotating inertia of 0.25 kg*m^2 stand in.  Without plots, as the command's target
+(under 2 s) is stated.
 
 Not a test: ``python benchmarks/orders_sweep.py``.
 """
@@ -29,21 +30,29 @@ ORDERS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.5, 6.0)
 
 
 def _crank_train(path, system):
+    """(crank train, where it came from), or (None, "") without one."""
     try:
         from engsim.io.crank_train import read_crank_train
     except ImportError:
-        return None
-    return read_crank_train(path, system)
+        return None, ""
+    ct = read_crank_train(path, system)
+    if ct is not None:
+        return ct, EXAMPLE
+    try:
+        other = example_path("v6-diesel-crank")
+    except Exception:  # an engsim without that example
+        return None, ""
+    return read_crank_train(other, system), "v6-diesel-crank's"
 
 
 def main() -> int:
     path = example_path(EXAMPLE)
     system = read_input(path)
     rpms = orders.rpm_range(600.0, 6000.0, 25.0)
-    ct = _crank_train(path, system)
+    ct, source = _crank_train(path, system)
     if ct is not None:
         from engsim.analysis.excitation import order_loads
-        what = "order_response (crank train: excitation and response)"
+        what = f"order_response ({source} crank train: excitation and response)"
         loads = order_loads(system, ct, rpms, ORDERS)
         spin = dict(rotating_inertia=ct.rotating_inertia, spin_axis=ct.crank_axis, spin_body=ct.body)
 
