@@ -313,6 +313,11 @@ def excitation(system, crank_train: CrankTrain, rpm: float, orders=None) -> Exci
         An order or rpm that is not a positive number (or an order off the cycle's grid).
     ModelError
         The crank train's body is not in the system.
+
+    Notes
+    -----
+    The directions are the crank train's own ``crank_axis`` and ``up`` (the reader,
+    :func:`engsim.io.crank_train.read_crank_train`, copies the system's); the system gives the body's C.G.
     """
     rpm_arr = _check_rpm(rpm)
     if rpm_arr.size != 1:

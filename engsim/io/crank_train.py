@@ -51,7 +51,7 @@ from engsim.model import units as units_table
 from engsim.model.crank_train import (BalanceShaft, Counterweight, CrankTrain, Cylinder, GasPressure,
                                       PressureCurve, perpendicular_unit)
 
-__all__ = ["read_crank_train", "parse_crank_train", "short_form_cylinders", "DEFAULT_FIRING_ORDERS",
+__all__ = ["read_crank_train", "parse_crank_train", "short_form_cylinders", "throw_angles", "DEFAULT_FIRING_ORDERS",
            "read_pressure_csv", "BAR"]
 
 #: Pa per bar.
