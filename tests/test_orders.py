@@ -436,3 +436,29 @@ def test_chunked_stacks_give_the_same_response(monkeypatch):
     np.testing.assert_allclose(parts.mount_forces, whole.mount_forces, rtol=1e-12,
                                atol=1e-12 * np.abs(whole.mount_forces).max())
     np.testing.assert_allclose(parts.natural_frequencies_hz, whole.natural_frequencies_hz, rtol=1e-12)
+
+
+def test_spinning_with_frequency_dependent_mounts():
+    """The gyroscopic solve on hydraulic mounts: the motion against a direct solve of K*(w) - w^2 M + i w G, and
+    the mount forces (the recovery re-solves without G) against the frequency response's forces per unit
+    motion, from six unit loads."""
+    from engsim.analysis import dynamic_stiffness
+    system = read_input(example_path("v6-diesel-hydro"))
+    rpm, order, j = 1500.0, 1.5, 0.35
+    load = np.array([40.0, -25.0, 300.0, 12.0, -30.0, 55.0]) + 0j
+    resp = orders.order_response_from_loads(system, [rpm], [order], load[None, None], rotating_inertia=j)
+    f = order * rpm / 60
+    w, omega = 2 * np.pi * f, 2 * np.pi * rpm / 60
+    a = system.crank_axis_array / np.linalg.norm(system.crank_axis_array)
+    z = dynamic_stiffness.dynamic_stiffness_matrices(system, [f])[0] - w ** 2 * solve(system).mass_matrix
+    z[3:6, 3:6] += 1j * w * (-j * omega * _skew(a))
+    x = np.linalg.solve(z, load)
+    np.testing.assert_allclose(resp.cg[0, 0], x, rtol=SOLVE_RTOL, atol=SOLVE_RTOL * np.abs(x).max())
+    # forces are linear in the motion: Phi = F_unit X_unit^-1 over the six unit loads of engsim frf
+    units = [frf.frequency_response(system, frf.Excitation(np.eye(6)[i], f"unit {i}"), [f]) for i in range(6)]
+    x_unit = np.stack([u.cg[0] for u in units], axis=1)  # (6, 6)
+    f_unit = np.stack([u.mount_forces[0].reshape(-1) for u in units], axis=1)  # (3m, 6)
+    expect = (f_unit @ np.linalg.solve(x_unit, x)).reshape(-1, 3)
+    # the unit responses' inverse multiplies the round-off by its condition number, about 30 here: SOLVE_RTOL holds
+    np.testing.assert_allclose(resp.mount_forces_global[0, 0], expect, rtol=SOLVE_RTOL,
+                               atol=SOLVE_RTOL * np.abs(expect).max())

@@ -255,7 +255,7 @@ def natural_frequencies(system: EngineSystem, rpms, g_per_rpm: np.ndarray | None
 
 
 def campbell_crossings(rpms, orders, natural_hz) -> tuple:
-    """The :class:`Crossing` s of every order line ``order * rpm / 60`` with every natural-frequency curve
+    """The crossings (:class:`Crossing`) of every order line ``order * rpm / 60`` with every natural-frequency curve
     ``natural_hz`` (nr, n_modes), interpolated linearly between the rpm grid's points; a crossing on a grid
     point counts once.  Ordered by order, then mode, then rpm."""
     r = np.asarray(rpms, float)
