@@ -273,6 +273,13 @@ BAD = [
      "crank_angle_deg", "720"),
     (cylinders_toml([(0.0, (0, 0, 1), 0.0, 0.0)]) + '[crank_train.gas]\npressure = "header.csv"\n',
      "header", "crank_angle_deg,pressure_bar"),
+    (cylinders_toml([(0.0, (0, 0, 1), 0.0, 0.0)]) + '[crank_train.gas]\npressure = "nope.csv"\n',
+     "crank_train.gas.pressure", "relative to the input file"),
+    (cylinders_toml([(0.0, (0, 0, 1), 0.0, 0.0)]) + '[crank_train.gas]\npressure = "row.csv"\n',
+     "row", "crank angle (degrees), pressure (bar)"),
+    (cylinders_toml([(0.0, (0, 0, 1), 0.0, 0.0)]) + "[[crank_train.balance_shafts]]\norder = 0.3\nsense = 1\n"
+     "mass_radius = 0.01\nposition = [0, 0, 0]\n", "crank_train.balance_shafts[0].order", "multiple of 0.5"),
+    ('body = "cradle"\n' + cylinders_toml([(0.0, (0, 0, 1), 0.0, 0.0)]), "crank_train.body", "bodies are engine"),
 ]
 
 
@@ -281,6 +288,7 @@ def _bad_files(tmp_path):
     rows = "".join(f"{a},1\n" for a in range(0, 360, 10))
     (tmp_path / "short.csv").write_text("crank_angle_deg,pressure_bar\n" + rows, encoding="utf-8")
     (tmp_path / "header.csv").write_text("angle,p\n0,1\n720,1\n", encoding="utf-8")
+    (tmp_path / "row.csv").write_text("crank_angle_deg,pressure_bar\n0,1\nabc,2\n720,1\n", encoding="utf-8")
 
 
 @pytest.mark.parametrize("text, field, fix", BAD, ids=[b[1] for b in BAD])

@@ -306,8 +306,9 @@ def _read_short(rd: _Reader, ct: dict, strokes: int):
         implied = _v8_crank(cyls, crank_axis, up)
         if implied != crank:
             got = f"a {implied}-plane crank" if implied else "split crank pins"
-            raise wf.error(f"firing order {'-'.join(map(str, fo))} implies {got}, not crank = {crank!r}",
-                           f'give a {crank}-plane firing order (e.g. {_V8[crank]}) or crank = "{implied or "..."}"')
+            example = "[" + ", ".join(map(str, _V8[crank])) + "]"
+            fix = f'give a {crank}-plane firing order (e.g. {example})' + (f' or crank = "{implied}"' if implied else "")
+            raise wf.error(f"firing order {'-'.join(map(str, fo))} implies {got}, not crank = {crank!r}", fix)
     if rot < 0:
         raise where("rotating_mass", key="rotating_mass").error(f"negative rotating mass {rot:g}", "give kg >= 0")
     return cyls
@@ -442,7 +443,11 @@ def _read_gas(rd: _Reader, ct: dict, strokes: int):
         if not isinstance(value, str) or not value:
             raise where.error(f"expected a file name, got {show_toml(value)}", 'give pressure = "pressure.csv"')
         p = Path(value)
-        return read_pressure_csv(p if p.is_absolute() else base / p, cycle)
+        p = p if p.is_absolute() else base / p
+        if not p.is_file():
+            raise where.error(f"no pressure table {show_toml(value)} ({p})",
+                              "give the CSV file's path, relative to the input file's folder")
+        return read_pressure_csv(p, cycle)
 
     if ("pressure" in gas) == ("curves" in gas):
         raise w("pressure").error("give either pressure or [[crank_train.gas.curves]]",
