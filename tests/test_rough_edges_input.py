@@ -248,6 +248,9 @@ def test_moments_without_products_have_zero_products():
     ("inertia = [8.0, 10.0, 9.0]", "inertia"),
     ("moments_of_inertia = [8.0, 10.0]", "moments_of_inertia"),
     ("moments_of_inertia = [8.0, 10.0, 9.0]\nproducts_of_inertia = [0, 0.6]", "products_of_inertia"),
+    ("moments_of_inertia = [8.0, 10.0, 9.0]\nproducts_of_inertia = [[8, 0, 0], [0, 10, 0], [0, 0, 9]]",
+     "products_of_inertia"),
+    ('inertia = "8, 10, 9"', "inertia"),
     (f"{INERTIA_LINE}\nproducts_of_inertia = [0, 0.6, 0]", "products_of_inertia"),
 ])
 def test_a_wrong_inertia_shape_lists_the_accepted_forms(form, key, tmp_path, capsys):

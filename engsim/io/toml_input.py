@@ -545,42 +545,46 @@ class _TomlReader:
     def parse_inertia(self, d, prefix, table, index):
         """A body's inertia tensor (SI) in any of the forms of :data:`_INERTIA_FORMS`, and the key that gave it
         (for the messages).  Products of inertia P are ENGSIM's sign (the tensor's off-diagonals are -P)."""
-        given = [k for k in ("inertia", "moments_of_inertia") if k in d]
-        products = d.get("products_of_inertia")
-        p_shape = _raw_shape(products) if "products_of_inertia" in d else None
-        if "products_of_inertia" in d and (p_shape is None or len(p_shape) != 1):
-            given.append("products_of_inertia")  # the 3 x 3 form (or a wrong shape), a form of its own
-        if not given and "products_of_inertia" in d:
-            raise self.where(f"{prefix}products_of_inertia", table, index, "products_of_inertia").error(
-                "products_of_inertia = [Pxy, Pxz, Pyz] needs moments_of_inertia = [Ixx, Iyy, Izz]",
-                f"add moments_of_inertia; the accepted forms: {_INERTIA_FORMS}")
-        if len(given) != 1:
-            raise self.where(f"{prefix}inertia", table, index, given[1] if len(given) > 1 else None).error(
-                f"give the inertia once, got {' and '.join(given)}" if given else "missing the inertia",
-                f"the accepted forms: {_INERTIA_FORMS}")
-        key = given[0]
-        if "products_of_inertia" in d and key == "inertia":
-            raise self.where(f"{prefix}products_of_inertia", table, index, "products_of_inertia").error(
-                "give products_of_inertia = [Pxy, Pxz, Pyz] with moments_of_inertia, not with inertia",
-                f"the accepted forms: {_INERTIA_FORMS}")
-        shape = _raw_shape(d[key])
-        wanted = {"inertia": ((3, 3), (6,)), "moments_of_inertia": ((3,),), "products_of_inertia": ((3, 3),)}[key]
-        if shape not in wanted:
-            got = "rows of different lengths" if shape is None else \
-                "one number" if shape == () else f"shape {shape}"
+        has = {k: k in d for k in ("inertia", "moments_of_inertia", "products_of_inertia")}
+
+        def refuse(key, message, hint=""):
             raise self.where(f"{prefix}{key}", table, index, key).error(
-                f"expected shape {' or '.join(map(str, wanted))}, got {got}",
-                f"the accepted forms: {_INERTIA_FORMS}")
+                message, f"{hint}the accepted forms: {_INERTIA_FORMS}")
+
+        if has["moments_of_inertia"]:
+            if has["inertia"]:
+                refuse("moments_of_inertia", "give the inertia once, got inertia and moments_of_inertia")
+            key = "moments_of_inertia"
+        elif has["inertia"]:
+            if has["products_of_inertia"]:
+                refuse("products_of_inertia", "products_of_inertia goes with moments_of_inertia, not with inertia "
+                                              "(whose off-diagonals are the tensor's own)")
+            key = "inertia"
+        elif has["products_of_inertia"]:
+            if _raw_shape(d["products_of_inertia"]) == (3,):
+                refuse("products_of_inertia", "products_of_inertia = [Pxy, Pxz, Pyz] needs moments_of_inertia = "
+                                              "[Ixx, Iyy, Izz]", "add moments_of_inertia; ")
+            key = "products_of_inertia"  # ENGSIM's 3 x 3 form
+        else:
+            raise self.where(f"{prefix}inertia", table, index).error("missing the inertia",
+                                                                    f"the accepted forms: {_INERTIA_FORMS}")
+        wanted = {"inertia": ((3, 3), (6,)), "moments_of_inertia": ((3,),), "products_of_inertia": ((3, 3),)}
+        checks = [(key, wanted[key])]
+        if key == "moments_of_inertia" and has["products_of_inertia"]:
+            checks.append(("products_of_inertia", ((3,),)))  # with the moments: [Pxy, Pxz, Pyz]
+        for k, ok in checks:
+            shape = _raw_shape(d[k])
+            if shape not in ok:
+                got = "rows of different lengths" if shape is None else \
+                    f"shape {shape}" if shape else show_toml(d[k])
+                refuse(k, f"expected shape {' or '.join(map(str, ok))}, got {got}")
+        shape = _raw_shape(d[key])
         exp = self.e["inertia"]
         n = int(np.prod(shape))
         value = self.get(d, key, shape, f"{prefix}{key}", table, index, exp=exp, kinds=_every("inertia", n))
         if key == "moments_of_inertia":
             pxy = pxz = pyz = 0.0
-            if "products_of_inertia" in d:
-                if p_shape != (3,):
-                    raise self.where(f"{prefix}products_of_inertia", table, index, "products_of_inertia").error(
-                        f"expected shape (3,) ([Pxy, Pxz, Pyz]) with moments_of_inertia, got shape {p_shape}",
-                        f"the accepted forms: {_INERTIA_FORMS}")
+            if has["products_of_inertia"]:  # its shape (3,) is checked above
                 pxy, pxz, pyz = self.get(d, "products_of_inertia", (3,), f"{prefix}products_of_inertia", table,
                                          index, exp=exp, kinds=_every("inertia", 3)).tolist()
             ixx, iyy, izz = value.tolist()
