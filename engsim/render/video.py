@@ -722,6 +722,12 @@ def _save_png(img, path, labels=()):
 #: Half the length of each elastic axis drawn, and of the torque roll axis, in engine sizes.
 AXIS_HALF_LENGTH = 0.55
 TORQUE_AXIS_HALF_LENGTH = 0.8
+#: How far above the floor an axis drawn ends at the least (engine sizes): an axis that would reach below it
+#: is drawn shorter, both halves alike, so that its end and its label stay in view.
+FLOOR_CLEARANCE = 0.02
+#: The margin (a fraction of the picture's width and height) an axis end needs for its label's text to fit
+#: beside it; the end that has it is the one labelled.
+LABEL_ROOM = 0.05
 
 
 @dataclass(frozen=True)
@@ -755,10 +761,22 @@ def axes_lines(stage: "Stage", solution: Solution) -> tuple:
     """The :class:`AxisLine` items of the axes picture: the elastic axes E1, E2, E3 through the center of
     elasticity and the torque roll axis TRA through the engine's C.G."""
     center = stage.cg + solution.elastic.point
-    half = AXIS_HALF_LENGTH * stage.size
-    out = [AxisLine(f"E{i + 1}", center - half * axis, center + half * axis, center, rgba, 0.006)
-           for i, (axis, rgba) in enumerate(zip(solution.elastic.axes, _AXIS_RGBA))]
-    tra = TORQUE_AXIS_HALF_LENGTH * stage.size * np.asarray(solution.torque_axis)
+    up = np.asarray(stage.system.up, dtype=float)
+    floor = float(np.asarray(stage.model.geom("floor").pos) @ up) + FLOOR_CLEARANCE * stage.size
+
+    def half(point, axis, length):
+        """``length``, or less where the axis would reach below the floor (its end hidden, its label lost):
+        both halves alike, so that the line stays centred on its point."""
+        rise = abs(float(np.asarray(axis) @ up))
+        room = float(np.asarray(point) @ up) - floor
+        return min(length, room / rise) if rise > 1e-12 and room > 0 else length
+
+    out = []
+    for i, (axis, rgba) in enumerate(zip(solution.elastic.axes, _AXIS_RGBA)):
+        h = half(center, axis, AXIS_HALF_LENGTH * stage.size)
+        out.append(AxisLine(f"E{i + 1}", center - h * axis, center + h * axis, center, rgba, 0.006))
+    ta = np.asarray(solution.torque_axis)
+    tra = half(stage.cg, ta, TORQUE_AXIS_HALF_LENGTH * stage.size) * ta
     out.append(AxisLine("TRA", stage.cg - tra, stage.cg + tra, stage.cg, _TORQUE_RGBA, 0.008))
     return tuple(out)
 
@@ -770,13 +788,19 @@ def axes_labels(stage: "Stage", lines) -> tuple:
     elasticity."""
     width, height = stage.options.width, stage.options.height
 
-    def inside(p):
-        return 0 <= p[0] < width and 0 <= p[1] < height
+    def inside(p, mx=0.0, my=0.0):
+        return mx <= p[0] < width - mx and my <= p[1] < height - my
+
+    def roomy(p):  # inside with room for the text beyond the end
+        return inside(p, LABEL_ROOM * width, LABEL_ROOM * height)
 
     out = []
     for line in lines:
         (a, b) = stage.project(np.array([line.start, line.end]))
-        tip, other = (a, b) if inside(a) and not inside(b) else (b, a)
+        if roomy(a) != roomy(b):
+            tip, other = (a, b) if roomy(a) else (b, a)
+        else:
+            tip, other = (a, b) if inside(a) and not inside(b) else (b, a)
         dx, dy = tip - other  # a line near upright on the picture: the text centred over its end, and so on
         ha = "center" if abs(dx) < 0.3 * abs(dy) else "left" if dx >= 0 else "right"
         va = "center" if abs(dy) < 0.3 * abs(dx) else "bottom" if dy <= 0 else "top"
