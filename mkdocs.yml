@@ -21,6 +21,7 @@ nav:
       - Verification with MuJoCo: verify.md
       - Operating points and transients: operating-points.md
       - Forced response and dynamic mounts: forced-response.md
+      - Engine excitation and the Campbell diagram: excitation.md
       - Design studies and Dask: studies.md
       - Sensitivities and optimization: optimization.md
       - Calibration: calibration.md

@@ -12,6 +12,8 @@ The Python API, all without files (build the system in code, or read one with :f
 - :func:`calibrate` with :class:`MeasuredMode` and :class:`CalibrationParameter`
 - :class:`Study` and :func:`run_batch` -- DOE and Monte Carlo studies, batches of verifications
 - :func:`write_report` -- the self-contained HTML design report
+- :func:`read_crank_train`, :func:`excitation`, :func:`order_response` -- the crank train's load by engine
+  order, and the mount forces it causes over rpm (with the Campbell diagram's crossings)
 - :func:`read_input` / :func:`write_input` -- legacy ENGSIM and TOML input files; :func:`example_path`
 - :class:`ModelError`, :class:`InputError`, :class:`OptionError`, :class:`SimulationError` -- the one
   error family (:class:`EngsimError`; ValueError / RuntimeError subclasses); :class:`InputWarning`
@@ -66,6 +68,9 @@ _LAZY = {
     "Study": ("engsim.studies.design", "Study"),
     "run_batch": ("engsim.workflows.batch", "run_batch"),
     "write_report": ("engsim.workflows.report", "write_report"),
+    "read_crank_train": ("engsim.io.crank_train", "read_crank_train"),
+    "excitation": ("engsim.analysis.excitation", "excitation"),
+    "order_response": ("engsim.analysis.orders", "order_response"),
 }
 
 __all__ = ["EngineSystem", "RigidBody", "Mount", "CradleMount", "LoadCase", "MountCurve", "DOF_NAMES", "solve",

@@ -36,7 +36,7 @@ def test_every_command_module_registers_and_runs():
     """Each command is a module of engsim.cli with register(subparsers) and run(args)."""
     from engsim.cli import COMMANDS, build_parser
     names = set(build_parser().commands)
-    assert len(COMMANDS) == len(names) == 17
+    assert len(COMMANDS) == len(names) == 19
     for module in COMMANDS:
         assert callable(module.register) and callable(module.run)
         assert module.__name__.rpartition(".")[2].replace("_", "-") in names
