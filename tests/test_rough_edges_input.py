@@ -395,6 +395,11 @@ def test_roundoff_is_shown_as_zero_in_text_and_html():
     rows = [[float(x) for x in ln.split()] for ln in block]
     assert rows[0][2] == 0.0 and "-0.00" not in "\n".join(block)
     np.testing.assert_allclose(np.array(rows)[:3, :3], exact_translational_k(), rtol=0, atol=0.005)  # 2 decimals
+    # the mode shapes: the model is mirror-symmetric about the XZ plane, so its modes split into (X, Z, THETAY)
+    # and (Y, THETAX, THETAZ) motions and the cross entries are 0 exactly; their round-off must not print as
+    # "-0.000" (the other entries of this model are 0.016 or more in size, which print with a digit)
+    shapes = text.split(" THE MODE SHAPES ARE", 1)[1].split("\n\n", 1)[0]
+    assert not re.search(r"-0\.000(\s|$)", shapes)
     html = matrices_html(s, sol)
     table = html.split('id=stiffness-matrix', 1)[1].split("</table>", 1)[0] if 'id=stiffness-matrix' in html else \
         html.split('id="stiffness-matrix"', 1)[1].split("</table>", 1)[0]

@@ -297,7 +297,7 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
              + ("  - OF THE ENGINE, OTHER BODIES CLAMPED" if multi else ""),
              f"{'X':>12}{'Y':>12}{'Z':>12}", _row(sol.elastic.point * L, ".3f" if mm else ".6f", 12),
              "", " ELASTIC CENTER ROTATION MATRIX  (ROWS: ELASTIC AXES IN X Y Z)"]
-        o += [_row(r, ".6f", 12) for r in sol.elastic.axes]
+        o += [_row(r, ".6f", 12) for r in shown_matrix(sol.elastic.axes)]
     elif name == "torque":
         o = [f" TORQUE ROLL AXIS DIRECTION (TORQUE ABOUT {_axis_name(sol.crank_axis)}, THROUGH THE C.G.)",
              _row(sol.torque_axis, ".4f", 10)]
@@ -333,7 +333,8 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
         label = {"largest": "largest DOF", "mass": "mass matrix", "stiffness": "stiffness matrix"}[normalization]
         o = [f" THE MODE SHAPES ARE ... (normalized to {label}; columns are modes)",
              f"{'':{11 if multi else 8}}" + _row([f"MODE {i + 1}" for i in range(nd)], "", 10)]
-        o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10) for i, r in enumerate(shapes)]
+        o += [f" {short[i]:{10 if multi else 7}}" + _row(r, ".3f", 10)
+              for i, r in enumerate(shown_matrix(shapes))]
     elif name == "frequencies":
         o = [" NATURAL FREQUENCIES (CYCLES/SEC)", f"{'':8}" + _row(sol.frequencies_hz, ".2f", 10)]
     elif name == "kinetic_energy":
