@@ -404,6 +404,9 @@ def test_roundoff_is_shown_as_zero_in_text_and_html():
     table = html.split('id=stiffness-matrix', 1)[1].split("</table>", 1)[0] if 'id=stiffness-matrix' in html else \
         html.split('id="stiffness-matrix"', 1)[1].split("</table>", 1)[0]
     assert not re.search(r"\de-1\d", table)  # no 2.7e-11 in a table of 1e5 entries
+    from engsim.report.html.modes import modes_html
+    shapes_table = modes_html(s, sol, None).split('id="mode-shapes"', 1)[1]
+    assert not re.search(r">-0\.0000<", shapes_table)  # as in the text report (entries of 0.016 or more else)
 
 
 # ---- 8. the gravity in every report ----------------------------------------------------------------------------

@@ -11,6 +11,7 @@ import numpy as np
 from engsim.analysis import properties
 from engsim.model.system import dof_names
 from engsim.report.html.page import FREQUENCY_DECIMALS, heat_table, paragraph, table
+from engsim.report.text import shown_matrix
 
 __all__ = ["modes_html", "dynamic_html", "kinetic_energy_html", "axes_html"]
 
@@ -49,7 +50,7 @@ def modes_html(system, sol, cm) -> str:
     if cm is not None and len(getattr(cm, "overdamped_rates", ())):
         o.append(paragraph(f"{len(cm.overdamped_rates) // 2} overdamped mode(s): no oscillation, decay rates "
                            + ", ".join(f"{r:.4g}" for r in cm.overdamped_rates) + " 1/s."))
-    shapes = sol.shapes("largest")
+    shapes = shown_matrix(sol.shapes("largest"))  # round-off as 0 (no "-0.0000")
     rows = [[n] + list(map(float, shapes[i])) for i, n in enumerate(names)]
     o.append("<details><summary>Mode shapes (columns are modes; largest DOF = +1; m and rad)</summary>"
              + table(["DOF"] + [f"mode {j + 1}" for j in range(system.n_dof)], rows,
@@ -109,7 +110,7 @@ def axes_html(system, sol, picture_png) -> str:
                  "<figcaption>The engine at rest: elastic axes E1 E2 E3 at the center of elasticity (CE) and the "
                  "torque roll axis (TRA) through the C.G. (engsim picture --axes)</figcaption></figure>")
     rows = [["center of elasticity (from the C.G.)", *map(float, sol.elastic.point), "m"]]
-    for i, a in enumerate(sol.elastic.axes):
+    for i, a in enumerate(shown_matrix(sol.elastic.axes)):
         rows.append([f"elastic axis E{i + 1}", *map(float, a), "unit"])
     rows.append([f"torque roll axis (torque about {_axis_label(sol.crank_axis)})", *map(float, sol.torque_axis),
                  "unit"])
