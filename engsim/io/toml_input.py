@@ -3,7 +3,9 @@
 Every field of the legacy file, plus mount names, a title and the gravity,
 and further rigid bodies joined by mounts:
 
-- ``[engine]``: the engine (mass or weight, C.G., inertia);
+- ``[engine]``: the engine (mass or weight, C.G., inertia: the tensor ``inertia = [[...], [...], [...]]``,
+  its six components ``inertia = [Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``, or ``moments_of_inertia = [Ixx, Iyy,
+  Izz]`` with ENGSIM's ``products_of_inertia = [Pxy, Pxz, Pyz]``, the tensor's off-diagonals being -P);
 - ``[[bodies]]``: further bodies (a cradle or subframe, ...), each with a
   ``name`` and the same keys and rules as ``[engine]``;
 - ``[[mounts]]``: one table per mount; ``between = [BASE, BODY]`` names the
