@@ -68,8 +68,8 @@ def beyond_stability(omega_max: float, timestep: float, integrator: str) -> bool
 def check_timestep(omega_max: float, timestep: float, integrator: str) -> None:
     """OptionError (a bad option, exit 2) for a timestep beyond ``integrator``'s stability limit
     (:func:`beyond_stability`) at the highest angular frequency ``omega_max`` (rad/s); the message suggests a
-    step that is accurate as well as stable (``0.2 / omega``: RK4's period error ``(omega h)^4 / 120`` below
-    1e-5)."""
+    step that is accurate as well as stable (``0.2 / omega``: RK4's period error ``(omega h)^4 / 120``, about
+    1.3e-5)."""
     if beyond_stability(omega_max, timestep, integrator):
         raise OptionError(
             f"timestep={timestep:g}: timestep {timestep:g} s is too large for the highest natural frequency "

@@ -9,6 +9,7 @@ picture and videos), then rendered by :mod:`engsim.report.html`, which only form
 from __future__ import annotations
 
 import dataclasses
+import sys
 import subprocess
 import tempfile
 from pathlib import Path
@@ -183,11 +184,14 @@ def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Prov
     """The design report of ``system`` as one HTML string, and its :class:`ReportResult`.
 
     ``picture_png``: the axes picture (PNG bytes) if already rendered; otherwise, with
-    ``options.picture``, it is rendered here (MuJoCo offscreen: choose the GL backend with
-    :func:`engsim.render.gl.select_gl` first).  ``progress(done, total, stage)``, optional.
+    ``options.picture``, it is rendered here (MuJoCo offscreen: the GL backend is chosen here by
+    :func:`engsim.render.gl.select_gl` when MuJoCo is not imported yet; choose it yourself first to pick one).  ``progress(done, total, stage)``, optional.
     Every result is computed first (:func:`compute_results`), then the page is rendered
     (:func:`engsim.report.html.design.render_report`).
     """
+    if (options.videos or (options.picture and picture_png is None)) and "mujoco" not in sys.modules:
+        from engsim.render.gl import select_gl
+        select_gl("auto")  # MuJoCo reads MUJOCO_GL once, when imported: choose the backend before it is
     total, state = _stages(options, picture_png), {"done": 0}
 
     def step(stage):
