@@ -10,4 +10,7 @@
 - :mod:`engsim.analysis.operating_point` -- nonlinear curves: the equilibrium under a load case and its tangent model
 - :mod:`engsim.analysis.orders` -- the steady response by engine order over rpm, gyroscopic coupling, Campbell crossings
 - :mod:`engsim.analysis.excitation` -- the crank train's free forces, moments and torque reaction by engine order
+- :mod:`engsim.analysis.order_tracking` -- order tracking of a time history: each order's amplitude against rpm
+- :mod:`engsim.analysis.crank_idle` -- idle shake from the crank train: the response at the firing orders of one rpm
+- :mod:`engsim.analysis.participation` -- modal participation of the unit loads at the C.G. in the static response
 """

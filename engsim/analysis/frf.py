@@ -674,6 +674,12 @@ class IdleShake:
     ground_force : (nh, 3) complex -- N, total force into the ground
     rpm, cylinders, damping : the request
     body_names, mount_names : tuples of str
+    source : str
+        ``"cylinder_count"`` (a torque pulsation of the given amplitudes about the crank axis at the
+        harmonics of the firing frequency, :func:`idle_shake`) or ``"crank_train"`` (the crank train's whole
+        load at the firing orders, :func:`engsim.analysis.crank_idle.crank_train_idle_shake`).
+    orders : tuple of float
+        The engine order of each harmonic (``h * cylinders / 2`` for a four-stroke).
     """
 
     firing_hz: float
@@ -690,6 +696,8 @@ class IdleShake:
     damping: str = "both"
     body_names: tuple = ("engine",)
     mount_names: tuple = field(default=())
+    source: str = "cylinder_count"
+    orders: tuple = ()
 
     @property
     def margin(self) -> float:
@@ -700,6 +708,9 @@ class IdleShake:
 def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, harmonics: int = 3,
                axis: str = "crank", damping: str = "both") -> IdleShake:
     """Idle-shake torque pulsation of a four-stroke engine about the crank ``axis``, on the engine.
+
+    The cylinder-count approximation, for a model without a crank train (with one,
+    :func:`engsim.analysis.crank_idle.crank_train_idle_shake` loads the engine with its whole excitation).
 
     ``axis``: ``"crank"`` (the system's ``crank_axis``, default), ``x``, ``y``, ``z`` or ``a,b,c``.
 
@@ -733,4 +744,5 @@ def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, h
                      cg=resp.cg * amps[:, None], mount_forces=resp.mount_forces * amps[:, None, None],
                      natural_hz=nat, ratio=ratio, isolated=ratio > ISOLATION_RATIO,
                      ground_force=resp.ground_force * amps[:, None], rpm=float(rpm), cylinders=int(cylinders),
-                     damping=damping, body_names=resp.body_names, mount_names=resp.mount_names)
+                     damping=damping, body_names=resp.body_names, mount_names=resp.mount_names,
+                     source="cylinder_count", orders=tuple(h * cylinders / 2.0 for h in range(1, harmonics + 1)))

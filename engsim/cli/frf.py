@@ -38,9 +38,12 @@ def register(subparsers):
     add_units(p, default="SI", help="translations of the text report, CSV and plots in m (SI) or mm; --json is "
                                     "always SI")
     add_json(p)
-    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake analysis")
-    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6)")
-    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100)")
+    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake analysis (with a [crank_train] its "
+                                                  "load at the firing orders; else --cylinders and --torque-amplitude)")
+    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6; "
+                                                            "without a [crank_train])")
+    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100; "
+                                                             "without a [crank_train])")
     p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
     add_case(p)
     p.set_defaults(func=run)
@@ -57,12 +60,17 @@ def _system(args):
     return system
 
 
-def _idle(args, system):
-    """The idle shake of ``--idle-rpm`` (None without it)."""
+def _idle(args, system, crank_train):
+    """The idle shake of ``--idle-rpm`` (None without it): from the input's crank train where it has one,
+    else the cylinder-count approximation of ``--cylinders`` and ``--torque-amplitude``."""
     from engsim.analysis import frf
     from engsim.errors import OptionError
     if args.idle_rpm is None:
         return None
+    if crank_train is not None:
+        from engsim.analysis.crank_idle import crank_train_idle_shake
+        return crank_train_idle_shake(system, crank_train, rpm=args.idle_rpm, harmonics=args.harmonics,
+                                      damping=args.damping)
     try:
         amps = [float(v) for v in args.torque_amplitude.split(",")]
     except ValueError:
@@ -71,6 +79,15 @@ def _idle(args, system):
     return frf.idle_shake(system, rpm=args.idle_rpm, cylinders=args.cylinders,
                           amplitude=amps[0] if len(amps) == 1 else amps, harmonics=args.harmonics,
                           damping=args.damping)
+
+
+def _crank_train(args, system):
+    """The input's [crank_train] when ``--idle-rpm`` asks for the idle shake (None without either)."""
+    if args.idle_rpm is None:
+        return None
+    from engsim.cli.common import input_path
+    from engsim.io.crank_train import read_crank_train
+    return read_crank_train(input_path(args), system)
 
 
 def _plots(args, system, resp, sol, idle, body) -> list:
@@ -131,6 +148,7 @@ def run(args) -> int:
     from engsim.report import frf as frf_report
     from engsim.report.jsonout import to_json
     system = _system(args)
+    ct = _crank_train(args, system)
     exc = option("--excite", lambda: frf.parse_excitation(args.excite, system))
     points = [option("--point", lambda p=p: frf.parse_point(p, system)) for p in (args.point or [])]
     freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n, system=system, n_points=len(points))
@@ -140,7 +158,7 @@ def run(args) -> int:
     resp = frf.frequency_response(system, exc, freqs, points=points, method=args.method, damping=args.damping)
     dyn = _dynamic(system, args.damping) if system.has_dynamic else None  # issue 12
     cm = frf.damped_modes(system, args.damping) if dyn is None else None
-    idle = _idle(args, system)
+    idle = _idle(args, system, ct)
     sol = solve(system)
     written = _plots(args, system, resp, sol, idle, body)
     if args.csv:

@@ -48,7 +48,8 @@ def _modes_dict(cm: ComplexModes) -> dict:
 def idle_to_dict(idle: IdleShake) -> dict:
     """JSON-ready dict of an idle-shake analysis."""
     motion = _split(idle.cg, len(idle.body_names))
-    return {"firing_hz": idle.firing_hz, "rpm": idle.rpm, "cylinders": idle.cylinders,
+    return {"firing_hz": idle.firing_hz, "rpm": idle.rpm, "cylinders": idle.cylinders, "source": idle.source,
+            "orders": [float(k) for k in idle.orders],
             "harmonics_hz": idle.harmonics_hz.tolist(), "torque_amplitude_nm": idle.amplitudes.tolist(),
             "cg_motion": _magphase(motion[0]), "mount_forces": _magphase(idle.mount_forces),
             "ground_force": _magphase(idle.ground_force),
@@ -126,15 +127,20 @@ def format_idle(idle: IdleShake) -> list:
     nn = len(idle.natural_hz)
     w = len(str(nn))
     rpm = f"{idle.rpm:g} rpm" if np.isfinite(idle.rpm) else "idle"
+    crank = idle.source == "crank_train"
     o = [f" IDLE SHAKE: {idle.cylinders} cylinders at {rpm}, firing {idle.firing_hz:.2f} Hz"
-         + ("" if len(idle.body_names) == 1 else f" (torque on {idle.body_names[0]})"),
+         + ("" if len(idle.body_names) == 1 or crank else f" (torque on {idle.body_names[0]})"),
+         "   excitation: " + ("the crank train's load at the firing orders " + ", ".join(f"{k:g}" for k in idle.orders)
+                             + " (gas, inertia, counterweights, balance shafts)" if crank else
+                             "the cylinder-count approximation (a torque about the crank axis)"),
          f"   isolation (firing / natural > sqrt(2)): margin {idle.margin:.2f} "
          f"({'all modes isolated' if idle.isolated.all() else 'NOT all isolated'})"]
     for i in range(nn):
         o.append(f"   mode {i + 1:<{w}} {idle.natural_hz[i]:7.2f} Hz  ratio {idle.ratio[i]:5.2f}  "
                  f"{'isolated' if idle.isolated[i] else 'NOT isolated'}")
     for h, hz in enumerate(idle.harmonics_hz):
-        o.append(f"   harmonic {h + 1} ({hz:.2f} Hz, {idle.amplitudes[h]:g} N*m): mount force resultants "
+        amp = f"order {idle.orders[h]:g}, torque {idle.amplitudes[h]:.4g} N*m" if crank else f"{idle.amplitudes[h]:g} N*m"
+        o.append(f"   harmonic {h + 1} ({hz:.2f} Hz, {amp}): mount force resultants "
                  + ", ".join(f"{n} {np.linalg.norm(np.abs(fv)):.1f} N"
                              for n, fv in zip(idle.mount_names, idle.mount_forces[h])))
         o.append(f"   harmonic {h + 1}: force into the ground {np.linalg.norm(np.abs(idle.ground_force[h])):.1f} N")
