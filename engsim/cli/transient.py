@@ -1,5 +1,6 @@
-"""``engsim transient``: a time-domain event in MuJoCo (tip-in, tip-out, step, start, shift, road input)
-on the nonlinear mount curves: histories, peaks, stops and limits, and optionally the video."""
+"""``engsim transient``: a time-domain event in MuJoCo (tip-in, tip-out, step, start, shift, road input, a
+run-up driven by the crank train) on the nonlinear mount curves: histories, peaks, stops and limits, a
+run-up's order tracks, and optionally the video."""
 
 from __future__ import annotations
 
@@ -69,14 +70,17 @@ def run(args) -> int:
     """Run the event (every option and cost check first), write its files and print its report."""
     from engsim.cli.progress import Progress
     from engsim.io.event import read_event
+    from engsim.cli.common import input_path
+    from engsim.io.crank_train import read_crank_train
     system = load(args)
-    event = read_event(args.event, case_names=system.load_case_names)
+    crank_train = read_crank_train(input_path(args), system)
+    event = read_event(args.event, case_names=system.load_case_names, has_crank_train=crank_train is not None)
     out = _check(args)
     render_options = _video_options(args)
     from engsim.report import transient as report
     from engsim.sim.transient import TransientOptions, prepare_event, run_prepared
     options = TransientOptions(timestep=args.timestep, integrator=args.integrator, ratio=args.ratio)
-    prep = prepare_event(system, event, options)  # every option and cost check before the run
+    prep = prepare_event(system, event, options, crank_train=crank_train)  # every check before the run
     progress = Progress("transient")
     try:
         result = run_prepared(prep, progress)

@@ -19,6 +19,15 @@ Layout (pinned by issue 11; ``units`` an extension)::
     time = [0.0, 0.05, 0.10]
     displacement = [[0, 0, 0], [0, 0, 0.01], [0, 0, 0]]
 
+A run-up (the input needs a ``[crank_train]``: its excitation drives the run; ``[event.torque]`` is then
+optional, added when given)::
+
+    [event]
+    name = "run-up"
+    shape = "run-up"
+    rpm = [600, 6000]                  # crank speed at the start and at the end, linear in time between
+    duration = 20.0                    # s: the ramp's
+
 Every value goes through :mod:`engsim.io.validate` (file checks, real
 finite numbers in range, located one-line :class:`~engsim.errors.InputError`
 messages naming the file, line, field and the fix).  Times must lie in
@@ -38,7 +47,8 @@ from engsim.io.validate import Where, check_values, read_input_text, show_toml, 
 from engsim.model.units import EXPONENTS, UNIT_SYSTEMS
 from engsim.io.locate import TomlLocator
 from engsim.io.toml_input import load_toml_text
-from engsim.model.event import SHAPES, Event, TimeTable, TorqueShape, shape_table
+from engsim.model.event import (EVENT_SHAPES, MAX_RUN_UP_RPM, SHAPES, Event, RunUp, TimeTable, TorqueShape,
+                                shape_table, zero_table)
 
 __all__ = ["read_event", "parse_event", "MAX_TABLE_POINTS", "MAX_EVENT_TIME_S"]
 
@@ -49,7 +59,7 @@ MAX_TABLE_POINTS = 100_000
 MAX_EVENT_TIME_S = 3600.0
 
 _TOP = {"event"}
-_EVENT = {"name", "units", "duration", "timestep", "start_case", "torque", "base"}
+_EVENT = {"name", "units", "duration", "timestep", "start_case", "torque", "base", "shape", "rpm"}
 #: ``units`` -> the power of ten of the ground displacement's unit
 _LENGTH_EXP = {u: EXPONENTS[u]["length"] for u in UNIT_SYSTEMS}
 _TABLE_KEYS = {"time", "value"}
@@ -57,9 +67,11 @@ _SHAPE_KEYS = {"shape", "peak", "rise_time", "start_time", "hold_time"}
 _BASE_KEYS = {"time", "displacement"}
 
 
-def read_event(path, *, case_names=None) -> Event:
-    """Read an event file; ``case_names`` (the input's load case names), when given, must hold ``start_case``."""
-    return parse_event(read_input_text(path, utf8=True, what="event file"), path=str(path), case_names=case_names)
+def read_event(path, *, case_names=None, has_crank_train=None) -> Event:
+    """Read an event file; ``case_names`` (the input's load case names), when given, must hold ``start_case``;
+    ``has_crank_train`` False (the input has no ``[crank_train]``) refuses a run-up."""
+    return parse_event(read_input_text(path, utf8=True, what="event file"), path=str(path), case_names=case_names,
+                       has_crank_train=has_crank_train)
 
 
 def _number(where, d, key, table, fld, *, required=True, zero=False):
@@ -183,8 +195,38 @@ def _base(where, ev, units):
     return base
 
 
-def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Event:
-    """Parse event TOML text (see the module docstring)."""
+def _run_up(where, ev, duration, has_crank_train):
+    """The run-up of ``shape = "run-up"`` and ``rpm = [start, end]`` in ``[event]``, or None without ``shape``."""
+    if "shape" not in ev:
+        if "rpm" in ev:
+            raise where("event.rpm", "event", "rpm").error("rpm belongs to a run-up",
+                                                           'add shape = "run-up", or remove rpm')
+        return None
+    s = ev["shape"]
+    shw = where("event.shape", "event", "shape")
+    if not isinstance(s, str) or s not in EVENT_SHAPES:
+        raise shw.error(f"unknown event shape {show_toml(s)}", f"choose {', '.join(EVENT_SHAPES)} (a string); "
+                        "a torque shape goes in [event.torque]")
+    if has_crank_train is False:
+        raise shw.error("a run-up needs the input's [crank_train] (its excitation drives the run)",
+                        "add [crank_train] to the input file, or give another event")
+    rw = where("event.rpm", "event", "rpm")
+    if "rpm" not in ev:
+        raise rw.error("missing key 'rpm'", "give the crank speeds at the start and the end: rpm = [600, 6000]")
+    raw = ev["rpm"]
+    if not isinstance(raw, list) or len(raw) != 2:
+        raise rw.error(f"rpm must be two numbers [start, end], got {show_toml(raw)}", "e.g. rpm = [600, 6000]")
+    rpm, flat = toml_array(raw, (2,), 0, rw)
+    check_values(rpm.tolist(), "value", lambda k: (rw.at(f"event.rpm[{k}]"), show_toml(flat[k])))
+    for k, v in enumerate(rpm.tolist()):
+        if not 0 < v <= MAX_RUN_UP_RPM:
+            raise rw.at(f"event.rpm[{k}]").error(f"rpm must be positive and at most {MAX_RUN_UP_RPM:g}, got "
+                                                 f"{show_toml(flat[k])}", "e.g. rpm = [600, 6000]")
+    return RunUp(rpm_start=float(rpm[0]), rpm_end=float(rpm[1]), duration=duration)
+
+
+def parse_event(text: str, *, path: str = "<event.toml>", case_names=None, has_crank_train=None) -> Event:
+    """Parse event TOML text (see the module docstring); ``has_crank_train`` as for :func:`read_event`."""
     path = str(path)
     doc = load_toml_text(text, path, parse_float=Decimal)
     loc = TomlLocator(text)
@@ -225,11 +267,15 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None) -> Ev
             known = ", ".join(case_names) or "none (the input has no [[load_cases]])"
             raise sw.error(f"unknown load case {start_case!r}", f"the input's load cases: {known}")
 
-    torque, shape = _torque(where, ev, duration)
+    run_up = _run_up(where, ev, duration, has_crank_train)
+    if run_up is not None and "torque" not in ev:
+        torque, shape = zero_table(), None
+    else:
+        torque, shape = _torque(where, ev, duration)
     base = _base(where, ev, units)
     try:
         return Event(name=name, duration=duration, torque=torque, timestep=timestep, base=base,
-                     start_case=start_case, shape=shape)
+                     start_case=start_case, shape=shape, run_up=run_up)
     except ModelError as exc:
         key = exc.field.split(".")[-1]
         raise where(exc.field, "event", key).error(exc.message, exc.hint) from None

@@ -25,6 +25,14 @@ here (:func:`shape_table`), so every event is tables:
 A table holds its first value before its first time and its last value after
 its last time; two equal consecutive times make a jump (the later value holds
 from that time on).
+
+A run-up (the event's ``shape = "run-up"``, :class:`RunUp`) is not a torque
+shape: the crank speed ramps linearly from ``rpm[0]`` to ``rpm[1]`` over the
+event's duration, ``w(t) = w0 + alpha t`` with ``alpha = (w1 - w0) / duration``,
+and the crank angle is its integral ``phi(t) = w0 t + alpha t^2 / 2``
+(``phi(0) = 0``); the crank train's excitation at the instantaneous speed drives
+the run (:mod:`engsim.sim.transient`).  Its torque table is zero unless the
+event file gives one (then added).
 """
 
 from __future__ import annotations
@@ -38,10 +46,15 @@ import numpy as np
 
 from engsim.errors import ModelError
 
-__all__ = ["TimeTable", "TorqueShape", "Event", "SHAPES", "shape_table"]
+__all__ = ["TimeTable", "TorqueShape", "Event", "SHAPES", "EVENT_SHAPES", "RunUp", "shape_table",
+           "zero_table", "MAX_RUN_UP_RPM"]
 
 #: The named torque shapes (see the module docstring for each formula).
 SHAPES = ("tip-in", "tip-out", "step", "start", "shift")
+#: The named shapes of a whole event (``[event] shape = ...``): a speed sweep driven by the crank train.
+EVENT_SHAPES = ("run-up",)
+#: Highest crank speed of a run-up, rpm (as the order response's: no piston engine turns 100,000 rpm).
+MAX_RUN_UP_RPM = 1e5
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
 
@@ -188,6 +201,58 @@ def shape_table(shape: TorqueShape, duration: float) -> TimeTable:
     return TimeTable(time=tuple(t for t, _ in out), value=tuple(tuple(v) for _, v in out))
 
 
+def zero_table() -> TimeTable:
+    """The table of no torque (a run-up's, when its event file gives none)."""
+    return TimeTable(time=(0.0,), value=((0.0, 0.0, 0.0),))
+
+
+@dataclass(frozen=True)
+class RunUp:
+    """A run-up: the crank speed linear in time from ``rpm_start`` to ``rpm_end`` over ``duration``.
+
+    Attributes
+    ----------
+    rpm_start, rpm_end : float
+        Crank speed at the start and at the end, rev/min, positive (a run-down when ``rpm_end < rpm_start``).
+    duration : float
+        s, positive: the event's duration.
+    """
+
+    rpm_start: float
+    rpm_end: float
+    duration: float
+
+    def __post_init__(self):
+        for fld, v in (("event.rpm[0]", self.rpm_start), ("event.rpm[1]", self.rpm_end)):
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            if not ok or not 0 < v <= MAX_RUN_UP_RPM:
+                raise ModelError(f"a run-up's speed must be a positive number of rpm up to {MAX_RUN_UP_RPM:g}, "
+                                 f"got {v!r}", field=fld, hint="give rpm = [start, end], e.g. rpm = [600, 6000]")
+        object.__setattr__(self, "rpm_start", float(self.rpm_start))
+        object.__setattr__(self, "rpm_end", float(self.rpm_end))
+        object.__setattr__(self, "duration", _positive(self.duration, "event.duration"))
+
+    @property
+    def omega_start(self) -> float:
+        """rad/s at t = 0."""
+        return 2 * math.pi * self.rpm_start / 60.0
+
+    @property
+    def alpha(self) -> float:
+        """The crank's angular acceleration, rad/s^2."""
+        return 2 * math.pi * (self.rpm_end - self.rpm_start) / 60.0 / self.duration
+
+    def rpm_at(self, t) -> np.ndarray:
+        """Crank speed (rpm) at times ``t`` (s); held at the ends outside ``[0, duration]``."""
+        t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        return self.rpm_start + (self.rpm_end - self.rpm_start) * t / self.duration
+
+    def phase_at(self, t) -> np.ndarray:
+        """Crank angle ``phi(t) = w0 t + alpha t^2 / 2`` (rad) at times ``t`` in ``[0, duration]``."""
+        t = np.asarray(t, float)
+        return self.omega_start * t + 0.5 * self.alpha * t * t
+
+
 @dataclass(frozen=True)
 class Event:
     """One transient event.
@@ -199,6 +264,7 @@ class Event:
     base : TimeTable or None -- ground displacement, m, global axes
     start_case : str or None -- the input's load case whose constant loads hold throughout
     shape : TorqueShape or None -- the named shape the torque table came from
+    run_up : RunUp or None -- the crank speed's ramp of a run-up (its duration the event's)
     """
 
     name: str
@@ -208,6 +274,7 @@ class Event:
     base: Optional[TimeTable] = None
     start_case: Optional[str] = None
     shape: Optional[TorqueShape] = None
+    run_up: Optional[RunUp] = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
@@ -225,3 +292,9 @@ class Event:
             raise ModelError("expected a TimeTable or None", field="event.base")
         if self.start_case is not None and (not isinstance(self.start_case, str) or not self.start_case):
             raise ModelError(f"start_case must be a load case name, got {self.start_case!r}", field="event.start_case")
+        if self.run_up is not None:
+            if not isinstance(self.run_up, RunUp):
+                raise ModelError("expected a RunUp or None", field="event.run_up")
+            if self.run_up.duration != self.duration:
+                raise ModelError(f"the run-up lasts {self.run_up.duration:g} s, the event {self.duration:g} s",
+                                 field="event.duration", hint="give the run-up the event's duration")

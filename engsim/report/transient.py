@@ -17,7 +17,8 @@ from engsim.io.atomic import write_text_atomic
 from engsim.model.system import AXIS_NAMES
 from engsim.report.plots import figure, save
 
-__all__ = ["format_text", "to_json", "history_csv", "write_outputs", "plot_cg", "plot_mounts", "plot_path"]
+__all__ = ["format_text", "to_json", "history_csv", "write_outputs", "plot_cg", "plot_mounts", "plot_path",
+           "plot_order_tracks", "format_order_tracks"]
 
 _DOF = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -62,7 +63,33 @@ def format_text(result) -> str:
                   f"{w.used * 100:.1f}% of its {w.limit * 1e3:+.3f} mm limit ({verdict})"]
     else:
         o += ["", "no [mounts.limits] in the input: nothing to check the deflections against"]
+    if r.event.run_up is not None:
+        o += [""] + format_order_tracks(r)
     return "\n".join(o) + "\n"
+
+
+def format_order_tracks(result) -> list:
+    """A run-up's lines: per mount and order, the largest tracked force and its largest difference from the
+    steady analytic response at the same rpm (both over the three local axes), relative to that order's
+    largest steady force and to the largest of all."""
+    r = result
+    ru = r.event.run_up
+    big = max((float(np.abs(tr.steady).max()) for tr in r.order_tracks), default=0.0)
+    o = [f"run-up {ru.rpm_start:g} to {ru.rpm_end:g} rpm in {ru.duration:g} s: mount forces by order, tracked "
+         f"against the steady analytic orders at the same rpm",
+         f"{'mount':<18} {'order':>5} {'largest, N':>11} {'steady, N':>11} {'difference, N':>14} {'of own':>8} "
+         f"{'of all':>8}"]
+    for tr in r.order_tracks:
+        a, st = np.abs(tr.amplitude), np.abs(tr.steady)
+        diff = float(np.abs(a - st).max())
+        own = float(st.max())
+        o.append(f"{tr.mount:<18} {tr.order:5g} {a.max():11.3f} {own:11.3f} {diff:14.3g} "
+                 + (f"{diff / own:8.1e}" if own > 1e-9 * max(big, 1e-300) else f"{'-':>8}")
+                 + (f" {diff / big:8.1e}" if big > 0 else f" {'-':>8}"))
+    if r.gyroscopic_change is not None:
+        o.append(f"the gyroscopic coupling (left out of the run) changes the steady mount forces by at most "
+                 f"{r.gyroscopic_change:.1e} of the largest over these rpm")
+    return o
 
 
 def history_csv(result) -> str:
@@ -79,6 +106,9 @@ def history_csv(result) -> str:
         data.append(r.ground)
     cols += ["torque.x", "torque.y", "torque.z"]
     data.append(r.torque)
+    if r.rpm is not None:
+        cols.append("rpm")
+        data.append(r.rpm[:, None])
     for i, name in enumerate(r.mount_names):
         for what, arr in (("deflection", r.deflection), ("deflection_rate", r.deflection_rate), ("force", r.force)):
             cols += [f"{name}.{what}.{ax}" for ax in AXIS_NAMES]
@@ -163,6 +193,29 @@ def plot_path(result, path) -> Path:
     return save(fig, path)
 
 
+def plot_order_tracks(result, path) -> Path:
+    """A run-up's order tracks: each mount's force magnitude (largest local axis) per order against rpm,
+    tracked (solid) and steady analytic (dashed), the orders that carry force only."""
+    r = result
+    names = r.mount_names
+    fig = figure(11, 2.4 * len(names) + 1)
+    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
+    big = max((float(np.abs(tr.steady).max()) for tr in r.order_tracks), default=0.0)
+    for ax, name in zip(axes, names):
+        for tr in r.order_tracks:
+            if tr.mount != name or np.abs(tr.steady).max() < 1e-3 * big:
+                continue
+            line, = ax.plot(tr.rpm, np.abs(tr.amplitude).max(axis=1), label=f"order {tr.order:g}")
+            ax.plot(tr.rpm, np.abs(tr.steady).max(axis=1), ls="--", color=line.get_color(), lw=1)
+        ax.set_ylabel(f"{name}\nN")
+        ax.grid(True, alpha=0.3)
+        if ax.lines:
+            ax.legend(loc="upper left", fontsize=7)
+    axes[-1].set_xlabel("rpm")
+    fig.suptitle(f"{r.event.name}: mount force by order (largest local axis), tracked; dashed: steady analytic")
+    return save(fig, path)
+
+
 def write_outputs(result, outdir) -> list:
     """Write the CSV history, the JSON summary and the plots into ``outdir``; returns the paths written."""
     out = Path(outdir)
@@ -178,4 +231,6 @@ def write_outputs(result, outdir) -> list:
     paths.append(plot_mounts(result, out / f"{name}-deflections.png", "deflection"))
     paths.append(plot_mounts(result, out / f"{name}-forces.png", "force"))
     paths.append(plot_path(result, out / f"{name}-path.png"))
+    if result.event.run_up is not None:
+        paths.append(plot_order_tracks(result, out / f"{name}-orders.png"))
     return paths

@@ -24,6 +24,28 @@ a jump inside a step counts with its share) and the whole run is one
 ``mujoco.rollout`` call per :data:`engsim.sim.rollout.CHUNK_STEPS` steps, with
 ``xfrc_applied`` as its per-step control (C code, one thread).
 
+A run-up (``shape = "run-up"``, :class:`engsim.model.event.RunUp`) is driven by the crank train: the
+crank speed ramps linearly, ``phi(t)`` is its integral, and the load on the crank train's body at time
+``t`` is ``sum_k Re(F_k(rpm(t)) exp(i k phi(t)))`` with ``F_k`` of
+:func:`engsim.analysis.excitation.order_loads` at the instantaneous rpm: the QUASI-STEADY excitation, each
+step's load the two-point Gauss mean over the step (error ``O((k w h)^4)``).  Two effects of the ramp
+are neglected: the crank's angular acceleration ``alpha`` adds ``s'(theta) alpha`` to each piston's
+acceleration ``s''(theta) w^2`` (relative size ``alpha / w^2`` of the reciprocating forces: 0.7 % at
+600 rpm and 0.007 % at 6000 rpm for 600 to 6000 rpm in 20 s), and the reaction ``-J alpha`` to the
+spinning parts' acceleration is a constant couple about the crank axis (4 N*m for ``J = 0.15 kg*m^2`` on
+that ramp) that moves the equilibrium and no order.  The gyroscopic coupling of ``rotating_inertia`` is
+LEFT OUT of the run (MuJoCo's model has no spinning part, and the moment ``J w a x theta'`` depends on the
+state, which the precomputed loads cannot): the run reports, from the analytic side, how much it changes
+the steady mount forces over the run's rpm (:attr:`TransientResult.gyroscopic_change`).  The run starts at
+the static equilibrium plus the analytic periodic state at the start rpm (the steady response of every
+order, viscous damping, on the tangent stiffness of the run's static curves at the equilibrium), so no
+start transient rings.  Without a timestep the step is chosen from the highest order at the highest
+rpm (:data:`RUN_UP_STEPS_PER_PERIOD` steps per period).  The mount forces are then tracked by order
+(:func:`engsim.analysis.order_tracking.track_orders`) and set beside the steady analytic response at the
+tracks' rpm (:func:`engsim.analysis.orders.order_response_from_loads`, viscous damping, the same tangent
+stiffness): a slow ramp is quasi-steady, the difference grows with the ramp rate over the resonances'
+bandwidth (``k alpha / (zeta w_n)^2``, the docs' run-up section).
+
 Ground motion (``[event.base]``) is run in the frame that moves with the
 ground: a translation ``g(t)`` of the ground is exactly the inertial load
 ``-m g''(t)`` on every body in that frame (no rotation, so no Coriolis term),
@@ -44,7 +66,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from engsim.errors import OptionError, SimulationError
+from engsim.errors import ModelError, OptionError, SimulationError
 from engsim.model.event import Event
 from engsim.model.system import AXIS_NAMES, EngineSystem, LoadCase
 from engsim.sim import curves as _curves
@@ -56,7 +78,16 @@ from engsim.sim.integrator import INTEGRATORS, MAX_STEPS, STABILITY_LIMIT, beyon
 from engsim.sim.integrator import stability_limit
 
 __all__ = ["TransientOptions", "TransientResult", "Peak", "WorstLimit", "run_event", "prepare_event",
-           "PreparedEvent", "run_prepared", "MAX_TRANSIENT_STEPS", "NOTES"]
+           "PreparedEvent", "run_prepared", "MAX_TRANSIENT_STEPS", "NOTES", "OrderTrack", "RUN_UP_STEPS_PER_PERIOD",
+           "MIN_STEPS_PER_PERIOD"]
+
+#: Steps per period of the highest order at the highest rpm when a run-up's timestep is not given.
+RUN_UP_STEPS_PER_PERIOD = 40
+#: Fewest steps per period of the highest order at the highest rpm a run-up accepts (RK4's amplitude error
+#: at 10 steps a period is about 1e-3; the tracking's resampling needs the period resolved).
+MIN_STEPS_PER_PERIOD = 10
+#: Steps of a run-up's loads computed at once (bounds the memory of the order loads).
+_LOAD_CHUNK = 20_000
 
 #: Most integration steps of one event: the one limit of every MuJoCo run (:data:`engsim.sim.integrator.MAX_STEPS`,
 #: about two minutes on the 2-core development machine); larger requests are refused before any run, naming
@@ -75,14 +106,16 @@ NOTES = (
 class TransientOptions:
     """Options of :func:`run_event` (validated).
 
-    timestep : float or None, s -- None: the event's, else 1 ms
+    timestep : float or None, s -- None: the event's, else 1 ms (a run-up: from its highest order)
     integrator : str -- MuJoCo integrator (RK4 by default)
     ratio : float or None -- static ratio of the mounts without their own
+    orders : tuple or None -- a run-up's orders (None: the crank train's default orders)
     """
 
     timestep: Optional[float] = None
     integrator: str = DEFAULT_INTEGRATOR
     ratio: Optional[float] = None
+    orders: Optional[tuple] = None
 
     def __post_init__(self):
         if self.timestep is not None:
@@ -124,6 +157,34 @@ class WorstLimit:
 
 
 @dataclass(frozen=True)
+class OrderTrack:
+    """One mount's order track of a run-up beside the steady analytic response.
+
+    Attributes
+    ----------
+    mount : str
+    order : float
+    rpm : (nw,) float
+        The tracking windows' mean speeds.
+    amplitude : (nw, 3) complex
+        N, the mount's force in its local axes (P, Q, R), ``Re(F exp(i k phi))``.
+    steady : (nw, 3) complex
+        N, the steady analytic response at the same rpm (viscous damping, the run's tangent stiffness, no
+        gyroscopic coupling, as run).
+    """
+
+    mount: str
+    order: float
+    rpm: np.ndarray
+    amplitude: np.ndarray
+    steady: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"mount": self.mount, "order": self.order, "rpm": [float(v) for v in self.rpm],
+                "magnitude": np.abs(self.amplitude).tolist(), "steady_magnitude": np.abs(self.steady).tolist()}
+
+
+@dataclass(frozen=True)
 class TransientResult:
     """A transient run, sampled at every step (time 0 first).
 
@@ -143,6 +204,10 @@ class TransientResult:
     start_displacement : (6n,) -- the start equilibrium (same convention as ``displacement``)
     start_iterations : int; start_residual : float -- MuJoCo's Newton polish of it
     steps, wall_s, steps_per_second -- the MuJoCo run (the rollout calls alone)
+    rpm : (nt,) float or None -- a run-up's crank speed at each sample
+    order_tracks : tuple of OrderTrack -- a run-up's mount forces by order (empty otherwise)
+    gyroscopic_change : float or None -- a run-up's largest relative change of the steady mount forces over
+        its tracks that the spinning inertia's gyroscopic coupling (left out of the run) would make
     """
 
     system: EngineSystem = field(repr=False)
@@ -170,6 +235,9 @@ class TransientResult:
     wall_s: float
     steps_per_second: float
     notes: tuple = NOTES
+    rpm: Optional[np.ndarray] = field(default=None, repr=False)
+    order_tracks: tuple = ()
+    gyroscopic_change: Optional[float] = None
 
     @property
     def mount_names(self) -> tuple:
@@ -198,6 +266,11 @@ class TransientResult:
             "steps_per_second": self.steps_per_second,
             "notes": list(self.notes),
         }
+        if self.event.run_up is not None:
+            ru = self.event.run_up
+            out["run_up"] = {"rpm": [ru.rpm_start, ru.rpm_end], "duration_s": ru.duration,
+                             "gyroscopic_change": self.gyroscopic_change}
+            out["order_tracks"] = [tr.to_dict() for tr in self.order_tracks]
         return out
 
 
@@ -222,6 +295,10 @@ class PreparedEvent:
     wrench: np.ndarray = field(repr=False)  # (nstep, 6n) the per-step loads
     v0: np.ndarray = field(repr=False)  # (6n,) the start velocities (the ground's, in its frame)
     curves: tuple = field(repr=False)  # per mount, the three static curves
+    crank_train: object = field(default=None, repr=False)  # a run-up's crank train
+    orders: tuple = ()  # a run-up's orders
+    x_periodic: Optional[np.ndarray] = field(default=None, repr=False)  # (6n,) the start's periodic displacement
+    tangent: Optional[EngineSystem] = field(default=None, repr=False)  # the linear system the run-up is compared to
 
 
 def _check_stability(system, curves_, timestep, integrator):
@@ -251,22 +328,96 @@ def _check_stability(system, curves_, timestep, integrator):
             f"{0.2 / omega:.2g} s for RK4's period error (omega h)^4 / 120 below 1e-5 on the stops")
 
 
-def prepare_event(system: EngineSystem, event: Event, options: TransientOptions | None = None) -> PreparedEvent:
+def _run_up_setup(event, opt, crank_train):
+    """(orders, timestep) of a run-up, checked before any run."""
+    from engsim.analysis import excitation, order_tracking
+    ru = event.run_up
+    if crank_train is None:
+        raise ModelError("a run-up needs the crank train: its excitation drives the run", field="crank_train",
+                         hint="add [crank_train] to the input, or give another event")
+    orders = tuple(float(k) for k in (opt.orders if opt.orders is not None else excitation.default_orders(crank_train)))
+    window = order_tracking.WINDOW_CYCLES * crank_train.strokes / 2.0
+    order_tracking.check_orders(orders, window)
+    turns = float(ru.phase_at(ru.duration)) / (2 * np.pi)
+    if turns < window + crank_train.strokes / 2.0:
+        raise OptionError(f"the run-up turns the crank {turns:.3g} times, fewer than the {window:g} turns of one "
+                          "order-tracking window and one cycle; lengthen its duration")
+    top = max(orders) * max(ru.rpm_start, ru.rpm_end) / 60.0  # Hz, the highest order at the highest rpm
+    h = opt.timestep or event.timestep
+    if h is None:
+        h = min(DEFAULT_TIMESTEP, float(f"{1.0 / (RUN_UP_STEPS_PER_PERIOD * top):.1e}"))
+    elif 1.0 / (h * top) < MIN_STEPS_PER_PERIOD:
+        raise OptionError(f"timestep={h:g}: order {max(orders):g} at {max(ru.rpm_start, ru.rpm_end):g} rpm "
+                          f"({top:.4g} Hz) gets {1.0 / (h * top):.3g} steps a period, fewer than "
+                          f"{MIN_STEPS_PER_PERIOD}; use at most {1.0 / (MIN_STEPS_PER_PERIOD * top):.2g} s "
+                          f"(or leave the timestep out: {RUN_UP_STEPS_PER_PERIOD} steps a period)")
+    return orders, float(h)
+
+
+def _run_up_wrench(system, ct, ru, orders, nstep, h) -> np.ndarray:
+    """(nstep, 6n): each step's two-point Gauss mean of the quasi-steady excitation."""
+    from engsim.analysis import excitation
+    out = np.zeros((nstep, 6 * system.n_bodies))
+    k = np.asarray(orders, float)
+    g = 0.5 / np.sqrt(3.0)
+    for a in range(0, nstep, _LOAD_CHUNK):
+        n = np.arange(a, min(nstep, a + _LOAD_CHUNK))
+        for c in (0.5 - g, 0.5 + g):
+            tq = (n + c) * h
+            f = excitation.order_loads(system, ct, ru.rpm_at(tq), orders)  # (n, no, 6n)
+            out[n] += 0.5 * np.einsum("nok,no->nk", f, np.exp(1j * np.outer(ru.phase_at(tq), k))).real
+    return out
+
+
+def _tangent_system(system, curves_, deflection):
+    """The linear system of the run's static curves at ``deflection`` (m, 3): each axis's tangent rate,
+    viscous damping only (what the run has)."""
+    import dataclasses
+    mounts = []
+    eps = 1e-7
+    for i, (m, row) in enumerate(zip(system.mounts, curves_)):
+        rates = [float((c.force_at(deflection[i, j] + eps) - c.force_at(deflection[i, j] - eps)) / (2 * eps))
+                 if c is not None else 0.0 for j, c in enumerate(row)]
+        mounts.append(dataclasses.replace(m, rates=tuple(rates), curves=(None, None, None), limits=(None, None, None),
+                                          dynamic=(None, None, None), structural=(0.0, 0.0, 0.0), static_ratio=None))
+    return dataclasses.replace(system, mounts=tuple(mounts), load_cases=())
+
+
+def _periodic_start(system, tangent, ct, ru, orders):
+    """(x, v) (6n,): the analytic periodic state of every order at the start rpm, at crank angle 0."""
+    from engsim.analysis import excitation
+    from engsim.analysis.orders import order_response_from_loads
+    loads = excitation.order_loads(system, ct, [ru.rpm_start], orders)
+    resp = order_response_from_loads(tangent, [ru.rpm_start], orders, loads, damping="viscous")
+    amp = resp.cg[0]  # (no, 6n)
+    k = np.asarray(orders, float)[:, None]
+    return amp.sum(axis=0).real, (1j * ru.omega_start * k * amp).sum(axis=0).real
+
+
+def prepare_event(system: EngineSystem, event: Event, options: TransientOptions | None = None, *,
+                  crank_train=None) -> PreparedEvent:
     """The model, the start equilibrium and the per-step loads of ``event`` (no run yet).
+
+    ``crank_train`` (:class:`~engsim.model.crank_train.CrankTrain`) drives a run-up (required for one).
 
     Raises
     ------
     ModelError
-        An unknown start case.
+        An unknown start case; a run-up without a crank train.
     OptionError
         A timestep beyond the stability limit of the stiffest curve segments, or more than
-        :data:`MAX_TRANSIENT_STEPS` steps.
+        :data:`MAX_TRANSIENT_STEPS` steps; a run-up's orders, timestep or duration that the tracking cannot
+        resolve.
     SimulationError
         When no static equilibrium is found at t = 0.
     """
     opt = options or TransientOptions()
     case = system.load_case(event.start_case) if event.start_case else None
-    h = float(opt.timestep or event.timestep or DEFAULT_TIMESTEP)
+    orders = ()
+    if event.run_up is not None:
+        orders, h = _run_up_setup(event, opt, crank_train)
+    else:
+        h = float(opt.timestep or event.timestep or DEFAULT_TIMESTEP)
     nstep = int(np.ceil(event.duration / h - 1e-9))
     if nstep > MAX_TRANSIENT_STEPS:
         raise OptionError(f"timestep={h:g}: the event of {event.duration:g} s would take {nstep:,} steps, more than "
@@ -305,16 +456,25 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
         for i, b in enumerate(system.all_bodies):
             wrench[:, i, :3] -= b.mass * acc
             v0[6 * i:6 * i + 3] = -vel[0]
+    wrench = wrench.reshape(nstep, 6 * nb)
+    x_per, tangent = None, None
+    if event.run_up is not None:
+        wrench += _run_up_wrench(system, crank_train, event.run_up, orders, nstep, h)
+        d0 = operating.mount_kinematics(system, qpos0[None], np.zeros((1, 6 * nb))).deflection[0]
+        tangent = _tangent_system(system, curves_, d0)
+        x_per, v_per = _periodic_start(system, tangent, crank_train, event.run_up, orders)
+        v0 = v0 + v_per
     return PreparedEvent(system=system, event=event, case=case, options=opt, timestep=h, nstep=nstep, model=model,
                          qpos0=qpos0, start_iterations=iters, start_residual=res,
-                         wrench=wrench.reshape(nstep, 6 * nb), v0=v0, curves=curves_)
+                         wrench=wrench, v0=v0, curves=curves_, crank_train=crank_train, orders=orders,
+                         x_periodic=x_per, tangent=tangent)
 
 
 def run_event(system: EngineSystem, event: Event, options: TransientOptions | None = None, *,
-              progress: Callable[[int, int, str], None] | None = None) -> TransientResult:
+              progress: Callable[[int, int, str], None] | None = None, crank_train=None) -> TransientResult:
     """Run ``event`` on ``system`` in MuJoCo (see the module docstring); ``progress(done, total, stage)``
-    after every piece of :data:`~engsim.sim.rollout.CHUNK_STEPS` steps."""
-    prep = prepare_event(system, event, options)
+    after every piece of :data:`~engsim.sim.rollout.CHUNK_STEPS` steps; ``crank_train`` drives a run-up."""
+    prep = prepare_event(system, event, options, crank_train=crank_train)
     return run_prepared(prep, progress)
 
 
@@ -330,6 +490,8 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     nb = system.n_bodies
     cg = mjcf.reference_positions(system)
     x0, _ = simulate.analytic_state(model, cg, prep.qpos0, np.zeros(6 * nb))
+    if prep.x_periodic is not None:
+        x0 = x0 + prep.x_periodic
     if progress is not None:
         progress(0, nstep, "MuJoCo run")
     t_start = _time.perf_counter()
@@ -368,13 +530,50 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     peaks = _peaks(system, t, disp, d, force)
     stops, beyond, used, worst = _limits(system, prep.curves, t, d, h)
     start = disp[0]
+    tracks, gyro, rpm, notes = (), None, None, NOTES
+    if prep.event.run_up is not None:
+        tracks, gyro = _track(prep, t, force)
+        rpm = prep.event.run_up.rpm_at(t)
+        notes = NOTES + RUN_UP_NOTES
     return TransientResult(system=system, event=prep.event, case=case, timestep=h,
                            integrator=prep.options.integrator, time=t, displacement=disp, ground=ground,
                            torque=torque, deflection=d, deflection_rate=dd, elastic_force=elastic, force=force,
                            peaks=peaks, time_on_stops_s=stops, time_beyond_limits_s=beyond, limit_used_max=used,
                            worst=worst, start_displacement=start, start_iterations=prep.start_iterations,
                            start_residual=prep.start_residual, steps=nstep, wall_s=wall,
-                           steps_per_second=float(nstep / wall) if wall > 0 else float("inf"))
+                           steps_per_second=float(nstep / wall) if wall > 0 else float("inf"), notes=notes,
+                           rpm=rpm, order_tracks=tracks, gyroscopic_change=gyro)
+
+
+#: What a run-up states about its physics, beside :data:`NOTES`.
+RUN_UP_NOTES = (
+    "run-up: the crank train's quasi-steady excitation at the instantaneous rpm (the ramp's own angular "
+    "acceleration terms left out); the gyroscopic coupling of the spinning parts left out (gyroscopic_change "
+    "bounds its effect); started from the analytic periodic state at the start rpm",
+)
+
+
+def _track(prep, t, force):
+    """The run-up's order tracks of every mount's force beside the steady analytic response, and the largest
+    change the gyroscopic coupling makes to the steady mount forces (relative to the largest)."""
+    from engsim.analysis import excitation, order_tracking
+    from engsim.analysis.orders import order_response_from_loads
+    ru, ct, orders = prep.event.run_up, prep.crank_train, prep.orders
+    tr = order_tracking.track_orders(t, ru.phase_at(t), force, orders, cycle_turns=ct.strokes / 2.0)
+    loads = excitation.order_loads(prep.system, ct, tr.rpm, orders)
+    steady = order_response_from_loads(prep.tangent, tr.rpm, orders, loads, damping="viscous").mount_forces
+    gyro = 0.0
+    if ct.rotating_inertia > 0:
+        spun = order_response_from_loads(prep.tangent, tr.rpm, orders, loads, rotating_inertia=ct.rotating_inertia,
+                                         spin_axis=ct.crank_axis, spin_body=ct.body, damping="viscous").mount_forces
+        big = float(np.abs(steady).max())
+        gyro = float(np.abs(np.abs(spun) - np.abs(steady)).max() / big) if big > 0 else 0.0
+    out = []
+    for i, m in enumerate(prep.system.mounts):
+        for j, k in enumerate(orders):
+            out.append(OrderTrack(mount=m.name, order=float(k), rpm=tr.rpm, amplitude=tr.amplitude[:, j, i, :],
+                                  steady=steady[:, j, i, :]))
+    return tuple(out), gyro
 
 
 _DOF_QUANTITIES = ("displacement.x", "displacement.y", "displacement.z", "rotation.x", "rotation.y", "rotation.z")
