@@ -38,6 +38,10 @@ def register(subparsers):
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results already in the folder (without --resume or --overwrite, a folder "
                         "that holds results is refused)")
+    p.add_argument("--results", choices=("full", "summary"), default="full",
+                   help="what the batch writes: full (default: results.jsonl, summary.csv, summary.parquet, "
+                        "summary.json) or summary (summary.json alone: the statistics of a fresh run of one "
+                        "--study, in memory that does not grow with its cases)")
     p.add_argument("--scheduler", help="tcp://HOST:8786 (a Dask scheduler) or local:N (a local Dask cluster)")
     p.add_argument("--workers", type=int, help="local process pool size (default: all cores)")
     add_gl(p, help="GL backend for --animate")
@@ -110,11 +114,12 @@ def _options(args, files, studies):
     return options
 
 
-def _summary_text(summary, output) -> str:
+def _summary_text(summary, output, results="full") -> str:
     """The closing summary on stdout: counts, the files written, the frequency statistics and targets."""
+    files = ("" if results == "summary" else "results.jsonl, summary.csv, "
+             + ("summary.parquet, " if (Path(output) / "summary.parquet").is_file() else ""))
     o = [f"batch: {summary.total} cases, {summary.done} run, {summary.skipped} already done, {summary.failed} failed, "
-         f"{summary.seconds:.1f} s -> {output}/results.jsonl, summary.csv, "
-         + ("summary.parquet, " if (Path(output) / "summary.parquet").is_file() else "") + "summary.json", ""]
+         f"{summary.seconds:.1f} s -> {output}/{files}summary.json", ""]
     if summary.stats:
         o.append(f"{'mode':>6} {'min Hz':>9} {'p5':>9} {'median':>9} {'p95':>9} {'max Hz':>9}")
         for name, st in summary.stats.items():
@@ -140,6 +145,8 @@ def run(args) -> int:
     if not files and not studies:
         raise UsageError("nothing to run: give input files/globs and/or --study FILE")
     _check_report(args)
+    if args.results == "summary" and args.report:
+        raise UsageError("--report needs the per-case results: run it without --results summary")
     if args.animate:
         from engsim.render.gl import select_gl
         select_gl(args.gl)
@@ -153,7 +160,7 @@ def run(args) -> int:
     from engsim.workflows.batch import run_batch  # after select_gl: it may bring MuJoCo in
     try:
         summary = run_batch(args.output, files=files, studies=studies, options=options, executor=executor,
-                            resume=args.resume, overwrite=args.overwrite, progress=progress)
+                            resume=args.resume, overwrite=args.overwrite, progress=progress, results=args.results)
     except batch.BatchWriteError as exc:  # could not be completed (exit 1), not bad input
         bar.close()
         sys.stderr.write(f"error: batch could not be completed: {translate(str(exc), _flags())}\n")
@@ -161,7 +168,7 @@ def run(args) -> int:
     finally:
         executor.close()
         bar.close()
-    sys.stdout.write(_summary_text(summary, args.output))
+    sys.stdout.write(_summary_text(summary, args.output, args.results))
     if args.report:
         _report(args, files, studies, options)
     return 1 if summary.failed else 0

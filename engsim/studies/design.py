@@ -75,26 +75,46 @@ DISTRIBUTIONS = ("normal", "uniform")
 LEVEL_KEYS = ("values", "range", "scale")
 
 
-@dataclass
 class Study:
     """A study's cases: its base system, the generated cases and the targets.
 
     ``parameters`` is the :class:`~engsim.parameters.ParameterSet` of every
-    name the study varies; ``arrays`` holds the cases (the kernel's form).
+    name the study varies; ``arrays`` holds the cases (the kernel's form),
+    made when first read: a Monte Carlo's samples are generated in order, chunk by
+    chunk, by :meth:`chunks` (what a batch reads: memory of one chunk, not of the
+    study), and ``arrays`` is the same cases at once.
     Made by :func:`build_study` (or :func:`read_study` from a file).
     """
 
-    name: str
-    base: EngineSystem
-    arrays: SystemArrays
-    targets: dict
-    path: str
-    digest: str  # of the study file and base (or of the tables and base), part of every case key
-    parameters: ParameterSet | None = None
-    units: str = "SI"
+    def __init__(self, name: str, base: EngineSystem, arrays: SystemArrays | None = None, targets: dict | None = None,
+                 path: str = "", digest: str = "", parameters: ParameterSet | None = None, units: str = "SI", *,
+                 cases=None):
+        self.name, self.base, self.targets, self.path, self.digest = name, base, dict(targets or {}), path, digest
+        self.parameters, self.units = parameters, units
+        self._arrays, self._cases = arrays, cases
+        self.layout = (arrays if arrays is not None else cases.pre).layout
+
+    @property
+    def arrays(self) -> SystemArrays:
+        """Every case at once (generated on first reading for a Monte Carlo)."""
+        if self._arrays is None:
+            self._arrays = self._cases.whole()
+        return self._arrays
 
     def __len__(self):
-        return len(self.arrays)
+        return len(self._arrays) if self._arrays is not None else self._cases.total
+
+    def __repr__(self):
+        return f"Study(name={self.name!r}, cases={len(self)}, path={self.path!r})"
+
+    def chunks(self, size: int):
+        """The cases in order, ``size`` at a time: ``(start, arrays)`` of cases ``start .. start + len(arrays)``;
+        the same cases as :attr:`arrays` (a Monte Carlo's random draws are made in the same order)."""
+        if self._arrays is None:
+            yield from self._cases.chunks(size)
+            return
+        for start in range(0, len(self._arrays), size):
+            yield start, self._arrays.take(np.arange(start, min(start + size, len(self._arrays))))
 
     def system(self, i: int) -> EngineSystem:
         """Case ``i`` as an :class:`EngineSystem`."""
@@ -428,40 +448,97 @@ def _doe_cases(base, layout, doe: DesignOfExperiments, units) -> tuple:
     return ps.to_arrays(vec, labels=labels), [n for n, _, _, _ in parsed]
 
 
+class _MonteCarloCases:
+    """``mc.samples`` random copies of each case of ``pre`` (the DOE's, or the base), generated in order."""
+
+    def __init__(self, pre: SystemArrays, mc: MonteCarlo, mps: ParameterSet | None, tols):
+        self.pre, self.mc, self.mps, self.tols = pre, mc, mps, tols
+        self.total = len(pre) * mc.samples
+
+    def chunks(self, size: int):
+        """``(start, arrays)`` of the cases in order; the random factors are drawn row after row, so that
+        the cases do not depend on ``size``."""
+        mc, n = self.mc, self.mc.samples
+        rng = np.random.default_rng(mc.seed)
+
+        def factors(shape, tol):
+            if mc.distribution == "uniform":
+                f = 1 + rng.uniform(-tol / 100, tol / 100, shape)
+            else:
+                f = 1 + rng.normal(0.0, tol / 100 / mc.sigma_level, shape)
+            return np.clip(f, 1e-6, None)  # a normal tail never flips a sign
+
+        for start in range(0, self.total, size):
+            rows = np.arange(start, min(start + size, self.total))
+            rep = self.pre.take(rows // n)
+            if self.mps is not None:
+                vec = self.mps.from_arrays(rep)
+                vec = vec * factors(vec.shape, self.tols)
+                rep = self.mps.to_arrays(vec, base=rep, labels=rep.labels)
+            else:
+                rep.rates = rep.rates * factors(rep.rates.shape, float(mc.rate_tolerance))
+            rep.labels = [f"{lab}; mc {i % n}" for i, lab in zip(rows.tolist(), rep.labels)]
+            yield start, rep
+
+    def whole(self) -> SystemArrays:
+        return next(self.chunks(self.total))[1]
+
+
+#: Cases generated at a time when a Monte Carlo's cases are checked without being kept.
+_CHECK_CHUNK = 65_536
+
+
 def _monte_carlo_cases(base, layout, arrays, mc: MonteCarlo, units) -> tuple:
-    """``mc.samples`` random copies of each case of ``arrays`` and the names it varies."""
+    """``mc.samples`` random copies of each case of ``arrays`` (a :class:`_MonteCarloCases`, generated when
+    read) and the names it varies."""
     n = mc.samples
     _too_many(len(arrays) * n, "monte_carlo.samples",
               "the Monte Carlo" + (f" ({n} samples of each of the {len(arrays)} DOE cases)" if len(arrays) > 1
                                    else ""))
     for i, p in enumerate(mc.parameters or ()):
         _slots(p.name, layout, f"monte_carlo.parameters[{i}]")
-    rng = np.random.default_rng(mc.seed)
-    rep = arrays.take(np.repeat(np.arange(len(arrays)), n))
-
-    def factors(shape, tol):
-        if mc.distribution == "uniform":
-            f = 1 + rng.uniform(-tol / 100, tol / 100, shape)
-        else:
-            f = 1 + rng.normal(0.0, tol / 100 / mc.sigma_level, shape)
-        return np.clip(f, 1e-6, None)  # a normal tail never flips a sign
-
+    mps = tols = None
     if mc.parameters is not None:
         names = [p.name for p in mc.parameters]
         try:
             mps = ParameterSet(base, names, units=units)
         except ModelError as exc:
             raise ModelError(exc.message, field="monte_carlo.parameters.name", hint=exc.hint) from None
-        tols = [float(p.tolerance_percent) for p in mc.parameters
-                for _ in range(len(resolve(p.name, layout)))]
-        vec = mps.from_arrays(rep)
-        vec = vec * factors(vec.shape, np.array(tols))
-        rep = mps.to_arrays(vec, base=rep, labels=rep.labels)
+        tols = np.array([float(p.tolerance_percent) for p in mc.parameters
+                         for _ in range(len(resolve(p.name, layout)))])
     else:
         names = [f"{m}.rates" for m in layout.mount_names]
-        rep.rates = rep.rates * factors(rep.rates.shape, float(mc.rate_tolerance))
-    rep.labels = [f"{lab}; mc {i % n}" for i, lab in enumerate(rep.labels)]
-    return rep, names
+    return _MonteCarloCases(arrays, mc, mps, tols), names
+
+
+def _check_cases(arrays, cases):
+    """Refuse a study with a case that is not physical (the first named, with the count).
+
+    A Monte Carlo of the rates alone scales them by positive factors: its cases are physical when the
+    cases it copies are (checked on those, named as their first sample); one of named parameters is
+    generated chunk by chunk and checked (the cases are not kept).
+    """
+    if cases is not None and cases.mps is None:
+        ok, reasons = check_physical(cases.pre)
+        n = cases.mc.samples
+        if not ok.all():
+            j = int(np.flatnonzero(~ok)[0])
+            _not_physical(j * n, f"{cases.pre.labels[j]}; mc 0", reasons[j], int(np.sum(~ok)) * n, cases.total)
+        return
+    first, bad = None, 0
+    for start, chunk in (cases.chunks(_CHECK_CHUNK) if cases is not None else [(0, arrays)]):
+        ok, reasons = check_physical(chunk)
+        if not ok.all() and first is None:
+            j = int(np.flatnonzero(~ok)[0])
+            first = (start + j, chunk.labels[j], reasons[j])
+        bad += int(np.sum(~ok))
+    if first is not None:
+        _not_physical(*first, bad, len(arrays) if cases is None else cases.total)
+
+
+def _not_physical(i, label, reason, bad, total):
+    raise ModelError(f"case {i} ({label}) is not physical: {reason} ({bad} of {total} cases)", field="doe",
+                     hint="check the parameter values and ranges")
 
 
 def _design_digest(base, doe, monte_carlo, targets, units) -> str:
@@ -509,21 +586,17 @@ def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, m
     if doe is not None:
         arrays, names = _doe_cases(base, layout, doe, units)
         all_names += names
+    cases = None
     if monte_carlo is not None:
-        arrays, names = _monte_carlo_cases(base, layout, arrays, monte_carlo, units)
+        cases, names = _monte_carlo_cases(base, layout, arrays, monte_carlo, units)
         all_names += names
-    ok, reasons = check_physical(arrays)
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        raise ModelError(f"case {i} ({arrays.labels[i]}) is not physical: {reasons[i]} "
-                         f"({int(np.sum(~ok))} of {len(arrays)} cases)", field="doe",
-                         hint="check the parameter values and ranges")
+    _check_cases(arrays, cases)
     targets = targets or Targets()
     scalars = _unique([s for n in all_names for s in scalar_names(n, layout)])
     params = ParameterSet(base, scalars, units=units) if scalars else None
-    return Study(name=str(name), base=base, arrays=arrays, targets=targets.as_dict(), path=str(path),
-                 digest=digest or _design_digest(base, doe, monte_carlo, targets, units), parameters=params,
-                 units=units)
+    return Study(name=str(name), base=base, arrays=None if cases is not None else arrays, targets=targets.as_dict(),
+                 path=str(path), digest=digest or _design_digest(base, doe, monte_carlo, targets, units),
+                 parameters=params, units=units, cases=cases)
 
 
 _TOP_KEYS = {"base", "example", "name", "doe", "monte_carlo", "targets"}

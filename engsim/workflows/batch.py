@@ -42,7 +42,7 @@ def render_case(system, folder) -> None:
 def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
               animate: bool = False, mounts: str = "tendon", ratio: "float | None" = None, rtol: float = 1e-3,
               executor: Executor | None = None, resume: bool = False, overwrite: bool = False,
-              progress=None) -> BatchSummary:
+              progress=None, results: str = "full") -> BatchSummary:
     """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
     with pyarrow) and ``summary.json`` into ``outdir``, verifying and animating with MuJoCo.
 
@@ -50,7 +50,9 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     (the MuJoCo check with those options), ``animate`` and ``ratio`` build one.
     ``resume=True`` keeps the results already in ``outdir`` and runs the rest; ``overwrite=True``
     replaces them; without either, a folder that holds results is refused.
-    ``progress(done, failed, total, rate)`` is called as cases finish.  The verifier and renderer
+    ``progress(done, failed, total, rate)`` is called as cases finish.  ``results="summary"`` writes
+    ``summary.json`` alone (a fresh run of one analytic study; see
+    :func:`engsim.studies.batch.run_batch`).  The verifier and renderer
     of ``options``, when it has them, are kept; else :func:`verify_case` and :func:`render_case`.
 
     Raises
@@ -74,4 +76,4 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     options = dataclasses.replace(options, verifier=options.verifier or verify_case,
                                   renderer=options.renderer or render_case)
     return batch.run_batch(outdir, files=files, studies=studies, options=options, executor=executor, resume=resume,
-                           overwrite=overwrite, progress=progress)
+                           overwrite=overwrite, progress=progress, results=results)

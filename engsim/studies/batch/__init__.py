@@ -6,8 +6,9 @@ implementations.  Results stream to ``results.jsonl`` (one whole JSON line per c
 as each finishes, fsync'ed at the end) keyed by a hash of the case's content and options, so
 ``resume=True`` skips what is done and a killed batch loses nothing but the cases in flight.
 Analytic-only studies skip the executor: their cases are assembled and solved in numpy batches,
-formatted in whole columns, and (in a run that holds its folder alone) written, hashed and summarized
-chunk by chunk on background threads.
+formatted in whole columns, and (in a fresh run of one study) generated, written, hashed and summarized
+chunk by chunk, in memory that does not grow with the number of cases; ``results="summary"`` writes the
+summary alone.
 
 This layer runs no simulation: a case's verification and videos are callables handed in
 (``verifier=``, ``renderer=``); :func:`engsim.workflows.batch.run_batch` hands in MuJoCo's.
@@ -18,6 +19,7 @@ This layer runs no simulation: a case's verification and videos are callables ha
 - :mod:`engsim.studies.batch.vectorized` -- analytic-only studies solved and formatted in numpy chunks
 - :mod:`engsim.studies.batch.table` -- the results in columns and their statistics
 - :mod:`engsim.studies.batch.summaries` -- ``summary.csv``, ``summary.parquet``, ``summary.json`` (streamed or whole)
+- :mod:`engsim.studies.batch.stream` -- a fresh run of one analytic study in chunks (``results="full"|"summary"``)
 - :mod:`engsim.studies.batch.runner` -- :func:`run_batch` and :func:`case_systems`
 """
 

@@ -46,12 +46,15 @@ class ResultsFile:
       :meth:`close` wait for them.  After a write error nothing more is
       written and every later call raises it.
     - A write error (disk full) is an ``OSError`` naming the file.
+    - With ``store=False`` (a run that writes its summary alone) the folder is locked and checked as
+      above, and the results of an earlier run removed, but no ``results.jsonl`` is written.
     """
 
     LOCK = ".batch.lock"
     CLAIMS = ".claims"
 
-    def __init__(self, path, *, resume: bool, background: bool = False, overwrite: bool = False):
+    def __init__(self, path, *, resume: bool, background: bool = False, overwrite: bool = False,
+                 store: bool = True):
         import fcntl
         from engsim.errors import OptionError
         if resume and overwrite:
@@ -98,6 +101,10 @@ class ResultsFile:
             for p in (self.path, self._claims):
                 if p.exists():
                     p.unlink()
+        self._fh = None
+        self._bg = self._digest = None
+        if not store:  # the folder locked for a run that writes no per-case results (nor results.jsonl)
+            return
         self._fh = self._open(self.path, "ab")
         with self._locked():
             self._tidy_tail()
@@ -253,11 +260,13 @@ class ResultsFile:
             bg, self._bg = self._bg, None
             bg.join()
 
-    def append_text(self, text: str, *, keys):
-        """Append ``text`` (whole lines, each ending in a newline) of the vectorized cases ``keys``."""
+    def append_text(self, text: str, *, keys, mark: bool = True):
+        """Append ``text`` (whole lines, each ending in a newline) of the vectorized cases ``keys``; ``mark``:
+        keep them as done (a streamed run, which never asks, keeps nothing per case)."""
         self._write(text.encode(), len(keys))
-        for key in keys:
-            self.records[key] = DONE
+        if mark:
+            for key in keys:
+                self.records[key] = DONE
 
     def append_lines(self, recs, lines, *, keys=None):
         """Append whole lines in one write, then flush (a chunk of finished cases).
@@ -292,6 +301,9 @@ class ResultsFile:
         return lines, h.hexdigest()
 
     def close(self):
+        if self._fh is None:  # store=False: the lock alone
+            self._lock_fh.close()
+            return
         try:
             self._wait()
             self._fh.flush()

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from engsim.studies.batch.executors import Executor, LocalExecutor
 from engsim.studies.batch.results import ResultsFile
-from engsim.studies.batch.summaries import SummaryStream, remove_dead_streams, remove_summaries, write_summaries
+from engsim.studies.batch.stream import RESULTS_MODES, stream_study
+from engsim.studies.batch.summaries import remove_dead_streams, remove_summaries, write_summaries
 from engsim.studies.batch.table import ResultTable, summarize
 from engsim.studies.batch.tasks import (BatchOptions, check_callables, file_tasks, lazy_study_tasks, run_case,
                                         study_keys)
@@ -87,9 +88,11 @@ def _stopped(exc: OSError, outdir) -> BatchWriteError:
     return BatchWriteError(exc.errno, exc.strerror or str(exc), exc.filename or str(outdir), outdir)
 
 
-def _open_results(outdir, resume, background, overwrite=False) -> ResultsFile:
-    """results.jsonl locked for this run, and the summaries a new run must not leave beside it removed."""
-    results = ResultsFile(outdir / "results.jsonl", resume=resume, background=background, overwrite=overwrite)
+def _open_results(outdir, resume, background, overwrite=False, keep=True) -> ResultsFile:
+    """results.jsonl locked for this run, and the summaries a new run must not leave beside it removed
+    (``keep`` False: the folder locked, results.jsonl not written)."""
+    results = ResultsFile(outdir / "results.jsonl", resume=resume, background=background, overwrite=overwrite,
+                          store=keep)
     try:
         if not resume:  # a new run (the folder locked for it alone): no summary of the previous run stays
             remove_summaries(outdir, stale=True)
@@ -127,12 +130,20 @@ def _summarize_run(outdir, studies, all_keys, results, chunks, stream) -> tuple:
 def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = None, verify: bool = False,
               animate: bool = False, mounts: str = "tendon", ratio: "float | None" = None, rtol: float = 1e-3,
               executor: Executor | None = None, resume: bool = False, overwrite: bool = False, progress=None,
-              verifier=None, renderer=None) -> BatchSummary:
+              verifier=None, renderer=None, results: str = "full") -> BatchSummary:
     """Run a batch and write ``results.jsonl``, ``summary.csv`` (+ ``summary.parquet``
     with pyarrow) and ``summary.json`` into ``outdir``.
 
+    A fresh run of one analytic study (the usual Monte Carlo) is streamed
+    (:mod:`engsim.studies.batch.stream`): its cases are generated, solved and written chunk by chunk,
+    and its memory does not grow with the number of cases.
+
     Parameters
     ----------
+    results : ``"full"`` or ``"summary"``
+        What the batch writes: ``"full"`` (default) every output above; ``"summary"`` ``summary.json``
+        alone (the same statistics; no per-case results, so nothing to resume): for a fresh run of one
+        analytic study (not with files, a verification, videos, a load case or ``resume``).
     options : BatchOptions, optional
         What each case runs; without it, ``animate`` and ``ratio`` build one (``verify=True`` needs
         the verification's options: :func:`engsim.workflows.batch.run_batch` builds MuJoCo's from
@@ -167,15 +178,49 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     # a run of analytic studies alone writes its lines from a background thread (they trail the formatting
     # by a few chunks); a run with cases of files, verified or animated writes each line as its case ends
     vector_only = bool(studies) and not files and not (verify or animate or run.case is not None)
-    results = _open_results(outdir, resume, vector_only, overwrite)
+    streamed = vector_only and len(studies) == 1 and not resume
+    _check_results_mode(results, streamed)
+    store = _open_results(outdir, resume, vector_only, overwrite, keep=results == "full")
     try:
-        return _run(outdir, files, studies, run, options, executor, results, progress, verify, animate)
+        if streamed:
+            return _run_streamed(outdir, studies[0], options, store, progress, full=results == "full")
+        return _run(outdir, files, studies, run, options, executor, store, progress, verify, animate)
     except BatchWriteError:
         raise
     except OSError as exc:
         if not _written_by_the_batch(exc, outdir):  # not one of its outputs (an input file): as it is
             raise
         raise _stopped(exc, outdir) from None
+
+
+def _check_results_mode(results, streamed):
+    """Refuse an unknown ``results``, and ``"summary"`` for a run that is not a fresh one of one analytic
+    study."""
+    from engsim.errors import OptionError
+    if results not in RESULTS_MODES:
+        raise OptionError(f"results={results!r}: expected \"full\" or \"summary\"")
+    if results == "summary" and not streamed:
+        raise OptionError('results="summary" writes summary.json alone, for a fresh run of one analytic study: '
+                          "not with input files, verify=True, animate=True, a load case, several studies or "
+                          "resume=True (no per-case results to resume from)")
+
+
+def _run_streamed(outdir, study, options, results, progress, *, full) -> BatchSummary:
+    """A fresh run of one analytic study, chunk by chunk (:func:`engsim.studies.batch.stream.stream_study`);
+    closes ``results``."""
+    t0 = time.perf_counter()
+    counters = {"done": 0, "failed": 0, "skipped": 0, "total": len(study)}
+    gc_enabled = gc.isenabled()
+    gc.disable()  # the chunks' many small objects are acyclic: the cyclic GC would only rescan them
+    try:
+        cases, failed, stats, met = stream_study(study, outdir, options, results, full=full, progress=progress,
+                                                 t0=t0, counters=counters)
+    finally:
+        if gc_enabled:
+            gc.enable()
+        results.close()
+    return BatchSummary(total=cases, done=counters["done"], failed=failed, skipped=0,
+                        seconds=time.perf_counter() - t0, stats=stats, targets=met)
 
 
 def _written_by_the_batch(exc: OSError, outdir) -> bool:
@@ -219,11 +264,8 @@ def _run(outdir, files, studies, run, options, executor, results, progress, veri
     all_keys = [t.key for t in tasks]
     for s in vectorized:
         all_keys += keys_of[id(s)]
-    stream = None
+    stream = None  # a fresh run of one study alone is streamed (_run_streamed): here the summaries come last
     try:
-        if not results.resume and not tasks and len(vectorized) == 1 and len(studies) == 1 and len(vectorized[0]):
-            # a fresh run of one study (the folder is this run's alone): its summaries are written as it goes
-            stream = SummaryStream(outdir, vectorized[0].arrays.layout.n_dof)
         first = state["first"]
         while True:  # passes: another resumed run may hold claims; wait for them, redo those of runs that died
             for s in vectorized:

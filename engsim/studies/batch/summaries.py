@@ -23,7 +23,8 @@ from engsim.studies.numtext import float_text
 from engsim.util.background import Background
 
 __all__ = ["SUMMARY_FILES", "write_summaries", "remove_summaries", "remove_dead_streams", "summary_cols",
-           "csv_body", "csv_field", "PLAIN_CSV", "pyarrow_modules", "SummaryStream"]
+           "csv_body", "csv_field", "PLAIN_CSV", "pyarrow_modules", "SummaryStream", "write_summary_json",
+           "column_file"]
 
 #: Text that a CSV field holds without quotes (no comma, quote or line break).
 PLAIN_CSV = re.compile(r'[^,"\r\n]*')
@@ -49,7 +50,14 @@ def _stream_tag() -> str:
     return f"stream-{os.getpid()}"
 
 
-_STREAM_TEMP = re.compile(r"\.summary\.(?:csv|parquet)\.stream-(\d+)\..*\.tmp\.(?:csv|parquet)")
+_STREAM_TEMP = re.compile(r"\.summary\.(?:csv|parquet)\.stream-(\d+)\..*\.tmp\.(?:csv|parquet)"
+                          r"|\.summary\.json\.stream-(\d+)\.tmp\.f\d+")
+
+
+def column_file(outdir, j: int) -> Path:
+    """The temporary file that holds mode ``j``'s frequencies (from 1) while a streamed study runs
+    (:class:`engsim.studies.batch.stream.SummaryColumns`); removed at its end, or by a later run."""
+    return Path(outdir) / f".summary.json.{_stream_tag()}.tmp.f{j}"
 
 
 def remove_dead_streams(outdir):
@@ -57,7 +65,8 @@ def remove_dead_streams(outdir):
     safe beside live resumed runs, whose files carry their own live pid."""
     for tmp in Path(outdir).glob(".summary.*.stream-*.tmp*"):
         m = _STREAM_TEMP.fullmatch(tmp.name)
-        if m and int(m.group(1)) != os.getpid() and not process_alive(int(m.group(1))):
+        pid = m and int(m.group(1) or m.group(2))
+        if m and pid != os.getpid() and not process_alive(pid):
             tmp.unlink(missing_ok=True)
 
 
@@ -121,11 +130,19 @@ def write_summaries(outdir, table: ResultTable, stats, met, results=None, stream
             raise pq_result["error"]
         if pq_result.get("digest"):
             digests["summary.parquet"] = pq_result["digest"]
-    summary = {"cases": len(table), "failed": int(len(table) - table.ok.sum()), "frequency_stats": stats,
-               "targets": met}
+    write_summary_json(outdir, len(table), int(len(table) - table.ok.sum()), stats, met, results=results,
+                       digests=digests)
+
+
+def write_summary_json(outdir, cases: int, failed: int, stats, met, *, results=None, digests=None):
+    """summary.json: the counts, the statistics and targets; with ``results`` ``(lines, sha256)`` of
+    results.jsonl, what it summarizes (and ``digests``, the summary files' sha256 by name)."""
+    from engsim.io.atomic import write_text_atomic
+    summary = {"cases": cases, "failed": failed, "frequency_stats": stats, "targets": met}
     if results is not None:
-        summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]}, "files": digests}
-    write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=1) + "\n")
+        summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]},
+                                 "files": digests or {}}
+    write_text_atomic(Path(outdir) / "summary.json", json.dumps(summary, indent=1) + "\n")
 
 
 def csv_body(table: ResultTable, nm) -> str:

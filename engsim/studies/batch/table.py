@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ResultTable", "summarize"]
+__all__ = ["ResultTable", "summarize", "column_stats", "ke_target", "band_target"]
 
 
 @dataclass
@@ -112,6 +112,24 @@ class ResultTable:
         return len(self.keys)
 
 
+def column_stats(col) -> dict:
+    """min, p5, median, p95 and max of a frequency column (its finite values; numpy's percentiles, linear
+    interpolation: they depend on the values alone, not on their order).  ``col`` may be reordered."""
+    return {"min": float(col.min()), "p5": float(np.percentile(col, 5, overwrite_input=True)),
+            "median": float(np.median(col, overwrite_input=True)),
+            "p95": float(np.percentile(col, 95, overwrite_input=True)), "max": float(col.max())}
+
+
+def ke_target(lim) -> str:
+    """The name of a ``min_dominant_ke_percent`` target's share."""
+    return "dominant_ke_ge_%g_percent" % lim
+
+
+def band_target(lo, hi) -> str:
+    """The name of a ``frequency_band_hz`` target's share."""
+    return f"frequencies_in_{lo:g}_{hi:g}_hz"
+
+
 def summarize(table: ResultTable, targets) -> tuple:
     """Per-frequency statistics over the successful cases, and the share meeting ``targets``.
 
@@ -126,20 +144,16 @@ def summarize(table: ResultTable, targets) -> tuple:
         col = f[:, j][np.isfinite(f[:, j])]
         if not col.size:
             continue
-        stats[f"mode{j + 1}_hz"] = {"min": float(col.min()), "p5": float(np.percentile(col, 5)),
-                                    "median": float(np.median(col)), "p95": float(np.percentile(col, 95)),
-                                    "max": float(col.max())}
+        stats[f"mode{j + 1}_hz"] = column_stats(col)
     if "min_dominant_ke_percent" in targets:
         lim = targets["min_dominant_ke_percent"]
         ke = table.dom_ke[table.ok]
         hit = (ke >= lim) | np.isnan(ke)
-        met["dominant_ke_ge_%g_percent" % lim] = {"all_modes": float(np.mean(np.all(hit, axis=1))),
-                                                  "per_mode": [float(np.mean(ke[np.isfinite(ke[:, j]), j] >= lim))
-                                                               for j in range(ke.shape[1])
-                                                               if np.isfinite(ke[:, j]).any()]}
+        met[ke_target(lim)] = {"all_modes": float(np.mean(np.all(hit, axis=1))),
+                               "per_mode": [float(np.mean(ke[np.isfinite(ke[:, j]), j] >= lim))
+                                            for j in range(ke.shape[1]) if np.isfinite(ke[:, j]).any()]}
     if "frequency_band_hz" in targets:
         lo, hi = targets["frequency_band_hz"]
         inside = ((f >= lo) & (f <= hi)) | np.isnan(f)
-        met[f"frequencies_in_{lo:g}_{hi:g}_hz"] = float(np.mean(np.all(inside, axis=1)))
+        met[band_target(lo, hi)] = float(np.mean(np.all(inside, axis=1)))
     return stats, met
-

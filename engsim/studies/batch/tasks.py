@@ -23,6 +23,7 @@ from engsim.model.system import dof_names
 from engsim.util.version import ENGSIM_VERSION
 
 __all__ = ["BatchOptions", "CaseTask", "run_case", "file_tasks", "study_tasks", "lazy_study_tasks", "study_keys",
+           "study_key_prefix",
            "case_key", "options_digest", "record_labels", "summary_fields", "check_callables"]
 
 
@@ -114,10 +115,16 @@ def case_key(content: bytes, options: dict, digest: bytes | None = None) -> str:
     return h.hexdigest()[:24]
 
 
+def study_key_prefix(study, options) -> str:
+    """The first 16 hex digits of every case key of a study: its digest (its file, base file and seed, which
+    fix every case), the options and the version; case i's key is this and i in 8 hex digits."""
+    return hashlib.sha256(study.digest.encode() + options_digest(options) + ENGSIM_VERSION.encode()).hexdigest()[:16]
+
+
 def study_keys(study, options) -> list:
-    """Case i of a study: the study's digest (its file, base file and seed, which fix every case) and
-    the options, then i; 24 hex digits like a file case's key (no per-case hashing of 1e5 rows)."""
-    h = hashlib.sha256(study.digest.encode() + options_digest(options) + ENGSIM_VERSION.encode()).hexdigest()[:16]
+    """Case i of a study: :func:`study_key_prefix`, then i; 24 hex digits like a file case's key (no
+    per-case hashing of 1e5 rows)."""
+    h = study_key_prefix(study, options)
     return [f"{h}{i:08x}" for i in range(len(study))]
 
 

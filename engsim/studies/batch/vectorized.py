@@ -20,11 +20,29 @@ from engsim.studies.batch.summaries import PLAIN_CSV, csv_field
 from engsim.studies.batch.tasks import record_labels
 from engsim.studies.numtext import float_rows
 
-__all__ = ["ANALYTIC_CHUNK", "analytic_study", "format_chunk", "dom_strings", "PLAIN_JSON"]
+__all__ = ["ANALYTIC_CHUNK", "CHUNK_MEMORY", "analytic_study", "format_chunk", "dom_strings", "PLAIN_JSON",
+           "case_bytes", "chunk_cases"]
 
-#: Cases per numpy batch in analytic-only studies (memory ~ 10 kB per case); two of the kernel's
-#: thread chunks (kernel.CHUNK), so that each call splits evenly over two cores.
+#: Most cases per numpy batch in analytic-only studies; two of the kernel's thread chunks (kernel.CHUNK),
+#: so that each call splits evenly over two cores.  :func:`chunk_cases` may choose fewer (larger systems).
 ANALYTIC_CHUNK = 16_384
+
+#: Memory a chunk of cases may take while it is solved and formatted, bytes; about three chunks are
+#: alive at once (one solved ahead, one formatted, one being written), whatever the study's size.
+CHUNK_MEMORY = 48 * 2**20
+
+
+def case_bytes(layout) -> int:
+    """The memory one case takes while its chunk is solved and formatted, bytes (an upper estimate from the
+    system's size: the kernel's n x n matrices and modes, a case's text and its Python strings)."""
+    n, m = layout.n_dof, layout.n_mounts
+    return 8 * (12 * n * n + 40 * m) + 2_000 + 120 * n
+
+
+def chunk_cases(layout, memory: int = CHUNK_MEMORY) -> int:
+    """Cases per chunk: as many as ``memory`` holds (:func:`case_bytes`; at least 64), at most
+    :data:`ANALYTIC_CHUNK`; chosen from the system's size, never from the number of cases."""
+    return int(min(ANALYTIC_CHUNK, max(64, memory // case_bytes(layout))))
 
 #: Text that JSON writes as it is between quotes (json.dumps escapes ", \\, control and non-ASCII characters).
 PLAIN_JSON = re.compile(r'[ !#-\[\]-~]*')
@@ -77,7 +95,11 @@ def analytic_study(study, keys, options, results, progress, t0, counters, chunks
                 break
             if pending is not None:
                 idx, fut = pending
-                format_chunk(study, keys, idx, fut.result(), names, multi, head_opts, src, results, chunks)
+                if idx[-1] - idx[0] == len(idx) - 1:  # consecutive cases (a fresh run): slices
+                    ckeys, labels = keys[idx[0]:idx[-1] + 1], arrays.labels[idx[0]:idx[-1] + 1]
+                else:
+                    ckeys, labels = [keys[i] for i in idx], [arrays.labels[i] for i in idx]
+                format_chunk(study.path, ckeys, labels, fut.result(), names, multi, head_opts, src, results, chunks)
                 if stream is not None:
                     stream.add(chunks[-1])
                 counters["done"] += len(idx)
@@ -103,28 +125,26 @@ def dom_strings(dom, names, *seps) -> list:
     return [np.array([sep.join(p) for p in pattern], dtype=object)[inverse].tolist() for sep in seps]
 
 
-def format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, chunks):
+def format_chunk(source, ckeys, labels, sol, names, multi, head_opts, src, results, chunks, *, mark=True):
     """Append a solved chunk's lines to results.jsonl; keep its columns (and CSV text) for the summaries.
+
+    ``source``: the study's path; ``ckeys``, ``labels``: the chunk's cases; ``mark``: the keys are marked done
+    in ``results`` (a streamed run, which keeps no record per case, does not).
 
     Each float becomes text once (one call per column block, see numtext), for the JSON
     line and the CSV row.  When every case of the chunk succeeded, the lines are one
     ``str.join`` over the interleaved columns (no Python-level work per case).
     """
     from itertools import chain, repeat
-    arrays = study.arrays
     freq, ke, static, ok = sol.frequencies_hz, sol.kinetic_energy_percent, sol.static, sol.ok
     dom = np.argmax(ke, axis=-1)
     dom_ke = np.take_along_axis(ke, dom[..., None], axis=-1)[..., 0]
-    if len(idx) and idx[-1] - idx[0] == len(idx) - 1:  # consecutive cases (a fresh run): slices
-        ckeys, labels = keys[idx[0]:idx[-1] + 1], arrays.labels[idx[0]:idx[-1] + 1]
-    else:
-        ckeys, labels = [keys[i] for i in idx], [arrays.labels[i] for i in idx]
     fs_l, ks_l, st_l = float_rows(freq), float_rows(dom_ke), float_rows(static[:, :6])
     full_l = float_rows(static) if multi else None
     nf, n = freq.shape[1], len(ckeys)
     json_plain = PLAIN_JSON.fullmatch("".join(labels)) is not None  # then a label is its own JSON text
     lab_json = labels if json_plain else [json.dumps(lab)[1:-1] for lab in labels]
-    src_csv = csv_field(study.path)
+    src_csv = csv_field(source)
     lab_csv = labels if PLAIN_CSV.fullmatch("".join(labels)) is not None else [csv_field(lab) for lab in labels]
     dom_json, dom_csv = dom_strings(dom, names, '", "', ",")
     csv_text, csv, errors = None, None, [None] * n
@@ -159,8 +179,8 @@ def format_chunk(study, keys, idx, sol, names, multi, head_opts, src, results, c
                 csv.append(None)
                 errors[j] = err
         text = "".join(lines)
-    results.append_text(text, keys=ckeys)
-    chunks.append({"keys": ckeys, "source": study.path, "labels": labels, "ok": ok.copy(),
+    results.append_text(text, keys=ckeys, mark=mark)
+    chunks.append({"keys": ckeys, "source": source, "labels": labels, "ok": ok.copy(),
                    "freq": np.where(ok[:, None], freq, np.nan), "dom_ke": np.where(ok[:, None], dom_ke, np.nan),
                    "static_cg": static[:, :6], "dom_idx": np.where(ok[:, None], dom, -1), "dom_names": names,
                    "errors": errors, "csv": csv, "csv_text": csv_text})
