@@ -57,7 +57,7 @@ from engsim.analysis.solution import Solution, solve
 
 __all__ = ["RenderOptions", "Stage", "animate_mode", "animate_all", "picture_axes", "picture_mode",
            "axes_lines", "axes_labels", "AxisLine", "AxisLabel", "AXIS_HALF_LENGTH", "TORQUE_AXIS_HALF_LENGTH",
-           "mode_banner", "period_frames", "SIMULATED_AMPLITUDE", "MAX_FRAMES", "MAX_SIMULATED_STEPS"]
+           "mode_banner", "rpm_banner", "RPM_BANNER_STEP", "period_frames", "SIMULATED_AMPLITUDE", "MAX_FRAMES", "MAX_SIMULATED_STEPS"]
 
 #: Physical amplitude of the simulated overlay (largest DOF, m or rad): small
 #: enough to be linear (see the linearity limit of `engsim verify`).
@@ -149,6 +149,17 @@ def mode_banner(sol: Solution, mode: int) -> str:
     """``"Mode 6 - 16.46 Hz - THETAX 39%"``; ``mode`` is 1-based."""
     dof, pct = sol.dominant_dof[mode - 1]
     return f"Mode {mode} - {sol.frequencies_hz[mode - 1]:.2f} Hz - {dof} {pct:.0f}%"
+
+
+#: A run-up's banner shows the crank speed rounded to this many rpm (the banner is drawn again only when
+#: its text changes: about 500 times over a 600 to 6000 rpm run).
+RPM_BANNER_STEP = 10
+
+
+def rpm_banner(rpm: float) -> str:
+    """``"3150 rpm"``: a run-up video's banner line of the crank speed at a frame, rounded to
+    :data:`RPM_BANNER_STEP` rpm."""
+    return f"{int(round(float(rpm) / RPM_BANNER_STEP)) * RPM_BANNER_STEP:d} rpm"
 
 
 def _banner_fonts():
@@ -399,6 +410,12 @@ class Stage:
             self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, foot, base, 0.04 * self.size, (0.45, 0.45, 0.45, 1))
 
     def set_banner(self, lines):
+        """Draw ``lines`` over every frame from now on (rasterized again only when they change, so a banner
+        that follows the frames, such as :func:`rpm_banner`'s, may be set before each frame)."""
+        key = tuple(lines) if lines else ()
+        if key == getattr(self, "_banner_key", None):
+            return
+        self._banner_key = key
         self._banner = _Overlay(_text_rgba(lines, self.options.width, self.options.height / 720)) if lines else None
 
     def frame(self, x, *, ghosts=(), lines=()) -> np.ndarray:
