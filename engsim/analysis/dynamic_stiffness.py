@@ -4,11 +4,12 @@ frequencies, and least-squares fits of lumped models to measured tables.  numpy/
 
 The models (:mod:`engsim.model.system`) and their closed forms, ``w = 2 pi f``:
 
-- table: ``k*(f) = |k*(f)| exp(i delta(f))``, ``|k*|`` and ``delta`` linear in f, constant beyond the ends;
+- table: ``k*(f) = |k*(f)| exp(i delta(f))``, ``|k*|`` and ``delta`` linear in f, or (the storage/damping
+  form) ``k*(f) = K(f) + i w B(f)``, ``K`` and ``B`` linear in f; constant beyond the ends;
 - hydraulic (``k_r || c_r`` between base and carried side; carried side -> ``k_f`` -> fluid mass
-  ``m_f`` -> ``c_f`` -> base): carried side ``k*(w) = k_r + i w c_r + k_f (i w c_f - m_f w^2) / D``,
-  base side (the transmitted force) ``k_b(w) = k_r + i w c_r + i w c_f k_f / D``,
-  ``D = k_f - m_f w^2 + i w c_f``;
+  ``m_f`` -> ``c_f || k_b`` -> base): carried side ``k*(w) = k_r + i w c_r + k_f (k_b - m_f w^2 + i w c_f) / D``,
+  base side (the transmitted force) ``k_base(w) = k_r + i w c_r + k_f (k_b + i w c_f) / D``,
+  ``D = k_f + k_b - m_f w^2 + i w c_f`` (``k_b``, the bellows stiffness, 0 unless given);
 - maxwell (``k0 || (k1 in series with c1)``): ``k*(w) = k0 + k1 i w c1 / (k1 + i w c1)``.
 
 Forced response (:func:`direct_response`, used by :func:`engsim.analysis.frf.frequency_response`
@@ -20,11 +21,12 @@ base attachment points' motion along ``a``), the exact two-port of the model::
     k11 gC gC^T + k12 (gC gB^T + gB gC^T) + k22 gB gB^T
 
 A table or a Maxwell element (massless node): ``k11 = k22 = -k12 = k*``.  The hydraulic mount with
-the fluid mass condensed out (its absolute motion ``q``: ``m_f q'' = k_f (s_C - q) - c_f (q' - s_B')``):
-``k11 = k*``, ``k12 = -(k_r + i w c_r) - i w c_f k_f / D``,
-``k22 = k_r + i w c_r + i w c_f (k_f - m_f w^2) / D``; on a ground base only ``k11`` remains.
+the fluid mass condensed out (its absolute motion ``q``:
+``m_f q'' = k_f (s_C - q) - c_f (q' - s_B') - k_b (q - s_B)``), with ``beta = k_b + i w c_f``:
+``k11 = k*``, ``k12 = -(k_r + i w c_r) - beta k_f / D``,
+``k22 = k_r + i w c_r + beta (k_f - m_f w^2) / D``; on a ground base only ``k11`` remains.
 The force a mount transmits to its base (``FrequencyResponse.mount_forces``) is, along a modelled
-axis, the force ON THE BASE ``-(k12 s_C + k22 s_B)`` (= ``k_b u`` on ground), which differs from the
+axis, the force ON THE BASE ``-(k12 s_C + k22 s_B)`` (= ``k_base u`` on ground), which differs from the
 force on the carried side by the fluid mass's inertia.  The modelled axes take their whole complex
 stiffness from the model whatever the ``damping`` option (which selects the viscous/structural
 damping of the other axes).
@@ -57,7 +59,7 @@ __all__ = ["DynamicAxis", "dynamic_axes", "two_port", "dynamic_stiffness_matrice
            "EnlargedSystem", "enlarged_system", "state_space", "EnlargedModes", "enlarged_modes",
            "enlarged_response", "EffectiveFrequencies", "effective_frequencies", "StiffnessCurve",
            "stiffness_curve", "MountFit", "fit_mount", "FIT_MODELS", "modal_refusal", "find_axis",
-           "loss_peak_hz", "EFFECTIVE_RTOL", "fit_tables"]
+           "loss_peak_hz", "EFFECTIVE_RTOL", "fit_tables", "with_bellows"]
 
 #: Fixed-point tolerance of the effective natural frequencies (relative): round-off of an eigen-solve
 #: is ~1e-13, so 1e-10 is converged for any report (frequencies print to 1e-3 Hz).
@@ -126,11 +128,12 @@ def two_port(model, f_hz):
     f = np.asarray(f_hz, dtype=float)
     if isinstance(model, HydraulicMount):
         w = 2 * np.pi * f
-        d = model.k_f - model.m_f * w ** 2 + 1j * w * model.c_f
+        d = model.k_f + model.k_b - model.m_f * w ** 2 + 1j * w * model.c_f
         rubber = model.k_r + 1j * w * model.c_r
+        beta = model.k_b + 1j * w * model.c_f  # the track damping and the bellows, fluid mass to base
         k11 = model.complex_stiffness(f)
-        k12 = -rubber - 1j * w * model.c_f * model.k_f / d
-        k22 = rubber + 1j * w * model.c_f * (model.k_f - model.m_f * w ** 2) / d
+        k12 = -rubber - beta * model.k_f / d
+        k22 = rubber + beta * (model.k_f - model.m_f * w ** 2) / d
         return k11, k12, k22
     k = model.complex_stiffness(f)
     return k, -k, k
@@ -297,6 +300,7 @@ def enlarged_system(system: EngineSystem, damping: str = "both") -> EnlargedSyst
             me[p, p] = mod.m_f
             add(ke, mod.k_f, vc - e)  # carried side -> k_f -> fluid mass
             add(ce, mod.c_f, e - vb)  # fluid mass -> c_f -> base
+            add(ke, mod.k_b, e - vb)  # fluid mass -> k_b (bellows) -> base, beside c_f
             labels.append(f"{ax.label}.fluid")
         else:  # MaxwellMount
             add(ke, mod.k0, vc - vb)
@@ -471,7 +475,7 @@ def enlarged_response(system: EngineSystem, load, f_hz, damping: str = "both", *
         mod, q = ax.model, xe[:, nb + r]
         s_c, s_b = x @ gc[r], x @ gb[r]
         if isinstance(mod, HydraulicMount):
-            fb = (mod.k_r + 1j * w * mod.c_r) * (s_c - s_b) + 1j * w * mod.c_f * (q - s_b)
+            fb = (mod.k_r + 1j * w * mod.c_r) * (s_c - s_b) + (mod.k_b + 1j * w * mod.c_f) * (q - s_b)
         else:
             fb = mod.k0 * (s_c - s_b) + mod.k1 * (s_c - q)
         a_vec = system.mounts[ax.mount].rotation[:, ax.axis]
@@ -697,23 +701,55 @@ def _starts(kind, f, k):
 FIT_RANGE = (1e-20, 1e20)
 
 
-def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
+def with_bellows(model: HydraulicMount, k_b: float) -> HydraulicMount:
+    """The hydraulic model with bellows stiffness ``k_b`` whose carried-side ``k*(w)`` equals ``model``'s.
+
+    The carried-side stiffness does not determine ``k_b``: with ``K = k_f + k_b``,
+    ``k*(w) = k_r + k_f + i w c_r - k_f^2 / (K - m_f w^2 + i w c_f)`` is the same function for every model with
+    the same ``c_r``, ``k_r + k_f``, ``k_f^2 / K``, ``m_f / k_f^2`` and ``c_f / k_f^2``.  So a model (``model.k_b``
+    may be any value, 0 included) maps to one with a given ``k_b``: ``k_f`` the positive root of
+    ``k_f^2 = k_f' (k_f + k_b)`` (``k_f'`` the given model's ``k_f^2 / K``), then ``m_f``, ``c_f`` and ``k_r``
+    from the invariants.  The base-side (transmitted) stiffness differs between them: at high frequency it
+    tends to ``k_r``, which changes.  ModelError when ``k_b`` leaves no positive ``k_r``.
+    """
+    k_b = float(k_b)
+    bulge = model.k_f ** 2 / (model.k_f + model.k_b)  # the invariants k_f^2 / K, m_f / k_f^2, c_f / k_f^2
+    mass, track = model.m_f / model.k_f ** 2, model.c_f / model.k_f ** 2
+    k_f = 0.5 * (bulge + math.sqrt(bulge ** 2 + 4 * bulge * k_b))
+    k_r = model.k_r + model.k_f - k_f
+    if not k_r > 0:
+        raise ModelError(f"a bellows stiffness of {k_b:g} N/m leaves no positive main-rubber stiffness for this "
+                         f"table (k_r would be {k_r:g} N/m)", field="k_b",
+                         hint="the bellows takes stiffness from the main rubber: give a smaller k_b")
+    return HydraulicMount(k_r=k_r, c_r=model.c_r, m_f=mass * k_f ** 2, c_f=track * k_f ** 2, k_f=k_f, k_b=k_b)
+
+
+def fit_mount(table: StiffnessTable, model: str, *, x0=None, k_b: float | None = None) -> MountFit:
     """Fit a lumped ``model`` ("maxwell" or "hydraulic") to ``table`` by least squares in the complex plane.
 
     Residual of row i: ``(k_model(f_i) - k_i) / |k_i|`` split into real and imaginary parts (rows of zero
     stiffness weighted by the table's largest instead); parameters as logarithms (positive), solved with
     :func:`scipy.optimize.least_squares` (trust-region, tolerances at round-off) from several starts derived
-    from the table's shape (or ``x0``, SI parameters in the model's order), the best kept.
+    from the table's shape (or ``x0``, SI parameters in the model's order, without ``k_b``), the best kept.
+    The table may be in either form (its ``k*(f)`` at the rows is fitted).
+
+    A table of the carried-side ``k*(f)`` does not determine the bellows stiffness ``k_b`` (every ``k_b`` has
+    a model with the same ``k*(f)``: :func:`with_bellows`), so a hydraulic fit is of the five parameters with
+    ``k_b = 0``; ``k_b`` (N/m, known from elsewhere, e.g. the lower chamber's compliance) gives the model
+    with that bellows stiffness and the same ``k*(f)``, by :func:`with_bellows` of the fit.
     """
     from scipy.optimize import least_squares
     if model not in FIT_MODELS:
         raise OptionError(f"model={model!r}: must be one of {', '.join(FIT_MODELS)}")
     cls = FIT_MODELS[model]
+    if k_b is not None and model != "hydraulic":
+        raise OptionError(f"k_b={k_b!r}: only the hydraulic model has a bellows stiffness, not {model!r}")
+    names = tuple(p for p in cls.PARAMS if p not in getattr(cls, "DEFAULTS", {}))  # k_b: not fitted
     f = np.asarray(table.frequency_hz, float)
     k = np.asarray(table.complex_stiffness(f), complex)
-    if len(f) < len(cls.PARAMS):
-        raise OptionError(f"{table.source or 'the table'}: {len(f)} rows; a {model} model has {len(cls.PARAMS)} parameters: give at "
-                          f"least {len(cls.PARAMS)} rows")
+    if len(f) < len(names):
+        raise OptionError(f"{table.source or 'the table'}: {len(f)} rows; a {model} model has {len(names)} parameters: give at "
+                          f"least {len(names)} rows")
     scale = np.maximum(np.abs(k), 1e-12 * float(np.abs(k).max() or 1.0))
 
     def resid(theta):
@@ -723,6 +759,8 @@ def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
         return np.where(np.isfinite(r), r, 1e10)
 
     starts = [tuple(x0)] if x0 is not None else _starts(model, f, k)
+    if any(len(s) != len(names) for s in starts):
+        raise OptionError(f"x0 must give {len(names)} parameters ({', '.join(names)}), got {len(starts[0])}")
     lo, hi = np.log(FIT_RANGE[0]), np.log(FIT_RANGE[1])
     best = None
     for s in starts:
@@ -732,11 +770,13 @@ def fit_mount(table: StiffnessTable, model: str, *, x0=None) -> MountFit:
         if best is None or res.cost < best.cost:
             best = res
     p = np.exp(best.x)
-    at_bound = tuple(name for name, t in zip(cls.PARAMS, best.x) if min(t - lo, hi - t) < 1e-6 * (hi - lo))
+    at_bound = tuple(name for name, t in zip(names, best.x) if min(t - lo, hi - t) < 1e-6 * (hi - lo))
     try:
         fitted = cls(*p.tolist())
     except ModelError as exc:  # pragma: no cover - exp() is positive and finite here
         raise ModelError(f"the fit left the model's range: {exc.message}", field="fit-mount") from None
+    if k_b is not None:
+        fitted = with_bellows(fitted, k_b)
     rel = np.abs(fitted.complex_stiffness(f) - k) / scale
     return MountFit(model=fitted, residual_rms=float(np.sqrt(np.mean(rel ** 2))), residual_max=float(rel.max()),
                     residuals=rel, cost=float(best.cost), nfev=int(best.nfev), success=bool(best.success),
@@ -764,5 +804,6 @@ def _eval(cls, p, f):
     if cls is MaxwellMount:
         k0, k1, c1 = p
         return k0 + k1 * 1j * w * c1 / (k1 + 1j * w * c1)
-    k_r, c_r, m_f, c_f, k_f = p
-    return k_r + 1j * w * c_r + k_f * (1j * w * c_f - m_f * w ** 2) / (k_f - m_f * w ** 2 + 1j * w * c_f)
+    k_r, c_r, m_f, c_f, k_f = p[:5]
+    k_b = p[5] if len(p) > 5 else 0.0
+    return k_r + 1j * w * c_r + k_f * (k_b - m_f * w ** 2 + 1j * w * c_f) / (k_f + k_b - m_f * w ** 2 + 1j * w * c_f)

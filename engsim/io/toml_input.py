@@ -20,7 +20,8 @@ degrees, gravity always in m/s^2).  The numbers are converted to SI by a
 decimal shift of the number as written (``1312.0`` mm is exactly the double
 nearest 1.312 m), and the writer writes the decimal shift of each double's
 shortest representation, so ``parse_toml(format_toml(s, units=u)) == s``
-exactly in both unit systems.  See the README for a complete example.
+exactly in both unit systems.  The documentation's page "Input files and conventions" (docs/input.md)
+has a complete example.
 
 Every value goes through :mod:`engsim.io.validate`: numbers must be TOML
 integers or floats (a boolean or a string is an error, not 1 or a number),
@@ -68,7 +69,7 @@ UNIT_SYSTEMS = {u: {q: units_table.to_si(u, q) for q in ("length", "stiffness", 
 #: the same factors as powers of ten (SI value = number * 10**exponent), applied as decimal shifts
 _EXPONENTS = units_table.EXPONENTS
 _UNIT_NAMES = units_table.NAMES
-_TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "format", "load_cases",
+_TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "load_cases",
         "up", "crank_axis", "static_ratio", "crank_train"}  # crank_train: read by engsim.io.crank_train
 _BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "moments_of_inertia",
          "principal_axes_angles_deg"}
@@ -97,6 +98,8 @@ _DEFAULT_CRANK = (0.0, 1.0, 0.0)
 _CURVE = {"deflection", "force"}
 # [mounts.dynamic.<axis>] (issue 12): a table file, an inline table or a lumped model
 _DYN_TABLE = ("frequency_hz", "stiffness_n_per_m", "loss_angle_deg")
+# the storage/damping form of an inline table (issue 28): its value keys decide the form
+_DYN_STORAGE = ("frequency_hz", "storage_n_per_m", "damping_n_s_per_m")
 _DYN_MODELS = {"hydraulic": HydraulicMount, "maxwell": MaxwellMount}
 _LOAD_CASE = {"name", "gravity", "torque", "force", "acceleration_g"}
 _CRADLE = {"position", "stiffness"}
@@ -152,7 +155,8 @@ _SYNTAX_HINTS = (
 
 def _syntax_hint(what: str) -> str:
     return next((hint for key, hint in _SYNTAX_HINTS if key.lower() in what.lower()),
-                "fix the TOML syntax (README, 'TOML input', has a complete example)")
+                "fix the TOML syntax (the documentation's 'Input files and conventions', docs/input.md, "
+                "has a complete example)")
 
 
 #: The subset of TOML that :func:`_scan_mount_tables` reads itself: within ``[[mounts]]`` tables, lines of
@@ -720,8 +724,8 @@ class _TomlReader:
                     'parameters')
             if not isinstance(d, dict):
                 raise w.error(f"dynamic.{ax} must be a table, got {show_toml(d)}", hint)
-            given = [k for k in ("table", "model") if k in d] + (["inline table"] if any(k in d for k in _DYN_TABLE)
-                                                                  else [])
+            given = [k for k in ("table", "model") if k in d] + (["inline table"] if any(
+                k in d for k in _DYN_TABLE + _DYN_STORAGE) else [])
             if len(given) != 1:
                 raise w.error(f"give exactly one of table, model or the inline columns (got "
                               f"{', '.join(given) or 'none'})", hint)
@@ -736,20 +740,22 @@ class _TomlReader:
                 out.append(read_stiffness_table(tp if tp.is_absolute() else Path(self.path).parent / tp))
                 continue
             if "model" not in d:
-                self.unknown_dyn(d, set(_DYN_TABLE), i, ax, fld)
+                keys = _DYN_STORAGE if any(k in d for k in _DYN_STORAGE[1:]) else _DYN_TABLE
+                self.unknown_dyn(d, set(keys), i, ax, fld)
                 cols = {}
-                for key in _DYN_TABLE:
+                for key in keys:
                     kw = self.dyn_where(i, ax, f"{fld}.{key}", key)
                     if key not in d:
                         raise kw.error(f"missing key {key!r}", "an inline table gives frequency_hz, "
-                                                               "stiffness_n_per_m and loss_angle_deg (SI)")
+                                                               "stiffness_n_per_m and loss_angle_deg, or frequency_hz, "
+                                                               "storage_n_per_m and damping_n_s_per_m (SI)")
                     v = d[key]
                     arr, flat = toml_array(v, (len(v) if isinstance(v, list) else 2,), 0, kw)
                     check_values(arr.tolist(), "value", lambda k, kw=kw, flat=flat: (kw.at(f"{kw.field}[{k}]"),
                                                                                      show_toml(flat[k])))
                     cols[key] = arr
                 try:
-                    out.append(StiffnessTable(*(cols[k] for k in _DYN_TABLE), source=""))
+                    out.append(StiffnessTable(**cols, source=""))
                 except ModelError as exc:
                     sub = exc.field[len("table"):] if exc.field.startswith("table") else ""
                     raise w.at(fld + sub).error(exc.message, exc.hint) from None
@@ -763,8 +769,11 @@ class _TomlReader:
             vals = []
             for p_, kind in zip(cls.PARAMS, cls.UNITS):
                 pw = self.dyn_where(i, ax, f"{fld}.{p_}", p_)
+                if p_ not in d and p_ in getattr(cls, "DEFAULTS", {}):  # an optional parameter (k_b = 0)
+                    vals.append(cls.DEFAULTS[p_])
+                    continue
                 if p_ not in d:
-                    raise pw.error(f"missing key {p_!r}", f"a {model} model has {', '.join(cls.PARAMS)} "
+                    raise pw.error(f"missing key {p_!r}", f"a {model} model has {', '.join(p + (' (optional)' if p in getattr(cls, 'DEFAULTS', {}) else '') for p in cls.PARAMS)} "
                                                           f"({_UNIT_NAMES[self.units]['stiffness']}, "
                                                           f"{_UNIT_NAMES[self.units]['viscous']}, kg)")
                 x = float(toml_float(d[p_], unit_exp[kind], pw))
@@ -1035,7 +1044,7 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
         raise OptionError(f"unknown unit system {units!r}; use one of {', '.join(UNIT_SYSTEMS)}")
     e, u = _EXPONENTS[units], _UNIT_NAMES[units]
     b = system.body
-    out = ["# engsim input file (layout: README, section \"TOML input\")",
+    out = ["# engsim input file (layout: docs/input.md, \"Input files and conventions\")",
            f"title = {toml_string(system.title)}",
            f"units = {toml_string(units)}",
            f"gravity = {_fmt(system.gravity)}  # m/s^2"]
@@ -1112,10 +1121,12 @@ def _dynamic_lines(m: Mount, e, u) -> list:
         if isinstance(d, StiffnessTable):
             if d.source:
                 out[-1] += f"  # read from {d.source}"
-            out += [f"{key} = {_fmt(getattr(d, key))}" for key in _DYN_TABLE]
+            out += [f"{key} = {_fmt(getattr(d, key))}" for key in d.columns]
         else:
             out.append(f"model = {toml_string(d.kind)}")
-            out += [f"{p} = {_fmt_in(getattr(d, p), exps[kind])}  # {names[kind]}" for p, kind in zip(d.PARAMS, d.UNITS)]
+            defaults = getattr(d, "DEFAULTS", {})  # an optional parameter at its default is left out (k_b = 0)
+            out += [f"{p} = {_fmt_in(getattr(d, p), exps[kind])}  # {names[kind]}" for p, kind in zip(d.PARAMS, d.UNITS)
+                    if not (p in defaults and getattr(d, p) == defaults[p])]
     return out
 
 

@@ -441,37 +441,61 @@ def _omega(f_hz):
 
 @dataclass(frozen=True)
 class StiffnessTable:
-    """Measured complex dynamic stiffness of one mount axis against frequency (a supplier's data sheet).
+    """Measured complex dynamic stiffness of one mount axis against frequency, in one of two forms.
+
+    The magnitude/loss-angle form (a supplier's data sheet): ``stiffness_n_per_m`` and ``loss_angle_deg``.
+    The storage/damping form (an FE deck's frequency-dependent bushing): ``storage_n_per_m`` and
+    ``damping_n_s_per_m``.  Exactly one pair is given; :attr:`form` says which.
 
     Parameters
     ----------
     frequency_hz : (k,) float, Hz
         Strictly increasing, >= 0, ``k >= 2``.
-    stiffness_n_per_m : (k,) float, N/m
+    stiffness_n_per_m : (k,) float, N/m, or None
         The dynamic stiffness MAGNITUDE ``|k*(f)|`` (what data sheets plot), >= 0.
-    loss_angle_deg : (k,) float, degrees
+    loss_angle_deg : (k,) float, degrees, or None
         The loss angle ``delta(f)``, 0..90 (the phase of the force after the deflection).
     source : str
         The file the table was read from ("" for one built in code); informational, not compared.
+    storage_n_per_m : (k,) float, N/m, or None
+        The storage stiffness ``K(f)``, >= 0.
+    damping_n_s_per_m : (k,) float, N*s/m, or None
+        The viscous damping ``B(f)``, >= 0.
 
     Notes
     -----
-    ``k*(f) = |k*| (cos delta + i sin delta) = k'(f) (1 + i tan delta(f))``.
-    Interpolation (pinned): ``|k*|`` and ``delta`` linear in frequency between the rows; constant
-    (the end row's values) below the first and above the last frequency.
+    Magnitude/loss-angle form: ``k*(f) = |k*| (cos delta + i sin delta) = k'(f) (1 + i tan delta(f))``, with
+    ``|k*|`` and ``delta`` linear in frequency between the rows.
+    Storage/damping form: ``k*(f) = K(f) + i 2 pi f B(f)``, with ``K`` and ``B`` linear in frequency between
+    the rows.  Either form is constant (the end row's values) below the first and above the last frequency
+    (pinned); :meth:`complex_stiffness` is the one place a table becomes ``k*(f)``.
     """
 
     frequency_hz: tuple
-    stiffness_n_per_m: tuple
-    loss_angle_deg: tuple
+    stiffness_n_per_m: tuple | None = None
+    loss_angle_deg: tuple | None = None
     source: str = field(default="", compare=False)
+    storage_n_per_m: tuple | None = None
+    damping_n_s_per_m: tuple | None = None
 
     kind = "table"
+    #: The two forms' value columns (after ``frequency_hz``), by :attr:`form`.
+    FORMS = {"magnitude": ("stiffness_n_per_m", "loss_angle_deg"),
+             "storage": ("storage_n_per_m", "damping_n_s_per_m")}
 
     def __post_init__(self):
+        given = [name for name, cols in self.FORMS.items() if any(getattr(self, c) is not None for c in cols)]
+        if len(given) != 1:
+            raise ModelError("give one pair of columns: stiffness_n_per_m and loss_angle_deg, or storage_n_per_m "
+                             "and damping_n_s_per_m" + (" (both pairs given)" if given else ""), field="table",
+                             hint="a table is in the magnitude/loss-angle form or in the storage/damping form")
+        form = given[0]
         cols = {}
-        for fld in ("frequency_hz", "stiffness_n_per_m", "loss_angle_deg"):
+        for fld in ("frequency_hz", *self.FORMS[form]):
             v = getattr(self, fld)
+            if v is None:
+                raise ModelError(f"missing column {fld}", field=f"table.{fld}",
+                                 hint=f"the {form} form gives {' and '.join(self.FORMS[form])}")
             try:
                 arr = np.asarray(v, dtype=float)
             except (TypeError, ValueError):
@@ -484,10 +508,11 @@ class StiffnessTable:
                 raise ModelError(f"value {arr[i]} is not finite", field=f"table.{fld}[{i}]",
                                  hint="give finite numbers")
             cols[fld] = arr
-        f, k, d = cols["frequency_hz"], cols["stiffness_n_per_m"], cols["loss_angle_deg"]
+        first, second = self.FORMS[form]
+        f, k, d = cols["frequency_hz"], cols[first], cols[second]
         if not (f.size == k.size == d.size):
             raise ModelError(f"columns of different lengths ({f.size}, {k.size}, {d.size})", field="table",
-                             hint="give one stiffness and one loss angle per frequency")
+                             hint=f"give one {first} and one {second} per frequency")
         if f.size < 2:
             raise ModelError(f"a table needs at least 2 rows, got {f.size}", field="table.frequency_hz",
                              hint="give the stiffness at two or more frequencies")
@@ -501,31 +526,54 @@ class StiffnessTable:
                              field=f"table.frequency_hz[{i}]", hint="list the rows from the lowest frequency up")
         if np.any(k < 0):
             i = int(np.argmax(k < 0))
-            raise ModelError(f"negative stiffness {k[i]:g} N/m", field=f"table.stiffness_n_per_m[{i}]",
-                             hint="the dynamic stiffness magnitude is >= 0")
-        if np.any((d < 0) | (d > 90)):
+            what = "the dynamic stiffness magnitude" if form == "magnitude" else "the storage stiffness"
+            raise ModelError(f"negative {'stiffness' if form == 'magnitude' else 'storage stiffness'} {k[i]:g} N/m",
+                             field=f"table.{first}[{i}]", hint=f"{what} is >= 0")
+        if form == "magnitude" and np.any((d < 0) | (d > 90)):
             i = int(np.argmax((d < 0) | (d > 90)))
             raise ModelError(f"loss angle {d[i]:g} degrees is outside 0..90", field=f"table.loss_angle_deg[{i}]",
                              hint="a passive mount's loss angle lies between 0 and 90 degrees")
+        if form == "storage" and np.any(d < 0):
+            i = int(np.argmax(d < 0))
+            raise ModelError(f"negative damping {d[i]:g} N*s/m", field=f"table.damping_n_s_per_m[{i}]",
+                             hint="a passive mount's damping is >= 0")
         for fld, arr in cols.items():
             object.__setattr__(self, fld, tuple(arr.tolist()))
         object.__setattr__(self, "source", str(self.source))
+
+    @property
+    def form(self) -> str:
+        """``"magnitude"`` (``|k*|`` and loss angle) or ``"storage"`` (storage stiffness and damping)."""
+        return "magnitude" if self.stiffness_n_per_m is not None else "storage"
+
+    @property
+    def columns(self) -> tuple:
+        """The table's column names in order (``frequency_hz`` and its form's two)."""
+        return ("frequency_hz",) + self.FORMS[self.form]
 
     @property
     def n_rows(self) -> int:
         return len(self.frequency_hz)
 
     def magnitude(self, f_hz) -> np.ndarray:
-        """N/m: ``|k*(f)|``, linear in frequency, constant beyond the ends (any shape)."""
-        return np.interp(np.asarray(f_hz, dtype=float), self.frequency_hz, self.stiffness_n_per_m)
+        """N/m: ``|k*(f)|`` (any shape; the magnitude form interpolates it, the storage form derives it)."""
+        if self.form == "magnitude":
+            return np.interp(np.asarray(f_hz, dtype=float), self.frequency_hz, self.stiffness_n_per_m)
+        return np.abs(self.complex_stiffness(f_hz))
 
     def loss_angle(self, f_hz) -> np.ndarray:
-        """degrees: ``delta(f)``, linear in frequency, constant beyond the ends (any shape)."""
-        return np.interp(np.asarray(f_hz, dtype=float), self.frequency_hz, self.loss_angle_deg)
+        """degrees: ``delta(f)`` (any shape; the magnitude form interpolates it, the storage form derives it)."""
+        if self.form == "magnitude":
+            return np.interp(np.asarray(f_hz, dtype=float), self.frequency_hz, self.loss_angle_deg)
+        return np.degrees(np.angle(self.complex_stiffness(f_hz)))
 
     def complex_stiffness(self, f_hz) -> np.ndarray:
-        """Complex N/m: ``|k*(f)| exp(i delta(f))`` (any shape of ``f_hz``, Hz)."""
-        return self.magnitude(f_hz) * np.exp(1j * np.radians(self.loss_angle(f_hz)))
+        """Complex N/m: ``|k*(f)| exp(i delta(f))`` or ``K(f) + i 2 pi f B(f)`` by :attr:`form` (any shape, Hz)."""
+        f = np.asarray(f_hz, dtype=float)
+        if self.form == "storage":
+            return (np.interp(f, self.frequency_hz, self.storage_n_per_m)
+                    + 1j * _omega(f) * np.interp(f, self.frequency_hz, self.damping_n_s_per_m))
+        return self.magnitude(f) * np.exp(1j * np.radians(self.loss_angle(f)))
 
     def base_stiffness(self, f_hz) -> np.ndarray:
         """The stiffness of the force on the base side: the same (a table has no internal mass)."""
@@ -538,27 +586,31 @@ class StiffnessTable:
 
 @dataclass(frozen=True)
 class HydraulicMount:
-    """Lumped hydraulic mount (hydromount) along one axis.
+    """Lumped hydraulic mount (hydromount) along one axis: the complete lumped model of the literature.
 
     Topology (pinned): the main rubber ``k_r`` in parallel with ``c_r`` between the base and the
-    carried side; in parallel with that, the carried side -> ``k_f`` (bulge stiffness) -> the
-    effective fluid mass ``m_f`` -> ``c_f`` (inertia-track damping) -> the base.
+    carried side; in parallel with that, the carried side -> ``k_f`` (bulge stiffness, the upper chamber's)
+    -> the effective fluid mass ``m_f`` -> ``c_f`` (inertia-track damping) in parallel with ``k_b`` (the
+    bellows stiffness, the lower chamber's compliance) -> the base.  ``k_b = 0`` (the default) is the
+    model without the bellows: a file without ``k_b`` keeps its meaning.
 
     With ``u`` the deflection (carried minus base) and ``y`` the fluid mass's motion (relative to a
-    base at rest), ``m_f y'' = k_f (u - y) - c_f y'``; harmonically ``Y = k_f U / D(w)`` with
-    ``D(w) = k_f - m_f w^2 + i w c_f``, and the force on the carried side is::
+    base at rest), ``m_f y'' = k_f (u - y) - c_f y' - k_b y``; harmonically ``Y = k_f U / D(w)`` with
+    ``D(w) = k_f + k_b - m_f w^2 + i w c_f``, and the force on the carried side is::
 
-        k*(w) = k_r + i w c_r + k_f (i w c_f - m_f w^2) / (k_f - m_f w^2 + i w c_f)
+        k*(w) = k_r + i w c_r + k_f (k_b - m_f w^2 + i w c_f) / D(w)
 
     The force on the BASE differs by the fluid mass's inertia (``m_f y''``)::
 
-        k_base*(w) = k_r + i w c_r + i w c_f k_f / (k_f - m_f w^2 + i w c_f)
+        k_base*(w) = k_r + i w c_r + k_f (k_b + i w c_f) / D(w)
 
-    which is the transmitted force.  Limits: ``k*(0) = k_r`` (static); ``c_f -> inf``
-    (locked track): ``k_r + k_f + i w c_r``; ``c_f = 0``: a pole at ``sqrt(k_f / m_f)``
-    with the notch (anti-resonance of k') below it.
+    which is the transmitted force.  Limits: ``k*(0) = k_r + k_f k_b / (k_f + k_b)`` (static; ``k_r`` when
+    ``k_b = 0``); ``c_f -> inf`` (locked track): ``k_r + k_f + i w c_r`` on both sides; ``k_f -> inf`` (a rigid
+    upper chamber): ``k_r + k_b + i w (c_r + c_f) - m_f w^2`` on the carried side; ``c_f = 0``: a pole at the
+    track resonance ``sqrt((k_f + k_b) / m_f)`` with the notch (anti-resonance of k') at
+    ``sqrt((k_r (k_f + k_b) + k_f k_b) / ((k_r + k_f) m_f))`` below it.
 
-    Parameters (SI): k_r N/m > 0, c_r N*s/m >= 0, m_f kg > 0, c_f N*s/m >= 0, k_f N/m > 0.
+    Parameters (SI): k_r N/m > 0, c_r N*s/m >= 0, m_f kg > 0, c_f N*s/m >= 0, k_f N/m > 0, k_b N/m >= 0.
     """
 
     k_r: float
@@ -566,41 +618,47 @@ class HydraulicMount:
     m_f: float
     c_f: float
     k_f: float
+    k_b: float = 0.0
 
     kind = "hydraulic"
     #: parameter names in order (the TOML keys, and the order of :meth:`params`)
-    PARAMS = ("k_r", "c_r", "m_f", "c_f", "k_f")
+    PARAMS = ("k_r", "c_r", "m_f", "c_f", "k_f", "k_b")
     #: the unit kind of each parameter (TOML unit conversion): stiffness, viscous or mass
-    UNITS = ("stiffness", "viscous", "mass", "viscous", "stiffness")
+    UNITS = ("stiffness", "viscous", "mass", "viscous", "stiffness", "stiffness")
+    #: the parameters a file may leave out, and their values then
+    DEFAULTS = {"k_b": 0.0}
 
     def __post_init__(self):
         for p in self.PARAMS:
             object.__setattr__(self, p, _positive_param(getattr(self, p), f"hydraulic.{p}",
-                                                        zero_ok=p in ("c_r", "c_f")))
+                                                        zero_ok=p in ("c_r", "c_f", "k_b")))
 
     @property
     def params(self) -> tuple:
         return tuple(getattr(self, p) for p in self.PARAMS)
 
+    def _denominator(self, w):
+        return self.k_f + self.k_b - self.m_f * w ** 2 + 1j * w * self.c_f
+
     def complex_stiffness(self, f_hz) -> np.ndarray:
         """Complex N/m: the carried-side ``k*(w)`` of the class docstring (any shape, Hz)."""
         w = _omega(f_hz)
-        d = self.k_f - self.m_f * w ** 2 + 1j * w * self.c_f
-        return self.k_r + 1j * w * self.c_r + self.k_f * (1j * w * self.c_f - self.m_f * w ** 2) / d
+        return (self.k_r + 1j * w * self.c_r
+                + self.k_f * (self.k_b - self.m_f * w ** 2 + 1j * w * self.c_f) / self._denominator(w))
 
     def base_stiffness(self, f_hz) -> np.ndarray:
         """Complex N/m: the force on the base (the transmitted force) per unit deflection, base at rest."""
         w = _omega(f_hz)
-        d = self.k_f - self.m_f * w ** 2 + 1j * w * self.c_f
-        return self.k_r + 1j * w * self.c_r + 1j * w * self.c_f * self.k_f / d
+        return self.k_r + 1j * w * self.c_r + (self.k_b + 1j * w * self.c_f) * self.k_f / self._denominator(w)
 
     def static_stiffness(self) -> float:
-        return self.k_r
+        """N/m: ``k_r + k_f k_b / (k_f + k_b)``."""
+        return self.k_r + self.k_f * self.k_b / (self.k_f + self.k_b)
 
     @property
     def track_frequency_hz(self) -> float:
-        """Hz: ``sqrt(k_f / m_f) / (2 pi)``, the undamped fluid resonance with the carried side held."""
-        return math.sqrt(self.k_f / self.m_f) / (2 * math.pi)
+        """Hz: ``sqrt((k_f + k_b) / m_f) / (2 pi)``, the undamped fluid resonance with the carried side held."""
+        return math.sqrt((self.k_f + self.k_b) / self.m_f) / (2 * math.pi)
 
 
 @dataclass(frozen=True)

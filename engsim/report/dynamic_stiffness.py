@@ -13,7 +13,7 @@ __all__ = ["curve_to_dict", "curve_to_csv", "format_curve", "plot_curve", "effec
            "fit_to_dict", "format_fit", "model_to_dict", "model_line", "enlarged_modes_to_dict",
            "format_enlarged_modes"]
 
-_UNITS = {"k_r": "N/m", "c_r": "N*s/m", "m_f": "kg", "c_f": "N*s/m", "k_f": "N/m", "k0": "N/m", "k1": "N/m",
+_UNITS = {"k_r": "N/m", "c_r": "N*s/m", "m_f": "kg", "c_f": "N*s/m", "k_f": "N/m", "k_b": "N/m", "k0": "N/m", "k1": "N/m",
           "c1": "N*s/m"}
 
 
@@ -23,11 +23,17 @@ def _finite(x):
     return x if np.isfinite(x) else None
 
 
+def _shown(model) -> tuple:
+    """The parameters a text line shows: all but an optional one at its default (``k_b = 0``)."""
+    defaults = getattr(model, "DEFAULTS", {})
+    return tuple(p for p in model.PARAMS if not (p in defaults and getattr(model, p) == defaults[p]))
+
+
 def model_to_dict(model) -> dict:
-    """``{"kind": ..., parameters (SI)}``; a table: its rows and its source."""
+    """``{"kind": ..., parameters (SI)}``; a table: its form, its rows (its own columns) and its source."""
     if isinstance(model, StiffnessTable):
-        return {"kind": "table", "source": model.source, "frequency_hz": list(model.frequency_hz),
-                "stiffness_n_per_m": list(model.stiffness_n_per_m), "loss_angle_deg": list(model.loss_angle_deg)}
+        return {"kind": "table", "form": model.form, "source": model.source,
+                **{c: list(getattr(model, c)) for c in model.columns}}
     out = {"kind": model.kind}
     out.update({p: getattr(model, p) for p in model.PARAMS})
     if isinstance(model, HydraulicMount):
@@ -39,8 +45,9 @@ def model_line(model) -> str:
     """One line of a mount axis's dynamic model: a table's size and file, or a model's kind and parameters
     with their units."""
     if isinstance(model, StiffnessTable):
-        return f"table of {model.n_rows} rows" + (f" ({model.source})" if model.source else "")
-    return f"{model.kind}: " + ", ".join(f"{p} = {getattr(model, p):.6g} {_UNITS[p]}" for p in model.PARAMS)
+        return (f"table of {model.n_rows} rows" + (", storage and damping" if model.form == "storage" else "")
+                + (f" ({model.source})" if model.source else ""))
+    return f"{model.kind}: " + ", ".join(f"{p} = {getattr(model, p):.6g} {_UNITS[p]}" for p in _shown(model))
 
 
 def curve_to_dict(curve: StiffnessCurve, effective: EffectiveFrequencies | None = None) -> dict:
@@ -135,8 +142,8 @@ def plot_curve(curve: StiffnessCurve, path, *, title: str = ""):
     ax2.plot(f, curve.loss_angle_deg, lw=1.6, label="loss angle")
     if curve.table is not None:
         t = curve.table
-        ax1.plot(t.frequency_hz, np.array(t.stiffness_n_per_m) / 1e3, "o", ms=4, color="C3", label="table points")
-        ax2.plot(t.frequency_hz, t.loss_angle_deg, "o", ms=4, color="C3", label="table points")
+        ax1.plot(t.frequency_hz, t.magnitude(t.frequency_hz) / 1e3, "o", ms=4, color="C3", label="table points")
+        ax2.plot(t.frequency_hz, t.loss_angle(t.frequency_hz), "o", ms=4, color="C3", label="table points")
     if curve.peak_hz is not None:
         ax2.axvline(curve.peak_hz, color="C2", lw=0.8, ls="--", label=f"peak {curve.peak_hz:.2f} Hz")
     ax1.set_ylabel("dynamic stiffness |k*| (kN/m)")
@@ -161,14 +168,18 @@ def format_fit(fit: MountFit, *, axis: str = "compression") -> str:
     o = [f"FIT: {m.kind} model to {fit.table.source or 'the table'} ({fit.table.n_rows} rows), least squares in the "
          "complex plane", f"  residual |k_model - k_table| / |k_table|: RMS {fit.residual_rms:.3e}, "
          f"largest {fit.residual_max:.3e} ({fit.nfev} evaluations, {fit.starts} starts)", ""]
-    o += [f"  {p:5} = {getattr(m, p):.10g} {_UNITS[p]}" for p in m.PARAMS]
+    o += [f"  {p:5} = {getattr(m, p):.10g} {_UNITS[p]}" for p in _shown(m)]
     if isinstance(m, HydraulicMount) and "m_f" not in fit.at_bound and "k_f" not in fit.at_bound:
-        o.append(f"  track frequency sqrt(k_f/m_f)/(2 pi) = {m.track_frequency_hz:.4f} Hz")
+        kf = "(k_f + k_b)" if m.k_b else "k_f"
+        o.append(f"  track frequency sqrt({kf}/m_f)/(2 pi) = {m.track_frequency_hz:.4f} Hz")
+    if isinstance(m, HydraulicMount) and m.k_b:
+        o.append("  k_b as given: a table of k*(f) does not determine the bellows stiffness (the fit with k_b = 0 has "
+                 "the same k*(f); the transmitted force differs)")
     if fit.at_bound:
         o += ["", f"  NOT DETERMINED: {', '.join(fit.at_bound)} ended at the bound of what a model file may hold "
                   f"(1e-20 to 1e20, SI): the table does not determine them, and a {m.kind} model does not describe "
                   "this table there; try the other model"]
     o += ["", "  as TOML (SI file):", f"  [mounts.dynamic.{axis}]", f"  model = \"{m.kind}\""]
-    o += [f"  {p} = {getattr(m, p)!r}" for p in m.PARAMS]
+    o += [f"  {p} = {getattr(m, p)!r}" for p in _shown(m)]
     return "\n".join(o) + "\n"
 

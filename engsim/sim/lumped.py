@@ -12,7 +12,8 @@ A mount axis ``d`` (its P, Q or R direction, fixed to the mount's base) with a l
     * the effective fluid mass ``m_f``: a body ``<mount>_<axis>_fluid`` at the mount point on ONE slide joint
       ``<mount>_<axis>_fluid_slide`` along ``d``: it moves only along the axis.  Its coordinate is the fluid
       mass's ABSOLUTE motion along the axis, as the analytic enlarged system has it
-      (:func:`engsim.analysis.dynamic_stiffness.enlarged_system`: ``m_f q'' = k_f (s_C - q) - c_f (q' - s_B')``),
+      (:func:`engsim.analysis.dynamic_stiffness.enlarged_system`:
+      ``m_f q'' = k_f (s_C - q) - c_f (q' - s_B') - k_b (q - s_B)``),
       so the body is a child of the world, at rest with the base at the reference pose (for a mount on ground
       the joint is fixed to the base).  It carries no weight (``gravcomp = 1``: the area-ratio amplified mass
       is not a mass that sits on the base);
@@ -20,6 +21,11 @@ A mount axis ``d`` (its P, Q or R direction, fixed to the mount's base) with a l
       damping, which acts on the joint velocity, i.e. exactly on the fluid's velocity relative to the base,
       its reaction on the base; on a moving base a damper tendon ``<mount>_<axis>_track`` from an anchor on the
       base ``L`` behind the mount point to the fluid body (length rate ``q' - s_B'`` to first order);
+    * the bellows stiffness ``k_b`` (when it is not 0) between the fluid mass and the base, beside ``c_f``: the
+      fluid body's tendon to the base ``<mount>_<axis>_bellows``, from an anchor on the base (the world on
+      ground) ``L`` behind the mount point to the fluid body, rest length ``L``: its length is
+      ``L + q - s_B`` to first order (exactly, on ground: the body slides along the tendon), its tension
+      ``k_b (q - s_B)`` pulls the fluid mass back and the base forward;
     * the bulge stiffness ``k_f`` between the carried attachment point and the fluid mass: a tendon
       ``<mount>_<axis>_bulge`` from an anchor on the fluid body ``L`` behind it along ``d`` to the carried site,
       rest length ``L``: its length is ``L + d . u - y`` to first order (``u`` the carried point's motion
@@ -39,9 +45,9 @@ A mount axis ``d`` (its P, Q or R direction, fixed to the mount's base) with a l
 
 The harmonic laws the elements realize (the analytic model's, :mod:`engsim.model.system`)::
 
-    y = k_f x / (k_f - m_f w^2 + i w c_f)
+    y = k_f x / (k_f + k_b - m_f w^2 + i w c_f)
     carried side  k*(w)      = k_r + i w c_r + k_f (x - y) / x
-    base side     k_base*(w) = k_r + i w c_r + i w c_f y / x        (the transmitted force)
+    base side     k_base*(w) = k_r + i w c_r + (k_b + i w c_f) y / x        (the transmitted force)
 
 :func:`mount_forces` reads both from MuJoCo's own tendon lengths and velocities and joint velocities.
 
@@ -100,6 +106,15 @@ class LumpedAxis:
     def track(self) -> str:
         """The internal damper's tendon (a mount on a moving base; on ground the slide joint's damping)."""
         return f"{self.main}_track"
+
+    @property
+    def bellows(self) -> str:
+        """The bellows tendon from the fluid body to the base (a hydraulic axis with ``k_b > 0``)."""
+        return f"{self.main}_bellows"
+
+    @property
+    def has_bellows(self) -> bool:
+        return isinstance(self.model, HydraulicMount) and self.model.k_b > 0
 
     @property
     def kind(self) -> str:
@@ -209,6 +224,13 @@ def add_lumped_axis(spec, base, ax: LumpedAxis, point, direction, carried_site: 
                              springlength=[length, length], width=width, rgba=[0.1, 0.4, 0.8, 1])
         tr.wrap_site(f"{ax.track}_anchor")
         tr.wrap_site(f"{ax.track}_site")
+    if ax.has_bellows:  # the fluid mass's tendon to the base (the world on ground), beside the track's damper
+        body.add_site(name=f"{ax.bellows}_site", pos=[0.0, 0.0, 0.0])
+        base.add_site(name=f"{ax.bellows}_anchor", pos=(point - length * d).tolist())
+        bt = spec.add_tendon(name=ax.bellows, stiffness=[float(ax.model.k_b), 0, 0], damping=[0.0, 0, 0],
+                             springlength=[length, length], width=width, rgba=[0.1, 0.6, 0.6, 1])
+        bt.wrap_site(f"{ax.bellows}_anchor")
+        bt.wrap_site(f"{ax.bellows}_site")
     if visual:
         body.add_geom(name=f"{ax.body}_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[2.5 * width, 0, 0],
                       rgba=[0.1, 0.4, 0.8, 1], group=1)
@@ -372,6 +394,8 @@ class ForceIndex:
         self.dof = np.array([model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, a.joint)]
                              for a in self.axes], int)
         self.track = np.array([mujoco.mj_name2id(model, ten, a.track) for a in self.axes], int)
+        self.bellows = np.array([mujoco.mj_name2id(model, ten, a.bellows) if a.has_bellows else -1
+                                 for a in self.axes], int)
         self.where = np.array([(a.mount, a.axis) for a in self.axes], int).reshape(-1, 2)
         self.k = np.array(model.tendon_stiffness)
         self.c = np.array(model.tendon_damping)
@@ -393,6 +417,8 @@ def mount_forces(model, data, system: EngineSystem, *, index=None):
         # the internal damper's reaction on the base: the slide joint's damping (ground), or the track tendon
         track = np.where(ix.track >= 0, tension[np.maximum(ix.track, 0)], ix.dof_damping[ix.dof] * qv[ix.dof])
         np.add.at(out, (ix.where[:, 0], ix.where[:, 1]), track)
+        bellows = np.where(ix.bellows >= 0, tension[np.maximum(ix.bellows, 0)], 0.0)  # k_b's pull on the base
+        np.add.at(out, (ix.where[:, 0], ix.where[:, 1]), bellows)
         defl = length[ix.lumped_main] - ix.rest[ix.lumped_main]
         carried = tension[ix.lumped_main] + tension[ix.spring]
     else:
