@@ -507,7 +507,7 @@ class Dialogue:
                                 "(1 to 3 for real mounts)")
             if not RATIO_MIN <= v <= RATIO_MAX:
                 raise _Again(f"the dynamic/static stiffness ratio must be between {RATIO_MIN:g} and {RATIO_MAX:g} "
-                             f"(1 to 3 for real mounts; engsim.io.limits.RATIO_MIN/MAX), got {answer}")
+                             f"(1 to 3 for real mounts), got {answer}")
             return v
         self.ratio = self.c.ask(f" ENTER VALUE FOR (DYNAMIC/STATIC) STIFFNESS [{self.ratio or DEFAULT_STATIC_RATIO:g}]",
                                 ratio, default=f"{self.ratio or DEFAULT_STATIC_RATIO!r}")
@@ -778,7 +778,15 @@ class Dialogue:
             units = input_units(self.path) if self.path is not None and input_format(self.path) == "toml" else "SI"
             write_toml(self.system, path, units=units)
         else:
-            write_input(self.system, path, "legacy")
+            from engsim.errors import ModelError
+            from engsim.io.legacy import TOML_HINT
+            try:
+                write_input(self.system, path, "legacy")
+            except ModelError as exc:  # the library's hint names the Python call: here it is a *.toml name
+                if exc.hint != TOML_HINT:
+                    raise
+                raise ModelError(exc.message, field=exc.field,
+                                 hint="write it as TOML instead (a *.toml name)") from None
         self._wrote(path)
         return "menu"
 
@@ -853,7 +861,7 @@ class Dialogue:
             self._wrote(plots.plot_frf(resp, sol.frequencies_hz, path))
             forces = path.with_name(f"{path.stem}-mount-forces{path.suffix}")
             self._wrote(plots.plot_mount_forces(resp, None, sol.frequencies_hz, forces))
-        self.c.write(frf_report.format_text(resp, cm) + "\n")
+        self.c.write(frf_report.format_text(resp, cm, gravity=self.system.gravity) + "\n")
         return "menu"
 
     def _option_ve(self):

@@ -91,7 +91,7 @@ def run(args) -> int:
     from engsim.io.limits import RATIO_MAX, RATIO_MIN
     if args.ratio is not None and not RATIO_MIN <= args.ratio <= RATIO_MAX:
         raise UsageError(f"--ratio must be positive, between {RATIO_MIN:g} and {RATIO_MAX:g} (the dynamic/static "
-                         f"stiffness ratio, 1 to 3 for real mounts; engsim.io.limits.RATIO_MIN/MAX), got {args.ratio}")
+                         f"stiffness ratio, 1 to 3 for real mounts), got {args.ratio}")
     crank = None if args.crank_axis is None else parse_axis(args.crank_axis, "--crank-axis")
     progress = Progress("solve")  # quiet unless a stage starts after 2 s (a file of many thousand mounts)
     system = load(args)

@@ -50,7 +50,7 @@ def run(args) -> int:
     from engsim.report import static as report
     if args.ratio is not None and not RATIO_MIN <= args.ratio <= RATIO_MAX:
         raise UsageError(f"--ratio must be between {RATIO_MIN:g} and {RATIO_MAX:g} (the dynamic/static stiffness "
-                         f"ratio), got {args.ratio}")
+                         f"ratio, 1 to 3 for real mounts), got {args.ratio}")
     system = load(args)
     if args.case:
         cases = [system.load_case(args.case)]

@@ -95,7 +95,8 @@ from engsim.model.orientation import mount_rotation
 from engsim.model.system import (DEFAULT_STATIC_RATIO, GROUND, STANDARD_GRAVITY_ENGSIM, CradleMount, EngineSystem,
                                  Mount, RigidBody)
 
-__all__ = ["read_legacy", "parse_legacy", "write_legacy", "format_legacy", "check_legacy", "LEGACY_AXES_TOL"]
+__all__ = ["read_legacy", "parse_legacy", "write_legacy", "format_legacy", "check_legacy", "TOML_HINT",
+           "LEGACY_AXES_TOL"]
 
 
 _NUM = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][+-]?\d+)?"
@@ -504,6 +505,10 @@ def format_legacy(system: EngineSystem) -> str:
     return "\n".join(out) + "\n"
 
 
+#: The hint of :func:`check_legacy`'s refusals (the command line says it with its own option).
+TOML_HINT = "write it as TOML instead (engsim.write_input(system, 'OUT.toml'))"
+
+
 def check_legacy(system: EngineSystem) -> None:
     """Refuse (OptionError, ModelError: one line and a hint) a system that an ENGSIM input file cannot hold.
 
@@ -514,7 +519,7 @@ def check_legacy(system: EngineSystem) -> None:
     """
     _check_one_body(system)
     what = f"{system.title!r}: " if system.title else ""
-    hint = "write it as TOML instead (engsim convert IN -o OUT.toml)"
+    hint = TOML_HINT
 
     def refuse(text, fld):
         raise ModelError(f"{what}the legacy format {text}", field=fld, hint=hint)

@@ -128,18 +128,20 @@ def format_idle(idle: IdleShake) -> list:
     w = len(str(nn))
     rpm = f"{idle.rpm:g} rpm" if np.isfinite(idle.rpm) else "idle"
     crank = idle.source == "crank_train"
+    source = ("the crank train's load at the firing orders " + ", ".join(f"{k:g}" for k in idle.orders)
+              + " (gas, inertia, counterweights, balance shafts)" if crank else
+              "the cylinder-count approximation (a torque about the crank axis)")
     o = [f" IDLE SHAKE: {idle.cylinders} cylinders at {rpm}, firing {idle.firing_hz:.2f} Hz"
          + ("" if len(idle.body_names) == 1 or crank else f" (torque on {idle.body_names[0]})"),
-         "   excitation: " + ("the crank train's load at the firing orders " + ", ".join(f"{k:g}" for k in idle.orders)
-                             + " (gas, inertia, counterweights, balance shafts)" if crank else
-                             "the cylinder-count approximation (a torque about the crank axis)"),
+         f"   excitation: {source}",
          f"   isolation (firing / natural > sqrt(2)): margin {idle.margin:.2f} "
          f"({'all modes isolated' if idle.isolated.all() else 'NOT all isolated'})"]
     for i in range(nn):
         o.append(f"   mode {i + 1:<{w}} {idle.natural_hz[i]:7.2f} Hz  ratio {idle.ratio[i]:5.2f}  "
                  f"{'isolated' if idle.isolated[i] else 'NOT isolated'}")
     for h, hz in enumerate(idle.harmonics_hz):
-        amp = f"order {idle.orders[h]:g}, torque {idle.amplitudes[h]:.4g} N*m" if crank else f"{idle.amplitudes[h]:g} N*m"
+        amp = (f"order {idle.orders[h]:g}, torque {idle.amplitudes[h]:.4g} N*m" if crank
+               else f"{idle.amplitudes[h]:g} N*m")
         o.append(f"   harmonic {h + 1} ({hz:.2f} Hz, {amp}): mount force resultants "
                  + ", ".join(f"{n} {np.linalg.norm(np.abs(fv)):.1f} N"
                              for n, fv in zip(idle.mount_names, idle.mount_forces[h])))
