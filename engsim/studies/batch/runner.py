@@ -66,26 +66,29 @@ class BatchWriteError(OSError):
     finished before it are kept in ``outdir``'s ``results.jsonl``, and a run with ``resume=True`` continues
     where it stopped (:attr:`hint` says so)."""
 
-    def __init__(self, code, strerror, filename, outdir):
+    def __init__(self, code, strerror, filename, outdir, resumable=True):
         super().__init__(code, strerror, filename)
         import errno
-        self.outdir = Path(outdir)
+        self.outdir, self.resumable = Path(outdir), resumable
         first = "free space on its disk, then " if code == errno.ENOSPC else ""
-        self.hint = (f"the results it finished are kept in {self.outdir / 'results.jsonl'}: "
-                     f"{first}run it again with resume=True to continue where it stopped")
+        if resumable:
+            self.hint = (f"the results it finished are kept in {self.outdir / 'results.jsonl'}: "
+                         f"{first}run it again with resume=True to continue where it stopped")
+        else:  # results="summary": no per-case results were kept
+            self.hint = f"{first}run it again (results=\"summary\" keeps no per-case results to resume from)"
 
     def __str__(self):
         return f"{self.filename}: {self.strerror}; {self.hint}"
 
     def __reduce__(self):  # pickles (through a Dask client, a process pool) with the arguments of __init__
-        return type(self), (self.errno, self.strerror, self.filename, self.outdir)
+        return type(self), (self.errno, self.strerror, self.filename, self.outdir, self.resumable)
 
 
-def _stopped(exc: OSError, outdir) -> BatchWriteError:
+def _stopped(exc: OSError, outdir, resumable=True) -> BatchWriteError:
     """``exc``, raised while the batch ran, as the :class:`BatchWriteError` that says how to go on."""
     if isinstance(exc, BatchWriteError):
         return exc
-    return BatchWriteError(exc.errno, exc.strerror or str(exc), exc.filename or str(outdir), outdir)
+    return BatchWriteError(exc.errno, exc.strerror or str(exc), exc.filename or str(outdir), outdir, resumable)
 
 
 def _open_results(outdir, resume, background, overwrite=False, keep=True) -> ResultsFile:
@@ -190,7 +193,7 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     except OSError as exc:
         if not _written_by_the_batch(exc, outdir):  # not one of its outputs (an input file): as it is
             raise
-        raise _stopped(exc, outdir) from None
+        raise _stopped(exc, outdir, resumable=results == "full") from None
 
 
 def _check_results_mode(results, streamed):
