@@ -38,9 +38,10 @@ LEFT OUT of the run (MuJoCo's model has no spinning part, and the moment ``J w a
 state, which the precomputed loads cannot): the run reports, from the analytic side, how much it changes
 the steady mount forces over the run's rpm (:attr:`TransientResult.gyroscopic_change`).  The run starts at
 the static equilibrium plus the analytic periodic state at the start rpm (the steady response of every
-order, viscous damping, on the tangent stiffness of the run's static curves at the equilibrium), so no
-start transient rings.  Without a timestep the step is chosen from the highest order at the highest
-rpm (:data:`RUN_UP_STEPS_PER_PERIOD` steps per period).  The mount forces are then tracked by order
+order, viscous damping, on the tangent stiffness of the run's static curves at the equilibrium), so the
+start rings only by that linear state's small mismatch with MuJoCo's.  Without a timestep the step is chosen from the highest order at the highest rpm
+(at least :data:`RUN_UP_STEPS_PER_PERIOD` steps a period, a whole number of steps in the duration).  The
+mount forces are then tracked by order
 (:func:`engsim.analysis.order_tracking.track_orders`) and set beside the steady analytic response at the
 tracks' rpm (:func:`engsim.analysis.orders.order_response_from_loads`, viscous damping, the same tangent
 stiffness): a slow ramp is quasi-steady, the difference grows with the ramp rate over the resonances'
@@ -345,7 +346,8 @@ def _run_up_setup(event, opt, crank_train):
     top = max(orders) * max(ru.rpm_start, ru.rpm_end) / 60.0  # Hz, the highest order at the highest rpm
     h = opt.timestep or event.timestep
     if h is None:
-        h = min(DEFAULT_TIMESTEP, float(f"{1.0 / (RUN_UP_STEPS_PER_PERIOD * top):.1e}"))
+        h = min(DEFAULT_TIMESTEP, 1.0 / (RUN_UP_STEPS_PER_PERIOD * top))
+        h = ru.duration / int(np.ceil(ru.duration / h))  # a whole number of steps: the run ends at the ramp's end
     elif 1.0 / (h * top) < MIN_STEPS_PER_PERIOD:
         raise OptionError(f"timestep={h:g}: order {max(orders):g} at {max(ru.rpm_start, ru.rpm_end):g} rpm "
                           f"({top:.4g} Hz) gets {1.0 / (h * top):.3g} steps a period, fewer than "
