@@ -25,6 +25,9 @@ def register(subparsers):
     p.add_argument("--method", choices=("auto", "local", "global"), default="auto",
                    help="auto: differential evolution then SLSQP polish (default); global: the first only; "
                         "local: the polish from the input design only")
+    p.add_argument("--effort", choices=("quick", "normal", "thorough"), default=None,
+                   help="how hard the search tries: the defaults of the design file's [optimizer] settings and how "
+                        "many polish starts are followed (default: the design file's effort, else normal)")
     p.add_argument("--verify", action="store_true",
                    help="run the optimized design through engsim verify (MuJoCo); exit 1 if it fails")
     p.add_argument("--plot", metavar="FILE", help="convergence plot (.png or .svg)")
@@ -49,7 +52,8 @@ def rate_tolerance(text: str) -> float:
 
 #: The stage of each of the optimizer's progress texts (``"generation 3: objective ..."``): the display
 #: writes a line per stage and, within one, at most one every :attr:`Progress.LINE_EVERY_S`.
-_STAGES = {"start": "start", "generation": "global search", "polish iteration": "polish"}
+_STAGES = {"start": "start", "generation": "global search", "polish iteration": "polish",
+           "restoration iteration": "restoration"}
 
 
 def _stages(progress):
@@ -112,7 +116,8 @@ def run(args) -> int:
     spec = read_design(args.design, system, units=units)  # every check before any work
     progress = Progress("optimize")
     try:
-        result = optimize(system, spec, method=args.method, seed=args.seed, progress=_stages(progress))
+        result = optimize(system, spec, method=args.method, seed=args.seed, effort=args.effort,
+                          progress=_stages(progress))
     finally:
         progress.close()
     write_toml(result.system, args.output, units=units)  # also when infeasible: the best design found

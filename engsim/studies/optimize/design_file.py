@@ -33,7 +33,7 @@ DESIGN_KEYS = ("variables", "constraints", "objective", "ke_mass", "optimizer")
 _CONSTRAINT_KEYS = ("by", "min", "max", "ratio", "gravity", "idle_rpm", "cylinders")
 _OBJECTIVE_KEYS = ("maximize", "minimize", "crank_axis", "idle_rpm", "cylinders", "torque_amplitude", "harmonics",
                    "damping", "rate_tolerance_percent", "corners")
-_SETTINGS = ("generations", "population", "polish_iterations", "polish_starts")
+_SETTINGS = ("effort", "generations", "population", "polish_iterations", "polish_starts")
 #: a missing key reported at another one's line: a mirror's plane at its mirror_of, a magnitude's max at its min
 _FALLBACK = {"variables": {"plane": "mirror_of"}, "constraints": {"max": "min"}}
 
@@ -137,7 +137,7 @@ def _build(doc: dict, layout, loc: TomlLocator, *, units: str, path: str) -> Des
     bad = sorted(set(opt) - set(_SETTINGS))
     if bad:
         raise ModelError(f"unknown key {bad[0]!r}", field=f"optimizer.{bad[0]}",
-                         hint="allowed: generations, population, polish_iterations, polish_starts")
+                         hint="allowed: effort, generations, population, polish_iterations, polish_starts")
     try:
         settings = OptimizerSettings(**opt)
     except ModelError as exc:

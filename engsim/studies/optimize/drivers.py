@@ -20,15 +20,18 @@ from engsim.errors import OptionError
 from engsim.model.system import EngineSystem
 from engsim.studies.optimize.problem import FEASIBILITY_RTOL, Batch, DesignProblem, gradient_note
 from engsim.studies.optimize.results import HistoryPoint, OptimizationResult, describe
-from engsim.studies.optimize.spec import METHODS, DesignSpec
+from engsim.studies.optimize.spec import EFFORTS, METHODS, DesignSpec
 from engsim.util.blas import limited_blas_threads
 
-__all__ = ["optimize", "POLISH_START_DISTANCE"]
+__all__ = ["optimize", "POLISH_START_DISTANCE", "FINALIST_DISTANCE"]
 
 #: Further polish starts (``polish_starts``) are DE members at least this far (max-norm of the
 #: variables scaled to [0, 1]) from every start already taken: a tenth of every range, so that
 #: they lie in other basins rather than beside the best.
 POLISH_START_DISTANCE = 0.1
+#: Two short polishes that ended within this max-norm distance (scaled variables) are in one basin:
+#: only the better is polished on.
+FINALIST_DISTANCE = 1e-2
 
 
 class _Tracker:
@@ -50,7 +53,8 @@ class _Tracker:
         return (0, self.sign * obj, 0.0) if feas and np.isfinite(obj) else (1, total, self.sign * obj), feas, \
             float(viol.max()) if viol.size else 0.0
 
-    def offer(self, b: Batch, phase, step, total):
+    def offer(self, b: Batch, phase, step, total, label=None):
+        """Record one design (``label``: the progress text's stage, default the phase's); its key."""
         vals = self.problem.row_values(b)
         key, feas, worst = self.key(b, vals)
         if self.best is None or key < self.best[0]:
@@ -61,9 +65,10 @@ class _Tracker:
                                          objective=float(b.objective[0]), feasible=feas, violation=worst))
         if self.progress is not None:
             state = "feasible" if feas else f"infeasible, worst miss {worst:.3g} of its bound"
-            what = {"start": "start", "global": f"generation {step}", "polish": f"polish iteration {step}"}[phase]
+            what = {"start": "start", "global": f"generation {step}", "polish": f"polish iteration {step}",
+                    "restoration": f"restoration iteration {step}"}[label or phase]
             self.progress(step, total, f"{what}: objective {b.objective[0]:.6g} ({state})")
-        return feas
+        return key
 
 
 def _global(problem: DesignProblem, u0, seed, tracker: _Tracker):
@@ -142,10 +147,13 @@ def _distinct_starts(best, pop, energies, misses, k):
     return starts
 
 
-def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic):
-    """SLSQP from u0 on (u, [t]): constraints as constraints, the max/min objective as an epigraph."""
+def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: int):
+    """SLSQP from u0 on (u, [t]): constraints as constraints, the max/min objective as an epigraph.
+
+    At most ``maxiter`` iterations; ``(end, (key, u), done)``: where SLSQP ended (None for a rejected
+    start), the best iterate by the feasibility rules with its key, and whether SLSQP stopped before
+    the iteration limit."""
     from scipy.optimize import minimize
-    settings = problem.spec.settings
     p = problem.p
     cache = {}
 
@@ -171,7 +179,7 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic):
 
     b0 = at(u0)[0]["b"]
     if not b0.ok[0]:
-        return None
+        return None, (tracker.key(b0, problem.row_values(b0))[0], np.asarray(u0, float)), True
     kind, vals0, _ = problem.objective_parts(b0, None)
     sense = problem.spec.objective.sense
     epi = kind == "epigraph"
@@ -261,27 +269,116 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic):
     bounds = [(0.0, 1.0)] * p + ([(None, None)] if epi else [])
     step = [0]
     last = [None]
-    total = settings.polish_iterations
+    own = [(tracker.key(b0, problem.row_values(b0))[0], np.clip(np.asarray(u0, float), 0.0, 1.0))]
+
+    def record(u, k):
+        c, u = at(u)
+        key = tracker.offer(c["b"], "polish", k, maxiter)
+        if key < own[0][0]:
+            own[0] = (key, u)
 
     def callback(zk, *args):
         step[0] += 1
         u, _ = split(zk)
         last[0] = np.clip(u, 0.0, 1.0)
-        tracker.offer(at(u)[0]["b"], "polish", step[0], total)
+        record(u, step[0])
 
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # SLSQP notes on bounds; the tracker judges every iterate
         res = minimize(fun, z0, jac=True, method="SLSQP", bounds=bounds, constraints=cons, callback=callback,
-                       options={"maxiter": max(total, 1), "ftol": 1e-10})
+                       options={"maxiter": max(maxiter, 1), "ftol": 1e-10})
     u, _ = split(res.x)
+    u = np.clip(u, 0.0, 1.0)
     if step[0] == 0 or not np.array_equal(u, last[0]):  # the result is not the last iterate recorded
-        tracker.offer(at(u)[0]["b"], "polish", step[0] + 1, total)
+        record(u, step[0] + 1)
+    return u, own[0], res.status != 9  # 9: the iteration limit (not converged)
+
+
+def _restore(problem: DesignProblem, u0, tracker: _Tracker, maxiter: int):
+    """The restoration phase: SLSQP on (u, s), minimize s >= 0 with every constraint row within its
+    bounds widened by s (each row scaled by its scale), exact gradients; ``s = 0`` is a feasible design.
+    The tracker records every iterate (as the polish's); returns where SLSQP ended (u0 if rejected)."""
+    from scipy.optimize import minimize
+    p = problem.p
+    lo, hi, sc = problem.row_lo, problem.row_hi, problem.row_scale
+    has_lo, has_hi = np.isfinite(lo), np.isfinite(hi)
+    n = int(has_lo.sum() + has_hi.sum())
+    cache = {}
+
+    def at(u):
+        u = np.clip(np.asarray(u, float), 0.0, 1.0)
+        key = u.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = {"b": problem.evaluate(u[None])}
+        return cache[key], u
+
+    def g(z):
+        b = at(z[:p])[0]["b"]
+        if not b.ok[0]:
+            return -np.ones(n)
+        vals = problem.row_values(b)[0]
+        return np.concatenate([((vals - lo) / sc)[has_lo], ((hi - vals) / sc)[has_hi]]) + z[p]
+
+    def g_jac(z):
+        c, u = at(z[:p])
+        out = np.zeros((n, p + 1))
+        out[:, p] = 1.0
+        if c["b"].ok[0]:
+            if "rows" not in c:
+                c["rows"] = problem.row_jacobian(c["b"], problem.base_jacobian(u, c["b"]))
+            rj = c["rows"] / sc[:, None]
+            out[:, :p] = np.vstack([rj[has_lo], -rj[has_hi]])
+        return out
+
+    b0 = at(u0)[0]["b"]
+    if not b0.ok[0] or n == 0:
+        return np.asarray(u0, float)
+    s0 = float(np.max(problem.scaled_violation(problem.row_values(b0))))
+    grad = np.zeros(p + 1)
+    grad[p] = 1.0
+    step = [0]
+
+    def callback(zk, *args):
+        step[0] += 1
+        tracker.offer(at(zk[:p])[0]["b"], "polish", step[0], maxiter, label="restoration")
+
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = minimize(lambda z: (float(z[p]), grad), np.concatenate([u0, [s0]]), jac=True, method="SLSQP",
+                       bounds=[(0.0, 1.0)] * p + [(0.0, None)], constraints=[{"type": "ineq", "fun": g, "jac": g_jac}],
+                       callback=callback, options={"maxiter": max(maxiter, 1), "ftol": 1e-12})
+    u = np.clip(res.x[:p], 0.0, 1.0)
+    tracker.offer(at(u)[0]["b"], "polish", step[0] + 1, maxiter, label="restoration")
     return u
 
 
+def _multistart(problem: DesignProblem, starts, tracker: _Tracker, settings):
+    """The local phase from several starts: a short polish (``settings.screen_iterations``) from each,
+    then the best ``settings.finalists`` distinct ones polished on to ``polish_iterations``."""
+    screen = min(settings.screen_iterations, settings.polish_iterations)
+    ends = []
+    for u in starts:
+        end, (key, best_u), done = _polish(problem, u, tracker, True, screen)
+        ends.append((key, len(ends), best_u if end is None else end, done or end is None))
+    rest = settings.polish_iterations - screen
+    if rest <= 0:
+        return
+    taken = []
+    for key, _, u, done in sorted(ends, key=lambda e: (e[0], e[1])):
+        if len(taken) >= settings.finalists:
+            break
+        if any(np.max(np.abs(u - t)) < FINALIST_DISTANCE for t in taken):
+            continue  # the same basin as a better one
+        taken.append(u)
+        if not done:
+            _polish(problem, u, tracker, True, rest)
+
+
 def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", seed: int = 0,
-             progress=None) -> OptimizationResult:
+             effort: str | None = None, progress=None) -> OptimizationResult:
     """Find the best design of ``spec`` starting from ``system``.
 
     Parameters
@@ -293,7 +390,12 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
     method : ``"auto"`` (global phase, then gradient polish), ``"global"``
         (differential evolution only) or ``"local"`` (polish from the start only)
     seed : int
-        Of the global phase; a run is reproducible for a given seed.
+        Of the global phase; a run is reproducible for a given seed (the same design whatever the
+        number of BLAS threads: the run holds OpenBLAS to one).
+    effort : str, optional
+        ``"quick"``, ``"normal"`` or ``"thorough"`` (:data:`~engsim.studies.optimize.spec.EFFORTS`):
+        replaces the spec's ``[optimizer]`` effort, its explicitly given settings kept; default the
+        spec's (``"normal"`` unless it says otherwise).
     progress : callable, optional
         ``progress(step, total, text)`` once per generation / iteration.
 
@@ -305,7 +407,7 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
     Raises
     ------
     OptionError
-        An unknown method or a bad seed.
+        An unknown method or effort, or a bad seed.
     ModelError
         ``system`` does not have the layout the spec was read for.
 
@@ -320,6 +422,10 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
         raise OptionError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
         raise OptionError(f"seed must be an integer >= 0, got {seed!r}")
+    if effort is not None:
+        if not isinstance(effort, str) or effort not in EFFORTS:
+            raise OptionError(f"unknown effort {effort!r}; choose one of {', '.join(EFFORTS)}")
+        spec = dataclasses.replace(spec, settings=spec.settings.with_effort(effort))
     t0 = time.perf_counter()
     import scipy.optimize  # noqa: F401  (scipy's OpenBLAS is loaded before its threads are limited)
     with limited_blas_threads(1):
@@ -337,12 +443,14 @@ def _optimize(system, spec, method, seed, progress, t0) -> OptimizationResult:
     b_start = problem.evaluate(u0[None])
     tracker.offer(b_start, "start", 0, 0)
     start = describe(problem, b_start)
-    u = u0
+    starts = [u0]
     if method in ("auto", "global"):
         starts = _global(problem, u0, int(seed), tracker)
-    if method in ("auto", "local") and spec.settings.polish_iterations > 0:
-        for start_u in (starts if method == "auto" else [u0]):
-            _polish(problem, start_u, tracker, True)
+    settings = problem.spec.settings
+    if method in ("auto", "local") and settings.polish_iterations > 0:
+        if tracker.best[0][0] == 1 and problem.rows:  # no feasible design yet: restore the best start first
+            starts = [_restore(problem, starts[0], tracker, settings.polish_iterations)] + list(starts)
+        _multistart(problem, starts, tracker, settings)
     best_b = tracker.best[2]
     best = describe(problem, best_b)
     optimized = problem.ps.with_vector(best.vector)

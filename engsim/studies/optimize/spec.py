@@ -28,7 +28,7 @@ from engsim.parameters import UNIT_FACTORS, Variable
 from engsim.parameters.variables import is_number
 
 __all__ = ["Variable", "Constraint", "Objective", "OptimizerSettings", "DesignSpec", "QUANTITIES", "OBJECTIVES",
-           "METHODS", "OPTIMIZER_LIMITS", "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES", "KE_MASS",
+           "METHODS", "OPTIMIZER_LIMITS", "EFFORTS", "DEFAULT_EFFORT", "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES", "KE_MASS",
            "constraint_key_error", "objective_key_error", "free_labels", "check_ke_mass", "idle_keys"]
 
 #: Constraint quantities and the keys each takes besides ``quantity``.
@@ -61,6 +61,18 @@ MAX_ALL_CORNERS_RATES = 12
 OPTIMIZER_LIMITS = {"generations": 100_000, "population": 1_000, "polish_iterations": 100_000, "polish_starts": 100}
 #: The least value of each setting.
 _OPTIMIZER_LEAST = {"generations": 1, "population": 5, "polish_iterations": 0, "polish_starts": 1}
+#: The ``effort`` presets: the defaults of the ``[optimizer]`` settings, how many iterations the short
+#: polish from every start takes (``screen_iterations``) and how many of those (distinct, best first)
+#: are polished on (``finalists``).
+EFFORTS = {
+    "quick": dict(generations=1, population=20, polish_iterations=200, polish_starts=6, screen_iterations=8,
+                  finalists=1),
+    "normal": dict(generations=1, population=40, polish_iterations=200, polish_starts=20, screen_iterations=10,
+                   finalists=4),
+    "thorough": dict(generations=30, population=40, polish_iterations=200, polish_starts=40, screen_iterations=12,
+                     finalists=8),
+}
+DEFAULT_EFFORT = "normal"
 
 
 def _shown(value):
@@ -363,19 +375,50 @@ class Objective:
 class OptimizerSettings:
     """How long the optimizer searches (the ``[optimizer]`` table).
 
-    ``generations`` of the differential evolution (global phase), ``population`` members per free variable,
-    ``polish_iterations`` of SLSQP (local phase) and ``polish_starts`` (the DE's best and further members
-    as polish starts).  Each an integer within :data:`OPTIMIZER_LIMITS` (ModelError with the key as field).
+    Parameters
+    ----------
+    effort : str
+        One of :data:`EFFORTS` (``"quick"``, ``"normal"``, ``"thorough"``; default ``"normal"``): the
+        defaults of the other settings and how many short polishes go on to the full polish.
+    generations : int
+        Of the differential evolution (global phase); default the effort's.
+    population : int
+        Members per free variable; default the effort's.
+    polish_iterations : int
+        Of each SLSQP polish (local phase); default 200.
+    polish_starts : int
+        The DE's best and further distinct members as polish starts; default the effort's.
+
+    Raises
+    ------
+    ModelError
+        An unknown effort, or a setting that is not an integer within :data:`OPTIMIZER_LIMITS` (the key
+        as field).
+
+    Notes
+    -----
+    A setting given explicitly wins over the effort's; :meth:`with_effort` keeps them.
     """
 
-    generations: int = 100
-    population: int = 15
-    polish_iterations: int = 200
-    polish_starts: int = 3
+    effort: str = DEFAULT_EFFORT
+    generations: int | None = None
+    population: int | None = None
+    polish_iterations: int | None = None
+    polish_starts: int | None = None
+    #: the settings given explicitly (not from the effort; not part of the value)
+    explicit: tuple = field(default=(), init=False, compare=False, repr=False)
 
     def __post_init__(self):
+        if not isinstance(self.effort, str) or self.effort not in EFFORTS:
+            raise ModelError(f"effort must be one of {', '.join(EFFORTS)}, got {self.effort!r}", field="effort",
+                             hint="quick: a short search; normal: the default; thorough: more starts and generations")
+        preset = EFFORTS[self.effort]
+        object.__setattr__(self, "explicit", tuple(k for k in _OPTIMIZER_LEAST if getattr(self, k) is not None))
         for key, least in _OPTIMIZER_LEAST.items():
             v = getattr(self, key)
+            if v is None:
+                object.__setattr__(self, key, preset[key])
+                continue
             most = OPTIMIZER_LIMITS[key]
             if not (isinstance(v, int) and not isinstance(v, bool) and least <= v <= most):
                 raise ModelError(f"{key} must be an integer from {least} to {most:,} (engsim.studies.optimize."
@@ -383,6 +426,20 @@ class OptimizerSettings:
                                  hint="give a smaller value" + (" (the population, members per free variable, is "
                                                                 "allocated at once; scipy's default is 15)"
                                                                 if key == "population" else ""))
+
+    @property
+    def finalists(self) -> int:
+        """How many of the short polishes (distinct ends, best first) are polished on."""
+        return EFFORTS[self.effort]["finalists"]
+
+    @property
+    def screen_iterations(self) -> int:
+        """The iterations of the short polish from every start."""
+        return EFFORTS[self.effort]["screen_iterations"]
+
+    def with_effort(self, effort: str) -> "OptimizerSettings":
+        """These settings at another effort, the explicitly given ones kept."""
+        return OptimizerSettings(effort=effort, **{k: getattr(self, k) for k in self.explicit})
 
 
 @dataclass(frozen=True)
