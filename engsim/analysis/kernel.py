@@ -3,9 +3,11 @@
 Every analytic output that a batch needs (mass and stiffness assembly, the
 undamped modes, the singular-stiffness test, the kinetic-energy table, the
 static deflection and the normalized mount forces) is computed here, on
-arrays with a leading batch axis.  :func:`engsim.solve` is this kernel with
-N = 1; design studies call it with N in the tens of thousands.  There is no
-second implementation.
+arrays with a leading batch axis; design studies call it with N in the tens of
+thousands.  :func:`engsim.solve` runs its small-system path,
+:func:`solve_small`: the same formulas on one system without the batch axis
+(index arrays precomputed per layout), identical to :func:`solve_batch` with
+N = 1 to round-off (tested to 1e-12), a few times faster for one system.
 
 Coordinates: body after body, the six DOF ``x y z rx ry rz`` of each body
 at its C.G. in reference axes (:data:`engsim.model.DOF_NAMES`), so a system
@@ -17,7 +19,9 @@ not move), with ``T(r) = [I, -skew(r)]``, and adds ``G^T k G`` to K.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import math
 import os
 from dataclasses import dataclass
 
@@ -26,12 +30,13 @@ import numpy as np
 from engsim.model.arrays import Layout, SystemArrays, check_ratio
 from engsim.model.orientation import mount_rotation, skew
 from engsim.model.system import DEFAULT_STATIC_RATIO  # noqa: F401  (the ratio solve_batch defaults to)
+from engsim.model.system import GROUND, dof_names
 
 #: Layout and SystemArrays (the batched model, no solving) live in engsim.model.arrays and are re-exported here.
 __all__ = ["Layout", "SystemArrays", "BatchSolution", "assemble_mass", "assemble", "mount_transform",
            "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE",
            "general_modes", "rigid_mode_rejections", "mount_stiffness_tensors", "sign_largest_positive",
-           "largest_entry_index"]
+           "largest_entry_index", "SmallSolution", "solve_small"]
 
 #: A mode whose omega^2 is below this fraction of the largest one is treated
 #: as a zero-frequency rigid-body mode (K singular).  1e-10 is far below any
@@ -537,3 +542,270 @@ def check_physical(arrays: SystemArrays) -> tuple:
              lambda i, vals=vals, what=what: f"{lay.mount_names[int(np.argmin(vals[i].min(axis=1)))]}.{what} "
                                              "has a negative entry")
     return ok, reasons
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The small-system path: one system, no batch axis (engsim.solve).  The same operations as _solve_chunk with
+# N = 1 (tested identical to 1e-12), on arrays without the batch axis, with index arrays precomputed per
+# layout and no np.stack, moveaxis or cross: one 6-DOF system costs tens of array operations, not hundreds.
+
+@dataclass(frozen=True)
+class _SmallIndex:
+    """One layout's index arrays (built once per layout): where M's and L^-1's entries go, which mounts each
+    body carries and rests on."""
+
+    carried: np.ndarray  # (m,) body carried by each mount
+    base: np.ndarray  # (m,) its base body, 0 for ground (masked by on_ground)
+    on_ground: np.ndarray  # (m,) bool
+    on_c: tuple  # per body: the mounts that carry it
+    on_b: tuple  # per body: the mounts that rest on it
+    between: tuple  # (j, base, carried) of each mount between two bodies, in mount order
+    mass_idx: np.ndarray  # (3n,) flat (6n, 6n) indices of the translational diagonal, body after body
+    inertia_idx: np.ndarray  # (9n,) flat indices of the 3x3 rotational blocks
+    columns: np.ndarray  # arange(6n)
+
+
+_SMALL_INDEX_CACHE: dict = {}
+
+
+def _small_index(n_bodies: int, topology: tuple) -> _SmallIndex:
+    key = (n_bodies, topology)
+    hit = _SMALL_INDEX_CACHE.get(key)
+    if hit is not None:
+        return hit
+    nd = 6 * n_bodies
+    base = np.array([b for b, _ in topology], dtype=np.intp)
+    carried = np.array([c for _, c in topology], dtype=np.intp)
+    out = _SmallIndex(
+        carried=carried, base=np.maximum(base, 0), on_ground=base < 0,
+        on_c=tuple(np.flatnonzero(carried == b) for b in range(n_bodies)),
+        on_b=tuple(np.flatnonzero(base == b) for b in range(n_bodies)),
+        between=tuple((j, b, c) for j, (b, c) in enumerate(topology) if b >= 0),
+        mass_idx=np.array([(6 * b + i) * (nd + 1) for b in range(n_bodies) for i in range(3)], dtype=np.intp),
+        inertia_idx=np.array([(6 * b + 3 + i) * nd + 6 * b + 3 + j for b in range(n_bodies)
+                              for i in range(3) for j in range(3)], dtype=np.intp),
+        columns=np.arange(nd))
+    if len(_SMALL_INDEX_CACHE) > 256:
+        _SMALL_INDEX_CACHE.clear()
+    _SMALL_INDEX_CACHE[key] = out
+    return out
+
+
+_ROT_ONES = {}
+
+
+def _rotations(angles_deg: np.ndarray) -> np.ndarray:
+    """(m, 3, 3): :func:`engsim.model.orientation.mount_rotation` of (m, 3) angles, the same numbers (the same
+    elementary rotations and products) without its 12 ``np.stack`` calls."""
+    a = np.radians(angles_deg)
+    m = a.shape[0]
+    ones = _ROT_ONES.get(m)
+    if ones is None:
+        ones = np.zeros((3, m, 3, 3))
+        ones[0, :, 0, 0] = ones[1, :, 1, 1] = ones[2, :, 2, 2] = 1.0
+        _ROT_ONES[m] = ones
+    r = ones.copy()
+    c, s = np.cos(a[:, 0]), np.sin(a[:, 0])
+    r[0, :, 1, 1] = r[0, :, 2, 2] = c
+    r[0, :, 1, 2], r[0, :, 2, 1] = -s, s
+    c, s = np.cos(a[:, 1]), np.sin(a[:, 1])
+    r[1, :, 0, 0] = r[1, :, 2, 2] = c
+    r[1, :, 0, 2], r[1, :, 2, 0] = s, -s
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    r[2, :, 0, 0] = r[2, :, 1, 1] = c
+    r[2, :, 0, 1], r[2, :, 1, 0] = -s, s
+    return r[2] @ r[1] @ r[0]
+
+
+def _skews(r: np.ndarray) -> np.ndarray:
+    """(m, 3, 3): :func:`engsim.model.orientation.skew` of (m, 3) vectors."""
+    out = np.zeros((r.shape[0], 3, 3))
+    x, y, z = r[:, 0], r[:, 1], r[:, 2]
+    out[:, 0, 1], out[:, 0, 2] = -z, y
+    out[:, 1, 0], out[:, 1, 2] = z, -x
+    out[:, 2, 0], out[:, 2, 1] = -y, x
+    return out
+
+
+def _small_stiffness(ix: _SmallIndex, tens, s_c, s_b, nd) -> np.ndarray:
+    """(6n, 6n): :func:`_assemble_general` of one system, term for term and in its order (the same numbers)."""
+    out = np.zeros((nd, nd))
+    kc, ksc = tens, tens @ s_c  # the carried side's T_c^T k T_c for every mount at once
+    sck, scksc = s_c @ kc, s_c @ ksc
+    for b, (on_c, on_b) in enumerate(zip(ix.on_c, ix.on_b)):
+        o = slice(6 * b, 6 * b + 6)
+        for on, k_, ks, sk, sks in ((on_c, kc, ksc, sck, scksc), (on_b, None, None, None, None)):
+            if not on.size:
+                continue
+            if k_ is None:  # the mounts resting on b: T_b^T k T_b
+                k_ = tens[on]
+                ks = k_ @ s_b[on]
+                sk, sks = s_b[on] @ k_, s_b[on] @ ks
+            else:
+                k_, ks, sk, sks = k_[on], ks[on], sk[on], sks[on]
+            blk = np.empty((6, 6))
+            blk[:3, :3] = k_.sum(axis=0)
+            blk[:3, 3:] = -ks.sum(axis=0)
+            blk[3:, :3] = sk.sum(axis=0)
+            blk[3:, 3:] = -sks.sum(axis=0)
+            out[o, o] += blk
+    for j, b, c in ix.between:
+        blk = -_block(tens[j], s_c[j], s_b[j])  # (c, b): -T_c^T k T_b
+        out[6 * c:6 * c + 6, 6 * b:6 * b + 6] += blk
+        out[6 * b:6 * b + 6, 6 * c:6 * c + 6] += blk.T
+    return out
+
+
+@dataclass(frozen=True)
+class SmallSolution:
+    """:func:`solve_small`'s outputs for one system (the N = 1 slice of a :class:`BatchSolution`, no batch axis),
+    with what the mount forces need kept for later (:meth:`mount_forces`).
+
+    Attributes
+    ----------
+    ok : bool
+    error : str
+        ``""`` or why the system is rejected (as :attr:`BatchSolution.error`).
+    omega2 : (6n,) float
+    vectors : (6n, 6n) float
+    kinetic_energy_percent : (6n modes, 6n DOF) float
+    static : (6n,) float
+    static_mounts : (m, 3) float
+    mass, stiffness : (6n, 6n) float
+    tensors : (m, 3, 3) float
+        Each mount's stiffness tensor in reference axes.
+    arms : (m, 3, 3) float, (m, 3, 3) float, (m,) bool
+        ``skew`` of each mount's position from its carried body's C.G. and from its base body's (0 on
+        ground), and which mounts rest on ground.
+    """
+
+    ok: bool
+    error: str
+    omega2: np.ndarray
+    vectors: np.ndarray
+    kinetic_energy_percent: np.ndarray
+    static: np.ndarray
+    static_mounts: np.ndarray
+    mass: np.ndarray
+    stiffness: np.ndarray
+    tensors: np.ndarray
+    arms: tuple
+    topology: tuple
+
+    def deflections(self, x: np.ndarray) -> np.ndarray:
+        """(m, 3, K): each mount's relative deflection (:func:`relative_deflection`) for motions ``x`` (6n, K)."""
+        return _small_deflections(self.arms, self.topology, x)
+
+    def mount_forces(self) -> np.ndarray:
+        """(6n modes, m, 4): :attr:`BatchSolution.mount_forces` of this system."""
+        f = self.tensors @ self.deflections(self.vectors)  # (m, 3, modes)
+        res = np.linalg.norm(f, axis=-2)
+        mf = np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1).swapaxes(0, 1)  # (modes, m, 4)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return mf / mf[..., 3].max(axis=-1)[:, None, None]
+
+
+def _small_deflections(arms, topology, x):
+    s_c, s_b, on_ground = arms
+    carried, base = topology
+    xb = x.reshape(-1, 6, x.shape[-1])  # (n, 6, K)
+    u = xb[carried, :3] - s_c @ xb[carried, 3:]  # t + theta x r = t - skew(r) theta
+    ub = xb[base, :3] - s_b @ xb[base, 3:]
+    ub[on_ground] = 0.0
+    return u - ub
+
+
+def solve_small(system, ratio) -> SmallSolution | None:
+    """What :func:`solve_batch` gives for ``SystemArrays.from_system(system)`` (``forces`` aside: see
+    :meth:`SmallSolution.mount_forces`), on one system without a batch axis.
+
+    Parameters
+    ----------
+    system : EngineSystem
+    ratio : float or (m,) float
+        As :func:`solve_batch`'s ``ratio``, resolved (:meth:`EngineSystem.static_ratios`).
+
+    Returns
+    -------
+    SmallSolution, or None for a system with a preload stiffness (general eigenproblem: use
+    :func:`solve_batch`).
+
+    Notes
+    -----
+    M, L^-1, K, the modes and the KE table are the batched kernel's numbers exactly (the same elementary
+    operations in the same order: an ill-conditioned K's small modes follow K's round-off); the static
+    deflection and the mount deflections agree with it to round-off.
+    """
+    if system.preload_stiffness is not None:
+        return None
+    bodies = system.all_bodies
+    mounts = system.mounts
+    nb, nm = len(bodies), len(mounts)
+    nd = 6 * nb
+    index = {b.name: i for i, b in enumerate(bodies)}
+    index[GROUND] = -1
+    ix = _small_index(nb, tuple((index[mt.between[0]], index[mt.between[1]]) for mt in mounts))
+    ratio = _small_ratio(ratio, nm)
+    mass = np.array([b.mass for b in bodies])
+    inertia = np.array([b.inertia for b in bodies])  # (n, 3, 3)
+    cg = np.array([b.cg for b in bodies])
+    md = np.array([mt.position + mt.rates + mt.angles_deg for mt in mounts]).reshape(nm, 3, 3)
+    pos, rates, angles = md[:, 0], md[:, 1], md[:, 2]
+    # M and L^-1 (M = L L^T, blockwise)
+    m_mat = np.zeros(nd * nd)
+    m_mat[ix.mass_idx] = np.repeat(mass, 3)
+    m_mat[ix.inertia_idx] = inertia.ravel()
+    l_inv = np.zeros(nd * nd)
+    l_inv[ix.mass_idx] = np.repeat(1.0 / np.sqrt(mass), 3)
+    l_inv[ix.inertia_idx] = np.linalg.inv(np.linalg.cholesky(inertia)).ravel()
+    m_mat, l_inv = m_mat.reshape(nd, nd), l_inv.reshape(nd, nd)
+    # K as _assemble_general builds it (the same numbers: an ill-conditioned K's small modes and static
+    # deflection follow the round-off of K)
+    s_c = _skews(pos - cg[ix.carried])
+    s_b = _skews(np.where(ix.on_ground[:, None], 0.0, pos - cg[ix.base]))
+    rot = _rotations(angles)
+    tens = (rot * rates[:, None, :]) @ np.swapaxes(rot, -1, -2)
+    k = _small_stiffness(ix, tens, s_c, s_b, nd)
+    a = l_inv @ k @ l_inv.T
+    w, y = np.linalg.eigh(0.5 * (a + a.T))
+    v = l_inv.T @ y
+    lead = v[np.argmax(np.abs(v), axis=0), ix.columns]
+    v = v * np.where(lead < 0, -1.0, 1.0)  # sign_largest_positive
+    top = max(-w[0], w[-1])
+    ok = bool(math.isfinite(top) and top > 0 and w[0] > RIGID_BODY_MODE_RTOL * top and np.isfinite(v).all())
+    with np.errstate(invalid="ignore", divide="ignore") if not ok else contextlib.nullcontext():
+        # KE shares: (M v) per body without the zeros of M
+        vb = v.reshape(nb, 6, nd)
+        mv = np.empty_like(vb)
+        mv[:, :3] = mass[:, None, None] * vb[:, :3]
+        mv[:, 3:] = inertia @ vb[:, 3:]
+        num = (vb * mv).reshape(nd, nd)
+        ke = 100.0 * (num / num.sum(axis=0)).T
+    # static deflection under gravity along -up: ratio * V diag(1/omega^2) V^T F, or K_static^-1 F per mount
+    if not ok:
+        error = rigid_mode_rejections(w[None], v[None], dof_names(system.body_names))[1][0]
+        static = np.full(nd, np.nan)
+    else:
+        error = ""
+        load = np.zeros((nb, 6))
+        load[:, :3] = (mass * -system.gravity)[:, None] * system.up
+        load = load.reshape(nd)
+        if isinstance(ratio, float):
+            static = ratio * (v @ ((load @ v) / w))
+        else:
+            soft = (rot * (rates / ratio[:, None])[:, None, :]) @ np.swapaxes(rot, -1, -2)
+            static = np.linalg.solve(_small_stiffness(ix, soft, s_c, s_b, nd), load)
+    arms, topology = (s_c, s_b, ix.on_ground), (ix.carried, ix.base)
+    return SmallSolution(ok=ok, error=error, omega2=w, vectors=v, kinetic_energy_percent=ke, static=static,
+                         static_mounts=_small_deflections(arms, topology, static[:, None])[..., 0], mass=m_mat,
+                         stiffness=k, tensors=tens, arms=arms, topology=topology)
+
+
+def _small_ratio(ratio, n_mounts):
+    """:func:`check_ratio` of a resolved ratio (float or (m,) float), without its array operations where the
+    values are plain: a float, or (m,) array."""
+    if isinstance(ratio, np.ndarray) and ratio.shape == (n_mounts,):
+        vals = ratio.tolist()
+        if all(isinstance(r, float) and math.isfinite(r) and r > 0 for r in vals):
+            return vals[0] if min(vals) == max(vals) else ratio.astype(float)
+    return check_ratio(ratio, n_mounts)

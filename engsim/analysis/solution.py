@@ -4,7 +4,8 @@ to one system only (damping matrices, elastic and torque roll axes)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -16,6 +17,31 @@ __all__ = ["Solution", "solve", "DEFAULT_STATIC_RATIO"]
 
 #: ENGSIM asked for it; the Appendix A run answered 1.4.
 DEFAULT_STATIC_RATIO = 1.4
+
+
+class _OnFirstRead:
+    """A dataclass field computed when first read unless it was given (then kept): ``compute(solution)``."""
+
+    def __init__(self, compute):
+        self.compute = compute
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return None  # the field's default: computed on first read
+        value = obj.__dict__.get(self.name)
+        if value is None:
+            value = obj.__dict__[self.name] = self.compute(obj)
+        return value
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.name] = value
+
+
+def _mount_forces(res) -> np.ndarray:
+    return res.mount_forces() if isinstance(res, kernel.SmallSolution) else res.mount_forces[0]
 
 
 @dataclass(frozen=True)
@@ -39,21 +65,45 @@ class Solution:
     mount_forces : (6n modes, m mounts, 4) float
     etra : properties.ElasticTorqueRollAxis
         The engine's elastic torque roll axis (same clamping as ``elastic``).
+
+    Notes
+    -----
+    ``viscous_matrix``, ``structural_matrix``, ``elastic``, ``torque_axis``, ``mount_forces`` and ``etra`` are
+    computed when first read (then kept): a loop that reads the modes alone does not pay for them.
     """
 
     system: EngineSystem
     mass_matrix: np.ndarray
     stiffness_matrix: np.ndarray
-    viscous_matrix: np.ndarray
-    structural_matrix: np.ndarray
     modes: linear.Modes
     kinetic_energy_percent: np.ndarray
-    elastic: properties.ElasticAxes
-    torque_axis: np.ndarray
     crank_axis: np.ndarray
     static: properties.StaticDeflection
-    mount_forces: np.ndarray
-    etra: properties.ElasticTorqueRollAxis
+    viscous_matrix: np.ndarray = _OnFirstRead(lambda s: kernel.assemble(s.kernel_arrays, "viscous")[0])
+    structural_matrix: np.ndarray = _OnFirstRead(lambda s: kernel.assemble(s.kernel_arrays, "structural")[0])
+    elastic: properties.ElasticAxes = _OnFirstRead(lambda s: properties.elastic_axes(s.axes_stiffness))
+    torque_axis: np.ndarray = _OnFirstRead(
+        lambda s: properties.torque_roll_axis(s.system.body.inertia_array, s.crank_axis))
+    mount_forces: np.ndarray = _OnFirstRead(lambda s: _mount_forces(s.kernel_result))
+    etra: properties.ElasticTorqueRollAxis = _OnFirstRead(
+        lambda s: properties.elastic_torque_roll_axis(s.axes_stiffness, s.crank_axis))
+    #: the kernel's result (:class:`kernel.SmallSolution` or :class:`kernel.BatchSolution`) that the outputs
+    #: computed on first read come from
+    kernel_result: object = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def kernel_arrays(self) -> kernel.SystemArrays:
+        """The system as the kernel's arrays (N = 1)."""
+        return kernel.SystemArrays.from_system(self.system)
+
+    @cached_property
+    def axes_stiffness(self) -> np.ndarray:
+        """(6, 6): the engine's block of K, that the elastic axes and the eTRA come from (K's symmetric part at
+        an operating point, where K is non-symmetric)."""
+        k = self.stiffness_matrix
+        if self.system.preload_stiffness is not None:
+            k = 0.5 * (k + k.T)
+        return k[:6, :6]
 
     @property
     def tra_etra_angle_deg(self) -> float:
@@ -134,32 +184,26 @@ def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) 
     if crank.shape != (3,) or not np.all(np.isfinite(crank)) or np.linalg.norm(crank) == 0:
         raise ModelError(f"crank axis must be a non-zero 3-vector, got {crank_axis!r}", field="crank_axis")
     crank = crank / np.linalg.norm(crank)
-    arrays = kernel.SystemArrays.from_system(system)
     if ratio is not None and not (np.isfinite(ratio) and ratio > 0):
         raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
     ratios = system.static_ratios(override=ratio)
     common = float(ratio) if ratio is not None else (
         system.static_ratio if system.static_ratio is not None else DEFAULT_STATIC_RATIO)
-    bs = kernel.solve_batch(arrays, ratio=ratios, forces=True, keep_matrices=True)
-    if not bs.ok[0]:
-        raise ModelError(bs.error[0], field="mounts", hint=linear.SINGULAR_HINT)
-    m, k = bs.mass[0], bs.stiffness[0]
-    md = linear.Modes(omega2=bs.omega2[0], vectors=bs.vectors[0])
-    # at an operating point (a preload stiffness, K non-symmetric) the axes come from K's symmetric part
-    k_axes = k if system.preload_stiffness is None else 0.5 * (k + k.T)
-    return Solution(
-        system=system,
-        mass_matrix=m,
-        stiffness_matrix=k,
-        viscous_matrix=kernel.assemble(arrays, "viscous")[0],
-        structural_matrix=kernel.assemble(arrays, "structural")[0],
-        modes=md,
-        kinetic_energy_percent=bs.kinetic_energy_percent[0],
-        elastic=properties.elastic_axes(k_axes[:6, :6]),
-        torque_axis=properties.torque_roll_axis(system.body.inertia_array, crank),
-        crank_axis=crank,
-        static=properties.StaticDeflection(ratio=common, x=bs.static[0], mounts=bs.static_mounts[0],
-                                           mount_ratios=tuple(float(r) for r in ratios)),
-        mount_forces=bs.mount_forces[0],
-        etra=properties.elastic_torque_roll_axis(k_axes[:6, :6], crank),
-    )
+    small = kernel.solve_small(system, ratios)
+    if small is not None:
+        ok, error, res = small.ok, small.error, small
+        w, v, ke, x, xm, m, k = (small.omega2, small.vectors, small.kinetic_energy_percent, small.static,
+                                 small.static_mounts, small.mass, small.stiffness)
+    else:  # a preload stiffness (general eigenproblem): the batched kernel with N = 1
+        res = kernel.solve_batch(kernel.SystemArrays.from_system(system), ratio=ratios, forces=True,
+                                 keep_matrices=True)
+        ok, error = bool(res.ok[0]), res.error[0]
+        w, v, ke, x, xm, m, k = (res.omega2[0], res.vectors[0], res.kinetic_energy_percent[0], res.static[0],
+                                 res.static_mounts[0], res.mass[0], res.stiffness[0])
+    if not ok:
+        raise ModelError(error, field="mounts", hint=linear.SINGULAR_HINT)
+    return Solution(system=system, mass_matrix=m, stiffness_matrix=k, modes=linear.Modes(omega2=w, vectors=v),
+                    kinetic_energy_percent=ke, crank_axis=crank,
+                    static=properties.StaticDeflection(ratio=common, x=x, mounts=xm,
+                                                       mount_ratios=tuple(float(r) for r in ratios)),
+                    kernel_result=res)
