@@ -246,6 +246,7 @@ class Stage:
             self.vopt.sitegroup[group] = group == 0
             self.vopt.tendongroup[group] = 0
         self._banner = None
+        self._banner_key = None  # the lines of the banner drawn (set_banner redraws only on a change)
         self._sky = self._backdrop_geom()
 
     # -- model dressing -------------------------------------------------------------
@@ -413,7 +414,7 @@ class Stage:
         """Draw ``lines`` over every frame from now on (rasterized again only when they change, so a banner
         that follows the frames, such as :func:`rpm_banner`'s, may be set before each frame)."""
         key = tuple(lines) if lines else ()
-        if key == getattr(self, "_banner_key", None):
+        if key == self._banner_key:
             return
         self._banner_key = key
         self._banner = _Overlay(_text_rgba(lines, self.options.width, self.options.height / 720)) if lines else None
