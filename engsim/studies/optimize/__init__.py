@@ -51,9 +51,11 @@ Design file (TOML; pinned, scripts rely on it)::
     ke_mass = "full"                # or "diagonal" (the KE convention of every KE quantity)
 
     [optimizer]                     # optional
-    generations = 100               # of the differential evolution (global phase)
-    population = 15                 # members per free variable
-    polish_iterations = 200         # of SLSQP (local phase)
+    effort = "normal"               # or "quick" | "thorough": the defaults of the settings below
+    generations = 1                 # of the differential evolution (global phase; normal's default)
+    population = 40                 # members per free variable (normal's default)
+    polish_iterations = 200         # of each SLSQP polish (local phase)
+    polish_starts = 20              # distinct DE members polished briefly (normal's default)
 
 Constraint and objective quantities are SI (Hz, percent, m, rad, N);
 variables are in the input file's units.
@@ -66,9 +68,14 @@ largest share of the row when the dominant DOF are all different).
 
 :func:`optimize` runs a seeded differential evolution (scipy, the whole
 population solved by one call of the batched kernel, constraints by the
-feasibility rules, not penalties) and a gradient polish (SLSQP on the
-variables scaled to [0, 1], the constraints as constraints, the max-min
-objective as an epigraph ``max t s.t. KE_i >= t``).  Gradients of the
+feasibility rules, not penalties) and a multi-start gradient polish (SLSQP on
+the variables scaled to [0, 1], the constraints as constraints, the max-min
+objective as an epigraph ``max t s.t. KE_i >= t``): a short polish from each of
+``polish_starts`` distinct members, then the best distinct ends polished on,
+so that the search does not stop in the first basin; when no feasible design
+is known after the global phase, a restoration phase (SLSQP minimizing the
+largest scaled constraint violation) first.  ``effort`` (``quick``,
+``normal``, ``thorough``) sets the defaults of those settings.  Gradients of the
 frequencies, full-mass kinetic-energy shares and static deflection come from
 :func:`engsim.analysis.sensitivity.sensitivities` (analytic); the other
 quantities (torque roll axis, idle mount force, robust corners, the
@@ -110,15 +117,15 @@ Modules:
 from engsim.parameters import Variable, VariableSpec, read_variables, variables_parameter_set
 from engsim.studies.optimize.binding import ConstraintSpec, ObjectiveSpec, ResolvedDesign, resolve_design
 from engsim.studies.optimize.design_file import read_design
-from engsim.studies.optimize.drivers import POLISH_START_DISTANCE, optimize
+from engsim.studies.optimize.drivers import FINALIST_DISTANCE, POLISH_START_DISTANCE, optimize
 from engsim.studies.optimize.problem import (FD_STEP, FEASIBILITY_RTOL, REFERENCE_RATIO, DesignProblem,
                                              rate_corners, static_ratios)
 from engsim.studies.optimize.results import (ConstraintResult, DesignEvaluation, HistoryPoint, OptimizationResult,
                                              evaluate)
 from engsim.studies.optimize.robustness import (TOLERANCE_CORNER_SAMPLE, TOLERANCE_MONTE_CARLO, Robustness,
                                                 robustness)
-from engsim.studies.optimize.spec import (DEFAULT_CORNERS, MAX_ALL_CORNERS_RATES, METHODS, OBJECTIVES,
-                                          OPTIMIZER_LIMITS, QUANTITIES, Constraint, DesignSpec, Objective,
+from engsim.studies.optimize.spec import (DEFAULT_CORNERS, DEFAULT_EFFORT, EFFORTS, MAX_ALL_CORNERS_RATES, METHODS,
+                                          OBJECTIVES, OPTIMIZER_LIMITS, QUANTITIES, Constraint, DesignSpec, Objective,
                                           OptimizerSettings)
 from engsim.util.blas import limited_blas_threads, openblas_controls
 
@@ -126,7 +133,7 @@ __all__ = ["DesignSpec", "Variable", "Constraint", "Objective", "VariableSpec", 
            "OptimizerSettings", "ResolvedDesign", "resolve_design", "DesignProblem",
            "ConstraintResult", "DesignEvaluation", "HistoryPoint", "OptimizationResult",
            "read_design", "read_variables", "variables_parameter_set", "evaluate", "optimize", "QUANTITIES",
-           "OBJECTIVES", "METHODS", "OPTIMIZER_LIMITS", "Robustness", "robustness", "rate_corners",
+           "OBJECTIVES", "METHODS", "OPTIMIZER_LIMITS", "EFFORTS", "DEFAULT_EFFORT", "FINALIST_DISTANCE", "Robustness", "robustness", "rate_corners",
            "FEASIBILITY_RTOL", "FD_STEP", "REFERENCE_RATIO", "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES",
            "TOLERANCE_CORNER_SAMPLE", "TOLERANCE_MONTE_CARLO", "POLISH_START_DISTANCE", "limited_blas_threads"]
 
