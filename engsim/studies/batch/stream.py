@@ -179,23 +179,29 @@ def stream_study(study, outdir, options, results, *, full: bool, progress, t0, c
 
 
 def _solved_ahead(chunks, ratio):
-    """``(start, labels, solution)`` of each chunk in order; the next chunk is generated and solved on a
-    thread (mostly in LAPACK, without the GIL) while the caller formats this one."""
+    """``(start, labels, solution)`` of each chunk in order.  The chunks are generated here and solved on
+    a pool of threads, one per core (mostly in LAPACK, without the GIL), a chunk ahead of each: while the
+    caller formats this chunk, the next ones are being solved; at most one chunk more than the pool's
+    threads is alive beside the caller's."""
+    import os
+    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
-    it = iter(chunks)
 
-    def work():
-        item = next(it, None)
-        if item is None:
-            return None
-        start, arrays = item
-        return start, arrays.labels, kernel.solve_batch(arrays, ratio=ratio)
-
-    with ThreadPoolExecutor(1) as ahead:
-        fut = ahead.submit(work)
-        while True:
-            item = fut.result()
-            if item is None:
-                return
-            fut = ahead.submit(work)
-            yield item
+    from engsim.util.blas import one_blas_thread
+    workers = os.cpu_count() or 1
+    pending = deque()
+    # each product is small (a chunk's rates by the unit basis): OpenBLAS threads of their own only contend
+    with one_blas_thread(), ThreadPoolExecutor(workers) as pool:
+        try:
+            for start, arrays in chunks:
+                pending.append((start, arrays.labels,
+                                pool.submit(kernel.solve_batch, arrays, ratio=ratio, threads=1)))
+                if len(pending) > workers:
+                    start, labels, fut = pending.popleft()
+                    yield start, labels, fut.result()
+            while pending:
+                start, labels, fut = pending.popleft()
+                yield start, labels, fut.result()
+        finally:
+            for _, _, fut in pending:
+                fut.cancel()
