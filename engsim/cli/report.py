@@ -28,10 +28,21 @@ def register(subparsers):
     p.add_argument("--fmax", type=float, default=50.0, help="FRF range, Hz (default 50)")
     p.add_argument("--n", type=int, help="FRF frequencies (default: engsim frf's grid)")
     p.add_argument("--damping", choices=("both", "viscous", "structural", "none"), default="both")
-    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake table (none without it)")
-    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6)")
-    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100)")
+    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake table (none without it; with a "
+                                                  "[crank_train] its load at the firing orders)")
+    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6; "
+                                                            "without a [crank_train])")
+    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100; "
+                                                             "without a [crank_train])")
     p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
+    p.add_argument("--orders-rpm", default="600:6000:25", metavar="START:STOP:STEP",
+                   help="with a [crank_train]: the speeds of the Campbell diagram and the mount forces by order "
+                        "(default 600:6000:25)")
+    p.add_argument("--orders", help="with a [crank_train]: engine orders, e.g. 0.5,1,2 (default: half orders up to "
+                                    "the cylinder count, as engsim orders)")
+    p.add_argument("--excitation-rpm", type=float,
+                   help="with a [crank_train]: the speed of the excitation table (default: --idle-rpm, else the "
+                        "start of --orders-rpm)")
     p.add_argument("--videos", action="store_true",
                    help="embed one MP4 (H.264) per mode, 640x360, 2 cycles (about 0.1-0.3 MiB each)")
     p.add_argument("--webm", action="store_true",
@@ -62,7 +73,7 @@ def select_report_gl(args):
                       "axes picture and the videos needs no OpenGL)") from None
 
 
-def _check_frf(args, system) -> tuple:
+def _check_frf(args, system, crank_train=None) -> tuple:
     """The FRF flags checked against ``system`` before any work: the torque amplitudes."""
     from engsim.analysis import frf
     for e in tuple(args.frf or ("torque:crank",)):
@@ -73,11 +84,41 @@ def _check_frf(args, system) -> tuple:
     except ValueError:
         raise UsageError(f"--torque-amplitude: expected N*m values 'A' or 'A1,A2,...', "
                          f"got {args.torque_amplitude!r}") from None
-    if args.idle_rpm is not None:
+    if args.idle_rpm is not None and crank_train is None:
         option("--idle-rpm", lambda: frf.idle_shake(system, rpm=args.idle_rpm, cylinders=args.cylinders,
                                                      amplitude=amps[0] if len(amps) == 1 else list(amps),
                                                      harmonics=args.harmonics, damping=args.damping))
+    elif args.idle_rpm is not None:
+        from engsim.analysis.crank_idle import crank_train_idle_shake
+        option("--idle-rpm", lambda: crank_train_idle_shake(system, crank_train, rpm=args.idle_rpm,
+                                                             harmonics=args.harmonics, damping=args.damping))
     return amps
+
+
+def _orders_options(args, system, crank_train) -> dict:
+    """``--orders-rpm``, ``--orders`` and ``--excitation-rpm`` as ReportOptions' keys, checked against the
+    crank train before any work (their defaults without one)."""
+    from engsim.analysis.excitation import excitation
+    from engsim.analysis.orders import rpm_range
+    text = args.orders_rpm
+    try:
+        rng = tuple(float(v) for v in text.split(":"))
+    except ValueError:
+        rng = ()
+    if len(rng) != 3:
+        raise UsageError(f"--orders-rpm: expected START:STOP:STEP in rpm, e.g. 600:6000:25, got {text!r}")
+    orders = None
+    if args.orders is not None:
+        try:
+            orders = tuple(float(v) for v in args.orders.split(","))
+        except ValueError:
+            raise UsageError(f"--orders: expected numbers separated by commas, got {args.orders!r}") from None
+    option("--orders-rpm", lambda: rpm_range(*rng))
+    if args.excitation_rpm is not None and not args.excitation_rpm > 0:
+        raise UsageError(f"--excitation-rpm must be a positive speed in rpm, got {args.excitation_rpm}")
+    if crank_train is not None and orders is not None:
+        option("--orders", lambda: excitation(system, crank_train, rng[0], orders))
+    return {"orders_rpm": rng, "orders": orders, "excitation_rpm": args.excitation_rpm}
 
 
 def _verify_options(args):
@@ -92,13 +133,13 @@ def _verify_options(args):
                          ratio=ratio, case=args.case)
 
 
-def _options(args, system, path):
+def _options(args, system, path, crank_train=None):
     """ReportOptions from ``engsim report``'s flags (every check before any work)."""
     from engsim.report.html import ReportOptions
     if args.ratio is not None and not args.ratio > 0:
         raise UsageError(f"--ratio must be positive, got {args.ratio}")
     excitations = tuple(args.frf or ("torque:crank",))  # about the file's crank_axis
-    amps = _check_frf(args, system)
+    amps = _check_frf(args, system, crank_train)
     design = None
     if args.design:
         from engsim.io import input_units
@@ -109,7 +150,8 @@ def _options(args, system, path):
                          n_frequencies=args.n, damping=args.damping, idle_rpm=args.idle_rpm,
                          cylinders=args.cylinders, harmonics=args.harmonics, torque_amplitude=amps,
                          picture=not args.no_picture, verify=vopts, videos=args.videos, webm=args.webm,
-                         geometry=geometry(args), design=design, case=args.case)
+                         geometry=geometry(args), design=design, case=args.case,
+                         **_orders_options(args, system, crank_train))
 
 
 def run(args) -> int:
@@ -125,13 +167,16 @@ def run(args) -> int:
         system.load_case(args.case)  # an unknown case is bad input (exit 2) before any work
     if not args.no_picture or args.videos:
         select_report_gl(args)  # before anything imports mujoco (--verify's options do)
-    options = _options(args, system, path)
+    from engsim.io.crank_train import read_crank_train
+    crank_train = read_crank_train(path, system)
+    options = _options(args, system, path, crank_train)
     includes = [html.read_include(p) for p in args.include or []]
     prov = html.provenance(path, command_line(args))
     from engsim.workflows.report import build_report  # after select_gl: it brings MuJoCo in
     progress = Progress("report")
     try:
-        text, result = build_report(system, options=options, prov=prov, includes=includes, progress=progress)
+        text, result = build_report(system, options=options, prov=prov, includes=includes, progress=progress,
+                                    crank_train=crank_train)
         write_text_atomic(args.output, text)
     finally:
         progress.close()

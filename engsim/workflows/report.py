@@ -26,10 +26,11 @@ __all__ = ["compute_results", "build_report", "write_report"]
 LOSS_PEAK_BAND_HZ = (0.1, 200.0)
 
 
-def _stages(options: ReportOptions, picture_png) -> int:
+def _stages(options: ReportOptions, picture_png, crank_train=None) -> int:
     """How many progress stages a report has: solve, tables, statics, page, and one per optional step."""
     return (4 + len(options.excitations) + bool(options.idle_rpm is not None) + bool(options.verify is not None)
-            + (1 + options.webm if options.videos else 0) + bool(options.picture and picture_png is None))
+            + (1 + options.webm if options.videos else 0) + bool(options.picture and picture_png is None)
+            + (crank_train is not None))
 
 
 def _static_ratios(system, sol, ratio) -> np.ndarray:
@@ -123,10 +124,15 @@ def _responses(system, options: ReportOptions, step) -> tuple:
     return tuple(out)
 
 
-def _idle(system, options: ReportOptions):
-    """The idle shake at ``options.idle_rpm`` (None without it)."""
+def _idle(system, options: ReportOptions, crank_train=None):
+    """The idle shake at ``options.idle_rpm`` (None without it): the crank train's load at the firing orders
+    where there is one, else the cylinder-count approximation."""
     if options.idle_rpm is None:
         return None
+    if crank_train is not None:
+        from engsim.analysis.crank_idle import crank_train_idle_shake
+        return crank_train_idle_shake(system, crank_train, rpm=options.idle_rpm, harmonics=options.harmonics,
+                                      damping=options.damping)
     from engsim.analysis import frf
     amps = options.torque_amplitude
     return frf.idle_shake(system, rpm=options.idle_rpm, cylinders=options.cylinders,
@@ -134,8 +140,21 @@ def _idle(system, options: ReportOptions):
                           damping=options.damping)
 
 
+def _crank_train_results(system, options: ReportOptions, crank_train) -> tuple:
+    """``(excitation, order response)`` of the crank train (``(None, None)`` without one): its load by order
+    at ``options.excitation_speed`` and the response by order over ``options.orders_rpm``."""
+    if crank_train is None:
+        return None, None
+    from engsim.analysis.excitation import excitation
+    from engsim.analysis.orders import order_response, rpm_range
+    exc = excitation(system, crank_train, options.excitation_speed, options.orders)
+    resp = order_response(system, crank_train, rpm_range(*options.orders_rpm), options.orders,
+                          damping=options.damping)
+    return exc, resp
+
+
 def compute_results(system, options: ReportOptions = ReportOptions(), *, picture_png: bytes | None = None,
-                    progress_step=None) -> DesignResults:
+                    progress_step=None, crank_train=None) -> DesignResults:
     """Every result of ``system``'s design report, in the order the page shows them.
 
     The solution (at ``options.case``'s operating point: the tangent model there), the damped modes (none
@@ -144,7 +163,12 @@ def compute_results(system, options: ReportOptions = ReportOptions(), *, picture
     unless ``picture_png`` is given; MuJoCo offscreen: choose the GL backend with
     :func:`engsim.render.gl.select_gl` first), the forced responses, the idle shake, the design file's targets
     and the mode videos.  ``progress_step(stage)``, optional, is called after each stage.
+
+    ``crank_train`` (:class:`engsim.model.crank_train.CrankTrain`, from
+    :func:`engsim.io.crank_train.read_crank_train`), optional, adds its excitation by order, the Campbell
+    diagram and the mount forces by order, and makes the idle shake its load at the firing orders.
     """
+    from engsim.analysis.participation import unit_load_participation
     from engsim.analysis import frf
     step = progress_step or (lambda stage: None)
     given = system
@@ -165,9 +189,12 @@ def compute_results(system, options: ReportOptions = ReportOptions(), *, picture
         step("axes picture")
     ratios = _static_ratios(system, sol, options.ratio)
     responses = _responses(system, options, step)
-    idle = _idle(system, options)
+    idle = _idle(system, options, crank_train)
     if idle is not None:
         step("idle shake")
+    exc, orders = _crank_train_results(system, options, crank_train)
+    if crank_train is not None:
+        step("orders")
     design = None
     if options.design is not None:
         from engsim.studies.optimize import evaluate
@@ -176,30 +203,31 @@ def compute_results(system, options: ReportOptions = ReportOptions(), *, picture
     return DesignResults(given=given, system=system, solution=sol, options=options, static_ratios=ratios,
                          operating_point=op, damped_modes=cm, dynamic=dynamic, responses=responses, idle=idle,
                          design=design, verification=verification, verified=verified, picture_png=picture_png,
-                         videos=videos)
+                         videos=videos, participation=unit_load_participation(sol), excitation=exc, orders=orders)
 
 
 def build_report(system, *, options: ReportOptions = ReportOptions(), prov: Provenance | None = None,
-                 includes=(), progress=None, picture_png: bytes | None = None) -> tuple:
+                 includes=(), progress=None, picture_png: bytes | None = None, crank_train=None) -> tuple:
     """The design report of ``system`` as one HTML string, and its :class:`ReportResult`.
 
     ``picture_png``: the axes picture (PNG bytes) if already rendered; otherwise, with
     ``options.picture``, it is rendered here (MuJoCo offscreen: the GL backend is chosen here by
     :func:`engsim.render.gl.select_gl` when MuJoCo is not imported yet; choose it yourself first to pick one).  ``progress(done, total, stage)``, optional.
+    ``crank_train``: as :func:`compute_results`'s.
     Every result is computed first (:func:`compute_results`), then the page is rendered
     (:func:`engsim.report.html.design.render_report`).
     """
     if (options.videos or (options.picture and picture_png is None)) and "mujoco" not in sys.modules:
         from engsim.render.gl import select_gl
         select_gl("auto")  # MuJoCo reads MUJOCO_GL once, when imported: choose the backend before it is
-    total, state = _stages(options, picture_png), {"done": 0}
+    total, state = _stages(options, picture_png, crank_train), {"done": 0}
 
     def step(stage):
         state["done"] += 1
         if progress is not None:
             progress(state["done"], total, stage)
 
-    results = compute_results(system, options, picture_png=picture_png, progress_step=step)
+    results = compute_results(system, options, picture_png=picture_png, progress_step=step, crank_train=crank_train)
     return render_report(results, prov=prov, includes=includes, progress_step=step)
 
 

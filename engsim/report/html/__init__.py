@@ -23,6 +23,8 @@ into a :class:`~engsim.report.html.results.DesignResults` and hands it to
   energy, the elastic and torque roll axes
 - :mod:`engsim.report.html.statics` -- section: static deflection and mount forces
 - :mod:`engsim.report.html.response` -- sections: forced response and transmitted forces, idle shake
+- :mod:`engsim.report.html.orders` -- sections of a crank train: engine excitation, Campbell diagram, mount
+  forces by order
 - :mod:`engsim.report.html.checks` -- sections: the MuJoCo verification, a design file's targets
 - :mod:`engsim.report.html.videos` -- section: the mode videos
 - :mod:`engsim.report.html.includes` -- the included JSON files: :class:`Include`, :func:`read_include`,

@@ -7,7 +7,7 @@ arrays are drawn here, which is formatting).
 
 from __future__ import annotations
 
-from engsim.report.html import checks, inputs, modes, response, statics, videos
+from engsim.report.html import checks, inputs, modes, orders, response, statics, videos
 from engsim.report.html.includes import include_html, static_html
 from engsim.report.html.options import Provenance, ReportResult
 from engsim.report.html.page import SvgPlots, escape, page, paragraph, section
@@ -65,7 +65,8 @@ def _sections(r, plots, incs, step) -> tuple:
         out.append(("operating-point", f"Operating point: {r.operating_point.case.name}",
                     _operating_point_html(r.operating_point, plots)))
     out += [("matrices", "Mass and stiffness matrices", inputs.matrices_html(system, sol)),
-            ("modes", "Natural frequencies and modes", modes.modes_html(system, sol, r.damped_modes))]
+            ("modes", "Natural frequencies and modes", modes.modes_html(system, sol, r.damped_modes)
+             + ("" if r.participation is None else "\n" + modes.participation_html(r.participation)))]
     if r.dynamic is not None:
         out.append(("dynamic-mounts", "Frequency-dependent mounts", modes.dynamic_html(r.dynamic)))
     out.append(("kinetic-energy", "Kinetic energy distribution", modes.kinetic_energy_html(system, sol)))
@@ -78,6 +79,11 @@ def _sections(r, plots, incs, step) -> tuple:
     out.append(("idle", "Idle shake", paragraph("Not computed: give --idle-rpm RPM (and --cylinders N) for the "
                                                 "idle-shake table.") if r.idle is None
                 else response.idle_html(sol, r.idle, plots)))
+    if r.excitation is not None:
+        out.append(("excitation", "Engine excitation", orders.excitation_html(r.excitation)))
+    if r.orders is not None:
+        out += [("campbell", "Campbell diagram", orders.campbell_html(r.orders, plots)),
+                ("order-forces", "Mount forces by order", orders.order_forces_html(r.orders, plots))]
     if r.design is not None:
         out.append(("design", "Design targets", checks.design_targets_html(r.design)))
     if r.verification is not None:

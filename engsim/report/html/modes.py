@@ -13,7 +13,7 @@ from engsim.model.system import dof_names
 from engsim.report.html.page import FREQUENCY_DECIMALS, heat_table, paragraph, table
 from engsim.report.text import shown_matrix
 
-__all__ = ["modes_html", "dynamic_html", "kinetic_energy_html", "axes_html"]
+__all__ = ["modes_html", "participation_html", "dynamic_html", "kinetic_energy_html", "axes_html"]
 
 
 def modes_html(system, sol, cm) -> str:
@@ -56,6 +56,21 @@ def modes_html(system, sol, cm) -> str:
              + table(["DOF"] + [f"mode {j + 1}" for j in range(system.n_dof)], rows,
                      formats=[None] + [".4f"] * system.n_dof, tid="mode-shapes") + "</details>")
     return "\n".join(o)
+
+
+def participation_html(p) -> str:
+    """The modes' shares of the six unit loads at the engine's C.G.
+    (:class:`engsim.analysis.participation.UnitLoadParticipation`): a row per mode."""
+    head = ["mode", "frequency (Hz)"] + [f"{load} share (%)" for load in p.loads]
+    rows = [[i + 1, float(f)] + [float(v) for v in p.share_percent[:, i]]
+            for i, f in enumerate(p.natural_frequencies_hz)]
+    rows.append(["compliance", None] + [float(c) for c in p.compliance])
+    return (paragraph("Modal participation: each mode's share of the static response to a unit force along, or a "
+                      "unit torque about, each axis at the engine's C.G. (its part of the load's work Fᵀx; a "
+                      "column sums to 100). The last row is the compliance Fᵀx: m/N for a force, rad/(N m) "
+                      "for a torque.")
+            + table(head, rows, formats=[None, f".{FREQUENCY_DECIMALS}f"] + [".4g"] * len(p.loads),
+                    tid="modal-participation", caption="Modal participation of the unit loads at the C.G."))
 
 
 def dynamic_html(dynamic) -> str:

@@ -41,6 +41,12 @@ class ReportOptions:
     design : engsim.studies.optimize.DesignSpec or None -- the design file's targets evaluated here
     case : str or None -- a load case: the page describes that operating point (``solve --case``'s
         tangent model; the FRF, idle shake, picture and videos on the same tangent, as ``frf --case``)
+    orders_rpm : (start, stop, step) rpm -- with a crank train: the speeds of the Campbell diagram and the
+        mount forces by order (:func:`engsim.analysis.orders.rpm_range`)
+    orders : tuple of float or None -- with a crank train: the engine orders (None: the crank train's
+        default orders, :func:`engsim.analysis.excitation.default_orders`)
+    excitation_rpm : float or None -- with a crank train: the speed of the excitation table (None: ``idle_rpm``,
+        else the start of ``orders_rpm``)
     """
 
     ratio: float | None = None
@@ -64,6 +70,9 @@ class ReportOptions:
     geometry: object = None
     design: object = None
     case: str | None = None
+    orders_rpm: tuple = (600.0, 6000.0, 25.0)
+    orders: tuple | None = None
+    excitation_rpm: float | None = None
 
     def __post_init__(self):
         if self.ratio is not None and not (finite(self.ratio) and self.ratio > 0):
@@ -77,6 +86,23 @@ class ReportOptions:
             raise OptionError(f"the FRF range needs 0 < fmin < fmax, got {self.fmin!r} .. {self.fmax!r}")
         amps = self.torque_amplitude
         object.__setattr__(self, "torque_amplitude", tuple(float(a) for a in np.atleast_1d(amps)))
+        rng = tuple(self.orders_rpm)
+        if len(rng) != 3 or not all(finite(v) for v in rng) or not 0 < rng[0] <= rng[1] or not rng[2] > 0:
+            raise OptionError(f"orders_rpm must be (start, stop, step) with 0 < start <= stop and step > 0, got "
+                              f"{self.orders_rpm!r}")
+        object.__setattr__(self, "orders_rpm", tuple(float(v) for v in rng))
+        if self.orders is not None:
+            object.__setattr__(self, "orders", tuple(float(k) for k in np.atleast_1d(self.orders)))
+        if self.excitation_rpm is not None and not (finite(self.excitation_rpm) and self.excitation_rpm > 0):
+            raise OptionError(f"excitation_rpm must be a positive number, got {self.excitation_rpm!r}")
+
+    @property
+    def excitation_speed(self) -> float:
+        """The rpm of the excitation table: ``excitation_rpm``, else ``idle_rpm``, else ``orders_rpm``'s start."""
+        for rpm in (self.excitation_rpm, self.idle_rpm):
+            if rpm is not None:
+                return float(rpm)
+        return self.orders_rpm[0]
 
 
 

@@ -54,7 +54,14 @@ def idle_html(sol, idle, plots) -> str:
     """The idle shake ``idle`` (:class:`engsim.analysis.frf.IdleShake`): the isolation of every mode from the
     firing frequency, the mount forces and the engine's motion per harmonic, and the frequency map."""
     from engsim.report import plots as P
-    o = [paragraph(f"{idle.cylinders} cylinders at {idle.rpm:g} rpm: firing frequency {idle.firing_hz:.2f} Hz; "
+    crank = getattr(idle, "source", "cylinder_count") == "crank_train"
+    source = ("Excitation: the crank train's whole load (gas, inertia, counterweights, balance shafts) at the "
+              "firing orders " + ", ".join(f"{k:g}" for k in idle.orders) + "; the torque column is its moment "
+              "about the crank axis." if crank else
+              "Excitation: the cylinder-count approximation (a torque of the given amplitude about the crank axis "
+              "at each firing harmonic).")
+    o = [paragraph(source),
+         paragraph(f"{idle.cylinders} cylinders at {idle.rpm:g} rpm: firing frequency {idle.firing_hz:.2f} Hz; "
                    f"isolation margin {idle.margin:.2f} (firing / natural over \u221a2; above 1 every mode is "
                    "isolated): "
                    + ("all modes isolated." if idle.isolated.all() else "NOT all modes isolated."),

@@ -88,6 +88,12 @@ class DesignResults:
     verified : bool or None -- whether it passed (None: not run)
     picture_png : bytes or None -- the axes picture
     videos : tuple of ModeVideo or None -- with ``options.videos``
+    participation : engsim.analysis.participation.UnitLoadParticipation or None -- the modes' shares of the
+        six unit loads at the engine's C.G. (the Modes section's table)
+    excitation : engsim.analysis.excitation.Excitation or None -- with a crank train: its load by order at
+        ``options.excitation_speed``
+    orders : engsim.analysis.orders.OrderResponse or None -- with a crank train: the response by order over
+        ``options.orders_rpm`` (the Campbell diagram, the mount forces by order)
     """
 
     given: object
@@ -105,3 +111,6 @@ class DesignResults:
     verified: bool | None = None
     picture_png: bytes | None = None
     videos: tuple | None = None
+    participation: object = None
+    excitation: object = None
+    orders: object = None
