@@ -187,8 +187,8 @@ def test_slow_run_up_of_the_inline_four_follows_the_steady_orders(tmp_path, caps
     assert rpm.min() > r0 and rpm.max() < r1
     steady = order_response_from_loads(static, rpm, orders, order_loads(system, ct, rpm, orders),
                                        damping="viscous")
-    ref = np.abs(steady.mount_forces)  # (nr, no, m, 3)
-    big = ref.max()
+    ref = steady.mount_forces  # (nr, no, m, 3) complex, the force on the base side in local axes
+    big = np.abs(ref).max()
     # the quasi-steady criterion: a swept oscillator's first correction is k alpha (4 W^2 / |w_n^2 - W^2|^2 +
     # 1 / |w_n^2 - W^2|) of its amplitude at the order's frequency W = k w; here every order lies far above
     # the modes (6-13 Hz; the lowest order with force, 2, is at 100 Hz), so with the highest mode it bounds
@@ -198,16 +198,19 @@ def test_slow_run_up_of_the_inline_four_follows_the_steady_orders(tmp_path, caps
     names = [m.name for m in system.mounts]
     for tr in tracks:
         j, i = orders.index(tr["order"]), names.index(tr["mount"])
-        got = np.array(tr["magnitude"])
+        # complex: the MuJoCo mount force (elastic + viscous, local axes) and the analytic force on the base
+        # agree in sign and phase (Re(F exp(i k phi)), crank angle 0 at t = 0 on both sides)
+        got = np.array(tr["magnitude"]) * np.exp(1j * np.radians(tr["phase_deg"]))
         want = ref[:, j, i, :]
-        own = want.max()
+        own = np.abs(want).max()
         if own < 0.01 * big:  # an order the crank train hardly excites: leakage and ringing, against the largest
-            # the start state is the linear model's; MuJoCo's finite motion differs by about 1e-3 of the
-            # largest force (geometric effects of the static deflection), ringing at the modes
+            # the neighbours' leakage as their amplitude changes across a window and the free vibration
+            # (measured about 1e-3 of the largest)
             assert np.abs(got - want).max() <= 3e-3 * big, tr
             continue
         big_w = 2 * np.pi * tr["order"] * rpm / 60
         eps = tr["order"] * alpha * (4 * big_w ** 2 / (big_w ** 2 - wn ** 2) ** 2 + 1 / (big_w ** 2 - wn ** 2))
-        # floor 5e-3: RK4 at 40 steps a period of the highest order (amplitude error ~ 1e-4), the two-point
-        # Gauss load means, the tangent model against MuJoCo's finite motion (~1e-3), with margin x2
+        # floor 5e-3: the weight's preload, which MuJoCo's mounts carry and turn with the motion (a geometric
+        # stiffness the linear model at the design position leaves out: up to 2.5e-3 of an order's largest
+        # force here, 6e-4 with gravity off), RK4 at 40 steps a period (~1e-4), the Gauss load means; x2 margin
         assert np.all(np.abs(got - want).max(axis=1) <= (eps + 5e-3) * own), tr

@@ -182,7 +182,10 @@ class OrderTrack:
 
     def to_dict(self) -> dict:
         return {"mount": self.mount, "order": self.order, "rpm": [float(v) for v in self.rpm],
-                "magnitude": np.abs(self.amplitude).tolist(), "steady_magnitude": np.abs(self.steady).tolist()}
+                "magnitude": np.abs(self.amplitude).tolist(),
+                "phase_deg": np.degrees(np.angle(self.amplitude)).tolist(),
+                "steady_magnitude": np.abs(self.steady).tolist(),
+                "steady_phase_deg": np.degrees(np.angle(self.steady)).tolist()}
 
 
 @dataclass(frozen=True)
