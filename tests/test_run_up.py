@@ -214,3 +214,33 @@ def test_slow_run_up_of_the_inline_four_follows_the_steady_orders(tmp_path, caps
         # stiffness the linear model at the design position leaves out: up to 2.5e-3 of an order's largest
         # force here, 6e-4 with gravity off), RK4 at 40 steps a period (~1e-4), the Gauss load means; x2 margin
         assert np.all(np.abs(got - want).max(axis=1) <= (eps + 5e-3) * own), tr
+
+
+def test_constant_speed_loads_are_the_step_means_of_the_excitation():
+    # rpm = [3000, 3000]: each step's load is the mean over the step of sum_k Re(F_k exp(i k w t)), whose closed
+    # form is Re(F_k (exp(i k w t1) - exp(i k w t0)) / (i k w h)); F_k from engsim.analysis.excitation.excitation
+    from engsim.analysis.excitation import excitation
+    from engsim.sim.transient import TransientOptions, prepare_event
+    path = example_path("i4-lanchester", "input")
+    system = read_input(path)
+    ct = read_crank_train(path, system)
+    ev = Event(name="steady", duration=0.2, torque=zero_table(), run_up=RunUp(3000.0, 3000.0, 0.2))
+    prep = prepare_event(system, ev, TransientOptions(), crank_train=ct)
+    h, n = prep.timestep, prep.nstep
+    assert abs(n * h - 0.2) < 1e-12  # a whole number of steps
+    w = 2 * np.pi * 3000 / 60
+    # at least RUN_UP_STEPS_PER_PERIOD = 40 steps a period of the highest order (4) at 3000 rpm
+    assert 1 / (h * 4 * 3000 / 60) >= 40 - 1e-9
+    ex = excitation(system, ct, 3000.0, prep.orders)
+    t0 = np.arange(n) * h
+    want = np.zeros((n, 6))
+    for ol in ex.orders:
+        f = np.concatenate([ol.force, ol.moment])
+        kw = ol.order * w
+        want += (f[None, :] * ((np.exp(1j * kw * (t0 + h)) - np.exp(1j * kw * t0)) / (1j * kw * h))[:, None]).real
+    # the two-point Gauss mean of exp(i theta) over a step of angle p errs by at most p^4 / 4320 (its error
+    # term f''''(xi) h^4 / 4320 for the mean); x1.5 margin, plus round-off of the largest load
+    scale = sum(np.abs(np.concatenate([ol.force, ol.moment])).max() for ol in ex.orders)
+    tol = 1.5 * sum(np.abs(np.concatenate([ol.force, ol.moment])).max() * (ol.order * w * h) ** 4 / 4320
+                    for ol in ex.orders) + 1e-12 * scale
+    assert np.abs(prep.wrench[:, :6] - want).max() <= tol
