@@ -44,6 +44,8 @@ class _Tracker:
         self.best = None  # (key, u, batch)
         self.pairings = []  # the running best's pairing at every history point
         self.sign = 1.0 if problem.spec.objective.sense == "minimize" else -1.0
+        self.local_step = 0   # iterations of the local phase so far
+        self.local_total = 0  # and at most (set when it begins)
 
     def key(self, b: Batch, vals):
         viol = self.problem.scaled_violation(vals)
@@ -52,6 +54,11 @@ class _Tracker:
         obj = float(b.objective[0])
         return (0, self.sign * obj, 0.0) if feas and np.isfinite(obj) else (1, total, self.sign * obj), feas, \
             float(viol.max()) if viol.size else 0.0
+
+    def offer_local(self, b: Batch, label=None):
+        """Record an iterate of the local phase (polishes and restoration: one running count)."""
+        self.local_step += 1
+        return self.offer(b, "polish", self.local_step, max(self.local_total, self.local_step), label)
 
     def offer(self, b: Batch, phase, step, total, label=None):
         """Record one design (``label``: the progress text's stage, default the phase's); its key."""
@@ -271,9 +278,9 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: in
     last = [None]
     own = [(tracker.key(b0, problem.row_values(b0))[0], np.clip(np.asarray(u0, float), 0.0, 1.0))]
 
-    def record(u, k):
+    def record(u):
         c, u = at(u)
-        key = tracker.offer(c["b"], "polish", k, maxiter)
+        key = tracker.offer_local(c["b"])
         if key < own[0][0]:
             own[0] = (key, u)
 
@@ -281,7 +288,7 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: in
         step[0] += 1
         u, _ = split(zk)
         last[0] = np.clip(u, 0.0, 1.0)
-        record(u, step[0])
+        record(u)
 
     import warnings
     with warnings.catch_warnings():
@@ -291,7 +298,7 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: in
     u, _ = split(res.x)
     u = np.clip(u, 0.0, 1.0)
     if step[0] == 0 or not np.array_equal(u, last[0]):  # the result is not the last iterate recorded
-        record(u, step[0] + 1)
+        record(u)
     return u, own[0], res.status != 9  # 9: the iteration limit (not converged)
 
 
@@ -338,11 +345,9 @@ def _restore(problem: DesignProblem, u0, tracker: _Tracker, maxiter: int):
     s0 = float(np.max(problem.scaled_violation(problem.row_values(b0))))
     grad = np.zeros(p + 1)
     grad[p] = 1.0
-    step = [0]
 
     def callback(zk, *args):
-        step[0] += 1
-        tracker.offer(at(zk[:p])[0]["b"], "polish", step[0], maxiter, label="restoration")
+        tracker.offer_local(at(zk[:p])[0]["b"], label="restoration")
 
     import warnings
     with warnings.catch_warnings():
@@ -351,7 +356,7 @@ def _restore(problem: DesignProblem, u0, tracker: _Tracker, maxiter: int):
                        bounds=[(0.0, 1.0)] * p + [(0.0, None)], constraints=[{"type": "ineq", "fun": g, "jac": g_jac}],
                        callback=callback, options={"maxiter": max(maxiter, 1), "ftol": 1e-12})
     u = np.clip(res.x[:p], 0.0, 1.0)
-    tracker.offer(at(u)[0]["b"], "polish", step[0] + 1, maxiter, label="restoration")
+    tracker.offer_local(at(u)[0]["b"], label="restoration")
     return u
 
 
@@ -359,11 +364,13 @@ def _multistart(problem: DesignProblem, starts, tracker: _Tracker, settings):
     """The local phase from several starts: a short polish (``settings.screen_iterations``) from each,
     then the best ``settings.finalists`` distinct ones polished on to ``polish_iterations``."""
     screen = min(settings.screen_iterations, settings.polish_iterations)
+    rest = settings.polish_iterations - screen
+    # every polish records at most its iterations and its end
+    tracker.local_total += len(starts) * (screen + 1) + min(settings.finalists, len(starts)) * (rest + 1) * (rest > 0)
     ends = []
     for u in starts:
         end, (key, best_u), done = _polish(problem, u, tracker, True, screen)
         ends.append((key, len(ends), best_u if end is None else end, done or end is None))
-    rest = settings.polish_iterations - screen
     if rest <= 0:
         return
     taken = []
@@ -449,6 +456,7 @@ def _optimize(system, spec, method, seed, progress, t0) -> OptimizationResult:
     settings = problem.spec.settings
     if method in ("auto", "local") and settings.polish_iterations > 0:
         if tracker.best[0][0] == 1 and problem.rows:  # no feasible design yet: restore the best start first
+            tracker.local_total += settings.polish_iterations + 1
             starts = [_restore(problem, starts[0], tracker, settings.polish_iterations)] + list(starts)
         _multistart(problem, starts, tracker, settings)
     best_b = tracker.best[2]
