@@ -80,9 +80,9 @@ def run(args) -> int:
     from engsim.report import transient as report
     from engsim.sim.transient import TransientOptions, prepare_event, run_prepared
     options = TransientOptions(timestep=args.timestep, integrator=args.integrator, ratio=args.ratio)
-    prep = prepare_event(system, event, options, crank_train=crank_train)  # every check before the run
     progress = Progress("transient")
     try:
+        prep = prepare_event(system, event, options, crank_train=crank_train, progress=progress)  # checks first
         result = run_prepared(prep, progress)
         written = report.write_outputs(result, out)
         if args.video:

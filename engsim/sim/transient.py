@@ -359,8 +359,9 @@ def _run_up_setup(event, opt, crank_train):
     return orders, float(h)
 
 
-def _run_up_wrench(system, ct, ru, orders, nstep, h) -> np.ndarray:
-    """(nstep, 6n): each step's two-point Gauss mean of the quasi-steady excitation."""
+def _run_up_wrench(system, ct, ru, orders, nstep, h, progress=None) -> np.ndarray:
+    """(nstep, 6n): each step's two-point Gauss mean of the quasi-steady excitation; ``progress(done, total,
+    stage)`` after every chunk."""
     from engsim.analysis import excitation
     out = np.zeros((nstep, 6 * system.n_bodies))
     k = np.asarray(orders, float)
@@ -371,6 +372,8 @@ def _run_up_wrench(system, ct, ru, orders, nstep, h) -> np.ndarray:
             tq = (n + c) * h
             f = excitation.order_loads(system, ct, ru.rpm_at(tq), orders)  # (n, no, 6n)
             out[n] += 0.5 * np.einsum("nok,no->nk", f, np.exp(1j * np.outer(ru.phase_at(tq), k))).real
+        if progress is not None:
+            progress(int(n[-1]) + 1, nstep, "run-up loads")
     return out
 
 
@@ -400,10 +403,11 @@ def _periodic_start(system, tangent, ct, ru, orders):
 
 
 def prepare_event(system: EngineSystem, event: Event, options: TransientOptions | None = None, *,
-                  crank_train=None) -> PreparedEvent:
+                  crank_train=None, progress: Callable[[int, int, str], None] | None = None) -> PreparedEvent:
     """The model, the start equilibrium and the per-step loads of ``event`` (no run yet).
 
-    ``crank_train`` (:class:`~engsim.model.crank_train.CrankTrain`) drives a run-up (required for one).
+    ``crank_train`` (:class:`~engsim.model.crank_train.CrankTrain`) drives a run-up (required for one);
+    ``progress(done, total, stage)`` after every chunk of a run-up's loads.
 
     Raises
     ------
@@ -464,7 +468,7 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
     wrench = wrench.reshape(nstep, 6 * nb)
     x_per, tangent = None, None
     if event.run_up is not None:
-        wrench += _run_up_wrench(system, crank_train, event.run_up, orders, nstep, h)
+        wrench += _run_up_wrench(system, crank_train, event.run_up, orders, nstep, h, progress)
         d0 = operating.mount_kinematics(system, qpos0[None], np.zeros((1, 6 * nb))).deflection[0]
         tangent = _tangent_system(system, curves_, d0)
         x_per, v_per = _periodic_start(system, tangent, crank_train, event.run_up, orders)
