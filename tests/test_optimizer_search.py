@@ -195,3 +195,18 @@ def test_bad_effort_is_one_line_exit_2(tmp_path, where):
     if where == "file":
         assert "design.toml" in lines[0] and ":10" in lines[0]
     assert not (tmp_path / "out.toml").exists()
+
+
+def test_effort_of_the_design_spec():
+    spec = two_basin_spec(effort="quick")  # settings=OptimizerSettings(effort="quick")
+    short = DesignSpec(variables=spec.variables, objective=spec.objective, effort="quick")
+    assert short.settings == spec.settings
+    kept = DesignSpec(variables=spec.variables, objective=spec.objective,
+                      settings=OptimizerSettings(generations=3), effort="thorough")
+    assert kept.settings.generations == 3 and kept.settings.population == EFFORTS["thorough"]["population"]
+    # optimize's effort= wins over the spec's
+    a = optimize(two_basin(), short, effort="normal", seed=1)
+    b = optimize(two_basin(), two_basin_spec(), seed=1)
+    assert a.evaluations == b.evaluations and np.array_equal(a.optimum.vector, b.optimum.vector)
+    with pytest.raises(engsim.errors.ModelError, match="effort"):
+        DesignSpec(variables=spec.variables, objective=spec.objective, effort=3)

@@ -432,7 +432,8 @@ def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", se
     if effort is not None:
         if not isinstance(effort, str) or effort not in EFFORTS:
             raise OptionError(f"unknown effort {effort!r}; choose one of {', '.join(EFFORTS)}")
-        spec = dataclasses.replace(spec, settings=spec.settings.with_effort(effort))
+        extra = {"effort": None} if "effort" in {f.name for f in dataclasses.fields(spec)} else {}
+        spec = dataclasses.replace(spec, settings=spec.settings.with_effort(effort), **extra)
     t0 = time.perf_counter()
     import scipy.optimize  # noqa: F401  (scipy's OpenBLAS is loaded before its threads are limited)
     with limited_blas_threads(1):

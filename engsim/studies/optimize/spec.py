@@ -455,6 +455,9 @@ class DesignSpec:
     ke_mass : ``"full"`` or ``"diagonal"``
         The kinetic-energy convention of every KE quantity: the whole mass matrix, or its diagonal.
     settings : OptimizerSettings
+    effort : str, optional
+        ``"quick"``, ``"normal"`` or ``"thorough"``: shorthand for ``settings`` at that effort (its
+        explicitly given settings kept; :meth:`OptimizerSettings.with_effort`).
     units : ``"SI"`` or ``"mm"``
         The units of the variables' bounds (those of the input file).
     path : str
@@ -472,6 +475,7 @@ class DesignSpec:
     objective: Objective
     ke_mass: str = "full"
     settings: OptimizerSettings = field(default_factory=OptimizerSettings)
+    effort: str | None = field(default=None, compare=False)
     units: str = "SI"
     path: str = field(default="", compare=False)
 
@@ -504,6 +508,10 @@ class DesignSpec:
         if not isinstance(self.settings, OptimizerSettings):
             raise ModelError(f"settings must be an OptimizerSettings, got {type(self.settings).__name__}",
                              field="settings")
+        if self.effort is not None:
+            if not isinstance(self.effort, str) or self.effort not in EFFORTS:
+                raise ModelError(f"effort must be one of {', '.join(EFFORTS)}, got {self.effort!r}", field="effort")
+            object.__setattr__(self, "settings", self.settings.with_effort(self.effort))
         if self.units not in UNIT_FACTORS:
             raise ModelError(f"unknown unit system {self.units!r}", field="units",
                              hint=f"use {', '.join(UNIT_FACTORS)}")
