@@ -55,6 +55,8 @@ demo: system-deps venv
 	$(VENV)/bin/engsim animate --example v6-diesel --mode all -o $(DEMO_DIR)/modes
 	$(VENV)/bin/engsim report --example v6-diesel -o $(DEMO_DIR)/report.html --idle-rpm 750 --cylinders 6 \
 	    --verify --videos --webm --design engsim/examples/v6-diesel/design.toml
+	$(VENV)/bin/engsim transient --example i4-lanchester --event engsim/examples/i4-lanchester/run-up.toml \
+	    -o $(DEMO_DIR)/run-up --video --slow-motion 1 --exaggeration 10
 	$(VENV)/bin/engsim solve --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-report.txt
 	$(VENV)/bin/engsim verify --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-verify.txt
 	$(VENV)/bin/engsim picture --example v6-diesel-cradle --mode 7 -o $(DEMO_DIR)/v6-diesel-cradle-mode7.png

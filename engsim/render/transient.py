@@ -74,6 +74,8 @@ def animate_transient(result, path, *, geometry=None, options: video.RenderOptio
             w = video.open_writer(tmp, options)
             try:
                 for k in range(nframes):
+                    if getattr(result, "rpm", None) is not None:  # a run-up: the crank speed on screen
+                        stage.set_banner(lines + [video.rpm_banner(np.interp(t_phys[k], result.time, result.rpm))])
                     keep = np.append(np.arange(0, k + 1, stride), k)
                     pts = trail[keep]
                     segs = [(pts[i], pts[i + 1], _TRAIL_RGBA, 0.006) for i in range(len(pts) - 1)
