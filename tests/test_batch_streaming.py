@@ -239,3 +239,24 @@ def test_cli_results_summary_writes_and_names_summary_json_alone(tmp_path, capsy
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--report" in err[0] and "--results summary" in err[0]
     assert not (tmp_path / "r").exists()
+
+
+def test_the_columns_of_a_killed_run_are_removed_by_the_next_run(tmp_path):
+    """A run killed while streaming leaves its temporary columns (named by its pid): a fresh run on the
+    folder removes them, a resumed one removes those of a process that is gone and keeps a live one's."""
+    import os
+    import subprocess
+    import sys
+    study = read_study(study_file(tmp_path, MC.format(n=6)))
+    out = tmp_path / "out"
+    batch.run_batch(out, studies=[study])
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()  # a pid that has exited
+    gone = out / f".summary.json.stream-{dead}.tmp.f1"
+    live = out / f".summary.json.stream-{os.getppid()}.tmp.f1"  # the parent process lives
+    for p in (gone, live):
+        p.write_bytes(b"\0" * 8)
+    batch.run_batch(out, studies=[study], resume=True)
+    assert not gone.exists() and live.exists()
+    batch.run_batch(out, studies=[study], overwrite=True)
+    assert not live.exists() and not list(out.glob(".summary.*"))

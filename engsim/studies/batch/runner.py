@@ -107,24 +107,17 @@ def _open_results(outdir, resume, background, overwrite=False, keep=True) -> Res
     return results
 
 
-def _summarize_run(outdir, studies, all_keys, results, chunks, stream) -> tuple:
+def _summarize_run(outdir, studies, all_keys, results, chunks) -> tuple:
     """The summary files of the finished run (what other resumed runs appended included); closes ``results``.
     Returns ``(table, stats, met)``."""
     try:
         results.refresh()  # what other resumed runs on the folder appended
         table = ResultTable.build(all_keys, results.records, chunks)
-        if stream is not None and table.keys != [k for c in chunks for k in c["keys"]]:
-            stream.abort()  # not this run's chunks in order after all: written from the table instead
-            stream = None
         targets = {}
         for s in studies:
             targets.update(s.targets)
         stats, met = summarize(table, targets)
-        write_summaries(outdir, table, stats, met, results=results.digest(), stream=stream)
-    except BaseException:
-        if stream is not None:
-            stream.abort()
-        raise
+        write_summaries(outdir, table, stats, met, results=results.digest())
     finally:
         results.close()
     return table, stats, met
@@ -267,13 +260,12 @@ def _run(outdir, files, studies, run, options, executor, results, progress, veri
     all_keys = [t.key for t in tasks]
     for s in vectorized:
         all_keys += keys_of[id(s)]
-    stream = None  # a fresh run of one study alone is streamed (_run_streamed): here the summaries come last
-    try:
+    try:  # (a fresh run of one study alone is streamed, _run_streamed: here the summaries come last)
         first = state["first"]
         while True:  # passes: another resumed run may hold claims; wait for them, redo those of runs that died
             for s in vectorized:
                 analytic_study(s, keys_of[id(s)], options, results, progress, t0, counters, chunks,
-                               count_skipped=first, stream=stream)
+                               count_skipped=first)
             todo = [t for t in tasks if not results.done(t.key)]
             if first:
                 counters["skipped"] += len(tasks) - len(todo)
@@ -293,8 +285,6 @@ def _run(outdir, files, studies, run, options, executor, results, progress, veri
             if results.pending(all_keys):
                 time.sleep(0.2)
     except BaseException:
-        if stream is not None:
-            stream.abort()
         results.close()
         raise
     finally:
@@ -302,7 +292,7 @@ def _run(outdir, files, studies, run, options, executor, results, progress, veri
             gc.enable()
         if own and executor is not None:
             executor.close()
-    table, stats, met = _summarize_run(outdir, studies, all_keys, results, chunks, stream)
+    table, stats, met = _summarize_run(outdir, studies, all_keys, results, chunks)
     failed = int(len(table) - table.ok.sum())
     return BatchSummary(total=total, done=counters["done"], failed=failed, skipped=counters["skipped"],
                         seconds=time.perf_counter() - t0, stats=stats, targets=met)

@@ -24,7 +24,7 @@ from engsim.util.background import Background
 
 __all__ = ["SUMMARY_FILES", "write_summaries", "remove_summaries", "remove_dead_streams", "summary_cols",
            "csv_body", "csv_field", "PLAIN_CSV", "pyarrow_modules", "SummaryStream", "write_summary_json",
-           "column_file"]
+           "column_file", "file_sha256"]
 
 #: Text that a CSV field holds without quotes (no comma, quote or line break).
 PLAIN_CSV = re.compile(r'[^,"\r\n]*')
@@ -43,6 +43,15 @@ def _numbers(values) -> str:
 #: The summary files, written after the results they summarize; summary.json last, with the
 #: digest of results.jsonl and of each summary file it vouches for.
 SUMMARY_FILES = ("summary.csv", "summary.parquet", "summary.json")
+
+
+def file_sha256(path) -> str:
+    """The sha256 of a file, read a block at a time (a large study's summary.parquet is not held whole)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _stream_tag() -> str:
@@ -255,7 +264,7 @@ def _write_parquet(outdir, table: ResultTable, cols):
     from engsim.io.atomic import atomic_path
     with atomic_path(Path(outdir) / "summary.parquet") as tmp:
         pq.write_table(tbl, tmp, use_dictionary=_parquet_dictionary(cols))
-    return hashlib.sha256((Path(outdir) / "summary.parquet").read_bytes()).hexdigest()
+    return file_sha256(Path(outdir) / "summary.parquet")
 
 
 class SummaryStream:
@@ -336,8 +345,7 @@ class SummaryStream:
                     self._pq[1].close()
                 except OSError as exc:
                     raise named_os_error(exc, self.outdir / "summary.parquet") from None
-                digests["summary.parquet"] = hashlib.sha256(
-                    self._files["summary.parquet"][1].read_bytes()).hexdigest()
+                digests["summary.parquet"] = file_sha256(self._files["summary.parquet"][1])
         except BaseException:
             self.abort()
             raise

@@ -3,7 +3,9 @@
 A study's cases are solved chunk by chunk with the batched kernel (:func:`engsim.analysis.kernel.solve_batch`,
 the one kernel: :func:`engsim.analysis.solution.solve` is it with N = 1), the next chunk's solve running
 beside this one's formatting; each chunk's floats become text once, for the JSON lines and the CSV rows
-alike, and its results are kept in columns for the summaries.
+alike.  :func:`analytic_study` (a resumed run, several studies) keeps each chunk's results in columns for
+the summaries; a fresh run of one study is streamed instead (:mod:`engsim.studies.batch.stream`), in chunks
+of :func:`chunk_cases`, and keeps none.
 """
 
 from __future__ import annotations
@@ -48,8 +50,7 @@ def chunk_cases(layout, memory: int = CHUNK_MEMORY) -> int:
 PLAIN_JSON = re.compile(r'[ !#-\[\]-~]*')
 
 
-def analytic_study(study, keys, options, results, progress, t0, counters, chunks, *, count_skipped=True,
-                    stream=None):
+def analytic_study(study, keys, options, results, progress, t0, counters, chunks, *, count_skipped=True):
     """Solve a study's cases with the batched kernel, chunk by chunk; append their lines; keep their columns."""
     arrays = study.arrays
     todo = (np.arange(len(keys)) if not results.records  # a fresh folder: every case
@@ -100,8 +101,6 @@ def analytic_study(study, keys, options, results, progress, t0, counters, chunks
                 else:
                     ckeys, labels = [keys[i] for i in idx], [arrays.labels[i] for i in idx]
                 format_chunk(study.path, ckeys, labels, fut.result(), names, multi, head_opts, src, results, chunks)
-                if stream is not None:
-                    stream.add(chunks[-1])
                 counters["done"] += len(idx)
                 if not count_skipped:
                     counters["skipped"] -= len(idx)  # counted as skipped (claimed elsewhere) in the first pass
