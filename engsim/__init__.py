@@ -38,22 +38,29 @@ The packages, top to bottom (docs/architecture.md; tests/test_architecture.py ho
 - :mod:`engsim.errors` -- the error and warning types
 
 MuJoCo is imported only by ``engsim.sim`` and ``engsim.render``, never by the analytic side (``model``,
-``analysis``, ``parameters``, ``studies``, ``io``, ``report``); ``import engsim`` imports neither: the names
-that need them (:func:`verify`, :func:`run_batch`, :func:`write_report`, ...) are loaded on first use.
+``analysis``, ``parameters``, ``studies``, ``io``, ``report``).  ``import engsim`` imports none of the
+subpackages (nor numpy): every name above is loaded on first use, with what it needs and nothing more
+(``engsim.solve`` brings numpy and the analysis, not the file readers; :func:`verify` brings MuJoCo).
 """
 
 from __future__ import annotations
 
-from engsim.analysis.solution import Solution, solve
-from engsim.errors import EngsimError, InputError, InputWarning, ModelError, OptionError, SimulationError
-from engsim.examples import example_path
-from engsim.io import write_input
-from engsim.model.system import DOF_NAMES, CradleMount, EngineSystem, LoadCase, Mount, MountCurve, RigidBody
-from engsim.util.version import ENGSIM_VERSION as __version__
-from engsim.workflows.inputs import read_input
+from typing import TYPE_CHECKING
 
-#: names loaded on first use (they bring MuJoCo, scipy or matplotlib): name -> (module, attribute)
+from engsim.util.version import ENGSIM_VERSION as __version__
+
+#: every public name, loaded on first use (``import engsim`` itself loads nothing else, not even numpy; a
+#: command or a script pays for what it uses): name -> (module, attribute)
 _LAZY = {
+    **{name: ("engsim.model.system", name) for name in ("DOF_NAMES", "CradleMount", "EngineSystem", "LoadCase",
+                                                         "Mount", "MountCurve", "RigidBody")},
+    **{name: ("engsim.errors", name) for name in ("EngsimError", "InputError", "InputWarning", "ModelError",
+                                                   "OptionError", "SimulationError")},
+    "solve": ("engsim.analysis.solution", "solve"),
+    "Solution": ("engsim.analysis.solution", "Solution"),
+    "read_input": ("engsim.workflows.inputs", "read_input"),
+    "write_input": ("engsim.io", "write_input"),
+    "example_path": ("engsim.examples", "example_path"),
     "static": ("engsim.analysis.operating_point", "static"),
     "sensitivities": ("engsim.analysis.sensitivity", "sensitivities"),
     "verify": ("engsim.sim.verify", "verify"),
@@ -73,18 +80,36 @@ _LAZY = {
     "order_response": ("engsim.analysis.orders", "order_response"),
 }
 
+if TYPE_CHECKING:  # for type checkers and editors: the names as plain imports
+    from engsim.analysis.solution import Solution, solve
+    from engsim.errors import EngsimError, InputError, InputWarning, ModelError, OptionError, SimulationError
+    from engsim.examples import example_path
+    from engsim.io import write_input
+    from engsim.model.system import DOF_NAMES, CradleMount, EngineSystem, LoadCase, Mount, MountCurve, RigidBody
+    from engsim.workflows.inputs import read_input
+
 __all__ = ["EngineSystem", "RigidBody", "Mount", "CradleMount", "LoadCase", "MountCurve", "DOF_NAMES", "solve",
            "Solution", "read_input", "write_input", "example_path", "EngsimError", "InputError", "InputWarning",
-           "ModelError", "OptionError", "SimulationError", "__version__", *_LAZY]
+           "ModelError", "OptionError", "SimulationError", "__version__",
+           *[name for name in _LAZY if name not in ("EngineSystem", "RigidBody", "Mount", "CradleMount", "LoadCase",
+                                                     "MountCurve", "DOF_NAMES", "solve", "Solution", "read_input",
+                                                     "write_input", "example_path", "EngsimError", "InputError",
+                                                     "InputWarning", "ModelError", "OptionError", "SimulationError")]]
 
 
 def __getattr__(name):
+    import importlib
     if name in _LAZY:
-        import importlib
         module, attr = _LAZY[name]
         value = getattr(importlib.import_module(module), attr)
         globals()[name] = value  # once
         return value
+    if not name.startswith("_"):  # a subpackage (engsim.analysis, ...), as if imported: import engsim; engsim.io.X
+        try:
+            return importlib.import_module(f"engsim.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"engsim.{name}":
+                raise
     raise AttributeError(f"module 'engsim' has no attribute {name!r}")
 
 

@@ -41,7 +41,8 @@ and what they share:
 - :mod:`engsim.cli.malloc` -- malloc tuning of the command's process (batch)
 
 Importing this package or building the parser (``engsim --help``) loads neither MuJoCo nor
-matplotlib: each handler imports what its command needs when it runs.
+matplotlib: each handler imports what its command needs when it runs, and a command line that names a
+command builds that command's options alone.
 """
 
 from __future__ import annotations
@@ -67,15 +68,27 @@ COMMANDS = (solve, static, convert, mjcf, verify, frf, excitation, orders, dynam
 _Progress = Progress
 
 
-def build_parser() -> Parser:
-    """The ``engsim`` parser: ``--version`` and one subparser per module of :data:`COMMANDS`."""
+def build_parser(only: str | None = None) -> Parser:
+    """The ``engsim`` parser: ``--version`` and one subparser per module of :data:`COMMANDS`.
+
+    ``only``: the name of a command (``"solve"``) to register alone, as :func:`main` does for a command line
+    that starts with one (the other commands' options, and what their defaults import, are not built); any
+    other value: every command.
+    """
     top = Parser(prog="engsim", description="Rigid-body engine-on-mounts dynamics (ENGSIM), cross-validated by MuJoCo.")
     top.add_argument("--version", action="store_true", help="print the version and exit")
     sub = top.add_subparsers(dest="command", parser_class=Parser)
-    for command in COMMANDS:
+    chosen = [m for m in COMMANDS if m.__name__.rpartition(".")[2].replace("_", "-") == only] or COMMANDS
+    for command in chosen:
         command.register(sub)
     top.commands = sub.choices
     return top
+
+
+def _first_command(argv):
+    """The command a command line starts with (None when it starts with an option, ``--help`` or ``--version``)."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    return words[0] if words and not str(words[0]).startswith("-") else None
 
 
 def _flags(parser, args) -> dict:
@@ -149,7 +162,7 @@ def main(argv=None) -> int:
         for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
             warnings.simplefilter("ignore", category)
         try:
-            parser = build_parser()
+            parser = build_parser(only=_first_command(argv))
             code = _dispatch(parser, argv, parsed)
         except (UsageError, EngsimError, OSError, MemoryError, KeyboardInterrupt) as exc:
             args = parsed[0] if parsed else None

@@ -85,14 +85,16 @@ def _report(sol, args) -> str:
 
 def run(args) -> int:
     """Solve the input (at ``--case``'s operating point if given) and print or write the report."""
-    from engsim.analysis.frf import parse_axis
     from engsim.analysis.solution import solve
     from engsim.cli.progress import Progress
     from engsim.io.limits import RATIO_MAX, RATIO_MIN
     if args.ratio is not None and not RATIO_MIN <= args.ratio <= RATIO_MAX:
         raise UsageError(f"--ratio must be positive, between {RATIO_MIN:g} and {RATIO_MAX:g} (the dynamic/static "
                          f"stiffness ratio, 1 to 3 for real mounts), got {args.ratio}")
-    crank = None if args.crank_axis is None else parse_axis(args.crank_axis, "--crank-axis")
+    crank = None
+    if args.crank_axis is not None:
+        from engsim.analysis.frf import parse_axis
+        crank = parse_axis(args.crank_axis, "--crank-axis")
     progress = Progress("solve")  # quiet unless a stage starts after 2 s (a file of many thousand mounts)
     system = load(args)
     progress(1, 3, "solving")

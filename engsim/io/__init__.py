@@ -23,9 +23,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from engsim.io.geoeng import Geometry, read_geoeng
-from engsim.io.legacy import format_legacy, parse_legacy, read_legacy, write_legacy
-from engsim.io.toml_input import format_toml, parse_toml, read_toml, write_toml
+#: the readers and writers, each loaded on first use (reading a TOML file loads neither the legacy
+#: reader nor the GEOENG one): name -> module
+_LAZY = {"read_geoeng": "engsim.io.geoeng", "Geometry": "engsim.io.geoeng",
+         **{name: "engsim.io.legacy" for name in ("format_legacy", "parse_legacy", "read_legacy", "write_legacy")},
+         **{name: "engsim.io.toml_input" for name in ("format_toml", "parse_toml", "read_toml", "write_toml")}}
 
 __all__ = ["read_input", "write_input", "read_legacy", "parse_legacy", "write_legacy", "format_legacy",
            "read_toml", "parse_toml", "write_toml", "format_toml", "read_geoeng", "Geometry",
@@ -61,10 +63,28 @@ def read_input(path, *, check=None):
     test; the readers themselves never import the analysis).  None: the file is parsed and the model
     built and validated (every value, every body), without that check.
     """
-    return (read_toml if input_format(path) == "toml" else read_legacy)(path, check=check)
+    if input_format(path) == "toml":
+        from engsim.io.toml_input import read_toml
+        return read_toml(path, check=check)
+    from engsim.io.legacy import read_legacy
+    return read_legacy(path, check=check)
 
 
 def write_input(system, path, fmt: str | None = None) -> None:
     """Write ``system`` in ``fmt`` (``"toml"``/``"legacy"``, default from the extension)."""
     fmt = fmt or input_format(path)
-    (write_toml if fmt == "toml" else write_legacy)(system, path)
+    if fmt == "toml":
+        from engsim.io.toml_input import write_toml
+        write_toml(system, path)
+    else:
+        from engsim.io.legacy import write_legacy
+        write_legacy(system, path)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value  # once
+        return value
+    raise AttributeError(f"module 'engsim.io' has no attribute {name!r}")

@@ -35,7 +35,6 @@ deep.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import re
 try:  # the compiled parser of the [speed] extra: the same TOML 1.0 grammar (tomllib is its copy), ~2x faster
@@ -49,7 +48,6 @@ import numpy as np
 
 from engsim.errors import InputError, ModelError, OptionError
 from engsim.io import limits
-from engsim.io.atomic import write_text_atomic
 from engsim.io.locate import TomlLocator, blank_strings_and_comments
 from engsim.io.validate import (DECIMAL_CONTEXT, Where, toml_leaf, check_body, check_count, check_mount_axes,
                                  check_principal_axes, check_system, check_unit_vector, check_values,
@@ -330,6 +328,7 @@ _UNITS_ADVICE = {
 
 def _did_you_mean(key, allowed) -> str:
     """``"did you mean 'x'? "`` for the closest of ``allowed`` to a misspelt ``key`` ("" when none is close)."""
+    import difflib  # an error's hint only: not loaded by a file that reads
     close = difflib.get_close_matches(str(key), sorted(allowed), n=1)
     return f"did you mean {close[0]!r}? " if close else ""
 
@@ -1132,4 +1131,5 @@ def _dynamic_lines(m: Mount, e, u) -> list:
 
 def write_toml(system: EngineSystem, path, *, units: str = "SI") -> None:
     """Write ``system`` as engsim TOML, atomically."""
+    from engsim.io.atomic import write_text_atomic  # writers only (tempfile): not loaded by a reader
     write_text_atomic(path, format_toml(system, units=units))
