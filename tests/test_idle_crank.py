@@ -125,3 +125,12 @@ def test_bad_harmonics_is_one_line(capsys):
     code, out, err = _cli(capsys, "frf", "--example", "i4-lanchester", "--n", "20", "--idle-rpm", "800",
                           "--harmonics", "0")
     assert code == 2 and "--harmonics" in err and len(err.strip().splitlines()) == 1
+
+
+def test_cylinder_count_flags_beside_a_crank_train_are_named_unused(capsys):
+    code, out, err = _cli(capsys, "frf", "--example", "i4-lanchester", "--n", "20", "--idle-rpm", "800",
+                          "--cylinders", "6", "--torque-amplitude", "50")
+    assert code == 0
+    warnings = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "--cylinders and --torque-amplitude not used" in warnings[0]
+    assert "orders 2, 4, 6" in out  # the crank train's four cylinders, not the six given

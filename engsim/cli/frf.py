@@ -7,7 +7,7 @@ from pathlib import Path
 
 from engsim.cli.common import add_case, add_input, add_json, add_output, add_units, at_case, load, option, wrote
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "warn_unused_cylinder_count"]
 
 
 def register(subparsers):
@@ -40,9 +40,9 @@ def register(subparsers):
     add_json(p)
     p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake analysis (with a [crank_train] its "
                                                   "load at the firing orders; else --cylinders and --torque-amplitude)")
-    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6; "
+    p.add_argument("--cylinders", type=int, default=None, help="cylinders of the four-stroke engine (default 6; "
                                                             "without a [crank_train])")
-    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100; "
+    p.add_argument("--torque-amplitude", default=None, help="N*m, one value or one per harmonic (default 100; "
                                                              "without a [crank_train])")
     p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
     add_case(p)
@@ -69,16 +69,30 @@ def _idle(args, system, crank_train):
         return None
     if crank_train is not None:
         from engsim.analysis.crank_idle import crank_train_idle_shake
+        warn_unused_cylinder_count(args)
         return crank_train_idle_shake(system, crank_train, rpm=args.idle_rpm, harmonics=args.harmonics,
                                       damping=args.damping)
     try:
-        amps = [float(v) for v in args.torque_amplitude.split(",")]
+        amps = [float(v) for v in (args.torque_amplitude or "100").split(",")]
     except ValueError:
         raise OptionError(f"--torque-amplitude: expected N*m values 'A' or 'A1,A2,...', "
                           f"got {args.torque_amplitude!r}") from None
-    return frf.idle_shake(system, rpm=args.idle_rpm, cylinders=args.cylinders,
+    return frf.idle_shake(system, rpm=args.idle_rpm, cylinders=6 if args.cylinders is None else args.cylinders,
                           amplitude=amps[0] if len(amps) == 1 else amps, harmonics=args.harmonics,
                           damping=args.damping)
+
+
+def warn_unused_cylinder_count(args):
+    """A warning when ``--cylinders`` or ``--torque-amplitude`` is given beside a [crank_train], which
+    gives the idle shake's load instead."""
+    given = [flag for flag, v in (("--cylinders", args.cylinders), ("--torque-amplitude", args.torque_amplitude))
+             if v is not None]
+    if given:
+        import warnings
+
+        from engsim.errors import InputWarning
+        warnings.warn(f"{' and '.join(given)} not used: the input's [crank_train] gives the idle shake's load (its "
+                      "cylinders and their excitation at the firing orders)", InputWarning, stacklevel=2)
 
 
 def _crank_train(args, system):

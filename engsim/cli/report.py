@@ -30,9 +30,9 @@ def register(subparsers):
     p.add_argument("--damping", choices=("both", "viscous", "structural", "none"), default="both")
     p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake table (none without it; with a "
                                                   "[crank_train] its load at the firing orders)")
-    p.add_argument("--cylinders", type=int, default=6, help="cylinders of the four-stroke engine (default 6; "
+    p.add_argument("--cylinders", type=int, default=None, help="cylinders of the four-stroke engine (default 6; "
                                                             "without a [crank_train])")
-    p.add_argument("--torque-amplitude", default="100", help="N*m, one value or one per harmonic (default 100; "
+    p.add_argument("--torque-amplitude", default=None, help="N*m, one value or one per harmonic (default 100; "
                                                              "without a [crank_train])")
     p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
     p.add_argument("--orders-rpm", default="600:6000:25", metavar="START:STOP:STEP",
@@ -80,16 +80,18 @@ def _check_frf(args, system, crank_train=None) -> tuple:
         option("--frf", lambda e=e: frf.parse_excitation(e, system))
     option("--fmin/--fmax", lambda: frf.frequency_grid(args.fmin, args.fmax, n=args.n, system=system))
     try:
-        amps = tuple(float(v) for v in args.torque_amplitude.split(","))
+        amps = tuple(float(v) for v in (args.torque_amplitude or "100").split(","))
     except ValueError:
         raise UsageError(f"--torque-amplitude: expected N*m values 'A' or 'A1,A2,...', "
                          f"got {args.torque_amplitude!r}") from None
     if args.idle_rpm is not None and crank_train is None:
-        option("--idle-rpm", lambda: frf.idle_shake(system, rpm=args.idle_rpm, cylinders=args.cylinders,
+        option("--idle-rpm", lambda: frf.idle_shake(system, rpm=args.idle_rpm, cylinders=6 if args.cylinders is None else args.cylinders,
                                                      amplitude=amps[0] if len(amps) == 1 else list(amps),
                                                      harmonics=args.harmonics, damping=args.damping))
     elif args.idle_rpm is not None:
         from engsim.analysis.crank_idle import crank_train_idle_shake
+        from engsim.cli.frf import warn_unused_cylinder_count
+        warn_unused_cylinder_count(args)
         option("--idle-rpm", lambda: crank_train_idle_shake(system, crank_train, rpm=args.idle_rpm,
                                                              harmonics=args.harmonics, damping=args.damping))
     return amps
@@ -148,7 +150,7 @@ def _options(args, system, path, crank_train=None):
     vopts = _verify_options(args)
     return ReportOptions(ratio=args.ratio, excitations=excitations, fmin=args.fmin, fmax=args.fmax,
                          n_frequencies=args.n, damping=args.damping, idle_rpm=args.idle_rpm,
-                         cylinders=args.cylinders, harmonics=args.harmonics, torque_amplitude=amps,
+                         cylinders=6 if args.cylinders is None else args.cylinders, harmonics=args.harmonics, torque_amplitude=amps,
                          picture=not args.no_picture, verify=vopts, videos=args.videos, webm=args.webm,
                          geometry=geometry(args), design=design, case=args.case,
                          **_orders_options(args, system, crank_train))
