@@ -93,7 +93,8 @@ def test_fits_stay_inside_what_a_model_file_may_hold(tmp_path):
     rubber = StiffnessTable(frequency_hz=f, stiffness_n_per_m=150000 * (1 + 0.05 * np.log(f)), loss_angle_deg=[6.0] * 8)
     for start in (None, (1.5e5, 100.0, 1e-300, 1e3, 3e4)):  # the second starts the fluid mass below the range
         fit = ds.fit_mount(rubber, "hydraulic", x0=start)
-        values = [getattr(fit.model, p) for p in fit.model.PARAMS]
+        # k_b (the bellows) is not fitted (a k*(f) table does not determine it) and stays at its default 0
+        values = [getattr(fit.model, p) for p in fit.model.PARAMS if p != "k_b"]
         assert all(limits.MAGNITUDE_MIN <= v <= limits.MAGNITUDE_MAX for v in values), values
         assert np.isfinite(fit.model.track_frequency_hz)
     fit = ds.fit_mount(rubber, "hydraulic", x0=(1.5e5, 100.0, 1e-300, 1e3, 3e4))
