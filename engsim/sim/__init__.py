@@ -8,6 +8,7 @@ The model and its elements:
 - :mod:`engsim.sim.lumped` -- hydraulic and Maxwell mount axes built exactly (internal bodies, tendons)
 - :mod:`engsim.sim.mjcf_file` -- an existing MJCF file checked as it is
 - :mod:`engsim.sim.defaults` -- integrator, timestep and mount backends
+- :mod:`engsim.sim.crank_train` -- the crank train built mechanically (crankshaft, pistons, rods, balance shafts)
 
 Running it:
 
@@ -24,6 +25,7 @@ The checks against the analytic model, typed results:
 - :mod:`engsim.sim.forced` -- the forced-response check
 - :mod:`engsim.sim.case_check` -- MuJoCo at the operating point of a load case
 - :mod:`engsim.sim.hydro` -- the sine dwell of frequency-dependent mounts
+- :mod:`engsim.sim.verify_orders` -- the crank train's checks: held fixed (the excitation), free (the orders)
 
 - :mod:`engsim.sim.transient` -- transient events (tip-in, start, shift, road input) in the time domain
 """

@@ -1,0 +1,550 @@
+"""The crank train built mechanically in MuJoCo, inside the body it sits in (``engsim mjcf --crank-train``).
+
+The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.sim.spec.build_spec`:
+
+- The crankshaft ``crankshaft`` on a hinge ``crankshaft_hinge`` about the crank axis through
+  ``crank_centre``, a child of the crank train's body.  Its inertia about the crank axis is
+  ``rotating_inertia`` in all (the point masses it carries included): the throws' rotating masses at crank
+  radius along each throw, the counterweights (at crank radius, ``mass_radius / r`` kg), and an axisymmetric
+  remainder ``J - sum m rho^2`` (a disk: half of it about the transverse axes) on the axis.
+- Each piston ``piston<i>`` (``reciprocating_mass``) on a slide ``piston<i>_slide`` along its cylinder axis.
+- Each connecting rod as its two-mass equivalent, with the SAME masses as the analytic side: the small
+  end's share is in ``reciprocating_mass`` (the piston), the big end's in the throw's rotating mass; the
+  rod itself is massless.  It is a spatial tendon ``rod<i>`` from the crank pin (site ``crankpin<i>`` on
+  the crankshaft) to the piston pin (site ``pin<i>``) whose length is held at ``con_rod`` by a tendon
+  equality ``rod<i>_length``.  Why a tendon: a massless rod between two pins is a two-force member, and a
+  tendon's force acts along the line between its sites on both bodies, which is exactly that member; a
+  rod *body* would need a mass (MuJoCo refuses massless moving bodies), whose inertia the analytic side does
+  not have, and a ``connect`` closing its loop adds three rows and a badly conditioned light body.  The
+  equality is a soft constraint (MuJoCo's only kind), made stiff (direct ``solref``, the natural frequency
+  ``CONSTRAINT_RATE / timestep``) and nearly hard (``solimp`` 0.9999).  MuJoCo's constraint acts on
+  ``J qacc`` and leaves out ``dJ/dt qdot`` (the crank pin's centripetal acceleration), so the rod runs
+  stretched by about ``(dJ/dt qdot) / K`` (5e-5 m at 3000 rpm and 100 steps per period of order 4), and
+  the piston's acceleration measured in MuJoCo differs from the rigid crank-slider's by about 3e-3 of
+  itself at 3000 rpm, nearly independent of the step (measured at 100 and 400 steps per period of the
+  highest order): this, not the analytic side, limits the held-fixed check (:mod:`engsim.sim.verify_orders`).
+- Each balance shaft ``balance_shaft<j>`` on its own hinge about its ``direction`` through its ``position``,
+  its unbalance a point mass at :data:`SHAFT_RADIUS` (``mass_radius / SHAFT_RADIUS`` kg), turning at
+  ``sense * order`` times crank speed.
+- The drive (``drive="servo"``, the default and what ``engsim mjcf --crank-train`` writes): a velocity servo
+  ``crankshaft_drive`` (and ``balance_shaft<j>_drive``) on a site transmission, i.e. a torque from the world
+  on the shaft, whose reaction does NOT act on the engine body: the analytic model sends the crankshaft
+  torque to the driveline and lets the body take only the reaction of the crank mechanism (``-T`` about the
+  crank axis, from the pistons' side thrust).  Its target speed is the actuator's ``ctrl`` (rad/s).  With
+  ``drive="flywheel"`` (the held-fixed check) there is no actuator: the shafts' inertia about their axes is
+  multiplied by :data:`FLYWHEEL_SCALE`, so that the crank torque changes the speed by about 1e-8 of itself
+  (no gyroscopic effect: the body is held).
+- The gas force is not in the MJCF (it depends on the crank angle): :func:`gas_wrenches` gives it as equal
+  and opposite ``xfrc_applied`` on each piston and on the body at the cylinder head, from the pressure curve
+  at the cylinder's crank angle.
+
+The body's own mass properties are reduced by the mechanism's MEAN mass distribution over the cycle
+(:func:`mean_mass`) so that the total is the model's measured body; what is left out is the parametric
+variation of the mechanism's inertia over the cycle (the pistons' travel), which
+:attr:`MeanMass.inertia_variation` states relative to the body's inertia (below 1e-4 for the examples).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import mujoco
+
+from engsim.analysis.excitation import piston_motion
+from engsim.errors import ModelError, OptionError
+from engsim.model.crank_train import CrankTrain, perpendicular_unit
+
+__all__ = ["RodTargets", "add_crank_train", "build_crank_train_spec", "mean_mass", "gas_wrenches", "pressures", "MeanMass",
+           "Mechanism", "SHAFT_RADIUS", "FLYWHEEL_SCALE", "CONSTRAINT_RATE", "SERVO_GAIN", "POINT_INERTIA", "DRIVES"]
+
+#: m: radius of a balance shaft's unbalance point mass (its spin inertia is ``mass_radius * SHAFT_RADIUS``,
+#: 7e-5 kg*m^2 for the inline four's shafts, against 0.15 kg*m^2 of the crank: the gyroscopic effect the
+#: analytic model does not have; a Lanchester pair's cancel).
+SHAFT_RADIUS = 0.02
+#: The held-fixed check's shafts: their inertia about their axes times this (a flywheel that holds the speed).
+FLYWHEEL_SCALE = 1e7
+#: The rods' length constraints: natural frequency ``CONSTRAINT_RATE / timestep`` (critically damped): well
+#: inside RK4's stability limit (2.8), stiff enough that the violation is ~1e-9 of the stroke.
+CONSTRAINT_RATE = 0.5
+#: The velocity servos' gain times the step over the shaft's spin inertia (RK4's stability limit is 2.78):
+#: the speed then gives way by ``T dt / (SERVO_GAIN J)`` to a torque ``T`` (about 2e-4 of the speed at 3000 rpm).
+SERVO_GAIN = 2.0
+#: kg*m^2: the rotational inertia given to a point mass (a piston, a shaft's unbalance): MuJoCo needs some.
+POINT_INERTIA = 1e-9
+#: The drives :func:`add_crank_train` builds.
+DRIVES = ("servo", "flywheel")
+
+
+def _rot(axis, angle_rad, v):
+    """Rodrigues: ``v`` turned by ``angle_rad`` about the unit ``axis``."""
+    a = np.asarray(axis, float)
+    v = np.asarray(v, float)
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return v * c + np.cross(a, v) * s + a * (a @ v) * (1 - c)
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """The element names of the mechanism :func:`add_crank_train` built, and its constants.
+
+    Attributes
+    ----------
+    body : str
+        The body it sits in.
+    crank_joint : str
+    pistons, piston_joints, rods : tuple of str
+        Per cylinder.
+    shafts, shaft_joints : tuple of str
+        Per balance shaft.
+    actuators : tuple of str
+        The drives (crank first), empty with ``drive="flywheel"``.
+    spin_inertia : float, kg*m^2
+        The crankshaft's inertia about its axis as built (``rotating_inertia``, or more when its point masses
+        alone exceed it; times :data:`FLYWHEEL_SCALE` with the flywheel drive).
+    """
+
+    body: str
+    crank_joint: str
+    pistons: tuple
+    piston_joints: tuple
+    rods: tuple
+    shafts: tuple
+    shaft_joints: tuple
+    actuators: tuple
+    spin_inertia: float
+
+
+def _crank_points(ct: CrankTrain):
+    """(masses (n,), points (n, 3) in the crank's frame at crank angle 0, from crank_centre): the throws'
+    rotating masses and the counterweights."""
+    a, r = ct.crank_axis_array, ct.radius
+    masses, points = [], []
+    for c in ct.cylinders:
+        if c.rotating_mass > 0:
+            masses.append(c.rotating_mass)
+            points.append(c.offset * a + r * _rot(a, -np.deg2rad(c.tdc_deg), c.axis_array))
+    e0 = ct.reference_direction
+    for w in ct.counterweights:
+        if w.mass_radius > 0:
+            masses.append(w.mass_radius / r)
+            points.append(w.offset * a + r * _rot(a, np.deg2rad(w.angle_deg), e0))
+    return np.array(masses), np.array(points).reshape(-1, 3)
+
+
+def _point_inertia(m, p):
+    """(3, 3) kg*m^2: point masses ``m`` (n,) at ``p`` (n, 3) about the origin."""
+    p = np.atleast_2d(p)
+    return sum(mi * (pi @ pi * np.eye(3) - np.outer(pi, pi)) for mi, pi in zip(m, p)) if len(m) else np.zeros((3, 3))
+
+
+def _crank_inertial(ct: CrankTrain, scale=1.0):
+    """The crankshaft's (mass, com (3,), inertia about com (3, 3)) in its frame at crank angle 0, and its spin
+    inertia about the axis."""
+    a = ct.crank_axis_array
+    m, p = _crank_points(ct)
+    spin_points = float(sum(mi * (pi @ pi - (pi @ a) ** 2) for mi, pi in zip(m, p)))
+    base_j = max(ct.rotating_inertia - spin_points, 1e-6)
+    base_j = base_j * scale + (scale - 1.0) * spin_points  # the flywheel: the whole spin inertia times scale
+    base_m = 1e-3
+    inertia = base_j * np.outer(a, a) + (base_j / 2 + 1e-6) * (np.eye(3) - np.outer(a, a))
+    mass = base_m + float(m.sum())
+    com = (p.T @ m) / mass if len(m) else np.zeros(3)
+    about_origin = inertia + _point_inertia(m, p)
+    about_com = about_origin - mass * (com @ com * np.eye(3) - np.outer(com, com))
+    return mass, com, about_com, base_j + spin_points
+
+
+def _shaft_mass(shaft, up, scale=1.0):
+    """(mass, its point at crank angle 0 from the shaft's position (3,), spin inertia about its axis) of a
+    balance shaft: its unbalance points along ``up`` (made perpendicular to its axis) turned by ``phase_deg``."""
+    b = np.array(shaft.direction)
+    e = perpendicular_unit(up, b)
+    m = max(shaft.mass_radius / SHAFT_RADIUS, 1e-6)
+    vec = SHAFT_RADIUS * _rot(b, np.deg2rad(shaft.phase_deg), e)
+    return m, vec, m * SHAFT_RADIUS ** 2 * scale
+
+
+@dataclass(frozen=True)
+class MeanMass:
+    """The mechanism's mass distribution averaged over the cycle, about the body's C.G. (global axes).
+
+    Attributes
+    ----------
+    mass : float, kg
+    first_moment : (3,) float, kg*m
+        ``sum m (p - cg)`` averaged.
+    inertia : (3, 3) float, kg*m^2
+        About the body's C.G., averaged.
+    inertia_variation : float
+        The largest deviation of the mechanism's inertia from its mean over the cycle (spectral norm), as a
+        fraction of the smallest principal moment of the body's: the parametric variation the rigid model
+        leaves out.
+    """
+
+    mass: float
+    first_moment: np.ndarray
+    inertia: np.ndarray
+    inertia_variation: float
+
+
+def _mechanism_samples(system, ct: CrankTrain, n=720):
+    """Per crank-angle sample over the cycle: (mass, first moments (n, 3), inertias (n, 3, 3)) about the C.G."""
+    cg = system.get_body(ct.body).cg_array
+    a = ct.crank_axis_array
+    phi = np.arange(n) * (np.deg2rad(ct.cycle_deg) / n)
+    mc, com, icom, _ = _crank_inertial(ct)
+    base = ct.crank_centre_array - cg
+    first = np.zeros((n, 3))
+    inert = np.zeros((n, 3, 3))
+    mass = mc
+    for k, f in enumerate(phi):
+        p = base + _rot(a, f, com)
+        rot = np.array([_rot(a, f, e) for e in np.eye(3)]).T
+        first[k] += mc * p
+        inert[k] += rot @ icom @ rot.T + _point_inertia([mc], [p])
+    m = ct.reciprocating_mass
+    if m > 0:
+        for c in ct.cylinders:
+            s, _, _ = piston_motion(phi - np.deg2rad(c.tdc_deg), ct.lam)
+            pts = (ct.point(c.offset) - cg)[None] + (ct.radius * s)[:, None] * c.axis_array[None]
+            first += m * pts
+            inert += m * (np.einsum("ni,ni->n", pts, pts)[:, None, None] * np.eye(3) - np.einsum("ni,nj->nij", pts, pts))
+            inert += POINT_INERTIA * np.eye(3)
+            mass += m
+    up = np.array(ct.up)
+    for sh in ct.balance_shafts:
+        ms, vec, _ = _shaft_mass(sh, up)
+        b = np.array(sh.direction)
+        for k, f in enumerate(phi):
+            p = np.array(sh.position) - cg + _rot(b, sh.sense * sh.order * f, vec)
+            first[k] += ms * p
+            inert[k] += _point_inertia([ms], [p]) + POINT_INERTIA * np.eye(3)
+        mass += ms
+    return mass, first, inert
+
+
+def mean_mass(system, crank_train: CrankTrain) -> MeanMass:
+    """The mechanism's mean mass distribution over the cycle (what the body's own is reduced by).
+
+    Parameters
+    ----------
+    system : EngineSystem
+    crank_train : CrankTrain
+
+    Returns
+    -------
+    MeanMass
+    """
+    mass, first, inert = _mechanism_samples(system, crank_train)
+    mean_i = inert.mean(axis=0)
+    dev = max(float(np.linalg.norm(i - mean_i, 2)) for i in inert)
+    body_i = system.get_body(crank_train.body).inertia_array
+    return MeanMass(mass=float(mass), first_moment=first.mean(axis=0), inertia=mean_i,
+                    inertia_variation=dev / float(np.linalg.eigvalsh(body_i).min()))
+
+
+def _reduce_body(mbody, system, ct: CrankTrain) -> MeanMass:
+    """Set the MjSpec body's mass, C.G. and inertia to the measured body's less the mechanism's mean."""
+    body = system.get_body(ct.body)
+    mm = mean_mass(system, ct)
+    rest = body.mass - mm.mass
+    if not rest > 0:
+        raise ModelError(f"the crank train's moving masses ({mm.mass:.6g} kg) are not less than the body's mass "
+                         f"({body.mass:.6g} kg)", field="crank_train.reciprocating_mass",
+                         hint="check the masses: the pistons and the balance shafts are part of the body's mass")
+    c = -mm.first_moment / rest  # the rest's C.G. from the measured one (the total's is at the origin)
+    i_origin = body.inertia_array - mm.inertia
+    i_com = i_origin - rest * (c @ c * np.eye(3) - np.outer(c, c))
+    ev = np.linalg.eigvalsh(i_com)
+    if not (ev[0] > 0 and ev[0] + ev[1] >= ev[2]):
+        raise ModelError("the body's inertia less the crank train's mean inertia is not that of a rigid body "
+                         f"(principal moments {', '.join(f'{e:.4g}' for e in ev)} kg*m^2)", field=f"{ct.body}.inertia",
+                         hint="check the body's inertia and the crank train's masses and rotating_inertia")
+    mbody.explicitinertial = True
+    mbody.mass = float(rest)
+    mbody.ipos = c.tolist()
+    mbody.iquat = [1.0, 0.0, 0.0, 0.0]
+    mbody.fullinertia = [i_com[0, 0], i_com[1, 1], i_com[2, 2], i_com[0, 1], i_com[0, 2], i_com[1, 2]]
+    return mm
+
+
+def _set_inertial(mbody, mass, com, inertia):
+    mbody.explicitinertial = True
+    mbody.mass = float(mass)
+    mbody.ipos = np.asarray(com, float).tolist()
+    mbody.iquat = [1.0, 0.0, 0.0, 0.0]
+    i = np.asarray(inertia, float)
+    mbody.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
+
+
+def _add_drive(spec, name, site, axis, gain):
+    """A velocity servo ``name`` on a site transmission: a torque from the world about ``axis`` on the site's
+    body, ``gain * (ctrl - speed)``."""
+    act = spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_SITE, target=site)
+    act.gear = [0.0, 0.0, 0.0, *np.asarray(axis, float).tolist()]
+    act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+    act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    act.dyntype = mujoco.mjtDyn.mjDYN_NONE
+    act.gainprm[0] = gain
+    act.biasprm[:3] = [0.0, 0.0, -gain]
+    act.ctrllimited = False
+
+
+def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "servo", timestep: float | None = None,
+                    reduce_body: bool = True) -> Mechanism:
+    """Add the mechanism (module docstring) to ``spec``, inside the crank train's body.
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+        Built by :func:`engsim.sim.spec.build_spec` (or one with a body of the crank train's body's name whose
+        frame is at that body's C.G., parallel to the global axes).
+    system : EngineSystem
+    crank_train : CrankTrain
+    drive : {"servo", "flywheel"}
+    timestep : float, optional
+        s; default the spec's: sets the rods' constraint stiffness and the servos' gains.
+    reduce_body : bool
+        Reduce the body's mass properties by the mechanism's mean (:func:`mean_mass`).
+
+    Returns
+    -------
+    Mechanism
+
+    Raises
+    ------
+    OptionError
+        An unknown drive.
+    ModelError
+        The body is not in the spec, or too light for the mechanism.
+    """
+    if drive not in DRIVES:
+        raise OptionError(f"unknown drive {drive!r}; choose one of {DRIVES}")
+    ct = crank_train
+    dt = float(timestep or spec.option.timestep)
+    mbody = spec.body(ct.body)
+    if mbody is None:
+        raise ModelError(f"the crank train's body {ct.body!r} is not in the MuJoCo model", field="crank_train.body")
+    if reduce_body:
+        _reduce_body(mbody, system, ct)
+    cg = system.get_body(ct.body).cg_array
+    a = ct.crank_axis_array
+    scale = FLYWHEEL_SCALE if drive == "flywheel" else 1.0
+    crank = mbody.add_body(name="crankshaft", pos=(ct.crank_centre_array - cg).tolist())
+    mc, com, icom, spin = _crank_inertial(ct, scale)
+    _set_inertial(crank, mc, com, icom)
+    crank.add_joint(name="crankshaft_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=a.tolist(), pos=[0, 0, 0])
+    crank.add_site(name="crankshaft_axis", pos=[0, 0, 0], group=3)
+    k = (CONSTRAINT_RATE / dt) ** 2
+    pistons, joints, rods = [], [], []
+    m_rec = max(ct.reciprocating_mass, 1e-6)
+    for i, c in enumerate(ct.cylinders):
+        u = c.axis_array
+        th = -np.deg2rad(c.tdc_deg)
+        s, _, _ = piston_motion(th, ct.lam)
+        crank.add_site(name=f"crankpin{i}", pos=(c.offset * a + ct.radius * _rot(a, th, u)).tolist(), group=3)
+        piston = mbody.add_body(name=f"piston{i}", pos=(ct.point(c.offset) - cg + ct.radius * float(s) * u).tolist())
+        _set_inertial(piston, m_rec, np.zeros(3), POINT_INERTIA * np.eye(3))
+        piston.add_joint(name=f"piston{i}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=u.tolist(), pos=[0, 0, 0])
+        piston.add_site(name=f"pin{i}", pos=[0, 0, 0], group=3)
+        rod = spec.add_tendon(name=f"rod{i}", width=0.002, group=3)
+        rod.wrap_site(f"crankpin{i}")
+        rod.wrap_site(f"pin{i}")
+        eq = spec.add_equality(name=f"rod{i}_length", type=mujoco.mjtEq.mjEQ_TENDON,
+                               objtype=mujoco.mjtObj.mjOBJ_TENDON, name1=f"rod{i}")
+        eq.solref = [-k, -2.0 * np.sqrt(k)]
+        eq.solimp = [0.9999, 0.9999, 0.001, 0.5, 2.0]
+        pistons.append(f"piston{i}")
+        joints.append(f"piston{i}_slide")
+        rods.append(f"rod{i}")
+    shafts, shaft_joints, actuators = [], [], []
+    up = np.array(ct.up)
+    if drive == "servo":
+        _add_drive(spec, "crankshaft_drive", "crankshaft_axis", a, SERVO_GAIN * spin / dt)
+        actuators.append("crankshaft_drive")
+    for j, sh in enumerate(ct.balance_shafts):
+        b = np.array(sh.direction)
+        ms, vec, sj = _shaft_mass(sh, up, scale)
+        body = mbody.add_body(name=f"balance_shaft{j}", pos=(np.array(sh.position) - cg).tolist())
+        # its unbalance at ``vec``; the flywheel's extra spin inertia as a disk on the axis
+        extra = sj - ms * SHAFT_RADIUS ** 2
+        own = POINT_INERTIA * np.eye(3) + extra * np.outer(b, b) + extra / 2 * (np.eye(3) - np.outer(b, b))
+        _set_inertial(body, ms, vec, own)
+        body.add_joint(name=f"balance_shaft{j}_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=b.tolist(),
+                       pos=[0, 0, 0])
+        body.add_site(name=f"balance_shaft{j}_axis", pos=[0, 0, 0], group=3)
+        if drive == "servo":
+            _add_drive(spec, f"balance_shaft{j}_drive", f"balance_shaft{j}_axis", b, SERVO_GAIN * sj / dt)
+            actuators.append(f"balance_shaft{j}_drive")
+        shafts.append(f"balance_shaft{j}")
+        shaft_joints.append(f"balance_shaft{j}_hinge")
+    return Mechanism(body=ct.body, crank_joint="crankshaft_hinge", pistons=tuple(pistons),
+                     piston_joints=tuple(joints), rods=tuple(rods), shafts=tuple(shafts),
+                     shaft_joints=tuple(shaft_joints), actuators=tuple(actuators), spin_inertia=float(spin))
+
+
+def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool = False, drive: str | None = None,
+                           timestep: float = 1e-4, integrator: str = "RK4", visual: bool = False,
+                           damping: bool = True):
+    """The MjSpec of ``system`` (tendon mounts, :func:`engsim.sim.spec.build_spec`) with the crank train's
+    mechanism in its body.
+
+    Parameters
+    ----------
+    system : EngineSystem
+    crank_train : CrankTrain
+    held_fixed : bool
+        The crank train's body fixed to the world (its free joint removed), as the held-fixed check has it.
+    drive : {"servo", "flywheel"}, optional
+        Default: ``"flywheel"`` when held fixed, else ``"servo"``.
+    timestep : float, s
+    integrator : str
+    visual : bool
+    damping : bool
+        The mounts' viscous damping.
+
+    Returns
+    -------
+    (mujoco.MjSpec, Mechanism)
+    """
+    from engsim.sim.spec import build_spec
+    spec = build_spec(system, timestep=timestep, integrator=integrator, visual=visual, damping=damping)
+    spec.option.tolerance = 1e-13
+    spec.option.iterations = 50
+    if held_fixed:
+        spec.delete(spec.joint(f"{crank_train.body}_free"))
+    mech = add_crank_train(spec, system, crank_train, drive=drive or ("flywheel" if held_fixed else "servo"),
+                           timestep=timestep, reduce_body=not held_fixed)
+    return spec, mech
+
+
+def pressures(crank_train: CrankTrain, rpm: float, phi) -> np.ndarray:
+    """Pa, (n_cyl,): each cylinder's gas pressure at crank angle ``phi`` (rad) and ``rpm`` (zero without gas)."""
+    ct = crank_train
+    if ct.gas is None:
+        return np.zeros(len(ct.cylinders))
+    w = ct.gas.weights([rpm])[0]
+    deg = np.rad2deg(float(phi)) - np.array([c.tdc_deg for c in ct.cylinders])
+    return sum(wj * curve.at(deg, ct.cycle_deg) for wj, curve in zip(w, ct.gas.curves))
+
+
+def gas_wrenches(model, data, system, crank_train: CrankTrain, mech: Mechanism, rpm: float, phi: float,
+                 *, apply: bool = True) -> np.ndarray:
+    """Set the gas forces as ``xfrc_applied``: ``-p A u`` on each piston, ``+p A u`` on the body at the head.
+
+    Parameters
+    ----------
+    model, data : MjModel, MjData
+        Kinematics computed (``xpos``, ``xmat``, ``xipos``).
+    system : EngineSystem
+    crank_train : CrankTrain
+    mech : Mechanism
+    rpm : float
+    phi : float, rad
+        The crank angle the pressure is taken at.
+    apply : bool
+        Write ``xfrc_applied`` (else only return the head's share).
+
+    Returns
+    -------
+    (6,) float
+        The head forces' total force and moment about the body's frame origin (its measured C.G.), world axes.
+    """
+    ct = crank_train
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ct.body)
+    rot = data.xmat[bid].reshape(3, 3)
+    origin = data.xpos[bid]
+    cg = system.get_body(ct.body).cg_array
+    p = pressures(ct, rpm, phi) * ct.piston_area
+    total = np.zeros(6)
+    head_force = np.zeros(3)
+    head_torque = np.zeros(3)
+    for i, c in enumerate(ct.cylinders):
+        u = rot @ c.axis_array
+        f = p[i] * u
+        head = origin + rot @ (ct.point(c.offset) - cg + (ct.radius + ct.con_rod) * c.axis_array)
+        total[:3] += f
+        total[3:] += np.cross(head - origin, f)
+        head_force += f
+        head_torque += np.cross(head - data.xipos[bid], f)
+        if apply:
+            pid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, mech.pistons[i])
+            data.xfrc_applied[pid, :3] = -f
+            data.xfrc_applied[pid, 3:] = 0.0
+    if apply:
+        data.xfrc_applied[bid, :3] = head_force
+        data.xfrc_applied[bid, 3:] = head_torque
+    return total
+
+
+
+
+class RodTargets:
+    """Holds the rods' lengths on the rigid kinematics, through their equalities' targets.
+
+    MuJoCo's constraints act on ``J qacc`` and leave out ``dJ/dt qdot`` (the crank pin's centripetal
+    acceleration and the rod's turning), and a soft constraint also gives way by ``R f`` (its regularizer):
+    left alone, a rod runs stretched by about ``(dJ/dt qdot) / K``.  Each step, from the state MuJoCo has (the
+    pins' positions and velocities, the crankshaft's angular velocity, the constraint rows' ``K``, ``B``,
+    ``R`` and force), this sets each equality's target (``eq_data[0]``, MuJoCo's ``polycoef[0]``) so that
+    MuJoCo's reference acceleration is ``-dJ/dt qdot + R f`` less a weak stabilization
+    (:attr:`STABILIZATION` / timestep, critically damped).
+    """
+
+    #: The stabilization's natural frequency times the timestep.
+    STABILIZATION = 0.05
+
+    def __init__(self, model, mech: Mechanism):
+        self.model = model
+        n = len(mech.rods)
+        self.eq = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{r}_length") for r in mech.rods])
+        self.ten = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, r) for r in mech.rods])
+        self.pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"crankpin{i}") for i in range(n)])
+        self.piston_pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"pin{i}") for i in range(n)])
+        self.crank = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "crankshaft")
+        self.length0 = model.tendon_length0[self.ten].copy()
+        ws = self.STABILIZATION / model.opt.timestep
+        self.k_s, self.b_s = ws * ws, 2.0 * ws
+        self._v = np.zeros(6)
+
+    def rows(self, data) -> np.ndarray:
+        """The constraint rows of the rods' equalities, in their order."""
+        rows = np.flatnonzero(data.efc_type[:data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        order = {int(e): int(r) for e, r in zip(data.efc_id[rows], rows)}
+        return np.array([order[int(e)] for e in self.eq])
+
+    def jdot_qdot(self, data) -> np.ndarray:
+        """(n_rods,) m/s^2: each rod length's second derivative at ``qacc = 0``."""
+        m, v = self.model, self._v
+        mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_BODY, self.crank, v, 0)
+        w = v[:3].copy()
+        xc = data.xpos[self.crank]
+        out = np.empty(len(self.eq))
+        for i, (s1, s2) in enumerate(zip(self.pins, self.piston_pins)):
+            p1, p2 = data.site_xpos[s1], data.site_xpos[s2]
+            mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_SITE, s1, v, 0)
+            v1 = v[3:].copy()
+            mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_SITE, s2, v, 0)
+            dv = v[3:] - v1
+            d = p2 - p1
+            length = float(np.linalg.norm(d))
+            n = d / length
+            a1 = np.cross(w, np.cross(w, p1 - xc))  # the crank pin's acceleration at qacc = 0
+            out[i] = -(n @ a1) + (dv @ dv - (n @ dv) ** 2) / length
+        return out
+
+    def update(self, data) -> None:
+        """Set the targets for the current state (after ``mj_forward``: kinematics and constraint rows)."""
+        if not len(self.eq):
+            return
+        rows = self.rows(data)
+        kbip = data.efc_KBIP[rows]
+        k_imp, b = kbip[:, 0] * kbip[:, 2], kbip[:, 1]
+        length = data.ten_length[self.ten]
+        vel = data.ten_velocity[self.ten]
+        stretch = length - self.length0
+        aref = (-self.jdot_qdot(data) + data.efc_R[rows] * data.efc_force[rows]
+                - self.k_s * stretch - self.b_s * vel)
+        self.model.eq_data[self.eq, 0] = stretch + (aref + b * vel) / k_imp
