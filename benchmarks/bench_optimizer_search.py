@@ -250,7 +250,8 @@ def compare(seed: int, repeat: int, effort: str | None) -> dict:
     at_least = shortfall <= OBJECTIVE_ATOL
     kind = "windows + static" if limits.fmin is not None else "unconstrained"
     print(f"problem {seed:>2} ({kind:>16}): engsim {e_obj:8.4f} % {'feasible' if e_feas else 'INFEASIBLE'} "
-          f"{r.seconds:6.2f} s | baseline {b_obj:8.4f} % {'feasible' if b_feas else 'INFEASIBLE'} {b['seconds']:6.2f} s "
+          f"{r.seconds:6.2f} s | baseline {b_obj:8.4f} % {'feasible' if b_feas else 'INFEASIBLE'} "
+          f"{b['seconds']:6.2f} s "
           f"({b['generations']} generations) | engsim - baseline {e_obj - b_obj:+.4f} points, time ratio "
           f"{r.seconds / b['seconds']:.2f}{'' if at_least else '  (SHORT)'}", flush=True)
     return dict(seed=seed, at_least=at_least, shortfall=shortfall, e=r.seconds, b=b["seconds"])

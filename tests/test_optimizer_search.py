@@ -43,8 +43,9 @@ PYTHON = sys.executable
 def two_basin(s: float = -2.0) -> EngineSystem:
     body = RigidBody(mass=100.0, inertia=np.diag([12.0, 8.0, 18.0]), cg=np.zeros(3))
     positions = [(s, B, 0.0), (s, -B, 0.0), (-A, B, 0.0), (-A, -B, 0.0)]
-    return EngineSystem(body=body, mounts=tuple(Mount(position=p, rates=RATES, angles_deg=(0, 0, 0), name=f"mount{i + 1}")
-                                                for i, p in enumerate(positions)), title="two basins")
+    mounts = tuple(Mount(position=p, rates=RATES, angles_deg=(0, 0, 0), name=f"mount{i + 1}")
+                   for i, p in enumerate(positions))
+    return EngineSystem(body=body, mounts=mounts, title="two basins")
 
 
 def two_basin_spec(constraints=(), **settings) -> DesignSpec:

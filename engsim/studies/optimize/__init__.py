@@ -133,7 +133,8 @@ __all__ = ["DesignSpec", "Variable", "Constraint", "Objective", "VariableSpec", 
            "OptimizerSettings", "ResolvedDesign", "resolve_design", "DesignProblem",
            "ConstraintResult", "DesignEvaluation", "HistoryPoint", "OptimizationResult",
            "read_design", "read_variables", "variables_parameter_set", "evaluate", "optimize", "QUANTITIES",
-           "OBJECTIVES", "METHODS", "OPTIMIZER_LIMITS", "EFFORTS", "DEFAULT_EFFORT", "FINALIST_DISTANCE", "Robustness", "robustness", "rate_corners",
+           "OBJECTIVES", "METHODS", "OPTIMIZER_LIMITS", "EFFORTS", "DEFAULT_EFFORT", "FINALIST_DISTANCE",
+           "Robustness", "robustness", "rate_corners",
            "FEASIBILITY_RTOL", "FD_STEP", "REFERENCE_RATIO", "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES",
            "TOLERANCE_CORNER_SAMPLE", "TOLERANCE_MONTE_CARLO", "POLISH_START_DISTANCE", "limited_blas_threads"]
 

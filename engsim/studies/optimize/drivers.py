@@ -1,12 +1,16 @@
-"""The optimizer: a seeded differential evolution, then SLSQP polishes, best by the feasibility rules.
+"""The optimizer: a seeded differential evolution, then SLSQP polishes from many starts, best by the feasibility rules.
 
 :func:`optimize` runs the global phase (scipy's differential evolution, the
 whole population solved by one kernel call, constraints by the feasibility
-rules, not penalties) and the gradient polish (SLSQP on the scaled
-variables, the constraints as constraints, a max-min objective as an
-epigraph ``max t s.t. KE_i >= t``) from the DE's best and further distinct
-members; a tracker keeps the best design seen, the history and the progress.
-"""
+rules, not penalties), then the local phase: a short gradient polish (SLSQP on
+the scaled variables, exact gradients, the constraints as constraints, a
+max-min objective as an epigraph ``max t s.t. KE_i >= t``) from the DE's best
+and further distinct members (``polish_starts``), and the best distinct ends
+(``finalists`` of the effort) polished on to ``polish_iterations``, so that
+the run does not stop in the first basin it finds.  When no feasible design
+is known after the global phase, a restoration phase (SLSQP minimizing the
+largest scaled constraint miss) runs first, its end one more start.  A tracker
+keeps the best design seen, the history and the progress."""
 
 from __future__ import annotations
 
