@@ -33,7 +33,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "engsim"
 
 LAYERS = (
-    ("engsim", "engsim.cli", "engsim.workflows", "engsim.interactive", "engsim.testing", "engsim.__main__"),
+    ("engsim", "engsim.cli", "engsim.workflows", "engsim.interactive", "engsim.testing", "engsim.__main__",
+     "engsim.web"),
     ("engsim.report",),
     ("engsim.studies",),
     ("engsim.render",),

@@ -31,6 +31,7 @@ The commands, one module each:
 - :mod:`engsim.cli.transient` -- a time-domain event in MuJoCo
 - :mod:`engsim.cli.picture` -- PNG stills of the axes or a mode
 - :mod:`engsim.cli.interactive` -- ENGSIM's dialogue
+- :mod:`engsim.cli.serve` -- the local web app (``serve``)
 
 and what they share:
 
@@ -51,7 +52,8 @@ import sys
 import warnings
 
 from engsim.cli import (animate, batch, calibrate, convert, dynamic_stiffness, excitation, fit_mount, frf, interactive,
-                        mjcf, optimize, orders, picture, report, sensitivity, solve, static, transient, verify)
+                        mjcf, optimize, orders, picture, report, sensitivity, serve, solve, static, transient,
+                        verify)
 from engsim.cli.common import Parser, UsageError
 from engsim.cli.flags import translate
 from engsim.cli.progress import Progress
@@ -61,7 +63,7 @@ __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The command modules in the order ``engsim --help`` lists them.
 COMMANDS = (solve, static, convert, mjcf, verify, frf, excitation, orders, dynamic_stiffness, fit_mount, batch,
-            sensitivity, optimize, calibrate, report, animate, transient, picture, interactive)
+            sensitivity, optimize, calibrate, report, animate, transient, picture, interactive, serve)
 
 #: The display of tests/test_verify.py and tests/test_batch.py, which patch ``engsim.cli._Progress``;
 #: the class is :class:`engsim.cli.progress.Progress` (the same object).
