@@ -18,6 +18,11 @@ def register(subparsers):
     p.add_argument("--gravity", action="store_true",
                    help="gravity on, mounts pre-stretched so the start pose is the static equilibrium")
     p.add_argument("--geometry", help="GEOENG wireframe for the visual (default: the example's, else a box)")
+    p.add_argument("--crank-train", action="store_true",
+                   help="also build the crank train ([crank_train]) mechanically in its body: the crankshaft on a "
+                        "hinge with its velocity servo (ctrl: the speed in rad/s), the pistons on slides, the rods as "
+                        "length-held tendons, the balance shafts; the body's own mass less the mechanism's mean "
+                        "(the gas forces are not in the file: they depend on the crank angle)")
     p.set_defaults(func=run)
 
 
@@ -39,6 +44,18 @@ def run(args) -> int:
                              "models are built on the tendon backend without curves or --gravity)\n")
     spec = build_spec(system, mounts=args.mounts, gravity=args.gravity, geometry=geometry(args),
                       timestep=args.timestep, integrator=args.integrator, curves=curves, dynamic=dynamic)
+    if args.crank_train:
+        from engsim.cli.common import input_path
+        from engsim.errors import InputError
+        from engsim.io.crank_train import read_crank_train
+        from engsim.sim.crank_train import add_crank_train
+        path = input_path(args)
+        ct = read_crank_train(path, system)
+        if ct is None:
+            raise InputError("no [crank_train] table: --crank-train builds the crank train", path=str(path),
+                             field="crank_train",
+                             hint="add [crank_train] with its cylinders, or drop --crank-train")
+        add_crank_train(spec, system, ct, drive="servo", timestep=args.timestep)
     spec.compile()  # fail before writing anything
     write_text_atomic(args.output, to_xml(spec))
     wrote([args.output])

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from engsim.cli.common import UsageError, add_input, add_json, add_sim_options, load, option
+from engsim.cli.common import UsageError, add_input, add_json, add_sim_options, input_path, load, option
 
 __all__ = ["register", "run"]
 
@@ -37,7 +37,59 @@ def register(subparsers):
                         "static curves (vs the Newton equilibrium, 0.1%% of the largest mount force), its "
                         "linearization there (vs the static-tangent M, K to 1e-6, frequencies to 1e-4) and its "
                         "free vibration about the loaded state")
+    p.add_argument("--orders", metavar="RPM", type=float, default=None,
+                   help="check the crank train ([crank_train]) built mechanically in MuJoCo at this rpm instead: "
+                        "held fixed, the load it puts on the body by orders vs engsim excitation (1e-6 of the "
+                        "largest order); free on the mounts with viscous damping, each mount's force by orders vs "
+                        "engsim orders (1e-3 of the largest order force)")
     p.set_defaults(func=run)
+
+
+def _format_orders(result, path) -> str:
+    """The text report of ``verify --orders``."""
+    out = [f"{path}: the crank train in MuJoCo at {result.rpm:g} rpm", ""]
+    for check, what in ((result.held_fixed, "held fixed: the load on the body vs the excitation"),
+                        (result.free, "free on the mounts: the mount forces vs the order response")):
+        out.append(f"{what} (step {check.timestep:.3g} s, {check.steps} steps)")
+        header = "  order   force error" + ("   moment error" if check.moment_errors else "")
+        out.append(header)
+        for i, k in enumerate(check.orders):
+            row = f"  {k:5g}   {check.errors[i]:11.2e}"
+            if check.moment_errors:
+                row += f"   {check.moment_errors[i]:12.2e}"
+            out.append(row)
+        verdict = "PASS" if check.passed else "FAIL"
+        out.append(f"  largest {check.max_error:.2e} (tolerance {check.tolerance:g}, of the largest order): {verdict}")
+        out.append("")
+    out.append("PASS" if result.passed else "FAIL")
+    return "\n".join(out) + "\n"
+
+
+def _run_orders(args) -> int:
+    """``verify --orders RPM``: both crank-train checks; exit 2 without ``[crank_train]``."""
+    from engsim.cli.progress import Progress
+    from engsim.errors import InputError, OptionError
+    from engsim.io.crank_train import read_crank_train
+    from engsim.report.jsonout import to_json
+    from engsim.sim.verify_orders import verify_orders
+    if not (args.orders > 0 and args.orders < float("inf")):
+        raise UsageError(f"--orders: give a positive engine speed in rpm, got {args.orders:g}")
+    system = load(args)
+    path = input_path(args)
+    ct = read_crank_train(path, system)
+    if ct is None:
+        raise InputError("no [crank_train] table: verify --orders checks the crank train", path=str(path),
+                         field="crank_train",
+                         hint="add [crank_train] with its cylinders (see the excitation page of the documentation)")
+    progress = Progress("verify")
+    try:
+        result = verify_orders(system, ct, args.orders, progress=lambda text: progress(0, 1, text))
+    except OptionError as exc:
+        raise OptionError(f"--orders: {exc}") from None
+    finally:
+        progress.close()
+    sys.stdout.write(to_json(result.to_dict()) if args.json else _format_orders(result, path))
+    return 0 if result.passed else 1
 
 
 def run(args) -> int:
@@ -48,6 +100,11 @@ def run(args) -> int:
     from engsim.sim.verify import VerifyOptions, verify
     if not args.rtol > 0:
         raise UsageError(f"--rtol must be positive, got {args.rtol}")
+    if args.orders is not None:
+        if args.frf or args.case or args.mjcf or args.fit_tables:
+            raise UsageError("--orders: not with --frf, --case, --mjcf or --fit-tables (it runs the crank train's "
+                             "own two checks)")
+        return _run_orders(args)
     system = load(args)
     if args.frf:
         from engsim.analysis.frf import parse_excitation
