@@ -4,6 +4,7 @@ to one system only (damping matrices, elastic and torque roll axes)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -178,12 +179,13 @@ def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) 
     ModelError
         When K is singular (mounts leave a rigid-body mode free), or an option is invalid.
     """
-    if crank_axis is None:
-        crank_axis = system.crank_axis
-    crank = np.asarray(crank_axis, float)
-    if crank.shape != (3,) or not np.all(np.isfinite(crank)) or np.linalg.norm(crank) == 0:
-        raise ModelError(f"crank axis must be a non-zero 3-vector, got {crank_axis!r}", field="crank_axis")
-    crank = crank / np.linalg.norm(crank)
+    if crank_axis is None:  # the system's: a unit 3-vector already (EngineSystem checks it)
+        crank = np.array(system.crank_axis, dtype=float)
+    else:
+        crank = np.asarray(crank_axis, float)
+        if crank.shape != (3,) or not np.all(np.isfinite(crank)) or np.linalg.norm(crank) == 0:
+            raise ModelError(f"crank axis must be a non-zero 3-vector, got {crank_axis!r}", field="crank_axis")
+    crank = crank / math.sqrt(crank @ crank)  # np.linalg.norm's arithmetic (sqrt of the dot product)
     if ratio is not None and not (np.isfinite(ratio) and ratio > 0):
         raise ModelError(f"dynamic/static stiffness ratio must be positive, got {ratio!r}", field="ratio")
     ratios = system.static_ratios(override=ratio)
@@ -205,5 +207,5 @@ def solve(system: EngineSystem, *, ratio: float | None = None, crank_axis=None) 
     return Solution(system=system, mass_matrix=m, stiffness_matrix=k, modes=linear.Modes(omega2=w, vectors=v),
                     kinetic_energy_percent=ke, crank_axis=crank,
                     static=properties.StaticDeflection(ratio=common, x=x, mounts=xm,
-                                                       mount_ratios=tuple(float(r) for r in ratios)),
+                                                       mount_ratios=tuple(ratios.tolist())),
                     kernel_result=res)
