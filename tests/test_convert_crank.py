@@ -139,3 +139,15 @@ def test_guided_ratio_message_and_frequency_response_gravity(tmp_path, monkeypat
     out = io.StringIO()
     interactive.run("INPUT.2", stdin=io.StringIO("".join(a + "\n" for a in answers)), stdout=out)
     assert "1 to 3 for real mounts" in out.getvalue() and "RATIO_MIN" not in out.getvalue()
+
+
+def test_guided_run_says_the_toml_hint_its_way(tmp_path, monkeypatch):
+    from engsim import interactive
+    monkeypatch.chdir(tmp_path)
+    answers = ["N", "1", "1.4", "LD", "IN", "x.dat", "QU"]
+    out = io.StringIO()
+    interactive.run(str(example_path("i4-lanchester")), stdin=io.StringIO("".join(a + "\n" for a in answers)),
+                    stdout=out)
+    text = out.getvalue()
+    assert "write it as TOML instead (a *.toml name)" in text and "write_input" not in text
+    assert not (tmp_path / "x.dat").exists()
