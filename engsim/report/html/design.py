@@ -76,8 +76,10 @@ def _sections(r, plots, incs, step) -> tuple:
     step("statics")
     out.append(("frf", "Forced response and transmitted forces", response.frf_html(system, sol, r.responses,
                                                                                     options, plots)))
-    out.append(("idle", "Idle shake", paragraph("Not computed: give --idle-rpm RPM (and --cylinders N) for the "
-                                                "idle-shake table.") if r.idle is None
+    missing = ("Not computed: give --idle-rpm RPM for the idle-shake table (the crank train's load at the firing "
+               "orders)." if r.excitation is not None else
+               "Not computed: give --idle-rpm RPM (and --cylinders N) for the idle-shake table.")
+    out.append(("idle", "Idle shake", paragraph(missing) if r.idle is None
                 else response.idle_html(sol, r.idle, plots)))
     if r.excitation is not None:
         out.append(("excitation", "Engine excitation", orders.excitation_html(r.excitation)))
