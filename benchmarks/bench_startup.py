@@ -28,15 +28,18 @@ import tempfile
 import time
 
 PY = sys.executable
-CLI = ("import sys; from engsim.cli import main; sys.exit(main(sys.argv[1:]))",)
+#: the ``engsim`` console script beside this interpreter (what a user runs), else its equivalent
+SCRIPT = os.path.join(os.path.dirname(PY), "engsim")
+ENGSIM = [SCRIPT] if os.path.exists(SCRIPT) else [PY, "-c", "import sys; from engsim.cli import main; "
+                                                           "sys.exit(main(sys.argv[1:]))"]
 
 COMMANDS = {
     "import numpy": [PY, "-c", "import numpy"],
     "import engsim": [PY, "-c", "import engsim"],
     "import engsim; engsim.solve": [PY, "-c", "import engsim; engsim.solve"],
-    "engsim solve --json": [PY, "-c", *CLI, "solve", "--example", "v6-diesel", "--json"],
-    "engsim solve": [PY, "-c", *CLI, "solve", "--example", "v6-diesel"],
-    "engsim --help": [PY, "-c", *CLI, "--help"],
+    "engsim solve --json": [*ENGSIM, "solve", "--example", "v6-diesel", "--json"],
+    "engsim solve": [*ENGSIM, "solve", "--example", "v6-diesel"],
+    "engsim --help": [*ENGSIM, "--help"],
 }
 GOALS = {"import engsim": 1.15, "engsim solve --json": 1.6}
 
