@@ -11,8 +11,8 @@ tables reordered; files truncated at random bytes, spliced with random bytes;
 odd whitespace, byte-order marks, deep nesting, wrong types of tables and keys.
 
 Each case is classified by an oracle that is part of this test, not of engsim:
-for TOML, tomllib (the TOML grammar) plus the documented schema (README "TOML
-input"); for the legacy format, the documented layout (``engsim.io.legacy``
+for TOML, tomllib (the TOML grammar) plus the documented schema (docs/input.md,
+"Input files and conventions"); for the legacy format, the documented layout (``engsim.io.legacy``
 docstring, "What is accepted, strictly") as sections of numbers.  The classes:
 
 - ``same``: the mutation keeps the file valid and equal in meaning (whitespace,
@@ -230,7 +230,7 @@ def legacy_meaning(data: bytes):
 
 # ---- the TOML oracle: tomllib and the documented schema -------------------------------------------------
 
-_T_TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "format"}
+_T_TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle"}
 _T_BODY = {"name": None, "mass": ("", ()), "weight": ("", ()), "cg": ("length", (3,)),
            "inertia": ("inertia", (3, 3)), "products_of_inertia": ("inertia", (3, 3)),
            "principal_axes_angles_deg": ("", (3, 3))}
@@ -1007,7 +1007,7 @@ def test_mount_count_limits(tmp_path):
 def test_solve_ratio_range_and_finite_output_guard(monkeypatch, capsys):
     assert main(["solve", "--example", "v6-diesel", "--ratio", "1e-308"]) == 2
     err = capsys.readouterr().err
-    assert "--ratio must be positive, between" in err and "RATIO_MIN" in err
+    assert "--ratio must be positive, between" in err and "1 to 3 for real mounts" in err
     import engsim.report.text as text_report
     real = text_report.to_dict
 
