@@ -134,6 +134,9 @@ def _entries(key: str, v):
     if isinstance(v, list) and len(v) == 3 and all(_is_number(x) for x in v):
         names = RATE_ENTRIES if key in _RATE_KEYS else _XYZ
         return [(f".{n}", (i,)) for i, n in enumerate(names)]
+    if isinstance(v, dict) and key == "axes":  # axes = {compression = [x, y, z], lateral = [x, y, z]}
+        return [(f".{a}.{c}", (a, j)) for a, vec in v.items() if isinstance(vec, list) and len(vec) == 3
+                and all(map(_is_number, vec)) for j, c in enumerate(_XYZ)]
     if isinstance(v, list) and v and all(isinstance(x, str) for x in v):
         return [("", ())]  # between: the names joined by commas
     if (isinstance(v, list) and len(v) == 3 and all(isinstance(r, list) and len(r) == 3 and all(map(_is_number, r))
@@ -173,7 +176,7 @@ def fields(doc: dict) -> list:
     """Every editable :class:`Field` of the document: the top-level numbers and title, each body's and
     each mount's keys (tables such as ``curves`` and ``dynamic`` are kept as they are, not edited)."""
     units = _units(doc)
-    top = {k: v for k, v in doc.items() if not isinstance(v, (dict, list)) and k != "units"}
+    top = {k: v for k, v in doc.items() if not isinstance(v, dict) and not _is_table_array(v) and k != "units"}
     out = _table_fields("", top, "model", units)
     for name, table in body_tables(doc):
         out += _table_fields(name, table, "bodies", units)
@@ -190,10 +193,13 @@ def _typed(text: str, old):
         return text
     if isinstance(old, list):  # between: "base, body"
         return [p.strip() for p in text.split(",")]
+    if "#" in text or "\n" in text or "\r" in text:  # one value, never more TOML
+        return text.strip()
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        parsed = tomllib.loads(f"v = {text}")
     except (tomllib.TOMLDecodeError, ValueError):
         return text.strip()
+    return parsed["v"] if set(parsed) == {"v"} else text.strip()
 
 
 def _split(name: str, doc: dict):

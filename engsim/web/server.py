@@ -88,17 +88,19 @@ def _start(options: ServeOptions) -> tuple:
     geometry = None
     if options.input is not None:
         path = Path(options.input)
-        system = read_input(path)  # bad input stops the command before a server starts
-        text = read_input_text(path, utf8=True) if path.suffix.lower() == ".toml" else format_toml(system)
-        name = path.name if path.suffix.lower() == ".toml" else path.stem + ".toml"
         folder = path.resolve().parent
     else:
         path = example_path(options.example or "v6-diesel")
-        text, name, folder = read_input_text(path, utf8=True), path.name, Path.cwd()
+        folder = Path.cwd()
         try:
             geometry = read_geoeng(example_path(options.example or "v6-diesel", "geometry"))
         except (EngsimError, OSError):
             geometry = None
+    system = read_input(path)  # bad input stops the command before a server starts
+    if path.suffix.lower() == ".toml":
+        text, name = read_input_text(path, utf8=True), path.name
+    else:  # a legacy file: its TOML form
+        text, name = format_toml(system), (options.example or path.stem) + ".toml"
     workdir = Path(options.workdir).resolve() if options.workdir is not None else folder
     if not workdir.is_dir():
         raise InputError(f"{workdir}: the working folder is no folder; give an existing one")
@@ -209,7 +211,8 @@ class _Api:
 
     @_guarded
     async def page(self, request: Request):
-        """The page, its template's ``{{TOKEN}}`` and ``{{TAB}}`` filled in (a new tab unless ``tab`` names one)."""
+        """The page, its template's ``{{TOKEN}}`` and ``{{TAB}}`` filled in (a new tab unless ``tab`` names one;
+        its id also in the ``X-Engsim-Tab`` header, for scripts)."""
         tab_id = request.query_params.get("tab")
         tab = self.tab(request) if tab_id else self.sessions.new_tab()
         index = STATIC / "index.html"
@@ -220,7 +223,8 @@ class _Api:
                     "<p>engsim serve: the page's files are not installed; the API answers at /api/model?tab={{TAB}}"
                     "</p></body></html>")
         html = html.replace("{{TOKEN}}", self.token).replace("{{TAB}}", tab.id)
-        return HTMLResponse(html, headers={"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"})
+        return HTMLResponse(html, headers={"Cache-Control": "no-store", "Referrer-Policy": "no-referrer",
+                                           "X-Engsim-Tab": tab.id})
 
     @_guarded
     async def static(self, request: Request):
@@ -242,7 +246,7 @@ class _Api:
     @_guarded
     async def solve(self, request: Request):
         """``engsim solve --json``'s object for the body read as the working folder's file ``name``."""
-        name = request.query_params.get("name") or "input.toml"
+        name = request.query_params.get("name", "input.toml")
         path = self.sessions.inside(name)
         raw = await self.body(request)
         try:
