@@ -677,6 +677,8 @@ class SmallSolution:
     arms : (m, 3, 3) float, (m, 3, 3) float, (m,) bool
         ``skew`` of each mount's position from its carried body's C.G. and from its base body's (0 on
         ground), and which mounts rest on ground.
+    topology : (m,) int, (m,) int
+        Each mount's carried body and base body (0 where the base is ground).
     """
 
     ok: bool
