@@ -365,27 +365,35 @@ def _restore(problem: DesignProblem, u0, tracker: _Tracker, maxiter: int):
 
 
 def _multistart(problem: DesignProblem, starts, tracker: _Tracker, settings):
-    """The local phase from several starts: a short polish (``settings.screen_iterations``) from each,
-    then the best ``settings.finalists`` distinct ones polished on to ``polish_iterations``."""
-    screen = min(settings.screen_iterations, settings.polish_iterations)
-    rest = settings.polish_iterations - screen
-    # every polish records at most its iterations and its end
-    tracker.local_total += len(starts) * (screen + 1) + min(settings.finalists, len(starts)) * (rest + 1) * (rest > 0)
-    ends = []
-    for u in starts:
-        end, (key, best_u), done = _polish(problem, u, tracker, True, screen)
-        ends.append((key, len(ends), best_u if end is None else end, done or end is None))
-    if rest <= 0:
-        return
-    taken = []
-    for key, _, u, done in sorted(ends, key=lambda e: (e[0], e[1])):
-        if len(taken) >= settings.finalists:
-            break
-        if any(np.max(np.abs(u - t)) < FINALIST_DISTANCE for t in taken):
-            continue  # the same basin as a better one
-        taken.append(u)
-        if not done:
-            _polish(problem, u, tracker, True, rest)
+    """The local phase from several starts, in stages: a short polish (``settings.screen_iterations``)
+    from each start, then the best ``settings.finalists`` distinct ends polished on
+    (``settings.finalist_iterations``), then the best of those to ``polish_iterations`` in all; an end
+    whose SLSQP converged is not polished again."""
+    total = settings.polish_iterations
+    stages = [(len(starts), settings.screen_iterations), (settings.finalists, settings.finalist_iterations),
+              (1, total)]
+    plan, used = [], 0
+    for count, iterations in stages:
+        iterations = min(iterations, total - used)
+        if iterations > 0:
+            plan.append((count, iterations))
+            used += iterations
+    tracker.local_total += sum(count * (iterations + 1) for count, iterations in plan)  # iterations and ends
+    pool = [((), i, np.asarray(u, float), False) for i, u in enumerate(starts)]
+    for stage, (count, iterations) in enumerate(plan):
+        chosen = []
+        for entry in (pool if stage == 0 else sorted(pool, key=lambda e: (e[0], e[1]))):
+            if len(chosen) >= count:
+                break
+            if stage and any(np.max(np.abs(entry[2] - c[2])) < FINALIST_DISTANCE for c in chosen):
+                continue  # the same basin as a better one
+            chosen.append(entry)
+        pool = []
+        for key, i, u, done in chosen:
+            if not done:
+                end, (key, best_u), done = _polish(problem, u, tracker, True, iterations)
+                u, done = (best_u, True) if end is None else (end, done)
+            pool.append((key, i, u, done))
 
 
 def optimize(system: EngineSystem, spec: DesignSpec, *, method: str = "auto", seed: int = 0,

@@ -63,15 +63,16 @@ OPTIMIZER_LIMITS = {"generations": 100_000, "population": 1_000, "polish_iterati
 #: The least value of each setting.
 _OPTIMIZER_LEAST = {"generations": 1, "population": 5, "polish_iterations": 0, "polish_starts": 1}
 #: The ``effort`` presets: the defaults of the ``[optimizer]`` settings, how many iterations the short
-#: polish from every start takes (``screen_iterations``) and how many of those (distinct, best first)
-#: are polished on (``finalists``).
+#: polish from every start takes (``screen_iterations``), how many of those (distinct, best first) are
+#: polished on (``finalists``) and by how many iterations (``finalist_iterations``; then the best of them
+#: on to ``polish_iterations`` in all).
 EFFORTS = {
     "quick": dict(generations=1, population=20, polish_iterations=200, polish_starts=6, screen_iterations=8,
-                  finalists=1),
+                  finalists=1, finalist_iterations=40),
     "normal": dict(generations=1, population=40, polish_iterations=200, polish_starts=20, screen_iterations=10,
-                   finalists=4),
+                   finalists=4, finalist_iterations=30),
     "thorough": dict(generations=30, population=40, polish_iterations=200, polish_starts=40, screen_iterations=12,
-                     finalists=8),
+                     finalists=8, finalist_iterations=40),
 }
 DEFAULT_EFFORT = "normal"
 
@@ -432,6 +433,11 @@ class OptimizerSettings:
     def finalists(self) -> int:
         """How many of the short polishes (distinct ends, best first) are polished on."""
         return EFFORTS[self.effort]["finalists"]
+
+    @property
+    def finalist_iterations(self) -> int:
+        """The iterations by which each finalist is polished on (then the best of them to the end)."""
+        return EFFORTS[self.effort]["finalist_iterations"]
 
     @property
     def screen_iterations(self) -> int:
