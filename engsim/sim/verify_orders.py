@@ -251,14 +251,20 @@ def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
             break
         gas.apply(data, phi + 0.5 * w * dt)
         mujoco.mj_step(model, data)
-    # the mean torque turns the flywheel slowly: its momentum's straight-line part is order 0, not an order
-    mean_torque = float((samples[-1, 3:] - samples[0, 3:]) @ ct.crank_axis_array) / (n * dt)
-    samples = samples - np.outer((phis - phis[0]) / (phis[-1] - phis[0]), samples[-1] - samples[0])
-    # the flywheel's momentum is huge (J w): its constant would leak into every order through the tiny
-    # non-uniformity of the crank angle's steps, so it is taken out first
-    samples = samples[:-1] - samples[:-1].mean(axis=0)
-    basis = np.exp(-1j * np.outer(orders, phis[:-1]))
-    coef = (2.0 / n) * basis @ samples
+    # the mean torque turns the flywheel slowly: a straight line in its momentum (order 0, not an order); the
+    # momentum is fitted by least squares with that line, a constant (the flywheel's huge J w, which would
+    # leak into every order through the tiny non-uniformity of the angle's steps) and every order up to
+    # STATE_ORDER_FACTOR times the highest kept (so that none leaks into another)
+    base = 2.0 / ct.strokes
+    every = base * np.arange(1, int(round(STATE_ORDER_FACTOR * orders.max() / base)) + 1)
+    x = phis - phis[0]
+    cols = [np.ones_like(x), x / x[-1]]
+    for k in every:
+        cols += [np.cos(k * phis), np.sin(k * phis)]
+    fit, *_ = np.linalg.lstsq(np.column_stack(cols), samples, rcond=None)
+    mean_torque = float(fit[1, 3:] @ ct.crank_axis_array) / (x[-1] / w)
+    pick = [2 + 2 * int(np.argmin(np.abs(every - k))) for k in orders]
+    coef = fit[pick] - 1j * fit[[i + 1 for i in pick]]
     return -(1j * orders * w)[:, None] * coef, dt, dev, warmup + n + 1, mean_torque
 
 
