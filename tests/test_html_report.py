@@ -245,7 +245,8 @@ def test_videos_play_in_the_browser(work, browser):
         t0 = page.evaluate("Array.from(document.querySelectorAll('video')).map(v => v.currentTime)")
         page.wait_for_timeout(1200)
         t1 = page.evaluate("Array.from(document.querySelectorAll('video')).map(v => v.currentTime)")
-        assert all(b > a for a, b in zip(t0, t1)), (t0, t1)
+        # playing: the time moved (the videos loop, so a short one may have wrapped round past its end)
+        assert all(b != a for a, b in zip(t0, t1)), (t0, t1)
         # each source alone, in a fresh element
         played = page.evaluate("""async () => {
           const out = [];

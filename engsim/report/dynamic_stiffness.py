@@ -9,7 +9,8 @@ import numpy as np
 from engsim.analysis.dynamic_stiffness import EffectiveFrequencies, MountFit, StiffnessCurve
 from engsim.model.system import HydraulicMount, StiffnessTable
 
-__all__ = ["curve_to_dict", "curve_to_csv", "format_curve", "plot_curve", "effective_to_dict", "format_effective",
+__all__ = ["shown_parameters", "curve_to_dict", "curve_to_csv", "format_curve", "plot_curve", "effective_to_dict",
+           "format_effective",
            "fit_to_dict", "format_fit", "model_to_dict", "model_line", "enlarged_modes_to_dict",
            "format_enlarged_modes"]
 
@@ -23,7 +24,7 @@ def _finite(x):
     return x if np.isfinite(x) else None
 
 
-def _shown(model) -> tuple:
+def shown_parameters(model) -> tuple:
     """The parameters a text line shows: all but an optional one at its default (``k_b = 0``)."""
     defaults = getattr(model, "DEFAULTS", {})
     return tuple(p for p in model.PARAMS if not (p in defaults and getattr(model, p) == defaults[p]))
@@ -47,7 +48,7 @@ def model_line(model) -> str:
     if isinstance(model, StiffnessTable):
         return (f"table of {model.n_rows} rows" + (", storage and damping" if model.form == "storage" else "")
                 + (f" ({model.source})" if model.source else ""))
-    return f"{model.kind}: " + ", ".join(f"{p} = {getattr(model, p):.6g} {_UNITS[p]}" for p in _shown(model))
+    return f"{model.kind}: " + ", ".join(f"{p} = {getattr(model, p):.6g} {_UNITS[p]}" for p in shown_parameters(model))
 
 
 def curve_to_dict(curve: StiffnessCurve, effective: EffectiveFrequencies | None = None) -> dict:
@@ -168,7 +169,7 @@ def format_fit(fit: MountFit, *, axis: str = "compression") -> str:
     o = [f"FIT: {m.kind} model to {fit.table.source or 'the table'} ({fit.table.n_rows} rows), least squares in the "
          "complex plane", f"  residual |k_model - k_table| / |k_table|: RMS {fit.residual_rms:.3e}, "
          f"largest {fit.residual_max:.3e} ({fit.nfev} evaluations, {fit.starts} starts)", ""]
-    o += [f"  {p:5} = {getattr(m, p):.10g} {_UNITS[p]}" for p in _shown(m)]
+    o += [f"  {p:5} = {getattr(m, p):.10g} {_UNITS[p]}" for p in shown_parameters(m)]
     if isinstance(m, HydraulicMount) and "m_f" not in fit.at_bound and "k_f" not in fit.at_bound:
         kf = "(k_f + k_b)" if m.k_b else "k_f"
         o.append(f"  track frequency sqrt({kf}/m_f)/(2 pi) = {m.track_frequency_hz:.4f} Hz")
@@ -180,6 +181,6 @@ def format_fit(fit: MountFit, *, axis: str = "compression") -> str:
                   f"(1e-20 to 1e20, SI): the table does not determine them, and a {m.kind} model does not describe "
                   "this table there; try the other model"]
     o += ["", "  as TOML (SI file):", f"  [mounts.dynamic.{axis}]", f"  model = \"{m.kind}\""]
-    o += [f"  {p} = {getattr(m, p)!r}" for p in _shown(m)]
+    o += [f"  {p} = {getattr(m, p)!r}" for p in shown_parameters(m)]
     return "\n".join(o) + "\n"
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from engsim.analysis import properties
 from engsim.model.system import dof_names
+from engsim.report.dynamic_stiffness import shown_parameters
 from engsim.report.html.page import FREQUENCY_DECIMALS, heat_table, paragraph, table
 from engsim.report.text import shown_matrix
 
@@ -84,7 +85,7 @@ def dynamic_html(dynamic) -> str:
             what = (f"table of {len(mdl.frequency_hz)} rows, {mdl.frequency_hz[0]:g} to {mdl.frequency_hz[-1]:g} Hz"
                     + (f" ({Path(mdl.source).name})" if mdl.source else ""))
         else:
-            what = ", ".join(f"{f} = {getattr(mdl, f):.6g}" for f in mdl.PARAMS) + " (SI)"
+            what = ", ".join(f"{f} = {getattr(mdl, f):.6g}" for f in shown_parameters(mdl)) + " (SI)"
         rows.append([ax.label, mdl.kind, what, peak.peak_hz, peak.peak_loss_deg])
     o = [table(["mount axis", "model", "parameters", "loss-angle peak (Hz)", "peak loss angle (deg)"], rows,
                formats=[None, None, None, ".3f", ".2f"], tid="dynamic-axes",
