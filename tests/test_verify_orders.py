@@ -90,7 +90,7 @@ def test_free_model_keeps_the_measured_mass(i4):
 
 # The rods' soft constraints move the pistons off the rigid crank-slider by ~(w_k dt / 0.5)^2; after the
 # Richardson extrapolation over dt and dt/2 the error measured at 200 steps per period of order 2 is about
-# 5e-5 of the largest order: 1e-3 leaves margin and still fails a 1 percent error in the physics (below).
+# 4e-5 of the largest order: 1e-3 leaves margin and still fails a 1 percent error in the physics (below).
 HELD_RTOL = 1e-3
 
 
@@ -156,11 +156,10 @@ def test_mjcf_crank_train_writes_the_mechanism(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name, rpm", [("i4-lanchester", 800.0), ("i4-lanchester", 3000.0),
                                        ("v6-diesel-crank", 750.0), ("v6-diesel-crank", 3000.0)])
-@pytest.mark.xfail(strict=True, reason="not yet at the pinned tolerances: held fixed, the rods' soft constraints "
-                                       "leave ~1e-4 of the largest piston order (5e-4 of a balanced engine's "
-                                       "largest free force); free, the mechanism's parametric inertia and its "
-                                       "coupling with the body's motion, which the rigid model leaves out, "
-                                       "~3e-3 at 3000 rpm")
+@pytest.mark.xfail(strict=True, reason="not yet at the pinned tolerances (measured): held fixed, the rods' soft "
+                                       "constraints leave ~2e-5 of a piston order, 4e-4 to 1.3e-3 of these "
+                                       "balanced engines' largest free force; free, 3e-3 to 5e-2 of the largest "
+                                       "order force (that error, and the start transient at orders near a mode)")
 def test_verify_orders_on_the_examples(name, rpm):
     """Both checks at the pinned tolerances (EXCITATION_RTOL, MOUNT_RTOL) on the examples at idle and 3000."""
     path = example_path(name)

@@ -19,10 +19,12 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   equality is a soft constraint (MuJoCo's only kind), made stiff (direct ``solref``, the natural frequency
   ``CONSTRAINT_RATE / timestep``) and nearly hard (``solimp`` 0.9999).  MuJoCo's constraint acts on
   ``J qacc`` and leaves out ``dJ/dt qdot`` (the crank pin's centripetal acceleration), so the rod runs
-  stretched by about ``(dJ/dt qdot) / K`` (5e-5 m at 3000 rpm and 100 steps per period of order 4), and
-  the piston's acceleration measured in MuJoCo differs from the rigid crank-slider's by about 3e-3 of
-  itself at 3000 rpm, nearly independent of the step (measured at 100 and 400 steps per period of the
-  highest order): this, not the analytic side, limits the held-fixed check (:mod:`engsim.sim.verify_orders`).
+  stretched by about ``(dJ/dt qdot) / K`` (5e-5 m at 3000 rpm and 100 steps per period of order 4) and the
+  pistons' motion differs from the rigid crank-slider's by ``(w_k dt / CONSTRAINT_RATE)^2`` of itself
+  (measured: 3.9e-3, 9.8e-4, 2.5e-4 of the inline four's second order at 100, 200, 400 steps per period
+  of order 4), which :mod:`engsim.sim.verify_orders` extrapolates to about 2e-5.  MuJoCo's accelerations
+  of one evaluation (``qacc``, ``cfrc_int``) differ from the integrated motion by ~3e-3 with constraints
+  this stiff, so the checks use the motion (momenta, tendon lengths), not them.
 - Each balance shaft ``balance_shaft<j>`` on its own hinge about its ``direction`` through its ``position``,
   its unbalance a point mass at :data:`SHAFT_RADIUS` (``mass_radius / SHAFT_RADIUS`` kg), turning at
   ``sense * order`` times crank speed.
@@ -482,41 +484,33 @@ def gas_wrenches(model, data, system, crank_train: CrankTrain, mech: Mechanism, 
 
 
 class RodTargets:
-    """Holds the rods' lengths on the rigid kinematics, through their equalities' targets.
+    """The rods' length constraints as MuJoCo runs them: their rows and ``dJ/dt qdot``.
 
     MuJoCo's constraints act on ``J qacc`` and leave out ``dJ/dt qdot`` (the crank pin's centripetal
-    acceleration and the rod's turning), and a soft constraint also gives way by ``R f`` (its regularizer):
-    left alone, a rod runs stretched by about ``(dJ/dt qdot) / K``.  Each step, from the state MuJoCo has (the
-    pins' positions and velocities, the crankshaft's angular velocity, the constraint rows' ``K``, ``B``,
-    ``R`` and force), this sets each equality's target (``eq_data[0]``, MuJoCo's ``polycoef[0]``) so that
-    MuJoCo's reference acceleration is ``-dJ/dt qdot + R f`` less a weak stabilization
-    (:attr:`STABILIZATION` / timestep, critically damped).
+    acceleration and the rod's turning), so a rod's soft constraint of stiffness ``K`` runs stretched by
+    ``(dJ/dt qdot) / K``; :mod:`engsim.sim.verify_orders` starts the pistons at that stretch (not with the
+    kick a rod at its exact length would give them).  (Setting the equalities' targets each step from these
+    numbers does not make the rods rigid: the targets hold over an RK4 step while the kinematics move.)
     """
-
-    #: The stabilization's natural frequency times the timestep.
-    STABILIZATION = 0.05
 
     def __init__(self, model, mech: Mechanism):
         self.model = model
         n = len(mech.rods)
         self.eq = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{r}_length") for r in mech.rods])
-        self.ten = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, r) for r in mech.rods])
         self.pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"crankpin{i}") for i in range(n)])
         self.piston_pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"pin{i}") for i in range(n)])
         self.crank = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "crankshaft")
-        self.length0 = model.tendon_length0[self.ten].copy()
-        ws = self.STABILIZATION / model.opt.timestep
-        self.k_s, self.b_s = ws * ws, 2.0 * ws
         self._v = np.zeros(6)
 
     def rows(self, data) -> np.ndarray:
-        """The constraint rows of the rods' equalities, in their order."""
+        """The constraint rows of the rods' equalities, in their order (after ``mj_forward``)."""
         rows = np.flatnonzero(data.efc_type[:data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
         order = {int(e): int(r) for e, r in zip(data.efc_id[rows], rows)}
         return np.array([order[int(e)] for e in self.eq])
 
     def jdot_qdot(self, data) -> np.ndarray:
-        """(n_rods,) m/s^2: each rod length's second derivative at ``qacc = 0``."""
+        """(n_rods,) m/s^2: each rod length's second derivative at ``qacc = 0`` (the crankshaft on a fixed
+        axis; the body's own turning, ~1e-5 of the crank speed, left out)."""
         m, v = self.model, self._v
         mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_BODY, self.crank, v, 0)
         w = v[:3].copy()
@@ -534,17 +528,3 @@ class RodTargets:
             a1 = np.cross(w, np.cross(w, p1 - xc))  # the crank pin's acceleration at qacc = 0
             out[i] = -(n @ a1) + (dv @ dv - (n @ dv) ** 2) / length
         return out
-
-    def update(self, data) -> None:
-        """Set the targets for the current state (after ``mj_forward``: kinematics and constraint rows)."""
-        if not len(self.eq):
-            return
-        rows = self.rows(data)
-        kbip = data.efc_KBIP[rows]
-        k_imp, b = kbip[:, 0] * kbip[:, 2], kbip[:, 1]
-        length = data.ten_length[self.ten]
-        vel = data.ten_velocity[self.ten]
-        stretch = length - self.length0
-        aref = (-self.jdot_qdot(data) + data.efc_R[rows] * data.efc_force[rows]
-                - self.k_s * stretch - self.b_s * vel)
-        self.model.eq_data[self.eq, 0] = stretch + (aref + b * vel) / k_imp

@@ -262,7 +262,7 @@ def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
     for k in every:
         cols += [np.cos(k * phis), np.sin(k * phis)]
     fit, *_ = np.linalg.lstsq(np.column_stack(cols), samples, rcond=None)
-    mean_torque = float(fit[1, 3:] @ ct.crank_axis_array) / (x[-1] / w)
+    mean_torque = float(fit[1, 3:] @ ct.crank_axis_array / (x[-1] / w))
     pick = [2 + 2 * int(np.argmin(np.abs(every - k))) for k in orders]
     coef = fit[pick] - 1j * fit[[i + 1 for i in pick]]
     return -(1j * orders * w)[:, None] * coef, dt, dev, warmup + n + 1, mean_torque
