@@ -186,6 +186,7 @@ function enqueue(work, field = null) {
     } catch (exc) {
       if (exc instanceof ApiError && (exc.field || field) && exc.status === 400) {
         showFieldError(exc.field || field, exc.message);
+        document.body.dataset.errors = String(Number(document.body.dataset.errors || 0) + 1);
         setStatus(`not applied: ${exc.message}`, "error");
       } else {
         setStatus(exc.message, "error");
@@ -203,6 +204,7 @@ function show(answer, seq, ms) {
   if (seq < state.shown) return;  // a later answer is already shown
   state.shown = seq;
   state.solution = answer.solution;
+  document.body.dataset.answers = String(Number(document.body.dataset.answers || 0) + 1);
   if (answer.scene) state.scene = answer.scene;
   renderResults();
   if (answer.scene) view.setScene(answer.scene, state.mode);
@@ -530,6 +532,7 @@ async function startJob(kind) {
   events.onmessage = (ev) => {
     const e = JSON.parse(ev.data);
     if (e.state) { events.close(); endJob(box, e); return; }
+    box.dataset.events = String(Number(box.dataset.events || 0) + 1);
     $(".job-stage", box).textContent = e.stage || "";
     const p = $("progress", box);
     if (e.total) { p.max = e.total; p.value = e.done; $(".job-count", box).textContent = `${e.done}/${e.total}`; }
