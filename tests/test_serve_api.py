@@ -393,10 +393,46 @@ def _clients(tmp_path, seconds: float, n: int = 50):
     assert not errors and not wrong and answers[0] >= n
 
 
-def test_50_concurrent_clients_every_answer_right(tmp_path):
-    _clients(tmp_path, seconds=1.0)
+def test_concurrent_clients_every_answer_right(tmp_path):
+    _clients(tmp_path, seconds=1.0, n=12)  # the quick run: a dozen clients; 50 in the slow ones
+
+
+@pytest.mark.slow
+def test_50_concurrent_clients_3_s(tmp_path):
+    _clients(tmp_path, seconds=3.0)
 
 
 @pytest.mark.slow
 def test_50_concurrent_clients_20_s(tmp_path):
     _clients(tmp_path, seconds=20.0)
+
+
+def test_legacy_start_model_served_as_its_toml_form(tmp_path):
+    app = create_app(ServeOptions(example="v6-diesel", workdir=tmp_path, token=TOKEN, port=PORT))
+    client = TestClient(app, base_url=BASE)
+    tab = client.get(f"/?token={TOKEN}").headers["x-engsim-tab"]
+    text = _api(client, "GET", "/api/model", tab).text
+    np.testing.assert_allclose(_frequencies(text, tmp_path),
+                               engsim.solve(engsim.read_input(example_path("v6-diesel"))).frequencies_hz, rtol=SAME_RTOL)
+
+
+@pytest.mark.slow
+def test_optimize_and_report_jobs(tmp_path):
+    (tmp_path / "design.toml").write_text(example_path("v6-diesel", "design").read_text(encoding="utf-8"),
+                                          encoding="utf-8")
+    app = create_app(ServeOptions(example="v6-diesel", workdir=tmp_path, token=TOKEN, port=PORT))
+    client = TestClient(app, base_url=BASE)
+    tab = client.get(f"/?token={TOKEN}").headers["x-engsim-tab"]
+    assert _api(client, "POST", "/api/jobs", tab, json={"kind": "optimize"}).status_code == 400
+    assert _api(client, "POST", "/api/jobs", tab, json={"kind": "optimize", "design": "../d.toml"}).status_code == 403
+    job = _api(client, "POST", "/api/jobs", tab, json={"kind": "optimize", "design": "design.toml"}).json()["id"]
+    final = _events(client, job)[-1]
+    assert final["state"] == "done", final
+    optimized = client.get(final["result"] + f"?token={TOKEN}").text
+    (tmp_path / "optimized.toml").write_text(optimized, encoding="utf-8")
+    assert len(engsim.solve(engsim.read_input(tmp_path / "optimized.toml")).frequencies_hz) == 6
+    job = _api(client, "POST", "/api/jobs", tab, json={"kind": "report"}).json()["id"]
+    final = _events(client, job)[-1]
+    assert final["state"] == "done", final
+    page = client.get(final["result"] + f"?token={TOKEN}")
+    assert page.headers["content-type"].startswith("text/html") and page.text.lstrip().startswith("<!DOCTYPE html>")

@@ -119,7 +119,7 @@ def create_app(options: ServeOptions) -> Starlette:
     text, name, geometry, workdir = _start(options)
     sessions = Sessions(workdir, text, name, geometry, max_jobs=options.max_jobs)
     token = options.token or secrets.token_urlsafe(24)
-    hosts = {f"{h}:{options.port}" for h in _LOOPBACK + (options.host,)}
+    hosts = {f"[{h}]:{options.port}" if ":" in h else f"{h}:{options.port}" for h in _LOOPBACK + (options.host,)}
     api = _Api(sessions, token, hosts, options)
     routes = [Route("/", api.page), Route("/static/{path:path}", api.static),
               Route("/api/model", api.model), Route("/api/solve", api.solve, methods=["POST"]),
