@@ -68,7 +68,8 @@ def test_solve_registers_its_own_options_only():
     built nor their defaults imported); ``--help`` and no command build every one."""
     from engsim.cli import build_parser
     assert set(build_parser(only="solve").commands) == {"solve"}
-    assert len(build_parser(only="--help").commands) == len(build_parser().commands) == 19
+    from engsim.cli import COMMANDS
+    assert len(build_parser(only="--help").commands) == len(build_parser().commands) == len(COMMANDS) >= 19
 
 
 def test_import_engsim_loads_no_subpackage():
@@ -94,7 +95,7 @@ def test_every_command_module_registers_and_runs():
     """Each command is a module of engsim.cli with register(subparsers) and run(args)."""
     from engsim.cli import COMMANDS, build_parser
     names = set(build_parser().commands)
-    assert len(COMMANDS) == len(names) == 19
+    assert len(COMMANDS) == len(names) >= 19  # one subcommand per module (19 when this test was written)
     for module in COMMANDS:
         assert callable(module.register) and callable(module.run)
         assert module.__name__.rpartition(".")[2].replace("_", "-") in names
