@@ -79,7 +79,7 @@ class _Refused(Exception):
 
 
 def _start(options: ServeOptions) -> tuple:
-    """``(TOML text, file name, wireframe, working folder)`` of the start model."""
+    """``(TOML text, file name, wireframe, working folder, file)`` of the start model."""
     from engsim.examples import example_path
     from engsim.io import read_geoeng
     from engsim.io.toml_input import format_toml
@@ -104,7 +104,7 @@ def _start(options: ServeOptions) -> tuple:
     workdir = Path(options.workdir).resolve() if options.workdir is not None else folder
     if not workdir.is_dir():
         raise InputError(f"{workdir}: the working folder is no folder; give an existing one")
-    return text, name, geometry, workdir
+    return text, name, geometry, workdir, path.resolve()
 
 
 def create_app(options: ServeOptions) -> Starlette:
@@ -116,8 +116,11 @@ def create_app(options: ServeOptions) -> Starlette:
     InputError
         For a bad start model or working folder (before anything is served).
     """
-    text, name, geometry, workdir = _start(options)
-    sessions = Sessions(workdir, text, name, geometry, max_jobs=options.max_jobs)
+    text, name, geometry, workdir, path = _start(options)
+    # a file is read where it is (its relative table paths resolve there); an example as if in the working
+    # folder (its messages name the file the page saves), unless it has tables beside it
+    own = path.suffix.lower() == ".toml" and (options.input is not None or any(path.parent.glob("*.csv")))
+    sessions = Sessions(workdir, text, name, geometry, max_jobs=options.max_jobs, start_path=path if own else None)
     token = options.token or secrets.token_urlsafe(24)
     hosts = {f"[{h}]:{options.port}" if ":" in h else f"{h}:{options.port}" for h in _LOOPBACK + (options.host,)}
     api = _Api(sessions, token, hosts, options)
@@ -262,7 +265,8 @@ class _Api:
     async def fields(self, request: Request):
         """Every editable field of the tab's model, its bodies and mounts."""
         tab = self.tab(request)
-        doc = document.loads(tab.text)
+        with tab.lock:
+            doc = document.loads(tab.text)
         return JSONResponse({"fields": [f.to_dict() for f in document.fields(doc)],
                              "bodies": [n for n, _ in document.body_tables(doc)],
                              "mounts": document.mount_names(doc)})
@@ -309,8 +313,11 @@ class _Api:
         """The 3D scene of the tab's model."""
         tab = self.tab(request)
 
+        with tab.lock:
+            text, path = tab.text, tab.path
+
         def work():
-            system = read_model(tab.text, tab.path)
+            system = read_model(text, path)
             return scene(system, solve_json(system)[1], tab.geometry)
         return JSONResponse(await run_in_threadpool(work))
 
@@ -319,8 +326,11 @@ class _Api:
         """The forced-response curve of the tab's model."""
         tab = self.tab(request)
 
+        with tab.lock:
+            text, path = tab.text, tab.path
+
         def work():
-            system = read_model(tab.text, tab.path)
+            system = read_model(text, path)
             return frf_curve(system, solve_json(system)[1])
         return JSONResponse(await run_in_threadpool(work))
 

@@ -49,9 +49,9 @@ def read_model(text: str, path):
     return parse_toml(text, path=str(path), check=check_system)
 
 
-def solve_object(system) -> dict:
-    """``engsim solve --json``'s object of ``system``: :func:`engsim.report.text.to_dict` (largest-DOF
-    normalization, full kinetic-energy mass) with ``modal_participation``."""
+def solve_object(system) -> tuple:
+    """``(object, Solution)``: ``engsim solve --json``'s object of ``system`` -- :func:`engsim.report.text.to_dict`
+    (largest-DOF normalization, full kinetic-energy mass) with ``modal_participation`` -- and the solution."""
     from engsim.analysis.participation import unit_load_participation
     from engsim.analysis.solution import solve
     from engsim.report.text import to_dict
@@ -223,6 +223,7 @@ class Job:
             self.changed.notify_all()
 
     def final(self) -> dict:
+        """The job's last event (its state, summary and result's address)."""
         return {"state": self.state, "summary": self.summary, "result": f"/api/jobs/{self.id}/result"}
 
 
@@ -254,34 +255,43 @@ def _run_report(job: Job, system, stem: str):
 
 class Sessions:
     """The tabs and jobs of one server: ``workdir`` (files are read and written inside it only),
-    the start model (``start_text`` named ``start_name``, with its engine's ``geometry``), ``max_jobs``."""
+    the start model (``start_text`` named ``start_name``, read as if at ``start_path`` -- default: that name in
+    the working folder -- so that its relative table paths resolve, with its engine's ``geometry``),
+    ``max_jobs``."""
 
-    def __init__(self, workdir: Path, start_text: str, start_name: str, geometry=None, max_jobs: int = 2):
+    def __init__(self, workdir: Path, start_text: str, start_name: str, geometry=None, max_jobs: int = 2,
+                 start_path: Path | None = None):
         self.workdir = Path(workdir).resolve()
         self.start_text, self.start_name, self.geometry = start_text, start_name, geometry
+        self.start_path = Path(start_path) if start_path is not None else self.workdir / start_name
         self.max_jobs = max_jobs
         self.tabs: dict = {}
         self.jobs: dict = {}
         self.lock = threading.Lock()
 
-    def inside(self, name: str) -> Path:
-        """The path of file ``name`` inside the working folder.
+    def inside(self, name: str, toml: bool = False) -> Path:
+        """The path of file ``name`` inside the working folder (``toml``: a ``*.toml`` name only).
 
         Raises
         ------
         PermissionError
             For a name that leaves it (``..``, an absolute path, a link out of it).
+        InputError
+            With ``toml``, for a name that does not end in ``.toml``.
         """
         if not isinstance(name, str) or not name or "\x00" in name:
             raise PermissionError(f"{name!r}: give a file name inside the working folder")
         path = (self.workdir / name).resolve()
         if Path(name).is_absolute() or not path.is_relative_to(self.workdir) or path == self.workdir:
             raise PermissionError(f"{name}: outside the working folder {self.workdir}; give a name inside it")
+        if toml and path.suffix.lower() != ".toml":
+            raise InputError(f"{name}: the page saves and loads TOML files only; give a name ending in .toml",
+                             field="name")
         return path
 
     def new_tab(self) -> Tab:
         """A new tab holding the start model."""
-        tab = Tab(secrets.token_urlsafe(9), self.start_name, self.start_text, self.workdir / self.start_name,
+        tab = Tab(secrets.token_urlsafe(9), self.start_name, self.start_text, self.start_path,
                   self.geometry)
         with self.lock:
             self.tabs[tab.id] = tab
@@ -301,7 +311,7 @@ class Sessions:
     def save(self, tab: Tab, name: str) -> Path:
         """Write the tab's model to ``name`` in the working folder (atomically); the tab takes that name."""
         from engsim.io.atomic import write_text_atomic
-        path = self.inside(name)
+        path = self.inside(name, toml=True)
         with tab.lock:
             write_text_atomic(path, tab.text)
             tab.name, tab.path = path.relative_to(self.workdir).as_posix(), path
@@ -310,7 +320,7 @@ class Sessions:
     def load(self, tab: Tab, name: str) -> dict:
         """Read ``name`` from the working folder into the tab (undoable), when the reader accepts it."""
         from engsim.io.validate import read_input_text
-        path = self.inside(name)
+        path = self.inside(name, toml=True)
         text = read_input_text(path, utf8=True)
         with tab.lock:
             answer = answer_of(text, path, None)
