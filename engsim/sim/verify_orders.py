@@ -422,10 +422,12 @@ def free_mount_forces(system, crank_train, rpm, orders=None, *, free_step: float
         data.ctrl[acts[0]] = w + float(spin @ axis) + gain * (w * t - phi)
         for a, (q, speed, b) in zip(acts[1:], shafts):
             data.ctrl[a] = speed + float(spin @ b) + gain * (speed * t - float(data.qpos[q]))
-        mujoco.mj_step(model, data)  # its forward was at the state of time t
-        if step >= start:
+        mujoco.mj_step(model, data)
+        if step >= start:  # the tendons at the new state (RK4 leaves its last stage's in data)
+            mujoco.mj_fwdPosition(model, data)
+            mujoco.mj_fwdVelocity(model, data)
             samples[step - start] = k * (data.ten_length[tendons] - rest) + c * data.ten_velocity[tendons]
-            times[step - start] = t
+            times[step - start] = float(data.time)
         dev = max(dev, abs(float(data.qvel[va]) / w - 1.0))
     fitted = _fit_orders(system, every * w, times - times[0], samples) * np.exp(-1j * every * w * times[0])[:, None, None]
     forces = fitted[[int(np.argmin(np.abs(every - k))) for k in ords]]
