@@ -297,6 +297,33 @@ def test_bad_value_shows_the_readers_message_at_its_field_and_the_server_stays_u
         p.close()
 
 
+#: The static mount forces are the static rates times the solved deflections; their sums meet the weights
+#: to the linear solve's rounding (about 1e-12 relative); 1e-6 leaves room for the printed digits.
+REL_FORCE = 1e-6
+
+
+def test_static_mount_forces_carry_the_weights(server, browser):
+    """Closed form: the engine's mounts (to the cradle) carry the engine's weight, the cradle's mounts
+    (to the ground) the weight of both; no horizontal force is left (gravity is vertical)."""
+    from engsim.examples import example_path
+    doc = tomllib.loads(Path(example_path("v6-diesel-cradle")).read_text())
+    engine_n = doc["engine"]["weight"]
+    cradle = next(b for b in doc["bodies"] if b["name"] == "cradle")
+    total_n = engine_n + cradle["mass"] * doc["gravity"]
+    base = {m["name"]: m["between"][0] for m in doc["mounts"]}
+    p = _Page(browser, server)
+    try:
+        rows = p.page.evaluate("""Array.from(document.querySelectorAll('#mount-forces tbody tr')).map(r =>
+            [r.dataset.mount, Array.from(r.querySelectorAll('td.force')).map(c => Number(c.dataset.v))])""")
+        assert sorted(m for m, _ in rows) == sorted(base)
+        on = {b: np.sum([f for m, f in rows if base[m] == b], axis=0) for b in ("cradle", "ground")}
+        for b, weight in (("cradle", engine_n), ("ground", total_n)):
+            assert abs(abs(on[b][2]) - weight) <= REL_FORCE * weight, (b, on[b], weight)
+            assert np.all(np.abs(on[b][:2]) <= REL_FORCE * weight), (b, on[b])
+    finally:
+        p.close()
+
+
 def _pages_editing(browser, server, work, seconds):
     """Three pages, each its own tab, editing the same field to different values in turn for about
     ``seconds``; each page's table must equal ``solve --json`` of the file it saves, holding its own value."""

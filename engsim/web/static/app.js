@@ -5,6 +5,7 @@
 const TOKEN = document.querySelector('meta[name="engsim-token"]').content;
 const TAB = document.querySelector('meta[name="engsim-tab"]').content;
 const DEBOUNCE_MS = 150;
+const FRAME_MS = 33;
 const $ = (sel, root = document) => root.querySelector(sel);
 
 history.replaceState(null, "", `/?token=${encodeURIComponent(TOKEN)}&tab=${encodeURIComponent(TAB)}`);
@@ -115,11 +116,20 @@ function renderFields() {
   // model-wide fields
   $("#model-fields").replaceChildren(el("table", { class: "fields" }, el("tbody", {},
     byGroup.model.map((f) => el("tr", {}, el("td", { class: "label" }, labelled(f)), el("td", {}, fieldInput(f)))))));
-  // bodies: one table each
-  $("#bodies").replaceChildren(...[...byGroup.bodies].map(([body, fs]) => el("div", { class: "body" },
-    el("h3", {}, body),
-    el("table", { class: "fields", id: `body-${body}` }, el("tbody", {},
-      fs.map((f) => el("tr", {}, el("td", { class: "label" }, labelled(f)), el("td", {}, fieldInput(f)))))))));
+  // bodies: one table each, a row per quantity ("cg": x, y, z; "inertia": xx ... yz)
+  $("#bodies").replaceChildren(...[...byGroup.bodies].map(([body, fs]) => {
+    const rows = new Map();
+    for (const f of fs) {
+      const cut = f.label.lastIndexOf(" ");
+      const key = cut < 0 ? f.label : f.label.slice(0, cut), part = cut < 0 ? "" : f.label.slice(cut + 1);
+      if (!rows.has(key)) rows.set(key, { unit: f.unit, cells: [] });
+      rows.get(key).cells.push(el("span", { class: "part" }, part ? el("span", { class: "muted" }, part) : null, fieldInput(f)));
+    }
+    return el("div", { class: "body" }, el("h3", {}, body),
+      el("table", { class: "fields", id: `body-${body}` }, el("tbody", {}, [...rows].map(([key, r]) =>
+        el("tr", {}, el("td", { class: "label" }, `${key.replaceAll("_", " ")}${r.unit ? ` (${r.unit})` : ""}`),
+          el("td", {}, r.cells))))));
+  }));
   // mounts: a row each, a column per entry
   const cols = [], units = new Map();
   for (const fs of byGroup.mounts.values()) for (const f of fs) {
@@ -292,7 +302,7 @@ function renderStatics(s) {
     const d = (sd.mounts || [])[i] || [], f = staticForce(s, i), r = mf[i];
     return el("tr", { dataset: { mount: m } }, el("td", {}, m),
       d.map((v) => el("td", { class: "n" }, fmt(v * 1000, 4))),
-      (f || [null, null, null]).map((v) => el("td", { class: "n" }, fmt(v, 4))),
+      (f || [null, null, null]).map((v, j) => el("td", { class: "n force", dataset: { axis: "xyz"[j], v: v === null ? "" : String(v) } }, fmt(v, 4))),
       el("td", { class: "n" }, r ? fmt(r[3], 3) : "—"));
   });
   $("#statics").replaceChildren(
@@ -385,6 +395,8 @@ const view = {
       this.camera = new T.PerspectiveCamera(40, 1, 0.001, 1000);
       this.controls = new OrbitControls(this.camera, canvas);
       this.controls.enableDamping = true;
+      this.controls.addEventListener("change", () => { this.dirty = true; });
+      for (const id of ["#animate", "#amplification"]) $(id).addEventListener("input", () => { this.dirty = true; });
       this.resize();
       new ResizeObserver(() => this.resize()).observe(canvas);
       const loop = () => { this.frame(); requestAnimationFrame(loop); };
@@ -401,6 +413,7 @@ const view = {
     this.renderer.setSize(w, h, false);
     this.camera.aspect = w / h;
     this.camera.updateProjectionMatrix();
+    this.dirty = true;
   },
 
   setScene(data, mode) {
@@ -464,6 +477,7 @@ const view = {
     if (data.elastic) data.elastic.axes.forEach((ax, k) => axisLine(data.elastic.point, ax, 0.7 * L, [0xcf222e, 0x1a7f37, 0x0b5cad][k], false));
     if (data.tra) axisLine(data.tra.point, data.tra.direction, 1.3 * L, 0x8250df, true);
     this.scene = scene;
+    this.dirty = true;
     if (first) {
       this.camera.up.copy(up);
       const side = new T.Vector3(1, -1.4, 0);
@@ -475,14 +489,21 @@ const view = {
     $("#view-message").textContent = data.tra ? "purple dashed: TRA; red/green/blue: elastic axes" : "";
   },
 
-  setMode(i) { this.mode = i; },
+  setMode(i) { this.mode = i; this.dirty = true; },
 
+  /** One animation frame: drawn when the view changed, or at most every FRAME_MS while a mode animates
+   * (the view is drawn on the CPU where there is no GPU). */
   frame() {
     if (!this.renderer || !this.scene) return;
     const T = this.THREE, data = this.data;
     const mode = data.modes[this.mode];
     const amp = Number($("#amplification").value) / 100;
     const on = $("#animate").checked && mode;
+    if (this.controls.update()) this.dirty = true;
+    const now = performance.now();
+    if (!this.dirty && !(on && now - (this.last || 0) >= FRAME_MS)) return;
+    this.dirty = false;
+    this.last = now;
     let s = 0;
     if (on) {
       const L = data.size || 1;
@@ -503,7 +524,6 @@ const view = {
       group.matrix.copy(m);
       group.matrixWorldNeedsUpdate = true;
     }
-    this.controls.update();
     this.renderer.render(this.scene, this.camera);
   },
 };
@@ -549,7 +569,8 @@ async function endJob(box, e) {
   const href = url(e.result, { token: TOKEN });
   const end = $(".job-end", box);
   end.replaceChildren(el("span", { class: `verdict ${e.state}` }, e.state.toUpperCase()), " ", e.summary || "", " ",
-    el("a", { href, download: "", class: "download" }, "download"));
+    e.state === "error" ? null : el("a", { href, download: "", class: "download" }, "download"));
+  if (e.state === "error") return;
   if (box.dataset.kind === "report") {
     end.append(" ", el("a", { href, target: "_blank", rel: "noopener" }, "open"));
     return;
