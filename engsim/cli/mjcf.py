@@ -20,7 +20,7 @@ def register(subparsers):
     p.add_argument("--geometry", help="GEOENG wireframe for the visual (default: the example's, else a box)")
     p.add_argument("--crank-train", action="store_true",
                    help="also build the crank train ([crank_train]) mechanically in its body: the crankshaft on a "
-                        "hinge with its velocity servo (ctrl: the speed in rad/s), the pistons on slides, the rods as "
+                        "hinge driven by a torque motor from the world (ctrl: N*m), the pistons on slides, the rods as "
                         "length-held tendons, the balance shafts; the body's own mass less the mechanism's mean "
                         "(the gas forces are not in the file: they depend on the crank angle)")
     p.set_defaults(func=run)

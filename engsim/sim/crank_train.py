@@ -28,11 +28,12 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
 - Each balance shaft ``balance_shaft<j>`` on its own hinge about its ``direction`` through its ``position``,
   its unbalance a point mass at :data:`SHAFT_RADIUS` (``mass_radius / SHAFT_RADIUS`` kg), turning at
   ``sense * order`` times crank speed.
-- The drive (``drive="servo"``, the default and what ``engsim mjcf --crank-train`` writes): a velocity servo
+- The drive (``drive="servo"``, the default and what ``engsim mjcf --crank-train`` writes): a torque motor
   ``crankshaft_drive`` (and ``balance_shaft<j>_drive``) on a site transmission, i.e. a torque from the world
-  on the shaft, whose reaction does NOT act on the engine body: the analytic model sends the crankshaft
-  torque to the driveline and lets the body take only the reaction of the crank mechanism (``-T`` about the
-  crank axis, from the pistons' side thrust).  Its target speed is the actuator's ``ctrl`` (rad/s).  With
+  on the shaft (its ``ctrl``, N*m), whose reaction does NOT act on the engine body: the analytic model sends
+  the crankshaft torque to the driveline and lets the body take only the reaction of the crank mechanism
+  (``-T`` about the crank axis, from the pistons' side thrust).  :func:`servo_torque` sets it each step to
+  hold the speed relative to the body.  With
   ``drive="flywheel"`` (the held-fixed check) there is no actuator: the shafts' inertia about their axes is
   multiplied by :data:`FLYWHEEL_SCALE`, so that the crank torque changes the speed by about 1e-8 of itself
   (no gyroscopic effect: the body is held).
@@ -59,7 +60,7 @@ from engsim.errors import ModelError, OptionError
 from engsim.model.crank_train import CrankTrain, perpendicular_unit
 
 __all__ = ["RodTargets", "add_crank_train", "build_crank_train_spec", "mean_mass", "gas_wrenches", "pressures", "MeanMass",
-           "Mechanism", "SHAFT_RADIUS", "FLYWHEEL_SCALE", "CONSTRAINT_RATE", "SERVO_GAIN", "POINT_INERTIA", "DRIVES"]
+           "Mechanism", "SHAFT_RADIUS", "FLYWHEEL_SCALE", "CONSTRAINT_RATE", "SERVO_ANGLE_GAIN", "POINT_INERTIA", "servo_torque", "DRIVES"]
 
 #: m: radius of a balance shaft's unbalance point mass (its spin inertia is ``mass_radius * SHAFT_RADIUS``,
 #: 7e-5 kg*m^2 for the inline four's shafts, against 0.15 kg*m^2 of the crank: the gyroscopic effect the
@@ -70,9 +71,8 @@ FLYWHEEL_SCALE = 1e7
 #: The rods' length constraints: natural frequency ``CONSTRAINT_RATE / timestep`` (critically damped): well
 #: inside RK4's stability limit (2.8), stiff enough that the violation is ~1e-9 of the stroke.
 CONSTRAINT_RATE = 0.5
-#: The velocity servos' gain times the step over the shaft's spin inertia (RK4's stability limit is 2.78):
-#: the speed then gives way by ``T dt / (SERVO_GAIN J)`` to a torque ``T`` (about 2e-4 of the speed at 3000 rpm).
-SERVO_GAIN = 2.0
+#: :func:`servo_torque`'s angle correction, per step (a time constant of 50 steps).
+SERVO_ANGLE_GAIN = 0.02
 #: kg*m^2: the rotational inertia given to a point mass (a piston, a shaft's unbalance): MuJoCo needs some.
 POINT_INERTIA = 1e-9
 #: The drives :func:`add_crank_train` builds.
@@ -281,17 +281,27 @@ def _set_inertial(mbody, mass, com, inertia):
     mbody.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
 
 
-def _add_drive(spec, name, site, axis, gain):
-    """A velocity servo ``name`` on a site transmission: a torque from the world about ``axis`` on the site's
-    body, ``gain * (ctrl - speed)``."""
+def _add_drive(spec, name, site, axis):
+    """A torque motor ``name`` on a site transmission: ``ctrl`` N*m from the world about ``axis`` on the site's
+    body (its reaction on nothing: the driveline's)."""
     act = spec.add_actuator(name=name, trntype=mujoco.mjtTrn.mjTRN_SITE, target=site)
     act.gear = [0.0, 0.0, 0.0, *np.asarray(axis, float).tolist()]
     act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-    act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    act.biastype = mujoco.mjtBias.mjBIAS_NONE
     act.dyntype = mujoco.mjtDyn.mjDYN_NONE
-    act.gainprm[0] = gain
-    act.biasprm[:3] = [0.0, 0.0, -gain]
+    act.gainprm[0] = 1.0
     act.ctrllimited = False
+
+
+def servo_torque(spin_inertia: float, timestep: float, speed: float, target: float, angle_error: float = 0.0) -> float:
+    """N*m: the drive's torque for the coming step, a deadbeat speed servo relative to the body.
+
+    ``J / dt (target - speed + SERVO_ANGLE_GAIN / dt * angle_error)``: it removes the speed error in one step
+    (explicit, once a step: a velocity feedback inside MuJoCo would act on the absolute speed, the body's
+    turning included, at every RK4 stage, and damp the body's roll through the shaft), and slowly the angle
+    error (``target * t - angle``).  The speed then gives way by ``T dt / J`` to a torque ``T``.
+    """
+    return spin_inertia / timestep * (target - speed + SERVO_ANGLE_GAIN / timestep * angle_error)
 
 
 def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "servo", timestep: float | None = None,
@@ -307,7 +317,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
     crank_train : CrankTrain
     drive : {"servo", "flywheel"}
     timestep : float, optional
-        s; default the spec's: sets the rods' constraint stiffness and the servos' gains.
+        s; default the spec's: sets the rods' constraint stiffness.
     reduce_body : bool
         Reduce the body's mass properties by the mechanism's mean (:func:`mean_mass`).
 
@@ -364,7 +374,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
     shafts, shaft_joints, actuators = [], [], []
     up = np.array(ct.up)
     if drive == "servo":
-        _add_drive(spec, "crankshaft_drive", "crankshaft_axis", a, SERVO_GAIN * spin / dt)
+        _add_drive(spec, "crankshaft_drive", "crankshaft_axis", a)
         actuators.append("crankshaft_drive")
     for j, sh in enumerate(ct.balance_shafts):
         b = np.array(sh.direction)
@@ -378,7 +388,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
                        pos=[0, 0, 0])
         body.add_site(name=f"balance_shaft{j}_axis", pos=[0, 0, 0], group=3)
         if drive == "servo":
-            _add_drive(spec, f"balance_shaft{j}_drive", f"balance_shaft{j}_axis", b, SERVO_GAIN * sj / dt)
+            _add_drive(spec, f"balance_shaft{j}_drive", f"balance_shaft{j}_axis", b)
             actuators.append(f"balance_shaft{j}_drive")
         shafts.append(f"balance_shaft{j}")
         shaft_joints.append(f"balance_shaft{j}_hinge")

@@ -36,7 +36,7 @@ import mujoco
 
 from engsim.analysis.excitation import default_orders, excitation, piston_motion
 from engsim.errors import OptionError
-from engsim.sim.crank_train import RodTargets, build_crank_train_spec, mean_mass, pressures
+from engsim.sim.crank_train import SHAFT_RADIUS, RodTargets, build_crank_train_spec, mean_mass, pressures, servo_torque
 from engsim.sim.rollout import quat_from_rotvec, quat_to_matrix
 
 __all__ = ["VerifyOrdersOptions", "OrderCheck", "VerifyOrdersResult", "verify_orders", "held_fixed_loads",
@@ -397,16 +397,13 @@ def free_mount_forces(system, crank_train, rpm, orders=None, *, free_step: float
     gas.mean_torque = _mean_torque(ct, rpm) if mean_torque is None else float(mean_torque)
     crank = model.joint(mech.crank_joint).id
     qa, va = model.jnt_qposadr[crank], model.jnt_dofadr[crank]
-    shafts = [(model.jnt_qposadr[model.joint(j).id], sh.sense * sh.order * w, np.array(sh.direction))
-              for j, sh in zip(mech.shaft_joints, ct.balance_shafts)]
-    body_dof = model.jnt_dofadr[model.joint(f"{ct.body}_free").id] + 3
-    axis = ct.crank_axis_array
+    shafts = [(model.jnt_qposadr[model.joint(j).id], model.jnt_dofadr[model.joint(j).id], sh.sense * sh.order * w,
+               sh.mass_radius * SHAFT_RADIUS) for j, sh in zip(mech.shaft_joints, ct.balance_shafts)]
     acts = [model.actuator(a).id for a in mech.actuators]
     tendons = np.array([[model.tendon(f"{m.name}_{tag}").id for tag in AXIS_TAGS] for m in system.mounts])
     k = model.tendon_stiffness[tendons]
     c = model.tendon_damping[tendons]
     rest = model.tendon_lengthspring[tendons, 0]
-    gain = 0.02 / dt  # the servos' slow angle correction (rad/s per rad)
     total = (warmup_cycles + cycles) * per_cycle
     start = warmup_cycles * per_cycle
     samples = np.empty((cycles * per_cycle, system.n_mounts, 3))
@@ -417,11 +414,10 @@ def free_mount_forces(system, crank_train, rpm, orders=None, *, free_step: float
         t = float(data.time)
         phi = float(data.qpos[qa])
         gas.apply(data, phi + 0.5 * w * dt)
-        # the servos hold the shafts' speeds relative to the body: its angular velocity about their axes added
-        spin = data.qvel[body_dof:body_dof + 3]  # the body's, in its axes (parallel to the global ones at rest)
-        data.ctrl[acts[0]] = w + float(spin @ axis) + gain * (w * t - phi)
-        for a, (q, speed, b) in zip(acts[1:], shafts):
-            data.ctrl[a] = speed + float(spin @ b) + gain * (speed * t - float(data.qpos[q]))
+        # the servos hold the shafts' speeds relative to the body (servo_torque)
+        data.ctrl[acts[0]] = servo_torque(mech.spin_inertia, dt, float(data.qvel[va]), w, w * t - phi)
+        for a, (q, v, speed, spin) in zip(acts[1:], shafts):
+            data.ctrl[a] = servo_torque(spin, dt, float(data.qvel[v]), speed, speed * t - float(data.qpos[q]))
         mujoco.mj_step(model, data)
         if step >= start:  # the tendons at the new state (RK4 leaves its last stage's in data)
             mujoco.mj_fwdPosition(model, data)
