@@ -159,7 +159,8 @@ def test_mjcf_crank_train_writes_the_mechanism(tmp_path):
 @pytest.mark.xfail(strict=True, reason="not yet at the pinned tolerances (measured): held fixed, the rods' soft "
                                        "constraints leave ~2e-5 of a piston order, 4e-4 to 1.3e-3 of these "
                                        "balanced engines' largest free force; free, 3e-3 to 5e-2 of the largest "
-                                       "order force (that error, and the start transient at orders near a mode)")
+                                       "order force (that error, the start transient at orders near a mode, and "
+                                       "a 1e-2 difference at order 1 with the rotating inertia, unresolved)")
 def test_verify_orders_on_the_examples(name, rpm):
     """Both checks at the pinned tolerances (EXCITATION_RTOL, MOUNT_RTOL) on the examples at idle and 3000."""
     path = example_path(name)
