@@ -482,7 +482,7 @@ const view = {
       this.camera.up.copy(up);
       const side = new T.Vector3(1, -1.4, 0);
       side.sub(up.clone().multiplyScalar(side.dot(up))).normalize();
-      this.camera.position.copy(centre).add(side.multiplyScalar(2.2 * L)).add(up.clone().multiplyScalar(0.9 * L));
+      this.camera.position.copy(centre).add(side.multiplyScalar(1.95 * L)).add(up.clone().multiplyScalar(0.8 * L));
       this.controls.target.copy(centre);
       this.controls.update();
     }
@@ -611,8 +611,9 @@ async function start() {
     await loadFields();
     const [text, scene] = await Promise.all([api("GET", "/api/model", tabParams(), undefined, "text"),
       api("GET", "/api/scene", tabParams())]);
+    const t0 = performance.now();
     const solution = await api("POST", "/api/solve", { name: state.file }, text);
-    show({ solution, scene }, ++state.seq, 0);
+    show({ solution, scene }, ++state.seq, performance.now() - t0);
     document.body.dataset.ready = "1";
   } catch (exc) {
     setStatus(exc.message, "error");
