@@ -157,6 +157,8 @@ def _guarded(handler):
             return _error(400, str(exc), exc.field if isinstance(exc.field, str) else None)
         except (EngsimError, OSError, ValueError, TypeError) as exc:
             return _error(400, str(exc) or type(exc).__name__)
+        except Exception as exc:  # noqa: BLE001 - a request never stops the server; say what went wrong
+            return _error(500, f"{request.url.path} could not be completed: {type(exc).__name__}: {exc}")
     run.__doc__ = handler.__doc__
     return run
 
