@@ -312,7 +312,9 @@ def test_cli_first_line_token_host_on_loopback(tmp_path):
         r = httpx.post(f"{base}/api/edit?tab={tab}&token={token}", json={"name": "engine.cg.z", "value": "x"})
         assert r.status_code == 400 and r.json()["field"] == "engine.cg.z"
         assert httpx.get(f"{base}/api/model?tab={tab}&token={token}").status_code == 200
-        _, second = _serve(tmp_path)
+        again, second = _serve(tmp_path)
+        again.terminate()
+        again.wait(10)
         assert FIRST_LINE.fullmatch(second.strip()).group(2) != token  # a new token at every start
     finally:
         proc.terminate()
