@@ -19,7 +19,7 @@ from engsim.studies.batch import summaries, tasks, vectorized
 from engsim.workflows import batch as workflow
 from engsim.cli import main
 from engsim.errors import InputError
-from engsim.io import format_toml
+from engsim.io import format_toml, limits
 from engsim.studies.design import read_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -649,12 +649,12 @@ def test_a_resumed_run_removes_what_a_killed_runs_summary_stream_left(tmp_path):
 
 @pytest.mark.parametrize("body, field, line", [
     ('example = "v6-diesel"\n[monte_carlo]\nsamples = 1000000000\n', "monte_carlo.samples", 3),
-    ('example = "v6-diesel"\n[doe]\ntype = "latin-hypercube"\nsamples = 2000001\n[[doe.parameters]]\n'
+    ('example = "v6-diesel"\n[doe]\ntype = "latin-hypercube"\nsamples = 100000001\n[[doe.parameters]]\n'
      'name = "mount1.rates"\nscale = [0.9, 1.1]\n', "doe.samples", 4),
-    ('example = "v6-diesel"\n[doe]\n' + "".join(f'[[doe.parameters]]\nname = "mount{i}.rates"\nscale = [{", ".join(["1.0"] * 40)}]\n'
-                                                for i in (1, 2, 3, 4)), "doe.parameters", 3),  # 40^4 = 2.56e6
+    ('example = "v6-diesel"\n[doe]\n' + "".join(f'[[doe.parameters]]\nname = "mount{i}.rates"\nscale = [{", ".join(["1.0"] * 101)}]\n'
+                                                for i in (1, 2, 3, 4)), "doe.parameters", 3),  # 101^4 = 1.04e8
     ('example = "v6-diesel"\n[doe]\n[[doe.parameters]]\nname = "mount1.rates"\nscale = [0.9, 1.0, 1.1]\n'
-     '[monte_carlo]\nsamples = 700000\n', "monte_carlo.samples", 7),  # 3 DOE cases x 700,000
+     '[monte_carlo]\nsamples = 40000000\n', "monte_carlo.samples", 7),  # 3 DOE cases x 40,000,000
 ])
 def test_a_study_of_too_many_cases_is_refused_before_any_is_made(tmp_path, capsys, body, field, line):
     """MAX_STUDY_CASES (engsim.io.limits), checked from the counts before anything is allocated (a
@@ -664,10 +664,10 @@ def test_a_study_of_too_many_cases_is_refused_before_any_is_made(tmp_path, capsy
     with pytest.raises(InputError) as info:
         read_study(study)
     assert time.perf_counter() - t0 < 5  # refused from the counts, not after building them
-    assert info.value.field == field and info.value.line == line and "MAX_STUDY_CASES" in str(info.value)
+    assert info.value.field == field and info.value.line == line and "more than the limit" in str(info.value)
     assert main(["batch", "--study", str(study), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "more than the limit of 2,000,000" in err[0]
+    assert len(err) == 1 and f"more than the limit of {limits.MAX_STUDY_CASES:,}" in err[0]
     assert not (tmp_path / "out").exists()
 
 

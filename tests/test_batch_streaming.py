@@ -260,3 +260,19 @@ def test_the_columns_of_a_killed_run_are_removed_by_the_next_run(tmp_path):
     assert not gone.exists() and live.exists()
     batch.run_batch(out, studies=[study], overwrite=True)
     assert not live.exists() and not list(out.glob(".summary.*"))
+
+
+def test_only_the_streamed_run_takes_more_cases_than_memory_holds(tmp_path, monkeypatch):
+    """A run that holds every case (several studies, a resumed run) is refused beyond MAX_HELD_CASES, before
+    anything is written; the same study alone in a fresh folder is streamed and runs."""
+    from engsim.io import limits
+    monkeypatch.setattr(limits, "MAX_HELD_CASES", 15)
+    study = read_study(study_file(tmp_path, MC.format(n=10)))
+    with pytest.raises(OptionError, match="holds every case in memory.*20 cases, more than 15"):
+        batch.run_batch(tmp_path / "two", studies=[study, study])
+    assert not (tmp_path / "two" / "results.jsonl").exists()
+    monkeypatch.setattr(limits, "MAX_HELD_CASES", 5)
+    with pytest.raises(OptionError, match="holds every case in memory.*10 cases, more than 5"):
+        batch.run_batch(tmp_path / "resumed", studies=[study], resume=True)
+    batch.run_batch(tmp_path / "fresh", studies=[study])  # streamed: the held limit does not apply
+    assert len(lines(tmp_path / "fresh")) == 10

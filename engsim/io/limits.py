@@ -8,7 +8,7 @@ in SI (the TOML ``mm`` units are converted first).
 
 from __future__ import annotations
 
-__all__ = ["MAX_INPUT_BYTES", "MAX_MOUNTS", "MAX_BODIES", "MAX_NESTING", "MAX_GEOMETRY_ITEMS", "MAX_STUDY_CASES",
+__all__ = ["MAX_INPUT_BYTES", "MAX_MOUNTS", "MAX_BODIES", "MAX_NESTING", "MAX_GEOMETRY_ITEMS", "MAX_STUDY_CASES", "MAX_HELD_CASES",
            "MAGNITUDE_MIN", "MAGNITUDE_MAX", "LENGTH_MAX", "ANGLE_MAX_DEG", "INERTIA_RATIO_MIN",
            "RATIO_MIN", "RATIO_MAX"]
 
@@ -34,11 +34,17 @@ MAX_BODIES = 200
 #: Python's recursion limit near 300 levels, so deeper input is refused first.
 MAX_NESTING = 32
 
-#: Most cases in one design study (DOE levels x Monte Carlo samples), checked before any is made.  A
-#: vectorized (analytic) study holds about 2 KB per case while it runs and writes about 1.1 KB of
-#: results per case: 2,000,000 cases take about 4 GB and half a minute on the 2-core development
-#: machine; split a larger study into several files (seeds) and batches.
-MAX_STUDY_CASES = 2_000_000
+#: Most cases in one design study (DOE levels x Monte Carlo samples), checked before any is made.  A fresh
+#: run of one analytic study is streamed a chunk at a time (its memory does not grow with the study: about
+#: 200 MB at 10,000,000 cases with the summary alone) and writes about 1.2 KB of results per case with the
+#: full outputs (12 GB at 10,000,000 cases); the limit bounds the disk and the time (about 15 us a case on the
+#: 2-core development machine), not the memory.
+MAX_STUDY_CASES = 100_000_000
+
+#: Most cases of the runs that hold every case in memory while they run (about 2 KB a case): a resumed run,
+#: several studies in one batch, a study beside input files, verified or animated cases.  A fresh run of one
+#: analytic study alone is streamed and takes up to MAX_STUDY_CASES.
+MAX_HELD_CASES = 2_000_000
 
 #: Most points and pen moves in a GEOENG wireframe (the bundled one has 29
 #: and 46); the renderer draws each segment, so this bounds its cost.

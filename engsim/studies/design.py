@@ -391,7 +391,7 @@ def _too_many(count, fld, what):
     from engsim.io.limits import MAX_STUDY_CASES
     if count > MAX_STUDY_CASES:
         raise ModelError(f"{what} makes {count:,} cases, more than the limit of {MAX_STUDY_CASES:,} "
-                         "(engsim.io.limits.MAX_STUDY_CASES: about 2 KB of memory per case while it runs)", field=fld,
+                         "(about 1.2 KB of results on disk per case)", field=fld,
                          hint="split the study into several files (other seeds or parameter ranges) and run them as "
                               "separate batches")
 

@@ -176,6 +176,7 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     vector_only = bool(studies) and not files and not (verify or animate or run.case is not None)
     streamed = vector_only and len(studies) == 1 and not resume
     _check_results_mode(results, streamed)
+    _check_held_cases(studies, streamed)
     store = _open_results(outdir, resume, vector_only, overwrite, keep=results == "full")
     try:
         if streamed:
@@ -187,6 +188,19 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
         if not _written_by_the_batch(exc, outdir):  # not one of its outputs (an input file): as it is
             raise
         raise _stopped(exc, outdir, resumable=results == "full") from None
+
+
+def _check_held_cases(studies, streamed):
+    """Refuse a run that holds every case in memory (not streamed) with more cases than it can hold."""
+    from engsim.errors import OptionError
+    from engsim.io.limits import MAX_HELD_CASES
+    held = 0 if streamed else sum(len(s) for s in studies)
+    if held > MAX_HELD_CASES:
+        raise OptionError(f"this run holds every case in memory (a resumed run, several studies, or cases verified, "
+                          f"animated, at a load case or beside input files: about 2 KB a case) and its studies make "
+                          f"{held:,} cases, more than {MAX_HELD_CASES:,}; run one analytic study alone in a fresh "
+                          f"folder (it is streamed, a chunk at a time), or split the study into several files "
+                          f"(other seeds) and batches")
 
 
 def _check_results_mode(results, streamed):
