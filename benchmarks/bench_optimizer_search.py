@@ -31,7 +31,11 @@ worst shortfall, and the time ratio (sum of engsim's times over the sum of the
 baseline's; each side the best of ``--repeat`` runs).  Goal: at least the
 baseline's value on every problem in at most a third of its time.
 
-Not a test: ``python benchmarks/bench_optimizer_search.py [--problems N] [--repeat N]``.
+The efforts' presets were chosen on problems 0-11 (the default set); ``--first 12`` runs twelve
+others.
+
+Not a test: ``python benchmarks/bench_optimizer_search.py [--problems N] [--first SEED] [--repeat N]
+[--effort E]``.
 """
 
 from __future__ import annotations
