@@ -119,7 +119,8 @@ class _Page:
     def __init__(self, browser, server):
         base, token, _ = server
         self.page = browser.new_page(viewport={"width": 1400, "height": 1000})
-        self.errors = []
+        self.errors, self.requests = [], []
+        self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.on("pageerror", lambda e: self.errors.append(f"page error: {e}"))
         self.page.on("console", lambda m: self.errors.append(f"console: {m.text}")
                      if m.type == "error" and "status of 400" not in m.text else None)
@@ -197,6 +198,9 @@ def test_rate_edit_updates_the_table_to_solve_json_of_the_saved_file(server, bro
         assert _rate_of(work / "edited.toml", "cradle1", 0) == 190000
         _assert_table_is(after, _solve_json(work, "edited.toml")["frequencies_hz"])
         assert p.errors == []
+        # offline: every script, style and call went to the server itself (data: URIs aside)
+        base = server[0]
+        assert [u for u in p.requests if not (u.startswith(base + "/") or u.startswith("data:"))] == []
     finally:
         p.close()
 
