@@ -378,7 +378,8 @@ def _clients(tmp_path, seconds: float, n: int = 50):
                         r = c.post(f"/api/edit?tab={tab}&token={TOKEN}",
                                    json={"name": "mount1.rates.compression", "value": repr(rate)})
                     else:
-                        r = c.post(f"/api/solve?name=c{k}.toml&token={TOKEN}", content=_with_rate(_example_text(), rate))
+                        r = c.post(f"/api/solve?name=c{k}.toml&token={TOKEN}",
+                                   content=_with_rate(_example_text(), rate))
                     got = r.json()["solution"]["frequencies_hz"] if i % 2 else r.json()["frequencies_hz"]
                     if not np.allclose(got, expected[rate], rtol=SAME_RTOL, atol=0):
                         wrong.append((k, rate, got))
@@ -414,8 +415,8 @@ def test_legacy_start_model_served_as_its_toml_form(tmp_path):
     client = TestClient(app, base_url=BASE)
     tab = client.get(f"/?token={TOKEN}").headers["x-engsim-tab"]
     text = _api(client, "GET", "/api/model", tab).text
-    np.testing.assert_allclose(_frequencies(text, tmp_path),
-                               engsim.solve(engsim.read_input(example_path("v6-diesel"))).frequencies_hz, rtol=SAME_RTOL)
+    legacy = engsim.solve(engsim.read_input(example_path("v6-diesel"))).frequencies_hz
+    np.testing.assert_allclose(_frequencies(text, tmp_path), legacy, rtol=SAME_RTOL)
 
 
 @pytest.mark.slow
