@@ -439,3 +439,25 @@ def test_optimize_and_report_jobs(tmp_path):
     assert final["state"] == "done", final
     page = client.get(final["result"] + f"?token={TOKEN}")
     assert page.headers["content-type"].startswith("text/html") and page.text.lstrip().startswith("<!DOCTYPE html>")
+
+
+@pytest.mark.parametrize("example", ["v6-diesel-sae", "v6-diesel-cradle"])
+def test_field_names_are_the_vocabulary_s(tmp_path, example):
+    """Every field of a quantity the parameter vocabulary names resolves there to exactly one scalar, and every
+    mount and body of the model has its position or C.G. fields."""
+    from engsim.model.arrays import Layout
+    from engsim.parameters.vocabulary import resolve
+    app = create_app(ServeOptions(example=example, workdir=tmp_path, token=TOKEN, port=PORT))
+    client = TestClient(app, base_url=BASE)
+    tab = client.get(f"/?token={TOKEN}").headers["x-engsim-tab"]
+    fields = _api(client, "GET", "/api/fields", tab).json()
+    system = engsim.read_input(example_path(example))
+    layout = Layout.of(system)
+    vocabulary = {"mass", "cg", "inertia", "position", "rates", "angles_deg", "viscous", "structural"}
+    named = [f["name"] for f in fields["fields"] if f["item"] and f["name"].split(".")[1] in vocabulary]
+    assert named and all(len(resolve(n, layout)) == 1 for n in named)
+    assert fields["mounts"] == [m.name for m in system.mounts]
+    assert fields["bodies"] == list(system.body_names)
+    names = {f["name"] for f in fields["fields"]}
+    assert all(f"{m.name}.position.{a}" in names for m in system.mounts for a in "xyz")
+    assert all(f"{b}.cg.{a}" in names for b in system.body_names for a in "xyz")
