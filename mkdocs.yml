@@ -26,6 +26,7 @@ nav:
       - Sensitivities and optimization: optimization.md
       - Calibration: calibration.md
       - Pictures, videos and reports: reports.md
+      - The web app: serve.md
       - The Python API: python-api.md
   - Reference:
       - JSON outputs and their schemas: json.md

@@ -21,6 +21,7 @@ The Python API, all without files (build the system in code, or read one with :f
 The packages, top to bottom (docs/architecture.md; tests/test_architecture.py holds them to it):
 
 - :mod:`engsim.cli` -- the ``engsim`` command, a module per subcommand
+- :mod:`engsim.web` -- ``engsim serve``: the local web app that edits a layout and shows its modes
 - :mod:`engsim.workflows` -- tasks across the layers (read and check an input, the report, a batch)
 - :mod:`engsim.interactive` -- the guided run (``engsim interactive``)
 - :mod:`engsim.testing` -- ``assert_cross_validated`` for users' test suites
