@@ -43,7 +43,7 @@ and what they share:
 
 Importing this package or building the parser (``engsim --help``) loads neither MuJoCo nor
 matplotlib: each handler imports what its command needs when it runs, and a command line that names a
-command builds that command's options alone.
+command imports that command's module and builds its options alone.
 """
 
 from __future__ import annotations
@@ -51,9 +51,6 @@ from __future__ import annotations
 import sys
 import warnings
 
-from engsim.cli import (animate, batch, calibrate, convert, dynamic_stiffness, excitation, fit_mount, frf, interactive,
-                        mjcf, optimize, orders, picture, report, sensitivity, serve, solve, static, transient,
-                        verify)
 from engsim.cli.common import Parser, UsageError
 from engsim.cli.flags import translate
 from engsim.cli.progress import Progress
@@ -61,9 +58,27 @@ from engsim.errors import EngsimError, InputError, SimulationError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
+
+class _Command:
+    """A command module of :data:`COMMANDS` (``register``, ``run``, ...), imported when first used: a command line
+    that names a command imports (and, in a checkout without bytecode, compiles) that command's module alone."""
+
+    def __init__(self, name: str):
+        self.__name__ = f"engsim.cli.{name}"
+
+    def __getattr__(self, attr):
+        import importlib
+        return getattr(importlib.import_module(self.__name__), attr)
+
+    def __repr__(self):
+        return f"<command module {self.__name__!r}>"
+
+
 #: The command modules in the order ``engsim --help`` lists them.
-COMMANDS = (solve, static, convert, mjcf, verify, frf, excitation, orders, dynamic_stiffness, fit_mount, batch,
-            sensitivity, optimize, calibrate, report, animate, transient, picture, interactive, serve)
+COMMANDS = tuple(_Command(name) for name in (
+    "solve", "static", "convert", "mjcf", "verify", "frf", "excitation", "orders", "dynamic_stiffness", "fit_mount",
+    "batch", "sensitivity", "optimize", "calibrate", "report", "animate", "transient", "picture", "interactive",
+    "serve"))
 
 #: The display of tests/test_verify.py and tests/test_batch.py, which patch ``engsim.cli._Progress``;
 #: the class is :class:`engsim.cli.progress.Progress` (the same object).
@@ -85,6 +100,14 @@ def build_parser(only: str | None = None) -> Parser:
         command.register(sub)
     top.commands = sub.choices
     return top
+
+
+def __getattr__(name):
+    """``engsim.cli.<command>``: the command's module, imported on first use (as an eager import would have)."""
+    if any(c.__name__ == f"engsim.cli.{name}" for c in COMMANDS):
+        import importlib
+        return importlib.import_module(f"engsim.cli.{name}")
+    raise AttributeError(f"module 'engsim.cli' has no attribute {name!r}")
 
 
 def _first_command(argv):
