@@ -95,8 +95,9 @@ _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 _CG = ("cg", "c.g.")
 
 
-def parse_axis(text: str, what: str = "axis") -> np.ndarray:
-    """Unit vector of ``"x"``, ``"y"``, ``"z"`` or ``"a,b,c"``; ``what`` names it in errors."""
+def parse_axis(text: str, what: str = "axis", *, crank: bool = False) -> np.ndarray:
+    """Unit vector of ``"x"``, ``"y"``, ``"z"`` or ``"a,b,c"``; ``what`` names it in errors; ``crank``: the
+    caller also accepts ``crank`` (the system's crank axis), so the message lists it."""
     t = text.strip().lower()
     if t in _AXES:
         return np.array(_AXES[t])
@@ -105,7 +106,8 @@ def parse_axis(text: str, what: str = "axis") -> np.ndarray:
     except ValueError:
         v = np.zeros(0)
     if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.any(v):
-        raise OptionError(f"{what}: expected x, y, z or three numbers 'a,b,c' (not all zero), got {text!r}")
+        also = ", crank (the crank axis)" if crank else ""
+        raise OptionError(f"{what}: expected x, y, z{also} or three numbers 'a,b,c' (not all zero), got {text!r}")
     big = float(np.abs(v).max())
     length = big * float(np.linalg.norm(v / big))  # scaled: no under- or overflow on the way
     lo, hi = AXIS_LENGTH_RANGE
@@ -235,12 +237,12 @@ def parse_excitation(text: str, system: EngineSystem) -> Excitation:
         raise OptionError(f"excitation {text!r}: expected torque:AXIS or force:AXIS (torque:AXIS@BODY, "
                           "force:AXIS@POINT), e.g. torque:y or force:z@1.9,-0.2,0.41")
     kind, axis, point = m.groups()
-    if axis.strip().lower() == "crank":  # the file's crankshaft direction (issue 17)
+    if axis.strip().lower() == "crank":  # the file's crankshaft direction
         d = system.crank_axis_array
         named = [f"{'-' if d[i] < 0 else ''}{n}" for i, n in enumerate("xyz") if abs(d[i]) == 1.0]
         axis = named[0] if named else ",".join(f"{v:.6g}" for v in d)  # as torque:y reads for ENGSIM's Y
     else:
-        d = parse_axis(axis, f"excitation {text!r}")
+        d = parse_axis(axis, f"excitation {text!r}", crank=True)
     several = system.n_bodies > 1
     gen = np.zeros(system.n_dof)
     if kind == "torque":

@@ -403,7 +403,7 @@ def _check_cost(steps, opt, what="the checks"):
     if steps > MAX_VERIFY_STEPS:
         fit = opt.timestep * steps / MAX_VERIFY_STEPS
         raise OptionError(f"timestep={opt.timestep:g}: {what} would take {steps:,} integration steps, more than "
-                          f"the limit of {MAX_VERIFY_STEPS:,} (MAX_VERIFY_STEPS, about two minutes); use "
+                          f"the limit of {MAX_VERIFY_STEPS:,} (about two minutes of computing); use "
                           f"timestep={fit:.2g} or larger")
 
 
