@@ -358,10 +358,20 @@ function drawFrf(data) {
     svg.append(mk("line", { class: "grid", x1: X(x), x2: X(x), y1: T, y2: H - B }));
     svg.append(mk("text", { x: X(x), y: H - B + 14, "text-anchor": "middle" }, x.toFixed(1)));
   }
-  for (let k = 0; k <= 4; k++) {
-    const yy = lo + (k / 4) * (hi - lo), py = T + (1 - k / 4) * (H - T - B);
+  const yTicks = [];
+  if (logY && hi - lo >= 1) {  // decades
+    const step = Math.max(1, Math.ceil((hi - lo) / 6));
+    for (let k = Math.ceil(lo); k <= Math.floor(hi); k += step) yTicks.push([k, `1e${k}`]);
+  } else {
+    for (let k = 0; k <= 4; k++) {
+      const yy = lo + (k / 4) * (hi - lo);
+      yTicks.push([yy, logY ? fmt(10 ** yy, 3) : fmt(yy, 3)]);
+    }
+  }
+  for (const [yy, label] of yTicks) {
+    const py = T + (1 - (yy - lo) / (hi - lo)) * (H - T - B);
     svg.append(mk("line", { class: "grid", x1: L, x2: W - R, y1: py, y2: py }));
-    svg.append(mk("text", { x: L - 4, y: py + 4, "text-anchor": "end" }, logY ? `1e${yy.toFixed(1)}` : fmt(yy, 3)));
+    svg.append(mk("text", { x: L - 4, y: py + 4, "text-anchor": "end" }, label));
   }
   if (state.solution) for (const fn of state.solution.frequencies_hz) {
     if (fn >= x0 && fn <= x1) svg.append(mk("line", { x1: X(fn), x2: X(fn), y1: T, y2: H - B, stroke: "#cf222e",
@@ -370,6 +380,8 @@ function drawFrf(data) {
   svg.append(mk("line", { class: "axis", x1: L, x2: W - R, y1: H - B, y2: H - B }));
   svg.append(mk("line", { class: "axis", x1: L, x2: L, y1: T, y2: H - B }));
   svg.append(mk("text", { x: (L + W - R) / 2, y: H - 4, "text-anchor": "middle" }, "frequency (Hz)"));
+  const caption = data.title || data.load || data.caption;
+  $("#frf-caption").textContent = caption ? String(caption) : "amplitude per unit load (each curve's unit in its label); dotted: the natural frequencies";
   const colours = ["#0b5cad", "#1a7f37", "#bf8700", "#8250df", "#cf222e", "#57606a"];
   series.forEach((s, k) => {
     const pts = s.values.map((v, i) => `${X(f[i]).toFixed(1)},${Y(v).toFixed(1)}`).join(" ");
