@@ -10,8 +10,8 @@ best of N rounds.  Goals: ``import engsim`` at most 1.15x ``import numpy``; ``en
 Bytecode: an installed package has its ``.pyc`` files (numpy's are in site-packages); a source checkout run
 with ``PYTHONDONTWRITEBYTECODE`` compiles every engsim module at every start.  The commands run with a
 bytecode cache of their own (``PYTHONPYCACHEPREFIX``, a temporary folder, filled by a first round not
-timed), so numpy and engsim are both timed as installed; ``--compile`` times the compile-every-start case
-as well.  Also printed: the modules each command loads beyond numpy's (``-X importtime`` finds what they
+timed), so numpy and engsim are both timed as installed; then the compile-every-start case (``--cached``:
+the first only).  ``v6-diesel`` is a legacy-format input, ``v6-diesel-cradle`` a TOML one.  Also printed: the modules each command loads beyond numpy's (``-X importtime`` finds what they
 cost).
 
 Not a test: ``python benchmarks/bench_startup.py [N]``.
@@ -38,6 +38,7 @@ COMMANDS = {
     "import engsim": [PY, "-c", "import engsim"],
     "import engsim; engsim.solve": [PY, "-c", "import engsim; engsim.solve"],
     "engsim solve --json": [*ENGSIM, "solve", "--example", "v6-diesel", "--json"],
+    "engsim solve --json (TOML)": [*ENGSIM, "solve", "--example", "v6-diesel-cradle", "--json"],
     "engsim solve": [*ENGSIM, "solve", "--example", "v6-diesel"],
     "engsim --help": [*ENGSIM, "--help"],
 }
@@ -113,4 +114,4 @@ def main(rounds=15, compile_too=False):
 
 if __name__ == "__main__":
     numbers = [int(a) for a in sys.argv[1:] if a.isdigit()]
-    main(*numbers[:1], compile_too="--compile" in sys.argv)
+    main(*numbers[:1], compile_too="--cached" not in sys.argv)
