@@ -6,6 +6,8 @@ const TOKEN = document.querySelector('meta[name="engsim-token"]').content;
 const TAB = document.querySelector('meta[name="engsim-tab"]').content;
 const DEBOUNCE_MS = 150;
 const FRAME_MS = 33;
+/** The fields whose edit renames fields (a body's or mount's name, a mount's bodies). */
+const RENAMES = /\.(name|between)$/;
 const $ = (sel, root = document) => root.querySelector(sel);
 
 history.replaceState(null, "", `/?token=${encodeURIComponent(TOKEN)}&tab=${encodeURIComponent(TAB)}`);
@@ -97,10 +99,14 @@ function fieldInput(f) {
   const input = el("input", {
     name: f.name, value: f.value === null ? "" : String(f.value), class: isText ? "text" : null,
     title: `${f.name}${f.unit ? ` (${f.unit})` : ""}`, spellcheck: "false", autocomplete: "off",
-    dataset: { unit: f.unit || "" },
+    dataset: { unit: f.unit || "" }, "aria-label": `${f.item ? `${f.item} ` : ""}${f.label}`,
   });
-  input.addEventListener("input", () => scheduleEdit(input));
-  input.addEventListener("keydown", (ev) => { if (ev.key === "Enter") flushEdit(input); });
+  // a name or a pair of bodies is applied when left (renaming re-draws the tables); numbers as typed
+  if (RENAMES.test(f.name)) input.addEventListener("change", () => flushEdit(input));
+  else input.addEventListener("input", () => scheduleEdit(input));
+  input.addEventListener("keydown", (ev) => {
+    if (ev.key === "Enter") { if (RENAMES.test(f.name)) input.blur(); else flushEdit(input); }
+  });
   return el("span", { class: "field" }, input, el("span", { class: "field-error", dataset: { field: f.name } }));
 }
 
@@ -178,7 +184,7 @@ function flushEdit(input) {
   enqueue(async () => {
     const answer = await api("POST", "/api/edit", tabParams(), { name, value });
     showFieldError(name, "");
-    return { answer, refresh: /\.(name|between)$/.test(name) };
+    return { answer, refresh: RENAMES.test(name) };
   }, name);
 }
 
