@@ -280,8 +280,9 @@ function renderTra(s) {
   $("#tra").replaceChildren(el("dl", { class: "kv", id: "tra-values" }, items.flatMap(([k, v]) => [el("dt", {}, k), el("dd", {}, v)])));
 }
 
-/** The static force of mount i (N, global axes): its static rates (dynamic / ratio) along its P, Q, R
- * axes times its deflection's components along them; null where the rates are not plain N/m fields. */
+/** The static force of mount i (N, global axes): its static rates (its static_rates, else dynamic / ratio)
+ * along its P, Q, R axes times its deflection's components along them; null where the rates are not plain
+ * N/m fields (rates from a table, other units). */
 function staticForce(s, i) {
   const name = s.mount_names[i];
   const mount = state.scene && state.scene.mounts.find((m) => m.name === name);
@@ -291,10 +292,12 @@ function staticForce(s, i) {
   const f = [0, 0, 0];
   const entries = ["compression", "lateral", "fore_aft"];
   for (let k = 0; k < 3; k++) {
-    const field = state.fields.find((x) => x.name === `${name}.rates.${entries[k]}`);
+    const fixed = state.fields.find((x) => x.name === `${name}.static_rates.${entries[k]}`);
+    const field = fixed || state.fields.find((x) => x.name === `${name}.rates.${entries[k]}`);
     if (!field || field.unit !== "N/m" || typeof field.value !== "number") return null;
+    const rate = fixed ? field.value : field.value / ratio;
     const a = mount.axes[k], along = a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
-    for (let j = 0; j < 3; j++) f[j] += (field.value / ratio) * along * a[j];
+    for (let j = 0; j < 3; j++) f[j] += rate * along * a[j];
   }
   return f;
 }
