@@ -88,7 +88,6 @@ from pathlib import Path
 import numpy as np
 
 from engsim.errors import ModelError, OptionError
-from engsim.io.atomic import write_text_atomic
 from engsim.io.validate import (Where, check_body, check_count, check_principal_axes, check_system, check_values,
                                  clip, parse_count, read_input_text, split_lines)
 from engsim.model.orientation import mount_rotation
@@ -574,4 +573,5 @@ def _check_one_body(system: EngineSystem) -> None:
 
 def write_legacy(system: EngineSystem, path) -> None:
     """Write ``system`` as an ENGSIM input file, atomically (nothing is written on an error)."""
+    from engsim.io.atomic import write_text_atomic  # (tempfile, random: only when a file is written)
     write_text_atomic(path, format_legacy(system))

@@ -582,6 +582,14 @@ SCALE_RULE = {"CG_SPREAD_RATIO": 10.0, "CG_FAR_M": 2.0, "SPREAD_MIN_M": 2e-3, "S
               "GYRATION_MIN_M": 2e-3, "GYRATION_MAX_M": 10.0}
 
 
+def _median(a: np.ndarray) -> np.ndarray:
+    """The median along the first axis, as np.median gives it (the mean of the two middle values of an even
+    count), by a sort: np.median would import numpy.ma, a start-up cost of every command that reads a file."""
+    s = np.sort(np.asarray(a, dtype=float), axis=0)
+    n = s.shape[0]
+    return 0.5 * (s[(n - 1) // 2] + s[n // 2])
+
+
 def scale_findings(system) -> list:
     """What in ``system`` (SI) is implausible for a powertrain, as a length typed in the other unit system
     (mm in a file in metres, metres in a file in mm) or a mass in grams makes it: ``[(what, index, key,
@@ -610,8 +618,8 @@ def scale_findings(system) -> list:
     pos = np.array([m.position for m in mounts], dtype=float).reshape(-1, 3)
     outlier = False
     if len(mounts) >= 3:
-        r = np.linalg.norm(pos - np.median(pos, axis=0), axis=1)
-        med = float(np.median(r))
+        r = np.linalg.norm(pos - _median(pos), axis=1)
+        med = float(_median(r))
         i = int(np.argmax(r))
         if r[i] > R["OUTLIER_RATIO"] * med and r[i] > R["OUTLIER_M"]:
             outlier = True
