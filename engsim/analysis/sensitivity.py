@@ -234,8 +234,10 @@ class Sensitivities:
 def vocabulary(system: EngineSystem) -> tuple:
     """Every scalar parameter name of ``system``, in the vocabulary's order: each body's
     mass, C.G. and inertia entries, then each mount's position, rates, angles, viscous and
-    structural entries."""
+    structural entries, then the parameters of the mounts' dynamic models (``<mount>.dynamic.<axis>.<p>``,
+    only where a mount has one on that axis; their modal derivatives are zero)."""
     from engsim.parameters import scalar_names
+    from engsim.parameters.vocabulary import dynamic_names
     lay = kernel.Layout.of(system)
     names = []
     for b in lay.body_names:
@@ -244,7 +246,7 @@ def vocabulary(system: EngineSystem) -> tuple:
     for m in lay.mount_names:
         for q in ("position", "rates", "angles_deg", "viscous", "structural"):
             names += scalar_names(f"{m}.{q}", lay)
-    return tuple(names)
+    return tuple(names) + dynamic_names(system)
 
 
 def select_parameters(system: EngineSystem, patterns=None) -> tuple:
@@ -314,6 +316,8 @@ def _tangents(parameters, arrays) -> dict:
     p = len(parameters)
     t = {f: np.zeros((p,) + getattr(arrays, f).shape[1:]) for f in _FIELDS}
     for j, slot in enumerate(parameters.slots):
+        if slot.field == "dynamic":  # a dynamic model's parameter: does not move the matrices (zero tangent)
+            continue
         col = np.zeros(p)
         col[j] = parameters.unit_factor(j)
         _slot_set(t, slot, col)

@@ -9,6 +9,7 @@ optimization and calibration drive the analysis.  Followers of a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -114,7 +115,7 @@ class ParameterSet:
         self.parameters = tuple(params)
         self._slots, lower, upper = [], [], []
         for p in params:
-            for s in resolve(p.name, self.layout):
+            for s in resolve(p.name, self.layout, system=system):
                 self._slots.append(s)
                 lower.append(-np.inf if p.lower is None else float(p.lower))
                 upper.append(np.inf if p.upper is None else float(p.upper))
@@ -127,7 +128,10 @@ class ParameterSet:
         self.links = tuple(links)
         self._links = []
         for ln in self.links:
-            lead, foll = resolve(ln.leader, self.layout), resolve(ln.follower, self.layout)
+            lead, foll = resolve(ln.leader, self.layout, system=system), resolve(ln.follower, self.layout, system=system)
+            if any(s.field == "dynamic" for s in (*lead, *foll)):
+                raise ModelError(f"link {ln.leader} -> {ln.follower}: dynamic parameters cannot be linked",
+                                 field="link", hint="make each dynamic parameter free, or leave it fixed")
             if len(lead) != len(foll) or any((a.field, a.index) != (b.field, b.index) for a, b in zip(lead, foll)):
                 raise ModelError(f"link {ln.leader} -> {ln.follower}: the two names address different quantities",
                                  field="link", hint="link like with like, e.g. mount1.rates -> mount2.rates")
@@ -151,6 +155,12 @@ class ParameterSet:
         """(p,) the :class:`Slot` each vector entry addresses."""
         return tuple(self._slots)
 
+    @property
+    def dynamic_indices(self) -> tuple:
+        """Indices of the entries that are parameters of a mount's dynamic model (they do not move the
+        arrays, hence not the modes: only :meth:`with_vector` and :meth:`as_vector` carry them)."""
+        return tuple(i for i, s in enumerate(self._slots) if s.field == "dynamic")
+
     def unit_factor(self, i: int) -> float:
         """SI value of one unit of entry ``i`` (1e-3 for a length in a mm file)."""
         return self._factor(self._slots[i])
@@ -171,10 +181,23 @@ class ParameterSet:
         arr = self._base if system is None else SystemArrays.from_system(system)
         if arr.layout != self.layout:
             raise ModelError("system has another layout than the parameter set's", field="system")
-        return np.array([self._get(arr, s)[0] / self._factor(s) for s in self._slots])
+        model = self.system if system is None else system
+        return np.array([self._dynamic_value(model, s) / self._factor(s) if s.field == "dynamic"
+                         else self._get(arr, s)[0] / self._factor(s) for s in self._slots])
+
+    @staticmethod
+    def _dynamic_value(system, slot) -> float:
+        """SI value of a dynamic slot in ``system`` (ModelError where its mount's axis lacks the model)."""
+        axis, param = slot.index
+        dyn = system.mounts[slot.owner].dynamic[axis]
+        if not hasattr(dyn, param):
+            raise ModelError(f"{slot.name}: the model has no such dynamic parameter", field="system")
+        return float(getattr(dyn, param))
 
     @staticmethod
     def _get(arr, slot):
+        if slot.field == "dynamic":
+            raise ModelError(f"{slot.name} is not held by the kernel's arrays", field="arrays")
         return getattr(arr, slot.field)[(slice(None), slot.owner) + slot.index]
 
     @staticmethod
@@ -188,8 +211,9 @@ class ParameterSet:
         """(N, p) float: the parameter vectors of N systems (file units)."""
         if arr.layout != self.layout:
             raise ModelError("arrays have another layout than the parameter set's", field="arrays")
-        return np.stack([self._get(arr, s) / self._factor(s) for s in self._slots], axis=-1) \
-            if self._slots else np.zeros((len(arr), 0))
+        cols = [np.full(len(arr), self._dynamic_value(self.system, s) / self._factor(s)) if s.field == "dynamic"
+                else self._get(arr, s) / self._factor(s) for s in self._slots]  # dynamic: the base model's
+        return np.stack(cols, axis=-1) if self._slots else np.zeros((len(arr), 0))
 
     def bounds(self) -> tuple:
         """(lower, upper), each (p,) float in file units (+-inf where unbounded)."""
@@ -212,7 +236,8 @@ class ParameterSet:
             raise ModelError(f"base has {len(src)} cases for {n} vectors", field="base")
         arr = src.copy()
         for j, s in enumerate(self._slots):
-            self._set(arr, s, v[:, j] * self._factor(s))
+            if s.field != "dynamic":  # dynamic parameters: not in the arrays (with_vector carries them)
+                self._set(arr, s, v[:, j] * self._factor(s))
         self.apply_links(arr)
         if labels is not None:
             arr.labels = list(labels)
@@ -242,7 +267,29 @@ class ParameterSet:
         bad = [n for n, x in zip(self.names, v) if not np.isfinite(x)]
         if bad:
             raise ModelError(f"non-finite value for {', '.join(bad)}", field=bad[0])
-        return self.to_arrays(v[None]).system(0, self.system, title=self.system.title)
+        system = self.to_arrays(v[None]).system(0, self.system, title=self.system.title)
+        return self.with_dynamic(system, v)
+
+    def with_dynamic(self, system: EngineSystem, vector) -> EngineSystem:
+        """``system`` with the dynamic-model entries of ``vector`` (p,) set (the others are not looked at).
+
+        Raises ModelError naming the entry when a value is not physical (``m_f <= 0``, ...).
+        """
+        dyn = self.dynamic_indices
+        if not dyn:
+            return system
+        mounts = list(system.mounts)
+        for i in dyn:
+            s = self._slots[i]
+            axis, param = s.index
+            m = mounts[s.owner]
+            models = list(m.dynamic)
+            try:
+                models[axis] = dataclasses.replace(models[axis], **{param: float(vector[i]) * self._factor(s)})
+            except ModelError as exc:
+                raise ModelError(f"{s.name}: {exc.message}", field=s.name, hint=exc.hint) from None
+            mounts[s.owner] = dataclasses.replace(m, dynamic=tuple(models))
+        return dataclasses.replace(system, mounts=tuple(mounts))
 
     def within_bounds(self, vectors) -> np.ndarray:
         """(N,) bool: every entry within its bounds."""

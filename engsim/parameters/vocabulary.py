@@ -14,9 +14,11 @@ import re
 from dataclasses import dataclass
 
 from engsim.errors import ModelError
+from engsim.model.system import HydraulicMount, MaxwellMount
 from engsim.model.units import UNIT_SYSTEMS, to_si
 
-__all__ = ["Slot", "UNIT_FACTORS", "AXES", "scalar_names", "resolve", "old_name_hint", "entry_names"]
+__all__ = ["Slot", "UNIT_FACTORS", "AXES", "DYNAMIC_AXES", "DYNAMIC_PARAMS", "DECOUPLER_PARAMS", "model_params", "scalar_names", "resolve",
+           "dynamic_names", "old_name_hint", "entry_names"]
 
 #: Factor that converts a value in each unit system to SI, per kind of quantity.
 UNIT_FACTORS = {u: {q: to_si(u, q) for q in ("mass", "length", "stiffness", "viscous", "inertia", "angle")}
@@ -26,6 +28,27 @@ UNIT_FACTORS = {u: {q: to_si(u, q) for q in ("mass", "length", "stiffness", "vis
 AXES = ("x", "y", "z")
 _AXES = AXES
 _RATE_AXES = ("compression", "lateral", "fore_aft")
+#: The axes of a mount's ``dynamic`` entries (those of its rates).
+DYNAMIC_AXES = _RATE_AXES
+#: The decoupler's parameters of the vocabulary (pinned), where the hydraulic model has them.
+DECOUPLER_PARAMS = tuple(p for p in ("decoupler_mass", "decoupler_damping", "decoupler_gap")
+                         if p in HydraulicMount.PARAMS)
+_HYDRAULIC_UNITS = dict(zip(HydraulicMount.PARAMS, HydraulicMount.UNITS))
+#: Parameters of each dynamic model (``Mount.dynamic``'s kind) and their unit kinds, in the model's order
+#: (the decoupler's only on a mount that has one: :func:`model_params`).
+DYNAMIC_PARAMS = {"hydraulic": {p: _HYDRAULIC_UNITS[p] for p in ("k_r", "c_r", "m_f", "c_f", "k_f", "k_b")
+                                + DECOUPLER_PARAMS},
+                  "maxwell": dict(zip(MaxwellMount.PARAMS, MaxwellMount.UNITS))}
+_DYNAMIC_KIND = {n: k for table in DYNAMIC_PARAMS.values() for n, k in table.items()}
+
+
+def model_params(model) -> dict:
+    """{parameter: unit kind} of one dynamic model in the vocabulary ({} for a table or None): a hydraulic
+    model's decoupler parameters only where it has a decoupler."""
+    table = DYNAMIC_PARAMS.get(getattr(model, "kind", None), {})
+    if getattr(model, "kind", None) == "hydraulic" and not getattr(model, "has_decoupler", False):
+        table = {p: k for p, k in table.items() if p not in DECOUPLER_PARAMS}
+    return table
 _INERTIA = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
 
 # quantity -> (SystemArrays field, entry names, unit kind)
@@ -43,7 +66,10 @@ class Slot:
     ``field`` is one of mass, cg, inertia (owner: a body index) or positions,
     rates, angles, viscous, structural (owner: a mount index); ``kind`` the
     unit kind (mass, length, stiffness, viscous, inertia, angle).  An
-    off-diagonal inertia entry sets both (i, j) and (j, i).
+    off-diagonal inertia entry sets both (i, j) and (j, i).  ``field``
+    ``"dynamic"`` is a parameter of a mount's dynamic model, not an array of
+    :class:`SystemArrays`: ``index`` is ``(axis index, parameter name)`` (it
+    does not move the modes).
     """
 
     name: str
@@ -60,8 +86,51 @@ def _vocabulary_hint(layout) -> str:
             f"{m}.angles_deg.y, {m}.viscous.lateral, ...")
 
 
-def resolve(name: str, layout) -> list:
+def _dynamic_slots(name, owner, idx, rest, system) -> list:
+    """The slots of ``<mount>.dynamic.<axis>[.<parameter>]`` (``rest``: the parts after the mount)."""
+    if len(rest) < 2 or len(rest) > 3 or rest[1] not in DYNAMIC_AXES:
+        raise ModelError(f"unknown parameter {name!r}: a dynamic parameter is {owner}.dynamic.<axis>.<parameter> "
+                         f"with the axis {', '.join(DYNAMIC_AXES)}", field="name",
+                         hint=f"e.g. {owner}.dynamic.compression.m_f")
+    axis = DYNAMIC_AXES.index(rest[1])
+    if system is None:
+        if len(rest) == 2:
+            raise ModelError(f"{name!r} needs the model to tell its parameters", field="name",
+                             hint=f"name one: {owner}.dynamic.{rest[1]}.m_f")
+        if rest[2] not in _DYNAMIC_KIND:
+            raise ModelError(f"unknown parameter {name!r}: dynamic parameters are {', '.join(_DYNAMIC_KIND)}",
+                             field="name", hint=f"e.g. {owner}.dynamic.{rest[1]}.m_f")
+        return [Slot(name, "dynamic", idx, (axis, rest[2]), _DYNAMIC_KIND[rest[2]])]
+    dyn = system.mounts[idx].dynamic[axis]
+    table = model_params(dyn)
+    if not table:
+        what = "no dynamic model" if dyn is None else f"a {dyn.kind} (no parameters)"
+        raise ModelError(f"unknown parameter {name!r}: {owner} has {what} on its {rest[1]} axis", field="name",
+                         hint="dynamic parameters exist on an axis with a hydraulic or maxwell model")
+    if len(rest) == 3 and rest[2] not in table:
+        raise ModelError(f"unknown parameter {name!r}: the {dyn.kind} model of {owner}.{rest[1]} has "
+                         f"{', '.join(table)}", field="name", hint=f"e.g. {owner}.dynamic.{rest[1]}.{next(iter(table))}")
+    chosen = tuple(table) if len(rest) == 2 else (rest[2],)
+    return [Slot(f"{owner}.dynamic.{rest[1]}.{p}", "dynamic", idx, (axis, p), table[p]) for p in chosen]
+
+
+def dynamic_names(system) -> tuple:
+    """Every dynamic parameter name of ``system`` (mounts in order, axes in order, each model's parameters)."""
+    out = []
+    for m in system.mounts:
+        for axis, dyn in zip(DYNAMIC_AXES, m.dynamic):
+            out += [f"{m.name}.dynamic.{axis}.{p}" for p in model_params(dyn)]
+    return tuple(out)
+
+
+def resolve(name: str, layout, *, system=None) -> list:
     """The scalar slots a parameter name addresses (one for a scalar name, 3 or 6 for a vector).
+
+    ``<mount>.dynamic.<axis>.<parameter>`` (``k_r``, ``c_r``, ``m_f``, ``c_f``, ``k_f``, ``k_b`` of a
+    hydraulic model, and ``decoupler_mass``, ``decoupler_damping``, ``decoupler_gap`` where it has a
+    decoupler; ``k0``, ``k1``, ``c1`` of a Maxwell model) addresses a parameter of the mount's dynamic
+    model on that axis; with ``system`` (the model of ``layout``) the model must have it there, and
+    ``<mount>.dynamic.<axis>`` stands for all of its parameters.
 
     Raises ModelError (field ``name``) for a name outside the vocabulary.
     """
@@ -78,8 +147,11 @@ def resolve(name: str, layout) -> list:
     else:
         raise ModelError(f"unknown parameter {name!r}: {owner!r} is neither a body nor a mount", field="name",
                          hint=hint or f"bodies: {', '.join(layout.body_names)}; mounts: {', '.join(layout.mount_names)}")
+    if what == "mount" and rest and rest[0] == "dynamic":
+        return _dynamic_slots(name, owner, idx, rest, system)
     if not rest or rest[0] not in table or len(rest) > 2:
-        raise ModelError(f"unknown parameter {name!r}: a {what} has {', '.join(table)}", field="name",
+        has = ", ".join(table) + (", dynamic" if what == "mount" else "")
+        raise ModelError(f"unknown parameter {name!r}: a {what} has {has}", field="name",
                          hint=hint or _vocabulary_hint(layout))
     field, entries, kind = table[rest[0]]
     if entries is None:
@@ -98,9 +170,9 @@ def resolve(name: str, layout) -> list:
     return out
 
 
-def scalar_names(name: str, layout) -> list:
+def scalar_names(name: str, layout, *, system=None) -> list:
     """The scalar names a (possibly vector) parameter name stands for."""
-    return [s.name for s in resolve(name, layout)]
+    return [s.name for s in resolve(name, layout, system=system)]
 
 
 _OLD = [  # the study file's names before the pinned vocabulary, for the rejection message only
@@ -145,6 +217,8 @@ def entry_names(name) -> tuple | None:
     if not isinstance(name, str):
         return None
     parts = name.split(".")
+    if len(parts) == 4 and parts[1] == "dynamic" and parts[2] in DYNAMIC_AXES and parts[3] in _DYNAMIC_KIND:
+        return (name,)
     if len(parts) not in (2, 3) or not parts[0]:
         return None
     quantity = parts[1]

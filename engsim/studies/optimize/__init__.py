@@ -112,6 +112,8 @@ Modules:
 - :mod:`engsim.studies.optimize.results` -- :func:`evaluate` and what it and :func:`optimize` give back
 - :mod:`engsim.studies.optimize.drivers` -- :func:`optimize`: differential evolution and SLSQP polish
 - :mod:`engsim.studies.optimize.robustness` -- :func:`robustness` to mount-rate tolerances
+- :mod:`engsim.studies.optimize.forced` -- forced-response quantities (``transmitted_force_n``,
+  ``loss_peak_hz``, ``max_order_mount_force_n``), their sensitivities and :func:`minimize_forced`
 """
 
 from engsim.parameters import Variable, VariableSpec, read_variables, variables_parameter_set

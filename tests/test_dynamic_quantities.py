@@ -1,0 +1,126 @@
+"""Dynamic-mount parameters in the vocabulary and the forced-response quantities that move with them."""
+
+import math
+
+import numpy as np
+import pytest
+
+from engsim.analysis.frf import frequency_response, parse_excitation
+from engsim.analysis.sensitivity import select_parameters, sensitivities
+from engsim.errors import ModelError
+from engsim.examples import example_path
+from engsim.io import read_input
+from engsim.io.toml_input import write_toml
+from engsim.model.system import MaxwellMount
+from engsim.parameters import Parameter, ParameterSet
+from engsim.studies.optimize.forced import (ForcedQuantity, evaluate, forced_sensitivities, loss_peak_hz,
+                                            minimize_forced)
+
+HYDRO = read_input(example_path("v6-diesel-hydro"))
+M_F = "mount1.dynamic.compression.m_f"
+
+
+def _ellipse(f):
+    """Largest force over a cycle of the complex amplitude f (3,): max over a dense phase grid of |Re(F e^{it})|."""
+    t = np.linspace(0, 2 * np.pi, 20001)
+    return np.max(np.linalg.norm(np.real(f[None, :] * np.exp(1j * t)[:, None]), axis=1))
+
+
+def test_dynamic_names_bind_and_round_trip_in_mm_units(tmp_path):
+    path = tmp_path / "hydro-mm.toml"
+    write_toml(HYDRO, path, units="mm")
+    mm = read_input(path)
+    ps = ParameterSet(mm, ["mount1.dynamic.compression"], units="mm")
+    assert ps.names == tuple(f"mount1.dynamic.compression.{p}" for p in ("k_r", "c_r", "m_f", "c_f", "k_f", "k_b"))
+    h = HYDRO.mounts[0].dynamic[0]
+    # the file's units: N/mm, N*s/mm, kg (exact conversions by 1e-3; rtol 1e-12 for the file's decimal round trip)
+    expected = [h.k_r * 1e-3, h.c_r * 1e-3, h.m_f, h.c_f * 1e-3, h.k_f * 1e-3, h.k_b * 1e-3]
+    np.testing.assert_allclose(ps.as_vector(), expected, rtol=1e-12)
+    v = ps.as_vector()
+    v[2], v[0] = 75.0, 200.0  # m_f 75 kg, k_r 200 N/mm
+    moved = ps.with_vector(v)
+    assert moved.mounts[0].dynamic[0].m_f == 75.0
+    assert moved.mounts[0].dynamic[0].k_r == pytest.approx(200e3, rel=1e-15)  # one multiplication
+    np.testing.assert_allclose(ps.as_vector(moved), v, rtol=1e-15)
+    # the modes do not move: the reference rates are the same
+    assert np.array_equal(moved.mounts[0].rates, mm.mounts[0].rates)
+
+
+def test_dynamic_names_only_where_a_model_is():
+    with pytest.raises(ModelError, match="no dynamic model on its compression axis"):
+        ParameterSet(HYDRO, ["mount2.dynamic.compression.m_f"])
+    with pytest.raises(ModelError, match="has k_r, c_r, m_f"):
+        ParameterSet(HYDRO, ["mount1.dynamic.compression.k0"])
+    with pytest.raises(ModelError, match="m_f"):
+        ParameterSet(HYDRO, [M_F]).with_vector([-1.0])
+    # never in the default parameter lists (which stay as they were)
+    assert not any(".dynamic." in n for n in select_parameters(HYDRO))
+    assert M_F in select_parameters(HYDRO, ["mount1.dynamic.*"])
+
+
+def test_modal_sensitivities_of_a_dynamic_parameter_are_zero():
+    ps = ParameterSet(HYDRO, [M_F, "mount1.rates.compression"])
+    s = sensitivities(HYDRO, ps)
+    assert np.all(s.dfrequency[:, 0] == 0)  # exactly: the tangent is zero
+    assert np.any(s.dfrequency[:, 1] != 0)
+
+
+def test_transmitted_force_against_frf():
+    q = ForcedQuantity("transmitted_force_n", mount="mount1", frequencies_hz=[6.0, 7.5, 12.0], excite="torque:y")
+    r = frequency_response(HYDRO, parse_excitation("torque:y", HYDRO), [6.0, 7.5, 12.0])
+    ref = max(_ellipse(r.mount_forces[i, 0]) for i in range(3))
+    # the phase grid of 20001 points resolves the maximum to ~(pi/20000)^2/2 ~ 1.2e-8 relative
+    assert evaluate(HYDRO, q) == pytest.approx(ref, rel=1e-7)
+
+
+def test_loss_peak_against_dense_scan_and_closed_form():
+    q = ForcedQuantity("loss_peak_hz", mount="mount1", axis="compression")
+    f = np.linspace(5.0, 10.0, 500001)  # step 1e-5 Hz
+    d = np.angle(HYDRO.mounts[0].dynamic[0].complex_stiffness(f))
+    assert evaluate(HYDRO, q) == pytest.approx(f[np.argmax(d)], abs=2e-5)  # within two scan steps
+    mx = MaxwellMount(k0=2e5, k1=3e5, c1=800.0)
+    closed = (3e5 / 800.0) / math.sqrt(1 + 3e5 / 2e5) / (2 * math.pi)  # the class docstring's peak
+    assert loss_peak_hz(mx) == pytest.approx(closed, rel=1e-8)  # bounded search to 1e-12 in log f
+
+
+def test_order_force_against_order_response():
+    from engsim.analysis.orders import order_response, rpm_range
+    from engsim.io.crank_train import read_crank_train
+    path = example_path("v6-diesel-crank")
+    system = read_input(path)
+    ct = read_crank_train(path, system)
+    q = ForcedQuantity("max_order_mount_force_n", orders=[1.5, 3.0], rpm=[700, 1500, 100])
+    r = order_response(system, ct, rpm_range(700, 1500, 100), [1.5, 3.0])
+    ref = max(_ellipse(r.mount_forces_global[i, k, j]) for i in range(len(r.rpm)) for k in range(2)
+              for j in range(len(system.mounts)))
+    assert evaluate(system, q, crank_train=ct) == pytest.approx(ref, rel=1e-7)  # the phase grid, as above
+
+
+def test_sensitivity_of_transmitted_force_by_m_f_against_central_differences():
+    q = ForcedQuantity("transmitted_force_n", mount="mount1", frequencies_hz=[9.0], excite="force:z")
+    ps = ParameterSet(HYDRO, [M_F])
+    s = forced_sensitivities(ps, [q])
+    assert s.method == "by differences"
+    h = 0.5  # kg, a step far from the code's (1e-4 relative of 60 kg)
+    vals = [evaluate(ps.with_vector([60.0 + k * h]), q) for k in (-2, -1, 1, 2)]
+    ref = (vals[0] - 8 * vals[1] + 8 * vals[2] - vals[3]) / (12 * h)  # fourth order: error ~h^4 f^(5)
+    assert s.derivatives[0, 0] == pytest.approx(ref, rel=1e-4)  # both truncation errors well below 1e-4
+
+
+def test_optimization_moves_m_f_to_lower_transmitted_force():
+    # lower the force at 12 Hz while the loss-angle peak stays at or above 6 Hz: a heavier fluid mass lowers
+    # both, so the optimum sits on the constraint, inside the bounds
+    q = ForcedQuantity("transmitted_force_n", mount="mount1", frequencies_hz=[12.0], excite="force:z")
+    peak = ForcedQuantity("loss_peak_hz", mount="mount1", axis="compression")
+    ps = ParameterSet(HYDRO, [Parameter(M_F, 20.0, 150.0)])
+    opt = minimize_forced(ps, q, constraints=[(peak, 6.0, None)], starts=2)
+    grid = np.linspace(20.0, 150.0, 261)  # step 0.5 kg
+    models = [ps.with_vector([m]) for m in grid]
+    feasible = [evaluate(s, peak) >= 6.0 for s in models]
+    scan = [evaluate(s, q) if ok else np.inf for s, ok in zip(models, feasible)]
+    best = grid[int(np.argmin(scan))]
+    assert 20.0 < best < 150.0  # an interior optimum, so the test can fail
+    assert opt.feasible and opt.constraints[0] >= 6.0 * (1 - 1e-6)  # the optimizer's feasibility tolerance
+    assert abs(opt.vector[0] - best) <= 0.5  # within a scan step
+    assert opt.objective <= min(scan) * (1 + 1e-6)  # as good as the scan's best feasible point (same tolerance)
+    assert opt.objective < evaluate(HYDRO, q)
