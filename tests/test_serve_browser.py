@@ -234,7 +234,9 @@ def test_canvas_is_drawn_and_changes_while_a_mode_animates(server, browser):
         # the change is the animation's: stopped, two frames are the same
         page.uncheck("#animate")
         page.wait_for_timeout(300)
-        still = _changed(_canvas(page), (page.wait_for_timeout(250), _canvas(page))[1])
+        first = _canvas(page)
+        page.wait_for_timeout(250)
+        still = _changed(first, _canvas(page))
         assert still < MIN_MOVING_FRACTION, f"a still view changed ({still:.4f} of the pixels)"
         assert p.errors == []
     finally:
