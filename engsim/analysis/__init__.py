@@ -7,6 +7,7 @@
 - :mod:`engsim.analysis.frf` -- damped forced response, transmitted mount forces, idle shake
 - :mod:`engsim.analysis.sensitivity` -- analytic derivatives of modes, KE shares, statics, damped modes by any parameter
 - :mod:`engsim.analysis.dynamic_stiffness` -- frequency-dependent mounts: K*(f), two-ports, fitted lumped models
+- :mod:`engsim.analysis.decoupler` -- the hydromount's decoupler: its free and stop limits, the describing function by amplitude
 - :mod:`engsim.analysis.operating_point` -- nonlinear curves: the equilibrium under a load case and its tangent model
 - :mod:`engsim.analysis.orders` -- the steady response by engine order over rpm, gyroscopic coupling, Campbell crossings
 - :mod:`engsim.analysis.excitation` -- the crank train's free forces, moments and torque reaction by engine order

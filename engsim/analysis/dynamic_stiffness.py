@@ -126,6 +126,8 @@ def two_port(model, f_hz):
     """``(k11, k12, k22)`` complex N/m of one modelled axis at ``f_hz`` (module docstring): the forces along
     the axis on the carried side ``-(k11 s_C + k12 s_B)`` and on the base ``-(k12 s_C + k22 s_B)``."""
     f = np.asarray(f_hz, dtype=float)
+    if isinstance(model, HydraulicMount) and model.has_decoupler:
+        return _decoupled_two_port(model, f)
     if isinstance(model, HydraulicMount):
         w = 2 * np.pi * f
         d = model.k_f + model.k_b - model.m_f * w ** 2 + 1j * w * model.c_f
@@ -137,6 +139,35 @@ def two_port(model, f_hz):
         return k11, k12, k22
     k = model.complex_stiffness(f)
     return k, -k, k
+
+
+def _decoupler_elements(model: HydraulicMount):
+    """The elements of a hydraulic axis with a decoupler, free within its gap, over the local coordinates
+    ``(s_C, s_B, q_i, q_d)`` (the carried and base points along the axis, the track's and the decoupler's absolute
+    motion): ``(mass diagonal, [(stiffness, damping, vector)])``.  From the energies of the class docstring's
+    equations with ``y_i = q_i - s_B``, ``y_d = q_d - s_B``: ``k_f`` on ``x - y = s_C + s_B - q_i - q_d``, ``k_b`` on
+    ``y = q_i + q_d - 2 s_B``, ``c_f`` on ``y_i``, ``c_d`` on ``y_d``; ``k_r``, ``c_r`` on ``s_C - s_B``."""
+    mass = np.array([0.0, 0.0, model.m_f, model.decoupler_mass])
+    elements = [(model.k_r, model.c_r, np.array([1.0, -1.0, 0.0, 0.0])),
+                (model.k_f, 0.0, np.array([1.0, 1.0, -1.0, -1.0])),
+                (model.k_b, 0.0, np.array([0.0, -2.0, 1.0, 1.0])),
+                (0.0, model.c_f, np.array([0.0, -1.0, 1.0, 0.0])),
+                (0.0, model.decoupler_damping, np.array([0.0, -1.0, 0.0, 1.0]))]
+    return mass, elements
+
+
+def _decoupled_two_port(model: HydraulicMount, f):
+    """``(k11, k12, k22)`` of a hydraulic axis with a free decoupler: the internal ``(q_i, q_d)`` condensed out of
+    the local dynamic stiffness of :func:`_decoupler_elements` at each frequency (a 2x2 solve)."""
+    w = 2 * np.pi * np.atleast_1d(f)
+    mass, elements = _decoupler_elements(model)
+    z = -(w ** 2)[:, None, None] * np.diag(mass)[None].astype(complex)
+    for k, c, v in elements:
+        z = z + (k + 1j * w * c)[:, None, None] * np.outer(v, v)[None]
+    ext, inn = z[:, :2, :2], z[:, 2:, 2:]
+    cond = ext - z[:, :2, 2:] @ np.linalg.solve(inn, z[:, 2:, :2])
+    shape = np.shape(f)
+    return (cond[:, 0, 0].reshape(shape), cond[:, 0, 1].reshape(shape), cond[:, 1, 1].reshape(shape))
 
 
 def _axis_vectors(system: EngineSystem, axes):
@@ -279,7 +310,8 @@ def enlarged_system(system: EngineSystem, damping: str = "both") -> EnlargedSyst
                               "that model")
     m, c, k, d = _independent(system, damping)
     nb, ni = system.n_dof, len(axes)
-    n = nb + ni
+    decoupled = [r for r, ax in enumerate(axes) if isinstance(ax.model, HydraulicMount) and ax.model.has_decoupler]
+    n = nb + ni + len(decoupled)  # the decoupler DOF after every axis's own internal DOF
     me, ce, ke, de = (np.zeros((n, n)) for _ in range(4))
     me[:nb, :nb], ce[:nb, :nb], ke[:nb, :nb], de[:nb, :nb] = m, c, k, d
     gc, gb = _axis_vectors(system, axes)
@@ -294,7 +326,18 @@ def enlarged_system(system: EngineSystem, damping: str = "both") -> EnlargedSyst
         vc, vb, e = np.zeros(n), np.zeros(n), np.zeros(n)
         vc[:nb], vb[:nb], e[p] = gc[r], gb[r], 1.0
         mod = ax.model
-        if isinstance(mod, HydraulicMount):
+        if isinstance(mod, HydraulicMount) and mod.has_decoupler:  # the free decoupler (small-amplitude limit)
+            q = nb + ni + decoupled.index(r)
+            ed = np.zeros(n)
+            ed[q] = 1.0
+            local = np.stack([vc, vb, e, ed])  # (s_C, s_B, q_i, q_d) -> the DOF
+            _, elements = _decoupler_elements(mod)
+            me[p, p], me[q, q] = mod.m_f, mod.decoupler_mass
+            for kk, cc, v in elements:
+                add(ke, kk, v @ local)
+                add(ce, cc, v @ local)
+            labels.append(f"{ax.label}.fluid")
+        elif isinstance(mod, HydraulicMount):
             add(ke, mod.k_r, vc - vb)
             add(ce, mod.c_r, vc - vb)
             me[p, p] = mod.m_f
@@ -308,6 +351,7 @@ def enlarged_system(system: EngineSystem, damping: str = "both") -> EnlargedSyst
             add(ce, mod.c1, e - vb)   # node -> c1 -> base
             massless[p] = True
             labels.append(f"{ax.label}.node")
+    labels += [f"{axes[r].label}.decoupler" for r in decoupled]
     return EnlargedSystem(mass=me, damping=ce, stiffness=ke, structural=de, n_body_dof=nb, labels=tuple(labels),
                           massless=massless, axes=axes)
 

@@ -1,8 +1,9 @@
 """``engsim dynamic-stiffness``: a frequency-dependent mount axis's |k*| and loss angle against frequency
-(the data-sheet plot), and the effective natural frequencies."""
+(the data-sheet plot), and the effective natural frequencies; a hydraulic mount's decoupler by amplitude."""
 
 from __future__ import annotations
 
+import re
 import sys
 
 from engsim.cli.common import add_input, add_json, add_output, load, wrote
@@ -23,14 +24,34 @@ def register(subparsers):
     p.add_argument("--fmax", type=float, default=50.0, help="Hz (default 50)")
     p.add_argument("--df", type=float, help="frequency resolution, Hz (default: 500 points)")
     p.add_argument("--n", type=int, help="number of frequencies (instead of --df)")
+    p.add_argument("--amplitude", help="peak amplitudes of the mount's deflection, e.g. 0.1mm,0.5mm,1mm (units mm, "
+                                       "um or m): one describing-function curve each (a hydraulic mount with a "
+                                       "decoupler)")
     add_output(p, "two-panel plot (.png or .svg)")
     p.add_argument("--csv", help="write the curve as CSV")
     add_json(p)
     p.set_defaults(func=run)
 
 
+_LENGTH = {"m": 1.0, "mm": 1e-3, "um": 1e-6}
+
+
+def parse_amplitudes(text: str) -> tuple:
+    """``"0.1mm,0.5mm,1mm"`` -> (1e-4, 5e-4, 1e-3) m; OptionError naming the item otherwise."""
+    from engsim.errors import OptionError
+    out = []
+    for item in text.split(","):
+        m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|um|m)\s*", item)
+        if not m or not float(m.group(1)) > 0:
+            raise OptionError(f"--amplitude: {item.strip()!r} is not a positive length with its unit; write e.g. "
+                              "--amplitude 0.1mm,0.5mm,1mm (units mm, um or m)")
+        out.append(float(m.group(1)) * _LENGTH[m.group(2)])
+    return tuple(out)
+
+
 def run(args) -> int:
     """The curve of ``--mount``'s ``--axis``: report, plot and CSV."""
+    from engsim.analysis import decoupler as dc
     from engsim.analysis import dynamic_stiffness as ds
     from engsim.analysis import frf
     from engsim.errors import OptionError
@@ -45,19 +66,32 @@ def run(args) -> int:
     if args.mount is None:
         raise OptionError("--mount: name the mount (modelled axes: "
                           + ", ".join(a.label for a in ds.dynamic_axes(system)) + ")")
+    amplitudes = parse_amplitudes(args.amplitude) if args.amplitude else ()
     freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n)
     curve = ds.stiffness_curve(system, args.mount, args.axis, freqs)
+    if amplitudes and not getattr(curve.model, "has_decoupler", False):
+        raise OptionError(f"--amplitude: {curve.label} has no decoupler (a hydraulic model with decoupler_mass, "
+                          "decoupler_gap and decoupler_stop_stiffness), so its stiffness does not depend on the "
+                          "amplitude; leave out --amplitude")
+    described = [dc.described_stiffness(curve.model, freqs, a) for a in amplitudes]
     eff = ds.effective_frequencies(system)
     written = []
     if args.output:
-        written.append(rep.plot_curve(curve, args.output))
+        written.append(rep.plot_amplitudes(curve, described, args.output) if described
+                       else rep.plot_curve(curve, args.output))
     if args.csv:
-        write_text_atomic(args.csv, rep.curve_to_csv(curve))
+        write_text_atomic(args.csv, rep.curve_to_csv(curve, described))
         written.append(args.csv)
     if args.json:
-        sys.stdout.write(to_json(rep.curve_to_dict(curve, eff)))
+        out = rep.curve_to_dict(curve, eff)
+        if described:
+            out["decoupler"] = rep.amplitudes_to_dict(curve, described)
+        sys.stdout.write(to_json(out))
     else:
-        sys.stdout.write(rep.format_curve(curve, eff))
+        text = rep.format_curve(curve, eff)
+        if described:
+            text += "\n" + "\n".join(rep.format_amplitudes(curve, described)) + "\n"
+        sys.stdout.write(text)
     if written:
         wrote(written)
     return 0

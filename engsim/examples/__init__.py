@@ -22,6 +22,8 @@ EXAMPLES = {
     # mode; issue 12), and the same with a measured-style table for mount2's compression
     "v6-diesel-hydro": ("v6-diesel-hydro/v6-diesel-hydro.toml", "v6-diesel-hydro/GEOENG"),
     "v6-diesel-hydro-table": ("v6-diesel-hydro/v6-diesel-hydro-table.toml", "v6-diesel-hydro/GEOENG"),
+    # the hydraulic V-6 whose two hydromounts also have a decoupler (assumed values): amplitude-dependent stiffness
+    "v6-diesel-decoupler": ("v6-diesel-hydro/v6-diesel-decoupler.toml", "v6-diesel-hydro/GEOENG"),
     # a transverse inline four with a Lanchester balancer and synthetic pressure curves at idle and full load
     # ([crank_train], the short form; every value assumed); its GEOENG is a box around the powertrain
     "i4-lanchester": ("i4-lanchester/i4-lanchester.toml", "i4-lanchester/GEOENG"),

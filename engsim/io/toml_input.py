@@ -709,8 +709,8 @@ class _TomlReader:
         if raw is None:
             return (None, None, None)
         out = []
-        unit_exp = {"stiffness": self.e["stiffness"], "viscous": self.e["viscous"], "mass": 0}
-        unit_kind = {"stiffness": "rate", "viscous": "viscous", "mass": "mass"}
+        unit_exp = {"stiffness": self.e["stiffness"], "viscous": self.e["viscous"], "mass": 0, "length": self.e["length"]}
+        unit_kind = {"stiffness": "rate", "viscous": "viscous", "mass": "mass", "length": "length"}
         for ax in AXIS_NAMES:
             if ax not in raw:
                 out.append(None)
@@ -764,15 +764,16 @@ class _TomlReader:
             if not isinstance(model, str) or model not in _DYN_MODELS:
                 raise mw.error(f"unknown model {show_toml(model)}", "use model = \"hydraulic\" or \"maxwell\"")
             cls = _DYN_MODELS[model]
-            self.unknown_dyn(d, {"model", *cls.PARAMS}, i, ax, fld)
+            keys, key_units = getattr(cls, "KEYS", cls.PARAMS), getattr(cls, "KEY_UNITS", cls.UNITS)
+            self.unknown_dyn(d, {"model", *keys}, i, ax, fld)
             vals = []
-            for p_, kind in zip(cls.PARAMS, cls.UNITS):
+            for p_, kind in zip(keys, key_units):
                 pw = self.dyn_where(i, ax, f"{fld}.{p_}", p_)
                 if p_ not in d and p_ in getattr(cls, "DEFAULTS", {}):  # an optional parameter (k_b = 0)
                     vals.append(cls.DEFAULTS[p_])
                     continue
                 if p_ not in d:
-                    raise pw.error(f"missing key {p_!r}", f"a {model} model has {', '.join(p + (' (optional)' if p in getattr(cls, 'DEFAULTS', {}) else '') for p in cls.PARAMS)} "
+                    raise pw.error(f"missing key {p_!r}", f"a {model} model has {', '.join(p + (' (optional)' if p in getattr(cls, 'DEFAULTS', {}) else '') for p in keys)} "
                                                           f"({_UNIT_NAMES[self.units]['stiffness']}, "
                                                           f"{_UNIT_NAMES[self.units]['viscous']}, kg)")
                 x = float(toml_float(d[p_], unit_exp[kind], pw))
@@ -1111,8 +1112,8 @@ def _dynamic_lines(m: Mount, e, u) -> list:
     """``[mounts.dynamic.<axis>]`` of one mount: a lumped model's parameters in the file's units, a table INLINE
     (its three columns, SI, exact), so that the text alone reads back to the same model."""
     out = []
-    exps = {"stiffness": e["stiffness"], "viscous": e["viscous"], "mass": 0}
-    names = {"stiffness": u["stiffness"], "viscous": u["viscous"], "mass": "kg"}
+    exps = {"stiffness": e["stiffness"], "viscous": e["viscous"], "mass": 0, "length": e["length"]}
+    names = {"stiffness": u["stiffness"], "viscous": u["viscous"], "mass": "kg", "length": u["length"]}
     for ax, d in zip(AXIS_NAMES, m.dynamic):
         if d is None:
             continue
@@ -1124,7 +1125,8 @@ def _dynamic_lines(m: Mount, e, u) -> list:
         else:
             out.append(f"model = {toml_string(d.kind)}")
             defaults = getattr(d, "DEFAULTS", {})  # an optional parameter at its default is left out (k_b = 0)
-            out += [f"{p} = {_fmt_in(getattr(d, p), exps[kind])}  # {names[kind]}" for p, kind in zip(d.PARAMS, d.UNITS)
+            out += [f"{p} = {_fmt_in(getattr(d, p), exps[kind])}  # {names[kind]}"
+                    for p, kind in zip(getattr(d, "KEYS", d.PARAMS), getattr(d, "KEY_UNITS", d.UNITS))
                     if not (p in defaults and getattr(d, p) == defaults[p])]
     return out
 

@@ -32,7 +32,7 @@ from engsim.model.orientation import angles_from_rotation, mount_rotation
 
 __all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
            "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES", "StiffnessTable", "HydraulicMount", "MaxwellMount",
-           "DYNAMIC_TYPES", "dof_names"]
+           "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness"]
 
 #: A mount's local axes, in the order of its rates, curves and limits (P, Q, R).
 AXIS_NAMES = ("compression", "lateral", "fore_aft")
@@ -610,7 +610,23 @@ class HydraulicMount:
     track resonance ``sqrt((k_f + k_b) / m_f)`` with the notch (anti-resonance of k') at
     ``sqrt((k_r (k_f + k_b) + k_f k_b) / ((k_r + k_f) m_f))`` below it.
 
-    Parameters (SI): k_r N/m > 0, c_r N*s/m >= 0, m_f kg > 0, c_f N*s/m >= 0, k_f N/m > 0, k_b N/m >= 0.
+    The decoupler (optional; all five decoupler parameters 0, the default, is the mount without one): a free
+    plate of equivalent (piston-coordinate) mass ``m_d = decoupler_mass`` and damping
+    ``c_d = decoupler_damping`` hydraulically in parallel with the track, so mechanically in series with it:
+    the same chamber force drives both and their displacements add (``y = y_i + y_d``)::
+
+        k_f (x - y) - k_b y = m_f y_i'' + c_f y_i' = m_d y_d'' + c_d y_d' + f_s(y_d)
+
+    ``f_s`` is zero within the free travel ``g = decoupler_gap`` to each side and the stop's spring
+    ``k_s = decoupler_stop_stiffness`` and damper ``c_s = decoupler_stop_damping`` beyond it
+    (``f_s = k_s (y_d - g sign y_d) + c_s y_d'`` for ``|y_d| > g``).  This class's :meth:`complex_stiffness`
+    and :meth:`base_stiffness` are the small-amplitude limit (the decoupler free within its gap,
+    ``f_s = 0``), what the linear analyses use; the large-amplitude limit and the describing function
+    between them are in :mod:`engsim.analysis.decoupler`.
+
+    Parameters (SI): k_r N/m > 0, c_r N*s/m >= 0, m_f kg > 0, c_f N*s/m >= 0, k_f N/m > 0, k_b N/m >= 0;
+    a decoupler: decoupler_mass kg > 0, decoupler_damping N*s/m >= 0, decoupler_gap m >= 0,
+    decoupler_stop_stiffness N/m > 0, decoupler_stop_damping N*s/m >= 0.
     """
 
     k_r: float
@@ -619,19 +635,47 @@ class HydraulicMount:
     c_f: float
     k_f: float
     k_b: float = 0.0
+    decoupler_mass: float = 0.0
+    decoupler_damping: float = 0.0
+    decoupler_gap: float = 0.0
+    decoupler_stop_stiffness: float = 0.0
+    decoupler_stop_damping: float = 0.0
 
     kind = "hydraulic"
-    #: parameter names in order (the TOML keys, and the order of :meth:`params`)
+    #: the lumped model's parameter names in order (the order of :meth:`params`; what a fit determines)
     PARAMS = ("k_r", "c_r", "m_f", "c_f", "k_f", "k_b")
     #: the unit kind of each parameter (TOML unit conversion): stiffness, viscous or mass
     UNITS = ("stiffness", "viscous", "mass", "viscous", "stiffness", "stiffness")
-    #: the parameters a file may leave out, and their values then
-    DEFAULTS = {"k_b": 0.0}
+    #: the decoupler's parameters (all 0: no decoupler), after PARAMS in the constructor's order
+    DECOUPLER = ("decoupler_mass", "decoupler_damping", "decoupler_gap", "decoupler_stop_stiffness",
+                 "decoupler_stop_damping")
+    #: every TOML key of the model in the constructor's order, and its unit kind (length: the file's length unit)
+    KEYS = PARAMS + DECOUPLER
+    KEY_UNITS = UNITS + ("mass", "viscous", "length", "stiffness", "viscous")
+    #: the keys a file may leave out, and their values then
+    DEFAULTS = {"k_b": 0.0, **{p: 0.0 for p in DECOUPLER}}
 
     def __post_init__(self):
-        for p in self.PARAMS:
+        for p in self.KEYS:
             object.__setattr__(self, p, _positive_param(getattr(self, p), f"hydraulic.{p}",
-                                                        zero_ok=p in ("c_r", "c_f", "k_b")))
+                                                        zero_ok=p not in ("k_r", "m_f", "k_f")))
+        if self.has_decoupler:
+            for p in ("decoupler_mass", "decoupler_stop_stiffness"):
+                if not getattr(self, p) > 0:
+                    raise ModelError(f"a decoupler needs a positive {p}, got {getattr(self, p)!r}", field=f"hydraulic.{p}",
+                                     hint="give decoupler_mass and decoupler_stop_stiffness (with decoupler_gap, and "
+                                          "optionally decoupler_damping, decoupler_stop_damping), or none of the "
+                                          "decoupler keys")
+
+    @property
+    def has_decoupler(self) -> bool:
+        """True when any decoupler parameter is non-zero."""
+        return any(getattr(self, p) != 0.0 for p in self.DECOUPLER)
+
+    @property
+    def without_decoupler(self) -> "HydraulicMount":
+        """The same mount with no decoupler."""
+        return HydraulicMount(self.k_r, self.c_r, self.m_f, self.c_f, self.k_f, self.k_b)
 
     @property
     def params(self) -> tuple:
@@ -641,14 +685,19 @@ class HydraulicMount:
         return self.k_f + self.k_b - self.m_f * w ** 2 + 1j * w * self.c_f
 
     def complex_stiffness(self, f_hz) -> np.ndarray:
-        """Complex N/m: the carried-side ``k*(w)`` of the class docstring (any shape, Hz)."""
+        """Complex N/m: the carried-side ``k*(w)`` of the class docstring (any shape, Hz); with a decoupler, its
+        small-amplitude limit (decoupler free: :func:`engsim.analysis.decoupler.decoupler_stiffness`)."""
         w = _omega(f_hz)
+        if self.has_decoupler:
+            return _decoupled(self, w, -self.decoupler_mass * w ** 2 + 1j * w * self.decoupler_damping)[0]
         return (self.k_r + 1j * w * self.c_r
                 + self.k_f * (self.k_b - self.m_f * w ** 2 + 1j * w * self.c_f) / self._denominator(w))
 
     def base_stiffness(self, f_hz) -> np.ndarray:
         """Complex N/m: the force on the base (the transmitted force) per unit deflection, base at rest."""
         w = _omega(f_hz)
+        if self.has_decoupler:
+            return _decoupled(self, w, -self.decoupler_mass * w ** 2 + 1j * w * self.decoupler_damping)[1]
         return self.k_r + 1j * w * self.c_r + (self.k_b + 1j * w * self.c_f) * self.k_f / self._denominator(w)
 
     def static_stiffness(self) -> float:
@@ -659,6 +708,37 @@ class HydraulicMount:
     def track_frequency_hz(self) -> float:
         """Hz: ``sqrt((k_f + k_b) / m_f) / (2 pi)``, the undamped fluid resonance with the carried side held."""
         return math.sqrt((self.k_f + self.k_b) / self.m_f) / (2 * math.pi)
+
+
+def decoupled_stiffness(mount: HydraulicMount, w, z_d):
+    """``(k_carried, k_base, y_d)`` (complex, per unit deflection) of a hydraulic mount whose decoupler branch
+    has the impedance ``z_d`` (``F = z_d Y_d``; any shape, broadcast with ``w`` in rad/s), base at rest.
+
+    With ``z_i = -m_f w^2 + i w c_f`` (the track) and the series impedance ``z_e = z_i z_d / (z_i + z_d)``, the
+    chamber force is ``F = k_f z_e / (z_e + k_f + k_b)`` per unit deflection and ``Y = F / z_e``; the carried
+    side carries ``k_r + i w c_r + k_f (1 - Y)`` and the base that less the inertia of the track's and the
+    decoupler's masses, ``+ w^2 (m_f Y_i + m_d Y_d)`` (``Y_i = F / z_i``, ``Y_d = F / z_d``).
+    """
+    return _decoupled(mount, w, z_d)
+
+
+def _decoupled(mount, w, z_d):
+    w = np.asarray(w, dtype=float)
+    z_i = -mount.m_f * w ** 2 + 1j * w * mount.c_f
+    z_d = np.asarray(z_d, dtype=complex)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / z_i + 1.0 / z_d  # 1 / z_e (w = 0: both infinite; the limit below)
+        # k_f (1 - Y) with Y = k_f / (1 + (k_f + k_b) inv^-1 ...): written in inv so that w -> 0 is finite
+        y = mount.k_f * inv / (1.0 + (mount.k_f + mount.k_b) * inv)
+        y = np.where(np.isfinite(inv), y, mount.k_f / (mount.k_f + mount.k_b))
+        force = (1.0 - y) * mount.k_f - mount.k_b * y  # the chamber force F
+        y_i, y_d = force / z_i, force / z_d
+        y_i = np.where(np.isfinite(y_i), y_i, 0.0)
+        y_d = np.where(np.isfinite(y_d), y_d, y)
+    rubber = mount.k_r + 1j * w * mount.c_r
+    carried = rubber + mount.k_f * (1.0 - y)
+    base = carried + w ** 2 * (mount.m_f * y_i + mount.decoupler_mass * y_d)
+    return carried, base, y_d
 
 
 @dataclass(frozen=True)

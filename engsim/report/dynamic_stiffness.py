@@ -1,20 +1,24 @@
 """Reports of frequency-dependent mounts (issue 12): ``engsim dynamic-stiffness`` (text, JSON, CSV, the
-two-panel data-sheet plot), ``engsim fit-mount`` (text, JSON) and the effective natural frequencies
+two-panel data-sheet plot; a decoupler's curves by amplitude), ``engsim fit-mount`` (text, JSON) and the effective natural frequencies
 (also a section of ``engsim frf``'s output for such models)."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from engsim.analysis.decoupler import stop_stiffness
 from engsim.analysis.dynamic_stiffness import EffectiveFrequencies, MountFit, StiffnessCurve
 from engsim.model.system import HydraulicMount, StiffnessTable
 
 __all__ = ["shown_parameters", "curve_to_dict", "curve_to_csv", "format_curve", "plot_curve", "effective_to_dict",
            "format_effective",
            "fit_to_dict", "format_fit", "model_to_dict", "model_line", "enlarged_modes_to_dict",
-           "format_enlarged_modes"]
+           "format_enlarged_modes", "amplitudes_to_dict", "amplitudes_to_csv_columns", "format_amplitudes",
+           "plot_amplitudes"]
 
-_UNITS = {"k_r": "N/m", "c_r": "N*s/m", "m_f": "kg", "c_f": "N*s/m", "k_f": "N/m", "k_b": "N/m", "k0": "N/m", "k1": "N/m",
+_UNITS = {"k_r": "N/m", "c_r": "N*s/m", "m_f": "kg", "c_f": "N*s/m", "k_f": "N/m", "k_b": "N/m", "decoupler_mass": "kg",
+          "decoupler_damping": "N*s/m", "decoupler_gap": "m", "decoupler_stop_stiffness": "N/m",
+          "decoupler_stop_damping": "N*s/m", "k0": "N/m", "k1": "N/m",
           "c1": "N*s/m"}
 
 
@@ -27,7 +31,8 @@ def _finite(x):
 def shown_parameters(model) -> tuple:
     """The parameters a text line shows: all but an optional one at its default (``k_b = 0``)."""
     defaults = getattr(model, "DEFAULTS", {})
-    return tuple(p for p in model.PARAMS if not (p in defaults and getattr(model, p) == defaults[p]))
+    return tuple(p for p in getattr(model, "KEYS", model.PARAMS)
+                 if not (p in defaults and getattr(model, p) == defaults[p]))
 
 
 def model_to_dict(model) -> dict:
@@ -37,6 +42,8 @@ def model_to_dict(model) -> dict:
                 **{c: list(getattr(model, c)) for c in model.columns}}
     out = {"kind": model.kind}
     out.update({p: getattr(model, p) for p in model.PARAMS})
+    if getattr(model, "has_decoupler", False):  # without one, the dictionary is the model's as before
+        out.update({p: getattr(model, p) for p in model.DECOUPLER})
     if isinstance(model, HydraulicMount):
         out["track_frequency_hz"] = model.track_frequency_hz
     return out
@@ -64,12 +71,14 @@ def curve_to_dict(curve: StiffnessCurve, effective: EffectiveFrequencies | None 
     return out
 
 
-def curve_to_csv(curve: StiffnessCurve) -> str:
-    rows = ["frequency_hz,stiffness_n_per_m,loss_angle_deg,storage_n_per_m,loss_n_per_m,transmitted_n_per_m,"
-            "transmitted_phase_deg"]
-    for f, k, kb in zip(curve.frequencies_hz, curve.stiffness, curve.base_stiffness):
+def curve_to_csv(curve: StiffnessCurve, described=()) -> str:
+    """The curve as CSV; ``described`` (decoupler curves by amplitude) add three columns each."""
+    names, extra = amplitudes_to_csv_columns(described) if described else ([], np.zeros((len(curve.frequencies_hz), 0)))
+    rows = [",".join(["frequency_hz,stiffness_n_per_m,loss_angle_deg,storage_n_per_m,loss_n_per_m,transmitted_n_per_m,"
+                      "transmitted_phase_deg"] + names)]
+    for f, k, kb, ex in zip(curve.frequencies_hz, curve.stiffness, curve.base_stiffness, extra):
         rows.append(",".join(f"{v:.10g}" for v in (f, abs(k), np.degrees(np.angle(k)), k.real, k.imag, abs(kb),
-                                                     np.degrees(np.angle(kb)))))
+                                                     np.degrees(np.angle(kb)), *ex)))
     return "\n".join(rows) + "\n"
 
 
@@ -92,6 +101,77 @@ def format_curve(curve: StiffnessCurve, effective: EffectiveFrequencies | None =
     if effective is not None:
         o += [""] + format_effective(effective)
     return "\n".join(o).replace("k`", "k'") + "\n"
+
+
+def _amp_label(a: float) -> str:
+    return f"{a * 1e3:g} mm"
+
+
+def amplitudes_to_dict(curve: StiffnessCurve, described) -> dict:
+    """``{"limits": {"free", "stop"}, "amplitudes": [...]}``: a decoupled axis's two linear limits and its
+    describing-function curve at each deflection amplitude (:mod:`engsim.analysis.decoupler`)."""
+    stop, stop_base = stop_stiffness(curve.model, curve.frequencies_hz)
+
+    def side(k, kb):
+        return {"magnitude_n_per_m": np.abs(k).tolist(), "loss_angle_deg": np.degrees(np.angle(k)).tolist(),
+                "storage_n_per_m": k.real.tolist(), "loss_n_per_m": k.imag.tolist(),
+                "transmitted_magnitude_n_per_m": np.abs(kb).tolist()}
+
+    return {"limits": {"free": side(curve.stiffness, curve.base_stiffness), "stop": side(stop, stop_base)},
+            "amplitudes": [{"amplitude_m": d.amplitude_m, **side(d.stiffness, d.base_stiffness),
+                            "decoupler_amplitude_m": d.decoupler_amplitude_m.tolist(),
+                            "engagement": d.engagement.tolist(), "solutions": d.solutions.tolist()}
+                           for d in described]}
+
+
+def amplitudes_to_csv_columns(described):
+    """(header names, (nf, ncol) values): three columns per amplitude for :func:`curve_to_csv`."""
+    names, cols = [], []
+    for d in described:
+        tag = f"{d.amplitude_m:g}m"
+        names += [f"stiffness_n_per_m_at_{tag}", f"loss_angle_deg_at_{tag}", f"decoupler_amplitude_m_at_{tag}"]
+        cols += [np.abs(d.stiffness), np.degrees(np.angle(d.stiffness)), d.decoupler_amplitude_m]
+    return names, np.array(cols).T
+
+
+def format_amplitudes(curve: StiffnessCurve, described, *, rows: int = 12) -> list:
+    """Text lines: |k*| and the loss angle against frequency for each amplitude, beside the two limits."""
+    f = curve.frequencies_hz
+    stop = stop_stiffness(curve.model, f)[0]
+    cols = [("free", curve.stiffness)] + [(_amp_label(d.amplitude_m), d.stiffness) for d in described] + [("stop", stop)]
+    o = [" AMPLITUDE-DEPENDENT STIFFNESS (the decoupler: describing function of its stop at each peak deflection; "
+         "free: the small-amplitude limit, stop: the large-amplitude limit)",
+         "   |k*| N/m / loss angle deg", "   " + f"{'Hz':>10}" + "".join(f"{name:>22}" for name, _ in cols)]
+    idx = np.unique(np.linspace(0, len(f) - 1, min(rows, len(f))).round().astype(int))
+    for i in idx:
+        o.append("   " + f"{f[i]:10.3f}" + "".join(f"{abs(k[i]):13.6g} /{np.degrees(np.angle(k[i])):7.2f}" for _, k in cols))
+    multi = [(_amp_label(d.amplitude_m), int(np.sum(d.solutions > 1))) for d in described if np.any(d.solutions > 1)]
+    for name, n in multi:
+        o.append(f"   at {name}: {n} frequencies have several solutions; the smallest decoupler amplitude is shown")
+    return o
+
+
+def plot_amplitudes(curve: StiffnessCurve, described, path):
+    """|k*| and the loss angle against frequency, one curve per amplitude beside the free and stop limits."""
+    from engsim.report.plots import figure, save
+    fig = figure(8, 6.5)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    f = curve.frequencies_hz
+    stop = stop_stiffness(curve.model, f)[0]
+    for name, k, style in ([("small amplitude (decoupler free)", curve.stiffness, "--")]
+                           + [(_amp_label(d.amplitude_m), d.stiffness, "-") for d in described]
+                           + [("large amplitude (on its stop)", stop, ":")]):
+        ax1.plot(f, np.abs(k) / 1e3, ls=style, lw=1.4, label=name)
+        ax2.plot(f, np.degrees(np.angle(k)), ls=style, lw=1.4, label=name)
+    ax1.set_ylabel("dynamic stiffness |k*| (kN/m)")
+    ax2.set_ylabel("loss angle (deg)")
+    ax2.set_xlabel("frequency (Hz)")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    ax1.set_title(f"{curve.label}: amplitude-dependent stiffness (describing function)\n{model_line(curve.model)}",
+                  fontsize=9)
+    return save(fig, path)
 
 
 def effective_to_dict(eff: EffectiveFrequencies) -> dict:

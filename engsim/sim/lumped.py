@@ -130,6 +130,11 @@ def lumped_axes(system: EngineSystem) -> tuple:
     out = []
     for i, m in enumerate(system.mounts):
         for j, dyn in enumerate(m.dynamic):
+            if isinstance(dyn, HydraulicMount) and dyn.has_decoupler:
+                raise ModelError(f"{m.name}.{MODEL_AXIS_NAMES[j]}: a hydraulic mount with a decoupler has no MuJoCo "
+                                 "model yet (its stop is amplitude-dependent)", field=f"{m.name}.dynamic",
+                                 hint="check it analytically (engsim dynamic-stiffness with an amplitude), or verify "
+                                      "a copy without the decoupler keys")
             if isinstance(dyn, (HydraulicMount, MaxwellMount)):
                 base = f"{m.name}_{AXIS_TAGS[j]}"
                 body = f"{base}_fluid" if isinstance(dyn, HydraulicMount) else f"{base}_node"
