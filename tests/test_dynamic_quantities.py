@@ -107,20 +107,78 @@ def test_sensitivity_of_transmitted_force_by_m_f_against_central_differences():
     assert s.derivatives[0, 0] == pytest.approx(ref, rel=1e-4)  # both truncation errors well below 1e-4
 
 
-def test_optimization_moves_m_f_to_lower_transmitted_force():
-    # lower the force at 12 Hz while the loss-angle peak stays at or above 6 Hz: a heavier fluid mass lowers
-    # both, so the optimum sits on the constraint, inside the bounds
-    q = ForcedQuantity("transmitted_force_n", mount="mount1", frequencies_hz=[12.0], excite="force:z")
-    peak = ForcedQuantity("loss_peak_hz", mount="mount1", axis="compression")
+# lower the force at 12 Hz while the loss-angle peak stays at or above 6 Hz: a heavier fluid mass lowers both, so
+# the optimum sits on the constraint, inside the bounds [20, 150] kg
+FORCE_12 = ForcedQuantity("transmitted_force_n", mount="mount1", frequencies_hz=[12.0], excite="force:z")
+PEAK = ForcedQuantity("loss_peak_hz", mount="mount1", axis="compression")
+
+
+@pytest.fixture(scope="module")
+def scan_optimum():
+    """(m_f, force) of the best feasible point of a scan of m_f, step 0.5 kg."""
     ps = ParameterSet(HYDRO, [Parameter(M_F, 20.0, 150.0)])
-    opt = minimize_forced(ps, q, constraints=[(peak, 6.0, None)], starts=2)
-    grid = np.linspace(20.0, 150.0, 261)  # step 0.5 kg
+    grid = np.linspace(20.0, 150.0, 261)
     models = [ps.with_vector([m]) for m in grid]
-    feasible = [evaluate(s, peak) >= 6.0 for s in models]
-    scan = [evaluate(s, q) if ok else np.inf for s, ok in zip(models, feasible)]
-    best = grid[int(np.argmin(scan))]
-    assert 20.0 < best < 150.0  # an interior optimum, so the test can fail
+    scan = [evaluate(s, FORCE_12) if evaluate(s, PEAK) >= 6.0 else np.inf for s in models]
+    k = int(np.argmin(scan))
+    assert 0 < k < len(grid) - 1  # an interior optimum, so the tests below can fail
+    return grid[k], scan[k]
+
+
+def test_optimization_moves_m_f_to_lower_transmitted_force(scan_optimum):
+    ps = ParameterSet(HYDRO, [Parameter(M_F, 20.0, 150.0)])
+    opt = minimize_forced(ps, FORCE_12, constraints=[(PEAK, 6.0, None)], starts=2)
+    best, force = scan_optimum
     assert opt.feasible and opt.constraints[0] >= 6.0 * (1 - 1e-6)  # the optimizer's feasibility tolerance
     assert abs(opt.vector[0] - best) <= 0.5  # within a scan step
-    assert opt.objective <= min(scan) * (1 + 1e-6)  # as good as the scan's best feasible point (same tolerance)
-    assert opt.objective < evaluate(HYDRO, q)
+    assert opt.objective <= force * (1 + 1e-6)  # as good as the scan's best feasible point (same tolerance)
+    assert opt.objective < evaluate(HYDRO, FORCE_12)
+
+
+DESIGN = """
+[[variables]]
+name = "mount1.dynamic.compression.m_f"
+min = 20.0
+max = 150.0
+
+[[constraints]]
+quantity = "loss_peak_hz"
+mount = "mount1"
+axis = "compression"
+min = 6.0
+
+[objective]
+minimize = "transmitted_force_n"
+mount = "mount1"
+frequencies_hz = [12.0]
+excite = "force:z"
+
+[optimizer]
+effort = "quick"
+"""
+
+
+def test_design_file_optimization_of_m_f(tmp_path, scan_optimum):
+    from engsim.studies.optimize import optimize, read_design
+    path = tmp_path / "design.toml"
+    path.write_text(DESIGN)
+    result = optimize(HYDRO, read_design(path, HYDRO))
+    best, force = scan_optimum
+    assert result.feasible
+    assert abs(result.system.mounts[0].dynamic[0].m_f - best) <= 0.5  # within a scan step
+    assert result.objective <= force * (1 + 1e-6)  # the feasibility tolerance (FEASIBILITY_RTOL)
+    assert "by differences for loss_peak_hz and transmitted_force_n" in result.gradients
+
+
+def test_design_file_refusals(tmp_path):
+    from engsim.errors import InputError
+    from engsim.studies.optimize import read_design
+    path = tmp_path / "design.toml"
+    path.write_text(DESIGN.replace('axis = "compression"', 'axis = "lateral"'))
+    with pytest.raises(InputError, match="no dynamic model on its lateral axis") as e:
+        read_design(path, HYDRO)
+    assert e.value.line == 10  # the line of axis (the text starts with an empty line)
+    path.write_text(DESIGN.replace('minimize = "transmitted_force_n"', 'minimize = "max_order_mount_force_n"')
+                    .replace('frequencies_hz = [12.0]\nexcite = "force:z"', 'rpm = [700, 900, 100]'))
+    with pytest.raises(InputError, match=r"needs the input's \[crank_train\]"):
+        read_design(path, HYDRO)

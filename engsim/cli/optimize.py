@@ -94,6 +94,12 @@ def _verify(result) -> tuple:
     return verify_written(checked)
 
 
+def _crank_train(path, system):
+    """The input's ``[crank_train]`` (for ``max_order_mount_force_n``), or None where it has none."""
+    from engsim.io.crank_train import read_crank_train
+    return read_crank_train(path, system)
+
+
 def run(args) -> int:
     """Optimize, write the design (also when infeasible: the best found), report; exit 1 unless feasible."""
     from engsim.cli.progress import Progress
@@ -113,7 +119,8 @@ def run(args) -> int:
                          "model, without the equilibrium's own shift; the file written holds the tangent model's "
                          "mounts only (a TOML file cannot carry the preload stiffness)\n")
     units = input_units(path)
-    spec = read_design(args.design, system, units=units)  # every check before any work
+    spec = read_design(args.design, system, units=units, crank_train=_crank_train(path, system))
+    # (every check before any work)
     progress = Progress("optimize")
     try:
         result = optimize(system, spec, method=args.method, seed=args.seed, effort=args.effort,

@@ -18,10 +18,12 @@ JSON_KEYS = ("feasible", "objective", "start", "variables", "constraints", "freq
 PLOT_FORMATS = (".png", ".svg")
 
 _UNIT = {"frequency_hz": "Hz", "dominant_kinetic_energy_percent": "%", "frequency_gap_hz": "Hz",
-         "idle_isolation_margin": ""}
+         "idle_isolation_margin": "", "transmitted_force_n": "N", "loss_peak_hz": "Hz",
+         "max_order_mount_force_n": "N"}
 _OBJECTIVE_UNIT = {"min_dominant_kinetic_energy_percent": "%", "sum_squared_kinetic_energy_deficit": "%^2",
                    "torque_roll_axis_misalignment_deg": "deg", "idle_mount_force": "N",
-                   "robust_min_dominant_kinetic_energy_percent": "%"}
+                   "robust_min_dominant_kinetic_energy_percent": "%", "transmitted_force_n": "N",
+                   "max_order_mount_force_n": "N"}
 
 
 def _unit(quantity, label) -> str:

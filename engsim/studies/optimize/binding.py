@@ -22,7 +22,7 @@ from engsim.parameters import UNIT_FACTORS, ParameterSet, bind_variables, variab
 from engsim.parameters.variables import PLANES, bound_vector
 from engsim.parameters.vocabulary import AXES
 from engsim.studies.optimize.spec import (DEFAULT_CORNERS, MAX_ALL_CORNERS_RATES, Constraint, DesignSpec,
-                                          Objective, OptimizerSettings)
+                                          Objective, OptimizerSettings, forced_quantity)
 
 __all__ = ["ConstraintSpec", "ObjectiveSpec", "ResolvedDesign", "resolve_design", "as_resolved", "dof_labels"]
 
@@ -41,6 +41,7 @@ class ConstraintSpec:
     idle_rpm: float = float("nan")
     cylinders: int = 0
     line: int | None = None
+    forced: object = None  # a forced-response quantity: its ForcedQuantity (engsim.studies.optimize.forced)
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,7 @@ class ObjectiveSpec:
     crank_axis: tuple = (0.0, 1.0, 0.0)
     rate_tolerance_percent: float = 0.0
     corners: int | str = 64
+    forced: object = None  # a forced-response objective: its ForcedQuantity
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,13 @@ class ResolvedDesign:
     settings: OptimizerSettings = field(default_factory=OptimizerSettings)
     path: str = ""
     dof_labels: tuple = ()
+    crank_train: object = None  # the input's, for max_order_mount_force_n
+
+    @property
+    def forced(self) -> tuple:
+        """The forced-response quantities the design evaluates: the constraints' in order, then the objective's."""
+        return tuple(c.forced for c in self.constraints if c.forced is not None) + \
+            ((self.objective.forced,) if self.objective.forced is not None else ())
 
     @property
     def free(self) -> tuple:
@@ -111,8 +120,10 @@ def _constraint(c: Constraint, system: EngineSystem, where: str) -> ConstraintSp
     elif q == "frequency_gap_hz":
         labels = tuple(f"modes {k + 1}-{k + 2}" for k in range(nd - 1))
         what = "one per pair of neighbouring modes"
-    else:
+    elif q == "idle_isolation_margin":
         labels, what = ("margin",), "one number"
+    else:
+        labels, what = ("value",), "one number"
     n = len(labels)
     bounds = {"min": (-math.inf,) * n, "max": (math.inf,) * n}
     for side in ("min", "max"):
@@ -131,7 +142,20 @@ def _constraint(c: Constraint, system: EngineSystem, where: str) -> ConstraintSp
                      gravity=float(system.gravity if c.gravity is None else c.gravity))
     if q == "idle_isolation_margin":
         extra = dict(idle_rpm=float(c.idle_rpm), cylinders=int(c.cylinders))
+    forced = forced_quantity(c)
+    if forced is not None:
+        _check_forced(forced, system, where)
+        extra = dict(forced=forced)
     return ConstraintSpec(quantity=q, lower=lower, upper=upper, labels=labels, by=by, line=c.line, **extra)
+
+
+def _check_forced(q, system: EngineSystem, where: str):
+    """The mount and excitation of a forced-response quantity exist on ``system`` (ModelError under ``where``)."""
+    from engsim.studies.optimize.forced import check_quantity
+    try:
+        check_quantity(system, q)
+    except ModelError as exc:
+        raise _prefixed(exc, where) from None
 
 
 def _objective(ob: Objective, system: EngineSystem) -> ObjectiveSpec:
@@ -150,6 +174,11 @@ def _objective(ob: Objective, system: EngineSystem) -> ObjectiveSpec:
                              hint=f"all corners up to {MAX_ALL_CORNERS_RATES} rates; give a sample size, "
                                   f"e.g. corners = 64")
         okw.update(rate_tolerance_percent=float(ob.rate_tolerance_percent), corners=corners)
+    forced = forced_quantity(ob)
+    if forced is not None:
+        from engsim.studies.optimize.forced import check_quantity
+        check_quantity(system, forced)
+        okw["forced"] = forced
     return ObjectiveSpec(name=ob.name, sense=ob.sense, **okw)
 
 
@@ -176,7 +205,14 @@ def resolve_design(system: EngineSystem, spec: DesignSpec) -> ResolvedDesign:
         raise _prefixed(exc, "objective") from None
     out = ResolvedDesign(variables=tuple(variables), constraints=constraints, objective=objective,
                          ke_mass=spec.ke_mass, units=spec.units, settings=spec.settings, path=spec.path,
-                         dof_labels=dof_labels(system))
+                         dof_labels=dof_labels(system), crank_train=spec.crank_train)
+    for i, c in enumerate(constraints):
+        if c.forced is not None and c.forced.quantity == "max_order_mount_force_n" and spec.crank_train is None:
+            raise ModelError("max_order_mount_force_n needs the input's [crank_train]",
+                             field=f"constraints[{i}].quantity", hint="add a [crank_train] to the input file")
+    if objective.forced is not None and objective.name == "max_order_mount_force_n" and spec.crank_train is None:
+        raise ModelError("max_order_mount_force_n needs the input's [crank_train]", field="objective.minimize",
+                         hint="add a [crank_train] to the input file")
     try:
         out.parameter_set(system)
     except ModelError as exc:  # anything the parameter layer refuses that the checks above let through

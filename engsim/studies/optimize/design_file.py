@@ -30,16 +30,19 @@ __all__ = ["read_design", "DESIGN_KEYS"]
 
 #: The top-level keys and tables of a design file.
 DESIGN_KEYS = ("variables", "constraints", "objective", "ke_mass", "optimizer")
-_CONSTRAINT_KEYS = ("by", "min", "max", "ratio", "gravity", "idle_rpm", "cylinders")
+_CONSTRAINT_KEYS = ("by", "min", "max", "ratio", "gravity", "idle_rpm", "cylinders", "mount", "frequencies_hz",
+                    "excite", "axis", "orders", "rpm")
 _OBJECTIVE_KEYS = ("maximize", "minimize", "crank_axis", "idle_rpm", "cylinders", "torque_amplitude", "harmonics",
-                   "damping", "rate_tolerance_percent", "corners")
+                   "damping", "rate_tolerance_percent", "corners", "mount", "frequencies_hz", "excite", "orders",
+                   "rpm")
 _SETTINGS = ("effort", "generations", "population", "polish_iterations", "polish_starts")
 #: a missing key reported at another one's line: a mirror's plane at its mirror_of, a magnitude's max at its min
 _FALLBACK = {"variables": {"plane": "mirror_of"}, "constraints": {"max": "min"}}
 
 
-def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
-    """Parse and check a design file against ``system`` (whose input file has ``units``).
+def read_design(path, system: EngineSystem, *, units: str = "SI", crank_train=None) -> DesignSpec:
+    """Parse and check a design file against ``system`` (whose input file has ``units``; ``crank_train``:
+    its ``[crank_train]``, which ``max_order_mount_force_n`` needs).
 
     Returns the :class:`~engsim.studies.optimize.spec.DesignSpec` the file describes (what the Python
     API builds), already checked against ``system``'s layout.
@@ -60,6 +63,8 @@ def read_design(path, system: EngineSystem, *, units: str = "SI") -> DesignSpec:
     lines = _Lines(TomlLocator(text[1:] if text.startswith("\ufeff") else text), doc)
     try:
         spec = _build(doc, Layout.of(system), lines.loc, units=units, path=str(path))
+        if crank_train is not None:
+            spec = dataclasses.replace(spec, crank_train=crank_train)
         resolve_design(system, spec)
     except ModelError as exc:
         raise InputError(exc.message, path=str(path), line=lines.of(exc.field), field=exc.field,

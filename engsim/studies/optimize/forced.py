@@ -29,7 +29,7 @@ import numpy as np
 
 from engsim.errors import ModelError
 
-__all__ = ["ForcedQuantity", "FORCED_QUANTITIES", "DIFFERENCE_STEP", "LOSS_SCAN_HZ", "force_magnitude",
+__all__ = ["ForcedQuantity", "FORCED_QUANTITIES", "check_quantity", "DIFFERENCE_STEP", "LOSS_SCAN_HZ", "force_magnitude",
            "evaluate", "evaluate_all", "loss_peak_hz", "forced_sensitivities", "ForcedSensitivities",
            "ForcedOptimum", "minimize_forced"]
 
@@ -144,6 +144,25 @@ def _mount_index(system, name) -> int:
     if name not in names:
         raise ModelError(f"unknown mount {name!r}", field="mount", hint=f"mounts: {', '.join(names)}")
     return names.index(name)
+
+
+def check_quantity(system, q: ForcedQuantity) -> None:
+    """What ``q`` names exists on ``system``: the mount, the axis's dynamic model, the excitation.
+
+    Raises ModelError (field ``mount``, ``axis`` or ``excite``).
+    """
+    if q.mount is not None:
+        j = _mount_index(system, q.mount)
+        if q.axis is not None and system.mounts[j].dynamic[_AXES.index(q.axis)] is None:
+            raise ModelError(f"{q.mount} has no dynamic model on its {q.axis} axis", field="axis",
+                             hint="loss_peak_hz needs an axis with a dynamic stiffness")
+    if q.excite is not None:
+        from engsim.analysis.frf import parse_excitation
+        from engsim.errors import OptionError
+        try:
+            parse_excitation(q.excite, system)
+        except OptionError as exc:
+            raise ModelError(str(exc), field="excite", hint="torque:AXIS[@BODY] or force:AXIS[@POINT]") from None
 
 
 def loss_peak_hz(model, *, scan=LOSS_SCAN_HZ) -> float:

@@ -40,7 +40,8 @@ REFERENCE_RATIO = 1.4
 #: Floors of the scale of a constraint entry, per quantity (the unit in which
 #: a miss is measured when the bound is zero or tiny).
 SCALE_FLOOR = {"frequency_hz": 0.1, "dominant_kinetic_energy_percent": 1.0, "static_deflection": 1e-4,
-                "frequency_gap_hz": 0.01, "idle_isolation_margin": 0.01}
+                "frequency_gap_hz": 0.01, "idle_isolation_margin": 0.01,
+               "transmitted_force_n": 1e-3, "loss_peak_hz": 0.01, "max_order_mount_force_n": 1e-3}
 #: Scaled violation given to every constraint entry of a design the kernel
 #: rejects (singular stiffness, indefinite inertia): infeasible beyond any real design.
 REJECTED_VIOLATION = 1e3
@@ -60,11 +61,13 @@ class Batch:
     objective: np.ndarray  # (N,) natural units (nan where not ok)
     arrays: SystemArrays | None = None        # one design (N = 1): its kernel arrays and solution (M, K kept),
     solution: kernel.BatchSolution | None = None  # which the analytic gradient reuses instead of solving again
+    forced: np.ndarray | None = None  # (N, f): the forced-response quantities (ResolvedDesign.forced), N or Hz
 
     def take(self, i) -> "Batch":
         return Batch(U=self.U[i:i + 1], ok=self.ok[i:i + 1], freq=self.freq[i:i + 1], ke=self.ke[i:i + 1],
                       static=self.static[i:i + 1], pairing=self.pairing[i:i + 1], extra=self.extra[i:i + 1],
-                      objective=self.objective[i:i + 1])
+                      objective=self.objective[i:i + 1],
+                      forced=None if self.forced is None else self.forced[i:i + 1])
 
 
 @dataclass(frozen=True)
@@ -73,7 +76,7 @@ class Row:
 
     con: int
     entry: int
-    kind: str      # freq_mode, freq_dof, ke_mode, ke_dof, static, static_abs, gap, margin
+    kind: str      # freq_mode, freq_dof, ke_mode, ke_dof, static, static_abs, gap, margin, forced
     index: int
     lo: float
     hi: float
@@ -159,6 +162,9 @@ class DesignProblem:
                         rows.append(Row(ci, k, "static", k, -hi, hi, sc, f))
                 elif q == "frequency_gap_hz":
                     rows.append(Row(ci, k, "gap", k, lo, hi, sc))
+                elif c.forced is not None:  # its column of Batch.forced
+                    col = sum(1 for c2 in spec.constraints[:ci] if c2.forced is not None)
+                    rows.append(Row(ci, k, "forced", col, lo, hi, sc))
                 else:
                     rows.append(Row(ci, k, "margin", 0, lo, hi, sc, firing_frequency_hz(c.idle_rpm, c.cylinders)))
         self.rows = tuple(rows)
@@ -191,10 +197,13 @@ class DesignProblem:
         self.evaluations += U.shape[0]
         return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U)), U)
 
-    def evaluate_arrays(self, arr: SystemArrays, U=None, *, extras: bool = True) -> Batch:
+    def evaluate_arrays(self, arr: SystemArrays, U=None, *, extras: bool = True, base_system=None) -> Batch:
         """Every quantity of the N systems of ``arr`` (``U``: their scaled variables, for the record);
-        ``extras=False`` skips what only the objective needs (its value is then NaN)."""
+        ``extras=False`` skips what only the objective needs (its value is then NaN).  The forced-response
+        quantities take what the arrays do not hold (the mounts' dynamic models) from ``base_system``
+        (default: the problem's system), with the dynamic-model variables of ``U`` where it is given."""
         n, nd = len(arr), self.nd
+        given = U is not None
         U = np.full((n, self.p), np.nan) if U is None else U
         ok, _ = check_physical(arr)
         freq = np.full((n, nd), np.nan)
@@ -237,6 +246,8 @@ class DesignProblem:
                     if not good[j]:
                         continue
                     sys_i = sub.system(j, self.system, title=self.system.title)
+                    if given:  # the dynamic-model variables (not in the arrays)
+                        sys_i = self.ps.with_dynamic(sys_i, self.to_v(U[i]))
                     r = idle_shake(sys_i, rpm=ob.idle_rpm, cylinders=ob.cylinders, amplitude=list(ob.torque_amplitude),
                                    harmonics=ob.harmonics, damping=ob.damping)
                     extra[i] = np.sqrt(np.sum(np.abs(r.mount_forces) ** 2, axis=-1)).ravel()
@@ -250,13 +261,34 @@ class DesignProblem:
                 ok[i] = False
                 continue
             pairing[i] = linear_sum_assignment(ke[i], maximize=True)[1]
-        ok &= np.all(np.isfinite(extra), axis=1)
+        forced = self._forced_values(arr, ok, U if given else None, base_system)
+        ok &= np.all(np.isfinite(extra), axis=1) & np.all(np.isfinite(forced), axis=1)
         batch = Batch(U=U, ok=ok, freq=freq, ke=ke, static=static, pairing=pairing, extra=extra,
-                       objective=np.full(n, np.nan))
+                       objective=np.full(n, np.nan), forced=forced)
         if n == 1 and ok[0]:
             batch.arrays, batch.solution = sub, bs
         batch.objective = self.objective(batch) if extras else np.full(n, np.nan)
         return batch
+
+    def _forced_values(self, arr: SystemArrays, ok, U, base_system) -> np.ndarray:
+        """(N, f) the forced-response quantities of the designs (nan where not ok or not computable)."""
+        from engsim.errors import ModelError
+        from engsim.studies.optimize.forced import evaluate as forced_value
+        qs = self.spec.forced
+        out = np.full((len(arr), len(qs)), np.nan)
+        if not qs:
+            return out
+        base = self.system if base_system is None else base_system
+        V = None if U is None else self.to_v(U)
+        for i in np.flatnonzero(ok):
+            try:
+                sys_i = arr.system(int(i), base, title=base.title)
+                if V is not None:
+                    sys_i = self.ps.with_dynamic(sys_i, V[i])
+                out[i] = [forced_value(sys_i, q, crank_train=self.spec.crank_train) for q in qs]
+            except ModelError:  # an unphysical design: rejected like the kernel's
+                continue
+        return out
 
     def _ke_of(self, arrays, bs):
         return diagonal_ke(arrays, bs.vectors) if self.spec.ke_mass == "diagonal" else bs.kinetic_energy_percent
@@ -290,6 +322,8 @@ class DesignProblem:
             out = np.degrees(np.arcsin(np.sqrt(np.clip(b.extra[:, 0], 0.0, 1.0))))
         elif name == "robust_min_dominant_kinetic_energy_percent":
             out = b.extra.min(axis=1)
+        elif self.spec.objective.forced is not None:
+            out = b.forced[:, -1]
         else:
             out = b.extra.max(axis=1)
         return np.where(b.ok, out, np.nan)
@@ -319,6 +353,8 @@ class DesignProblem:
                 out[:, r] = np.abs(b.static[:, k]) * row.factor
             elif row.kind == "gap":
                 out[:, r] = b.freq[:, k + 1] - b.freq[:, k]
+            elif row.kind == "forced":
+                out[:, r] = b.forced[:, k]
             else:
                 out[:, r] = row.factor / (self.isolation * b.freq[:, -1])
         out[~b.ok] = np.nan
@@ -373,10 +409,12 @@ class DesignProblem:
             if self.spec.ke_mass == "full":
                 out["ke"] = np.asarray(s.dkinetic_energy) * span[None]
         need = [k for k in ("freq", "static", "ke") if k not in out]
-        if need or b0.extra.shape[1]:
+        n_forced = 0 if b0.forced is None else b0.forced.shape[1]
+        if need or b0.extra.shape[1] or n_forced:
             def fn(b):
-                parts = {"freq": b.freq, "static": b.static, "ke": b.ke.reshape(len(b.ok), -1), "extra": b.extra}
-                return np.concatenate([parts[k] for k in need + ["extra"]], axis=1)
+                parts = {"freq": b.freq, "static": b.static, "ke": b.ke.reshape(len(b.ok), -1), "extra": b.extra,
+                         "forced": b.forced}
+                return np.concatenate([parts[k] for k in need + ["extra", "forced"]], axis=1)
             d, _ = self._central(np.asarray(u, float), fn)
             col = 0
             nd = self.nd
@@ -385,9 +423,11 @@ class DesignProblem:
                 block = d[col:col + width]
                 out[k] = block.reshape(nd, nd, -1) if k == "ke" else block
                 col += width
-            out["extra"] = d[col:]
+            out["extra"] = d[col:col + b0.extra.shape[1]]
+            out["forced"] = d[col + b0.extra.shape[1]:]
         else:
             out["extra"] = np.zeros((0, self.p))
+            out["forced"] = np.zeros((0, self.p))
         return out
 
     def row_jacobian(self, b0: Batch, jac: dict) -> np.ndarray:
@@ -411,6 +451,8 @@ class DesignProblem:
                 out[r] = np.sign(b0.static[0, k]) * jac["static"][k] * row.factor
             elif row.kind == "gap":
                 out[r] = jac["freq"][k + 1] - jac["freq"][k]
+            elif row.kind == "forced":
+                out[r] = jac["forced"][k]
             else:
                 f = b0.freq[0, -1]
                 out[r] = -row.factor / (self.isolation * f * f) * jac["freq"][-1]
@@ -431,6 +473,8 @@ class DesignProblem:
             return "smooth", float(np.sum((100.0 - dom) ** 2)), d
         if name == "torque_roll_axis_misalignment_deg":
             return "smooth", float(b0.extra[0, 0]), None if jac is None else jac["extra"][0]
+        if self.spec.objective.forced is not None:
+            return "smooth", float(b0.forced[0, -1]), None if jac is None else jac["forced"][-1]
         return "epigraph", b0.extra[0], None if jac is None else jac["extra"]  # idle force, robust KE
 
 
@@ -467,4 +511,6 @@ def gradient_note(spec: ResolvedDesign) -> str:
     if spec.objective.name in ("torque_roll_axis_misalignment_deg", "idle_mount_force",
                                "robust_min_dominant_kinetic_energy_percent"):
         fd.append(spec.objective.name)
-    return "analytic" + (f"; central differences for {' and '.join(fd)}" if fd else "")
+    forced = sorted({q.quantity for q in spec.forced})
+    return ("analytic" + (f"; central differences for {' and '.join(fd)}" if fd else "")
+            + (f"; by differences for {' and '.join(forced)}" if forced else ""))

@@ -111,6 +111,8 @@ def describe(problem: DesignProblem, b: Batch) -> DesignEvaluation:
             v = np.abs(b.static[0]) * (problem.static_scale[ci] * c.gravity / problem.system.gravity)
         elif q == "frequency_gap_hz":
             v = np.diff(b.freq[0])
+        elif c.forced is not None:  # its column of the batch's forced-response quantities
+            v = b.forced[0, sum(1 for c2 in spec.constraints[:ci] if c2.forced is not None)][None]
         else:
             from engsim.analysis.frf import firing_frequency_hz
             v = np.array([firing_frequency_hz(c.idle_rpm, c.cylinders) / (problem.isolation * b.freq[0, -1])])
@@ -127,11 +129,15 @@ def describe(problem: DesignProblem, b: Batch) -> DesignEvaluation:
                 misses.append((c.labels[j], x, "max", hi, x - hi))
         results.append(ConstraintResult(quantity=q, by=c.by, labels=c.labels, values=tuple(float(x) for x in v),
                                         min=c.lower, max=c.upper, satisfied=not misses, misses=tuple(misses)))
-    arr = problem.ps.to_arrays(problem.to_v(b.U))
+    vec = problem.to_v(b.U)
+    arr = problem.ps.to_arrays(vec)
+    names = problem.ps.names
     variables = {}
     for var in spec.variables:
-        slots = resolve(var.name, arr.layout)
-        x = [float(getattr(arr, s.field)[(0, s.owner) + s.index]) / UNIT_FACTORS[spec.units][s.kind] for s in slots]
+        slots = resolve(var.name, arr.layout, system=problem.system)
+        x = [float(vec[0, names.index(s.name)]) if s.field == "dynamic"  # a dynamic model's: not in the arrays
+             else float(getattr(arr, s.field)[(0, s.owner) + s.index]) / UNIT_FACTORS[spec.units][s.kind]
+             for s in slots]
         variables[var.name] = x[0] if len(x) == 1 and var.entries == (var.name,) else x
     feasible = bool(b.ok[0]) and all(r.satisfied for r in results) and bool(np.all(viol <= FEASIBILITY_RTOL))
     labels = spec.dof_labels or dof_labels(problem.system)

@@ -75,7 +75,7 @@ def robustness(system: EngineSystem, spec, design: EngineSystem, tolerance_perce
             continue
         arr = base.take(np.zeros(len(factors), dtype=int))
         arr.rates = arr.rates * factors
-        b = problem.evaluate_arrays(arr, extras=False)
+        b = problem.evaluate_arrays(arr, extras=False, base_system=design)
         counts.append(int(np.sum(b.ok & problem.feasible(problem.row_values(b)))))
     return Robustness(tolerance_percent=float(tolerance_percent), corners=len(corners), all_corners=every,
                       corners_meeting=counts[0], monte_carlo=len(mc), monte_carlo_meeting=counts[1])

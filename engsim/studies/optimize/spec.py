@@ -29,8 +29,8 @@ from engsim.parameters.variables import is_number
 
 __all__ = ["Variable", "Constraint", "Objective", "OptimizerSettings", "DesignSpec", "QUANTITIES", "OBJECTIVES",
            "METHODS", "OPTIMIZER_LIMITS", "EFFORTS", "DEFAULT_EFFORT", "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES",
-           "KE_MASS",
-           "constraint_key_error", "objective_key_error", "free_labels", "check_ke_mass", "idle_keys"]
+           "KE_MASS", "FORCED_KEYS",
+           "constraint_key_error", "forced_quantity", "objective_key_error", "free_labels", "check_ke_mass", "idle_keys"]
 
 #: Constraint quantities and the keys each takes besides ``quantity``.
 QUANTITIES = {
@@ -39,7 +39,13 @@ QUANTITIES = {
     "static_deflection": ("ratio", "gravity", "min", "max"),
     "frequency_gap_hz": ("min", "max"),
     "idle_isolation_margin": ("idle_rpm", "cylinders", "min", "max"),
+    # forced-response quantities (engsim.studies.optimize.forced): one value each, N or Hz
+    "transmitted_force_n": ("mount", "frequencies_hz", "excite", "min", "max"),
+    "loss_peak_hz": ("mount", "axis", "min", "max"),
+    "max_order_mount_force_n": ("orders", "rpm", "mount", "min", "max"),
 }
+#: The keys of a forced-response quantity (in a constraint or the objective).
+FORCED_KEYS = ("mount", "frequencies_hz", "excite", "axis", "orders", "rpm")
 #: Objectives: name -> (sense, further keys of the [objective] table).
 OBJECTIVES = {
     "min_dominant_kinetic_energy_percent": ("maximize", ()),
@@ -47,6 +53,8 @@ OBJECTIVES = {
     "torque_roll_axis_misalignment_deg": ("minimize", ("crank_axis",)),
     "idle_mount_force": ("minimize", ("idle_rpm", "cylinders", "torque_amplitude", "harmonics", "damping")),
     "robust_min_dominant_kinetic_energy_percent": ("maximize", ("rate_tolerance_percent", "corners")),
+    "transmitted_force_n": ("minimize", ("mount", "frequencies_hz", "excite")),
+    "max_order_mount_force_n": ("minimize", ("orders", "rpm", "mount")),
 }
 METHODS = ("auto", "local", "global")
 #: The kinetic-energy conventions (``ke_mass``) and what each means.
@@ -75,6 +83,7 @@ EFFORTS = {
                      finalists=8, finalist_iterations=40),
 }
 DEFAULT_EFFORT = "normal"
+_FORCED = ("transmitted_force_n", "loss_peak_hz", "max_order_mount_force_n")
 
 
 def _shown(value):
@@ -107,6 +116,17 @@ def idle_keys(rpm, cylinders) -> dict:
     except OptionError as exc:
         raise ModelError(str(exc), field="idle_rpm" if "rpm" in str(exc) else "cylinders") from None
     return dict(idle_rpm=float(rpm), cylinders=int(cylinders))
+
+
+def forced_quantity(obj):
+    """The :class:`~engsim.studies.optimize.forced.ForcedQuantity` of a constraint or objective whose
+    quantity is a forced-response one (None otherwise); ModelError with the key's field."""
+    from engsim.studies.optimize.forced import FORCED_QUANTITIES, ForcedQuantity
+    name = obj.quantity if isinstance(obj, Constraint) else obj.name
+    if name not in FORCED_QUANTITIES:
+        return None
+    keys = FORCED_KEYS if isinstance(obj, Constraint) else tuple(k for k in FORCED_KEYS if k != "axis")
+    return ForcedQuantity(name, **{k: getattr(obj, k) for k in keys if getattr(obj, k) is not None})
 
 
 def constraint_key_error(quantity: str, key: str) -> ModelError:
@@ -161,6 +181,9 @@ class Constraint:
         always wins) and the gravity (default: the system's).
     idle_rpm, cylinders : float, int
         Of ``idle_isolation_margin``: the idle speed (1/min) and cylinders of the four-stroke engine.
+    mount, frequencies_hz, excite, axis, orders, rpm
+        Of the forced-response quantities ``transmitted_force_n``, ``loss_peak_hz`` and
+        ``max_order_mount_force_n`` (:mod:`engsim.studies.optimize.forced`): one value each.
 
     Raises
     ------
@@ -177,10 +200,16 @@ class Constraint:
     gravity: float | None = None
     idle_rpm: float | None = None
     cylinders: int | None = None
+    mount: str | None = None
+    frequencies_hz: tuple | None = None
+    excite: str | None = None
+    axis: str | None = None
+    orders: tuple | None = None
+    rpm: tuple | None = None
     #: the line of its table in a file (for messages; not part of the value)
     line: int | None = field(default=None, compare=False, repr=False)
 
-    _KEYS = ("by", "min", "max", "ratio", "gravity", "idle_rpm", "cylinders")
+    _KEYS = ("by", "min", "max", "ratio", "gravity", "idle_rpm", "cylinders") + FORCED_KEYS
 
     def __post_init__(self):
         for side in ("min", "max"):
@@ -202,13 +231,16 @@ class Constraint:
             self._check_static()
         if q == "idle_isolation_margin":
             idle_keys(self.idle_rpm, self.cylinders)
+        for k in ("frequencies_hz", "orders", "rpm"):
+            object.__setattr__(self, k, _frozen(getattr(self, k)))
+        forced_quantity(self)
 
     def _check_bounds(self):
         q, by = self.quantity, self.by or "mode"
         per_dof = q == "static_deflection" or by == "dominant_dof"
         what = ("one per DOF, m and rad" if q == "static_deflection" else "one per DOF" if per_dof
                 else "one per mode" if q != "frequency_gap_hz" else "one per pair of neighbouring modes")
-        if q == "idle_isolation_margin":
+        if q in ("idle_isolation_margin",) + _FORCED:
             what = "one number"
         vals = {}
         for side in ("min", "max"):
@@ -265,6 +297,9 @@ class Objective:
     rate_tolerance_percent, corners
         Of ``robust_min_dominant_kinetic_energy_percent``: every rate +- this percentage, over ``corners``
         corners (a seeded sample size, default 64, or ``"all"``).
+    mount, frequencies_hz, excite, orders, rpm
+        Of the forced-response objectives ``transmitted_force_n`` and ``max_order_mount_force_n``
+        (:mod:`engsim.studies.optimize.forced`), minimized.
 
     Raises
     ------
@@ -283,9 +318,14 @@ class Objective:
     damping: str | None = None
     rate_tolerance_percent: float | None = None
     corners: int | str | None = None
+    mount: str | None = None
+    frequencies_hz: tuple | None = None
+    excite: str | None = None
+    orders: tuple | None = None
+    rpm: tuple | None = None
 
     _KEYS = ("crank_axis", "idle_rpm", "cylinders", "torque_amplitude", "harmonics", "damping",
-             "rate_tolerance_percent", "corners")
+             "rate_tolerance_percent", "corners") + tuple(k for k in FORCED_KEYS if k != "axis")
 
     def __post_init__(self):
         object.__setattr__(self, "torque_amplitude", _frozen(self.torque_amplitude))
@@ -308,6 +348,9 @@ class Objective:
             self.axis()
         if name == "robust_min_dominant_kinetic_energy_percent":
             self._check_robust()
+        for k in ("frequencies_hz", "orders", "rpm"):
+            object.__setattr__(self, k, _frozen(getattr(self, k)))
+        forced_quantity(self)
 
     @property
     def name(self) -> str:
@@ -485,6 +528,9 @@ class DesignSpec:
     effort: str | None = field(default=None, compare=False)
     units: str = "SI"
     path: str = field(default="", compare=False)
+    #: the input's crank train (engsim.model.crank_train.CrankTrain), for ``max_order_mount_force_n``
+    #: (not a key of the design file: the input file's ``[crank_train]``)
+    crank_train: object = field(default=None, compare=False)
 
     def __post_init__(self):
         variables = self.variables
