@@ -268,8 +268,8 @@ class _Api:
         """Every editable field of the tab's model, its bodies and mounts."""
         tab = self.tab(request)
         with tab.lock:
-            doc = document.loads(tab.text)
-        return JSONResponse({"fields": [f.to_dict() for f in document.fields(doc)],
+            doc, name = document.loads(tab.text), tab.name
+        return JSONResponse({"file": name, "fields": [f.to_dict() for f in document.fields(doc)],
                              "bodies": [n for n, _ in document.body_tables(doc)],
                              "mounts": document.mount_names(doc)})
 

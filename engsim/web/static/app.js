@@ -4,7 +4,7 @@
 
 const TOKEN = document.querySelector('meta[name="engsim-token"]').content;
 const TAB = document.querySelector('meta[name="engsim-tab"]').content;
-const DEBOUNCE_MS = 150;
+const DEBOUNCE_MS = 40;  // typing pauses longer than this; the answer then comes within 100 ms of the edit
 const FRAME_MS = 33;
 /** The fields whose edit renames fields (a body's or mount's name, a mount's bodies). */
 const RENAMES = /\.(name|between)$/;
