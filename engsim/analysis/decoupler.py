@@ -141,8 +141,16 @@ def _roots(mount, w, amp):
     top = 1.05 * amp * float(np.max(np.abs(decoupled_stiffness(mount, np.full(ns.shape, w), _z_d(mount, w, ns))[2])))
     if top <= g:
         return roots
-    a = g + (top - g) * np.concatenate([[0.0], np.geomspace(1e-9, 1.0, SCAN_POINTS - 1)])
-    h = amp * np.abs(decoupled_stiffness(mount, np.full(a.shape, w), _z_d(mount, w, dead_zone_factor(a, g)))[2]) - a
+    def scan(top):
+        a = g + (top - g) * np.concatenate([[0.0], np.geomspace(1e-9, 1.0, SCAN_POINTS - 1)])
+        return a, amp * np.abs(decoupled_stiffness(mount, np.full(a.shape, w), _z_d(mount, w, dead_zone_factor(a, g)))[2]) - a
+
+    a, h = scan(top)
+    for _ in range(60):  # the bound from 201 engagements could miss a narrow peak of |Y_d(n)|: widen until h < 0
+        if h[-1] < 0:
+            break
+        top *= 2
+        a, h = scan(top)
 
     def fn(x):
         return amp * _unit_yd(mount, w, float(dead_zone_factor(x, g))) - x
@@ -171,6 +179,9 @@ def described_stiffness(mount: HydraulicMount, f_hz, amplitude_m: float) -> Desc
             count[k] = 1
             continue
         r = _roots(mount, float(wk), amp)
+        if not r:  # pragma: no cover - the scan brackets a root whenever the decoupler leaves its gap
+            raise ModelError(f"the decoupler's describing function has no solution at {f[k]:g} Hz", field="decoupler",
+                             hint="check the decoupler's parameters (a positive stop stiffness)")
         a_out[k], count[k] = r[0], len(r)
         n_out[k] = float(dead_zone_factor(r[0], mount.decoupler_gap))
     carried, base, _ = decoupled_stiffness(mount, w, _z_d(mount, w, n_out))
