@@ -229,8 +229,10 @@ def test_command_draws_one_curve_per_amplitude(tmp_path, capsys):
         np.testing.assert_allclose(a["magnitude_n_per_m"], np.abs(ref), rtol=1e-12)
     header = csv.read_text().splitlines()[0].split(",")
     assert len(header) == 7 + 3 * 3 and "stiffness_n_per_m_at_0.001m" in header
-    assert main(argv[:-2]) == 0
-    assert "AMPLITUDE-DEPENDENT STIFFNESS" in capsys.readouterr().out
+    plot = tmp_path / "k.svg"
+    assert main(argv[:-2] + ["-o", str(plot)]) == 0
+    captured = capsys.readouterr()
+    assert "AMPLITUDE-DEPENDENT STIFFNESS" in captured.out and plot.stat().st_size > 0 and str(plot) in captured.err
     assert main(["dynamic-stiffness", "--example", "v6-diesel-decoupler", "--mount", "mount1", "--amplitude",
                  "0.1"]) == 2
     assert "--amplitude" in capsys.readouterr().err

@@ -169,7 +169,8 @@ def plot_amplitudes(curve: StiffnessCurve, described, path):
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    ax1.set_title(f"{curve.label}: amplitude-dependent stiffness (describing function)\n{model_line(curve.model)}",
+    ax1.set_title(f"{curve.label}: amplitude-dependent stiffness (describing function of the decoupler's stop)\n"
+                  f"peak deflection amplitudes; decoupler gap {curve.model.decoupler_gap * 1e3:g} mm to each side",
                   fontsize=9)
     return save(fig, path)
 
