@@ -182,3 +182,32 @@ def test_design_file_refusals(tmp_path):
                     .replace('frequencies_hz = [12.0]\nexcite = "force:z"', 'rpm = [700, 900, 100]'))
     with pytest.raises(InputError, match=r"needs the input's \[crank_train\]"):
         read_design(path, HYDRO)
+
+
+def test_sensitivity_command_reports_forced_quantities_by_differences(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from jsonschema import Draft202012Validator
+    cmd = [sys.executable, "-m", "engsim", "sensitivity", "--example", "v6-diesel-hydro", "--parameters", M_F,
+           "--quantity", "transmitted_force_n mount=mount1 frequencies_hz=9 excite=force:z", "--json"]
+    run = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    schema = json.loads((Path(__file__).parents[1] / "docs/schemas/sensitivity.schema.json").read_text())
+    Draft202012Validator(schema).validate(out)
+    forced = out["forced"]
+    assert forced["method"] == "by differences"
+    q = ForcedQuantity("transmitted_force_n", mount="mount1", frequencies_hz=[9.0], excite="force:z")
+    h = 0.5  # kg; the fourth-order difference of the test above
+    ps = ParameterSet(HYDRO, [M_F])
+    vals = [evaluate(ps.with_vector([60.0 + k * h]), q) for k in (-2, -1, 1, 2)]
+    ref = (vals[0] - 8 * vals[1] + 8 * vals[2] - vals[3]) / (12 * h)
+    assert forced["quantities"][0]["derivatives"][0] == pytest.approx(ref, rel=1e-4)  # as above
+    assert out["dfrequency_dparameter"] == [[0.0]] * 6  # the modes do not move
+    bad = subprocess.run(cmd[:-3] + ["--quantity", "loss_peak_hz mount=mount2 axis=compression"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert "mount2 has no dynamic model on its compression axis" in bad.stderr

@@ -19,7 +19,11 @@ from engsim.model.units import NAMES
 from engsim.analysis.sensitivity import NO_NORMALIZED_FIELDS, Sensitivities
 from engsim.errors import OptionError
 
-__all__ = ["to_dict", "format_text", "plot_sensitivities", "check_plot_path", "parameter_units", "PLOT_FORMATS"]
+__all__ = ["to_dict", "format_text", "plot_sensitivities", "check_plot_path", "parameter_units", "PLOT_FORMATS",
+           "forced_to_dict", "format_forced_text", "FORCED_UNITS"]
+
+#: The unit of each forced-response quantity.
+FORCED_UNITS = {"transmitted_force_n": "N", "loss_peak_hz": "Hz", "max_order_mount_force_n": "N"}
 
 PLOT_FORMATS = (".png", ".svg")
 #: The narrowest column of the text tables (a value such as ``-1.234e+00``).
@@ -154,6 +158,33 @@ def format_text(sens: Sensitivities, parameters, *, title: str = "") -> str:
         o.append(f"note: damped modes {', '.join(str(i + 1) for i in cl)} lie within 0.1 % of each other: their "
                  "d f_damped and d zeta hold only for changes well below the gap (for a repeated pair: the mean "
                  "d f_damped of the group, and d zeta are not defined)")
+    return "\n".join(o).rstrip() + "\n"
+
+
+def forced_to_dict(fs, parameters) -> dict:
+    """The ``forced`` key of ``engsim sensitivity --json`` for
+    :class:`~engsim.studies.optimize.forced.ForcedSensitivities` ``fs``.
+
+    ``method`` (``"by differences"``) and ``quantities``: per quantity its ``quantity``, ``label``,
+    ``unit``, ``value``, ``derivatives`` (per unit of each parameter, the order of ``parameters``) and
+    ``normalized`` (percent per percent; null for positions, angles and C.G. entries).
+    """
+    no_norm = [s.field in NO_NORMALIZED_FIELDS for s in parameters.slots]
+    out = []
+    for i, q in enumerate(fs.quantities):
+        norm = [None if skip else v for skip, v in zip(no_norm, _list(fs.normalized[i]))]
+        out.append({"quantity": q.quantity, "label": q.label, "unit": FORCED_UNITS[q.quantity],
+                    "value": _list(fs.values[i]), "derivatives": _list(fs.derivatives[i]), "normalized": norm})
+    return {"method": fs.method, "quantities": out}
+
+
+def format_forced_text(fs, parameters) -> str:
+    """The forced-response table of ``engsim sensitivity`` (derivatives by differences)."""
+    units = parameter_units(parameters)
+    head = ([q.label for q in fs.quantities],
+            [f"{v:.4g} {FORCED_UNITS[q.quantity]}" for q, v in zip(fs.quantities, fs.values)])
+    o = _table(f"d q / d p of the forced-response quantities  ({fs.method}: central, per unit of the parameter)",
+               fs.names, units, fs.derivatives.T, head, lambda v: f"{v + 0.0:.3e}")
     return "\n".join(o).rstrip() + "\n"
 
 
