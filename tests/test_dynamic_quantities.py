@@ -211,3 +211,19 @@ def test_sensitivity_command_reports_forced_quantities_by_differences(tmp_path):
                          capture_output=True, text=True, cwd=tmp_path)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     assert "mount2 has no dynamic model on its compression axis" in bad.stderr
+
+
+def test_monte_carlo_of_m_f_reports_the_quantity():
+    from engsim.studies.optimize.forced import forced_monte_carlo
+    q = ForcedQuantity("transmitted_force_n", mount="mount1", frequencies_hz=[9.0], excite="force:z")
+    ps = ParameterSet(HYDRO, [M_F])
+    mc = forced_monte_carlo(ps, [q], 15.0, samples=40, seed=3, distribution="uniform")
+    assert mc.values.shape == (40, 1) and mc.samples.shape == (40, 1)
+    assert np.all(np.abs(mc.samples[:, 0] / 60.0 - 1) <= 0.15)  # uniform within +-15 %
+    assert np.ptp(mc.samples[:, 0]) > 0.15 * 60.0  # the sample spreads over the tolerance band
+    # each case's value is the quantity of its own model (an independent evaluation here)
+    for x, v in zip(mc.samples[:5, 0], mc.values[:5, 0]):
+        assert v == pytest.approx(evaluate(ps.with_vector([x]), q), rel=1e-13)  # the same solve: round-off only
+    assert mc.nominal[0] == pytest.approx(evaluate(HYDRO, q), rel=1e-13)
+    assert np.ptp(mc.values[:, 0]) > 0  # m_f moves the transmitted force
+    assert mc.share_within(0, hi=mc.nominal[0]) == pytest.approx(np.mean(mc.values[:, 0] <= mc.nominal[0]))

@@ -31,7 +31,7 @@ from engsim.errors import ModelError
 
 __all__ = ["ForcedQuantity", "FORCED_QUANTITIES", "check_quantity", "DIFFERENCE_STEP", "LOSS_SCAN_HZ", "force_magnitude",
            "evaluate", "evaluate_all", "loss_peak_hz", "forced_sensitivities", "ForcedSensitivities",
-           "ForcedOptimum", "minimize_forced"]
+           "ForcedOptimum", "minimize_forced", "ForcedMonteCarlo", "forced_monte_carlo"]
 
 #: The forced-response quantities and the keys each takes (``quantity`` aside).
 FORCED_QUANTITIES = {
@@ -379,3 +379,76 @@ def minimize_forced(parameters, objective: ForcedQuantity, *, maximize: bool = F
     values = np.array([evaluate(system, q, crank_train=crank_train) for q, _, _ in cons], float)
     return ForcedOptimum(vector=lo + u * (hi - lo), objective=evaluate(system, objective, crank_train=crank_train),
                          constraints=values, feasible=not best[0][0], system=system)
+
+
+@dataclass(frozen=True)
+class ForcedMonteCarlo:
+    """A Monte Carlo study of forced-response quantities (:func:`forced_monte_carlo`).
+
+    Attributes
+    ----------
+    names : tuple of str
+        The parameters varied (scalar names).
+    samples : (N, p) float
+        Each case's parameter values (file units).
+    quantities : tuple of ForcedQuantity
+    values : (N, q) float
+        Each case's quantities (N or Hz).
+    nominal : (q,) float
+        At the base model.
+    """
+
+    names: tuple
+    samples: np.ndarray
+    quantities: tuple
+    values: np.ndarray
+    nominal: np.ndarray
+
+    @property
+    def mean(self) -> np.ndarray:
+        """(q,) the sample mean of each quantity."""
+        return self.values.mean(axis=0)
+
+    @property
+    def std(self) -> np.ndarray:
+        """(q,) the sample standard deviation (ddof 1) of each quantity."""
+        return self.values.std(axis=0, ddof=1) if len(self.values) > 1 else np.zeros(self.values.shape[1])
+
+    def share_within(self, j: int, lo: float = -math.inf, hi: float = math.inf) -> float:
+        """The share (0..1) of the cases whose quantity ``j`` lies in ``[lo, hi]``."""
+        v = self.values[:, j]
+        return float(np.mean((v >= lo) & (v <= hi)))
+
+
+def forced_monte_carlo(parameters, quantities, tolerance_percent, *, samples: int = 100, seed: int = 0,
+                       distribution: str = "normal", sigma_level: float = 3.0,
+                       crank_train=None) -> ForcedMonteCarlo:
+    """The forced-response quantities over a seeded sample of the entries of ``parameters`` about the base.
+
+    As a study's ``[monte_carlo]``: each entry ``x`` becomes ``x (1 + t e)`` with ``t`` its
+    ``tolerance_percent`` / 100 (one number for all, or one per entry) and ``e`` uniform in [-1, 1]
+    (``distribution = "uniform"``) or normal with standard deviation ``1 / sigma_level`` (the tolerance is
+    ``sigma_level`` sigma).  Each case is a model of its own (:meth:`ParameterSet.with_vector`), so the
+    dynamic-model parameters move, which the kernel's arrays do not hold.
+
+    Raises
+    ------
+    ModelError
+        A bad count, tolerance or distribution; a case that is not physical (naming the entry).
+    """
+    qs = tuple(quantities)
+    x0 = parameters.as_vector()
+    tol = np.broadcast_to(np.asarray(tolerance_percent, float), x0.shape) / 100.0
+    if not (isinstance(samples, int) and not isinstance(samples, bool) and samples >= 1):
+        raise ModelError(f"samples must be a positive integer, got {samples!r}", field="samples")
+    if not np.all(np.isfinite(tol) & (tol >= 0) & (tol < 1)):
+        raise ModelError("tolerance_percent must be in [0, 100)", field="tolerance_percent")
+    if distribution not in ("normal", "uniform"):
+        raise ModelError(f"unknown distribution {distribution!r}", field="distribution", hint="normal or uniform")
+    rng = np.random.default_rng(seed)
+    e = rng.uniform(-1.0, 1.0, (samples, len(x0))) if distribution == "uniform" else \
+        rng.normal(0.0, 1.0 / sigma_level, (samples, len(x0)))
+    xs = x0[None, :] * (1.0 + tol[None, :] * e)
+    values = np.array([evaluate_all(parameters.with_vector(x), qs, crank_train=crank_train) for x in xs])
+    nominal = evaluate_all(parameters.with_vector(x0), qs, crank_train=crank_train)
+    return ForcedMonteCarlo(names=parameters.names, samples=xs, quantities=qs, values=values, nominal=nominal)
