@@ -239,3 +239,29 @@ def test_command_draws_one_curve_per_amplitude(tmp_path, capsys):
     assert main(["dynamic-stiffness", "--example", "v6-diesel-hydro", "--mount", "mount1", "--amplitude",
                  "0.1mm"]) == 2
     assert "no decoupler" in capsys.readouterr().err
+
+
+def test_rig_of_a_gapless_decoupler_is_the_linear_stop_limit():
+    """Gap 0: the stop is always engaged, the mount is linear, and MuJoCo's rig must give the stop limit's closed
+    form (no describing-function error): within the rig's own 2 % (RIG_RTOL), with no higher harmonics
+    beyond round-off and the fit (1e-3)."""
+    pytest.importorskip("mujoco")
+    from engsim.sim.hydro import RIG_RTOL, decoupler_rig
+    m = HydraulicMount(**{**MOUNT, "decoupler_gap": 0.0})
+    f = [4.0, 10.0, 30.0]
+    rig = decoupler_rig(m, 1e-3, f)
+    stop = dc.stop_stiffness(m, f)[0]
+    for p, k in zip(rig.points, stop):
+        assert abs(p.measured - k) / abs(k) < RIG_RTOL
+        assert p.harmonics < 1e-3
+
+
+@pytest.mark.slow
+def test_rig_passes_at_two_amplitudes_on_the_bundled_example(capsys):
+    pytest.importorskip("mujoco")
+    argv = ["dynamic-stiffness", "--example", "v6-diesel-decoupler", "--mount", "mount1", "--n", "5",
+            "--amplitude", "0.3mm,1mm", "--verify", "--json"]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    Draft202012Validator(json.loads(open("docs/schemas/dynamic-stiffness.schema.json").read())).validate(doc)
+    assert [r["passed"] for r in doc["rig"]] == [True, True] and len(doc["rig"][0]["points"]) == 5

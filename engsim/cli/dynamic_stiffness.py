@@ -27,6 +27,10 @@ def register(subparsers):
     p.add_argument("--amplitude", help="peak amplitudes of the mount's deflection, e.g. 0.1mm,0.5mm,1mm (units mm, "
                                        "um or m): one describing-function curve each (a hydraulic mount with a "
                                        "decoupler)")
+    p.add_argument("--verify", action="store_true",
+                   help="with --amplitude: run a displacement-driven rig of this one mount in MuJoCo (base fixed, "
+                        "carried side moved sinusoidally at each amplitude) at 5 frequencies across the band and judge "
+                        "the force's first harmonic against the describing function (exit 1 if it fails)")
     add_output(p, "two-panel plot (.png or .svg)")
     p.add_argument("--csv", help="write the curve as CSV")
     add_json(p)
@@ -73,7 +77,10 @@ def run(args) -> int:
         raise OptionError(f"--amplitude: {curve.label} has no decoupler (a hydraulic model with decoupler_mass, "
                           "decoupler_gap and decoupler_stop_stiffness), so its stiffness does not depend on the "
                           "amplitude; leave out --amplitude")
+    if args.verify and not amplitudes:
+        raise OptionError("--verify: give the amplitudes to check, e.g. --amplitude 0.3mm,1mm")
     described = [dc.described_stiffness(curve.model, freqs, a) for a in amplitudes]
+    rigs = _rigs(curve, amplitudes, float(freqs.min()), float(freqs.max())) if args.verify else []
     eff = ds.effective_frequencies(system)
     written = []
     if args.output:
@@ -86,12 +93,37 @@ def run(args) -> int:
         out = rep.curve_to_dict(curve, eff)
         if described:
             out["decoupler"] = rep.amplitudes_to_dict(curve, described)
+        if rigs:
+            out["rig"] = [rep.rig_to_dict(r) for r in rigs]
         sys.stdout.write(to_json(out))
     else:
         text = rep.format_curve(curve, eff)
         if described:
             text += "\n" + "\n".join(rep.format_amplitudes(curve, described)) + "\n"
+        if rigs:
+            text += "\n" + "\n".join(line for r in rigs for line in rep.format_rig(r)) + "\n"
         sys.stdout.write(text)
     if written:
         wrote(written)
-    return 0
+    return 0 if all(r.passed for r in rigs) else 1
+
+
+#: The rig's frequencies: this many, log-spaced over the band from RIG_FMIN_HZ up (each runs 1 s or 10 periods).
+RIG_POINTS = 5
+RIG_FMIN_HZ = 2.0
+
+
+def _rigs(curve, amplitudes, fmin, fmax):
+    import numpy as np
+
+    from engsim.cli.progress import Progress
+    from engsim.sim.hydro import decoupler_rig
+    f = np.geomspace(max(fmin, RIG_FMIN_HZ), max(fmax, max(fmin, RIG_FMIN_HZ)), RIG_POINTS)
+    prog = Progress("decoupler rig (MuJoCo)")
+    total = len(amplitudes) * len(f)
+    out = []
+    for i, a in enumerate(amplitudes):
+        out.append(decoupler_rig(curve.model, a, f, label=curve.label,
+                                 progress=lambda d, n, i=i: prog(i * len(f) + d, total, f"amplitude {a * 1e3:g} mm")))
+    prog.close()
+    return out

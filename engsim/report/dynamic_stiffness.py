@@ -14,7 +14,7 @@ __all__ = ["shown_parameters", "curve_to_dict", "curve_to_csv", "format_curve", 
            "format_effective",
            "fit_to_dict", "format_fit", "model_to_dict", "model_line", "enlarged_modes_to_dict",
            "format_enlarged_modes", "amplitudes_to_dict", "amplitudes_to_csv_columns", "format_amplitudes",
-           "plot_amplitudes"]
+           "plot_amplitudes", "rig_to_dict", "format_rig"]
 
 _UNITS = {"k_r": "N/m", "c_r": "N*s/m", "m_f": "kg", "c_f": "N*s/m", "k_f": "N/m", "k_b": "N/m", "decoupler_mass": "kg",
           "decoupler_damping": "N*s/m", "decoupler_gap": "m", "decoupler_stop_stiffness": "N/m",
@@ -173,6 +173,35 @@ def plot_amplitudes(curve: StiffnessCurve, described, path):
                   f"peak deflection amplitudes; decoupler gap {curve.model.decoupler_gap * 1e3:g} mm to each side",
                   fontsize=9)
     return save(fig, path)
+
+
+def rig_to_dict(rig) -> dict:
+    """The decoupler rig at one amplitude (:func:`engsim.sim.hydro.decoupler_rig`) as JSON."""
+    return {"mount_axis": rig.label, "amplitude_m": rig.amplitude_m, "passed": rig.passed, "tolerance": rig.tolerance,
+            "timestep_s": rig.timestep,
+            "points": [{"frequency_hz": p.frequency_hz, "measured_magnitude_n_per_m": abs(p.measured),
+                        "measured_loss_angle_deg": float(np.degrees(np.angle(p.measured))),
+                        "described_magnitude_n_per_m": abs(p.described),
+                        "described_loss_angle_deg": float(np.degrees(np.angle(p.described))),
+                        "rel_error": p.rel_error, "harmonics_share": p.harmonics, "tolerance": p.tolerance,
+                        "passed": p.passed}
+                       for p in rig.points]}
+
+
+def format_rig(rig) -> list:
+    """Text lines of the decoupler rig at one amplitude."""
+    o = [f" DECOUPLER RIG (MuJoCo; base fixed, {rig.label} deflected {_amp_label(rig.amplitude_m)} sinusoidally, step "
+         f"{rig.timestep:.3g} s): the carried-side force's first harmonic against the describing function "
+         f"(tol {rig.tolerance:g} + the higher harmonics' share: the describing function leaves them out)",
+         f"   {'Hz':>8}{'MuJoCo |k*|':>14}{'deg':>8}{'described':>14}{'deg':>8}{'rel err':>10}{'harmonics':>11}"
+         f"{'tol':>8}"]
+    for p in rig.points:
+        o.append(f"   {p.frequency_hz:8.3f}{abs(p.measured):14.6g}{np.degrees(np.angle(p.measured)):8.2f}"
+                 f"{abs(p.described):14.6g}{np.degrees(np.angle(p.described)):8.2f}{p.rel_error:10.2e}"
+                 f"{p.harmonics:11.3f}{p.tolerance:8.3f}  {'pass' if p.passed else 'FAIL'}")
+    o.append(f"   {'PASSED' if rig.passed else 'FAILED'} at {_amp_label(rig.amplitude_m)} (harmonics: the RMS of the "
+             "force's harmonics 2-10 over its first)")
+    return o
 
 
 def effective_to_dict(eff: EffectiveFrequencies) -> dict:

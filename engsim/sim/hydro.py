@@ -51,7 +51,8 @@ __all__ = ["LumpedAxis", "lumped_axes", "table_axes", "maxwell_node_mass", "node
            "DwellCheck", "dwell_check", "check_dwell_possible", "dwell_frequencies", "loss_angle_peak",
            "fit_rational", "rational_peak", "lumped_eigenvalues", "MAXWELL_NODE_EFFECT", "BAND_HZ", "DWELL_POINTS",
            "DWELL_SPAN", "DWELL_AMPLITUDE_RTOL", "DWELL_PHASE_TOL_DEG", "PEAK_RTOL", "DWELL_CYCLES", "DWELL_MIN_S",
-           "DWELL_MAX_S", "SAMPLES_PER_PERIOD", "FORCE_FLOOR", "TAGS"]
+           "DWELL_MAX_S", "SAMPLES_PER_PERIOD", "FORCE_FLOOR", "TAGS", "RigPoint", "RigCheck", "decoupler_rig",
+           "RIG_RTOL"]
 
 #: The dwell builds its Maxwell nodes for the band it checks: up to this factor times its highest frequency.
 DWELL_BAND_FACTOR = 1.25
@@ -638,3 +639,122 @@ def _fit_dwell(model, system, lay, states, freqs, basis_lam, dt, iq, iv, scale, 
                        timestep=float(timestep), integrator=integrator, fitted=fitted, notes=tuple(notes),
                        passed=bool(passed))
     return check, grow
+
+
+# ---- the decoupler rig (one hydromount, base fixed, carried side driven) ----------------------------------
+
+#: The rig's tolerance at each frequency is RIG_RTOL plus the higher harmonics' share measured there: the
+#: describing function keeps only the first harmonic of the decoupler's motion, so its error is of the order
+#: of the harmonics it leaves out (a rule of thumb, not a bound: on the bundled example the error is at most
+#: the share plus 1 %, 10 % where the share is 9 %); RIG_RTOL (2 %) is the rig's own part, twenty times what
+#: halving its step changes (1e-3).
+RIG_RTOL = 0.02
+#: Steps per period of the stop's own frequency ``sqrt((k_s + k_f + k_b) / m_d)`` (semi-implicit Euler is stable
+#: below 2 / w dt; 50 steps per period keeps its phase error small) and per period of the drive.
+RIG_STEPS_PER_STOP_PERIOD = 50
+RIG_STEPS_PER_DRIVE_PERIOD = 400
+#: The rig runs at least this long (s) or this many drive periods, and judges the last RIG_FIT_PERIODS periods:
+#: the track's transient decays like exp(-c_f t / (2 m_f)) (the rig's duration is checked against it).
+RIG_MIN_S = 1.0
+RIG_MIN_PERIODS = 10
+RIG_FIT_PERIODS = 4
+
+
+@dataclass(frozen=True)
+class RigPoint:
+    """One frequency of the decoupler rig: ``measured`` and ``described`` complex N/m (the carried-side force's
+    first harmonic over the deflection's, MuJoCo, and the describing function), ``rel_error``,
+    ``harmonics`` (the RMS of the force's harmonics 2-10 over its first), ``tolerance``
+    (:data:`RIG_RTOL` + ``harmonics``), ``passed``."""
+
+    frequency_hz: float
+    measured: complex
+    described: complex
+    rel_error: float
+    harmonics: float
+    tolerance: float
+    passed: bool
+
+
+@dataclass(frozen=True)
+class RigCheck:
+    """The decoupler rig at one deflection amplitude (:func:`decoupler_rig`): ``points``, ``passed``,
+    ``tolerance`` (:data:`RIG_RTOL`, to which each point adds its harmonics' share), ``timestep`` (s)."""
+
+    label: str
+    amplitude_m: float
+    points: tuple
+    passed: bool
+    tolerance: float
+    timestep: float
+
+
+def _rig_xml(m: HydraulicMount, dt: float) -> str:
+    def body(name, joint, mass, damping, z):
+        return (f'<body name="{name}" pos="0 0 {z}"><joint name="{joint}" type="slide" axis="0 0 1" '
+                f'damping="{damping!r}"/><inertial pos="0 0 0" mass="{mass!r}" diaginertia="1e-6 1e-6 1e-6"/></body>')
+    g = m.decoupler_gap
+    return (f'<mujoco model="decoupler-rig"><option timestep="{dt!r}" gravity="0 0 0" integrator="implicitfast"/>'
+            "<worldbody>" + body("carried", "x", 1.0, 0.0, 0.0) + body("track", "yi", m.m_f, m.c_f, 0.1)
+            + body("plate", "yd", m.decoupler_mass, m.decoupler_damping, 0.2) + "</worldbody><tendon>"
+            f'<fixed name="bulge" stiffness="{m.k_f!r}" springlength="0"><joint joint="x" coef="1"/>'
+            '<joint joint="yi" coef="-1"/><joint joint="yd" coef="-1"/></fixed>'
+            f'<fixed name="bellows" stiffness="{m.k_b!r}" springlength="0"><joint joint="yi" coef="1"/>'
+            '<joint joint="yd" coef="1"/></fixed>'
+            f'<fixed name="stop" stiffness="{m.decoupler_stop_stiffness!r}" springlength="{-g!r} {g!r}">'
+            '<joint joint="yd" coef="1"/></fixed></tendon></mujoco>')
+
+
+def decoupler_rig(m: HydraulicMount, amplitude_m: float, f_hz, *, label: str = "", progress=None) -> RigCheck:
+    """The displacement-driven rig of one hydromount with a decoupler in MuJoCo: base fixed, the carried side
+    moved as ``A sin(w t)`` (its joint set each step), the track and the decoupler two slides off the world (each
+    its own mass, so no cross-inertia), ``k_f`` and ``k_b`` fixed tendons on ``x - y_i - y_d`` and ``y_i + y_d``,
+    the stop a fixed tendon on ``y_d`` with the dead band ``[-g, g]`` (MuJoCo's two-valued spring length) and its
+    damper applied beyond the gap each step.  At each frequency the carried-side force
+    ``k_r x + c_r x' + k_f (x - y_i - y_d)`` (the MuJoCo states) over the last :data:`RIG_FIT_PERIODS` periods gives
+    its first harmonic, judged against :func:`engsim.analysis.decoupler.described_stiffness` within
+    :data:`RIG_RTOL` plus the higher harmonics' share (reported).  ``progress(done, total)`` if given."""
+    from engsim.analysis.decoupler import described_stiffness
+    if not (isinstance(m, HydraulicMount) and m.has_decoupler):
+        raise OptionError("the rig needs a hydraulic mount with a decoupler")
+    amp = float(amplitude_m)
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    w_stop = math.sqrt((m.decoupler_stop_stiffness + m.k_f + m.k_b) / m.decoupler_mass)
+    dt = min(2 * math.pi / w_stop / RIG_STEPS_PER_STOP_PERIOD, 1.0 / (f.max() * RIG_STEPS_PER_DRIVE_PERIOD))
+    if math.exp(-m.c_f / (2 * m.m_f) * RIG_MIN_S) > 1e-3:
+        raise OptionError(f"the track's transient (decay rate {m.c_f / (2 * m.m_f):g} 1/s) outlasts the rig's "
+                          f"{RIG_MIN_S:g} s settling time")
+    model = mujoco.MjModel.from_xml_string(_rig_xml(m, dt))
+    data = mujoco.MjData(model)
+    ix, iy = model.jnt_dofadr[1], model.jnt_dofadr[2]
+    described = described_stiffness(m, f, amp).stiffness
+    g, cs = m.decoupler_gap, m.decoupler_stop_damping
+    points = []
+    for k, fk in enumerate(f):
+        w = 2 * math.pi * fk
+        period = 1.0 / fk
+        n_steps = int(math.ceil(max(RIG_MIN_S, RIG_MIN_PERIODS * period) / dt))
+        n_fit = int(round(RIG_FIT_PERIODS * period / dt))
+        mujoco.mj_resetData(model, data)
+        t_fit, force = np.zeros(n_fit), np.zeros(n_fit)
+        for step in range(n_steps):
+            t = step * dt
+            data.qpos[0], data.qvel[0] = amp * math.sin(w * t), amp * w * math.cos(w * t)
+            yd, vd = data.qpos[iy], data.qvel[iy]
+            data.qfrc_applied[iy] = -cs * vd if abs(yd) > g else 0.0
+            j = step - (n_steps - n_fit)
+            if j >= 0:
+                x, xv = data.qpos[0], data.qvel[0]
+                t_fit[j] = t
+                force[j] = m.k_r * x + m.c_r * xv + m.k_f * (x - data.qpos[ix] - yd)
+            mujoco.mj_step(model, data)
+        harm = [2 * np.mean(force * np.exp(-1j * h * w * t_fit)) for h in range(1, 11)]
+        measured = complex(harm[0] / (-1j * amp))  # x = A sin(wt) = Re(-i A e^{iwt})
+        rel = abs(measured - described[k]) / abs(described[k])
+        share = float(np.sqrt(sum(abs(c) ** 2 for c in harm[1:])) / abs(harm[0]))
+        tol = RIG_RTOL + share
+        points.append(RigPoint(float(fk), measured, complex(described[k]), float(rel), share, tol, bool(rel <= tol)))
+        if progress is not None:
+            progress(k + 1, len(f))
+    return RigCheck(label=label, amplitude_m=amp, points=tuple(points), passed=all(p.passed for p in points),
+                    tolerance=RIG_RTOL, timestep=dt)
