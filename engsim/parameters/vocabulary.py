@@ -150,8 +150,7 @@ def resolve(name: str, layout, *, system=None) -> list:
     if what == "mount" and rest and rest[0] == "dynamic":
         return _dynamic_slots(name, owner, idx, rest, system)
     if not rest or rest[0] not in table or len(rest) > 2:
-        has = ", ".join(table) + (", dynamic" if what == "mount" else "")
-        raise ModelError(f"unknown parameter {name!r}: a {what} has {has}", field="name",
+        raise ModelError(f"unknown parameter {name!r}: a {what} has {', '.join(table)}", field="name",
                          hint=hint or _vocabulary_hint(layout))
     field, entries, kind = table[rest[0]]
     if entries is None:
