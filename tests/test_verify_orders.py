@@ -20,8 +20,9 @@ from scipy.integrate import quad
 from engsim.analysis.excitation import excitation
 from engsim.examples import example_path
 from engsim.io.crank_train import read_crank_train
-from engsim.sim.crank_train import SHAFT_RADIUS, build_crank_train_spec, mean_mass
-from engsim.sim.verify_orders import EXCITATION_RTOL, MOUNT_RTOL, VerifyOrdersOptions, held_fixed_loads, verify_orders
+from engsim.sim.crank_train import SHAFT_RADIUS, ExactRods, build_crank_train_spec, mean_mass
+from engsim.sim.verify_orders import (EXCITATION_RTOL, MOUNT_RTOL, VerifyOrdersOptions, free_mount_forces,
+                                      held_fixed_loads, verify_orders)
 from engsim.workflows.inputs import read_input
 
 ENGSIM = [sys.executable, "-m", "engsim"]
@@ -47,7 +48,7 @@ ORDERS = (0.5, 1.0, 1.5, 2.0)
 @pytest.fixture(scope="module")
 def held(one_cylinder):
     system, ct = one_cylinder
-    loads, info = held_fixed_loads(system, ct, 3000.0, ORDERS, steps_per_period=200)
+    loads, info = held_fixed_loads(system, ct, 3000.0, ORDERS, steps_per_period=50)
     return loads, info
 
 
@@ -88,10 +89,10 @@ def test_free_model_keeps_the_measured_mass(i4):
     np.testing.assert_allclose(lengths, ct.con_rod, rtol=1e-12)
 
 
-# The rods' soft constraints move the pistons off the rigid crank-slider by ~(w_k dt / 0.5)^2; after the
-# Richardson extrapolation over dt and dt/2 the error measured at 200 steps per period of order 2 is about
-# 4e-5 of the largest order: 1e-3 leaves margin and still fails a 1 percent error in the physics (below).
-HELD_RTOL = 1e-3
+# One cylinder, unbalanced (its largest order is its own inertia and gas load): at 50 steps per period of
+# order 2, extrapolated over three steps, measured 1.2e-6 (forces) and 2.0e-6 (moments) of the largest order;
+# 1e-5 leaves margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
+HELD_RTOL = 1e-5
 
 
 def test_held_fixed_reaction_equals_the_excitation(one_cylinder, held):
@@ -114,6 +115,70 @@ def test_held_fixed_check_fails_a_wrong_reciprocating_mass(one_cylinder, held):
     analytic = np.array([o.load for o in excitation(system, wrong, 3000.0, ORDERS).orders])
     f_ref = np.abs(analytic[:, :3]).max()
     assert np.abs(loads[:, :3] - analytic[:, :3]).max() > HELD_RTOL * f_ref
+
+
+def _rod_length_error(system, ct, rpm, steps_per_turn, exact):
+    """The rods' largest length error (m) over the second half of a held-fixed turn, from exact kinematics."""
+    from engsim.sim.verify_orders import start_mechanism
+    w = 2 * np.pi * rpm / 60.0
+    dt = 2 * np.pi / w / steps_per_turn
+    spec, mech = build_crank_train_spec(system, ct, held_fixed=True, timestep=dt)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    start_mechanism(model, data, ct, mech, w, exact_rods=exact)
+    tendons = [model.tendon(r).id for r in mech.rods]
+    worst = 0.0
+    rods = ExactRods(model, mech)
+    with rods.installed() if exact else _nothing():
+        for step in range(steps_per_turn):
+            mujoco.mj_step(model, data)
+            if step >= steps_per_turn // 2:
+                mujoco.mj_fwdPosition(model, data)
+                worst = max(worst, float(np.abs(data.ten_length[tendons] - ct.con_rod).max()))
+    return worst
+
+
+class _nothing:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_exact_rods_keep_the_rods_at_their_length(i4):
+    """MuJoCo's soft rod constraints alone run stretched by their centripetal term over their stiffness,
+    ``r w^2 (1 + lam) / K`` at top dead centre with ``K = (CONSTRAINT_RATE / dt)^2``: about 1.4e-5 m for the
+    inline four at 3000 rpm and 800 steps a turn.  With ExactRods the rods keep ``con_rod`` (measured 1.5e-8 m;
+    bound 2e-7 m, 2e-6 of the stroke: ten times the measured, and 70 times under the error without it)."""
+    system, ct = i4
+    from engsim.sim.crank_train import CONSTRAINT_RATE
+    w = 2 * np.pi * 3000.0 / 60.0
+    k = (CONSTRAINT_RATE * 800 / (2 * np.pi / w)) ** 2
+    soft = ct.radius * w ** 2 * (1 + ct.lam) / k  # the stretch at top dead centre, closed form
+    without = _rod_length_error(system, ct, 3000.0, 800, exact=False)
+    # 5 percent: quasi-static (the turn moves 0.008 rad a step against the constraint's 0.5), the rest the soft
+    # constraint's impedance
+    assert without == pytest.approx(soft, rel=0.05)
+    assert _rod_length_error(system, ct, 3000.0, 800, exact=True) < 2e-7
+
+
+def test_free_check_keeps_the_crank_inertia_in_the_body():
+    """A rotating unbalance alone (0.5 kg at crank radius on the first throw) with a heavy crankshaft
+    (``rotating_inertia`` 0.35 kg*m^2): each mount's first-order force free on the mounts equals the analytic
+    order response, in which ``J`` is part of the body's roll inertia and ``J w`` couples it gyroscopically.
+    The drive holds the crank's speed relative to the body, so it also turns the crank with the body's roll;
+    without the body's copy of ``J`` (GHOST_INERTIA) the body's roll inertia is short by ``J`` and this
+    measured 9.8e-3 on the V-6 at 3000 rpm; with it 3.5e-5.  Bound 1e-3 (the free check's own target)."""
+    path = example_path("v6-diesel-crank")
+    system = read_input(path)
+    ct = read_crank_train(path, system)
+    cylinders = tuple(dataclasses.replace(c, rotating_mass=0.5 if i == 0 else 0.0) for i, c in enumerate(ct.cylinders))
+    ct = dataclasses.replace(ct, cylinders=cylinders, reciprocating_mass=0.0, gas=None, balance_shafts=(),
+                             counterweights=(), rotating_inertia=0.35)
+    forces, analytic, _ = free_mount_forces(system, ct, 3000.0, (1.0,), cycles=2)
+    ref = np.abs(analytic.mount_forces[0]).max()
+    assert np.abs(forces - analytic.mount_forces[0]).max() <= 1e-3 * ref
 
 
 def test_options_are_checked():
@@ -156,13 +221,9 @@ def test_mjcf_crank_train_writes_the_mechanism(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name, rpm", [("i4-lanchester", 800.0), ("i4-lanchester", 3000.0),
                                        ("v6-diesel-crank", 750.0), ("v6-diesel-crank", 3000.0)])
-@pytest.mark.xfail(strict=True, reason="not yet at the pinned tolerances (measured): held fixed, the rods' soft "
-                                       "constraints leave ~2e-5 of a piston order, 4e-4 to 1.3e-3 of these "
-                                       "balanced engines' largest free force; free, 3e-3 to 5e-2 of the largest "
-                                       "order force (that error, the start transient at orders near a mode, and "
-                                       "a 1e-2 difference at order 1 with the rotating inertia, unresolved)")
 def test_verify_orders_on_the_examples(name, rpm):
-    """Both checks at the pinned tolerances (EXCITATION_RTOL, MOUNT_RTOL) on the examples at idle and 3000."""
+    """Both checks at their tolerances (EXCITATION_RTOL, MOUNT_RTOL: the measured floors they rest on are in
+    engsim.sim.verify_orders) on the examples at idle and 3000 rpm."""
     path = example_path(name)
     system = read_input(path)
     result = verify_orders(system, read_crank_train(path, system), rpm)

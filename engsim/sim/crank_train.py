@@ -16,15 +16,17 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   tendon's force acts along the line between its sites on both bodies, which is exactly that member; a
   rod *body* would need a mass (MuJoCo refuses massless moving bodies), whose inertia the analytic side does
   not have, and a ``connect`` closing its loop adds three rows and a badly conditioned light body.  The
-  equality is a soft constraint (MuJoCo's only kind), made stiff (direct ``solref``, the natural frequency
-  ``CONSTRAINT_RATE / timestep``) and nearly hard (``solimp`` 0.9999).  MuJoCo's constraint acts on
-  ``J qacc`` and leaves out ``dJ/dt qdot`` (the crank pin's centripetal acceleration), so the rod runs
-  stretched by about ``(dJ/dt qdot) / K`` (5e-5 m at 3000 rpm and 100 steps per period of order 4) and the
-  pistons' motion differs from the rigid crank-slider's by ``(w_k dt / CONSTRAINT_RATE)^2`` of itself
-  (measured: 3.9e-3, 9.8e-4, 2.5e-4 of the inline four's second order at 100, 200, 400 steps per period
-  of order 4), which :mod:`engsim.sim.verify_orders` extrapolates to about 2e-5.  MuJoCo's accelerations
-  of one evaluation (``qacc``, ``cfrc_int``) differ from the integrated motion by ~3e-3 with constraints
-  this stiff, so the checks use the motion (momenta, tendon lengths), not them.
+  equality is a soft constraint (MuJoCo's only kind), critically damped at the natural frequency
+  ``CONSTRAINT_RATE / timestep`` (direct ``solref``), nearly hard (``solimp`` 0.9999, MuJoCo's largest).
+  MuJoCo's constraint acts on ``J qacc`` and leaves out ``dJ/dt qdot`` (the crank pin's centripetal
+  acceleration): alone, the rods would run stretched by ``(dJ/dt qdot) / K`` and the pistons off the rigid
+  crank-slider by ``(w_k dt / CONSTRAINT_RATE)^2`` of their motion.  :class:`ExactRods`, installed as
+  MuJoCo's control callback while the checks step, puts that term back into each rod's reference
+  acceleration at every RK4 stage (measured on the inline four at 3000 rpm, 800 steps a turn: the rod
+  length's error 1.5e-8 m instead of 1.4e-5 m).  What is left: the constraint's impedance (0.9999, not 1)
+  lets a rod give under the gas force by about ``1e-4 (p A / m) / K``, and RK4 on the stiff constraint leaves
+  a velocity error of the pistons linear in the step (3.8e-5 of ``r w`` at 1600 steps a cycle);
+  :mod:`engsim.sim.verify_orders` extrapolates in the step.
 - Each balance shaft ``balance_shaft<j>`` on its own hinge about its ``direction`` through its ``position``,
   its unbalance a point mass at :data:`SHAFT_RADIUS` (``mass_radius / SHAFT_RADIUS`` kg), turning at
   ``sense * order`` times crank speed.
@@ -33,7 +35,15 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   on the shaft (its ``ctrl``, N*m), whose reaction does NOT act on the engine body: the analytic model sends
   the crankshaft torque to the driveline and lets the body take only the reaction of the crank mechanism
   (``-T`` about the crank axis, from the pistons' side thrust).  :func:`servo_torque` sets it each step to
-  hold the speed relative to the body.  With
+  hold the speed relative to the body.  Holding the speed relative to the body, that torque also gives the
+  shaft the acceleration ``J (a . alpha)`` with which it follows the body's own angular acceleration
+  ``alpha`` about its axis ``a``; in the analytic model the body carries that (``J`` is part of its
+  measured inertia, and the gyroscopic ``J w`` couples its rotations).  So the body's inertia is given the
+  shafts' spin inertias ``J a a^T`` once more (:data:`GHOST_INERTIA`): the body's roll inertia is then the
+  measured one, exactly, and the shafts' transverse reactions (the gyroscopic moment) reach the body through
+  their hinges.  (Without it: a rotating unbalance alone on the V-6 at 3000 rpm, the first order's mount
+  forces off by 9.8e-3 of the largest with ``rotating_inertia`` 0.35 kg*m^2, 7.5e-5 with 0.002; with it,
+  3.5e-5 and 3.4e-5.)  With
   ``drive="flywheel"`` (the held-fixed check) there is no actuator: the shafts' inertia about their axes is
   multiplied by :data:`FLYWHEEL_SCALE`, so that the crank torque changes the speed by about 1e-8 of itself
   (no gyroscopic effect: the body is held).
@@ -59,8 +69,8 @@ from engsim.analysis.excitation import piston_motion
 from engsim.errors import ModelError, OptionError
 from engsim.model.crank_train import CrankTrain, perpendicular_unit
 
-__all__ = ["RodTargets", "add_crank_train", "build_crank_train_spec", "mean_mass", "gas_wrenches", "pressures", "MeanMass",
-           "Mechanism", "SHAFT_RADIUS", "FLYWHEEL_SCALE", "CONSTRAINT_RATE", "SERVO_ANGLE_GAIN", "POINT_INERTIA", "servo_torque", "DRIVES"]
+__all__ = ["ExactRods", "add_crank_train", "build_crank_train_spec", "mean_mass", "gas_wrenches", "pressures", "MeanMass",
+           "Mechanism", "SHAFT_RADIUS", "FLYWHEEL_SCALE", "CONSTRAINT_RATE", "SERVO_ANGLE_GAIN", "POINT_INERTIA", "GHOST_INERTIA", "servo_torque", "DRIVES"]
 
 #: m: radius of a balance shaft's unbalance point mass (its spin inertia is ``mass_radius * SHAFT_RADIUS``,
 #: 7e-5 kg*m^2 for the inline four's shafts, against 0.15 kg*m^2 of the crank: the gyroscopic effect the
@@ -68,13 +78,17 @@ __all__ = ["RodTargets", "add_crank_train", "build_crank_train_spec", "mean_mass
 SHAFT_RADIUS = 0.02
 #: The held-fixed check's shafts: their inertia about their axes times this (a flywheel that holds the speed).
 FLYWHEEL_SCALE = 1e7
-#: The rods' length constraints: natural frequency ``CONSTRAINT_RATE / timestep`` (critically damped): well
-#: inside RK4's stability limit (2.8), stiff enough that the violation is ~1e-9 of the stroke.
+#: The rods' length constraints: natural frequency ``CONSTRAINT_RATE / timestep`` (critically damped), well
+#: inside RK4's stability limit (2.8).  With :class:`ExactRods` a stiffer one is not more exact: the pistons'
+#: velocity error RK4 leaves grows as about its cube (measured: 7.9e-6, 7.6e-5, 8.4e-4 of ``r w`` at 0.25,
+#: 0.5, 1.0) and a softer one gives more under the gas force (the impedance's 1e-4 over ``K``).
 CONSTRAINT_RATE = 0.5
 #: :func:`servo_torque`'s angle correction, per step (a time constant of 50 steps).
 SERVO_ANGLE_GAIN = 0.02
 #: kg*m^2: the rotational inertia given to a point mass (a piston, a shaft's unbalance): MuJoCo needs some.
 POINT_INERTIA = 1e-9
+#: Give the body the servo-driven shafts' spin inertias once more (module docstring, the drive).
+GHOST_INERTIA = True
 #: The drives :func:`add_crank_train` builds.
 DRIVES = ("servo", "flywheel")
 
@@ -373,9 +387,11 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
         rods.append(f"rod{i}")
     shafts, shaft_joints, actuators = [], [], []
     up = np.array(ct.up)
+    ghost = np.zeros((3, 3))  # the servos' spin inertias, carried by the body too (module docstring)
     if drive == "servo":
         _add_drive(spec, "crankshaft_drive", "crankshaft_axis", a)
         actuators.append("crankshaft_drive")
+        ghost += spin * np.outer(a, a)
     for j, sh in enumerate(ct.balance_shafts):
         b = np.array(sh.direction)
         ms, vec, sj = _shaft_mass(sh, up, scale)
@@ -390,8 +406,13 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
         if drive == "servo":
             _add_drive(spec, f"balance_shaft{j}_drive", f"balance_shaft{j}_axis", b)
             actuators.append(f"balance_shaft{j}_drive")
+            ghost += sj * np.outer(b, b)
         shafts.append(f"balance_shaft{j}")
         shaft_joints.append(f"balance_shaft{j}_hinge")
+    if ghost.any() and reduce_body and GHOST_INERTIA:
+        fi = list(mbody.fullinertia)
+        mbody.fullinertia = [fi[0] + ghost[0, 0], fi[1] + ghost[1, 1], fi[2] + ghost[2, 2], fi[3] + ghost[0, 1],
+                             fi[4] + ghost[0, 2], fi[5] + ghost[1, 2]]
     return Mechanism(body=ct.body, crank_joint="crankshaft_hinge", pistons=tuple(pistons),
                      piston_joints=tuple(joints), rods=tuple(rods), shafts=tuple(shafts),
                      shaft_joints=tuple(shaft_joints), actuators=tuple(actuators), spin_inertia=float(spin))
@@ -493,48 +514,78 @@ def gas_wrenches(model, data, system, crank_train: CrankTrain, mech: Mechanism, 
 
 
 
-class RodTargets:
-    """The rods' length constraints as MuJoCo runs them: their rows and ``dJ/dt qdot``.
+class ExactRods:
+    """The rods' length constraints made exact: MuJoCo's reference acceleration completed with ``dJ/dt qdot``.
 
-    MuJoCo's constraints act on ``J qacc`` and leave out ``dJ/dt qdot`` (the crank pin's centripetal
-    acceleration and the rod's turning), so a rod's soft constraint of stiffness ``K`` runs stretched by
-    ``(dJ/dt qdot) / K``; :mod:`engsim.sim.verify_orders` starts the pistons at that stretch (not with the
-    kick a rod at its exact length would give them).  (Setting the equalities' targets each step from these
-    numbers does not make the rods rigid: the targets hold over an RK4 step while the kinematics move.)
+    MuJoCo's constraints ask for ``J qacc = aref`` (``aref = -b J qdot - k r``, the stabilization) and leave
+    out ``dJ/dt qdot``, the rod length's second derivative at ``qacc = 0`` (the crank pin's centripetal
+    acceleration and the rod's turning): a rod of constraint stiffness ``k`` then runs stretched by
+    ``(dJ/dt qdot) / k``, and the pistons off the rigid crank-slider by ``(w_k dt / CONSTRAINT_RATE)^2`` of
+    their motion.  Installed as MuJoCo's control callback (:meth:`installed`), which MuJoCo calls at every
+    evaluation (each RK4 stage) after the constraints' ``aref`` and before the constraint solver, this
+    subtracts ``dJ/dt qdot`` from each rod row's ``efc_aref``, so that the solver asks for the exact
+    ``d^2 L / dt^2 = -b dL/dt - k (L - l)``: the rods stay at their length to the solver's tolerance and the
+    soft constraint's impedance (measured on the inline four at 3000 rpm, 800 steps a turn: 1.5e-8 m, against
+    1.4e-5 m without it).  ``dJ/dt qdot`` is taken with the crankshaft turning about its axis and the piston
+    pins at rest relative to their slides' frame: exact with the body held; free, the body's own turning
+    (~1e-5 of the crank speed) is left out.
     """
 
     def __init__(self, model, mech: Mechanism):
-        self.model = model
         n = len(mech.rods)
-        self.eq = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{r}_length") for r in mech.rods])
-        self.pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"crankpin{i}") for i in range(n)])
-        self.piston_pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"pin{i}") for i in range(n)])
+        self.eq = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{r}_length") for r in mech.rods],
+                           dtype=int)
+        self.pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"crankpin{i}") for i in range(n)],
+                             dtype=int)
+        self.piston_pins = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"pin{i}") for i in range(n)],
+                                    dtype=int)
         self.crank = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "crankshaft")
-        self._v = np.zeros(6)
+        self.pistons = model.site_bodyid[self.piston_pins]
+        self.model = model
+        self._rows = None
 
     def rows(self, data) -> np.ndarray:
         """The constraint rows of the rods' equalities, in their order (after ``mj_forward``)."""
         rows = np.flatnonzero(data.efc_type[:data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
         order = {int(e): int(r) for e, r in zip(data.efc_id[rows], rows)}
-        return np.array([order[int(e)] for e in self.eq])
+        return np.array([order[int(e)] for e in self.eq], dtype=int)
 
     def jdot_qdot(self, data) -> np.ndarray:
-        """(n_rods,) m/s^2: each rod length's second derivative at ``qacc = 0`` (the crankshaft on a fixed
-        axis; the body's own turning, ~1e-5 of the crank speed, left out)."""
-        m, v = self.model, self._v
-        mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_BODY, self.crank, v, 0)
-        w = v[:3].copy()
-        xc = data.xpos[self.crank]
-        out = np.empty(len(self.eq))
-        for i, (s1, s2) in enumerate(zip(self.pins, self.piston_pins)):
-            p1, p2 = data.site_xpos[s1], data.site_xpos[s2]
-            mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_SITE, s1, v, 0)
-            v1 = v[3:].copy()
-            mujoco.mj_objectVelocity(m, data, mujoco.mjtObj.mjOBJ_SITE, s2, v, 0)
-            dv = v[3:] - v1
-            d = p2 - p1
-            length = float(np.linalg.norm(d))
-            n = d / length
-            a1 = np.cross(w, np.cross(w, p1 - xc))  # the crank pin's acceleration at qacc = 0
-            out[i] = -(n @ a1) + (dv @ dv - (n @ dv) ** 2) / length
-        return out
+        """(n_rods,) m/s^2: each rod length's second derivative at ``qacc = 0``."""
+        m = self.model
+        root = m.body_rootid[self.crank]
+        ref = data.subtree_com[root]
+        wc = data.cvel[self.crank, :3]
+        p1 = data.site_xpos[self.pins]
+        p2 = data.site_xpos[self.piston_pins]
+        cv = data.cvel[self.pistons]
+        v1 = data.cvel[self.crank, 3:] + np.cross(wc, p1 - ref)
+        v2 = cv[:, 3:] + np.cross(cv[:, :3], p2 - ref)
+        d = p2 - p1
+        length = np.linalg.norm(d, axis=1)
+        n = d / length[:, None]
+        dv = v2 - v1
+        a1 = np.cross(wc, np.cross(wc, p1 - data.xpos[self.crank]))
+        return -np.einsum("ij,ij->i", n, a1) + (np.einsum("ij,ij->i", dv, dv) - np.einsum("ij,ij->i", n, dv) ** 2) / length
+
+    def __call__(self, model, data):
+        if not len(self.eq):
+            return
+        rows = self._rows
+        if rows is None or data.nefc <= rows.max() or np.any(data.efc_id[rows] != self.eq):
+            rows = self._rows = self.rows(data)
+        data.efc_aref[rows] -= self.jdot_qdot(data)
+
+    def installed(self):
+        """A context manager: this as MuJoCo's control callback while it is open (the previous one restored)."""
+        import contextlib
+
+        @contextlib.contextmanager
+        def scope():
+            previous = mujoco.get_mjcb_control()
+            mujoco.set_mjcb_control(self)
+            try:
+                yield self
+            finally:
+                mujoco.set_mjcb_control(previous)
+        return scope()
