@@ -227,3 +227,22 @@ def test_monte_carlo_of_m_f_reports_the_quantity():
     assert mc.nominal[0] == pytest.approx(evaluate(HYDRO, q), rel=1e-13)
     assert np.ptp(mc.values[:, 0]) > 0  # m_f moves the transmitted force
     assert mc.share_within(0, hi=mc.nominal[0]) == pytest.approx(np.mean(mc.values[:, 0] <= mc.nominal[0]))
+
+
+def test_a_study_moving_a_dynamic_parameter_is_refused_not_silently_constant(tmp_path):
+    # the batch kernel's cases are arrays without the dynamic models: a study varying m_f would give identical
+    # cases, so it is refused in one line (exit 2), and nothing is written
+    import subprocess
+    import sys
+    study = tmp_path / "study.toml"
+    study.write_text('example = "v6-diesel-hydro"\nname = "m_f"\n[monte_carlo]\nsamples = 4\nseed = 1\n'
+                     f'[[monte_carlo.parameters]]\nname = "{M_F}"\ntolerance_percent = 10\n')
+    run = subprocess.run([sys.executable, "-m", "engsim", "batch", "--study", str(study), "-o", str(tmp_path / "o")],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert "dynamic model" in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+    ps = ParameterSet(HYDRO, [M_F])
+    with pytest.raises(ModelError, match="do not hold"):
+        ps.to_arrays([[61.0]])
+    assert ps.to_arrays([[60.0]]).layout == ps.layout  # the base value is no change: accepted

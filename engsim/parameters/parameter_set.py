@@ -128,7 +128,8 @@ class ParameterSet:
         self.links = tuple(links)
         self._links = []
         for ln in self.links:
-            lead, foll = resolve(ln.leader, self.layout, system=system), resolve(ln.follower, self.layout, system=system)
+            lead = resolve(ln.leader, self.layout, system=system)
+            foll = resolve(ln.follower, self.layout, system=system)
             if any(s.field == "dynamic" for s in (*lead, *foll)):
                 raise ModelError(f"link {ln.leader} -> {ln.follower}: dynamic parameters cannot be linked",
                                  field="link", hint="make each dynamic parameter free, or leave it fixed")
@@ -219,15 +220,28 @@ class ParameterSet:
         """(lower, upper), each (p,) float in file units (+-inf where unbounded)."""
         return self._lower.copy(), self._upper.copy()
 
-    def to_arrays(self, vectors, *, base: SystemArrays | None = None, labels=None) -> SystemArrays:
+    def to_arrays(self, vectors, *, base: SystemArrays | None = None, labels=None,
+                  dynamic: str = "refuse") -> SystemArrays:
         """N vectors (N, p) as N systems (the kernel's arrays); links applied.
 
-        ``base`` (N or 1 cases) supplies the values not named (default: the base model).
+        ``base`` (N or 1 cases) supplies the values not named (default: the base model).  The arrays do
+        not hold the dynamic-model entries: ``dynamic="refuse"`` (the default) raises ModelError where a
+        vector moves one from the base model's value (a study's cases or a calibration would silently not
+        vary it); ``"ignore"`` leaves them out (the caller carries them, as :meth:`with_vector` does).
         """
         v = np.atleast_2d(np.asarray(vectors, float))
         if v.ndim != 2 or v.shape[1] != len(self._slots):
             raise ModelError(f"expected vectors of {len(self._slots)} entries ({', '.join(self.names)}), "
                              f"got shape {np.shape(vectors)}", field="vector")
+        if dynamic not in ("refuse", "ignore"):
+            raise ModelError(f"dynamic must be 'refuse' or 'ignore', got {dynamic!r}", field="dynamic")
+        for j in self.dynamic_indices if dynamic == "refuse" else ():
+            s = self._slots[j]
+            if np.any(v[:, j] * self._factor(s) != self._dynamic_value(self.system, s)):
+                raise ModelError(f"{s.name} is a parameter of a mount's dynamic model, which the kernel's arrays "
+                                 "(the cases of a study, a calibration) do not hold", field=s.name,
+                                 hint="vary it in an optimization (engsim optimize) or with "
+                                      "engsim.studies.optimize.forced (forced_monte_carlo)")
         n = v.shape[0]
         src = self._base if base is None else base
         if len(src) == 1 and n != 1:
@@ -267,7 +281,7 @@ class ParameterSet:
         bad = [n for n, x in zip(self.names, v) if not np.isfinite(x)]
         if bad:
             raise ModelError(f"non-finite value for {', '.join(bad)}", field=bad[0])
-        system = self.to_arrays(v[None]).system(0, self.system, title=self.system.title)
+        system = self.to_arrays(v[None], dynamic="ignore").system(0, self.system, title=self.system.title)
         return self.with_dynamic(system, v)
 
     def with_dynamic(self, system: EngineSystem, vector) -> EngineSystem:

@@ -17,7 +17,8 @@ from engsim.errors import ModelError
 from engsim.model.system import HydraulicMount, MaxwellMount
 from engsim.model.units import UNIT_SYSTEMS, to_si
 
-__all__ = ["Slot", "UNIT_FACTORS", "AXES", "DYNAMIC_AXES", "DYNAMIC_PARAMS", "DECOUPLER_PARAMS", "model_params", "scalar_names", "resolve",
+__all__ = ["Slot", "UNIT_FACTORS", "AXES", "DYNAMIC_AXES", "DYNAMIC_PARAMS", "DECOUPLER_PARAMS", "model_params",
+           "scalar_names", "resolve",
            "dynamic_names", "old_name_hint", "entry_names"]
 
 #: Factor that converts a value in each unit system to SI, per kind of quantity.
@@ -109,7 +110,8 @@ def _dynamic_slots(name, owner, idx, rest, system) -> list:
                          hint="dynamic parameters exist on an axis with a hydraulic or maxwell model")
     if len(rest) == 3 and rest[2] not in table:
         raise ModelError(f"unknown parameter {name!r}: the {dyn.kind} model of {owner}.{rest[1]} has "
-                         f"{', '.join(table)}", field="name", hint=f"e.g. {owner}.dynamic.{rest[1]}.{next(iter(table))}")
+                         f"{', '.join(table)}", field="name",
+                         hint=f"e.g. {owner}.dynamic.{rest[1]}.{next(iter(table))}")
     chosen = tuple(table) if len(rest) == 2 else (rest[2],)
     return [Slot(f"{owner}.dynamic.{rest[1]}.{p}", "dynamic", idx, (axis, p), table[p]) for p in chosen]
 

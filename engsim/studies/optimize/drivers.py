@@ -458,7 +458,8 @@ def _optimize(system, spec, method, seed, progress, t0) -> OptimizationResult:
     v0 = np.clip(v_in, problem.lo, problem.hi)
     u0 = problem.to_u(v0)
     projected = tuple((n, float(a), float(b)) for n, a, b in zip(problem.ps.names, v_in, v0) if a != b)
-    warn_parallel_angles(problem.ps.to_arrays(v0[None]), problem.ps, stacklevel=4)  # at the start point
+    # at the start point
+    warn_parallel_angles(problem.ps.to_arrays(v0[None], dynamic="ignore"), problem.ps, stacklevel=4)
     tracker = _Tracker(problem, progress)
     b_start = problem.evaluate(u0[None])
     tracker.offer(b_start, "start", 0, 0)

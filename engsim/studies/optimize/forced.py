@@ -29,7 +29,8 @@ import numpy as np
 
 from engsim.errors import ModelError
 
-__all__ = ["ForcedQuantity", "FORCED_QUANTITIES", "check_quantity", "DIFFERENCE_STEP", "LOSS_SCAN_HZ", "force_magnitude",
+__all__ = ["ForcedQuantity", "FORCED_QUANTITIES", "check_quantity", "DIFFERENCE_STEP", "LOSS_SCAN_HZ",
+           "force_magnitude",
            "evaluate", "evaluate_all", "loss_peak_hz", "forced_sensitivities", "ForcedSensitivities",
            "ForcedOptimum", "minimize_forced", "ForcedMonteCarlo", "forced_monte_carlo"]
 

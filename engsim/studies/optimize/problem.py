@@ -195,7 +195,7 @@ class DesignProblem:
         """Every quantity of N scaled designs (rows of U), one batched solve."""
         U = np.atleast_2d(np.asarray(U, float))
         self.evaluations += U.shape[0]
-        return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U)), U)
+        return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U), dynamic="ignore"), U)
 
     def evaluate_arrays(self, arr: SystemArrays, U=None, *, extras: bool = True, base_system=None) -> Batch:
         """Every quantity of the N systems of ``arr`` (``U``: their scaled variables, for the record);
@@ -401,8 +401,8 @@ class DesignProblem:
                 s = sensitivities_from_solution(b0.arrays, self.ps, b0.solution, ratio=self.static_ratio,
                                                 eigenvectors=full)
             else:
-                s = sensitivities(self.ps.to_arrays(self.to_v(np.asarray(u, float))[None]), self.ps,
-                                  ratio=self.static_ratio, eigenvectors=full)
+                arr = self.ps.to_arrays(self.to_v(np.asarray(u, float))[None], dynamic="ignore")
+                s = sensitivities(arr, self.ps, ratio=self.static_ratio, eigenvectors=full)
             span = self.span[None, :]
             out["freq"] = np.asarray(s.dfrequency) * span
             out["static"] = np.asarray(s.dstatic) * span

@@ -130,7 +130,7 @@ def describe(problem: DesignProblem, b: Batch) -> DesignEvaluation:
         results.append(ConstraintResult(quantity=q, by=c.by, labels=c.labels, values=tuple(float(x) for x in v),
                                         min=c.lower, max=c.upper, satisfied=not misses, misses=tuple(misses)))
     vec = problem.to_v(b.U)
-    arr = problem.ps.to_arrays(vec)
+    arr = problem.ps.to_arrays(vec, dynamic="ignore")
     names = problem.ps.names
     variables = {}
     for var in spec.variables:

@@ -30,7 +30,8 @@ from engsim.parameters.variables import is_number
 __all__ = ["Variable", "Constraint", "Objective", "OptimizerSettings", "DesignSpec", "QUANTITIES", "OBJECTIVES",
            "METHODS", "OPTIMIZER_LIMITS", "EFFORTS", "DEFAULT_EFFORT", "DEFAULT_CORNERS", "MAX_ALL_CORNERS_RATES",
            "KE_MASS", "FORCED_KEYS",
-           "constraint_key_error", "forced_quantity", "objective_key_error", "free_labels", "check_ke_mass", "idle_keys"]
+           "constraint_key_error", "forced_quantity", "objective_key_error", "free_labels", "check_ke_mass",
+           "idle_keys"]
 
 #: Constraint quantities and the keys each takes besides ``quantity``.
 QUANTITIES = {
