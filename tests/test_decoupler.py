@@ -204,12 +204,18 @@ def test_input_file_round_trip_and_errors(tmp_path, capsys):
         HydraulicMount(**{**MOUNT, "decoupler_mass": 0.0})
 
 
-def test_mujoco_side_refuses_a_decoupler_it_does_not_model():
+def test_mujoco_side_refuses_a_decoupler_it_does_not_model(capsys):
+    """A valid input the whole-system cross-validation cannot simulate: a check that could not be completed
+    (exit 1, one line), not bad input."""
     pytest.importorskip("mujoco")
+    from engsim.errors import SimulationError
     from engsim.io.toml_input import read_toml
     from engsim.sim.lumped import lumped_axes
-    with pytest.raises(ModelError, match="decoupler"):
+    with pytest.raises(SimulationError, match="decoupler"):
         lumped_axes(read_toml(example_path("v6-diesel-decoupler")))
+    assert main(["verify", "--example", "v6-diesel-decoupler", "--frf"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "decoupler" in err[0]
 
 
 def test_command_draws_one_curve_per_amplitude(tmp_path, capsys):

@@ -40,6 +40,11 @@ RUNS = [
                            "--json"], 0),
     ("dynamic-stiffness", ["dynamic-stiffness", "--example", "v6-diesel-hydro-table", "--mount", "mount2", "--n", "40",
                            "--json"], 0),
+    ("dynamic-stiffness", ["dynamic-stiffness", "--example", "v6-diesel-decoupler", "--mount", "mount1", "--n", "20",
+                           "--amplitude", "0.05mm,1mm", "--json"], 0),
+    ("frf", ["frf", "--example", "v6-diesel-decoupler", "--n", "30", "--json"], 0),
+    ("transient", ["transient", "--example", "i4-lanchester", "--event", "{run-up}", "-o", "{tmp}/run-up",
+                   "--json"], 0),
     ("fit-mount", ["fit-mount", _example("v6-diesel-hydro", "mount2-compression.csv"), "--model", "hydraulic",
                    "--json"], 0),
     ("verify", ["verify", "--example", "v6-diesel", "--json"], 0),
@@ -143,9 +148,17 @@ def _crank_train_input(tmp_path) -> str:
     return str(path)
 
 
+#: A short run-up of the inline four (a quarter of a second): the transient's run-up and order-track keys.
+RUN_UP = '[event]\nname = "run-up"\nshape = "run-up"\nrpm = [3000, 3150]\nduration = 0.25\n'
+
+
 def _argument(a: str, tmp_path) -> str:
     if a == "{crank-train}":
         return _crank_train_input(tmp_path)
+    if a == "{run-up}":
+        path = tmp_path / "run-up.toml"
+        path.write_text(RUN_UP, encoding="utf-8")
+        return str(path)
     return a.replace("{tmp}", str(tmp_path))
 
 
@@ -233,7 +246,8 @@ def test_the_output_validates(name, argv, code, capsys, tmp_path):
     assert_valid(name, doc, " ".join(argv))
     if name == "transient":  # the summary file in the output folder is the same document
         folder = _OUTPUTS[tuple(argv)][1]
-        written = _strict((folder / "tip-in" / "tip-in-summary.json").read_text(encoding="utf-8"))
+        out = argv[argv.index("-o") + 1].replace("{tmp}/", "")
+        written = _strict((folder / out / f"{doc['event']}-summary.json").read_text(encoding="utf-8"))
         assert written == doc
 
 

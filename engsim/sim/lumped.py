@@ -68,7 +68,7 @@ import numpy as np
 
 import mujoco
 
-from engsim.errors import ModelError
+from engsim.errors import SimulationError, ModelError
 from engsim.model.system import (AXIS_NAMES as MODEL_AXIS_NAMES, HydraulicMount, MaxwellMount, StiffnessTable,
                                  EngineSystem)
 from engsim.sim import rollout as simulate
@@ -131,10 +131,11 @@ def lumped_axes(system: EngineSystem) -> tuple:
     for i, m in enumerate(system.mounts):
         for j, dyn in enumerate(m.dynamic):
             if isinstance(dyn, HydraulicMount) and dyn.has_decoupler:
-                raise ModelError(f"{m.name}.{MODEL_AXIS_NAMES[j]}: a hydraulic mount with a decoupler has no MuJoCo "
-                                 "model yet (its stop is amplitude-dependent)", field=f"{m.name}.dynamic",
-                                 hint="check it analytically (engsim dynamic-stiffness with an amplitude), or verify "
-                                      "a copy without the decoupler keys")
+                # a valid model the cross-validation cannot simulate yet: a check that could not be completed
+                raise SimulationError(f"{m.name}.{MODEL_AXIS_NAMES[j]}: a hydraulic mount with a decoupler has no "
+                                      "MuJoCo model in the whole system yet (its stop is amplitude-dependent); check "
+                                      "it on the one-mount rig of the dynamic stiffness at an amplitude, or verify a "
+                                      "copy without the decoupler keys")
             if isinstance(dyn, (HydraulicMount, MaxwellMount)):
                 base = f"{m.name}_{AXIS_TAGS[j]}"
                 body = f"{base}_fluid" if isinstance(dyn, HydraulicMount) else f"{base}_node"
