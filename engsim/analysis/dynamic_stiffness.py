@@ -31,7 +31,7 @@ force on the carried side by the fluid mass's inertia.  The modelled axes take t
 stiffness from the model whatever the ``damping`` option (which selects the viscous/structural
 damping of the other axes).
 
-The complex-mode superposition of issue 5 (``method="modal"``) needs frequency-independent
+The complex-mode superposition (``method="modal"``) needs frequency-independent
 matrices: it is refused for these models.  The LUMPED models (no tables) have a time-domain form
 instead: :func:`enlarged_system` adds one DOF per hydraulic axis (the fluid mass, absolute motion
 along the mount axis) and one massless node per Maxwell axis (a first-order state), giving
@@ -115,8 +115,8 @@ def find_axis(system: EngineSystem, mount: str, axis: str | None = None) -> Dyna
 
 def modal_refusal(system: EngineSystem) -> str:
     labels = [f"{a.label} ({a.model.kind})" for a in dynamic_axes(system)]
-    return ("method 'modal' (complex-mode superposition, issue 5) applies only to frequency-independent mounts; "
-            f"this model has frequency-dependent ones: {', '.join(labels)}; use method 'direct' (the default), "
+    return ("method='modal' (complex-mode superposition) applies only to frequency-independent mounts; "
+            f"this model has frequency-dependent ones: {', '.join(labels)}; use method='direct' (the default), "
             "which assembles K*(w) at every frequency")
 
 
