@@ -246,3 +246,22 @@ def test_a_study_moving_a_dynamic_parameter_is_refused_not_silently_constant(tmp
     with pytest.raises(ModelError, match="do not hold"):
         ps.to_arrays([[61.0]])
     assert ps.to_arrays([[60.0]]).layout == ps.layout  # the base value is no change: accepted
+
+
+def test_design_file_objective_max_order_mount_force(tmp_path):
+    from engsim.io.crank_train import read_crank_train
+    from engsim.studies.optimize import optimize, read_design
+    path = example_path("v6-diesel-crank")
+    system = read_input(path)
+    ct = read_crank_train(path, system)
+    design = tmp_path / "design.toml"
+    design.write_text('[[variables]]\nname = "mount1.rates.compression"\nmin = 150.0\nmax = 300.0\n\n'
+                      '[objective]\nminimize = "max_order_mount_force_n"\norders = [1.5, 3.0]\nrpm = [700, 1500, 100]\n'
+                      '\n[optimizer]\neffort = "quick"\n')
+    result = optimize(system, read_design(design, system, units="mm", crank_train=ct))
+    q = ForcedQuantity("max_order_mount_force_n", orders=[1.5, 3.0], rpm=[700, 1500, 100])
+    ps = ParameterSet(system, ["mount1.rates.compression"], units="mm")
+    scan = [evaluate(ps.with_vector([r]), q, crank_train=ct) for r in np.linspace(150.0, 300.0, 31)]
+    assert result.objective <= min(scan) * (1 + 1e-6)  # at least the scan's best (step 5 N/mm)
+    assert result.objective == pytest.approx(evaluate(result.system, q, crank_train=ct), rel=1e-12)  # same solve
+    assert result.objective < evaluate(system, q, crank_train=ct)
