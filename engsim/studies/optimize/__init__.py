@@ -42,11 +42,18 @@ Design file (TOML; pinned, scripts rely on it)::
     cylinders = 6
     min = 1.0
 
+    [[constraints]]
+    quantity = "loss_peak_hz"       # forced-response quantities (engsim.studies.optimize.forced), one value:
+    mount = "mount1"                #   loss_peak_hz (mount, axis), transmitted_force_n (mount, frequencies_hz,
+    axis = "compression"            #   excite = "torque:y"), max_order_mount_force_n (orders, rpm = [start,
+    min = 6.0                       #   stop, step], mount; the input's [crank_train])
+
     [objective]
     maximize = "min_dominant_kinetic_energy_percent"
     # or minimize = "sum_squared_kinetic_energy_deficit" | "torque_roll_axis_misalignment_deg"
     #    (crank_axis = "y"; default: the input's crank_axis) | "idle_mount_force" (idle_rpm, cylinders,
     #    torque_amplitude, harmonics, damping; the torque about the input's crank_axis)
+    #    | "transmitted_force_n" | "max_order_mount_force_n" (the keys of those quantities)
 
     ke_mass = "full"                # or "diagonal" (the KE convention of every KE quantity)
 
@@ -58,7 +65,8 @@ Design file (TOML; pinned, scripts rely on it)::
     polish_starts = 20              # distinct DE members polished briefly (normal's default)
 
 Constraint and objective quantities are SI (Hz, percent, m, rad, N);
-variables are in the input file's units.
+variables are in the input file's units (``mount1.dynamic.compression.m_f``: a parameter of a mount's
+dynamic model, :mod:`engsim.parameters`).
 
 The dominant DOF of a mode comes from the one-to-one pairing of the 6n
 modes with the 6n DOF that maximizes the sum of the paired kinetic-energy
