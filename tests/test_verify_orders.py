@@ -90,7 +90,7 @@ def test_free_model_keeps_the_measured_mass(i4):
 
 
 # One cylinder, unbalanced (its largest order is its own inertia and gas load): at 50 steps per period of
-# order 2, extrapolated over three steps, measured 1.2e-6 (forces) and 2.0e-6 (moments) of the largest order;
+# order 2, extrapolated over three steps, measured 8.7e-7 (forces) and 2.3e-6 (moments) of the largest order;
 # 1e-5 leaves margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
 HELD_RTOL = 1e-5
 

@@ -39,8 +39,8 @@ def register(subparsers):
                         "free vibration about the loaded state")
     p.add_argument("--orders", metavar="RPM", type=float, default=None,
                    help="check the crank train ([crank_train]) built mechanically in MuJoCo at this rpm instead: "
-                        "held fixed, the load it puts on the body by orders vs engsim excitation (1e-2 of the "
-                        "largest order: MuJoCo's soft rod constraints under the gas force); free on the mounts "
+                        "held fixed, the load it puts on the body by orders vs engsim excitation (5e-5 of the "
+                        "largest order, the step error MuJoCo's stiff rod constraints leave); free on the mounts "
                         "with viscous damping, each mount's force by orders vs engsim orders (2e-3 of the "
                         "largest order force)")
     p.set_defaults(func=run)

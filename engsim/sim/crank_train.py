@@ -23,10 +23,10 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   crank-slider by ``(w_k dt / CONSTRAINT_RATE)^2`` of their motion.  :class:`ExactRods`, installed as
   MuJoCo's control callback while the checks step, puts that term back into each rod's reference
   acceleration at every RK4 stage (measured on the inline four at 3000 rpm, 800 steps a turn: the rod
-  length's error 1.5e-8 m instead of 1.4e-5 m).  What is left: the constraint's impedance (0.9999, not 1)
-  lets a rod give under the gas force by about ``1e-4 (p A / m) / K``, and RK4 on the stiff constraint leaves
-  a velocity error of the pistons linear in the step (3.8e-5 of ``r w`` at 1600 steps a cycle);
-  :mod:`engsim.sim.verify_orders` extrapolates in the step.
+  length's error 1.5e-8 m instead of 1.4e-5 m), and asks for it so that the constraint's impedance (0.9999,
+  not 1: a rod would give under the gas force by about ``1e-4 (p A / m) / K``) is taken out too.  What is
+  left: RK4 on the stiff constraint leaves the pistons a velocity error linear in the step (3.8e-5 of ``r w``
+  at 1600 steps a cycle), which :mod:`engsim.sim.verify_orders` extrapolates out.
 - Each balance shaft ``balance_shaft<j>`` on its own hinge about its ``direction`` through its ``position``,
   its unbalance a point mass at :data:`SHAFT_RADIUS` (``mass_radius / SHAFT_RADIUS`` kg), turning at
   ``sense * order`` times crank speed.
@@ -524,11 +524,15 @@ class ExactRods:
     their motion.  Installed as MuJoCo's control callback (:meth:`installed`), which MuJoCo calls at every
     evaluation (each RK4 stage) after the constraints' ``aref`` and before the constraint solver, this
     subtracts ``dJ/dt qdot`` from each rod row's ``efc_aref``, so that the solver asks for the exact
-    ``d^2 L / dt^2 = -b dL/dt - k (L - l)``: the rods stay at their length to the solver's tolerance and the
-    soft constraint's impedance (measured on the inline four at 3000 rpm, 800 steps a turn: 1.5e-8 m, against
-    1.4e-5 m without it).  ``dJ/dt qdot`` is taken with the crankshaft turning about its axis and the piston
-    pins at rest relative to their slides' frame: exact with the body held; free, the body's own turning
-    (~1e-5 of the crank speed) is left out.
+    ``d^2 L / dt^2 = -b dL/dt - k (L - l)`` (measured on the inline four at 3000 rpm, 800 steps a turn: the
+    length's error 1.5e-8 m, against 1.4e-5 m without it), and then completes it for the soft constraint's
+    impedance (the solver gives ``J qacc = aref + R (A + R)^-1 (J a0 - aref)``; it is asked for
+    ``aref + R A^-1 (aref - J a0)``, which gives ``aref``), with the unconstrained acceleration ``a0`` from
+    the passive, bias and applied forces (not the actuators': used where there are none, held fixed).  The
+    V-6 held fixed at 750 rpm: 7.7e-3 of its largest free force without this second term, 9.4e-6 with it.
+    ``dJ/dt qdot`` is taken with the crankshaft turning about its axis and the piston pins at rest relative
+    to their slides' frame: exact with the body held; free, the body's own turning (~1e-5 of the crank speed)
+    would be left out.
     """
 
     def __init__(self, model, mech: Mechanism):
@@ -568,13 +572,38 @@ class ExactRods:
         a1 = np.cross(wc, np.cross(wc, p1 - data.xpos[self.crank]))
         return -np.einsum("ij,ij->i", n, a1) + (np.einsum("ij,ij->i", dv, dv) - np.einsum("ij,ij->i", n, dv) ** 2) / length
 
+    def _jacobian(self, model, data, rows) -> np.ndarray:
+        """(n_rods, nv): the rods' constraint rows of ``efc_J``, dense."""
+        nv = model.nv
+        if not mujoco.mj_isSparse(model):
+            return data.efc_J.reshape(data.nefc, nv)[rows]
+        out = np.zeros((len(rows), nv))
+        for i, r in enumerate(rows):
+            adr, nnz = data.efc_J_rowadr[r], data.efc_J_rownnz[r]
+            out[i, data.efc_J_colind[adr:adr + nnz]] = data.efc_J[adr:adr + nnz]
+        return out
+
     def __call__(self, model, data):
         if not len(self.eq):
             return
         rows = self._rows
         if rows is None or data.nefc <= rows.max() or np.any(data.efc_id[rows] != self.eq):
             rows = self._rows = self.rows(data)
-        data.efc_aref[rows] -= self.jdot_qdot(data)
+        target = data.efc_aref[rows] - self.jdot_qdot(data)
+        # the impedance: MuJoCo's soft solution is J qacc = aref + R (A + R)^-1 (J a0 - aref), with a0 the
+        # unconstrained acceleration, A = J M^-1 J^T and R the rows' regularization; asked for
+        # aref' = target + R A^-1 (target - J a0) it gives J qacc = target.  a0 from the forces known at this
+        # point of the evaluation: passive, bias, applied (actuator forces are not: the held-fixed run has none)
+        jac = self._jacobian(model, data, rows)
+        qfrc = data.qfrc_passive - data.qfrc_bias + data.qfrc_applied
+        for b in np.flatnonzero(np.abs(data.xfrc_applied).sum(axis=1)):
+            mujoco.mj_applyFT(model, data, data.xfrc_applied[b, :3].copy(), data.xfrc_applied[b, 3:].copy(),
+                              data.xipos[b].copy(), int(b), qfrc)
+        a0 = np.zeros((1, model.nv))
+        mujoco.mj_solveM(model, data, a0, qfrc.reshape(1, -1))
+        mj = np.zeros_like(jac)
+        mujoco.mj_solveM(model, data, mj, np.ascontiguousarray(jac))
+        data.efc_aref[rows] = target + data.efc_R[rows] * np.linalg.solve(jac @ mj.T, target - jac @ a0[0])
 
     def installed(self):
         """A context manager: this as MuJoCo's control callback while it is open (the previous one restored)."""

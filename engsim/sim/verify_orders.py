@@ -13,21 +13,21 @@ piston and on its head are an equal and opposite pair on one line, so they cance
 (MuJoCo's per-step interaction forces, ``cfrc_int``, are the accelerations of one evaluation, not the
 average over the RK4 step.)  The rods are kept at their length by
 :class:`engsim.sim.crank_train.ExactRods`; what error is left is ``a dt + b dt^2`` in the step (RK4 on the
-stiff rod constraint, linear; the constraint's impedance under the gas force, quadratic), so the check runs
+stiff rod constraints leaves the pistons a velocity error linear in the step), so the check runs
 at ``dt`` (from the highest order kept: :attr:`VerifyOrdersOptions.steps_per_period` steps per its period),
 ``dt / 2`` and ``dt / 4`` and takes both terms out: ``(8 F(dt/4) - 6 F(dt/2) + F(dt)) / 3``.
 
 The tolerance (:data:`EXCITATION_RTOL`) is not the 1e-6 aimed at: measured at 50 steps per period, the
-extrapolated load differs from the analytic one by 1.3e-4 (inline four, 800 rpm), 4.5e-5 (3000), 7.7e-3
-(V-6, 750) and 5.0e-4 (3000) of the largest order force, and by at most 1.5e-5 of the largest order moment.
+extrapolated load differs from the analytic one by 3.0e-5 (inline four, 800 rpm), 2.1e-5 (3000), 9.4e-6
+(V-6, 750) and 9.4e-6 (3000) of the largest order force, and by at most 1.5e-5 of the largest order moment.
 These engines are well balanced: their largest free force is a few newtons (V-6) or 67 N (the four with its
-Lanchester pair) against kilonewtons of each piston's inertia force, so these are 1e-6 to 1e-5 of one
-piston's order.  The floor is the gas force on the rods' soft constraints: the V-6 at 750 rpm without its gas
-gives 4.6e-6 (forces) and 7.1e-7 (moments).  Twice the steps per period gives 1.0e-3 there, at four times the
-run time.
+Lanchester pair) against kilonewtons of each piston's inertia force, so these are below 1e-6 of one
+piston's order (one cylinder of the four alone, unbalanced, at 3000 rpm: 8.7e-7 of its largest order force).
+Without :class:`engsim.sim.crank_train.ExactRods`'s impedance term the V-6 at 750 rpm is at 7.7e-3 (the gas
+force on the soft rods); without its ``dJ/dt qdot`` term the rods' stretch gives 4e-2 at one step.
 
-Check 2, free on the mounts (:data:`MOUNT_RTOL`): viscous damping only (structural damping has no time-domain form), the body
-started from the analytic periodic state (:func:`engsim.analysis.orders.order_response` with
+Check 2, free on the mounts (:data:`MOUNT_RTOL`): viscous damping only (structural damping has no
+time-domain form), the body started from the analytic periodic state (:func:`engsim.analysis.orders.order_response` with
 ``damping="viscous"``, positions and velocities at ``t = 0``, the mechanism on its kinematics), the crankshaft
 on its velocity servo; each mount's force (its tendons' tensions) by orders over whole cycles after
 :attr:`VerifyOrdersOptions.free_warmup_cycles` must equal the analytic order response's within
@@ -52,9 +52,9 @@ __all__ = ["VerifyOrdersOptions", "OrderCheck", "VerifyOrdersResult", "verify_or
            "free_mount_forces", "start_mechanism", "EXCITATION_RTOL", "MOUNT_RTOL", "STATE_ORDER_FACTOR"]
 
 #: Held fixed: the mechanism's load against the analytic excitation, of the largest order (module docstring:
-#: measured 4.5e-5 to 7.7e-3 on the examples, the floor being MuJoCo's soft rod constraints under the gas force;
-#: the 1e-6 aimed at is out of reach of its soft constraints at a step a CI can afford).
-EXCITATION_RTOL = 1e-2
+#: measured 9.4e-6 to 3.0e-5 on the examples, the floor being RK4 on the rods' stiff constraints; the 1e-6
+#: aimed at is out of reach at a step a CI can afford).
+EXCITATION_RTOL = 5e-5
 #: Free on the mounts: the start state and the fit take the orders up to this times the highest kept.
 STATE_ORDER_FACTOR = 4
 #: Free on the mounts: each mount's force against the analytic order response, of the largest order force.
