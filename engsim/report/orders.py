@@ -3,13 +3,13 @@ an :class:`~engsim.analysis.orders.OrderResponse` (SI: N, m, rad, Hz; phases in 
 angle 0).
 
 JSON keys: ``rpm``, ``orders``, ``mount_forces`` (each mount's force on its base side in its local axes
-P, Q, R, per order: ``magnitude`` and ``phase_deg`` [n_rpm][3]), ``mount_forces_global`` (the same in the
+P, Q, R, per order: ``magnitude`` and ``phase_deg`` ``[n_rpm][3]``), ``mount_forces_global`` (the same in the
 reference axes, as ``engsim frf`` reports mount forces), ``cg_displacement`` (the engine's C.G., per order,
-[n_rpm][6]; every body's under ``bodies``), ``natural_frequencies_hz`` ([n_rpm][6n], ascending: they vary
+``[n_rpm][6]``; every body's under ``bodies``), ``natural_frequencies_hz`` (``[n_rpm][6n]``, ascending: they vary
 with rpm when spinning inertia couples the rotations, ``gyroscopic``), ``crossings`` (the Campbell diagram's
 ``mode``, ``order``, ``rpm``, ``frequency_hz``), ``peak_mount_force`` (each mount's largest force over a
 cycle, per order: its maximum over the sweep and where), and ``modal_participation`` (each undamped mode's
-modal force and share of the response, per order, [n_rpm][6n]).
+modal force and share of the response, per order, ``[n_rpm][6n]``).
 """
 
 from __future__ import annotations
