@@ -58,11 +58,12 @@ EXCITATION_RTOL = 5e-5
 #: Free on the mounts: the start state and the fit take the orders up to this times the highest kept.
 STATE_ORDER_FACTOR = 4
 #: Free on the mounts: each mount's force against the analytic order response, of the largest order force.
-#: Measured (3 cycles after 1): 5.2e-4 (inline four, 800 rpm), 3.0e-4 (3000), 1.3e-3 (V-6, 750: its second
-#: order, 18.6 N against 1277 N at the first, off by 9 percent of itself, with 1 or 6 cycles alike, so not the
-#: start transient; not resolved: the terms the linear model leaves out, the mechanism's inertia varying over
-#: the cycle and the pistons' motion coupled with the body's, turn the large first order into a second, and
-#: are candidates not shown) and 1.3e-4 (3000).  The 1e-3 aimed at holds but for the V-6 at idle.
+#: Measured (3 cycles after 1): 5.2e-4 (inline four, 800 rpm), 3.0e-4 (3000), 1.3e-3 (V-6, 750) and 1.3e-4
+#: (3000).  The V-6 at idle: its second order (18.6 N against 1277 N at the first) is off by 9 percent of
+#: itself, the same with 1 or 6 cycles (not the start transient) and with the gas left out; with every mass of
+#: the crank train a quarter, 3.4e-4: quadratic in the amplitude, i.e. the large motion (its first order turns
+#: the body by 6.9e-3 rad at idle, 1.0e-3 at 3000 rpm) that MuJoCo follows and the linear model leaves out,
+#: not an error of either.  The 1e-3 aimed at holds but there.
 MOUNT_RTOL = 2e-3
 
 
