@@ -54,7 +54,8 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
 The body's own mass properties are reduced by the mechanism's MEAN mass distribution over the cycle
 (:func:`mean_mass`) so that the total is the model's measured body; what is left out is the parametric
 variation of the mechanism's inertia over the cycle (the pistons' travel), which
-:attr:`MeanMass.inertia_variation` states relative to the body's inertia (below 1e-4 for the examples).
+:attr:`MeanMass.inertia_variation` states relative to the body's inertia (1.2e-3 for the inline four, 1.6e-3
+for the V-6).
 """
 
 from __future__ import annotations
