@@ -14,6 +14,8 @@ EXAMPLES = {
     "v6-diesel": ("v6-diesel/INPUT.2", "v6-diesel/GEOENG"),
     # the same engine on its cradle, the cradle on its six mounts; cradle mass properties assumed
     "v6-diesel-cradle": ("v6-diesel-cradle/v6-diesel-cradle.toml", "v6-diesel-cradle/GEOENG"),
+    # the same with v6-diesel-crank's crank train (every crank-train value assumed), for excitation and orders
+    "v6-diesel-cradle-crank": ("v6-diesel-cradle/v6-diesel-cradle-crank.toml", "v6-diesel-cradle/GEOENG"),
     # the V-6 with illustrative progressive mount curves with stops and two WOT load cases (issue 11)
     "v6-diesel-loaded": ("v6-diesel-loaded/v6-diesel-loaded.toml", "v6-diesel-loaded/GEOENG"),
     # INPUT.2 in SAE J670 axes (X forward, Y right, Z down; up = [0, 0, -1]), mount axes as vectors, mm
