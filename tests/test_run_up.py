@@ -81,7 +81,8 @@ def test_tracking_centre_of_a_linearly_growing_amplitude():
     # a dense quadrature; plus the resampling's error (< 1e-8 at 1000 samples a period)
     u = np.linspace(-4 * np.pi, 4 * np.pi, 400001)
     hann = np.cos(u / 8) ** 2
-    image = a1 * abs(np.trapezoid(hann * u * np.exp(-4j * u), u)) / np.trapezoid(hann, u)
+    trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy < 2 names it trapz
+    image = a1 * abs(trapezoid(hann * u * np.exp(-4j * u), u)) / trapezoid(hann, u)
     tol = 1.01 * image + 1e-8
     assert np.abs(tr.amplitude[:, 0] - want).max() <= tol
 

@@ -156,6 +156,30 @@ def test_bad_value_reader_message_and_server_stays_up(served, tmp_path):
     assert _api(client, "GET", "/api/model", tab).text == before
 
 
+#: Two processes may sum in different orders (the BLAS's kernels and threads are chosen at run time, and the
+#: command line pins them: engsim.util.blas), so the server's numbers and the command's agree to round-off, a few
+#: ulp of each value (seen: 3e-15 relative); 1e-12 is far above that and far below any printed digit.
+SAME_RTOL = 1e-12
+
+
+def _same_document(a, b, path="") -> None:
+    """``a`` and ``b`` the same JSON document: the same keys, lists, strings and integers exactly, the
+    floating-point numbers to SAME_RTOL of the larger magnitude (or 1e-300 absolute for zeros)."""
+    assert type(a) is type(b) or (isinstance(a, (int, float)) and isinstance(b, (int, float))), path
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _same_document(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same_document(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert abs(a - b) <= SAME_RTOL * max(abs(a), abs(b)) + 1e-300, (path, a, b)
+    else:
+        assert a == b, (path, a, b)
+
+
 def test_solve_equals_solve_json_of_the_saved_file(served, tmp_path):
     client, _, tab = served
     text = re.sub(r"^title\s*=.*$", "", _example_text(), count=1, flags=re.M)  # the title defaults to the file's
@@ -164,7 +188,7 @@ def test_solve_equals_solve_json_of_the_saved_file(served, tmp_path):
     (tmp_path / "mine.toml").write_text(text, encoding="utf-8")
     run = subprocess.run([sys.executable, "-m", "engsim", "solve", "mine.toml", "--json"], cwd=tmp_path,
                          capture_output=True, text=True, check=True)
-    assert r.json() == json.loads(run.stdout)
+    _same_document(r.json(), json.loads(run.stdout))
     schema = json.loads((ROOT / "docs" / "schemas" / "solve.schema.json").read_text(encoding="utf-8"))
     Draft202012Validator(schema).validate(r.json())
     bad = client.post(f"/api/solve?name=mine.toml&token={TOKEN}", content=_with_rate(text, -1.0))
