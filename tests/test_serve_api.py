@@ -157,15 +157,36 @@ def test_bad_value_reader_message_and_server_stays_up(served, tmp_path):
 
 
 #: Two processes may sum in different orders (the BLAS's kernels and threads are chosen at run time, and the
-#: command line pins them: engsim.util.blas), so the server's numbers and the command's agree to round-off, a few
-#: ulp of each value (seen: 3e-15 relative); 1e-12 is far above that and far below any printed digit.
+#: command line pins them: engsim.util.blas), so the server's numbers and the command's agree to round-off: a few
+#: ulp of the largest value of each array (seen: 1.3e-15 on a KE share of 7e-4 % in a row whose shares sum to
+#: 100); 1e-12 of the array's largest magnitude is far above that and far below any printed digit.
 SAME_RTOL = 1e-12
 
 
+def _numbers(x):
+    """The leaves of a nested list when they are all numbers (not bools), else None."""
+    if isinstance(x, list):
+        out = []
+        for v in x:
+            got = _numbers(v)
+            if got is None:
+                return None
+            out += got
+        return out
+    return [x] if isinstance(x, (int, float)) and not isinstance(x, bool) else None
+
+
 def _same_document(a, b, path="") -> None:
-    """``a`` and ``b`` the same JSON document: the same keys, lists, strings and integers exactly, the
-    floating-point numbers to SAME_RTOL of the larger magnitude (or 1e-300 absolute for zeros)."""
-    assert type(a) is type(b) or (isinstance(a, (int, float)) and isinstance(b, (int, float))), path
+    """``a`` and ``b`` the same JSON document: the same keys, lists, strings, bools and integers exactly; the
+    floating-point numbers of an array to SAME_RTOL of that array's largest magnitude."""
+    na, nb = _numbers(a), _numbers(b)
+    if na is not None and nb is not None and (isinstance(a, list) or isinstance(a, float) or isinstance(b, float)):
+        assert len(na) == len(nb), path
+        scale = max([abs(v) for v in na + nb] + [1e-300])
+        for i, (x, y) in enumerate(zip(na, nb)):
+            assert abs(x - y) <= SAME_RTOL * scale, (f"{path}[{i}]", x, y)
+        return
+    assert type(a) is type(b), path
     if isinstance(a, dict):
         assert a.keys() == b.keys(), path
         for k in a:
@@ -174,8 +195,6 @@ def _same_document(a, b, path="") -> None:
         assert len(a) == len(b), path
         for i, (x, y) in enumerate(zip(a, b)):
             _same_document(x, y, f"{path}[{i}]")
-    elif isinstance(a, float) or isinstance(b, float):
-        assert abs(a - b) <= SAME_RTOL * max(abs(a), abs(b)) + 1e-300, (path, a, b)
     else:
         assert a == b, (path, a, b)
 
