@@ -52,24 +52,14 @@ def _refuse(report):
                       f"precision resolves (ranges: engsim.io.limits); check the input's magnitudes and --ratio")
 
 
-def _participation(sol) -> dict:
-    """The JSON's ``modal_participation``: each mode's part in the response to the six unit loads at the
-    engine's C.G. (:func:`engsim.analysis.participation.unit_load_participation`)."""
-    from engsim.analysis.participation import unit_load_participation
-    p = unit_load_participation(sol)
-    return {"loads": list(p.loads), "natural_frequencies_hz": p.natural_frequencies_hz.tolist(),
-            "modal_force": p.modal_force.tolist(), "modal_response": p.modal_response.tolist(),
-            "share_percent": p.share_percent.tolist(), "compliance": p.compliance.tolist()}
-
-
 def _report(sol, args) -> str:
     """The JSON or text report of ``sol`` (refused when a number in it is not finite)."""
     import numpy as np
 
-    from engsim.report.text import format_text, to_dict
+    from engsim.report.text import format_text, participation_to_dict, to_dict
     if args.json:  # json refuses NaN and Infinity in C; the walk only names the key
         report = to_dict(sol, normalization=args.normalization, ke_mass=args.ke_mass)
-        report["modal_participation"] = _participation(sol)
+        report["modal_participation"] = participation_to_dict(sol)
         try:
             return json.dumps(report, indent=1, allow_nan=False) + "\n"
         except ValueError:

@@ -10,7 +10,7 @@ from engsim.model.system import DOF_NAMES, dof_names
 from engsim.analysis import properties
 from engsim.analysis.solution import Solution
 
-__all__ = ["to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes", "shown_matrix", "ROUNDOFF_REL",
+__all__ = ["to_dict", "participation_to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes", "shown_matrix", "ROUNDOFF_REL",
            "format_input_tables", "format_inertia", "format_section", "format_static_loads", "static_mount_loads",
            "format_complex_modes", "INPUT_SECTIONS", "RESULT_SECTIONS"]
 
@@ -54,6 +54,16 @@ def shown_matrix(a) -> np.ndarray:
         a[np.abs(a) < ROUNDOFF_REL * big] = 0.0
         a[a == 0.0] = 0.0  # -0.0 -> 0.0 (a "-0.00" is round-off too)
     return a
+
+
+def participation_to_dict(sol: Solution) -> dict:
+    """``engsim solve --json``'s ``modal_participation``: each mode's part in the response to the six unit loads
+    at the engine's C.G. (:func:`engsim.analysis.participation.unit_load_participation`)."""
+    from engsim.analysis.participation import unit_load_participation
+    p = unit_load_participation(sol)
+    return {"loads": list(p.loads), "natural_frequencies_hz": p.natural_frequencies_hz.tolist(),
+            "modal_force": p.modal_force.tolist(), "modal_response": p.modal_response.tolist(),
+            "share_percent": p.share_percent.tolist(), "compliance": p.compliance.tolist()}
 
 
 def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "full") -> dict:

@@ -52,16 +52,11 @@ def read_model(text: str, path):
 def solve_object(system) -> tuple:
     """``(object, Solution)``: ``engsim solve --json``'s object of ``system`` -- :func:`engsim.report.text.to_dict`
     (largest-DOF normalization, full kinetic-energy mass) with ``modal_participation`` -- and the solution."""
-    from engsim.analysis.participation import unit_load_participation
     from engsim.analysis.solution import solve
-    from engsim.report.text import to_dict
+    from engsim.report.text import participation_to_dict, to_dict
     sol = solve(system)
     report = to_dict(sol, normalization="largest", ke_mass="full")
-    p = unit_load_participation(sol)
-    report["modal_participation"] = {
-        "loads": list(p.loads), "natural_frequencies_hz": p.natural_frequencies_hz.tolist(),
-        "modal_force": p.modal_force.tolist(), "modal_response": p.modal_response.tolist(),
-        "share_percent": p.share_percent.tolist(), "compliance": p.compliance.tolist()}
+    report["modal_participation"] = participation_to_dict(sol)
     return report, sol
 
 
