@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-__all__ = ["UsageError", "Parser", "add_input", "add_units", "add_json", "add_output", "add_case", "add_gl",
+__all__ = ["UsageError", "Parser", "add_input", "add_units", "add_json", "add_output", "add_case", "add_idle_shake", "add_gl",
            "add_sim_options", "input_path", "load", "geometry", "at_case", "emit", "wrote", "option",
            "command_line", "verify_written", "INTEGRATORS", "GL_BACKENDS"]
 
@@ -80,6 +80,17 @@ def add_case(p, help="work at the operating point of this load case ([[load_case
                      "tangent model there"):
     """``--case NAME``: a load case of the input ([[load_cases]])."""
     p.add_argument("--case", metavar="NAME", default=None, help=help)
+
+
+def add_idle_shake(p, idle_help: str):
+    """``--idle-rpm`` (its help: ``idle_help``) with the cylinder-count approximation's ``--cylinders``,
+    ``--torque-amplitude`` and ``--harmonics`` (used without a [crank_train])."""
+    p.add_argument("--idle-rpm", type=float, help=idle_help)
+    p.add_argument("--cylinders", type=int, default=None, help="cylinders of the four-stroke engine (default 6; "
+                                                            "without a [crank_train])")
+    p.add_argument("--torque-amplitude", default=None, help="N*m, one value or one per harmonic (default 100; "
+                                                             "without a [crank_train])")
+    p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
 
 
 def add_gl(p, help="offscreen OpenGL backend"):

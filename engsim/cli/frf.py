@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from engsim.cli.common import add_case, add_input, add_json, add_output, add_units, at_case, load, option, wrote
+from engsim.cli.common import (add_case, add_idle_shake, add_input, add_json, add_output, add_units, at_case, load,
+                               option, wrote)
 
 __all__ = ["register", "run", "warn_unused_cylinder_count"]
 
@@ -38,13 +39,8 @@ def register(subparsers):
     add_units(p, default="SI", help="translations of the text report, CSV and plots in m (SI) or mm; --json is "
                                     "always SI")
     add_json(p)
-    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake analysis (with a [crank_train] its "
-                                                  "load at the firing orders; else --cylinders and --torque-amplitude)")
-    p.add_argument("--cylinders", type=int, default=None, help="cylinders of the four-stroke engine (default 6; "
-                                                            "without a [crank_train])")
-    p.add_argument("--torque-amplitude", default=None, help="N*m, one value or one per harmonic (default 100; "
-                                                             "without a [crank_train])")
-    p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
+    add_idle_shake(p, "idle speed for the idle-shake analysis (with a [crank_train] its load at the firing orders; "
+                      "else --cylinders and --torque-amplitude)")
     add_case(p)
     p.set_defaults(func=run)
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from engsim.cli.common import (UsageError, add_case, add_gl, add_input, add_sim_options, command_line, geometry,
-                               input_path, load, option, wrote)
+from engsim.cli.common import (UsageError, add_case, add_gl, add_idle_shake, add_input, add_sim_options, command_line,
+                               geometry, input_path, load, option, wrote)
 
 __all__ = ["register", "run", "select_report_gl"]
 
@@ -28,13 +28,8 @@ def register(subparsers):
     p.add_argument("--fmax", type=float, default=50.0, help="FRF range, Hz (default 50)")
     p.add_argument("--n", type=int, help="FRF frequencies (default: engsim frf's grid)")
     p.add_argument("--damping", choices=("both", "viscous", "structural", "none"), default="both")
-    p.add_argument("--idle-rpm", type=float, help="idle speed for the idle-shake table (none without it; with a "
-                                                  "[crank_train] its load at the firing orders)")
-    p.add_argument("--cylinders", type=int, default=None, help="cylinders of the four-stroke engine (default 6; "
-                                                            "without a [crank_train])")
-    p.add_argument("--torque-amplitude", default=None, help="N*m, one value or one per harmonic (default 100; "
-                                                             "without a [crank_train])")
-    p.add_argument("--harmonics", type=int, default=3, help="harmonics of the firing frequency (default 3)")
+    add_idle_shake(p, "idle speed for the idle-shake table (none without it; with a [crank_train] its load at the "
+                      "firing orders)")
     p.add_argument("--orders-rpm", default="600:6000:25", metavar="START:STOP:STEP",
                    help="with a [crank_train]: the speeds of the Campbell diagram and the mount forces by order "
                         "(default 600:6000:25)")
