@@ -36,13 +36,27 @@ from engsim.model.system import GROUND, dof_names
 __all__ = ["Layout", "SystemArrays", "BatchSolution", "assemble_mass", "assemble", "mount_transform",
            "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE",
            "general_modes", "rigid_mode_rejections", "mount_stiffness_tensors", "sign_largest_positive",
-           "largest_entry_index", "SmallSolution", "solve_small"]
+           "largest_entry_index", "SmallSolution", "solve_small", "SINGULAR_RTOL", "GRADED_RTOL",
+           "refine_soft_modes", "reduce", "expand_rows"]
 
-#: A mode whose omega^2 is below this fraction of the largest one is treated
-#: as a zero-frequency rigid-body mode (K singular).  1e-10 is far below any
-#: physical mount layout (the bundled example's ratio is 0.07) and far above
-#: double-precision round-off of K (~1e-16 relative).
-RIGID_BODY_MODE_RTOL = 1e-10
+#: The rank test of the mass-normalized stiffness A = L^-1 K L^-T on the free DOF (K singular: a free
+#: rigid-body mode): A is symmetric, so its eigenvalues (omega^2) are its singular values up to sign, and
+#: ``eigh`` finds them with an absolute error of about c(n) * eps * ||A|| (backward stable; c(n) a small
+#: multiple of n), on top of the assembly's round-off of the same order.  An omega^2 at or below
+#: ``SINGULAR_RTOL * max |omega^2|`` cannot be told from zero (or is negative: K indefinite); 1e-13 is
+#: 450 eps, above that round-off for systems up to ~50 DOF with a margin of ~8, so a K that is singular in
+#: exact arithmetic (a free direction) is always refused, while a positive-definite K with stiff and soft
+#: directions 1e12 apart (a guide spring, a tyre against a bushing) solves.
+SINGULAR_RTOL = 1e-13
+
+#: The name the singularity tolerance had (then a spread test at 1e-10); kept for the importers.
+RIGID_BODY_MODE_RTOL = SINGULAR_RTOL
+
+#: Modes whose omega^2 is below this fraction of the largest are taken from the flexibility form A^-1
+#: (:func:`refine_soft_modes`): eigh's absolute error eps * ||A|| is then more than 2e-10 of their
+#: omega^2 (at 1e-11, as for a 0.2 Hz mode beside a 50 kHz one, ~2e-5); above it eigh's values stand
+#: as they are, so no ordinary system (the bundled examples' spread is 0.07) changes by a bit.
+GRADED_RTOL = 1e-6
 
 #: The text of the singular-stiffness rejection (single and batched paths).
 SINGULAR_MESSAGE = "stiffness matrix is singular: the mounts leave a zero-frequency rigid-body mode free"
@@ -242,19 +256,67 @@ class BatchSolution:
 
 
 def rigid_mode_rejections(omega2, vectors, dof_names):
+    """The rank test (:data:`SINGULAR_RTOL`) of N systems' omega^2 (N, nf) and mode shapes (N, nf, nf):
+    (ok (N,) bool, message per system naming the free direction, the lowest mode's largest DOF)."""
     top = np.max(np.abs(omega2), axis=-1)
     low = omega2[..., 0]
     with np.errstate(invalid="ignore"):
-        bad = ~(np.isfinite(top) & (top > 0) & (low > RIGID_BODY_MODE_RTOL * top)) | ~np.all(np.isfinite(vectors),
-                                                                                             axis=(-1, -2))
+        bad = ~(np.isfinite(top) & (top > 0) & (low > SINGULAR_RTOL * top)) | ~np.all(np.isfinite(vectors),
+                                                                                      axis=(-1, -2))
     errors = [""] * len(top)
     for i in np.flatnonzero(bad):
         v = vectors[i, :, 0]
         dof = dof_names[int(np.argmax(np.abs(v)))] if np.all(np.isfinite(v)) else "?"
-        if len(dof_names) == 6:
-            dof = dof.split(".", 1)[1]
+        if dof != "?" and len({d.split(".", 1)[0] for d in dof_names}) == 1:  # one body: the bare DOF name
+            dof = dof.split(".", 1)[-1]
         errors[i] = f"{SINGULAR_MESSAGE} (mostly {dof})"
     return ~bad, errors
+
+
+def refine_soft_modes(a, w, y):
+    """eigh's ``(w, y)`` of the symmetric (N, n, n) ``a`` with its soft modes (omega^2 below
+    :data:`GRADED_RTOL` of the largest) taken from the flexibility form ``a^-1`` (its largest eigenvalues, which
+    eigh finds to eps of ``||a^-1|| = 1 / omega^2_min``: relative accuracy for the soft modes, where ``a``'s own
+    have eps * ||a|| absolute); the stiff modes' vectors are made orthogonal to them.  Cases without soft
+    modes, or singular ones (the rank test refuses them), are returned as given."""
+    top = np.max(np.abs(w), axis=-1)
+    with np.errstate(invalid="ignore"):
+        graded = np.isfinite(top) & (w[..., 0] > SINGULAR_RTOL * top) & (w[..., 0] < GRADED_RTOL * top)
+    if not np.any(graded):
+        return w, y
+    w, y = w.copy(), y.copy()
+    for i in np.flatnonzero(graded):
+        soft = int(np.count_nonzero(w[i] < GRADED_RTOL * top[i]))
+        try:
+            c_inv = np.linalg.inv(np.linalg.cholesky(a[i]))
+        except np.linalg.LinAlgError:
+            continue
+        f = c_inv.T @ c_inv
+        mu, z = np.linalg.eigh(0.5 * (f + f.T))
+        ys = z[:, ::-1][:, :soft]  # the largest flexibilities: the softest modes, ascending omega^2
+        yk = y[i][:, soft:]
+        yk = yk - ys @ (ys.T @ yk)
+        yk = yk / np.linalg.norm(yk, axis=0)
+        w[i, :soft] = 1.0 / mu[::-1][:soft]
+        y[i] = np.concatenate([ys, yk], axis=1)
+    return w, y
+
+
+def reduce(layout: Layout, mat: np.ndarray) -> np.ndarray:
+    """(..., 6n, 6n) -> (..., nf, nf): the held DOF's rows and columns deleted (as given without held DOF)."""
+    if layout.free is None:
+        return mat
+    f = np.asarray(layout.free)
+    return mat[..., f[:, None], f]
+
+
+def expand_rows(layout: Layout, x: np.ndarray) -> np.ndarray:
+    """(..., nf, K) -> (..., 6n, K): free-DOF columns in the coordinate layout, the held rows exactly 0."""
+    if layout.free is None:
+        return x
+    out = np.zeros(x.shape[:-2] + (layout.n_coordinates, x.shape[-1]), dtype=x.dtype)
+    out[..., np.asarray(layout.free), :] = x
+    return out
 
 
 #: Systems per chunk of a large batch; chunks run on a thread pool (numpy's
@@ -381,7 +443,55 @@ def _ke_percent(arrays, v) -> np.ndarray:
         return 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
 
 
+def _solve_chunk_reduced(arrays, ratio, forces, keep_matrices) -> BatchSolution:
+    """:func:`_solve_chunk` for a layout with held DOF: M, K (and the preload) assembled on the 6n
+    coordinates, the held rows and columns deleted, the modes, KE table and static deflection on the free
+    DOF; the static deflection (N, 6n) and the mount motions from the expanded shapes (held entries 0)."""
+    lay = arrays.layout
+    n_sys = len(arrays)
+    nd = lay.n_coordinates
+    free = np.asarray(lay.free)
+    mass = reduce(lay, assemble_mass(arrays))
+    k = reduce(lay, assemble(arrays))
+    if arrays.preload is not None:
+        w, v = general_modes(mass, k)
+    else:
+        l_inv = np.linalg.inv(np.linalg.cholesky(mass))
+        a = l_inv @ k @ np.swapaxes(l_inv, -1, -2)
+        a = 0.5 * (a + np.swapaxes(a, -1, -2))
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            w, y = np.linalg.eigh(a)
+        w, y = refine_soft_modes(a, w, y)
+        v = sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
+    ok, errors = rigid_mode_rejections(w, v, lay.dof_names)
+    num = v * (mass @ v)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ke = 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
+    soft = arrays.copy()
+    soft.rates = arrays.rates / (np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio)
+    k_static = reduce(lay, assemble(soft))
+    static = np.full((n_sys, nd), np.nan)
+    good = ok & np.all(np.isfinite(k_static), axis=(-1, -2))
+    if np.any(good):
+        static[good] = 0.0
+        static[np.ix_(np.flatnonzero(good), free)] = np.linalg.solve(
+            k_static[good], gravity_load(arrays)[good][:, free][..., None])[..., 0]
+    static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
+    mf = None
+    if forces:
+        f = mount_stiffness_tensors(arrays.rates, arrays.angles) @ relative_deflection(arrays, expand_rows(lay, v))
+        res = np.linalg.norm(f, axis=-2)
+        mf = np.swapaxes(np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1), 1, 2)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+    return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
+                         static=static, static_mounts=static_mounts, mount_forces=mf,
+                         mass=mass if keep_matrices else None, stiffness=k if keep_matrices else None)
+
+
 def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolution:
+    if arrays.layout.free is not None:
+        return _solve_chunk_reduced(arrays, ratio, forces, keep_matrices)
     if arrays.preload is not None:
         return _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices)
     lay = arrays.layout
@@ -400,6 +510,7 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
     a = 0.5 * (a + np.swapaxes(a, -1, -2))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         w, y = np.linalg.eigh(a)
+    w, y = refine_soft_modes(a, w, y)
     v = sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
     ok, errors = rigid_mode_rejections(w, v, lay.dof_names)
     ke = _ke_percent(arrays, v)
@@ -525,6 +636,16 @@ def check_physical(arrays: SystemArrays) -> tuple:
     bad_mass = np.any(~(arrays.mass > 0), axis=1)
     flag(bad_mass, lambda i: f"{lay.body_names[int(np.argmin(arrays.mass[i]))]}.mass must be > 0")
     inertia = np.where(np.isfinite(arrays.inertia), arrays.inertia, 0.0)
+    partial = np.zeros(lay.n_bodies, dtype=bool)  # bodies with a held rotation: only the free block is checked
+    if lay.free is not None:
+        held_rot = ~np.isin(np.arange(lay.n_coordinates), lay.free).reshape(lay.n_bodies, 6)[:, 3:]
+        partial = held_rot.any(axis=1)
+        if partial.any():
+            inertia = inertia.copy()
+            for b in np.flatnonzero(partial):
+                for r in np.flatnonzero(held_rot[b]):
+                    inertia[:, b, r, :] = inertia[:, b, :, r] = 0.0
+                    inertia[:, b, r, r] = 1.0  # the free block's eigenvalues and 1
     with np.errstate(invalid="ignore"):
         if n > 1 and np.array_equal(inertia, np.broadcast_to(inertia[:1], inertia.shape)):
             eig = np.broadcast_to(np.linalg.eigvalsh(inertia[:1]), inertia.shape[:-1])  # one inertia (a rate study)
@@ -533,7 +654,7 @@ def check_physical(arrays: SystemArrays) -> tuple:
     flag(np.any(eig[..., 0] <= 0, axis=1),
          lambda i: f"{lay.body_names[int(np.argmin(eig[i, :, 0]))]}.inertia is not positive definite")
     from engsim.model.system import TRIANGLE_RTOL
-    gap = eig[..., 2] - eig[..., 0] - eig[..., 1] - TRIANGLE_RTOL * eig[..., 2]
+    gap = np.where(partial, -np.inf, eig[..., 2] - eig[..., 0] - eig[..., 1] - TRIANGLE_RTOL * eig[..., 2])
     flag(np.any(gap > 0, axis=1),
          lambda i: f"{lay.body_names[int(np.argmax(gap[i]))]}.inertia: principal moments break A + B >= C")
     for f, what in (("rates", "rates"), ("viscous", "viscous"), ("structural", "structural")):
@@ -738,7 +859,7 @@ def solve_small(system, ratio) -> SmallSolution | None:
     operations in the same order: an ill-conditioned K's small modes follow K's round-off); the static
     deflection and the mount deflections agree with it to round-off.
     """
-    if system.preload_stiffness is not None:
+    if system.preload_stiffness is not None or system.is_reduced:
         return None
     bodies = system.all_bodies
     mounts = system.mounts
@@ -769,12 +890,15 @@ def solve_small(system, ratio) -> SmallSolution | None:
     tens = (rot * rates[:, None, :]) @ np.swapaxes(rot, -1, -2)
     k = _small_stiffness(ix, tens, s_c, s_b, nd)
     a = l_inv @ k @ l_inv.T
-    w, y = np.linalg.eigh(0.5 * (a + a.T))
+    a = 0.5 * (a + a.T)
+    w, y = np.linalg.eigh(a)
+    if w[0] < GRADED_RTOL * w[-1]:
+        w, y = (r[0] for r in refine_soft_modes(a[None], w[None], y[None]))
     v = l_inv.T @ y
     lead = v[np.argmax(np.abs(v), axis=0), ix.columns]
     v = v * np.where(lead < 0, -1.0, 1.0)  # sign_largest_positive
     top = max(-w[0], w[-1])
-    ok = bool(math.isfinite(top) and top > 0 and w[0] > RIGID_BODY_MODE_RTOL * top and np.isfinite(v).all())
+    ok = bool(math.isfinite(top) and top > 0 and w[0] > SINGULAR_RTOL * top and np.isfinite(v).all())
     with np.errstate(invalid="ignore", divide="ignore") if not ok else contextlib.nullcontext():
         # KE shares: (M v) per body without the zeros of M
         vb = v.reshape(nb, 6, nd)

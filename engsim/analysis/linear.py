@@ -40,9 +40,15 @@ def _arrays(system: EngineSystem) -> kernel.SystemArrays:
     return kernel.SystemArrays.from_system(system)
 
 
+def _reduce(system: EngineSystem, arrays: kernel.SystemArrays, mat: np.ndarray) -> np.ndarray:
+    return kernel.reduce(arrays.layout, mat) if system.is_reduced else mat
+
+
 def mass_matrix(system: EngineSystem) -> np.ndarray:
-    """(6n, 6n) float, kg and kg*m^2: block diagonal, diag(m, m, m) and the inertia tensor of each body."""
-    return kernel.assemble_mass(_arrays(system))[0]
+    """(nf, nf) float, kg and kg*m^2: block diagonal, diag(m, m, m) and the inertia tensor of each body, on the
+    free DOF (6n x 6n when every body has six; held DOF's rows and columns deleted)."""
+    arr = _arrays(system)
+    return _reduce(system, arr, kernel.assemble_mass(arr)[0])
 
 
 def point_transform(offset) -> np.ndarray:
@@ -53,8 +59,9 @@ def point_transform(offset) -> np.ndarray:
 
 
 def mount_transform(system: EngineSystem) -> np.ndarray:
-    """(m, 3, 6n): maps the DOF to each mount's relative deflection (carried side minus base side)."""
-    return kernel.mount_transform(_arrays(system))[0]
+    """(m, 3, nf): maps the free DOF to each mount's relative deflection (carried side minus base side)."""
+    g = kernel.mount_transform(_arrays(system))[0]
+    return g if not system.is_reduced else g[..., system.free_index]
 
 
 def stiffness_matrix(system: EngineSystem, *, ratio: float = 1.0) -> np.ndarray:
@@ -64,21 +71,24 @@ def stiffness_matrix(system: EngineSystem, *, ratio: float = 1.0) -> np.ndarray:
     ``preload_stiffness`` (a model at an operating point) has it added, not divided by ``ratio``
     (the preload's geometric stiffness is the same static and dynamic); K is then non-symmetric in general.
     """
-    return kernel.assemble(_arrays(system), scale=1.0 / ratio)[0]
+    arr = _arrays(system)
+    return _reduce(system, arr, kernel.assemble(arr, scale=1.0 / ratio)[0])
 
 
 def viscous_damping_matrix(system: EngineSystem) -> np.ndarray:
     """(6n, 6n) float, N*s/m and consistent units: [C]."""
-    return kernel.assemble(_arrays(system), "viscous")[0]
+    arr = _arrays(system)
+    return _reduce(system, arr, kernel.assemble(arr, "viscous")[0])
 
 
 def structural_damping_matrix(system: EngineSystem) -> np.ndarray:
     """(6n, 6n) float, N/m and consistent units: [D] (complex stiffness K + i D / pi)."""
-    return kernel.assemble(_arrays(system), "structural")[0]
+    arr = _arrays(system)
+    return _reduce(system, arr, kernel.assemble(arr, "structural")[0])
 
 
 def mount_stiffness_matrix(system: EngineSystem, index: int, *, ratio: float = 1.0) -> np.ndarray:
-    """(6n, 6n): the stiffness matrix built from mount ``index`` alone (thesis Eq. 37)."""
+    """(nf, nf): the stiffness matrix built from mount ``index`` alone (thesis Eq. 37)."""
     g = mount_transform(system)[index]
     return g.T @ (system.mounts[index].stiffness_tensor / ratio) @ g
 
@@ -151,7 +161,9 @@ def modes(m: np.ndarray, k: np.ndarray, *, dof_names=None) -> Modes:
     # M = L L^T: the symmetric standard problem L^-1 K L^-T, as the batched kernel solves it (numpy only)
     l_inv = np.linalg.inv(np.linalg.cholesky(np.asarray(m, float)))
     a = l_inv @ k @ l_inv.T
-    omega2, y = np.linalg.eigh(0.5 * (a + a.T))
+    a = 0.5 * (a + a.T)
+    omega2, y = np.linalg.eigh(a)
+    omega2, y = (r[0] for r in kernel.refine_soft_modes(a[None], omega2[None], y[None]))
     vectors = l_inv.T @ y
     _check_rigid_modes(omega2, vectors, dof_names)
     return Modes(omega2=omega2, vectors=kernel.sign_largest_positive(vectors))

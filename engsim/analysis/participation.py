@@ -75,13 +75,15 @@ def unit_load_participation(solution) -> UnitLoadParticipation:
     """
     v = np.asarray(solution.modes.vectors, float)
     k = np.asarray(solution.stiffness_matrix, float)
-    n = v.shape[0]
-    f = np.zeros((n, len(UNIT_LOADS)))
+    system = solution.system
+    f = np.zeros((system.n_coordinates, len(UNIT_LOADS)))
     f[np.arange(len(UNIT_LOADS)), np.arange(len(UNIT_LOADS))] = 1.0  # the engine's six DOF come first
-    x = np.linalg.solve(k, f)  # (6n, 6)
-    eta = np.linalg.solve(v, x).T  # (6, 6n)
-    q = (v.T @ f).T  # (6, 6n)
+    f = system.restrict(f.T).T  # (nf, 6): a load along a held DOF is taken by its guide (a zero column)
+    x = np.linalg.solve(k, f)  # (nf, 6)
+    eta = np.linalg.solve(v, x).T  # (6, nf)
+    q = (v.T @ f).T  # (6, nf)
     compliance = np.einsum("ja,ja->a", f, x)  # F^T x = F^T V eta = sum_i q_i eta_i
-    share = 100.0 * q * eta / compliance[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.where(compliance[:, None] != 0, 100.0 * q * eta / compliance[:, None], 0.0)
     return UnitLoadParticipation(loads=UNIT_LOADS, natural_frequencies_hz=np.asarray(solution.modes.frequencies_hz),
                                  modal_force=q, modal_response=eta, share_percent=share, compliance=compliance)

@@ -12,7 +12,7 @@ import numpy as np
 
 from engsim.analysis import kernel, linear, properties
 from engsim.errors import ModelError
-from engsim.model.system import DOF_NAMES, EngineSystem
+from engsim.model.system import EngineSystem
 
 __all__ = ["Solution", "solve", "DEFAULT_STATIC_RATIO"]
 
@@ -80,8 +80,10 @@ class Solution:
     kinetic_energy_percent: np.ndarray
     crank_axis: np.ndarray
     static: properties.StaticDeflection
-    viscous_matrix: np.ndarray = _OnFirstRead(lambda s: kernel.assemble(s.kernel_arrays, "viscous")[0])
-    structural_matrix: np.ndarray = _OnFirstRead(lambda s: kernel.assemble(s.kernel_arrays, "structural")[0])
+    viscous_matrix: np.ndarray = _OnFirstRead(
+        lambda s: kernel.reduce(s.kernel_arrays.layout, kernel.assemble(s.kernel_arrays, "viscous")[0]))
+    structural_matrix: np.ndarray = _OnFirstRead(
+        lambda s: kernel.reduce(s.kernel_arrays.layout, kernel.assemble(s.kernel_arrays, "structural")[0]))
     elastic: properties.ElasticAxes = _OnFirstRead(lambda s: properties.elastic_axes(s.axes_stiffness))
     torque_axis: np.ndarray = _OnFirstRead(
         lambda s: properties.torque_roll_axis(s.system.body.inertia_array, s.crank_axis))
@@ -138,9 +140,24 @@ class Solution:
 
     @property
     def body_kinetic_energy_percent(self) -> np.ndarray:
-        """(6n modes, n bodies) float: each body's share of each mode's kinetic energy."""
-        ke = self.kinetic_energy_percent
+        """(nf modes, n bodies) float: each body's share of each mode's kinetic energy."""
+        ke = self.system.expand(self.kinetic_energy_percent)
         return ke.reshape(ke.shape[0], -1, 6).sum(axis=-1)
+
+    @property
+    def engine_reduced_reason(self) -> str | None:
+        """Why the TRA, eTRA and elastic axes are not reported (the engine has fewer than six DOF), else None."""
+        b = self.system.body
+        if not b.is_reduced:
+            return None
+        return (f"the engine has {len(b.dofs)} DOF ({', '.join(b.dofs)}), not six: no torque roll axis, "
+                "eTRA or elastic axes")
+
+    @property
+    def cg_displacements(self) -> np.ndarray:
+        """(nf modes, n bodies, 6): each mode's shape as per-body 6-vectors (held entries 0)."""
+        v = self.system.expand(self.modes.vectors.T)
+        return v.reshape(v.shape[0], -1, 6)
 
     @property
     def dominant_dof(self) -> list:
@@ -149,7 +166,7 @@ class Solution:
         For the engine alone the six names of :data:`DOF_NAMES`; with several
         bodies ``body.DOF`` names.
         """
-        names = DOF_NAMES if self.system.n_bodies == 1 else self.dof_names
+        names = self.system.body.dofs if self.system.n_bodies == 1 else self.dof_names
         idx = np.argmax(self.kinetic_energy_percent, axis=1)
         return [(names[j], float(self.kinetic_energy_percent[i, j])) for i, j in enumerate(idx)]
 

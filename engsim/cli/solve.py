@@ -65,9 +65,10 @@ def _report(sol, args) -> str:
         except ValueError:
             _refuse(report)
     arrays = [sol.mass_matrix, sol.stiffness_matrix, sol.viscous_matrix, sol.structural_matrix,
-              sol.modes.omega2, sol.modes.vectors, sol.kinetic_energy_percent, sol.elastic.point,
-              sol.elastic.axes, sol.torque_axis, sol.static.x, sol.static.mounts, sol.mount_forces,
-              sol.etra.direction, sol.etra.point, sol.shapes(args.normalization)]
+              sol.modes.omega2, sol.modes.vectors, sol.kinetic_energy_percent, sol.static.x, sol.static.mounts,
+              sol.mount_forces, sol.shapes(args.normalization)]
+    if not sol.engine_reduced_reason:  # the engine's axes (not reported for an engine with fewer than six DOF)
+        arrays += [sol.elastic.point, sol.elastic.axes, sol.torque_axis, sol.etra.direction, sol.etra.point]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         _refuse(to_dict(sol))
     return format_text(sol, normalization=args.normalization, ke_mass=args.ke_mass, units=args.units)

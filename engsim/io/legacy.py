@@ -516,12 +516,16 @@ def check_legacy(system: EngineSystem) -> None:
     weight / 9.8), and no force-deflection curves, deflection limits, load cases or preload stiffness.
     Names and the title are not numbers of the model and are not kept.
     """
-    _check_one_body(system)
     what = f"{system.title!r}: " if system.title else ""
     hint = TOML_HINT
 
     def refuse(text, fld):
         raise ModelError(f"{what}the legacy format {text}", field=fld, hint=hint)
+
+    for b in system.all_bodies:
+        if b.is_reduced:
+            refuse(f"holds bodies with all six DOF only; body {b.name!r} has dofs = {list(b.dofs)}", f"{b.name}.dofs")
+    _check_one_body(system)
 
     if system.up != (0.0, 0.0, 1.0):
         refuse(f"is ENGSIM's frame with Z up; this system has up = {list(system.up)}", "up")

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import functools
 import re
+import warnings
 try:  # the compiled parser of the [speed] extra: the same TOML 1.0 grammar (tomllib is its copy), ~2x faster
     import tomli as tomllib
 except ImportError:  # pragma: no cover - the standard library's
@@ -46,15 +47,15 @@ from pathlib import Path
 
 import numpy as np
 
-from engsim.errors import InputError, ModelError, OptionError
+from engsim.errors import InputError, InputWarning, ModelError, OptionError
 from engsim.io import limits
 from engsim.io.locate import TomlLocator, blank_strings_and_comments
 from engsim.io.validate import (DECIMAL_CONTEXT, Where, toml_leaf, check_body, check_count, check_mount_axes,
                                  check_principal_axes, check_system, check_unit_vector, check_values,
                                  out_of_range, read_input_text, show_toml, split_lines, toml_array, toml_float)
 from engsim.model import units as units_table
-from engsim.model.system import (AXIS_NAMES, DEFAULT_STATIC_RATIO, ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM,
-                                 CradleMount, EngineSystem,
+from engsim.model.system import (AXIS_NAMES, DEFAULT_STATIC_RATIO, DOF_NAMES, ENGINE, GROUND,
+                                 STANDARD_GRAVITY_ENGSIM, CradleMount, check_dofs, EngineSystem,
                                  HydraulicMount, LoadCase, MaxwellMount, Mount, MountCurve, RigidBody,
                                  StiffnessTable)
 
@@ -70,7 +71,8 @@ _UNIT_NAMES = units_table.NAMES
 _TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "load_cases",
         "up", "crank_axis", "static_ratio", "crank_train"}  # crank_train: read by engsim.io.crank_train
 _BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "moments_of_inertia",
-         "principal_axes_angles_deg"}
+         "principal_axes_angles_deg", "dofs"}
+_INERTIA_KEYS = ("inertia", "moments_of_inertia", "products_of_inertia")
 #: The accepted forms of a body's inertia (about its C.G., reference axes, in the file's unit system: kg*m^2
 #: or kg*mm^2), for the messages.
 _INERTIA_FORMS = ("inertia = [[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]] (the tensor); "
@@ -534,17 +536,44 @@ class _TomlReader:
             w = self.where(f"{prefix}weight", table, index, "weight")
             check_values([mass], "mass", lambda k: (w, f"{mass:g} (weight / gravity)"))
         cg = self.get(d, "cg", (3,), f"{prefix}cg", table, index, exp=self.e["length"], kinds=_every("length", 3))
-        key, inertia = self.parse_inertia(d, prefix, table, index)
+        dofs = DOF_NAMES
+        if "dofs" in d:
+            try:
+                dofs = check_dofs(d["dofs"], f"{prefix}dofs")
+            except ModelError as exc:
+                raise self.where(f"{prefix}dofs", table, index, "dofs").error(
+                    exc.message if exc.field == f"{prefix}dofs" else f"{exc.field}: {exc.message}",
+                    exc.hint) from None
+        rotations = any(r in dofs for r in DOF_NAMES[3:])
+        given = next((k for k in _INERTIA_KEYS if k in d), None)
+        if not rotations:  # a point mass: no inertia needed; one given is ignored
+            key, inertia = "mass", None
+            if given is not None:
+                w = self.where(f"{prefix}{given}", table, index, given)
+                line = w.line
+                warnings.warn(InputWarning(f"{self.path}{'' if line is None else f':{line}'}: {prefix}{given}: "
+                                           f"ignored: the body has no free rotation (dofs = {list(dofs)})"),
+                              stacklevel=3)
+        elif given is None and len(dofs) < 6:
+            free = [r for r in DOF_NAMES[3:] if r in dofs]
+            raise self.where(f"{prefix}inertia", table, index).error(
+                f"missing the inertia: the free rotation{'s' if len(free) > 1 else ''} {', '.join(free)} "
+                f"need{'' if len(free) > 1 else 's'} it",
+                "give the inertia tensor (moments about held axes may be 0), or remove the rotations from dofs")
+        else:
+            key, inertia = self.parse_inertia(d, prefix, table, index)
         principal = None
         if "principal_axes_angles_deg" in d:
             principal = self.get(d, "principal_axes_angles_deg", (3, 3), f"{prefix}principal_axes_angles_deg",
                             table, index, kinds=_every("angle", 9))
         try:
-            body = RigidBody(mass=mass, inertia=inertia, cg=cg, principal_angles_deg=principal, name=name)
+            body = RigidBody(mass=mass, inertia=inertia, cg=cg, principal_angles_deg=principal, name=name,
+                             dofs=dofs)
         except ModelError as exc:
             k = "name" if exc.field.endswith(".name") else key
             raise self.where(f"{prefix}{k}", table, index, k).error(exc.message, exc.hint) from None
-        check_body(body, self.where(f"{prefix}{key}", table, index, key))
+        if len(dofs) == 6:
+            check_body(body, self.where(f"{prefix}{key}", table, index, key))
         return body
 
     def parse_inertia(self, d, prefix, table, index):
@@ -1027,9 +1056,12 @@ def toml_string(s: str) -> str:
 
 
 def _body_lines(b: RigidBody, e, u) -> list:
+    free_rot = any(r in b.dofs for r in DOF_NAMES[3:])
     return [f"mass = {_fmt(b.mass)}  # kg",
-            f"cg = {_fmt_in(b.cg, e['length'])}  # {u['length']}, global",
-            f"inertia = {_fmt_in(b.inertia, e['inertia'])}  # {u['inertia']}, tensor about the C.G."] + (
+            f"cg = {_fmt_in(b.cg, e['length'])}  # {u['length']}, global"] + (
+        [f"dofs = [{', '.join(toml_string(d) for d in b.dofs)}]  # the DOF the body has; the others held"]
+        if b.is_reduced else []) + (
+        [f"inertia = {_fmt_in(b.inertia, e['inertia'])}  # {u['inertia']}, tensor about the C.G."] if free_rot else []) + (
         [f"principal_axes_angles_deg = {_fmt(b.principal_angles_deg)}"] if b.principal_angles_deg is not None else [])
 
 

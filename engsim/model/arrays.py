@@ -24,13 +24,16 @@ __all__ = ["Layout", "SystemArrays", "check_ratio"]
 class Layout:
     """What a batch of systems shares: body and mount names and who joins whom.
 
-    ``base[j]`` and ``carried[j]`` are body indices of mount j (-1: ground).
+    ``base[j]`` and ``carried[j]`` are body indices of mount j (-1: ground).  ``free``: the free DOF's
+    positions in the 6n coordinate layout (:attr:`EngineSystem.free_index`), None when every body has six
+    (the matrices the kernel solves are then 6n x 6n; else nf x nf, the held rows and columns deleted).
     """
 
     body_names: tuple
     mount_names: tuple
     base: tuple
     carried: tuple
+    free: tuple | None = None
 
     @property
     def n_bodies(self) -> int:
@@ -42,17 +45,28 @@ class Layout:
 
     @property
     def n_dof(self) -> int:
+        """The number of free DOF (6n when no body is reduced)."""
+        return 6 * len(self.body_names) if self.free is None else len(self.free)
+
+    @property
+    def n_coordinates(self) -> int:
         return 6 * len(self.body_names)
 
     @property
+    def is_reduced(self) -> bool:
+        return self.free is not None
+
+    @property
     def dof_names(self) -> tuple:
-        return dof_names(self.body_names)
+        names = dof_names(self.body_names)
+        return names if self.free is None else tuple(names[i] for i in self.free)
 
     @classmethod
     def of(cls, system: EngineSystem) -> "Layout":
         top = system.topology
         return cls(body_names=system.body_names, mount_names=tuple(m.name for m in system.mounts),
-                   base=tuple(b for b, _ in top), carried=tuple(c for _, c in top))
+                   base=tuple(b for b, _ in top), carried=tuple(c for _, c in top),
+                   free=tuple(int(i) for i in system.free_index) if system.is_reduced else None)
 
 
 @dataclass
@@ -174,7 +188,8 @@ class SystemArrays:
         for j, b in enumerate(base.all_bodies):
             same = (self.mass[i, j] == b.mass and np.array_equal(self.inertia[i, j], b.inertia_array))
             bodies.append(RigidBody(mass=float(self.mass[i, j]), inertia=self.inertia[i, j], cg=self.cg[i, j],
-                                    principal_angles_deg=b.principal_angles_deg if same else None, name=b.name))
+                                    principal_angles_deg=b.principal_angles_deg if same else None, name=b.name,
+                                    dofs=b.dofs))
         # everything the arrays do not hold (static ratios, curves, ...) from ``base``; a mount's axis
         # vectors are kept while its angles are the base's (they are its exact rotation), else dropped
         mounts = tuple(dataclasses.replace(

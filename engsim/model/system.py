@@ -32,7 +32,7 @@ from engsim.model.orientation import angles_from_rotation, mount_rotation
 
 __all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
            "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES", "StiffnessTable", "HydraulicMount", "MaxwellMount",
-           "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness"]
+           "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness", "check_dofs", "require_full"]
 
 #: A mount's local axes, in the order of its rates, curves and limits (P, Q, R).
 AXIS_NAMES = ("compression", "lateral", "fore_aft")
@@ -52,6 +52,23 @@ def dof_names(body_names, *, bare_single_body: bool = False) -> tuple:
     if bare_single_body and len(names) == 1:
         return DOF_NAMES
     return tuple(f"{b}.{d}" for b in names for d in DOF_NAMES)
+
+
+def check_dofs(value, name) -> tuple:
+    """A body's ``dofs``: a non-empty list of distinct names of :data:`DOF_NAMES`, returned in its order."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise ModelError(f"expected a list of DOF names, got {value!r}", field=name,
+                         hint=f"give e.g. dofs = [\"Z\", \"THETAX\", \"THETAY\"] (names of {', '.join(DOF_NAMES)})")
+    if not value:
+        raise ModelError("empty: a body needs at least one DOF", field=name,
+                         hint="name the DOF the body has, or remove the body")
+    for i, d in enumerate(value):
+        if d not in DOF_NAMES:
+            raise ModelError(f"unknown DOF {d!r}", field=f"{name}[{i}]", hint=f"DOF are {', '.join(DOF_NAMES)}")
+    dup = sorted({d for d in value if list(value).count(d) > 1}, key=DOF_NAMES.index)
+    if dup:
+        raise ModelError(f"DOF {', '.join(dup)} given twice", field=name, hint="name each DOF once")
+    return tuple(d for d in DOF_NAMES if d in value)
 
 
 #: The name of the (fixed) ground in a mount's ``between``.
@@ -213,19 +230,35 @@ class RigidBody:
         checked against ``inertia`` by the readers.
     name : str
         ``"engine"`` for the engine; other bodies (``"cradle"``, ...) by name.
+    dofs : tuple of str
+        The DOF the body has (a subset of :data:`DOF_NAMES`, stored in its order; default all six).  The
+        held DOF are fixed relative to ground (a guide, not a spring) and deleted from the equations.  A body
+        without free rotations may have no inertia (``None``: stored as zeros); with some rotations free only
+        the free rotations' block of the tensor must be positive definite (the rigid-body rule A + B >= C
+        applies when all three are free).
     """
 
     mass: float
-    inertia: tuple
+    inertia: Optional[tuple] = None
     cg: tuple = (0.0, 0.0, 0.0)
     principal_angles_deg: Optional[tuple] = None
     name: str = ENGINE
+    dofs: tuple = DOF_NAMES
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name) or self.name == GROUND:
             raise ModelError(f"body name must be a word (letters, digits, _ or -) other than 'ground', got {self.name!r}",
                              field="body.name", hint="name bodies like engine, cradle, subframe")
         b = "body" if self.name == ENGINE else self.name
+        object.__setattr__(self, "dofs", check_dofs(self.dofs, f"{b}.dofs"))
+        free_rot = [i for i in range(3) if DOF_NAMES[3 + i] in self.dofs]
+        if self.inertia is None:
+            if free_rot:
+                raise ModelError(f"the free rotation{'s' if len(free_rot) > 1 else ''} "
+                                 f"{', '.join(DOF_NAMES[3 + i] for i in free_rot)} need{'' if len(free_rot) > 1 else 's'}"
+                                 " the inertia", field=f"{b}.inertia",
+                                 hint="give the inertia tensor, or remove the rotations from dofs")
+            object.__setattr__(self, "inertia", ((0.0, 0.0, 0.0),) * 3)
         if not (isinstance(self.mass, (int, float)) and math.isfinite(self.mass) and self.mass > 0):
             raise ModelError(f"mass must be a positive finite number, got {self.mass!r}",
                              field=f"{b}.mass", hint="give the body mass (or weight) > 0")
@@ -239,13 +272,26 @@ class RigidBody:
             raise ModelError("inertia matrix is not symmetric", field=f"{b}.inertia",
                              hint="entry (i, j) must equal entry (j, i)")
         inertia = 0.5 * (inertia + inertia.T)
-        eig = np.linalg.eigvalsh(inertia)
-        if eig.min() <= 0:
+        if len(free_rot) < 3:  # held rotations: only the free rotations' block must be positive definite
+            if free_rot:
+                blk = np.linalg.eigvalsh(inertia[np.ix_(free_rot, free_rot)])
+                if blk.min() <= 0:
+                    raise ModelError(f"the inertia about the free rotations "
+                                     f"{', '.join(DOF_NAMES[3 + i] for i in free_rot)} is not positive definite "
+                                     f"(eigenvalues {np.round(blk, 6).tolist()})", field=f"{b}.inertia",
+                                     hint="give positive moments about the free rotations")
+            eig = None
+        else:
+            eig = np.linalg.eigvalsh(inertia)
+        if eig is None:
+            pass
+        elif eig.min() <= 0:
             raise ModelError(f"inertia matrix is not positive definite (eigenvalues {np.round(eig, 6).tolist()})",
                              field=f"{b}.inertia",
                              hint="check the signs of the products of inertia and the moments")
-        a, b_, c = eig
-        if c - a - b_ > TRIANGLE_RTOL * c:
+        else:
+            a, b_, c = eig
+        if eig is not None and c - a - b_ > TRIANGLE_RTOL * c:
             raise ModelError(f"principal moments of inertia {a:.6g}, {b_:.6g}, {c:.6g} kg*m^2 break A + B >= C "
                              f"(by {c - a - b_:.3g} kg*m^2), which no rigid body can have",
                              field=f"{b}.inertia",
@@ -264,6 +310,16 @@ class RigidBody:
     @property
     def inertia_array(self) -> np.ndarray:
         return np.array(self.inertia)
+
+    @property
+    def free_mask(self) -> np.ndarray:
+        """(6,) bool: which of :data:`DOF_NAMES` the body has."""
+        return np.array([d in self.dofs for d in DOF_NAMES])
+
+    @property
+    def is_reduced(self) -> bool:
+        """True when the body has fewer than six DOF."""
+        return len(self.dofs) < 6
 
     @property
     def cg_array(self) -> np.ndarray:
@@ -1204,7 +1260,37 @@ class EngineSystem:
 
     @property
     def n_dof(self) -> int:
+        """The number of free DOF (``len(dof_names)``; 6n when every body has six)."""
+        return int(self.free_index.size)
+
+    @property
+    def n_coordinates(self) -> int:
+        """6n: the coordinate layout of per-body 6-vectors (body after body, :data:`DOF_NAMES` order)."""
         return 6 * self.n_bodies
+
+    @property
+    def is_reduced(self) -> bool:
+        """True when a body has fewer than six DOF."""
+        return any(b.is_reduced for b in self.all_bodies)
+
+    @property
+    def free_index(self) -> np.ndarray:
+        """(nf,) int: the free DOF's positions in the 6n coordinate layout."""
+        return np.flatnonzero(np.concatenate([b.free_mask for b in self.all_bodies]))
+
+    def expand(self, x) -> np.ndarray:
+        """(..., nf) -> (..., 6n): free-DOF values in the coordinate layout, the held entries exactly 0."""
+        x = np.asarray(x)
+        if not self.is_reduced:
+            return x
+        out = np.zeros(x.shape[:-1] + (self.n_coordinates,), dtype=x.dtype)
+        out[..., self.free_index] = x
+        return out
+
+    def restrict(self, v) -> np.ndarray:
+        """(..., 6n) -> (..., nf): the free entries (a load vector's generalized forces, S^T f)."""
+        v = np.asarray(v)
+        return v if not self.is_reduced else v[..., self.free_index]
 
     @property
     def body_names(self) -> tuple:
@@ -1228,8 +1314,9 @@ class EngineSystem:
 
     @property
     def dof_names(self) -> tuple:
-        """(6n,) ``engine.X ... cradle.THETAZ``."""
-        return dof_names(self.body_names)
+        """(nf,) ``engine.X ... cradle.THETAZ``: the free DOF, engine first, each body in DOF order."""
+        names = dof_names(self.body_names)
+        return names if not self.is_reduced else tuple(names[i] for i in self.free_index)
 
     @property
     def topology(self) -> tuple:
@@ -1292,3 +1379,12 @@ class EngineSystem:
     def mount_offsets(self) -> np.ndarray:
         """(n, 3) m: mount positions relative to the engine C.G. (ENGSIM's LOCAL)."""
         return np.array([m.position for m in self.mounts]) - self.body.cg_array
+
+
+def require_full(system: EngineSystem, what: str) -> None:
+    """ModelError (one line) when ``system`` has a body with fewer than six DOF: ``what`` does not handle it."""
+    if system.is_reduced:
+        body = next(b for b in system.all_bodies if b.is_reduced)
+        raise ModelError(f"{what} does not handle bodies with fewer than six DOF yet (body {body.name!r} has "
+                         f"dofs = {list(body.dofs)})", field=f"{body.name}.dofs",
+                         hint="give the body all six DOF (remove dofs) for this command")

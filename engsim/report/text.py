@@ -12,7 +12,7 @@ from engsim.analysis.solution import Solution
 
 __all__ = ["to_dict", "participation_to_dict", "format_text", "JSON_SCHEMA_VERSION", "notes", "shown_matrix", "ROUNDOFF_REL",
            "format_input_tables", "format_inertia", "format_section", "format_static_loads", "static_mount_loads",
-           "format_complex_modes", "INPUT_SECTIONS", "RESULT_SECTIONS"]
+           "format_complex_modes", "INPUT_SECTIONS", "RESULT_SECTIONS", "reduced_notes"]
 
 JSON_SCHEMA_VERSION = 1
 
@@ -32,7 +32,17 @@ def notes(sol: Solution) -> list:
         out.append(f"{len(s.cradle)} {CRADLE_NOT_MODELLED}")
     if s.n_bodies > 1:
         out.append(ENGINE_ONLY)
+    out += reduced_notes(s)
+    reason = sol.engine_reduced_reason
+    if reason:
+        out.append(reason)
     return out
+
+
+def reduced_notes(system) -> list:
+    """One line per body with fewer than six DOF: the DOF it has (the others held)."""
+    return [f"body {b.name} has the DOF {', '.join(b.dofs)} only (the others held fixed)"
+            for b in system.all_bodies if b.is_reduced]
 
 
 def _l(a):
@@ -74,6 +84,19 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
     """
     s = sol.system
     dom = sol.dominant_dof
+    if sol.engine_reduced_reason:
+        axes = {"elastic_center": None, "torque_roll_axis": None, "elastic_torque_roll_axis": None,
+                "tra_etra_angle_deg": None, "tra_etra_projected_angles_deg": None}
+    else:
+        axes = {
+            "elastic_center": {"point": _l(sol.elastic.point), "axes": _l(sol.elastic.axes)},
+            "torque_roll_axis": {"direction": _l(sol.torque_axis), "torque_axis": _l(sol.crank_axis),
+                                 "through": "C.G.", "frame": _l(sol.torque_axis_frame)},
+            "elastic_torque_roll_axis": {"direction": _l(sol.etra.direction),
+                                         "point": _l(s.body.cg_array + sol.etra.point),
+                                         "point_from_cg": _l(sol.etra.point), "cg_distance_m": sol.etra.cg_distance},
+            "tra_etra_angle_deg": sol.tra_etra_angle_deg,
+            "tra_etra_projected_angles_deg": properties.projected_angles_deg(sol.torque_axis, sol.etra.direction)}
     return {
         "schema_version": JSON_SCHEMA_VERSION,
         "title": s.title,
@@ -102,16 +125,11 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
         "static_deflection": {"ratio": sol.static.ratio, "cg": _l(sol.static.cg),
                               "mounts": _l(sol.static.mounts), "mount_ratios": list(sol.static.mount_ratios),
                               "gravity_direction": [-u + 0.0 for u in s.up]},
-        "elastic_center": {"point": _l(sol.elastic.point), "axes": _l(sol.elastic.axes)},
-        "torque_roll_axis": {"direction": _l(sol.torque_axis), "torque_axis": _l(sol.crank_axis),
-                             "through": "C.G.", "frame": _l(sol.torque_axis_frame)},
-        "elastic_torque_roll_axis": {"direction": _l(sol.etra.direction), "point": _l(s.body.cg_array + sol.etra.point),
-                                     "point_from_cg": _l(sol.etra.point), "cg_distance_m": sol.etra.cg_distance},
-        "tra_etra_angle_deg": sol.tra_etra_angle_deg,
-        "tra_etra_projected_angles_deg": properties.projected_angles_deg(sol.torque_axis, sol.etra.direction),
+        **axes,
         "mount_forces": _l(sol.mount_forces),
         "dof_names": list(s.dof_names),
-        "bodies": [{"name": b.name, "mass_kg": b.mass, "cg_m": _l(b.cg), "static_deflection": _l(x)}
+        "bodies": [{"name": b.name, "mass_kg": b.mass, "cg_m": _l(b.cg), "static_deflection": _l(x),
+                    **({"dofs": list(b.dofs)} if s.is_reduced else {})}
                    for b, x in zip(s.all_bodies, sol.static.bodies)],
         "mount_between": [list(m.between) for m in s.mounts],
         "body_kinetic_energy_percent": _l(sol.body_kinetic_energy_percent),
@@ -258,6 +276,7 @@ def format_input_tables(system, sections=INPUT_SECTIONS, *, units: str = "SI", s
     remarks = [f"{len(system.cradle)} {CRADLE_NOT_MODELLED}"] if system.cradle and system.n_bodies == 1 else []
     if system.n_bodies > 1:
         remarks.append(ENGINE_ONLY)
+    remarks += reduced_notes(system)
     lines = _input_lines(system, remarks, units=units, static=static)
     return "\n".join(line for n in INPUT_SECTIONS if n in sections for line in lines[n]) + "\n"
 
@@ -285,6 +304,25 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
     nd = s.n_dof
     dofs = dof_names(s.body_names, bare_single_body=True)
     short = [f"{n.split('.')[0][:3]}.{n.split('.')[1]}" for n in dofs] if multi else list(DOF_NAMES)
+    reason = sol.engine_reduced_reason
+    if s.is_reduced:  # the free DOF only; units scaled on the 6n layout, then the held DOF deleted again
+        free = s.free_index
+        short = [short[i] for i in free]
+        dofs = tuple(dofs[i] for i in free)
+        scale_matrix, scale_vector = un.scale_dof_matrix, un.scale_dof_vector
+
+        def _full2(a):
+            out = np.zeros((s.n_coordinates, s.n_coordinates))
+            out[np.ix_(free, free)] = a
+            return out
+
+        un = _ReducedUnits(un, lambda a, u, k: scale_matrix(_full2(a), u, k)[np.ix_(free, free)],
+                           lambda x, u: s.restrict(scale_vector(s.expand(x), u)) if np.shape(x)[-1] == len(free)
+                           else scale_vector(x, u))
+    if reason and name in ("elastic", "torque", "etra"):
+        return {"elastic": [f" ELASTIC AXES, TORQUE ROLL AXIS AND ETRA: NOT REPORTED ({reason.upper()})"],
+                "torque": [" TORQUE ROLL AXIS: NOT REPORTED (THE ENGINE HAS FEWER THAN SIX DOF)"],
+                "etra": [" ELASTIC TORQUE ROLL AXIS: NOT REPORTED (THE ENGINE HAS FEWER THAN SIX DOF)"]}[name]
     if name == "mass":
         o = [" MASS MATRIX EQUALS...  (KG, KG*M^2)" if not mm else " MASS MATRIX EQUALS...  (KG, KG*MM^2)"]
         o += [_row(r, ".2f", 11 if not mm else 13) for r in un.scale_dof_matrix(shown_matrix(sol.mass_matrix), units, "mass")]
@@ -354,7 +392,7 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
              + ("   DOMINANT" if not multi else f"   {'DOMINANT':22}")
              + ("".join(f"{bb.name[:8].upper():>9}" for bb in s.all_bodies) if multi else "")]
         ke = sol.kinetic_energy(ke_mass)
-        names = dof_names(s.body_names, bare_single_body=True)
+        names = dofs
         for i, row in enumerate(ke):
             dom = f"{names[int(np.argmax(row))]} {float(np.max(row)):.1f}%"
             line = (f"{i + 1:5d}{sol.frequencies_hz[i]:8.2f}" + _row(row, ".1f", 9 if not multi else 11)
@@ -372,6 +410,18 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
     else:
         raise ValueError(f"unknown report section {name!r}; choose from {RESULT_SECTIONS}")
     return o
+
+
+class _ReducedUnits:
+    """:mod:`engsim.report.units` with its DOF-matrix and DOF-vector scalings on a reduced system's free DOF."""
+
+    def __init__(self, module, scale_dof_matrix, scale_dof_vector):
+        self._module = module
+        self.scale_dof_matrix = scale_dof_matrix
+        self.scale_dof_vector = scale_dof_vector
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)
 
 
 def static_mount_loads(sol: Solution):
