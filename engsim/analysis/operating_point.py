@@ -486,8 +486,34 @@ def _scaled_norm(r, length):
     return float(max(np.abs(r[:, :3]).max(), np.abs(r[:, 3:]).max() / length))
 
 
+def _held_masks(system):
+    """(6n,) bool of the held DOF, or None when every body has six."""
+    if not system.is_reduced:
+        return None
+    held = np.ones(system.n_coordinates, dtype=bool)
+    held[system.free_index] = False
+    return held
+
+
+def _project_held(q, held):
+    """Quaternions whose rotation vectors have the held rotations' components exactly 0 (a body with some
+    rotations held turns about the free axes only; composing turns would leave a second-order held part)."""
+    if held is None:
+        return q
+    hr = held.reshape(-1, 6)[:, 3:]
+    if not hr.any():
+        return q
+    phi = _rotvec_from_quat(q)
+    phi[hr] = 0.0
+    return _quat_from_rotvec(phi)
+
+
 def _newton(system, geo, loads, t, q, load, max_iter, budget):
-    """Newton from (t, q) at ``load``; returns (t, q, converged, iterations, residual norm)."""
+    """Newton from (t, q) at ``load``; returns (t, q, converged, iterations, residual norm).  Held DOF (a body
+    with fewer than six) stay at 0: their residual (the guide's reaction) is left out and the step is solved
+    on the free DOF only."""
+    held = _held_masks(system)
+    free = None if held is None else np.flatnonzero(~held)
     target = load * loads
     lscale = _scaled_norm(target.ravel(), geo.length) if np.any(target) else 0.0
 
@@ -495,6 +521,8 @@ def _newton(system, geo, loads, t, q, load, max_iter, budget):
         kin = _kinematics(geo, t_, q_)
         f, s, _ = _curve_eval(geo, kin.d)
         r = (target + _mount_residual(geo, kin, f)).ravel()
+        if held is not None:
+            r[held] = 0.0
         fscale = np.abs(f).max() if f.size else 0.0
         return kin, f, s, r, max(lscale, fscale, np.finfo(float).tiny)
 
@@ -509,7 +537,11 @@ def _newton(system, geo, loads, t, q, load, max_iter, budget):
             polished = True
         jac = _jacobian(geo, kin, f, s)
         try:
-            step = -np.linalg.solve(jac, r)
+            if free is None:
+                step = -np.linalg.solve(jac, r)
+            else:
+                step = np.zeros_like(r)
+                step[free] = -np.linalg.solve(jac[np.ix_(free, free)], r[free])
         except np.linalg.LinAlgError:
             return t, q, False, iters, norm
         if not np.all(np.isfinite(step)):
@@ -521,6 +553,7 @@ def _newton(system, geo, loads, t, q, load, max_iter, budget):
             t_new = t + alpha * step[:, :3]
             q_new = _quat_mul(_quat_from_rotvec(alpha * step[:, 3:]), q)
             q_new /= np.linalg.norm(q_new, axis=1, keepdims=True)
+            q_new = _project_held(q_new, held)
             kin_n, f_n, s_n, r_n, ref_n = evaluate(t_new, q_new)
             norm_n = _scaled_norm(r_n, geo.length)
             if norm_n < norm or (polished and norm_n <= norm) or norm_n <= RESIDUAL_RTOL * ref_n:
@@ -576,10 +609,12 @@ def equilibrium(system: EngineSystem, case: LoadCase | str, *, ratio: float | No
                    for j, m in enumerate(system.mounts))
     mass = ks = kd = kg = md = sm = ke = None
     if modes and converged:
-        mass = _mass_matrix(geo, q)
-        ks = -_jacobian(geo, kin, f, s)
-        kd = -_jacobian(geo, kin, f, s * ratios[:, None])
-        kg = -_jacobian(geo, kin, f, np.zeros_like(s))
+        free = system.free_index
+        sub = (lambda a: a) if not system.is_reduced else (lambda a: a[np.ix_(free, free)])  # the free DOF
+        mass = sub(_mass_matrix(geo, q))
+        ks = sub(-_jacobian(geo, kin, f, s))
+        kd = sub(-_jacobian(geo, kin, f, s * ratios[:, None]))
+        kg = sub(-_jacobian(geo, kin, f, np.zeros_like(s)))
         md = tangent_modes(mass, kd, system.dof_names)
         sm = tangent_modes(mass, ks, system.dof_names)
         ke = properties.kinetic_energy_percent(mass, md.vectors)
@@ -641,7 +676,7 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
     for i, b in enumerate(system.all_bodies):
         ii = rot[i] @ b.inertia_array @ rot[i].T
         bodies.append(RigidBody(mass=b.mass, inertia=0.5 * (ii + ii.T), cg=b.cg_array + op.translations[i],
-                                principal_angles_deg=None, name=b.name))
+                                principal_angles_deg=None, name=b.name, dofs=b.dofs))
     geo = _geometry(system, op.ratios)
     kin = _kinematics(geo, op.translations, op.quaternions)
     cg_now = np.array([b.cg for b in bodies])
@@ -663,8 +698,12 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
                          static_ratio=system.static_ratio, **extra)
     # each mount's static force in global axes (A f): a motion that turns the base side turns it
     preload = np.einsum("mij,mj->mi", kin.a, np.array([ms.force for ms in op.mounts], float))
-    return dataclasses.replace(plain, preload_stiffness=op.dynamic_stiffness - linear.stiffness_matrix(plain),
-                               preload_forces=preload)
+    extra_k = op.dynamic_stiffness - linear.stiffness_matrix(plain)
+    if plain.is_reduced:  # the preload stiffness is on the 6n coordinates (zero on the held DOF)
+        full = np.zeros((plain.n_coordinates, plain.n_coordinates))
+        full[np.ix_(plain.free_index, plain.free_index)] = extra_k
+        extra_k = full
+    return dataclasses.replace(plain, preload_stiffness=extra_k, preload_forces=preload)
 
 
 def case_system(system: EngineSystem, case: str, *, ratio: float | None = None) -> EngineSystem:
@@ -693,10 +732,11 @@ def solve_at(system: EngineSystem, case: str, *, ratio: float | None = None, cra
     md = op.modes
     vec = md.vectors / np.sqrt(np.einsum("ia,ij,ja->a", md.vectors, op.mass_matrix, md.vectors))[None, :]
     ksym = 0.5 * (k + k.T)
+    axes = {} if system.body.is_reduced else {
+        "elastic": properties.elastic_axes(ksym[:6, :6]),
+        "etra": properties.elastic_torque_roll_axis(ksym[:6, :6], sol.crank_axis)}
     sol = dataclasses.replace(
         sol, stiffness_matrix=k, modes=linear.Modes(omega2=md.omega2, vectors=vec),
         kinetic_energy_percent=properties.kinetic_energy_percent(op.mass_matrix, vec),
-        elastic=properties.elastic_axes(ksym[:6, :6]),
-        etra=properties.elastic_torque_roll_axis(ksym[:6, :6], sol.crank_axis),
-        mount_forces=properties.mount_forces(ts, md.vectors))
+        mount_forces=properties.mount_forces(ts, md.vectors), **axes)
     return sol, op

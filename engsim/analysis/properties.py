@@ -355,7 +355,7 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     (6n modes, m mounts, 4) float: FX, FY, FZ, resultant
     """
     arr = kernel.SystemArrays.from_system(system)
-    v = np.asarray(vectors, float)
+    v = kernel.expand_rows(arr.layout, np.asarray(vectors, float))  # free-DOF shapes on the 6n coordinates
     tens = kernel.mount_stiffness_tensors(arr.rates, arr.angles)[0]  # (m, 3, 3)
     f = tens @ kernel.relative_deflection(arr, v[None])[0]  # (m, 3, modes)
     turn = preload_turn(system, v)

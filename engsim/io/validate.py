@@ -645,8 +645,10 @@ def scale_findings(system) -> list:
             out.append(("body", b_i, "mass", f"the mass of {b.name!r}, {b.mass:.6g} kg, is outside "
                                              f"{R['MASS_MIN_KG']:g} to {R['MASS_MAX_KG']:,.0f} kg (a mass is in kg "
                                              "in both unit systems)"))
-        rho = float(np.sqrt(max(np.linalg.eigvalsh(b.inertia_array)[-1], 0.0) / b.mass))
-        if not R["GYRATION_MIN_M"] <= rho <= R["GYRATION_MAX_M"]:
+        free_rot = [i for i in range(3) if b.free_mask[3 + i]]  # a point mass or held rotations: the free block
+        rho = float(np.sqrt(max(np.linalg.eigvalsh(b.inertia_array[np.ix_(free_rot, free_rot)])[-1], 0.0) / b.mass)) \
+            if free_rot else None
+        if rho is not None and not R["GYRATION_MIN_M"] <= rho <= R["GYRATION_MAX_M"]:
             out.append(("body", b_i, "inertia", f"the inertia of {b.name!r} gives a radius of gyration of {rho:.3g} "
                                                 "m (a powertrain's: 0.1 to 1 m; kg*mm^2 read as kg*m^2 makes it "
                                                 "1000 times larger, the reverse 1000 times smaller)"))

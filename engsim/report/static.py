@@ -94,6 +94,8 @@ def format_text(ops) -> str:
                          f"{ms.force[a]:10.1f} {1e-3 * ms.tangent_rates[a]:13.2f}  {seg:>7}  {lim:>10}")
         if op.modes is not None:
             names = dof_names(sysm.body_names, bare_single_body=True)
+            if sysm.is_reduced:  # the free DOF only
+                names = tuple(names[i] for i in sysm.free_index)
             idx = np.argmax(op.kinetic_energy_percent, axis=1)
             o += ["", "   mode  dynamic tangent Hz  static tangent Hz  dominant DOF (KE %)"]
             for i, (f, fs) in enumerate(zip(op.modes.frequencies_hz, op.static_modes.frequencies_hz)):
