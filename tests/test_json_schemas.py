@@ -26,12 +26,19 @@ def _example(name: str, file: str) -> str:
     return str(example_path(name).parent / file)
 
 
+#: the test data files (bodies with fewer than six DOF)
+DATA = Path(__file__).resolve().parent / "data"
+
 #: (schema, command line, exit code): one run per command and example ("{tmp}" is the test's folder).
 RUNS = [
     ("solve", ["solve", "--example", "v6-diesel", "--json"], 0),
     ("solve", ["solve", "--example", "v6-diesel-cradle", "--json", "--normalization", "mass"], 0),
     ("solve", ["solve", "--example", "v6-diesel-loaded", "--case", "wot-first-gear", "--json"], 0),
     ("static", ["static", "--example", "v6-diesel-loaded", "--json"], 0),
+    ("solve", ["solve", str(DATA / "reduced_block.toml"), "--json"], 0),  # a body with fewer than six DOF
+    ("solve", ["solve", str(DATA / "reduced_vehicle.toml"), "--json"], 0),
+    ("static", ["static", str(DATA / "reduced_vehicle.toml"), "--json"], 0),
+    ("frf", ["frf", str(DATA / "reduced_vehicle.toml"), "--n", "20", "--point", "m1", "--json"], 0),
     ("frf", ["frf", "--example", "v6-diesel", "--n", "40", "--idle-rpm", "700", "--point", "mount1", "--json"], 0),
     ("frf", ["frf", "--example", "v6-diesel-cradle", "--n", "40", "--point", "cradle", "--json"], 0),
     ("frf", ["frf", "--example", "v6-diesel-hydro", "--n", "40", "--json"], 0),

@@ -215,11 +215,11 @@ class Excitation:
             v = np.zeros(0)
         if not np.all(np.isfinite(v)):
             raise OptionError(f"excitation {self.label!r}: the load has a non-finite entry")
-        if v.shape == (system.n_dof,):
-            return v
+        if v.shape == (system.n_coordinates,):
+            return system.restrict(v)  # a reduced system's load: the free DOF's entries (held ones: guides)
         if v.shape == (6,):
-            return np.concatenate([v, np.zeros(system.n_dof - 6)])
-        raise OptionError(f"excitation {self.label!r}: expected {system.n_dof} generalized forces "
+            return system.restrict(np.concatenate([v, np.zeros(system.n_coordinates - 6)]))
+        raise OptionError(f"excitation {self.label!r}: expected {system.n_coordinates} generalized forces "
                           f"(6 per body) or 6 (a load on the engine), got shape {v.shape}")
 
     @property
@@ -244,7 +244,7 @@ def parse_excitation(text: str, system: EngineSystem) -> Excitation:
     else:
         d = parse_axis(axis, f"excitation {text!r}", crank=True)
     several = system.n_bodies > 1
-    gen = np.zeros(system.n_dof)
+    gen = np.zeros(system.n_coordinates)  # 6 per body; Excitation.on restricts it to the free DOF
     if kind == "torque":
         body = point or system.body.name
         if body not in system.body_names:
@@ -618,19 +618,22 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
     check_response_size(system, freqs.size, len(offs))
     omega = 2 * np.pi * freqs
     if system.has_dynamic:  # issue 12: K*(w) assembled at every frequency (the modal path needs constant K, C)
+        from engsim.model.system import require_full
+        require_full(system, "the response of frequency-dependent mounts")
         from engsim.analysis import dynamic_stiffness
         if method != "direct":
             raise OptionError(dynamic_stiffness.modal_refusal(system))
         x, forces = dynamic_stiffness.direct_response(system, load, freqs, damping)
     else:
         x = (_direct if method == "direct" else _modal)(m, c, k, d, load, omega)
+    x_free, x = x, system.expand(x)  # per-body 6-vectors (held entries 0)
     if len(offs):
         per_body = x.reshape(len(freqs), system.n_bodies, 6)[:, idx]  # (nf, np, 6)
         pts = np.einsum("pia,fpa->fpi", linear.point_transform(offs), per_body)
     else:
         pts = np.zeros((len(freqs), 0, 3), complex)
     if not system.has_dynamic:
-        u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x)
+        u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x_free)
         forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_rel)
     turn = properties.preload_turn(system, x.T)  # at an operating point: the preload turned with the base
     if turn is not None:

@@ -29,7 +29,8 @@ def run(args) -> int:
         path = input_path(args)
         with warnings.catch_warnings():  # read once to fail at once (exit 2); the dialogue shows the warnings
             warnings.simplefilter("ignore")
-            load(args)
+            from engsim.model.system import require_full
+            require_full(load(args), "engsim interactive")
     if args.transcript and Path(args.transcript).is_dir():
         raise UsageError(f"--transcript {args.transcript} is a folder; give a file name")
     geometry = args.geometry

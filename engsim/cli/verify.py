@@ -76,6 +76,8 @@ def _run_orders(args) -> int:
     if not (args.orders > 0 and args.orders < float("inf")):
         raise UsageError(f"--orders: give a positive engine speed in rpm, got {args.orders:g}")
     system = load(args)
+    from engsim.model.system import require_full
+    require_full(system, "engsim verify")
     path = input_path(args)
     ct = read_crank_train(path, system)
     if ct is None:
@@ -107,6 +109,8 @@ def run(args) -> int:
                              "own two checks)")
         return _run_orders(args)
     system = load(args)
+    from engsim.model.system import require_full
+    require_full(system, "engsim verify")
     if args.frf:
         from engsim.analysis.frf import parse_excitation
         option("--excite", lambda: parse_excitation(args.excite, system))  # before any run

@@ -67,7 +67,7 @@ import mujoco
 from engsim.analysis import properties
 from engsim.errors import ModelError, OptionError
 from engsim.io.geoeng import Geometry, box_geometry
-from engsim.model.system import GROUND, EngineSystem, MountCurve
+from engsim.model.system import GROUND, EngineSystem, MountCurve, require_full
 from engsim.sim import curves as _curves
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 from engsim.sim.elements import ANCHOR_LENGTH, AXIS_TAGS
@@ -262,6 +262,7 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     OptionError
         For an unknown backend or integrator, or a non-positive timestep.
     """
+    require_full(system, "the MuJoCo model")
     _check_build_options(system, mounts, gravity, rate_scale, preload, timestep, curves, dynamic)
     spec = _new_spec(system, timestep, integrator, gravity)
     wires = body_geometries(system, geometry)

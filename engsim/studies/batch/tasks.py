@@ -156,6 +156,8 @@ def run_case(task: CaseTask) -> dict:
         from engsim.analysis.solution import solve
         check_callables(task.run)
         system = task.system if task.system is not None else read_input(task.path, check=check_system)
+        from engsim.model.system import require_full
+        require_full(system, "engsim batch")
         if task.run.case is not None:
             from engsim.analysis.operating_point import solve_at
             sol, _ = solve_at(system, task.run.case, ratio=task.run.ratio)
