@@ -13,6 +13,7 @@ Mode-shape matrices follow the thesis: ``vectors[:, j]`` (columns) is mode j.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -206,14 +207,28 @@ def damped_matrices(system: EngineSystem, damping: str = "both", *, stiffness_of
     return m, c, k, d
 
 
-def check_system(system: EngineSystem) -> None:
+def check_system(system: EngineSystem, *, spread_rtol: float | None = None) -> None:
     """Raise :class:`~engsim.errors.ModelError` when ``system``'s mounts leave a rigid-body mode free
     (singular stiffness), numpy only (:func:`check_modes` of its matrices).
 
     The check every command runs after reading an input file: the readers of :mod:`engsim.io` take it as
     their ``check`` (``engsim.read_input`` passes it) and locate its message at the file's mounts.
+    ``spread_rtol``: also refuse a lowest omega^2 below this fraction of the largest (the readers pass
+    :data:`engsim.io.validate.SCALE_SPREAD_RTOL` when the model's scale looks wrong: a unit slip's signature).
     """
-    check_modes(mass_matrix(system), stiffness_matrix(system), dof_names=system.dof_names)
+    m, k = mass_matrix(system), stiffness_matrix(system)
+    check_modes(m, k, dof_names=system.dof_names)
+    if spread_rtol is not None and is_symmetric(k):
+        l_inv = np.linalg.inv(np.linalg.cholesky(m))
+        a = l_inv @ k @ l_inv.T
+        w, y = np.linalg.eigh(0.5 * (a + a.T))
+        if w[0] < spread_rtol * w[-1]:
+            v = l_inv.T @ y[:, 0]
+            names = system.dof_names
+            dof = names[int(np.argmax(np.abs(v)))]
+            raise ModelError(f"the lowest natural frequency is {math.sqrt(w[-1] / max(w[0], 0.0)) if w[0] > 0 else math.inf:.3g} "
+                             f"times below the highest (mostly {dof.split('.', 1)[-1] if system.n_bodies == 1 else dof})",
+                             field="mounts", hint=SINGULAR_HINT)
 
 
 def normalize(vectors: np.ndarray, method: str, *, m=None, k=None) -> np.ndarray:

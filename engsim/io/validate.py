@@ -532,6 +532,14 @@ def check_mount_axes(p, q, where: Where, mount: str, r=None, *, given=None) -> t
     return tuple(float(x) for x in p), tuple(float(x) for x in q), tuple(float(x) for x in rr)
 
 
+#: With an implausible scale (:func:`scale_findings`), a lowest omega^2 below this fraction of the largest is
+#: refused as the unit slip it comes from (a C.G. or mount in mm in an SI file puts the rotations 1e6 times
+#: stiffer than the translations): the spread the singularity test refused before it became a rank test with a
+#: round-off tolerance, so such files keep their units error; a plausible model with stiff and soft directions
+#: (spread down to the rank test's 1e-13) solves.
+SCALE_SPREAD_RTOL = 1e-10
+
+
 def check_system(system, where: Where, check=None, *, place=None, units_advice=None, mass_advice=None) -> None:
     """Run ``check(system)`` (a model check that needs the analysis, handed in by the caller: the readers
     do not import it; ``engsim.read_input`` hands :func:`engsim.analysis.linear.check_system`, the singular
@@ -551,7 +559,13 @@ def check_system(system, where: Where, check=None, *, place=None, units_advice=N
     advice = units_advice or 'check the units: units = "mm" reads mm, N/mm, kg*mm^2; SI (the default) is metres'
     try:
         if check is not None:
-            check(system)
+            if findings:  # the scale looks wrong: a frequency spread beyond SCALE_SPREAD_RTOL is the slip's sign
+                try:
+                    check(system, spread_rtol=SCALE_SPREAD_RTOL)
+                except TypeError:  # a check without the option
+                    check(system)
+            else:
+                check(system)
     except ModelError as exc:
         if not findings:
             raise where.error(exc.message, exc.hint) from None
