@@ -114,7 +114,7 @@ def assemble(arrays: SystemArrays, what: str = "rates", *, scale: float = 1.0) -
         # K is linear in the values for fixed positions, angles and C.G.s:
         # one (N x 3m) by (3m x (6n)^2) product (no small-matrix loops)
         basis = _unit_basis(arrays)
-        nd = lay.n_dof
+        nd = lay.n_coordinates  # assembled on the 6n coordinates (reduce() deletes held DOF)
         return (values.reshape(len(arrays), -1) @ basis).reshape(-1, nd, nd) * scale
     return _assemble_general(arrays, values, scale)
 
@@ -375,10 +375,11 @@ def solve_batch(arrays: SystemArrays, *, ratio=None, forces: bool = False,
     n = len(arrays)
     workers = threads or os.cpu_count() or 1
     if n <= CHUNK or workers == 1:
-        return _solve_chunk(arrays, ratio, forces, keep_matrices, _shared(arrays) if n > 1 else None)
+        return _solve_chunk(arrays, ratio, forces, keep_matrices,
+                            _shared(arrays) if n > 1 and not arrays.layout.is_reduced else None)
     from concurrent.futures import ThreadPoolExecutor
     from engsim.util.blas import one_blas_thread
-    shared = _shared(arrays)
+    shared = _shared(arrays) if not arrays.layout.is_reduced else None
     chunks = [np.arange(s, min(s + CHUNK, n)) for s in range(0, n, CHUNK)]
     # the chunks' products are small (8192 x 3m by 3m x 36): OpenBLAS threads of their own only contend
     # with the pool's (2 cores: 0.50 s -> 0.32 s for 100,000 systems)

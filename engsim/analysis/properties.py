@@ -252,7 +252,7 @@ def preload_stiffness_matrix(system: EngineSystem, x: np.ndarray, *, ratio=1.0) 
     ratios = np.broadcast_to(np.asarray(ratio, float), (system.n_mounts,))
     arr = kernel.SystemArrays.from_system(system)
     lay = arr.layout
-    nd = lay.n_dof
+    nd = lay.n_coordinates
     u = kernel.relative_deflection(arr, np.asarray(x, float)[None, :, None])[0, :, :, 0]  # (m, 3)
     kg = np.zeros((nd, nd))
     for j, mount in enumerate(system.mounts):
@@ -311,6 +311,8 @@ def static_deflection(system: EngineSystem, *, ratio: float | None = None,
         raise ModelError(sol.error[0], field="mounts", hint=SINGULAR_HINT)
     x = sol.static[0]
     if preload_stiffness:
+        from engsim.model.system import require_full
+        require_full(system, "the static deflection with the preload's geometric stiffness")
         if np.all(ratios == ratios[0]):
             k_static = sol.stiffness[0] / ratios[0]  # the K the kernel assembled, not a second assembly
         else:
