@@ -272,3 +272,20 @@ def test_full_systems_unchanged_dof_names():
     assert full.n_dof == 6 and not full.is_reduced and full.dof_names == tuple(f"engine.{d}" for d in DOF_NAMES)
     x = np.arange(6.0)
     assert full.expand(x) is x or np.array_equal(full.expand(x), x)
+
+
+def test_stiff_and_soft_block_turned_keeps_its_frequencies():
+    """The same block with every mount turned by one rotation (the inertia is isotropic): the frequencies are
+    invariant; the stiff mount's 1e13 N/m then puts round-off of ~1e13 * eps into the soft directions' entries
+    of K (2e-3 N/m against 200 N/m), which the 1e-5 target allows."""
+    from engsim.model.orientation import mount_rotation
+    ang = (23.0, -41.0, 67.0)
+    r = mount_rotation(ang)
+    b = RigidBody(mass=100.0, inertia=np.eye(3))
+    ms = [Mount(name=f"c{i}", position=tuple(r @ np.array((sx * 0.3, sy * 0.3, 0.0))), rates=(50.0, 50.0, 50.0),
+                angles_deg=ang) for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)])]
+    ms.append(Mount(name="stiff", position=(0.0, 0.0, 0.0), rates=(1e13, 0.0, 0.0),
+                    axes=(tuple(r[:, 2]), tuple(r[:, 0]))))
+    sol = solve(EngineSystem(body=b, mounts=ms))
+    f = np.sqrt(np.sort([2.0, 2.0, (200.0 + 1e13) / 100.0, 18.0, 18.0, 36.0])) / (2 * math.pi)
+    assert np.all(np.abs(sol.frequencies_hz / f - 1) < STIFF_SOFT_RTOL)
