@@ -15,6 +15,11 @@ has 6n DOF.  A mount at ``p`` between base ``b`` and carried body ``c`` has
 the relative deflection ``u = T(p - cg_c) x_c - T(p - cg_b) x_b`` (the motion
 of the carried-side attachment point relative to the base side; ground does
 not move), with ``T(r) = [I, -skew(r)]``, and adds ``G^T k G`` to K.
+
+Bodies with fewer than six DOF (:attr:`Layout.free`): M, K (and the damping matrices) are assembled on the 6n
+coordinates and the held DOF's rows and columns deleted (:func:`reduce`); modes, KE tables and the static
+solve are on the free DOF, the static deflection and the mount motions from the expanded shapes (held
+entries 0).  The singular-stiffness test is a rank test with a round-off tolerance (:data:`SINGULAR_RTOL`).
 """
 
 from __future__ import annotations

@@ -184,6 +184,8 @@ class Tab:
 def answer_of(text: str, path, geometry=None) -> dict:
     """``{"ok": true, "solution": <solve --json object>, "scene": <scene>}`` of a model's text."""
     system = read_model(text, path)
+    from engsim.model.system import require_full
+    require_full(system, "the web app")
     body, sol = solve_json(system)
     return {"ok": True, "solution": json.loads(body), "scene": scene(system, sol, geometry)}
 
