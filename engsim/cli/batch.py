@@ -124,6 +124,10 @@ def _summary_text(summary, output, results="full") -> str:
         o.append(f"{'mode':>6} {'min Hz':>9} {'p5':>9} {'median':>9} {'p95':>9} {'max Hz':>9}")
         for name, st in summary.stats.items():
             o.append(f"{name[4:-3]:>6} {st['min']:9.3f} {st['p5']:9.3f} {st['median']:9.3f} {st['p95']:9.3f} {st['max']:9.3f}")
+    if summary.quantities:
+        o.append(f"{'quantity':<28} {'min':>11} {'p5':>11} {'median':>11} {'p95':>11} {'max':>11}")
+        for name, st in summary.quantities.items():
+            o.append(f"{name:<28} " + " ".join(f"{st[k]:11.5g}" for k in ("min", "p5", "median", "p95", "max")))
     for name, share in summary.targets.items():
         val = share["all_modes"] if isinstance(share, dict) else share
         o.append(f"target {name}: {val * 100:.1f} % of cases")

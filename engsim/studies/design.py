@@ -64,7 +64,7 @@ from engsim.errors import InputError, ModelError
 from engsim.model.system import EngineSystem
 from engsim.parameters import ParameterSet, resolve, scalar_names
 
-__all__ = ["Study", "read_study", "build_study", "LevelParameter", "DesignOfExperiments", "ToleranceParameter",
+__all__ = ["Study", "read_study", "build_study", "quantity_columns", "LevelParameter", "DesignOfExperiments", "ToleranceParameter",
            "MonteCarlo", "Targets", "DOE_TYPES", "DISTRIBUTIONS"]
 
 #: The DOE types of ``[doe]``'s ``type``.
@@ -88,11 +88,39 @@ class Study:
 
     def __init__(self, name: str, base: EngineSystem, arrays: SystemArrays | None = None, targets: dict | None = None,
                  path: str = "", digest: str = "", parameters: ParameterSet | None = None, units: str = "SI", *,
-                 cases=None):
+                 cases=None, dynamic=None, quantities=(), crank_train=None):
         self.name, self.base, self.targets, self.path, self.digest = name, base, dict(targets or {}), path, digest
         self.parameters, self.units = parameters, units
         self._arrays, self._cases = arrays, cases
         self.layout = (arrays if arrays is not None else cases.pre).layout
+        #: the dynamic-model parameters the cases move (``(ParameterSet, (N, d) values)``, file units), or None
+        self._dynamic = dynamic
+        #: the forced-response quantities each case reports (``[[quantities]]``: ForcedQuantity objects)
+        self.quantities = tuple(quantities)
+        #: the base input's crank train (for ``max_order_mount_force_n``), or None
+        self.crank_train = crank_train
+
+    @property
+    def dynamic_names(self) -> tuple:
+        """The scalar names of the dynamic-model parameters the cases move (``mount1.dynamic.compression.m_f``)."""
+        return () if self._dynamic is None else tuple(self._dynamic[0].names)
+
+    @property
+    def dynamic_values(self) -> np.ndarray:
+        """(N, d) float: each case's values of :attr:`dynamic_names` (file units); (N, 0) without them."""
+        if self._dynamic is None:
+            return np.zeros((len(self), 0))
+        vals = self._dynamic[1]
+        if callable(vals):  # a Monte Carlo's: drawn when first read
+            vals = vals()
+            self._dynamic = (self._dynamic[0], vals)
+        return vals
+
+    @property
+    def per_case(self) -> bool:
+        """True where every case is a model of its own (dynamic parameters moved) or reports forced-response
+        quantities: a batch runs such a study case by case, not in the kernel's vectorized arrays."""
+        return self._dynamic is not None or bool(self.quantities)
 
     @property
     def arrays(self) -> SystemArrays:
@@ -117,8 +145,12 @@ class Study:
             yield start, self._arrays.take(np.arange(start, min(start + size, len(self._arrays))))
 
     def system(self, i: int) -> EngineSystem:
-        """Case ``i`` as an :class:`EngineSystem`."""
-        return self.arrays.system(i, self.base)
+        """Case ``i`` as an :class:`EngineSystem` (its mounts' dynamic models rebuilt with the case's values of
+        :attr:`dynamic_names`)."""
+        system = self.arrays.system(i, self.base)
+        if self._dynamic is None:
+            return system
+        return self._dynamic[0].with_dynamic(system, self.dynamic_values[i])
 
 
 def _number(v) -> bool:
@@ -404,7 +436,8 @@ def _slots(name, layout, where):
 
 
 def _doe_cases(base, layout, doe: DesignOfExperiments, units) -> tuple:
-    """The DOE's cases (SystemArrays, labelled) and the names it varies."""
+    """The DOE's cases (SystemArrays, labelled), the names it varies, and its dynamic-model parameters
+    ``(scalar names, (K, d) values)`` (the kernel's arrays do not hold them)."""
     parsed = []
     for i, p in enumerate(doe.parameters):
         slots = _slots(p.name, layout, f"doe.parameters[{i}]")
@@ -445,20 +478,34 @@ def _doe_cases(base, layout, doe: DesignOfExperiments, units) -> tuple:
         labels.append("doe " + ", ".join(
             f"{name}={'x' if rel else ''}{_fmt_level(pts[r])}"
             for (name, _, _, rel), pts in zip(parsed, points)))
-    return ps.to_arrays(vec, labels=labels), [n for n, _, _, _ in parsed]
+    dyn = ps.dynamic_indices
+    dynamic = ([ps.names[j] for j in dyn], vec[:, list(dyn)])
+    return ps.to_arrays(vec, labels=labels, dynamic="ignore"), [n for n, _, _, _ in parsed], dynamic
 
 
 class _MonteCarloCases:
     """``mc.samples`` random copies of each case of ``pre`` (the DOE's, or the base), generated in order."""
 
-    def __init__(self, pre: SystemArrays, mc: MonteCarlo, mps: ParameterSet | None, tols):
+    def __init__(self, pre: SystemArrays, mc: MonteCarlo, mps: ParameterSet | None, tols, dynamic=None):
         self.pre, self.mc, self.mps, self.tols = pre, mc, mps, tols
         self.total = len(pre) * mc.samples
+        # the dynamic-model parameters: (ParameterSet of their scalar names, (len(pre), d) values of the cases
+        # copied); the Monte Carlo's own dynamic entries are drawn with the others
+        self.dynamic = dynamic
 
     def chunks(self, size: int):
         """``(start, arrays)`` of the cases in order; the random factors are drawn row after row, so that
         the cases do not depend on ``size``."""
+        for start, rep, _ in self.chunks_dynamic(size):
+            yield start, rep
+
+    def chunks_dynamic(self, size: int):
+        """``(start, arrays, dynamic)``: :meth:`chunks` with each case's dynamic-model values ((n, d), file
+        units, the columns of ``self.dynamic[0]``; None without them)."""
         mc, n = self.mc, self.mc.samples
+        dps, dpre = self.dynamic if self.dynamic is not None else (None, None)
+        dcols = [] if dps is None or self.mps is None else \
+            [(j, dps.names.index(self.mps.names[j])) for j in self.mps.dynamic_indices]
         rng = np.random.default_rng(mc.seed)
 
         def factors(shape, tol):
@@ -471,26 +518,36 @@ class _MonteCarloCases:
         for start in range(0, self.total, size):
             rows = np.arange(start, min(start + size, self.total))
             rep = self.pre.take(rows // n)
+            dyn = None if dpre is None else dpre[rows // n].copy()
             if self.mps is not None:
                 vec = self.mps.from_arrays(rep)
+                for j, k in dcols:  # the copied case's value (from_arrays gives the base model's)
+                    vec[:, j] = dyn[:, k]
                 vec = vec * factors(vec.shape, self.tols)
-                rep = self.mps.to_arrays(vec, base=rep, labels=rep.labels)
+                for j, k in dcols:
+                    dyn[:, k] = vec[:, j]
+                rep = self.mps.to_arrays(vec, base=rep, labels=rep.labels, dynamic="ignore")
             else:
                 rep.rates = rep.rates * factors(rep.rates.shape, float(mc.rate_tolerance))
             rep.labels = [f"{lab}; mc {i % n}" for i, lab in zip(rows.tolist(), rep.labels)]
-            yield start, rep
+            yield start, rep, dyn
 
     def whole(self) -> SystemArrays:
         return next(self.chunks(self.total))[1]
+
+    def whole_dynamic(self) -> np.ndarray:
+        """(total, d): every case's dynamic-model values (file units)."""
+        return next(self.chunks_dynamic(self.total))[2]
 
 
 #: Cases generated at a time when a Monte Carlo's cases are checked without being kept.
 _CHECK_CHUNK = 65_536
 
 
-def _monte_carlo_cases(base, layout, arrays, mc: MonteCarlo, units) -> tuple:
+def _monte_carlo_cases(base, layout, arrays, mc: MonteCarlo, units, dynamic=None) -> tuple:
     """``mc.samples`` random copies of each case of ``arrays`` (a :class:`_MonteCarloCases`, generated when
-    read) and the names it varies."""
+    read) and the names it varies; ``dynamic``: the DOE's ``(scalar names, (K, d) values)`` of dynamic-model
+    parameters (the copies keep them; the Monte Carlo's own dynamic entries are added)."""
     n = mc.samples
     _too_many(len(arrays) * n, "monte_carlo.samples",
               "the Monte Carlo" + (f" ({n} samples of each of the {len(arrays)} DOE cases)" if len(arrays) > 1
@@ -508,7 +565,15 @@ def _monte_carlo_cases(base, layout, arrays, mc: MonteCarlo, units) -> tuple:
                          for _ in range(len(resolve(p.name, layout)))])
     else:
         names = [f"{m}.rates" for m in layout.mount_names]
-    return _MonteCarloCases(arrays, mc, mps, tols), names
+    dnames, dvals = dynamic if dynamic is not None else ([], np.zeros((len(arrays), 0)))
+    extra = [] if mps is None else [mps.names[j] for j in mps.dynamic_indices if mps.names[j] not in dnames]
+    dyn = None
+    if dnames or extra:
+        dps = ParameterSet(base, list(dnames) + extra, units=units)
+        base_v = dps.as_vector()
+        dvals = np.column_stack([dvals] + [np.full(len(arrays), base_v[len(dnames) + i]) for i in range(len(extra))])
+        dyn = (dps, dvals)
+    return _MonteCarloCases(arrays, mc, mps, tols, dyn), names
 
 
 def _check_cases(arrays, cases):
@@ -541,16 +606,17 @@ def _not_physical(i, label, reason, bad, total):
                      hint="check the parameter values and ranges")
 
 
-def _design_digest(base, doe, monte_carlo, targets, units) -> str:
+def _design_digest(base, doe, monte_carlo, targets, units, quantities=()) -> str:
     """The digest of a study built in code: its base (as TOML) and tables, which fix every case."""
     from engsim.io import format_toml
-    text = "\n".join([format_toml(base), repr(doe), repr(monte_carlo), repr(targets), units])
+    text = "\n".join([format_toml(base), repr(doe), repr(monte_carlo), repr(targets), units]
+                     + ([repr(tuple(quantities))] if quantities else []))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, monte_carlo: MonteCarlo | None = None,
                 targets: Targets | None = None, name: str = "study", units: str = "SI", path: str = "",
-                digest: str | None = None) -> Study:
+                digest: str | None = None, quantities=(), crank_train=None) -> Study:
     """A study's cases on ``base``: the DOE's points (or the base alone), then the Monte Carlo's samples of each.
 
     Parameters
@@ -566,6 +632,15 @@ def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, m
     digest : str, optional
         What fixes every case, part of every case key (a file's: of its text, base file and seed); default:
         the digest of ``base`` and the tables.
+    quantities : sequence of ForcedQuantity
+        Forced-response quantities each case reports (:class:`~engsim.studies.optimize.forced.ForcedQuantity`:
+        ``transmitted_force_n``, ``loss_peak_hz``, ``max_order_mount_force_n``; a file's ``[[quantities]]``).
+    crank_train : CrankTrain, optional
+        The base input's crank train, which ``max_order_mount_force_n`` needs.
+
+    A study that moves parameters of the mounts' dynamic models (``mount1.dynamic.compression.m_f``) or
+    reports quantities is run case by case by a batch (:attr:`Study.per_case`): each case's model is
+    the base with the case's values, its dynamic models rebuilt (:meth:`Study.system`).
 
     Raises
     ------
@@ -580,26 +655,72 @@ def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, m
             raise ModelError(f"expected a {cls.__name__}, got {type(value).__name__}", field=fld)
     if base is None:
         raise ModelError("a study needs a base system", field="base")
+    quantities = _check_quantities(base, quantities, crank_train)
     arrays = SystemArrays.from_system(base)
     layout = arrays.layout
     all_names = []
+    dynamic = None
     if doe is not None:
-        arrays, names = _doe_cases(base, layout, doe, units)
+        arrays, names, dynamic = _doe_cases(base, layout, doe, units)
         all_names += names
     cases = None
     if monte_carlo is not None:
-        cases, names = _monte_carlo_cases(base, layout, arrays, monte_carlo, units)
+        cases, names = _monte_carlo_cases(base, layout, arrays, monte_carlo, units, dynamic)
         all_names += names
+        dyn = None if cases.dynamic is None else (cases.dynamic[0], cases.whole_dynamic)
+    else:
+        dyn = (ParameterSet(base, dynamic[0], units=units), dynamic[1]) if dynamic and dynamic[0] else None
     _check_cases(arrays, cases)
     targets = targets or Targets()
     scalars = _unique([s for n in all_names for s in scalar_names(n, layout)])
     params = ParameterSet(base, scalars, units=units) if scalars else None
-    return Study(name=str(name), base=base, arrays=None if cases is not None else arrays, targets=targets.as_dict(),
-                 path=str(path), digest=digest or _design_digest(base, doe, monte_carlo, targets, units),
-                 parameters=params, units=units, cases=cases)
+    study = Study(name=str(name), base=base, arrays=None if cases is not None else arrays, targets=targets.as_dict(),
+                  path=str(path), digest=digest or _design_digest(base, doe, monte_carlo, targets, units,
+                                                                   quantities),
+                  parameters=params, units=units, cases=cases, dynamic=dyn, quantities=quantities,
+                  crank_train=crank_train)
+    if dyn is not None:
+        _check_dynamic(study)
+    return study
 
 
-_TOP_KEYS = {"base", "example", "name", "doe", "monte_carlo", "targets"}
+def _check_quantities(base, quantities, crank_train) -> tuple:
+    """The forced-response quantities of a study, checked on its base (field ``quantities[i].KEY``)."""
+    from engsim.studies.optimize.forced import ForcedQuantity, check_quantity
+    out = tuple(quantities or ())
+    for i, q in enumerate(out):
+        if not isinstance(q, ForcedQuantity):
+            raise ModelError(f"expected a ForcedQuantity, got {type(q).__name__}", field=f"quantities[{i}]",
+                             hint='ForcedQuantity("loss_peak_hz", mount="mount1", axis="compression")')
+        try:
+            check_quantity(base, q)
+        except ModelError as exc:
+            raise _prefixed(exc, f"quantities[{i}]") from None
+        if q.quantity == "max_order_mount_force_n" and crank_train is None:
+            raise ModelError("max_order_mount_force_n needs the base input's [crank_train]",
+                             field=f"quantities[{i}].quantity",
+                             hint="add a [crank_train] to the base file, or use transmitted_force_n")
+    return out
+
+
+def _check_dynamic(study: Study):
+    """Refuse a study with a case whose dynamic-model values are not physical (``m_f <= 0``: the first
+    named, with the count), checked on the base model (the model's own checks)."""
+    dps, vals = study._dynamic[0], study.dynamic_values
+    first, bad = None, 0
+    for i, row in enumerate(vals):
+        try:
+            dps.with_dynamic(study.base, row)
+        except ModelError as exc:
+            bad += 1
+            if first is None:
+                first = (i, exc.message)
+    if first is not None:
+        i, reason = first
+        _not_physical(i, study.arrays.labels[i], reason, bad, len(study))
+
+
+_TOP_KEYS = {"base", "example", "name", "doe", "monte_carlo", "targets", "quantities"}
 _DOE_KEYS = {"type", "parameters", "samples", "seed"}
 _MC_KEYS = {"samples", "seed", "distribution", "rate_tolerance_percent", "sigma_level", "parameters"}
 _TARGET_KEYS = {"min_dominant_ke_percent", "frequency_band_hz"}
@@ -614,6 +735,10 @@ def _field_line(loc, fld: str):
         if key == "range" and line == loc.find(table, i):  # no range: a latin hypercube's scale = [lo, hi]
             line = loc.find(table, i, "scale")
         return line
+    m = re.fullmatch(r"quantities\[(\d+)\](?:\.(\w+))?", fld)
+    if m:
+        line = loc.find("quantities", int(m[1]), m[2])
+        return line if line is not None else loc.find("quantities", int(m[1]))
     m = re.fullmatch(r"(doe|monte_carlo)\.parameters(\.name)?", fld)
     if m:
         heads = loc.headers(f"{m[1]}.parameters")
@@ -705,6 +830,47 @@ def _tolerance_parameter(p) -> ToleranceParameter:
     return ToleranceParameter(p.get("name"), p["tolerance_percent"])
 
 
+def _read_quantities(doc, err, loc) -> tuple:
+    """``[[quantities]]``: the forced-response quantities each case reports, with the keys (and spelling)
+    of an optimization's constraint (:data:`engsim.studies.optimize.spec.FORCED_KEYS`)."""
+    from engsim.studies.optimize.forced import FORCED_QUANTITIES, ForcedQuantity
+    from engsim.studies.optimize.spec import FORCED_KEYS
+    entries = doc.get("quantities")
+    if entries is None:
+        return ()
+    if not isinstance(entries, list):
+        raise err("quantities must be [[quantities]] tables", "quantities",
+                  'e.g. [[quantities]] quantity = "loss_peak_hz", mount = "mount1", axis = "compression"')
+    heads = loc.headers("quantities")
+    out = []
+    for i, q in enumerate(entries):
+        where, line = f"quantities[{i}]", heads[i] if i < len(heads) else None
+        if not isinstance(q, dict):
+            raise err("expected a table", where, line=line)
+        bad = sorted(set(q) - {"quantity", *FORCED_KEYS})
+        if bad:
+            raise err(f"unknown key(s) {bad} in [[quantities]]", f"{where}.{bad[0]}",
+                      f"allowed: quantity and its keys ({', '.join(FORCED_KEYS)})")
+        if "quantity" not in q:
+            raise err("missing quantity", f"{where}.quantity", f"quantity = one of {', '.join(FORCED_QUANTITIES)}",
+                      line=line)
+        try:
+            out.append(ForcedQuantity(q["quantity"], **{k: q[k] for k in FORCED_KEYS if k in q}))
+        except ModelError as exc:
+            raise _prefixed(exc, where) from None
+        except TypeError:
+            raise err("the keys of a quantity must be numbers, lists of numbers or text", where, line=line) from None
+    return tuple(out)
+
+
+def quantity_columns(quantities) -> tuple:
+    """The result columns of a study's forced-response quantities: the quantity's name
+    (``transmitted_force_n``), or ``q<k>_<name>`` (k: its place in ``[[quantities]]``, from 1) where the
+    study names that quantity more than once."""
+    names = [q.quantity for q in quantities]
+    return tuple(n if names.count(n) == 1 else f"q{k + 1}_{n}" for k, n in enumerate(names))
+
+
 def _read_targets(doc, err) -> Targets:
     targets = doc.get("targets", {})
     if not isinstance(targets, dict):
@@ -744,7 +910,7 @@ def read_study(path) -> Study:
     unknown = set(doc) - _TOP_KEYS
     if unknown:
         raise err(f"unknown key(s) {sorted(unknown)}", sorted(unknown)[0],
-                  "allowed: base, example, name, [doe], [monte_carlo], [targets]")
+                  "allowed: base, example, name, [doe], [monte_carlo], [targets], [[quantities]]")
     if ("base" in doc) == ("example" in doc):
         raise err("give exactly one of 'base' (an input file) or 'example'", "base")
     if "base" in doc:
@@ -762,10 +928,16 @@ def read_study(path) -> Study:
         doe = _read_doe(doc, err, loc)
         mc = _read_monte_carlo(doc, err, loc)
         targets = _read_targets(doc, err)
+        quantities = _read_quantities(doc, err, loc)
+        crank_train = None
+        if any(q.quantity == "max_order_mount_force_n" for q in quantities):
+            from engsim.io.crank_train import read_crank_train
+            crank_train = read_crank_train(base_path, base)
         seed = mc.seed if mc is not None else None
         digest = hashlib.sha256(text.encode() + base_text + repr(seed).encode()).hexdigest()
         return build_study(base, doe=doe, monte_carlo=mc, targets=targets, name=str(doc.get("name", path.stem)),
-                           units=units, path=str(path), digest=digest)
+                           units=units, path=str(path), digest=digest, quantities=quantities,
+                           crank_train=crank_train)
     except ModelError as exc:
         raise err(exc.message, exc.field, exc.hint) from None
 

@@ -20,7 +20,7 @@ from engsim.studies.batch.executors import Executor, LocalExecutor
 from engsim.studies.batch.results import ResultsFile
 from engsim.studies.batch.stream import RESULTS_MODES, stream_study
 from engsim.studies.batch.summaries import remove_dead_streams, remove_summaries, write_summaries
-from engsim.studies.batch.table import ResultTable, summarize
+from engsim.studies.batch.table import ResultTable, quantity_stats, summarize
 from engsim.studies.batch.tasks import (BatchOptions, check_callables, file_tasks, lazy_study_tasks, run_case,
                                         study_keys)
 from engsim.studies.batch.vectorized import analytic_study
@@ -31,7 +31,9 @@ __all__ = ["BatchSummary", "BatchWriteError", "run_batch", "case_systems"]
 @dataclass
 class BatchSummary:
     """What a batch did: cases in all, run, failed, skipped (done before, or by another resumed run), the
-    seconds it took, and the summary's frequency statistics and target shares (:func:`summarize`)."""
+    seconds it took, and the summary's frequency statistics and target shares (:func:`summarize`);
+    ``quantities``: the statistics of a study's forced-response quantities by column (:func:`quantity_stats`;
+    empty without ``[[quantities]]``)."""
 
     total: int
     done: int
@@ -40,6 +42,7 @@ class BatchSummary:
     seconds: float
     stats: dict = field(default_factory=dict)
     targets: dict = field(default_factory=dict)
+    quantities: dict = field(default_factory=dict)
 
 
 def _run_options(outdir, options, verify, animate, ratio, verifier, renderer) -> BatchOptions:
@@ -173,7 +176,8 @@ def run_batch(outdir, *, files=(), studies=(), options: BatchOptions | None = No
     options = run.record()
     # a run of analytic studies alone writes its lines from a background thread (they trail the formatting
     # by a few chunks); a run with cases of files, verified or animated writes each line as its case ends
-    vector_only = bool(studies) and not files and not (verify or animate or run.case is not None)
+    per_case = any(s.per_case for s in studies)  # dynamic parameters or forced quantities: case by case
+    vector_only = bool(studies) and not files and not (verify or animate or run.case is not None or per_case)
     streamed = vector_only and len(studies) == 1 and not resume
     _check_results_mode(results, streamed)
     _check_held_cases(studies, streamed)
@@ -211,7 +215,8 @@ def _check_results_mode(results, streamed):
         raise OptionError(f"results={results!r}: expected \"full\" or \"summary\"")
     if results == "summary" and not streamed:
         raise OptionError('results="summary" writes summary.json alone, for a fresh run of one analytic study: '
-                          "not with input files, verify=True, animate=True, a load case, several studies or "
+                          "not with input files, verify=True, animate=True, a load case, several studies, "
+                          "dynamic-model parameters or [[quantities]] (run case by case) or "
                           "resume=True (no per-case results to resume from)")
 
 
@@ -247,7 +252,7 @@ def _run(outdir, files, studies, run, options, executor, results, progress, veri
     """The batch of :func:`run_batch` on its open ``results`` (closed at the end, whatever happens)."""
     t0 = time.perf_counter()
     tasks = file_tasks(files, run)
-    vectorized = [s for s in studies if not (verify or animate or run.case is not None)]
+    vectorized = [s for s in studies if not (verify or animate or run.case is not None or s.per_case)]
     makers = {}  # the per-case study tasks' systems, made as the executor draws them
     for s in studies:
         if s not in vectorized:
@@ -309,7 +314,7 @@ def _run(outdir, files, studies, run, options, executor, results, progress, veri
     table, stats, met = _summarize_run(outdir, studies, all_keys, results, chunks)
     failed = int(len(table) - table.ok.sum())
     return BatchSummary(total=total, done=counters["done"], failed=failed, skipped=counters["skipped"],
-                        seconds=time.perf_counter() - t0, stats=stats, targets=met)
+                        seconds=time.perf_counter() - t0, stats=stats, targets=met, quantities=quantity_stats(table))
 
 
 def case_systems(outdir, *, files=(), studies=(), options: BatchOptions | None = None) -> dict:

@@ -95,12 +95,14 @@ def remove_summaries(outdir, *, stale: bool = False):
                 tmp.unlink(missing_ok=True)
 
 
-def summary_cols(nm: int) -> list:
-    """The summary table's columns for systems of up to ``nm`` DOF (shorter rows padded)."""
+def summary_cols(nm: int, quantities=()) -> list:
+    """The summary table's columns for systems of up to ``nm`` DOF (shorter rows padded), then those of a
+    study's forced-response ``quantities`` (their column names; N or Hz), when it has any."""
     return (["key", "source", "label", "status"] + [f"f{j}_hz" for j in range(1, nm + 1)]
             + [f"mode{j}_dominant" for j in range(1, nm + 1)]
             + [f"mode{j}_dominant_ke_percent" for j in range(1, nm + 1)]
-            + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"])
+            + [f"static_{d.lower()}" for d in DOF_NAMES] + ["verify_passed", "verify_max_rel_error", "error"]
+            + list(quantities))
 
 
 def write_summaries(outdir, table: ResultTable, stats, met, results=None, stream=None):
@@ -113,7 +115,7 @@ def write_summaries(outdir, table: ResultTable, stats, met, results=None, stream
     outdir = Path(outdir)
     remove_summaries(outdir)  # never leave a previous run's summary beside these results
     nm = table.freq.shape[1]  # as many mode columns as the largest system has DOF; shorter rows padded
-    cols = summary_cols(nm)
+    cols = summary_cols(nm, table.quantities or ())
     if stream is not None:
         digests = stream.publish()
     else:
@@ -139,15 +141,20 @@ def write_summaries(outdir, table: ResultTable, stats, met, results=None, stream
             raise pq_result["error"]
         if pq_result.get("digest"):
             digests["summary.parquet"] = pq_result["digest"]
+    from engsim.studies.batch.table import quantity_stats
     write_summary_json(outdir, len(table), int(len(table) - table.ok.sum()), stats, met, results=results,
-                       digests=digests)
+                       digests=digests, quantities=quantity_stats(table))
 
 
-def write_summary_json(outdir, cases: int, failed: int, stats, met, *, results=None, digests=None):
+def write_summary_json(outdir, cases: int, failed: int, stats, met, *, results=None, digests=None,
+                       quantities=None):
     """summary.json: the counts, the statistics and targets; with ``results`` ``(lines, sha256)`` of
-    results.jsonl, what it summarizes (and ``digests``, the summary files' sha256 by name)."""
+    results.jsonl, what it summarizes (and ``digests``, the summary files' sha256 by name); ``quantities``:
+    the statistics of a study's forced-response quantities by column (``quantity_stats``, only when given)."""
     from engsim.io.atomic import write_text_atomic
     summary = {"cases": cases, "failed": failed, "frequency_stats": stats, "targets": met}
+    if quantities:
+        summary["quantity_stats"] = quantities
     if results is not None:
         summary["summarizes"] = {"results.jsonl": {"lines": results[0], "sha256": results[1]},
                                  "files": digests or {}}
@@ -158,6 +165,10 @@ def csv_body(table: ResultTable, nm) -> str:
     """The rows of summary.csv (after its header line), each ending in a line break."""
     if table.csv_texts is not None:  # one study's columns, preformatted chunk by chunk
         return "".join(table.csv_texts)
+    qcols = list(table.quantities or ())
+    qtail = [""] * len(table) if not qcols else [
+        "," + ",".join("" if not np.isfinite(v) else _numbers([v]) for v in row)
+        for row in np.column_stack([table.quantities[c] for c in qcols]).tolist()]
     lines = []
     failed_body = "," * (3 * nm + 5)
     src_cache = {}
@@ -173,10 +184,10 @@ def csv_body(table: ResultTable, nm) -> str:
         if pre is not None:
             n, fs, d, ks, sts = pre
             if n == nm:
-                lines.append(f"{key},{src_cache[src]},{lab},ok,{fs},{d},{ks},{sts},,,")
+                lines.append(f"{key},{src_cache[src]},{lab},ok,{fs},{d},{ks},{sts},,,{qtail[i]}")
             else:
                 pad = "," * (nm - n)
-                lines.append(f"{key},{src_cache[src]},{lab},ok,{fs}{pad},{d}{pad},{ks}{pad},{sts},,,")
+                lines.append(f"{key},{src_cache[src]},{lab},ok,{fs}{pad},{d}{pad},{ks}{pad},{sts},,,{qtail[i]}")
             continue
         status = "ok" if table.ok[i] else "failed"
         v = table.verify[i] or {}
@@ -189,7 +200,7 @@ def csv_body(table: ResultTable, nm) -> str:
             body = failed_body
         tail = ",".join((csv_field(v.get("passed", "")), csv_field(v.get("max_rel_error", "")),
                          csv_field(table.errors[i] or "")))
-        lines.append(f"{key},{src_cache[src]},{lab},{status},{body},{tail}")
+        lines.append(f"{key},{src_cache[src]},{lab},{status},{body},{tail}{qtail[i]}")
     return "".join(line + "\n" for line in lines)
 
 
@@ -238,6 +249,8 @@ def _arrow_table(pa, table: ResultTable, cols):
         data["verify_passed"] = pa.nulls(n, pa.bool_())
         data["verify_max_rel_error"] = pa.nulls(n, pa.float64())
     data["error"] = table.errors
+    for c, col in (table.quantities or {}).items():
+        data[c] = num(col)
     return pa.table({c: data[c] for c in cols}, schema=_arrow_schema(pa, cols))
 
 

@@ -2,7 +2,8 @@
 
 :class:`ResultTable` puts the dict records (files, verified cases, resumed lines) and the vectorized
 studies' column blocks side by side, in key order; :func:`summarize` computes the per-mode frequency
-statistics and the share of cases meeting a study's targets.
+statistics and the share of cases meeting a study's targets, :func:`quantity_stats` those of a study's
+forced-response quantities.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ResultTable", "summarize", "column_stats", "ke_target", "band_target"]
+__all__ = ["ResultTable", "summarize", "quantity_stats", "column_stats", "ke_target", "band_target"]
 
 
 @dataclass
@@ -33,6 +34,7 @@ class ResultTable:
     dom_idx: np.ndarray | None = None   # (N, widest) indices into dom_names (-1: none), when all rows are columns
     dom_names: np.ndarray | None = None
     csv_texts: list | None = None       # the CSV body, chunk by chunk, when every chunk preformatted it
+    quantities: dict | None = None      # forced-response quantity column -> (N,) float (NaN: failed, or none)
 
     def dom_of(self, i) -> list:
         """The dominant DOF names of row ``i``."""
@@ -77,6 +79,10 @@ class ResultTable:
                 t.dom_ke[i, :nf] = r["dominant_ke_percent"]
                 t.static_cg[i] = r["static_cg"]
                 t.dom[i] = r["dominant_dof"]
+                for c, v in (r.get("quantities") or {}).items():
+                    if t.quantities is None:
+                        t.quantities = {}
+                    t.quantities.setdefault(c, np.full(n, np.nan))[i] = v
         for cid, (pos, idx) in vec_pos.items():
             c = vec_src[cid]
             pos, idx = np.array(pos), np.array(idx)
@@ -128,6 +134,17 @@ def ke_target(lim) -> str:
 def band_target(lo, hi) -> str:
     """The name of a ``frequency_band_hz`` target's share."""
     return f"frequencies_in_{lo:g}_{hi:g}_hz"
+
+
+def quantity_stats(table: ResultTable) -> dict:
+    """:func:`column_stats` of each forced-response quantity column over the cases that have it (N or Hz);
+    empty without quantities."""
+    out = {}
+    for c, col in (table.quantities or {}).items():
+        col = col[np.isfinite(col)]
+        if col.size:
+            out[c] = column_stats(col.copy())
+    return out
 
 
 def summarize(table: ResultTable, targets) -> tuple:

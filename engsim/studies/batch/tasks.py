@@ -24,7 +24,7 @@ from engsim.util.version import ENGSIM_VERSION
 
 __all__ = ["BatchOptions", "CaseTask", "run_case", "file_tasks", "study_tasks", "lazy_study_tasks", "study_keys",
            "study_key_prefix",
-           "case_key", "options_digest", "record_labels", "summary_fields", "check_callables"]
+           "case_key", "options_digest", "record_labels", "summary_fields", "quantity_fields", "check_callables"]
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,9 @@ class BatchOptions:
 class CaseTask:
     """One case: where it comes from and what to run. ``system`` or ``path``.
 
-    ``options`` is the JSON record of ``run`` (:meth:`BatchOptions.record`).
+    ``options`` is the JSON record of ``run`` (:meth:`BatchOptions.record`).  ``quantities``: a study's
+    forced-response quantities (:class:`~engsim.studies.optimize.forced.ForcedQuantity`), evaluated on the
+    case's model into its record's ``quantities`` (``crank_train``: the base input's, for the order force).
     """
 
     key: str
@@ -101,6 +103,8 @@ class CaseTask:
     system: object = None
     path: str | None = None
     run: BatchOptions = BatchOptions()
+    quantities: tuple = ()
+    crank_train: object = None
 
 
 def options_digest(options: dict) -> bytes:
@@ -164,6 +168,8 @@ def run_case(task: CaseTask) -> dict:
             sol = solve(system, ratio=task.run.ratio)
         rec.update(summary_fields(sol.frequencies_hz, sol.kinetic_energy_percent, sol.static.x,
                                    kernel.Layout.of(system)))
+        if task.quantities:
+            rec["quantities"] = quantity_fields(system, task.quantities, task.crank_train)
         if task.run.verify is not None:
             rec["verify"] = task.run.verifier(system, task.run.verify)
         if task.run.animate:
@@ -176,6 +182,14 @@ def run_case(task: CaseTask) -> dict:
         rec["error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
     rec["seconds"] = time.perf_counter() - t0
     return rec
+
+
+def quantity_fields(system, quantities, crank_train=None) -> dict:
+    """A case's forced-response quantities by result column (:func:`engsim.studies.design.quantity_columns`):
+    N or Hz, each from :func:`engsim.studies.optimize.forced.evaluate` on the case's model."""
+    from engsim.studies.design import quantity_columns
+    from engsim.studies.optimize.forced import evaluate
+    return {c: evaluate(system, q, crank_train=crank_train) for c, q in zip(quantity_columns(quantities), quantities)}
 
 
 def check_callables(run: BatchOptions):
@@ -216,7 +230,8 @@ def study_tasks(study, run: BatchOptions) -> list:
     out = []
     for i, key in enumerate(study_keys(study, options)):
         out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options,
-                            system=study.system(i), run=run))
+                            system=study.system(i), run=run, quantities=study.quantities,
+                            crank_train=study.crank_train))
     return out
 
 
@@ -227,7 +242,8 @@ def lazy_study_tasks(study, run: BatchOptions, makers: dict) -> list:
     options = run.record()
     out = []
     for i, key in enumerate(study_keys(study, options)):
-        out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options, run=run))
+        out.append(CaseTask(key=key, source=study.path, label=study.arrays.labels[i], options=options, run=run,
+                            quantities=study.quantities, crank_train=study.crank_train))
         makers[key] = (study, i)
     return out
 
