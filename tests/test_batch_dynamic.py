@@ -221,6 +221,7 @@ def test_max_order_mount_force_equals_engsim_orders_for_each_case(tmp_path):
     (lambda s: s.replace("[30.0, 60.0, 100.0]", "[-5.0, 60.0]"), "m_f: must be a positive finite number"),
     (lambda s: s + '[[quantities]]\nquantity = "max_order_mount_force_n"\nrpm = [700, 1500, 100]\n',
      "max_order_mount_force_n needs the base input's [crank_train]"),
+    (lambda s: s.split("[[quantities]]")[0], "reports no forced-response quantity"),
     (lambda s: s + '[[quantities]]\nquantity = "loss_peak_hz"\nmount = "mount1"\nexcite = "force:z"\n',
      "unknown key 'excite' for loss_peak_hz"),
 ])

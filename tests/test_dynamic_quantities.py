@@ -230,8 +230,9 @@ def test_monte_carlo_of_m_f_reports_the_quantity():
 
 
 def test_a_study_moving_a_dynamic_parameter_is_refused_not_silently_constant(tmp_path):
-    # the batch kernel's cases are arrays without the dynamic models: a study varying m_f would give identical
-    # cases, so it is refused in one line (exit 2), and nothing is written
+    # m_f does not move the modes: a study varying it without a forced-response quantity ([[quantities]]) would
+    # report identical cases, so it is refused in one line (exit 2), and nothing is written (with [[quantities]]
+    # it runs case by case: tests/test_batch_dynamic.py)
     import subprocess
     import sys
     study = tmp_path / "study.toml"
@@ -241,6 +242,7 @@ def test_a_study_moving_a_dynamic_parameter_is_refused_not_silently_constant(tmp
                          capture_output=True, text=True, cwd=tmp_path)
     assert run.returncode == 2 and "Traceback" not in run.stderr
     assert "dynamic model" in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    assert "[[quantities]]" in run.stderr
     assert not (tmp_path / "o").exists()
     ps = ParameterSet(HYDRO, [M_F])
     with pytest.raises(ModelError, match="do not hold"):

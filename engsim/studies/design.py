@@ -670,6 +670,12 @@ def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, m
         dyn = None if cases.dynamic is None else (cases.dynamic[0], cases.whole_dynamic)
     else:
         dyn = (ParameterSet(base, dynamic[0], units=units), dynamic[1]) if dynamic and dynamic[0] else None
+    if dyn is not None and not quantities:
+        raise ModelError(f"the study moves parameters of the mounts' dynamic models ({', '.join(dyn[0].names)}), "
+                         "which do not move the modes, and reports no forced-response quantity",
+                         field="doe.parameters.name" if dynamic and dynamic[0] else "monte_carlo.parameters.name",
+                         hint='add a [[quantities]] table (quantity = "transmitted_force_n" with mount, '
+                              'frequencies_hz and excite; or "loss_peak_hz", "max_order_mount_force_n")')
     _check_cases(arrays, cases)
     targets = targets or Targets()
     scalars = _unique([s for n in all_names for s in scalar_names(n, layout)])
