@@ -245,3 +245,21 @@ def test_a_study_of_static_parameters_alone_is_unchanged(tmp_path):
     assert summary.quantities == {}
     assert "quantity_stats" not in json.loads((tmp_path / "out" / "summary.json").read_text())
     assert "quantities" not in json.loads((tmp_path / "out" / "results.jsonl").read_text().splitlines()[0])
+
+
+def test_the_outputs_validate_against_the_batch_schemas(grid):
+    """results.jsonl's ``quantities`` and summary.json's ``quantity_stats`` are in the batch schemas (the
+    validators of tests/test_json_schemas.py); a wrong column name or a non-number is refused."""
+    from test_json_schemas import assert_valid, validator
+    tmp, _ = grid
+    summary = json.loads((tmp / "out" / "summary.json").read_text())
+    assert_valid("batch-summary", summary)
+    recs = _records(tmp / "out")
+    for rec in recs:
+        assert_valid("batch-results", rec, rec["label"])
+    rec = recs[0]
+    assert not validator("batch-results").is_valid({**rec, "quantities": {"force": 1.0}})
+    assert not validator("batch-results").is_valid({**rec, "quantities": {"loss_peak_hz": "7.5"}})
+    assert validator("batch-results").is_valid({**rec, "quantities": {"q2_loss_peak_hz": 7.5}})
+    stats = summary["quantity_stats"]
+    assert not validator("batch-summary").is_valid({**summary, "quantity_stats": {"mode1_hz": stats["loss_peak_hz"]}})
