@@ -263,3 +263,18 @@ def test_the_outputs_validate_against_the_batch_schemas(grid):
     assert validator("batch-results").is_valid({**rec, "quantities": {"q2_loss_peak_hz": 7.5}})
     stats = summary["quantity_stats"]
     assert not validator("batch-summary").is_valid({**summary, "quantity_stats": {"mode1_hz": stats["loss_peak_hz"]}})
+
+
+def test_the_report_ranks_the_cases_by_a_quantity_column(grid):
+    """``--report-sort transmitted_force_n``: the largest force is the worst by default (a force)."""
+    from engsim.report import html
+    tmp, _ = grid
+    shutil.copytree(tmp / "out", tmp / "ranked")
+    r = _engsim("batch", "--study", "grid.study.toml", "-o", "ranked", "--resume", "--report", "--report-sort",
+                "transmitted_force_n", cwd=tmp)
+    assert r.returncode == 0, r.stderr
+    assert "ranked by transmitted_force_n (highest worst)" in r.stderr
+    recs = _records(tmp / "ranked")
+    worst = max(recs, key=lambda rec: rec["quantities"]["transmitted_force_n"])
+    assert html.ranked_keys(tmp / "ranked", sort="transmitted_force_n", worst="high")[0] == worst["key"]
+    assert "m_f=30" in worst["label"]  # the lightest fluid mass passes the most force at these frequencies

@@ -15,7 +15,8 @@ __all__ = ["register", "run"]
 
 #: Summary columns ``--report-sort`` can rank by (f1_hz, mode3_dominant_ke_percent, static_z, ...).
 REPORT_SORT = re.compile(r"min_dominant_ke_percent|f\d+_hz|mode\d+_dominant_ke_percent|"
-                         r"static_(x|y|z|thetax|thetay|thetaz)|verify_max_rel_error")
+                         r"static_(x|y|z|thetax|thetay|thetaz)|verify_max_rel_error|"
+                         r"(q\d+_)?(transmitted_force_n|loss_peak_hz|max_order_mount_force_n)")
 
 
 def register(subparsers):
@@ -51,10 +52,11 @@ def register(subparsers):
                    help="with --report: a design report (reports/KEY.html) for each of the N worst cases")
     p.add_argument("--report-sort", metavar="COLUMN",
                    help="with --report: the summary column that ranks the cases (default min_dominant_ke_percent, "
-                        "the worst-decoupled mode; or f1_hz, mode3_dominant_ke_percent, static_z, ...)")
+                        "the worst-decoupled mode; or f1_hz, mode3_dominant_ke_percent, static_z, a study's "
+                        "[[quantities]] column such as transmitted_force_n, ...)")
     p.add_argument("--report-worst", choices=("low", "high"),
-                   help="with --report: which end of --report-sort is worse (default: low; high for static_* and "
-                        "verify_max_rel_error)")
+                   help="with --report: which end of --report-sort is worse (default: low; high for static_*, "
+                        "verify_max_rel_error and the forces *_force_n)")
     add_case(p)
     p.set_defaults(func=run)
 
@@ -87,7 +89,8 @@ def _check_report(args):
     if args.report_sort and not REPORT_SORT.fullmatch(args.report_sort):
         raise UsageError(f"--report-sort {args.report_sort!r}: expected a numeric summary column: "
                          "min_dominant_ke_percent (default), f<N>_hz, mode<N>_dominant_ke_percent, "
-                         "static_x .. static_thetaz or verify_max_rel_error")
+                         "static_x .. static_thetaz, verify_max_rel_error or a study's [[quantities]] column "
+                         "(transmitted_force_n, loss_peak_hz, max_order_mount_force_n)")
     if args.report_cases is not None and args.report_cases < 0:
         raise UsageError(f"--report-cases must be >= 0, got {args.report_cases}")
     if args.report_cases:
@@ -219,7 +222,8 @@ def _report(args, files, studies, options):
     from engsim.report import html
     out = Path(args.output)
     sort = args.report_sort or html.DEFAULT_SORT
-    worst = args.report_worst or ("high" if sort.startswith(("verify_", "static_")) else "low")
+    worst = args.report_worst or ("high" if sort.startswith(("verify_", "static_")) or sort.endswith("_force_n")
+                                  else "low")
     written, links = [], []
     n = args.report_cases or 0
     if n:
