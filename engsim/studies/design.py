@@ -30,10 +30,19 @@ Study file (TOML)::
     min_dominant_ke_percent = 80
     frequency_band_hz = [4.0, 20.0]
 
+    [[quantities]]                # optional: forced-response quantities each case reports
+    quantity = "transmitted_force_n"   # or loss_peak_hz (mount, axis), max_order_mount_force_n (rpm, ...)
+    mount = "mount1"              # the keys of an optimization's constraint (engsim.studies.optimize.spec)
+    frequencies_hz = [7.5, 12.0]
+    excite = "torque:y"
+
 Parameter names are those of :mod:`engsim.parameters` (``engine.mass``,
 ``engine.inertia.xy``, ``mount1.rates.compression``, ``mount1.rates``,
 ``mount3.position.z``, ``mount2.angles_deg.y``, ``cradle.cg.z``, ...),
-values in the units of the base file.  A vector name sets all its entries
+values in the units of the base file; ``mount1.dynamic.compression.m_f`` (a parameter of a mount's dynamic
+model) too, in a study that reports ``[[quantities]]`` (those parameters do not move the modes): such a
+study's cases are models of their own (:meth:`Study.system`), run case by case by a batch
+(:attr:`Study.per_case`).  A vector name sets all its entries
 (one value for all, or one list per level).  A study written with a name of
 the former vocabulary (``mass``, ``mount1.rate.compression``, ``angle.y``)
 is rejected with a message naming the new one.

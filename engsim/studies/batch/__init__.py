@@ -8,7 +8,9 @@ as each finishes, fsync'ed at the end) keyed by a hash of the case's content and
 Analytic-only studies skip the executor: their cases are assembled and solved in numpy batches,
 formatted in whole columns, and (in a fresh run of one study) generated, written, hashed and summarized
 chunk by chunk, in memory that does not grow with the number of cases; ``results="summary"`` writes the
-summary alone.
+summary alone.  A study that moves the mounts' dynamic-model parameters or reports forced-response
+quantities (``[[quantities]]``) runs case by case on the executor, each case's model rebuilt with its
+values, its quantities in the line's ``quantities``, the summary's columns and ``quantity_stats``.
 
 This layer runs no simulation: a case's verification and videos are callables handed in
 (``verifier=``, ``renderer=``); :func:`engsim.workflows.batch.run_batch` hands in MuJoCo's.
