@@ -73,7 +73,8 @@ from engsim.errors import InputError, ModelError
 from engsim.model.system import EngineSystem
 from engsim.parameters import ParameterSet, resolve, scalar_names
 
-__all__ = ["Study", "read_study", "build_study", "quantity_columns", "LevelParameter", "DesignOfExperiments", "ToleranceParameter",
+__all__ = ["Study", "read_study", "build_study", "quantity_columns", "LevelParameter", "DesignOfExperiments",
+           "ToleranceParameter",
            "MonteCarlo", "Targets", "DOE_TYPES", "DISTRIBUTIONS"]
 
 #: The DOE types of ``[doe]``'s ``type``.
