@@ -49,6 +49,23 @@ Excitations (unit loads):
 AXIS is ``x``, ``y``, ``z``, ``a,b,c`` (normalized) or ``crank``: the system's
 ``crank_axis`` (ENGSIM's Y unless the input says otherwise; ``torque:crank``
 is the default excitation of ``engsim frf``).
+
+Base inputs (road input, :class:`BaseInput`): ``base:MOUNT[:AXIS]``, the base of a
+mount whose base is ground moves by a unit displacement ``u`` along the mount's
+``compression`` axis (or ``lateral``, ``fore_aft``), positive along it; the
+response is per metre of base motion.  With the mount's complex stiffness tensor
+``k*_j(w) = k + i d/pi + i w c`` (reference axes) and ``e`` the axis direction, the
+load on the system is ``G_j^T k*_j e u`` and the mount transmits
+``k*_j (G_j x - e u)`` to its base.  A modelled axis (``Mount.dynamic``) uses its
+two-port: the load ``-k12 g_C s_B`` and the force on the base ``-(k12 s_C + k22 s_B)``
+with ``s_B = a . e u`` (:mod:`engsim.analysis.dynamic_stiffness`; ``k12 = -k*``,
+``k22 = k*`` for a table or a Maxwell element, the tensor form above).  Each base
+input has a ``gain`` G and a ``delay`` tau (s): its response factor is
+``G exp(-i w tau)`` (a rear wheel at wheelbase / speed; ``G = -1`` anti-phase).
+
+Several inputs (a list given to :func:`frequency_response`) act together: the
+response is their superposition.  They are all loads (forces and torques, per
+unit load) or all base inputs (per metre): the two cannot be mixed.
 """
 
 from __future__ import annotations
@@ -61,9 +78,9 @@ import numpy as np
 
 from engsim.analysis import linear, properties
 from engsim.errors import ModelError, OptionError
-from engsim.model.system import GROUND, EngineSystem
+from engsim.model.system import AXIS_NAMES, GROUND, EngineSystem
 
-__all__ = ["Point", "Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse",
+__all__ = ["Point", "Excitation", "BaseInput", "parse_excitation", "parse_base_input", "with_gains", "parse_point", "parse_axis", "FrequencyResponse",
            "frequency_response", "frequency_grid", "damped_modes", "IdleShake", "idle_shake",
            "firing_frequency_hz", "DampedModes", "response_bytes", "check_response_size", "ISOLATION_RATIO",
            "DAMPING_MODELS", "MAX_FREQUENCY_HZ", "MAX_RESPONSE_BYTES", "AXIS_LENGTH_RANGE", "MAX_RPM",
@@ -201,11 +218,20 @@ class Excitation:
     label : str
     body : str
         The body the load acts on.
+    form : str
+        ``"force"`` or ``"torque"`` (from :func:`parse_excitation`), ``"load"`` for any other vector,
+        ``"combined"`` for the sum of several (:func:`frequency_response`'s ``excitation`` of a list).
+    axis : str
+        The direction as written (``"z"``, ``"0,1,0"``); empty where none.
     """
 
     vector: np.ndarray
     label: str
     body: str = "engine"
+    form: str = "load"
+    axis: str = ""
+    gain = 1.0
+    delay = 0.0
 
     def on(self, system: EngineSystem) -> np.ndarray:
         """(6n,) the generalized force for ``system`` (a (6,) vector pads to a load on the engine)."""
@@ -230,12 +256,111 @@ class Excitation:
         return v[loaded[0] if loaded.size else 0].copy()
 
 
-def parse_excitation(text: str, system: EngineSystem) -> Excitation:
-    """Parse ``torque:AXIS[@BODY]`` or ``force:AXIS[@POINT]`` (see the module docstring)."""
+@dataclass(frozen=True)
+class BaseInput:
+    """A unit harmonic displacement of the base of a ground-based mount (module docstring), per metre.
+
+    Attributes
+    ----------
+    mount : str
+        The mount whose base moves (its base must be ground).
+    axis : str
+        ``"compression"``, ``"lateral"`` or ``"fore_aft"``: the mount axis the base moves along, positive
+        along it.
+    gain : float
+        Scale of this input (``-1``: anti-phase).
+    delay : float
+        Delay, s: the input's response factor is ``gain * exp(-i w delay)``.
+    body : str
+        The body the mount carries (set by :func:`parse_base_input`; informative).
+    """
+
+    mount: str
+    axis: str = "compression"
+    gain: float = 1.0
+    delay: float = 0.0
+    body: str = ""
+    form = "base"
+
+    @property
+    def label(self) -> str:
+        out = f"unit base displacement along {self.axis} at {self.mount}"
+        if self.gain != 1.0:
+            out += f", gain {self.gain:g}"
+        if self.delay != 0.0:
+            out += f", delay {self.delay:g} s"
+        return out
+
+    def factor(self, omega) -> np.ndarray:
+        """(nf,) complex: ``gain * exp(-i w delay)``."""
+        return self.gain * np.exp(-1j * np.asarray(omega, float) * self.delay)
+
+    def check(self, system: EngineSystem) -> int:
+        """The mount's index; OptionError for an unknown mount or axis, a mount on a body, a bad gain/delay."""
+        names = [m.name for m in system.mounts]
+        if self.mount not in names:
+            raise OptionError(f"base input {self.mount!r}: unknown mount; mounts are {', '.join(names)}")
+        j = names.index(self.mount)
+        mt = system.mounts[j]
+        if mt.base != GROUND:
+            grounded = [m.name for m in system.mounts if m.base == GROUND]
+            raise OptionError(f"base input {self.mount!r}: its base is the body {mt.base!r}, not ground; a base input "
+                              "moves a ground-based mount's base" + (f" ({', '.join(grounded)})" if grounded else ""))
+        if self.axis not in AXIS_NAMES:
+            raise OptionError(f"base input {self.mount!r}: axis {self.axis!r}; the axes are {', '.join(AXIS_NAMES)}")
+        for what, v in (("gain", self.gain), ("delay", self.delay)):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
+                raise OptionError(f"base input {self.mount!r}: {what} must be a finite number, got {v!r}")
+        return j
+
+
+def parse_base_input(text: str, system: EngineSystem) -> BaseInput:
+    """Parse ``base:MOUNT[:AXIS]`` (AXIS ``compression`` (default), ``lateral`` or ``fore_aft``)."""
+    m = re.fullmatch(r"\s*base\s*:\s*([^:]+?)\s*(?::\s*(.*?))?\s*", text or "")
+    if not m or not m.group(1):
+        raise OptionError(f"excitation {text!r}: expected base:MOUNT or base:MOUNT:AXIS (AXIS "
+                          f"{', '.join(AXIS_NAMES)}), e.g. base:mount1")
+    mount, axis = m.group(1), (m.group(2) if m.group(2) is not None else "compression")
+    axis = axis.lower().replace("-", "_")
+    names = [mt.name for mt in system.mounts]
+    inp = BaseInput(mount, axis, body=system.mounts[names.index(mount)].carried if mount in names else "")
+    try:
+        inp.check(system)
+    except OptionError as e:
+        raise OptionError(f"excitation {text!r}: {str(e).split(': ', 1)[1]}") from None
+    return inp
+
+
+def with_gains(inputs, system: EngineSystem, *, gains=None, delays=None) -> tuple:
+    """``inputs`` with ``gains`` and ``delays`` (``{mount name: value}``) applied to the base inputs of those
+    mounts; OptionError naming a mount that is not a base input."""
+    import dataclasses
+    inputs = tuple(inputs)
+    moving = {i.mount for i in inputs if isinstance(i, BaseInput)}
+    for what, table in (("gain", gains or {}), ("delay", delays or {})):
+        for name in table:
+            if name not in moving:
+                raise OptionError(f"{what} {name!r}: not a base input; the base inputs are "
+                                  + (", ".join(sorted(moving)) if moving else "none"))
+    out = []
+    for i in inputs:
+        if isinstance(i, BaseInput):
+            i = dataclasses.replace(i, gain=float((gains or {}).get(i.mount, i.gain)),
+                                    delay=float((delays or {}).get(i.mount, i.delay)))
+            i.check(system)
+        out.append(i)
+    return tuple(out)
+
+
+def parse_excitation(text: str, system: EngineSystem):
+    """Parse ``torque:AXIS[@BODY]`` or ``force:AXIS[@POINT]`` (an :class:`Excitation`), or ``base:MOUNT[:AXIS]``
+    (a :class:`BaseInput`, :func:`parse_base_input`); see the module docstring."""
+    if re.match(r"\s*base\s*:", text or ""):
+        return parse_base_input(text, system)
     m = re.fullmatch(r"\s*(torque|force)\s*:\s*([^@]+?)\s*(?:@\s*(.+?))?\s*", text or "")
     if not m:
         raise OptionError(f"excitation {text!r}: expected torque:AXIS or force:AXIS (torque:AXIS@BODY, "
-                          "force:AXIS@POINT), e.g. torque:y or force:z@1.9,-0.2,0.41")
+                          "force:AXIS@POINT) or base:MOUNT[:AXIS], e.g. torque:y or force:z@1.9,-0.2,0.41")
     kind, axis, point = m.groups()
     if axis.strip().lower() == "crank":  # the file's crankshaft direction
         d = system.crank_axis_array
@@ -252,13 +377,15 @@ def parse_excitation(text: str, system: EngineSystem) -> Excitation:
                               f"name a body ({', '.join(system.body_names)}), not a point, or drop '@{point}'")
         i = system.body_index(body)
         gen[6 * i + 3:6 * i + 6] = d
-        return Excitation(gen, f"unit torque about {axis}" + (f" on {body}" if several else ""), body)
+        return Excitation(gen, f"unit torque about {axis}" + (f" on {body}" if several else ""), body, "torque",
+                          axis)
     p = parse_point(point, system) if point else Point("cg", np.array(system.body.cg), system.body.name)
     i = system.body_index(p.body)
     r = p.position - np.array(system.all_bodies[i].cg)
     gen[6 * i:6 * i + 3] = d
     gen[6 * i + 3:6 * i + 6] = np.cross(r, d)
-    return Excitation(gen, f"unit force along {axis} at {p.label}" + (f" on {p.body}" if several else ""), p.body)
+    return Excitation(gen, f"unit force along {axis} at {p.label}" + (f" on {p.body}" if several else ""), p.body,
+                      "force", axis)
 
 
 def frequency_grid(fmin: float, fmax: float, df: float | None = None, n: int | None = None,
@@ -383,6 +510,9 @@ class FrequencyResponse:
     mount_bases, mount_carried : tuples of str -- each mount's two sides (``between``)
     point_bodies : tuple of str -- the body of each point
     damping : str
+    excitations : tuple of Excitation or BaseInput -- every input, in the order given (one for a single
+        input); the response is their superposition.  Base inputs: the response is per metre of base motion
+        (m/m, rad/m, N/m), and ``excitation`` is the first input (a single one) or a combined description.
     """
 
     frequencies_hz: np.ndarray
@@ -400,6 +530,12 @@ class FrequencyResponse:
     mount_carried: tuple = ()
     point_bodies: tuple = ()
     damping: str = "both"
+    excitations: tuple = ()
+
+    @property
+    def is_base_input(self) -> bool:
+        """True when the inputs are base displacements (per metre), False for loads (per N or N*m)."""
+        return any(isinstance(e, BaseInput) for e in (self.excitations or (self.excitation,)))
 
     @property
     def omega(self):
@@ -435,10 +571,11 @@ class FrequencyResponse:
 
 
 def _direct(m, c, k, d, f, omega):
-    n = len(f)
+    """``f``: the load, (n,) or (nf, n) (one per frequency)."""
+    n = len(m)
     z = (k + 1j * d / np.pi)[None] + 1j * omega[:, None, None] * c[None] - (omega ** 2)[:, None, None] * m[None]
     try:
-        return np.linalg.solve(z, np.broadcast_to(f.astype(complex), (len(omega), n))[..., None])[..., 0]
+        return np.linalg.solve(z, np.broadcast_to(np.asarray(f, complex), (len(omega), n))[..., None])[..., 0]
     except np.linalg.LinAlgError:
         raise ModelError("the dynamic stiffness K + i D/pi + i w C - w^2 M is singular at a requested frequency "
                          "(an undamped resonance, or a DOF the mounts leave free)", field="mounts",
@@ -473,7 +610,7 @@ def _modal(m, c, k, d, f, omega):
     import scipy.linalg  # on first use: `engsim solve` never needs scipy (0.15 s import)
     if not linear.is_symmetric(k):
         return _modal_general(m, c, k, d, f, omega)
-    n = len(f)
+    n = len(m)
     low, li, w0, mz, kz = _scaled_pencil(m, c, k, d)
     lam, b = scipy.linalg.eig(-kz, mz)  # Kz B = -lambda Mz B (thesis Eq. 16)
     if not np.all(np.isfinite(lam)):
@@ -490,11 +627,16 @@ def _modal(m, c, k, d, f, omega):
     if np.any(np.abs(mi) == 0):
         raise ModelError("the complex modes are degenerate (a zero modal mass)", field="mounts",
                          hint="use method 'direct', or " + linear.SINGULAR_HINT)
-    fz = np.concatenate([np.zeros(n), li @ f / w0 ** 2]).astype(complex)
-    proj = (b.T @ fz) / mi  # (2n,)
-    p = proj[None, :] / (1j * omega[:, None] / w0 - lam[None, :])  # Eq. 21
+    proj = (_modal_load(f, li, w0, n) @ b) / mi  # (nf or 1, 2n)
+    p = proj / (1j * omega[:, None] / w0 - lam[None, :])  # Eq. 21
     y = (p @ b.T)[:, n:]
     return scipy.linalg.solve_triangular(low.T, y.T, lower=False).T
+
+
+def _modal_load(f, li, w0, n):
+    """(nf or 1, 2n) complex: the first-order load ``Fz = (0, L^-1 f / w0^2)`` of a load ``f`` (n,) or (nf, n)."""
+    f = np.atleast_2d(np.asarray(f, complex))
+    return np.concatenate([np.zeros((len(f), n)), f @ li.T / w0 ** 2], axis=1)
 
 
 def _modal_general(m, c, k, d, f, omega):
@@ -504,7 +646,7 @@ def _modal_general(m, c, k, d, f, omega):
     ``P_i = A_i^T Fz / (A_i^T Mz B_i (i w - lambda_i))``.  Same scaling; one step of two-sided inverse
     iteration per mode, with the two-sided Rayleigh quotient."""
     import scipy.linalg  # on first use: `engsim solve` never needs scipy (0.15 s import)
-    n = len(f)
+    n = len(m)
     low, li, w0, mz, kz = _scaled_pencil(m, c, k, d)
     lam, a, b = scipy.linalg.eig(-kz, mz, left=True, right=True)  # a^H (-Kz) = lambda a^H Mz
     a = a.conj()
@@ -525,9 +667,8 @@ def _modal_general(m, c, k, d, f, omega):
     if np.any(np.abs(mi) == 0):
         raise ModelError("the complex modes are degenerate (a zero modal mass)", field="mounts",
                          hint="use method 'direct', or " + linear.SINGULAR_HINT)
-    fz = np.concatenate([np.zeros(n), li @ f / w0 ** 2]).astype(complex)
-    proj = (a.T @ fz) / mi
-    p = proj[None, :] / (1j * omega[:, None] / w0 - lam[None, :])
+    proj = (_modal_load(f, li, w0, n) @ a) / mi
+    p = proj / (1j * omega[:, None] / w0 - lam[None, :])
     y = (p @ b.T)[:, n:]
     return scipy.linalg.solve_triangular(low.T, y.T, lower=False).T
 
@@ -585,9 +726,93 @@ def check_response_size(system: EngineSystem, n_frequencies: int, n_points: int 
                           f"most {MAX_RESPONSE_BYTES // per} frequencies for this model")
 
 
-def frequency_response(system: EngineSystem, excitation: Excitation, frequencies_hz, *, points=(),
-                       method: str = "direct", damping: str = "both") -> FrequencyResponse:
+def _inputs(system, excitation, excitations) -> tuple:
+    """The inputs as a non-empty tuple of Excitation (all) or BaseInput (all); OptionError otherwise."""
+    if excitations is not None:
+        if excitation is not None:
+            raise OptionError("give excitation or excitations, not both")
+        excitation = excitations
+    if isinstance(excitation, (Excitation, BaseInput)):
+        inputs = (excitation,)
+    else:
+        try:
+            inputs = tuple(excitation)
+        except TypeError:
+            inputs = ()
+    if not inputs or not all(isinstance(e, (Excitation, BaseInput)) for e in inputs):
+        raise OptionError(f"excitation: expected an Excitation, a BaseInput or a non-empty list of them, "
+                          f"got {excitation!r}")
+    base = [isinstance(e, BaseInput) for e in inputs]
+    if any(base) and not all(base):
+        raise OptionError("excitations: base inputs (per metre of base motion) and forces or torques (per N, N*m) "
+                          "cannot be combined in one response (their units differ); run them separately")
+    for e in inputs:
+        if isinstance(e, BaseInput):
+            e.check(system)
+    return inputs
+
+
+def _combined(inputs):
+    """The response's ``excitation``: the single input, or the sum of several loads (form ``combined``), or
+    (several base inputs) the first one's with a label naming them all."""
+    if len(inputs) == 1:
+        return inputs[0]
+    label = " + ".join(e.label for e in inputs)
+    bodies = ", ".join(dict.fromkeys(e.body for e in inputs if e.body))
+    if isinstance(inputs[0], BaseInput):
+        return _Combined(label, bodies)
+    return Excitation(np.sum([np.asarray(e.vector, float) for e in inputs], axis=0), label, bodies, "combined")
+
+
+class _Combined(NamedTuple):
+    """Several base inputs together, as :attr:`FrequencyResponse.excitation` (``label``, ``body``)."""
+
+    label: str
+    body: str
+    form: str = "base"
+
+
+def _base_terms(system, inputs, freqs, damping):
+    """``(load (nf, 6n), force correction (nf, m, 3))`` of base inputs: the load each moving base puts on the
+    system and the part of each mount's force on its base that the base motion adds (module docstring)."""
+    omega = 2 * np.pi * freqs
+    nm = system.n_mounts
+    b = np.zeros((len(freqs), nm, 3), complex)  # each base's motion, reference axes
+    for e in inputs:
+        j = e.check(system)
+        b[:, j] += e.factor(omega)[:, None] * system.mounts[j].rotation[:, AXIS_NAMES.index(e.axis)][None]
+    g = linear.mount_transform(system)  # (m, 3, nd)
+    if system.has_dynamic:
+        from engsim.analysis import dynamic_stiffness as ds
+        kt = _mount_dynamic_stiffness(ds._zeroed(system), omega, damping)  # the frequency-independent axes
+    else:
+        kt = _mount_dynamic_stiffness(system, omega, damping)
+    kb = np.einsum("fnij,fnj->fni", kt, b)
+    load = np.einsum("nia,fni->fa", g, kb)
+    correction = -kb
+    if system.has_dynamic:  # the modelled axes' two-ports (a ground base: gB = 0)
+        axes = ds.dynamic_axes(system)
+        gc, _ = ds._axis_vectors(system, axes)
+        for r, ax in enumerate(axes):
+            mt = system.mounts[ax.mount]
+            if mt.base != GROUND:
+                continue
+            a = mt.rotation[:, ax.axis]
+            s_b = b[:, ax.mount] @ a  # (nf,)
+            _, k12, k22 = ds.two_port(ax.model, freqs)
+            load = load - (k12 * s_b)[:, None] * gc[r][None]
+            correction[:, ax.mount] -= (k22 * s_b)[:, None] * a[None]
+    return load, correction
+
+
+def frequency_response(system: EngineSystem, excitation=None, frequencies_hz=None, *, points=(),
+                       method: str = "direct", damping: str = "both", excitations=None) -> FrequencyResponse:
     """Harmonic response to a unit ``excitation`` at ``frequencies_hz``.
+
+    ``excitation`` is an :class:`Excitation` (a unit load), a :class:`BaseInput` (a unit base displacement,
+    the response per metre), or a list of either kind (``excitations=`` takes the same list): the inputs act
+    together and the response is their superposition, each base input with its ``gain`` and ``delay``.
+    Loads and base inputs cannot be mixed (their units differ).
 
     Parameters
     ----------
@@ -613,10 +838,15 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
     if method not in ("direct", "modal"):
         raise OptionError(f"method must be 'direct' or 'modal', got {method!r}")
     m, c, k, d = linear.damped_matrices(system, damping)
-    load = excitation.on(system)
+    inputs = _inputs(system, excitation, excitations)
+    base = isinstance(inputs[0], BaseInput)
     offs, idx, labels, pbodies = _points(system, points)
     check_response_size(system, freqs.size, len(offs))
     omega = 2 * np.pi * freqs
+    if base:
+        load, base_forces = _base_terms(system, inputs, freqs, damping)
+    else:
+        load = np.sum([e.on(system) for e in inputs], axis=0)
     if system.has_dynamic:  # issue 12: K*(w) assembled at every frequency (the modal path needs constant K, C)
         from engsim.analysis import dynamic_stiffness
         if method != "direct":
@@ -632,6 +862,8 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
     if not system.has_dynamic:
         u_rel = np.einsum("nia,fa->fni", linear.mount_transform(system), x)
         forces = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), u_rel)
+    if base:
+        forces = forces + base_forces  # the moving bases: k* (G x - e u)
     turn = properties.preload_turn(system, x.T)  # at an operating point: the preload turned with the base
     if turn is not None:
         forces = forces + np.transpose(turn, (2, 0, 1))
@@ -641,12 +873,13 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
                          "these frequencies", field="mounts",
                          hint="check the model's magnitudes (rates, masses) and the frequency range")
     return FrequencyResponse(frequencies_hz=freqs, cg=x, points=pts, point_labels=labels, mount_forces=forces,
-                             excitation=excitation, method=method, ground_force=forces[:, on_ground].sum(axis=1),
+                             excitation=_combined(inputs), method=method,
+                             ground_force=forces[:, on_ground].sum(axis=1),
                              body_names=tuple(system.body_names), dof_names=tuple(system.dof_names),
                              mount_names=tuple(mt.name for mt in system.mounts),
                              mount_bases=tuple(mt.base for mt in system.mounts),
                              mount_carried=tuple(mt.carried for mt in system.mounts), point_bodies=pbodies,
-                             damping=damping)
+                             damping=damping, excitations=inputs)
 
 
 def firing_frequency_hz(rpm: float, cylinders: int) -> float:

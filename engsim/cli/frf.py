@@ -15,10 +15,17 @@ def register(subparsers):
     """Add ``frf`` and its options to the top parser's ``subparsers``."""
     p = subparsers.add_parser("frf", help="damped frequency response, transmitted mount forces, idle shake, plots")
     add_input(p)
-    p.add_argument("--excite", default="torque:crank",
+    p.add_argument("--excite", action="append",
                    help="unit load: torque:AXIS[@BODY] or force:AXIS[@POINT], AXIS = x, y, z, a,b,c or crank (the "
                         "crank axis); POINT = X,Y,Z (on the engine), a mount name, a body name (its C.G.) or "
-                        "BODY:X,Y,Z (default torque:crank: about the file's crank_axis, else y)")
+                        "BODY:X,Y,Z; or a unit base displacement base:MOUNT[:AXIS] (a ground-based mount's base "
+                        "along compression (default), lateral or fore_aft; per m, per mm with --units mm). "
+                        "Repeatable: the inputs act together (loads or base inputs, not both). Default "
+                        "torque:crank: about the file's crank_axis, else y")
+    p.add_argument("--delay", action="append", metavar="MOUNT=SECONDS",
+                   help="delay one base input by SECONDS (response factor exp(-i w tau)); repeatable")
+    p.add_argument("--gain", action="append", metavar="MOUNT=G",
+                   help="scale one base input by G (-1: anti-phase); repeatable")
     p.add_argument("--crank-axis", default=None,
                    help="the crankshaft direction of torque:crank and the idle shake: x, y, z or 'a,b,c' in the "
                         "file's coordinates (default: the file's crank_axis, else y)")
@@ -54,6 +61,47 @@ def _system(args):
         crank = option("--crank-axis", lambda: frf.parse_axis(args.crank_axis, "--crank-axis"))
         system = dataclasses.replace(system, crank_axis=tuple(float(v) for v in crank))
     return system
+
+
+def _pairs(flag, values) -> dict:
+    """``{mount: value}`` of ``--delay``/``--gain`` ``MOUNT=NUMBER`` items (OptionError naming the flag)."""
+    import math
+
+    from engsim.errors import OptionError
+    out = {}
+    for item in values or ():
+        name, sep, num = item.partition("=")
+        try:
+            v = float(num) if sep and name.strip() else math.nan
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v):
+            raise OptionError(f"{flag} {item!r}: expected MOUNT=NUMBER (a finite number), e.g. {flag} rear_left="
+                              + ("0.12" if flag == "--delay" else "-1"))
+        if name.strip() in out:
+            raise OptionError(f"{flag} {item!r}: mount {name.strip()} is given twice")
+        out[name.strip()] = v
+    return out
+
+
+def _excitations(args, system) -> list:
+    """Every ``--excite`` (default torque:crank), with ``--gain`` and ``--delay`` applied to the base inputs."""
+    from engsim.analysis import frf
+    from engsim.errors import OptionError
+    texts = args.excite or ["torque:crank"]
+    inputs = [option("--excite", lambda t=t: frf.parse_excitation(t, system)) for t in texts]
+    base = [isinstance(e, frf.BaseInput) for e in inputs]
+    if any(base) and not all(base):
+        raise OptionError("--excite: base inputs (per m of base motion) and forces or torques (per N, N*m) cannot be "
+                          "combined in one run (their units differ); run them separately")
+    gains, delays = _pairs("--gain", args.gain), _pairs("--delay", args.delay)
+    for flag, table in (("--gain", gains), ("--delay", delays)):
+        for name in table:
+            if not any(b and e.mount == name for b, e in zip(base, inputs)):
+                moving = sorted({e.mount for b, e in zip(base, inputs) if b})
+                raise OptionError(f"{flag} {name}: not a base input; " + (
+                    f"the base inputs are {', '.join(moving)}" if moving else "give --excite base:MOUNT first"))
+    return list(frf.with_gains(inputs, system, gains=gains, delays=delays))
 
 
 def _idle(args, system, crank_train):
@@ -114,7 +162,7 @@ def _plots(args, system, resp, sol, idle, body) -> list:
                 path = out / (f"frf{ext}" if b == system.body.name else f"frf-{b}{ext}")
                 plots.plot_frf(resp, sol.frequencies_hz, path, body=b, units=args.units)
                 written.append(path)
-            plots.plot_mount_forces(resp, None, sol.frequencies_hz, out / f"mount-forces{ext}")
+            plots.plot_mount_forces(resp, None, sol.frequencies_hz, out / f"mount-forces{ext}", units=args.units)
             plots.plot_ke_heatmap(sol, out / f"kinetic-energy{ext}")
             written += [out / f"mount-forces{ext}", out / f"kinetic-energy{ext}"]
             if system.n_bodies > 1:
@@ -159,7 +207,7 @@ def run(args) -> int:
     from engsim.report.jsonout import to_json
     system = _system(args)
     ct = _crank_train(args, system)
-    exc = option("--excite", lambda: frf.parse_excitation(args.excite, system))
+    exc = _excitations(args, system)
     points = [option("--point", lambda p=p: frf.parse_point(p, system)) for p in (args.point or [])]
     freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n, system=system, n_points=len(points))
     body = args.body or system.body.name

@@ -7,6 +7,11 @@ Any number of bodies.  The keys of the engine alone stay what they were:
 (frequencies x 6); ``bodies`` holds every body's C.G. motion, the engine first;
 ``mount_forces`` every mount's force on its base side; ``ground_force`` the sum
 over the mounts on ground.
+
+Several inputs (``excitations``, each with its ``form``, body or mount, axis,
+gain and delay) act together.  Base inputs (``base:MOUNT``): the response per
+metre of base motion in the JSON (m/m, rad/m, N/m); per mm in the text, CSV and
+plots with ``units="mm"`` (mm/mm, rad/mm, N/mm).
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from engsim.analysis.frf import FrequencyResponse, IdleShake
 from engsim.analysis.linear import ComplexModes
 from engsim.model.system import GROUND, dof_names
 
-__all__ = ["to_dict", "idle_to_dict", "format_text", "format_idle", "to_csv"]
+__all__ = ["to_dict", "idle_to_dict", "format_text", "format_idle", "to_csv", "excitation_to_dict", "input_scale"]
 
 _CSV_DOF = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -43,6 +48,25 @@ def _modes_dict(cm: ComplexModes) -> dict:
         out["overdamped"] = len(rates) // 2
         out["overdamped_decay_rates"] = [float(r) for r in rates]
     return out
+
+
+def excitation_to_dict(e) -> dict:
+    """One input of ``excitations``: its ``form`` (force, torque, load, base), ``label``, ``body`` (the loaded
+    body, or the body a moving mount carries), ``mount`` (base inputs; else None), ``axis``, ``gain``, ``delay`` (s)."""
+    base = getattr(e, "form", "") == "base"
+    return {"form": getattr(e, "form", "load") or "load", "label": e.label, "body": e.body or None,
+            "mount": e.mount if base else None, "axis": getattr(e, "axis", "") or None,
+            "gain": float(getattr(e, "gain", 1.0)), "delay": float(getattr(e, "delay", 0.0))}
+
+
+def input_scale(resp: FrequencyResponse, units: str = "SI") -> tuple:
+    """``(factor, words)``: what a per-input SI number is multiplied by in ``units`` for the input's own unit
+    (base inputs per mm with ``units="mm"``: 1e-3; loads: 1), and the words ``PER ...`` of the headings."""
+    from engsim.report import units as un
+    if not resp.is_base_input:
+        return 1.0, "PER UNIT EXCITATION"
+    length = un.factor(units, "length")
+    return 1.0 / length, f"PER {'MM' if length != 1.0 else 'M'} OF BASE MOTION"
 
 
 def idle_to_dict(idle: IdleShake) -> dict:
@@ -79,7 +103,8 @@ def to_dict(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: Id
            "dof_names": list(resp.dof_names),
            "bodies": [{"name": name, "displacement": _magphase(d), "velocity": _magphase(v),
                        "acceleration": _magphase(a)}
-                      for name, d, v, a in zip(resp.body_names, disp, vel, acc)]}
+                      for name, d, v, a in zip(resp.body_names, disp, vel, acc)],
+           "excitations": [excitation_to_dict(e) for e in (resp.excitations or (resp.excitation,))]}
     if modes is not None:
         out["complex_modes"] = _modes_dict(modes)
     if idle is not None:
@@ -94,22 +119,27 @@ def to_csv(resp: FrequencyResponse, *, units: str = "SI") -> str:
     the further bodies' C.G. and the force into the ground; magnitude and phase (deg) of each.
 
     ``units="mm"``: C.G. translations in mm per unit excitation, their magnitude columns named
-    ``..._mag_mm`` (forces in N and rotations in rad either way)."""
+    ``..._mag_mm`` (forces in N and rotations in rad either way).  Base inputs with ``units="mm"``: every
+    number per mm of base motion, the magnitude columns named ``..._mag_mm_per_mm`` (translations) and
+    ``..._mag_per_mm`` (rotations, forces)."""
     from engsim.report import units as un
     mm = un.check_units(units) != "SI"
+    per, _ = input_scale(resp, units)
+    tail = "_per_mm" if mm and resp.is_base_input else ""
 
     def mag(d):
-        return "mag_mm" if mm and d in ("x", "y", "z") else "mag"
+        return ("mag_mm" if mm and d in ("x", "y", "z") else "mag") + tail
 
     cols = ["frequency_hz"] + [f"cg_{d}_{q if q != 'mag' else mag(d)}" for d in _CSV_DOF
                                for q in ("mag", "phase_deg")]
-    cols += [f"{n}_f{a}_{q}" for n in resp.mount_names for a in "xyz" for q in ("mag", "phase_deg")]
+    cols += [f"{n}_f{a}_{q if q != 'mag' else 'mag' + tail}" for n in resp.mount_names for a in "xyz"
+             for q in ("mag", "phase_deg")]
     cols += [f"{b}_{d}_{q if q != 'mag' else mag(d)}" for b in resp.body_names[1:] for d in _CSV_DOF
              for q in ("mag", "phase_deg")]
-    cols += [f"ground_f{a}_{q}" for a in "xyz" for q in ("mag", "phase_deg")]
+    cols += [f"ground_f{a}_{q if q != 'mag' else 'mag' + tail}" for a in "xyz" for q in ("mag", "phase_deg")]
     nf = len(resp.frequencies_hz)
     cg = un.scale_dof_vector(resp.cg.real, units) + 1j * un.scale_dof_vector(resp.cg.imag, units)
-    z = np.concatenate([cg[:, :6], resp.mount_forces.reshape(nf, -1), cg[:, 6:], resp.ground_force], axis=1)
+    z = np.concatenate([cg[:, :6], resp.mount_forces.reshape(nf, -1), cg[:, 6:], resp.ground_force], axis=1) * per
     table = np.empty((nf, 1 + 2 * z.shape[1]))
     table[:, 0] = resp.frequencies_hz
     table[:, 1::2] = np.abs(z)
@@ -157,8 +187,11 @@ def format_text(resp: FrequencyResponse, modes: ComplexModes | None = None, idle
     ``gravity``: the system's (m/s^2), stated under the report's first line when given."""
     from engsim.report import units as un
     length = un.factor(units, "length")
+    per, words = input_scale(resp, units)
     is_trans = np.array([(j % 6) < 3 for j in range(resp.cg.shape[1])])
     o = [f"FREQUENCY RESPONSE: {resp.excitation.label} ({resp.method}, damping: {resp.damping})"]
+    if len(resp.excitations) > 1:
+        o.append(f" {len(resp.excitations)} INPUTS ACTING TOGETHER (superposed)")
     if gravity is not None:
         o.append(f" GRAVITY (M/S^2)  {gravity:g}")
     if modes is not None:
@@ -177,25 +210,25 @@ def format_text(resp: FrequencyResponse, modes: ComplexModes | None = None, idle
     names = _dof_labels(resp)
     w = max(8, max(len(n) for n in names) + 2)
     peak = np.argmax(np.abs(resp.cg), axis=0)
-    o += ["", " PEAK C.G. RESPONSE PER UNIT EXCITATION" + ("  (TRANSLATIONS IN MM)" if length != 1.0 else ""),
+    o += ["", f" PEAK C.G. RESPONSE {words}" + ("  (TRANSLATIONS IN MM)" if length != 1.0 else ""),
           f"   {'DOF':{w}}{'peak':>12}{'at Hz':>10}"]
     for j, name in enumerate(names):
-        o.append(f"   {name:{w}}{abs(resp.cg[peak[j], j]) * (length if is_trans[j] else 1.0):12.4e}"
+        o.append(f"   {name:{w}}{abs(resp.cg[peak[j], j]) * (length if is_trans[j] else 1.0) * per:12.4e}"
                  f"{freqs[peak[j]]:10.3f}")
     if len(resp.point_labels):
-        o += ["", " PEAK POINT RESPONSE PER UNIT EXCITATION (resultant" + ("; MM)" if length != 1.0 else ")"),
+        o += ["", f" PEAK POINT RESPONSE {words} (resultant" + ("; MM)" if length != 1.0 else ")"),
               f"   {'point':24}{'peak':>12}{'at Hz':>10}"]
-        mag = np.linalg.norm(np.abs(resp.points), axis=2) * length
+        mag = np.linalg.norm(np.abs(resp.points), axis=2) * length * per
         for i, lab in enumerate(resp.point_labels):
             j = int(np.argmax(mag[:, i]))
             where = lab if resp.n_bodies == 1 or lab.startswith(resp.point_bodies[i]) else f"{lab} ({resp.point_bodies[i]})"
             o.append(f"   {where:24}{mag[j, i]:12.4e}{freqs[j]:10.3f}")
     ground = [n for n, b in zip(resp.mount_names, resp.mount_bases) if b == GROUND]
-    o += ["", f" PEAK FORCE INTO THE GROUND PER UNIT EXCITATION (sum over {', '.join(ground)})",
+    o += ["", f" PEAK FORCE INTO THE GROUND {words} (sum over {', '.join(ground)})",
           f"   {'axis':8}{'peak':>12}{'at Hz':>10}"]
     gpk = np.argmax(np.abs(resp.ground_force), axis=0)
     for j, ax in enumerate(("FX", "FY", "FZ")):
-        o.append(f"   {ax:8}{abs(resp.ground_force[gpk[j], j]):12.4e}{freqs[gpk[j]]:10.3f}")
+        o.append(f"   {ax:8}{abs(resp.ground_force[gpk[j], j]) * per:12.4e}{freqs[gpk[j]]:10.3f}")
     if idle is not None:
         o += [""] + format_idle(idle)
     return "\n".join(o) + "\n"

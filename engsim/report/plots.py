@@ -56,7 +56,13 @@ def _dof_units(is_torque, units="SI"):
 
 
 def _is_torque(resp):
-    return not np.any(resp.excitation.wrench[:3])
+    return not resp.is_base_input and not np.any(resp.excitation.wrench[:3])
+
+
+def _base_units(units="SI"):
+    """Base inputs: the C.G. units per m (per mm with ``units="mm"``) of base motion."""
+    per = "mm" if units == "mm" else "m"
+    return [f"{per}/{per}"] * 3 + [f"rad/{per}"] * 3
 
 
 def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "", body=0, units: str = "SI") -> Path:
@@ -65,11 +71,14 @@ def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "", body
     from engsim.report import units as un
     x = resp.body_displacement(body)
     x = un.scale_dof_vector(x.real, units) + 1j * un.scale_dof_vector(x.imag, units)
+    if resp.is_base_input:  # per mm of base motion with units="mm"
+        x = x / un.factor(units, "length")
     name = body if isinstance(body, str) else resp.body_names[int(body)]
     fig = figure()
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     f = resp.frequencies_hz
-    for i, (dof, unit) in enumerate(zip(DOF_NAMES, _dof_units(_is_torque(resp), units))):
+    dof_units = _base_units(units) if resp.is_base_input else _dof_units(_is_torque(resp), units)
+    for i, (dof, unit) in enumerate(zip(DOF_NAMES, dof_units)):
         ax1.semilogy(f, np.abs(x[:, i]), label=f"{dof} ({unit})")
         ax2.plot(f, np.degrees(np.angle(x[:, i])), lw=1)
     ax1.set_ylabel("C.G. displacement per unit excitation" if resp.n_bodies == 1
@@ -87,10 +96,11 @@ def plot_frf(resp: FrequencyResponse, natural_hz, path, *, title: str = "", body
     return save(fig, path)
 
 
-def plot_mount_forces(resp: FrequencyResponse, mount_names, natural_hz, path, *, title: str = "") -> Path:
+def plot_mount_forces(resp: FrequencyResponse, mount_names, natural_hz, path, *, title: str = "",
+                      units: str = "SI") -> Path:
     """Magnitude of the force each mount transmits to its base side (X, Y, Z and resultant),
     every mount, and in a last panel the sum into the ground.  ``mount_names``: None for the
-    names in ``resp``."""
+    names in ``resp``.  ``units="mm"``: base inputs per mm of base motion (loads: no change)."""
     names = list(mount_names if mount_names is not None else resp.mount_names)
     bases = list(resp.mount_bases) or ["ground"] * len(names)
     n = len(names) + 1
@@ -98,7 +108,10 @@ def plot_mount_forces(resp: FrequencyResponse, mount_names, natural_hz, path, *,
     axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
     f = resp.frequencies_hz
     unit = "N/(N*m)" if _is_torque(resp) else "N/N"
-    series = list(np.moveaxis(resp.mount_forces, 1, 0)) + [resp.ground_force]
+    per = 1.0
+    if resp.is_base_input:
+        unit, per = ("N/mm", 1e-3) if units == "mm" else ("N/m", 1.0)
+    series = [per * s for s in list(np.moveaxis(resp.mount_forces, 1, 0)) + [resp.ground_force]]
     labels = [nm if resp.n_bodies == 1 else f"{nm} on {b}" for nm, b in zip(names, bases)] + ["into ground"]
     for ax, name, forces in zip(axes, labels, series):
         for j, comp in enumerate("XYZ"):
