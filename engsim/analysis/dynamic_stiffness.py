@@ -59,7 +59,7 @@ __all__ = ["DynamicAxis", "dynamic_axes", "two_port", "dynamic_stiffness_matrice
            "EnlargedSystem", "enlarged_system", "state_space", "EnlargedModes", "enlarged_modes",
            "enlarged_response", "EffectiveFrequencies", "effective_frequencies", "StiffnessCurve",
            "stiffness_curve", "MountFit", "fit_mount", "FIT_MODELS", "modal_refusal", "find_axis",
-           "loss_peak_hz", "EFFECTIVE_RTOL", "fit_tables", "with_bellows"]
+           "loss_peak_hz", "EFFECTIVE_RTOL", "fit_tables", "with_bellows", "base_motion_terms"]
 
 #: Fixed-point tolerance of the effective natural frequencies (relative): round-off of an eigen-solve
 #: is ~1e-13, so 1e-10 is converged for any report (frequencies print to 1e-3 Hz).
@@ -242,6 +242,38 @@ def _mount_forces(system: EngineSystem, x, f, damping):
         _, k12, k22 = two_port(ax.model, f)
         f_loc[:, ax.mount, ax.axis] = -(k12 * (x @ gc[r]) + k22 * (x @ gb[r]))
     return np.einsum("nij,fnj->fni", rot, f_loc)
+
+
+def base_motion_terms(system: EngineSystem, base, f_hz, damping: str = "both"):
+    """``(load (nf, 6n), forces (nf, m, 3))`` of prescribed motions ``base`` (nf, m, 3), complex, reference axes, of
+    the mounts' base attachment points (ground-based mounts; a row of zeros for the others): the load they put
+    on the system, ``G^T k* b`` on the frequency-independent axes and ``-k12 s_B gC`` on a modelled axis
+    (``s_B = a . b``), and what they add to each mount's force on its base, ``-k* b`` and ``-k22 s_B a``
+    (:func:`engsim.analysis.frf.frequency_response`'s base inputs)."""
+    f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+    w = 2 * np.pi * f
+    b = np.asarray(base, complex)
+    indep = _zeroed(system)
+    rot = np.array([m.rotation for m in system.mounts])  # (m, 3, 3), columns P Q R
+    kl = np.array([m.rates for m in indep.mounts], dtype=complex)[None].repeat(len(f), axis=0)
+    if damping in ("both", "structural"):
+        kl = kl + 1j * np.array([m.structural for m in indep.mounts])[None] / np.pi
+    if damping in ("both", "viscous"):
+        kl = kl + 1j * w[:, None, None] * np.array([m.viscous for m in indep.mounts])[None]
+    kb = np.einsum("nij,fnj->fni", rot, kl * np.einsum("nji,fnj->fni", rot, b))  # k* b
+    load = np.einsum("nia,fni->fa", linear.mount_transform(system), kb)
+    forces = -kb
+    axes = dynamic_axes(system)
+    gc, _ = _axis_vectors(system, axes)
+    for r, ax in enumerate(axes):
+        if system.mounts[ax.mount].base != GROUND:
+            continue
+        a = rot[ax.mount][:, ax.axis]
+        s_b = b[:, ax.mount] @ a
+        _, k12, k22 = two_port(ax.model, f)
+        load = load - (k12 * s_b)[:, None] * gc[r][None]
+        forces[:, ax.mount] -= (k22 * s_b)[:, None] * a[None]
+    return load, forces
 
 
 def direct_response(system: EngineSystem, load, f_hz, damping: str = "both"):

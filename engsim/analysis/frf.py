@@ -781,28 +781,11 @@ def _base_terms(system, inputs, freqs, damping):
     for e in inputs:
         j = e.check(system)
         b[:, j] += e.factor(omega)[:, None] * system.mounts[j].rotation[:, AXIS_NAMES.index(e.axis)][None]
-    g = linear.mount_transform(system)  # (m, 3, nd)
-    if system.has_dynamic:
-        from engsim.analysis import dynamic_stiffness as ds
-        kt = _mount_dynamic_stiffness(ds._zeroed(system), omega, damping)  # the frequency-independent axes
-    else:
-        kt = _mount_dynamic_stiffness(system, omega, damping)
-    kb = np.einsum("fnij,fnj->fni", kt, b)
-    load = np.einsum("nia,fni->fa", g, kb)
-    correction = -kb
-    if system.has_dynamic:  # the modelled axes' two-ports (a ground base: gB = 0)
-        axes = ds.dynamic_axes(system)
-        gc, _ = ds._axis_vectors(system, axes)
-        for r, ax in enumerate(axes):
-            mt = system.mounts[ax.mount]
-            if mt.base != GROUND:
-                continue
-            a = mt.rotation[:, ax.axis]
-            s_b = b[:, ax.mount] @ a  # (nf,)
-            _, k12, k22 = ds.two_port(ax.model, freqs)
-            load = load - (k12 * s_b)[:, None] * gc[r][None]
-            correction[:, ax.mount] -= (k22 * s_b)[:, None] * a[None]
-    return load, correction
+    if system.has_dynamic:  # the modelled axes' two-ports (engsim.analysis.dynamic_stiffness)
+        from engsim.analysis import dynamic_stiffness
+        return dynamic_stiffness.base_motion_terms(system, b, freqs, damping)
+    kb = np.einsum("fnij,fnj->fni", _mount_dynamic_stiffness(system, omega, damping), b)  # k* e u
+    return np.einsum("nia,fni->fa", linear.mount_transform(system), kb), -kb
 
 
 def frequency_response(system: EngineSystem, excitation=None, frequencies_hz=None, *, points=(),
