@@ -310,3 +310,18 @@ def test_plots_of_a_base_input(tmp_path, capsys):
     svg = (tmp_path / "frf.svg").read_text()
     assert "mm/mm" in svg and "rad/mm" in svg
     assert "N/mm" in (tmp_path / "p" / "mount-forces.svg").read_text()
+
+
+def test_the_html_report_section_of_a_base_input_is_per_metre(v6):
+    """``engsim report --frf base:MOUNT``: the section's units are per metre of base motion (the figures are
+    not rendered here: ``plots.figure`` is replaced by a recorder)."""
+    from types import SimpleNamespace
+
+    from engsim.analysis.solution import solve
+    from engsim.report.html.response import frf_html
+    drawn = []
+    figures = SimpleNamespace(figure=lambda fn, resp, *a, **k: drawn.append(fn.__name__) or "")
+    resp = frf.frequency_response(v6, frf.parse_excitation("base:mount1", v6), FREQS)
+    html = frf_html(v6, solve(v6), [resp], SimpleNamespace(damping="both", fmin=0.3, fmax=40.0), figures)
+    assert "m/m" in html and "rad/m" in html and "N/m<" in html and "N/N" not in html
+    assert drawn == ["plot_frf", "plot_mount_forces"]

@@ -746,10 +746,15 @@ def _inputs(system, excitation, excitations) -> tuple:
     if any(base) and not all(base):
         raise OptionError("excitations: base inputs (per metre of base motion) and forces or torques (per N, N*m) "
                           "cannot be combined in one response (their units differ); run them separately")
+    import dataclasses
+    out = []
     for e in inputs:
         if isinstance(e, BaseInput):
-            e.check(system)
-    return inputs
+            j = e.check(system)
+            if not e.body:  # the body the mount carries, as parse_base_input sets it
+                e = dataclasses.replace(e, body=system.mounts[j].carried)
+        out.append(e)
+    return tuple(out)
 
 
 def _combined(inputs):

@@ -22,7 +22,7 @@ def frf_html(system, sol, responses, options, plots) -> str:
     for k, resp in enumerate(responses):
         exc, freqs = resp.excitation, resp.frequencies_hz
         names = list(dof_names(system.body_names, bare_single_body=True))
-        unit_per = "N*m" if not np.any(exc.wrench[:3]) else "N"
+        unit_per = "m" if resp.is_base_input else "N*m" if not np.any(exc.wrench[:3]) else "N"  # base: per metre
         units = [u + "/" + unit_per for u in _DOF_UNITS * system.n_bodies]
         peak = np.argmax(np.abs(resp.cg), axis=0)
         rows = [[n, float(abs(resp.cg[peak[j], j])), float(freqs[peak[j]]), units[j]] for j, n in enumerate(names)]
