@@ -80,7 +80,8 @@ from engsim.analysis import linear, properties
 from engsim.errors import ModelError, OptionError
 from engsim.model.system import AXIS_NAMES, GROUND, EngineSystem
 
-__all__ = ["Point", "Excitation", "BaseInput", "parse_excitation", "parse_base_input", "with_gains", "parse_point", "parse_axis", "FrequencyResponse",
+__all__ = ["Point", "Excitation", "BaseInput", "parse_excitation", "parse_base_input", "with_gains", "parse_point",
+           "parse_axis", "FrequencyResponse",
            "frequency_response", "frequency_grid", "damped_modes", "IdleShake", "idle_shake",
            "firing_frequency_hz", "DampedModes", "response_bytes", "check_response_size", "ISOLATION_RATIO",
            "DAMPING_MODELS", "MAX_FREQUENCY_HZ", "MAX_RESPONSE_BYTES", "AXIS_LENGTH_RANGE", "MAX_RPM",
@@ -512,7 +513,8 @@ class FrequencyResponse:
     damping : str
     excitations : tuple of Excitation or BaseInput -- every input, in the order given (one for a single
         input); the response is their superposition.  Base inputs: the response is per metre of base motion
-        (m/m, rad/m, N/m), and ``excitation`` is the first input (a single one) or a combined description.
+        (m/m, rad/m, N/m).  ``excitation`` is the single input, or for several a combined description
+        (loads: an Excitation of their summed vector, form ``combined``; base inputs: ``label`` and ``body``).
     """
 
     frequencies_hz: np.ndarray
