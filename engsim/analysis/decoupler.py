@@ -49,6 +49,7 @@ from engsim.errors import ModelError, OptionError
 from engsim.model.system import HydraulicMount, decoupled_stiffness
 
 __all__ = ["dead_zone_factor", "free_stiffness", "stop_stiffness", "DescribedStiffness", "described_stiffness",
+           "DecouplerFit", "fit_decoupled_mount", "DECOUPLER_FIT_PARAMS", "NOT_DETERMINED_RELATIVE_STD",
            "SCAN_POINTS"]
 
 #: Points of the scan that brackets the roots of ``a = |Y_d(a)|`` (per frequency and amplitude): a root pair
@@ -188,3 +189,223 @@ def described_stiffness(mount: HydraulicMount, f_hz, amplitude_m: float) -> Desc
     return DescribedStiffness(frequencies_hz=f, amplitude_m=amp, stiffness=np.asarray(carried, complex),
                               base_stiffness=np.asarray(base, complex), decoupler_amplitude_m=a_out,
                               engagement=n_out, solutions=count)
+
+
+# ---- fitting the decoupled hydromount to tables measured at several amplitudes ----------------------------------
+
+#: The parameters :func:`fit_decoupled_mount` fits, in order: the base hydromount's (shared by every amplitude) and
+#: the decoupler's mass, damping and gap.  ``k_b`` (not determined by a carried-side table) and the stop's stiffness
+#: and damping are given.
+DECOUPLER_FIT_PARAMS = ("k_r", "c_r", "m_f", "c_f", "k_f", "decoupler_mass", "decoupler_damping", "decoupler_gap")
+#: Gap starts tried in the pre-scan (geometric between a tenth of the smallest and the largest free decoupler
+#: amplitude the start model gives at the tables' amplitudes), and how many of the best go to a full fit.
+_GAP_SCAN, _GAP_FITS = 13, 2
+#: A parameter whose relative standard error exceeds this (or whose Jacobian column is in the null space, singular
+#: value below round-off times the largest) is reported as not determined by the tables: an uncertainty of more
+#: than 100 % says the tables do not pin it.
+NOT_DETERMINED_RELATIVE_STD = 1.0
+#: Singular values of the scaled Jacobian below this times the largest count as zero (finite-difference Jacobian:
+#: its columns carry ~1e-8 relative error, so 1e-10 squared is far below any real sensitivity).
+_RANK_RTOL = 1e-10
+
+
+@dataclass(frozen=True)
+class DecouplerFit:
+    """A decoupled hydraulic mount fitted jointly to tables measured at several deflection amplitudes.
+
+    Attributes
+    ----------
+    model : HydraulicMount
+        The fitted model (base parameters, decoupler mass, damping and gap fitted; ``k_b`` and the stop given).
+    amplitudes_m : tuple of float, m
+        Each table's peak deflection amplitude, in the order given.
+    tables : tuple of StiffnessTable
+    residuals : tuple of (rows,) float
+        Per table, ``|k_model(f) - k_table(f)| / |k_table(f)|`` of each row (the model: the describing function
+        at the table's amplitude).
+    residual_rms, residual_max : float
+        Over every row of every table.
+    relative_std : dict
+        Per fitted parameter, its relative standard error (the linearized least-squares covariance
+        ``s^2 (J^T J)^-1`` in the logarithm of the parameter, ``s^2`` the residual variance), or None where the
+        tables do not determine it (a singular direction).
+    not_determined : tuple of str
+        Fitted parameters the tables do not determine: at a bound of what a file may hold, in a singular direction,
+        or with a relative standard error above :data:`NOT_DETERMINED_RELATIVE_STD`.
+    fixed : dict
+        The given (not fitted) parameters, SI: ``k_b``, ``decoupler_stop_stiffness``, ``decoupler_stop_damping``.
+    cost, nfev, success, message, starts
+        As :class:`engsim.analysis.dynamic_stiffness.MountFit` (``starts``: full fits run).
+    """
+
+    model: HydraulicMount
+    amplitudes_m: tuple
+    tables: tuple
+    residuals: tuple
+    residual_rms: float
+    residual_max: float
+    relative_std: dict
+    not_determined: tuple
+    fixed: dict
+    cost: float
+    nfev: int
+    success: bool
+    message: str
+    starts: int
+
+    @property
+    def residual_rms_by_amplitude(self) -> tuple:
+        return tuple(float(np.sqrt(np.mean(r ** 2))) for r in self.residuals)
+
+    @property
+    def residual_max_by_amplitude(self) -> tuple:
+        return tuple(float(r.max()) for r in self.residuals)
+
+
+def _mount(p, fixed):
+    return HydraulicMount(**dict(zip(DECOUPLER_FIT_PARAMS, (float(v) for v in p))), **fixed)
+
+
+def _described_rows(mount, freqs, amplitudes):
+    return [described_stiffness(mount, f, a).stiffness for f, a in zip(freqs, amplitudes)]
+
+
+def fit_decoupled_mount(tables, amplitudes_m, *, stop_stiffness: float, stop_damping: float = 0.0,
+                        k_b: float | None = None, x0=None, progress=None) -> DecouplerFit:
+    """Fit a hydraulic mount with a decoupler to ``tables`` measured at deflection amplitudes ``amplitudes_m``.
+
+    The base hydromount (``k_r, c_r, m_f, c_f, k_f``) is shared by every amplitude; the decoupler's mass, damping
+    and gap are fitted with it; the model of each table is :func:`described_stiffness` at its amplitude (the
+    describing function, smallest-amplitude branch).  Least squares in the complex plane as
+    :func:`engsim.analysis.dynamic_stiffness.fit_mount` (rows weighted by ``1 / |k_table|``, parameters as
+    logarithms within :data:`engsim.analysis.dynamic_stiffness.FIT_RANGE`).  ``stop_stiffness`` and
+    ``stop_damping`` (N/m, N*s/m) are the decoupler stop's, given; ``k_b`` (N/m, default 0) the bellows
+    stiffness, given (a carried-side table does not determine it).
+
+    Starts (unless ``x0``, SI in :data:`DECOUPLER_FIT_PARAMS`' order): the base from a plain hydraulic fit of the
+    largest amplitude's table, the decoupler's mass and damping from a plain fit of the smallest's (at small
+    amplitude the free decoupler short-circuits the track), the gap from a scan; the best full fit is kept.
+
+    OptionError: fewer than two distinct amplitudes (one amplitude does not determine the gap: the stiffness at
+    one amplitude is met by a family of gaps and decoupler masses), fewer rows than parameters, a stop stiffness
+    that is not positive.  ``progress(done, total, stage)`` is called during the fit.
+    """
+    from scipy.optimize import least_squares
+
+    from engsim.analysis import dynamic_stiffness as ds
+    tables, amps = tuple(tables), tuple(float(a) for a in amplitudes_m)
+    if len(tables) != len(amps):
+        raise OptionError(f"{len(tables)} tables and {len(amps)} amplitudes: give one amplitude per table")
+    if not all(math.isfinite(a) and a > 0 for a in amps):
+        raise OptionError(f"amplitudes {amps}: each table's deflection amplitude must be a positive length")
+    if len(set(amps)) < 2:
+        raise OptionError("a decoupler fit needs tables measured at two or more different amplitudes: at one "
+                          "amplitude the gap is not identifiable (a family of gaps and decoupler masses gives the same "
+                          "stiffness)")
+    if not (math.isfinite(stop_stiffness) and stop_stiffness > 0):
+        raise OptionError(f"stop_stiffness={stop_stiffness!r}: the decoupler stop's stiffness is a positive number, N/m")
+    if not (math.isfinite(stop_damping) and stop_damping >= 0):
+        raise OptionError(f"stop_damping={stop_damping!r}: the decoupler stop's damping is a number >= 0, N*s/m")
+    if k_b is not None and not (math.isfinite(k_b) and k_b >= 0):
+        raise OptionError(f"k_b={k_b!r}: the bellows stiffness is a finite number >= 0, N/m")
+    fixed = {"k_b": float(k_b or 0.0), "decoupler_stop_stiffness": float(stop_stiffness),
+             "decoupler_stop_damping": float(stop_damping)}
+    freqs = [np.asarray(t.frequency_hz, float) for t in tables]
+    ks = [np.asarray(t.complex_stiffness(f), complex) for t, f in zip(tables, freqs)]
+    n_rows = sum(len(f) for f in freqs)
+    if n_rows < len(DECOUPLER_FIT_PARAMS):
+        raise OptionError(f"{n_rows} rows in all; a decoupled hydraulic model has {len(DECOUPLER_FIT_PARAMS)} fitted "
+                          f"parameters: give at least {len(DECOUPLER_FIT_PARAMS)} rows")
+    scales = [np.maximum(np.abs(k), 1e-12 * float(np.abs(k).max() or 1.0)) for k in ks]
+    lo, hi = np.log(ds.FIT_RANGE[0]), np.log(ds.FIT_RANGE[1])
+    calls = [0]
+    budget = [1]
+    stage = [""]
+
+    def resid(theta):
+        calls[0] += 1
+        if progress is not None:
+            progress(min(calls[0], budget[0]), budget[0], stage[0])
+        try:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+                rows = _described_rows(_mount(np.exp(theta), fixed), freqs, amps)
+                r = np.concatenate([(m - k) / s for m, k, s in zip(rows, ks, scales)])
+        except (ModelError, OptionError, ValueError, ZeroDivisionError, OverflowError):
+            return np.full(2 * n_rows, 1e10)
+        r = np.concatenate([r.real, r.imag])
+        return np.where(np.isfinite(r), r, 1e10)
+
+    if x0 is not None:
+        if len(x0) != len(DECOUPLER_FIT_PARAMS):
+            raise OptionError(f"x0 must give {len(DECOUPLER_FIT_PARAMS)} parameters ({', '.join(DECOUPLER_FIT_PARAMS)}), "
+                              f"got {len(x0)}")
+        starts = [np.asarray(x0, float)]
+    else:
+        starts = _decoupler_starts(tables, amps, fixed, freqs)
+        stage[0], budget[0] = "gap scan", len(starts)
+        costs = [float(np.sum(resid(np.log(np.maximum(s, 1e-300))) ** 2)) for s in starts]
+        starts = [starts[i] for i in np.argsort(costs)[:_GAP_FITS]]
+    best = None
+    max_nfev = 300 * len(DECOUPLER_FIT_PARAMS)
+    for i, s in enumerate(starts):
+        calls[0], budget[0], stage[0] = 0, max_nfev, f"fit {i + 1}/{len(starts)}"
+        th = np.clip(np.log(np.maximum(np.asarray(s, float), 1e-300)), lo * (1 - 1e-9), hi * (1 - 1e-9))
+        res = least_squares(resid, th, method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev,
+                            bounds=(lo, hi), x_scale="jac")
+        if best is None or res.cost < best.cost:
+            best = res
+    p = np.exp(best.x)
+    fitted = _mount(p, fixed)
+    rows = _described_rows(fitted, freqs, amps)
+    rel = tuple(np.abs(m - k) / s for m, k, s in zip(rows, ks, scales))
+    allrel = np.concatenate(rel)
+    at_bound = {n for n, t in zip(DECOUPLER_FIT_PARAMS, best.x) if min(t - lo, hi - t) < 1e-6 * (hi - lo)}
+    std = _relative_std(np.asarray(best.jac, float), float(2 * best.cost), 2 * n_rows)
+    relative_std = {n: (None if n in at_bound or s is None else s) for n, s in zip(DECOUPLER_FIT_PARAMS, std)}
+    not_determined = tuple(n for n in DECOUPLER_FIT_PARAMS
+                           if relative_std[n] is None or relative_std[n] > NOT_DETERMINED_RELATIVE_STD)
+    return DecouplerFit(model=fitted, amplitudes_m=amps, tables=tables, residuals=rel,
+                        residual_rms=float(np.sqrt(np.mean(allrel ** 2))), residual_max=float(allrel.max()),
+                        relative_std=relative_std, not_determined=not_determined, fixed=fixed,
+                        cost=float(best.cost), nfev=int(best.nfev), success=bool(best.success),
+                        message=str(best.message), starts=len(starts))
+
+
+def _relative_std(jac, sum_sq, n_resid):
+    """Per parameter (columns of ``jac``, d residual / d log p), the standard error of ``log p`` (= the relative
+    standard error, to first order), or None in a singular direction."""
+    p = jac.shape[1]
+    dof = max(n_resid - p, 1)
+    s2 = sum_sq / dof
+    u, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    if sv.size == 0 or not sv[0] > 0:
+        return [None] * p
+    keep = sv > _RANK_RTOL * sv[0]
+    cov = (vt[keep].T / sv[keep] ** 2) @ vt[keep] * s2
+    out = []
+    for j in range(p):
+        in_null = float(np.sum(vt[~keep, j] ** 2)) > 1e-6  # the parameter moves along a singular direction
+        out.append(None if in_null else float(np.sqrt(max(cov[j, j], 0.0))))
+    return out
+
+
+def _decoupler_starts(tables, amps, fixed, freqs):
+    """Starting vectors (SI, :data:`DECOUPLER_FIT_PARAMS`' order): see :func:`fit_decoupled_mount`."""
+    from engsim.analysis import dynamic_stiffness as ds
+    order = np.argsort(amps)
+    large = ds.fit_mount(tables[order[-1]], "hydraulic").model
+    small = ds.fit_mount(tables[order[0]], "hydraulic").model
+    base = [large.k_r, max(large.c_r, 1e-6), large.m_f, max(large.c_f, 1e-6), large.k_f]
+    m_d, c_d = min(small.m_f, 0.5 * large.m_f), max(small.c_f, 1e-6)
+    trial = HydraulicMount(*base, k_b=fixed["k_b"], decoupler_mass=m_d, decoupler_damping=c_d,
+                           decoupler_gap=1.0, decoupler_stop_stiffness=fixed["decoupler_stop_stiffness"],
+                           decoupler_stop_damping=fixed["decoupler_stop_damping"])
+    free = []
+    for f, a in zip(freqs, amps):
+        w = 2 * np.pi * f[f > 0]
+        if w.size:
+            free.append(a * float(np.max(np.abs(decoupled_stiffness(trial, w, _z_d(trial, w, 0.0))[2]))))
+    top = max(free) if free else max(amps)
+    bottom = 0.1 * min(free) if free else 0.1 * min(amps)
+    gaps = np.geomspace(max(bottom, 1e-18), max(top, 2e-18), _GAP_SCAN)
+    return [np.array(base + [m_d, c_d, g]) for g in gaps]
