@@ -236,6 +236,8 @@ class DecouplerFit:
         The given (not fitted) parameters, SI: ``k_b``, ``decoupler_stop_stiffness``, ``decoupler_stop_damping``.
     cost, nfev, success, message, starts
         As :class:`engsim.analysis.dynamic_stiffness.MountFit` (``starts``: full fits run).
+    at_bound : tuple of str
+        Fitted parameters that ended at a bound of :data:`engsim.analysis.dynamic_stiffness.FIT_RANGE`.
     """
 
     model: HydraulicMount
@@ -252,6 +254,7 @@ class DecouplerFit:
     success: bool
     message: str
     starts: int
+    at_bound: tuple = ()
 
     @property
     def residual_rms_by_amplitude(self) -> tuple:
@@ -319,13 +322,12 @@ def fit_decoupled_mount(tables, amplitudes_m, *, stop_stiffness: float, stop_dam
     scales = [np.maximum(np.abs(k), 1e-12 * float(np.abs(k).max() or 1.0)) for k in ks]
     lo, hi = np.log(ds.FIT_RANGE[0]), np.log(ds.FIT_RANGE[1])
     calls = [0]
-    budget = [1]
-    stage = [""]
+    step = [0, 1, ""]  # progress: stage done, stages, stage name
 
     def resid(theta):
         calls[0] += 1
         if progress is not None:
-            progress(min(calls[0], budget[0]), budget[0], stage[0])
+            progress(step[0], step[1], step[2], note=f"{calls[0]} evaluations")
         try:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
                 rows = _described_rows(_mount(np.exp(theta), fixed), freqs, amps)
@@ -342,18 +344,22 @@ def fit_decoupled_mount(tables, amplitudes_m, *, stop_stiffness: float, stop_dam
         starts = [np.asarray(x0, float)]
     else:
         starts = _decoupler_starts(tables, amps, fixed, freqs)
-        stage[0], budget[0] = "gap scan", len(starts)
+        step[:] = [0, 1 + min(_GAP_FITS, len(starts)), "gap scan"]
         costs = [float(np.sum(resid(np.log(np.maximum(s, 1e-300))) ** 2)) for s in starts]
         starts = [starts[i] for i in np.argsort(costs)[:_GAP_FITS]]
     best = None
     max_nfev = 300 * len(DECOUPLER_FIT_PARAMS)
     for i, s in enumerate(starts):
-        calls[0], budget[0], stage[0] = 0, max_nfev, f"fit {i + 1}/{len(starts)}"
+        stages = len(starts) + (x0 is None)  # the gap scan is a stage
+        step[:] = [stages - len(starts) + i, stages, f"fit {i + 1}/{len(starts)}"]
+        calls[0] = 0
         th = np.clip(np.log(np.maximum(np.asarray(s, float), 1e-300)), lo * (1 - 1e-9), hi * (1 - 1e-9))
         res = least_squares(resid, th, method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev,
                             bounds=(lo, hi), x_scale="jac")
         if best is None or res.cost < best.cost:
             best = res
+    if progress is not None:
+        progress(step[1], step[1], "done")
     p = np.exp(best.x)
     fitted = _mount(p, fixed)
     rows = _described_rows(fitted, freqs, amps)
@@ -368,7 +374,8 @@ def fit_decoupled_mount(tables, amplitudes_m, *, stop_stiffness: float, stop_dam
                         residual_rms=float(np.sqrt(np.mean(allrel ** 2))), residual_max=float(allrel.max()),
                         relative_std=relative_std, not_determined=not_determined, fixed=fixed,
                         cost=float(best.cost), nfev=int(best.nfev), success=bool(best.success),
-                        message=str(best.message), starts=len(starts))
+                        message=str(best.message), starts=len(starts),
+                        at_bound=tuple(n for n in DECOUPLER_FIT_PARAMS if n in at_bound))
 
 
 def _relative_std(jac, sum_sq, n_resid):

@@ -40,15 +40,16 @@ def register(subparsers):
 _LENGTH = {"m": 1.0, "mm": 1e-3, "um": 1e-6}
 
 
-def parse_amplitudes(text: str) -> tuple:
-    """``"0.1mm,0.5mm,1mm"`` -> (1e-4, 5e-4, 1e-3) m; OptionError naming the item otherwise."""
+def parse_amplitudes(text: str, flag: str = "--amplitude") -> tuple:
+    """``"0.1mm,0.5mm,1mm"`` -> (1e-4, 5e-4, 1e-3) m; OptionError naming the item (and ``flag``) otherwise."""
     from engsim.errors import OptionError
     out = []
     for item in text.split(","):
         m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(mm|um|m)\s*", item)
         if not m or not float(m.group(1)) > 0:
-            raise OptionError(f"--amplitude: {item.strip()!r} is not a positive length with its unit; write e.g. "
-                              "--amplitude 0.1mm,0.5mm,1mm (units mm, um or m)")
+            raise OptionError(f"{flag}: {item.strip()!r} is not a positive length with its unit; write e.g. "
+                              f"{'--amplitude 0.1mm,0.5mm,1mm' if flag == '--amplitude' else 'TABLE.csv@0.1mm'} "
+                              "(units mm, um or m)")
         out.append(float(m.group(1)) * _LENGTH[m.group(2)])
     return tuple(out)
 

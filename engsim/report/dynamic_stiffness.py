@@ -1,18 +1,18 @@
 """Reports of frequency-dependent mounts (issue 12): ``engsim dynamic-stiffness`` (text, JSON, CSV, the
-two-panel data-sheet plot; a decoupler's curves by amplitude), ``engsim fit-mount`` (text, JSON) and the effective natural frequencies
+two-panel data-sheet plot; a decoupler's curves by amplitude), ``engsim fit-mount`` (text, JSON; a decoupler's joint fit by amplitude) and the effective natural frequencies
 (also a section of ``engsim frf``'s output for such models)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from engsim.analysis.decoupler import stop_stiffness
+from engsim.analysis.decoupler import DecouplerFit, stop_stiffness
 from engsim.analysis.dynamic_stiffness import EffectiveFrequencies, MountFit, StiffnessCurve
 from engsim.model.system import HydraulicMount, StiffnessTable
 
 __all__ = ["shown_parameters", "curve_to_dict", "curve_to_csv", "format_curve", "plot_curve", "effective_to_dict",
            "format_effective",
-           "fit_to_dict", "format_fit", "model_to_dict", "model_line", "enlarged_modes_to_dict",
+           "fit_to_dict", "format_fit", "decoupler_fit_to_dict", "format_decoupler_fit", "model_to_dict", "model_line", "enlarged_modes_to_dict",
            "format_enlarged_modes", "amplitudes_to_dict", "amplitudes_to_csv_columns", "format_amplitudes",
            "plot_amplitudes", "rig_to_dict", "format_rig"]
 
@@ -294,3 +294,50 @@ def format_fit(fit: MountFit, *, axis: str = "compression") -> str:
     o += [f"  {p} = {getattr(m, p)!r}" for p in shown_parameters(m)]
     return "\n".join(o) + "\n"
 
+
+
+def decoupler_fit_to_dict(fit: DecouplerFit) -> dict:
+    """``fit-mount --decoupler --json``: the keys of :func:`fit_to_dict` over every row of every table (``table``
+    the paths joined by ", ", ``rows`` their total), and per amplitude, the uncertainties and the given values."""
+    names = [t.source for t in fit.tables]
+    return {"model": model_to_dict(fit.model), "residual_rms": fit.residual_rms, "residual_max": fit.residual_max,
+            "residuals": [float(v) for r in fit.residuals for v in r], "cost": fit.cost, "nfev": fit.nfev,
+            "success": fit.success, "starts": fit.starts, "table": ", ".join(names),
+            "rows": int(sum(t.n_rows for t in fit.tables)),
+            "at_bound": list(fit.at_bound),
+            "amplitudes": [{"amplitude_m": a, "table": t.source, "rows": t.n_rows, "residual_rms": rms,
+                            "residual_max": mx, "residuals": r.tolist()}
+                           for a, t, r, rms, mx in zip(fit.amplitudes_m, fit.tables, fit.residuals,
+                                                       fit.residual_rms_by_amplitude, fit.residual_max_by_amplitude)],
+            "relative_std": {p: (None if v is None else _finite(v)) for p, v in fit.relative_std.items()},
+            "not_determined": list(fit.not_determined), "given": dict(fit.fixed)}
+
+
+def _mm(a):
+    return f"{a * 1e3:g} mm"
+
+
+def format_decoupler_fit(fit: DecouplerFit, *, axis: str = "compression") -> str:
+    m = fit.model
+    o = [f"FIT: hydraulic model with its decoupler to {len(fit.tables)} tables at {len(fit.amplitudes_m)} amplitudes, "
+         "jointly (the describing function at each table's amplitude), least squares in the complex plane",
+         f"  residual |k_model - k_table| / |k_table|: RMS {fit.residual_rms:.3e}, largest {fit.residual_max:.3e} "
+         f"({fit.nfev} evaluations, {fit.starts} starts)"]
+    for a, t, rms, mx in zip(fit.amplitudes_m, fit.tables, fit.residual_rms_by_amplitude,
+                             fit.residual_max_by_amplitude):
+        o.append(f"    amplitude {_mm(a)} ({t.source or 'table'}, {t.n_rows} rows): RMS {rms:.3e}, largest {mx:.3e}")
+    o += ["", "  fitted (relative standard error, from the residual and the Jacobian):"]
+    for p, s in fit.relative_std.items():
+        err = "not determined" if s is None else f"+- {100 * s:.2g} %"
+        o.append(f"  {p:17} = {getattr(m, p):.10g} {_UNITS[p]}  ({err})")
+    o.append("  given: " + ", ".join(f"{p} = {v:g} {_UNITS[p]}" for p, v in fit.fixed.items()))
+    if "m_f" not in fit.not_determined and "k_f" not in fit.not_determined:
+        kf = "(k_f + k_b)" if m.k_b else "k_f"
+        o.append(f"  track frequency sqrt({kf}/m_f)/(2 pi) = {m.track_frequency_hz:.4f} Hz")
+    if fit.not_determined:
+        o += ["", f"  NOT DETERMINED: {', '.join(fit.not_determined)}: the tables do not pin them (at a bound of what "
+                  "a model file may hold, or an uncertainty above 100 %); tables at amplitudes that engage the stop "
+                  "differently determine the gap"]
+    o += ["", "  as TOML (SI file):", f"  [mounts.dynamic.{axis}]", f"  model = \"{m.kind}\""]
+    o += [f"  {p} = {getattr(m, p)!r}" for p in shown_parameters(m)]
+    return "\n".join(o) + "\n"
