@@ -217,3 +217,16 @@ def test_cli_on_the_bundled_tables_json_validates_and_the_toml_reads_back(capsys
     assert back.pop("model") == "hydraulic"
     assert HydraulicMount(**back) == HydraulicMount(**{k: doc["model"][k] for k in back})
     assert set(back) == set(HydraulicMount.KEYS) - {"k_b"}  # k_b = 0 is the default, left out as the plain fit does
+
+
+def test_a_gap_no_table_reaches_is_reported_not_determined():
+    """Both amplitudes leave the decoupler free at every row (its free motion stays below the gap): the tables hold
+    no information on the gap, and the fit must say so rather than report a number."""
+    p = {**TRUE, **GIVEN}
+    w = 2 * np.pi * FREQ
+    amps = (2e-5, 5e-5)
+    assert max(amps) * np.abs(_branches(p, w, 0.0)[1]).max() < TRUE["decoupler_gap"]  # free everywhere
+    fit = _fit(amps)
+    assert "decoupler_gap" in fit.not_determined
+    s = fit.relative_std["decoupler_gap"]
+    assert s is None or s > 1.0
