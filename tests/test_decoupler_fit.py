@@ -189,13 +189,16 @@ def test_cli_refuses_one_amplitude_and_bad_tables_in_one_line(tmp_path, capsys):
         assert text in err and "\n" not in err and "Traceback" not in err, (argv, err)
 
 
-def test_cli_on_the_bundled_tables_json_validates_and_the_toml_reads_back(capsys):
+def test_the_bundled_tables_fit_their_example_json_validates_and_the_toml_reads_back():
+    """The library fit of the example's two tables, reported both ways (the command's own --json run on them is
+    in tests/test_json_schemas.py; one fit here keeps the test short)."""
+    from engsim.io.stiffness_table import read_stiffness_table
+    from engsim.report.dynamic_stiffness import decoupler_fit_to_dict, format_decoupler_fit
+    from engsim.report.jsonout import to_json
     folder = example_path("v6-diesel-decoupler").parent
-    tables = [f"{folder / 'mount1-compression-0.1mm.csv'}@0.1mm", f"{folder / 'mount1-compression-1mm.csv'}@1mm"]
-    flags = ["--model", "hydraulic", "--decoupler", "--decoupler-stop-stiffness", "5e6",
-             "--decoupler-stop-damping", "500"]
-    assert main(["fit-mount", *tables, *flags, "--json"]) == 0
-    doc = json.loads(capsys.readouterr().out)
+    tables = [read_stiffness_table(folder / f"mount1-compression-{a}.csv") for a in ("0.1mm", "1mm")]
+    fit = fit_decoupled_mount(tables, (1e-4, 1e-3), stop_stiffness=5e6, stop_damping=500.0)
+    doc = json.loads(to_json(decoupler_fit_to_dict(fit)))
     Draft202012Validator(json.loads(SCHEMA.read_text(encoding="utf-8"))).validate(doc)
     assert [a["amplitude_m"] for a in doc["amplitudes"]] == [1e-4, 1e-3]
     assert doc["rows"] == 40 and len(doc["residuals"]) == 40
@@ -208,17 +211,17 @@ def test_cli_on_the_bundled_tables_json_validates_and_the_toml_reads_back(capsys
     for name, v in truth.items():
         assert abs(math.log(doc["model"][name] / v)) < SIGMAS * doc["relative_std"][name], name
     assert doc["given"] == {"k_b": 0.0, "decoupler_stop_stiffness": 5e6, "decoupler_stop_damping": 500.0}
-    assert main(["fit-mount", *tables, *flags]) == 0
-    text = capsys.readouterr().out
+    text = format_decoupler_fit(fit)
     assert "amplitude 0.1 mm" in text and "amplitude 1 mm" in text
     snippet = text.split("as TOML (SI file):\n", 1)[1]
     toml = tomllib.loads("\n".join(line.strip() for line in snippet.splitlines()))
     back = toml["mounts"]["dynamic"]["compression"]
     assert back.pop("model") == "hydraulic"
-    assert HydraulicMount(**back) == HydraulicMount(**{k: doc["model"][k] for k in back})
+    assert HydraulicMount(**back) == fit.model  # the printed values read back exactly (repr of each double)
     assert set(back) == set(HydraulicMount.KEYS) - {"k_b"}  # k_b = 0 is the default, left out as the plain fit does
 
 
+@pytest.mark.slow
 def test_a_gap_no_table_reaches_is_reported_not_determined():
     """Both amplitudes leave the decoupler free at every row (its free motion stays below the gap): the tables hold
     no information on the gap, and the fit must say so rather than report a number."""
