@@ -21,7 +21,7 @@ The commands, one module each:
 - :mod:`engsim.cli.excitation` -- the crank train's free forces, moments and torque by engine order
 - :mod:`engsim.cli.orders` -- mount forces by engine order over rpm, the Campbell diagram
 - :mod:`engsim.cli.dynamic_stiffness` -- a frequency-dependent mount's curve (``dynamic-stiffness``)
-- :mod:`engsim.cli.fit_mount` -- a lumped mount model fitted to a table (``fit-mount``)
+- :mod:`engsim.cli.fit_mount` -- a lumped mount model fitted to a table, a decoupler to tables at amplitudes (``fit-mount``)
 - :mod:`engsim.cli.batch` -- many inputs and studies, and the batch report
 - :mod:`engsim.cli.sensitivity` -- analytic derivatives by each parameter
 - :mod:`engsim.cli.optimize` -- the best mount layout of a design file
