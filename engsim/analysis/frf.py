@@ -38,7 +38,9 @@ Points (``--point``, and where a force acts), global coordinates in m:
 - ``MOUNT`` (a mount name): the mount's position, on the body it carries;
 - ``BODY`` (a body name): that body's C.G.;
 - ``BODY:X,Y,Z``: a point on BODY; ``BODY:MOUNT``: a mount's position on
-  BODY (either of the mount's two sides, e.g. ``cradle:mount1``); ``BODY:cg``.
+  BODY (either of the mount's two sides, e.g. ``cradle:mount1``); ``BODY:cg``;
+- ``NAME``: a named point of the input (``[[points]]``, :attr:`EngineSystem.points`) on its body;
+  :func:`named_points` gives them all (``engsim frf`` reports every one).
 
 Excitations (unit loads):
 
@@ -64,7 +66,7 @@ from engsim.errors import ModelError, OptionError
 from engsim.model.system import GROUND, EngineSystem
 
 __all__ = ["Point", "Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse",
-           "frequency_response", "frequency_grid", "damped_modes", "IdleShake", "idle_shake",
+           "frequency_response", "frequency_grid", "named_points", "with_named_points", "damped_modes", "IdleShake", "idle_shake",
            "firing_frequency_hz", "DampedModes", "response_bytes", "check_response_size", "ISOLATION_RATIO",
            "DAMPING_MODELS", "MAX_FREQUENCY_HZ", "MAX_RESPONSE_BYTES", "AXIS_LENGTH_RANGE", "MAX_RPM",
            "MAX_CYLINDERS", "MAX_HARMONICS", "MAX_TORQUE_AMPLITUDE"]
@@ -137,7 +139,21 @@ def _point_names(system):
     names = ["cg"] + [m.name for m in system.mounts]
     if system.n_bodies > 1:
         names += list(system.body_names)
+    names += list(system.point_names)
     return ", ".join(names)
+
+
+def named_points(system: EngineSystem) -> list:
+    """The :class:`Point` of every named point of ``system`` (:attr:`EngineSystem.points`), in order."""
+    return [Point(p.name, p.position_array, p.body) for p in system.points]
+
+
+def with_named_points(system: EngineSystem, points=()) -> list:
+    """Every named point of ``system`` first, then ``points`` (:class:`Point`) less those that are a named
+    point again (``--point NAME``): the points a report lists, each once."""
+    out = named_points(system)
+    names = set(system.point_names)
+    return out + [p for p in points if not (isinstance(p, Point) and p.label in names)]
 
 
 def _unknown_point(text, system, why=""):
@@ -169,6 +185,9 @@ def parse_point(text: str, system: EngineSystem) -> Point:
     engine = system.body.name
     if t.lower() in _CG:
         return Point("cg", np.array(system.body.cg), engine)
+    named = system.named_point(t)  # never a body or mount name (EngineSystem checks)
+    if named is not None:
+        return Point(named.name, named.position_array, named.body)
     mount = next((m for m in system.mounts if m.name == t), None)
     if t in system.body_names:
         if mount is not None:

@@ -17,14 +17,14 @@ def register(subparsers):
     add_input(p)
     p.add_argument("--excite", default="torque:crank",
                    help="unit load: torque:AXIS[@BODY] or force:AXIS[@POINT], AXIS = x, y, z, a,b,c or crank (the "
-                        "crank axis); POINT = X,Y,Z (on the engine), a mount name, a body name (its C.G.) or "
-                        "BODY:X,Y,Z (default torque:crank: about the file's crank_axis, else y)")
+                        "crank axis); POINT = X,Y,Z (on the engine), a mount name, a body name (its C.G.), a "
+                        "[[points]] name or BODY:X,Y,Z (default torque:crank: about the file's crank_axis, else y)")
     p.add_argument("--crank-axis", default=None,
                    help="the crankshaft direction of torque:crank and the idle shake: x, y, z or 'a,b,c' in the "
                         "file's coordinates (default: the file's crank_axis, else y)")
     p.add_argument("--point", action="append",
-                   help="also report the response of this point (X,Y,Z, a mount name, BODY, BODY:X,Y,Z or "
-                        "BODY:MOUNT); repeatable")
+                   help="also report the response of this point (X,Y,Z, a mount name, BODY, BODY:X,Y,Z, "
+                        "BODY:MOUNT or a [[points]] name; every [[points]] entry is reported anyway); repeatable")
     p.add_argument("--body", help="body whose C.G. response the -o plot shows (default: the engine)")
     p.add_argument("--fmin", type=float, default=1.0, help="Hz (default 1)")
     p.add_argument("--fmax", type=float, default=50.0, help="Hz (default 50)")
@@ -160,7 +160,8 @@ def run(args) -> int:
     system = _system(args)
     ct = _crank_train(args, system)
     exc = option("--excite", lambda: frf.parse_excitation(args.excite, system))
-    points = [option("--point", lambda p=p: frf.parse_point(p, system)) for p in (args.point or [])]
+    points = frf.with_named_points(system, [option("--point", lambda p=p: frf.parse_point(p, system))
+                                            for p in (args.point or [])])
     freqs = frf.frequency_grid(args.fmin, args.fmax, df=args.df, n=args.n, system=system, n_points=len(points))
     body = args.body or system.body.name
     if body not in system.body_names:

@@ -556,6 +556,9 @@ def check_legacy(system: EngineSystem) -> None:
                f"({', '.join(system.load_case_names)})", "load_cases")
     if getattr(system, "preload_stiffness", None) is not None:
         refuse("has no preload stiffness (an operating point's linear model)", "preload_stiffness")
+    if getattr(system, "points", ()):
+        raise ModelError(f"{what}the legacy format holds no named points; this system has {len(system.points)} "
+                         f"({', '.join(p.name for p in system.points)})", field="points", hint=hint)
 
 
 def _check_one_body(system: EngineSystem) -> None:

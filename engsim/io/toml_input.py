@@ -12,7 +12,9 @@ and further rigid bodies joined by mounts:
   base side (``"ground"`` or a body; the mount's P, Q, R axes are fixed to it)
   and the carried body.  Without it a mount is ``["ground", ENGINE]``, ENGINE the
   engine's name (``name`` under ``[engine]``, default ``"engine"``), so a file
-  without ``[[bodies]]`` and ``between`` means what it always meant.
+  without ``[[bodies]]`` and ``between`` means what it always meant;
+- ``[[points]]``: named response points (``name``, ``body``, default the engine, and the global
+  ``position``), reported by ``frf``, ``transient`` and the report, and usable wherever a POINT is.
 
 SI by default; ``units = "mm"`` selects the units the industry uses
 (mm, N/mm, N*s/mm, kg*mm^2; mass in kg, weight in N, angles always in
@@ -55,7 +57,7 @@ from engsim.io.validate import (DECIMAL_CONTEXT, Where, toml_leaf, check_body, c
 from engsim.model import units as units_table
 from engsim.model.system import (AXIS_NAMES, DEFAULT_STATIC_RATIO, ENGINE, GROUND, STANDARD_GRAVITY_ENGSIM,
                                  CradleMount, EngineSystem,
-                                 HydraulicMount, LoadCase, MaxwellMount, Mount, MountCurve, RigidBody,
+                                 HydraulicMount, LoadCase, MaxwellMount, Mount, MountCurve, NamedPoint, RigidBody,
                                  StiffnessTable)
 
 __all__ = ["parse_toml", "read_toml", "format_toml", "write_toml", "load_toml_text", "UNIT_SYSTEMS", "decimal_literal",
@@ -68,7 +70,7 @@ UNIT_SYSTEMS = {u: {q: units_table.to_si(u, q) for q in ("length", "stiffness", 
 _EXPONENTS = units_table.EXPONENTS
 _UNIT_NAMES = units_table.NAMES
 _TOP = {"title", "units", "gravity", "engine", "bodies", "mounts", "cradle", "load_cases",
-        "up", "crank_axis", "static_ratio", "crank_train"}  # crank_train: read by engsim.io.crank_train
+        "up", "crank_axis", "static_ratio", "crank_train", "points"}  # crank_train: read by engsim.io.crank_train
 _BODY = {"name", "mass", "weight", "cg", "inertia", "products_of_inertia", "moments_of_inertia",
          "principal_axes_angles_deg"}
 #: The accepted forms of a body's inertia (about its C.G., reference axes, in the file's unit system: kg*m^2
@@ -101,6 +103,7 @@ _DYN_STORAGE = ("frequency_hz", "storage_n_per_m", "damping_n_s_per_m")
 _DYN_MODELS = {"hydraulic": HydraulicMount, "maxwell": MaxwellMount}
 _LOAD_CASE = {"name", "gravity", "torque", "force", "acceleration_g"}
 _CRADLE = {"position", "stiffness"}
+_POINT = {"name", "body", "position"}
 
 # exact decimal shifts: far more digits than any TOML float carries
 _CTX = DECIMAL_CONTEXT
@@ -367,10 +370,11 @@ class _TomlReader:
         self.check_every_body_mounted(known, mounts, body_where, body.name)
         cradle = self.parse_cradle()
         load_cases = self.parse_load_cases()
+        points = self.parse_points(known, mounts)
         try:
             system = EngineSystem(body=body, mounts=tuple(mounts), gravity=self.gravity, title=self.title,
                                   cradle=tuple(cradle), bodies=tuple(bodies), load_cases=load_cases,
-                                  static_ratio=self.file_ratio, **self.frame)
+                                  static_ratio=self.file_ratio, points=points, **self.frame)
         except ModelError as exc:  # pragma: no cover - every case is caught above with its own line
             raise self.where(exc.field, "mounts", 0).error(exc.message, exc.hint) from None
         check_system(system, self.where("mounts", "mounts", 0), check, place=self.place,
@@ -814,6 +818,42 @@ class _TomlReader:
                 raise nw.error(exc.message, exc.hint) from None
         return tuple(cases)
 
+    def parse_points(self, known, mounts) -> tuple:
+        """``[[points]]``: named response points, ``name``, ``body`` (default the engine) and the global
+        ``position`` in the file's length unit; each name unique, neither a body's nor a mount's nor ``cg``."""
+        out, seen = [], {}
+        taken = {n: "body" for n in known}
+        taken.update({m.name: "mount" for m in mounts})
+        for i, pd in enumerate(self.table_list("points", "point", "MAX_MOUNTS")):
+            prefix = f"points[{i}]."
+            self.unknown(pd, _POINT, prefix, "points", i)
+            nw = self.where(f"{prefix}name", "points", i, "name")
+            if "name" not in pd:
+                raise nw.error("missing key 'name'", 'name each point: name = "seat_rail"')
+            name = pd["name"]
+            if not isinstance(name, str) or not name.strip():
+                raise nw.error(f"name must be a non-empty string, got {show_toml(name)}", 'e.g. name = "seat_rail"')
+            if name in seen:
+                raise nw.error(f"duplicate point name {name!r} (first in points[{seen[name]}])",
+                               "give each point a unique name")
+            if name in taken:
+                raise nw.error(f"point name {name!r} is also a {taken[name]} name (a POINT named so means the "
+                               + ("body's C.G." if taken[name] == "body" else "mount's position") + ")",
+                               "give the point a name of its own, e.g. " + toml_string(f"{name}_point"))
+            seen[name] = i
+            bw = self.where(f"{prefix}body", "points", i, "body")
+            body = pd.get("body", known[0])
+            if not isinstance(body, str) or body not in known:
+                raise bw.error(f"point {name!r}: unknown body {show_toml(body)}",
+                               f"bodies are {', '.join(known)}; without body the point is on {known[0]}")
+            pos = self.get(pd, "position", (3,), f"{prefix}position", "points", i, exp=self.e["length"],
+                           kinds=_every("length", 3))
+            try:
+                out.append(NamedPoint(name=name, body=body, position=tuple(float(v) for v in pos)))
+            except ModelError as exc:
+                raise nw.error(exc.message, exc.hint) from None
+        return tuple(out)
+
     def parse_bodies(self) -> tuple:
         """The [engine] and the [[bodies]]: (engine body, further bodies, where each body's name is)."""
         engine = self.doc.get("engine")
@@ -1089,6 +1129,9 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
                 f"torque = {_fmt(lc.torque)}  # N*m on the engine, global axes",
                 f"force = {_fmt(lc.force)}  # N at the engine's C.G., global axes",
                 f"acceleration_g = {_fmt(lc.acceleration_g)}  # vehicle acceleration in g: load -m*a"]
+    for pt in system.points:
+        out += ["", "[[points]]", f"name = {toml_string(pt.name)}", f"body = {toml_string(pt.body)}",
+                f"position = {_fmt_in(pt.position, e['length'])}  # {u['length']}, global"]
     return "\n".join(out) + "\n"
 
 

@@ -30,7 +30,7 @@ import numpy as np
 from engsim.errors import InputWarning, ModelError
 from engsim.model.orientation import angles_from_rotation, mount_rotation
 
-__all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
+__all__ = ["RigidBody", "NamedPoint", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
            "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES", "StiffnessTable", "HydraulicMount", "MaxwellMount",
            "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness"]
 
@@ -1041,6 +1041,59 @@ class CradleMount:
         _nonneg(self.stiffness[:3], "cradle.stiffness", "stiffness")
 
 
+#: Characters a point name may not hold: they separate the parts of a POINT (``BODY:X,Y,Z``) and of an
+#: excitation (``force:AXIS@POINT``).
+POINT_NAME_FORBIDDEN = (":", ",", "@")
+
+
+@dataclass(frozen=True)
+class NamedPoint:
+    """A named point fixed to one body (``[[points]]``): a seat rail, a steering column.
+
+    Parameters
+    ----------
+    name : str
+        Unique among the points, and neither a body nor a mount name nor ``cg`` (in any case); no ``:``,
+        ``,`` or ``@`` (:data:`POINT_NAME_FORBIDDEN`).
+    body : str
+        The body it moves with.
+    position : (3,) float, m
+        Global position (in the design pose).
+    """
+
+    name: str
+    body: str
+    position: tuple
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ModelError(f"a point's name must be a non-empty string, got {self.name!r}", field="points.name",
+                             hint='e.g. name = "seat_rail"')
+        bad = [c for c in POINT_NAME_FORBIDDEN if c in self.name]
+        if bad:
+            raise ModelError(f"point name {self.name!r} contains {' and '.join(repr(c) for c in bad)}, which "
+                             "separate the parts of a point or an excitation", field=f"points.{self.name}.name",
+                             hint="use letters, digits, '_', '-' or '.', e.g. seat_rail")
+        if self.name.strip().lower() == "cg":
+            raise ModelError(f"point name {self.name!r} is reserved (cg is a body's C.G.)",
+                             field=f"points.{self.name}.name", hint="give the point another name")
+        if not isinstance(self.body, str) or not self.body:
+            raise ModelError(f"point {self.name!r}: body must be a body name, got {self.body!r}",
+                             field=f"points.{self.name}.body")
+        try:
+            pos = np.asarray(self.position, dtype=float)
+        except (TypeError, ValueError):
+            pos = np.zeros(0)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise ModelError(f"point {self.name!r}: position must be 3 finite numbers, got {self.position!r}",
+                             field=f"points.{self.name}.position", hint="position = [x, y, z], global")
+        object.__setattr__(self, "position", tuple(float(v) for v in pos))
+
+    @property
+    def position_array(self) -> np.ndarray:
+        return np.array(self.position)
+
+
 @dataclass(frozen=True)
 class EngineSystem:
     """Rigid bodies on elastic mounts: the engine, optionally further bodies
@@ -1086,6 +1139,10 @@ class EngineSystem:
         ``rates x deflection``), held with ``preload_stiffness``: a motion that turns a
         mount's base body turns this force with it, which the mount forces of modes and
         of the forced response include (``dphi_base x F0``; zero for mounts on ground).
+    points : sequence of NamedPoint
+        Named response points (``[[points]]``), each on a body; unique names that are neither a body's nor
+        a mount's.  Reported by the forced response, the transient and the report; a name works wherever a
+        point does (:func:`engsim.analysis.frf.parse_point`).
 
     Notes
     -----
@@ -1105,6 +1162,7 @@ class EngineSystem:
     crank_axis: tuple = (0.0, 1.0, 0.0)
     preload_stiffness: Optional[tuple] = field(default=None, repr=False)
     preload_forces: Optional[tuple] = field(default=None, repr=False)
+    points: tuple = field(default=())
 
     def __post_init__(self):
         if not isinstance(self.body, RigidBody):
@@ -1177,6 +1235,7 @@ class EngineSystem:
                 raise ModelError(f"preload_forces must be finite, 3 per mount ({len(mounts)} x 3), got shape "
                                  f"{fp.shape}", field="preload_forces")
             object.__setattr__(self, "preload_forces", tuple(tuple(float(v) for v in row) for row in fp))
+        object.__setattr__(self, "points", _check_points(self.points, bnames, names))
 
     @property
     def preload_stiffness_array(self) -> Optional[np.ndarray]:
@@ -1239,6 +1298,15 @@ class EngineSystem:
         return tuple((index[m.base], index[m.carried]) for m in self.mounts)
 
     @property
+    def point_names(self) -> tuple:
+        """The names of :attr:`points`, in order."""
+        return tuple(p.name for p in self.points)
+
+    def named_point(self, name: str) -> Optional[NamedPoint]:
+        """The point called ``name`` (None if there is none)."""
+        return next((p for p in self.points if p.name == name), None)
+
+    @property
     def n_mounts(self) -> int:
         return len(self.mounts)
 
@@ -1292,3 +1360,26 @@ class EngineSystem:
     def mount_offsets(self) -> np.ndarray:
         """(n, 3) m: mount positions relative to the engine C.G. (ENGSIM's LOCAL)."""
         return np.array([m.position for m in self.mounts]) - self.body.cg_array
+
+
+def _check_points(points, body_names, mount_names) -> tuple:
+    """``points`` as a tuple of :class:`NamedPoint`, each name unique and neither a body's nor a mount's, each
+    on a known body."""
+    pts = tuple(points)
+    seen, bodies, mounts = set(), set(body_names), set(mount_names)
+    for i, p in enumerate(pts):
+        if not isinstance(p, NamedPoint):
+            raise ModelError("expected a NamedPoint", field=f"points[{i}]")
+        if p.name in seen:
+            raise ModelError(f"duplicate point name {p.name!r}", field=f"points[{i}].name",
+                             hint="give each point a unique name")
+        seen.add(p.name)
+        for kind, names in (("body", bodies), ("mount", mounts)):
+            if p.name in names:
+                raise ModelError(f"point name {p.name!r} is also a {kind} name", field=f"points[{i}].name",
+                                 hint=f"rename the point (a {kind}'s name already names a point: its "
+                                      + ("C.G." if kind == "body" else "position") + ")")
+        if p.body not in bodies:
+            raise ModelError(f"point {p.name!r}: unknown body {p.body!r}", field=f"points[{i}].body",
+                             hint=f"bodies are {', '.join(body_names)}")
+    return pts

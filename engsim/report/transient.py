@@ -33,6 +33,10 @@ def _fmt_si(quantity, value):
         return f"{value:10.1f} N"
     if quantity.startswith("rotation"):
         return f"{value * 1e3:10.3f} mrad"
+    if quantity.startswith("velocity"):
+        return f"{value * 1e3:10.3f} mm/s"
+    if quantity.startswith("acceleration"):
+        return f"{value:10.4f} m/s2"
     return f"{value * 1e3:10.3f} mm"
 
 
@@ -94,7 +98,8 @@ def format_order_tracks(result) -> list:
 
 def history_csv(result) -> str:
     """Every step's time (s), each body's C.G. motion (m, rad; from the design position), the ground (m), the
-    couple on the engine (N*m) and every mount's deflection (m), rate (m/s) and force (N) per local axis."""
+    couple on the engine (N*m), every mount's deflection (m), rate (m/s) and force (N) per local axis, and
+    every named point's displacement (m), velocity (m/s) and acceleration (m/s^2), global axes."""
     r = result
     cols = ["time_s"]
     data = [r.time[:, None]]
@@ -113,6 +118,11 @@ def history_csv(result) -> str:
         for what, arr in (("deflection", r.deflection), ("deflection_rate", r.deflection_rate), ("force", r.force)):
             cols += [f"{name}.{what}.{ax}" for ax in AXIS_NAMES]
             data.append(arr[:, i, :])
+    for k, name in enumerate(getattr(r, "point_names", ())):
+        for what, arr in (("displacement", r.point_displacement), ("velocity", r.point_velocity),
+                          ("acceleration", r.point_acceleration)):
+            cols += [f"{name}.{what}.{ax}" for ax in "xyz"]
+            data.append(arr[:, k, :])
     table = np.hstack(data)
     buf = io.StringIO()
     buf.write(",".join(cols) + "\n")

@@ -57,6 +57,12 @@ step's mean acceleration over the step that contains it, which moves the
 simulated ground by at most ``|dv| h / 2`` from the table.  Reported motion
 adds ``g(t)`` back (absolute C.G. motion); deflections and forces are relative
 by nature.
+
+Named points (``[[points]]``, :attr:`EngineSystem.points`) move rigidly with their bodies: displacement
+``u + (R(phi) - I) r`` and velocity ``v + omega x R(phi) r`` (``r`` the point from its body's C.G. in the
+design pose, ``R`` the finite rotation of the body's rotation vector, ``omega`` its angular velocity in
+global axes; absolute, the ground's motion included), and acceleration the central differences of that
+velocity over the samples (second order in the step; one-sided second order at the ends).
 """
 
 from __future__ import annotations
@@ -212,6 +218,10 @@ class TransientResult:
     order_tracks : tuple of OrderTrack -- a run-up's mount forces by order (empty otherwise)
     gyroscopic_change : float or None -- a run-up's largest relative change of the steady mount forces over
         its tracks that the spinning inertia's gyroscopic coupling (left out of the run) would make
+    velocity : (nt, 6n) or None -- each body's C.G. velocity (m/s, absolute) and angular velocity (rad/s),
+        global axes
+    point_displacement, point_velocity, point_acceleration : (nt, np, 3) or None -- the named points'
+        absolute motion (m, m/s, m/s^2; global axes), in the order of ``system.points`` (module docstring)
     """
 
     system: EngineSystem = field(repr=False)
@@ -242,6 +252,14 @@ class TransientResult:
     rpm: Optional[np.ndarray] = field(default=None, repr=False)
     order_tracks: tuple = ()
     gyroscopic_change: Optional[float] = None
+    velocity: Optional[np.ndarray] = field(default=None, repr=False)
+    point_displacement: Optional[np.ndarray] = field(default=None, repr=False)
+    point_velocity: Optional[np.ndarray] = field(default=None, repr=False)
+    point_acceleration: Optional[np.ndarray] = field(default=None, repr=False)
+
+    @property
+    def point_names(self) -> tuple:
+        return tuple(p.name for p in getattr(self.system, "points", ()))
 
     @property
     def mount_names(self) -> tuple:
@@ -270,6 +288,9 @@ class TransientResult:
             "steps_per_second": self.steps_per_second,
             "notes": list(self.notes),
         }
+        if self.point_names:
+            out["points"] = [{"name": p.name, "body": p.body, "position": list(p.position)}
+                             for p in self.system.points]
         if self.event.run_up is not None:
             ru = self.event.run_up
             out["run_up"] = {"rpm": [ru.rpm_start, ru.rpm_end], "duration_s": ru.duration,
@@ -527,16 +548,19 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     viscous = np.array([m.viscous for m in system.mounts])
     force = elastic + viscous[None] * dd
     ground = None
-    disp = x.copy()
+    disp, vel = x.copy(), v.copy()
     if prep.event.base is not None:
         ground = prep.event.base.at(t)
+        ground_rate = prep.event.base.slope_at(t)
         for i in range(nb):
             disp[:, 6 * i:6 * i + 3] += ground
+            vel[:, 6 * i:6 * i + 3] += ground_rate
     case = prep.case
     torque = prep.event.torque.at(t) + (case.torque_array if case is not None else 0.0)
     if not (np.all(np.isfinite(disp)) and np.all(np.isfinite(force))):
         raise SimulationError("the transient run produced a non-finite state; use a smaller timestep")
-    peaks = _peaks(system, t, disp, d, force)
+    pd, pv, pa = _point_histories(system, t, disp, vel)
+    peaks = _peaks(system, t, disp, d, force) + _point_peaks(system, t, pd, pv, pa)
     stops, beyond, used, worst = _limits(system, prep.curves, t, d, h)
     start = disp[0]
     tracks, gyro, rpm, notes = (), None, None, NOTES
@@ -551,7 +575,35 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
                            worst=worst, start_displacement=start, start_iterations=prep.start_iterations,
                            start_residual=prep.start_residual, steps=nstep, wall_s=wall,
                            steps_per_second=float(nstep / wall) if wall > 0 else float("inf"), notes=notes,
-                           rpm=rpm, order_tracks=tracks, gyroscopic_change=gyro)
+                           rpm=rpm, order_tracks=tracks, gyroscopic_change=gyro, velocity=vel,
+                           point_displacement=pd, point_velocity=pv, point_acceleration=pa)
+
+
+def _point_histories(system, t, disp, vel):
+    """The named points' (nt, np, 3) displacement, velocity and acceleration (module docstring; None
+    without points)."""
+    points = getattr(system, "points", ())
+    if not points:
+        return None, None, None
+    idx = np.array([system.body_index(p.body) for p in points])
+    r = np.array([p.position for p in points]) - np.array([system.all_bodies[i].cg for i in idx])  # (np, 3)
+    xb, vb = disp.reshape(len(t), -1, 6)[:, idx], vel.reshape(len(t), -1, 6)[:, idx]  # (nt, np, 6)
+    rot = simulate.quat_to_matrix(simulate.quat_from_rotvec(xb[..., 3:]))  # (nt, np, 3, 3)
+    turned = np.einsum("tpij,pj->tpi", rot, r)
+    pd = xb[..., :3] + turned - r[None]
+    pv = vb[..., :3] + np.cross(vb[..., 3:], turned)
+    pa = np.gradient(pv, t, axis=0, edge_order=2) if len(t) > 2 else np.zeros_like(pv)
+    return pd, pv, pa
+
+
+_POINT_QUANTITIES = ("displacement", "velocity", "acceleration")
+
+
+def _point_peaks(system, t, pd, pv, pa) -> tuple:
+    if pd is None:
+        return ()
+    return tuple(_peak(p.name, f"{q}.{ax}", t, arr[:, k, j]) for k, p in enumerate(system.points)
+                 for q, arr in zip(_POINT_QUANTITIES, (pd, pv, pa)) for j, ax in enumerate("xyz"))
 
 
 #: What a run-up states about its physics, beside :data:`NOTES`.

@@ -119,7 +119,8 @@ def _responses(system, options: ReportOptions, step) -> tuple:
     for k, text in enumerate(options.excitations):
         exc = frf.parse_excitation(text, system)
         freqs = frf.frequency_grid(options.fmin, options.fmax, n=options.n_frequencies, system=system)
-        out.append(frf.frequency_response(system, exc, freqs, damping=options.damping))
+        out.append(frf.frequency_response(system, exc, freqs, points=frf.named_points(system),
+                                          damping=options.damping))
         step(f"forced response {k + 1}/{len(options.excitations)}")
     return tuple(out)
 

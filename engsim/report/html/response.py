@@ -1,4 +1,5 @@
-"""The forced response: per unit excitation the peak C.G. response and transmitted forces with their plots,
+"""The forced response: per unit excitation the peak C.G. response, the named points' peak response and the
+transmitted forces with their plots,
 and the idle shake (isolation of every mode, mount forces and motion per firing harmonic)."""
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ def frf_html(system, sol, responses, options, plots) -> str:
         o.append(table(["force", "peak", "at (Hz)", "unit"], rows, formats=[None, ".4e", ".3f", None],
                        tid=f"frf-forces-{k + 1}",
                        caption=f"Peak transmitted force per unit excitation (into the ground: sum over {ground})"))
+        if len(resp.point_labels):
+            o.append(_points_table(resp, unit_per, k))
         for b in system.body_names:
             o.append(plots.figure(P.plot_frf, resp, sol.frequencies_hz, body=b,
                                   caption=f"Frequency response of the {b} C.G. (magnitude and phase; natural "
@@ -48,6 +51,22 @@ def frf_html(system, sol, responses, options, plots) -> str:
         o.append(plots.figure(P.plot_mount_forces, resp, None, sol.frequencies_hz,
                               caption="Force each mount transmits to its base side, and the sum into the ground"))
     return "\n".join(o)
+
+
+def _points_table(resp, unit_per, k) -> str:
+    """The named points' peak displacement, velocity and acceleration (resultants) per unit excitation."""
+    freqs = resp.frequencies_hz
+    rows = []
+    for what, arr, unit in (("displacement", resp.points, "m"), ("velocity", resp.point_velocity(), "m/s"),
+                            ("acceleration", resp.point_acceleration(), "m/s\u00b2")):
+        mag = np.linalg.norm(np.abs(arr), axis=2)
+        for i, (lab, body) in enumerate(zip(resp.point_labels, resp.point_bodies)):
+            j = int(np.argmax(mag[:, i]))
+            rows.append([lab, body, what, float(mag[j, i]), float(freqs[j]), f"{unit}/{unit_per}"])
+    return table(["point", "body", "response", "peak |x|", "at (Hz)", "unit"], rows,
+                 formats=[None, None, None, ".4e", ".3f", None], tid=f"frf-points-{k + 1}",
+                 caption="Peak response of the named points ([[points]]) per unit excitation (resultant of the "
+                         "three global components)")
 
 
 def idle_html(sol, idle, plots) -> str:
