@@ -630,7 +630,7 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
     two bodies adds the turn of its base side's axes under its deflection (slope x deflection terms).  Every
     analysis of the system (``solve``, ``frf``, ``optimize``, sensitivities) includes it and holds it fixed
     as mount or body values change.  Damping is kept as it is; the load cases are not carried (the operating
-    point is already in the model).
+    point is already in the model).  Named points move with their bodies.
     """
     if not op.converged:
         raise ModelError(f"load case {op.case.name!r} did not converge: no tangent model", field="case",
@@ -658,6 +658,10 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
             from engsim.model.orientation import angles_from_rotation
             mounts.append(Mount(angles_deg=angles_from_rotation(a), **kw))
     extra = {k: getattr(system, k) for k in ("up", "crank_axis") if hasattr(system, k)}
+    if getattr(system, "points", ()):  # named points moved rigidly with their bodies: R r from the new C.G.
+        extra["points"] = tuple(dataclasses.replace(p, position=tuple(
+            cg_now[i] + rot[i] @ (np.array(p.position) - system.all_bodies[i].cg_array)))
+            for p, i in ((p, system.body_index(p.body)) for p in system.points))
     plain = EngineSystem(body=bodies[0], mounts=tuple(mounts), gravity=system.gravity,
                          title=f"{system.title} at {op.case.name}", cradle=system.cradle, bodies=tuple(bodies[1:]),
                          static_ratio=system.static_ratio, **extra)
