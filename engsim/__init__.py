@@ -3,7 +3,7 @@
 The Python API, all without files (build the system in code, or read one with :func:`read_input`):
 
 - :class:`EngineSystem`, :class:`RigidBody`, :class:`Mount`, :class:`CradleMount`, :class:`LoadCase`,
-  :class:`MountCurve` -- the model (SI); :data:`DOF_NAMES`
+  :class:`MountCurve`, :class:`NamedPoint` -- the model (SI); :data:`DOF_NAMES`
 - :func:`solve` / :class:`Solution` -- every analytic output of ENGSIM for one system
 - :func:`static` -- the static equilibrium under gravity or a load case (nonlinear curves included)
 - :func:`sensitivities` -- analytic derivatives of frequencies, shapes, KE shares, statics by any parameter
@@ -54,7 +54,7 @@ from engsim.util.version import ENGSIM_VERSION as __version__
 #: command or a script pays for what it uses): name -> (module, attribute)
 _LAZY = {
     **{name: ("engsim.model.system", name) for name in ("DOF_NAMES", "CradleMount", "EngineSystem", "LoadCase",
-                                                         "Mount", "MountCurve", "RigidBody")},
+                                                         "Mount", "MountCurve", "NamedPoint", "RigidBody")},
     **{name: ("engsim.errors", name) for name in ("EngsimError", "InputError", "InputWarning", "ModelError",
                                                    "OptionError", "SimulationError")},
     "solve": ("engsim.analysis.solution", "solve"),

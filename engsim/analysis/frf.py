@@ -66,10 +66,10 @@ from engsim.errors import ModelError, OptionError
 from engsim.model.system import GROUND, EngineSystem
 
 __all__ = ["Point", "Excitation", "parse_excitation", "parse_point", "parse_axis", "FrequencyResponse",
-           "frequency_response", "frequency_grid", "named_points", "with_named_points", "damped_modes", "IdleShake", "idle_shake",
+           "frequency_response", "frequency_grid", "damped_modes", "IdleShake", "idle_shake",
            "firing_frequency_hz", "DampedModes", "response_bytes", "check_response_size", "ISOLATION_RATIO",
            "DAMPING_MODELS", "MAX_FREQUENCY_HZ", "MAX_RESPONSE_BYTES", "AXIS_LENGTH_RANGE", "MAX_RPM",
-           "MAX_CYLINDERS", "MAX_HARMONICS", "MAX_TORQUE_AMPLITUDE"]
+           "MAX_CYLINDERS", "MAX_HARMONICS", "MAX_TORQUE_AMPLITUDE", "named_points", "with_named_points"]
 
 #: Classic isolation rule: transmissibility < 1 only above sqrt(2) times a natural frequency.
 ISOLATION_RATIO = float(np.sqrt(2.0))

@@ -17,8 +17,8 @@ def register(subparsers):
     add_input(p)
     p.add_argument("--excite", default="torque:crank",
                    help="unit load: torque:AXIS[@BODY] or force:AXIS[@POINT], AXIS = x, y, z, a,b,c or crank (the "
-                        "crank axis); POINT = X,Y,Z (on the engine), a mount name, a body name (its C.G.), a "
-                        "[[points]] name or BODY:X,Y,Z (default torque:crank: about the file's crank_axis, else y)")
+                        "crank axis); POINT = X,Y,Z (on the engine), a mount name, a body name (its C.G.) or "
+                        "BODY:X,Y,Z (default torque:crank: about the file's crank_axis, else y)")
     p.add_argument("--crank-axis", default=None,
                    help="the crankshaft direction of torque:crank and the idle shake: x, y, z or 'a,b,c' in the "
                         "file's coordinates (default: the file's crank_axis, else y)")

@@ -30,9 +30,9 @@ import numpy as np
 from engsim.errors import InputWarning, ModelError
 from engsim.model.orientation import angles_from_rotation, mount_rotation
 
-__all__ = ["RigidBody", "NamedPoint", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
+__all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
            "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES", "StiffnessTable", "HydraulicMount", "MaxwellMount",
-           "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness"]
+           "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness", "NamedPoint", "POINT_NAME_FORBIDDEN"]
 
 #: A mount's local axes, in the order of its rates, curves and limits (P, Q, R).
 AXIS_NAMES = ("compression", "lateral", "fore_aft")
