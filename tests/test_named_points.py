@@ -287,3 +287,17 @@ def test_named_points_move_with_their_body_at_an_operating_point(loaded_points):
         assert q.name == p.name and q.body == p.body
         assert np.abs(np.array(q.position) - expected).max() <= 1e-15 * 4  # a few ulps of ~1 m
         assert np.abs(np.array(q.position) - np.array(p.position)).max() > 1e-4  # it did move
+
+
+def test_solve_lists_the_named_points_in_the_files_units(tmp_path, v6_text, capsys):
+    src = _file(tmp_path, v6_text + POINTS_MM)
+    assert main(["solve", src, "--units", "mm"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith(" NAMED POINTS"))
+    seat = lines[i + 1].split()
+    # global (mm) and from the engine's C.G. (1536.6, 69.3, 661.0 mm in the example), to the printed 0.1 mm
+    assert seat[0] == "seat_rail" and [float(v) for v in seat[1:]] == [1800.0, -300.0, 600.0, 263.4, -369.3, -61.0]
+    assert lines[i + 2].split()[0] == "steering.column"
+    # a file without points prints no such table
+    assert main(["solve", _file(tmp_path, v6_text, "plain.toml")]) == 0
+    assert "NAMED POINTS" not in capsys.readouterr().out

@@ -221,10 +221,11 @@ def _input_lines(system, notes_=(), *, units="SI", static=None) -> dict:
     o += _table(" %-13.13s", names, (np.array([m.position for m in s.mounts]) * L, f".{dig}f", 9), "   ",
                 (np.asarray(s.mount_offsets()).reshape(-1, 3) * L, f".{dig}f", 9))
     if getattr(s, "points", ()):  # the named points ([[points]]): global, and from their own body's C.G.
-        o += ["", f" NAMED POINTS{'':5}GLOBAL{'':22}FROM THEIR BODY'S C.G." + ("   BODY" if multi else "")]
+        w = max([13] + [len(p.name) for p in s.points])  # names whole (the table is the points' only echo)
+        o += ["", f" {'NAMED POINTS':{w}}{'':4}GLOBAL{'':22}FROM THEIR BODY'S C.G." + ("   BODY" if multi else "")]
         for p in s.points:
             rel = (np.array(p.position) - np.array(s.get_body(p.body).cg)) * L
-            o.append(f" {p.name[:13]:13}" + _row(np.array(p.position) * L, f".{dig}f", 9) + "   "
+            o.append(f" {p.name:{w}}" + _row(np.array(p.position) * L, f".{dig}f", 9) + "   "
                      + _row(rel, f".{dig}f", 9) + (f"   {p.body}" if multi else ""))
     out["coordinates"] = o + [""]
     axes_given = any(m.axes is not None for m in s.mounts)
