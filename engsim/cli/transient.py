@@ -74,7 +74,8 @@ def run(args) -> int:
     from engsim.io.crank_train import read_crank_train
     system = load(args)
     crank_train = read_crank_train(input_path(args), system)
-    event = read_event(args.event, case_names=system.load_case_names, has_crank_train=crank_train is not None)
+    event = read_event(args.event, case_names=system.load_case_names, has_crank_train=crank_train is not None,
+                       mount_bases={m.name: m.base for m in system.mounts})
     out = _check(args)
     render_options = _video_options(args)
     from engsim.report import transient as report

@@ -19,6 +19,19 @@ Layout (pinned by issue 11; ``units`` an extension)::
     time = [0.0, 0.05, 0.10]
     displacement = [[0, 0, 0], [0, 0, 0.01], [0, 0, 0]]
 
+Per-mount base inputs (the base side of a ground mount moved along one of its axes; ``height``, ``length``
+and ``displacement`` in ``units``, ``speed`` in that unit per second)::
+
+    [[event.base_inputs]]
+    mount = "front"
+    axis = "compression"               # optional: compression (default), lateral or fore_aft
+    shape = "bump"                     # z = height/2 (1 - cos(2 pi speed (t - start_time) / length))
+    height = 0.0005                    # while 0 <= speed (t - start_time) <= length, else 0
+    length = 0.3
+    speed = 10.0
+    start_time = 0.1                   # s, optional (default 0)
+    # or a table: time = [0, 0.01, 0.02], displacement = [0, 0.001, 0]
+
 A run-up (the input needs a ``[crank_train]``: its excitation drives the run; ``[event.torque]`` is then
 optional, added when given)::
 
@@ -47,8 +60,8 @@ from engsim.io.validate import Where, check_values, read_input_text, show_toml, 
 from engsim.model.units import EXPONENTS, UNIT_SYSTEMS
 from engsim.io.locate import TomlLocator
 from engsim.io.toml_input import load_toml_text
-from engsim.model.event import (EVENT_SHAPES, MAX_RUN_UP_RPM, SHAPES, Event, RunUp, TimeTable, TorqueShape,
-                                shape_table, zero_table)
+from engsim.model.event import (BASE_INPUT_SHAPES, EVENT_SHAPES, MAX_RUN_UP_RPM, SHAPES, BaseInput, Event, RunUp,
+                                TimeTable, TorqueShape, shape_table, zero_table)
 
 __all__ = ["read_event", "parse_event", "MAX_TABLE_POINTS", "MAX_EVENT_TIME_S"]
 
@@ -59,7 +72,9 @@ MAX_TABLE_POINTS = 100_000
 MAX_EVENT_TIME_S = 3600.0
 
 _TOP = {"event"}
-_EVENT = {"name", "units", "duration", "timestep", "start_case", "torque", "base", "shape", "rpm"}
+_EVENT = {"name", "units", "duration", "timestep", "start_case", "torque", "base", "shape", "rpm", "base_inputs"}
+_INPUT_KEYS = {"mount", "axis", "time", "displacement", "shape", "height", "length", "speed", "start_time"}
+_INPUT_AXES = ("compression", "lateral", "fore_aft")
 #: ``units`` -> the power of ten of the ground displacement's unit
 _LENGTH_EXP = {u: EXPONENTS[u]["length"] for u in UNIT_SYSTEMS}
 _TABLE_KEYS = {"time", "value"}
@@ -67,11 +82,12 @@ _SHAPE_KEYS = {"shape", "peak", "rise_time", "start_time", "hold_time"}
 _BASE_KEYS = {"time", "displacement"}
 
 
-def read_event(path, *, case_names=None, has_crank_train=None) -> Event:
+def read_event(path, *, case_names=None, has_crank_train=None, mount_bases=None) -> Event:
     """Read an event file; ``case_names`` (the input's load case names), when given, must hold ``start_case``;
-    ``has_crank_train`` False (the input has no ``[crank_train]``) refuses a run-up."""
+    ``has_crank_train`` False (the input has no ``[crank_train]``) refuses a run-up; ``mount_bases`` ({mount name:
+    its base side's name}), when given, must name every base input's mount, on the ground."""
     return parse_event(read_input_text(path, utf8=True, what="event file"), path=str(path), case_names=case_names,
-                       has_crank_train=has_crank_train)
+                       has_crank_train=has_crank_train, mount_bases=mount_bases)
 
 
 def _number(where, d, key, table, fld, *, required=True, zero=False):
@@ -225,8 +241,100 @@ def _run_up(where, ev, duration, has_crank_train):
     return RunUp(rpm_start=float(rpm[0]), rpm_end=float(rpm[1]), duration=duration)
 
 
-def parse_event(text: str, *, path: str = "<event.toml>", case_names=None, has_crank_train=None) -> Event:
-    """Parse event TOML text (see the module docstring); ``has_crank_train`` as for :func:`read_event`."""
+def _base_inputs(path, loc, ev, units, mount_bases) -> tuple:
+    """The ``[[event.base_inputs]]`` (BaseInput each), checked against ``mount_bases`` when given."""
+    raw = ev.get("base_inputs")
+    if raw is None:
+        return ()
+    tbl = "event.base_inputs"
+    if not isinstance(raw, list) or not all(isinstance(r, dict) for r in raw):
+        raise Where(path, lambda: loc.find(None, None, "base_inputs"), tbl).error(
+            f"base_inputs must be tables [[event.base_inputs]], got {show_toml(raw)}", "write [[event.base_inputs]]")
+    exp = _LENGTH_EXP[units]
+    unit = "mm" if units == "mm" else "m"
+    out = []
+    for i, d in enumerate(raw):
+        def at(key, i=i):
+            return Where(path, lambda: loc.find(tbl, i, key), f"{tbl}[{i}].{key}" if key else f"{tbl}[{i}]")
+        for k in d:
+            if k not in _INPUT_KEYS:
+                raise at(k).error(f"unknown key {k!r}", f"a base input has the keys {', '.join(sorted(_INPUT_KEYS))}")
+        if "mount" not in d:
+            raise at(None).error("missing key 'mount'", 'name the mount whose base moves: mount = "front"')
+        mount = d["mount"]
+        if not isinstance(mount, str):
+            raise at("mount").error(f"mount must be a mount name, got {show_toml(mount)}", 'e.g. mount = "front"')
+        if mount_bases is not None:
+            if mount not in mount_bases:
+                raise at("mount").error(f"unknown mount {mount!r}", f"the input's mounts: {', '.join(mount_bases)}")
+            if mount_bases[mount] != "ground":
+                raise at("mount").error(f"mount {mount!r} sits on the body {mount_bases[mount]!r}, not the ground",
+                                        "a base input moves a ground mount's base; choose a mount on the ground")
+        axis = d.get("axis", "compression")
+        if axis not in _INPUT_AXES:
+            raise at("axis").error(f"unknown axis {show_toml(axis)}", f"choose {', '.join(_INPUT_AXES)}")
+        has_table = "time" in d or "displacement" in d
+        has_shape = any(k in d for k in ("shape", "height", "length", "speed", "start_time"))
+        if has_table and has_shape:
+            k = next(k for k in ("shape", "height", "length", "speed", "start_time") if k in d)
+            raise at(k).error(f"{k} with a time/displacement table", "give a table or shape = \"bump\", not both")
+        if not has_table and not has_shape:
+            raise at(None).error("missing the motion", "give time = [...] and displacement = [...], or shape = "
+                                 "\"bump\" with height, length, speed and start_time")
+
+        def number(key, e, required=True, i=i):
+            w = at(key)
+            if key not in d:
+                if required:
+                    raise w.error(f"missing key {key!r}", f"add '{key} = ...'")
+                return 0.0
+            arr, flat = toml_array(d[key], (), e, w)
+            x = float(arr)
+            check_values([x], "value", lambda k: (w, show_toml(flat[0])))
+            return x
+
+        try:
+            if has_table:
+                for key in ("time", "displacement"):
+                    if key not in d:
+                        raise at(key).error(f"missing key {key!r}", "give time = [...] (s) and displacement = [...] "
+                                            f"({unit}), one per time")
+                rt, rz = d["time"], d["displacement"]
+                n = len(rt) if isinstance(rt, list) else 1
+                if n > MAX_TABLE_POINTS:
+                    raise at("time").error(f"{n} times, more than the limit of {MAX_TABLE_POINTS}", "resample the table")
+                t, flat_t = toml_array(rt, (n,), 0, at("time"))
+                check_values(t.tolist(), "value", lambda k: (at("time"), show_toml(flat_t[k])))
+                if np.any(t < 0) or np.any(t > MAX_EVENT_TIME_S):
+                    raise at("time").error(f"times must lie in 0 to {MAX_EVENT_TIME_S:g} s", "times start at 0")
+                if isinstance(rz, list) and len(rz) != n:
+                    raise at("displacement").error(f"{len(rz)} displacements for {n} times", "give one per time")
+                z, flat_z = toml_array(rz, (n,), exp, at("displacement"))
+                check_values(z.tolist(), "length", lambda k: (at("displacement"), show_toml(flat_z[k])))
+                b = BaseInput(mount=mount, axis=_INPUT_AXES.index(axis), time=tuple(t.tolist()),
+                              displacement=tuple(z.tolist()))
+            else:
+                s = d.get("shape")
+                if s is None:
+                    raise at(None).error("missing key 'shape'", 'add shape = "bump"')
+                if s not in BASE_INPUT_SHAPES:
+                    raise at("shape").error(f"unknown base input shape {show_toml(s)}",
+                                            f"choose {', '.join(BASE_INPUT_SHAPES)} (a string), or give a table")
+                b = BaseInput(mount=mount, axis=_INPUT_AXES.index(axis), height=number("height", exp),
+                              length=number("length", exp), speed=number("speed", exp),
+                              start_time=number("start_time", 0, required=False))
+        except ModelError as exc:
+            key = exc.field.split(".")[-1] if exc.field else None
+            key = key if key in _INPUT_KEYS else None
+            raise at(key).error(exc.message, exc.hint or "see the docs' base input section") from None
+        out.append(b)
+    return tuple(out)
+
+
+def parse_event(text: str, *, path: str = "<event.toml>", case_names=None, has_crank_train=None,
+                mount_bases=None) -> Event:
+    """Parse event TOML text (see the module docstring); ``has_crank_train``, ``mount_bases`` as for
+    :func:`read_event`."""
     path = str(path)
     doc = load_toml_text(text, path, parse_float=Decimal)
     loc = TomlLocator(text)
@@ -273,9 +381,10 @@ def parse_event(text: str, *, path: str = "<event.toml>", case_names=None, has_c
     else:
         torque, shape = _torque(where, ev, duration)
     base = _base(where, ev, units)
+    inputs = _base_inputs(path, loc, ev, units, mount_bases)
     try:
         return Event(name=name, duration=duration, torque=torque, timestep=timestep, base=base,
-                     start_case=start_case, shape=shape, run_up=run_up)
+                     start_case=start_case, shape=shape, run_up=run_up, base_inputs=inputs)
     except ModelError as exc:
         key = exc.field.split(".")[-1]
         raise where(exc.field, "event", key).error(exc.message, exc.hint) from None

@@ -33,6 +33,12 @@ and the crank angle is its integral ``phi(t) = w0 t + alpha t^2 / 2``
 (``phi(0) = 0``); the crank train's excitation at the instantaneous speed drives
 the run (:mod:`engsim.sim.transient`).  Its torque table is zero unless the
 event file gives one (then added).
+
+A base input (``[[event.base_inputs]]``, :class:`BaseInput`) moves the base side of one ground mount along one
+of its axes (default compression) by ``z(t)``: a table (piecewise linear; no jump in displacement), or the
+bump ``z = height/2 (1 - cos(2 pi speed (t - start_time) / length))`` while
+``0 <= speed (t - start_time) <= length``, else 0 (``height``, ``length`` in m, ``speed`` in m/s here).
+``[event.base]`` (the whole ground) keeps its meaning; a mount's input adds to it.
 """
 
 from __future__ import annotations
@@ -47,7 +53,10 @@ import numpy as np
 from engsim.errors import ModelError
 
 __all__ = ["TimeTable", "TorqueShape", "Event", "SHAPES", "EVENT_SHAPES", "RunUp", "shape_table",
-           "zero_table", "MAX_RUN_UP_RPM"]
+           "zero_table", "MAX_RUN_UP_RPM", "BaseInput", "BASE_INPUT_SHAPES", "bump"]
+
+#: The named shapes of a base input (``[[event.base_inputs]] shape = ...``).
+BASE_INPUT_SHAPES = ("bump",)
 
 #: The named torque shapes (see the module docstring for each formula).
 SHAPES = ("tip-in", "tip-out", "step", "start", "shift")
@@ -253,6 +262,124 @@ class RunUp:
         return self.omega_start * t + 0.5 * self.alpha * t * t
 
 
+def bump(t, height: float, length: float, speed: float, start_time: float = 0.0):
+    """The bump's displacement, velocity and acceleration at times ``t`` (module docstring; SI)."""
+    t = np.asarray(t, float)
+    w = 2 * math.pi * speed / length
+    s = speed * (t - start_time)
+    on = (s >= 0) & (s <= length)
+    arg = w * (t - start_time)
+    z = np.where(on, 0.5 * height * (1 - np.cos(arg)), 0.0)
+    v = np.where(on, 0.5 * height * w * np.sin(arg), 0.0)
+    a = np.where(on, 0.5 * height * w * w * np.cos(arg), 0.0)
+    return z, v, a
+
+
+@dataclass(frozen=True)
+class BaseInput:
+    """A prescribed motion of one ground mount's base side along one of its axes.
+
+    mount : str -- a mount whose base is the ground
+    axis : int -- 0, 1, 2: compression, lateral, fore_aft (the mount's axes)
+    time, displacement : tuples or None -- a table (s, m): piecewise linear, held outside, no two equal times
+    height, length, speed, start_time : float or None -- the bump (m, m, m/s, s), when no table
+    """
+
+    mount: str
+    axis: int = 0
+    time: Optional[tuple] = None
+    displacement: Optional[tuple] = None
+    height: Optional[float] = None
+    length: Optional[float] = None
+    speed: Optional[float] = None
+    start_time: float = 0.0
+
+    def __post_init__(self):
+        if self.axis not in (0, 1, 2):
+            raise ModelError(f"axis must be 0, 1 or 2, got {self.axis!r}", field="event.base_inputs.axis")
+        if (self.time is None) == (self.height is None):
+            raise ModelError("give a time/displacement table or a bump, not both or neither",
+                             field="event.base_inputs")
+        if self.time is not None:
+            t = np.asarray(self.time, float)
+            z = np.asarray(self.displacement, float)
+            if t.ndim != 1 or t.size < 1 or z.shape != t.shape:
+                raise ModelError("expected one displacement per time", field="event.base_inputs.displacement")
+            if not (np.all(np.isfinite(t)) and np.all(np.isfinite(z))):
+                raise ModelError("a time or a displacement is not finite", field="event.base_inputs.time")
+            if np.any(np.diff(t) <= 0):
+                raise ModelError("times must increase (a displacement cannot jump)", field="event.base_inputs.time",
+                                 hint="list the times in increasing order, no two equal")
+            object.__setattr__(self, "time", tuple(t.tolist()))
+            object.__setattr__(self, "displacement", tuple(z.tolist()))
+        else:
+            for k in ("height", "length", "speed"):
+                v = getattr(self, k)
+                if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 or (k == "height" and v != 0))):
+                    raise ModelError(f"{k} must be a {'non-zero' if k == 'height' else 'positive'} number, got {v!r}",
+                                     field=f"event.base_inputs.{k}")
+            if not (isinstance(self.start_time, (int, float)) and math.isfinite(self.start_time)
+                    and self.start_time >= 0):
+                raise ModelError(f"start_time must be >= 0 s, got {self.start_time!r}",
+                                 field="event.base_inputs.start_time")
+        if abs(float(self.at(0.0))) > 0:
+            raise ModelError("the base input must start at 0 displacement (the run starts at the static "
+                             "equilibrium)", field="event.base_inputs.displacement",
+                             hint="give displacement 0 at time 0")
+
+    @property
+    def is_bump(self) -> bool:
+        return self.time is None
+
+    def _segments(self):
+        ts, zs = np.asarray(self.time), np.asarray(self.displacement)
+        return ts, zs
+
+    def at(self, t) -> np.ndarray:
+        """m: the displacement at times ``t``."""
+        if self.is_bump:
+            return bump(t, self.height, self.length, self.speed, self.start_time)[0]
+        ts, zs = self._segments()
+        return np.interp(np.asarray(t, float), ts, zs)
+
+    def velocity(self, t) -> np.ndarray:
+        """m/s at times ``t`` (a table's: right-hand slope)."""
+        if self.is_bump:
+            return bump(t, self.height, self.length, self.speed, self.start_time)[1]
+        ts, zs = self._segments()
+        t = np.asarray(t, float)
+        if ts.size < 2:
+            return np.zeros(t.shape)
+        slope = np.diff(zs) / np.diff(ts)
+        i = np.searchsorted(ts, t, side="right") - 1
+        ok = (i >= 0) & (i < ts.size - 1)
+        return np.where(ok, slope[np.clip(i, 0, ts.size - 2)], 0.0)
+
+    def acceleration(self, t) -> np.ndarray:
+        """m/s^2 at times ``t`` (a table's: 0 between its times; its velocity jumps are :meth:`jumps`)."""
+        if self.is_bump:
+            return bump(t, self.height, self.length, self.speed, self.start_time)[2]
+        return np.zeros(np.shape(t))
+
+    def breakpoints(self) -> tuple:
+        """s: the times where the motion is not smooth (a table's times; a bump's start and end)."""
+        if self.is_bump:
+            return (self.start_time, self.start_time + self.length / self.speed)
+        return self.time
+
+    def jumps(self) -> tuple:
+        """((time s, velocity change m/s), ...): a table's velocity jumps at its times."""
+        if self.is_bump:
+            return ()
+        ts = np.asarray(self.time)
+        out = []
+        for t in ts:
+            dv = float(self.velocity(t) - self.velocity(np.nextafter(t, -np.inf))) if t > 0 else float(self.velocity(t))
+            if dv != 0:
+                out.append((float(t), dv))
+        return tuple(out)
+
+
 @dataclass(frozen=True)
 class Event:
     """One transient event.
@@ -265,6 +392,7 @@ class Event:
     start_case : str or None -- the input's load case whose constant loads hold throughout
     shape : TorqueShape or None -- the named shape the torque table came from
     run_up : RunUp or None -- the crank speed's ramp of a run-up (its duration the event's)
+    base_inputs : tuple of BaseInput -- per-mount base motions (``[[event.base_inputs]]``)
     """
 
     name: str
@@ -275,6 +403,7 @@ class Event:
     start_case: Optional[str] = None
     shape: Optional[TorqueShape] = None
     run_up: Optional[RunUp] = None
+    base_inputs: tuple = ()
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
@@ -298,3 +427,15 @@ class Event:
             if self.run_up.duration != self.duration:
                 raise ModelError(f"the run-up lasts {self.run_up.duration:g} s, the event {self.duration:g} s",
                                  field="event.duration", hint="give the run-up the event's duration")
+        object.__setattr__(self, "base_inputs", tuple(self.base_inputs))
+        seen = set()
+        for i, b in enumerate(self.base_inputs):
+            if not isinstance(b, BaseInput):
+                raise ModelError("expected a BaseInput", field=f"event.base_inputs[{i}]")
+            if b.mount in seen:
+                raise ModelError(f"two inputs on mount {b.mount!r}", field=f"event.base_inputs[{i}].mount",
+                                 hint="give one input per mount")
+            seen.add(b.mount)
+        if self.base_inputs and self.run_up is not None:
+            raise ModelError("a run-up takes no base inputs", field="event.base_inputs",
+                             hint="run the base inputs as their own event")

@@ -28,4 +28,5 @@ The checks against the analytic model, typed results:
 - :mod:`engsim.sim.verify_orders` -- the crank train's checks: held fixed (the excitation), free (the orders)
 
 - :mod:`engsim.sim.transient` -- transient events (tip-in, start, shift, road input) in the time domain
+- :mod:`engsim.sim.stages` -- a transient run's loads and base motion at every RK4 stage, velocity jumps exact
 """

@@ -81,9 +81,10 @@ def case_wrench(system: EngineSystem, case: LoadCase | None, torque=None) -> np.
 
 
 def case_model(system: EngineSystem, *, gravity: bool, damping: bool = False, ratio=None, timestep=None,
-               integrator=None, extra_damping=None) -> mujoco.MjModel:
-    """The curve model (physics only) of ``system``: static curves, gravity on or off."""
-    kw = {}
+               integrator=None, extra_damping=None, base_inputs=()) -> mujoco.MjModel:
+    """The curve model (physics only) of ``system``: static curves, gravity on or off; ``base_inputs`` as for
+    :func:`engsim.sim.spec.build_spec` (moving base bodies)."""
+    kw = {"base_inputs": base_inputs} if base_inputs else {}
     if timestep is not None:
         kw["timestep"] = timestep
     if integrator is not None:

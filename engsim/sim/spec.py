@@ -201,8 +201,14 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
                rate_scale: float = 1.0, damping: bool = True, preload: bool | None = None, geometry: Geometry | None = None,
                timestep: float = DEFAULT_TIMESTEP, integrator: str = DEFAULT_INTEGRATOR,
                visual: bool = True, curves: bool = False, ratio: float | None = None, dynamic: bool = False,
-               internal_mass_scale: float = 1.0, band_hz: float | None = None) -> mujoco.MjSpec:
+               internal_mass_scale: float = 1.0, band_hz: float | None = None,
+               base_inputs: tuple = ()) -> mujoco.MjSpec:
     """Build the MjSpec of ``system``.
+
+    ``base_inputs``: ``((mount index, direction (3,), mass kg), ...)``: each such ground mount's base side is
+    a body ``<mount>_input`` at the mount point on a slide joint ``<mount>_input`` along ``direction`` (world
+    axes), of ``mass`` (and an isotropic inertia of ``mass * (0.1 m)^2``), added after every system body (its
+    coordinate follows the free joints'); the transient run drives it (:mod:`engsim.sim.stages`).
 
     Parameters
     ----------
@@ -284,7 +290,18 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
         pos = np.array(mount.position)
         body = mbodies[mount.carried]
         off = pos - system.get_body(mount.carried).cg_array
-        if mount.base == GROUND:
+        moving = {int(k): (d, ms) for k, d, ms in base_inputs}
+        if mount.base == GROUND and mi in moving:
+            direction, mass = moving[mi]
+            base = spec.worldbody.add_body(name=f"{name}_input", pos=pos.tolist())
+            base.add_joint(name=f"{name}_input", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                           axis=[float(v) for v in direction])
+            base.explicitinertial = True
+            base.mass = float(mass)
+            base.ipos = [0.0, 0.0, 0.0]
+            base.inertia = [float(mass) * 0.01] * 3
+            base_origin = pos.copy()
+        elif mount.base == GROUND:
             base, base_origin = spec.worldbody, np.zeros(3)
         else:
             base, base_origin = mbodies[mount.base], system.get_body(mount.base).cg_array

@@ -18,11 +18,17 @@ rest at MuJoCo's own static equilibrium under the loads at t = 0 (the
 analytic Newton solution, :func:`engsim.analysis.operating_point.equilibrium`,
 polished by Newton on MuJoCo's forces: :func:`engsim.sim.operating.solve_equilibrium`).
 
-No Python in the step loop: the loads of every step are computed first (the
-mean of ``T(t)`` over each step, exact for the piecewise-linear table, so that
-a jump inside a step counts with its share) and the whole run is one
-``mujoco.rollout`` call per :data:`engsim.sim.rollout.CHUNK_STEPS` steps, with
-``xfrc_applied`` as its per-step control (C code, one thread).
+Every event but a run-up is run by :func:`engsim.sim.stages.run_stages`: the couple ``T(t)`` and the base
+motion evaluated at each RK4 stage's time (MuJoCo's control callback), every step split at the inputs'
+corners and a table's velocity jump set exactly at its time, so RK4 keeps its fourth order (the
+benchmark ``benchmarks/transient_order.py`` measures it against the exact solution of the linear model).
+A run-up is one ``mujoco.rollout`` call per :data:`engsim.sim.rollout.CHUNK_STEPS` steps, with each step's
+precomputed load as ``xfrc_applied`` (C code, one thread).
+
+Base inputs per mount (``[[event.base_inputs]]``, :class:`engsim.model.event.BaseInput`): the mount's base
+side is a body on a slide joint along the input's axis (world direction of that mount axis), driven so that
+its acceleration is exactly the prescribed one (:mod:`engsim.sim.stages`); the mount's springs and dampers
+see the relative motion, and its reported deflection, rate and force are relative to the moving base.
 
 A run-up (``shape = "run-up"``, :class:`engsim.model.event.RunUp`) is driven by the crank train: the
 crank speed ramps linearly, ``phi(t)`` is its integral, and the load on the crank train's body at time
@@ -52,9 +58,8 @@ ground: a translation ``g(t)`` of the ground is exactly the inertial load
 ``-m g''(t)`` on every body in that frame (no rotation, so no Coriolis term),
 and the mounts see the relative motion in both their springs and their
 dampers (a mocap ground would leave the ground's velocity out of the tendon
-dampers).  A piecewise-linear ``g`` has velocity jumps: each is applied as the
-step's mean acceleration over the step that contains it, which moves the
-simulated ground by at most ``|dv| h / 2`` from the table.  Reported motion
+dampers).  A piecewise-linear ``g`` has velocity jumps: each is an exact change
+of every body's relative velocity at its time, the step split there.  Reported motion
 adds ``g(t)`` back (absolute C.G. motion); deflections and forces are relative
 by nature.
 """
@@ -196,6 +201,8 @@ class TransientResult:
     displacement : (nt, 6n) -- each body's C.G. translation from its design position (absolute: the
         ground's motion included) and rotation vector (rad), global axes
     ground : (nt, 3) m or None -- the ground displacement of ``[event.base]``
+    base_input_displacement : (nt, k) m or None -- each ``[[event.base_inputs]]`` mount's simulated base
+        motion along its axis (relative to the ground of ``[event.base]``)
     torque : (nt, 3) N*m -- the couple on the engine (start case + event)
     deflection, deflection_rate : (nt, m, 3) -- local P, Q, R (m, m/s), relative to the base side
     elastic_force : (nt, m, 3) N -- the static curves' restoring force at the deflection
@@ -242,6 +249,7 @@ class TransientResult:
     rpm: Optional[np.ndarray] = field(default=None, repr=False)
     order_tracks: tuple = ()
     gyroscopic_change: Optional[float] = None
+    base_input_displacement: Optional[np.ndarray] = field(default=None, repr=False)
 
     @property
     def mount_names(self) -> tuple:
@@ -303,6 +311,8 @@ class PreparedEvent:
     orders: tuple = ()  # a run-up's orders
     x_periodic: Optional[np.ndarray] = field(default=None, repr=False)  # (6n,) the start's periodic displacement
     tangent: Optional[EngineSystem] = field(default=None, repr=False)  # the linear system the run-up is compared to
+    run_model: object = field(default=None, repr=False)  # the model run (the curve model + moving bases)
+    stage_inputs: object = field(default=None, repr=False)  # engsim.sim.stages.StageInputs (None: a run-up)
 
 
 def _check_stability(system, curves_, timestep, integrator):
@@ -467,6 +477,19 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
             v0[6 * i:6 * i + 3] = -vel[0]
     wrench = wrench.reshape(nstep, 6 * nb)
     x_per, tangent = None, None
+    stage_inputs, run_model = None, model
+    if event.run_up is None:
+        from engsim.sim.stages import BASE_MASS_RATIO, StageInputs
+        moving = _moving_bases(system, event, BASE_MASS_RATIO)
+        if moving:
+            run_model = operating.case_model(system, gravity=gravity, damping=True, ratio=opt.ratio, timestep=h,
+                                             integrator=opt.integrator, base_inputs=moving)
+        bases = tuple((6 * nb + k, b, int(run_model.dof_bodyid[6 * nb + k]))
+                      for k, b in enumerate(event.base_inputs))
+        stage_inputs = StageInputs(wrench=operating.case_wrench(system, case), torque=event.torque,
+                                   ground=event.base, bases=bases)
+        if event.base is not None:
+            v0[:] = 0.0  # the jump at time 0 is one of the stage run's jumps
     if event.run_up is not None:
         wrench += _run_up_wrench(system, crank_train, event.run_up, orders, nstep, h, progress)
         d0 = operating.mount_kinematics(system, qpos0[None], np.zeros((1, 6 * nb))).deflection[0]
@@ -476,7 +499,27 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
     return PreparedEvent(system=system, event=event, case=case, options=opt, timestep=h, nstep=nstep, model=model,
                          qpos0=qpos0, start_iterations=iters, start_residual=res,
                          wrench=wrench, v0=v0, curves=curves_, crank_train=crank_train, orders=orders,
-                         x_periodic=x_per, tangent=tangent)
+                         x_periodic=x_per, tangent=tangent, run_model=run_model, stage_inputs=stage_inputs)
+
+
+def _moving_bases(system, event, mass_ratio) -> tuple:
+    """``((mount index, world direction, mass), ...)`` of the event's base inputs (ModelError for a mount that
+    is not on the ground, or unknown)."""
+    from engsim.model.system import GROUND
+    names = [m.name for m in system.mounts]
+    total = float(sum(b.mass for b in system.all_bodies))
+    out = []
+    for i, b in enumerate(event.base_inputs):
+        if b.mount not in names:
+            raise ModelError(f"unknown mount {b.mount!r}", field=f"event.base_inputs[{i}].mount",
+                             hint=f"the system's mounts: {', '.join(names)}")
+        k = names.index(b.mount)
+        m = system.mounts[k]
+        if m.base != GROUND:
+            raise ModelError(f"mount {b.mount!r} sits on the body {m.base!r}, not the ground",
+                             field=f"event.base_inputs[{i}].mount", hint="a base input moves a ground mount's base")
+        out.append((k, np.asarray(m.rotation, float)[:, b.axis], mass_ratio * total))
+    return tuple(out)
 
 
 def run_event(system: EngineSystem, event: Event, options: TransientOptions | None = None, *,
@@ -504,11 +547,25 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     if progress is not None:
         progress(0, nstep, "MuJoCo run")
     t_start = _time.perf_counter()
-    traj = simulate.run(model, cg, x0[None], prep.v0[None], nstep=nstep, threads=1, wrench=prep.wrench[None],
+    zb = zbd = None
+    if prep.stage_inputs is not None:
+        from engsim.sim.stages import run_stages
+        rm = prep.run_model
+        nin = len(prep.stage_inputs.bases)
+        q0 = np.concatenate([prep.qpos0, np.zeros(nin)])
+        _, qv0 = _qvel_of(x0, prep.v0, nb)
+        qv0 = np.concatenate([qv0, np.zeros(nin)])
+        sr = run_stages(rm, q0, qv0, nstep, h, prep.stage_inputs,
                         progress=(lambda d, n: progress(d, n, "MuJoCo run")) if progress is not None else None)
-    wall = _time.perf_counter() - t_start
-    x = np.concatenate([x0[None], traj.x[0]])  # (nt, 6n), relative to the ground
-    v = np.concatenate([prep.v0[None], traj.v[0]])
+        wall = _time.perf_counter() - t_start
+        x, v = simulate.analytic_state(model, cg, sr.qpos[:, :7 * nb], sr.qvel[:, :6 * nb])
+        zb, zbd = sr.qpos[:, 7 * nb:], sr.qvel[:, 6 * nb:]
+    else:
+        traj = simulate.run(model, cg, x0[None], prep.v0[None], nstep=nstep, threads=1, wrench=prep.wrench[None],
+                            progress=(lambda d, n: progress(d, n, "MuJoCo run")) if progress is not None else None)
+        wall = _time.perf_counter() - t_start
+        x = np.concatenate([x0[None], traj.x[0]])  # (nt, 6n), relative to the ground
+        v = np.concatenate([prep.v0[None], traj.v[0]])
     t = np.arange(nstep + 1) * h  # the step grid (MuJoCo's time sums h step by step)
     # MuJoCo states again (quaternions; body-axes angular velocity) for the mount kinematics
     xb = x.reshape(len(t), nb, 6)
@@ -519,6 +576,11 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     qvel = np.concatenate([vb[..., :3], w_body], axis=-1).reshape(len(t), 6 * nb)
     motion = operating.mount_kinematics(system, qpos, qvel)
     d, dd = motion.deflection, motion.rate
+    names = [m.name for m in system.mounts]
+    for k, b in enumerate(prep.event.base_inputs):  # relative to the moving base
+        i = names.index(b.mount)
+        d[:, i, b.axis] -= zb[:, k]
+        dd[:, i, b.axis] -= zbd[:, k]
     elastic = np.zeros_like(d)
     for i, row in enumerate(prep.curves):
         for j, c in enumerate(row):
@@ -551,7 +613,8 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
                            worst=worst, start_displacement=start, start_iterations=prep.start_iterations,
                            start_residual=prep.start_residual, steps=nstep, wall_s=wall,
                            steps_per_second=float(nstep / wall) if wall > 0 else float("inf"), notes=notes,
-                           rpm=rpm, order_tracks=tracks, gyroscopic_change=gyro)
+                           rpm=rpm, order_tracks=tracks, gyroscopic_change=gyro,
+                           base_input_displacement=zb if prep.event.base_inputs else None)
 
 
 #: What a run-up states about its physics, beside :data:`NOTES`.
@@ -560,6 +623,14 @@ RUN_UP_NOTES = (
     "acceleration terms left out); the gyroscopic coupling of the spinning parts left out (gyroscopic_change "
     "bounds its effect); started from the analytic periodic state at the start rpm",
 )
+
+
+def _qvel_of(x, v, nb):
+    """MuJoCo (qpos, qvel) of analytic ``x``, ``v`` (6n,) (the rotation part; qpos's is not used)."""
+    xb, vb = x.reshape(nb, 6), v.reshape(nb, 6)
+    quat = simulate.quat_from_rotvec(xb[:, 3:])
+    w_body = np.einsum("nji,nj->ni", simulate.quat_to_matrix(quat), vb[:, 3:])
+    return quat, np.concatenate([vb[:, :3], w_body], axis=-1).ravel()
 
 
 def _track(prep, t, force):
