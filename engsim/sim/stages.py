@@ -157,14 +157,28 @@ def run_stages(model, qpos0, qvel0, nstep: int, h: float, inputs: StageInputs,
     breaks = breakpoints(inputs, duration)
     jumps = _jumps(inputs, nb, model.nv)
     tol = 1e-9 * h
+    # the couple is linear between breakpoints: T(t) = T(start) + slope (t - start) on each segment
     piece = {"a": 0.0, "mid": 0.0, "t0": np.zeros(3), "slope": np.zeros(3)}
     torque = inputs.torque
+    seg_state = {"seg": -1, "hooked": None}
 
     def set_piece(a, b):
-        piece["a"], piece["mid"] = a, 0.5 * (a + b)
-        if torque is not None:
-            piece["t0"] = torque.at(a)
-            piece["slope"] = torque.slope_at(a)
+        """The sub-step [a, b]: its segment's couple and whether the callback is needed."""
+        piece["mid"] = 0.5 * (a + b)
+        seg = int(np.searchsorted(breaks, a + tol, side="right"))
+        if seg != seg_state["seg"]:
+            seg_state["seg"] = seg
+            start = 0.0 if seg == 0 else float(breaks[seg - 1])
+            piece["a"] = start
+            if torque is not None:
+                piece["t0"] = torque.at(start)
+                piece["slope"] = torque.slope_at(start)
+            need = bool(bases) or bool(np.any(piece["slope"] != 0))
+            if not need:  # a constant couple on this segment: set once, no callback
+                data.xfrc_applied[engine, 3:] = engine_couple + piece["t0"]
+            if need != seg_state["hooked"]:
+                mujoco.set_mjcb_control(control if need else None)
+                seg_state["hooked"] = need
 
     def control(m, d):
         if m is not model_ref:
@@ -190,7 +204,6 @@ def run_stages(model, qpos0, qvel0, nstep: int, h: float, inputs: StageInputs,
     previous = mujoco.get_mjcb_control()
     saved_h = float(model.opt.timestep)
     substeps = 0
-    mujoco.set_mjcb_control(control)
     try:
         k = 0  # next breakpoint
         for n in range(nstep):

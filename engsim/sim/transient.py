@@ -602,6 +602,10 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     stops, beyond, used, worst = _limits(system, prep.curves, t, d, h)
     start = disp[0]
     tracks, gyro, rpm, notes = (), None, None, NOTES
+    if prep.event.base_inputs:
+        notes = notes + ("base inputs: " + ", ".join(f"{b.mount} ({AXIS_NAMES[b.axis]})" for b in
+                                                      prep.event.base_inputs)
+                         + " move their mount's base; its deflection and force are relative to the moving base",)
     if prep.event.run_up is not None:
         tracks, gyro = _track(prep, t, force)
         rpm = prep.event.run_up.rpm_at(t)
