@@ -229,6 +229,41 @@ def test_ground_velocity_jump_lands_at_its_time(stiff):
     assert e1 <= 2e-3 and e1 / e2 >= 8, (e1, e2)
 
 
+def case_table(system, h):
+    """A table under mount1 (compression): 0 until t1, a ramp to ``rise`` at t2 (velocity jumps off the grid)."""
+    t1, t2, rise = 0.0153, 0.0447, 2.5e-6
+    inp = BaseInput(mount="mount1", axis=0, time=(0.0, t1, t2), displacement=(0.0, 0.0, rise))
+    zero = TimeTable(time=(0.0,), value=((0.0, 0.0, 0.0),))
+    r = run_event(system, Event(name="table", duration=0.3, timestep=h, torque=zero, start_case="rest",
+                                base_inputs=(inp,)))
+    a, minv = state_matrix(system)
+    mt = system.mounts[0]
+    k, c = mt.rates[0] / RATIO, mt.viscous[0]
+    dv = rise / (t2 - t1)
+    row = minv @ mount_row(system, 0, 0)
+    g_ramp = np.zeros((12, 2))
+    g_ramp[6:, 0], g_ramp[6:, 1] = row * c * dv, row * k * dv  # k z + c z' with z = dv tau, z' = dv
+    g_hold = np.zeros((12, 1))
+    g_hold[6:, 0] = row * k * rise
+    pieces = [(0.0, None, None, None), (t1, g_ramp, np.array([[0.0, 0.0], [1.0, 0.0]]), (1.0, 0.0)),
+              (t2, g_hold, np.zeros((1, 1)), (1.0,))]
+    return r, (r.displacement - r.displacement[0]), exact(a, pieces, {}, r.time)[:, :6]
+
+
+def test_table_under_a_mount_is_fourth_order_and_its_base_exact(stiff):
+    # 2 ms and 1 ms: measured 8.2e-4 and 5.3e-5 (ratio 15.3: order 4; a jump spread over its step: 2); at
+    # 0.5 ms (6.7e-6) the floor of this case already takes a share: 4.5e-6 at 0.25 ms, in the pitch, MuJoCo's
+    # geometric nonlinearity (the base stays raised; a tenth of the rise gives a tenth of the floor, measured)
+    _, got1, want1 = case_table(stiff, 2e-3)
+    r1, got2, want2 = case_table(stiff, 1e-3)
+    e1, e2 = relative_error(got1, want1), relative_error(got2, want2)
+    assert e2 <= 2e-4 and e1 / e2 >= 10, (e1, e2)
+    # the table's base: a = 0 between its times and exact velocity jumps, so RK4 follows it to round-off
+    zb = r1.base_input_displacement[:, 0]
+    want = np.interp(r1.time, (0.0, 0.0153, 0.0447), (0.0, 0.0, 2.5e-6))
+    assert np.abs(zb - want).max() <= 1e-12 * 2.5e-6 + 1e-19
+
+
 def test_callback_is_reset_after_a_run(stiff):
     import mujoco
     assert mujoco.get_mjcb_control() is None
