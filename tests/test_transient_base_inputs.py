@@ -312,3 +312,22 @@ def test_cli_refuses_a_body_mount_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "ev.toml:" in err[0] and "cradle" in err[0]
     assert not out.exists()
+
+
+def test_cli_runs_a_bump_and_reports_the_base(tmp_path, capsys):
+    import json
+    ev = tmp_path / "bump.toml"
+    ev.write_text('[event]\nname = "bump"\nunits = "mm"\nduration = 0.2\n[event.torque]\nshape = "step"\n'
+                  'peak = [0, 0, 0]\n[[event.base_inputs]]\nmount = "mount1"\nshape = "bump"\nheight = 0.5\n'
+                  'length = 300\nspeed = 10000\nstart_time = 0.05\n')
+    out = tmp_path / "out"
+    assert main(["transient", "--example", "v6-diesel-loaded", "--event", str(ev), "-o", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert any("base inputs: mount1 (compression)" in n for n in data["notes"])
+    lines = (out / "bump-history.csv").read_text().splitlines()
+    cols = lines[0].split(",")
+    z = np.array([float(row.split(",")[cols.index("mount1.base.compression")]) for row in lines[1:]])
+    t = np.array([float(row.split(",")[0]) for row in lines[1:]])
+    want = BaseInput(mount="mount1", height=5e-4, length=0.3, speed=10.0, start_time=0.05).at(t)
+    # the simulated base against the formula: RK4's O(h^4) on the bump and the CSV's 9 digits
+    assert np.abs(z - want).max() <= 1e-4 * 5e-4

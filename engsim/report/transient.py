@@ -93,8 +93,8 @@ def format_order_tracks(result) -> list:
 
 
 def history_csv(result) -> str:
-    """Every step's time (s), each body's C.G. motion (m, rad; from the design position), the ground (m), the
-    couple on the engine (N*m) and every mount's deflection (m), rate (m/s) and force (N) per local axis."""
+    """Every step's time (s), each body's C.G. motion (m, rad; from the design position), the ground (m), each
+    base input's base motion (m, ``<mount>.base.<axis>``), the couple on the engine (N*m) and every mount's deflection (m), rate (m/s) and force (N) per local axis."""
     r = result
     cols = ["time_s"]
     data = [r.time[:, None]]
@@ -104,6 +104,9 @@ def history_csv(result) -> str:
     if r.ground is not None:
         cols += ["ground.x", "ground.y", "ground.z"]
         data.append(r.ground)
+    if r.base_input_displacement is not None:
+        cols += [f"{b.mount}.base.{AXIS_NAMES[b.axis]}" for b in r.event.base_inputs]
+        data.append(r.base_input_displacement)
     cols += ["torque.x", "torque.y", "torque.z"]
     data.append(r.torque)
     if r.rpm is not None:
