@@ -331,3 +331,17 @@ def test_cli_runs_a_bump_and_reports_the_base(tmp_path, capsys):
     want = BaseInput(mount="mount1", height=5e-4, length=0.3, speed=10.0, start_time=0.05).at(t)
     # the simulated base against the formula: RK4's O(h^4) on the bump and the CSV's 9 digits
     assert np.abs(z - want).max() <= 1e-4 * 5e-4
+
+
+@pytest.mark.parametrize("integrator", ["Euler", "implicitfast"])
+def test_one_evaluation_integrators_move_the_base_within_their_bound(stiff, integrator):
+    """Euler and the implicit integrators take each sub-step's mean acceleration: the base's velocity is exact
+    at every step and its position off by at most h |v|max (first order, like the integrator)."""
+    from engsim.sim.transient import TransientOptions
+    h, height, length, speed = 1e-3, 2.5e-6, 0.3, 10.0
+    inp = BaseInput(mount="mount2", axis=2, height=height, length=length, speed=speed, start_time=0.0123)
+    zero = TimeTable(time=(0.0,), value=((0.0, 0.0, 0.0),))
+    r = run_event(stiff, Event(name="b", duration=0.1, timestep=h, torque=zero, start_case="rest",
+                               base_inputs=(inp,)), TransientOptions(integrator=integrator))
+    vmax = height / 2 * 2 * np.pi * speed / length
+    assert np.abs(r.base_input_displacement[:, 0] - inp.at(r.time)).max() <= h * vmax

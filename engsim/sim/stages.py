@@ -24,7 +24,9 @@ holds it lands it half a step early (first order).  Here:
   ``a(t)`` whatever its mass (:data:`BASE_MASS_RATIO` times the system's, which keeps the round-off of that
   cancellation at ``eps * (|a| + g)``).  The base's motion error is then RK4's own on ``z'' = a(t)``:
   exact for a table (``a = 0`` between its jumps), ``O(h^4)`` for a bump (Simpson's rule on its smooth
-  acceleration; the tests bound it), and no error from a finite mass.
+  acceleration; the tests bound it), and no error from a finite mass.  Euler and the implicit integrators
+  evaluate the forces once per step: there the base takes each sub-step's MEAN acceleration (its velocity
+  exact at every step, its position off by at most ``h |v|max``, first order like the integrator).
 
 No mujoco.rollout here: one ``mj_step`` per sub-step from Python (about 2-4 times the rollout's cost per
 step; a run-up, whose loads are precomputed Gauss means, still uses the rollout).
@@ -129,6 +131,20 @@ def _acceleration_fn(b) -> Callable[[float, float], float]:
     return acc
 
 
+def _mean_acceleration_fn(b) -> Callable[[float, float], float]:
+    """``mean(a, b)``: the base's mean acceleration over the sub-step ``[a, b]`` (its velocity change / length)."""
+    if not b.is_bump:
+        return lambda a, c: 0.0
+    w = 2 * math.pi * b.speed / b.length
+    amp, t0, t1 = 0.5 * b.height * w, b.start_time, b.start_time + b.length / b.speed
+
+    def mean(a, c):
+        if not t0 <= 0.5 * (a + c) <= t1:
+            return 0.0
+        return amp * (math.sin(w * (c - t0)) - math.sin(w * (a - t0))) / (c - a)
+    return mean
+
+
 def run_stages(model, qpos0, qvel0, nstep: int, h: float, inputs: StageInputs,
                progress: Optional[Callable[[int, int], None]] = None) -> StageRun:
     """Run ``nstep`` steps of ``h`` from ``qpos0``, ``qvel0`` with ``inputs`` applied at every stage.
@@ -151,20 +167,28 @@ def run_stages(model, qpos0, qvel0, nstep: int, h: float, inputs: StageInputs,
         xfrc[bid] = base_wrench[i]
     engine_couple = xfrc[engine, 3:].copy()
     # the slide joint's mass-matrix entry is its body's mass (a slide joint on a child of the world, no armature)
-    bases = [(int(dof), _acceleration_fn(b), float(model.body_mass[int(model.dof_bodyid[dof])]))
-             for dof, b, _ in inputs.bases]
+    rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
+    if rk4:
+        bases = [(int(dof), _acceleration_fn(b), float(model.body_mass[int(model.dof_bodyid[dof])]))
+                 for dof, b, _ in inputs.bases]
+    else:  # one force evaluation per step: the sub-step's mean acceleration (its velocity change exact)
+        means = [_mean_acceleration_fn(b) for _, b, _ in inputs.bases]
+        bases = [(int(dof), (lambda t, mid, k=k: piece["amean"][k]),
+                  float(model.body_mass[int(model.dof_bodyid[dof])])) for k, (dof, _, _) in enumerate(inputs.bases)]
     duration = nstep * h
     breaks = breakpoints(inputs, duration)
     jumps = _jumps(inputs, nb, model.nv)
     tol = 1e-9 * h
     # the couple is linear between breakpoints: T(t) = T(start) + slope (t - start) on each segment
-    piece = {"a": 0.0, "mid": 0.0, "t0": np.zeros(3), "slope": np.zeros(3)}
+    piece = {"a": 0.0, "mid": 0.0, "t0": np.zeros(3), "slope": np.zeros(3), "amean": [0.0] * len(inputs.bases)}
     torque = inputs.torque
     seg_state = {"seg": -1, "hooked": None}
 
     def set_piece(a, b):
         """The sub-step [a, b]: its segment's couple and whether the callback is needed."""
         piece["mid"] = 0.5 * (a + b)
+        if not rk4:
+            piece["amean"] = [fn(a, b) for fn in means]
         seg = int(np.searchsorted(breaks, a + tol, side="right"))
         if seg != seg_state["seg"]:
             seg_state["seg"] = seg

@@ -304,7 +304,7 @@ class PreparedEvent:
     qpos0: np.ndarray = field(repr=False)  # the start equilibrium
     start_iterations: int
     start_residual: float
-    wrench: np.ndarray = field(repr=False)  # (nstep, 6n) the per-step loads
+    wrench: Optional[np.ndarray] = field(repr=False)  # (nstep, 6n) a run-up's per-step loads (else None)
     v0: np.ndarray = field(repr=False)  # (6n,) the start velocities (the ground's, in its frame)
     curves: tuple = field(repr=False)  # per mount, the three static curves
     crank_train: object = field(default=None, repr=False)  # a run-up's crank train
@@ -464,18 +464,21 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
     except Exception:  # the MuJoCo Newton below starts from rest and steps the load itself
         guess = None
     qpos0, iters, res = operating.solve_equilibrium(model, system, wrench0, guess)
-    # per-step loads (n_step, 6n): the case's constant wrench, the event torque's step means, the ground's
-    wrench = np.repeat(operating.case_wrench(system, case)[None], nstep, axis=0)
-    wrench[:, 0, 3:] += event.torque.step_means(nstep, h)
     v0 = np.zeros(6 * nb)
-    if event.base is not None:
-        edges = np.arange(nstep + 1) * h
-        vel = event.base.slope_at(edges)  # right-continuous ground velocity at every step boundary
-        acc = np.diff(vel, axis=0) / h  # the step's mean acceleration (a jump counts in the step ending at it)
-        for i, b in enumerate(system.all_bodies):
-            wrench[:, i, :3] -= b.mass * acc
-            v0[6 * i:6 * i + 3] = -vel[0]
-    wrench = wrench.reshape(nstep, 6 * nb)
+    wrench = None
+    if event.run_up is not None:
+        # a run-up's per-step loads (n_step, 6n): the case's constant wrench, the event torque's step means, the
+        # ground's (a stage run evaluates them at every stage instead: engsim.sim.stages)
+        wrench = np.repeat(operating.case_wrench(system, case)[None], nstep, axis=0)
+        wrench[:, 0, 3:] += event.torque.step_means(nstep, h)
+        if event.base is not None:
+            edges = np.arange(nstep + 1) * h
+            vel = event.base.slope_at(edges)  # right-continuous ground velocity at every step boundary
+            acc = np.diff(vel, axis=0) / h  # the step's mean acceleration (a jump counts in the step ending at it)
+            for i, b in enumerate(system.all_bodies):
+                wrench[:, i, :3] -= b.mass * acc
+                v0[6 * i:6 * i + 3] = -vel[0]
+        wrench = wrench.reshape(nstep, 6 * nb)
     x_per, tangent = None, None
     stage_inputs, run_model = None, model
     if event.run_up is None:
@@ -487,9 +490,7 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
         bases = tuple((6 * nb + k, b, int(run_model.dof_bodyid[6 * nb + k]))
                       for k, b in enumerate(event.base_inputs))
         stage_inputs = StageInputs(wrench=operating.case_wrench(system, case), torque=event.torque,
-                                   ground=event.base, bases=bases)
-        if event.base is not None:
-            v0[:] = 0.0  # the jump at time 0 is one of the stage run's jumps
+                                   ground=event.base, bases=bases)  # the ground's jump at 0 is one of its jumps
     if event.run_up is not None:
         wrench += _run_up_wrench(system, crank_train, event.run_up, orders, nstep, h, progress)
         d0 = operating.mount_kinematics(system, qpos0[None], np.zeros((1, 6 * nb))).deflection[0]
