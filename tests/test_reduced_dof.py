@@ -289,3 +289,25 @@ def test_stiff_and_soft_block_turned_keeps_its_frequencies():
     sol = solve(EngineSystem(body=b, mounts=ms))
     f = np.sqrt(np.sort([2.0, 2.0, (200.0 + 1e13) / 100.0, 18.0, 18.0, 36.0])) / (2 * math.pi)
     assert np.all(np.abs(sol.frequencies_hz / f - 1) < STIFF_SOFT_RTOL)
+
+
+#: A harmonic solve of a 1x1 system against its closed form: round-off only.
+QUARTER_CAR_RTOL = 1e-12
+
+
+def test_bounce_only_body_on_four_corners_is_the_quarter_car():
+    """The same base input under every corner of a bounce-only body: z_body / z_road is the quarter car's
+    (k + i w c) / (k - w^2 m / 4 + i w c), each corner carrying a quarter of the mass."""
+    from engsim.analysis.frf import BaseInput, frequency_response
+    m, k, c = 400.0, 30000.0, 1500.0
+    body = RigidBody(mass=m, cg=(0.0, 0.0, 0.3), dofs=("Z",))
+    mounts = [Mount(name=f"w{i}", position=(x, y, 0.0), rates=(k, 0.0, 0.0), viscous=(c, 0.0, 0.0), axes=AXES_Z)
+              for i, (x, y) in enumerate([(1.3, 0.75), (1.3, -0.75), (-1.4, 0.75), (-1.4, -0.75)])]
+    system = EngineSystem(body=body, mounts=mounts)
+    f = np.array([0.5, 1.0, 1.37, 2.0, 5.0, 12.0])
+    resp = frequency_response(system, [BaseInput(mount=mt.name) for mt in mounts], f)
+    w = 2 * np.pi * f
+    quarter = (k + 1j * w * c) / (k - w ** 2 * m / 4 + 1j * w * c)
+    z = resp.cg[:, 2]
+    assert np.all(np.abs(z / quarter - 1) < QUARTER_CAR_RTOL)
+    assert np.all(resp.cg[:, [0, 1, 3, 4, 5]] == 0)
