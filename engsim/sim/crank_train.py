@@ -26,7 +26,8 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   length's error 1.5e-8 m instead of 1.4e-5 m), and asks for it so that the constraint's impedance (0.9999,
   not 1: a rod would give under the gas force by about ``1e-4 (p A / m) / K``) is taken out too.  What is
   left: RK4 on the stiff constraint leaves the pistons a velocity error linear in the step (3.8e-5 of ``r w``
-  at 1600 steps a cycle), which :mod:`engsim.sim.verify_orders` extrapolates out.
+  at 1600 steps a cycle); :mod:`engsim.sim.verify_orders` therefore stabilizes the rods held fixed at a
+  frequency of its own (``rod_frequency``), not ``CONSTRAINT_RATE / timestep``.
 - Each balance shaft ``balance_shaft<j>`` on its own hinge about its ``direction`` through its ``position``,
   its unbalance a point mass at :data:`SHAFT_RADIUS` (``mass_radius / SHAFT_RADIUS`` kg), turning at
   ``sense * order`` times crank speed.
@@ -320,7 +321,7 @@ def servo_torque(spin_inertia: float, timestep: float, speed: float, target: flo
 
 
 def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "servo", timestep: float | None = None,
-                    reduce_body: bool = True) -> Mechanism:
+                    reduce_body: bool = True, rod_frequency: float | None = None) -> Mechanism:
     """Add the mechanism (module docstring) to ``spec``, inside the crank train's body.
 
     Parameters
@@ -335,6 +336,8 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
         s; default the spec's: sets the rods' constraint stiffness.
     reduce_body : bool
         Reduce the body's mass properties by the mechanism's mean (:func:`mean_mass`).
+    rod_frequency : float, optional
+        rad/s: the rods' constraint frequency; default ``CONSTRAINT_RATE / timestep``.
 
     Returns
     -------
@@ -364,7 +367,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
     _set_inertial(crank, mc, com, icom)
     crank.add_joint(name="crankshaft_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=a.tolist(), pos=[0, 0, 0])
     crank.add_site(name="crankshaft_axis", pos=[0, 0, 0], group=3)
-    k = (CONSTRAINT_RATE / dt) ** 2
+    k = (CONSTRAINT_RATE / dt) ** 2 if rod_frequency is None else float(rod_frequency) ** 2
     pistons, joints, rods = [], [], []
     m_rec = max(ct.reciprocating_mass, 1e-6)
     for i, c in enumerate(ct.cylinders):
@@ -421,7 +424,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
 
 def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool = False, drive: str | None = None,
                            timestep: float = 1e-4, integrator: str = "RK4", visual: bool = False,
-                           damping: bool = True):
+                           damping: bool = True, rod_frequency: float | None = None):
     """The MjSpec of ``system`` (tendon mounts, :func:`engsim.sim.spec.build_spec`) with the crank train's
     mechanism in its body.
 
@@ -438,6 +441,8 @@ def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool 
     visual : bool
     damping : bool
         The mounts' viscous damping.
+    rod_frequency : float, optional
+        rad/s (:func:`add_crank_train`).
 
     Returns
     -------
@@ -450,7 +455,7 @@ def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool 
     if held_fixed:
         spec.delete(spec.joint(f"{crank_train.body}_free"))
     mech = add_crank_train(spec, system, crank_train, drive=drive or ("flywheel" if held_fixed else "servo"),
-                           timestep=timestep, reduce_body=not held_fixed)
+                           timestep=timestep, reduce_body=not held_fixed, rod_frequency=rod_frequency)
     return spec, mech
 
 
@@ -536,7 +541,8 @@ class ExactRods:
     would be left out.
     """
 
-    def __init__(self, model, mech: Mechanism):
+    def __init__(self, model, mech: Mechanism, before=None):
+        self.before = before  # called first at every evaluation, e.g. to set the stage's gas forces
         n = len(mech.rods)
         self.eq = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{r}_length") for r in mech.rods],
                            dtype=int)
@@ -585,6 +591,8 @@ class ExactRods:
         return out
 
     def __call__(self, model, data):
+        if self.before is not None:
+            self.before(model, data)
         if not len(self.eq):
             return
         rows = self._rows

@@ -11,20 +11,34 @@ minus the rate of change of the mechanism's linear and angular momentum about th
 piston and on its head are an equal and opposite pair on one line, so they cancel).  At order ``k`` that is
 ``-i k w`` times the momentum's order-``k`` coefficient, a discrete Fourier sum over the cycle's equal steps.
 (MuJoCo's per-step interaction forces, ``cfrc_int``, are the accelerations of one evaluation, not the
-average over the RK4 step.)  The rods are kept at their length by
-:class:`engsim.sim.crank_train.ExactRods`; what error is left is ``a dt + b dt^2`` in the step (RK4 on the
-stiff rod constraints leaves the pistons a velocity error linear in the step), so the check runs
-at ``dt`` (from the highest order kept: :attr:`VerifyOrdersOptions.steps_per_period` steps per its period),
-``dt / 2`` and ``dt / 4`` and takes both terms out: ``(8 F(dt/4) - 6 F(dt/2) + F(dt)) / 3``.
+average over the RK4 step.)  The rods are kept at their length by :class:`engsim.sim.crank_train.ExactRods`.
 
-The tolerance (:data:`EXCITATION_RTOL`) is not the 1e-6 aimed at: measured at 50 steps per period, the
-extrapolated load differs from the analytic one by 3.0e-5 (inline four, 800 rpm), 2.1e-5 (3000), 9.4e-6
-(V-6, 750) and 9.4e-6 (3000) of the largest order force, and by at most 1.5e-5 of the largest order moment.
-These engines are well balanced: their largest free force is a few newtons (V-6) or 67 N (the four with its
-Lanchester pair) against kilonewtons of each piston's inertia force, so these are below 1e-6 of one
-piston's order (one cylinder of the four alone, unbalanced, at 3000 rpm: 8.7e-7 of its largest order force).
-Without :class:`engsim.sim.crank_train.ExactRods`'s impedance term the V-6 at 750 rpm is at 7.7e-3 (the gas
-force on the soft rods); without its ``dJ/dt qdot`` term the rods' stretch gives 4e-2 at one step.
+Where the error came from (measured on the inline four at 800 rpm, of the largest order force; the earlier
+check ran three steps and extrapolated, 3.0e-5):
+
+- the rods' stabilization at ``CONSTRAINT_RATE / dt``: its stiffness grows as ``1 / dt^2``, so RK4's
+  intermediate stages, off the rods' length by O(dt^2), see forces of O(1) and the load's error is linear in
+  the step (1.0e-2, 5.0e-3, 2.5e-3 at 400, 800, 1600 steps a cycle, in the second order).  Held fixed, the
+  rods are stabilized at :data:`HELD_ROD_FREQUENCY` times the highest order's frequency instead, whatever
+  the step (ExactRods makes the rods' length an invariant, so the stabilization only damps RK4's drift):
+  3.0e-6 at 400 steps (the flywheel's floor, below).
+- the pressure curve's kinks (linear between its rows) inside RK4 steps: the moments at 4.9e-6 (400 steps),
+  1.8e-7 with the steps a whole multiple of the curve's rows (:func:`_cycle_steps`, 720) and the gas force
+  taken at every RK4 stage (ExactRods' ``before``).
+- the flywheel's speed (:data:`engsim.sim.crank_train.FLYWHEEL_SCALE`): the crank torque changes it and the
+  pistons' inertia forces follow.  Its mean (order 0) made a ramp that leaked into every order; the
+  driveline's mean torque is now held by a constant torque on the crankshaft (:func:`_mean_torque`, order 0
+  only: the orders compared do not depend on it), 3.1e-6 to 4.4e-7 in the half orders.  The rest is
+  inversely proportional to the flywheel: 3.2e-6 at 1e7, 1.1e-6 at 3e7, 3.0e-7 at 1e8; but the round-off of
+  its momentum (``J w``) grows with it: the moments 1.8e-7 at 1e7, 1.6e-6 at 1e8 (2.3e-6 at 3e7 on the
+  four at 3000 rpm).  That trade-off is the floor: 1e-6 with margin needs a drive that holds the speed
+  exactly and reports its torque, which MuJoCo does not give.
+- not the step (720 and 1440 steps a cycle agree to 2e-7), the start (the mechanism starts on its
+  kinematics), nor gravity (off).
+
+Measured with these, of the largest order force / moment: 3.2e-6 / 1.8e-7 (inline four, 800 rpm),
+6.2e-7 / 7.1e-7 (3000), 1.5e-6 / 1.3e-7 (V-6, 750), 1.5e-6 / 3.5e-7 (3000).  These engines are well
+balanced: their largest free force is a few newtons against kilonewtons of each piston's inertia force.
 
 Check 2, free on the mounts (:data:`MOUNT_RTOL`): viscous damping only (structural damping has no
 time-domain form), the body started from the analytic periodic state (:func:`engsim.analysis.orders.order_response` with
@@ -49,12 +63,13 @@ from engsim.sim.crank_train import SHAFT_RADIUS, ExactRods, build_crank_train_sp
 from engsim.sim.rollout import quat_from_rotvec, quat_to_matrix
 
 __all__ = ["VerifyOrdersOptions", "OrderCheck", "VerifyOrdersResult", "verify_orders", "held_fixed_loads",
-           "free_mount_forces", "start_mechanism", "EXCITATION_RTOL", "MOUNT_RTOL", "STATE_ORDER_FACTOR"]
+           "free_mount_forces", "start_mechanism", "EXCITATION_RTOL", "MOUNT_RTOL", "STATE_ORDER_FACTOR",
+           "HELD_ROD_FREQUENCY"]
 
 #: Held fixed: the mechanism's load against the analytic excitation, of the largest order (module docstring:
-#: measured 9.4e-6 to 3.0e-5 on the examples, the floor being RK4 on the rods' stiff constraints; the 1e-6
-#: aimed at is out of reach at a step a CI can afford).
-EXCITATION_RTOL = 5e-5
+#: measured 1.3e-7 to 3.2e-6 on the examples, the floor being the flywheel's speed against its round-off;
+#: the 1e-6 aimed at is not reached with margin).
+EXCITATION_RTOL = 1e-5
 #: Free on the mounts: the start state and the fit take the orders up to this times the highest kept.
 STATE_ORDER_FACTOR = 4
 #: Free on the mounts: each mount's force against the analytic order response, of the largest order force.
@@ -65,6 +80,10 @@ STATE_ORDER_FACTOR = 4
 #: the body by 6.9e-3 rad at idle, 1.0e-3 at 3000 rpm) that MuJoCo follows and the linear model leaves out,
 #: not an error of either.  The 1e-3 aimed at holds but there.
 MOUNT_RTOL = 2e-3
+#: Held fixed: the rods' constraint frequency (rad/s) as a multiple of the highest kept order's angular
+#: frequency, whatever the step (module docstring: a stabilization ``CONSTRAINT_RATE / dt`` makes RK4's
+#: stages leave the rods by O(1) of their stiffness and the load's error linear in the step).
+HELD_ROD_FREQUENCY = 0.1
 
 
 @dataclass(frozen=True)
@@ -78,8 +97,8 @@ class VerifyOrdersOptions:
     excitation_rtol, mount_rtol : float
         The two checks' tolerances (:data:`EXCITATION_RTOL`, :data:`MOUNT_RTOL`).
     steps_per_period : int
-        Held fixed: steps per period of the highest order kept at the coarsest step (and twice and four times
-        as many for the extrapolation).
+        Held fixed: at least this many steps per period of the highest order kept (rounded up to a whole
+        multiple of the pressure curves' rows).
     free_step : float
         Free: the step times the highest order's angular frequency (rad per step): the rods' constraint error
         ``(free_step / CONSTRAINT_RATE)^2`` is 1e-4 of the highest order's motion.
@@ -251,7 +270,8 @@ def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
     """(n_orders, 6) complex: the mechanism's load by orders at one step; the step; the speed deviation."""
     w = 2 * np.pi * rpm / 60.0
     dt = _cycle_time(ct, rpm) / steps_per_cycle
-    spec, mech = build_crank_train_spec(system, ct, held_fixed=True, timestep=dt)
+    spec, mech = build_crank_train_spec(system, ct, held_fixed=True, timestep=dt,
+                                        rod_frequency=HELD_ROD_FREQUENCY * w * float(max(orders)))
     model = spec.compile()
     data = mujoco.MjData(model)
     start_mechanism(model, data, ct, mech, w)
@@ -263,12 +283,18 @@ def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
     qa = model.jnt_qposadr[model.joint(mech.crank_joint).id]
     va = model.jnt_dofadr[model.joint(mech.crank_joint).id]
     n = steps_per_cycle
-    with ExactRods(model, mech).installed():
-        phis, samples, dev = _held_fixed_steps(model, data, gas, children, cg, qa, va, w, dt, warmup, n)
-    return _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, warmup + n + 1)
+    # the driveline's mean torque (order 0) held by an external torque: the flywheel's speed then has no ramp,
+    # which would leak into every order (the rest of the crank torque the flywheel takes, module docstring)
+    applied = _mean_torque(ct, rpm)
+    data.qfrc_applied[va] = -applied
+    # the gas forces at every RK4 stage, from the stage's crank angle
+    with ExactRods(model, mech, before=lambda m, d: gas.apply(d, float(d.qpos[qa]))).installed():
+        phis, samples, dev = _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n)
+    loads, dt, dev, steps, mean = _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, warmup + n + 1)
+    return loads, dt, dev, steps, mean + applied
 
 
-def _held_fixed_steps(model, data, gas, children, cg, qa, va, w, dt, warmup, n):
+def _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n):
     """The held-fixed run's momenta (n + 1, 6) at its crank angles, after ``warmup`` steps."""
     samples = np.empty((n + 1, 6))
     phis = np.empty(n + 1)
@@ -282,7 +308,6 @@ def _held_fixed_steps(model, data, gas, children, cg, qa, va, w, dt, warmup, n):
             dev = max(dev, abs(float(data.qvel[va]) / w - 1.0))
         if step == warmup + n:
             break
-        gas.apply(data, phi + 0.5 * w * dt)
         mujoco.mj_step(model, data)
     return phis, samples, dev
 
@@ -306,8 +331,23 @@ def _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, steps):
     return -(1j * orders * w)[:, None] * coef, dt, dev, steps, mean_torque
 
 
+def _cycle_steps(ct, minimum: int) -> int:
+    """Steps per cycle: at least ``minimum``, a whole multiple of the pressure curves' breakpoint grid where
+    their breakpoints lie on one (every kink of the piecewise linear curve then falls on a step, inside which
+    RK4 integrates the gas force exactly; a kink inside a step costs RK4 its order: the held-fixed moments
+    at 4.9e-6 of the largest instead of 1.8e-7, the inline four at 800 rpm)."""
+    if ct.gas is None:
+        return minimum
+    angles = np.concatenate([np.asarray(c.crank_angle_deg, float) for c in ct.gas.curves])
+    gaps = np.diff(np.unique(angles))
+    grid = int(round(ct.cycle_deg / gaps.min())) if len(gaps) else 0
+    if grid < 1 or np.abs(angles * grid / ct.cycle_deg - np.round(angles * grid / ct.cycle_deg)).max() > 1e-9:
+        return minimum
+    return int(np.ceil(minimum / grid)) * grid
+
+
 def held_fixed_loads(system, crank_train, rpm, orders=None, *, steps_per_period: int = 50):
-    """The held-fixed mechanism's load on its body by orders (extrapolated in the step, module docstring).
+    """The held-fixed mechanism's load on its body by orders (module docstring).
 
     Parameters
     ----------
@@ -316,31 +356,23 @@ def held_fixed_loads(system, crank_train, rpm, orders=None, *, steps_per_period:
     rpm : float
     orders : sequence of float, optional
     steps_per_period : int
-        Per period of the highest order, at the coarsest of the three steps (``dt``, ``dt / 2``, ``dt / 4``).
+        At least this many per period of the highest order (rounded up to a whole multiple of the pressure
+        curves' breakpoint grid, :func:`_cycle_steps`).
 
     Returns
     -------
     loads : (n_orders, 6) complex
         Force and moment about the body's C.G., global axes, ``Re(F exp(i k w t))``.
     info : dict
-        ``timestep`` (the coarsest), ``steps`` (the three runs), ``speed_deviation``, ``mean_torque`` (N*m, the
-        crankshaft's mean torque as the flywheel took it, at the finest step), ``step_change`` (the largest
-        change of a load between the two finer steps' extrapolation and the three steps', of the largest
-        order: the extrapolation's own error estimate).
+        ``timestep``, ``steps``, ``speed_deviation``, ``mean_torque`` (N*m, the crankshaft's mean torque: the
+        driveline's torque held against it plus what the flywheel took).
     """
     ct = crank_train
     ords = np.asarray(default_orders(ct) if orders is None else orders, float)
     turns = ct.strokes / 2
-    per_cycle = int(np.ceil(steps_per_period * ords.max() * turns))
-    runs = [_held_fixed_run(system, ct, rpm, ords, m * per_cycle, m * per_cycle // 8) for m in (1, 2, 4)]
-    f1, f2, f4 = (r[0] for r in runs)
-    # the error is a h + b h^2 + ... in the step h (module docstring): both terms taken out
-    loads = (8.0 * f4 - 6.0 * f2 + f1) / 3.0
-    two = 2.0 * f4 - f2
-    change = max(float(np.abs(loads[:, j] - two[:, j]).max() / max(np.abs(loads[:, j]).max(), 1e-300))
-                 for j in (slice(0, 3), slice(3, 6)))
-    return loads, {"timestep": runs[0][1], "steps": sum(r[3] for r in runs),
-                   "speed_deviation": max(r[2] for r in runs), "mean_torque": runs[2][4], "step_change": change}
+    per_cycle = _cycle_steps(ct, int(np.ceil(steps_per_period * ords.max() * turns)))
+    loads, dt, dev, steps, mean = _held_fixed_run(system, ct, rpm, ords, per_cycle, per_cycle // 8)
+    return loads, {"timestep": dt, "steps": steps, "speed_deviation": dev, "mean_torque": mean}
 
 
 def _set_free_state(model, data, system, x0, v0):
