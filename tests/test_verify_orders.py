@@ -89,10 +89,11 @@ def test_free_model_keeps_the_measured_mass(i4):
     np.testing.assert_allclose(lengths, ct.con_rod, rtol=1e-12)
 
 
-# One cylinder, unbalanced (its largest order is its own inertia and gas load): at 50 steps per period of
-# order 2, extrapolated over three steps, measured 8.7e-7 (forces) and 2.3e-6 (moments) of the largest order;
-# 1e-5 leaves margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
-HELD_RTOL = 1e-5
+# One cylinder, unbalanced (its largest order is its own inertia and gas load): at 720 steps a cycle (50 per
+# period of order 2, rounded up to the pressure curve's rows) measured 3.0e-8 (forces) and 2.5e-7 (moments,
+# the flywheel's round-off) of the largest order (the earlier three-step extrapolation: 8.7e-7 and 2.3e-6);
+# 2e-6 leaves margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
+HELD_RTOL = 2e-6
 
 
 def test_held_fixed_reaction_equals_the_excitation(one_cylinder, held):
@@ -229,3 +230,30 @@ def test_verify_orders_on_the_examples(name, rpm):
     result = verify_orders(system, read_crank_train(path, system), rpm)
     assert result.held_fixed.tolerance == EXCITATION_RTOL and result.free.tolerance == MOUNT_RTOL
     assert result.passed
+
+
+def test_cycle_steps_fall_on_the_pressure_curves_rows(i4):
+    """The held-fixed run's steps per cycle: a whole multiple of the pressure curve's rows (1 degree over a
+    720-degree cycle: 720), at least the minimum asked; without gas, the minimum itself."""
+    from engsim.sim.verify_orders import _cycle_steps
+    _, ct = i4
+    assert _cycle_steps(ct, 400) == 720
+    assert _cycle_steps(ct, 721) == 1440
+    assert _cycle_steps(dataclasses.replace(ct, gas=None), 401) == 401
+
+
+# One cylinder at 3000 rpm: 720 and 1440 steps a cycle measured to differ by 2.0e-10 of the largest order force
+# and 2.1e-7 of the largest order moment (the flywheel's round-off; the inline four: 720 and 1440 agree to 2e-7).  With the rods
+# stabilized at 0.5 / dt instead, halving the step halved the error (1.0e-2, 5.0e-3, 2.5e-3 of the four's
+# largest order at 400, 800, 1600 steps): a bound of 1e-6 fails that by three orders of magnitude.
+STEP_CHANGE_RTOL = 1e-6
+
+
+@pytest.mark.slow
+def test_held_fixed_load_is_converged_in_the_step(one_cylinder, held):
+    system, ct = one_cylinder
+    coarse, info = held
+    fine, info2 = held_fixed_loads(system, ct, 3000.0, ORDERS, steps_per_period=2 * 50 * 2)
+    assert info2["timestep"] == pytest.approx(info["timestep"] / 2, rel=1e-12)
+    assert np.abs(fine[:, :3] - coarse[:, :3]).max() <= STEP_CHANGE_RTOL * np.abs(fine[:, :3]).max()
+    assert np.abs(fine[:, 3:] - coarse[:, 3:]).max() <= STEP_CHANGE_RTOL * np.abs(fine[:, 3:]).max()
