@@ -90,10 +90,10 @@ def test_free_model_keeps_the_measured_mass(i4):
 
 
 # One cylinder, unbalanced (its largest order is its own inertia and gas load): at 720 steps a cycle (50 per
-# period of order 2, rounded up to the pressure curve's rows) measured 3.0e-8 (forces) and 2.5e-7 (moments,
-# the flywheel's round-off) of the largest order (the earlier three-step extrapolation: 8.7e-7 and 2.3e-6);
-# 2e-6 leaves margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
-HELD_RTOL = 2e-6
+# period of order 2, rounded up to the pressure curve's rows) measured 2.2e-10 (forces) and 3.6e-9 (moments)
+# of the largest order (the earlier flywheel and three-step extrapolation: 8.7e-7 and 2.3e-6); 1e-7 leaves
+# margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
+HELD_RTOL = 1e-7
 
 
 def test_held_fixed_reaction_equals_the_excitation(one_cylinder, held):
@@ -104,8 +104,8 @@ def test_held_fixed_reaction_equals_the_excitation(one_cylinder, held):
     m_ref = np.abs(analytic[:, 3:]).max()
     assert np.abs(loads[:, :3] - analytic[:, :3]).max() <= HELD_RTOL * f_ref
     assert np.abs(loads[:, 3:] - analytic[:, 3:]).max() <= HELD_RTOL * m_ref
-    # the flywheel holds the speed: the crank torque changes it by T / (J k w^2) ~ 1e-9
-    assert info["speed_deviation"] < 1e-6
+    # the driveline's torque holds the speed exactly (to round-off)
+    assert info["speed_deviation"] < 1e-12
 
 
 def test_held_fixed_check_fails_a_wrong_reciprocating_mass(one_cylinder, held):
@@ -242,18 +242,25 @@ def test_cycle_steps_fall_on_the_pressure_curves_rows(i4):
     assert _cycle_steps(dataclasses.replace(ct, gas=None), 401) == 401
 
 
-# One cylinder at 3000 rpm: 720 and 1440 steps a cycle measured to differ by 2.0e-10 of the largest order force
-# and 2.1e-7 of the largest order moment (the flywheel's round-off; the inline four: 720 and 1440 agree to 2e-7).  With the rods
-# stabilized at 0.5 / dt instead, halving the step halved the error (1.0e-2, 5.0e-3, 2.5e-3 of the four's
-# largest order at 400, 800, 1600 steps): a bound of 1e-6 fails that by three orders of magnitude.
-STEP_CHANGE_RTOL = 1e-6
+# RK4 is of fourth order: halving the step divides its error by 16 (measured on the V-6 at 3000 rpm, its
+# third order force: 4.87e-6 N at 811 steps, 3.03e-7 N at 1621, a ratio of 16.1; its sixth, 16.1).  The
+# earlier rods, stabilized at 0.5 / dt, halved it (ratio 2: 1.0e-2, 5.0e-3, 2.5e-3 of the inline four's
+# largest order at 400, 800, 1600 steps).  Bounds 12 to 20: fourth order, not third (8) or fifth (32).
+RK4_RATIO = (12.0, 20.0)
 
 
 @pytest.mark.slow
-def test_held_fixed_load_is_converged_in_the_step(one_cylinder, held):
-    system, ct = one_cylinder
-    coarse, info = held
-    fine, info2 = held_fixed_loads(system, ct, 3000.0, ORDERS, steps_per_period=2 * 50 * 2)
+def test_held_fixed_error_falls_as_rk4_in_the_step():
+    path = example_path("v6-diesel-crank")
+    system = read_input(path)
+    ct = read_crank_train(path, system)
+    orders = (3.0, 6.0)
+    analytic = np.array([o.load for o in excitation(system, ct, 3000.0, orders).orders])
+    coarse, info = held_fixed_loads(system, ct, 3000.0, orders, steps_per_period=50)
+    fine, info2 = held_fixed_loads(system, ct, 3000.0, orders, steps_per_period=100)
     assert info2["timestep"] == pytest.approx(info["timestep"] / 2, rel=1e-12)
-    assert np.abs(fine[:, :3] - coarse[:, :3]).max() <= STEP_CHANGE_RTOL * np.abs(fine[:, :3]).max()
-    assert np.abs(fine[:, 3:] - coarse[:, 3:]).max() <= STEP_CHANGE_RTOL * np.abs(fine[:, 3:]).max()
+    ratio = np.abs(coarse[:, :3] - analytic[:, :3]).max(axis=1) / np.abs(fine[:, :3] - analytic[:, :3]).max(axis=1)
+    assert np.all((ratio > RK4_RATIO[0]) & (ratio < RK4_RATIO[1])), ratio
+    # and at the check's own step (100 per period) within its tolerance, of the largest order force
+    assert np.abs(fine[:, :3] - analytic[:, :3]).max() <= EXCITATION_RTOL * np.abs(analytic[:, :3]).max()
+    assert info2["speed_deviation"] < 1e-12  # the driveline's torque holds the speed exactly

@@ -45,9 +45,11 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   their hinges.  (Without it: a rotating unbalance alone on the V-6 at 3000 rpm, the first order's mount
   forces off by 9.8e-3 of the largest with ``rotating_inertia`` 0.35 kg*m^2, 7.5e-5 with 0.002; with it,
   3.5e-5 and 3.4e-5.)  With
-  ``drive="flywheel"`` (the held-fixed check) there is no actuator: the shafts' inertia about their axes is
+  ``drive="flywheel"`` (the held-fixed check's earlier drive) there is no actuator: the shafts' inertia about their axes is
   multiplied by :data:`FLYWHEEL_SCALE`, so that the crank torque changes the speed by about 1e-8 of itself
-  (no gyroscopic effect: the body is held).
+  (no gyroscopic effect: the body is held).  With ``drive="torque"`` (what the held-fixed check uses) there
+  is no actuator and no flywheel: the run holds the speed by a torque on the hinge, :class:`ExactRods`'
+  ``hold``.
 - The gas force is not in the MJCF (it depends on the crank angle): :func:`gas_wrenches` gives it as equal
   and opposite ``xfrc_applied`` on each piston and on the body at the cylinder head, from the pressure curve
   at the cylinder's crank angle.
@@ -92,7 +94,7 @@ POINT_INERTIA = 1e-9
 #: Give the body the servo-driven shafts' spin inertias once more (module docstring, the drive).
 GHOST_INERTIA = True
 #: The drives :func:`add_crank_train` builds.
-DRIVES = ("servo", "flywheel")
+DRIVES = ("servo", "flywheel", "torque")
 
 
 def _rot(axis, angle_rad, v):
@@ -331,7 +333,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
         frame is at that body's C.G., parallel to the global axes).
     system : EngineSystem
     crank_train : CrankTrain
-    drive : {"servo", "flywheel"}
+    drive : {"servo", "flywheel", "torque"}
     timestep : float, optional
         s; default the spec's: sets the rods' constraint stiffness.
     reduce_body : bool
@@ -541,8 +543,14 @@ class ExactRods:
     would be left out.
     """
 
-    def __init__(self, model, mech: Mechanism, before=None):
+    def __init__(self, model, mech: Mechanism, before=None, hold=None):
+        """``before(model, data)``: called first at every evaluation; ``hold = (dof, w, rate)``: the
+        crankshaft's dof held at speed ``w`` (rad/s) by a torque on it (the driveline's), whose value at every
+        evaluation is appended to :attr:`torques`; ``rate`` (1/s) pulls a speed error back."""
         self.before = before  # called first at every evaluation, e.g. to set the stage's gas forces
+        # (crank dof, speed rad/s, rate 1/s): hold the crank at that speed by a torque (the driveline's)
+        self.hold = hold
+        self.torques = []
         n = len(mech.rods)
         self.eq = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{r}_length") for r in mech.rods],
                            dtype=int)
@@ -604,6 +612,8 @@ class ExactRods:
         # aref' = target + R A^-1 (target - J a0) it gives J qacc = target.  a0 from the forces known at this
         # point of the evaluation: passive, bias, applied (actuator forces are not: the held-fixed run has none)
         jac = self._jacobian(model, data, rows)
+        if self.hold is not None:
+            data.qfrc_applied[self.hold[0]] = 0.0
         qfrc = data.qfrc_passive - data.qfrc_bias + data.qfrc_applied
         for b in np.flatnonzero(np.abs(data.xfrc_applied).sum(axis=1)):
             mujoco.mj_applyFT(model, data, data.xfrc_applied[b, :3].copy(), data.xfrc_applied[b, 3:].copy(),
@@ -612,7 +622,26 @@ class ExactRods:
         mujoco.mj_solveM(model, data, a0, qfrc.reshape(1, -1))
         mj = np.zeros_like(jac)
         mujoco.mj_solveM(model, data, mj, np.ascontiguousarray(jac))
-        data.efc_aref[rows] = target + data.efc_R[rows] * np.linalg.solve(jac @ mj.T, target - jac @ a0[0])
+        a = jac @ mj.T
+        if self.hold is not None:
+            a0[0] += self._hold_torque(model, data, a0[0], jac, mj, a, target)
+        data.efc_aref[rows] = target + data.efc_R[rows] * np.linalg.solve(a, target - jac @ a0[0])
+
+    def _hold_torque(self, model, data, a0, jac, mj, a, target):
+        """The driveline's torque on the crank dof that gives it the acceleration ``-rate (speed - w)`` once
+        the rods' constraint forces act (set in ``qfrc_applied``, recorded in :attr:`torques`); returns the
+        unconstrained acceleration it adds."""
+        dof, w, rate = self.hold
+        e = np.zeros((1, model.nv))
+        e[0, dof] = 1.0
+        me = np.zeros((1, model.nv))
+        mujoco.mj_solveM(model, data, me, e)
+        q0 = a0 + mj.T @ np.linalg.solve(a, target - jac @ a0)
+        g = me[0] - mj.T @ np.linalg.solve(a, jac @ me[0])
+        tau = (-rate * (float(data.qvel[dof]) - w) - q0[dof]) / g[dof]
+        data.qfrc_applied[dof] = tau
+        self.torques.append(float(tau))
+        return me[0] * tau
 
     def installed(self):
         """A context manager: this as MuJoCo's control callback while it is open (the previous one restored)."""

@@ -13,32 +13,38 @@ piston and on its head are an equal and opposite pair on one line, so they cance
 (MuJoCo's per-step interaction forces, ``cfrc_int``, are the accelerations of one evaluation, not the
 average over the RK4 step.)  The rods are kept at their length by :class:`engsim.sim.crank_train.ExactRods`.
 
-Where the error came from (measured on the inline four at 800 rpm, of the largest order force; the earlier
-check ran three steps and extrapolated, 3.0e-5):
+The crankshaft is held at the rpm by the driveline's torque (``drive="torque"``): at every RK4 stage,
+:class:`engsim.sim.crank_train.ExactRods` (``hold``) sets the torque on the crank's hinge that, with the rods'
+constraint forces, gives it no acceleration, and records it; the body's load is then minus the rate of
+change of the mechanism's momentum less the driveline's impulse (RK4's weights on the stages' torques), so
+that the body takes the crank torque's reaction ``-T`` as in the analytic model.
+
+Where the error came from (of the largest order force, the inline four at 800 rpm unless named; the earlier
+check, on a flywheel at three steps extrapolated, 9.4e-6 to 3.0e-5 on the examples):
 
 - the rods' stabilization at ``CONSTRAINT_RATE / dt``: its stiffness grows as ``1 / dt^2``, so RK4's
   intermediate stages, off the rods' length by O(dt^2), see forces of O(1) and the load's error is linear in
   the step (1.0e-2, 5.0e-3, 2.5e-3 at 400, 800, 1600 steps a cycle, in the second order).  Held fixed, the
   rods are stabilized at :data:`HELD_ROD_FREQUENCY` times the highest order's frequency instead, whatever
   the step (ExactRods makes the rods' length an invariant, so the stabilization only damps RK4's drift):
-  3.0e-6 at 400 steps (the flywheel's floor, below).
+  3.0e-6 at 400 steps, the rest the flywheel's.
 - the pressure curve's kinks (linear between its rows) inside RK4 steps: the moments at 4.9e-6 (400 steps),
   1.8e-7 with the steps a whole multiple of the curve's rows (:func:`_cycle_steps`, 720) and the gas force
   taken at every RK4 stage (ExactRods' ``before``).
-- the flywheel's speed (:data:`engsim.sim.crank_train.FLYWHEEL_SCALE`): the crank torque changes it and the
-  pistons' inertia forces follow.  Its mean (order 0) made a ramp that leaked into every order; the
-  driveline's mean torque is now held by a constant torque on the crankshaft (:func:`_mean_torque`, order 0
-  only: the orders compared do not depend on it), 3.1e-6 to 4.4e-7 in the half orders.  The rest is
-  inversely proportional to the flywheel: 3.2e-6 at 1e7, 1.1e-6 at 3e7, 3.0e-7 at 1e8; but the round-off of
-  its momentum (``J w``) grows with it: the moments 1.8e-7 at 1e7, 1.6e-6 at 1e8 (2.3e-6 at 3e7 on the
-  four at 3000 rpm).  That trade-off is the floor: 1e-6 with margin needs a drive that holds the speed
-  exactly and reports its torque, which MuJoCo does not give.
-- not the step (720 and 1440 steps a cycle agree to 2e-7), the start (the mechanism starts on its
-  kinematics), nor gravity (off).
+- the flywheel (the earlier drive, ``drive="flywheel"``, the crank's inertia times
+  :data:`engsim.sim.crank_train.FLYWHEEL_SCALE`): the crank torque changes its speed and the pistons' inertia
+  forces follow, an error inversely proportional to the flywheel (3.2e-6 at 1e7, 1.1e-6 at 3e7, 3.0e-7 at
+  1e8, the mean torque held off), while the round-off of its momentum ``J w`` grows with it (the moments
+  1.8e-7 at 1e7, 1.6e-6 at 1e8; 2.3e-6 at 3e7 on the four at 3000 rpm): no flywheel gives 1e-6 with margin.
+  Held by the torque, the speed is exact (deviation 0) and the four is at 1.8e-8 (720 steps).
+- the step, then: RK4's fourth order (the V-6's third order force, 1.5e-6 at 720 steps a cycle, 9.3e-8 at
+  1440: 16 times less), hence :attr:`VerifyOrdersOptions.steps_per_period` 100.
+- not the start (the mechanism starts on its kinematics), nor gravity (off).
 
-Measured with these, of the largest order force / moment: 3.2e-6 / 1.8e-7 (inline four, 800 rpm),
-6.2e-7 / 7.1e-7 (3000), 1.5e-6 / 1.3e-7 (V-6, 750), 1.5e-6 / 3.5e-7 (3000).  These engines are well
-balanced: their largest free force is a few newtons against kilonewtons of each piston's inertia force.
+Measured at 100 steps per period of the highest order (1440 a cycle), of the largest order force / moment:
+1.1e-9 / 4.4e-8 (inline four, 800 rpm), 1.1e-9 / 2.6e-8 (3000), 9.3e-8 / 6.8e-9 (V-6, 750, and on its
+cradle), 9.3e-8 / 5.3e-9 (3000).  These engines are well balanced: their largest free force is a few
+newtons against kilonewtons of each piston's inertia force.
 
 Check 2, free on the mounts (:data:`MOUNT_RTOL`): viscous damping only (structural damping has no
 time-domain form), the body started from the analytic periodic state (:func:`engsim.analysis.orders.order_response` with
@@ -64,12 +70,11 @@ from engsim.sim.rollout import quat_from_rotvec, quat_to_matrix
 
 __all__ = ["VerifyOrdersOptions", "OrderCheck", "VerifyOrdersResult", "verify_orders", "held_fixed_loads",
            "free_mount_forces", "start_mechanism", "EXCITATION_RTOL", "MOUNT_RTOL", "STATE_ORDER_FACTOR",
-           "HELD_ROD_FREQUENCY"]
+           "HELD_ROD_FREQUENCY", "HELD_DRIVE"]
 
 #: Held fixed: the mechanism's load against the analytic excitation, of the largest order (module docstring:
-#: measured 1.3e-7 to 3.2e-6 on the examples, the floor being the flywheel's speed against its round-off;
-#: the 1e-6 aimed at is not reached with margin).
-EXCITATION_RTOL = 1e-5
+#: measured 5.3e-9 to 9.3e-8 on the examples, the floor RK4's fourth-order step error).
+EXCITATION_RTOL = 1e-6
 #: Free on the mounts: the start state and the fit take the orders up to this times the highest kept.
 STATE_ORDER_FACTOR = 4
 #: Free on the mounts: each mount's force against the analytic order response, of the largest order force.
@@ -84,6 +89,9 @@ MOUNT_RTOL = 2e-3
 #: frequency, whatever the step (module docstring: a stabilization ``CONSTRAINT_RATE / dt`` makes RK4's
 #: stages leave the rods by O(1) of their stiffness and the load's error linear in the step).
 HELD_ROD_FREQUENCY = 0.1
+#: Held fixed: the crankshaft's drive (:data:`engsim.sim.crank_train.DRIVES`): ``"torque"``, the speed held
+#: exactly by the driveline's torque (module docstring); ``"flywheel"``, the earlier one, for comparison.
+HELD_DRIVE = "torque"
 
 
 @dataclass(frozen=True)
@@ -109,7 +117,7 @@ class VerifyOrdersOptions:
     orders: tuple | None = None
     excitation_rtol: float = EXCITATION_RTOL
     mount_rtol: float = MOUNT_RTOL
-    steps_per_period: int = 50
+    steps_per_period: int = 100
     free_step: float = 0.005
     free_cycles: int = 3
     free_warmup_cycles: int = 1
@@ -266,16 +274,16 @@ def _momentum(model, data, children, cg):
     return np.concatenate([p, ang])
 
 
-def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
+def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup, drive=None):
     """(n_orders, 6) complex: the mechanism's load by orders at one step; the step; the speed deviation."""
+    drive = HELD_DRIVE if drive is None else drive
     w = 2 * np.pi * rpm / 60.0
     dt = _cycle_time(ct, rpm) / steps_per_cycle
-    spec, mech = build_crank_train_spec(system, ct, held_fixed=True, timestep=dt,
-                                        rod_frequency=HELD_ROD_FREQUENCY * w * float(max(orders)))
+    rate = HELD_ROD_FREQUENCY * w * float(max(orders))
+    spec, mech = build_crank_train_spec(system, ct, held_fixed=True, timestep=dt, drive=drive, rod_frequency=rate)
     model = spec.compile()
     data = mujoco.MjData(model)
     start_mechanism(model, data, ct, mech, w)
-    mujoco.mj_forward(model, data)
     gas = _Gas(model, system, ct, mech, rpm)
     body = model.body(ct.body).id
     children = [b for b in range(model.nbody) if model.body_parentid[b] == body and b != body]
@@ -283,42 +291,58 @@ def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
     qa = model.jnt_qposadr[model.joint(mech.crank_joint).id]
     va = model.jnt_dofadr[model.joint(mech.crank_joint).id]
     n = steps_per_cycle
-    # the driveline's mean torque (order 0) held by an external torque: the flywheel's speed then has no ramp,
-    # which would leak into every order (the rest of the crank torque the flywheel takes, module docstring)
-    applied = _mean_torque(ct, rpm)
-    data.qfrc_applied[va] = -applied
+    applied = 0.0
+    if drive == "flywheel":
+        # the driveline's mean torque (order 0) held by an external torque: the flywheel's speed then has no
+        # ramp, which would leak into every order (the rest of the crank torque the flywheel takes)
+        applied = _mean_torque(ct, rpm)
+        data.qfrc_applied[va] = -applied
     # the gas forces at every RK4 stage, from the stage's crank angle
-    with ExactRods(model, mech, before=lambda m, d: gas.apply(d, float(d.qpos[qa]))).installed():
-        phis, samples, dev = _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n)
+    rods = ExactRods(model, mech, before=lambda m, d: gas.apply(d, float(d.qpos[qa])),
+                     hold=(int(va), w, rate) if drive == "torque" else None)
+    mujoco.mj_forward(model, data)
+    with rods.installed():
+        phis, samples, dev = _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n, dt, rods)
     loads, dt, dev, steps, mean = _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, warmup + n + 1)
     return loads, dt, dev, steps, mean + applied
 
 
-def _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n):
-    """The held-fixed run's momenta (n + 1, 6) at its crank angles, after ``warmup`` steps."""
+def _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n, dt, rods):
+    """The held-fixed run's momenta (n + 1, 6) at its crank angles, after ``warmup`` steps, less the
+    driveline's impulse on the crank since the start (``hold``: RK4's weights on its stages' torques, so that
+    the difference is the body's side of the momentum balance)."""
     samples = np.empty((n + 1, 6))
     phis = np.empty(n + 1)
     dev = 0.0
+    axis = data.xaxis[model.dof_jntid[va]].copy()  # the crank axis, global (the body is held)
+    impulse = 0.0
     for step in range(warmup + n + 1):
         phi = float(data.qpos[qa])
         if step >= warmup:
             mujoco.mj_forward(model, data)
             samples[step - warmup] = _momentum(model, data, children, cg)
+            samples[step - warmup, 3:] -= impulse * axis
             phis[step - warmup] = phi
             dev = max(dev, abs(float(data.qvel[va]) / w - 1.0))
         if step == warmup + n:
             break
+        rods.torques.clear()
         mujoco.mj_step(model, data)
+        if rods.hold is not None:
+            t = rods.torques
+            if len(t) != 4:
+                raise RuntimeError(f"expected 4 RK4 stages, got {len(t)}")
+            impulse += dt * (t[0] + 2.0 * t[1] + 2.0 * t[2] + t[3]) / 6.0
     return phis, samples, dev
 
 
 def _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, steps):
     """The held-fixed run's orders from its momenta over one cycle (``n + 1`` samples, both ends included).
 
-    The mean crank torque turns the flywheel slowly: a straight line in the momentum (order 0, not an order),
-    which is exactly the difference of the two ends (the rest is periodic) and is taken out; the ``n`` samples
-    of the cycle, at equal steps in time, then give each order by a discrete Fourier sum, in which the
-    constant (the flywheel's huge ``J w``) and every other order below ``n / 2`` cancel exactly.  (A least
+    The mean crank torque makes a straight line in the samples (the driveline's impulse, or the flywheel's
+    momentum: order 0, not an order), which is exactly the difference of the two ends (the rest is periodic)
+    and is taken out; the ``n`` samples of the cycle, at equal steps in time, then give each order by a
+    discrete Fourier sum, in which the constant and every other order below ``n / 2`` cancel exactly.  (A least
     squares fit over the ``n + 1`` samples weights the cycle's first point twice and lets the orders it does
     not hold leak into those it does, by about one part in ``n``.)
     """
@@ -346,7 +370,7 @@ def _cycle_steps(ct, minimum: int) -> int:
     return int(np.ceil(minimum / grid)) * grid
 
 
-def held_fixed_loads(system, crank_train, rpm, orders=None, *, steps_per_period: int = 50):
+def held_fixed_loads(system, crank_train, rpm, orders=None, *, steps_per_period: int = 100):
     """The held-fixed mechanism's load on its body by orders (module docstring).
 
     Parameters
