@@ -22,7 +22,7 @@ from engsim.examples import example_path
 from engsim.io.crank_train import read_crank_train
 from engsim.sim.crank_train import SHAFT_RADIUS, ExactRods, build_crank_train_spec, mean_mass
 from engsim.sim.verify_orders import (EXCITATION_RTOL, MOUNT_RTOL, VerifyOrdersOptions, free_mount_forces,
-                                      held_fixed_loads, verify_orders)
+                                      held_fixed_loads, scaled_excitation, verify_orders)
 from engsim.workflows.inputs import read_input
 
 ENGSIM = [sys.executable, "-m", "engsim"]
@@ -187,6 +187,24 @@ def test_options_are_checked():
         VerifyOrdersOptions(mount_rtol=0.0)
     with pytest.raises(Exception, match="steps_per_period"):
         VerifyOrdersOptions(steps_per_period=0)
+    with pytest.raises(Exception, match="free_amplitudes"):
+        VerifyOrdersOptions(free_amplitudes=(1.0, 1.0))
+    with pytest.raises(Exception, match="free_amplitudes"):
+        VerifyOrdersOptions(free_amplitudes=(1.0, -0.5))
+
+
+def test_scaled_excitation_scales_every_order(i4):
+    """The free check's half-amplitude run: every source of the excitation times the scale, so the analytic
+    excitation (linear in the masses and the pressure) is exactly that times the full one, part by part;
+    ``rotating_inertia`` (the linear system's) is left as it is."""
+    system, ct = i4
+    half = scaled_excitation(ct, 0.5)
+    assert half.rotating_inertia == ct.rotating_inertia
+    full = excitation(system, ct, 1800.0, ORDERS)
+    scaled = excitation(system, half, 1800.0, ORDERS)
+    for a, b in zip(full.orders, scaled.orders):
+        np.testing.assert_allclose(b.load, 0.5 * a.load, rtol=0, atol=1e-12 * np.abs(a.load).max())
+    assert scaled_excitation(ct, 1.0) is ct
 
 
 def _cli(*args, cwd=None):
@@ -221,7 +239,8 @@ def test_mjcf_crank_train_writes_the_mechanism(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, rpm", [("i4-lanchester", 800.0), ("i4-lanchester", 3000.0),
-                                       ("v6-diesel-crank", 750.0), ("v6-diesel-crank", 3000.0)])
+                                       ("v6-diesel-crank", 750.0), ("v6-diesel-crank", 3000.0),
+                                       ("v6-diesel-cradle-crank", 750.0), ("v6-diesel-cradle-crank", 3000.0)])
 def test_verify_orders_on_the_examples(name, rpm):
     """Both checks at their tolerances (EXCITATION_RTOL, MOUNT_RTOL: the measured floors they rest on are in
     engsim.sim.verify_orders) on the examples at idle and 3000 rpm."""

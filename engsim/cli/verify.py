@@ -39,10 +39,10 @@ def register(subparsers):
                         "free vibration about the loaded state")
     p.add_argument("--orders", metavar="RPM", type=float, default=None,
                    help="check the crank train ([crank_train]) built mechanically in MuJoCo at this rpm instead: "
-                        "held fixed, the load it puts on the body by orders vs engsim excitation (5e-5 of the "
-                        "largest order, the step error MuJoCo's stiff rod constraints leave); free on the mounts "
-                        "with viscous damping, each mount's force by orders vs engsim orders (2e-3 of the "
-                        "largest order force)")
+                        "held fixed, the load it puts on the body by orders vs engsim excitation (1e-6 of the "
+                        "largest order); free on the mounts with viscous damping, each mount's force by orders, "
+                        "extrapolated to zero amplitude from two runs, vs engsim orders (1e-3 of the largest "
+                        "order force)")
     p.set_defaults(func=run)
 
 

@@ -52,6 +52,18 @@ time-domain form), the body started from the analytic periodic state (:func:`eng
 on its velocity servo; each mount's force (its tendons' tensions) by orders over whole cycles after
 :attr:`VerifyOrdersOptions.free_warmup_cycles` must equal the analytic order response's within
 :attr:`VerifyOrdersOptions.mount_rtol` of the largest order force.
+
+MuJoCo follows the body's motion exactly, the analytic model to first order: their difference is quadratic
+in the amplitude.  Measured on the V-6 at 750 rpm, of the largest order force: 1.30e-3 with the excitation
+at full scale, 6.5e-4 at half (its second order, 18.6 N against 1277 N at the first, off by 9 percent of
+itself, the same after 1 or 6 cycles and without the gas: the body's first order turns it by 6.9e-3 rad).
+So the check runs at :data:`FREE_AMPLITUDES` (:func:`scaled_excitation`: the moving masses, counterweights,
+balance shafts and pressure scaled, the linear system not) and extrapolates the response per unit of
+excitation to zero amplitude, ``(a1 G(a2) - a2 G(a1)) / (a1 - a2)``.  Measured so, of the largest order
+force (the full-scale run's difference from it in brackets): 2.5e-4 [1.3e-3] (V-6, 750 rpm; its first order,
+the same at both scales: a linear difference, under the tolerance), 4.0e-6 [1.3e-4] (3000), 2.5e-5 [5.2e-4]
+(inline four, 800 rpm), 1.3e-4 [3.0e-4] (3000), 2.7e-6 [6.0e-4] (the V-6 on its cradle, 750 rpm) and
+2.9e-4 [5.6e-3] (3000).
 """
 
 from __future__ import annotations
@@ -70,21 +82,21 @@ from engsim.sim.rollout import quat_from_rotvec, quat_to_matrix
 
 __all__ = ["VerifyOrdersOptions", "OrderCheck", "VerifyOrdersResult", "verify_orders", "held_fixed_loads",
            "free_mount_forces", "start_mechanism", "EXCITATION_RTOL", "MOUNT_RTOL", "STATE_ORDER_FACTOR",
-           "HELD_ROD_FREQUENCY", "HELD_DRIVE"]
+           "HELD_ROD_FREQUENCY", "HELD_DRIVE",
+           "FREE_AMPLITUDES", "scaled_excitation"]
 
 #: Held fixed: the mechanism's load against the analytic excitation, of the largest order (module docstring:
 #: measured 5.3e-9 to 9.3e-8 on the examples, the floor RK4's fourth-order step error).
 EXCITATION_RTOL = 1e-6
+#: Free on the mounts: the excitation's scales of the two runs extrapolated to zero amplitude (module
+#: docstring, check 2).
+FREE_AMPLITUDES = (1.0, 0.5)
 #: Free on the mounts: the start state and the fit take the orders up to this times the highest kept.
 STATE_ORDER_FACTOR = 4
-#: Free on the mounts: each mount's force against the analytic order response, of the largest order force.
-#: Measured (3 cycles after 1): 5.2e-4 (inline four, 800 rpm), 3.0e-4 (3000), 1.3e-3 (V-6, 750) and 1.3e-4
-#: (3000).  The V-6 at idle: its second order (18.6 N against 1277 N at the first) is off by 9 percent of
-#: itself, the same with 1 or 6 cycles (not the start transient) and with the gas left out; with every mass of
-#: the crank train a quarter, 3.4e-4: quadratic in the amplitude, i.e. the large motion (its first order turns
-#: the body by 6.9e-3 rad at idle, 1.0e-3 at 3000 rpm) that MuJoCo follows and the linear model leaves out,
-#: not an error of either.  The 1e-3 aimed at holds but there.
-MOUNT_RTOL = 2e-3
+#: Free on the mounts: each mount's force, extrapolated to zero amplitude, against the analytic order
+#: response, of the largest order force (module docstring, check 2: measured 2.7e-6 to 2.9e-4 on the
+#: examples; at full amplitude alone up to 5.6e-3, the V-6 on its cradle at 3000 rpm: the motion's second order).
+MOUNT_RTOL = 1e-3
 #: Held fixed: the rods' constraint frequency (rad/s) as a multiple of the highest kept order's angular
 #: frequency, whatever the step (module docstring: a stabilization ``CONSTRAINT_RATE / dt`` makes RK4's
 #: stages leave the rods by O(1) of their stiffness and the load's error linear in the step).
@@ -112,6 +124,9 @@ class VerifyOrdersOptions:
         ``(free_step / CONSTRAINT_RATE)^2`` is 1e-4 of the highest order's motion.
     free_cycles, free_warmup_cycles : int
         Free: cycles resolved, after the warm-up cycles.
+    free_amplitudes : tuple of float
+        Free: the excitation's scales of the runs (:func:`scaled_excitation`); two are extrapolated to zero
+        amplitude (:data:`FREE_AMPLITUDES`), one is compared as it is (per unit of its scale).
     """
 
     orders: tuple | None = None
@@ -121,8 +136,14 @@ class VerifyOrdersOptions:
     free_step: float = 0.005
     free_cycles: int = 3
     free_warmup_cycles: int = 1
+    free_amplitudes: tuple = FREE_AMPLITUDES
 
     def __post_init__(self):
+        amps = self.free_amplitudes
+        if not (isinstance(amps, tuple) and len(amps) in (1, 2)
+                and all(isinstance(a, (int, float)) and a > 0 and np.isfinite(a) for a in amps)
+                and len(set(amps)) == len(amps)):
+            raise OptionError(f"free_amplitudes must be one or two distinct positive numbers, got {amps!r}")
         for name in ("excitation_rtol", "mount_rtol", "free_step"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0 and np.isfinite(v)):
@@ -543,6 +564,24 @@ def free_mount_forces(system, crank_train, rpm, orders=None, *, free_step: float
     return forces, resp, info
 
 
+def scaled_excitation(crank_train, amplitude: float):
+    """The crank train with every source of its excitation times ``amplitude``: the reciprocating and rotating
+    masses, the counterweights, the balance shafts' unbalance and the gas pressure (not ``rotating_inertia``,
+    which is part of the linear system: the body's roll inertia and its gyroscopic coupling)."""
+    import dataclasses as dc
+    ct, a = crank_train, float(amplitude)
+    if a == 1.0:
+        return ct
+    gas = ct.gas
+    if gas is not None:
+        gas = dc.replace(gas, curves=tuple(dc.replace(c, pressure=tuple(a * p for p in c.pressure)) for c in gas.curves))
+    return dc.replace(ct, reciprocating_mass=a * ct.reciprocating_mass,
+                      cylinders=tuple(dc.replace(c, rotating_mass=a * c.rotating_mass) for c in ct.cylinders),
+                      counterweights=tuple(dc.replace(w, mass_radius=a * w.mass_radius) for w in ct.counterweights),
+                      balance_shafts=tuple(dc.replace(b, mass_radius=a * b.mass_radius) for b in ct.balance_shafts),
+                      gas=gas)
+
+
 def _errors(mujoco_side, analytic):
     """Per order, the largest component error relative to the largest analytic order (by magnitude)."""
     ref = float(np.abs(analytic).max())
@@ -593,14 +632,28 @@ def verify_orders(system, crank_train, rpm: float, options: VerifyOrdersOptions 
                                "mean_torque": info["mean_torque"]})
     if progress:
         progress(f"free on the mounts at {rpm:g} rpm")
-    forces, resp, finfo = free_mount_forces(system, crank_train, rpm, ords, free_step=opts.free_step,
-                                            cycles=opts.free_cycles, warmup_cycles=opts.free_warmup_cycles,
-                                            mean_torque=info["mean_torque"])
-    err, ref = _errors(forces, resp.mount_forces[0])
+    runs = []
+    for amp in opts.free_amplitudes:
+        runs.append(free_mount_forces(system, scaled_excitation(crank_train, amp), rpm, ords,
+                                      free_step=opts.free_step, cycles=opts.free_cycles,
+                                      warmup_cycles=opts.free_warmup_cycles, mean_torque=amp * info["mean_torque"]))
+    per_unit = [f / amp for (f, _, _), amp in zip(runs, opts.free_amplitudes)]
+    _, resp, finfo = runs[0]
+    analytic_free = resp.mount_forces[0] / opts.free_amplitudes[0]
+    if len(runs) == 2:
+        # the response per unit excitation is linear plus a part proportional to the amplitude (the motion's
+        # second order, module docstring): extrapolated to zero amplitude, the linear model's response
+        (a1, a2), (g1, g2) = opts.free_amplitudes, per_unit
+        forces = (a1 * g2 - a2 * g1) / (a1 - a2)
+    else:
+        forces = per_unit[0]
+    err, ref = _errors(forces, analytic_free)
+    nonlinear = float(np.abs(per_unit[0] - forces).max() / ref) if ref > 0 else 0.0
     free = OrderCheck(name="free", orders=ords, errors=err, reference=ref, max_error=max(err),
                       tolerance=opts.mount_rtol, passed=bool(max(err) <= opts.mount_rtol),
-                      timestep=finfo["timestep"], steps=finfo["steps"],
-                      details={"speed_deviation": finfo["speed_deviation"],
+                      timestep=finfo["timestep"], steps=sum(r[2]["steps"] for r in runs),
+                      details={"speed_deviation": max(r[2]["speed_deviation"] for r in runs),
                                "inertia_variation": finfo["inertia_variation"],
-                               "mounts": list(resp.mount_names)})
+                               "mounts": list(resp.mount_names),
+                               "amplitudes": [float(a) for a in opts.free_amplitudes], "nonlinear": nonlinear})
     return VerifyOrdersResult(rpm=float(rpm), held_fixed=held, free=free)
