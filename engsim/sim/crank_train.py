@@ -44,10 +44,9 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   measured one, exactly, and the shafts' transverse reactions (the gyroscopic moment) reach the body through
   their hinges.  (Without it: a rotating unbalance alone on the V-6 at 3000 rpm, the first order's mount
   forces off by 9.8e-3 of the largest with ``rotating_inertia`` 0.35 kg*m^2, 7.5e-5 with 0.002; with it,
-  3.5e-5 and 3.4e-5.)  With
-  ``drive="flywheel"`` (the held-fixed check's earlier drive) there is no actuator: the shafts' inertia about their axes is
-  multiplied by :data:`FLYWHEEL_SCALE`, so that the crank torque changes the speed by about 1e-8 of itself
-  (no gyroscopic effect: the body is held).  With ``drive="torque"`` (what the held-fixed check uses) there
+  3.5e-5 and 3.4e-5.)  With ``drive="flywheel"`` (the held-fixed check's earlier drive) there is no
+  actuator: the shafts' inertia about their axes is multiplied by :data:`FLYWHEEL_SCALE`, so that the crank
+  torque changes the speed by about 1e-8 of itself (no gyroscopic effect: the body is held).  With ``drive="torque"`` (what the held-fixed check uses) there
   is no actuator and no flywheel: the run holds the speed by a torque on the hinge, :class:`ExactRods`'
   ``hold``.
 - The gas force is not in the MJCF (it depends on the crank angle): :func:`gas_wrenches` gives it as equal
@@ -537,7 +536,8 @@ class ExactRods:
     impedance (the solver gives ``J qacc = aref + R (A + R)^-1 (J a0 - aref)``; it is asked for
     ``aref + R A^-1 (aref - J a0)``, which gives ``aref``), with the unconstrained acceleration ``a0`` from
     the passive, bias and applied forces (not the actuators': used where there are none, held fixed).  The
-    V-6 held fixed at 750 rpm: 7.7e-3 of its largest free force without this second term, 9.4e-6 with it.
+    V-6 held fixed at 750 rpm (on the earlier flywheel): 7.7e-3 of its largest free force without this second
+    term, 9.4e-6 with it.
     ``dJ/dt qdot`` is taken with the crankshaft turning about its axis and the piston pins at rest relative
     to their slides' frame: exact with the body held; free, the body's own turning (~1e-5 of the crank speed)
     would be left out.

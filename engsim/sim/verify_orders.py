@@ -574,7 +574,8 @@ def scaled_excitation(crank_train, amplitude: float):
         return ct
     gas = ct.gas
     if gas is not None:
-        gas = dc.replace(gas, curves=tuple(dc.replace(c, pressure=tuple(a * p for p in c.pressure)) for c in gas.curves))
+        gas = dc.replace(gas, curves=tuple(dc.replace(c, pressure=tuple(a * p for p in c.pressure))
+                                           for c in gas.curves))
     return dc.replace(ct, reciprocating_mass=a * ct.reciprocating_mass,
                       cylinders=tuple(dc.replace(c, rotating_mass=a * c.rotating_mass) for c in ct.cylinders),
                       counterweights=tuple(dc.replace(w, mass_radius=a * w.mass_radius) for w in ct.counterweights),
