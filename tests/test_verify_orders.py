@@ -22,7 +22,7 @@ from engsim.examples import example_path
 from engsim.io.crank_train import read_crank_train
 from engsim.sim.crank_train import SHAFT_RADIUS, ExactRods, build_crank_train_spec, mean_mass
 from engsim.sim.verify_orders import (EXCITATION_RTOL, MOUNT_RTOL, VerifyOrdersOptions, free_mount_forces,
-                                      held_fixed_loads, verify_orders)
+                                      held_fixed_loads, scaled_excitation, verify_orders)
 from engsim.workflows.inputs import read_input
 
 ENGSIM = [sys.executable, "-m", "engsim"]
@@ -89,10 +89,11 @@ def test_free_model_keeps_the_measured_mass(i4):
     np.testing.assert_allclose(lengths, ct.con_rod, rtol=1e-12)
 
 
-# One cylinder, unbalanced (its largest order is its own inertia and gas load): at 50 steps per period of
-# order 2, extrapolated over three steps, measured 8.7e-7 (forces) and 2.3e-6 (moments) of the largest order;
-# 1e-5 leaves margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
-HELD_RTOL = 1e-5
+# One cylinder, unbalanced (its largest order is its own inertia and gas load): at 720 steps a cycle (50 per
+# period of order 2, rounded up to the pressure curve's rows) measured 2.2e-10 (forces) and 3.6e-9 (moments)
+# of the largest order (the earlier flywheel and three-step extrapolation: 8.7e-7 and 2.3e-6); 1e-7 leaves
+# margin for another platform's round-off, and a 1 percent error in the physics (below) is 1e-2.
+HELD_RTOL = 1e-7
 
 
 def test_held_fixed_reaction_equals_the_excitation(one_cylinder, held):
@@ -103,8 +104,8 @@ def test_held_fixed_reaction_equals_the_excitation(one_cylinder, held):
     m_ref = np.abs(analytic[:, 3:]).max()
     assert np.abs(loads[:, :3] - analytic[:, :3]).max() <= HELD_RTOL * f_ref
     assert np.abs(loads[:, 3:] - analytic[:, 3:]).max() <= HELD_RTOL * m_ref
-    # the flywheel holds the speed: the crank torque changes it by T / (J k w^2) ~ 1e-9
-    assert info["speed_deviation"] < 1e-6
+    # the driveline's torque holds the speed exactly (to round-off)
+    assert info["speed_deviation"] < 1e-12
 
 
 def test_held_fixed_check_fails_a_wrong_reciprocating_mass(one_cylinder, held):
@@ -186,6 +187,24 @@ def test_options_are_checked():
         VerifyOrdersOptions(mount_rtol=0.0)
     with pytest.raises(Exception, match="steps_per_period"):
         VerifyOrdersOptions(steps_per_period=0)
+    with pytest.raises(Exception, match="free_amplitudes"):
+        VerifyOrdersOptions(free_amplitudes=(1.0, 1.0))
+    with pytest.raises(Exception, match="free_amplitudes"):
+        VerifyOrdersOptions(free_amplitudes=(1.0, -0.5))
+
+
+def test_scaled_excitation_scales_every_order(i4):
+    """The free check's half-amplitude run: every source of the excitation times the scale, so the analytic
+    excitation (linear in the masses and the pressure) is exactly that times the full one, part by part;
+    ``rotating_inertia`` (the linear system's) is left as it is."""
+    system, ct = i4
+    half = scaled_excitation(ct, 0.5)
+    assert half.rotating_inertia == ct.rotating_inertia
+    full = excitation(system, ct, 1800.0, ORDERS)
+    scaled = excitation(system, half, 1800.0, ORDERS)
+    for a, b in zip(full.orders, scaled.orders):
+        np.testing.assert_allclose(b.load, 0.5 * a.load, rtol=0, atol=1e-12 * np.abs(a.load).max())
+    assert scaled_excitation(ct, 1.0) is ct
 
 
 def _cli(*args, cwd=None):
@@ -220,7 +239,8 @@ def test_mjcf_crank_train_writes_the_mechanism(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, rpm", [("i4-lanchester", 800.0), ("i4-lanchester", 3000.0),
-                                       ("v6-diesel-crank", 750.0), ("v6-diesel-crank", 3000.0)])
+                                       ("v6-diesel-crank", 750.0), ("v6-diesel-crank", 3000.0),
+                                       ("v6-diesel-cradle-crank", 750.0), ("v6-diesel-cradle-crank", 3000.0)])
 def test_verify_orders_on_the_examples(name, rpm):
     """Both checks at their tolerances (EXCITATION_RTOL, MOUNT_RTOL: the measured floors they rest on are in
     engsim.sim.verify_orders) on the examples at idle and 3000 rpm."""
@@ -229,3 +249,37 @@ def test_verify_orders_on_the_examples(name, rpm):
     result = verify_orders(system, read_crank_train(path, system), rpm)
     assert result.held_fixed.tolerance == EXCITATION_RTOL and result.free.tolerance == MOUNT_RTOL
     assert result.passed
+
+
+def test_cycle_steps_fall_on_the_pressure_curves_rows(i4):
+    """The held-fixed run's steps per cycle: a whole multiple of the pressure curve's rows (1 degree over a
+    720-degree cycle: 720), at least the minimum asked; without gas, the minimum itself."""
+    from engsim.sim.verify_orders import _cycle_steps
+    _, ct = i4
+    assert _cycle_steps(ct, 400) == 720
+    assert _cycle_steps(ct, 721) == 1440
+    assert _cycle_steps(dataclasses.replace(ct, gas=None), 401) == 401
+
+
+# RK4 is of fourth order: halving the step divides its error by 16 (measured on the V-6 at 3000 rpm, its
+# third order force: 4.87e-6 N at 811 steps, 3.03e-7 N at 1621, a ratio of 16.1; its sixth, 16.1).  The
+# earlier rods, stabilized at 0.5 / dt, halved it (ratio 2: 1.0e-2, 5.0e-3, 2.5e-3 of the inline four's
+# largest order at 400, 800, 1600 steps).  Bounds 12 to 20: fourth order, not third (8) or fifth (32).
+RK4_RATIO = (12.0, 20.0)
+
+
+@pytest.mark.slow
+def test_held_fixed_error_falls_as_rk4_in_the_step():
+    path = example_path("v6-diesel-crank")
+    system = read_input(path)
+    ct = read_crank_train(path, system)
+    orders = (3.0, 6.0)
+    analytic = np.array([o.load for o in excitation(system, ct, 3000.0, orders).orders])
+    coarse, info = held_fixed_loads(system, ct, 3000.0, orders, steps_per_period=50)
+    fine, info2 = held_fixed_loads(system, ct, 3000.0, orders, steps_per_period=100)
+    assert info2["timestep"] == pytest.approx(info["timestep"] / 2, rel=1e-12)
+    ratio = np.abs(coarse[:, :3] - analytic[:, :3]).max(axis=1) / np.abs(fine[:, :3] - analytic[:, :3]).max(axis=1)
+    assert np.all((ratio > RK4_RATIO[0]) & (ratio < RK4_RATIO[1])), ratio
+    # and at the check's own step (100 per period) within its tolerance, of the largest order force
+    assert np.abs(fine[:, :3] - analytic[:, :3]).max() <= EXCITATION_RTOL * np.abs(analytic[:, :3]).max()
+    assert info2["speed_deviation"] < 1e-12  # the driveline's torque holds the speed exactly

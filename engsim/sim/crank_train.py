@@ -26,7 +26,8 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   length's error 1.5e-8 m instead of 1.4e-5 m), and asks for it so that the constraint's impedance (0.9999,
   not 1: a rod would give under the gas force by about ``1e-4 (p A / m) / K``) is taken out too.  What is
   left: RK4 on the stiff constraint leaves the pistons a velocity error linear in the step (3.8e-5 of ``r w``
-  at 1600 steps a cycle), which :mod:`engsim.sim.verify_orders` extrapolates out.
+  at 1600 steps a cycle); :mod:`engsim.sim.verify_orders` therefore stabilizes the rods held fixed at a
+  frequency of its own (``rod_frequency``), not ``CONSTRAINT_RATE / timestep``.
 - Each balance shaft ``balance_shaft<j>`` on its own hinge about its ``direction`` through its ``position``,
   its unbalance a point mass at :data:`SHAFT_RADIUS` (``mass_radius / SHAFT_RADIUS`` kg), turning at
   ``sense * order`` times crank speed.
@@ -43,10 +44,11 @@ The mechanism (element names in brackets), added to the MjSpec of :func:`engsim.
   measured one, exactly, and the shafts' transverse reactions (the gyroscopic moment) reach the body through
   their hinges.  (Without it: a rotating unbalance alone on the V-6 at 3000 rpm, the first order's mount
   forces off by 9.8e-3 of the largest with ``rotating_inertia`` 0.35 kg*m^2, 7.5e-5 with 0.002; with it,
-  3.5e-5 and 3.4e-5.)  With
-  ``drive="flywheel"`` (the held-fixed check) there is no actuator: the shafts' inertia about their axes is
-  multiplied by :data:`FLYWHEEL_SCALE`, so that the crank torque changes the speed by about 1e-8 of itself
-  (no gyroscopic effect: the body is held).
+  3.5e-5 and 3.4e-5.)  With ``drive="flywheel"`` (the held-fixed check's earlier drive) there is no
+  actuator: the shafts' inertia about their axes is multiplied by :data:`FLYWHEEL_SCALE`, so that the crank
+  torque changes the speed by about 1e-8 of itself (no gyroscopic effect: the body is held).  With ``drive="torque"`` (what the held-fixed check uses) there
+  is no actuator and no flywheel: the run holds the speed by a torque on the hinge, :class:`ExactRods`'
+  ``hold``.
 - The gas force is not in the MJCF (it depends on the crank angle): :func:`gas_wrenches` gives it as equal
   and opposite ``xfrc_applied`` on each piston and on the body at the cylinder head, from the pressure curve
   at the cylinder's crank angle.
@@ -91,7 +93,7 @@ POINT_INERTIA = 1e-9
 #: Give the body the servo-driven shafts' spin inertias once more (module docstring, the drive).
 GHOST_INERTIA = True
 #: The drives :func:`add_crank_train` builds.
-DRIVES = ("servo", "flywheel")
+DRIVES = ("servo", "flywheel", "torque")
 
 
 def _rot(axis, angle_rad, v):
@@ -320,7 +322,7 @@ def servo_torque(spin_inertia: float, timestep: float, speed: float, target: flo
 
 
 def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "servo", timestep: float | None = None,
-                    reduce_body: bool = True) -> Mechanism:
+                    reduce_body: bool = True, rod_frequency: float | None = None) -> Mechanism:
     """Add the mechanism (module docstring) to ``spec``, inside the crank train's body.
 
     Parameters
@@ -330,11 +332,13 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
         frame is at that body's C.G., parallel to the global axes).
     system : EngineSystem
     crank_train : CrankTrain
-    drive : {"servo", "flywheel"}
+    drive : {"servo", "flywheel", "torque"}
     timestep : float, optional
         s; default the spec's: sets the rods' constraint stiffness.
     reduce_body : bool
         Reduce the body's mass properties by the mechanism's mean (:func:`mean_mass`).
+    rod_frequency : float, optional
+        rad/s: the rods' constraint frequency; default ``CONSTRAINT_RATE / timestep``.
 
     Returns
     -------
@@ -364,7 +368,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
     _set_inertial(crank, mc, com, icom)
     crank.add_joint(name="crankshaft_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=a.tolist(), pos=[0, 0, 0])
     crank.add_site(name="crankshaft_axis", pos=[0, 0, 0], group=3)
-    k = (CONSTRAINT_RATE / dt) ** 2
+    k = (CONSTRAINT_RATE / dt) ** 2 if rod_frequency is None else float(rod_frequency) ** 2
     pistons, joints, rods = [], [], []
     m_rec = max(ct.reciprocating_mass, 1e-6)
     for i, c in enumerate(ct.cylinders):
@@ -421,7 +425,7 @@ def add_crank_train(spec, system, crank_train: CrankTrain, *, drive: str = "serv
 
 def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool = False, drive: str | None = None,
                            timestep: float = 1e-4, integrator: str = "RK4", visual: bool = False,
-                           damping: bool = True):
+                           damping: bool = True, rod_frequency: float | None = None):
     """The MjSpec of ``system`` (tendon mounts, :func:`engsim.sim.spec.build_spec`) with the crank train's
     mechanism in its body.
 
@@ -438,6 +442,8 @@ def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool 
     visual : bool
     damping : bool
         The mounts' viscous damping.
+    rod_frequency : float, optional
+        rad/s (:func:`add_crank_train`).
 
     Returns
     -------
@@ -450,7 +456,7 @@ def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool 
     if held_fixed:
         spec.delete(spec.joint(f"{crank_train.body}_free"))
     mech = add_crank_train(spec, system, crank_train, drive=drive or ("flywheel" if held_fixed else "servo"),
-                           timestep=timestep, reduce_body=not held_fixed)
+                           timestep=timestep, reduce_body=not held_fixed, rod_frequency=rod_frequency)
     return spec, mech
 
 
@@ -530,13 +536,21 @@ class ExactRods:
     impedance (the solver gives ``J qacc = aref + R (A + R)^-1 (J a0 - aref)``; it is asked for
     ``aref + R A^-1 (aref - J a0)``, which gives ``aref``), with the unconstrained acceleration ``a0`` from
     the passive, bias and applied forces (not the actuators': used where there are none, held fixed).  The
-    V-6 held fixed at 750 rpm: 7.7e-3 of its largest free force without this second term, 9.4e-6 with it.
+    V-6 held fixed at 750 rpm (on the earlier flywheel): 7.7e-3 of its largest free force without this second
+    term, 9.4e-6 with it.
     ``dJ/dt qdot`` is taken with the crankshaft turning about its axis and the piston pins at rest relative
     to their slides' frame: exact with the body held; free, the body's own turning (~1e-5 of the crank speed)
     would be left out.
     """
 
-    def __init__(self, model, mech: Mechanism):
+    def __init__(self, model, mech: Mechanism, before=None, hold=None):
+        """``before(model, data)``: called first at every evaluation; ``hold = (dof, w, rate)``: the
+        crankshaft's dof held at speed ``w`` (rad/s) by a torque on it (the driveline's), whose value at every
+        evaluation is appended to :attr:`torques`; ``rate`` (1/s) pulls a speed error back."""
+        self.before = before  # called first at every evaluation, e.g. to set the stage's gas forces
+        # (crank dof, speed rad/s, rate 1/s): hold the crank at that speed by a torque (the driveline's)
+        self.hold = hold
+        self.torques = []
         n = len(mech.rods)
         self.eq = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, f"{r}_length") for r in mech.rods],
                            dtype=int)
@@ -585,6 +599,8 @@ class ExactRods:
         return out
 
     def __call__(self, model, data):
+        if self.before is not None:
+            self.before(model, data)
         if not len(self.eq):
             return
         rows = self._rows
@@ -596,6 +612,8 @@ class ExactRods:
         # aref' = target + R A^-1 (target - J a0) it gives J qacc = target.  a0 from the forces known at this
         # point of the evaluation: passive, bias, applied (actuator forces are not: the held-fixed run has none)
         jac = self._jacobian(model, data, rows)
+        if self.hold is not None:
+            data.qfrc_applied[self.hold[0]] = 0.0
         qfrc = data.qfrc_passive - data.qfrc_bias + data.qfrc_applied
         for b in np.flatnonzero(np.abs(data.xfrc_applied).sum(axis=1)):
             mujoco.mj_applyFT(model, data, data.xfrc_applied[b, :3].copy(), data.xfrc_applied[b, 3:].copy(),
@@ -604,7 +622,26 @@ class ExactRods:
         mujoco.mj_solveM(model, data, a0, qfrc.reshape(1, -1))
         mj = np.zeros_like(jac)
         mujoco.mj_solveM(model, data, mj, np.ascontiguousarray(jac))
-        data.efc_aref[rows] = target + data.efc_R[rows] * np.linalg.solve(jac @ mj.T, target - jac @ a0[0])
+        a = jac @ mj.T
+        if self.hold is not None:
+            a0[0] += self._hold_torque(model, data, a0[0], jac, mj, a, target)
+        data.efc_aref[rows] = target + data.efc_R[rows] * np.linalg.solve(a, target - jac @ a0[0])
+
+    def _hold_torque(self, model, data, a0, jac, mj, a, target):
+        """The driveline's torque on the crank dof that gives it the acceleration ``-rate (speed - w)`` once
+        the rods' constraint forces act (set in ``qfrc_applied``, recorded in :attr:`torques`); returns the
+        unconstrained acceleration it adds."""
+        dof, w, rate = self.hold
+        e = np.zeros((1, model.nv))
+        e[0, dof] = 1.0
+        me = np.zeros((1, model.nv))
+        mujoco.mj_solveM(model, data, me, e)
+        q0 = a0 + mj.T @ np.linalg.solve(a, target - jac @ a0)
+        g = me[0] - mj.T @ np.linalg.solve(a, jac @ me[0])
+        tau = (-rate * (float(data.qvel[dof]) - w) - q0[dof]) / g[dof]
+        data.qfrc_applied[dof] = tau
+        self.torques.append(float(tau))
+        return me[0] * tau
 
     def installed(self):
         """A context manager: this as MuJoCo's control callback while it is open (the previous one restored)."""
