@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engsim.model.arrays import Layout, SystemArrays, check_ratio
+from engsim.model.arrays import ROTATIONAL_OF, Layout, SystemArrays, check_ratio
 from engsim.model.orientation import mount_rotation, skew
 from engsim.model.system import DEFAULT_STATIC_RATIO  # noqa: F401  (the ratio solve_batch defaults to)
 from engsim.model.system import GROUND, dof_names
@@ -36,7 +36,8 @@ from engsim.model.system import GROUND, dof_names
 __all__ = ["Layout", "SystemArrays", "BatchSolution", "assemble_mass", "assemble", "mount_transform",
            "solve_batch", "point_motion", "relative_deflection", "RIGID_BODY_MODE_RTOL", "SINGULAR_MESSAGE",
            "general_modes", "rigid_mode_rejections", "mount_stiffness_tensors", "sign_largest_positive",
-           "largest_entry_index", "SmallSolution", "solve_small"]
+           "largest_entry_index", "SmallSolution", "solve_small", "rotational_stiffness", "relative_rotation",
+           "mount_moments"]
 
 #: A mode whose omega^2 is below this fraction of the largest one is treated
 #: as a zero-frequency rigid-body mode (K singular).  1e-10 is far below any
@@ -101,8 +102,64 @@ def assemble(arrays: SystemArrays, what: str = "rates", *, scale: float = 1.0) -
         # one (N x 3m) by (3m x (6n)^2) product (no small-matrix loops)
         basis = _unit_basis(arrays)
         nd = lay.n_dof
-        return (values.reshape(len(arrays), -1) @ basis).reshape(-1, nd, nd) * scale
-    return _assemble_general(arrays, values, scale)
+        out = (values.reshape(len(arrays), -1) @ basis).reshape(-1, nd, nd) * scale
+    else:
+        out = _assemble_general(arrays, values, scale)
+    return _with_rotational(out, arrays, what, scale)
+
+
+def _with_rotational(out, arrays: SystemArrays, what: str = "rates", scale: float = 1.0):
+    """``out`` plus the mounts' rotational rates (or dampings, ``what``) times ``scale``, where there are any."""
+    if not arrays.has_rotational(what):
+        return out
+    rot = getattr(arrays, ROTATIONAL_OF[what])
+    return out + rotational_stiffness(mount_stiffness_tensors(rot if scale == 1.0 else rot * scale, arrays.angles),
+                                      tuple(zip(arrays.layout.base, arrays.layout.carried)), out.shape[-1])
+
+
+def rotational_stiffness(tensors, topology, n_dof) -> np.ndarray:
+    """(..., 6n, 6n): the mounts' rotational stiffness (or damping) matrix from their (..., m, 3, 3) tensors
+    ``Q diag(k_rot) Q^T`` (reference axes) and ``topology`` ((base, carried) body indices, -1: ground).
+
+    A mount's moment on its carried body is ``-k (theta_c - theta_b)`` (small rotations; ``theta_b`` = 0 on
+    ground), equal and opposite on its base: ``+k`` in the two rotational diagonal blocks, ``-k`` in the two
+    blocks between them.
+    """
+    tensors = np.asarray(tensors, float)
+    out = np.zeros(tensors.shape[:-3] + (n_dof, n_dof))
+    for j, (b, c) in enumerate(topology):
+        rc = slice(6 * c + 3, 6 * c + 6)
+        t = tensors[..., j, :, :]
+        out[..., rc, rc] += t
+        if b >= 0:
+            rb = slice(6 * b + 3, 6 * b + 6)
+            out[..., rb, rb] += t
+            out[..., rc, rb] -= t
+            out[..., rb, rc] -= t
+    return out
+
+
+def relative_rotation(x, topology) -> np.ndarray:
+    """(..., m, 3, K): each mount's carried-body rotation minus its base body's (0 on ground), reference axes,
+    for motions ``x`` (..., 6n, K)."""
+    xb = x.reshape(x.shape[:-2] + (-1, 6, x.shape[-1]))
+    carried = np.array([c for _, c in topology], dtype=np.intp)
+    base = np.array([b for b, _ in topology], dtype=np.intp)
+    th = xb[..., carried, 3:, :] - np.where((base >= 0)[:, None, None], xb[..., np.maximum(base, 0), 3:, :], 0.0)
+    return th
+
+
+def mount_moments(tensors, theta) -> np.ndarray:
+    """(..., modes, m, 4): each mount's moment ``Q diag(k_rot) Q^T (theta_c - theta_b)`` (reference axes MX,
+    MY, MZ, and the resultant) for each mode, from (..., m, 3, 3) rotational tensors and (..., m, 3, modes)
+    relative rotations, each mode divided by its largest resultant (as the mount forces, thesis Eq. 37);
+    a mode whose mounts carry no moment has zeros."""
+    mom = tensors @ theta  # (..., m, 3, modes)
+    res = np.linalg.norm(mom, axis=-2)
+    out = np.swapaxes(np.concatenate([np.swapaxes(mom, -1, -2), res[..., None]], axis=-1), -3, -2)
+    top = out[..., 3].max(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return out / np.where(top > 0, top, 1.0)[..., None, None]
 
 
 def _assemble_general(arrays, values, scale=1.0):
@@ -235,6 +292,10 @@ class BatchSolution:
     mount_forces: np.ndarray | None = None
     mass: np.ndarray | None = None
     stiffness: np.ndarray | None = None
+    #: (N, 6n modes, m, 4): per mode, each mount's moment (MX, MY, MZ, resultant; reference axes) from its
+    #: rotational rates, divided by the mode's largest resultant moment (zeros where no mount has
+    #: rotational rates).  Only with ``forces=True``.
+    mount_moments: np.ndarray | None = None
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -329,7 +390,7 @@ def solve_batch(arrays: SystemArrays, *, ratio=None, forces: bool = False,
                          omega2=cat("omega2"), vectors=cat("vectors"),
                          kinetic_energy_percent=cat("kinetic_energy_percent"), static=cat("static"),
                          static_mounts=cat("static_mounts"), mount_forces=cat("mount_forces"), mass=cat("mass"),
-                         stiffness=cat("stiffness"))
+                         stiffness=cat("stiffness"), mount_moments=cat("mount_moments"))
 
 
 def gravity_load(arrays: SystemArrays) -> np.ndarray:
@@ -389,12 +450,13 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
     nd = 6 * nb
     rates = arrays.rates.reshape(n_sys, -1)
     k = None
-    if shared is not None and shared.a_basis is not None:
+    rotational = arrays.has_rotational()
+    if shared is not None and shared.a_basis is not None and not rotational:
         a = (rates @ shared.a_basis).reshape(-1, nd, nd)  # L^-1 K L^-T directly, one GEMM
         l_inv = shared.l_inv
     else:
-        k = (rates @ shared.basis).reshape(-1, nd, nd) if shared is not None and shared.basis is not None \
-            else assemble(arrays)
+        k = _with_rotational((rates @ shared.basis).reshape(-1, nd, nd), arrays) \
+            if shared is not None and shared.basis is not None else assemble(arrays)
         l_inv = shared.l_inv if shared is not None and shared.l_inv is not None else _chol_inverse(arrays)
         a = l_inv @ k @ np.swapaxes(l_inv, -1, -2)
     a = 0.5 * (a + np.swapaxes(a, -1, -2))
@@ -412,7 +474,8 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
     else:  # per-mount ratios: K_static = sum of (rates / ratio) terms, solved directly
         soft = arrays.copy()
         soft.rates = arrays.rates / ratio[None, :, None]
-        k_static = (soft.rates.reshape(n_sys, -1) @ shared.basis).reshape(-1, nd, nd) \
+        soft.rotational_rates = arrays.rotational_rates / ratio[None, :, None]
+        k_static = _with_rotational((soft.rates.reshape(n_sys, -1) @ shared.basis).reshape(-1, nd, nd), soft) \
             if shared is not None and shared.basis is not None else assemble(soft)
         static = np.full((n_sys, nd), np.nan)
         good = ok & np.all(np.isfinite(k_static), axis=(-1, -2))
@@ -423,7 +486,7 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
         static_mounts = (static @ shared.g.T).reshape(n_sys, -1, 3)
     else:
         static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
-    mf = None
+    mf = mm = None
     if forces:
         tens = mount_stiffness_tensors(arrays.rates, arrays.angles)
         f = tens @ relative_deflection(arrays, v)  # (N, m, 3, modes)
@@ -432,10 +495,21 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
         mf = np.swapaxes(mf, 1, 2)  # (N, modes, m, 4)
         with np.errstate(invalid="ignore", divide="ignore"):
             mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+        mm = _batch_moments(arrays, v)
     return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
-                         static=static, static_mounts=static_mounts, mount_forces=mf,
+                         static=static, static_mounts=static_mounts, mount_forces=mf, mount_moments=mm,
                          mass=assemble_mass(arrays) if keep_matrices else None,
                          stiffness=(k if k is not None else assemble(arrays)) if keep_matrices else None)
+
+
+def _batch_moments(arrays: SystemArrays, v) -> np.ndarray:
+    """(N, modes, m, 4): :func:`mount_moments` of every mode of every system (zeros without rotational rates)."""
+    lay = arrays.layout
+    if not arrays.has_rotational():
+        return np.zeros((v.shape[0], v.shape[-1], lay.n_mounts, 4))
+    topology = tuple(zip(lay.base, lay.carried))
+    return mount_moments(mount_stiffness_tensors(arrays.rotational_rates, arrays.angles),
+                         relative_rotation(v, topology))
 
 
 def general_modes(m, k):
@@ -481,22 +555,25 @@ def _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices) -> BatchSolutio
     ok, errors = rigid_mode_rejections(w, v, lay.dof_names)
     ke = _ke_percent(arrays, v)
     soft = arrays.copy()
-    soft.rates = arrays.rates / (np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio)
+    div = np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio
+    soft.rates = arrays.rates / div
+    soft.rotational_rates = arrays.rotational_rates / div
     k_static = assemble(soft)
     static = np.full((n_sys, nd), np.nan)
     good = ok & np.all(np.isfinite(k_static), axis=(-1, -2))
     if np.any(good):
         static[good] = np.linalg.solve(k_static[good], gravity_load(arrays)[good][..., None])[..., 0]
     static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
-    mf = None
+    mf = mm = None
     if forces:
         f = mount_stiffness_tensors(arrays.rates, arrays.angles) @ relative_deflection(arrays, v)
         res = np.linalg.norm(f, axis=-2)
         mf = np.swapaxes(np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1), 1, 2)
         with np.errstate(invalid="ignore", divide="ignore"):
             mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+        mm = _batch_moments(arrays, v)
     return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
-                         static=static, static_mounts=static_mounts, mount_forces=mf,
+                         static=static, static_mounts=static_mounts, mount_forces=mf, mount_moments=mm,
                          mass=mass if keep_matrices else None, stiffness=k if keep_matrices else None)
 
 
@@ -536,7 +613,8 @@ def check_physical(arrays: SystemArrays) -> tuple:
     gap = eig[..., 2] - eig[..., 0] - eig[..., 1] - TRIANGLE_RTOL * eig[..., 2]
     flag(np.any(gap > 0, axis=1),
          lambda i: f"{lay.body_names[int(np.argmax(gap[i]))]}.inertia: principal moments break A + B >= C")
-    for f, what in (("rates", "rates"), ("viscous", "viscous"), ("structural", "structural")):
+    for f, what in (("rates", "rates"), ("viscous", "viscous"), ("structural", "structural"),
+                    *((r, r) for r in ROTATIONAL_OF.values())):
         vals = getattr(arrays, f)
         flag(np.any(vals < 0, axis=(1, 2)),
              lambda i, vals=vals, what=what: f"{lay.mount_names[int(np.argmin(vals[i].min(axis=1)))]}.{what} "
@@ -693,6 +771,17 @@ class SmallSolution:
     tensors: np.ndarray
     arms: tuple
     topology: tuple
+    #: (m, 3, 3) N*m/rad: each mount's rotational stiffness tensor in reference axes (None: no rotational rates)
+    rotational_tensors: np.ndarray | None = None
+
+    def mount_moments(self) -> np.ndarray:
+        """(6n modes, m, 4): :attr:`BatchSolution.mount_moments` of this system."""
+        nm, nd = self.tensors.shape[0], self.vectors.shape[0]
+        if self.rotational_tensors is None:
+            return np.zeros((nd, nm, 4))
+        carried, base = self.topology
+        topology = tuple((-1 if g else int(b), int(c)) for b, c, g in zip(base, carried, self.arms[2]))
+        return mount_moments(self.rotational_tensors, relative_rotation(self.vectors, topology))
 
     def deflections(self, x: np.ndarray) -> np.ndarray:
         """(m, 3, K): each mount's relative deflection (:func:`relative_deflection`) for motions ``x`` (6n, K)."""
@@ -768,6 +857,13 @@ def solve_small(system, ratio) -> SmallSolution | None:
     rot = _rotations(angles)
     tens = (rot * rates[:, None, :]) @ np.swapaxes(rot, -1, -2)
     k = _small_stiffness(ix, tens, s_c, s_b, nd)
+    rtens, rot_rates = None, None
+    if system.has_rotational:  # the batched kernel's _with_rotational: Q diag(k_rot) Q^T added blockwise
+        topology = tuple(zip(np.where(ix.on_ground, -1, ix.base).tolist(), ix.carried.tolist()))
+        rot_rates = np.array([mt.rotational_rates for mt in mounts])
+        if rot_rates.any():
+            rtens = (rot * rot_rates[:, None, :]) @ np.swapaxes(rot, -1, -2)
+            k = k + rotational_stiffness(rtens, topology, nd)
     a = l_inv @ k @ l_inv.T
     w, y = np.linalg.eigh(0.5 * (a + a.T))
     v = l_inv.T @ y
@@ -796,11 +892,17 @@ def solve_small(system, ratio) -> SmallSolution | None:
             static = ratio * (v @ ((load @ v) / w))
         else:
             soft = (rot * (rates / ratio[:, None])[:, None, :]) @ np.swapaxes(rot, -1, -2)
-            static = np.linalg.solve(_small_stiffness(ix, soft, s_c, s_b, nd), load)
-    arms, topology = (s_c, s_b, ix.on_ground), (ix.carried, ix.base)
+            k_static = _small_stiffness(ix, soft, s_c, s_b, nd)
+            if rtens is not None:
+                soft_rot = (rot * (rot_rates / ratio[:, None])[:, None, :]) @ np.swapaxes(rot, -1, -2)
+                k_static = k_static + rotational_stiffness(soft_rot, topology, nd)
+            static = np.linalg.solve(k_static, load)
+    arms = (s_c, s_b, ix.on_ground)
     return SmallSolution(ok=ok, error=error, omega2=w, vectors=v, kinetic_energy_percent=ke, static=static,
-                         static_mounts=_small_deflections(arms, topology, static[:, None])[..., 0], mass=m_mat,
-                         stiffness=k, tensors=tens, arms=arms, topology=topology)
+                         static_mounts=_small_deflections(arms, (ix.carried, ix.base), static[:, None])[..., 0],
+                         mass=m_mat,
+                         stiffness=k, tensors=tens, arms=arms, topology=(ix.carried, ix.base),
+                         rotational_tensors=rtens)
 
 
 def _small_ratio(ratio, n_mounts):

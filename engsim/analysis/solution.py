@@ -45,6 +45,10 @@ def _mount_forces(res) -> np.ndarray:
     return res.mount_forces() if isinstance(res, kernel.SmallSolution) else res.mount_forces[0]
 
 
+def _mount_moments(res) -> np.ndarray:
+    return res.mount_moments() if isinstance(res, kernel.SmallSolution) else res.mount_moments[0]
+
+
 @dataclass(frozen=True)
 class Solution:
     """Every analytic result for one system (SI units; DOF body after body, x y z rx ry rz each).
@@ -64,6 +68,9 @@ class Solution:
     crank_axis : (3,) float, unit
     static : properties.StaticDeflection
     mount_forces : (6n modes, m mounts, 4) float
+    mount_moments : (6n modes, m mounts, 4) float
+        Each mount's moment from its rotational rates (MX, MY, MZ, resultant; reference axes), per mode
+        divided by the mode's largest resultant moment; zeros where no mount has rotational rates.
     etra : properties.ElasticTorqueRollAxis
         The engine's elastic torque roll axis (same clamping as ``elastic``).
 
@@ -86,6 +93,7 @@ class Solution:
     torque_axis: np.ndarray = _OnFirstRead(
         lambda s: properties.torque_roll_axis(s.system.body.inertia_array, s.crank_axis))
     mount_forces: np.ndarray = _OnFirstRead(lambda s: _mount_forces(s.kernel_result))
+    mount_moments: np.ndarray = _OnFirstRead(lambda s: _mount_moments(s.kernel_result))
     etra: properties.ElasticTorqueRollAxis = _OnFirstRead(
         lambda s: properties.elastic_torque_roll_axis(s.axes_stiffness, s.crank_axis))
     #: the kernel's result (:class:`kernel.SmallSolution` or :class:`kernel.BatchSolution`) that the outputs

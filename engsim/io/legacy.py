@@ -513,7 +513,8 @@ def check_legacy(system: EngineSystem) -> None:
 
     The format is ENGSIM's frame (Z up, the crank along +Y), one body on ground mounts given by three
     angles, no static ratio (ENGSIM asks for one at run time, 1.4 by default), a gravity of 9.8 (mass =
-    weight / 9.8), and no force-deflection curves, deflection limits, load cases or preload stiffness.
+    weight / 9.8), and no force-deflection curves, deflection limits, rotational rates (the legacy format holds
+    translational rates only), load cases or preload stiffness.
     Names and the title are not numbers of the model and are not kept.
     """
     _check_one_body(system)
@@ -543,6 +544,9 @@ def check_legacy(system: EngineSystem) -> None:
             refuse(f"has no force-deflection curves; mount {m.name!r} has curves", f"{m.name}.curves")
         if any(lim is not None for lim in m.limits):
             refuse(f"has no deflection limits; mount {m.name!r} has limits", f"{m.name}.limits")
+        if getattr(m, "has_rotational", False):
+            refuse(f"holds translational rates only; mount {m.name!r} has rotational rates or damping",
+                   f"{m.name}.rotational_rates")
         if getattr(m, "has_dynamic", False):  # issue 12
             refuse(f"has no frequency-dependent mounts; mount {m.name!r} has [mounts.dynamic]", f"{m.name}.dynamic")
         if m.axes is not None:

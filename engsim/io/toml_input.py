@@ -89,7 +89,11 @@ def _raw_shape(value):
         return (len(value), lengths.pop()) if len(lengths) == 1 else None
     return (len(value),)
 _MOUNT = {"name", "between", "position", "rates", "angles_deg", "viscous", "structural", "curves", "limits",
-          "axes", "static_rates", "static_ratio", "dynamic"}
+          "axes", "static_rates", "static_ratio", "dynamic", "rotational_rates", "rotational_viscous",
+          "rotational_structural"}
+#: a mount's rotational keys: (key, kind of value, unit quantity of :mod:`engsim.model.units`)
+_ROTATIONAL_KEYS = (("rotational_rates", "rate", "rot_stiffness"), ("rotational_viscous", "viscous", "rot_viscous"),
+                    ("rotational_structural", "structural", "rot_stiffness"))
 _AXES = {"compression", "lateral", "fore_aft"}
 _DEFAULT_UP = (0.0, 0.0, 1.0)
 _DEFAULT_CRANK = (0.0, 1.0, 0.0)
@@ -928,6 +932,10 @@ class _TomlReader:
             "structural": self.get(md, "structural", (3,), f"{prefix}structural", "mounts", i, (0, 0, 0),
                               self.e["stiffness"], kinds=_every("structural", 3)),
         }
+        for key, kind, unit in _ROTATIONAL_KEYS:  # about compression, lateral, fore_aft (default 0)
+            if key in md:
+                vals[key] = self.get(md, key, (3,), f"{prefix}{key}", "mounts", i, (0, 0, 0), self.e[unit],
+                                     kinds=_every(kind, 3))
         vals["curves"], vals["limits"] = self.parse_curves(md, i, prefix), self.parse_limits(md, i, prefix)
         vals["dynamic"] = self.parse_dynamic(md, i, prefix)
         try:
@@ -1078,6 +1086,10 @@ def format_toml(system: EngineSystem, *, units: str = "SI") -> str:
                 f"angles_deg = {_fmt(m.angles_deg)}  # about fixed X, then Y, then Z",
                 f"viscous = {_fmt_in(m.viscous, e['viscous'])}  # {u['viscous']}",
                 f"structural = {_fmt_in(m.structural, e['stiffness'])}  # {u['stiffness']}"]
+        for key, _, unit in _ROTATIONAL_KEYS:  # written only where non-zero (files without them read as before)
+            if any(getattr(m, key)):
+                out.append(f"{key} = {_fmt_in(getattr(m, key), e[unit])}  # {u[unit]}: about compression, "
+                           "lateral, fore/aft")
         out += _curve_lines(m, e, u)
         out += _dynamic_lines(m, e, u)
     for c in system.cradle:

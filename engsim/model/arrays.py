@@ -17,7 +17,11 @@ import numpy as np
 from engsim.errors import ModelError
 from engsim.model.system import DEFAULT_STATIC_RATIO, EngineSystem, RigidBody, dof_names
 
-__all__ = ["Layout", "SystemArrays", "check_ratio"]
+__all__ = ["Layout", "SystemArrays", "check_ratio", "ROTATIONAL", "ROTATIONAL_OF"]
+
+#: SystemArrays' rotational fields (Mount.rotational_rates, ...), and the one beside each translational field
+ROTATIONAL = ("rotational_rates", "rotational_viscous", "rotational_structural")
+ROTATIONAL_OF = {"rates": "rotational_rates", "viscous": "rotational_viscous", "structural": "rotational_structural"}
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,8 @@ class SystemArrays:
     """N variants of one layout as arrays (SI; angles in degrees).
 
     mass (N, n), inertia (N, n, 3, 3), cg (N, n, 3), positions (N, m, 3)
-    global, rates, angles, viscous, structural (N, m, 3); ``labels`` (N,)
+    global, rates, angles, viscous, structural (N, m, 3); rotational_rates, rotational_viscous,
+    rotational_structural (N, m, 3) about each mount's P, Q, R (N*m/rad, N*m*s/rad; None: zeros); ``labels`` (N,)
     text per case.  ``base`` supplies what arrays do not hold (names,
     principal angles, title, legacy cradle data) when a case becomes an
     :class:`EngineSystem` again.
@@ -86,11 +91,25 @@ class SystemArrays:
     #: them with the precedence of EngineSystem.static_ratios (issue 17)
     static_ratio: float | None = None
     mount_ratios: np.ndarray | None = None
+    #: (N, m, 3) each mount's rotational rates and dampings about P, Q, R (Mount.rotational_*); None: zeros
+    rotational_rates: np.ndarray | None = None
+    rotational_viscous: np.ndarray | None = None
+    rotational_structural: np.ndarray | None = None
+
+    def __post_init__(self):
+        for f in ROTATIONAL:
+            if getattr(self, f) is None:
+                setattr(self, f, np.zeros_like(np.asarray(self.rates, float)))
 
     def __len__(self):
         return self.mass.shape[0]
 
-    _FIELDS = ("mass", "inertia", "cg", "positions", "rates", "angles", "viscous", "structural")
+    _FIELDS = ("mass", "inertia", "cg", "positions", "rates", "angles", "viscous", "structural") + ROTATIONAL
+
+    def has_rotational(self, what: str = "rates") -> bool:
+        """True when a case has a non-zero rotational value of ``what`` (``"rates"``, ``"viscous"``,
+        ``"structural"``)."""
+        return bool(np.any(getattr(self, ROTATIONAL_OF[what]) != 0))
 
     @classmethod
     def from_system(cls, system: EngineSystem, n: int = 1) -> "SystemArrays":
@@ -105,7 +124,8 @@ class SystemArrays:
                    positions=rep([m.position for m in mounts]), rates=rep([m.rates for m in mounts]),
                    angles=rep([m.angles_deg for m in mounts]), viscous=rep([m.viscous for m in mounts]),
                    structural=rep([m.structural for m in mounts]), gravity=system.gravity, labels=["base"] * n,
-                   up=tuple(system.up), preload=system.preload_stiffness_array, **_ratio_fields(system))
+                   up=tuple(system.up), preload=system.preload_stiffness_array, **_ratio_fields(system),
+                   **{f: rep([getattr(m, f) for m in mounts]).reshape(n, len(mounts), 3) for f in ROTATIONAL})
 
     @classmethod
     def stack(cls, systems) -> "SystemArrays":
@@ -180,6 +200,7 @@ class SystemArrays:
         mounts = tuple(dataclasses.replace(
             m, position=self.positions[i, j], rates=self.rates[i, j], angles_deg=self.angles[i, j],
             viscous=self.viscous[i, j], structural=self.structural[i, j],
+            **{f: self.__dict__[f][i, j] for f in ROTATIONAL},
             axes=m.axes if np.array_equal(self.angles[i, j], m.angles_deg) else None)
             for j, m in enumerate(base.mounts))
         label = self.labels[i] if i < len(self.labels) else ""

@@ -32,7 +32,7 @@ from engsim.model.orientation import angles_from_rotation, mount_rotation
 
 __all__ = ["RigidBody", "Mount", "MountCurve", "LoadCase", "CradleMount", "EngineSystem", "DOF_NAMES", "GROUND",
            "STANDARD_GRAVITY_ENGSIM", "AXIS_NAMES", "StiffnessTable", "HydraulicMount", "MaxwellMount",
-           "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness"]
+           "DYNAMIC_TYPES", "dof_names", "decoupled_stiffness", "ROTATIONAL_FIELDS"]
 
 #: A mount's local axes, in the order of its rates, curves and limits (P, Q, R).
 AXIS_NAMES = ("compression", "lateral", "fore_aft")
@@ -186,6 +186,11 @@ def _axes(value, name) -> np.ndarray:
             warnings.warn(InputWarning(f"{name}: fore_aft turned {turn:.3g} degrees to compression x lateral"),
                           stacklevel=4)
     return np.stack([p, q, r], axis=1)
+
+
+#: A mount's rotational fields (rates, viscous and structural damping about P, Q, R) and what each is.
+ROTATIONAL_FIELDS = (("rotational_rates", "rotational stiffness"), ("rotational_viscous", "rotational viscous damping"),
+                     ("rotational_structural", "rotational structural damping"))
 
 
 def _nonneg(values, name, what):
@@ -889,6 +894,14 @@ class Mount:
         whole complex stiffness in the forced response from it (so ``viscous`` and ``structural``
         must be 0 on that axis); ``rates`` stays the reference rate of modes, statics and MuJoCo's
         free vibration.  None: ``rates + i w viscous + i structural / pi`` as before.
+    rotational_rates : (3,) float, N*m/rad
+        Rotational rates about compression P, lateral Q, fore/aft R (a bushing's torsional and conical
+        rates): the mount's moment on the carried body is ``-Q diag(rotational_rates) Q^T (theta_c - theta_b)``
+        for small rotations (``theta_b`` = 0 on ground), equal and opposite on the base; divided by the
+        static ratio in the statics like ``rates``.  Default 0 (a point spring, as before).
+    rotational_viscous : (3,) float, N*m*s/rad
+    rotational_structural : (3,) float, N*m/rad
+        The rotational dampings beside them (complex rate ``k + i d / pi``), default 0.
     """
 
     position: tuple
@@ -903,6 +916,9 @@ class Mount:
     curves: tuple = (None, None, None)
     limits: tuple = (None, None, None)
     dynamic: tuple = (None, None, None)
+    rotational_rates: tuple = (0.0, 0.0, 0.0)
+    rotational_viscous: tuple = (0.0, 0.0, 0.0)
+    rotational_structural: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         n = self.name
@@ -925,6 +941,9 @@ class Mount:
         _nonneg(self.rates, f"{n}.rates", "stiffness")
         _nonneg(self.viscous, f"{n}.viscous", "viscous damping")
         _nonneg(self.structural, f"{n}.structural", "structural damping")
+        for fld, what in ROTATIONAL_FIELDS:
+            object.__setattr__(self, fld, _vec(getattr(self, fld), 3, f"{n}.{fld}"))
+            _nonneg(getattr(self, fld), f"{n}.{fld}", what)
         object.__setattr__(self, "curves", _curves(self.curves, n))
         object.__setattr__(self, "limits", _limits(self.limits, n))
         object.__setattr__(self, "dynamic", _dynamic(self.dynamic, n))
@@ -981,6 +1000,16 @@ class Mount:
             d["name"], d["position"], d["rates"], d["angles_deg"], d["viscous"], d["structural"] = nm, p, r, a, v, s
             out.append(m)
         return out
+
+    @property
+    def has_rotational(self) -> bool:
+        """True when a rotational rate or damping is non-zero (:attr:`rotational_rates` and beside it)."""
+        return any(v != 0.0 for fld, _ in ROTATIONAL_FIELDS for v in getattr(self, fld))
+
+    @property
+    def rotational_tensor(self) -> np.ndarray:
+        """(3, 3) N*m/rad: the mount's rotational stiffness ``Q diag(rotational_rates) Q^T`` in reference axes."""
+        return self._tensor(self.rotational_rates)
 
     @property
     def has_dynamic(self) -> bool:
@@ -1288,6 +1317,11 @@ class EngineSystem:
     def has_dynamic(self) -> bool:
         """True when a mount axis has a frequency-dependent dynamic stiffness (issue 12)."""
         return any(m.has_dynamic for m in self.mounts)
+
+    @property
+    def has_rotational(self) -> bool:
+        """True when a mount has a non-zero rotational rate or damping (:attr:`Mount.has_rotational`)."""
+        return any(m.has_rotational for m in self.mounts)
 
     def mount_offsets(self) -> np.ndarray:
         """(n, 3) m: mount positions relative to the engine C.G. (ENGSIM's LOCAL)."""

@@ -74,7 +74,7 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
     """
     s = sol.system
     dom = sol.dominant_dof
-    return {
+    out = {
         "schema_version": JSON_SCHEMA_VERSION,
         "title": s.title,
         "units": {"length": "m", "angle": "rad", "frequency": "Hz", "force": "N", "mass": "kg",
@@ -117,6 +117,11 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
         "body_kinetic_energy_percent": _l(sol.body_kinetic_energy_percent),
         "notes": notes(sol),
     }
+    if s.has_rotational:  # beside mount_forces, only where a mount has rotational rates (other files: as before)
+        out = {k: v for key, val in out.items()
+               for k, v in ((key, val),) + ((("mount_moments", _l(sol.mount_moments)),) if key == "mount_forces"
+                                            else ())}
+    return out
 
 
 @functools.lru_cache(maxsize=256)
@@ -369,6 +374,12 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
         for i in range(nd):
             f = np.asarray(sol.mount_forces[i]).reshape(-1, 4)
             o += _table(f"   MODE {i + 1}  %-11.11s", names, (f[:, :3], ".2f", 8), (f[:, 3:], ".2f", 10))
+        if s.has_rotational:  # the moments of the mounts' rotational rates, normalized the same way
+            o += ["", " NORMALIZED MOUNT MOMENTS (ROTATIONAL RATES) ARE ...",
+                  f"{'':22}{'MX':>8}{'MY':>8}{'MZ':>8}{'M RESULT':>10}"]
+            for i in range(nd):
+                f = np.asarray(sol.mount_moments[i]).reshape(-1, 4)
+                o += _table(f"   MODE {i + 1}  %-11.11s", names, (f[:, :3], ".2f", 8), (f[:, 3:], ".2f", 10))
     else:
         raise ValueError(f"unknown report section {name!r}; choose from {RESULT_SECTIONS}")
     return o
