@@ -77,7 +77,7 @@ __all__ = ["build_spec", "build_model", "to_xml", "mount_axes", "ANCHOR_LENGTH",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
            "geometry_or_box", "body_box", "body_geometries", "reference_positions", "matrix_quat", "up_rotation",
            "ENGINE_RGBA", "BODY_RGBA",
-           "BODY_FACE_RGBA"]
+           "BODY_FACE_RGBA", "refuse_rotational"]
 
 #: The element-name tags of the local axes (``<mount>_foreaft``: :data:`engsim.sim.elements.MJCF_AXIS_TAG`).
 AXIS_NAMES = AXIS_TAGS
@@ -318,8 +318,21 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     return spec
 
 
+def refuse_rotational(system: EngineSystem) -> None:
+    """ModelError (one line) when a mount of ``system`` has rotational rates or damping: the MuJoCo models do
+    not build them yet (the analytic commands do)."""
+    for m in system.mounts:
+        if getattr(m, "has_rotational", False):
+            raise ModelError(f"mount {m.name!r} has rotational rates or damping, which the MuJoCo model does not "
+                             "build yet", field=f"{m.name}.rotational_rates",
+                             hint="use the analytic commands (solve, frf, static, sensitivity), or set the "
+                                  "rotational rates to 0 for MuJoCo")
+
+
 def _check_build_options(system, mounts, gravity, rate_scale, preload, timestep, curves, dynamic):
-    """OptionError for a combination :func:`build_spec` cannot build, before anything is built."""
+    """OptionError for a combination :func:`build_spec` cannot build, before anything is built (and ModelError
+    for a model it cannot build yet: rotational mount rates)."""
+    refuse_rotational(system)
     if mounts not in MOUNT_BACKENDS:
         raise OptionError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
     if curves and mounts != "tendon":

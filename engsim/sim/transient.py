@@ -420,6 +420,7 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
     SimulationError
         When no static equilibrium is found at t = 0.
     """
+    mjcf.refuse_rotational(system)  # not built in MuJoCo yet: one line before any work
     opt = options or TransientOptions()
     case = system.load_case(event.start_case) if event.start_case else None
     orders = ()

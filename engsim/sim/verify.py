@@ -451,6 +451,7 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
         identification does not find every mode, overdamped modes (nothing to
         fit a decay to).
     """
+    mjcf.refuse_rotational(system)  # not built in MuJoCo yet: one line before any work
     opt = VerifyOptions.of(options, **kwargs)
     file_model = None
     if opt.mjcf is not None:  # the file's step and integrator unless given
