@@ -67,7 +67,7 @@ __all__ = ["Point", "Excitation", "parse_excitation", "parse_point", "parse_axis
            "frequency_response", "frequency_grid", "damped_modes", "IdleShake", "idle_shake",
            "firing_frequency_hz", "DampedModes", "response_bytes", "check_response_size", "ISOLATION_RATIO",
            "DAMPING_MODELS", "MAX_FREQUENCY_HZ", "MAX_RESPONSE_BYTES", "AXIS_LENGTH_RANGE", "MAX_RPM",
-           "MAX_CYLINDERS", "MAX_HARMONICS", "MAX_TORQUE_AMPLITUDE"]
+           "MAX_CYLINDERS", "MAX_HARMONICS", "MAX_TORQUE_AMPLITUDE", "mount_moments"]
 
 #: Classic isolation rule: transmissibility < 1 only above sqrt(2) times a natural frequency.
 ISOLATION_RATIO = float(np.sqrt(2.0))
@@ -350,6 +350,29 @@ def damped_modes(system: EngineSystem, damping: str = "both") -> DampedModes:
     return DampedModes(eigenvalues=lam[keep], vectors=x / lead, overdamped_rates=rates)
 
 
+def mount_moments(system: EngineSystem, x, omega, damping: str = "both"):
+    """(nf, m, 3) complex, N*m: each mount's moment on its base side from its rotational rates and dampings,
+    ``(Q diag(k_rot + i d_rot / pi + i w c_rot) Q^T) (theta_carried - theta_base)`` in reference axes (small
+    rotations; ``theta_base`` = 0 on ground), for the C.G. motions ``x`` (nf, 6n) at ``omega`` (nf,); None where
+    no mount has rotational rates or damping."""
+    if not system.has_rotational:
+        return None
+    rot = np.array([mt.rotation for mt in system.mounts])  # (m, 3, 3), columns P Q R
+    kl = np.array([mt.rotational_rates for mt in system.mounts], dtype=complex)[None].repeat(len(omega), axis=0)
+    if damping in ("both", "structural"):
+        kl = kl + 1j * np.array([mt.rotational_structural for mt in system.mounts])[None] / np.pi
+    if damping in ("both", "viscous"):
+        kl = kl + 1j * np.asarray(omega)[:, None, None] * np.array([mt.rotational_viscous for mt in system.mounts])[None]
+    xb = np.asarray(x).reshape(len(omega), system.n_bodies, 6)
+    index = {b.name: i for i, b in enumerate(system.all_bodies)}
+    th = xb[:, [index[mt.carried] for mt in system.mounts], 3:]
+    for j, mt in enumerate(system.mounts):
+        if mt.base != GROUND:
+            th[:, j] = th[:, j] - xb[:, index[mt.base], 3:]
+    th_loc = np.einsum("nji,fnj->fni", rot, th)
+    return np.einsum("nij,fnj->fni", rot, kl * th_loc)
+
+
 def _mount_dynamic_stiffness(system, omega, damping):
     """(nf, m, 3, 3) complex: k + i d/pi + i w c per mount, reference axes."""
     k = np.array([m.stiffness_tensor for m in system.mounts]).astype(complex)
@@ -379,6 +402,8 @@ class FrequencyResponse:
     method : str
     ground_force : (nf, 3) complex -- sum of the forces of the mounts on ground (N):
         what the vehicle feels
+    mount_moments : (nf, m, 3) complex or None -- moment each mount's rotational rates transmit to its base
+        side, reference axes (N*m); None where no mount has rotational rates
     body_names, dof_names, mount_names : tuples of str
     mount_bases, mount_carried : tuples of str -- each mount's two sides (``between``)
     point_bodies : tuple of str -- the body of each point
@@ -400,6 +425,7 @@ class FrequencyResponse:
     mount_carried: tuple = ()
     point_bodies: tuple = ()
     damping: str = "both"
+    mount_moments: np.ndarray = None
 
     @property
     def omega(self):
@@ -636,7 +662,9 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
     if turn is not None:
         forces = forces + np.transpose(turn, (2, 0, 1))
     on_ground = np.array([mt.base == GROUND for mt in system.mounts])
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces)) and np.all(np.isfinite(pts))):
+    moments = mount_moments(system, x, omega, damping)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces)) and np.all(np.isfinite(pts))
+            and (moments is None or np.all(np.isfinite(moments)))):
         raise ModelError("the forced response overflowed double precision (a non-finite value) for this model and "
                          "these frequencies", field="mounts",
                          hint="check the model's magnitudes (rates, masses) and the frequency range")
@@ -646,7 +674,7 @@ def frequency_response(system: EngineSystem, excitation: Excitation, frequencies
                              mount_names=tuple(mt.name for mt in system.mounts),
                              mount_bases=tuple(mt.base for mt in system.mounts),
                              mount_carried=tuple(mt.carried for mt in system.mounts), point_bodies=pbodies,
-                             damping=damping)
+                             damping=damping, mount_moments=moments)
 
 
 def firing_frequency_hz(rpm: float, cylinders: int) -> float:
@@ -674,6 +702,8 @@ class IdleShake:
     ratio : (6n,) float -- firing frequency / natural frequency
     isolated : (6n,) bool -- ratio > sqrt(2)
     ground_force : (nh, 3) complex -- N, total force into the ground
+    mount_moments : (nh, m, 3) complex or None -- N*m, each mount's moment on its base side from its rotational
+        rates (None where no mount has them)
     rpm, cylinders, damping : the request
     body_names, mount_names : tuples of str
     source : str
@@ -700,6 +730,7 @@ class IdleShake:
     mount_names: tuple = field(default=())
     source: str = "cylinder_count"
     orders: tuple = ()
+    mount_moments: np.ndarray = None
 
     @property
     def margin(self) -> float:
@@ -747,4 +778,5 @@ def idle_shake(system: EngineSystem, *, rpm: float, cylinders: int, amplitude, h
                      natural_hz=nat, ratio=ratio, isolated=ratio > ISOLATION_RATIO,
                      ground_force=resp.ground_force * amps[:, None], rpm=float(rpm), cylinders=int(cylinders),
                      damping=damping, body_names=resp.body_names, mount_names=resp.mount_names,
-                     source="cylinder_count", orders=tuple(h * cylinders / 2.0 for h in range(1, harmonics + 1)))
+                     source="cylinder_count", orders=tuple(h * cylinders / 2.0 for h in range(1, harmonics + 1)),
+                     mount_moments=None if resp.mount_moments is None else resp.mount_moments * amps[:, None, None])

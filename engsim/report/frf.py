@@ -55,7 +55,15 @@ def idle_to_dict(idle: IdleShake) -> dict:
             "ground_force": _magphase(idle.ground_force),
             "bodies": [{"name": n, "motion": _magphase(x)} for n, x in zip(idle.body_names, motion)],
             "natural_hz": idle.natural_hz.tolist(), "frequency_ratio": idle.ratio.tolist(),
-            "isolated": idle.isolated.tolist(), "isolation_margin": idle.margin}
+            "isolated": idle.isolated.tolist(), "isolation_margin": idle.margin,
+            **_moments(idle)}
+
+
+def _moments(r) -> dict:
+    """``mount_moments`` (N*m, each mount's moment on its base side from its rotational rates) where a mount has
+    rotational rates; nothing otherwise (the keys of other files as before)."""
+    mom = getattr(r, "mount_moments", None)
+    return {} if mom is None else {"mount_moments": _magphase(mom)}
 
 
 def to_dict(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: IdleShake | None = None, *,
@@ -72,7 +80,7 @@ def to_dict(resp: FrequencyResponse, modes: ComplexModes | None = None, idle: Id
            "points": {lab: {"body": body, "displacement": _magphase(resp.points[:, i]),
                             "velocity": _magphase(pv[:, i]), "acceleration": _magphase(pa[:, i])}
                       for i, (lab, body) in enumerate(zip(resp.point_labels, resp.point_bodies))},
-           "mount_forces": _magphase(resp.mount_forces),
+           "mount_forces": _magphase(resp.mount_forces), **_moments(resp),
            "mounts": [{"name": m, "between": [b, c]}
                       for m, b, c in zip(resp.mount_names, resp.mount_bases, resp.mount_carried)],
            "ground_force": _magphase(resp.ground_force),
@@ -145,6 +153,10 @@ def format_idle(idle: IdleShake) -> list:
         o.append(f"   harmonic {h + 1} ({hz:.2f} Hz, {amp}): mount force resultants "
                  + ", ".join(f"{n} {np.linalg.norm(np.abs(fv)):.1f} N"
                              for n, fv in zip(idle.mount_names, idle.mount_forces[h])))
+        if idle.mount_moments is not None:
+            o.append(f"   harmonic {h + 1}: mount moment resultants "
+                     + ", ".join(f"{n} {np.linalg.norm(np.abs(mv)):.3g} N*m"
+                                 for n, mv in zip(idle.mount_names, idle.mount_moments[h])))
         o.append(f"   harmonic {h + 1}: force into the ground {np.linalg.norm(np.abs(idle.ground_force[h])):.1f} N")
     return o
 
