@@ -11,6 +11,12 @@ The model (issue 11, pinned):
   ground's point stays at ``p0``); its restoring force ``f(d)`` (the static
   curve per axis, or ``rates / ratio`` where an axis has none) acts at the
   carried point ``p_C``: ``-A f`` on the carried body, ``+A f`` on the base;
+- a mount's rotational rates (``Mount.rotational_rates``, ``k_r / ratio`` static) act on the relative rotation
+  vector in the mount axes, ``psi = A0^T log(R_B^T R_C)`` (the carried body's rotation relative to its base
+  side, ground: ``R_B = I``): the restoring moment ``A diag(k_r / ratio) psi`` acts as a pure couple, minus
+  on the carried body, plus on the base.  For small rotations it is the linear model's
+  ``Q diag(k_r) Q^T (theta_C - theta_B)``; a finite rotation by ``angle`` about a principal mount axis gives
+  ``k_r * angle`` about that axis, whatever the angle (below pi);
 - loads keep their directions in global axes: the couple and the force on the
   engine (the first body), every body's weight (``gravity = true``, along
   ``-up``) and the inertial load ``-m a`` of the vehicle acceleration.
@@ -142,6 +148,7 @@ class _Geometry:
     fs: np.ndarray         # (m, 3, k) their forces, padded with the last
     npts: np.ndarray       # (m, 3) points per curve (0: none)
     mid: np.ndarray        # (m, 3) the slope at zero (mean of the two adjacent, MountCurve.slope_at)
+    rot_rates: np.ndarray = None  # (m, 3) static rotational rates about P, Q, R (rotational_rates / ratio)
 
 
 def _geometry(system: EngineSystem, ratios) -> _Geometry:
@@ -174,7 +181,66 @@ def _geometry(system: EngineSystem, ratios) -> _Geometry:
         mass=np.array([b.mass for b in system.all_bodies]),
         inertia=np.array([b.inertia for b in system.all_bodies]),
         curves=tuple(tuple(m.curves) for m in system.mounts), linear_rates=lin, has_curve=has, length=length,
-        xs=xs, fs=fs, npts=npts, mid=mid)
+        xs=xs, fs=fs, npts=npts, mid=mid,
+        rot_rates=np.array([m.rotational_rates for m in system.mounts], float).reshape(-1, 3)
+        / np.asarray(ratios, float)[:, None])
+
+
+@dataclass
+class _Rot:
+    """The mounts' relative rotations at a state (the finite-rotation law of the module docstring)."""
+
+    psi: np.ndarray     # (m, 3) rad: relative rotation vector in the mount axes, A0^T log(R_B^T R_C)
+    jinv: np.ndarray    # (m, 3, 3) the inverse left Jacobian of log at log(R_B^T R_C)
+    rb_t: np.ndarray    # (m, 3, 3) R_B^T
+
+
+def _rotations_of(geo: _Geometry, q) -> _Rot:
+    qe = np.vstack([q, [[1.0, 0.0, 0.0, 0.0]]])  # ground last: index -1
+    qb, qc = qe[geo.base], qe[geo.carried]
+    conj = qb * np.array([1.0, -1.0, -1.0, -1.0])
+    phi = _rotvec_from_quat(_quat_mul(conj, qc))  # log(R_B^T R_C)
+    th = np.linalg.norm(phi, axis=-1)
+    # J_l^-1 = I - [phi]/2 + c [phi]^2, c = 1/th^2 - (1 + cos th) / (2 th sin th); its series below 1e-3 rad
+    # (1/12 + th^2/720: the next term, th^4/30240, is below 1e-16)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        big = 1.0 / th ** 2 - (1.0 + np.cos(th)) / (2.0 * th * np.sin(th))
+    c = np.where(th > 1e-3, big, 1.0 / 12.0 + th ** 2 / 720.0)
+    sp = skew_batch(phi)
+    jinv = np.eye(3) - 0.5 * sp + c[:, None, None] * (sp @ sp)
+    rb = np.eye(3) + _rot_minus_identity(qb)
+    return _Rot(psi=np.einsum("mji,mj->mi", geo.a0, phi), jinv=jinv, rb_t=np.swapaxes(rb, 1, 2))
+
+
+def _rot_residual(geo: _Geometry, kin: _Kin, rot: _Rot, rates) -> tuple:
+    """((n, 6) the mounts' moments on each body, (m, 3) global moments A diag(rates) psi)."""
+    g = np.einsum("mij,mj->mi", kin.a, rates * rot.psi)
+    out = np.zeros((geo.n + 1, 6))
+    np.add.at(out, (geo.carried, slice(3, 6)), -g)
+    np.add.at(out, (geo.base, slice(3, 6)), g)
+    return out[:-1], g
+
+
+def _rot_jacobian(geo: _Geometry, kin: _Kin, rot: _Rot, moments, slopes) -> np.ndarray:
+    """(6n, 6n) d(rotational residual)/d(dt, dphi): ``dM = W (dphi_C - dphi_B) - [M] dphi_B`` with
+    ``W = A diag(slopes) A0^T J_l^-1 R_B^T`` (the material part) and ``M`` the global moments (the turn of
+    the base's axes: the geometric part)."""
+    w = (kin.a * slopes[:, None, :]) @ np.swapaxes(geo.a0, 1, 2) @ rot.jinv @ rot.rb_t
+    sm = skew_batch(moments)
+    n6 = 6 * geo.n
+    jac = np.zeros((n6 + 6, n6 + 6))
+    rows = lambda body: np.where(body < 0, geo.n, body) * 6 + 3  # noqa: E731
+    for j in range(len(geo.base)):
+        c, b = rows(geo.carried[j]), rows(geo.base[j])
+        jac[c:c + 3, c:c + 3] -= w[j]
+        jac[c:c + 3, b:b + 3] += w[j] + sm[j]
+        jac[b:b + 3, c:c + 3] += w[j]
+        jac[b:b + 3, b:b + 3] -= w[j] + sm[j]
+    return jac[:n6, :n6]
+
+
+def _has_rot(geo: _Geometry) -> bool:
+    return geo.rot_rates is not None and bool(np.any(geo.rot_rates != 0))
 
 
 def _curve_eval(geo: _Geometry, d):
@@ -289,7 +355,10 @@ def residual(system: EngineSystem, case: LoadCase, translations=None, quaternion
     t, q = _state_arrays(system, translations, quaternions)
     kin = _kinematics(geo, t, q)
     f, _, _ = _curve_eval(geo, kin.d)
-    return (load * _loads(system, geo, case) + _mount_residual(geo, kin, f)).ravel()
+    out = load * _loads(system, geo, case) + _mount_residual(geo, kin, f)
+    if _has_rot(geo):
+        out = out + _rot_residual(geo, kin, _rotations_of(geo, q), geo.rot_rates)[0]
+    return out.ravel()
 
 
 def jacobian(system: EngineSystem, translations=None, quaternions=None, *, ratio: float | None = None,
@@ -305,16 +374,27 @@ def jacobian(system: EngineSystem, translations=None, quaternions=None, *, ratio
     t, q = _state_arrays(system, translations, quaternions)
     kin = _kinematics(geo, t, q)
     f, s, _ = _curve_eval(geo, kin.d)
+    rs = geo.rot_rates
     if kind == "dynamic":
-        s = s * ratios[:, None]
+        s, rs = s * ratios[:, None], rs * ratios[:, None]
     elif kind == "geometric":
-        s = np.zeros_like(s)
+        s, rs = np.zeros_like(s), np.zeros_like(rs)
     elif kind == "material":
         f = np.zeros_like(f)
     elif kind != "static":
         raise ModelError(f"unknown tangent kind {kind!r}", field="kind",
                          hint="static, dynamic, geometric or material")
-    return _jacobian(geo, kin, f, s)
+    return _full_jacobian(geo, kin, q, f, s, rs, material=kind == "material")
+
+
+def _full_jacobian(geo, kin, q, f, s, rot_slopes, *, material=False):
+    """:func:`_jacobian` plus the rotational rates' part (their moments at the state: zero for ``material``)."""
+    jac = _jacobian(geo, kin, f, s)
+    if not _has_rot(geo):
+        return jac
+    rot = _rotations_of(geo, q)
+    moments = np.zeros((len(geo.base), 3)) if material else _rot_residual(geo, kin, rot, geo.rot_rates)[1]
+    return jac + _rot_jacobian(geo, kin, rot, moments, rot_slopes)
 
 
 # ---- results --------------------------------------------------------------------------------------------------
@@ -332,6 +412,9 @@ class MountState:
     segment : (3,) int: the curve segment the slope is taken from (-1: no curve)
     limit_used : (3,) float or None per axis, or None: deflection / the limit on its side (1 = at the limit)
     on_stop : (3,) bool: beyond the curve's outermost breakpoints (on the end segments' continuation)
+    rotation : (3,) float, rad: the relative rotation vector in the mount axes, ``A0^T log(R_B^T R_C)``
+    moment : (3,) float, N*m: the restoring moment of the rotational rates about P, Q, R
+        (``rotational_rates / ratio * rotation``; zeros without rotational rates)
     """
 
     name: str
@@ -341,6 +424,8 @@ class MountState:
     segment: tuple
     limit_used: tuple | None
     on_stop: tuple
+    rotation: tuple = (0.0, 0.0, 0.0)
+    moment: tuple = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -491,12 +576,18 @@ def _newton(system, geo, loads, t, q, load, max_iter, budget):
     target = load * loads
     lscale = _scaled_norm(target.ravel(), geo.length) if np.any(target) else 0.0
 
+    rotational = _has_rot(geo)
+
     def evaluate(t_, q_):
         kin = _kinematics(geo, t_, q_)
         f, s, _ = _curve_eval(geo, kin.d)
-        r = (target + _mount_residual(geo, kin, f)).ravel()
+        r = target + _mount_residual(geo, kin, f)
         fscale = np.abs(f).max() if f.size else 0.0
-        return kin, f, s, r, max(lscale, fscale, np.finfo(float).tiny)
+        if rotational:
+            rm, g = _rot_residual(geo, kin, _rotations_of(geo, q_), geo.rot_rates)
+            r = r + rm
+            fscale = max(fscale, np.abs(g).max() / geo.length)  # moments / L, as the residual's norm
+        return kin, f, s, r.ravel(), max(lscale, fscale, np.finfo(float).tiny)
 
     kin, f, s, r, ref = evaluate(t, q)
     norm = _scaled_norm(r, geo.length)
@@ -507,7 +598,7 @@ def _newton(system, geo, loads, t, q, load, max_iter, budget):
             if polished or norm == 0.0:
                 return t, q, True, iters, norm
             polished = True
-        jac = _jacobian(geo, kin, f, s)
+        jac = _full_jacobian(geo, kin, q, f, s, geo.rot_rates)
         try:
             step = -np.linalg.solve(jac, r)
         except np.linalg.LinAlgError:
@@ -570,16 +661,19 @@ def equilibrium(system: EngineSystem, case: LoadCase | str, *, ratio: float | No
                 break
     kin = _kinematics(geo, t, q)
     f, s, seg = _curve_eval(geo, kin.d)
+    psi = _rotations_of(geo, q).psi if _has_rot(geo) else np.zeros((len(system.mounts), 3))
     mounts = tuple(MountState(name=m.name, deflection=tuple(kin.d[j].tolist()), force=tuple(f[j].tolist()),
                               tangent_rates=tuple(s[j].tolist()), segment=tuple(int(v) for v in seg[j]),
-                              limit_used=_limit_used(m, kin.d[j]), on_stop=_on_stop(m, kin.d[j]))
+                              limit_used=_limit_used(m, kin.d[j]), on_stop=_on_stop(m, kin.d[j]),
+                              rotation=tuple(psi[j].tolist()), moment=tuple((geo.rot_rates[j] * psi[j]).tolist()))
                    for j, m in enumerate(system.mounts))
     mass = ks = kd = kg = md = sm = ke = None
     if modes and converged:
         mass = _mass_matrix(geo, q)
-        ks = -_jacobian(geo, kin, f, s)
-        kd = -_jacobian(geo, kin, f, s * ratios[:, None])
-        kg = -_jacobian(geo, kin, f, np.zeros_like(s))
+        rr = geo.rot_rates
+        ks = -_full_jacobian(geo, kin, q, f, s, rr)
+        kd = -_full_jacobian(geo, kin, q, f, s * ratios[:, None], rr * ratios[:, None])
+        kg = -_full_jacobian(geo, kin, q, f, np.zeros_like(s), np.zeros_like(rr))
         md = tangent_modes(mass, kd, system.dof_names)
         sm = tangent_modes(mass, ks, system.dof_names)
         ke = properties.kinetic_energy_percent(mass, md.vectors)
@@ -651,7 +745,8 @@ def tangent_system(op: OperatingPoint) -> EngineSystem:
         pos = cg_now[geo.carried[j]] + kin.r_c[j]
         rates = np.asarray(op.mounts[j].tangent_rates) * op.ratios[j]
         kw = dict(position=pos, rates=rates, viscous=m.viscous, structural=m.structural, name=m.name,
-                  between=m.between, static_ratio=float(op.ratios[j]))
+                  between=m.between, static_ratio=float(op.ratios[j]), rotational_rates=m.rotational_rates,
+                  rotational_viscous=m.rotational_viscous, rotational_structural=m.rotational_structural)
         try:
             mounts.append(Mount(axes=tuple(tuple(a[:, k]) for k in range(3)), **kw))
         except TypeError:  # a model without mount axes: angles from the rotation
