@@ -4,7 +4,9 @@ JSON keys (pinned by issue 11): ``cases`` [{``name``, ``converged``, ``iteration
 engine C.G.'s translation in m and rotation vector in rad, global axes), ``bodies`` [{``name``,
 ``displacement`` (6)}], ``mounts`` [{``name``, ``deflection`` (3, local), ``force`` (3, local, the curve's
 restoring force), ``tangent_rates`` (3, static), ``limit_used`` (3, the fraction of the nearer limit, or null)}],
-``frequencies_hz``, ``mode_shapes``, ``kinetic_energy_percent``}].  Besides them: the load case itself, the
+``frequencies_hz``, ``mode_shapes``, ``kinetic_energy_percent``}].  A mount with rotational rates also has
+``rotation`` (3, rad: the relative rotation vector in its axes) and ``moment`` (3, N*m, about P, Q, R) beside
+``force``.  Besides them: the load case itself, the
 fraction of the load reached, the residual, each mount's curve ``segment`` and ``on_stop`` flags, the
 static-tangent frequencies (what a settled MuJoCo model linearizes to) and whether an eigenvalue is complex.
 A case that did not converge has null modes (``frequencies_hz``: null) and says how far it got.
@@ -39,8 +41,8 @@ def _case_dict(op) -> dict:
         "mounts": [{"name": m.name, "deflection": list(m.deflection), "force": list(m.force),
                     "tangent_rates": list(m.tangent_rates), "limit_used": None if m.limit_used is None
                     else list(m.limit_used), "segment": list(m.segment), "on_stop": list(m.on_stop),
-                    "static_ratio": float(r)}
-                   for m, r in zip(op.mounts, op.ratios)],
+                    "static_ratio": float(r), **_rotational(m, mt)}
+                   for m, r, mt in zip(op.mounts, op.ratios, op.system.mounts)],
         "frequencies_hz": None, "mode_shapes": None, "kinetic_energy_percent": None,
         "static_tangent_frequencies_hz": None, "complex_eigenvalues": None,
     }
@@ -54,6 +56,14 @@ def _case_dict(op) -> dict:
             "max_imag_ratio": float(max(op.modes.max_imag_ratio, op.static_modes.max_imag_ratio)),
         })
     return d
+
+
+def _rotational(ms, mount) -> dict:
+    """``rotation`` (rad) and ``moment`` (N*m) about P, Q, R beside ``force``, where the mount has rotational
+    rates (nothing otherwise: the keys of other files as before)."""
+    if not getattr(mount, "has_rotational", False):
+        return {}
+    return {"rotation": list(ms.rotation), "moment": list(ms.moment)}
 
 
 def to_dict(ops) -> dict:
@@ -92,6 +102,13 @@ def format_text(ops) -> str:
                 lim = _fmt_limit(None if ms.limit_used is None else ms.limit_used[a])
                 o.append(f"   {m.name if a == 0 else '':<10} {ax:<11} {1e3 * ms.deflection[a]:9.3f} "
                          f"{ms.force[a]:10.1f} {1e-3 * ms.tangent_rates[a]:13.2f}  {seg:>7}  {lim:>10}")
+        rot = [(m, ms) for m, ms in zip(sysm.mounts, op.mounts) if m.has_rotational]
+        if rot:  # the rotational rates' relative rotation and moment (finite-rotation law), only where given
+            o += ["", "   mount      about     rotation mrad   moment N*m"]
+            for m, ms in rot:
+                for a, ax in enumerate(AXIS_NAMES):
+                    o.append(f"   {m.name if a == 0 else '':<10} {ax:<11} {1e3 * ms.rotation[a]:11.4f} "
+                             f"{ms.moment[a]:12.4f}")
         if op.modes is not None:
             names = dof_names(sysm.body_names, bare_single_body=True)
             idx = np.argmax(op.kinetic_energy_percent, axis=1)
