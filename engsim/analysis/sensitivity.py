@@ -80,8 +80,9 @@ import numpy as np
 from engsim.analysis import kernel
 from engsim.analysis.linear import SINGULAR_HINT
 from engsim.errors import ModelError, OptionError
+from engsim.model.arrays import ROTATIONAL, ROTATIONAL_OF
 from engsim.model.orientation import mount_rotation, skew
-from engsim.model.system import EngineSystem
+from engsim.model.system import AXIS_NAMES, EngineSystem
 
 __all__ = ["Sensitivities", "MatrixDerivatives", "sensitivities", "sensitivities_from_solution", "matrix_derivatives",
            "vocabulary", "select_parameters", "parallel_angles", "warn_parallel_angles", "DEFAULT_PATTERNS", "CLOSE_RTOL",
@@ -114,7 +115,7 @@ DEFAULT_PATTERNS = ("*.rates.*", "*.position.*", "*.angles_deg.*", "{body}.mass"
 #: off the lock is 1.7e-6 off parallel, ill-conditioned but not degenerate.
 PARALLEL_ANGLES_RTOL = 1e-6
 
-_FIELDS = ("mass", "inertia", "cg", "positions", "rates", "angles", "viscous", "structural")
+_FIELDS = ("mass", "inertia", "cg", "positions", "rates", "angles", "viscous", "structural") + ROTATIONAL
 _AXES = ("x", "y", "z")
 _DEG = np.pi / 180.0
 
@@ -243,9 +244,12 @@ def vocabulary(system: EngineSystem) -> tuple:
     for b in lay.body_names:
         for q in ("mass", "cg", "inertia"):
             names += scalar_names(f"{b}.{q}", lay)
-    for m in lay.mount_names:
+    for m, mount in zip(lay.mount_names, system.mounts):
         for q in ("position", "rates", "angles_deg", "viscous", "structural"):
             names += scalar_names(f"{m}.{q}", lay)
+        if mount.has_rotational:  # only where the mount has them: other files' lists as before
+            for q in ROTATIONAL:  # the vocabulary's quantities of the same names
+                names += scalar_names(f"{m}.{q}", lay)
     return tuple(names) + dynamic_names(system)
 
 
@@ -261,6 +265,9 @@ def select_parameters(system: EngineSystem, patterns=None) -> tuple:
     if patterns is None:
         patterns = [p for p in DEFAULT_PATTERNS if "{body}" not in p]
         patterns += [p.format(body=b) for p in DEFAULT_PATTERNS if "{body}" in p for b in system.body_names]
+        # the rotational rates where they are non-zero (a file without them: the list as before)
+        patterns += [f"{m.name}.rotational_rates.{ax}" for m in system.mounts
+                     for ax, v in zip(AXIS_NAMES, m.rotational_rates) if v != 0.0]
     patterns = list(patterns)
     hits = []
     for pat in patterns:
@@ -452,15 +459,26 @@ def _derivatives_from_tangents(arrays, t, fields=("rates", "viscous", "structura
     rank1 = q.transpose(0, 2, 1)[..., :, None] * q.transpose(0, 2, 1)[..., None, :]  # (m, 3 axes, 3, 3): q_a q_a^T
     tang = np.swapaxes(t["angles"], 0, 1)  # (m, p, 3)
     out = {}
-    for what in fields:
-        vals, dvals = getattr(arrays, what)[0], t[what]
-        k = (q * vals[:, None, :]) @ qt  # (m, 3, 3)
+
+    def tensor_tangent(vals, dvals):
+        """(p, m, 9): d(Q diag(vals) Q^T) of every mount per unit of each parameter (angles and values)."""
         half = (dq * vals[:, None, None, :]) @ qt[:, None]  # dQ_a diag(r) Q^T
         per_unit = np.concatenate([half + np.swapaxes(half, -1, -2), rank1], axis=1).reshape(nm, 6, 9)
         # dk of every mount and parameter: (m, p, 6) @ (m, 6, 9), the angle and value tangents together
-        dk = np.swapaxes(np.concatenate([tang, np.swapaxes(dvals, 0, 1)], axis=-1) @ per_unit, 0, 1)  # (p, m, 9)
+        return np.swapaxes(np.concatenate([tang, np.swapaxes(dvals, 0, 1)], axis=-1) @ per_unit, 0, 1)
+
+    topology = tuple(zip(lay.base, lay.carried))
+    for what in fields:
+        vals, dvals = getattr(arrays, what)[0], t[what]
+        k = (q * vals[:, None, :]) @ qt  # (m, 3, 3)
+        dk = tensor_tangent(vals, dvals)  # (p, m, 9)
         geo = np.swapaxes(dg_flat, -1, -2) @ (k @ g).reshape(-1, nd)  # dG^T k G
         out[what] = geo + np.swapaxes(geo, -1, -2) + (dk.reshape(p, -1) @ w).reshape(p, nd, nd)
+        rname = ROTATIONAL_OF[what]
+        rvals, drvals = getattr(arrays, rname)[0], t[rname]
+        if np.any(rvals) or np.any(drvals):  # the rotational rates: d(Q diag(k_r) Q^T) in the rotation blocks
+            drk = tensor_tangent(rvals, drvals).reshape(p, nm, 3, 3)
+            out[what] = out[what] + kernel.rotational_stiffness(drk, topology, nd)
     load = np.zeros((p, nd))
     up = np.asarray(arrays.up, float)  # the weight acts along -up (issue 17); ENGSIM's -Z when up = Z
     for a in range(3):
@@ -671,7 +689,9 @@ def sensitivities_from_solution(arrays, parameters, sol, *, ratio, damped: bool 
     if per_mount:  # K_s = sum of the mounts' K at rates / ratio_j (+ K_preload): dx = K_s^-1 (dF - dK_s x)
         soft = arrays.copy()
         soft.rates = arrays.rates / ratios[None, :, None]
-        t_soft = dict(t, rates=t["rates"] / ratios[None, :, None])
+        soft.rotational_rates = arrays.rotational_rates / ratios[None, :, None]
+        t_soft = dict(t, rates=t["rates"] / ratios[None, :, None],
+                      rotational_rates=t["rotational_rates"] / ratios[None, :, None])
         dk_s = _derivatives_from_tangents(soft, t_soft, ("rates",)).stiffness
         rhs = der.load.T - (dk_s @ x).T
         dstatic = np.linalg.solve(kernel.assemble(soft)[0], rhs) if rhs.size else np.zeros((n, 0))

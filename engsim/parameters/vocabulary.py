@@ -17,12 +17,13 @@ from engsim.errors import ModelError
 from engsim.model.system import HydraulicMount, MaxwellMount
 from engsim.model.units import UNIT_SYSTEMS, to_si
 
-__all__ = ["Slot", "UNIT_FACTORS", "AXES", "DYNAMIC_AXES", "DYNAMIC_PARAMS", "DECOUPLER_PARAMS", "model_params",
+__all__ = ["Slot", "UNIT_FACTORS", "ROTATIONAL_QTY", "AXES", "DYNAMIC_AXES", "DYNAMIC_PARAMS", "DECOUPLER_PARAMS", "model_params",
            "scalar_names", "resolve",
            "dynamic_names", "old_name_hint", "entry_names"]
 
 #: Factor that converts a value in each unit system to SI, per kind of quantity.
-UNIT_FACTORS = {u: {q: to_si(u, q) for q in ("mass", "length", "stiffness", "viscous", "inertia", "angle")}
+UNIT_FACTORS = {u: {q: to_si(u, q) for q in ("mass", "length", "stiffness", "viscous", "inertia", "angle",
+                                            "rot_stiffness", "rot_viscous")}
                 for u in UNIT_SYSTEMS}
 
 #: The three axes of a position or C.G. entry.
@@ -57,7 +58,14 @@ _BODY_QTY = {"mass": ("mass", None, "mass"), "cg": ("cg", _AXES, "length"),
              "inertia": ("inertia", tuple(_INERTIA), "inertia")}
 _MOUNT_QTY = {"position": ("positions", _AXES, "length"), "rates": ("rates", _RATE_AXES, "stiffness"),
               "angles_deg": ("angles", _AXES, "angle"), "viscous": ("viscous", _RATE_AXES, "viscous"),
-              "structural": ("structural", _RATE_AXES, "stiffness")}
+              "structural": ("structural", _RATE_AXES, "stiffness"),
+              # about compression, lateral, fore_aft (N*m/rad, N*m*s/rad; N*mm/rad in mm files)
+              "rotational_rates": ("rotational_rates", _RATE_AXES, "rot_stiffness"),
+              "rotational_viscous": ("rotational_viscous", _RATE_AXES, "rot_viscous"),
+              "rotational_structural": ("rotational_structural", _RATE_AXES, "rot_stiffness")}
+#: A mount's rotational quantities of the vocabulary (listed by :func:`engsim.analysis.sensitivity.vocabulary`
+#: only for a mount that has rotational rates or damping, so other files' parameter lists stay as they were).
+ROTATIONAL_QTY = ("rotational_rates", "rotational_viscous", "rotational_structural")
 
 
 @dataclass(frozen=True)
@@ -65,8 +73,9 @@ class Slot:
     """One scalar of the model: ``field[case, owner, index...]`` of :class:`SystemArrays`.
 
     ``field`` is one of mass, cg, inertia (owner: a body index) or positions,
-    rates, angles, viscous, structural (owner: a mount index); ``kind`` the
-    unit kind (mass, length, stiffness, viscous, inertia, angle).  An
+    rates, angles, viscous, structural, rotational_rates, rotational_viscous,
+    rotational_structural (owner: a mount index); ``kind`` the unit kind (mass,
+    length, stiffness, viscous, inertia, angle, rot_stiffness, rot_viscous).  An
     off-diagonal inertia entry sets both (i, j) and (j, i).  ``field``
     ``"dynamic"`` is a parameter of a mount's dynamic model, not an array of
     :class:`SystemArrays`: ``index`` is ``(axis index, parameter name)`` (it
