@@ -38,10 +38,10 @@ def _case_dict(op) -> dict:
                  "acceleration_g": list(op.case.acceleration_g)},
         "cg_displacement": _l(op.cg_displacement),
         "bodies": [{"name": b.name, "displacement": _l(disp[i])} for i, b in enumerate(op.system.all_bodies)],
-        "mounts": [{"name": m.name, "deflection": list(m.deflection), "force": list(m.force),
+        "mounts": [{"name": m.name, "deflection": list(m.deflection), "force": list(m.force), **_rotational(m, mt),
                     "tangent_rates": list(m.tangent_rates), "limit_used": None if m.limit_used is None
                     else list(m.limit_used), "segment": list(m.segment), "on_stop": list(m.on_stop),
-                    "static_ratio": float(r), **_rotational(m, mt)}
+                    "static_ratio": float(r)}
                    for m, r, mt in zip(op.mounts, op.ratios, op.system.mounts)],
         "frequencies_hz": None, "mode_shapes": None, "kinetic_energy_percent": None,
         "static_tangent_frequencies_hz": None, "complex_eigenvalues": None,
