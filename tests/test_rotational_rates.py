@@ -403,3 +403,22 @@ def test_arrays_carry_them_and_refuse_negative():
     arr.rotational_rates[1, 0, 2] = -1.0
     ok, why = kernel.check_physical(arr)
     assert ok.tolist() == [True, False] and "m1.rotational_rates" in why[1]
+
+
+def test_outputs_validate_against_their_schemas(tmp_path, capsys):
+    """The new keys (solve's and frf's mount_moments, the idle shake's, static's rotation and moment) are in the
+    published schemas (closed objects: an undeclared key fails)."""
+    from pathlib import Path
+
+    from jsonschema import Draft202012Validator
+    schemas = Path(__file__).resolve().parents[1] / "docs" / "schemas"
+    path = tmp_path / "b.toml"
+    path.write_text(bush_text() + '\n[[load_cases]]\nname = "drive"\ngravity = true\ntorque = [0.0, 20.0, 0.0]\n')
+    for schema, argv, key in (("solve", ["solve", path, "--json"], "mount_moments"),
+                              ("frf", ["frf", path, "--n", "20", "--idle-rpm", "800", "--json"], "mount_moments"),
+                              ("static", ["static", path, "--json"], "cases")):
+        code, out, _ = run_cli(argv, capsys)
+        assert code == 0
+        doc = json.loads(out)
+        assert key in doc
+        Draft202012Validator(json.loads((schemas / f"{schema}.schema.json").read_text())).validate(doc)

@@ -78,9 +78,21 @@ def structural_damping_matrix(system: EngineSystem) -> np.ndarray:
 
 
 def mount_stiffness_matrix(system: EngineSystem, index: int, *, ratio: float = 1.0) -> np.ndarray:
-    """(6n, 6n): the stiffness matrix built from mount ``index`` alone (thesis Eq. 37)."""
+    """(6n, 6n): the stiffness matrix built from mount ``index`` alone (thesis Eq. 37), with its rotational
+    rates where it has them."""
     g = mount_transform(system)[index]
-    return g.T @ (system.mounts[index].stiffness_tensor / ratio) @ g
+    mount = system.mounts[index]
+    out = g.T @ (mount.stiffness_tensor / ratio) @ g
+    if any(mount.rotational_rates):
+        top = _topology(system)[index:index + 1]
+        out = out + kernel.rotational_stiffness(mount.rotational_tensor[None] / ratio, top, out.shape[0])
+    return out
+
+
+def _topology(system: EngineSystem) -> tuple:
+    """((base, carried) body indices of each mount, -1: ground)."""
+    lay = kernel.Layout.of(system)
+    return tuple(zip(lay.base, lay.carried))
 
 
 @dataclass(frozen=True)

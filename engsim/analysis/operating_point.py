@@ -793,5 +793,5 @@ def solve_at(system: EngineSystem, case: str, *, ratio: float | None = None, cra
         kinetic_energy_percent=properties.kinetic_energy_percent(op.mass_matrix, vec),
         elastic=properties.elastic_axes(ksym[:6, :6]),
         etra=properties.elastic_torque_roll_axis(ksym[:6, :6], sol.crank_axis),
-        mount_forces=properties.mount_forces(ts, md.vectors))
+        mount_forces=properties.mount_forces(ts, md.vectors), mount_moments=properties.mount_moments(ts, md.vectors))
     return sol, op

@@ -17,7 +17,7 @@ from engsim.model.orientation import best_axis_assignment, principal_axes, princ
 __all__ = [
     "kinetic_energy_percent", "KE_CONVENTIONS", "ElasticTorqueRollAxis", "elastic_torque_roll_axis",
     "axis_angle_deg", "projected_angles_deg", "axis_frame", "ElasticAxes", "elastic_axes", "torque_roll_axis",
-    "StaticDeflection", "static_deflection", "mount_forces", "principal_axes",
+    "StaticDeflection", "static_deflection", "mount_forces", "mount_moments", "principal_axes",
     "principal_axes_mismatch_deg",
 ]
 
@@ -366,5 +366,22 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     out[..., 3] = np.linalg.norm(out[..., :3], axis=-1)
     out /= out[:, :, 3].max(axis=1)[:, None, None]
     return out
+
+
+def mount_moments(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
+    """Normalized moments that each mode's motion sends through each mount's rotational rates:
+    ``Q diag(k_r) Q^T (theta_carried - theta_base)`` per mode, divided by the mode's largest resultant moment
+    (zeros where no mount has rotational rates).
+
+    Returns
+    -------
+    (6n modes, m mounts, 4) float: MX, MY, MZ, resultant
+    """
+    arr = kernel.SystemArrays.from_system(system)
+    v = np.asarray(vectors, float)
+    if not arr.has_rotational():
+        return np.zeros((v.shape[1], system.n_mounts, 4))
+    tens = kernel.mount_stiffness_tensors(arr.rotational_rates, arr.angles)[0]
+    return kernel.mount_moments(tens, kernel.relative_rotation(v, tuple(zip(arr.layout.base, arr.layout.carried))))
 
 
