@@ -643,6 +643,9 @@ class Dialogue:
             body_names = s.body_names
             mount_names = tuple(m.name for m in s.mounts)
         slots = parameters.resolve(name, _Layout)  # a ModelError names the vocabulary
+        if slots[0].field not in _SLOT_FIELDS:  # the rotational rates: not among ENGSIM's quantities
+            raise ModelError(f"{name}: the dialogue changes ENGSIM's quantities only", field="name",
+                             hint="change rotational rates in the TOML file")
         quantity = _SLOT_FIELDS[slots[0].field]
         kind = "mount" if slots[0].field in ("positions", "rates", "angles", "viscous", "structural") else "body"
         names = _QUANTITIES[quantity][0]

@@ -14,7 +14,10 @@ at its C.G. in reference axes (:data:`engsim.model.DOF_NAMES`), so a system
 has 6n DOF.  A mount at ``p`` between base ``b`` and carried body ``c`` has
 the relative deflection ``u = T(p - cg_c) x_c - T(p - cg_b) x_b`` (the motion
 of the carried-side attachment point relative to the base side; ground does
-not move), with ``T(r) = [I, -skew(r)]``, and adds ``G^T k G`` to K.
+not move), with ``T(r) = [I, -skew(r)]``, and adds ``G^T k G`` to K.  A mount's rotational rates
+(``SystemArrays.rotational_rates``, about its P, Q, R axes) add ``k_r = Q diag(k_rot) Q^T`` to the rotation
+blocks of its two bodies and ``-k_r`` between them (:func:`rotational_stiffness`), in K, C and D alike; its
+moments per mode are :func:`mount_moments`.
 """
 
 from __future__ import annotations

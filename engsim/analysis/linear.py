@@ -5,7 +5,8 @@ bodies): ``x y z rx ry rz`` at each body's C.G., reference axes.  A point at
 offset ``p`` from a body's C.G. moves by ``u = t + theta x p = T(p) @ x``
 with ``T(p) = [I, -skew(p)]``; a mount adds ``G^T k G`` to K, where ``G``
 maps the DOF to its relative deflection (thesis Eq. 30 and chapter 5,
-"mount forces", for the body on ground).  The assembly is the batched
+"mount forces", for the body on ground); a mount's rotational rates add ``Q diag(k_rot) Q^T`` to the
+rotation blocks (plus on its two bodies, minus between them).  The assembly is the batched
 kernel's (:mod:`engsim.analysis.kernel`) with N = 1.
 
 Mode-shape matrices follow the thesis: ``vectors[:, j]`` (columns) is mode j.
