@@ -237,6 +237,15 @@ def _input_lines(system, notes_=(), *, units="SI", static=None) -> dict:
         o += ["", " MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)",
               f"{'':14}{'COMPRESSION':>24}{'LATERAL':>27}{'FORE/AFT':>27}"]
         o += [f" {m.name[:13]:13}" + "   ".join(_row(col, ".4f", 8) for col in m.rotation.T) for m in s.mounts]
+    if s.has_rotational:  # only where a mount has them (other files' text as before)
+        rf, rn = un.factor(units, "rot_stiffness"), un.name(units, "rot_stiffness").upper()
+        vf, vn_ = un.factor(units, "rot_viscous"), un.name(units, "rot_viscous").upper()
+        o += ["", f" MOUNT ROTATIONAL RATES ({rn}), VISCOUS ({vn_}) AND STRUCTURAL ({rn}) ABOUT",
+              f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 3, "", 11)]
+        o += _table(" %-13.13s", names, (np.array([tuple(v * rf for v in m.rotational_rates)
+                                                   + tuple(v * vf for v in m.rotational_viscous)
+                                                   + tuple(v * rf for v in m.rotational_structural)
+                                                   for m in s.mounts]).reshape(-1, 9), ".4g", 11))
     if static is not None and not static.uniform:
         o += ["", " DYNAMIC/STATIC STIFFNESS RATIO PER MOUNT"]
         o += [f" {m.name[:13]:13}{r:9.3g}" for m, r in zip(s.mounts, static.mount_ratios)]
