@@ -128,6 +128,10 @@ def test_between_bodies_equal_and_opposite():
     expected[3:6, 9:12] -= k1
     expected[9:12, 3:6] -= k1
     np.testing.assert_allclose(diff, expected, rtol=0, atol=1e-9)  # differences of ~1e5 entries: 1e-14 of them
+    # each mount's own matrix (thesis Eq. 37) holds its rotational rates: they add up to K
+    k = linear.stiffness_matrix(system)
+    total = sum(linear.mount_stiffness_matrix(system, i) for i in range(len(system.mounts)))
+    assert np.abs(total - k).max() <= MATRIX_RTOL * np.abs(k).max()
 
 
 def test_mount_moments_of_a_mode():
@@ -422,3 +426,21 @@ def test_outputs_validate_against_their_schemas(tmp_path, capsys):
         doc = json.loads(out)
         assert key in doc
         Draft202012Validator(json.loads((schemas / f"{schema}.schema.json").read_text())).validate(doc)
+
+
+def test_on_a_frequency_dependent_mount():
+    """A hydraulic mount takes rotational rates too: K*(w) holds them beside its two-port, and the moments are
+    those of the law above."""
+    hydro = engsim.read_input(engsim.example_path("v6-diesel-hydro"))
+    j = next(i for i, m in enumerate(hydro.mounts) if m.has_dynamic)
+    kr = (2.0e3, 4.0e3, 1.0e3)
+    system = dataclasses.replace(hydro, mounts=tuple(dataclasses.replace(m, rotational_rates=kr) if i == j else m
+                                                      for i, m in enumerate(hydro.mounts)))
+    from engsim.analysis import dynamic_stiffness
+    z0 = dynamic_stiffness.dynamic_stiffness_matrices(hydro, [7.0])[0]
+    z1 = dynamic_stiffness.dynamic_stiffness_matrices(system, [7.0])[0]
+    q = system.mounts[j].rotation
+    np.testing.assert_allclose((z1 - z0)[3:6, 3:6], q @ np.diag(kr) @ q.T, rtol=0, atol=1e-9 * max(kr))
+    assert np.abs((z1 - z0)[:3]).max() == 0.0 and np.abs((z1 - z0)[:, :3]).max() == 0.0
+    resp = frf.frequency_response(system, frf.parse_excitation("torque:y", system), [7.0])
+    np.testing.assert_allclose(resp.mount_moments[0, j], q @ np.diag(kr) @ q.T @ resp.cg[0, 3:6], rtol=1e-13)
