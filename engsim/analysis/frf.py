@@ -362,7 +362,8 @@ def mount_moments(system: EngineSystem, x, omega, damping: str = "both"):
     if damping in ("both", "structural"):
         kl = kl + 1j * np.array([mt.rotational_structural for mt in system.mounts])[None] / np.pi
     if damping in ("both", "viscous"):
-        kl = kl + 1j * np.asarray(omega)[:, None, None] * np.array([mt.rotational_viscous for mt in system.mounts])[None]
+        c_rot = np.array([mt.rotational_viscous for mt in system.mounts])
+        kl = kl + 1j * np.asarray(omega)[:, None, None] * c_rot[None]
     xb = np.asarray(x).reshape(len(omega), system.n_bodies, 6)
     index = {b.name: i for i, b in enumerate(system.all_bodies)}
     th = xb[:, [index[mt.carried] for mt in system.mounts], 3:]

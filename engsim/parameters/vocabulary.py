@@ -17,7 +17,8 @@ from engsim.errors import ModelError
 from engsim.model.system import HydraulicMount, MaxwellMount
 from engsim.model.units import UNIT_SYSTEMS, to_si
 
-__all__ = ["Slot", "UNIT_FACTORS", "ROTATIONAL_QTY", "AXES", "DYNAMIC_AXES", "DYNAMIC_PARAMS", "DECOUPLER_PARAMS", "model_params",
+__all__ = ["Slot", "UNIT_FACTORS", "ROTATIONAL_QTY", "AXES", "DYNAMIC_AXES", "DYNAMIC_PARAMS", "DECOUPLER_PARAMS",
+           "model_params",
            "scalar_names", "resolve",
            "dynamic_names", "old_name_hint", "entry_names"]
 
