@@ -364,7 +364,10 @@ def mount_moments(system: EngineSystem, x, omega, damping: str = "both"):
     if damping in ("both", "viscous"):
         c_rot = np.array([mt.rotational_viscous for mt in system.mounts])
         kl = kl + 1j * np.asarray(omega)[:, None, None] * c_rot[None]
-    xb = np.asarray(x).reshape(len(omega), system.n_bodies, 6)
+    x = np.asarray(x)
+    if getattr(system, "is_reduced", False):  # bodies with held DOF: per-body 6-vectors, held entries 0
+        x = system.expand(x)
+    xb = x.reshape(len(omega), system.n_bodies, 6)
     index = {b.name: i for i, b in enumerate(system.all_bodies)}
     th = xb[:, [index[mt.carried] for mt in system.mounts], 3:]
     for j, mt in enumerate(system.mounts):

@@ -382,6 +382,8 @@ def mount_moments(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     if not arr.has_rotational():
         return np.zeros((v.shape[1], system.n_mounts, 4))
     tens = kernel.mount_stiffness_tensors(arr.rotational_rates, arr.angles)[0]
+    if getattr(system, "is_reduced", False):  # bodies with held DOF: per-body 6-vectors, held entries 0
+        v = np.swapaxes(system.expand(v.T), 0, 1)
     return kernel.mount_moments(tens, kernel.relative_rotation(v, tuple(zip(arr.layout.base, arr.layout.carried))))
 
 
