@@ -189,6 +189,8 @@ def _axes(value, name) -> np.ndarray:
     return np.stack([p, q, r], axis=1)
 
 
+_ZERO3 = (0.0, 0.0, 0.0)
+
 #: A mount's rotational fields (rates, viscous and structural damping about P, Q, R) and what each is.
 ROTATIONAL_FIELDS = (("rotational_rates", "rotational stiffness"), ("rotational_viscous", "rotational viscous damping"),
                      ("rotational_structural", "rotational structural damping"))
@@ -1005,7 +1007,9 @@ class Mount:
     @property
     def has_rotational(self) -> bool:
         """True when a rotational rate or damping is non-zero (:attr:`rotational_rates` and beside it)."""
-        return any(v != 0.0 for fld, _ in ROTATIONAL_FIELDS for v in getattr(self, fld))
+        zero = _ZERO3  # tuples of floats: one C comparison each (a system of 20,000 mounts asks this per solve)
+        return not (self.rotational_rates == zero and self.rotational_viscous == zero
+                    and self.rotational_structural == zero)
 
     @property
     def rotational_tensor(self) -> np.ndarray:
