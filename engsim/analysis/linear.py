@@ -5,7 +5,8 @@ bodies): ``x y z rx ry rz`` at each body's C.G., reference axes.  A point at
 offset ``p`` from a body's C.G. moves by ``u = t + theta x p = T(p) @ x``
 with ``T(p) = [I, -skew(p)]``; a mount adds ``G^T k G`` to K, where ``G``
 maps the DOF to its relative deflection (thesis Eq. 30 and chapter 5,
-"mount forces", for the body on ground).  The assembly is the batched
+"mount forces", for the body on ground); a mount's rotational rates add ``Q diag(k_rot) Q^T`` to the
+rotation blocks (plus on its two bodies, minus between them).  The assembly is the batched
 kernel's (:mod:`engsim.analysis.kernel`) with N = 1.
 
 Mode-shape matrices follow the thesis: ``vectors[:, j]`` (columns) is mode j.
@@ -89,9 +90,23 @@ def structural_damping_matrix(system: EngineSystem) -> np.ndarray:
 
 
 def mount_stiffness_matrix(system: EngineSystem, index: int, *, ratio: float = 1.0) -> np.ndarray:
-    """(nf, nf): the stiffness matrix built from mount ``index`` alone (thesis Eq. 37)."""
+    """(nf, nf): the stiffness matrix built from mount ``index`` alone (thesis Eq. 37), with its rotational
+    rates where it has them (free DOF)."""
     g = mount_transform(system)[index]
-    return g.T @ (system.mounts[index].stiffness_tensor / ratio) @ g
+    mount = system.mounts[index]
+    out = g.T @ (mount.stiffness_tensor / ratio) @ g
+    if any(mount.rotational_rates):
+        top = _topology(system)[index:index + 1]
+        full = kernel.rotational_stiffness(mount.rotational_tensor[None] / ratio, top, system.n_coordinates)
+        free = system.free_index
+        out = out + full[np.ix_(free, free)]
+    return out
+
+
+def _topology(system: EngineSystem) -> tuple:
+    """((base, carried) body indices of each mount, -1: ground)."""
+    lay = kernel.Layout.of(system)
+    return tuple(zip(lay.base, lay.carried))
 
 
 @dataclass(frozen=True)
