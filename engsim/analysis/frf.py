@@ -513,7 +513,7 @@ def mount_moments(system: EngineSystem, x, omega, damping: str = "both"):
         c_rot = np.array([mt.rotational_viscous for mt in system.mounts])
         kl = kl + 1j * np.asarray(omega)[:, None, None] * c_rot[None]
     x = np.asarray(x)
-    if getattr(system, "is_reduced", False):  # bodies with held DOF: per-body 6-vectors, held entries 0
+    if x.shape[-1] != 6 * system.n_bodies:  # free-DOF vectors of bodies with held DOF: per-body 6-vectors
         x = system.expand(x)
     xb = x.reshape(len(omega), system.n_bodies, 6)
     index = {b.name: i for i, b in enumerate(system.all_bodies)}

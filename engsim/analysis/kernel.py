@@ -171,6 +171,13 @@ def relative_rotation(x, topology) -> np.ndarray:
     return th
 
 
+def _nonzero(top):
+    """The per-mode largest resultants to divide by, 1 where a mode sends nothing through any mount (a mode
+    that only turns a body on purely rotational mounts, or only translates it on purely rotational ones): its
+    normalized forces (or moments) are then zeros, not NaN."""
+    return np.where(top > 0, top, 1.0)
+
+
 def mount_moments(tensors, theta) -> np.ndarray:
     """(..., modes, m, 4): each mount's moment ``Q diag(k_rot) Q^T (theta_c - theta_b)`` (reference axes MX,
     MY, MZ, and the resultant) for each mode, from (..., m, 3, 3) rotational tensors and (..., m, 3, modes)
@@ -547,15 +554,16 @@ def _solve_chunk_reduced(arrays, ratio, forces, keep_matrices) -> BatchSolution:
         static[np.ix_(np.flatnonzero(good), free)] = np.linalg.solve(
             k_static[good], gravity_load(arrays)[good][:, free][..., None])[..., 0]
     static_mounts = relative_deflection(arrays, static[..., None])[..., 0]
-    mf = None
+    mf = mm = None
     if forces:
         f = mount_stiffness_tensors(arrays.rates, arrays.angles) @ relative_deflection(arrays, expand_rows(lay, v))
         res = np.linalg.norm(f, axis=-2)
         mf = np.swapaxes(np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1), 1, 2)
         with np.errstate(invalid="ignore", divide="ignore"):
-            mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+            mf = mf / _nonzero(mf[..., 3].max(axis=-1))[..., None, None]
+        mm = _batch_moments(arrays, expand_rows(lay, v))
     return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
-                         static=static, static_mounts=static_mounts, mount_forces=mf,
+                         static=static, static_mounts=static_mounts, mount_forces=mf, mount_moments=mm,
                          mass=mass if keep_matrices else None, stiffness=k if keep_matrices else None)
 
 
@@ -614,7 +622,7 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
         mf = np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1)  # (N, m, modes, 4)
         mf = np.swapaxes(mf, 1, 2)  # (N, modes, m, 4)
         with np.errstate(invalid="ignore", divide="ignore"):
-            mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+            mf = mf / _nonzero(mf[..., 3].max(axis=-1))[..., None, None]
         mm = _batch_moments(arrays, v)
     return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
                          static=static, static_mounts=static_mounts, mount_forces=mf, mount_moments=mm,
@@ -690,7 +698,7 @@ def _solve_chunk_preloaded(arrays, ratio, forces, keep_matrices) -> BatchSolutio
         res = np.linalg.norm(f, axis=-2)
         mf = np.swapaxes(np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1), 1, 2)
         with np.errstate(invalid="ignore", divide="ignore"):
-            mf = mf / mf[..., 3].max(axis=-1)[..., None, None]
+            mf = mf / _nonzero(mf[..., 3].max(axis=-1))[..., None, None]
         mm = _batch_moments(arrays, v)
     return BatchSolution(layout=lay, ok=ok, error=errors, omega2=w, vectors=v, kinetic_energy_percent=ke,
                          static=static, static_mounts=static_mounts, mount_forces=mf, mount_moments=mm,
@@ -923,7 +931,7 @@ class SmallSolution:
         res = np.linalg.norm(f, axis=-2)
         mf = np.concatenate([np.swapaxes(f, -1, -2), res[..., None]], axis=-1).swapaxes(0, 1)  # (modes, m, 4)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return mf / mf[..., 3].max(axis=-1)[:, None, None]
+            return mf / _nonzero(mf[..., 3].max(axis=-1))[:, None, None]
 
 
 def _small_deflections(arms, topology, x):

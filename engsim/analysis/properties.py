@@ -366,7 +366,8 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     out = np.empty((v.shape[1], system.n_mounts, 4))
     out[..., :3] = np.transpose(f, (2, 0, 1))
     out[..., 3] = np.linalg.norm(out[..., :3], axis=-1)
-    out /= out[:, :, 3].max(axis=1)[:, None, None]
+    top = out[:, :, 3].max(axis=1)
+    out /= np.where(top > 0, top, 1.0)[:, None, None]  # a mode no mount's translation carries: zeros
     return out
 
 
