@@ -7,7 +7,10 @@ rotation vector of its orientation (axis * angle, the same in world and body
 axes), and the analytic velocities are ``(v, omega_world)``; the conversions
 below are explicit, body by body.  A system of n bodies has 6n DOF, body after
 body in the order of the model's free joints (:func:`engsim.sim.spec.build_spec`
-adds them in the order of ``system.all_bodies``).  Runs are batched with
+adds them in the order of ``system.all_bodies``).  A body with fewer than six
+DOF is a set of slides and hinges (:func:`layout`): its analytic DOF are its
+joint coordinates (hinge angles: the rotation vector to first order), so that
+the state has the system's nf free DOF, engine first, each body in DOF order.  Runs are batched with
 :func:`mujoco.rollout.rollout` (threads = cores), with no Python loop per step.
 """
 
@@ -23,7 +26,7 @@ from mujoco import rollout as _rollout
 
 from engsim.errors import OptionError, SimulationError
 
-__all__ = ["quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
+__all__ = ["layout", "BodyCoordinates", "n_dof", "velocity_map", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
            "Trajectory", "run", "pool", "trajectory_bytes", "dof_jacobian", "n_bodies", "STATE_SPEC",
            "CHUNK_STEPS", "MAX_TRAJECTORY_BYTES"]
 
@@ -79,6 +82,90 @@ def dof_jacobian(quat) -> np.ndarray:
     return e
 
 
+_DOFS = ("X", "Y", "Z", "THETAX", "THETAY", "THETAZ")
+
+
+@dataclass(frozen=True)
+class BodyCoordinates:
+    """Where one system body's coordinates lie in a model: its MuJoCo body id, its first qpos and qvel
+    addresses, and its free DOF (indices into X, Y, Z, THETAX, THETAY, THETAZ; all six for a free joint)."""
+
+    body: int
+    qpos: int
+    qvel: int
+    dofs: tuple
+    free: bool
+
+    @property
+    def n(self) -> int:
+        return len(self.dofs)
+
+
+def layout(model) -> tuple:
+    """The system bodies of an engsim model, in joint order (:class:`BodyCoordinates` each): a free joint, or
+    the slides and hinges ``<body>_X`` ... ``<body>_THETAZ`` of a body with fewer than six DOF
+    (:func:`engsim.sim.spec.build_spec`).  OptionError for a model with any other joint."""
+    nj = int(model.njnt)
+    out, j = [], 0
+    free_t = mujoco.mjtJoint.mjJNT_FREE
+    while j < nj:
+        body = int(model.jnt_bodyid[j])
+        if int(model.jnt_type[j]) == free_t:
+            out.append(BodyCoordinates(body, int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j]), tuple(range(6)), True))
+            j += 1
+            continue
+        bname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+        dofs = []
+        start = j
+        while j < nj and int(model.jnt_bodyid[j]) == body:
+            jname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+            tag = jname[len(bname) + 1:] if jname.startswith(bname + "_") else ""
+            kind = int(model.jnt_type[j])
+            if tag not in _DOFS:
+                dofs = None
+                break
+            want = mujoco.mjtJoint.mjJNT_SLIDE if _DOFS.index(tag) < 3 else mujoco.mjtJoint.mjJNT_HINGE
+            if kind != want or (dofs and _DOFS.index(tag) <= dofs[-1]):
+                dofs = None
+                break
+            dofs.append(_DOFS.index(tag))
+            j += 1
+        if not dofs:
+            raise OptionError(f"expected a model of engsim bodies only (free joints, or the slides and hinges "
+                              f"<body>_X ... <body>_THETAZ of a reduced body), got nq={model.nq}, nv={model.nv}, "
+                              f"{nj} joints; build it with engsim.sim.spec.build_model")
+        out.append(BodyCoordinates(body, int(model.jnt_qposadr[start]), int(model.jnt_dofadr[start]), tuple(dofs),
+                                   False))
+    if not out or sum(b.n for b in out) != model.nv:
+        raise OptionError(f"expected a model of engsim bodies only, got nq={model.nq}, nv={model.nv}, {nj} joints; "
+                          "build it with engsim.sim.spec.build_model")
+    return tuple(out)
+
+
+def _all_free(model) -> bool:
+    nj = int(model.njnt)
+    return nj > 0 and model.nq == 7 * nj and model.nv == 6 * nj and all(
+        int(t) == mujoco.mjtJoint.mjJNT_FREE for t in model.jnt_type)
+
+
+def n_dof(model) -> int:
+    """The analytic DOF of an engsim model: 6 per free body, one per joint of a reduced body (= ``nv``)."""
+    return sum(b.n for b in layout(model))
+
+
+def velocity_map(model, qpos) -> np.ndarray:
+    """(nv, nv) ``E`` with ``xdot = E qvel`` at ``qpos``: a free body's block as :func:`dof_jacobian`, a reduced
+    body's the identity (its analytic DOF are its joint coordinates: the hinge angles, equal to the rotation
+    vector to first order)."""
+    e = np.eye(model.nv)
+    q = np.asarray(qpos, float)
+    for b in layout(model):
+        if b.free:
+            r = quat_to_matrix(q[b.qpos + 3:b.qpos + 7])
+            e[b.qvel + 3:b.qvel + 6, b.qvel + 3:b.qvel + 6] = r
+    return e
+
+
 def _layout(model):
     """Column offsets of time, qpos and qvel in a FULLPHYSICS state (they lead it)."""
     t_size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
@@ -86,25 +173,46 @@ def _layout(model):
 
 
 def n_bodies(model) -> int:
-    """Number of free bodies of an engsim model (its joints are all free joints)."""
-    nj = int(model.njnt)
-    free = mujoco.mjtJoint.mjJNT_FREE
-    if nj == 0 or model.nq != 7 * nj or model.nv != 6 * nj or any(int(t) != free for t in model.jnt_type):
-        raise OptionError(f"expected a model of free bodies only (7 qpos, 6 qvel per joint), got nq={model.nq}, "
-                          f"nv={model.nv}, {nj} joints; build it with engsim.sim.spec.build_model")
-    return nj
+    """Number of system bodies of an engsim model (free joints, or a reduced body's slides and hinges)."""
+    if _all_free(model):
+        return int(model.njnt)
+    return len(layout(model))
 
 
 def _positions(model, cg) -> np.ndarray:
     """(n, 3): the reference positions of the bodies' C.G.s (``cg`` (3,) for one body, (n, 3))."""
     n = n_bodies(model)
     if cg is None:
-        return model.qpos0.reshape(n, 7)[:, :3].copy()
+        if _all_free(model):
+            return model.qpos0.reshape(n, 7)[:, :3].copy()
+        return np.array([model.body_pos[b.body] for b in layout(model)], float)
     pos = np.asarray(cg, float).reshape(-1, 3)
     if pos.shape != (n, 3):
         raise OptionError(f"expected the reference C.G. of each of the model's {n} bodies ({n} x 3 numbers), "
                           f"got shape {np.shape(cg)}")
     return pos
+
+
+def _reduced_qpos(model, pos, x, v):
+    """(qpos, qvel) (nbatch, nq), (nbatch, nv) of analytic ``x``, ``v`` (nbatch, nf) on a model with reduced
+    bodies: a free body as in :func:`initial_states`, a reduced body's joint coordinates equal to its DOF."""
+    lay = layout(model)
+    qpos = np.repeat(np.asarray(model.qpos0, float)[None], len(x), axis=0)
+    qvel = np.zeros((len(x), model.nv))
+    col = 0
+    for i, b in enumerate(lay):
+        xs, vs = x[:, col:col + b.n], v[:, col:col + b.n]
+        if b.free:
+            quat = quat_from_rotvec(xs[:, 3:])
+            qpos[:, b.qpos:b.qpos + 3] = pos[i] + xs[:, :3]
+            qpos[:, b.qpos + 3:b.qpos + 7] = quat
+            qvel[:, b.qvel:b.qvel + 3] = vs[:, :3]
+            qvel[:, b.qvel + 3:b.qvel + 6] = np.einsum("bji,bj->bi", quat_to_matrix(quat), vs[:, 3:])
+        else:
+            qpos[:, b.qpos:b.qpos + b.n] = xs
+            qvel[:, b.qvel:b.qvel + b.n] = vs
+        col += b.n
+    return qpos, qvel
 
 
 def initial_states(model, cg, x0, v0=None) -> np.ndarray:
@@ -119,21 +227,26 @@ def initial_states(model, cg, x0, v0=None) -> np.ndarray:
     v0 : (nbatch, 6n) float, m/s and rad/s (world axes), optional
     """
     pos = _positions(model, cg)
-    nd = 6 * len(pos)
+    full = _all_free(model)
+    nd = 6 * len(pos) if full else model.nv
     x0 = np.atleast_2d(np.asarray(x0, float))
     v0 = np.zeros_like(x0) if v0 is None else np.atleast_2d(np.asarray(v0, float))
     if x0.shape[-1] != nd or v0.shape != x0.shape:
-        raise OptionError(f"initial states need {nd} DOF each (6 per body), got x0 {x0.shape} and v0 {v0.shape}")
+        raise OptionError(f"initial states need {nd} DOF each (the system's free DOF), got x0 {x0.shape} and "
+                          f"v0 {v0.shape}")
     data = mujoco.MjData(model)
     mujoco.mj_resetData(model, data)
     template = np.empty(mujoco.mj_stateSize(model, STATE_SPEC))
     mujoco.mj_getState(model, data, template, STATE_SPEC)
     n = len(pos)
-    xb, vb = x0.reshape(len(x0), n, 6), v0.reshape(len(v0), n, 6)
-    quat = quat_from_rotvec(xb[..., 3:])
-    qpos = np.concatenate([pos[None] + xb[..., :3], quat], axis=-1).reshape(len(x0), 7 * n)
-    w_body = np.einsum("bnji,bnj->bni", quat_to_matrix(quat), vb[..., 3:])  # world -> body axes
-    qvel = np.concatenate([vb[..., :3], w_body], axis=-1).reshape(len(x0), 6 * n)
+    if full:
+        xb, vb = x0.reshape(len(x0), n, 6), v0.reshape(len(v0), n, 6)
+        quat = quat_from_rotvec(xb[..., 3:])
+        qpos = np.concatenate([pos[None] + xb[..., :3], quat], axis=-1).reshape(len(x0), 7 * n)
+        w_body = np.einsum("bnji,bnj->bni", quat_to_matrix(quat), vb[..., 3:])  # world -> body axes
+        qvel = np.concatenate([vb[..., :3], w_body], axis=-1).reshape(len(x0), 6 * n)
+    else:
+        qpos, qvel = _reduced_qpos(model, pos, x0, v0)
     _, iq, iv = _layout(model)
     out = np.repeat(template[None], len(x0), axis=0)
     out[:, iq:iq + model.nq] = qpos
@@ -142,11 +255,22 @@ def initial_states(model, cg, x0, v0=None) -> np.ndarray:
 
 
 def analytic_state(model, cg, qpos, qvel):
-    """Analytic ``(x, v)`` (..., 6n) of ``qpos`` (..., 7n) and ``qvel`` (..., 6n)."""
+    """Analytic ``(x, v)`` (..., 6n) of ``qpos`` (..., 7n) and ``qvel`` (..., 6n); (..., nf) of (..., nq),
+    (..., nv) on a model with reduced bodies (their joint coordinates are their DOF)."""
     pos = _positions(model, cg)
     n = len(pos)
     qpos = np.asarray(qpos, float)
     qvel = np.asarray(qvel, float)
+    if not _all_free(model):
+        xs, vs = [], []
+        for i, b in enumerate(layout(model)):
+            if b.free:
+                xi, vi = _free_state(qpos[..., b.qpos:b.qpos + 7], qvel[..., b.qvel:b.qvel + 6], pos[i])
+            else:
+                xi, vi = qpos[..., b.qpos:b.qpos + b.n], qvel[..., b.qvel:b.qvel + b.n]
+            xs.append(xi)
+            vs.append(vi)
+        return np.concatenate(xs, -1), np.concatenate(vs, -1)
     qp = qpos.reshape(qpos.shape[:-1] + (n, 7))
     qv = qvel.reshape(qvel.shape[:-1] + (n, 6))
     quat = qp[..., 3:7]
@@ -155,6 +279,14 @@ def analytic_state(model, cg, qpos, qvel):
     x = np.concatenate([qp[..., :3] - pos, rot], -1)
     v = np.concatenate([qv[..., :3], vel_w], -1)
     return x.reshape(qpos.shape[:-1] + (6 * n,)), v.reshape(qvel.shape[:-1] + (6 * n,))
+
+
+def _free_state(qp, qv, pos):
+    """One free body's analytic (x, v) (..., 6) of its qpos (..., 7) and qvel (..., 6)."""
+    quat = qp[..., 3:7]
+    vel_w = np.einsum("...ij,...j->...i", quat_to_matrix(quat), qv[..., 3:6])
+    return (np.concatenate([qp[..., :3] - pos, rotvec_from_quat(quat)], -1),
+            np.concatenate([qv[..., :3], vel_w], -1))
 
 
 @dataclass(frozen=True)
@@ -214,7 +346,8 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
     ``2 decimate``, ...; ``time`` is the time after those steps).
     ``wrench`` (nbatch, nstep, 6) or (nbatch, nstep, 6n), optional: force (N)
     and torque (N*m) in world axes applied at the C.G. of the first body
-    (the engine), or of every body, during each step (``xfrc_applied``); free
+    (the engine), or of every body (six each, whatever DOF it has: its joints
+    take the components they can move along), during each step (``xfrc_applied``); free
     runs without it.  ``pool``: a :func:`pool` to run on (default: a new one
     per call).  ``progress(done, total)``, optional: steps done of all steps,
     after each piece of :data:`CHUNK_STEPS`.
@@ -242,7 +375,7 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
     decimate = int(decimate)
     if nstep < 1 or decimate < 1:
         raise OptionError(f"a run needs at least one step and decimate >= 1, got {nstep} steps, decimate {decimate}")
-    need = trajectory_bytes(nbatch, nstep, 6 * len(pos), decimate)
+    need = trajectory_bytes(nbatch, nstep, max(6 * len(pos), first.nv), decimate)
     if need > MAX_TRAJECTORY_BYTES:
         raise OptionError(f"{nbatch} runs of {nstep} steps would keep {need / 1024 ** 3:.3g} GiB of trajectory, more "
                           f"than the limit of {MAX_TRAJECTORY_BYTES / 1024 ** 3:g} GiB; shorten the runs, use a "
@@ -254,6 +387,7 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
         if wrench.ndim != 3 or wrench.shape[-1] % 6 or nw not in (1, len(pos)) or wrench.shape[1] < nstep:
             raise OptionError(f"wrench must be (nbatch, nstep >= {nstep}, 6 or {6 * len(pos)}), got {wrench.shape}")
     t0, iq, iv = _layout(first)
+    bodies = [b.body for b in layout(first)]
     own = pool is None
     runner = _rollout.Rollout(nthread=min(threads or os.cpu_count() or 1, nbatch)) if own else pool
     datas = [mujoco.MjData(first) for _ in range(max(1, runner.nthread))]
@@ -269,7 +403,7 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
             if wrench is not None:
                 control = np.zeros((nbatch, n, 6 * first.nbody))
                 for i in range(wrench.shape[-1] // 6):
-                    body = int(first.jnt_bodyid[i])
+                    body = bodies[i]
                     control[:, :, 6 * body:6 * body + 6] = wrench[:, done:done + n, 6 * i:6 * i + 6]
                 state, _ = runner.rollout(models or first, datas, state0, control,
                                           control_spec=mujoco.mjtState.mjSTATE_XFRC_APPLIED, nstep=n)

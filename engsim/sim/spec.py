@@ -4,7 +4,12 @@ One free body per rigid body, named after it (``engine``, ``cradle``, ...,
 free joints ``<body>_free``), with the measured mass and the full inertia
 tensor about its C.G. (``fullinertia``, products included, ``ipos`` set to
 zero so the body frame origin IS the C.G.), placed at the C.G.'s global
-coordinates with its frame parallel to the reference axes.  The GEOENG
+coordinates with its frame parallel to the reference axes.  A body with fewer
+than six DOF (``dofs``) has instead one slide ``<body>_X`` ... and one hinge
+``<body>_THETAX`` ... (through its C.G.) per free DOF, in DOF_NAMES order, and
+the :func:`completed_inertia` (stated in the file's comment, :func:`model_notes`).
+Rotational mount rates are site actuators between the two bodies
+(:func:`_add_rotational`: MuJoCo evaluates the moment; the weld backend refuses them).  The GEOENG
 wireframe (or a box spanning the engine's mounts) is drawn on the engine;
 every other body gets a box spanning its mounts, in another colour.  Every
 mount has a site ``<mount>_site`` on the body it carries, at the mount point.
@@ -67,7 +72,7 @@ import mujoco
 from engsim.analysis import properties
 from engsim.errors import ModelError, OptionError
 from engsim.io.geoeng import Geometry, box_geometry
-from engsim.model.system import GROUND, EngineSystem, MountCurve, require_full
+from engsim.model.system import DOF_NAMES, GROUND, EngineSystem, MountCurve, require_full
 from engsim.sim import curves as _curves
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOUNT_BACKENDS
 from engsim.sim.elements import ANCHOR_LENGTH, AXIS_TAGS
@@ -77,7 +82,8 @@ __all__ = ["build_spec", "build_model", "to_xml", "mount_axes", "ANCHOR_LENGTH",
            "AXIS_NAMES", "WELD_IMPEDANCE", "DEFAULT_TIMESTEP", "DEFAULT_INTEGRATOR",
            "geometry_or_box", "body_box", "body_geometries", "reference_positions", "matrix_quat", "up_rotation",
            "ENGINE_RGBA", "BODY_RGBA",
-           "BODY_FACE_RGBA", "refuse_rotational"]
+           "BODY_FACE_RGBA", "refuse_rotational", "completed_inertia", "joint_names", "model_notes",
+           "POINT_MASS_RADIUS"]
 
 #: The element-name tags of the local axes (``<mount>_foreaft``: :data:`engsim.sim.elements.MJCF_AXIS_TAG`).
 AXIS_NAMES = AXIS_TAGS
@@ -159,18 +165,94 @@ def _check_triangle(body):
                          hint="check the moments and products of inertia; a flat frame's thickness adds to A + B")
 
 
+#: The inertia radius of a body whose joints are all slides (a point mass): MuJoCo needs a positive inertia,
+#: which no free DOF feels; ``mass * POINT_MASS_RADIUS^2`` about every axis (m).
+POINT_MASS_RADIUS = 1e-3
+
+
+def completed_inertia(body) -> tuple:
+    """``(tensor (3, 3) kg*m^2, note)``: the inertia MuJoCo gets for ``body``.  Six DOF, or all three rotations
+    free: the measured tensor.  No free rotation: isotropic ``mass * POINT_MASS_RADIUS^2``.  Some rotations
+    held: the free rotations' block as measured, the products with a held axis 0 and each held moment the
+    largest principal moment of the free block, so that every triangle rule ``A + B >= C`` holds (the held
+    axes' velocities are 0: their moments and products never enter the dynamics)."""
+    free = np.asarray(body.free_mask[3:], bool)
+    i = np.array(body.inertia_array, float)
+    if free.all():
+        return i, ""
+    if not free.any():
+        r = body.mass * POINT_MASS_RADIUS ** 2
+        return np.eye(3) * r, (f"body {body.name!r}: no free rotation, inertia diag({r:.6g}, {r:.6g}, {r:.6g}) "
+                               f"kg*m^2 = mass * ({POINT_MASS_RADIUS * 1e3:g} mm)^2 (it does not enter the dynamics)")
+    f = np.flatnonzero(free)
+    held = np.flatnonzero(~free)
+    top = float(np.linalg.eigvalsh(i[np.ix_(f, f)]).max())
+    out = np.zeros((3, 3))
+    out[np.ix_(f, f)] = i[np.ix_(f, f)]
+    out[held, held] = top
+    axes = ", ".join("XYZ"[k] for k in held)
+    return out, (f"body {body.name!r}: rotations about {axes} held, inertia completed to "
+                 f"[{', '.join(_g(v) for v in out.ravel())}] kg*m^2 (held moments = the free block's largest "
+                 "principal moment, their products 0, so that A + B >= C; they do not enter the dynamics)")
+
+
+def _g(v) -> str:
+    return f"{float(v):.9g}"
+
+
+def joint_names(body) -> tuple:
+    """The MuJoCo joints of ``body`` in qpos/qvel order: ``(<body>_free,)`` for six DOF, else one slide
+    ``<body>_X`` ... then one hinge ``<body>_THETAX`` ... per free DOF, in DOF_NAMES order."""
+    if not body.is_reduced:
+        return (f"{body.name}_free",)
+    return tuple(f"{body.name}_{d}" for d in body.dofs)
+
+
 def _add_body(spec, body, name):
-    """A free body at the C.G. with the measured inertia (``ipos`` explicit: see the GUIDE's pitfalls)."""
-    _check_triangle(body)
+    """A body at the C.G. with the measured inertia (``ipos`` explicit: see the GUIDE's pitfalls): a free joint
+    for six DOF, else a slide along each free translation's reference axis and a hinge through the C.G. about
+    each free rotation's, in DOF_NAMES order (MuJoCo composes a body's hinges in that order, so its orientation
+    is ``R_X(a) R_Y(b) R_Z(c)``: the same as the rotation vector to first order), and the
+    :func:`completed_inertia`."""
     mb = spec.worldbody.add_body(name=name, pos=list(body.cg))
-    mb.add_freejoint(name=f"{name}_free")
-    i = body.inertia_array
+    if body.is_reduced:
+        for d in body.dofs:
+            k = list(DOF_NAMES).index(d)
+            axis = [0.0, 0.0, 0.0]
+            axis[k % 3] = 1.0
+            mb.add_joint(name=f"{name}_{d}", type=mujoco.mjtJoint.mjJNT_SLIDE if k < 3 else mujoco.mjtJoint.mjJNT_HINGE,
+                         axis=axis, pos=[0.0, 0.0, 0.0])
+        i, _ = completed_inertia(body)
+    else:
+        _check_triangle(body)
+        mb.add_freejoint(name=f"{name}_free")
+        i = body.inertia_array
     mb.explicitinertial = True
     mb.mass = body.mass
     mb.ipos = [0.0, 0.0, 0.0]
     mb.iquat = [1.0, 0.0, 0.0, 0.0]
     mb.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
     return mb
+
+
+def model_notes(system: EngineSystem) -> str:
+    """The generated file's comment for reduced bodies and rotational rates (empty when there is none)."""
+    lines = []
+    for b in system.all_bodies:
+        if b.is_reduced:
+            hinges = [d for d in b.dofs if d.startswith("THETA")]
+            lines.append(f"body {b.name!r}: dofs {list(b.dofs)} as joints {list(joint_names(b))} (slides along the "
+                         "reference axes, hinges through the C.G.; hinges composed in this order, "
+                         + ("R = " + " ".join(f"R_{h[-1]}" for h in hinges) if hinges else "none") + ")")
+            note = completed_inertia(b)[1]
+            if note:
+                lines.append(note)
+    if any(m.has_rotational for m in system.mounts):
+        lines.append("rotational mount rates: per mount axis a site actuator <mount>_<axis>_rot between the site "
+                     "<mount>_rot (carried body) and the refsite <mount>_rot_ref (base), both in the mount's P, Q, R "
+                     "axes, gear (0, 0, 0, axis), gainprm 0, biastype affine, biasprm (0, -k, -c): the moment "
+                     "-k theta - c theta_dot about the axis, theta the relative rotation vector in the mount axes")
+    return "\n".join(lines)
 
 
 def up_rotation(up) -> np.ndarray:
@@ -268,9 +350,11 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     OptionError
         For an unknown backend or integrator, or a non-positive timestep.
     """
-    require_full(system, "the MuJoCo model")
     _check_build_options(system, mounts, gravity, rate_scale, preload, timestep, curves, dynamic)
     spec = _new_spec(system, timestep, integrator, gravity)
+    notes = model_notes(system)
+    if notes:
+        spec.comment = notes
     wires = body_geometries(system, geometry)
     size = max(wires[0].extent, 0.2)
     spec.stat.center = np.array(system.body.cg).tolist()
@@ -312,6 +396,8 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
             body.add_geom(name=f"{name}_block", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03 * size, 0.02 * size, 0.02 * size],
                           pos=off.tolist(), quat=matrix_quat(ax.T).tolist(), rgba=[0.2, 0.2, 0.2, 1],
                           group=_GROUP_MOUNT)
+        if mount.has_rotational:
+            _add_rotational(spec, body, base, mount, off, pos - base_origin, ax, rate_scale, damping)
         if mounts == "tendon" and curves:
             _add_curve_axes(spec, base, mount, pos - base_origin, ax, static_curves[mi], rate_scale, damping, size)
         elif mounts == "tendon":
@@ -336,25 +422,52 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     return spec
 
 
-def refuse_rotational(system: EngineSystem) -> None:
-    """ModelError (one line) when a mount of ``system`` has rotational rates or damping: the MuJoCo models do
-    not build them yet (the analytic commands do)."""
+def _add_rotational(spec, body, base, mount, off, base_point, ax, rate_scale, damping):
+    """A mount's rotational rates as site actuators (one per axis with a rate or a viscous coefficient):
+    the site ``<mount>_rot`` on the carried body and the refsite ``<mount>_rot_ref`` on the base, both at the
+    mount point with the mount's P, Q, R axes; ``gear (0, 0, 0, e_j)`` makes the actuator's length the relative
+    rotation vector's component about axis j in the refsite's frame, and the affine bias
+    ``(0, -k, -c)`` (gain 0) its force: the moment ``-k theta - c theta_dot`` (MuJoCo evaluates it; its
+    derivative is in every linearization of ``qfrc_actuator``)."""
+    quat = matrix_quat(ax.T).tolist()
+    name = mount.name
+    body.add_site(name=f"{name}_rot", pos=list(map(float, off)), quat=quat)
+    base.add_site(name=f"{name}_rot_ref", pos=list(map(float, base_point)), quat=quat)
+    for j, tag in enumerate(AXIS_TAGS):
+        k = float(mount.rotational_rates[j]) * rate_scale
+        c = float(mount.rotational_viscous[j]) if damping else 0.0
+        if k == 0.0 and float(mount.rotational_viscous[j]) == 0.0:
+            continue
+        gear = [0.0] * 6
+        gear[3 + j] = 1.0
+        act = spec.add_actuator(name=f"{name}_{tag}_rot", trntype=mujoco.mjtTrn.mjTRN_SITE, target=f"{name}_rot",
+                                refsite=f"{name}_rot_ref", gear=gear)
+        act.gainprm[0] = 0.0
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.biasprm[:3] = [0.0, -k, -c]
+
+
+def refuse_rotational(system: EngineSystem, what: str = "this MuJoCo model") -> None:
+    """ModelError (one line) when a mount of ``system`` has rotational rates or damping, which ``what`` does
+    not build (the weld backend's connect constraints carry forces only)."""
     for m in system.mounts:
         if getattr(m, "has_rotational", False):
-            raise ModelError(f"mount {m.name!r} has rotational rates or damping, which the MuJoCo model does not "
-                             "build yet", field=f"{m.name}.rotational_rates",
-                             hint="use the analytic commands (solve, frf, static, sensitivity), or set the "
-                                  "rotational rates to 0 for MuJoCo")
+            raise ModelError(f"mount {m.name!r} has rotational rates or damping, which {what} does not build",
+                             field=f"{m.name}.rotational_rates",
+                             hint="use the tendon backend (mounts = tendon), or set the rotational rates to 0")
 
 
 def _check_build_options(system, mounts, gravity, rate_scale, preload, timestep, curves, dynamic):
     """OptionError for a combination :func:`build_spec` cannot build, before anything is built (and ModelError
     for a model it cannot build yet: rotational mount rates)."""
-    refuse_rotational(system)
     if mounts not in MOUNT_BACKENDS:
         raise OptionError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
+    if mounts == "weld":
+        refuse_rotational(system, "the weld backend")
     if curves and mounts != "tendon":
         raise OptionError('mount curves are built with the tendon backend; drop mounts="weld"')
+    if dynamic and system.is_reduced:
+        require_full(system, "the lumped dynamic-stiffness models in MuJoCo")
     if dynamic and (mounts != "tendon" or curves or (gravity if preload is None else preload)):
         raise OptionError("the lumped dynamic-stiffness models are built with the tendon backend about the unloaded "
                           'design position; drop mounts="weld", the curves and the gravity preload')
@@ -524,6 +637,7 @@ def to_xml(spec: mujoco.MjSpec) -> str:
     sites = {si.name: si for si in spec.sites}
     bodies = {b.name: b for b in spec.bodies}
     tendons = {t.name: t for t in spec.tendons}
+    actuators = {a.name: a for a in spec.actuators}
     for el in root.iter():
         name = el.get("name")
         if el.tag == "site" and name in sites:
@@ -549,10 +663,16 @@ def to_xml(spec: mujoco.MjSpec) -> str:
             j = spec.joint(name)
             el.set("axis", _num(j.axis))
             el.set("damping", _num(np.atleast_1d(j.damping)[0]))
+        elif el.tag == "general" and name in actuators:  # a rotational mount rate
+            a = actuators[name]
+            el.set("gear", _num(a.gear))
+            el.set("biasprm", _num(a.biasprm[:3]))
         elif el.tag == "connect" and name:
             eq = spec.equality(name)
             el.set("solref", _num(eq.solref))
             el.set("solimp", _num(eq.solimp))
+    if spec.comment:  # ElementTree drops comments: the notes on reduced bodies and rotational rates
+        root.insert(0, ET.Comment(" " + spec.comment.replace("--", "- -").replace("\n", "\n  ") + " "))
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
 
@@ -566,8 +686,8 @@ def _model_name(title: str) -> str:
 def build_model(system: EngineSystem, *, extra_damping=None, **kwargs) -> mujoco.MjModel:
     """Compile :func:`build_spec`; a compile error names the mount element.
 
-    ``extra_damping`` (6n,), N*s/m and N*m*s/rad, body after body, is set as
-    the free joints' per-DOF damping (linear in world axes, angular in body
+    ``extra_damping`` (nv,), N*s/m and N*m*s/rad, body after body, is set as
+    the joints' per-DOF damping (a free joint's linear in world axes, angular in body
     axes); it settles static runs quickly without changing the equilibrium.
     """
     spec = build_spec(system, **kwargs)
@@ -578,6 +698,6 @@ def build_model(system: EngineSystem, *, extra_damping=None, **kwargs) -> mujoco
     if extra_damping is not None:
         extra = np.asarray(extra_damping, float).ravel()
         if extra.shape != (model.nv,):
-            raise OptionError(f"extra_damping must have {model.nv} values (6 per body), got {extra.size}")
+            raise OptionError(f"extra_damping must have {model.nv} values (one per free DOF), got {extra.size}")
         model.dof_damping[:] = extra
     return model

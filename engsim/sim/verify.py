@@ -320,25 +320,21 @@ def linearize(model, cg, *, eps: float = FD_EPS):
     """MuJoCo's own linearization about the reference pose, in analytic DOF.
 
     ``cg``: the bodies' reference C.G.s, (3,) or (n, 3) (None: the model's).
-    Returns ``(M, K)``, (6n, 6n): ``M = E^-T M_q E^-1`` from ``mj_fullM`` and
-    ``K`` from central differences of ``qfrc_passive + qfrc_constraint``
-    (converted to analytic generalized forces ``E^-T qfrc``) w.r.t. analytic
+    Returns ``(M, K)``, (nf, nf) (6n for six-DOF bodies): ``M = E^-T M_q E^-1`` from ``mj_fullM`` and
+    ``K`` from central differences of ``qfrc_passive + qfrc_constraint + qfrc_actuator`` (the tendons, the
+    constraints and the rotational mount rates' site actuators, all as MuJoCo evaluates them;
+    converted to analytic generalized forces ``E^-T qfrc``) w.r.t. analytic
     displacements, with ``E`` the per-body velocity map of
-    :func:`engsim.sim.rollout.dof_jacobian`.
+    :func:`engsim.sim.rollout.velocity_map` (a reduced body's joints are its DOF).
     """
-    nb = simulate.n_bodies(model)
-    nd = 6 * nb
+    nd = simulate.n_dof(model)
     data = mujoco.MjData(model)
-
-    def quats():
-        return data.qpos.reshape(nb, 7)[:, 3:7]
-
     state = simulate.initial_states(model, cg, np.zeros((1, nd)))[0]
     mujoco.mj_setState(model, data, state, simulate.STATE_SPEC)
     mujoco.mj_forward(model, data)
     mq = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, mq)
-    e_inv = np.linalg.inv(simulate.dof_jacobian(quats()))
+    e_inv = np.linalg.inv(simulate.velocity_map(model, data.qpos))
     m = e_inv.T @ mq @ e_inv
     k = np.zeros((nd, nd))
     for j in range(nd):
@@ -348,8 +344,8 @@ def linearize(model, cg, *, eps: float = FD_EPS):
             x[0, j] = sgn * eps
             mujoco.mj_setState(model, data, simulate.initial_states(model, cg, x)[0], simulate.STATE_SPEC)
             mujoco.mj_forward(model, data)
-            e_inv = np.linalg.inv(simulate.dof_jacobian(quats()))
-            forces.append(e_inv.T @ (data.qfrc_passive + data.qfrc_constraint))
+            e_inv = np.linalg.inv(simulate.velocity_map(model, data.qpos))
+            forces.append(e_inv.T @ (data.qfrc_passive + data.qfrc_constraint + data.qfrc_actuator))
         k[:, j] = -(forces[0] - forces[1]) / (2 * eps)
     return m, k
 
@@ -451,8 +447,12 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
         identification does not find every mode, overdamped modes (nothing to
         fit a decay to).
     """
-    mjcf.refuse_rotational(system)  # not built in MuJoCo yet: one line before any work
     opt = VerifyOptions.of(options, **kwargs)
+    if opt.mounts == "weld":  # connect constraints carry forces only: one line before any work
+        mjcf.refuse_rotational(system, "the weld backend")
+    if system.is_reduced and (opt.mjcf is not None or opt.case is not None):
+        from engsim.model.system import require_full
+        require_full(system, "verify with an MJCF file or a load case")
     file_model = None
     if opt.mjcf is not None:  # the file's step and integrator unless given
         file_model = mjcf_file.load_file_model(system, opt.mjcf, timestep=opt.timestep, integrator=opt.integrator)
@@ -700,9 +700,10 @@ def _mode_runs(s: _Setup, j, model, damped_model, zeta_int, runner, progress):
     # the linearity sweep: frequency shift of the larger amplitudes over the same length of run
     dev = np.abs(np.array(sweep_hz) / sweep_hz[0] - 1)
     amps = SWEEP_FACTORS * opt.amplitude
-    sweep = LinearityMode(max_tested=_amp_units(amps[-1], largest[:, j]),
-                          limit_0p1=_crossing(amps, dev, 1e-3, largest[:, j]),
-                          limit_1=_crossing(amps, dev, 1e-2, largest[:, j]),
+    shape6 = s.ref_system.expand(largest[:, j])  # every body's six entries (held ones 0)
+    sweep = LinearityMode(max_tested=_amp_units(amps[-1], shape6),
+                          limit_0p1=_crossing(amps, dev, 1e-3, shape6),
+                          limit_1=_crossing(amps, dev, 1e-2, shape6),
                           deviation=tuple(_floats(dev)), amplitudes=tuple(_floats(amps)))
     return fit.freq_hz, dfit.damping_ratio, leak, sweep
 
