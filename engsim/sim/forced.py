@@ -17,12 +17,16 @@ from engsim.model.system import DOF_NAMES, EngineSystem
 from engsim.sim import rollout as simulate
 from engsim.sim import spec as mjcf
 from engsim.sim.defaults import DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP
+from engsim.sim.stages import BASE_MASS_RATIO
 from engsim.sim.integrator import MAX_STEPS, check_timestep
 from engsim.sim.verify_options import DEFAULT_AMPLITUDE, ZETA_FLOOR
 from engsim.util.blas import one_blas_thread
 
 __all__ = ["FrfPoint", "FrfCheck", "FrfSetup", "frf_check", "frf_setup", "frf_run", "viscous_modes",
            "FRF_AMPLITUDE_RTOL", "FRF_PHASE_TOL_DEG"]
+
+#: A base input's axis -> the column of the mount's rotation (P, Q, R).
+AXIS_INDEX = {"compression": 0, "lateral": 1, "fore_aft": 2}
 
 #: Forced-response check: amplitude within 1 percent, phase within 2 degrees.
 FRF_AMPLITUDE_RTOL = 1e-2
@@ -95,23 +99,32 @@ class FrfSetup:
 
     system: EngineSystem
     exc: object  # engsim.analysis.frf excitation
-    load: np.ndarray  # (6n,) the generalized load
+    load: np.ndarray  # (6n,) the load: force and couple at each body's C.G., world axes (the joints take theirs)
     cm: object  # the viscous damped modes
     mode: int  # 0-based: the mode the load excites most
     freqs: np.ndarray  # Hz: 0.7, 1.0 and 1.4 times its damped frequency
     nstep: int
-    resp: np.ndarray  # (3, 6n) the analytic response, every body
+    resp: np.ndarray  # (3, nf) the analytic response, every body's free DOF
     amplitude: float
     timestep: float
     integrator: str
     steps: int  # all runs
+    base: tuple = None  # a base input: (mount index, (3,) world direction of the base's motion), else None
 
 
 def frf_setup(system, excitation, timestep, integrator, amplitude, cycles) -> FrfSetup:
     from engsim.analysis import frf as frf_mod
     exc = frf_mod.parse_excitation(excitation, system)
     nd = system.n_dof
-    load = _full_vector(exc.vector, nd)
+    nc = system.n_coordinates  # the load and the analytic response in the coordinate layout (6 per body)
+    base = None
+    if isinstance(exc, frf_mod.BaseInput):  # a moving base: its mount index and world direction
+        names = [m.name for m in system.mounts]
+        mi = names.index(exc.mount)
+        base = (mi, np.asarray(system.mounts[mi].rotation, float)[:, AXIS_INDEX[exc.axis]])
+        load = np.zeros(nc)
+    else:
+        load = _full_vector(exc.vector, nc)
     cm = viscous_modes(system, "forced-response check")
     check_timestep(float(np.abs(cm.eigenvalues).max()), timestep, integrator)
     try:
@@ -138,10 +151,11 @@ def frf_setup(system, excitation, timestep, integrator, amplitude, cycles) -> Fr
             f"and {simulate.MAX_TRAJECTORY_BYTES / 1024 ** 3:g} GiB (MAX_TRAJECTORY_BYTES); the mode is heavily "
             f"damped (zeta {float(cm.damping_ratios[mode]):.3g}): drop frf=True or use a larger timestep")
     resp = frf_mod.frequency_response(system, exc, freqs, damping="viscous").cg  # (3, 6n): every body
-    if resp.shape != (3, nd):
-        raise SimulationError(f"the analytic forced response has {resp.shape[1]} DOF, the system {nd}")
+    if resp.shape != (3, nc):
+        raise SimulationError(f"the analytic forced response has {resp.shape[1]} coordinates, the system {nc}")
+    resp = resp[:, system.free_index] if system.is_reduced else resp  # (3, nf): the free DOF, as MuJoCo's state
     return FrfSetup(system=system, exc=exc, load=load, cm=cm, mode=mode, freqs=freqs, nstep=nstep, resp=resp,
-                    amplitude=amplitude, timestep=timestep, integrator=integrator, steps=3 * nstep)
+                    amplitude=amplitude, timestep=timestep, integrator=integrator, steps=3 * nstep, base=base)
 
 
 def frf_check(system: EngineSystem, *, excitation: str = "torque:crank", timestep: float = DEFAULT_TIMESTEP,
@@ -181,14 +195,25 @@ def frf_run(setup, *, threads=None, pool=None, progress=None) -> FrfCheck:
     freqs, resp, nstep = setup.freqs, setup.resp, setup.nstep
     omega = 2 * np.pi * freqs
     scale = setup.amplitude / np.abs(resp).max(axis=1)  # load amplitudes: largest DOF = amplitude
-    model = mjcf.build_model(system, damping=True, timestep=timestep, integrator=setup.integrator, visual=False)
     t_mid = (np.arange(nstep) + 0.5) * timestep
-    wrench = scale[:, None, None] * np.cos(omega[:, None] * t_mid[None, :])[..., None] * setup.load[None, None, :]
     x0 = (scale[:, None] * resp).real
     v0 = (scale[:, None] * 1j * omega[:, None] * resp).real
+    inputs = None
+    if setup.base is None:
+        model = mjcf.build_model(system, damping=True, timestep=timestep, integrator=setup.integrator, visual=False)
+        wrench = scale[:, None, None] * np.cos(omega[:, None] * t_mid[None, :])[..., None] * setup.load[None, None, :]
+    else:  # the base on a slide, BASE_MASS_RATIO times the system's mass, driven by its mass times cos's acceleration
+        mi, direction = setup.base
+        mass = BASE_MASS_RATIO * system.total_mass
+        model = mjcf.build_model(system, damping=True, timestep=timestep, integrator=setup.integrator, visual=False,
+                                 base_inputs=((mi, direction, mass),))
+        wrench = np.zeros((3, nstep, setup.load.size + 6))
+        drive = -mass * (scale * omega ** 2)[:, None] * np.cos(omega[:, None] * t_mid[None, :])  # (3, nstep) N
+        wrench[..., -6:-3] = drive[..., None] * direction
+        inputs = (scale[:, None], np.zeros((3, 1)))  # u(0) = U, u'(0) = 0: u = U cos(w t)
     traj = simulate.run(model, mjcf.reference_positions(system), x0, v0, nstep=nstep, threads=threads,
-                        wrench=wrench, pool=pool, progress=progress)
-    names = DOF_NAMES if system.n_bodies == 1 else system.dof_names
+                        wrench=wrench, pool=pool, progress=progress, inputs=inputs)
+    names = DOF_NAMES if system.n_bodies == 1 and not system.is_reduced else system.dof_names
     rows = []
     for i in range(3):
         t = traj.time
@@ -199,6 +224,10 @@ def frf_run(setup, *, threads=None, pool=None, progress=None) -> FrfCheck:
         basis = np.column_stack(cols)
         coef, *_ = np.linalg.lstsq(basis, traj.x[i], rcond=None)
         y = coef[0] - 1j * coef[1]  # x = Re(Y e^{iwt})
+        if setup.base is not None:  # per the base motion MuJoCo made (its amplitude and phase fitted): x / u * U
+            ub, *_ = np.linalg.lstsq(np.column_stack([cols[0], cols[1], np.ones_like(t), t]), traj.inputs[i, :, 0],
+                                     rcond=None)
+            y = y * scale[i] / (ub[0] - 1j * ub[1])
         expected = scale[i] * resp[i]
         j = int(np.argmax(np.abs(expected)))
         amp_err = float(abs(y[j]) / abs(expected[j]) - 1)

@@ -29,7 +29,7 @@ from engsim.sim import spec as mjcf
 
 __all__ = ["case_wrench", "case_model", "settle_damping", "residual", "linearize_at", "solve_equilibrium",
            "perturb",
-           "mount_kinematics", "MountMotion", "spatial_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
+           "mount_kinematics", "MountMotion", "spatial_difference", "perturb_model", "model_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
 
 #: Newton on MuJoCo's forces stops when the residual is below this fraction of the load scale (the largest
 #: applied force or couple / lever, or the weight).  MuJoCo's forces have a round-off floor: the ulp of a
@@ -42,13 +42,14 @@ ROUND_OFF_FACTOR = 4.0
 
 
 def settle_damping(system: EngineSystem, w1: float) -> list:
-    """(6n,) joint damping of about critical for a mode at ``w1`` rad/s on every body, for runs that settle to
+    """(nf,) joint damping of about critical for a mode at ``w1`` rad/s on every body, for runs that settle to
     an equilibrium: the slowest decay is then close to that frequency (the largest a damping of this form can
     give it); no equilibrium moves."""
     extra = []
     for b in system.all_bodies:
         imax = float(np.linalg.eigvalsh(b.inertia_array).max())
-        extra += [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+        six = [2 * b.mass * w1] * 3 + [2 * imax * w1] * 3
+        extra += [v for v, free in zip(six, b.free_mask) if free]  # one per free DOF (joint DOF of a reduced body)
     return extra
 
 
@@ -93,24 +94,16 @@ def case_model(system: EngineSystem, *, gravity: bool, damping: bool = False, ra
                             extra_damping=extra_damping, **kw)
 
 
-def _quats(qpos, nb):
-    return np.asarray(qpos).reshape(nb, 7)[:, 3:7]
-
-
-def _rot_map(qpos, nb):
-    return simulate.dof_jacobian(_quats(qpos, nb))
-
-
 def residual(model, data, qpos, wrench, qvel=None) -> np.ndarray:
-    """(6n,) the net generalized force (global axes) at ``qpos`` under ``wrench`` (n, 6): ``E^-T M qacc``."""
-    nb = simulate.n_bodies(model)
+    """(6n,) the net generalized force (global axes) at ``qpos`` under ``wrench`` (n, 6): ``E^-T M qacc``
+    ((nf,) with reduced bodies: their joints' generalized forces)."""
     data.qpos[:] = qpos
     data.qvel[:] = 0 if qvel is None else qvel
     _set_wrench(model, data, wrench)
     mujoco.mj_forward(model, data)
     mq = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, mq)
-    e = _rot_map(qpos, nb)
+    e = simulate.velocity_map(model, qpos)
     return e @ (mq @ data.qacc)  # E^-T = E for the orthogonal blocks
 
 
@@ -119,8 +112,9 @@ def _set_wrench(model, data, wrench):
     if wrench is None:
         return
     w = np.asarray(wrench, float).reshape(-1, 6)
+    bodies = [b.body for b in simulate.layout(model)]
     for i in range(len(w)):
-        data.xfrc_applied[int(model.jnt_bodyid[i])] = w[i]
+        data.xfrc_applied[bodies[i]] = w[i]
 
 
 def perturb(qpos, dx, nb) -> np.ndarray:
@@ -134,6 +128,39 @@ def perturb(qpos, dx, nb) -> np.ndarray:
         mujoco.mju_mulQuat(out, dq, q[i, 3:7])
         q[i, 3:7] = out / np.linalg.norm(out)
     return q.ravel()
+
+
+def perturb_model(model, qpos, dx) -> np.ndarray:
+    """:func:`perturb` on ``model``'s layout: a free body as there, a reduced body's joints moved by its
+    entries of ``dx`` (nf,)."""
+    if simulate._all_free(model):
+        return perturb(qpos, dx, simulate.n_bodies(model))
+    q = np.array(qpos, float)
+    d = np.asarray(dx, float)
+    col = 0
+    for b in simulate.layout(model):
+        if b.free:
+            q[b.qpos:b.qpos + 7] = perturb(q[b.qpos:b.qpos + 7], d[col:col + 6], 1)
+        else:
+            q[b.qpos:b.qpos + b.n] += d[col:col + b.n]
+        col += b.n
+    return q
+
+
+def model_difference(model, qpos, qpos0) -> np.ndarray:
+    """:func:`spatial_difference` on ``model``'s layout (..., nf): a free body as there, a reduced body's
+    joint coordinates less ``qpos0``'s."""
+    if simulate._all_free(model):
+        return spatial_difference(qpos, qpos0, simulate.n_bodies(model))
+    q = np.asarray(qpos, float)
+    q0 = np.asarray(qpos0, float)
+    out = []
+    for b in simulate.layout(model):
+        if b.free:
+            out.append(spatial_difference(q[..., b.qpos:b.qpos + 7], q0[b.qpos:b.qpos + 7], 1))
+        else:
+            out.append(q[..., b.qpos:b.qpos + b.n] - q0[b.qpos:b.qpos + b.n])
+    return np.concatenate(out, axis=-1)
 
 
 def spatial_difference(qpos, qpos0, nb) -> np.ndarray:
@@ -161,10 +188,10 @@ def _rotvec_from_matrix(r):
 def linearize_at(model, qpos, wrench=None, *, eps: float = FD_EPS):
     """MuJoCo's ``(M, K)`` (6n, 6n) at ``qpos`` in the spatial coordinates of the module docstring:
     ``M = E M_q E^T`` from ``mj_fullM``; ``K = -d(residual force)/dx`` by central differences of
-    ``qfrc_passive`` (the mounts; the fixed-direction loads and the weight at the C.G. are constant in
+    ``qfrc_passive + qfrc_constraint + qfrc_actuator`` (the mounts, their rotational rates' actuators; the
+    fixed-direction loads and the weight at the C.G. are constant in
     these coordinates) -- the whole, unsymmetrized matrix."""
-    nb = simulate.n_bodies(model)
-    nd = 6 * nb
+    nd = simulate.n_dof(model)
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     data.qvel[:] = 0
@@ -172,7 +199,7 @@ def linearize_at(model, qpos, wrench=None, *, eps: float = FD_EPS):
     mujoco.mj_forward(model, data)
     mq = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, mq)
-    e = _rot_map(qpos, nb)
+    e = simulate.velocity_map(model, qpos)
     m = e @ mq @ e.T
     k = np.zeros((nd, nd))
     for j in range(nd):
@@ -180,10 +207,11 @@ def linearize_at(model, qpos, wrench=None, *, eps: float = FD_EPS):
         for sgn in (1.0, -1.0):
             dx = np.zeros(nd)
             dx[j] = sgn * eps
-            qp = perturb(qpos, dx, nb)
+            qp = perturb_model(model, qpos, dx)
             data.qpos[:] = qp
             mujoco.mj_forward(model, data)
-            f.append(_rot_map(qp, nb) @ (data.qfrc_passive + data.qfrc_constraint))
+            f.append(simulate.velocity_map(model, qp) @ (data.qfrc_passive + data.qfrc_constraint
+                                                         + data.qfrc_actuator))
         k[:, j] = -(f[0] - f[1]) / (2 * eps)
     return m, k
 
@@ -243,7 +271,7 @@ def _newton(model, data, qpos, wrench, scale, rtol, nb):
                 dx = np.linalg.solve(linearize_at(model, q, wrench)[1], r)
             except np.linalg.LinAlgError:
                 return q, it - 1, True
-            trial = perturb(q, dx, nb)
+            trial = perturb_model(model, q, dx)
             rt = residual(model, data, trial, wrench)
             if np.abs(rt).max() <= rtol * scale:
                 q, r = trial, rt
@@ -255,7 +283,7 @@ def _newton(model, data, qpos, wrench, scale, rtol, nb):
             return q, it, False
         step, norm0 = 1.0, float(np.linalg.norm(r))
         while True:
-            trial = perturb(q, step * dx, nb)
+            trial = perturb_model(model, q, step * dx)
             rt = residual(model, data, trial, wrench)
             if np.linalg.norm(rt) < norm0 or np.abs(rt).max() <= rtol * scale:
                 break

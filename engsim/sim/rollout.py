@@ -26,7 +26,7 @@ from mujoco import rollout as _rollout
 
 from engsim.errors import OptionError, SimulationError
 
-__all__ = ["layout", "BodyCoordinates", "n_dof", "velocity_map", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
+__all__ = ["layout", "input_joints", "BodyCoordinates", "n_dof", "velocity_map", "qpos_of", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
            "Trajectory", "run", "pool", "trajectory_bytes", "dof_jacobian", "n_bodies", "STATE_SPEC",
            "CHUNK_STEPS", "MAX_TRAJECTORY_BYTES"]
 
@@ -108,6 +108,8 @@ def layout(model) -> tuple:
     nj = int(model.njnt)
     out, j = [], 0
     free_t = mujoco.mjtJoint.mjJNT_FREE
+    inputs = input_joints(model)
+    nj -= len(inputs)
     while j < nj:
         body = int(model.jnt_bodyid[j])
         if int(model.jnt_type[j]) == free_t:
@@ -136,10 +138,23 @@ def layout(model) -> tuple:
                               f"{nj} joints; build it with engsim.sim.spec.build_model")
         out.append(BodyCoordinates(body, int(model.jnt_qposadr[start]), int(model.jnt_dofadr[start]), tuple(dofs),
                                    False))
-    if not out or sum(b.n for b in out) != model.nv:
+    if not out or sum(b.n for b in out) + len(inputs) != model.nv:
         raise OptionError(f"expected a model of engsim bodies only, got nq={model.nq}, nv={model.nv}, {nj} joints; "
                           "build it with engsim.sim.spec.build_model")
     return tuple(out)
+
+
+def input_joints(model) -> tuple:
+    """``(joint id, ...)``: the moving bases of base inputs (``build_spec(base_inputs=...)``: a slide
+    ``<mount>_input`` on a body of that name), which follow every system body's joints; not analytic DOF."""
+    out = []
+    for j in range(int(model.njnt) - 1, -1, -1):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[j])) or ""
+        if not (name.endswith("_input") and body == name and int(model.jnt_type[j]) == mujoco.mjtJoint.mjJNT_SLIDE):
+            break
+        out.append(j)
+    return tuple(reversed(out))
 
 
 def _all_free(model) -> bool:
@@ -215,6 +230,14 @@ def _reduced_qpos(model, pos, x, v):
     return qpos, qvel
 
 
+def qpos_of(model, cg, x) -> np.ndarray:
+    """(..., nq) the qpos of analytic displacements ``x`` (..., nf) (the inverse of :func:`analytic_state`)."""
+    x = np.asarray(x, float)
+    init = initial_states(model, cg, x.reshape(-1, x.shape[-1]))
+    _, iq, _ = _layout(model)
+    return init[:, iq:iq + model.nq].reshape(x.shape[:-1] + (model.nq,))
+
+
 def initial_states(model, cg, x0, v0=None) -> np.ndarray:
     """Full-physics initial states (nbatch, nstate) from analytic DOF.
 
@@ -228,7 +251,7 @@ def initial_states(model, cg, x0, v0=None) -> np.ndarray:
     """
     pos = _positions(model, cg)
     full = _all_free(model)
-    nd = 6 * len(pos) if full else model.nv
+    nd = 6 * len(pos) if full else n_dof(model)
     x0 = np.atleast_2d(np.asarray(x0, float))
     v0 = np.zeros_like(x0) if v0 is None else np.atleast_2d(np.asarray(v0, float))
     if x0.shape[-1] != nd or v0.shape != x0.shape:
@@ -298,11 +321,13 @@ class Trajectory:
     time : (nstep,) float, s
     x : (nbatch, nstep, 6n) float -- displacement from the reference pose (m, rad), body after body
     v : (nbatch, nstep, 6n) float -- velocities (m/s, rad/s, world axes)
+    inputs : (nbatch, nstep, k) float or None -- the moving bases' slide coordinates, m
     """
 
     time: np.ndarray
     x: np.ndarray
     v: np.ndarray
+    inputs: np.ndarray = None  # (nbatch, nstep, k) m: the moving bases' coordinates (None without)
 
 
 #: Steps per rollout call of a long run: a run longer than this is cut into
@@ -334,7 +359,7 @@ def pool(threads: int | None = None):
 
 
 def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | None = None, decimate: int = 1,
-        threads: int | None = None, wrench=None, pool=None, progress=None) -> Trajectory:
+        threads: int | None = None, wrench=None, pool=None, progress=None, inputs=None) -> Trajectory:
     """Runs from analytic initial conditions with ``mujoco.rollout``.
 
     ``model``: one MjModel, or a sequence of one per initial state (all of the
@@ -350,7 +375,9 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
     take the components they can move along), during each step (``xfrc_applied``); free
     runs without it.  ``pool``: a :func:`pool` to run on (default: a new one
     per call).  ``progress(done, total)``, optional: steps done of all steps,
-    after each piece of :data:`CHUNK_STEPS`.
+    after each piece of :data:`CHUNK_STEPS`.  ``inputs`` ``(qpos, qvel)`` (nbatch, k) each, optional: the
+    start of a model's :func:`input_joints` (moving bases); their wrench follows the bodies' in ``wrench``
+    (6 per input body) and their coordinates come back in ``Trajectory.inputs``.
 
     Raises
     ------
@@ -365,6 +392,12 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
     pos = _positions(first, cg)
     init = initial_states(first, pos, x0, v0)
     nbatch = len(init)
+    moving = input_joints(first)
+    if inputs is not None:
+        _, iq0, iv0 = _layout(first)
+        for col, jid in enumerate(moving):
+            init[:, iq0 + int(first.jnt_qposadr[jid])] = np.asarray(inputs[0], float)[:, col]
+            init[:, iv0 + int(first.jnt_dofadr[jid])] = np.asarray(inputs[1], float)[:, col]
     if models is not None and len(models) != nbatch:
         raise OptionError(f"got {len(models)} models for {nbatch} initial states; give one model or one per state")
     if nstep is None:
@@ -384,10 +417,11 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
     if wrench is not None:
         wrench = np.asarray(wrench, float)
         nw = wrench.shape[-1] // 6
-        if wrench.ndim != 3 or wrench.shape[-1] % 6 or nw not in (1, len(pos)) or wrench.shape[1] < nstep:
+        if (wrench.ndim != 3 or wrench.shape[-1] % 6 or nw not in (1, len(pos), len(pos) + len(moving))
+                or wrench.shape[1] < nstep):
             raise OptionError(f"wrench must be (nbatch, nstep >= {nstep}, 6 or {6 * len(pos)}), got {wrench.shape}")
     t0, iq, iv = _layout(first)
-    bodies = [b.body for b in layout(first)]
+    bodies = [b.body for b in layout(first)] + [int(first.jnt_bodyid[j]) for j in moving]
     own = pool is None
     runner = _rollout.Rollout(nthread=min(threads or os.cpu_count() or 1, nbatch)) if own else pool
     datas = [mujoco.MjData(first) for _ in range(max(1, runner.nthread))]
@@ -424,7 +458,8 @@ def run(model, cg, x0, v0=None, *, duration: float | None = None, nstep: int | N
     state = np.concatenate(kept, axis=1)
     x, v = analytic_state(first, pos, state[..., iq:iq + first.nq], state[..., iv:iv + first.nv])
     time = state[0, :, 0] - init[0, 0]
-    return Trajectory(time=time, x=x, v=v)
+    base = state[..., [iq + int(first.jnt_qposadr[j]) for j in moving]] if moving else None
+    return Trajectory(time=time, x=x, v=v, inputs=base)
 
 
 def _check_finite(model, state, init, warnings_seen=(), models=None):

@@ -369,6 +369,8 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     preload = gravity if preload is None else preload
     tension = _static_tensions(system, rate_scale) if (preload and mounts == "tendon" and not curves) else None
     static_curves = _curves.axis_curves(system, ratio) if curves else None
+    rot_ratios = (system.static_ratios(override=ratio) if ratio is not None else system.static_ratios()) \
+        if curves else None
     lumped = {(a.mount, a.axis): a for a in lumped_axes(system)} if dynamic else {}
     for mi, (mount, ax) in enumerate(zip(system.mounts, mount_axes(system))):
         name = mount.name
@@ -396,8 +398,9 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
             body.add_geom(name=f"{name}_block", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.03 * size, 0.02 * size, 0.02 * size],
                           pos=off.tolist(), quat=matrix_quat(ax.T).tolist(), rgba=[0.2, 0.2, 0.2, 1],
                           group=_GROUP_MOUNT)
-        if mount.has_rotational:
-            _add_rotational(spec, body, base, mount, off, pos - base_origin, ax, rate_scale, damping)
+        if mount.has_rotational:  # with the curves, the static rotational rates: rotational_rates / ratio
+            scale = rate_scale / (rot_ratios[mi] if curves else 1.0)
+            _add_rotational(spec, body, base, mount, off, pos - base_origin, ax, scale, damping)
         if mounts == "tendon" and curves:
             _add_curve_axes(spec, base, mount, pos - base_origin, ax, static_curves[mi], rate_scale, damping, size)
         elif mounts == "tendon":

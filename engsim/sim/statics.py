@@ -272,12 +272,14 @@ def _static_bodies(system, reference, mj, settled, linear_x, scale_of, *, judge_
 
 def static_result(system, ref, ratio, settled_x, final_v, setup: StaticSetup) -> StaticCheck:
     """The settled state (6n,) and MuJoCo's polished equilibrium vs the analytic one, every body."""
-    nb = system.n_bodies
-    q_settled = _settled_qpos(system, settled_x)
+    if system.is_reduced:  # joints, not free bodies: the model's own layout, then every body's six entries
+        q_settled = simulate.qpos_of(setup.model, mjcf.reference_positions(system), settled_x)
+    else:
+        q_settled = _settled_qpos(system, settled_x)
     q_star = operating.solve_equilibrium(setup.model, system, None, q_settled)[0]
     q0 = setup.model.qpos0
-    mj = operating.spatial_difference(q_star, q0, nb)
-    settled = operating.spatial_difference(q_settled, q0, nb)
+    mj = system.expand(operating.model_difference(setup.model, q_star, q0))
+    settled = system.expand(operating.model_difference(setup.model, q_settled, q0))
     exact = np.asarray(setup.op.displacement, float)
     linear_x = np.asarray(ref.static.x, float)
     tolerance = max(STATIC_RTOL, STATIC_PAIR_MARGIN * _pair_error_bound(setup.op))
