@@ -387,11 +387,13 @@ def test_static_reports_moment_beside_force(tmp_path, capsys):
     assert code == 0 and "mount_moments" in json.loads(out)
 
 
-def test_mujoco_commands_refuse_them(tmp_path, capsys):
+def test_mujoco_weld_backend_refuses_them(tmp_path, capsys):
+    """The weld backend's connect constraints carry forces only (the tendon backend builds rotational rates as
+    site actuators: tests/test_mujoco_reduced.py)."""
     pytest.importorskip("mujoco")
     path = tmp_path / "b.toml"
     path.write_text(bush_text())
-    for argv in (["mjcf", path, "-o", tmp_path / "m.xml"], ["verify", path]):
+    for argv in (["mjcf", path, "--mounts", "weld", "-o", tmp_path / "m.xml"], ["verify", path, "--mounts", "weld"]):
         code, _, err = run_cli(argv, capsys)
         assert code == 2
         assert len(err.strip().splitlines()) == 1 and "rotational rates" in err

@@ -31,8 +31,9 @@ def run(args) -> int:
     from engsim.io.atomic import write_text_atomic
     from engsim.sim.spec import build_spec, to_xml
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim mjcf")
+    if args.crank_train:
+        from engsim.model.system import require_full
+        require_full(system, "engsim mjcf --crank-train")
     curves = system.has_curves and args.mounts == "tendon"  # the curves as tendon stacks
     # issue 12: hydraulic / Maxwell axes as their lumped models (fluid mass on a slide joint, ...), exactly
     dynamic = system.has_dynamic and args.mounts == "tendon" and not (curves or args.gravity)

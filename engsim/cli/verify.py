@@ -109,8 +109,9 @@ def run(args) -> int:
                              "own two checks)")
         return _run_orders(args)
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim verify")
+    if system.is_reduced and (args.mjcf or args.case):
+        from engsim.model.system import require_full
+        require_full(system, "engsim verify --mjcf/--case")
     if args.frf:
         from engsim.analysis.frf import parse_excitation
         option("--excite", lambda: parse_excitation(args.excite, system))  # before any run

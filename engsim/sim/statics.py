@@ -248,6 +248,26 @@ def _pair_error_bound(op) -> float:
     return out
 
 
+#: A body with two or three free rotations is a chain of hinges in MuJoCo (:func:`engsim.sim.spec.joint_names`):
+#: its orientation ``R_X(a) R_Y(b)`` differs from the analytic side's rotation vector by ``a b / 2`` about the
+#: third axis, so the two finite-rotation equilibria differ at second order, by a fraction of about theta / 2
+#: of the deflection (theta the largest such rotation at the equilibrium); the statics tolerance is widened to
+#: that bound (measured: 3.1e-4 at theta = 29 mrad against the bound's 1.5e-2; 0 for one hinge, which is exact).
+HINGE_BOUND_FACTOR = 0.5
+
+
+def _hinge_error_bound(system, exact) -> float:
+    """HINGE_BOUND_FACTOR times the largest free rotation (rad) at the equilibrium ``exact`` (6n,) of a body with
+    two or more free rotations (0 without such a body)."""
+    x = np.reshape(exact, (-1, 6))
+    out = 0.0
+    for i, b in enumerate(system.all_bodies):
+        free = np.asarray(b.free_mask[3:], bool)
+        if b.is_reduced and free.sum() >= 2:
+            out = max(out, HINGE_BOUND_FACTOR * float(np.abs(x[i, 3:][free]).max()))
+    return out
+
+
 def _static_bodies(system, reference, mj, settled, linear_x, scale_of, *, judge_linear=True,
                    tolerance=STATIC_RTOL) -> tuple:
     """Each body's BodyStatic: MuJoCo's equilibrium ``mj`` and its settled run against ``reference`` (6n each),
@@ -282,7 +302,7 @@ def static_result(system, ref, ratio, settled_x, final_v, setup: StaticSetup) ->
     settled = system.expand(operating.model_difference(setup.model, q_settled, q0))
     exact = np.asarray(setup.op.displacement, float)
     linear_x = np.asarray(ref.static.x, float)
-    tolerance = max(STATIC_RTOL, STATIC_PAIR_MARGIN * _pair_error_bound(setup.op))
+    tolerance = max(STATIC_RTOL, STATIC_PAIR_MARGIN * _pair_error_bound(setup.op), _hinge_error_bound(system, exact))
     bodies = _static_bodies(system, exact, mj, settled, linear_x, exact, tolerance=tolerance)
     speed = float(np.abs(final_v).max())
     ratios = system.static_ratios(override=ratio)
