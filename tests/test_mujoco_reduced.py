@@ -230,3 +230,31 @@ def test_weld_backend_refuses_rotational_rates():
     assert "rotational rates" in str(err.value) and "weld" in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(ModelError):
         verify(bushing(), mounts="weld")
+
+
+#: A transient run settled to velocities of 2e-10 against its equilibrium: the residual of the balance.
+SETTLED_RTOL = 1e-6
+
+
+def test_transient_reports_rotational_moments_that_balance_the_couple():
+    """A couple T ramped onto the bushing and held (gravity off, heavy damping): at rest the mount transmits no
+    force and its moment in the mount axes A balances the couple, A M = T; the peaks and the history CSV carry
+    each axis's rotation and moment."""
+    import dataclasses
+    from engsim.model.event import Event, TimeTable
+    from engsim.model.system import LoadCase
+    from engsim.report.transient import history_csv
+    from engsim.sim.transient import run_event
+    b = bushing()
+    m = dataclasses.replace(b.mounts[0], viscous=(3000.0, 2000.0, 2500.0), rotational_viscous=(30.0, 40.0, 30.0))
+    system = dataclasses.replace(b, mounts=(m,), load_cases=(LoadCase(name="rest", gravity=False),))
+    couple = np.array([3.0, -5.0, 4.0])
+    torque = TimeTable(time=(0.0, 0.05, 0.1), value=((0, 0, 0), (0, 0, 0), tuple(couple)))
+    r = run_event(system, Event(name="ramp", duration=2.0, timestep=1e-3, torque=torque, start_case="rest"))
+    a = _mount_axes(*m.axes[:2])
+    assert np.abs(a @ r.moment[-1, 0] - couple).max() < SETTLED_RTOL * np.abs(couple).max()
+    assert np.abs(r.force[-1, 0]).max() < SETTLED_RTOL * np.abs(couple).max() / 0.1
+    quantities = {p.quantity for p in r.peaks if p.name == "bush"}
+    assert {"moment.compression", "moment.lateral", "moment.fore_aft", "rotation.fore_aft"} <= quantities
+    header = history_csv(r).splitlines()[0].split(",")
+    assert "bush.moment.lateral" in header and "bush.rotation.compression" in header

@@ -99,7 +99,8 @@ def format_order_tracks(result) -> list:
 def history_csv(result) -> str:
     """Every step's time (s), each body's C.G. motion (m, rad; from the design position), the ground (m), each
     base input's base motion (m, ``<mount>.base.<axis>``), the couple on the engine (N*m), every mount's
-    deflection (m), rate (m/s) and force (N) per local axis, and every named point's displacement (m), velocity
+    deflection (m), rate (m/s) and force (N) per local axis (with rotational rates also its rotation (rad),
+    rotation rate (rad/s) and moment (N*m)), and every named point's displacement (m), velocity
     (m/s) and acceleration (m/s^2), global axes."""
     r = result
     cols = ["time_s"]
@@ -118,10 +119,15 @@ def history_csv(result) -> str:
     if r.rpm is not None:
         cols.append("rpm")
         data.append(r.rpm[:, None])
+    moment = getattr(r, "moment", None)
     for i, name in enumerate(r.mount_names):
         for what, arr in (("deflection", r.deflection), ("deflection_rate", r.deflection_rate), ("force", r.force)):
             cols += [f"{name}.{what}.{ax}" for ax in AXIS_NAMES]
             data.append(arr[:, i, :])
+        if moment is not None and r.system.mounts[i].has_rotational:  # rad, rad/s, N*m
+            for what, arr in (("rotation", r.rotation), ("rotation_rate", r.rotation_rate), ("moment", moment)):
+                cols += [f"{name}.{what}.{ax}" for ax in AXIS_NAMES]
+                data.append(arr[:, i, :])
     for k, name in enumerate(getattr(r, "point_names", ())):
         for what, arr in (("displacement", r.point_displacement), ("velocity", r.point_velocity),
                           ("acceleration", r.point_acceleration)):

@@ -29,7 +29,7 @@ from engsim.sim import spec as mjcf
 
 __all__ = ["case_wrench", "case_model", "settle_damping", "residual", "linearize_at", "solve_equilibrium",
            "perturb",
-           "mount_kinematics", "MountMotion", "spatial_difference", "perturb_model", "model_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
+           "mount_kinematics", "mount_rotations", "MountMotion", "spatial_difference", "perturb_model", "model_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
 
 #: Newton on MuJoCo's forces stops when the residual is below this fraction of the load scale (the largest
 #: applied force or couple / lever, or the weight).  MuJoCo's forces have a round-off floor: the ulp of a
@@ -348,3 +348,30 @@ def mount_kinematics(system: EngineSystem, qpos, qvel=None) -> MountMotion:
                 rate[..., i, :] = np.einsum("...ji,...j->...i", a, rel)
     return MountMotion(deflection=defl, rate=rate)
 
+
+
+def mount_rotations(system: EngineSystem, qpos, qvel=None):
+    """Relative rotations (and their rates) of every mount at MuJoCo states ``qpos`` (..., 7n), ``qvel``
+    (..., 6n): ``psi = A0^T log(R_B^T R_C)``, the rotation vector of the carried body relative to the base in
+    the mount's axes (what its rotational rates' site actuators measure, :mod:`engsim.sim.spec`), and
+    ``A^T (w_C - w_B)`` (``A = R_B A0``; psi's rate to first order).  Returns ``(psi, rate)``, (..., m, 3)
+    rad and rad/s (rate None without velocities)."""
+    nb = system.n_bodies
+    q = np.asarray(qpos, float)
+    lead = q.shape[:-1]
+    rot = simulate.quat_to_matrix(q.reshape(lead + (nb, 7))[..., 3:7])
+    a0 = np.array([m.rotation for m in system.mounts])
+    psi = np.empty(lead + (system.n_mounts, 3))
+    rate = None
+    if qvel is not None:
+        v = np.asarray(qvel, float).reshape(lead + (nb, 6))
+        w_world = np.einsum("...ij,...j->...i", rot, v[..., 3:])
+        rate = np.empty_like(psi)
+    for i, (b, c) in enumerate(system.topology):
+        rel = rot[..., c, :, :] if b < 0 else np.einsum("...ji,...jk->...ik", rot[..., b, :, :], rot[..., c, :, :])
+        psi[..., i, :] = _rotvec_from_matrix(rel) @ a0[i]
+        if rate is not None:
+            a = a0[i] if b < 0 else np.einsum("...ij,jk->...ik", rot[..., b, :, :], a0[i])
+            dw = w_world[..., c, :] - (0.0 if b < 0 else w_world[..., b, :])
+            rate[..., i, :] = np.einsum("...ji,...j->...i", a, dw) if b >= 0 else dw @ a
+    return psi, rate

@@ -229,6 +229,9 @@ class TransientResult:
         global axes
     point_displacement, point_velocity, point_acceleration : (nt, np, 3) or None -- the named points'
         absolute motion (m, m/s, m/s^2; global axes), in the order of ``system.points`` (module docstring)
+    rotation, rotation_rate, moment : (nt, m, 3) or None (no mount with rotational rates) -- each mount's
+        relative rotation vector in its axes (rad, :func:`engsim.sim.operating.mount_rotations`), its rate
+        (rad/s) and the moment ``k_r / ratio * rotation + c_r * rate`` (N*m) its rotational rates transmit
     """
 
     system: EngineSystem = field(repr=False)
@@ -264,6 +267,9 @@ class TransientResult:
     point_velocity: Optional[np.ndarray] = field(default=None, repr=False)
     point_acceleration: Optional[np.ndarray] = field(default=None, repr=False)
     base_input_displacement: Optional[np.ndarray] = field(default=None, repr=False)
+    rotation: Optional[np.ndarray] = field(default=None, repr=False)
+    rotation_rate: Optional[np.ndarray] = field(default=None, repr=False)
+    moment: Optional[np.ndarray] = field(default=None, repr=False)
 
     @property
     def point_names(self) -> tuple:
@@ -451,7 +457,6 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
     SimulationError
         When no static equilibrium is found at t = 0.
     """
-    mjcf.refuse_rotational(system)  # not built in MuJoCo yet: one line before any work
     opt = options or TransientOptions()
     case = system.load_case(event.start_case) if event.start_case else None
     orders = ()
@@ -611,6 +616,14 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
                 elastic[:, i, j] = c.force_at(d[:, i, j])
     viscous = np.array([m.viscous for m in system.mounts])
     force = elastic + viscous[None] * dd
+    rotation = rotation_rate = moment = None
+    if any(m.has_rotational for m in system.mounts):  # the site actuators' law (static rates: k_r / ratio)
+        rotation, rotation_rate = operating.mount_rotations(system, qpos, qvel)
+        ratios = np.asarray(system.static_ratios(override=prep.options.ratio) if prep.options.ratio is not None
+                            else system.static_ratios(), float)
+        k_r = np.array([m.rotational_rates for m in system.mounts]) / ratios[:, None]
+        c_r = np.array([m.rotational_viscous for m in system.mounts])
+        moment = k_r[None] * rotation + c_r[None] * rotation_rate
     ground = None
     disp, vel = x.copy(), v.copy()
     if prep.event.base is not None:
@@ -624,7 +637,7 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     if not (np.all(np.isfinite(disp)) and np.all(np.isfinite(force))):
         raise SimulationError("the transient run produced a non-finite state; use a smaller timestep")
     pd, pv, pa = _point_histories(system, t, disp, vel)
-    peaks = _peaks(system, t, disp, d, force) + _point_peaks(system, t, pd, pv, pa)
+    peaks = _peaks(system, t, disp, d, force, rotation, moment) + _point_peaks(system, t, pd, pv, pa)
     stops, beyond, used, worst = _limits(system, prep.curves, t, d, h)
     start = disp[0]
     tracks, gyro, rpm, notes = (), None, None, NOTES
@@ -645,7 +658,8 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
                            steps_per_second=float(nstep / wall) if wall > 0 else float("inf"), notes=notes,
                            rpm=rpm, order_tracks=tracks, gyroscopic_change=gyro, velocity=vel,
                            point_displacement=pd, point_velocity=pv, point_acceleration=pa,
-                           base_input_displacement=zb if prep.event.base_inputs else None)
+                           base_input_displacement=zb if prep.event.base_inputs else None,
+                           rotation=rotation, rotation_rate=rotation_rate, moment=moment)
 
 
 def _point_histories(system, t, disp, vel):
@@ -722,7 +736,7 @@ def _peak(name, quantity, t, series):
     return Peak(name=name, quantity=quantity, value=float(series[k]), time_s=float(t[k]))
 
 
-def _peaks(system, t, disp, d, force) -> tuple:
+def _peaks(system, t, disp, d, force, rotation=None, moment=None) -> tuple:
     out = []
     for i, b in enumerate(system.all_bodies):
         for j, q in enumerate(_DOF_QUANTITIES):
@@ -732,6 +746,11 @@ def _peaks(system, t, disp, d, force) -> tuple:
             out.append(_peak(m.name, f"deflection.{ax}", t, d[:, i, j]))
         for j, ax in enumerate(AXIS_NAMES):
             out.append(_peak(m.name, f"force.{ax}", t, force[:, i, j]))
+        if moment is not None and m.has_rotational:  # a mount with rotational rates: its rotation and moment
+            for j, ax in enumerate(AXIS_NAMES):
+                out.append(_peak(m.name, f"rotation.{ax}", t, rotation[:, i, j]))
+            for j, ax in enumerate(AXIS_NAMES):
+                out.append(_peak(m.name, f"moment.{ax}", t, moment[:, i, j]))
     return tuple(out)
 
 
