@@ -258,3 +258,43 @@ def test_transient_reports_rotational_moments_that_balance_the_couple():
     assert {"moment.compression", "moment.lateral", "moment.fore_aft", "rotation.fore_aft"} <= quantities
     header = history_csv(r).splitlines()[0].split(",")
     assert "bush.moment.lateral" in header and "bush.rotation.compression" in header
+
+
+#: RK4 at 1 ms against the exact quarter car through a bump (the bump's curvature jumps at its ends: the
+#: step error there is about (w h)^2 / 24 of the input, 1e-5 for the 0.2 s bump; 1e-4 leaves a margin).
+QUARTER_CAR_TRANSIENT_RTOL = 1e-4
+
+
+def test_transient_bounce_only_body_over_a_bump_is_the_quarter_car():
+    """The same bump under every corner of a bounce-only body: (m / 4) z'' = -k_s (z - u) - c (z' - u'), with the
+    static rate k_s = k / ratio of the curve model, integrated here by scipy; and the held DOF stay 0."""
+    import dataclasses
+    from scipy.integrate import solve_ivp
+    from engsim.model.event import BaseInput, Event, TimeTable
+    from engsim.model.system import LoadCase
+    from engsim.sim.transient import run_event
+    m, k, c = 400.0, 30000.0, 300.0
+    system = dataclasses.replace(bounce(m, k, c), load_cases=(LoadCase(name="rest", gravity=False),))
+    ks = k / float(system.static_ratios()[0])
+    height, length, speed, ts = 0.01, 2.0, 10.0, 0.05
+    inputs = tuple(BaseInput(mount=mt.name, axis=0, height=height, length=length, speed=speed, start_time=ts)
+                   for mt in system.mounts)
+    zero = TimeTable(time=(0.0,), value=((0.0, 0.0, 0.0),))
+    r = run_event(system, Event(name="bump", duration=0.6, timestep=1e-3, torque=zero, start_case="rest",
+                                base_inputs=inputs))
+    w = 2 * math.pi * speed / length
+    t1 = ts + length / speed
+
+    def road(t):
+        on = ts <= t <= t1
+        return (0.5 * height * (1 - math.cos(w * (t - ts))) if on else 0.0,
+                0.5 * height * w * math.sin(w * (t - ts)) if on else 0.0)
+
+    def rhs(t, y):
+        u, du = road(t)
+        return [y[1], (-ks * (y[0] - u) - c * (y[1] - du)) / (m / 4)]
+    sol = solve_ivp(rhs, (0.0, r.time[-1]), [0.0, 0.0], t_eval=r.time, rtol=1e-11, atol=1e-14,
+                    max_step=1e-3, method="DOP853")
+    z = r.displacement[:, 2]
+    assert np.abs(z - sol.y[0]).max() < QUARTER_CAR_TRANSIENT_RTOL * np.abs(sol.y[0]).max()
+    assert np.all(r.displacement[:, [0, 1, 3, 4, 5]] == 0)

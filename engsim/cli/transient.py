@@ -73,8 +73,6 @@ def run(args) -> int:
     from engsim.cli.common import input_path
     from engsim.io.crank_train import read_crank_train
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim transient")
     crank_train = read_crank_train(input_path(args), system)
     event = read_event(args.event, case_names=system.load_case_names, has_crank_train=crank_train is not None,
                        mount_bases={m.name: m.base for m in system.mounts})

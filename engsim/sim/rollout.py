@@ -26,7 +26,7 @@ from mujoco import rollout as _rollout
 
 from engsim.errors import OptionError, SimulationError
 
-__all__ = ["layout", "input_joints", "BodyCoordinates", "n_dof", "velocity_map", "qpos_of", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
+__all__ = ["layout", "input_joints", "free_equivalent", "BodyCoordinates", "n_dof", "velocity_map", "qpos_of", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
            "Trajectory", "run", "pool", "trajectory_bytes", "dof_jacobian", "n_bodies", "STATE_SPEC",
            "CHUNK_STEPS", "MAX_TRAJECTORY_BYTES"]
 
@@ -310,6 +310,45 @@ def _free_state(qp, qv, pos):
     vel_w = np.einsum("...ij,...j->...i", quat_to_matrix(quat), qv[..., 3:6])
     return (np.concatenate([qp[..., :3] - pos, rotvec_from_quat(quat)], -1),
             np.concatenate([qv[..., :3], vel_w], -1))
+
+
+def free_equivalent(model, cg, qpos, qvel):
+    """Every system body's pose and velocity in the free-joint convention: ``(qpos (..., 7n), qvel (..., 6n))``
+    (C.G. position and quaternion; linear velocity in world axes, angular in body axes) of a model's states
+    ``qpos`` (..., nq), ``qvel`` (..., nv).  A reduced body's exactly: its slides added to its C.G., its
+    orientation the product of its hinges' rotations in joint order, its angular velocity the hinge rates
+    about their (turned) axes."""
+    pos = _positions(model, cg)
+    qpos = np.asarray(qpos, float)
+    qvel = np.asarray(qvel, float)
+    lead = qpos.shape[:-1]
+    out_q = np.zeros(lead + (len(pos), 7))
+    out_v = np.zeros(lead + (len(pos), 6))
+    eye = np.eye(3)
+    for i, b in enumerate(layout(model)):
+        if b.free:
+            out_q[..., i, :] = qpos[..., b.qpos:b.qpos + 7]
+            out_v[..., i, :] = qvel[..., b.qvel:b.qvel + 6]
+            continue
+        out_q[..., i, :3] = pos[i]
+        rot = np.broadcast_to(eye, lead + (3, 3)).copy()
+        w = np.zeros(lead + (3,))
+        for k, dof in enumerate(b.dofs):
+            angle, rate = qpos[..., b.qpos + k], qvel[..., b.qvel + k]
+            if dof < 3:
+                out_q[..., i, dof] += angle
+                out_v[..., i, dof] = rate
+                continue
+            axis = eye[dof - 3]
+            w = w + rate[..., None] * np.einsum("...ij,j->...i", rot, axis)  # the hinge's axis, turned so far
+            rot = np.einsum("...ij,...jk->...ik", rot, quat_to_matrix(quat_from_rotvec(angle[..., None] * axis)))
+        quat = np.empty(lead + (4,))
+        flat_r, flat_q = rot.reshape(-1, 9), quat.reshape(-1, 4)
+        for j in range(len(flat_r)):
+            mujoco.mju_mat2Quat(flat_q[j], np.ascontiguousarray(flat_r[j]))
+        out_q[..., i, 3:] = quat
+        out_v[..., i, 3:] = np.einsum("...ji,...j->...i", rot, w)  # world -> body axes
+    return out_q.reshape(lead + (7 * len(pos),)), out_v.reshape(lead + (6 * len(pos),))
 
 
 @dataclass(frozen=True)

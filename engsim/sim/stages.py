@@ -43,6 +43,7 @@ import numpy as np
 import mujoco
 
 from engsim.errors import SimulationError
+from engsim.sim import rollout as simulate
 
 __all__ = ["BASE_MASS_RATIO", "StageRun", "StageInputs", "run_stages", "breakpoints"]
 
@@ -92,7 +93,7 @@ def breakpoints(inputs: StageInputs, duration: float) -> np.ndarray:
     return t[(t > 0) & (t < duration)]
 
 
-def _jumps(inputs: StageInputs, nb: int, nv: int) -> dict:
+def _jumps(inputs: StageInputs, nb: int, nv: int, layout: tuple) -> dict:
     """{time: (nv,) velocity change}: every table's velocity jump (t >= 0)."""
     out = {}
 
@@ -107,8 +108,10 @@ def _jumps(inputs: StageInputs, nb: int, nv: int) -> dict:
             before = g.slope_at(np.nextafter(t, -np.inf)) if t > 0 else np.zeros(3)
             if np.any(after != before):
                 dv = np.zeros(nv)
-                for i in range(nb):
-                    dv[6 * i:6 * i + 3] = -(after - before)  # relative velocities in the ground's frame
+                for b in layout[:nb]:  # relative velocities in the ground's frame (a held translation has none)
+                    for k, dof in enumerate(b.dofs):
+                        if dof < 3:
+                            dv[b.qvel + k] = -(after - before)[dof]
                 add(t, dv)
     for dof, b, _ in inputs.bases:
         for t, d in b.jumps():
@@ -149,8 +152,9 @@ def run_stages(model, qpos0, qvel0, nstep: int, h: float, inputs: StageInputs,
                progress: Optional[Callable[[int, int], None]] = None) -> StageRun:
     """Run ``nstep`` steps of ``h`` from ``qpos0``, ``qvel0`` with ``inputs`` applied at every stage.
 
-    The first ``nb`` joints are the system's free joints (``inputs.wrench`` rows, body ids from
-    ``jnt_bodyid``); jumps at time 0 are applied to ``qvel0``.
+    The first joints are the system bodies' (free joints, or a reduced body's slides and hinges:
+    :func:`engsim.sim.rollout.layout`; ``inputs.wrench`` rows in that order); jumps at time 0 are applied to
+    ``qvel0``.
 
     Raises
     ------
@@ -159,7 +163,8 @@ def run_stages(model, qpos0, qvel0, nstep: int, h: float, inputs: StageInputs,
     """
     data = mujoco.MjData(model)
     nb = len(inputs.wrench)
-    body_ids = [int(model.jnt_bodyid[i]) for i in range(nb)]
+    lay = simulate.layout(model)
+    body_ids = [b.body for b in lay[:nb]]
     engine = body_ids[0]
     base_wrench = np.asarray(inputs.wrench, float)
     xfrc = np.zeros((model.nbody, 6))
@@ -177,7 +182,7 @@ def run_stages(model, qpos0, qvel0, nstep: int, h: float, inputs: StageInputs,
                   float(model.body_mass[int(model.dof_bodyid[dof])])) for k, (dof, _, _) in enumerate(inputs.bases)]
     duration = nstep * h
     breaks = breakpoints(inputs, duration)
-    jumps = _jumps(inputs, nb, model.nv)
+    jumps = _jumps(inputs, nb, model.nv, lay)
     tol = 1e-9 * h
     # the couple is linear between breakpoints: T(t) = T(start) + slope (t - start) on each segment
     piece = {"a": 0.0, "mid": 0.0, "t0": np.zeros(3), "slope": np.zeros(3), "amean": [0.0] * len(inputs.bases)}

@@ -458,6 +458,9 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
         When no static equilibrium is found at t = 0.
     """
     opt = options or TransientOptions()
+    if system.is_reduced and event.run_up is not None:
+        from engsim.model.system import require_full
+        require_full(system, "a run-up in MuJoCo")
     case = system.load_case(event.start_case) if event.start_case else None
     orders = ()
     if event.run_up is not None:
@@ -485,13 +488,15 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
     try:
         from engsim.analysis.operating_point import equilibrium
         op = equilibrium(system, start_case, ratio=opt.ratio, modes=False)
-        if op.converged:
+        if op.converged and system.is_reduced:  # the joints' coordinates (hinge angles to first order)
+            guess = simulate.qpos_of(model, mjcf.reference_positions(system), system.restrict(op.displacement))
+        elif op.converged:
             guess = np.concatenate([np.concatenate([b.cg_array + t, q]) for b, t, q in
                                     zip(system.all_bodies, op.translations, op.quaternions)])
     except Exception:  # the MuJoCo Newton below starts from rest and steps the load itself
         guess = None
     qpos0, iters, res = operating.solve_equilibrium(model, system, wrench0, guess)
-    v0 = np.zeros(6 * nb)
+    v0 = np.zeros(model.nv)  # 6n, or the free DOF of reduced bodies
     wrench = None
     if event.run_up is not None:
         # a run-up's per-step loads (n_step, 6n): the case's constant wrench, the event torque's step means, the
@@ -514,7 +519,7 @@ def prepare_event(system: EngineSystem, event: Event, options: TransientOptions 
         if moving:
             run_model = operating.case_model(system, gravity=gravity, damping=True, ratio=opt.ratio, timestep=h,
                                              integrator=opt.integrator, base_inputs=moving)
-        bases = tuple((6 * nb + k, b, int(run_model.dof_bodyid[6 * nb + k]))
+        bases = tuple((model.nv + k, b, int(run_model.dof_bodyid[model.nv + k]))
                       for k, b in enumerate(event.base_inputs))
         stage_inputs = StageInputs(wrench=operating.case_wrench(system, case), torque=event.torque,
                                    ground=event.base, bases=bases)  # the ground's jump at 0 is one of its jumps
@@ -569,7 +574,7 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
     system, model, h, nstep = prep.system, prep.model, prep.timestep, prep.nstep
     nb = system.n_bodies
     cg = mjcf.reference_positions(system)
-    x0, _ = simulate.analytic_state(model, cg, prep.qpos0, np.zeros(6 * nb))
+    x0, _ = simulate.analytic_state(model, cg, prep.qpos0, np.zeros(model.nv))
     if prep.x_periodic is not None:
         x0 = x0 + prep.x_periodic
     if progress is not None:
@@ -581,13 +586,14 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
         rm = prep.run_model
         nin = len(prep.stage_inputs.bases)
         q0 = np.concatenate([prep.qpos0, np.zeros(nin)])
-        _, qv0 = _qvel_of(x0, prep.v0, nb)
+        qv0 = np.array(prep.v0, float) if system.is_reduced else _qvel_of(x0, prep.v0, nb)[1]
         qv0 = np.concatenate([qv0, np.zeros(nin)])
         sr = run_stages(rm, q0, qv0, nstep, h, prep.stage_inputs,
                         progress=(lambda d, n: progress(d, n, "MuJoCo run")) if progress is not None else None)
         wall = _time.perf_counter() - t_start
-        x, v = simulate.analytic_state(model, cg, sr.qpos[:, :7 * nb], sr.qvel[:, :6 * nb])
-        zb, zbd = sr.qpos[:, 7 * nb:], sr.qvel[:, 6 * nb:]
+        raw_q, raw_v = sr.qpos[:, :model.nq], sr.qvel[:, :model.nv]
+        x, v = simulate.analytic_state(model, cg, raw_q, raw_v)
+        zb, zbd = sr.qpos[:, model.nq:], sr.qvel[:, model.nv:]
     else:
         traj = simulate.run(model, cg, x0[None], prep.v0[None], nstep=nstep, threads=1, wrench=prep.wrench[None],
                             progress=(lambda d, n: progress(d, n, "MuJoCo run")) if progress is not None else None)
@@ -595,13 +601,16 @@ def run_prepared(prep: PreparedEvent, progress: Callable[[int, int, str], None] 
         x = np.concatenate([x0[None], traj.x[0]])  # (nt, 6n), relative to the ground
         v = np.concatenate([prep.v0[None], traj.v[0]])
     t = np.arange(nstep + 1) * h  # the step grid (MuJoCo's time sums h step by step)
-    # MuJoCo states again (quaternions; body-axes angular velocity) for the mount kinematics
-    xb = x.reshape(len(t), nb, 6)
-    quat = simulate.quat_from_rotvec(xb[..., 3:])
-    qpos = np.concatenate([cg[None] + xb[..., :3], quat], axis=-1).reshape(len(t), 7 * nb)
-    vb = v.reshape(len(t), nb, 6)
-    w_body = np.einsum("tnji,tnj->tni", simulate.quat_to_matrix(quat), vb[..., 3:])
-    qvel = np.concatenate([vb[..., :3], w_body], axis=-1).reshape(len(t), 6 * nb)
+    if system.is_reduced:  # the bodies' exact poses from their joints; the DOF six per body, held ones 0
+        qpos, qvel = simulate.free_equivalent(model, cg, raw_q, raw_v)
+        x, v = system.expand(x), system.expand(v)
+    else:  # MuJoCo states again (quaternions; body-axes angular velocity) for the mount kinematics
+        xb = x.reshape(len(t), nb, 6)
+        quat = simulate.quat_from_rotvec(xb[..., 3:])
+        qpos = np.concatenate([cg[None] + xb[..., :3], quat], axis=-1).reshape(len(t), 7 * nb)
+        vb = v.reshape(len(t), nb, 6)
+        w_body = np.einsum("tnji,tnj->tni", simulate.quat_to_matrix(quat), vb[..., 3:])
+        qvel = np.concatenate([vb[..., :3], w_body], axis=-1).reshape(len(t), 6 * nb)
     motion = operating.mount_kinematics(system, qpos, qvel)
     d, dd = motion.deflection, motion.rate
     names = [m.name for m in system.mounts]
