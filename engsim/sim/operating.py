@@ -133,7 +133,7 @@ def perturb(qpos, dx, nb) -> np.ndarray:
 def perturb_model(model, qpos, dx) -> np.ndarray:
     """:func:`perturb` on ``model``'s layout: a free body as there, a reduced body's joints moved by its
     entries of ``dx`` (nf,)."""
-    if simulate._all_free(model):
+    if simulate.all_free(model):
         return perturb(qpos, dx, simulate.n_bodies(model))
     q = np.array(qpos, float)
     d = np.asarray(dx, float)
@@ -150,7 +150,7 @@ def perturb_model(model, qpos, dx) -> np.ndarray:
 def model_difference(model, qpos, qpos0) -> np.ndarray:
     """:func:`spatial_difference` on ``model``'s layout (..., nf): a free body as there, a reduced body's
     joint coordinates less ``qpos0``'s."""
-    if simulate._all_free(model):
+    if simulate.all_free(model):
         return spatial_difference(qpos, qpos0, simulate.n_bodies(model))
     q = np.asarray(qpos, float)
     q0 = np.asarray(qpos0, float)

@@ -26,7 +26,7 @@ from mujoco import rollout as _rollout
 
 from engsim.errors import OptionError, SimulationError
 
-__all__ = ["layout", "input_joints", "free_equivalent", "BodyCoordinates", "n_dof", "velocity_map", "qpos_of", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
+__all__ = ["all_free", "layout", "input_joints", "free_equivalent", "BodyCoordinates", "n_dof", "velocity_map", "qpos_of", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
            "Trajectory", "run", "pool", "trajectory_bytes", "dof_jacobian", "n_bodies", "STATE_SPEC",
            "CHUNK_STEPS", "MAX_TRAJECTORY_BYTES"]
 
@@ -157,7 +157,8 @@ def input_joints(model) -> tuple:
     return tuple(reversed(out))
 
 
-def _all_free(model) -> bool:
+def all_free(model) -> bool:
+    """True for a model whose joints are all free joints (every body with six DOF, no moving base)."""
     nj = int(model.njnt)
     return nj > 0 and model.nq == 7 * nj and model.nv == 6 * nj and all(
         int(t) == mujoco.mjtJoint.mjJNT_FREE for t in model.jnt_type)
@@ -189,7 +190,7 @@ def _layout(model):
 
 def n_bodies(model) -> int:
     """Number of system bodies of an engsim model (free joints, or a reduced body's slides and hinges)."""
-    if _all_free(model):
+    if all_free(model):
         return int(model.njnt)
     return len(layout(model))
 
@@ -198,7 +199,7 @@ def _positions(model, cg) -> np.ndarray:
     """(n, 3): the reference positions of the bodies' C.G.s (``cg`` (3,) for one body, (n, 3))."""
     n = n_bodies(model)
     if cg is None:
-        if _all_free(model):
+        if all_free(model):
             return model.qpos0.reshape(n, 7)[:, :3].copy()
         return np.array([model.body_pos[b.body] for b in layout(model)], float)
     pos = np.asarray(cg, float).reshape(-1, 3)
@@ -250,7 +251,7 @@ def initial_states(model, cg, x0, v0=None) -> np.ndarray:
     v0 : (nbatch, 6n) float, m/s and rad/s (world axes), optional
     """
     pos = _positions(model, cg)
-    full = _all_free(model)
+    full = all_free(model)
     nd = 6 * len(pos) if full else n_dof(model)
     x0 = np.atleast_2d(np.asarray(x0, float))
     v0 = np.zeros_like(x0) if v0 is None else np.atleast_2d(np.asarray(v0, float))
@@ -284,7 +285,7 @@ def analytic_state(model, cg, qpos, qvel):
     n = len(pos)
     qpos = np.asarray(qpos, float)
     qvel = np.asarray(qvel, float)
-    if not _all_free(model):
+    if not all_free(model):
         xs, vs = [], []
         for i, b in enumerate(layout(model)):
             if b.free:
