@@ -241,9 +241,10 @@ def model_notes(system: EngineSystem) -> str:
     for b in system.all_bodies:
         if b.is_reduced:
             hinges = [d for d in b.dofs if d.startswith("THETA")]
-            lines.append(f"body {b.name!r}: dofs {list(b.dofs)} as joints {list(joint_names(b))} (slides along the "
-                         "reference axes, hinges through the C.G.; hinges composed in this order, "
-                         + ("R = " + " ".join(f"R_{h[-1]}" for h in hinges) if hinges else "none") + ")")
+            how = ("slides along the reference axes" if len(hinges) < len(b.dofs) else "") + (
+                (", " if len(hinges) < len(b.dofs) else "") + "hinges through the C.G. composed in this order, R = "
+                + " ".join(f"R_{h[-1]}" for h in hinges) if hinges else "")
+            lines.append(f"body {b.name!r}: dofs {list(b.dofs)} as joints {list(joint_names(b))} ({how})")
             note = completed_inertia(b)[1]
             if note:
                 lines.append(note)
