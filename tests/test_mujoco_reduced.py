@@ -258,6 +258,12 @@ def test_transient_reports_rotational_moments_that_balance_the_couple():
     assert {"moment.compression", "moment.lateral", "moment.fore_aft", "rotation.fore_aft"} <= quantities
     header = history_csv(r).splitlines()[0].split(",")
     assert "bush.moment.lateral" in header and "bush.rotation.compression" in header
+    import json
+    from jsonschema import Draft202012Validator
+    schema = json.loads((ROOT / "docs" / "schemas" / "transient.schema.json").read_text(encoding="utf-8"))
+    doc = json.loads(json.dumps(r.to_dict()))
+    peaks_schema = {**schema, "required": []}  # the peaks' items (the command adds the run's files)
+    assert not list(Draft202012Validator(peaks_schema).iter_errors(doc))
 
 
 #: RK4 at 1 ms against the exact quarter car through a bump (the bump's curvature jumps at its ends: the
