@@ -304,3 +304,14 @@ def test_transient_bounce_only_body_over_a_bump_is_the_quarter_car():
     z = r.displacement[:, 2]
     assert np.abs(z - sol.y[0]).max() < QUARTER_CAR_TRANSIENT_RTOL * np.abs(sol.y[0]).max()
     assert np.all(r.displacement[:, [0, 1, 3, 4, 5]] == 0)
+
+
+def test_a_written_file_with_rotational_rates_verifies_as_a_file(tmp_path):
+    """mjcf --gravity preloads the site actuators with the static moments (the reference pose is the file's
+    equilibrium); verify --mjcf takes their preload and, in the per-mode runs, their damping out."""
+    system = bushing()
+    path = tmp_path / "bush.xml"
+    path.write_text(mjcf.to_xml(mjcf.build_spec(system, gravity=True)))
+    result = verify(system, mjcf=str(path))
+    _assert_passed(result)
+    assert result.static.verified

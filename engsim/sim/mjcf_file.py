@@ -188,6 +188,13 @@ def load_file_model(system: EngineSystem, path, *, timestep: float | None = None
                     m.tendon_lengthspring[tid] = d.ten_length[tid]
                     if not damping:
                         m.tendon_damping[tid] = 0.0
+            for mt in system.mounts:  # the rotational rates' site actuators (engsim.sim.spec): no preload about
+                for tag in AXIS_TAGS:  # the reference pose, and no viscous term in the undamped runs
+                    aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{mt.name}_{tag}_rot")
+                    if aid >= 0:
+                        m.actuator_biasprm[aid, 0] = 0.0
+                        if not damping:
+                            m.actuator_biasprm[aid, 2] = 0.0
         return m
 
     statics = variant(dynamics=False, damping=True) if np.any(model.opt.gravity) else None

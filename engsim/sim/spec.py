@@ -369,6 +369,7 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     mbodies = _add_bodies(spec, system, wires, size, visual)
     preload = gravity if preload is None else preload
     tension = _static_tensions(system, rate_scale) if (preload and mounts == "tendon" and not curves) else None
+    moments = _static_moments(system, rate_scale) if tension is not None else None
     static_curves = _curves.axis_curves(system, ratio) if curves else None
     rot_ratios = (system.static_ratios(override=ratio) if ratio is not None else system.static_ratios()) \
         if curves else None
@@ -401,7 +402,8 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
                           group=_GROUP_MOUNT)
         if mount.has_rotational:  # with the curves, the static rotational rates: rotational_rates / ratio
             scale = rate_scale / (rot_ratios[mi] if curves else 1.0)
-            _add_rotational(spec, body, base, mount, off, pos - base_origin, ax, scale, damping)
+            _add_rotational(spec, body, base, mount, off, pos - base_origin, ax, scale, damping,
+                            None if tension is None else moments[mi])
         if mounts == "tendon" and curves:
             _add_curve_axes(spec, base, mount, pos - base_origin, ax, static_curves[mi], rate_scale, damping, size)
         elif mounts == "tendon":
@@ -426,13 +428,14 @@ def build_spec(system: EngineSystem, *, mounts: str = "tendon", gravity: bool = 
     return spec
 
 
-def _add_rotational(spec, body, base, mount, off, base_point, ax, rate_scale, damping):
+def _add_rotational(spec, body, base, mount, off, base_point, ax, rate_scale, damping, preload=None):
     """A mount's rotational rates as site actuators (one per axis with a rate or a viscous coefficient):
     the site ``<mount>_rot`` on the carried body and the refsite ``<mount>_rot_ref`` on the base, both at the
     mount point with the mount's P, Q, R axes; ``gear (0, 0, 0, e_j)`` makes the actuator's length the relative
     rotation vector's component about axis j in the refsite's frame, and the affine bias
     ``(0, -k, -c)`` (gain 0) its force: the moment ``-k theta - c theta_dot`` (MuJoCo evaluates it; its
-    derivative is in every linearization of ``qfrc_actuator``)."""
+    derivative is in every linearization of ``qfrc_actuator``).  ``preload`` (3,) N*m: the static moments
+    about P, Q, R at the reference pose of a gravity-preloaded model (the bias's constant term)."""
     quat = matrix_quat(ax.T).tolist()
     name = mount.name
     body.add_site(name=f"{name}_rot", pos=list(map(float, off)), quat=quat)
@@ -448,7 +451,7 @@ def _add_rotational(spec, body, base, mount, off, base_point, ax, rate_scale, da
                                 refsite=f"{name}_rot_ref", gear=gear)
         act.gainprm[0] = 0.0
         act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        act.biasprm[:3] = [0.0, -k, -c]
+        act.biasprm[:3] = [0.0 if preload is None else float(preload[j]), -k, -c]
 
 
 def refuse_rotational(system: EngineSystem, what: str = "this MuJoCo model") -> None:
@@ -627,6 +630,23 @@ def _static_tensions(system, rate_scale):
         # the tendon from the anchor (at -L d) pulls the carried body toward -d when
         # stretched: force = -T d, so T = -(d . f)
         out[i] = -(m.rotation.T @ f)
+    return out
+
+
+def _static_moments(system, rate_scale):
+    """(m, 3) N*m: the actuator force of each mount's rotational rates in the static equilibrium under gravity
+    (model rates, as :func:`_static_tensions`): ``-k_r psi``, psi the relative rotation in the mount axes."""
+    if not any(m.has_rotational for m in system.mounts):
+        return np.zeros((system.n_mounts, 3))
+    import dataclasses
+    plain = dataclasses.replace(system, mounts=tuple(dataclasses.replace(m, static_ratio=None) for m in system.mounts))
+    x = np.asarray(properties.static_deflection(plain, ratio=1.0 / rate_scale).x, float)
+    x = np.reshape(x if x.size == plain.n_coordinates else plain.expand(x), (-1, 6))
+    names = list(system.body_names)
+    out = np.zeros((system.n_mounts, 3))
+    for i, m in enumerate(system.mounts):
+        rel = x[names.index(m.carried), 3:] - (0.0 if m.base == GROUND else x[names.index(m.base), 3:])
+        out[i] = -np.asarray(m.rotational_rates, float) * rate_scale * (m.rotation.T @ rel)
     return out
 
 
