@@ -315,3 +315,10 @@ def test_a_written_file_with_rotational_rates_verifies_as_a_file(tmp_path):
     result = verify(system, mjcf=str(path))
     _assert_passed(result)
     assert result.static.verified
+
+
+def test_weld_backend_refuses_reduced_bodies():
+    """The weld rows' rates come from a free body's diagonal inverse inertia: a reduced body is refused."""
+    with pytest.raises(ModelError) as err:
+        verify(bounce(), mounts="weld")
+    assert "fewer than six DOF" in str(err.value) and "weld" in str(err.value)

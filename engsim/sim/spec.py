@@ -469,8 +469,9 @@ def _check_build_options(system, mounts, gravity, rate_scale, preload, timestep,
     for a model it cannot build yet: rotational mount rates)."""
     if mounts not in MOUNT_BACKENDS:
         raise OptionError(f"unknown mount backend {mounts!r}; choose one of {MOUNT_BACKENDS}")
-    if mounts == "weld":
+    if mounts == "weld":  # its rows' rates come from a free body's diagonal inverse inertia (_map_weld)
         refuse_rotational(system, "the weld backend")
+        require_full(system, "the weld backend")
     if curves and mounts != "tendon":
         raise OptionError('mount curves are built with the tendon backend; drop mounts="weld"')
     if dynamic and system.is_reduced:

@@ -448,8 +448,10 @@ def verify(system: EngineSystem, options: VerifyOptions | None = None, *,
         fit a decay to).
     """
     opt = VerifyOptions.of(options, **kwargs)
-    if opt.mounts == "weld":  # connect constraints carry forces only: one line before any work
+    if opt.mounts == "weld":  # connect constraints carry forces only, on free bodies: one line before any work
         mjcf.refuse_rotational(system, "the weld backend")
+        from engsim.model.system import require_full
+        require_full(system, "the weld backend")
     if system.is_reduced and (opt.mjcf is not None or opt.case is not None):
         from engsim.model.system import require_full
         require_full(system, "verify with an MJCF file or a load case")
