@@ -10,8 +10,9 @@ body in the order of the model's free joints (:func:`engsim.sim.spec.build_spec`
 adds them in the order of ``system.all_bodies``).  A body with fewer than six
 DOF is a set of slides and hinges (:func:`layout`): its analytic DOF are its
 joint coordinates (hinge angles: the rotation vector to first order), so that
-the state has the system's nf free DOF, engine first, each body in DOF order.  Runs are batched with
-:func:`mujoco.rollout.rollout` (threads = cores), with no Python loop per step.
+the state has the system's nf free DOF, engine first, each body in DOF order.
+Runs are batched with :func:`mujoco.rollout.rollout` (threads = cores), with no
+Python loop per step.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from mujoco import rollout as _rollout
 
 from engsim.errors import OptionError, SimulationError
 
-__all__ = ["all_free", "layout", "input_joints", "free_equivalent", "BodyCoordinates", "n_dof", "velocity_map", "qpos_of", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
+__all__ = ["all_free", "layout", "input_joints", "free_equivalent", "BodyCoordinates", "n_dof", "velocity_map",
+           "qpos_of", "quat_from_rotvec", "rotvec_from_quat", "quat_to_matrix", "initial_states", "analytic_state",
            "Trajectory", "run", "pool", "trajectory_bytes", "dof_jacobian", "n_bodies", "STATE_SPEC",
            "CHUNK_STEPS", "MAX_TRAJECTORY_BYTES"]
 
@@ -165,7 +167,8 @@ def all_free(model) -> bool:
 
 
 def n_dof(model) -> int:
-    """The analytic DOF of an engsim model: 6 per free body, one per joint of a reduced body (= ``nv``)."""
+    """The analytic DOF of an engsim model: 6 per free body, one per joint of a reduced body (``nv`` less the
+    moving bases' slides)."""
     return sum(b.n for b in layout(model))
 
 
