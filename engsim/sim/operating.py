@@ -29,7 +29,8 @@ from engsim.sim import spec as mjcf
 
 __all__ = ["case_wrench", "case_model", "settle_damping", "residual", "linearize_at", "solve_equilibrium",
            "perturb",
-           "mount_kinematics", "mount_rotations", "MountMotion", "spatial_difference", "perturb_model", "model_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
+           "mount_kinematics", "mount_rotations", "MountMotion", "spatial_difference", "perturb_model",
+           "model_difference", "EQUILIBRIUM_RTOL", "FD_EPS"]
 
 #: Newton on MuJoCo's forces stops when the residual is below this fraction of the load scale (the largest
 #: applied force or couple / lever, or the weight).  MuJoCo's forces have a round-off floor: the ulp of a

@@ -115,7 +115,8 @@ def layout(model) -> tuple:
     while j < nj:
         body = int(model.jnt_bodyid[j])
         if int(model.jnt_type[j]) == free_t:
-            out.append(BodyCoordinates(body, int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j]), tuple(range(6)), True))
+            out.append(BodyCoordinates(body, int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j]), tuple(range(6)),
+                                       True))
             j += 1
             continue
         bname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or ""
