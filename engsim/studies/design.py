@@ -629,6 +629,10 @@ def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, m
                 digest: str | None = None, quantities=(), crank_train=None) -> Study:
     """A study's cases on ``base``: the DOE's points (or the base alone), then the Monte Carlo's samples of each.
 
+    A study that moves parameters of the mounts' dynamic models (``mount1.dynamic.compression.m_f``) or
+    reports quantities is run case by case by a batch (:attr:`Study.per_case`): each case's model is
+    the base with the case's values, its dynamic models rebuilt (:meth:`Study.system`).
+
     Parameters
     ----------
     base : EngineSystem
@@ -647,10 +651,6 @@ def build_study(base: EngineSystem, *, doe: DesignOfExperiments | None = None, m
         ``transmitted_force_n``, ``loss_peak_hz``, ``max_order_mount_force_n``; a file's ``[[quantities]]``).
     crank_train : CrankTrain, optional
         The base input's crank train, which ``max_order_mount_force_n`` needs.
-
-    A study that moves parameters of the mounts' dynamic models (``mount1.dynamic.compression.m_f``) or
-    reports quantities is run case by case by a batch (:attr:`Study.per_case`): each case's model is
-    the base with the case's values, its dynamic models rebuilt (:meth:`Study.system`).
 
     Raises
     ------
