@@ -27,7 +27,7 @@ from engsim.studies.optimize.results import HistoryPoint, OptimizationResult, de
 from engsim.studies.optimize.spec import EFFORTS, METHODS, DesignSpec
 from engsim.util.blas import limited_blas_threads
 
-__all__ = ["optimize", "POLISH_START_DISTANCE", "FINALIST_DISTANCE"]
+__all__ = ["optimize", "POLISH_START_DISTANCE", "FINALIST_DISTANCE", "BOUND_SHARE"]
 
 #: Further polish starts (``polish_starts``) are DE members at least this far (max-norm of the
 #: variables scaled to [0, 1]) from every start already taken: a tenth of every range, so that
@@ -36,6 +36,19 @@ POLISH_START_DISTANCE = 0.1
 #: Two short polishes that ended within this max-norm distance (scaled variables) are in one basin:
 #: only the better is polished on.
 FINALIST_DISTANCE = 1e-2
+#: Basins of these objectives are, mostly, pairings of the modes with the DOF (which DOF dominates
+#: which mode, in the order of the frequencies): a polish seldom leaves its start's pairing, and a
+#: pairing's basin can be far better than the pairing of the best members.  So the polish starts take
+#: in turn the best member of the next pairing in the population and the next PAIRING_EVERY best
+#: members, and the finalists the best end of the next pairing and the next PAIRING_EVERY best ends.
+PAIRING_EVERY = 2
+#: The share of the global phase's initial population drawn towards the bounds (the rest a Latin
+#: hypercube): each coordinate of such a member is ``clip(3 w - 1, 0, 1)`` of a Latin-hypercube value
+#: ``w``, so at its lower bound, at its upper bound or uniform in between, a third each.  Optima of
+#: these designs sit on many bounds at once (rates and angles at an end of their ranges); a start with
+#: coordinates already there reaches basins that starts inside the box miss, and one ranked by its own
+#: value rarely lies in them (the polish starts take such members in turn with the best ones).
+BOUND_SHARE = 0.5
 
 
 class _Tracker:
@@ -105,9 +118,9 @@ def _global(problem: DesignProblem, u0, seed, tracker: _Tracker):
             total = excess.sum(axis=1)
             obj = np.where(b.ok & np.isfinite(b.objective), sign * b.objective, np.inf)
             for j, i in enumerate(todo):
-                cache[keys[i]] = (obj[j], total[j])
+                cache[keys[i]] = (obj[j], total[j], b.pairing[j].tobytes())
         got = [cache[k] for k in keys]
-        return np.array([g[0] for g in got], float), np.array([g[1] for g in got], float)
+        return np.array([g[0] for g in got], float), np.array([g[1] for g in got], float), [g[2] for g in got]
 
     def energy(Ut):
         e = look(Ut)[0]
@@ -126,33 +139,69 @@ def _global(problem: DesignProblem, u0, seed, tracker: _Tracker):
         problem.evaluations -= 1  # a re-evaluation of a member, not a new design
         tracker.offer(b, "global", generation[0], settings.generations)
 
+    rng = np.random.default_rng(seed)
+    n_init = max(5, settings.population * problem.p)  # scipy's population size for these bounds
+    n_bound = int(round(BOUND_SHARE * n_init))
+    if 2.0 ** problem.p < n_bound:  # fewer corners than drawn members: mostly repeats, so none
+        n_bound = 0
+    init = _initial_population(rng, n_init, problem.p, n_bound)
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # scipy's notes on constraint handling; the result says it all
         res = differential_evolution(energy, [(0.0, 1.0)] * problem.p, maxiter=settings.generations,
-                                     popsize=settings.population, tol=1e-8, rng=np.random.default_rng(seed),
-                                     polish=False, init="latinhypercube", updating="deferred", vectorized=True,
+                                     popsize=settings.population, tol=1e-8, rng=rng,
+                                     polish=False, init=init, updating="deferred", vectorized=True,
                                      constraints=constraints, x0=u0, callback=callback)
     if generation[0] == 0:  # no generation ran: record the initial population's best
         b = problem.evaluate(np.asarray(res.x, float)[None])
         problem.evaluations -= 1
         tracker.offer(b, "global", 0, settings.generations)
     pop = np.asarray(getattr(res, "population", np.zeros((0, problem.p))), float)
-    energies, misses = look(pop.T) if len(pop) else (np.zeros(0), np.zeros(0))
-    return _distinct_starts(np.asarray(res.x, float), pop, energies, misses, settings.polish_starts)
+    energies, misses, pairings = look(pop.T) if len(pop) else (np.zeros(0), np.zeros(0), [])
+    return _distinct_starts(np.asarray(res.x, float), pop, energies, misses, pairings, settings.polish_starts)
 
 
-def _distinct_starts(best, pop, energies, misses, k):
-    """The DE's best and up to k - 1 further members, best first by the feasibility rules
-    (feasible by objective, then infeasible by total miss), each at least
-    POLISH_START_DISTANCE (max-norm, scaled variables) from the starts already taken."""
+def _initial_population(rng, n, p, n_bound):
+    """(n, p) scaled members: a Latin hypercube (n strata in every coordinate, as scipy's), its last
+    ``n_bound`` rows drawn towards the bounds (:data:`BOUND_SHARE`)."""
+    w = (np.arange(n)[:, None] + rng.uniform(size=(n, p))) / n
+    for j in range(p):
+        w[:, j] = w[rng.permutation(n), j]
+    if n_bound:
+        w[n - n_bound:] = np.clip(3.0 * w[n - n_bound:] - 1.0, 0.0, 1.0)
+    return w
+
+
+def _alternate(a, b, every=None):
+    """One of a, then ``every`` of b, in turn (a[0], b[0], b[1], a[1], b[2], b[3], ... for every = 2;
+    default :data:`PAIRING_EVERY`); the rest of either after the other ends."""
+    every = PAIRING_EVERY if every is None else every
+    out, i, j = [], 0, 0
+    while i < len(a) or j < len(b):
+        if i < len(a):
+            out.append(a[i])
+            i += 1
+        out.extend(b[j:j + every])
+        j += every
+    return out
+
+
+def _distinct_starts(best, pop, energies, misses, pairings, k):
+    """The DE's best and up to k - 1 further members, each at least POLISH_START_DISTANCE (max-norm,
+    scaled variables) from the starts already taken, in the order of the feasibility rules (feasible
+    by objective, then infeasible by total miss): in turn the best member of the next pairing of the
+    modes with the DOF (``pairings``, one per member; the pairings in the order of their best
+    members) and the next best member."""
     starts = [best]
     order = np.lexsort((np.where(misses > 0, 0.0, energies), np.where(misses > 0, misses, -np.inf)))
-    for i in order:
+    usable = [int(i) for i in order if np.isfinite(energies[i]) or misses[i] != 0]
+    by_pairing = {}
+    for i in usable:
+        by_pairing.setdefault(pairings[i], []).append(i)
+    firsts = [members[0] for members in by_pairing.values()]  # the pairings best first
+    for i in _alternate(firsts, usable):
         if len(starts) >= k:
             break
-        if not np.isfinite(energies[i]) and misses[i] == 0:
-            continue
         if all(np.max(np.abs(pop[i] - s)) >= POLISH_START_DISTANCE for s in starts):
             starts.append(pop[i])
     return starts
@@ -382,7 +431,20 @@ def _multistart(problem: DesignProblem, starts, tracker: _Tracker, settings):
     pool = [((), i, np.asarray(u, float), False) for i, u in enumerate(starts)]
     for stage, (count, iterations) in enumerate(plan):
         chosen = []
-        for entry in (pool if stage == 0 else sorted(pool, key=lambda e: (e[0], e[1]))):
+        if stage == 0:
+            candidates = pool
+        else:  # the best end of every pairing (pairings best first), then the best of the rest
+            ranked = sorted(pool, key=lambda e: (e[0], e[1]))
+            ends = problem.evaluate(np.array([e[2] for e in ranked]))
+            problem.evaluations -= len(ranked)  # re-evaluations of designs already seen
+            seen, firsts = set(), []
+            for j, e in enumerate(ranked):
+                pairing = ends.pairing[j].tobytes() if ends.ok[j] else None
+                if pairing is not None and pairing not in seen:
+                    seen.add(pairing)
+                    firsts.append(j)
+            candidates = [ranked[j] for j in dict.fromkeys(_alternate(firsts, range(len(ranked))))]
+        for entry in candidates:
             if len(chosen) >= count:
                 break
             if stage and any(np.max(np.abs(entry[2] - c[2])) < FINALIST_DISTANCE for c in chosen):
