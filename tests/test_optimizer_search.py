@@ -211,3 +211,27 @@ def test_effort_of_the_design_spec():
     assert a.evaluations == b.evaluations and np.array_equal(a.optimum.vector, b.optimum.vector)
     with pytest.raises(engsim.errors.ModelError, match="effort"):
         DesignSpec(variables=spec.variables, objective=spec.objective, effort=3)
+
+
+# --------------------------------------------------------------------------- the choice of the starts
+def test_polish_starts_take_each_pairing_s_best_in_turn_with_the_best():
+    """The best, then in turn the best member of the next pairing (pairings in the order of their best
+    members) and the next two best members; members within POLISH_START_DISTANCE of a start skipped."""
+    from engsim.studies.optimize.drivers import POLISH_START_DISTANCE, _distinct_starts
+    # (energy: lower is better, pairing) of seven feasible members on a line 0.2 apart, and an eighth
+    # beside member 1 (closer than POLISH_START_DISTANCE)
+    members = [(-10, "A"), (-9, "A"), (-8, "A"), (-7, "B"), (-6, "A"), (-5, "C"), (-4, "B"), (-8.5, "A")]
+    pop = np.array([[0.2 * i, 0.5] for i in range(7)] + [[0.2 + 0.5 * POLISH_START_DISTANCE, 0.5]])
+    energies = np.array([e for e, _ in members], float)
+    pairings = [p.encode() for _, p in members]
+
+    def chosen(k):
+        starts = _distinct_starts(pop[0], pop, energies, np.zeros(len(pop)), pairings, k)
+        return [int(np.flatnonzero(np.all(pop == s, axis=1))[0]) for s in starts]
+
+    # by hand: best 0; pairing A's best is 0 (taken), next best 1 (7 is beside 1); pairing B's best 3;
+    # next best 2 (3 taken); pairing C's best 5; next best 4, then 6
+    assert chosen(7) == [0, 1, 3, 2, 5, 4, 6]
+    assert chosen(5) == [0, 1, 3, 2, 5]  # by value alone: 0, 1, 2, 3, 4 (pairing C never polished)
+    assert chosen(1) == [0]
+

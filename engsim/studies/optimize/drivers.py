@@ -5,7 +5,8 @@ whole population solved by one kernel call, constraints by the feasibility
 rules, not penalties), then the local phase: a short gradient polish (SLSQP on
 the scaled variables, exact gradients, the constraints as constraints, a
 max-min objective as an epigraph ``max t s.t. KE_i >= t``) from the DE's best
-and further distinct members (``polish_starts``), and the best distinct ends
+and further distinct members (``polish_starts``: in turn the best member of the next
+pairing of the modes with the DOF and the next best members), and the best distinct ends
 (``finalists`` of the effort) polished on to ``polish_iterations``, so that
 the run does not stop in the first basin it finds.  When no feasible design
 is known after the global phase, a restoration phase (SLSQP minimizing the
@@ -27,7 +28,7 @@ from engsim.studies.optimize.results import HistoryPoint, OptimizationResult, de
 from engsim.studies.optimize.spec import EFFORTS, METHODS, DesignSpec
 from engsim.util.blas import limited_blas_threads
 
-__all__ = ["optimize", "POLISH_START_DISTANCE", "FINALIST_DISTANCE", "BOUND_SHARE"]
+__all__ = ["optimize", "POLISH_START_DISTANCE", "FINALIST_DISTANCE", "PAIRING_EVERY"]
 
 #: Further polish starts (``polish_starts``) are DE members at least this far (max-norm of the
 #: variables scaled to [0, 1]) from every start already taken: a tenth of every range, so that
@@ -42,13 +43,6 @@ FINALIST_DISTANCE = 1e-2
 #: in turn the best member of the next pairing in the population and the next PAIRING_EVERY best
 #: members, and the finalists the best end of the next pairing and the next PAIRING_EVERY best ends.
 PAIRING_EVERY = 2
-#: The share of the global phase's initial population drawn towards the bounds (the rest a Latin
-#: hypercube): each coordinate of such a member is ``clip(3 w - 1, 0, 1)`` of a Latin-hypercube value
-#: ``w``, so at its lower bound, at its upper bound or uniform in between, a third each.  Optima of
-#: these designs sit on many bounds at once (rates and angles at an end of their ranges); a start with
-#: coordinates already there reaches basins that starts inside the box miss, and one ranked by its own
-#: value rarely lies in them (the polish starts take such members in turn with the best ones).
-BOUND_SHARE = 0.5
 
 
 class _Tracker:
@@ -139,18 +133,12 @@ def _global(problem: DesignProblem, u0, seed, tracker: _Tracker):
         problem.evaluations -= 1  # a re-evaluation of a member, not a new design
         tracker.offer(b, "global", generation[0], settings.generations)
 
-    rng = np.random.default_rng(seed)
-    n_init = max(5, settings.population * problem.p)  # scipy's population size for these bounds
-    n_bound = int(round(BOUND_SHARE * n_init))
-    if 2.0 ** problem.p < n_bound:  # fewer corners than drawn members: mostly repeats, so none
-        n_bound = 0
-    init = _initial_population(rng, n_init, problem.p, n_bound)
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # scipy's notes on constraint handling; the result says it all
         res = differential_evolution(energy, [(0.0, 1.0)] * problem.p, maxiter=settings.generations,
-                                     popsize=settings.population, tol=1e-8, rng=rng,
-                                     polish=False, init=init, updating="deferred", vectorized=True,
+                                     popsize=settings.population, tol=1e-8, rng=np.random.default_rng(seed),
+                                     polish=False, init="latinhypercube", updating="deferred", vectorized=True,
                                      constraints=constraints, x0=u0, callback=callback)
     if generation[0] == 0:  # no generation ran: record the initial population's best
         b = problem.evaluate(np.asarray(res.x, float)[None])
@@ -159,17 +147,6 @@ def _global(problem: DesignProblem, u0, seed, tracker: _Tracker):
     pop = np.asarray(getattr(res, "population", np.zeros((0, problem.p))), float)
     energies, misses, pairings = look(pop.T) if len(pop) else (np.zeros(0), np.zeros(0), [])
     return _distinct_starts(np.asarray(res.x, float), pop, energies, misses, pairings, settings.polish_starts)
-
-
-def _initial_population(rng, n, p, n_bound):
-    """(n, p) scaled members: a Latin hypercube (n strata in every coordinate, as scipy's), its last
-    ``n_bound`` rows drawn towards the bounds (:data:`BOUND_SHARE`)."""
-    w = (np.arange(n)[:, None] + rng.uniform(size=(n, p))) / n
-    for j in range(p):
-        w[:, j] = w[rng.permutation(n), j]
-    if n_bound:
-        w[n - n_bound:] = np.clip(3.0 * w[n - n_bound:] - 1.0, 0.0, 1.0)
-    return w
 
 
 def _alternate(a, b, every=None):
@@ -191,7 +168,7 @@ def _distinct_starts(best, pop, energies, misses, pairings, k):
     scaled variables) from the starts already taken, in the order of the feasibility rules (feasible
     by objective, then infeasible by total miss): in turn the best member of the next pairing of the
     modes with the DOF (``pairings``, one per member; the pairings in the order of their best
-    members) and the next best member."""
+    members) and the next :data:`PAIRING_EVERY` best members."""
     starts = [best]
     order = np.lexsort((np.where(misses > 0, 0.0, energies), np.where(misses > 0, misses, -np.inf)))
     usable = [int(i) for i in order if np.isfinite(energies[i]) or misses[i] != 0]
@@ -433,7 +410,7 @@ def _multistart(problem: DesignProblem, starts, tracker: _Tracker, settings):
         chosen = []
         if stage == 0:
             candidates = pool
-        else:  # the best end of every pairing (pairings best first), then the best of the rest
+        else:  # in turn the best end of the next pairing (pairings best first) and the next best ends
             ranked = sorted(pool, key=lambda e: (e[0], e[1]))
             ends = problem.evaluate(np.array([e[2] for e in ranked]))
             problem.evaluations -= len(ranked)  # re-evaluations of designs already seen
