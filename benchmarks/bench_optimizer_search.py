@@ -31,8 +31,8 @@ worst shortfall, and the time ratio (sum of engsim's times over the sum of the
 baseline's; each side the best of ``--repeat`` runs).  Goal: at least the
 baseline's value on every problem in at most a third of its time.
 
-The efforts' presets were chosen on problems 0-11 (the default set); ``--first 12`` runs twelve
-others.
+The efforts' presets and the choice of the starts were tuned on problems 0-11 (the default set);
+``--first 12`` and ``--first 24`` run twelve others each.
 
 Not a test: ``python benchmarks/bench_optimizer_search.py [--problems N] [--first SEED] [--repeat N]
 [--effort E]``.
