@@ -38,7 +38,7 @@ POLISH_START_DISTANCE = 0.1
 #: only the better is polished on.
 FINALIST_DISTANCE = 1e-2
 #: Basins of these objectives are, mostly, pairings of the modes with the DOF (which DOF dominates
-#: which mode, in the order of the frequencies): a polish seldom leaves its start's pairing, and a
+#: which mode, in the order of the frequencies): a polish mostly stays in its start's pairing, and a
 #: pairing's basin can be far better than the pairing of the best members.  So the polish starts take
 #: in turn the best member of the next pairing in the population and the next PAIRING_EVERY best
 #: members, and the finalists the best end of the next pairing and the next PAIRING_EVERY best ends.
