@@ -134,3 +134,27 @@ def test_cylinder_count_flags_beside_a_crank_train_are_named_unused(capsys):
     warnings = [line for line in err.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 1 and "--cylinders and --torque-amplitude not used" in warnings[0]
     assert "orders 2, 4, 6" in out  # the crank train's four cylinders, not the six given
+
+
+def test_mount_moments_are_the_sum_of_unit_load_responses():
+    """Rotational mount rates: the crank-train idle shake's mount moments equal the sum over the order's load
+    components of frf's moments for each unit load (no spin: the same linear system on both sides)."""
+    system, ct = _i4()
+    ct = dataclasses.replace(ct, rotating_inertia=0.0)
+    mounts = list(system.mounts)
+    mounts[0] = dataclasses.replace(mounts[0], rotational_rates=(300.0, 500.0, 800.0),
+                                    rotational_viscous=(0.5, 0.5, 0.5))
+    system = dataclasses.replace(system, mounts=tuple(mounts))
+    rpm = 850.0
+    idle = crank_train_idle_shake(system, ct, rpm=rpm, harmonics=2)
+    assert idle.mount_moments is not None
+    exc = engsim.excitation(system, ct, rpm, orders=list(idle.orders))
+    units = ["force:x", "force:y", "force:z", "torque:x", "torque:y", "torque:z"]
+    for h, ol in enumerate(exc.orders):
+        expected = np.zeros((system.n_mounts, 3), complex)
+        for name, amp in zip(units, ol.load):
+            resp = frf.frequency_response(system, frf.parse_excitation(name, system), [idle.harmonics_hz[h]])
+            expected += amp * resp.mount_moments[0]
+        scale = np.abs(expected).max()
+        assert scale > 0 and np.all(idle.mount_moments[h][1:] == 0)  # only mount 0 has rotational rates
+        np.testing.assert_allclose(idle.mount_moments[h], expected, rtol=0, atol=RTOL * scale)

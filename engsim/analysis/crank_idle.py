@@ -94,8 +94,10 @@ def crank_train_idle_shake(system: EngineSystem, crank_train, *, rpm: float, har
     ratio = f1 / nat
     forces = resp.mount_forces_global[0]
     on_ground = np.array([m.base == GROUND for m in system.mounts], bool)
+    moments = frf.mount_moments(system, resp.cg[0], 2 * np.pi * resp.frequencies_hz[0], damping)
     return frf.IdleShake(firing_hz=f1, harmonics_hz=resp.frequencies_hz[0].copy(), amplitudes=torque,
                          cg=resp.cg[0].copy(), mount_forces=forces.copy(), natural_hz=nat, ratio=ratio,
                          isolated=ratio > frf.ISOLATION_RATIO, ground_force=forces[:, on_ground].sum(axis=1),
                          rpm=float(rpm), cylinders=n, damping=damping, body_names=resp.body_names,
-                         mount_names=resp.mount_names, source="crank_train", orders=tuple(ords))
+                         mount_names=resp.mount_names, source="crank_train", orders=tuple(ords),
+                         mount_moments=moments)
