@@ -32,6 +32,10 @@ EXAMPLES = {
     # the thesis V-6 (INPUT.2, mm) with a crank train: a 90-degree V-6 diesel, even firing on split pins, pressure
     # curves at idle and full load (the thesis gives no crank-train data: every crank-train value assumed)
     "v6-diesel-crank": ("v6-diesel-crank/v6-diesel-crank.toml", "v6-diesel/GEOENG"),
+    # the thesis engine on its four mounts in a mid-size car: a sprung body (bounce, roll, pitch) on four
+    # wheels that only bounce, suspension and tyre springs (every vehicle value assumed), a seat rail and a
+    # steering column as named points: 13 DOF
+    "v6-diesel-vehicle": ("v6-diesel-vehicle/v6-diesel-vehicle.toml", "v6-diesel-vehicle/GEOENG"),
 }
 
 #: name -> design file of ``engsim optimize`` (the examples that have one)
