@@ -2,7 +2,7 @@
 
 Any number of bodies: the FRF of a chosen body, the forces of every mount and
 their sum into the ground, the kinetic-energy table over all 6n DOF (or per
-body) and all 6n natural frequencies."""
+body), all 6n natural frequencies, and the acceleration of one point under several inputs."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ from engsim.io.atomic import atomic_path
 from engsim.model.system import DOF_NAMES, dof_names
 from engsim.analysis.solution import Solution
 
-__all__ = ["plot_frf", "plot_mount_forces", "plot_ke_heatmap", "plot_frequency_map", "figure", "save"]
+__all__ = ["plot_frf", "plot_mount_forces", "plot_point_acceleration", "plot_ke_heatmap", "plot_frequency_map",
+           "figure", "save"]
 
 _FORMATS = (".png", ".svg")
 _UNITS = ["m/N", "m/N", "m/N", "rad/N", "rad/N", "rad/N"]
@@ -123,6 +124,44 @@ def plot_mount_forces(resp: FrequencyResponse, mount_names, natural_hz, path, *,
     axes[0].legend(fontsize=8, ncol=4)
     what = "the ground" if resp.n_bodies == 1 else "each mount's base (last: the sum into the ground)"
     axes[0].set_title(title or f"Force transmitted to {what}: {resp.excitation.label}")
+    axes[-1].set_xlabel("frequency (Hz)")
+    return save(fig, path)
+
+
+def plot_point_acceleration(runs, point: str, natural_hz, path, *, title: str = "", units: str = "SI") -> Path:
+    """Magnitude of one point's acceleration (X, Y, Z and resultant) against frequency, one panel per run.
+
+    ``runs``: (label, :class:`FrequencyResponse`) pairs, each holding ``point`` among its point labels (a
+    ``[[points]]`` name or a ``--point``); each panel per unit input of its run: m/s^2 per N*m of a torque, per N
+    of a force, per m of base motion (``units="mm"``: mm/s^2 per mm of base motion; loads: m/s^2 either way).
+    ``natural_hz``: the natural frequencies to mark."""
+    from engsim.errors import OptionError
+    runs = list(runs)
+    if not runs:
+        raise OptionError("plot_point_acceleration: give at least one (label, response) run")
+    fig = figure(10, 2.6 * len(runs) + 1)
+    axes = np.atleast_1d(fig.subplots(len(runs), 1, sharex=True))
+    for ax, (label, resp) in zip(axes, runs):
+        if point not in resp.point_labels:
+            raise OptionError(f"plot_point_acceleration: run {label!r} has no point {point!r}; its points: "
+                              f"{', '.join(resp.point_labels) or 'none'}")
+        i = list(resp.point_labels).index(point)
+        acc = -(resp.omega ** 2)[:, None] * resp.points[:, i, :]  # (nf, 3) m/s^2 per unit input
+        if resp.is_base_input:
+            unit = "(m/s^2)/m" if units != "mm" else "(mm/s^2)/mm"
+        else:
+            unit = "(m/s^2)/(N*m)" if _is_torque(resp) else "(m/s^2)/N"
+        f = resp.frequencies_hz
+        for j, comp in enumerate("XYZ"):
+            ax.semilogy(f, np.abs(acc[:, j]), lw=1, label=f"a{comp}")
+        ax.semilogy(f, np.linalg.norm(np.abs(acc), axis=1), "k", lw=1.5, label="resultant")
+        ax.set_ylabel(f"{label}\n{unit}", fontsize=9)
+        ax.set_title(f"{point}: {resp.excitation.label}", fontsize=8)
+        _mark_modes(ax, natural_hz, f[-1])
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8, ncol=4, loc="lower right")
+    if title:
+        fig.suptitle(title)
     axes[-1].set_xlabel("frequency (Hz)")
     return save(fig, path)
 
