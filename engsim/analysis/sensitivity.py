@@ -192,6 +192,10 @@ class Sensitivities:
         their modes has the mean derivative of its cluster.
     mount_ratios : (m,) float
         Each mount's dynamic/static ratio of ``static`` and ``dstatic``.
+
+    With bodies of fewer than six DOF, "6n" above reads nf (the free DOF, ``dof_names``) for the modes, the
+    KE table and their derivatives, while ``static`` and ``dstatic`` stay on the 6n coordinates (held
+    entries exactly 0), like every per-body 6-vector.
     """
 
     names: tuple
@@ -253,7 +257,8 @@ def select_parameters(system: EngineSystem, patterns=None) -> tuple:
     """Scalar names matching any of the fnmatch ``patterns`` (case-sensitive), in vocabulary order.
 
     A pattern matches a scalar name, or a vector name standing for its entries
-    (``mount1.rates`` is ``mount1.rates.*``).  Default: :data:`DEFAULT_PATTERNS`.
+    (``mount1.rates`` is ``mount1.rates.*``).  Default: :data:`DEFAULT_PATTERNS`, less the inertia entries
+    of a body with held rotations that do not enter the equations (about a held axis).
     Raises OptionError naming a pattern that matches nothing.
     """
     from fnmatch import fnmatchcase
@@ -261,6 +266,9 @@ def select_parameters(system: EngineSystem, patterns=None) -> tuple:
     if patterns is None:
         patterns = [p for p in DEFAULT_PATTERNS if "{body}" not in p]
         patterns += [p.format(body=b) for p in DEFAULT_PATTERNS if "{body}" in p for b in system.body_names]
+        if system.is_reduced:  # only the inertia entries that enter the equations (both rotations free)
+            skip = set(_held_inertia_entries(system))
+            return tuple(n for n in select_parameters(system, patterns) if n not in skip)
     patterns = list(patterns)
     hits = []
     for pat in patterns:
@@ -274,6 +282,19 @@ def select_parameters(system: EngineSystem, patterns=None) -> tuple:
         hits.append(hit)
     chosen = set().union(*hits)
     return tuple(n for n in names if n in chosen)
+
+
+def _held_inertia_entries(system: EngineSystem) -> tuple:
+    """Names ``BODY.inertia.ab`` of the inertia entries of bodies with held rotations that do not enter the
+    equations (rotation a or b held): the default parameter selection leaves them out (their derivatives are 0)."""
+    out = []
+    for body in system.all_bodies:
+        rot = body.free_mask[3:]
+        for entry in ("xx", "yy", "zz", "xy", "xz", "yz"):
+            a, b = ("xyz".index(entry[0]), "xyz".index(entry[1]))
+            if not (rot[a] and rot[b]):
+                out.append(f"{body.name}.inertia.{entry}")
+    return tuple(out)
 
 
 # --------------------------------------------------------------------------- the model's tangents
@@ -355,10 +376,10 @@ def _rotation_tangents(angles_deg, q=None) -> np.ndarray:
 
 
 def _mount_transform_tangent(arrays, t) -> np.ndarray:
-    """(p, m, 3, 6n): dG for the position and C.G. tangents."""
+    """(p, m, 3, 6n): dG for the position and C.G. tangents (on the 6n coordinates, held DOF included)."""
     lay = arrays.layout
     p = t["positions"].shape[0]
-    dg = np.zeros((p, lay.n_mounts, 3, lay.n_dof))
+    dg = np.zeros((p, lay.n_mounts, 3, lay.n_coordinates))
     for side, sign in ((np.asarray(lay.carried), -1.0), (np.asarray(lay.base), 1.0)):
         # rotation block of G: -skew(offset) on the carried side, +skew(offset) on the base side
         shift = skew(t["positions"] - t["cg"][:, np.maximum(side, 0)])  # (p, m, 3, 3)
@@ -434,8 +455,10 @@ def warn_parallel_angles(system, parameters, *, stacklevel: int = 3) -> tuple:
 
 
 def _derivatives_from_tangents(arrays, t, fields=("rates", "viscous", "structural")) -> MatrixDerivatives:
+    """The derivatives on the free DOF: assembled on the 6n coordinates, the held DOF's rows and columns
+    deleted (a held DOF does not move, so it adds nothing: S^T dK S)."""
     lay = arrays.layout
-    nd, nm = lay.n_dof, lay.n_mounts
+    nd, nm = lay.n_coordinates, lay.n_mounts
     p = t["mass"].shape[0]
     dm = np.zeros((p, nd, nd))
     for b in range(lay.n_bodies):
@@ -466,6 +489,10 @@ def _derivatives_from_tangents(arrays, t, fields=("rates", "viscous", "structura
     for a in range(3):
         if up[a] != 0.0:
             load[:, a::6] = -t["mass"] * arrays.gravity * up[a]
+    if lay.is_reduced:
+        free = np.asarray(lay.free)
+        dm, load = kernel.reduce(lay, dm), load[:, free]
+        out = {k: kernel.reduce(lay, v) for k, v in out.items()}
     return MatrixDerivatives(mass=dm, stiffness=out["rates"], viscous=out.get("viscous"),
                              structural=out.get("structural"), load=load)
 
@@ -666,22 +693,27 @@ def sensitivities_from_solution(arrays, parameters, sol, *, ratio, damped: bool 
     with np.errstate(invalid="ignore"):
         normalized = dfreq * values[None] / freqs[:, None]
     normalized[:, meaningless] = np.nan
-    # static: x = K_s^-1 F, K_s = K / ratio: dx = K_s^-1 (dF - dK_s x) = K^-1 (ratio dF - dK x)
-    x = sol.static[0]
+    # static: x = K_s^-1 F, K_s = K / ratio: dx = K_s^-1 (dF - dK_s x) = K^-1 (ratio dF - dK x); on the free
+    # DOF (x is on the 6n coordinates, held entries 0; dstatic is returned on them too, held rows 0)
+    lay = arrays.layout
+    x_full = sol.static[0]
+    x = x_full if not lay.is_reduced else x_full[np.asarray(lay.free)]
     if per_mount:  # K_s = sum of the mounts' K at rates / ratio_j (+ K_preload): dx = K_s^-1 (dF - dK_s x)
         soft = arrays.copy()
         soft.rates = arrays.rates / ratios[None, :, None]
         t_soft = dict(t, rates=t["rates"] / ratios[None, :, None])
         dk_s = _derivatives_from_tangents(soft, t_soft, ("rates",)).stiffness
         rhs = der.load.T - (dk_s @ x).T
-        dstatic = np.linalg.solve(kernel.assemble(soft)[0], rhs) if rhs.size else np.zeros((n, 0))
+        dstatic = np.linalg.solve(kernel.reduce(lay, kernel.assemble(soft)[0]), rhs) if rhs.size \
+            else np.zeros((n, 0))
     elif preloaded:  # K_s = K_mounts / ratio + K_preload (the preload is the same static and dynamic)
         rhs = der.load.T - (der.stiffness @ x).T / ratio
-        dstatic = np.linalg.solve(kernel.assemble(arrays, scale=1.0 / ratio)[0], rhs) if rhs.size \
-            else np.zeros((n, 0))
+        dstatic = np.linalg.solve(kernel.reduce(lay, kernel.assemble(arrays, scale=1.0 / ratio)[0]), rhs) \
+            if rhs.size else np.zeros((n, 0))
     else:
         rhs = ratio * der.load.T - (der.stiffness @ x).T
         dstatic = np.linalg.solve(k, rhs) if rhs.size else np.zeros((n, 0))
+    dstatic = kernel.expand_rows(lay, dstatic)
     dvec = dke = None
     if eigenvectors:
         # c[p, k, i]: coefficient of phi_k in d phi_i
@@ -707,12 +739,12 @@ def sensitivities_from_solution(arrays, parameters, sol, *, ratio, damped: bool 
     out = dict(names=tuple(parameters.names), values=values, units=parameters.units,
                dof_names=tuple(arrays.layout.dof_names), ratio=float(ratio if common is None else common),
                mount_ratios=tuple(float(r) for r in ratios), frequencies_hz=freqs, omega2=lam,
-               vectors=phi, kinetic_energy_percent=sol.kinetic_energy_percent[0], static=x, domega2=domega2,
+               vectors=phi, kinetic_energy_percent=sol.kinetic_energy_percent[0], static=x_full, domega2=domega2,
                dfrequency=dfreq, normalized=normalized, dvectors=dvec, dkinetic_energy=dke, dstatic=dstatic,
                close_pairs=pairs, repeated_pairs=repeated)
     if damped:
-        c = kernel.assemble(arrays, "viscous")[0]
-        d = kernel.assemble(arrays, "structural")[0]
+        c = kernel.reduce(lay, kernel.assemble(arrays, "viscous")[0])
+        d = kernel.reduce(lay, kernel.assemble(arrays, "structural")[0])
         eig, deig, dpairs = _damped(m, c, k, d, der.mass, der.viscous, der.stiffness, der.structural)
         r = np.abs(eig)
         dr = (eig.real[:, None] * deig.real + eig.imag[:, None] * deig.imag) / r[:, None]

@@ -43,8 +43,6 @@ def run(args) -> int:
         raise UsageError(f"--plot {args.plot}: use a .png or .svg extension")
     path = input_path(args)
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim calibrate")
     units = input_units(path)
     measured = read_measured(args.measured, system, units=units)  # every check before any work
     progress = Progress("calibrate")

@@ -111,8 +111,6 @@ def run(args) -> int:
     tolerance = _check(args)
     path = input_path(args)
     system = at_case(args, load(args))
-    from engsim.model.system import require_full
-    require_full(system, "engsim optimize")
     if args.case:
         sys.stderr.write(f"optimize --case {args.case}: optimizing the linear model at that operating point "
                          "(deflected geometry, rates = dynamic tangent rates, plus the preload's geometric stiffness, "

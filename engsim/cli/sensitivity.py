@@ -81,8 +81,6 @@ def run(args) -> int:
     quantities = [parse_quantity(q) for q in (args.quantity or ())]
     path = input_path(args)
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim sensitivity")
     ps = ParameterSet(system, select_parameters(system, args.parameters), units=input_units(path))
     forced = _forced(args, path, system, ps, quantities) if quantities else None
     sens = sensitivities(system, ps, ratio=args.ratio, damped=args.damped)

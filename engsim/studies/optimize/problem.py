@@ -141,6 +141,8 @@ class DesignProblem:
         self.span = self.hi - self.lo
         self.p = len(self.lo)
         self.nd = system.n_dof
+        # a system with held DOF: the static deflection per free DOF (its constraint lists one entry per DOF)
+        self._free = np.asarray(system.free_index) if system.is_reduced else None
         self.evaluations = 0
         self.isolation = ISOLATION_RATIO
         self.static_ratio, self.static_scale = static_ratios(system, spec)
@@ -222,7 +224,7 @@ class DesignProblem:
             bs = kernel.solve_batch(sub, ratio=self.static_ratio, keep_matrices=need_k or n == 1)
             good = bs.ok
             freq[idx] = bs.frequencies_hz
-            static[idx] = bs.static
+            static[idx] = bs.static if self._free is None else bs.static[:, self._free]  # per free DOF
             ke[idx] = self._ke_of(sub, bs)
             ok[idx] = good
             if need_k:
@@ -405,7 +407,8 @@ class DesignProblem:
                 s = sensitivities(arr, self.ps, ratio=self.static_ratio, eigenvectors=full)
             span = self.span[None, :]
             out["freq"] = np.asarray(s.dfrequency) * span
-            out["static"] = np.asarray(s.dstatic) * span
+            dstatic = np.asarray(s.dstatic)
+            out["static"] = (dstatic if self._free is None else dstatic[self._free]) * span  # per free DOF
             if self.spec.ke_mass == "full":
                 out["ke"] = np.asarray(s.dkinetic_energy) * span[None]
         need = [k for k in ("freq", "static", "ke") if k not in out]
