@@ -171,8 +171,9 @@ def _decoupled_two_port(model: HydraulicMount, f):
 
 
 def _axis_vectors(system: EngineSystem, axes):
-    """(gC, gB) each (na, 6n): the carried / base attachment points' motion along each modelled axis."""
-    nd = system.n_dof
+    """(gC, gB) each (na, nf): the carried / base attachment points' motion along each modelled axis, per free
+    DOF (built on the 6n coordinates, body after body; the held DOF's entries deleted: ``system.restrict``)."""
+    nd = system.n_coordinates
     gc, gb = np.zeros((len(axes), nd)), np.zeros((len(axes), nd))
     for r, ax in enumerate(axes):
         m = system.mounts[ax.mount]
@@ -183,7 +184,7 @@ def _axis_vectors(system: EngineSystem, axes):
             b = system.body_index(side)
             t = linear.point_transform(np.array(m.position) - np.array(system.all_bodies[b].cg))
             out[r, 6 * b:6 * b + 6] = a @ t
-    return gc, gb
+    return system.restrict(gc), system.restrict(gb)
 
 
 def _zeroed(system: EngineSystem) -> EngineSystem:

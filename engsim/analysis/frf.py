@@ -857,8 +857,6 @@ def frequency_response(system: EngineSystem, excitation=None, frequencies_hz=Non
     else:
         load = np.sum([e.on(system) for e in inputs], axis=0)
     if system.has_dynamic:  # issue 12: K*(w) assembled at every frequency (the modal path needs constant K, C)
-        from engsim.model.system import require_full
-        require_full(system, "the response of frequency-dependent mounts")
         from engsim.analysis import dynamic_stiffness
         if method != "direct":
             raise OptionError(dynamic_stiffness.modal_refusal(system))
