@@ -17,7 +17,7 @@ from engsim.model.orientation import best_axis_assignment, principal_axes, princ
 __all__ = [
     "kinetic_energy_percent", "KE_CONVENTIONS", "ElasticTorqueRollAxis", "elastic_torque_roll_axis",
     "axis_angle_deg", "projected_angles_deg", "axis_frame", "ElasticAxes", "elastic_axes", "torque_roll_axis",
-    "StaticDeflection", "static_deflection", "mount_forces", "principal_axes",
+    "StaticDeflection", "static_deflection", "mount_forces", "mount_moments", "principal_axes",
     "principal_axes_mismatch_deg",
 ]
 
@@ -366,7 +366,27 @@ def mount_forces(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
     out = np.empty((v.shape[1], system.n_mounts, 4))
     out[..., :3] = np.transpose(f, (2, 0, 1))
     out[..., 3] = np.linalg.norm(out[..., :3], axis=-1)
-    out /= out[:, :, 3].max(axis=1)[:, None, None]
+    top = out[:, :, 3].max(axis=1)
+    out /= np.where(top > 0, top, 1.0)[:, None, None]  # a mode no mount's translation carries: zeros
     return out
+
+
+def mount_moments(system: EngineSystem, vectors: np.ndarray) -> np.ndarray:
+    """Normalized moments that each mode's motion sends through each mount's rotational rates:
+    ``Q diag(k_r) Q^T (theta_carried - theta_base)`` per mode, divided by the mode's largest resultant moment
+    (zeros where no mount has rotational rates).
+
+    Returns
+    -------
+    (6n modes, m mounts, 4) float: MX, MY, MZ, resultant
+    """
+    arr = kernel.SystemArrays.from_system(system)
+    v = np.asarray(vectors, float)
+    if not arr.has_rotational():
+        return np.zeros((v.shape[1], system.n_mounts, 4))
+    tens = kernel.mount_stiffness_tensors(arr.rotational_rates, arr.angles)[0]
+    if getattr(system, "is_reduced", False):  # bodies with held DOF: per-body 6-vectors, held entries 0
+        v = np.swapaxes(system.expand(v.T), 0, 1)
+    return kernel.mount_moments(tens, kernel.relative_rotation(v, tuple(zip(arr.layout.base, arr.layout.carried))))
 
 

@@ -97,7 +97,7 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
                                          "point_from_cg": _l(sol.etra.point), "cg_distance_m": sol.etra.cg_distance},
             "tra_etra_angle_deg": sol.tra_etra_angle_deg,
             "tra_etra_projected_angles_deg": properties.projected_angles_deg(sol.torque_axis, sol.etra.direction)}
-    return {
+    out = {
         "schema_version": JSON_SCHEMA_VERSION,
         "title": s.title,
         "units": {"length": "m", "angle": "rad", "frequency": "Hz", "force": "N", "mass": "kg",
@@ -135,6 +135,11 @@ def to_dict(sol: Solution, *, normalization: str = "largest", ke_mass: str = "fu
         "body_kinetic_energy_percent": _l(sol.body_kinetic_energy_percent),
         "notes": notes(sol),
     }
+    if s.has_rotational:  # beside mount_forces, only where a mount has rotational rates (other files: as before)
+        out = {k: v for key, val in out.items()
+               for k, v in ((key, val),) + ((("mount_moments", _l(sol.mount_moments)),) if key == "mount_forces"
+                                            else ())}
+    return out
 
 
 @functools.lru_cache(maxsize=256)
@@ -257,6 +262,15 @@ def _input_lines(system, notes_=(), *, units="SI", static=None) -> dict:
         o += ["", " MOUNT AXES (UNIT VECTORS IN THE FILE'S COORDINATES)",
               f"{'':14}{'COMPRESSION':>24}{'LATERAL':>27}{'FORE/AFT':>27}"]
         o += [f" {m.name[:13]:13}" + "   ".join(_row(col, ".4f", 8) for col in m.rotation.T) for m in s.mounts]
+    if s.has_rotational:  # only where a mount has them (other files' text as before)
+        rf, rn = un.factor(units, "rot_stiffness"), un.name(units, "rot_stiffness").upper()
+        vf, vn_ = un.factor(units, "rot_viscous"), un.name(units, "rot_viscous").upper()
+        o += ["", f" MOUNT ROTATIONAL RATES ({rn}), VISCOUS ({vn_}) AND STRUCTURAL ({rn}) ABOUT",
+              f"{'':14}" + _row(("COMPR", "LATERAL", "FORE/AFT") * 3, "", 11)]
+        o += _table(" %-13.13s", names, (np.array([tuple(v * rf for v in m.rotational_rates)
+                                                   + tuple(v * vf for v in m.rotational_viscous)
+                                                   + tuple(v * rf for v in m.rotational_structural)
+                                                   for m in s.mounts]).reshape(-1, 9), ".4g", 11))
     if static is not None and not static.uniform:
         o += ["", " DYNAMIC/STATIC STIFFNESS RATIO PER MOUNT"]
         o += [f" {m.name[:13]:13}{r:9.3g}" for m, r in zip(s.mounts, static.mount_ratios)]
@@ -414,6 +428,12 @@ def _section_lines(sol: Solution, name: str, *, normalization: str, ke_mass: str
         for i in range(nd):
             f = np.asarray(sol.mount_forces[i]).reshape(-1, 4)
             o += _table(f"   MODE {i + 1}  %-11.11s", names, (f[:, :3], ".2f", 8), (f[:, 3:], ".2f", 10))
+        if s.has_rotational:  # the moments of the mounts' rotational rates, normalized the same way
+            o += ["", " NORMALIZED MOUNT MOMENTS (ROTATIONAL RATES) ARE ...",
+                  f"{'':22}{'MX':>8}{'MY':>8}{'MZ':>8}{'M RESULT':>10}"]
+            for i in range(nd):
+                f = np.asarray(sol.mount_moments[i]).reshape(-1, 4)
+                o += _table(f"   MODE {i + 1}  %-11.11s", names, (f[:, :3], ".2f", 8), (f[:, 3:], ".2f", 10))
     else:
         raise ValueError(f"unknown report section {name!r}; choose from {RESULT_SECTIONS}")
     return o

@@ -11,20 +11,40 @@ minus the rate of change of the mechanism's linear and angular momentum about th
 piston and on its head are an equal and opposite pair on one line, so they cancel).  At order ``k`` that is
 ``-i k w`` times the momentum's order-``k`` coefficient, a discrete Fourier sum over the cycle's equal steps.
 (MuJoCo's per-step interaction forces, ``cfrc_int``, are the accelerations of one evaluation, not the
-average over the RK4 step.)  The rods are kept at their length by
-:class:`engsim.sim.crank_train.ExactRods`; what error is left is ``a dt + b dt^2`` in the step (RK4 on the
-stiff rod constraints leaves the pistons a velocity error linear in the step), so the check runs
-at ``dt`` (from the highest order kept: :attr:`VerifyOrdersOptions.steps_per_period` steps per its period),
-``dt / 2`` and ``dt / 4`` and takes both terms out: ``(8 F(dt/4) - 6 F(dt/2) + F(dt)) / 3``.
+average over the RK4 step.)  The rods are kept at their length by :class:`engsim.sim.crank_train.ExactRods`.
 
-The tolerance (:data:`EXCITATION_RTOL`) is not the 1e-6 aimed at: measured at 50 steps per period, the
-extrapolated load differs from the analytic one by 3.0e-5 (inline four, 800 rpm), 2.1e-5 (3000), 9.4e-6
-(V-6, 750) and 9.4e-6 (3000) of the largest order force, and by at most 1.5e-5 of the largest order moment.
-These engines are well balanced: their largest free force is a few newtons (V-6) or 67 N (the four with its
-Lanchester pair) against kilonewtons of each piston's inertia force, so these are below 1e-6 of one
-piston's order (one cylinder of the four alone, unbalanced, at 3000 rpm: 8.7e-7 of its largest order force).
-Without :class:`engsim.sim.crank_train.ExactRods`'s impedance term the V-6 at 750 rpm is at 7.7e-3 (the gas
-force on the soft rods); without its ``dJ/dt qdot`` term the rods' stretch gives 4e-2 at one step.
+The crankshaft is held at the rpm by the driveline's torque (``drive="torque"``): at every RK4 stage,
+:class:`engsim.sim.crank_train.ExactRods` (``hold``) sets the torque on the crank's hinge that, with the rods'
+constraint forces, gives it no acceleration, and records it; the body's load is then minus the rate of
+change of the mechanism's momentum less the driveline's impulse (RK4's weights on the stages' torques), so
+that the body takes the crank torque's reaction ``-T`` as in the analytic model.
+
+Where the error came from (of the largest order force, the inline four at 800 rpm unless named; the earlier
+check, on a flywheel at three steps extrapolated, 9.4e-6 to 3.0e-5 on the examples):
+
+- the rods' stabilization at ``CONSTRAINT_RATE / dt``: its stiffness grows as ``1 / dt^2``, so RK4's
+  intermediate stages, off the rods' length by O(dt^2), see forces of O(1) and the load's error is linear in
+  the step (1.0e-2, 5.0e-3, 2.5e-3 at 400, 800, 1600 steps a cycle, in the second order).  Held fixed, the
+  rods are stabilized at :data:`HELD_ROD_FREQUENCY` times the highest order's frequency instead, whatever
+  the step (ExactRods makes the rods' length an invariant, so the stabilization only damps RK4's drift):
+  3.0e-6 at 400 steps, the rest the flywheel's.
+- the pressure curve's kinks (linear between its rows) inside RK4 steps: the moments at 4.9e-6 (400 steps),
+  1.8e-7 with the steps a whole multiple of the curve's rows (:func:`_cycle_steps`, 720) and the gas force
+  taken at every RK4 stage (ExactRods' ``before``).
+- the flywheel (the earlier drive, ``drive="flywheel"``, the crank's inertia times
+  :data:`engsim.sim.crank_train.FLYWHEEL_SCALE`): the crank torque changes its speed and the pistons' inertia
+  forces follow, an error inversely proportional to the flywheel (3.2e-6 at 1e7, 1.1e-6 at 3e7, 3.0e-7 at
+  1e8, the mean torque held off), while the round-off of its momentum ``J w`` grows with it (the moments
+  1.8e-7 at 1e7, 1.6e-6 at 1e8; 2.3e-6 at 3e7 on the four at 3000 rpm): no flywheel gives 1e-6 with margin.
+  Held by the torque, the speed is exact (deviation 0) and the four is at 1.8e-8 (720 steps).
+- the step, then: RK4's fourth order (the V-6's third order force, 1.5e-6 at 720 steps a cycle, 9.3e-8 at
+  1440: 16 times less), hence :attr:`VerifyOrdersOptions.steps_per_period` 100.
+- not the start (the mechanism starts on its kinematics), nor gravity (off).
+
+Measured at 100 steps per period of the highest order (1440 a cycle), of the largest order force / moment:
+1.1e-9 / 4.4e-8 (inline four, 800 rpm), 1.1e-9 / 2.6e-8 (3000), 9.3e-8 / 6.8e-9 (V-6, 750, and on its
+cradle), 9.3e-8 / 5.3e-9 (3000).  These engines are well balanced: their largest free force is a few
+newtons against kilonewtons of each piston's inertia force.
 
 Check 2, free on the mounts (:data:`MOUNT_RTOL`): viscous damping only (structural damping has no
 time-domain form), the body started from the analytic periodic state (:func:`engsim.analysis.orders.order_response` with
@@ -32,6 +52,18 @@ time-domain form), the body started from the analytic periodic state (:func:`eng
 on its velocity servo; each mount's force (its tendons' tensions) by orders over whole cycles after
 :attr:`VerifyOrdersOptions.free_warmup_cycles` must equal the analytic order response's within
 :attr:`VerifyOrdersOptions.mount_rtol` of the largest order force.
+
+MuJoCo follows the body's motion exactly, the analytic model to first order: their difference is quadratic
+in the amplitude.  Measured on the V-6 at 750 rpm, of the largest order force: 1.30e-3 with the excitation
+at full scale, 6.5e-4 at half (its second order, 18.6 N against 1277 N at the first, off by 9 percent of
+itself, the same after 1 or 6 cycles and without the gas: the body's first order turns it by 6.9e-3 rad).
+So the check runs at :data:`FREE_AMPLITUDES` (:func:`scaled_excitation`: the moving masses, counterweights,
+balance shafts and pressure scaled, the linear system not) and extrapolates the response per unit of
+excitation to zero amplitude, ``(a1 G(a2) - a2 G(a1)) / (a1 - a2)``.  Measured so, of the largest order
+force (the full-scale run's difference from it in brackets): 2.5e-4 [1.3e-3] (V-6, 750 rpm; its first order,
+the same at both scales: a linear difference, under the tolerance), 4.0e-6 [1.3e-4] (3000), 2.5e-5 [5.2e-4]
+(inline four, 800 rpm), 1.3e-4 [3.0e-4] (3000), 2.7e-6 [6.0e-4] (the V-6 on its cradle, 750 rpm) and
+2.9e-4 [5.6e-3] (3000).
 """
 
 from __future__ import annotations
@@ -49,22 +81,29 @@ from engsim.sim.crank_train import SHAFT_RADIUS, ExactRods, build_crank_train_sp
 from engsim.sim.rollout import quat_from_rotvec, quat_to_matrix
 
 __all__ = ["VerifyOrdersOptions", "OrderCheck", "VerifyOrdersResult", "verify_orders", "held_fixed_loads",
-           "free_mount_forces", "start_mechanism", "EXCITATION_RTOL", "MOUNT_RTOL", "STATE_ORDER_FACTOR"]
+           "free_mount_forces", "start_mechanism", "EXCITATION_RTOL", "MOUNT_RTOL", "STATE_ORDER_FACTOR",
+           "HELD_ROD_FREQUENCY", "HELD_DRIVE",
+           "FREE_AMPLITUDES", "scaled_excitation"]
 
 #: Held fixed: the mechanism's load against the analytic excitation, of the largest order (module docstring:
-#: measured 9.4e-6 to 3.0e-5 on the examples, the floor being RK4 on the rods' stiff constraints; the 1e-6
-#: aimed at is out of reach at a step a CI can afford).
-EXCITATION_RTOL = 5e-5
+#: measured 5.3e-9 to 9.3e-8 on the examples, the floor RK4's fourth-order step error).
+EXCITATION_RTOL = 1e-6
+#: Free on the mounts: the excitation's scales of the two runs extrapolated to zero amplitude (module
+#: docstring, check 2).
+FREE_AMPLITUDES = (1.0, 0.5)
 #: Free on the mounts: the start state and the fit take the orders up to this times the highest kept.
 STATE_ORDER_FACTOR = 4
-#: Free on the mounts: each mount's force against the analytic order response, of the largest order force.
-#: Measured (3 cycles after 1): 5.2e-4 (inline four, 800 rpm), 3.0e-4 (3000), 1.3e-3 (V-6, 750) and 1.3e-4
-#: (3000).  The V-6 at idle: its second order (18.6 N against 1277 N at the first) is off by 9 percent of
-#: itself, the same with 1 or 6 cycles (not the start transient) and with the gas left out; with every mass of
-#: the crank train a quarter, 3.4e-4: quadratic in the amplitude, i.e. the large motion (its first order turns
-#: the body by 6.9e-3 rad at idle, 1.0e-3 at 3000 rpm) that MuJoCo follows and the linear model leaves out,
-#: not an error of either.  The 1e-3 aimed at holds but there.
-MOUNT_RTOL = 2e-3
+#: Free on the mounts: each mount's force, extrapolated to zero amplitude, against the analytic order
+#: response, of the largest order force (module docstring, check 2: measured 2.7e-6 to 2.9e-4 on the
+#: examples; at full amplitude alone up to 5.6e-3, the V-6 on its cradle at 3000 rpm: the motion's second order).
+MOUNT_RTOL = 1e-3
+#: Held fixed: the rods' constraint frequency (rad/s) as a multiple of the highest kept order's angular
+#: frequency, whatever the step (module docstring: a stabilization ``CONSTRAINT_RATE / dt`` makes RK4's
+#: stages leave the rods by O(1) of their stiffness and the load's error linear in the step).
+HELD_ROD_FREQUENCY = 0.1
+#: Held fixed: the crankshaft's drive (:data:`engsim.sim.crank_train.DRIVES`): ``"torque"``, the speed held
+#: exactly by the driveline's torque (module docstring); ``"flywheel"``, the earlier one, for comparison.
+HELD_DRIVE = "torque"
 
 
 @dataclass(frozen=True)
@@ -78,24 +117,33 @@ class VerifyOrdersOptions:
     excitation_rtol, mount_rtol : float
         The two checks' tolerances (:data:`EXCITATION_RTOL`, :data:`MOUNT_RTOL`).
     steps_per_period : int
-        Held fixed: steps per period of the highest order kept at the coarsest step (and twice and four times
-        as many for the extrapolation).
+        Held fixed: at least this many steps per period of the highest order kept (rounded up to a whole
+        multiple of the pressure curves' rows).
     free_step : float
         Free: the step times the highest order's angular frequency (rad per step): the rods' constraint error
         ``(free_step / CONSTRAINT_RATE)^2`` is 1e-4 of the highest order's motion.
     free_cycles, free_warmup_cycles : int
         Free: cycles resolved, after the warm-up cycles.
+    free_amplitudes : tuple of float
+        Free: the excitation's scales of the runs (:func:`scaled_excitation`); two are extrapolated to zero
+        amplitude (:data:`FREE_AMPLITUDES`), one is compared as it is (per unit of its scale).
     """
 
     orders: tuple | None = None
     excitation_rtol: float = EXCITATION_RTOL
     mount_rtol: float = MOUNT_RTOL
-    steps_per_period: int = 50
+    steps_per_period: int = 100
     free_step: float = 0.005
     free_cycles: int = 3
     free_warmup_cycles: int = 1
+    free_amplitudes: tuple = FREE_AMPLITUDES
 
     def __post_init__(self):
+        amps = self.free_amplitudes
+        if not (isinstance(amps, tuple) and len(amps) in (1, 2)
+                and all(isinstance(a, (int, float)) and a > 0 and np.isfinite(a) for a in amps)
+                and len(set(amps)) == len(amps)):
+            raise OptionError(f"free_amplitudes must be one or two distinct positive numbers, got {amps!r}")
         for name in ("excitation_rtol", "mount_rtol", "free_step"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0 and np.isfinite(v)):
@@ -247,15 +295,16 @@ def _momentum(model, data, children, cg):
     return np.concatenate([p, ang])
 
 
-def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
+def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup, drive=None):
     """(n_orders, 6) complex: the mechanism's load by orders at one step; the step; the speed deviation."""
+    drive = HELD_DRIVE if drive is None else drive
     w = 2 * np.pi * rpm / 60.0
     dt = _cycle_time(ct, rpm) / steps_per_cycle
-    spec, mech = build_crank_train_spec(system, ct, held_fixed=True, timestep=dt)
+    rate = HELD_ROD_FREQUENCY * w * float(max(orders))
+    spec, mech = build_crank_train_spec(system, ct, held_fixed=True, timestep=dt, drive=drive, rod_frequency=rate)
     model = spec.compile()
     data = mujoco.MjData(model)
     start_mechanism(model, data, ct, mech, w)
-    mujoco.mj_forward(model, data)
     gas = _Gas(model, system, ct, mech, rpm)
     body = model.body(ct.body).id
     children = [b for b in range(model.nbody) if model.body_parentid[b] == body and b != body]
@@ -263,37 +312,58 @@ def _held_fixed_run(system, ct, rpm, orders, steps_per_cycle, warmup):
     qa = model.jnt_qposadr[model.joint(mech.crank_joint).id]
     va = model.jnt_dofadr[model.joint(mech.crank_joint).id]
     n = steps_per_cycle
-    with ExactRods(model, mech).installed():
-        phis, samples, dev = _held_fixed_steps(model, data, gas, children, cg, qa, va, w, dt, warmup, n)
-    return _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, warmup + n + 1)
+    applied = 0.0
+    if drive == "flywheel":
+        # the driveline's mean torque (order 0) held by an external torque: the flywheel's speed then has no
+        # ramp, which would leak into every order (the rest of the crank torque the flywheel takes)
+        applied = _mean_torque(ct, rpm)
+        data.qfrc_applied[va] = -applied
+    # the gas forces at every RK4 stage, from the stage's crank angle
+    rods = ExactRods(model, mech, before=lambda m, d: gas.apply(d, float(d.qpos[qa])),
+                     hold=(int(va), w, rate) if drive == "torque" else None)
+    mujoco.mj_forward(model, data)
+    with rods.installed():
+        phis, samples, dev = _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n, dt, rods)
+    loads, dt, dev, steps, mean = _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, warmup + n + 1)
+    return loads, dt, dev, steps, mean + applied
 
 
-def _held_fixed_steps(model, data, gas, children, cg, qa, va, w, dt, warmup, n):
-    """The held-fixed run's momenta (n + 1, 6) at its crank angles, after ``warmup`` steps."""
+def _held_fixed_steps(model, data, children, cg, qa, va, w, warmup, n, dt, rods):
+    """The held-fixed run's momenta (n + 1, 6) at its crank angles, after ``warmup`` steps, less the
+    driveline's impulse on the crank since the start (``hold``: RK4's weights on its stages' torques, so that
+    the difference is the body's side of the momentum balance)."""
     samples = np.empty((n + 1, 6))
     phis = np.empty(n + 1)
     dev = 0.0
+    axis = data.xaxis[model.dof_jntid[va]].copy()  # the crank axis, global (the body is held)
+    impulse = 0.0
     for step in range(warmup + n + 1):
         phi = float(data.qpos[qa])
         if step >= warmup:
             mujoco.mj_forward(model, data)
             samples[step - warmup] = _momentum(model, data, children, cg)
+            samples[step - warmup, 3:] -= impulse * axis
             phis[step - warmup] = phi
             dev = max(dev, abs(float(data.qvel[va]) / w - 1.0))
         if step == warmup + n:
             break
-        gas.apply(data, phi + 0.5 * w * dt)
+        rods.torques.clear()
         mujoco.mj_step(model, data)
+        if rods.hold is not None:
+            t = rods.torques
+            if len(t) != 4:
+                raise RuntimeError(f"expected 4 RK4 stages, got {len(t)}")
+            impulse += dt * (t[0] + 2.0 * t[1] + 2.0 * t[2] + t[3]) / 6.0
     return phis, samples, dev
 
 
 def _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, steps):
     """The held-fixed run's orders from its momenta over one cycle (``n + 1`` samples, both ends included).
 
-    The mean crank torque turns the flywheel slowly: a straight line in the momentum (order 0, not an order),
-    which is exactly the difference of the two ends (the rest is periodic) and is taken out; the ``n`` samples
-    of the cycle, at equal steps in time, then give each order by a discrete Fourier sum, in which the
-    constant (the flywheel's huge ``J w``) and every other order below ``n / 2`` cancel exactly.  (A least
+    The mean crank torque makes a straight line in the samples (the driveline's impulse, or the flywheel's
+    momentum: order 0, not an order), which is exactly the difference of the two ends (the rest is periodic)
+    and is taken out; the ``n`` samples of the cycle, at equal steps in time, then give each order by a
+    discrete Fourier sum, in which the constant and every other order below ``n / 2`` cancel exactly.  (A least
     squares fit over the ``n + 1`` samples weights the cycle's first point twice and lets the orders it does
     not hold leak into those it does, by about one part in ``n``.)
     """
@@ -306,8 +376,23 @@ def _held_fixed_fit(ct, orders, w, phis, samples, dt, dev, steps):
     return -(1j * orders * w)[:, None] * coef, dt, dev, steps, mean_torque
 
 
-def held_fixed_loads(system, crank_train, rpm, orders=None, *, steps_per_period: int = 50):
-    """The held-fixed mechanism's load on its body by orders (extrapolated in the step, module docstring).
+def _cycle_steps(ct, minimum: int) -> int:
+    """Steps per cycle: at least ``minimum``, a whole multiple of the pressure curves' breakpoint grid where
+    their breakpoints lie on one (every kink of the piecewise linear curve then falls on a step, inside which
+    RK4 integrates the gas force exactly; a kink inside a step costs RK4 its order: the held-fixed moments
+    at 4.9e-6 of the largest instead of 1.8e-7, the inline four at 800 rpm)."""
+    if ct.gas is None:
+        return minimum
+    angles = np.concatenate([np.asarray(c.crank_angle_deg, float) for c in ct.gas.curves])
+    gaps = np.diff(np.unique(angles))
+    grid = int(round(ct.cycle_deg / gaps.min())) if len(gaps) else 0
+    if grid < 1 or np.abs(angles * grid / ct.cycle_deg - np.round(angles * grid / ct.cycle_deg)).max() > 1e-9:
+        return minimum
+    return int(np.ceil(minimum / grid)) * grid
+
+
+def held_fixed_loads(system, crank_train, rpm, orders=None, *, steps_per_period: int = 100):
+    """The held-fixed mechanism's load on its body by orders (module docstring).
 
     Parameters
     ----------
@@ -316,31 +401,23 @@ def held_fixed_loads(system, crank_train, rpm, orders=None, *, steps_per_period:
     rpm : float
     orders : sequence of float, optional
     steps_per_period : int
-        Per period of the highest order, at the coarsest of the three steps (``dt``, ``dt / 2``, ``dt / 4``).
+        At least this many per period of the highest order (rounded up to a whole multiple of the pressure
+        curves' breakpoint grid, :func:`_cycle_steps`).
 
     Returns
     -------
     loads : (n_orders, 6) complex
         Force and moment about the body's C.G., global axes, ``Re(F exp(i k w t))``.
     info : dict
-        ``timestep`` (the coarsest), ``steps`` (the three runs), ``speed_deviation``, ``mean_torque`` (N*m, the
-        crankshaft's mean torque as the flywheel took it, at the finest step), ``step_change`` (the largest
-        change of a load between the two finer steps' extrapolation and the three steps', of the largest
-        order: the extrapolation's own error estimate).
+        ``timestep``, ``steps``, ``speed_deviation``, ``mean_torque`` (N*m, the crankshaft's mean torque: the
+        driveline's torque held against it plus what the flywheel took).
     """
     ct = crank_train
     ords = np.asarray(default_orders(ct) if orders is None else orders, float)
     turns = ct.strokes / 2
-    per_cycle = int(np.ceil(steps_per_period * ords.max() * turns))
-    runs = [_held_fixed_run(system, ct, rpm, ords, m * per_cycle, m * per_cycle // 8) for m in (1, 2, 4)]
-    f1, f2, f4 = (r[0] for r in runs)
-    # the error is a h + b h^2 + ... in the step h (module docstring): both terms taken out
-    loads = (8.0 * f4 - 6.0 * f2 + f1) / 3.0
-    two = 2.0 * f4 - f2
-    change = max(float(np.abs(loads[:, j] - two[:, j]).max() / max(np.abs(loads[:, j]).max(), 1e-300))
-                 for j in (slice(0, 3), slice(3, 6)))
-    return loads, {"timestep": runs[0][1], "steps": sum(r[3] for r in runs),
-                   "speed_deviation": max(r[2] for r in runs), "mean_torque": runs[2][4], "step_change": change}
+    per_cycle = _cycle_steps(ct, int(np.ceil(steps_per_period * ords.max() * turns)))
+    loads, dt, dev, steps, mean = _held_fixed_run(system, ct, rpm, ords, per_cycle, per_cycle // 8)
+    return loads, {"timestep": dt, "steps": steps, "speed_deviation": dev, "mean_torque": mean}
 
 
 def _set_free_state(model, data, system, x0, v0):
@@ -487,6 +564,25 @@ def free_mount_forces(system, crank_train, rpm, orders=None, *, free_step: float
     return forces, resp, info
 
 
+def scaled_excitation(crank_train, amplitude: float):
+    """The crank train with every source of its excitation times ``amplitude``: the reciprocating and rotating
+    masses, the counterweights, the balance shafts' unbalance and the gas pressure (not ``rotating_inertia``,
+    which is part of the linear system: the body's roll inertia and its gyroscopic coupling)."""
+    import dataclasses as dc
+    ct, a = crank_train, float(amplitude)
+    if a == 1.0:
+        return ct
+    gas = ct.gas
+    if gas is not None:
+        gas = dc.replace(gas, curves=tuple(dc.replace(c, pressure=tuple(a * p for p in c.pressure))
+                                           for c in gas.curves))
+    return dc.replace(ct, reciprocating_mass=a * ct.reciprocating_mass,
+                      cylinders=tuple(dc.replace(c, rotating_mass=a * c.rotating_mass) for c in ct.cylinders),
+                      counterweights=tuple(dc.replace(w, mass_radius=a * w.mass_radius) for w in ct.counterweights),
+                      balance_shafts=tuple(dc.replace(b, mass_radius=a * b.mass_radius) for b in ct.balance_shafts),
+                      gas=gas)
+
+
 def _errors(mujoco_side, analytic):
     """Per order, the largest component error relative to the largest analytic order (by magnitude)."""
     ref = float(np.abs(analytic).max())
@@ -537,14 +633,28 @@ def verify_orders(system, crank_train, rpm: float, options: VerifyOrdersOptions 
                                "mean_torque": info["mean_torque"]})
     if progress:
         progress(f"free on the mounts at {rpm:g} rpm")
-    forces, resp, finfo = free_mount_forces(system, crank_train, rpm, ords, free_step=opts.free_step,
-                                            cycles=opts.free_cycles, warmup_cycles=opts.free_warmup_cycles,
-                                            mean_torque=info["mean_torque"])
-    err, ref = _errors(forces, resp.mount_forces[0])
+    runs = []
+    for amp in opts.free_amplitudes:
+        runs.append(free_mount_forces(system, scaled_excitation(crank_train, amp), rpm, ords,
+                                      free_step=opts.free_step, cycles=opts.free_cycles,
+                                      warmup_cycles=opts.free_warmup_cycles, mean_torque=amp * info["mean_torque"]))
+    per_unit = [f / amp for (f, _, _), amp in zip(runs, opts.free_amplitudes)]
+    _, resp, finfo = runs[0]
+    analytic_free = resp.mount_forces[0] / opts.free_amplitudes[0]
+    if len(runs) == 2:
+        # the response per unit excitation is linear plus a part proportional to the amplitude (the motion's
+        # second order, module docstring): extrapolated to zero amplitude, the linear model's response
+        (a1, a2), (g1, g2) = opts.free_amplitudes, per_unit
+        forces = (a1 * g2 - a2 * g1) / (a1 - a2)
+    else:
+        forces = per_unit[0]
+    err, ref = _errors(forces, analytic_free)
+    nonlinear = float(np.abs(per_unit[0] - forces).max() / ref) if ref > 0 else 0.0
     free = OrderCheck(name="free", orders=ords, errors=err, reference=ref, max_error=max(err),
                       tolerance=opts.mount_rtol, passed=bool(max(err) <= opts.mount_rtol),
-                      timestep=finfo["timestep"], steps=finfo["steps"],
-                      details={"speed_deviation": finfo["speed_deviation"],
+                      timestep=finfo["timestep"], steps=sum(r[2]["steps"] for r in runs),
+                      details={"speed_deviation": max(r[2]["speed_deviation"] for r in runs),
                                "inertia_variation": finfo["inertia_variation"],
-                               "mounts": list(resp.mount_names)})
+                               "mounts": list(resp.mount_names),
+                               "amplitudes": [float(a) for a in opts.free_amplitudes], "nonlinear": nonlinear})
     return VerifyOrdersResult(rpm=float(rpm), held_fixed=held, free=free)
