@@ -260,7 +260,7 @@ def test_solve_json_of_a_reduced_file():
 
 
 def test_commands_that_do_not_handle_reduced_bodies_refuse_in_one_line():
-    out = _engsim("sensitivity", str(DATA / "reduced_block.toml"))
+    out = _engsim("orders", str(DATA / "reduced_block.toml"))
     assert out.returncode == 2
     assert "fewer than six DOF" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1

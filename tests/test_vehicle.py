@@ -297,3 +297,279 @@ def test_a_changed_engine_mount_is_seen_by_the_comparison():
     p = _permutation(system, car)
     K = linear.stiffness_matrix(system)[np.ix_(p, p)]
     assert np.linalg.norm(K - K_ref) > 1e3 * MATRIX_RTOL * np.linalg.norm(K_ref)
+
+
+# ---- the commands that write the model back: dofs, rotational keys and [[points]] -------------------------
+
+#: A variant of the example with rotational rates on one engine mount (the keys the round trips must keep).
+ROTATIONAL = "rotational_rates = [150.0, 250.0, 350.0]\nrotational_viscous = [0.5, 0.6, 0.7]\n" \
+             "rotational_structural = [10.0, 20.0, 30.0]\n"
+
+
+def _variant_text() -> str:
+    text = EXAMPLE.read_text()
+    i = text.index('name = "mount2"')
+    j = text.index("structural = ", i)
+    k = text.index("\n", j) + 1
+    return text[:k] + ROTATIONAL + text[k:]
+
+
+def _engsim(*argv, cwd):
+    return subprocess.run([sys.executable, "-m", "engsim", *argv], capture_output=True, text=True, cwd=cwd,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"})
+
+
+def _model_keys(system):
+    """What the written files must carry back: every body's dofs, every mount's rotational keys, the points."""
+    return ([(b.name, b.dofs) for b in system.all_bodies],
+            [(m.name, tuple(m.rotational_rates), tuple(m.rotational_viscous), tuple(m.rotational_structural))
+             for m in system.mounts],
+            [(p.name, p.body, tuple(p.position)) for p in system.points])
+
+
+@pytest.fixture
+def variant(tmp_path):
+    path = tmp_path / "car.toml"
+    path.write_text(_variant_text())
+    return path
+
+
+def test_convert_writes_dofs_rotational_keys_and_points_back(variant, tmp_path):
+    out = _engsim("convert", str(variant), "-o", "back.toml", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    start, back = read_input(variant), read_input(tmp_path / "back.toml")
+    assert _model_keys(back) == _model_keys(start)
+    assert start.mounts[1].has_rotational and back.n_dof == 13
+    # the same model: M and K exactly (the writer's numbers are the shortest round-trip decimals)
+    assert np.array_equal(linear.stiffness_matrix(back), linear.stiffness_matrix(start))
+    assert np.array_equal(linear.mass_matrix(back), linear.mass_matrix(start))
+
+
+DESIGN = """
+[[variables]]
+name = "mount1.rates"
+min = [156566.9, 31313.1, 31313.1]
+max = [290767.1, 58152.9, 58152.9]
+
+[[variables]]
+name = "spring_fl.rates.compression"
+min = 20000
+max = 32000
+
+[[constraints]]
+quantity = "frequency_hz"
+by = "mode"
+min = [1.0, 1.2, 1.5, 4.0, 5.0, 8.0, 9.0, 11.0, 11.0, 11.0, 12.0, 12.0, 14.0]
+max = [1.5, 1.6, 2.0, 6.0, 7.0, 10.0, 11.0, 13.0, 13.0, 13.5, 13.5, 13.5, 20.0]
+
+[[constraints]]
+quantity = "static_deflection"
+max = [0.01, 0.01, 0.3, 0.01, 0.03, 0.01, 0.3, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+
+[objective]
+maximize = "min_dominant_kinetic_energy_percent"
+"""
+
+#: The optimum's frequencies as the optimizer reports them against a fresh solve of the file it wrote: the
+#: file holds the shortest decimals of the optimum's values (round-off of the last digit, ~1e-16 relative).
+WRITTEN_RTOL = 1e-12
+
+
+def test_optimize_writes_dofs_rotational_keys_and_points_back(variant, tmp_path):
+    (tmp_path / "design.toml").write_text(DESIGN)
+    out = _engsim("optimize", str(variant), "--design", "design.toml", "-o", "opt.toml", "--json", cwd=tmp_path)
+    assert out.returncode in (0, 1), out.stderr
+    assert "Traceback" not in out.stderr
+    report = json.loads(out.stdout)
+    opt = read_input(tmp_path / "opt.toml")
+    assert _model_keys(opt) == _model_keys(read_input(variant))
+    assert opt.mounts[0].rates != read_input(variant).mounts[0].rates  # the design moved
+    f = solve(opt).modes.frequencies_hz
+    reported = np.array(report["frequencies_hz"])
+    assert np.max(np.abs(f / reported - 1)) < WRITTEN_RTOL
+
+
+#: Noise-free frequencies of a planted truth (two rates, three frequencies: determined): the least-squares fit
+#: converges to the truth, its last steps quadratic (measured 3e-14); 1e-9 leaves room for the termination.
+RECOVERY_RTOL = 1e-9
+
+
+def test_calibrate_recovers_planted_rates_and_writes_the_model_back(variant, tmp_path):
+    truth_text = _variant_text().replace("rates = [26000.0, 0.0, 0.0]", "rates = [24000.0, 0.0, 0.0]", 2) \
+        .replace("rates = [22000.0, 0.0, 0.0]", "rates = [25500.0, 0.0, 0.0]", 2)
+    truth = parse_toml(truth_text, path="truth.toml")
+    f = solve(truth).modes.frequencies_hz
+    modes = "".join(f"[[modes]]\nfrequency_hz = {float(x)!r}\n\n" for x in f[:3])
+    params = "".join(f'[[calibration.parameters]]\nname = "{n}"\nmin = 10000\nmax = 60000\n\n'
+                     for n in ("spring_fl.rates.compression", "spring_rl.rates.compression"))
+    links = "".join(f'[[calibration.parameters]]\nname = "{a}"\nsame_as = "{b}"\n\n'
+                    for a, b in (("spring_fr.rates.compression", "spring_fl.rates.compression"),
+                                 ("spring_rr.rates.compression", "spring_rl.rates.compression")))
+    (tmp_path / "measured.toml").write_text(modes + params + links)
+    out = _engsim("calibrate", str(variant), "--measured", "measured.toml", "-o", "cal.toml", "--json", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    cal = read_input(tmp_path / "cal.toml")
+    assert _model_keys(cal) == _model_keys(read_input(variant))
+    got = [m.rates[0] for m in cal.mounts if m.name.startswith("spring_")]
+    np.testing.assert_allclose(got, [24000.0, 24000.0, 25500.0, 25500.0], rtol=RECOVERY_RTOL)
+
+
+# ---- sensitivities of the reduced model against differences -----------------------------------------------
+
+#: Fourth-order central differences with a step of 1e-3 of each value (1e-3 m for positions): truncation
+#: ~h^4 f^(5) / 30 and round-off ~eps / h, both below 1e-9 of the derivative's column.
+DIFFERENCE_RTOL = 1e-7
+
+SENSITIVITY_PARAMETERS = ("mount1.rates.compression", "mount2.position.x", "mount3.angles_deg.y",
+                          "mount2.rotational_rates.lateral", "body.mass", "body.inertia.yy", "body.cg.x",
+                          "wheel_fl.mass", "spring_fl.rates.compression", "tyre_rr.rates.compression")
+
+
+def test_sensitivities_of_the_reduced_model_match_differences(variant):
+    """Frequencies (sums over the close wheel-hop pairs, whose split is not differentiable at a veering) and
+    the static deflection (six per body, held entries 0) against differences of fresh solves."""
+    from engsim.analysis import kernel
+    from engsim.analysis.sensitivity import sensitivities
+    from engsim.parameters import ParameterSet
+    system = read_input(variant)
+    ps = ParameterSet(system, list(SENSITIVITY_PARAMETERS))
+    sens = sensitivities(system, ps)
+    assert sens.dfrequency.shape == (13, len(ps)) and sens.dstatic.shape == (36, len(ps))
+    held = np.setdiff1d(np.arange(36), system.free_index)
+    assert np.all(sens.static[held] == 0.0) and np.all(sens.dstatic[held] == 0.0)
+    pairs = [list(p) for p in sens.close_pairs]
+    assert pairs == [[7, 8], [10, 11]]
+    single = [i for i in range(13) if not any(i in p for p in pairs)]
+    ratios = np.array(sens.mount_ratios)
+
+    def quantities(v):
+        sol = kernel.solve_batch(ps.to_arrays(v[None]), ratio=ratios)
+        f = sol.frequencies_hz[0]
+        return np.concatenate([f[single], [f[p].sum() for p in pairs], sol.static[0]])
+
+    v0 = ps.as_vector()
+    for j, name in enumerate(ps.names):
+        h = 1e-3 if ".position." in name or ".cg." in name else 1e-3 * abs(v0[j])
+        e = np.zeros_like(v0)
+        e[j] = h
+        fd = (8 * (quantities(v0 + e) - quantities(v0 - e)) - (quantities(v0 + 2 * e) - quantities(v0 - 2 * e))) \
+            / (12 * h)
+        ana = np.concatenate([sens.dfrequency[single, j], [sens.dfrequency[p, j].sum() for p in pairs],
+                              sens.dstatic[:, j]])
+        nf = len(single) + len(pairs)
+        for part, sl in (("frequency", slice(0, nf)), ("static", slice(nf, None))):
+            scale = np.max(np.abs(fd[sl]))
+            if scale == 0.0:  # an inertia moves no static deflection
+                assert np.max(np.abs(ana[sl])) == 0.0, (name, part)
+                continue
+            assert np.max(np.abs(ana[sl] - fd[sl])) <= DIFFERENCE_RTOL * scale, (name, part)
+
+
+def test_default_sensitivity_parameters_leave_out_inertia_about_held_axes():
+    from engsim.analysis.sensitivity import select_parameters
+    names = select_parameters(read_input(EXAMPLE))
+    assert not any(n.startswith("wheel_") and ".inertia." in n for n in names)
+    assert [n for n in names if n.startswith("body.inertia.")] == ["body.inertia.xx", "body.inertia.yy",
+                                                                   "body.inertia.xy"]
+    assert "engine.inertia.yz" in names and "wheel_fl.mass" in names
+
+
+# ---- frequency-dependent mounts on the reduced model ------------------------------------------------------
+
+HYDRO = """[mounts.dynamic.compression]
+model = "hydraulic"
+k_r = 180000.0
+c_r = 100.0
+m_f = 60.0
+c_f = 3000.0
+k_f = 250000.0
+"""
+
+#: Two direct complex solves of the same equations, one with the held DOF deleted by engsim, one with them
+#: deleted here from the full six-per-body matrices: round-off of 13 x 13 complex solves (cond ~1e4).
+REDUCED_RTOL = 1e-11
+
+
+def _hydro_text(full: bool) -> str:
+    text = EXAMPLE.read_text()
+    for name in ("mount1", "mount3"):
+        i = text.index(f'name = "{name}"')
+        j = text.index("structural = ", i)
+        k = text.index("\n", j) + 1
+        text = text[:k] + HYDRO + text[k:]
+    text = text.replace("viscous = [45.0, 100.0, 150.0]       # N*s/m (INPUT.2)", "viscous = [0.0, 100.0, 150.0]", 1)
+    text = text.replace("structural = [26000.0, 25000.0, 27000.0]  # N/m (INPUT.2)", "structural = [0.0, 25000.0, 27000.0]", 1)
+    i = text.index('name = "mount3"')
+    text = text[:i] + text[i:].replace("viscous = [45.0, 100.0, 150.0]", "viscous = [0.0, 100.0, 150.0]", 1) \
+        .replace("structural = [26000.0, 25000.0, 27000.0]", "structural = [0.0, 25000.0, 27000.0]", 1)
+    if full:  # every body with six DOF (the wheels get an inertia: their rotations are deleted below anyway)
+        text = text.replace('dofs = ["Z", "THETAX", "THETAY"]', "").replace('dofs = ["Z"]', "inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]")
+    return text
+
+
+def test_frequency_dependent_mounts_on_held_dofs_are_the_full_model_with_those_dofs_deleted():
+    from engsim.analysis import dynamic_stiffness, frf
+    reduced = parse_toml(_hydro_text(False), path="hydro.toml")
+    full = parse_toml(_hydro_text(True), path="hydro-full.toml")
+    assert reduced.has_dynamic and reduced.n_dof == 13 and full.n_dof == 36
+    freqs = np.array([1.2, 7.5, 9.0, 12.0, 37.5])
+    # the reference: the full model's K*(w) - w^2 M and load, the held rows and columns deleted by hand
+    keep = [6 * b + i for b, dofs in enumerate([range(6), (2, 3, 4)] + [(2,)] * 4) for i in dofs]
+    z_full = (dynamic_stiffness.dynamic_stiffness_matrices(full, freqs)
+              - (2 * np.pi * freqs)[:, None, None] ** 2 * linear.mass_matrix(full)[None])
+    torque = frf.parse_excitation("torque:crank", full)
+    x_ref = np.linalg.solve(z_full[:, keep][:, :, keep], np.broadcast_to(torque.on(full)[keep], (len(freqs), 13))[..., None])[..., 0]
+    r = frf.frequency_response(reduced, frf.parse_excitation("torque:crank", reduced), freqs)
+    x = r.cg[:, keep]
+    assert np.max(np.abs(x - x_ref)) <= REDUCED_RTOL * np.max(np.abs(x_ref))
+    # and the road: the base input's load from the full model's two-ports, deleted the same way
+    load_full, _ = dynamic_stiffness.base_motion_terms(full, _base_at(full, "tyre_fl"), freqs)
+    x_ref = np.linalg.solve(z_full[:, keep][:, :, keep], load_full[:, keep][..., None])[..., 0]
+    x = frf.frequency_response(reduced, frf.BaseInput("tyre_fl"), freqs).cg[:, keep]
+    assert np.max(np.abs(x - x_ref)) <= REDUCED_RTOL * np.max(np.abs(x_ref))
+
+
+def _base_at(system, mount):
+    """(nf, m, 3): a unit motion of ``mount``'s base along its compression axis, the other bases still."""
+    b = np.zeros((5, len(system.mounts), 3), complex)
+    i = [m.name for m in system.mounts].index(mount)
+    b[:, i] = system.mounts[i].rotation[:, 0]
+    return b
+
+
+# ---- the seat-acceleration plot ---------------------------------------------------------------------------
+
+def test_point_acceleration_plot_is_written_and_refuses_an_unknown_point(tmp_path):
+    from engsim.analysis import frf
+    from engsim.errors import OptionError
+    from engsim.report.plots import plot_point_acceleration
+    car = read_input(EXAMPLE)
+    freqs = np.linspace(1.0, 20.0, 40)
+    runs = [("idle torque", frf.frequency_response(car, frf.parse_excitation("torque:crank", car), freqs,
+                                                   points=frf.with_named_points(car))),
+            ("road", frf.frequency_response(car, [frf.BaseInput("tyre_fl"), frf.BaseInput("tyre_fr")], freqs,
+                                            points=frf.with_named_points(car)))]
+    out = plot_point_acceleration(runs, "seat_rail", solve(car).modes.frequencies_hz, tmp_path / "seat.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(OptionError, match="no point 'dashboard'"):
+        plot_point_acceleration(runs, "dashboard", [], tmp_path / "x.png")
+    assert not (tmp_path / "x.png").exists()
+
+
+#: A 13 x 13 solve against the kernel's own (cond ~1e4): round-off.
+STATIC_RTOL = 1e-11
+
+
+def test_static_deflection_divides_the_rotational_rates_too():
+    """The static rates are rates / ratio, the rotational ones included (as for bodies with six DOF): the
+    variant's weight on K / 2 (every mount's ratio 2), K written here from engsim's dynamic K."""
+    text = _variant_text().replace("static_ratio = 1.0", "").replace("gravity = 9.8 ", "static_ratio = 2.0\ngravity = 9.8 ")
+    system = parse_toml(text, path="ratio2.toml")
+    assert all(r == 2.0 for r in system.static_ratios()) and system.mounts[1].has_rotational
+    k = linear.stiffness_matrix(system)
+    weight = np.zeros(36)
+    weight[2::6] = -np.array([b.mass for b in system.all_bodies]) * system.gravity
+    x_ref = np.zeros(36)
+    x_ref[system.free_index] = np.linalg.solve(k / 2.0, weight[system.free_index])
+    x = solve(system).static.x
+    assert np.max(np.abs(x - x_ref)) <= STATIC_RTOL * np.max(np.abs(x_ref))

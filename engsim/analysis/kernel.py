@@ -544,8 +544,10 @@ def _solve_chunk_reduced(arrays, ratio, forces, keep_matrices) -> BatchSolution:
     num = v * (mass @ v)
     with np.errstate(invalid="ignore", divide="ignore"):
         ke = 100.0 * np.swapaxes(num / num.sum(axis=-2, keepdims=True), -1, -2)
-    soft = arrays.copy()
-    soft.rates = arrays.rates / (np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio)
+    soft = arrays.copy()  # the static rates: every rate, translational and rotational, over its ratio
+    div = np.asarray(ratio, float)[None, :, None] if np.ndim(ratio) else ratio
+    soft.rates = arrays.rates / div
+    soft.rotational_rates = arrays.rotational_rates / div
     k_static = reduce(lay, assemble(soft))
     static = np.full((n_sys, nd), np.nan)
     good = ok & np.all(np.isfinite(k_static), axis=(-1, -2))

@@ -276,20 +276,25 @@ def point_transform(arrays: kernel.SystemArrays, coordinates, body: int) -> np.n
     """
     q = np.asarray(coordinates, float).reshape(-1, 3)
     k = q.shape[0]
-    nd = arrays.layout.n_dof
+    lay = arrays.layout
+    nd = lay.n_coordinates
     out = np.zeros((k, 3, nd))
     o = 6 * body
     out[:, :, o:o + 3] = np.eye(3)
     out[:, :, o + 3:o + 6] = -skew(q - arrays.cg[0, body])
-    return out.reshape(3 * k, nd)
+    out = out.reshape(3 * k, nd)
+    return out if lay.free is None else out[:, np.asarray(lay.free)]  # held DOF: the free columns (3k, nf)
 
 
-def _point_tangent(dcg, k, nd, body) -> np.ndarray:
-    """(p, 3k, 6n): dP per unit of each parameter, from the C.G. tangents dcg (p, 3) of the points' body."""
+def _point_tangent(dcg, k, layout, body) -> np.ndarray:
+    """(p, 3k, 6n): dP per unit of each parameter, from the C.G. tangents dcg (p, 3) of the points' body
+    (``layout`` with held DOF: the free columns, (p, 3k, nf))."""
     p = dcg.shape[0]
+    nd = layout.n_coordinates
     out = np.zeros((p, k, 3, nd))
     out[:, :, :, 6 * body + 3:6 * body + 6] = skew(dcg)[:, None]  # -skew(q - cg - dcg) = -skew(q - cg) + skew(dcg)
-    return out.reshape(p, 3 * k, nd)
+    out = out.reshape(p, 3 * k, nd)
+    return out if layout.free is None else out[:, :, np.asarray(layout.free)]
 
 
 def mac(u, a) -> float:
@@ -417,7 +422,7 @@ class _Problem:
                 q, b, dcg = self.sets[name]
                 da = pmat @ sens.dvectors[:, k, :]  # (3k, p)
                 if np.any(dcg):
-                    da = da + np.einsum("pij,j->ip", _point_tangent(dcg, len(q), pmat.shape[1], b), phi)
+                    da = da + np.einsum("pij,j->ip", _point_tangent(dcg, len(q), self.ps.layout, b), phi)
                 ds = (da.T @ u) / aa - (a @ u) * 2 * (da.T @ a) / aa ** 2  # (p,)
                 dr = -(a[:, None] * ds[None] + s * da) / mode.shape_sigma
                 jrows.append(np.concatenate([dr.real, dr.imag]) if cplx else np.real(dr))
