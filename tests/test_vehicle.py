@@ -573,3 +573,36 @@ def test_static_deflection_divides_the_rotational_rates_too():
     x_ref[system.free_index] = np.linalg.solve(k / 2.0, weight[system.free_index])
     x = solve(system).static.x
     assert np.max(np.abs(x - x_ref)) <= STATIC_RTOL * np.max(np.abs(x_ref))
+
+
+def test_calibrate_with_measured_shapes_on_the_body(variant, tmp_path):
+    """Shapes measured at four points of the body (which has Z, THETAX, THETAY only) pair by MAC and fit: the
+    point motion of a mode, written here, is (theta_y dz, -theta_x dz, z + theta_x dy - theta_y dx)."""
+    truth_text = _variant_text().replace("rates = [26000.0, 0.0, 0.0]", "rates = [24000.0, 0.0, 0.0]", 2)
+    truth = parse_toml(truth_text, path="truth.toml")
+    sol = solve(truth)
+    names = list(truth.dof_names)
+    iz, ix, iy = (names.index(f"body.{d}") for d in ("Z", "THETAX", "THETAY"))
+    cg = np.array(next(b.cg for b in truth.all_bodies if b.name == "body"))
+    pts = np.array([[2.6, -0.37, 0.3], [2.05, -0.37, 0.95], [1.6, 0.6, 0.5], [3.9, -0.6, 0.5]])
+    lines = []
+    for k in range(3):
+        z, tx, ty = sol.modes.vectors[[iz, ix, iy], k]
+        d = pts - cg
+        u = np.stack([ty * d[:, 2], -tx * d[:, 2], z + tx * d[:, 1] - ty * d[:, 0]], axis=1)
+        rows = "[" + ", ".join("[" + ", ".join(repr(float(c)) for c in r) + "]" for r in u) + "]"
+        lines.append(f"[[modes]]\nfrequency_hz = {float(sol.modes.frequencies_hz[k])!r}\n"
+                     f'shape = {{ points = "body_points", values = {rows} }}\n')
+    pts_text = "[" + ", ".join("[" + ", ".join(repr(float(c)) for c in r) + "]" for r in pts) + "]"
+    text = ("\n".join(lines) + f"\n[points]\nbody_points = {pts_text}\n\n[point_bodies]\nbody_points = \"body\"\n\n"
+            '[[calibration.parameters]]\nname = "spring_fl.rates.compression"\nmin = 10000\nmax = 60000\n\n'
+            '[[calibration.parameters]]\nname = "spring_fr.rates.compression"\nsame_as = "spring_fl.rates.compression"\n')
+    (tmp_path / "measured.toml").write_text(text)
+    out = _engsim("calibrate", str(variant), "--measured", "measured.toml", "-o", "cal.toml", "--json", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["paired_by"] == ["mac"] * 3
+    assert all(m > 1 - 1e-12 for m in report["mac"])
+    cal = read_input(tmp_path / "cal.toml")
+    np.testing.assert_allclose([m.rates[0] for m in cal.mounts if m.name in ("spring_fl", "spring_fr")],
+                               [24000.0, 24000.0], rtol=RECOVERY_RTOL)
