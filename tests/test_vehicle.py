@@ -606,3 +606,21 @@ def test_calibrate_with_measured_shapes_on_the_body(variant, tmp_path):
     cal = read_input(tmp_path / "cal.toml")
     np.testing.assert_allclose([m.rates[0] for m in cal.mounts if m.name in ("spring_fl", "spring_fr")],
                                [24000.0, 24000.0], rtol=RECOVERY_RTOL)
+
+
+def test_report_labels_the_free_dof(tmp_path):
+    """The HTML report of the example (no picture: the MuJoCo model is not needed): the matrices, the mode
+    shapes and the kinetic-energy table are labelled by the 13 free DOF (every cell under its DOF)."""
+    import re
+    out = _engsim("report", "--example", "v6-diesel-vehicle", "-o", "car.html", "--no-picture", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    page = (tmp_path / "car.html").read_text()
+    names = list(read_input(EXAMPLE).dof_names)
+    for tid in ("mass-matrix", "stiffness-matrix", "ke"):  # DOF columns
+        head = re.search(rf'<table id="{tid}"[^>]*>(?:<caption>.*?</caption>)?\s*<thead>(.*?)</thead>', page, re.S)
+        assert head, tid
+        cols = re.findall(r"<th>([^<]*)</th>", head.group(1))
+        assert [c.replace(" (%)", "") for c in cols if c and c != "mode"] == names, tid
+    for tid in ("mass-matrix", "mode-shapes"):  # DOF rows
+        rows = re.search(rf'<table id="{tid}"[^>]*>.*?<tbody>(.*?)</tbody>', page, re.S).group(1)
+        assert re.findall(r"<tr><td class=t>([^<]*)</td>", rows) == names, tid

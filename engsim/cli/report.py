@@ -160,8 +160,6 @@ def run(args) -> int:
         raise UsageError(f"-o {args.output}: the report is one HTML page; name it *.html")
     path = input_path(args)
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim report")
     if args.case:
         system.load_case(args.case)  # an unknown case is bad input (exit 2) before any work
     if not args.no_picture or args.videos:

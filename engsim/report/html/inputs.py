@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from engsim.model.system import AXIS_NAMES, dof_names
-from engsim.report.html.page import paragraph, table
+from engsim.model.system import AXIS_NAMES
+from engsim.report.html.page import free_dof_labels, paragraph, table
 from engsim.report.text import shown_matrix
 
 __all__ = ["bodies_and_mounts_html", "matrices_html"]
@@ -49,7 +49,7 @@ def bodies_and_mounts_html(system) -> str:
 
 def matrices_html(system, sol) -> str:
     """The mass and stiffness matrices of ``sol``, the viscous and structural damping ones folded."""
-    names = list(dof_names(system.body_names, bare_single_body=True))
+    names = free_dof_labels(system)  # the free DOF (all of them when each body has six)
     return (_matrix_table(sol.mass_matrix, names, "kg, kg m, kg m^2 (rows and columns in DOF order)", "mass-matrix",
                           ".4f")
             + _matrix_table(sol.stiffness_matrix, names, "N/m, N/rad, N m/rad", "stiffness-matrix", ".6g")

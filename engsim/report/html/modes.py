@@ -9,9 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from engsim.analysis import properties
-from engsim.model.system import dof_names
 from engsim.report.dynamic_stiffness import shown_parameters
-from engsim.report.html.page import FREQUENCY_DECIMALS, heat_table, paragraph, table
+from engsim.report.html.page import FREQUENCY_DECIMALS, free_dof_labels, heat_table, paragraph, table
 from engsim.report.text import shown_matrix
 
 __all__ = ["modes_html", "participation_html", "dynamic_html", "kinetic_energy_html", "axes_html"]
@@ -19,7 +18,7 @@ __all__ = ["modes_html", "participation_html", "dynamic_html", "kinetic_energy_h
 
 def modes_html(system, sol, cm) -> str:
     """The frequency table (with ``cm``, the damped modes paired by frequency) and the mode shapes."""
-    names = list(dof_names(system.body_names, bare_single_body=True))
+    names = free_dof_labels(system)  # the free DOF (all of them when each body has six)
     dom = sol.dominant_dof
     multi = system.n_bodies > 1
     head = ["mode", "frequency (Hz)", "dominant DOF", "KE purity (%)"]
@@ -107,7 +106,7 @@ def dynamic_html(dynamic) -> str:
 def kinetic_energy_html(system, sol) -> str:
     """The share of each mode's kinetic energy by DOF (and, with several bodies, by body) as heat maps."""
     labels = [f"{i + 1}: {f:.2f} Hz" for i, f in enumerate(sol.frequencies_hz)]
-    body = heat_table(sol.kinetic_energy_percent, labels, list(dof_names(system.body_names, bare_single_body=True)),
+    body = heat_table(sol.kinetic_energy_percent, labels, free_dof_labels(system),
                       "ke", caption="Share of each mode's kinetic energy by DOF (%; dominant outlined)")
     if system.n_bodies > 1:
         body += heat_table(sol.body_kinetic_energy_percent, [f"{i + 1}" for i in range(system.n_dof)],

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["CSS", "SORT_JS", "FREQUENCY_DECIMALS", "Raw", "escape", "finite", "fmt", "cell", "table", "verdict",
-           "section", "paragraph", "heat_table", "inline_svg", "SvgPlots", "page"]
+           "section", "paragraph", "heat_table", "inline_svg", "SvgPlots", "page", "free_dof_labels"]
 
 #: Decimals of a natural frequency in the report (0.001 Hz: well below any test's or
 #: tolerance's resolution on 1-50 Hz modes, and what ``engsim frf`` prints).
@@ -231,3 +231,11 @@ def page(title, header, toc, body) -> str:
             '<link rel=icon href="data:,">\n'
             f"<style>{CSS}</style>\n</head>\n<body>\n<header>{header}<nav class=toc>{nav}</nav></header>\n<main>\n"
             f"{body}\n</main>\n<script>{SORT_JS}</script>\n</body>\n</html>\n")
+
+
+def free_dof_labels(system) -> list:
+    """The labels of the system's free DOF, as the matrices and the modes hold them (every DOF when each body
+    has six; the engine's bare ``X`` ... ``THETAZ`` for one body)."""
+    from engsim.model.system import dof_names
+    names = list(dof_names(system.body_names, bare_single_body=True))
+    return names if not system.is_reduced else [names[i] for i in system.free_index]
