@@ -120,6 +120,11 @@ SLOW_RUNS = [
     ("optimize", ["optimize", "--example", "v6-diesel", "--design", _example("v6-diesel", "design.toml"),
                   "--method", "local", "--verify", "-o", "{tmp}/opt.toml", "--json"], 0),
     ("sensitivity", ["sensitivity", "--example", "v6-diesel-cradle", "--parameters", "mount1.*", "--json"], 0),
+    # the vehicle example: bodies with fewer than six DOF, named points, a road input at the front wheels
+    ("solve", ["solve", "--example", "v6-diesel-vehicle", "--json"], 0),
+    ("frf", ["frf", "--example", "v6-diesel-vehicle", "--excite", "base:tyre_fl", "--excite", "base:tyre_fr",
+             "--n", "20", "--json"], 0),
+    ("sensitivity", ["sensitivity", "--example", "v6-diesel-vehicle", "--parameters", "spring_fl.*", "--json"], 0),
 ]
 
 
