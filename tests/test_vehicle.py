@@ -624,3 +624,12 @@ def test_report_labels_the_free_dof(tmp_path):
     for tid in ("mass-matrix", "mode-shapes"):  # DOF rows
         rows = re.search(rf'<table id="{tid}"[^>]*>.*?<tbody>(.*?)</tbody>', page, re.S).group(1)
         assert re.findall(r"<tr><td class=t>([^<]*)</td>", rows) == names, tid
+
+
+def test_frf_plots_draw_the_points_acceleration(tmp_path):
+    out = _engsim("frf", "--example", "v6-diesel-vehicle", "--excite", "base:tyre_fl", "--n", "30", "--plots", "p",
+                  cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    for name in ("points.png", "points.svg", "kinetic-energy.png", "kinetic-energy-bodies.png"):
+        assert (tmp_path / "p" / name).stat().st_size > 0, name
+    assert "points.png" in (out.stdout + out.stderr)  # named with the files written

@@ -41,7 +41,8 @@ def register(subparsers):
     p.add_argument("--method", choices=("direct", "modal"), default="direct",
                    help="direct complex solve, or complex-mode superposition (thesis chapter 3)")
     add_output(p, "FRF plot (.png or .svg)")
-    p.add_argument("--plots", help="folder for all plots (FRF, mount forces, KE heatmap, frequency map; PNG and SVG)")
+    p.add_argument("--plots", help="folder for all plots (FRF, mount forces, KE heatmap, frequency map, the points' "
+                   "acceleration; PNG and SVG)")
     p.add_argument("--csv", help="write the FRF table as CSV")
     add_units(p, default="SI", help="translations of the text report, CSV and plots in m (SI) or mm; --json is "
                                     "always SI")
@@ -170,6 +171,10 @@ def _plots(args, system, resp, sol, idle, body) -> list:
                 written.append(out / f"kinetic-energy-bodies{ext}")
             plots.plot_frequency_map(sol, out / f"frequency-map{ext}", firing_hz=idle.firing_hz if idle else None)
             written.append(out / f"frequency-map{ext}")
+            if len(resp.point_labels):  # every reported point's acceleration, a panel each
+                plots.plot_point_acceleration([(p, resp) for p in resp.point_labels], resp.point_labels,
+                                              sol.frequencies_hz, out / f"points{ext}", units=args.units)
+                written.append(out / f"points{ext}")
     return written
 
 

@@ -128,26 +128,30 @@ def plot_mount_forces(resp: FrequencyResponse, mount_names, natural_hz, path, *,
     return save(fig, path)
 
 
-def plot_point_acceleration(runs, point: str, natural_hz, path, *, title: str = "", units: str = "SI") -> Path:
-    """Magnitude of one point's acceleration (X, Y, Z and resultant) against frequency, one panel per run.
+def plot_point_acceleration(runs, point, natural_hz, path, *, title: str = "", units: str = "SI") -> Path:
+    """Magnitude of a point's acceleration (X, Y, Z and resultant) against frequency, one panel per run.
 
-    ``runs``: (label, :class:`FrequencyResponse`) pairs, each holding ``point`` among its point labels (a
-    ``[[points]]`` name or a ``--point``); each panel per unit input of its run: m/s^2 per N*m of a torque, per N
-    of a force, per m of base motion (``units="mm"``: mm/s^2 per mm of base motion; loads: m/s^2 either way).
-    ``natural_hz``: the natural frequencies to mark."""
+    ``runs``: (label, :class:`FrequencyResponse`) pairs; ``point``: the point label (a ``[[points]]`` name or a
+    ``--point``) of every panel, or a sequence of one per run (``engsim frf --plots``: one run, a panel per
+    point).  Each panel per unit input of its run: m/s^2 per N*m of a torque, per N of a force, per m of base
+    motion (``units="mm"``: mm/s^2 per mm of base motion; loads: m/s^2 either way).  ``natural_hz``: the
+    natural frequencies to mark."""
     from engsim.errors import OptionError
     runs = list(runs)
     if not runs:
         raise OptionError("plot_point_acceleration: give at least one (label, response) run")
+    names = [point] * len(runs) if isinstance(point, str) else list(point)
+    if len(names) != len(runs):
+        raise OptionError(f"plot_point_acceleration: {len(names)} point names for {len(runs)} runs")
     fig = figure(10, 2.6 * len(runs) + 1)
     axes = np.atleast_1d(fig.subplots(len(runs), 1, sharex=True))
-    for ax, (label, resp) in zip(axes, runs):
+    for ax, (label, resp), point in zip(axes, runs, names):
         if point not in resp.point_labels:
             raise OptionError(f"plot_point_acceleration: run {label!r} has no point {point!r}; its points: "
                               f"{', '.join(resp.point_labels) or 'none'}")
         i = list(resp.point_labels).index(point)
         acc = -(resp.omega ** 2)[:, None] * resp.points[:, i, :]  # (nf, 3) m/s^2 per unit input
-        if resp.is_base_input:
+        if resp.is_base_input:  # per m of base motion: the same number per mm of both (mm/s^2 per mm)
             unit = "(m/s^2)/m" if units != "mm" else "(mm/s^2)/mm"
         else:
             unit = "(m/s^2)/(N*m)" if _is_torque(resp) else "(m/s^2)/N"
@@ -167,13 +171,15 @@ def plot_point_acceleration(runs, point: str, natural_hz, path, *, title: str = 
 
 
 def plot_ke_heatmap(sol: Solution, path, *, title: str = "", by_body: bool = False) -> Path:
-    """Kinetic-energy distribution (modes x DOF, percent; 6n x 6n for n bodies), dominant
+    """Kinetic-energy distribution (modes x DOF, percent; 6n x 6n for n bodies, the free DOF's with held ones), dominant
     DOF outlined; ``by_body``: modes x bodies (each body's share of each mode)."""
     from matplotlib.patches import Rectangle
     system = sol.system
     ke = sol.body_kinetic_energy_percent if by_body else sol.kinetic_energy_percent
     nm, nc = ke.shape
     cols = list(system.body_names if by_body else dof_names(system.body_names, bare_single_body=True))
+    if not by_body and system.is_reduced:  # the free DOF only (the KE table's columns)
+        cols = [cols[i] for i in system.free_index]
     fig = figure(max(8.0, 0.75 * nc + 3) if not by_body else 4 + 1.2 * nc, max(5.0, 0.45 * nm + 1.5))
     ax = fig.subplots()
     im = ax.imshow(ke, cmap="Blues", vmin=0, vmax=100, aspect="auto")
@@ -184,9 +190,11 @@ def plot_ke_heatmap(sol: Solution, path, *, title: str = "", by_body: bool = Fal
         for jj in range(nc):
             ax.text(jj, i, f"{ke[i, jj]:.0f}", ha="center", va="center", fontsize=size,
                     color="white" if ke[i, jj] > 60 else "black")
-    if not by_body:
-        for b in range(1, system.n_bodies):
-            ax.axvline(6 * b - 0.5, color="0.2", lw=1.5)
+    if not by_body:  # a line between the bodies' columns
+        first = np.searchsorted(system.free_index, 6 * np.arange(1, system.n_bodies)) if system.is_reduced \
+            else 6 * np.arange(1, system.n_bodies)
+        for j in first:
+            ax.axvline(j - 0.5, color="0.2", lw=1.5)
     ax.set_xticks(range(nc), cols, rotation=0 if nc <= 6 else 60, ha="center" if nc <= 6 else "right", fontsize=size)
     ax.set_yticks(range(nm), [f"mode {i + 1}\n{f:.2f} Hz" for i, f in enumerate(sol.frequencies_hz)],
                   fontsize=size)
