@@ -633,3 +633,38 @@ def test_frf_plots_draw_the_points_acceleration(tmp_path):
     for name in ("points.png", "points.svg", "kinetic-energy.png", "kinetic-energy-bodies.png"):
         assert (tmp_path / "p" / name).stat().st_size > 0, name
     assert "points.png" in (out.stdout + out.stderr)  # named with the files written
+
+
+# ---- pictures and videos ------------------------------------------------------------------------------------
+
+def test_the_drawn_model_gives_every_body_six_dof_and_the_poses_hold_the_held_ones():
+    """The render model: every body free-jointed (an isotropic inertia where some DOF are held: poses are
+    prescribed, the inertia never acts), the masses, C.G.s and mounts unchanged; a mode's pose on the 6n
+    coordinates with the held DOF exactly 0."""
+    from engsim.render import video
+    car = read_input(EXAMPLE)
+    shown = video.display_system(car)
+    assert not shown.is_reduced and shown.n_dof == 36
+    assert [(b.name, b.mass, b.cg) for b in shown.all_bodies] == [(b.name, b.mass, b.cg) for b in car.all_bodies]
+    assert shown.mounts == car.mounts and shown.body == car.body  # the engine has six DOF: unchanged
+    for b in shown.all_bodies[1:]:
+        assert np.all(np.linalg.eigvalsh(np.asarray(b.inertia)) > 0)
+    sol = solve(car)
+    held = np.setdiff1d(np.arange(36), car.free_index)
+    for mode in (1, 8, 13):
+        pose = video._shape(car, sol, mode)
+        assert pose.shape == (36,) and np.all(pose[held] == 0.0)
+        np.testing.assert_array_equal(pose[car.free_index], sol.shapes("largest")[:, mode - 1])
+    v6 = read_input(example_path("v6-diesel"))
+    assert video.display_system(v6) is v6
+
+
+def test_picture_of_a_wheel_hop_mode_and_no_simulated_overlay(tmp_path):
+    out = _engsim("picture", "--example", "v6-diesel-vehicle", "--mode", "8", "--width", "320", "--height", "240",
+                  "-o", "hop.png", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "hop.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    out = _engsim("animate", "--example", "v6-diesel-vehicle", "--mode", "1", "--simulated", "-o", "m1.mp4",
+                  cwd=tmp_path)
+    assert out.returncode == 2 and "fewer than six DOF" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and not (tmp_path / "m1.mp4").exists()

@@ -72,8 +72,6 @@ def prepare_render(args, check=None):
     choose the GL backend BEFORE mujoco is imported: ``(system, geometry, options)``."""
     from engsim.render.gl import select_gl
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim picture/animate")
     if check is not None:
         check(system)
     wireframe = geometry(args)

@@ -204,11 +204,43 @@ def _text_rgba(lines, width, scale):
     return np.asarray(layer).copy()
 
 
+def display_system(system: EngineSystem) -> EngineSystem:
+    """The system to draw: a body with fewer than six DOF gets all six and an isotropic inertia (the mean of
+    its moments, at least its mass times (1 mm)^2), so that the render model is the free-jointed one of every
+    other system; the poses drawn are prescribed (``Stage`` sets them), so the inertia never acts."""
+    if not system.is_reduced:
+        return system
+    import dataclasses
+
+    from engsim.model.system import DOF_NAMES
+
+    def full(b):
+        if not b.is_reduced:
+            return b
+        i = max(float(np.trace(np.asarray(b.inertia, float))) / 3.0, b.mass * 1e-6)
+        return dataclasses.replace(b, dofs=DOF_NAMES, inertia=((i, 0.0, 0.0), (0.0, i, 0.0), (0.0, 0.0, i)),
+                                   principal_angles_deg=None)
+
+    return dataclasses.replace(system, body=full(system.body), bodies=tuple(full(b) for b in system.bodies))
+
+
+def _check_simulated(system: EngineSystem, options) -> None:
+    """OptionError for the MuJoCo overlay (``simulated``) of bodies with fewer than six DOF."""
+    if options.simulated and system.is_reduced:
+        raise OptionError("simulated=True: the MuJoCo run of bodies with fewer than six DOF is not available to "
+                          "the videos yet; draw the analytic motion (simulated=False)")
+
+
+def _shape(system: EngineSystem, sol: Solution, mode: int) -> np.ndarray:
+    """Mode ``mode``'s shape (largest DOF = 1) on the 6n coordinates (held DOF 0): the poses ``Stage`` draws."""
+    return system.expand(sol.shapes("largest")[:, mode - 1])
+
+
 class Stage:
     """A render model of one system plus a camera; draws poses as frames.
 
     Poses are analytic DOF ``x`` (6n,), displacements from the rest pose,
-    body after body.
+    body after body (held DOF of bodies with fewer than six: 0; :func:`display_system`).
     """
 
     def __init__(self, system: EngineSystem, geometry: Geometry | None, options: RenderOptions):
@@ -217,13 +249,13 @@ class Stage:
         self.wires = mjcf.body_geometries(system, geometry)  # one per body, in its frame
         self.wire = self.wires[0]
         self.size = max(self.wire.extent, 0.2)
-        spec = mjcf.build_spec(system, geometry=self.wire)
+        spec = mjcf.build_spec(display_system(system), geometry=self.wire)
         self._dress(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.cgs = mjcf.reference_positions(system)  # (n, 3)
         self.cg = self.cgs[0]
-        self.n_dof = system.n_dof
+        self.n_dof = system.n_coordinates  # a pose: six per body
         top = system.topology
         self.carried = np.array([c for _, c in top])
         self.based = np.array([b for b, _ in top])  # -1: ground
@@ -499,7 +531,8 @@ def _scale(stage: Stage, shape) -> float:
 
 def _mode_motion(system, sol, stage, mode, options):
     """Per-frame analytic poses and, with ``simulated``, MuJoCo poses (both exaggerated)."""
-    shape = sol.shapes("largest")[:, mode - 1]
+    _check_simulated(system, options)
+    shape = _shape(system, sol, mode)
     s = _scale(stage, shape)
     tau = np.arange(options.nframes) / options.fps  # video time
     phase = 2 * np.pi * tau / options.seconds_per_cycle
@@ -667,6 +700,7 @@ def animate_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | 
     ``progress(done, total, stage)``, optional, is called after every frame.
     """
     _check_mode(mode, system)
+    _check_simulated(system, options)
     sol = solve(system)
     stage = Stage(system, geometry, options)
     try:
@@ -691,6 +725,7 @@ def animate_all(system: EngineSystem, outdir, *, geometry: Geometry | None = Non
     OptionError
         When ``outdir`` exists and is not a folder.
     """
+    _check_simulated(system, options)
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise OptionError(f"{outdir} exists and is not a folder; the videos of every mode need a folder")
@@ -836,6 +871,9 @@ def picture_axes(system: EngineSystem, path, *, geometry: Geometry | None = None
     elasticity) and the torque roll axis drawn as lines, each labelled at its end
     (:func:`axes_lines`, :func:`axes_labels`)."""
     sol = solve(system)
+    if axes and sol.engine_reduced_reason:
+        raise OptionError(f"the axes picture: {sol.engine_reduced_reason}; draw the rest pose (axes=False) "
+                          "or a mode")
     stage = Stage(system, geometry, options)
     try:
         lines = axes_lines(stage, sol) if axes else ()
@@ -843,7 +881,8 @@ def picture_axes(system: EngineSystem, path, *, geometry: Geometry | None = None
                   "elastic axes E1 E2 E3 at the center of elasticity, torque roll axis TRA through the C.G."
                   if axes else "rest pose"]
         stage.set_banner(banner)
-        img = stage.frame(np.zeros(system.n_dof), lines=[(ln.start, ln.end, ln.rgba, ln.width) for ln in lines])
+        img = stage.frame(np.zeros(system.n_coordinates),
+                          lines=[(ln.start, ln.end, ln.rgba, ln.width) for ln in lines])
         return _save_png(img, path, axes_labels(stage, lines) if axes else ())
     finally:
         stage.close()
@@ -856,12 +895,12 @@ def picture_mode(system: EngineSystem, mode: int, path, *, geometry: Geometry | 
     sol = solve(system)
     stage = Stage(system, geometry, options)
     try:
-        shape = sol.shapes("largest")[:, mode - 1]
+        shape = _shape(system, sol, mode)
         s = _scale(stage, shape)
         stage.set_banner([mode_banner(sol, mode)] + ([options.title] if options.title else [])
                          + ["rest pose with the two extreme poses (red +, blue -), largest point motion "
                             f"{options.exaggeration * 100:g}% of the engine size"])
-        img = stage.frame(np.zeros(system.n_dof),
+        img = stage.frame(np.zeros(system.n_coordinates),
                           ghosts=[(s * shape, _MODE_GHOST_RGBA[0]), (-s * shape, _MODE_GHOST_RGBA[1])])
         return _save_png(img, path)
     finally:
