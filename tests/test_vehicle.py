@@ -668,3 +668,15 @@ def test_picture_of_a_wheel_hop_mode_and_no_simulated_overlay(tmp_path):
                   cwd=tmp_path)
     assert out.returncode == 2 and "fewer than six DOF" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1 and not (tmp_path / "m1.mp4").exists()
+
+
+def test_the_torque_roll_axis_objective_needs_an_engine_with_six_dof(tmp_path):
+    (tmp_path / "design.toml").write_text(
+        '[[variables]]\nname = "fl.rates"\nmin = [1000, 1000, 1000]\nmax = [50000, 50000, 50000]\n\n'
+        '[[constraints]]\nquantity = "frequency_gap_hz"\nmin = 0.1\n\n'
+        '[objective]\nminimize = "torque_roll_axis_misalignment_deg"\n')
+    out = _engsim("optimize", str(ROOT / "tests" / "data" / "reduced_block.toml"), "--design", "design.toml",
+                  "-o", "x.toml", cwd=tmp_path)
+    assert out.returncode == 2 and "needs an engine with six DOF" in out.stderr
+    assert "design.toml:" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.toml").exists()

@@ -164,6 +164,10 @@ def _objective(ob: Objective, system: EngineSystem) -> ObjectiveSpec:
     if ob.name == "idle_mount_force":
         okw = ob.idle_options()
     if ob.name == "torque_roll_axis_misalignment_deg":
+        if system.body.is_reduced:  # the elastic axes are the engine's 6 x 6 block's
+            raise ModelError(f"torque_roll_axis_misalignment_deg needs an engine with six DOF (it has dofs = "
+                             f"{list(system.body.dofs)}): no torque roll axis or elastic axes",
+                             field="minimize", hint="choose another objective")
         axis = ob.axis()  # default: the input file's crank_axis (issue 17), as engsim solve
         okw["crank_axis"] = tuple(float(a) for a in (system.crank_axis_array if axis is None else axis))
     if ob.name == "robust_min_dominant_kinetic_energy_percent":
