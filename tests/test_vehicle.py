@@ -680,3 +680,12 @@ def test_the_torque_roll_axis_objective_needs_an_engine_with_six_dof(tmp_path):
     assert out.returncode == 2 and "needs an engine with six DOF" in out.stderr
     assert "design.toml:" in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x.toml").exists()
+
+
+def test_report_of_an_engine_with_fewer_than_six_dof_says_why_it_has_no_axes(tmp_path):
+    out = _engsim("report", str(ROOT / "tests" / "data" / "reduced_block.toml"), "-o", "block.html", "--no-picture",
+                  cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    page = (tmp_path / "block.html").read_text()
+    assert "not six: no torque roll axis, eTRA or elastic axes." in page
+    assert 'id="axes-table"' not in page

@@ -54,11 +54,13 @@ def _dynamic_mounts(system) -> DynamicMounts:
 
 
 def _picture(system, options: ReportOptions) -> bytes:
-    """The axes picture (PNG bytes), rendered offscreen by MuJoCo."""
+    """The axes picture (PNG bytes), rendered offscreen by MuJoCo; the rest pose alone for an engine with fewer
+    than six DOF (which has no elastic or torque roll axes)."""
     from engsim.render import video as render
     with tempfile.TemporaryDirectory(prefix="engsim-report-") as tmp:
         p = render.picture_axes(system, Path(tmp) / "axes.png", geometry=options.geometry,
-                                options=render.RenderOptions(width=1280, height=720))
+                                options=render.RenderOptions(width=1280, height=720),
+                                axes=not system.body.is_reduced)
         return p.read_bytes()
 
 

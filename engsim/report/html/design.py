@@ -36,7 +36,8 @@ def _intro(r) -> str:
     glance = [("modes", f"{r.system.n_dof}"),
               ("frequency range", f"{sol.frequencies_hz[0]:.2f}\u2013{sol.frequencies_hz[-1]:.2f} Hz"),
               ("lowest KE purity", f"{min(p for _, p in sol.dominant_dof):.1f} %"),
-              ("TRA \u2013 eTRA angle", f"{sol.tra_etra_angle_deg:.2f} deg"),
+              ("TRA \u2013 eTRA angle", "none (the engine has fewer than six DOF)" if sol.engine_reduced_reason
+               else f"{sol.tra_etra_angle_deg:.2f} deg"),
               ("engine static Z", f"{1000 * sol.static.cg[2]:.2f} mm")]
     if r.verified is not None:
         glance.append(("MuJoCo verification", "PASSED" if r.verified else "FAILED"))

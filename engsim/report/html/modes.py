@@ -119,6 +119,13 @@ def axes_html(system, sol, picture_png) -> str:
     """The axes picture (PNG bytes, or None: none) and the table of the center of elasticity, the elastic
     axes, the torque roll axis and the elastic TRA, with the angle between the two roll axes."""
     o = []
+    if sol.engine_reduced_reason:  # no axes: the system at rest and the reason
+        if picture_png is not None:
+            uri = "data:image/png;base64," + base64.b64encode(picture_png).decode("ascii")
+            o.append(f'<figure><img id=axes-picture src="{uri}" alt="the system at rest" width=960>'
+                     "<figcaption>The system at rest</figcaption></figure>")
+        o.append(paragraph(sol.engine_reduced_reason[0].upper() + sol.engine_reduced_reason[1:] + "."))
+        return "\n".join(o)
     if picture_png is not None:
         uri = "data:image/png;base64," + base64.b64encode(picture_png).decode("ascii")
         o.append(f'<figure><img id=axes-picture src="{uri}" alt="elastic axes and torque roll axis" width=960>'
