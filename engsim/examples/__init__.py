@@ -35,7 +35,7 @@ EXAMPLES = {
     # the thesis engine on its four mounts in a mid-size car: a sprung body (bounce, roll, pitch) on four
     # wheels that only bounce, suspension and tyre springs (every vehicle value assumed), a seat rail and a
     # steering column as named points: 13 DOF
-    "v6-diesel-vehicle": ("v6-diesel-vehicle/v6-diesel-vehicle.toml", "v6-diesel-vehicle/GEOENG"),
+    "v6-diesel-vehicle": ("v6-diesel-vehicle/v6-diesel-vehicle.toml", "v6-diesel/GEOENG"),
 }
 
 #: name -> design file of ``engsim optimize`` (the examples that have one)

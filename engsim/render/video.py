@@ -55,7 +55,7 @@ from engsim.io.geoeng import Geometry
 from engsim.model.system import EngineSystem
 from engsim.analysis.solution import Solution, solve
 
-__all__ = ["RenderOptions", "Stage", "animate_mode", "animate_all", "picture_axes", "picture_mode",
+__all__ = ["RenderOptions", "Stage", "display_system", "animate_mode", "animate_all", "picture_axes", "picture_mode",
            "axes_lines", "axes_labels", "AxisLine", "AxisLabel", "AXIS_HALF_LENGTH", "TORQUE_AXIS_HALF_LENGTH",
            "mode_banner", "rpm_banner", "RPM_BANNER_STEP", "period_frames", "SIMULATED_AMPLITUDE", "MAX_FRAMES", "MAX_SIMULATED_STEPS"]
 
