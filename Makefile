@@ -58,6 +58,12 @@ demo: system-deps venv
 	$(VENV)/bin/engsim transient --example i4-lanchester --event engsim/examples/i4-lanchester/run-up.toml \
 	    -o $(DEMO_DIR)/run-up --video --slow-motion 1 --exaggeration 10
 	$(VENV)/bin/engsim solve --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-report.txt
+	$(VENV)/bin/engsim solve --example v6-diesel-vehicle | tee $(DEMO_DIR)/v6-diesel-vehicle-report.txt
+	$(VENV)/bin/engsim frf --example v6-diesel-vehicle --idle-rpm 750 --cylinders 6 --plots $(DEMO_DIR)/plots-vehicle-idle \
+	    | tee $(DEMO_DIR)/v6-diesel-vehicle-idle.txt
+	$(VENV)/bin/engsim frf --example v6-diesel-vehicle --excite base:tyre_fl --excite base:tyre_fr --units mm \
+	    --plots $(DEMO_DIR)/plots-vehicle-road | tee $(DEMO_DIR)/v6-diesel-vehicle-road.txt
+	$(VENV)/bin/engsim picture --example v6-diesel-vehicle --mode 6 -o $(DEMO_DIR)/v6-diesel-vehicle-mode6.png
 	$(VENV)/bin/engsim verify --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-verify.txt
 	$(VENV)/bin/engsim picture --example v6-diesel-cradle --mode 7 -o $(DEMO_DIR)/v6-diesel-cradle-mode7.png
 	$(VENV)/bin/engsim static --example v6-diesel-loaded | tee $(DEMO_DIR)/v6-diesel-loaded-static.txt

@@ -22,6 +22,7 @@ nav:
       - Operating points and transients: operating-points.md
       - Forced response and dynamic mounts: forced-response.md
       - Engine excitation and the Campbell diagram: excitation.md
+      - The engine in the vehicle: vehicle.md
       - Design studies and Dask: studies.md
       - Sensitivities and optimization: optimization.md
       - Calibration: calibration.md
