@@ -63,7 +63,7 @@ RUNS = [
                    "--decoupler", "--decoupler-stop-stiffness", "5e6", "--decoupler-stop-damping", "500", "--json"], 0),
     ("verify", ["verify", "--example", "v6-diesel", "--json"], 0),
     ("verify", ["verify", "--example", "v6-diesel-hydro", "--frf", "--json"], 0),
-    ("verify", ["verify", str(DATA / "reduced_block.toml"), "--json"], 0),  # slides and hinges in MuJoCo
+    ("verify", ["verify", "--example", "v6-diesel-vehicle", "--frf", "--excite", "base:tyre_fl", "--json"], 0),
     ("sensitivity", ["sensitivity", "--example", "v6-diesel", "--damped", "--json"], 0),
     ("optimize", ["optimize", "--example", "v6-diesel", "--design", _example("v6-diesel", "design.toml"),
                   "--method", "local", "--tolerance", "rates=5%", "-o", "{tmp}/opt.toml", "--json"], 0),

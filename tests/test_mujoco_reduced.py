@@ -168,6 +168,23 @@ def test_sprung_body_on_four_wheels_verifies_with_a_road_input():
     assert result.frf.passed
 
 
+def test_the_vehicle_example_verifies_with_a_road_input():
+    """The bundled v6-diesel-vehicle (13 DOF; its wheel-hop pairs within the verifier's clusters): every check,
+    --frf with a road input under the front-left tyre."""
+    import engsim
+    system = engsim.read_input(engsim.example_path("v6-diesel-vehicle"))
+    assert system.n_dof == 13
+    result = verify(system, frf=True, frf_excitation="base:tyre_fl")
+    _assert_passed(result)
+    assert result.frf.passed and len(result.clusters) >= 1
+
+
+@pytest.mark.slow
+def test_the_vehicle_example_verifies_with_the_idle_torque():
+    import engsim
+    _assert_passed(verify(engsim.read_input(engsim.example_path("v6-diesel-vehicle")), frf=True))
+
+
 @pytest.mark.slow
 def test_engine_on_a_sprung_body_on_wheels_verifies():
     """13 DOF: a free engine (rotational rates on one mount) on a 3-DOF body on four 1-DOF wheels."""
