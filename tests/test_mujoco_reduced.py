@@ -249,7 +249,8 @@ def test_weld_backend_refuses_rotational_rates():
         verify(bushing(), mounts="weld")
 
 
-#: A transient run settled to velocities of 2e-10 against its equilibrium: the residual of the balance.
+#: A transient run settled to velocities of 2e-10 against its equilibrium: the residual of the balance
+#: (measured 5e-10 of the couple; the remaining motion's damper moments and the settling's tail).
 SETTLED_RTOL = 1e-6
 
 
@@ -283,9 +284,11 @@ def test_transient_reports_rotational_moments_that_balance_the_couple():
     assert not list(Draft202012Validator(peaks_schema).iter_errors(doc))
 
 
-#: RK4 at 1 ms against the exact quarter car through a bump (the bump's curvature jumps at its ends: the
-#: step error there is about (w h)^2 / 24 of the input, 1e-5 for the 0.2 s bump; 1e-4 leaves a margin).
-QUARTER_CAR_TRANSIENT_RTOL = 1e-4
+#: RK4 at 1 ms against the quarter car integrated by scipy to 1e-11, through a bump: the stage runs evaluate
+#: the base motion at every stage and split the steps at the bump's ends (engsim.sim.stages), so the error is
+#: RK4's fourth-order one, about (w_n h)^4 / 120 ~ 4e-10 of the response at w_n = 15 rad/s (measured 3e-9,
+#: with MuJoCo's geometric nonlinearity of the 10 mm bump on 100 m tendons); 1e-7 leaves a margin.
+QUARTER_CAR_TRANSIENT_RTOL = 1e-7
 
 
 def test_transient_bounce_only_body_over_a_bump_is_the_quarter_car():
