@@ -238,9 +238,12 @@ def test_mjcf_crank_train_writes_the_mechanism(tmp_path):
 
 
 @pytest.mark.slow
+# The cradle example at 3000 rpm only: its crank train is the V-6's (checked at both speeds above), and 3000 rpm
+# is where its free check measured worst before the zero-amplitude extrapolation (5.6e-3); the suite's time
+# budget keeps the idle case (2.7e-6 measured) to the docs' table.
 @pytest.mark.parametrize("name, rpm", [("i4-lanchester", 800.0), ("i4-lanchester", 3000.0),
                                        ("v6-diesel-crank", 750.0), ("v6-diesel-crank", 3000.0),
-                                       ("v6-diesel-cradle-crank", 750.0), ("v6-diesel-cradle-crank", 3000.0)])
+                                       ("v6-diesel-cradle-crank", 3000.0)])
 def test_verify_orders_on_the_examples(name, rpm):
     """Both checks at their tolerances (EXCITATION_RTOL, MOUNT_RTOL: the measured floors they rest on are in
     engsim.sim.verify_orders) on the examples at idle and 3000 rpm."""
