@@ -64,6 +64,7 @@ demo: system-deps venv
 	$(VENV)/bin/engsim frf --example v6-diesel-vehicle --excite base:tyre_fl --excite base:tyre_fr --units mm \
 	    --plots $(DEMO_DIR)/plots-vehicle-road | tee $(DEMO_DIR)/v6-diesel-vehicle-road.txt
 	$(VENV)/bin/engsim picture --example v6-diesel-vehicle --mode 6 -o $(DEMO_DIR)/v6-diesel-vehicle-mode6.png
+	$(VENV)/bin/engsim verify --example v6-diesel-vehicle --frf --excite base:tyre_fl | tee $(DEMO_DIR)/v6-diesel-vehicle-verify.txt
 	$(VENV)/bin/engsim verify --example v6-diesel-cradle | tee $(DEMO_DIR)/v6-diesel-cradle-verify.txt
 	$(VENV)/bin/engsim picture --example v6-diesel-cradle --mode 7 -o $(DEMO_DIR)/v6-diesel-cradle-mode7.png
 	$(VENV)/bin/engsim static --example v6-diesel-loaded | tee $(DEMO_DIR)/v6-diesel-loaded-static.txt

@@ -938,8 +938,6 @@ def read_study(path) -> Study:
             raise err(f"unknown example {doc['example']!r}", "example", f"available: {', '.join(EXAMPLES)}")
         base_path = example_path(doc["example"])
     base = read_input(base_path, check=check_system)
-    from engsim.model.system import require_full
-    require_full(base, "a design study")
     base_text = base_path.read_bytes()
     units = input_units(base_path)
     try:

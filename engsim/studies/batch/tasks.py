@@ -133,8 +133,11 @@ def study_keys(study, options) -> list:
 
 
 def record_labels(layout) -> tuple:
-    """DOF names of records: ``X ... THETAZ`` for one body, ``engine.X ...`` for several."""
-    return dof_names(layout.body_names, bare_single_body=True)
+    """DOF names of records, the free DOF only (those of the modes' kinetic-energy columns): ``X ... THETAZ``
+    for one body, ``engine.X ...`` for several."""
+    names = dof_names(layout.body_names, bare_single_body=True)
+    free = getattr(layout, "free", None)
+    return names if free is None else tuple(names[i] for i in free)
 
 
 def summary_fields(freq, ke, static, layout) -> dict:
@@ -160,8 +163,6 @@ def run_case(task: CaseTask) -> dict:
         from engsim.analysis.solution import solve
         check_callables(task.run)
         system = task.system if task.system is not None else read_input(task.path, check=check_system)
-        from engsim.model.system import require_full
-        require_full(system, "engsim batch")
         if task.run.case is not None:
             from engsim.analysis.operating_point import solve_at
             sol, _ = solve_at(system, task.run.case, ratio=task.run.ratio)
