@@ -4,8 +4,7 @@ engsim.io.event, engsim.sim.stages).
 The expected responses are the exact solution of the linear model written here: ``z' = A z + G s``,
 ``s' = W s`` (a ramp's ``(1, t)``, the bump's ``(1, cos, sin)``) advanced piece by piece with
 ``scipy.linalg.expm`` of the augmented matrix, velocity jumps added at their times, from M, C, K and each
-mount's transform ``A^T [I, -[r]x]`` (the same construction as benchmarks/transient_order.py, written out
-again here).  The system: the bundled v6-diesel stiffened (rates x 25, viscous x 5; modes 19-70 Hz) so that
+mount's transform ``A^T [I, -[r]x]`` (benchmarks/transient_order.py imports these functions from here).  The system: the bundled v6-diesel stiffened (rates x 25, viscous x 5; modes 19-70 Hz) so that
 the step error stands above the floor of MuJoCo's geometric nonlinearity and tendon-length round-off
 (about 4e-7 of the response at these amplitudes, measured).
 """
