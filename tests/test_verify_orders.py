@@ -286,3 +286,19 @@ def test_held_fixed_error_falls_as_rk4_in_the_step():
     # and at the check's own step (100 per period) within its tolerance, of the largest order force
     assert np.abs(fine[:, :3] - analytic[:, :3]).max() <= EXCITATION_RTOL * np.abs(analytic[:, :3]).max()
     assert info2["speed_deviation"] < 1e-12  # the driveline's torque holds the speed exactly
+
+
+@pytest.mark.parametrize("name", ["i4-lanchester", "v6-diesel-crank"])
+def test_the_stage_pressures_equal_the_curves_weighted_sum(name):
+    """The per-stage gas pressure (one interpolation of the curves' sum tabulated at the run's rpm) equals the
+    definition, each curve interpolated periodically and weighted by rpm, at any angle (several cycles, both
+    signs) and rpm (on and between the curves'): round-off (1e-14 of the largest pressure)."""
+    from engsim.sim.crank_train import pressures
+    path = example_path(name)
+    ct = read_crank_train(path, read_input(path))
+    tdc = np.array([c.tdc_deg for c in ct.cylinders])
+    for rpm in (*ct.gas.rpm, 1234.5, 50.0, 9000.0):
+        w = ct.gas.weights([rpm])[0]
+        for phi in np.linspace(-30.0, 45.0, 501):
+            want = sum(wj * c.at(np.rad2deg(phi) - tdc, ct.cycle_deg) for wj, c in zip(w, ct.gas.curves))
+            np.testing.assert_allclose(pressures(ct, rpm, phi), want, rtol=0, atol=1e-14 * np.abs(want).max())

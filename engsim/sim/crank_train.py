@@ -461,13 +461,49 @@ def build_crank_train_spec(system, crank_train: CrankTrain, *, held_fixed: bool 
 
 
 def pressures(crank_train: CrankTrain, rpm: float, phi) -> np.ndarray:
-    """Pa, (n_cyl,): each cylinder's gas pressure at crank angle ``phi`` (rad) and ``rpm`` (zero without gas)."""
+    """Pa, (n_cyl,): each cylinder's gas pressure at crank angle ``phi`` (rad) and ``rpm`` (zero without gas).
+
+    Called at every integrator stage of a run (tens of thousands of times at one rpm), so the curves' weighted
+    sum at ``rpm`` is tabulated once (:func:`_pressure_table`) and interpolated in one call: each curve is
+    linear between its rows, so their sum is linear between the union of the rows and equals
+    ``sum_j w_j curve_j.at(angle)`` to round-off."""
     ct = crank_train
     if ct.gas is None:
         return np.zeros(len(ct.cylinders))
+    x, p, tdc = _pressure_table(ct, float(rpm))
+    return np.interp(np.mod(np.rad2deg(float(phi)) - tdc, ct.cycle_deg), x, p)
+
+
+def _cross(a, b) -> np.ndarray:
+    """``np.cross(a, b)`` for vectors on the last axis (length 3), written out: called at every integrator
+    stage, where np.cross's generality costs more than the product."""
+    a, b = np.asarray(a), np.asarray(b)
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+#: (crank train, rpm) -> its pressure table (angles, Pa, each cylinder's TDC); the last few runs' only.
+_TABLES: dict = {}
+
+
+def _pressure_table(ct: CrankTrain, rpm: float) -> tuple:
+    """The gas curves' weighted sum at ``rpm`` on the union of their rows within one cycle, closed by the
+    cycle's end (the angles, the pressures), and each cylinder's firing TDC angle (degrees)."""
+    key = (id(ct), rpm)
+    hit = _TABLES.get(key)
+    if hit is not None and hit[0] is ct:
+        return hit[1]
     w = ct.gas.weights([rpm])[0]
-    deg = np.rad2deg(float(phi)) - np.array([c.tdc_deg for c in ct.cylinders])
-    return sum(wj * curve.at(deg, ct.cycle_deg) for wj, curve in zip(w, ct.gas.curves))
+    x = np.unique(np.concatenate([np.asarray(c.crank_angle_deg, float) for c in ct.gas.curves]))
+    x = x[x < ct.cycle_deg]  # a row at the cycle's end is the same point as 0
+    p = sum(wj * curve.at(x, ct.cycle_deg) for wj, curve in zip(w, ct.gas.curves))
+    p = np.asarray(p, float)
+    # closed at the cycle's end (its value the start's) so that angles reduced mod the cycle need no period
+    table = (np.append(x, ct.cycle_deg), np.append(p, p[0]), np.array([c.tdc_deg for c in ct.cylinders], float))
+    if len(_TABLES) >= 8:
+        _TABLES.clear()
+    _TABLES[key] = (ct, table)  # holding ct keeps its id from being reused while the entry lives
+    return table
 
 
 def gas_wrenches(model, data, system, crank_train: CrankTrain, mech: Mechanism, rpm: float, phi: float,
@@ -578,13 +614,13 @@ class ExactRods:
         p1 = data.site_xpos[self.pins]
         p2 = data.site_xpos[self.piston_pins]
         cv = data.cvel[self.pistons]
-        v1 = data.cvel[self.crank, 3:] + np.cross(wc, p1 - ref)
-        v2 = cv[:, 3:] + np.cross(cv[:, :3], p2 - ref)
+        v1 = data.cvel[self.crank, 3:] + _cross(wc, p1 - ref)
+        v2 = cv[:, 3:] + _cross(cv[:, :3], p2 - ref)
         d = p2 - p1
         length = np.linalg.norm(d, axis=1)
         n = d / length[:, None]
         dv = v2 - v1
-        a1 = np.cross(wc, np.cross(wc, p1 - data.xpos[self.crank]))
+        a1 = _cross(wc, _cross(wc, p1 - data.xpos[self.crank]))
         return -np.einsum("ij,ij->i", n, a1) + (np.einsum("ij,ij->i", dv, dv) - np.einsum("ij,ij->i", n, dv) ** 2) / length
 
     def _jacobian(self, model, data, rows) -> np.ndarray:

@@ -280,8 +280,15 @@ class _Gas:
         data.xfrc_applied[self.pistons, :3] = -f
         heads = data.xpos[self.body] + self.heads @ rot.T - data.xipos[self.body]
         data.xfrc_applied[self.body, :3] = f.sum(axis=0)
-        data.xfrc_applied[self.body, 3:] = (np.cross(heads, f).sum(axis=0)
+        data.xfrc_applied[self.body, 3:] = (_cross_sum(heads, f)
                                             + self.mean_torque * (rot @ self.ct.crank_axis_array))
+
+
+def _cross_sum(a, b) -> np.ndarray:
+    """(3,): sum_i a_i x b_i for (n, 3) arrays, written out (np.cross's generality costs more than the sum at
+    every integrator stage)."""
+    return np.array([a[:, 1] @ b[:, 2] - a[:, 2] @ b[:, 1], a[:, 2] @ b[:, 0] - a[:, 0] @ b[:, 2],
+                     a[:, 0] @ b[:, 1] - a[:, 1] @ b[:, 0]])
 
 
 def _momentum(model, data, children, cg):
