@@ -17,7 +17,8 @@ import platform
 import re
 from importlib import metadata
 
-__all__ = ["TESTED", "installed", "version_warnings", "environment", "format_environment"]
+__all__ = ["TESTED", "ROTATIONAL_MUJOCO", "installed", "older_than", "version_warnings", "environment",
+           "format_environment"]
 
 #: package -> (lowest supported, newest tested).  The lowest is pyproject.toml's floor, the newest the lock's.
 #: Why these floors: before MuJoCo 3.14 the compiler's decomposition of a full inertia tensor is exact to
@@ -29,6 +30,22 @@ TESTED = {
     "numpy": ("1.24.0", "2.4.6"),
     "scipy": ("1.15.0", "1.17.1"),
 }
+
+
+#: The oldest MuJoCo whose site actuator with a refsite (engsim.sim.spec's rotational mount rates) gives the
+#: moment -k theta about the mount's axis: measured, 3.14.0 applies it about another axis (an imposed rotation
+#: about X gave the moment about Z) and diverges in verify; 3.15.0, 3.16.0, 3.17.0 and 4.2.0 agree with the
+#: closed form to round-off.  On older versions the MuJoCo side refuses rotational rates in one line.
+ROTATIONAL_MUJOCO = "3.15.0"
+
+
+def older_than(package: str, version: str) -> bool:
+    """True when ``package`` is installed at a release older than ``version`` (False when not installed)."""
+    try:
+        have = metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return False
+    return _key(have) < _key(version)
 
 
 def _key(version: str) -> tuple:

@@ -23,6 +23,13 @@ from engsim.model.system import EngineSystem, Mount, RigidBody  # noqa: E402
 from engsim.sim import rollout  # noqa: E402
 from engsim.sim import spec as mjcf  # noqa: E402
 from engsim.sim.verify import linearize, verify  # noqa: E402
+from engsim.versions import ROTATIONAL_MUJOCO, older_than  # noqa: E402
+
+#: Rotational rates are site actuators with a refsite, which MuJoCo before 3.15 applies about another axis
+#: (engsim.versions.ROTATIONAL_MUJOCO); there the MuJoCo side refuses them (tested below) and these are skipped.
+NEEDS_ROTATIONAL_MUJOCO = pytest.mark.skipif(older_than("mujoco", ROTATIONAL_MUJOCO),
+                                             reason=f"rotational rates in MuJoCo need mujoco >= {ROTATIONAL_MUJOCO}")
+
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -107,6 +114,7 @@ def _assert_passed(result):
     assert result.linear.passed and result.blind.passed and result.static.passed and result.damping.passed
 
 
+@NEEDS_ROTATIONAL_MUJOCO
 def test_rotation_block_frequencies_and_verify():
     """dofs = the three rotations on one mount at the C.G.: f_i = sqrt(k_i / I_i) / (2 pi) about each axis (the
     mount's compression axis is Z, lateral Y, fore_aft -X), analytic and MuJoCo; verify passes."""
@@ -123,6 +131,7 @@ def test_rotation_block_frequencies_and_verify():
         "engine_THETAX", "engine_THETAY", "engine_THETAZ"]
 
 
+@NEEDS_ROTATIONAL_MUJOCO
 def test_bushing_off_the_cg_matches_its_closed_form_and_verifies():
     """The 6 x 6 stiffness of one bushing at r from the C.G., axes A = [P Q R]: K_t = A k A^T on the translation
     of the mount point (u = t + theta x r) and A k_r A^T on the rotation; MuJoCo's linearization equals it,
@@ -185,6 +194,7 @@ def test_the_vehicle_example_verifies_with_the_idle_torque():
     _assert_passed(verify(engsim.read_input(engsim.example_path("v6-diesel-vehicle")), frf=True))
 
 
+@NEEDS_ROTATIONAL_MUJOCO
 @pytest.mark.slow
 def test_engine_on_a_sprung_body_on_wheels_verifies():
     """13 DOF: a free engine (rotational rates on one mount) on a 3-DOF body on four 1-DOF wheels."""
@@ -194,6 +204,7 @@ def test_engine_on_a_sprung_body_on_wheels_verifies():
         _assert_passed(verify(system, frf=True, frf_excitation=excite))
 
 
+@NEEDS_ROTATIONAL_MUJOCO
 def test_site_actuator_moment_is_minus_k_theta_minus_c_theta_dot():
     """MuJoCo evaluates each rotational rate: at an imposed rotation theta about the body's X hinge (an exact
     rotation vector (theta, 0, 0)) the actuator forces are -k_j (A^T theta)_j, the hinge's generalized force
@@ -254,6 +265,7 @@ def test_weld_backend_refuses_rotational_rates():
 SETTLED_RTOL = 1e-6
 
 
+@NEEDS_ROTATIONAL_MUJOCO
 def test_transient_reports_rotational_moments_that_balance_the_couple():
     """A couple T ramped onto the bushing and held (gravity off, heavy damping): at rest the mount transmits no
     force and its moment in the mount axes A balances the couple, A M = T; the peaks and the history CSV carry
@@ -326,6 +338,7 @@ def test_transient_bounce_only_body_over_a_bump_is_the_quarter_car():
     assert np.all(r.displacement[:, [0, 1, 3, 4, 5]] == 0)
 
 
+@NEEDS_ROTATIONAL_MUJOCO
 def test_a_written_file_with_rotational_rates_verifies_as_a_file(tmp_path):
     """mjcf --gravity preloads the site actuators with the static moments (the reference pose is the file's
     equilibrium); verify --mjcf takes their preload and, in the per-mode runs, their damping out."""
@@ -342,3 +355,12 @@ def test_weld_backend_refuses_reduced_bodies():
     with pytest.raises(ModelError) as err:
         verify(bounce(), mounts="weld")
     assert "fewer than six DOF" in str(err.value) and "weld" in str(err.value)
+
+
+@pytest.mark.skipif(not older_than("mujoco", ROTATIONAL_MUJOCO), reason="runs on a mujoco older than the floor only")
+def test_an_older_mujoco_refuses_rotational_rates_in_one_line():
+    from engsim.errors import SimulationError
+    with pytest.raises(SimulationError) as err:
+        verify(rot_block())
+    text = str(err.value)
+    assert "rotational mount rates" in text and ROTATIONAL_MUJOCO in text and "\n" not in text

@@ -70,7 +70,7 @@ import numpy as np
 import mujoco
 
 from engsim.analysis import properties
-from engsim.errors import ModelError, OptionError
+from engsim.errors import ModelError, OptionError, SimulationError
 from engsim.io.geoeng import Geometry, box_geometry
 from engsim.model.system import DOF_NAMES, GROUND, EngineSystem, MountCurve, require_full
 from engsim.sim import curves as _curves
@@ -436,6 +436,11 @@ def _add_rotational(spec, body, base, mount, off, base_point, ax, rate_scale, da
     ``(0, -k, -c)`` (gain 0) its force: the moment ``-k theta - c theta_dot`` (MuJoCo evaluates it; its
     derivative is in every linearization of ``qfrc_actuator``).  ``preload`` (3,) N*m: the static moments
     about P, Q, R at the reference pose of a gravity-preloaded model (the bias's constant term)."""
+    from engsim.versions import ROTATIONAL_MUJOCO, older_than
+    if older_than("mujoco", ROTATIONAL_MUJOCO):
+        raise SimulationError(f"{mount.name}: rotational mount rates in MuJoCo need mujoco >= {ROTATIONAL_MUJOCO} "
+                              f"(this is {mujoco.__version__}, whose site actuators with a refsite apply the moment "
+                              f"about another axis); install a newer mujoco, or check the model without them")
     quat = matrix_quat(ax.T).tolist()
     name = mount.name
     body.add_site(name=f"{name}_rot", pos=list(map(float, off)), quat=quat)
