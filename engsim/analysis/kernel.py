@@ -534,12 +534,7 @@ def _solve_chunk_reduced(arrays, ratio, forces, keep_matrices) -> BatchSolution:
         w, v = general_modes(mass, k)
     else:
         l_inv = np.linalg.inv(np.linalg.cholesky(mass))
-        a = l_inv @ k @ np.swapaxes(l_inv, -1, -2)
-        a = 0.5 * (a + np.swapaxes(a, -1, -2))
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            w, y = np.linalg.eigh(a)
-        w, y = refine_soft_modes(a, w, y)
-        v = sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
+        w, v = _normalized_modes(l_inv @ k @ np.swapaxes(l_inv, -1, -2), l_inv)
     ok, errors = rigid_mode_rejections(w, v, lay.dof_names)
     num = v * (mass @ v)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -588,11 +583,7 @@ def _solve_chunk(arrays, ratio, forces, keep_matrices, shared=None) -> BatchSolu
             if shared is not None and shared.basis is not None else assemble(arrays)
         l_inv = shared.l_inv if shared is not None and shared.l_inv is not None else _chol_inverse(arrays)
         a = l_inv @ k @ np.swapaxes(l_inv, -1, -2)
-    a = 0.5 * (a + np.swapaxes(a, -1, -2))
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        w, y = np.linalg.eigh(a)
-    w, y = refine_soft_modes(a, w, y)
-    v = sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
+    w, v = _normalized_modes(a, l_inv)
     ok, errors = rigid_mode_rejections(w, v, lay.dof_names)
     ke = _ke_percent(arrays, v)
     # static: K_static^-1 F = ratio * V diag(1/omega^2) V^T F (V mass-normalized), gravity along -up
@@ -640,6 +631,16 @@ def _batch_moments(arrays: SystemArrays, v) -> np.ndarray:
     topology = tuple(zip(lay.base, lay.carried))
     return mount_moments(mount_stiffness_tensors(arrays.rotational_rates, arrays.angles),
                          relative_rotation(v, topology))
+
+
+def _normalized_modes(a, l_inv):
+    """omega^2 (N, nd) and the mode shapes (N, nd, nd), largest entry positive, of the mass-normalized
+    stiffness ``a = L^-1 K L^-T`` (symmetrized here; soft modes refined, :func:`refine_soft_modes`)."""
+    a = 0.5 * (a + np.swapaxes(a, -1, -2))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        w, y = np.linalg.eigh(a)
+    w, y = refine_soft_modes(a, w, y)
+    return w, sign_largest_positive(np.swapaxes(l_inv, -1, -2) @ y)
 
 
 def general_modes(m, k):
