@@ -307,24 +307,31 @@ class MountMotion:
     rate: np.ndarray | None
 
 
-def mount_kinematics(system: EngineSystem, qpos, qvel=None) -> MountMotion:
-    """Deflections (and rates) of every mount at MuJoCo states ``qpos`` (..., 7n), ``qvel`` (..., 6n), the
-    bodies' frames at their C.G.s (the pinned model: ``d = A^T (p_C - p_B)``, ``A = R_B A0``)."""
+def _body_states(system: EngineSystem, qpos, qvel=None) -> tuple:
+    """The bodies' states from MuJoCo states ``qpos`` (..., 7n), ``qvel`` (..., 6n): the leading shape, the
+    C.G. positions (..., n, 3), rotation matrices (..., n, 3, 3), and (None without ``qvel``) the velocities
+    (..., n, 6, angular in body axes) and the angular velocities in world axes (..., n, 3)."""
     nb = system.n_bodies
     q = np.asarray(qpos, float)
     lead = q.shape[:-1]
     q = q.reshape(lead + (nb, 7))
-    rot = simulate.quat_to_matrix(q[..., 3:7])  # (..., n, 3, 3)
-    pos = q[..., :3]
+    rot = simulate.quat_to_matrix(q[..., 3:7])
+    v = w_world = None
+    if qvel is not None:
+        v = np.asarray(qvel, float).reshape(lead + (nb, 6))
+        w_world = np.einsum("...ij,...j->...i", rot, v[..., 3:])
+    return lead, q[..., :3], rot, v, w_world
+
+
+def mount_kinematics(system: EngineSystem, qpos, qvel=None) -> MountMotion:
+    """Deflections (and rates) of every mount at MuJoCo states ``qpos`` (..., 7n), ``qvel`` (..., 6n), the
+    bodies' frames at their C.G.s (the pinned model: ``d = A^T (p_C - p_B)``, ``A = R_B A0``)."""
+    lead, pos, rot, v, w_world = _body_states(system, qpos, qvel)
     cgs = mjcf.reference_positions(system)
     a0 = np.array([m.rotation for m in system.mounts])  # (m, 3, 3) columns P, Q, R
     top = system.topology
     defl = np.empty(lead + (system.n_mounts, 3))
-    rate = None
-    if qvel is not None:
-        v = np.asarray(qvel, float).reshape(lead + (nb, 6))
-        w_world = np.einsum("...ij,...j->...i", rot, v[..., 3:])
-        rate = np.empty_like(defl)
+    rate = None if v is None else np.empty_like(defl)
     for i, (m, (b, c)) in enumerate(zip(system.mounts, top)):
         p0 = np.array(m.position)
         arm_c = np.einsum("...ij,j->...i", rot[..., c, :, :], p0 - cgs[c])
@@ -357,17 +364,10 @@ def mount_rotations(system: EngineSystem, qpos, qvel=None):
     the mount's axes (what its rotational rates' site actuators measure, :mod:`engsim.sim.spec`), and
     ``A^T (w_C - w_B)`` (``A = R_B A0``; psi's rate to first order).  Returns ``(psi, rate)``, (..., m, 3)
     rad and rad/s (rate None without velocities)."""
-    nb = system.n_bodies
-    q = np.asarray(qpos, float)
-    lead = q.shape[:-1]
-    rot = simulate.quat_to_matrix(q.reshape(lead + (nb, 7))[..., 3:7])
+    lead, _, rot, v, w_world = _body_states(system, qpos, qvel)
     a0 = np.array([m.rotation for m in system.mounts])
     psi = np.empty(lead + (system.n_mounts, 3))
-    rate = None
-    if qvel is not None:
-        v = np.asarray(qvel, float).reshape(lead + (nb, 6))
-        w_world = np.einsum("...ij,...j->...i", rot, v[..., 3:])
-        rate = np.empty_like(psi)
+    rate = None if v is None else np.empty_like(psi)
     for i, (b, c) in enumerate(system.topology):
         rel = rot[..., c, :, :] if b < 0 else np.einsum("...ji,...jk->...ik", rot[..., b, :, :], rot[..., c, :, :])
         psi[..., i, :] = _rotvec_from_matrix(rel) @ a0[i]
