@@ -89,8 +89,13 @@ demo: system-deps venv
 	@echo "the tip-in transient (histories, plots, MP4): $(DEMO_DIR)/tip-in/"
 	@echo "demo output written to $(DEMO_DIR)/"
 
+# the suite on every core (pytest-xdist; a module's tests stay on one worker, so that its fixtures, such as a
+# server or a browser, start once); PYTEST_WORKERS=1 runs it in one process
+PYTEST_WORKERS ?= auto
+PYTEST_PAR := -n $(PYTEST_WORKERS) --dist loadscope
+
 test: system-deps venv
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(PYTEST_PAR)
 
 # the documentation site (MkDocs, mkdocs.yml): offline, warnings as errors, into site/; its examples are run
 # by tests/test_docs.py (make test)
@@ -99,7 +104,7 @@ docs: venv
 	@echo "wrote site/index.html"
 
 test-fast: venv
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q $(PYTEST_PAR) -m "not slow"
 
 # Compatibility: every test marked `compat` (tests/conftest.py: those that build, step or render a MuJoCo
 # model, and the CLI smoke tests) on the lowest supported versions, then on the newest published today.
@@ -114,7 +119,7 @@ $(VENV_LOWEST)/.installed: $(LOWEST) pyproject.toml
 
 test-compat-lowest: system-deps $(VENV_LOWEST)/.installed
 	$(VENV_LOWEST)/bin/python -m engsim.versions
-	$(VENV_LOWEST)/bin/python -m pytest -q -m compat
+	$(VENV_LOWEST)/bin/python -m pytest -q $(PYTEST_PAR) -m compat
 
 # always a fresh virtualenv: the newest release of everything, as `pip install engsim` gives a user today
 test-compat-newest: system-deps
@@ -122,7 +127,7 @@ test-compat-newest: system-deps
 	$(PYTHON) -m venv $(VENV_NEWEST)
 	$(VENV_NEWEST)/bin/python -m pip install -q --upgrade -e ".[$(EXTRAS)]"
 	$(VENV_NEWEST)/bin/python -m engsim.versions
-	$(VENV_NEWEST)/bin/python -m pytest -q -m compat
+	$(VENV_NEWEST)/bin/python -m pytest -q $(PYTEST_PAR) -m compat
 
 # Refresh the locks on purpose: the newest versions of today into requirements/lock.txt, the lowest that
 # pyproject.toml allows (its floors; their dependencies newest) into requirements/lowest.txt.  Then run
