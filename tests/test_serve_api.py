@@ -504,3 +504,63 @@ def test_field_names_are_the_vocabulary_s(tmp_path, example):
     names = {f["name"] for f in fields["fields"]}
     assert all(f"{m.name}.position.{a}" in names for m in system.mounts for a in "xyz")
     assert all(f"{b}.cg.{a}" in names for b in system.body_names for a in "xyz")
+
+
+def _served_model(tmp_path, **options):
+    app = create_app(ServeOptions(workdir=tmp_path, token=TOKEN, port=PORT, **options))
+    client = TestClient(app, base_url=BASE)
+    page = client.get(f"/?token={TOKEN}")
+    assert page.status_code == 200
+    return client, page.headers["x-engsim-tab"]
+
+
+def test_the_engine_in_the_vehicle_is_served_with_per_body_shapes(tmp_path):
+    """Bodies with fewer than six DOF: the scene's shapes are six numbers per body, the held ones 0 and the free
+    ones the solve JSON's (of the file, in a subprocess) in the largest-entry normalization; editing ``dofs``
+    solves the new model (its text edited here by a regex, solved by engsim.solve)."""
+    client, tab = _served_model(tmp_path, example="v6-diesel-vehicle")
+    text = _api(client, "GET", "/api/model", tab).text
+    scene = _api(client, "GET", "/api/scene", tab).json()
+    (tmp_path / "car.toml").write_text(text, encoding="utf-8")
+    run = subprocess.run([sys.executable, "-m", "engsim", "solve", "car.toml", "--json"], cwd=tmp_path,
+                         capture_output=True, text=True, check=True)
+    ref = json.loads(run.stdout)
+    names = [b["name"] for b in scene["bodies"]]
+    coordinates = [f"{b}.{d}" for b in names for d in ("X", "Y", "Z", "THETAX", "THETAY", "THETAZ")]
+    free = [coordinates.index(d) for d in ref["dof_names"]]
+    held = sorted(set(range(len(coordinates))) - set(free))
+    assert len(free) == 13 and len(scene["modes"]) == 13
+    vectors = np.array(ref["mode_shapes"], float).T  # the JSON holds one row per mode: (13 DOF, 13 modes)
+    for j, mode in enumerate(scene["modes"]):
+        shape = np.array(mode["shape"], float)
+        assert shape.shape == (len(names), 6)
+        flat = shape.reshape(-1)
+        assert np.all(flat[held] == 0.0)
+        v = vectors[:, j] / vectors[np.argmax(np.abs(vectors[:, j])), j]  # largest entry 1, as the scene's
+        np.testing.assert_allclose(flat[free], v, rtol=0, atol=SAME_RTOL)
+    np.testing.assert_allclose([m["frequency_hz"] for m in scene["modes"]], ref["frequencies_hz"], rtol=SAME_RTOL)
+    assert scene["tra"] is not None and scene["elastic"] is not None  # the engine itself has six DOF
+    assert _api(client, "GET", "/api/frf", tab).status_code == 200
+    r = _api(client, "POST", "/api/edit", tab, json={"name": "body.dofs", "value": "Z, THETAX"})
+    assert r.status_code == 200, r.text
+    edited, n = re.subn(r'^dofs\s*=\s*\["Z", "THETAX", "THETAY"\].*$', 'dofs = ["Z", "THETAX"]', text, count=1,
+                        flags=re.M)
+    assert n == 1
+    expected = _frequencies(edited, tmp_path, "edited.toml")
+    assert len(expected) == 12
+    np.testing.assert_allclose(r.json()["solution"]["frequencies_hz"], expected, rtol=SAME_RTOL)
+    np.testing.assert_allclose([m["frequency_hz"] for m in r.json()["scene"]["modes"]], expected, rtol=SAME_RTOL)
+
+
+def test_an_engine_with_fewer_than_six_dof_has_no_axes_in_the_scene(tmp_path):
+    block = ROOT / "tests" / "data" / "reduced_block.toml"
+    (tmp_path / "block.toml").write_text(block.read_text(encoding="utf-8"), encoding="utf-8")
+    client, tab = _served_model(tmp_path, input=str(tmp_path / "block.toml"))
+    scene = _api(client, "GET", "/api/scene", tab).json()
+    assert scene["tra"] is None and scene["elastic"] is None
+    expected = engsim.solve(engsim.read_input(block)).frequencies_hz
+    assert len(scene["modes"]) == 3
+    np.testing.assert_allclose([m["frequency_hz"] for m in scene["modes"]], expected, rtol=SAME_RTOL)
+    for mode in scene["modes"]:
+        shape = np.array(mode["shape"], float)
+        assert shape.shape == (1, 6) and np.all(shape[0, [0, 1, 5]] == 0.0)

@@ -243,6 +243,35 @@ def test_canvas_is_drawn_and_changes_while_a_mode_animates(server, browser):
         p.close()
 
 
+def test_the_engine_in_the_vehicle_loads_and_its_modes_animate(server, browser, work):
+    """A model with bodies of fewer than six DOF (the car body, the wheels) loaded into a page: its 13 modes in
+    the table, as ``engsim solve --json`` of the file, and a wheel-hop mode animates (the held DOF stay 0)."""
+    from engsim.examples import example_path
+    (work / "car.toml").write_text(example_path("v6-diesel-vehicle").read_text(encoding="utf-8"), encoding="utf-8")
+    p = _Page(browser, server)
+    try:
+        page = p.page
+        n = p.answers()
+        page.fill("#file-name", "car.toml")
+        page.click("#load")
+        p.wait_answer(n)
+        page.wait_for_function("document.querySelectorAll('#frequencies tbody tr').length === 13", timeout=30_000)
+        _assert_table_is(p.frequencies(), _solve_json(work, "car.toml")["frequencies_hz"])
+        page.click('#frequencies tbody tr[data-mode="8"]')
+        page.evaluate("document.querySelector('#amplification').value = 100")
+        page.wait_for_timeout(300)
+        frames = []
+        for pause in (0, 230, 370, 290):
+            page.wait_for_timeout(pause)
+            frames.append(_canvas(page))
+        assert frames[0].std() > MIN_CANVAS_STD, f"a blank canvas (grey std {frames[0].std():.1f})"
+        moving = max(_changed(a, b) for a in frames for b in frames)
+        assert moving > MIN_MOVING_FRACTION, f"the animated view did not change ({moving:.4f} of the pixels)"
+        assert p.errors == []
+    finally:
+        p.close()
+
+
 def test_verify_job_streams_progress_and_shows_passed(server, browser):
     p = _Page(browser, server)
     try:

@@ -97,8 +97,6 @@ def _start(options: ServeOptions) -> tuple:
         except (EngsimError, OSError):
             geometry = None
     system = read_input(path)  # bad input stops the command before a server starts
-    from engsim.model.system import require_full
-    require_full(system, "engsim serve")
     if path.suffix.lower() == ".toml":
         text, name = read_input_text(path, utf8=True), path.name
     else:  # a legacy file: its TOML form

@@ -87,8 +87,8 @@ def _box(system, body) -> dict:
 def scene(system, sol, geometry=None) -> dict:
     """The page's 3D scene of a solved model (SI, reference axes): bodies (C.G., box or the engine's
     GEOENG wireframe), mounts (position, P/Q/R axes as rows, carried body and base), the elastic axes
-    and torque roll axis of the engine, each mode's frequency and shape (six numbers per body,
-    largest DOF = 1), the model's ``up`` and a size ``L`` (the largest extent of the mounts and C.G.s)."""
+    and torque roll axis of the engine (None when the engine has fewer than six DOF), each mode's frequency
+    and shape (six numbers per body, a held DOF's 0, largest DOF = 1), the model's ``up`` and a size ``L`` (the largest extent of the mounts and C.G.s)."""
     bodies = []
     for i, body in enumerate(system.all_bodies):
         cg = np.asarray(body.cg_array, float)
@@ -102,13 +102,13 @@ def scene(system, sol, geometry=None) -> dict:
                "axes": np.asarray(m.rotation, float).T.tolist(), "base": m.between[0], "body": m.between[1]}
               for m in system.mounts]
     engine_cg = np.asarray(system.body.cg_array, float)
-    shapes = sol.shapes("largest")
     n = len(system.all_bodies)
-    modes = [{"frequency_hz": float(f), "shape": shapes[:, j].reshape(n, 6).tolist()}
-             for j, f in enumerate(sol.frequencies_hz)]
+    shapes = system.expand(sol.shapes("largest").T).reshape(-1, n, 6)  # per-body 6-vectors, held DOF 0
+    modes = [{"frequency_hz": float(f), "shape": shapes[j].tolist()} for j, f in enumerate(sol.frequencies_hz)]
     pts = np.array([m["position"] for m in mounts] + [b["cg"] for b in bodies])
     size = float(np.ptp(pts, axis=0).max()) if len(pts) > 1 else 1.0
-    finite = bool(np.all(np.isfinite(sol.elastic.point)) and np.all(np.isfinite(sol.torque_axis)))
+    finite = sol.engine_reduced_reason is None and bool(np.all(np.isfinite(sol.elastic.point))
+                                                        and np.all(np.isfinite(sol.torque_axis)))
     return {"bodies": bodies, "mounts": mounts,
             "elastic": {"point": (engine_cg + sol.elastic.point).tolist(), "axes": sol.elastic.axes.tolist()}
             if finite else None,
@@ -184,8 +184,6 @@ class Tab:
 def answer_of(text: str, path, geometry=None) -> dict:
     """``{"ok": true, "solution": <solve --json object>, "scene": <scene>}`` of a model's text."""
     system = read_model(text, path)
-    from engsim.model.system import require_full
-    require_full(system, "the web app")
     body, sol = solve_json(system)
     return {"ok": True, "solution": json.loads(body), "scene": scene(system, sol, geometry)}
 
