@@ -3,14 +3,18 @@ spinning crank train, natural frequencies per rpm and the Campbell diagram's cro
 
 At engine speed ``rpm`` (crank speed ``Omega = 2 pi rpm / 60``) an order ``k`` excites at
 ``f = k rpm / 60`` with the load ``F_k`` (generalized, 6 per body, ``F(t) = Re(F_k exp(i w t))``,
-``w = 2 pi f``).  The steady response ``x = X exp(i w t)`` solves
+``w = 2 pi f``).  The steady response ``x = X exp(i w t)`` of the free DOF solves
 
     ``(K*(f) + i w C - w^2 M + i w G(Omega)) X = F_k``
 
 with ``K*(f)`` every mount's complex dynamic stiffness exactly as the frequency response assembles it
 (:func:`engsim.analysis.dynamic_stiffness.dynamic_stiffness_matrices`: rates, structural damping ``i D / pi``,
 frequency-dependent tables, hydraulic and Maxwell mounts) and ``G`` the gyroscopic matrix of the parts that
-spin with the crank (:func:`gyroscopic_matrix`).  All (rpm, order) points are solved as one stack.  The
+spin with the crank (:func:`gyroscopic_matrix`).  With bodies of fewer than six DOF (``dofs``) the matrices are
+those of the free DOF (``S^T Z S`` with ``S`` the selection of the free coordinates: the held DOF are guides,
+fixed relative to ground), the load is ``S^T F_k`` (what the crank train puts on a held DOF goes into its
+guide) and the response is reported as per-body 6-vectors with the held entries exactly 0, as the frequency
+response reports it.  All (rpm, order) points are solved as one stack.  The
 mount forces are recovered by the frequency response's own recovery
 (:func:`engsim.analysis.dynamic_stiffness.direct_response`: the force on the base, the base-side force
 along a hydraulic axis; plus the preload turned with a base body at an operating point,
@@ -18,7 +22,7 @@ along a hydraulic axis; plus the preload turned with a base body at an operating
 
 Natural frequencies per rpm: the undamped gyroscopic problem ``(K + s G(Omega) + s^2 M) x = 0``
 (K the stiffness of :func:`engsim.analysis.solution.solve`, so with no spinning inertia they are its
-frequencies), ``f_j = Im(s_j) / 2 pi`` of the 6n roots with positive imaginary part, ascending.  The
+frequencies), ``f_j = Im(s_j) / 2 pi`` of the roots with positive imaginary part (one per free DOF), ascending.  The
 Campbell diagram's crossings are where an order line ``k rpm / 60`` meets a natural-frequency curve
 (the ``j``-th lowest at each rpm), interpolated linearly within the rpm grid.
 """
@@ -81,15 +85,19 @@ class OrderResponse:
     frequencies_hz : (nr, no) float
         ``order * rpm / 60``.
     loads : (nr, no, 6n) complex
-        The generalized load of each point.
+        The generalized load of each point, 6 per body (forces and moments about each body's C.G.); on a
+        system with held DOF the entries at held DOF act on the guides and do not move the system.
     cg : (nr, no, 6n) complex
-        Every body's C.G. displacement, body after body (m, rad).
+        Every body's C.G. displacement, body after body (m, rad): per-body 6-vectors whatever the body's
+        ``dofs``, the held entries exactly 0, as :class:`engsim.analysis.frf.FrequencyResponse`'s ``cg``
+        (``dof_names`` names the free DOF; ``system.restrict(cg)`` gives their values).
     mount_forces_global : (nr, no, m, 3) complex
         Each mount's force on its base side, reference axes (N), as the frequency response reports it.
     mount_forces : (nr, no, m, 3) complex
         The same in each mount's local axes (P, Q, R).
-    natural_frequencies_hz : (nr, 6n) float
-        The undamped gyroscopic natural frequencies at each rpm, ascending.
+    natural_frequencies_hz : (nr, nf) float
+        The undamped gyroscopic natural frequencies at each rpm, ascending: one per free DOF (6n when every
+        body has six).
     crossings : tuple of Crossing
     rotating_inertia : float
         kg*m^2 of the spinning parts.
@@ -98,6 +106,14 @@ class OrderResponse:
     spin_body : str
     damping : str
     body_names, dof_names, mount_names : tuples of str
+        ``dof_names``: the free DOF (``EngineSystem.dof_names``), the rows of the natural frequencies and the
+        modal participation.
+    mount_moments : (nr, no, m, 3) complex or None
+        Each mount's moment on its base side from its rotational rates and dampings, in the mount's local axes
+        (about P, Q, R: compression, lateral, fore-aft, the order of ``rotational_rates``), N*m; None when no
+        mount has rotational rates or damping.
+    mount_moments_global : (nr, no, m, 3) complex or None
+        The same in the reference axes, as the frequency response's ``mount_moments``.
     """
 
     rpm: np.ndarray
@@ -116,6 +132,8 @@ class OrderResponse:
     body_names: tuple
     dof_names: tuple
     mount_names: tuple
+    mount_moments: np.ndarray = None
+    mount_moments_global: np.ndarray = None
 
     @property
     def gyroscopic(self) -> bool:
@@ -127,6 +145,14 @@ class OrderResponse:
         ``max_t |Re(F exp(i w t))|``, the force ellipse's semi-major axis
         ``sqrt((|F|^2 + |F . F|) / 2)`` (axes do not matter: the plain dot product is invariant)."""
         f = self.mount_forces_global
+        return np.sqrt(0.5 * (np.sum(np.abs(f) ** 2, axis=-1) + np.abs(np.sum(f * f, axis=-1))))
+
+    def peak_mount_moment(self) -> np.ndarray | None:
+        """(nr, no, m) float, N*m: as :meth:`peak_mount_force` for the moments of the rotational rates; None
+        when no mount has them."""
+        f = self.mount_moments_global
+        if f is None:
+            return None
         return np.sqrt(0.5 * (np.sum(np.abs(f) ** 2, axis=-1) + np.abs(np.sum(f * f, axis=-1))))
 
     def body_displacement(self, body=0) -> np.ndarray:
@@ -204,7 +230,9 @@ def gyroscopic_matrix(system: EngineSystem, rotating_inertia: float, rpm: float 
     Returns
     -------
     numpy.ndarray
-        Zero except the spin body's rotational block ``J Omega [a]x^T = -J Omega [a]x``, skew-symmetric.
+        (nf, nf), the free DOF's: zero except the spin body's rotational block ``J Omega [a]x^T = -J Omega [a]x``,
+        skew-symmetric.  Built in the 6n coordinates, then reduced to ``S^T G S`` (the rows and columns of the
+        free DOF): a spin body whose rotations are partly held keeps the entries of its free rotations only.
 
     Notes
     -----
@@ -221,18 +249,21 @@ def gyroscopic_matrix(system: EngineSystem, rotating_inertia: float, rpm: float 
     rotor dynamics has it.
     """
     j, a, body = _spin(system, rotating_inertia, spin_axis, spin_body)
-    g = np.zeros((system.n_dof, system.n_dof))
+    g = np.zeros((system.n_coordinates, system.n_coordinates))
     b = system.body_index(body)
     g[6 * b + 3:6 * b + 6, 6 * b + 3:6 * b + 6] = -j * (2 * np.pi * rpm / 60.0) * skew(a)
+    if system.is_reduced:
+        free = system.free_index
+        g = g[np.ix_(free, free)]
     return g
 
 
 def natural_frequencies(system: EngineSystem, rpms, g_per_rpm: np.ndarray | None = None) -> np.ndarray:
-    """(nr, 6n) float, Hz: the undamped natural frequencies at each rpm with the gyroscopic matrix
+    """(nr, nf) float, Hz (nf the free DOF, 6n when every body has six): the undamped natural frequencies at each rpm with the gyroscopic matrix
     ``rpm * g_per_rpm`` (:func:`gyroscopic_matrix` at 1 rpm; None: no spinning parts), ascending.
 
     The roots ``s`` of ``(K + s G + s^2 M) x = 0`` as the eigenvalues of ``[[0, I], [-M^-1 K, -M^-1 G]]``,
-    one stack over rpm; ``Im(s) / 2 pi`` of the 6n with positive imaginary part."""
+    one stack over rpm; ``Im(s) / 2 pi`` of the nf with positive imaginary part (M, K, G of the free DOF)."""
     r = np.atleast_1d(np.asarray(rpms, float))
     m, k = linear.mass_matrix(system), linear.stiffness_matrix(system)
     n = len(m)
@@ -278,15 +309,21 @@ def campbell_crossings(rpms, orders, natural_hz) -> tuple:
     return tuple(out)
 
 
-def _check_loads(loads, shape):
+def _check_loads(system, loads, nr, no):
+    """``(loads in the 6n coordinates, loads on the free DOF)``: ``loads`` given per body (6n) or, on a system with
+    held DOF, per free DOF (then expanded with zeros at the held DOF)."""
     try:
         f = np.asarray(loads, complex)
     except (TypeError, ValueError):
         f = np.zeros(0, complex)
-    if f.shape != shape or not np.all(np.isfinite(f)):
-        raise OptionError(f"loads: expected finite complex generalized loads of shape {shape} "
-                          "(rpm, orders, 6 per body)")
-    return f
+    shapes = {(nr, no, system.n_coordinates), (nr, no, system.n_dof)}
+    if f.shape not in shapes or not np.all(np.isfinite(f)):
+        extra = f" or {(nr, no, system.n_dof)} (the free DOF)" if system.is_reduced else ""
+        raise OptionError(f"loads: expected finite complex generalized loads of shape {(nr, no, system.n_coordinates)} "
+                          f"(rpm, orders, 6 per body){extra}")
+    if f.shape[-1] == system.n_coordinates:
+        return f, system.restrict(f)
+    return system.expand(f), f
 
 
 def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rotating_inertia: float = 0.0,
@@ -303,7 +340,8 @@ def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rota
         Engine orders (multiples of crank speed; half orders for four strokes).
     loads : (nr, no, 6n) complex
         The generalized load of each point: forces and moments about each body's C.G., reference axes,
-        ``F(t) = Re(F exp(i w t))``.
+        ``F(t) = Re(F exp(i w t))``.  On a system with held DOF also (nr, no, nf), the free DOF's
+        generalized forces; 6n loads are restricted to the free DOF (``S^T F``).
     rotating_inertia : float
         kg*m^2 of the parts spinning at crank speed (0: no gyroscopic coupling).
     spin_axis : (3,) float, optional
@@ -326,7 +364,7 @@ def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rota
     """
     r = _vector(rpms, "rpms", 0.0, MAX_RPM)
     k = _vector(orders, "orders", 0.0, MAX_ORDER)
-    f = _check_loads(loads, (len(r), len(k), system.n_dof))
+    f, f_free = _check_loads(system, loads, len(r), len(k))
     j, a, body = _spin(system, rotating_inertia, spin_axis, spin_body)
     freqs = k[None, :] * r[:, None] / 60.0
     if freqs.max() > frf.MAX_FREQUENCY_HZ:
@@ -334,7 +372,7 @@ def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rota
                           f"{frf.MAX_FREQUENCY_HZ:g} Hz (MAX_FREQUENCY_HZ)")
     n_points = freqs.size
     frf.check_response_size(system, n_points, what="rpms x orders")
-    fl, load = freqs.reshape(-1), f.reshape(n_points, -1)
+    fl, load = freqs.reshape(-1), f_free.reshape(n_points, -1)
     g1 = gyroscopic_matrix(system, j, 1.0, spin_axis=a, spin_body=body) if j > 0 else None
     spin = np.repeat(r, len(k))
     x = np.empty((n_points, system.n_dof), complex)
@@ -342,22 +380,30 @@ def order_response_from_loads(system: EngineSystem, rpms, orders, loads, *, rota
     for lo in range(0, n_points, CHUNK):  # the dense (6n x 6n) stacks a chunk at a time
         part = slice(lo, lo + CHUNK)
         x[part], forces[part] = _solve(system, fl[part], spin[part], load[part], g1, damping)
+    x = system.expand(x)  # per-body 6-vectors, the held entries 0 (as the frequency response's cg)
     turn = properties.preload_turn(system, x.T)
     if turn is not None:
         forces = forces + np.transpose(turn, (2, 0, 1))
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces))):
+    moments = frf.mount_moments(system, x, 2 * np.pi * fl, damping)  # None without rotational rates
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(forces))
+            and (moments is None or np.all(np.isfinite(moments)))):
         raise ModelError("the order response overflowed double precision (a non-finite value)", field="mounts",
                          hint="check the model's magnitudes (rates, masses) and the loads")
     rot = np.array([m.rotation for m in system.mounts])  # (m, 3, 3), columns P Q R
     local = np.einsum("nji,fnj->fni", rot, forces)
     nm = system.n_mounts
+    extra = {}
+    if moments is not None:
+        shape = (len(r), len(k), nm, 3)
+        extra = {"mount_moments": np.einsum("nji,fnj->fni", rot, moments).reshape(shape),
+                 "mount_moments_global": moments.reshape(shape)}
     nat = natural_frequencies(system, r, None if g1 is None else g1)
     return OrderResponse(rpm=r, orders=k, frequencies_hz=freqs, loads=f, cg=x.reshape(len(r), len(k), -1),
                          mount_forces_global=forces.reshape(len(r), len(k), nm, 3),
                          mount_forces=local.reshape(len(r), len(k), nm, 3), natural_frequencies_hz=nat,
                          crossings=campbell_crossings(r, k, nat), rotating_inertia=j, spin_axis=a, spin_body=body,
                          damping=damping, body_names=tuple(system.body_names), dof_names=tuple(system.dof_names),
-                         mount_names=tuple(m.name for m in system.mounts))
+                         mount_names=tuple(m.name for m in system.mounts), **extra)
 
 
 def _solve(system, fl, spin, load, g1, damping):
@@ -415,16 +461,18 @@ class ModalParticipation:
 
     Attributes
     ----------
-    natural_frequencies_hz : (6n,) float
-        The undamped modes of :func:`engsim.analysis.solution.solve` (no gyroscopic coupling), ascending.
-    vectors : (6n, 6n) float
-        Their mass-normalized shapes (columns, ``V^T M V = I``).
-    modal_force : (nr, no, 6n) complex
+    natural_frequencies_hz : (nf,) float
+        The undamped modes of :func:`engsim.analysis.solution.solve` (no gyroscopic coupling), ascending; nf the
+        free DOF (6n when every body has six).
+    vectors : (nf, nf) float
+        Their mass-normalized shapes over the free DOF (columns, ``V^T M V = I``).
+    modal_force : (nr, no, nf) complex
         ``phi_j^T F`` of each point's load (N/sqrt(kg) and N*m/sqrt(kg*m^2) summed: the shapes are
         mass-normalized).
-    modal_response : (nr, no, 6n) complex
-        ``eta_j``: the response in the modes' coordinates, ``x = sum_j phi_j eta_j`` exactly.
-    share_percent : (nr, no, 6n) float
+    modal_response : (nr, no, nf) complex
+        ``eta_j``: the response in the modes' coordinates, ``x = sum_j phi_j eta_j`` exactly (``x`` the free
+        DOF's response, ``system.restrict(cg)``).
+    share_percent : (nr, no, nf) float
         ``100 |eta_j|^2 / sum_k |eta_k|^2``: each mode's share of the response's mass-weighted square
         ``x^H M x`` (exact for a symmetric K, where the shapes are M-orthonormal).
     """
@@ -458,8 +506,9 @@ def modal_participation(system: EngineSystem, response: OrderResponse) -> ModalP
     m = linear.mass_matrix(system)
     modes = linear.modes(m, linear.stiffness_matrix(system), dof_names=system.dof_names)
     v = modes.vectors
-    force = np.einsum("aj,roa->roj", v, response.loads)
-    eta = np.linalg.solve(v, response.cg.reshape(-1, v.shape[0]).T).T.reshape(response.cg.shape)
+    force = np.einsum("aj,roa->roj", v, system.restrict(response.loads))
+    x = system.restrict(response.cg)
+    eta = np.linalg.solve(v, x.reshape(-1, v.shape[0]).T).T.reshape(x.shape)
     power = np.abs(eta) ** 2
     total = power.sum(axis=-1, keepdims=True)
     share = np.divide(100 * power, total, out=np.zeros_like(power), where=total > 0)

@@ -110,8 +110,6 @@ def run(args) -> int:
         raise OptionError(f"--rpm: give one engine speed, got {args.rpm!r}")
     orders = None if args.orders is None else option("--orders", lambda: _number_list(args.orders, "--orders"))
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim excitation")
     path = input_path(args)
     ct = read_crank_train(path, system)
     if ct is None:

@@ -92,8 +92,6 @@ def run(args) -> int:
     from engsim.report import orders as report
     from engsim.report.jsonout import to_json
     system = load(args)
-    from engsim.model.system import require_full
-    require_full(system, "engsim orders")
     ct = _crank_train(args, system)
     system = at_case(args, system)
     rpms = _rpms(args.rpm)

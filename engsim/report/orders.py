@@ -9,7 +9,11 @@ reference axes, as ``engsim frf`` reports mount forces), ``cg_displacement`` (th
 with rpm when spinning inertia couples the rotations, ``gyroscopic``), ``crossings`` (the Campbell diagram's
 ``mode``, ``order``, ``rpm``, ``frequency_hz``), ``peak_mount_force`` (each mount's largest force over a
 cycle, per order: its maximum over the sweep and where), and ``modal_participation`` (each undamped mode's
-modal force and share of the response, per order, ``[n_rpm][6n]``).
+modal force and share of the response, per order, ``[n_rpm][nf]``).  Where a mount has rotational rates or
+damping, also ``mount_moments`` and ``mount_moments_global`` (N*m, as the forces) and ``peak_mount_moment``;
+the keys of other files are as before.  With bodies of fewer than six DOF, ``dof_names``, the natural
+frequencies and the modal participation are the free DOF's (nf of them); the C.G. displacements stay six per
+body, the held entries 0 (as ``engsim frf`` writes them).
 """
 
 from __future__ import annotations
@@ -39,15 +43,25 @@ def _per_order(resp: OrderResponse, forces) -> list:
             for n, name in enumerate(resp.mount_names) for j, k in enumerate(resp.orders)]
 
 
-def _peaks(resp: OrderResponse) -> list:
-    peak = resp.peak_mount_force()
+def _peaks(resp: OrderResponse, peak=None, key: str = "force_n") -> list:
+    peak = resp.peak_mount_force() if peak is None else peak
     out = []
     for n, name in enumerate(resp.mount_names):
         for j, k in enumerate(resp.orders):
             i = int(np.argmax(peak[:, j, n]))
-            out.append({"mount": name, "order": float(k), "force_n": float(peak[i, j, n]),
+            out.append({"mount": name, "order": float(k), key: float(peak[i, j, n]),
                         "rpm": float(resp.rpm[i])})
     return out
+
+
+def _moments(resp: OrderResponse) -> dict:
+    """``mount_moments``, ``mount_moments_global`` and ``peak_mount_moment`` where a mount has rotational rates
+    or damping; nothing otherwise (the keys of other files as before)."""
+    if resp.mount_moments is None:
+        return {}
+    return {"mount_moments": _per_order(resp, resp.mount_moments),
+            "mount_moments_global": _per_order(resp, resp.mount_moments_global),
+            "peak_mount_moment": _peaks(resp, resp.peak_mount_moment(), "moment_nm")}
 
 
 def participation_to_dict(mp: ModalParticipation, orders) -> dict:
@@ -78,6 +92,7 @@ def to_dict(resp: OrderResponse, *, case: str | None = None, participation: Moda
             "crossings": [{"mode": c.mode, "order": c.order, "rpm": c.rpm, "frequency_hz": c.frequency_hz}
                           for c in resp.crossings],
             "peak_mount_force": _peaks(resp),
+            **_moments(resp),
             **({} if participation is None else
                {"modal_participation": participation_to_dict(participation, resp.orders)})}
 
@@ -98,6 +113,26 @@ def _format_participation(resp: OrderResponse, mp: ModalParticipation) -> list:
         top = np.argsort(-mp.share_percent[i, j])[:3]
         cells = ", ".join(f"mode {m + 1} {mp.share_percent[i, j, m]:.1f}" for m in top)
         o.append(f"   order {_order_label(k):<5} at {resp.rpm[i]:7.0f} rpm: {cells}")
+    return o
+
+
+def _format_moments(resp: OrderResponse, w: int) -> list:
+    """The peak moment of each mount with rotational rates, per order and where (the orders in one line each)."""
+    peak = resp.peak_mount_moment()
+    noise = 1e-9 * float(peak.max()) if peak.size else 0.0
+    o = ["", " PEAK MOUNT MOMENT PER ORDER (N*m, from the rotational rates, the largest over a cycle, at rpm)"]
+    rotational = [n for n, name in enumerate(resp.mount_names) if np.any(peak[..., n] > 0)]
+    for start in range(0, len(resp.orders), _ORDERS_PER_TABLE):
+        block = range(start, min(start + _ORDERS_PER_TABLE, len(resp.orders)))
+        o.append(f"   {'mount':{w}}" + "".join(f"{'order ' + _order_label(resp.orders[j]):>17}" for j in block))
+        for n in rotational:
+            cells = []
+            for j in block:
+                i = int(np.argmax(peak[:, j, n]))
+                cells.append(f"{peak[i, j, n]:9.4g} @{resp.rpm[i]:6.0f}" if peak[i, j, n] > noise else "0")
+            o.append(f"   {resp.mount_names[n]:{w}}" + "".join(f"{c:>17}" for c in cells))
+        if start + _ORDERS_PER_TABLE < len(resp.orders):
+            o.append("")
     return o
 
 
@@ -128,6 +163,8 @@ def format_text(resp: OrderResponse, *, case: str | None = None, participation: 
             o.append(f"   {name:{w}}" + "".join(f"{c:>17}" for c in cells))
         if start + _ORDERS_PER_TABLE < len(resp.orders):
             o.append("")
+    if resp.mount_moments is not None:
+        o += _format_moments(resp, w)
     nat = resp.natural_frequencies_hz
     o += ["", " NATURAL FREQUENCIES (Hz)" + (f" at {r0:g} and {r1:g} rpm" if resp.gyroscopic else "")]
     for m in range(nat.shape[1]):
@@ -144,14 +181,20 @@ def format_text(resp: OrderResponse, *, case: str | None = None, participation: 
 
 def to_csv(resp: OrderResponse) -> str:
     """One row per rpm and order: rpm, order, frequency, every mount's force on its base (local P, Q, R, then
-    reference X, Y, Z; magnitude and phase) and every body's C.G. displacement."""
+    reference X, Y, Z; magnitude and phase) and every body's C.G. displacement (six per body, the held DOF of a
+    body with ``dofs`` 0); where a mount has rotational rates, then every mount's moment (local P, Q, R, then
+    reference X, Y, Z; N*m)."""
     cols = ["rpm", "order", "frequency_hz"]
     cols += [f"{n}_f{a}_{q}" for n in resp.mount_names for a in _LOCAL for q in ("mag", "phase_deg")]
     cols += [f"{n}_f{a}_{q}" for n in resp.mount_names for a in "xyz" for q in ("mag", "phase_deg")]
     cols += [f"{b}_{d}_{q}" for b in resp.body_names for d in _CSV_DOF for q in ("mag", "phase_deg")]
     nr, no = len(resp.rpm), len(resp.orders)
-    z = np.concatenate([resp.mount_forces.reshape(nr, no, -1), resp.mount_forces_global.reshape(nr, no, -1),
-                        resp.cg], axis=-1).reshape(nr * no, -1)
+    parts = [resp.mount_forces.reshape(nr, no, -1), resp.mount_forces_global.reshape(nr, no, -1), resp.cg]
+    if resp.mount_moments is not None:
+        cols += [f"{n}_m{a}_{q}" for n in resp.mount_names for a in _LOCAL for q in ("mag", "phase_deg")]
+        cols += [f"{n}_m{a}_{q}" for n in resp.mount_names for a in "xyz" for q in ("mag", "phase_deg")]
+        parts += [resp.mount_moments.reshape(nr, no, -1), resp.mount_moments_global.reshape(nr, no, -1)]
+    z = np.concatenate(parts, axis=-1).reshape(nr * no, -1)
     table = np.empty((nr * no, 3 + 2 * z.shape[1]))
     table[:, 0] = np.repeat(resp.rpm, no)
     table[:, 1] = np.tile(resp.orders, nr)
