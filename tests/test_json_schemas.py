@@ -80,6 +80,9 @@ OPTIONAL_RUNS = {
     "excitation": ("excitation", ["excitation", "{crank-train}", "--rpm", "3000", "--json"], 0),
     "orders": ("orders", ["orders", "{crank-train}", "--rpm", "1000:6000:500", "--json"], 0),
 }
+#: On a system with bodies of fewer than six DOF and a bushing with rotational rates (the ``mount_moments`` keys).
+RUNS += [("orders", ["orders", "{reduced-crank-train}", "--rpm", "800:3000:200", "--json"], 0),
+         ("excitation", ["excitation", "{reduced-crank-train}", "--rpm", "3000", "--json"], 0)]
 
 #: An inline two-cylinder crank train in the explicit form (SI, as the cradle example; its crank axis is Y, up Z):
 #: the schema runs need a [crank_train], not these numbers.
@@ -175,6 +178,13 @@ RUN_UP = '[event]\nname = "run-up"\nshape = "run-up"\nrpm = [3000, 3150]\ndurati
 def _argument(a: str, tmp_path) -> str:
     if a == "{crank-train}":
         return _crank_train_input(tmp_path)
+    if a == "{reduced-crank-train}":
+        path = tmp_path / "reduced-crank-train.toml"
+        text = (DATA / "reduced_vehicle.toml").read_text(encoding="utf-8")
+        text = text.replace('name = "m1"\n', 'name = "m1"\nrotational_rates = [500.0, 300.0, 300.0]\n'
+                            'rotational_viscous = [1.0, 1.0, 1.0]\n', 1)
+        path.write_text(text + CRANK_TRAIN, encoding="utf-8")
+        return str(path)
     if a == "{run-up}":
         path = tmp_path / "run-up.toml"
         path.write_text(RUN_UP, encoding="utf-8")

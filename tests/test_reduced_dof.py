@@ -260,10 +260,20 @@ def test_solve_json_of_a_reduced_file():
 
 
 def test_commands_that_do_not_handle_reduced_bodies_refuse_in_one_line():
-    out = _engsim("orders", str(DATA / "reduced_block.toml"))
+    out = _engsim("interactive", str(DATA / "reduced_block.toml"))
     assert out.returncode == 2
     assert "fewer than six DOF" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_orders_and_excitation_handle_reduced_bodies():
+    """orders and excitation no longer refuse a reduced body: without a [crank_train] they name the missing
+    table (exit 2, one line), not the body's dofs (tests/test_orders_reduced.py runs them on a crank train)."""
+    for command in (["orders"], ["excitation", "--rpm", "3000"]):
+        out = _engsim(*command, str(DATA / "reduced_block.toml"))
+        assert out.returncode == 2, command
+        assert "no [crank_train]" in out.stderr and "fewer than six" not in out.stderr, out.stderr
+        assert len(out.stderr.strip().splitlines()) == 1
 
 
 def test_full_systems_unchanged_dof_names():
