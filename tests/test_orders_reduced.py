@@ -42,6 +42,28 @@ SYM_RTOL = 1e-12
 
 PY = sys.executable
 
+#: A two-cylinder crank train in the explicit form (SI; crank axis Y, up Z) for the reduced test files.
+CRANK_TRAIN = """
+[crank_train]
+strokes = 4
+stroke = 0.086
+con_rod = 0.152
+bore = 0.0955
+reciprocating_mass = 0.95
+rotating_inertia = 0.25
+crank_centre = [0.0, -0.05, 0.45]
+
+[[crank_train.cylinders]]
+offset = 0.0
+axis = [0, 0, 1]
+tdc_deg = 0.0
+
+[[crank_train.cylinders]]
+offset = 0.1
+axis = [0, 0, 1]
+tdc_deg = 360.0
+"""
+
 
 def _vehicle_with_crank_train(tmp_path) -> str:
     """The vehicle example with the V-6's [crank_train] (SI, the cradle example's) appended, its pressure tables
@@ -411,3 +433,17 @@ def test_cli_orders_on_a_reduced_file_without_crank_train_names_the_table():
     out = _engsim("orders", str(Path(__file__).parent / "data" / "reduced_block.toml"))
     assert out.returncode == 2 and "no [crank_train]" in out.stderr and "Traceback" not in out.stderr
     assert "fewer than six" not in out.stderr
+
+
+def test_cli_orders_at_a_load_case_of_a_reduced_file(tmp_path):
+    """``--case`` on a reduced file (the frame carries the engine's preload, turned with the frame's free
+    rotations): exit 0, the natural frequencies those of the 10 free DOF of the tangent model."""
+    from pathlib import Path
+    path = tmp_path / "rv.toml"
+    path.write_text((Path(__file__).parent / "data" / "reduced_vehicle.toml").read_text(encoding="utf-8")
+                    + CRANK_TRAIN, encoding="utf-8")
+    out = _engsim("orders", str(path), "--rpm", "800,1600", "--orders", "1,2", "--case", "brake", "--json")
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert d["case"] == "brake" and len(d["natural_frequencies_hz"][0]) == 10
+    assert all(len(b["cg_displacement"][0]["magnitude"][0]) == 6 for b in d["bodies"])

@@ -259,8 +259,9 @@ def gyroscopic_matrix(system: EngineSystem, rotating_inertia: float, rpm: float 
 
 
 def natural_frequencies(system: EngineSystem, rpms, g_per_rpm: np.ndarray | None = None) -> np.ndarray:
-    """(nr, nf) float, Hz (nf the free DOF, 6n when every body has six): the undamped natural frequencies at each rpm with the gyroscopic matrix
-    ``rpm * g_per_rpm`` (:func:`gyroscopic_matrix` at 1 rpm; None: no spinning parts), ascending.
+    """(nr, nf) float, Hz (nf the free DOF, 6n when every body has six): the undamped natural frequencies at
+    each rpm with the gyroscopic matrix ``rpm * g_per_rpm`` (:func:`gyroscopic_matrix` at 1 rpm; None: no
+    spinning parts), ascending.
 
     The roots ``s`` of ``(K + s G + s^2 M) x = 0`` as the eigenvalues of ``[[0, I], [-M^-1 K, -M^-1 G]]``,
     one stack over rpm; ``Im(s) / 2 pi`` of the nf with positive imaginary part (M, K, G of the free DOF)."""
