@@ -214,9 +214,10 @@ def test_effort_of_the_design_spec():
 
 
 # --------------------------------------------------------------------------- the choice of the starts
-def test_polish_starts_take_each_pairing_s_best_in_turn_with_the_best():
-    """The best, then in turn the best member of the next pairing (pairings in the order of their best
-    members) and the next two best members; members within POLISH_START_DISTANCE of a start skipped."""
+def test_polish_starts_take_the_pairings_members_in_rounds():
+    """The best, then the pairings' members in rounds: every pairing's best (pairings in the order of
+    their best members), then every pairing's second best, and so on; members within
+    POLISH_START_DISTANCE of a start skipped."""
     from engsim.studies.optimize.drivers import POLISH_START_DISTANCE, _distinct_starts
     # (energy: lower is better, pairing) of seven feasible members on a line 0.2 apart, and an eighth
     # beside member 1 (closer than POLISH_START_DISTANCE)
@@ -229,9 +230,46 @@ def test_polish_starts_take_each_pairing_s_best_in_turn_with_the_best():
         starts = _distinct_starts(pop[0], pop, energies, np.zeros(len(pop)), pairings, k)
         return [int(np.flatnonzero(np.all(pop == s, axis=1))[0]) for s in starts]
 
-    # by hand: best 0; pairing A's best is 0 (taken), next best 1 (7 is beside 1); pairing B's best 3;
-    # next best 2 (3 taken); pairing C's best 5; next best 4, then 6
-    assert chosen(7) == [0, 1, 3, 2, 5, 4, 6]
-    assert chosen(5) == [0, 1, 3, 2, 5]  # by value alone: 0, 1, 2, 3, 4 (pairing C never polished)
+    # by hand: the pairings by their best: A (0, 1, 7, 2, 4 by value), B (3, 6), C (5); rounds: 0, 3, 5 |
+    # 1, 6 | 7 | 2 | 4; the best 0 is the first start, 7 lies beside 1
+    assert chosen(8) == chosen(7) == [0, 3, 5, 1, 6, 2, 4]
+    assert chosen(4) == [0, 3, 5, 1]  # every pairing's best before any pairing's second
     assert chosen(1) == [0]
+    # infeasible members come after every feasible one, by their total miss (the feasibility rules)
+    misses = np.array([0, 0, 0, 0, 0, 0.5, 0.2, 0])
+    starts = _distinct_starts(pop[0], pop, energies, misses, pairings, 8)
+    got = [int(np.flatnonzero(np.all(pop == s, axis=1))[0]) for s in starts]
+    # A (0, 1, 7, 2, 4), B (3, then the infeasible 6), C (the infeasible 5): rounds 0, 3, 5 | 1, 6 | ...
+    assert got == [0, 3, 5, 1, 6, 2, 4]
+
+
+#: The polishes in step solve their designs in one kernel call and take their derivatives from one
+#: batched computation, equal to a design solved alone to round-off (1e-16 relative, a few ulp); the
+#: two-basin objective is smooth near every start, so over a ten-iteration polish that round-off stays
+#: far below 1e-9 of the variable's scaled range.  (Where SLSQP's first quadratic subproblem is degenerate,
+#: as from some starts of 18-variable problems, a difference of one ulp can send a polish elsewhere.)
+STEP_ATOL = 1e-9
+
+
+def test_polishes_in_step_end_where_each_ends_alone():
+    """Six ten-iteration polishes of the two-basin problem run in step (their designs solved together)
+    end where each ends run alone through scipy.optimize.minimize, after as many iterations."""
+    import scipy.optimize  # noqa: F401
+    from engsim.studies.optimize import DesignProblem
+    from engsim.studies.optimize.drivers import _polish_steps, _polishes, _reverse_slsqp, _run_polishes, _Tracker
+    if _reverse_slsqp() is None:
+        pytest.skip("this scipy has no SLSQP in reverse communication (scipy < 1.16): every polish runs alone")
+    problem = DesignProblem(two_basin(), two_basin_spec())
+    starts = np.linspace(0.05, 0.95, 6)[:, None]  # s from -4.7 to 0.7: both basins
+    together, alone = _Tracker(problem, None), _Tracker(problem, None)
+    ends = _polishes(problem, starts, together, True, 10)
+    for u, (end, (key, best), done) in zip(starts, ends):
+        ref_end, (ref_key, ref_best), ref_done = _run_polishes(
+            problem, [_polish_steps(problem, u, alone, True, 10, stepwise=False)])[0]
+        assert end is not None and ref_end is not None and done == ref_done
+        assert np.max(np.abs(end - ref_end)) <= STEP_ATOL and np.max(np.abs(best - ref_best)) <= STEP_ATOL
+        assert key[0] == ref_key[0] == 0 and key[1] == pytest.approx(ref_key[1], abs=OBJ_ATOL)
+    assert together.local_step == alone.local_step  # the same iterations in all
+    # the ends lie in both basins: the test covers both
+    assert min(e[0][0] for e in ends) < 0.1 and max(e[0][0] for e in ends) > 0.9
 

@@ -695,3 +695,34 @@ def test_sensitivities_from_a_kernel_solution_at_hand(cradle):
     b = sensitivities(cradle, ps)
     for name in ("dfrequency", "dstatic", "dkinetic_energy"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+#: derivatives_of_solutions does the one-case products on stacks of cases: equal to the one-case path
+#: to round-off (a few ulp of the largest entry; 1e-12 of it leaves room for the GEMMs' summation order).
+BATCH_RTOL = 1e-12
+
+
+def test_derivatives_of_many_solutions_are_the_one_case_ones(v6, cradle):
+    from engsim.analysis.sensitivity import derivatives_of_solutions, sensitivities_from_solution
+    ps = ParameterSet(v6, [n for n in vocabulary(v6) if ".rates." in n or ".angles_deg." in n or
+                           ".position." in n or n.startswith("engine.")])
+    rng = np.random.default_rng(11)
+    v = ps.as_vector()[None] * rng.uniform(0.8, 1.2, (6, len(ps)))  # six designs about the V-6's own
+    arrays = ps.to_arrays(v)
+    sol = kernel.solve_batch(arrays, ratio=1.5, keep_matrices=True)
+    got = derivatives_of_solutions(arrays, ps, sol, ratio=1.5)
+    assert len(got) == 6 and sum(g is not None for g in got) == int(sol.ok.sum()) >= 5
+    for c, parts in enumerate(got):
+        if parts is None:
+            continue
+        one = arrays.take(np.array([c]))
+        ref = sensitivities_from_solution(one, ps, kernel.solve_batch(one, ratio=1.5, keep_matrices=True), ratio=1.5)
+        for part, name in zip(parts, ("dfrequency", "dstatic", "dkinetic_energy")):
+            want = np.asarray(getattr(ref, name))
+            assert part.shape == want.shape
+            assert np.max(np.abs(part - want)) <= BATCH_RTOL * np.max(np.abs(want))
+    # mounts with rotational rates are left to the one-case path: every case None
+    turned = arrays.copy()
+    turned.rotational_rates = arrays.rotational_rates + 1e3
+    rsol = kernel.solve_batch(turned, ratio=1.5, keep_matrices=True)
+    assert derivatives_of_solutions(turned, ps, rsol, ratio=1.5) == [None] * 6

@@ -85,6 +85,7 @@ from engsim.model.orientation import mount_rotation, skew
 from engsim.model.system import AXIS_NAMES, EngineSystem
 
 __all__ = ["Sensitivities", "MatrixDerivatives", "sensitivities", "sensitivities_from_solution", "matrix_derivatives",
+           "derivatives_of_solutions",
            "vocabulary", "select_parameters", "parallel_angles", "warn_parallel_angles", "DEFAULT_PATTERNS", "CLOSE_RTOL",
            "REPEATED_RTOL", "NO_NORMALIZED_FIELDS", "PARALLEL_ANGLES_RTOL"]
 
@@ -772,3 +773,77 @@ def sensitivities_from_solution(arrays, parameters, sol, *, ratio, damped: bool 
                    damped_close_pairs=dpairs, ddamped_frequency=deig.imag / (2 * np.pi),
                    ddamping_ratio=-(deig.real * r[:, None] - eig.real[:, None] * dr) / r[:, None] ** 2)
     return Sensitivities(**out)
+
+
+def derivatives_of_solutions(arrays, parameters, sol, *, ratio: float) -> list:
+    """The derivatives of :func:`sensitivities_from_solution` for N cases at once (the optimizer's
+    polishes in step): per case ``(dfrequency (6n, p), dstatic (6n, p), dkinetic_energy (modes, DOF,
+    p))``, each equal to that function's to round-off, or None for a case it leaves to that function.
+
+    ``arrays``: N physical cases of one layout (links applied) whose kernel solution ``sol``
+    (``solve_batch(arrays, ratio=ratio, keep_matrices=True)``) is at hand, ``ratio`` one for every
+    mount.  Every case is None for a layout with held DOF, a preload or rotational mount rates (their
+    tangents included); a case is None where the kernel rejected it or two of its frequencies are
+    repeated (:data:`REPEATED_RTOL`: only their cluster's sum is defined)."""
+    n_cases = len(sol.ok)
+    lay = arrays.layout
+    t = _tangents(parameters, arrays)  # per unit of each parameter: the same for every case
+    rot = [ROTATIONAL_OF["rates"]]
+    if (lay.is_reduced or arrays.preload is not None or sol.mass is None
+            or any(np.any(getattr(arrays, r)) or np.any(t[r]) for r in rot)):
+        return [None] * n_cases
+    nd, nm = lay.n_coordinates, lay.n_mounts
+    p = t["mass"].shape[0]
+    dm = np.zeros((p, nd, nd))
+    for b in range(lay.n_bodies):
+        o = 6 * b
+        dm[:, o:o + 3, o:o + 3] = t["mass"][:, b, None, None] * np.eye(3)
+        dm[:, o + 3:o + 6, o + 3:o + 6] = t["inertia"][:, b]
+    g = kernel.mount_transform(arrays)  # (N, m, 3, 6n)
+    dg_flat = _mount_transform_tangent(arrays, t).reshape(p, -1, nd)  # (p, 3m, 6n): the same for every case
+    w = (g[:, :, :, None, :, None] * g[:, :, None, :, None, :]).reshape(n_cases, 9 * nm, nd * nd)
+    q = mount_rotation(arrays.angles)  # (N, m, 3, 3)
+    qt = np.swapaxes(q, -1, -2)
+    dq = _rotation_tangents(arrays.angles, q)  # (N, m, 3 angles, 3, 3)
+    rank1 = qt[..., :, None] * qt[..., None, :]  # (N, m, 3 axes, 3, 3): q_a q_a^T
+    vals = arrays.rates  # (N, m, 3)
+    half = (dq * vals[:, :, None, None, :]) @ qt[:, :, None]
+    per_unit = np.concatenate([half + np.swapaxes(half, -1, -2), rank1], axis=2).reshape(n_cases, nm, 6, 9)
+    tang = np.concatenate([np.swapaxes(t["angles"], 0, 1), np.swapaxes(t["rates"], 0, 1)], axis=-1)  # (m, p, 6)
+    dk = np.swapaxes(tang[None] @ per_unit, 1, 2)  # (N, p, m, 9)
+    k_m = (q * vals[:, :, None, :]) @ qt  # (N, m, 3, 3)
+    geo = np.swapaxes(dg_flat, -1, -2)[None] @ (k_m @ g).reshape(n_cases, 1, -1, nd)  # (N, p, 6n, 6n)
+    d_k = geo + np.swapaxes(geo, -1, -2) + (dk.reshape(n_cases, p, -1) @ w).reshape(n_cases, p, nd, nd)
+    load = np.zeros((p, nd))
+    up = np.asarray(arrays.up, float)
+    for a in range(3):
+        if up[a] != 0.0:
+            load[:, a::6] = -t["mass"] * arrays.gravity * up[a]
+    lam, phi, m, k = sol.omega2, sol.vectors, sol.mass, sol.stiffness
+    n = lam.shape[1]
+    diag = np.arange(n)
+    phi_t = np.swapaxes(phi, -1, -2)[:, None]
+    a_k = phi_t @ d_k @ phi[:, None]  # (N, p, modes, modes)
+    a_m = phi_t @ dm[None] @ phi[:, None]
+    domega2 = np.swapaxes(a_k[..., diag, diag] - lam[:, None, :] * a_m[..., diag, diag], 1, 2)  # (N, modes, p)
+    freqs = np.sqrt(lam) / (2 * np.pi)
+    dfreq = domega2 / (8 * np.pi ** 2 * freqs[..., None])
+    rhs = ratio * load.T[None] - np.swapaxes(d_k @ sol.static[:, None, :, None], 1, 2)[..., 0]  # (N, 6n, p)
+    dstatic = np.linalg.solve(k, rhs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coef = (a_k - lam[:, None, None, :] * a_m) / (lam[:, None, None, :] - lam[:, None, :, None])
+    coef[..., diag, diag] = -0.5 * a_m[..., diag, diag]
+    dvec = np.moveaxis(phi[:, None] @ coef, 1, -1)  # (N, DOF, modes, p)
+    mphi = m @ phi
+    dmphi = np.moveaxis(dm[None] @ phi[:, None], 1, -1) + np.einsum("nij,njlp->nilp", m, dvec)
+    num = phi * mphi
+    den = num.sum(axis=1)  # (N, modes)
+    dnum = dvec * mphi[..., None] + phi[..., None] * dmphi
+    dden = dnum.sum(axis=1)  # (N, modes, p)
+    dke = np.swapaxes(100.0 * (dnum / den[:, None, :, None] - num[..., None] * dden[:, None] / den[:, None, :, None] ** 2),
+                      1, 2)  # (N, modes, DOF, p)
+    out = []
+    for c in range(n_cases):
+        usable = bool(sol.ok[c]) and not _close_pairs(freqs[c], REPEATED_RTOL) and bool(np.all(np.isfinite(dke[c])))
+        out.append((dfreq[c], dstatic[c], dke[c]) if usable else None)
+    return out

@@ -62,7 +62,7 @@ Design file (TOML; pinned, scripts rely on it)::
     generations = 1                 # of the differential evolution (global phase; normal's default)
     population = 40                 # members per free variable (normal's default)
     polish_iterations = 200         # of each SLSQP polish (local phase)
-    polish_starts = 20              # distinct DE members polished briefly (normal's default)
+    polish_starts = 40              # distinct DE members polished briefly (normal's default)
 
 Constraint and objective quantities are SI (Hz, percent, m, rad, N);
 variables are in the input file's units (``mount1.dynamic.compression.m_f``: a parameter of a mount's

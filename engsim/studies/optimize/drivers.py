@@ -5,10 +5,11 @@ whole population solved by one kernel call, constraints by the feasibility
 rules, not penalties), then the local phase: a short gradient polish (SLSQP on
 the scaled variables, exact gradients, the constraints as constraints, a
 max-min objective as an epigraph ``max t s.t. KE_i >= t``) from the DE's best
-and further distinct members (``polish_starts``: in turn the best member of the next
-pairing of the modes with the DOF and the next best members), and the best distinct ends
-(``finalists`` of the effort) polished on to ``polish_iterations``, so that
-the run does not stop in the first basin it finds.  When no feasible design
+and further distinct members (``polish_starts``: the members of every pairing of the modes
+with the DOF in rounds, the best of each pairing, then the second best of each, ...), and the
+best distinct ends (``finalists`` of the effort) polished on to ``polish_iterations``, so that
+the run does not stop in the first basin it finds.  The polishes of a stage run in step (SLSQP
+in reverse communication), the designs they wait for solved in one kernel call a round.  When no feasible design
 is known after the global phase, a restoration phase (SLSQP minimizing the
 largest scaled constraint miss) runs first, its end one more start.  A tracker
 keeps the best design seen, the history and the progress."""
@@ -39,9 +40,9 @@ POLISH_START_DISTANCE = 0.1
 FINALIST_DISTANCE = 1e-2
 #: Basins of these objectives are, mostly, pairings of the modes with the DOF (which DOF dominates
 #: which mode, in the order of the frequencies): a polish mostly stays in its start's pairing, and a
-#: pairing's basin can be far better than the pairing of the best members.  So the polish starts take
-#: in turn the best member of the next pairing in the population and the next PAIRING_EVERY best
-#: members, and the finalists the best end of the next pairing and the next PAIRING_EVERY best ends.
+#: pairing's basin can be far better than the pairing of the best members.  So the finalists take in
+#: turn the best end of the next pairing and the next PAIRING_EVERY best ends (the polish starts take
+#: the pairings' members in rounds: :func:`_distinct_starts`).
 PAIRING_EVERY = 2
 
 
@@ -165,18 +166,23 @@ def _alternate(a, b, every=None):
 
 def _distinct_starts(best, pop, energies, misses, pairings, k):
     """The DE's best and up to k - 1 further members, each at least POLISH_START_DISTANCE (max-norm,
-    scaled variables) from the starts already taken, in the order of the feasibility rules (feasible
-    by objective, then infeasible by total miss): in turn the best member of the next pairing of the
-    modes with the DOF (``pairings``, one per member; the pairings in the order of their best
-    members) and the next :data:`PAIRING_EVERY` best members."""
+    scaled variables) from the starts already taken, the pairings' members in rounds: the best member
+    of every pairing of the modes with the DOF (``pairings``, one per member; the pairings in the order
+    of their best members), then the second best of every pairing that has two, and so on; "best" by
+    the feasibility rules (feasible by objective, then infeasible by total miss).
+
+    A pairing's basin is often reached from only a few of its members, and not its best by value (a
+    polish from the best members of the global phase often ends below one from a worse member of another
+    pairing), so every pairing gets starts before any gets many."""
     starts = [best]
     order = np.lexsort((np.where(misses > 0, 0.0, energies), np.where(misses > 0, misses, -np.inf)))
     usable = [int(i) for i in order if np.isfinite(energies[i]) or misses[i] != 0]
     by_pairing = {}
     for i in usable:
         by_pairing.setdefault(pairings[i], []).append(i)
-    firsts = [members[0] for members in by_pairing.values()]  # the pairings best first
-    for i in _alternate(firsts, usable):
+    groups = list(by_pairing.values())  # the pairings best first, each its members best first
+    rounds = [g[r] for r in range(max(map(len, groups), default=0)) for g in groups if r < len(g)]
+    for i in rounds:
         if len(starts) >= k:
             break
         if all(np.max(np.abs(pop[i] - s)) >= POLISH_START_DISTANCE for s in starts):
@@ -184,24 +190,59 @@ def _distinct_starts(best, pop, energies, misses, pairings, k):
     return starts
 
 
-def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: int):
-    """SLSQP from u0 on (u, [t]): constraints as constraints, the max/min objective as an epigraph.
+def _reverse_slsqp():
+    """scipy's SLSQP step in reverse communication (``slsqp(state, f, g, C, d, x, mult, xl, xu, buffer,
+    indices)``, scipy >= 1.16), which lets several polishes run in step with their designs solved in one
+    kernel call; None where it is not there (then each polish runs through ``scipy.optimize.minimize``,
+    the same iterations, one design at a time)."""
+    try:
+        from scipy.optimize._slsqplib import slsqp
+    except ImportError:
+        return None
+    return slsqp if callable(slsqp) else None
 
-    At most ``maxiter`` iterations; ``(end, (key, u), done)``: where SLSQP ended (None for a rejected
-    start), the best iterate by the feasibility rules with its key, and whether SLSQP stopped before
-    the iteration limit."""
-    from scipy.optimize import minimize
-    p = problem.p
-    cache = {}
 
-    def at(u):
+class _Designs:
+    """A polish's designs (scaled, clipped to [0, 1]) with their batches, the last 64 kept.  ``stepwise``:
+    each is sent to the polish (:meth:`solved` yields it) before a step reads it; else :meth:`at` solves it."""
+
+    def __init__(self, problem: DesignProblem, stepwise: bool):
+        self.problem, self.stepwise, self.cache = problem, stepwise, {}
+
+    def at(self, u):
+        """``(entry, u)``: the design's cache entry (``{"b": Batch, ...}``) and u clipped."""
         u = np.clip(np.asarray(u, float), 0.0, 1.0)
         key = u.tobytes()
-        if key not in cache:
-            if len(cache) > 64:
-                cache.clear()
-            cache[key] = {"b": problem.evaluate(u[None])}
-        return cache[key], u
+        if key not in self.cache:
+            if self.stepwise:
+                raise RuntimeError("a polish read a design it had not been sent")
+            self._store(key, self.problem.evaluate(u[None]))
+        return self.cache[key], u
+
+    def solved(self, u):
+        """A generator step: yields the design to be solved (when stepwise and not at hand), is sent its batch."""
+        u = np.clip(np.asarray(u, float), 0.0, 1.0)
+        key = u.tobytes()
+        if self.stepwise and key not in self.cache:
+            self._store(key, (yield u))
+
+    def _store(self, key, b):
+        if len(self.cache) > 64:
+            self.cache.clear()
+        self.cache[key] = {"b": b}
+
+
+def _polish_steps(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: int, stepwise: bool):
+    """SLSQP from u0 on (u, [t]): constraints as constraints, the max/min objective as an epigraph.
+
+    A generator: with ``stepwise`` it yields each design (scaled, (p,)) it needs solved and is sent
+    its one-row :class:`Batch` (:func:`_run_polishes` solves the designs of several polishes in one
+    call); else it solves them itself and yields nothing.  At most ``maxiter`` iterations; returns
+    ``(end, (key, u), done)``: where SLSQP ended (None for a rejected start), the best iterate by
+    the feasibility rules with its key, and whether SLSQP stopped before the iteration limit."""
+    p = problem.p
+    designs = _Designs(problem, stepwise)
+    at, solved = designs.at, designs.solved
 
     def jac_at(u):
         c, u = at(u)
@@ -214,6 +255,7 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: in
                 c["jac"] = (problem.row_jacobian(b, j), problem.objective_parts(b, j))
         return c
 
+    yield from solved(u0)
     b0 = at(u0)[0]["b"]
     if not b0.ok[0]:
         return None, (tracker.key(b0, problem.row_values(b0))[0], np.asarray(u0, float)), True
@@ -298,10 +340,10 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: in
         return out
 
     cons = []
-    if _n_ineq():
-        cons.append({"type": "ineq", "fun": ineq, "jac": ineq_jac})
     if eq.any():
         cons.append({"type": "eq", "fun": eqf, "jac": eq_jac})
+    if _n_ineq():
+        cons.append({"type": "ineq", "fun": ineq, "jac": ineq_jac})
     z0 = np.concatenate([u0, [float(np.min(vals0) if sense == "maximize" else np.max(vals0))]]) if epi else u0.copy()
     bounds = [(0.0, 1.0)] * p + ([(None, None)] if epi else [])
     step = [0]
@@ -320,16 +362,124 @@ def _polish(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxiter: in
         last[0] = np.clip(u, 0.0, 1.0)
         record(u)
 
-    import warnings
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # SLSQP notes on bounds; the tracker judges every iterate
-        res = minimize(fun, z0, jac=True, method="SLSQP", bounds=bounds, constraints=cons, callback=callback,
-                       options={"maxiter": max(maxiter, 1), "ftol": 1e-10})
-    u, _ = split(res.x)
+    maxiter = max(maxiter, 1)
+    if stepwise:
+        x, status = yield from _slsqp_steps(fun, cons, z0, bounds, maxiter, 1e-10, callback,
+                                            lambda z: solved(z[:p]))
+    else:
+        from scipy.optimize import minimize
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # SLSQP notes on bounds; the tracker judges every iterate
+            res = minimize(fun, z0, jac=True, method="SLSQP", bounds=bounds, constraints=cons, callback=callback,
+                           options={"maxiter": maxiter, "ftol": 1e-10})
+        x, status = res.x, res.status
+    u, _ = split(x)
     u = np.clip(u, 0.0, 1.0)
     if step[0] == 0 or not np.array_equal(u, last[0]):  # the result is not the last iterate recorded
+        yield from solved(u)
         record(u)
-    return u, own[0], res.status != 9  # 9: the iteration limit (not converged)
+    return u, own[0], status != 9  # 9: the iteration limit (not converged)
+
+
+def _slsqp_steps(fun, cons, z0, bounds, maxiter, ftol, callback, solve):
+    """scipy.optimize.minimize(fun, z0, jac=True, method="SLSQP", ...)'s loop (scipy >= 1.16), written out
+    so that before each evaluation at a new point the generator ``solve(z)`` can hand that design out;
+    ``cons``: SLSQP's dicts, equalities first.  Returns ``(x, status)`` (status 9: the iteration limit)."""
+    slsqp = _reverse_slsqp()
+    lo = np.array([-np.inf if a is None else a for a, _ in bounds], float)
+    hi = np.array([np.inf if b is None else b for _, b in bounds], float)
+    x = np.clip(np.asarray(z0, float).copy(), lo, hi)
+    n = len(x)
+    xl = np.where(np.isfinite(lo), lo, np.nan)
+    xu = np.where(np.isfinite(hi), hi, np.nan)
+    yield from solve(x)
+    sizes = [(c["type"], len(np.atleast_1d(c["fun"](x)))) for c in cons]
+    meq = sum(k for t, k in sizes if t == "eq")
+    m = sum(k for _, k in sizes)
+    memo = {}
+
+    def f_and_g(z):
+        if memo.get("x") is None or not np.array_equal(memo["x"], z):
+            f, g = fun(z)
+            memo.update(x=z.copy(), f=float(f), g=np.asarray(g, float).copy())
+        return memo["f"], memo["g"]
+
+    def constraints(z, out):
+        row = 0
+        for c in cons:
+            v = np.atleast_1d(c["fun"](z)).ravel()
+            out[row:row + len(v)] = v
+            row += len(v)
+
+    def normals(z, out):
+        row = 0
+        for c in cons:
+            v = np.atleast_2d(c["jac"](z))
+            out[row:row + v.shape[0], :] = v
+            row += v.shape[0]
+
+    state = {"acc": ftol, "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0, "h3": 0.0, "h4": 0.0,
+             "t": 0.0, "t0": 0.0, "tol": 10.0 * ftol, "exact": 0, "inconsistent": 0, "reset": 0, "iter": 0,
+             "itermax": int(maxiter), "line": 0, "m": m, "meq": meq, "mode": 0, "n": n}
+    indices = np.zeros([max(m + 2 * n + 2, 1)], dtype=np.int32)
+    size = n * (n + 1) // 2 + 3 * m * n - (m + 5 * n + 7) * meq + 9 * m + 8 * n * n + 35 * n + meq * meq + 28
+    if m - meq == 0:
+        size += 2 * n * (n + 1)
+    buffer = np.zeros(max(size, 1), dtype=np.float64)
+    fx, g = f_and_g(x)
+    g = g.copy()
+    mult = np.zeros([max(1, m + 2 * n + 2)], dtype=np.float64)
+    C = np.zeros([max(1, m), n], dtype=np.float64, order="F")
+    d = np.zeros([max(1, m)], dtype=np.float64)
+    normals(x, C)
+    constraints(x, d)
+    previous = 0
+    while True:
+        slsqp(state, fx, g, C, d, x, mult, xl, xu, buffer, indices)
+        if state["mode"] == 1:
+            yield from solve(x)
+            fx = f_and_g(x)[0]
+            constraints(x, d)
+        if state["mode"] == -1 and state["iter"] < maxiter:  # at the limit SLSQP stops (9) without them
+            g = f_and_g(x)[1].copy()
+            normals(x, C)
+        if state["iter"] > previous:
+            callback(np.copy(x))
+        if abs(state["mode"]) != 1:
+            break
+        previous = state["iter"]
+    return x, state["mode"]
+
+
+def _run_polishes(problem: DesignProblem, polishes):
+    """Run the :func:`_polish_steps` generators in step: each round solves the designs every unfinished
+    one waits for in one kernel call (in the order of the list), then lets each go on, in turn, to its
+    next; their results in the order given."""
+    results = [None] * len(polishes)
+    waiting = {}
+    for i, gen in enumerate(polishes):
+        try:
+            waiting[i] = next(gen)
+        except StopIteration as stop:
+            results[i] = stop.value
+    while waiting:
+        order = sorted(waiting)
+        batch = problem.evaluate_rows(np.array([waiting[i] for i in order]))
+        for j, i in enumerate(order):
+            try:
+                waiting[i] = polishes[i].send(batch.row(j))
+            except StopIteration as stop:
+                results[i] = stop.value
+                del waiting[i]
+    return results
+
+
+def _polishes(problem: DesignProblem, starts, tracker: _Tracker, analytic, maxiter: int):
+    """A polish (:func:`_polish_steps`) from each start, in step where scipy allows (:func:`_reverse_slsqp`)."""
+    stepwise = _reverse_slsqp() is not None
+    gens = [_polish_steps(problem, np.asarray(u, float), tracker, analytic, maxiter, stepwise) for u in starts]
+    return _run_polishes(problem, gens)
 
 
 def _restore(problem: DesignProblem, u0, tracker: _Tracker, maxiter: int):
@@ -427,10 +577,12 @@ def _multistart(problem: DesignProblem, starts, tracker: _Tracker, settings):
             if stage and any(np.max(np.abs(entry[2] - c[2])) < FINALIST_DISTANCE for c in chosen):
                 continue  # the same basin as a better one
             chosen.append(entry)
+        todo = [e for e in chosen if not e[3]]  # polished on together (one kernel call a round)
+        ran = iter(_polishes(problem, [e[2] for e in todo], tracker, True, iterations))
         pool = []
         for key, i, u, done in chosen:
             if not done:
-                end, (key, best_u), done = _polish(problem, u, tracker, True, iterations)
+                end, (key, best_u), done = next(ran)
                 u, done = (best_u, True) if end is None else (end, done)
             pool.append((key, i, u, done))
 

@@ -11,6 +11,7 @@ where the quantity has one, central differences over one batch otherwise.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -62,6 +63,23 @@ class Batch:
     arrays: SystemArrays | None = None        # one design (N = 1): its kernel arrays and solution (M, K kept),
     solution: kernel.BatchSolution | None = None  # which the analytic gradient reuses instead of solving again
     forced: np.ndarray | None = None  # (N, f): the forced-response quantities (ResolvedDesign.forced), N or Hz
+    kept: tuple | None = None  # (rows solved, their arrays, solution, derivatives): DesignProblem.evaluate_rows
+    derivatives: tuple | None = None  # one design's (dfrequency, dstatic, dkinetic_energy) per unit of each parameter
+
+    def row(self, i) -> "Batch":
+        """Design i as a one-row batch, with its kernel arrays and solution where they were kept
+        (N = 1, or :meth:`DesignProblem.evaluate_rows`)."""
+        if len(self.ok) == 1:
+            return self
+        out = self.take(i)
+        kept = self.kept
+        if kept is not None and out.ok[0]:
+            at = np.flatnonzero(kept[0] == i)
+            if at.size:
+                j = int(at[0])
+                out.arrays, out.solution = kept[1].take(np.array([j])), _solution_row(kept[2], j)
+                out.derivatives = kept[3][j]
+        return out
 
     def take(self, i) -> "Batch":
         return Batch(U=self.U[i:i + 1], ok=self.ok[i:i + 1], freq=self.freq[i:i + 1], ke=self.ke[i:i + 1],
@@ -144,6 +162,7 @@ class DesignProblem:
         # a system with held DOF: the static deflection per free DOF (its constraint lists one entry per DOF)
         self._free = np.asarray(system.free_index) if system.is_reduced else None
         self.evaluations = 0
+        self._keep_rows = False  # evaluate_rows: keep every design's solution and derivatives
         self.isolation = ISOLATION_RATIO
         self.static_ratio, self.static_scale = static_ratios(system, spec)
         rows = []
@@ -197,9 +216,20 @@ class DesignProblem:
         """Every quantity of N scaled designs (rows of U), one batched solve."""
         U = np.atleast_2d(np.asarray(U, float))
         self.evaluations += U.shape[0]
-        return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U), dynamic="ignore"), U)
+        return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U), dynamic="ignore"), U,
+                                    keep_rows=self._keep_rows)
 
-    def evaluate_arrays(self, arr: SystemArrays, U=None, *, extras: bool = True, base_system=None) -> Batch:
+    def evaluate_rows(self, U) -> Batch:
+        """:meth:`evaluate`, keeping every design's kernel arrays, solution and analytic derivatives, so
+        that :meth:`Batch.row` gives each as if it had been solved alone (the polishes in step)."""
+        self._keep_rows = True
+        try:
+            return self.evaluate(U)
+        finally:
+            self._keep_rows = False
+
+    def evaluate_arrays(self, arr: SystemArrays, U=None, *, extras: bool = True, base_system=None,
+                        keep_rows: bool = False) -> Batch:
         """Every quantity of the N systems of ``arr`` (``U``: their scaled variables, for the record);
         ``extras=False`` skips what only the objective needs (its value is then NaN).  The forced-response
         quantities take what the arrays do not hold (the mounts' dynamic models) from ``base_system``
@@ -221,7 +251,7 @@ class DesignProblem:
         if idx.size:
             sub = arr.take(idx)
             need_k = objective_name == "torque_roll_axis_misalignment_deg"
-            bs = kernel.solve_batch(sub, ratio=self.static_ratio, keep_matrices=need_k or n == 1)
+            bs = kernel.solve_batch(sub, ratio=self.static_ratio, keep_matrices=need_k or n == 1 or keep_rows)
             good = bs.ok
             freq[idx] = bs.frequencies_hz
             static[idx] = bs.static if self._free is None else bs.static[:, self._free]  # per free DOF
@@ -269,8 +299,20 @@ class DesignProblem:
                        objective=np.full(n, np.nan), forced=forced)
         if n == 1 and ok[0]:
             batch.arrays, batch.solution = sub, bs
+        elif keep_rows and idx.size:
+            batch.kept = (idx, sub, bs, self._batch_derivatives(sub, bs))
         batch.objective = self.objective(batch) if extras else np.full(n, np.nan)
         return batch
+
+    def _batch_derivatives(self, sub: SystemArrays, bs) -> list:
+        """The analytic derivatives of :meth:`base_jacobian` for every case of a batch at once
+        (:func:`engsim.analysis.sensitivity.derivatives_of_solutions`), None for a case it leaves to the
+        one-case path."""
+        from engsim.analysis.sensitivity import derivatives_of_solutions
+        ratios = np.atleast_1d(np.asarray(self.static_ratio, float))
+        if not np.all(ratios == ratios[0]):
+            return [None] * len(bs.ok)
+        return derivatives_of_solutions(sub, self.ps, bs, ratio=float(ratios[0]))
 
     def _forced_values(self, arr: SystemArrays, ok, U, base_system) -> np.ndarray:
         """(N, f) the forced-response quantities of the designs (nan where not ok or not computable)."""
@@ -399,18 +441,22 @@ class DesignProblem:
         if analytic:
             from engsim.analysis.sensitivity import sensitivities, sensitivities_from_solution
             full = self.spec.ke_mass == "full"
-            if b0.solution is not None:  # the design just solved (its arrays are u's, links applied)
+            if b0.derivatives is not None:  # solved in a batch that differentiated it too
+                s = dict(zip(("dfrequency", "dstatic", "dkinetic_energy"), b0.derivatives))
+            elif b0.solution is not None:  # the design just solved (its arrays are u's, links applied)
                 s = sensitivities_from_solution(b0.arrays, self.ps, b0.solution, ratio=self.static_ratio,
                                                 eigenvectors=full)
             else:
                 arr = self.ps.to_arrays(self.to_v(np.asarray(u, float))[None], dynamic="ignore")
                 s = sensitivities(arr, self.ps, ratio=self.static_ratio, eigenvectors=full)
+            if not isinstance(s, dict):
+                s = {k: getattr(s, k) for k in ("dfrequency", "dstatic", "dkinetic_energy")}
             span = self.span[None, :]
-            out["freq"] = np.asarray(s.dfrequency) * span
-            dstatic = np.asarray(s.dstatic)
+            out["freq"] = np.asarray(s["dfrequency"]) * span
+            dstatic = np.asarray(s["dstatic"])
             out["static"] = (dstatic if self._free is None else dstatic[self._free]) * span  # per free DOF
             if self.spec.ke_mass == "full":
-                out["ke"] = np.asarray(s.dkinetic_energy) * span[None]
+                out["ke"] = np.asarray(s["dkinetic_energy"]) * span[None]
         need = [k for k in ("freq", "static", "ke") if k not in out]
         n_forced = 0 if b0.forced is None else b0.forced.shape[1]
         if need or b0.extra.shape[1] or n_forced:
@@ -479,6 +525,19 @@ class DesignProblem:
         if self.spec.objective.forced is not None:
             return "smooth", float(b0.forced[0, -1]), None if jac is None else jac["forced"][-1]
         return "epigraph", b0.extra[0], None if jac is None else jac["extra"]  # idle force, robust KE
+
+
+def _solution_row(bs: kernel.BatchSolution, j: int) -> kernel.BatchSolution:
+    """Case j of a kernel solution as a solution of one case."""
+    n = len(bs.ok)
+    parts = {}
+    for f in dataclasses.fields(bs):
+        v = getattr(bs, f.name)
+        if isinstance(v, np.ndarray) and v.ndim and v.shape[0] == n:
+            parts[f.name] = v[j:j + 1]
+        elif isinstance(v, list) and len(v) == n:
+            parts[f.name] = v[j:j + 1]
+    return dataclasses.replace(bs, **parts)
 
 
 def rate_corners(n_mounts: int, tolerance_percent: float, corners, *, seed: int = 0) -> np.ndarray:

@@ -78,8 +78,8 @@ _OPTIMIZER_LEAST = {"generations": 1, "population": 5, "polish_iterations": 0, "
 EFFORTS = {
     "quick": dict(generations=1, population=20, polish_iterations=200, polish_starts=6, screen_iterations=8,
                   finalists=1, finalist_iterations=40),
-    "normal": dict(generations=1, population=40, polish_iterations=200, polish_starts=20, screen_iterations=10,
-                   finalists=4, finalist_iterations=30),
+    "normal": dict(generations=1, population=40, polish_iterations=200, polish_starts=40, screen_iterations=10,
+                   finalists=5, finalist_iterations=30),
     "thorough": dict(generations=30, population=40, polish_iterations=200, polish_starts=40, screen_iterations=12,
                      finalists=8, finalist_iterations=40),
 }
