@@ -31,8 +31,10 @@ worst shortfall, and the time ratio (sum of engsim's times over the sum of the
 baseline's; each side the best of ``--repeat`` runs).  Goal: at least the
 baseline's value on every problem in at most a third of its time.
 
-The efforts' presets and the choice of the starts were tuned on problems 0-11 (the default set);
-``--first 12`` and ``--first 24`` run twelve others each.
+The efforts' presets and the choice of the starts were tuned on problems 0-11 (the default set), the
+number of starts and finalists of today's ``normal`` on 12-23 and 24-35 (problems 19 and 30);
+``--first 12``, ``--first 24`` and ``--first 36`` run twelve others each.  On 2026-12-24 (commit fbf999b,
+benchmarks/RESULTS.md) every set of 0-47 gave 12 of 12 at a time ratio of 0.13-0.19.
 
 Not a test: ``python benchmarks/bench_optimizer_search.py [--problems N] [--first SEED] [--repeat N]
 [--effort E]``.

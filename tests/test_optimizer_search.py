@@ -270,6 +270,11 @@ def test_polishes_in_step_end_where_each_ends_alone():
         assert np.max(np.abs(end - ref_end)) <= STEP_ATOL and np.max(np.abs(best - ref_best)) <= STEP_ATOL
         assert key[0] == ref_key[0] == 0 and key[1] == pytest.approx(ref_key[1], abs=OBJ_ATOL)
     assert together.local_step == alone.local_step  # the same iterations in all
+    # one polish stepped on its own (its designs solved one at a time) is minimize's, to the last bit
+    for u in starts:
+        own = _run_polishes(problem, [_polish_steps(problem, u, _Tracker(problem, None), True, 10, stepwise=True)])[0]
+        ref = _run_polishes(problem, [_polish_steps(problem, u, _Tracker(problem, None), True, 10, stepwise=False)])[0]
+        assert np.array_equal(own[0], ref[0]) and np.array_equal(own[1][1], ref[1][1]) and own[2] == ref[2]
     # the ends lie in both basins: the test covers both
     assert min(e[0][0] for e in ends) < 0.1 and max(e[0][0] for e in ends) > 0.9
 
