@@ -840,8 +840,8 @@ def derivatives_of_solutions(arrays, parameters, sol, *, ratio: float) -> list:
     den = num.sum(axis=1)  # (N, modes)
     dnum = dvec * mphi[..., None] + phi[..., None] * dmphi
     dden = dnum.sum(axis=1)  # (N, modes, p)
-    dke = np.swapaxes(100.0 * (dnum / den[:, None, :, None] - num[..., None] * dden[:, None] / den[:, None, :, None] ** 2),
-                      1, 2)  # (N, modes, DOF, p)
+    den4 = den[:, None, :, None]
+    dke = np.swapaxes(100.0 * (dnum / den4 - num[..., None] * dden[:, None] / den4 ** 2), 1, 2)  # (N, modes, DOF, p)
     out = []
     for c in range(n_cases):
         usable = bool(sol.ok[c]) and not _close_pairs(freqs[c], REPEATED_RTOL) and bool(np.all(np.isfinite(dke[c])))

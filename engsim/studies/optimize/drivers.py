@@ -17,6 +17,7 @@ keeps the best design seen, the history and the progress."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import numpy as np
@@ -190,16 +191,43 @@ def _distinct_starts(best, pop, energies, misses, pairings, k):
     return starts
 
 
+@functools.lru_cache(maxsize=None)
 def _reverse_slsqp():
     """scipy's SLSQP step in reverse communication (``slsqp(state, f, g, C, d, x, mult, xl, xu, buffer,
-    indices)``, scipy >= 1.16), which lets several polishes run in step with their designs solved in one
-    kernel call; None where it is not there (then each polish runs through ``scipy.optimize.minimize``,
-    the same iterations, one design at a time)."""
+    indices)``, a private function of scipy >= 1.16), which lets several polishes run in step with their
+    designs solved in one kernel call; None where it is not there or does not give, on a small problem,
+    ``scipy.optimize.minimize``'s end to the last bit (then each polish runs through ``minimize``, the
+    same iterations, one design at a time)."""
     try:
+        from scipy.optimize import minimize
         from scipy.optimize._slsqplib import slsqp
     except ImportError:
         return None
-    return slsqp if callable(slsqp) else None
+    # max t s.t. t <= 1 - (x - 0.3)^2 - (y - 0.6)^2, t <= x + y / 2, on [0, 1]^2 (a max-min epigraph)
+    def fun(z):
+        return -z[2], np.array([0.0, 0.0, -1.0])
+
+    cons = [{"type": "ineq", "fun": lambda z: np.array([1 - (z[0] - 0.3) ** 2 - (z[1] - 0.6) ** 2 - z[2],
+                                                        z[0] + 0.5 * z[1] - z[2]]),
+             "jac": lambda z: np.array([[-2 * (z[0] - 0.3), -2 * (z[1] - 0.6), -1.0], [1.0, 0.5, -1.0]])}]
+    z0, bounds = np.array([0.9, 0.1, 0.0]), [(0.0, 1.0), (0.0, 1.0), (None, None)]
+
+    def nothing(z):
+        return
+        yield
+
+    try:
+        steps = _slsqp_steps(slsqp, fun, cons, z0, bounds, 50, 1e-10, lambda z: None, nothing)
+        try:
+            next(steps)
+            return None  # it asked for a design: not this loop's
+        except StopIteration as stop:
+            x, status = stop.value
+        ref = minimize(fun, z0, jac=True, method="SLSQP", bounds=bounds, constraints=cons,
+                       options={"maxiter": 50, "ftol": 1e-10})
+    except Exception:  # noqa: BLE001 (another scipy's private interface: use minimize)
+        return None
+    return slsqp if np.array_equal(x, ref.x) and status == ref.status else None
 
 
 class _Designs:
@@ -364,7 +392,7 @@ def _polish_steps(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxit
 
     maxiter = max(maxiter, 1)
     if stepwise:
-        x, status = yield from _slsqp_steps(fun, cons, z0, bounds, maxiter, 1e-10, callback,
+        x, status = yield from _slsqp_steps(_reverse_slsqp(), fun, cons, z0, bounds, maxiter, 1e-10, callback,
                                             lambda z: solved(z[:p]))
     else:
         from scipy.optimize import minimize
@@ -382,11 +410,11 @@ def _polish_steps(problem: DesignProblem, u0, tracker: _Tracker, analytic, maxit
     return u, own[0], status != 9  # 9: the iteration limit (not converged)
 
 
-def _slsqp_steps(fun, cons, z0, bounds, maxiter, ftol, callback, solve):
-    """scipy.optimize.minimize(fun, z0, jac=True, method="SLSQP", ...)'s loop (scipy >= 1.16), written out
-    so that before each evaluation at a new point the generator ``solve(z)`` can hand that design out;
-    ``cons``: SLSQP's dicts, equalities first.  Returns ``(x, status)`` (status 9: the iteration limit)."""
-    slsqp = _reverse_slsqp()
+def _slsqp_steps(slsqp, fun, cons, z0, bounds, maxiter, ftol, callback, solve):
+    """scipy.optimize.minimize(fun, z0, jac=True, method="SLSQP", ...)'s loop around ``slsqp``
+    (:func:`_reverse_slsqp`), written out so that before each evaluation at a new point the generator
+    ``solve(z)`` can hand that design out; ``cons``: SLSQP's dicts, equalities first.  Returns
+    ``(x, status)`` (status 9: the iteration limit)."""
     lo = np.array([-np.inf if a is None else a for a, _ in bounds], float)
     hi = np.array([np.inf if b is None else b for _, b in bounds], float)
     x = np.clip(np.asarray(z0, float).copy(), lo, hi)
