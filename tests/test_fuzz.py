@@ -1044,12 +1044,16 @@ def test_twenty_thousand_mounts_read_in_linear_time(tmp_path):
     for n in (2_000, 20_000):
         p = tmp_path / f"m{n}.2"
         p.write_text(_many_mounts_legacy(n))
-        t0 = time.perf_counter()
-        s = read_input(p)
-        times[n] = time.perf_counter() - t0
+        best = []
+        for _ in range(3):  # the best of three: a run that another process (a parallel test worker) slowed
+            t0 = time.perf_counter()
+            s = read_input(p)
+            best.append(time.perf_counter() - t0)
+        times[n] = min(best)
         assert s.n_mounts == n and s.mounts[-1].name == f"mount{n}"
-    # linear: 10x the mounts, about 10x the time (quadratic would be 100x); generous for a loaded machine
-    assert times[20_000] < 25 * times[2_000] + 0.5, times
+    # linear: 10x the mounts, about 10x the time (13x measured idle, the garbage collector's share growing
+    # with the objects held); quadratic would be 100x: 30x parts the two with room for a loaded machine
+    assert times[20_000] < 30 * times[2_000] + 0.5, times
     assert times[20_000] < 10.0, times
 
 
