@@ -61,3 +61,29 @@ def random_inertia(rng, scale=1.0):
     moments = scale * np.array([d2[1] + d2[2], d2[0] + d2[2], d2[0] + d2[1]])
     q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
     return q @ np.diag(moments) @ q.T
+
+
+def inline_crank_train(crank_centre) -> str:
+    """A two-cylinder inline four-stroke crank train in the explicit form (SI; crank axis Y, cylinders along Z),
+    its crank at ``crank_centre`` (m): a ``[crank_train]`` table to append to a test file."""
+    x, y, z = crank_centre
+    return f"""
+[crank_train]
+strokes = 4
+stroke = 0.086
+con_rod = 0.152
+bore = 0.0955
+reciprocating_mass = 0.95
+rotating_inertia = 0.25
+crank_centre = [{x!r}, {y!r}, {z!r}]
+
+[[crank_train.cylinders]]
+offset = 0.0
+axis = [0, 0, 1]
+tdc_deg = 0.0
+
+[[crank_train.cylinders]]
+offset = 0.1
+axis = [0, 0, 1]
+tdc_deg = 360.0
+"""

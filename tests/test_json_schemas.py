@@ -14,6 +14,7 @@ from jsonschema import Draft202012Validator
 
 from engsim import example_path
 from engsim.cli import build_parser, main
+from systems import inline_crank_train
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMAS = ROOT / "docs" / "schemas"
@@ -86,26 +87,7 @@ RUNS += [("orders", ["orders", "{reduced-crank-train}", "--rpm", "800:3000:200",
 
 #: An inline two-cylinder crank train in the explicit form (SI, as the cradle example; its crank axis is Y, up Z):
 #: the schema runs need a [crank_train], not these numbers.
-CRANK_TRAIN = """
-[crank_train]
-strokes = 4
-stroke = 0.086
-con_rod = 0.152
-bore = 0.0955
-reciprocating_mass = 0.95
-rotating_inertia = 0.25
-crank_centre = [1.54, -0.05, 0.55]
-
-[[crank_train.cylinders]]
-offset = 0.0
-axis = [0, 0, 1]
-tdc_deg = 0.0
-
-[[crank_train.cylinders]]
-offset = 0.1
-axis = [0, 0, 1]
-tdc_deg = 360.0
-"""
+CRANK_TRAIN = inline_crank_train((1.54, -0.05, 0.55))
 
 
 def _registered() -> set:

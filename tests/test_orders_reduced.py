@@ -23,6 +23,7 @@ from engsim.examples import example_path
 from engsim.io.crank_train import read_crank_train
 from engsim.model.system import DOF_NAMES, EngineSystem, Mount, RigidBody
 from engsim.workflows.inputs import read_input
+from systems import inline_crank_train
 
 #: engsim solves the free block as it assembles it (the kernel's 6n assembly, reduced by index, with each mount's
 #: two-port and the gyroscopic term added in the free DOF); the test assembles the full 6n matrices of the
@@ -43,26 +44,7 @@ SYM_RTOL = 1e-12
 PY = sys.executable
 
 #: A two-cylinder crank train in the explicit form (SI; crank axis Y, up Z) for the reduced test files.
-CRANK_TRAIN = """
-[crank_train]
-strokes = 4
-stroke = 0.086
-con_rod = 0.152
-bore = 0.0955
-reciprocating_mass = 0.95
-rotating_inertia = 0.25
-crank_centre = [0.0, -0.05, 0.45]
-
-[[crank_train.cylinders]]
-offset = 0.0
-axis = [0, 0, 1]
-tdc_deg = 0.0
-
-[[crank_train.cylinders]]
-offset = 0.1
-axis = [0, 0, 1]
-tdc_deg = 360.0
-"""
+CRANK_TRAIN = inline_crank_train((0.0, -0.05, 0.45))
 
 
 def _vehicle_with_crank_train(tmp_path) -> str:
