@@ -462,17 +462,24 @@ def warn_parallel_angles(system, parameters, *, stacklevel: int = 3) -> tuple:
     return pairs
 
 
+def _mass_tangent(lay, t) -> np.ndarray:
+    """(p, 6n, 6n): dM per unit of each parameter on the 6n coordinates, from the mass and inertia tangents."""
+    nd = lay.n_coordinates
+    dm = np.zeros((t["mass"].shape[0], nd, nd))
+    for b in range(lay.n_bodies):
+        o = 6 * b
+        dm[:, o:o + 3, o:o + 3] = t["mass"][:, b, None, None] * np.eye(3)
+        dm[:, o + 3:o + 6, o + 3:o + 6] = t["inertia"][:, b]
+    return dm
+
+
 def _derivatives_from_tangents(arrays, t, fields=("rates", "viscous", "structural")) -> MatrixDerivatives:
     """The derivatives on the free DOF: assembled on the 6n coordinates, the held DOF's rows and columns
     deleted (a held DOF does not move, so it adds nothing: S^T dK S)."""
     lay = arrays.layout
     nd, nm = lay.n_coordinates, lay.n_mounts
     p = t["mass"].shape[0]
-    dm = np.zeros((p, nd, nd))
-    for b in range(lay.n_bodies):
-        o = 6 * b
-        dm[:, o:o + 3, o:o + 3] = t["mass"][:, b, None, None] * np.eye(3)
-        dm[:, o + 3:o + 6, o + 3:o + 6] = t["inertia"][:, b]
+    dm = _mass_tangent(lay, t)
     g = kernel.mount_transform(arrays)[0]  # (m, 3, 6n)
     dg_flat = _mount_transform_tangent(arrays, t).reshape(p, -1, nd)  # (p, 3m, 6n)
     # sum_j G_j^T dk_j G_j = dk (p, 9m) @ W, W[(j, a, b), (r, c)] = G_j[a, r] G_j[b, c]: one GEMM
@@ -794,11 +801,7 @@ def derivatives_of_solutions(arrays, parameters, sol, *, ratio: float) -> list:
         return [None] * n_cases
     nd, nm = lay.n_coordinates, lay.n_mounts
     p = t["mass"].shape[0]
-    dm = np.zeros((p, nd, nd))
-    for b in range(lay.n_bodies):
-        o = 6 * b
-        dm[:, o:o + 3, o:o + 3] = t["mass"][:, b, None, None] * np.eye(3)
-        dm[:, o + 3:o + 6, o + 3:o + 6] = t["inertia"][:, b]
+    dm = _mass_tangent(lay, t)
     g = kernel.mount_transform(arrays)  # (N, m, 3, 6n)
     dg_flat = _mount_transform_tangent(arrays, t).reshape(p, -1, nd)  # (p, 3m, 6n): the same for every case
     w = (g[:, :, :, None, :, None] * g[:, :, None, :, None, :]).reshape(n_cases, 9 * nm, nd * nd)
