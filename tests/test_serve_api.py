@@ -514,6 +514,12 @@ def _served_model(tmp_path, **options):
     return client, page.headers["x-engsim-tab"]
 
 
+#: The vehicle's mode shapes in two processes: its wheel-hop modes come in near-repeated left-right pairs, whose
+#: shapes amplify the processes' round-off by about the inverse of the pair's relative gap (seen: 1.8e-12 on the
+#: largest-entry-normalized shapes with numpy 1.24); 1e-9 is far above that and far below any printed digit.
+SHAPE_ATOL = 1e-9
+
+
 def test_the_engine_in_the_vehicle_is_served_with_per_body_shapes(tmp_path):
     """Bodies with fewer than six DOF: the scene's shapes are six numbers per body, the held ones 0 and the free
     ones the solve JSON's (of the file, in a subprocess) in the largest-entry normalization; editing ``dofs``
@@ -537,7 +543,7 @@ def test_the_engine_in_the_vehicle_is_served_with_per_body_shapes(tmp_path):
         flat = shape.reshape(-1)
         assert np.all(flat[held] == 0.0)
         v = vectors[:, j] / vectors[np.argmax(np.abs(vectors[:, j])), j]  # largest entry 1, as the scene's
-        np.testing.assert_allclose(flat[free], v, rtol=0, atol=SAME_RTOL)
+        np.testing.assert_allclose(flat[free], v, rtol=0, atol=SHAPE_ATOL)
     np.testing.assert_allclose([m["frequency_hz"] for m in scene["modes"]], ref["frequencies_hz"], rtol=SAME_RTOL)
     assert scene["tra"] is not None and scene["elastic"] is not None  # the engine itself has six DOF
     assert _api(client, "GET", "/api/frf", tab).status_code == 200
