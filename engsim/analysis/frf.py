@@ -88,7 +88,7 @@ __all__ = ["Point", "Excitation", "BaseInput", "parse_excitation", "parse_base_i
            "firing_frequency_hz", "DampedModes", "response_bytes", "check_response_size", "ISOLATION_RATIO",
            "DAMPING_MODELS", "MAX_FREQUENCY_HZ", "MAX_RESPONSE_BYTES", "AXIS_LENGTH_RANGE", "MAX_RPM",
            "MAX_CYLINDERS", "MAX_HARMONICS", "MAX_TORQUE_AMPLITUDE", "named_points", "with_named_points",
-           "mount_moments"]
+           "mount_moments", "peak_over_cycle"]
 
 #: Classic isolation rule: transmissibility < 1 only above sqrt(2) times a natural frequency.
 ISOLATION_RATIO = float(np.sqrt(2.0))
@@ -114,6 +114,14 @@ MAX_HARMONICS = 100
 MAX_TORQUE_AMPLITUDE = 1e9
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 _CG = ("cg", "c.g.")
+
+
+def peak_over_cycle(f) -> np.ndarray:
+    """The largest magnitude over a cycle of the vectors ``Re(F exp(i w t))`` of complex amplitudes ``f`` (the
+    last axis, 3): the ellipse's semi-major axis ``sqrt((|F|^2 + |F . F|) / 2)``, whatever the axes (the plain
+    dot product is invariant under a rotation); N for forces, N*m for moments."""
+    f = np.asarray(f)
+    return np.sqrt(0.5 * (np.sum(np.abs(f) ** 2, axis=-1) + np.abs(np.sum(f * f, axis=-1))))
 
 
 def parse_axis(text: str, what: str = "axis", *, crank: bool = False) -> np.ndarray:

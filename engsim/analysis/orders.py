@@ -144,16 +144,12 @@ class OrderResponse:
         """(nr, no, m) float, N: the largest force each mount passes over a cycle of each order,
         ``max_t |Re(F exp(i w t))|``, the force ellipse's semi-major axis
         ``sqrt((|F|^2 + |F . F|) / 2)`` (axes do not matter: the plain dot product is invariant)."""
-        f = self.mount_forces_global
-        return np.sqrt(0.5 * (np.sum(np.abs(f) ** 2, axis=-1) + np.abs(np.sum(f * f, axis=-1))))
+        return frf.peak_over_cycle(self.mount_forces_global)
 
     def peak_mount_moment(self) -> np.ndarray | None:
         """(nr, no, m) float, N*m: as :meth:`peak_mount_force` for the moments of the rotational rates; None
         when no mount has them."""
-        f = self.mount_moments_global
-        if f is None:
-            return None
-        return np.sqrt(0.5 * (np.sum(np.abs(f) ** 2, axis=-1) + np.abs(np.sum(f * f, axis=-1))))
+        return None if self.mount_moments_global is None else frf.peak_over_cycle(self.mount_moments_global)
 
     def body_displacement(self, body=0) -> np.ndarray:
         """(nr, no, 6) complex: one body's C.G. displacement (name or index)."""

@@ -119,13 +119,21 @@ def _format_participation(resp: OrderResponse, mp: ModalParticipation) -> list:
 def _format_moments(resp: OrderResponse, w: int) -> list:
     """The peak moment of each mount with rotational rates, per order and where (the orders in one line each)."""
     peak = resp.peak_mount_moment()
+    rotational = [n for n in range(len(resp.mount_names)) if np.any(peak[..., n] > 0)]
+    return (["", " PEAK MOUNT MOMENT PER ORDER (N*m, from the rotational rates, the largest over a cycle, at rpm)"]
+            + _peak_table(resp, peak, rotational, w))
+
+
+def _peak_table(resp: OrderResponse, peak, mounts, w: int) -> list:
+    """The lines of a table of ``peak`` (nr, no, m) of the ``mounts`` (indices) per order, each cell the largest
+    over the sweep and its rpm ("0" below 1e-9 of the largest: round-off of an order not excited), the orders
+    :data:`_ORDERS_PER_TABLE` to a block."""
     noise = 1e-9 * float(peak.max()) if peak.size else 0.0
-    o = ["", " PEAK MOUNT MOMENT PER ORDER (N*m, from the rotational rates, the largest over a cycle, at rpm)"]
-    rotational = [n for n, name in enumerate(resp.mount_names) if np.any(peak[..., n] > 0)]
+    o = []
     for start in range(0, len(resp.orders), _ORDERS_PER_TABLE):
         block = range(start, min(start + _ORDERS_PER_TABLE, len(resp.orders)))
         o.append(f"   {'mount':{w}}" + "".join(f"{'order ' + _order_label(resp.orders[j]):>17}" for j in block))
-        for n in rotational:
+        for n in mounts:
             cells = []
             for j in block:
                 i = int(np.argmax(peak[:, j, n]))
@@ -148,21 +156,9 @@ def format_text(resp: OrderResponse, *, case: str | None = None, participation: 
     if resp.gyroscopic:
         o.append(f" GYROSCOPIC: {resp.rotating_inertia:g} kg*m^2 spinning with the crank about "
                  f"({', '.join(f'{v:.4g}' for v in resp.spin_axis)}) in {resp.spin_body}")
-    peak = resp.peak_mount_force()
-    noise = 1e-9 * float(peak.max())  # below this, round-off of an order the crank train does not excite
     w = max(8, max(len(n) for n in resp.mount_names) + 2)
     o += ["", " PEAK MOUNT FORCE PER ORDER (N, the largest over a cycle, at rpm; 0: the order is not excited)"]
-    for start in range(0, len(resp.orders), _ORDERS_PER_TABLE):
-        block = range(start, min(start + _ORDERS_PER_TABLE, len(resp.orders)))
-        o.append(f"   {'mount':{w}}" + "".join(f"{'order ' + _order_label(resp.orders[j]):>17}" for j in block))
-        for n, name in enumerate(resp.mount_names):
-            cells = []
-            for j in block:
-                i = int(np.argmax(peak[:, j, n]))
-                cells.append(f"{peak[i, j, n]:9.4g} @{resp.rpm[i]:6.0f}" if peak[i, j, n] > noise else "0")
-            o.append(f"   {name:{w}}" + "".join(f"{c:>17}" for c in cells))
-        if start + _ORDERS_PER_TABLE < len(resp.orders):
-            o.append("")
+    o += _peak_table(resp, resp.peak_mount_force(), range(len(resp.mount_names)), w)
     if resp.mount_moments is not None:
         o += _format_moments(resp, w)
     nat = resp.natural_frequencies_hz

@@ -50,9 +50,10 @@ _AXES = ("compression", "lateral", "fore_aft")
 
 
 def force_magnitude(f) -> np.ndarray:
-    """N: ``sqrt((|F|^2 + |F . F|) / 2)`` over the last axis (3) of complex amplitudes ``f``."""
-    f = np.asarray(f)
-    return np.sqrt(0.5 * (np.sum(np.abs(f) ** 2, axis=-1) + np.abs(np.sum(f * f, axis=-1))))
+    """N: ``sqrt((|F|^2 + |F . F|) / 2)`` over the last axis (3) of complex amplitudes ``f``
+    (:func:`engsim.analysis.frf.peak_over_cycle`)."""
+    from engsim.analysis.frf import peak_over_cycle
+    return peak_over_cycle(f)
 
 
 @dataclass(frozen=True)
