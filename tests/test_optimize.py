@@ -428,9 +428,9 @@ def test_blas_threads_limited_while_optimizing_and_restored(tmp_path, monkeypatc
         seen = []
         real = opt._Problem.evaluate
 
-        def spy(self, U):
+        def spy(self, U, **kw):
             seen.append([get() for get, _ in controls])
-            return real(self, U)
+            return real(self, U, **kw)
 
         monkeypatch.setattr(opt._Problem, "evaluate", spy)
         design = tmp_path / "design.toml"

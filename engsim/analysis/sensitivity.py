@@ -74,6 +74,7 @@ eigenvalues cross).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -85,7 +86,7 @@ from engsim.model.orientation import mount_rotation, skew
 from engsim.model.system import AXIS_NAMES, EngineSystem
 
 __all__ = ["Sensitivities", "MatrixDerivatives", "sensitivities", "sensitivities_from_solution", "matrix_derivatives",
-           "derivatives_of_solutions",
+           "derivatives_of_solutions", "CaseDerivatives",
            "vocabulary", "select_parameters", "parallel_angles", "warn_parallel_angles", "DEFAULT_PATTERNS", "CLOSE_RTOL",
            "REPEATED_RTOL", "NO_NORMALIZED_FIELDS", "PARALLEL_ANGLES_RTOL"]
 
@@ -782,10 +783,18 @@ def sensitivities_from_solution(arrays, parameters, sol, *, ratio, damped: bool 
     return Sensitivities(**out)
 
 
+class CaseDerivatives(NamedTuple):
+    """One case's derivatives from :func:`derivatives_of_solutions`, named as :class:`Sensitivities`' fields."""
+
+    dfrequency: np.ndarray
+    dstatic: np.ndarray
+    dkinetic_energy: np.ndarray
+
+
 def derivatives_of_solutions(arrays, parameters, sol, *, ratio: float) -> list:
     """The derivatives of :func:`sensitivities_from_solution` for N cases at once (the optimizer's
-    polishes in step): per case ``(dfrequency (6n, p), dstatic (6n, p), dkinetic_energy (modes, DOF,
-    p))``, each equal to that function's to round-off, or None for a case it leaves to that function.
+    polishes in step): per case a :class:`CaseDerivatives` ``(dfrequency (6n, p), dstatic (6n, p),
+    dkinetic_energy (modes, DOF, p))``, each equal to that function's to round-off, or None for a case it leaves to that function.
 
     ``arrays``: N physical cases of one layout (links applied) whose kernel solution ``sol``
     (``solve_batch(arrays, ratio=ratio, keep_matrices=True)``) is at hand, ``ratio`` one for every
@@ -848,5 +857,5 @@ def derivatives_of_solutions(arrays, parameters, sol, *, ratio: float) -> list:
     out = []
     for c in range(n_cases):
         usable = bool(sol.ok[c]) and not _close_pairs(freqs[c], REPEATED_RTOL) and bool(np.all(np.isfinite(dke[c])))
-        out.append((dfreq[c], dstatic[c], dke[c]) if usable else None)
+        out.append(CaseDerivatives(dfreq[c], dstatic[c], dke[c]) if usable else None)
     return out

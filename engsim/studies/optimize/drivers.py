@@ -519,15 +519,7 @@ def _restore(problem: DesignProblem, u0, tracker: _Tracker, maxiter: int):
     lo, hi, sc = problem.row_lo, problem.row_hi, problem.row_scale
     has_lo, has_hi = np.isfinite(lo), np.isfinite(hi)
     n = int(has_lo.sum() + has_hi.sum())
-    cache = {}
-
-    def at(u):
-        u = np.clip(np.asarray(u, float), 0.0, 1.0)
-        key = u.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = {"b": problem.evaluate(u[None])}
-        return cache[key], u
+    at = _Designs(problem, stepwise=False).at
 
     def g(z):
         b = at(z[:p])[0]["b"]

@@ -64,7 +64,7 @@ class Batch:
     solution: kernel.BatchSolution | None = None  # which the analytic gradient reuses instead of solving again
     forced: np.ndarray | None = None  # (N, f): the forced-response quantities (ResolvedDesign.forced), N or Hz
     kept: tuple | None = None  # (rows solved, their arrays, solution, derivatives): DesignProblem.evaluate_rows
-    derivatives: tuple | None = None  # one design's (dfrequency, dstatic, dkinetic_energy) per unit of each parameter
+    derivatives: tuple | None = None  # one design's sensitivity.CaseDerivatives, per unit of each parameter
 
     def row(self, i) -> "Batch":
         """Design i as a one-row batch, with its kernel arrays and solution where they were kept
@@ -162,7 +162,6 @@ class DesignProblem:
         # a system with held DOF: the static deflection per free DOF (its constraint lists one entry per DOF)
         self._free = np.asarray(system.free_index) if system.is_reduced else None
         self.evaluations = 0
-        self._keep_rows = False  # evaluate_rows: keep every design's solution and derivatives
         self.isolation = ISOLATION_RATIO
         self.static_ratio, self.static_scale = static_ratios(system, spec)
         rows = []
@@ -212,21 +211,17 @@ class DesignProblem:
         return self.ps.with_vector(self.to_v(u))
 
     # -- evaluation
-    def evaluate(self, U) -> Batch:
-        """Every quantity of N scaled designs (rows of U), one batched solve."""
+    def evaluate(self, U, *, keep_rows: bool = False) -> Batch:
+        """Every quantity of N scaled designs (rows of U), one batched solve (``keep_rows``: as
+        :meth:`evaluate_rows`)."""
         U = np.atleast_2d(np.asarray(U, float))
         self.evaluations += U.shape[0]
-        return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U), dynamic="ignore"), U,
-                                    keep_rows=self._keep_rows)
+        return self.evaluate_arrays(self.ps.to_arrays(self.to_v(U), dynamic="ignore"), U, keep_rows=keep_rows)
 
     def evaluate_rows(self, U) -> Batch:
         """:meth:`evaluate`, keeping every design's kernel arrays, solution and analytic derivatives, so
         that :meth:`Batch.row` gives each as if it had been solved alone (the polishes in step)."""
-        self._keep_rows = True
-        try:
-            return self.evaluate(U)
-        finally:
-            self._keep_rows = False
+        return self.evaluate(U, keep_rows=True)
 
     def evaluate_arrays(self, arr: SystemArrays, U=None, *, extras: bool = True, base_system=None,
                         keep_rows: bool = False) -> Batch:
@@ -442,21 +437,19 @@ class DesignProblem:
             from engsim.analysis.sensitivity import sensitivities, sensitivities_from_solution
             full = self.spec.ke_mass == "full"
             if b0.derivatives is not None:  # solved in a batch that differentiated it too
-                s = dict(zip(("dfrequency", "dstatic", "dkinetic_energy"), b0.derivatives))
+                s = b0.derivatives
             elif b0.solution is not None:  # the design just solved (its arrays are u's, links applied)
                 s = sensitivities_from_solution(b0.arrays, self.ps, b0.solution, ratio=self.static_ratio,
                                                 eigenvectors=full)
             else:
                 arr = self.ps.to_arrays(self.to_v(np.asarray(u, float))[None], dynamic="ignore")
                 s = sensitivities(arr, self.ps, ratio=self.static_ratio, eigenvectors=full)
-            if not isinstance(s, dict):
-                s = {k: getattr(s, k) for k in ("dfrequency", "dstatic", "dkinetic_energy")}
             span = self.span[None, :]
-            out["freq"] = np.asarray(s["dfrequency"]) * span
-            dstatic = np.asarray(s["dstatic"])
+            out["freq"] = np.asarray(s.dfrequency) * span
+            dstatic = np.asarray(s.dstatic)
             out["static"] = (dstatic if self._free is None else dstatic[self._free]) * span  # per free DOF
             if self.spec.ke_mass == "full":
-                out["ke"] = np.asarray(s["dkinetic_energy"]) * span[None]
+                out["ke"] = np.asarray(s.dkinetic_energy) * span[None]
         need = [k for k in ("freq", "static", "ke") if k not in out]
         n_forced = 0 if b0.forced is None else b0.forced.shape[1]
         if need or b0.extra.shape[1] or n_forced:
